@@ -1,0 +1,46 @@
+"""Every error acord-bench raises on purpose, with a message that says how to fix it."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+from pathlib import Path
+
+
+class AcordBenchError(Exception):
+    """Base class: anything the user can fix from the message."""
+
+
+class UnknownNameError(AcordBenchError, KeyError):
+    """A controller, scenario, user or style name that is not registered."""
+
+    def __init__(self, kind: str, name: str, known: Iterable[str]) -> None:
+        self.kind, self.name, self.known = kind, name, sorted(known)
+        close = difflib.get_close_matches(name, self.known, n=3, cutoff=0.5)
+        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        listing = ", ".join(self.known) if self.known else "(none)"
+        super().__init__(f"unknown {kind} {name!r}.{hint} Known {kind}s: {listing}.")
+
+    def __str__(self) -> str:  # KeyError would otherwise quote the whole message
+        return str(self.args[0])
+
+
+class ConfigFileError(AcordBenchError, ValueError):
+    """A scenario, user or intent file that cannot be used; names the file and the field."""
+
+    def __init__(self, path: str | Path, field: str | None, problem: str) -> None:
+        self.path, self.field, self.problem = str(path), field, problem
+        where = f"{self.path}: field '{field}'" if field else self.path
+        super().__init__(f"{where}: {problem}")
+
+
+class CheckpointError(AcordBenchError):
+    """A policy file that is missing, truncated, tampered with or of the wrong kind."""
+
+
+class ControllerError(AcordBenchError):
+    """A controller that returned NaN, the wrong shape, or raised."""
+
+
+class SimulationError(AcordBenchError):
+    """The physics world could not be set up (for example no GUI available)."""
