@@ -1,0 +1,59 @@
+"""The scripted tracer: follows the waypoints at a fixed style (press depth and pitch).
+
+It is the autonomous x-y policy that shared autonomy builds on, and the reference for what a
+perfect style-holding controller paints.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from acord_bench.scenarios.env import ActionScale, observation_layout
+
+
+class ScriptedTracer:
+    """Proportional tracing of the next waypoint at ``speed``, holding ``press`` and ``pitch``.
+
+    ``press`` is how far the bristle tip is pushed into the paper (m; negative holds the brush
+    above it), ``pitch`` the brush tilt about its tip (rad). Before moving off it first settles
+    onto the paper at the asked style, so the stroke does not start thin.
+    """
+
+    def __init__(self, press: float = 0.004, pitch: float = 0.0, *, speed: float = 0.04,
+                 style_gain: float = 8.0, action_scale: ActionScale = ActionScale(),
+                 lookahead: int = 2) -> None:
+        self.press, self.pitch, self.speed = press, pitch, speed
+        self.style_gain = style_gain
+        self.scale = action_scale.as_array()
+        self.layout = observation_layout(lookahead)
+        self._settled = False
+
+    def reset(self) -> None:
+        self._settled = False
+
+    def xy_velocity(self, obs: np.ndarray) -> np.ndarray:
+        """The tracing velocity (m/s) toward the next waypoint."""
+        rel = obs[self.layout["waypoints"]][:2].astype(float)
+        dist = float(np.linalg.norm(rel))
+        if dist < 1e-9:
+            return np.zeros(2)
+        # Slow down only when the next waypoint is the last one (identical lookahead points).
+        last = np.allclose(obs[self.layout["waypoints"]][:2], obs[self.layout["waypoints"]][-2:])
+        speed = min(self.speed, 4.0 * dist) if last else self.speed
+        return rel / dist * speed
+
+    def style_velocity(self, obs: np.ndarray, press: float, pitch: float) -> np.ndarray:
+        """Height and pitch rates (m/s, rad/s) that bring the brush to ``press``/``pitch``."""
+        z = float(obs[self.layout["tip_position"]][2])
+        cur_pitch = float(obs[self.layout["pitch"]][0])
+        return np.array([self.style_gain * (-press - z), self.style_gain * (pitch - cur_pitch)])
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        style = self.style_velocity(obs, self.press, self.pitch)
+        if not self._settled:
+            z = float(obs[self.layout["tip_position"]][2])
+            cur_pitch = float(obs[self.layout["pitch"]][0])
+            self._settled = abs(-self.press - z) < 5e-4 and abs(self.pitch - cur_pitch) < 0.02
+        xy = self.xy_velocity(obs) if self._settled else np.zeros(2)
+        velocity = np.concatenate([xy, style])
+        return np.clip(velocity / self.scale, -1.0, 1.0).astype(np.float32)

@@ -1,0 +1,240 @@
+"""The painting task as a gymnasium environment (``acord_bench/Painting-v0``).
+
+State, action and reward follow the paper's MDP (Section 4): the observation holds the brush
+tip's position, orientation and velocity, the end-effector pose, the next waypoints and the
+previous action; the action is the brush tip's velocity in x, y, height and pitch, each scaled
+from [-1, 1]; the reward is the negative distance from the tip to the next waypoint. The
+episode terminates when the last waypoint is reached or on a failure (the brush leaves the
+workspace, the arm hits the table or itself, a joint limit, IK that cannot follow), and is
+truncated at the scenario's ``max_steps``.
+
+Units everywhere: metres, radians, seconds. ``height`` is the tip's height above the paper
+(negative: pressed into it); ``pitch`` tilts the brush about the tip (positive: the handle
+leans toward the robot).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from acord_bench.scenarios.paint import Brush, BrushParams, Canvas
+from acord_bench.scenarios.raster import stroke_polyline
+from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario
+from acord_bench.scenarios.world import PaintingWorld
+
+ENV_ID = "acord_bench/Painting-v0"
+
+#: Reward on each failure, after the paper's training code (-100 / -60 / -20).
+FAILURE_REWARD = {
+    "workspace": -100.0,
+    "table_collision": -100.0,
+    "self_collision": -100.0,
+    "joint_limit": -60.0,
+    "ik": -20.0,
+}
+
+
+@dataclass(frozen=True)
+class ActionScale:
+    """Physical rates that an action of +1 commands."""
+
+    speed: float = 0.08  # m/s in x and in y
+    height_rate: float = 0.02  # m/s
+    pitch_rate: float = 0.6  # rad/s
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.speed, self.speed, self.height_rate, self.pitch_rate])
+
+
+def observation_layout(lookahead: int) -> dict[str, slice]:
+    """Named slices of the observation vector, so controllers need no magic indices."""
+    sizes = [("tip_position", 3), ("pitch", 1), ("tip_velocity", 3), ("pitch_rate", 1),
+             ("flange_position", 3), ("flange_quaternion", 4), ("waypoints", 2 * lookahead),
+             ("previous_action", 4), ("progress", 1)]
+    out, start = {}, 0
+    for name, n in sizes:
+        out[name] = slice(start, start + n)
+        start += n
+    return out
+
+
+class PaintingEnv(gym.Env):
+    """A Kinova Gen3 tracing a shape with a paint brush on paper.
+
+    ``scenario`` is a built-in name, a path to a scenario file, or a :class:`Scenario`.
+    ``brush_kwargs`` go to :class:`BrushParams` (``drag=False`` turns bristle drag off),
+    ``world_kwargs`` to :class:`PaintingWorld`. ``paint=False`` skips the paint model (for
+    learning code that does not score paintings).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "heart",
+        *,
+        render_mode: str | None = None,
+        paint: bool = True,
+        control_dt: float = 0.05,
+        action_scale: ActionScale = ActionScale(),
+        lookahead: int = 2,
+        start_height: float = 0.004,
+        start_jitter: float = 0.002,
+        max_steps: int | None = None,
+        brush_kwargs: dict[str, Any] | None = None,
+        world_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
+                             f"got {render_mode!r}")
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.render_mode = render_mode
+        self.paint_enabled = paint
+        self.control_dt = control_dt
+        self.action_scale = action_scale
+        self.lookahead = lookahead
+        self.start_height = start_height
+        self.start_jitter = start_jitter
+        self.max_steps = max_steps if max_steps is not None else self.scenario.max_steps
+        self.layout = observation_layout(lookahead)
+
+        world_kwargs = dict(world_kwargs or {})
+        world_kwargs.setdefault("gui", render_mode == "human")
+        self.world = PaintingWorld(**world_kwargs)
+        self.brush = Brush(BrushParams(**(brush_kwargs or {})))
+        self.canvas = Canvas(center_xy=self.world.paper_center, size_m=self.world.paper_size)
+        check_on_paper(self.scenario, self.world.paper_center, self.world.paper_size)
+
+        self.path = self.scenario.path_xy(self.world.paper_center)
+        self.waypoints = self.scenario.waypoints_xy(self.world.paper_center)
+        self.template = np.zeros_like(self.canvas.paint)
+        stroke_polyline(self.template, self.canvas.world_to_pixel(self.path),
+                        self.scenario.template_width_mm / 2000.0 / self.canvas.resolution,
+                        closed=False)
+        self.world.draw_template(self.path, closed=False,
+                                 width=self.scenario.template_width_mm / 1000.0)
+        self._tolerance = self.scenario.reach_tolerance_mm / 1000.0
+
+        n_obs = self.layout["progress"].stop
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self._scale = action_scale.as_array()
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        self.steps = 0
+        self.waypoint_index = 0
+        self.previous_action = np.zeros(4)
+        self.failure: str | None = None
+        self.last_contact = None
+
+    # -- gymnasium API -------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._reset_state()
+        self.canvas.clear()
+        self.brush.reset()
+        jitter = self.np_random.uniform(-self.start_jitter, self.start_jitter, size=2)
+        options = options or {}
+        start_pitch = float(options.get("pitch", 0.0))
+        self.world.reset(self.waypoints[0] + jitter, self.start_height, start_pitch)
+        # The first waypoint is where the brush starts; tracing begins at the second.
+        self.waypoint_index = 1
+        return self._observation(), self._info()
+
+    def step(self, action: np.ndarray):
+        action = np.asarray(action, dtype=float).reshape(4)
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite, got {action}")
+        action = np.clip(action, -1.0, 1.0)
+        failure = self.world.apply(action * self._scale, self.control_dt)
+        self.steps += 1
+        self.previous_action = action
+        tip = self.world.tip_state()
+        if self.paint_enabled:
+            lean = np.array([-1.0, 0.0]) if tip.pitch >= 0 else np.array([1.0, 0.0])
+            self.last_contact = self.brush.step(tip.position[:2], float(tip.position[2]),
+                                                float(tip.pitch), lean, self.control_dt,
+                                                self.canvas)
+        self._advance_waypoints(tip.position[:2])
+
+        success = self.waypoint_index >= len(self.waypoints)
+        if failure is not None:
+            self.failure = failure
+            reward = FAILURE_REWARD[failure]
+        else:
+            target = self.waypoints[min(self.waypoint_index, len(self.waypoints) - 1)]
+            reward = -float(np.linalg.norm(target - tip.position[:2]))
+        terminated = success or failure is not None
+        truncated = not terminated and self.steps >= self.max_steps
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, terminated, truncated, self._info(success)
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            from acord_bench.render import painting_image
+
+            return painting_image(self.canvas.paint, self.template)
+        return None
+
+    def close(self) -> None:
+        self.world.close()
+
+    # -- internals -----------------------------------------------------------------------
+    def _advance_waypoints(self, tip_xy: np.ndarray) -> None:
+        # A waypoint counts as reached within tolerance, or once the tip has passed it
+        # (crossed the line through it perpendicular to the path) while close by.
+        while self.waypoint_index < len(self.waypoints):
+            wp = self.waypoints[self.waypoint_index]
+            offset = tip_xy - wp
+            dist = float(np.linalg.norm(offset))
+            if dist <= self._tolerance:
+                self.waypoint_index += 1
+                continue
+            if self.waypoint_index + 1 < len(self.waypoints) and dist <= 2.5 * self._tolerance:
+                direction = self.waypoints[self.waypoint_index + 1] - wp
+                if float(offset @ direction) > 0.0:
+                    self.waypoint_index += 1
+                    continue
+            break
+
+    def upcoming_waypoints(self) -> np.ndarray:
+        idx = np.minimum(np.arange(self.waypoint_index, self.waypoint_index + self.lookahead),
+                         len(self.waypoints) - 1)
+        return self.waypoints[idx]
+
+    def _observation(self) -> np.ndarray:
+        tip = self.world.tip_state()
+        flange_pos, flange_quat = self.world.flange_pose()
+        rel = (self.upcoming_waypoints() - tip.position[:2]).ravel()
+        progress = min(self.waypoint_index, len(self.waypoints)) / len(self.waypoints)
+        obs = np.concatenate([tip.position, [tip.pitch], tip.velocity, [tip.pitch_rate],
+                              flange_pos, flange_quat, rel, self.previous_action, [progress]])
+        return obs.astype(np.float32)
+
+    def _info(self, success: bool = False) -> dict[str, Any]:
+        tip = self.world.tip_state()
+        contact = self.last_contact
+        return {
+            "success": success,
+            "failure": self.failure,
+            "waypoint_index": self.waypoint_index,
+            "n_waypoints": len(self.waypoints),
+            "tip_xy": tip.position[:2].copy(),
+            "tip_z": float(tip.position[2]),
+            "press": -float(tip.position[2]),
+            "pitch": float(tip.pitch),
+            "in_contact": bool(contact.in_contact) if contact is not None else False,
+        }
+
+
+def register() -> None:
+    """Register ``acord_bench/Painting-v0`` with gymnasium (idempotent)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="acord_bench.scenarios.env:PaintingEnv")
