@@ -1,0 +1,97 @@
+"""The ``acord-bench`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from acord_bench.errors import AcordBenchError
+
+
+def _add_trace(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("trace", help="trace a shape with the scripted tracer at a fixed style",
+                       description="Trace a scenario's shape at a fixed style and write "
+                                   "DIR/painting.png and DIR/scores.json.")
+    p.add_argument("--scenario", default="heart",
+                   help="built-in scenario name (heart, house) or path to a scenario .toml")
+    p.add_argument("--height", type=float, default=4.0, metavar="MM",
+                   help="how far the bristle tuft is pressed into the paper, in mm "
+                        "(1 light, 8 heavy; negative holds the brush above the paper)")
+    p.add_argument("--pitch", type=float, default=0.0, metavar="DEG",
+                   help="brush tilt about its tip, in degrees (positive: handle toward robot)")
+    p.add_argument("--speed", type=float, default=40.0, metavar="MM_PER_S",
+                   help="tracing speed in mm/s")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
+    p.add_argument("--gui", action="store_true", help="show the PyBullet GUI while tracing")
+    p.add_argument("--out", type=Path, default=Path("out/trace"), metavar="DIR")
+    p.set_defaults(func=_cmd_trace)
+
+
+def _cmd_trace(args: argparse.Namespace) -> int:
+    import math
+
+    from acord_bench.trace import trace
+
+    result = trace(args.scenario, press=args.height / 1000.0, pitch=math.radians(args.pitch),
+                   speed=args.speed / 1000.0, seed=args.seed, drag=not args.no_drag,
+                   gui=args.gui, out=args.out)
+    print(json.dumps({k: result[k] for k in ("scenario", "coverage", "consistency", "success",
+                                             "failure", "steps")}, indent=2))
+    print(f"wrote {args.out / 'painting.png'} and {args.out / 'scores.json'}")
+    return 0
+
+
+def _add_speed(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("speed", help="measure env steps/s (with and without paint) and "
+                                     "milliseconds per consistency score")
+    p.add_argument("--scenario", default="heart")
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="also write the measurements as JSON here")
+    p.set_defaults(func=_cmd_speed)
+
+
+def _cmd_speed(args: argparse.Namespace) -> int:
+    from acord_bench.speed import measure_scene_speed
+
+    report = measure_scene_speed(args.scenario, steps=args.steps)
+    print(json.dumps(report, indent=2))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="acord-bench",
+        description="Benchmark for online behavior modification: a simulated Kinova Gen3 "
+                    "paints a shape while a simulated person changes its style.")
+    from acord_bench import __version__
+
+    parser.add_argument("--version", action="version", version=f"acord-bench {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_trace(sub)
+    _add_speed(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except AcordBenchError as exc:
+        print(f"acord-bench: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
