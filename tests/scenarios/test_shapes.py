@@ -1,0 +1,101 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acord_bench.errors import ConfigFileError, UnknownNameError
+from acord_bench.scenarios.shapes import builtin_scenarios, check_on_paper, load_scenario
+
+PAPER = ((0.55, 0.0), (0.26, 0.26))
+
+GOOD = """
+[scenario]
+name = "triangle"
+[shape]
+closed = true
+points_mm = [[0, 40], [35, -20], [-35, -20]]
+[placement]
+center_mm = [10, 0]
+rotation_deg = 90
+scale = 1.5
+"""
+
+
+def test_builtins_are_heart_and_house():
+    assert {"heart", "house"} <= set(builtin_scenarios())
+    for name in ("heart", "house"):
+        s = load_scenario(name)
+        assert s.name == name
+        check_on_paper(s, *PAPER)
+
+
+def test_waypoints_follow_the_template_path_and_keep_corners():
+    house = load_scenario("house")
+    path = house.path_xy(PAPER[0])
+    wps = house.waypoints_xy(PAPER[0])
+    steps = np.linalg.norm(np.diff(wps, axis=0), axis=1)
+    assert steps.max() <= house.waypoint_spacing_mm / 1000 + 1e-9
+    for corner in path:  # every corner of the polyline is itself a waypoint
+        assert np.min(np.linalg.norm(wps - corner, axis=1)) < 1e-9
+
+
+def test_closed_shape_returns_to_start():
+    heart = load_scenario("heart")
+    path = heart.path_xy(PAPER[0])
+    np.testing.assert_allclose(path[0], path[-1])
+
+
+def test_user_file_with_placement(tmp_path: Path):
+    f = tmp_path / "triangle.toml"
+    f.write_text(GOOD)
+    s = load_scenario(str(f))
+    assert s.name == "triangle" and s.closed
+    path = s.path_xy(PAPER[0])
+    # rotated 90 deg counter-clockwise: the apex (0, 40)*1.5 + centre moves to u = -60 + 10
+    apex_u = -(path[0, 1] - PAPER[0][1]) * 1000
+    apex_v = (path[0, 0] - PAPER[0][0]) * 1000
+    assert apex_u == pytest.approx(-50.0) and apex_v == pytest.approx(0.0, abs=1e-9)
+
+
+def test_unknown_name_suggests_close_match():
+    with pytest.raises(UnknownNameError, match="heart"):
+        load_scenario("haert")
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        (GOOD.replace("closed = true", "closed = 3"), "shape.closed"),
+        (GOOD.replace("[[0, 40], [35, -20], [-35, -20]]", "[[0, 40]]"), "shape.points_mm"),
+        (GOOD.replace("[35, -20]", "[35, 'x']"), "shape.points_mm[1]"),
+        (GOOD.replace('name = "triangle"', ""), "scenario.name"),
+        (GOOD.replace("scale = 1.5", "scale = -1"), "placement.scale"),
+        (GOOD.replace("scale = 1.5", "scael = 1.5"), "placement.scael"),
+        (GOOD + "\n[extra]\n", "extra"),
+    ],
+)
+def test_malformed_file_names_file_and_field(tmp_path: Path, text: str, field: str):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(ConfigFileError) as err:
+        load_scenario(str(f))
+    assert err.value.field == field
+    assert str(f) in str(err.value) and field in str(err.value)
+
+
+def test_invalid_toml_and_missing_file(tmp_path: Path):
+    f = tmp_path / "broken.toml"
+    f.write_text("[shape\n")
+    with pytest.raises(ConfigFileError, match="not valid TOML"):
+        load_scenario(str(f))
+    with pytest.raises(ConfigFileError, match="no such scenario file"):
+        load_scenario(str(tmp_path / "missing.toml"))
+
+
+def test_shape_too_big_for_paper(tmp_path: Path):
+    f = tmp_path / "big.toml"
+    f.write_text(GOOD.replace("scale = 1.5", "scale = 5"))
+    with pytest.raises(ConfigFileError, match="does not fit"):
+        check_on_paper(load_scenario(str(f)), *PAPER)
