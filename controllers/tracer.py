@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.scenarios.env import ActionScale, observation_layout
 
 
@@ -57,3 +58,26 @@ class ScriptedTracer:
         xy = self.xy_velocity(obs) if self._settled else np.zeros(2)
         velocity = np.concatenate([xy, style])
         return np.clip(velocity / self.scale, -1.0, 1.0).astype(np.float32)
+
+
+class TracerController(Controller):
+    """The autonomous reference: traces at one fixed style and takes no user input."""
+
+    name = "tracer"
+    input_kind = InputKind.NONE
+    version = "1"
+
+    def __init__(self, style: str = "medium-upright", speed: float = 0.04) -> None:
+        super().__init__()
+        self.style_name, self.speed = style, speed
+        self._tracer: ScriptedTracer | None = None
+
+    def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
+        super().reset(task, seed, choice)
+        style = task.styles.get(self.style_name)
+        self._tracer = ScriptedTracer(press=style.press, pitch=style.pitch, speed=self.speed,
+                                      action_scale=task.action_scale, lookahead=task.lookahead)
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        assert self._tracer is not None, "reset() before act()"
+        return self._tracer.act(obs)

@@ -1,0 +1,69 @@
+"""One registry of controllers: built-in names, entry points, or ``module:Class``.
+
+Third-party packages register controllers under the entry-point group
+``acord_bench.controllers`` (``name = "package.module:Class"``); any importable class can
+also be named directly as ``module:Class``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from importlib.metadata import entry_points
+from typing import Any
+
+from acord_bench.controllers.base import Controller
+from acord_bench.errors import AcordBenchError, UnknownNameError
+
+ENTRY_POINT_GROUP = "acord_bench.controllers"
+
+BUILTIN: dict[str, str] = {
+    "tracer": "acord_bench.controllers.tracer:TracerController",
+}
+
+
+def _entry_points() -> dict[str, str]:
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def available() -> dict[str, str]:
+    """Controller name -> ``module:Class`` for every built-in and installed plug-in."""
+    found = dict(BUILTIN)
+    for name, target in _entry_points().items():
+        found.setdefault(name, target)
+    return found
+
+
+def _import_target(target: str, shown_as: str) -> type[Controller]:
+    module_name, _, attr = target.partition(":")
+    if not module_name or not attr:
+        raise AcordBenchError(f"controller {shown_as!r}: expected 'module:Class', got {target!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise AcordBenchError(
+            f"controller {shown_as!r}: cannot import module {module_name!r} ({exc}); "
+            "is the package that provides it installed?") from exc
+    obj: Any = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise AcordBenchError(f"controller {shown_as!r}: module {module_name!r} has no "
+                                  f"attribute {attr!r}")
+        obj = getattr(obj, part)
+    if not (isinstance(obj, type) and issubclass(obj, Controller)):
+        raise AcordBenchError(f"controller {shown_as!r}: {target} is not a subclass of "
+                              "acord_bench.controllers.base.Controller")
+    return obj
+
+
+def controller_class(spec: str) -> type[Controller]:
+    """The class for a registered name or a ``module:Class`` spec."""
+    known = available()
+    if spec in known:
+        return _import_target(known[spec], spec)
+    if ":" in spec:
+        return _import_target(spec, spec)
+    raise UnknownNameError("controller", spec, known)
+
+
+def make_controller(spec: str, **kwargs: Any) -> Controller:
+    return controller_class(spec)(**kwargs)
