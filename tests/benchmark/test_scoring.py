@@ -1,0 +1,314 @@
+"""Coverage and consistency on synthetic rasters drawn here with numpy."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+from acord_bench.scoring import (
+    Alignment,
+    align_painting,
+    best_alignment,
+    consistency,
+    coverage,
+)
+
+SHAPE = (520, 520)
+RES = 0.0005
+TEMPLATE_HALF_WIDTH = 1.5  # px: the 1.5 mm red line at 0.5 mm a pixel
+STROKE_HALF_WIDTH = 2.5  # px: a brush stroke a little wider than the line
+
+# A house outline (walls, roof and one diagonal) in (row, col) pixels; no symmetry that
+# would let a rotation or shift map it onto itself.
+HOUSE = np.array(
+    [[450, 90], [450, 420], [210, 420], [70, 250], [210, 90], [450, 90], [210, 420]],
+    dtype=np.float64,
+)
+
+Raster = npt.NDArray[np.bool_]
+
+
+def polyline(shape: tuple[int, int], vertices: npt.ArrayLike, half_width: float) -> Raster:
+    """Pixels within ``half_width`` of the polyline through ``vertices`` (row, col)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    rr, cc = np.indices(shape, dtype=np.float64)
+    dist = np.full(shape, np.inf)
+    for (r0, c0), (r1, c1) in zip(v[:-1], v[1:], strict=True):
+        dr, dc = r1 - r0, c1 - c0
+        t = np.clip(((rr - r0) * dr + (cc - c0) * dc) / (dr * dr + dc * dc), 0.0, 1.0)
+        dist = np.minimum(dist, np.hypot(rr - r0 - t * dr, cc - c0 - t * dc))
+    return dist <= half_width
+
+
+def ring(
+    shape: tuple[int, int], center: tuple[float, float], radius: float, half_width: float
+) -> Raster:
+    rr, cc = np.indices(shape, dtype=np.float64)
+    return np.abs(np.hypot(rr - center[0], cc - center[1]) - radius) <= half_width
+
+
+def rotate(vertices: npt.ArrayLike, center: npt.ArrayLike, angle_deg: float) -> np.ndarray:
+    """Rotate (row, col) points by ``angle_deg`` with the scorer's sign convention."""
+    a = math.radians(angle_deg)
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    c = np.asarray(center, dtype=np.float64)
+    return (np.asarray(vertices, dtype=np.float64) - c) @ rot.T + c
+
+
+def centroid(mask: Raster) -> np.ndarray:
+    return np.argwhere(mask).mean(axis=0)
+
+
+@pytest.fixture(scope="module")
+def house() -> Raster:
+    return polyline(SHAPE, HOUSE, TEMPLATE_HALF_WIDTH)
+
+
+@pytest.fixture(scope="module")
+def circle() -> Raster:
+    return ring(SHAPE, (260.0, 260.0), 180.0, TEMPLATE_HALF_WIDTH)
+
+
+# --- plain cases ------------------------------------------------------------------------
+
+
+def test_perfect_painting_scores_one(house: Raster) -> None:
+    stroke = polyline(SHAPE, HOUSE, STROKE_HALF_WIDTH)
+    for paint in (house, stroke):
+        assert coverage(paint, house) == 1.0
+        a = best_alignment(paint, house)
+        assert a.consistency == 1.0
+        # Nothing to correct, so the tie rule keeps the identity.
+        assert a.shift_px == (0, 0)
+        assert a.angle_deg == 0.0
+
+
+def test_empty_canvas_scores_zero(house: Raster) -> None:
+    empty = np.zeros(SHAPE, dtype=bool)
+    assert coverage(empty, house) == 0.0
+    assert consistency(empty, house) == 0.0
+
+
+def test_empty_template_raises() -> None:
+    empty = np.zeros((40, 40), dtype=bool)
+    paint = np.ones((40, 40), dtype=bool)
+    with pytest.raises(ValueError, match="template has no pixels"):
+        coverage(paint, empty)
+    with pytest.raises(ValueError, match="template has no pixels"):
+        best_alignment(paint, empty)
+
+
+def test_bad_inputs_raise(house: Raster) -> None:
+    with pytest.raises(ValueError, match="same shape"):
+        coverage(np.zeros((10, 10), dtype=bool), house)
+    with pytest.raises(ValueError, match="2-D"):
+        coverage(np.zeros(5, dtype=bool), np.ones(5, dtype=bool))
+    with pytest.raises(ValueError, match="resolution"):
+        best_alignment(house, house, resolution=0.0)
+    with pytest.raises(ValueError, match="angle_step_deg"):
+        best_alignment(house, house, angle_step_deg=0.0)
+
+
+def test_integer_masks_are_accepted(house: Raster) -> None:
+    assert coverage(house.astype(np.uint8), house.astype(np.int64)) == 1.0
+    assert consistency(house.astype(np.float32), house) == 1.0
+
+
+def test_alignment_is_frozen_and_reports_metres(house: Raster) -> None:
+    paint = polyline(SHAPE, HOUSE + [6, -4], TEMPLATE_HALF_WIDTH)
+    a = best_alignment(paint, house, resolution=RES)
+    assert isinstance(a, Alignment)
+    assert a.shift_m == pytest.approx((a.shift_px[0] * RES, a.shift_px[1] * RES))
+    assert a.shift_norm_m == pytest.approx(math.hypot(*a.shift_m))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.angle_deg = 1.0  # type: ignore[misc]
+
+
+# --- offsets the score must forgive, and one it must not --------------------------------
+
+
+def test_three_mm_shift_is_forgiven(circle: Raster, house: Raster) -> None:
+    c = (260.0, 260.0)
+    shifted_circle = ring(SHAPE, (c[0] + 6.0, c[1]), 180.0, STROKE_HALF_WIDTH)
+    d = 6.0 / math.sqrt(2.0)
+    shifted_house = polyline(SHAPE, HOUSE + [d, -d], STROKE_HALF_WIDTH)
+    for paint, template in ((shifted_circle, circle), (shifted_house, house)):
+        cov = coverage(paint, template)
+        a = best_alignment(paint, template)
+        assert cov < 0.6
+        assert a.consistency >= 0.97
+        assert a.coverage == cov
+
+
+def test_four_degree_rotation_is_forgiven(house: Raster) -> None:
+    paint = polyline(SHAPE, rotate(HOUSE, centroid(house), 4.0), STROKE_HALF_WIDTH)
+    cov = coverage(paint, house)
+    a = best_alignment(paint, house)
+    assert cov < 0.6
+    assert a.consistency >= 0.97
+
+
+def test_shift_beyond_range_is_not_forgiven(circle: Raster, house: Raster) -> None:
+    far_circle = ring(SHAPE, (260.0 + 30.0, 260.0), 180.0, STROKE_HALF_WIDTH)
+    d = 30.0 / math.sqrt(2.0)
+    far_house = polyline(SHAPE, HOUSE + [d, d], STROKE_HALF_WIDTH)
+    for paint, template in ((far_circle, circle), (far_house, house)):
+        a = best_alignment(paint, template)  # 15 mm off, the search stops at 6 mm
+        assert a.consistency < 0.6
+        assert a.shift_norm_m <= 0.006 + 1e-12
+
+
+def test_wrong_shape_is_not_forgiven(house: Raster) -> None:
+    # Roof 30 px too low: shape error, not an offset.
+    squat = HOUSE.copy()
+    squat[3] += [30.0, 0.0]
+    paint = polyline(SHAPE, squat, STROKE_HALF_WIDTH)
+    assert consistency(paint, house) < 0.9
+
+
+# --- what the search finds --------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("shift", "angle"),
+    [((5.0, -3.0), 0.0), ((0.0, 0.0), 3.0), ((-4.0, 2.0), -2.0), ((0.0, 0.0), -5.5)],
+)
+def test_recovers_the_inverse_motion(
+    house: Raster, shift: tuple[float, float], angle: float
+) -> None:
+    # Paint the line exactly as wide as the template so the best motion is sharp.
+    c = centroid(house)
+    moved = rotate(HOUSE + np.asarray(shift), c, angle)
+    paint = polyline(SHAPE, moved, TEMPLATE_HALF_WIDTH)
+    a = best_alignment(paint, house)
+    assert a.angle_deg == pytest.approx(-angle, abs=1.0)
+    # The paint is p' = R(a)(p + s - c) + c; the scorer's motion R(b)(x + t - c) + c undoes
+    # it for b = -a and t = -R(a) s.
+    expected = -rotate(np.asarray(shift), (0.0, 0.0), angle)
+    assert a.shift_px[0] == pytest.approx(expected[0], abs=1.0)
+    assert a.shift_px[1] == pytest.approx(expected[1], abs=1.0)
+    assert a.consistency >= 0.9
+
+
+def test_align_painting_restores_coverage(house: Raster) -> None:
+    c = centroid(house)
+    paint = polyline(SHAPE, rotate(HOUSE + [4.0, 5.0], c, 2.5), STROKE_HALF_WIDTH)
+    a = best_alignment(paint, house)
+    aligned = align_painting(paint, a, house.shape)
+    assert aligned.dtype == np.bool_
+    assert aligned.shape == house.shape
+    # Same backward map as the score, so the numbers agree exactly.
+    assert coverage(aligned, house) == a.consistency
+    assert coverage(aligned, house) >= 0.97 > 0.6 > a.coverage
+
+
+def test_align_painting_identity_is_a_copy(house: Raster) -> None:
+    a = best_alignment(house, house)
+    assert np.array_equal(align_painting(house, a, house.shape), house)
+
+
+def test_consistency_never_below_coverage() -> None:
+    rng = np.random.default_rng(7)
+    shape = (160, 160)
+    template = ring(shape, (80.0, 80.0), 50.0, TEMPLATE_HALF_WIDTH)
+    for _ in range(6):
+        # Random strokes near the ring plus speckle, some of it on the line.
+        verts = rng.uniform(20, 140, size=(rng.integers(2, 6), 2))
+        paint = polyline(shape, verts, rng.uniform(1.0, 5.0))
+        paint |= rng.random(shape) < rng.uniform(0.0, 0.2)
+        cov = coverage(paint, template)
+        a = best_alignment(paint, template)
+        assert a.coverage == cov
+        assert a.consistency >= cov
+        assert coverage(align_painting(paint, a, shape), template) == a.consistency
+
+
+# --- exactness against brute force ------------------------------------------------------
+
+
+def brute_force(
+    paint: Raster,
+    template: Raster,
+    max_shift_px: float,
+    angles: list[float],
+    shift_step: int = 1,
+) -> tuple[int, float, int, int]:
+    """Best (count, angle, drow, dcol) by scoring every candidate on its own."""
+    pts = np.argwhere(template).astype(np.float64)
+    c = pts.mean(axis=0)
+    h, w = paint.shape
+    reach = int(max_shift_px // shift_step)
+    best: tuple[int, float, int, int] | None = None
+    best_key: tuple[int, float, int, float, int, int] | None = None
+    for angle in angles:
+        a = math.radians(angle)
+        d = pts - c
+        src_r = np.rint(math.cos(a) * d[:, 0] + math.sin(a) * d[:, 1] + c[0]).astype(int)
+        src_c = np.rint(-math.sin(a) * d[:, 0] + math.cos(a) * d[:, 1] + c[1]).astype(int)
+        for i in range(-reach, reach + 1):
+            for j in range(-reach, reach + 1):
+                dr, dc = i * shift_step, j * shift_step
+                if dr * dr + dc * dc > max_shift_px**2 + 1e-9:
+                    continue
+                r, q = src_r - dr, src_c - dc
+                ok = (r >= 0) & (r < h) & (q >= 0) & (q < w)
+                count = int(paint[r[ok], q[ok]].sum())
+                key = (-count, abs(angle), dr * dr + dc * dc, angle, dr, dc)
+                if best_key is None or key < best_key:
+                    best_key, best = key, (count, angle, dr, dc)
+    assert best is not None
+    return best
+
+
+def small_case(seed: int) -> tuple[Raster, Raster]:
+    rng = np.random.default_rng(seed)
+    shape = (64, 72)
+    verts = np.array([[50, 10], [50, 60], [20, 62], [8, 35], [22, 12]], dtype=np.float64)
+    template = polyline(shape, verts, TEMPLATE_HALF_WIDTH)
+    moved = rotate(verts + rng.uniform(-4, 4, size=2), centroid(template), rng.uniform(-4, 4))
+    paint = polyline(shape, moved, rng.uniform(1.0, 3.0))
+    paint ^= rng.random(shape) < 0.05  # holes and speckle, so counts differ shift to shift
+    return paint, template
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("shift_step", [1, 2])
+def test_grid_search_equals_brute_force(seed: int, shift_step: int) -> None:
+    paint, template = small_case(seed)
+    a = best_alignment(
+        paint,
+        template,
+        max_shift_m=0.003,
+        max_angle_deg=4.0,
+        angle_step_deg=1.0,
+        shift_step_px=shift_step,
+        refine_step_deg=None,
+    )
+    count, angle, dr, dc = brute_force(
+        paint, template, 6.0, [float(k) for k in range(-4, 5)], shift_step
+    )
+    n = int(template.sum())
+    assert a.consistency == count / n
+    assert (a.angle_deg, a.shift_px) == (angle, (dr, dc))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_refinement_lies_between_grid_and_full_fine_search(seed: int) -> None:
+    paint, template = small_case(seed)
+    kw = {"max_shift_m": 0.003, "max_angle_deg": 4.0, "angle_step_deg": 1.0}
+    coarse = best_alignment(paint, template, refine_step_deg=None, **kw)
+    fine = best_alignment(paint, template, refine_step_deg=0.1, **kw)
+    fine_angles = [
+        round(coarse.angle_deg + k * 0.1, 10)
+        for k in range(-10, 11)
+        if abs(coarse.angle_deg + k * 0.1) <= 4.0 + 1e-9
+    ]
+    full = brute_force(paint, template, 6.0, fine_angles)
+    n = int(template.sum())
+    assert coarse.consistency <= fine.consistency <= full[0] / n
+    assert abs(fine.angle_deg - coarse.angle_deg) <= 1.0 + 1e-9
+    # The reported motion is the one that was scored.
+    assert coverage(align_painting(paint, fine, template.shape), template) == fine.consistency
