@@ -66,6 +66,60 @@ def _cmd_speed(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_episode(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("episode", help="run one controller with one simulated user on a shape",
+                       description="Run one episode and write DIR/painting.png, "
+                                   "DIR/scores.json and DIR/trace.csv.")
+    p.add_argument("--controller", required=True,
+                   help="registered controller name (see `acord-bench list`) or module:Class")
+    p.add_argument("--scenario", default="heart", help="scenario name or path to a .toml")
+    p.add_argument("--user", default="steady", help="simulated user name or path to a .toml")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
+    p.add_argument("--out", type=Path, default=Path("out/episode"), metavar="DIR")
+    p.set_defaults(func=_cmd_episode)
+
+
+def _cmd_episode(args: argparse.Namespace) -> int:
+    from acord_bench.runner import run_episode
+
+    env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
+    result = run_episode(args.controller, args.scenario, args.user, args.seed,
+                         env_kwargs=env_kwargs)
+    result.save(args.out)
+    shown = ("coverage", "consistency", "success", "failure", "steps", "intent_error",
+             "effort", "style_range")
+    print(json.dumps({k: result.scores[k] for k in shown}, indent=2))
+    print(f"wrote {args.out}/painting.png, scores.json, trace.csv")
+    return 0
+
+
+def _add_list(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("list", help="list the known controllers, scenarios, users and styles")
+    p.set_defaults(func=_cmd_list)
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from acord_bench.controllers.registry import available
+    from acord_bench.controllers.styles import load_styles
+    from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario
+    from acord_bench.scenarios.users import builtin_users, load_user
+
+    print("controllers:")
+    for name, target in available().items():
+        print(f"  {name:18s} {target}")
+    print("scenarios:")
+    for name in builtin_scenarios():
+        print(f"  {name:18s} {load_scenario(name).description}")
+    print("users:")
+    for name in builtin_users():
+        print(f"  {name:18s} {getattr(load_user(name), 'description', '')}")
+    print("styles:")
+    for s in load_styles().presets:
+        print(f"  {s.name:18s} height {s.height_mm:.0f} mm, pitch {s.pitch_deg:.0f} deg")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acord-bench",
@@ -77,6 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _add_trace(sub)
     _add_speed(sub)
+    _add_episode(sub)
+    _add_list(sub)
     return parser
 
 
