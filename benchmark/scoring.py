@@ -19,10 +19,10 @@ Search ranges (the defaults of :func:`best_alignment`)
   is right up to such an offset scores near 1, while a painting more than a centimetre off
   (or a shape that differs by more than that anywhere) does not.
 * **Rotations up to 6 degrees** about the template's centroid, on a 1 degree grid refined
-  to 0.1 degree around the best one. A sheet placed by hand is a few degrees out at most;
-  at the shapes' size (10 to 20 cm across) 6 degrees already moves the far end by 5 to
-  10 mm, the same order as the translation range. Larger ranges would start to forgive
-  mirrored, skewed or wrongly proportioned shapes.
+  to 0.1 degree within half a degree of the best one. A sheet placed by hand is a few
+  degrees out at most; at the shapes' size (10 to 20 cm across) 6 degrees already moves
+  the far end by 5 to 10 mm, the same order as the translation range. Larger ranges would
+  start to forgive mirrored, skewed or wrongly proportioned shapes.
 
 The motion and its exactness
 ----------------------------
@@ -234,10 +234,10 @@ def best_alignment(
     Searches every angle ``k * angle_step_deg`` within ``max_angle_deg`` and, for each,
     every shift that is a multiple of ``shift_step_px`` and at most ``max_shift_m`` long
     (at ``resolution`` metres per pixel); the result equals a brute-force search over that
-    grid. With ``refine_step_deg`` set, the angles within one grid step of the best one are
-    then tried at that finer step (still within ``max_angle_deg``), each with the shifts
-    that one grid step of rotation can move a template pixel by around the best shift. The
-    refinement only ever raises the score; pass ``None`` to search the grid alone.
+    grid. With ``refine_step_deg`` set, the angles within half a grid step of the best one
+    are then tried at that finer step (still within ``max_angle_deg``), each with the
+    shifts around the best one that half a grid step of rotation can move a template pixel
+    by. The refinement only ever raises the score; pass ``None`` to search the grid alone.
 
     Both scores are in the returned :class:`Alignment`; see the module docstring for the
     motion's definition, the default ranges and the tie rule.
@@ -286,11 +286,14 @@ def best_alignment(
     best = _best(candidates)
 
     if refine_step_deg is not None and refine_step_deg < angle_step_deg:
-        # One grid step of rotation moves a template pixel by at most this many pixels, so
-        # the best shift of a nearby fine angle lies within it of the coarse best shift.
-        local = math.ceil(math.radians(angle_step_deg) * radius / shift_step_px) + 1
+        # Only half a step each way: an optimum further out is nearer the neighbouring grid
+        # angle, which then would have scored better. Half a step of rotation moves a
+        # template pixel by at most ``local`` pixels, so the best shift of a fine angle lies
+        # that close to the coarse best shift.
+        half = angle_step_deg / 2
+        local = math.ceil(math.radians(half) * radius / shift_step_px) + 1
         local = min(local, reach)
-        n_fine = math.floor(angle_step_deg / refine_step_deg + 1e-9)
+        n_fine = math.floor(half / refine_step_deg + 1e-9)
         for k in range(-n_fine, n_fine + 1):
             # Rounded so that the reported angle is the one that was scored, to the bit.
             angle = round(best[1] + k * refine_step_deg, 10)

@@ -303,12 +303,12 @@ def test_refinement_lies_between_grid_and_full_fine_search(seed: int) -> None:
     fine = best_alignment(paint, template, refine_step_deg=0.1, **kw)
     fine_angles = [
         round(coarse.angle_deg + k * 0.1, 10)
-        for k in range(-10, 11)
+        for k in range(-5, 6)
         if abs(coarse.angle_deg + k * 0.1) <= 4.0 + 1e-9
     ]
     full = brute_force(paint, template, 6.0, fine_angles)
     n = int(template.sum())
     assert coarse.consistency <= fine.consistency <= full[0] / n
-    assert abs(fine.angle_deg - coarse.angle_deg) <= 1.0 + 1e-9
+    assert abs(fine.angle_deg - coarse.angle_deg) <= 0.5 + 1e-9
     # The reported motion is the one that was scored.
     assert coverage(align_painting(paint, fine, template.shape), template) == fine.consistency
