@@ -18,6 +18,7 @@ ENTRY_POINT_GROUP = "acord_bench.controllers"
 
 BUILTIN: dict[str, str] = {
     "tracer": "acord_bench.controllers.tracer:TracerController",
+    "shared_autonomy": "acord_bench.controllers.shared_autonomy:SharedAutonomyController",
 }
 
 

@@ -1,0 +1,239 @@
+"""Multi-goal shared autonomy over the style axes, after Javdani et al. (RSS 2015, IJRR 2018).
+
+The x-y motion is the autonomous tracer's; the user drives press and pitch with a joystick.
+The goals are the six preset styles. Each step the controller
+
+1. predicts the goal belief through a transition model that lets the user change goals,
+2. weighs the user's joystick command by its MaxEnt likelihood under each goal
+   (``exp(-(Q_g(s, u) - V_g(s)))``, which telescopes to Javdani's
+   ``p(g | xi) ~ exp(-C_g(xi) - V_g(s_t) + V_g(s_0))``), in a discrete Bayes filter,
+3. commands ``alpha * u_user + (1 - alpha) * a_assist`` on the two style axes, where
+   ``a_assist`` is the belief-weighted style velocity toward every goal.
+
+Costs live in normalised style units (each axis of :class:`StyleSpace` mapped onto 0..1).
+``docs/shared_autonomy.md`` derives the costs and explains each constant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
+from acord_bench.controllers.tracer import ScriptedTracer
+from filterpy.discrete_bayes import update as bayes_update
+
+# Javdani's translation constants were per metre of end-effector travel; one normalised style
+# unit counts as this many metres when they are carried over (see the docs for why 0.5).
+JAVDANI_METRES_PER_UNIT = 0.5
+
+
+def huber(d: np.ndarray, delta: float) -> np.ndarray:
+    """Unit-slope Huber penalty of a distance: quadratic within ``delta``, linear beyond."""
+    d = np.asarray(d, dtype=float)
+    return np.where(d <= delta, d * d / (2.0 * delta), d - delta / 2.0)
+
+
+def huber_integral(d: np.ndarray, delta: float) -> np.ndarray:
+    """``integral_0^d huber(x) dx``: the error cost accrued along a straight run to the goal."""
+    d = np.asarray(d, dtype=float)
+    near = d**3 / (6.0 * delta)
+    far = delta**2 / 6.0 + (d * d - delta**2) / 2.0 - delta * (d - delta) / 2.0
+    return np.where(d <= delta, near, far)
+
+
+class SharedAutonomyController(Controller):
+    """Goal-inferring assistance toward the six preset styles, blended with the user's joystick.
+
+    Constructor arguments (costs are per ``reference_dt`` step, distances in normalised style
+    units):
+
+    - ``alpha``: the user's share of the style command (1: pure joystick, 0: pure assistance).
+    - ``speed``: the tracer's x-y speed (m/s).
+    - ``switch_rate``: the transition model's rate (1/s) at which a user changes goal.
+    - ``cost_slope``, ``cost_switch``, ``cost_constant``: the Huber state cost
+      ``cost_constant + cost_slope * huber(d, cost_switch)`` per ``reference_dt``.
+    - ``reference_dt``: the step the costs are quoted for (Javdani's 0.1 s).
+    - ``belief_cap``: the most probability any goal may hold.
+    - ``assist_gain``: the assistance's approach rate toward a goal (1/s in normalised units).
+    - ``user_speed``: the share of full joystick speed at which the modelled user approaches
+      a goal; the cost-to-go counts time at this pace.
+    """
+
+    name = "shared_autonomy"
+    input_kind = InputKind.JOYSTICK
+    version = "1"
+
+    def __init__(
+        self,
+        alpha: float = 0.5,
+        speed: float = 0.04,
+        switch_rate: float = 0.1,
+        cost_slope: float = 2.25 * JAVDANI_METRES_PER_UNIT,
+        cost_switch: float = 0.07 / JAVDANI_METRES_PER_UNIT,
+        cost_constant: float = 0.2,
+        reference_dt: float = 0.1,
+        belief_cap: float = 0.99,
+        assist_gain: float = 4.0,
+        user_speed: float = 0.3,
+    ) -> None:
+        super().__init__()
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"alpha must lie in [0, 1], got {alpha}")
+        if not 0.0 < belief_cap <= 1.0:
+            raise ValueError(f"belief_cap must lie in (0, 1], got {belief_cap}")
+        if min(switch_rate, cost_slope, cost_constant) < 0.0:
+            raise ValueError("switch_rate, cost_slope and cost_constant must be >= 0")
+        if min(cost_switch, reference_dt, assist_gain, speed, user_speed) <= 0.0:
+            raise ValueError("cost_switch, reference_dt, assist_gain, speed and user_speed "
+                             "must be > 0")
+        self.alpha = float(alpha)
+        self.speed = float(speed)
+        self.switch_rate = float(switch_rate)
+        self.cost_slope = float(cost_slope)
+        self.cost_switch = float(cost_switch)
+        self.cost_constant = float(cost_constant)
+        self.reference_dt = float(reference_dt)
+        self.belief_cap = float(belief_cap)
+        self.assist_gain = float(assist_gain)
+        self.user_speed = float(user_speed)
+        self._tracer: ScriptedTracer | None = None
+        self._goals = np.zeros((0, 2))
+        self._belief = np.zeros(0)
+        self._transition = np.zeros((0, 0))
+        self._assist = np.zeros(2)
+        # Normalised style units per second that a full joystick deflection moves, per axis.
+        self._unit_rate = np.ones(2)
+        self._dt = 0.05
+
+    # ------------------------------------------------------------------ episode set-up
+
+    def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
+        super().reset(task, seed, choice)
+        styles = task.styles
+        self._tracer = ScriptedTracer(speed=self.speed, action_scale=task.action_scale,
+                                      lookahead=task.lookahead)
+        self._goals = styles.normalise(styles.preset_array())
+        n = len(self._goals)
+        self._belief = np.full(n, 1.0 / n)
+        self._dt = float(task.control_dt)
+        spans = np.array([styles.press_range[1] - styles.press_range[0],
+                          styles.pitch_range[1] - styles.pitch_range[0]])
+        self._unit_rate = np.array([task.action_scale.height_rate,
+                                    task.action_scale.pitch_rate]) / spans
+        self._transition = self.transition_matrix(n, self.switch_rate * self._dt)
+        self._assist = np.zeros(2)
+
+    @staticmethod
+    def transition_matrix(n: int, leave: float) -> np.ndarray:
+        """Row-stochastic goal transitions: stay with ``1 - leave``, spread the rest evenly."""
+        if n == 1:
+            return np.ones((1, 1))
+        # Beyond (n-1)/n leaving would make staying less likely than any single switch.
+        leave = min(max(leave, 0.0), (n - 1) / n)
+        t = np.full((n, n), leave / (n - 1))
+        np.fill_diagonal(t, 1.0 - leave)
+        return t
+
+    # ------------------------------------------------------------------ the model
+
+    def style_of(self, obs: np.ndarray) -> np.ndarray:
+        """Normalised (press, pitch) of the brush in ``obs``; press is depth, i.e. ``-z``."""
+        assert self.task is not None
+        layout = self.task.layout
+        press = -float(obs[layout["tip_position"]][2])
+        pitch = float(obs[layout["pitch"]][0])
+        return self.task.styles.normalise(np.array([press, pitch]))
+
+    def _max_speed_toward(self, direction: np.ndarray) -> np.ndarray:
+        """Fastest speed (units/s) along each unit ``direction`` that the joystick box allows."""
+        with np.errstate(divide="ignore"):
+            limits = self._unit_rate / np.abs(direction)
+        return np.min(limits, axis=-1)
+
+    def state_cost(self, style: np.ndarray) -> np.ndarray:
+        """Cost per ``reference_dt`` of being at ``style`` for each goal (time plus error)."""
+        d = np.linalg.norm(self._goals - style, axis=1)
+        return self.cost_constant + self.cost_slope * huber(d, self.cost_switch)
+
+    def value(self, style: np.ndarray) -> np.ndarray:
+        """Cost-to-go to each goal: run straight at the user's pace, paying the state cost.
+
+        Along the run the distance falls at speed ``w`` (``user_speed`` times the fastest the
+        joystick allows in that direction), so the accrued cost is
+        ``(cost_constant * d + cost_slope * integral_0^d huber) / (w * reference_dt)``.
+        """
+        offset = self._goals - style
+        d = np.linalg.norm(offset, axis=1)
+        safe = np.where(d > 1e-12, d, 1.0)
+        w = self.user_speed * self._max_speed_toward(offset / safe[:, None])
+        accrued = self.cost_constant * d + self.cost_slope * huber_integral(d, self.cost_switch)
+        return np.where(d > 1e-12, accrued / (w * self.reference_dt), 0.0)
+
+    def log_likelihood(self, style: np.ndarray, joystick: np.ndarray) -> np.ndarray:
+        """``-(Q_g(s, u) - V_g(s))`` of the user's command for each goal (MaxEnt IOC).
+
+        The step's cost is charged where the command takes the style, so a still joystick
+        ("no change wanted") is evidence for the goals near the current style.
+        """
+        moved = style + joystick * self._unit_rate * self._dt
+        step = self.state_cost(moved) * (self._dt / self.reference_dt)
+        q = step + self.value(moved)
+        return -(q - self.value(style))
+
+    def _cap(self, belief: np.ndarray) -> np.ndarray:
+        top = int(np.argmax(belief))
+        if belief[top] <= self.belief_cap:
+            return belief
+        rest = belief.sum() - belief[top]
+        out = np.empty_like(belief)
+        if rest > 0.0:
+            out[:] = belief * ((1.0 - self.belief_cap) / rest)
+        else:
+            out[:] = (1.0 - self.belief_cap) / max(len(belief) - 1, 1)
+        out[top] = self.belief_cap
+        return out
+
+    def update_belief(self, style: np.ndarray, joystick: np.ndarray) -> np.ndarray:
+        """One predict/update step of the discrete Bayes filter over the goals."""
+        prior = self._transition.T @ self._belief
+        log_lik = self.log_likelihood(style, joystick)
+        # Likelihoods only matter up to a common factor; shifting avoids underflow.
+        likelihood = np.exp(log_lik - np.max(log_lik))
+        self._belief = self._cap(bayes_update(likelihood, prior))
+        return self._belief
+
+    def assistance(self, style: np.ndarray) -> np.ndarray:
+        """Belief-weighted joystick command that drives the style toward each goal."""
+        per_goal = self.assist_gain * (self._goals - style) / self._unit_rate
+        return self._belief @ np.clip(per_goal, -1.0, 1.0)
+
+    # ------------------------------------------------------------------ the interface
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        assert self._tracer is not None and self.task is not None, "reset() before act()"
+        obs = np.asarray(obs, dtype=float)
+        joystick = np.zeros(2) if user_input is None else np.asarray(user_input, dtype=float)
+        joystick = np.clip(np.nan_to_num(joystick.reshape(2), nan=0.0), -1.0, 1.0)
+        style = self.style_of(obs)
+        if np.all(np.isfinite(style)):
+            self.update_belief(style, joystick)
+            self._assist = self.assistance(style)
+        command = self.alpha * joystick + (1.0 - self.alpha) * self._assist
+        scale = self.task.action_scale.as_array()
+        xy = self._tracer.xy_velocity(obs) / scale[:2]
+        # Joystick axis 0 presses in, which is a falling tip height.
+        action = np.array([xy[0], xy[1], -command[0], command[1]])
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    @property
+    def belief(self) -> np.ndarray:
+        """The current goal belief, in the order of the presets."""
+        return self._belief.copy()
+
+    @property
+    def goal_names(self) -> list[str]:
+        assert self.task is not None, "reset() first"
+        return self.task.styles.names()
+
+    def diagnostics(self) -> dict[str, float | list[float]]:
+        return {"belief": [float(b) for b in self._belief], "alpha": self.alpha,
+                "assist": [float(a) for a in self._assist]}

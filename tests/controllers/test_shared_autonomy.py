@@ -1,0 +1,253 @@
+"""Multi-goal shared autonomy: belief inference, the blend, the tracer's x-y, determinism.
+
+The painting env is not needed: observations are built by hand from ``observation_layout``
+and a tiny closed loop integrates the commanded style rates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from acord_bench.controllers.base import InputKind, TaskInfo
+from acord_bench.controllers.registry import make_controller
+from acord_bench.controllers.shared_autonomy import SharedAutonomyController, huber
+from acord_bench.controllers.styles import load_styles
+from acord_bench.controllers.tracer import ScriptedTracer
+from acord_bench.scenarios.env import ActionScale, observation_layout
+
+DT = 0.05
+LOOKAHEAD = 2
+STYLES = load_styles()
+GOALS = STYLES.normalise(STYLES.preset_array())
+
+
+def make_task(control_dt: float = DT) -> TaskInfo:
+    waypoints = np.array([[0.6, 0.0], [0.65, 0.02], [0.7, 0.0]])
+    return TaskInfo("toy", waypoints, ActionScale(), control_dt, LOOKAHEAD, STYLES)
+
+
+def make_obs(style: np.ndarray, waypoint_rel: tuple[float, float] = (0.01, 0.004)) -> np.ndarray:
+    """An observation with the brush at normalised ``style`` and the next waypoint at
+    ``waypoint_rel`` (relative x-y), the following one further along."""
+    layout = observation_layout(LOOKAHEAD)
+    obs = np.zeros(layout["progress"].stop)
+    press, pitch = STYLES.denormalise(style)
+    obs[layout["tip_position"]] = [0.65, 0.0, -press]
+    obs[layout["pitch"]] = pitch
+    rel = np.asarray(waypoint_rel)
+    obs[layout["waypoints"]] = np.concatenate([rel, rel + [0.02, 0.0]])
+    return obs
+
+
+def style_rates_per_unit() -> np.ndarray:
+    """Normalised style units per second that an action of +1 moves (press, pitch)."""
+    scale = ActionScale()
+    spans = np.array([STYLES.press_range[1] - STYLES.press_range[0],
+                      STYLES.pitch_range[1] - STYLES.pitch_range[0]])
+    return np.array([scale.height_rate, scale.pitch_rate]) / spans
+
+
+def closed_loop(
+    controller: SharedAutonomyController, goal_at: Callable[[float], int], seconds: float,
+    gain: float = 3.0, start: tuple[float, float] = (0.0, 0.0),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Noise-free user: joystick = clip(gain * (goal - style)); the style integrates the
+    action. ``goal_at(t)`` is the preset index wanted at time t. Returns times, beliefs,
+    styles and actions."""
+    controller.reset(make_task(), seed=0)
+    rates = style_rates_per_unit()
+    style = np.array(start, dtype=float)
+    times, beliefs, styles, actions = [], [], [], []
+    for i in range(round(seconds / DT)):
+        t = i * DT
+        joystick = np.clip(gain * (GOALS[goal_at(t)] - style), -1.0, 1.0)
+        action = controller.act(make_obs(style), joystick)
+        # Pressing in (joystick axis 0 +) is a falling tip height (action axis 2 -).
+        style = style + np.array([-action[2], action[3]]) * rates * DT
+        times.append(t)
+        beliefs.append(np.array(controller.diagnostics()["belief"]))
+        styles.append(style.copy())
+        actions.append(action)
+    return np.array(times), np.array(beliefs), np.array(styles), np.array(actions)
+
+
+def first_time(times: np.ndarray, mask: np.ndarray) -> float:
+    return float(times[np.argmax(mask)]) if mask.any() else np.inf
+
+
+@pytest.mark.parametrize("goal", range(6))
+def test_belief_converges_on_the_held_preset(goal: int) -> None:
+    times, beliefs, styles, _ = closed_loop(SharedAutonomyController(), lambda t: goal, 6.0)
+    assert first_time(times, beliefs[:, goal] > 0.8) < 3.0
+    # And it stays there while the user holds the preset (no input = no change wanted).
+    assert np.all(beliefs[times > 3.0, goal] > 0.8)
+    assert np.allclose(styles[-1], GOALS[goal], atol=0.02)
+
+
+@pytest.mark.parametrize(("first", "second"), [(0, 3), (1, 2), (4, 0), (5, 2), (2, 0), (3, 5)])
+def test_belief_follows_a_switch_of_preset(first: int, second: int) -> None:
+    switch = 6.0
+    times, beliefs, styles, _ = closed_loop(
+        SharedAutonomyController(), lambda t: first if t < switch else second, 12.0)
+    assert beliefs[times < switch][-1, first] > 0.8
+    after = times >= switch
+    assert first_time(times[after], beliefs[after, second] > 0.6) - switch < 3.0
+    assert np.allclose(styles[-1], GOALS[second], atol=0.02)
+
+
+def test_a_gentle_user_is_not_trapped_by_the_assistance() -> None:
+    # A gain of 0.5 is a timid push (0.15 of full deflection 0.3 away from the goal).
+    times, beliefs, styles, _ = closed_loop(
+        SharedAutonomyController(), lambda t: 1 if t < 6.0 else 2, 16.0, gain=0.5)
+    assert beliefs[-1, 2] > 0.6
+    assert np.allclose(styles[-1], GOALS[2], atol=0.02)
+
+
+def test_alpha_one_passes_the_user_command_exactly() -> None:
+    rng = np.random.default_rng(3)
+    controller = SharedAutonomyController(alpha=1.0)
+    controller.reset(make_task(), seed=0)
+    for _ in range(200):
+        joystick = rng.uniform(-1.0, 1.0, 2)
+        action = controller.act(make_obs(rng.uniform(0.0, 1.0, 2)), joystick)
+        expected = np.array([-joystick[0], joystick[1]], dtype=np.float32)
+        np.testing.assert_array_equal(action[2:], expected)
+
+
+def test_alpha_zero_is_pure_assistance() -> None:
+    # The user's command enters only through the belief; the action is the assistance alone.
+    rng = np.random.default_rng(4)
+    controller = SharedAutonomyController(alpha=0.0)
+    controller.reset(make_task(), seed=0)
+    rates = style_rates_per_unit()
+    for _ in range(100):
+        style = rng.uniform(0.0, 1.0, 2)
+        action = controller.act(make_obs(style), rng.uniform(-1.0, 1.0, 2))
+        belief = np.array(controller.diagnostics()["belief"])
+        # The belief-weighted style velocity toward every preset, recomputed here.
+        per_goal = np.clip(controller.assist_gain * (GOALS - style) / rates, -1.0, 1.0)
+        assist = belief @ per_goal
+        np.testing.assert_allclose(action[2:], [-assist[0], assist[1]], atol=1e-6)
+        np.testing.assert_allclose(controller.diagnostics()["assist"], assist, atol=1e-12)
+
+
+@pytest.mark.parametrize("alpha", [0.25, 0.5, 0.75])
+def test_the_command_blends_user_and_assistance(alpha: float) -> None:
+    rng = np.random.default_rng(6)
+    controller = SharedAutonomyController(alpha=alpha)
+    controller.reset(make_task(), seed=0)
+    for _ in range(100):
+        joystick = rng.uniform(-1.0, 1.0, 2)
+        action = controller.act(make_obs(rng.uniform(0.0, 1.0, 2)), joystick)
+        assist = np.array(controller.diagnostics()["assist"])
+        command = alpha * joystick + (1.0 - alpha) * assist
+        np.testing.assert_allclose(action[2:], [-command[0], command[1]], atol=1e-6)
+
+
+def test_the_belief_does_not_depend_on_alpha() -> None:
+    # Inference reads the user's own command, not the blend, so alpha only shapes the action.
+    rng = np.random.default_rng(7)
+    controllers = [SharedAutonomyController(alpha=a) for a in (0.0, 0.5, 1.0)]
+    for c in controllers:
+        c.reset(make_task(), seed=0)
+    for _ in range(100):
+        obs, joystick = make_obs(rng.uniform(0.0, 1.0, 2)), rng.uniform(-1.0, 1.0, 2)
+        for c in controllers:
+            c.act(obs, joystick)
+        beliefs = [c.belief for c in controllers]
+        np.testing.assert_array_equal(beliefs[0], beliefs[1])
+        np.testing.assert_array_equal(beliefs[0], beliefs[2])
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.5, 1.0])
+def test_xy_is_the_tracers(alpha: float) -> None:
+    rng = np.random.default_rng(5)
+    controller = SharedAutonomyController(alpha=alpha, speed=0.03)
+    controller.reset(make_task(), seed=0)
+    tracer = ScriptedTracer(speed=0.03, action_scale=ActionScale(), lookahead=LOOKAHEAD)
+    scale = ActionScale().as_array()
+    for _ in range(50):
+        obs = make_obs(rng.uniform(0.0, 1.0, 2), tuple(rng.uniform(-0.05, 0.05, 2)))
+        action = controller.act(obs, rng.uniform(-1.0, 1.0, 2))
+        expected = np.clip(tracer.xy_velocity(obs) / scale[:2], -1.0, 1.0).astype(np.float32)
+        np.testing.assert_array_equal(action[:2], expected)
+
+
+def test_belief_never_exceeds_the_cap() -> None:
+    # Without goal switches nothing else holds the belief back, so the cap must bind.
+    controller = SharedAutonomyController(switch_rate=0.0, belief_cap=0.99)
+    _, beliefs, _, _ = closed_loop(controller, lambda t: 2, 10.0)
+    assert beliefs.max() <= 0.99 + 1e-12
+    assert beliefs[-1, 2] == pytest.approx(0.99)
+    np.testing.assert_allclose(beliefs.sum(axis=1), 1.0)
+    _, beliefs, _, _ = closed_loop(SharedAutonomyController(belief_cap=0.9),
+                                   lambda t: 0 if t < 5 else 5, 10.0)
+    assert beliefs.max() <= 0.9 + 1e-12
+    assert np.all(beliefs > 0.0)
+
+
+def test_deterministic_and_reset_restores_the_prior() -> None:
+    runs = [closed_loop(SharedAutonomyController(), lambda t: 1 if t < 3 else 4, 6.0)
+            for _ in range(2)]
+    for x, y in zip(runs[0], runs[1], strict=True):
+        np.testing.assert_array_equal(x, y)
+    controller = SharedAutonomyController()
+    closed_loop(controller, lambda t: 0, 2.0)
+    controller.reset(make_task(), seed=1)
+    np.testing.assert_array_equal(controller.belief, np.full(6, 1 / 6))
+
+
+def test_diagnostics_and_interface() -> None:
+    controller = make_controller("shared_autonomy", alpha=0.3)
+    assert isinstance(controller, SharedAutonomyController)
+    assert controller.name == "shared_autonomy"
+    assert controller.input_kind is InputKind.JOYSTICK
+    controller.reset(make_task(), seed=0)
+    assert controller.goal_names == STYLES.names()
+    action = controller.act(make_obs(np.array([0.4, 0.2])), None)
+    assert action.shape == (4,) and action.dtype == np.float32
+    assert np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1.0)
+    diag = controller.diagnostics()
+    assert diag["alpha"] == 0.3
+    assert len(diag["belief"]) == 6 and all(isinstance(b, float) for b in diag["belief"])
+    assert sum(diag["belief"]) == pytest.approx(1.0)
+
+
+def test_no_input_favours_the_preset_at_hand() -> None:
+    controller = SharedAutonomyController()
+    controller.reset(make_task(), seed=0)
+    for _ in range(40):
+        controller.act(make_obs(GOALS[3]), np.zeros(2))
+    assert int(np.argmax(controller.belief)) == 3
+
+
+def test_likelihood_prefers_the_goal_the_user_pushes_toward() -> None:
+    controller = SharedAutonomyController()
+    controller.reset(make_task(), seed=0)
+    # Halfway between light-upright and heavy-upright, pressing in: heavy, not light.
+    style = (GOALS[0] + GOALS[2]) / 2
+    log_lik = controller.log_likelihood(style, np.array([1.0, 0.0]))
+    assert log_lik[2] > log_lik[1] > log_lik[0]
+
+
+def test_huber_is_quadratic_then_linear() -> None:
+    d = np.array([0.0, 0.05, 0.14, 0.5])
+    np.testing.assert_allclose(huber(d, 0.14), [0.0, 0.05**2 / 0.28, 0.07, 0.43])
+
+
+def test_bad_arguments_are_refused() -> None:
+    with pytest.raises(ValueError):
+        SharedAutonomyController(alpha=1.5)
+    with pytest.raises(ValueError):
+        SharedAutonomyController(belief_cap=0.0)
+    with pytest.raises(ValueError):
+        SharedAutonomyController(cost_switch=0.0)
+
+
+def test_transition_matrix_rows_sum_to_one() -> None:
+    t = SharedAutonomyController.transition_matrix(6, 0.1 * DT)
+    np.testing.assert_allclose(t.sum(axis=1), 1.0)
+    assert t[0, 0] == pytest.approx(1 - 0.1 * DT)
+    assert t[0, 1] == pytest.approx(0.1 * DT / 5)
