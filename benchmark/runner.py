@@ -210,10 +210,9 @@ def _score(env: Any, trace: dict[str, np.ndarray], styles: Any, success: bool,
     # Error in normalised style units (each axis's range = 1), averaged over both axes.
     scores["intent_error"] = float(np.mean(np.abs(achieved - intended)))
     painting = trace["in_contact"].astype(bool)
+    span = np.zeros(2)
     if painting.any():
         span = achieved[painting].max(0) - achieved[painting].min(0)
-    else:
-        span = np.zeros(2)
     scores["style_range_press"], scores["style_range_pitch"] = float(span[0]), float(span[1])
     scores["style_range"] = float(span.mean())
     return scores

@@ -17,9 +17,10 @@ Costs live in normalised style units (each axis of :class:`StyleSpace` mapped on
 from __future__ import annotations
 
 import numpy as np
+from filterpy.discrete_bayes import update as bayes_update
+
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.controllers.tracer import ScriptedTracer
-from filterpy.discrete_bayes import update as bayes_update
 
 # Javdani's translation constants were per metre of end-effector travel; one normalised style
 # unit counts as this many metres when they are carried over (see the docs for why 0.5).

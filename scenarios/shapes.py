@@ -171,7 +171,8 @@ class _Reader:
 
     def number(self, dotted: str, default: float, *, positive: bool = False) -> float:
         value = self._lookup(dotted, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not numeric or not math.isfinite(value):
             raise ConfigFileError(self.source, dotted, f"must be a finite number, got {value!r}")
         if positive and value <= 0:
             raise ConfigFileError(self.source, dotted, f"must be positive, got {value!r}")
@@ -189,7 +190,8 @@ class _Reader:
     def points(self, dotted: str) -> np.ndarray:
         value = self._lookup(dotted, self._MISSING)
         if not isinstance(value, list) or len(value) < 2:
-            raise ConfigFileError(self.source, dotted, "must be a list of at least two [u, v] pairs")
+            raise ConfigFileError(self.source, dotted,
+                                  "must be a list of at least two [u, v] pairs")
         for i, p in enumerate(value):
             ok = isinstance(p, list) and len(p) == 2 and all(
                 isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
