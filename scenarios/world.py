@@ -1,0 +1,659 @@
+"""The painting scene in PyBullet: a table, a sheet of paper, a Gen3 arm holding a brush.
+
+Conventions every other module relies on:
+
+* World frame: the robot base is at the origin, the table top is the plane z = 0 and the
+  paper's top surface is at z = :data:`PAPER_TOP`. x points away from the robot.
+* Tip *height* is the world z of the brush tip minus :data:`PAPER_TOP`; negative means the
+  tuft is pressed into the paper.
+* Tip *pitch* θ tilts the brush about the world y axis through the tip. The unit vector
+  from the tip up the handle is (-sin θ, 0, cos θ): θ > 0 leans the handle toward the robot.
+  The brush never yaws. The tool flange sits at tip + flange_to_tip · axis, with its +z
+  pointing from the flange to the tip and, fixed by the pitch alone, its +x along
+  (cos θ, 0, sin θ) and its +y along world -y. As a quaternion (x, y, z, w) that is
+  (cos θ/2, 0, sin θ/2, 0): a half turn about the unit vector (cos θ/2, 0, sin θ/2).
+* Control is a tip velocity (vx, vy, vz, vpitch) held for dt; see :meth:`PaintingWorld.apply`.
+
+The arm is moved kinematically: joint angles are set directly (``resetJointStatesMultiDof``)
+and the physics is never stepped. That makes a run a pure function of its commands (no solver
+tolerances, no contact impulses), costs a fraction of a dynamics step, and loses nothing: the
+brush touches the paper only through the soft tuft, and the tuft's interaction with the
+paper belongs to the paint model, not to rigid-body physics. Rigid collisions (arm or handle
+with the table, arm with itself) end the episode instead of being resolved.
+
+Reachability: the Gen3's wrist centre (joint 6) sits flange_to_tip + 0.1675 m up the brush
+axis from the tip, and it can be between about 0.20 m (elbow folded to its ±2.66 limit) and
+0.735 m (arm straight) from the shoulder (joint 2). Tilting the brush by ±0.6 rad swings the
+wrist ±0.565·(flange_to_tip + 0.1675) m in x, so the paper centre and the brush length
+together decide which styles can be painted everywhere on the paper. The defaults here
+(paper centre x = 0.47 m, flange to tip 0.10 m) are chosen so that the whole paper centre
+± 0.09 m, heights -0.012 to 0.02 m and pitches ±0.6 rad are reachable with margins on
+both sides. With the paper centred at x = 0.55 m the far corners cannot be reached at
+pitches below about -0.25 rad (0.15 m brush) or -0.3 rad (0.10 m brush).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from acord_bench.errors import AcordBenchError, SimulationError
+from acord_bench.scenarios.gen3 import (
+    ARM_LINKS,
+    BRUSH_FERRULE_LINK,
+    BRUSH_HANDLE_LINK,
+    BRUSH_TIP_LINK,
+    JOINT_LIMITS,
+    JOINT_NAMES,
+    TOOL_FLANGE_LINK,
+    VELOCITY_LIMITS,
+    BrushGeometry,
+    write_gen3_urdf,
+)
+
+PAPER_TOP = 0.0005
+DEFAULT_PAPER_CENTER: tuple[float, float] = (0.47, 0.0)
+DEFAULT_PAPER_SIZE: tuple[float, float] = (0.26, 0.26)
+# Handle 0.06 + ferrule 0.018 + tuft 0.022: 0.10 m from flange to tip (see the module notes).
+DEFAULT_BRUSH = BrushGeometry()
+
+# Table top: x from -0.30 m (behind the base) to 1.00 m, y ±0.60 m, 0.04 m thick.
+TABLE_HALF_EXTENTS = (0.65, 0.60, 0.02)
+TABLE_CENTER = (0.35, 0.0, -0.02)
+
+HEIGHT_RANGE = (-0.012, 0.10)
+MAX_ABS_PITCH = 0.8
+JOINT_LIMIT_MARGIN = 0.005
+IK_POSITION_TOLERANCE = 0.005
+IK_ANGLE_TOLERANCE = 0.05
+IK_FAILURE_STEPS = 3
+
+# Elbow-up posture with the tip 0.02 m above the centre of the default paper, brush vertical.
+# q3 = π turns the second half of the upper arm round so that joints 2, 4 and 6 bend in the
+# same plane, the posture Kinova's own "home" uses. Resets start from here, and it is the
+# rest pose of the IK's null-space term, which keeps the redundant elbow from drifting.
+HOME_JOINTS: tuple[float, ...] = (0.0030, 0.8509, 3.1414, -1.7800, 0.0003, -0.5106, 0.0026)
+
+FAILURE_REASONS = ("workspace", "table_collision", "self_collision", "joint_limit", "ik")
+
+# The IK is damped least squares. With PyBullet's default damping the tip settles
+# millimetres off the target at strong pitches; 1e-3 converges to the exact pose.
+_IK_DAMPING = [1e-3] * 7
+# Continuous joints have no limits, but the null-space term needs a range for them: ±π
+# around home is far more than painting needs, so it never pushes on them in practice.
+_CONTINUOUS_SPAN = math.pi
+# The null-space pass keeps revolute joints this far inside their limits.
+_LIMIT_BUFFER = 0.05
+_RESET_SUBSTEP = 0.01  # m or rad of tip motion per continuation step in reset()
+_RESET_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class TipState:
+    """Brush tip: position (world x, world y, height above the paper), pitch, rates."""
+
+    position: np.ndarray
+    pitch: float
+    velocity: np.ndarray
+    pitch_rate: float
+
+
+def brush_axis(pitch: float) -> np.ndarray:
+    """Unit vector from the tip up the handle for a brush at ``pitch``."""
+    return np.array([-math.sin(pitch), 0.0, math.cos(pitch)])
+
+
+def flange_orientation(pitch: float) -> tuple[float, float, float, float]:
+    """Flange quaternion (x, y, z, w) for a brush at ``pitch`` (see the module notes)."""
+    return (math.cos(0.5 * pitch), 0.0, math.sin(0.5 * pitch), 0.0)
+
+
+def _flange_z(quat: tuple[float, float, float, float] | Any) -> tuple[float, float, float]:
+    """Third column of the rotation matrix of ``quat``: the flange's (and brush's) +z."""
+    x, y, z, w = quat
+    return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+class PaintingWorld:
+    """One PyBullet client holding the table, the paper and the Gen3 with its brush.
+
+    Use as a context manager or call :meth:`close`; a world opened in a ``with`` block is
+    closed at its end. Every world has its own client, so several can live in one process.
+    """
+
+    def __init__(
+        self,
+        *,
+        gui: bool = False,
+        paper_center: tuple[float, float] = DEFAULT_PAPER_CENTER,
+        paper_size: tuple[float, float] = DEFAULT_PAPER_SIZE,
+        brush: BrushGeometry | None = None,
+        home_joints: tuple[float, ...] = HOME_JOINTS,
+    ) -> None:
+        self.client = -1
+        self._closed = True
+        self.brush: BrushGeometry = brush if brush is not None else DEFAULT_BRUSH
+        self.paper_center = (float(paper_center[0]), float(paper_center[1]))
+        self.paper_size = (float(paper_size[0]), float(paper_size[1]))
+        if not (self.paper_size[0] > 0 and self.paper_size[1] > 0):
+            raise AcordBenchError(f"paper_size must be positive, got {paper_size}")
+        if len(home_joints) != 7:
+            raise AcordBenchError(f"home_joints needs 7 angles, got {len(home_joints)}")
+        self.home_joints = tuple(float(q) for q in home_joints)
+        self.client = self._connect(gui)
+        self._closed = False
+        self.template_bodies: list[int] = []
+        try:
+            self._build()
+            self.reset(self.paper_center, 0.02, 0.0)
+        except BaseException:
+            self.close()
+            raise
+
+    # ----------------------------------------------------------------- set-up
+    @staticmethod
+    def _connect(gui: bool) -> int:
+        if gui:
+            # Without a display PyBullet's GUI kills the process instead of failing.
+            if sys.platform.startswith("linux") and not (
+                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+            ):
+                raise SimulationError(
+                    "gui=True needs a display, and DISPLAY is not set. Run without gui, "
+                    "or under a desktop session or xvfb-run."
+                )
+            try:
+                client = p.connect(p.GUI)
+            except p.error as exc:  # only one GUI client per process
+                raise SimulationError(
+                    f"could not open the PyBullet GUI ({exc}); only one GUI world can be "
+                    "open per process: close the other one or use gui=False."
+                ) from exc
+        else:
+            client = p.connect(p.DIRECT)
+        if client < 0:
+            raise SimulationError(
+                "PyBullet refused the connection"
+                + (" to its GUI; check the display, or use gui=False." if gui else ".")
+            )
+        return client
+
+    def _build(self) -> None:
+        cid = self.client
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0.0, 0.0, -9.81, physicsClientId=cid)
+        if p.getConnectionInfo(physicsClientId=cid)["connectionMethod"] == p.GUI:
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
+            p.resetDebugVisualizerCamera(
+                0.9,
+                60.0,
+                -40.0,
+                [self.paper_center[0], self.paper_center[1], 0.1],
+                physicsClientId=cid,
+            )
+
+        table_col = p.createCollisionShape(
+            p.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, physicsClientId=cid
+        )
+        table_vis = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=TABLE_HALF_EXTENTS,
+            rgbaColor=[0.62, 0.50, 0.36, 1.0],
+            physicsClientId=cid,
+        )
+        self.table = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=table_col,
+            baseVisualShapeIndex=table_vis,
+            basePosition=TABLE_CENTER,
+            physicsClientId=cid,
+        )
+        # The paper is drawn, never collided with: the brush meets it through the paint model.
+        half_paper = [0.5 * self.paper_size[0], 0.5 * self.paper_size[1], 0.5 * PAPER_TOP]
+        paper_vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=half_paper, rgbaColor=[1, 1, 1, 1], physicsClientId=cid
+        )
+        self.paper = p.createMultiBody(
+            baseMass=0.0,
+            baseVisualShapeIndex=paper_vis,
+            basePosition=[self.paper_center[0], self.paper_center[1], 0.5 * PAPER_TOP],
+            physicsClientId=cid,
+        )
+
+        urdf = write_gen3_urdf(brush=self.brush)
+        self.robot = p.loadURDF(
+            str(urdf),
+            basePosition=[0.0, 0.0, 0.0],
+            useFixedBase=True,
+            flags=p.URDF_USE_SELF_COLLISION,
+            physicsClientId=cid,
+        )
+        self._index_links()
+        self._filter_collisions()
+
+        # Everything apply() hands to PyBullet, built once.
+        self._joint_ids = list(range(7))
+        lower, upper, ranges = [], [], []
+        for j, limits in enumerate(JOINT_LIMITS):
+            if limits is None:
+                lo = self.home_joints[j] - _CONTINUOUS_SPAN
+                hi = self.home_joints[j] + _CONTINUOUS_SPAN
+            else:
+                lo, hi = limits[0] + _LIMIT_BUFFER, limits[1] - _LIMIT_BUFFER
+            lower.append(lo)
+            upper.append(hi)
+            ranges.append(hi - lo)
+        self._ik_lower, self._ik_upper, self._ik_ranges = lower, upper, ranges
+        self._ik_rest = list(self.home_joints)
+        self._vmax = np.asarray(VELOCITY_LIMITS, dtype=float)
+        revolute = [j for j, lim in enumerate(JOINT_LIMITS) if lim is not None]
+        self._revolute = np.asarray(revolute, dtype=int)
+        self._rev_lower = np.asarray([JOINT_LIMITS[j][0] for j in revolute]) + JOINT_LIMIT_MARGIN
+        self._rev_upper = np.asarray([JOINT_LIMITS[j][1] for j in revolute]) - JOINT_LIMIT_MARGIN
+
+    def _index_links(self) -> None:
+        cid, body = self.client, self.robot
+        names: dict[str, int] = {ARM_LINKS[0]: -1}
+        parents: dict[int, int] = {}
+        joints: list[str] = []
+        for j in range(p.getNumJoints(body, physicsClientId=cid)):
+            info = p.getJointInfo(body, j, physicsClientId=cid)
+            names[info[12].decode()] = j
+            parents[j] = info[16]
+            if info[2] != p.JOINT_FIXED:
+                joints.append(info[1].decode())
+        if tuple(joints) != JOINT_NAMES:
+            raise SimulationError(f"unexpected joints in the Gen3 URDF: {joints}")
+        self._links = names
+        self._parents = parents
+        self.tip_link = names[BRUSH_TIP_LINK]
+        self.flange_link = names[TOOL_FLANGE_LINK]
+
+    def _chain_depth(self, link: int) -> int:
+        depth = 0
+        while link != -1:
+            link = self._parents[link]
+            depth += 1
+        return depth
+
+    def _filter_collisions(self) -> None:
+        """Drop contacts that are artefacts of the primitive shapes.
+
+        Neighbouring cylinders overlap at every joint, and so do links two apart (the
+        short link between them is shorter than the cylinders' radii), so links within two
+        steps along the chain never count as colliding. The chain is a single branch, so
+        the distance between two links is the difference of their depths.
+        """
+        cid, body = self.client, self.robot
+        colliding = [
+            link
+            for link in [-1, *range(p.getNumJoints(body, physicsClientId=cid))]
+            if p.getCollisionShapeData(body, link, physicsClientId=cid)
+        ]
+        depth = {link: self._chain_depth(link) for link in colliding}
+        for i, a in enumerate(colliding):
+            for b in colliding[i + 1 :]:
+                if abs(depth[a] - depth[b]) <= 2:
+                    p.setCollisionFilterPair(body, body, a, b, 0, physicsClientId=cid)
+        # The base is bolted to the table top it stands on.
+        p.setCollisionFilterPair(body, self.table, -1, -1, 0, physicsClientId=cid)
+        self._colliding_links = colliding
+        self._handle_links = {self._links[BRUSH_HANDLE_LINK], self._links[BRUSH_FERRULE_LINK]}
+
+    # ------------------------------------------------------------- template
+    def draw_template(
+        self, points_xy: np.ndarray, closed: bool, width: float = 0.0015
+    ) -> list[int]:
+        """Draw the red template line through ``points_xy`` ((N, 2) world m) on the paper.
+
+        The line is visual only: one thin box per segment, sixteen boxes to a link (PyBullet's
+        limit for one visual shape array), all links in one body. Returns the body ids.
+        """
+        pts = np.asarray(points_xy, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
+            raise AcordBenchError(f"points_xy must be (N >= 2, 2), got shape {pts.shape}")
+        if not np.isfinite(pts).all():
+            raise AcordBenchError("points_xy contains NaN or infinite values")
+        if not width > 0:
+            raise AcordBenchError(f"template width must be > 0, got {width}")
+        if closed and not np.allclose(pts[0], pts[-1]):
+            pts = np.vstack([pts, pts[:1]])
+        starts, ends = pts[:-1], pts[1:]
+        lengths = np.linalg.norm(ends - starts, axis=1)
+        keep = lengths > 1e-9
+        starts, ends, lengths = starts[keep], ends[keep], lengths[keep]
+        if len(lengths) == 0:
+            raise AcordBenchError("points_xy has no two distinct consecutive points")
+        mids = 0.5 * (starts + ends)
+        yaws = np.arctan2(ends[:, 1] - starts[:, 1], ends[:, 0] - starts[:, 0])
+        # Just above the paper so that the renderer does not mix the two surfaces.
+        thickness = 0.0002
+        z = PAPER_TOP + 0.5 * thickness + 0.0001
+        cid = self.client
+        visuals = []
+        for lo in range(0, len(lengths), 16):
+            hi = min(lo + 16, len(lengths))
+            # Each box is one width longer than its segment, so corners close up.
+            halves = [
+                [0.5 * (lengths[k] + width), 0.5 * width, 0.5 * thickness] for k in range(lo, hi)
+            ]
+            visuals.append(
+                p.createVisualShapeArray(
+                    shapeTypes=[p.GEOM_BOX] * (hi - lo),
+                    halfExtents=halves,
+                    visualFramePositions=[[mids[k, 0], mids[k, 1], z] for k in range(lo, hi)],
+                    visualFrameOrientations=[
+                        [0.0, 0.0, math.sin(0.5 * yaws[k]), math.cos(0.5 * yaws[k])]
+                        for k in range(lo, hi)
+                    ],
+                    physicsClientId=cid,
+                )
+            )
+        n = len(visuals) - 1
+        body = p.createMultiBody(
+            baseMass=0.0,
+            baseVisualShapeIndex=visuals[0],
+            linkMasses=[0.0] * n,
+            linkCollisionShapeIndices=[-1] * n,
+            linkVisualShapeIndices=visuals[1:],
+            linkPositions=[[0.0, 0.0, 0.0]] * n,
+            linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+            linkInertialFramePositions=[[0.0, 0.0, 0.0]] * n,
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+            linkParentIndices=[0] * n,
+            linkJointTypes=[p.JOINT_FIXED] * n,
+            linkJointAxis=[[0.0, 0.0, 1.0]] * n,
+            physicsClientId=cid,
+        )
+        for link in range(-1, n):
+            p.changeVisualShape(body, link, rgbaColor=[0.85, 0.05, 0.05, 1.0], physicsClientId=cid)
+        self.template_bodies.append(body)
+        return [body]
+
+    def clear_template(self) -> None:
+        """Remove every template line drawn so far."""
+        for body in self.template_bodies:
+            p.removeBody(body, physicsClientId=self.client)
+        self.template_bodies = []
+
+    # ------------------------------------------------------------ kinematics
+    def _set_joints(self, q: Any) -> None:
+        # One call for all seven joints: a third of the cost of seven resetJointState calls.
+        p.resetJointStatesMultiDof(
+            self.robot,
+            self._joint_ids,
+            [[q[0]], [q[1]], [q[2]], [q[3]], [q[4]], [q[5]], [q[6]]],
+            physicsClientId=self.client,
+        )
+
+    def joint_positions(self) -> np.ndarray:
+        """The seven joint angles (rad)."""
+        return self._q.copy()
+
+    def _measure_tip(self) -> tuple[float, float, float, float, float]:
+        """Achieved tip (x, y, world z, pitch) and the angle from commanded to actual axis."""
+        state = p.getLinkState(
+            self.robot, self.tip_link, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        (x, y, z), quat = state[4], state[5]
+        zx, zy, zz = _flange_z(quat)
+        pitch = math.atan2(zx, -zz)
+        # The brush axis is -z; compare it with the commanded one.
+        theta = self._target[3]
+        cos_err = zx * math.sin(theta) - zz * math.cos(theta)
+        axis_error = math.acos(max(-1.0, min(1.0, cos_err)))
+        return x, y, z, pitch, axis_error
+
+    def _solve_ik(self) -> tuple[float, ...]:
+        """Joint angles that put the tip at the commanded target, seeded by the current state.
+
+        Two passes. PyBullet's null-space variant pulls the joints toward home and away from
+        their limits but leaves millimetres of tip error; a plain damped-least-squares pass
+        from its answer then closes that error with the smallest joint change, so the arm
+        keeps the posture the first pass chose. Both passes seed from the body's joint
+        state: PyBullet's ``currentPositions`` argument gave wrong answers in tests, and the
+        body state is the current joint state anyway. The first pass changes that state,
+        so it is always restored or overwritten by the caller.
+        """
+        cid, body, tip = self.client, self.robot, self.tip_link
+        t = self._target
+        pos = (t[0], t[1], t[2])
+        quat = flange_orientation(t[3])
+        q = p.calculateInverseKinematics(
+            body,
+            tip,
+            pos,
+            quat,
+            lowerLimits=self._ik_lower,
+            upperLimits=self._ik_upper,
+            jointRanges=self._ik_ranges,
+            restPoses=self._ik_rest,
+            maxNumIterations=1,
+            physicsClientId=cid,
+        )
+        self._set_joints(q)
+        return p.calculateInverseKinematics(
+            body,
+            tip,
+            pos,
+            quat,
+            jointDamping=_IK_DAMPING,
+            maxNumIterations=10,
+            residualThreshold=1e-7,
+            physicsClientId=cid,
+        )
+
+    # --------------------------------------------------------------- public
+    def reset(self, tip_xy: Any, height: float, pitch: float) -> None:
+        """Put the tip at (x, y, height) with ``pitch`` and forget the past.
+
+        The arm starts from the home posture and the target moves there in small straight
+        steps, each solved by IK, then the last one is polished; the result depends on the
+        arguments only. Raises SimulationError if the pose cannot be reached.
+        """
+        goal = np.array(
+            [float(tip_xy[0]), float(tip_xy[1]), float(height) + PAPER_TOP, float(pitch)]
+        )
+        if not np.isfinite(goal).all():
+            raise AcordBenchError(f"reset pose must be finite, got {tip_xy}, {height}, {pitch}")
+        self._q = np.asarray(self.home_joints, dtype=float)
+        self._set_joints(self._q)
+        start = self._tip_pose()
+        span = float(np.max(np.abs(goal - start)))
+        steps = max(1, math.ceil(span / _RESET_SUBSTEP))
+        for k in range(1, steps + 1):
+            self._target = start + (goal - start) * (k / steps)
+            self._q = np.asarray(self._solve_ik())
+            self._set_joints(self._q)
+        for _ in range(50):
+            x, y, z, _, axis_error = self._measure_tip()
+            err = math.dist((x, y, z), goal[:3])
+            if err < _RESET_TOLERANCE and axis_error < _RESET_TOLERANCE:
+                break
+            self._q = np.asarray(self._solve_ik())
+            self._set_joints(self._q)
+        x, y, z, _, axis_error = self._measure_tip()
+        err = math.dist((x, y, z), goal[:3])
+        if err > 1e-4 or axis_error > 1e-3:
+            raise SimulationError(
+                f"cannot put the brush tip at x={goal[0]:.3f}, y={goal[1]:.3f}, "
+                f"height={height:.4f}, pitch={pitch:.3f}: IK is {err * 1e3:.1f} mm and "
+                f"{axis_error:.3f} rad off. The pose is probably out of the arm's reach."
+            )
+        self._target = goal
+        self._forget_motion()
+
+    def _tip_pose(self) -> np.ndarray:
+        """Achieved tip (x, y, world z, pitch)."""
+        state = p.getLinkState(
+            self.robot, self.tip_link, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        zx, _, zz = _flange_z(state[5])
+        return np.array([*state[4], math.atan2(zx, -zz)])
+
+    def _forget_motion(self) -> None:
+        """Take the tip as it stands, at rest, with no IK misses behind it."""
+        pose = self._tip_pose()
+        self._tip = np.array([pose[0], pose[1], pose[2] - PAPER_TOP])
+        self._pitch = float(pose[3])
+        self._velocity = np.zeros(3)
+        self._pitch_rate = 0.0
+        self._ik_misses = 0
+
+    def apply(self, tip_velocity: Any, dt: float) -> str | None:
+        """Move the tip at ``tip_velocity`` = (vx, vy, vz m/s, vpitch rad/s) for ``dt`` s.
+
+        The commanded pose integrates the command exactly (the arm's own error never feeds
+        back into it); IK turns it into joint angles, each joint moves at most its velocity
+        limit times dt (the whole step shrinks when one joint would exceed it), and the joints
+        are set directly. Returns the failure, one of :data:`FAILURE_REASONS`, or None.
+        """
+        v = np.asarray(tip_velocity, dtype=float)
+        if v.shape != (4,) or not np.isfinite(v).all():
+            raise AcordBenchError(f"tip_velocity must be 4 finite numbers, got {tip_velocity!r}")
+        if not dt > 0:
+            raise AcordBenchError(f"dt must be > 0, got {dt}")
+        self._target += v * dt
+        q_ik = np.asarray(self._solve_ik())
+        # Scaling the whole step, rather than clipping joints one by one, keeps the joints
+        # moving in the direction IK chose, so a too-fast command makes the tip lag along
+        # its path instead of veering off it. Every joint still stays within its limit.
+        dq = q_ik - self._q
+        ratio = float(np.max(np.abs(dq) / (self._vmax * dt)))
+        q = self._q + (dq / ratio if ratio > 1.0 else dq)
+        self._set_joints(q)
+        self._q = q
+
+        x, y, z, pitch, axis_error = self._measure_tip()
+        height = z - PAPER_TOP
+        inv_dt = 1.0 / dt
+        tip = self._tip
+        self._velocity = np.array(
+            [(x - tip[0]) * inv_dt, (y - tip[1]) * inv_dt, (height - tip[2]) * inv_dt]
+        )
+        self._pitch_rate = (pitch - self._pitch) * inv_dt
+        self._tip = np.array([x, y, height])
+        self._pitch = pitch
+        t = self._target
+        err2 = (x - t[0]) ** 2 + (y - t[1]) ** 2 + (z - t[2]) ** 2
+        if err2 > IK_POSITION_TOLERANCE**2 or axis_error > IK_ANGLE_TOLERANCE:
+            self._ik_misses += 1
+        else:
+            self._ik_misses = 0
+        return self._failure(x, y, height, pitch)
+
+    def _failure(self, x: float, y: float, height: float, pitch: float) -> str | None:
+        cx, cy = self.paper_center
+        hx, hy = 0.5 * self.paper_size[0], 0.5 * self.paper_size[1]
+        if (
+            abs(x - cx) > hx
+            or abs(y - cy) > hy
+            or not HEIGHT_RANGE[0] <= height <= HEIGHT_RANGE[1]
+            or abs(pitch) > MAX_ABS_PITCH
+        ):
+            return "workspace"
+        hit = self.collision()
+        if hit is not None:
+            return hit
+        rev = self._q[self._revolute]
+        if (rev <= self._rev_lower).any() or (rev >= self._rev_upper).any():
+            return "joint_limit"
+        if self._ik_misses >= IK_FAILURE_STEPS:
+            return "ik"
+        return None
+
+    def collision(self) -> str | None:
+        """Whether the arm as it stands now hits the table or itself.
+
+        Returns "table_collision", "self_collision" or None.
+
+        Contact queries after one collision pass: the broadphase skips far pairs, so this
+        costs a few microseconds, where a getClosestPoints sweep would cost a millisecond.
+        Contacts count only when the shapes interpenetrate; Bullet also reports pairs
+        within its contact margin.
+        """
+        cid, body = self.client, self.robot
+        p.performCollisionDetection(physicsClientId=cid)
+        for contact in p.getContactPoints(bodyA=body, bodyB=self.table, physicsClientId=cid):
+            if contact[8] < 0.0:
+                return "table_collision"
+        for contact in p.getContactPoints(bodyA=body, bodyB=body, physicsClientId=cid):
+            if contact[8] < 0.0:
+                return "self_collision"
+        return None
+
+    def set_joint_positions(self, q: Any) -> None:
+        """Put the arm at joint angles ``q`` (7,) directly, as for a replay.
+
+        The commanded tip becomes wherever the tip ends up, and rates are zero. Nothing is
+        checked: call :meth:`collision` or :meth:`apply` for that.
+        """
+        joints = np.asarray(q, dtype=float)
+        if joints.shape != (7,) or not np.isfinite(joints).all():
+            raise AcordBenchError(f"joint positions must be 7 finite numbers, got {q!r}")
+        self._q = joints.copy()
+        self._set_joints(self._q)
+        self._target = self._tip_pose()
+        self._forget_motion()
+
+    def tip_state(self) -> TipState:
+        """The tip as the last reset() or apply() left it."""
+        return TipState(
+            position=self._tip.copy(),
+            pitch=float(self._pitch),
+            velocity=self._velocity.copy(),
+            pitch_rate=float(self._pitch_rate),
+        )
+
+    def commanded_tip(self) -> np.ndarray:
+        """The commanded tip (x, y, height, pitch) that apply() integrates."""
+        out = self._target.copy()
+        out[2] -= PAPER_TOP
+        return out
+
+    def flange_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tool flange position (3,) and quaternion (4,) x, y, z, w in the world frame."""
+        state = p.getLinkState(
+            self.robot, self.flange_link, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        return np.array(state[4]), np.array(state[5])
+
+    # ------------------------------------------------------------- lifetime
+    def close(self) -> None:
+        """Disconnect the client; safe to call more than once."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if p.isConnected(physicsClientId=self.client):
+                p.disconnect(physicsClientId=self.client)
+        except p.error:
+            pass
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self) -> PaintingWorld:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        # Interpreter shutdown may already have torn pybullet down; nothing to do then.
+        with contextlib.suppress(Exception):
+            self.close()
