@@ -45,7 +45,7 @@ class ActionScale:
 
     speed: float = 0.08  # m/s in x and in y
     height_rate: float = 0.02  # m/s
-    pitch_rate: float = 0.6  # rad/s
+    pitch_rate: float = 0.5  # rad/s (joint 6 limits faster tilts during motion)
 
     def as_array(self) -> np.ndarray:
         return np.array([self.speed, self.speed, self.height_rate, self.pitch_rate])

@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+
 from acord_bench.controllers.base import InputKind, TaskInfo
 from acord_bench.controllers.registry import make_controller
 from acord_bench.controllers.shared_autonomy import SharedAutonomyController, huber
