@@ -1,0 +1,254 @@
+"""ACORD's discriminators: one network per behaviour parameter, W_j(s_i) -> [0, 1].
+
+The paper's loss (Eq. 1) fixes neither the sign nor the position of the k -> feature map, and a
+free MLP was seen to flip its sign between updates, so that a slider meant "more" one day and
+"less" the next. Here every discriminator is **monotone by construction** in the direction the
+user declared: its weights are the softplus of free parameters (never negative), its hidden
+activations are increasing (tanh) and its output is a sigmoid, so ``W(x)`` is non-decreasing in
+``direction * x`` for *any* parameter values. Training can still move and stretch the map, but
+it cannot turn it round.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+__all__ = [
+    "DiscriminatorSet",
+    "DiscriminatorStats",
+    "FeatureDiscriminator",
+    "MonotoneMLP",
+    "acord_discriminator_loss",
+]
+
+
+def _inverse_softplus(y: torch.Tensor) -> torch.Tensor:
+    # log(exp(y) - 1), written with expm1 so that small targets stay accurate.
+    return torch.log(torch.expm1(y))
+
+
+class MonotoneMLP(nn.Module):
+    """An MLP whose output is non-decreasing in every input, for any parameter values.
+
+    Each weight matrix is ``softplus(raw)`` (element-wise non-negative) and the hidden
+    activation is tanh (strictly increasing), so every layer is a non-decreasing map and so is
+    their composition. The last layer returns a logit (no activation).
+
+    :param in_features: Number of inputs.
+    :param hidden_sizes: Width of each hidden layer.
+    :param init_gain: Scale of the initial weights; ``W_l ~ gain / fan_in * U(0.5, 1.5)`` keeps
+        pre-activations of order ``gain`` so that tanh units start neither flat nor saturated.
+    :param generator: Optional torch generator for the initialisation (reproducible builds).
+    """
+
+    def __init__(
+        self,
+        in_features: int = 1,
+        hidden_sizes: Sequence[int] = (64, 64),
+        init_gain: float = 2.0,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        if in_features < 1:
+            raise ValueError(f"in_features must be >= 1, got {in_features}")
+        if any(int(h) < 1 for h in hidden_sizes):
+            raise ValueError(f"hidden sizes must be >= 1, got {list(hidden_sizes)}")
+        sizes = [in_features, *(int(h) for h in hidden_sizes), 1]
+        self.in_features = in_features
+        self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        self.raw_weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
+            scale = init_gain / fan_in
+            target = scale * (0.5 + torch.rand(fan_out, fan_in, generator=generator))
+            self.raw_weights.append(nn.Parameter(_inverse_softplus(target)))
+            # Biases spread over about +-gain place the tanh "knees" across the normalised input
+            # range [-1, 1], like the knots of a monotone spline.
+            bias = init_gain * (2.0 * torch.rand(fan_out, generator=generator) - 1.0) * 0.5
+            self.biases.append(nn.Parameter(bias))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n_layers = len(self.raw_weights)
+        for index, (raw, bias) in enumerate(zip(self.raw_weights, self.biases, strict=True)):
+            x = F.linear(x, F.softplus(raw), bias)
+            if index < n_layers - 1:
+                x = torch.tanh(x)
+        return x
+
+
+class FeatureDiscriminator(nn.Module):
+    """``W_j``: maps one behaviour-feature value to a predicted ``k_j`` in [0, 1].
+
+    The raw feature is normalised with the user's physical range hint to about [-1, 1],
+    multiplied by ``direction`` and fed to a :class:`MonotoneMLP`, then a sigmoid. With
+    ``direction=+1`` the prediction can only rise with the feature ("k up = feature up");
+    with ``-1`` it can only fall.
+
+    :param low: Lower end of the feature's expected physical range (normalisation only; values
+        outside it are still accepted).
+    :param high: Upper end of that range; must be greater than ``low``.
+    :param direction: +1 or -1, the declared sign of the k -> feature map.
+    :param hidden_sizes: Hidden layer widths of the monotone MLP.
+    :param init_gain: See :class:`MonotoneMLP`.
+    :param generator: Optional torch generator for the initialisation.
+    """
+
+    def __init__(
+        self,
+        low: float,
+        high: float,
+        direction: int = 1,
+        hidden_sizes: Sequence[int] = (64, 64),
+        init_gain: float = 2.0,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        if not (math.isfinite(low) and math.isfinite(high)) or not high > low:
+            raise ValueError(f"need finite low < high for the feature range, got [{low}, {high}]")
+        if direction not in (1, -1):
+            raise ValueError(f"direction must be +1 or -1, got {direction!r}")
+        self.low, self.high, self.direction = float(low), float(high), int(direction)
+        self.net = MonotoneMLP(1, hidden_sizes, init_gain=init_gain, generator=generator)
+
+    def normalise(self, values: torch.Tensor) -> torch.Tensor:
+        scaled = 2.0 * (values - self.low) / (self.high - self.low) - 1.0
+        return self.direction * scaled
+
+    def logits(self, values: torch.Tensor) -> torch.Tensor:
+        """Pre-sigmoid output for a batch of shape (B,); returns shape (B,)."""
+        return self.net(self.normalise(values).unsqueeze(-1)).squeeze(-1)
+
+    def forward(self, values: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self.logits(values))
+
+
+def acord_discriminator_loss(
+    prediction: torch.Tensor, k: torch.Tensor, range_eps: float = 1e-2
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Eq. 1 of the paper: ``MSE(W, k) + 1 / (|max W - min W| + eps)`` over one batch.
+
+    :param prediction: Discriminator outputs for a batch, shape (B,).
+    :param k: The k values those states were collected under, shape (B,).
+    :param range_eps: The paper's epsilon; it bounds the range term by ``1 / eps``.
+    :return: (loss, mse, range) with range = max W - min W on the batch.
+    """
+    mse = F.mse_loss(prediction, k)
+    spread = prediction.max() - prediction.min()
+    loss = mse + 1.0 / (spread.abs() + range_eps)
+    return loss, mse, spread
+
+
+@dataclass(frozen=True)
+class DiscriminatorStats:
+    """What one update of the discriminators did (means over its gradient steps)."""
+
+    loss: tuple[float, ...]
+    mse: tuple[float, ...]
+    spread: tuple[float, ...]
+
+
+class DiscriminatorSet(nn.Module):
+    """All of ACORD's discriminators, one per behaviour feature, with their optimiser.
+
+    :param ranges: (low, high) physical range hint per feature.
+    :param directions: +1/-1 per feature (see :class:`FeatureDiscriminator`).
+    :param hidden_sizes: Hidden widths of every discriminator (the original code: 256-256; a
+        calibration run: 64-64, which is cheaper for per-batch relabelling).
+    :param learning_rate: Adam step size (the original code: 1e-4).
+    :param range_eps: Epsilon of the range term of Eq. 1.
+    :param init_gain: Initial weight scale, see :class:`MonotoneMLP`.
+    :param seed: Seed for the initial weights; ``None`` uses torch's global generator.
+    :param device: Torch device.
+    """
+
+    def __init__(
+        self,
+        ranges: Sequence[tuple[float, float]],
+        directions: Sequence[int],
+        hidden_sizes: Sequence[int] = (64, 64),
+        learning_rate: float = 1e-4,
+        range_eps: float = 1e-2,
+        init_gain: float = 2.0,
+        seed: int | None = None,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        super().__init__()
+        if len(ranges) != len(directions) or not ranges:
+            raise ValueError("need one (low, high) range and one direction per feature, >= 1")
+        generator = torch.Generator().manual_seed(seed) if seed is not None else None
+        self.discriminators = nn.ModuleList(
+            FeatureDiscriminator(lo, hi, d, hidden_sizes, init_gain, generator)
+            for (lo, hi), d in zip(ranges, directions, strict=True)
+        )
+        self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        self.learning_rate = float(learning_rate)
+        self.range_eps = float(range_eps)
+        self.to(device)
+        self.optimizer = torch.optim.Adam(self.parameters(), lr=self.learning_rate)
+
+    @property
+    def n_features(self) -> int:
+        return len(self.discriminators)
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """Predicted k for a batch of feature vectors: (B, m) -> (B, m) in [0, 1]."""
+        columns = [disc(features[:, j]) for j, disc in enumerate(self.discriminators)]
+        return torch.stack(columns, dim=-1)
+
+    def train_step(
+        self, features: torch.Tensor, k: torch.Tensor, gradient_steps: int = 1
+    ) -> DiscriminatorStats:
+        """Minimise Eq. 1 for every discriminator on one batch (B, m) of features and k."""
+        features = features.to(self.device, torch.float32)
+        k = k.to(self.device, torch.float32)
+        m = self.n_features
+        sums = torch.zeros(3, m)
+        self.train()
+        for _ in range(gradient_steps):
+            prediction = self(features)
+            total = prediction.new_zeros(())
+            for j in range(m):
+                loss, mse, spread = acord_discriminator_loss(
+                    prediction[:, j], k[:, j], self.range_eps
+                )
+                total = total + loss
+                sums[:, j] += torch.stack([loss.detach(), mse.detach(), spread.detach()]).cpu()
+            self.optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            self.optimizer.step()
+        self.eval()
+        means = sums / max(gradient_steps, 1)
+        return DiscriminatorStats(
+            loss=tuple(means[0].tolist()),
+            mse=tuple(means[1].tolist()),
+            spread=tuple(means[2].tolist()),
+        )
+
+    def training_state(self) -> dict[str, Any]:
+        """Weights and optimiser state: only tensors and numbers (loadable with weights_only)."""
+        return {"model": self.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_training_state(self, state: Mapping[str, Any]) -> None:
+        self.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+
+    def architecture(self) -> dict[str, Any]:
+        """Everything needed to rebuild an empty set with the same shapes (JSON-able)."""
+        return {
+            "type": "monotone-mlp-sigmoid",
+            "hidden_sizes": list(self.hidden_sizes),
+            "ranges": [[d.low, d.high] for d in self.discriminators],
+            "directions": [d.direction for d in self.discriminators],
+            "range_eps": self.range_eps,
+        }
