@@ -42,7 +42,9 @@ class EpisodeResult:
     config: dict[str, Any] = field(default_factory=dict)
 
     def save(self, out: str | Path) -> Path:
-        """Write ``painting.png``, ``scores.json``, ``trace.csv`` and ``paint.npz`` to ``out``."""
+        """Write ``painting.png``, ``style.png``, ``scores.json``, ``trace.csv`` and
+        ``paint.npz`` to ``out``."""
+        from acord_bench.plots import plot_episode
         from acord_bench.render import painting_image, save_png
 
         out = Path(out)
@@ -53,6 +55,8 @@ class EpisodeResult:
         (out / "scores.json").write_text(json.dumps(record, indent=2) + "\n")
         write_trace_csv(self.trace, out / "trace.csv")
         np.savez_compressed(out / "paint.npz", paint=self.paint, template=self.template)
+        if len(self.trace["t"]):
+            plot_episode(self, out / "style.png")
         return out
 
 
@@ -160,6 +164,8 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
             rows["in_contact"].append(info["in_contact"])
             rows["waypoint_index"].append(info["waypoint_index"])
             for key, value in ctrl.diagnostics().items():
+                diagnostics.setdefault(key, []).append(value)
+            for key, value in sim_user.diagnostics().items():
                 diagnostics.setdefault(key, []).append(value)
             success = bool(info["success"])
             failure = info["failure"]

@@ -121,7 +121,8 @@ class PaintingEnv(gym.Env):
         self._tolerance = self.scenario.reach_tolerance_mm / 1000.0
 
         n_obs = self.layout["progress"].stop
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
+        # Every entry is physically bounded well inside +-10 (metres, m/s, rad, unit quaternion).
+        self.observation_space = spaces.Box(-10.0, 10.0, shape=(n_obs,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self._scale = action_scale.as_array()
         self._reset_state()
