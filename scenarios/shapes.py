@@ -216,3 +216,41 @@ class _Reader:
                     raise ConfigFileError(
                         self.source, f"{table}.{key}",
                         f"unknown field; expected one of {sorted(_KNOWN_FIELDS[table])}")
+
+
+def random_scenario(rng: np.random.Generator, *, max_extent_mm: float = 140.0,
+                    max_steps: int = 1500) -> Scenario:
+    """A shape for training, drawn from a generator that never makes the heart or the house.
+
+    Half are smooth closed curves (an ellipse with random low-order Fourier wobbles, traced
+    either way round), half open polylines of 3 to 6 straight strokes with corners, like the
+    house; both fit in ``max_extent_mm`` and start anywhere along their path.
+    """
+    if rng.random() < 0.5:
+        n = 48
+        t = np.linspace(0.0, 2 * np.pi, n, endpoint=False) + rng.uniform(0, 2 * np.pi)
+        radius = np.ones(n)
+        for order in (2, 3, 4):
+            radius += rng.uniform(-0.18, 0.18) * np.cos(order * t + rng.uniform(0, 2 * np.pi))
+        aspect = rng.uniform(0.6, 1.0)
+        pts = np.stack([radius * np.cos(t), aspect * radius * np.sin(t)], axis=1)
+        if rng.random() < 0.5:
+            pts = pts[::-1]
+        closed = True
+    else:
+        k = int(rng.integers(4, 8))
+        pts = rng.uniform(-1.0, 1.0, size=(k, 2))
+        # keep strokes long enough to be strokes, not jitter
+        keep = [pts[0]]
+        for p in pts[1:]:
+            if np.linalg.norm(p - keep[-1]) > 0.5:
+                keep.append(p)
+        if len(keep) < 3:
+            keep = [np.array([-1.0, -1.0]), np.array([1.0, -1.0]), np.array([0.0, 1.0])]
+        pts = np.asarray(keep)
+        closed = False
+    pts = pts - (pts.max(0) + pts.min(0)) / 2
+    pts *= (max_extent_mm / 2) * rng.uniform(0.6, 1.0) / np.abs(pts).max()
+    return Scenario(name="generated", points_mm=pts, closed=closed,
+                    rotation_deg=float(rng.uniform(-180, 180)), max_steps=max_steps,
+                    source="random_scenario")

@@ -99,3 +99,22 @@ def test_shape_too_big_for_paper(tmp_path: Path):
     f.write_text(GOOD.replace("scale = 1.5", "scale = 5"))
     with pytest.raises(ConfigFileError, match="does not fit"):
         check_on_paper(load_scenario(str(f)), *PAPER)
+
+
+def test_random_shapes_fit_the_paper_are_seeded_and_are_not_the_builtins():
+    from acord_bench.scenarios.shapes import random_scenario
+
+    heart = load_scenario("heart").waypoints_xy(PAPER[0])
+    kinds = set()
+    for seed in range(30):
+        s = random_scenario(np.random.default_rng(seed))
+        check_on_paper(s, *PAPER)
+        kinds.add(s.closed)
+        wps = s.waypoints_xy(PAPER[0])
+        assert len(wps) > 10
+        if len(wps) == len(heart):
+            assert not np.allclose(wps, heart)
+    assert kinds == {True, False}
+    a = random_scenario(np.random.default_rng(5)).points_mm
+    b = random_scenario(np.random.default_rng(5)).points_mm
+    np.testing.assert_array_equal(a, b)
