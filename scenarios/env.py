@@ -24,10 +24,17 @@ from gymnasium import spaces
 
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas
 from acord_bench.scenarios.raster import stroke_polyline
-from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario
+from acord_bench.scenarios.shapes import (
+    Scenario,
+    check_on_paper,
+    load_scenario,
+    random_scenario,
+)
 from acord_bench.scenarios.world import PaintingWorld
 
 ENV_ID = "acord_bench/Painting-v0"
+#: Scenario name that draws a new generated shape at every reset.
+RANDOM_SCENARIO = "random"
 
 #: Reward on each failure, after the paper's training code (-100 / -60 / -20).
 FAILURE_REWARD = {
@@ -66,7 +73,9 @@ def observation_layout(lookahead: int) -> dict[str, slice]:
 class PaintingEnv(gym.Env):
     """A Kinova Gen3 tracing a shape with a paint brush on paper.
 
-    ``scenario`` is a built-in name, a path to a scenario file, or a :class:`Scenario`.
+    ``scenario`` is a built-in name, a path to a scenario file, a :class:`Scenario`, or
+    ``"random"`` for a new generated shape at every reset (``reset(options={"scenario": s})``
+    also switches shape).
     ``brush_kwargs`` go to :class:`BrushParams` (``drag=False`` turns bristle drag off),
     ``world_kwargs`` to :class:`PaintingWorld`. ``paint=False`` skips the paint model (for
     learning code that does not score paintings).
@@ -92,6 +101,10 @@ class PaintingEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
                              f"got {render_mode!r}")
+        # "random": a new generated shape at every reset (training never sees heart or house).
+        self.randomise_shape = scenario == RANDOM_SCENARIO
+        if self.randomise_shape:
+            scenario = random_scenario(np.random.default_rng(0))
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.render_mode = render_mode
         self.paint_enabled = paint
@@ -100,7 +113,7 @@ class PaintingEnv(gym.Env):
         self.lookahead = lookahead
         self.start_height = start_height
         self.start_jitter = start_jitter
-        self.max_steps = max_steps if max_steps is not None else self.scenario.max_steps
+        self._max_steps_arg = max_steps
         self.layout = observation_layout(lookahead)
 
         world_kwargs = dict(world_kwargs or {})
@@ -108,17 +121,7 @@ class PaintingEnv(gym.Env):
         self.world = PaintingWorld(**world_kwargs)
         self.brush = Brush(BrushParams(**(brush_kwargs or {})))
         self.canvas = Canvas(center_xy=self.world.paper_center, size_m=self.world.paper_size)
-        check_on_paper(self.scenario, self.world.paper_center, self.world.paper_size)
-
-        self.path = self.scenario.path_xy(self.world.paper_center)
-        self.waypoints = self.scenario.waypoints_xy(self.world.paper_center)
-        self.template = np.zeros_like(self.canvas.paint)
-        stroke_polyline(self.template, self.canvas.world_to_pixel(self.path),
-                        self.scenario.template_width_mm / 2000.0 / self.canvas.resolution,
-                        closed=False)
-        self.world.draw_template(self.path, closed=False,
-                                 width=self.scenario.template_width_mm / 1000.0)
-        self._tolerance = self.scenario.reach_tolerance_mm / 1000.0
+        self._set_scenario(self.scenario)
 
         n_obs = self.layout["progress"].stop
         # Every entry is physically bounded well inside +-10 (metres, m/s, rad, unit quaternion).
@@ -126,6 +129,22 @@ class PaintingEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self._scale = action_scale.as_array()
         self._reset_state()
+
+    def _set_scenario(self, scenario: Scenario) -> None:
+        check_on_paper(scenario, self.world.paper_center, self.world.paper_size)
+        self.scenario = scenario
+        self.max_steps = (self._max_steps_arg if self._max_steps_arg is not None
+                          else scenario.max_steps)
+        self.path = scenario.path_xy(self.world.paper_center)
+        self.waypoints = scenario.waypoints_xy(self.world.paper_center)
+        self.template = np.zeros_like(self.canvas.paint)
+        stroke_polyline(self.template, self.canvas.world_to_pixel(self.path),
+                        scenario.template_width_mm / 2000.0 / self.canvas.resolution,
+                        closed=False)
+        self.world.clear_template()
+        self.world.draw_template(self.path, closed=False,
+                                 width=scenario.template_width_mm / 1000.0)
+        self._tolerance = scenario.reach_tolerance_mm / 1000.0
 
     def _reset_state(self) -> None:
         self.steps = 0
@@ -137,11 +156,16 @@ class PaintingEnv(gym.Env):
     # -- gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        options = options or {}
+        if "scenario" in options:
+            given = options["scenario"]
+            self._set_scenario(given if isinstance(given, Scenario) else load_scenario(given))
+        elif self.randomise_shape:
+            self._set_scenario(random_scenario(self.np_random))
         self._reset_state()
         self.canvas.clear()
         self.brush.reset()
         jitter = self.np_random.uniform(-self.start_jitter, self.start_jitter, size=2)
-        options = options or {}
         start_pitch = float(options.get("pitch", 0.0))
         self.world.reset(self.waypoints[0] + jitter, self.start_height, start_pitch)
         # The first waypoint is where the brush starts; tracing begins at the second.

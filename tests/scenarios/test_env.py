@@ -110,3 +110,18 @@ def test_non_finite_action_is_rejected():
             env.step(np.array([np.nan, 0, 0, 0]))
     finally:
         env.close()
+
+
+def test_random_scenario_changes_shape_each_reset_deterministically():
+    env = PaintingEnv("random", paint=False)
+    try:
+        env.reset(seed=11)
+        first = env.waypoints.copy()
+        env.reset()
+        assert not np.array_equal(first, env.waypoints)
+        env.reset(seed=11)
+        np.testing.assert_array_equal(first, env.waypoints)
+        env.reset(options={"scenario": "house"})
+        assert env.scenario.name == "house"
+    finally:
+        env.close()
