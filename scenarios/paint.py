@@ -1,0 +1,365 @@
+"""The paint model: a canvas raster over the paper and a brush that deposits on it.
+
+Frames. World ``x`` points away from the robot, ``y`` to the robot's left, the paper lies
+flat. A :class:`Canvas` rasterises a rectangle of the paper as seen from above standing at
+the robot: row 0 is the far edge (largest ``x``), column 0 the left edge (largest ``y``),
+so ``row = (x_max - x) / res`` and ``col = (y_max - y) / res`` in continuous pixel
+coordinates, pixel ``(i, j)`` having its centre at ``(i + 0.5, j + 0.5)``.
+
+The brush (:class:`Brush`, constants in :class:`BrushParams`) turns the tip pose of each
+control step into an elliptical contact patch and paints the region that patch swept since
+the previous step:
+
+* **height** sets the width: ``press = max(0, -height)``, and the stroke width rises from
+  ``width_touch`` at a touch towards ``width_max`` as the tuft splays,
+  ``w(p) = w_touch + (w_max - w_touch) (1 - exp(-p / press_width))`` (1.0 mm at a touch,
+  about 3.0 / 4.6 / 8.0 / 10.5 mm at 1 / 2 / 5 / 10 mm of press with the defaults);
+* **pitch** lays the belly of the tuft down on the paper away from the handle, so the
+  footprint grows along the lean axis by ``belly = belly_gain * tuft_length * sin|pitch|
+  * (1 - exp(-p / press_width))`` and its centre moves opposite ``lean_xy`` by
+  ``belly_shift * belly / 2``; upright it is a disc;
+* **bristle drag** (``BrushParams.drag``) moves the patch off the tip through a 2-D
+  spring-damper on the tuft tip, see :class:`BrushParams` for why it is anisotropic.
+
+Continuity: each step paints the region swept from the previous step's patch to this one,
+the exact swept ellipse when the footprint kept its shape and the convex hull of the two
+ellipses when it changed (:mod:`acord_bench.scenarios.raster`), so no speed leaves gaps.
+Everything is deterministic; nothing here touches PyBullet.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from acord_bench.scenarios.raster import same_ellipse, stamp_swept_ellipse, stamp_swept_ellipses
+
+__all__ = ["Brush", "BrushParams", "Canvas", "Contact"]
+
+
+class Canvas:
+    """A boolean paint raster over an axis-aligned rectangle of the paper.
+
+    ``size_m`` is ``(x extent, y extent)``; the raster has ``H = round(size_x / res)`` rows
+    and ``W = round(size_y / res)`` columns and is centred on ``center_xy`` (so its exact
+    extent is ``H * res`` by ``W * res``; use :attr:`x_max` and :attr:`y_max`).
+    """
+
+    def __init__(self, center_xy: Sequence[float] = (0.55, 0.0),
+                 size_m: Sequence[float] = (0.26, 0.26), resolution: float = 0.0005) -> None:
+        cx, cy = (float(v) for v in center_xy)
+        sx, sy = (float(v) for v in size_m)
+        res = float(resolution)
+        if not all(map(math.isfinite, (cx, cy, sx, sy, res))):
+            raise ValueError("Canvas: center_xy, size_m and resolution must be finite")
+        if res <= 0.0:
+            raise ValueError(f"Canvas: resolution must be positive, got {res}")
+        h, w = round(sx / res), round(sy / res)
+        if h < 1 or w < 1:
+            raise ValueError(f"Canvas: size_m {tuple(size_m)} is under one pixel of {res} m")
+        self.center_xy: tuple[float, float] = (cx, cy)
+        self.size_m: tuple[float, float] = (sx, sy)
+        self.resolution: float = res
+        self.shape: tuple[int, int] = (h, w)
+        self.x_max: float = cx + 0.5 * h * res
+        self.y_max: float = cy + 0.5 * w * res
+        self.x_min: float = self.x_max - h * res
+        self.y_min: float = self.y_max - w * res
+        self.paint: np.ndarray = np.zeros(self.shape, dtype=bool)
+
+    def world_to_pixel(self, xy: np.ndarray | Sequence[float]) -> np.ndarray:
+        """World ``(..., 2)`` x-y in metres to continuous ``(..., 2)`` (row, col)."""
+        p = np.asarray(xy, dtype=float)
+        return np.stack([(self.x_max - p[..., 0]) / self.resolution,
+                         (self.y_max - p[..., 1]) / self.resolution], axis=-1)
+
+    def pixel_to_world(self, rc: np.ndarray | Sequence[float]) -> np.ndarray:
+        """Continuous ``(..., 2)`` (row, col) to world x-y; pixel centres are at ``idx + 0.5``."""
+        q = np.asarray(rc, dtype=float)
+        return np.stack([self.x_max - q[..., 0] * self.resolution,
+                         self.y_max - q[..., 1] * self.resolution], axis=-1)
+
+    def pixel_centers_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """World x of every row's centre (H,) and world y of every column's centre (W,)."""
+        res = self.resolution
+        xs = self.x_max - (np.arange(self.shape[0]) + 0.5) * res
+        ys = self.y_max - (np.arange(self.shape[1]) + 0.5) * res
+        return xs, ys
+
+    def contains(self, xy: np.ndarray | Sequence[float]) -> np.ndarray:
+        """Whether world points ``(..., 2)`` lie on the canvas."""
+        p = np.asarray(xy, dtype=float)
+        return ((p[..., 0] >= self.x_min) & (p[..., 0] <= self.x_max)
+                & (p[..., 1] >= self.y_min) & (p[..., 1] <= self.y_max))
+
+    @property
+    def painted_area_m2(self) -> float:
+        return float(np.count_nonzero(self.paint)) * self.resolution ** 2
+
+    def clear(self) -> None:
+        self.paint[...] = False
+
+    def snapshot(self) -> np.ndarray:
+        """A copy of the paint raster (see :meth:`restore`)."""
+        return self.paint.copy()
+
+    def restore(self, paint: np.ndarray) -> None:
+        """Put back a raster taken with :meth:`snapshot`."""
+        if paint.shape != self.shape:
+            raise ValueError(f"Canvas.restore: raster shape {paint.shape} != {self.shape}")
+        self.paint[...] = paint
+
+    def copy(self) -> Canvas:
+        """An independent canvas with the same geometry and a copy of the paint."""
+        other = Canvas(self.center_xy, self.size_m, self.resolution)
+        other.paint[...] = self.paint
+        return other
+
+    def __repr__(self) -> str:
+        return (f"Canvas(center_xy={self.center_xy}, size_m={self.size_m}, "
+                f"resolution={self.resolution}, shape={self.shape})")
+
+
+@dataclass(frozen=True)
+class BrushParams:
+    """Constants of the brush model (SI units: metres, seconds, radians).
+
+    Footprint (see the module docstring for the curves): ``width_touch``, ``width_max``,
+    ``press_width`` shape the press-to-width curve; ``tuft_length``, ``belly_gain`` and
+    ``belly_shift`` the pitch elongation and the shift of the patch away from the handle.
+
+    Bristle drag. While in contact, friction from the paper acts on the tuft tip against the
+    tip's motion; the tuft tip is a 2-D spring-damper in the paper plane (natural angular
+    frequency ``omega`` on the easy side, damping ratio ``damping_ratio``), integrated
+    semi-implicitly in substeps of at most ``max_substep``. The friction is scaled so that
+    its equilibrium bend on the easy side is
+    ``drag_max_frac * tuft_length * (1 - exp(-(p / press_drag)^2)) * tanh(|v| / speed_drag)``:
+    it saturates at a fraction of the tuft length, grows with speed like smoothed Coulomb
+    friction, and grows with press quadratically at first (at a touch only the bristle ends
+    brush the paper and slide over it without loading the tuft; pressed in, the belly grips).
+
+    Why anisotropic: a tuft that bends straight back along its path only moves the patch
+    along the curve it follows, so it paints the same curve again (around a circle, the
+    same circle turned in itself, and the bend averages to zero around a closed shape).
+    A real tuft has a curl, a set from use and drying: its bristles bend easily towards one
+    side and resist bending the other way. Here the component of the bend along ``curl_xy``
+    meets the easy stiffness ``omega^2`` when positive and ``stiffness_ratio`` times it when
+    negative (a bilinear spring, continuous in force); the component across ``curl_xy`` is
+    always easy. The brush never yaws, so ``curl_xy`` is fixed in the world. Where the
+    motion drags the tuft against its curl the bend is cut short along the curl but not
+    across it, so it turns off the path, sideways; around a closed shape those sideways
+    parts add up to a displacement of the whole painting towards ``curl_xy``: for a circle
+    ``(1 - 1/stiffness_ratio) * 2 / (3 pi)`` of the easy-side bend, about 2.5 mm with the
+    defaults at 8 mm of press and 4 cm/s. A rigid shift removes it, as with the persistent
+    offset the paper observed. At a light touch, or with ``drag=False``, it is near zero.
+    """
+
+    width_touch: float = 1.0e-3
+    width_max: float = 12.0e-3
+    press_width: float = 5.0e-3
+    tuft_length: float = 0.022
+    belly_gain: float = 1.0
+    belly_shift: float = 0.8
+    drag: bool = True
+    drag_max_frac: float = 0.7
+    press_drag: float = 4.0e-3
+    speed_drag: float = 0.01
+    omega: float = 40.0
+    damping_ratio: float = 1.0
+    curl_xy: tuple[float, float] = (0.0, -1.0)
+    stiffness_ratio: float = 4.0
+    max_substep: float = 0.01
+
+    def __post_init__(self) -> None:
+        positive = ("width_touch", "width_max", "press_width", "tuft_length", "press_drag",
+                    "speed_drag", "omega", "max_substep")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"BrushParams.{name} must be positive, got {value}")
+        for name in ("belly_gain", "belly_shift", "drag_max_frac", "damping_ratio"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"BrushParams.{name} must be non-negative, got {value}")
+        if self.width_max < self.width_touch:
+            raise ValueError("BrushParams.width_max must be at least width_touch")
+        if not (math.isfinite(self.stiffness_ratio) and self.stiffness_ratio >= 1.0):
+            raise ValueError(f"BrushParams.stiffness_ratio must be >= 1, "
+                             f"got {self.stiffness_ratio}")
+        if len(self.curl_xy) != 2 or not math.hypot(*self.curl_xy) > 1e-12:
+            raise ValueError(f"BrushParams.curl_xy must be a non-zero 2-vector, "
+                             f"got {self.curl_xy}")
+
+    def width(self, press: float) -> float:
+        """Stroke width across the lean axis (m) at ``press`` (m); 0 when not pressed."""
+        if press <= 0.0:
+            return 0.0
+        splay = 1.0 - math.exp(-press / self.press_width)
+        return self.width_touch + (self.width_max - self.width_touch) * splay
+
+    def footprint(self, press: float, pitch: float) -> tuple[float, float, float]:
+        """``(a, b, centre shift)`` in metres: semi-axis along the lean axis, semi-axis
+        across it, and how far the centre moves opposite the lean direction."""
+        if press <= 0.0:
+            return 0.0, 0.0, 0.0
+        splay = 1.0 - math.exp(-press / self.press_width)
+        b = 0.5 * (self.width_touch + (self.width_max - self.width_touch) * splay)
+        belly = self.belly_gain * self.tuft_length * abs(math.sin(pitch)) * splay
+        return b + 0.5 * belly, b, self.belly_shift * 0.5 * belly
+
+    def drag_bend(self, press: float, speed: float) -> float:
+        """Equilibrium easy-side bend (m) of the tuft tip at ``press`` and tip ``speed``."""
+        if press <= 0.0 or not self.drag:
+            return 0.0
+        grip = 1.0 - math.exp(-((press / self.press_drag) ** 2))
+        return (self.drag_max_frac * self.tuft_length * grip
+                * math.tanh(speed / self.speed_drag))
+
+
+@dataclass(frozen=True, eq=False)
+class Contact:
+    """What the brush did in one step (world metres and radians).
+
+    ``patch_xy`` is the centre of the elliptical footprint, ``semi_axes`` its ``(a, b)``
+    with ``a`` along ``angle`` (world angle of the major axis from +x towards +y),
+    ``drag_offset`` the bend of the tuft tip from the brush tip. Out of contact the axes
+    are zero and ``patch_xy`` is where the tuft tip hangs.
+    """
+
+    in_contact: bool
+    patch_xy: np.ndarray
+    semi_axes: tuple[float, float]
+    angle: float
+    drag_offset: np.ndarray
+    press: float = field(default=0.0)
+
+
+class Brush:
+    """Paints on a :class:`Canvas` from the brush-tip pose of each control step.
+
+    State: the tuft's bend and bend rate, the last tip position (for the tip velocity) and
+    the last patch laid (None after a lift, so a new touch starts a new stroke). Call
+    :meth:`reset` at the start of an episode.
+    """
+
+    def __init__(self, params: BrushParams = BrushParams()) -> None:
+        self.params: BrushParams = params
+        cx, cy = self.params.curl_xy
+        n = math.hypot(cx, cy)
+        self._curl = (cx / n, cy / n)
+        self.reset()
+
+    def reset(self) -> None:
+        """Lift the brush: no previous patch, tuft straight and at rest."""
+        # Bend (tuft tip minus brush tip, m) and bend rate in the curl frame: component
+        # along curl_xy, then across it.
+        self._bend = [0.0, 0.0]
+        self._bend_rate = [0.0, 0.0]
+        self._prev_tip: tuple[float, float] | None = None
+        # (x, y, a, b, angle) of the last patch laid, None when the brush was lifted.
+        self._prev_patch: tuple[float, float, float, float, float] | None = None
+
+    @property
+    def drag_offset(self) -> np.ndarray:
+        """Current bend of the tuft tip from the brush tip, world x-y (m)."""
+        return np.array(self._bend_world())
+
+    def _bend_world(self) -> tuple[float, float]:
+        (ux, uy), (dc, dp) = self._curl, self._bend
+        return dc * ux - dp * uy, dc * uy + dp * ux
+
+    def _advance_drag(self, vx: float, vy: float, press: float, dt: float) -> None:
+        prm = self.params
+        if not prm.drag:
+            self._bend = [0.0, 0.0]
+            self._bend_rate = [0.0, 0.0]
+            return
+        ux, uy = self._curl
+        speed = math.hypot(vx, vy)
+        # Friction as an acceleration, scaled so the easy-side equilibrium is drag_bend.
+        fc = fp = 0.0
+        if press > 0.0 and speed > 0.0:
+            acc = prm.omega ** 2 * prm.drag_bend(press, speed) / speed
+            fc = -acc * (vx * ux + vy * uy)
+            fp = -acc * (-vx * uy + vy * ux)
+        k_soft = prm.omega ** 2
+        k_stiff = k_soft * prm.stiffness_ratio
+        damp = 2.0 * prm.damping_ratio * prm.omega
+        limit = prm.drag_max_frac * prm.tuft_length
+        n = max(1, math.ceil(dt / prm.max_substep - 1e-9))
+        h = dt / n
+        dc, dp = self._bend
+        wc, wp = self._bend_rate
+        for _ in range(n):
+            kc = k_soft if dc >= 0.0 else k_stiff
+            # Implicit in the spring and damper: stable for any stiffness and substep.
+            wc = (wc + h * (fc - kc * dc)) / (1.0 + h * damp + h * h * kc)
+            wp = (wp + h * (fp - k_soft * dp)) / (1.0 + h * damp + h * h * k_soft)
+            dc += h * wc
+            dp += h * wp
+            mag = math.hypot(dc, dp)
+            if mag > limit:  # the bristles cannot bend further than this
+                s = limit / mag
+                dc, dp, wc, wp = dc * s, dp * s, wc * s, wp * s
+        self._bend = [dc, dp]
+        self._bend_rate = [wc, wp]
+
+    def step(self, tip_xy: np.ndarray | Sequence[float], height: float, pitch: float,
+             lean_xy: np.ndarray | Sequence[float], dt: float, canvas: Canvas) -> Contact:
+        """Advance one control step and paint what the patch swept since the last one.
+
+        ``tip_xy`` the brush tip (m), ``height`` of the tip above the paper top (m; negative
+        = pressed in), ``pitch`` (rad), ``lean_xy`` the horizontal direction the handle
+        leans toward from the tip (any length; ignored when upright; a zero vector gives
+        a round footprint), ``dt`` (s). The sign of ``pitch`` does not matter here:
+        ``lean_xy`` says which way the handle leans.
+        """
+        tx, ty = float(tip_xy[0]), float(tip_xy[1])
+        lx, ly = float(lean_xy[0]), float(lean_xy[1])
+        hgt, pit, dt = float(height), float(pitch), float(dt)
+        if not all(map(math.isfinite, (tx, ty, lx, ly, hgt, pit, dt))):
+            raise ValueError("Brush.step: tip_xy, height, pitch, lean_xy and dt must be finite")
+        if dt <= 0.0:
+            raise ValueError(f"Brush.step: dt must be positive, got {dt}")
+        press = max(0.0, -hgt)
+        if self._prev_tip is None:
+            vx = vy = 0.0
+        else:
+            vx, vy = (tx - self._prev_tip[0]) / dt, (ty - self._prev_tip[1]) / dt
+        self._prev_tip = (tx, ty)
+        self._advance_drag(vx, vy, press, dt)
+        bx, by = self._bend_world()
+        if press <= 0.0:
+            self._prev_patch = None
+            return Contact(False, np.array([tx + bx, ty + by]), (0.0, 0.0), 0.0,
+                           np.array([bx, by]), 0.0)
+
+        a, b, shift = self.params.footprint(press, pit)
+        lean = math.hypot(lx, ly)
+        if lean > 1e-12 and a > b:
+            ex, ey = lx / lean, ly / lean
+        else:
+            ex, ey, a, shift = 1.0, 0.0, b, 0.0
+        angle = math.atan2(ey, ex)
+        px, py = tx + bx - shift * ex, ty + by - shift * ey
+
+        res = canvas.resolution
+        r1, c1 = (canvas.x_max - px) / res, (canvas.y_max - py) / res
+        # The world-to-pixel map is a half-turn (row = -x, col = -y), which leaves an
+        # ellipse's axis angle unchanged modulo pi, so the world angle serves in pixels.
+        cur = (a / res, b / res, angle)
+        prev = self._prev_patch
+        if prev is None:
+            stamp_swept_ellipse(canvas.paint, (r1, c1), (r1, c1), *cur)
+        else:
+            r0, c0 = (canvas.x_max - prev[0]) / res, (canvas.y_max - prev[1]) / res
+            old = (prev[2] / res, prev[3] / res, prev[4])
+            if same_ellipse(old, cur):
+                stamp_swept_ellipse(canvas.paint, (r0, c0), (r1, c1), *cur)
+            else:
+                stamp_swept_ellipses(canvas.paint, (r0, c0), (r1, c1), old, cur)
+        self._prev_patch = (px, py, a, b, angle)
+        return Contact(True, np.array([px, py]), (a, b), angle, np.array([bx, by]), press)
