@@ -23,7 +23,7 @@ The run directory then holds ``policy.pt`` + ``policy.json`` (weights-only polic
 manifest, see :mod:`acord_bench.policies.checkpoint`), ``checkpoint/`` (resumable state) and
 ``tensorboard/``. Throughput against plain SAC::
 
-    python -m acord_bench.policies.walker --throughput 3000 --seed 0
+    python -m acord_bench.policies.walker --throughput 3000 --repeats 2 --seed 0
 """
 
 from __future__ import annotations
@@ -282,53 +282,64 @@ class _StepTimer(BaseCallback):
         self.ended_at = time.perf_counter()
 
 
+def _timed_acord(measured_steps: int, learning_starts: int, seed: int, sac_kwargs: dict) -> float:
+    acord = make_walker_acord(
+        seed=seed, sac_kwargs=sac_kwargs, eval_kwargs={"eval_freq": 0}, torch_threads=None
+    )
+    timer = _StepTimer(learning_starts)
+    acord.learn(learning_starts + measured_steps, callback=timer, progress_bar=False)
+    acord.close()
+    assert timer.started_at is not None and timer.ended_at is not None
+    return measured_steps / (timer.ended_at - timer.started_at)
+
+
+def _timed_sac(measured_steps: int, learning_starts: int, seed: int, sac_kwargs: dict) -> float:
+    env = make_walker_env()
+    model = SAC("MlpPolicy", env, seed=seed, device="cpu", **{**DEFAULT_SAC_KWARGS, **sac_kwargs})
+    timer = _StepTimer(learning_starts)
+    model.learn(learning_starts + measured_steps, callback=timer)
+    env.close()
+    assert timer.started_at is not None and timer.ended_at is not None
+    return measured_steps / (timer.ended_at - timer.started_at)
+
+
 def walker_throughput(
     measured_steps: int = 3_000,
     learning_starts: int = 1_000,
     seed: int = 0,
     net_arch: Sequence[int] = (256, 256),
     torch_threads: int = 1,
+    repeats: int = 1,
 ) -> dict[str, Any]:
     """Env steps per second, learning included, of ACORD and of plain SB3 SAC on the walker.
 
     Both run ``learning_starts`` random steps, then ``measured_steps`` timed steps with one
     SAC gradient step per env step, the same nets and batch size; ACORD adds its wrapper,
     per-batch reward relabelling and discriminator updates (every 1000 steps); its periodic
-    evaluation is off so the two loops do the same work otherwise.
+    evaluation is off so the two loops do the same work otherwise. With ``repeats > 1`` the
+    two alternate (ACORD, SAC, ACORD, ...) so that load from other processes hits both alike.
     """
     torch.set_num_threads(torch_threads)
-    total = learning_starts + measured_steps
     sac_kwargs = {
         "learning_starts": learning_starts,
-        "buffer_size": total,
+        "buffer_size": learning_starts + measured_steps,
         "policy_kwargs": {"net_arch": list(net_arch)},
     }
-    results: dict[str, Any] = {
+    acord_rates, sac_rates = [], []
+    for _ in range(repeats):
+        acord_rates.append(_timed_acord(measured_steps, learning_starts, seed, sac_kwargs))
+        sac_rates.append(_timed_sac(measured_steps, learning_starts, seed, sac_kwargs))
+    return {
         "env": WALKER_ENV_ID,
         "measured_steps": measured_steps,
         "learning_starts": learning_starts,
         "net_arch": list(net_arch),
+        "batch_size": DEFAULT_SAC_KWARGS["batch_size"],
         "torch_threads": torch.get_num_threads(),
+        "acord_steps_per_s": acord_rates,
+        "sac_steps_per_s": sac_rates,
+        "acord_over_sac": float(np.mean(acord_rates) / np.mean(sac_rates)),
     }
-    acord = make_walker_acord(
-        seed=seed, sac_kwargs=sac_kwargs, eval_kwargs={"eval_freq": 0}, torch_threads=None
-    )
-    timer = _StepTimer(learning_starts)
-    acord.learn(total, callback=timer, progress_bar=False)
-    acord.close()
-    assert timer.started_at is not None and timer.ended_at is not None
-    results["acord_steps_per_s"] = measured_steps / (timer.ended_at - timer.started_at)
-
-    plain = {**DEFAULT_SAC_KWARGS, **sac_kwargs}
-    env = make_walker_env()
-    model = SAC("MlpPolicy", env, seed=seed, device="cpu", **plain)
-    timer = _StepTimer(learning_starts)
-    model.learn(total, callback=timer)
-    env.close()
-    assert timer.started_at is not None and timer.ended_at is not None
-    results["sac_steps_per_s"] = measured_steps / (timer.ended_at - timer.started_at)
-    results["acord_over_sac"] = results["acord_steps_per_s"] / results["sac_steps_per_s"]
-    return results
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -348,9 +359,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="STEPS",
         help="instead of training, time STEPS learning steps of ACORD and of plain SAC",
     )
+    parser.add_argument("--repeats", type=int, default=1, help="with --throughput")
     args = parser.parse_args(argv)
     if args.throughput:
-        print(json.dumps(walker_throughput(args.throughput, seed=args.seed), indent=2))
+        rates = walker_throughput(args.throughput, seed=args.seed, repeats=args.repeats)
+        print(json.dumps(rates, indent=2))
         return 0
     command = shlex.join(["python", "-m", "acord_bench.policies.walker", *(argv or sys.argv[1:])])
     manifest = train_walker(
