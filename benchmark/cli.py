@@ -120,6 +120,22 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_scene_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("scene-report", help="trace the showcase matrix (shapes x press x pitch "
+                                            "x drag), measure speed, write a markdown report")
+    p.add_argument("--out", type=Path, default=Path("results/scene.md"), metavar="FILE")
+    p.add_argument("--no-speed", action="store_true", help="skip the speed measurement")
+    p.set_defaults(func=_cmd_scene_report)
+
+
+def _cmd_scene_report(args: argparse.Namespace) -> int:
+    from acord_bench.scene_report import main_report
+
+    path = main_report(args.out, with_speed=not args.no_speed)
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acord-bench",
@@ -133,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_speed(sub)
     _add_episode(sub)
     _add_list(sub)
+    _add_scene_report(sub)
     return parser
 
 
