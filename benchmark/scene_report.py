@@ -8,8 +8,6 @@ markdown file, with the machine and the command that made it.
 from __future__ import annotations
 
 import math
-import os
-import platform
 import sys
 from pathlib import Path
 from typing import Any
@@ -116,8 +114,9 @@ def write_report(md_path: Path, rows: list[dict[str, Any]], speed: dict[str, Any
 
 
 def _machine() -> str:
-    return (f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPU cores, "
-            f"Python {platform.python_version()}")
+    from acord_bench.machine import describe_machine
+
+    return describe_machine()
 
 
 def main_report(out_md: Path, *, with_speed: bool = True) -> Path:

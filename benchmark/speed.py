@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import platform
 import time
 from typing import Any
 
 import numpy as np
+
+from acord_bench.machine import describe_machine
 
 
 def _run_steps(env: Any, steps: int, seed: int) -> float:
@@ -32,8 +32,7 @@ def measure_scene_speed(scenario: str = "heart", *, steps: int = 2000,
     from acord_bench.scoring import consistency
 
     report: dict[str, Any] = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.processor() or ''}"
-                   f" Python {platform.python_version()}",
+        "machine": describe_machine(),
         "scenario": scenario,
         "steps": steps,
     }

@@ -40,6 +40,15 @@ from acord_bench.scenarios.raster import same_ellipse, stamp_swept_ellipse, stam
 __all__ = ["Brush", "BrushParams", "Canvas", "Contact"]
 
 
+def _nearly_same(e0: tuple[float, float, float], e1: tuple[float, float, float],
+                 tol_px: float = 0.1) -> bool:
+    """Whether two footprints (a_px, b_px, angle) differ by less than ``tol_px`` anywhere."""
+    if abs(e0[0] - e1[0]) > tol_px or abs(e0[1] - e1[1]) > tol_px:
+        return False
+    d = (e0[2] - e1[2]) % math.pi
+    return min(d, math.pi - d) * max(e0[0], e1[0]) <= tol_px
+
+
 class Canvas:
     """A boolean paint raster over an axis-aligned rectangle of the paper.
 
@@ -359,6 +368,12 @@ class Brush:
             old = (prev[2] / res, prev[3] / res, prev[4])
             if same_ellipse(old, cur):
                 stamp_swept_ellipse(canvas.paint, (r0, c0), (r1, c1), *cur)
+            elif _nearly_same(old, cur):
+                # The footprint barely changed (a tracer's fine style corrections): sweep
+                # the larger of the two, which differs from the exact hull by < 0.1 px and
+                # costs a third as much.
+                stamp_swept_ellipse(canvas.paint, (r0, c0), (r1, c1), max(old[0], cur[0]),
+                                    max(old[1], cur[1]), cur[2])
             else:
                 stamp_swept_ellipses(canvas.paint, (r0, c0), (r1, c1), old, cur)
         self._prev_patch = (px, py, a, b, angle)
