@@ -136,6 +136,61 @@ def _cmd_scene_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _csv(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def _seeds(text: str) -> list[int]:
+    """``5`` means seeds 0..4; ``0,3,7`` or ``2-5`` name them."""
+    try:
+        if "," in text:
+            return [int(t) for t in _csv(text)]
+        if "-" in text[1:]:
+            lo, hi = text.split("-", 1)
+            return list(range(int(lo), int(hi) + 1))
+        return list(range(int(text)))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--seeds takes a count (5), a list (0,3,7) or a range (2-5), got {text!r}"
+        ) from None
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="the leaderboard: every controller x scenario x user x seed",
+                       description="Run a sweep (resumable: episodes already in DIR's store "
+                                   "are not run again) and write DIR/leaderboard.md, "
+                                   "DIR/results.csv and DIR/report/index.html.")
+    p.add_argument("--controllers", type=_csv, default=None,
+                   help="comma-separated names or module:Class (default: every registered)")
+    p.add_argument("--scenarios", type=_csv, default=["heart", "house"],
+                   help="comma-separated scenario names or .toml paths (default: heart,house)")
+    p.add_argument("--users", type=_csv, default=None,
+                   help="comma-separated user names or .toml paths (default: every built-in)")
+    p.add_argument("--seeds", type=_seeds, default=list(range(5)),
+                   help="a count (5: seeds 0-4, the default), a list (0,3,7) or a range (2-5)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="parallel episodes (default: the number of CPU cores)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address (with --backend ray; default: a local Ray)")
+    p.add_argument("--no-report", action="store_true", help="skip the HTML report")
+    p.add_argument("--out", type=Path, default=Path("out/leaderboard"), metavar="DIR")
+    p.set_defaults(func=_cmd_run)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import os
+
+    from acord_bench.leaderboard_job import run_leaderboard
+
+    run_leaderboard(
+        out=args.out, controllers=args.controllers, scenarios=args.scenarios,
+        users=args.users, seeds=args.seeds, workers=args.workers or os.cpu_count() or 1,
+        backend=args.backend, address=args.address, report=not args.no_report,
+        command="acord-bench " + " ".join(sys.argv[1:]))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acord-bench",
@@ -150,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_episode(sub)
     _add_list(sub)
     _add_scene_report(sub)
+    _add_run(sub)
     return parser
 
 

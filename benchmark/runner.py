@@ -218,7 +218,9 @@ def _score(env: Any, trace: dict[str, np.ndarray], styles: Any, success: bool,
     painting = trace["in_contact"].astype(bool)
     span = np.zeros(2)
     if painting.any():
-        span = achieved[painting].max(0) - achieved[painting].min(0)
+        # 5th to 95th percentile: the styles the painting holds, not the touch-down transient.
+        lo, hi = np.percentile(achieved[painting], [5, 95], axis=0)
+        span = hi - lo
     scores["style_range_press"], scores["style_range_pitch"] = float(span[0]), float(span[1])
     scores["style_range"] = float(span.mean())
     return scores

@@ -1,0 +1,74 @@
+"""``acord-bench run``: plan the sweep, run what is missing, write the leaderboard and report."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from acord_bench.leaderboard import write_leaderboard
+from acord_bench.machine import describe_machine
+from acord_bench.store import ResultsStore
+from acord_bench.sweep import code_versions, plan, run_sweep, select_rows
+
+
+def default_controllers() -> list[str]:
+    from acord_bench.controllers.registry import available
+
+    return list(available())
+
+
+def default_users() -> list[str]:
+    from acord_bench.scenarios.users import builtin_users
+
+    return builtin_users()
+
+
+def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
+                    scenarios: Sequence[str] = ("heart", "house"),
+                    users: Sequence[str] | None = None, seeds: Sequence[int] = range(5),
+                    workers: int = 2, backend: str = "local", address: str | None = None,
+                    report: bool = True, command: str = "acord-bench run",
+                    progress: bool = True, quiet: bool = False) -> dict[str, Any]:
+    controllers = list(controllers or default_controllers())
+    users = list(users or default_users())
+    jobs = plan(controllers, list(scenarios), users, list(seeds))
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"controllers": controllers, "scenarios": list(scenarios), "users": users,
+              "seeds": list(seeds), "workers": workers, "backend": backend,
+              "address": address, "command": command, "versions": code_versions(),
+              "machine": describe_machine()}
+    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    started = time.perf_counter()
+    with ResultsStore(out / "results.sqlite") as store:
+        counts = run_sweep(jobs, store, workers=workers, backend=backend, address=address,
+                           progress=progress)
+        rows = select_rows(store, jobs)
+    wall = time.perf_counter() - started
+    provenance = [
+        f"Command: `{command}`",
+        "",
+        f"Machine: {describe_machine()}; {counts['ran']} episodes run now, {counts['skipped']} "
+        f"already in the store; sweep wall time {wall:.1f} s with {workers} worker(s), "
+        f"{backend} backend.",
+        "",
+        f"Controllers: {', '.join(controllers)}. Scenarios: {', '.join(scenarios)}. "
+        f"Users: {', '.join(users)}. Seeds: {', '.join(map(str, seeds))}.",
+        "",
+        "Versions: " + ", ".join(f"{k} {v}" for k, v in code_versions().items()) + ".",
+    ]
+    text = write_leaderboard(rows, out, title="acord-bench leaderboard", provenance=provenance)
+    if report:
+        from acord_bench.report import write_report
+
+        write_report(rows, out, title="acord-bench leaderboard", provenance=provenance)
+    errors = [r for r in rows if r.status != "ok"]
+    if not quiet:
+        print(text)
+        for r in errors:
+            print(f"episode {r.key} could not run: {r.failure}")
+        print(f"wrote {out / 'leaderboard.md'}, {out / 'results.csv'}"
+              + (f", {out / 'report' / 'index.html'}" if report else ""))
+    return {"counts": counts, "wall_time_s": wall, "rows": rows}

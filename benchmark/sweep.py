@@ -1,0 +1,230 @@
+"""Sweeps: every controller x scenario x user x seed, in parallel, resumable, on one engine.
+
+A sweep is a list of :class:`Job`. Each job has a key that names everything that decides its
+result (controller and its version, scenario, user, seed, the env and controller kwargs);
+jobs whose key is already in the store are skipped, so re-running a finished sweep costs
+nothing and a killed one picks up where it stopped. Episodes run in worker processes (the
+local backend) or on Ray (``backend="ray"``); the parent alone writes to the store, one
+committed row per finished episode.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from acord_bench.errors import AcordBenchError
+from acord_bench.store import EpisodeRow, ResultsStore, pack_paint
+
+
+@dataclass(frozen=True)
+class Job:
+    controller: str
+    scenario: str
+    user: str
+    seed: int
+    env_kwargs: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+    controller_kwargs: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+    controller_version: str = "1"
+
+    @property
+    def key(self) -> str:
+        settings = json.dumps({"env": self.env_kwargs, "controller": self.controller_kwargs,
+                               "controller_version": self.controller_version}, sort_keys=True)
+        digest = hashlib.sha256(settings.encode()).hexdigest()[:12]
+        return f"{self.controller}|{self.scenario}|{self.user}|{self.seed}|{digest}"
+
+
+def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[str],
+         seeds: Sequence[int], *, env_kwargs: dict[str, Any] | None = None) -> list[Job]:
+    """The job list, after checking every name (unknown names fail before anything runs)."""
+    from acord_bench.controllers.registry import controller_class
+    from acord_bench.scenarios.shapes import load_scenario
+    from acord_bench.scenarios.users import load_user
+
+    versions = {c: str(getattr(controller_class(c), "version", "1")) for c in controllers}
+    scenario_names = [_scenario_id(s, load_scenario) for s in scenarios]
+    for u in users:
+        load_user(u)
+    return [Job(c, s, u, int(seed), dict(env_kwargs or {}), {}, versions[c])
+            for c in controllers for s in scenario_names for u in users for seed in seeds]
+
+
+def _scenario_id(spec: str, loader: Callable[[str], Any]) -> str:
+    loader(spec)  # validates names and files, with the file and field on error
+    return spec
+
+
+@lru_cache(maxsize=1)
+def code_versions() -> dict[str, str]:
+    """Package versions and the git commit of the code, recorded with every row."""
+    import importlib.metadata as md
+
+    out: dict[str, str] = {}
+    for dist in ("acord-bench", "numpy", "pybullet", "torch", "stable-baselines3", "gymnasium",
+                 "filterpy"):
+        try:
+            out[dist] = md.version(dist)
+        except md.PackageNotFoundError:
+            out[dist] = "not installed"
+    try:
+        root = Path(__file__).resolve().parent.parent
+        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5, check=False).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", "."],
+                               capture_output=True, text=True, timeout=5,
+                               check=False).stdout.strip()
+        out["git_commit"] = (sha + ("-dirty" if dirty else "")) if sha else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        out["git_commit"] = "unknown"
+    return out
+
+
+def run_job(job: Job) -> EpisodeRow:
+    """Run one job to a store row. Never raises: a harness error becomes an 'error' row."""
+    from acord_bench.runner import run_episode
+
+    config = {"env_kwargs": job.env_kwargs, "controller_kwargs": job.controller_kwargs}
+    try:
+        result = run_episode(job.controller, job.scenario, job.user, job.seed,
+                             env_kwargs=job.env_kwargs or None,
+                             controller_kwargs=job.controller_kwargs or None)
+    except Exception as exc:  # the sweep goes on; the row says why this one did not run
+        reason = f"{type(exc).__name__}: {exc}"
+        return EpisodeRow(job.key, job.controller, job.scenario, job.user, job.seed, "error",
+                          reason, {}, {**config, "traceback": traceback.format_exc()},
+                          code_versions(), job.controller_version, None)
+    config.update(result.config)
+    config["paint_shape"] = list(result.paint.shape)
+    scores = {k: v for k, v in result.scores.items()}
+    return EpisodeRow(job.key, job.controller, result.scenario, job.user, job.seed, "ok",
+                      scores.get("failure"), scores, config, code_versions(),
+                      job.controller_version, pack_paint(result.paint))
+
+
+def _run_job_payload(payload: dict[str, Any]) -> dict[str, Any]:
+    # Plain dicts cross process and Ray boundaries without pickling our classes' identity.
+    row = run_job(Job(**payload))
+    return asdict(row)
+
+
+def _payload(job: Job) -> dict[str, Any]:
+    return asdict(job)
+
+
+def run_sweep(jobs: Sequence[Job], store: ResultsStore, *, workers: int = 2,
+              backend: str = "local", address: str | None = None, progress: bool = True,
+              on_row: Callable[[EpisodeRow], None] | None = None) -> dict[str, int]:
+    """Run the jobs missing from ``store``; returns counts (planned, skipped, ran, errors)."""
+    done = store.keys()
+    todo = [j for j in jobs if j.key not in done]
+    counts = {"planned": len(jobs), "skipped": len(jobs) - len(todo), "ran": 0, "errors": 0}
+    if not todo:
+        return counts
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(todo), desc="episodes", disable=not progress, unit="ep")
+
+    def record(row_dict: dict[str, Any]) -> None:
+        row = EpisodeRow(**row_dict)
+        store.add(row)
+        counts["ran"] += 1
+        counts["errors"] += row.status == "error"
+        bar.update(1)
+        if on_row is not None:
+            on_row(row)
+
+    try:
+        if backend == "ray":
+            _run_ray(todo, record, address)
+        elif backend == "local":
+            if workers <= 1:
+                for job in todo:
+                    record(_run_job_payload(_payload(job)))
+            else:
+                _run_pool(todo, record, workers)
+        else:
+            raise AcordBenchError(f"unknown backend {backend!r}; use 'local' or 'ray'")
+    finally:
+        bar.close()
+    return counts
+
+
+def _run_pool(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
+              workers: int) -> None:
+    import multiprocessing as mp
+
+    context = mp.get_context("spawn")  # no inherited PyBullet clients or torch threads
+    pending = list(todo)
+    while pending:
+        crashed: list[Job] = []
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures: dict[Future, Job] = {pool.submit(_run_job_payload, _payload(j)): j
+                                          for j in pending}
+            pending = []
+            waiting = set(futures)
+            while waiting:
+                finished, waiting = wait(waiting, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    try:
+                        record(fut.result())
+                    except BrokenProcessPool:
+                        crashed.append(futures[fut])
+        # A worker died (a segfault, the OOM killer). Run each job it may have held alone,
+        # so the one that kills its process is recorded as an error and the rest still run.
+        for job in crashed:
+            with ProcessPoolExecutor(max_workers=1, mp_context=context) as solo:
+                try:
+                    record(solo.submit(_run_job_payload, _payload(job)).result())
+                except BrokenProcessPool:
+                    record(_crash_row(job))
+
+
+def _crash_row(job: Job) -> dict[str, Any]:
+    return asdict(EpisodeRow(job.key, job.controller, job.scenario, job.user, job.seed,
+                             "error", "worker process crashed", {}, {}, code_versions(),
+                             job.controller_version, None))
+
+
+def _run_ray(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
+             address: str | None) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise AcordBenchError("the ray backend needs Ray: pip install 'acord-bench[ray]' "
+                              "(or pip install ray)") from exc
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False,
+                 ignore_reinit_error=True)
+    try:
+        remote = ray.remote(max_retries=1)(_run_job_payload)
+        refs = {remote.remote(_payload(j)): j for j in todo}
+        waiting = list(refs)
+        while waiting:
+            ready, waiting = ray.wait(waiting, num_returns=1)
+            for ref in ready:
+                try:
+                    record(ray.get(ref))
+                except Exception as exc:  # a lost worker: record it, keep the rest
+                    job = refs[ref]
+                    row = _crash_row(job)
+                    row["failure"] = f"ray task failed: {type(exc).__name__}: {exc}"
+                    record(row)
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def select_rows(store: ResultsStore, jobs: Iterable[Job]) -> list[EpisodeRow]:
+    """The store's rows for exactly these jobs (a store may hold more than one sweep)."""
+    return list(store.rows(j.key for j in jobs))
