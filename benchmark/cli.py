@@ -191,6 +191,53 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_regression(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("baseline", help="write the consistency baseline CI checks against")
+    p.add_argument("--out", type=Path, default=Path("results/baseline.json"), metavar="FILE")
+    p.add_argument("--controllers", type=_csv, default=None,
+                   help="comma-separated (default: every built-in controller)")
+    p.add_argument("--workers", type=int, default=None)
+    p.set_defaults(func=_cmd_baseline)
+    p = sub.add_parser("check", help="re-run the baseline's matrix; exit 1 where consistency "
+                                     "or coverage got worse beyond its tolerance")
+    p.add_argument("--baseline", type=Path, default=Path("results/baseline.json"),
+                   metavar="FILE")
+    p.add_argument("--substitute", action="append", default=[], metavar="NAME=SPEC",
+                   help="check another controller against NAME's baseline "
+                        "(e.g. acord=my_pkg:MyAcord); repeatable")
+    p.add_argument("--workers", type=int, default=None)
+    p.set_defaults(func=_cmd_check)
+
+
+def _cmd_baseline(args: argparse.Namespace) -> int:
+    import os
+
+    from acord_bench.controllers.registry import BUILTIN
+    from acord_bench.regression import make_baseline
+
+    make_baseline(args.out, controllers=args.controllers or list(BUILTIN),
+                  workers=args.workers or os.cpu_count() or 1)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    import os
+
+    from acord_bench.regression import check
+
+    substitute = {}
+    for item in args.substitute:
+        name, sep, spec = item.partition("=")
+        if not sep or not name or not spec:
+            raise AcordBenchError(f"--substitute takes NAME=SPEC, got {item!r}")
+        substitute[name] = spec
+    passed, table = check(args.baseline, workers=args.workers or os.cpu_count() or 1,
+                          substitute=substitute)
+    print(table)
+    return 0 if passed else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acord-bench",
@@ -206,6 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_list(sub)
     _add_scene_report(sub)
     _add_run(sub)
+    _add_regression(sub)
     return parser
 
 

@@ -1,0 +1,174 @@
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from acord_bench.errors import AcordBenchError, UnknownNameError
+from acord_bench.leaderboard import summarise
+from acord_bench.regression import check, load_baseline, make_baseline
+from acord_bench.store import ResultsStore
+from acord_bench.sweep import plan, run_sweep, select_rows
+
+PLUGIN = textwrap.dedent("""
+    import os
+    import numpy as np
+    from acord_bench.controllers.base import Controller
+    from acord_bench.controllers.tracer import TracerController
+
+    class Raises(Controller):
+        name = "raises"
+        def act(self, obs, user_input):
+            raise RuntimeError("plug-in bug")
+
+    class Nan(Controller):
+        name = "nan"
+        def act(self, obs, user_input):
+            return np.full(4, np.nan)
+
+    class Crashes(Controller):
+        name = "crashes"
+        def act(self, obs, user_input):
+            os._exit(3)
+
+    class Skippy(TracerController):
+        '''The tracer, but it lifts the brush for 20 of every 40 steps: a worse controller.'''
+        name = "skippy"
+        def reset(self, task, seed, choice=None):
+            super().reset(task, seed, choice)
+            self.n = 0
+        def act(self, obs, user_input):
+            self.n += 1
+            action = super().act(obs, user_input)
+            if (self.n // 20) % 2 == 1:
+                action[2] = 1.0
+            return action
+""")
+
+
+@pytest.fixture()
+def plugin(tmp_path: Path, monkeypatch) -> str:
+    (tmp_path / "sweep_plugin.py").write_text(PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    # spawned workers import the plug-in too
+    monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    return "sweep_plugin"
+
+
+def _table(rows):
+    return {k: {m: (c.mean if hasattr(c, "mean") else c) for m, c in v.items()}
+            for k, v in summarise(rows).items()}
+
+
+def test_unknown_names_fail_before_running_with_close_matches():
+    with pytest.raises(UnknownNameError, match="shared_autonomy"):
+        plan(["shared_autonomi"], ["heart"], ["steady"], [0])
+    with pytest.raises(UnknownNameError, match="heart"):
+        plan(["tracer"], ["hart"], ["steady"], [0])
+    with pytest.raises(UnknownNameError, match="steady"):
+        plan(["tracer"], ["heart"], ["stedy"], [0])
+
+
+def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: str):
+    controllers = ["tracer", f"{plugin}:Raises", f"{plugin}:Nan", f"{plugin}:Crashes"]
+    jobs = plan(controllers, ["heart"], ["steady"], [0])
+    with ResultsStore(tmp_path / "r.sqlite") as store:
+        counts = run_sweep(jobs, store, workers=2, progress=False)
+        rows = {r.controller: r for r in select_rows(store, jobs)}
+    assert counts["ran"] == 4
+    assert rows["tracer"].status == "ok" and rows["tracer"].scores["success"]
+    assert "plug-in bug" in rows[f"{plugin}:Raises"].failure
+    assert "not finite" in rows[f"{plugin}:Nan"].failure
+    assert rows[f"{plugin}:Crashes"].status == "error"
+    assert "crashed" in rows[f"{plugin}:Crashes"].failure
+
+
+def test_rerunning_a_finished_sweep_runs_nothing_and_records_nothing_twice(tmp_path: Path):
+    jobs = plan(["tracer"], ["house"], ["steady", "dots"], [0, 1])
+    with ResultsStore(tmp_path / "r.sqlite") as store:
+        first = run_sweep(jobs, store, workers=1, progress=False)
+        second = run_sweep(jobs, store, workers=1, progress=False)
+        assert first["ran"] == 4 and second == {"planned": 4, "skipped": 4, "ran": 0,
+                                                "errors": 0}
+        assert store.count() == 4
+
+
+def _count(db: Path) -> int:
+    try:
+        with sqlite3.connect(db, timeout=1) as con:
+            return int(con.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+    except sqlite3.OperationalError:
+        return 0
+
+
+def test_sigkill_half_way_then_resume_equals_uninterrupted(tmp_path: Path):
+    args = ["--controllers", "tracer,shared_autonomy", "--scenarios", "heart",
+            "--users", "steady,steps", "--seeds", "3", "--workers", "1", "--no-report"]
+    killed, clean = tmp_path / "killed", tmp_path / "clean"
+    cmd = [sys.executable, "-m", "acord_bench.cli", "run", *args]
+    proc = subprocess.Popen([*cmd, "--out", str(killed)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while _count(killed / "results.sqlite") < 4 and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = _count(killed / "results.sqlite")
+    assert 4 <= partial < 12, partial
+    subprocess.run([*cmd, "--out", str(killed)], check=True, capture_output=True)
+    subprocess.run([*cmd, "--out", str(clean)], check=True, capture_output=True)
+    assert _count(killed / "results.sqlite") == 12
+    with ResultsStore(killed / "results.sqlite") as a, ResultsStore(clean / "results.sqlite") as b:
+        assert _table(list(a.rows())) == _table(list(b.rows()))
+    assert (killed / "results.csv").read_text() == (clean / "results.csv").read_text()
+
+
+def test_ray_and_local_backends_give_identical_scores(tmp_path: Path):
+    pytest.importorskip("ray", reason="the ray extra is part of the dev install")
+    jobs = plan(["shared_autonomy"], ["heart"], ["noisy-steps"], [0, 1])
+    with ResultsStore(tmp_path / "local.sqlite") as a, ResultsStore(tmp_path / "ray.sqlite") as b:
+        run_sweep(jobs, a, workers=2, progress=False)
+        run_sweep(jobs, b, backend="ray", progress=False)
+        local = {r.key: r.scores for r in a.rows()}
+        remote = {r.key: r.scores for r in b.rows()}
+    assert local.keys() == remote.keys()
+    for key in local:
+        for metric in ("coverage", "consistency", "intent_error", "effort", "steps"):
+            assert local[key][metric] == remote[key][metric]
+
+
+def test_check_passes_on_the_same_controller_and_fails_on_a_worse_one(tmp_path: Path,
+                                                                        plugin: str):
+    path = tmp_path / "baseline.json"
+    make_baseline(path, controllers=["tracer"], scenarios=["heart"], users=["steady"],
+                  seeds=[0], workers=1)
+    passed, table = check(path, workers=1)
+    assert passed and "WORSE" not in table
+    passed, table = check(path, workers=1, substitute={"tracer": f"{plugin}:Skippy"})
+    assert not passed
+    assert "WORSE" in table and "consistency" in table
+
+
+def test_check_cli_exit_codes_and_bad_baselines(tmp_path: Path):
+    missing = tmp_path / "missing.json"
+    with pytest.raises(AcordBenchError, match="does not exist"):
+        load_baseline(missing)
+    corrupt = tmp_path / "corrupt.json"
+    corrupt.write_text("{not json")
+    with pytest.raises(AcordBenchError, match="not valid JSON"):
+        load_baseline(corrupt)
+    wrong = tmp_path / "wrong.json"
+    wrong.write_text(json.dumps({"kind": "something else"}))
+    with pytest.raises(AcordBenchError, match="not an acord-bench consistency baseline"):
+        load_baseline(wrong)
+    out = subprocess.run([sys.executable, "-m", "acord_bench.cli", "check", "--baseline",
+                          str(corrupt)], capture_output=True, text=True)
+    assert out.returncode == 2 and "not valid JSON" in out.stderr
