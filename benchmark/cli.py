@@ -238,6 +238,28 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 0 if passed else 1
 
 
+def _add_condition_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("condition-report", help="one controller on every scenario x user, "
+                                                "with scores, paintings and style plots")
+    p.add_argument("--controller", required=True)
+    p.add_argument("--seeds", type=_seeds, default=list(range(5)))
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.md")
+    p.set_defaults(func=_cmd_condition_report)
+
+
+def _cmd_condition_report(args: argparse.Namespace) -> int:
+    import os
+
+    from acord_bench.condition_report import write_condition_report
+
+    path = write_condition_report(args.controller, args.out, seeds=args.seeds,
+                                  workers=args.workers or os.cpu_count() or 1,
+                                  command="acord-bench " + " ".join(sys.argv[1:]))
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acord-bench",
@@ -254,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scene_report(sub)
     _add_run(sub)
     _add_regression(sub)
+    _add_condition_report(sub)
     return parser
 
 

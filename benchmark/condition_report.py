@@ -1,0 +1,84 @@
+"""``acord-bench condition-report``: one controller on every scenario x user, in detail.
+
+Where the leaderboard compares controllers, this shows one of them per user: a scores table
+(means with 95% CIs over seeds), and for a few showcase episodes the painting and the plot
+of its style (and goal belief, where the controller has one) against the user's intent.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+
+from acord_bench.leaderboard import mean_ci
+from acord_bench.machine import describe_machine
+
+COLUMNS = (("success", "success"), ("coverage", "coverage"), ("consistency", "consistency"),
+           ("intent_error", "intent error"), ("effort", "effort"), ("style_range", "style range"))
+
+
+def write_condition_report(controller: str, out_md: Path, *,
+                           scenarios: Sequence[str] = ("heart", "house"),
+                           users: Sequence[str] | None = None, seeds: Sequence[int] = range(5),
+                           showcase: Sequence[tuple[str, str]] = (("heart", "steps"),
+                                                                 ("house", "dots")),
+                           workers: int = 2, command: str = "") -> Path:
+    from acord_bench.runner import run_episode
+    from acord_bench.scenarios.users import builtin_users
+    from acord_bench.store import ResultsStore
+    from acord_bench.sweep import code_versions, plan, run_sweep, select_rows
+
+    users = list(users or builtin_users())
+    jobs = plan([controller], list(scenarios), users, list(seeds))
+    with tempfile.TemporaryDirectory() as tmp, ResultsStore(Path(tmp) / "r.sqlite") as store:
+        run_sweep(jobs, store, workers=workers)
+        rows = select_rows(store, jobs)
+
+    per_cell: dict[tuple[str, str], dict[str, dict[int, float]]] = defaultdict(
+        lambda: defaultdict(dict))
+    failures: dict[tuple[str, str], list[str]] = defaultdict(list)
+    for r in rows:
+        for key, _ in COLUMNS:
+            value = r.scores.get(key) if r.status == "ok" else (0.0 if key == "success" else None)
+            if value is not None:
+                per_cell[(r.scenario, r.user)][key][r.seed] = float(value)
+        if r.status != "ok" or not r.scores.get("success"):
+            failures[(r.scenario, r.user)].append(f"seed {r.seed}: {r.failure}")
+
+    pictures = out_md.parent / out_md.stem
+    shown = []
+    for scenario, user in showcase:
+        result = run_episode(controller, scenario, user, seed=0)
+        folder = pictures / f"{scenario}_{user}"
+        result.save(folder)
+        shown.append((scenario, user, folder))
+
+    lines = [f"# {controller}: every user on every shape", "",
+             f"Made by `{command or f'acord-bench condition-report --controller {controller}'}`"
+             f" on {describe_machine()}.", "",
+             f"Seeds {', '.join(map(str, seeds))}; means with 95% confidence intervals over "
+             "seeds (± half-width). Versions: "
+             + ", ".join(f"{k} {v}" for k, v in code_versions().items()) + ".", ""]
+    for scenario in scenarios:
+        lines += [f"## {scenario}", "",
+                  "| user | " + " | ".join(t for _, t in COLUMNS) + " |",
+                  "|---|" + "---|" * len(COLUMNS)]
+        for user in users:
+            cells = per_cell[(scenario, user)]
+            lines.append(f"| {user} | " + " | ".join(
+                mean_ci(list(cells[key].values())).fmt() for key, _ in COLUMNS) + " |")
+        bad = {u: failures[(scenario, u)] for u in users if failures[(scenario, u)]}
+        if bad:
+            lines += [""] + [f"- failed, {u}: {'; '.join(v)}" for u, v in bad.items()]
+        lines.append("")
+    lines += ["## Showcase episodes (seed 0)", ""]
+    for scenario, user, folder in shown:
+        rel = folder.relative_to(out_md.parent)
+        lines += [f"### {scenario}, user {user}", "",
+                  f"![painting]({rel}/painting.png) ![style and belief]({rel}/style.png)", "",
+                  f"Trace: [{rel}/trace.csv]({rel}/trace.csv)", ""]
+    out_md.parent.mkdir(parents=True, exist_ok=True)
+    out_md.write_text("\n".join(lines))
+    return out_md
