@@ -19,6 +19,8 @@ ENTRY_POINT_GROUP = "acord_bench.controllers"
 BUILTIN: dict[str, str] = {
     "tracer": "acord_bench.controllers.tracer:TracerController",
     "shared_autonomy": "acord_bench.controllers.shared_autonomy:SharedAutonomyController",
+    "acord": "acord_bench.controllers.acord:AcordController",
+    "library": "acord_bench.controllers.library:StyleLibraryController",
 }
 
 

@@ -1,0 +1,552 @@
+"""Evaluation of the shipped learned controllers on shapes they never saw (heart, house).
+
+Writes ``results/acord.md``, ``results/acord/figures.json`` and the plots in
+``results/acord/``::
+
+    python -m acord_bench.acord_eval --out results
+
+What it measures (see ``results/acord.md`` for the numbers):
+
+* ACORD completion without failure while k follows random piecewise-constant schedules;
+* per k, the k -> feature map over a sweep with the other k fixed: signed Spearman rho and the
+  achieved range as a share of the style axis (press 0-10 mm, pitch 0-40 deg);
+* the step response of each feature to a slider step (time to 90 % of the change);
+* the learned map, press against k1 for several k2 (and pitch against k2 for several k1);
+* each library policy's style error and completion;
+* episodes through :func:`~acord_bench.runner.run_episode` with simulated slider and menu
+  users (coverage, consistency, intent error);
+* training cost from the shipped manifests, and ACORD's steps/s against plain SAC on the
+  painting env, measured in one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from acord_bench.controllers.base import Controller, TaskInfo
+from acord_bench.controllers.styles import load_styles
+from acord_bench.policies.acord import spearman_rho
+
+__all__ = ["drive", "evaluate_all", "main"]
+
+SHAPES = ("heart", "house")
+#: Style tolerance for the library: |press error| <= 1 mm and |pitch error| <= 5 deg.
+PRESS_TOLERANCE_M = 0.001
+PITCH_TOLERANCE_RAD = math.radians(5.0)
+WARMUP_STEPS = 40  # 2 s: the brush settles onto the paper before a style is judged
+
+
+def drive(
+    controller: Controller,
+    scenario: str,
+    seed: int,
+    inputs: Callable[[float], np.ndarray | None],
+    choice: int | None = None,
+    max_steps: int | None = None,
+) -> dict[str, Any]:
+    """One episode of ``controller`` with scripted input ``inputs(t)`` (no paint model)."""
+    from acord_bench.scenarios.env import PaintingEnv
+
+    env = PaintingEnv(scenario, paint=False, max_steps=max_steps)
+    try:
+        obs, info = env.reset(seed=seed)
+        controller.reset(TaskInfo.from_env(env), seed, choice)
+        press, pitch, ks = [], [], []
+        done, step = False, 0
+        while not done:
+            user_input = inputs(step * env.control_dt)
+            action = controller.act(obs, user_input)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            press.append(info["press"])
+            pitch.append(info["pitch"])
+            ks.append(np.full(2, np.nan) if user_input is None else np.asarray(user_input))
+            step += 1
+        return {
+            "press": np.asarray(press),
+            "pitch": np.asarray(pitch),
+            "k": np.asarray(ks),
+            "success": bool(info["success"]),
+            "failure": info["failure"],
+            "steps": step,
+            "dt": env.control_dt,
+        }
+    finally:
+        env.close()
+
+
+def _random_schedule(rng: np.random.Generator, hold: tuple[float, float] = (1.0, 3.0)):
+    """Piecewise-constant k: a new uniform draw after a uniform hold time."""
+    changes, values, t = [0.0], [rng.uniform(0, 1, 2)], 0.0
+    while t < 200.0:
+        t += float(rng.uniform(*hold))
+        changes.append(t)
+        values.append(rng.uniform(0, 1, 2))
+    times = np.asarray(changes)
+
+    def schedule(now: float) -> np.ndarray:
+        return values[int(np.searchsorted(times, now, side="right")) - 1]
+
+    return schedule
+
+
+def acord_completion(controller: Controller, episodes: int, seed: int = 1000) -> dict[str, Any]:
+    runs = []
+    for shape in SHAPES:
+        for e in range(episodes):
+            rng = np.random.default_rng([seed, e, len(shape)])
+            result = drive(controller, shape, seed + e, _random_schedule(rng))
+            runs.append({"shape": shape, "seed": seed + e, "success": result["success"],
+                         "failure": result["failure"], "steps": result["steps"]})
+    ok = [r["success"] and r["failure"] is None for r in runs]
+    failures: dict[str, int] = {}
+    for r in runs:
+        if not r["success"]:
+            key = r["failure"] or "timeout"
+            failures[key] = failures.get(key, 0) + 1
+    return {"episodes": len(runs), "completed": int(sum(ok)),
+            "completion": float(np.mean(ok)), "not_completed_by_cause": failures,
+            "mean_steps": float(np.mean([r["steps"] for r in runs]))}
+
+
+def _held_feature(controller: Controller, shape: str, k: np.ndarray, seed: int) -> np.ndarray:
+    result = drive(controller, shape, seed, lambda t: k)
+    keep = slice(WARMUP_STEPS, None) if result["steps"] > WARMUP_STEPS + 10 else slice(None)
+    return np.array([result["press"][keep].mean(), result["pitch"][keep].mean()])
+
+
+def acord_maps(controller: Controller, levels: int = 11,
+               others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
+               seed: int = 2000) -> dict[str, Any]:
+    """Feature means over a grid: ``grid[j][o][l]`` = feature j at k_j = level l, other k = o."""
+    styles = load_styles()
+    span = np.array([styles.press_range[1] - styles.press_range[0],
+                     styles.pitch_range[1] - styles.pitch_range[0]])
+    grid = np.linspace(0.0, 1.0, levels)
+    out: dict[str, Any] = {"levels": grid.tolist(), "others": list(others), "shapes": {}}
+    for shape in SHAPES:
+        means = np.zeros((2, len(others), levels))
+        for j in range(2):
+            for o, other in enumerate(others):
+                for li, level in enumerate(grid):
+                    k = np.array([other, other], dtype=np.float32)
+                    k[j] = level
+                    means[j, o, li] = _held_feature(controller, shape, k, seed)[j]
+        mid = others.index(0.5) if 0.5 in others else len(others) // 2
+        per_feature = []
+        for j, name in enumerate(("press", "pitch")):
+            rows = means[j]
+            per_feature.append({
+                "feature": name,
+                "rho_other_0.5": spearman_rho(grid, rows[mid]),
+                "rho_all_others": [spearman_rho(grid, r) for r in rows],
+                "range_other_0.5": float(np.ptp(rows[mid])),
+                "range_share_other_0.5": float(np.ptp(rows[mid]) / span[j]),
+                "min_range_share": float(min(np.ptp(r) for r in rows) / span[j]),
+                "lowest": float(rows.min()),
+                "highest": float(rows.max()),
+            })
+        out["shapes"][shape] = {"means": means.tolist(), "features": per_feature}
+    return out
+
+
+def step_response(controller: Controller, seed: int = 3000, step_at: float = 3.0,
+                  low: float = 0.2, high: float = 0.8) -> dict[str, Any]:
+    """Time from a slider step to 90 % of the feature's change (up and down, both k)."""
+    results = []
+    for shape in SHAPES:
+        for j, name in enumerate(("press", "pitch")):
+            for a, b in ((low, high), (high, low)):
+                def inputs(t: float, j: int = j, a: float = a, b: float = b) -> np.ndarray:
+                    k = np.full(2, 0.5)
+                    k[j] = a if t < step_at else b
+                    return k
+
+                r = drive(controller, shape, seed, inputs)
+                series = r[name]
+                n0 = int(round(step_at / r["dt"]))
+                settle = int(round(2.0 / r["dt"]))
+                if len(series) < n0 + settle:
+                    results.append({"shape": shape, "feature": name, "from": a, "to": b,
+                                    "t90_s": None, "note": "episode ended before settling"})
+                    continue
+                before = float(series[n0 - 10:n0].mean())
+                after = float(series[n0 + settle - 10:n0 + settle].mean())
+                change = after - before
+                t90 = None
+                if abs(change) > 1e-9:
+                    progress = (series[n0:] - before) / change
+                    reached = np.nonzero(progress >= 0.9)[0]
+                    t90 = float((reached[0] + 1) * r["dt"]) if len(reached) else None
+                results.append({"shape": shape, "feature": name, "from": a, "to": b,
+                                "before": before, "after": after, "t90_s": t90})
+    times = [r["t90_s"] for r in results if r.get("t90_s") is not None]
+    return {"steps": results, "median_t90_s": float(np.median(times)) if times else None,
+            "max_t90_s": float(max(times)) if times else None}
+
+
+def library_scores(episodes: int, seed: int = 4000) -> dict[str, Any]:
+    from acord_bench.controllers.library import StyleLibraryController
+
+    controller = StyleLibraryController()
+    rows = []
+    for i, style in enumerate(controller.menu()):
+        runs = []
+        for shape in SHAPES:
+            for e in range(episodes):
+                r = drive(controller, shape, seed + e, lambda t: None, choice=i)
+                keep = slice(WARMUP_STEPS, None)
+                runs.append({
+                    "ok": r["success"] and r["failure"] is None,
+                    "press_err": float(np.mean(np.abs(r["press"][keep] - style.press))),
+                    "pitch_err": float(np.mean(np.abs(r["pitch"][keep] - style.pitch))),
+                    "press_mean": float(np.mean(r["press"][keep])),
+                    "pitch_mean": float(np.mean(r["pitch"][keep])),
+                    "failure": r["failure"],
+                })
+        press_err = float(np.mean([x["press_err"] for x in runs]))
+        pitch_err = float(np.mean([x["pitch_err"] for x in runs]))
+        rows.append({
+            "style": style.name, "press_mm": style.height_mm, "pitch_deg": style.pitch_deg,
+            "achieved_press_mm": 1000 * float(np.mean([x["press_mean"] for x in runs])),
+            "achieved_pitch_deg": math.degrees(float(np.mean([x["pitch_mean"] for x in runs]))),
+            "press_error_mm": 1000 * press_err,
+            "pitch_error_deg": math.degrees(pitch_err),
+            "within_tolerance": bool(press_err <= PRESS_TOLERANCE_M
+                                     and pitch_err <= PITCH_TOLERANCE_RAD),
+            "completion": float(np.mean([x["ok"] for x in runs])),
+            "episodes": len(runs),
+            "failures": sorted({str(x["failure"]) for x in runs if x["failure"]}),
+        })
+    return {"tolerance": {"press_mm": 1000 * PRESS_TOLERANCE_M,
+                          "pitch_deg": math.degrees(PITCH_TOLERANCE_RAD)}, "styles": rows}
+
+
+def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],
+                    seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """Full benchmark episodes (paint model, scoring) through the one episode loop."""
+    from acord_bench.runner import run_episode
+
+    rows = []
+    for controller, users in (("acord", users_acord), ("library", users_library)):
+        for shape in SHAPES:
+            for user in users:
+                for seed in seeds:
+                    s = run_episode(controller, shape, user, seed).scores
+                    rows.append({"controller": controller, "shape": shape, "user": user,
+                                 "seed": seed, "success": s["success"], "failure": s["failure"],
+                                 "coverage": s["coverage"], "consistency": s["consistency"],
+                                 "intent_error": s["intent_error"],
+                                 "style_range": s["style_range"]})
+    return rows
+
+
+def training_costs() -> list[dict[str, Any]]:
+    from acord_bench.controllers.styles import load_styles
+    from acord_bench.policies.checkpoint import read_manifest
+    from acord_bench.policies.painting import (
+        ACORD_POLICY_NAME,
+        library_policy_name,
+        shipped_policy_path,
+    )
+
+    names = [ACORD_POLICY_NAME] + [library_policy_name(n) for n in load_styles().names()]
+    rows = []
+    for name in names:
+        manifest, _ = read_manifest(shipped_policy_path(name))
+        training = manifest["training"]
+        wall = float(training["wall_time_s"] or float("nan"))
+        rows.append({"policy": name, "steps": training["steps"], "wall_time_s": wall,
+                     "cpu_minutes": wall / 60.0, "steps_per_s": training["steps"] / wall,
+                     "command": training["command"], "seed": training["seed"]})
+    return rows
+
+
+def painting_throughput(measured_steps: int = 1500, learning_starts: int = 500,
+                        repeats: int = 2) -> dict[str, Any]:
+    """ACORD vs plain SAC (same nets, batch, env) in env steps/s with learning, alternating."""
+    import torch
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from acord_bench.policies.acord import DEFAULT_SAC_KWARGS
+    from acord_bench.policies.painting import (
+        PAINTING_SAC_KWARGS,
+        make_painting_acord,
+        make_painting_env,
+    )
+
+    class Timer(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.start: float | None = None
+            self.end: float | None = None
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps == learning_starts:
+                self.start = time.perf_counter()
+            return True
+
+        def _on_training_end(self) -> None:
+            self.end = time.perf_counter()
+
+    torch.set_num_threads(1)
+    sac = {**PAINTING_SAC_KWARGS, "learning_starts": learning_starts,
+           "buffer_size": learning_starts + measured_steps}
+    acord_rates, sac_rates = [], []
+    for _ in range(repeats):
+        acord = make_painting_acord(seed=0, sac_kwargs=sac, eval_kwargs={"eval_freq": 0})
+        timer = Timer()
+        acord.learn(learning_starts + measured_steps, callback=timer, progress_bar=False)
+        acord.close()
+        acord_rates.append(measured_steps / (timer.end - timer.start))
+        env = make_painting_env()
+        model = SAC("MlpPolicy", env, seed=0, device="cpu", **{**DEFAULT_SAC_KWARGS, **sac})
+        timer = Timer()
+        model.learn(learning_starts + measured_steps, callback=timer)
+        env.close()
+        sac_rates.append(measured_steps / (timer.end - timer.start))
+    return {"measured_steps": measured_steps, "net_arch": sac["policy_kwargs"]["net_arch"],
+            "acord_steps_per_s": acord_rates, "sac_steps_per_s": sac_rates,
+            "acord_over_sac": float(np.mean(acord_rates) / np.mean(sac_rates))}
+
+
+# -- plots ----------------------------------------------------------------------------------
+
+
+def plot_maps(maps: dict[str, Any], out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    levels = np.asarray(maps["levels"])
+    for shape, data in maps["shapes"].items():
+        means = np.asarray(data["means"])
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for o, other in enumerate(maps["others"]):
+            axes[0].plot(levels, 1000 * means[0, o], marker="o", label=f"k2 = {other:g}")
+            axes[1].plot(levels, np.degrees(means[1, o]), marker="o", label=f"k1 = {other:g}")
+        axes[0].set(xlabel="k1 (slider)", ylabel="press (mm)", title=f"press vs k1 ({shape})")
+        axes[1].set(xlabel="k2 (slider)", ylabel="pitch (deg)", title=f"pitch vs k2 ({shape})")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out / f"map_{shape}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def plot_step(controller: Controller, out: Path, seed: int = 3000) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+    for j, (name, unit, factor) in enumerate((("press", "mm", 1000.0),
+                                              ("pitch", "deg", math.degrees(1.0)))):
+        def inputs(t: float, j: int = j) -> np.ndarray:
+            k = np.full(2, 0.5)
+            k[j] = 0.2 if t < 3.0 else (0.8 if t < 7.0 else 0.2)
+            return k
+
+        r = drive(controller, "heart", seed, inputs)
+        t = np.arange(r["steps"]) * r["dt"]
+        axes[j].plot(t, factor * r[name], label=name)
+        ax2 = axes[j].twinx()
+        ax2.step(t, r["k"][:, j], color="gray", alpha=0.6, where="post", label=f"k{j + 1}")
+        ax2.set_ylabel(f"k{j + 1}")
+        axes[j].set(xlabel="t (s)", ylabel=f"{name} ({unit})", title=f"slider steps, {name}")
+    fig.tight_layout()
+    path = out / "step_response.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# -- report ---------------------------------------------------------------------------------
+
+
+def evaluate_all(out: Path, episodes: int = 10, library_episodes: int = 5,
+                 runner_seeds: Sequence[int] = (0, 1), throughput: bool = True) -> Path:
+    from acord_bench.controllers.acord import AcordController
+
+    started = time.perf_counter()
+    out = Path(out)
+    fig_dir = out / "acord"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    acord = AcordController()
+    figures: dict[str, Any] = {
+        "machine": {"platform": platform.platform(), "processor": platform.processor(),
+                    "python": platform.python_version(), "torch_threads": 1},
+        "completion": acord_completion(acord, episodes),
+        "maps": acord_maps(acord),
+        "step_response": step_response(acord),
+        "library": library_scores(library_episodes),
+        "runner": runner_episodes(["steady", "steps", "wide-narrow"], ["steady", "between"],
+                                  runner_seeds),
+        "training": training_costs(),
+    }
+    if throughput:
+        figures["throughput"] = painting_throughput()
+    plot_maps(figures["maps"], fig_dir)
+    plot_step(acord, fig_dir)
+    figures["eval_wall_time_s"] = time.perf_counter() - started
+    (fig_dir / "figures.json").write_text(json.dumps(_clean(figures), indent=1) + "\n")
+    path = out / "acord.md"
+    path.write_text(render_markdown(figures, fig_dir))
+    return path
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        return _clean(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _f(value: Any, fmt: str = ".2f") -> str:
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) \
+        else format(value, fmt)
+
+
+def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
+    c = fig["completion"]
+    lines = [
+        "# ACORD and the RL style library: measured on shapes never seen in training",
+        "",
+        "Generated by `python -m acord_bench.acord_eval --out results` "
+        f"(wall time {fig['eval_wall_time_s'] / 60:.1f} min) from `results/acord/figures.json`;"
+        " notes below the tables are from `results/acord/notes.md`.",
+        f"Machine: {fig['machine']['platform']}, 2-core CPU, one torch thread, no GPU.",
+        "Every policy was trained on generated shapes only (`PaintingEnv('random')`); the "
+        "heart and the house below are unseen.",
+        "",
+        "## ACORD completion under random k schedules",
+        "",
+        "k redrawn uniformly in [0, 1]^2 after holds of 1-3 s (piecewise constant), heart and "
+        f"house, {c['episodes']} episodes: **{c['completed']}/{c['episodes']} = "
+        f"{100 * c['completion']:.0f} %** completed without failure (target >= 95 %). "
+        f"Not completed, by cause: {c['not_completed_by_cause'] or 'none'}; "
+        f"mean episode length {c['mean_steps']:.0f} steps.",
+        "",
+        "## The k -> feature maps",
+        "",
+        "Each k swept over 11 levels with the other k held (0.5 for rho and range); feature = "
+        f"mean over the episode after {WARMUP_STEPS} steps (2 s). Range share: achieved span "
+        "over the style axis (press 0-10 mm, pitch 0-40 deg).",
+        "",
+        "| shape | feature | rho (other k = 0.5) | rho, other k = 0 / .25 / .5 / .75 / 1 |"
+        " span (other 0.5) | share of axis | smallest share over other k | lowest..highest |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for shape, data in fig["maps"]["shapes"].items():
+        for f in data["features"]:
+            unit, factor = ("mm", 1000.0) if f["feature"] == "press" else ("deg", 180 / math.pi)
+            rhos = " / ".join(_f(r) for r in f["rho_all_others"])
+            lines.append(
+                f"| {shape} | {f['feature']} | {_f(f['rho_other_0.5'])} | {rhos} | "
+                f"{factor * f['range_other_0.5']:.1f} {unit} | "
+                f"{100 * f['range_share_other_0.5']:.0f} % | {100 * f['min_range_share']:.0f} % |"
+                f" {factor * f['lowest']:.1f}..{factor * f['highest']:.1f} {unit} |")
+    lines += ["", "![learned map, heart](acord/map_heart.png)",
+              "![learned map, house](acord/map_house.png)", "",
+              "## Step response", "",
+              "Slider step 0.2 <-> 0.8 at t = 3 s (other k at 0.5); time from the step to 90 % "
+              "of the feature's change (final level = mean over the 0.5 s ending 2 s after the "
+              "step).", "", "| shape | feature | step | before | after | t90 (s) |",
+              "|---|---|---|---|---|---|"]
+    for r in fig["step_response"]["steps"]:
+        factor = 1000.0 if r["feature"] == "press" else 180 / math.pi
+        before = _f(None if r.get("before") is None else factor * r["before"], ".1f")
+        after = _f(None if r.get("after") is None else factor * r["after"], ".1f")
+        lines.append(f"| {r['shape']} | {r['feature']} | {r['from']} -> {r['to']} | "
+                     f"{before} | {after} | {_f(r.get('t90_s'))} |")
+    sr = fig["step_response"]
+    lines += ["", f"Median t90 {_f(sr['median_t90_s'])} s, worst {_f(sr['max_t90_s'])} s "
+              "(target: about 1 s). Physical floor: the action scale allows 20 mm/s of height "
+              "and 0.5 rad/s (29 deg/s) of pitch.", "",
+              "![step response](acord/step_response.png)", "",
+              "## Style library", "",
+              f"Tolerance: mean |press error| <= {fig['library']['tolerance']['press_mm']:.0f} mm"
+              f" and mean |pitch error| <= {fig['library']['tolerance']['pitch_deg']:.0f} deg, "
+              f"after the first {WARMUP_STEPS} steps; heart and house.", "",
+              "| style | target | achieved | press error | pitch error | within tolerance |"
+              " completion | episodes |", "|---|---|---|---|---|---|---|---|"]
+    for s in fig["library"]["styles"]:
+        lines.append(
+            f"| {s['style']} | {s['press_mm']:.0f} mm, {s['pitch_deg']:.0f} deg | "
+            f"{s['achieved_press_mm']:.1f} mm, {s['achieved_pitch_deg']:.1f} deg | "
+            f"{s['press_error_mm']:.2f} mm | {s['pitch_error_deg']:.1f} deg | "
+            f"{'yes' if s['within_tolerance'] else 'no'} | {100 * s['completion']:.0f} % | "
+            f"{s['episodes']} |")
+    lines += ["", "## Through the episode runner (simulated users, paint model, scoring)", "",
+              "| controller | shape | user | seeds | completed | coverage | consistency |"
+              " intent error |", "|---|---|---|---|---|---|---|---|"]
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for r in fig["runner"]:
+        groups.setdefault((r["controller"], r["shape"], r["user"]), []).append(r)
+    for (controller, shape, user), rows in groups.items():
+        lines.append(
+            f"| {controller} | {shape} | {user} | {len(rows)} | "
+            f"{sum(bool(r['success']) for r in rows)}/{len(rows)} | "
+            f"{np.mean([r['coverage'] for r in rows]):.2f} | "
+            f"{np.mean([r['consistency'] for r in rows]):.2f} | "
+            f"{np.mean([r['intent_error'] for r in rows]):.3f} |")
+    lines += ["", "## Training cost", "",
+              "One torch thread on the 2-core CPU (shared with other work); CPU minutes = wall "
+              "minutes of the one training process.", "",
+              "| policy | env steps | CPU minutes | steps/s | command |", "|---|---|---|---|---|"]
+    for t in fig["training"]:
+        lines.append(f"| {t['policy']} | {t['steps']} | {t['cpu_minutes']:.1f} | "
+                     f"{t['steps_per_s']:.0f} | `{t['command']}` |")
+    if "throughput" in fig:
+        th = fig["throughput"]
+        lines += ["", f"ACORD vs plain SAC on the painting env, measured in one run "
+                  f"({th['measured_steps']} learning steps each, nets {th['net_arch']}, "
+                  "alternating): ACORD "
+                  + ", ".join(f"{v:.0f}" for v in th["acord_steps_per_s"]) + " steps/s, SAC "
+                  + ", ".join(f"{v:.0f}" for v in th["sac_steps_per_s"])
+                  + f" steps/s (ratio {th['acord_over_sac']:.2f})."]
+    notes = fig_dir / "notes.md"
+    if notes.is_file():
+        lines += ["", notes.read_text().rstrip()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m acord_bench.acord_eval",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("results"))
+    parser.add_argument("--episodes", type=int, default=10,
+                        help="random-schedule episodes per shape")
+    parser.add_argument("--library-episodes", type=int, default=5, help="per shape and style")
+    parser.add_argument("--no-throughput", action="store_true")
+    args = parser.parse_args(argv)
+    path = evaluate_all(args.out, args.episodes, args.library_episodes,
+                        throughput=not args.no_throughput)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,102 @@
+"""``acord-bench train``: train ACORD, the style library or the walker ACORD on this CPU.
+
+``add_train_parser(subparsers)`` adds the ``train`` command with sub-commands ``acord``,
+``library`` and ``walker``. Every run shows a progress bar, writes TensorBoard logs and
+resumable checkpoints under ``--out`` and ends with a weights-only policy and its manifest;
+``--ship`` also copies the painting policies into ``policies/trained/`` (what the
+controllers load).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+__all__ = ["add_train_parser"]
+
+
+def _command(argv: list[str] | None = None) -> str:
+    words = sys.argv[1:] if argv is None else argv
+    return shlex.join(["acord-bench", *words])
+
+
+def _common(p: argparse.ArgumentParser, steps: int, out: str) -> None:
+    p.add_argument("--steps", type=int, default=steps, help=f"total env steps (default {steps})")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path(out), metavar="DIR", help="run directory")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the checkpoint in DIR (interrupted runs)")
+    p.add_argument("--checkpoint-every", type=int, default=25_000, metavar="STEPS")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def add_train_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``train {acord,library,walker}`` to a CLI's sub-parsers; return its parser."""
+    train = subparsers.add_parser(
+        "train", help="train ACORD, the RL style library or the walker ACORD",
+        description="Train a learned controller's policies on generated shapes (never the "
+                    "heart or the house). TensorBoard: tensorboard --logdir DIR/tensorboard")
+    which = train.add_subparsers(dest="train_what", metavar="{acord,library,walker}")
+    which.required = True
+
+    acord = which.add_parser("acord", help="the painting ACORD (k1 press, k2 pitch)")
+    _common(acord, 130_000, "runs/acord")
+    acord.add_argument("--ship", action="store_true",
+                       help="also copy the policy to policies/trained/acord.{pt,json}")
+    acord.set_defaults(func=_cmd_acord)
+
+    library = which.add_parser("library", help="the six style-library SAC policies")
+    _common(library, 20_000, "runs/library")
+    library.add_argument("--style", action="append", default=None, metavar="NAME",
+                         help="train only this preset (repeatable; default: all six)")
+    library.add_argument("--ship", action="store_true",
+                         help="also copy each policy to policies/trained/library-<style>.*")
+    library.set_defaults(func=_cmd_library)
+
+    walker = which.add_parser("walker", help="ACORD on BipedalWalker-v3 (k1 speed, k2 angle)")
+    _common(walker, 2_000_000, "runs/walker")
+    walker.set_defaults(func=_cmd_walker)
+    return train
+
+
+def _trained_dir() -> Path:
+    from acord_bench.policies.painting import shipped_policy_path
+
+    return shipped_policy_path("x").parent
+
+
+def _cmd_acord(args: argparse.Namespace) -> int:
+    from acord_bench.policies.painting import ACORD_POLICY_NAME, train_painting_acord
+
+    manifest = train_painting_acord(
+        args.steps, args.seed, args.out, resume=args.resume,
+        checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
+        ship_to=_trained_dir() / ACORD_POLICY_NAME if args.ship else None,
+        verbose=1, command=_command())
+    print(f"policy written: {manifest}")
+    return 0
+
+
+def _cmd_library(args: argparse.Namespace) -> int:
+    from acord_bench.policies.painting import train_library
+
+    manifests = train_library(
+        args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
+        checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
+        ship_to=_trained_dir() if args.ship else None, command=_command())
+    for manifest in manifests:
+        print(f"policy written: {manifest}")
+    return 0
+
+
+def _cmd_walker(args: argparse.Namespace) -> int:
+    from acord_bench.policies.walker import train_walker
+
+    manifest = train_walker(
+        args.steps, args.seed, args.out, resume=args.resume,
+        checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
+        command=_command())
+    print(f"policy written: {manifest}")
+    return 0

@@ -1,0 +1,74 @@
+"""The discrete RL style library: six SAC policies, one per preset; one pick before the run.
+
+The user chooses a preset from :meth:`StyleLibraryController.menu` (the shared presets of
+``styles.toml``); the policy trained for it then paints on its own, with no input after.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from acord_bench.controllers.acord import load_painting_policy, policy_observation_scale
+from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
+from acord_bench.controllers.styles import Style, load_styles
+from acord_bench.errors import AcordBenchError, CheckpointError
+from acord_bench.policies.checkpoint import DeterministicActor
+from acord_bench.policies.painting import library_policy_name
+
+__all__ = ["StyleLibraryController"]
+
+
+class StyleLibraryController(Controller):
+    """Six fixed-style SAC policies; ``reset(choice=i)`` picks preset ``i`` of :meth:`menu`.
+
+    :param policy_dir: Directory holding ``library-<style>.pt/.json`` (default: the shipped
+        policies).
+    :raises CheckpointError: if any of the six is missing, truncated or tampered with.
+    """
+
+    name = "library"
+    input_kind = InputKind.MENU
+    version = "1"
+
+    def __init__(self, policy_dir: str | Path | None = None) -> None:
+        super().__init__()
+        self.styles: tuple[Style, ...] = load_styles().presets
+        self.policies: list[DeterministicActor] = []
+        self.scales: list[np.ndarray] = []
+        for style in self.styles:
+            name = library_policy_name(style.name)
+            stem = None if policy_dir is None else Path(policy_dir) / name
+            actor = load_painting_policy(stem, name)
+            trained_for = actor.manifest.get("extra", {}).get("style")
+            if trained_for != style.name:
+                raise CheckpointError(
+                    f"library policy for {style.name!r} says it was trained for {trained_for!r}"
+                )
+            self.policies.append(actor)
+            self.scales.append(policy_observation_scale(actor, actor.obs_dim))
+        self.choice: int | None = None
+
+    def menu(self) -> list[Style]:
+        return list(self.styles)
+
+    def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
+        super().reset(task, seed, choice)
+        if choice is None:
+            raise AcordBenchError("the style library needs a menu choice: reset(..., choice=i)")
+        if not 0 <= int(choice) < len(self.policies):
+            raise AcordBenchError(
+                f"menu choice {choice} is out of range: pick 0..{len(self.policies) - 1}"
+            )
+        self.choice = int(choice)
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        if self.choice is None:
+            raise AcordBenchError("reset(..., choice=i) before act()")
+        base = np.asarray(obs, dtype=np.float32).reshape(-1)
+        action = self.policies[self.choice].act(base * self.scales[self.choice])
+        return np.clip(action, -1.0, 1.0)
+
+    def diagnostics(self) -> dict[str, float | list[float]]:
+        return {} if self.choice is None else {"choice": float(self.choice)}

@@ -1,0 +1,131 @@
+"""The painting ACORD instance and the style library: declarations, rewards, smoke training."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from acord_bench.controllers.styles import load_styles
+from acord_bench.errors import CheckpointError
+from acord_bench.policies.checkpoint import load_discriminators, load_policy
+from acord_bench.policies.painting import (
+    PAINTING_REWARD_KWARGS,
+    ScaledObservation,
+    StyleRewardWrapper,
+    make_painting_env,
+    observation_scale,
+    painting_failure,
+    painting_features,
+    painting_progress,
+    train_library_policy,
+    train_painting_acord,
+)
+from acord_bench.scenarios.env import PaintingEnv, observation_layout
+
+LAYOUT = observation_layout(2)
+TINY_SAC = {"learning_starts": 100, "batch_size": 32, "buffer_size": 2_000,
+            "policy_kwargs": {"net_arch": [16, 16]}}
+TINY_EVAL = {"eval_freq": 0, "levels": 2, "rollout_steps": 20, "warmup_steps": 5}
+
+
+@pytest.fixture(autouse=True)
+def _one_thread() -> None:
+    torch.set_num_threads(1)
+
+
+def test_features_are_press_and_pitch_both_k_up_is_more() -> None:
+    press, pitch = painting_features()
+    styles = load_styles()
+    assert (press.name, pitch.name) == ("press", "pitch")
+    assert press.direction == pitch.direction == 1
+    assert (press.low, press.high) == styles.press_range
+    assert (pitch.low, pitch.high) == styles.pitch_range
+    info = {"press": 0.004, "pitch": 0.3}
+    assert press.value(np.zeros(3), info) == pytest.approx(0.004)
+    assert pitch.value(np.zeros(3), info) == pytest.approx(0.3)
+
+
+def test_progress_is_action_xy_dot_offset_to_next_waypoint() -> None:
+    obs = np.zeros(LAYOUT["progress"].stop)
+    obs[LAYOUT["waypoints"]] = [0.01, 0.0, 0.02, 0.0]  # next waypoint ahead in +x
+    toward = np.array([1.0, 0.0, 0.0, 0.0])
+    assert painting_progress(obs, toward, obs, {}) > 0
+    assert painting_progress(obs, -toward, obs, {}) < 0
+    assert painting_progress(obs, np.array([0.0, 1.0, 1.0, 1.0]), obs, {}) == 0
+    assert painting_failure(obs, -100.0, True, False, {"failure": "workspace"})
+    assert not painting_failure(obs, -0.01, True, False, {"failure": None})
+
+
+def test_scaled_env_matches_the_scale_and_keeps_info() -> None:
+    env = make_painting_env("heart")
+    raw = PaintingEnv("heart", paint=False)
+    try:
+        assert isinstance(env, ScaledObservation)
+        obs, info = env.reset(seed=3)
+        raw_obs, _ = raw.reset(seed=3)
+        np.testing.assert_allclose(obs, raw_obs * observation_scale(), rtol=1e-5, atol=1e-6)
+        assert "press" in info and env.observation_space.contains(obs)
+    finally:
+        env.close()
+        raw.close()
+
+
+def test_style_reward_is_negative_and_follows_eq2_terms() -> None:
+    style = load_styles().get("medium-upright")
+    env = StyleRewardWrapper(make_painting_env("heart"), style)
+    try:
+        obs, _ = env.reset(seed=0)
+        rel = obs[LAYOUT["waypoints"]][:2]
+        toward = np.concatenate([rel / np.linalg.norm(rel), [0.0, 0.0]])
+        _, reward, *_ , info = env.step(toward)
+        expected = -PAINTING_REWARD_KWARGS["discriminator_scale"] * math.log(
+            info["style_error"] + PAINTING_REWARD_KWARGS["log_eps"])
+        assert reward == pytest.approx(expected)
+        assert reward < 0
+        _, reward, *_ = env.step(-toward)
+        assert reward == -PAINTING_REWARD_KWARGS["progress_penalty"]
+    finally:
+        env.close()
+
+
+def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(tmp_path: Path) -> None:
+    out = tmp_path / "acord"
+    manifest = train_painting_acord(300, seed=1, out_dir=out, progress_bar=False,
+                                    sac_kwargs=TINY_SAC, eval_kwargs=TINY_EVAL,
+                                    discriminator_kwargs={"hidden_sizes": (8, 8)},
+                                    ship_to=tmp_path / "shipped" / "acord")
+    actor = load_policy(manifest)
+    data = json.loads(manifest.read_text())
+    assert data["training"]["steps"] == 300 and data["training"]["seed"] == 1
+    assert data["extra"]["observation_scale"] == pytest.approx(observation_scale().tolist())
+    assert [f["name"] for f in data["behavior"]["features"]] == ["press", "pitch"]
+    assert actor.obs_dim == observation_scale().size + 2
+    assert load_discriminators(manifest).n_features == 2
+    action = actor.act(np.zeros(actor.obs_dim, np.float32))
+    assert action.shape == (4,) and np.all(np.abs(action) <= 1)
+    # Refuses to overwrite a run, continues it with resume.
+    with pytest.raises(CheckpointError, match="resume"):
+        train_painting_acord(400, seed=1, out_dir=out, progress_bar=False,
+                             sac_kwargs=TINY_SAC, eval_kwargs=TINY_EVAL)
+    resumed = train_painting_acord(400, seed=1, out_dir=out, resume=True, progress_bar=False,
+                                   sac_kwargs=TINY_SAC, eval_kwargs=TINY_EVAL,
+                                   discriminator_kwargs={"hidden_sizes": (8, 8)})
+    assert json.loads(resumed.read_text())["training"]["steps"] == 400
+
+
+def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None:
+    manifest = train_library_policy("heavy-tilted", 300, seed=2, out_dir=tmp_path / "lib",
+                                    eval_freq=0, eval_episodes=1, progress_bar=False,
+                                    sac_kwargs=TINY_SAC, ship_to=tmp_path / "shipped")
+    assert manifest == tmp_path / "shipped" / "library-heavy-tilted.json"
+    actor = load_policy(manifest)
+    data = actor.manifest
+    assert data["extra"]["style"] == "heavy-tilted"
+    assert data["training"]["steps"] == 300
+    assert {"completion", "style_error"} <= set(data["evaluation"]["scores"])
+    assert actor.obs_dim == observation_scale().size
