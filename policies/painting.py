@@ -3,9 +3,10 @@
 ACORD (:func:`make_painting_acord`, :func:`train_painting_acord`) declares two behaviour
 parameters, both "k up = more": ``k1`` -> press (how far the tip is pushed into the paper,
 ``info["press"]``, m) and ``k2`` -> pitch (brush tilt about the tip, ``info["pitch"]``, rad).
-Progress is ``h(s, a) = a_xy . (p_i - p_brush)`` (the commanded x-y velocity points at the next
-waypoint) and failures are the scene's (``info["failure"]``). Everything else is the general
-:class:`~acord_bench.policies.acord.Acord`.
+Progress is ``h(s, a) = a_xy . (p_i - p_brush)``, normalised and thresholded (the commanded
+x-y velocity must point at the next waypoint at 30 % of full speed or more, see
+:func:`painting_progress`) and failures are the scene's (``info["failure"]``). Everything else
+is the general :class:`~acord_bench.policies.acord.Acord`.
 
 The style library (:func:`train_library_policy`, :func:`train_library`) is six plain SAC
 policies, one per preset of ``styles.toml``, each rewarded with the same Eq. 2 shape as ACORD
@@ -160,6 +161,11 @@ class ScaledObservation(gym.ObservationWrapper):
         return scale_observation(observation, self.scale)
 
 
+#: Training episodes are cut at 600 steps (30 s; a heart takes about 12 s at 4 cm/s): a
+#: policy that stalls early in training then yields fresh starts instead of 1500 idle steps.
+TRAIN_MAX_STEPS = 600
+
+
 def make_painting_env(
     scenario: Any = RANDOM_SCENARIO, paint: bool = False, **env_kwargs: Any
 ) -> gym.Env:
@@ -167,17 +173,29 @@ def make_painting_env(
     return ScaledObservation(PaintingEnv(scenario, paint=paint, lookahead=LOOKAHEAD, **env_kwargs))
 
 
+def make_training_env() -> gym.Env:
+    """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`."""
+    return make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS)
+
+
 # -- the ACORD declarations ---------------------------------------------------------------
 
 
 def painting_press(obs: np.ndarray, info: dict[str, Any]) -> float:
-    """Feature s_1: how far the tip is pressed into the paper (m; negative: above it)."""
-    return float(info["press"])
+    """Feature s_1: how far the tip is pressed into the paper (m), clipped to the style axis.
+
+    Clipped because Eq. 1's range term spreads W over whatever the policy visits: with raw
+    values the first run's k1 spanned -35..+10 mm, mostly with the brush in the air. Clipped,
+    every press at or above the paper's surface reads 0 and the map is learned on 0-10 mm.
+    """
+    low, high = load_styles().press_range
+    return float(np.clip(info["press"], low, high))
 
 
 def painting_pitch(obs: np.ndarray, info: dict[str, Any]) -> float:
-    """Feature s_2: brush pitch about the tip (rad)."""
-    return float(info["pitch"])
+    """Feature s_2: brush pitch about the tip (rad), clipped to the style axis (0-40 deg)."""
+    low, high = load_styles().pitch_range
+    return float(np.clip(info["pitch"], low, high))
 
 
 def painting_features() -> list[BehaviorFeature]:
@@ -203,16 +221,26 @@ def painting_features() -> list[BehaviorFeature]:
     ]
 
 
+#: Share of full speed that the commanded x-y velocity must have toward the next waypoint.
+MIN_PROGRESS_SPEED = 0.3
+
+
 def painting_progress(
     obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any]
 ) -> float:
-    """h(s, a) = a_xy . (p_i - p_brush), from the observation the action was chosen on.
+    """h(s, a) = a_xy . (p_i - p_brush) / |p_i - p_brush| - 0.3, from the observation acted on.
 
-    The observation holds ``p_i - p_brush`` for the next waypoint (scaled by a positive
-    factor, which leaves the sign alone).
+    The paper's product ``a_xy . (p_i - p_brush)``, normalised by the distance and less a
+    threshold: with the raw product a policy learnt to creep (commanding almost zero speed
+    toward the waypoint keeps h > 0), and stalled for the rest of the episode, since with a
+    discount of 0.99 nothing beyond about 100 steps rewards finishing. Now h > 0 needs at least
+    30 % of full speed (2.4 cm/s) toward the next waypoint.
     """
     rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
-    return float(np.asarray(action, dtype=float)[:2] @ rel)
+    dist = float(np.linalg.norm(rel))
+    if dist < 1e-12:
+        return 1.0  # on the waypoint: any direction is fine
+    return float(np.asarray(action, dtype=float)[:2] @ rel) / dist - MIN_PROGRESS_SPEED
 
 
 def painting_failure(
@@ -236,7 +264,7 @@ def make_painting_acord(
 ) -> Acord:
     """An :class:`Acord` on generated painting shapes with the defaults above (overridable)."""
     return Acord(
-        make_painting_env,
+        make_training_env,
         painting_features(),
         progress=painting_progress,
         is_failure=painting_failure,
@@ -439,8 +467,8 @@ class StyleRewardWrapper(gym.Wrapper):
         return obs, shaped, terminated, truncated, info
 
 
-def _library_env(style: Style, scenario: Any = RANDOM_SCENARIO) -> gym.Env:
-    return StyleRewardWrapper(make_painting_env(scenario), style)
+def _library_env(style: Style) -> gym.Env:
+    return StyleRewardWrapper(make_training_env(), style)
 
 
 def evaluate_library_policy(

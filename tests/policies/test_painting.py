@@ -56,7 +56,10 @@ def test_progress_is_action_xy_dot_offset_to_next_waypoint() -> None:
     toward = np.array([1.0, 0.0, 0.0, 0.0])
     assert painting_progress(obs, toward, obs, {}) > 0
     assert painting_progress(obs, -toward, obs, {}) < 0
-    assert painting_progress(obs, np.array([0.0, 1.0, 1.0, 1.0]), obs, {}) == 0
+    assert painting_progress(obs, np.array([0.0, 1.0, 1.0, 1.0]), obs, {}) < 0
+    # Creeping toward it is no progress: at least 30 % of full speed is needed.
+    assert painting_progress(obs, 0.2 * toward, obs, {}) < 0
+    assert painting_progress(obs, 0.4 * toward, obs, {}) > 0
     assert painting_failure(obs, -100.0, True, False, {"failure": "workspace"})
     assert not painting_failure(obs, -0.01, True, False, {"failure": None})
 
