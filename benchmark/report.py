@@ -1,0 +1,635 @@
+"""The HTML report of a sweep: ``DIR/report/index.html`` with its pictures in ``report/img/``.
+
+Made from store rows alone (no episode is re-run): the leaderboard table, the paper-style
+consistency heatmaps (every painting of a condition layered after its best alignment onto the
+template), bar plots of every metric with their confidence intervals, a gallery of paintings
+and the provenance of the numbers. The page is a single file with inline CSS and relative
+links to local PNGs, so it works offline, copied elsewhere, or committed next to the results.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import math
+import re
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+from urllib.parse import quote
+
+import numpy as np
+import numpy.typing as npt
+
+from acord_bench.leaderboard import METRICS, Cell, summarise
+from acord_bench.store import EpisodeRow
+
+if TYPE_CHECKING:
+    from PIL import Image
+
+    from acord_bench.scoring import Alignment
+
+__all__ = ["aligned_density", "write_report"]
+
+BoolRaster = npt.NDArray[np.bool_]
+#: What :func:`acord_bench.leaderboard.summarise` returns.
+Table = dict[tuple[str, str], dict[str, Cell | int]]
+
+#: Around the template's bounding box, in pixels: 12 mm at 0.5 mm/px, twice the alignment
+#: search radius, so offset paintings still show whole in the frame.
+MARGIN_PX = 24
+HEAT_PX = 300
+THUMB_PX = 220
+PLOT_DPI = 90
+
+PAPER = (250, 248, 240)
+TEMPLATE_RED = np.array([220, 30, 30], dtype=np.float32)
+#: The template line is blended, not painted over, so the density under it stays readable.
+TEMPLATE_ALPHA = 0.7
+#: A sequential map without red, so the red template line stays legible on top of it;
+#: reversed so the pixels every painting agrees on are the darkest, stray strokes faint.
+HEAT_CMAP = "viridis_r"
+
+
+# -- templates --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Template:
+    raster: BoolRaster
+    resolution: float
+    box: tuple[int, int, int, int]  # top, left, bottom, right (exclusive), margin included
+    center: tuple[float, float]  # the centroid best_alignment rotates about
+
+
+class _Templates:
+    """One template raster per scenario string, built once the way the episode built it."""
+
+    def __init__(self) -> None:
+        self._cache: dict[str, _Template | str] = {}
+
+    def get(self, scenario: str) -> _Template | str:
+        """The template, or why it could not be built."""
+        if scenario not in self._cache:
+            try:
+                self._cache[scenario] = _build_template(scenario)
+            except Exception as exc:  # a report with a gap beats no report
+                self._cache[scenario] = f"{type(exc).__name__}: {exc}"
+        return self._cache[scenario]
+
+
+def _build_template(scenario: str) -> _Template:
+    from acord_bench.scenarios.env import PaintingEnv
+
+    env = PaintingEnv(scenario, paint=False)
+    try:
+        raster = np.asarray(env.template).astype(bool)
+        resolution = float(env.canvas.resolution)
+    finally:
+        env.close()
+    if not raster.any():
+        raise ValueError(f"scenario {scenario!r} has an empty template")
+    # Computed as best_alignment does, to the bit, so recorded alignments replay exactly.
+    center = np.argwhere(raster).astype(np.float64).mean(axis=0)
+    return _Template(raster, resolution, _box(raster, MARGIN_PX),
+                     (float(center[0]), float(center[1])))
+
+
+def _box(mask: BoolRaster, margin: int) -> tuple[int, int, int, int]:
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    h, w = mask.shape
+    return (max(0, int(rows[0]) - margin), max(0, int(cols[0]) - margin),
+            min(h, int(rows[-1]) + 1 + margin), min(w, int(cols[-1]) + 1 + margin))
+
+
+def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[int, ...]:
+    return (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+
+
+# -- heatmaps ---------------------------------------------------------------------------------
+
+
+def aligned_density(paintings: Iterable[BoolRaster], template: BoolRaster, *,
+                    resolution: float,
+                    recorded: Iterable[Alignment | None] | None = None,
+                    ) -> tuple[npt.NDArray[np.float32], list[float]]:
+    """Mean of the paintings, each moved by its best alignment onto ``template``.
+
+    ``recorded`` may give, per painting, the alignment its episode was scored with (or
+    None). One is used only if it reproduces its consistency exactly on this template; any
+    other painting gets a fresh search, so a stale record cannot bend the picture.
+
+    Returns the density (share of paintings covering each pixel after alignment, in [0, 1])
+    and each painting's consistency. With no paintings the density is all zeros.
+    """
+    from acord_bench.scoring import align_painting, best_alignment
+
+    total = np.zeros(template.shape, dtype=np.uint32)
+    n_template = int(np.count_nonzero(template))
+    hints = iter(recorded) if recorded is not None else None
+    scores = []
+    for paint in paintings:
+        hint = next(hints, None) if hints is not None else None
+        if not paint.any():
+            scores.append(0.0)  # nothing to move; the count still includes it
+            continue
+        aligned = None
+        if hint is not None:
+            aligned = align_painting(paint, hint, template.shape)
+            got = np.count_nonzero(aligned & template) / n_template
+            if abs(got - hint.consistency) > 1e-9:
+                aligned = None
+        if aligned is None:
+            hint = best_alignment(paint, template, resolution=resolution)
+            aligned = align_painting(paint, hint, template.shape)
+        scores.append(hint.consistency)
+        total += aligned
+    n = max(len(scores), 1)
+    return (total / n).astype(np.float32), scores
+
+
+def _recorded_alignment(row: EpisodeRow, tpl: _Template) -> Alignment | None:
+    """The alignment the runner scored ``row`` with, rebuilt from its scores."""
+    from acord_bench.scoring import Alignment
+
+    shift, angle = row.scores.get("alignment_shift_mm"), row.scores.get("alignment_angle_deg")
+    cons = row.scores.get("consistency")
+    if shift is None or angle is None or cons is None or len(shift) != 2:
+        return None
+    try:
+        shift_px = tuple(round(float(v) / 1000.0 / tpl.resolution) for v in shift)
+        return Alignment((int(shift_px[0]), int(shift_px[1])), float(angle), float(cons),
+                         float(row.scores.get("coverage") or 0.0), tpl.center,
+                         tpl.resolution)
+    except (TypeError, ValueError):
+        return None
+
+
+def _heat_lut() -> npt.NDArray[np.float32]:
+    import matplotlib
+
+    return (matplotlib.colormaps[HEAT_CMAP](np.linspace(0, 1, 256))[:, :3] * 255).astype(
+        np.float32)
+
+
+def _heat_image(density: npt.NDArray[np.float32], template: BoolRaster,
+                lut: npt.NDArray[np.float32]) -> npt.NDArray[np.uint8]:
+    img = np.empty(density.shape + (3,), dtype=np.float32)
+    img[:] = PAPER
+    painted = density > 0
+    img[painted] = lut[np.rint(density[painted] * 255).astype(np.intp)]
+    img[template] = (1 - TEMPLATE_ALPHA) * img[template] + TEMPLATE_ALPHA * TEMPLATE_RED
+    return img.astype(np.uint8)
+
+
+def _scale_image(lut: npt.NDArray[np.float32], width: int = 240,
+                 height: int = 14) -> npt.NDArray[np.uint8]:
+    strip = lut[np.linspace(0, 255, width).astype(np.intp)].astype(np.uint8)
+    return np.broadcast_to(strip, (height, width, 3)).copy()
+
+
+# -- PNGs -------------------------------------------------------------------------------------
+
+
+def _fit(img: npt.NDArray[np.uint8], box: Sequence[int], max_px: int) -> Image.Image:
+    from PIL import Image
+
+    top, left, bottom, right = box
+    im = Image.fromarray(np.ascontiguousarray(img[top:bottom, left:right]))
+    scale = max_px / max(im.size)
+    if scale < 1:
+        im = im.resize((max(1, round(im.width * scale)), max(1, round(im.height * scale))),
+                       Image.Resampling.LANCZOS)
+    return im
+
+
+def _save(im: Image.Image, path: Path, colors: int = 96) -> tuple[int, int]:
+    from PIL import Image
+
+    # A palette PNG is several times smaller than RGB, and these pictures have few colours.
+    small = im.convert("RGB").quantize(colors=colors, method=Image.Quantize.FASTOCTREE,
+                                       dither=Image.Dither.NONE)
+    small.save(path, optimize=True)
+    return im.size
+
+
+def _slug(*parts: str) -> str:
+    text = "_".join(parts)
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-.")[:60] or "x"
+    # Names that had to be changed (paths, spaces) get a hash so two cannot collide.
+    if slug != text:
+        slug += "-" + hashlib.sha1(text.encode()).hexdigest()[:8]
+    return slug
+
+
+def _bar_plot(key: str, title: str, higher: bool, table: Table, controllers: list[str],
+              scenarios: list[str], path: Path) -> tuple[int, int]:
+    # Agg directly, not pyplot: no global backend or figure state.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    groups = ["all", *scenarios]
+    fig = Figure(figsize=(4.4, 3.0), dpi=PLOT_DPI)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    width = 0.8 / len(groups)
+    colors = ["0.35", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink",
+              "tab:olive", "tab:cyan"]
+    x = np.arange(len(controllers))
+    for j, group in enumerate(groups):
+        cells = [table.get((c, group), {}).get(key) for c in controllers]
+        means = np.array([c.mean if c is not None else math.nan for c in cells])
+        err = np.array([[_nan0(c.mean - c.low), _nan0(c.high - c.mean)] if c is not None
+                        else [0.0, 0.0] for c in cells]).T
+        ax.bar(x + (j - (len(groups) - 1) / 2) * width, np.nan_to_num(means), width,
+               yerr=err, capsize=2, color=colors[j % len(colors)],
+               label="overall" if group == "all" else group, error_kw={"lw": 0.8})
+    ax.set_xticks(x, controllers, fontsize=8, rotation=20 if len(controllers) > 4 else 0)
+    ax.tick_params(axis="y", labelsize=8)
+    ax.set_title(f"{title} ({'higher' if higher else 'lower'} is better)", fontsize=9)
+    # Every metric is non-negative and the shares end at 1; with few seeds the t interval
+    # can be far wider than that, and would otherwise squash the bars. The table has it.
+    top = ax.get_ylim()[1]
+    means = [table[(c, g)][key].mean for g in groups for c in controllers if (c, g) in table]
+    finite = [m for m in means if not math.isnan(m)]
+    if key in _SHARES:
+        top = 1.05
+    elif finite:
+        top = min(top, 2.0 * max(finite) or 1.0)
+    ax.set_ylim(0, top)
+    ax.legend(fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.1),
+              ncols=len(groups))
+    ax.grid(axis="y", color="0.9", lw=0.6)
+    ax.set_axisbelow(True)
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+    fig.tight_layout()
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
+    return _save(Image.fromarray(rgba[..., :3]), path, colors=64)
+
+
+#: Metrics that are shares, in [0, 1].
+_SHARES = frozenset({"success", "coverage", "consistency", "style_range"})
+
+
+def _nan0(x: float) -> float:
+    return 0.0 if math.isnan(x) else max(0.0, x)
+
+
+# -- HTML -------------------------------------------------------------------------------------
+
+_CSS = """
+body { font: 14px/1.4 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #222;
+       background: #fff; margin: 0 auto; padding: 12px 20px 40px; max-width: 1400px; }
+h1 { font-size: 22px; margin: 8px 0 4px; } h2 { font-size: 18px; margin: 24px 0 6px;
+  border-bottom: 1px solid #ddd; } h3 { font-size: 15px; margin: 14px 0 4px; }
+nav a { margin-right: 12px; } .muted { color: #666; } code { font-size: 13px; }
+table.board { border-collapse: collapse; margin: 4px 0 10px; }
+table.board th, table.board td { border: 1px solid #ddd; padding: 3px 8px; text-align: right;
+  white-space: nowrap; }
+table.board th:first-child, table.board td:first-child { text-align: left; }
+table.board thead th { background: #f3f3f3; }
+td.best { background: #dcefd9; font-weight: 600; }
+table.grid { border-collapse: collapse; } table.grid td, table.grid th { padding: 4px;
+  vertical-align: top; text-align: center; } table.grid th.row { text-align: right;
+  padding-right: 10px; vertical-align: middle; }
+figure { margin: 0; } figcaption { font-size: 12px; color: #333; max-width: 320px; }
+.plots { display: flex; flex-wrap: wrap; gap: 8px; }
+.fail { color: #a40000; } .gap { color: #888; font-size: 12px; width: 200px; padding: 20px 0; }
+.scale { display: flex; align-items: center; gap: 6px; font-size: 12px; }
+table.errors { border-collapse: collapse; } table.errors td, table.errors th {
+  border: 1px solid #ddd; padding: 3px 6px; text-align: left; vertical-align: top; }
+table.errors td.reason { white-space: pre-wrap; font-family: monospace; font-size: 12px; }
+ul.prov { font-size: 13px; }
+"""
+
+
+def _e(text: object) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _inline(text: str) -> str:
+    """Escaped text with markdown's `code` spans kept (provenance lines come as markdown)."""
+    parts = str(text).split("`")
+    return "".join(f"<code>{_e(p)}</code>" if i % 2 else _e(p) for i, p in enumerate(parts))
+
+
+def _img(rel: str, size: tuple[int, int], alt: str) -> str:
+    # Sizes in the markup so the page lays out before the pictures load.
+    return (f'<img src="{quote(rel)}" width="{size[0]}" height="{size[1]}" '
+            f'alt="{_e(alt)}" loading="eager">')
+
+
+def _cell_text(cell: Cell, digits: int = 3) -> str:
+    return _e(cell.fmt(digits))
+
+
+def _cell_title(cell: Cell) -> str:
+    if math.isnan(cell.low):
+        return f"{cell.n_seeds} seed(s), no interval"
+    return f"95% CI [{cell.low:.4g}, {cell.high:.4g}] over {cell.n_seeds} seeds"
+
+
+def _order(table: Table, scenario: str) -> list[str]:
+    def key(c: str) -> tuple[float, str]:
+        value = table[(c, scenario)]["consistency"].mean
+        return (-(value if not math.isnan(value) else -1.0), c)
+
+    return sorted({c for (c, s) in table if s == scenario}, key=key)
+
+
+def _board_html(table: Table, scenario: str) -> str:
+    controllers = _order(table, scenario)
+    best: dict[str, float] = {}
+    for key, _, higher in METRICS:
+        means = [table[(c, scenario)][key].mean for c in controllers]
+        means = [m for m in means if not math.isnan(m)]
+        if means:
+            best[key] = max(means) if higher else min(means)
+    head = "".join(f"<th>{_e(t)}{' ↑' if h else ' ↓'}</th>" for _, t, h in METRICS)
+    out = [f'<table class="board"><thead><tr><th>controller</th><th>episodes</th>{head}'
+           "</tr></thead><tbody>"]
+    for c in controllers:
+        entry = table[(c, scenario)]
+        notes = []
+        if entry["errors"]:
+            notes.append(f"{entry['errors']} errors")
+        if entry["task_failures"]:
+            notes.append(f"{entry['task_failures']} failed")
+        episodes = f"{entry['episodes']}" + (f" ({', '.join(notes)})" if notes else "")
+        cells = []
+        for key, _, _ in METRICS:
+            cell = entry[key]
+            hit = key in best and not math.isnan(cell.mean) and math.isclose(
+                cell.mean, best[key], rel_tol=1e-9, abs_tol=1e-12)
+            cls = ' class="best"' if hit else ""
+            cells.append(f'<td{cls} title="{_e(_cell_title(cell))}">{_cell_text(cell)}</td>')
+        out.append(f"<tr><td>{_e(c)}</td><td>{_e(episodes)}</td>{''.join(cells)}</tr>")
+    out.append("</tbody></table>")
+    return "\n".join(out)
+
+
+@dataclass
+class _Gallery:
+    rel: str | None
+    size: tuple[int, int]
+    label: str
+    failure: str | None
+    zoomed: bool = False
+
+
+def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
+                 provenance: list[str]) -> Path:
+    """Write ``out_dir/report/index.html`` and its PNGs in ``out_dir/report/img/``.
+
+    Rows with status ``'error'`` (and rows without a painting) are listed with their reason
+    and left out of every picture; the table counts them as the leaderboard does. Returns the
+    path of ``index.html``.
+    """
+    from PIL import Image
+
+    from acord_bench.render import painting_image
+
+    report = Path(out_dir) / "report"
+    img_dir = report / "img"
+    img_dir.mkdir(parents=True, exist_ok=True)
+    for old in img_dir.glob("*.png"):  # pictures of conditions no longer in the rows
+        old.unlink()
+
+    rows = list(rows)
+    table = summarise(rows)
+    scenarios = sorted({s for (_, s) in table if s != "all"})
+    controllers = _order(table, "all")
+    users = sorted({r.user for r in rows})
+    templates = _Templates()
+    notes: list[str] = []
+
+    # Paintings per condition; each decoded once, here.
+    paints: dict[tuple[str, str], list[tuple[EpisodeRow, BoolRaster]]] = defaultdict(list)
+    for row in rows:
+        if row.status != "ok":
+            continue
+        paint = row.paint()
+        if paint is None:
+            notes.append(f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
+                         "no painting stored, left out of the pictures")
+            continue
+        tpl = templates.get(row.scenario)
+        if isinstance(tpl, _Template) and paint.shape != tpl.raster.shape:
+            notes.append(f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
+                         f"painting {paint.shape} does not match the template "
+                         f"{tpl.raster.shape}, left out of the pictures")
+            continue
+        paints[(row.controller, row.scenario)].append((row, paint))
+    for s in scenarios:
+        tpl = templates.get(s)
+        if isinstance(tpl, str):
+            notes.append(f"scenario {s}: no template ({tpl}); its pictures are left out")
+
+    lut = _heat_lut()
+    scale_rel = "img/heat_scale.png"
+    scale_size = _save(Image.fromarray(_scale_image(lut)), report / scale_rel)
+
+    # (2) heatmaps
+    heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]] = {}
+    for (c, s), members in paints.items():
+        tpl = templates.get(s)
+        if isinstance(tpl, str):
+            continue
+        density, _ = aligned_density(
+            (p for _, p in members), tpl.raster, resolution=tpl.resolution,
+            recorded=[_recorded_alignment(r, tpl) for r, _ in members])
+        rel = f"img/heat_{_slug(c, s)}.png"
+        size = _save(_fit(_heat_image(density, tpl.raster, lut), tpl.box, HEAT_PX),
+                     report / rel, colors=128)
+        heat[(c, s)] = (rel, size, len(members))
+
+    # (3) bar plots
+    plots = []
+    for key, name, higher in METRICS:
+        rel = f"img/bars_{key}.png"
+        size = _bar_plot(key, name, higher, table, controllers, scenarios, report / rel)
+        plots.append((rel, size, name))
+
+    # (4) gallery: the lowest seed of each controller x scenario x user
+    gallery: dict[tuple[str, str, str], _Gallery] = {}
+    for (c, s), members in paints.items():
+        tpl = templates.get(s)
+        if isinstance(tpl, str):
+            continue
+        first: dict[str, tuple[EpisodeRow, BoolRaster]] = {}
+        for row, paint in members:
+            if row.user not in first or row.seed < first[row.user][0].seed:
+                first[row.user] = (row, paint)
+        for u, (row, paint) in first.items():
+            box = tpl.box
+            zoomed = False
+            if paint.any():
+                wider = tuple(_union(box, _box(paint, 4)))
+                zoomed = wider != box
+                box = wider
+            rel = f"img/paint_{_slug(c, s, u)}.png"
+            size = _save(_fit(painting_image(paint, tpl.raster), box, THUMB_PX), report / rel)
+            label = (f"seed {row.seed} · coverage {_score(row, 'coverage')} · "
+                     f"consistency {_score(row, 'consistency')}")
+            failure = row.failure or (None if row.scores.get("success", True) else "failed")
+            gallery[(c, s, u)] = _Gallery(rel, size, label, failure, zoomed)
+    errors = [r for r in rows if r.status != "ok"]
+    for r in errors:
+        key = (r.controller, r.scenario, r.user)
+        if key not in gallery:
+            gallery[key] = _Gallery(None, (0, 0), "no painting", f"error: {r.failure}")
+
+    page = _page(title, provenance, rows, table, controllers, scenarios, users, heat,
+                 (scale_rel, scale_size), plots, gallery, errors, notes)
+    index = report / "index.html"
+    tmp = index.with_suffix(".html.tmp")
+    tmp.write_text(page, encoding="utf-8")
+    tmp.replace(index)
+    return index
+
+
+def _score(row: EpisodeRow, key: str) -> str:
+    value = row.scores.get(key)
+    return "n/a" if value is None or math.isnan(float(value)) else f"{float(value):.2f}"
+
+
+def _page(title: str, provenance: list[str], rows: list[EpisodeRow], table: Table,
+          controllers: list[str], scenarios: list[str], users: list[str],
+          heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]],
+          scale: tuple[str, tuple[int, int]], plots: list[tuple[str, tuple[int, int], str]],
+          gallery: dict[tuple[str, str, str], _Gallery], errors: list[EpisodeRow],
+          notes: list[str]) -> str:
+    seeds = sorted({r.seed for r in rows})
+    seed_text = (f"seeds {seeds[0]}–{seeds[-1]}" if seeds and seeds == list(
+        range(seeds[0], seeds[-1] + 1)) and len(seeds) > 1 else
+        "seeds " + ", ".join(map(str, seeds)) if seeds else "no seeds")
+    out = [
+        "<!doctype html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{_e(title)}</h1>",
+        f'<p class="muted">{len(rows)} episodes: {len(controllers)} controllers × '
+        f"{len(scenarios)} scenarios × {len(users)} users, {_e(seed_text)}; "
+        f"{len(errors)} could not run.</p>",
+        '<nav><a href="#leaderboard">leaderboard</a><a href="#heatmaps">consistency '
+        'heatmaps</a><a href="#plots">plots</a><a href="#gallery">paintings</a>'
+        '<a href="#errors">errors</a><a href="#provenance">provenance</a></nav>',
+        # (1)
+        '<section id="leaderboard"><h2>Leaderboard</h2>',
+        '<p class="muted">Means over seeds with the half-width of their 95% confidence '
+        "interval (Student's t over per-seed means); hover a cell for the interval. Sorted by "
+        "consistency; the best of each column is highlighted (↑ higher is better, ↓ lower "
+        "is better).</p>",
+        "<h3>Overall</h3>",
+        _board_html(table, "all"),
+    ]
+    for s in scenarios:
+        out += [f"<h3>{_e(s)}</h3>", _board_html(table, s)]
+    out.append("</section>")
+
+    # (2)
+    out += [
+        '<section id="heatmaps"><h2>Consistency heatmaps</h2>',
+        '<p class="muted">Every painting of a condition, moved by its best alignment (within '
+        "6 mm and 6°) onto the template and layered: the colour is the share of the "
+        "condition's paintings that cover a pixel, the red line is the template. A tight dark "
+        "band on the line is a consistent shape; spread or side branches show where shapes "
+        "differ once constant offsets are taken out. Rows are sorted by overall "
+        "consistency.</p>",
+        f'<div class="scale">0 {_img(scale[0], scale[1], "colour scale")} 1 (every '
+        "painting)</div>",
+        '<table class="grid"><thead><tr><th></th>'
+        + "".join(f"<th>{_e(s)}</th>" for s in scenarios) + "</tr></thead><tbody>",
+    ]
+    for rank, c in enumerate(controllers, 1):
+        overall = table[(c, "all")]["consistency"]
+        cells = []
+        for s in scenarios:
+            entry = table.get((c, s))
+            if (c, s) not in heat:
+                why = (f"{entry['errors']} of {entry['episodes']} episodes could not run"
+                       if entry and entry["errors"] else "no template or no stored painting")
+                cells.append(f'<td><div class="gap">no paintings: {_e(why)}</div></td>')
+                continue
+            rel, size, n = heat[(c, s)]
+            cons = entry["consistency"] if entry else None
+            caption = (f"consistency {_e(cons.fmt())}" if cons is not None else "")
+            cells.append(
+                f"<td><figure>{_img(rel, size, f'{c} on {s}: aligned paintings')}"
+                f"<figcaption>{_e(c)} on {_e(s)}: {caption} · {n} painting"
+                f"{'s' if n != 1 else ''}</figcaption></figure></td>")
+        out.append(f'<tr><th class="row">{rank}. {_e(c)}<br><span class="muted">'
+                   f"{_e(overall.fmt())}</span></th>{''.join(cells)}</tr>")
+    out.append("</tbody></table>")
+    if notes:
+        out.append('<ul class="muted">' + "".join(f"<li>{_e(n)}</li>" for n in notes)
+                   + "</ul>")
+    out.append("</section>")
+
+    # (3)
+    out += ['<section id="plots"><h2>Metrics</h2>',
+            '<p class="muted">Per controller, overall and per scenario; error bars are the '
+            "95% confidence intervals over seeds (none with a single seed).</p>",
+            '<div class="plots">']
+    out += [_img(rel, size, f"bar plot of {name}") for rel, size, name in plots]
+    out.append("</div></section>")
+
+    # (4)
+    out += ['<section id="gallery"><h2>Paintings</h2>',
+            '<p class="muted">One painting per controller, scenario and user (the lowest '
+            "seed that ran), with its scores and, if the episode failed, why.</p>"]
+    for s in scenarios:
+        out += [f"<h3>{_e(s)}</h3>", '<table class="grid"><thead><tr><th></th>'
+                + "".join(f"<th>{_e(u)}</th>" for u in users) + "</tr></thead><tbody>"]
+        for c in controllers:
+            cells = []
+            for u in users:
+                g = gallery.get((c, s, u))
+                if g is None:
+                    cells.append("<td></td>")
+                    continue
+                pic = (_img(g.rel, g.size, f"{c} on {s}, user {u}") if g.rel else
+                       '<div class="gap">no painting</div>')
+                fail = (f'<br><span class="fail">{_e(_first_line(g.failure))}</span>'
+                        if g.failure else "")
+                zoom = '<br><span class="muted">zoomed out to show all paint</span>' \
+                    if g.zoomed else ""
+                cells.append(f"<td><figure>{pic}<figcaption>{_e(c)} · {_e(u)}<br>"
+                             f"{_e(g.label)}{fail}{zoom}</figcaption></figure></td>")
+            out.append(f'<tr><th class="row">{_e(c)}</th>{"".join(cells)}</tr>')
+        out.append("</tbody></table>")
+    out.append("</section>")
+
+    # errors
+    out.append('<section id="errors"><h2>Episodes that could not run</h2>')
+    if errors:
+        out.append('<table class="errors"><thead><tr><th>controller</th><th>scenario</th>'
+                   "<th>user</th><th>seed</th><th>reason</th></tr></thead><tbody>")
+        for r in errors:
+            reason = (r.failure or "no reason recorded")[:2000]
+            out.append(f"<tr><td>{_e(r.controller)}</td><td>{_e(r.scenario)}</td>"
+                       f"<td>{_e(r.user)}</td><td>{r.seed}</td>"
+                       f'<td class="reason">{_e(reason)}</td></tr>')
+        out.append("</tbody></table>")
+    else:
+        out.append('<p class="muted">None: every episode ran.</p>')
+    out.append("</section>")
+
+    # (5)
+    out.append('<section id="provenance"><h2>Provenance</h2><ul class="prov">')
+    out += [f"<li>{_inline(line.removeprefix('- '))}</li>" for line in provenance
+            if line.strip()]
+    out.append("</ul></section></body></html>")
+    return "\n".join(out) + "\n"
+
+
+def _first_line(text: str | None) -> str:
+    line = (text or "").strip().splitlines()[0] if text and text.strip() else ""
+    return line[:200]

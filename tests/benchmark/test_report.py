@@ -1,0 +1,218 @@
+from __future__ import annotations
+
+import shutil
+import subprocess
+from functools import cache
+from html.parser import HTMLParser
+from pathlib import Path
+from urllib.parse import unquote, urlparse
+
+import numpy as np
+import pytest
+from PIL import Image
+from scipy.ndimage import binary_dilation
+
+from acord_bench.leaderboard import METRICS
+from acord_bench.report import aligned_density, write_report
+from acord_bench.scoring import best_alignment, coverage
+from acord_bench.store import EpisodeRow, pack_paint
+
+CHROMIUM = "/usr/bin/chromium"
+RED_MIN = 150  # the template red, blended or not, has R above this and G, B far below
+
+
+@cache
+def template(scenario: str) -> np.ndarray:
+    from acord_bench.scenarios.env import PaintingEnv
+
+    env = PaintingEnv(scenario, paint=False)
+    try:
+        return env.template.copy()
+    finally:
+        env.close()
+
+
+def _row(controller: str, scenario: str, user: str, seed: int,
+         paint: np.ndarray | None, *, error: str | None = None) -> EpisodeRow:
+    key = f"{controller}|{scenario}|{user}|{seed}|test"
+    if error is not None:
+        return EpisodeRow(key, controller, scenario, user, seed, "error", error, {}, {},
+                          {}, "1", None)
+    assert paint is not None
+    tpl = template(scenario)
+    alignment = best_alignment(paint, tpl)
+    success = bool(paint.any())
+    rng = np.random.default_rng(seed)
+    scores = {
+        "coverage": coverage(paint, tpl), "consistency": alignment.consistency,
+        "success": success, "failure": None if success else "timeout",
+        "intent_error": float(rng.uniform(0.05, 0.3)), "effort": float(rng.uniform(1, 5)),
+        "style_range": float(rng.uniform(0.2, 0.8)),
+        "alignment_shift_mm": [1000 * s for s in alignment.shift_m],
+        "alignment_angle_deg": alignment.angle_deg,
+    }
+    return EpisodeRow(key, controller, scenario, user, seed, "ok", scores["failure"], scores,
+                      {"paint_shape": list(paint.shape)}, {"acord-bench": "test"}, "1",
+                      pack_paint(paint))
+
+
+def _rows() -> list[EpisodeRow]:
+    """Two fake controllers on heart and house: 'steady' paints the shape with small
+    constant offsets, 'wobbly' larger offsets, one empty painting and one error row."""
+    rows = []
+    for scenario in ("heart", "house"):
+        thick = binary_dilation(template(scenario), iterations=2)
+        for u, user in enumerate(("careful", "noisy")):
+            for seed in (0, 1):
+                rows.append(_row("steady", scenario, user, seed,
+                                 np.roll(thick, (seed + u, -seed), axis=(0, 1))))
+                if scenario == "heart" and user == "noisy" and seed == 0:
+                    rows.append(_row("wobbly", scenario, user, seed, None,
+                                     error="RuntimeError: boom in the plug-in"))
+                elif scenario == "house" and user == "noisy" and seed == 0:
+                    rows.append(_row("wobbly", scenario, user, seed, np.zeros_like(thick)))
+                else:
+                    shifted = np.roll(thick, (8 * (seed + 1), 5 - 9 * u), axis=(0, 1))
+                    # Part of the shape only, so the heatmap's density varies.
+                    shifted[: shifted.shape[0] // 2 + 20 * u] = False
+                    rows.append(_row("wobbly", scenario, user, seed, shifted | (
+                        template(scenario) if seed else False)))
+    return rows
+
+
+class _Links(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.srcs: list[str] = []
+        self.hrefs: list[str] = []
+        self.ids: set[str] = set()
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        for name, value in attrs:
+            if value is None:
+                continue
+            if name == "src":
+                self.srcs.append(value)
+            elif name == "href":
+                self.hrefs.append(value)
+            elif name == "id":
+                self.ids.add(value)
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sweep")
+    return write_report(_rows(), out, title="Test leaderboard",
+                        provenance=["- acord-bench `0.1.0`, git `abc123`", "seeds 0, 1",
+                                    "command: `acord-bench run --seeds 2`"])
+
+
+def test_aligned_density_layers_offset_copies_onto_the_template() -> None:
+    tpl = template("heart")
+    copies = [np.roll(tpl, shift, axis=(0, 1)) for shift in ((0, 0), (4, -3), (-5, 2))]
+    density, scores = aligned_density(copies, tpl, resolution=0.0005)
+    assert scores == [1.0, 1.0, 1.0]
+    assert density.max() == pytest.approx(1.0)
+    assert density[tpl].mean() == pytest.approx(1.0)
+    assert density[~tpl].sum() == 0
+    empty, scores = aligned_density([np.zeros_like(tpl)], tpl, resolution=0.0005)
+    assert scores == [0.0] and not empty.any()
+
+
+def test_report_files_and_local_links(report: Path) -> None:
+    assert report.name == "index.html" and report.parent.name == "report"
+    text = report.read_text(encoding="utf-8")
+    assert "http://" not in text and "https://" not in text
+    links = _Links()
+    links.feed(text)
+    assert links.srcs, "the report shows no images"
+    for ref in links.srcs + links.hrefs:
+        if ref.startswith("#"):
+            assert ref[1:] in links.ids, f"anchor {ref} has no target"
+            continue
+        parsed = urlparse(ref)
+        assert not parsed.scheme and not parsed.netloc and not ref.startswith("/"), ref
+        assert (report.parent / unquote(parsed.path)).is_file(), f"{ref} does not exist"
+    img = report.parent / "img"
+    names = {p.name for p in img.glob("*.png")}
+    assert {f"bars_{key}.png" for key, _, _ in METRICS} <= names
+    heat = sorted(n for n in names if n.startswith("heat_") and n != "heat_scale.png")
+    gallery = sorted(n for n in names if n.startswith("paint_"))
+    assert len(heat) == 4  # 2 controllers x 2 scenarios
+    assert len(gallery) == 8  # x 2 users, one painting each
+    assert {f"img/{n}" for n in names} == set(links.srcs), "every picture is on the page"
+    for path in img.glob("*.png"):
+        assert path.stat().st_size < 120_000, f"{path.name} is not compact"
+    for name in heat:
+        pixels = np.asarray(Image.open(img / name).convert("RGB")).astype(int)
+        red = (pixels[..., 0] > RED_MIN) & (pixels[..., 0] - pixels[..., 1:].max(-1) > 90)
+        assert red.sum() > 200, f"{name} lacks the red template line"
+        assert max(Image.open(img / name).size) <= 300
+    # The error row is listed with its reason; the empty painting's task failure is shown.
+    assert "RuntimeError: boom in the plug-in" in text
+    assert "timeout" in text
+    assert "command: <code>acord-bench run --seeds 2</code>" in text
+    assert text.count('class="best"') >= len(METRICS)
+
+
+def test_report_rewrite_drops_stale_pictures(tmp_path: Path) -> None:
+    rows = _rows()
+    write_report(rows, tmp_path, title="t", provenance=[])
+    write_report([r for r in rows if r.controller == "steady"], tmp_path, title="t",
+                 provenance=[])
+    names = [p.name for p in (tmp_path / "report" / "img").glob("*.png")]
+    assert names and not any("wobbly" in n for n in names)
+
+
+def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> None:
+    if shutil.which(CHROMIUM) is None:
+        pytest.fail(f"{CHROMIUM} not found: the report's render test needs Chromium; install "
+                    "it with `apt-get install -y chromium` (Debian's package)")
+    shot = tmp_path / "shot.png"
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+           "--no-first-run", "--disable-background-networking", "--disable-component-update",
+           "--disable-sync", "--hide-scrollbars", f"--user-data-dir={tmp_path / 'profile'}",
+           "--window-size=1280,2000", f"--screenshot={shot}", report.resolve().as_uri()]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+    except subprocess.TimeoutExpired:
+        pytest.fail("headless Chromium did not finish within 120 s")
+    assert shot.is_file(), f"no screenshot; chromium said:\n{proc.stderr[-2000:]}"
+    pixels = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    assert pixels.shape[:2] == (2000, 1280)
+    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    colourful = (pixels.max(-1) - pixels.min(-1)) > 40
+    # Only the PNGs bring many saturated colours: the page's own CSS has a handful.
+    distinct = np.unique(pixels[colourful].reshape(-1, 3), axis=0)
+    assert len(distinct) > 200, f"only {len(distinct)} distinct colours: images missing?"
+    red = (r > RED_MIN) & (r - np.maximum(g, b) > 90)
+    assert red.sum() > 1000, "the red template line is not visible"
+    # The leaderboard sits at the top: dark text pixels there, and the top band is far
+    # from uniform, unlike a blank or error page.
+    top = pixels[:600]
+    text_px = (top.max(-1) < 90).sum()
+    assert text_px > 2000, f"only {text_px} text pixels where the table should be"
+    bands = [pixels[y:y + 100].std() for y in range(0, 2000, 100)]
+    assert sum(s > 10 for s in bands) >= 10, f"mostly blank page: band std {bands}"
+
+
+def test_aligned_density_replays_recorded_alignments_and_checks_them(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import acord_bench.scoring as scoring
+
+    tpl = template("house")
+    paint = np.roll(binary_dilation(tpl), (5, -4), axis=(0, 1))
+    found = best_alignment(paint, tpl)
+    expected, _ = aligned_density([paint], tpl, resolution=0.0005)
+    searches = []
+    real = scoring.best_alignment
+    monkeypatch.setattr(scoring, "best_alignment",
+                        lambda *a, **k: searches.append(1) or real(*a, **k))
+    density, scores = aligned_density([paint], tpl, resolution=0.0005, recorded=[found])
+    assert not searches and scores == [found.consistency]
+    np.testing.assert_array_equal(density, expected)
+    # A record that does not reproduce its score on this template is searched again.
+    stale = scoring.Alignment((0, 0), 0.0, found.consistency, 0.0, found.center_px)
+    density, scores = aligned_density([paint], tpl, resolution=0.0005, recorded=[stale])
+    assert searches == [1] and scores == [found.consistency]
+    np.testing.assert_array_equal(density, expected)
