@@ -277,6 +277,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     _add_regression(sub)
     _add_condition_report(sub)
+    from acord_bench.train_cli import add_train_parser
+
+    add_train_parser(sub)
     return parser
 
 
