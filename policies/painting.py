@@ -173,9 +173,35 @@ def make_painting_env(
     return ScaledObservation(PaintingEnv(scenario, paint=paint, lookahead=LOOKAHEAD, **env_kwargs))
 
 
+class RandomStart(gym.Wrapper):
+    """Starts each training episode at a random press and pitch within the style axes.
+
+    Why: a run that always started 4 mm above the paper never found the paper in 30k steps;
+    above it the (clipped) press feature is flat, so nothing rewarded going down. Starts spread
+    over the axes put every style in the replay buffer from the first episode.
+    """
+
+    def __init__(self, env: gym.Env, height_range: tuple[float, float] = (-0.010, 0.004)) -> None:
+        super().__init__(env)
+        self.height_range = height_range
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        base = self.env.unwrapped
+        if seed is not None:
+            # Seed the base env first so the start draws below are reproducible.
+            self.env.reset(seed=seed)
+        rng = base.np_random
+        base.start_height = float(rng.uniform(*self.height_range))
+        pitch = float(rng.uniform(*load_styles().pitch_range))
+        return self.env.reset(options={**(options or {}), "pitch": pitch})
+
+
 def make_training_env() -> gym.Env:
-    """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`."""
-    return make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS)
+    """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
+    starting style (:class:`RandomStart`)."""
+    return RandomStart(make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS))
 
 
 # -- the ACORD declarations ---------------------------------------------------------------
