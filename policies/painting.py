@@ -15,16 +15,20 @@ but with the known style error in place of a discriminator (see :class:`StyleRew
 Training only ever sees generated shapes (``PaintingEnv("random")``), never the heart or the
 house, and runs without the paint model (``paint=False``), which the rewards do not need.
 
-Reward shaping (Eq. 2 kept, its terms scaled; the reasons):
+Reward shaping (Eq. 2 kept, its terms scaled; what the first runs taught):
 
-* ``log_eps = 1.5``: the match term ``-log(|W - k| + 1.5)`` is negative at every step (at most
-  ``-log 1.5``), so finishing the shape sooner is always worth more than creeping along with
-  ``h`` barely above zero; it still spans ``log(2.5 / 1.5) = 0.51`` between a perfect and the
-  worst match, and is nearly linear in the error (no spike at a perfect match for SAC to chase).
-* ``discriminator_scale = 3``: a step costs between 1.2 and 2.7.
-* ``failure_scale = 10``: with negative step rewards an early crash must cost more than the
-  rest of the episode (about 130 discounted), or ending it would be the optimum.
-* ``c = 10``: not moving toward the next waypoint costs several steps' worth.
+* Positive match term, ``-log(|W - k| + 0.05)`` (0.05 to 3.0 per step), failures at the env's
+  -100/-60/-20, ``c = 5``. A variant with ``log_eps = 1.5`` (every step negative, so that
+  finishing pays) needed a failure scale of 10 to rule out crashing on purpose, and then learnt
+  to lift the brush away from the press limit rather than use the press axis.
+* The progress heuristic is thresholded (:func:`painting_progress`): with the raw product a
+  policy crept at almost zero speed, which kept ``h > 0`` and stalled the tracing; with a
+  positive match term that loophole would also be the best way to make an episode last.
+* Features are soft-clipped to the style axes (:func:`soft_clip`, slope 0.1 outside): with raw
+  values Eq. 1's range term spread W over whatever the policy visited (press -35..+10 mm,
+  mostly in the air); a hard clip made the air flat, and the policy never found the paper.
+* Training episodes start at a random press and pitch (:class:`RandomStart`) so every style
+  is in the replay buffer from the first episode.
 
 Observations are rescaled (:func:`observation_scale`) so that millimetres of press and of
 waypoint offset are numbers of order one for the networks; the controllers apply the same
@@ -108,10 +112,10 @@ PAINTING_DISCRIMINATOR_KWARGS: dict[str, Any] = {
     "learning_rate": 3e-4,
 }
 PAINTING_REWARD_KWARGS: dict[str, Any] = {
-    "progress_penalty": 10.0,
-    "discriminator_scale": 3.0,
-    "log_eps": 1.5,
-    "failure_scale": 10.0,
+    "progress_penalty": 5.0,
+    "discriminator_scale": 1.0,
+    "log_eps": 0.05,
+    "failure_scale": 1.0,
 }
 PAINTING_EVAL_KWARGS: dict[str, Any] = {
     "eval_freq": 10_000,
@@ -176,12 +180,12 @@ def make_painting_env(
 class RandomStart(gym.Wrapper):
     """Starts each training episode at a random press and pitch within the style axes.
 
-    Why: a run that always started 4 mm above the paper never found the paper in 30k steps;
-    above it the (clipped) press feature is flat, so nothing rewarded going down. Starts spread
-    over the axes put every style in the replay buffer from the first episode.
+    Why: a run that always started 4 mm above the paper never found the paper in 30k steps
+    (with a hard-clipped press nothing rewarded going down). Starts spread over the axes put
+    every style in the replay buffer from the first episode.
     """
 
-    def __init__(self, env: gym.Env, height_range: tuple[float, float] = (-0.010, 0.004)) -> None:
+    def __init__(self, env: gym.Env, height_range: tuple[float, float] = (-0.008, 0.003)) -> None:
         super().__init__(env)
         self.height_range = height_range
 
@@ -207,21 +211,31 @@ def make_training_env() -> gym.Env:
 # -- the ACORD declarations ---------------------------------------------------------------
 
 
-def painting_press(obs: np.ndarray, info: dict[str, Any]) -> float:
-    """Feature s_1: how far the tip is pressed into the paper (m), clipped to the style axis.
+#: Slope of a feature outside its style axis (see :func:`soft_clip`).
+OUTSIDE_SLOPE = 0.1
 
-    Clipped because Eq. 1's range term spreads W over whatever the policy visits: with raw
-    values the first run's k1 spanned -35..+10 mm, mostly with the brush in the air. Clipped,
-    every press at or above the paper's surface reads 0 and the map is learned on 0-10 mm.
-    """
+
+def soft_clip(value: float, low: float, high: float, slope: float = OUTSIDE_SLOPE) -> float:
+    """Identity on [low, high], slope ``slope`` outside: strictly increasing, so a monotone W
+    still sees which way is up, while values far outside the axis no longer stretch Eq. 1's
+    range over themselves."""
+    if value < low:
+        return low + slope * (value - low)
+    if value > high:
+        return high + slope * (value - high)
+    return value
+
+
+def painting_press(obs: np.ndarray, info: dict[str, Any]) -> float:
+    """Feature s_1: how far the tip is pressed into the paper (m), soft-clipped to 0-10 mm."""
     low, high = load_styles().press_range
-    return float(np.clip(info["press"], low, high))
+    return soft_clip(float(info["press"]), low, high)
 
 
 def painting_pitch(obs: np.ndarray, info: dict[str, Any]) -> float:
-    """Feature s_2: brush pitch about the tip (rad), clipped to the style axis (0-40 deg)."""
+    """Feature s_2: brush pitch about the tip (rad), soft-clipped to 0-40 deg."""
     low, high = load_styles().pitch_range
-    return float(np.clip(info["pitch"], low, high))
+    return soft_clip(float(info["pitch"]), low, high)
 
 
 def painting_features() -> list[BehaviorFeature]:

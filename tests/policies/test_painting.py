@@ -48,6 +48,9 @@ def test_features_are_press_and_pitch_both_k_up_is_more() -> None:
     info = {"press": 0.004, "pitch": 0.3}
     assert press.value(np.zeros(3), info) == pytest.approx(0.004)
     assert pitch.value(np.zeros(3), info) == pytest.approx(0.3)
+    # Outside the axes the features go on rising, ten times more slowly.
+    assert press.value(np.zeros(3), {"press": -0.010, "pitch": 0}) == pytest.approx(-0.001)
+    assert pitch.value(np.zeros(3), {"press": 0, "pitch": -0.5}) == pytest.approx(-0.05)
 
 
 def test_progress_is_action_xy_dot_offset_to_next_waypoint() -> None:
@@ -78,7 +81,7 @@ def test_scaled_env_matches_the_scale_and_keeps_info() -> None:
         raw.close()
 
 
-def test_style_reward_is_negative_and_follows_eq2_terms() -> None:
+def test_style_reward_follows_eq2_terms() -> None:
     style = load_styles().get("medium-upright")
     env = StyleRewardWrapper(make_painting_env("heart"), style)
     try:
@@ -89,7 +92,6 @@ def test_style_reward_is_negative_and_follows_eq2_terms() -> None:
         expected = -PAINTING_REWARD_KWARGS["discriminator_scale"] * math.log(
             info["style_error"] + PAINTING_REWARD_KWARGS["log_eps"])
         assert reward == pytest.approx(expected)
-        assert reward < 0
         _, reward, *_ = env.step(-toward)
         assert reward == -PAINTING_REWARD_KWARGS["progress_penalty"]
     finally:
