@@ -1,0 +1,140 @@
+"""Measure the sweep: wall times (1 vs N workers, local vs Ray) and a SIGKILL-and-resume run.
+
+    python -m acord_bench.sweep_bench --out results/sweep.md
+
+Every run is a real ``acord-bench run`` subprocess on the default matrix (or the one given),
+into its own fresh directory; the tables of the runs are compared cell by cell.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from acord_bench.machine import describe_machine
+
+
+def _count(db: Path) -> int:
+    try:
+        with sqlite3.connect(db, timeout=1) as con:
+            return int(con.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+    except sqlite3.OperationalError:
+        return 0
+
+
+def _keys(db: Path) -> list[str]:
+    with sqlite3.connect(db) as con:
+        return [k for (k,) in con.execute("SELECT key FROM episodes")]
+
+
+def _run(args: list[str], out: Path) -> float:
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "acord_bench.cli", "run", *args, "--no-report",
+                    "--out", str(out)], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    return time.perf_counter() - start
+
+
+def _scores(db: Path) -> dict[str, dict]:
+    """Every episode's scores, without its wall time (the one thing that may differ)."""
+    with sqlite3.connect(db) as con:
+        rows = dict(con.execute("SELECT key, scores FROM episodes"))
+    out = {}
+    for key, text in rows.items():
+        scores = json.loads(text)
+        scores.pop("wall_time_s", None)
+        out[key] = scores
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("results/sweep.md"))
+    parser.add_argument("--matrix", nargs=argparse.REMAINDER, default=[],
+                        help="extra `acord-bench run` options for the matrix")
+    args = parser.parse_args(argv)
+    matrix = list(args.matrix)
+    workers = os.cpu_count() or 1
+    lines = ["# The sweep: wall time, scale-out and resume", "",
+             f"Made by `python -m acord_bench.sweep_bench --out {args.out}` on "
+             f"{describe_machine()}. Matrix: `acord-bench run {' '.join(matrix) or '(defaults)'}`"
+             " (without the HTML report, which is timed separately below).", ""]
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        t1 = _run([*matrix, "--workers", "1"], root / "w1")
+        tn = _run([*matrix, "--workers", str(workers)], root / "wn")
+        rerun = _run([*matrix, "--workers", str(workers)], root / "wn")
+        try:
+            import ray  # noqa: F401
+
+            tray = _run([*matrix, "--backend", "ray"], root / "ray")
+        except ImportError:
+            tray = float("nan")
+        n = _count(root / "w1" / "results.sqlite")
+        same_workers = _scores(root / "w1" / "results.sqlite") == _scores(
+            root / "wn" / "results.sqlite")
+        same_ray = (tray == tray) and _scores(root / "ray" / "results.sqlite") == _scores(
+            root / "wn" / "results.sqlite")
+
+        # SIGKILL half way, then the same command again.
+        killed = root / "killed"
+        cmd = [sys.executable, "-m", "acord_bench.cli", "run", *matrix, "--no-report",
+               "--workers", str(workers), "--out", str(killed)]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while _count(killed / "results.sqlite") < n // 2 and proc.poll() is None:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        at_kill = _count(killed / "results.sqlite")
+        t_resume = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        t_resume = time.perf_counter() - t_resume
+        keys = _keys(killed / "results.sqlite")
+        same_killed = _scores(killed / "results.sqlite") == _scores(root / "wn" / "results.sqlite")
+        csv_equal = ((killed / "results.csv").read_text()
+                     == (root / "wn" / "results.csv").read_text())
+
+        # the report on its own
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "acord_bench.cli", "run", *matrix, "--out",
+                        str(root / "wn")], check=True, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
+        t_report = time.perf_counter() - start
+
+    lines += [
+        f"{n} episodes.", "",
+        "| run | wall time (s) | episodes/s |",
+        "|---|---|---|",
+        f"| local, 1 worker | {t1:.1f} | {n / t1:.2f} |",
+        f"| local, {workers} workers | {tn:.1f} | {n / tn:.2f} |",
+        f"| Ray (local cluster, {workers} CPUs) | {tray:.1f} | {n / tray:.2f} |",
+        f"| re-run of the finished sweep | {rerun:.1f} | (nothing to run) |",
+        f"| leaderboard + HTML report from the finished store | {t_report:.1f} | |",
+        "",
+        f"Speed-up from 1 to {workers} workers: {t1 / tn:.2f}x.",
+        "",
+        f"- 1 worker and {workers} workers give identical scores for every episode: "
+        f"{same_workers}.",
+        f"- Ray and the local backend give identical scores for every episode: {same_ray}.",
+        f"- SIGKILL after {at_kill} of {n} episodes, then the same command again "
+        f"({t_resume:.1f} s to finish): {len(keys)} rows, {len(set(keys))} distinct "
+        f"(no duplicates: {len(keys) == len(set(keys)) == n}); every episode's scores equal "
+        f"the uninterrupted run's: {same_killed}; results.csv byte-identical: {csv_equal}.",
+        "",
+    ]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
