@@ -1,0 +1,112 @@
+"""The learned controllers: shipped policies load (sha256-checked) and run in the runner."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acord_bench.controllers.acord import AcordController
+from acord_bench.controllers.base import InputKind, TaskInfo
+from acord_bench.controllers.library import StyleLibraryController
+from acord_bench.controllers.registry import controller_class
+from acord_bench.controllers.styles import load_styles
+from acord_bench.errors import AcordBenchError, CheckpointError
+from acord_bench.policies.painting import shipped_policy_path
+from acord_bench.runner import run_episode
+from acord_bench.scenarios.env import PaintingEnv
+
+TRAINED = shipped_policy_path("acord").parent
+
+
+def _copy_trained(tmp_path: Path) -> Path:
+    target = tmp_path / "trained"
+    shutil.copytree(TRAINED, target)
+    return target
+
+
+def test_registered_under_their_names() -> None:
+    assert controller_class("acord") is AcordController
+    assert controller_class("library") is StyleLibraryController
+    assert AcordController.input_kind is InputKind.SLIDERS
+    assert StyleLibraryController.input_kind is InputKind.MENU
+
+
+def test_acord_runs_an_episode_with_a_slider_user() -> None:
+    result = run_episode("acord", "heart", "steps", seed=0)
+    assert result.config["input_kind"] == "sliders"
+    assert not str(result.scores["failure"] or "").startswith("controller_error")
+    assert result.scores["steps"] > 0
+    assert np.isfinite(result.trace["input"]).all()
+
+
+def test_library_runs_an_episode_with_a_menu_user() -> None:
+    result = run_episode("library", "house", "steady", seed=0)
+    assert result.config["input_kind"] == "menu"
+    assert result.config["menu_choice"] in range(6)
+    assert not str(result.scores["failure"] or "").startswith("controller_error")
+    assert result.scores["steps"] > 0
+
+
+def test_library_menu_is_the_shared_presets_and_needs_a_choice() -> None:
+    controller = StyleLibraryController()
+    assert [s.name for s in controller.menu()] == load_styles().names()
+    env = PaintingEnv("heart", paint=False)
+    try:
+        obs, _ = env.reset(seed=0)
+        task = TaskInfo.from_env(env)
+        with pytest.raises(AcordBenchError, match="choice"):
+            controller.reset(task, 0, None)
+        with pytest.raises(AcordBenchError, match="out of range"):
+            controller.reset(task, 0, 6)
+        controller.reset(task, 0, 2)
+        action = controller.act(obs, None)
+        assert action.shape == (4,) and np.all(np.abs(action) <= 1)
+    finally:
+        env.close()
+
+
+def test_sliders_out_of_range_are_clipped_with_a_warning() -> None:
+    controller = AcordController()
+    env = PaintingEnv("heart", paint=False)
+    try:
+        obs, _ = env.reset(seed=0)
+        controller.reset(TaskInfo.from_env(env), 0)
+        with pytest.warns(UserWarning, match="outside"):
+            clipped = controller.act(obs, np.array([1.5, -0.2]))
+        np.testing.assert_array_equal(controller.k, [1.0, 0.0])
+        inside = controller.act(obs, np.array([1.0, 0.0]))
+        np.testing.assert_allclose(clipped, inside)
+        assert np.all(np.abs(inside) <= 1)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("damage", ["flip", "truncate", "missing"])
+def test_acord_damaged_policy_is_a_checkpoint_error(tmp_path: Path, damage: str) -> None:
+    trained = _copy_trained(tmp_path)
+    weights = trained / "acord.pt"
+    data = weights.read_bytes()
+    if damage == "flip":
+        middle = len(data) // 2
+        weights.write_bytes(data[:middle] + bytes([data[middle] ^ 0xFF]) + data[middle + 1:])
+    elif damage == "truncate":
+        weights.write_bytes(data[: len(data) // 3])
+    else:
+        weights.unlink()
+    with pytest.raises(CheckpointError):
+        AcordController(policy=trained / "acord")
+
+
+@pytest.mark.parametrize("damage", ["tamper", "missing"])
+def test_library_damaged_policy_is_a_checkpoint_error(tmp_path: Path, damage: str) -> None:
+    trained = _copy_trained(tmp_path)
+    weights = trained / "library-medium-tilted.pt"
+    if damage == "tamper":
+        weights.write_bytes(weights.read_bytes() + b"\0")
+    else:
+        (trained / "library-medium-tilted.json").unlink()
+    with pytest.raises(CheckpointError):
+        StyleLibraryController(policy_dir=trained)
