@@ -12,6 +12,11 @@ from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserIn
 from acord_bench.scenarios.env import ActionScale, observation_layout
 
 
+def _cos(a: np.ndarray, b: np.ndarray) -> float:
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    return 1.0 if na < 1e-12 or nb < 1e-12 else float(a @ b) / (na * nb)
+
+
 class ScriptedTracer:
     """Proportional tracing of the next waypoint at ``speed``, holding ``press`` and ``pitch``.
 
@@ -22,26 +27,57 @@ class ScriptedTracer:
 
     def __init__(self, press: float = 0.004, pitch: float = 0.0, *, speed: float = 0.04,
                  style_gain: float = 8.0, action_scale: ActionScale = ActionScale(),
-                 lookahead: int = 2) -> None:
+                 lookahead: int = 2, control_dt: float = 0.05, corner_deg: float = 25.0,
+                 corner_precision: float = 0.0005) -> None:
         self.press, self.pitch, self.speed = press, pitch, speed
         self.style_gain = style_gain
         self.scale = action_scale.as_array()
         self.layout = observation_layout(lookahead)
+        self.control_dt = control_dt
+        self.corner_cos = float(np.cos(np.radians(corner_deg)))
+        self.corner_precision = corner_precision
         self._settled = False
+        self._corner: np.ndarray | None = None
+        self._heading: np.ndarray | None = None
 
     def reset(self) -> None:
         self._settled = False
+        self._corner = None
+        self._heading = None
 
     def xy_velocity(self, obs: np.ndarray) -> np.ndarray:
-        """The tracing velocity (m/s) toward the next waypoint."""
-        rel = obs[self.layout["waypoints"]][:2].astype(float)
+        """The tracing velocity (m/s) toward the next waypoint.
+
+        The task counts a waypoint reached a few mm before the tip is on it; at a sharp
+        corner (a turn of more than ``corner_deg``) the tracer still goes all the way into
+        the corner before turning, so the stroke keeps the corner instead of cutting it.
+        """
+        tip = obs[self.layout["tip_position"]][:2].astype(float)
+        wps = obs[self.layout["waypoints"]].astype(float).reshape(-1, 2)
+        target = tip + wps[0]
+        if self._heading is not None and self._corner is None:
+            new_dir = target - self._heading
+            old_dir = self._heading - tip
+            if not np.allclose(target, self._heading) and np.linalg.norm(old_dir) > \
+                    self.corner_precision and _cos(old_dir, new_dir) < self.corner_cos:
+                self._corner = self._heading  # the task moved on before we reached it
+        if self._corner is not None:
+            if np.linalg.norm(self._corner - tip) > self.corner_precision:
+                return self._toward(self._corner - tip, self.speed)
+            self._corner = None
+        self._heading = target
+        rel = wps[0]
+        # Slow down only when the next waypoint is the last one (identical lookahead points).
+        last = np.allclose(wps[0], wps[-1])
+        dist = float(np.linalg.norm(rel))
+        return self._toward(rel, min(self.speed, 4.0 * dist) if last else self.speed)
+
+    def _toward(self, rel: np.ndarray, speed: float) -> np.ndarray:
         dist = float(np.linalg.norm(rel))
         if dist < 1e-9:
             return np.zeros(2)
-        # Slow down only when the next waypoint is the last one (identical lookahead points).
-        last = np.allclose(obs[self.layout["waypoints"]][:2], obs[self.layout["waypoints"]][-2:])
-        speed = min(self.speed, 4.0 * dist) if last else self.speed
-        return rel / dist * speed
+        # never overshoot the point within one control step
+        return rel / dist * min(speed, dist / self.control_dt)
 
     def style_velocity(self, obs: np.ndarray, press: float, pitch: float) -> np.ndarray:
         """Height and pitch rates (m/s, rad/s) that bring the brush to ``press``/``pitch``."""
