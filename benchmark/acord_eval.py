@@ -129,8 +129,9 @@ def acord_maps(controller: Controller, levels: int = 11,
                seed: int = 2000) -> dict[str, Any]:
     """Feature means over a grid: ``grid[j][o][l]`` = feature j at k_j = level l, other k = o."""
     styles = load_styles()
-    span = np.array([styles.press_range[1] - styles.press_range[0],
-                     styles.pitch_range[1] - styles.pitch_range[0]])
+    lo = np.array([styles.press_range[0], styles.pitch_range[0]])
+    hi = np.array([styles.press_range[1], styles.pitch_range[1]])
+    span = hi - lo
     grid = np.linspace(0.0, 1.0, levels)
     out: dict[str, Any] = {"levels": grid.tolist(), "others": list(others), "shapes": {}}
     for shape in SHAPES:
@@ -152,6 +153,10 @@ def acord_maps(controller: Controller, levels: int = 11,
                 "range_other_0.5": float(np.ptp(rows[mid])),
                 "range_share_other_0.5": float(np.ptp(rows[mid]) / span[j]),
                 "min_range_share": float(min(np.ptp(r) for r in rows) / span[j]),
+                # The part of the span that lies on the style axis (a press below 0 mm is the
+                # brush in the air, a pitch below 0 deg leans the other way).
+                "in_axis_share_other_0.5": float(np.ptp(np.clip(rows[mid], lo[j], hi[j]))
+                                                 / span[j]),
                 "lowest": float(rows.min()),
                 "highest": float(rows.max()),
             })
@@ -381,30 +386,53 @@ def plot_step(controller: Controller, out: Path, seed: int = 3000) -> Path:
 # -- report ---------------------------------------------------------------------------------
 
 
+SECTIONS = ("completion", "maps", "step_response", "library", "runner", "training",
+            "throughput")
+
+
 def evaluate_all(out: Path, episodes: int = 10, library_episodes: int = 5,
-                 runner_seeds: Sequence[int] = (0, 1), throughput: bool = True) -> Path:
+                 runner_seeds: Sequence[int] = (0, 1), throughput: bool = True,
+                 sections: Sequence[str] | None = None) -> Path:
+    """Measure ``sections`` (default: all) and write the report; sections not measured are
+    taken from an earlier ``figures.json`` in ``out/acord``."""
     from acord_bench.controllers.acord import AcordController
 
     started = time.perf_counter()
     out = Path(out)
     fig_dir = out / "acord"
     fig_dir.mkdir(parents=True, exist_ok=True)
+    wanted = set(SECTIONS if sections is None else sections)
+    unknown = wanted - set(SECTIONS)
+    if unknown:
+        raise ValueError(f"unknown sections {sorted(unknown)}; known: {list(SECTIONS)}")
+    if not throughput:
+        wanted.discard("throughput")
+    previous = fig_dir / "figures.json"
+    figures: dict[str, Any] = json.loads(previous.read_text()) if previous.is_file() else {}
+    missing = set(SECTIONS[:-1]) - wanted - set(figures)
+    if missing:
+        raise ValueError(f"no earlier figures for {sorted(missing)}: measure them too")
     acord = AcordController()
-    figures: dict[str, Any] = {
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "python": platform.python_version(), "torch_threads": 1},
-        "completion": acord_completion(acord, episodes),
-        "maps": acord_maps(acord),
-        "step_response": step_response(acord),
-        "library": library_scores(library_episodes),
-        "runner": runner_episodes(["steady", "steps", "wide-narrow"], ["steady", "between"],
-                                  runner_seeds),
-        "training": training_costs(),
+    figures["machine"] = {"platform": platform.platform(), "processor": platform.processor(),
+                          "python": platform.python_version(), "torch_threads": 1}
+    measure: dict[str, Callable[[], Any]] = {
+        "completion": lambda: acord_completion(acord, episodes),
+        "maps": lambda: acord_maps(acord),
+        "step_response": lambda: step_response(acord),
+        "library": lambda: library_scores(library_episodes),
+        "runner": lambda: runner_episodes(["steady", "steps", "wide-narrow"],
+                                          ["steady", "between"], runner_seeds),
+        "training": training_costs,
+        "throughput": painting_throughput,
     }
-    if throughput:
-        figures["throughput"] = painting_throughput()
-    plot_maps(figures["maps"], fig_dir)
-    plot_step(acord, fig_dir)
+    for name in SECTIONS:
+        if name in wanted:
+            figures[name] = measure[name]()
+    figures = _clean(figures)
+    if "maps" in wanted:
+        plot_maps(figures["maps"], fig_dir)
+    if "step_response" in wanted:
+        plot_step(acord, fig_dir)
     figures["eval_wall_time_s"] = time.perf_counter() - started
     (fig_dir / "figures.json").write_text(json.dumps(_clean(figures), indent=1) + "\n")
     path = out / "acord.md"
@@ -456,8 +484,9 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
         "over the style axis (press 0-10 mm, pitch 0-40 deg).",
         "",
         "| shape | feature | rho (other k = 0.5) | rho, other k = 0 / .25 / .5 / .75 / 1 |"
-        " span (other 0.5) | share of axis | smallest share over other k | lowest..highest |",
-        "|---|---|---|---|---|---|---|---|",
+        " span (other 0.5) | span / axis | on-axis span / axis | smallest span / axis over "
+        "other k | lowest..highest |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for shape, data in fig["maps"]["shapes"].items():
         for f in data["features"]:
@@ -466,7 +495,9 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
             lines.append(
                 f"| {shape} | {f['feature']} | {_f(f['rho_other_0.5'])} | {rhos} | "
                 f"{factor * f['range_other_0.5']:.1f} {unit} | "
-                f"{100 * f['range_share_other_0.5']:.0f} % | {100 * f['min_range_share']:.0f} % |"
+                f"{100 * f['range_share_other_0.5']:.0f} % | "
+                f"{100 * f.get('in_axis_share_other_0.5', float('nan')):.0f} % | "
+                f"{100 * f['min_range_share']:.0f} % |"
                 f" {factor * f['lowest']:.1f}..{factor * f['highest']:.1f} {unit} |")
     lines += ["", "![learned map, heart](acord/map_heart.png)",
               "![learned map, house](acord/map_house.png)", "",
@@ -541,9 +572,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="random-schedule episodes per shape")
     parser.add_argument("--library-episodes", type=int, default=5, help="per shape and style")
     parser.add_argument("--no-throughput", action="store_true")
+    parser.add_argument("--sections", default=None,
+                        help=f"comma-separated subset of {','.join(SECTIONS)} to measure; the "
+                             "rest come from the earlier figures.json")
     args = parser.parse_args(argv)
+    sections = None if args.sections is None else [t for t in args.sections.split(",") if t]
     path = evaluate_all(args.out, args.episodes, args.library_episodes,
-                        throughput=not args.no_throughput)
+                        throughput=not args.no_throughput, sections=sections)
     print(f"wrote {path}")
     return 0
 
