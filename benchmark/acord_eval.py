@@ -118,10 +118,12 @@ def acord_completion(controller: Controller, episodes: int, seed: int = 1000) ->
             "mean_steps": float(np.mean([r["steps"] for r in runs]))}
 
 
-def _held_feature(controller: Controller, shape: str, k: np.ndarray, seed: int) -> np.ndarray:
+def _held_feature(controller: Controller, shape: str, k: np.ndarray,
+                  seed: int) -> tuple[np.ndarray, bool]:
     result = drive(controller, shape, seed, lambda t: k)
     keep = slice(WARMUP_STEPS, None) if result["steps"] > WARMUP_STEPS + 10 else slice(None)
-    return np.array([result["press"][keep].mean(), result["pitch"][keep].mean()])
+    completed = result["success"] and result["failure"] is None
+    return np.array([result["press"][keep].mean(), result["pitch"][keep].mean()]), completed
 
 
 def acord_maps(controller: Controller, levels: int = 11,
@@ -136,12 +138,15 @@ def acord_maps(controller: Controller, levels: int = 11,
     out: dict[str, Any] = {"levels": grid.tolist(), "others": list(others), "shapes": {}}
     for shape in SHAPES:
         means = np.zeros((2, len(others), levels))
+        completed = []
         for j in range(2):
             for o, other in enumerate(others):
                 for li, level in enumerate(grid):
                     k = np.array([other, other], dtype=np.float32)
                     k[j] = level
-                    means[j, o, li] = _held_feature(controller, shape, k, seed)[j]
+                    values, ok = _held_feature(controller, shape, k, seed)
+                    means[j, o, li] = values[j]
+                    completed.append(ok)
         mid = others.index(0.5) if 0.5 in others else len(others) // 2
         per_feature = []
         for j, name in enumerate(("press", "pitch")):
@@ -160,7 +165,9 @@ def acord_maps(controller: Controller, levels: int = 11,
                 "lowest": float(rows.min()),
                 "highest": float(rows.max()),
             })
-        out["shapes"][shape] = {"means": means.tolist(), "features": per_feature}
+        out["shapes"][shape] = {"means": means.tolist(), "features": per_feature,
+                                "held_k_completion": float(np.mean(completed)),
+                                "held_k_episodes": len(completed)}
     return out
 
 
@@ -499,6 +506,11 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
                 f"{100 * f.get('in_axis_share_other_0.5', float('nan')):.0f} % | "
                 f"{100 * f['min_range_share']:.0f} % |"
                 f" {factor * f['lowest']:.1f}..{factor * f['highest']:.1f} {unit} |")
+    held = [f"{shape} {100 * d['held_k_completion']:.0f} % of {d['held_k_episodes']}"
+            for shape, d in fig["maps"]["shapes"].items() if "held_k_completion" in d]
+    if held:
+        lines += ["", "Completion without failure in these sweep episodes (k held constant "
+                  "for the whole episode): " + ", ".join(held) + "."]
     lines += ["", "![learned map, heart](acord/map_heart.png)",
               "![learned map, house](acord/map_house.png)", "",
               "## Step response", "",
