@@ -134,3 +134,22 @@ def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None
     assert data["training"]["steps"] == 300
     assert {"completion", "style_error"} <= set(data["evaluation"]["scores"])
     assert actor.obs_dim == observation_scale().size
+
+
+def test_train_parser_has_the_three_commands(tmp_path: Path) -> None:
+    import argparse
+
+    from acord_bench.train_cli import add_train_parser
+
+    parser = argparse.ArgumentParser(prog="acord-bench")
+    add_train_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["train", "acord", "--steps", "10", "--seed", "3",
+                              "--out", str(tmp_path), "--resume", "--ship"])
+    assert (args.steps, args.seed, args.out, args.resume, args.ship) == (10, 3, tmp_path,
+                                                                          True, True)
+    args = parser.parse_args(["train", "library", "--style", "light-upright",
+                              "--style", "heavy-tilted"])
+    assert args.style == ["light-upright", "heavy-tilted"] and not args.resume
+    assert parser.parse_args(["train", "walker", "--steps", "5"]).steps == 5
+    for args in (parser.parse_args(["train", w]) for w in ("acord", "library", "walker")):
+        assert callable(args.func)
