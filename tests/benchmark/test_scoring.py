@@ -8,6 +8,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 import pytest
+
 from acord_bench.scoring import (
     Alignment,
     align_painting,
