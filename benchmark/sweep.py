@@ -111,6 +111,18 @@ def run_job(job: Job) -> EpisodeRow:
                       job.controller_version, pack_paint(result.paint))
 
 
+def _one_thread_per_worker() -> None:
+    """Episodes are small: one BLAS/torch thread each, so N workers use N cores, not N^2."""
+    import os
+
+    os.environ["OMP_NUM_THREADS"] = "1"
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a dependency
+        return
+    torch.set_num_threads(1)
+
+
 def _run_job_payload(payload: dict[str, Any]) -> dict[str, Any]:
     # Plain dicts cross process and Ray boundaries without pickling our classes' identity.
     row = run_job(Job(**payload))
@@ -148,6 +160,7 @@ def run_sweep(jobs: Sequence[Job], store: ResultsStore, *, workers: int = 2,
             _run_ray(todo, record, address)
         elif backend == "local":
             if workers <= 1:
+                _one_thread_per_worker()
                 for job in todo:
                     record(_run_job_payload(_payload(job)))
             else:
@@ -167,7 +180,8 @@ def _run_pool(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
     pending = list(todo)
     while pending:
         crashed: list[Job] = []
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                 initializer=_one_thread_per_worker) as pool:
             futures: dict[Future, Job] = {pool.submit(_run_job_payload, _payload(j)): j
                                           for j in pending}
             pending = []
@@ -182,7 +196,8 @@ def _run_pool(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
         # A worker died (a segfault, the OOM killer). Run each job it may have held alone,
         # so the one that kills its process is recorded as an error and the rest still run.
         for job in crashed:
-            with ProcessPoolExecutor(max_workers=1, mp_context=context) as solo:
+            with ProcessPoolExecutor(max_workers=1, mp_context=context,
+                                     initializer=_one_thread_per_worker) as solo:
                 try:
                     record(solo.submit(_run_job_payload, _payload(job)).result())
                 except BrokenProcessPool:
