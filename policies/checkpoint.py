@@ -564,3 +564,35 @@ class TrainingCheckpointCallback(BaseCallback):
     def _on_training_end(self) -> None:
         if self.save_on_end:
             save_training_checkpoint(self.acord, self.run_dir)
+
+
+def refuse_existing_checkpoint(out_dir: Path, resume: bool) -> None:
+    """Raise unless ``out_dir`` is free for a new run (or ``resume`` asks to continue it)."""
+    if not resume and has_training_checkpoint(out_dir):
+        raise CheckpointError(
+            f"{out_dir} already holds a training checkpoint: pass --resume (resume=True) to "
+            "continue it, or choose another directory"
+        )
+
+
+def train_resumably(acord: Any, out_dir: Path, steps: int, *, resume: bool,
+                    checkpoint_every: int, progress_bar: bool, tb_log_name: str) -> Any:
+    """Train ``acord`` to ``steps`` env steps in all, resuming ``out_dir``'s checkpoint when
+    asked; checkpoint every ``checkpoint_every`` steps and once more after a final
+    evaluation, which it returns (a ``BehaviorEvaluation``)."""
+    resumed = resume and load_training_checkpoint(acord, out_dir)
+    remaining = steps - acord.num_timesteps
+    if remaining > 0:
+        acord.learn(
+            remaining,
+            # The final checkpoint is written below, after the final evaluation.
+            callback=TrainingCheckpointCallback(acord, out_dir, checkpoint_every,
+                                                save_on_end=False),
+            progress_bar=progress_bar,
+            reset_num_timesteps=not resumed,
+            tb_log_name=tb_log_name,
+        )
+    if not acord.evaluations or acord.evaluations[-1].timesteps != acord.num_timesteps:
+        acord.evaluate()
+    save_training_checkpoint(acord, out_dir)
+    return acord.evaluations[-1]

@@ -63,11 +63,9 @@ from acord_bench.policies.acord import (
     TqdmProgressBar,
 )
 from acord_bench.policies.checkpoint import (
-    TrainingCheckpointCallback,
-    has_training_checkpoint,
-    load_training_checkpoint,
+    refuse_existing_checkpoint,
     save_policy,
-    save_training_checkpoint,
+    train_resumably,
 )
 from acord_bench.scenarios.env import RANDOM_SCENARIO, PaintingEnv, observation_layout
 
@@ -392,11 +390,7 @@ def train_painting_acord(
         is refused rather than overwritten.
     """
     out_dir = Path(out_dir)
-    if not resume and has_training_checkpoint(out_dir):
-        raise CheckpointError(
-            f"{out_dir} already holds a training checkpoint: pass --resume to continue it, "
-            "or choose another directory"
-        )
+    refuse_existing_checkpoint(out_dir, resume)
     out_dir.mkdir(parents=True, exist_ok=True)
     acord = make_painting_acord(
         seed=seed,
@@ -410,22 +404,9 @@ def train_painting_acord(
         torch_threads=torch_threads,
     )
     try:
-        resumed = resume and load_training_checkpoint(acord, out_dir)
-        remaining = steps - acord.num_timesteps
-        if remaining > 0:
-            acord.learn(
-                remaining,
-                callback=TrainingCheckpointCallback(
-                    acord, out_dir, checkpoint_every, save_on_end=False
-                ),
-                progress_bar=progress_bar,
-                reset_num_timesteps=not resumed,
-                tb_log_name="acord_painting",
-            )
-        if not acord.evaluations or acord.evaluations[-1].timesteps != acord.num_timesteps:
-            acord.evaluate()
-        save_training_checkpoint(acord, out_dir)
-        final = acord.evaluations[-1]
+        final = train_resumably(acord, out_dir, steps, resume=resume,
+                                checkpoint_every=checkpoint_every, progress_bar=progress_bar,
+                                tb_log_name="acord_painting")
         scores = {
             "shapes": "generated (training distribution, other seeds)",
             "rho": dict(zip(final.feature_names, final.rho, strict=True)),

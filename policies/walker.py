@@ -43,14 +43,11 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
-from acord_bench.errors import CheckpointError
 from acord_bench.policies.acord import DEFAULT_SAC_KWARGS, Acord, BehaviorFeature
 from acord_bench.policies.checkpoint import (
-    TrainingCheckpointCallback,
-    has_training_checkpoint,
-    load_training_checkpoint,
+    refuse_existing_checkpoint,
     save_policy,
-    save_training_checkpoint,
+    train_resumably,
 )
 
 __all__ = [
@@ -201,11 +198,7 @@ def train_walker(
     :param command: Recorded in the manifest (default: the equivalent ``python -m`` command).
     """
     out_dir = Path(out_dir)
-    if not resume and has_training_checkpoint(out_dir):
-        raise CheckpointError(
-            f"{out_dir} already holds a training checkpoint: pass resume=True (--resume) to "
-            "continue it, or choose another directory"
-        )
+    refuse_existing_checkpoint(out_dir, resume)
     out_dir.mkdir(parents=True, exist_ok=True)
     acord = make_walker_acord(
         seed=seed,
@@ -221,23 +214,9 @@ def train_walker(
         torch_threads=torch_threads,
     )
     try:
-        resumed = resume and load_training_checkpoint(acord, out_dir)
-        remaining = steps - acord.num_timesteps
-        if remaining > 0:
-            acord.learn(
-                remaining,
-                # The final checkpoint is written below, after the final evaluation.
-                callback=TrainingCheckpointCallback(
-                    acord, out_dir, checkpoint_every, save_on_end=False
-                ),
-                progress_bar=progress_bar,
-                reset_num_timesteps=not resumed,
-                tb_log_name="acord_walker",
-            )
-        if not acord.evaluations or acord.evaluations[-1].timesteps != acord.num_timesteps:
-            acord.evaluate()
-        save_training_checkpoint(acord, out_dir)
-        final = acord.evaluations[-1]
+        final = train_resumably(acord, out_dir, steps, resume=resume,
+                                checkpoint_every=checkpoint_every, progress_bar=progress_bar,
+                                tb_log_name="acord_walker")
         scores = {
             "rho": dict(zip(final.feature_names, final.rho, strict=True)),
             "feature_range": dict(zip(final.feature_names, final.spread, strict=True)),
