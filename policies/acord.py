@@ -98,6 +98,7 @@ _DEFAULT_DISCRIMINATOR_KWARGS: dict[str, Any] = {
     "hidden_sizes": (64, 64),
     "learning_rate": 1e-4,
     "range_eps": 1e-2,
+    "anchor_weight": 0.0,
     "update_every": 250,
     "gradient_steps": 1,
     "batch_size": 256,
@@ -804,6 +805,7 @@ class Acord:
             hidden_sizes=disc["hidden_sizes"],
             learning_rate=disc["learning_rate"],
             range_eps=disc["range_eps"],
+            anchor_weight=disc["anchor_weight"],
             seed=seed,
             device=device,
         )

@@ -163,6 +163,11 @@ class DiscriminatorSet(nn.Module):
         calibration run: 64-64, which is cheaper for per-batch relabelling).
     :param learning_rate: Adam step size (the original code: 1e-4).
     :param range_eps: Epsilon of the range term of Eq. 1.
+    :param anchor_weight: Weight of an optional term that pins each map's ends to the feature's
+        declared physical range: ``(W(low) - 0)^2 + (W(high) - 1)^2`` (reversed for direction
+        -1). Eq. 1 alone fixes neither where the map sits nor how far it spreads, so a policy
+        can push a feature far past its physical range (a brush held above the paper for half
+        the slider); 0 (the default) is the paper's Eq. 1 unchanged.
     :param init_gain: Initial weight scale, see :class:`MonotoneMLP`.
     :param seed: Seed for the initial weights; ``None`` uses torch's global generator.
     :param device: Torch device.
@@ -175,6 +180,7 @@ class DiscriminatorSet(nn.Module):
         hidden_sizes: Sequence[int] = (64, 64),
         learning_rate: float = 1e-4,
         range_eps: float = 1e-2,
+        anchor_weight: float = 0.0,
         init_gain: float = 2.0,
         seed: int | None = None,
         device: torch.device | str = "cpu",
@@ -190,6 +196,12 @@ class DiscriminatorSet(nn.Module):
         self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
         self.learning_rate = float(learning_rate)
         self.range_eps = float(range_eps)
+        self.anchor_weight = float(anchor_weight)
+        # Per feature: the inputs (low, high) and the outputs W should give there.
+        self._anchor_x = torch.tensor([[lo for lo, _ in ranges], [hi for _, hi in ranges]],
+                                      dtype=torch.float32)
+        self._anchor_w = torch.tensor([[0.0 if d > 0 else 1.0 for d in directions],
+                                       [1.0 if d > 0 else 0.0 for d in directions]])
         self.to(device)
         self.optimizer = torch.optim.Adam(self.parameters(), lr=self.learning_rate)
 
@@ -224,6 +236,10 @@ class DiscriminatorSet(nn.Module):
                 )
                 total = total + loss
                 sums[:, j] += torch.stack([loss.detach(), mse.detach(), spread.detach()]).cpu()
+            if self.anchor_weight > 0:
+                at_ends = self(self._anchor_x.to(self.device))
+                total = total + self.anchor_weight * (
+                    (at_ends - self._anchor_w.to(self.device)) ** 2).sum()
             self.optimizer.zero_grad(set_to_none=True)
             total.backward()
             self.optimizer.step()

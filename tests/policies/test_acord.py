@@ -405,3 +405,27 @@ def test_acord_learns_a_monotone_map_on_the_line() -> None:
     result = acord.evaluate()
     assert result.rho[0] > 0.9, result
     assert result.spread[0] > 0.5, result
+
+
+def test_anchored_discriminator_pins_its_ends_to_the_physical_range() -> None:
+    # The features visited run far past the declared range (2..5): below it, like a brush
+    # held in the air. Eq. 1 alone lets W spread over all of it; anchors pin W(2) = 0, W(5) = 1.
+    generator = torch.Generator().manual_seed(0)
+
+    def batch(n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        k = torch.rand(n, 1, generator=generator)
+        return -10.0 + 15.0 * k, k  # features -10..5
+
+    free = DiscriminatorSet([(2.0, 5.0)], [1], hidden_sizes=(32, 32), learning_rate=1e-2,
+                            seed=0)
+    anchored = DiscriminatorSet([(2.0, 5.0)], [1], hidden_sizes=(32, 32), learning_rate=1e-2,
+                                anchor_weight=5.0, seed=0)
+    for _ in range(400):
+        features, k = batch(256)
+        free.train_step(features, k)
+        anchored.train_step(features, k)
+    ends = torch.tensor([[2.0], [5.0]])
+    with torch.no_grad():
+        w_free, w_anchored = free(ends)[:, 0], anchored(ends)[:, 0]
+    assert w_anchored[0] < 0.1 and w_anchored[1] > 0.9
+    assert w_free[0] > 0.5  # without anchors, W(2) sits high: most of the map lies below 2
