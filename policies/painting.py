@@ -108,6 +108,9 @@ PAINTING_DISCRIMINATOR_KWARGS: dict[str, Any] = {
     "update_every": 25,
     "gradient_steps": 2,
     "learning_rate": 3e-4,
+    # Pin W(0 mm) = 0, W(10 mm) = 1 (and 0-40 deg for pitch): without it the press map ran
+    # from 18 mm above the paper to 8 mm into it, and half the k1 slider painted nothing.
+    "anchor_weight": 1.0,
 }
 PAINTING_REWARD_KWARGS: dict[str, Any] = {
     "progress_penalty": 5.0,
