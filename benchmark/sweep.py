@@ -52,16 +52,12 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
     from acord_bench.scenarios.users import load_user
 
     versions = {c: str(getattr(controller_class(c), "version", "1")) for c in controllers}
-    scenario_names = [_scenario_id(s, load_scenario) for s in scenarios]
+    for s in scenarios:
+        load_scenario(s)  # validates names and files, with the file and field on error
     for u in users:
         load_user(u)
     return [Job(c, s, u, int(seed), dict(env_kwargs or {}), {}, versions[c])
-            for c in controllers for s in scenario_names for u in users for seed in seeds]
-
-
-def _scenario_id(spec: str, loader: Callable[[str], Any]) -> str:
-    loader(spec)  # validates names and files, with the file and field on error
-    return spec
+            for c in controllers for s in scenarios for u in users for seed in seeds]
 
 
 @lru_cache(maxsize=1)
@@ -105,7 +101,7 @@ def run_job(job: Job) -> EpisodeRow:
                           code_versions(), job.controller_version, None)
     config.update(result.config)
     config["paint_shape"] = list(result.paint.shape)
-    scores = {k: v for k, v in result.scores.items()}
+    scores = dict(result.scores)
     return EpisodeRow(job.key, job.controller, result.scenario, job.user, job.seed, "ok",
                       scores.get("failure"), scores, config, code_versions(),
                       job.controller_version, pack_paint(result.paint))

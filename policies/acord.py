@@ -70,6 +70,7 @@ __all__ = [
     "RewardRelabeler",
     "TqdmProgressBar",
     "evaluate_behavior",
+    "finite_or_none",
     "spearman_rho",
 ]
 
@@ -525,6 +526,18 @@ class AcordReplayBuffer(ReplayBuffer):
         return state
 
 
+def finite_or_none(value: Any) -> Any:
+    """``value`` with every non-finite float (in nested dicts, lists, tuples) made None, so
+    that it can be written as strict JSON."""
+    if isinstance(value, dict):
+        return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_or_none(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def spearman_rho(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray) -> float:
     """Spearman's rank correlation, *signed*; NaN when either side is constant."""
     rx, ry = rankdata(np.asarray(x, float)), rankdata(np.asarray(y, float))
@@ -555,14 +568,7 @@ class BehaviorEvaluation:
     def to_dict(self) -> dict[str, Any]:
         """JSON-able; NaN becomes None."""
 
-        def clean(value: Any) -> Any:
-            if isinstance(value, float) and not math.isfinite(value):
-                return None
-            if isinstance(value, list | tuple):
-                return [clean(v) for v in value]
-            return value
-
-        return {key: clean(value) for key, value in asdict(self).items()}
+        return finite_or_none(asdict(self))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> BehaviorEvaluation:

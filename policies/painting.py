@@ -61,6 +61,7 @@ from acord_bench.policies.acord import (
     Acord,
     BehaviorFeature,
     TqdmProgressBar,
+    finite_or_none,
 )
 from acord_bench.policies.checkpoint import (
     refuse_existing_checkpoint,
@@ -322,15 +323,6 @@ def make_painting_acord(
     )
 
 
-def _finite(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
 
 def _obs_extra() -> dict[str, Any]:
     return {
@@ -422,7 +414,7 @@ def train_painting_acord(
             out_dir / "policy",
             command=command or _command("acord", steps, seed, out_dir),
             seed=seed,
-            scores=_finite(scores),
+            scores=finite_or_none(scores),
             extra=_obs_extra(),
         )
         if ship_to is not None:
@@ -563,7 +555,8 @@ class _LibraryRun:
 
     def evaluate(self) -> dict[str, float]:
         result = evaluate_library_policy(self.act, self.style)
-        self.evaluations.append({"timesteps": int(self.model.num_timesteps), **_finite(result)})
+        self.evaluations.append(
+            {"timesteps": int(self.model.num_timesteps), **finite_or_none(result)})
         return result
 
     @property
@@ -659,7 +652,7 @@ def train_library_policy(
             finally:
                 run.wall_time_s += time.perf_counter() - started
         final = evaluate_library_policy(run.act, chosen, episodes=eval_episodes)
-        run.evaluations.append({"timesteps": int(run.model.num_timesteps), **_finite(final)})
+        run.evaluations.append({"timesteps": int(run.model.num_timesteps), **finite_or_none(final)})
         run.save_checkpoint()
         scores = {
             "shapes": "generated (training distribution, other seeds)",
@@ -674,7 +667,7 @@ def train_library_policy(
             command=command or _command("library", steps, seed, Path(out_dir),
                                         ["--style", chosen.name]),
             seed=seed,
-            scores=_finite(scores),
+            scores=finite_or_none(scores),
             wall_time_s=run.wall_time_s,
             extra={**_obs_extra(), "style": chosen.name},
         )

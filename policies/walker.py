@@ -43,7 +43,12 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
-from acord_bench.policies.acord import DEFAULT_SAC_KWARGS, Acord, BehaviorFeature
+from acord_bench.policies.acord import (
+    DEFAULT_SAC_KWARGS,
+    Acord,
+    BehaviorFeature,
+    finite_or_none,
+)
 from acord_bench.policies.checkpoint import (
     refuse_existing_checkpoint,
     save_policy,
@@ -228,19 +233,12 @@ def train_walker(
             out_dir / "policy",
             command=command or _default_command(steps, seed, out_dir),
             seed=seed,
-            scores={k: _finite(v) for k, v in scores.items()},
+            scores=finite_or_none(scores),
             extra={"env_id": WALKER_ENV_ID, "hardcore": hardcore},
         )
     finally:
         acord.close()
 
-
-def _finite(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
 
 
 class _StepTimer(BaseCallback):
