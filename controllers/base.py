@@ -18,20 +18,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from enum import Enum
 from typing import ClassVar
 
 import numpy as np
 
-from acord_bench.controllers.styles import Style, StyleSpace, load_styles
 from acord_bench.scenarios.env import ActionScale, observation_layout
+from acord_bench.scenarios.inputs import InputKind
+from acord_bench.scenarios.styles import Style, StyleSpace, load_styles
 
-
-class InputKind(str, Enum):
-    NONE = "none"
-    MENU = "menu"
-    JOYSTICK = "joystick"
-    SLIDERS = "sliders"
+__all__ = ["Controller", "InputKind", "TaskInfo", "UserInput"]
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,6 @@ from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from acord_bench.controllers.styles import Style, load_styles
 from acord_bench.errors import CheckpointError, UnknownNameError
 from acord_bench.policies.acord import (
     DEFAULT_SAC_KWARGS,
@@ -69,6 +68,7 @@ from acord_bench.policies.checkpoint import (
     train_resumably,
 )
 from acord_bench.scenarios.env import RANDOM_SCENARIO, PaintingEnv, observation_layout
+from acord_bench.scenarios.styles import Style, load_styles
 
 __all__ = [
     "ACORD_POLICY_NAME",

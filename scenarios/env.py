@@ -203,7 +203,7 @@ class PaintingEnv(gym.Env):
 
     def render(self):
         if self.render_mode == "rgb_array":
-            from acord_bench.render import painting_image
+            from acord_bench.scenarios.render import painting_image
 
             return painting_image(self.canvas.paint, self.template)
         return None

@@ -74,10 +74,15 @@ class Scenario:
         return np.asarray(out)
 
 
+#: Data files beside the scenarios that are not scenarios.
+_NOT_SCENARIOS = frozenset({"styles.toml", "personas.toml"})
+
+
 def builtin_scenarios() -> list[str]:
     """Names of the scenario files shipped with the package."""
     root = resources.files(_PACKAGE)
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+    return sorted(p.name[:-5] for p in root.iterdir()
+                  if p.name.endswith(".toml") and p.name not in _NOT_SCENARIOS)
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -2,7 +2,7 @@
 style they want over time), expressed through whichever input a controller asks for.
 
 Styles are (press, pitch): press depth into the paper in metres (negative: the brush is lifted
-above it) and pitch in radians, as in :mod:`acord_bench.controllers.styles`. The user thinks in
+above it) and pitch in radians, as in :mod:`acord_bench.scenarios.styles`. The user thinks in
 *normalised* style units (each axis's range from ``styles.toml`` mapped onto 0..1), so that a
 millimetre of press and a few degrees of pitch weigh alike; every persona noise is in those
 units unless it says otherwise.
@@ -87,8 +87,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from acord_bench.controllers.styles import Style, StyleSpace, load_styles
 from acord_bench.errors import ConfigFileError, UnknownNameError
+from acord_bench.scenarios.styles import Style, StyleSpace, load_styles
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -99,7 +99,7 @@ if TYPE_CHECKING:
     # Only for hints: importing the controller interface at run time would pull in the env.
     from importlib.resources.abc import Traversable
 
-    from acord_bench.controllers.base import InputKind
+    from acord_bench.scenarios.inputs import InputKind
 
 _PACKAGE = "acord_bench.scenarios"
 _PERSONA_FILE = "personas.toml"

@@ -12,10 +12,10 @@ import pytest
 from PIL import Image
 from scipy.ndimage import binary_dilation
 
-from acord_bench.leaderboard import METRICS
-from acord_bench.report import aligned_density, write_report
+from acord_bench.reports.html import aligned_density, write_report
+from acord_bench.reports.leaderboard import METRICS
 from acord_bench.scoring import best_alignment, coverage
-from acord_bench.store import EpisodeRow, pack_paint
+from acord_bench.sweep.store import EpisodeRow, pack_paint
 
 CHROMIUM = "/usr/bin/chromium"
 RED_MIN = 150  # the template red, blended or not, has R above this and G, B far below

@@ -11,7 +11,7 @@ import pytest
 from acord_bench.controllers.base import Controller, InputKind
 from acord_bench.controllers.registry import controller_class, make_controller
 from acord_bench.errors import AcordBenchError, UnknownNameError
-from acord_bench.runner import run_episode
+from acord_bench.rollout import run_episode
 
 SHORT = {"max_steps": 40}
 

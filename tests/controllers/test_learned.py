@@ -12,11 +12,11 @@ from acord_bench.controllers.acord import AcordController
 from acord_bench.controllers.base import InputKind, TaskInfo
 from acord_bench.controllers.library import StyleLibraryController
 from acord_bench.controllers.registry import controller_class
-from acord_bench.controllers.styles import load_styles
 from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.painting import shipped_policy_path
-from acord_bench.runner import run_episode
+from acord_bench.rollout import run_episode
 from acord_bench.scenarios.env import PaintingEnv
+from acord_bench.scenarios.styles import load_styles
 
 TRAINED = shipped_policy_path("acord").parent
 

@@ -14,9 +14,9 @@ import pytest
 from acord_bench.controllers.base import InputKind, TaskInfo
 from acord_bench.controllers.registry import make_controller
 from acord_bench.controllers.shared_autonomy import SharedAutonomyController, huber
-from acord_bench.controllers.styles import load_styles
 from acord_bench.controllers.tracer import ScriptedTracer
 from acord_bench.scenarios.env import ActionScale, observation_layout
+from acord_bench.scenarios.styles import load_styles
 
 DT = 0.05
 LOOKAHEAD = 2

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import torch
 
-from acord_bench.controllers.styles import load_styles
 from acord_bench.errors import CheckpointError
 from acord_bench.policies.checkpoint import load_discriminators, load_policy
 from acord_bench.policies.painting import (
@@ -26,6 +25,7 @@ from acord_bench.policies.painting import (
     train_painting_acord,
 )
 from acord_bench.scenarios.env import PaintingEnv, observation_layout
+from acord_bench.scenarios.styles import load_styles
 
 LAYOUT = observation_layout(2)
 TINY_SAC = {"learning_starts": 100, "batch_size": 32, "buffer_size": 2_000,
@@ -139,7 +139,7 @@ def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None
 def test_train_parser_has_the_three_commands(tmp_path: Path) -> None:
     import argparse
 
-    from acord_bench.train_cli import add_train_parser
+    from acord_bench.cli.train import add_train_parser
 
     parser = argparse.ArgumentParser(prog="acord-bench")
     add_train_parser(parser.add_subparsers(dest="command"))

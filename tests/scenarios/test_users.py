@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from acord_bench.controllers.styles import StyleSpace, load_styles
 from acord_bench.errors import ConfigFileError, UnknownNameError
+from acord_bench.scenarios.styles import StyleSpace, load_styles
 from acord_bench.scenarios.users import (
     DotsIntent,
     Persona,

@@ -23,8 +23,8 @@ from urllib.parse import quote
 import numpy as np
 import numpy.typing as npt
 
-from acord_bench.leaderboard import METRICS, Cell, summarise
-from acord_bench.store import EpisodeRow
+from acord_bench.reports.leaderboard import METRICS, Cell, summarise
+from acord_bench.sweep.store import EpisodeRow
 
 if TYPE_CHECKING:
     from PIL import Image
@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 __all__ = ["aligned_density", "write_report"]
 
 BoolRaster = npt.NDArray[np.bool_]
-#: What :func:`acord_bench.leaderboard.summarise` returns.
+#: What :func:`acord_bench.reports.leaderboard.summarise` returns.
 Table = dict[tuple[str, str], dict[str, Cell | int]]
 
 #: Around the template's bounding box, in pixels: 12 mm at 0.5 mm/px, twice the alignment
@@ -393,7 +393,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     """
     from PIL import Image
 
-    from acord_bench.render import painting_image
+    from acord_bench.scenarios.render import painting_image
 
     report = Path(out_dir) / "report"
     img_dir = report / "img"

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import AcordBenchError
-from acord_bench.store import EpisodeRow, ResultsStore, pack_paint
+from acord_bench.sweep.store import EpisodeRow, ResultsStore, pack_paint
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,7 @@ def code_versions() -> dict[str, str]:
 
 def run_job(job: Job) -> EpisodeRow:
     """Run one job to a store row. Never raises: a harness error becomes an 'error' row."""
-    from acord_bench.runner import run_episode
+    from acord_bench.rollout import run_episode
 
     config = {"env_kwargs": job.env_kwargs, "controller_kwargs": job.controller_kwargs}
     try:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import AcordBenchError
-from acord_bench.machine import describe_machine
+from acord_bench.provenance import describe_machine
 
 BASELINE_KIND = "acord-bench/consistency-baseline"
 DEFAULT_USERS = ("steps", "noisy-steps")
@@ -31,8 +31,8 @@ def _run_matrix(controllers: Sequence[str], scenarios: Sequence[str], users: Seq
                 seeds: Sequence[int], workers: int,
                 substitute: Mapping[str, str] | None = None) -> dict[str, dict[str, dict]]:
     """{controller: {scenario: {metric: mean, 'episodes': n, 'failures': [...]}}}."""
-    from acord_bench.store import ResultsStore
-    from acord_bench.sweep import plan, run_sweep, select_rows
+    from acord_bench.sweep.engine import plan, run_sweep, select_rows
+    from acord_bench.sweep.store import ResultsStore
 
     substitute = dict(substitute or {})
     actual = [substitute.get(c, c) for c in controllers]
@@ -63,7 +63,7 @@ def make_baseline(path: Path, *, controllers: Sequence[str],
                   users: Sequence[str] = DEFAULT_USERS, seeds: Sequence[int] = DEFAULT_SEEDS,
                   tolerance: Mapping[str, float] = DEFAULT_TOLERANCE,
                   workers: int = 2) -> dict[str, Any]:
-    from acord_bench.sweep import code_versions
+    from acord_bench.sweep.engine import code_versions
 
     scores = _run_matrix(controllers, scenarios, users, seeds, workers)
     baseline = {

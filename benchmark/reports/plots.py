@@ -20,7 +20,7 @@ def _pyplot():
 def plot_episode(result: Any, path: str | Path) -> Path:
     """Press and pitch over time (intended vs achieved), and the controller's goal belief
     (stacked, one colour per preset) when the trace has one."""
-    from acord_bench.controllers.styles import load_styles
+    from acord_bench.scenarios.styles import load_styles
 
     plt = _pyplot()
     trace = result.trace

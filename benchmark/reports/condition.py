@@ -12,8 +12,8 @@ from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 
-from acord_bench.leaderboard import mean_ci
-from acord_bench.machine import describe_machine
+from acord_bench.provenance import describe_machine
+from acord_bench.reports.leaderboard import mean_ci
 
 COLUMNS = (("success", "success"), ("coverage", "coverage"), ("consistency", "consistency"),
            ("intent_error", "intent error"), ("effort", "effort"), ("style_range", "style range"))
@@ -25,10 +25,10 @@ def write_condition_report(controller: str, out_md: Path, *,
                            showcase: Sequence[tuple[str, str]] = (("heart", "steps"),
                                                                  ("house", "dots")),
                            workers: int = 2, command: str = "") -> Path:
-    from acord_bench.runner import run_episode
+    from acord_bench.rollout import run_episode
     from acord_bench.scenarios.users import builtin_users
-    from acord_bench.store import ResultsStore
-    from acord_bench.sweep import code_versions, plan, run_sweep, select_rows
+    from acord_bench.sweep.engine import code_versions, plan, run_sweep, select_rows
+    from acord_bench.sweep.store import ResultsStore
 
     users = list(users or builtin_users())
     jobs = plan([controller], list(scenarios), users, list(seeds))

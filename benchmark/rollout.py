@@ -44,8 +44,8 @@ class EpisodeResult:
     def save(self, out: str | Path) -> Path:
         """Write ``painting.png``, ``style.png``, ``scores.json``, ``trace.csv`` and
         ``paint.npz`` to ``out``."""
-        from acord_bench.plots import plot_episode
-        from acord_bench.render import painting_image, save_png
+        from acord_bench.reports.plots import plot_episode
+        from acord_bench.scenarios.render import painting_image, save_png
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -99,8 +99,8 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     """
     from acord_bench.controllers.base import Controller, InputKind, TaskInfo
     from acord_bench.controllers.registry import make_controller
-    from acord_bench.controllers.styles import load_styles
     from acord_bench.scenarios.env import PaintingEnv
+    from acord_bench.scenarios.styles import load_styles
     from acord_bench.scenarios.users import load_user, make_user
 
     styles = load_styles()

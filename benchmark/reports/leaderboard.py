@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acord_bench.store import EpisodeRow
+from acord_bench.sweep.store import EpisodeRow
 
 #: (key in scores, column title, higher is better)
 METRICS: tuple[tuple[str, str, bool], ...] = (

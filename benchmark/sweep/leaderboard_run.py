@@ -8,10 +8,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from acord_bench.leaderboard import write_leaderboard
-from acord_bench.machine import describe_machine
-from acord_bench.store import ResultsStore
-from acord_bench.sweep import code_versions, plan, run_sweep, select_rows
+from acord_bench.provenance import describe_machine
+from acord_bench.reports.leaderboard import write_leaderboard
+from acord_bench.sweep.engine import code_versions, plan, run_sweep, select_rows
+from acord_bench.sweep.store import ResultsStore
 
 
 def default_controllers() -> list[str]:
@@ -61,7 +61,7 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
     ]
     text = write_leaderboard(rows, out, title="acord-bench leaderboard", provenance=provenance)
     if report:
-        from acord_bench.report import write_report
+        from acord_bench.reports.html import write_report
 
         write_report(rows, out, title="acord-bench leaderboard", provenance=provenance)
     errors = [r for r in rows if r.status != "ok"]

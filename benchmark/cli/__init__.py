@@ -34,7 +34,7 @@ def _add_trace(sub: argparse._SubParsersAction) -> None:
 def _cmd_trace(args: argparse.Namespace) -> int:
     import math
 
-    from acord_bench.trace import trace
+    from acord_bench.cli.trace_cmd import trace
 
     result = trace(args.scenario, press=args.height / 1000.0, pitch=math.radians(args.pitch),
                    speed=args.speed / 1000.0, seed=args.seed, drag=not args.no_drag,
@@ -56,7 +56,7 @@ def _add_speed(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_speed(args: argparse.Namespace) -> int:
-    from acord_bench.speed import measure_scene_speed
+    from acord_bench.evaluation.speed import measure_scene_speed
 
     report = measure_scene_speed(args.scenario, steps=args.steps)
     print(json.dumps(report, indent=2))
@@ -81,7 +81,7 @@ def _add_episode(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_episode(args: argparse.Namespace) -> int:
-    from acord_bench.runner import run_episode
+    from acord_bench.rollout import run_episode
 
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
     result = run_episode(args.controller, args.scenario, args.user, args.seed,
@@ -101,8 +101,8 @@ def _add_list(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     from acord_bench.controllers.registry import available
-    from acord_bench.controllers.styles import load_styles
     from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario
+    from acord_bench.scenarios.styles import load_styles
     from acord_bench.scenarios.users import builtin_users, load_user
 
     print("controllers:")
@@ -129,7 +129,7 @@ def _add_scene_report(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_scene_report(args: argparse.Namespace) -> int:
-    from acord_bench.scene_report import main_report
+    from acord_bench.reports.scene import main_report
 
     path = main_report(args.out, with_speed=not args.no_speed)
     print(f"wrote {path}")
@@ -181,7 +181,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     import os
 
-    from acord_bench.leaderboard_job import run_leaderboard
+    from acord_bench.sweep.leaderboard_run import run_leaderboard
 
     run_leaderboard(
         out=args.out, controllers=args.controllers, scenarios=args.scenarios,
@@ -213,7 +213,7 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
     import os
 
     from acord_bench.controllers.registry import BUILTIN
-    from acord_bench.regression import make_baseline
+    from acord_bench.sweep.regression import make_baseline
 
     make_baseline(args.out, controllers=args.controllers or list(BUILTIN),
                   workers=args.workers or os.cpu_count() or 1)
@@ -224,7 +224,7 @@ def _cmd_baseline(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     import os
 
-    from acord_bench.regression import check
+    from acord_bench.sweep.regression import check
 
     substitute = {}
     for item in args.substitute:
@@ -251,7 +251,7 @@ def _add_condition_report(sub: argparse._SubParsersAction) -> None:
 def _cmd_condition_report(args: argparse.Namespace) -> int:
     import os
 
-    from acord_bench.condition_report import write_condition_report
+    from acord_bench.reports.condition import write_condition_report
 
     path = write_condition_report(args.controller, args.out, seeds=args.seeds,
                                   workers=args.workers or os.cpu_count() or 1,
@@ -277,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     _add_regression(sub)
     _add_condition_report(sub)
-    from acord_bench.train_cli import add_train_parser
+    from acord_bench.cli.train import add_train_parser
 
     add_train_parser(sub)
     return parser

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from acord_bench.machine import describe_machine
+from acord_bench.provenance import describe_machine
 
 
 def _run_steps(env: Any, steps: int, seed: int) -> float:

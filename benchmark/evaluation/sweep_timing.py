@@ -1,6 +1,6 @@
 """Measure the sweep: wall times (1 vs N workers, local vs Ray) and a SIGKILL-and-resume run.
 
-    python -m acord_bench.sweep_bench --out results/sweep.md
+    python -m acord_bench.evaluation.sweep_timing --out results/sweep.md
 
 Every run is a real ``acord-bench run`` subprocess on the default matrix (or the one given),
 into its own fresh directory; the tables of the runs are compared cell by cell.
@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from acord_bench.machine import describe_machine
+from acord_bench.provenance import describe_machine
 
 
 def _count(db: Path) -> int:
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     matrix = list(args.matrix)
     workers = os.cpu_count() or 1
     lines = ["# The sweep: wall time, scale-out and resume", "",
-             f"Made by `python -m acord_bench.sweep_bench --out {args.out}` on "
+             f"Made by `python -m acord_bench.evaluation.sweep_timing --out {args.out}` on "
              f"{describe_machine()}. Matrix: `acord-bench run {' '.join(matrix) or '(defaults)'}`"
              " (without the HTML report, which is timed separately below).", ""]
     with tempfile.TemporaryDirectory() as tmp:

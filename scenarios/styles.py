@@ -74,7 +74,7 @@ class StyleSpace:
 @lru_cache(maxsize=1)
 def load_styles() -> StyleSpace:
     source = "styles.toml (built-in)"
-    text = resources.files("acord_bench.controllers").joinpath("styles.toml").read_text("utf-8")
+    text = resources.files("acord_bench.scenarios").joinpath("styles.toml").read_text("utf-8")
     raw = tomllib.loads(text)
     try:
         axes = raw["axes"]

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from acord_bench.render import painting_image, save_png
+from acord_bench.scenarios.render import painting_image, save_png
 from acord_bench.scoring import best_alignment, coverage
 
 

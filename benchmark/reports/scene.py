@@ -22,7 +22,7 @@ def run_matrix(out: Path, *, seed: int = 0, scenarios: tuple[str, ...] = ("heart
                ) -> list[dict[str, Any]]:
     from tqdm.auto import tqdm
 
-    from acord_bench.trace import trace
+    from acord_bench.cli.trace_cmd import trace
 
     cases = [(s, h, p, d) for s in scenarios for h in (LIGHT_MM, HEAVY_MM)
              for p in (UPRIGHT_DEG, TILTED_DEG) for d in (True, False)]
@@ -114,13 +114,13 @@ def write_report(md_path: Path, rows: list[dict[str, Any]], speed: dict[str, Any
 
 
 def _machine() -> str:
-    from acord_bench.machine import describe_machine
+    from acord_bench.provenance import describe_machine
 
     return describe_machine()
 
 
 def main_report(out_md: Path, *, with_speed: bool = True) -> Path:
-    from acord_bench.speed import measure_scene_speed
+    from acord_bench.evaluation.speed import measure_scene_speed
 
     pictures = out_md.parent / out_md.stem
     rows = run_matrix(pictures)
