@@ -1,103 +1,277 @@
-"""The one episode loop: scenario x controller x simulated user x seed -> scored result.
+"""The one rollout: every episode in acord-bench, of any env, runs through :func:`rollout`.
 
-Every command (trace aside, which needs no user), the sweep and the tests run episodes through
-:func:`run_episode`. A controller that raises, returns NaN or the wrong shape ends its
-episode as a failure with the reason; the painting so far is still scored and returned.
+The leaderboard's episodes (:func:`run_episode`), ``acord-bench trace``, the speed
+measurements, the evaluations of the learned controllers and the policies' evaluations during
+training all call it; nothing else in the package steps an env (SB3's own training loop
+aside). It drives a :class:`Controller` (a learned policy is wrapped in
+:class:`PolicyController`) with an optional user (a simulated user, or
+:class:`ScriptedInput` for a fixed input schedule), records each step, and returns one
+:class:`EpisodeRecord`.
+
+A controller that raises, returns NaN or the wrong shape ends its episode as a failure with
+the reason (``controller_error: ...``); the painting so far is still scored.
 """
 
 from __future__ import annotations
 
-import csv
-import json
-import math
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from acord_bench.scoring import best_alignment, coverage
+from acord_bench.controllers.base import Controller, TaskInfo, UserInput
+from acord_bench.scenarios.inputs import InputKind
+from acord_bench.seeding import Stream, stream_seed
 
-#: Seed streams so the env, the user and the controller draw independent random numbers.
-_ENV_STREAM, _USER_STREAM, _CONTROLLER_STREAM = 0, 1, 2
+#: Prefix of the failure of an episode whose controller misbehaved.
+CONTROLLER_ERROR = "controller_error"
 
 
-def derive_seed(seed: int, stream: int) -> int:
-    return int(np.random.SeedSequence([seed, stream]).generate_state(1)[0])
+class User(Protocol):
+    """What the rollout asks of a user (simulated, scripted or recorded)."""
+
+    effort: float
+
+    def reset(self, seed: int, input_kind: InputKind, control_dt: float) -> None: ...
+    def choose(self, options: list[Any]) -> int: ...
+    def intended(self, t: float) -> np.ndarray: ...
+    def act(self, t: float, achieved: np.ndarray) -> UserInput: ...
+    def diagnostics(self) -> Mapping[str, Any]: ...
+
+
+@dataclass(frozen=True)
+class EpisodeSeeds:
+    """The seeds of the three parts of an episode that draw random numbers."""
+
+    env: int
+    user: int = 0
+    controller: int = 0
+
+    @classmethod
+    def derive(cls, seed: int) -> EpisodeSeeds:
+        """The leaderboard's scheme: streams of the episode seed (see :mod:`seeding`)."""
+        return cls(stream_seed(seed, Stream.ENV), stream_seed(seed, Stream.USER),
+                   stream_seed(seed, Stream.CONTROLLER))
 
 
 @dataclass
-class EpisodeResult:
-    """Scores, per-step trace and painting of one episode."""
+class EpisodeRecord:
+    """Everything one episode produced: outcome, per-step trace, painting, scores, config."""
 
     controller: str
     scenario: str
     user: str
     seed: int
-    scores: dict[str, Any]
+    steps: int
+    success: bool
+    failure: str | None
+    total_reward: float
+    wall_time_s: float
     trace: dict[str, np.ndarray] = field(repr=False)
-    paint: np.ndarray = field(repr=False)
-    template: np.ndarray = field(repr=False)
+    final_info: dict[str, Any] = field(default_factory=dict, repr=False)
+    paint: np.ndarray | None = field(default=None, repr=False)
+    template: np.ndarray | None = field(default=None, repr=False)
+    scores: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
-
-    def save(self, out: str | Path) -> Path:
-        """Write ``painting.png``, ``style.png``, ``scores.json``, ``trace.csv`` and
-        ``paint.npz`` to ``out``."""
-        from acord_bench.reports.plots import plot_episode
-        from acord_bench.scenarios.render import painting_image, save_png
-
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        save_png(painting_image(self.paint, self.template), out / "painting.png")
-        record = {"controller": self.controller, "scenario": self.scenario, "user": self.user,
-                  "seed": self.seed, **self.scores, "config": self.config}
-        (out / "scores.json").write_text(json.dumps(record, indent=2) + "\n")
-        write_trace_csv(self.trace, out / "trace.csv")
-        np.savez_compressed(out / "paint.npz", paint=self.paint, template=self.template)
-        if len(self.trace["t"]):
-            plot_episode(self, out / "style.png")
-        return out
+    effort: float = 0.0
 
 
-def write_trace_csv(trace: dict[str, np.ndarray], path: Path) -> None:
-    columns: list[tuple[str, np.ndarray]] = []
-    for name, values in trace.items():
-        values = np.asarray(values)
-        if values.ndim == 1:
-            columns.append((name, values))
-        else:
-            columns.extend((f"{name}_{j}", values[:, j]) for j in range(values.shape[1]))
-    with path.open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow([c for c, _ in columns])
-        for row in zip(*(v for _, v in columns)):
-            writer.writerow([f"{x:.6g}" if isinstance(x, (float, np.floating)) else x
-                             for x in row])
+class PolicyController(Controller):
+    """A plain policy (observation -> action) as a controller without user input."""
+
+    name = "policy"
+    input_kind = InputKind.NONE
+
+    def __init__(self, act: Callable[[np.ndarray], np.ndarray]) -> None:
+        super().__init__()
+        self._act = act
+
+    def reset(self, task: TaskInfo | None, seed: int, choice: int | None = None) -> None:
+        self.task = task
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        return self._act(obs)
+
+
+class ScriptedInput:
+    """A user whose input is a fixed function of time (``inputs(t)``), and a fixed menu pick."""
+
+    effort = 0.0
+
+    def __init__(self, inputs: Callable[[float], UserInput], choice: int | None = None,
+                 name: str = "scripted") -> None:
+        self.inputs, self.choice, self.name = inputs, choice, name
+
+    def reset(self, seed: int, input_kind: InputKind, control_dt: float) -> None:
+        pass
+
+    def choose(self, options: list[Any]) -> int:
+        if self.choice is None:
+            raise ValueError("this scripted input has no menu choice")
+        return self.choice
+
+    def intended(self, t: float) -> np.ndarray:
+        return np.full(2, np.nan)
+
+    def act(self, t: float, achieved: np.ndarray) -> UserInput:
+        return self.inputs(t)
+
+    def diagnostics(self) -> Mapping[str, Any]:
+        return {}
+
+
+def painting_fields(info: Mapping[str, Any]) -> dict[str, Any]:
+    """What the painting env's info contributes to each step of the trace."""
+    return {"tip_x": info["tip_xy"][0], "tip_y": info["tip_xy"][1], "press": info["press"],
+            "pitch": info["pitch"], "in_contact": info["in_contact"],
+            "waypoint_index": info["waypoint_index"]}
 
 
 def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
     try:
         arr = np.asarray(action, dtype=float)
     except (TypeError, ValueError):
-        return None, f"controller_error: action is not numeric ({type(action).__name__})"
+        return None, f"{CONTROLLER_ERROR}: action is not numeric ({type(action).__name__})"
     if arr.shape != (4,):
-        return None, f"controller_error: action has shape {arr.shape}, expected (4,)"
+        return None, f"{CONTROLLER_ERROR}: action has shape {arr.shape}, expected (4,)"
     if not np.all(np.isfinite(arr)):
-        return None, f"controller_error: action is not finite ({arr.tolist()})"
+        return None, f"{CONTROLLER_ERROR}: action is not finite ({arr.tolist()})"
     return arr, None
+
+
+def _is_painting(env: Any) -> bool:
+    return hasattr(env.unwrapped, "waypoints") and hasattr(env.unwrapped, "canvas")
+
+
+def rollout(env: Any, controller: Controller, user: User | None = None, *,
+            seeds: EpisodeSeeds, reset_options: Mapping[str, Any] | None = None,
+            max_steps: int | None = None, record: bool = True,
+            fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
+            check_actions: bool = True) -> EpisodeRecord:
+    """Run one episode of ``env`` (reset here, not closed) and return its record.
+
+    ``fields(info)`` picks what each step's info adds to the trace (default: the painting
+    env's tip, style and contact; none for other envs). ``record=False`` keeps no trace
+    (for speed measurements). ``max_steps`` stops the episode early (``truncated``).
+    ``check_actions`` turns a bad action into a ``controller_error`` failure; without it
+    the env itself raises.
+    """
+    painting = _is_painting(env)
+    if fields is None and painting:
+        fields = painting_fields
+    started = time.perf_counter()
+    obs, info = env.reset(seed=seeds.env, options=dict(reset_options) if reset_options else None)
+    task = TaskInfo.from_env(env) if painting else None
+    kind = InputKind(controller.input_kind)
+    dt = float(getattr(env.unwrapped, "control_dt", 0.05))
+    choice = None
+    if user is not None:
+        user.reset(seeds.user, kind, dt)
+        choice = user.choose(controller.menu()) if kind is InputKind.MENU else None
+    failure: str | None = None
+    try:
+        controller.reset(task, seeds.controller, choice)  # type: ignore[arg-type]
+    except Exception as exc:  # a plug-in's bug ends its episode, not the sweep
+        failure = f"{CONTROLLER_ERROR}: reset raised {type(exc).__name__}: {exc}"
+
+    rows: dict[str, list[Any]] = {}
+
+    def put(key: str, value: Any) -> None:
+        rows.setdefault(key, []).append(value)
+
+    nan2 = np.full(2, np.nan)
+    terminated = truncated = success = False
+    total_reward, effort, step = 0.0, 0.0, 0
+    while failure is None and not (terminated or truncated):
+        if max_steps is not None and step >= max_steps:
+            truncated = True
+            break
+        t = step * dt
+        intended = nan2
+        user_input: UserInput = None
+        if user is not None:
+            achieved = np.array([info["press"], info["pitch"]]) if painting else nan2
+            intended = user.intended(t)
+            user_input = user.act(t, achieved)
+        try:
+            raw_action = controller.act(obs, user_input)
+        except Exception as exc:
+            failure = f"{CONTROLLER_ERROR}: act raised {type(exc).__name__}: {exc}"
+            break
+        if check_actions:
+            action, failure = _check_action(raw_action)
+            if action is None:
+                break
+        else:
+            action = raw_action
+        obs, reward, terminated, truncated, info = env.step(action)
+        total_reward += float(reward)
+        if user is not None:
+            effort = float(user.effort)
+        if record:
+            put("t", t)
+            if fields is not None:
+                for key, value in fields(info).items():
+                    put(key, value)
+            if painting:
+                put("intended_press", intended[0])
+                put("intended_pitch", intended[1])
+            put("input", nan2 if user_input is None
+                else np.asarray(user_input, dtype=float).reshape(2))
+            put("action", action)
+            put("reward", reward)
+            for key, value in controller.diagnostics().items():
+                put(key, value)
+            if user is not None:
+                for key, value in user.diagnostics().items():
+                    put(key, value)
+        success = bool(info.get("success", False))
+        failure = info.get("failure")
+        step += 1
+    if failure is None and not success and painting:
+        failure = "timeout"
+    wall = time.perf_counter() - started
+    trace = {k: np.asarray(v) for k, v in rows.items()}
+    base = env.unwrapped
+    scenario = base.scenario.name if painting else str(getattr(base, "spec", None) or "")
+    paint = base.canvas.paint.copy() if painting and base.paint_enabled else None
+    template = base.template.copy() if painting else None
+    return EpisodeRecord(
+        controller=controller.name or type(controller).__name__, scenario=scenario,
+        user=getattr(user, "name", "") if user is not None else "", seed=seeds.env,
+        steps=step, success=success, failure=failure, total_reward=total_reward,
+        wall_time_s=wall, trace=trace, final_info=dict(info), paint=paint, template=template,
+        config={"input_kind": kind.value, "menu_choice": choice}, effort=effort)
+
+
+def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]:
+    """The metrics of a painted episode (:func:`acord_bench.metrics.episode_scores`)."""
+    from acord_bench.metrics import episode_scores
+    from acord_bench.scenarios.styles import load_styles
+
+    base = env.unwrapped
+    trace = record.trace
+    if not trace and record.steps:
+        raise ValueError("a record without a trace cannot be scored (rollout(record=False))")
+    return episode_scores(base.canvas.paint, base.template, base.canvas.resolution, trace,
+                          styles or load_styles(), success=record.success,
+                          failure=record.failure, steps=record.steps,
+                          control_dt=base.control_dt, wall=record.wall_time_s,
+                          effort=record.effort)
 
 
 def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", seed: int = 0,
                 *, env_kwargs: dict[str, Any] | None = None,
-                controller_kwargs: dict[str, Any] | None = None) -> EpisodeResult:
-    """Run one episode and score it.
+                controller_kwargs: dict[str, Any] | None = None) -> EpisodeRecord:
+    """Run one scored leaderboard episode.
 
     ``controller``: a registered name, ``module:Class`` or a :class:`Controller` instance.
     ``scenario``: a name, a path or a :class:`Scenario`. ``user``: a name, a path or a
-    ``UserSpec``.
+    ``UserSpec``. The env, user and controller seeds are streams of ``seed``.
     """
-    from acord_bench.controllers.base import Controller, InputKind, TaskInfo
     from acord_bench.controllers.registry import make_controller
     from acord_bench.scenarios.env import PaintingEnv
     from acord_bench.scenarios.styles import load_styles
@@ -111,116 +285,20 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
         ctrl = make_controller(str(controller), **(controller_kwargs or {}))
         controller_name = str(controller)
     user_spec = user if not isinstance(user, (str, Path)) else load_user(str(user))
+    user_name = getattr(user_spec, "name", str(user))
     sim_user = make_user(user_spec, styles)
-
     env = PaintingEnv(scenario, **(env_kwargs or {}))
-    started = time.perf_counter()
     try:
-        obs, info = env.reset(seed=derive_seed(seed, _ENV_STREAM))
-        task = TaskInfo.from_env(env)
-        kind = InputKind(ctrl.input_kind)
-        sim_user.reset(derive_seed(seed, _USER_STREAM), kind, env.control_dt)
-        choice = sim_user.choose(ctrl.menu()) if kind is InputKind.MENU else None
-        failure: str | None = None
-        try:
-            ctrl.reset(task, derive_seed(seed, _CONTROLLER_STREAM), choice)
-        except Exception as exc:  # a plug-in's bug ends its episode, not the sweep
-            failure = f"controller_error: reset raised {type(exc).__name__}: {exc}"
-
-        rows: dict[str, list[Any]] = {k: [] for k in (
-            "t", "tip_x", "tip_y", "press", "pitch", "intended_press", "intended_pitch",
-            "input", "action", "reward", "in_contact", "waypoint_index")}
-        diagnostics: dict[str, list[Any]] = {}
-        effort = 0.0
-        terminated = truncated = False
-        success = False
-        step = 0
-        while failure is None and not (terminated or truncated):
-            t = step * env.control_dt
-            achieved = np.array([info["press"], info["pitch"]])
-            intended = sim_user.intended(t)
-            user_input = sim_user.act(t, achieved)
-            try:
-                raw_action = ctrl.act(obs, user_input)
-            except Exception as exc:
-                failure = f"controller_error: act raised {type(exc).__name__}: {exc}"
-                break
-            action, failure = _check_action(raw_action)
-            if action is None:
-                break
-            obs, reward, terminated, truncated, info = env.step(action)
-            effort = float(sim_user.effort)
-            rows["t"].append(t)
-            rows["tip_x"].append(info["tip_xy"][0])
-            rows["tip_y"].append(info["tip_xy"][1])
-            rows["press"].append(info["press"])
-            rows["pitch"].append(info["pitch"])
-            rows["intended_press"].append(intended[0])
-            rows["intended_pitch"].append(intended[1])
-            rows["input"].append(np.full(2, np.nan) if user_input is None
-                                 else np.asarray(user_input, dtype=float).reshape(2))
-            rows["action"].append(action)
-            rows["reward"].append(reward)
-            rows["in_contact"].append(info["in_contact"])
-            rows["waypoint_index"].append(info["waypoint_index"])
-            for key, value in ctrl.diagnostics().items():
-                diagnostics.setdefault(key, []).append(value)
-            for key, value in sim_user.diagnostics().items():
-                diagnostics.setdefault(key, []).append(value)
-            success = bool(info["success"])
-            failure = info["failure"]
-            step += 1
-        if failure is None and not success:
-            failure = "timeout"
-        wall = time.perf_counter() - started
-        trace = {k: np.asarray(v) for k, v in rows.items()}
-        for key, values in diagnostics.items():
-            trace[key] = np.asarray(values, dtype=float)
-        scores = _score(env, trace, styles, success, failure, step, wall, effort)
-        config = {
+        record = rollout(env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed))
+        record.controller, record.user, record.seed = controller_name, user_name, seed
+        record.scores = score(record, env, styles)
+        record.config = {
             "controller_version": getattr(ctrl, "version", "1"),
             "controller_kwargs": controller_kwargs or {},
             "env_kwargs": env_kwargs or {},
-            "input_kind": kind.value,
-            "menu_choice": choice,
-            "user_spec": getattr(user_spec, "name", str(user)),
+            **record.config,
+            "user_spec": user_name,
         }
-        return EpisodeResult(controller_name, env.scenario.name,
-                             getattr(user_spec, "name", str(user)), seed, scores, trace,
-                             env.canvas.paint.copy(), env.template.copy(), config)
+        return record
     finally:
         env.close()
-
-
-def _score(env: Any, trace: dict[str, np.ndarray], styles: Any, success: bool,
-           failure: str | None, steps: int, wall: float, effort: float) -> dict[str, Any]:
-    alignment = best_alignment(env.canvas.paint, env.template, resolution=env.canvas.resolution)
-    scores: dict[str, Any] = {
-        "coverage": coverage(env.canvas.paint, env.template),
-        "consistency": alignment.consistency,
-        "success": success,
-        "failure": failure,
-        "steps": steps,
-        "time_s": steps * env.control_dt,
-        "wall_time_s": wall,
-        "alignment_shift_mm": [1000 * s for s in alignment.shift_m],
-        "alignment_angle_deg": alignment.angle_deg,
-        "effort": effort,
-    }
-    if steps == 0:
-        scores.update(intent_error=math.nan, style_range=0.0, style_range_press=0.0,
-                      style_range_pitch=0.0)
-        return scores
-    achieved = styles.normalise(np.stack([trace["press"], trace["pitch"]], axis=1))
-    intended = styles.normalise(np.stack([trace["intended_press"], trace["intended_pitch"]], 1))
-    # Error in normalised style units (each axis's range = 1), averaged over both axes.
-    scores["intent_error"] = float(np.mean(np.abs(achieved - intended)))
-    painting = trace["in_contact"].astype(bool)
-    span = np.zeros(2)
-    if painting.any():
-        # 5th to 95th percentile: the styles the painting holds, not the touch-down transient.
-        lo, hi = np.percentile(achieved[painting], [5, 95], axis=0)
-        span = hi - lo
-    scores["style_range_press"], scores["style_range_pitch"] = float(span[0]), float(span[1])
-    scores["style_range"] = float(span.mean())
-    return scores

@@ -103,16 +103,22 @@ class TracerController(Controller):
     input_kind = InputKind.NONE
     version = "1"
 
-    def __init__(self, style: str = "medium-upright", speed: float = 0.04) -> None:
+    def __init__(self, style: str = "medium-upright", speed: float = 0.04, *,
+                 press: float | None = None, pitch: float | None = None) -> None:
+        """Hold the preset ``style``, or the given ``press`` (m) and ``pitch`` (rad)."""
         super().__init__()
         self.style_name, self.speed = style, speed
+        self.press, self.pitch = press, pitch
         self._tracer: ScriptedTracer | None = None
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
         style = task.styles.get(self.style_name)
-        self._tracer = ScriptedTracer(press=style.press, pitch=style.pitch, speed=self.speed,
-                                      action_scale=task.action_scale, lookahead=task.lookahead)
+        press = style.press if self.press is None else self.press
+        pitch = style.pitch if self.pitch is None else self.pitch
+        self._tracer = ScriptedTracer(press=press, pitch=pitch, speed=self.speed,
+                                      action_scale=task.action_scale, lookahead=task.lookahead,
+                                      control_dt=task.control_dt)
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         assert self._tracer is not None, "reset() before act()"

@@ -45,7 +45,6 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
-from scipy.stats import rankdata
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -54,7 +53,9 @@ from stable_baselines3.common.vec_env import VecNormalize
 from tqdm.auto import tqdm
 
 from acord_bench.errors import AcordBenchError
+from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.discriminator import DiscriminatorSet, DiscriminatorStats
+from acord_bench.stats import spearman_rho
 
 __all__ = [
     "DEFAULT_SAC_KWARGS",
@@ -70,8 +71,6 @@ __all__ = [
     "RewardRelabeler",
     "TqdmProgressBar",
     "evaluate_behavior",
-    "finite_or_none",
-    "spearman_rho",
 ]
 
 #: Key of the per-step record the wrapper adds to ``info`` and the replay buffer reads.
@@ -526,24 +525,6 @@ class AcordReplayBuffer(ReplayBuffer):
         return state
 
 
-def finite_or_none(value: Any) -> Any:
-    """``value`` with every non-finite float (in nested dicts, lists, tuples) made None, so
-    that it can be written as strict JSON."""
-    if isinstance(value, dict):
-        return {k: finite_or_none(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [finite_or_none(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def spearman_rho(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray) -> float:
-    """Spearman's rank correlation, *signed*; NaN when either side is constant."""
-    rx, ry = rankdata(np.asarray(x, float)), rankdata(np.asarray(y, float))
-    if len(rx) < 2 or np.ptp(rx) == 0 or np.ptp(ry) == 0:
-        return float("nan")
-    return float(np.corrcoef(rx, ry)[0, 1])
 
 
 @dataclass(frozen=True)
@@ -568,7 +549,7 @@ class BehaviorEvaluation:
     def to_dict(self) -> dict[str, Any]:
         """JSON-able; NaN becomes None."""
 
-        return finite_or_none(asdict(self))
+        return to_jsonable(asdict(self))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> BehaviorEvaluation:

@@ -24,11 +24,9 @@ import hashlib
 import json
 import math
 import os
-import platform
 import shutil
 import time
 from collections.abc import Mapping, Sequence
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +39,10 @@ from stable_baselines3.common.utils import set_random_seed
 from torch import nn
 
 from acord_bench.errors import CheckpointError
+from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.acord import Acord, BehaviorEvaluation
 from acord_bench.policies.discriminator import DiscriminatorSet
+from acord_bench.provenance import code_versions
 
 __all__ = [
     "FORMAT_VERSION",
@@ -72,7 +72,6 @@ _ACTIVATIONS: dict[str, type[nn.Module]] = {
     "silu": nn.SiLU,
     "gelu": nn.GELU,
 }
-_PACKAGES = ("acord-bench", "torch", "stable-baselines3", "gymnasium", "numpy", "scipy")
 
 
 def sha256_file(path: str | Path) -> str:
@@ -82,15 +81,6 @@ def sha256_file(path: str | Path) -> str:
             digest.update(block)
     return digest.hexdigest()
 
-
-def _package_versions() -> dict[str, str]:
-    versions = {"python": platform.python_version()}
-    for name in _PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "not installed"
-    return versions
 
 
 def _json_numbers(values: np.ndarray) -> list[float | str]:
@@ -291,20 +281,13 @@ def save_policy(
             "created_unix": time.time(),
         },
         "evaluation": {"history": evaluations, "scores": dict(scores or {})},
-        "versions": _package_versions(),
+        "versions": code_versions(),
         "extra": dict(extra or {}),
     }
-    text = json.dumps(manifest, indent=2, allow_nan=False, default=_json_default)
+    text = json.dumps(to_jsonable(manifest), indent=2, allow_nan=False)
     _write_atomic(manifest_path, lambda tmp: tmp.write_text(text + "\n"))
     return manifest_path
 
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray | tuple):
-        return list(value)
-    raise TypeError(f"not JSON-able: {type(value).__name__}")
 
 
 def read_manifest(path: str | Path, kind: str = POLICY_KIND) -> tuple[dict[str, Any], Path]:

@@ -55,12 +55,12 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from acord_bench.errors import CheckpointError, UnknownNameError
+from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.acord import (
     DEFAULT_SAC_KWARGS,
     Acord,
     BehaviorFeature,
     TqdmProgressBar,
-    finite_or_none,
 )
 from acord_bench.policies.checkpoint import (
     refuse_existing_checkpoint,
@@ -414,7 +414,7 @@ def train_painting_acord(
             out_dir / "policy",
             command=command or _command("acord", steps, seed, out_dir),
             seed=seed,
-            scores=finite_or_none(scores),
+            scores=to_jsonable(scores),
             extra=_obs_extra(),
         )
         if ship_to is not None:
@@ -556,7 +556,7 @@ class _LibraryRun:
     def evaluate(self) -> dict[str, float]:
         result = evaluate_library_policy(self.act, self.style)
         self.evaluations.append(
-            {"timesteps": int(self.model.num_timesteps), **finite_or_none(result)})
+            {"timesteps": int(self.model.num_timesteps), **to_jsonable(result)})
         return result
 
     @property
@@ -652,7 +652,7 @@ def train_library_policy(
             finally:
                 run.wall_time_s += time.perf_counter() - started
         final = evaluate_library_policy(run.act, chosen, episodes=eval_episodes)
-        run.evaluations.append({"timesteps": int(run.model.num_timesteps), **finite_or_none(final)})
+        run.evaluations.append({"timesteps": int(run.model.num_timesteps), **to_jsonable(final)})
         run.save_checkpoint()
         scores = {
             "shapes": "generated (training distribution, other seeds)",
@@ -667,7 +667,7 @@ def train_library_policy(
             command=command or _command("library", steps, seed, Path(out_dir),
                                         ["--style", chosen.name]),
             seed=seed,
-            scores=finite_or_none(scores),
+            scores=to_jsonable(scores),
             wall_time_s=run.wall_time_s,
             extra={**_obs_extra(), "style": chosen.name},
         )

@@ -43,11 +43,11 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
+from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.acord import (
     DEFAULT_SAC_KWARGS,
     Acord,
     BehaviorFeature,
-    finite_or_none,
 )
 from acord_bench.policies.checkpoint import (
     refuse_existing_checkpoint,
@@ -233,7 +233,7 @@ def train_walker(
             out_dir / "policy",
             command=command or _default_command(steps, seed, out_dir),
             seed=seed,
-            scores=finite_or_none(scores),
+            scores=to_jsonable(scores),
             extra={"env_id": WALKER_ENV_ID, "hardcore": hardcore},
         )
     finally:

@@ -1,6 +1,6 @@
 """``acord-bench train``: train ACORD, the style library or the walker ACORD on this CPU.
 
-``add_train_parser(subparsers)`` adds the ``train`` command with sub-commands ``acord``,
+``add_parser(subparsers)`` adds the ``train`` command with sub-commands ``acord``,
 ``library`` and ``walker``. Every run shows a progress bar, writes TensorBoard logs and
 resumable checkpoints under ``--out`` and ends with a weights-only policy and its manifest;
 ``--ship`` also copies the painting policies into ``policies/trained/`` (what the
@@ -14,7 +14,7 @@ import shlex
 import sys
 from pathlib import Path
 
-__all__ = ["add_train_parser"]
+__all__ = ["add_parser"]
 
 
 def _command(argv: list[str] | None = None) -> str:
@@ -32,7 +32,7 @@ def _common(p: argparse.ArgumentParser, steps: int, out: str) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
-def add_train_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``train {acord,library,walker}`` to a CLI's sub-parsers; return its parser."""
     train = subparsers.add_parser(
         "train", help="train ACORD, the RL style library or the walker ACORD",

@@ -12,17 +12,17 @@ from acord_bench.provenance import describe_machine
 
 def _run_steps(env: Any, steps: int, seed: int) -> float:
     """Control steps per second of ``env`` driven by the scripted tracer (resets included)."""
-    from acord_bench.controllers.tracer import ScriptedTracer
+    from acord_bench.controllers.tracer import TracerController
+    from acord_bench.rollout import EpisodeSeeds, rollout
 
-    tracer = ScriptedTracer(press=0.004, action_scale=env.action_scale, lookahead=env.lookahead)
-    obs, _ = env.reset(seed=seed)
-    tracer.reset()
+    tracer = TracerController(press=0.004, pitch=0.0)
+    done, episode = 0, 0
     start = time.perf_counter()
-    for _ in range(steps):
-        obs, _, terminated, truncated, _ = env.step(tracer.act(obs))
-        if terminated or truncated:
-            obs, _ = env.reset()
-            tracer.reset()
+    while done < steps:
+        record = rollout(env, tracer, seeds=EpisodeSeeds(env=seed + episode),
+                         max_steps=steps - done, record=False)
+        done += record.steps
+        episode += 1
     return steps / (time.perf_counter() - start)
 
 
@@ -64,13 +64,9 @@ def measure_scene_speed(scenario: str = "heart", *, steps: int = 2000,
 
 
 def _painted_canvas(env: Any) -> np.ndarray:
-    from acord_bench.controllers.tracer import ScriptedTracer
+    from acord_bench.controllers.tracer import TracerController
+    from acord_bench.rollout import EpisodeSeeds, rollout
 
-    tracer = ScriptedTracer(press=0.006, action_scale=env.action_scale, lookahead=env.lookahead)
-    obs, _ = env.reset(seed=0)
-    tracer.reset()
-    done = False
-    while not done:
-        obs, _, terminated, truncated, _ = env.step(tracer.act(obs))
-        done = terminated or truncated
-    return env.canvas.paint.copy()
+    record = rollout(env, TracerController(press=0.006, pitch=0.0), seeds=EpisodeSeeds(env=0))
+    assert record.paint is not None
+    return record.paint

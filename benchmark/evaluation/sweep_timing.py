@@ -1,6 +1,6 @@
 """Measure the sweep: wall times (1 vs N workers, local vs Ray) and a SIGKILL-and-resume run.
 
-    python -m acord_bench.evaluation.sweep_timing --out results/sweep.md
+    acord-bench sweep-report --out results/sweep.md
 
 Every run is a real ``acord-bench run`` subprocess on the default matrix (or the one given),
 into its own fresh directory; the tables of the runs are compared cell by cell.
@@ -8,7 +8,6 @@ into its own fresh directory; the tables of the runs are compared cell by cell.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import signal
@@ -55,16 +54,12 @@ def _scores(db: Path) -> dict[str, dict]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", type=Path, default=Path("results/sweep.md"))
-    parser.add_argument("--matrix", nargs=argparse.REMAINDER, default=[],
-                        help="extra `acord-bench run` options for the matrix")
-    args = parser.parse_args(argv)
-    matrix = list(args.matrix)
+def measure_sweep(out: Path, matrix: list[str] | None = None) -> Path:
+    """Time the sweep ``acord-bench run MATRIX`` every way; write the markdown to ``out``."""
+    matrix = list(matrix or [])
     workers = os.cpu_count() or 1
     lines = ["# The sweep: wall time, scale-out and resume", "",
-             f"Made by `python -m acord_bench.evaluation.sweep_timing --out {args.out}` on "
+             f"Made by `acord-bench sweep-report --out {out}` on "
              f"{describe_machine()}. Matrix: `acord-bench run {' '.join(matrix) or '(defaults)'}`"
              " (without the HTML report, which is timed separately below).", ""]
     with tempfile.TemporaryDirectory() as tmp:
@@ -130,11 +125,6 @@ def main(argv: list[str] | None = None) -> int:
         f"the uninterrupted run's: {same_killed}; results.csv byte-identical: {csv_equal}.",
         "",
     ]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines))
-    print("\n".join(lines))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines))
+    return out

@@ -12,11 +12,9 @@ from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 
-from acord_bench.provenance import describe_machine
+from acord_bench.metrics import METRICS
+from acord_bench.provenance import code_versions, describe_machine
 from acord_bench.reports.leaderboard import mean_ci
-
-COLUMNS = (("success", "success"), ("coverage", "coverage"), ("consistency", "consistency"),
-           ("intent_error", "intent error"), ("effort", "effort"), ("style_range", "style range"))
 
 
 def write_condition_report(controller: str, out_md: Path, *,
@@ -25,9 +23,10 @@ def write_condition_report(controller: str, out_md: Path, *,
                            showcase: Sequence[tuple[str, str]] = (("heart", "steps"),
                                                                  ("house", "dots")),
                            workers: int = 2, command: str = "") -> Path:
+    from acord_bench.reports.episode_files import write_episode
     from acord_bench.rollout import run_episode
     from acord_bench.scenarios.users import builtin_users
-    from acord_bench.sweep.engine import code_versions, plan, run_sweep, select_rows
+    from acord_bench.sweep.engine import plan, run_sweep, select_rows
     from acord_bench.sweep.store import ResultsStore
 
     users = list(users or builtin_users())
@@ -40,7 +39,7 @@ def write_condition_report(controller: str, out_md: Path, *,
         lambda: defaultdict(dict))
     failures: dict[tuple[str, str], list[str]] = defaultdict(list)
     for r in rows:
-        for key, _ in COLUMNS:
+        for key in (m.name for m in METRICS):
             value = r.scores.get(key) if r.status == "ok" else (0.0 if key == "success" else None)
             if value is not None:
                 per_cell[(r.scenario, r.user)][key][r.seed] = float(value)
@@ -52,7 +51,7 @@ def write_condition_report(controller: str, out_md: Path, *,
     for scenario, user in showcase:
         result = run_episode(controller, scenario, user, seed=0)
         folder = pictures / f"{scenario}_{user}"
-        result.save(folder)
+        write_episode(result, folder)
         shown.append((scenario, user, folder))
 
     lines = [f"# {controller}: every user on every shape", "",
@@ -63,12 +62,12 @@ def write_condition_report(controller: str, out_md: Path, *,
              + ", ".join(f"{k} {v}" for k, v in code_versions().items()) + ".", ""]
     for scenario in scenarios:
         lines += [f"## {scenario}", "",
-                  "| user | " + " | ".join(t for _, t in COLUMNS) + " |",
-                  "|---|" + "---|" * len(COLUMNS)]
+                  "| user | " + " | ".join(m.title for m in METRICS) + " |",
+                  "|---|" + "---|" * len(METRICS)]
         for user in users:
             cells = per_cell[(scenario, user)]
             lines.append(f"| {user} | " + " | ".join(
-                mean_ci(list(cells[key].values())).fmt() for key, _ in COLUMNS) + " |")
+                mean_ci(list(cells[m.name].values())).fmt() for m in METRICS) + " |")
         bad = {u: failures[(scenario, u)] for u in users if failures[(scenario, u)]}
         if bad:
             lines += [""] + [f"- failed, {u}: {'; '.join(v)}" for u, v in bad.items()]

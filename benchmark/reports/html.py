@@ -23,7 +23,8 @@ from urllib.parse import quote
 import numpy as np
 import numpy.typing as npt
 
-from acord_bench.reports.leaderboard import METRICS, Cell, summarise
+from acord_bench.metrics import METRICS
+from acord_bench.reports.leaderboard import Cell, summarise
 from acord_bench.sweep.store import EpisodeRow
 
 if TYPE_CHECKING:
@@ -274,7 +275,7 @@ def _bar_plot(key: str, title: str, higher: bool, table: Table, controllers: lis
 
 
 #: Metrics that are shares, in [0, 1].
-_SHARES = frozenset({"success", "coverage", "consistency", "style_range"})
+_SHARES = frozenset(m.name for m in METRICS if m.share)
 
 
 def _nan0(x: float) -> float:
@@ -346,12 +347,13 @@ def _order(table: Table, scenario: str) -> list[str]:
 def _board_html(table: Table, scenario: str) -> str:
     controllers = _order(table, scenario)
     best: dict[str, float] = {}
-    for key, _, higher in METRICS:
+    for key, higher in ((m.name, m.higher_is_better) for m in METRICS):
         means = [table[(c, scenario)][key].mean for c in controllers]
         means = [m for m in means if not math.isnan(m)]
         if means:
             best[key] = max(means) if higher else min(means)
-    head = "".join(f"<th>{_e(t)}{' ↑' if h else ' ↓'}</th>" for _, t, h in METRICS)
+    head = "".join(f"<th>{_e(m.title)}{' ↑' if m.higher_is_better else ' ↓'}</th>"
+                   for m in METRICS)
     out = [f'<table class="board"><thead><tr><th>controller</th><th>episodes</th>{head}'
            "</tr></thead><tbody>"]
     for c in controllers:
@@ -363,7 +365,7 @@ def _board_html(table: Table, scenario: str) -> str:
             notes.append(f"{entry['task_failures']} failed")
         episodes = f"{entry['episodes']}" + (f" ({', '.join(notes)})" if notes else "")
         cells = []
-        for key, _, _ in METRICS:
+        for key in (m.name for m in METRICS):
             cell = entry[key]
             hit = key in best and not math.isnan(cell.mean) and math.isclose(
                 cell.mean, best[key], rel_tol=1e-9, abs_tol=1e-12)
@@ -451,7 +453,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
 
     # (3) bar plots
     plots = []
-    for key, name, higher in METRICS:
+    for key, name, higher in ((m.name, m.title, m.higher_is_better) for m in METRICS):
         rel = f"img/bars_{key}.png"
         size = _bar_plot(key, name, higher, table, controllers, scenarios, report / rel)
         plots.append((rel, size, name))

@@ -16,17 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from acord_bench.metrics import METRICS
 from acord_bench.sweep.store import EpisodeRow
-
-#: (key in scores, column title, higher is better)
-METRICS: tuple[tuple[str, str, bool], ...] = (
-    ("success", "success", True),
-    ("coverage", "coverage", True),
-    ("consistency", "consistency", True),
-    ("intent_error", "intent error", False),
-    ("effort", "effort", False),
-    ("style_range", "style range", True),
-)
 
 
 @dataclass(frozen=True)
@@ -81,7 +72,7 @@ def summarise(rows: Sequence[EpisodeRow]) -> dict[tuple[str, str], dict[str, Cel
             "task_failures": sum(r.status == "ok" and not r.scores.get("success")
                                  for r in members),
         }
-        for key, _, _ in METRICS:
+        for key in (m.name for m in METRICS):
             by_seed: dict[int, list[float]] = defaultdict(list)
             for r in members:
                 by_seed[r.seed].append(metric_value(r, key))
@@ -92,13 +83,13 @@ def summarise(rows: Sequence[EpisodeRow]) -> dict[tuple[str, str], dict[str, Cel
 
 
 def _markdown_table(table: dict, scenario: str) -> list[str]:
-    header = "| controller | episodes | " + " | ".join(t for _, t, _ in METRICS) + " |"
+    header = "| controller | episodes | " + " | ".join(m.title for m in METRICS) + " |"
     lines = [header, "|---|---|" + "---|" * len(METRICS)]
     controllers = sorted({c for (c, s) in table if s == scenario},
                          key=lambda c: -_sort_key(table[(c, scenario)]))
     for c in controllers:
         entry = table[(c, scenario)]
-        cells = [entry[k].fmt() for k, _, _ in METRICS]  # type: ignore[union-attr]
+        cells = [entry[m.name].fmt() for m in METRICS]  # type: ignore[union-attr]
         extra = f" ({entry['errors']} errors)" if entry["errors"] else ""
         lines.append(f"| {c} | {entry['episodes']}{extra} | " + " | ".join(cells) + " |")
     return lines
@@ -137,7 +128,7 @@ def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         writer.writerow(["controller", "scenario", "metric", "mean", "ci95_low", "ci95_high",
                          "n_seeds", "episodes", "errors", "task_failures"])
         for (c, s), entry in table.items():
-            for key, _, _ in METRICS:
+            for key in (m.name for m in METRICS):
                 cell = entry[key]
                 writer.writerow([c, s, key, _num(cell.mean), _num(cell.low),  # type: ignore
                                  _num(cell.high), cell.n_seeds, entry["episodes"],  # type: ignore

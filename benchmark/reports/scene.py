@@ -22,7 +22,7 @@ def run_matrix(out: Path, *, seed: int = 0, scenarios: tuple[str, ...] = ("heart
                ) -> list[dict[str, Any]]:
     from tqdm.auto import tqdm
 
-    from acord_bench.cli.trace_cmd import trace
+    from acord_bench.evaluation.trace import trace
 
     cases = [(s, h, p, d) for s in scenarios for h in (LIGHT_MM, HEAVY_MM)
              for p in (UPRIGHT_DEG, TILTED_DEG) for d in (True, False)]
@@ -45,7 +45,7 @@ def contact_sheet(out: Path, rows: list[dict[str, Any]], path: Path) -> Path:
         img = Image.open(out.parent / r["picture"]).convert("RGB")
         img = img.crop((60, 60, img.width - 60, img.height - 60)).resize((260, 260))
         draw = ImageDraw.Draw(img)
-        label = (f"{r['scenario']} {r['style']['height_mm']:g}mm {r['style']['pitch_deg']:g}deg "
+        label = (f"{r['scenario']} {r['style']['press_mm']:g}mm {r['style']['pitch_deg']:g}deg "
                  f"{'drag' if r['drag'] else 'no drag'}")
         draw.text((4, 4), label, fill=(0, 0, 0))
         draw.text((4, 244), f"cov {r['coverage']:.2f}  cons {r['consistency']:.2f}",
@@ -85,7 +85,7 @@ def write_report(md_path: Path, rows: list[dict[str, Any]], speed: dict[str, Any
     for r in rows:
         shift = np.hypot(*r["alignment"]["shift_mm"])
         lines.append(
-            f"| {r['scenario']} | {r['style']['height_mm']:g} | {r['style']['pitch_deg']:g} "
+            f"| {r['scenario']} | {r['style']['press_mm']:g} | {r['style']['pitch_deg']:g} "
             f"| {'on' if r['drag'] else 'off'} | {r['success']} | {r['coverage']:.3f} "
             f"| {r['consistency']:.3f} | {r['consistency'] - r['coverage']:+.3f} "
             f"| {shift:.1f} | {r['alignment']['angle_deg']:.1f} | {r['steps']} "

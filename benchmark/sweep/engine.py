@@ -12,17 +12,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import subprocess
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
-from functools import lru_cache
-from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import AcordBenchError
+from acord_bench.provenance import code_versions
 from acord_bench.sweep.store import EpisodeRow, ResultsStore, pack_paint
 
 
@@ -58,31 +56,6 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
         load_user(u)
     return [Job(c, s, u, int(seed), dict(env_kwargs or {}), {}, versions[c])
             for c in controllers for s in scenarios for u in users for seed in seeds]
-
-
-@lru_cache(maxsize=1)
-def code_versions() -> dict[str, str]:
-    """Package versions and the git commit of the code, recorded with every row."""
-    import importlib.metadata as md
-
-    out: dict[str, str] = {}
-    for dist in ("acord-bench", "numpy", "pybullet", "torch", "stable-baselines3", "gymnasium",
-                 "filterpy"):
-        try:
-            out[dist] = md.version(dist)
-        except md.PackageNotFoundError:
-            out[dist] = "not installed"
-    try:
-        root = Path(__file__).resolve().parent.parent
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=5, check=False).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", "."],
-                               capture_output=True, text=True, timeout=5,
-                               check=False).stdout.strip()
-        out["git_commit"] = (sha + ("-dirty" if dirty else "")) if sha else "unknown"
-    except (OSError, subprocess.SubprocessError):
-        out["git_commit"] = "unknown"
-    return out
 
 
 def run_job(job: Job) -> EpisodeRow:

@@ -8,9 +8,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from acord_bench.provenance import describe_machine
+from acord_bench.provenance import code_versions, describe_machine
 from acord_bench.reports.leaderboard import write_leaderboard
-from acord_bench.sweep.engine import code_versions, plan, run_sweep, select_rows
+from acord_bench.sweep.engine import plan, run_sweep, select_rows
 from acord_bench.sweep.store import ResultsStore
 
 

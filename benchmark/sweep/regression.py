@@ -18,13 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import AcordBenchError
-from acord_bench.provenance import describe_machine
+from acord_bench.metrics import REGRESSION_TOLERANCE
+from acord_bench.provenance import code_versions, describe_machine
 
 BASELINE_KIND = "acord-bench/consistency-baseline"
 DEFAULT_USERS = ("steps", "noisy-steps")
 DEFAULT_SEEDS = (0, 1)
-DEFAULT_TOLERANCE = {"consistency": 0.01, "coverage": 0.02}
-CHECKED = ("consistency", "coverage")
+DEFAULT_TOLERANCE = dict(REGRESSION_TOLERANCE)
+CHECKED = tuple(REGRESSION_TOLERANCE)
 
 
 def _run_matrix(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[str],
@@ -63,7 +64,6 @@ def make_baseline(path: Path, *, controllers: Sequence[str],
                   users: Sequence[str] = DEFAULT_USERS, seeds: Sequence[int] = DEFAULT_SEEDS,
                   tolerance: Mapping[str, float] = DEFAULT_TOLERANCE,
                   workers: int = 2) -> dict[str, Any]:
-    from acord_bench.sweep.engine import code_versions
 
     scores = _run_matrix(controllers, scenarios, users, seeds, workers)
     baseline = {

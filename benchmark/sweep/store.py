@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from acord_bench.errors import AcordBenchError
+from acord_bench.jsonable import to_jsonable
 
 SCHEMA_VERSION = 1
 
@@ -106,9 +107,9 @@ class ResultsStore:
             "failure, scores, config, versions, controller_version, paint) "
             "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (row.key, row.controller, row.scenario, row.user, row.seed, row.status,
-             row.failure, json.dumps(row.scores, default=_json_default),
-             json.dumps(row.config, default=_json_default),
-             json.dumps(row.versions, default=_json_default), row.controller_version,
+             row.failure, json.dumps(to_jsonable(row.scores), allow_nan=False),
+             json.dumps(to_jsonable(row.config), allow_nan=False),
+             json.dumps(to_jsonable(row.versions), allow_nan=False), row.controller_version,
              row.paint_blob))
         self.db.commit()
         return cur.rowcount == 1
@@ -128,12 +129,3 @@ class ResultsStore:
     def count(self) -> int:
         return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
 
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -13,7 +13,7 @@ from PIL import Image
 from scipy.ndimage import binary_dilation
 
 from acord_bench.reports.html import aligned_density, write_report
-from acord_bench.reports.leaderboard import METRICS
+from acord_bench.metrics import METRICS
 from acord_bench.scoring import best_alignment, coverage
 from acord_bench.sweep.store import EpisodeRow, pack_paint
 
@@ -135,7 +135,7 @@ def test_report_files_and_local_links(report: Path) -> None:
         assert (report.parent / unquote(parsed.path)).is_file(), f"{ref} does not exist"
     img = report.parent / "img"
     names = {p.name for p in img.glob("*.png")}
-    assert {f"bars_{key}.png" for key, _, _ in METRICS} <= names
+    assert {f"bars_{m.name}.png" for m in METRICS} <= names
     heat = sorted(n for n in names if n.startswith("heat_") and n != "heat_scale.png")
     gallery = sorted(n for n in names if n.startswith("paint_"))
     assert len(heat) == 4  # 2 controllers x 2 scenarios

@@ -139,10 +139,10 @@ def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None
 def test_train_parser_has_the_three_commands(tmp_path: Path) -> None:
     import argparse
 
-    from acord_bench.cli.train import add_train_parser
+    from acord_bench.cli.train import add_parser
 
     parser = argparse.ArgumentParser(prog="acord-bench")
-    add_train_parser(parser.add_subparsers(dest="command"))
+    add_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["train", "acord", "--steps", "10", "--seed", "3",
                               "--out", str(tmp_path), "--resume", "--ship"])
     assert (args.steps, args.seed, args.out, args.resume, args.ship) == (10, 3, tmp_path,

@@ -11,6 +11,7 @@ import pytest
 from acord_bench.controllers.base import Controller, InputKind
 from acord_bench.controllers.registry import controller_class, make_controller
 from acord_bench.errors import AcordBenchError, UnknownNameError
+from acord_bench.reports.episode_files import write_episode
 from acord_bench.rollout import run_episode
 
 SHORT = {"max_steps": 40}
@@ -69,7 +70,7 @@ def test_full_episode_scores_and_files(tmp_path: Path):
     assert 0.5 < s["consistency"] <= 1.0 and s["coverage"] <= s["consistency"]
     assert 0 <= s["intent_error"] < 0.2 and s["effort"] > 0 and s["style_range"] > 0.2
     assert result.trace["belief"].shape == (s["steps"], 6)
-    result.save(tmp_path)
+    write_episode(result, tmp_path)
     for name in ("painting.png", "style.png", "scores.json", "trace.csv", "paint.npz"):
         assert (tmp_path / name).stat().st_size > 0
 

@@ -1,0 +1,37 @@
+"""``acord-bench episode``: one controller with one simulated user on one shape."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("episode", help="run one controller with one simulated user on a shape",
+                       description="Run one episode and write DIR/painting.png, "
+                                   "DIR/style.png, DIR/scores.json and DIR/trace.csv.")
+    p.add_argument("--controller", required=True,
+                   help="registered controller name (see `acord-bench list`) or module:Class")
+    p.add_argument("--scenario", default="heart", help="scenario name or path to a .toml")
+    p.add_argument("--user", default="steady", help="simulated user name or path to a .toml")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
+    p.add_argument("--out", type=Path, default=Path("out/episode"), metavar="DIR")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from acord_bench.jsonable import to_jsonable
+    from acord_bench.metrics import EPISODE_EXTRAS, METRICS
+    from acord_bench.reports.episode_files import write_episode
+    from acord_bench.rollout import run_episode
+
+    env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
+    record = run_episode(args.controller, args.scenario, args.user, args.seed,
+                         env_kwargs=env_kwargs)
+    write_episode(record, args.out)
+    shown = [m.name for m in METRICS] + list(EPISODE_EXTRAS)
+    print(json.dumps(to_jsonable({k: record.scores[k] for k in shown}), indent=2))
+    print(f"wrote {args.out}/painting.png, style.png, scores.json, trace.csv")
+    return 0

@@ -1,0 +1,52 @@
+"""``acord-bench baseline`` and ``acord-bench check``: CI regression on consistency."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from acord_bench.cli.common import csv_list, workers
+from acord_bench.errors import AcordBenchError
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("baseline", help="write the consistency baseline CI checks against")
+    p.add_argument("--out", type=Path, default=Path("results/baseline.json"), metavar="FILE")
+    p.add_argument("--controllers", type=csv_list, default=None,
+                   help="comma-separated (default: every built-in controller)")
+    p.add_argument("--workers", type=int, default=None)
+    p.set_defaults(func=baseline)
+    p = sub.add_parser("check", help="re-run the baseline's matrix; exit 1 where consistency "
+                                     "or coverage got worse beyond its tolerance")
+    p.add_argument("--baseline", type=Path, default=Path("results/baseline.json"),
+                   metavar="FILE")
+    p.add_argument("--substitute", action="append", default=[], metavar="NAME=SPEC",
+                   help="check another controller against NAME's baseline "
+                        "(e.g. acord=my_pkg:MyAcord); repeatable")
+    p.add_argument("--workers", type=int, default=None)
+    p.set_defaults(func=check)
+
+
+def baseline(args: argparse.Namespace) -> int:
+    from acord_bench.controllers.registry import BUILTIN
+    from acord_bench.sweep.regression import make_baseline
+
+    make_baseline(args.out, controllers=args.controllers or list(BUILTIN),
+                  workers=workers(args.workers))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def check(args: argparse.Namespace) -> int:
+    from acord_bench.sweep.regression import check as check_baseline
+
+    substitute = {}
+    for item in args.substitute:
+        name, sep, spec = item.partition("=")
+        if not sep or not name or not spec:
+            raise AcordBenchError(f"--substitute takes NAME=SPEC, got {item!r}")
+        substitute[name] = spec
+    passed, table = check_baseline(args.baseline, workers=workers(args.workers),
+                                   substitute=substitute)
+    print(table)
+    return 0 if passed else 1

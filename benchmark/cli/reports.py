@@ -1,0 +1,103 @@
+"""The subcommands that measure and write a report under ``results/``: ``speed``,
+``scene-report``, ``condition-report``, ``learned-report`` and ``sweep-report``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from acord_bench.cli.common import command_line, csv_list, seeds, workers
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("speed", help="measure env steps/s (with and without paint) and "
+                                     "milliseconds per consistency score")
+    p.add_argument("--scenario", default="heart")
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="also write the measurements as JSON here")
+    p.set_defaults(func=speed)
+
+    p = sub.add_parser("scene-report", help="trace the showcase matrix (shapes x press x pitch "
+                                            "x drag), measure speed, write a markdown report")
+    p.add_argument("--out", type=Path, default=Path("results/scene.md"), metavar="FILE")
+    p.add_argument("--no-speed", action="store_true", help="skip the speed measurement")
+    p.set_defaults(func=scene_report)
+
+    p = sub.add_parser("condition-report", help="one controller on every scenario x user, "
+                                                "with scores, paintings and style plots")
+    p.add_argument("--controller", required=True)
+    p.add_argument("--seeds", type=seeds, default=list(range(5)))
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.md")
+    p.set_defaults(func=condition_report)
+
+    from acord_bench.evaluation.learned import SECTIONS
+
+    p = sub.add_parser("learned-report", help="evaluate the shipped ACORD and style-library "
+                                              "policies: maps, step response, completion, cost",
+                       description="Write DIR/acord.md, DIR/acord/figures.json and plots.")
+    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
+    p.add_argument("--episodes", type=int, default=50,
+                   help="random-schedule episodes per shape")
+    p.add_argument("--library-episodes", type=int, default=10, help="per shape and style")
+    p.add_argument("--runner-seeds", type=int, default=2,
+                   help="seeds per controller, shape and user in the runner section")
+    p.add_argument("--no-throughput", action="store_true")
+    p.add_argument("--sections", type=csv_list, default=None,
+                   help=f"comma-separated subset of {','.join(SECTIONS)} to measure; the "
+                        "rest come from the earlier figures.json")
+    p.set_defaults(func=learned_report)
+
+    p = sub.add_parser("sweep-report", help="time the leaderboard sweep: 1 vs N workers, Ray "
+                                            "vs local, SIGKILL and resume")
+    p.add_argument("--out", type=Path, default=Path("results/sweep.md"), metavar="FILE")
+    p.add_argument("--matrix", nargs=argparse.REMAINDER, default=[],
+                   help="extra `acord-bench run` options for the matrix")
+    p.set_defaults(func=sweep_report)
+
+
+def speed(args: argparse.Namespace) -> int:
+    from acord_bench.evaluation.speed import measure_scene_speed
+
+    report = measure_scene_speed(args.scenario, steps=args.steps)
+    print(json.dumps(report, indent=2))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+def scene_report(args: argparse.Namespace) -> int:
+    from acord_bench.reports.scene import main_report
+
+    print(f"wrote {main_report(args.out, with_speed=not args.no_speed)}")
+    return 0
+
+
+def condition_report(args: argparse.Namespace) -> int:
+    from acord_bench.reports.condition import write_condition_report
+
+    path = write_condition_report(args.controller, args.out, seeds=args.seeds,
+                                  workers=workers(args.workers), command=command_line())
+    print(f"wrote {path}")
+    return 0
+
+
+def learned_report(args: argparse.Namespace) -> int:
+    from acord_bench.evaluation.learned import evaluate_all
+
+    path = evaluate_all(args.out, args.episodes, args.library_episodes,
+                        runner_seeds=range(args.runner_seeds),
+                        throughput=not args.no_throughput, sections=args.sections)
+    print(f"wrote {path}")
+    return 0
+
+
+def sweep_report(args: argparse.Namespace) -> int:
+    from acord_bench.evaluation.sweep_timing import measure_sweep
+
+    path = measure_sweep(args.out, args.matrix)
+    print(path.read_text())
+    return 0

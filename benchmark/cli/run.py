@@ -1,0 +1,42 @@
+"""``acord-bench run``: the leaderboard sweep."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from acord_bench.cli.common import command_line, csv_list, seeds, workers
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="the leaderboard: every controller x scenario x user x seed",
+                       description="Run a sweep (resumable: episodes already in DIR's store "
+                                   "are not run again) and write DIR/leaderboard.md, "
+                                   "DIR/results.csv and DIR/report/index.html.")
+    p.add_argument("--controllers", type=csv_list, default=None,
+                   help="comma-separated names or module:Class (default: every registered)")
+    p.add_argument("--scenarios", type=csv_list, default=["heart", "house"],
+                   help="comma-separated scenario names or .toml paths (default: heart,house)")
+    p.add_argument("--users", type=csv_list, default=None,
+                   help="comma-separated user names or .toml paths (default: every built-in)")
+    p.add_argument("--seeds", type=seeds, default=list(range(5)),
+                   help="a count (5: seeds 0-4, the default), a list (0,3,7) or a range (2-5)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="parallel episodes (default: the number of CPU cores)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address (with --backend ray; default: a local Ray)")
+    p.add_argument("--no-report", action="store_true", help="skip the HTML report")
+    p.add_argument("--out", type=Path, default=Path("out/leaderboard"), metavar="DIR")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from acord_bench.sweep.leaderboard_run import run_leaderboard
+
+    run_leaderboard(
+        out=args.out, controllers=args.controllers, scenarios=args.scenarios,
+        users=args.users, seeds=args.seeds, workers=workers(args.workers),
+        backend=args.backend, address=args.address, report=not args.no_report,
+        command=command_line())
+    return 0

@@ -1,0 +1,50 @@
+"""The one seed scheme: every random stream in acord-bench is derived here.
+
+An episode has one integer seed (what the user types, what the store keeps). Each part that
+draws random numbers gets its own *stream* of it, so that one part drawing more or fewer
+numbers never shifts another's:
+
+- ``stream_seed(seed, stream)``: an integer seed for a part, from NumPy's ``SeedSequence``
+  with entropy ``[seed, stream]`` (the env, the user and the controller of an episode are
+  streams 0, 1 and 2 of the episode seed; ACORD's k resampling is stream 0x4B of the training
+  seed);
+- ``generator(seed, stream)``: a ``numpy.random.Generator`` on the same sequence;
+- ``substreams(seed, n)``: ``n`` independent child sequences of one part's seed (NumPy's
+  ``SeedSequence.spawn``), for a part that needs several streams of its own (a simulated
+  user's menu pick and its per-step noise).
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+
+class Stream(IntEnum):
+    """The streams of an episode seed."""
+
+    ENV = 0
+    USER = 1
+    CONTROLLER = 2
+    #: ACORD's k resampling during training (of the training seed).
+    BEHAVIOR_PARAMETERS = 0x4B
+
+
+def sequence(seed: int, stream: int) -> np.random.SeedSequence:
+    return np.random.SeedSequence([int(seed), int(stream)])
+
+
+def stream_seed(seed: int, stream: int) -> int:
+    """A part's integer seed: stream ``stream`` of ``seed``."""
+    return int(sequence(seed, stream).generate_state(1)[0])
+
+
+def generator(seed: int, stream: int) -> np.random.Generator:
+    """A generator on stream ``stream`` of ``seed``."""
+    return np.random.default_rng(sequence(seed, stream))
+
+
+def substreams(seed: int, n: int) -> list[np.random.SeedSequence]:
+    """``n`` independent child sequences of one part's own seed."""
+    return np.random.SeedSequence(int(seed)).spawn(n)
