@@ -77,6 +77,9 @@ class EpisodeRecord:
     scores: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
     effort: float = 0.0
+    #: the resolved scenario (its fields, points included) and the canvas's m per pixel
+    scenario_definition: dict[str, Any] | None = field(default=None, repr=False)
+    resolution: float | None = None
 
 
 class PolicyController(Controller):
@@ -244,7 +247,17 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
         user=getattr(user, "name", "") if user is not None else "", seed=seeds.env,
         steps=step, success=success, failure=failure, total_reward=total_reward,
         wall_time_s=wall, trace=trace, final_info=dict(info), paint=paint, template=template,
-        config={"input_kind": kind.value, "menu_choice": choice}, effort=effort)
+        config={"input_kind": kind.value, "menu_choice": choice}, effort=effort,
+        scenario_definition=_definition(base.scenario) if painting else None,
+        resolution=float(base.canvas.resolution) if painting else None)
+
+
+def _definition(scenario: Any) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    from acord_bench.jsonable import to_jsonable
+
+    return to_jsonable(asdict(scenario))
 
 
 def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]:

@@ -14,7 +14,7 @@ import html
 import math
 import re
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,7 +25,7 @@ import numpy.typing as npt
 
 from acord_bench.metrics import METRICS
 from acord_bench.reports.leaderboard import Cell, summarise
-from acord_bench.sweep.store import EpisodeRow
+from acord_bench.sweep.store import EpisodeRow, StoredTemplate
 
 if TYPE_CHECKING:
     from PIL import Image
@@ -66,35 +66,37 @@ class _Template:
 
 
 class _Templates:
-    """One template raster per scenario string, built once the way the episode built it."""
+    """The stored templates, decoded once each; a scenario's is its episodes' template."""
 
-    def __init__(self) -> None:
+    def __init__(self, stored: Mapping[str, StoredTemplate], rows: Sequence[EpisodeRow]) -> None:
+        self._stored = stored
         self._cache: dict[str, _Template | str] = {}
+        self._by_scenario: dict[str, str | None] = {}
+        for row in rows:
+            if row.status == "ok" and row.template_digest is not None:
+                self._by_scenario.setdefault(row.scenario, row.template_digest)
+            else:
+                self._by_scenario.setdefault(row.scenario, None)
 
     def get(self, scenario: str) -> _Template | str:
-        """The template, or why it could not be built."""
-        if scenario not in self._cache:
-            try:
-                self._cache[scenario] = _build_template(scenario)
-            except Exception as exc:  # a report with a gap beats no report
-                self._cache[scenario] = f"{type(exc).__name__}: {exc}"
-        return self._cache[scenario]
+        """The template of ``scenario``'s episodes, or why there is none."""
+        digest = self._by_scenario.get(scenario)
+        if digest is None:
+            return "no template stored with its episodes (a store from before templates)"
+        if digest not in self._cache:
+            stored = self._stored.get(digest)
+            self._cache[digest] = (_from_stored(stored) if stored is not None
+                                   else f"template {digest[:12]} missing from the store")
+        return self._cache[digest]
 
 
-def _build_template(scenario: str) -> _Template:
-    from acord_bench.scenarios.env import PaintingEnv
-
-    env = PaintingEnv(scenario, paint=False)
-    try:
-        raster = np.asarray(env.template).astype(bool)
-        resolution = float(env.canvas.resolution)
-    finally:
-        env.close()
+def _from_stored(stored: StoredTemplate) -> _Template | str:
+    raster = stored.raster()
     if not raster.any():
-        raise ValueError(f"scenario {scenario!r} has an empty template")
+        return f"scenario {stored.scenario!r} has an empty template"
     # Computed as best_alignment does, to the bit, so recorded alignments replay exactly.
     center = np.argwhere(raster).astype(np.float64).mean(axis=0)
-    return _Template(raster, resolution, _box(raster, MARGIN_PX),
+    return _Template(raster, stored.resolution, _box(raster, MARGIN_PX),
                      (float(center[0]), float(center[1])))
 
 
@@ -386,12 +388,13 @@ class _Gallery:
 
 
 def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
-                 provenance: list[str]) -> Path:
+                 provenance: list[str], templates: Mapping[str, StoredTemplate]) -> Path:
     """Write ``out_dir/report/index.html`` and its PNGs in ``out_dir/report/img/``.
 
-    Rows with status ``'error'`` (and rows without a painting) are listed with their reason
-    and left out of every picture; the table counts them as the leaderboard does. Returns the
-    path of ``index.html``.
+    ``templates`` are the store's (:meth:`ResultsStore.templates`): the report draws and
+    aligns against them and never builds a world. Rows with status ``'error'`` (and rows
+    without a painting) are listed with their reason and left out of every picture; the
+    table counts them as the leaderboard does. Returns the path of ``index.html``.
     """
     from PIL import Image
 
@@ -408,7 +411,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     scenarios = sorted({s for (_, s) in table if s != "all"})
     controllers = _order(table, "all")
     users = sorted({r.user for r in rows})
-    templates = _Templates()
+    tpl_of = _Templates(templates, rows)
     notes: list[str] = []
 
     # Paintings per condition; each decoded once, here.
@@ -421,7 +424,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
             notes.append(f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
                          "no painting stored, left out of the pictures")
             continue
-        tpl = templates.get(row.scenario)
+        tpl = tpl_of.get(row.scenario)
         if isinstance(tpl, _Template) and paint.shape != tpl.raster.shape:
             notes.append(f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
                          f"painting {paint.shape} does not match the template "
@@ -429,7 +432,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
             continue
         paints[(row.controller, row.scenario)].append((row, paint))
     for s in scenarios:
-        tpl = templates.get(s)
+        tpl = tpl_of.get(s)
         if isinstance(tpl, str):
             notes.append(f"scenario {s}: no template ({tpl}); its pictures are left out")
 
@@ -440,7 +443,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     # (2) heatmaps
     heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]] = {}
     for (c, s), members in paints.items():
-        tpl = templates.get(s)
+        tpl = tpl_of.get(s)
         if isinstance(tpl, str):
             continue
         density, _ = aligned_density(
@@ -461,7 +464,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     # (4) gallery: the lowest seed of each controller x scenario x user
     gallery: dict[tuple[str, str, str], _Gallery] = {}
     for (c, s), members in paints.items():
-        tpl = templates.get(s)
+        tpl = tpl_of.get(s)
         if isinstance(tpl, str):
             continue
         first: dict[str, tuple[EpisodeRow, BoolRaster]] = {}

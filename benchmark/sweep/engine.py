@@ -16,12 +16,12 @@ import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.provenance import code_versions
-from acord_bench.sweep.store import EpisodeRow, ResultsStore, pack_paint
+from acord_bench.sweep.store import EpisodeRow, ResultsStore, StoredTemplate, pack_raster
 
 
 @dataclass(frozen=True)
@@ -72,12 +72,16 @@ def run_job(job: Job) -> EpisodeRow:
         return EpisodeRow(job.key, job.controller, job.scenario, job.user, job.seed, "error",
                           reason, {}, {**config, "traceback": traceback.format_exc()},
                           code_versions(), job.controller_version, None)
+    assert result.paint is not None and result.template is not None
+    template = StoredTemplate.make(result.scenario, result.scenario_definition or {},
+                                   result.template, float(result.resolution or 0.0))
     config.update(result.config)
     config["paint_shape"] = list(result.paint.shape)
+    config["template_digest"] = template.digest
     scores = dict(result.scores)
     return EpisodeRow(job.key, job.controller, result.scenario, job.user, job.seed, "ok",
                       scores.get("failure"), scores, config, code_versions(),
-                      job.controller_version, pack_paint(result.paint))
+                      job.controller_version, pack_raster(result.paint), template)
 
 
 def _one_thread_per_worker() -> None:
@@ -90,16 +94,6 @@ def _one_thread_per_worker() -> None:
     except ImportError:  # pragma: no cover - torch is a dependency
         return
     torch.set_num_threads(1)
-
-
-def _run_job_payload(payload: dict[str, Any]) -> dict[str, Any]:
-    # Plain dicts cross process and Ray boundaries without pickling our classes' identity.
-    row = run_job(Job(**payload))
-    return asdict(row)
-
-
-def _payload(job: Job) -> dict[str, Any]:
-    return asdict(job)
 
 
 def run_sweep(jobs: Sequence[Job], store: ResultsStore, *, workers: int = 2,
@@ -115,8 +109,7 @@ def run_sweep(jobs: Sequence[Job], store: ResultsStore, *, workers: int = 2,
 
     bar = tqdm(total=len(todo), desc="episodes", disable=not progress, unit="ep")
 
-    def record(row_dict: dict[str, Any]) -> None:
-        row = EpisodeRow(**row_dict)
+    def record(row: EpisodeRow) -> None:
         store.add(row)
         counts["ran"] += 1
         counts["errors"] += row.status == "error"
@@ -131,7 +124,7 @@ def run_sweep(jobs: Sequence[Job], store: ResultsStore, *, workers: int = 2,
             if workers <= 1:
                 _one_thread_per_worker()
                 for job in todo:
-                    record(_run_job_payload(_payload(job)))
+                    record(run_job(job))
             else:
                 _run_pool(todo, record, workers)
         else:
@@ -141,7 +134,7 @@ def run_sweep(jobs: Sequence[Job], store: ResultsStore, *, workers: int = 2,
     return counts
 
 
-def _run_pool(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
+def _run_pool(todo: Sequence[Job], record: Callable[[EpisodeRow], None],
               workers: int) -> None:
     import multiprocessing as mp
 
@@ -151,7 +144,7 @@ def _run_pool(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
         crashed: list[Job] = []
         with ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                  initializer=_one_thread_per_worker) as pool:
-            futures: dict[Future, Job] = {pool.submit(_run_job_payload, _payload(j)): j
+            futures: dict[Future, Job] = {pool.submit(run_job, j): j
                                           for j in pending}
             pending = []
             waiting = set(futures)
@@ -168,18 +161,17 @@ def _run_pool(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
             with ProcessPoolExecutor(max_workers=1, mp_context=context,
                                      initializer=_one_thread_per_worker) as solo:
                 try:
-                    record(solo.submit(_run_job_payload, _payload(job)).result())
+                    record(solo.submit(run_job, job).result())
                 except BrokenProcessPool:
                     record(_crash_row(job))
 
 
-def _crash_row(job: Job) -> dict[str, Any]:
-    return asdict(EpisodeRow(job.key, job.controller, job.scenario, job.user, job.seed,
-                             "error", "worker process crashed", {}, {}, code_versions(),
-                             job.controller_version, None))
+def _crash_row(job: Job, why: str = "worker process crashed") -> EpisodeRow:
+    return EpisodeRow(job.key, job.controller, job.scenario, job.user, job.seed, "error", why,
+                      {}, {}, code_versions(), job.controller_version, None)
 
 
-def _run_ray(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
+def _run_ray(todo: Sequence[Job], record: Callable[[EpisodeRow], None],
              address: str | None) -> None:
     try:
         import ray
@@ -191,8 +183,8 @@ def _run_ray(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
         ray.init(address=address, include_dashboard=False, log_to_driver=False,
                  ignore_reinit_error=True)
     try:
-        remote = ray.remote(max_retries=1)(_run_job_payload)
-        refs = {remote.remote(_payload(j)): j for j in todo}
+        remote = ray.remote(max_retries=1)(run_job)
+        refs = {remote.remote(j): j for j in todo}
         waiting = list(refs)
         while waiting:
             ready, waiting = ray.wait(waiting, num_returns=1)
@@ -200,10 +192,8 @@ def _run_ray(todo: Sequence[Job], record: Callable[[dict[str, Any]], None],
                 try:
                     record(ray.get(ref))
                 except Exception as exc:  # a lost worker: record it, keep the rest
-                    job = refs[ref]
-                    row = _crash_row(job)
-                    row["failure"] = f"ray task failed: {type(exc).__name__}: {exc}"
-                    record(row)
+                    record(_crash_row(refs[ref],
+                                      f"ray task failed: {type(exc).__name__}: {exc}"))
     finally:
         if started_here:
             ray.shutdown()

@@ -46,6 +46,7 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
         counts = run_sweep(jobs, store, workers=workers, backend=backend, address=address,
                            progress=progress)
         rows = select_rows(store, jobs)
+        templates = store.templates() if report else {}
     wall = time.perf_counter() - started
     provenance = [
         f"Command: `{command}`",
@@ -63,7 +64,8 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
     if report:
         from acord_bench.reports.html import write_report
 
-        write_report(rows, out, title="acord-bench leaderboard", provenance=provenance)
+        write_report(rows, out, title="acord-bench leaderboard", provenance=provenance,
+                     templates=templates)
     errors = [r for r in rows if r.status != "ok"]
     if not quiet:
         print(text)

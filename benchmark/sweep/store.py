@@ -9,6 +9,7 @@ the primary key (the job key) means nothing is recorded twice.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sqlite3
 import zlib
@@ -22,7 +23,7 @@ import numpy as np
 from acord_bench.errors import AcordBenchError
 from acord_bench.jsonable import to_jsonable
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS episodes (
@@ -42,6 +43,16 @@ CREATE TABLE IF NOT EXISTS episodes (
     created_at TEXT NOT NULL DEFAULT (datetime('now'))
 );
 CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT NOT NULL);
+-- The resolved scenario of each episode (its definition and the template raster it was scored
+-- against), once per distinct content: a report redraws and re-aligns without a physics world.
+CREATE TABLE IF NOT EXISTS templates (
+    digest TEXT PRIMARY KEY,         -- sha256 of the definition and the raster
+    scenario TEXT NOT NULL,
+    definition TEXT NOT NULL,        -- JSON: the scenario's fields, points included
+    shape TEXT NOT NULL,             -- JSON [rows, cols]
+    resolution REAL NOT NULL,        -- m per pixel
+    raster BLOB NOT NULL             -- zlib(packbits(template))
+);
 """
 
 
@@ -59,17 +70,52 @@ class EpisodeRow:
     versions: dict[str, Any]
     controller_version: str | None
     paint_blob: bytes | None
+    #: the episode's template, on its way into the store (rows read back carry None)
+    template: StoredTemplate | None = None
 
     def paint(self) -> np.ndarray | None:
         if self.paint_blob is None:
             return None
-        shape = tuple(self.config["paint_shape"])
-        bits = np.frombuffer(zlib.decompress(self.paint_blob), dtype=np.uint8)
-        return np.unpackbits(bits)[: shape[0] * shape[1]].reshape(shape).astype(bool)
+        return unpack_raster(self.paint_blob, tuple(self.config["paint_shape"]))
+
+    @property
+    def template_digest(self) -> str | None:
+        return self.config.get("template_digest")
 
 
-def pack_paint(paint: np.ndarray) -> bytes:
-    return zlib.compress(np.packbits(paint.astype(bool).ravel()).tobytes(), 6)
+@dataclass(frozen=True)
+class StoredTemplate:
+    """A scenario as scored: its definition and the template raster."""
+
+    digest: str
+    scenario: str
+    definition: dict[str, Any]
+    shape: tuple[int, int]
+    resolution: float
+    raster_blob: bytes
+
+    @classmethod
+    def make(cls, scenario: str, definition: dict[str, Any], raster: np.ndarray,
+             resolution: float) -> StoredTemplate:
+        blob = pack_raster(raster)
+        text = json.dumps(to_jsonable(definition), sort_keys=True, allow_nan=False)
+        digest = hashlib.sha256(
+            text.encode() + repr((raster.shape, resolution)).encode() + blob).hexdigest()
+        shape = (int(raster.shape[0]), int(raster.shape[1]))
+        return cls(digest, scenario, to_jsonable(definition), shape, float(resolution), blob)
+
+    def raster(self) -> np.ndarray:
+        return unpack_raster(self.raster_blob, self.shape)
+
+
+def pack_raster(raster: np.ndarray) -> bytes:
+    return zlib.compress(np.packbits(raster.astype(bool).ravel()).tobytes(), 6)
+
+
+def unpack_raster(blob: bytes, shape: tuple[int, ...]) -> np.ndarray:
+    bits = np.frombuffer(zlib.decompress(blob), dtype=np.uint8)
+    return np.unpackbits(bits)[: shape[0] * shape[1]].reshape(shape).astype(bool)
+
 
 
 class ResultsStore:
@@ -111,8 +157,22 @@ class ResultsStore:
              json.dumps(to_jsonable(row.config), allow_nan=False),
              json.dumps(to_jsonable(row.versions), allow_nan=False), row.controller_version,
              row.paint_blob))
+        if row.template is not None:
+            tpl = row.template
+            self.db.execute(
+                "INSERT OR IGNORE INTO templates (digest, scenario, definition, shape, "
+                "resolution, raster) VALUES (?, ?, ?, ?, ?, ?)",
+                (tpl.digest, tpl.scenario, json.dumps(tpl.definition, allow_nan=False),
+                 json.dumps(list(tpl.shape)), tpl.resolution, tpl.raster_blob))
         self.db.commit()
         return cur.rowcount == 1
+
+    def templates(self) -> dict[str, StoredTemplate]:
+        """Every stored template by digest."""
+        return {rec[0]: StoredTemplate(rec[0], rec[1], json.loads(rec[2]),
+                                       tuple(json.loads(rec[3])), float(rec[4]), rec[5])
+                for rec in self.db.execute("SELECT digest, scenario, definition, shape, "
+                                           "resolution, raster FROM templates")}
 
     def rows(self, keys: Iterable[str] | None = None) -> Iterator[EpisodeRow]:
         wanted = None if keys is None else set(keys)

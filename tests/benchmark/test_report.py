@@ -12,24 +12,33 @@ import pytest
 from PIL import Image
 from scipy.ndimage import binary_dilation
 
-from acord_bench.reports.html import aligned_density, write_report
 from acord_bench.metrics import METRICS
+from acord_bench.reports.html import aligned_density, write_report
 from acord_bench.scoring import best_alignment, coverage
-from acord_bench.sweep.store import EpisodeRow, pack_paint
+from acord_bench.sweep.store import EpisodeRow, StoredTemplate, pack_raster
 
 CHROMIUM = "/usr/bin/chromium"
 RED_MIN = 150  # the template red, blended or not, has R above this and G, B far below
 
 
 @cache
-def template(scenario: str) -> np.ndarray:
+def stored_template(scenario: str) -> StoredTemplate:
     from acord_bench.scenarios.env import PaintingEnv
 
     env = PaintingEnv(scenario, paint=False)
     try:
-        return env.template.copy()
+        return StoredTemplate.make(scenario, {"name": scenario}, env.template,
+                                   env.canvas.resolution)
     finally:
         env.close()
+
+
+def template(scenario: str) -> np.ndarray:
+    return stored_template(scenario).raster()
+
+
+def templates() -> dict[str, StoredTemplate]:
+    return {t.digest: t for t in map(stored_template, ("heart", "house"))}
 
 
 def _row(controller: str, scenario: str, user: str, seed: int,
@@ -52,8 +61,10 @@ def _row(controller: str, scenario: str, user: str, seed: int,
         "alignment_angle_deg": alignment.angle_deg,
     }
     return EpisodeRow(key, controller, scenario, user, seed, "ok", scores["failure"], scores,
-                      {"paint_shape": list(paint.shape)}, {"acord-bench": "test"}, "1",
-                      pack_paint(paint))
+                      {"paint_shape": list(paint.shape),
+                       "template_digest": stored_template(scenario).digest},
+                      {"acord-bench": "test"}, "1",
+                      pack_raster(paint))
 
 
 def _rows() -> list[EpisodeRow]:
@@ -104,7 +115,8 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sweep")
     return write_report(_rows(), out, title="Test leaderboard",
                         provenance=["- acord-bench `0.1.0`, git `abc123`", "seeds 0, 1",
-                                    "command: `acord-bench run --seeds 2`"])
+                                    "command: `acord-bench run --seeds 2`"],
+                        templates=templates())
 
 
 def test_aligned_density_layers_offset_copies_onto_the_template() -> None:
@@ -157,9 +169,9 @@ def test_report_files_and_local_links(report: Path) -> None:
 
 def test_report_rewrite_drops_stale_pictures(tmp_path: Path) -> None:
     rows = _rows()
-    write_report(rows, tmp_path, title="t", provenance=[])
+    write_report(rows, tmp_path, title="t", provenance=[], templates=templates())
     write_report([r for r in rows if r.controller == "steady"], tmp_path, title="t",
-                 provenance=[])
+                 provenance=[], templates=templates())
     names = [p.name for p in (tmp_path / "report" / "img").glob("*.png")]
     assert names and not any("wobbly" in n for n in names)
 
@@ -216,3 +228,28 @@ def test_aligned_density_replays_recorded_alignments_and_checks_them(
     density, scores = aligned_density([paint], tpl, resolution=0.0005, recorded=[stale])
     assert searches == [1] and scores == [found.consistency]
     np.testing.assert_array_equal(density, expected)
+
+
+def test_report_of_a_scenario_file_draws_from_the_store_without_a_world(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from acord_bench.sweep.leaderboard_run import run_leaderboard
+
+    star = tmp_path / "star.toml"
+    star.write_text(
+        '[scenario]\nname = "star"\n\n[shape]\nclosed = true\npoints_mm = [[0, 30], [9, 10], '
+        '[29, 9], [12, -4], [17, -24], [0, -12], [-17, -24], [-12, -4], [-29, 9], [-9, 10]]\n')
+    out = tmp_path / "lb"
+    run_leaderboard(out=out, controllers=["tracer"], scenarios=[str(star)], users=["steady"],
+                    seeds=[0], workers=1, report=False, progress=False, quiet=True)
+    import acord_bench.scenarios.env as env_module
+
+    def no_world(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the report built a PyBullet world")
+
+    monkeypatch.setattr(env_module.PaintingEnv, "__init__", no_world)
+    run_leaderboard(out=out, controllers=["tracer"], scenarios=[str(star)], users=["steady"],
+                    seeds=[0], workers=1, report=True, progress=False, quiet=True)
+    text = (out / "report" / "index.html").read_text()
+    assert "no template" not in text
+    assert (out / "report" / "img" / "heat_tracer_star.png").is_file()
+    assert list((out / "report" / "img").glob("paint_tracer_star_*.png"))
