@@ -38,9 +38,5 @@ class CheckpointError(AcordBenchError):
     """A policy file that is missing, truncated, tampered with or of the wrong kind."""
 
 
-class ControllerError(AcordBenchError):
-    """A controller that returned NaN, the wrong shape, or raised."""
-
-
 class SimulationError(AcordBenchError):
     """The physics world could not be set up (for example no GUI available)."""

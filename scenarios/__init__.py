@@ -1,4 +1,5 @@
-"""The painting world: the Gen3 arm, brush and paint, shapes, simulated users, the env.
+"""The painting world: the Gen3 arm, brush and paint, shapes, styles, input kinds, simulated
+users, the env.
 
 Importing this package registers ``acord_bench/Painting-v0`` with gymnasium (a name in its
 registry, nothing more: PyBullet starts only when an environment is made).
@@ -6,13 +7,15 @@ registry, nothing more: PyBullet starts only when an environment is made).
 
 from __future__ import annotations
 
+#: The gymnasium id of :class:`acord_bench.scenarios.env.PaintingEnv`.
+ENV_ID = "acord_bench/Painting-v0"
+
 
 def _register() -> None:
     import gymnasium as gym
 
-    if "acord_bench/Painting-v0" not in gym.registry:
-        gym.register(id="acord_bench/Painting-v0",
-                     entry_point="acord_bench.scenarios.env:PaintingEnv")
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="acord_bench.scenarios.env:PaintingEnv")
 
 
 _register()

@@ -32,7 +32,6 @@ from acord_bench.scenarios.shapes import (
 )
 from acord_bench.scenarios.world import PaintingWorld
 
-ENV_ID = "acord_bench/Painting-v0"
 #: Scenario name that draws a new generated shape at every reset.
 RANDOM_SCENARIO = "random"
 
@@ -257,9 +256,3 @@ class PaintingEnv(gym.Env):
             "pitch": float(tip.pitch),
             "in_contact": bool(contact.in_contact) if contact is not None else False,
         }
-
-
-def register() -> None:
-    """Register ``acord_bench/Painting-v0`` with gymnasium (idempotent)."""
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="acord_bench.scenarios.env:PaintingEnv")
