@@ -1,0 +1,32 @@
+"""The same seeds give the same scores: a fixed matrix against scores stored before the
+one-rollout refactor (``tests/data/reference_scores.json``).
+
+A change that alters any of these on purpose re-makes the file and says why in its commit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from acord_bench.rollout import run_episode
+
+REFERENCE = json.loads((Path(__file__).parents[1] / "data" / "reference_scores.json")
+                       .read_text())["episodes"]
+
+
+@pytest.mark.parametrize("ref", REFERENCE,
+                         ids=[f"{r['controller']}-{r['scenario']}-{r['user']}" for r in REFERENCE])
+def test_scores_match_the_stored_reference(ref: dict) -> None:
+    scores = run_episode(ref["controller"], ref["scenario"], ref["user"], seed=ref["seed"]).scores
+    for key in ("steps", "success", "failure"):
+        assert scores[key] == ref[key], key
+    for key in ("coverage", "consistency", "intent_error", "effort", "style_range"):
+        want, got = ref[key], scores[key]
+        if want is None or (isinstance(want, float) and math.isnan(want)):
+            assert got is None or math.isnan(got), key
+        else:
+            assert got == pytest.approx(want, rel=1e-12, abs=1e-12), key
