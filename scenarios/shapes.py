@@ -1,6 +1,6 @@
 """Shapes as data: scenario files (TOML) with ordered waypoints and their placement on the paper.
 
-A scenario file has four tables (see ``heart.toml``):
+A scenario file has four tables (see ``data/scenarios/heart.toml``):
 
 - ``[scenario]``: ``name``, ``description``
 - ``[shape]``: ``points_mm`` (ordered ``[u, v]`` pairs in millimetres, u to the robot's right,
@@ -16,20 +16,19 @@ the line the painting is scored against is exactly the path the task asks for.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar
 
 import numpy as np
+from pydantic import AfterValidator
 
+from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError, UnknownNameError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
 
 _PACKAGE = "acord_bench.scenarios"
 
@@ -74,15 +73,13 @@ class Scenario:
         return np.asarray(out)
 
 
-#: Data files beside the scenarios that are not scenarios.
-_NOT_SCENARIOS = frozenset({"styles.toml", "personas.toml"})
+def _data() -> Traversable:
+    return resources.files(_PACKAGE) / "data" / "scenarios"
 
 
 def builtin_scenarios() -> list[str]:
-    """Names of the scenario files shipped with the package."""
-    root = resources.files(_PACKAGE)
-    return sorted(p.name[:-5] for p in root.iterdir()
-                  if p.name.endswith(".toml") and p.name not in _NOT_SCENARIOS)
+    """Names of the scenario files shipped with the package (``data/scenarios/``)."""
+    return sorted(p.name[:-5] for p in _data().iterdir() if p.name.endswith(".toml"))
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -90,39 +87,36 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     text = str(name_or_path)
     path = Path(text)
     if text.endswith(".toml") or path.exists() or "/" in text:
-        if not path.is_file():
-            raise ConfigFileError(path, None, "no such scenario file")
-        return parse_scenario(path.read_text(encoding="utf-8"), source=str(path))
+        text = tomlfile.read_toml_text(path, what="scenario")
+        return parse_scenario(text, source=str(path))
     known = builtin_scenarios()
     if text not in known:
         raise UnknownNameError("scenario", text, known)
-    data = resources.files(_PACKAGE).joinpath(f"{text}.toml").read_text(encoding="utf-8")
-    return parse_scenario(data, source=f"{text}.toml (built-in)")
+    source = f"data/scenarios/{text}.toml (built-in)"
+    data = tomlfile.read_toml_text(_data() / f"{text}.toml", source=source)
+    return parse_scenario(data, source=source)
 
 
 def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigFileError(source, None, f"not valid TOML ({exc})") from exc
-    r = _Reader(raw, source)
-    points = r.points("shape.points_mm")
-    scenario = Scenario(
-        name=r.get("scenario.name", str),
-        description=r.get("scenario.description", str, ""),
-        points_mm=points,
-        closed=r.get("shape.closed", bool),
-        center_mm=tuple(r.vector("placement.center_mm", 2, (0.0, 0.0))),  # type: ignore[arg-type]
-        rotation_deg=r.number("placement.rotation_deg", 0.0),
-        scale=r.number("placement.scale", 1.0, positive=True),
-        waypoint_spacing_mm=r.number("task.waypoint_spacing_mm", 8.0, positive=True),
-        reach_tolerance_mm=r.number("task.reach_tolerance_mm", 4.0, positive=True),
-        template_width_mm=r.number("task.template_width_mm", 1.5, positive=True),
-        max_steps=int(r.number("task.max_steps", 1500, positive=True)),
+    """A scenario from the TOML text of a scenario file (``source`` names it in errors)."""
+    return _to_scenario(tomlfile.read_text(ScenarioFile, text, source), source)
+
+
+def _to_scenario(f: ScenarioFile, source: str) -> Scenario:
+    return Scenario(
+        name=f.scenario.name,
+        description=f.scenario.description,
+        points_mm=np.asarray(f.shape.points_mm, dtype=float),
+        closed=f.shape.closed,
+        center_mm=(f.placement.center_mm[0], f.placement.center_mm[1]),
+        rotation_deg=f.placement.rotation_deg,
+        scale=f.placement.scale,
+        waypoint_spacing_mm=f.task.waypoint_spacing_mm,
+        reach_tolerance_mm=f.task.reach_tolerance_mm,
+        template_width_mm=f.task.template_width_mm,
+        max_steps=f.task.max_steps,
         source=source,
     )
-    r.reject_unknown()
-    return scenario
 
 
 def check_on_paper(scenario: Scenario, paper_center: tuple[float, float],
@@ -141,86 +135,61 @@ def check_on_paper(scenario: Scenario, paper_center: tuple[float, float],
         )
 
 
-_KNOWN_FIELDS = {
-    "scenario": {"name", "description"},
-    "shape": {"points_mm", "closed"},
-    "placement": {"center_mm", "rotation_deg", "scale"},
-    "task": {"waypoint_spacing_mm", "reach_tolerance_mm", "template_width_mm", "max_steps"},
-}
+# ---- the file's schema ------------------------------------------------------------------------
 
 
-class _Reader:
-    """Typed access to a parsed TOML document, with errors that name the file and the field."""
+def _check_point(value: Any) -> list[float]:
+    ok = isinstance(value, list) and len(value) == 2 and all(
+        isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+        for c in value)
+    if not ok:
+        raise tomlfile.fail(f"must be a pair of numbers [u, v] in mm, got {value!r}")
+    return [float(c) for c in value]
 
-    _MISSING = object()
 
-    def __init__(self, raw: dict[str, Any], source: str) -> None:
-        self.raw, self.source = raw, source
+def _check_points(value: list[list[float]]) -> list[list[float]]:
+    if len(value) < 2:
+        raise tomlfile.fail("must be a list of at least two [u, v] pairs")
+    if any(a == b for a, b in zip(value[:-1], value[1:])):
+        raise tomlfile.fail("has two identical consecutive points")
+    return value
 
-    def _lookup(self, dotted: str, default: Any) -> Any:
-        node: Any = self.raw
-        for part in dotted.split("."):
-            if not isinstance(node, dict) or part not in node:
-                if default is self._MISSING:
-                    raise ConfigFileError(self.source, dotted, "missing (it is required)")
-                return default
-            node = node[part]
-        return node
 
-    def get(self, dotted: str, kind: type, default: Any = _MISSING) -> Any:
-        value = self._lookup(dotted, default)
-        if not isinstance(value, kind):
-            raise ConfigFileError(self.source, dotted,
-                                  f"must be a {kind.__name__}, got {type(value).__name__}")
-        return value
+Point = Annotated[Any, AfterValidator(_check_point)]
 
-    def number(self, dotted: str, default: float, *, positive: bool = False) -> float:
-        value = self._lookup(dotted, default)
-        numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not numeric or not math.isfinite(value):
-            raise ConfigFileError(self.source, dotted, f"must be a finite number, got {value!r}")
-        if positive and value <= 0:
-            raise ConfigFileError(self.source, dotted, f"must be positive, got {value!r}")
-        return float(value)
 
-    def vector(self, dotted: str, n: int, default: Any) -> list[float]:
-        value = self._lookup(dotted, default)
-        if not isinstance(value, (list, tuple)) or len(value) != n:
-            raise ConfigFileError(self.source, dotted, f"must be a list of {n} numbers")
-        for v in value:
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ConfigFileError(self.source, dotted, f"must hold numbers, got {v!r}")
-        return [float(v) for v in value]
+class ScenarioTable(tomlfile.FileModel):
+    name: tomlfile.Name
+    description: str = ""
 
-    def points(self, dotted: str) -> np.ndarray:
-        value = self._lookup(dotted, self._MISSING)
-        if not isinstance(value, list) or len(value) < 2:
-            raise ConfigFileError(self.source, dotted,
-                                  "must be a list of at least two [u, v] pairs")
-        for i, p in enumerate(value):
-            ok = isinstance(p, list) and len(p) == 2 and all(
-                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
-                for c in p)
-            if not ok:
-                raise ConfigFileError(self.source, f"{dotted}[{i}]",
-                                      f"must be a pair of numbers [u, v] in mm, got {p!r}")
-        pts = np.asarray(value, dtype=float)
-        if (np.linalg.norm(np.diff(pts, axis=0), axis=1) == 0).any():
-            raise ConfigFileError(self.source, dotted, "has two identical consecutive points")
-        return pts
 
-    def reject_unknown(self) -> None:
-        for table, content in self.raw.items():
-            if table not in _KNOWN_FIELDS:
-                raise ConfigFileError(self.source, table,
-                                      f"unknown table; expected one of {sorted(_KNOWN_FIELDS)}")
-            if not isinstance(content, dict):
-                raise ConfigFileError(self.source, table, "must be a table")
-            for key in content:
-                if key not in _KNOWN_FIELDS[table]:
-                    raise ConfigFileError(
-                        self.source, f"{table}.{key}",
-                        f"unknown field; expected one of {sorted(_KNOWN_FIELDS[table])}")
+class ShapeTable(tomlfile.FileModel):
+    points_mm: Annotated[list[Point], AfterValidator(_check_points)]
+    closed: bool
+
+
+class PlacementTable(tomlfile.FileModel):
+    center_mm: tomlfile.Pair = [0.0, 0.0]
+    rotation_deg: tomlfile.Number = 0.0
+    scale: tomlfile.Positive = 1.0
+
+
+class TaskTable(tomlfile.FileModel):
+    waypoint_spacing_mm: tomlfile.Positive = 8.0
+    reach_tolerance_mm: tomlfile.Positive = 4.0
+    template_width_mm: tomlfile.Positive = 1.5
+    max_steps: tomlfile.PositiveInt = 1500
+
+
+class ScenarioFile(tomlfile.FileModel):
+    """A scenario file: the four tables of the module docstring."""
+
+    entry: ClassVar[str] = "table"
+
+    scenario: ScenarioTable
+    shape: ShapeTable
+    placement: PlacementTable = PlacementTable()
+    task: TaskTable = TaskTable()
 
 
 def random_scenario(rng: np.random.Generator, *, max_extent_mm: float = 140.0,

@@ -1,21 +1,18 @@
-"""The shared style definition (``styles.toml``): six presets and the two style axes."""
+"""The shared style definition (``data/styles.toml``): six presets and the two style axes."""
 
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
+from typing import Annotated, ClassVar
 
 import numpy as np
+from pydantic import AfterValidator
 
-from acord_bench.errors import ConfigFileError, UnknownNameError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from acord_bench import tomlfile
+from acord_bench.errors import UnknownNameError
 
 
 @dataclass(frozen=True)
@@ -27,7 +24,7 @@ class Style:
     pitch: float
 
     @property
-    def height_mm(self) -> float:
+    def press_mm(self) -> float:
         return self.press * 1000.0
 
     @property
@@ -71,19 +68,65 @@ class StyleSpace:
         return np.array([s.as_array() for s in self.presets])
 
 
+# ---- the file's schema ------------------------------------------------------------------------
+
+
+def _check_range(value: list[float]) -> list[float]:
+    if not value[0] < value[1]:
+        raise tomlfile.fail(f"must be [low, high] with low < high, got {value!r}")
+    return value
+
+
+Range = Annotated[tomlfile.Pair, AfterValidator(_check_range)]
+
+
+class AxesTable(tomlfile.FileModel):
+    """The physical range of each style axis."""
+
+    renamed: ClassVar[dict[str, str]] = {"height_mm": "press_mm"}
+
+    press_mm: Range
+    pitch_deg: Range
+
+
+class StyleTable(tomlfile.FileModel):
+    """One preset: ``name``, ``press_mm`` (depth into the paper) and ``pitch_deg``."""
+
+    renamed: ClassVar[dict[str, str]] = {"height_mm": "press_mm"}
+
+    name: tomlfile.Name
+    press_mm: tomlfile.Number
+    pitch_deg: tomlfile.Number
+
+
+def _check_presets(value: list[StyleTable]) -> list[StyleTable]:
+    if not value:
+        raise tomlfile.fail("needs at least one [[style]]")
+    seen: set[str] = set()
+    for i, s in enumerate(value):
+        if s.name in seen:
+            raise tomlfile.fail(f"a second style named {s.name!r}", i, "name")
+        seen.add(s.name)
+    return value
+
+
+class StylesFile(tomlfile.FileModel):
+    """``styles.toml``: an ``[axes]`` table and one ``[[style]]`` per preset."""
+
+    entry: ClassVar[str] = "table"
+
+    axes: AxesTable
+    style: Annotated[list[StyleTable], AfterValidator(_check_presets)]
+
+
 @lru_cache(maxsize=1)
 def load_styles() -> StyleSpace:
-    source = "styles.toml (built-in)"
-    text = resources.files("acord_bench.scenarios").joinpath("styles.toml").read_text("utf-8")
-    raw = tomllib.loads(text)
-    try:
-        axes = raw["axes"]
-        press_range = tuple(v / 1000.0 for v in axes["height_mm"])
-        pitch_range = tuple(math.radians(v) for v in axes["pitch_deg"])
-        presets = tuple(
-            Style(s["name"], s["height_mm"] / 1000.0, math.radians(s["pitch_deg"]))
-            for s in raw["style"]
-        )
-    except (KeyError, TypeError) as exc:
-        raise ConfigFileError(source, str(exc), "missing or malformed") from exc
+    """The built-in style definition, ``styles.toml``."""
+    path = resources.files("acord_bench.scenarios") / "data" / "styles.toml"
+    f = tomlfile.read_file(StylesFile, path, source="data/styles.toml (built-in)")
+    press_range = tuple(v / 1000.0 for v in f.axes.press_mm)
+    pitch_range = tuple(math.radians(v) for v in f.axes.pitch_deg)
+    presets = tuple(
+        Style(s.name, s.press_mm / 1000.0, math.radians(s.pitch_deg)) for s in f.style
+    )
     return StyleSpace(presets, press_range, pitch_range)  # type: ignore[arg-type]

@@ -116,7 +116,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
         print(f"  {name:18s} {getattr(load_user(name), 'description', '')}")
     print("styles:")
     for s in load_styles().presets:
-        print(f"  {s.name:18s} height {s.height_mm:.0f} mm, pitch {s.pitch_deg:.0f} deg")
+        print(f"  {s.name:18s} press {s.press_mm:.0f} mm, pitch {s.pitch_deg:.0f} deg")
     return 0
 
 

@@ -228,7 +228,7 @@ def library_scores(episodes: int, seed: int = 4000) -> dict[str, Any]:
         press_err = float(np.mean([x["press_err"] for x in runs]))
         pitch_err = float(np.mean([x["pitch_err"] for x in runs]))
         rows.append({
-            "style": style.name, "press_mm": style.height_mm, "pitch_deg": style.pitch_deg,
+            "style": style.name, "press_mm": style.press_mm, "pitch_deg": style.pitch_deg,
             "achieved_press_mm": 1000 * float(np.mean([x["press_mean"] for x in runs])),
             "achieved_pitch_deg": math.degrees(float(np.mean([x["pitch_mean"] for x in runs]))),
             "press_error_mm": 1000 * press_err,
