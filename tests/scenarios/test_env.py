@@ -7,7 +7,8 @@ from gymnasium.utils.env_checker import check_env
 
 import acord_bench.scenarios  # noqa: F401  (registers the env id)
 from acord_bench.controllers.tracer import ScriptedTracer
-from acord_bench.scenarios.env import ENV_ID, FAILURE_REWARD, PaintingEnv
+from acord_bench.scenarios import ENV_ID
+from acord_bench.scenarios.env import FAILURE_REWARD, PaintingEnv
 
 
 def _trace(env: PaintingEnv, seed: int, press: float = 0.004, steps: int | None = None):
