@@ -15,6 +15,7 @@ leans toward the robot).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,6 +79,20 @@ class PaintingEnv(gym.Env):
     ``brush_kwargs`` go to :class:`BrushParams` (``drag=False`` turns bristle drag off),
     ``world_kwargs`` to :class:`PaintingWorld`. ``paint=False`` skips the paint model (for
     learning code that does not score paintings).
+
+    ``reference_speed`` (m/s) puts the x-y motion under the env's own painting policy, as the
+    paper's protocol fixes it across conditions: the brush holds still for ``settle_s``
+    seconds (the style is set before it moves off), then follows the shape's path at that
+    constant speed through every waypoint and corner; the action's x and y are ignored and
+    only its height and pitch rates act. The episode then lasts the same number of steps for
+    every controller (unless one fails) and terminates when the path is done. Without it the
+    action's x and y move the brush (the ``open`` protocol).
+
+    Every episode, either way, counts a waypoint *reached* only when the tip came within the
+    scenario's reach tolerance of it; success needs all of them (``info["missed_waypoints"]``
+    counts the others). ``info["progress"]`` is the fraction of the shape's length painted so
+    far; ``info["stroke_width"]``, ``info["lift"]`` and ``info["pitch"]`` are what a person
+    watching can see (:mod:`acord_bench.scenarios.perception`).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -94,9 +109,16 @@ class PaintingEnv(gym.Env):
         start_height: float = 0.004,
         start_jitter: float = 0.002,
         max_steps: int | None = None,
+        reference_speed: float | None = None,
+        settle_s: float = 1.0,
         brush_kwargs: dict[str, Any] | None = None,
         world_kwargs: dict[str, Any] | None = None,
     ) -> None:
+        if reference_speed is not None and not 0.0 < reference_speed <= action_scale.speed:
+            raise ValueError(f"reference_speed must be in (0, {action_scale.speed}] m/s, "
+                             f"got {reference_speed}")
+        if not settle_s >= 0.0:
+            raise ValueError(f"settle_s must be >= 0 s, got {settle_s}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
                              f"got {render_mode!r}")
@@ -113,6 +135,8 @@ class PaintingEnv(gym.Env):
         self.start_height = start_height
         self.start_jitter = start_jitter
         self._max_steps_arg = max_steps
+        self.reference_speed = reference_speed
+        self.settle_steps = int(round(settle_s / control_dt))
         self.layout = observation_layout(lookahead)
 
         world_kwargs = dict(world_kwargs or {})
@@ -144,6 +168,8 @@ class PaintingEnv(gym.Env):
         self.world.draw_template(self.path, closed=False,
                                  width=scenario.template_width_mm / 1000.0)
         self._tolerance = scenario.reach_tolerance_mm / 1000.0
+        seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
+        self._arc = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each waypoint
 
     def _reset_state(self) -> None:
         self.steps = 0
@@ -151,7 +177,21 @@ class PaintingEnv(gym.Env):
         self.previous_action = np.zeros(4)
         self.failure: str | None = None
         self.last_contact = None
+        self.reached = np.zeros(len(self.waypoints), dtype=bool)
+        self.progress = 0.0
+        self.reference: np.ndarray | None = None
 
+    def _make_reference(self, start_xy: np.ndarray) -> np.ndarray:
+        """The brush's x-y at every step under the reference painting policy."""
+        assert self.reference_speed is not None
+        points = np.vstack([start_xy, self.waypoints[1:]])
+        seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        n = max(1, int(math.ceil(arc[-1] / (self.reference_speed * self.control_dt))))
+        s = np.linspace(0.0, arc[-1], n + 1)
+        moving = np.stack([np.interp(s, arc, points[:, 0]), np.interp(s, arc, points[:, 1])],
+                          axis=1)
+        return np.vstack([np.repeat(start_xy[None], self.settle_steps, axis=0), moving])
     # -- gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -166,9 +206,18 @@ class PaintingEnv(gym.Env):
         self.brush.reset()
         jitter = self.np_random.uniform(-self.start_jitter, self.start_jitter, size=2)
         start_pitch = float(options.get("pitch", 0.0))
-        self.world.reset(self.waypoints[0] + jitter, self.start_height, start_pitch)
+        start_xy = self.waypoints[0] + jitter
+        self.world.reset(start_xy, self.start_height, start_pitch)
         # The first waypoint is where the brush starts; tracing begins at the second.
         self.waypoint_index = 1
+        self.reached[0] = True
+        if self.reference_speed is not None:
+            self.reference = self._make_reference(start_xy)
+            if len(self.reference) > self.max_steps:
+                raise ValueError(
+                    f"scenario {self.scenario.name!r}: the reference path takes "
+                    f"{len(self.reference)} steps at {self.reference_speed * 1000:g} mm/s, "
+                    f"more than its max_steps = {self.max_steps}; raise task.max_steps")
         return self._observation(), self._info()
 
     def step(self, action: np.ndarray):
@@ -176,6 +225,11 @@ class PaintingEnv(gym.Env):
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite, got {action}")
         action = np.clip(action, -1.0, 1.0)
+        if self.reference is not None:
+            # The reference painting policy moves x-y; the controller's x and y are ignored.
+            k = min(self.steps, len(self.reference) - 2)
+            action[:2] = (self.reference[k + 1] - self.reference[k]) / (
+                self.control_dt * self._scale[:2])
         failure = self.world.apply(action * self._scale, self.control_dt)
         self.steps += 1
         self.previous_action = action
@@ -186,15 +240,20 @@ class PaintingEnv(gym.Env):
                                                 float(tip.pitch), lean, self.control_dt,
                                                 self.canvas)
         self._advance_waypoints(tip.position[:2])
+        self._mark_reached(tip.position[:2])
 
-        success = self.waypoint_index >= len(self.waypoints)
+        if self.reference is not None:
+            done = self.steps >= len(self.reference) - 1
+        else:
+            done = self.waypoint_index >= len(self.waypoints)
+        success = done and bool(self.reached.all())
         if failure is not None:
             self.failure = failure
             reward = FAILURE_REWARD[failure]
         else:
             target = self.waypoints[min(self.waypoint_index, len(self.waypoints) - 1)]
             reward = -float(np.linalg.norm(target - tip.position[:2]))
-        terminated = success or failure is not None
+        terminated = done or failure is not None
         truncated = not terminated and self.steps >= self.max_steps
         if self.render_mode == "human":
             self.render()
@@ -228,6 +287,30 @@ class PaintingEnv(gym.Env):
                     continue
             break
 
+    def _mark_reached(self, tip_xy: np.ndarray) -> None:
+        # Only waypoints near the current one can be within tolerance: a cheap window.
+        lo = max(0, self.waypoint_index - 3)
+        hi = min(len(self.waypoints), self.waypoint_index + 3)
+        near = np.linalg.norm(self.waypoints[lo:hi] - tip_xy, axis=1) <= self._tolerance
+        self.reached[lo:hi] |= near
+        if self.reference is not None:
+            k = min(self.steps, len(self.reference) - 1) - self.settle_steps
+            moving = len(self.reference) - 1 - self.settle_steps
+            self.progress = max(0.0, k / moving) if moving > 0 else 1.0
+        else:
+            self.progress = max(self.progress, self._projected_progress(tip_xy))
+
+    def _projected_progress(self, tip_xy: np.ndarray) -> float:
+        """Fraction of the path's length up to the tip's closest point, near the current
+        waypoint (so a closed shape's end does not read as its start)."""
+        i = min(max(self.waypoint_index, 1), len(self.waypoints) - 1)
+        a, b = self.waypoints[i - 1], self.waypoints[i]
+        ab = b - a
+        u = float(np.clip((tip_xy - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
+        total = self._arc[-1]
+        return float((self._arc[i - 1] + u * (self._arc[i] - self._arc[i - 1])) / total) \
+            if total > 0 else 1.0
+
     def upcoming_waypoints(self) -> np.ndarray:
         idx = np.minimum(np.arange(self.waypoint_index, self.waypoint_index + self.lookahead),
                          len(self.waypoints) - 1)
@@ -245,7 +328,12 @@ class PaintingEnv(gym.Env):
     def _info(self, success: bool = False) -> dict[str, Any]:
         tip = self.world.tip_state()
         contact = self.last_contact
+        touching = bool(contact.in_contact) if contact is not None else False
         return {
+            "missed_waypoints": int((~self.reached).sum()),
+            "progress": float(self.progress),
+            "stroke_width": 2.0 * float(contact.semi_axes[1]) if touching else 0.0,
+            "lift": 0.0 if touching else max(0.0, float(tip.position[2])),
             "success": success,
             "failure": self.failure,
             "waypoint_index": self.waypoint_index,

@@ -209,6 +209,17 @@ class BrushParams:
         splay = 1.0 - math.exp(-press / self.press_width)
         return self.width_touch + (self.width_max - self.width_touch) * splay
 
+    def press_from_width(self, width: float) -> float:
+        """The press (m) whose stroke is ``width`` (m) wide: the inverse of :meth:`width`,
+        what a person infers from the stroke they see. Widths outside the brush's range give
+        the nearest end (0 at or below a touch, a 20-``press_width`` press near the widest)."""
+        if width <= self.width_touch:
+            return 0.0
+        splay = (width - self.width_touch) / (self.width_max - self.width_touch)
+        if splay >= 1.0 - math.exp(-20.0):
+            return 20.0 * self.press_width
+        return -self.press_width * math.log(1.0 - splay)
+
     def footprint(self, press: float, pitch: float) -> tuple[float, float, float]:
         """``(a, b, centre shift)`` in metres: semi-axis along the lean axis, semi-axis
         across it, and how far the centre moves opposite the lean direction."""
