@@ -24,6 +24,7 @@ import numpy as np
 
 from acord_bench.controllers.base import Controller, TaskInfo, UserInput
 from acord_bench.scenarios.inputs import InputKind
+from acord_bench.scenarios.perception import Seen
 from acord_bench.seeding import Stream, stream_seed
 
 #: Prefix of the failure of an episode whose controller misbehaved.
@@ -31,14 +32,19 @@ CONTROLLER_ERROR = "controller_error"
 
 
 class User(Protocol):
-    """What the rollout asks of a user (simulated, scripted or recorded)."""
+    """What the rollout asks of a user (simulated, scripted or recorded).
+
+    ``intended`` is the request at this point of the episode (``progress``: the fraction of
+    the shape painted; time-based intents read ``t``); ``act`` sees only what a person sees.
+    ``effort`` is the raw device measure so far.
+    """
 
     effort: float
 
     def reset(self, seed: int, input_kind: InputKind, control_dt: float) -> None: ...
     def choose(self, options: list[Any]) -> int: ...
-    def intended(self, t: float) -> np.ndarray: ...
-    def act(self, t: float, achieved: np.ndarray) -> UserInput: ...
+    def intended(self, t: float, progress: float) -> np.ndarray: ...
+    def act(self, seen: Seen) -> UserInput: ...
     def diagnostics(self) -> Mapping[str, Any]: ...
 
 
@@ -116,11 +122,11 @@ class ScriptedInput:
             raise ValueError("this scripted input has no menu choice")
         return self.choice
 
-    def intended(self, t: float) -> np.ndarray:
+    def intended(self, t: float, progress: float) -> np.ndarray:
         return np.full(2, np.nan)
 
-    def act(self, t: float, achieved: np.ndarray) -> UserInput:
-        return self.inputs(t)
+    def act(self, seen: Seen) -> UserInput:
+        return self.inputs(seen.t)
 
     def diagnostics(self) -> Mapping[str, Any]:
         return {}
@@ -196,9 +202,11 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
         intended = nan2
         user_input: UserInput = None
         if user is not None:
-            achieved = np.array([info["press"], info["pitch"]]) if painting else nan2
-            intended = user.intended(t)
-            user_input = user.act(t, achieved)
+            if painting:
+                intended = user.intended(t, float(info["progress"]))
+                user_input = user.act(Seen.from_info(t, info))
+            else:
+                user_input = user.act(Seen(t, 0.0, 0.0, 0.0, 0.0))
         try:
             raw_action = controller.act(obs, user_input)
         except Exception as exc:

@@ -69,6 +69,8 @@ import numpy as np
 from acord_bench.errors import UnknownNameError
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.intents import Intent
+from acord_bench.scenarios.paint import BrushParams
+from acord_bench.scenarios.perception import Seen
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.styles import Style, StyleSpace
 
@@ -168,6 +170,7 @@ class SimulatedUser:
     ) -> None:
         self.persona, self.intent, self.styles = persona, intent, styles
         self.name = name or f"{persona.name}/{intent.name}"
+        self.brush = BrushParams()
         self.reset(0, InputKind.NONE, 0.05)
 
     # ---- episode life cycle -----------------------------------------------------------------
@@ -210,7 +213,7 @@ class SimulatedUser:
 
     # ---- what the user wants ----------------------------------------------------------------
 
-    def intended(self, t: float) -> np.ndarray:
+    def intended(self, t: float, progress: float = 0.0) -> np.ndarray:
         """The style the user wants at ``t``: physical (press m, pitch rad)."""
         return self.intent.at(t)
 
@@ -231,8 +234,14 @@ class SimulatedUser:
 
     # ---- closed-loop input ------------------------------------------------------------------
 
-    def act(self, t: float, achieved: np.ndarray) -> np.ndarray | None:
-        """This step's input, given the brush's achieved (press m, pitch rad) at time ``t``.
+    def act(self, seen: Seen) -> np.ndarray | None:
+        """This step's input, given what the user sees of the brush (:class:`Seen`)."""
+        press = (self.brush.press_from_width(seen.stroke_width) if seen.stroke_width > 0
+                 else -seen.lift)
+        return self.act_on(seen.t, np.array([press, seen.pitch]))
+
+    def act_on(self, t: float, achieved: np.ndarray) -> np.ndarray | None:
+        """This step's input, given the brush's (press m, pitch rad) as seen at time ``t``.
 
         ``None`` for ``NONE`` and ``MENU``; a joystick deflection in [-1, 1]^2 (axis 0: press
         in, axis 1: tilt more) for ``JOYSTICK``; slider positions in [0, 1]^2 for ``SLIDERS``.

@@ -73,7 +73,7 @@ def run(
     ts, errs, inputs = [], [], []
     for i in range(round(seconds / DT)):
         t = i * DT
-        inp = u.act(t, STYLES.denormalise(plant.style))
+        inp = u.act_on(t, STYLES.denormalise(plant.style))
         assert inp is not None
         errs.append(plant.style - u.intended_normalised(t))
         inputs.append(inp)
@@ -158,7 +158,7 @@ def test_laggy_pilot_repeats_its_last_action():
     prev = None
     for i in range(600):
         t = i * DT
-        a = u.act(t, STYLES.denormalise(plant.style))
+        a = u.act_on(t, STYLES.denormalise(plant.style))
         assert a is not None
         flags.append(u.last_corruption == "repeat")
         if u.last_corruption == "repeat":
@@ -175,7 +175,7 @@ def test_noisy_pilot_replaces_some_actions_at_random():
     plant = JoystickPlant(np.array([0.5, 0.0]))
     noisy, attending, random_values = 0, 0, []
     for i in range(1200):
-        a = u.act((i % 400) * DT, STYLES.denormalise(plant.style))
+        a = u.act_on((i % 400) * DT, STYLES.denormalise(plant.style))
         assert a is not None
         if u.last_corruption != "lapse":
             attending += 1
@@ -197,7 +197,7 @@ def test_lapses_release_the_joystick_and_leave_sliders_alone():
     plant = JoystickPlant(np.array([0.0, 0.5]))
     lapsed = []
     for i in range(200):
-        a = u.act(i * DT, STYLES.denormalise(plant.style))
+        a = u.act_on(i * DT, STYLES.denormalise(plant.style))
         assert a is not None
         if u.last_corruption == "lapse":
             lapsed.append(a)
