@@ -29,11 +29,14 @@ class Metric:
     share: bool = False
     #: guarded by ``acord-bench check`` with this default tolerance
     regression_tolerance: float | None = None
+    #: a column of the leaderboard (raw device measures are stored, not compared)
+    shown: bool = True
 
 
 METRICS: tuple[Metric, ...] = (
     Metric("success", "success", True, "share",
-           "share of episodes that traced the whole shape without failure", share=True),
+           "share of episodes that reached every waypoint within the reach tolerance, "
+           "without failure", share=True),
     Metric("coverage", "coverage", True, "share",
            "share of the template line's pixels covered by paint", share=True,
            regression_tolerance=0.02),
@@ -41,25 +44,44 @@ METRICS: tuple[Metric, ...] = (
            "coverage after the best small rigid alignment of the painting onto the template",
            share=True, regression_tolerance=0.01),
     Metric("intent_error", "intent error", False, "normalised style",
-           "mean |painted - intended| style, each axis's range = 1"),
-    Metric("effort", "effort", False, "device units",
-           "the user's input: joystick deflection x time, or slider travel"),
+           "mean |painted - requested| style, each axis's range = 1"),
+    Metric("input_activity", "input activity", False, "share",
+           "share of the episode with the hand moving an input (joystick deflected, a slider "
+           "moving); a menu pick before the run is none", share=True),
+    Metric("corrections", "corrections", False, "count",
+           "distinct input movements (a menu pick counts as one)"),
+    Metric("effort", "device effort", False, "device units",
+           "raw device measure: joystick deflection x time, or slider travel (not comparable "
+           "across input kinds; stored, not ranked)", shown=False),
     Metric("style_range", "style range", True, "share",
            "the share of each style axis the painting actually used", share=True),
+    Metric("path_ratio", "path ratio", False, "ratio",
+           "length of the brush's x-y path over the shape's length"),
+    Metric("chatter", "chatter", False, "per s",
+           "sign changes per second of the brush's across-path velocity"),
+    Metric("time_s", "time", False, "s", "painting time: the episode's length"),
 )
 
 BY_NAME: dict[str, Metric] = {m.name: m for m in METRICS}
+#: The leaderboard's columns.
+SHOWN: tuple[Metric, ...] = tuple(m for m in METRICS if m.shown)
 #: Metrics ``acord-bench check`` guards, with their default tolerance.
 REGRESSION_TOLERANCE: dict[str, float] = {
     m.name: m.regression_tolerance for m in METRICS if m.regression_tolerance is not None}
 #: Scores printed by ``acord-bench episode`` besides the metrics.
 EPISODE_EXTRAS = ("failure", "steps")
+#: Across-path speeds below this (m/s) are too small to count as a change of direction.
+CHATTER_DEADBAND = 0.002
+#: A joystick deflection below this reads as the hand at rest (a typical dead zone).
+JOYSTICK_REST = 0.05
+#: A slider that moves less than this in a step is at rest.
+SLIDER_REST = 1e-4
 
 
 def episode_scores(paint: np.ndarray, template: np.ndarray, resolution: float,
                    trace: dict[str, np.ndarray], styles: Any, *, success: bool,
                    failure: str | None, steps: int, control_dt: float, wall: float,
-                   effort: float) -> dict[str, Any]:
+                   effort: float, waypoints: np.ndarray, input_kind: str) -> dict[str, Any]:
     """Every score of one painted episode."""
     alignment = best_alignment(paint, template, resolution=resolution)
     scores: dict[str, Any] = {
@@ -74,9 +96,10 @@ def episode_scores(paint: np.ndarray, template: np.ndarray, resolution: float,
         "alignment_angle_deg": alignment.angle_deg,
         "effort": effort,
     }
+    scores.update(input_scores(trace.get("input"), input_kind))
     if steps == 0:
         scores.update(intent_error=math.nan, style_range=0.0, style_range_press=0.0,
-                      style_range_pitch=0.0)
+                      style_range_pitch=0.0, path_ratio=math.nan, chatter=math.nan)
         return scores
     achieved = styles.normalise(np.stack([trace["press"], trace["pitch"]], axis=1))
     intended = styles.normalise(np.stack([trace["intended_press"], trace["intended_pitch"]], 1))
@@ -90,4 +113,42 @@ def episode_scores(paint: np.ndarray, template: np.ndarray, resolution: float,
         span = hi - lo
     scores["style_range_press"], scores["style_range_pitch"] = float(span[0]), float(span[1])
     scores["style_range"] = float(span.mean())
+    scores.update(path_scores(trace, waypoints, control_dt))
     return scores
+
+
+def input_scores(inputs: np.ndarray | None, input_kind: str) -> dict[str, float]:
+    """Comparable effort: the share of steps with the hand moving an input, and the number of
+    distinct movements (runs of such steps; a menu pick is one)."""
+    if input_kind == "menu":
+        return {"input_activity": 0.0, "corrections": 1.0}
+    if inputs is None or len(inputs) == 0 or input_kind == "none":
+        return {"input_activity": 0.0, "corrections": 0.0}
+    u = np.asarray(inputs, dtype=float)
+    if input_kind == "joystick":
+        moving = np.any(np.abs(u) > JOYSTICK_REST, axis=1)
+    else:  # sliders: the hand moves a slider when its position changes
+        step = np.abs(np.diff(u, axis=0, prepend=u[:1]))
+        moving = np.any(step > SLIDER_REST, axis=1)
+    starts = int(np.count_nonzero(moving[1:] & ~moving[:-1]) + (1 if moving[0] else 0))
+    return {"input_activity": float(moving.mean()), "corrections": float(starts)}
+
+
+def path_scores(trace: dict[str, np.ndarray], waypoints: np.ndarray,
+                control_dt: float) -> dict[str, float]:
+    """The brush path's length over the shape's, and the across-path chatter."""
+    xy = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)
+    shape_length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
+    moves = np.diff(xy, axis=0)
+    path_ratio = float(np.linalg.norm(moves, axis=1).sum() / shape_length) \
+        if shape_length > 0 else math.nan
+    # The path's direction at each step: the segment into the waypoint being traced.
+    idx = np.clip(trace["waypoint_index"][1:].astype(int), 1, len(waypoints) - 1)
+    tangent = waypoints[idx] - waypoints[idx - 1]
+    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = np.divide(tangent, norm, out=np.zeros_like(tangent), where=norm > 0)
+    lateral = (moves[:, 0] * -tangent[:, 1] + moves[:, 1] * tangent[:, 0]) / control_dt
+    signs = np.sign(lateral[np.abs(lateral) > CHATTER_DEADBAND])
+    flips = int(np.count_nonzero(signs[1:] != signs[:-1]))
+    duration = len(xy) * control_dt
+    return {"path_ratio": path_ratio, "chatter": flips / duration if duration > 0 else 0.0}

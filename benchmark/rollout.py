@@ -243,7 +243,8 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
         failure = info.get("failure")
         step += 1
     if failure is None and not success and painting:
-        failure = "timeout"
+        missed = int(info.get("missed_waypoints", 0))
+        failure = "missed_waypoints" if terminated and missed else "timeout"
     wall = time.perf_counter() - started
     trace = {k: np.asarray(v) for k, v in rows.items()}
     base = env.unwrapped
@@ -281,19 +282,23 @@ def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]
                           styles or load_styles(), success=record.success,
                           failure=record.failure, steps=record.steps,
                           control_dt=base.control_dt, wall=record.wall_time_s,
-                          effort=record.effort)
+                          effort=record.effort, waypoints=base.waypoints,
+                          input_kind=record.config.get("input_kind", "none"))
 
 
 def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", seed: int = 0,
-                *, env_kwargs: dict[str, Any] | None = None,
+                *, protocol: Any = "paper", env_kwargs: dict[str, Any] | None = None,
                 controller_kwargs: dict[str, Any] | None = None) -> EpisodeRecord:
     """Run one scored leaderboard episode.
 
     ``controller``: a registered name, ``module:Class`` or a :class:`Controller` instance.
     ``scenario``: a name, a path or a :class:`Scenario`. ``user``: a name, a path or a
-    ``UserSpec``. The env, user and controller seeds are streams of ``seed``.
+    ``UserSpec``. ``protocol``: ``paper`` (one painting policy moves x-y for every
+    controller), ``open``, a protocol file or a :class:`Protocol`. The env, user and
+    controller seeds are streams of ``seed``.
     """
     from acord_bench.controllers.registry import make_controller
+    from acord_bench.protocol import Protocol, load_protocol
     from acord_bench.scenarios.env import PaintingEnv
     from acord_bench.scenarios.styles import load_styles
     from acord_bench.scenarios.users import load_user, make_user
@@ -308,7 +313,8 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     user_spec = user if not isinstance(user, (str, Path)) else load_user(str(user))
     user_name = getattr(user_spec, "name", str(user))
     sim_user = make_user(user_spec, styles)
-    env = PaintingEnv(scenario, **(env_kwargs or {}))
+    proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
+    env = PaintingEnv(scenario, **{**proto.env_kwargs(), **(env_kwargs or {})})
     try:
         record = rollout(env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed))
         record.controller, record.user, record.seed = controller_name, user_name, seed
@@ -317,6 +323,8 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
             "controller_version": getattr(ctrl, "version", "1"),
             "controller_kwargs": controller_kwargs or {},
             "env_kwargs": env_kwargs or {},
+            "protocol": proto.name,
+            "protocol_definition": proto.as_dict(),
             **record.config,
             "user_spec": user_name,
         }

@@ -39,6 +39,9 @@ class TaskInfo:
     control_dt: float
     lookahead: int
     styles: StyleSpace
+    #: False under the ``paper`` protocol: the env's painting policy moves x-y and the
+    #: action's x and y are ignored; the controller commands press and pitch only.
+    controls_xy: bool = True
 
     @property
     def layout(self) -> dict[str, slice]:
@@ -48,7 +51,8 @@ class TaskInfo:
     def from_env(cls, env) -> TaskInfo:  # noqa: ANN001 - any PaintingEnv (possibly wrapped)
         base = env.unwrapped
         return cls(base.scenario.name, base.waypoints.copy(), base.action_scale,
-                   base.control_dt, base.lookahead, load_styles())
+                   base.control_dt, base.lookahead, load_styles(),
+                   controls_xy=base.reference_speed is None)
 
 
 UserInput = np.ndarray | None

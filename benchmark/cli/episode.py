@@ -16,6 +16,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default="heart", help="scenario name or path to a .toml")
     p.add_argument("--user", default="steady", help="simulated user name or path to a .toml")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--protocol", default="paper",
+                   help="paper (default), open, or a protocol .toml (see `acord-bench run`)")
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
     p.add_argument("--out", type=Path, default=Path("out/episode"), metavar="DIR")
     p.set_defaults(func=run)
@@ -29,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
 
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
     record = run_episode(args.controller, args.scenario, args.user, args.seed,
-                         env_kwargs=env_kwargs)
+                         protocol=args.protocol, env_kwargs=env_kwargs)
     write_episode(record, args.out)
     shown = [m.name for m in METRICS] + list(EPISODE_EXTRAS)
     print(json.dumps(to_jsonable({k: record.scores[k] for k in shown}), indent=2))

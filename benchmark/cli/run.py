@@ -13,6 +13,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        description="Run a sweep (resumable: episodes already in DIR's store "
                                    "are not run again) and write DIR/leaderboard.md, "
                                    "DIR/results.csv and DIR/report/index.html.")
+    p.add_argument("--protocol", type=csv_list, default=["paper"], metavar="NAME[,NAME]",
+                   help="paper (default: one painting policy moves x-y for every controller; "
+                        "they command press and pitch), open (each controller commands all "
+                        "four axes), a protocol .toml, or several comma-separated (each gets "
+                        "its own leaderboard section)")
     p.add_argument("--controllers", type=csv_list, default=None,
                    help="comma-separated names or module:Class (default: every registered)")
     p.add_argument("--scenarios", type=csv_list, default=["heart", "house"],
@@ -36,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
 
     run_leaderboard(
         out=args.out, controllers=args.controllers, scenarios=args.scenarios,
-        users=args.users, seeds=args.seeds, workers=workers(args.workers),
+        users=args.users, seeds=args.seeds, protocols=args.protocol,
+        workers=workers(args.workers),
         backend=args.backend, address=args.address, report=not args.no_report,
         command=command_line())
     return 0

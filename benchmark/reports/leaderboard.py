@@ -1,8 +1,14 @@
-"""The leaderboard: per controller, overall and per scenario, means with 95% CIs over seeds.
+"""The leaderboard: per protocol and controller, overall and per scenario, means with 95% CIs
+over seeds, and paired comparisons between controllers.
 
 For each controller (and scenario) the episodes of one seed are first averaged over the other
 factors (scenarios, users); the interval is then Student's t over those per-seed means, so it
 says how much the number would move with other seeds, not how many episodes were run.
+
+Rows of different protocols are never averaged together: each protocol gets its own section.
+The paired comparisons follow the paper's statistics: for each pair of controllers and each
+metric, the mean difference over the episodes both ran (same scenario, user and seed), its 95%
+interval, and the Bayes factor of a Bayesian paired t-test (JZS, r = 1/sqrt(2)).
 """
 
 from __future__ import annotations
@@ -16,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from acord_bench.metrics import METRICS
+from acord_bench.metrics import BY_NAME, METRICS, SHOWN
+from acord_bench.stats import PairedComparison, paired_comparison
 from acord_bench.sweep.store import EpisodeRow
 
 
@@ -82,14 +89,41 @@ def summarise(rows: Sequence[EpisodeRow]) -> dict[tuple[str, str], dict[str, Cel
     return table
 
 
+def by_protocol(rows: Sequence[EpisodeRow]) -> dict[str, list[EpisodeRow]]:
+    """The rows of each protocol, ``paper`` first."""
+    groups: dict[str, list[EpisodeRow]] = defaultdict(list)
+    for row in rows:
+        groups[row.protocol].append(row)
+    return dict(sorted(groups.items(), key=lambda kv: (kv[0] != "paper", kv[0])))
+
+
+def paired(rows: Sequence[EpisodeRow], metrics: Sequence[str] | None = None
+           ) -> list[PairedComparison]:
+    """Every pair of controllers on every shown metric, paired over scenario x user x seed
+    (rows of one protocol)."""
+    cells: dict[str, dict[tuple[str, str, int], EpisodeRow]] = defaultdict(dict)
+    for row in rows:
+        cells[row.controller][(row.scenario, row.user, row.seed)] = row
+    names = sorted(cells)
+    out = []
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            common = sorted(set(cells[a]) & set(cells[b]))
+            for key in metrics or [m.name for m in SHOWN]:
+                diffs = [metric_value(cells[a][c], key) - metric_value(cells[b][c], key)
+                         for c in common]
+                out.append(paired_comparison(a, b, key, diffs))
+    return out
+
+
 def _markdown_table(table: dict, scenario: str) -> list[str]:
-    header = "| controller | episodes | " + " | ".join(m.title for m in METRICS) + " |"
-    lines = [header, "|---|---|" + "---|" * len(METRICS)]
+    header = "| controller | episodes | " + " | ".join(m.title for m in SHOWN) + " |"
+    lines = [header, "|---|---|" + "---|" * len(SHOWN)]
     controllers = sorted({c for (c, s) in table if s == scenario},
                          key=lambda c: -_sort_key(table[(c, scenario)]))
     for c in controllers:
         entry = table[(c, scenario)]
-        cells = [entry[m.name].fmt() for m in METRICS]  # type: ignore[union-attr]
+        cells = [entry[m.name].fmt() for m in SHOWN]  # type: ignore[union-attr]
         extra = f" ({entry['errors']} errors)" if entry["errors"] else ""
         lines.append(f"| {c} | {entry['episodes']}{extra} | " + " | ".join(cells) + " |")
     return lines
@@ -100,39 +134,68 @@ def _sort_key(entry: dict) -> float:
     return -1.0 if math.isnan(value) else value
 
 
+def _paired_markdown(comparisons: Sequence[PairedComparison]) -> list[str]:
+    lines = ["| a | b | metric | n | mean a - b | 95% CI | BF10 | evidence |",
+             "|---|---|---|---|---|---|---|---|"]
+    for c in comparisons:
+        ci = "n/a" if math.isnan(c.ci_low) else f"[{c.ci_low:.3f}, {c.ci_high:.3f}]"
+        bf = "n/a" if math.isnan(c.bf10) else (f"{c.bf10:.3g}" if c.bf10 < 1e4 else "> 10000")
+        lines.append(f"| {c.a} | {c.b} | {BY_NAME[c.metric].title} | {c.n} | "
+                     f"{c.mean_difference:.3f} | {ci} | {bf} | {c.evidence} |")
+    return lines
+
+
 def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
                       provenance: list[str]) -> str:
-    """Write ``leaderboard.md`` and ``results.csv``; return the markdown."""
-    table = summarise(rows)
-    scenarios = sorted({s for (_, s) in table if s != "all"})
+    """Write ``leaderboard.md``, ``results.csv`` and ``paired.csv``; return the markdown."""
+    glossary = " ".join(
+        f"*{m.title}*: {m.description} ({'higher' if m.higher_is_better else 'lower'} is "
+        "better)." for m in SHOWN)
     lines = [f"# {title}", ""] + provenance + [
         "",
         "Means over seeds with 95% confidence intervals (Student's t over per-seed means; ±",
-        "is the half-width). Sorted by consistency. *success*: share of episodes that traced",
-        "the whole shape without failure; *intent error*: mean |painted - intended| style in",
-        "normalised units (each axis's range = 1), lower is better; *effort*: the user's",
-        "input (joystick deflection x time, or slider travel); *style range*: the share of",
-        "each style axis the painting actually used.",
-        "",
-        "## Overall",
-        "",
-        *_markdown_table(table, "all"),
+        "is the half-width). Sorted by consistency. " + glossary,
     ]
-    for s in scenarios:
-        lines += ["", f"## {s}", "", *_markdown_table(table, s)]
+    csv_rows, paired_rows = [], []
+    for protocol, members in by_protocol(rows).items():
+        table = summarise(members)
+        scenarios = sorted({s for (_, s) in table if s != "all"})
+        lines += ["", f"## Protocol `{protocol}`", "", "### Overall", "",
+                  *_markdown_table(table, "all")]
+        for s in scenarios:
+            lines += ["", f"### {s}", "", *_markdown_table(table, s)]
+        comparisons = paired(members)
+        if comparisons:
+            lines += ["", f"### Paired comparisons (`{protocol}`)", "",
+                      "Each pair of controllers on the episodes both ran (same scenario, user "
+                      "and seed): the mean difference a - b, its 95% interval, and the Bayes "
+                      "factor BF10 of a Bayesian paired t-test (JZS prior, r = 0.707; the "
+                      "paper's reading: 3-10 moderate, 10-30 strong, > 30 very strong evidence;"
+                      " below 1/3 evidence for no difference).", "",
+                      *_paired_markdown(comparisons)]
+        for (c, s), entry in table.items():
+            for m in METRICS:
+                cell = entry[m.name]
+                csv_rows.append([protocol, c, s, m.name, _num(cell.mean), _num(cell.low),
+                                 _num(cell.high), cell.n_seeds, entry["episodes"],
+                                 entry["errors"], entry["task_failures"]])
+        for cmp in comparisons:
+            paired_rows.append([protocol, cmp.a, cmp.b, cmp.metric, cmp.n,
+                                _num(cmp.mean_difference), _num(cmp.ci_low),
+                                _num(cmp.ci_high), _num(cmp.t), _num(cmp.bf10)])
     text = "\n".join(lines) + "\n"
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "leaderboard.md").write_text(text)
     with (out_dir / "results.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["controller", "scenario", "metric", "mean", "ci95_low", "ci95_high",
-                         "n_seeds", "episodes", "errors", "task_failures"])
-        for (c, s), entry in table.items():
-            for key in (m.name for m in METRICS):
-                cell = entry[key]
-                writer.writerow([c, s, key, _num(cell.mean), _num(cell.low),  # type: ignore
-                                 _num(cell.high), cell.n_seeds, entry["episodes"],  # type: ignore
-                                 entry["errors"], entry["task_failures"]])
+        writer.writerow(["protocol", "controller", "scenario", "metric", "mean", "ci95_low",
+                         "ci95_high", "n_seeds", "episodes", "errors", "task_failures"])
+        writer.writerows(csv_rows)
+    with (out_dir / "paired.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["protocol", "a", "b", "metric", "n", "mean_difference", "ci95_low",
+                         "ci95_high", "t", "bf10"])
+        writer.writerows(paired_rows)
     return text
 
 

@@ -33,19 +33,28 @@ class Job:
     env_kwargs: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
     controller_kwargs: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
     controller_version: str = "1"
+    protocol: str = "paper"
+    #: the resolved protocol (its fields), so an edited protocol file never reuses a row
+    protocol_definition: dict[str, Any] = field(default_factory=dict, hash=False,
+                                                compare=False)
 
     @property
     def key(self) -> str:
         settings = json.dumps({"env": self.env_kwargs, "controller": self.controller_kwargs,
-                               "controller_version": self.controller_version}, sort_keys=True)
+                               "controller_version": self.controller_version,
+                               "protocol": self.protocol_definition}, sort_keys=True)
         digest = hashlib.sha256(settings.encode()).hexdigest()[:12]
-        return f"{self.controller}|{self.scenario}|{self.user}|{self.seed}|{digest}"
+        name = self.protocol_definition.get("name", self.protocol)
+        return (f"{name}|{self.controller}|{self.scenario}|{self.user}|{self.seed}|"
+                f"{digest}")
 
 
 def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[str],
-         seeds: Sequence[int], *, env_kwargs: dict[str, Any] | None = None) -> list[Job]:
+         seeds: Sequence[int], *, protocols: Sequence[str] = ("paper",),
+         env_kwargs: dict[str, Any] | None = None) -> list[Job]:
     """The job list, after checking every name (unknown names fail before anything runs)."""
     from acord_bench.controllers.registry import controller_class
+    from acord_bench.protocol import load_protocol
     from acord_bench.scenarios.shapes import load_scenario
     from acord_bench.scenarios.users import load_user
 
@@ -54,18 +63,22 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
         load_scenario(s)  # validates names and files, with the file and field on error
     for u in users:
         load_user(u)
-    return [Job(c, s, u, int(seed), dict(env_kwargs or {}), {}, versions[c])
-            for c in controllers for s in scenarios for u in users for seed in seeds]
+    resolved = {p: load_protocol(p) for p in protocols}
+    return [Job(c, s, u, int(seed), dict(env_kwargs or {}), {}, versions[c],
+                p, resolved[p].as_dict())
+            for p in protocols for c in controllers for s in scenarios for u in users
+            for seed in seeds]
 
 
 def run_job(job: Job) -> EpisodeRow:
     """Run one job to a store row. Never raises: a harness error becomes an 'error' row."""
     from acord_bench.rollout import run_episode
 
-    config = {"env_kwargs": job.env_kwargs, "controller_kwargs": job.controller_kwargs}
+    config = {"env_kwargs": job.env_kwargs, "controller_kwargs": job.controller_kwargs,
+              "protocol": job.protocol_definition.get("name", job.protocol)}
     try:
         result = run_episode(job.controller, job.scenario, job.user, job.seed,
-                             env_kwargs=job.env_kwargs or None,
+                             protocol=job.protocol, env_kwargs=job.env_kwargs or None,
                              controller_kwargs=job.controller_kwargs or None)
     except Exception as exc:  # the sweep goes on; the row says why this one did not run
         reason = f"{type(exc).__name__}: {exc}"

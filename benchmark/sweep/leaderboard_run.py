@@ -30,13 +30,15 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
                     scenarios: Sequence[str] = ("heart", "house"),
                     users: Sequence[str] | None = None, seeds: Sequence[int] = range(5),
                     workers: int = 2, backend: str = "local", address: str | None = None,
+                    protocols: Sequence[str] = ("paper",),
                     report: bool = True, command: str = "acord-bench run",
                     progress: bool = True, quiet: bool = False) -> dict[str, Any]:
     controllers = list(controllers or default_controllers())
     users = list(users or default_users())
-    jobs = plan(controllers, list(scenarios), users, list(seeds))
+    jobs = plan(controllers, list(scenarios), users, list(seeds), protocols=list(protocols))
     out.mkdir(parents=True, exist_ok=True)
-    config = {"controllers": controllers, "scenarios": list(scenarios), "users": users,
+    config = {"protocols": list(protocols), "controllers": controllers,
+              "scenarios": list(scenarios), "users": users,
               "seeds": list(seeds), "workers": workers, "backend": backend,
               "address": address, "command": command, "versions": code_versions(),
               "machine": describe_machine()}
@@ -55,6 +57,7 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
         f"already in the store; sweep wall time {wall:.1f} s with {workers} worker(s), "
         f"{backend} backend.",
         "",
+        f"Protocols: {', '.join(protocols)}. "
         f"Controllers: {', '.join(controllers)}. Scenarios: {', '.join(scenarios)}. "
         f"Users: {', '.join(users)}. Seeds: {', '.join(map(str, seeds))}.",
         "",

@@ -79,6 +79,11 @@ class EpisodeRow:
         return unpack_raster(self.paint_blob, tuple(self.config["paint_shape"]))
 
     @property
+    def protocol(self) -> str:
+        """The protocol the episode ran under (stores from before protocols: ``open``)."""
+        return str(self.config.get("protocol", "open"))
+
+    @property
     def template_digest(self) -> str | None:
         return self.config.get("template_digest")
 
