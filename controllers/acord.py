@@ -15,27 +15,13 @@ import numpy as np
 
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.errors import CheckpointError
-from acord_bench.policies.checkpoint import DeterministicActor, load_policy
-from acord_bench.policies.painting import ACORD_POLICY_NAME, shipped_policy_path
+from acord_bench.policies.serving import (
+    ACORD_POLICY_NAME,
+    load_painting_policy,
+    policy_observation_scale,
+)
 
-__all__ = ["AcordController", "load_painting_policy", "policy_observation_scale"]
-
-
-def policy_observation_scale(actor: DeterministicActor, base_dim: int) -> np.ndarray:
-    """The observation scale a shipped painting policy was trained with (from its manifest)."""
-    extra = actor.manifest.get("extra", {})
-    scale = extra.get("observation_scale")
-    if scale is None or len(scale) != base_dim:
-        raise CheckpointError(
-            f"policy manifest lacks an observation_scale of {base_dim} entries: it was not "
-            "written by acord-bench's painting training"
-        )
-    return np.asarray(scale, dtype=np.float32)
-
-
-def load_painting_policy(path: str | Path | None, default_name: str) -> DeterministicActor:
-    """Load (and sha256-check) a painting policy; ``None`` means the shipped one."""
-    return load_policy(shipped_policy_path(default_name) if path is None else path)
+__all__ = ["AcordController"]
 
 
 class AcordController(Controller):

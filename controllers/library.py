@@ -10,11 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from acord_bench.controllers.acord import load_painting_policy, policy_observation_scale
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.errors import AcordBenchError, CheckpointError
-from acord_bench.policies.checkpoint import DeterministicActor
-from acord_bench.policies.painting import library_policy_name
+from acord_bench.policies.serving import (
+    DeterministicActor,
+    library_policy_name,
+    load_painting_policy,
+    policy_observation_scale,
+)
 from acord_bench.scenarios.styles import Style, load_styles
 
 __all__ = ["StyleLibraryController"]

@@ -11,28 +11,27 @@ the env's crash: ``terminated`` with the env's -100 reward (hull on the ground o
 edge). The same :class:`~acord_bench.policies.acord.Acord` code runs here as on the painting
 task; only these declarations differ.
 
+Box2D is an optional extra (``pip install 'acord-bench[walker]'``); without it
+:func:`make_walker_env` raises :class:`~acord_bench.errors.AcordBenchError` with that hint.
+
 Full run (the paper trained about 2 million steps; on a 2-core laptop with one torch thread,
 expect tens of steps per second, so this is a job of many hours, resumable)::
 
-    python -m acord_bench.policies.walker --steps 2000000 --seed 0 --out runs/walker-s0
+    acord-bench train walker --steps 2000000 --seed 0 --out runs/walker-s0
     # interrupted? the same command with --resume continues from the last checkpoint:
-    python -m acord_bench.policies.walker --steps 2000000 --seed 0 --out runs/walker-s0 --resume
+    acord-bench train walker --steps 2000000 --seed 0 --out runs/walker-s0 --resume
     tensorboard --logdir runs/walker-s0/tensorboard
 
 The run directory then holds ``policy.pt`` + ``policy.json`` (weights-only policy and its
 manifest, see :mod:`acord_bench.policies.checkpoint`), ``checkpoint/`` (resumable state) and
 ``tensorboard/``. Throughput against plain SAC::
 
-    python -m acord_bench.policies.walker --throughput 3000 --repeats 2 --seed 0
+    acord-bench train walker --throughput 3000 --repeats 2 --seed 0
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import shlex
-import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -40,23 +39,21 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import SAC
-from stable_baselines3.common.callbacks import BaseCallback
 
+from acord_bench.errors import AcordBenchError
 from acord_bench.jsonable import to_jsonable
-from acord_bench.policies.acord import (
-    DEFAULT_SAC_KWARGS,
-    Acord,
-    BehaviorFeature,
-)
+from acord_bench.policies.acord_algorithm import DEFAULT_SAC_KWARGS, Acord
+from acord_bench.policies.acord_reward import BehaviorFeature
 from acord_bench.policies.checkpoint import (
     refuse_existing_checkpoint,
     save_policy,
     train_resumably,
 )
+from acord_bench.policies.training_tools import learning_throughput
 
 __all__ = [
     "WALKER_ENV_ID",
+    "WALKER_INSTALL_HINT",
     "make_walker_acord",
     "make_walker_env",
     "train_walker",
@@ -120,7 +117,19 @@ def walker_failure(
     return bool(terminated) and reward <= -100.0 + 1e-6
 
 
+#: How to get the walker's physics engine.
+WALKER_INSTALL_HINT = "pip install 'acord-bench[walker]'"
+
+
 def make_walker_env(hardcore: bool = False) -> gym.Env:
+    """BipedalWalker-v3; raises :class:`AcordBenchError` if Box2D (the ``walker`` extra) is
+    not installed."""
+    try:
+        import Box2D  # noqa: F401  (gymnasium's box2d envs need it; imported only here)
+    except ImportError as error:
+        raise AcordBenchError(
+            f"the walker needs Box2D, which is not installed: {WALKER_INSTALL_HINT}"
+        ) from error
     return gym.make(WALKER_ENV_ID, hardcore=hardcore)
 
 
@@ -161,7 +170,7 @@ def make_walker_acord(
 
 
 def _default_command(steps: int, seed: int, out_dir: Path) -> str:
-    args = ["python", "-m", "acord_bench.policies.walker"]
+    args = ["acord-bench", "train", "walker"]
     args += ["--steps", str(steps), "--seed", str(seed), "--out", str(out_dir)]
     return shlex.join(args)
 
@@ -200,7 +209,8 @@ def train_walker(
     :param checkpoint_every: Env steps between training checkpoints.
     :param progress_bar: Show a tqdm bar.
     :param eval_kwargs: Overrides of the periodic evaluation (``eval_freq`` 25k steps, ...).
-    :param command: Recorded in the manifest (default: the equivalent ``python -m`` command).
+    :param command: Recorded in the manifest (default: the equivalent ``acord-bench train
+        walker`` command).
     """
     out_dir = Path(out_dir)
     refuse_existing_checkpoint(out_dir, resume)
@@ -241,45 +251,6 @@ def train_walker(
 
 
 
-class _StepTimer(BaseCallback):
-    """Times the steps after ``start`` (so random warm-up steps are not counted)."""
-
-    def __init__(self, start: int) -> None:
-        super().__init__()
-        self.start = start
-        self.started_at: float | None = None
-        self.ended_at: float | None = None
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps == self.start:
-            self.started_at = time.perf_counter()
-        return True
-
-    def _on_training_end(self) -> None:
-        self.ended_at = time.perf_counter()
-
-
-def _timed_acord(measured_steps: int, learning_starts: int, seed: int, sac_kwargs: dict) -> float:
-    acord = make_walker_acord(
-        seed=seed, sac_kwargs=sac_kwargs, eval_kwargs={"eval_freq": 0}, torch_threads=None
-    )
-    timer = _StepTimer(learning_starts)
-    acord.learn(learning_starts + measured_steps, callback=timer, progress_bar=False)
-    acord.close()
-    assert timer.started_at is not None and timer.ended_at is not None
-    return measured_steps / (timer.ended_at - timer.started_at)
-
-
-def _timed_sac(measured_steps: int, learning_starts: int, seed: int, sac_kwargs: dict) -> float:
-    env = make_walker_env()
-    model = SAC("MlpPolicy", env, seed=seed, device="cpu", **{**DEFAULT_SAC_KWARGS, **sac_kwargs})
-    timer = _StepTimer(learning_starts)
-    model.learn(learning_starts + measured_steps, callback=timer)
-    env.close()
-    assert timer.started_at is not None and timer.ended_at is not None
-    return measured_steps / (timer.ended_at - timer.started_at)
-
-
 def walker_throughput(
     measured_steps: int = 3_000,
     learning_starts: int = 1_000,
@@ -302,10 +273,16 @@ def walker_throughput(
         "buffer_size": learning_starts + measured_steps,
         "policy_kwargs": {"net_arch": list(net_arch)},
     }
-    acord_rates, sac_rates = [], []
-    for _ in range(repeats):
-        acord_rates.append(_timed_acord(measured_steps, learning_starts, seed, sac_kwargs))
-        sac_rates.append(_timed_sac(measured_steps, learning_starts, seed, sac_kwargs))
+    acord_rates, sac_rates = learning_throughput(
+        lambda: make_walker_acord(seed=seed, sac_kwargs=sac_kwargs,
+                                  eval_kwargs={"eval_freq": 0}, torch_threads=None),
+        make_walker_env,
+        {**DEFAULT_SAC_KWARGS, **sac_kwargs},
+        measured_steps=measured_steps,
+        learning_starts=learning_starts,
+        repeats=repeats,
+        seed=seed,
+    )
     return {
         "env": WALKER_ENV_ID,
         "measured_steps": measured_steps,
@@ -317,44 +294,3 @@ def walker_throughput(
         "sac_steps_per_s": sac_rates,
         "acord_over_sac": float(np.mean(acord_rates) / np.mean(sac_rates)),
     }
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m acord_bench.policies.walker",
-        description="Train ACORD on BipedalWalker-v3 (k1 = speed, k2 = hull angle).",
-    )
-    parser.add_argument("--steps", type=int, default=2_000_000, help="total env steps")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("runs/walker"), help="run directory")
-    parser.add_argument("--resume", action="store_true", help="continue out/checkpoint")
-    parser.add_argument("--checkpoint-every", type=int, default=50_000)
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    parser.add_argument(
-        "--throughput",
-        type=int,
-        metavar="STEPS",
-        help="instead of training, time STEPS learning steps of ACORD and of plain SAC",
-    )
-    parser.add_argument("--repeats", type=int, default=1, help="with --throughput")
-    args = parser.parse_args(argv)
-    if args.throughput:
-        rates = walker_throughput(args.throughput, seed=args.seed, repeats=args.repeats)
-        print(json.dumps(rates, indent=2))
-        return 0
-    command = shlex.join(["python", "-m", "acord_bench.policies.walker", *(argv or sys.argv[1:])])
-    manifest = train_walker(
-        args.steps,
-        args.seed,
-        args.out,
-        resume=args.resume,
-        checkpoint_every=args.checkpoint_every,
-        progress_bar=not args.no_progress,
-        command=command,
-    )
-    print(f"policy written: {manifest}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -10,6 +10,7 @@ controllers load).
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 from pathlib import Path
@@ -55,20 +56,26 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                          help="also copy each policy to policies/trained/library-<style>.*")
     library.set_defaults(func=_cmd_library)
 
-    walker = which.add_parser("walker", help="ACORD on BipedalWalker-v3 (k1 speed, k2 angle)")
+    walker = which.add_parser("walker", help="ACORD on BipedalWalker-v3 (k1 speed, k2 angle)",
+                              description="Needs Box2D: pip install 'acord-bench[walker]'")
     _common(walker, 2_000_000, "runs/walker")
+    walker.add_argument("--throughput", type=int, metavar="STEPS",
+                        help="instead of training, time STEPS learning steps of ACORD and of "
+                             "plain SAC (JSON on stdout)")
+    walker.add_argument("--repeats", type=int, default=1, help="with --throughput")
     walker.set_defaults(func=_cmd_walker)
     return train
 
 
 def _trained_dir() -> Path:
-    from acord_bench.policies.painting import shipped_policy_path
+    from acord_bench.policies.serving import shipped_policy_path
 
     return shipped_policy_path("x").parent
 
 
 def _cmd_acord(args: argparse.Namespace) -> int:
-    from acord_bench.policies.painting import ACORD_POLICY_NAME, train_painting_acord
+    from acord_bench.policies.painting_acord import train_painting_acord
+    from acord_bench.policies.serving import ACORD_POLICY_NAME
 
     manifest = train_painting_acord(
         args.steps, args.seed, args.out, resume=args.resume,
@@ -80,7 +87,7 @@ def _cmd_acord(args: argparse.Namespace) -> int:
 
 
 def _cmd_library(args: argparse.Namespace) -> int:
-    from acord_bench.policies.painting import train_library
+    from acord_bench.policies.style_library import train_library
 
     manifests = train_library(
         args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
@@ -92,9 +99,13 @@ def _cmd_library(args: argparse.Namespace) -> int:
 
 
 def _cmd_walker(args: argparse.Namespace) -> int:
-    from acord_bench.policies.walker import train_walker
+    from acord_bench.policies import walker
 
-    manifest = train_walker(
+    if args.throughput:
+        rates = walker.walker_throughput(args.throughput, seed=args.seed, repeats=args.repeats)
+        print(json.dumps(rates, indent=2))
+        return 0
+    manifest = walker.train_walker(
         args.steps, args.seed, args.out, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
         command=_command())

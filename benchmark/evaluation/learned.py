@@ -253,10 +253,10 @@ def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],
 
 
 def training_costs() -> list[dict[str, Any]]:
-    from acord_bench.policies.checkpoint import read_manifest
-    from acord_bench.policies.painting import (
+    from acord_bench.policies.serving import (
         ACORD_POLICY_NAME,
         library_policy_name,
+        read_manifest,
         shipped_policy_path,
     )
     from acord_bench.scenarios.styles import load_styles
@@ -277,46 +277,19 @@ def painting_throughput(measured_steps: int = 1500, learning_starts: int = 500,
                         repeats: int = 2) -> dict[str, Any]:
     """ACORD vs plain SAC (same nets, batch, env) in env steps/s with learning, alternating."""
     import torch
-    from stable_baselines3 import SAC
-    from stable_baselines3.common.callbacks import BaseCallback
 
-    from acord_bench.policies.acord import DEFAULT_SAC_KWARGS
-    from acord_bench.policies.painting import (
-        PAINTING_SAC_KWARGS,
-        make_painting_acord,
-        make_painting_env,
-    )
-
-    class Timer(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.start: float | None = None
-            self.end: float | None = None
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps == learning_starts:
-                self.start = time.perf_counter()
-            return True
-
-        def _on_training_end(self) -> None:
-            self.end = time.perf_counter()
+    from acord_bench.policies.acord_algorithm import DEFAULT_SAC_KWARGS
+    from acord_bench.policies.painting_acord import make_painting_acord
+    from acord_bench.policies.painting_task import PAINTING_SAC_KWARGS, make_painting_env
+    from acord_bench.policies.training_tools import learning_throughput
 
     torch.set_num_threads(1)
     sac = {**PAINTING_SAC_KWARGS, "learning_starts": learning_starts,
            "buffer_size": learning_starts + measured_steps}
-    acord_rates, sac_rates = [], []
-    for _ in range(repeats):
-        acord = make_painting_acord(seed=0, sac_kwargs=sac, eval_kwargs={"eval_freq": 0})
-        timer = Timer()
-        acord.learn(learning_starts + measured_steps, callback=timer, progress_bar=False)
-        acord.close()
-        acord_rates.append(measured_steps / (timer.end - timer.start))
-        env = make_painting_env()
-        model = SAC("MlpPolicy", env, seed=0, device="cpu", **{**DEFAULT_SAC_KWARGS, **sac})
-        timer = Timer()
-        model.learn(learning_starts + measured_steps, callback=timer)
-        env.close()
-        sac_rates.append(measured_steps / (timer.end - timer.start))
+    acord_rates, sac_rates = learning_throughput(
+        lambda: make_painting_acord(seed=0, sac_kwargs=sac, eval_kwargs={"eval_freq": 0}),
+        make_painting_env, {**DEFAULT_SAC_KWARGS, **sac}, measured_steps=measured_steps,
+        learning_starts=learning_starts, repeats=repeats, seed=0)
     return {"measured_steps": measured_steps, "net_arch": sac["policy_kwargs"]["net_arch"],
             "acord_steps_per_s": acord_rates, "sac_steps_per_s": sac_rates,
             "acord_over_sac": float(np.mean(acord_rates) / np.mean(sac_rates))}

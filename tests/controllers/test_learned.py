@@ -13,7 +13,7 @@ from acord_bench.controllers.base import InputKind, TaskInfo
 from acord_bench.controllers.library import StyleLibraryController
 from acord_bench.controllers.registry import controller_class
 from acord_bench.errors import AcordBenchError, CheckpointError
-from acord_bench.policies.painting import shipped_policy_path
+from acord_bench.policies.serving import shipped_policy_path
 from acord_bench.rollout import run_episode
 from acord_bench.scenarios.env import PaintingEnv
 from acord_bench.scenarios.styles import load_styles

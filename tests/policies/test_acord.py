@@ -10,20 +10,16 @@ import torch
 from gymnasium import spaces
 
 from acord_bench.errors import AcordBenchError
-from acord_bench.policies.acord import (
-    INFO_KEY,
-    Acord,
-    AcordReward,
-    BehaviorFeature,
-    BehaviorParameterWrapper,
-    evaluate_behavior,
-    spearman_rho,
-)
+from acord_bench.policies.acord_algorithm import Acord
+from acord_bench.policies.acord_evaluation import evaluate_behavior
+from acord_bench.policies.acord_reward import AcordReward, BehaviorFeature
+from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
 from acord_bench.policies.discriminator import (
     DiscriminatorSet,
     FeatureDiscriminator,
     acord_discriminator_loss,
 )
+from acord_bench.stats import spearman_rho
 
 
 @pytest.fixture(autouse=True)

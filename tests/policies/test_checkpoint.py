@@ -10,17 +10,16 @@ import torch
 from stable_baselines3 import SAC
 
 from acord_bench.errors import CheckpointError
-from acord_bench.policies.acord import Acord, BehaviorFeature
+from acord_bench.policies.acord_algorithm import Acord
+from acord_bench.policies.acord_reward import BehaviorFeature
 from acord_bench.policies.checkpoint import (
-    POLICY_KIND,
     TrainingCheckpointCallback,
     has_training_checkpoint,
     load_discriminators,
-    load_policy,
     load_training_checkpoint,
     save_policy,
-    sha256_file,
 )
+from acord_bench.policies.serving import POLICY_KIND, load_policy, sha256_file
 
 # Pendulum-v1: obs = [cos, sin, angular velocity]; one k on the angular velocity.
 OMEGA = BehaviorFeature("omega", extract=2, low=-8.0, high=8.0, direction=-1)

@@ -11,19 +11,18 @@ import pytest
 import torch
 
 from acord_bench.errors import CheckpointError
-from acord_bench.policies.checkpoint import load_discriminators, load_policy
-from acord_bench.policies.painting import (
+from acord_bench.policies.checkpoint import load_discriminators
+from acord_bench.policies.painting_acord import train_painting_acord
+from acord_bench.policies.painting_task import (
     PAINTING_REWARD_KWARGS,
     ScaledObservation,
-    StyleRewardWrapper,
     make_painting_env,
-    observation_scale,
     painting_failure,
     painting_features,
     painting_progress,
-    train_library_policy,
-    train_painting_acord,
 )
+from acord_bench.policies.serving import load_policy, observation_scale
+from acord_bench.policies.style_library import StyleRewardWrapper, train_library_policy
 from acord_bench.scenarios.env import PaintingEnv, observation_layout
 from acord_bench.scenarios.styles import load_styles
 

@@ -1,0 +1,140 @@
+"""Measuring ACORD's k -> feature map: sweep each k_j, roll out, rank-correlate."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from acord_bench.errors import AcordBenchError
+from acord_bench.jsonable import to_jsonable
+from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
+from acord_bench.rollout import CONTROLLER_ERROR, EpisodeSeeds, PolicyController, rollout
+from acord_bench.stats import spearman_rho
+
+__all__ = ["BehaviorEvaluation", "evaluate_behavior"]
+
+
+@dataclass(frozen=True)
+class BehaviorEvaluation:
+    """One sweep of every k_j over ``levels`` with the other k held at ``base_k``.
+
+    ``means[j][l]`` is the mean of feature j (after a warm-up) over the rollouts at level l;
+    ``rho[j]`` is Spearman's rho between the levels and those means, with its sign (the
+    declared direction should make it positive); ``spread[j]`` = max - min of the means.
+    """
+
+    timesteps: int
+    feature_names: tuple[str, ...]
+    levels: tuple[float, ...]
+    means: tuple[tuple[float, ...], ...]
+    rho: tuple[float, ...]
+    spread: tuple[float, ...]
+    failure_rate: float
+    mean_return: float
+    rollouts: int = field(default=0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able; NaN becomes None."""
+
+        return to_jsonable(asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> BehaviorEvaluation:
+        def num(value: Any) -> float:
+            return float("nan") if value is None else float(value)
+
+        return cls(
+            timesteps=int(data["timesteps"]),
+            feature_names=tuple(data["feature_names"]),
+            levels=tuple(num(v) for v in data["levels"]),
+            means=tuple(tuple(num(v) for v in row) for row in data["means"]),
+            rho=tuple(num(v) for v in data["rho"]),
+            spread=tuple(num(v) for v in data["spread"]),
+            failure_rate=num(data["failure_rate"]),
+            mean_return=num(data["mean_return"]),
+            rollouts=int(data.get("rollouts", 0)),
+        )
+
+
+def _raise_controller_error(failure: str | None) -> None:
+    # The rollout turns a raising policy into a failed episode; an evaluation should raise.
+    if failure is not None and failure.startswith(CONTROLLER_ERROR):
+        raise AcordBenchError(f"the policy under evaluation failed: {failure}")
+
+
+def evaluate_behavior(
+    act: Callable[[np.ndarray], np.ndarray],
+    env: BehaviorParameterWrapper,
+    levels: int = 5,
+    rollout_steps: int = 200,
+    warmup_steps: int = 50,
+    episodes: int = 1,
+    base_k: float = 0.5,
+    seed: int = 12_345,
+    timesteps: int = 0,
+) -> BehaviorEvaluation:
+    """Sweep each k_j with the others fixed, run short rollouts, measure the k -> feature map.
+
+    :param act: Deterministic policy: observation (with k) -> action.
+    :param env: A wrapper used only for evaluation; it is put in hold mode and restored.
+    :param levels: Number of evenly spaced k_j values in [0, 1].
+    :param rollout_steps: Steps per rollout (fewer if the episode ends).
+    :param warmup_steps: Steps ignored at the start of a rollout, while the behaviour settles;
+        a rollout shorter than that uses all its steps.
+    :param episodes: Rollouts per level, with seeds ``seed, seed + 1, ...`` at every level so
+        that levels differ only in k.
+    :param base_k: Value of the k's not being swept.
+    :param seed: First reset seed.
+    :param timesteps: Training step count to record with the result.
+    """
+    if levels < 2:
+        raise ValueError("need at least 2 levels to measure a map")
+    grid = np.linspace(0.0, 1.0, levels)
+    m = env.n_features
+    means = np.zeros((m, levels))
+    failures, returns, rollouts = 0, [], 0
+    held, saved_k = env.resample, env.k
+    env.resample = False
+    controller = PolicyController(act)
+    try:
+        for j in range(m):
+
+            def fields(info: Mapping[str, Any], j: int = j) -> dict[str, Any]:
+                record = info[INFO_KEY]
+                return {"feature": float(record["features"][j]),
+                        "failure": bool(record["failure"])}
+
+            for level_index, level in enumerate(grid):
+                k = np.full(m, base_k, np.float32)
+                k[j] = level
+                per_episode = []
+                for episode in range(episodes):
+                    env.set_k(k)
+                    record = rollout(env, controller, seeds=EpisodeSeeds(env=seed + episode),
+                                     max_steps=rollout_steps, fields=fields,
+                                     check_actions=False)
+                    _raise_controller_error(record.failure)
+                    values = record.trace.get("feature", np.zeros(0)).tolist()
+                    kept = values[warmup_steps:] if len(values) > warmup_steps else values
+                    per_episode.append(float(np.mean(kept)))
+                    failures += int(bool(np.any(record.trace.get("failure", False))))
+                    returns.append(record.total_reward)
+                    rollouts += 1
+                means[j, level_index] = float(np.mean(per_episode))
+    finally:
+        env.resample = held
+        env.set_k(saved_k)
+    return BehaviorEvaluation(
+        timesteps=int(timesteps),
+        feature_names=tuple(f.name for f in env.features),
+        levels=tuple(float(v) for v in grid),
+        means=tuple(tuple(float(v) for v in row) for row in means),
+        rho=tuple(spearman_rho(grid, row) for row in means),
+        spread=tuple(float(np.ptp(row)) for row in means),
+        failure_rate=failures / max(rollouts, 1),
+        mean_return=float(np.mean(returns)) if returns else float("nan"),
+        rollouts=rollouts,
+    )

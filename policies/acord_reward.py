@@ -1,0 +1,167 @@
+"""ACORD's reward (Sheidlower et al., Eq. 2): the behaviour features it is computed on, the
+reward itself, and the relabeler that recomputes it for every replay batch::
+
+      R = failure_scale * R_env              if the step is a failure
+          -c                                 elif h(s, a) <= 0
+          scale * mean_i -log(|W_i(s_i) - k_i| + eps)    otherwise
+
+A task declares its :class:`BehaviorFeature` list, and optionally a progress heuristic
+(:data:`ProgressFn`) and a failure test (:data:`FailureFn`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, SupportsFloat
+
+import numpy as np
+import torch
+
+from acord_bench.policies.discriminator import DiscriminatorSet
+
+__all__ = [
+    "AcordReward",
+    "BehaviorFeature",
+    "FailureFn",
+    "FeatureExtract",
+    "ProgressFn",
+    "RewardRelabeler",
+]
+
+#: ``progress(obs, action, next_obs, info) -> h``; Eq. 2 penalises ``h <= 0``.
+ProgressFn = Callable[[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]], SupportsFloat]
+#: ``is_failure(next_obs, env_reward, terminated, truncated, info) -> bool``.
+FailureFn = Callable[[np.ndarray, float, bool, bool, dict[str, Any]], bool]
+#: Where a feature comes from: an index into the base observation or ``f(next_obs, info)``.
+FeatureExtract = int | Callable[[np.ndarray, dict[str, Any]], SupportsFloat]
+
+
+@dataclass(frozen=True)
+class BehaviorFeature:
+    """A behaviour feature ``s_i`` that one behaviour parameter ``k_j`` controls.
+
+    :param name: Short name, used in logs and manifests (``"speed"``).
+    :param extract: Index into the *base* observation (without k), or a callable
+        ``f(next_obs, info) -> float`` evaluated on the observation the step produced.
+    :param low: Lower end of the feature's physical range. Only a hint for normalising the
+        discriminator input; the learned range is whatever the policy achieves.
+    :param high: Upper end of that range.
+    :param direction: +1 means "k up = feature up", -1 "k up = feature down". The
+        discriminator is monotone in this direction, so the slider keeps its meaning.
+    :param description: Free text for documentation and manifests.
+    """
+
+    name: str
+    extract: FeatureExtract
+    low: float
+    high: float
+    direction: int = 1
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ValueError("a behaviour feature needs a non-empty name")
+        if not (math.isfinite(self.low) and math.isfinite(self.high)) or not self.high > self.low:
+            raise ValueError(
+                f"feature {self.name!r}: need finite low < high, got [{self.low}, {self.high}]"
+            )
+        if self.direction not in (1, -1):
+            raise ValueError(f"feature {self.name!r}: direction must be +1 or -1")
+        if not (isinstance(self.extract, int) or callable(self.extract)):
+            raise TypeError(f"feature {self.name!r}: extract must be an int index or a callable")
+
+    def value(self, obs: np.ndarray, info: dict[str, Any]) -> float:
+        if isinstance(self.extract, int):
+            return float(obs[self.extract])
+        return float(self.extract(obs, info))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able description; a callable extractor is recorded by its qualified name."""
+        extract: int | str
+        if isinstance(self.extract, int):
+            extract = self.extract
+        else:
+            module = getattr(self.extract, "__module__", "?")
+            extract = f"{module}:{getattr(self.extract, '__qualname__', repr(self.extract))}"
+        return {
+            "name": self.name,
+            "extract": extract,
+            "low": self.low,
+            "high": self.high,
+            "direction": self.direction,
+            "description": self.description,
+        }
+
+
+@dataclass(frozen=True)
+class AcordReward:
+    """Eq. 2 with a constant on each term.
+
+    :param failure_scale: Multiplies the env reward on a failure step.
+    :param progress_penalty: ``c``: reward ``-c`` when ``h(s, a) <= 0`` (original code: 15).
+    :param discriminator_scale: Multiplies the discriminator term.
+    :param log_eps: Added inside the log so a perfect match gives a finite reward
+        ``-log(eps)`` (about 4.6 for 1e-2) instead of infinity.
+    """
+
+    failure_scale: float = 1.0
+    progress_penalty: float = 15.0
+    discriminator_scale: float = 1.0
+    log_eps: float = 1e-2
+
+    def __post_init__(self) -> None:
+        if not self.log_eps > 0:
+            raise ValueError("log_eps must be > 0")
+
+    def compute(
+        self,
+        prediction: torch.Tensor,
+        k: torch.Tensor,
+        failure: torch.Tensor,
+        env_reward: torch.Tensor,
+        progress: torch.Tensor,
+    ) -> torch.Tensor:
+        """Rewards for a batch: prediction and k (B, m); failure, env_reward, progress (B,)."""
+        match = -torch.log((prediction - k).abs() + self.log_eps).mean(dim=-1)
+        reward = self.discriminator_scale * match
+        reward = torch.where(progress <= 0, torch.full_like(reward, -self.progress_penalty), reward)
+        return torch.where(failure, self.failure_scale * env_reward, reward)
+
+
+class RewardRelabeler:
+    """Recomputes Eq. 2 for a replay batch from the discriminators as they are *now*."""
+
+    def __init__(self, discriminators: DiscriminatorSet, reward: AcordReward) -> None:
+        self.discriminators = discriminators
+        self.reward = reward
+        self._sums = np.zeros(3)
+        self._count = 0
+
+    @torch.no_grad()
+    def __call__(
+        self,
+        features: torch.Tensor,
+        k: torch.Tensor,
+        failure: torch.Tensor,
+        env_reward: torch.Tensor,
+        progress: torch.Tensor,
+    ) -> torch.Tensor:
+        prediction = self.discriminators(features.to(self.discriminators.device))
+        reward = self.reward.compute(prediction, k, failure, env_reward, progress)
+        self._sums += [
+            float(reward.mean()),
+            float(failure.float().mean()),
+            float((progress <= 0).float().mean()),
+        ]
+        self._count += 1
+        return reward
+
+    def pop_stats(self) -> dict[str, float]:
+        """Means over the batches relabelled since the last call (empty if none)."""
+        if self._count == 0:
+            return {}
+        mean = self._sums / self._count
+        self._sums, self._count = np.zeros(3), 0
+        return {"reward_mean": mean[0], "failure_frac": mean[1], "no_progress_frac": mean[2]}

@@ -1,0 +1,158 @@
+"""The painting instance of ACORD on :class:`PaintingEnv`: k1 -> press, k2 -> pitch.
+
+:func:`make_painting_acord` is the general :class:`~acord_bench.policies.acord_algorithm.Acord`
+with the painting declarations of :mod:`acord_bench.policies.painting_task`;
+:func:`train_painting_acord` trains it resumably and writes (and optionally ships) the policy.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from acord_bench.jsonable import to_jsonable
+from acord_bench.policies.acord_algorithm import Acord
+from acord_bench.policies.checkpoint import (
+    refuse_existing_checkpoint,
+    save_policy,
+    train_resumably,
+)
+from acord_bench.policies.painting_task import (
+    PAINTING_REWARD_KWARGS,
+    PAINTING_SAC_KWARGS,
+    copy_policy,
+    make_training_env,
+    painting_failure,
+    painting_features,
+    painting_progress,
+    policy_extra,
+    train_command,
+)
+
+__all__ = [
+    "PAINTING_DISCRIMINATOR_KWARGS",
+    "PAINTING_EVAL_KWARGS",
+    "RESAMPLE_EVERY",
+    "make_painting_acord",
+    "train_painting_acord",
+]
+
+#: Frequent small discriminator updates: Eq. 1's range term needs on the order of a thousand
+#: gradient steps to spread W over [0, 1]; one step every 250 env steps would take 250k steps.
+PAINTING_DISCRIMINATOR_KWARGS: dict[str, Any] = {
+    "update_every": 25,
+    "gradient_steps": 2,
+    "learning_rate": 3e-4,
+    # Pin W(0 mm) = 0, W(10 mm) = 1 (and 0-40 deg for pitch): without it the press map ran
+    # from 18 mm above the paper to 8 mm into it, and half the k1 slider painted nothing.
+    "anchor_weight": 1.0,
+}
+
+PAINTING_EVAL_KWARGS: dict[str, Any] = {
+    "eval_freq": 10_000,
+    "levels": 5,
+    "rollout_steps": 150,
+    "warmup_steps": 40,
+}
+#: About half of a generated shape's episode (a heart takes about 230 steps at 4 cm/s).
+RESAMPLE_EVERY = 120
+
+
+def make_painting_acord(
+    seed: int = 0,
+    tensorboard_log: str | Path | None = None,
+    resample_every: int = RESAMPLE_EVERY,
+    sac_kwargs: dict[str, Any] | None = None,
+    discriminator_kwargs: dict[str, Any] | None = None,
+    reward_kwargs: dict[str, Any] | None = None,
+    eval_kwargs: dict[str, Any] | None = None,
+    device: str = "cpu",
+    verbose: int = 0,
+    torch_threads: int | None = 1,
+) -> Acord:
+    """An :class:`Acord` on generated painting shapes with the defaults above (overridable)."""
+    return Acord(
+        make_training_env,
+        painting_features(),
+        progress=painting_progress,
+        is_failure=painting_failure,
+        resample_every=resample_every,
+        reward_kwargs={**PAINTING_REWARD_KWARGS, **(reward_kwargs or {})},
+        sac_kwargs={**PAINTING_SAC_KWARGS, **(sac_kwargs or {})},
+        discriminator_kwargs={**PAINTING_DISCRIMINATOR_KWARGS, **(discriminator_kwargs or {})},
+        eval_kwargs={**PAINTING_EVAL_KWARGS, **(eval_kwargs or {})},
+        tensorboard_log=tensorboard_log,
+        seed=seed,
+        device=device,
+        verbose=verbose,
+        torch_threads=torch_threads,
+    )
+
+
+def train_painting_acord(
+    steps: int,
+    seed: int = 0,
+    out_dir: str | Path = "runs/acord",
+    *,
+    resume: bool = False,
+    checkpoint_every: int = 25_000,
+    progress_bar: bool = True,
+    ship_to: str | Path | None = None,
+    resample_every: int = RESAMPLE_EVERY,
+    sac_kwargs: dict[str, Any] | None = None,
+    discriminator_kwargs: dict[str, Any] | None = None,
+    reward_kwargs: dict[str, Any] | None = None,
+    eval_kwargs: dict[str, Any] | None = None,
+    torch_threads: int | None = 1,
+    verbose: int = 0,
+    command: str | None = None,
+) -> Path:
+    """Train the painting ACORD for ``steps`` env steps in total; return the policy manifest.
+
+    Writes ``out_dir/tensorboard`` (SB3 scalars and ``acord/*``: discriminator loss and range,
+    signed Spearman rho and feature range per k, evaluation failure rate), a resumable
+    ``out_dir/checkpoint`` every ``checkpoint_every`` steps, and, after a final evaluation on
+    generated shapes, ``out_dir/policy.pt`` + ``policy.json``; with ``ship_to`` (a stem such as
+    ``policies/trained/acord``) a copy there too.
+
+    :param resume: Continue from ``out_dir/checkpoint``; without it a directory that holds one
+        is refused rather than overwritten.
+    """
+    out_dir = Path(out_dir)
+    refuse_existing_checkpoint(out_dir, resume)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    acord = make_painting_acord(
+        seed=seed,
+        tensorboard_log=out_dir / "tensorboard",
+        resample_every=resample_every,
+        sac_kwargs=sac_kwargs,
+        discriminator_kwargs=discriminator_kwargs,
+        reward_kwargs=reward_kwargs,
+        eval_kwargs=eval_kwargs,
+        verbose=verbose,
+        torch_threads=torch_threads,
+    )
+    try:
+        final = train_resumably(acord, out_dir, steps, resume=resume,
+                                checkpoint_every=checkpoint_every, progress_bar=progress_bar,
+                                tb_log_name="acord_painting")
+        scores = {
+            "shapes": "generated (training distribution, other seeds)",
+            "rho": dict(zip(final.feature_names, final.rho, strict=True)),
+            "feature_range": dict(zip(final.feature_names, final.spread, strict=True)),
+            "failure_rate": final.failure_rate,
+            "mean_return": final.mean_return,
+        }
+        manifest = save_policy(
+            acord,
+            out_dir / "policy",
+            command=command or train_command("acord", steps, seed, out_dir),
+            seed=seed,
+            scores=to_jsonable(scores),
+            extra=policy_extra(),
+        )
+        if ship_to is not None:
+            manifest = copy_policy(manifest, Path(ship_to))
+        return manifest
+    finally:
+        acord.close()

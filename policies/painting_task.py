@@ -1,0 +1,270 @@
+"""The painting task as both learned controllers are trained on it: env, declarations, shaping.
+
+ACORD (:mod:`acord_bench.policies.painting_acord`) and the style library
+(:mod:`acord_bench.policies.style_library`) share what is here: the training env
+(:func:`make_training_env`: generated shapes, no paint model, random starting style), the
+progress heuristic and failure test of Eq. 2, the behaviour features (press and pitch, both
+"k up = more"), the SAC and reward settings, and the helpers that write a policy's manifest
+extras and ship it.
+
+ACORD (:func:`~acord_bench.policies.painting_acord.make_painting_acord`) declares two
+behaviour parameters, both "k up = more": ``k1`` -> press (how far the tip is pushed into
+the paper, ``info["press"]``, m) and ``k2`` -> pitch (brush tilt about the tip,
+``info["pitch"]``, rad).
+Progress is ``h(s, a) = a_xy . (p_i - p_brush)``, normalised and thresholded (the commanded
+x-y velocity must point at the next waypoint at 30 % of full speed or more, see
+:func:`painting_progress`) and failures are the scene's (``info["failure"]``). Everything else
+is the general :class:`~acord_bench.policies.acord_algorithm.Acord`.
+
+The style library is six plain SAC policies, one per preset of ``styles.toml``, each rewarded
+with the same Eq. 2 shape as ACORD but with the known style error in place of a discriminator
+(see :class:`~acord_bench.policies.style_library.StyleRewardWrapper`).
+
+Training only ever sees generated shapes (``PaintingEnv("random")``), never the heart or the
+house, and runs without the paint model (``paint=False``), which the rewards do not need.
+
+Reward shaping (Eq. 2 kept, its terms scaled; what the first runs taught):
+
+* Positive match term, ``-log(|W - k| + 0.05)`` (0.05 to 3.0 per step), failures at the env's
+  -100/-60/-20, ``c = 5``. A variant with ``log_eps = 1.5`` (every step negative, so that
+  finishing pays) needed a failure scale of 10 to rule out crashing on purpose, and then learnt
+  to lift the brush away from the press limit rather than use the press axis.
+* The progress heuristic is thresholded (:func:`painting_progress`): with the raw product a
+  policy crept at almost zero speed, which kept ``h > 0`` and stalled the tracing; with a
+  positive match term that loophole would also be the best way to make an episode last.
+* Features are soft-clipped to the style axes (:func:`soft_clip`, slope 0.1 outside): with raw
+  values Eq. 1's range term spread W over whatever the policy visited (press -35..+10 mm,
+  mostly in the air); a hard clip made the air flat, and the policy never found the paper.
+* Training episodes start at a random press and pitch (:class:`RandomStart`) so every style
+  is in the replay buffer from the first episode.
+
+Observations are rescaled (:func:`observation_scale`) so that millimetres of press and of
+waypoint offset are numbers of order one for the networks; the controllers apply the same
+scale (:mod:`acord_bench.policies.serving`), which the manifests record.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from acord_bench.policies.acord_reward import BehaviorFeature
+from acord_bench.policies.serving import LOOKAHEAD, observation_scale, scale_observation
+from acord_bench.scenarios.env import RANDOM_SCENARIO, PaintingEnv, observation_layout
+from acord_bench.scenarios.styles import load_styles
+
+__all__ = [
+    "MIN_PROGRESS_SPEED",
+    "PAINTING_REWARD_KWARGS",
+    "PAINTING_SAC_KWARGS",
+    "TRAIN_MAX_STEPS",
+    "RandomStart",
+    "ScaledObservation",
+    "copy_policy",
+    "make_painting_env",
+    "make_training_env",
+    "painting_failure",
+    "painting_features",
+    "painting_pitch",
+    "painting_press",
+    "painting_progress",
+    "policy_extra",
+    "soft_clip",
+    "train_command",
+]
+
+#: Smaller nets than the original 256-256: on two CPU cores SAC's updates dominate the cost,
+#: and tracing a waypoint while holding two set-points is a small function.
+PAINTING_SAC_KWARGS: dict[str, Any] = {
+    "buffer_size": 300_000,
+    "learning_starts": 2_000,
+    "policy_kwargs": {"net_arch": [128, 128]},
+}
+
+PAINTING_REWARD_KWARGS: dict[str, Any] = {
+    "progress_penalty": 5.0,
+    "discriminator_scale": 1.0,
+    "log_eps": 0.05,
+    "failure_scale": 1.0,
+}
+
+
+class ScaledObservation(gym.ObservationWrapper):
+    """Multiplies the observation by :func:`observation_scale`; ``info`` is untouched."""
+
+    def __init__(self, env: gym.Env, scale: np.ndarray | None = None) -> None:
+        super().__init__(env)
+        self.scale = observation_scale() if scale is None else np.asarray(scale, np.float32)
+        n = self.scale.shape[0]
+        if env.observation_space.shape != (n,):
+            raise ValueError(f"scale has {n} entries, observation {env.observation_space.shape}")
+        bound = np.float32(10.0) * self.scale
+        self.observation_space = spaces.Box(-bound, bound, dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return scale_observation(observation, self.scale)
+
+
+#: Training episodes are cut at 600 steps (30 s; a heart takes about 12 s at 4 cm/s): a
+#: policy that stalls early in training then yields fresh starts instead of 1500 idle steps.
+TRAIN_MAX_STEPS = 600
+
+
+def make_painting_env(
+    scenario: Any = RANDOM_SCENARIO, paint: bool = False, **env_kwargs: Any
+) -> gym.Env:
+    """A scaled :class:`PaintingEnv`; by default a new generated shape every reset."""
+    return ScaledObservation(PaintingEnv(scenario, paint=paint, lookahead=LOOKAHEAD, **env_kwargs))
+
+
+class RandomStart(gym.Wrapper):
+    """Starts each training episode at a random press and pitch within the style axes.
+
+    Why: a run that always started 4 mm above the paper never found the paper in 30k steps
+    (with a hard-clipped press nothing rewarded going down). Starts spread over the axes put
+    every style in the replay buffer from the first episode.
+    """
+
+    def __init__(self, env: gym.Env, height_range: tuple[float, float] = (-0.008, 0.003)) -> None:
+        super().__init__(env)
+        self.height_range = height_range
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        base = self.env.unwrapped
+        if seed is not None:
+            # Seed the base env first so the start draws below are reproducible.
+            self.env.reset(seed=seed)
+        rng = base.np_random
+        base.start_height = float(rng.uniform(*self.height_range))
+        pitch = float(rng.uniform(*load_styles().pitch_range))
+        return self.env.reset(options={**(options or {}), "pitch": pitch})
+
+
+def make_training_env() -> gym.Env:
+    """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
+    starting style (:class:`RandomStart`)."""
+    return RandomStart(make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS))
+
+
+# -- the ACORD declarations ---------------------------------------------------------------
+
+
+#: Slope of a feature outside its style axis (see :func:`soft_clip`).
+OUTSIDE_SLOPE = 0.1
+
+
+def soft_clip(value: float, low: float, high: float, slope: float = OUTSIDE_SLOPE) -> float:
+    """Identity on [low, high], slope ``slope`` outside: strictly increasing, so a monotone W
+    still sees which way is up, while values far outside the axis no longer stretch Eq. 1's
+    range over themselves."""
+    if value < low:
+        return low + slope * (value - low)
+    if value > high:
+        return high + slope * (value - high)
+    return value
+
+
+def painting_press(obs: np.ndarray, info: dict[str, Any]) -> float:
+    """Feature s_1: how far the tip is pressed into the paper (m), soft-clipped to 0-10 mm."""
+    low, high = load_styles().press_range
+    return soft_clip(float(info["press"]), low, high)
+
+
+def painting_pitch(obs: np.ndarray, info: dict[str, Any]) -> float:
+    """Feature s_2: brush pitch about the tip (rad), soft-clipped to 0-40 deg."""
+    low, high = load_styles().pitch_range
+    return soft_clip(float(info["pitch"]), low, high)
+
+
+def painting_features() -> list[BehaviorFeature]:
+    """k1 -> press, k2 -> pitch, both "k up = more pressure, more tilt"."""
+    styles = load_styles()
+    return [
+        BehaviorFeature(
+            "press",
+            extract=painting_press,
+            low=styles.press_range[0],
+            high=styles.press_range[1],
+            direction=1,
+            description="tip depth into the paper, m (info['press'] = -tip height)",
+        ),
+        BehaviorFeature(
+            "pitch",
+            extract=painting_pitch,
+            low=styles.pitch_range[0],
+            high=styles.pitch_range[1],
+            direction=1,
+            description="brush tilt about the tip, rad (info['pitch'])",
+        ),
+    ]
+
+
+#: Share of full speed that the commanded x-y velocity must have toward the next waypoint.
+MIN_PROGRESS_SPEED = 0.3
+
+
+def painting_progress(
+    obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any]
+) -> float:
+    """h(s, a) = a_xy . (p_i - p_brush) / |p_i - p_brush| - 0.3, from the observation acted on.
+
+    The paper's product ``a_xy . (p_i - p_brush)``, normalised by the distance and less a
+    threshold: with the raw product a policy learnt to creep (commanding almost zero speed
+    toward the waypoint keeps h > 0), and stalled for the rest of the episode, since with a
+    discount of 0.99 nothing beyond about 100 steps rewards finishing. Now h > 0 needs at least
+    30 % of full speed (2.4 cm/s) toward the next waypoint.
+    """
+    rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
+    dist = float(np.linalg.norm(rel))
+    if dist < 1e-12:
+        return 1.0  # on the waypoint: any direction is fine
+    return float(np.asarray(action, dtype=float)[:2] @ rel) / dist - MIN_PROGRESS_SPEED
+
+
+def painting_failure(
+    obs: np.ndarray, reward: float, terminated: bool, truncated: bool, info: dict[str, Any]
+) -> bool:
+    """A failure of the scene (workspace, collision, joint limit, IK)."""
+    return info.get("failure") is not None
+
+
+def policy_extra() -> dict[str, Any]:
+    """What a painting policy's manifest records under ``extra`` (the controllers read the
+    observation scale from it)."""
+    return {
+        "env": "acord_bench.scenarios.env:PaintingEnv",
+        "lookahead": LOOKAHEAD,
+        "observation_scale": observation_scale().tolist(),
+        "training_shapes": "generated (PaintingEnv('random')); never heart or house",
+    }
+
+
+def copy_policy(manifest: Path, destination: Path) -> Path:
+    """Copy a policy (weights + manifest) to ``destination`` (a stem); return the manifest."""
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    data = json.loads(manifest.read_text())
+    weights = manifest.with_name(data["weights"]["file"])
+    new_weights = destination.with_name(destination.name + ".pt")
+    shutil.copyfile(weights, new_weights)
+    data["weights"]["file"] = new_weights.name
+    new_manifest = destination.with_name(destination.name + ".json")
+    new_manifest.write_text(json.dumps(data, indent=2) + "\n")
+    return new_manifest
+
+
+def train_command(
+    what: str, steps: int, seed: int, out_dir: Path, extra: Sequence[str] = ()
+) -> str:
+    """The ``acord-bench train`` command line of a run (recorded in its manifest)."""
+    args = ["acord-bench", "train", what, "--steps", str(steps), "--seed", str(seed)]
+    return shlex.join([*args, "--out", str(out_dir), *extra])
