@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 import torch
 
+pytest.importorskip("Box2D")
+
+from acord_bench.cli import main as cli_main
 from acord_bench.errors import CheckpointError
-from acord_bench.policies.checkpoint import load_policy
+from acord_bench.policies.serving import load_policy
 from acord_bench.policies.walker import (
-    main,
     make_walker_env,
     train_walker,
     walker_failure,
@@ -73,7 +75,9 @@ def test_walker_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None:
     assert json.loads(manifest_path.read_text())["training"]["steps"] == 400
 
 
-def test_cli_entry_parses_its_arguments(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_train_walker_command_parses_its_arguments(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     seen: dict[str, Any] = {}
 
     def fake_train(steps: int, seed: int, out_dir: Path, **kwargs: Any) -> Path:
@@ -81,11 +85,34 @@ def test_cli_entry_parses_its_arguments(tmp_path: Path, monkeypatch: pytest.Monk
         return out_dir / "policy.json"
 
     monkeypatch.setattr("acord_bench.policies.walker.train_walker", fake_train)
-    argv = ["--steps", "1234", "--seed", "5", "--out", str(tmp_path), "--resume"]
-    assert main(argv) == 0
+    argv = ["train", "walker", "--steps", "1234", "--seed", "5", "--out", str(tmp_path),
+            "--resume"]
+    monkeypatch.setattr("sys.argv", ["acord-bench", *argv])
+    assert cli_main(argv) == 0
     assert seen["steps"] == 1234 and seen["seed"] == 5 and seen["resume"] is True
     assert seen["out_dir"] == tmp_path
-    assert seen["command"].startswith("python -m acord_bench.policies.walker --steps 1234")
+    assert seen["command"].startswith("acord-bench train walker --steps 1234")
+
+
+def test_train_walker_throughput_option(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    seen: dict[str, Any] = {}
+
+    def fake_throughput(steps: int, **kwargs: Any) -> dict[str, Any]:
+        seen.update(steps=steps, **kwargs)
+        return {"acord_over_sac": 0.5}
+
+    monkeypatch.setattr("acord_bench.policies.walker.walker_throughput", fake_throughput)
+    assert cli_main(["train", "walker", "--throughput", "300", "--repeats", "2"]) == 0
+    assert seen == {"steps": 300, "seed": 0, "repeats": 2}
+    assert json.loads(capsys.readouterr().out) == {"acord_over_sac": 0.5}
+
+
+def test_no_python_m_side_door() -> None:
+    import acord_bench.policies.walker as walker
+
+    assert not hasattr(walker, "main")
 
 
 @pytest.mark.slow
