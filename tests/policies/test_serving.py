@@ -1,0 +1,83 @@
+"""Serving: the learned controllers load and run their policies without any training code."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from acord_bench.errors import AcordBenchError, CheckpointError
+from acord_bench.policies.serving import (
+    ACORD_POLICY_NAME,
+    library_policy_name,
+    load_policy,
+    read_manifest,
+    shipped_policy_path,
+)
+from acord_bench.scenarios.styles import load_styles
+
+
+def test_learned_episodes_never_import_stable_baselines3() -> None:
+    script = textwrap.dedent("""
+        import sys
+        from acord_bench.rollout import run_episode
+        for controller, shape, user in (("acord", "heart", "steps"),
+                                        ("library", "house", "steady")):
+            record = run_episode(controller, shape, user, seed=0)
+            assert record.steps > 0, controller
+            failure = str(record.scores["failure"] or "")
+            assert not failure.startswith("controller_error"), failure
+        loaded = sorted(m for m in sys.modules if m.split(".")[0] == "stable_baselines3")
+        assert "stable_baselines3" not in sys.modules, loaded
+        print("ok")
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip().endswith("ok")
+
+
+def test_serving_imports_no_training_module() -> None:
+    script = ("import sys, acord_bench.policies.serving, acord_bench.controllers.acord, "
+              "acord_bench.controllers.library\n"
+              "bad = [m for m in sys.modules if m.split('.')[0] == 'stable_baselines3'"
+              " or m.startswith('acord_bench.policies.') and m != 'acord_bench.policies.serving']"
+              "\nassert not bad, bad")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+def test_every_shipped_policy_verifies() -> None:
+    names = [ACORD_POLICY_NAME] + [library_policy_name(n) for n in load_styles().names()]
+    for name in names:
+        manifest, weights = read_manifest(shipped_policy_path(name))
+        assert weights.is_file() and manifest["kind"] == "acord-bench/policy"
+        assert load_policy(shipped_policy_path(name)).manifest == manifest
+
+
+def test_a_tampered_manifest_kind_is_refused(tmp_path) -> None:  # noqa: ANN001
+    import json
+    import shutil
+
+    source = shipped_policy_path(ACORD_POLICY_NAME)
+    for suffix in (".pt", ".json"):
+        shutil.copyfile(source.with_name(source.name + suffix), tmp_path / f"p{suffix}")
+    data = json.loads((tmp_path / "p.json").read_text())
+    data["kind"] = "something-else"
+    (tmp_path / "p.json").write_text(json.dumps(data))
+    with pytest.raises(CheckpointError, match="kind"):
+        load_policy(tmp_path / "p")
+    (tmp_path / "p.json").write_text("{ truncated")
+    with pytest.raises(CheckpointError, match="unreadable"):
+        load_policy(tmp_path / "p")
+
+
+def test_walker_without_box2d_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    from acord_bench.policies.walker import make_walker_env
+
+    monkeypatch.setitem(sys.modules, "Box2D", None)  # import Box2D now raises ImportError
+    with pytest.raises(AcordBenchError, match=r"pip install 'acord-bench\[walker\]'"):
+        make_walker_env()
