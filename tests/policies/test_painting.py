@@ -152,3 +152,19 @@ def test_train_parser_has_the_three_commands(tmp_path: Path) -> None:
     assert parser.parse_args(["train", "walker", "--steps", "5"]).steps == 5
     for args in (parser.parse_args(["train", w]) for w in ("acord", "library", "walker")):
         assert callable(args.func)
+
+
+def test_library_training_resumes_through_the_one_checkpoint_scheme(tmp_path: Path) -> None:
+    run = dict(seed=2, out_dir=tmp_path / "lib", eval_freq=0, eval_episodes=1,
+               progress_bar=False, sac_kwargs=TINY_SAC)
+    train_library_policy("heavy-tilted", 300, checkpoint_every=150, **run)
+    state = json.loads((tmp_path / "lib" / "heavy-tilted" / "checkpoint" / "state.json")
+                       .read_text())
+    assert state["kind"] == "acord-bench/training-checkpoint"
+    assert state["fingerprint"]["style"] == "heavy-tilted" and state["num_timesteps"] == 300
+    with pytest.raises(CheckpointError, match="resume"):
+        train_library_policy("heavy-tilted", 400, **run)
+    manifest = train_library_policy("heavy-tilted", 400, resume=True, **run)
+    data = json.loads(manifest.read_text())
+    assert data["training"]["steps"] == 400
+    assert [e["timesteps"] for e in data["evaluation"]["scores"]["history"]] == [300, 400]
