@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -58,7 +59,7 @@ def test_every_shipped_policy_verifies() -> None:
         assert load_policy(shipped_policy_path(name)).manifest == manifest
 
 
-def test_a_tampered_manifest_kind_is_refused(tmp_path) -> None:  # noqa: ANN001
+def test_a_tampered_manifest_kind_is_refused(tmp_path: Path) -> None:
     import json
     import shutil
 
