@@ -36,8 +36,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
-import sys
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
@@ -47,27 +45,33 @@ import pybullet as p
 
 from acord_bench.errors import AcordBenchError, SimulationError
 from acord_bench.scenarios.gen3 import (
-    ARM_LINKS,
     BRUSH_FERRULE_LINK,
     BRUSH_HANDLE_LINK,
     BRUSH_TIP_LINK,
     JOINT_LIMITS,
-    JOINT_NAMES,
     TOOL_FLANGE_LINK,
     VELOCITY_LIMITS,
     BrushGeometry,
-    write_gen3_urdf,
+)
+from acord_bench.scenarios.template_line import draw_template_line, remove_bodies
+from acord_bench.scenarios.world_build import (
+    PAPER_TOP,
+    arm_collision,
+    build_scene,
+    connect,
+    filter_collisions,
+    ik_bounds,
+    index_links,
 )
 
-PAPER_TOP = 0.0005
+# The table's geometry, still importable from here.
+from acord_bench.scenarios.world_build import TABLE_CENTER as TABLE_CENTER
+from acord_bench.scenarios.world_build import TABLE_HALF_EXTENTS as TABLE_HALF_EXTENTS
+
 DEFAULT_PAPER_CENTER: tuple[float, float] = (0.47, 0.0)
 DEFAULT_PAPER_SIZE: tuple[float, float] = (0.26, 0.26)
 # Handle 0.06 + ferrule 0.018 + tuft 0.022: 0.10 m from flange to tip (see the module notes).
 DEFAULT_BRUSH = BrushGeometry()
-
-# Table top: x from -0.30 m (behind the base) to 1.00 m, y ±0.60 m, 0.04 m thick.
-TABLE_HALF_EXTENTS = (0.65, 0.60, 0.02)
-TABLE_CENTER = (0.35, 0.0, -0.02)
 
 HEIGHT_RANGE = (-0.012, 0.10)
 MAX_ABS_PITCH = 0.8
@@ -87,11 +91,6 @@ FAILURE_REASONS = ("workspace", "table_collision", "self_collision", "joint_limi
 # The IK is damped least squares. With PyBullet's default damping the tip settles
 # millimetres off the target at strong pitches; 1e-3 converges to the exact pose.
 _IK_DAMPING = [1e-3] * 7
-# Continuous joints have no limits, but the null-space term needs a range for them: ±π
-# around home is far more than painting needs, so it never pushes on them in practice.
-_CONTINUOUS_SPAN = math.pi
-# The null-space pass keeps revolute joints this far inside their limits.
-_LIMIT_BUFFER = 0.05
 _RESET_SUBSTEP = 0.01  # m or rad of tip motion per continuation step in reset()
 _RESET_TOLERANCE = 1e-6
 
@@ -148,7 +147,7 @@ class PaintingWorld:
         if len(home_joints) != 7:
             raise AcordBenchError(f"home_joints needs 7 angles, got {len(home_joints)}")
         self.home_joints = tuple(float(q) for q in home_joints)
-        self.client = self._connect(gui)
+        self.client = connect(gui)
         self._closed = False
         self.template_bodies: list[int] = []
         try:
@@ -159,154 +158,26 @@ class PaintingWorld:
             raise
 
     # ----------------------------------------------------------------- set-up
-    @staticmethod
-    def _connect(gui: bool) -> int:
-        if gui:
-            # Without a display PyBullet's GUI kills the process instead of failing.
-            if sys.platform.startswith("linux") and not (
-                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-            ):
-                raise SimulationError(
-                    "gui=True needs a display, and DISPLAY is not set. Run without gui, "
-                    "or under a desktop session or xvfb-run."
-                )
-            try:
-                client = p.connect(p.GUI)
-            except p.error as exc:  # only one GUI client per process
-                raise SimulationError(
-                    f"could not open the PyBullet GUI ({exc}); only one GUI world can be "
-                    "open per process: close the other one or use gui=False."
-                ) from exc
-        else:
-            client = p.connect(p.DIRECT)
-        if client < 0:
-            raise SimulationError(
-                "PyBullet refused the connection"
-                + (" to its GUI; check the display, or use gui=False." if gui else ".")
-            )
-        return client
-
     def _build(self) -> None:
         cid = self.client
-        p.resetSimulation(physicsClientId=cid)
-        p.setGravity(0.0, 0.0, -9.81, physicsClientId=cid)
-        if p.getConnectionInfo(physicsClientId=cid)["connectionMethod"] == p.GUI:
-            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
-            p.resetDebugVisualizerCamera(
-                0.9,
-                60.0,
-                -40.0,
-                [self.paper_center[0], self.paper_center[1], 0.1],
-                physicsClientId=cid,
-            )
-
-        table_col = p.createCollisionShape(
-            p.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, physicsClientId=cid
+        self.table, self.paper, self.robot = build_scene(
+            cid, self.paper_center, self.paper_size, self.brush
         )
-        table_vis = p.createVisualShape(
-            p.GEOM_BOX,
-            halfExtents=TABLE_HALF_EXTENTS,
-            rgbaColor=[0.62, 0.50, 0.36, 1.0],
-            physicsClientId=cid,
-        )
-        self.table = p.createMultiBody(
-            baseMass=0.0,
-            baseCollisionShapeIndex=table_col,
-            baseVisualShapeIndex=table_vis,
-            basePosition=TABLE_CENTER,
-            physicsClientId=cid,
-        )
-        # The paper is drawn, never collided with: the brush meets it through the paint model.
-        half_paper = [0.5 * self.paper_size[0], 0.5 * self.paper_size[1], 0.5 * PAPER_TOP]
-        paper_vis = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=half_paper, rgbaColor=[1, 1, 1, 1], physicsClientId=cid
-        )
-        self.paper = p.createMultiBody(
-            baseMass=0.0,
-            baseVisualShapeIndex=paper_vis,
-            basePosition=[self.paper_center[0], self.paper_center[1], 0.5 * PAPER_TOP],
-            physicsClientId=cid,
-        )
-
-        urdf = write_gen3_urdf(brush=self.brush)
-        self.robot = p.loadURDF(
-            str(urdf),
-            basePosition=[0.0, 0.0, 0.0],
-            useFixedBase=True,
-            flags=p.URDF_USE_SELF_COLLISION,
-            physicsClientId=cid,
-        )
-        self._index_links()
-        self._filter_collisions()
+        self._links, self._parents = index_links(cid, self.robot)
+        self.tip_link = self._links[BRUSH_TIP_LINK]
+        self.flange_link = self._links[TOOL_FLANGE_LINK]
+        self._colliding_links = filter_collisions(cid, self.robot, self.table, self._parents)
+        self._handle_links = {self._links[BRUSH_HANDLE_LINK], self._links[BRUSH_FERRULE_LINK]}
 
         # Everything apply() hands to PyBullet, built once.
         self._joint_ids = list(range(7))
-        lower, upper, ranges = [], [], []
-        for j, limits in enumerate(JOINT_LIMITS):
-            if limits is None:
-                lo = self.home_joints[j] - _CONTINUOUS_SPAN
-                hi = self.home_joints[j] + _CONTINUOUS_SPAN
-            else:
-                lo, hi = limits[0] + _LIMIT_BUFFER, limits[1] - _LIMIT_BUFFER
-            lower.append(lo)
-            upper.append(hi)
-            ranges.append(hi - lo)
-        self._ik_lower, self._ik_upper, self._ik_ranges = lower, upper, ranges
+        self._ik_lower, self._ik_upper, self._ik_ranges = ik_bounds(self.home_joints)
         self._ik_rest = list(self.home_joints)
         self._vmax = np.asarray(VELOCITY_LIMITS, dtype=float)
         revolute = [j for j, lim in enumerate(JOINT_LIMITS) if lim is not None]
         self._revolute = np.asarray(revolute, dtype=int)
         self._rev_lower = np.asarray([JOINT_LIMITS[j][0] for j in revolute]) + JOINT_LIMIT_MARGIN
         self._rev_upper = np.asarray([JOINT_LIMITS[j][1] for j in revolute]) - JOINT_LIMIT_MARGIN
-
-    def _index_links(self) -> None:
-        cid, body = self.client, self.robot
-        names: dict[str, int] = {ARM_LINKS[0]: -1}
-        parents: dict[int, int] = {}
-        joints: list[str] = []
-        for j in range(p.getNumJoints(body, physicsClientId=cid)):
-            info = p.getJointInfo(body, j, physicsClientId=cid)
-            names[info[12].decode()] = j
-            parents[j] = info[16]
-            if info[2] != p.JOINT_FIXED:
-                joints.append(info[1].decode())
-        if tuple(joints) != JOINT_NAMES:
-            raise SimulationError(f"unexpected joints in the Gen3 URDF: {joints}")
-        self._links = names
-        self._parents = parents
-        self.tip_link = names[BRUSH_TIP_LINK]
-        self.flange_link = names[TOOL_FLANGE_LINK]
-
-    def _chain_depth(self, link: int) -> int:
-        depth = 0
-        while link != -1:
-            link = self._parents[link]
-            depth += 1
-        return depth
-
-    def _filter_collisions(self) -> None:
-        """Drop contacts that are artefacts of the primitive shapes.
-
-        Neighbouring cylinders overlap at every joint, and so do links two apart (the
-        short link between them is shorter than the cylinders' radii), so links within two
-        steps along the chain never count as colliding. The chain is a single branch, so
-        the distance between two links is the difference of their depths.
-        """
-        cid, body = self.client, self.robot
-        colliding = [
-            link
-            for link in [-1, *range(p.getNumJoints(body, physicsClientId=cid))]
-            if p.getCollisionShapeData(body, link, physicsClientId=cid)
-        ]
-        depth = {link: self._chain_depth(link) for link in colliding}
-        for i, a in enumerate(colliding):
-            for b in colliding[i + 1 :]:
-                if abs(depth[a] - depth[b]) <= 2:
-                    p.setCollisionFilterPair(body, body, a, b, 0, physicsClientId=cid)
-        # The base is bolted to the table top it stands on.
-        p.setCollisionFilterPair(body, self.table, -1, -1, 0, physicsClientId=cid)
-        self._colliding_links = colliding
-        self._handle_links = {self._links[BRUSH_HANDLE_LINK], self._links[BRUSH_FERRULE_LINK]}
 
     # ------------------------------------------------------------- template
     def draw_template(
@@ -316,72 +187,15 @@ class PaintingWorld:
 
         The line is visual only: one thin box per segment, sixteen boxes to a link (PyBullet's
         limit for one visual shape array), all links in one body. Returns the body ids.
+        See :func:`acord_bench.scenarios.template_line.draw_template_line`.
         """
-        pts = np.asarray(points_xy, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
-            raise AcordBenchError(f"points_xy must be (N >= 2, 2), got shape {pts.shape}")
-        if not np.isfinite(pts).all():
-            raise AcordBenchError("points_xy contains NaN or infinite values")
-        if not width > 0:
-            raise AcordBenchError(f"template width must be > 0, got {width}")
-        if closed and not np.allclose(pts[0], pts[-1]):
-            pts = np.vstack([pts, pts[:1]])
-        starts, ends = pts[:-1], pts[1:]
-        lengths = np.linalg.norm(ends - starts, axis=1)
-        keep = lengths > 1e-9
-        starts, ends, lengths = starts[keep], ends[keep], lengths[keep]
-        if len(lengths) == 0:
-            raise AcordBenchError("points_xy has no two distinct consecutive points")
-        mids = 0.5 * (starts + ends)
-        yaws = np.arctan2(ends[:, 1] - starts[:, 1], ends[:, 0] - starts[:, 0])
-        # Just above the paper so that the renderer does not mix the two surfaces.
-        thickness = 0.0002
-        z = PAPER_TOP + 0.5 * thickness + 0.0001
-        cid = self.client
-        visuals = []
-        for lo in range(0, len(lengths), 16):
-            hi = min(lo + 16, len(lengths))
-            # Each box is one width longer than its segment, so corners close up.
-            halves = [
-                [0.5 * (lengths[k] + width), 0.5 * width, 0.5 * thickness] for k in range(lo, hi)
-            ]
-            visuals.append(
-                p.createVisualShapeArray(
-                    shapeTypes=[p.GEOM_BOX] * (hi - lo),
-                    halfExtents=halves,
-                    visualFramePositions=[[mids[k, 0], mids[k, 1], z] for k in range(lo, hi)],
-                    visualFrameOrientations=[
-                        [0.0, 0.0, math.sin(0.5 * yaws[k]), math.cos(0.5 * yaws[k])]
-                        for k in range(lo, hi)
-                    ],
-                    physicsClientId=cid,
-                )
-            )
-        n = len(visuals) - 1
-        body = p.createMultiBody(
-            baseMass=0.0,
-            baseVisualShapeIndex=visuals[0],
-            linkMasses=[0.0] * n,
-            linkCollisionShapeIndices=[-1] * n,
-            linkVisualShapeIndices=visuals[1:],
-            linkPositions=[[0.0, 0.0, 0.0]] * n,
-            linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
-            linkInertialFramePositions=[[0.0, 0.0, 0.0]] * n,
-            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
-            linkParentIndices=[0] * n,
-            linkJointTypes=[p.JOINT_FIXED] * n,
-            linkJointAxis=[[0.0, 0.0, 1.0]] * n,
-            physicsClientId=cid,
-        )
-        for link in range(-1, n):
-            p.changeVisualShape(body, link, rgbaColor=[0.85, 0.05, 0.05, 1.0], physicsClientId=cid)
+        body = draw_template_line(self.client, points_xy, closed, width)
         self.template_bodies.append(body)
         return [body]
 
     def clear_template(self) -> None:
         """Remove every template line drawn so far."""
-        for body in self.template_bodies:
-            p.removeBody(body, physicsClientId=self.client)
+        remove_bodies(self.client, self.template_bodies)
         self.template_bodies = []
 
     # ------------------------------------------------------------ kinematics
@@ -575,20 +389,9 @@ class PaintingWorld:
 
         Returns "table_collision", "self_collision" or None.
 
-        Contact queries after one collision pass: the broadphase skips far pairs, so this
-        costs a few microseconds, where a getClosestPoints sweep would cost a millisecond.
-        Contacts count only when the shapes interpenetrate; Bullet also reports pairs
-        within its contact margin.
+        See :func:`acord_bench.scenarios.world_build.arm_collision`.
         """
-        cid, body = self.client, self.robot
-        p.performCollisionDetection(physicsClientId=cid)
-        for contact in p.getContactPoints(bodyA=body, bodyB=self.table, physicsClientId=cid):
-            if contact[8] < 0.0:
-                return "table_collision"
-        for contact in p.getContactPoints(bodyA=body, bodyB=body, physicsClientId=cid):
-            if contact[8] < 0.0:
-                return "self_collision"
-        return None
+        return arm_collision(self.client, self.robot, self.table)
 
     def set_joint_positions(self, q: Any) -> None:
         """Put the arm at joint angles ``q`` (7,) directly, as for a replay.
