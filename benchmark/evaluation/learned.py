@@ -17,6 +17,9 @@ What it measures (see ``results/acord.md`` for the numbers):
   users (coverage, consistency, intent error);
 * training cost from the shipped manifests, and ACORD's steps/s against plain SAC on the
   painting env, measured in one run.
+
+The measurements are here; the plots and the markdown are in
+:mod:`acord_bench.evaluation.learned_report`.
 """
 
 from __future__ import annotations
@@ -253,10 +256,10 @@ def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],
 
 
 def training_costs() -> list[dict[str, Any]]:
-    from acord_bench.policies.checkpoint import read_manifest
-    from acord_bench.policies.painting import (
+    from acord_bench.policies.serving import (
         ACORD_POLICY_NAME,
         library_policy_name,
+        read_manifest,
         shipped_policy_path,
     )
     from acord_bench.scenarios.styles import load_styles
@@ -277,107 +280,22 @@ def painting_throughput(measured_steps: int = 1500, learning_starts: int = 500,
                         repeats: int = 2) -> dict[str, Any]:
     """ACORD vs plain SAC (same nets, batch, env) in env steps/s with learning, alternating."""
     import torch
-    from stable_baselines3 import SAC
-    from stable_baselines3.common.callbacks import BaseCallback
 
-    from acord_bench.policies.acord import DEFAULT_SAC_KWARGS
-    from acord_bench.policies.painting import (
-        PAINTING_SAC_KWARGS,
-        make_painting_acord,
-        make_painting_env,
-    )
-
-    class Timer(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.start: float | None = None
-            self.end: float | None = None
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps == learning_starts:
-                self.start = time.perf_counter()
-            return True
-
-        def _on_training_end(self) -> None:
-            self.end = time.perf_counter()
+    from acord_bench.policies.acord_algorithm import DEFAULT_SAC_KWARGS
+    from acord_bench.policies.painting_acord import make_painting_acord
+    from acord_bench.policies.painting_task import PAINTING_SAC_KWARGS, make_painting_env
+    from acord_bench.policies.training_tools import learning_throughput
 
     torch.set_num_threads(1)
     sac = {**PAINTING_SAC_KWARGS, "learning_starts": learning_starts,
            "buffer_size": learning_starts + measured_steps}
-    acord_rates, sac_rates = [], []
-    for _ in range(repeats):
-        acord = make_painting_acord(seed=0, sac_kwargs=sac, eval_kwargs={"eval_freq": 0})
-        timer = Timer()
-        acord.learn(learning_starts + measured_steps, callback=timer, progress_bar=False)
-        acord.close()
-        acord_rates.append(measured_steps / (timer.end - timer.start))
-        env = make_painting_env()
-        model = SAC("MlpPolicy", env, seed=0, device="cpu", **{**DEFAULT_SAC_KWARGS, **sac})
-        timer = Timer()
-        model.learn(learning_starts + measured_steps, callback=timer)
-        env.close()
-        sac_rates.append(measured_steps / (timer.end - timer.start))
+    acord_rates, sac_rates = learning_throughput(
+        lambda: make_painting_acord(seed=0, sac_kwargs=sac, eval_kwargs={"eval_freq": 0}),
+        make_painting_env, {**DEFAULT_SAC_KWARGS, **sac}, measured_steps=measured_steps,
+        learning_starts=learning_starts, repeats=repeats, seed=0)
     return {"measured_steps": measured_steps, "net_arch": sac["policy_kwargs"]["net_arch"],
             "acord_steps_per_s": acord_rates, "sac_steps_per_s": sac_rates,
             "acord_over_sac": float(np.mean(acord_rates) / np.mean(sac_rates))}
-
-
-# -- plots ----------------------------------------------------------------------------------
-
-
-def plot_maps(maps: dict[str, Any], out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    paths = []
-    levels = np.asarray(maps["levels"])
-    for shape, data in maps["shapes"].items():
-        means = np.asarray(data["means"])
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-        for o, other in enumerate(maps["others"]):
-            axes[0].plot(levels, 1000 * means[0, o], marker="o", label=f"k2 = {other:g}")
-            axes[1].plot(levels, np.degrees(means[1, o]), marker="o", label=f"k1 = {other:g}")
-        axes[0].set(xlabel="k1 (slider)", ylabel="press (mm)", title=f"press vs k1 ({shape})")
-        axes[1].set(xlabel="k2 (slider)", ylabel="pitch (deg)", title=f"pitch vs k2 ({shape})")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
-        fig.tight_layout()
-        path = out / f"map_{shape}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
-    return paths
-
-
-def plot_step(controller: Controller, out: Path, seed: int = 3000) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
-    for j, (name, unit, factor) in enumerate((("press", "mm", 1000.0),
-                                              ("pitch", "deg", math.degrees(1.0)))):
-        def inputs(t: float, j: int = j) -> np.ndarray:
-            k = np.full(2, 0.5)
-            k[j] = 0.2 if t < 3.0 else (0.8 if t < 7.0 else 0.2)
-            return k
-
-        r = drive(controller, "heart", seed, inputs)
-        t = np.arange(r["steps"]) * r["dt"]
-        axes[j].plot(t, factor * r[name], label=name)
-        ax2 = axes[j].twinx()
-        ax2.step(t, r["k"][:, j], color="gray", alpha=0.6, where="post", label=f"k{j + 1}")
-        ax2.set_ylabel(f"k{j + 1}")
-        axes[j].set(xlabel="t (s)", ylabel=f"{name} ({unit})", title=f"slider steps, {name}")
-    fig.tight_layout()
-    path = out / "step_response.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 # -- report ---------------------------------------------------------------------------------
@@ -393,6 +311,9 @@ def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
     """Measure ``sections`` (default: all) and write the report; sections not measured are
     taken from an earlier ``figures.json`` in ``out/acord``."""
     from acord_bench.controllers.acord import AcordController
+
+    # Imported here: the report module draws episodes through drive() from this one.
+    from acord_bench.evaluation.learned_report import plot_maps, plot_step, render_markdown
 
     started = time.perf_counter()
     out = Path(out)
@@ -439,122 +360,3 @@ def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
     path = out / "acord.md"
     path.write_text(render_markdown(figures, fig_dir))
     return path
-
-
-
-def _f(value: Any, fmt: str = ".2f") -> str:
-    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) \
-        else format(value, fmt)
-
-
-def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
-    c = fig["completion"]
-    lines = [
-        "# ACORD and the RL style library: measured on shapes never seen in training",
-        "",
-        "Generated by `acord-bench learned-report --out results` from "
-        "`results/acord/figures.json`; notes below the tables are from "
-        "`results/acord/notes.md`. Measuring time per section (s): "
-        + ", ".join(f"{k} {v:.0f}" for k, v in fig.get("eval_seconds", {}).items()) + ".",
-        f"Machine: {fig['machine']['platform']}, 2-core CPU, one torch thread, no GPU.",
-        "Every policy was trained on generated shapes only (`PaintingEnv('random')`); the "
-        "heart and the house below are unseen.",
-        "",
-        "## ACORD completion under random k schedules",
-        "",
-        "k redrawn uniformly in [0, 1]^2 after holds of 1-3 s (piecewise constant), heart and "
-        f"house, {c['episodes']} episodes: **{c['completed']}/{c['episodes']} = "
-        f"{100 * c['completion']:.0f} %** completed without failure (target >= 95 %). "
-        f"Not completed, by cause: {c['not_completed_by_cause'] or 'none'}; "
-        f"mean episode length {c['mean_steps']:.0f} steps.",
-        "",
-        "## The k -> feature maps",
-        "",
-        "Each k swept over 11 levels with the other k held (0.5 for rho and range); feature = "
-        f"mean over the episode after {WARMUP_STEPS} steps (2 s). Range share: achieved span "
-        "over the style axis (press 0-10 mm, pitch 0-40 deg).",
-        "",
-        "| shape | feature | rho (other k = 0.5) | rho, other k = 0 / .25 / .5 / .75 / 1 |"
-        " span (other 0.5) | span / axis | on-axis span / axis | smallest span / axis over "
-        "other k | lowest..highest |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for shape, data in fig["maps"]["shapes"].items():
-        for f in data["features"]:
-            unit, factor = ("mm", 1000.0) if f["feature"] == "press" else ("deg", 180 / math.pi)
-            rhos = " / ".join(_f(r) for r in f["rho_all_others"])
-            lines.append(
-                f"| {shape} | {f['feature']} | {_f(f['rho_other_0.5'])} | {rhos} | "
-                f"{factor * f['range_other_0.5']:.1f} {unit} | "
-                f"{100 * f['range_share_other_0.5']:.0f} % | "
-                f"{100 * f.get('in_axis_share_other_0.5', float('nan')):.0f} % | "
-                f"{100 * f['min_range_share']:.0f} % |"
-                f" {factor * f['lowest']:.1f}..{factor * f['highest']:.1f} {unit} |")
-    held = [f"{shape} {100 * d['held_k_completion']:.0f} % of {d['held_k_episodes']}"
-            for shape, d in fig["maps"]["shapes"].items() if "held_k_completion" in d]
-    if held:
-        lines += ["", "Completion without failure in these sweep episodes (k held constant "
-                  "for the whole episode): " + ", ".join(held) + "."]
-    lines += ["", "![learned map, heart](acord/map_heart.png)",
-              "![learned map, house](acord/map_house.png)", "",
-              "## Step response", "",
-              "Slider step 0.2 <-> 0.8 at t = 3 s (other k at 0.5); time from the step to 90 % "
-              "of the feature's change (final level = mean over the 0.5 s ending 2 s after the "
-              "step).", "", "| shape | feature | step | before | after | t90 (s) |",
-              "|---|---|---|---|---|---|"]
-    for r in fig["step_response"]["steps"]:
-        factor = 1000.0 if r["feature"] == "press" else 180 / math.pi
-        before = _f(None if r.get("before") is None else factor * r["before"], ".1f")
-        after = _f(None if r.get("after") is None else factor * r["after"], ".1f")
-        lines.append(f"| {r['shape']} | {r['feature']} | {r['from']} -> {r['to']} | "
-                     f"{before} | {after} | {_f(r.get('t90_s'))} |")
-    sr = fig["step_response"]
-    lines += ["", f"Median t90 {_f(sr['median_t90_s'])} s, worst {_f(sr['max_t90_s'])} s "
-              "(target: about 1 s). Physical floor: the action scale allows 20 mm/s of height "
-              "and 0.5 rad/s (29 deg/s) of pitch.", "",
-              "![step response](acord/step_response.png)", "",
-              "## Style library", "",
-              f"Tolerance: mean |press error| <= {fig['library']['tolerance']['press_mm']:.0f} mm"
-              f" and mean |pitch error| <= {fig['library']['tolerance']['pitch_deg']:.0f} deg, "
-              f"after the first {WARMUP_STEPS} steps; heart and house.", "",
-              "| style | target | achieved | press error | pitch error | within tolerance |"
-              " completion | episodes |", "|---|---|---|---|---|---|---|---|"]
-    for s in fig["library"]["styles"]:
-        lines.append(
-            f"| {s['style']} | {s['press_mm']:.0f} mm, {s['pitch_deg']:.0f} deg | "
-            f"{s['achieved_press_mm']:.1f} mm, {s['achieved_pitch_deg']:.1f} deg | "
-            f"{s['press_error_mm']:.2f} mm | {s['pitch_error_deg']:.1f} deg | "
-            f"{'yes' if s['within_tolerance'] else 'no'} | {100 * s['completion']:.0f} % | "
-            f"{s['episodes']} |")
-    lines += ["", "## Through the episode runner (simulated users, paint model, scoring)", "",
-              "| controller | shape | user | seeds | completed | coverage | consistency |"
-              " intent error |", "|---|---|---|---|---|---|---|---|"]
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
-    for r in fig["runner"]:
-        groups.setdefault((r["controller"], r["shape"], r["user"]), []).append(r)
-    for (controller, shape, user), rows in groups.items():
-        lines.append(
-            f"| {controller} | {shape} | {user} | {len(rows)} | "
-            f"{sum(bool(r['success']) for r in rows)}/{len(rows)} | "
-            f"{np.mean([r['coverage'] for r in rows]):.2f} | "
-            f"{np.mean([r['consistency'] for r in rows]):.2f} | "
-            f"{np.mean([r['intent_error'] for r in rows]):.3f} |")
-    lines += ["", "## Training cost", "",
-              "One torch thread on the 2-core CPU (shared with other work); CPU minutes = wall "
-              "minutes of the one training process.", "",
-              "| policy | env steps | CPU minutes | steps/s | command |", "|---|---|---|---|---|"]
-    for t in fig["training"]:
-        lines.append(f"| {t['policy']} | {t['steps']} | {t['cpu_minutes']:.1f} | "
-                     f"{t['steps_per_s']:.0f} | `{t['command']}` |")
-    if "throughput" in fig:
-        th = fig["throughput"]
-        lines += ["", f"ACORD vs plain SAC on the painting env, measured in one run "
-                  f"({th['measured_steps']} learning steps each, nets {th['net_arch']}, "
-                  "alternating): ACORD "
-                  + ", ".join(f"{v:.0f}" for v in th["acord_steps_per_s"]) + " steps/s, SAC "
-                  + ", ".join(f"{v:.0f}" for v in th["sac_steps_per_s"])
-                  + f" steps/s (ratio {th['acord_over_sac']:.2f})."]
-    notes = fig_dir / "notes.md"
-    if notes.is_file():
-        lines += ["", notes.read_text().rstrip()]
-    return "\n".join(lines) + "\n"
