@@ -31,12 +31,14 @@ class Metric:
     regression_tolerance: float | None = None
     #: a column of the leaderboard (raw device measures are stored, not compared)
     shown: bool = True
+    #: in the paired comparisons (not for pass/fail counts, nor for what a protocol fixes)
+    compared: bool = True
 
 
 METRICS: tuple[Metric, ...] = (
     Metric("success", "success", True, "share",
            "share of episodes that reached every waypoint within the reach tolerance, "
-           "without failure", share=True),
+           "without failure", share=True, compared=False),
     Metric("coverage", "coverage", True, "share",
            "share of the template line's pixels covered by paint", share=True,
            regression_tolerance=0.02),
@@ -56,15 +58,18 @@ METRICS: tuple[Metric, ...] = (
     Metric("style_range", "style range", True, "share",
            "the share of each style axis the painting actually used", share=True),
     Metric("path_ratio", "path ratio", False, "ratio",
-           "length of the brush's x-y path over the shape's length"),
+           "length of the brush's x-y path over the shape's length", compared=False),
     Metric("chatter", "chatter", False, "per s",
-           "sign changes per second of the brush's across-path velocity"),
-    Metric("time_s", "time", False, "s", "painting time: the episode's length"),
+           "sign changes per second of the brush's across-path velocity", compared=False),
+    Metric("time_s", "time", False, "s", "painting time: the episode's length",
+           compared=False),
 )
 
 BY_NAME: dict[str, Metric] = {m.name: m for m in METRICS}
 #: The leaderboard's columns.
 SHOWN: tuple[Metric, ...] = tuple(m for m in METRICS if m.shown)
+#: The paired comparisons' metrics.
+COMPARED: tuple[Metric, ...] = tuple(m for m in SHOWN if m.compared)
 #: Metrics ``acord-bench check`` guards, with their default tolerance.
 REGRESSION_TOLERANCE: dict[str, float] = {
     m.name: m.regression_tolerance for m in METRICS if m.regression_tolerance is not None}

@@ -288,11 +288,10 @@ class PaintingEnv(gym.Env):
             break
 
     def _mark_reached(self, tip_xy: np.ndarray) -> None:
-        # Only waypoints near the current one can be within tolerance: a cheap window.
-        lo = max(0, self.waypoint_index - 3)
-        hi = min(len(self.waypoints), self.waypoint_index + 3)
-        near = np.linalg.norm(self.waypoints[lo:hi] - tip_xy, axis=1) <= self._tolerance
-        self.reached[lo:hi] |= near
+        # Every waypoint, not a window around the current one: where the path doubles back
+        # (the heart's cusp) the tip can pass one out of the traced order.
+        offset = self.waypoints - tip_xy
+        self.reached |= np.einsum("ij,ij->i", offset, offset) <= self._tolerance ** 2
         if self.reference is not None:
             k = min(self.steps, len(self.reference) - 1) - self.settle_steps
             moving = len(self.reference) - 1 - self.settle_steps

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
 
-from acord_bench.metrics import METRICS
+from acord_bench.metrics import SHOWN as METRICS
 from acord_bench.reports.html_pictures import (
     HEAT_PX,
     THUMB_PX,
@@ -39,6 +39,7 @@ from acord_bench.reports.html_pictures import (
     aligned_density,
 )
 from acord_bench.reports.leaderboard import Cell, summarise
+from acord_bench.stats import PairedComparison
 from acord_bench.sweep.store import EpisodeRow, StoredTemplate
 
 __all__ = ["aligned_density", "write_report"]
@@ -147,8 +148,14 @@ class _Gallery:
 
 
 def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
-                 provenance: list[str], templates: Mapping[str, StoredTemplate]) -> Path:
-    """Write ``out_dir/report/index.html`` and its PNGs in ``out_dir/report/img/``.
+                 provenance: list[str], templates: Mapping[str, StoredTemplate],
+                 folder: str = "report", paired: Sequence[PairedComparison] = (),
+                 links: Sequence[tuple[str, str]] = ()) -> Path:
+    """Write ``out_dir/FOLDER/index.html`` and its PNGs in ``out_dir/FOLDER/img/``.
+
+    The rows are of one protocol; ``paired`` are their paired comparisons
+    (:func:`acord_bench.reports.leaderboard.paired`) and ``links`` (label, relative URL)
+    lead to the other protocols' pages.
 
     ``templates`` are the store's (:meth:`ResultsStore.templates`): the report draws and
     aligns against them and never builds a world. Rows with status ``'error'`` (and rows
@@ -159,7 +166,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
 
     from acord_bench.scenarios.render import painting_image
 
-    report = Path(out_dir) / "report"
+    report = Path(out_dir) / folder
     img_dir = report / "img"
     img_dir.mkdir(parents=True, exist_ok=True)
     for old in img_dir.glob("*.png"):  # pictures of conditions no longer in the rows
@@ -250,7 +257,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
             gallery[key] = _Gallery(None, (0, 0), "no painting", f"error: {r.failure}")
 
     page = _page(title, provenance, rows, table, controllers, scenarios, users, heat,
-                 (scale_rel, scale_size), plots, gallery, errors, notes)
+                 (scale_rel, scale_size), plots, gallery, errors, notes, paired, links)
     index = report / "index.html"
     tmp = index.with_suffix(".html.tmp")
     tmp.write_text(page, encoding="utf-8")
@@ -263,12 +270,35 @@ def _score(row: EpisodeRow, key: str) -> str:
     return "n/a" if value is None or math.isnan(float(value)) else f"{float(value):.2f}"
 
 
+def _paired_html(paired: Sequence[PairedComparison]) -> str:
+    if not paired:
+        return ""
+    out = ['<section id="paired"><h2>Paired comparisons</h2>',
+           '<p class="muted">Each pair of controllers on the episodes both ran (same scenario, '
+           "user and seed): the mean difference a − b with its 95% interval, and the Bayes "
+           "factor BF10 of a Bayesian paired t-test (JZS prior, r = 0.707), read as the paper "
+           "does: 3–10 moderate, 10–30 strong, &gt; 30 very strong evidence; below 1/3 evidence "
+           "for no difference.</p>",
+           '<table class="board"><thead><tr><th>a</th><th>b</th><th>metric</th><th>n</th>'
+           "<th>mean a − b</th><th>95% CI</th><th>BF10</th><th>evidence</th></tr></thead>"
+           "<tbody>"]
+    for c in paired:
+        ci = "n/a" if math.isnan(c.ci_low) else f"[{c.ci_low:.3f}, {c.ci_high:.3f}]"
+        bf = "n/a" if math.isnan(c.bf10) else (f"{c.bf10:.3g}" if c.bf10 < 1e4 else "&gt; 10000")
+        out.append(f"<tr><td>{_e(c.a)}</td><td>{_e(c.b)}</td><td>{_e(c.metric)}</td>"
+                   f"<td>{c.n}</td><td>{c.mean_difference:.3f}</td><td>{ci}</td><td>{bf}</td>"
+                   f"<td>{_e(c.evidence)}</td></tr>")
+    out.append("</tbody></table></section>")
+    return "".join(out)
+
+
 def _page(title: str, provenance: list[str], rows: list[EpisodeRow], table: Table,
           controllers: list[str], scenarios: list[str], users: list[str],
           heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]],
           scale: tuple[str, tuple[int, int]], plots: list[tuple[str, tuple[int, int], str]],
           gallery: dict[tuple[str, str, str], _Gallery], errors: list[EpisodeRow],
-          notes: list[str]) -> str:
+          notes: list[str], paired: Sequence[PairedComparison] = (),
+          links: Sequence[tuple[str, str]] = ()) -> str:
     seeds = sorted({r.seed for r in rows})
     seed_text = (f"seeds {seeds[0]}–{seeds[-1]}" if seeds and seeds == list(
         range(seeds[0], seeds[-1] + 1)) and len(seeds) > 1 else
@@ -282,9 +312,11 @@ def _page(title: str, provenance: list[str], rows: list[EpisodeRow], table: Tabl
         f'<p class="muted">{len(rows)} episodes: {len(controllers)} controllers × '
         f"{len(scenarios)} scenarios × {len(users)} users, {_e(seed_text)}; "
         f"{len(errors)} could not run.</p>",
-        '<nav><a href="#leaderboard">leaderboard</a><a href="#heatmaps">consistency '
-        'heatmaps</a><a href="#plots">plots</a><a href="#gallery">paintings</a>'
-        '<a href="#errors">errors</a><a href="#provenance">provenance</a></nav>',
+        '<nav><a href="#leaderboard">leaderboard</a><a href="#paired">paired comparisons</a>'
+        '<a href="#heatmaps">consistency heatmaps</a><a href="#plots">plots</a>'
+        '<a href="#gallery">paintings</a><a href="#errors">errors</a>'
+        '<a href="#provenance">provenance</a>'
+        + "".join(f'<a href="{_e(url)}">{_e(label)}</a>' for label, url in links) + "</nav>",
         # (1)
         '<section id="leaderboard"><h2>Leaderboard</h2>',
         '<p class="muted">Means over seeds with the half-width of their 95% confidence '
@@ -297,6 +329,7 @@ def _page(title: str, provenance: list[str], rows: list[EpisodeRow], table: Tabl
     for s in scenarios:
         out += [f"<h3>{_e(s)}</h3>", _board_html(table, s)]
     out.append("</section>")
+    out.append(_paired_html(paired))
 
     # (2)
     out += [

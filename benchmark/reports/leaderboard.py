@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acord_bench.metrics import BY_NAME, METRICS, SHOWN
+from acord_bench.metrics import BY_NAME, COMPARED, METRICS, SHOWN
 from acord_bench.stats import PairedComparison, paired_comparison
 from acord_bench.sweep.store import EpisodeRow
 
@@ -109,7 +109,7 @@ def paired(rows: Sequence[EpisodeRow], metrics: Sequence[str] | None = None
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             common = sorted(set(cells[a]) & set(cells[b]))
-            for key in metrics or [m.name for m in SHOWN]:
+            for key in metrics or [m.name for m in COMPARED]:
                 diffs = [metric_value(cells[a][c], key) - metric_value(cells[b][c], key)
                          for c in common]
                 out.append(paired_comparison(a, b, key, diffs))

@@ -66,9 +66,17 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
     text = write_leaderboard(rows, out, title="acord-bench leaderboard", provenance=provenance)
     if report:
         from acord_bench.reports.html import write_report
+        from acord_bench.reports.leaderboard import by_protocol, paired
 
-        write_report(rows, out, title="acord-bench leaderboard", provenance=provenance,
-                     templates=templates)
+        groups = by_protocol(rows)
+        folders = {p: "report" if i == 0 else f"report/{p}" for i, p in enumerate(groups)}
+        for protocol, members in groups.items():
+            here = folders[protocol]
+            links = [(f"protocol {other}", _relative(folders[other], here))
+                     for other in groups if other != protocol]
+            write_report(members, out, title=f"acord-bench leaderboard: protocol {protocol}",
+                         provenance=provenance, templates=templates, folder=here,
+                         paired=paired(members), links=links)
     errors = [r for r in rows if r.status != "ok"]
     if not quiet:
         print(text)
@@ -77,3 +85,10 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
         print(f"wrote {out / 'leaderboard.md'}, {out / 'results.csv'}"
               + (f", {out / 'report' / 'index.html'}" if report else ""))
     return {"counts": counts, "wall_time_s": wall, "rows": rows}
+
+
+def _relative(target: str, here: str) -> str:
+    """The URL of folder ``target``'s index.html from a page in folder ``here``."""
+    import os
+
+    return os.path.relpath(f"{target}/index.html", here)

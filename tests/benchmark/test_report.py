@@ -12,7 +12,7 @@ import pytest
 from PIL import Image
 from scipy.ndimage import binary_dilation
 
-from acord_bench.metrics import METRICS
+from acord_bench.metrics import SHOWN as METRICS
 from acord_bench.reports.html import aligned_density, write_report
 from acord_bench.scoring import best_alignment, coverage
 from acord_bench.sweep.store import EpisodeRow, StoredTemplate, pack_raster
