@@ -1,5 +1,6 @@
 """The subcommands that measure and write a report under ``results/``: ``speed``,
-``scene-report``, ``condition-report``, ``learned-report`` and ``sweep-report``."""
+``scene-report``, ``condition-report``, ``learned-report``, ``validity-report`` and
+``sweep-report``."""
 
 from __future__ import annotations
 
@@ -50,6 +51,15 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                         "rest come from the earlier figures.json")
     p.set_defaults(func=learned_report)
 
+    p = sub.add_parser("validity-report", help="the paper's findings beside the benchmark's, "
+                                               "under both protocols, on seven shapes")
+    p.add_argument("--out", type=Path, default=Path("results/validity.md"), metavar="FILE")
+    p.add_argument("--store", type=Path, default=Path("out/validity/results.sqlite"),
+                   metavar="FILE", help="the sweep's resumable store")
+    p.add_argument("--seeds", type=seeds, default=list(range(3)))
+    p.add_argument("--workers", type=int, default=None)
+    p.set_defaults(func=validity_report)
+
     p = sub.add_parser("sweep-report", help="time the leaderboard sweep: 1 vs N workers, Ray "
                                             "vs local, SIGKILL and resume")
     p.add_argument("--out", type=Path, default=Path("results/sweep.md"), metavar="FILE")
@@ -92,6 +102,15 @@ def learned_report(args: argparse.Namespace) -> int:
                         runner_seeds=range(args.runner_seeds),
                         throughput=not args.no_throughput, sections=args.sections)
     print(f"wrote {path}")
+    return 0
+
+
+def validity_report(args: argparse.Namespace) -> int:
+    from acord_bench.evaluation.validity import write_validity
+
+    path = write_validity(args.out, store=args.store, seeds=args.seeds,
+                          workers=workers(args.workers), command=command_line())
+    print(path.read_text())
     return 0
 
 
