@@ -1,0 +1,89 @@
+"""Protocols: under ``paper`` one painting policy moves x-y for every controller; ``open``
+rows are their own section; protocol files are validated."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acord_bench.controllers.base import Controller, InputKind
+from acord_bench.errors import ConfigFileError, UnknownNameError
+from acord_bench.protocol import builtin_protocols, load_protocol
+from acord_bench.rollout import run_episode
+
+
+class Wild(Controller):
+    """A controller that tries to steer x-y far off the path and holds a light press."""
+
+    name = "wild"
+    input_kind = InputKind.NONE
+
+    def act(self, obs, user_input):
+        z = float(obs[self.task.layout["tip_position"]][2])
+        return np.array([1.0, -1.0, np.clip(8.0 * (-0.002 - z) / 0.02, -1, 1), 0.0])
+
+
+def test_builtin_protocols_are_paper_and_open() -> None:
+    assert {"paper", "open"} <= set(builtin_protocols())
+    paper, open_ = load_protocol("paper"), load_protocol("open")
+    assert paper.xy == "reference" and paper.env_kwargs()["reference_speed"] == 0.04
+    assert open_.xy == "controller" and open_.env_kwargs() == {}
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_paper_gives_every_controller_the_same_path_and_length(seed: int) -> None:
+    paths, steps = {}, {}
+    for controller in ("tracer", "shared_autonomy", "library", "acord", Wild()):
+        record = run_episode(controller, "house", "steps", seed=seed, protocol="paper")
+        name = record.controller
+        paths[name] = np.stack([record.trace["tip_x"], record.trace["tip_y"]], axis=1)
+        steps[name] = record.steps
+        assert record.success, (name, record.failure)
+    assert len(set(steps.values())) == 1, steps
+    ref = paths["tracer"]
+    for name, xy in paths.items():
+        # The commanded x-y is identical; IK leaves the achieved tip within a fraction of a mm.
+        assert np.max(np.linalg.norm(xy - ref, axis=1)) < 5e-4, name
+
+
+def test_open_lets_the_controller_steer_and_success_needs_every_waypoint() -> None:
+    record = run_episode(Wild(), "heart", "steady", seed=0, protocol="open",
+                         env_kwargs={"max_steps": 60})
+    assert not record.success
+    xy = np.stack([record.trace["tip_x"], record.trace["tip_y"]], axis=1)
+    assert np.linalg.norm(xy[-1] - xy[0]) > 0.05  # it went where it wanted
+
+
+def test_protocol_is_recorded_with_the_result() -> None:
+    record = run_episode("tracer", "heart", "steady", seed=0, protocol="paper",
+                         env_kwargs={"max_steps": 400})
+    assert record.config["protocol"] == "paper"
+    assert record.config["protocol_definition"]["reference_speed_mm_s"] == 40.0
+
+
+def test_protocol_files_are_validated(tmp_path: Path) -> None:
+    good = tmp_path / "slow.toml"
+    good.write_text('[protocol]\nname = "slow"\nxy = "reference"\nreference_speed_mm_s = 20.0\n')
+    assert load_protocol(str(good)).env_kwargs()["reference_speed"] == pytest.approx(0.02)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[protocol]\nname = "bad"\nxy = "sideways"\n')
+    with pytest.raises(ConfigFileError, match=r"bad.toml.*protocol.xy"):
+        load_protocol(str(bad))
+    with pytest.raises(UnknownNameError, match="paper"):
+        load_protocol("papr")
+
+
+def test_open_and_paper_rows_get_their_own_sections(tmp_path: Path) -> None:
+    from acord_bench.sweep.leaderboard_run import run_leaderboard
+
+    out = tmp_path / "lb"
+    run_leaderboard(out=out, controllers=["tracer"], scenarios=["heart"], users=["steady"],
+                    seeds=[0], protocols=["paper", "open"], workers=1, report=False,
+                    progress=False, quiet=True)
+    text = (out / "leaderboard.md").read_text()
+    assert "## Protocol `paper`" in text and "## Protocol `open`" in text
+    lines = (out / "results.csv").read_text().splitlines()
+    assert lines[0].startswith("protocol,controller,scenario")
+    assert {line.split(",")[0] for line in lines[1:]} == {"paper", "open"}
