@@ -67,7 +67,7 @@ def paired_comparison(a: str, b: str, metric: str, diffs: Sequence[float],
         mean = float(d.mean()) if n else nan
         return PairedComparison(a, b, metric, n, mean, nan, nan, nan, nan)
     mean, sd = float(d.mean()), float(d.std(ddof=1))
-    if sd == 0.0:
+    if sd <= 1e-12 * max(1.0, abs(mean)):  # constant differences: no test to make
         return PairedComparison(a, b, metric, n, mean, mean, mean, nan, nan)
     se = sd / np.sqrt(n)
     half = float(sps.t.ppf(0.5 + level / 2, n - 1) * se)
