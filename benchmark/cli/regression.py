@@ -14,6 +14,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("results/baseline.json"), metavar="FILE")
     p.add_argument("--controllers", type=csv_list, default=None,
                    help="comma-separated (default: every built-in controller)")
+    p.add_argument("--protocol", default="paper", help="paper (default), open or a .toml")
     p.add_argument("--workers", type=int, default=None)
     p.set_defaults(func=baseline)
     p = sub.add_parser("check", help="re-run the baseline's matrix; exit 1 where consistency "
@@ -32,7 +33,7 @@ def baseline(args: argparse.Namespace) -> int:
     from acord_bench.sweep.regression import make_baseline
 
     make_baseline(args.out, controllers=args.controllers or list(BUILTIN),
-                  workers=workers(args.workers))
+                  workers=workers(args.workers), protocol=args.protocol)
     print(f"wrote {args.out}")
     return 0
 

@@ -30,14 +30,15 @@ CHECKED = tuple(REGRESSION_TOLERANCE)
 
 def _run_matrix(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[str],
                 seeds: Sequence[int], workers: int,
-                substitute: Mapping[str, str] | None = None) -> dict[str, dict[str, dict]]:
+                substitute: Mapping[str, str] | None = None,
+                protocol: str = "paper") -> dict[str, dict[str, dict]]:
     """{controller: {scenario: {metric: mean, 'episodes': n, 'failures': [...]}}}."""
     from acord_bench.sweep.engine import plan, run_sweep, select_rows
     from acord_bench.sweep.store import ResultsStore
 
     substitute = dict(substitute or {})
     actual = [substitute.get(c, c) for c in controllers]
-    jobs = plan(actual, scenarios, users, seeds)
+    jobs = plan(actual, scenarios, users, seeds, protocols=[protocol])
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(Path(tmp) / "check.sqlite") as st:
         run_sweep(jobs, st, workers=workers, progress=False)
         rows = select_rows(st, jobs)
@@ -63,13 +64,14 @@ def make_baseline(path: Path, *, controllers: Sequence[str],
                   scenarios: Sequence[str] = ("heart", "house"),
                   users: Sequence[str] = DEFAULT_USERS, seeds: Sequence[int] = DEFAULT_SEEDS,
                   tolerance: Mapping[str, float] = DEFAULT_TOLERANCE,
-                  workers: int = 2) -> dict[str, Any]:
+                  workers: int = 2, protocol: str = "paper") -> dict[str, Any]:
 
-    scores = _run_matrix(controllers, scenarios, users, seeds, workers)
+    scores = _run_matrix(controllers, scenarios, users, seeds, workers, protocol=protocol)
     baseline = {
         "kind": BASELINE_KIND,
-        "matrix": {"controllers": list(controllers), "scenarios": list(scenarios),
-                   "users": list(users), "seeds": list(seeds)},
+        "matrix": {"protocol": protocol, "controllers": list(controllers),
+                   "scenarios": list(scenarios), "users": list(users),
+                   "seeds": list(seeds)},
         "tolerance": dict(tolerance),
         "scores": scores,
         "provenance": {"machine": describe_machine(), "versions": code_versions(),
@@ -115,7 +117,7 @@ def check(path: Path, *, workers: int = 2,
     baseline = load_baseline(path)
     m = baseline["matrix"]
     fresh = _run_matrix(m["controllers"], m["scenarios"], m["users"], m["seeds"], workers,
-                        substitute)
+                        substitute, protocol=str(m.get("protocol", "open")))
     tolerance = {**DEFAULT_TOLERANCE, **baseline["tolerance"]}
     lines = ["| controller | scenario | metric | baseline | now | change | tolerance | status |",
              "|---|---|---|---|---|---|---|---|"]
