@@ -1,16 +1,32 @@
-"""Intents: the style a simulated user wants over time, in physical (press m, pitch rad).
+"""Intents: the style a simulated user wants, in physical (press m, pitch rad), along the path
+or over time.
+
+A request is tied to the **path** by default: an intent is a function of ``progress``, the
+fraction of the shape's length painted so far (0..1), so every controller meets the same
+request at the same place on the shape, however fast it paints. Time-based intents (``at_s``,
+``period_s``) stay possible in files; then the request is a function of ``t`` (seconds since
+the episode began). :meth:`Intent.at` takes both and reads the one its ``basis`` names.
 
 An intent file (built-ins in ``data/intents/``) has one ``[intent]`` table with ``name``,
-``description``, ``kind`` and the kind's fields (styles are preset names from ``styles.toml``;
-lengths in mm, angles in deg); a user file may give the same table inline:
+``description``, ``kind`` and the kind's fields (lengths in mm, angles in deg); a user file may
+give the same table inline. A *style* is either a preset name from ``styles.toml``
+(``style = "medium-upright"``) or, where a kind allows it, any point of the axes
+(``press_mm = 3.5, pitch_deg = 15``).
 
 - ``steady``: ``style``.
 - ``between``: ``press_mm``, ``pitch_deg`` (a style between the presets).
-- ``steps``: ``steps = [{ at_s = 0.0, style = "..." }, ...]``, the first at 0 s.
-- ``wide-narrow``: ``narrow``, ``wide`` (two presets of the same pitch), ``period_s``,
-  ``waveform`` (``"sine"``, the default, or ``"square"``); starts narrow.
-- ``dots``: ``style``, ``period_s``, ``lift_fraction`` (share of each period lifted, default
-  0.5), ``lift_mm`` (how far above the paper, default 3); each period starts pressed.
+- ``steps``: ``steps = [{ at = 0.0, style = "..." }, { at = 0.4, press_mm = 3.5,
+  pitch_deg = 15 }, ...]``: the style jumps at each entry and holds until the next. ``at`` is a
+  fraction of the path (0..1); ``at_s`` instead is seconds. The first entry is at 0, they
+  increase strictly, and one list uses one of the two (not both).
+- ``sweep``: ``keys``, entries as in ``steps``; the style moves linearly from one key to the
+  next (a continuous sweep) and holds the last key's after it.
+- ``wide-narrow``: ``narrow``, ``wide`` (two presets of the same pitch), ``period`` (fraction
+  of the path) or ``period_s``, ``waveform`` (``"sine"``, the default, or ``"square"``); starts
+  narrow.
+- ``dots``: ``style``, ``period`` or ``period_s``, ``lift_fraction`` (share of each period
+  lifted, default 0.5), ``lift_mm`` (how far above the paper, default 3); each period starts
+  pressed.
 """
 
 from __future__ import annotations
@@ -27,22 +43,30 @@ from acord_bench import tomlfile
 from acord_bench.errors import UnknownNameError
 from acord_bench.scenarios.styles import StyleSpace
 
+#: What an intent is a function of: the fraction of the path painted, or seconds.
+PATH, TIME = "path", "time"
+
 
 @dataclass(frozen=True)
 class Intent(ABC):
-    """The style a user wants over time, in physical (press m, pitch rad)."""
+    """The style a user wants, in physical (press, pitch), along the path or over time."""
 
     name: str
     description: str
 
     kind: str = ""
+    basis: str = PATH  #: ``"path"`` (a function of progress) or ``"time"`` (of seconds)
+
+    def at(self, t: float, progress: float = 0.0) -> np.ndarray:
+        """The wanted (press, pitch) at ``t`` seconds, where ``progress`` of the path is painted."""
+        return self.value(progress if self.basis == PATH else t)
 
     @abstractmethod
-    def at(self, t: float) -> np.ndarray:
-        """The wanted (press, pitch) at ``t`` seconds into the episode."""
+    def value(self, x: float) -> np.ndarray:
+        """The wanted (press, pitch) at ``x``: progress (0..1) or seconds, as ``basis`` says."""
 
-    def change_times(self) -> tuple[float, ...]:
-        """Times at which the wanted style jumps (empty for smooth or constant intents)."""
+    def change_points(self) -> tuple[float, ...]:
+        """Where (in ``basis`` units) the wanted style jumps (empty for smooth or constant)."""
         return ()
 
 
@@ -55,25 +79,39 @@ class SteadyIntent(Intent):
     preset: str | None = None
     kind: str = "steady"
 
-    def at(self, t: float) -> np.ndarray:
+    def value(self, x: float) -> np.ndarray:
         return np.array([self.press, self.pitch])
 
 
 @dataclass(frozen=True)
 class StepsIntent(Intent):
-    """Jumps from preset to preset at given times (the first at 0 s)."""
+    """Jumps from style to style at given points (the first at 0), holding each until the next."""
 
-    times: tuple[float, ...] = (0.0,)
+    points: tuple[float, ...] = (0.0,)
     styles: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
-    presets: tuple[str, ...] = ()
+    presets: tuple[str | None, ...] = ()  #: each style's preset name, None for another style
     kind: str = "steps"
 
-    def at(self, t: float) -> np.ndarray:
-        i = max(0, int(np.searchsorted(self.times, t, side="right")) - 1)
+    def value(self, x: float) -> np.ndarray:
+        i = max(0, int(np.searchsorted(self.points, x, side="right")) - 1)
         return np.array(self.styles[i])
 
-    def change_times(self) -> tuple[float, ...]:
-        return self.times[1:]
+    def change_points(self) -> tuple[float, ...]:
+        return self.points[1:]
+
+
+@dataclass(frozen=True)
+class SweepIntent(Intent):
+    """Moves linearly from key to key (a continuous sweep); the last key's style after it."""
+
+    points: tuple[float, ...] = (0.0,)
+    styles: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+    kind: str = "sweep"
+
+    def value(self, x: float) -> np.ndarray:
+        keys = np.array(self.styles)
+        return np.array([np.interp(x, self.points, keys[:, 0]),
+                         np.interp(x, self.points, keys[:, 1])])
 
 
 @dataclass(frozen=True)
@@ -83,19 +121,19 @@ class WideNarrowIntent(Intent):
     narrow_press: float = 0.0
     wide_press: float = 0.0
     pitch: float = 0.0
-    period: float = 4.0
+    period: float = 0.5
     waveform: str = "sine"
     kind: str = "wide-narrow"
 
-    def at(self, t: float) -> np.ndarray:
-        phase = (t / self.period) % 1.0
+    def value(self, x: float) -> np.ndarray:
+        phase = (x / self.period) % 1.0
         if self.waveform == "square":
             w = 0.0 if phase < 0.5 else 1.0
         else:
             w = 0.5 - 0.5 * math.cos(2.0 * math.pi * phase)
         return np.array([self.narrow_press + w * (self.wide_press - self.narrow_press), self.pitch])
 
-    def change_times(self) -> tuple[float, ...]:
+    def change_points(self) -> tuple[float, ...]:
         return () if self.waveform != "square" else (self.period / 2.0,)
 
 
@@ -105,19 +143,32 @@ class DotsIntent(Intent):
 
     press: float = 0.0
     pitch: float = 0.0
-    period: float = 2.0
+    period: float = 0.25
     lift_fraction: float = 0.5
     lift: float = 0.003  # m above the paper while lifted
     kind: str = "dots"
 
-    def at(self, t: float) -> np.ndarray:
-        phase = (t / self.period) % 1.0
+    def value(self, x: float) -> np.ndarray:
+        phase = (x / self.period) % 1.0
         pressed = phase < 1.0 - self.lift_fraction
         return np.array([self.press if pressed else -self.lift, self.pitch])
 
-    def change_times(self) -> tuple[float, ...]:
+    def change_points(self) -> tuple[float, ...]:
         return ((1.0 - self.lift_fraction) * self.period, self.period)
 
+
+def is_preset(intent: Intent, styles: StyleSpace, x: float, atol: float = 1e-9) -> bool:
+    """Whether the style ``intent`` wants at ``x`` (its basis's units) is one of the presets."""
+    want = intent.value(x)
+    return bool(np.any(np.all(np.abs(styles.preset_array() - want) <= atol, axis=1)))
+
+
+def preset_share(intent: Intent, styles: StyleSpace, samples: int = 201) -> float:
+    """The share of the path (or of the first 20 s, for a time-based intent) over which the
+    intent wants exactly a preset (a lifted brush counts as no preset)."""
+    end = 1.0 if intent.basis == PATH else 20.0
+    xs = np.linspace(0.0, end, samples)
+    return float(np.mean([is_preset(intent, styles, float(x)) for x in xs]))
 
 
 # ---- the file's schema ------------------------------------------------------------------------
@@ -127,21 +178,25 @@ INTENT_FIELDS: dict[str, frozenset[str]] = {
     "steady": frozenset({"style"}),
     "between": frozenset({"press_mm", "pitch_deg"}),
     "steps": frozenset({"steps"}),
-    "wide-narrow": frozenset({"narrow", "wide", "period_s", "waveform"}),
-    "dots": frozenset({"style", "period_s", "lift_fraction", "lift_mm"}),
+    "sweep": frozenset({"keys"}),
+    "wide-narrow": frozenset({"narrow", "wide", "period", "period_s", "waveform"}),
+    "dots": frozenset({"style", "period", "period_s", "lift_fraction", "lift_mm"}),
 }
-#: Fields a kind must give (the others have defaults).
+#: Fields a kind must give (the others have defaults); ``period`` means period or period_s.
 _REQUIRED: dict[str, tuple[str, ...]] = {
     "steady": ("style",),
     "between": ("press_mm", "pitch_deg"),
     "steps": ("steps",),
-    "wide-narrow": ("narrow", "wide", "period_s"),
-    "dots": ("style", "period_s"),
+    "sweep": ("keys",),
+    "wide-narrow": ("narrow", "wide", "period"),
+    "dots": ("style", "period"),
 }
 _COMMON = ("name", "description", "kind")
 
 Period = tomlfile.between(0.1, 1e4)
+PathPeriod = tomlfile.between(0.01, 1.0)
 AtSeconds = tomlfile.between(0.0, 1e6)
+AtPath = tomlfile.between(0.0, 1.0)
 LiftFraction = tomlfile.between(0.01, 0.99)
 LiftMm = tomlfile.between(0.1, 100.0)
 
@@ -165,27 +220,81 @@ def _check_preset(value: str, info: ValidationInfo) -> str:
 Preset = Annotated[tomlfile.Name, AfterValidator(_check_preset)]
 
 
-class StepTable(tomlfile.FileModel):
-    """One entry of ``steps``: ``{ at_s = <s>, style = <preset> }``."""
+def _in_range(value: float | None, lo: float, hi: float) -> float | None:
+    if value is not None:
+        problem = tomlfile.range_problem(value, lo, hi)
+        if problem:
+            raise tomlfile.fail(problem)
+    return value
 
-    at_s: AtSeconds
-    style: Preset
+
+class _AxesMixin(tomlfile.FileModel):
+    """``press_mm`` and ``pitch_deg``, each checked against the axes of ``styles.toml``."""
+
+    press_mm: tomlfile.Number | None = None
+    pitch_deg: tomlfile.Number | None = None
+
+    @field_validator("press_mm")
+    @classmethod
+    def _press_in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
+        lo, hi = _styles(info).press_range
+        return _in_range(value, lo * 1000, hi * 1000)
+
+    @field_validator("pitch_deg")
+    @classmethod
+    def _pitch_in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
+        lo, hi = _styles(info).pitch_range
+        return _in_range(value, math.degrees(lo), math.degrees(hi))
 
 
-class IntentTable(tomlfile.FileModel):
+class StepTable(_AxesMixin):
+    """One entry of ``steps`` or ``keys``: where (``at``: fraction of the path, or ``at_s``:
+    seconds) and which style (``style``: a preset, or ``press_mm`` with ``pitch_deg``)."""
+
+    at: AtPath | None = None  # type: ignore[valid-type]
+    at_s: AtSeconds | None = None  # type: ignore[valid-type]
+    style: Preset | None = None
+
+    @model_validator(mode="after")
+    def _one_place_one_style(self) -> StepTable:
+        if (self.at is None) == (self.at_s is None):
+            what = "both" if self.at is not None else "neither"
+            raise tomlfile.fail(f"give at (fraction of the path) or at_s (seconds), not {what}",
+                                "at" if self.at is not None or self.at_s is None else "at_s")
+        axes = (self.press_mm is not None, self.pitch_deg is not None)
+        if self.style is not None and any(axes):
+            raise tomlfile.fail("give style or press_mm/pitch_deg, not both", "style")
+        if self.style is None and not all(axes):
+            missing = "pitch_deg" if axes[0] else "press_mm"
+            raise tomlfile.fail("missing (give style, or press_mm and pitch_deg)",
+                                missing if any(axes) else "style")
+        return self
+
+    @property
+    def where(self) -> float:
+        return float(self.at if self.at is not None else self.at_s)  # type: ignore[arg-type]
+
+    def physical(self, styles: StyleSpace) -> tuple[float, float]:
+        if self.style is not None:
+            s = styles.get(self.style)
+            return (s.press, s.pitch)
+        return (self.press_mm / 1000.0, math.radians(self.pitch_deg))  # type: ignore[operator,arg-type]
+
+
+class IntentTable(_AxesMixin):
     """An ``[intent]`` table; which fields it may hold depends on its ``kind``."""
 
     renamed: ClassVar[dict[str, str]] = {"height_mm": "press_mm"}
 
     name: tomlfile.Name | None = None
     description: str = ""
-    kind: Literal["steady", "between", "steps", "wide-narrow", "dots"]
+    kind: Literal["steady", "between", "steps", "sweep", "wide-narrow", "dots"]
     style: Preset | None = None
-    press_mm: tomlfile.Number | None = None
-    pitch_deg: tomlfile.Number | None = None
     steps: list[StepTable] | None = None
+    keys: list[StepTable] | None = None
     narrow: Preset | None = None
     wide: Preset | None = None
+    period: PathPeriod | None = None  # type: ignore[valid-type]
     period_s: Period | None = None  # type: ignore[valid-type]
     waveform: Literal["sine", "square"] = "sine"
     lift_fraction: LiftFraction = 0.5  # type: ignore[valid-type]
@@ -201,34 +310,20 @@ class IntentTable(tomlfile.FileModel):
                 f"unknown intent kind {kind!r}; expected one of {sorted(INTENT_FIELDS)}", "kind")
         return [*_COMMON, *sorted(INTENT_FIELDS[kind])]
 
-    @field_validator("press_mm")
-    @classmethod
-    def _press_in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
-        lo, hi = _styles(info).press_range
-        return _in_range(value, lo * 1000, hi * 1000)
-
-    @field_validator("pitch_deg")
-    @classmethod
-    def _pitch_in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
-        lo, hi = _styles(info).pitch_range
-        return _in_range(value, math.degrees(lo), math.degrees(hi))
-
     @model_validator(mode="after")
     def _complete(self, info: ValidationInfo) -> IntentTable:
         for key in _REQUIRED[self.kind]:
-            if getattr(self, key) is None:
+            if key == "period":
+                if self.period is None and self.period_s is None:
+                    raise tomlfile.fail(
+                        "missing (give period, a fraction of the path, or period_s, seconds)",
+                        "period")
+                if self.period is not None and self.period_s is not None:
+                    raise tomlfile.fail("give period or period_s, not both", "period_s")
+            elif getattr(self, key) is None:
                 raise tomlfile.fail("missing (it is required)", key)
-        if self.kind == "steps":
-            assert self.steps is not None
-            if not self.steps:
-                raise tomlfile.fail('must be a list like [{ at_s = 0.0, style = "..." }, ...]',
-                                    "steps")
-            last = -math.inf
-            for i, step in enumerate(self.steps):
-                if (i == 0 and step.at_s != 0.0) or step.at_s <= last:
-                    raise tomlfile.fail("steps must start at 0 s and increase strictly",
-                                        "steps", i, "at_s")
-                last = step.at_s
+        if self.kind in ("steps", "sweep"):
+            self._check_points("steps" if self.kind == "steps" else "keys")
         if self.kind == "wide-narrow":
             styles = _styles(info)
             assert self.narrow is not None and self.wide is not None
@@ -239,18 +334,37 @@ class IntentTable(tomlfile.FileModel):
                     "differ in pitch (use a steps intent)", "wide")
         return self
 
+    def _check_points(self, key: str) -> None:
+        entries: list[StepTable] = getattr(self, key)
+        if not entries:
+            raise tomlfile.fail('must be a list like [{ at = 0.0, style = "..." }, ...]', key)
+        by_path = entries[0].at is not None
+        last = -math.inf
+        for i, entry in enumerate(entries):
+            field = "at" if by_path else "at_s"
+            if (entry.at is not None) != by_path:
+                raise tomlfile.fail(
+                    f"one list uses at (path) or at_s (seconds), not both; entry 0 uses {field}",
+                    key, i, "at_s" if by_path else "at")
+            if (i == 0 and entry.where != 0.0) or entry.where <= last:
+                unit = "0 (the start of the path)" if by_path else "0 s"
+                raise tomlfile.fail(f"{key} must start at {unit} and increase strictly",
+                                    key, i, field)
+            last = entry.where
 
-def _in_range(value: float | None, lo: float, hi: float) -> float | None:
-    if value is not None:
-        problem = tomlfile.range_problem(value, lo, hi)
-        if problem:
-            raise tomlfile.fail(problem)
-    return value
+    @property
+    def basis(self) -> str:
+        if self.kind in ("steps", "sweep"):
+            entries = self.steps if self.kind == "steps" else self.keys
+            return PATH if entries and entries[0].at is not None else TIME
+        if self.kind in ("wide-narrow", "dots"):
+            return PATH if self.period is not None else TIME
+        return PATH
 
 
 def intent_from(table: IntentTable, styles: StyleSpace, name: str) -> Intent:
     """The intent a validated table describes; its name is the table's ``name`` or ``name``."""
-    name, desc = table.name or name, table.description
+    name, desc, basis = table.name or name, table.description, table.basis
     if table.kind == "steady":
         s = styles.get(table.style)  # type: ignore[arg-type]
         return SteadyIntent(name, desc, press=s.press, pitch=s.pitch, preset=s.name)
@@ -258,46 +372,38 @@ def intent_from(table: IntentTable, styles: StyleSpace, name: str) -> Intent:
         press = table.press_mm / 1000.0  # type: ignore[operator]
         pitch = math.radians(table.pitch_deg)  # type: ignore[arg-type]
         return SteadyIntent(name, desc, press=press, pitch=pitch, kind="between")
-    if table.kind == "steps":
-        chosen = [styles.get(step.style) for step in table.steps or ()]
-        return StepsIntent(
-            name,
-            desc,
-            times=tuple(step.at_s for step in table.steps or ()),
-            styles=tuple((s.press, s.pitch) for s in chosen),
-            presets=tuple(s.name for s in chosen),
-        )
+    if table.kind in ("steps", "sweep"):
+        entries = (table.steps if table.kind == "steps" else table.keys) or []
+        points = tuple(e.where for e in entries)
+        chosen = tuple(e.physical(styles) for e in entries)
+        if table.kind == "sweep":
+            return SweepIntent(name, desc, basis=basis, points=points, styles=chosen)
+        return StepsIntent(name, desc, basis=basis, points=points, styles=chosen,
+                           presets=tuple(e.style for e in entries))
+    period = float(table.period if table.period is not None else table.period_s)  # type: ignore[arg-type]
     if table.kind == "wide-narrow":
         narrow, wide = styles.get(table.narrow), styles.get(table.wide)  # type: ignore[arg-type]
         return WideNarrowIntent(
-            name,
-            desc,
-            narrow_press=narrow.press,
-            wide_press=wide.press,
-            pitch=narrow.pitch,
-            period=table.period_s,  # type: ignore[arg-type]
-            waveform=table.waveform,
-        )
+            name, desc, basis=basis, narrow_press=narrow.press, wide_press=wide.press,
+            pitch=narrow.pitch, period=period, waveform=table.waveform)
     s = styles.get(table.style)  # type: ignore[arg-type]
-    return DotsIntent(
-        name,
-        desc,
-        press=s.press,
-        pitch=s.pitch,
-        period=table.period_s,  # type: ignore[arg-type]
-        lift_fraction=table.lift_fraction,
-        lift=table.lift_mm / 1000.0,
-    )
+    return DotsIntent(name, desc, basis=basis, press=s.press, pitch=s.pitch, period=period,
+                      lift_fraction=table.lift_fraction, lift=table.lift_mm / 1000.0)
 
 
 __all__ = [
     "INTENT_FIELDS",
+    "PATH",
+    "TIME",
     "DotsIntent",
     "Intent",
     "IntentTable",
     "SteadyIntent",
     "StepTable",
     "StepsIntent",
+    "SweepIntent",
     "WideNarrowIntent",
     "intent_from",
+    "is_preset",
+    "preset_share",
 ]

@@ -19,16 +19,25 @@ from acord_bench import tomlfile
 
 @dataclass(frozen=True)
 class Persona:
-    """How a simulated person perceives, reacts and moves (noises in normalised style units)."""
+    """How a simulated person perceives, reacts and moves (noises in normalised style units).
+
+    The operator model is McRuer's crossover model made intermittent (see
+    :mod:`acord_bench.scenarios.simulated_user`); ``data/personas.toml`` gives each built-in
+    value with its source.
+    """
 
     name: str = "ideal"
     description: str = ""
     perception_noise: float = 0.0  # std of the perceived style, normalised units
     perception_delay: float = 0.15  # s between the brush doing something and the user seeing it
-    reaction_time: float = 0.4  # s between a change of intent and the first response to it
-    motor_noise: float = 0.0  # std: joystick axis units; sliders: fraction of slider_speed
-    gain: float = 2.0  # joystick deflection per unit of error; sliders: 1/s toward the aim
-    dead_zone: float = 0.05  # joystick deflections (sliders: gain x error) below this: zero
+    effective_delay: float = 0.25  # McRuer's tau_e: s from the brush's state to the hand's act
+    reaction_time: float = 0.4  # s between a change of the request and acting on it
+    crossover: float = 4.0  # McRuer's crossover frequency omega_c, rad/s
+    correction_gain: float = 1.15  # share of the predicted error one submovement removes
+    error_threshold: float = 0.03  # predicted error (normalised) that triggers a submovement
+    refractory: float = 0.3  # s at least between the starts of two submovements
+    motor_noise: float = 0.0  # std of a submovement's size, as a fraction of it
+    dead_zone: float = 0.05  # joystick deflections below this read as zero (device)
     lapse_rate: float = 0.0  # attention lapses started per second
     lapse_duration: float = 0.5  # s each lapse lasts
     p_repeat: float = 0.0  # laggy: repeats the previous action with this probability
@@ -40,15 +49,23 @@ class Persona:
             problem = tomlfile.range_problem(getattr(self, attr), lo, hi)
             if problem:
                 raise ValueError(f"persona {self.name!r}: {key} {problem}")
+        if self.effective_delay < self.perception_delay:
+            raise ValueError(f"persona {self.name!r}: effective_delay_s ({self.effective_delay}) "
+                             f"includes the perception delay ({self.perception_delay}), so it "
+                             "cannot be shorter")
 
 
 #: (file key, attribute, lowest, highest allowed) for every numeric persona field.
 PERSONA_FIELDS: tuple[tuple[str, str, float, float], ...] = (
     ("perception_noise", "perception_noise", 0.0, 1.0),
     ("perception_delay_s", "perception_delay", 0.0, 5.0),
+    ("effective_delay_s", "effective_delay", 0.0, 5.0),
     ("reaction_time_s", "reaction_time", 0.0, 5.0),
+    ("crossover_rad_s", "crossover", 0.1, 50.0),
+    ("correction_gain", "correction_gain", 0.1, 3.0),
+    ("error_threshold", "error_threshold", 0.0, 1.0),
+    ("refractory_s", "refractory", 0.0, 5.0),
     ("motor_noise", "motor_noise", 0.0, 1.0),
-    ("gain", "gain", 1e-6, 100.0),
     ("dead_zone", "dead_zone", 0.0, 0.99),
     ("lapse_rate_per_s", "lapse_rate", 0.0, 10.0),
     ("lapse_duration_s", "lapse_duration", 0.0, 10.0),
@@ -69,6 +86,11 @@ PersonaTable: type[tomlfile.FileModel] = create_model(  # type: ignore[call-over
     description=(str | None, None),
     **{key: (tomlfile.between(lo, hi) | None, None) for key, _, lo, hi in PERSONA_FIELDS},
 )
+
+
+#: Fields personas used to have (for the error's hint only): the proportional joystick gain is
+#: now the crossover model's frequency.
+PersonaTable.renamed = {"gain": "crossover_rad_s"}
 
 
 class InlinePersonaTable(PersonaTable):  # type: ignore[misc, valid-type]

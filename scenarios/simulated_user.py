@@ -1,5 +1,5 @@
-"""The simulated user: a persona (how a person perceives, reacts and moves) with an intent (the
-style they want over time), expressed through whichever input a controller asks for.
+'''The simulated user: a persona (how a person perceives, reacts and moves) with an intent (the
+style they want along the path), expressed through whichever input a controller asks for.
 
 Styles are (press, pitch): press depth into the paper in metres (negative: the brush is lifted
 above it) and pitch in radians, as in :mod:`acord_bench.scenarios.styles`. The user thinks in
@@ -7,56 +7,81 @@ above it) and pitch in radians, as in :mod:`acord_bench.scenarios.styles`. The u
 millimetre of press and a few degrees of pitch weigh alike; every persona noise is in those
 units unless it says otherwise.
 
-How one intent is expressed per input kind (see :class:`SimulatedUser`):
+**What the user sees** (:class:`~acord_bench.scenarios.perception.Seen`, nothing else comes
+in): the width of the stroke just painted, turned back into a press through the paint model's
+own width law (:meth:`BrushParams.press_from_width`); the brush's visible tilt; and, when the
+brush is off the paper, the gap under it (press = -lift). The user perceives that view
+``perception_delay`` seconds late, plus Gaussian noise (std ``perception_noise``).
 
-- ``MENU``: :meth:`SimulatedUser.choose` picks the option closest to the intent at t = 0. A
-  noisy eye perceives each option's example with perception noise, so it may pick a neighbour.
-- ``JOYSTICK``: every step, deflection = ``gain`` x (target - perceived style), plus motor
-  noise, clipped to [-1, 1]; deflections inside the stick's ``dead_zone`` read as zero.
-- ``SLIDERS``: the user does not know what the sliders do. They assume slider 1 acts on press
-  and slider 2 on pitch (the labels say so) but learn each slider's direction and sensitivity
-  online, from their own moves and what they then see the brush do (see :class:`_SlopeLearner`),
-  starting from sliders at 0.5 and the guess "up means more, full travel spans the axis". Each
-  step they aim the slider at ``k_seen + error / slope``, where ``k_seen`` is the position whose
-  effect they are seeing now (their perception delay plus a guessed 0.3 s for the brush to
-  respond), and move toward the aim at ``gain`` x the remaining distance per second, at most
-  ``slider_speed``; aiming from ``k_seen`` rather than the current position is what keeps a
-  person from winding up while the brush catches up. An axis whose ``gain`` x error is within
-  ``dead_zone`` is left alone. A user who holds a slider at its end, still wants more, and sees
-  the style worse than it was at its best during that push, concludes the slider works the
-  other way (a slider at its end teaches nothing, so learning alone could stay stuck there).
-- ``NONE``: nothing.
+**What the user wants**: the request of the intent at the user's place on the path
+(:meth:`SimulatedUser.intended`). They act on it ``reaction_time`` seconds late: on the request
+at the progress the brush had ``reaction_time`` ago (a short history of progress is kept).
 
-Persona effects, in the order they apply each step:
+**How the hand moves: McRuer's crossover model, made intermittent.** McRuer & Jex (1967) found
+that a human operator adapts so that operator x controlled element ~ omega_c e^(-tau_e s)/s
+near the crossover frequency omega_c, with an effective delay tau_e of 0.2-0.4 s. For a
+rate-controlled element (the joystick sets the style's rate: Y_c = K/s) the operator acts as a
+gain, u = (omega_c / K) e; for a position-controlled one (the sliders set the style through a
+lagging map: Y_c ~ K) as an integrator, dk/dt = (omega_c / K) e. The operator does not know K;
+it is learnt online from what they see (:class:`_SlopeLearner`): K-hat, style units per unit of
+``x``, where ``x`` is the slider position, or for the joystick the deflection integrated over
+time.
 
-1. Perception: the user sees the achieved style ``perception_delay`` seconds late, plus
-   Gaussian perception noise (std ``perception_noise``).
-2. Reaction: the user acts on the intent as it was ``reaction_time`` seconds ago, so a change of
-   mind shows in the input only after that time (they know their first intent from the start).
-3. Motor: the command gets Gaussian motor noise (std ``motor_noise``: joystick axis units; for
-   sliders, a fraction of the full slider speed, and only while the hand moves a slider).
-4. Attention lapses start as a Poisson process (``lapse_rate`` per second) and last
-   ``lapse_duration`` seconds. During a lapse the joystick is *released* (it springs back to
-   zero) and sliders *stay* where they are (they have no spring): in both cases the hand lets
-   go, which is what each device then does. The user neither acts nor learns while lapsed.
-5. Corruption after the simulated pilots of Reddy et al. (2018): with ``p_repeat`` the laggy
+The control is intermittent (Craik 1947; Navas & Stark 1968; Gawthrop, Loram, Lakie & Gollee
+2011). Each step the user predicts the style now from what they see (the brush as it was
+``tau_e`` ago) plus the effect of what their hand did since then and has not shown yet,
+
+    s_pred = s_seen(t - tau_e) + K-hat * (x(t) - x(t - tau_e - response_guess)),
+    e_pred = request - s_pred.
+
+A **submovement** starts when ``max |e_pred| > error_threshold`` and at least ``refractory``
+seconds have passed since the last one began. It plans to move the style by
+``D = correction_gain * e_pred * (1 + motor_noise * n)`` (``correction_gain`` slightly above 1:
+corrections overshoot a little; n standard normal: signal-dependent noise, Harris & Wolpert
+1998) and then runs open loop, the crossover law on the remaining planned displacement:
+
+    dx/dt = (omega_c / K-hat) * D_rem,     D_rem -= K-hat * dx   (per step),
+
+i.e. a joystick deflection (clipped to [-1, 1]) or a slider velocity (at most
+``slider_speed``) that decays as the plan completes. An axis ends when its remaining plan is
+below a quarter of the threshold, or (joystick) when its deflection falls inside the dead
+zone, and the hand lets go: the joystick springs back to zero, a slider stays. Between
+submovements the hand is still: the input moves in bursts with pauses (move and wait). A new
+submovement may start before the last one ends; it replaces the rest of the old plan.
+
+Sliders: the user does not know what the sliders do. They assume slider 1 acts on press and
+slider 2 on pitch (the labels say so) but learn each slider's direction and sensitivity online
+from their own moves and what they then see (starting from sliders at 0.5 and the guess "up
+means more, full travel spans the axis"). A user who holds a slider at its end, still wants
+more, and sees the style worse than it was at its best during that push, concludes the slider
+works the other way. Joystick: the direction is known (the stick is labelled and responds at
+once); only the rate is learnt.
+
+Persona effects besides, in the order they apply each step:
+
+1. Attention lapses start as a Poisson process (``lapse_rate`` per second) and last
+   ``lapse_duration`` seconds: the hand lets go (joystick back to zero, sliders stay), the plan
+   is dropped, and the user neither acts nor learns.
+2. Corruption after the simulated pilots of Reddy et al. (2018): with ``p_repeat`` the laggy
    user repeats the previous step's action exactly; otherwise, with ``p_noise``, the noisy user
    replaces it with a uniformly random one (joystick: uniform on [-1, 1]^2; sliders: a slider
-   move uniform within one step's full slider speed). For sliders the action is the move, not
-   the position, so a repeated action keeps the slider moving as it did.
+   move uniform within one step's full slider speed).
 
-Effort: joystick steps cost ``(|u_0| + |u_1|) * dt`` (deflection held over time); slider steps
-cost ``|dk_0| + |dk_1|`` (distance the sliders actually travel); a menu choice costs nothing
-during the run. :attr:`SimulatedUser.last_effort` is this step's, :attr:`SimulatedUser.effort`
-the total since :meth:`SimulatedUser.reset`.
+**Effort.** ``effort`` is the raw device measure: joystick ``sum (|u_0| + |u_1|) dt``
+(deflection held over time), sliders ``sum |dk_0| + |dk_1|`` (distance travelled), 0 for a menu.
+Two measures comparable across devices: ``moving_steps``, the steps during which the hand moved
+an input (the joystick deflected beyond its dead zone, or a slider moved), and
+``corrections``, the number of distinct input movements (movement onsets and submovements
+begun while moving; a menu pick counts as one). :meth:`SimulatedUser.diagnostics` gives them
+per step (``user_moving``, ``user_correction``).
 
 All randomness comes from generators seeded in :meth:`SimulatedUser.reset`, and every step
 draws the same numbers whatever happens, so the same seed gives the same input sequence.
 
-Personas are in :mod:`acord_bench.scenarios.personas`, intents in
-:mod:`acord_bench.scenarios.intents`, and the user files that pair them in
-:mod:`acord_bench.scenarios.users`.
-"""
+Personas are in :mod:`acord_bench.scenarios.personas` (values and sources in
+``data/personas.toml``), intents in :mod:`acord_bench.scenarios.intents`, and the user files
+that pair them in :mod:`acord_bench.scenarios.users`.
+'''
 
 from __future__ import annotations
 
@@ -74,11 +99,11 @@ from acord_bench.scenarios.perception import Seen
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.styles import Style, StyleSpace
 
-#: Where sliders start, and the user's first guess of each slider's slope (normalised style per
-#: slider unit): "up means more", spanning the axis over the slider's travel.
+#: Where sliders start, and the user's first guess of each slope (normalised style per unit of
+#: ``x``): "up means more", spanning the axis over the slider's travel (or over a second of
+#: full joystick deflection).
 SLIDER_START = 0.5
 SLOPE_GUESS = 1.0
-
 
 
 class _History:
@@ -103,32 +128,33 @@ class _History:
 
 
 class _SlopeLearner:
-    """Each slider's slope (normalised style per slider unit), learnt from the user's own moves.
+    """Each input's slope (normalised style per unit of ``x``), learnt from the user's own moves.
 
-    The user compares how far a slider moved over a window of ``window`` seconds with how far
-    the style they see moved over the matching window ``lag`` seconds later (the time the brush
-    and their eyes take to respond). The slope is an exponentially forgetting least-squares fit
-    of one on the other, started from the prior "up means more" (:data:`SLOPE_GUESS`) with the
-    weight of a small move, so a few seconds of moving reveal a decreasing map too. Its size is
-    kept above ``min_slope`` so the user always dares to move, and the sign can flip.
+    The user compares how far ``x`` moved over a window of ``window`` seconds with how far the
+    style they see moved over the matching window ``lag`` seconds later (the time the brush and
+    their eyes take to respond). The slope is an exponentially forgetting least-squares fit of
+    one on the other, started from the prior "up means more" (:data:`SLOPE_GUESS`) with the
+    weight of a small move. Its size is kept above ``min_slope`` so the user always dares to
+    move; the sign may flip only when ``signed`` (sliders: the direction is unknown).
     """
 
     def __init__(
         self,
         lag: float,
+        signed: bool = True,
         window: float = 0.5,
         memory: float = 10.0,
         prior_weight: float = 2e-3,
         min_slope: float = 0.25,
     ) -> None:
-        self.lag, self.window, self.memory = lag, window, memory
+        self.lag, self.signed, self.window, self.memory = lag, signed, window, memory
         self.min_slope, self.prior_weight = min_slope, prior_weight
         self.sxx = np.full(2, prior_weight)
         self.sxy = np.full(2, prior_weight * SLOPE_GUESS)
         self._floor = prior_weight * 1e-3
 
-    def update(self, t: float, dt: float, sliders: _History, seen: _History) -> None:
-        x = sliders.at(t - self.lag) - sliders.at(t - self.lag - self.window)
+    def update(self, t: float, dt: float, xs: _History, seen: _History) -> None:
+        x = xs.at(t - self.lag) - xs.at(t - self.lag - self.window)
         y = seen.at(t) - seen.at(t - self.window)
         forget = math.exp(-dt / self.memory)
         self.sxx = forget * self.sxx + x * x * dt
@@ -141,13 +167,15 @@ class _SlopeLearner:
             self.sxy[low] *= scale
 
     def flip(self, i: int) -> None:
-        """Believe slider ``i`` works the other way, with only a prior's weight behind it."""
+        """Believe input ``i`` works the other way, with only a prior's weight behind it."""
         b = self.slope()[i]
         self.sxx[i] = self.prior_weight
         self.sxy[i] = -b * self.prior_weight
 
     def slope(self) -> np.ndarray:
         b = self.sxy / self.sxx
+        if not self.signed:
+            return np.maximum(b, self.min_slope)
         sign = np.where(b < 0.0, -1.0, 1.0)
         return sign * np.maximum(np.abs(b), self.min_slope)
 
@@ -156,14 +184,16 @@ class SimulatedUser:
     """A persona pursuing an intent through the input a controller asks for.
 
     Call :meth:`reset` before each episode; then :meth:`choose` once for a ``MENU`` controller,
-    or :meth:`act` every control step for the others.
+    and :meth:`intended` and :meth:`act` every control step.
     """
 
-    #: What the user assumes the brush takes to respond to a slider move, on top of their own
-    #: perception delay (s): a guess a person makes, not the plant's true lag.
-    SLIDER_RESPONSE_GUESS = 0.3
+    #: What the user assumes the brush takes to respond to their input, on top of their own
+    #: delay (s): a guess a person makes, not the plant's true lag.
+    RESPONSE_GUESS = {InputKind.SLIDERS: 0.3, InputKind.JOYSTICK: 0.05}
     #: How long (s) a user holds a slider against its end before doubting its direction.
     PATIENCE = 1.0
+    #: A submovement's axis ends when its remaining plan is below this share of the threshold.
+    DONE_SHARE = 0.25
 
     def __init__(
         self, persona: Persona, intent: Intent, styles: StyleSpace, name: str = ""
@@ -189,14 +219,19 @@ class SimulatedUser:
         menu_seq, act_seq = np.random.SeedSequence(self.seed).spawn(2)
         self._menu_rng = np.random.default_rng(menu_seq)
         self._rng = np.random.default_rng(act_seq)
-        p = self.persona
-        lag = p.perception_delay + self.SLIDER_RESPONSE_GUESS
-        self._learner = _SlopeLearner(lag)
-        horizon = max(p.perception_delay, lag + self._learner.window) + 2 * self.control_dt
-        self._achieved = _History(p.perception_delay + 2 * self.control_dt)
-        self._seen = _History(self._learner.window + 2 * self.control_dt)
-        self._slider_hist = _History(horizon)
-        self._sliders = np.full(2, SLIDER_START)
+        p, dt = self.persona, self.control_dt
+        guess = self.RESPONSE_GUESS.get(kind, 0.05)
+        self._learner = _SlopeLearner(p.perception_delay + guess,
+                                      signed=kind is InputKind.SLIDERS)
+        self._lookback = p.effective_delay + guess  # the hand's movement not yet seen
+        horizon = max(self._lookback, self._learner.lag + self._learner.window) + 2 * dt
+        self._view = _History(p.perception_delay + 2 * dt)  # what is on view (true)
+        self._perceived_hist = _History(max(p.effective_delay, self._learner.window) + 2 * dt)
+        self._progress = _History(p.reaction_time + 2 * dt)
+        self._x_hist = _History(horizon)
+        self._x = np.full(2, SLIDER_START) if kind is InputKind.SLIDERS else np.zeros(2)
+        self._plan = np.zeros(2)  # remaining planned style displacement, per axis
+        self._last_event = -math.inf
         self._push_dir = np.zeros(2)  # direction each slider is being pushed (0: not)
         self._push_best = np.zeros(2)  # smallest |error| seen during that push
         self._pinned_since = np.full(2, math.nan)
@@ -204,9 +239,15 @@ class SimulatedUser:
         self._last_action: np.ndarray | None = None
         self._lapse_until = -math.inf
         self._perceived = np.full(2, np.nan)
+        self._request = np.full(2, np.nan)
+        self._moving = False
         self.choice: int | None = None
         self.effort = 0.0
         self.last_effort = 0.0
+        self.moving_steps = 0
+        self.corrections = 0
+        self.last_moving = False
+        self.last_correction = False
         self.last_input: np.ndarray | None = None
         self.last_corruption = ""  # "", "lapse", "repeat" or "noise"
         self.steps = 0
@@ -214,69 +255,136 @@ class SimulatedUser:
     # ---- what the user wants ----------------------------------------------------------------
 
     def intended(self, t: float, progress: float = 0.0) -> np.ndarray:
-        """The style the user wants at ``t``: physical (press m, pitch rad)."""
-        return self.intent.at(t)
+        """The request at ``t``, ``progress`` of the path painted: physical (press m, pitch rad)."""
+        return self.intent.at(t, progress)
 
-    def intended_normalised(self, t: float) -> np.ndarray:
-        return self.styles.normalise(self.intent.at(t))
+    def intended_normalised(self, t: float, progress: float = 0.0) -> np.ndarray:
+        return self.styles.normalise(self.intent.at(t, progress))
+
+    def _acted_request(self, t: float) -> np.ndarray:
+        """The request as it was ``reaction_time`` ago (at the progress of that moment)."""
+        then = t - self.persona.reaction_time
+        if then < 0.0:
+            return self.intended_normalised(0.0, 0.0)
+        return self.intended_normalised(then, float(self._progress.at(then)[0]))
 
     # ---- menu -------------------------------------------------------------------------------
 
     def choose(self, options: Sequence[Style]) -> int:
-        """The index of the option closest to the intent at t = 0, as this user perceives them."""
+        """The index of the option closest to the request at the start, as this user sees them."""
         if not options:
             raise ValueError("choose() needs at least one option")
-        want = self.styles.normalise(self.intent.at(0.0))
+        want = self.intended_normalised(0.0, 0.0)
         seen = np.array([self.styles.normalise(s.as_array()) for s in options])
         seen = seen + self.persona.perception_noise * self._menu_rng.standard_normal(seen.shape)
         self.choice = int(np.argmin(np.linalg.norm(seen - want, axis=1)))
+        self.corrections += 1
         return self.choice
+
+    # ---- perception -------------------------------------------------------------------------
+
+    def perceive(self, seen: Seen) -> np.ndarray:
+        """The (press, pitch) a person reads off the view: press from the stroke's width, or
+        minus the gap under a lifted brush; pitch from the visible tilt (physical units)."""
+        if seen.stroke_width > 0.0:
+            press = self.brush.press_from_width(seen.stroke_width)
+        else:
+            press = -seen.lift
+        return np.array([press, seen.pitch])
 
     # ---- closed-loop input ------------------------------------------------------------------
 
     def act(self, seen: Seen) -> np.ndarray | None:
-        """This step's input, given what the user sees of the brush (:class:`Seen`)."""
-        press = (self.brush.press_from_width(seen.stroke_width) if seen.stroke_width > 0
-                 else -seen.lift)
-        return self.act_on(seen.t, np.array([press, seen.pitch]))
-
-    def act_on(self, t: float, achieved: np.ndarray) -> np.ndarray | None:
-        """This step's input, given the brush's (press m, pitch rad) as seen at time ``t``.
+        """This step's input, given only what the user sees (:class:`Seen`).
 
         ``None`` for ``NONE`` and ``MENU``; a joystick deflection in [-1, 1]^2 (axis 0: press
         in, axis 1: tilt more) for ``JOYSTICK``; slider positions in [0, 1]^2 for ``SLIDERS``.
         """
-        if self.input_kind in (InputKind.NONE, InputKind.MENU):
-            self.last_effort, self.last_input = 0.0, None
-            return None
-        achieved = np.asarray(achieved, dtype=float).reshape(-1)
-        if achieved.shape != (2,):
-            raise ValueError(f"achieved must be (press, pitch), got shape {achieved.shape}")
-        p, dt, rng = self.persona, self.control_dt, self._rng
+        p, dt, rng, t = self.persona, self.control_dt, self._rng, float(seen.t)
         # the same draws every step, whatever they are used for, so sequences stay aligned
         see_noise = rng.standard_normal(2)
-        hand_noise = rng.standard_normal(2)
+        size_noise = rng.standard_normal(2)
         u_lapse, u_repeat, u_noise = rng.random(3)
         random_action = rng.random(2)
 
-        if np.all(np.isfinite(achieved)):
-            self._achieved.add(t, self.styles.normalise(achieved))
-        elif not self._achieved.items:
-            # nothing seen yet (the brush is not there to see): no error to act on
-            self._achieved.add(t, self.styles.normalise(self.intent.at(0.0)))
-        perceived = self._achieved.at(t - p.perception_delay) + p.perception_noise * see_noise
-        self._perceived = perceived
-        target = self.styles.normalise(self.intent.at(max(0.0, t - p.reaction_time)))
-        error = target - perceived
+        self._progress.add(t, np.array([float(seen.progress)]))
+        view = self.styles.normalise(self.perceive(seen))
+        if np.all(np.isfinite(view)):
+            self._view.add(t, view)
+        elif not self._view.items:
+            self._view.add(t, self._acted_request(t))
+        self._perceived = self._view.at(t - p.perception_delay) + p.perception_noise * see_noise
+        self._perceived_hist.add(t, self._perceived)
+        self._request = self._acted_request(t)
+        self.last_correction = False
+
+        if self.input_kind in (InputKind.NONE, InputKind.MENU):
+            self.last_effort, self.last_input, self.last_moving = 0.0, None, False
+            return None
 
         if t >= self._lapse_until and u_lapse < -math.expm1(-p.lapse_rate * dt):
             self._lapse_until = t + p.lapse_duration
         lapsed = t < self._lapse_until
+        if not self._x_hist.items:
+            self._x_hist.add(t - dt, self._x.copy())
+        learner = self._learner
+        if not lapsed:
+            learner.update(t, dt, self._x_hist, self._perceived_hist)
+        slope = learner.slope()
+
+        # what the user believes the style is now, and the error they would correct
+        seen_then = self._perceived_hist.at(t - (p.effective_delay - p.perception_delay))
+        unseen = self._x - self._x_hist.at(t - self._lookback)
+        error = self._request - (seen_then + slope * unseen)
+        if self.input_kind is InputKind.SLIDERS and not lapsed:
+            self._doubt_limits(t, error, self._x + error / slope)
+            slope = learner.slope()
+
+        started = False
+        if lapsed:
+            self._plan[:] = 0.0
+        elif (t - self._last_event >= p.refractory - 1e-9
+              and np.abs(error).max() > p.error_threshold):
+            self._plan = p.correction_gain * error * (1.0 + p.motor_noise * size_noise)
+            self._last_event, started = t, True
+
+        rate = p.crossover * self._plan / slope  # dx/dt, the crossover law on the plan
+        if self.input_kind is InputKind.JOYSTICK:
+            fresh = np.clip(rate, -1.0, 1.0)
+            fresh[np.abs(fresh) < p.dead_zone] = 0.0
+            moved_x = fresh * dt
+        else:
+            fresh = np.clip(rate, -p.slider_speed, p.slider_speed) * dt
+            moved_x = fresh
+        self._plan = self._plan - slope * moved_x
+        done = np.abs(self._plan) < self.DONE_SHARE * p.error_threshold
+        if self.input_kind is InputKind.JOYSTICK:
+            done |= fresh == 0.0
+        self._plan[done] = 0.0
 
         if self.input_kind is InputKind.JOYSTICK:
-            out = self._joystick(error, hand_noise, random_action, lapsed, u_repeat, u_noise)
+            out = self._corrupt(fresh, 2.0 * random_action - 1.0, lapsed, u_repeat, u_noise)
+            self._last_action = out.copy()
+            self._x = self._x + out * dt
+            moving = bool(np.any(np.abs(out) >= max(p.dead_zone, 1e-12)))
+            self.last_effort = float(np.abs(out).sum() * dt)
         else:
-            out = self._slide(t, error, hand_noise, random_action, lapsed, u_repeat, u_noise)
+            max_step = p.slider_speed * dt
+            step = self._corrupt(fresh, max_step * (2.0 * random_action - 1.0), lapsed,
+                                 u_repeat, u_noise)
+            new = np.clip(self._x + step, 0.0, 1.0)
+            moved = new - self._x
+            self._last_action = moved.copy()
+            self._x = new
+            out = new.copy()
+            moving = bool(np.any(np.abs(moved) > 1e-12))
+            self.last_effort = float(np.abs(moved).sum())
+        self._x_hist.add(t, self._x.copy())
+
+        self.last_correction = moving and (not self._moving or started)
+        self._moving = self.last_moving = moving
+        self.moving_steps += int(moving)
+        self.corrections += int(self.last_correction)
         self.effort += self.last_effort
         self.last_input = out.copy()
         self.steps += 1
@@ -303,65 +411,7 @@ class SimulatedUser:
         self.last_corruption = ""
         return fresh
 
-    def _joystick(
-        self,
-        error: np.ndarray,
-        hand_noise: np.ndarray,
-        random_action: np.ndarray,
-        lapsed: bool,
-        u_repeat: float,
-        u_noise: float,
-    ) -> np.ndarray:
-        p = self.persona
-        u = np.clip(p.gain * error + p.motor_noise * hand_noise, -1.0, 1.0)
-        u[np.abs(u) < p.dead_zone] = 0.0
-        u = self._corrupt(u, 2.0 * random_action - 1.0, lapsed, u_repeat, u_noise)
-        self._last_action = u.copy()
-        self.last_effort = float(np.abs(u).sum() * self.control_dt)
-        return u
-
-    def _slide(
-        self,
-        t: float,
-        error: np.ndarray,
-        hand_noise: np.ndarray,
-        random_action: np.ndarray,
-        lapsed: bool,
-        u_repeat: float,
-        u_noise: float,
-    ) -> np.ndarray:
-        p, dt, learner = self.persona, self.control_dt, self._learner
-        if not self._slider_hist.items:
-            self._slider_hist.add(t - dt, self._sliders.copy())
-        self._seen.add(t, self._perceived)
-        if not lapsed:
-            learner.update(t, dt, self._slider_hist, self._seen)
-        # Aim where the slider should be given what is seen now: the position whose effect is
-        # now visible, corrected by the error over the learnt slope. Aiming from that position,
-        # not the current one, keeps the user from winding up while the brush catches up.
-        k_seen = self._slider_hist.at(t - learner.lag)
-        hands_off = np.abs(p.gain * error) < p.dead_zone  # satisfied with that axis
-        if not lapsed:
-            self._doubt_limits(t, error, k_seen + error / learner.slope(), hands_off)
-        aim = np.clip(k_seen + error / learner.slope(), 0.0, 1.0)
-        step = np.clip(p.gain * (aim - self._sliders), -p.slider_speed, p.slider_speed) * dt
-        step = step + p.motor_noise * p.slider_speed * dt * hand_noise
-        step[hands_off] = 0.0
-        max_step = p.slider_speed * dt
-        step = self._corrupt(
-            step, max_step * (2.0 * random_action - 1.0), lapsed, u_repeat, u_noise
-        )
-        new = np.clip(self._sliders + step, 0.0, 1.0)
-        moved = new - self._sliders
-        self._last_action = moved.copy()
-        self._sliders = new
-        self._slider_hist.add(t, new.copy())
-        self.last_effort = float(np.abs(moved).sum())
-        return new.copy()
-
-    def _doubt_limits(
-        self, t: float, error: np.ndarray, raw_aim: np.ndarray, hands_off: np.ndarray
-    ) -> None:
+    def _doubt_limits(self, t: float, error: np.ndarray, raw_aim: np.ndarray) -> None:
         """Flip a slider's believed direction when pushing it to its end made things worse.
 
         Learning needs movement: a slider pinned at its end teaches nothing, so a user misled
@@ -371,19 +421,20 @@ class SimulatedUser:
         got accepts the end of the slider's range.
         """
         p = self.persona
+        hands_off = np.abs(error) <= p.error_threshold
         # an impression over a fraction of a second, and a margin beyond what noise alone
         # would show, so that a noisy eye does not talk itself out of the right direction
         blend = 1.0 - math.exp(-self.control_dt / 0.3)
         self._impression += blend * (np.abs(error) - self._impression)
-        tolerance = p.dead_zone / p.gain + 3.0 * p.perception_noise
-        near_end = 2.0 * p.slider_speed * self.control_dt  # motor noise jiggles it off the end
-        want = np.where(hands_off, 0.0, np.sign(raw_aim - self._sliders))
+        tolerance = p.error_threshold + 3.0 * p.perception_noise
+        near_end = 2.0 * p.slider_speed * self.control_dt
+        want = np.where(hands_off, 0.0, np.sign(raw_aim - self._x))
         for i in range(2):
             worse = self._impression[i]
             if want[i] != self._push_dir[i]:
                 self._push_dir[i], self._push_best[i] = want[i], worse
             self._push_best[i] = min(self._push_best[i], worse)
-            k = self._sliders[i]
+            k = self._x[i]
             pinned = (k >= 1.0 - near_end and raw_aim[i] > 1.0) or (
                 k <= near_end and raw_aim[i] < 0.0
             )
@@ -400,22 +451,26 @@ class SimulatedUser:
 
     # ---- introspection ----------------------------------------------------------------------
 
-    def slider_slopes(self) -> np.ndarray:
-        """The user's current belief of each slider's slope (normalised style per slider unit)."""
+    def slopes(self) -> np.ndarray:
+        """The user's current belief of each input's slope (normalised style per unit of x)."""
         return self._learner.slope()
 
+    slider_slopes = slopes
+
     def diagnostics(self) -> dict[str, float | list[float]]:
-        """Per-step internals worth a trace: what the user saw, lapses, corruptions, slopes."""
-        out: dict[str, float | list[float]] = {
+        """Per-step internals worth a trace: what the user saw and acted on, whether the hand
+        moved or began a correction, lapses, corruptions, effort, the learnt slopes."""
+        return {
             "user_perceived": [float(v) for v in self._perceived],
+            "user_request": [float(v) for v in self._request],
+            "user_moving": float(self.last_moving),
+            "user_correction": float(self.last_correction),
             "user_lapsed": float(self.last_corruption == "lapse"),
             "user_repeat": float(self.last_corruption == "repeat"),
             "user_noise": float(self.last_corruption == "noise"),
             "user_effort": self.last_effort,
+            "user_slopes": [float(v) for v in self._learner.slope()],
         }
-        if self.input_kind is InputKind.SLIDERS:
-            out["user_slider_slopes"] = [float(v) for v in self._learner.slope()]
-        return out
 
 
 __all__ = ["SLIDER_START", "SLOPE_GUESS", "SimulatedUser"]

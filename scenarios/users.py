@@ -182,7 +182,10 @@ def parse_user(
     if f.persona is not None:
         base = _in_file(source, "persona.base", load_persona, f.persona.base) \
             if f.persona.base is not None else None
-        persona = persona_from(f.persona, name, base)
+        try:
+            persona = persona_from(f.persona, name, base)
+        except ValueError as exc:
+            raise ConfigFileError(source, "persona.effective_delay_s", str(exc)) from None
     else:
         persona = _in_file(source, "user.persona", load_persona, f.user.persona)
 
