@@ -9,44 +9,93 @@ import numpy as np
 import pytest
 
 from acord_bench.errors import ConfigFileError
-from acord_bench.scenarios.intents import DotsIntent, StepsIntent, WideNarrowIntent
+from acord_bench.scenarios.intents import (
+    PATH,
+    TIME,
+    DotsIntent,
+    StepsIntent,
+    SweepIntent,
+    WideNarrowIntent,
+    preset_share,
+)
 from acord_bench.scenarios.styles import load_styles
 from acord_bench.scenarios.users import builtin_intents, load_intent
 
 STYLES = load_styles()
 
 
-def test_builtin_intents_over_time():
-    assert {"steady", "steps", "wide-narrow", "dots", "between"} <= set(builtin_intents())
+def test_builtin_intents_along_the_path():
+    assert {"steady", "steps", "wide-narrow", "dots", "between", "sweep", "late-change",
+            "return"} <= set(builtin_intents())
+    for name in builtin_intents():
+        assert load_intent(name).basis == PATH, name  # every built-in is tied to the path
     wn = load_intent("wide-narrow")
     assert isinstance(wn, WideNarrowIntent)
-    np.testing.assert_allclose(wn.at(0.0), STYLES.get("light-upright").as_array())
-    np.testing.assert_allclose(wn.at(wn.period / 2), STYLES.get("heavy-upright").as_array())
+    np.testing.assert_allclose(wn.at(0.0, 0.0), STYLES.get("light-upright").as_array())
+    np.testing.assert_allclose(wn.at(0.0, wn.period / 2), STYLES.get("heavy-upright").as_array())
     dots = load_intent("dots")
     assert isinstance(dots, DotsIntent)
-    assert dots.at(0.1)[0] == pytest.approx(STYLES.get("medium-upright").press)
-    assert dots.at(0.75 * dots.period)[0] == pytest.approx(-0.003)  # lifted off the paper
-    assert dots.at(dots.period + 0.1)[0] > 0  # and pressed again
+    assert dots.at(0.0, 0.02)[0] == pytest.approx(STYLES.get("medium-upright").press)
+    assert dots.at(0.0, 0.75 * dots.period)[0] == pytest.approx(-0.003)  # lifted off the paper
+    assert dots.at(0.0, dots.period + 0.02)[0] > 0  # and pressed again
     between = load_intent("between")
-    np.testing.assert_allclose(between.at(3.0), [0.0035, math.radians(15.0)])
+    np.testing.assert_allclose(between.at(3.0, 0.4), [0.0035, math.radians(15.0)])
     steps = load_intent("steps")
-    assert steps.change_times() == (4.0, 8.0, 12.0, 16.0)
-    np.testing.assert_allclose(steps.at(4.0), STYLES.get("heavy-upright").as_array())
-    np.testing.assert_allclose(steps.at(3.99), STYLES.get("medium-upright").as_array())
+    assert steps.change_points() == (0.25, 0.5, 0.75)
+    np.testing.assert_allclose(steps.at(0.0, 0.25), STYLES.get("heavy-upright").as_array())
+    np.testing.assert_allclose(steps.at(99.0, 0.249), STYLES.get("medium-upright").as_array())
+    sweep = load_intent("sweep")
+    assert isinstance(sweep, SweepIntent)
+    np.testing.assert_allclose(sweep.at(0.0, 0.3), [0.005, math.radians(15.0)])
+    ret = load_intent("return")
+    np.testing.assert_allclose(ret.at(0.0, 0.1), ret.at(0.0, 0.9))  # back where it began
+    assert not np.allclose(ret.at(0.0, 0.1), ret.at(0.0, 0.5))
+
+
+def test_a_path_based_request_depends_on_progress_only():
+    for name in ("steps", "sweep", "return", "dots", "wide-narrow"):
+        intent = load_intent(name)
+        for p in np.linspace(0.0, 1.0, 23):
+            np.testing.assert_array_equal(intent.at(0.0, p), intent.at(37.5, p))
+
+
+def test_time_based_intents_still_read_seconds(tmp_path: Path):
+    f = tmp_path / "timed.toml"
+    f.write_text('[intent]\nkind = "steps"\nsteps = [\n{ at_s = 0, style = "light-upright" },'
+                 ' { at_s = 3, press_mm = 4.5, pitch_deg = 12 }]\n')
+    timed = load_intent(f)
+    assert isinstance(timed, StepsIntent) and timed.basis == TIME
+    assert timed.points == (0.0, 3.0) and timed.presets == ("light-upright", None)
+    np.testing.assert_allclose(timed.at(3.0, 0.0), [0.0045, math.radians(12.0)])
+    np.testing.assert_allclose(timed.at(2.9, 0.99), STYLES.get("light-upright").as_array())
+    f.write_text('[intent]\nkind = "dots"\nstyle = "heavy-tilted"\nperiod_s = 2\n')
+    dots = load_intent(f)
+    assert isinstance(dots, DotsIntent) and dots.basis == TIME and dots.period == 2.0
+
+
+def test_defaults_mostly_want_styles_that_are_not_presets():
+    from acord_bench.scenarios.users import builtin_users, load_user
+
+    users = [load_user(n) for n in builtin_users()]
+    non_preset = [u.name for u in users if preset_share(u.intent, STYLES) < 0.5]
+    assert len(non_preset) >= len(users) / 2, non_preset
+    # and the simulated pilots of Reddy et al. are among them
+    assert any(u.persona.p_repeat == 0.8 for u in users if u.name in non_preset)
+    assert any(u.persona.p_noise == 0.15 for u in users if u.name in non_preset)
 
 
 def test_intent_files_read_every_kind_and_default(tmp_path: Path):
     f = tmp_path / "pulse.toml"
-    f.write_text('[intent]\nkind = "dots"\nstyle = "heavy-tilted"\nperiod_s = 2\n')
+    f.write_text('[intent]\nkind = "dots"\nstyle = "heavy-tilted"\nperiod = 0.25\n')
     dots = load_intent(f)
     assert isinstance(dots, DotsIntent) and dots.name == "pulse" and dots.description == ""
-    assert (dots.period, dots.lift_fraction, dots.lift) == (2.0, 0.5, 0.003)
+    assert (dots.period, dots.lift_fraction, dots.lift, dots.basis) == (0.25, 0.5, 0.003, PATH)
     assert isinstance(dots.period, float)
     f.write_text('[intent]\nkind = "steps"\nname = "two"\nsteps = [\n'
-                 '{ at_s = 0, style = "light-upright" }, { at_s = 3, style = "heavy-upright" }]\n')
+                 '{ at = 0, style = "light-upright" }, { at = 0.5, style = "heavy-upright" }]\n')
     steps = load_intent(f)
     assert isinstance(steps, StepsIntent) and steps.name == "two"
-    assert steps.times == (0.0, 3.0) and steps.presets == ("light-upright", "heavy-upright")
+    assert steps.points == (0.0, 0.5) and steps.presets == ("light-upright", "heavy-upright")
 
 
 @pytest.mark.parametrize(
@@ -72,6 +121,27 @@ def test_intent_files_read_every_kind_and_default(tmp_path: Path):
         ('kind = "steps"\nsteps = [{ at_s = 0, style = "light-upright" }, '
          '{ at_s = 0, style = "heavy-upright" }]\n', "intent.steps[1].at_s", "increase"),
         ('kind = "steps"\nsteps = [{ at_s = 0 }]\n', "intent.steps[0].style", "missing"),
+        ('kind = "steps"\nsteps = [{ style = "light-upright" }]\n', "intent.steps[0].at",
+         "neither"),
+        ('kind = "steps"\nsteps = [{ at = 0, at_s = 0, style = "light-upright" }]\n',
+         "intent.steps[0].at", "both"),
+        ('kind = "steps"\nsteps = [{ at = 0, style = "light-upright" }, '
+         '{ at_s = 4, style = "heavy-upright" }]\n', "intent.steps[1].at_s", "not both"),
+        ('kind = "steps"\nsteps = [{ at = 0, style = "light-upright" }, '
+         '{ at = 1.5, style = "heavy-upright" }]\n', "intent.steps[1].at", "between"),
+        ('kind = "steps"\nsteps = [{ at = 0, press_mm = 3 }]\n', "intent.steps[0].pitch_deg",
+         "missing"),
+        ('kind = "steps"\nsteps = [{ at = 0, press_mm = 30, pitch_deg = 3 }]\n',
+         "intent.steps[0].press_mm", "between"),
+        ('kind = "steps"\nsteps = [{ at = 0, style = "light-upright", pitch_deg = 3 }]\n',
+         "intent.steps[0].style", "not both"),
+        ('kind = "sweep"\nkeys = [{ at = 0.2, press_mm = 3, pitch_deg = 3 }]\n',
+         "intent.keys[0].at", "start"),
+        ('kind = "sweep"\nkeys = []\n', "intent.keys", "must be a list like"),
+        ('kind = "dots"\nstyle = "light-upright"\n', "intent.period", "missing"),
+        ('kind = "dots"\nstyle = "light-upright"\nperiod = 0.2\nperiod_s = 2\n',
+         "intent.period_s", "not both"),
+        ('kind = "dots"\nstyle = "light-upright"\nperiod = 2\n', "intent.period", "between"),
     ],
 )
 def test_malformed_intent_files_name_the_file_and_field(

@@ -1,15 +1,19 @@
-"""The simulated user against fake plants (no robot): closed loops, persona effects, menus."""
+"""The simulated user against fake plants (no robot): what it sees, how the McRuer
+intermittent operator moves, persona effects, effort counts, menus, determinism."""
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import inspect
 
 import numpy as np
 import pytest
 
 from acord_bench.errors import UnknownNameError
 from acord_bench.scenarios.intents import SteadyIntent, StepsIntent
+from acord_bench.scenarios.paint import BrushParams
+from acord_bench.scenarios.perception import Seen
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.simulated_user import SimulatedUser
 from acord_bench.scenarios.styles import StyleSpace, load_styles
@@ -17,6 +21,10 @@ from acord_bench.scenarios.users import load_intent, load_persona, load_user, ma
 
 DT = 0.05
 STYLES = load_styles()
+BRUSH = BrushParams()
+#: the joystick plant's normalised style units per second at full deflection (press, pitch),
+#: as shared autonomy's alpha = 0.5 blend gives at the default action scale
+RATE = np.array([1.0, 0.43])
 
 
 def ideal(persona: Persona) -> Persona:
@@ -31,10 +39,17 @@ def user(persona: str | Persona, intent: str, styles: StyleSpace = STYLES) -> Si
     return SimulatedUser(p, load_intent(intent), styles)
 
 
+def view(t: float, progress: float, style: np.ndarray) -> Seen:
+    """What a person sees of a brush at normalised ``style``: the stroke's width, or the gap."""
+    press, pitch = STYLES.denormalise(style)
+    width = BRUSH.width(press) if press > 0 else 0.0
+    return Seen(t, progress, width, max(0.0, -press), pitch)
+
+
 class JoystickPlant:
     """Integrates the stick into the style: achieved += rate * input * dt (normalised units)."""
 
-    def __init__(self, start: np.ndarray, rate: float = 1.0) -> None:
+    def __init__(self, start: np.ndarray, rate: np.ndarray = RATE) -> None:
         self.style, self.rate = np.asarray(start, dtype=float).copy(), rate
 
     def step(self, u: np.ndarray) -> None:
@@ -59,50 +74,159 @@ class SliderPlant:
         self.style = self.style + (goal - self.style) * DT / self.tau
 
 
+def progress_at(t: float, speed: float = 1 / 16, settle: float = 1.0) -> float:
+    """The path fraction painted at ``t``: still for ``settle`` s, then ``speed`` per second."""
+    return float(np.clip((t - settle) * speed, 0.0, 1.0))
+
+
 def run(
     u: SimulatedUser,
     plant: JoystickPlant | SliderPlant,
     kind: str,
     seconds: float,
     seed: int = 0,
-    reset: bool = True,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Times, achieved minus intended (normalised), and inputs, per step."""
-    if reset:
-        u.reset(seed, kind, DT)
-    ts, errs, inputs = [], [], []
+    speed: float = 1 / 16,
+) -> dict[str, np.ndarray]:
+    """Per step: t, progress, achieved - intended (normalised), input, moving, correction."""
+    u.reset(seed, kind, DT)
+    rows: dict[str, list] = {k: [] for k in ("t", "progress", "err", "input", "moving",
+                                            "correction", "request")}
     for i in range(round(seconds / DT)):
         t = i * DT
-        inp = u.act_on(t, STYLES.denormalise(plant.style))
+        prog = progress_at(t, speed)
+        want = u.intended_normalised(t, prog)
+        inp = u.act(view(t, prog, plant.style))
         assert inp is not None
-        errs.append(plant.style - u.intended_normalised(t))
-        inputs.append(inp)
-        ts.append(t)
+        d = u.diagnostics()
+        for key, value in (("t", t), ("progress", prog), ("err", plant.style - want),
+                           ("input", inp), ("moving", d["user_moving"]),
+                           ("correction", d["user_correction"]),
+                           ("request", d["user_request"])):
+            rows[key].append(value)
         plant.step(inp)
-    return np.array(ts), np.array(errs), np.array(inputs)
+    return {k: np.array(v) for k, v in rows.items()}
 
 
-# ---- closed loops ----------------------------------------------------------------------------
+def onsets(moving: np.ndarray) -> np.ndarray:
+    """Indices where the hand starts to move after being still."""
+    m = moving.astype(bool)
+    return np.flatnonzero(m & ~np.concatenate([[False], m[:-1]]))
+
+
+# ---- what the user sees ----------------------------------------------------------------------
+
+
+def test_the_user_gets_only_what_a_person_sees():
+    assert list(inspect.signature(SimulatedUser.act).parameters) == ["self", "seen"]
+    u = user("careful", "steady")
+    # press read back from the stroke's width through the width law; pitch as seen
+    press = 0.0042
+    got = u.perceive(Seen(0.0, 0.0, BRUSH.width(press), 0.0, 0.3))
+    np.testing.assert_allclose(got, [press, 0.3], rtol=1e-9)
+    # a lifted brush is seen as lifted: press = -lift
+    np.testing.assert_allclose(u.perceive(Seen(0.0, 0.0, 0.0, 0.003, 0.1)), [-0.003, 0.1])
+
+
+def test_perception_delay_shows_in_what_the_user_sees():
+    persona = dataclasses.replace(ideal(load_persona("careful")), perception_delay=0.5,
+                                  effective_delay=0.6)
+    u = user(persona, "steady")
+    u.reset(0, "joystick", DT)
+    for i in range(30):
+        t = i * DT
+        u.act(view(t, 0.0, np.array([0.1 + 0.01 * i, 0.0])))
+        seen = u.diagnostics()["user_perceived"]
+        assert isinstance(seen, list)
+        j = max(0, i - 10)  # 0.5 s at 0.05 s a step
+        assert seen[0] == pytest.approx(0.1 + 0.01 * j, abs=1e-6)
+
+
+# ---- the intermittent McRuer operator --------------------------------------------------------
 
 
 @pytest.mark.parametrize("start", [(0.1, 0.0), (0.9, 0.9)])
 def test_joystick_drives_style_to_intent(start: tuple[float, float]):
     u = user(ideal(load_persona("careful")), "between")
-    ts, err, inp = run(u, JoystickPlant(np.array(start)), "joystick", 6.0)
-    assert np.abs(inp).max() <= 1.0
-    assert np.abs(err[ts >= 3.0]).max() < 0.04  # within the dead zone's tolerance of gain
-    assert np.abs(err[0]).max() > 0.3
+    r = run(u, JoystickPlant(np.array(start)), "joystick", 8.0)
+    assert np.abs(r["input"]).max() <= 1.0
+    assert np.abs(r["err"][r["t"] >= 5.0]).max() < 0.05  # within the trigger threshold or so
+    assert np.abs(r["err"][0]).max() > 0.3
+
+
+def test_corrections_come_in_bursts_with_pauses_and_a_refractory_period():
+    persona = ideal(load_persona("careful"))
+    u = user(persona, "steps")
+    intent = u.intent
+    assert isinstance(intent, StepsIntent)
+    r = run(u, JoystickPlant(STYLES.normalise(intent.value(0.0))), "joystick", 18.0)
+    moving = r["moving"].astype(bool)
+    assert 0.1 < moving.mean() < 0.6  # moves for part of the time, rests for the rest
+    starts = onsets(r["moving"])
+    assert len(starts) >= 4  # at least one burst per change of request
+    # between bursts the hand is still for more than a step
+    gaps = [np.flatnonzero(~moving[a:])[0] for a in starts if (~moving[a:]).any()]
+    assert all(g >= 2 for g in gaps)
+    # submovements begin at least the refractory period apart
+    begun = r["t"][r["correction"] > 0]
+    assert np.diff(begun).min() >= persona.refractory - 1e-9
+    assert u.corrections == int(r["correction"].sum()) == len(begun)
+
+
+def test_a_step_is_followed_with_some_overshoot_and_settles():
+    persona = ideal(load_persona("careful"))
+    u = user(persona, "steps")
+    intent = u.intent
+    assert isinstance(intent, StepsIntent)
+    r = run(u, JoystickPlant(STYLES.normalise(intent.value(0.0))), "joystick", 18.0)
+    change = 1.0 + 0.25 * 16.0  # progress 0.25 at 40 mm/s-like speed 1/16 per s after 1 s
+    after = (r["t"] > change) & (r["t"] < change + 3.0)
+    # press rises 0.3 (medium -> heavy): err goes from -0.3 through 0 to a positive overshoot
+    assert r["err"][after, 0].max() > 0.01
+    settled = (r["t"] > change + 2.5) & (r["t"] < change + 4.0)
+    assert np.abs(r["err"][settled]).max() < 0.05
+
+
+def test_the_request_is_acted_on_after_the_reaction_time():
+    persona = ideal(load_persona("careful"))
+    u = user(persona, "steps")
+    intent = u.intent
+    assert isinstance(intent, StepsIntent)
+    r = run(u, JoystickPlant(STYLES.normalise(intent.value(0.0))), "joystick", 7.5)
+    change = 1.0 + 0.25 * 16.0
+    before = r["t"] < change
+    assert np.abs(r["input"][before]).max() == 0.0  # on the intent: hands off
+    moving = r["t"][(r["t"] >= change) & r["moving"].astype(bool)]
+    assert moving[0] == pytest.approx(change + persona.reaction_time, abs=DT + 1e-9)
+
+
+def test_path_based_requests_meet_the_user_at_the_same_place_whatever_the_speed():
+    u = user(ideal(load_persona("careful")), "return")
+    slow = run(u, JoystickPlant(np.array([0.3, 0.2])), "joystick", 30.0, speed=1 / 24)
+    fast = run(u, JoystickPlant(np.array([0.3, 0.2])), "joystick", 15.0, speed=1 / 10)
+    for p in (0.2, 0.5, 0.9):
+        i, j = np.argmax(slow["progress"] >= p), np.argmax(fast["progress"] >= p)
+        np.testing.assert_allclose(
+            u.intended_normalised(slow["t"][i], slow["progress"][i]),
+            u.intended_normalised(fast["t"][j], fast["progress"][j]))
+    # the change at 0.35 of the path is acted on when the brush passed 0.35 a reaction time ago
+    for r, speed in ((slow, 1 / 24), (fast, 1 / 10)):
+        jump = np.flatnonzero(np.abs(np.diff(r["request"][:, 0])) > 0.1)[0] + 1
+        passed = 1.0 + 0.35 / speed
+        assert r["t"][jump] == pytest.approx(passed + 0.4, abs=DT + 1e-9)
 
 
 @pytest.mark.parametrize("slope", [(0.8, 0.9), (-0.8, -0.9), (1.2, -0.7)])
 def test_sliders_drive_style_to_intent_without_knowing_the_map(slope: tuple[float, float]):
     u = user(ideal(load_persona("careful")), "between")
-    ts, err, k = run(u, SliderPlant(np.array([0.5, 0.5]), slope), "sliders", 10.0)
+    r = run(u, SliderPlant(np.array([0.5, 0.5]), slope), "sliders", 14.0)
+    k = r["input"]
     assert ((k >= 0.0) & (k <= 1.0)).all()
     np.testing.assert_allclose(k[0], 0.5, atol=0.05)  # starts from the neutral guess
-    assert np.abs(err[ts >= 5.0]).max() < 0.05
+    assert np.abs(r["err"][r["t"] >= 8.0]).max() < 0.06
     # the user has found each slider's direction
     assert (np.sign(u.slider_slopes()) == np.sign(slope)).all()
+    # sliders too are moved in bursts, and stay put in between
+    assert r["moving"].mean() < 0.9 and len(onsets(r["moving"])) >= 1
 
 
 def test_sliders_recover_from_a_misleading_start():
@@ -111,139 +235,103 @@ def test_sliders_recover_from_a_misleading_start():
     # then only makes things worse, and the user tries the other way.
     u = user(ideal(load_persona("careful")), "between")
     plant = SliderPlant(np.array([0.5, 0.0]), (-0.8, -0.8), tau=0.6)
-    ts, err, _ = run(u, plant, "sliders", 12.0)
-    assert np.abs(err[ts >= 8.0]).max() < 0.05
+    r = run(u, plant, "sliders", 16.0)
+    assert np.abs(r["err"][r["t"] >= 11.0]).max() < 0.06
     assert (u.slider_slopes() < 0).all()
 
 
-def test_sliders_follow_steps_with_a_decreasing_map():
+def test_sliders_follow_path_based_steps_with_a_decreasing_map():
     u = user(ideal(load_persona("careful")), "steps")
-    ts, err, _ = run(u, SliderPlant(np.array([0.5, 0.0]), (-0.9, -0.9)), "sliders", 16.0)
-    for change in (4.0, 8.0, 12.0):  # settled again before the next change
-        settled = (ts > change + 3.0) & (ts < change + 4.0)
-        assert np.abs(err[settled]).max() < 0.06, change
-
-
-def test_step_is_followed_after_the_reaction_time():
-    persona = ideal(load_persona("careful"))
-    u = user(persona, "steps")
-    intent = u.intent
-    assert isinstance(intent, StepsIntent)
-    plant = JoystickPlant(STYLES.normalise(intent.at(0.0)))
-    ts, err, inp = run(u, plant, "joystick", 7.5)
-    before = ts < 4.0
-    assert np.abs(inp[before]).max() == 0.0  # on the intent: hands off
-    moving = ts[(ts >= 4.0) & (np.abs(inp).max(axis=1) > 0.0)]
-    assert moving[0] == pytest.approx(4.0 + persona.reaction_time, abs=DT + 1e-9)
-    assert np.abs(err[ts >= 7.0]).max() < 0.04  # followed within about 3 s
-
-
-def test_dead_zone_leaves_small_errors_alone():
-    persona = dataclasses.replace(ideal(load_persona("careful")), dead_zone=0.2)
-    u = user(persona, "steady")
-    target = STYLES.normalise(u.intended(0.0))
-    _, _, inp = run(u, JoystickPlant(target + np.array([0.08, -0.08])), "joystick", 1.0)
-    assert np.abs(inp).max() == 0.0  # gain 2 x 0.08 = 0.16 < dead zone
+    r = run(u, SliderPlant(np.array([0.5, 0.0]), (-0.9, -0.9)), "sliders", 17.0)
+    for p in (0.25, 0.5, 0.75):  # settled again before the next change
+        change = 1.0 + 16.0 * p
+        settled = (r["t"] > change + 3.0) & (r["t"] < change + 4.0)
+        assert np.abs(r["err"][settled]).max() < 0.07, p
 
 
 # ---- persona effects -------------------------------------------------------------------------
 
 
-def test_laggy_pilot_repeats_its_last_action():
-    u = user("laggy-pilot", "wide-narrow")
-    u.reset(0, "joystick", DT)
-    flags = []
-    repeated_exactly = []
-    plant = JoystickPlant(np.array([0.2, 0.0]))
-    prev = None
-    for i in range(600):
-        t = i * DT
-        a = u.act_on(t, STYLES.denormalise(plant.style))
+def drive(u: SimulatedUser, kind: str, steps: int, seed: int, start=(0.2, 0.0)):
+    u.reset(seed, kind, DT)
+    plant = JoystickPlant(np.array(start))
+    out = []
+    for i in range(steps):
+        t = (i % 400) * DT
+        a = u.act(view(t, progress_at(t), plant.style))
         assert a is not None
-        flags.append(u.last_corruption == "repeat")
-        if u.last_corruption == "repeat":
-            repeated_exactly.append(prev is not None and np.array_equal(a, prev))
-        prev = a
+        out.append((a, u.last_corruption))
         plant.step(a)
+        plant.style = np.clip(plant.style, -0.3, 1.3)
+    return out
+
+
+def test_laggy_pilot_repeats_its_last_action():
+    u = user("laggy-pilot", "sweep")
+    out = drive(u, "joystick", 600, 0)
+    flags = [c == "repeat" for _, c in out]
     assert np.mean(flags) == pytest.approx(0.8, abs=0.1)
-    assert all(repeated_exactly)
+    assert all(np.array_equal(out[i][0], out[i - 1][0]) for i in range(1, 600) if flags[i])
 
 
 def test_noisy_pilot_replaces_some_actions_at_random():
     u = user("noisy-pilot", "steps")
-    u.reset(3, "joystick", DT)
-    plant = JoystickPlant(np.array([0.5, 0.0]))
-    noisy, attending, random_values = 0, 0, []
-    for i in range(1200):
-        a = u.act_on((i % 400) * DT, STYLES.denormalise(plant.style))
-        assert a is not None
-        if u.last_corruption != "lapse":
-            attending += 1
-        if u.last_corruption == "noise":
-            noisy += 1
-            random_values.append(a)
-        plant.step(a)
-        plant.style = np.clip(plant.style, -0.5, 1.5)
-    assert noisy / attending == pytest.approx(0.15, abs=0.04)
-    vals = np.array(random_values)
-    assert vals.min() >= -1.0 and vals.max() <= 1.0
-    assert np.abs(vals).mean() == pytest.approx(0.5, abs=0.1)  # uniform on [-1, 1]
+    out = drive(u, "joystick", 1200, 3, start=(0.5, 0.0))
+    attending = [c for _, c in out if c != "lapse"]
+    noisy = np.array([a for a, c in out if c == "noise"])
+    assert len(noisy) / len(attending) == pytest.approx(0.15, abs=0.04)
+    assert noisy.min() >= -1.0 and noisy.max() <= 1.0
+    assert np.abs(noisy).mean() == pytest.approx(0.5, abs=0.1)  # uniform on [-1, 1]
 
 
 def test_lapses_release_the_joystick_and_leave_sliders_alone():
     persona = dataclasses.replace(load_persona("careful"), lapse_rate=1.0, lapse_duration=0.5)
-    u = user(persona, "wide-narrow")
-    u.reset(1, "joystick", DT)
-    plant = JoystickPlant(np.array([0.0, 0.5]))
-    lapsed = []
-    for i in range(200):
-        a = u.act_on(i * DT, STYLES.denormalise(plant.style))
-        assert a is not None
-        if u.last_corruption == "lapse":
-            lapsed.append(a)
-        plant.step(a)
-    # a lapse a second, half a second each: about a third of the time
-    assert 0.15 < len(lapsed) / 200 < 0.55
+    u = user(persona, "sweep")
+    out = drive(u, "joystick", 200, 1, start=(0.0, 0.5))
+    lapsed = [a for a, c in out if c == "lapse"]
+    assert 0.15 < len(lapsed) / 200 < 0.55  # a lapse a second, half a second each
     assert np.abs(np.array(lapsed)).max() == 0.0
 
     u.reset(1, "sliders", DT)
     splant = SliderPlant(np.array([0.0, 0.5]), (1.0, 1.0))
     prev = np.full(2, 0.5)
     for i in range(200):
-        k = u.act(i * DT, STYLES.denormalise(splant.style))
+        t = i * DT
+        k = u.act(view(t, progress_at(t), splant.style))
         assert k is not None
         if u.last_corruption == "lapse":
             np.testing.assert_array_equal(k, prev)
-            assert u.last_effort == 0.0
+            assert u.last_effort == 0.0 and not u.last_moving
         prev = k
         splant.step(k)
 
 
-def test_perception_delay_shows_in_what_the_user_sees():
-    persona = dataclasses.replace(ideal(load_persona("careful")), perception_delay=0.5)
-    u = user(persona, "steady")
-    u.reset(0, "joystick", DT)
-    for i in range(30):
-        t = i * DT
-        u.act(t, np.array([0.001 * i, 0.0]))
-        seen = u.diagnostics()["user_perceived"]
-        assert isinstance(seen, list)
-        j = max(0, i - 10)  # 0.5 s at 0.05 s a step
-        assert seen[0] == pytest.approx(STYLES.normalise(np.array([0.001 * j, 0.0]))[0])
+# ---- effort ----------------------------------------------------------------------------------
 
 
-def test_effort_accounting():
-    u = user("careful", "between")
-    _, _, inp = run(u, JoystickPlant(np.array([0.1, 0.1])), "joystick", 3.0)
+def test_effort_moving_steps_and_corrections():
+    u = user("careful", "return")
+    r = run(u, JoystickPlant(np.array([0.1, 0.1])), "joystick", 12.0)
+    inp = r["input"]
     assert u.effort == pytest.approx(np.abs(inp).sum() * DT)
     assert u.last_effort == pytest.approx(np.abs(inp[-1]).sum() * DT)
+    deflected = (np.abs(inp) >= u.persona.dead_zone).any(axis=1)
+    assert u.moving_steps == int(deflected.sum()) == int(r["moving"].sum())
+    assert u.corrections == int(r["correction"].sum()) >= len(onsets(r["moving"])) >= 3
 
-    _, _, k = run(u, SliderPlant(np.array([0.5, 0.5]), (1.0, 1.0)), "sliders", 3.0)
-    moves = np.abs(np.diff(np.vstack([[0.5, 0.5], k]), axis=0)).sum()
-    assert u.effort == pytest.approx(moves)
+    r = run(u, SliderPlant(np.array([0.5, 0.5]), (1.0, 1.0)), "sliders", 12.0)
+    k = r["input"]
+    moves = np.abs(np.diff(np.vstack([[0.5, 0.5], k]), axis=0))
+    assert u.effort == pytest.approx(moves.sum())
+    assert u.moving_steps == int((moves.sum(axis=1) > 1e-12).sum())
+    assert u.corrections == int(r["correction"].sum()) >= 3
 
+    u.reset(0, "menu", DT)
+    u.choose(list(STYLES.presets))
+    assert u.act(view(0.0, 0.0, np.zeros(2))) is None
+    assert (u.effort, u.moving_steps, u.corrections) == (0.0, 0, 1)  # a menu pick is one
     u.reset(0, "none", DT)
-    assert u.act(0.0, np.zeros(2)) is None and u.effort == 0.0
+    assert u.act(view(0.0, 0.0, np.zeros(2))) is None and u.corrections == 0
 
 
 def test_same_seed_same_inputs_different_seed_different_inputs():
@@ -251,12 +339,15 @@ def test_same_seed_same_inputs_different_seed_different_inputs():
         ("joystick", lambda: JoystickPlant(np.array([0.3, 0.3]))),
         ("sliders", lambda: SliderPlant(np.array([0.3, 0.3]), (-1.0, 1.0))),
     ):
-        u = make_user(load_user("noisy-steps"))
-        a = run(u, plant_of(), kind, 5.0, seed=11)[2]
-        b = run(u, plant_of(), kind, 5.0, seed=11)[2]
-        c = run(u, plant_of(), kind, 5.0, seed=12)[2]
+        u = make_user(load_user("noisy-sweep"))
+        a = run(u, plant_of(), kind, 8.0, seed=11)["input"]
+        b = run(u, plant_of(), kind, 8.0, seed=11)["input"]
+        c = run(u, plant_of(), kind, 8.0, seed=12)["input"]
         np.testing.assert_array_equal(a, b)
         assert not np.array_equal(a, c)
+
+
+# ---- menus -----------------------------------------------------------------------------------
 
 
 def test_menu_picks_the_intended_preset():
@@ -266,7 +357,6 @@ def test_menu_picks_the_intended_preset():
         for seed in range(5):
             u.reset(seed, "menu", DT)
             assert STYLES.presets[u.choose(list(STYLES.presets))] == preset
-            assert u.act(0.0, np.zeros(2)) is None
     # a step intent is chosen by its first style
     u = make_user(load_user("steps"))
     u.reset(0, "menu", DT)
@@ -293,7 +383,7 @@ def test_input_kind_accepts_the_enum_value_and_rejects_unknown_kinds():
 
     u = user("careful", "steady")
     u.reset(0, Kind.JOYSTICK, DT)
-    out = u.act(0.0, np.array([0.0, 0.0]))
+    out = u.act(view(0.0, 0.0, np.array([0.5, 0.0])))
     assert out is not None and out.shape == (2,)
     with pytest.raises(UnknownNameError, match="joystick"):
         u.reset(0, "joystik", DT)

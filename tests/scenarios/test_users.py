@@ -28,19 +28,24 @@ def test_builtin_users_load_and_pair_personas_with_intents():
     assert set(names) == {
         "steady",
         "steps",
-        "wide-narrow",
         "dots",
         "between",
-        "noisy-steps",
-        "laggy-steps",
+        "sweep",
+        "late-change",
+        "return",
+        "noisy-sweep",
+        "laggy-return",
     }
     assert {"careful", "noisy-pilot", "laggy-pilot"} <= set(builtin_personas())
     for name in names:
         spec = load_user(name)
         assert spec.name == name and spec.description
         assert make_user(spec, STYLES).name == name
-    assert load_user("noisy-steps").persona.p_noise == 0.15
-    assert load_user("laggy-steps").persona.p_repeat == 0.8
+    assert load_user("noisy-sweep").persona.p_noise == 0.15
+    assert load_user("laggy-return").persona.p_repeat == 0.8
+    # the calibration persona (shared autonomy's fit) is no leaderboard user's
+    assert "calibration" in builtin_personas()
+    assert all(load_user(n).persona.name != "calibration" for n in names)
 
 
 # ---- files -----------------------------------------------------------------------------------
@@ -64,19 +69,20 @@ def test_user_file_with_inline_persona_and_intent(tmp_path: Path):
     spec = load_user(f)
     assert isinstance(spec, UserSpec) and spec.name == "shaky"
     assert spec.persona.motor_noise == 0.2
-    assert spec.persona.gain == load_persona("careful").gain
+    assert spec.persona.crossover == load_persona("careful").crossover
     np.testing.assert_allclose(spec.intent.at(3.0), STYLES.get("heavy-upright").as_array())
+    assert spec.intent.basis == "time"
 
 
 def test_user_file_with_intent_file_beside_it(tmp_path: Path):
     (tmp_path / "swell.toml").write_text(
         '[intent]\nkind = "wide-narrow"\nnarrow = "light-tilted"\nwide = "heavy-tilted"\n'
-        'period_s = 2\nwaveform = "square"\n'
+        'period = 0.5\nwaveform = "square"\n'
     )
     (tmp_path / "u.toml").write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n')
     spec = load_user(str(tmp_path / "u.toml"))
     assert spec.name == "u" and spec.intent.name == "swell"
-    assert spec.intent.at(1.5)[0] == pytest.approx(0.008)
+    assert spec.intent.at(0.0, 0.3)[0] == pytest.approx(0.008)
 
 
 @pytest.mark.parametrize(
@@ -86,7 +92,12 @@ def test_user_file_with_intent_file_beside_it(tmp_path: Path):
         ('[user]\nintent = "steps"\n', "user.persona", "missing"),
         ('[user]\npersona = "careful"\nintent = "steps"\ncolour = 1\n', "user.colour", "unknown"),
         ('[user]\nintent = "steps"\n[persona]\np_repeat = 1.5\n', "persona.p_repeat", "between"),
-        ('[user]\nintent = "steps"\n[persona]\ngain = "high"\n', "persona.gain", "number"),
+        ('[user]\nintent = "steps"\n[persona]\ncrossover_rad_s = "high"\n',
+         "persona.crossover_rad_s", "number"),
+        ('[user]\nintent = "steps"\n[persona]\ngain = 2\n', "persona.gain",
+         "did you mean 'crossover_rad_s'"),
+        ('[user]\nintent = "steps"\n[persona]\neffective_delay_s = 0.05\n',
+         "persona.effective_delay_s", "cannot be shorter"),
         (
             '[user]\npersona = "careful"\n[intent]\nkind = "steady"\nstyle = "medium-uprigt"\n',
             "intent.style",
@@ -113,15 +124,15 @@ def test_user_file_with_intent_file_beside_it(tmp_path: Path):
         ),
         (
             '[user]\npersona = "careful"\n[intent]\nkind = "dots"\nstyle = "light-upright"\n',
-            "intent.period_s",
+            "intent.period",
             "missing",
         ),
         (
-            '[user]\npersona = "careful"\nintent = "steps"\n[persona]\ngain = 1\n',
+            '[user]\npersona = "careful"\nintent = "steps"\n[persona]\nrefractory_s = 1\n',
             "persona",
             "either",
         ),
-         ('[persona]\ngain = 1\n', "user", "missing"),
+        ('[persona]\nrefractory_s = 1\n', "user", "missing"),
         ('[user]\npersona = "careful"\nintent = "steps"\n[colour]\n', "colour", "unknown table"),
         ('[user]\npersona = "careful"\nintent = "stesp"\n', "user.intent", "'steps'"),
         ('[user]\npersona = "careful"\nintent = "absent.toml"\n', "user.intent", "no such"),
