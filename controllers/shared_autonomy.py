@@ -25,6 +25,8 @@ from acord_bench.controllers.tracer import ScriptedTracer
 # Javdani's translation constants were per metre of end-effector travel; one normalised style
 # unit counts as this many metres when they are carried over (see the docs for why 0.5).
 JAVDANI_METRES_PER_UNIT = 0.5
+# ada_assistance_policy's HuberAssistancePolicy (translation, "assistance always on").
+JAVDANI_SLOPE, JAVDANI_SWITCH_M, JAVDANI_CONSTANT = 2.25, 0.07, 0.2
 
 
 def huber(d: np.ndarray, delta: float) -> np.ndarray:
@@ -44,19 +46,24 @@ def huber_integral(d: np.ndarray, delta: float) -> np.ndarray:
 class SharedAutonomyController(Controller):
     """Goal-inferring assistance toward the six preset styles, blended with the user's joystick.
 
-    Constructor arguments (costs are per ``reference_dt`` step, distances in normalised style
-    units):
+    Constructor arguments (cost rates per second, distances in metres-equivalent: one normalised
+    style unit counts as ``JAVDANI_METRES_PER_UNIT`` m):
 
     - ``alpha``: the user's share of the style command (1: pure joystick, 0: pure assistance).
     - ``speed``: the tracer's x-y speed (m/s).
     - ``switch_rate``: the transition model's rate (1/s) at which a user changes goal.
-    - ``cost_slope``, ``cost_switch``, ``cost_constant``: the Huber state cost
-      ``cost_constant + cost_slope * huber(d, cost_switch)`` per ``reference_dt``.
-    - ``reference_dt``: the step the costs are quoted for (Javdani's 0.1 s).
+    - ``cost_slope``, ``cost_switch`` (m), ``cost_constant``: Javdani's Huber constants, as
+      published (2.25, 0.07, 0.2), on distances in metres-equivalent.
+    - ``reference_dt``: Javdani's ACTION_APPLY_TIME (0.1 s); kept for the record: the costs
+      are rates, applied over the actual control step.
     - ``belief_cap``: the most probability any goal may hold.
     - ``assist_gain``: the assistance's approach rate toward a goal (1/s in normalised units).
-    - ``user_speed``: the share of full joystick speed at which the modelled user approaches
-      a goal; the cost-to-go counts time at this pace.
+
+    The costs are Javdani's (``ada_assistance_policy``'s ``HuberAssistancePolicy``): the value
+    ``V_g = kappa d + m huber_delta(d)`` and the step cost ``dt (kappa + m min(d / delta, 1))``
+    (its derivative, so the cost-to-go counts one distance unit per second), distances in
+    metres-equivalent (``JAVDANI_METRES_PER_UNIT``). There is no user-speed parameter: the
+    user model is Javdani's, not the simulated users' (which this module does not import).
     """
 
     name = "shared_autonomy"
@@ -68,13 +75,12 @@ class SharedAutonomyController(Controller):
         alpha: float = 0.5,
         speed: float = 0.04,
         switch_rate: float = 0.1,
-        cost_slope: float = 2.25 * JAVDANI_METRES_PER_UNIT,
-        cost_switch: float = 0.07 / JAVDANI_METRES_PER_UNIT,
-        cost_constant: float = 0.2,
+        cost_slope: float = JAVDANI_SLOPE,
+        cost_switch: float = JAVDANI_SWITCH_M,
+        cost_constant: float = JAVDANI_CONSTANT,
         reference_dt: float = 0.1,
         belief_cap: float = 0.99,
         assist_gain: float = 4.0,
-        user_speed: float = 0.3,
     ) -> None:
         super().__init__()
         if not 0.0 <= alpha <= 1.0:
@@ -83,9 +89,8 @@ class SharedAutonomyController(Controller):
             raise ValueError(f"belief_cap must lie in (0, 1], got {belief_cap}")
         if min(switch_rate, cost_slope, cost_constant) < 0.0:
             raise ValueError("switch_rate, cost_slope and cost_constant must be >= 0")
-        if min(cost_switch, reference_dt, assist_gain, speed, user_speed) <= 0.0:
-            raise ValueError("cost_switch, reference_dt, assist_gain, speed and user_speed "
-                             "must be > 0")
+        if min(cost_switch, reference_dt, assist_gain, speed) <= 0.0:
+            raise ValueError("cost_switch, reference_dt, assist_gain and speed must be > 0")
         self.alpha = float(alpha)
         self.speed = float(speed)
         self.switch_rate = float(switch_rate)
@@ -95,7 +100,6 @@ class SharedAutonomyController(Controller):
         self.reference_dt = float(reference_dt)
         self.belief_cap = float(belief_cap)
         self.assist_gain = float(assist_gain)
-        self.user_speed = float(user_speed)
         self._tracer: ScriptedTracer | None = None
         self._goals = np.zeros((0, 2))
         self._belief = np.zeros(0)
@@ -144,40 +148,30 @@ class SharedAutonomyController(Controller):
         pitch = float(obs[layout["pitch"]][0])
         return self.task.styles.normalise(np.array([press, pitch]))
 
-    def _max_speed_toward(self, direction: np.ndarray) -> np.ndarray:
-        """Fastest speed (units/s) along each unit ``direction`` that the joystick box allows."""
-        with np.errstate(divide="ignore"):
-            limits = self._unit_rate / np.abs(direction)
-        return np.min(limits, axis=-1)
+    def _metres(self, style: np.ndarray) -> np.ndarray:
+        """Distance (metres-equivalent) from ``style`` to each goal."""
+        return JAVDANI_METRES_PER_UNIT * np.linalg.norm(self._goals - style, axis=1)
 
     def state_cost(self, style: np.ndarray) -> np.ndarray:
-        """Cost per ``reference_dt`` of being at ``style`` for each goal (time plus error)."""
-        d = np.linalg.norm(self._goals - style, axis=1)
-        return self.cost_constant + self.cost_slope * huber(d, self.cost_switch)
+        """Javdani's cost rate (per second) at ``style`` for each goal: kappa + m min(d/delta, 1)."""
+        d = self._metres(style)
+        return self.cost_constant + self.cost_slope * np.minimum(d / self.cost_switch, 1.0)
 
     def value(self, style: np.ndarray) -> np.ndarray:
-        """Cost-to-go to each goal: run straight at the user's pace, paying the state cost.
-
-        Along the run the distance falls at speed ``w`` (``user_speed`` times the fastest the
-        joystick allows in that direction), so the accrued cost is
-        ``(cost_constant * d + cost_slope * integral_0^d huber) / (w * reference_dt)``.
-        """
-        offset = self._goals - style
-        d = np.linalg.norm(offset, axis=1)
-        safe = np.where(d > 1e-12, d, 1.0)
-        w = self.user_speed * self._max_speed_toward(offset / safe[:, None])
-        accrued = self.cost_constant * d + self.cost_slope * huber_integral(d, self.cost_switch)
-        return np.where(d > 1e-12, accrued / (w * self.reference_dt), 0.0)
+        """Javdani's cost-to-go: ``kappa d + m huber_delta(d)`` (the integral of the cost rate
+        over the distance, i.e. at a pace of one metre-equivalent per second)."""
+        d = self._metres(style)
+        return self.cost_constant * d + self.cost_slope * huber(d, self.cost_switch)
 
     def log_likelihood(self, style: np.ndarray, joystick: np.ndarray) -> np.ndarray:
-        """``-(Q_g(s, u) - V_g(s))`` of the user's command for each goal (MaxEnt IOC).
+        """``-(Q_g(s, u) - V_g(s))`` of the user's command for each goal (MaxEnt IOC), with
+        Javdani's ``Q_g(s, u) = dt c_g(s) + V_g(s + u dt)``.
 
-        The step's cost is charged where the command takes the style, so a still joystick
-        ("no change wanted") is evidence for the goals near the current style.
+        The step's cost is charged at the current style, so a still joystick ("no change
+        wanted") is evidence for the goals near it.
         """
         moved = style + joystick * self._unit_rate * self._dt
-        step = self.state_cost(moved) * (self._dt / self.reference_dt)
-        q = step + self.value(moved)
+        q = self._dt * self.state_cost(style) + self.value(moved)
         return -(q - self.value(style))
 
     def _cap(self, belief: np.ndarray) -> np.ndarray:

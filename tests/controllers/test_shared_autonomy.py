@@ -94,16 +94,71 @@ def test_belief_follows_a_switch_of_preset(first: int, second: int) -> None:
         SharedAutonomyController(), lambda t: first if t < switch else second, 12.0)
     assert beliefs[times < switch][-1, first] > 0.8
     after = times >= switch
-    assert first_time(times[after], beliefs[after, second] > 0.6) - switch < 3.0
+    # Javdani's published costs: within 4 s (a change of pitch, the slower axis, is the slowest)
+    assert first_time(times[after], beliefs[after, second] > 0.6) - switch < 4.0
     assert np.allclose(styles[-1], GOALS[second], atol=0.02)
 
 
-def test_a_gentle_user_is_not_trapped_by_the_assistance() -> None:
-    # A gain of 0.5 is a timid push (0.15 of full deflection 0.3 away from the goal).
-    times, beliefs, styles, _ = closed_loop(
-        SharedAutonomyController(), lambda t: 1 if t < 6.0 else 2, 16.0, gain=0.5)
-    assert beliefs[-1, 2] > 0.6
-    assert np.allclose(styles[-1], GOALS[2], atol=0.02)
+def test_the_user_model_is_not_shared_autonomys_likelihood() -> None:
+    """The simulated users are McRuer intermittent operators on what a person sees; shared
+    autonomy's likelihood is Javdani's MaxEnt cost. Different code, different parameters."""
+    import ast
+    import inspect
+
+    import acord_bench.controllers.shared_autonomy as sa_module
+    from acord_bench.scenarios.users import builtin_personas, load_persona
+
+    tree = ast.parse(inspect.getsource(sa_module))
+    imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    imported |= {a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                 for a in node.names}
+    assert not any("simulated_user" in m or "personas" in m or "scenarios.users" in m
+                   for m in imported if m)
+    sa = SharedAutonomyController()
+    assert not hasattr(sa, "user_speed")  # the old constant tuned on the old user is gone
+    assert (sa.cost_slope, sa.cost_switch, sa.cost_constant, sa.belief_cap) == (
+        2.25, 0.07, 0.2, 0.99)  # Javdani's published defaults
+    sa_constants = {sa.cost_slope, sa.cost_switch, sa.cost_constant, sa.switch_rate}
+    for name in builtin_personas():
+        p = load_persona(name)
+        assert not {p.crossover, p.correction_gain, p.error_threshold} & sa_constants
+
+
+def test_belief_follows_a_mcruer_intermittent_user_between_presets() -> None:
+    """SA's belief on the simulated (McRuer, intermittent, seeing only the stroke) user: still
+    follows a step from one preset to another within a few seconds."""
+    from acord_bench.scenarios.intents import StepsIntent
+    from acord_bench.scenarios.paint import BrushParams
+    from acord_bench.scenarios.perception import Seen
+    from acord_bench.scenarios.simulated_user import SimulatedUser
+    from acord_bench.scenarios.users import load_persona
+
+    brush = BrushParams()
+    medium, heavy = STYLES.get("medium-upright"), STYLES.get("heavy-upright")
+    intent = StepsIntent("step", "", basis="time", points=(0.0, 6.0),
+                         styles=((medium.press, medium.pitch), (heavy.press, heavy.pitch)))
+    for seed in range(3):
+        user = SimulatedUser(load_persona("careful"), intent, STYLES)
+        user.reset(seed, "joystick", DT)
+        controller = SharedAutonomyController()
+        controller.reset(make_task(), seed=0)
+        rates = style_rates_per_unit()
+        style = GOALS[1].copy()
+        times, beliefs = [], []
+        for i in range(round(14.0 / DT)):
+            t = i * DT
+            press, pitch = STYLES.denormalise(style)
+            seen = Seen(t, 0.0, brush.width(press) if press > 0 else 0.0, max(0.0, -press),
+                        pitch)
+            action = controller.act(make_obs(style), user.act(seen))
+            style = style + np.array([-action[2], action[3]]) * rates * DT
+            times.append(t)
+            beliefs.append(controller.belief)
+        times_a, beliefs_a = np.array(times), np.array(beliefs)
+        assert beliefs_a[times_a < 6.0][-1, 1] > 0.6, seed  # medium-upright held
+        after = times_a >= 6.0
+        assert first_time(times_a[after], beliefs_a[after, 2] > 0.6) - 6.0 < 5.0, seed
+        assert abs(style[0] - GOALS[2][0]) < 0.05, seed
 
 
 def test_alpha_one_passes_the_user_command_exactly() -> None:
