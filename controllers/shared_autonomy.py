@@ -153,7 +153,7 @@ class SharedAutonomyController(Controller):
         return JAVDANI_METRES_PER_UNIT * np.linalg.norm(self._goals - style, axis=1)
 
     def state_cost(self, style: np.ndarray) -> np.ndarray:
-        """Javdani's cost rate (per second) at ``style`` for each goal: kappa + m min(d/delta, 1)."""
+        """Javdani's cost rate (per second) at ``style`` per goal: kappa + m min(d/delta, 1)."""
         d = self._metres(style)
         return self.cost_constant + self.cost_slope * np.minimum(d / self.cost_switch, 1.0)
 
