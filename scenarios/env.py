@@ -213,7 +213,9 @@ class PaintingEnv(gym.Env):
         self.reached[0] = True
         if self.reference_speed is not None:
             self.reference = self._make_reference(start_xy)
-            if len(self.reference) > self.max_steps:
+            # A scenario whose own step limit cannot hold the path is an error in the file;
+            # an explicit max_steps shorter than the path just truncates (short tests).
+            if self._max_steps_arg is None and len(self.reference) > self.max_steps:
                 raise ValueError(
                     f"scenario {self.scenario.name!r}: the reference path takes "
                     f"{len(self.reference)} steps at {self.reference_speed * 1000:g} mm/s, "

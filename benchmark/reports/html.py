@@ -272,7 +272,8 @@ def _score(row: EpisodeRow, key: str) -> str:
 
 def _paired_html(paired: Sequence[PairedComparison]) -> str:
     if not paired:
-        return ""
+        return ('<section id="paired"><h2>Paired comparisons</h2><p class="muted">None: '
+                "fewer than two controllers ran the same episodes.</p></section>")
     out = ['<section id="paired"><h2>Paired comparisons</h2>',
            '<p class="muted">Each pair of controllers on the episodes both ran (same scenario, '
            "user and seed): the mean difference a − b with its 95% interval, and the Bayes "

@@ -22,7 +22,7 @@ from acord_bench.metrics import REGRESSION_TOLERANCE
 from acord_bench.provenance import code_versions, describe_machine
 
 BASELINE_KIND = "acord-bench/consistency-baseline"
-DEFAULT_USERS = ("steps", "noisy-steps")
+DEFAULT_USERS = ("steps", "noisy-sweep")
 DEFAULT_SEEDS = (0, 1)
 DEFAULT_TOLERANCE = dict(REGRESSION_TOLERANCE)
 CHECKED = tuple(REGRESSION_TOLERANCE)

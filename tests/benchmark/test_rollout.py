@@ -53,13 +53,13 @@ def test_bad_controller_ends_episode_as_failure_and_keeps_painting(controller, r
 
 
 def test_same_seed_same_trace_and_painting():
-    a = run_episode("shared_autonomy", "house", "noisy-steps", seed=7, env_kwargs=SHORT)
-    b = run_episode("shared_autonomy", "house", "noisy-steps", seed=7, env_kwargs=SHORT)
+    a = run_episode("shared_autonomy", "house", "noisy-sweep", seed=7, env_kwargs=SHORT)
+    b = run_episode("shared_autonomy", "house", "noisy-sweep", seed=7, env_kwargs=SHORT)
     assert a.trace.keys() == b.trace.keys()
     for key in a.trace:
         np.testing.assert_array_equal(a.trace[key], b.trace[key])
     np.testing.assert_array_equal(a.paint, b.paint)
-    c = run_episode("shared_autonomy", "house", "noisy-steps", seed=8, env_kwargs=SHORT)
+    c = run_episode("shared_autonomy", "house", "noisy-sweep", seed=8, env_kwargs=SHORT)
     assert not np.array_equal(a.trace["input"], c.trace["input"])
 
 
@@ -76,8 +76,8 @@ def test_full_episode_scores_and_files(tmp_path: Path):
 
 
 def test_persona_noise_and_lag_show_in_trace():
-    laggy = run_episode("shared_autonomy", "heart", "laggy-steps", seed=0, env_kwargs=SHORT)
-    noisy = run_episode("shared_autonomy", "heart", "noisy-steps", seed=0, env_kwargs=SHORT)
+    laggy = run_episode("shared_autonomy", "heart", "laggy-return", seed=0, env_kwargs=SHORT)
+    noisy = run_episode("shared_autonomy", "heart", "noisy-sweep", seed=0, env_kwargs=SHORT)
     careful = run_episode("shared_autonomy", "heart", "steps", seed=0, env_kwargs=SHORT)
     assert laggy.trace["user_repeat"].mean() > 0.5
     assert noisy.trace["user_noise"].mean() > 0.02
