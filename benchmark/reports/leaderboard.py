@@ -134,6 +134,17 @@ def _sort_key(entry: dict) -> float:
     return -1.0 if math.isnan(value) else value
 
 
+def _equal_length_line(rows: Sequence[EpisodeRow]) -> str:
+    """Whether every controller painted for as long on each scenario x user x seed."""
+    steps: dict[tuple[str, str, int], set[int]] = defaultdict(set)
+    for r in rows:
+        if r.status == "ok" and r.failure in (None, "missed_waypoints"):
+            steps[(r.scenario, r.user, r.seed)].add(int(r.scores.get("steps", -1)))
+    equal = sum(len(v) == 1 for v in steps.values())
+    return (f"Painting length (steps) equal across controllers for {equal} of {len(steps)} "
+            "scenario x user x seed cells (episodes that failed early excluded).")
+
+
 def _paired_markdown(comparisons: Sequence[PairedComparison]) -> list[str]:
     lines = ["| a | b | metric | n | mean a - b | 95% CI | BF10 | evidence |",
              "|---|---|---|---|---|---|---|---|"]
@@ -160,8 +171,8 @@ def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     for protocol, members in by_protocol(rows).items():
         table = summarise(members)
         scenarios = sorted({s for (_, s) in table if s != "all"})
-        lines += ["", f"## Protocol `{protocol}`", "", "### Overall", "",
-                  *_markdown_table(table, "all")]
+        lines += ["", f"## Protocol `{protocol}`", "", _equal_length_line(members), "",
+                  "### Overall", "", *_markdown_table(table, "all")]
         for s in scenarios:
             lines += ["", f"### {s}", "", *_markdown_table(table, s)]
         comparisons = paired(members)
