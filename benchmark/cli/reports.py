@@ -60,6 +60,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None)
     p.set_defaults(func=validity_report)
 
+    p = sub.add_parser("perf", help="each part's speed as a ratio to the limit it rides on "
+                                     "(raw PyBullet, the env alone, plain SAC, 1 worker)")
+    p.add_argument("--json", type=Path, default=None, metavar="FILE",
+                   help="also write every measurement as JSON here")
+    p.add_argument("--no-training", action="store_true", help="skip ACORD vs plain SAC")
+    p.add_argument("--no-ray", action="store_true", help="skip the Ray sweep")
+    p.set_defaults(func=perf)
+
     p = sub.add_parser("sweep-report", help="time the leaderboard sweep: 1 vs N workers, Ray "
                                             "vs local, SIGKILL and resume")
     p.add_argument("--out", type=Path, default=Path("results/sweep.md"), metavar="FILE")
@@ -111,6 +119,20 @@ def validity_report(args: argparse.Namespace) -> int:
     path = write_validity(args.out, store=args.store, seeds=args.seeds,
                           workers=workers(args.workers), command=command_line())
     print(path.read_text())
+    return 0
+
+
+def perf(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from acord_bench.evaluation.perf import measure, table, write_json
+
+    with tempfile.TemporaryDirectory() as tmp:
+        report = measure(Path(tmp), training=not args.no_training, ray=not args.no_ray)
+    print("\n".join(table(report)))
+    if args.json:
+        write_json(report, args.json)
+        print(f"wrote {args.json}")
     return 0
 
 

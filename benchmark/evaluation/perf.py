@@ -1,0 +1,260 @@
+"""``acord-bench perf``: each part's speed as a ratio to the limit it rides on, measured in one
+process, in one run.
+
+- env steps/s with painting, over raw PyBullet on the same URDF (IK to the tip, joint
+  reset, forward kinematics, a contact query): target >= 0.5;
+- an episode in the sweep (``run_job``: env set-up, controller, user, scoring, packing), over
+  the env alone on the same steps: target <= 1.5;
+- consistency, ms per painting: target < 5;
+- ACORD training steps/s over plain SB3 SAC on the same env and nets: target >= 0.9;
+- 2 workers over 1 worker on the same matrix: target >= 1.9; Ray over the local pool on the
+  same cores: target >= 0.9.
+
+Timings are medians of repeats; nothing here is asserted in tests.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TARGETS = {
+    "env_over_raw": (">=", 0.5),
+    "episode_over_env": ("<=", 1.5),
+    "consistency_ms": ("<", 5.0),
+    "acord_over_sac": (">=", 0.9),
+    "two_workers_speedup": (">=", 1.9),
+    "ray_over_local": (">=", 0.9),
+}
+
+
+def _median_rate(run: Callable[[], int], repeats: int) -> float:
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        steps = run()
+        rates.append(steps / (time.perf_counter() - start))
+    return float(np.median(rates))
+
+
+def raw_pybullet_rate(steps: int = 2000, repeats: int = 3) -> float:
+    """Control steps/s of the bare PyBullet calls one env step needs, on the project's URDF."""
+    import pybullet as p
+
+    from acord_bench.scenarios.world import PaintingWorld, flange_orientation
+
+    world = PaintingWorld()
+    try:
+        cid, body, tip = world.client, world.robot, world.tip_link
+        joints = list(world._joint_ids)
+        world.reset(np.array([0.47, 0.0]), 0.004, 0.0)
+        target = world.commanded_tip()
+
+        def loop() -> int:
+            for k in range(steps):
+                pos = (target[0] + 0.02 * math.sin(k / 50), target[1], target[2])
+                q = p.calculateInverseKinematics(body, tip, pos, flange_orientation(0.0),
+                                                 physicsClientId=cid)
+                p.resetJointStatesMultiDof(body, joints, [[v] for v in q[:7]],
+                                           physicsClientId=cid)
+                p.getLinkState(body, tip, computeForwardKinematics=True, physicsClientId=cid)
+                p.performCollisionDetection(physicsClientId=cid)
+                p.getContactPoints(bodyA=body, physicsClientId=cid)
+            return steps
+
+        return _median_rate(loop, repeats)
+    finally:
+        world.close()
+
+
+def env_rate(*, paint: bool, steps: int = 2000, repeats: int = 3,
+             scenario: str = "heart") -> float:
+    """Env steps/s under the paper protocol, driven by a constant style command."""
+    from acord_bench.protocol import load_protocol
+    from acord_bench.rollout import EpisodeSeeds, PolicyController, rollout
+    from acord_bench.scenarios.env import PaintingEnv
+
+    env = PaintingEnv(scenario, paint=paint, **load_protocol("paper").env_kwargs())
+    hold = PolicyController(lambda obs: np.zeros(4))
+    try:
+        def loop() -> int:
+            done, episode = 0, 0
+            while done < steps:
+                record = rollout(env, hold, seeds=EpisodeSeeds(env=episode),
+                                 max_steps=steps - done, record=False)
+                done += record.steps
+                episode += 1
+            return done
+
+        return _median_rate(loop, repeats)
+    finally:
+        env.close()
+
+
+def episode_overhead(controllers: Sequence[str], *, scenario: str = "heart",
+                     user: str = "steps", seed: int = 0, repeats: int = 3) -> dict[str, Any]:
+    """Per controller: a sweep episode's wall time over the env alone on the same steps."""
+    from acord_bench.protocol import load_protocol
+    from acord_bench.rollout import EpisodeSeeds, PolicyController, rollout
+    from acord_bench.scenarios.env import PaintingEnv
+    from acord_bench.sweep.engine import plan, run_job
+
+    out: dict[str, Any] = {}
+    for controller in controllers:
+        job = next(iter(plan([controller], [scenario], [user], [seed])))
+        run_job(job)  # warm: policy loading, imports
+        times, steps = [], 0
+        for _ in range(repeats):
+            start = time.perf_counter()
+            row = run_job(job)
+            times.append(time.perf_counter() - start)
+            steps = int(row.scores.get("steps", 0))
+        env = PaintingEnv(scenario, **load_protocol("paper").env_kwargs())
+        hold = PolicyController(lambda obs: np.zeros(4))
+        env_times = []
+        try:
+            for _ in range(repeats):
+                start = time.perf_counter()
+                rollout(env, hold, seeds=EpisodeSeeds(env=seed), max_steps=steps,
+                        record=False)
+                env_times.append(time.perf_counter() - start)
+        finally:
+            env.close()
+        episode, alone = float(np.median(times)), float(np.median(env_times))
+        out[controller] = {"steps": steps, "episode_ms": 1000 * episode,
+                           "env_ms": 1000 * alone, "ratio": episode / alone}
+    return out
+
+
+def scoring_ms(repeats: int = 20) -> dict[str, float]:
+    """Coverage and consistency of one real painting (the tracer on the heart), ms each."""
+    from acord_bench.controllers.tracer import TracerController
+    from acord_bench.rollout import EpisodeSeeds, rollout
+    from acord_bench.scenarios.env import PaintingEnv
+    from acord_bench.scoring import consistency, coverage
+
+    env = PaintingEnv("heart")
+    try:
+        record = rollout(env, TracerController(press=0.006, pitch=0.0),
+                         seeds=EpisodeSeeds(env=0))
+    finally:
+        env.close()
+    assert record.paint is not None and record.template is not None
+    out = {}
+    for name, fn in (("coverage_ms", coverage), ("consistency_ms", consistency)):
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn(record.paint, record.template)
+            times.append(time.perf_counter() - start)
+        out[name] = 1000 * float(np.median(times))
+    out["canvas_px"] = float(record.paint.size)
+    return out
+
+
+def sweep_scaling(out_root: Path, *, ray: bool = True) -> dict[str, Any]:
+    """The same small leaderboard with 1 and 2 workers, and on Ray, each into a fresh store."""
+    from acord_bench.sweep.leaderboard_run import run_leaderboard
+
+    matrix = {"controllers": ["tracer", "shared_autonomy", "acord", "library"],
+              "scenarios": ["heart", "house"], "users": ["steps", "between", "sweep"],
+              "seeds": [0, 1]}
+    times: dict[str, float] = {}
+    for name, kwargs in (("1 worker", {"workers": 1}), ("2 workers", {"workers": 2}),
+                         ("ray", {"workers": 2, "backend": "ray"})):
+        if name == "ray" and not ray:
+            continue
+        start = time.perf_counter()
+        try:
+            run_leaderboard(out=out_root / name.replace(" ", "_"), report=False,
+                            progress=False, quiet=True, **matrix, **kwargs)
+        except Exception as exc:  # Ray missing: say so in the table
+            times[name] = math.nan
+            times[f"{name} error"] = str(exc)  # type: ignore[assignment]
+            continue
+        times[name] = time.perf_counter() - start
+    episodes = (len(matrix["controllers"]) * len(matrix["scenarios"]) * len(matrix["users"])
+                * len(matrix["seeds"]))
+    return {"episodes": episodes, **times,
+            "two_workers_speedup": times["1 worker"] / times["2 workers"],
+            "ray_over_local": (times["2 workers"] / times["ray"]
+                               if times.get("ray") == times.get("ray") and "ray" in times
+                               else math.nan)}
+
+
+def measure(out_root: Path, *, training: bool = True, ray: bool = True) -> dict[str, Any]:
+    """Every figure of the module docstring, in one process."""
+    from acord_bench.provenance import code_versions, describe_machine
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
+    report: dict[str, Any] = {"machine": describe_machine(),
+                              "git": code_versions()["git_commit"]}
+    report["raw_steps_per_s"] = raw_pybullet_rate()
+    report["env_steps_per_s_paint"] = env_rate(paint=True)
+    report["env_steps_per_s_no_paint"] = env_rate(paint=False)
+    report["env_over_raw"] = report["env_steps_per_s_paint"] / report["raw_steps_per_s"]
+    report["episodes"] = episode_overhead(["tracer", "shared_autonomy", "acord", "library"])
+    report["episode_over_env"] = max(v["ratio"] for v in report["episodes"].values())
+    report.update(scoring_ms())
+    if training:
+        from acord_bench.evaluation.learned import painting_throughput
+
+        report["training"] = painting_throughput(measured_steps=1000, learning_starts=300,
+                                                 repeats=1)
+        report["acord_over_sac"] = report["training"]["acord_over_sac"]
+    report["sweep"] = sweep_scaling(out_root, ray=ray)
+    report["two_workers_speedup"] = report["sweep"]["two_workers_speedup"]
+    report["ray_over_local"] = report["sweep"]["ray_over_local"]
+    return report
+
+
+def table(report: dict[str, Any]) -> list[str]:
+    def verdict(key: str) -> str:
+        op, target = TARGETS[key]
+        value = report.get(key, math.nan)
+        if not isinstance(value, (int, float)) or math.isnan(value):
+            return "not measured"
+        ok = {">=": value >= target, "<=": value <= target, "<": value < target}[op]
+        return "met" if ok else "missed"
+
+    rows = [
+        ("env steps/s with paint / raw PyBullet", "env_over_raw",
+         f"{report['env_steps_per_s_paint']:.0f} / {report['raw_steps_per_s']:.0f}"),
+        ("worst sweep episode / env alone (same steps)", "episode_over_env",
+         ", ".join(f"{c} {v['ratio']:.2f}" for c, v in report["episodes"].items())),
+        ("consistency, ms per painting", "consistency_ms",
+         f"coverage {report['coverage_ms']:.2f} ms"),
+        ("ACORD training / plain SAC steps/s", "acord_over_sac",
+         "" if "training" not in report else
+         f"{np.mean(report['training']['acord_steps_per_s']):.0f} / "
+         f"{np.mean(report['training']['sac_steps_per_s']):.0f}"),
+        ("2 workers / 1 worker (speed-up)", "two_workers_speedup",
+         f"{report['sweep']['1 worker']:.1f} s / {report['sweep']['2 workers']:.1f} s, "
+         f"{report['sweep']['episodes']} episodes"),
+        ("Ray / local pool (speed)", "ray_over_local",
+         f"Ray {report['sweep'].get('ray', math.nan):.1f} s"),
+    ]
+    lines = ["| figure | value | target | verdict | detail |", "|---|---|---|---|---|"]
+    for title, key, detail in rows:
+        op, target = TARGETS[key]
+        value = report.get(key, math.nan)
+        shown = f"{value:.2f}" if isinstance(value, (int, float)) else str(value)
+        lines.append(f"| {title} | {shown} | {op} {target} | {verdict(key)} | {detail} |")
+    return lines
+
+
+def write_json(report: dict[str, Any], path: Path) -> None:
+    from acord_bench.jsonable import to_jsonable
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(to_jsonable(report), indent=2) + "\n")
