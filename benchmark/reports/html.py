@@ -44,6 +44,10 @@ from acord_bench.sweep.store import EpisodeRow, StoredTemplate
 
 __all__ = ["aligned_density", "write_report"]
 
+#: A condition's heatmap layers at most this many paintings (the lowest seeds), so a report
+#: of a research-scale store stays quick; the page says when it sampled.
+HEAT_MAX_PAINTINGS = 200
+
 # -- HTML -------------------------------------------------------------------------------------
 
 _CSS = """
@@ -180,23 +184,29 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     tpl_of = _Templates(templates, rows)
     notes: list[str] = []
 
-    # Paintings per condition; each decoded once, here.
-    paints: dict[tuple[str, str], list[tuple[EpisodeRow, BoolRaster]]] = defaultdict(list)
+    # Rows with a painting per condition; a painting is decoded only where a picture uses it
+    # (a heatmap's sample, a gallery thumbnail), so a store of 100,000 episodes stays cheap.
+    paints: dict[tuple[str, str], list[EpisodeRow]] = defaultdict(list)
     for row in rows:
         if row.status != "ok":
             continue
-        paint = row.paint()
-        if paint is None:
+        if row.paint_blob is None:
             notes.append(f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
                          "no painting stored, left out of the pictures")
             continue
-        tpl = tpl_of.get(row.scenario)
-        if isinstance(tpl, _Template) and paint.shape != tpl.raster.shape:
+        paints[(row.controller, row.scenario)].append(row)
+    for members in paints.values():
+        members.sort(key=lambda r: (r.seed, r.user))
+
+    def decoded(row: EpisodeRow, tpl: _Template) -> BoolRaster | None:
+        paint = row.paint()
+        if paint is not None and paint.shape != tpl.raster.shape:
             notes.append(f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
                          f"painting {paint.shape} does not match the template "
                          f"{tpl.raster.shape}, left out of the pictures")
-            continue
-        paints[(row.controller, row.scenario)].append((row, paint))
+            return None
+        return paint
+
     for s in scenarios:
         tpl = tpl_of.get(s)
         if isinstance(tpl, str):
@@ -206,19 +216,26 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     scale_rel = "img/heat_scale.png"
     scale_size = _save(Image.fromarray(_scale_image(lut)), report / scale_rel)
 
-    # (2) heatmaps
+    # (2) heatmaps: every painting of a condition, or the first HEAT_MAX_PAINTINGS by seed
     heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]] = {}
     for (c, s), members in paints.items():
         tpl = tpl_of.get(s)
         if isinstance(tpl, str):
             continue
+        sample = [(r, q) for r in members[:HEAT_MAX_PAINTINGS]
+                  if (q := decoded(r, tpl)) is not None]
+        if not sample:
+            continue
         density, _ = aligned_density(
-            (p for _, p in members), tpl.raster, resolution=tpl.resolution,
-            recorded=[_recorded_alignment(r, tpl) for r, _ in members])
+            (q for _, q in sample), tpl.raster, resolution=tpl.resolution,
+            recorded=[_recorded_alignment(r, tpl) for r, _ in sample])
         rel = f"img/heat_{_slug(c, s)}.png"
         size = _save(_fit(_heat_image(density, tpl.raster, lut), tpl.box, HEAT_PX),
                      report / rel, colors=128)
-        heat[(c, s)] = (rel, size, len(members))
+        heat[(c, s)] = (rel, size, len(sample))
+        if len(members) > HEAT_MAX_PAINTINGS:
+            notes.append(f"heatmap {c} / {s}: the first {len(sample)} of {len(members)} "
+                         "paintings by seed")
 
     # (3) bar plots
     plots = []
@@ -233,11 +250,14 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         tpl = tpl_of.get(s)
         if isinstance(tpl, str):
             continue
-        first: dict[str, tuple[EpisodeRow, BoolRaster]] = {}
-        for row, paint in members:
-            if row.user not in first or row.seed < first[row.user][0].seed:
-                first[row.user] = (row, paint)
-        for u, (row, paint) in first.items():
+        first: dict[str, EpisodeRow] = {}
+        for row in members:
+            if row.user not in first or row.seed < first[row.user].seed:
+                first[row.user] = row
+        for u, row in first.items():
+            paint = decoded(row, tpl)
+            if paint is None:
+                continue
             box = tpl.box
             zoomed = False
             if paint.any():

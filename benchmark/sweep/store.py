@@ -153,6 +153,17 @@ class ResultsStore:
 
     def add(self, row: EpisodeRow) -> bool:
         """Insert ``row`` and commit; False (and nothing written) if its key is present."""
+        added = self._insert(row)
+        self.db.commit()
+        return added
+
+    def add_many(self, rows: Iterable[EpisodeRow]) -> int:
+        """Insert ``rows`` in one transaction; the number newly added."""
+        added = sum(self._insert(row) for row in rows)
+        self.db.commit()
+        return added
+
+    def _insert(self, row: EpisodeRow) -> bool:
         cur = self.db.execute(
             "INSERT OR IGNORE INTO episodes (key, controller, scenario, user, seed, status, "
             "failure, scores, config, versions, controller_version, paint) "
@@ -169,7 +180,6 @@ class ResultsStore:
                 "resolution, raster) VALUES (?, ?, ?, ?, ?, ?)",
                 (tpl.digest, tpl.scenario, json.dumps(tpl.definition, allow_nan=False),
                  json.dumps(list(tpl.shape)), tpl.resolution, tpl.raster_blob))
-        self.db.commit()
         return cur.rowcount == 1
 
     def templates(self) -> dict[str, StoredTemplate]:
