@@ -346,7 +346,8 @@ def consistency(
 
 
 def align_painting(
-    paint: npt.ArrayLike, alignment: Alignment, template_shape: tuple[int, int]
+    paint: npt.ArrayLike, alignment: Alignment, template_shape: tuple[int, int],
+    window: tuple[int, int, int, int] | None = None,
 ) -> BoolRaster:
     """The painting moved by ``alignment``, on a raster of ``template_shape``.
 
@@ -354,18 +355,25 @@ def align_painting(
     pixel; unpainted outside the painting), the same map the scores use, so
     ``coverage(align_painting(paint, a, template.shape), template)`` equals
     ``a.consistency``. Layering the aligned paintings of one condition shows where its
-    shapes go wrong once constant offsets are taken out.
+    shapes go wrong once constant offsets are taken out. With ``window`` (top, left,
+    bottom, right; bottom and right exclusive) only those pixels are mapped and the rest are
+    left unpainted: a window holding the whole template keeps that equality, for a fraction
+    of the work.
     """
     p = np.asarray(paint).astype(bool, copy=False)
     if p.ndim != 2:
         raise ValueError(f"paint must be a 2-D raster (H, W); got shape {p.shape}")
     h, w = template_shape
-    grid = np.indices((h, w)).reshape(2, -1).T.astype(np.float64)
+    top, left, bottom, right = window if window is not None else (0, 0, h, w)
+    grid = np.indices((bottom - top, right - left)).reshape(2, -1).T.astype(np.float64)
+    grid += (top, left)
     center = np.asarray(alignment.center_px, dtype=np.float64)
     sources = _rotated_sources(grid, center, alignment.angle_deg)
     sources -= np.asarray(alignment.shift_px, dtype=np.intp)
     rows, cols = sources[:, 0], sources[:, 1]
     inside = (rows >= 0) & (rows < p.shape[0]) & (cols >= 0) & (cols < p.shape[1])
-    out = np.zeros(h * w, dtype=bool)
-    out[inside] = p[rows[inside], cols[inside]]
-    return out.reshape(h, w)
+    values = np.zeros(len(grid), dtype=bool)
+    values[inside] = p[rows[inside], cols[inside]]
+    out = np.zeros((h, w), dtype=bool)
+    out[top:bottom, left:right] = values.reshape(bottom - top, right - left)
+    return out

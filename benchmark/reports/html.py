@@ -227,7 +227,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         if not sample:
             continue
         density, _ = aligned_density(
-            (q for _, q in sample), tpl.raster, resolution=tpl.resolution,
+            (q for _, q in sample), tpl.raster, resolution=tpl.resolution, window=tpl.box,
             recorded=[_recorded_alignment(r, tpl) for r, _ in sample])
         rel = f"img/heat_{_slug(c, s)}.png"
         size = _save(_fit(_heat_image(density, tpl.raster, lut), tpl.box, HEAT_PX),

@@ -110,6 +110,7 @@ def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[
 
 
 def aligned_density(paintings: Iterable[BoolRaster], template: BoolRaster, *,
+                    window: tuple[int, int, int, int] | None = None,
                     resolution: float,
                     recorded: Iterable[Alignment | None] | None = None,
                     ) -> tuple[npt.NDArray[np.float32], list[float]]:
@@ -120,7 +121,8 @@ def aligned_density(paintings: Iterable[BoolRaster], template: BoolRaster, *,
     other painting gets a fresh search, so a stale record cannot bend the picture.
 
     Returns the density (share of paintings covering each pixel after alignment, in [0, 1])
-    and each painting's consistency. With no paintings the density is all zeros.
+    and each painting's consistency. With no paintings the density is all zeros. With
+    ``window`` (it must hold the whole template) the density is computed only there.
     """
     from acord_bench.scoring import align_painting, best_alignment
 
@@ -135,13 +137,13 @@ def aligned_density(paintings: Iterable[BoolRaster], template: BoolRaster, *,
             continue
         aligned = None
         if hint is not None:
-            aligned = align_painting(paint, hint, template.shape)
+            aligned = align_painting(paint, hint, template.shape, window)
             got = np.count_nonzero(aligned & template) / n_template
             if abs(got - hint.consistency) > 1e-9:
                 aligned = None
         if aligned is None:
             hint = best_alignment(paint, template, resolution=resolution)
-            aligned = align_painting(paint, hint, template.shape)
+            aligned = align_painting(paint, hint, template.shape, window)
         scores.append(hint.consistency)
         total += aligned
     n = max(len(scores), 1)
