@@ -66,6 +66,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    help="also write every measurement as JSON here")
     p.add_argument("--no-training", action="store_true", help="skip ACORD vs plain SAC")
     p.add_argument("--no-ray", action="store_true", help="skip the Ray sweep")
+    p.add_argument("--research-scale", type=int, default=0, metavar="N",
+                   help="also build a synthetic store of N episodes (copies of DIR's "
+                        "--source store) and time its leaderboard and report")
+    p.add_argument("--source", type=Path, default=Path("results/leaderboard/results.sqlite"),
+                   metavar="FILE", help="the store the synthetic episodes copy")
     p.set_defaults(func=perf)
 
     p = sub.add_parser("sweep-report", help="time the leaderboard sweep: 1 vs N workers, Ray "
@@ -125,10 +130,13 @@ def validity_report(args: argparse.Namespace) -> int:
 def perf(args: argparse.Namespace) -> int:
     import tempfile
 
-    from acord_bench.evaluation.perf import measure, table, write_json
+    from acord_bench.evaluation.perf import measure, research_scale, table, write_json
 
     with tempfile.TemporaryDirectory() as tmp:
         report = measure(Path(tmp), training=not args.no_training, ray=not args.no_ray)
+        if args.research_scale:
+            report["research_scale"] = research_scale(args.research_scale, args.source,
+                                                      Path(tmp))
     print("\n".join(table(report)))
     if args.json:
         write_json(report, args.json)

@@ -250,6 +250,17 @@ def table(report: dict[str, Any]) -> list[str]:
         value = report.get(key, math.nan)
         shown = f"{value:.2f}" if isinstance(value, (int, float)) else str(value)
         lines.append(f"| {title} | {shown} | {op} {target} | {verdict(key)} | {detail} |")
+    rs = report.get("research_scale")
+    if rs:
+        reports_s = rs["leaderboard_s"] + rs["report_s"]
+        lines.append(f"| {rs['episodes']} stored episodes: leaderboard + report (s) | "
+                     f"{reports_s:.1f} | < 30 | {'met' if reports_s < 30 else 'missed'} | "
+                     f"load {rs['load_s']:.1f} s, leaderboard {rs['leaderboard_s']:.1f} s, "
+                     f"report {rs['report_s']:.1f} s |")
+        lines.append(f"| {rs['episodes']} stored episodes: peak memory (MB) | "
+                     f"{rs['peak_rss_mb']:.0f} | < 2048 | "
+                     f"{'met' if rs['peak_rss_mb'] < 2048 else 'missed'} | store "
+                     f"{rs['store_mb']:.0f} MB |")
     return lines
 
 
