@@ -36,6 +36,12 @@ from acord_bench.scenarios.personas import (
     PersonasFile,
     persona_from,
 )
+from acord_bench.scenarios.recorded_user import (
+    RecordedUser,
+    RecordingSpec,
+    is_recording_file,
+    load_recording,
+)
 from acord_bench.scenarios.simulated_user import SimulatedUser
 from acord_bench.scenarios.styles import StyleSpace, load_styles
 
@@ -57,7 +63,11 @@ class UserSpec:
     source: str = "<memory>"
 
 
-def make_user(spec: UserSpec, styles: StyleSpace | None = None) -> SimulatedUser:
+def make_user(spec: UserSpec | RecordingSpec, styles: StyleSpace | None = None,
+              ) -> SimulatedUser | RecordedUser:
+    """The user a spec describes: a simulated user, or a recording replayed."""
+    if isinstance(spec, RecordingSpec):
+        return RecordedUser(spec.recording, spec.intent, name=spec.name)
     return SimulatedUser(spec.persona, spec.intent, styles or load_styles(), name=spec.name)
 
 
@@ -159,10 +169,25 @@ def _stem(source: str) -> str:
     return Path(source.split(" ")[0]).stem
 
 
-def load_user(name_or_path: str | Path, styles: StyleSpace | None = None) -> UserSpec:
-    """A built-in user by name (``steps``) or a user file by path."""
+def load_user(name_or_path: str | Path, styles: StyleSpace | None = None,
+              ) -> UserSpec | RecordingSpec:
+    """A built-in user by name (``steps``), a user file by path, or a person's recording
+    (``recording.json``, written by ``acord-bench play``)."""
+    if is_recording_file(name_or_path):
+        return load_recording_user(name_or_path, styles)
     text, source, folder = _locate("user", name_or_path, "users", builtin_users())
     return parse_user(text, source=source, styles=styles, folder=folder)
+
+
+def load_recording_user(path: str | Path, styles: StyleSpace | None = None) -> RecordingSpec:
+    """A recording as a user: replayed open loop, with the intent the person was given."""
+    rec = load_recording(path)
+    intent = None
+    if rec.intent:
+        intent = _in_file(str(path), "intent", load_intent, rec.intent, styles)
+    name = rec.name or _stem(str(path))
+    what = f"{rec.participant or 'a person'} with {rec.controller} on {rec.scenario}"
+    return RecordingSpec(name, f"recorded session: {what}", rec, intent, str(path))
 
 
 def parse_user(
@@ -243,6 +268,7 @@ __all__ = [
     "builtin_users",
     "load_intent",
     "load_persona",
+    "load_recording_user",
     "load_user",
     "make_user",
     "parse_user",
