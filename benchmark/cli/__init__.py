@@ -11,7 +11,17 @@ from acord_bench.errors import AcordBenchError
 
 def build_parser() -> argparse.ArgumentParser:
     from acord_bench import __version__
-    from acord_bench.cli import episode, listing, regression, reports, run, trace, train
+    from acord_bench.cli import (
+        episode,
+        listing,
+        play,
+        regression,
+        reports,
+        run,
+        study,
+        trace,
+        train,
+    )
 
     parser = argparse.ArgumentParser(
         prog="acord-bench",
@@ -26,6 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     regression.add_parsers(sub)
     train.add_parser(sub)
     reports.add_parsers(sub)
+    play.add_parser(sub)
+    study.add_parsers(sub)
     return parser
 
 

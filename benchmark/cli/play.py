@@ -1,0 +1,95 @@
+"""``acord-bench play``: a person paints with a controller in the PyBullet GUI; the session
+becomes a recording that replays as a user."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+NO_DISPLAY = ("acord-bench {cmd}: no display (DISPLAY is unset): run it under Xvfb "
+              "(xvfb-run -a acord-bench {cmd} ...), pass --direct with --script, or use the "
+              "simulated users (acord-bench episode / run)")
+
+
+def display_missing(cmd: str, args: argparse.Namespace) -> bool:
+    """Say so in one line when there is no display for the GUI (and --direct is not given)."""
+    if getattr(args, "direct", False) or os.environ.get("DISPLAY"):
+        return False
+    print(NO_DISPLAY.format(cmd=cmd), file=sys.stderr)
+    return True
+
+
+def add_session_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--protocol", default="paper",
+                   help="paper (default), open, or a protocol .toml")
+    p.add_argument("--intent", default=None,
+                   help="an intent (name or .toml) to ask the person for; shown above the "
+                        "paper and stored with the recording")
+    p.add_argument("--input", choices=["auto", "keys", "gamepad"], default="auto",
+                   help="joystick controllers: a gamepad if one is connected (auto), or the "
+                        "arrow keys")
+    p.add_argument("--script", type=Path, default=None, metavar="FILE",
+                   help="a scripted input (TOML/JSON: choice, keyframes [[t, a, b], ...]) "
+                        "standing in for the person")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="1: real time at the control rate (default); 0: as fast as it goes")
+    p.add_argument("--direct", action="store_true",
+                   help="no GUI (PyBullet DIRECT); needs --script")
+    p.add_argument("--no-questions", action="store_true", help="skip the questionnaire")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("play", help="paint with a controller yourself, in the PyBullet GUI",
+                       description="Run one episode in real time with a person giving the "
+                                   "controller its input (sliders k1/k2 for acord, a gamepad "
+                                   "or the arrow keys for shared_autonomy, a preset menu for "
+                                   "library); write DIR/painting.png, style.png, scores.json, "
+                                   "trace.csv, screenshot.png and recording.json.")
+    p.add_argument("--controller", required=True)
+    p.add_argument("--scenario", default="heart", help="scenario name or path to a .toml")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--participant", default="")
+    add_session_arguments(p)
+    p.add_argument("--out", type=Path, default=Path("out/play"), metavar="DIR")
+    p.set_defaults(func=run)
+
+
+def make_source(args: argparse.Namespace, kind):  # noqa: ANN001, ANN201
+    from acord_bench.errors import AcordBenchError
+    from acord_bench.human.sources import Gamepad, Keyboard, ScriptedSource, gui_source
+
+    if args.script is not None:
+        return ScriptedSource.from_file(args.script)
+    if args.direct:
+        raise AcordBenchError("--direct has no GUI to take a person's input: add --script FILE")
+    if kind.value == "joystick" and args.input != "auto":
+        return Gamepad() if args.input == "gamepad" else Keyboard()
+    return gui_source(kind)
+
+
+def run(args: argparse.Namespace) -> int:
+    if display_missing("play", args):
+        return 2
+    from acord_bench.controllers.registry import make_controller
+    from acord_bench.human.session import play
+    from acord_bench.jsonable import to_jsonable
+    from acord_bench.metrics import METRICS
+    from acord_bench.scenarios.inputs import InputKind
+
+    kind = InputKind(make_controller(args.controller).input_kind)
+    source = make_source(args, kind)
+    session = play(args.controller, args.scenario, out=args.out, source=source,
+                   protocol=args.protocol, seed=args.seed, intent=args.intent,
+                   gui=not args.direct, speed=args.speed, questions=not args.no_questions,
+                   participant=args.participant)
+    scores = session.record.scores
+    print(json.dumps(to_jsonable({m.name: scores[m.name] for m in METRICS}), indent=2))
+    print(f"wrote {args.out}/painting.png, style.png, scores.json, trace.csv, recording.json"
+          + ("" if args.direct else ", screenshot.png"))
+    print(f"replay it: acord-bench episode --controller {args.controller} --scenario "
+          f"{args.scenario} --seed {args.seed} --protocol {args.protocol} "
+          f"--user {args.out}/recording.json --out DIR")
+    return 0

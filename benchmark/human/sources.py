@@ -1,0 +1,228 @@
+"""Input sources: where a live session's input comes from.
+
+The person's hand is one source (PyBullet debug sliders k1, k2 for sliders; a gamepad, or the
+arrow keys, for a joystick; a preset slider and key 1-6 for a menu); a scripted source (a
+function of time, or a file) stands in for the person in tests. Every source answers the
+same three questions: :meth:`InputSource.choose` (the menu pick), :meth:`InputSource.read`
+(this step's input) and :meth:`InputSource.describe`.
+
+A script file (TOML or JSON) gives ``choice`` (a menu index, 0-5) and ``keyframes``: rows
+``[t_s, a, b]``, interpolated linearly in time (held after the last)::
+
+    choice = 2
+    keyframes = [[0.0, 0.5, 0.5], [4.0, 0.9, 0.2], [8.0, 0.3, 0.7]]
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import pybullet as p
+
+from acord_bench.errors import AcordBenchError, ConfigFileError
+from acord_bench.scenarios.inputs import InputKind
+
+SLIDER_START = 0.5
+
+
+class InputSource(Protocol):
+    name: str
+
+    def start(self, kind: InputKind, cid: int | None) -> None: ...
+    def choose(self, options: Sequence[Any]) -> int: ...
+    def read(self, t: float) -> Sequence[float] | None: ...
+
+
+class ScriptedSource:
+    """A person stood in for by a function of time (``inputs(t)``) and a fixed menu pick."""
+
+    name = "script"
+
+    def __init__(self, inputs: Callable[[float], Sequence[float] | None],
+                 choice: int | None = None, name: str = "script") -> None:
+        self.inputs, self.choice, self.name = inputs, choice, name
+
+    @classmethod
+    def from_keyframes(cls, keyframes: Sequence[Sequence[float]], choice: int | None = None,
+                       name: str = "script") -> ScriptedSource:
+        rows = np.asarray(keyframes, dtype=float).reshape(-1, 3)
+        if len(rows) == 0:
+            return cls(lambda t: None, choice, name)
+        ts = rows[:, 0]
+
+        def at(t: float) -> list[float]:
+            return [float(np.interp(t, ts, rows[:, 1])), float(np.interp(t, ts, rows[:, 2]))]
+
+        return cls(at, choice, name)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> ScriptedSource:
+        from acord_bench import tomlfile
+
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigFileError(path, None, "no such file")
+        if path.suffix.lower() == ".json":
+            raw = json.loads(path.read_text())
+        else:
+            raw = tomlfile.parse(tomlfile.read_toml_text(path, what="script"), str(path))
+        choice = raw.get("choice")
+        if choice is not None and not isinstance(choice, int):
+            raise ConfigFileError(path, "choice", f"must be a menu index, got {choice!r}")
+        frames = raw.get("keyframes", [])
+        for i, row in enumerate(frames):
+            if not (isinstance(row, list) and len(row) == 3):
+                raise ConfigFileError(path, f"keyframes[{i}]", f"must be [t_s, a, b], got {row!r}")
+        return cls.from_keyframes(frames, choice, name=f"script:{path.name}")
+
+    def start(self, kind: InputKind, cid: int | None) -> None:
+        pass
+
+    def choose(self, options: Sequence[Any]) -> int:
+        if self.choice is None:
+            raise AcordBenchError("the script gives no menu choice (add `choice = N`)")
+        return int(self.choice)
+
+    def read(self, t: float) -> Sequence[float] | None:
+        return self.inputs(t)
+
+
+class GuiSliders:
+    """Two PyBullet debug sliders, k1 (press) and k2 (pitch), in [0, 1]."""
+
+    name = "gui-sliders"
+
+    def start(self, kind: InputKind, cid: int | None) -> None:
+        assert cid is not None
+        self.cid = cid
+        self.ids = [p.addUserDebugParameter(label, 0.0, 1.0, SLIDER_START, physicsClientId=cid)
+                    for label in ("k1 (press)", "k2 (pitch)")]
+
+    def choose(self, options: Sequence[Any]) -> int:
+        raise AcordBenchError("sliders give no menu choice")
+
+    def read(self, t: float) -> list[float]:
+        return [float(p.readUserDebugParameter(i, physicsClientId=self.cid)) for i in self.ids]
+
+
+class Keyboard:
+    """The arrow keys as a joystick (held: full deflection): up/down press the brush in /
+    lift it, right/left tilt it more / less. In the PyBullet window."""
+
+    name = "keyboard"
+
+    def start(self, kind: InputKind, cid: int | None) -> None:
+        assert cid is not None
+        self.cid = cid
+        self.held: set[int] = set()
+
+    def choose(self, options: Sequence[Any]) -> int:
+        return gui_menu_choice(self.cid, len(options))
+
+    def read(self, t: float) -> list[float]:
+        for key, state in p.getKeyboardEvents(physicsClientId=self.cid).items():
+            if state & p.KEY_IS_DOWN:
+                self.held.add(key)
+            if state & p.KEY_WAS_RELEASED:
+                self.held.discard(key)
+        press = float(p.B3G_UP_ARROW in self.held) - float(p.B3G_DOWN_ARROW in self.held)
+        tilt = float(p.B3G_RIGHT_ARROW in self.held) - float(p.B3G_LEFT_ARROW in self.held)
+        return [press, tilt]
+
+
+class Gamepad:
+    """A gamepad's left stick through pygame (``pip install 'acord-bench[human]'``):
+    up presses the brush in, right tilts it more."""
+
+    name = "gamepad"
+
+    def __init__(self, index: int = 0) -> None:
+        self.index = index
+
+    @staticmethod
+    def available() -> bool:
+        try:
+            import pygame  # type: ignore[import-not-found]
+        except ImportError:
+            return False
+        pygame.init()
+        pygame.joystick.init()
+        return pygame.joystick.get_count() > 0
+
+    def start(self, kind: InputKind, cid: int | None) -> None:
+        try:
+            import pygame  # type: ignore[import-not-found]
+        except ImportError:
+            raise AcordBenchError("a gamepad needs pygame: pip install 'acord-bench[human]' "
+                                  "(or use the arrow keys: --input keys)") from None
+        pygame.init()
+        pygame.joystick.init()
+        if pygame.joystick.get_count() <= self.index:
+            raise AcordBenchError("no gamepad connected (use the arrow keys: --input keys)")
+        self._pg = pygame
+        self.stick = pygame.joystick.Joystick(self.index)
+        self.stick.init()
+        self.cid = cid
+
+    def choose(self, options: Sequence[Any]) -> int:
+        assert self.cid is not None
+        return gui_menu_choice(self.cid, len(options))
+
+    def read(self, t: float) -> list[float]:
+        self._pg.event.pump()
+        return [-float(self.stick.get_axis(1)), float(self.stick.get_axis(0))]
+
+
+def gui_menu_choice(cid: int, n: int, *, timeout_s: float = 600.0) -> int:
+    """The person's pick in the GUI: a "preset" slider and a "start" button, or key 1-n."""
+    slider = p.addUserDebugParameter("preset (1-6)", 1, n, 1, physicsClientId=cid)
+    button = p.addUserDebugParameter("start", 1, 0, 0, physicsClientId=cid)
+    pressed0 = p.readUserDebugParameter(button, physicsClientId=cid)
+    keys = {ord(str(k + 1)): k for k in range(min(n, 9))}
+    until = time.monotonic() + timeout_s
+    while time.monotonic() < until:
+        for key, state in p.getKeyboardEvents(physicsClientId=cid).items():
+            if key in keys and state & p.KEY_WAS_TRIGGERED:
+                return keys[key]
+        if p.readUserDebugParameter(button, physicsClientId=cid) > pressed0:
+            return int(round(p.readUserDebugParameter(slider, physicsClientId=cid))) - 1
+        time.sleep(0.05)
+    raise AcordBenchError("no preset chosen in time")
+
+
+class GuiMenu:
+    """The library's menu in the GUI (slider + start button, or key 1-6); no per-step input."""
+
+    name = "gui-menu"
+
+    def start(self, kind: InputKind, cid: int | None) -> None:
+        self.cid = cid
+
+    def choose(self, options: Sequence[Any]) -> int:
+        assert self.cid is not None
+        return gui_menu_choice(self.cid, len(options))
+
+    def read(self, t: float) -> None:
+        return None
+
+
+def gui_source(kind: InputKind, device: str = "auto") -> InputSource:
+    """The person's own input for ``kind``: sliders, a gamepad or keys, or the menu."""
+    if kind is InputKind.SLIDERS:
+        return GuiSliders()
+    if kind is InputKind.JOYSTICK:
+        if device == "gamepad" or (device == "auto" and Gamepad.available()):
+            return Gamepad()
+        return Keyboard()
+    if kind is InputKind.MENU:
+        return GuiMenu()
+    return ScriptedSource(lambda t: None, name="none")
+
+
+__all__ = ["GuiMenu", "GuiSliders", "Gamepad", "InputSource", "Keyboard", "ScriptedSource",
+           "gui_menu_choice", "gui_source"]
