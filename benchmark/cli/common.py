@@ -35,3 +35,19 @@ def workers(given: int | None) -> int:
 def command_line() -> str:
     """This invocation as one could type it again."""
     return shlex.join(["acord-bench", *sys.argv[1:]])
+
+
+def user_list(text: str) -> list[str]:
+    """``--users``: names, user files or recordings, comma-separated; a folder stands for the
+    recordings (``recording.json``) and user files under it."""
+    from pathlib import Path
+
+    out: list[str] = []
+    for item in csv_list(text):
+        path = Path(item)
+        if path.is_dir():
+            found = sorted({*path.rglob("recording.json"), *path.glob("*.toml")})
+            out.extend(str(f) for f in found if "practice-" not in f.parent.name)
+        else:
+            out.append(item)
+    return out

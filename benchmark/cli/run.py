@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from acord_bench.cli.common import command_line, csv_list, seeds, workers
+from acord_bench.cli.common import command_line, csv_list, seeds, user_list, workers
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -22,8 +22,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="comma-separated names or module:Class (default: every registered)")
     p.add_argument("--scenarios", type=csv_list, default=["heart", "house"],
                    help="comma-separated scenario names or .toml paths (default: heart,house)")
-    p.add_argument("--users", type=csv_list, default=None,
-                   help="comma-separated user names or .toml paths (default: every built-in)")
+    p.add_argument("--users", type=user_list, default=None,
+                   help="comma-separated user names, .toml paths, recordings (recording.json) or "
+                        "folders of them (default: every built-in)")
     p.add_argument("--seeds", type=seeds, default=list(range(5)),
                    help="a count (5: seeds 0-4, the default), a list (0,3,7) or a range (2-5)")
     p.add_argument("--workers", type=int, default=None,

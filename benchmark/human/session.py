@@ -125,10 +125,9 @@ def ask_questions(stream_in: TextIO | None = None, stream_out: TextIO | None = N
                   ) -> dict[str, int | None]:
     """The questionnaire on stdin: a number 1-7 per item; Enter skips an item, q skips all."""
     fin, fout = stream_in or sys.stdin, stream_out or sys.stdout
-    answers: dict[str, int | None] = {}
+    answers: dict[str, int | None] = {key: None for key, _ in QUESTIONS}
     print("Questionnaire (optional: Enter skips an item, q skips the rest)", file=fout)
     for key, text in QUESTIONS:
-        answers[key] = None
         while True:
             print(f"  {text}: ", end="", file=fout, flush=True)
             line = fin.readline()

@@ -1,0 +1,200 @@
+"""A person in the loop: play (under Xvfb, a script standing in for the person), recordings
+replayed as users, the study's counterbalancing and its report."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acord_bench.errors import AcordBenchError
+
+LINE = """
+[scenario]
+name = "line"
+description = "A short stroke."
+
+[shape]
+closed = false
+points_mm = [[-30, 0], [30, 0]]
+
+[placement]
+center_mm = [0.0, 0.0]
+rotation_deg = 0.0
+scale = 1.0
+
+[task]
+waypoint_spacing_mm = 8.0
+reach_tolerance_mm = 4.0
+template_width_mm = 1.5
+max_steps = 400
+"""
+SCRIPT = """
+choice = 2
+keyframes = [[0.0, 0.5, 0.5], [1.5, 0.15, 0.2], [3.0, 0.9, 0.8], [6.0, 0.2, 0.4]]
+"""
+
+
+def _cli(*args: str, env: dict[str, str] | None = None, wrap: list[str] | None = None,
+         timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    cmd = [*(wrap or []), sys.executable, "-m", "acord_bench.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})})
+
+
+def _comparable(scores: dict) -> dict:
+    return {k: v for k, v in scores.items()
+            if k not in ("wall_time_s", "config", "user")}
+
+
+@pytest.fixture
+def files(tmp_path: Path) -> tuple[Path, Path]:
+    (tmp_path / "line.toml").write_text(LINE)
+    (tmp_path / "script.toml").write_text(SCRIPT)
+    return tmp_path / "line.toml", tmp_path / "script.toml"
+
+
+def test_play_under_xvfb_paints_and_replays(tmp_path: Path, files: tuple[Path, Path]) -> None:
+    if shutil.which("xvfb-run") is None:
+        pytest.skip("xvfb-run is not installed (apt-get install xvfb xauth): the GUI test "
+                    "needs a virtual display")
+    _, script = files
+    heart = tmp_path / "small_heart.toml"
+    from acord_bench.scenarios.shapes import load_scenario  # noqa: F401 - the file exists
+    text = Path(__file__).resolve().parents[2] / "scenarios/data/scenarios/heart.toml"
+    heart.write_text(text.read_text().replace("scale = 1.0", "scale = 0.55"))
+    out = tmp_path / "play"
+    done = _cli("play", "--controller", "acord", "--scenario", str(heart), "--script",
+                str(script), "--no-questions", "--speed", "0", "--out", str(out),
+                wrap=["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24"])
+    assert done.returncode == 0, done.stderr[-3000:]
+    for name in ("painting.png", "scores.json", "style.png", "trace.csv", "recording.json",
+                 "screenshot.png"):
+        assert (out / name).is_file(), name
+    from PIL import Image
+
+    shot = np.asarray(Image.open(out / "screenshot.png").convert("RGB")).astype(int)
+    r, g, b = shot[..., 0], shot[..., 1], shot[..., 2]
+    paint = (b > r + 40) & (b > g + 25)  # the ink's blue on the paper
+    red = (r > 150) & (g < 110) & (b < 110)  # the template line where paint left it
+    grey = (abs(r - g) < 12) & (abs(g - b) < 12) & (r < 120)  # the arm
+    assert paint.sum() > 300, paint.sum()
+    assert red.sum() > 10, red.sum()
+    assert grey.sum() > 5000, grey.sum()
+    rec = json.loads((out / "recording.json").read_text())
+    assert rec["input_kind"] == "sliders" and rec["controller"] == "acord"
+    assert len(rec["inputs"]) == len(rec["t"]) == len(rec["progress"]) > 10
+    assert rec["versions"]["acord-bench"]
+    # the recording replays (DIRECT, through `episode --user`) to the same scores
+    replay = tmp_path / "replay"
+    done = _cli("episode", "--controller", "acord", "--scenario", str(heart), "--user",
+                str(out / "recording.json"), "--out", str(replay))
+    assert done.returncode == 0, done.stderr[-3000:]
+    live = json.loads((out / "scores.json").read_text())
+    again = json.loads((replay / "scores.json").read_text())
+    assert _comparable(live) == _comparable(again)
+
+
+def test_recording_replays_to_the_same_scores(tmp_path: Path, files) -> None:  # noqa: ANN001
+    from acord_bench.human.session import play
+    from acord_bench.human.sources import ScriptedSource
+    from acord_bench.rollout import run_episode
+
+    line, script = files
+    for controller in ("shared_autonomy", "library"):
+        session = play(controller, str(line), out=tmp_path / controller,
+                       source=ScriptedSource.from_file(script), gui=False, speed=0,
+                       questions=False, seed=3, intent="steady")
+        replay = run_episode(controller, str(line), tmp_path / controller / "recording.json",
+                             seed=3)
+        assert _comparable(session.record.scores) == _comparable(replay.scores)
+        assert replay.user == session.recording.name
+        assert np.isfinite(replay.scores["intent_error"])  # the intent came with it
+
+
+def test_a_recording_is_refused_by_a_controller_of_another_kind(tmp_path: Path,
+                                                                files) -> None:  # noqa: ANN001
+    from acord_bench.human.session import play
+    from acord_bench.human.sources import ScriptedSource
+    from acord_bench.rollout import run_episode
+
+    line, script = files
+    play("acord", str(line), out=tmp_path, source=ScriptedSource.from_file(script),
+         gui=False, speed=0, questions=False)
+    with pytest.raises(AcordBenchError, match="holds sliders input.*takes joystick"):
+        run_episode("shared_autonomy", str(line), tmp_path / "recording.json")
+
+
+def test_without_a_display_play_and_study_say_so(files) -> None:  # noqa: ANN001
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    for args in (["play", "--controller", "acord"], ["study", "--participant", "P1"]):
+        done = subprocess.run([sys.executable, "-m", "acord_bench.cli", *args],
+                              capture_output=True, text=True, env=env, timeout=60)
+        assert done.returncode == 2
+        # (pybullet itself prints its build time on import; that line is not ours)
+        lines = [x for x in done.stderr.strip().splitlines()
+                 if not x.startswith("pybullet build time")]
+        assert len(lines) == 1 and "xvfb-run -a acord-bench" in lines[0], done.stderr
+
+
+def test_latin_square_is_balanced() -> None:
+    from acord_bench.human.study import condition_order, williams_rows
+
+    for n in (2, 3, 4):
+        rows = williams_rows(n)
+        assert len(rows) == (n if n % 2 == 0 else 2 * n)
+        firsts = [row[0] for row in rows]
+        assert sorted(set(firsts)) == list(range(n))
+        assert len({firsts.count(c) for c in range(n)}) == 1
+        pairs = [(row[i], row[i + 1]) for row in rows for i in range(n - 1)]
+        counts = {pairs.count((a, b)) for a in range(n) for b in range(n) if a != b}
+        assert len(counts) == 1  # every condition follows every other equally often
+    assert condition_order(["a", "b", "c"], "P1") != condition_order(["a", "b", "c"], "P2")
+
+
+def test_questionnaire_is_optional() -> None:
+    import io
+
+    from acord_bench.human.session import ask_questions
+
+    answers = ask_questions(io.StringIO("6\n\nx\n2\n"), io.StringIO())
+    assert answers == {"in_control": 6, "easy_to_use": None, "mental_demand": 2}
+    assert ask_questions(io.StringIO("q\n"), io.StringIO())["easy_to_use"] is None
+
+
+def test_study_and_its_report(tmp_path: Path, files) -> None:  # noqa: ANN001
+    line, script = files
+    out = tmp_path / "study"
+    for who, answers in (("P1", "6\n5\n3\n7\n2\n2\n"), ("P2", "4\n6\n2\n5\n5\n5\n")):
+        done = subprocess.run(
+            [sys.executable, "-m", "acord_bench.cli", "study", "--participant", who,
+             "--controllers", "acord,library", "--scenarios", str(line), "--direct",
+             "--script", str(script), "--speed", "0", "--intent", "steady",
+             "--out", str(out)], input=answers, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr[-3000:]
+    log1 = json.loads((out / "P1" / "study.json").read_text())
+    log2 = json.loads((out / "P2" / "study.json").read_text())
+    assert log1["order"] == list(reversed(log2["order"]))
+    assert (out / "P1" / "practice-acord" / "recording.json").is_file()
+    rec = json.loads(next((out / "P1").glob("*-acord-line/recording.json")).read_text())
+    assert rec["questionnaire"] == log1["questionnaire"]["acord"]
+    report = tmp_path / "report.md"
+    done = _cli("study-report", str(out), "--out", str(report), "--fit", "quick")
+    assert done.returncode == 0, done.stderr[-3000:]
+    text = report.read_text()
+    for part in ("## Consistency heatmaps", "## Coverage and consistency per condition",
+                 "| acord | library | consistency |", "## Questionnaire",
+                 "agree they felt in control with acord", "## Simulated vs human",
+                 "effective_delay"):
+        assert part in text, part
+    assert list((tmp_path / "report_img").glob("heat-line-*.png"))
+    # a folder of recordings is a list of users for `run --users`
+    from acord_bench.cli.common import user_list
+
+    assert len(user_list(str(out))) == 4
