@@ -10,6 +10,9 @@ from pathlib import Path
 class AcordBenchError(Exception):
     """Base class: anything the user can fix from the message."""
 
+    #: the command line's exit status for this error
+    exit_code: int = 2
+
 
 class UnknownNameError(AcordBenchError, KeyError):
     """A controller, scenario, user or style name that is not registered."""
@@ -40,3 +43,21 @@ class CheckpointError(AcordBenchError):
 
 class SimulationError(AcordBenchError):
     """The physics world could not be set up (for example no GUI available)."""
+
+
+class PluginError(AcordBenchError):
+    """A controller plug-in that fails to import or to construct (its own exception inside)."""
+
+
+class StoreError(AcordBenchError):
+    """A results store that is in use by another sweep, damaged, or cannot be written."""
+
+
+class SweepInterrupted(AcordBenchError):
+    """Ctrl-C or SIGTERM during a sweep: what finished is kept; the next run resumes."""
+
+    exit_code = 130
+
+
+class BadArgumentError(AcordBenchError):
+    """A command-line value out of its range (checked before anything runs)."""

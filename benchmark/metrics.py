@@ -15,6 +15,11 @@ import numpy as np
 
 from acord_bench.scoring import best_alignment, coverage
 
+#: The version of the scoring (this module and :mod:`acord_bench.scoring`): part of every
+#: episode's key in the results store, so a change to how episodes are scored re-runs them.
+#: Bump it whenever a score of the same episode would change.
+SCORING_VERSION = "1"
+
 
 @dataclass(frozen=True)
 class Metric:

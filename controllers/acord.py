@@ -18,6 +18,7 @@ from acord_bench.errors import CheckpointError
 from acord_bench.policies.serving import (
     ACORD_POLICY_NAME,
     load_painting_policy,
+    policy_fingerprint,
     policy_observation_scale,
 )
 
@@ -44,6 +45,11 @@ class AcordController(Controller):
         self._base_dim = int(k_slice[0])
         self._scale = policy_observation_scale(self.actor, self._base_dim)
         self.k = np.full(2, 0.5, np.float32)
+
+    @classmethod
+    def fingerprint(cls, policy: str | Path | None = None, **_: object) -> str:
+        """The sha256 of the policy's weights (the shipped one by default)."""
+        return "sha256:" + policy_fingerprint(policy, ACORD_POLICY_NAME)
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)

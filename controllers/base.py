@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -72,6 +72,16 @@ class Controller(ABC):
     def __init__(self) -> None:
         self.task: TaskInfo | None = None
         self.rng = np.random.default_rng()
+
+    @classmethod
+    def fingerprint(cls, **kwargs: Any) -> str:
+        """What decides this controller's actions beyond its code and ``version``: for a learned
+        controller, the sha256 of the weights its constructor (with ``kwargs``) would load.
+
+        The sweep puts it in every episode's key, so changed weights re-run the episodes.
+        Default ``""`` (a scripted controller's behaviour is its code and ``version``).
+        """
+        return ""
 
     def menu(self) -> list[Style]:
         """The options a ``MENU`` user picks from before the run (the shared presets)."""

@@ -16,6 +16,7 @@ from acord_bench.policies.serving import (
     DeterministicActor,
     library_policy_name,
     load_painting_policy,
+    policy_fingerprint,
     policy_observation_scale,
 )
 from acord_bench.scenarios.styles import Style, load_styles
@@ -52,6 +53,16 @@ class StyleLibraryController(Controller):
             self.policies.append(actor)
             self.scales.append(policy_observation_scale(actor, actor.obs_dim))
         self.choice: int | None = None
+
+    @classmethod
+    def fingerprint(cls, policy_dir: str | Path | None = None, **_: object) -> str:
+        """The sha256 of the six policies' weights, in menu order."""
+        parts = []
+        for style in load_styles().presets:
+            name = library_policy_name(style.name)
+            stem = None if policy_dir is None else Path(policy_dir) / name
+            parts.append(f"{style.name}={policy_fingerprint(stem, name)}")
+        return "sha256:" + ",".join(parts)
 
     def menu(self) -> list[Style]:
         return list(self.styles)

@@ -12,7 +12,7 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from acord_bench.controllers.base import Controller
-from acord_bench.errors import AcordBenchError, UnknownNameError
+from acord_bench.errors import AcordBenchError, PluginError, UnknownNameError
 
 ENTRY_POINT_GROUP = "acord_bench.controllers"
 
@@ -43,9 +43,14 @@ def _import_target(target: str, shown_as: str) -> type[Controller]:
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
-        raise AcordBenchError(
+        raise PluginError(
             f"controller {shown_as!r}: cannot import module {module_name!r} ({exc}); "
             "is the package that provides it installed?") from exc
+    except Exception as exc:  # a plug-in's own bug at import time: name it, no traceback
+        raise PluginError(
+            f"controller {shown_as!r}: importing module {module_name!r} failed with "
+            f"{type(exc).__name__}: {exc} (a bug in the plug-in; --debug shows the "
+            "traceback)") from exc
     obj: Any = module
     for part in attr.split("."):
         if not hasattr(obj, part):
@@ -68,5 +73,19 @@ def controller_class(spec: str) -> type[Controller]:
     raise UnknownNameError("controller", spec, known)
 
 
+def controller_identity(spec: str) -> str:
+    """``module:Class`` of the class ``spec`` names (what a sweep records as its identity)."""
+    cls = controller_class(spec)
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
 def make_controller(spec: str, **kwargs: Any) -> Controller:
-    return controller_class(spec)(**kwargs)
+    cls = controller_class(spec)
+    try:
+        return cls(**kwargs)
+    except AcordBenchError:
+        raise
+    except Exception as exc:  # a plug-in's constructor failed: say which, no traceback
+        raise PluginError(
+            f"controller {spec!r}: its constructor raised {type(exc).__name__}: {exc} "
+            "(--debug shows the traceback)") from exc

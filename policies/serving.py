@@ -305,6 +305,13 @@ def policy_observation_scale(actor: DeterministicActor, base_dim: int) -> np.nda
     return np.asarray(scale, dtype=np.float32)
 
 
+def policy_fingerprint(path: str | Path | None, default_name: str) -> str:
+    """The sha256 of a painting policy's weights (checked against its manifest); ``None``
+    means the shipped one. Raises :class:`CheckpointError` like :func:`read_manifest`."""
+    manifest, _ = read_manifest(shipped_policy_path(default_name) if path is None else path)
+    return str(manifest["weights"]["sha256"])
+
+
 def load_painting_policy(path: str | Path | None, default_name: str) -> DeterministicActor:
     """Load (and sha256-check) a painting policy; ``None`` means the shipped one."""
     return load_policy(shipped_policy_path(default_name) if path is None else path)

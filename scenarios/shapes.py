@@ -174,10 +174,18 @@ class PlacementTable(tomlfile.FileModel):
     scale: tomlfile.Positive = 1.0
 
 
+#: Bounds derived from the brush (its tuft paints a stroke about 1-12 mm wide): waypoints closer
+#: than 1 mm are below the reach tolerance's resolution, further than 50 mm apart cut corners of
+#: any shape that fits the paper; a template line under 0.5 mm is one raster pixel, over 20 mm is
+#: wider than the widest stroke the brush can paint.
+WAYPOINT_SPACING_MM = (1.0, 50.0)
+TEMPLATE_WIDTH_MM = (0.5, 20.0)
+
+
 class TaskTable(tomlfile.FileModel):
-    waypoint_spacing_mm: tomlfile.Positive = 8.0
+    waypoint_spacing_mm: tomlfile.between(*WAYPOINT_SPACING_MM) = 8.0  # type: ignore[valid-type]
     reach_tolerance_mm: tomlfile.Positive = 4.0
-    template_width_mm: tomlfile.Positive = 1.5
+    template_width_mm: tomlfile.between(*TEMPLATE_WIDTH_MM) = 1.5  # type: ignore[valid-type]
     max_steps: tomlfile.PositiveInt = 1500
 
 

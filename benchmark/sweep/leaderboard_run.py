@@ -8,10 +8,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from acord_bench.errors import StoreError
 from acord_bench.provenance import code_versions, describe_machine
 from acord_bench.reports.leaderboard import write_leaderboard
-from acord_bench.sweep.engine import plan, run_sweep, select_rows
-from acord_bench.sweep.store import ResultsStore
+from acord_bench.sweep.engine import (
+    DEFAULT_EPISODE_TIMEOUT_S,
+    Job,
+    plan,
+    run_sweep,
+    select_rows,
+)
+from acord_bench.sweep.store import ResultsStore, lock_store
 
 
 def default_controllers() -> list[str]:
@@ -32,11 +39,45 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
                     workers: int = 2, backend: str = "local", address: str | None = None,
                     protocols: Sequence[str] = ("paper",),
                     report: bool = True, command: str = "acord-bench run",
-                    progress: bool = True, quiet: bool = False) -> dict[str, Any]:
+                    progress: bool = True, quiet: bool = False, yes: bool = False,
+                    episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
+                    ) -> dict[str, Any]:
     controllers = list(controllers or default_controllers())
     users = list(users or default_users())
-    jobs = plan(controllers, list(scenarios), users, list(seeds), protocols=list(protocols))
-    out.mkdir(parents=True, exist_ok=True)
+    jobs = plan(controllers, list(scenarios), users, list(seeds), protocols=list(protocols),
+                yes=yes)
+    prepare_out(out)
+    lock = lock_store(out / "results.sqlite")
+    try:
+        return _run_locked(out, jobs, controllers, scenarios, users, seeds, workers, backend,
+                           address, protocols, report, command, progress, quiet,
+                           episode_timeout)
+    finally:
+        lock.release()
+
+
+def prepare_out(out: Path) -> None:
+    """Make ``--out`` (a folder), or say in one line why it cannot be used."""
+    import os
+
+    if out.exists() and not out.is_dir():
+        raise StoreError(f"--out {out} is an existing file, not a folder; choose a folder "
+                         "(it is created if missing)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StoreError(f"cannot create --out {out}: {exc.strerror or exc}; choose another "
+                         "folder") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise StoreError(f"--out {out} is not writable; choose another folder or fix its "
+                         "permissions")
+
+
+def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
+                scenarios: Sequence[str], users: list[str], seeds: Sequence[int],
+                workers: int, backend: str, address: str | None, protocols: Sequence[str],
+                report: bool, command: str, progress: bool, quiet: bool,
+                episode_timeout: float | None) -> dict[str, Any]:
     config = {"protocols": list(protocols), "controllers": controllers,
               "scenarios": list(scenarios), "users": users,
               "seeds": list(seeds), "workers": workers, "backend": backend,
@@ -46,7 +87,7 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
     started = time.perf_counter()
     with ResultsStore(out / "results.sqlite") as store:
         counts = run_sweep(jobs, store, workers=workers, backend=backend, address=address,
-                           progress=progress)
+                           progress=progress, episode_timeout=episode_timeout)
         rows = select_rows(store, jobs)
         templates = store.templates() if report else {}
     wall = time.perf_counter() - started
@@ -81,7 +122,8 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
     if not quiet:
         print(text)
         for r in errors:
-            print(f"episode {r.key} could not run: {r.failure}")
+            verb = "could not run" if r.status == "error" else "failed"
+            print(f"episode {r.key} {verb}: {r.failure}")
         print(f"wrote {out / 'leaderboard.md'}, {out / 'results.csv'}"
               + (f", {out / 'report' / 'index.html'}" if report else ""))
     return {"counts": counts, "wall_time_s": wall, "rows": rows}

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from acord_bench.errors import AcordBenchError
+from acord_bench.errors import StoreError
 from acord_bench.jsonable import to_jsonable
 
 SCHEMA_VERSION = 2
@@ -32,8 +32,10 @@ CREATE TABLE IF NOT EXISTS episodes (
     scenario TEXT NOT NULL,
     user TEXT NOT NULL,
     seed INTEGER NOT NULL,
-    status TEXT NOT NULL,            -- 'ok' (the episode ran; it may still have failed its task)
-                                     -- or 'error' (the harness could not run it)
+    status TEXT NOT NULL,            -- 'ok' (the episode ran; it may still have failed its task),
+                                     -- 'failed' (its controller ended it: a wall-clock timeout,
+                                     -- sys.exit, a crash; kept) or 'error' (the harness could
+                                     -- not run it; not a result: the next sweep runs it again)
     failure TEXT,
     scores TEXT NOT NULL,            -- JSON
     config TEXT NOT NULL,            -- JSON: the resolved config of the episode
@@ -128,16 +130,35 @@ class ResultsStore:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        check_store_file(self.path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"cannot create the folder for the results store {self.path}: "
+                             f"{exc.strerror or exc}; choose another --out") from exc
         try:
             self.db = sqlite3.connect(self.path, timeout=30.0)
+            tables = {name for (name,) in self.db.execute(
+                "SELECT name FROM sqlite_master WHERE type='table'")}
+            if tables and "episodes" not in tables:
+                raise StoreError(f"{self.path} is an SQLite file but not an acord-bench "
+                                 f"results store (its tables: {', '.join(sorted(tables))}); "
+                                 "move it aside or choose another --out")
+            if tables:
+                (verdict,) = self.db.execute("PRAGMA quick_check").fetchone()
+                if verdict != "ok":
+                    raise sqlite3.DatabaseError(verdict)
             self.db.executescript(_SCHEMA)
             self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
                             (str(SCHEMA_VERSION),))
             self.db.commit()
+        except sqlite3.OperationalError as exc:
+            if "readonly" in str(exc) or "unable to open" in str(exc):
+                raise StoreError(f"cannot write the results store {self.path} ({exc}); "
+                                 "check its permissions or choose another --out") from exc
+            raise _damaged(self.path, str(exc)) from exc
         except sqlite3.DatabaseError as exc:
-            raise AcordBenchError(f"{self.path} is not a usable results store ({exc}); "
-                                  "move it aside or choose another --out") from exc
+            raise _damaged(self.path, str(exc)) from exc
 
     def __enter__(self) -> ResultsStore:
         return self
@@ -148,11 +169,15 @@ class ResultsStore:
     def close(self) -> None:
         self.db.close()
 
-    def keys(self) -> set[str]:
-        return {k for (k,) in self.db.execute("SELECT key FROM episodes")}
+    def keys(self, *, results_only: bool = False) -> set[str]:
+        """Every stored key; with ``results_only``, not those of harness errors."""
+        sql = "SELECT key FROM episodes" + (" WHERE status != 'error'" if results_only else "")
+        return {k for (k,) in self.db.execute(sql)}
 
     def add(self, row: EpisodeRow) -> bool:
-        """Insert ``row`` and commit; False (and nothing written) if its key is present."""
+        """Insert ``row`` and commit; False (and nothing written) if its key already has a
+        result. A stored harness error ('error' row) of the same key is replaced."""
+        self.db.execute("DELETE FROM episodes WHERE key = ? AND status = 'error'", (row.key,))
         cur = self.db.execute(
             "INSERT OR IGNORE INTO episodes (key, controller, scenario, user, seed, status, "
             "failure, scores, config, versions, controller_version, paint) "
@@ -194,3 +219,56 @@ class ResultsStore:
     def count(self) -> int:
         return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
 
+
+
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def _damaged(path: Path, why: str) -> StoreError:
+    return StoreError(f"the results store {path} is damaged ({why}); nothing was changed: "
+                      f"move it aside (mv {path} {path}.damaged) and run again to start a "
+                      "new store")
+
+
+def check_store_file(path: Path) -> None:
+    """Refuse a store file that is empty, not SQLite, or a folder, before SQLite touches it
+    (SQLite would silently turn an empty file into a new store)."""
+    if not path.exists():
+        return
+    if path.is_dir():
+        raise StoreError(f"the results store {path} is a folder; choose another --out")
+    size = path.stat().st_size
+    if size == 0:
+        raise _damaged(path, "the file is empty, zero bytes")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(100)
+    except OSError as exc:
+        raise StoreError(f"cannot read the results store {path}: {exc.strerror or exc}") from exc
+    if not head.startswith(_SQLITE_MAGIC):
+        raise _damaged(path, "not an SQLite database")
+    if len(head) < 100 or size % 512:
+        raise _damaged(path, f"truncated: {size} bytes")
+    page_size = int.from_bytes(head[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(head[28:32], "big")
+    if page_size and pages and size < page_size * pages:
+        raise _damaged(path, f"truncated: {size} bytes of {page_size * pages}")
+
+
+def lock_store(path: Path) -> Any:
+    """An exclusive lock on the store at ``path`` for one sweep (a ``filelock`` lock beside it:
+    ``results.sqlite.lock``). Raises :class:`StoreError` if another sweep holds it."""
+    from filelock import FileLock, Timeout
+
+    lock = FileLock(str(path) + ".lock", timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise StoreError(f"the results store {path} is in use by another sweep (lock "
+                         f"{path}.lock held); wait for it to finish or choose another "
+                         "--out") from None
+    except OSError as exc:
+        raise StoreError(f"cannot lock the results store {path}: {exc.strerror or exc}; "
+                         "check the folder's permissions or choose another --out") from None
+    return lock

@@ -87,7 +87,7 @@ def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: 
     assert rows["tracer"].status == "ok" and rows["tracer"].scores["success"]
     assert "plug-in bug" in rows[f"{plugin}:Raises"].failure
     assert "not finite" in rows[f"{plugin}:Nan"].failure
-    assert rows[f"{plugin}:Crashes"].status == "error"
+    assert rows[f"{plugin}:Crashes"].status == "failed"  # its controller ended it: kept
     assert "crashed" in rows[f"{plugin}:Crashes"].failure
 
 
@@ -97,7 +97,7 @@ def test_rerunning_a_finished_sweep_runs_nothing_and_records_nothing_twice(tmp_p
         first = run_sweep(jobs, store, workers=1, progress=False)
         second = run_sweep(jobs, store, workers=1, progress=False)
         assert first["ran"] == 4 and second == {"planned": 4, "skipped": 4, "ran": 0,
-                                                "errors": 0}
+                                                "errors": 0, "retried": 0, "failed": 0}
         assert store.count() == 4
 
 
