@@ -140,6 +140,14 @@ class PaintingEnv(gym.Env):
         self.layout = observation_layout(lookahead)
 
         world_kwargs = dict(world_kwargs or {})
+        if "gui" not in world_kwargs and render_mode == "human" and not _display_available():
+            # No display (a server, CI, gymnasium's check_env): the human mode renders nothing
+            # rather than failing; the world runs DIRECT.
+            import warnings
+
+            warnings.warn("render_mode='human' without a display (DISPLAY is not set): "
+                          "running without the PyBullet GUI", UserWarning, stacklevel=2)
+            world_kwargs["gui"] = False
         world_kwargs.setdefault("gui", render_mode == "human")
         self.world = PaintingWorld(**world_kwargs)
         self.brush = Brush(BrushParams(**(brush_kwargs or {})))
@@ -172,6 +180,8 @@ class PaintingEnv(gym.Env):
         self._arc = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each waypoint
 
     def _reset_state(self) -> None:
+        #: why the episode is over ("terminated", "truncated"), or None while it runs
+        self._ended: str | None = None
         self.steps = 0
         self.waypoint_index = 0
         self.previous_action = np.zeros(4)
@@ -221,6 +231,9 @@ class PaintingEnv(gym.Env):
         return self._observation(), self._info()
 
     def step(self, action: np.ndarray):
+        if getattr(self, "_ended", None) is not None:
+            raise RuntimeError(f"step() after the episode {self._ended}: call reset() to "
+                               "start a new one")
         action = np.asarray(action, dtype=float).reshape(4)
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite, got {action}")
@@ -255,6 +268,8 @@ class PaintingEnv(gym.Env):
             reward = -float(np.linalg.norm(target - tip.position[:2]))
         terminated = done or failure is not None
         truncated = not terminated and self.steps >= self.max_steps
+        if terminated or truncated:
+            self._ended = "terminated" if terminated else "truncated"
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, terminated, truncated, self._info(success)
@@ -343,3 +358,12 @@ class PaintingEnv(gym.Env):
             "pitch": float(tip.pitch),
             "in_contact": bool(contact.in_contact) if contact is not None else False,
         }
+
+
+def _display_available() -> bool:
+    """Whether a PyBullet GUI can open here (on Linux: DISPLAY or WAYLAND_DISPLAY is set)."""
+    import os
+    import sys
+
+    return not sys.platform.startswith("linux") or bool(
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))

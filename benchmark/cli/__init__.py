@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from collections.abc import Sequence
 
 from acord_bench.errors import AcordBenchError
@@ -18,6 +19,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Benchmark for online behavior modification: a simulated Kinova Gen3 "
                     "paints a shape while a simulated person changes its style.")
     parser.add_argument("--version", action="version", version=f"acord-bench {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error (before the subcommand)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     run.add_parser(sub)
     episode.add_parser(sub)
@@ -31,12 +34,37 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in words  # also after the subcommand
+    if debug:
+        words = [w for w in words if w != "--debug"]
+    args = parser.parse_args(words)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     try:
         return int(args.func(args) or 0)
     except AcordBenchError as exc:
-        print(f"acord-bench: error: {exc}", file=sys.stderr)
-        return 2
+        if debug:
+            traceback.print_exc()
+        print(f"acord-bench: error: {_one_line(exc)}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        if debug:
+            traceback.print_exc()
+        print("acord-bench: interrupted (Ctrl-C); nothing half-written is kept",
+              file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # `acord-bench list | head`
+        return 0
+    except Exception as exc:  # a bug, in acord-bench or a plug-in: one line, --debug for more
+        if debug:
+            traceback.print_exc()
+        print(f"acord-bench: error: {type(exc).__name__}: {_one_line(exc)} (an unexpected "
+              "error; run again with --debug for the traceback and report it)",
+              file=sys.stderr)
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__

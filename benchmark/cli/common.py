@@ -3,32 +3,142 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shlex
 import sys
+from collections.abc import Callable
+
+from acord_bench.errors import BadArgumentError
 
 
 def csv_list(text: str) -> list[str]:
-    return [t.strip() for t in text.split(",") if t.strip()]
+    """Comma-separated names (at least one)."""
+    out = [t.strip() for t in text.split(",") if t.strip()]
+    if not out:
+        raise argparse.ArgumentTypeError(f"expected one or more comma-separated names, "
+                                         f"got {text!r}")
+    return out
+
+
+#: The most seeds one ``--seeds`` may name (a typo like 10000000 asks for a sweep of millions).
+MAX_SEEDS = 100_000
+#: ``--workers`` may be at most this many times the number of CPU cores.
+WORKERS_PER_CORE = 4
+
+
+def _whole(text: str, what: str) -> int:
+    text = text.strip()
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} must be a whole number, got {text!r}") from None
 
 
 def seeds(text: str) -> list[int]:
-    """``5`` means seeds 0..4; ``0,3,7`` or ``2-5`` name them."""
+    """``5`` means seeds 0..4; ``0,3,7`` or ``2-5`` name them. Seeds are 0 or more and
+    distinct (a seed given twice would be one episode counted twice)."""
+    usage = f"--seeds takes a count (5), a list (0,3,7) or a range (2-5), got {text!r}"
+    text = str(text).strip()
     try:
         if "," in text:
-            return [int(t) for t in csv_list(text)]
-        if "-" in text[1:]:
-            lo, hi = text.split("-", 1)
-            return list(range(int(lo), int(hi) + 1))
-        return list(range(int(text)))
+            out = [int(t) for t in csv_list(text)]
+        elif "-" in text[1:]:
+            lo, hi = (int(t) for t in text.split("-", 1))
+            if hi < lo:
+                raise argparse.ArgumentTypeError(f"--seeds range {text!r} is empty (end "
+                                                 "before start); write it as LOW-HIGH")
+            if hi - lo + 1 > MAX_SEEDS:
+                raise argparse.ArgumentTypeError(f"--seeds {text!r} names more than "
+                                                 f"{MAX_SEEDS:,} seeds")
+            out = list(range(lo, hi + 1))
+        else:
+            n = int(text)
+            if n < 1:
+                raise argparse.ArgumentTypeError(f"--seeds count must be 1 or more, got {n}")
+            if n > MAX_SEEDS:
+                raise argparse.ArgumentTypeError(f"--seeds {n} is more than {MAX_SEEDS:,} "
+                                                 "seeds")
+            out = list(range(n))
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--seeds takes a count (5), a list (0,3,7) or a range (2-5), got {text!r}"
-        ) from None
+        raise argparse.ArgumentTypeError(usage) from None
+    if not out:
+        raise argparse.ArgumentTypeError(usage)
+    negative = [s for s in out if s < 0]
+    if negative:
+        raise argparse.ArgumentTypeError(f"seeds must be 0 or more, got {negative[0]} in "
+                                         f"{text!r}")
+    seen: set[int] = set()
+    for s in out:
+        if s in seen:
+            raise argparse.ArgumentTypeError(f"seed {s} is given twice in {text!r}; give each "
+                                             "seed once")
+        seen.add(s)
+    return out
+
+
+def seed(text: str) -> int:
+    """One seed: a whole number, 0 or more."""
+    value = _whole(text, "--seed")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be 0 or more, got {value}")
+    return value
+
+
+def int_at_least(lo: int, what: str, hi: int | None = None) -> Callable[[str], int]:
+    """An argparse type: a whole number in [lo, hi]."""
+
+    def parse(text: str) -> int:
+        value = _whole(text, what)
+        if value < lo or (hi is not None and value > hi):
+            span = f"from {lo} to {hi}" if hi is not None else f"{lo} or more"
+            raise argparse.ArgumentTypeError(f"{what} must be {span}, got {value}")
+        return value
+
+    parse.__name__ = what.lstrip("-")
+    return parse
+
+
+def number_in(lo: float | None, hi: float | None, what: str, *,
+              above: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number in [lo, hi] (``above``: strictly above ``lo``)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{what} must be a finite number, got {text!r}")
+        low_bad = lo is not None and (value <= lo if above else value < lo)
+        if low_bad or (hi is not None and value > hi):
+            if lo is not None and hi is not None:
+                span = f"in ({lo:g}, {hi:g}]" if above else f"in [{lo:g}, {hi:g}]"
+            elif lo is not None:
+                span = f"above {lo:g}" if above else f"{lo:g} or more"
+            else:
+                span = f"{hi:g} or less"
+            raise argparse.ArgumentTypeError(f"{what} must be {span}, got {value:g}")
+        return value
+
+    parse.__name__ = what.lstrip("-")
+    return parse
+
+
+def max_workers() -> int:
+    return WORKERS_PER_CORE * (os.cpu_count() or 1)
+
+
+def workers_arg(text: str) -> int:
+    """``--workers``: 1 to a small multiple of the cores."""
+    return int_at_least(1, "--workers", max_workers())(text)
 
 
 def workers(given: int | None) -> int:
     """``--workers``, defaulting to the number of CPU cores."""
+    if given is not None and not 1 <= given <= max_workers():
+        raise BadArgumentError(f"--workers must be from 1 to {max_workers()} "
+                               f"({WORKERS_PER_CORE} x the {os.cpu_count()} cores), got {given}")
     return given or os.cpu_count() or 1
 
 

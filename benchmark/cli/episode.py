@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from acord_bench.cli.common import seed
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("episode", help="run one controller with one simulated user on a shape",
@@ -15,7 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="registered controller name (see `acord-bench list`) or module:Class")
     p.add_argument("--scenario", default="heart", help="scenario name or path to a .toml")
     p.add_argument("--user", default="steady", help="simulated user name or path to a .toml")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0, help="0 or more (default 0)")
     p.add_argument("--protocol", default="paper",
                    help="paper (default), open, or a protocol .toml (see `acord-bench run`)")
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")

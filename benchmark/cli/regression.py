@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from acord_bench.cli.common import csv_list, workers
+from acord_bench.cli.common import csv_list, workers, workers_arg
 from acord_bench.errors import AcordBenchError
 
 
@@ -15,7 +15,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controllers", type=csv_list, default=None,
                    help="comma-separated (default: every built-in controller)")
     p.add_argument("--protocol", default="paper", help="paper (default), open or a .toml")
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=workers_arg, default=None)
     p.set_defaults(func=baseline)
     p = sub.add_parser("check", help="re-run the baseline's matrix; exit 1 where consistency "
                                      "or coverage got worse beyond its tolerance")
@@ -24,7 +24,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--substitute", action="append", default=[], metavar="NAME=SPEC",
                    help="check another controller against NAME's baseline "
                         "(e.g. acord=my_pkg:MyAcord); repeatable")
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=workers_arg, default=None)
     p.set_defaults(func=check)
 
 

@@ -8,14 +8,14 @@ import argparse
 import json
 from pathlib import Path
 
-from acord_bench.cli.common import command_line, csv_list, seeds, workers
+from acord_bench.cli.common import command_line, csv_list, int_at_least, seeds, workers, workers_arg
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("speed", help="measure env steps/s (with and without paint) and "
                                      "milliseconds per consistency score")
     p.add_argument("--scenario", default="heart")
-    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--steps", type=int_at_least(1, "--steps"), default=2000)
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="also write the measurements as JSON here")
     p.set_defaults(func=speed)
@@ -30,7 +30,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                                                 "with scores, paintings and style plots")
     p.add_argument("--controller", required=True)
     p.add_argument("--seeds", type=seeds, default=list(range(5)))
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=workers_arg, default=None)
     p.add_argument("--out", type=Path, required=True, metavar="FILE.md")
     p.set_defaults(func=condition_report)
 
@@ -40,10 +40,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                                               "policies: maps, step response, completion, cost",
                        description="Write DIR/acord.md, DIR/acord/figures.json and plots.")
     p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
-    p.add_argument("--episodes", type=int, default=50,
+    p.add_argument("--episodes", type=int_at_least(1, "--episodes"), default=50,
                    help="random-schedule episodes per shape")
-    p.add_argument("--library-episodes", type=int, default=10, help="per shape and style")
-    p.add_argument("--runner-seeds", type=int, default=2,
+    p.add_argument("--library-episodes", type=int_at_least(1, "--library-episodes"),
+                   default=10, help="per shape and style")
+    p.add_argument("--runner-seeds", type=int_at_least(1, "--runner-seeds"), default=2,
                    help="seeds per controller, shape and user in the runner section")
     p.add_argument("--no-throughput", action="store_true")
     p.add_argument("--sections", type=csv_list, default=None,
@@ -57,7 +58,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--store", type=Path, default=Path("out/validity/results.sqlite"),
                    metavar="FILE", help="the sweep's resumable store")
     p.add_argument("--seeds", type=seeds, default=list(range(3)))
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=workers_arg, default=None)
     p.set_defaults(func=validity_report)
 
     p = sub.add_parser("sweep-report", help="time the leaderboard sweep: 1 vs N workers, Ray "

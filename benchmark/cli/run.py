@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from acord_bench.cli.common import command_line, csv_list, seeds, workers
+from acord_bench.cli.common import (
+    command_line,
+    csv_list,
+    number_in,
+    seeds,
+    workers,
+    workers_arg,
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -26,12 +33,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="comma-separated user names or .toml paths (default: every built-in)")
     p.add_argument("--seeds", type=seeds, default=list(range(5)),
                    help="a count (5: seeds 0-4, the default), a list (0,3,7) or a range (2-5)")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=workers_arg, default=None,
                    help="parallel episodes (default: the number of CPU cores)")
     p.add_argument("--backend", choices=["local", "ray"], default="local")
     p.add_argument("--address", default=None,
                    help="Ray cluster address (with --backend ray; default: a local Ray)")
     p.add_argument("--no-report", action="store_true", help="skip the HTML report")
+    p.add_argument("--episode-timeout", type=number_in(0, None, "--episode-timeout", above=True),
+                   default=600.0, metavar="SECONDS",
+                   help="wall-clock limit of one episode (default 600); an episode over it is "
+                        "stopped and recorded as failure 'timeout'")
+    p.add_argument("--yes", action="store_true",
+                   help="run a sweep of more than 100,000 episodes without asking")
     p.add_argument("--out", type=Path, default=Path("out/leaderboard"), metavar="DIR")
     p.set_defaults(func=run)
 
@@ -44,5 +57,5 @@ def run(args: argparse.Namespace) -> int:
         users=args.users, seeds=args.seeds, protocols=args.protocol,
         workers=workers(args.workers),
         backend=args.backend, address=args.address, report=not args.no_report,
-        command=command_line())
+        command=command_line(), yes=args.yes, episode_timeout=args.episode_timeout)
     return 0

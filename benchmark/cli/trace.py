@@ -6,6 +6,16 @@ import argparse
 import json
 from pathlib import Path
 
+from acord_bench.cli.common import number_in, seed
+
+#: --press in mm: the style axes' press range (styles.toml, 1-8 mm) with margin for a lifted
+#: brush (negative: held above the paper) and for pressing past the heaviest style.
+PRESS_MM = (-10.0, 12.0)
+#: --pitch in degrees: the style axes' pitch (0-30 deg) with margin either way.
+PITCH_DEG = 45.0
+#: --speed in mm/s: well above any tracing speed the task uses (40 mm/s by default).
+MAX_SPEED_MM_S = 500.0
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("trace", help="trace a shape with the scripted tracer at a fixed style",
@@ -13,14 +23,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "DIR/painting.png and DIR/scores.json.")
     p.add_argument("--scenario", default="heart",
                    help="built-in scenario name (heart, house) or path to a scenario .toml")
-    p.add_argument("--press", type=float, default=4.0, metavar="MM",
+    p.add_argument("--press", type=number_in(*PRESS_MM, "--press"), default=4.0, metavar="MM",
                    help="how far the bristle tuft is pressed into the paper, in mm "
                         "(1 light, 8 heavy; negative holds the brush above the paper)")
-    p.add_argument("--pitch", type=float, default=0.0, metavar="DEG",
+    p.add_argument("--pitch", type=number_in(-PITCH_DEG, PITCH_DEG, "--pitch"), default=0.0,
+                   metavar="DEG",
                    help="brush tilt about its tip, in degrees (positive: handle toward robot)")
-    p.add_argument("--speed", type=float, default=40.0, metavar="MM_PER_S",
-                   help="tracing speed in mm/s")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--speed", type=number_in(0, MAX_SPEED_MM_S, "--speed", above=True),
+                   default=40.0, metavar="MM_PER_S",
+                   help=f"tracing speed in mm/s (above 0, at most {MAX_SPEED_MM_S:g})")
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI while tracing")
     p.add_argument("--out", type=Path, default=Path("out/trace"), metavar="DIR")

@@ -15,6 +15,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from acord_bench.cli.common import int_at_least, seed
+
 __all__ = ["add_parser"]
 
 
@@ -24,12 +26,14 @@ def _command(argv: list[str] | None = None) -> str:
 
 
 def _common(p: argparse.ArgumentParser, steps: int, out: str) -> None:
-    p.add_argument("--steps", type=int, default=steps, help=f"total env steps (default {steps})")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int_at_least(1, "--steps"), default=steps,
+                   help=f"total env steps, 1 or more (default {steps})")
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--out", type=Path, default=Path(out), metavar="DIR", help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the checkpoint in DIR (interrupted runs)")
-    p.add_argument("--checkpoint-every", type=int, default=25_000, metavar="STEPS")
+    p.add_argument("--checkpoint-every", type=int_at_least(1, "--checkpoint-every"),
+                   default=25_000, metavar="STEPS")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
@@ -59,10 +63,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     walker = which.add_parser("walker", help="ACORD on BipedalWalker-v3 (k1 speed, k2 angle)",
                               description="Needs Box2D: pip install 'acord-bench[walker]'")
     _common(walker, 2_000_000, "runs/walker")
-    walker.add_argument("--throughput", type=int, metavar="STEPS",
+    walker.add_argument("--throughput", type=int_at_least(1, "--throughput"), metavar="STEPS",
                         help="instead of training, time STEPS learning steps of ACORD and of "
                              "plain SAC (JSON on stdout)")
-    walker.add_argument("--repeats", type=int, default=1, help="with --throughput")
+    walker.add_argument("--repeats", type=int_at_least(1, "--repeats"), default=1,
+                        help="with --throughput")
     walker.set_defaults(func=_cmd_walker)
     return train
 

@@ -101,13 +101,37 @@ def load_baseline(path: Path) -> dict[str, Any]:
         if not isinstance(data["matrix"].get(field), list) or not data["matrix"][field]:
             raise AcordBenchError(f"baseline {path}: field 'matrix.{field}' must be a "
                                   "non-empty list")
+    if not data["scores"]:
+        raise AcordBenchError(f"baseline {path}: field 'scores' is empty, so a check would pass "
+                              f"without comparing anything; regenerate it with "
+                              f"`acord-bench baseline --out {path}`")
     for controller, per_scenario in data["scores"].items():
+        if not isinstance(per_scenario, dict) or not per_scenario:
+            raise AcordBenchError(f"baseline {path}: field 'scores.{controller}' must be a "
+                                  "non-empty table of scenarios")
         for scenario, cell in per_scenario.items():
             for metric in CHECKED:
                 value = cell.get(metric) if isinstance(cell, dict) else None
-                if not isinstance(value, (int, float)) or not math.isfinite(value):
+                if (isinstance(value, bool) or not isinstance(value, (int, float))
+                        or not math.isfinite(value)):
                     raise AcordBenchError(f"baseline {path}: field 'scores.{controller}."
                                           f"{scenario}.{metric}' must be a number")
+    for metric, tol in data["tolerance"].items():
+        if (isinstance(tol, bool) or not isinstance(tol, (int, float)) or not math.isfinite(tol)
+                or tol < 0):
+            raise AcordBenchError(f"baseline {path}: field 'tolerance.{metric}' must be a "
+                                  f"number 0 or more, got {tol!r}")
+    m = data["matrix"]
+    for field in ("controllers", "scenarios", "users"):
+        if not all(isinstance(v, str) and v for v in m[field]):
+            raise AcordBenchError(f"baseline {path}: field 'matrix.{field}' must list names")
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in m["seeds"]):
+        raise AcordBenchError(f"baseline {path}: field 'matrix.seeds' must list whole numbers "
+                              "0 or more")
+    missing = sorted(set(data["scores"]) - set(m["controllers"]))
+    if missing:
+        raise AcordBenchError(f"baseline {path}: 'scores' has controllers the matrix does not "
+                              f"run ({', '.join(missing)}); regenerate the baseline")
     return data
 
 
@@ -116,6 +140,18 @@ def check(path: Path, *, workers: int = 2,
     """Re-run the baseline's matrix; (passed, readable table)."""
     baseline = load_baseline(path)
     m = baseline["matrix"]
+    for name in substitute or {}:
+        if name not in m["controllers"]:
+            raise AcordBenchError(f"--substitute {name}=...: the baseline {path} has no "
+                                  f"controller {name!r} (it has: "
+                                  f"{', '.join(m['controllers'])})")
+    from acord_bench.sweep.engine import plan
+
+    # every name resolves, and the matrix runs at least one episode, before anything runs
+    actual = [dict(substitute or {}).get(c, c) for c in m["controllers"]]
+    if len(plan(actual, m["scenarios"], m["users"], m["seeds"],
+                protocols=[str(m.get("protocol", "open"))])) == 0:
+        raise AcordBenchError(f"baseline {path}: its matrix runs no episode")
     fresh = _run_matrix(m["controllers"], m["scenarios"], m["users"], m["seeds"], workers,
                         substitute, protocol=str(m.get("protocol", "open")))
     tolerance = {**DEFAULT_TOLERANCE, **baseline["tolerance"]}
