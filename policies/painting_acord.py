@@ -20,12 +20,13 @@ from acord_bench.policies.checkpoint import (
 from acord_bench.policies.painting_task import (
     PAINTING_REWARD_KWARGS,
     PAINTING_SAC_KWARGS,
-    copy_policy,
+    acord_gate,
     make_training_env,
     painting_failure,
     painting_features,
     painting_progress,
     policy_extra,
+    ship_policy,
     train_command,
 )
 
@@ -98,6 +99,7 @@ def train_painting_acord(
     checkpoint_every: int = 25_000,
     progress_bar: bool = True,
     ship_to: str | Path | None = None,
+    force: bool = False,
     resample_every: int = RESAMPLE_EVERY,
     sac_kwargs: dict[str, Any] | None = None,
     discriminator_kwargs: dict[str, Any] | None = None,
@@ -152,7 +154,7 @@ def train_painting_acord(
             extra=policy_extra(),
         )
         if ship_to is not None:
-            manifest = copy_policy(manifest, Path(ship_to))
+            manifest = ship_policy(manifest, Path(ship_to), acord_gate, force=force)
         return manifest
     finally:
         acord.close()

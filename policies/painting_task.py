@@ -46,9 +46,11 @@ scale (:mod:`acord_bench.policies.serving`), which the manifests record.
 from __future__ import annotations
 
 import json
+import math
 import shlex
 import shutil
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +58,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from acord_bench.errors import AcordBenchError
 from acord_bench.policies.acord_reward import BehaviorFeature
 from acord_bench.policies.serving import LOOKAHEAD, observation_scale, scale_observation
 from acord_bench.scenarios.env import RANDOM_SCENARIO, PaintingEnv, observation_layout
@@ -260,6 +263,89 @@ def copy_policy(manifest: Path, destination: Path) -> Path:
     new_manifest = destination.with_name(destination.name + ".json")
     new_manifest.write_text(json.dumps(data, indent=2) + "\n")
     return new_manifest
+
+
+class ShipRefused(AcordBenchError):
+    """``--ship`` of a policy that fails the shipped policy's evaluation gate."""
+
+
+#: The ACORD policy's evaluation gate, on the training evaluation's numbers (generated shapes):
+#: at most this share of evaluation episodes may fail, every k must move its feature the right
+#: way (signed Spearman rho at least this), over at least this share of the feature's range.
+ACORD_GATE = {"max_failure_rate": 0.1, "min_rho": 0.8, "min_range_share": 0.5}
+#: A library policy's gate: completion and mean style error (normalised units) after warm-up.
+LIBRARY_GATE = {"min_completion": 0.9, "max_style_error": 0.15}
+
+
+def _number(value: Any) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        return math.nan
+    return out
+
+
+def acord_gate(manifest: dict[str, Any]) -> list[str]:
+    """What keeps an ACORD policy (its manifest) from being shipped: [] if it passes."""
+    scores = manifest.get("evaluation", {}).get("scores", {})
+    problems = []
+    failure = _number(scores.get("failure_rate"))
+    if not failure <= ACORD_GATE["max_failure_rate"]:
+        problems.append(f"completion {1 - failure:.2f} < {1 - ACORD_GATE['max_failure_rate']:.2f}")
+    features = manifest.get("behavior", {}).get("features", [])
+    for feature in features:
+        name = feature.get("name")
+        rho = _number(scores.get("rho", {}).get(name))
+        if not rho >= ACORD_GATE["min_rho"]:
+            problems.append(f"map rho for {name} {rho:.2f} < {ACORD_GATE['min_rho']:.2f}")
+        span = _number(feature.get("high")) - _number(feature.get("low"))
+        share = _number(scores.get("feature_range", {}).get(name)) / span if span else math.nan
+        if not share >= ACORD_GATE["min_range_share"]:
+            problems.append(f"range of {name} {share:.2f} of its axis < "
+                            f"{ACORD_GATE['min_range_share']:.2f}")
+    if not features:
+        problems.append("the manifest names no behaviour features")
+    return problems
+
+
+def library_gate(manifest: dict[str, Any]) -> list[str]:
+    """What keeps a style-library policy (its manifest) from being shipped: [] if it passes."""
+    scores = manifest.get("evaluation", {}).get("scores", {})
+    problems = []
+    completion = _number(scores.get("completion"))
+    if not completion >= LIBRARY_GATE["min_completion"]:
+        problems.append(f"completion {completion:.2f} < {LIBRARY_GATE['min_completion']:.2f}")
+    error = _number(scores.get("style_error"))
+    if not error <= LIBRARY_GATE["max_style_error"]:
+        problems.append(f"style error {error:.3f} > {LIBRARY_GATE['max_style_error']:.3f} "
+                        "(style tolerance)")
+    return problems
+
+
+def ship_policy(manifest: Path, destination: Path, gate: Callable[[dict[str, Any]], list[str]],
+                *, force: bool = False) -> Path:
+    """Ship a trained policy to ``destination`` (a stem in ``policies/trained``).
+
+    A shipped policy is replaced only if the new one passes ``gate`` (its evaluation gate),
+    or with ``force``, which keeps the old files beside the new ones
+    (``acord.pt.bak-<timestamp>``). Raises :class:`ShipRefused` otherwise.
+    """
+    old_weights = destination.with_name(destination.name + ".pt")
+    old_manifest = destination.with_name(destination.name + ".json")
+    if old_weights.exists() or old_manifest.exists():
+        problems = gate(json.loads(manifest.read_text()))
+        if problems and not force:
+            raise ShipRefused(
+                f"not shipped: the new policy fails {destination.name}'s evaluation gate "
+                f"({'; '.join(problems)}); the shipped {old_manifest.name} is unchanged and the "
+                f"new policy is at {manifest}; pass --force to ship it anyway (the old files "
+                "are kept beside it)")
+        if force:
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            for old in (old_weights, old_manifest):
+                if old.exists():
+                    shutil.copy2(old, old.with_name(f"{old.name}.bak-{stamp}"))
+    return copy_policy(manifest, destination)
 
 
 def train_command(

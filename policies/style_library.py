@@ -34,11 +34,12 @@ from acord_bench.policies.checkpoint import (
 from acord_bench.policies.painting_task import (
     PAINTING_REWARD_KWARGS,
     PAINTING_SAC_KWARGS,
-    copy_policy,
+    library_gate,
     make_training_env,
     painting_failure,
     painting_progress,
     policy_extra,
+    ship_policy,
     train_command,
 )
 from acord_bench.policies.serving import library_policy_name
@@ -202,6 +203,7 @@ def train_library_policy(
     eval_episodes: int = 4,
     progress_bar: bool = True,
     ship_to: str | Path | None = None,
+    force: bool = False,
     sac_kwargs: dict[str, Any] | None = None,
     torch_threads: int | None = 1,
     command: str | None = None,
@@ -263,7 +265,8 @@ def train_library_policy(
             extra={**policy_extra(), "style": chosen.name},
         )
         if ship_to is not None:
-            manifest = copy_policy(manifest, Path(ship_to) / library_policy_name(chosen.name))
+            manifest = ship_policy(manifest, Path(ship_to) / library_policy_name(chosen.name),
+                                   library_gate, force=force)
         return manifest
     finally:
         run.env.close()

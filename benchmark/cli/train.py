@@ -49,7 +49,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     acord = which.add_parser("acord", help="the painting ACORD (k1 press, k2 pitch)")
     _common(acord, 130_000, "runs/acord")
     acord.add_argument("--ship", action="store_true",
-                       help="also copy the policy to policies/trained/acord.{pt,json}")
+                       help="also copy the policy to policies/trained/acord.{pt,json}, if it "
+                            "passes the evaluation gate (completion, map rho and range)")
+    acord.add_argument("--force", action="store_true",
+                       help="with --ship: replace the shipped policy even if the new one fails "
+                            "the gate (the old files are kept as *.bak-<timestamp>)")
     acord.set_defaults(func=_cmd_acord)
 
     library = which.add_parser("library", help="the six style-library SAC policies")
@@ -57,7 +61,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     library.add_argument("--style", action="append", default=None, metavar="NAME",
                          help="train only this preset (repeatable; default: all six)")
     library.add_argument("--ship", action="store_true",
-                         help="also copy each policy to policies/trained/library-<style>.*")
+                         help="also copy each policy to policies/trained/library-<style>.*, if "
+                              "it passes the evaluation gate (completion, style tolerance)")
+    library.add_argument("--force", action="store_true",
+                         help="with --ship: replace shipped policies even if the new ones fail "
+                              "the gate (the old files are kept as *.bak-<timestamp>)")
     library.set_defaults(func=_cmd_library)
 
     walker = which.add_parser("walker", help="ACORD on BipedalWalker-v3 (k1 speed, k2 angle)",
@@ -85,7 +93,7 @@ def _cmd_acord(args: argparse.Namespace) -> int:
     manifest = train_painting_acord(
         args.steps, args.seed, args.out, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
-        ship_to=_trained_dir() / ACORD_POLICY_NAME if args.ship else None,
+        ship_to=_trained_dir() / ACORD_POLICY_NAME if args.ship else None, force=args.force,
         verbose=1, command=_command())
     print(f"policy written: {manifest}")
     return 0
@@ -97,7 +105,7 @@ def _cmd_library(args: argparse.Namespace) -> int:
     manifests = train_library(
         args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
-        ship_to=_trained_dir() if args.ship else None, command=_command())
+        ship_to=_trained_dir() if args.ship else None, force=args.force, command=_command())
     for manifest in manifests:
         print(f"policy written: {manifest}")
     return 0

@@ -510,16 +510,16 @@ def _run_local(todo: Sequence[Job], record: Callable[[EpisodeRow], None], worker
                 if w.job is None:
                     continue
                 job = w.job
-                row = None
+                row, gone = None, False
                 try:
                     if w.conn.poll():
                         row = w.conn.recv()
-                except (EOFError, OSError):
-                    row = None
+                except (EOFError, OSError):  # its end of the pipe closed: it is gone
+                    gone = True
                 if row is not None:
                     w.job = None
                     record(row)
-                elif not w.proc.is_alive():
+                elif gone or not w.proc.is_alive():
                     w.proc.join(1.0)
                     cause = _exit_cause(w.proc.exitcode)
                     w.stop(kill=True)
