@@ -11,7 +11,6 @@ import pytest
 
 from acord_bench.cli import main
 from acord_bench.errors import AcordBenchError, StoreError
-from acord_bench.scenarios.shapes import load_scenario
 from acord_bench.sweep.engine import Job, plan, run_sweep
 from acord_bench.sweep.store import EpisodeRow, ResultsStore, lock_store
 
