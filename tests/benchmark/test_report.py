@@ -234,9 +234,10 @@ def test_report_of_a_scenario_file_draws_from_the_store_without_a_world(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from acord_bench.sweep.leaderboard_run import run_leaderboard
 
-    star = tmp_path / "star.toml"
+    # a name of its own: a file named like a built-in, with other points, shows as star#<hash>
+    star = tmp_path / "mystar.toml"
     star.write_text(
-        '[scenario]\nname = "star"\n\n[shape]\nclosed = true\npoints_mm = [[0, 30], [9, 10], '
+        '[scenario]\nname = "mystar"\n\n[shape]\nclosed = true\npoints_mm = [[0, 30], [9, 10], '
         '[29, 9], [12, -4], [17, -24], [0, -12], [-17, -24], [-12, -4], [-29, 9], [-9, 10]]\n')
     out = tmp_path / "lb"
     run_leaderboard(out=out, controllers=["tracer"], scenarios=[str(star)], users=["steady"],
@@ -251,5 +252,5 @@ def test_report_of_a_scenario_file_draws_from_the_store_without_a_world(
                     seeds=[0], workers=1, report=True, progress=False, quiet=True)
     text = (out / "report" / "index.html").read_text()
     assert "no template" not in text
-    assert (out / "report" / "img" / "heat_tracer_star.png").is_file()
-    assert list((out / "report" / "img").glob("paint_tracer_star_*.png"))
+    assert (out / "report" / "img" / "heat_tracer_mystar.png").is_file()
+    assert list((out / "report" / "img").glob("paint_tracer_mystar_*.png"))

@@ -102,8 +102,11 @@ def test_rerunning_a_finished_sweep_runs_nothing_and_records_nothing_twice(tmp_p
 
 
 def _count(db: Path) -> int:
+    # read-only: a plain connect would create an empty file there, which the store refuses
+    if not db.exists():
+        return 0
     try:
-        with sqlite3.connect(db, timeout=1) as con:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1) as con:
             return int(con.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
     except sqlite3.OperationalError:
         return 0
