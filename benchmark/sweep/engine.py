@@ -172,10 +172,9 @@ def _labels(entries: list[dict[str, Any]], builtin_digest: Callable[[str], str |
         by_name.setdefault(e["name"], set()).add(e["digest"])
     for e in entries:
         builtin = builtin_digest(e["name"])
-        if builtin is not None:  # the built-in keeps its name; other contents get a hash
-            clash = builtin != e["digest"]
-        else:
-            clash = len(by_name[e["name"]]) > 1
+        # the built-in keeps its name; other contents of that name get a hash
+        clash = (builtin != e["digest"] if builtin is not None
+                 else len(by_name[e["name"]]) > 1)
         e["label"] = f"{e['name']}#{e['digest'][:8]}" if clash else e["name"]
 
 
