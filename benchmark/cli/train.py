@@ -15,6 +15,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from acord_bench.cli.common import int_at_least, seed
+
 __all__ = ["add_parser"]
 
 
@@ -24,12 +26,14 @@ def _command(argv: list[str] | None = None) -> str:
 
 
 def _common(p: argparse.ArgumentParser, steps: int, out: str) -> None:
-    p.add_argument("--steps", type=int, default=steps, help=f"total env steps (default {steps})")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int_at_least(1, "--steps"), default=steps,
+                   help=f"total env steps, 1 or more (default {steps})")
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--out", type=Path, default=Path(out), metavar="DIR", help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the checkpoint in DIR (interrupted runs)")
-    p.add_argument("--checkpoint-every", type=int, default=25_000, metavar="STEPS")
+    p.add_argument("--checkpoint-every", type=int_at_least(1, "--checkpoint-every"),
+                   default=25_000, metavar="STEPS")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
@@ -45,7 +49,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     acord = which.add_parser("acord", help="the painting ACORD (k1 press, k2 pitch)")
     _common(acord, 130_000, "runs/acord")
     acord.add_argument("--ship", action="store_true",
-                       help="also copy the policy to policies/trained/acord.{pt,json}")
+                       help="also copy the policy to policies/trained/acord.{pt,json}, if it "
+                            "passes the evaluation gate (completion, map rho and range)")
+    acord.add_argument("--force", action="store_true",
+                       help="with --ship: replace the shipped policy even if the new one fails "
+                            "the gate (the old files are kept as *.bak-<timestamp>)")
     acord.set_defaults(func=_cmd_acord)
 
     library = which.add_parser("library", help="the six style-library SAC policies")
@@ -53,16 +61,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     library.add_argument("--style", action="append", default=None, metavar="NAME",
                          help="train only this preset (repeatable; default: all six)")
     library.add_argument("--ship", action="store_true",
-                         help="also copy each policy to policies/trained/library-<style>.*")
+                         help="also copy each policy to policies/trained/library-<style>.*, if "
+                              "it passes the evaluation gate (completion, style tolerance)")
+    library.add_argument("--force", action="store_true",
+                         help="with --ship: replace shipped policies even if the new ones fail "
+                              "the gate (the old files are kept as *.bak-<timestamp>)")
     library.set_defaults(func=_cmd_library)
 
     walker = which.add_parser("walker", help="ACORD on BipedalWalker-v3 (k1 speed, k2 angle)",
                               description="Needs Box2D: pip install 'acord-bench[walker]'")
     _common(walker, 2_000_000, "runs/walker")
-    walker.add_argument("--throughput", type=int, metavar="STEPS",
+    walker.add_argument("--throughput", type=int_at_least(1, "--throughput"), metavar="STEPS",
                         help="instead of training, time STEPS learning steps of ACORD and of "
                              "plain SAC (JSON on stdout)")
-    walker.add_argument("--repeats", type=int, default=1, help="with --throughput")
+    walker.add_argument("--repeats", type=int_at_least(1, "--repeats"), default=1,
+                        help="with --throughput")
     walker.set_defaults(func=_cmd_walker)
     return train
 
@@ -80,7 +93,7 @@ def _cmd_acord(args: argparse.Namespace) -> int:
     manifest = train_painting_acord(
         args.steps, args.seed, args.out, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
-        ship_to=_trained_dir() / ACORD_POLICY_NAME if args.ship else None,
+        ship_to=_trained_dir() / ACORD_POLICY_NAME if args.ship else None, force=args.force,
         verbose=1, command=_command())
     print(f"policy written: {manifest}")
     return 0
@@ -92,7 +105,7 @@ def _cmd_library(args: argparse.Namespace) -> int:
     manifests = train_library(
         args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
-        ship_to=_trained_dir() if args.ship else None, command=_command())
+        ship_to=_trained_dir() if args.ship else None, force=args.force, command=_command())
     for manifest in manifests:
         print(f"policy written: {manifest}")
     return 0
