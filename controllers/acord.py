@@ -1,9 +1,12 @@
 """ACORD's controller: two sliders, k1 (press) and k2 (pitch), moved while the robot paints.
 
-The shipped policy (``policies/trained/acord``) was trained so that "k up = more pressure,
-more tilt" (monotone discriminators keep that direction). Each step it receives the scene's
-observation, rescaled exactly as in training (the manifest records the scale), with the
-slider positions appended.
+The shipped policies were trained so that "k up = more pressure, more tilt" (monotone
+discriminators keep that direction): ``policies/trained/acord-paper`` for the ``paper``
+protocol (the env moves x-y; the policy commands press and pitch, and k1 = 0 is the lightest
+touch that still paints) and ``policies/trained/acord`` for ``open`` (all four axes). The
+controller picks one at every reset from ``task.controls_xy``. Each step it receives the
+scene's observation, rescaled exactly as in training (the manifest records the scale), with
+the slider positions appended.
 """
 
 from __future__ import annotations
@@ -16,7 +19,9 @@ import numpy as np
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.errors import CheckpointError
 from acord_bench.policies.serving import (
+    ACORD_PAPER_POLICY_NAME,
     ACORD_POLICY_NAME,
+    DeterministicActor,
     load_painting_policy,
     policy_observation_scale,
 )
@@ -27,26 +32,45 @@ __all__ = ["AcordController"]
 class AcordController(Controller):
     """ACORD with two sliders (k1 press, k2 pitch), each in [0, 1].
 
-    :param policy: A policy stem, ``.pt`` or ``.json`` (default: the shipped ACORD policy).
-    :raises CheckpointError: if the policy is missing, truncated or tampered with.
+    :param policy: A policy stem, ``.pt`` or ``.json`` for the ``open`` protocol (default:
+        the shipped ``acord``); given alone, it serves both protocols.
+    :param paper_policy: The same for the ``paper`` protocol (default: the shipped
+        ``acord-paper``, or ``policy`` when that is given).
+    :raises CheckpointError: if a policy is missing, truncated or tampered with.
     """
 
     name = "acord"
     input_kind = InputKind.SLIDERS
     version = "1"
 
-    def __init__(self, policy: str | Path | None = None) -> None:
+    def __init__(
+        self, policy: str | Path | None = None, paper_policy: str | Path | None = None
+    ) -> None:
         super().__init__()
-        self.actor = load_painting_policy(policy, ACORD_POLICY_NAME)
-        k_slice = self.actor.manifest.get("behavior", {}).get("k_slice")
+        if paper_policy is None and policy is not None:
+            paper_policy = policy
+        # By protocol: controls_xy True (open) / False (paper).
+        self._actors: dict[bool, tuple[DeterministicActor, int, np.ndarray]] = {
+            True: self._load(policy, ACORD_POLICY_NAME),
+            False: self._load(paper_policy, ACORD_PAPER_POLICY_NAME),
+        }
+        self.controls_xy = True
+        self.actor, self._base_dim, self._scale = self._actors[True]
+        self.k = np.full(2, 0.5, np.float32)
+
+    @staticmethod
+    def _load(path: str | Path | None, name: str) -> tuple[DeterministicActor, int, np.ndarray]:
+        actor = load_painting_policy(path, name)
+        k_slice = actor.manifest.get("behavior", {}).get("k_slice")
         if k_slice is None or k_slice[1] - k_slice[0] != 2:
             raise CheckpointError("the ACORD controller needs a policy with two behaviour k's")
-        self._base_dim = int(k_slice[0])
-        self._scale = policy_observation_scale(self.actor, self._base_dim)
-        self.k = np.full(2, 0.5, np.float32)
+        base_dim = int(k_slice[0])
+        return actor, base_dim, policy_observation_scale(actor, base_dim)
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
+        self.controls_xy = bool(task.controls_xy)
+        self.actor, self._base_dim, self._scale = self._actors[self.controls_xy]
         self.k = np.full(2, 0.5, np.float32)
 
     def set_k(self, user_input: UserInput) -> np.ndarray:
@@ -72,8 +96,10 @@ class AcordController(Controller):
         if base.shape != (self._base_dim,):
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
                              f"{self._base_dim}")
-        action = self.actor.act(np.concatenate([base * self._scale, k]))
-        return np.clip(action, -1.0, 1.0)
+        action = np.clip(self.actor.act(np.concatenate([base * self._scale, k])), -1.0, 1.0)
+        if not self.controls_xy:
+            action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
+        return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         return {"k": self.k.astype(float).tolist()}

@@ -2,6 +2,9 @@
 
 The user chooses a preset from :meth:`StyleLibraryController.menu` (the shared presets of
 ``styles.toml``); the policy trained for it then paints on its own, with no input after.
+Two sets ship: ``library-paper-<style>`` for the ``paper`` protocol (press and pitch only;
+the env moves x-y) and ``library-<style>`` for ``open``; each reset picks the set from
+``task.controls_xy``.
 """
 
 from __future__ import annotations
@@ -26,9 +29,9 @@ __all__ = ["StyleLibraryController"]
 class StyleLibraryController(Controller):
     """Six fixed-style SAC policies; ``reset(choice=i)`` picks preset ``i`` of :meth:`menu`.
 
-    :param policy_dir: Directory holding ``library-<style>.pt/.json`` (default: the shipped
-        policies).
-    :raises CheckpointError: if any of the six is missing, truncated or tampered with.
+    :param policy_dir: Directory holding ``library-<style>.pt/.json`` and
+        ``library-paper-<style>.pt/.json`` (default: the shipped policies).
+    :raises CheckpointError: if any of the twelve is missing, truncated or tampered with.
     """
 
     name = "library"
@@ -38,19 +41,24 @@ class StyleLibraryController(Controller):
     def __init__(self, policy_dir: str | Path | None = None) -> None:
         super().__init__()
         self.styles: tuple[Style, ...] = load_styles().presets
-        self.policies: list[DeterministicActor] = []
-        self.scales: list[np.ndarray] = []
-        for style in self.styles:
-            name = library_policy_name(style.name)
-            stem = None if policy_dir is None else Path(policy_dir) / name
-            actor = load_painting_policy(stem, name)
-            trained_for = actor.manifest.get("extra", {}).get("style")
-            if trained_for != style.name:
-                raise CheckpointError(
-                    f"library policy for {style.name!r} says it was trained for {trained_for!r}"
-                )
-            self.policies.append(actor)
-            self.scales.append(policy_observation_scale(actor, actor.obs_dim))
+        # By protocol: controls_xy True (open) / False (paper).
+        self._sets: dict[bool, tuple[list[DeterministicActor], list[np.ndarray]]] = {}
+        for controls_xy, protocol in ((True, "open"), (False, "paper")):
+            policies: list[DeterministicActor] = []
+            scales: list[np.ndarray] = []
+            for style in self.styles:
+                name = library_policy_name(style.name, protocol)
+                stem = None if policy_dir is None else Path(policy_dir) / name
+                actor = load_painting_policy(stem, name)
+                trained_for = actor.manifest.get("extra", {}).get("style")
+                if trained_for != style.name:
+                    raise CheckpointError(f"library policy for {style.name!r} says it was "
+                                          f"trained for {trained_for!r}")
+                policies.append(actor)
+                scales.append(policy_observation_scale(actor, actor.obs_dim))
+            self._sets[controls_xy] = (policies, scales)
+        self.controls_xy = True
+        self.policies, self.scales = self._sets[True]
         self.choice: int | None = None
 
     def menu(self) -> list[Style]:
@@ -58,6 +66,8 @@ class StyleLibraryController(Controller):
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
+        self.controls_xy = bool(task.controls_xy)
+        self.policies, self.scales = self._sets[self.controls_xy]
         if choice is None:
             raise AcordBenchError("the style library needs a menu choice: reset(..., choice=i)")
         if not 0 <= int(choice) < len(self.policies):
@@ -71,7 +81,10 @@ class StyleLibraryController(Controller):
             raise AcordBenchError("reset(..., choice=i) before act()")
         base = np.asarray(obs, dtype=np.float32).reshape(-1)
         action = self.policies[self.choice].act(base * self.scales[self.choice])
-        return np.clip(action, -1.0, 1.0)
+        action = np.clip(action, -1.0, 1.0)
+        if not self.controls_xy:
+            action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
+        return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         return {} if self.choice is None else {"choice": float(self.choice)}

@@ -172,6 +172,9 @@ class Acord:
     :param device: Torch device for SAC and the discriminators.
     :param verbose: SB3 verbosity; 1 also prints each evaluation.
     :param torch_threads: If set, ``torch.set_num_threads`` at the start of :meth:`learn`.
+    :param smoothness: Weight of the action-rate penalty ``w * mean |a_t - a_{t-1}|`` over
+        ``smooth_axes`` (subtracted from Eq. 2's match term; 0: off).
+    :param smooth_axes: Action entries the penalty covers.
     """
 
     def __init__(
@@ -192,6 +195,8 @@ class Acord:
         device: str = "cpu",
         verbose: int = 0,
         torch_threads: int | None = None,
+        smoothness: float = 0.0,
+        smooth_axes: Sequence[int] = (),
     ) -> None:
         self.features = tuple(features)
         if not self.features:
@@ -206,7 +211,8 @@ class Acord:
         self.progress, self.is_failure = progress, is_failure
         self.seed, self.verbose, self.torch_threads = seed, verbose, torch_threads
         self.env = BehaviorParameterWrapper(
-            base_env, self.features, progress, is_failure, resample_every=resample_every
+            base_env, self.features, progress, is_failure, resample_every=resample_every,
+            smoothness=smoothness, smooth_axes=smooth_axes,
         )
         self.reward = AcordReward(**(reward_kwargs or {}))
         self.discriminator_config = _merge(

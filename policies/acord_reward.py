@@ -122,10 +122,15 @@ class AcordReward:
         failure: torch.Tensor,
         env_reward: torch.Tensor,
         progress: torch.Tensor,
+        penalty: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Rewards for a batch: prediction and k (B, m); failure, env_reward, progress (B,)."""
+        """Rewards for a batch: prediction and k (B, m); failure, env_reward, progress (B,);
+        ``penalty`` (B,), if given, is subtracted from every step that is not a failure (the
+        action-rate penalty the wrapper records)."""
         match = -torch.log((prediction - k).abs() + self.log_eps).mean(dim=-1)
         reward = self.discriminator_scale * match
+        if penalty is not None:
+            reward = reward - penalty.reshape(reward.shape)
         reward = torch.where(progress <= 0, torch.full_like(reward, -self.progress_penalty), reward)
         return torch.where(failure, self.failure_scale * env_reward, reward)
 
@@ -147,9 +152,10 @@ class RewardRelabeler:
         failure: torch.Tensor,
         env_reward: torch.Tensor,
         progress: torch.Tensor,
+        penalty: torch.Tensor | None = None,
     ) -> torch.Tensor:
         prediction = self.discriminators(features.to(self.discriminators.device))
-        reward = self.reward.compute(prediction, k, failure, env_reward, progress)
+        reward = self.reward.compute(prediction, k, failure, env_reward, progress, penalty)
         self._sums += [
             float(reward.mean()),
             float(failure.float().mean()),

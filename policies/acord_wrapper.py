@@ -62,6 +62,8 @@ class BehaviorParameterWrapper(gym.Wrapper):
         resample_every: int = 500,
         resample: bool = True,
         initial_k: Sequence[float] | None = None,
+        smoothness: float = 0.0,
+        smooth_axes: Sequence[int] = (),
     ) -> None:
         super().__init__(env)
         base = env.observation_space
@@ -88,6 +90,10 @@ class BehaviorParameterWrapper(gym.Wrapper):
         self.is_failure = is_failure
         self.resample_every = int(resample_every)
         self.resample = bool(resample)
+        # Action-rate penalty: smoothness * mean |a_t - a_{t-1}| over smooth_axes (0: off).
+        self.smoothness = float(smoothness)
+        self.smooth_axes = [int(i) for i in smooth_axes]
+        self._last_action: np.ndarray | None = None
         m = len(self.features)
         self.observation_space = spaces.Box(
             low=np.concatenate([base.low.astype(np.float32), np.zeros(m, np.float32)]),
@@ -144,6 +150,7 @@ class BehaviorParameterWrapper(gym.Wrapper):
             self._draw_k()
         self._steps_since_draw = 0
         self._last_obs = np.asarray(obs)
+        self._last_action = None
         return self._with_k(obs), info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -158,12 +165,20 @@ class BehaviorParameterWrapper(gym.Wrapper):
         failure = False
         if self.is_failure is not None:
             failure = bool(self.is_failure(obs, float(reward), terminated, truncated, info))
+        penalty = 0.0
+        act = np.asarray(action, dtype=float).reshape(-1)
+        if self.smoothness > 0 and self.smooth_axes:
+            previous = np.zeros_like(act) if self._last_action is None else self._last_action
+            penalty = self.smoothness * float(
+                np.mean(np.abs(act[self.smooth_axes] - previous[self.smooth_axes])))
+        self._last_action = act.copy()
         info[INFO_KEY] = {
             "k": self._k.copy(),
             "features": np.array([f.value(obs, info) for f in self.features], np.float32),
             "progress": h,
             "failure": failure,
             "env_reward": float(reward),
+            "penalty": penalty,
         }
         self._last_obs = obs
         self._steps_since_draw += 1
@@ -235,6 +250,7 @@ class AcordReplayBuffer(ReplayBuffer):
         self.failures = np.zeros(shape, dtype=bool)
         self.env_rewards = np.zeros(shape, dtype=np.float32)
         self.progress = np.zeros(shape, dtype=np.float32)
+        self.penalties = np.zeros(shape, dtype=np.float32)
         self.relabeler: RewardRelabeler | None = None
 
     def add(
@@ -258,6 +274,7 @@ class AcordReplayBuffer(ReplayBuffer):
             self.failures[self.pos, env_index] = record["failure"]
             self.env_rewards[self.pos, env_index] = record["env_reward"]
             self.progress[self.pos, env_index] = record["progress"]
+            self.penalties[self.pos, env_index] = record.get("penalty", 0.0)
         super().add(obs, next_obs, action, reward, done, infos)
 
     def relabel(self, batch_inds: np.ndarray, env_indices: np.ndarray) -> torch.Tensor:
@@ -273,8 +290,15 @@ class AcordReplayBuffer(ReplayBuffer):
             torch.as_tensor(self.failures[at], device=self.device),
             self.to_torch(self.env_rewards[at]),
             self.to_torch(self.progress[at]),
+            penalty=self.to_torch(self._penalties()[at]),
         )
         return reward.reshape(-1, 1).to(torch.float32)
+
+    def _penalties(self) -> np.ndarray:
+        # Buffers pickled before the smoothness penalty existed have none.
+        if not hasattr(self, "penalties"):
+            self.penalties = np.zeros((self.buffer_size, self.n_envs), dtype=np.float32)
+        return self.penalties
 
     def _get_samples(
         self, batch_inds: np.ndarray, env: VecNormalize | None = None

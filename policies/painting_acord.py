@@ -20,11 +20,10 @@ from acord_bench.policies.checkpoint import (
 from acord_bench.policies.painting_task import (
     PAINTING_REWARD_KWARGS,
     PAINTING_SAC_KWARGS,
+    STYLE_ACTION_AXES,
+    TrainingOptions,
     copy_policy,
-    make_training_env,
     painting_failure,
-    painting_features,
-    painting_progress,
     policy_extra,
     train_command,
 )
@@ -69,23 +68,31 @@ def make_painting_acord(
     device: str = "cpu",
     verbose: int = 0,
     torch_threads: int | None = 1,
+    options: TrainingOptions | None = None,
 ) -> Acord:
-    """An :class:`Acord` on generated painting shapes with the defaults above (overridable)."""
+    """An :class:`Acord` on generated painting shapes with the defaults above (overridable);
+    ``options`` (default: :class:`TrainingOptions`, the ``paper`` protocol) sets the protocol,
+    the anchor weight, the soft clip, the progress threshold and the smoothness penalty."""
+    options = TrainingOptions() if options is None else options
+    discriminator = {**PAINTING_DISCRIMINATOR_KWARGS, "anchor_weight": options.anchor_weight,
+                     **(discriminator_kwargs or {})}
     return Acord(
-        make_training_env,
-        painting_features(),
-        progress=painting_progress,
+        options.env,
+        options.features(),
+        progress=options.progress(),
         is_failure=painting_failure,
         resample_every=resample_every,
         reward_kwargs={**PAINTING_REWARD_KWARGS, **(reward_kwargs or {})},
         sac_kwargs={**PAINTING_SAC_KWARGS, **(sac_kwargs or {})},
-        discriminator_kwargs={**PAINTING_DISCRIMINATOR_KWARGS, **(discriminator_kwargs or {})},
+        discriminator_kwargs=discriminator,
         eval_kwargs={**PAINTING_EVAL_KWARGS, **(eval_kwargs or {})},
         tensorboard_log=tensorboard_log,
         seed=seed,
         device=device,
         verbose=verbose,
         torch_threads=torch_threads,
+        smoothness=options.smoothness,
+        smooth_axes=STYLE_ACTION_AXES,
     )
 
 
@@ -106,6 +113,7 @@ def train_painting_acord(
     torch_threads: int | None = 1,
     verbose: int = 0,
     command: str | None = None,
+    options: TrainingOptions | None = None,
 ) -> Path:
     """Train the painting ACORD for ``steps`` env steps in total; return the policy manifest.
 
@@ -118,6 +126,7 @@ def train_painting_acord(
     :param resume: Continue from ``out_dir/checkpoint``; without it a directory that holds one
         is refused rather than overwritten.
     """
+    options = TrainingOptions() if options is None else options
     out_dir = Path(out_dir)
     refuse_existing_checkpoint(out_dir, resume)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -131,6 +140,7 @@ def train_painting_acord(
         eval_kwargs=eval_kwargs,
         verbose=verbose,
         torch_threads=torch_threads,
+        options=options,
     )
     try:
         final = train_resumably(acord, out_dir, steps, resume=resume,
@@ -146,10 +156,11 @@ def train_painting_acord(
         manifest = save_policy(
             acord,
             out_dir / "policy",
-            command=command or train_command("acord", steps, seed, out_dir),
+            command=command or train_command("acord", steps, seed, out_dir,
+                                             options.cli_args()),
             seed=seed,
             scores=to_jsonable(scores),
-            extra=policy_extra(),
+            extra=policy_extra(options),
         )
         if ship_to is not None:
             manifest = copy_policy(manifest, Path(ship_to))

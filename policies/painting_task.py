@@ -49,6 +49,8 @@ import json
 import shlex
 import shutil
 from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -56,8 +58,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from acord_bench.policies.acord_reward import BehaviorFeature
+from acord_bench.policies.acord_reward import BehaviorFeature, ProgressFn
 from acord_bench.policies.serving import LOOKAHEAD, observation_scale, scale_observation
+from acord_bench.protocol import DEFAULT as DEFAULT_PROTOCOL
+from acord_bench.protocol import load_protocol
 from acord_bench.scenarios.env import RANDOM_SCENARIO, PaintingEnv, observation_layout
 from acord_bench.scenarios.styles import load_styles
 
@@ -66,8 +70,11 @@ __all__ = [
     "PAINTING_REWARD_KWARGS",
     "PAINTING_SAC_KWARGS",
     "TRAIN_MAX_STEPS",
+    "PAPER_MIN_PRESS",
+    "PRESS_ANCHOR_LOW",
     "RandomStart",
     "ScaledObservation",
+    "TrainingOptions",
     "copy_policy",
     "make_painting_env",
     "make_training_env",
@@ -150,10 +157,14 @@ class RandomStart(gym.Wrapper):
         return self.env.reset(options={**(options or {}), "pitch": pitch})
 
 
-def make_training_env() -> gym.Env:
+def make_training_env(protocol: str = "open") -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
-    starting style (:class:`RandomStart`)."""
-    return RandomStart(make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS))
+    starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
+    follower moves x-y at the protocol's speed after its settle, and the action's x-y are
+    ignored; ``open``: the policy moves x-y)."""
+    env_kwargs = load_protocol(protocol).env_kwargs()
+    return RandomStart(make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS,
+                                         **env_kwargs))
 
 
 # -- the ACORD declarations ---------------------------------------------------------------
@@ -174,6 +185,12 @@ def soft_clip(value: float, low: float, high: float, slope: float = OUTSIDE_SLOP
     return value
 
 
+#: The press end that k1 = 0 is anchored to: the lightest touch that still paints (a 1 mm
+#: stroke at a touch, about 2 mm wide at 0.5 mm), not the 0 mm of the style axis (at 0 mm and
+#: above it the brush is in the air, and a third of the old k1 slider painted nothing).
+PRESS_ANCHOR_LOW = 0.0005
+
+
 def painting_press(obs: np.ndarray, info: dict[str, Any]) -> float:
     """Feature s_1: how far the tip is pressed into the paper (m), soft-clipped to 0-10 mm."""
     low, high = load_styles().press_range
@@ -186,21 +203,54 @@ def painting_pitch(obs: np.ndarray, info: dict[str, Any]) -> float:
     return soft_clip(float(info["pitch"]), low, high)
 
 
-def painting_features() -> list[BehaviorFeature]:
-    """k1 -> press, k2 -> pitch, both "k up = more pressure, more tilt"."""
+def painting_press_anchored(obs: np.ndarray, info: dict[str, Any]) -> float:
+    """Feature s_1 soft-clipped to [:data:`PRESS_ANCHOR_LOW`, 10 mm]."""
+    return soft_clip(float(info["press"]), PRESS_ANCHOR_LOW, load_styles().press_range[1])
+
+
+def painting_press_raw(obs: np.ndarray, info: dict[str, Any]) -> float:
+    """Feature s_1 unclipped (the paper's Eq. 1 on the raw feature)."""
+    return float(info["press"])
+
+
+def painting_pitch_raw(obs: np.ndarray, info: dict[str, Any]) -> float:
+    """Feature s_2 unclipped."""
+    return float(info["pitch"])
+
+
+def painting_features(
+    press_low: float | None = None, soft_clipped: bool = True
+) -> list[BehaviorFeature]:
+    """k1 -> press, k2 -> pitch, both "k up = more pressure, more tilt".
+
+    :param press_low: Where k1 = 0 sits (m; the discriminator anchor and the soft clip's lower
+        end): ``None`` is the style axis's 0 mm (what the ``open`` policy shipped first was
+        trained with), :data:`PRESS_ANCHOR_LOW` the lightest touch that paints.
+    :param soft_clipped: Soft-clip the features to their ranges (:func:`soft_clip`); off:
+        the raw values.
+    """
     styles = load_styles()
+    low = styles.press_range[0] if press_low is None else float(press_low)
+    if not soft_clipped:
+        press_fn, pitch_fn = painting_press_raw, painting_pitch_raw
+    elif press_low is None:
+        press_fn, pitch_fn = painting_press, painting_pitch
+    elif low == PRESS_ANCHOR_LOW:
+        press_fn, pitch_fn = painting_press_anchored, painting_pitch
+    else:
+        raise ValueError(f"press_low must be None or {PRESS_ANCHOR_LOW} m, got {press_low}")
     return [
         BehaviorFeature(
             "press",
-            extract=painting_press,
-            low=styles.press_range[0],
+            extract=press_fn,
+            low=low,
             high=styles.press_range[1],
             direction=1,
             description="tip depth into the paper, m (info['press'] = -tip height)",
         ),
         BehaviorFeature(
             "pitch",
-            extract=painting_pitch,
+            extract=pitch_fn,
             low=styles.pitch_range[0],
             high=styles.pitch_range[1],
             direction=1,
@@ -231,6 +281,118 @@ def painting_progress(
     return float(np.asarray(action, dtype=float)[:2] @ rel) / dist - MIN_PROGRESS_SPEED
 
 
+#: Under ``paper`` the env moves x-y, so "progress" is painting: ``h = press - 0.25 mm``.
+PAPER_MIN_PRESS = 0.00025
+
+
+def painting_contact_progress(
+    obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
+    threshold: float = PAPER_MIN_PRESS,
+) -> float:
+    """h under the ``paper`` protocol: press (m) less ``threshold``, from the step's info.
+
+    The env's reference follower makes the x-y progress whatever the action says, so Eq. 2's
+    ``a_xy . (p_i - p_brush)`` would only score ignored numbers. What the controller adds to
+    the task is paint on the paper: a step in the air (or barely touching) earns ``-c``.
+    """
+    return float(info["press"]) - threshold
+
+
+def painting_xy_progress(
+    obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
+    threshold: float = MIN_PROGRESS_SPEED,
+) -> float:
+    """:func:`painting_progress` with its threshold as a parameter."""
+    rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
+    dist = float(np.linalg.norm(rel))
+    if dist < 1e-12:
+        return 1.0
+    return float(np.asarray(action, dtype=float)[:2] @ rel) / dist - threshold
+
+
+#: Action entries that the smoothness penalty covers: the style axes (height and pitch rate).
+STYLE_ACTION_AXES = (2, 3)
+
+
+@dataclass(frozen=True)
+class TrainingOptions:
+    """The switches of a painting training run (``acord-bench train ... --protocol`` etc.),
+    all recorded in the manifest (:meth:`as_dict`).
+
+    :param protocol: ``paper`` (the env moves x-y; the policy learns press and pitch) or
+        ``open`` (the policy commands all four axes).
+    :param anchor_weight: Weight of the discriminator anchor term (ACORD; 0: Eq. 1 alone).
+    :param soft_clip: Soft-clip the features to their axes (off: the raw values).
+    :param progress_threshold: h's threshold: under ``open`` the share of full speed toward
+        the next waypoint (default 0.3); under ``paper`` the press in m that counts as
+        painting (default :data:`PAPER_MIN_PRESS`). ``None``: that default.
+    :param smoothness: Weight of the action-rate penalty ``w * mean |a_t - a_{t-1}|`` over
+        the style axes (0: off).
+    :param press_anchor: Anchor k1 = 0 at the lightest touch (:data:`PRESS_ANCHOR_LOW`)
+        instead of the axis's 0 mm.
+    """
+
+    protocol: str = DEFAULT_PROTOCOL
+    anchor_weight: float = 1.0
+    soft_clip: bool = True
+    progress_threshold: float | None = None
+    smoothness: float = 0.0
+    press_anchor: bool = True
+
+    def __post_init__(self) -> None:
+        load_protocol(self.protocol)  # unknown names fail here, with the known ones
+        if self.anchor_weight < 0 or self.smoothness < 0:
+            raise ValueError("anchor_weight and smoothness must be >= 0")
+
+    @property
+    def controls_xy(self) -> bool:
+        return load_protocol(self.protocol).xy == "controller"
+
+    @property
+    def threshold(self) -> float:
+        if self.progress_threshold is not None:
+            return float(self.progress_threshold)
+        return MIN_PROGRESS_SPEED if self.controls_xy else PAPER_MIN_PRESS
+
+    def progress(self) -> ProgressFn:
+        if self.controls_xy:
+            return partial(painting_xy_progress, threshold=self.threshold)
+        return partial(painting_contact_progress, threshold=self.threshold)
+
+    def features(self) -> list[BehaviorFeature]:
+        return painting_features(PRESS_ANCHOR_LOW if self.press_anchor else None,
+                                 soft_clipped=self.soft_clip)
+
+    def env(self) -> gym.Env:
+        return make_training_env(self.protocol)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "progress_threshold_used": self.threshold,
+                "progress": "press - threshold (m)" if not self.controls_xy
+                else "a_xy . unit(p_i - p_brush) - threshold",
+                "smooth_axes": list(STYLE_ACTION_AXES),
+                "protocol_spec": load_protocol(self.protocol).as_dict()}
+
+    def cli_args(self) -> list[str]:
+        args = ["--protocol", self.protocol, "--anchor-weight", f"{self.anchor_weight:g}"]
+        if not self.soft_clip:
+            args.append("--no-soft-clip")
+        if self.progress_threshold is not None:
+            args += ["--progress-threshold", f"{self.progress_threshold:g}"]
+        if self.smoothness:
+            args += ["--smoothness", f"{self.smoothness:g}"]
+        if not self.press_anchor:
+            args.append("--no-press-anchor")
+        return args
+
+
+def action_rate(action: np.ndarray, previous: np.ndarray) -> float:
+    """Mean |a_t - a_{t-1}| over :data:`STYLE_ACTION_AXES`."""
+    axes = list(STYLE_ACTION_AXES)
+    return float(np.mean(np.abs(np.asarray(action, float)[axes]
+                                - np.asarray(previous, float)[axes])))
+
+
 def painting_failure(
     obs: np.ndarray, reward: float, terminated: bool, truncated: bool, info: dict[str, Any]
 ) -> bool:
@@ -238,15 +400,19 @@ def painting_failure(
     return info.get("failure") is not None
 
 
-def policy_extra() -> dict[str, Any]:
+def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
     """What a painting policy's manifest records under ``extra`` (the controllers read the
-    observation scale from it)."""
-    return {
+    observation scale from it; ``protocol`` and ``training_options`` say how it was trained)."""
+    extra: dict[str, Any] = {
         "env": "acord_bench.scenarios.env:PaintingEnv",
         "lookahead": LOOKAHEAD,
         "observation_scale": observation_scale().tolist(),
         "training_shapes": "generated (PaintingEnv('random')); never heart or house",
     }
+    if options is not None:
+        extra["protocol"] = options.protocol
+        extra["training_options"] = options.as_dict()
+    return extra
 
 
 def copy_policy(manifest: Path, destination: Path) -> Path:

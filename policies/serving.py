@@ -34,12 +34,14 @@ from acord_bench.errors import CheckpointError
 from acord_bench.scenarios.env import observation_layout
 
 __all__ = [
+    "ACORD_PAPER_POLICY_NAME",
     "ACORD_POLICY_NAME",
     "ACTIVATIONS",
     "FORMAT_VERSION",
     "LOOKAHEAD",
     "POLICY_KIND",
     "DeterministicActor",
+    "acord_policy_name",
     "library_policy_name",
     "load_painting_policy",
     "load_policy",
@@ -57,8 +59,10 @@ __all__ = [
 POLICY_KIND = "acord-bench/policy"
 FORMAT_VERSION = 1
 
-#: The shipped ACORD policy's name in ``policies/trained/``.
+#: The shipped ACORD policy's name in ``policies/trained/`` (the ``open`` protocol).
 ACORD_POLICY_NAME = "acord"
+#: The ``paper`` protocol's ACORD policy (trained to command press and pitch only).
+ACORD_PAPER_POLICY_NAME = "acord-paper"
 #: Waypoints ahead in the painting policies' observation.
 LOOKAHEAD = 2
 
@@ -81,8 +85,15 @@ def shipped_policy_path(name: str) -> Path:
     return Path(str(resources.files("acord_bench.policies").joinpath("trained", name)))
 
 
-def library_policy_name(style: str) -> str:
-    return f"library-{style}"
+def acord_policy_name(protocol: str = "open") -> str:
+    """The shipped ACORD policy for a protocol: ``acord-paper`` under ``paper``, else
+    ``acord``."""
+    return ACORD_PAPER_POLICY_NAME if protocol == "paper" else ACORD_POLICY_NAME
+
+
+def library_policy_name(style: str, protocol: str = "open") -> str:
+    """``library-paper-<style>`` under ``paper``, ``library-<style>`` under ``open``."""
+    return f"library-paper-{style}" if protocol == "paper" else f"library-{style}"
 
 
 def policy_paths(path: str | Path) -> tuple[Path, Path]:

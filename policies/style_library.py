@@ -34,6 +34,8 @@ from acord_bench.policies.checkpoint import (
 from acord_bench.policies.painting_task import (
     PAINTING_REWARD_KWARGS,
     PAINTING_SAC_KWARGS,
+    TrainingOptions,
+    action_rate,
     copy_policy,
     make_training_env,
     painting_failure,
@@ -71,8 +73,12 @@ class StyleRewardWrapper(gym.Wrapper):
         scale: float = PAINTING_REWARD_KWARGS["discriminator_scale"],
         log_eps: float = PAINTING_REWARD_KWARGS["log_eps"],
         failure_scale: float = PAINTING_REWARD_KWARGS["failure_scale"],
+        progress: Any = painting_progress,
+        smoothness: float = 0.0,
     ) -> None:
         super().__init__(env)
+        self.progress, self.smoothness = progress, float(smoothness)
+        self._last_action: np.ndarray | None = None
         self.style = style
         self.styles = load_styles()
         self.target = self.styles.normalise(style.as_array())
@@ -85,6 +91,7 @@ class StyleRewardWrapper(gym.Wrapper):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._last_obs = np.asarray(obs)
+        self._last_action = None
         return obs, info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -97,30 +104,42 @@ class StyleRewardWrapper(gym.Wrapper):
         info["style_error"] = error
         if painting_failure(obs, float(reward), terminated, truncated, info):
             shaped = self.failure_scale * float(reward)
-        elif painting_progress(self._last_obs, np.asarray(action), obs, info) <= 0:
+        elif self.progress(self._last_obs, np.asarray(action), obs, info) <= 0:
             shaped = -self.progress_penalty
         else:
             shaped = -self.scale * math.log(error + self.log_eps)
+            if self.smoothness > 0:
+                previous = np.zeros(4) if self._last_action is None else self._last_action
+                shaped -= self.smoothness * action_rate(np.asarray(action), previous)
+        self._last_action = np.asarray(action, dtype=float).reshape(-1).copy()
         self._last_obs = np.asarray(obs)
         return obs, shaped, terminated, truncated, info
 
 
-def _library_env(style: Style) -> gym.Env:
-    return StyleRewardWrapper(make_training_env(), style)
+def _library_env(style: Style, options: TrainingOptions | None = None) -> gym.Env:
+    if options is None:  # what the open-protocol library was trained with
+        return StyleRewardWrapper(make_training_env("open"), style)
+    return StyleRewardWrapper(options.env(), style, progress=options.progress(),
+                              smoothness=options.smoothness)
 
 
 def _style_error(info: Any) -> dict[str, Any]:
-    return {"style_error": info["style_error"]}
+    return {"style_error": info["style_error"], "press": info["press"], "pitch": info["pitch"]}
 
 
 def evaluate_library_policy(
-    act: Any, style: Style, episodes: int = 2, seed: int = 54_321, warmup_steps: int = 40
+    act: Any, style: Style, episodes: int = 2, seed: int = 54_321, warmup_steps: int = 40,
+    options: TrainingOptions | None = None, hold_after_steps: int = 20,
 ) -> dict[str, float]:
-    """Completion rate and mean style error (normalised units, after a warm-up) on generated
-    shapes; ``act`` maps a scaled observation to an action."""
-    env = _library_env(style)
+    """Completion rate, mean style error (normalised units, after a warm-up of
+    ``warmup_steps``) and the share of steps within 0.5 mm and 2 deg of the style after
+    ``hold_after_steps`` (20: the first second), on generated shapes; ``act`` maps a scaled
+    observation to an action."""
+    env = _library_env(style, options)
     controller = PolicyController(act)
     completed, errors = 0, []
+    press_err: list[float] = []
+    pitch_err: list[float] = []
     try:
         for episode in range(episodes):
             record = rollout(env, controller, seeds=EpisodeSeeds(env=seed + episode),
@@ -128,12 +147,22 @@ def evaluate_library_policy(
             if record.failure is not None and record.failure.startswith(CONTROLLER_ERROR):
                 raise AcordBenchError(f"the policy under evaluation failed: {record.failure}")
             errors.extend(record.trace.get("style_error", np.zeros(0))[warmup_steps:].tolist())
+            press_err.extend(np.abs(record.trace.get("press", np.zeros(0))[hold_after_steps:]
+                                    - style.press).tolist())
+            pitch_err.extend(np.abs(record.trace.get("pitch", np.zeros(0))[hold_after_steps:]
+                                    - style.pitch).tolist())
             completed += int(record.success)
     finally:
         env.close()
+    within = [p <= 0.0005 and q <= math.radians(2.0)
+              for p, q in zip(press_err, pitch_err, strict=True)]
     return {
         "completion": completed / episodes,
         "style_error": float(np.mean(errors)) if errors else float("nan"),
+        # mean |error| after the first second, and the share of those steps in tolerance
+        "press_error_m": float(np.mean(press_err)) if press_err else float("nan"),
+        "pitch_error_rad": float(np.mean(pitch_err)) if pitch_err else float("nan"),
+        "within_0.5mm_2deg": float(np.mean(within)) if within else float("nan"),
     }
 
 
@@ -158,9 +187,11 @@ class _LibraryRun:
     """One style's SAC run: model, env and bookkeeping (a :class:`~acord_bench.policies.
     checkpoint.SacRun`, so the one checkpoint scheme saves and resumes it)."""
 
-    def __init__(self, style: Style, seed: int, out_dir: Path, sac_kwargs: dict[str, Any]) -> None:
+    def __init__(self, style: Style, seed: int, out_dir: Path, sac_kwargs: dict[str, Any],
+                 options: TrainingOptions | None = None) -> None:
         self.style, self.seed, self.out_dir = style, seed, out_dir
-        self.env = _library_env(style)
+        self.options = options
+        self.env = _library_env(style, options)
         kwargs = {**DEFAULT_SAC_KWARGS, **PAINTING_SAC_KWARGS, **sac_kwargs}
         self.model = SAC(
             kwargs.pop("policy", "MlpPolicy"),
@@ -184,7 +215,7 @@ class _LibraryRun:
         return self.model.predict(obs, deterministic=True)[0]
 
     def evaluate(self, **kwargs: Any) -> dict[str, float]:
-        result = evaluate_library_policy(self.act, self.style, **kwargs)
+        result = evaluate_library_policy(self.act, self.style, options=self.options, **kwargs)
         self.evaluations.append(
             {"timesteps": int(self.model.num_timesteps), **to_jsonable(result)})
         return result
@@ -205,8 +236,13 @@ def train_library_policy(
     sac_kwargs: dict[str, Any] | None = None,
     torch_threads: int | None = 1,
     command: str | None = None,
+    options: TrainingOptions | None = None,
 ) -> Path:
     """Train one library policy (plain SAC holding ``style``); return its manifest.
+
+    ``options`` (default: :class:`TrainingOptions`, the ``paper`` protocol) sets the
+    protocol, the progress threshold and the smoothness penalty; ``ship_to`` receives
+    ``library-paper-<style>`` under ``paper``, ``library-<style>`` under ``open``.
 
     The run lives in ``out_dir/<style>/`` (TensorBoard, checkpoint, ``policy.pt/.json``);
     ``ship_to`` is a directory that receives ``library-<style>.pt/.json``.
@@ -214,6 +250,7 @@ def train_library_policy(
     :param resume: Continue from ``out_dir/<style>/checkpoint``; without it a directory that
         holds one is refused rather than overwritten.
     """
+    options = TrainingOptions() if options is None else options
     styles = load_styles()
     chosen = style if isinstance(style, Style) else styles.get(style)
     run_dir = Path(out_dir) / chosen.name
@@ -221,7 +258,7 @@ def train_library_policy(
     run_dir.mkdir(parents=True, exist_ok=True)
     if torch_threads is not None:
         torch.set_num_threads(torch_threads)
-    run = _LibraryRun(chosen, seed, run_dir, dict(sac_kwargs or {}))
+    run = _LibraryRun(chosen, seed, run_dir, dict(sac_kwargs or {}), options)
     try:
         resumed = resume and load_training_checkpoint(run, run_dir)
         remaining = steps - int(run.model.num_timesteps)
@@ -248,22 +285,23 @@ def train_library_policy(
         scores = {
             "shapes": "generated (training distribution, other seeds)",
             "style": {"name": chosen.name, "press_m": chosen.press, "pitch_rad": chosen.pitch},
-            "completion": final["completion"],
-            "style_error": final["style_error"],
+            **final,
             "history": run.evaluations,
         }
         manifest = save_policy(
             run.model,
             run_dir / "policy",
             command=command or train_command("library", steps, seed, Path(out_dir),
-                                             ["--style", chosen.name]),
+                                             ["--style", chosen.name,
+                                              *options.cli_args()]),
             seed=seed,
             scores=to_jsonable(scores),
             wall_time_s=run.wall_time_s,
-            extra={**policy_extra(), "style": chosen.name},
+            extra={**policy_extra(options), "style": chosen.name},
         )
         if ship_to is not None:
-            manifest = copy_policy(manifest, Path(ship_to) / library_policy_name(chosen.name))
+            name = library_policy_name(chosen.name, options.protocol)
+            manifest = copy_policy(manifest, Path(ship_to) / name)
         return manifest
     finally:
         run.env.close()

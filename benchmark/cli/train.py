@@ -33,6 +33,38 @@ def _common(p: argparse.ArgumentParser, steps: int, out: str) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
+def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
+    p.add_argument("--protocol", default="paper", metavar="NAME",
+                   help="paper (default: the env moves x-y, the policy learns press and pitch; "
+                        "shipped as *-paper) or open (the policy commands all four axes)")
+    if acord:
+        p.add_argument("--anchor-weight", type=float, default=1.0, metavar="W",
+                       help="weight of the discriminator anchor term (0: Eq. 1 alone)")
+        p.add_argument("--soft-clip", action=argparse.BooleanOptionalAction, default=True,
+                       help="soft-clip the features to their axes (default on)")
+        p.add_argument("--press-anchor", action=argparse.BooleanOptionalAction, default=True,
+                       help="k1 = 0 at the lightest touch that paints (0.5 mm), not 0 mm")
+    p.add_argument("--progress-threshold", type=float, default=None, metavar="X",
+                   help="h's threshold: under paper the press (m) that counts as painting "
+                        "(default 0.00025), under open the share of full speed toward the "
+                        "next waypoint (default 0.3)")
+    p.add_argument("--smoothness", type=float, default=0.0, metavar="W",
+                   help="action-rate penalty W * mean |a_t - a_{t-1}| on the style axes")
+
+
+def _options(args: argparse.Namespace) -> object:
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    return TrainingOptions(
+        protocol=args.protocol,
+        anchor_weight=getattr(args, "anchor_weight", 1.0),
+        soft_clip=getattr(args, "soft_clip", True),
+        progress_threshold=args.progress_threshold,
+        smoothness=args.smoothness,
+        press_anchor=getattr(args, "press_anchor", True),
+    )
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``train {acord,library,walker}`` to a CLI's sub-parsers; return its parser."""
     train = subparsers.add_parser(
@@ -45,7 +77,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     acord = which.add_parser("acord", help="the painting ACORD (k1 press, k2 pitch)")
     _common(acord, 130_000, "runs/acord")
     acord.add_argument("--ship", action="store_true",
-                       help="also copy the policy to policies/trained/acord.{pt,json}")
+                       help="also copy the policy to policies/trained/acord-paper.{pt,json} "
+                            "(--protocol open: acord.{pt,json})")
+    _painting_switches(acord, acord=True)
     acord.set_defaults(func=_cmd_acord)
 
     library = which.add_parser("library", help="the six style-library SAC policies")
@@ -53,7 +87,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     library.add_argument("--style", action="append", default=None, metavar="NAME",
                          help="train only this preset (repeatable; default: all six)")
     library.add_argument("--ship", action="store_true",
-                         help="also copy each policy to policies/trained/library-<style>.*")
+                         help="also copy each policy to policies/trained/"
+                              "library-paper-<style>.* (--protocol open: library-<style>.*)")
+    _painting_switches(library, acord=False)
     library.set_defaults(func=_cmd_library)
 
     walker = which.add_parser("walker", help="ACORD on BipedalWalker-v3 (k1 speed, k2 angle)",
@@ -75,13 +111,14 @@ def _trained_dir() -> Path:
 
 def _cmd_acord(args: argparse.Namespace) -> int:
     from acord_bench.policies.painting_acord import train_painting_acord
-    from acord_bench.policies.serving import ACORD_POLICY_NAME
+    from acord_bench.policies.serving import acord_policy_name
 
+    options = _options(args)
     manifest = train_painting_acord(
         args.steps, args.seed, args.out, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
-        ship_to=_trained_dir() / ACORD_POLICY_NAME if args.ship else None,
-        verbose=1, command=_command())
+        ship_to=_trained_dir() / acord_policy_name(args.protocol) if args.ship else None,
+        verbose=1, command=_command(), options=options)  # type: ignore[arg-type]
     print(f"policy written: {manifest}")
     return 0
 
@@ -92,7 +129,8 @@ def _cmd_library(args: argparse.Namespace) -> int:
     manifests = train_library(
         args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
-        ship_to=_trained_dir() if args.ship else None, command=_command())
+        ship_to=_trained_dir() if args.ship else None, command=_command(),
+        options=_options(args))
     for manifest in manifests:
         print(f"policy written: {manifest}")
     return 0
