@@ -46,6 +46,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--runner-seeds", type=int, default=2,
                    help="seeds per controller, shape and user in the runner section")
     p.add_argument("--no-throughput", action="store_true")
+    p.add_argument("--protocol", default="paper", choices=("paper", "open"),
+                   help="evaluate under this protocol, with its policies (paper: acord-paper "
+                        "and library-paper-*; open: acord and library-*)")
     p.add_argument("--sections", type=csv_list, default=None,
                    help=f"comma-separated subset of {','.join(SECTIONS)} to measure; the "
                         "rest come from the earlier figures.json")
@@ -100,7 +103,8 @@ def learned_report(args: argparse.Namespace) -> int:
 
     path = evaluate_all(args.out, args.episodes, args.library_episodes,
                         runner_seeds=range(args.runner_seeds),
-                        throughput=not args.no_throughput, sections=args.sections)
+                        throughput=not args.no_throughput, sections=args.sections,
+                        protocol=args.protocol)
     print(f"wrote {path}")
     return 0
 

@@ -39,13 +39,17 @@ from acord_bench.jsonable import to_jsonable
 from acord_bench.scenarios.styles import load_styles
 from acord_bench.stats import spearman_rho
 
-__all__ = ["drive", "evaluate_all"]
+__all__ = ["drive", "evaluate_all", "smoothness"]
 
 SHAPES = ("heart", "house")
 #: Style tolerance for the library: |press error| <= 1 mm and |pitch error| <= 5 deg.
 PRESS_TOLERANCE_M = 0.001
 PITCH_TOLERANCE_RAD = math.radians(5.0)
 WARMUP_STEPS = 40  # 2 s: the brush settles onto the paper before a style is judged
+#: The library's hold target: within 0.5 mm and 2 deg of its preset after the first second.
+HOLD_PRESS_M = 0.0005
+HOLD_PITCH_RAD = math.radians(2.0)
+HOLD_AFTER_STEPS = 20
 
 
 def drive(
@@ -55,18 +59,27 @@ def drive(
     inputs: Callable[[float], np.ndarray | None],
     choice: int | None = None,
     max_steps: int | None = None,
+    protocol: str = "paper",
 ) -> dict[str, Any]:
-    """One episode of ``controller`` with scripted input ``inputs(t)`` (no paint model)."""
+    """One episode of ``controller`` with scripted input ``inputs(t)`` (no paint model),
+    under ``protocol`` (``paper``: the env moves x-y; ``open``: the controller does)."""
+    from acord_bench.protocol import load_protocol
     from acord_bench.rollout import EpisodeSeeds, ScriptedInput, rollout
     from acord_bench.scenarios.env import PaintingEnv
 
-    env = PaintingEnv(scenario, paint=False, max_steps=max_steps)
+    env = PaintingEnv(scenario, paint=False, max_steps=max_steps,
+                      **load_protocol(protocol).env_kwargs())
     try:
         record = rollout(env, controller, ScriptedInput(inputs, choice),
                          seeds=EpisodeSeeds(env=seed, controller=seed))
     finally:
         env.close()
     return {
+        "action": record.trace.get("action", np.zeros((0, 4))),
+        "tip_x": record.trace.get("tip_x", np.zeros(0)),
+        "tip_y": record.trace.get("tip_y", np.zeros(0)),
+        "waypoint_index": record.trace.get("waypoint_index", np.zeros(0)),
+        "waypoints": env.waypoints.copy(),
         "press": record.trace.get("press", np.zeros(0)),
         "pitch": record.trace.get("pitch", np.zeros(0)),
         "k": record.trace.get("input", np.zeros((0, 2))),
@@ -92,14 +105,43 @@ def _random_schedule(rng: np.random.Generator, hold: tuple[float, float] = (1.0,
     return schedule
 
 
-def acord_completion(controller: Controller, episodes: int, seed: int = 1000) -> dict[str, Any]:
+def smoothness(result: dict[str, Any]) -> dict[str, float]:
+    """One episode's smoothness: the brush path's length over the shape's and its
+    across-path chatter (:func:`~acord_bench.metrics.path_scores`), the style actions'
+    sign flips per second (height and pitch rate, |a| > 0.05), their mean |a_t - a_{t-1}|,
+    and the mean press rate (mm/s)."""
+    from acord_bench.metrics import path_scores
+
+    dt = result["dt"]
+    out = {key: math.nan for key in ("path_ratio", "chatter", "press_flips_per_s",
+                                     "pitch_flips_per_s", "style_action_rate",
+                                     "press_rate_mm_s")}
+    if result["steps"] < 3:
+        return out
+    out.update(path_scores(result, result["waypoints"], dt))
+    actions = np.asarray(result["action"], dtype=float)
+    duration = len(actions) * dt
+    for j, name in ((2, "press_flips_per_s"), (3, "pitch_flips_per_s")):
+        a = actions[:, j]
+        signs = np.sign(a[np.abs(a) > 0.05])
+        out[name] = float(np.count_nonzero(signs[1:] != signs[:-1]) / duration)
+    out["style_action_rate"] = float(np.mean(np.abs(np.diff(actions[:, 2:], axis=0))))
+    out["press_rate_mm_s"] = float(np.mean(np.abs(np.diff(result["press"]))) / dt * 1000.0)
+    return out
+
+
+def acord_completion(controller: Controller, episodes: int, seed: int = 1000,
+                     protocol: str = "paper") -> dict[str, Any]:
     runs = []
+    smooth: list[dict[str, float]] = []
     for shape in SHAPES:
         for e in range(episodes):
             rng = np.random.default_rng([seed, e, len(shape)])
-            result = drive(controller, shape, seed + e, _random_schedule(rng))
+            result = drive(controller, shape, seed + e, _random_schedule(rng),
+                           protocol=protocol)
             runs.append({"shape": shape, "seed": seed + e, "success": result["success"],
                          "failure": result["failure"], "steps": result["steps"]})
+            smooth.append(smoothness(result))
     ok = [r["success"] and r["failure"] is None for r in runs]
     failures: dict[str, int] = {}
     for r in runs:
@@ -108,12 +150,15 @@ def acord_completion(controller: Controller, episodes: int, seed: int = 1000) ->
             failures[key] = failures.get(key, 0) + 1
     return {"episodes": len(runs), "completed": int(sum(ok)),
             "completion": float(np.mean(ok)), "not_completed_by_cause": failures,
-            "mean_steps": float(np.mean([r["steps"] for r in runs]))}
+            "mean_steps": float(np.mean([r["steps"] for r in runs])),
+            # means over the same random-schedule episodes
+            "smoothness": {key: float(np.nanmean([x[key] for x in smooth]))
+                           for key in smooth[0]} if smooth else {}}
 
 
 def _held_feature(controller: Controller, shape: str, k: np.ndarray,
-                  seed: int) -> tuple[np.ndarray, bool]:
-    result = drive(controller, shape, seed, lambda t: k)
+                  seed: int, protocol: str = "paper") -> tuple[np.ndarray, bool]:
+    result = drive(controller, shape, seed, lambda t: k, protocol=protocol)
     keep = slice(WARMUP_STEPS, None) if result["steps"] > WARMUP_STEPS + 10 else slice(None)
     completed = result["success"] and result["failure"] is None
     return np.array([result["press"][keep].mean(), result["pitch"][keep].mean()]), completed
@@ -121,7 +166,7 @@ def _held_feature(controller: Controller, shape: str, k: np.ndarray,
 
 def acord_maps(controller: Controller, levels: int = 11,
                others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
-               seed: int = 2000) -> dict[str, Any]:
+               seed: int = 2000, protocol: str = "paper") -> dict[str, Any]:
     """Feature means over a grid: ``grid[j][o][l]`` = feature j at k_j = level l, other k = o."""
     styles = load_styles()
     lo = np.array([styles.press_range[0], styles.pitch_range[0]])
@@ -137,7 +182,7 @@ def acord_maps(controller: Controller, levels: int = 11,
                 for li, level in enumerate(grid):
                     k = np.array([other, other], dtype=np.float32)
                     k[j] = level
-                    values, ok = _held_feature(controller, shape, k, seed)
+                    values, ok = _held_feature(controller, shape, k, seed, protocol)
                     means[j, o, li] = values[j]
                     completed.append(ok)
         mid = others.index(0.5) if 0.5 in others else len(others) // 2
@@ -165,7 +210,8 @@ def acord_maps(controller: Controller, levels: int = 11,
 
 
 def step_response(controller: Controller, seed: int = 3000, step_at: float = 3.0,
-                  low: float = 0.2, high: float = 0.8) -> dict[str, Any]:
+                  low: float = 0.2, high: float = 0.8,
+                protocol: str = "paper") -> dict[str, Any]:
     """Time from a slider step to 90 % of the feature's change (up and down, both k)."""
     results = []
     for shape in SHAPES:
@@ -176,7 +222,7 @@ def step_response(controller: Controller, seed: int = 3000, step_at: float = 3.0
                     k[j] = a if t < step_at else b
                     return k
 
-                r = drive(controller, shape, seed, inputs)
+                r = drive(controller, shape, seed, inputs, protocol=protocol)
                 series = r[name]
                 n0 = int(round(step_at / r["dt"]))
                 settle = int(round(2.0 / r["dt"]))
@@ -199,7 +245,7 @@ def step_response(controller: Controller, seed: int = 3000, step_at: float = 3.0
             "max_t90_s": float(max(times)) if times else None}
 
 
-def library_scores(episodes: int, seed: int = 4000) -> dict[str, Any]:
+def library_scores(episodes: int, seed: int = 4000, protocol: str = "paper") -> dict[str, Any]:
     from acord_bench.controllers.library import StyleLibraryController
 
     controller = StyleLibraryController()
@@ -208,9 +254,17 @@ def library_scores(episodes: int, seed: int = 4000) -> dict[str, Any]:
         runs = []
         for shape in SHAPES:
             for e in range(episodes):
-                r = drive(controller, shape, seed + e, lambda t: None, choice=i)
+                r = drive(controller, shape, seed + e, lambda t: None, choice=i,
+                          protocol=protocol)
                 keep = slice(WARMUP_STEPS, None)
+                hold = slice(HOLD_AFTER_STEPS, None)
+                press_dev = np.abs(r["press"][hold] - style.press)
+                pitch_dev = np.abs(r["pitch"][hold] - style.pitch)
                 runs.append({
+                    "held": float(np.mean((press_dev <= HOLD_PRESS_M)
+                                          & (pitch_dev <= HOLD_PITCH_RAD))),
+                    "max_press_dev": float(press_dev.max()),
+                    "max_pitch_dev": float(pitch_dev.max()),
                     "ok": r["success"] and r["failure"] is None,
                     "press_err": float(np.mean(np.abs(r["press"][keep] - style.press))),
                     "pitch_err": float(np.mean(np.abs(r["pitch"][keep] - style.pitch))),
@@ -229,15 +283,21 @@ def library_scores(episodes: int, seed: int = 4000) -> dict[str, Any]:
             "within_tolerance": bool(press_err <= PRESS_TOLERANCE_M
                                      and pitch_err <= PITCH_TOLERANCE_RAD),
             "completion": float(np.mean([x["ok"] for x in runs])),
+            "held_share": float(np.mean([x["held"] for x in runs])),
+            "max_press_dev_mm": 1000 * max(x["max_press_dev"] for x in runs),
+            "max_pitch_dev_deg": math.degrees(max(x["max_pitch_dev"] for x in runs)),
             "episodes": len(runs),
             "failures": sorted({str(x["failure"]) for x in runs if x["failure"]}),
         })
     return {"tolerance": {"press_mm": 1000 * PRESS_TOLERANCE_M,
-                          "pitch_deg": math.degrees(PITCH_TOLERANCE_RAD)}, "styles": rows}
+                          "pitch_deg": math.degrees(PITCH_TOLERANCE_RAD)},
+            "hold": {"press_mm": 1000 * HOLD_PRESS_M, "pitch_deg": math.degrees(HOLD_PITCH_RAD),
+                     "after_s": HOLD_AFTER_STEPS * 0.05},
+            "styles": rows}
 
 
 def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],
-                    seeds: Sequence[int]) -> list[dict[str, Any]]:
+                    seeds: Sequence[int], protocol: str = "paper") -> list[dict[str, Any]]:
     """Full benchmark episodes (paint model, scoring) through the one episode loop."""
     from acord_bench.rollout import run_episode
 
@@ -246,7 +306,7 @@ def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],
         for shape in SHAPES:
             for user in users:
                 for seed in seeds:
-                    s = run_episode(controller, shape, user, seed).scores
+                    s = run_episode(controller, shape, user, seed, protocol=protocol).scores
                     rows.append({"controller": controller, "shape": shape, "user": user,
                                  "seed": seed, "success": s["success"], "failure": s["failure"],
                                  "coverage": s["coverage"], "consistency": s["consistency"],
@@ -255,16 +315,17 @@ def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],
     return rows
 
 
-def training_costs() -> list[dict[str, Any]]:
+def training_costs(protocol: str = "paper") -> list[dict[str, Any]]:
     from acord_bench.policies.serving import (
-        ACORD_POLICY_NAME,
+        acord_policy_name,
         library_policy_name,
         read_manifest,
         shipped_policy_path,
     )
     from acord_bench.scenarios.styles import load_styles
 
-    names = [ACORD_POLICY_NAME] + [library_policy_name(n) for n in load_styles().names()]
+    names = [acord_policy_name(protocol)] + [library_policy_name(n, protocol)
+                                             for n in load_styles().names()]
     rows = []
     for name in names:
         manifest, _ = read_manifest(shipped_policy_path(name))
@@ -272,7 +333,8 @@ def training_costs() -> list[dict[str, Any]]:
         wall = float(training["wall_time_s"] or float("nan"))
         rows.append({"policy": name, "steps": training["steps"], "wall_time_s": wall,
                      "cpu_minutes": wall / 60.0, "steps_per_s": training["steps"] / wall,
-                     "command": training["command"], "seed": training["seed"]})
+                     "command": training["command"], "seed": training["seed"],
+                     "protocol": manifest.get("extra", {}).get("protocol", "open")})
     return rows
 
 
@@ -307,7 +369,7 @@ SECTIONS = ("completion", "maps", "step_response", "library", "runner", "trainin
 
 def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
                  runner_seeds: Sequence[int] = (0, 1), throughput: bool = True,
-                 sections: Sequence[str] | None = None) -> Path:
+                 sections: Sequence[str] | None = None, protocol: str = "paper") -> Path:
     """Measure ``sections`` (default: all) and write the report; sections not measured are
     taken from an earlier ``figures.json`` in ``out/acord``."""
     from acord_bench.controllers.acord import AcordController
@@ -327,6 +389,9 @@ def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
         wanted.discard("throughput")
     previous = fig_dir / "figures.json"
     figures: dict[str, Any] = json.loads(previous.read_text()) if previous.is_file() else {}
+    if figures.get("protocol", "open") != protocol:
+        figures = {}  # never mix sections measured under two protocols
+    figures["protocol"] = protocol
     missing = set(SECTIONS[:-1]) - wanted - set(figures)
     if missing:
         raise ValueError(f"no earlier figures for {sorted(missing)}: measure them too")
@@ -334,13 +399,14 @@ def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
     figures["machine"] = {"platform": platform.platform(), "processor": platform.processor(),
                           "python": platform.python_version(), "torch_threads": 1}
     measure: dict[str, Callable[[], Any]] = {
-        "completion": lambda: acord_completion(acord, episodes),
-        "maps": lambda: acord_maps(acord),
-        "step_response": lambda: step_response(acord),
-        "library": lambda: library_scores(library_episodes),
+        "completion": lambda: acord_completion(acord, episodes, protocol=protocol),
+        "maps": lambda: acord_maps(acord, protocol=protocol),
+        "step_response": lambda: step_response(acord, protocol=protocol),
+        "library": lambda: library_scores(library_episodes, protocol=protocol),
         "runner": lambda: runner_episodes(["steady", "steps", "wide-narrow"],
-                                          ["steady", "between"], runner_seeds),
-        "training": training_costs,
+                                          ["steady", "between"], runner_seeds,
+                                          protocol=protocol),
+        "training": lambda: training_costs(protocol),
         "throughput": painting_throughput,
     }
     seconds = dict(figures.get("eval_seconds", {}))
@@ -354,7 +420,7 @@ def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
     if "maps" in wanted:
         plot_maps(figures["maps"], fig_dir)
     if "step_response" in wanted:
-        plot_step(acord, fig_dir)
+        plot_step(acord, fig_dir, protocol=protocol)
     figures["eval_wall_time_s"] = time.perf_counter() - started
     (fig_dir / "figures.json").write_text(json.dumps(to_jsonable(figures), indent=1) + "\n")
     path = out / "acord.md"

@@ -110,3 +110,22 @@ def test_library_damaged_policy_is_a_checkpoint_error(tmp_path: Path, damage: st
         (trained / "library-medium-tilted.json").unlink()
     with pytest.raises(CheckpointError):
         StyleLibraryController(policy_dir=trained)
+
+
+def test_each_protocol_gets_its_own_shipped_policies() -> None:
+    acord, library = AcordController(), StyleLibraryController()
+    for reference_speed, protocol in ((0.04, "paper"), (None, "open")):
+        env = PaintingEnv("heart", paint=False, reference_speed=reference_speed)
+        try:
+            obs, _ = env.reset(seed=0)
+            task = TaskInfo.from_env(env)
+            acord.reset(task, seed=0)
+            library.reset(task, seed=0, choice=1)
+            assert acord.actor.manifest["extra"].get("protocol", "open") == protocol
+            for actor in library.policies:
+                assert actor.manifest["extra"].get("protocol", "open") == protocol
+            a, b = acord.act(obs, np.array([0.3, 0.7])), library.act(obs, None)
+            if protocol == "paper":  # the env moves x-y: the controllers command style only
+                assert np.all(a[:2] == 0) and np.all(b[:2] == 0)
+        finally:
+            env.close()

@@ -126,10 +126,15 @@ def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None
     manifest = train_library_policy("heavy-tilted", 300, seed=2, out_dir=tmp_path / "lib",
                                     eval_freq=0, eval_episodes=1, progress_bar=False,
                                     sac_kwargs=TINY_SAC, ship_to=tmp_path / "shipped")
-    assert manifest == tmp_path / "shipped" / "library-heavy-tilted.json"
+    # The default protocol is paper: shipped as library-paper-<style>.
+    assert manifest == tmp_path / "shipped" / "library-paper-heavy-tilted.json"
     actor = load_policy(manifest)
     data = actor.manifest
     assert data["extra"]["style"] == "heavy-tilted"
+    assert data["extra"]["protocol"] == "paper"
+    assert "--protocol paper" in data["training"]["command"]
+    assert {"press_error_m", "pitch_error_rad", "within_0.5mm_2deg"} <= set(
+        data["evaluation"]["scores"])
     assert data["training"]["steps"] == 300
     assert {"completion", "style_error"} <= set(data["evaluation"]["scores"])
     assert actor.obs_dim == observation_scale().size
@@ -168,3 +173,105 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(tmp_path: Pa
     data = json.loads(manifest.read_text())
     assert data["training"]["steps"] == 400
     assert [e["timesteps"] for e in data["evaluation"]["scores"]["history"]] == [300, 400]
+
+
+# -- protocols and training switches ------------------------------------------------------
+
+
+def test_training_options_under_paper_and_open() -> None:
+    from acord_bench.policies.painting_task import (
+        MIN_PROGRESS_SPEED,
+        PAPER_MIN_PRESS,
+        PRESS_ANCHOR_LOW,
+        TrainingOptions,
+    )
+
+    paper = TrainingOptions()
+    assert paper.protocol == "paper" and not paper.controls_xy
+    assert paper.threshold == PAPER_MIN_PRESS
+    progress = paper.progress()
+    obs = np.zeros(LAYOUT["progress"].stop)
+    # Under paper "progress" is painting: pressed past the threshold, whatever the x-y action.
+    assert progress(obs, np.zeros(4), obs, {"press": 0.002}) > 0
+    assert progress(obs, np.ones(4), obs, {"press": 0.0001}) <= 0
+    press, _ = paper.features()
+    assert press.low == PRESS_ANCHOR_LOW
+    assert press.value(obs, {"press": -0.0095}) == pytest.approx(PRESS_ANCHOR_LOW - 0.001)
+    env = paper.env()
+    try:
+        assert env.unwrapped.reference_speed == pytest.approx(0.04)
+    finally:
+        env.close()
+    open_ = TrainingOptions(protocol="open", anchor_weight=0.0, soft_clip=False,
+                            progress_threshold=0.5, smoothness=0.2, press_anchor=False)
+    assert open_.controls_xy and open_.threshold == 0.5 != MIN_PROGRESS_SPEED
+    raw_press, _ = open_.features()
+    assert raw_press.low == 0.0 and raw_press.value(obs, {"press": -0.02}) == -0.02
+    record = open_.as_dict()
+    assert record["smoothness"] == 0.2 and record["soft_clip"] is False
+    assert open_.cli_args() == ["--protocol", "open", "--anchor-weight", "0", "--no-soft-clip",
+                                "--progress-threshold", "0.5", "--smoothness", "0.2",
+                                "--no-press-anchor"]
+    with pytest.raises(Exception, match="protocol"):
+        TrainingOptions(protocol="nonesuch")
+
+
+def test_smoothness_penalty_is_recorded_per_step_and_subtracted() -> None:
+    from acord_bench.policies.acord_reward import AcordReward
+    from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    options = TrainingOptions()
+    env = BehaviorParameterWrapper(options.env(), options.features(), options.progress(),
+                                   smoothness=0.5, smooth_axes=(2, 3))
+    try:
+        env.reset(seed=0)
+        *_, info = env.step(np.array([0.0, 0.0, 1.0, -1.0]))
+        assert info[INFO_KEY]["penalty"] == pytest.approx(0.5)  # from a_{-1} = 0
+        *_, info = env.step(np.array([1.0, 1.0, 1.0, -1.0]))  # x-y changes are free
+        assert info[INFO_KEY]["penalty"] == pytest.approx(0.0)
+        *_, info = env.step(np.array([0.0, 0.0, -1.0, 1.0]))
+        assert info[INFO_KEY]["penalty"] == pytest.approx(1.0)
+    finally:
+        env.close()
+    reward = AcordReward(progress_penalty=5.0, log_eps=0.05)
+    args = (torch.tensor([[0.5, 0.5]]), torch.tensor([[0.5, 0.5]]), torch.tensor([False]),
+            torch.tensor([0.0]), torch.tensor([1.0]))
+    plain = reward.compute(*args)
+    assert reward.compute(*args, penalty=torch.tensor([0.3])) == pytest.approx(plain - 0.3)
+
+
+def test_paper_smoke_training_records_its_switches(tmp_path: Path) -> None:
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    options = TrainingOptions(anchor_weight=0.0, soft_clip=False, smoothness=0.3)
+    manifest = train_painting_acord(250, seed=1, out_dir=tmp_path / "a", progress_bar=False,
+                                    sac_kwargs=TINY_SAC, eval_kwargs=TINY_EVAL,
+                                    discriminator_kwargs={"hidden_sizes": (8, 8)},
+                                    options=options)
+    data = json.loads(manifest.read_text())
+    recorded = data["extra"]["training_options"]
+    assert data["extra"]["protocol"] == "paper"
+    assert recorded["anchor_weight"] == 0.0 and recorded["smoothness"] == 0.3
+    assert recorded["soft_clip"] is False and recorded["protocol_spec"]["xy"] == "reference"
+    assert "--no-soft-clip" in data["training"]["command"]
+    assert {"command", "seed", "steps", "wall_time_s"} <= set(data["training"])
+
+
+def test_train_parser_takes_the_protocol_and_reward_switches() -> None:
+    import argparse
+
+    from acord_bench.cli.train import _options, add_parser
+
+    parser = argparse.ArgumentParser()
+    add_parser(parser.add_subparsers())
+    args = parser.parse_args(["train", "acord"])
+    assert args.protocol == "paper" and args.soft_clip and args.smoothness == 0.0
+    args = parser.parse_args(["train", "acord", "--protocol", "open", "--anchor-weight", "0",
+                              "--no-soft-clip", "--progress-threshold", "0.4",
+                              "--smoothness", "0.5"])
+    options = _options(args)
+    assert (options.protocol, options.anchor_weight, options.soft_clip) == ("open", 0.0, False)
+    assert (options.progress_threshold, options.smoothness) == (0.4, 0.5)
+    args = parser.parse_args(["train", "library", "--protocol", "paper", "--smoothness", "1"])
+    assert _options(args).smoothness == 1.0

@@ -11,6 +11,7 @@ import pytest
 
 from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import (
+    ACORD_PAPER_POLICY_NAME,
     ACORD_POLICY_NAME,
     library_policy_name,
     load_policy,
@@ -52,11 +53,21 @@ def test_serving_imports_no_training_module() -> None:
 
 
 def test_every_shipped_policy_verifies() -> None:
-    names = [ACORD_POLICY_NAME] + [library_policy_name(n) for n in load_styles().names()]
+    names = [ACORD_POLICY_NAME, ACORD_PAPER_POLICY_NAME]
+    for protocol in ("open", "paper"):
+        names += [library_policy_name(n, protocol) for n in load_styles().names()]
     for name in names:
         manifest, weights = read_manifest(shipped_policy_path(name))
         assert weights.is_file() and manifest["kind"] == "acord-bench/policy"
         assert load_policy(shipped_policy_path(name)).manifest == manifest
+        training = manifest["training"]
+        assert {"command", "seed", "steps", "wall_time_s"} <= set(training), name
+        assert training["wall_time_s"] and manifest["weights"]["sha256"], name
+        assert manifest["evaluation"]["scores"], name
+        # The paper-protocol policies say so, in their manifest and their command.
+        if "paper" in name:
+            assert manifest["extra"]["protocol"] == "paper", name
+            assert "--protocol paper" in training["command"], name
 
 
 def test_a_tampered_manifest_kind_is_refused(tmp_path: Path) -> None:
