@@ -83,7 +83,7 @@ def make_painting_acord(
         is_failure=painting_failure,
         resample_every=resample_every,
         reward_kwargs={**PAINTING_REWARD_KWARGS, **(reward_kwargs or {})},
-        sac_kwargs={**PAINTING_SAC_KWARGS, **(sac_kwargs or {})},
+        sac_kwargs={**PAINTING_SAC_KWARGS, **options.sac_overrides(), **(sac_kwargs or {})},
         discriminator_kwargs=discriminator,
         eval_kwargs={**PAINTING_EVAL_KWARGS, **(eval_kwargs or {})},
         tensorboard_log=tensorboard_log,

@@ -330,6 +330,9 @@ class TrainingOptions:
         the style axes (0: off).
     :param press_anchor: Anchor k1 = 0 at the lightest touch (:data:`PRESS_ANCHOR_LOW`)
         instead of the axis's 0 mm.
+    :param ent_coef: SAC's entropy coefficient (SB3 syntax, ``"auto_0.05"``: tuned, starting
+        at 0.05); ``None``: SB3's default (``"auto"``, starting at 1.0, which under ``paper``
+        left a 20k-step library policy still exploring widely).
     """
 
     protocol: str = DEFAULT_PROTOCOL
@@ -338,6 +341,7 @@ class TrainingOptions:
     progress_threshold: float | None = None
     smoothness: float = 0.0
     press_anchor: bool = True
+    ent_coef: str | None = None
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -383,7 +387,12 @@ class TrainingOptions:
             args += ["--smoothness", f"{self.smoothness:g}"]
         if not self.press_anchor:
             args.append("--no-press-anchor")
+        if self.ent_coef is not None:
+            args += ["--ent-coef", self.ent_coef]
         return args
+
+    def sac_overrides(self) -> dict[str, Any]:
+        return {} if self.ent_coef is None else {"ent_coef": self.ent_coef}
 
 
 def action_rate(action: np.ndarray, previous: np.ndarray) -> float:

@@ -258,7 +258,8 @@ def train_library_policy(
     run_dir.mkdir(parents=True, exist_ok=True)
     if torch_threads is not None:
         torch.set_num_threads(torch_threads)
-    run = _LibraryRun(chosen, seed, run_dir, dict(sac_kwargs or {}), options)
+    run = _LibraryRun(chosen, seed, run_dir,
+                      {**options.sac_overrides(), **dict(sac_kwargs or {})}, options)
     try:
         resumed = resume and load_training_checkpoint(run, run_dir)
         remaining = steps - int(run.model.num_timesteps)
