@@ -96,10 +96,19 @@ class AcordController(Controller):
         if base.shape != (self._base_dim,):
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
                              f"{self._base_dim}")
-        action = np.clip(self.actor.act(np.concatenate([base * self._scale, k])), -1.0, 1.0)
+        action = _four_axes(
+            np.clip(self.actor.act(np.concatenate([base * self._scale, k])), -1.0, 1.0))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         return {"k": self.k.astype(float).tolist()}
+
+
+def _four_axes(action: np.ndarray) -> np.ndarray:
+    """A style-only policy's (height rate, pitch rate) as the env's four axes (x-y zero)."""
+    action = np.asarray(action, dtype=np.float32).reshape(-1)
+    if action.shape == (2,):
+        return np.array([0.0, 0.0, action[0], action[1]], dtype=np.float32)
+    return action

@@ -81,10 +81,18 @@ class StyleLibraryController(Controller):
             raise AcordBenchError("reset(..., choice=i) before act()")
         base = np.asarray(obs, dtype=np.float32).reshape(-1)
         action = self.policies[self.choice].act(base * self.scales[self.choice])
-        action = np.clip(action, -1.0, 1.0)
+        action = _four_axes(np.clip(action, -1.0, 1.0))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         return {} if self.choice is None else {"choice": float(self.choice)}
+
+
+def _four_axes(action: np.ndarray) -> np.ndarray:
+    """A style-only policy's (height rate, pitch rate) as the env's four axes (x-y zero)."""
+    action = np.asarray(action, dtype=np.float32).reshape(-1)
+    if action.shape == (2,):
+        return np.array([0.0, 0.0, action[0], action[1]], dtype=np.float32)
+    return action

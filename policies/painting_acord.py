@@ -20,7 +20,6 @@ from acord_bench.policies.checkpoint import (
 from acord_bench.policies.painting_task import (
     PAINTING_REWARD_KWARGS,
     PAINTING_SAC_KWARGS,
-    STYLE_ACTION_AXES,
     TrainingOptions,
     copy_policy,
     painting_failure,
@@ -92,7 +91,7 @@ def make_painting_acord(
         verbose=verbose,
         torch_threads=torch_threads,
         smoothness=options.smoothness,
-        smooth_axes=STYLE_ACTION_AXES,
+        smooth_axes=options.smooth_axes,
     )
 
 

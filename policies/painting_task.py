@@ -74,6 +74,7 @@ __all__ = [
     "PRESS_ANCHOR_LOW",
     "RandomStart",
     "ScaledObservation",
+    "StyleActions",
     "TrainingOptions",
     "copy_policy",
     "make_painting_env",
@@ -157,14 +158,35 @@ class RandomStart(gym.Wrapper):
         return self.env.reset(options={**(options or {}), "pitch": pitch})
 
 
+class StyleActions(gym.ActionWrapper):
+    """A 2-D action (height rate, pitch rate) for an env whose x-y the env moves itself.
+
+    Under ``paper`` the env ignores the action's x and y; left in the action space they are
+    two dimensions that SAC explores at full entropy and its critic must learn to ignore (the
+    first 20k-step library runs with them held their style only to about 2 mm and 7 deg).
+    The env receives ``[0, 0, a_height, a_pitch]``; a shipped policy of this kind has
+    ``action_dim`` 2 and the controllers pad its output the same way.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float32).reshape(2)
+        return np.array([0.0, 0.0, a[0], a[1]], dtype=np.float32)
+
+
 def make_training_env(protocol: str = "open") -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
-    follower moves x-y at the protocol's speed after its settle, and the action's x-y are
-    ignored; ``open``: the policy moves x-y)."""
-    env_kwargs = load_protocol(protocol).env_kwargs()
-    return RandomStart(make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS,
-                                         **env_kwargs))
+    follower moves x-y at the protocol's speed after its settle, and the policy's action is
+    the style axes only, :class:`StyleActions`; ``open``: the policy moves x-y too)."""
+    spec = load_protocol(protocol)
+    env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **spec.env_kwargs())
+    if spec.xy == "reference":
+        env = StyleActions(env)
+    return RandomStart(env)
 
 
 # -- the ACORD declarations ---------------------------------------------------------------
@@ -374,7 +396,9 @@ class TrainingOptions:
         return {**asdict(self), "progress_threshold_used": self.threshold,
                 "progress": "press - threshold (m)" if not self.controls_xy
                 else "a_xy . unit(p_i - p_brush) - threshold",
-                "smooth_axes": list(STYLE_ACTION_AXES),
+                "smooth_axes": list(self.smooth_axes),
+                "action": "x, y, height rate, pitch rate" if self.controls_xy
+                else "height rate, pitch rate (the env moves x-y)",
                 "protocol_spec": load_protocol(self.protocol).as_dict()}
 
     def cli_args(self) -> list[str]:
@@ -391,13 +415,19 @@ class TrainingOptions:
             args += ["--ent-coef", self.ent_coef]
         return args
 
+    @property
+    def smooth_axes(self) -> tuple[int, ...]:
+        """The style entries of this protocol's action (all of it under ``paper``)."""
+        return STYLE_ACTION_AXES if self.controls_xy else (0, 1)
+
     def sac_overrides(self) -> dict[str, Any]:
         return {} if self.ent_coef is None else {"ent_coef": self.ent_coef}
 
 
-def action_rate(action: np.ndarray, previous: np.ndarray) -> float:
-    """Mean |a_t - a_{t-1}| over :data:`STYLE_ACTION_AXES`."""
-    axes = list(STYLE_ACTION_AXES)
+def action_rate(action: np.ndarray, previous: np.ndarray,
+                axes: Sequence[int] = STYLE_ACTION_AXES) -> float:
+    """Mean |a_t - a_{t-1}| over ``axes`` (default :data:`STYLE_ACTION_AXES`)."""
+    axes = list(axes)
     return float(np.mean(np.abs(np.asarray(action, float)[axes]
                                 - np.asarray(previous, float)[axes])))
 

@@ -75,9 +75,11 @@ class StyleRewardWrapper(gym.Wrapper):
         failure_scale: float = PAINTING_REWARD_KWARGS["failure_scale"],
         progress: Any = painting_progress,
         smoothness: float = 0.0,
+        smooth_axes: Sequence[int] = (2, 3),
     ) -> None:
         super().__init__(env)
         self.progress, self.smoothness = progress, float(smoothness)
+        self.smooth_axes = tuple(smooth_axes)
         self._last_action: np.ndarray | None = None
         self.style = style
         self.styles = load_styles()
@@ -109,8 +111,9 @@ class StyleRewardWrapper(gym.Wrapper):
         else:
             shaped = -self.scale * math.log(error + self.log_eps)
             if self.smoothness > 0:
-                previous = np.zeros(4) if self._last_action is None else self._last_action
-                shaped -= self.smoothness * action_rate(np.asarray(action), previous)
+                act = np.asarray(action, dtype=float).reshape(-1)
+                previous = np.zeros_like(act) if self._last_action is None else self._last_action
+                shaped -= self.smoothness * action_rate(act, previous, self.smooth_axes)
         self._last_action = np.asarray(action, dtype=float).reshape(-1).copy()
         self._last_obs = np.asarray(obs)
         return obs, shaped, terminated, truncated, info
@@ -120,7 +123,7 @@ def _library_env(style: Style, options: TrainingOptions | None = None) -> gym.En
     if options is None:  # what the open-protocol library was trained with
         return StyleRewardWrapper(make_training_env("open"), style)
     return StyleRewardWrapper(options.env(), style, progress=options.progress(),
-                              smoothness=options.smoothness)
+                              smoothness=options.smoothness, smooth_axes=options.smooth_axes)
 
 
 def _style_error(info: Any) -> dict[str, Any]:

@@ -221,19 +221,22 @@ def test_smoothness_penalty_is_recorded_per_step_and_subtracted() -> None:
     from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
     from acord_bench.policies.painting_task import TrainingOptions
 
-    options = TrainingOptions()
-    env = BehaviorParameterWrapper(options.env(), options.features(), options.progress(),
-                                   smoothness=0.5, smooth_axes=(2, 3))
-    try:
-        env.reset(seed=0)
-        *_, info = env.step(np.array([0.0, 0.0, 1.0, -1.0]))
-        assert info[INFO_KEY]["penalty"] == pytest.approx(0.5)  # from a_{-1} = 0
-        *_, info = env.step(np.array([1.0, 1.0, 1.0, -1.0]))  # x-y changes are free
-        assert info[INFO_KEY]["penalty"] == pytest.approx(0.0)
-        *_, info = env.step(np.array([0.0, 0.0, -1.0, 1.0]))
-        assert info[INFO_KEY]["penalty"] == pytest.approx(1.0)
-    finally:
-        env.close()
+    for options, pad in ((TrainingOptions(protocol="open"), [0.0, 0.0]), (TrainingOptions(), [])):
+        # Under paper the policy's action is (height rate, pitch rate) only.
+        env = BehaviorParameterWrapper(options.env(), options.features(), options.progress(),
+                                       smoothness=0.5, smooth_axes=options.smooth_axes)
+        try:
+            assert env.action_space.shape == (len(pad) + 2,)
+            env.reset(seed=0)
+            *_, info = env.step(np.array([*pad, 1.0, -1.0]))
+            assert info[INFO_KEY]["penalty"] == pytest.approx(0.5)  # from a_{-1} = 0
+            if pad:
+                *_, info = env.step(np.array([1.0, 1.0, 1.0, -1.0]))  # x-y changes are free
+                assert info[INFO_KEY]["penalty"] == pytest.approx(0.0)
+            *_, info = env.step(np.array([*pad, -1.0, 1.0]))
+            assert info[INFO_KEY]["penalty"] == pytest.approx(1.0)
+        finally:
+            env.close()
     reward = AcordReward(progress_penalty=5.0, log_eps=0.05)
     args = (torch.tensor([[0.5, 0.5]]), torch.tensor([[0.5, 0.5]]), torch.tensor([False]),
             torch.tensor([0.0]), torch.tensor([1.0]))
