@@ -2,9 +2,13 @@
 
 The user chooses a preset from :meth:`StyleLibraryController.menu` (the shared presets of
 ``styles.toml``); the policy trained for it then paints on its own, with no input after.
-Two sets ship: ``library-paper-<style>`` for the ``paper`` protocol (press and pitch only;
-the env moves x-y) and ``library-<style>`` for ``open``; each reset picks the set from
-``task.controls_xy``.
+Per protocol a set: ``library-paper-<style>`` for ``paper`` (press and pitch only; the env
+moves x-y) and ``library-<style>`` for ``open``; each reset picks the set from
+``task.controls_xy``. Where no ``library-paper-<style>`` ships, ``paper`` uses the ``open``
+policy of that style (its x-y output is ignored there); ``policy_protocol`` and the
+``paper_policy`` diagnostic say which served. (The first paper-protocol library runs, 15-20k
+steps, held their styles less well than the open policies do under ``paper``, so none ships
+yet: ``results/acord/notes.md``.)
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from acord_bench.policies.serving import (
     library_policy_name,
     load_painting_policy,
     policy_observation_scale,
+    policy_paths,
+    shipped_policy_path,
 )
 from acord_bench.scenarios.styles import Style, load_styles
 
@@ -43,12 +49,20 @@ class StyleLibraryController(Controller):
         self.styles: tuple[Style, ...] = load_styles().presets
         # By protocol: controls_xy True (open) / False (paper).
         self._sets: dict[bool, tuple[list[DeterministicActor], list[np.ndarray]]] = {}
+        #: Per protocol, which policy set serves it ("paper" or, where no paper-protocol
+        #: policy of a style ships, "open": its x-y output is then ignored by the env).
+        self.policy_protocol: dict[bool, list[str]] = {}
         for controls_xy, protocol in ((True, "open"), (False, "paper")):
             policies: list[DeterministicActor] = []
             scales: list[np.ndarray] = []
+            served: list[str] = []
             for style in self.styles:
                 name = library_policy_name(style.name, protocol)
                 stem = None if policy_dir is None else Path(policy_dir) / name
+                if protocol == "paper" and not _exists(stem, name):
+                    name = library_policy_name(style.name, "open")
+                    stem = None if policy_dir is None else Path(policy_dir) / name
+                served.append(protocol if name.startswith("library-paper-") else "open")
                 actor = load_painting_policy(stem, name)
                 trained_for = actor.manifest.get("extra", {}).get("style")
                 if trained_for != style.name:
@@ -57,6 +71,7 @@ class StyleLibraryController(Controller):
                 policies.append(actor)
                 scales.append(policy_observation_scale(actor, actor.obs_dim))
             self._sets[controls_xy] = (policies, scales)
+            self.policy_protocol[controls_xy] = served
         self.controls_xy = True
         self.policies, self.scales = self._sets[True]
         self.choice: int | None = None
@@ -87,7 +102,16 @@ class StyleLibraryController(Controller):
         return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
-        return {} if self.choice is None else {"choice": float(self.choice)}
+        if self.choice is None:
+            return {}
+        return {"choice": float(self.choice),
+                "paper_policy": float(self.policy_protocol[self.controls_xy][self.choice]
+                                      == "paper")}
+
+
+def _exists(stem: Path | None, name: str) -> bool:
+    """Whether a policy's manifest is there (a damaged one is still refused on loading)."""
+    return policy_paths(shipped_policy_path(name) if stem is None else stem)[1].is_file()
 
 
 def _four_axes(action: np.ndarray) -> np.ndarray:

@@ -122,8 +122,11 @@ def test_each_protocol_gets_its_own_shipped_policies() -> None:
             acord.reset(task, seed=0)
             library.reset(task, seed=0, choice=1)
             assert acord.actor.manifest["extra"].get("protocol", "open") == protocol
-            for actor in library.policies:
-                assert actor.manifest["extra"].get("protocol", "open") == protocol
+            for actor, served in zip(library.policies, library.policy_protocol[protocol == "open"],
+                                     strict=True):
+                # Under paper a style without a paper-protocol policy falls back to the open one.
+                assert actor.manifest["extra"].get("protocol", "open") == served
+                assert served == protocol or protocol == "paper"
             a, b = acord.act(obs, np.array([0.3, 0.7])), library.act(obs, None)
             if protocol == "paper":  # the env moves x-y: the controllers command style only
                 assert np.all(a[:2] == 0) and np.all(b[:2] == 0)

@@ -54,8 +54,10 @@ def test_serving_imports_no_training_module() -> None:
 
 def test_every_shipped_policy_verifies() -> None:
     names = [ACORD_POLICY_NAME, ACORD_PAPER_POLICY_NAME]
-    for protocol in ("open", "paper"):
-        names += [library_policy_name(n, protocol) for n in load_styles().names()]
+    names += [library_policy_name(n) for n in load_styles().names()]
+    # Paper-protocol library policies ship where they beat the open ones under paper.
+    names += [n for n in (library_policy_name(s, "paper") for s in load_styles().names())
+              if shipped_policy_path(n).with_suffix(".json").is_file()]
     for name in names:
         manifest, weights = read_manifest(shipped_policy_path(name))
         assert weights.is_file() and manifest["kind"] == "acord-bench/policy"
