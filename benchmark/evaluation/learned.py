@@ -324,8 +324,13 @@ def training_costs(protocol: str = "paper") -> list[dict[str, Any]]:
     )
     from acord_bench.scenarios.styles import load_styles
 
-    names = [acord_policy_name(protocol)] + [library_policy_name(n, protocol)
-                                             for n in load_styles().names()]
+    names = [acord_policy_name(protocol)]
+    for style in load_styles().names():
+        # Where no paper-protocol library policy ships, the controller uses the open one.
+        name = library_policy_name(style, protocol)
+        if not shipped_policy_path(name + ".json").is_file():
+            name = library_policy_name(style)
+        names.append(name)
     rows = []
     for name in names:
         manifest, _ = read_manifest(shipped_policy_path(name))
@@ -403,7 +408,7 @@ def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
         "maps": lambda: acord_maps(acord, protocol=protocol),
         "step_response": lambda: step_response(acord, protocol=protocol),
         "library": lambda: library_scores(library_episodes, protocol=protocol),
-        "runner": lambda: runner_episodes(["steady", "steps", "wide-narrow"],
+        "runner": lambda: runner_episodes(["steady", "steps", "sweep"],
                                           ["steady", "between"], runner_seeds,
                                           protocol=protocol),
         "training": lambda: training_costs(protocol),

@@ -111,7 +111,7 @@ def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(tmp_path: Pat
     assert actor.obs_dim == observation_scale().size + 2
     assert load_discriminators(manifest).n_features == 2
     action = actor.act(np.zeros(actor.obs_dim, np.float32))
-    assert action.shape == (4,) and np.all(np.abs(action) <= 1)
+    assert action.shape == (2,) and np.all(np.abs(action) <= 1)  # paper: height, pitch rates
     # Refuses to overwrite a run, continues it with resume.
     with pytest.raises(CheckpointError, match="resume"):
         train_painting_acord(400, seed=1, out_dir=out, progress_bar=False,
