@@ -108,7 +108,8 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
     protocol = fig.get("protocol", "open")
     who = ("the env's painting policy moves x-y along the path (40 mm/s after a 1 s "
            "settle); the controllers command press and pitch only, each through its "
-           "paper-protocol policy where one ships (the training-cost table says which)" if protocol == "paper" else
+           "paper-protocol policy where one ships (the training-cost table says which)"
+           if protocol == "paper" else
            "each policy commands all four axes (x, y, press, pitch)")
     lines = [
         "# ACORD and the RL style library: measured on shapes never seen in training",
