@@ -2,6 +2,13 @@
 
 The user chooses a preset from :meth:`StyleLibraryController.menu` (the shared presets of
 ``styles.toml``); the policy trained for it then paints on its own, with no input after.
+Per protocol a set: ``library-paper-<style>`` for ``paper`` (press and pitch only; the env
+moves x-y) and ``library-<style>`` for ``open``; each reset picks the set from
+``task.controls_xy``. Where no ``library-paper-<style>`` ships, ``paper`` uses the ``open``
+policy of that style (its x-y output is ignored there); ``policy_protocol`` and the
+``paper_policy`` diagnostic say which served. (The first paper-protocol library runs, 15-20k
+steps, held their styles less well than the open policies do under ``paper``, so none ships
+yet: ``results/acord/notes.md``.)
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ from acord_bench.policies.serving import (
     load_painting_policy,
     policy_fingerprint,
     policy_observation_scale,
+    policy_paths,
+    shipped_policy_path,
 )
 from acord_bench.scenarios.styles import Style, load_styles
 
@@ -27,9 +36,9 @@ __all__ = ["StyleLibraryController"]
 class StyleLibraryController(Controller):
     """Six fixed-style SAC policies; ``reset(choice=i)`` picks preset ``i`` of :meth:`menu`.
 
-    :param policy_dir: Directory holding ``library-<style>.pt/.json`` (default: the shipped
-        policies).
-    :raises CheckpointError: if any of the six is missing, truncated or tampered with.
+    :param policy_dir: Directory holding ``library-<style>.pt/.json`` and
+        ``library-paper-<style>.pt/.json`` (default: the shipped policies).
+    :raises CheckpointError: if any of the twelve is missing, truncated or tampered with.
     """
 
     name = "library"
@@ -39,29 +48,46 @@ class StyleLibraryController(Controller):
     def __init__(self, policy_dir: str | Path | None = None) -> None:
         super().__init__()
         self.styles: tuple[Style, ...] = load_styles().presets
-        self.policies: list[DeterministicActor] = []
-        self.scales: list[np.ndarray] = []
-        for style in self.styles:
-            name = library_policy_name(style.name)
-            stem = None if policy_dir is None else Path(policy_dir) / name
-            actor = load_painting_policy(stem, name)
-            trained_for = actor.manifest.get("extra", {}).get("style")
-            if trained_for != style.name:
-                raise CheckpointError(
-                    f"library policy for {style.name!r} says it was trained for {trained_for!r}"
-                )
-            self.policies.append(actor)
-            self.scales.append(policy_observation_scale(actor, actor.obs_dim))
+        # By protocol: controls_xy True (open) / False (paper).
+        self._sets: dict[bool, tuple[list[DeterministicActor], list[np.ndarray]]] = {}
+        #: Per protocol, which policy set serves it ("paper" or, where no paper-protocol
+        #: policy of a style ships, "open": its x-y output is then ignored by the env).
+        self.policy_protocol: dict[bool, list[str]] = {}
+        for controls_xy, protocol in ((True, "open"), (False, "paper")):
+            policies: list[DeterministicActor] = []
+            scales: list[np.ndarray] = []
+            served: list[str] = []
+            for style in self.styles:
+                name = library_policy_name(style.name, protocol)
+                stem = None if policy_dir is None else Path(policy_dir) / name
+                if protocol == "paper" and not _exists(stem, name):
+                    name = library_policy_name(style.name, "open")
+                    stem = None if policy_dir is None else Path(policy_dir) / name
+                served.append(protocol if name.startswith("library-paper-") else "open")
+                actor = load_painting_policy(stem, name)
+                trained_for = actor.manifest.get("extra", {}).get("style")
+                if trained_for != style.name:
+                    raise CheckpointError(f"library policy for {style.name!r} says it was "
+                                          f"trained for {trained_for!r}")
+                policies.append(actor)
+                scales.append(policy_observation_scale(actor, actor.obs_dim))
+            self._sets[controls_xy] = (policies, scales)
+            self.policy_protocol[controls_xy] = served
+        self.controls_xy = True
+        self.policies, self.scales = self._sets[True]
         self.choice: int | None = None
 
     @classmethod
     def fingerprint(cls, policy_dir: str | Path | None = None, **_: object) -> str:
-        """The sha256 of the six policies' weights, in menu order."""
+        """The sha256 of the policies' weights for both protocols, in menu order."""
         parts = []
         for style in load_styles().presets:
-            name = library_policy_name(style.name)
-            stem = None if policy_dir is None else Path(policy_dir) / name
-            parts.append(f"{style.name}={policy_fingerprint(stem, name)}")
+            for protocol in ("open", "paper"):
+                name = library_policy_name(style.name, protocol)
+                stem = None if policy_dir is None else Path(policy_dir) / name
+                if protocol == "paper" and not _exists(stem, name):
+                    continue  # served by the open policy, already counted
+                parts.append(f"{style.name}/{protocol}={policy_fingerprint(stem, name)}")
         return "sha256:" + ",".join(parts)
 
     def menu(self) -> list[Style]:
@@ -69,6 +95,8 @@ class StyleLibraryController(Controller):
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
+        self.controls_xy = bool(task.controls_xy)
+        self.policies, self.scales = self._sets[self.controls_xy]
         if choice is None:
             raise AcordBenchError("the style library needs a menu choice: reset(..., choice=i)")
         if not 0 <= int(choice) < len(self.policies):
@@ -82,7 +110,27 @@ class StyleLibraryController(Controller):
             raise AcordBenchError("reset(..., choice=i) before act()")
         base = np.asarray(obs, dtype=np.float32).reshape(-1)
         action = self.policies[self.choice].act(base * self.scales[self.choice])
-        return np.clip(action, -1.0, 1.0)
+        action = _four_axes(np.clip(action, -1.0, 1.0))
+        if not self.controls_xy:
+            action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
+        return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
-        return {} if self.choice is None else {"choice": float(self.choice)}
+        if self.choice is None:
+            return {}
+        return {"choice": float(self.choice),
+                "paper_policy": float(self.policy_protocol[self.controls_xy][self.choice]
+                                      == "paper")}
+
+
+def _exists(stem: Path | None, name: str) -> bool:
+    """Whether a policy's manifest is there (a damaged one is still refused on loading)."""
+    return policy_paths(shipped_policy_path(name) if stem is None else stem)[1].is_file()
+
+
+def _four_axes(action: np.ndarray) -> np.ndarray:
+    """A style-only policy's (height rate, pitch rate) as the env's four axes (x-y zero)."""
+    action = np.asarray(action, dtype=np.float32).reshape(-1)
+    if action.shape == (2,):
+        return np.array([0.0, 0.0, action[0], action[1]], dtype=np.float32)
+    return action
