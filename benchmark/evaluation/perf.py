@@ -133,7 +133,7 @@ def episode_overhead(controllers: Sequence[str], *, scenario: str = "heart",
     return out
 
 
-def scoring_ms(repeats: int = 20) -> dict[str, float]:
+def scoring_ms(repeats: int = 20) -> dict[str, Any]:
     """Coverage and consistency of one real painting (the tracer on the heart), ms each."""
     from acord_bench.controllers.tracer import TracerController
     from acord_bench.rollout import EpisodeSeeds, rollout
@@ -155,7 +155,7 @@ def scoring_ms(repeats: int = 20) -> dict[str, float]:
             fn(record.paint, record.template)
             times.append(time.perf_counter() - start)
         out[name] = 1000 * float(np.median(times))
-    out["canvas_px"] = float(record.paint.size)
+    out["canvas_px"] = list(record.paint.shape)
     return out
 
 

@@ -29,7 +29,7 @@ def plot_episode(result: Any, path: str | Path) -> Path:
     has_belief = "belief" in trace and trace["belief"].size
     rows = 3 if has_belief else 2
     fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows + 0.6), sharex=True)
-    panels = [("press", "intended_press", 1000.0, "height (mm pressed)"),
+    panels = [("press", "intended_press", 1000.0, "press (mm)"),
               ("pitch", "intended_pitch", 180.0 / np.pi, "pitch (deg)")]
     for ax, (got, want, scale, label) in zip(axes, panels):
         ax.plot(t, trace[want] * scale, color="tab:red", lw=1.5, label="user's intent")
