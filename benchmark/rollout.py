@@ -288,14 +288,17 @@ def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]
 
 def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", seed: int = 0,
                 *, protocol: Any = "paper", env_kwargs: dict[str, Any] | None = None,
-                controller_kwargs: dict[str, Any] | None = None) -> EpisodeRecord:
+                controller_kwargs: dict[str, Any] | None = None,
+                world: Any = None) -> EpisodeRecord:
     """Run one scored leaderboard episode.
 
     ``controller``: a registered name, ``module:Class`` or a :class:`Controller` instance.
     ``scenario``: a name, a path or a :class:`Scenario`. ``user``: a name, a path or a
     ``UserSpec``. ``protocol``: ``paper`` (one painting policy moves x-y for every
     controller), ``open``, a protocol file or a :class:`Protocol`. The env, user and
-    controller seeds are streams of ``seed``.
+    controller seeds are streams of ``seed``. ``world``: an open
+    :class:`~acord_bench.scenarios.world.PaintingWorld` to borrow rather than build one
+    (a sweep worker's; the scores are the same either way).
     """
     from acord_bench.controllers.registry import make_controller
     from acord_bench.protocol import Protocol, load_protocol
@@ -314,7 +317,7 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     user_name = getattr(user_spec, "name", str(user))
     sim_user = make_user(user_spec, styles)
     proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
-    env = PaintingEnv(scenario, **{**proto.env_kwargs(), **(env_kwargs or {})})
+    env = PaintingEnv(scenario, world=world, **{**proto.env_kwargs(), **(env_kwargs or {})})
     try:
         record = rollout(env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed))
         record.controller, record.user, record.seed = controller_name, user_name, seed

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from torch import nn
+from torch.nn import functional as F
 
 from acord_bench.errors import CheckpointError
 from acord_bench.scenarios.env import observation_layout
@@ -187,18 +188,45 @@ class DeterministicActor(nn.Module):
         self.manifest: dict[str, Any] = {}
         self.observation_space: spaces.Box | None = None
         self.action_space: spaces.Box | None = None
+        self._plain: tuple[Any, ...] | None = None
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         squashed = torch.tanh(self.mu(self.latent(obs)))
         return self.action_low + (0.5 * (squashed + 1.0) * (self.action_high - self.action_low))
 
-    @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Action(s) for one observation (obs_dim,) or a batch (B, obs_dim), as numpy."""
-        tensor = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.action_low.device)
-        single = tensor.ndim == 1
-        action = self(tensor.unsqueeze(0) if single else tensor).cpu().numpy()
+        """Action(s) for one observation (obs_dim,) or a batch (B, obs_dim), as numpy.
+
+        The same operations as :meth:`forward`, bit for bit, on detached views of the
+        weights: without the module call and autograd machinery a step's action costs
+        about half as much (a sweep calls this once per control step)."""
+        x = np.asarray(obs, dtype=np.float32)
+        single = x.ndim == 1
+        if self._plain is None or self._plain[0] is not self.mu.weight:
+            self._plain = self._detached()
+        _, layers, mu_w, mu_b, low, span = self._plain
+        h = torch.as_tensor(x.reshape(1, -1) if single else x, device=low.device)
+        for weight, bias, activation in layers:
+            h = F.linear(h, weight, bias)
+            h = activation(h)
+        squashed = F.linear(h, mu_w, mu_b).tanh_()
+        action = (low + (0.5 * (squashed + 1.0) * span)).cpu().numpy()
         return action[0] if single else action
+
+    def _detached(self) -> tuple[Any, ...]:
+        # Detached views share the parameters' storage, so a later load_state_dict (an
+        # in-place copy) shows through; a .to() makes new parameters and a new cache.
+        layers = []
+        modules = list(self.latent)
+        for linear, activation in zip(modules[::2], modules[1::2], strict=True):
+            assert isinstance(linear, nn.Linear)
+            act = (torch.Tensor.relu_ if isinstance(activation, nn.ReLU)
+                   else activation)
+            layers.append((linear.weight.detach(), linear.bias.detach(), act))
+        low = self.action_low.detach()
+        span = (self.action_high - self.action_low).detach()
+        return (self.mu.weight, layers, self.mu.weight.detach(), self.mu.bias.detach(), low,
+                span)
 
     def architecture(self) -> dict[str, Any]:
         return {
@@ -277,6 +305,27 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Determi
     :raises CheckpointError: missing, truncated, corrupt, tampered or wrong-kind files.
     """
     manifest, weights_path = read_manifest(path)
+    key = (str(weights_path.resolve()), str(manifest["weights"]["sha256"]), str(device))
+    cached = _LOADED.get(key)
+    if cached is not None and cached.manifest == manifest:
+        return cached
+    actor = _build_actor(path, manifest, weights_path).to(device).eval()
+    if len(_LOADED) >= _LOADED_MAX:
+        _LOADED.pop(next(iter(_LOADED)))
+    _LOADED[key] = actor
+    return actor
+
+
+#: Actors already loaded in this process, by weights file, verified sha256 and device: a
+#: sweep worker builds its controllers afresh for every episode, and reading the weights
+#: again (torch.load) cost more than the rest of the construction. The files are still
+#: checked against their manifests at every load; serving only ever calls ``act``.
+_LOADED: dict[tuple[str, str, str], DeterministicActor] = {}
+_LOADED_MAX = 32
+
+
+def _build_actor(path: str | Path, manifest: dict[str, Any],
+                 weights_path: Path) -> DeterministicActor:
     try:
         spec = manifest["architecture"]["actor"]
         action_space = _box_from_json(manifest["action_space"])
@@ -298,7 +347,7 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Determi
     actor.manifest = manifest
     actor.observation_space = observation_space
     actor.action_space = action_space
-    return actor.to(device).eval()
+    return actor
 
 
 # -- painting policies, as the controllers load them ----------------------------------------

@@ -77,8 +77,10 @@ class PaintingEnv(gym.Env):
     ``"random"`` for a new generated shape at every reset (``reset(options={"scenario": s})``
     also switches shape).
     ``brush_kwargs`` go to :class:`BrushParams` (``drag=False`` turns bristle drag off),
-    ``world_kwargs`` to :class:`PaintingWorld`. ``paint=False`` skips the paint model (for
-    learning code that does not score paintings).
+    ``world_kwargs`` to :class:`PaintingWorld`; or ``world`` lends an open one (a sweep
+    worker reuses one world for all its episodes; the env does not close it).
+    ``paint=False`` skips the paint model (for learning code that does not score
+    paintings).
 
     ``reference_speed`` (m/s) puts the x-y motion under the env's own painting policy, as the
     paper's protocol fixes it across conditions: the brush holds still for ``settle_s``
@@ -113,7 +115,13 @@ class PaintingEnv(gym.Env):
         settle_s: float = 1.0,
         brush_kwargs: dict[str, Any] | None = None,
         world_kwargs: dict[str, Any] | None = None,
+        world: PaintingWorld | None = None,
     ) -> None:
+        if world is not None and (world_kwargs or render_mode == "human"):
+            raise ValueError("pass either world (an open PaintingWorld to borrow) or "
+                             "world_kwargs / render_mode='human', not both")
+        if world is not None and world.closed:
+            raise ValueError("the PaintingWorld passed as world is closed")
         if reference_speed is not None and not 0.0 < reference_speed <= action_scale.speed:
             raise ValueError(f"reference_speed must be in (0, {action_scale.speed}] m/s, "
                              f"got {reference_speed}")
@@ -149,7 +157,11 @@ class PaintingEnv(gym.Env):
                           "running without the PyBullet GUI", UserWarning, stacklevel=2)
             world_kwargs["gui"] = False
         world_kwargs.setdefault("gui", render_mode == "human")
-        self.world = PaintingWorld(**world_kwargs)
+        # A borrowed world (a sweep worker's, reused across episodes) stays open on close():
+        # every reset() puts the arm back from its home posture, so nothing of the last
+        # episode carries over.
+        self._owns_world = world is None
+        self.world = world if world is not None else PaintingWorld(**world_kwargs)
         self.brush = Brush(BrushParams(**(brush_kwargs or {})))
         self.canvas = Canvas(center_xy=self.world.paper_center, size_m=self.world.paper_size)
         self._set_scenario(self.scenario)
@@ -284,7 +296,10 @@ class PaintingEnv(gym.Env):
         return None
 
     def close(self) -> None:
-        self.world.close()
+        if self._owns_world:
+            self.world.close()
+        else:
+            self.world.clear_template()
 
     # -- internals -----------------------------------------------------------------------
     def _advance_waypoints(self, tip_xy: np.ndarray) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -51,6 +52,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if debug:
         words = [w for w in words if w != "--debug"]
     args = parser.parse_args(words)
+    # The policies are small MLPs evaluated one observation at a time: one torch thread is
+    # the fastest, and a second thread on a busy core made each action 100x slower
+    # (measured: 0.03 ms against 5 ms). Set before torch is first imported; an explicit
+    # OMP_NUM_THREADS wins.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

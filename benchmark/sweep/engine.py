@@ -254,15 +254,19 @@ def _config(job: Job) -> dict[str, Any]:
             "protocol": job.protocol_definition.get("name", job.protocol)}
 
 
-def run_job(job: Job) -> EpisodeRow:
-    """Run one job to a store row. Never raises: a harness error becomes an 'error' row."""
+def run_job(job: Job, world: Any = None) -> EpisodeRow:
+    """Run one job to a store row. Never raises: a harness error becomes an 'error' row.
+
+    ``world``: an open PaintingWorld to reuse (a worker's; see :func:`_worker_world`)."""
     from acord_bench.rollout import run_episode
 
     config = _config(job)
+    if job.env_kwargs.get("world_kwargs") or job.env_kwargs.get("render_mode"):
+        world = None  # a world of its own make
     try:
         result = run_episode(job.controller, job.scenario, job.user, job.seed,
                              protocol=job.protocol, env_kwargs=job.env_kwargs or None,
-                             controller_kwargs=job.controller_kwargs or None)
+                             controller_kwargs=job.controller_kwargs or None, world=world)
     except Exception as exc:  # the sweep goes on; the row says why this one did not run
         reason = f"{type(exc).__name__}: {exc}"
         return EpisodeRow(job.key, job.controller, job.scenario_label or job.scenario,
@@ -289,6 +293,29 @@ def failed_row(job: Job, why: str) -> EpisodeRow:
                       job.user_label or job.user, job.seed, "failed", why,
                       {"success": False, "failure": why}, _config(job), code_versions(),
                       job.controller_version, None)
+
+
+_WORLD: list[Any] = []
+
+
+def _worker_world() -> Any:
+    """This worker process's one PaintingWorld, built at its first episode and lent to
+    every episode after (building one costs about as much as 100 env steps). Each
+    episode's reset puts the arm back from home, so reuse leaves every score unchanged
+    (a test runs the same jobs with and without it)."""
+    from acord_bench.scenarios.world import PaintingWorld
+
+    if not _WORLD or _WORLD[0].closed:
+        _WORLD[:] = [PaintingWorld()]
+    return _WORLD[0]
+
+
+def _run_in_worker(job: Job) -> EpisodeRow:
+    try:
+        world = _worker_world()
+    except Exception:  # the episode builds its own and reports what went wrong
+        world = None
+    return run_job(job, world)
 
 
 def _one_thread_per_worker() -> None:
@@ -347,7 +374,7 @@ def _worker_main(conn: Any, parent_pid: int) -> None:
         if job is None:
             return
         try:
-            row = run_job(job)
+            row = _run_in_worker(job)
         except SystemExit as exc:
             row = failed_row(job, f"crashed: the controller called sys.exit({exc.code!r})")
         except BaseException as exc:  # pragma: no cover - anything else run_job lets out
@@ -546,7 +573,7 @@ def _crash_row(job: Job, why: str = "worker process crashed") -> EpisodeRow:
 def _ray_job(job: Job) -> EpisodeRow:
     """``run_job`` on a Ray worker; a plug-in's sys.exit becomes a failed row."""
     try:
-        return run_job(job)
+        return _run_in_worker(job)
     except SystemExit as exc:
         return failed_row(job, f"crashed: the controller called sys.exit({exc.code!r})")
 

@@ -175,3 +175,24 @@ def test_check_cli_exit_codes_and_bad_baselines(tmp_path: Path):
     out = subprocess.run([sys.executable, "-m", "acord_bench.cli", "check", "--baseline",
                           str(corrupt)], capture_output=True, text=True)
     assert out.returncode == 2 and "not valid JSON" in out.stderr
+
+
+def test_a_reused_world_gives_the_same_episodes_as_a_fresh_one() -> None:
+    """Sweep workers lend one PaintingWorld to all their episodes; scores and paintings must
+    be those of an episode that builds its own (across controllers, shapes and protocols)."""
+    import numpy as np
+
+    from acord_bench.scenarios.world import PaintingWorld
+    from acord_bench.sweep.engine import run_job
+
+    jobs = list(plan(["tracer", "acord", "shared_autonomy"], ["heart", "zigzag"], ["steps"],
+                     [0], protocols=["paper", "open"]))
+    with PaintingWorld() as world:
+        for job in jobs:
+            fresh, reused = run_job(job), run_job(job, world)
+            assert fresh.status == reused.status == "ok", job.key
+            fresh_scores = {k: v for k, v in fresh.scores.items() if k != "wall_time_s"}
+            reused_scores = {k: v for k, v in reused.scores.items() if k != "wall_time_s"}
+            assert fresh_scores == reused_scores, job.key
+            assert np.array_equal(fresh.paint(), reused.paint())
+        assert not world.closed and world.template_bodies == []

@@ -95,3 +95,34 @@ def test_walker_without_box2d_names_the_extra(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setitem(sys.modules, "Box2D", None)  # import Box2D now raises ImportError
     with pytest.raises(AcordBenchError, match=r"pip install 'acord-bench\[walker\]'"):
         make_walker_env()
+
+
+def test_act_is_forward_bit_for_bit_for_one_observation_and_a_batch() -> None:
+    import numpy as np
+    import torch
+
+    actor = load_policy(shipped_policy_path(ACORD_PAPER_POLICY_NAME))
+    obs = np.random.default_rng(0).normal(size=(64, actor.obs_dim)).astype(np.float32)
+    with torch.no_grad():
+        one = [actor(torch.as_tensor(o).unsqueeze(0)).numpy()[0] for o in obs]
+        batch = actor(torch.as_tensor(obs)).numpy()
+    assert all(np.array_equal(actor.act(o), a) for o, a in zip(obs, one, strict=True))
+    assert np.array_equal(actor.act(obs), batch)
+
+
+def test_a_loaded_policy_is_reused_and_a_tampered_one_still_refused(tmp_path: Path) -> None:
+    import shutil
+
+    source = shipped_policy_path(ACORD_PAPER_POLICY_NAME)
+    for suffix in (".pt", ".json"):
+        shutil.copyfile(source.with_name(source.name + suffix),
+                        tmp_path / (source.name + suffix))
+    copy = tmp_path / source.name
+    first = load_policy(copy)
+    assert load_policy(copy) is first  # a sweep worker reads the weights once
+    weights = tmp_path / (source.name + ".pt")
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 0xFF
+    weights.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="does not match its manifest"):
+        load_policy(copy)
