@@ -159,14 +159,16 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
             seeds: EpisodeSeeds, reset_options: Mapping[str, Any] | None = None,
             max_steps: int | None = None, record: bool = True,
             fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
-            check_actions: bool = True) -> EpisodeRecord:
+            check_actions: bool = True,
+            timings: dict[str, float] | None = None) -> EpisodeRecord:
     """Run one episode of ``env`` (reset here, not closed) and return its record.
 
     ``fields(info)`` picks what each step's info adds to the trace (default: the painting
     env's tip, style and contact; none for other envs). ``record=False`` keeps no trace
     (for speed measurements). ``max_steps`` stops the episode early (``truncated``).
     ``check_actions`` turns a bad action into a ``controller_error`` failure; without it
-    the env itself raises.
+    the env itself raises. ``timings``, when given, gets the seconds spent in each part
+    added to it (``user``, ``controller``, ``env``, ``record``: see ``acord-bench perf``).
     """
     painting = _is_painting(env)
     if fields is None and painting:
@@ -201,12 +203,16 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
         t = step * dt
         intended = nan2
         user_input: UserInput = None
+        if timings is not None:
+            clock = time.perf_counter()
         if user is not None:
             if painting:
                 intended = user.intended(t, float(info["progress"]))
                 user_input = user.act(Seen.from_info(t, info))
             else:
                 user_input = user.act(Seen(t, 0.0, 0.0, 0.0, 0.0))
+        if timings is not None:
+            clock = _lap(timings, "user", clock)
         try:
             raw_action = controller.act(obs, user_input)
         except Exception as exc:
@@ -218,7 +224,11 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
                 break
         else:
             action = raw_action
+        if timings is not None:
+            clock = _lap(timings, "controller", clock)
         obs, reward, terminated, truncated, info = env.step(action)
+        if timings is not None:
+            clock = _lap(timings, "env", clock)
         total_reward += float(reward)
         if user is not None:
             effort = float(user.effort)
@@ -242,6 +252,8 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
         success = bool(info.get("success", False))
         failure = info.get("failure")
         step += 1
+        if timings is not None:
+            _lap(timings, "record", clock)
     if failure is None and not success and painting:
         missed = int(info.get("missed_waypoints", 0))
         failure = "missed_waypoints" if terminated and missed else "timeout"
@@ -259,6 +271,12 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
         config={"input_kind": kind.value, "menu_choice": choice}, effort=effort,
         scenario_definition=_definition(base.scenario) if painting else None,
         resolution=float(base.canvas.resolution) if painting else None)
+
+
+def _lap(timings: dict[str, float], part: str, since: float) -> float:
+    now = time.perf_counter()
+    timings[part] = timings.get(part, 0.0) + (now - since)
+    return now
 
 
 def _definition(scenario: Any) -> dict[str, Any]:
@@ -289,7 +307,7 @@ def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]
 def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", seed: int = 0,
                 *, protocol: Any = "paper", env_kwargs: dict[str, Any] | None = None,
                 controller_kwargs: dict[str, Any] | None = None,
-                world: Any = None) -> EpisodeRecord:
+                world: Any = None, timings: dict[str, float] | None = None) -> EpisodeRecord:
     """Run one scored leaderboard episode.
 
     ``controller``: a registered name, ``module:Class`` or a :class:`Controller` instance.
@@ -298,7 +316,8 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     controller), ``open``, a protocol file or a :class:`Protocol`. The env, user and
     controller seeds are streams of ``seed``. ``world``: an open
     :class:`~acord_bench.scenarios.world.PaintingWorld` to borrow rather than build one
-    (a sweep worker's; the scores are the same either way).
+    (a sweep worker's; the scores are the same either way). ``timings``: as for
+    :func:`rollout`, plus ``setup`` (controller, user and env) and ``scoring``.
     """
     from acord_bench.controllers.registry import make_controller
     from acord_bench.protocol import Protocol, load_protocol
@@ -306,6 +325,7 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     from acord_bench.scenarios.styles import load_styles
     from acord_bench.scenarios.users import load_user, make_user
 
+    started = time.perf_counter()
     styles = load_styles()
     if isinstance(controller, Controller):
         ctrl = controller
@@ -318,10 +338,15 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     sim_user = make_user(user_spec, styles)
     proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
     env = PaintingEnv(scenario, world=world, **{**proto.env_kwargs(), **(env_kwargs or {})})
+    if timings is not None:
+        _lap(timings, "setup", started)
     try:
-        record = rollout(env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed))
+        record = rollout(env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed), timings=timings)
         record.controller, record.user, record.seed = controller_name, user_name, seed
+        scoring = time.perf_counter()
         record.scores = score(record, env, styles)
+        if timings is not None:
+            _lap(timings, "scoring", scoring)
         record.config = {
             "controller_version": getattr(ctrl, "version", "1"),
             "controller_kwargs": controller_kwargs or {},

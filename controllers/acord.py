@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,11 +22,13 @@ from acord_bench.errors import CheckpointError
 from acord_bench.policies.serving import (
     ACORD_PAPER_POLICY_NAME,
     ACORD_POLICY_NAME,
-    DeterministicActor,
     load_painting_policy,
     policy_fingerprint,
     policy_observation_scale,
 )
+
+if TYPE_CHECKING:
+    from acord_bench.policies.serving import DeterministicActor
 
 __all__ = ["AcordController"]
 

@@ -14,13 +14,13 @@ yet: ``results/acord/notes.md``.)
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import (
-    DeterministicActor,
     library_policy_name,
     load_painting_policy,
     policy_fingerprint,
@@ -28,6 +28,9 @@ from acord_bench.policies.serving import (
     policy_paths,
     shipped_policy_path,
 )
+
+if TYPE_CHECKING:
+    from acord_bench.policies.serving import DeterministicActor
 from acord_bench.scenarios.styles import Style, load_styles
 
 __all__ = ["StyleLibraryController"]

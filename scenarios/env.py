@@ -80,7 +80,7 @@ class PaintingEnv(gym.Env):
     ``world_kwargs`` to :class:`PaintingWorld`; or ``world`` lends an open one (a sweep
     worker reuses one world for all its episodes; the env does not close it).
     ``paint=False`` skips the paint model (for learning code that does not score
-    paintings).
+    paintings); ``canvas_resolution`` is the paint raster's metres per pixel (0.5 mm).
 
     ``reference_speed`` (m/s) puts the x-y motion under the env's own painting policy, as the
     paper's protocol fixes it across conditions: the brush holds still for ``settle_s``
@@ -116,6 +116,7 @@ class PaintingEnv(gym.Env):
         brush_kwargs: dict[str, Any] | None = None,
         world_kwargs: dict[str, Any] | None = None,
         world: PaintingWorld | None = None,
+        canvas_resolution: float = 0.0005,
     ) -> None:
         if world is not None and (world_kwargs or render_mode == "human"):
             raise ValueError("pass either world (an open PaintingWorld to borrow) or "
@@ -163,7 +164,8 @@ class PaintingEnv(gym.Env):
         self._owns_world = world is None
         self.world = world if world is not None else PaintingWorld(**world_kwargs)
         self.brush = Brush(BrushParams(**(brush_kwargs or {})))
-        self.canvas = Canvas(center_xy=self.world.paper_center, size_m=self.world.paper_size)
+        self.canvas = Canvas(center_xy=self.world.paper_center, size_m=self.world.paper_size,
+                             resolution=canvas_resolution)
         self._set_scenario(self.scenario)
 
         n_obs = self.layout["progress"].stop

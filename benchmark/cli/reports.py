@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 from acord_bench.cli.common import command_line, csv_list, int_at_least, seeds, workers, workers_arg
+from acord_bench.errors import AcordBenchError
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
@@ -75,6 +76,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                         "--source store) and time its leaderboard and report")
     p.add_argument("--source", type=Path, default=Path("results/leaderboard/results.sqlite"),
                    metavar="FILE", help="the store the synthetic episodes copy")
+    p.add_argument("--curves", type=Path, default=None, metavar="DIR",
+                   help="also measure how cost grows (canvas resolution, shape length, "
+                        "sweep size; 1, 2 workers and Ray): plots, curves.md and curves.json "
+                        "in DIR")
+    p.add_argument("--curves-only", action="store_true",
+                   help="with --curves: measure only the curves")
     p.set_defaults(func=perf)
 
     p = sub.add_parser("sweep-report", help="time the leaderboard sweep: 1 vs N workers, Ray "
@@ -137,7 +144,16 @@ def perf(args: argparse.Namespace) -> int:
 
     from acord_bench.evaluation.perf import measure, research_scale, table, write_json
 
+    if args.curves_only and args.curves is None:
+        raise AcordBenchError("--curves-only needs --curves DIR (where the plots go)")
     with tempfile.TemporaryDirectory() as tmp:
+        if args.curves is not None:
+            from acord_bench.evaluation.perf_curves import measure_curves, write_curves
+
+            path = write_curves(measure_curves(Path(tmp), ray=not args.no_ray), args.curves)
+            print(f"wrote {path} and its plots")
+            if args.curves_only:
+                return 0
         report = measure(Path(tmp), training=not args.no_training, ray=not args.no_ray)
         if args.research_scale:
             report["research_scale"] = research_scale(args.research_scale, args.source,

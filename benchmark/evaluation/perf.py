@@ -74,23 +74,48 @@ def raw_pybullet_rate(steps: int = 2000, repeats: int = 3) -> float:
         world.close()
 
 
+def _recorded_actions(controller: str = "acord", scenario: str = "heart",
+                      user: str = "steps", seed: int = 0) -> np.ndarray:
+    """The actions of one real leaderboard episode (the brush on the paper, painting)."""
+    from acord_bench.rollout import run_episode
+
+    return np.asarray(run_episode(controller, scenario, user, seed).trace["action"])
+
+
+def _replay(actions: np.ndarray) -> Any:
+    """A controller that plays ``actions`` back, one per step, from the start each reset."""
+    from acord_bench.rollout import PolicyController
+
+    class Replay(PolicyController):
+        def reset(self, task: Any, seed: int, choice: int | None = None) -> None:
+            super().reset(task, seed, choice)
+            self.i = 0
+
+        def act(self, obs: np.ndarray, user_input: Any) -> np.ndarray:
+            self.i += 1
+            return actions[min(self.i - 1, len(actions) - 1)]
+
+    return Replay(lambda obs: actions[0])
+
+
 def env_rate(*, paint: bool, steps: int = 2000, repeats: int = 3,
-             scenario: str = "heart") -> float:
-    """Env steps/s under the paper protocol, driven by a constant style command."""
+             scenario: str = "heart", actions: np.ndarray | None = None) -> float:
+    """Env steps/s under the paper protocol, replaying a real episode's actions (ACORD on the
+    heart by default), so the brush is on the paper and paints as it does in the sweep."""
     from acord_bench.protocol import load_protocol
-    from acord_bench.rollout import EpisodeSeeds, PolicyController, rollout
+    from acord_bench.rollout import EpisodeSeeds, rollout
     from acord_bench.scenarios.env import PaintingEnv
 
+    actions = _recorded_actions(scenario=scenario) if actions is None else actions
     env = PaintingEnv(scenario, paint=paint, **load_protocol("paper").env_kwargs())
-    hold = PolicyController(lambda obs: np.zeros(4))
+    replay = _replay(actions)
     try:
         def loop() -> int:
-            done, episode = 0, 0
+            done = 0
             while done < steps:
-                record = rollout(env, hold, seeds=EpisodeSeeds(env=episode),
+                record = rollout(env, replay, seeds=EpisodeSeeds.derive(0),
                                  max_steps=steps - done, record=False)
                 done += record.steps
-                episode += 1
             return done
 
         return _median_rate(loop, repeats)
@@ -98,38 +123,101 @@ def env_rate(*, paint: bool, steps: int = 2000, repeats: int = 3,
         env.close()
 
 
-def episode_overhead(controllers: Sequence[str], *, scenario: str = "heart",
-                     user: str = "steps", seed: int = 0, repeats: int = 3) -> dict[str, Any]:
-    """Per controller: a sweep episode's wall time over the env alone on the same steps."""
+def env_step_parts(steps: int = 2000, actions: np.ndarray | None = None) -> dict[str, float]:
+    """Microseconds per env step in each part of ``PaintingEnv.step`` (replaying a real
+    painting episode under the paper protocol), by wrapping the parts of one env instance
+    in timers; ``rest`` is the step's own Python (clipping, the reference policy, reward,
+    bookkeeping) and the timers' own cost."""
     from acord_bench.protocol import load_protocol
-    from acord_bench.rollout import EpisodeSeeds, PolicyController, rollout
+    from acord_bench.rollout import EpisodeSeeds, rollout
     from acord_bench.scenarios.env import PaintingEnv
+
+    actions = _recorded_actions() if actions is None else actions
+    env = PaintingEnv("heart", **load_protocol("paper").env_kwargs())
+    spent: dict[str, float] = {}
+
+    def timed(owner: Any, name: str, part: str) -> None:
+        inner = getattr(owner, name)
+
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                spent[part] = spent.get(part, 0.0) + time.perf_counter() - start
+
+        setattr(owner, name, wrapper)
+
+    world = env.world
+    timed(world, "_solve_ik", "IK (two passes)")
+    timed(world, "_measure_tip", "forward kinematics")
+    timed(world, "collision", "collision query")
+    timed(env.brush, "step", "paint deposit")
+    timed(env, "_observation", "observation")
+    timed(env, "_info", "info")
+    timed(env, "step", "step")
+    replay = _replay(actions)
+    try:
+        done = 0
+        while done < steps:
+            done += rollout(env, replay, seeds=EpisodeSeeds.derive(0), max_steps=steps - done,
+                            record=False).steps
+    finally:
+        env.close()
+    total = spent.pop("step")
+    # reset() also solves IK and measures the tip: count only what happened inside step()
+    out = {k: 1e6 * v / done for k, v in spent.items()}
+    out["rest"] = 1e6 * total / done - sum(v for k, v in out.items() if k != "info") \
+        - out.get("info", 0.0)
+    out["total"] = 1e6 * total / done
+    return out
+
+
+#: The parts of a sweep episode that ``episode_overhead`` times (see ``rollout``).
+EPISODE_PARTS = ("setup", "user", "controller", "env", "record", "scoring", "packing")
+
+
+def episode_overhead(controllers: Sequence[str], *, scenario: str = "heart",
+                     user: str = "steps", seed: int = 0, repeats: int = 5) -> dict[str, Any]:
+    """Per controller: a sweep episode's wall time (``run_job`` as a worker runs it, with the
+    worker's reused world) over the env alone replaying that episode's actions (the same
+    steps, the same painting), and the time of each part of the episode."""
+    from acord_bench.protocol import load_protocol
+    from acord_bench.rollout import EpisodeSeeds, rollout, run_episode
+    from acord_bench.scenarios.env import PaintingEnv
+    from acord_bench.scenarios.world import PaintingWorld
     from acord_bench.sweep.engine import plan, run_job
 
     out: dict[str, Any] = {}
-    for controller in controllers:
-        job = next(iter(plan([controller], [scenario], [user], [seed])))
-        run_job(job)  # warm: policy loading, imports
-        times, steps = [], 0
-        for _ in range(repeats):
-            start = time.perf_counter()
-            row = run_job(job)
-            times.append(time.perf_counter() - start)
-            steps = int(row.scores.get("steps", 0))
-        env = PaintingEnv(scenario, **load_protocol("paper").env_kwargs())
-        hold = PolicyController(lambda obs: np.zeros(4))
-        env_times = []
-        try:
+    with PaintingWorld() as world:
+        for controller in controllers:
+            job = next(iter(plan([controller], [scenario], [user], [seed])))
+            run_job(job, world)  # warm: imports, policy loading
+            times, parts = [], []
             for _ in range(repeats):
+                timings: dict[str, float] = {}
                 start = time.perf_counter()
-                rollout(env, hold, seeds=EpisodeSeeds(env=seed), max_steps=steps,
-                        record=False)
-                env_times.append(time.perf_counter() - start)
-        finally:
-            env.close()
-        episode, alone = float(np.median(times)), float(np.median(env_times))
-        out[controller] = {"steps": steps, "episode_ms": 1000 * episode,
-                           "env_ms": 1000 * alone, "ratio": episode / alone}
+                run_job(job, world, timings)
+                times.append(time.perf_counter() - start)
+                parts.append(timings)
+            record = run_episode(controller, scenario, user, seed, world=world)
+            actions = np.asarray(record.trace["action"])
+            env = PaintingEnv(scenario, world=world, **load_protocol("paper").env_kwargs())
+            replay = _replay(actions)
+            env_times = []
+            try:
+                for _ in range(repeats):
+                    start = time.perf_counter()
+                    rollout(env, replay, seeds=EpisodeSeeds.derive(seed), record=False)
+                    env_times.append(time.perf_counter() - start)
+            finally:
+                env.close()
+            episode, alone = float(np.median(times)), float(np.median(env_times))
+            out[controller] = {
+                "steps": record.steps, "episode_ms": 1000 * episode, "env_ms": 1000 * alone,
+                "ratio": episode / alone,
+                "parts_ms": {k: 1000 * float(np.median([p.get(k, 0.0) for p in parts]))
+                             for k in EPISODE_PARTS}}
     return out
 
 
@@ -200,8 +288,9 @@ def measure(out_root: Path, *, training: bool = True, ray: bool = True) -> dict[
     report: dict[str, Any] = {"machine": describe_machine(),
                               "git": code_versions()["git_commit"]}
     report["raw_steps_per_s"] = raw_pybullet_rate()
-    report["env_steps_per_s_paint"] = env_rate(paint=True)
-    report["env_steps_per_s_no_paint"] = env_rate(paint=False)
+    actions = _recorded_actions()
+    report["env_steps_per_s_paint"] = env_rate(paint=True, actions=actions)
+    report["env_steps_per_s_no_paint"] = env_rate(paint=False, actions=actions)
     report["env_over_raw"] = report["env_steps_per_s_paint"] / report["raw_steps_per_s"]
     report["episodes"] = episode_overhead(["tracer", "shared_autonomy", "acord", "library"])
     report["episode_over_env"] = max(v["ratio"] for v in report["episodes"].values())

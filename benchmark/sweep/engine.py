@@ -254,10 +254,15 @@ def _config(job: Job) -> dict[str, Any]:
             "protocol": job.protocol_definition.get("name", job.protocol)}
 
 
-def run_job(job: Job, world: Any = None) -> EpisodeRow:
+def run_job(job: Job, world: Any = None,
+            timings: dict[str, float] | None = None) -> EpisodeRow:
     """Run one job to a store row. Never raises: a harness error becomes an 'error' row.
 
-    ``world``: an open PaintingWorld to reuse (a worker's; see :func:`_worker_world`)."""
+    ``world``: an open PaintingWorld to reuse (a worker's; see :func:`_worker_world`).
+    ``timings``: seconds per part, as for :func:`~acord_bench.rollout.run_episode`, plus
+    ``packing`` (the row's painting and template)."""
+    import time
+
     from acord_bench.rollout import run_episode
 
     config = _config(job)
@@ -266,7 +271,8 @@ def run_job(job: Job, world: Any = None) -> EpisodeRow:
     try:
         result = run_episode(job.controller, job.scenario, job.user, job.seed,
                              protocol=job.protocol, env_kwargs=job.env_kwargs or None,
-                             controller_kwargs=job.controller_kwargs or None, world=world)
+                             controller_kwargs=job.controller_kwargs or None, world=world,
+                             timings=timings)
     except Exception as exc:  # the sweep goes on; the row says why this one did not run
         reason = f"{type(exc).__name__}: {exc}"
         return EpisodeRow(job.key, job.controller, job.scenario_label or job.scenario,
@@ -274,16 +280,20 @@ def run_job(job: Job, world: Any = None) -> EpisodeRow:
                           {**config, "traceback": traceback.format_exc()},
                           code_versions(), job.controller_version, None)
     assert result.paint is not None and result.template is not None
+    packing = time.perf_counter()
     template = StoredTemplate.make(result.scenario, result.scenario_definition or {},
                                    result.template, float(result.resolution or 0.0))
     config.update(result.config)
     config["paint_shape"] = list(result.paint.shape)
     config["template_digest"] = template.digest
     scores = dict(result.scores)
-    return EpisodeRow(job.key, job.controller, job.scenario_label or result.scenario,
-                      job.user_label or job.user, job.seed, "ok", scores.get("failure"),
-                      scores, config, code_versions(), job.controller_version,
-                      pack_raster(result.paint), template)
+    row = EpisodeRow(job.key, job.controller, job.scenario_label or result.scenario,
+                     job.user_label or job.user, job.seed, "ok", scores.get("failure"),
+                     scores, config, code_versions(), job.controller_version,
+                     pack_raster(result.paint), template)
+    if timings is not None:
+        timings["packing"] = timings.get("packing", 0.0) + time.perf_counter() - packing
+    return row
 
 
 def failed_row(job: Job, why: str) -> EpisodeRow:
@@ -321,13 +331,14 @@ def _run_in_worker(job: Job) -> EpisodeRow:
 def _one_thread_per_worker() -> None:
     """Episodes are small: one BLAS/torch thread each, so N workers use N cores, not N^2."""
     import os
+    import sys
 
+    # torch reads this when it is first imported, which a worker does only for a learned
+    # controller's first episode (a sweep of scripted controllers never loads it).
     os.environ["OMP_NUM_THREADS"] = "1"
-    try:
-        import torch
-    except ImportError:  # pragma: no cover - torch is a dependency
-        return
-    torch.set_num_threads(1)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
 
 
 def _die_with_parent(parent_pid: int) -> None:

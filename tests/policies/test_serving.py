@@ -41,6 +41,23 @@ def test_learned_episodes_never_import_stable_baselines3() -> None:
     assert done.stdout.strip().endswith("ok")
 
 
+def test_planning_a_sweep_of_learned_controllers_loads_no_torch() -> None:
+    """The sweep's parent plans and fingerprints (sha256-checks) every learned controller
+    from manifests alone; only the workers that run their episodes import torch."""
+    script = textwrap.dedent("""
+        import sys
+        from acord_bench.sweep.engine import plan
+        jobs = plan(["acord", "library"], ["heart"], ["steps"], [0])
+        assert all(j.controller_fingerprint.startswith("sha256") for j in jobs)
+        assert "torch" not in sys.modules
+        print("ok")
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip().endswith("ok")
+
+
 def test_serving_imports_no_training_module() -> None:
     script = ("import sys, acord_bench.policies.serving, acord_bench.controllers.acord, "
               "acord_bench.controllers.library\n"
