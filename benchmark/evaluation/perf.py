@@ -135,16 +135,23 @@ def env_step_parts(steps: int = 2000, actions: np.ndarray | None = None) -> dict
     actions = _recorded_actions() if actions is None else actions
     env = PaintingEnv("heart", **load_protocol("paper").env_kwargs())
     spent: dict[str, float] = {}
+    inside = [False]  # reset() solves IK too: count a part only inside step()
 
     def timed(owner: Any, name: str, part: str) -> None:
         inner = getattr(owner, name)
 
         def wrapper(*args: Any, **kwargs: Any) -> Any:
+            outer = part == "step"
+            if not (inside[0] or outer):
+                return inner(*args, **kwargs)
+            inside[0] = True
             start = time.perf_counter()
             try:
                 return inner(*args, **kwargs)
             finally:
                 spent[part] = spent.get(part, 0.0) + time.perf_counter() - start
+                if outer:
+                    inside[0] = False
 
         setattr(owner, name, wrapper)
 
@@ -165,10 +172,8 @@ def env_step_parts(steps: int = 2000, actions: np.ndarray | None = None) -> dict
     finally:
         env.close()
     total = spent.pop("step")
-    # reset() also solves IK and measures the tip: count only what happened inside step()
     out = {k: 1e6 * v / done for k, v in spent.items()}
-    out["rest"] = 1e6 * total / done - sum(v for k, v in out.items() if k != "info") \
-        - out.get("info", 0.0)
+    out["rest"] = 1e6 * total / done - sum(out.values())
     out["total"] = 1e6 * total / done
     return out
 
@@ -389,7 +394,7 @@ def synthetic_store(path: Path, n: int, source: Path) -> int:
 def build_reports(store: Path, out: Path) -> dict[str, float]:
     """The leaderboard, results.csv and the HTML report from ``store``; their wall times."""
     from acord_bench.reports.html import write_report
-    from acord_bench.reports.leaderboard import by_protocol, paired, write_leaderboard
+    from acord_bench.reports.leaderboard import by_protocol, protocol_tables, write_leaderboard
     from acord_bench.sweep.store import ResultsStore
 
     start = time.perf_counter()
@@ -397,12 +402,13 @@ def build_reports(store: Path, out: Path) -> dict[str, float]:
         rows = list(st.rows())
         templates = st.templates()
     loaded = time.perf_counter()
-    write_leaderboard(rows, out, title="research scale", provenance=[])
+    summaries = protocol_tables(rows)
+    write_leaderboard(rows, out, title="research scale", provenance=[], tables=summaries)
     tables = time.perf_counter()
     for protocol, members in by_protocol(rows).items():
         write_report(members, out, title=f"research scale: {protocol}", provenance=[],
                      templates=templates, folder=f"report/{protocol}",
-                     paired=paired(members))
+                     paired=summaries[protocol][1], table=summaries[protocol][0])
     done = time.perf_counter()
     return {"rows": len(rows), "load_s": loaded - start, "leaderboard_s": tables - loaded,
             "report_s": done - tables, "total_s": done - start}

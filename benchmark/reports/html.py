@@ -38,7 +38,7 @@ from acord_bench.reports.html_pictures import (
     _union,
     aligned_density,
 )
-from acord_bench.reports.leaderboard import Cell, summarise
+from acord_bench.reports.leaderboard import Cell, SummaryTable, summarise
 from acord_bench.stats import PairedComparison
 from acord_bench.sweep.store import EpisodeRow, StoredTemplate
 
@@ -154,12 +154,14 @@ class _Gallery:
 def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
                  provenance: list[str], templates: Mapping[str, StoredTemplate],
                  folder: str = "report", paired: Sequence[PairedComparison] = (),
-                 links: Sequence[tuple[str, str]] = ()) -> Path:
+                 links: Sequence[tuple[str, str]] = (),
+                 table: SummaryTable | None = None) -> Path:
     """Write ``out_dir/FOLDER/index.html`` and its PNGs in ``out_dir/FOLDER/img/``.
 
     The rows are of one protocol; ``paired`` are their paired comparisons
     (:func:`acord_bench.reports.leaderboard.paired`) and ``links`` (label, relative URL)
-    lead to the other protocols' pages.
+    lead to the other protocols' pages; ``table`` is their :func:`summarise` table, when
+    already made.
 
     ``templates`` are the store's (:meth:`ResultsStore.templates`): the report draws and
     aligns against them and never builds a world. Rows with status ``'error'`` (and rows
@@ -177,7 +179,7 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         old.unlink()
 
     rows = list(rows)
-    table = summarise(rows)
+    table = summarise(rows) if table is None else table
     scenarios = sorted({s for (_, s) in table if s != "all"})
     controllers = _order(table, "all")
     users = sorted({r.user for r in rows})

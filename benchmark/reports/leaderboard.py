@@ -156,9 +156,22 @@ def _paired_markdown(comparisons: Sequence[PairedComparison]) -> list[str]:
     return lines
 
 
+#: A summary table (:func:`summarise`) and a protocol's tables (:func:`protocol_tables`).
+SummaryTable = dict[tuple[str, str], dict[str, Cell | int]]
+ProtocolTables = dict[str, tuple[SummaryTable, list[PairedComparison]]]
+
+
+def protocol_tables(rows: Sequence[EpisodeRow]) -> ProtocolTables:
+    """Per protocol: its summary table (:func:`summarise`) and its paired comparisons, made
+    once for the leaderboard and the HTML report (at 100,000 episodes each takes seconds)."""
+    return {protocol: (summarise(members), paired(members))
+            for protocol, members in by_protocol(rows).items()}
+
+
 def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
-                      provenance: list[str]) -> str:
-    """Write ``leaderboard.md``, ``results.csv`` and ``paired.csv``; return the markdown."""
+                      provenance: list[str], tables: ProtocolTables | None = None) -> str:
+    """Write ``leaderboard.md``, ``results.csv`` and ``paired.csv``; return the markdown.
+    ``tables``: :func:`protocol_tables` of ``rows``, when already made."""
     glossary = " ".join(
         f"*{m.title}*: {m.description} ({'higher' if m.higher_is_better else 'lower'} is "
         "better)." for m in SHOWN)
@@ -168,14 +181,14 @@ def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         "is the half-width). Sorted by consistency. " + glossary,
     ]
     csv_rows, paired_rows = [], []
+    tables = protocol_tables(rows) if tables is None else tables
     for protocol, members in by_protocol(rows).items():
-        table = summarise(members)
+        table, comparisons = tables[protocol]
         scenarios = sorted({s for (_, s) in table if s != "all"})
         lines += ["", f"## Protocol `{protocol}`", "", _equal_length_line(members), "",
                   "### Overall", "", *_markdown_table(table, "all")]
         for s in scenarios:
             lines += ["", f"### {s}", "", *_markdown_table(table, s)]
-        comparisons = paired(members)
         if comparisons:
             lines += ["", f"### Paired comparisons (`{protocol}`)", "",
                       "Each pair of controllers on the episodes both ran (same scenario, user "

@@ -432,22 +432,27 @@ def run_sweep(jobs: Iterable[Job], store: ResultsStore, *, workers: int = 2,
 
     finished = store.keys(results_only=True)
     errored = store.keys() - finished
-    planned = 0
-    todo: list[Job] = []
+    # A plan is walked twice, to count and then to run, and never held as a list (a
+    # plan of millions of episodes is a few small axes); a one-shot iterable is listed.
+    if not isinstance(jobs, Sequence):
+        jobs = list(jobs)
+    planned = missing = retried = 0
     for j in jobs:
         planned += 1
         if j.key not in finished:
-            todo.append(j)
-    counts = {"planned": planned, "skipped": planned - len(todo), "ran": 0, "errors": 0,
-              "retried": sum(j.key in errored for j in todo), "failed": 0}
-    if not todo:
+            missing += 1
+            retried += j.key in errored
+    counts = {"planned": planned, "skipped": planned - missing, "ran": 0, "errors": 0,
+              "retried": retried, "failed": 0}
+    if not missing:
         return counts
+    todo = (j for j in jobs if j.key not in finished)
     if episode_timeout is not None and not episode_timeout > 0:
         raise AcordBenchError(f"the episode timeout must be a positive number of seconds, "
                               f"got {episode_timeout!r}")
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=len(todo), desc="episodes", disable=not progress, unit="ep")
+    bar = tqdm(total=missing, desc="episodes", disable=not progress, unit="ep")
 
     def record(row: EpisodeRow) -> None:
         store.add(row)
@@ -467,7 +472,7 @@ def run_sweep(jobs: Iterable[Job], store: ResultsStore, *, workers: int = 2,
         if backend == "ray":
             _run_ray(todo, record, address, episode_timeout)
         elif backend == "local":
-            _run_local(todo, record, max(1, int(workers)), episode_timeout)
+            _run_local(todo, record, min(max(1, int(workers)), missing), episode_timeout)
         else:
             raise AcordBenchError(f"unknown backend {backend!r}; use 'local' or 'ray'")
     except KeyboardInterrupt as exc:
@@ -517,18 +522,34 @@ class _Worker:
         self.conn.close()
 
 
-def _run_local(todo: Sequence[Job], record: Callable[[EpisodeRow], None], workers: int,
+class _Pending:
+    """The jobs still to give out, drawn from an iterator one at a time."""
+
+    def __init__(self, jobs: Iterable[Job]) -> None:
+        self._jobs = iter(jobs)
+        self._next: Job | None = next(self._jobs, None)
+
+    def __bool__(self) -> bool:
+        return self._next is not None
+
+    def popleft(self) -> Job:
+        job = self._next
+        assert job is not None
+        self._next = next(self._jobs, None)
+        return job
+
+
+def _run_local(todo: Iterable[Job], record: Callable[[EpisodeRow], None], workers: int,
                timeout: float | None) -> None:
     import multiprocessing as mp
     import time
-    from collections import deque
     from multiprocessing.connection import wait as wait_ready
 
     context = mp.get_context("spawn")  # no inherited PyBullet clients or torch threads
-    pending = deque(todo)
+    pending = _Pending(todo)
     pool: list[_Worker] = []
     try:
-        pool = [_Worker(context) for _ in range(min(workers, len(todo)))]
+        pool = [_Worker(context) for _ in range(workers)]
         while pending or any(w.job is not None for w in pool):
             for i, w in enumerate(pool):
                 while w.job is None and pending:
@@ -589,7 +610,7 @@ def _ray_job(job: Job) -> EpisodeRow:
         return failed_row(job, f"crashed: the controller called sys.exit({exc.code!r})")
 
 
-def _run_ray(todo: Sequence[Job], record: Callable[[EpisodeRow], None],
+def _run_ray(todo: Iterable[Job], record: Callable[[EpisodeRow], None],
              address: str | None, timeout: float | None) -> None:
     import time
 
@@ -607,11 +628,11 @@ def _run_ray(todo: Sequence[Job], record: Callable[[EpisodeRow], None],
         # Keep no more in flight than the cluster has CPUs, so a task's submission time is
         # about its start time and the wall-clock limit can be kept from here.
         slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        pending = list(reversed(todo))
+        pending = _Pending(todo)
         refs: dict[Any, tuple[Job, float]] = {}
         while pending or refs:
             while pending and len(refs) < slots:
-                job = pending.pop()
+                job = pending.popleft()
                 refs[remote.remote(job)] = (job, time.monotonic())
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
             for ref in ready:

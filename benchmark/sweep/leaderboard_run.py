@@ -10,7 +10,7 @@ from typing import Any
 
 from acord_bench.errors import StoreError
 from acord_bench.provenance import code_versions, describe_machine
-from acord_bench.reports.leaderboard import write_leaderboard
+from acord_bench.reports.leaderboard import protocol_tables, write_leaderboard
 from acord_bench.sweep.engine import (
     DEFAULT_EPISODE_TIMEOUT_S,
     Job,
@@ -104,10 +104,12 @@ def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
         "",
         "Versions: " + ", ".join(f"{k} {v}" for k, v in code_versions().items()) + ".",
     ]
-    text = write_leaderboard(rows, out, title="acord-bench leaderboard", provenance=provenance)
+    tables = protocol_tables(rows)
+    text = write_leaderboard(rows, out, title="acord-bench leaderboard", provenance=provenance,
+                             tables=tables)
     if report:
         from acord_bench.reports.html import write_report
-        from acord_bench.reports.leaderboard import by_protocol, paired
+        from acord_bench.reports.leaderboard import by_protocol
 
         groups = by_protocol(rows)
         folders = {p: "report" if i == 0 else f"report/{p}" for i, p in enumerate(groups)}
@@ -117,7 +119,8 @@ def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
                      for other in groups if other != protocol]
             write_report(members, out, title=f"acord-bench leaderboard: protocol {protocol}",
                          provenance=provenance, templates=templates, folder=here,
-                         paired=paired(members), links=links)
+                         paired=tables[protocol][1], links=links,
+                         table=tables[protocol][0])
     errors = [r for r in rows if r.status != "ok"]
     if not quiet:
         print(text)
