@@ -253,7 +253,7 @@ class PaintingEnv(gym.Env):
         action = np.asarray(action, dtype=float).reshape(4)
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite, got {action}")
-        action = np.clip(action, -1.0, 1.0)
+        action = np.minimum(np.maximum(action, -1.0), 1.0)  # np.clip, at a third the cost
         if self.reference is not None:
             # The reference painting policy moves x-y; the controller's x and y are ignored.
             k = min(self.steps, len(self.reference) - 2)
@@ -281,7 +281,8 @@ class PaintingEnv(gym.Env):
             reward = FAILURE_REWARD[failure]
         else:
             target = self.waypoints[min(self.waypoint_index, len(self.waypoints) - 1)]
-            reward = -float(np.linalg.norm(target - tip.position[:2]))
+            gap = target - tip.position[:2]
+            reward = -math.sqrt(gap.dot(gap))
         terminated = done or failure is not None
         truncated = not terminated and self.steps >= self.max_steps
         if terminated or truncated:
@@ -310,7 +311,7 @@ class PaintingEnv(gym.Env):
         while self.waypoint_index < len(self.waypoints):
             wp = self.waypoints[self.waypoint_index]
             offset = tip_xy - wp
-            dist = float(np.linalg.norm(offset))
+            dist = math.sqrt(offset.dot(offset))  # np.linalg.norm's value, without its wrapper
             if dist <= self._tolerance:
                 self.waypoint_index += 1
                 continue

@@ -150,6 +150,9 @@ class PaintingWorld:
         self.client = connect(gui)
         self._closed = False
         self.template_bodies: list[int] = []
+        self._flange: tuple[Any, Any] | None = None
+        self._tip_state: TipState | None = None
+        self._step_dt, self._step_vmax = math.nan, np.zeros(7)
         try:
             self._build()
             self.reset(self.paper_center, 0.02, 0.0)
@@ -201,6 +204,7 @@ class PaintingWorld:
     # ------------------------------------------------------------ kinematics
     def _set_joints(self, q: Any) -> None:
         # One call for all seven joints: a third of the cost of seven resetJointState calls.
+        self._flange = None  # the flange pose of the last forward kinematics is stale now
         p.resetJointStatesMultiDof(
             self.robot,
             self._joint_ids,
@@ -213,11 +217,16 @@ class PaintingWorld:
         return self._q.copy()
 
     def _measure_tip(self) -> tuple[float, float, float, float, float]:
-        """Achieved tip (x, y, world z, pitch) and the angle from commanded to actual axis."""
-        state = p.getLinkState(
-            self.robot, self.tip_link, computeForwardKinematics=True, physicsClientId=self.client
+        """Achieved tip (x, y, world z, pitch) and the angle from commanded to actual axis.
+
+        One forward-kinematics pass gives the flange's pose too (the observation's), which
+        :meth:`flange_pose` then reads until the joints move again."""
+        tip_state, flange_state = p.getLinkStates(
+            self.robot, [self.tip_link, self.flange_link], computeForwardKinematics=True,
+            physicsClientId=self.client,
         )
-        (x, y, z), quat = state[4], state[5]
+        self._flange = (flange_state[4], flange_state[5])
+        (x, y, z), quat = tip_state[4], tip_state[5]
         zx, zy, zz = _flange_z(quat)
         pitch = math.atan2(zx, -zz)
         # The brush axis is -z; compare it with the commanded one.
@@ -321,6 +330,7 @@ class PaintingWorld:
         self._velocity = np.zeros(3)
         self._pitch_rate = 0.0
         self._ik_misses = 0
+        self._tip_state = None
 
     def apply(self, tip_velocity: Any, dt: float) -> str | None:
         """Move the tip at ``tip_velocity`` = (vx, vy, vz m/s, vpitch rad/s) for ``dt`` s.
@@ -341,7 +351,9 @@ class PaintingWorld:
         # moving in the direction IK chose, so a too-fast command makes the tip lag along
         # its path instead of veering off it. Every joint still stays within its limit.
         dq = q_ik - self._q
-        ratio = float(np.max(np.abs(dq) / (self._vmax * dt)))
+        if dt != self._step_dt:
+            self._step_dt, self._step_vmax = dt, self._vmax * dt
+        ratio = float((np.abs(dq) / self._step_vmax).max())
         q = self._q + (dq / ratio if ratio > 1.0 else dq)
         self._set_joints(q)
         self._q = q
@@ -356,6 +368,7 @@ class PaintingWorld:
         self._pitch_rate = (pitch - self._pitch) * inv_dt
         self._tip = np.array([x, y, height])
         self._pitch = pitch
+        self._tip_state = None
         t = self._target
         err2 = (x - t[0]) ** 2 + (y - t[1]) ** 2 + (z - t[2]) ** 2
         if err2 > IK_POSITION_TOLERANCE**2 or axis_error > IK_ANGLE_TOLERANCE:
@@ -408,13 +421,15 @@ class PaintingWorld:
         self._forget_motion()
 
     def tip_state(self) -> TipState:
-        """The tip as the last reset() or apply() left it."""
-        return TipState(
-            position=self._tip.copy(),
-            pitch=float(self._pitch),
-            velocity=self._velocity.copy(),
-            pitch_rate=float(self._pitch_rate),
-        )
+        """The tip as the last reset() or apply() left it (read-only arrays: the env reads
+        it three times a step, so it is made once per move)."""
+        if self._tip_state is None:
+            position, velocity = self._tip.copy(), self._velocity.copy()
+            position.flags.writeable = False
+            velocity.flags.writeable = False
+            self._tip_state = TipState(position=position, pitch=float(self._pitch),
+                                       velocity=velocity, pitch_rate=float(self._pitch_rate))
+        return self._tip_state
 
     def commanded_tip(self) -> np.ndarray:
         """The commanded tip (x, y, height, pitch) that apply() integrates."""
@@ -424,10 +439,13 @@ class PaintingWorld:
 
     def flange_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Tool flange position (3,) and quaternion (4,) x, y, z, w in the world frame."""
-        state = p.getLinkState(
-            self.robot, self.flange_link, computeForwardKinematics=True, physicsClientId=self.client
-        )
-        return np.array(state[4]), np.array(state[5])
+        if self._flange is None:
+            state = p.getLinkState(
+                self.robot, self.flange_link, computeForwardKinematics=True,
+                physicsClientId=self.client,
+            )
+            self._flange = (state[4], state[5])
+        return np.array(self._flange[0]), np.array(self._flange[1])
 
     # ------------------------------------------------------------- lifetime
     def close(self) -> None:
