@@ -236,3 +236,42 @@ def random_scenario(rng: np.random.Generator, *, max_extent_mm: float = 140.0,
     return Scenario(name="generated", points_mm=pts, closed=closed,
                     rotation_deg=float(rng.uniform(-180, 180)), max_steps=max_steps,
                     source="random_scenario")
+
+
+#: The families of :func:`unseen_scenarios`: what the training generator never draws.
+UNSEEN_FAMILIES = ("corners", "strokes", "spiral")
+
+
+def unseen_scenarios(seed: int = 2026, per_family: int = 2, *,
+                     max_extent_mm: float = 140.0) -> list[Scenario]:
+    """Generated shapes for evaluating learned controllers away from their training set:
+    ``corners`` (closed stars of 5-7 points with acute tips), ``strokes`` (open zigzags of
+    3-6 sharp turns), ``spiral`` (open Archimedean spirals of 1.5-2.5 turns). Training's
+    generator (:func:`random_scenario`) makes smooth closed curves and open polylines of
+    blunt random strokes, never these; ``seed`` is the evaluation's own."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for family in UNSEEN_FAMILIES:
+        for i in range(per_family):
+            if family == "corners":
+                n = int(rng.integers(5, 8))
+                inner = rng.uniform(0.35, 0.55)
+                t = np.arange(2 * n) * (np.pi / n) + rng.uniform(0, 2 * np.pi)
+                r = np.where(np.arange(2 * n) % 2 == 0, 1.0, inner)
+                pts, closed = np.stack([r * np.cos(t), r * np.sin(t)], axis=1), True
+            elif family == "strokes":
+                turns = int(rng.integers(3, 7))
+                x = np.linspace(-1.0, 1.0, turns + 1)
+                y = np.where(np.arange(turns + 1) % 2 == 0, -1.0, 1.0) * rng.uniform(0.5, 1.0)
+                pts, closed = np.stack([x, y], axis=1), False
+            else:
+                turns = rng.uniform(1.5, 2.5)
+                t = np.linspace(0.0, 2 * np.pi * turns, int(36 * turns))
+                r = 0.15 + 0.85 * t / t[-1]
+                pts, closed = np.stack([r * np.cos(t), r * np.sin(t)], axis=1), False
+            pts = pts - (pts.max(0) + pts.min(0)) / 2
+            pts *= (max_extent_mm / 2) * rng.uniform(0.8, 1.0) / np.abs(pts).max()
+            out.append(Scenario(name=f"{family}-{i + 1}", points_mm=pts, closed=closed,
+                                rotation_deg=float(rng.uniform(-180, 180)),
+                                source=f"unseen_scenarios(seed={seed})"))
+    return out

@@ -1,5 +1,6 @@
 """The subcommands that measure and write a report under ``results/``: ``speed``,
-``scene-report``, ``condition-report``, ``learned-report``, ``validity-report`` and
+``scene-report``, ``condition-report``, ``unseen-report``, ``learned-report``,
+``validity-report`` and
 ``sweep-report``."""
 
 from __future__ import annotations
@@ -36,6 +37,15 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=condition_report)
 
     from acord_bench.evaluation.learned import SECTIONS
+
+    p = sub.add_parser("unseen-report", help="ACORD on shapes it never trained on, against "
+                                             "the tracer at the style ACORD held",
+                       description="Write FILE (markdown), a PNG per protocol and figures.json "
+                                   "in FILE's stem folder.")
+    p.add_argument("--out", type=Path, default=Path("results/acord-unseen.md"), metavar="FILE")
+    p.add_argument("--protocol", action="append", choices=("paper", "open"), default=None,
+                   help="repeatable (default: paper and open)")
+    p.set_defaults(func=unseen_report)
 
     p = sub.add_parser("learned-report", help="evaluate the shipped ACORD and style-library "
                                               "policies: maps, step response, completion, cost",
@@ -162,6 +172,15 @@ def perf(args: argparse.Namespace) -> int:
     if args.json:
         write_json(report, args.json)
         print(f"wrote {args.json}")
+    return 0
+
+
+def unseen_report(args: argparse.Namespace) -> int:
+    from acord_bench.evaluation.unseen import compare, write_report
+
+    results = [compare(protocol) for protocol in (args.protocol or ["paper", "open"])]
+    path = write_report(results, args.out, command_line())
+    print(path.read_text())
     return 0
 
 

@@ -1,0 +1,38 @@
+"""ACORD on unseen shapes against the tracer at the style ACORD held."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from acord_bench.evaluation.unseen import compare, write_report
+from acord_bench.scenarios.shapes import UNSEEN_FAMILIES, random_scenario, unseen_scenarios
+
+
+def test_unseen_shapes_are_seeded_and_unlike_the_training_generator() -> None:
+    shapes = unseen_scenarios(per_family=1)
+    assert [s.name for s in shapes] == [f"{f}-1" for f in UNSEEN_FAMILIES]
+    again = unseen_scenarios(per_family=1)
+    assert all(np.array_equal(a.points_mm, b.points_mm) for a, b in zip(shapes, again,
+                                                                       strict=True))
+    # the training generator's shapes have 3-7 points (open) or 48 (closed); a star has
+    # 10-14, a spiral dozens, and the zigzag turns back and forth at every point
+    training = {len(random_scenario(np.random.default_rng(s)).points_mm) for s in range(50)}
+    corners, _, spiral = shapes
+    assert len(corners.points_mm) not in training and corners.closed
+    assert len(spiral.points_mm) > 48 and not spiral.closed
+
+
+def test_the_tracer_is_compared_at_the_style_acord_held(tmp_path: Path) -> None:
+    shape = unseen_scenarios(per_family=1)[0]
+    result = compare("paper", k_levels=[(0.5, 0.5), (0.8, 0.2)], shapes=[shape])
+    assert len(result["rows"]) == 2
+    for row in result["rows"]:
+        assert abs(row["tracer_press_mm"] - row["press_mm"]) < 0.5
+        assert abs(row["tracer_pitch_deg"] - row["pitch_deg"]) < 2.0
+        assert row["difference"] == row["acord_consistency"] - row["tracer_consistency"]
+    out = write_report([result], tmp_path / "unseen.md", "acord-bench unseen-report")
+    text = out.read_text()
+    assert f"| {shape.name} | 2 |" in text
+    assert (tmp_path / "unseen" / "paintings_paper.png").stat().st_size > 0
