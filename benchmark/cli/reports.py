@@ -152,7 +152,13 @@ def validity_report(args: argparse.Namespace) -> int:
 def perf(args: argparse.Namespace) -> int:
     import tempfile
 
-    from acord_bench.evaluation.perf import measure, research_scale, table, write_json
+    from acord_bench.evaluation.perf import (
+        measure,
+        parts_tables,
+        research_scale,
+        table,
+        write_json,
+    )
 
     if args.curves_only and args.curves is None:
         raise AcordBenchError("--curves-only needs --curves DIR (where the plots go)")
@@ -169,6 +175,8 @@ def perf(args: argparse.Namespace) -> int:
             report["research_scale"] = research_scale(args.research_scale, args.source,
                                                       Path(tmp))
     print("\n".join(table(report)))
+    print()
+    print("\n".join(parts_tables(report)))
     if args.json:
         write_json(report, args.json)
         print(f"wrote {args.json}")

@@ -253,33 +253,49 @@ def scoring_ms(repeats: int = 20) -> dict[str, Any]:
 
 
 def sweep_scaling(out_root: Path, *, ray: bool = True) -> dict[str, Any]:
-    """The same small leaderboard with 1 and 2 workers, and on Ray, each into a fresh store."""
+    """The default leaderboard (``acord-bench run``'s matrix) with 1 and 2 workers, and on
+    Ray, each into a fresh store; Ray's start-up (``ray.init`` and its first task) is also
+    timed on its own, since a user with a running cluster (``--address``) does not pay it."""
     from acord_bench.sweep.leaderboard_run import run_leaderboard
 
-    matrix = {"controllers": ["tracer", "shared_autonomy", "acord", "library"],
-              "scenarios": ["heart", "house"], "users": ["steps", "between", "sweep"],
-              "seeds": [0, 1]}
-    times: dict[str, float] = {}
+    times: dict[str, Any] = {}
+    episodes = 0
     for name, kwargs in (("1 worker", {"workers": 1}), ("2 workers", {"workers": 2}),
                          ("ray", {"workers": 2, "backend": "ray"})):
         if name == "ray" and not ray:
             continue
         start = time.perf_counter()
         try:
-            run_leaderboard(out=out_root / name.replace(" ", "_"), report=False,
-                            progress=False, quiet=True, **matrix, **kwargs)
+            result = run_leaderboard(out=out_root / name.replace(" ", "_"), report=False,
+                                     progress=False, quiet=True, **kwargs)
         except Exception as exc:  # Ray missing: say so in the table
             times[name] = math.nan
-            times[f"{name} error"] = str(exc)  # type: ignore[assignment]
+            times[f"{name} error"] = str(exc)
             continue
         times[name] = time.perf_counter() - start
-    episodes = (len(matrix["controllers"]) * len(matrix["scenarios"]) * len(matrix["users"])
-                * len(matrix["seeds"]))
-    return {"episodes": episodes, **times,
-            "two_workers_speedup": times["1 worker"] / times["2 workers"],
-            "ray_over_local": (times["2 workers"] / times["ray"]
-                               if times.get("ray") == times.get("ray") and "ray" in times
-                               else math.nan)}
+        episodes = result["counts"]["ran"]
+    if ray and times.get("ray") == times.get("ray"):
+        times["ray_startup_s"] = _ray_startup()
+    out: dict[str, Any] = {"episodes": episodes, **times,
+                           "two_workers_speedup": times["1 worker"] / times["2 workers"]}
+    ray_s = times.get("ray", math.nan)
+    out["ray_over_local"] = times["2 workers"] / ray_s if ray_s == ray_s else math.nan
+    if "ray_startup_s" in times:
+        out["ray_over_local_started"] = times["2 workers"] / (ray_s - times["ray_startup_s"])
+    return out
+
+
+def _ray_startup() -> float:
+    """Seconds from ``ray.init`` on this machine to the answer of one trivial task."""
+    import ray
+
+    start = time.perf_counter()
+    ray.init(include_dashboard=False, log_to_driver=False)
+    try:
+        ray.get(ray.remote(lambda: 0).remote())
+        return time.perf_counter() - start
+    finally:
+        ray.shutdown()
 
 
 def measure(out_root: Path, *, training: bool = True, ray: bool = True) -> dict[str, Any]:
@@ -297,6 +313,7 @@ def measure(out_root: Path, *, training: bool = True, ray: bool = True) -> dict[
     report["env_steps_per_s_paint"] = env_rate(paint=True, actions=actions)
     report["env_steps_per_s_no_paint"] = env_rate(paint=False, actions=actions)
     report["env_over_raw"] = report["env_steps_per_s_paint"] / report["raw_steps_per_s"]
+    report["env_step_us"] = env_step_parts(actions=actions)
     report["episodes"] = episode_overhead(["tracer", "shared_autonomy", "acord", "library"])
     report["episode_over_env"] = max(v["ratio"] for v in report["episodes"].values())
     report.update(scoring_ms())
@@ -334,9 +351,11 @@ def table(report: dict[str, Any]) -> list[str]:
          f"{np.mean(report['training']['sac_steps_per_s']):.0f}"),
         ("2 workers / 1 worker (speed-up)", "two_workers_speedup",
          f"{report['sweep']['1 worker']:.1f} s / {report['sweep']['2 workers']:.1f} s, "
-         f"{report['sweep']['episodes']} episodes"),
+         f"the default leaderboard ({report['sweep']['episodes']} episodes)"),
         ("Ray / local pool (speed)", "ray_over_local",
-         f"Ray {report['sweep'].get('ray', math.nan):.1f} s"),
+         f"Ray {report['sweep'].get('ray', math.nan):.1f} s, of which "
+         f"{report['sweep'].get('ray_startup_s', math.nan):.1f} s start-up; "
+         f"{report['sweep'].get('ray_over_local_started', math.nan):.2f} on a started cluster"),
     ]
     lines = ["| figure | value | target | verdict | detail |", "|---|---|---|---|---|"]
     for title, key, detail in rows:
@@ -355,6 +374,25 @@ def table(report: dict[str, Any]) -> list[str]:
                      f"{rs['peak_rss_mb']:.0f} | < 2048 | "
                      f"{'met' if rs['peak_rss_mb'] < 2048 else 'missed'} | store "
                      f"{rs['store_mb']:.0f} MB |")
+    return lines
+
+
+def parts_tables(report: dict[str, Any]) -> list[str]:
+    """Where the time goes: an env step by part (us), and a sweep episode by part (ms)."""
+    lines = ["| env step part | us per step | share |", "|---|---|---|"]
+    step = report["env_step_us"]
+    for part, us in step.items():
+        if part != "total":
+            lines.append(f"| {part} | {us:.1f} | {us / step['total']:.0%} |")
+    lines += [f"| **total** (raw PyBullet loop: {1e6 / report['raw_steps_per_s']:.1f}) | "
+              f"{step['total']:.1f} | |", ""]
+    episodes = report["episodes"]
+    parts = list(next(iter(episodes.values()))["parts_ms"])
+    lines += ["| controller | steps | episode ms | env alone ms | "
+              + " | ".join(parts) + " |", "|---|---|---|---|" + "---|" * len(parts)]
+    for name, e in episodes.items():
+        lines.append(f"| {name} | {e['steps']} | {e['episode_ms']:.1f} | {e['env_ms']:.1f} | "
+                     + " | ".join(f"{e['parts_ms'][p]:.1f}" for p in parts) + " |")
     return lines
 
 
