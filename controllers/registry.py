@@ -65,7 +65,9 @@ def _import_target(target: str, shown_as: str) -> type[Controller]:
 
 def controller_class(spec: str) -> type[Controller]:
     """The class for a registered name or a ``module:Class`` spec."""
-    known = available()
+    if spec in BUILTIN:  # built-ins win over plug-ins of the same name: no need to look
+        return _import_target(BUILTIN[spec], spec)
+    known = available()  # scanning every installed package's entry points costs ~5 ms
     if spec in known:
         return _import_target(known[spec], spec)
     if ":" in spec:

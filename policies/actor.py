@@ -7,6 +7,7 @@ comes here to load one.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -149,7 +150,7 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu") -> Determin
     :raises CheckpointError: missing, truncated, corrupt, tampered or wrong-kind files.
     """
     manifest, weights_path = read_manifest(path)
-    key = (str(weights_path.resolve()), str(manifest["weights"]["sha256"]), str(device))
+    key = (os.path.abspath(weights_path), str(manifest["weights"]["sha256"]), str(device))
     cached = _LOADED.get(key)
     if cached is not None and cached.manifest == manifest:
         return cached
