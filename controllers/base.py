@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, ClassVar
 
 import numpy as np
@@ -43,7 +44,7 @@ class TaskInfo:
     #: action's x and y are ignored; the controller commands press and pitch only.
     controls_xy: bool = True
 
-    @property
+    @cached_property
     def layout(self) -> dict[str, slice]:
         return observation_layout(self.lookahead)
 

@@ -154,13 +154,17 @@ class SharedAutonomyController(Controller):
 
     def state_cost(self, style: np.ndarray) -> np.ndarray:
         """Javdani's cost rate (per second) at ``style`` per goal: kappa + m min(d/delta, 1)."""
-        d = self._metres(style)
-        return self.cost_constant + self.cost_slope * np.minimum(d / self.cost_switch, 1.0)
+        return self._cost_at(self._metres(style))
 
     def value(self, style: np.ndarray) -> np.ndarray:
         """Javdani's cost-to-go: ``kappa d + m huber_delta(d)`` (the integral of the cost rate
         over the distance, i.e. at a pace of one metre-equivalent per second)."""
-        d = self._metres(style)
+        return self._value_at(self._metres(style))
+
+    def _cost_at(self, d: np.ndarray) -> np.ndarray:
+        return self.cost_constant + self.cost_slope * np.minimum(d / self.cost_switch, 1.0)
+
+    def _value_at(self, d: np.ndarray) -> np.ndarray:
         return self.cost_constant * d + self.cost_slope * huber(d, self.cost_switch)
 
     def log_likelihood(self, style: np.ndarray, joystick: np.ndarray) -> np.ndarray:
@@ -171,8 +175,9 @@ class SharedAutonomyController(Controller):
         wanted") is evidence for the goals near it.
         """
         moved = style + joystick * self._unit_rate * self._dt
-        q = self._dt * self.state_cost(style) + self.value(moved)
-        return -(q - self.value(style))
+        here = self._metres(style)  # once for the cost and the value at the current style
+        q = self._dt * self._cost_at(here) + self.value(moved)
+        return -(q - self._value_at(here))
 
     def _cap(self, belief: np.ndarray) -> np.ndarray:
         top = int(np.argmax(belief))
@@ -207,14 +212,18 @@ class SharedAutonomyController(Controller):
         assert self._tracer is not None and self.task is not None, "reset() before act()"
         obs = np.asarray(obs, dtype=float)
         joystick = np.zeros(2) if user_input is None else np.asarray(user_input, dtype=float)
-        joystick = np.clip(np.nan_to_num(joystick.reshape(2), nan=0.0), -1.0, 1.0)
+        joystick = joystick.reshape(2)
+        # A missing axis (NaN) is no deflection; np.nan_to_num did the same at 5x the cost.
+        joystick = np.clip(np.where(np.isnan(joystick), 0.0, joystick), -1.0, 1.0)
         style = self.style_of(obs)
         if np.all(np.isfinite(style)):
             self.update_belief(style, joystick)
             self._assist = self.assistance(style)
         command = self.alpha * joystick + (1.0 - self.alpha) * self._assist
-        scale = self.task.action_scale.as_array()
-        xy = self._tracer.xy_velocity(obs) / scale[:2]
+        if self.task.controls_xy:
+            xy = self._tracer.xy_velocity(obs) / self.task.action_scale.as_array()[:2]
+        else:  # the env's painting policy moves x-y under this protocol
+            xy = np.zeros(2)
         # Joystick axis 0 presses in, which is a falling tip height.
         action = np.array([xy[0], xy[1], -command[0], command[1]])
         return np.clip(action, -1.0, 1.0).astype(np.float32)

@@ -85,13 +85,15 @@ class ScriptedTracer:
         cur_pitch = float(obs[self.layout["pitch"]][0])
         return np.array([self.style_gain * (-press - z), self.style_gain * (pitch - cur_pitch)])
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
+    def act(self, obs: np.ndarray, move_xy: bool = True) -> np.ndarray:
+        """The action; ``move_xy=False`` (the ``paper`` protocol, where the env moves x-y)
+        leaves x and y at zero and skips the tracing."""
         style = self.style_velocity(obs, self.press, self.pitch)
         if not self._settled:
             z = float(obs[self.layout["tip_position"]][2])
             cur_pitch = float(obs[self.layout["pitch"]][0])
             self._settled = abs(-self.press - z) < 5e-4 and abs(self.pitch - cur_pitch) < 0.02
-        xy = self.xy_velocity(obs) if self._settled else np.zeros(2)
+        xy = self.xy_velocity(obs) if self._settled and move_xy else np.zeros(2)
         velocity = np.concatenate([xy, style])
         return np.clip(velocity / self.scale, -1.0, 1.0).astype(np.float32)
 
@@ -121,5 +123,5 @@ class TracerController(Controller):
                                       control_dt=task.control_dt)
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
-        assert self._tracer is not None, "reset() before act()"
-        return self._tracer.act(obs)
+        assert self._tracer is not None and self.task is not None, "reset() before act()"
+        return self._tracer.act(obs, move_xy=self.task.controls_xy)
