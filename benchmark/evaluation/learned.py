@@ -245,10 +245,13 @@ def step_response(controller: Controller, seed: int = 3000, step_at: float = 3.0
             "max_t90_s": float(max(times)) if times else None}
 
 
-def library_scores(episodes: int, seed: int = 4000, protocol: str = "paper") -> dict[str, Any]:
+def library_scores(episodes: int, seed: int = 4000, protocol: str = "paper",
+                   policy_dir: Path | None = None) -> dict[str, Any]:
+    """Each preset's hold on the heart and the house; ``policy_dir``: the library's
+    policies from there instead of the shipped ones (``StyleLibraryController``)."""
     from acord_bench.controllers.library import StyleLibraryController
 
-    controller = StyleLibraryController()
+    controller = StyleLibraryController(policy_dir)
     rows = []
     for i, style in enumerate(controller.menu()):
         runs = []
