@@ -51,6 +51,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if debug:
         words = [w for w in words if w != "--debug"]
     args = parser.parse_args(words)
+    args.argv = words  # what the manifests and reports record as the command
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -142,9 +142,12 @@ def workers(given: int | None) -> int:
     return given or os.cpu_count() or 1
 
 
-def command_line() -> str:
-    """This invocation as one could type it again."""
-    return shlex.join(["acord-bench", *sys.argv[1:]])
+def command_line(args: object = None) -> str:
+    """This invocation as one could type it again: the words :func:`acord_bench.cli.main`
+    parsed (``args.argv``; a caller of ``main([...])`` is not its own process's argv), else
+    the process's."""
+    words = getattr(args, "argv", None)
+    return shlex.join(["acord-bench", *(sys.argv[1:] if words is None else words)])
 
 
 def user_list(text: str) -> list[str]:

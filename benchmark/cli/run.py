@@ -59,5 +59,5 @@ def run(args: argparse.Namespace) -> int:
         users=args.users, seeds=args.seeds, protocols=args.protocol,
         workers=workers(args.workers),
         backend=args.backend, address=args.address, report=not args.no_report,
-        command=command_line(), yes=args.yes, episode_timeout=args.episode_timeout)
+        command=command_line(args), yes=args.yes, episode_timeout=args.episode_timeout)
     return 0

@@ -11,18 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import shlex
-import sys
 from pathlib import Path
 
-from acord_bench.cli.common import int_at_least, seed
+from acord_bench.cli.common import command_line, int_at_least, seed
 
 __all__ = ["add_parser"]
-
-
-def _command(argv: list[str] | None = None) -> str:
-    words = sys.argv[1:] if argv is None else argv
-    return shlex.join(["acord-bench", *words])
 
 
 def _common(p: argparse.ArgumentParser, steps: int, out: str) -> None:
@@ -135,7 +128,7 @@ def _cmd_acord(args: argparse.Namespace) -> int:
         args.steps, args.seed, args.out, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
         ship_to=_trained_dir() / acord_policy_name(args.protocol) if args.ship else None,
-        force=args.force, verbose=1, command=_command(),
+        force=args.force, verbose=1, command=command_line(args),
         options=options)  # type: ignore[arg-type]
     print(f"policy written: {manifest}")
     return 0
@@ -147,7 +140,7 @@ def _cmd_library(args: argparse.Namespace) -> int:
     manifests = train_library(
         args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
-        ship_to=_trained_dir() if args.ship else None, force=args.force, command=_command(),
+        ship_to=_trained_dir() if args.ship else None, force=args.force, command=command_line(args),
         options=_options(args))
     for manifest in manifests:
         print(f"policy written: {manifest}")
@@ -164,6 +157,6 @@ def _cmd_walker(args: argparse.Namespace) -> int:
     manifest = walker.train_walker(
         args.steps, args.seed, args.out, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
-        command=_command())
+        command=command_line(args))
     print(f"policy written: {manifest}")
     return 0

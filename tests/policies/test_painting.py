@@ -278,3 +278,36 @@ def test_train_parser_takes_the_protocol_and_reward_switches() -> None:
     assert (options.progress_threshold, options.smoothness) == (0.4, 0.5)
     args = parser.parse_args(["train", "library", "--protocol", "paper", "--smoothness", "1"])
     assert _options(args).smoothness == 1.0
+
+
+def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
+    # Through the command line itself: each switch must reach the run and its manifest, the
+    # ones the ablations vary and those the shipped paper policy was trained with alike.
+    from acord_bench.cli import main
+    from acord_bench.policies.painting_task import PRESS_ANCHOR_LOW
+
+    runs = {"a": ["--anchor-weight", "0.5", "--soft-clip", "--press-anchor",
+                  "--progress-threshold", "0.001", "--smoothness", "0.7",
+                  "--ent-coef", "auto_0.1"],
+            "b": ["--anchor-weight", "0", "--no-soft-clip", "--no-press-anchor"]}
+    for name, switches in runs.items():
+        assert main(["train", "acord", "--steps", "150", "--seed", "2", "--no-progress",
+                     "--out", str(tmp_path / name), *switches]) == 0
+    a, b = (json.loads((tmp_path / n / "policy.json").read_text()) for n in runs)
+    opts_a, opts_b = (d["extra"]["training_options"] for d in (a, b))
+    assert (opts_a["anchor_weight"], opts_a["soft_clip"], opts_a["press_anchor"]) == (
+        0.5, True, True)
+    assert opts_a["progress_threshold"] == opts_a["progress_threshold_used"] == 0.001
+    assert (opts_a["smoothness"], opts_a["ent_coef"]) == (0.7, "auto_0.1")
+    assert (opts_b["anchor_weight"], opts_b["soft_clip"], opts_b["press_anchor"]) == (
+        0.0, False, False)
+    assert opts_b["smoothness"] == 0.0 and opts_b["ent_coef"] is None
+    # The switches act on what training ran with, as the manifest's own config records it.
+    config_a, config_b = (d["behavior"]["config"] for d in (a, b))
+    assert config_a["sac"]["ent_coef"] == "auto_0.1"
+    assert config_a["discriminator"]["anchor_weight"] == 0.5
+    assert config_b["discriminator"]["anchor_weight"] == 0.0
+    assert a["behavior"]["features"][0]["low"] == PRESS_ANCHOR_LOW
+    assert b["behavior"]["features"][0]["low"] == 0.0
+    for data, switches in zip((a, b), runs.values()):
+        assert all(word in data["training"]["command"] for word in switches)
