@@ -1,6 +1,6 @@
 """The subcommands that measure and write a report under ``results/``: ``speed``,
-``scene-report``, ``condition-report``, ``learned-report``, ``validity-report`` and
-``sweep-report``."""
+``scene-report``, ``condition-report``, ``learned-report``, ``ablation-report``,
+``validity-report`` and ``sweep-report``."""
 
 from __future__ import annotations
 
@@ -55,6 +55,22 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                         "rest come from the earlier figures.json")
     p.set_defaults(func=learned_report)
 
+    p = sub.add_parser("ablation-report", help="trained ACORD runs side by side (the ablations): "
+                                               "completion, maps, step response, smoothness, "
+                                               "training cost",
+                       description="Measure each run's policy on the heart and the house with "
+                                   "learned-report's measurements; write FILE.md and its "
+                                   "figures in FILE/.")
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
+                   help="a `train acord` run directory (its policy.json) or a policy manifest")
+    p.add_argument("--out", type=Path, default=Path("results/acord-ablation.md"),
+                   metavar="FILE.md")
+    p.add_argument("--episodes", type=int_at_least(1, "--episodes"), default=10,
+                   help="random-schedule episodes per shape and run (default 10)")
+    p.add_argument("--levels", type=int_at_least(2, "--levels"), default=11,
+                   help="levels of each k in the maps (default 11, as learned-report)")
+    p.set_defaults(func=ablation_report)
+
     p = sub.add_parser("validity-report", help="the paper's findings beside the benchmark's, "
                                                "under both protocols, on seven shapes")
     p.add_argument("--out", type=Path, default=Path("results/validity.md"), metavar="FILE")
@@ -107,7 +123,7 @@ def condition_report(args: argparse.Namespace) -> int:
     from acord_bench.reports.condition import write_condition_report
 
     path = write_condition_report(args.controller, args.out, seeds=args.seeds,
-                                  workers=workers(args.workers), command=command_line())
+                                  workers=workers(args.workers), command=command_line(args))
     print(f"wrote {path}")
     return 0
 
@@ -123,11 +139,20 @@ def learned_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def ablation_report(args: argparse.Namespace) -> int:
+    from acord_bench.evaluation.ablation import write_ablation_report
+
+    path = write_ablation_report(args.runs, args.out, episodes=args.episodes,
+                                 levels=args.levels, command=command_line(args))
+    print(f"wrote {path}")
+    return 0
+
+
 def validity_report(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.validity import write_validity
 
     path = write_validity(args.out, store=args.store, seeds=args.seeds,
-                          workers=workers(args.workers), command=command_line())
+                          workers=workers(args.workers), command=command_line(args))
     print(path.read_text())
     return 0
 

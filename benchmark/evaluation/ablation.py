@@ -1,0 +1,150 @@
+"""The ACORD ablation page: trained runs side by side, each measured on the heart and house.
+
+Writes ``results/acord-ablation.md``, ``results/acord-ablation/figures.json`` and the map
+figures there::
+
+    acord-bench ablation-report runs/abl-* --out results/acord-ablation.md
+
+Each run (a ``train acord`` run directory or a policy manifest) is loaded through
+:mod:`acord_bench.policies.serving` (via :class:`~acord_bench.controllers.acord.AcordController`)
+and measured with the learned-controller evaluation's own functions
+(:func:`~acord_bench.evaluation.learned.acord_completion`,
+:func:`~acord_bench.evaluation.learned.acord_maps`,
+:func:`~acord_bench.evaluation.learned.step_response`), so every number here means what the
+same column means in ``results/acord.md``. The training switches, steps and wall time come
+from each manifest. The plots and markdown are in
+:mod:`acord_bench.evaluation.ablation_report`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from acord_bench.jsonable import to_jsonable
+
+__all__ = ["evaluate_run", "policy_manifest", "summarise", "write_ablation_report"]
+
+#: The switches that differ between ablation variants, as the manifest records them.
+SWITCHES = ("anchor_weight", "soft_clip", "smoothness", "press_anchor", "progress_threshold",
+            "ent_coef")
+
+
+def policy_manifest(path: str | Path) -> Path:
+    """A run directory's ``policy.json``, or ``path`` itself when it is a manifest."""
+    path = Path(path)
+    return path / "policy.json" if path.is_dir() else path
+
+
+def _training(manifest: dict[str, Any]) -> dict[str, Any]:
+    training = manifest["training"]
+    extra = manifest.get("extra", {})
+    options = extra.get("training_options", {})
+    wall = training.get("wall_time_s")
+    steps = int(training["steps"])
+    return {
+        "protocol": extra.get("protocol", "open"),
+        "switches": {key: options.get(key) for key in SWITCHES},
+        "steps": steps, "seed": training.get("seed"), "command": training.get("command"),
+        "wall_time_s": wall,
+        "steps_per_s": steps / wall if wall else None,
+    }
+
+
+def evaluate_run(path: str | Path, episodes: int, levels: int = 11,
+                 others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0)) -> dict[str, Any]:
+    """Measure one trained policy: completion and smoothness under ``episodes`` random k
+    schedules per shape, the k -> feature maps (``levels`` per k, each ``others`` level of the
+    other k) and the step response, under the protocol it was trained for."""
+    from acord_bench.controllers.acord import AcordController
+    from acord_bench.evaluation.learned import acord_completion, acord_maps, step_response
+
+    manifest_path = policy_manifest(path)
+    # The controller sha256-checks the weights against the manifest while loading.
+    controller = AcordController(policy=manifest_path)
+    training = _training(controller.actor.manifest)
+    protocol = training["protocol"]
+    seconds: dict[str, float] = {}
+    begun = time.perf_counter()
+    completion = acord_completion(controller, episodes, protocol=protocol)
+    seconds["completion"] = time.perf_counter() - begun
+    begun = time.perf_counter()
+    maps = acord_maps(controller, levels=levels, others=others, protocol=protocol)
+    seconds["maps"] = time.perf_counter() - begun
+    begun = time.perf_counter()
+    steps = step_response(controller, protocol=protocol)
+    seconds["step_response"] = time.perf_counter() - begun
+    return to_jsonable({"name": Path(path).name if Path(path).is_dir() else manifest_path.stem,
+                        "path": str(path), "training": training, "completion": completion,
+                        "maps": maps, "step_response": steps, "eval_seconds": seconds})
+
+
+def _worst(values: list[float | None], lowest: bool = True) -> float | None:
+    """The worst of per-shape values (lowest or highest); a missing one is the worst."""
+    if any(v is None for v in values) or not values:
+        return None
+    return min(values) if lowest else max(values)  # type: ignore[type-var]
+
+
+def summarise(run: dict[str, Any]) -> dict[str, Any]:
+    """One table row: each figure as its worst over the two shapes (the gate is per shape)."""
+    training = run["training"]
+    row: dict[str, Any] = {"name": run["name"], "protocol": training["protocol"],
+                           "seed": training["seed"], **training["switches"]}
+    c = run["completion"]
+    row["completion"] = c["completion"]
+    row["episodes"] = c["episodes"]
+    for key in ("press_flips_per_s", "pitch_flips_per_s", "style_action_rate"):
+        row[key] = c.get("smoothness", {}).get(key)
+    shapes = run["maps"]["shapes"]
+    for j, feature in enumerate(("press", "pitch")):
+        per_shape = [data["features"][j] for data in shapes.values()]
+        row[f"{feature}_on_axis"] = _worst([f["in_axis_share_other_0.5"] for f in per_shape])
+        row[f"{feature}_rho"] = _worst([f["rho_other_0.5"] for f in per_shape])
+        row[f"{feature}_worst_rho"] = _worst([min(f["rho_all_others"]) for f in per_shape])
+        row[f"{feature}_lowest"] = min(f["lowest"] for f in per_shape)
+        row[f"{feature}_highest"] = max(f["highest"] for f in per_shape)
+    sr = run["step_response"]
+    row["t90_worst_s"] = sr["max_t90_s"]
+    row["t90_median_s"] = sr["median_t90_s"]
+    # A step whose feature never reached 90 % has no t90; the worst alone would hide it.
+    row["t90_missing"] = sum(1 for s in sr["steps"] if s.get("t90_s") is None)
+    row["steps"] = run["training"]["steps"]
+    row["wall_time_s"] = run["training"]["wall_time_s"]
+    row["steps_per_s"] = run["training"]["steps_per_s"]
+    return row
+
+
+def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int = 10,
+                          levels: int = 11,
+                          others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
+                          command: str | None = None) -> Path:
+    """Measure every run and write ``out`` (markdown) with ``out``'s stem as the folder of
+    its figures and ``figures.json``; return ``out``."""
+    import torch
+
+    from acord_bench.evaluation.ablation_report import plot_maps, render_markdown
+    from acord_bench.provenance import code_versions, describe_machine
+
+    if not runs:
+        raise ValueError("give at least one run directory or policy manifest")
+    # One thread: the figures are then those of one core, as in results/acord.md.
+    torch.set_num_threads(1)
+    started = time.perf_counter()
+    out = Path(out)
+    fig_dir = out.with_suffix("")
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    measured = [evaluate_run(path, episodes, levels, others) for path in runs]
+    figures = to_jsonable({
+        "command": command, "machine": describe_machine(), "versions": code_versions(),
+        "episodes_per_shape": episodes, "levels": levels, "others": list(others),
+        "runs": measured, "rows": [summarise(run) for run in measured],
+    })
+    figures["figures"] = [p.name for p in plot_maps(measured, fig_dir)]
+    figures["eval_wall_time_s"] = time.perf_counter() - started
+    (fig_dir / "figures.json").write_text(json.dumps(figures, indent=1) + "\n")
+    out.write_text(render_markdown(figures, fig_dir))
+    return out

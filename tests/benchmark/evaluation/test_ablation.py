@@ -1,0 +1,110 @@
+"""The ACORD ablation page (``acord-bench ablation-report``) on tiny trainings."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from acord_bench.evaluation.ablation import summarise, write_ablation_report
+from acord_bench.evaluation.ablation_report import addition_effects
+from acord_bench.policies.painting_acord import train_painting_acord
+from acord_bench.policies.painting_task import TrainingOptions
+
+TINY_SAC = {"learning_starts": 100, "batch_size": 32, "buffer_size": 2_000,
+            "policy_kwargs": {"net_arch": [16, 16]}}
+TINY_EVAL = {"eval_freq": 0, "levels": 2, "rollout_steps": 20, "warmup_steps": 5}
+
+
+@pytest.fixture(autouse=True)
+def _one_thread() -> None:
+    torch.set_num_threads(1)
+
+
+def _tiny_run(out: Path, options: TrainingOptions) -> Path:
+    train_painting_acord(200, seed=3, out_dir=out, progress_bar=False, sac_kwargs=TINY_SAC,
+                         eval_kwargs=TINY_EVAL, discriminator_kwargs={"hidden_sizes": (8, 8)},
+                         options=options)
+    return out
+
+
+def _in(value: float | None, lo: float, hi: float) -> bool:
+    return value is not None and not math.isnan(value) and lo <= value <= hi
+
+
+def test_ablation_report_has_one_row_per_run_with_numbers_in_range(tmp_path: Path) -> None:
+    runs = [_tiny_run(tmp_path / "plain", TrainingOptions(anchor_weight=0.0, soft_clip=False,
+                                                          smoothness=0.3)),
+            _tiny_run(tmp_path / "both", TrainingOptions(smoothness=0.3))]
+    out = tmp_path / "results" / "abl.md"
+    write_ablation_report(runs, out, episodes=1, levels=2, others=(0.5, 1.0), command="cmd")
+    figures = json.loads((tmp_path / "results" / "abl" / "figures.json").read_text())
+    rows = figures["rows"]
+    assert [r["name"] for r in rows] == ["plain", "both"]
+    assert [(r["anchor_weight"], r["soft_clip"]) for r in rows] == [(0.0, False), (1.0, True)]
+    for r in rows:
+        assert r["steps"] == 200 and r["episodes"] == 2  # one per shape
+        assert _in(r["wall_time_s"], 0.0, 600.0) and r["steps_per_s"] > 0
+        assert _in(r["completion"], 0.0, 1.0)
+        for feature in ("press", "pitch"):
+            assert _in(r[f"{feature}_on_axis"], 0.0, 1.0)
+            # rho is nan for a flat map (an untrained policy may hold one feature constant).
+            rho = r[f"{feature}_rho"]
+            assert rho is None or math.isnan(rho) or -1.0 <= rho <= 1.0
+        assert r["t90_missing"] >= 0 and (r["t90_worst_s"] is None
+                                          or r["t90_worst_s"] >= r["t90_median_s"] > 0)
+        assert r["style_action_rate"] is None or 0.0 <= r["style_action_rate"] <= 2.0
+    text = out.read_text()
+    table = [line for line in text.splitlines() if line.startswith(("| plain ", "| both "))]
+    assert len(table) == 2 + 2 * 2 * 2  # the main table, and per run x shape x feature
+    assert "anchor, given soft clip" not in text and "`cmd`" in text
+    assert sorted(figures["figures"]) == ["maps_heart.png", "maps_house.png"]
+    assert all((out.with_suffix("") / name).stat().st_size > 0 for name in figures["figures"])
+
+
+def _row(name: str, anchor: float, clip: bool, smoothness: float, steps: int = 40_000,
+         press_on_axis: float = 0.5) -> dict[str, object]:
+    return {"name": name, "protocol": "paper", "seed": 0, "steps": steps,
+            "anchor_weight": anchor, "soft_clip": clip, "smoothness": smoothness,
+            "press_on_axis": press_on_axis}
+
+
+def test_addition_effects_pair_runs_by_their_recorded_switches() -> None:
+    rows = [_row("a", 0, False, 0.3, press_on_axis=0.4), _row("b", 1, False, 0.3),
+            _row("c", 0, True, 0.3), _row("d", 1, True, 0.3, press_on_axis=0.9),
+            _row("e", 1, True, 0.0), _row("shipped", 1, True, 0.3, steps=90_000)]
+    pairs = [(label.split(" (")[0], a["name"], b["name"]) for label, a, b in
+             addition_effects(rows)]
+    assert pairs == [("anchor, alone", "a", "b"), ("soft clip, alone", "a", "c"),
+                     ("anchor, given soft clip", "c", "d"), ("soft clip, given anchor", "b", "d"),
+                     ("smoothness 0.3", "e", "d")]  # never the 90k-step run
+
+
+def test_summarise_takes_the_worse_shape(tmp_path: Path) -> None:
+    def feature(name: str, on_axis: float, rhos: list[float]) -> dict[str, object]:
+        return {"feature": name, "in_axis_share_other_0.5": on_axis, "rho_other_0.5": rhos[0],
+                "rho_all_others": rhos, "lowest": 0.001, "highest": 0.008}
+
+    run = {"name": "r", "training": {"protocol": "paper", "seed": 0, "steps": 10,
+                                     "wall_time_s": 5.0, "steps_per_s": 2.0,
+                                     "switches": {"anchor_weight": 1.0}},
+           "completion": {"completion": 0.9, "episodes": 4, "smoothness": {}},
+           "maps": {"shapes": {s: {"features": [feature("press", a, [r, 0.5]),
+                                                feature("pitch", 1.0, [1.0, 1.0])]}
+                               for s, a, r in (("heart", 0.7, 0.9), ("house", 0.6, 1.0))}},
+           "step_response": {"max_t90_s": 1.2, "median_t90_s": 0.5,
+                             "steps": [{"t90_s": 0.5}, {"t90_s": None}]}}
+    row = summarise(run)
+    assert (row["press_on_axis"], row["press_rho"], row["press_worst_rho"]) == (0.6, 0.9, 0.5)
+    assert row["t90_missing"] == 1 and row["steps_per_s"] == 2.0
+
+
+def test_ablation_report_parser() -> None:
+    from acord_bench.cli import build_parser
+
+    args = build_parser().parse_args(["ablation-report", "runs/a", "runs/b", "--episodes", "3"])
+    assert args.runs == [Path("runs/a"), Path("runs/b")] and args.episodes == 3
+    assert args.out == Path("results/acord-ablation.md") and args.levels == 11
