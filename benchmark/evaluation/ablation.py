@@ -97,7 +97,8 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
     c = run["completion"]
     row["completion"] = c["completion"]
     row["episodes"] = c["episodes"]
-    for key in ("press_flips_per_s", "pitch_flips_per_s", "style_action_rate"):
+    for key in ("press_flips_per_s", "pitch_flips_per_s", "style_action_rate", "path_ratio",
+                "chatter"):
         row[key] = c.get("smoothness", {}).get(key)
     shapes = run["maps"]["shapes"]
     for j, feature in enumerate(("press", "pitch")):

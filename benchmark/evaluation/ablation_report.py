@@ -149,13 +149,16 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
         ">= 0.98 at every other-k level); t90: time to 90 % of a slider step's change (asks "
         "<= 1.0 s), with the count of steps that never got there; flips/s: sign changes of "
         "the style action per second (|a| > 0.05); mean abs(da): mean |a_t - a_t-1| over the "
-        "style axes.",
+        "style axes; path / shape and chatter: the brush path's length over the shape's and "
+        "the across-path velocity's sign changes per second (under `paper` the env moves x-y, "
+        "so these two are the reference follower's, not the policy's).",
         "",
         "| run | switches | completion | press on-axis | press rho (0.5) | press worst rho | "
-        "press range (mm) | pitch on-axis | pitch rho (0.5) | pitch worst rho | "
-        "pitch range (deg) | t90 worst / median (s) | t90 not reached | press / pitch "
-        "flips/s | mean abs(da) | steps | wall (min) | steps/s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "press lowest..highest (mm) | pitch on-axis | pitch rho (0.5) | pitch worst rho | "
+        "pitch lowest..highest (deg) | t90 worst / median (s) | t90 not reached | press / "
+        "pitch flips/s | mean abs(da) | path / shape | chatter (flips/s) | steps | wall (min) "
+        "| steps/s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
@@ -167,7 +170,8 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
             f"{_f(r['pitch_lowest'], '.0f', PITCH_DEG)}..{_f(r['pitch_highest'], '.0f', PITCH_DEG)}"
             f" | {_f(r['t90_worst_s'])} / {_f(r['t90_median_s'])} | {r['t90_missing']} | "
             f"{_f(r['press_flips_per_s'], '.1f')} / {_f(r['pitch_flips_per_s'], '.1f')} | "
-            f"{_f(r['style_action_rate'], '.3f')} | {r['steps']} | "
+            f"{_f(r['style_action_rate'], '.3f')} | {_f(r['path_ratio'])} | "
+            f"{_f(r['chatter'], '.1f')} | {r['steps']} | "
             f"{_f(r['wall_time_s'], '.1f', 1 / 60)} | {_f(r['steps_per_s'], '.0f')} |")
     effects = addition_effects(rows)
     if effects:
