@@ -108,6 +108,7 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
         row[f"{feature}_worst_rho"] = _worst([min(f["rho_all_others"]) for f in per_shape])
         row[f"{feature}_lowest"] = min(f["lowest"] for f in per_shape)
         row[f"{feature}_highest"] = max(f["highest"] for f in per_shape)
+    row["held_k_completion"] = min(d["held_k_completion"] for d in shapes.values())
     sr = run["step_response"]
     row["t90_worst_s"] = sr["max_t90_s"]
     row["t90_median_s"] = sr["median_t90_s"]

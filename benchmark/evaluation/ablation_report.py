@@ -78,6 +78,14 @@ def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,
     return None
 
 
+#: The main table's columns, in the order :func:`render_markdown` fills them.
+COLUMNS = ("run", "switches", "completion (episodes)", "held-k completion", "press on-axis",
+           "press rho (0.5)", "press worst rho", "press lowest..highest (mm)", "pitch on-axis",
+           "pitch rho (0.5)", "pitch worst rho", "pitch lowest..highest (deg)",
+           "t90 worst / median (s)", "t90 not reached", "press / pitch flips/s",
+           "mean abs(da)", "path / shape", "chatter (flips/s)", "steps", "wall (min)",
+           "steps/s")
+
 #: The columns whose change an addition is judged by: (key, label, scale, format).
 EFFECT_COLUMNS = (("completion", "completion (pp)", 100.0, "+.0f"),
                   ("press_on_axis", "press on-axis span (pp)", 100.0, "+.0f"),
@@ -153,17 +161,14 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
         "the across-path velocity's sign changes per second (under `paper` the env moves x-y, "
         "so these two are the reference follower's, not the policy's).",
         "",
-        "| run | switches | completion | press on-axis | press rho (0.5) | press worst rho | "
-        "press lowest..highest (mm) | pitch on-axis | pitch rho (0.5) | pitch worst rho | "
-        "pitch lowest..highest (deg) | t90 worst / median (s) | t90 not reached | press / "
-        "pitch flips/s | mean abs(da) | path / shape | chatter (flips/s) | steps | wall (min) "
-        "| steps/s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| " + " | ".join(COLUMNS) + " |",
+        "|" + "---|" * len(COLUMNS),
     ]
     for r in rows:
         lines.append(
             f"| {r['name']} | {_switches(r)} | {_f(r['completion'], '.0%')} "
-            f"({r['episodes']}) | {_f(r['press_on_axis'], '.0%')} | {_f(r['press_rho'])} | "
+            f"({r['episodes']}) | {_f(r['held_k_completion'], '.0%')} | "
+            f"{_f(r['press_on_axis'], '.0%')} | {_f(r['press_rho'])} | "
             f"{_f(r['press_worst_rho'])} | {_f(r['press_lowest'], '.1f', PRESS_MM)}.."
             f"{_f(r['press_highest'], '.1f', PRESS_MM)} | {_f(r['pitch_on_axis'], '.0%')} | "
             f"{_f(r['pitch_rho'])} | {_f(r['pitch_worst_rho'])} | "

@@ -93,13 +93,15 @@ def test_summarise_takes_the_worse_shape(tmp_path: Path) -> None:
                                      "switches": {"anchor_weight": 1.0}},
            "completion": {"completion": 0.9, "episodes": 4, "smoothness": {}},
            "maps": {"shapes": {s: {"features": [feature("press", a, [r, 0.5]),
-                                                feature("pitch", 1.0, [1.0, 1.0])]}
+                                                feature("pitch", 1.0, [1.0, 1.0])],
+                                   "held_k_completion": a}
                                for s, a, r in (("heart", 0.7, 0.9), ("house", 0.6, 1.0))}},
            "step_response": {"max_t90_s": 1.2, "median_t90_s": 0.5,
                              "steps": [{"t90_s": 0.5}, {"t90_s": None}]}}
     row = summarise(run)
     assert (row["press_on_axis"], row["press_rho"], row["press_worst_rho"]) == (0.6, 0.9, 0.5)
     assert row["t90_missing"] == 1 and row["steps_per_s"] == 2.0
+    assert row["held_k_completion"] == 0.6
 
 
 def test_ablation_report_parser() -> None:
