@@ -353,6 +353,9 @@ class TrainingOptions:
         painting (default :data:`PAPER_MIN_PRESS`). ``None``: that default.
     :param smoothness: Weight of the action-rate penalty ``w * mean |a_t - a_{t-1}|`` over
         the style axes (0: off).
+    :param smooth_xy: Under ``open``, let the penalty cover the x-y entries too (the brush's
+        across-path chatter comes from them); under ``paper`` the env moves x-y and this is
+        refused.
     :param press_anchor: Anchor k1 = 0 at the lightest touch (:data:`PRESS_ANCHOR_LOW`)
         instead of the axis's 0 mm.
     :param ent_coef: SAC's entropy coefficient (SB3 syntax, ``"auto_0.05"``: tuned, starting
@@ -367,11 +370,15 @@ class TrainingOptions:
     smoothness: float = 0.0
     press_anchor: bool = True
     ent_coef: str | None = None
+    smooth_xy: bool = False
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
         if self.anchor_weight < 0 or self.smoothness < 0:
             raise ValueError("anchor_weight and smoothness must be >= 0")
+        if self.smooth_xy and not self.controls_xy:
+            raise ValueError(f"smooth_xy needs a protocol whose controller moves x-y, not "
+                             f"{self.protocol!r}")
 
     @property
     def controls_xy(self) -> bool:
@@ -416,12 +423,17 @@ class TrainingOptions:
             args.append("--no-press-anchor")
         if self.ent_coef is not None:
             args += ["--ent-coef", self.ent_coef]
+        if self.smooth_xy:
+            args.append("--smooth-xy")
         return args
 
     @property
     def smooth_axes(self) -> tuple[int, ...]:
-        """The style entries of this protocol's action (all of it under ``paper``)."""
-        return STYLE_ACTION_AXES if self.controls_xy else (0, 1)
+        """The entries the action-rate penalty covers: the style ones (all of the action under
+        ``paper``), and under ``open`` with :attr:`smooth_xy` the x-y ones as well."""
+        if not self.controls_xy:
+            return (0, 1)
+        return (0, 1, *STYLE_ACTION_AXES) if self.smooth_xy else STYLE_ACTION_AXES
 
     def sac_overrides(self) -> dict[str, Any]:
         return {} if self.ent_coef is None else {"ent_coef": self.ent_coef}

@@ -47,6 +47,9 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                         "next waypoint (default 0.3)")
     p.add_argument("--smoothness", type=float, default=0.0, metavar="W",
                    help="action-rate penalty W * mean |a_t - a_{t-1}| on the style axes")
+    p.add_argument("--smooth-xy", action=argparse.BooleanOptionalAction, default=False,
+                   help="--protocol open: the penalty covers the x-y axes too (the brush's "
+                        "across-path chatter); default off")
     p.add_argument("--ent-coef", default=None, metavar="SPEC",
                    help="SAC entropy coefficient, SB3 syntax (auto_0.05: tuned from 0.05; "
                         "default: SB3's auto, from 1.0)")
@@ -63,6 +66,7 @@ def _options(args: argparse.Namespace) -> object:
         smoothness=args.smoothness,
         press_anchor=getattr(args, "press_anchor", True),
         ent_coef=args.ent_coef,
+        smooth_xy=args.smooth_xy,
     )
 
 

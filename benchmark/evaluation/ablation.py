@@ -26,11 +26,21 @@ from typing import Any
 
 from acord_bench.jsonable import to_jsonable
 
-__all__ = ["evaluate_run", "policy_manifest", "summarise", "write_ablation_report"]
+__all__ = ["evaluate_run", "open_gate", "policy_manifest", "summarise", "tracer_reference",
+           "write_ablation_report"]
 
 #: The switches that differ between ablation variants, as the manifest records them.
-SWITCHES = ("anchor_weight", "soft_clip", "smoothness", "press_anchor", "progress_threshold",
-            "ent_coef")
+SWITCHES = ("anchor_weight", "soft_clip", "smoothness", "smooth_xy", "press_anchor",
+            "progress_threshold", "ent_coef")
+
+
+#: Issue 10's smooth-motion target under ``open``: the brush path at most 10 % longer than the
+#: shape, and the across-path chatter at most the scripted tracer's plus this margin (flips/s;
+#: one extra flip every 2 s, which a person watching the arm would not see as shaking).
+OPEN_MAX_PATH_RATIO = 1.10
+OPEN_CHATTER_MARGIN = 0.5
+#: The completion target results/acord.md sets for random k schedules.
+MIN_COMPLETION = 0.95
 
 
 def policy_manifest(path: str | Path) -> Path:
@@ -80,6 +90,39 @@ def evaluate_run(path: str | Path, episodes: int, levels: int = 11,
     return to_jsonable({"name": Path(path).name if Path(path).is_dir() else manifest_path.stem,
                         "path": str(path), "training": training, "completion": completion,
                         "maps": maps, "step_response": steps, "eval_seconds": seconds})
+
+
+def tracer_reference(episodes: int, protocol: str = "open", seed: int = 1000) -> dict[str, Any]:
+    """The scripted tracer (preset ``medium-upright``) on the episodes
+    :func:`~acord_bench.evaluation.learned.acord_completion` draws (same shapes and seeds):
+    completion and the same smoothness means, the reference for the open-protocol target."""
+    from acord_bench.controllers.tracer import TracerController
+    from acord_bench.evaluation.learned import SHAPES, drive, smoothness
+
+    tracer = TracerController()
+    ok, smooth = [], []
+    for shape in SHAPES:
+        for e in range(episodes):
+            result = drive(tracer, shape, seed + e, lambda t: None, protocol=protocol)
+            ok.append(bool(result["success"]) and result["failure"] is None)
+            smooth.append(smoothness(result))
+    return {"episodes": len(ok), "completion": sum(ok) / len(ok),
+            **{key: float(sum(x[key] for x in smooth) / len(smooth))
+               for key in ("path_ratio", "chatter", "style_action_rate")}}
+
+
+def open_gate(row: dict[str, Any], tracer: dict[str, Any]) -> list[str]:
+    """What keeps an open-protocol run from issue 10's smooth-motion target: [] if none."""
+    problems = []
+    if not row["completion"] >= MIN_COMPLETION:
+        problems.append(f"completion {row['completion']:.0%} < {MIN_COMPLETION:.0%}")
+    if not (row["path_ratio"] or float("inf")) <= OPEN_MAX_PATH_RATIO:
+        problems.append(f"path / shape {row['path_ratio']:.2f} > {OPEN_MAX_PATH_RATIO:.2f}")
+    limit = tracer["chatter"] + OPEN_CHATTER_MARGIN
+    if not (row["chatter"] if row["chatter"] is not None else float("inf")) <= limit:
+        problems.append(f"chatter {row['chatter']:.1f}/s > the tracer's + "
+                        f"{OPEN_CHATTER_MARGIN:g} = {limit:.1f}/s")
+    return problems
 
 
 def _worst(values: list[float | None], lowest: bool = True) -> float | None:
@@ -140,10 +183,20 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
     fig_dir = out.with_suffix("")
     fig_dir.mkdir(parents=True, exist_ok=True)
     measured = [evaluate_run(path, episodes, levels, others) for path in runs]
+    rows = [summarise(run) for run in measured]
+    tracer = None
+    if any(row["protocol"] == "open" for row in rows):
+        tracer = tracer_reference(episodes, "open")
+        for row in rows:
+            if row["protocol"] == "open":
+                row["open_gate"] = open_gate(row, tracer)
     figures = to_jsonable({
         "command": command, "machine": describe_machine(), "versions": code_versions(),
         "episodes_per_shape": episodes, "levels": levels, "others": list(others),
-        "runs": measured, "rows": [summarise(run) for run in measured],
+        "runs": measured, "rows": rows, "tracer_open": tracer,
+        "open_target": {"max_path_ratio": OPEN_MAX_PATH_RATIO,
+                        "chatter_margin": OPEN_CHATTER_MARGIN,
+                        "min_completion": MIN_COMPLETION},
     })
     figures["figures"] = [p.name for p in plot_maps(measured, fig_dir)]
     figures["eval_wall_time_s"] = time.perf_counter() - started

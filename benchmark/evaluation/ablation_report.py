@@ -66,7 +66,8 @@ def _f(value: Any, fmt: str = ".2f", scale: float = 1.0) -> str:
 
 def _switches(row: dict[str, Any]) -> str:
     return (f"anchor {_f(row['anchor_weight'], 'g')}, soft clip "
-            f"{'on' if row['soft_clip'] else 'off'}, smoothness {_f(row['smoothness'], 'g')}")
+            f"{'on' if row['soft_clip'] else 'off'}, smoothness {_f(row['smoothness'], 'g')}"
+            + (" (x-y too)" if row.get("smooth_xy") else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,
@@ -130,6 +131,33 @@ def _effect(a: dict[str, Any], b: dict[str, Any], key: str, scale: float, fmt: s
     return format(scale * (b[key] - a[key]), fmt)
 
 
+def _open_lines(fig: dict[str, Any]) -> list[str]:
+    """Under ``open``: each run's path and chatter against the scripted tracer's, and issue
+    10's smooth-motion target."""
+    tracer = fig.get("tracer_open")
+    rows = [r for r in fig["rows"] if r["protocol"] == "open"]
+    if not tracer or not rows:
+        return []
+    target = fig["open_target"]
+    lines = ["", "## Under `open`: against the scripted tracer", "",
+             f"Target (issue 10): completion >= {target['min_completion']:.0%}, path / shape "
+             f"<= {target['max_path_ratio']:.2f}, chatter <= the tracer's + "
+             f"{target['chatter_margin']:g} flips/s, on the same random-schedule episodes "
+             "(means over heart and house; the tracer holds `medium-upright` and takes no "
+             "input).", "",
+             "| run | completion | path / shape | chatter (flips/s) | mean abs(da) | target |",
+             "|---|---|---|---|---|---|",
+             f"| scripted tracer | {_f(tracer['completion'], '.0%')} ({tracer['episodes']}) | "
+             f"{_f(tracer['path_ratio'])} | {_f(tracer['chatter'], '.1f')} | "
+             f"{_f(tracer['style_action_rate'], '.3f')} | (reference) |"]
+    for r in rows:
+        verdict = "met" if not r.get("open_gate") else "not met: " + "; ".join(r["open_gate"])
+        lines.append(f"| {r['name']} | {_f(r['completion'], '.0%')} ({r['episodes']}) | "
+                     f"{_f(r['path_ratio'])} | {_f(r['chatter'], '.1f')} | "
+                     f"{_f(r['style_action_rate'], '.3f')} | {verdict} |")
+    return lines
+
+
 def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
     """The page: the table, the effect of each addition, the maps, per-shape detail and
     ``fig_dir/notes.md`` (the written reading) when there is one."""
@@ -191,6 +219,7 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
                          + " | ".join(_effect(a, b, key, scale, fmt)
                                       for key, _, scale, fmt in EFFECT_COLUMNS)
                          + " |")
+    lines += _open_lines(fig)
     lines += ["", "## The maps", ""]
     lines += [f"![{name}]({fig_dir.name}/{name})" for name in fig.get("figures", [])]
     lines += ["", "## Per shape", "",

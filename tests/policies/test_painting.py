@@ -289,11 +289,12 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
     runs = {"a": ["--anchor-weight", "0.5", "--soft-clip", "--press-anchor",
                   "--progress-threshold", "0.001", "--smoothness", "0.7",
                   "--ent-coef", "auto_0.1"],
-            "b": ["--anchor-weight", "0", "--no-soft-clip", "--no-press-anchor"]}
+            "b": ["--anchor-weight", "0", "--no-soft-clip", "--no-press-anchor"],
+            "c": ["--protocol", "open", "--smoothness", "0.5", "--smooth-xy"]}
     for name, switches in runs.items():
         assert main(["train", "acord", "--steps", "150", "--seed", "2", "--no-progress",
                      "--out", str(tmp_path / name), *switches]) == 0
-    a, b = (json.loads((tmp_path / n / "policy.json").read_text()) for n in runs)
+    a, b, c = (json.loads((tmp_path / n / "policy.json").read_text()) for n in runs)
     opts_a, opts_b = (d["extra"]["training_options"] for d in (a, b))
     assert (opts_a["anchor_weight"], opts_a["soft_clip"], opts_a["press_anchor"]) == (
         0.5, True, True)
@@ -309,5 +310,28 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
     assert config_b["discriminator"]["anchor_weight"] == 0.0
     assert a["behavior"]["features"][0]["low"] == PRESS_ANCHOR_LOW
     assert b["behavior"]["features"][0]["low"] == 0.0
-    for data, switches in zip((a, b), runs.values()):
+    opts_c = c["extra"]["training_options"]
+    assert c["extra"]["protocol"] == "open" and opts_c["smooth_xy"] is True
+    assert opts_c["smooth_axes"] == [0, 1, 2, 3] and opts_a["smooth_axes"] == [0, 1]
+    assert opts_a["smooth_xy"] is False
+    for data, switches in zip((a, b, c), runs.values()):
         assert all(word in data["training"]["command"] for word in switches)
+
+
+def test_smooth_xy_puts_the_x_y_axes_under_the_action_rate_penalty() -> None:
+    from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    options = TrainingOptions(protocol="open", smoothness=0.5, smooth_xy=True)
+    env = BehaviorParameterWrapper(options.env(), options.features(), options.progress(),
+                                   smoothness=0.5, smooth_axes=options.smooth_axes)
+    try:
+        env.reset(seed=0)
+        env.step(np.zeros(4))
+        *_, info = env.step(np.array([1.0, -1.0, 0.0, 0.0]))  # x-y changes now cost
+        assert info[INFO_KEY]["penalty"] == pytest.approx(0.5 * 2.0 / 4)
+    finally:
+        env.close()
+    assert "--smooth-xy" in options.cli_args()
+    with pytest.raises(ValueError, match="smooth_xy"):
+        TrainingOptions(smooth_xy=True)  # paper: the env moves x-y
