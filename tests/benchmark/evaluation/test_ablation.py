@@ -110,3 +110,20 @@ def test_ablation_report_parser() -> None:
     args = build_parser().parse_args(["ablation-report", "runs/a", "runs/b", "--episodes", "3"])
     assert args.runs == [Path("runs/a"), Path("runs/b")] and args.episodes == 3
     assert args.out == Path("results/acord-ablation.md") and args.levels == 11
+
+
+def test_tracer_reference_and_the_open_target() -> None:
+    from acord_bench.evaluation.ablation import (
+        OPEN_CHATTER_MARGIN,
+        open_gate,
+        tracer_reference,
+    )
+
+    tracer = tracer_reference(1)
+    assert tracer["episodes"] == 2 and tracer["completion"] == 1.0
+    assert 0.9 < tracer["path_ratio"] < 1.1 and 0.0 <= tracer["chatter"] < 2.0
+    smooth = {"completion": 1.0, "path_ratio": 1.05, "chatter": tracer["chatter"]}
+    assert open_gate(smooth, tracer) == []
+    shaky = {"completion": 0.5, "path_ratio": 1.3,
+             "chatter": tracer["chatter"] + OPEN_CHATTER_MARGIN + 0.1}
+    assert [p.split()[0] for p in open_gate(shaky, tracer)] == ["completion", "path", "chatter"]
