@@ -69,6 +69,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    help="random-schedule episodes per shape and run (default 10)")
     p.add_argument("--levels", type=int_at_least(2, "--levels"), default=11,
                    help="levels of each k in the maps (default 11, as learned-report)")
+    p.add_argument("--title", default=None, help="the page's heading (default: the ablations')")
     p.set_defaults(func=ablation_report)
 
     p = sub.add_parser("validity-report", help="the paper's findings beside the benchmark's, "
@@ -143,7 +144,8 @@ def ablation_report(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.ablation import write_ablation_report
 
     path = write_ablation_report(args.runs, args.out, episodes=args.episodes,
-                                 levels=args.levels, command=command_line(args))
+                                 levels=args.levels, command=command_line(args),
+                                 title=args.title)
     print(f"wrote {path}")
     return 0
 

@@ -166,7 +166,7 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
 def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int = 10,
                           levels: int = 11,
                           others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
-                          command: str | None = None) -> Path:
+                          command: str | None = None, title: str | None = None) -> Path:
     """Measure every run and write ``out`` (markdown) with ``out``'s stem as the folder of
     its figures and ``figures.json``; return ``out``."""
     import torch
@@ -191,7 +191,8 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
             if row["protocol"] == "open":
                 row["open_gate"] = open_gate(row, tracer)
     figures = to_jsonable({
-        "command": command, "machine": describe_machine(), "versions": code_versions(),
+        "command": command, "title": title, "machine": describe_machine(),
+        "versions": code_versions(),
         "episodes_per_shape": episodes, "levels": levels, "others": list(others),
         "runs": measured, "rows": rows, "tracer_open": tracer,
         "open_target": {"max_path_ratio": OPEN_MAX_PATH_RATIO,
