@@ -61,7 +61,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                        description="Measure each run's policy on the heart and the house with "
                                    "learned-report's measurements; write FILE.md and its "
                                    "figures in FILE/.")
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
+    p.add_argument("runs", nargs="*", type=Path, metavar="RUN",
                    help="a `train acord` run directory (its policy.json) or a policy manifest")
     p.add_argument("--out", type=Path, default=Path("results/acord-ablation.md"),
                    metavar="FILE.md")
@@ -70,6 +70,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--levels", type=int_at_least(2, "--levels"), default=11,
                    help="levels of each k in the maps (default 11, as learned-report)")
     p.add_argument("--title", default=None, help="the page's heading (default: the ablations')")
+    p.add_argument("--render-only", action="store_true",
+                   help="measure nothing: write FILE.md again from FILE/figures.json (after "
+                        "editing FILE/notes.md)")
     p.set_defaults(func=ablation_report)
 
     p = sub.add_parser("validity-report", help="the paper's findings beside the benchmark's, "
@@ -141,8 +144,16 @@ def learned_report(args: argparse.Namespace) -> int:
 
 
 def ablation_report(args: argparse.Namespace) -> int:
-    from acord_bench.evaluation.ablation import write_ablation_report
+    from acord_bench.errors import BadArgumentError
+    from acord_bench.evaluation.ablation import render_ablation_report, write_ablation_report
 
+    if args.render_only:
+        if args.runs:
+            raise BadArgumentError("--render-only takes no RUN (it reads FILE/figures.json)")
+        print(f"wrote {render_ablation_report(args.out)}")
+        return 0
+    if not args.runs:
+        raise BadArgumentError("give at least one RUN (a run directory or a policy manifest)")
     path = write_ablation_report(args.runs, args.out, episodes=args.episodes,
                                  levels=args.levels, command=command_line(args),
                                  title=args.title)

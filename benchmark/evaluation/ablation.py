@@ -26,8 +26,8 @@ from typing import Any
 
 from acord_bench.jsonable import to_jsonable
 
-__all__ = ["evaluate_run", "open_gate", "policy_manifest", "summarise", "tracer_reference",
-           "write_ablation_report"]
+__all__ = ["evaluate_run", "open_gate", "policy_manifest", "render_ablation_report", "summarise",
+           "tracer_reference", "write_ablation_report"]
 
 #: The switches that differ between ablation variants, as the manifest records them.
 SWITCHES = ("anchor_weight", "soft_clip", "smoothness", "smooth_xy", "press_anchor",
@@ -202,5 +202,17 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
     figures["figures"] = [p.name for p in plot_maps(measured, fig_dir)]
     figures["eval_wall_time_s"] = time.perf_counter() - started
     (fig_dir / "figures.json").write_text(json.dumps(figures, indent=1) + "\n")
+    out.write_text(render_markdown(figures, fig_dir))
+    return out
+
+
+def render_ablation_report(out: Path) -> Path:
+    """Write ``out`` again from its ``figures.json`` (after editing ``notes.md``), measuring
+    nothing; return ``out``."""
+    from acord_bench.evaluation.ablation_report import render_markdown
+
+    out = Path(out)
+    fig_dir = out.with_suffix("")
+    figures = json.loads((fig_dir / "figures.json").read_text())
     out.write_text(render_markdown(figures, fig_dir))
     return out

@@ -66,6 +66,9 @@ def _f(value: Any, fmt: str = ".2f", scale: float = 1.0) -> str:
 
 
 def _switches(row: dict[str, Any]) -> str:
+    if row.get("soft_clip") is None:
+        # Policies trained before the manifest recorded its switches (the shipped open acord).
+        return "not recorded in the manifest"
     return (f"anchor {_f(row['anchor_weight'], 'g')}, soft clip "
             f"{'on' if row['soft_clip'] else 'off'}, smoothness {_f(row['smoothness'], 'g')}"
             + (" (x-y too)" if row.get("smooth_xy") else ""))

@@ -63,6 +63,13 @@ def test_ablation_report_has_one_row_per_run_with_numbers_in_range(tmp_path: Pat
     assert "anchor, given soft clip" not in text and "`cmd`" in text
     assert sorted(figures["figures"]) == ["maps_heart.png", "maps_house.png"]
     assert all((out.with_suffix("") / name).stat().st_size > 0 for name in figures["figures"])
+    # A written reading is added by re-rendering from figures.json, measuring nothing.
+    from acord_bench.cli import main
+
+    (out.with_suffix("") / "notes.md").write_text("## Reading\n\nthe anchor helps\n")
+    assert main(["ablation-report", "--render-only", "--out", str(out)]) == 0
+    assert out.read_text() == text + "\n## Reading\n\nthe anchor helps\n"
+    assert main(["ablation-report", "--out", str(out)]) == 2  # no runs, not render-only
 
 
 def _row(name: str, anchor: float, clip: bool, smoothness: float, steps: int = 40_000,
