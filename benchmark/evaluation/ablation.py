@@ -19,6 +19,7 @@ from each manifest. The plots and markdown are in
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -34,10 +35,11 @@ SWITCHES = ("anchor_weight", "soft_clip", "smoothness", "smooth_xy", "press_anch
             "progress_threshold", "ent_coef")
 
 
-#: Issue 10's smooth-motion target under ``open``: the brush path at most 10 % longer than the
-#: shape, and the across-path chatter at most the scripted tracer's plus this margin (flips/s;
-#: one extra flip every 2 s, which a person watching the arm would not see as shaking).
-OPEN_MAX_PATH_RATIO = 1.10
+#: Issue 10's smooth-motion target under ``open``: the brush path within 10 % of the shape's
+#: length (shorter is cut corners, longer is detours and zigzag), and the across-path chatter
+#: at most the scripted tracer's plus this margin (flips/s; one extra flip every 2 s, which a
+#: person watching the arm would not see as shaking).
+OPEN_PATH_RATIO_TOLERANCE = 0.10
 OPEN_CHATTER_MARGIN = 0.5
 #: The completion target results/acord.md sets for random k schedules.
 MIN_COMPLETION = 0.95
@@ -116,20 +118,21 @@ def open_gate(row: dict[str, Any], tracer: dict[str, Any]) -> list[str]:
     problems = []
     if not row["completion"] >= MIN_COMPLETION:
         problems.append(f"completion {row['completion']:.0%} < {MIN_COMPLETION:.0%}")
-    if not (row["path_ratio"] or float("inf")) <= OPEN_MAX_PATH_RATIO:
-        problems.append(f"path / shape {row['path_ratio']:.2f} > {OPEN_MAX_PATH_RATIO:.2f}")
+    # A missing or nan figure fails its test (every comparison with nan is False).
+    ratio = math.nan if row["path_ratio"] is None else row["path_ratio"]
+    if not abs(ratio - 1.0) <= OPEN_PATH_RATIO_TOLERANCE:
+        problems.append(f"path / shape {ratio:.2f} outside 1 +- {OPEN_PATH_RATIO_TOLERANCE:g}")
     limit = tracer["chatter"] + OPEN_CHATTER_MARGIN
-    if not (row["chatter"] if row["chatter"] is not None else float("inf")) <= limit:
+    if not (math.nan if row["chatter"] is None else row["chatter"]) <= limit:
         problems.append(f"chatter {row['chatter']:.1f}/s > the tracer's + "
                         f"{OPEN_CHATTER_MARGIN:g} = {limit:.1f}/s")
     return problems
 
 
-def _worst(values: list[float | None], lowest: bool = True) -> float | None:
-    """The worst of per-shape values (lowest or highest); a missing one is the worst."""
-    if any(v is None for v in values) or not values:
-        return None
-    return min(values) if lowest else max(values)  # type: ignore[type-var]
+def _worst(values: list[float | None]) -> float | None:
+    """The lowest of per-shape values; a missing one is the worst (``None``)."""
+    present = [v for v in values if v is not None]
+    return min(present) if present and len(present) == len(values) else None
 
 
 def summarise(run: dict[str, Any]) -> dict[str, Any]:
@@ -195,7 +198,7 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
         "versions": code_versions(),
         "episodes_per_shape": episodes, "levels": levels, "others": list(others),
         "runs": measured, "rows": rows, "tracer_open": tracer,
-        "open_target": {"max_path_ratio": OPEN_MAX_PATH_RATIO,
+        "open_target": {"path_ratio_tolerance": OPEN_PATH_RATIO_TOLERANCE,
                         "chatter_margin": OPEN_CHATTER_MARGIN,
                         "min_completion": MIN_COMPLETION},
     })

@@ -145,7 +145,7 @@ def _open_lines(fig: dict[str, Any]) -> list[str]:
     target = fig["open_target"]
     lines = ["", "## Under `open`: against the scripted tracer", "",
              f"Target (issue 10): completion >= {target['min_completion']:.0%}, path / shape "
-             f"<= {target['max_path_ratio']:.2f}, chatter <= the tracer's + "
+             f"within 1 +- {target['path_ratio_tolerance']:g}, chatter <= the tracer's + "
              f"{target['chatter_margin']:g} flips/s, on the same random-schedule episodes "
              "(means over heart and house; the tracer holds `medium-upright` and takes no "
              "input).", "",

@@ -131,6 +131,7 @@ def test_tracer_reference_and_the_open_target() -> None:
     assert 0.9 < tracer["path_ratio"] < 1.1 and 0.0 <= tracer["chatter"] < 2.0
     smooth = {"completion": 1.0, "path_ratio": 1.05, "chatter": tracer["chatter"]}
     assert open_gate(smooth, tracer) == []
+    assert open_gate({**smooth, "path_ratio": 0.85}, tracer)[0].startswith("path")  # cut corners
     shaky = {"completion": 0.5, "path_ratio": 1.3,
              "chatter": tracer["chatter"] + OPEN_CHATTER_MARGIN + 0.1}
     assert [p.split()[0] for p in open_gate(shaky, tracer)] == ["completion", "path", "chatter"]
