@@ -57,6 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # (measured: 0.03 ms against 5 ms). Set before torch is first imported; an explicit
     # OMP_NUM_THREADS wins.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    args.argv = words  # what the manifests and reports record as the command
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
