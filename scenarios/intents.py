@@ -305,7 +305,7 @@ class IntentTable(_AxesMixin):
         kind = data.get("kind")
         if kind is None:
             raise tomlfile.fail("missing (it is required)", "kind")
-        if kind not in INTENT_FIELDS:
+        if not isinstance(kind, str) or kind not in INTENT_FIELDS:
             raise tomlfile.fail(
                 f"unknown intent kind {kind!r}; expected one of {sorted(INTENT_FIELDS)}", "kind")
         return [*_COMMON, *sorted(INTENT_FIELDS[kind])]

@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from acord_bench.errors import AcordBenchError
@@ -144,6 +144,8 @@ def test_user_parser_loads_or_raises_the_one_error(text: str) -> None:
 
 @SETTINGS
 @given(st.one_of(TEXT, _shaped(["user", "persona", "intent"]).map(to_toml)))
+# Found by Hypothesis: an intent kind that is not a string raised TypeError (unhashable).
+@example('[user]\nname = "x"\n[intent]\nkind = []\n')
 def test_user_file_loader_loads_or_raises_the_one_error(text: str) -> None:
     from acord_bench.scenarios.users import load_user
 
