@@ -285,6 +285,43 @@ def sweep_scaling(out_root: Path, *, ray: bool = True) -> dict[str, Any]:
     return out
 
 
+_CEILING_SCRIPT = """
+import sys, time
+from acord_bench.sweep.engine import _one_thread_per_worker, plan, run_job
+from acord_bench.scenarios.world import PaintingWorld
+_one_thread_per_worker()
+jobs = list(plan([sys.argv[1]], ["heart", "house"], ["steps"], list(range(int(sys.argv[2])))))
+with PaintingWorld() as world:
+    run_job(jobs[0], world)
+    start = time.perf_counter()
+    for job in jobs:
+        run_job(job, world)
+    print(time.perf_counter() - start)
+"""
+
+
+def parallel_ceiling(controller: str = "acord", seeds: int = 6) -> dict[str, float]:
+    """What two workers can gain on this machine at best: the same episodes in one process,
+    then in two independent processes side by side (no sweep, no parent, no start-up in the
+    timing). Two vCPUs that share caches, memory bandwidth or a host core scale less than 2x."""
+    import subprocess
+    import sys
+
+    def launch() -> subprocess.Popen[str]:
+        return subprocess.Popen([sys.executable, "-c", _CEILING_SCRIPT, controller, str(seeds)],
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+    def seconds(proc: subprocess.Popen[str]) -> float:
+        out, _ = proc.communicate(timeout=600)
+        return float(out.strip().splitlines()[-1])
+
+    alone = seconds(launch())
+    pair = [launch(), launch()]
+    together = [seconds(p) for p in pair]
+    return {"alone_s": alone, "side_by_side_s": together,
+            "speedup": 2 * alone / max(together)}
+
+
 def _ray_startup() -> float:
     """Seconds from ``ray.init`` on this machine to the answer of one trivial task."""
     import ray
@@ -324,6 +361,7 @@ def measure(out_root: Path, *, training: bool = True, ray: bool = True) -> dict[
                                                  repeats=1)
         report["acord_over_sac"] = report["training"]["acord_over_sac"]
     report["sweep"] = sweep_scaling(out_root, ray=ray)
+    report["parallel_ceiling"] = parallel_ceiling()
     report["two_workers_speedup"] = report["sweep"]["two_workers_speedup"]
     report["ray_over_local"] = report["sweep"]["ray_over_local"]
     return report
@@ -351,7 +389,9 @@ def table(report: dict[str, Any]) -> list[str]:
          f"{np.mean(report['training']['sac_steps_per_s']):.0f}"),
         ("2 workers / 1 worker (speed-up)", "two_workers_speedup",
          f"{report['sweep']['1 worker']:.1f} s / {report['sweep']['2 workers']:.1f} s, "
-         f"the default leaderboard ({report['sweep']['episodes']} episodes)"),
+         f"the default leaderboard ({report['sweep']['episodes']} episodes); this machine's "
+         "ceiling (two independent episode loops side by side): "
+         f"{report.get('parallel_ceiling', {}).get('speedup', math.nan):.2f}"),
         ("Ray / local pool (speed)", "ray_over_local",
          f"Ray {report['sweep'].get('ray', math.nan):.1f} s, of which "
          f"{report['sweep'].get('ray_startup_s', math.nan):.1f} s start-up; "

@@ -156,7 +156,7 @@ def _plot(path: Path, title: str, xlabel: str, series: dict[str, tuple[list, lis
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
+    fig, ax = plt.subplots(figsize=(6.4, 4.6), dpi=110)
     for label, (x, y) in series.items():
         ax.plot(x, y, marker="o", label=label)
     ax.set_xlabel(xlabel)
@@ -171,7 +171,9 @@ def _plot(path: Path, title: str, xlabel: str, series: dict[str, tuple[list, lis
         ax2.set_ylabel(right_label)
         h2, l2 = ax2.get_legend_handles_labels()
         handles, labels = handles + h2, labels + l2
-    ax.legend(handles, labels, fontsize=8, loc="upper left")
+    # Below the axes, so no curve runs behind it.
+    ax.legend(handles, labels, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16),
+              ncol=4, frameon=False)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
