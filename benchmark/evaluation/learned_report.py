@@ -103,6 +103,45 @@ def _smoothness_lines(sm: dict[str, float] | None) -> list[str]:
     ]
 
 
+def _related_lines(fig_dir: Path, shipped: str) -> list[str]:
+    """The ablation table (from ``acord-ablation/figures.json`` beside this page, the shipped
+    policy's own row left out: its figures are this page's) and links to the pages on unseen
+    shapes and the smooth open-protocol try."""
+    import json
+
+    root = fig_dir.parent
+    lines: list[str] = []
+    ablation = root / "acord-ablation" / "figures.json"
+    if ablation.is_file():
+        data = json.loads(ablation.read_text())
+        rows = [r for r in data["rows"] if r["name"] != shipped]
+        lines += ["", "## Ablations (what the anchor term, the soft clip and the smoothness "
+                  "term buy)", "",
+                  f"From [`acord-ablation.md`](acord-ablation.md) (`{data['command']}`; its "
+                  "reading, the maps and every column are there): the same seed and budget "
+                  "per run, on heart and house, the worse of the two; the shipped policy's "
+                  "figures are the ones above.", "",
+                  "| run | anchor | soft clip | smoothness | steps | completion | press on-axis "
+                  "| press worst rho | pitch on-axis | pitch worst rho | t90 worst (s) | press "
+                  "flips/s | mean abs(da) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"
+                  "---|"]
+        for r in rows:
+            lines.append(
+                f"| {r['name']} | {_f(r['anchor_weight'], 'g')} | "
+                f"{'on' if r['soft_clip'] else 'off'} | {_f(r['smoothness'], 'g')} | "
+                f"{r['steps']} | {_f(r['completion'], '.0%')} | {_f(r['press_on_axis'], '.0%')}"
+                f" | {_f(r['press_worst_rho'])} | {_f(r['pitch_on_axis'], '.0%')} | "
+                f"{_f(r['pitch_worst_rho'])} | {_f(r['t90_worst_s'])} | "
+                f"{_f(r['press_flips_per_s'], '.1f')} | {_f(r['style_action_rate'], '.3f')} |")
+    for page, what in (("acord-unseen.md", "ACORD on generated stars, zigzags and spirals "
+                        "against the tracer at the style ACORD held"),
+                       ("acord-open-smooth.md", "one smooth open-protocol ACORD try "
+                        "(`--smoothness 1 --smooth-xy`) beside the shipped `acord`")):
+        if (root / page).is_file():
+            lines += ["", f"See also [`{page}`]({page}): {what}."]
+    return lines
+
+
 def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
     c = fig["completion"]
     protocol = fig.get("protocol", "open")
@@ -229,6 +268,8 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
                   + ", ".join(f"{v:.0f}" for v in th["acord_steps_per_s"]) + " steps/s, SAC "
                   + ", ".join(f"{v:.0f}" for v in th["sac_steps_per_s"])
                   + f" steps/s (ratio {th['acord_over_sac']:.2f})."]
+    shipped = "acord-paper" if fig.get("protocol", "paper") == "paper" else "acord"
+    lines += _related_lines(fig_dir, shipped)
     notes = fig_dir / "notes.md"
     if notes.is_file():
         lines += ["", notes.read_text().rstrip()]
