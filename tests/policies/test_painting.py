@@ -27,14 +27,9 @@ from acord_bench.scenarios.env import PaintingEnv, observation_layout
 from acord_bench.scenarios.styles import load_styles
 
 LAYOUT = observation_layout(2)
-TINY_SAC = {"learning_starts": 100, "batch_size": 32, "buffer_size": 2_000,
-            "policy_kwargs": {"net_arch": [16, 16]}}
-TINY_EVAL = {"eval_freq": 0, "levels": 2, "rollout_steps": 20, "warmup_steps": 5}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread() -> None:
-    torch.set_num_threads(1)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_features_are_press_and_pitch_both_k_up_is_more() -> None:
@@ -97,10 +92,11 @@ def test_style_reward_follows_eq2_terms() -> None:
         env.close()
 
 
-def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(tmp_path: Path) -> None:
+def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(
+        tmp_path: Path, tiny_sac: dict, tiny_eval: dict) -> None:
     out = tmp_path / "acord"
     manifest = train_painting_acord(300, seed=1, out_dir=out, progress_bar=False,
-                                    sac_kwargs=TINY_SAC, eval_kwargs=TINY_EVAL,
+                                    sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
                                     discriminator_kwargs={"hidden_sizes": (8, 8)},
                                     ship_to=tmp_path / "shipped" / "acord")
     actor = load_policy(manifest)
@@ -115,17 +111,17 @@ def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(tmp_path: Pat
     # Refuses to overwrite a run, continues it with resume.
     with pytest.raises(CheckpointError, match="resume"):
         train_painting_acord(400, seed=1, out_dir=out, progress_bar=False,
-                             sac_kwargs=TINY_SAC, eval_kwargs=TINY_EVAL)
+                             sac_kwargs=tiny_sac, eval_kwargs=tiny_eval)
     resumed = train_painting_acord(400, seed=1, out_dir=out, resume=True, progress_bar=False,
-                                   sac_kwargs=TINY_SAC, eval_kwargs=TINY_EVAL,
+                                   sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
                                    discriminator_kwargs={"hidden_sizes": (8, 8)})
     assert json.loads(resumed.read_text())["training"]["steps"] == 400
 
 
-def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None:
+def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path, tiny_sac: dict) -> None:
     manifest = train_library_policy("heavy-tilted", 300, seed=2, out_dir=tmp_path / "lib",
                                     eval_freq=0, eval_episodes=1, progress_bar=False,
-                                    sac_kwargs=TINY_SAC, ship_to=tmp_path / "shipped")
+                                    sac_kwargs=tiny_sac, ship_to=tmp_path / "shipped")
     # The default protocol is paper: shipped as library-paper-<style>.
     assert manifest == tmp_path / "shipped" / "library-paper-heavy-tilted.json"
     actor = load_policy(manifest)
@@ -159,9 +155,10 @@ def test_train_parser_has_the_three_commands(tmp_path: Path) -> None:
         assert callable(args.func)
 
 
-def test_library_training_resumes_through_the_one_checkpoint_scheme(tmp_path: Path) -> None:
+def test_library_training_resumes_through_the_one_checkpoint_scheme(
+        tmp_path: Path, tiny_sac: dict) -> None:
     run = dict(seed=2, out_dir=tmp_path / "lib", eval_freq=0, eval_episodes=1,
-               progress_bar=False, sac_kwargs=TINY_SAC)
+               progress_bar=False, sac_kwargs=tiny_sac)
     train_library_policy("heavy-tilted", 300, checkpoint_every=150, **run)
     state = json.loads((tmp_path / "lib" / "heavy-tilted" / "checkpoint" / "state.json")
                        .read_text())
@@ -244,12 +241,13 @@ def test_smoothness_penalty_is_recorded_per_step_and_subtracted() -> None:
     assert reward.compute(*args, penalty=torch.tensor([0.3])) == pytest.approx(plain - 0.3)
 
 
-def test_paper_smoke_training_records_its_switches(tmp_path: Path) -> None:
+def test_paper_smoke_training_records_its_switches(
+        tmp_path: Path, tiny_sac: dict, tiny_eval: dict) -> None:
     from acord_bench.policies.painting_task import TrainingOptions
 
     options = TrainingOptions(anchor_weight=0.0, soft_clip=False, smoothness=0.3)
     manifest = train_painting_acord(250, seed=1, out_dir=tmp_path / "a", progress_bar=False,
-                                    sac_kwargs=TINY_SAC, eval_kwargs=TINY_EVAL,
+                                    sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
                                     discriminator_kwargs={"hidden_sizes": (8, 8)},
                                     options=options)
     data = json.loads(manifest.read_text())

@@ -7,26 +7,18 @@ import math
 from pathlib import Path
 
 import pytest
-import torch
 
 from acord_bench.evaluation.ablation import summarise, write_ablation_report
 from acord_bench.evaluation.ablation_report import addition_effects
 from acord_bench.policies.painting_acord import train_painting_acord
 from acord_bench.policies.painting_task import TrainingOptions
 
-TINY_SAC = {"learning_starts": 100, "batch_size": 32, "buffer_size": 2_000,
-            "policy_kwargs": {"net_arch": [16, 16]}}
-TINY_EVAL = {"eval_freq": 0, "levels": 2, "rollout_steps": 20, "warmup_steps": 5}
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-@pytest.fixture(autouse=True)
-def _one_thread() -> None:
-    torch.set_num_threads(1)
-
-
-def _tiny_run(out: Path, options: TrainingOptions) -> Path:
-    train_painting_acord(200, seed=3, out_dir=out, progress_bar=False, sac_kwargs=TINY_SAC,
-                         eval_kwargs=TINY_EVAL, discriminator_kwargs={"hidden_sizes": (8, 8)},
+def _tiny_run(out: Path, options: TrainingOptions, sac: dict, evaluation: dict) -> Path:
+    train_painting_acord(200, seed=3, out_dir=out, progress_bar=False, sac_kwargs=sac,
+                         eval_kwargs=evaluation, discriminator_kwargs={"hidden_sizes": (8, 8)},
                          options=options)
     return out
 
@@ -35,10 +27,11 @@ def _in(value: float | None, lo: float, hi: float) -> bool:
     return value is not None and not math.isnan(value) and lo <= value <= hi
 
 
-def test_ablation_report_has_one_row_per_run_with_numbers_in_range(tmp_path: Path) -> None:
-    runs = [_tiny_run(tmp_path / "plain", TrainingOptions(anchor_weight=0.0, soft_clip=False,
-                                                          smoothness=0.3)),
-            _tiny_run(tmp_path / "both", TrainingOptions(smoothness=0.3))]
+def test_ablation_report_has_one_row_per_run_with_numbers_in_range(
+        tmp_path: Path, tiny_sac: dict, tiny_eval: dict) -> None:
+    plain = TrainingOptions(anchor_weight=0.0, soft_clip=False, smoothness=0.3)
+    runs = [_tiny_run(tmp_path / "plain", plain, tiny_sac, tiny_eval),
+            _tiny_run(tmp_path / "both", TrainingOptions(smoothness=0.3), tiny_sac, tiny_eval)]
     out = tmp_path / "results" / "abl.md"
     write_ablation_report(runs, out, episodes=1, levels=2, others=(0.5, 1.0), command="cmd")
     figures = json.loads((tmp_path / "results" / "abl" / "figures.json").read_text())
