@@ -19,6 +19,7 @@ import json
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 from acord_bench.errors import AcordBenchError
@@ -99,7 +100,7 @@ class Job:
     scenario_label: str = ""
     user_label: str = ""
 
-    @property
+    @cached_property  # a sweep reads it to count, to skip, to run and to store
     def key(self) -> str:
         settings = json.dumps({"env": self.env_kwargs, "controller": self.controller_kwargs,
                                "controller_version": self.controller_version,
