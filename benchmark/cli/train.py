@@ -30,6 +30,13 @@ def _common(p: argparse.ArgumentParser, steps: int, out: str) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
+def _ship_switches(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument("--ship", action="store_true", help=f"also copy {what}")
+    parser.add_argument("--force", action="store_true",
+                        help="with --ship: replace the shipped policy even if the new one "
+                             "fails the gate (the old files are kept as *.bak-<timestamp>)")
+
+
 def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     p.add_argument("--protocol", default="paper", metavar="NAME",
                    help="paper (default: the env moves x-y, the policy learns press and pitch; "
@@ -81,13 +88,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
     acord = which.add_parser("acord", help="the painting ACORD (k1 press, k2 pitch)")
     _common(acord, 130_000, "runs/acord")
-    acord.add_argument("--ship", action="store_true",
-                       help="also copy the policy to policies/trained/acord-paper.{pt,json} "
-                            "(--protocol open: acord.{pt,json}), if it passes the evaluation "
-                            "gate (completion, map rho and range)")
-    acord.add_argument("--force", action="store_true",
-                       help="with --ship: replace the shipped policy even if the new one fails "
-                            "the gate (the old files are kept as *.bak-<timestamp>)")
+    _ship_switches(acord, "the policy to policies/trained/acord-paper.{pt,json} (--protocol "
+                          "open: acord.{pt,json}), if it passes the evaluation gate "
+                          "(completion, map rho and range)")
     _painting_switches(acord, acord=True)
     acord.set_defaults(func=_cmd_acord)
 
@@ -95,13 +98,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     _common(library, 20_000, "runs/library")
     library.add_argument("--style", action="append", default=None, metavar="NAME",
                          help="train only this preset (repeatable; default: all six)")
-    library.add_argument("--ship", action="store_true",
-                         help="also copy each policy to policies/trained/"
-                              "library-paper-<style>.* (--protocol open: library-<style>.*), if "
-                              "it passes the evaluation gate (completion, style tolerance)")
-    library.add_argument("--force", action="store_true",
-                         help="with --ship: replace shipped policies even if the new ones fail "
-                              "the gate (the old files are kept as *.bak-<timestamp>)")
+    _ship_switches(library, "each policy to policies/trained/library-paper-<style>.* "
+                            "(--protocol open: library-<style>.*), if it passes the evaluation "
+                            "gate (completion, style tolerance)")
     _painting_switches(library, acord=False)
     library.set_defaults(func=_cmd_library)
 
