@@ -40,9 +40,11 @@ class BehaviorParameterWrapper(gym.Wrapper):
     :meth:`set_k` may be called between any two steps.
 
     Each ``step`` adds ``info["acord"] = {"k", "features", "progress", "failure",
-    "env_reward"}``, where ``k`` is the value the action was chosen under (the one in the
-    observation that was acted on). The reward returned is the env's, unchanged: ACORD's
-    reward is computed in the replay buffer, from the current discriminators.
+    "env_reward", "penalty"}`` (the action-rate penalty plus any
+    ``info["training_penalty"]`` a training wrapper reports), where ``k`` is the value the
+    action was chosen under (the one in the observation that was acted on). The reward
+    returned is the env's, unchanged: ACORD's reward is computed in the replay buffer, from
+    the current discriminators.
 
     :param env: Base env with a 1-D Box observation space.
     :param features: The behaviour features, one per k.
@@ -171,6 +173,8 @@ class BehaviorParameterWrapper(gym.Wrapper):
             previous = np.zeros_like(act) if self._last_action is None else self._last_action
             penalty = self.smoothness * float(
                 np.mean(np.abs(act[self.smooth_axes] - previous[self.smooth_axes])))
+        # A training wrapper's penalty (the painting workspace guard's clipped command).
+        penalty += float(info.get("training_penalty", 0.0))
         self._last_action = act.copy()
         info[INFO_KEY] = {
             "k": self._k.copy(),

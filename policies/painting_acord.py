@@ -79,6 +79,7 @@ def make_painting_acord(
     return Acord(
         options.env,
         options.features(),
+        eval_env=options.eval_env,
         progress=options.progress(),
         is_failure=painting_failure,
         resample_every=resample_every,

@@ -75,10 +75,13 @@ __all__ = [
     "TRAIN_MAX_STEPS",
     "PAPER_MIN_PRESS",
     "PRESS_ANCHOR_LOW",
+    "GUARD_PENALTY",
+    "PathEndIsTimeLimit",
     "RandomStart",
     "ScaledObservation",
     "StyleActions",
     "TrainingOptions",
+    "WorkspaceGuard",
     "copy_policy",
     "make_painting_env",
     "make_training_env",
@@ -180,13 +183,99 @@ class StyleActions(gym.ActionWrapper):
         return np.array([0.0, 0.0, a[0], a[1]], dtype=np.float32)
 
 
-def make_training_env(protocol: str = "open") -> gym.Env:
+#: What a step the :class:`WorkspaceGuard` had to clip costs (the progress penalty ``c``).
+GUARD_PENALTY = 5.0
+#: How far inside the scene's failure limits the guard holds the commanded tip.
+GUARD_MARGIN = {"height_m": 0.001, "pitch_rad": 0.02, "xy_m": 0.002}
+
+
+class WorkspaceGuard(gym.Wrapper):
+    """Training only: clips a command that would take the tip past the scene's workspace
+    limits (press, pitch and, where the policy moves x-y, the paper's edges), and reports
+    ``info["training_penalty"] = GUARD_PENALTY`` for that step instead of ending the episode.
+
+    Why: Eq. 2's match term is positive (up to 3 a step), so a terminating failure costs the
+    whole future return (about 300 at a discount of 0.99), a cliff far steeper than anything
+    near the set-point. With it a style-library policy learnt to hold a fixed set-point
+    (heavy-tilted) only to 1-2 mm and 4-8 deg in 20k steps; the same SAC on an exact copy of
+    the hold task without the cliff holds within 0.5 mm / 2 deg after 5k steps, and with
+    a clip-and-penalty like this one as fast (``results/acord/notes.md``). The reward
+    wrappers of both learned controllers subtract the penalty; the benchmark's env is never
+    guarded, so an evaluated policy still fails where it crosses a limit.
+    """
+
+    def __init__(self, env: gym.Env, controls_xy: bool, penalty: float = GUARD_PENALTY) -> None:
+        super().__init__(env)
+        from acord_bench.scenarios.world import HEIGHT_RANGE, MAX_ABS_PITCH
+
+        base = env.unwrapped
+        self.controls_xy, self.penalty = bool(controls_xy), float(penalty)
+        self._step = base.action_scale.as_array() * base.control_dt
+        self._height = (HEIGHT_RANGE[0] + GUARD_MARGIN["height_m"],
+                        HEIGHT_RANGE[1] - GUARD_MARGIN["height_m"])
+        self._pitch = MAX_ABS_PITCH - GUARD_MARGIN["pitch_rad"]
+
+    def _limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per axis, the tip's (x, y, height, pitch) range the guard keeps it in."""
+        world = self.env.unwrapped.world
+        (cx, cy), (sx, sy) = world.paper_center, world.paper_size
+        hx, hy = 0.5 * sx - GUARD_MARGIN["xy_m"], 0.5 * sy - GUARD_MARGIN["xy_m"]
+        low = np.array([cx - hx, cy - hy, self._height[0], -self._pitch])
+        high = np.array([cx + hx, cy + hy, self._height[1], self._pitch])
+        return low, high
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        a = np.clip(np.asarray(action, dtype=float).reshape(4), -1.0, 1.0)
+        tip = self.env.unwrapped.world.tip_state()
+        now = np.array([tip.position[0], tip.position[1], tip.position[2], tip.pitch])
+        low, high = self._limits()
+        # The action (in [-1, 1]) that would land the tip on each limit this step.
+        lo, hi = (low - now) / self._step, (high - now) / self._step
+        guarded = np.clip(a, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
+        axes = slice(0, 4) if self.controls_xy else slice(2, 4)  # paper: the env moves x-y
+        clipped = bool(np.any(guarded[axes] != a[axes]))
+        a[axes] = guarded[axes]
+        obs, reward, terminated, truncated, info = self.env.step(a.astype(np.float32))
+        info = dict(info)
+        info["training_penalty"] = self.penalty if clipped else 0.0
+        return obs, reward, terminated, truncated, info
+
+
+class PathEndIsTimeLimit(gym.Wrapper):
+    """Training under ``paper``: the end of the reference path truncates an episode rather
+    than terminating it, so SAC bootstraps through it (as through any time limit).
+
+    Why: under ``paper`` the env's painting policy sets when the path ends, whatever the
+    controller does, so the end is a time limit, not an outcome. Counted as terminal, the
+    value of every state carries the time left (a positive return of up to 3 a step cut to 0
+    at an end the observation does not show), noise far larger than the style terms. Failures
+    still terminate.
+    """
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if terminated and info.get("failure") is None:
+            terminated, truncated = False, True
+        return obs, reward, terminated, truncated, info
+
+
+def make_training_env(protocol: str = "open", workspace_guard: bool = False,
+                      path_end_truncates: bool = False) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
-    the style axes only, :class:`StyleActions`; ``open``: the policy moves x-y too)."""
+    the style axes only, :class:`StyleActions`; ``open``: the policy moves x-y too);
+    ``workspace_guard``: :class:`WorkspaceGuard` (clip and penalise instead of failing);
+    ``path_end_truncates`` (``paper`` only): :class:`PathEndIsTimeLimit`."""
     spec = load_protocol(protocol)
     env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **spec.env_kwargs())
+    if path_end_truncates:
+        if spec.xy != "reference":
+            raise ValueError(f"path_end_truncates needs a protocol whose env moves x-y, not "
+                             f"{protocol!r} (there the controller decides when the path ends)")
+        env = PathEndIsTimeLimit(env)
+    if workspace_guard:
+        env = WorkspaceGuard(env, controls_xy=spec.xy == "controller")
     if spec.xy == "reference":
         env = StyleActions(env)
     return RandomStart(env)
@@ -361,6 +450,11 @@ class TrainingOptions:
     :param ent_coef: SAC's entropy coefficient (SB3 syntax, ``"auto_0.05"``: tuned, starting
         at 0.05); ``None``: SB3's default (``"auto"``, starting at 1.0, which under ``paper``
         left a 20k-step library policy still exploring widely).
+    :param path_end_truncates: Under ``paper``, the path's end truncates training episodes
+        (:class:`PathEndIsTimeLimit`; SAC bootstraps through it) instead of terminating them.
+    :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
+        workspace limits is clipped and penalised instead of ending the episode); off: the
+        scene's failures end training episodes, as they end evaluated ones.
     """
 
     protocol: str = DEFAULT_PROTOCOL
@@ -371,9 +465,14 @@ class TrainingOptions:
     press_anchor: bool = True
     ent_coef: str | None = None
     smooth_xy: bool = False
+    workspace_guard: bool = False
+    path_end_truncates: bool = False
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
+        if self.path_end_truncates and self.controls_xy:
+            raise ValueError(f"path_end_truncates needs a protocol whose env moves x-y, not "
+                             f"{self.protocol!r}")
         if self.anchor_weight < 0 or self.smoothness < 0:
             raise ValueError("anchor_weight and smoothness must be >= 0")
         if self.smooth_xy and not self.controls_xy:
@@ -400,6 +499,12 @@ class TrainingOptions:
                                  soft_clipped=self.soft_clip)
 
     def env(self) -> gym.Env:
+        return make_training_env(self.protocol, workspace_guard=self.workspace_guard,
+                                 path_end_truncates=self.path_end_truncates)
+
+    def eval_env(self) -> gym.Env:
+        """The training env as evaluations see it: never guarded, so a policy's scores count
+        every workspace failure it would have in the benchmark."""
         return make_training_env(self.protocol)
 
     def as_dict(self) -> dict[str, Any]:
@@ -425,6 +530,10 @@ class TrainingOptions:
             args += ["--ent-coef", self.ent_coef]
         if self.smooth_xy:
             args.append("--smooth-xy")
+        if self.workspace_guard:
+            args.append("--workspace-guard")
+        if self.path_end_truncates:
+            args.append("--path-end-truncates")
         return args
 
     @property

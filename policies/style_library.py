@@ -111,6 +111,8 @@ class StyleRewardWrapper(gym.Wrapper):
             shaped = -self.progress_penalty
         else:
             shaped = -self.scale * math.log(error + self.log_eps)
+            # A training wrapper's penalty (the workspace guard's clipped command).
+            shaped -= float(info.get("training_penalty", 0.0))
             if self.smoothness > 0:
                 act = np.asarray(action, dtype=float).reshape(-1)
                 previous = np.zeros_like(act) if self._last_action is None else self._last_action
@@ -120,11 +122,13 @@ class StyleRewardWrapper(gym.Wrapper):
         return obs, shaped, terminated, truncated, info
 
 
-def _library_env(style: Style, options: TrainingOptions | None = None) -> gym.Env:
+def _library_env(style: Style, options: TrainingOptions | None = None,
+                 evaluation: bool = False) -> gym.Env:
     if options is None:  # what the open-protocol library was trained with
         return StyleRewardWrapper(make_training_env("open"), style)
-    return StyleRewardWrapper(options.env(), style, progress=options.progress(),
-                              smoothness=options.smoothness, smooth_axes=options.smooth_axes)
+    return StyleRewardWrapper(options.eval_env() if evaluation else options.env(), style,
+                              progress=options.progress(), smoothness=options.smoothness,
+                              smooth_axes=options.smooth_axes)
 
 
 def _style_error(info: Any) -> dict[str, Any]:
@@ -139,7 +143,7 @@ def evaluate_library_policy(
     ``warmup_steps``) and the share of steps within 0.5 mm and 2 deg of the style after
     ``hold_after_steps`` (20: the first second), on generated shapes; ``act`` maps a scaled
     observation to an action."""
-    env = _library_env(style, options)
+    env = _library_env(style, options, evaluation=True)  # never guarded
     controller = PolicyController(act)
     completed, errors = 0, []
     press_err: list[float] = []

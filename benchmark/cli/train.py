@@ -57,6 +57,15 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     p.add_argument("--smooth-xy", action=argparse.BooleanOptionalAction, default=False,
                    help="--protocol open: the penalty covers the x-y axes too (the brush's "
                         "across-path chatter); default off")
+    p.add_argument("--workspace-guard", action=argparse.BooleanOptionalAction, default=False,
+                   help="train behind a guard that clips a command past the workspace limits "
+                        "and penalises it, instead of ending the episode (the shipped paper "
+                        "policies use it; evaluation is never guarded); default off")
+    p.add_argument("--path-end-truncates", action=argparse.BooleanOptionalAction,
+                   default=False,
+                   help="--protocol paper: the path's end truncates a training episode (a "
+                        "time limit SAC bootstraps through) instead of terminating it; the "
+                        "shipped paper policies use it; default off")
     p.add_argument("--ent-coef", default=None, metavar="SPEC",
                    help="SAC entropy coefficient, SB3 syntax (auto_0.05: tuned from 0.05; "
                         "default: SB3's auto, from 1.0)")
@@ -74,6 +83,8 @@ def _options(args: argparse.Namespace) -> object:
         press_anchor=getattr(args, "press_anchor", True),
         ent_coef=args.ent_coef,
         smooth_xy=args.smooth_xy,
+        workspace_guard=args.workspace_guard,
+        path_end_truncates=args.path_end_truncates,
     )
 
 

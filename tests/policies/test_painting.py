@@ -286,7 +286,7 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
 
     runs = {"a": ["--anchor-weight", "0.5", "--soft-clip", "--press-anchor",
                   "--progress-threshold", "0.001", "--smoothness", "0.7",
-                  "--ent-coef", "auto_0.1"],
+                  "--ent-coef", "auto_0.1", "--workspace-guard"],
             "b": ["--anchor-weight", "0", "--no-soft-clip", "--no-press-anchor"],
             "c": ["--protocol", "open", "--smoothness", "0.5", "--smooth-xy"]}
     for name, switches in runs.items():
@@ -312,6 +312,7 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
     assert c["extra"]["protocol"] == "open" and opts_c["smooth_xy"] is True
     assert opts_c["smooth_axes"] == [0, 1, 2, 3] and opts_a["smooth_axes"] == [0, 1]
     assert opts_a["smooth_xy"] is False
+    assert opts_a["workspace_guard"] is True and opts_b["workspace_guard"] is False
     for data, switches in zip((a, b, c), runs.values()):
         assert all(word in data["training"]["command"] for word in switches)
 
@@ -333,3 +334,64 @@ def test_smooth_xy_puts_the_x_y_axes_under_the_action_rate_penalty() -> None:
     assert "--smooth-xy" in options.cli_args()
     with pytest.raises(ValueError, match="smooth_xy"):
         TrainingOptions(smooth_xy=True)  # paper: the env moves x-y
+
+
+@pytest.mark.parametrize("protocol", ["paper", "open"])
+def test_workspace_guard_turns_a_workspace_failure_into_a_penalised_clipped_step(
+        protocol: str) -> None:
+    # Driving the brush straight down ends an unguarded training episode on the press limit;
+    # behind the guard the tip stops just inside the limit, every clipped step reports the
+    # penalty, and no step fails.
+    from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
+    from acord_bench.policies.painting_task import GUARD_PENALTY, TrainingOptions
+    from acord_bench.scenarios.world import HEIGHT_RANGE
+
+    for guard in (False, True):
+        options = TrainingOptions(protocol=protocol, workspace_guard=guard)
+        env = BehaviorParameterWrapper(options.env(), options.features(), options.progress(),
+                                       is_failure=painting_failure)
+        down = np.zeros(env.action_space.shape, dtype=np.float32)
+        down[-2] = -1.0  # full speed down: the height rate is the second-last entry
+        try:
+            env.reset(seed=0)
+            infos = []
+            for _ in range(40):
+                *_, terminated, truncated, info = env.step(down)
+                infos.append(info)
+                if terminated or truncated:
+                    break
+        finally:
+            env.close()
+        failures = [i["failure"] for i in infos if i["failure"] is not None]
+        if not guard:
+            assert failures == ["workspace"]
+            continue
+        assert failures == [] and len(infos) == 40
+        assert -infos[-1]["press"] > HEIGHT_RANGE[0]  # held inside the limit
+        penalties = [i[INFO_KEY]["penalty"] for i in infos]
+        assert penalties[0] == 0.0 and penalties[-1] == GUARD_PENALTY
+
+
+def test_path_end_truncates_makes_the_paper_paths_end_a_time_limit() -> None:
+    # Under paper the env decides when the path ends: with the switch the end truncates (SAC
+    # bootstraps through it) instead of terminating; failures still terminate; under open,
+    # where the controller decides, the switch is refused.
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    ends = {}
+    for flag in (False, True):
+        env = TrainingOptions(protocol="paper", path_end_truncates=flag).env()
+        try:
+            env.reset(seed=0)
+            for _ in range(1000):
+                *_, terminated, truncated, info = env.step(np.zeros(2, dtype=np.float32))
+                if terminated or truncated:
+                    break
+        finally:
+            env.close()
+        assert info["failure"] is None and info["progress"] > 0.99
+        ends[flag] = (terminated, truncated)
+    assert ends == {False: (True, False), True: (False, True)}
+    assert "--path-end-truncates" in TrainingOptions(path_end_truncates=True).cli_args()
+    with pytest.raises(ValueError, match="path_end_truncates"):
+        TrainingOptions(protocol="open", path_end_truncates=True)
