@@ -6,9 +6,8 @@ Per protocol a set: ``library-paper-<style>`` for ``paper`` (press and pitch onl
 moves x-y) and ``library-<style>`` for ``open``; each reset picks the set from
 ``task.controls_xy``. Where no ``library-paper-<style>`` ships, ``paper`` uses the ``open``
 policy of that style (its x-y output is ignored there); ``policy_protocol`` and the
-``paper_policy`` diagnostic say which served. (The first paper-protocol library runs, 15-20k
-steps, held their styles less well than the open policies do under ``paper``, so none ships
-yet: ``results/acord/notes.md``.)
+``paper_policy`` diagnostic say which served (all six ``library-paper-<style>`` ship:
+``results/acord/notes.md`` says how they were trained).
 """
 
 from __future__ import annotations

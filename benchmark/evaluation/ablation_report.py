@@ -71,7 +71,9 @@ def _switches(row: dict[str, Any]) -> str:
         return "not recorded in the manifest"
     return (f"anchor {_f(row['anchor_weight'], 'g')}, soft clip "
             f"{'on' if row['soft_clip'] else 'off'}, smoothness {_f(row['smoothness'], 'g')}"
-            + (" (x-y too)" if row.get("smooth_xy") else ""))
+            + (" (x-y too)" if row.get("smooth_xy") else "")
+            + (", workspace guard" if row.get("workspace_guard") else "")
+            + (", path end = time limit" if row.get("path_end_truncates") else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,
