@@ -23,6 +23,7 @@ from acord_bench.policies.serving import (
     library_policy_name,
     load_painting_policy,
     policy_fingerprint,
+    policy_observation_entries,
     policy_observation_scale,
     policy_paths,
     shipped_policy_path,
@@ -51,13 +52,15 @@ class StyleLibraryController(Controller):
         super().__init__()
         self.styles: tuple[Style, ...] = load_styles().presets
         # By protocol: controls_xy True (open) / False (paper).
-        self._sets: dict[bool, tuple[list[DeterministicActor], list[np.ndarray]]] = {}
+        self._sets: dict[bool, tuple[list[DeterministicActor], list[np.ndarray],
+                                     list[np.ndarray | None]]] = {}
         #: Per protocol, which policy set serves it ("paper" or, where no paper-protocol
         #: policy of a style ships, "open": its x-y output is then ignored by the env).
         self.policy_protocol: dict[bool, list[str]] = {}
         for controls_xy, protocol in ((True, "open"), (False, "paper")):
             policies: list[DeterministicActor] = []
             scales: list[np.ndarray] = []
+            inputs: list[np.ndarray | None] = []  # observation entries a policy sees
             served: list[str] = []
             for style in self.styles:
                 name = library_policy_name(style.name, protocol)
@@ -72,11 +75,18 @@ class StyleLibraryController(Controller):
                     raise CheckpointError(f"library policy for {style.name!r} says it was "
                                           f"trained for {trained_for!r}")
                 policies.append(actor)
-                scales.append(policy_observation_scale(actor, actor.obs_dim))
-            self._sets[controls_xy] = (policies, scales)
+                scale = _manifest_scale(actor)
+                entries = policy_observation_entries(actor, scale.shape[0])
+                width = scale.shape[0] if entries is None else entries.shape[0]
+                if width != actor.obs_dim:
+                    raise CheckpointError(f"library policy {name!r} takes {actor.obs_dim} "
+                                          f"inputs, its manifest names {width}")
+                scales.append(policy_observation_scale(actor, scale.shape[0]))
+                inputs.append(entries)
+            self._sets[controls_xy] = (policies, scales, inputs)
             self.policy_protocol[controls_xy] = served
         self.controls_xy = True
-        self.policies, self.scales = self._sets[True]
+        self.policies, self.scales, self.inputs = self._sets[True]
         self.choice: int | None = None
 
     @classmethod
@@ -98,7 +108,7 @@ class StyleLibraryController(Controller):
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
         self.controls_xy = bool(task.controls_xy)
-        self.policies, self.scales = self._sets[self.controls_xy]
+        self.policies, self.scales, self.inputs = self._sets[self.controls_xy]
         if choice is None:
             raise AcordBenchError("the style library needs a menu choice: reset(..., choice=i)")
         if not 0 <= int(choice) < len(self.policies):
@@ -111,7 +121,12 @@ class StyleLibraryController(Controller):
         if self.choice is None:
             raise AcordBenchError("reset(..., choice=i) before act()")
         base = np.asarray(obs, dtype=np.float32).reshape(-1)
-        action = self.policies[self.choice].act(base * self.scales[self.choice])
+        scale, entries = self.scales[self.choice], self.inputs[self.choice]
+        if base.shape != scale.shape:
+            raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
+                             f"{scale.shape[0]}")
+        scaled = base * scale
+        action = self.policies[self.choice].act(scaled if entries is None else scaled[entries])
         action = _four_axes(np.clip(action, -1.0, 1.0))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
@@ -123,6 +138,16 @@ class StyleLibraryController(Controller):
         return {"choice": float(self.choice),
                 "paper_policy": float(self.policy_protocol[self.controls_xy][self.choice]
                                       == "paper")}
+
+
+def _manifest_scale(actor: DeterministicActor) -> np.ndarray:
+    """The observation scale a painting policy's manifest records (its length is the size of
+    the painting observation it was trained on)."""
+    scale = actor.manifest.get("extra", {}).get("observation_scale")
+    if not isinstance(scale, list) or not scale:
+        raise CheckpointError("policy manifest lacks an observation_scale: it was not written "
+                              "by acord-bench's painting training")
+    return np.asarray(scale, dtype=np.float32)
 
 
 def _exists(stem: Path | None, name: str) -> bool:

@@ -76,15 +76,18 @@ __all__ = [
     "PAPER_MIN_PRESS",
     "PRESS_ANCHOR_LOW",
     "GUARD_PENALTY",
+    "OBSERVATIONS",
     "PathEndIsTimeLimit",
     "RandomStart",
     "ScaledObservation",
+    "SelectObservation",
     "StyleActions",
     "TrainingOptions",
     "WorkspaceGuard",
     "copy_policy",
     "make_painting_env",
     "make_training_env",
+    "observation_entries",
     "painting_failure",
     "painting_features",
     "painting_pitch",
@@ -259,16 +262,57 @@ class PathEndIsTimeLimit(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+#: The observations a training run can give its policy: ``full`` (every entry of the
+#: painting observation) or ``style`` (tip height and pitch, the state of the two integrators
+#: a ``paper``-protocol style policy drives; the rest moves with the env's x-y path).
+OBSERVATIONS = ("full", "style")
+
+
+def observation_entries(observation: str) -> list[int] | None:
+    """Indices of the painting observation a policy of this ``observation`` sees (``None``:
+    all of them). A shipped policy records them as ``extra["observation_entries"]``."""
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+    if observation == "full":
+        return None
+    layout = observation_layout(LOOKAHEAD)
+    return [layout["tip_position"].start + 2, layout["pitch"].start]
+
+
+class SelectObservation(gym.ObservationWrapper):
+    """Keeps the observation entries ``entries`` (of the already scaled observation).
+
+    Why ``style`` under ``paper``: with the whole observation a library policy reacted to the
+    x-y motion it does not command (the path's start, its corners) and held heavy-tilted on
+    54 % of the steps after 10k training steps; with tip height and pitch alone, 100 %
+    (``results/acord/notes.md``).
+    """
+
+    def __init__(self, env: gym.Env, entries: Sequence[int]) -> None:
+        super().__init__(env)
+        self.entries = np.asarray(list(entries), dtype=np.intp)
+        box = env.observation_space
+        self.observation_space = spaces.Box(box.low[self.entries], box.high[self.entries],
+                                            dtype=np.float32)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return np.asarray(observation, dtype=np.float32)[self.entries]
+
+
 def make_training_env(protocol: str = "open", workspace_guard: bool = False,
-                      path_end_truncates: bool = False) -> gym.Env:
+                      path_end_truncates: bool = False, observation: str = "full") -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
     the style axes only, :class:`StyleActions`; ``open``: the policy moves x-y too);
     ``workspace_guard``: :class:`WorkspaceGuard` (clip and penalise instead of failing);
-    ``path_end_truncates`` (``paper`` only): :class:`PathEndIsTimeLimit`."""
+    ``path_end_truncates`` (``paper`` only): :class:`PathEndIsTimeLimit`; ``observation``:
+    what the policy sees (:data:`OBSERVATIONS`, :class:`SelectObservation`)."""
     spec = load_protocol(protocol)
     env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **spec.env_kwargs())
+    entries = observation_entries(observation)
+    if entries is not None:
+        env = SelectObservation(env, entries)
     if path_end_truncates:
         if spec.xy != "reference":
             raise ValueError(f"path_end_truncates needs a protocol whose env moves x-y, not "
@@ -452,6 +496,8 @@ class TrainingOptions:
         left a 20k-step library policy still exploring widely).
     :param path_end_truncates: Under ``paper``, the path's end truncates training episodes
         (:class:`PathEndIsTimeLimit`; SAC bootstraps through it) instead of terminating them.
+    :param observation: What the policy sees (:data:`OBSERVATIONS`): ``full`` or, under
+        ``paper``, ``style`` (tip height and pitch; the style library only).
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -467,9 +513,14 @@ class TrainingOptions:
     smooth_xy: bool = False
     workspace_guard: bool = False
     path_end_truncates: bool = False
+    observation: str = "full"
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
+        observation_entries(self.observation)  # unknown names fail here
+        if self.observation != "full" and self.controls_xy:
+            raise ValueError(f"observation {self.observation!r} leaves out the waypoints: it "
+                             f"needs a protocol whose env moves x-y, not {self.protocol!r}")
         if self.path_end_truncates and self.controls_xy:
             raise ValueError(f"path_end_truncates needs a protocol whose env moves x-y, not "
                              f"{self.protocol!r}")
@@ -500,12 +551,13 @@ class TrainingOptions:
 
     def env(self) -> gym.Env:
         return make_training_env(self.protocol, workspace_guard=self.workspace_guard,
-                                 path_end_truncates=self.path_end_truncates)
+                                 path_end_truncates=self.path_end_truncates,
+                                 observation=self.observation)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded, so a policy's scores count
         every workspace failure it would have in the benchmark."""
-        return make_training_env(self.protocol)
+        return make_training_env(self.protocol, observation=self.observation)
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
@@ -534,6 +586,8 @@ class TrainingOptions:
             args.append("--workspace-guard")
         if self.path_end_truncates:
             args.append("--path-end-truncates")
+        if self.observation != "full":
+            args += ["--observation", self.observation]
         return args
 
     @property
@@ -575,6 +629,10 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
     if options is not None:
         extra["protocol"] = options.protocol
         extra["training_options"] = options.as_dict()
+        entries = observation_entries(options.observation)
+        if entries is not None:
+            # The controllers feed the policy these entries of the scaled observation.
+            extra["observation_entries"] = entries
     return extra
 
 

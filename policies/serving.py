@@ -55,6 +55,7 @@ __all__ = [
     "load_policy",
     "load_tensors",
     "observation_scale",
+    "policy_observation_entries",
     "policy_observation_scale",
     "policy_paths",
     "read_manifest",
@@ -220,6 +221,23 @@ def policy_observation_scale(actor: DeterministicActor, base_dim: int) -> np.nda
             "written by acord-bench's painting training"
         )
     return np.asarray(scale, dtype=np.float32)
+
+
+def policy_observation_entries(actor: DeterministicActor, base_dim: int) -> np.ndarray | None:
+    """The entries of the (scaled) painting observation a shipped policy sees, from its
+    manifest's ``extra["observation_entries"]``; ``None``: all ``base_dim`` of them."""
+    entries = actor.manifest.get("extra", {}).get("observation_entries")
+    if entries is None:
+        return None
+    try:
+        index = np.asarray([int(i) for i in entries], dtype=np.intp)
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(f"policy manifest's observation_entries {entries!r} are not "
+                              "integers") from error
+    if index.size == 0 or index.min() < 0 or index.max() >= base_dim:
+        raise CheckpointError(f"policy manifest's observation_entries {entries!r} do not fit "
+                              f"an observation of {base_dim} entries")
+    return index
 
 
 def policy_fingerprint(path: str | Path | None, default_name: str) -> str:

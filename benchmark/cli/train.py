@@ -66,6 +66,11 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                    help="--protocol paper: the path's end truncates a training episode (a "
                         "time limit SAC bootstraps through) instead of terminating it; the "
                         "shipped paper policies use it; default off")
+    if not acord:
+        p.add_argument("--observation", choices=("full", "style"), default="full",
+                       help="what the policy sees: full (default) or, under --protocol paper, "
+                            "style (tip height and pitch only; recorded in the manifest, the "
+                            "controller feeds the same entries)")
     p.add_argument("--ent-coef", default=None, metavar="SPEC",
                    help="SAC entropy coefficient, SB3 syntax (auto_0.05: tuned from 0.05; "
                         "default: SB3's auto, from 1.0)")
@@ -85,6 +90,7 @@ def _options(args: argparse.Namespace) -> object:
         smooth_xy=args.smooth_xy,
         workspace_guard=args.workspace_guard,
         path_end_truncates=args.path_end_truncates,
+        observation=getattr(args, "observation", "full"),
     )
 
 
