@@ -132,3 +132,42 @@ def test_each_protocol_gets_its_own_shipped_policies() -> None:
                 assert np.all(a[:2] == 0) and np.all(b[:2] == 0)
         finally:
             env.close()
+
+
+def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names(
+        tmp_path: Path, tiny_sac: dict, one_torch_thread: None) -> None:
+    # A paper-protocol policy trained on tip height and pitch alone: the controller must give
+    # it exactly those entries of the scaled observation, and a manifest whose entries do not
+    # fit is a checkpoint error.
+    import json
+
+    from acord_bench.policies.painting_task import TrainingOptions
+    from acord_bench.policies.serving import load_policy, observation_scale
+    from acord_bench.policies.style_library import train_library_policy
+
+    options = TrainingOptions(protocol="paper", observation="style")
+    trained = _copy_trained(tmp_path)
+    manifest = train_library_policy("light-upright", 200, out_dir=tmp_path / "run",
+                                    progress_bar=False, eval_episodes=1, sac_kwargs=tiny_sac,
+                                    options=options, ship_to=trained, force=True)
+    data = json.loads(manifest.read_text())
+    assert data["extra"]["observation_entries"] == [2, 3]
+    actor = load_policy(manifest)
+    assert actor.obs_dim == 2
+    library = StyleLibraryController(policy_dir=trained)
+    env = PaintingEnv("heart", paint=False, reference_speed=0.04)
+    try:
+        obs, _ = env.reset(seed=0)
+        library.reset(TaskInfo.from_env(env), seed=0, choice=0)
+        assert library.policy_protocol[False][0] == "paper"
+        expected = actor.act((obs * observation_scale())[[2, 3]].astype(np.float32))
+        action = library.act(obs, None)
+        assert np.allclose(action[2:], np.clip(expected, -1, 1)) and np.all(action[:2] == 0)
+    finally:
+        env.close()
+    data["extra"]["observation_entries"] = [2, 99]
+    manifest.write_text(json.dumps(data))
+    with pytest.raises(CheckpointError, match="observation_entries"):
+        StyleLibraryController(policy_dir=trained)
+    with pytest.raises(ValueError, match="waypoints"):
+        TrainingOptions(protocol="open", observation="style")
