@@ -75,13 +75,13 @@ class StyleLibraryController(Controller):
                     raise CheckpointError(f"library policy for {style.name!r} says it was "
                                           f"trained for {trained_for!r}")
                 policies.append(actor)
-                scale = _manifest_scale(actor)
+                scale = policy_observation_scale(actor)
                 entries = policy_observation_entries(actor, scale.shape[0])
                 width = scale.shape[0] if entries is None else entries.shape[0]
                 if width != actor.obs_dim:
                     raise CheckpointError(f"library policy {name!r} takes {actor.obs_dim} "
                                           f"inputs, its manifest names {width}")
-                scales.append(policy_observation_scale(actor, scale.shape[0]))
+                scales.append(scale)
                 inputs.append(entries)
             self._sets[controls_xy] = (policies, scales, inputs)
             self.policy_protocol[controls_xy] = served
@@ -138,16 +138,6 @@ class StyleLibraryController(Controller):
         return {"choice": float(self.choice),
                 "paper_policy": float(self.policy_protocol[self.controls_xy][self.choice]
                                       == "paper")}
-
-
-def _manifest_scale(actor: DeterministicActor) -> np.ndarray:
-    """The observation scale a painting policy's manifest records (its length is the size of
-    the painting observation it was trained on)."""
-    scale = actor.manifest.get("extra", {}).get("observation_scale")
-    if not isinstance(scale, list) or not scale:
-        raise CheckpointError("policy manifest lacks an observation_scale: it was not written "
-                              "by acord-bench's painting training")
-    return np.asarray(scale, dtype=np.float32)
 
 
 def _exists(stem: Path | None, name: str) -> bool:

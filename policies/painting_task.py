@@ -214,26 +214,21 @@ class WorkspaceGuard(gym.Wrapper):
         base = env.unwrapped
         self.controls_xy, self.penalty = bool(controls_xy), float(penalty)
         self._step = base.action_scale.as_array() * base.control_dt
-        self._height = (HEIGHT_RANGE[0] + GUARD_MARGIN["height_m"],
-                        HEIGHT_RANGE[1] - GUARD_MARGIN["height_m"])
-        self._pitch = MAX_ABS_PITCH - GUARD_MARGIN["pitch_rad"]
-
-    def _limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per axis, the tip's (x, y, height, pitch) range the guard keeps it in."""
-        world = self.env.unwrapped.world
-        (cx, cy), (sx, sy) = world.paper_center, world.paper_size
+        pitch = MAX_ABS_PITCH - GUARD_MARGIN["pitch_rad"]
+        # Per axis, the tip's (x, y, height, pitch) range the guard keeps it in.
+        (cx, cy), (sx, sy) = base.world.paper_center, base.world.paper_size
         hx, hy = 0.5 * sx - GUARD_MARGIN["xy_m"], 0.5 * sy - GUARD_MARGIN["xy_m"]
-        low = np.array([cx - hx, cy - hy, self._height[0], -self._pitch])
-        high = np.array([cx + hx, cy + hy, self._height[1], self._pitch])
-        return low, high
+        self._low = np.array([cx - hx, cy - hy, HEIGHT_RANGE[0] + GUARD_MARGIN["height_m"],
+                              -pitch])
+        self._high = np.array([cx + hx, cy + hy, HEIGHT_RANGE[1] - GUARD_MARGIN["height_m"],
+                               pitch])
 
     def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
         a = np.clip(np.asarray(action, dtype=float).reshape(4), -1.0, 1.0)
         tip = self.env.unwrapped.world.tip_state()
         now = np.array([tip.position[0], tip.position[1], tip.position[2], tip.pitch])
-        low, high = self._limits()
         # The action (in [-1, 1]) that would land the tip on each limit this step.
-        lo, hi = (low - now) / self._step, (high - now) / self._step
+        lo, hi = (self._low - now) / self._step, (self._high - now) / self._step
         guarded = np.clip(a, np.minimum(lo, 0.0), np.maximum(hi, 0.0))
         axes = slice(0, 4) if self.controls_xy else slice(2, 4)  # paper: the env moves x-y
         clipped = bool(np.any(guarded[axes] != a[axes]))

@@ -211,13 +211,18 @@ def __getattr__(name: str) -> Any:
 # -- painting policies, as the controllers load them ----------------------------------------
 
 
-def policy_observation_scale(actor: DeterministicActor, base_dim: int) -> np.ndarray:
-    """The observation scale a shipped painting policy was trained with (from its manifest)."""
+def policy_observation_scale(actor: DeterministicActor, base_dim: int | None = None
+                             ) -> np.ndarray:
+    """The observation scale a shipped painting policy was trained with (from its manifest),
+    of ``base_dim`` entries (``None``: of any length; its length is then the size of the
+    painting observation the policy was trained on)."""
     extra = actor.manifest.get("extra", {})
     scale = extra.get("observation_scale")
-    if scale is None or len(scale) != base_dim:
+    if not isinstance(scale, list) or not scale or (base_dim is not None
+                                                     and len(scale) != base_dim):
+        size = "" if base_dim is None else f" of {base_dim} entries"
         raise CheckpointError(
-            f"policy manifest lacks an observation_scale of {base_dim} entries: it was not "
+            f"policy manifest lacks an observation_scale{size}: it was not "
             "written by acord-bench's painting training"
         )
     return np.asarray(scale, dtype=np.float32)
