@@ -22,10 +22,13 @@ from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import (
     library_policy_name,
     load_painting_policy,
+    low_pass,
+    policy_action_filter,
     policy_fingerprint,
     policy_observation_entries,
     policy_observation_scale,
     policy_paths,
+    previous_action,
     shipped_policy_path,
 )
 
@@ -53,7 +56,7 @@ class StyleLibraryController(Controller):
         self.styles: tuple[Style, ...] = load_styles().presets
         # By protocol: controls_xy True (open) / False (paper).
         self._sets: dict[bool, tuple[list[DeterministicActor], list[np.ndarray],
-                                     list[np.ndarray | None]]] = {}
+                                     list[np.ndarray | None], list[float]]] = {}
         #: Per protocol, which policy set serves it ("paper" or, where no paper-protocol
         #: policy of a style ships, "open": its x-y output is then ignored by the env).
         self.policy_protocol: dict[bool, list[str]] = {}
@@ -61,6 +64,7 @@ class StyleLibraryController(Controller):
             policies: list[DeterministicActor] = []
             scales: list[np.ndarray] = []
             inputs: list[np.ndarray | None] = []  # observation entries a policy sees
+            filters: list[float] = []  # each policy's action-filter beta (0: none)
             served: list[str] = []
             for style in self.styles:
                 name = library_policy_name(style.name, protocol)
@@ -83,10 +87,11 @@ class StyleLibraryController(Controller):
                                           f"inputs, its manifest names {width}")
                 scales.append(scale)
                 inputs.append(entries)
-            self._sets[controls_xy] = (policies, scales, inputs)
+                filters.append(policy_action_filter(actor))
+            self._sets[controls_xy] = (policies, scales, inputs, filters)
             self.policy_protocol[controls_xy] = served
         self.controls_xy = True
-        self.policies, self.scales, self.inputs = self._sets[True]
+        self.policies, self.scales, self.inputs, self.filters = self._sets[True]
         self.choice: int | None = None
 
     @classmethod
@@ -108,7 +113,7 @@ class StyleLibraryController(Controller):
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
         self.controls_xy = bool(task.controls_xy)
-        self.policies, self.scales, self.inputs = self._sets[self.controls_xy]
+        self.policies, self.scales, self.inputs, self.filters = self._sets[self.controls_xy]
         if choice is None:
             raise AcordBenchError("the style library needs a menu choice: reset(..., choice=i)")
         if not 0 <= int(choice) < len(self.policies):
@@ -128,6 +133,7 @@ class StyleLibraryController(Controller):
         scaled = base * scale
         action = self.policies[self.choice].act(scaled if entries is None else scaled[entries])
         action = _four_axes(np.clip(action, -1.0, 1.0))
+        action = low_pass(action, previous_action(base), self.filters[self.choice])
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action

@@ -82,6 +82,7 @@ _DEFAULT_DISCRIMINATOR_KWARGS: dict[str, Any] = {
     "learning_rate": 1e-4,
     "range_eps": 1e-2,
     "anchor_weight": 0.0,
+    "min_slope": 0.0,
     "update_every": 250,
     "gradient_steps": 1,
     "batch_size": 256,
@@ -163,7 +164,9 @@ class Acord:
         ``progress_penalty``, ``discriminator_scale``, ``log_eps``).
     :param sac_kwargs: Overrides of :data:`DEFAULT_SAC_KWARGS`, passed to SB3's ``SAC``.
     :param discriminator_kwargs: ``hidden_sizes`` (64, 64), ``learning_rate`` 1e-4,
-        ``range_eps`` 1e-2, ``update_every`` 250 env steps, ``gradient_steps`` 1 per update,
+        ``range_eps`` 1e-2, ``anchor_weight`` 0, ``min_slope`` 0 (see
+        :class:`~acord_bench.policies.discriminator.DiscriminatorSet`), ``update_every``
+        250 env steps, ``gradient_steps`` 1 per update,
         ``batch_size`` 256, ``learning_starts`` (default: SAC's).
     :param eval_kwargs: ``eval_freq`` 10_000 env steps (0: never), ``levels`` 5,
         ``rollout_steps`` 200, ``warmup_steps`` 50, ``episodes`` 1, ``base_k`` 0.5, ``seed``.
@@ -233,6 +236,7 @@ class Acord:
             learning_rate=disc["learning_rate"],
             range_eps=disc["range_eps"],
             anchor_weight=disc["anchor_weight"],
+            min_slope=disc["min_slope"],
             seed=seed,
             device=device,
         )

@@ -21,12 +21,22 @@ from torch import nn
 from torch.nn import functional as F
 
 __all__ = [
+    "SLOPE_INTERVALS",
+    "SLOPE_WEIGHT",
     "DiscriminatorSet",
     "DiscriminatorStats",
     "FeatureDiscriminator",
     "MonotoneMLP",
     "acord_discriminator_loss",
 ]
+
+
+#: Equal intervals of a feature's declared range over which the ``min_slope`` floor holds.
+SLOPE_INTERVALS = 10
+#: Weight of the slope-floor term. On a compressed map Eq. 1's range term pulls the other way
+#: (steepening W over the states visited spreads it over the batch); at weight 1 the range
+#: term won and W stayed flat at the ends, at 10 the floor holds (tests/policies/test_acord.py).
+SLOPE_WEIGHT = 10.0
 
 
 def _inverse_softplus(y: torch.Tensor) -> torch.Tensor:
@@ -168,6 +178,15 @@ class DiscriminatorSet(nn.Module):
         -1). Eq. 1 alone fixes neither where the map sits nor how far it spreads, so a policy
         can push a feature far past its physical range (a brush held above the paper for half
         the slider); 0 (the default) is the paper's Eq. 1 unchanged.
+    :param min_slope: Floor on each map's rise across its declared range, as a share of the
+        straight line's: over every one of :data:`SLOPE_INTERVALS` equal intervals of
+        [low, high], W must rise by at least ``min_slope / SLOPE_INTERVALS`` (in the declared
+        direction), else the term ``mean relu(1 - rise / floor)^2`` (1 per flat interval) is
+        added with weight :data:`SLOPE_WEIGHT`. Why: with only the ends anchored, a steep
+        sigmoid meets Eq. 1 and the anchors while it is flat near both ends (W = 0.01 at
+        2.4 mm of a 0.5-10 mm axis), so k = 0 is already matched at 2.4 mm and a quarter of
+        the axis is never used. 0 (the default): off; 1 would force the
+        straight line between the anchors.
     :param init_gain: Initial weight scale, see :class:`MonotoneMLP`.
     :param seed: Seed for the initial weights; ``None`` uses torch's global generator.
     :param device: Torch device.
@@ -181,6 +200,7 @@ class DiscriminatorSet(nn.Module):
         learning_rate: float = 1e-4,
         range_eps: float = 1e-2,
         anchor_weight: float = 0.0,
+        min_slope: float = 0.0,
         init_gain: float = 2.0,
         seed: int | None = None,
         device: torch.device | str = "cpu",
@@ -197,6 +217,15 @@ class DiscriminatorSet(nn.Module):
         self.learning_rate = float(learning_rate)
         self.range_eps = float(range_eps)
         self.anchor_weight = float(anchor_weight)
+        if not 0.0 <= min_slope <= 1.0:
+            raise ValueError(f"min_slope must be in [0, 1], got {min_slope}")
+        self.min_slope = float(min_slope)
+        # Per feature, the grid the slope floor is checked on, ordered so that W should rise
+        # along it (reversed for direction -1).
+        grid = torch.linspace(0.0, 1.0, SLOPE_INTERVALS + 1)
+        self._slope_x = torch.stack(
+            [lo + (hi - lo) * (grid if d > 0 else grid.flip(0))
+             for (lo, hi), d in zip(ranges, directions, strict=True)], dim=-1).float()
         # Per feature: the inputs (low, high) and the outputs W should give there.
         self._anchor_x = torch.tensor([[lo for lo, _ in ranges], [hi for _, hi in ranges]],
                                       dtype=torch.float32)
@@ -240,6 +269,8 @@ class DiscriminatorSet(nn.Module):
                 at_ends = self(self._anchor_x.to(self.device))
                 total = total + self.anchor_weight * (
                     (at_ends - self._anchor_w.to(self.device)) ** 2).sum()
+            if self.min_slope > 0:
+                total = total + self.slope_penalty()
             self.optimizer.zero_grad(set_to_none=True)
             total.backward()
             self.optimizer.step()
@@ -250,6 +281,14 @@ class DiscriminatorSet(nn.Module):
             mse=tuple(means[1].tolist()),
             spread=tuple(means[2].tolist()),
         )
+
+    def slope_penalty(self) -> torch.Tensor:
+        """The ``min_slope`` term (with its weight), summed over features; 0 where every
+        interval rises enough."""
+        values = self(self._slope_x.to(self.device))  # (intervals + 1, m)
+        rise = values[1:] - values[:-1]
+        floor = self.min_slope / SLOPE_INTERVALS
+        return SLOPE_WEIGHT * (F.relu(1.0 - rise / floor) ** 2).mean(dim=0).sum()
 
     def training_state(self) -> dict[str, Any]:
         """Weights and optimiser state: only tensors and numbers (loadable with weights_only)."""

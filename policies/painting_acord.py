@@ -72,13 +72,14 @@ def make_painting_acord(
 ) -> Acord:
     """An :class:`Acord` on generated painting shapes with the defaults above (overridable);
     ``options`` (default: :class:`TrainingOptions`, the ``paper`` protocol) sets the protocol,
-    the anchor weight, the soft clip, the progress threshold and the smoothness penalty."""
+    the anchor weight, the slope floor, the soft clip, the progress threshold and the
+    smoothness penalty."""
     options = TrainingOptions() if options is None else options
     if options.observation != "full":
         raise ValueError(f"observation {options.observation!r} is for the style library; the "
                          "ACORD controller feeds its policy the full observation")
     discriminator = {**PAINTING_DISCRIMINATOR_KWARGS, "anchor_weight": options.anchor_weight,
-                     **(discriminator_kwargs or {})}
+                     "min_slope": options.min_slope, **(discriminator_kwargs or {})}
     return Acord(
         options.env,
         options.features(),

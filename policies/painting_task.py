@@ -62,7 +62,12 @@ from gymnasium import spaces
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.policies.acord_reward import BehaviorFeature, ProgressFn
-from acord_bench.policies.serving import LOOKAHEAD, observation_scale, scale_observation
+from acord_bench.policies.serving import (
+    LOOKAHEAD,
+    low_pass,
+    observation_scale,
+    scale_observation,
+)
 from acord_bench.protocol import DEFAULT as DEFAULT_PROTOCOL
 from acord_bench.protocol import load_protocol
 from acord_bench.scenarios.env import RANDOM_SCENARIO, PaintingEnv, observation_layout
@@ -76,6 +81,7 @@ __all__ = [
     "PAPER_MIN_PRESS",
     "PRESS_ANCHOR_LOW",
     "GUARD_PENALTY",
+    "LowPassAction",
     "OBSERVATIONS",
     "PathEndIsTimeLimit",
     "RandomStart",
@@ -239,6 +245,30 @@ class WorkspaceGuard(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class LowPassAction(gym.ActionWrapper):
+    """A first-order low-pass filter on the 4-axis command, part of the policy:
+    ``a_sent = beta * a_previous + (1 - beta) * a_policy``, where ``a_previous`` is the
+    command the env applied last (the observation's ``previous_action``, so the filter's state
+    is in what the policy sees). The controllers apply the same filter to a policy whose
+    manifest records ``extra["action_filter"]`` (:func:`~acord_bench.policies.serving.low_pass`).
+
+    Why: an action-rate penalty alone left the open ACORD's brush zigzagging across the path
+    5.6 times a second (``results/acord-open-smooth.md``); a filter with beta = 0.8 (a time
+    constant of about 0.2 s at 20 Hz) cannot reverse a command within a step, whatever the
+    network outputs, and is what robot learning commonly puts between a policy and an arm.
+    """
+
+    def __init__(self, env: gym.Env, beta: float) -> None:
+        super().__init__(env)
+        if not 0.0 <= beta < 1.0:
+            raise ValueError(f"action filter beta must be in [0, 1), got {beta}")
+        self.beta = float(beta)
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        previous = np.asarray(self.env.unwrapped.previous_action, dtype=np.float32)
+        return low_pass(np.asarray(action, dtype=np.float32), previous, self.beta)
+
+
 class PathEndIsTimeLimit(gym.Wrapper):
     """Training under ``paper``: the end of the reference path truncates an episode rather
     than terminating it, so SAC bootstraps through it (as through any time limit).
@@ -295,16 +325,22 @@ class SelectObservation(gym.ObservationWrapper):
 
 
 def make_training_env(protocol: str = "open", workspace_guard: bool = False,
-                      path_end_truncates: bool = False, observation: str = "full") -> gym.Env:
+                      path_end_truncates: bool = False, observation: str = "full",
+                      action_filter: float = 0.0, strict_reach: bool = False) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
     the style axes only, :class:`StyleActions`; ``open``: the policy moves x-y too);
     ``workspace_guard``: :class:`WorkspaceGuard` (clip and penalise instead of failing);
     ``path_end_truncates`` (``paper`` only): :class:`PathEndIsTimeLimit`; ``observation``:
-    what the policy sees (:data:`OBSERVATIONS`, :class:`SelectObservation`)."""
+    what the policy sees (:data:`OBSERVATIONS`, :class:`SelectObservation`);
+    ``action_filter``: :class:`LowPassAction` with that beta (0: none); ``strict_reach``
+    (``open`` only): the next waypoint moves on only when the tip comes within the reach
+    tolerance, never on passing it nearby, so a policy that cuts a corner is still shown the
+    waypoint it missed."""
     spec = load_protocol(protocol)
-    env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **spec.env_kwargs())
+    env_kwargs = {**spec.env_kwargs(), **({"pass_radius_factor": 1.0} if strict_reach else {})}
+    env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **env_kwargs)
     entries = observation_entries(observation)
     if entries is not None:
         env = SelectObservation(env, entries)
@@ -315,6 +351,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
         env = PathEndIsTimeLimit(env)
     if workspace_guard:
         env = WorkspaceGuard(env, controls_xy=spec.xy == "controller")
+    if action_filter:
+        env = LowPassAction(env, action_filter)
     if spec.xy == "reference":
         env = StyleActions(env)
     return RandomStart(env)
@@ -463,6 +501,20 @@ def painting_xy_progress(
     return float(np.asarray(action, dtype=float)[:2] @ rel) / dist - threshold
 
 
+def painting_xy_paint_progress(
+    obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
+    threshold: float = MIN_PROGRESS_SPEED, min_press: float = PAPER_MIN_PRESS,
+) -> float:
+    """:func:`painting_xy_progress`, and the brush must paint (press above ``min_press``):
+    a step toward the waypoint with the brush in the air is no progress on a painting.
+
+    Why: with heading alone the open ACORD learnt to trace with the brush 6-14 mm above the
+    paper for every k (``results/acord-open-smooth.md``), which Eq. 2 never penalised."""
+    if float(info["press"]) <= min_press:
+        return -1.0
+    return painting_xy_progress(obs, action, next_obs, info, threshold)
+
+
 #: Action entries that the smoothness penalty covers: the style axes (height and pitch rate).
 STYLE_ACTION_AXES = (2, 3)
 
@@ -493,6 +545,15 @@ class TrainingOptions:
         (:class:`PathEndIsTimeLimit`; SAC bootstraps through it) instead of terminating them.
     :param observation: What the policy sees (:data:`OBSERVATIONS`): ``full`` or, under
         ``paper``, ``style`` (tip height and pitch; the style library only).
+    :param min_slope: ACORD: the discriminators' slope floor across each feature's axis
+        (``DiscriminatorSet(min_slope=...)``; 0: off, the anchors alone).
+    :param action_filter: beta of the policy's low-pass action filter
+        (:class:`LowPassAction`; 0: none). Part of the policy: the manifest records it and the
+        controllers apply it.
+    :param strict_reach: Under ``open``, training's next waypoint moves on only when reached
+        within the tolerance (not when passed nearby).
+    :param paint_progress: Under ``open``, h also needs the brush to paint
+        (:func:`painting_xy_paint_progress`).
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -509,6 +570,10 @@ class TrainingOptions:
     workspace_guard: bool = False
     path_end_truncates: bool = False
     observation: str = "full"
+    min_slope: float = 0.0
+    action_filter: float = 0.0
+    strict_reach: bool = False
+    paint_progress: bool = False
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -519,6 +584,14 @@ class TrainingOptions:
         if self.path_end_truncates and self.controls_xy:
             raise ValueError(f"path_end_truncates needs a protocol whose env moves x-y, not "
                              f"{self.protocol!r}")
+        if not 0.0 <= self.action_filter < 1.0:
+            raise ValueError(f"action_filter must be in [0, 1), got {self.action_filter}")
+        for name in ("strict_reach", "paint_progress"):
+            if getattr(self, name) and not self.controls_xy:
+                raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
+                                 f"{self.protocol!r}")
+        if not 0.0 <= self.min_slope <= 1.0:
+            raise ValueError(f"min_slope must be in [0, 1], got {self.min_slope}")
         if self.anchor_weight < 0 or self.smoothness < 0:
             raise ValueError("anchor_weight and smoothness must be >= 0")
         if self.smooth_xy and not self.controls_xy:
@@ -537,7 +610,8 @@ class TrainingOptions:
 
     def progress(self) -> ProgressFn:
         if self.controls_xy:
-            return partial(painting_xy_progress, threshold=self.threshold)
+            fn = painting_xy_paint_progress if self.paint_progress else painting_xy_progress
+            return partial(fn, threshold=self.threshold)
         return partial(painting_contact_progress, threshold=self.threshold)
 
     def features(self) -> list[BehaviorFeature]:
@@ -547,17 +621,22 @@ class TrainingOptions:
     def env(self) -> gym.Env:
         return make_training_env(self.protocol, workspace_guard=self.workspace_guard,
                                  path_end_truncates=self.path_end_truncates,
-                                 observation=self.observation)
+                                 observation=self.observation,
+                                 action_filter=self.action_filter,
+                                 strict_reach=self.strict_reach)
 
     def eval_env(self) -> gym.Env:
-        """The training env as evaluations see it: never guarded, so a policy's scores count
-        every workspace failure it would have in the benchmark."""
-        return make_training_env(self.protocol, observation=self.observation)
+        """The training env as evaluations see it: never guarded and with the benchmark's
+        waypoint rule, so a policy's scores count every workspace failure it would have in
+        the benchmark; with the policy's action filter, which is part of the policy."""
+        return make_training_env(self.protocol, observation=self.observation,
+                                 action_filter=self.action_filter)
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
                 "progress": "press - threshold (m)" if not self.controls_xy
-                else "a_xy . unit(p_i - p_brush) - threshold",
+                else "a_xy . unit(p_i - p_brush) - threshold"
+                + (", -1 while the brush does not paint" if self.paint_progress else ""),
                 "smooth_axes": list(self.smooth_axes),
                 "action": "x, y, height rate, pitch rate" if self.controls_xy
                 else "height rate, pitch rate (the env moves x-y)",
@@ -583,6 +662,14 @@ class TrainingOptions:
             args.append("--path-end-truncates")
         if self.observation != "full":
             args += ["--observation", self.observation]
+        if self.min_slope:
+            args += ["--min-slope", f"{self.min_slope:g}"]
+        if self.action_filter:
+            args += ["--action-filter", f"{self.action_filter:g}"]
+        if self.strict_reach:
+            args.append("--strict-reach")
+        if self.paint_progress:
+            args.append("--paint-progress")
         return args
 
     @property
@@ -624,6 +711,9 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
     if options is not None:
         extra["protocol"] = options.protocol
         extra["training_options"] = options.as_dict()
+        if options.action_filter:
+            # The controllers apply the same low-pass filter (serving.low_pass).
+            extra["action_filter"] = options.action_filter
         entries = observation_entries(options.observation)
         if entries is not None:
             # The controllers feed the policy these entries of the scaled observation.

@@ -54,10 +54,13 @@ __all__ = [
     "load_painting_policy",
     "load_policy",
     "load_tensors",
+    "low_pass",
+    "policy_action_filter",
     "observation_scale",
     "policy_observation_entries",
     "policy_observation_scale",
     "policy_paths",
+    "previous_action",
     "read_manifest",
     "scale_observation",
     "sha256_file",
@@ -243,6 +246,36 @@ def policy_observation_entries(actor: DeterministicActor, base_dim: int) -> np.n
         raise CheckpointError(f"policy manifest's observation_entries {entries!r} do not fit "
                               f"an observation of {base_dim} entries")
     return index
+
+
+def low_pass(action: np.ndarray, previous: np.ndarray, beta: float) -> np.ndarray:
+    """The policies' action filter: ``beta * previous + (1 - beta) * clip(action, -1, 1)``
+    (4 axes; ``previous`` is the command the env applied last)."""
+    action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+    if not beta:
+        return action
+    return (beta * np.asarray(previous, dtype=np.float32) + (1.0 - beta) * action
+            ).astype(np.float32)
+
+
+def policy_action_filter(actor: DeterministicActor) -> float:
+    """The low-pass filter's beta a painting policy was trained behind (its manifest's
+    ``extra["action_filter"]``; 0: none). The controllers apply it: it is part of the policy."""
+    beta = actor.manifest.get("extra", {}).get("action_filter", 0.0)
+    try:
+        value = float(beta)
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(f"policy manifest's action_filter {beta!r} is not a number"
+                              ) from error
+    if not 0.0 <= value < 1.0:
+        raise CheckpointError(f"policy manifest's action_filter {beta!r} is not in [0, 1)")
+    return value
+
+
+def previous_action(observation: np.ndarray) -> np.ndarray:
+    """The command the env applied last, as the painting observation reports it."""
+    return np.asarray(observation, dtype=np.float32)[observation_layout(LOOKAHEAD)
+                                                     ["previous_action"]]
 
 
 def policy_fingerprint(path: str | Path | None, default_name: str) -> str:

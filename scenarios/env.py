@@ -92,9 +92,11 @@ class PaintingEnv(gym.Env):
 
     Every episode, either way, counts a waypoint *reached* only when the tip came within the
     scenario's reach tolerance of it; success needs all of them (``info["missed_waypoints"]``
-    counts the others). ``info["progress"]`` is the fraction of the shape's length painted so
-    far; ``info["stroke_width"]``, ``info["lift"]`` and ``info["pitch"]`` are what a person
-    watching can see (:mod:`acord_bench.scenarios.perception`).
+    counts the others). The controller's next waypoint moves on when the tip reaches it, or
+    when the tip passes it within ``pass_radius_factor`` times the tolerance (1: only when
+    reached, as training with ``--strict-reach`` does). ``info["progress"]`` is the fraction
+    of the shape's length painted so far; ``info["stroke_width"]``, ``info["lift"]`` and
+    ``info["pitch"]`` are what a person watching can see (:mod:`acord_bench.scenarios.perception`).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -117,6 +119,7 @@ class PaintingEnv(gym.Env):
         world_kwargs: dict[str, Any] | None = None,
         world: PaintingWorld | None = None,
         canvas_resolution: float = 0.0005,
+        pass_radius_factor: float = 2.5,
     ) -> None:
         if world is not None and (world_kwargs or render_mode == "human"):
             raise ValueError("pass either world (an open PaintingWorld to borrow) or "
@@ -126,6 +129,8 @@ class PaintingEnv(gym.Env):
         if reference_speed is not None and not 0.0 < reference_speed <= action_scale.speed:
             raise ValueError(f"reference_speed must be in (0, {action_scale.speed}] m/s, "
                              f"got {reference_speed}")
+        if not pass_radius_factor >= 1.0:
+            raise ValueError(f"pass_radius_factor must be >= 1, got {pass_radius_factor}")
         if not settle_s >= 0.0:
             raise ValueError(f"settle_s must be >= 0 s, got {settle_s}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -146,6 +151,7 @@ class PaintingEnv(gym.Env):
         self._max_steps_arg = max_steps
         self.reference_speed = reference_speed
         self.settle_steps = int(round(settle_s / control_dt))
+        self.pass_radius_factor = float(pass_radius_factor)
         self.layout = observation_layout(lookahead)
 
         world_kwargs = dict(world_kwargs or {})
@@ -315,7 +321,8 @@ class PaintingEnv(gym.Env):
             if dist <= self._tolerance:
                 self.waypoint_index += 1
                 continue
-            if self.waypoint_index + 1 < len(self.waypoints) and dist <= 2.5 * self._tolerance:
+            if (self.waypoint_index + 1 < len(self.waypoints)
+                    and dist <= self.pass_radius_factor * self._tolerance):
                 direction = self.waypoints[self.waypoint_index + 1] - wp
                 if float(offset @ direction) > 0.0:
                     self.waypoint_index += 1

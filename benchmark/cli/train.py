@@ -44,6 +44,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     if acord:
         p.add_argument("--anchor-weight", type=float, default=1.0, metavar="W",
                        help="weight of the discriminator anchor term (0: Eq. 1 alone)")
+        p.add_argument("--min-slope", type=float, default=0.0, metavar="S",
+                       help="floor on each discriminator's rise over every tenth of its axis, "
+                            "as a share of the straight line's (0: off, default; 1: the "
+                            "straight line between the anchors)")
         p.add_argument("--soft-clip", action=argparse.BooleanOptionalAction, default=True,
                        help="soft-clip the features to their axes (default on)")
         p.add_argument("--press-anchor", action=argparse.BooleanOptionalAction, default=True,
@@ -57,6 +61,16 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     p.add_argument("--smooth-xy", action=argparse.BooleanOptionalAction, default=False,
                    help="--protocol open: the penalty covers the x-y axes too (the brush's "
                         "across-path chatter); default off")
+    p.add_argument("--action-filter", type=float, default=0.0, metavar="BETA",
+                   help="low-pass filter on the policy's command, part of the policy (the "
+                        "manifest records it, the controllers apply it): a = BETA * previous "
+                        "+ (1 - BETA) * policy; 0: none (default)")
+    p.add_argument("--strict-reach", action=argparse.BooleanOptionalAction, default=False,
+                   help="--protocol open: in training the next waypoint moves on only when "
+                        "the tip reaches it within the tolerance, never when it passes nearby")
+    p.add_argument("--paint-progress", action=argparse.BooleanOptionalAction, default=False,
+                   help="--protocol open: h of Eq. 2 also needs the brush to paint (press "
+                        "above the paper protocol's 0.25 mm)")
     p.add_argument("--workspace-guard", action=argparse.BooleanOptionalAction, default=False,
                    help="train behind a guard that clips a command past the workspace limits "
                         "and penalises it, instead of ending the episode (the shipped paper "
@@ -91,6 +105,10 @@ def _options(args: argparse.Namespace) -> object:
         workspace_guard=args.workspace_guard,
         path_end_truncates=args.path_end_truncates,
         observation=getattr(args, "observation", "full"),
+        min_slope=getattr(args, "min_slope", 0.0),
+        action_filter=args.action_filter,
+        strict_reach=args.strict_reach,
+        paint_progress=args.paint_progress,
     )
 
 

@@ -73,7 +73,12 @@ def _switches(row: dict[str, Any]) -> str:
             f"{'on' if row['soft_clip'] else 'off'}, smoothness {_f(row['smoothness'], 'g')}"
             + (" (x-y too)" if row.get("smooth_xy") else "")
             + (", workspace guard" if row.get("workspace_guard") else "")
-            + (", path end = time limit" if row.get("path_end_truncates") else ""))
+            + (", path end = time limit" if row.get("path_end_truncates") else "")
+            + (f", min slope {_f(row['min_slope'], 'g')}" if row.get("min_slope") else "")
+            + (f", action filter {_f(row['action_filter'], 'g')}"
+               if row.get("action_filter") else "")
+            + (", strict reach" if row.get("strict_reach") else "")
+            + (", paint progress" if row.get("paint_progress") else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,

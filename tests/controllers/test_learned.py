@@ -171,3 +171,43 @@ def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names
         StyleLibraryController(policy_dir=trained)
     with pytest.raises(ValueError, match="waypoints"):
         TrainingOptions(protocol="open", observation="style")
+
+
+@pytest.mark.parametrize("which", ["acord", "library"])
+def test_controllers_apply_the_action_filter_a_manifest_records(
+        tmp_path: Path, which: str) -> None:
+    # A policy trained behind a low-pass filter (extra["action_filter"]) is served behind the
+    # same filter, fed with the command the env applied last; a beta outside [0, 1) is a
+    # checkpoint error.
+    import json
+
+    trained = _copy_trained(tmp_path)
+    name = "acord" if which == "acord" else "library-light-upright"
+    path = trained / f"{name}.json"
+    data = json.loads(path.read_text())
+
+    def make() -> AcordController | StyleLibraryController:
+        if which == "acord":
+            return AcordController(policy=trained / "acord", paper_policy=trained / "acord")
+        return StyleLibraryController(policy_dir=trained)
+
+    plain = make()
+    data["extra"]["action_filter"] = 0.5
+    path.write_text(json.dumps(data))
+    filtered = make()
+    env = PaintingEnv("heart", paint=False)
+    try:
+        obs, _ = env.reset(seed=0)
+        task = TaskInfo.from_env(env)
+        for controller in (plain, filtered):
+            controller.reset(task, seed=0, choice=0)
+        obs, *_ = env.step(np.array([0.6, -0.4, 0.2, -0.8], dtype=np.float32))
+        k = np.array([0.3, 0.7]) if which == "acord" else None
+        raw, out = plain.act(obs, k), filtered.act(obs, k)
+        assert np.allclose(out, 0.5 * np.array([0.6, -0.4, 0.2, -0.8]) + 0.5 * raw, atol=1e-6)
+    finally:
+        env.close()
+    data["extra"]["action_filter"] = 1.5
+    path.write_text(json.dumps(data))
+    with pytest.raises(CheckpointError, match="action_filter"):
+        make()

@@ -425,3 +425,34 @@ def test_anchored_discriminator_pins_its_ends_to_the_physical_range() -> None:
         w_free, w_anchored = free(ends)[:, 0], anchored(ends)[:, 0]
     assert w_anchored[0] < 0.1 and w_anchored[1] > 0.9
     assert w_free[0] > 0.5  # without anchors, W(2) sits high: most of the map lies below 2
+
+
+def test_slope_floor_keeps_the_map_from_going_flat_inside_the_anchors() -> None:
+    # The states visited span only the middle fifth of the declared range (0..1), as for a
+    # policy whose map is compressed: anchors and Eq. 1 alone are met by a W that is flat
+    # near both ends (k = 0 already matched at 0.4). The slope floor makes W rise across
+    # every tenth of the range, so W(0.3) is no longer 0 and k = 0 asks for less.
+    generator = torch.Generator().manual_seed(0)
+
+    def batch(n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        k = torch.rand(n, 1, generator=generator)
+        return 0.4 + 0.2 * k, k
+
+    settings: dict[str, Any] = {"hidden_sizes": (32, 32), "learning_rate": 1e-2,
+                                "anchor_weight": 5.0, "seed": 0}
+    ends_only = DiscriminatorSet([(0.0, 1.0)], [1], **settings)
+    floored = DiscriminatorSet([(0.0, 1.0)], [1], min_slope=0.5, **settings)
+    for _ in range(400):
+        features, k = batch(256)
+        ends_only.train_step(features, k)
+        floored.train_step(features, k)
+    grid = torch.linspace(0.0, 1.0, 11).unsqueeze(-1)
+    with torch.no_grad():
+        w_ends, w_floor = ends_only(grid)[:, 0], floored(grid)[:, 0]
+        penalty = float(floored.slope_penalty())
+    assert float(w_ends[3]) < 0.05  # flat below the visited states
+    assert float(w_floor[3]) > 0.1
+    assert bool(torch.all(w_floor[1:] - w_floor[:-1] > 0.02))  # rises over every tenth
+    assert penalty < 0.1
+    with pytest.raises(ValueError, match="min_slope"):
+        DiscriminatorSet([(0.0, 1.0)], [1], min_slope=1.5)

@@ -20,6 +20,7 @@ from acord_bench.policies.painting_task import (
     painting_failure,
     painting_features,
     painting_progress,
+    policy_extra,
 )
 from acord_bench.policies.serving import load_policy, observation_scale
 from acord_bench.policies.style_library import StyleRewardWrapper, train_library_policy
@@ -286,9 +287,10 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
 
     runs = {"a": ["--anchor-weight", "0.5", "--soft-clip", "--press-anchor",
                   "--progress-threshold", "0.001", "--smoothness", "0.7",
-                  "--ent-coef", "auto_0.1", "--workspace-guard"],
+                  "--ent-coef", "auto_0.1", "--workspace-guard", "--min-slope", "0.5"],
             "b": ["--anchor-weight", "0", "--no-soft-clip", "--no-press-anchor"],
-            "c": ["--protocol", "open", "--smoothness", "0.5", "--smooth-xy"]}
+            "c": ["--protocol", "open", "--smoothness", "0.5", "--smooth-xy",
+                  "--action-filter", "0.8", "--strict-reach", "--paint-progress"]}
     for name, switches in runs.items():
         assert main(["train", "acord", "--steps", "150", "--seed", "2", "--no-progress",
                      "--out", str(tmp_path / name), *switches]) == 0
@@ -313,6 +315,11 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
     assert opts_c["smooth_axes"] == [0, 1, 2, 3] and opts_a["smooth_axes"] == [0, 1]
     assert opts_a["smooth_xy"] is False
     assert opts_a["workspace_guard"] is True and opts_b["workspace_guard"] is False
+    assert config_a["discriminator"]["min_slope"] == 0.5
+    assert config_b["discriminator"]["min_slope"] == 0.0
+    assert (opts_c["action_filter"], opts_c["strict_reach"], opts_c["paint_progress"]) == (
+        0.8, True, True)
+    assert c["extra"]["action_filter"] == 0.8 and "action_filter" not in a["extra"]
     for data, switches in zip((a, b, c), runs.values()):
         assert all(word in data["training"]["command"] for word in switches)
 
@@ -395,3 +402,81 @@ def test_path_end_truncates_makes_the_paper_paths_end_a_time_limit() -> None:
     assert "--path-end-truncates" in TrainingOptions(path_end_truncates=True).cli_args()
     with pytest.raises(ValueError, match="path_end_truncates"):
         TrainingOptions(protocol="open", path_end_truncates=True)
+
+
+def test_action_filter_low_passes_the_command_the_env_applies() -> None:
+    # The env applies beta * (its last command) + (1 - beta) * (the policy's): a full reversal
+    # of the policy's output moves the applied command only a fifth of the way at beta 0.8.
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    options = TrainingOptions(protocol="open", action_filter=0.8)
+    env = options.env()
+    try:
+        env.reset(seed=0)
+        base = env.unwrapped
+        applied = []
+        for sign in (1.0, 1.0, -1.0):
+            env.step(np.array([sign, 0.0, 0.0, 0.0], dtype=np.float32))
+            applied.append(float(base.previous_action[0]))
+    finally:
+        env.close()
+    assert np.allclose(applied, [0.2, 0.36, 0.088], atol=1e-6)
+    # Part of the policy: the evaluation env filters too, and the manifest records it.
+    eval_env = options.eval_env()
+    try:
+        eval_env.reset(seed=0)
+        eval_env.step(np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+        assert np.isclose(eval_env.unwrapped.previous_action[0], 0.2)
+    finally:
+        eval_env.close()
+    assert policy_extra(options)["action_filter"] == 0.8
+    assert "action_filter" not in policy_extra(TrainingOptions())
+    assert options.cli_args()[-2:] == ["--action-filter", "0.8"]
+    with pytest.raises(ValueError, match="action_filter"):
+        TrainingOptions(action_filter=1.0)
+
+
+def test_strict_reach_only_moves_on_from_a_reached_waypoint() -> None:
+    # Passing a waypoint 6 mm to the side (inside 2.5 x the 4 mm tolerance) moves the
+    # benchmark's env on to the next one; with strict reach the missed one stays the target.
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    def index_after_passing_wide(strict: bool) -> int:
+        env = PaintingEnv("heart", paint=False, pass_radius_factor=1.0 if strict else 2.5)
+        try:
+            env.reset(seed=0)
+            env.waypoint_index = 1
+            a, b = env.waypoints[1], env.waypoints[2]
+            along = (b - a) / np.linalg.norm(b - a)
+            side = np.array([-along[1], along[0]])
+            env._advance_waypoints(a + 0.006 * side + 0.001 * along)
+            return env.waypoint_index
+        finally:
+            env.close()
+
+    assert index_after_passing_wide(strict=False) == 2
+    assert index_after_passing_wide(strict=True) == 1
+    train = TrainingOptions(protocol="open", strict_reach=True)
+    for env, factor in ((train.env(), 1.0), (train.eval_env(), 2.5)):
+        try:
+            assert env.unwrapped.pass_radius_factor == factor  # evaluation keeps the rule
+        finally:
+            env.close()
+    with pytest.raises(ValueError, match="strict_reach"):
+        TrainingOptions(protocol="paper", strict_reach=True)
+
+
+def test_paint_progress_counts_no_step_with_the_brush_in_the_air() -> None:
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    obs = np.zeros(LAYOUT["progress"].stop, dtype=np.float32)
+    obs[LAYOUT["waypoints"].start] = 0.01  # the next waypoint is 1 cm along +x
+    toward = np.array([1.0, 0.0, 0.0, 0.0])
+    heading = TrainingOptions(protocol="open").progress()
+    painting = TrainingOptions(protocol="open", paint_progress=True).progress()
+    for press, expected in ((0.002, True), (-0.003, False), (0.0001, False)):
+        info = {"press": press}
+        assert float(heading(obs, toward, obs, info)) > 0
+        assert (float(painting(obs, toward, obs, info)) > 0) == expected
+    with pytest.raises(ValueError, match="paint_progress"):
+        TrainingOptions(protocol="paper", paint_progress=True)
