@@ -503,16 +503,22 @@ def painting_xy_progress(
 
 def painting_xy_paint_progress(
     obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
-    threshold: float = MIN_PROGRESS_SPEED, min_press: float = PAPER_MIN_PRESS,
+    threshold: float = MIN_PROGRESS_SPEED, min_press: float | None = PAPER_MIN_PRESS,
+    max_speed: float | None = None,
 ) -> float:
-    """:func:`painting_xy_progress`, and the brush must paint (press above ``min_press``):
-    a step toward the waypoint with the brush in the air is no progress on a painting.
+    """:func:`painting_xy_progress` with two more conditions, each off with ``None``: the
+    brush must paint (press above ``min_press``, m), and the commanded x-y speed may not pass
+    ``max_speed`` (a share of full speed).
 
     Why: with heading alone the open ACORD learnt to trace with the brush 6-14 mm above the
-    paper for every k (``results/acord-open-smooth.md``), which Eq. 2 never penalised."""
-    if float(info["press"]) <= min_press:
+    paper for every k (``results/acord-open-smooth.md``), which Eq. 2 never penalised; and
+    the open library traced at twice the protocol's speed, cutting corners."""
+    if min_press is not None and float(info["press"]) <= min_press:
         return -1.0
-    return painting_xy_progress(obs, action, next_obs, info, threshold)
+    h = painting_xy_progress(obs, action, next_obs, info, threshold)
+    if max_speed is not None:
+        h = min(h, max_speed - float(np.linalg.norm(np.asarray(action, dtype=float)[:2])))
+    return h
 
 
 #: Action entries that the smoothness penalty covers: the style axes (height and pitch rate).
@@ -554,6 +560,8 @@ class TrainingOptions:
         within the tolerance (not when passed nearby).
     :param paint_progress: Under ``open``, h also needs the brush to paint
         (:func:`painting_xy_paint_progress`).
+    :param max_speed: Under ``open``, h also needs the commanded x-y speed at most this share
+        of full speed (the protocol's 40 mm/s is 0.5); ``None``: no limit.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -574,6 +582,7 @@ class TrainingOptions:
     action_filter: float = 0.0
     strict_reach: bool = False
     paint_progress: bool = False
+    max_speed: float | None = None
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -586,8 +595,11 @@ class TrainingOptions:
                              f"{self.protocol!r}")
         if not 0.0 <= self.action_filter < 1.0:
             raise ValueError(f"action_filter must be in [0, 1), got {self.action_filter}")
-        for name in ("strict_reach", "paint_progress"):
-            if getattr(self, name) and not self.controls_xy:
+        if self.max_speed is not None and not self.threshold < self.max_speed <= 1.0:
+            raise ValueError(f"max_speed must lie above the progress threshold "
+                             f"({self.threshold:g}) and at most 1, got {self.max_speed}")
+        for name in ("strict_reach", "paint_progress", "max_speed"):
+            if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
         if not 0.0 <= self.min_slope <= 1.0:
@@ -610,8 +622,11 @@ class TrainingOptions:
 
     def progress(self) -> ProgressFn:
         if self.controls_xy:
-            fn = painting_xy_paint_progress if self.paint_progress else painting_xy_progress
-            return partial(fn, threshold=self.threshold)
+            if not self.paint_progress and self.max_speed is None:
+                return partial(painting_xy_progress, threshold=self.threshold)
+            return partial(painting_xy_paint_progress, threshold=self.threshold,
+                           min_press=PAPER_MIN_PRESS if self.paint_progress else None,
+                           max_speed=self.max_speed)
         return partial(painting_contact_progress, threshold=self.threshold)
 
     def features(self) -> list[BehaviorFeature]:
@@ -636,7 +651,8 @@ class TrainingOptions:
         return {**asdict(self), "progress_threshold_used": self.threshold,
                 "progress": "press - threshold (m)" if not self.controls_xy
                 else "a_xy . unit(p_i - p_brush) - threshold"
-                + (", -1 while the brush does not paint" if self.paint_progress else ""),
+                + (", -1 while the brush does not paint" if self.paint_progress else "")
+                + (", at most max_speed - |a_xy|" if self.max_speed is not None else ""),
                 "smooth_axes": list(self.smooth_axes),
                 "action": "x, y, height rate, pitch rate" if self.controls_xy
                 else "height rate, pitch rate (the env moves x-y)",
@@ -670,6 +686,8 @@ class TrainingOptions:
             args.append("--strict-reach")
         if self.paint_progress:
             args.append("--paint-progress")
+        if self.max_speed is not None:
+            args += ["--max-speed", f"{self.max_speed:g}"]
         return args
 
     @property

@@ -78,7 +78,8 @@ def _switches(row: dict[str, Any]) -> str:
             + (f", action filter {_f(row['action_filter'], 'g')}"
                if row.get("action_filter") else "")
             + (", strict reach" if row.get("strict_reach") else "")
-            + (", paint progress" if row.get("paint_progress") else ""))
+            + (", paint progress" if row.get("paint_progress") else "")
+            + (f", max speed {_f(row['max_speed'], 'g')}" if row.get("max_speed") else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,

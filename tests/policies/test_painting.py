@@ -466,7 +466,7 @@ def test_strict_reach_only_moves_on_from_a_reached_waypoint() -> None:
         TrainingOptions(protocol="paper", strict_reach=True)
 
 
-def test_paint_progress_counts_no_step_with_the_brush_in_the_air() -> None:
+def test_paint_progress_and_max_speed_narrow_what_counts_as_progress() -> None:
     from acord_bench.policies.painting_task import TrainingOptions
 
     obs = np.zeros(LAYOUT["progress"].stop, dtype=np.float32)
@@ -480,3 +480,11 @@ def test_paint_progress_counts_no_step_with_the_brush_in_the_air() -> None:
         assert (float(painting(obs, toward, obs, info)) > 0) == expected
     with pytest.raises(ValueError, match="paint_progress"):
         TrainingOptions(protocol="paper", paint_progress=True)
+    # A speed limit: heading at the waypoint faster than max_speed is no progress either.
+    capped = TrainingOptions(protocol="open", max_speed=0.6).progress()
+    info = {"press": 0.002}
+    assert float(capped(obs, 0.5 * toward, obs, info)) > 0
+    assert float(capped(obs, toward, obs, info)) <= 0
+    assert "--max-speed" in TrainingOptions(protocol="open", max_speed=0.6).cli_args()
+    with pytest.raises(ValueError, match="max_speed"):
+        TrainingOptions(protocol="open", max_speed=0.2)  # below the 0.3 threshold
