@@ -504,20 +504,30 @@ def painting_xy_progress(
 def painting_xy_paint_progress(
     obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
     threshold: float = MIN_PROGRESS_SPEED, min_press: float | None = PAPER_MIN_PRESS,
-    max_speed: float | None = None,
+    max_speed: float | None = None, heading_cos: float | None = None,
 ) -> float:
-    """:func:`painting_xy_progress` with two more conditions, each off with ``None``: the
-    brush must paint (press above ``min_press``, m), and the commanded x-y speed may not pass
-    ``max_speed`` (a share of full speed).
+    """:func:`painting_xy_progress` with more conditions, each off with ``None``: the brush
+    must paint (press above ``min_press``, m); the commanded x-y speed may not pass
+    ``max_speed`` (a share of full speed); the command must point at the next waypoint within
+    ``arccos(heading_cos)``.
 
     Why: with heading alone the open ACORD learnt to trace with the brush 6-14 mm above the
-    paper for every k (``results/acord-open-smooth.md``), which Eq. 2 never penalised; and
-    the open library traced at twice the protocol's speed, cutting corners."""
+    paper for every k (``results/acord-open-smooth.md``), which Eq. 2 never penalised; the
+    open policies traced at up to twice the protocol's speed, cutting corners; and the
+    heading term alone leaves the speed *across* the line to the waypoint free (0.3 toward it
+    and full speed sideways is progress), the zigzag that makes the chatter."""
     if min_press is not None and float(info["press"]) <= min_press:
         return -1.0
     h = painting_xy_progress(obs, action, next_obs, info, threshold)
+    xy = np.asarray(action, dtype=float)[:2]
+    speed = float(np.linalg.norm(xy))
     if max_speed is not None:
-        h = min(h, max_speed - float(np.linalg.norm(np.asarray(action, dtype=float)[:2])))
+        h = min(h, max_speed - speed)
+    if heading_cos is not None and speed > 1e-9:
+        rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
+        dist = float(np.linalg.norm(rel))
+        if dist > 1e-12:
+            h = min(h, float(xy @ rel) / (speed * dist) - heading_cos)
     return h
 
 
@@ -562,6 +572,8 @@ class TrainingOptions:
         (:func:`painting_xy_paint_progress`).
     :param max_speed: Under ``open``, h also needs the commanded x-y speed at most this share
         of full speed (the protocol's 40 mm/s is 0.5); ``None``: no limit.
+    :param heading_cos: Under ``open``, h also needs the command to point at the next waypoint
+        within ``arccos(heading_cos)``; ``None``: any direction with enough speed toward it.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -583,6 +595,7 @@ class TrainingOptions:
     strict_reach: bool = False
     paint_progress: bool = False
     max_speed: float | None = None
+    heading_cos: float | None = None
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -598,7 +611,9 @@ class TrainingOptions:
         if self.max_speed is not None and not self.threshold < self.max_speed <= 1.0:
             raise ValueError(f"max_speed must lie above the progress threshold "
                              f"({self.threshold:g}) and at most 1, got {self.max_speed}")
-        for name in ("strict_reach", "paint_progress", "max_speed"):
+        if self.heading_cos is not None and not -1.0 < self.heading_cos < 1.0:
+            raise ValueError(f"heading_cos must be in (-1, 1), got {self.heading_cos}")
+        for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
@@ -622,11 +637,11 @@ class TrainingOptions:
 
     def progress(self) -> ProgressFn:
         if self.controls_xy:
-            if not self.paint_progress and self.max_speed is None:
+            if not self.paint_progress and self.max_speed is None and self.heading_cos is None:
                 return partial(painting_xy_progress, threshold=self.threshold)
             return partial(painting_xy_paint_progress, threshold=self.threshold,
                            min_press=PAPER_MIN_PRESS if self.paint_progress else None,
-                           max_speed=self.max_speed)
+                           max_speed=self.max_speed, heading_cos=self.heading_cos)
         return partial(painting_contact_progress, threshold=self.threshold)
 
     def features(self) -> list[BehaviorFeature]:
@@ -652,7 +667,9 @@ class TrainingOptions:
                 "progress": "press - threshold (m)" if not self.controls_xy
                 else "a_xy . unit(p_i - p_brush) - threshold"
                 + (", -1 while the brush does not paint" if self.paint_progress else "")
-                + (", at most max_speed - |a_xy|" if self.max_speed is not None else ""),
+                + (", at most max_speed - |a_xy|" if self.max_speed is not None else "")
+                + (", at most cos(a_xy, p_i - p_brush) - heading_cos"
+                   if self.heading_cos is not None else ""),
                 "smooth_axes": list(self.smooth_axes),
                 "action": "x, y, height rate, pitch rate" if self.controls_xy
                 else "height rate, pitch rate (the env moves x-y)",
@@ -688,6 +705,8 @@ class TrainingOptions:
             args.append("--paint-progress")
         if self.max_speed is not None:
             args += ["--max-speed", f"{self.max_speed:g}"]
+        if self.heading_cos is not None:
+            args += ["--heading-cos", f"{self.heading_cos:g}"]
         return args
 
     @property

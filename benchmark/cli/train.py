@@ -74,6 +74,9 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     p.add_argument("--max-speed", type=float, default=None, metavar="SHARE",
                    help="--protocol open: h of Eq. 2 also needs the commanded x-y speed at "
                         "most SHARE of full speed (80 mm/s; the protocol's 40 mm/s is 0.5)")
+    p.add_argument("--heading-cos", type=float, default=None, metavar="C",
+                   help="--protocol open: h of Eq. 2 also needs the x-y command within "
+                        "arccos(C) of the direction to the next waypoint (0.95: 18 deg)")
     p.add_argument("--workspace-guard", action=argparse.BooleanOptionalAction, default=False,
                    help="train behind a guard that clips a command past the workspace limits "
                         "and penalises it, instead of ending the episode (the shipped paper "
@@ -113,6 +116,7 @@ def _options(args: argparse.Namespace) -> object:
         strict_reach=args.strict_reach,
         paint_progress=args.paint_progress,
         max_speed=args.max_speed,
+        heading_cos=args.heading_cos,
     )
 
 

@@ -79,7 +79,9 @@ def _switches(row: dict[str, Any]) -> str:
                if row.get("action_filter") else "")
             + (", strict reach" if row.get("strict_reach") else "")
             + (", paint progress" if row.get("paint_progress") else "")
-            + (f", max speed {_f(row['max_speed'], 'g')}" if row.get("max_speed") else ""))
+            + (f", max speed {_f(row['max_speed'], 'g')}" if row.get("max_speed") else "")
+            + (f", heading cos {_f(row['heading_cos'], 'g')}"
+               if row.get("heading_cos") is not None else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,

@@ -488,3 +488,12 @@ def test_paint_progress_and_max_speed_narrow_what_counts_as_progress() -> None:
     assert "--max-speed" in TrainingOptions(protocol="open", max_speed=0.6).cli_args()
     with pytest.raises(ValueError, match="max_speed"):
         TrainingOptions(protocol="open", max_speed=0.2)  # below the 0.3 threshold
+    # A heading cone: 0.5 toward the waypoint and 0.5 sideways (45 deg off) passes the plain
+    # heading term but not a cone of arccos(0.95) = 18 deg.
+    sideways = np.array([0.5, 0.5, 0.0, 0.0])
+    coned = TrainingOptions(protocol="open", heading_cos=0.95).progress()
+    assert float(heading(obs, sideways, obs, info)) > 0
+    assert float(coned(obs, sideways, obs, info)) <= 0
+    assert float(coned(obs, 0.5 * toward, obs, info)) > 0
+    with pytest.raises(ValueError, match="heading_cos"):
+        TrainingOptions(protocol="paper", heading_cos=0.9)
