@@ -85,10 +85,11 @@ def _switches(row: dict[str, Any]) -> str:
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,
-          smoothness: float) -> dict[str, Any] | None:
+          smoothness: float, slope: bool = False) -> dict[str, Any] | None:
     for row in rows:
         if ((row["anchor_weight"] or 0) > 0) == anchor and bool(row["soft_clip"]) == clip \
-                and row["smoothness"] == smoothness:
+                and row["smoothness"] == smoothness \
+                and ((row.get("min_slope") or 0) > 0) == slope:
             return row
     return None
 
@@ -125,10 +126,13 @@ def addition_effects(rows: list[dict[str, Any]]) -> list[tuple[str, dict[str, An
         w = max(row["smoothness"] or 0.0 for row in group)
         plain, anchor = _find(group, False, False, w), _find(group, True, False, w)
         clip, both = _find(group, False, True, w), _find(group, True, True, w)
+        slope, all_three = _find(group, False, False, w, True), _find(group, True, True, w, True)
         for label, a, b in (("anchor, alone (vs plain Eq. 1)", plain, anchor),
                             ("soft clip, alone (vs plain Eq. 1)", plain, clip),
+                            ("slope floor, alone (vs plain Eq. 1)", plain, slope),
                             ("anchor, given soft clip", clip, both),
-                            ("soft clip, given anchor", anchor, both)):
+                            ("soft clip, given anchor", anchor, both),
+                            ("slope floor, given anchor and soft clip", both, all_three)):
             if a is not None and b is not None:
                 pairs.append((label, a, b))
         for row in group:

@@ -66,20 +66,23 @@ def test_ablation_report_has_one_row_per_run_with_numbers_in_range(
 
 
 def _row(name: str, anchor: float, clip: bool, smoothness: float, steps: int = 40_000,
-         press_on_axis: float = 0.5) -> dict[str, object]:
+         press_on_axis: float = 0.5, min_slope: float = 0.0) -> dict[str, object]:
     return {"name": name, "protocol": "paper", "seed": 0, "steps": steps,
             "anchor_weight": anchor, "soft_clip": clip, "smoothness": smoothness,
-            "press_on_axis": press_on_axis}
+            "press_on_axis": press_on_axis, "min_slope": min_slope}
 
 
 def test_addition_effects_pair_runs_by_their_recorded_switches() -> None:
     rows = [_row("a", 0, False, 0.3, press_on_axis=0.4), _row("b", 1, False, 0.3),
             _row("c", 0, True, 0.3), _row("d", 1, True, 0.3, press_on_axis=0.9),
-            _row("e", 1, True, 0.0), _row("shipped", 1, True, 0.3, steps=90_000)]
+            _row("e", 1, True, 0.0), _row("shipped", 1, True, 0.3, steps=90_000),
+            _row("f", 0, False, 0.3, min_slope=0.5), _row("g", 1, True, 0.3, min_slope=0.5)]
     pairs = [(label.split(" (")[0], a["name"], b["name"]) for label, a, b in
              addition_effects(rows)]
     assert pairs == [("anchor, alone", "a", "b"), ("soft clip, alone", "a", "c"),
+                     ("slope floor, alone", "a", "f"),
                      ("anchor, given soft clip", "c", "d"), ("soft clip, given anchor", "b", "d"),
+                     ("slope floor, given anchor and soft clip", "d", "g"),
                      ("smoothness 0.3", "e", "d")]  # never the 90k-step run
 
 
