@@ -259,6 +259,7 @@ def library_scores(episodes: int, seed: int = 4000, protocol: str = "paper",
             for e in range(episodes):
                 r = drive(controller, shape, seed + e, lambda t: None, choice=i,
                           protocol=protocol)
+                motion = smoothness(r)
                 keep = slice(WARMUP_STEPS, None)
                 hold = slice(HOLD_AFTER_STEPS, None)
                 press_dev = np.abs(r["press"][hold] - style.press)
@@ -274,6 +275,9 @@ def library_scores(episodes: int, seed: int = 4000, protocol: str = "paper",
                     "press_mean": float(np.mean(r["press"][keep])),
                     "pitch_mean": float(np.mean(r["pitch"][keep])),
                     "failure": r["failure"],
+                    # The x-y motion (under paper: the env's reference follower's).
+                    "path_ratio": motion["path_ratio"], "chatter": motion["chatter"],
+                    "speed_mm_s": _speed_mm_s(r),
                 })
         press_err = float(np.mean([x["press_err"] for x in runs]))
         pitch_err = float(np.mean([x["pitch_err"] for x in runs]))
@@ -291,12 +295,49 @@ def library_scores(episodes: int, seed: int = 4000, protocol: str = "paper",
             "max_pitch_dev_deg": math.degrees(max(x["max_pitch_dev"] for x in runs)),
             "episodes": len(runs),
             "failures": sorted({str(x["failure"]) for x in runs if x["failure"]}),
+            **{key: float(np.nanmean([x[key] for x in runs]))
+               for key in ("path_ratio", "chatter", "speed_mm_s")},
         })
-    return {"tolerance": {"press_mm": 1000 * PRESS_TOLERANCE_M,
-                          "pitch_deg": math.degrees(PITCH_TOLERANCE_RAD)},
+    out: dict[str, Any] = {}
+    if _who_moves_xy(protocol) == "controller":
+        out["tracer"] = _tracer_motion(episodes, seed, protocol)
+    return {**out, "tolerance": {"press_mm": 1000 * PRESS_TOLERANCE_M,
+                                 "pitch_deg": math.degrees(PITCH_TOLERANCE_RAD)},
             "hold": {"press_mm": 1000 * HOLD_PRESS_M, "pitch_deg": math.degrees(HOLD_PITCH_RAD),
                      "after_s": HOLD_AFTER_STEPS * 0.05},
             "styles": rows}
+
+
+def _who_moves_xy(protocol: str) -> str:
+    """Who moves x-y under ``protocol``: ``"controller"`` or ``"reference"``."""
+    from acord_bench.protocol import load_protocol
+
+    return load_protocol(protocol).xy
+
+
+def _tracer_motion(episodes: int, seed: int, protocol: str) -> dict[str, Any]:
+    """The scripted tracer's completion and x-y motion on the library's episodes (the
+    reference for the library's open-protocol tracing)."""
+    from acord_bench.controllers.tracer import TracerController
+
+    tracer, runs = TracerController(), []
+    for shape in SHAPES:
+        for e in range(episodes):
+            r = drive(tracer, shape, seed + e, lambda t: None, protocol=protocol)
+            runs.append({"ok": r["success"] and r["failure"] is None, **smoothness(r),
+                         "speed_mm_s": _speed_mm_s(r)})
+    return {"episodes": len(runs), "completion": float(np.mean([x["ok"] for x in runs])),
+            **{key: float(np.nanmean([x[key] for x in runs]))
+               for key in ("path_ratio", "chatter", "speed_mm_s")}}
+
+
+def _speed_mm_s(result: dict[str, Any]) -> float:
+    """The brush's mean x-y speed over an episode (mm/s)."""
+    xy = np.stack([result["tip_x"], result["tip_y"]], axis=1)
+    if len(xy) < 2:
+        return math.nan
+    length = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+    return 1000.0 * length / ((len(xy) - 1) * result["dt"])
 
 
 def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],

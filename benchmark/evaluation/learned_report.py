@@ -225,10 +225,20 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
               f"{fig['library'].get('hold', {}).get('after_s', 1.0):g} s within "
               f"{fig['library'].get('hold', {}).get('press_mm', 0.5):g} mm and "
               f"{fig['library'].get('hold', {}).get('pitch_deg', 2.0):g} deg of the preset "
-              "(target: all of them), and the largest deviation there.", "",
-              "| style | target | achieved | press error | pitch error | within tolerance |"
-              " held | max deviation | completion | episodes |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "(target: all of them), and the largest deviation there."]
+    motion = fig.get("protocol", "open") == "open" and all(
+        "speed_mm_s" in s for s in fig["library"]["styles"])
+    if motion:
+        lines += ["", "Under `open` the policies trace x-y too: path / shape is the brush path's "
+                  "length over the shape's, chatter the across-path velocity's sign changes "
+                  "per second, speed the mean x-y speed (the protocol's painting speed is "
+                  "40 mm/s). Target (issue 10): what the scripted tracer does on the same "
+                  "episodes, within the ACORD tolerances (path / shape within 1 +- 0.1, "
+                  "chatter at most the tracer's + 0.5 flips/s, every waypoint reached)."]
+    lines += ["", "| style | target | achieved | press error | pitch error | within tolerance |"
+              " held | max deviation | completion | episodes |"
+              + (" path / shape | chatter (flips/s) | speed (mm/s) |" if motion else ""),
+              "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|" if motion else "")]
     for s in fig["library"]["styles"]:
         held = _f(None if s.get("held_share") is None else 100 * s["held_share"], ".0f")
         dev = (f"{_f(s.get('max_press_dev_mm'))} mm, {_f(s.get('max_pitch_dev_deg'), '.1f')} deg"
@@ -238,7 +248,15 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
             f"{s['achieved_press_mm']:.1f} mm, {s['achieved_pitch_deg']:.1f} deg | "
             f"{s['press_error_mm']:.2f} mm | {s['pitch_error_deg']:.1f} deg | "
             f"{'yes' if s['within_tolerance'] else 'no'} | {held} % | {dev} | "
-            f"{100 * s['completion']:.0f} % | {s['episodes']} |")
+            f"{100 * s['completion']:.0f} % | {s['episodes']} |"
+            + (f" {_f(s['path_ratio'])} | {_f(s['chatter'], '.1f')} | "
+               f"{_f(s['speed_mm_s'], '.0f')} |" if motion else ""))
+    tracer = fig["library"].get("tracer")
+    if motion and tracer:
+        lines.append(f"| scripted tracer (reference) | medium-upright | | | | | | | "
+                     f"{100 * tracer['completion']:.0f} % | {tracer['episodes']} | "
+                     f"{_f(tracer['path_ratio'])} | {_f(tracer['chatter'], '.1f')} | "
+                     f"{_f(tracer['speed_mm_s'], '.0f')} |")
     lines += ["", "## Through the episode runner (simulated users, paint model, scoring)", "",
               "| controller | shape | user | seeds | completed | coverage | consistency |"
               " intent error |", "|---|---|---|---|---|---|---|---|"]
