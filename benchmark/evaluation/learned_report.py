@@ -135,8 +135,12 @@ def _related_lines(fig_dir: Path, shipped: str) -> list[str]:
                 f"{_f(r['press_flips_per_s'], '.1f')} | {_f(r['style_action_rate'], '.3f')} |")
     for page, what in (("acord-unseen.md", "ACORD on generated stars, zigzags and spirals "
                         "against the tracer at the style ACORD held"),
+                       ("acord-slope.md", "the paper-protocol ACORD with and without the "
+                        "discriminators' slope floor (`--min-slope`)"),
                        ("acord-open-smooth.md", "one smooth open-protocol ACORD try "
-                        "(`--smoothness 1 --smooth-xy`) beside the shipped `acord`")):
+                        "(`--smoothness 1 --smooth-xy`) beside the shipped `acord`"),
+                       ("acord-open.md", "open-protocol ACORD tries with the action filter and "
+                        "the speed, heading and reach conditions on progress")):
         if (root / page).is_file():
             lines += ["", f"See also [`{page}`]({page}): {what}."]
     return lines
