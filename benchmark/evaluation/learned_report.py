@@ -115,20 +115,21 @@ def _related_lines(fig_dir: Path, shipped: str) -> list[str]:
     if ablation.is_file():
         data = json.loads(ablation.read_text())
         rows = [r for r in data["rows"] if r["name"] != shipped]
-        lines += ["", "## Ablations (what the anchor term, the soft clip and the smoothness "
-                  "term buy)", "",
+        lines += ["", "## Ablations (what the anchor term, the soft clip, the slope floor and "
+                  "the smoothness term buy)", "",
                   f"From [`acord-ablation.md`](acord-ablation.md) (`{data['command']}`; its "
                   "reading, the maps and every column are there): the same seed and budget "
                   "per run, on heart and house, the worse of the two; the shipped policy's "
                   "figures are the ones above.", "",
-                  "| run | anchor | soft clip | smoothness | steps | completion | press on-axis "
-                  "| press worst rho | pitch on-axis | pitch worst rho | t90 worst (s) | press "
-                  "flips/s | mean abs(da) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"
-                  "---|"]
+                  "| run | anchor | soft clip | min slope | smoothness | steps | completion | "
+                  "press on-axis | press worst rho | pitch on-axis | pitch worst rho | t90 worst "
+                  "(s) | press flips/s | mean abs(da) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             lines.append(
                 f"| {r['name']} | {_f(r['anchor_weight'], 'g')} | "
-                f"{'on' if r['soft_clip'] else 'off'} | {_f(r['smoothness'], 'g')} | "
+                f"{'on' if r['soft_clip'] else 'off'} | {_f(r.get('min_slope') or 0.0, 'g')} | "
+                f"{_f(r['smoothness'], 'g')} | "
                 f"{r['steps']} | {_f(r['completion'], '.0%')} | {_f(r['press_on_axis'], '.0%')}"
                 f" | {_f(r['press_worst_rho'])} | {_f(r['pitch_on_axis'], '.0%')} | "
                 f"{_f(r['pitch_worst_rho'])} | {_f(r['t90_worst_s'])} | "
