@@ -82,6 +82,7 @@ __all__ = [
     "PRESS_ANCHOR_LOW",
     "GUARD_PENALTY",
     "LowPassAction",
+    "MissPenalty",
     "OBSERVATIONS",
     "PathEndIsTimeLimit",
     "RandomStart",
@@ -269,6 +270,42 @@ class LowPassAction(gym.ActionWrapper):
         return low_pass(np.asarray(action, dtype=np.float32), previous, self.beta)
 
 
+#: :class:`MissPenalty`'s default: ten steps of no progress (``-c`` each).
+DEFAULT_MISS_PENALTY = 50.0
+
+
+class MissPenalty(gym.Wrapper):
+    """Training under ``open`` only: each waypoint the env moves past without the tip having
+    come within the reach tolerance costs ``penalty``, added to ``info["training_penalty"]``
+    (which both learned controllers' rewards subtract).
+
+    Why: the benchmark's env moves the next waypoint on when the tip passes it within 2.5
+    times the tolerance, and scores it missed; h of Eq. 2 points the command at the next
+    waypoint but never asks for the waypoint itself, so a smooth open ACORD cut the corners by
+    4-10 mm and completed 10 % of its episodes (``results/acord-open.md``). Training with the
+    strict rule instead (the waypoint stays the target until reached) taught circling. This
+    keeps the benchmark's rule and prices what it scores: a miss.
+    """
+
+    def __init__(self, env: gym.Env, penalty: float = DEFAULT_MISS_PENALTY) -> None:
+        super().__init__(env)
+        if not penalty > 0.0:
+            raise ValueError(f"miss penalty must be > 0, got {penalty}")
+        self.penalty = float(penalty)
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        base = self.env.unwrapped
+        before = int(base.waypoint_index)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        after = int(base.waypoint_index)
+        missed = int((~base.reached[before:after]).sum()) if after > before else 0
+        info = dict(info)
+        info["missed_now"] = missed
+        info["training_penalty"] = float(info.get("training_penalty", 0.0)) \
+            + self.penalty * missed
+        return obs, reward, terminated, truncated, info
+
+
 class PathEndIsTimeLimit(gym.Wrapper):
     """Training under ``paper``: the end of the reference path truncates an episode rather
     than terminating it, so SAC bootstraps through it (as through any time limit).
@@ -326,7 +363,8 @@ class SelectObservation(gym.ObservationWrapper):
 
 def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       path_end_truncates: bool = False, observation: str = "full",
-                      action_filter: float = 0.0, strict_reach: bool = False) -> gym.Env:
+                      action_filter: float = 0.0, strict_reach: bool = False,
+                      miss_penalty: float = 0.0) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -337,7 +375,7 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     ``action_filter``: :class:`LowPassAction` with that beta (0: none); ``strict_reach``
     (``open`` only): the next waypoint moves on only when the tip comes within the reach
     tolerance, never on passing it nearby, so a policy that cuts a corner is still shown the
-    waypoint it missed."""
+    waypoint it missed; ``miss_penalty`` (``open`` only): :class:`MissPenalty` (0: none)."""
     spec = load_protocol(protocol)
     env_kwargs = {**spec.env_kwargs(), **({"pass_radius_factor": 1.0} if strict_reach else {})}
     env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **env_kwargs)
@@ -351,6 +389,11 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
         env = PathEndIsTimeLimit(env)
     if workspace_guard:
         env = WorkspaceGuard(env, controls_xy=spec.xy == "controller")
+    if miss_penalty:
+        if spec.xy != "controller":
+            raise ValueError(f"miss_penalty needs a protocol whose controller moves x-y, not "
+                             f"{protocol!r}")
+        env = MissPenalty(env, miss_penalty)
     if action_filter:
         env = LowPassAction(env, action_filter)
     if spec.xy == "reference":
@@ -574,6 +617,8 @@ class TrainingOptions:
         of full speed (the protocol's 40 mm/s is 0.5); ``None``: no limit.
     :param heading_cos: Under ``open``, h also needs the command to point at the next waypoint
         within ``arccos(heading_cos)``; ``None``: any direction with enough speed toward it.
+    :param miss_penalty: Under ``open``, what each waypoint passed without being reached
+        costs in training (:class:`MissPenalty`; 0: nothing).
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -596,6 +641,7 @@ class TrainingOptions:
     paint_progress: bool = False
     max_speed: float | None = None
     heading_cos: float | None = None
+    miss_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -613,7 +659,10 @@ class TrainingOptions:
                              f"({self.threshold:g}) and at most 1, got {self.max_speed}")
         if self.heading_cos is not None and not -1.0 < self.heading_cos < 1.0:
             raise ValueError(f"heading_cos must be in (-1, 1), got {self.heading_cos}")
-        for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos"):
+        if self.miss_penalty < 0:
+            raise ValueError(f"miss_penalty must be >= 0, got {self.miss_penalty}")
+        for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
+                     "miss_penalty"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
@@ -653,7 +702,8 @@ class TrainingOptions:
                                  path_end_truncates=self.path_end_truncates,
                                  observation=self.observation,
                                  action_filter=self.action_filter,
-                                 strict_reach=self.strict_reach)
+                                 strict_reach=self.strict_reach,
+                                 miss_penalty=self.miss_penalty)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
@@ -707,6 +757,8 @@ class TrainingOptions:
             args += ["--max-speed", f"{self.max_speed:g}"]
         if self.heading_cos is not None:
             args += ["--heading-cos", f"{self.heading_cos:g}"]
+        if self.miss_penalty:
+            args += ["--miss-penalty", f"{self.miss_penalty:g}"]
         return args
 
     @property

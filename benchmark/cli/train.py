@@ -77,6 +77,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     p.add_argument("--heading-cos", type=float, default=None, metavar="C",
                    help="--protocol open: h of Eq. 2 also needs the x-y command within "
                         "arccos(C) of the direction to the next waypoint (0.95: 18 deg)")
+    p.add_argument("--miss-penalty", type=float, default=0.0, metavar="P",
+                   help="--protocol open: in training each waypoint the env moves past "
+                        "without the tip reaching it costs P (ten steps of no progress is "
+                        "50); 0: nothing (default)")
     p.add_argument("--workspace-guard", action=argparse.BooleanOptionalAction, default=False,
                    help="train behind a guard that clips a command past the workspace limits "
                         "and penalises it, instead of ending the episode (the shipped paper "
@@ -117,6 +121,7 @@ def _options(args: argparse.Namespace) -> object:
         paint_progress=args.paint_progress,
         max_speed=args.max_speed,
         heading_cos=args.heading_cos,
+        miss_penalty=args.miss_penalty,
     )
 
 

@@ -6,9 +6,11 @@ import json
 import math
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from gymnasium import spaces
 
 from acord_bench.errors import CheckpointError
 from acord_bench.policies.checkpoint import load_discriminators
@@ -497,3 +499,47 @@ def test_paint_progress_and_max_speed_narrow_what_counts_as_progress() -> None:
     assert float(coned(obs, 0.5 * toward, obs, info)) > 0
     with pytest.raises(ValueError, match="heading_cos"):
         TrainingOptions(protocol="paper", heading_cos=0.9)
+
+
+def test_miss_penalty_charges_each_waypoint_passed_without_being_reached() -> None:
+    # The wrapper reads the env's waypoint index and reached flags around each step: a
+    # scripted env moves on past an unreached waypoint (charged once), then past a reached
+    # one (free), then past two unreached ones at once (charged twice).
+    from acord_bench.policies.painting_task import MissPenalty, TrainingOptions
+
+    class Scripted(gym.Env):
+        observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+
+        def __init__(self) -> None:
+            self.waypoint_index, self.reached = 0, np.zeros(6, dtype=bool)
+            self.script = [(1, []), (2, [1]), (4, []), (4, [])]
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            self.waypoint_index, newly = self.script.pop(0)
+            self.reached[newly] = True
+            return np.zeros(1, np.float32), 0.0, False, False, {"training_penalty": 1.0}
+
+    env = MissPenalty(Scripted(), penalty=50.0)
+    env.reset()
+    charged = [env.step(np.zeros(4, np.float32))[4] for _ in range(4)]
+    assert [i["missed_now"] for i in charged] == [1, 0, 2, 0]
+    # What an inner wrapper (the workspace guard) already charged is kept.
+    assert [i["training_penalty"] for i in charged] == [51.0, 1.0, 101.0, 1.0]
+    options = TrainingOptions(protocol="open", miss_penalty=50.0)
+    assert options.cli_args()[-2:] == ["--miss-penalty", "50"]
+    for env, expected in ((options.env(), [50.0]), (options.eval_env(), [])):
+        try:
+            stack, wrapper = [], env
+            while isinstance(wrapper, gym.Wrapper):
+                stack.append(wrapper)
+                wrapper = wrapper.env
+            # Training prices a miss; evaluation is the benchmark's env, unpriced.
+            assert [w.penalty for w in stack if isinstance(w, MissPenalty)] == expected
+        finally:
+            env.close()
+    with pytest.raises(ValueError, match="miss_penalty"):
+        TrainingOptions(protocol="paper", miss_penalty=50.0)
