@@ -497,22 +497,31 @@ def painting_features(
 MIN_PROGRESS_SPEED = 0.3
 
 
+def _waypoint_direction(obs: np.ndarray) -> np.ndarray | None:
+    """Unit x-y vector from the brush to the next waypoint, from the observation; ``None`` on
+    the waypoint."""
+    rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
+    dist = float(np.linalg.norm(rel))
+    return None if dist < 1e-12 else rel / dist
+
+
 def painting_progress(
-    obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any]
+    obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
+    threshold: float = MIN_PROGRESS_SPEED,
 ) -> float:
-    """h(s, a) = a_xy . (p_i - p_brush) / |p_i - p_brush| - 0.3, from the observation acted on.
+    """h(s, a) = a_xy . (p_i - p_brush) / |p_i - p_brush| - threshold, from the observation
+    acted on.
 
     The paper's product ``a_xy . (p_i - p_brush)``, normalised by the distance and less a
     threshold: with the raw product a policy learnt to creep (commanding almost zero speed
     toward the waypoint keeps h > 0), and stalled for the rest of the episode, since with a
-    discount of 0.99 nothing beyond about 100 steps rewards finishing. Now h > 0 needs at least
-    30 % of full speed (2.4 cm/s) toward the next waypoint.
+    discount of 0.99 nothing beyond about 100 steps rewards finishing. By default h > 0 needs
+    at least 30 % of full speed (2.4 cm/s) toward the next waypoint.
     """
-    rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
-    dist = float(np.linalg.norm(rel))
-    if dist < 1e-12:
+    direction = _waypoint_direction(obs)
+    if direction is None:
         return 1.0  # on the waypoint: any direction is fine
-    return float(np.asarray(action, dtype=float)[:2] @ rel) / dist - MIN_PROGRESS_SPEED
+    return float(np.asarray(action, dtype=float)[:2] @ direction) - threshold
 
 
 #: Under ``paper`` the env moves x-y, so "progress" is painting: ``h = press - 0.25 mm``.
@@ -532,24 +541,12 @@ def painting_contact_progress(
     return float(info["press"]) - threshold
 
 
-def painting_xy_progress(
-    obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
-    threshold: float = MIN_PROGRESS_SPEED,
-) -> float:
-    """:func:`painting_progress` with its threshold as a parameter."""
-    rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
-    dist = float(np.linalg.norm(rel))
-    if dist < 1e-12:
-        return 1.0
-    return float(np.asarray(action, dtype=float)[:2] @ rel) / dist - threshold
-
-
 def painting_xy_paint_progress(
     obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
     threshold: float = MIN_PROGRESS_SPEED, min_press: float | None = PAPER_MIN_PRESS,
     max_speed: float | None = None, heading_cos: float | None = None,
 ) -> float:
-    """:func:`painting_xy_progress` with more conditions, each off with ``None``: the brush
+    """:func:`painting_progress` with more conditions, each off with ``None``: the brush
     must paint (press above ``min_press``, m); the commanded x-y speed may not pass
     ``max_speed`` (a share of full speed); the command must point at the next waypoint within
     ``arccos(heading_cos)``.
@@ -561,16 +558,15 @@ def painting_xy_paint_progress(
     and full speed sideways is progress), the zigzag that makes the chatter."""
     if min_press is not None and float(info["press"]) <= min_press:
         return -1.0
-    h = painting_xy_progress(obs, action, next_obs, info, threshold)
+    direction = _waypoint_direction(obs)
     xy = np.asarray(action, dtype=float)[:2]
+    toward = None if direction is None else float(xy @ direction)
+    h = 1.0 if toward is None else toward - threshold
     speed = float(np.linalg.norm(xy))
     if max_speed is not None:
         h = min(h, max_speed - speed)
-    if heading_cos is not None and speed > 1e-9:
-        rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
-        dist = float(np.linalg.norm(rel))
-        if dist > 1e-12:
-            h = min(h, float(xy @ rel) / (speed * dist) - heading_cos)
+    if heading_cos is not None and toward is not None and speed > 1e-9:
+        h = min(h, toward / speed - heading_cos)
     return h
 
 
@@ -687,7 +683,7 @@ class TrainingOptions:
     def progress(self) -> ProgressFn:
         if self.controls_xy:
             if not self.paint_progress and self.max_speed is None and self.heading_cos is None:
-                return partial(painting_xy_progress, threshold=self.threshold)
+                return partial(painting_progress, threshold=self.threshold)
             return partial(painting_xy_paint_progress, threshold=self.threshold,
                            min_press=PAPER_MIN_PRESS if self.paint_progress else None,
                            max_speed=self.max_speed, heading_cos=self.heading_cos)
