@@ -143,6 +143,33 @@ def addition_effects(rows: list[dict[str, Any]]) -> list[tuple[str, dict[str, An
     return pairs
 
 
+def effects_across_seeds(pairs: list[tuple[str, dict[str, Any], dict[str, Any]]]
+                         ) -> list[tuple[str, list[int], dict[str, list[float]]]]:
+    """For each addition measured on more than one seed: (label, seeds, per effect column
+    the differences, one per seed), in the order the additions first appear."""
+    by_label: dict[str, list[tuple[dict[str, Any], dict[str, Any]]]] = {}
+    for label, a, b in pairs:
+        by_label.setdefault(label, []).append((a, b))
+    out = []
+    for label, found in by_label.items():
+        seeds = [a["seed"] for a, _ in found]
+        if len(set(seeds)) < 2:
+            continue
+        diffs = {key: [scale * (b[key] - a[key]) for a, b in found
+                       if a.get(key) is not None and b.get(key) is not None]
+                 for key, _, scale, _ in EFFECT_COLUMNS}
+        out.append((label, seeds, diffs))
+    return out
+
+
+def _spread(values: list[float], fmt: str) -> str:
+    if not values:
+        return "n/a"
+    mean = format(float(np.mean(values)), fmt)
+    return mean if len(values) == 1 else \
+        f"{mean} ({format(min(values), fmt)}..{format(max(values), fmt)})"
+
+
 def _effect(a: dict[str, Any], b: dict[str, Any], key: str, scale: float, fmt: str) -> str:
     if a.get(key) is None or b.get(key) is None:
         return "n/a"
@@ -237,6 +264,17 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
                          + " | ".join(_effect(a, b, key, scale, fmt)
                                       for key, _, scale, fmt in EFFECT_COLUMNS)
                          + " |")
+    repeated = effects_across_seeds(effects)
+    if repeated:
+        lines += ["", "## Across seeds", "",
+                  "Each addition measured on more than one training seed: the mean difference "
+                  "and, in brackets, the smallest and largest of the seeds'.", "",
+                  "| addition | seeds | " + " | ".join(c[1] for c in EFFECT_COLUMNS) + " |",
+                  "|---|---|" + "---|" * len(EFFECT_COLUMNS)]
+        for label, seeds, diffs in repeated:
+            lines.append(f"| {label} | {', '.join(str(x) for x in seeds)} | "
+                         + " | ".join(_spread(diffs[key], fmt)
+                                      for key, _, _, fmt in EFFECT_COLUMNS) + " |")
     lines += _open_lines(fig)
     lines += ["", "## The maps", ""]
     lines += [f"![{name}]({fig_dir.name}/{name})" for name in fig.get("figures", [])]

@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from acord_bench.evaluation.ablation import summarise, write_ablation_report
@@ -131,3 +132,19 @@ def test_tracer_reference_and_the_open_target() -> None:
     shaky = {"completion": 0.5, "path_ratio": 1.3,
              "chatter": tracer["chatter"] + OPEN_CHATTER_MARGIN + 0.1}
     assert [p.split()[0] for p in open_gate(shaky, tracer)] == ["completion", "path", "chatter"]
+
+
+def test_an_addition_trained_on_two_seeds_is_summarised_across_them() -> None:
+    from acord_bench.evaluation.ablation_report import effects_across_seeds
+
+    rows = [_row("a0", 0, False, 0.3, press_on_axis=0.4), _row("f0", 0, False, 0.3,
+                                                                 min_slope=0.5),
+            _row("b0", 1, False, 0.3)]
+    rows += [{**_row("a1", 0, False, 0.3, press_on_axis=0.5), "seed": 1},
+             {**_row("f1", 0, False, 0.3, min_slope=0.5), "seed": 1}]
+    rows[1]["press_on_axis"], rows[4]["press_on_axis"] = 0.8, 0.7
+    repeated = effects_across_seeds(addition_effects(rows))
+    # The anchor was trained on seed 0 alone: no summary; the slope floor on both.
+    assert [(label.split(" (")[0], seeds) for label, seeds, _ in repeated] == [
+        ("slope floor, alone", [0, 1])]
+    assert np.allclose(repeated[0][2]["press_on_axis"], [40.0, 20.0])
