@@ -164,6 +164,11 @@ def _held_feature(controller: Controller, shape: str, k: np.ndarray,
     return np.array([result["press"][keep].mean(), result["pitch"][keep].mean()]), completed
 
 
+def axis_share(values: np.ndarray, low: float, high: float) -> float:
+    """The share of the axis [low, high] that ``values`` span (the part outside not counted)."""
+    return float(np.ptp(np.clip(np.asarray(values, dtype=float), low, high)) / (high - low))
+
+
 def acord_maps(controller: Controller, levels: int = 11,
                others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
                seed: int = 2000, protocol: str = "paper") -> dict[str, Any]:
@@ -172,6 +177,12 @@ def acord_maps(controller: Controller, levels: int = 11,
     lo = np.array([styles.press_range[0], styles.pitch_range[0]])
     hi = np.array([styles.press_range[1], styles.pitch_range[1]])
     span = hi - lo
+    from acord_bench.policies.painting_task import PRESS_ANCHOR_LOW
+
+    # The slider's usable axis: k1 = 0 should give the lightest touch that still paints, not
+    # the 0 mm of the style axis (the brush in the air), so a perfect press map spans
+    # 95 % of 0-10 mm and 100 % of this.
+    usable_lo = np.array([PRESS_ANCHOR_LOW, lo[1]])
     grid = np.linspace(0.0, 1.0, levels)
     out: dict[str, Any] = {"levels": grid.tolist(), "others": list(others), "shapes": {}}
     for shape in SHAPES:
@@ -198,8 +209,8 @@ def acord_maps(controller: Controller, levels: int = 11,
                 "min_range_share": float(min(np.ptp(r) for r in rows) / span[j]),
                 # The part of the span that lies on the style axis (a press below 0 mm is the
                 # brush in the air, a pitch below 0 deg leans the other way).
-                "in_axis_share_other_0.5": float(np.ptp(np.clip(rows[mid], lo[j], hi[j]))
-                                                 / span[j]),
+                "in_axis_share_other_0.5": axis_share(rows[mid], lo[j], hi[j]),
+                "usable_axis_share_other_0.5": axis_share(rows[mid], usable_lo[j], hi[j]),
                 "lowest": float(rows.min()),
                 "highest": float(rows.max()),
             })

@@ -181,12 +181,15 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
         "",
         "Each k swept over 11 levels with the other k held (0.5 for rho and range); feature = "
         f"mean over the episode after {WARMUP_STEPS} steps (2 s). Range share: achieved span "
-        "over the style axis (press 0-10 mm, pitch 0-40 deg).",
+        "over the style axis (press 0-10 mm, pitch 0-40 deg). Usable axis: the press axis "
+        "from the lightest touch that still paints (0.5 mm, where k1 = 0 is anchored) to "
+        "10 mm, the pitch axis unchanged; a perfect press map spans 95 % of the style axis "
+        "and 100 % of this one.",
         "",
         "| shape | feature | rho (other k = 0.5) | rho, other k = 0 / .25 / .5 / .75 / 1 |"
-        " span (other 0.5) | span / axis | on-axis span / axis | smallest span / axis over "
-        "other k | lowest..highest |",
-        "|---|---|---|---|---|---|---|---|---|",
+        " span (other 0.5) | span / axis | on-axis span / axis | on-axis span / usable axis | "
+        "smallest span / axis over other k | lowest..highest |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for shape, data in fig["maps"]["shapes"].items():
         for f in data["features"]:
@@ -197,6 +200,7 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
                 f"{factor * f['range_other_0.5']:.1f} {unit} | "
                 f"{100 * f['range_share_other_0.5']:.0f} % | "
                 f"{100 * f.get('in_axis_share_other_0.5', float('nan')):.0f} % | "
+                f"{100 * f.get('usable_axis_share_other_0.5', float('nan')):.0f} % | "
                 f"{100 * f['min_range_share']:.0f} % |"
                 f" {factor * f['lowest']:.1f}..{factor * f['highest']:.1f} {unit} |")
     held = [f"{shape} {100 * d['held_k_completion']:.0f} % of {d['held_k_episodes']}"

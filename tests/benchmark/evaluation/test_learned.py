@@ -4,6 +4,7 @@ judged by."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from acord_bench.evaluation.learned import _speed_mm_s, _tracer_motion
 
@@ -23,3 +24,17 @@ def test_the_tracer_reference_traces_every_waypoint_at_the_protocol_speed() -> N
     assert abs(reference["path_ratio"] - 1.0) <= 0.1
     assert 30.0 <= reference["speed_mm_s"] <= 42.0
     assert reference["chatter"] < 1.0
+
+
+def test_axis_share_counts_only_the_part_of_a_map_on_the_axis() -> None:
+    from acord_bench.evaluation.learned import axis_share
+    from acord_bench.policies.painting_task import PRESS_ANCHOR_LOW
+
+    perfect = np.linspace(PRESS_ANCHOR_LOW, 0.010, 11)  # the lightest painting touch to 10 mm
+    assert axis_share(perfect, 0.0, 0.010) == pytest.approx(0.95)
+    assert axis_share(perfect, PRESS_ANCHOR_LOW, 0.010) == pytest.approx(1.0)
+    # Lifting off for low k adds nothing on the axis: the span counts from 0 mm.
+    lifting = np.linspace(-0.005, 0.005, 11)
+    assert axis_share(lifting, 0.0, 0.010) == pytest.approx(0.5)
+    assert axis_share(lifting, PRESS_ANCHOR_LOW, 0.010) == pytest.approx(4.5 / 9.5)
+    assert axis_share(np.linspace(0.002, 0.008, 5), 0.0, 0.010) == pytest.approx(0.6)
