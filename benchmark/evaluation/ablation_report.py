@@ -81,7 +81,9 @@ def _switches(row: dict[str, Any]) -> str:
             + (", paint progress" if row.get("paint_progress") else "")
             + (f", max speed {_f(row['max_speed'], 'g')}" if row.get("max_speed") else "")
             + (f", heading cos {_f(row['heading_cos'], 'g')}"
-               if row.get("heading_cos") is not None else ""))
+               if row.get("heading_cos") is not None else "")
+            + (f", miss penalty {_f(row['miss_penalty'], 'g')}"
+               if row.get("miss_penalty") else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,
