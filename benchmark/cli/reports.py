@@ -83,6 +83,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--render-only", action="store_true",
                    help="measure nothing: write FILE.md again from FILE/figures.json (after "
                         "editing FILE/notes.md)")
+    p.add_argument("--fresh", action="store_true",
+                   help="measure every RUN again (by default a RUN that FILE/figures.json "
+                        "measured from the same manifest, with the same parameters, is reused)")
     p.set_defaults(func=ablation_report)
 
     p = sub.add_parser("validity-report", help="the paper's findings beside the benchmark's, "
@@ -172,7 +175,7 @@ def ablation_report(args: argparse.Namespace) -> int:
         raise BadArgumentError("give at least one RUN (a run directory or a policy manifest)")
     path = write_ablation_report(args.runs, args.out, episodes=args.episodes,
                                  levels=args.levels, command=command_line(args),
-                                 title=args.title)
+                                 title=args.title, fresh=args.fresh)
     print(f"wrote {path}")
     return 0
 

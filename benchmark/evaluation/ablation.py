@@ -18,6 +18,7 @@ from each manifest. The plots and markdown are in
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import time
@@ -51,6 +52,11 @@ def policy_manifest(path: str | Path) -> Path:
     """A run directory's ``policy.json``, or ``path`` itself when it is a manifest."""
     path = Path(path)
     return path / "policy.json" if path.is_dir() else path
+
+
+def _run_name(path: str | Path) -> str:
+    """A run's name in the tables: its directory's, or its manifest's stem."""
+    return Path(path).name if Path(path).is_dir() else policy_manifest(path).stem
 
 
 def _training(manifest: dict[str, Any]) -> dict[str, Any]:
@@ -91,9 +97,9 @@ def evaluate_run(path: str | Path, episodes: int, levels: int = 11,
     begun = time.perf_counter()
     steps = step_response(controller, protocol=protocol)
     seconds["step_response"] = time.perf_counter() - begun
-    return to_jsonable({"name": Path(path).name if Path(path).is_dir() else manifest_path.stem,
-                        "path": str(path), "training": training, "completion": completion,
-                        "maps": maps, "step_response": steps, "eval_seconds": seconds})
+    return to_jsonable({"name": _run_name(path), "path": str(path), "training": training,
+                        "completion": completion, "maps": maps, "step_response": steps,
+                        "eval_seconds": seconds})
 
 
 def tracer_reference(episodes: int, protocol: str = "open", seed: int = 1000) -> dict[str, Any]:
@@ -168,12 +174,33 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
+def _measured_before(fig_dir: Path, episodes: int, levels: int,
+                     others: Sequence[float]) -> dict[str, dict[str, Any]]:
+    """The runs ``fig_dir/figures.json`` measured with these parameters, by the sha256 of
+    their manifest (which holds the weights' sha256): what a re-run may reuse."""
+    path = fig_dir / "figures.json"
+    if not path.is_file():
+        return {}
+    old = json.loads(path.read_text())
+    if (old.get("episodes_per_shape"), old.get("levels"), old.get("others")) != (
+            episodes, levels, [float(o) for o in others]):
+        return {}
+    return {run["manifest_sha256"]: run for run in old.get("runs", [])
+            if "manifest_sha256" in run}
+
+
 def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int = 10,
                           levels: int = 11,
                           others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
-                          command: str | None = None, title: str | None = None) -> Path:
+                          command: str | None = None, title: str | None = None,
+                          fresh: bool = False) -> Path:
     """Measure every run and write ``out`` (markdown) with ``out``'s stem as the folder of
-    its figures and ``figures.json``; return ``out``."""
+    its figures and ``figures.json``; return ``out``.
+
+    A run that ``figures.json`` already holds, measured from the same manifest (sha256) with
+    the same parameters, is taken from there rather than measured again (the measurements
+    are seeded, so they would come out the same), unless ``fresh``: adding one run to a page
+    of ten costs one run's measuring."""
     import torch
 
     from acord_bench.evaluation.ablation_report import plot_maps, render_markdown
@@ -187,7 +214,16 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
     out = Path(out)
     fig_dir = out.with_suffix("")
     fig_dir.mkdir(parents=True, exist_ok=True)
-    measured = [evaluate_run(path, episodes, levels, others) for path in runs]
+    before = {} if fresh else _measured_before(fig_dir, episodes, levels, others)
+    measured, reused = [], 0
+    for path in runs:
+        key = hashlib.sha256(policy_manifest(path).read_bytes()).hexdigest()
+        if key in before:
+            run = {**before[key], "name": _run_name(path), "path": str(path)}
+            reused += 1
+        else:
+            run = {**evaluate_run(path, episodes, levels, others), "manifest_sha256": key}
+        measured.append(run)
     rows = [summarise(run) for run in measured]
     tracer = None
     if any(row["protocol"] == "open" for row in rows):
@@ -206,6 +242,7 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
     })
     figures["figures"] = [p.name for p in plot_maps(measured, fig_dir)]
     figures["eval_wall_time_s"] = time.perf_counter() - started
+    figures["reused_runs"] = reused
     (fig_dir / "figures.json").write_text(json.dumps(figures, indent=1) + "\n")
     out.write_text(render_markdown(figures, fig_dir))
     return out

@@ -66,6 +66,30 @@ def test_ablation_report_has_one_row_per_run_with_numbers_in_range(
     assert main(["ablation-report", "--out", str(out)]) == 2  # no runs, not render-only
 
 
+def test_ablation_report_reuses_runs_measured_from_the_same_manifest(
+        tmp_path: Path, tiny_sac: dict, tiny_eval: dict, monkeypatch: pytest.MonkeyPatch) -> None:
+    from acord_bench.evaluation import ablation
+
+    first = _tiny_run(tmp_path / "first", TrainingOptions(smoothness=0.3), tiny_sac, tiny_eval)
+    out = tmp_path / "abl.md"
+    params = {"episodes": 1, "levels": 2, "others": (0.5, 1.0)}
+    write_ablation_report([first], out, **params)
+    rows = json.loads((tmp_path / "abl" / "figures.json").read_text())["rows"]
+
+    def measured_again(*args: object, **kwargs: object) -> None:
+        raise AssertionError("re-measured a run figures.json already holds")
+
+    monkeypatch.setattr(ablation, "evaluate_run", measured_again)
+    write_ablation_report([first], out, **params)
+    again = json.loads((tmp_path / "abl" / "figures.json").read_text())
+    assert again["rows"] == rows and again["reused_runs"] == 1
+    assert "1 of the 1 runs taken from an earlier measurement" in out.read_text()
+    with pytest.raises(AssertionError, match="re-measured"):
+        write_ablation_report([first], out, fresh=True, **params)
+    with pytest.raises(AssertionError, match="re-measured"):  # other parameters: measured anew
+        write_ablation_report([first], out, episodes=2, levels=2, others=(0.5, 1.0))
+
+
 def _row(name: str, anchor: float, clip: bool, smoothness: float, steps: int = 40_000,
          press_on_axis: float = 0.5, min_slope: float = 0.0) -> dict[str, object]:
     return {"name": name, "protocol": "paper", "seed": 0, "steps": steps,
