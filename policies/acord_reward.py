@@ -125,8 +125,9 @@ class AcordReward:
         penalty: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Rewards for a batch: prediction and k (B, m); failure, env_reward, progress (B,);
-        ``penalty`` (B,), if given, is subtracted from every step that is not a failure (the
-        action-rate penalty the wrapper records)."""
+        ``penalty`` (B,), if given, is subtracted from the match term (the action-rate penalty
+        and any training wrapper's penalty the wrapper records); a step without progress gets
+        ``-c`` and a failure step its env reward instead, whatever its penalty."""
         match = -torch.log((prediction - k).abs() + self.log_eps).mean(dim=-1)
         reward = self.discriminator_scale * match
         if penalty is not None:

@@ -284,7 +284,9 @@ class MissPenalty(gym.Wrapper):
     waypoint but never asks for the waypoint itself, so a smooth open ACORD cut the corners by
     4-10 mm and completed 10 % of its episodes (``results/acord-open.md``). Training with the
     strict rule instead (the waypoint stays the target until reached) taught circling. This
-    keeps the benchmark's rule and prices what it scores: a miss.
+    keeps the benchmark's rule and prices what it scores: a miss. (Eq. 2 gives a step without
+    progress ``-c`` whatever its penalties, so a miss on such a step costs ``c``, not
+    ``penalty``; the style library's reward does the same.)
     """
 
     def __init__(self, env: gym.Env, penalty: float = DEFAULT_MISS_PENALTY) -> None:
