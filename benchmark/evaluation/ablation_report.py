@@ -172,6 +172,14 @@ def _spread(values: list[float], fmt: str) -> str:
         f"{mean} ({format(min(values), fmt)}..{format(max(values), fmt)})"
 
 
+def _effect_table(heading: str, intro: str, leading: list[str],
+                  cells: list[list[str]]) -> list[str]:
+    """A section with a table of :data:`EFFECT_COLUMNS` after the ``leading`` columns."""
+    header = [*leading, *(c[1] for c in EFFECT_COLUMNS)]
+    return ["", f"## {heading}", "", intro, "", "| " + " | ".join(header) + " |",
+            "|" + "---|" * len(header), *("| " + " | ".join(row) + " |" for row in cells)]
+
+
 def _effect(a: dict[str, Any], b: dict[str, Any], key: str, scale: float, fmt: str) -> str:
     if a.get(key) is None or b.get(key) is None:
         return "n/a"
@@ -258,28 +266,23 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
             f"{_f(r['wall_time_s'], '.1f', 1 / 60)} | {_f(r['steps_per_s'], '.0f')} |")
     effects = addition_effects(rows)
     if effects:
-        lines += ["", "## What each addition changes", "",
-                  "The same columns as differences, with the addition minus without it (pairs "
-                  "found by the switches each manifest records; for t90, flips and abs(da) "
-                  "lower is better).", "",
-                  "| addition | " + " | ".join(c[1] for c in EFFECT_COLUMNS) + " |",
-                  "|---|" + "---|" * len(EFFECT_COLUMNS)]
-        for label, a, b in effects:
-            lines.append(f"| {label} ({a['name']} -> {b['name']}) | "
-                         + " | ".join(_effect(a, b, key, scale, fmt)
-                                      for key, _, scale, fmt in EFFECT_COLUMNS)
-                         + " |")
+        lines += _effect_table(
+            "What each addition changes",
+            "The same columns as differences, with the addition minus without it (pairs found "
+            "by the switches each manifest records; for t90, flips and abs(da) lower is "
+            "better).", ["addition"],
+            [[f"{label} ({a['name']} -> {b['name']})",
+              *(_effect(a, b, key, scale, fmt) for key, _, scale, fmt in EFFECT_COLUMNS)]
+             for label, a, b in effects])
     repeated = effects_across_seeds(effects)
     if repeated:
-        lines += ["", "## Across seeds", "",
-                  "Each addition measured on more than one training seed: the mean difference "
-                  "and, in brackets, the smallest and largest of the seeds'.", "",
-                  "| addition | seeds | " + " | ".join(c[1] for c in EFFECT_COLUMNS) + " |",
-                  "|---|---|" + "---|" * len(EFFECT_COLUMNS)]
-        for label, seeds, diffs in repeated:
-            lines.append(f"| {label} | {', '.join(str(x) for x in seeds)} | "
-                         + " | ".join(_spread(diffs[key], fmt)
-                                      for key, _, _, fmt in EFFECT_COLUMNS) + " |")
+        lines += _effect_table(
+            "Across seeds",
+            "Each addition measured on more than one training seed: the mean difference and, "
+            "in brackets, the smallest and largest of the seeds'.", ["addition", "seeds"],
+            [[label, ", ".join(str(x) for x in seeds),
+              *(_spread(diffs[key], fmt) for key, _, _, fmt in EFFECT_COLUMNS)]
+             for label, seeds, diffs in repeated])
     lines += _open_lines(fig)
     lines += ["", "## The maps", ""]
     lines += [f"![{name}]({fig_dir.name}/{name})" for name in fig.get("figures", [])]
