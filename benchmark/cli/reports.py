@@ -85,7 +85,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                         "editing FILE/notes.md)")
     p.add_argument("--fresh", action="store_true",
                    help="measure every RUN again (by default a RUN that FILE/figures.json "
-                        "measured from the same manifest, with the same parameters, is reused)")
+                        "measured from the same manifest, with the same parameters, is "
+                        "reused); use it after changing the measuring code")
     p.set_defaults(func=ablation_report)
 
     p = sub.add_parser("validity-report", help="the paper's findings beside the benchmark's, "

@@ -199,8 +199,9 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
 
     A run that ``figures.json`` already holds, measured from the same manifest (sha256) with
     the same parameters, is taken from there rather than measured again (the measurements
-    are seeded, so they would come out the same), unless ``fresh``: adding one run to a page
-    of ten costs one run's measuring."""
+    are seeded, so with the same measuring code they would come out the same), unless
+    ``fresh``: adding one run to a page of ten costs one run's measuring. After a change to
+    the measurements themselves (``acord_bench.evaluation.learned``), pass ``fresh``."""
     import torch
 
     from acord_bench.evaluation.ablation_report import plot_maps, render_markdown
