@@ -70,6 +70,7 @@ from acord_bench.policies.serving import (
 )
 from acord_bench.protocol import DEFAULT as DEFAULT_PROTOCOL
 from acord_bench.protocol import load_protocol
+from acord_bench.scenarios import ENV_ID
 from acord_bench.scenarios.env import RANDOM_SCENARIO, PaintingEnv, observation_layout
 from acord_bench.scenarios.styles import load_styles
 
@@ -791,6 +792,8 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
     observation scale from it; ``protocol`` and ``training_options`` say how it was trained)."""
     extra: dict[str, Any] = {
         "env": "acord_bench.scenarios.env:PaintingEnv",
+        # The version says the pass rule it trained under (v0 before the bisector rule).
+        "env_id": ENV_ID,
         "lookahead": LOOKAHEAD,
         "observation_scale": observation_scale().tolist(),
         "training_shapes": "generated (PaintingEnv('random')); never heart or house",

@@ -1,4 +1,5 @@
-"""The painting task as a gymnasium environment (``acord_bench/Painting-v0``).
+"""The painting task as a gymnasium environment (``acord_bench/Painting-v1``; ``-v0`` is the
+same env with the pass rule it had before, ``pass_rule="next-segment"``).
 
 State, action and reward follow the paper's MDP (Section 4): the observation holds the brush
 tip's position, orientation and velocity, the end-effector pose, the next waypoints and the
@@ -94,7 +95,14 @@ class PaintingEnv(gym.Env):
     scenario's reach tolerance of it; success needs all of them (``info["missed_waypoints"]``
     counts the others). The controller's next waypoint moves on when the tip reaches it, or
     when the tip passes it within ``pass_radius_factor`` times the tolerance (1: only when
-    reached, as training with ``--strict-reach`` does). ``info["progress"]`` is the fraction
+    reached, as training with ``--strict-reach`` does). ``pass_rule`` says what "passes"
+    means: ``"bisector"`` (the default) is the half-plane switching rule of waypoint path
+    following: the tip has crossed the line through the waypoint whose normal bisects the
+    incoming and outgoing directions, so a tip still on the incoming segment never counts as
+    past it, whatever the corner's angle. ``"next-segment"`` (``Painting-v0``) is the rule
+    before it: past the line perpendicular to the *next* segment, which at a corner of 90 deg
+    or sharper lets a tip up to ``pass_radius_factor`` tolerances short of the corner, just
+    inside the incoming segment, count as past it. ``info["progress"]`` is the fraction
     of the shape's length painted so far; ``info["stroke_width"]``, ``info["lift"]`` and
     ``info["pitch"]`` are what a person watching can see (:mod:`acord_bench.scenarios.perception`).
     """
@@ -120,6 +128,7 @@ class PaintingEnv(gym.Env):
         world: PaintingWorld | None = None,
         canvas_resolution: float = 0.0005,
         pass_radius_factor: float = 2.5,
+        pass_rule: str = "bisector",
     ) -> None:
         if world is not None and (world_kwargs or render_mode == "human"):
             raise ValueError("pass either world (an open PaintingWorld to borrow) or "
@@ -131,6 +140,8 @@ class PaintingEnv(gym.Env):
                              f"got {reference_speed}")
         if not pass_radius_factor >= 1.0:
             raise ValueError(f"pass_radius_factor must be >= 1, got {pass_radius_factor}")
+        if pass_rule not in PASS_RULES:
+            raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {pass_rule!r}")
         if not settle_s >= 0.0:
             raise ValueError(f"settle_s must be >= 0 s, got {settle_s}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -152,6 +163,7 @@ class PaintingEnv(gym.Env):
         self.reference_speed = reference_speed
         self.settle_steps = int(round(settle_s / control_dt))
         self.pass_radius_factor = float(pass_radius_factor)
+        self.pass_rule = pass_rule
         self.layout = observation_layout(lookahead)
 
         world_kwargs = dict(world_kwargs or {})
@@ -198,6 +210,7 @@ class PaintingEnv(gym.Env):
         self._tolerance = scenario.reach_tolerance_mm / 1000.0
         seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
         self._arc = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each waypoint
+        self._pass_normals = pass_normals(self.waypoints, self.pass_rule)
 
     def _reset_state(self) -> None:
         #: why the episode is over ("terminated", "truncated"), or None while it runs
@@ -313,7 +326,7 @@ class PaintingEnv(gym.Env):
     # -- internals -----------------------------------------------------------------------
     def _advance_waypoints(self, tip_xy: np.ndarray) -> None:
         # A waypoint counts as reached within tolerance, or once the tip has passed it
-        # (crossed the line through it perpendicular to the path) while close by.
+        # (crossed the switching line through it, see pass_normals) while close by.
         while self.waypoint_index < len(self.waypoints):
             wp = self.waypoints[self.waypoint_index]
             offset = tip_xy - wp
@@ -322,11 +335,10 @@ class PaintingEnv(gym.Env):
                 self.waypoint_index += 1
                 continue
             if (self.waypoint_index + 1 < len(self.waypoints)
-                    and dist <= self.pass_radius_factor * self._tolerance):
-                direction = self.waypoints[self.waypoint_index + 1] - wp
-                if float(offset @ direction) > 0.0:
-                    self.waypoint_index += 1
-                    continue
+                    and dist <= self.pass_radius_factor * self._tolerance
+                    and float(offset @ self._pass_normals[self.waypoint_index]) > 0.0):
+                self.waypoint_index += 1
+                continue
             break
 
     def _mark_reached(self, tip_xy: np.ndarray) -> None:
@@ -385,6 +397,31 @@ class PaintingEnv(gym.Env):
             "pitch": float(tip.pitch),
             "in_contact": bool(contact.in_contact) if contact is not None else False,
         }
+
+
+#: What "the tip passed the waypoint" means (see :class:`PaintingEnv`).
+PASS_RULES = ("bisector", "next-segment")
+
+
+def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
+    """Per waypoint, the normal of the line a tip must cross to pass it (row i, waypoint i).
+
+    ``"bisector"``: the sum of the unit incoming and outgoing directions; where the path
+    turns straight back (they cancel) the incoming direction, so the tip must overshoot.
+    ``"next-segment"``: the outgoing segment. The first and last rows are never used (the
+    brush starts on the first waypoint; the last must be reached).
+    """
+    step = np.diff(waypoints, axis=0)
+    if rule == "next-segment":
+        return np.vstack([step, np.zeros((1, 2))])
+    length = np.linalg.norm(step, axis=1, keepdims=True)
+    unit = np.divide(step, length, out=np.zeros_like(step), where=length > 0)
+    incoming = np.vstack([np.zeros((1, 2)), unit])
+    outgoing = np.vstack([unit, np.zeros((1, 2))])
+    normal = incoming + outgoing
+    reversal = np.linalg.norm(normal, axis=1) < 1e-9
+    normal[reversal] = incoming[reversal]
+    return normal
 
 
 def _display_available() -> bool:

@@ -1,54 +1,34 @@
 """The env's waypoint pass rule at corners (``results/acord-open/notes.md``).
 
-``PaintingEnv`` moves on from a waypoint the tip passes within 2.5 tolerances of it, "passed"
+``Painting-v0`` moved on from a waypoint the tip passed within 2.5 tolerances of it, "passed"
 meaning past the line through the waypoint perpendicular to the *next* segment. At a 90 deg
-corner that line is the incoming segment itself, so a tip a little inside it counts as past the
-corner before it got there. This runs an open-protocol ACORD policy on heart and house, five
-held k each (seed 0), under that rule and under the same rule with the *incoming* segment's
-direction, and prints completions and missed waypoints. It changes the rule only inside this
-process (the benchmark's env is untouched).
+corner that line is the incoming segment itself, so a tip a little inside it counted as past
+the corner before it got there. ``Painting-v1`` judges "passed" by the bisector of the incoming
+and outgoing directions (``PaintingEnv(pass_rule=...)``). This runs an open-protocol ACORD
+policy on heart and house, five held k each (seed 0), under both rules and prints completions
+and missed waypoints.
 
     python docs/experiments/open_pass_rule.py runs/acord-open-k160/policy.json
 """
 
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
 
 from acord_bench.controllers.acord import AcordController
 from acord_bench.controllers.base import TaskInfo
-from acord_bench.scenarios.env import PaintingEnv
+from acord_bench.scenarios.env import PASS_RULES, PaintingEnv
 
 HELD_K = ((0.5, 0.5), (0.1, 0.9), (0.9, 0.1), (0.3, 0.3), (0.7, 0.7))
 
 
-def advance_on_incoming(env: PaintingEnv, tip_xy: np.ndarray) -> None:
-    """``PaintingEnv._advance_waypoints`` with "passed" judged along the incoming segment."""
-    while env.waypoint_index < len(env.waypoints):
-        wp = env.waypoints[env.waypoint_index]
-        offset = tip_xy - wp
-        dist = math.sqrt(offset.dot(offset))
-        if dist <= env._tolerance:
-            env.waypoint_index += 1
-            continue
-        if (0 < env.waypoint_index < len(env.waypoints) - 1
-                and dist <= env.pass_radius_factor * env._tolerance
-                and float(offset @ (wp - env.waypoints[env.waypoint_index - 1])) > 0.0):
-            env.waypoint_index += 1
-            continue
-        break
-
-
-def run(controller: AcordController, incoming: bool) -> None:
+def run(controller: AcordController, rule: str) -> None:
     done, missed = 0, []
     for shape in ("heart", "house"):
         for k in HELD_K:
-            env = PaintingEnv(shape, paint=False)
-            if incoming:
-                env._advance_waypoints = lambda tip, env=env: advance_on_incoming(env, tip)
+            env = PaintingEnv(shape, paint=False, pass_rule=rule)
             try:
                 obs, info = env.reset(seed=0)
                 controller.reset(TaskInfo.from_env(env), seed=0)
@@ -61,8 +41,7 @@ def run(controller: AcordController, incoming: bool) -> None:
                 missed.append(int(info["missed_waypoints"]))
             finally:
                 env.close()
-    rule = "incoming segment" if incoming else "next segment (the benchmark's)"
-    print(f"{rule}: completed {done} of {len(missed)}; missed per episode "
+    print(f"pass rule {rule!r}: completed {done} of {len(missed)}; missed per episode "
           f"(heart x5, house x5): {missed}")
 
 
@@ -71,5 +50,5 @@ if __name__ == "__main__":
         raise SystemExit(__doc__)
     policy = sys.argv[1]
     agent = AcordController(policy=policy, paper_policy=policy)
-    run(agent, incoming=False)
-    run(agent, incoming=True)
+    for rule in PASS_RULES:
+        run(agent, rule)

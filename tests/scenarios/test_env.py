@@ -4,11 +4,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from hypothesis import given
+from hypothesis import strategies as st
 
 import acord_bench.scenarios  # noqa: F401  (registers the env id)
 from acord_bench.controllers.tracer import ScriptedTracer
 from acord_bench.scenarios import ENV_ID
-from acord_bench.scenarios.env import FAILURE_REWARD, PaintingEnv
+from acord_bench.scenarios.env import FAILURE_REWARD, PaintingEnv, pass_normals
 
 
 def _trace(env: PaintingEnv, seed: int, press: float = 0.004, steps: int | None = None):
@@ -126,3 +128,81 @@ def test_random_scenario_changes_shape_each_reset_deterministically():
         assert env.scenario.name == "house"
     finally:
         env.close()
+
+
+def _corner(turn_deg: float) -> np.ndarray:
+    """Three waypoints: 30 mm along +x, then 30 mm turned by ``turn_deg`` to the left."""
+    t = np.radians(turn_deg)
+    return np.array([[-0.03, 0.0], [0.0, 0.0], [0.03 * np.cos(t), 0.03 * np.sin(t)]])
+
+
+def _nearest_on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(distance from p to segment ab, where along it: 0 at a, 1 at b)."""
+    u = float(np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + u * (b - a)))), u
+
+
+@given(turn=st.floats(0.0, 179.0), r=st.floats(0.0, 0.01), angle=st.floats(-np.pi, np.pi))
+def test_bisector_rule_passes_a_corner_only_once_the_tip_is_nearer_the_next_segment(
+        turn: float, r: float, angle: float) -> None:
+    # A tip within the pass radius of a corner, whatever its angle, counts as past it only
+    # when the outgoing segment is nearer than the incoming one: never while the tip is
+    # still closest to a point of the incoming segment short of the corner.
+    waypoints = _corner(turn)
+    tip = waypoints[1] + r * np.array([np.cos(angle), np.sin(angle)])
+    d_in, u_in = _nearest_on_segment(tip, waypoints[0], waypoints[1])
+    d_out, u_out = _nearest_on_segment(tip, waypoints[1], waypoints[2])
+    passed = float((tip - waypoints[1]) @ pass_normals(waypoints, "bisector")[1]) > 0.0
+    if d_in < d_out - 1e-9 and u_in < 1.0:
+        assert not passed
+    if d_out < d_in - 1e-9 and u_out > 0.0:
+        assert passed
+
+
+def test_next_segment_rule_passes_sharp_corners_early_and_the_bisector_rule_does_not() -> None:
+    # The v0 rule: at a 90 deg (or sharper) corner a tip 9 mm short of it and 2 mm inside the
+    # incoming segment counts as past it; v1 keeps the corner as the target.
+    def index_after(rule: str, turn: float) -> int:
+        env = PaintingEnv("heart", paint=False, pass_rule=rule)
+        try:
+            env.reset(seed=0)
+            env.waypoints = _corner(turn) + env.world.paper_center
+            env._pass_normals = pass_normals(env.waypoints, rule)
+            env.waypoint_index = 1
+            env._advance_waypoints(env.waypoints[1] + np.array([-0.009, 0.002]))
+            return env.waypoint_index
+        finally:
+            env.close()
+
+    for turn in (90.0, 120.0):
+        assert index_after("next-segment", turn) == 2
+        assert index_after("bisector", turn) == 1
+    # Once the tip is past the bisector (on the outgoing segment, 6 mm on) both move on.
+    env = PaintingEnv("heart", paint=False)
+    try:
+        env.reset(seed=0)
+        env.waypoints = _corner(90.0) + env.world.paper_center
+        env._pass_normals = pass_normals(env.waypoints, "bisector")
+        env.waypoint_index = 1
+        env._advance_waypoints(env.waypoints[1] + np.array([0.0, 0.006]))
+        assert env.waypoint_index == 2
+    finally:
+        env.close()
+
+
+def test_reversal_falls_back_to_the_incoming_direction() -> None:
+    normals = pass_normals(_corner(180.0), "bisector")
+    assert np.allclose(normals[1], [1.0, 0.0])  # the tip must overshoot the turning point
+
+
+def test_v0_id_keeps_the_old_pass_rule_and_bad_rules_are_rejected() -> None:
+    from acord_bench.scenarios import ENV_ID_V0
+
+    for env_id, rule in ((ENV_ID, "bisector"), (ENV_ID_V0, "next-segment")):
+        env = gym.make(env_id, paint=False)
+        try:
+            assert env.unwrapped.pass_rule == rule
+        finally:
+            env.close()
+    with pytest.raises(ValueError, match="pass_rule must be one of"):
+        PaintingEnv("heart", paint=False, pass_rule="nearest")
