@@ -148,6 +148,10 @@ def _related_lines(fig_dir: Path, shipped: str) -> list[str]:
 
 
 def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
+    from acord_bench.policies.painting_task import PRESS_ANCHOR_LOW
+    from acord_bench.scenarios.styles import load_styles
+
+    press_low, press_high = PRESS_ANCHOR_LOW, load_styles().press_range[1]
     c = fig["completion"]
     protocol = fig.get("protocol", "open")
     who = ("the env's painting policy moves x-y along the path (40 mm/s after a 1 s "
@@ -182,9 +186,10 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
         "Each k swept over 11 levels with the other k held (0.5 for rho and range); feature = "
         f"mean over the episode after {WARMUP_STEPS} steps (2 s). Range share: achieved span "
         "over the style axis (press 0-10 mm, pitch 0-40 deg). Usable axis: the press axis "
-        "from the lightest touch that still paints (0.5 mm, where k1 = 0 is anchored) to "
-        "10 mm, the pitch axis unchanged; a perfect press map spans 95 % of the style axis "
-        "and 100 % of this one.",
+        f"from the lightest touch that still paints ({1000 * press_low:g} mm, where k1 = 0 "
+        f"is anchored) to {1000 * press_high:g} mm, the pitch axis unchanged; a perfect "
+        f"press map spans {100 * (1 - press_low / press_high):.0f} % of the style axis and "
+        "100 % of this one.",
         "",
         "| shape | feature | rho (other k = 0.5) | rho, other k = 0 / .25 / .5 / .75 / 1 |"
         " span (other 0.5) | span / axis | on-axis span / axis | on-axis span / usable axis | "
