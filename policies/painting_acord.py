@@ -18,7 +18,6 @@ from acord_bench.policies.checkpoint import (
     train_resumably,
 )
 from acord_bench.policies.painting_task import (
-    PAINTING_REWARD_KWARGS,
     PAINTING_SAC_KWARGS,
     TrainingOptions,
     acord_gate,
@@ -87,7 +86,7 @@ def make_painting_acord(
         progress=options.progress(),
         is_failure=painting_failure,
         resample_every=resample_every,
-        reward_kwargs={**PAINTING_REWARD_KWARGS, **(reward_kwargs or {})},
+        reward_kwargs={**options.reward_kwargs(), **(reward_kwargs or {})},
         sac_kwargs={**PAINTING_SAC_KWARGS, **options.sac_overrides(), **(sac_kwargs or {})},
         discriminator_kwargs=discriminator,
         eval_kwargs={**PAINTING_EVAL_KWARGS, **(eval_kwargs or {})},

@@ -618,6 +618,10 @@ class TrainingOptions:
         within ``arccos(heading_cos)``; ``None``: any direction with enough speed toward it.
     :param miss_penalty: Under ``open``, what each waypoint passed without being reached
         costs in training (:class:`MissPenalty`; 0: nothing).
+    :param failure_scale: Multiplies the scene's failure rewards (-100 / -60 / -20) in
+        training. With 1 (the paper's) an episode that earns ``-c`` a step is worth less than
+        ending it on a failure: at a discount of 0.99, ``-c / (1 - 0.99) = -500``. From
+        25 every failure costs more than any run of ``-c`` steps.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -641,6 +645,7 @@ class TrainingOptions:
     max_speed: float | None = None
     heading_cos: float | None = None
     miss_penalty: float = 0.0
+    failure_scale: float = 1.0
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -660,6 +665,8 @@ class TrainingOptions:
             raise ValueError(f"heading_cos must be in (-1, 1), got {self.heading_cos}")
         if self.miss_penalty < 0:
             raise ValueError(f"miss_penalty must be >= 0, got {self.miss_penalty}")
+        if not self.failure_scale > 0:
+            raise ValueError(f"failure_scale must be > 0, got {self.failure_scale}")
         for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
                      "miss_penalty"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
@@ -758,6 +765,8 @@ class TrainingOptions:
             args += ["--heading-cos", f"{self.heading_cos:g}"]
         if self.miss_penalty:
             args += ["--miss-penalty", f"{self.miss_penalty:g}"]
+        if self.failure_scale != 1.0:
+            args += ["--failure-scale", f"{self.failure_scale:g}"]
         return args
 
     @property
@@ -770,6 +779,10 @@ class TrainingOptions:
 
     def sac_overrides(self) -> dict[str, Any]:
         return {} if self.ent_coef is None else {"ent_coef": self.ent_coef}
+
+    def reward_kwargs(self) -> dict[str, Any]:
+        """Eq. 2's constants for these options (:data:`PAINTING_REWARD_KWARGS` overridden)."""
+        return {**PAINTING_REWARD_KWARGS, "failure_scale": self.failure_scale}
 
 
 def action_rate(action: np.ndarray, previous: np.ndarray,

@@ -128,7 +128,8 @@ def _library_env(style: Style, options: TrainingOptions | None = None,
         return StyleRewardWrapper(make_training_env("open"), style)
     return StyleRewardWrapper(options.eval_env() if evaluation else options.env(), style,
                               progress=options.progress(), smoothness=options.smoothness,
-                              smooth_axes=options.smooth_axes)
+                              smooth_axes=options.smooth_axes,
+                              failure_scale=options.failure_scale)
 
 
 def _style_error(info: Any) -> dict[str, Any]:

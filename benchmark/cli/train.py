@@ -81,6 +81,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                    help="--protocol open: in training each waypoint the env moves past "
                         "without the tip reaching it costs P (ten steps of no progress is "
                         "50); 0: nothing (default)")
+    p.add_argument("--failure-scale", type=float, default=1.0, metavar="F",
+                   help="multiply the scene's failure rewards (-100 / -60 / -20) in training; "
+                        "from 25 every failure costs more than any run of -c steps (at a "
+                        "discount of 0.99 they sum to at most -500); default 1 (the paper's)")
     p.add_argument("--workspace-guard", action=argparse.BooleanOptionalAction, default=False,
                    help="train behind a guard that clips a command past the workspace limits "
                         "and penalises it, instead of ending the episode (the shipped paper "
@@ -122,6 +126,7 @@ def _options(args: argparse.Namespace) -> object:
         max_speed=args.max_speed,
         heading_cos=args.heading_cos,
         miss_penalty=args.miss_penalty,
+        failure_scale=args.failure_scale,
     )
 
 

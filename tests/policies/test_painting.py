@@ -543,3 +543,38 @@ def test_miss_penalty_charges_each_waypoint_passed_without_being_reached() -> No
             env.close()
     with pytest.raises(ValueError, match="miss_penalty"):
         TrainingOptions(protocol="paper", miss_penalty=50.0)
+
+
+def test_failure_scale_prices_every_failure_in_both_learners(tiny_sac, tiny_eval) -> None:
+    # --failure-scale 25: a workspace failure costs 2500 in ACORD's Eq. 2 and in the style
+    # library's reward (more than -c = -5 a step can ever sum to at a discount of 0.99).
+    from acord_bench.policies.painting_acord import make_painting_acord
+    from acord_bench.policies.painting_task import TrainingOptions
+    from acord_bench.policies.style_library import StyleRewardWrapper, _library_env
+    from acord_bench.scenarios.styles import load_styles
+
+    options = TrainingOptions(protocol="open", failure_scale=25.0)
+    assert options.cli_args()[-2:] == ["--failure-scale", "25"]
+    assert "--failure-scale" not in TrainingOptions(protocol="open").cli_args()
+    acord = make_painting_acord(sac_kwargs=tiny_sac, eval_kwargs=tiny_eval, options=options)
+    try:
+        assert acord.reward.failure_scale == 25.0
+    finally:
+        acord.close()
+    env = _library_env(load_styles().presets[0], options)
+    try:
+        wrapper = env
+        while not isinstance(wrapper, StyleRewardWrapper):
+            wrapper = wrapper.env
+        assert wrapper.failure_scale == 25.0
+        env.reset(seed=0)
+        # Straight up at full rate leaves the workspace: that step's reward is 25 x -100.
+        for _ in range(200):
+            _, shaped, terminated, _, info = env.step(np.array([0.0, 0.0, 1.0, 0.0], np.float32))
+            if terminated:
+                break
+        assert info["failure"] == "workspace" and shaped == pytest.approx(-2500.0)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="failure_scale"):
+        TrainingOptions(failure_scale=0.0)
