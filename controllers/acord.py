@@ -22,9 +22,8 @@ from acord_bench.errors import CheckpointError
 from acord_bench.policies.serving import (
     ACORD_PAPER_POLICY_NAME,
     ACORD_POLICY_NAME,
+    PolicyCommand,
     load_painting_policy,
-    low_pass,
-    policy_action_filter,
     policy_fingerprint,
     policy_observation_scale,
     previous_action,
@@ -63,8 +62,8 @@ class AcordController(Controller):
         }
         self.controls_xy = True
         self.actor, self._base_dim, self._scale = self._actors[True]
-        self._filters = {xy: policy_action_filter(actor) for xy, (actor, _, _)
-                         in self._actors.items()}
+        self._commands = {xy: PolicyCommand.of(actor) for xy, (actor, _, _)
+                          in self._actors.items()}
         self.k = np.full(2, 0.5, np.float32)
 
     @staticmethod
@@ -116,8 +115,8 @@ class AcordController(Controller):
                              f"{self._base_dim}")
         action = _four_axes(
             np.clip(self.actor.act(np.concatenate([base * self._scale, k])), -1.0, 1.0))
-        # The policy's own low-pass filter (0 for a policy trained without one).
-        action = low_pass(action, previous_action(base), self._filters[self.controls_xy])
+        # The policy's own speed cap and low-pass filter (none for one trained without).
+        action = self._commands[self.controls_xy](action, previous_action(base))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action

@@ -20,10 +20,9 @@ import numpy as np
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import (
+    PolicyCommand,
     library_policy_name,
     load_painting_policy,
-    low_pass,
-    policy_action_filter,
     policy_fingerprint,
     policy_observation_entries,
     policy_observation_scale,
@@ -56,7 +55,7 @@ class StyleLibraryController(Controller):
         self.styles: tuple[Style, ...] = load_styles().presets
         # By protocol: controls_xy True (open) / False (paper).
         self._sets: dict[bool, tuple[list[DeterministicActor], list[np.ndarray],
-                                     list[np.ndarray | None], list[float]]] = {}
+                                     list[np.ndarray | None], list[PolicyCommand]]] = {}
         #: Per protocol, which policy set serves it ("paper" or, where no paper-protocol
         #: policy of a style ships, "open": its x-y output is then ignored by the env).
         self.policy_protocol: dict[bool, list[str]] = {}
@@ -64,7 +63,7 @@ class StyleLibraryController(Controller):
             policies: list[DeterministicActor] = []
             scales: list[np.ndarray] = []
             inputs: list[np.ndarray | None] = []  # observation entries a policy sees
-            filters: list[float] = []  # each policy's action-filter beta (0: none)
+            commands: list[PolicyCommand] = []  # each policy's speed cap and filter
             served: list[str] = []
             for style in self.styles:
                 name = library_policy_name(style.name, protocol)
@@ -87,11 +86,11 @@ class StyleLibraryController(Controller):
                                           f"inputs, its manifest names {width}")
                 scales.append(scale)
                 inputs.append(entries)
-                filters.append(policy_action_filter(actor))
-            self._sets[controls_xy] = (policies, scales, inputs, filters)
+                commands.append(PolicyCommand.of(actor))
+            self._sets[controls_xy] = (policies, scales, inputs, commands)
             self.policy_protocol[controls_xy] = served
         self.controls_xy = True
-        self.policies, self.scales, self.inputs, self.filters = self._sets[True]
+        self.policies, self.scales, self.inputs, self.commands = self._sets[True]
         self.choice: int | None = None
 
     @classmethod
@@ -113,7 +112,7 @@ class StyleLibraryController(Controller):
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
         self.controls_xy = bool(task.controls_xy)
-        self.policies, self.scales, self.inputs, self.filters = self._sets[self.controls_xy]
+        self.policies, self.scales, self.inputs, self.commands = self._sets[self.controls_xy]
         if choice is None:
             raise AcordBenchError("the style library needs a menu choice: reset(..., choice=i)")
         if not 0 <= int(choice) < len(self.policies):
@@ -133,7 +132,7 @@ class StyleLibraryController(Controller):
         scaled = base * scale
         action = self.policies[self.choice].act(scaled if entries is None else scaled[entries])
         action = _four_axes(np.clip(action, -1.0, 1.0))
-        action = low_pass(action, previous_action(base), self.filters[self.choice])
+        action = self.commands[self.choice](action, previous_action(base))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action

@@ -64,6 +64,7 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.policies.acord_reward import BehaviorFeature, ProgressFn
 from acord_bench.policies.serving import (
     LOOKAHEAD,
+    cap_speed,
     low_pass,
     observation_scale,
     scale_observation,
@@ -83,6 +84,7 @@ __all__ = [
     "PRESS_ANCHOR_LOW",
     "GUARD_PENALTY",
     "LowPassAction",
+    "SpeedCap",
     "MissPenalty",
     "OBSERVATIONS",
     "PathEndIsTimeLimit",
@@ -271,6 +273,27 @@ class LowPassAction(gym.ActionWrapper):
         return low_pass(np.asarray(action, dtype=np.float32), previous, self.beta)
 
 
+class SpeedCap(gym.ActionWrapper):
+    """An x-y speed cap, part of the policy: an x-y command longer than ``cap`` (a share of
+    full speed, 80 mm/s) is scaled down to that length (:func:`~acord_bench.policies.serving.
+    cap_speed`). The manifest records ``extra["speed_cap"]`` and the controllers apply it.
+
+    Why: the protocol's speed is 40 mm/s (0.5); a progress condition on speed
+    (``--max-speed``) only rewards keeping under it, and left a 20k-step library policy
+    still learning to move at all. A cap makes the speed a bound of the policy's output, as
+    the env's action scale is, so training spends itself on the path and the style.
+    """
+
+    def __init__(self, env: gym.Env, cap: float) -> None:
+        super().__init__(env)
+        if not 0.0 < cap <= 1.0:
+            raise ValueError(f"speed cap must be in (0, 1], got {cap}")
+        self.cap = float(cap)
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        return cap_speed(np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0), self.cap)
+
+
 #: :class:`MissPenalty`'s default: ten steps of no progress (``-c`` each).
 DEFAULT_MISS_PENALTY = 50.0
 
@@ -367,7 +390,7 @@ class SelectObservation(gym.ObservationWrapper):
 def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       path_end_truncates: bool = False, observation: str = "full",
                       action_filter: float = 0.0, strict_reach: bool = False,
-                      miss_penalty: float = 0.0) -> gym.Env:
+                      miss_penalty: float = 0.0, speed_cap: float | None = None) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -378,7 +401,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     ``action_filter``: :class:`LowPassAction` with that beta (0: none); ``strict_reach``
     (``open`` only): the next waypoint moves on only when the tip comes within the reach
     tolerance, never on passing it nearby, so a policy that cuts a corner is still shown the
-    waypoint it missed; ``miss_penalty`` (``open`` only): :class:`MissPenalty` (0: none)."""
+    waypoint it missed; ``miss_penalty`` (``open`` only): :class:`MissPenalty` (0: none);
+    ``speed_cap`` (``open`` only): :class:`SpeedCap`, outside the filter (None: none)."""
     spec = load_protocol(protocol)
     env_kwargs = {**spec.env_kwargs(), **({"pass_radius_factor": 1.0} if strict_reach else {})}
     env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **env_kwargs)
@@ -399,6 +423,11 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
         env = MissPenalty(env, miss_penalty)
     if action_filter:
         env = LowPassAction(env, action_filter)
+    if speed_cap is not None:
+        if spec.xy != "controller":
+            raise ValueError(f"speed_cap needs a protocol whose controller moves x-y, not "
+                             f"{protocol!r}")
+        env = SpeedCap(env, speed_cap)  # applied before the filter, as the controllers do
     if spec.xy == "reference":
         env = StyleActions(env)
     return RandomStart(env)
@@ -618,6 +647,8 @@ class TrainingOptions:
         within ``arccos(heading_cos)``; ``None``: any direction with enough speed toward it.
     :param miss_penalty: Under ``open``, what each waypoint passed without being reached
         costs in training (:class:`MissPenalty`; 0: nothing).
+    :param speed_cap: Under ``open``, the policy's x-y speed cap as a share of full speed
+        (:class:`SpeedCap`; ``None``: none). Part of the policy, like the action filter.
     :param failure_scale: Multiplies the scene's failure rewards (-100 / -60 / -20) in
         training. With 1 (the paper's) an episode that earns ``-c`` a step is worth less than
         ending it on a failure: at a discount of 0.99, ``-c / (1 - 0.99) = -500``. From
@@ -646,6 +677,7 @@ class TrainingOptions:
     heading_cos: float | None = None
     miss_penalty: float = 0.0
     failure_scale: float = 1.0
+    speed_cap: float | None = None
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -665,10 +697,13 @@ class TrainingOptions:
             raise ValueError(f"heading_cos must be in (-1, 1), got {self.heading_cos}")
         if self.miss_penalty < 0:
             raise ValueError(f"miss_penalty must be >= 0, got {self.miss_penalty}")
+        if self.speed_cap is not None and not self.threshold < self.speed_cap <= 1.0:
+            raise ValueError(f"speed_cap must lie above the progress threshold "
+                             f"({self.threshold:g}) and at most 1, got {self.speed_cap}")
         if not self.failure_scale > 0:
             raise ValueError(f"failure_scale must be > 0, got {self.failure_scale}")
         for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
-                     "miss_penalty"):
+                     "miss_penalty", "speed_cap"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
@@ -709,14 +744,15 @@ class TrainingOptions:
                                  observation=self.observation,
                                  action_filter=self.action_filter,
                                  strict_reach=self.strict_reach,
-                                 miss_penalty=self.miss_penalty)
+                                 miss_penalty=self.miss_penalty,
+                                 speed_cap=self.speed_cap)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
         waypoint rule, so a policy's scores count every workspace failure it would have in
-        the benchmark; with the policy's action filter, which is part of the policy."""
+        the benchmark; with the policy's speed cap and action filter, part of the policy."""
         return make_training_env(self.protocol, observation=self.observation,
-                                 action_filter=self.action_filter)
+                                 action_filter=self.action_filter, speed_cap=self.speed_cap)
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
@@ -765,6 +801,8 @@ class TrainingOptions:
             args += ["--heading-cos", f"{self.heading_cos:g}"]
         if self.miss_penalty:
             args += ["--miss-penalty", f"{self.miss_penalty:g}"]
+        if self.speed_cap is not None:
+            args += ["--speed-cap", f"{self.speed_cap:g}"]
         if self.failure_scale != 1.0:
             args += ["--failure-scale", f"{self.failure_scale:g}"]
         return args
@@ -817,6 +855,8 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
         if options.action_filter:
             # The controllers apply the same low-pass filter (serving.low_pass).
             extra["action_filter"] = options.action_filter
+        if options.speed_cap is not None:
+            extra["speed_cap"] = options.speed_cap  # applied by serving.PolicyCommand too
         entries = observation_entries(options.observation)
         if entries is not None:
             # The controllers feed the policy these entries of the scaled observation.

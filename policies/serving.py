@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -54,6 +55,8 @@ __all__ = [
     "load_painting_policy",
     "load_policy",
     "load_tensors",
+    "PolicyCommand",
+    "cap_speed",
     "low_pass",
     "policy_action_filter",
     "observation_scale",
@@ -258,18 +261,63 @@ def low_pass(action: np.ndarray, previous: np.ndarray, beta: float) -> np.ndarra
             ).astype(np.float32)
 
 
+def cap_speed(action: np.ndarray, cap: float | None) -> np.ndarray:
+    """The policies' x-y speed cap: an x-y command longer than ``cap`` (a share of full
+    speed) is scaled down to that length, its direction kept; ``None``: no cap."""
+    action = np.asarray(action, dtype=np.float32)
+    if cap is None:
+        return action
+    speed = float(np.hypot(action[0], action[1]))
+    if speed <= cap:
+        return action
+    out = action.copy()
+    out[:2] *= cap / speed
+    return out
+
+
+def _manifest_number(actor: DeterministicActor, key: str, default: float | None,
+                     inside: Callable[[float], bool], where: str) -> float | None:
+    value = actor.manifest.get("extra", {}).get(key, default)
+    if value is None:
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(f"policy manifest's {key} {value!r} is not a number") from error
+    if not inside(number):
+        raise CheckpointError(f"policy manifest's {key} {value!r} is not in {where}")
+    return number
+
+
 def policy_action_filter(actor: DeterministicActor) -> float:
     """The low-pass filter's beta a painting policy was trained behind (its manifest's
     ``extra["action_filter"]``; 0: none). The controllers apply it: it is part of the policy."""
-    beta = actor.manifest.get("extra", {}).get("action_filter", 0.0)
-    try:
-        value = float(beta)
-    except (TypeError, ValueError) as error:
-        raise CheckpointError(f"policy manifest's action_filter {beta!r} is not a number"
-                              ) from error
-    if not 0.0 <= value < 1.0:
-        raise CheckpointError(f"policy manifest's action_filter {beta!r} is not in [0, 1)")
-    return value
+    beta = _manifest_number(actor, "action_filter", 0.0, lambda b: 0.0 <= b < 1.0, "[0, 1)")
+    assert beta is not None
+    return beta
+
+
+@dataclass(frozen=True)
+class PolicyCommand:
+    """What stands between a painting policy's output and the env, as its manifest records
+    it: the x-y speed cap (``extra["speed_cap"]``), then the low-pass filter
+    (``extra["action_filter"]``). Both are part of the policy: training applied them in the
+    same order (the cap first, so the filtered command stays within it)."""
+
+    action_filter: float = 0.0
+    speed_cap: float | None = None
+
+    @classmethod
+    def of(cls, actor: DeterministicActor) -> PolicyCommand:
+        return cls(policy_action_filter(actor),
+                   _manifest_number(actor, "speed_cap", None, lambda c: 0.0 < c <= 1.0,
+                                    "(0, 1]"))
+
+    def __call__(self, action: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        """The command sent: ``action`` (clipped to [-1, 1]) capped, then filtered against
+        ``previous``, the command the env applied last."""
+        action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+        return low_pass(cap_speed(action, self.speed_cap), previous, self.action_filter)
 
 
 def previous_action(observation: np.ndarray) -> np.ndarray:

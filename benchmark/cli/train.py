@@ -81,6 +81,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                    help="--protocol open: in training each waypoint the env moves past "
                         "without the tip reaching it costs P (ten steps of no progress is "
                         "50); 0: nothing (default)")
+    p.add_argument("--speed-cap", type=float, default=None, metavar="SHARE",
+                   help="--protocol open: cap the policy's x-y speed at SHARE of full speed "
+                        "(80 mm/s; the protocol's 40 mm/s is 0.5), part of the policy (the "
+                        "manifest records it, the controllers apply it); default none")
     p.add_argument("--failure-scale", type=float, default=1.0, metavar="F",
                    help="multiply the scene's failure rewards (-100 / -60 / -20) in training; "
                         "from 25 every failure costs more than any run of -c steps (at a "
@@ -127,6 +131,7 @@ def _options(args: argparse.Namespace) -> object:
         heading_cos=args.heading_cos,
         miss_penalty=args.miss_penalty,
         failure_scale=args.failure_scale,
+        speed_cap=args.speed_cap,
     )
 
 

@@ -174,7 +174,7 @@ def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names
 
 
 @pytest.mark.parametrize("which", ["acord", "library"])
-def test_controllers_apply_the_action_filter_a_manifest_records(
+def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
         tmp_path: Path, which: str) -> None:
     # A policy trained behind a low-pass filter (extra["action_filter"]) is served behind the
     # same filter, fed with the command the env applied last; a beta outside [0, 1) is a
@@ -207,7 +207,29 @@ def test_controllers_apply_the_action_filter_a_manifest_records(
         assert np.allclose(out, 0.5 * np.array([0.6, -0.4, 0.2, -0.8]) + 0.5 * raw, atol=1e-6)
     finally:
         env.close()
-    data["extra"]["action_filter"] = 1.5
+    # A speed cap (extra["speed_cap"]) comes first: the x-y command is scaled down to the
+    # cap's length, then filtered; the style axes are untouched by the cap.
+    data["extra"]["speed_cap"] = 0.1
     path.write_text(json.dumps(data))
-    with pytest.raises(CheckpointError, match="action_filter"):
-        make()
+    capped = make()
+    env = PaintingEnv("heart", paint=False)
+    try:
+        obs, _ = env.reset(seed=0)
+        capped.reset(TaskInfo.from_env(env), seed=0, choice=0)
+        plain.reset(TaskInfo.from_env(env), seed=0, choice=0)
+        obs, *_ = env.step(np.zeros(4, dtype=np.float32))
+        k = np.array([0.3, 0.7]) if which == "acord" else None
+        raw, out = plain.act(obs, k), capped.act(obs, k)
+        speed = float(np.hypot(*raw[:2]))
+        expected = raw.copy()
+        if speed > 0.1:
+            expected[:2] *= 0.1 / speed
+        assert np.allclose(out, 0.5 * expected, atol=1e-6)  # previous command: zeros
+        assert np.hypot(*out[:2]) <= 0.05 + 1e-6
+    finally:
+        env.close()
+    for key, bad in (("action_filter", 1.5), ("speed_cap", 0.0)):
+        data["extra"].update({"action_filter": 0.5, "speed_cap": 0.1, key: bad})
+        path.write_text(json.dumps(data))
+        with pytest.raises(CheckpointError, match=key):
+            make()

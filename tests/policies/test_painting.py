@@ -438,6 +438,32 @@ def test_action_filter_low_passes_the_command_the_env_applies() -> None:
         TrainingOptions(action_filter=1.0)
 
 
+def test_speed_cap_bounds_the_x_y_command_before_the_filter() -> None:
+    # --speed-cap 0.5: a full diagonal command reaches the env at half of full speed, its
+    # direction kept and the style axes untouched; behind a filter, the capped command is
+    # what is filtered. Part of the policy: evaluation caps too and the manifest records it.
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    options = TrainingOptions(protocol="open", speed_cap=0.5, action_filter=0.5)
+    for make in (options.env, options.eval_env):
+        env = make()
+        try:
+            env.reset(seed=0)
+            env.step(np.array([1.0, 1.0, 0.4, 0.0], dtype=np.float32))
+            applied = np.asarray(env.unwrapped.previous_action)
+            assert np.allclose(applied, 0.5 * np.array([0.5 / np.sqrt(2), 0.5 / np.sqrt(2),
+                                                        0.4, 0.0]), atol=1e-6)
+        finally:
+            env.close()
+    assert policy_extra(options)["speed_cap"] == 0.5
+    assert "speed_cap" not in policy_extra(TrainingOptions(protocol="open"))
+    assert options.cli_args()[-4:] == ["--action-filter", "0.5", "--speed-cap", "0.5"]
+    with pytest.raises(ValueError, match="speed_cap"):
+        TrainingOptions(protocol="open", speed_cap=0.2)  # under h's threshold of 0.3
+    with pytest.raises(ValueError, match="speed_cap"):
+        TrainingOptions(protocol="paper", speed_cap=0.5)
+
+
 def test_strict_reach_only_moves_on_from_a_reached_waypoint() -> None:
     # Passing a waypoint 6 mm to the side (inside 2.5 x the 4 mm tolerance) moves the
     # benchmark's env on to the next one; with strict reach the missed one stays the target.
