@@ -177,13 +177,17 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
 def _measured_before(fig_dir: Path, episodes: int, levels: int,
                      others: Sequence[float]) -> dict[str, dict[str, Any]]:
     """The runs ``fig_dir/figures.json`` measured with these parameters, by the sha256 of
-    their manifest (which holds the weights' sha256): what a re-run may reuse."""
+    their manifest (which holds the weights' sha256): what a re-run may reuse. Nothing of a
+    page made under another scoring version (the env or the scoring changed since)."""
+    from acord_bench.metrics import SCORING_VERSION
+
     path = fig_dir / "figures.json"
     if not path.is_file():
         return {}
     old = json.loads(path.read_text())
-    if (old.get("episodes_per_shape"), old.get("levels"), old.get("others")) != (
-            episodes, levels, [float(o) for o in others]):
+    if (old.get("episodes_per_shape"), old.get("levels"), old.get("others"),
+            old.get("scoring_version")) != (episodes, levels, [float(o) for o in others],
+                                            SCORING_VERSION):
         return {}
     return {run["manifest_sha256"]: run for run in old.get("runs", [])
             if "manifest_sha256" in run}
@@ -205,6 +209,7 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
     import torch
 
     from acord_bench.evaluation.ablation_report import plot_maps, render_markdown
+    from acord_bench.metrics import SCORING_VERSION
     from acord_bench.provenance import code_versions, describe_machine
 
     if not runs:
@@ -236,7 +241,7 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
         "command": command, "title": title, "machine": describe_machine(),
         "versions": code_versions(),
         "episodes_per_shape": episodes, "levels": levels, "others": list(others),
-        "runs": measured, "rows": rows, "tracer_open": tracer,
+        "scoring_version": SCORING_VERSION, "runs": measured, "rows": rows, "tracer_open": tracer,
         "open_target": {"path_ratio_tolerance": OPEN_PATH_RATIO_TOLERANCE,
                         "chatter_margin": OPEN_CHATTER_MARGIN,
                         "min_completion": MIN_COMPLETION},

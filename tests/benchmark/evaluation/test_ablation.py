@@ -88,6 +88,10 @@ def test_ablation_report_reuses_runs_measured_from_the_same_manifest(
         write_ablation_report([first], out, fresh=True, **params)
     with pytest.raises(AssertionError, match="re-measured"):  # other parameters: measured anew
         write_ablation_report([first], out, episodes=2, levels=2, others=(0.5, 1.0))
+    # A page measured under another scoring version (the env changed since) is not reused.
+    monkeypatch.setattr("acord_bench.metrics.SCORING_VERSION", "0")
+    with pytest.raises(AssertionError, match="re-measured"):
+        write_ablation_report([first], out, **params)
 
 
 def _row(name: str, anchor: float, clip: bool, smoothness: float, steps: int = 40_000,
