@@ -83,7 +83,11 @@ def _switches(row: dict[str, Any]) -> str:
             + (f", heading cos {_f(row['heading_cos'], 'g')}"
                if row.get("heading_cos") is not None else "")
             + (f", miss penalty {_f(row['miss_penalty'], 'g')}"
-               if row.get("miss_penalty") else ""))
+               if row.get("miss_penalty") else "")
+            + (f", speed cap {_f(row['speed_cap'], 'g')}"
+               if row.get("speed_cap") is not None else "")
+            + (f", failure scale {_f(row['failure_scale'], 'g')}"
+               if row.get("failure_scale", 1.0) != 1.0 else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,
