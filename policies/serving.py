@@ -10,6 +10,8 @@ What the controllers need at run time, and nothing that pulls in a training libr
   anything missing, corrupt or tampered with raises :class:`~acord_bench.errors.CheckpointError`;
 * the painting observation scaling (:func:`observation_scale`, :func:`scale_observation`,
   and :func:`policy_observation_scale`, the scale a manifest records);
+* what stands between a painting policy's output and the env (:class:`PolicyCommand`: the
+  speed cap and the low-pass filter its manifest records);
 * the actor's forward pass (:class:`DeterministicActor`, loaded by :func:`load_policy`),
   from :mod:`acord_bench.policies.actor`, the one part that imports torch, and only when a
   policy is loaded (planning a sweep reads manifests alone).
