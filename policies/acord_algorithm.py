@@ -169,7 +169,8 @@ class Acord:
         250 env steps, ``gradient_steps`` 1 per update,
         ``batch_size`` 256, ``learning_starts`` (default: SAC's).
     :param eval_kwargs: ``eval_freq`` 10_000 env steps (0: never), ``levels`` 5,
-        ``rollout_steps`` 200, ``warmup_steps`` 50, ``episodes`` 1, ``base_k`` 0.5, ``seed``.
+        ``rollout_steps`` 200, ``warmup_steps`` 50, ``episodes`` 1, ``base_k`` 0.5 (or
+        several, the worst reported), ``seed``.
     :param tensorboard_log: TensorBoard directory (``None``: no TensorBoard).
     :param seed: Seeds SAC, the env (and so the k stream) and the discriminator weights.
     :param device: Torch device for SAC and the discriminators.

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import itertools
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -19,11 +20,14 @@ __all__ = ["BehaviorEvaluation", "evaluate_behavior"]
 
 @dataclass(frozen=True)
 class BehaviorEvaluation:
-    """One sweep of every k_j over ``levels`` with the other k held at ``base_k``.
+    """Sweeps of every k_j over ``levels``, with the other k held at each of ``base_k``.
 
-    ``means[j][l]`` is the mean of feature j (after a warm-up) over the rollouts at level l;
-    ``rho[j]`` is Spearman's rho between the levels and those means, with its sign (the
-    declared direction should make it positive); ``spread[j]`` = max - min of the means.
+    ``means[j][l]`` is the mean of feature j (after a warm-up) over the rollouts at level l,
+    with the others at ``base_k[0]``; ``rho_by_base[b][j]`` is Spearman's rho between the
+    levels and feature j's means with the others at ``base_k[b]``, with its sign (the
+    declared direction should make it positive), and ``spread_by_base[b][j]`` = max - min of
+    those means. ``rho[j]`` and ``spread[j]`` are the worst over the bases (the smallest):
+    a slider that works only while the other sits mid-way is not a working slider.
     """
 
     timesteps: int
@@ -35,6 +39,9 @@ class BehaviorEvaluation:
     failure_rate: float
     mean_return: float
     rollouts: int = field(default=0)
+    base_k: tuple[float, ...] = (0.5,)
+    rho_by_base: tuple[tuple[float, ...], ...] = ()
+    spread_by_base: tuple[tuple[float, ...], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able; NaN becomes None."""
@@ -56,6 +63,12 @@ class BehaviorEvaluation:
             failure_rate=num(data["failure_rate"]),
             mean_return=num(data["mean_return"]),
             rollouts=int(data.get("rollouts", 0)),
+            # Evaluations written before several bases were swept held the others at 0.5.
+            base_k=tuple(num(v) for v in data.get("base_k", (0.5,))),
+            rho_by_base=tuple(tuple(num(v) for v in row)
+                              for row in data.get("rho_by_base", ())),
+            spread_by_base=tuple(tuple(num(v) for v in row)
+                                 for row in data.get("spread_by_base", ())),
         )
 
 
@@ -72,7 +85,7 @@ def evaluate_behavior(
     rollout_steps: int = 200,
     warmup_steps: int = 50,
     episodes: int = 1,
-    base_k: float = 0.5,
+    base_k: float | Sequence[float] = 0.5,
     seed: int = 12_345,
     timesteps: int = 0,
 ) -> BehaviorEvaluation:
@@ -86,15 +99,19 @@ def evaluate_behavior(
         a rollout shorter than that uses all its steps.
     :param episodes: Rollouts per level, with seeds ``seed, seed + 1, ...`` at every level so
         that levels differ only in k.
-    :param base_k: Value of the k's not being swept.
+    :param base_k: Value of the k's not being swept, or several: each sweep is run with the
+        others at each of them, and ``rho`` / ``spread`` report the worst.
     :param seed: First reset seed.
     :param timesteps: Training step count to record with the result.
     """
     if levels < 2:
         raise ValueError("need at least 2 levels to measure a map")
     grid = np.linspace(0.0, 1.0, levels)
+    bases = (float(base_k),) if isinstance(base_k, int | float) else tuple(map(float, base_k))
+    if not bases or not all(0.0 <= b <= 1.0 for b in bases):
+        raise ValueError(f"base_k must be one or more values in [0, 1], got {base_k!r}")
     m = env.n_features
-    means = np.zeros((m, levels))
+    means = np.zeros((len(bases), m, levels))
     failures, returns, rollouts = 0, [], 0
     held, saved_k = env.resample, env.k
     env.resample = False
@@ -107,8 +124,9 @@ def evaluate_behavior(
                 return {"feature": float(record["features"][j]),
                         "failure": bool(record["failure"])}
 
-            for level_index, level in enumerate(grid):
-                k = np.full(m, base_k, np.float32)
+            for (base_index, base), (level_index, level) in itertools.product(
+                    enumerate(bases), enumerate(grid)):
+                k = np.full(m, base, np.float32)
                 k[j] = level
                 per_episode = []
                 for episode in range(episodes):
@@ -123,18 +141,23 @@ def evaluate_behavior(
                     failures += int(bool(np.any(record.trace.get("failure", False))))
                     returns.append(record.total_reward)
                     rollouts += 1
-                means[j, level_index] = float(np.mean(per_episode))
+                means[base_index, j, level_index] = float(np.mean(per_episode))
     finally:
         env.resample = held
         env.set_k(saved_k)
+    rho_by_base = np.array([[spearman_rho(grid, row) for row in per_base] for per_base in means])
+    spread_by_base = np.ptp(means, axis=2)
     return BehaviorEvaluation(
         timesteps=int(timesteps),
         feature_names=tuple(f.name for f in env.features),
         levels=tuple(float(v) for v in grid),
-        means=tuple(tuple(float(v) for v in row) for row in means),
-        rho=tuple(spearman_rho(grid, row) for row in means),
-        spread=tuple(float(np.ptp(row)) for row in means),
+        means=tuple(tuple(float(v) for v in row) for row in means[0]),
+        rho=tuple(float(np.min(column)) for column in rho_by_base.T),
+        spread=tuple(float(np.min(column)) for column in spread_by_base.T),
         failure_rate=failures / max(rollouts, 1),
         mean_return=float(np.mean(returns)) if returns else float("nan"),
         rollouts=rollouts,
+        base_k=bases,
+        rho_by_base=tuple(tuple(float(v) for v in row) for row in rho_by_base),
+        spread_by_base=tuple(tuple(float(v) for v in row) for row in spread_by_base),
     )

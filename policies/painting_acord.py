@@ -51,6 +51,10 @@ PAINTING_EVAL_KWARGS: dict[str, Any] = {
     "levels": 5,
     "rollout_steps": 150,
     "warmup_steps": 40,
+    # Each slider swept with the other at mid-way, at 0 and at 1: an open policy whose pitch
+    # map held at k1 = 0.5 reversed from k1 = 0.5 up (acord-open-n, worst rho -0.80), and
+    # a sweep at 0.5 alone let the gate pass it. The gate reads the worst rho and range.
+    "base_k": (0.5, 0.0, 1.0),
 }
 #: About half of a generated shape's episode (a heart takes about 230 steps at 4 cm/s).
 RESAMPLE_EVERY = 120
@@ -155,6 +159,10 @@ def train_painting_acord(
             "shapes": "generated (training distribution, other seeds)",
             "rho": dict(zip(final.feature_names, final.rho, strict=True)),
             "feature_range": dict(zip(final.feature_names, final.spread, strict=True)),
+            # rho and range above are the worst over these levels of the other slider.
+            "other_k_levels": list(final.base_k),
+            "rho_by_other_k": [dict(zip(final.feature_names, row, strict=True))
+                               for row in final.rho_by_base],
             "failure_rate": final.failure_rate,
             "mean_return": final.mean_return,
         }

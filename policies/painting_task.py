@@ -262,15 +262,16 @@ class LowPassAction(gym.ActionWrapper):
     network outputs, and is what robot learning commonly puts between a policy and an arm.
     """
 
-    def __init__(self, env: gym.Env, beta: float) -> None:
+    def __init__(self, env: gym.Env, beta: float, axes: Sequence[int] | None = None) -> None:
         super().__init__(env)
         if not 0.0 <= beta < 1.0:
             raise ValueError(f"action filter beta must be in [0, 1), got {beta}")
         self.beta = float(beta)
+        self.axes = None if axes is None else tuple(axes)  # None: every entry
 
     def action(self, action: np.ndarray) -> np.ndarray:
         previous = np.asarray(self.env.unwrapped.previous_action, dtype=np.float32)
-        return low_pass(np.asarray(action, dtype=np.float32), previous, self.beta)
+        return low_pass(np.asarray(action, dtype=np.float32), previous, self.beta, self.axes)
 
 
 class SpeedCap(gym.ActionWrapper):
@@ -390,7 +391,8 @@ class SelectObservation(gym.ObservationWrapper):
 def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       path_end_truncates: bool = False, observation: str = "full",
                       action_filter: float = 0.0, strict_reach: bool = False,
-                      miss_penalty: float = 0.0, speed_cap: float | None = None) -> gym.Env:
+                      miss_penalty: float = 0.0, speed_cap: float | None = None,
+                      filter_axes: Sequence[int] | None = None) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -398,7 +400,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     ``workspace_guard``: :class:`WorkspaceGuard` (clip and penalise instead of failing);
     ``path_end_truncates`` (``paper`` only): :class:`PathEndIsTimeLimit`; ``observation``:
     what the policy sees (:data:`OBSERVATIONS`, :class:`SelectObservation`);
-    ``action_filter``: :class:`LowPassAction` with that beta (0: none); ``strict_reach``
+    ``action_filter``: :class:`LowPassAction` with that beta (0: none) on ``filter_axes``
+    (``None``: all); ``strict_reach``
     (``open`` only): the next waypoint moves on only when the tip comes within the reach
     tolerance, never on passing it nearby, so a policy that cuts a corner is still shown the
     waypoint it missed; ``miss_penalty`` (``open`` only): :class:`MissPenalty` (0: none);
@@ -422,7 +425,7 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                              f"{protocol!r}")
         env = MissPenalty(env, miss_penalty)
     if action_filter:
-        env = LowPassAction(env, action_filter)
+        env = LowPassAction(env, action_filter, filter_axes)
     if speed_cap is not None:
         if spec.xy != "controller":
             raise ValueError(f"speed_cap needs a protocol whose controller moves x-y, not "
@@ -653,6 +656,10 @@ class TrainingOptions:
         training. With 1 (the paper's) an episode that earns ``-c`` a step is worth less than
         ending it on a failure: at a discount of 0.99, ``-c / (1 - 0.99) = -500``. From
         25 every failure costs more than any run of ``-c`` steps.
+    :param xy_only_smoothing: Under ``open``, the action-rate penalty and the action filter
+        cover the x-y entries only: the style axes are neither penalised nor filtered, so a
+        press or pitch correction costs nothing and lands at once. Why: with both on every
+        axis, the open library at 40 mm/s painted its presets 1-6 mm and 4-12 deg off.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -678,6 +685,7 @@ class TrainingOptions:
     miss_penalty: float = 0.0
     failure_scale: float = 1.0
     speed_cap: float | None = None
+    xy_only_smoothing: bool = False
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -703,7 +711,7 @@ class TrainingOptions:
         if not self.failure_scale > 0:
             raise ValueError(f"failure_scale must be > 0, got {self.failure_scale}")
         for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
-                     "miss_penalty", "speed_cap"):
+                     "miss_penalty", "speed_cap", "xy_only_smoothing"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
@@ -711,6 +719,9 @@ class TrainingOptions:
             raise ValueError(f"min_slope must be in [0, 1], got {self.min_slope}")
         if self.anchor_weight < 0 or self.smoothness < 0:
             raise ValueError("anchor_weight and smoothness must be >= 0")
+        if self.xy_only_smoothing and not (self.smoothness or self.action_filter):
+            raise ValueError("xy_only_smoothing restricts the smoothness penalty and the "
+                             "action filter to x-y: set smoothness or action_filter too")
         if self.smooth_xy and not self.controls_xy:
             raise ValueError(f"smooth_xy needs a protocol whose controller moves x-y, not "
                              f"{self.protocol!r}")
@@ -745,14 +756,15 @@ class TrainingOptions:
                                  action_filter=self.action_filter,
                                  strict_reach=self.strict_reach,
                                  miss_penalty=self.miss_penalty,
-                                 speed_cap=self.speed_cap)
+                                 speed_cap=self.speed_cap, filter_axes=self.filter_axes)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
         waypoint rule, so a policy's scores count every workspace failure it would have in
         the benchmark; with the policy's speed cap and action filter, part of the policy."""
         return make_training_env(self.protocol, observation=self.observation,
-                                 action_filter=self.action_filter, speed_cap=self.speed_cap)
+                                 action_filter=self.action_filter, speed_cap=self.speed_cap,
+                                 filter_axes=self.filter_axes)
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
@@ -805,6 +817,8 @@ class TrainingOptions:
             args += ["--speed-cap", f"{self.speed_cap:g}"]
         if self.failure_scale != 1.0:
             args += ["--failure-scale", f"{self.failure_scale:g}"]
+        if self.xy_only_smoothing:
+            args.append("--xy-only-smoothing")
         return args
 
     @property
@@ -813,7 +827,15 @@ class TrainingOptions:
         ``paper``), and under ``open`` with :attr:`smooth_xy` the x-y ones as well."""
         if not self.controls_xy:
             return (0, 1)
+        if self.xy_only_smoothing:
+            return (0, 1)
         return (0, 1, *STYLE_ACTION_AXES) if self.smooth_xy else STYLE_ACTION_AXES
+
+    @property
+    def filter_axes(self) -> tuple[int, ...] | None:
+        """The entries the action filter covers: x-y only with :attr:`xy_only_smoothing`,
+        otherwise all (``None``)."""
+        return (0, 1) if self.xy_only_smoothing else None
 
     def sac_overrides(self) -> dict[str, Any]:
         return {} if self.ent_coef is None else {"ent_coef": self.ent_coef}
@@ -855,6 +877,8 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
         if options.action_filter:
             # The controllers apply the same low-pass filter (serving.low_pass).
             extra["action_filter"] = options.action_filter
+            if options.filter_axes is not None:
+                extra["action_filter_axes"] = list(options.filter_axes)
         if options.speed_cap is not None:
             extra["speed_cap"] = options.speed_cap  # applied by serving.PolicyCommand too
         entries = observation_entries(options.observation)

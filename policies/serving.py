@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -253,14 +253,21 @@ def policy_observation_entries(actor: DeterministicActor, base_dim: int) -> np.n
     return index
 
 
-def low_pass(action: np.ndarray, previous: np.ndarray, beta: float) -> np.ndarray:
+def low_pass(action: np.ndarray, previous: np.ndarray, beta: float,
+             axes: Sequence[int] | None = None) -> np.ndarray:
     """The policies' action filter: ``beta * previous + (1 - beta) * clip(action, -1, 1)``
-    (4 axes; ``previous`` is the command the env applied last)."""
+    on ``axes`` (``None``: all 4; the other entries pass clipped but unfiltered).
+    ``previous`` is the command the env applied last."""
     action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
     if not beta:
         return action
-    return (beta * np.asarray(previous, dtype=np.float32) + (1.0 - beta) * action
-            ).astype(np.float32)
+    filtered = (beta * np.asarray(previous, dtype=np.float32) + (1.0 - beta) * action
+                ).astype(np.float32)
+    if axes is None:
+        return filtered
+    out = action.copy()
+    out[list(axes)] = filtered[list(axes)]
+    return out
 
 
 def cap_speed(action: np.ndarray, cap: float | None) -> np.ndarray:
@@ -299,27 +306,44 @@ def policy_action_filter(actor: DeterministicActor) -> float:
     return beta
 
 
+def _filter_axes(actor: DeterministicActor) -> tuple[int, ...] | None:
+    """The action entries the filter covers (``extra["action_filter_axes"]``; absent: all)."""
+    axes = actor.manifest.get("extra", {}).get("action_filter_axes")
+    if axes is None:
+        return None
+    dim = int(actor.manifest.get("architecture", {}).get("actor", {}).get("action_dim", 4))
+    if not isinstance(axes, list) or not axes or not all(
+            isinstance(a, int) and not isinstance(a, bool) and 0 <= a < dim for a in axes):
+        raise CheckpointError(f"policy manifest's action_filter_axes {axes!r} is not a list "
+                              f"of action entries (integers in [0, {dim}))")
+    return tuple(axes)
+
+
 @dataclass(frozen=True)
 class PolicyCommand:
     """What stands between a painting policy's output and the env, as its manifest records
     it: the x-y speed cap (``extra["speed_cap"]``), then the low-pass filter
-    (``extra["action_filter"]``). Both are part of the policy: training applied them in the
-    same order (the cap first, so the filtered command stays within it)."""
+    (``extra["action_filter"]``, on the entries ``extra["action_filter_axes"]`` names, all
+    when absent). Both are part of the policy: training applied them in the same order (the
+    cap first, so the filtered command stays within it)."""
 
     action_filter: float = 0.0
     speed_cap: float | None = None
+    filter_axes: tuple[int, ...] | None = None
 
     @classmethod
     def of(cls, actor: DeterministicActor) -> PolicyCommand:
         return cls(policy_action_filter(actor),
                    _manifest_number(actor, "speed_cap", None, lambda c: 0.0 < c <= 1.0,
-                                    "(0, 1]"))
+                                    "(0, 1]"),
+                   _filter_axes(actor))
 
     def __call__(self, action: np.ndarray, previous: np.ndarray) -> np.ndarray:
         """The command sent: ``action`` (clipped to [-1, 1]) capped, then filtered against
         ``previous``, the command the env applied last."""
         action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
-        return low_pass(cap_speed(action, self.speed_cap), previous, self.action_filter)
+        return low_pass(cap_speed(action, self.speed_cap), previous, self.action_filter,
+                        self.filter_axes)
 
 
 def previous_action(observation: np.ndarray) -> np.ndarray:

@@ -61,6 +61,11 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     p.add_argument("--smooth-xy", action=argparse.BooleanOptionalAction, default=False,
                    help="--protocol open: the penalty covers the x-y axes too (the brush's "
                         "across-path chatter); default off")
+    p.add_argument("--xy-only-smoothing", action=argparse.BooleanOptionalAction,
+                   default=False,
+                   help="--protocol open: the smoothness penalty and the action filter cover "
+                        "the x-y axes only (press and pitch corrections go through at once); "
+                        "default off")
     p.add_argument("--action-filter", type=float, default=0.0, metavar="BETA",
                    help="low-pass filter on the policy's command, part of the policy (the "
                         "manifest records it, the controllers apply it): a = BETA * previous "
@@ -132,6 +137,7 @@ def _options(args: argparse.Namespace) -> object:
         miss_penalty=args.miss_penalty,
         failure_scale=args.failure_scale,
         speed_cap=args.speed_cap,
+        xy_only_smoothing=args.xy_only_smoothing,
     )
 
 

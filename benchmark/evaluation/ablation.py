@@ -35,7 +35,8 @@ __all__ = ["evaluate_run", "open_gate", "policy_manifest", "render_ablation_repo
 SWITCHES = ("anchor_weight", "soft_clip", "smoothness", "smooth_xy", "press_anchor",
             "progress_threshold", "ent_coef", "workspace_guard", "path_end_truncates",
             "min_slope", "action_filter", "strict_reach", "paint_progress",
-            "max_speed", "heading_cos", "miss_penalty", "speed_cap", "failure_scale")
+            "max_speed", "heading_cos", "miss_penalty", "speed_cap", "failure_scale",
+            "xy_only_smoothing")
 
 
 #: Issue 10's smooth-motion target under ``open``: the brush path within 10 % of the shape's

@@ -87,7 +87,8 @@ def _switches(row: dict[str, Any]) -> str:
             + (f", speed cap {_f(row['speed_cap'], 'g')}"
                if row.get("speed_cap") is not None else "")
             + (f", failure scale {_f(row['failure_scale'], 'g')}"
-               if row.get("failure_scale", 1.0) != 1.0 else ""))
+               if row.get("failure_scale", 1.0) != 1.0 else "")
+            + (", smoothing on x-y only" if row.get("xy_only_smoothing") else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,

@@ -228,8 +228,27 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
         assert np.hypot(*out[:2]) <= 0.05 + 1e-6
     finally:
         env.close()
-    for key, bad in (("action_filter", 1.5), ("speed_cap", 0.0)):
-        data["extra"].update({"action_filter": 0.5, "speed_cap": 0.1, key: bad})
+    # extra["action_filter_axes"] (--xy-only-smoothing): only those entries are filtered.
+    data["extra"].pop("speed_cap")
+    data["extra"]["action_filter_axes"] = [0, 1]
+    path.write_text(json.dumps(data))
+    xy_filtered = make()
+    env = PaintingEnv("heart", paint=False)
+    try:
+        obs, _ = env.reset(seed=0)
+        for controller in (plain, xy_filtered):
+            controller.reset(TaskInfo.from_env(env), seed=0, choice=0)
+        obs, *_ = env.step(np.array([0.6, -0.4, 0.2, -0.8], dtype=np.float32))
+        k = np.array([0.3, 0.7]) if which == "acord" else None
+        raw, out = plain.act(obs, k), xy_filtered.act(obs, k)
+        assert np.allclose(out[:2], 0.5 * np.array([0.6, -0.4]) + 0.5 * raw[:2], atol=1e-6)
+        assert np.allclose(out[2:], raw[2:], atol=1e-6)
+    finally:
+        env.close()
+    for key, bad in (("action_filter", 1.5), ("speed_cap", 0.0),
+                     ("action_filter_axes", [0, 7])):
+        data["extra"].update({"action_filter": 0.5, "speed_cap": 0.1,
+                              "action_filter_axes": [0, 1], key: bad})
         path.write_text(json.dumps(data))
         with pytest.raises(CheckpointError, match=key):
             make()

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.policies.acord_algorithm import Acord
-from acord_bench.policies.acord_evaluation import evaluate_behavior
+from acord_bench.policies.acord_evaluation import BehaviorEvaluation, evaluate_behavior
 from acord_bench.policies.acord_reward import AcordReward, BehaviorFeature
 from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
 from acord_bench.policies.discriminator import (
@@ -350,6 +350,31 @@ def test_evaluation_reports_rho_with_its_sign() -> None:
     assert down.rho == (pytest.approx(-1.0),)
     assert up.spread[0] > 1.5 and up.failure_rate == 0.0
     assert env.resample is False
+
+
+def test_evaluation_over_several_other_k_levels_reports_the_worst_map() -> None:
+    # x follows k0 while k1 <= 0.5 and reverses above: a sweep with k1 at 0.5 alone calls
+    # the map perfect; with k1 at 0.5, 0 and 1 too, rho is the worst of the three (-1).
+    v = BehaviorFeature("v", extract=1, low=-0.1, high=0.1, direction=1)
+    env = BehaviorParameterWrapper(LineEnv(), [X, v], resample=False)
+
+    def coupled(obs: np.ndarray) -> np.ndarray:
+        k0, k1 = obs[-2], obs[-1]
+        target = 2 * k0 - 1 if k1 <= 0.5 else 1 - 2 * k0
+        return np.clip([(target - obs[0]) * 10], -1, 1).astype(np.float32)
+
+    settings = {"levels": 5, "rollout_steps": 30, "warmup_steps": 15}
+    mid = evaluate_behavior(coupled, env, **settings)
+    several = evaluate_behavior(coupled, env, base_k=(0.5, 0.0, 1.0), **settings)
+    assert mid.rho[0] == pytest.approx(1.0) and mid.base_k == (0.5,)
+    assert several.base_k == (0.5, 0.0, 1.0)
+    assert [row[0] for row in several.rho_by_base] == pytest.approx([1.0, 1.0, -1.0])
+    assert several.rho[0] == pytest.approx(-1.0)
+    assert several.means == mid.means  # the map at the first base, as before
+    assert several.rollouts == 3 * mid.rollouts
+    assert BehaviorEvaluation.from_dict(several.to_dict()).to_dict() == several.to_dict()
+    with pytest.raises(ValueError, match="base_k"):
+        evaluate_behavior(coupled, env, base_k=(0.5, 1.5), **settings)
 
 
 def test_smoke_training_logs_discriminator_and_rho(tmp_path: Path) -> None:

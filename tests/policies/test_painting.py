@@ -438,6 +438,46 @@ def test_action_filter_low_passes_the_command_the_env_applies() -> None:
         TrainingOptions(action_filter=1.0)
 
 
+def test_xy_only_smoothing_leaves_the_style_axes_unpenalised_and_unfiltered() -> None:
+    # --xy-only-smoothing: the action-rate penalty counts x-y changes only, and the filter
+    # smooths x-y while a press / pitch command lands at once, in training and evaluation;
+    # the manifest names the filtered entries so the controllers filter the same ones.
+    from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    options = TrainingOptions(protocol="open", smoothness=0.5, action_filter=0.5,
+                              xy_only_smoothing=True)
+    assert options.smooth_axes == (0, 1) and options.filter_axes == (0, 1)
+    for make in (options.env, options.eval_env):
+        env = make()
+        try:
+            env.reset(seed=0)
+            env.step(np.array([0.6, 0.0, 0.8, -0.6], dtype=np.float32))
+            applied = np.asarray(env.unwrapped.previous_action)
+            assert np.allclose(applied, [0.3, 0.0, 0.8, -0.6], atol=1e-6)
+        finally:
+            env.close()
+    env = BehaviorParameterWrapper(options.env(), options.features(), options.progress(),
+                                   smoothness=0.5, smooth_axes=options.smooth_axes)
+    try:
+        env.reset(seed=0)
+        env.step(np.zeros(4))
+        *_, info = env.step(np.array([0.0, 0.0, 1.0, -1.0]))  # style changes cost nothing
+        assert info[INFO_KEY]["penalty"] == pytest.approx(0.0)
+        *_, info = env.step(np.array([0.4, 0.0, 1.0, -1.0]))
+        assert info[INFO_KEY]["penalty"] == pytest.approx(0.5 * 0.4 / 2)
+    finally:
+        env.close()
+    assert policy_extra(options)["action_filter_axes"] == [0, 1]
+    assert "action_filter_axes" not in policy_extra(
+        TrainingOptions(protocol="open", action_filter=0.5))
+    assert options.cli_args()[-1] == "--xy-only-smoothing"
+    with pytest.raises(ValueError, match="xy_only_smoothing"):
+        TrainingOptions(protocol="paper", smoothness=0.5, xy_only_smoothing=True)
+    with pytest.raises(ValueError, match="smoothness or action_filter"):
+        TrainingOptions(protocol="open", xy_only_smoothing=True)  # nothing to restrict
+
+
 def test_speed_cap_bounds_the_x_y_command_before_the_filter() -> None:
     # --speed-cap 0.5: a full diagonal command reaches the env at half of full speed, its
     # direction kept and the style axes untouched; behind a filter, the capped command is
