@@ -176,10 +176,11 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
 
 
 def _measured_before(fig_dir: Path, episodes: int, levels: int,
-                     others: Sequence[float]) -> dict[str, dict[str, Any]]:
-    """The runs ``fig_dir/figures.json`` measured with these parameters, by the sha256 of
-    their manifest (which holds the weights' sha256): what a re-run may reuse. Nothing of a
-    page made under another scoring version (the env or the scoring changed since)."""
+                     others: Sequence[float]) -> dict[str, Any]:
+    """What ``fig_dir/figures.json`` measured with these parameters, which a re-run may
+    reuse: ``runs`` by the sha256 of their manifest (which holds the weights' sha256) and
+    ``tracer_open``, the scripted tracer's reference. Nothing of a page made under another
+    scoring version (the env or the scoring changed since)."""
     from acord_bench.metrics import SCORING_VERSION
 
     path = fig_dir / "figures.json"
@@ -190,8 +191,9 @@ def _measured_before(fig_dir: Path, episodes: int, levels: int,
             old.get("scoring_version")) != (episodes, levels, [float(o) for o in others],
                                             SCORING_VERSION):
         return {}
-    return {run["manifest_sha256"]: run for run in old.get("runs", [])
-            if "manifest_sha256" in run}
+    return {"runs": {run["manifest_sha256"]: run for run in old.get("runs", [])
+                     if "manifest_sha256" in run},
+            "tracer_open": old.get("tracer_open")}
 
 
 def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int = 10,
@@ -204,7 +206,8 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
 
     A run that ``figures.json`` already holds, measured from the same manifest (sha256) with
     the same parameters, is taken from there rather than measured again (the measurements
-    are seeded, so with the same measuring code they would come out the same), unless
+    are seeded, so with the same measuring code they would come out the same), and so is
+    the scripted tracer's reference, unless
     ``fresh``: adding one run to a page of ten costs one run's measuring. After a change to
     the measurements themselves (``acord_bench.evaluation.learned``), pass ``fresh``."""
     import torch
@@ -225,8 +228,8 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
     measured, reused = [], 0
     for path in runs:
         key = hashlib.sha256(policy_manifest(path).read_bytes()).hexdigest()
-        if key in before:
-            run = {**before[key], "name": _run_name(path), "path": str(path)}
+        if key in before.get("runs", {}):
+            run = {**before["runs"][key], "name": _run_name(path), "path": str(path)}
             reused += 1
         else:
             run = {**evaluate_run(path, episodes, levels, others), "manifest_sha256": key}
@@ -234,7 +237,7 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
     rows = [summarise(run) for run in measured]
     tracer = None
     if any(row["protocol"] == "open" for row in rows):
-        tracer = tracer_reference(episodes, "open")
+        tracer = before.get("tracer_open") or tracer_reference(episodes, "open")
         for row in rows:
             if row["protocol"] == "open":
                 row["open_gate"] = open_gate(row, tracer)

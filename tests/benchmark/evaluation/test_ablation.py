@@ -70,19 +70,25 @@ def test_ablation_report_reuses_runs_measured_from_the_same_manifest(
         tmp_path: Path, tiny_sac: dict, tiny_eval: dict, monkeypatch: pytest.MonkeyPatch) -> None:
     from acord_bench.evaluation import ablation
 
-    first = _tiny_run(tmp_path / "first", TrainingOptions(smoothness=0.3), tiny_sac, tiny_eval)
+    # An open run: the page also holds the scripted tracer's reference, reused with the runs.
+    first = _tiny_run(tmp_path / "first", TrainingOptions(protocol="open", smoothness=0.3),
+                      tiny_sac, tiny_eval)
     out = tmp_path / "abl.md"
     params = {"episodes": 1, "levels": 2, "others": (0.5, 1.0)}
     write_ablation_report([first], out, **params)
-    rows = json.loads((tmp_path / "abl" / "figures.json").read_text())["rows"]
+    figures = json.loads((tmp_path / "abl" / "figures.json").read_text())
+    rows, tracer = figures["rows"], figures["tracer_open"]
+    assert tracer is not None
 
     def measured_again(*args: object, **kwargs: object) -> None:
         raise AssertionError("re-measured a run figures.json already holds")
 
     monkeypatch.setattr(ablation, "evaluate_run", measured_again)
+    monkeypatch.setattr(ablation, "tracer_reference", measured_again)
     write_ablation_report([first], out, **params)
     again = json.loads((tmp_path / "abl" / "figures.json").read_text())
     assert again["rows"] == rows and again["reused_runs"] == 1
+    assert again["tracer_open"] == tracer
     assert "1 of the 1 runs taken from an earlier measurement" in out.read_text()
     with pytest.raises(AssertionError, match="re-measured"):
         write_ablation_report([first], out, fresh=True, **params)
