@@ -199,7 +199,11 @@ def test_v0_id_keeps_the_old_pass_rule_and_bad_rules_are_rejected() -> None:
     from acord_bench.scenarios import ENV_ID_V0
 
     for env_id, rule in ((ENV_ID, "bisector"), (ENV_ID_V0, "next-segment")):
-        env = gym.make(env_id, paint=False)
+        if env_id == ENV_ID_V0:  # gymnasium tells whoever makes the old version of the newer
+            with pytest.warns(DeprecationWarning, match="out of date"):
+                env = gym.make(env_id, paint=False)
+        else:
+            env = gym.make(env_id, paint=False)
         try:
             assert env.unwrapped.pass_rule == rule
         finally:
