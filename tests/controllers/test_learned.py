@@ -191,6 +191,11 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
             return AcordController(policy=trained / "acord", paper_policy=trained / "acord")
         return StyleLibraryController(policy_dir=trained)
 
+    # Served as recorded: start from a manifest that records neither (the shipped open
+    # acord was trained behind both).
+    for key in ("action_filter", "action_filter_axes", "speed_cap"):
+        data["extra"].pop(key, None)
+    path.write_text(json.dumps(data))
     plain = make()
     data["extra"]["action_filter"] = 0.5
     path.write_text(json.dumps(data))
