@@ -705,6 +705,11 @@ class TrainingOptions:
             raise ValueError(f"heading_cos must be in (-1, 1), got {self.heading_cos}")
         if self.miss_penalty < 0:
             raise ValueError(f"miss_penalty must be >= 0, got {self.miss_penalty}")
+        if self.miss_penalty and self.strict_reach:
+            # Under the strict rule the next waypoint moves on only once reached, so no
+            # waypoint is ever passed unreached and the penalty never applies.
+            raise ValueError("miss_penalty has no effect with strict_reach (no waypoint is "
+                             "passed without being reached): drop one of them")
         if self.speed_cap is not None and not self.threshold < self.speed_cap <= 1.0:
             raise ValueError(f"speed_cap must lie above the progress threshold "
                              f"({self.threshold:g}) and at most 1, got {self.speed_cap}")

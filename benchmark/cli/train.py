@@ -114,31 +114,37 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
 
 
 def _options(args: argparse.Namespace) -> object:
+    from acord_bench.errors import AcordBenchError, BadArgumentError
     from acord_bench.policies.painting_task import TrainingOptions
 
-    return TrainingOptions(
-        protocol=args.protocol,
-        anchor_weight=getattr(args, "anchor_weight", 1.0),
-        soft_clip=getattr(args, "soft_clip", True),
-        progress_threshold=args.progress_threshold,
-        smoothness=args.smoothness,
-        press_anchor=getattr(args, "press_anchor", True),
-        ent_coef=args.ent_coef,
-        smooth_xy=args.smooth_xy,
-        workspace_guard=args.workspace_guard,
-        path_end_truncates=args.path_end_truncates,
-        observation=getattr(args, "observation", "full"),
-        min_slope=getattr(args, "min_slope", 0.0),
-        action_filter=args.action_filter,
-        strict_reach=args.strict_reach,
-        paint_progress=args.paint_progress,
-        max_speed=args.max_speed,
-        heading_cos=args.heading_cos,
-        miss_penalty=args.miss_penalty,
-        failure_scale=args.failure_scale,
-        speed_cap=args.speed_cap,
-        xy_only_smoothing=args.xy_only_smoothing,
-    )
+    try:
+        return TrainingOptions(
+            protocol=args.protocol,
+            anchor_weight=getattr(args, "anchor_weight", 1.0),
+            soft_clip=getattr(args, "soft_clip", True),
+            progress_threshold=args.progress_threshold,
+            smoothness=args.smoothness,
+            press_anchor=getattr(args, "press_anchor", True),
+            ent_coef=args.ent_coef,
+            smooth_xy=args.smooth_xy,
+            workspace_guard=args.workspace_guard,
+            path_end_truncates=args.path_end_truncates,
+            observation=getattr(args, "observation", "full"),
+            min_slope=getattr(args, "min_slope", 0.0),
+            action_filter=args.action_filter,
+            strict_reach=args.strict_reach,
+            paint_progress=args.paint_progress,
+            max_speed=args.max_speed,
+            heading_cos=args.heading_cos,
+            miss_penalty=args.miss_penalty,
+            failure_scale=args.failure_scale,
+            speed_cap=args.speed_cap,
+            xy_only_smoothing=args.xy_only_smoothing,
+        )
+    except AcordBenchError:
+        raise  # an unknown protocol or a malformed protocol file says so itself
+    except ValueError as error:  # switches that do not go together, or a value out of range
+        raise BadArgumentError(f"train: {error}") from error
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -504,6 +504,25 @@ def test_speed_cap_bounds_the_x_y_command_before_the_filter() -> None:
         TrainingOptions(protocol="paper", speed_cap=0.5)
 
 
+def test_a_miss_penalty_under_strict_reach_is_refused(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # Strict reach never moves past an unreached waypoint, so a miss penalty would never
+    # apply: the combination is a mistake in the command line, not a recipe.
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    with pytest.raises(ValueError, match="miss_penalty has no effect with strict_reach"):
+        TrainingOptions(protocol="open", strict_reach=True, miss_penalty=15.0)
+    TrainingOptions(protocol="open", strict_reach=True)
+    TrainingOptions(protocol="open", miss_penalty=15.0)
+    # On the command line it is a usage error (exit 2) that names the two switches, before
+    # anything trains.
+    from acord_bench.cli import main
+
+    assert main(["train", "library", "--protocol", "open", "--strict-reach", "--miss-penalty",
+                 "15", "--steps", "10", "--no-progress", "--out", "unused"]) == 2
+    assert "miss_penalty has no effect with strict_reach" in capsys.readouterr().err
+
+
 def test_strict_reach_only_moves_on_from_a_reached_waypoint() -> None:
     # Passing a waypoint 6 mm to the side (inside 2.5 x the 4 mm tolerance) moves the
     # benchmark's env on to the next one; with strict reach the missed one stays the target.
