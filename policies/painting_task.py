@@ -607,6 +607,8 @@ def painting_xy_paint_progress(
 
 #: Action entries that the smoothness penalty covers: the style axes (height and pitch rate).
 STYLE_ACTION_AXES = (2, 3)
+#: The x-y entries of the open protocol's action.
+XY_ACTION_AXES = (0, 1)
 
 
 @dataclass(frozen=True)
@@ -659,7 +661,8 @@ class TrainingOptions:
     :param xy_only_smoothing: Under ``open``, the action-rate penalty and the action filter
         cover the x-y entries only: the style axes are neither penalised nor filtered, so a
         press or pitch correction costs nothing and lands at once. Why: with both on every
-        axis, the open library at 40 mm/s painted its presets 1-6 mm and 4-12 deg off.
+        axis an open library probe at 40 mm/s held pitch 11 deg off its preset (6 deg with
+        this), and the open ACORD's maps spanned less (``results/acord-open.md``).
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -831,16 +834,16 @@ class TrainingOptions:
         """The entries the action-rate penalty covers: the style ones (all of the action under
         ``paper``), and under ``open`` with :attr:`smooth_xy` the x-y ones as well."""
         if not self.controls_xy:
-            return (0, 1)
+            return (0, 1)  # the whole action: press and pitch rate alone
         if self.xy_only_smoothing:
-            return (0, 1)
-        return (0, 1, *STYLE_ACTION_AXES) if self.smooth_xy else STYLE_ACTION_AXES
+            return XY_ACTION_AXES
+        return (*XY_ACTION_AXES, *STYLE_ACTION_AXES) if self.smooth_xy else STYLE_ACTION_AXES
 
     @property
     def filter_axes(self) -> tuple[int, ...] | None:
         """The entries the action filter covers: x-y only with :attr:`xy_only_smoothing`,
         otherwise all (``None``)."""
-        return (0, 1) if self.xy_only_smoothing else None
+        return XY_ACTION_AXES if self.xy_only_smoothing else None
 
     def sac_overrides(self) -> dict[str, Any]:
         return {} if self.ent_coef is None else {"ent_coef": self.ent_coef}

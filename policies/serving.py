@@ -261,13 +261,9 @@ def low_pass(action: np.ndarray, previous: np.ndarray, beta: float,
     action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
     if not beta:
         return action
-    filtered = (beta * np.asarray(previous, dtype=np.float32) + (1.0 - beta) * action
-                ).astype(np.float32)
-    if axes is None:
-        return filtered
-    out = action.copy()
-    out[list(axes)] = filtered[list(axes)]
-    return out
+    on = slice(None) if axes is None else list(axes)
+    action[on] = beta * np.asarray(previous, dtype=np.float32)[on] + (1.0 - beta) * action[on]
+    return action
 
 
 def cap_speed(action: np.ndarray, cap: float | None) -> np.ndarray:
