@@ -392,7 +392,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       path_end_truncates: bool = False, observation: str = "full",
                       action_filter: float = 0.0, strict_reach: bool = False,
                       miss_penalty: float = 0.0, speed_cap: float | None = None,
-                      filter_axes: Sequence[int] | None = None) -> gym.Env:
+                      filter_axes: Sequence[int] | None = None,
+                      reach_margin: float = 0.0) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -405,9 +406,15 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     (``open`` only): the next waypoint moves on only when the tip comes within the reach
     tolerance, never on passing it nearby, so a policy that cuts a corner is still shown the
     waypoint it missed; ``miss_penalty`` (``open`` only): :class:`MissPenalty` (0: none);
-    ``speed_cap`` (``open`` only): :class:`SpeedCap`, outside the filter (None: none)."""
+    ``speed_cap`` (``open`` only): :class:`SpeedCap`, outside the filter (None: none);
+    ``reach_margin`` (mm, ``open`` only): a waypoint counts as reached only that much inside
+    the shape's tolerance (``PaintingEnv(reach_margin_mm=...)``)."""
     spec = load_protocol(protocol)
-    env_kwargs = {**spec.env_kwargs(), **({"pass_radius_factor": 1.0} if strict_reach else {})}
+    if reach_margin and spec.xy != "controller":
+        raise ValueError(f"reach_margin needs a protocol whose controller moves x-y, not "
+                         f"{protocol!r}")
+    env_kwargs = {**spec.env_kwargs(), **({"pass_radius_factor": 1.0} if strict_reach else {}),
+                  **({"reach_margin_mm": reach_margin} if reach_margin else {})}
     env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **env_kwargs)
     entries = observation_entries(observation)
     if entries is not None:
@@ -663,6 +670,12 @@ class TrainingOptions:
         press or pitch correction costs nothing and lands at once. Why: with both on every
         axis an open library probe at 40 mm/s held pitch 11 deg off its preset (6 deg with
         this), and the open ACORD's maps spanned less (``results/acord-open.md``).
+    :param reach_margin: Under ``open``, training counts a waypoint reached only this many mm
+        inside the shape's tolerance (0: at the tolerance; evaluations always use the
+        tolerance). Why: a ``--strict-reach`` library policy learned to graze waypoints at the
+        tolerance's edge and, on new shapes, passed some 0.4-0.9 mm outside it, and the star
+        points 3-4 mm outside (``results/acord-open/notes.md``); a margin asks for the
+        waypoint itself.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -689,6 +702,7 @@ class TrainingOptions:
     failure_scale: float = 1.0
     speed_cap: float | None = None
     xy_only_smoothing: bool = False
+    reach_margin: float = 0.0
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -718,8 +732,11 @@ class TrainingOptions:
                              f"({self.threshold:g}) and at most 1, got {self.speed_cap}")
         if not self.failure_scale > 0:
             raise ValueError(f"failure_scale must be > 0, got {self.failure_scale}")
+        if not 0.0 <= self.reach_margin < 4.0:
+            raise ValueError(f"reach_margin must be in [0, 4) mm (the generated shapes' "
+                             f"tolerance is 4 mm), got {self.reach_margin}")
         for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
-                     "miss_penalty", "speed_cap", "xy_only_smoothing"):
+                     "miss_penalty", "speed_cap", "xy_only_smoothing", "reach_margin"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
@@ -764,7 +781,8 @@ class TrainingOptions:
                                  action_filter=self.action_filter,
                                  strict_reach=self.strict_reach,
                                  miss_penalty=self.miss_penalty,
-                                 speed_cap=self.speed_cap, filter_axes=self.filter_axes)
+                                 speed_cap=self.speed_cap, filter_axes=self.filter_axes,
+                                 reach_margin=self.reach_margin)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
@@ -827,6 +845,8 @@ class TrainingOptions:
             args += ["--failure-scale", f"{self.failure_scale:g}"]
         if self.xy_only_smoothing:
             args.append("--xy-only-smoothing")
+        if self.reach_margin:
+            args += ["--reach-margin", f"{self.reach_margin:g}"]
         return args
 
     @property

@@ -95,7 +95,9 @@ class PaintingEnv(gym.Env):
     scenario's reach tolerance of it; success needs all of them (``info["missed_waypoints"]``
     counts the others). The controller's next waypoint moves on when the tip reaches it, or
     when the tip passes it within ``pass_radius_factor`` times the tolerance (1: only when
-    reached, as training with ``--strict-reach`` does). ``pass_rule`` says what "passes"
+    reached, as training with ``--strict-reach`` does). ``reach_margin_mm`` (training's
+    ``--reach-margin``) takes that much off every shape's tolerance, for reaching and passing
+    alike. ``pass_rule`` says what "passes"
     means: ``"bisector"`` (the default) is the half-plane switching rule of waypoint path
     following: the tip has crossed the line through the waypoint whose normal bisects the
     incoming and outgoing directions, so a tip still on the incoming segment never counts as
@@ -129,6 +131,7 @@ class PaintingEnv(gym.Env):
         canvas_resolution: float = 0.0005,
         pass_radius_factor: float = 2.5,
         pass_rule: str = "bisector",
+        reach_margin_mm: float = 0.0,
     ) -> None:
         if world is not None and (world_kwargs or render_mode == "human"):
             raise ValueError("pass either world (an open PaintingWorld to borrow) or "
@@ -140,6 +143,8 @@ class PaintingEnv(gym.Env):
                              f"got {reference_speed}")
         if not pass_radius_factor >= 1.0:
             raise ValueError(f"pass_radius_factor must be >= 1, got {pass_radius_factor}")
+        if not reach_margin_mm >= 0.0:  # below each shape's tolerance: checked on reset
+            raise ValueError(f"reach_margin_mm must be >= 0, got {reach_margin_mm}")
         if pass_rule not in PASS_RULES:
             raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {pass_rule!r}")
         if not settle_s >= 0.0:
@@ -164,6 +169,7 @@ class PaintingEnv(gym.Env):
         self.settle_steps = int(round(settle_s / control_dt))
         self.pass_radius_factor = float(pass_radius_factor)
         self.pass_rule = pass_rule
+        self.reach_margin_mm = float(reach_margin_mm)
         self.layout = observation_layout(lookahead)
 
         world_kwargs = dict(world_kwargs or {})
@@ -207,7 +213,11 @@ class PaintingEnv(gym.Env):
         self.world.clear_template()
         self.world.draw_template(self.path, closed=False,
                                  width=scenario.template_width_mm / 1000.0)
-        self._tolerance = scenario.reach_tolerance_mm / 1000.0
+        if not self.reach_margin_mm < scenario.reach_tolerance_mm:
+            raise ValueError(f"reach_margin_mm = {self.reach_margin_mm:g} leaves nothing of "
+                             f"{scenario.name!r}'s reach tolerance "
+                             f"({scenario.reach_tolerance_mm:g} mm)")
+        self._tolerance = (scenario.reach_tolerance_mm - self.reach_margin_mm) / 1000.0
         seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
         self._arc = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each waypoint
         self._pass_normals = pass_normals(self.waypoints, self.pass_rule)

@@ -73,6 +73,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     p.add_argument("--strict-reach", action=argparse.BooleanOptionalAction, default=False,
                    help="--protocol open: in training the next waypoint moves on only when "
                         "the tip reaches it within the tolerance, never when it passes nearby")
+    p.add_argument("--reach-margin", type=float, default=0.0, metavar="MM",
+                   help="--protocol open: in training a waypoint counts as reached only this "
+                        "many mm inside the shape's tolerance (evaluations keep the "
+                        "tolerance); default 0")
     p.add_argument("--paint-progress", action=argparse.BooleanOptionalAction, default=False,
                    help="--protocol open: h of Eq. 2 also needs the brush to paint (press "
                         "above the paper protocol's 0.25 mm)")
@@ -140,6 +144,7 @@ def _options(args: argparse.Namespace) -> object:
             failure_scale=args.failure_scale,
             speed_cap=args.speed_cap,
             xy_only_smoothing=args.xy_only_smoothing,
+            reach_margin=args.reach_margin,
         )
     except AcordBenchError:
         raise  # an unknown protocol or a malformed protocol file says so itself

@@ -553,6 +553,42 @@ def test_strict_reach_only_moves_on_from_a_reached_waypoint() -> None:
         TrainingOptions(protocol="paper", strict_reach=True)
 
 
+def test_reach_margin_counts_a_waypoint_reached_only_inside_the_tolerance() -> None:
+    # A tip 3.5 mm from a waypoint reaches it under the shape's 4 mm tolerance, not with a
+    # 1.5 mm margin; training's env takes the margin, evaluation's never does.
+    from acord_bench.policies.painting_task import TrainingOptions
+
+    def reached_at(margin: float) -> bool:
+        env = PaintingEnv("heart", paint=False, reach_margin_mm=margin)
+        try:
+            env.reset(seed=0)
+            a, b = env.waypoints[5], env.waypoints[6]
+            along = (b - a) / np.linalg.norm(b - a)
+            env._mark_reached(a + 0.0035 * np.array([-along[1], along[0]]))
+            return bool(env.reached[5])
+        finally:
+            env.close()
+
+    assert reached_at(0.0)
+    assert not reached_at(1.5)
+    train = TrainingOptions(protocol="open", strict_reach=True, reach_margin=1.5)
+    assert "--reach-margin" in train.cli_args()
+    for env, tolerance in ((train.env(), 0.0025), (train.eval_env(), 0.004)):
+        try:
+            env.reset(seed=0)
+            assert env.unwrapped._tolerance == pytest.approx(tolerance)
+        finally:
+            env.close()
+    with pytest.raises(ValueError, match="reach_margin"):
+        TrainingOptions(protocol="paper", reach_margin=1.0)
+    with pytest.raises(ValueError, match="reach_margin"):
+        TrainingOptions(protocol="open", reach_margin=4.0)  # nothing left of the tolerance
+    with pytest.raises(ValueError, match="reach_margin_mm"):
+        PaintingEnv("heart", paint=False, reach_margin_mm=-1.0)
+    with pytest.raises(ValueError, match="leaves nothing of 'heart'"):
+        PaintingEnv("heart", paint=False, reach_margin_mm=4.0).reset(seed=0)
+
+
 def test_paint_progress_and_max_speed_narrow_what_counts_as_progress() -> None:
     from acord_bench.policies.painting_task import TrainingOptions
 
