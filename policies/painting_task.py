@@ -673,9 +673,10 @@ class TrainingOptions:
     :param reach_margin: Under ``open``, training counts a waypoint reached only this many mm
         inside the shape's tolerance (0: at the tolerance; evaluations always use the
         tolerance). Why: a ``--strict-reach`` library policy learned to graze waypoints at the
-        tolerance's edge and, on new shapes, passed some 0.4-0.9 mm outside it, and the star
-        points 3-4 mm outside (``results/acord-open/notes.md``); a margin asks for the
-        waypoint itself.
+        tolerance's edge and, on new shapes, passed some 0.4-0.9 mm outside it. Measured
+        (``results/acord-open/notes.md``): 1.5 mm with ``--miss-penalty 15`` completed 9 of 12
+        shapes (8 without); with ``--strict-reach`` it completed none. ``heading_cos`` is
+        what cured the grazing.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
