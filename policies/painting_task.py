@@ -72,7 +72,12 @@ from acord_bench.policies.serving import (
 from acord_bench.protocol import DEFAULT as DEFAULT_PROTOCOL
 from acord_bench.protocol import load_protocol
 from acord_bench.scenarios import ENV_ID
-from acord_bench.scenarios.env import RANDOM_SCENARIO, PaintingEnv, observation_layout
+from acord_bench.scenarios.env import (
+    PASS_RADIUS_FACTOR,
+    RANDOM_SCENARIO,
+    PaintingEnv,
+    observation_layout,
+)
 from acord_bench.scenarios.styles import load_styles
 
 __all__ = [
@@ -312,13 +317,26 @@ class MissPenalty(gym.Wrapper):
     keeps the benchmark's rule and prices what it scores: a miss. (Eq. 2 gives a step without
     progress ``-c`` whatever its penalties, so a miss on such a step costs ``c``, not
     ``penalty``; the style library's reward does the same.)
+
+    ``scored_pass_factor`` (with ``--strict-reach``, whose env never passes a waypoint
+    unreached): the first step on which the benchmark's rule, with that factor, *would* have
+    passed the current waypoint unreached costs ``penalty`` once, and training keeps the
+    waypoint as the target. Why: a library trained with the strict rule held its preset best
+    but turned short of hairpins' apexes, a miss only the benchmark's rule sees.
     """
 
-    def __init__(self, env: gym.Env, penalty: float = DEFAULT_MISS_PENALTY) -> None:
+    def __init__(self, env: gym.Env, penalty: float = DEFAULT_MISS_PENALTY,
+                 scored_pass_factor: float | None = None) -> None:
         super().__init__(env)
         if not penalty > 0.0:
             raise ValueError(f"miss penalty must be > 0, got {penalty}")
         self.penalty = float(penalty)
+        self.scored_pass_factor = scored_pass_factor
+        self._priced: set[int] = set()
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        self._priced = set()
+        return self.env.reset(**kwargs)
 
     def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
         base = self.env.unwrapped
@@ -326,6 +344,11 @@ class MissPenalty(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         after = int(base.waypoint_index)
         missed = int((~base.reached[before:after]).sum()) if after > before else 0
+        if (self.scored_pass_factor is not None and after < len(base.reached)
+                and after not in self._priced and not base.reached[after]
+                and base.would_pass(after, info["tip_xy"], self.scored_pass_factor)):
+            self._priced.add(after)
+            missed += 1
         info = dict(info)
         info["missed_now"] = missed
         info["training_penalty"] = float(info.get("training_penalty", 0.0)) \
@@ -430,7 +453,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
         if spec.xy != "controller":
             raise ValueError(f"miss_penalty needs a protocol whose controller moves x-y, not "
                              f"{protocol!r}")
-        env = MissPenalty(env, miss_penalty)
+        scored = spec.env_kwargs().get("pass_radius_factor", PASS_RADIUS_FACTOR)
+        env = MissPenalty(env, miss_penalty, scored_pass_factor=scored if strict_reach else None)
     if action_filter:
         env = LowPassAction(env, action_filter, filter_axes)
     if speed_cap is not None:
@@ -658,7 +682,9 @@ class TrainingOptions:
     :param heading_cos: Under ``open``, h also needs the command to point at the next waypoint
         within ``arccos(heading_cos)``; ``None``: any direction with enough speed toward it.
     :param miss_penalty: Under ``open``, what each waypoint passed without being reached
-        costs in training (:class:`MissPenalty`; 0: nothing).
+        costs in training (:class:`MissPenalty`; 0: nothing). With ``strict_reach``, where
+        training passes none unreached, what each waypoint the benchmark's rule *would* have
+        passed unreached costs, once.
     :param speed_cap: Under ``open``, the policy's x-y speed cap as a share of full speed
         (:class:`SpeedCap`; ``None``: none). Part of the policy, like the action filter.
     :param failure_scale: Multiplies the scene's failure rewards (-100 / -60 / -20) in
@@ -723,11 +749,6 @@ class TrainingOptions:
             raise ValueError(f"heading_cos must be in (-1, 1), got {self.heading_cos}")
         if self.miss_penalty < 0:
             raise ValueError(f"miss_penalty must be >= 0, got {self.miss_penalty}")
-        if self.miss_penalty and self.strict_reach:
-            # Under the strict rule the next waypoint moves on only once reached, so no
-            # waypoint is ever passed unreached and the penalty never applies.
-            raise ValueError("miss_penalty has no effect with strict_reach (no waypoint is "
-                             "passed without being reached): drop one of them")
         if self.speed_cap is not None and not self.threshold < self.speed_cap <= 1.0:
             raise ValueError(f"speed_cap must lie above the progress threshold "
                              f"({self.threshold:g}) and at most 1, got {self.speed_cap}")

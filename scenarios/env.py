@@ -71,6 +71,11 @@ def observation_layout(lookahead: int) -> dict[str, slice]:
     return out
 
 
+#: The benchmark's pass rule: a waypoint within this many tolerances, once passed, is left
+#: behind (and scored missed unless reached).
+PASS_RADIUS_FACTOR = 2.5
+
+
 class PaintingEnv(gym.Env):
     """A Kinova Gen3 tracing a shape with a paint brush on paper.
 
@@ -129,7 +134,7 @@ class PaintingEnv(gym.Env):
         world_kwargs: dict[str, Any] | None = None,
         world: PaintingWorld | None = None,
         canvas_resolution: float = 0.0005,
-        pass_radius_factor: float = 2.5,
+        pass_radius_factor: float = PASS_RADIUS_FACTOR,
         pass_rule: str = "bisector",
         reach_margin_mm: float = 0.0,
     ) -> None:
@@ -344,12 +349,22 @@ class PaintingEnv(gym.Env):
             if dist <= self._tolerance:
                 self.waypoint_index += 1
                 continue
-            if (self.waypoint_index + 1 < len(self.waypoints)
-                    and dist <= self.pass_radius_factor * self._tolerance
-                    and float(offset @ self._pass_normals[self.waypoint_index]) > 0.0):
+            if self._passes(self.waypoint_index, offset, dist, self.pass_radius_factor):
                 self.waypoint_index += 1
                 continue
             break
+
+    def would_pass(self, index: int, tip_xy: np.ndarray, factor: float) -> bool:
+        """Whether a tip at ``tip_xy``, outside the tolerance of waypoint ``index``, counts as
+        past it under the pass rule with ``pass_radius_factor = factor`` (training with
+        ``--strict-reach`` asks what the benchmark's rule would have done)."""
+        offset = np.asarray(tip_xy, dtype=float) - self.waypoints[index]
+        dist = math.sqrt(offset.dot(offset))
+        return dist > self._tolerance and self._passes(index, offset, dist, factor)
+
+    def _passes(self, index: int, offset: np.ndarray, dist: float, factor: float) -> bool:
+        return (index + 1 < len(self.waypoints) and dist <= factor * self._tolerance
+                and float(offset @ self._pass_normals[index]) > 0.0)
 
     def _mark_reached(self, tip_xy: np.ndarray) -> None:
         # Every waypoint, not a window around the current one: where the path doubles back

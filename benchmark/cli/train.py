@@ -89,7 +89,8 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     p.add_argument("--miss-penalty", type=float, default=0.0, metavar="P",
                    help="--protocol open: in training each waypoint the env moves past "
                         "without the tip reaching it costs P (ten steps of no progress is "
-                        "50); 0: nothing (default)")
+                        "50; with --strict-reach: each waypoint the benchmark's rule would "
+                        "have passed unreached); 0: nothing (default)")
     p.add_argument("--speed-cap", type=float, default=None, metavar="SHARE",
                    help="--protocol open: cap the policy's x-y speed at SHARE of full speed "
                         "(80 mm/s; the protocol's 40 mm/s is 0.5), part of the policy (the "

@@ -504,23 +504,75 @@ def test_speed_cap_bounds_the_x_y_command_before_the_filter() -> None:
         TrainingOptions(protocol="paper", speed_cap=0.5)
 
 
-def test_a_miss_penalty_under_strict_reach_is_refused(
-        capsys: pytest.CaptureFixture[str]) -> None:
-    # Strict reach never moves past an unreached waypoint, so a miss penalty would never
-    # apply: the combination is a mistake in the command line, not a recipe.
-    from acord_bench.policies.painting_task import TrainingOptions
+def test_a_miss_penalty_under_strict_reach_prices_what_the_benchmark_would_miss() -> None:
+    # Strict reach never moves past an unreached waypoint, so its miss penalty prices the
+    # step on which the benchmark's rule (2.5 tolerances, past the bisector) would have: once
+    # per waypoint, and the waypoint stays the target.
+    from acord_bench.policies.painting_task import MissPenalty, TrainingOptions
 
-    with pytest.raises(ValueError, match="miss_penalty has no effect with strict_reach"):
-        TrainingOptions(protocol="open", strict_reach=True, miss_penalty=15.0)
-    TrainingOptions(protocol="open", strict_reach=True)
-    TrainingOptions(protocol="open", miss_penalty=15.0)
-    # On the command line it is a usage error (exit 2) that names the two switches, before
-    # anything trains.
-    from acord_bench.cli import main
+    env = PaintingEnv("heart", paint=False, pass_radius_factor=1.0)
+    try:
+        env.reset(seed=0)
+        a, b = env.waypoints[1], env.waypoints[2]
+        along = (b - a) / np.linalg.norm(b - a)
+        side = np.array([-along[1], along[0]])
+        assert env.would_pass(1, a + 0.006 * side + 0.001 * along, 2.5)  # wide, and past
+        assert not env.would_pass(1, a + 0.006 * side + 0.001 * along, 1.0)
+        assert not env.would_pass(1, a + 0.006 * side - 0.003 * along, 2.5)  # not yet past
+        assert not env.would_pass(1, a + 0.001 * along, 2.5)  # reached: no miss
+        assert not env.would_pass(1, a + 0.012 * side + 0.001 * along, 2.5)  # too far
+    finally:
+        env.close()
 
-    assert main(["train", "library", "--protocol", "open", "--strict-reach", "--miss-penalty",
-                 "15", "--steps", "10", "--no-progress", "--out", "unused"]) == 2
-    assert "miss_penalty has no effect with strict_reach" in capsys.readouterr().err
+    class Scripted(gym.Env):
+        observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+
+        def __init__(self) -> None:
+            self.waypoint_index, self.reached = 0, np.zeros(3, dtype=bool)
+            # (index after the step, reached now, would the benchmark's rule pass it)
+            self.script = [(0, [], False), (0, [], True), (0, [], True), (1, [0], False),
+                           (1, [], True)]
+            self.asked: list[tuple[int, float]] = []
+
+        def reset(self, *, seed=None, options=None):
+            return np.zeros(1, np.float32), {}
+
+        def would_pass(self, index, tip_xy, factor):
+            self.asked.append((index, factor))
+            return self.passing
+
+        def step(self, action):
+            self.waypoint_index, newly, self.passing = self.script.pop(0)
+            self.reached[newly] = True
+            return np.zeros(1, np.float32), 0.0, False, False, {"tip_xy": np.zeros(2)}
+
+    scripted = Scripted()
+    wrapped = MissPenalty(scripted, penalty=50.0, scored_pass_factor=2.5)
+    wrapped.reset()
+    charged = [wrapped.step(np.zeros(4, np.float32))[4]["missed_now"] for _ in range(5)]
+    # Waypoint 0 is priced once though it is passable on two steps (and reached later);
+    # waypoint 1 is priced on its own.
+    assert charged == [0, 1, 0, 0, 1]
+    assert {factor for _, factor in scripted.asked} == {2.5}
+    options = TrainingOptions(protocol="open", strict_reach=True, miss_penalty=15.0)
+    assert options.cli_args()[-3:] == ["--strict-reach", "--miss-penalty", "15"]
+    env = options.env()
+    try:
+        while not isinstance(env, MissPenalty):
+            env = env.env
+        assert (env.penalty, env.scored_pass_factor) == (15.0, 2.5)
+        assert env.unwrapped.pass_radius_factor == 1.0
+    finally:
+        env.close()
+    # Without strict reach the env's own rule moves on, and that is what is priced.
+    env = TrainingOptions(protocol="open", miss_penalty=15.0).env()
+    try:
+        while not isinstance(env, MissPenalty):
+            env = env.env
+        assert env.scored_pass_factor is None
+    finally:
+        env.close()
 
 
 def test_strict_reach_only_moves_on_from_a_reached_waypoint() -> None:
