@@ -295,6 +295,7 @@ def train_library_policy(
         save_training_checkpoint(run, run_dir)
         scores = {
             "shapes": "generated (training distribution, other seeds)",
+            "episodes": eval_episodes,
             "style": {"name": chosen.name, "press_m": chosen.press, "pitch_rad": chosen.pitch},
             **final,
             "history": run.evaluations,

@@ -174,6 +174,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     _common(library, 20_000, "runs/library")
     library.add_argument("--style", action="append", default=None, metavar="NAME",
                          help="train only this preset (repeatable; default: all six)")
+    library.add_argument("--eval-episodes", type=int_at_least(1, "--eval-episodes"), default=4,
+                         metavar="N",
+                         help="shapes in the final evaluation the manifest records and the "
+                              "ship gate reads (default 4; with --resume at the steps already "
+                              "done, re-evaluates without training)")
     _ship_switches(library, "each policy to policies/trained/library-paper-<style>.* "
                             "(--protocol open: library-<style>.*), if it passes the evaluation "
                             "gate (completion, style tolerance)")
@@ -220,7 +225,7 @@ def _cmd_library(args: argparse.Namespace) -> int:
         args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
         ship_to=_trained_dir() if args.ship else None, force=args.force, command=command_line(args),
-        options=_options(args))
+        options=_options(args), eval_episodes=args.eval_episodes)
     for manifest in manifests:
         print(f"policy written: {manifest}")
     return 0

@@ -153,6 +153,10 @@ def test_train_parser_has_the_three_commands(tmp_path: Path) -> None:
     args = parser.parse_args(["train", "library", "--style", "light-upright",
                               "--style", "heavy-tilted"])
     assert args.style == ["light-upright", "heavy-tilted"] and not args.resume
+    assert args.eval_episodes == 4  # the final evaluation's shapes, which the gate reads
+    assert parser.parse_args(["train", "library", "--eval-episodes", "12"]).eval_episodes == 12
+    with pytest.raises(SystemExit):
+        parser.parse_args(["train", "library", "--eval-episodes", "0"])
     assert parser.parse_args(["train", "walker", "--steps", "5"]).steps == 5
     for args in (parser.parse_args(["train", w]) for w in ("acord", "library", "walker")):
         assert callable(args.func)
@@ -173,6 +177,12 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(
     data = json.loads(manifest.read_text())
     assert data["training"]["steps"] == 400
     assert [e["timesteps"] for e in data["evaluation"]["scores"]["history"]] == [300, 400]
+    assert data["evaluation"]["scores"]["episodes"] == 1
+    # Resumed at the steps already done, it re-evaluates on more shapes without training.
+    manifest = train_library_policy("heavy-tilted", 400, resume=True,
+                                    **{**run, "eval_episodes": 2})
+    data = json.loads(manifest.read_text())
+    assert data["training"]["steps"] == 400 and data["evaluation"]["scores"]["episodes"] == 2
 
 
 # -- protocols and training switches ------------------------------------------------------
