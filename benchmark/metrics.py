@@ -18,8 +18,9 @@ from acord_bench.scoring import best_alignment, coverage
 #: The version of the scoring (this module and :mod:`acord_bench.scoring`): part of every
 #: episode's key in the results store, so a change to how episodes are scored re-runs them.
 #: Bump it whenever a score of the same episode would change (2: the env's bisector pass
-#: rule, ``Painting-v1``, changes which waypoint an open-protocol controller is shown).
-SCORING_VERSION = "2"
+#: rule, ``Painting-v1``, changes which waypoint an open-protocol controller is shown; 3: its
+#: cap at turns sharper than 90 deg, ``Painting-v2``).
+SCORING_VERSION = "3"
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
-"""The painting task as a gymnasium environment (``acord_bench/Painting-v1``; ``-v0`` is the
-same env with the pass rule it had before, ``pass_rule="next-segment"``).
+"""The painting task as a gymnasium environment (``acord_bench/Painting-v2``; ``-v1`` and
+``-v0`` are the same env with the pass rules it had before, ``pass_rule="bisector"`` and
+``"next-segment"``).
 
 State, action and reward follow the paper's MDP (Section 4): the observation holds the brush
 tip's position, orientation and velocity, the end-effector pose, the next waypoints and the
@@ -103,10 +104,15 @@ class PaintingEnv(gym.Env):
     reached, as training with ``--strict-reach`` does). ``reach_margin_mm`` (training's
     ``--reach-margin``) takes that much off every shape's tolerance, for reaching and passing
     alike. ``pass_rule`` says what "passes"
-    means: ``"bisector"`` (the default) is the half-plane switching rule of waypoint path
-    following: the tip has crossed the line through the waypoint whose normal bisects the
-    incoming and outgoing directions, so a tip still on the incoming segment never counts as
-    past it, whatever the corner's angle. ``"next-segment"`` (``Painting-v0``) is the rule
+    means: ``"capped-bisector"`` (the default, ``Painting-v2``) is the half-plane switching
+    rule of waypoint path following: the tip has crossed the line through the waypoint whose
+    normal bisects the incoming and outgoing directions, but at a turn sharper than 90 deg
+    that line stays 45 deg off the incoming segment (:func:`pass_normals`), so a tip within
+    45 deg of the incoming segment, short of the waypoint, never counts as past it, whatever
+    the corner's angle. ``"bisector"`` (``Painting-v1``) is the uncapped bisector, whose
+    line at a hairpin lies within a degree or two of the incoming segment, so a tip on that
+    segment, a fraction of a mm to the outgoing side, counted as past the apex up to
+    ``pass_radius_factor`` tolerances short of it. ``"next-segment"`` (``Painting-v0``) is the rule
     before it: past the line perpendicular to the *next* segment, which at a corner of 90 deg
     or sharper lets a tip up to ``pass_radius_factor`` tolerances short of the corner, just
     inside the incoming segment, count as past it. ``info["progress"]`` is the fraction
@@ -135,7 +141,7 @@ class PaintingEnv(gym.Env):
         world: PaintingWorld | None = None,
         canvas_resolution: float = 0.0005,
         pass_radius_factor: float = PASS_RADIUS_FACTOR,
-        pass_rule: str = "bisector",
+        pass_rule: str = "capped-bisector",
         reach_margin_mm: float = 0.0,
     ) -> None:
         if world is not None and (world_kwargs or render_mode == "human"):
@@ -425,7 +431,9 @@ class PaintingEnv(gym.Env):
 
 
 #: What "the tip passed the waypoint" means (see :class:`PaintingEnv`).
-PASS_RULES = ("bisector", "next-segment")
+PASS_RULES = ("capped-bisector", "bisector", "next-segment")
+#: ``"capped-bisector"``: the pass line never lies nearer the incoming segment than this.
+PASS_LINE_MIN_DEG = 45.0
 
 
 def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
@@ -433,6 +441,11 @@ def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
 
     ``"bisector"``: the sum of the unit incoming and outgoing directions; where the path
     turns straight back (they cancel) the incoming direction, so the tip must overshoot.
+    ``"capped-bisector"``: the bisector up to a 90 deg turn; past it, the normal stays
+    :data:`PASS_LINE_MIN_DEG` from the incoming direction, turned toward the outgoing side
+    (at a straight reversal, the incoming direction). Why: past 90 deg the bisector's line
+    closes on the incoming segment (at a 178 deg hairpin it lies 1 deg off it), so a tip
+    still on that segment, 0.2 mm to one side and 8 mm short of the apex, counted as past it.
     ``"next-segment"``: the outgoing segment. The first and last rows are never used (the
     brush starts on the first waypoint; the last must be reached).
     """
@@ -444,6 +457,15 @@ def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
     incoming = np.vstack([np.zeros((1, 2)), unit])
     outgoing = np.vstack([unit, np.zeros((1, 2))])
     normal = incoming + outgoing
+    if rule == "capped-bisector":
+        sharp = np.einsum("ij,ij->i", incoming, outgoing) < 0.0  # turns of more than 90 deg
+        cross = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
+        side = np.where(np.abs(cross) < 1e-9, 0.0, np.sign(cross))
+        left = np.stack([-incoming[:, 1], incoming[:, 0]], axis=1)  # incoming turned +90 deg
+        cap = math.radians(PASS_LINE_MIN_DEG)
+        capped = math.cos(cap) * incoming + math.sin(cap) * side[:, None] * left
+        capped[side == 0.0] = incoming[side == 0.0]  # a straight reversal: overshoot it
+        normal[sharp] = capped[sharp]
     reversal = np.linalg.norm(normal, axis=1) < 1e-9
     normal[reversal] = incoming[reversal]
     return normal

@@ -191,15 +191,58 @@ def test_next_segment_rule_passes_sharp_corners_early_and_the_bisector_rule_does
 
 
 def test_reversal_falls_back_to_the_incoming_direction() -> None:
-    normals = pass_normals(_corner(180.0), "bisector")
-    assert np.allclose(normals[1], [1.0, 0.0])  # the tip must overshoot the turning point
+    for rule in ("capped-bisector", "bisector"):
+        normals = pass_normals(_corner(180.0), rule)
+        assert np.allclose(normals[1], [1.0, 0.0])  # the tip must overshoot the turning point
 
 
-def test_v0_id_keeps_the_old_pass_rule_and_bad_rules_are_rejected() -> None:
-    from acord_bench.scenarios import ENV_ID_V0
+@given(turn=st.floats(0.0, 180.0), r=st.floats(0.0005, 0.01),
+       off=st.floats(-44.9, 44.9))
+def test_capped_rule_never_passes_a_tip_within_45_deg_of_the_incoming_segment(
+        turn: float, r: float, off: float) -> None:
+    # Seen from the waypoint, a tip short of it and within 45 deg of the incoming segment
+    # is still coming in, whatever the turn: at a hairpin too, where the bisector's line
+    # lies within a degree of that segment.
+    waypoints = _corner(turn)
+    tip = waypoints[1] + r * np.array([-np.cos(np.radians(off)), np.sin(np.radians(off))])
+    assert float((tip - waypoints[1]) @ pass_normals(waypoints, "capped-bisector")[1]) <= 0.0
 
-    for env_id, rule in ((ENV_ID, "bisector"), (ENV_ID_V0, "next-segment")):
-        if env_id == ENV_ID_V0:  # gymnasium tells whoever makes the old version of the newer
+
+@given(turn=st.floats(0.0, 90.0))
+def test_capped_rule_is_the_bisector_up_to_a_right_angle(turn: float) -> None:
+    waypoints = _corner(turn)
+    capped, plain = (pass_normals(waypoints, rule)[1] for rule in ("capped-bisector", "bisector"))
+    assert np.allclose(capped / np.linalg.norm(capped), plain / np.linalg.norm(plain))
+
+
+def test_hairpin_apex_stays_the_target_until_the_tip_gets_there() -> None:
+    # A 178 deg hairpin: a tip 8 mm short of the apex on the incoming segment, 0.3 mm to the
+    # outgoing side, counted as past it under v1 (the plain bisector); v2 keeps the apex. Once
+    # the tip has gone beyond the apex and out toward the return leg, both move on.
+    def index_after(rule: str, tip_offset: tuple[float, float]) -> int:
+        env = PaintingEnv("heart", paint=False, pass_rule=rule)
+        try:
+            env.reset(seed=0)
+            env.waypoints = _corner(178.0) + env.world.paper_center
+            env._pass_normals = pass_normals(env.waypoints, rule)
+            env.waypoint_index = 1
+            env._advance_waypoints(env.waypoints[1] + np.array(tip_offset))
+            return env.waypoint_index
+        finally:
+            env.close()
+
+    assert index_after("bisector", (-0.008, 0.0003)) == 2
+    assert index_after("capped-bisector", (-0.008, 0.0003)) == 1
+    assert index_after("capped-bisector", (0.002, 0.005)) == 2
+
+
+def test_older_ids_keep_their_pass_rules_and_bad_rules_are_rejected() -> None:
+    from acord_bench.scenarios import ENV_ID_V0, ENV_ID_V1
+
+    assert ENV_ID == "acord_bench/Painting-v2"
+    for env_id, rule in ((ENV_ID, "capped-bisector"), (ENV_ID_V1, "bisector"),
+                         (ENV_ID_V0, "next-segment")):
+        if env_id != ENV_ID:  # gymnasium tells whoever makes an old version of the newer
             with pytest.warns(DeprecationWarning, match="out of date"):
                 env = gym.make(env_id, paint=False)
         else:
