@@ -321,8 +321,10 @@ class MissPenalty(gym.Wrapper):
     ``scored_pass_factor`` (with ``--strict-reach``, whose env never passes a waypoint
     unreached): the first step on which the benchmark's rule, with that factor, *would* have
     passed the current waypoint unreached costs ``penalty`` once, and training keeps the
-    waypoint as the target. Why: a library trained with the strict rule held its preset best
-    but turned short of hairpins' apexes, a miss only the benchmark's rule sees.
+    waypoint as the target. Why: under the strict rule a policy is never shown the misses the
+    benchmark scores. Measured (``results/acord-open/notes.md``): with P = 50 it helped
+    neither two library styles nor the open ACORD; the library's hairpin misses were the
+    env's pass rule, fixed in ``Painting-v2``.
     """
 
     def __init__(self, env: gym.Env, penalty: float = DEFAULT_MISS_PENALTY,
@@ -453,8 +455,9 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
         if spec.xy != "controller":
             raise ValueError(f"miss_penalty needs a protocol whose controller moves x-y, not "
                              f"{protocol!r}")
-        scored = spec.env_kwargs().get("pass_radius_factor", PASS_RADIUS_FACTOR)
-        env = MissPenalty(env, miss_penalty, scored_pass_factor=scored if strict_reach else None)
+        scored = (spec.env_kwargs().get("pass_radius_factor", PASS_RADIUS_FACTOR)
+                  if strict_reach else None)
+        env = MissPenalty(env, miss_penalty, scored_pass_factor=scored)
     if action_filter:
         env = LowPassAction(env, action_filter, filter_axes)
     if speed_cap is not None:

@@ -445,7 +445,8 @@ def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
     :data:`PASS_LINE_MIN_DEG` from the incoming direction, turned toward the outgoing side
     (at a straight reversal, the incoming direction). Why: past 90 deg the bisector's line
     closes on the incoming segment (at a 178 deg hairpin it lies 1 deg off it), so a tip
-    still on that segment, 0.2 mm to one side and 8 mm short of the apex, counted as past it.
+    still on that segment, 0.3-1.3 mm to one side and 6-9 mm short of the apex, counted as
+    past it (``results/acord-open/notes.md``).
     ``"next-segment"``: the outgoing segment. The first and last rows are never used (the
     brush starts on the first waypoint; the last must be reached).
     """

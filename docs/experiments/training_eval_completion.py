@@ -29,7 +29,6 @@ import numpy as np
 
 from acord_bench.policies.painting_task import MissPenalty, TrainingOptions
 from acord_bench.policies.serving import load_policy
-from acord_bench.scenarios.env import pass_normals
 
 
 def main(policy: str, seeds: range, pass_rule: str | None = None) -> None:
@@ -38,14 +37,13 @@ def main(policy: str, seeds: range, pass_rule: str | None = None) -> None:
     options = TrainingOptions(**{k: v for k, v in recorded.items() if k in fields})
     actor = load_policy(policy)
     env = MissPenalty(options.eval_env(), 1.0)  # for its info["missed_now"]; reward unused
+    base = env.unwrapped
+    if pass_rule is not None:  # an experiment's override: each reset builds its pass lines
+        base.pass_rule = pass_rule
     completed = 0
     try:
         for seed in seeds:
             obs, info = env.reset(seed=seed)
-            base = env.unwrapped
-            if pass_rule is not None:  # an experiment's override of the env's rule
-                base.pass_rule = pass_rule
-                base._pass_normals = pass_normals(base.waypoints, pass_rule)
             wp = base.waypoints
             tips, miss_steps, where = [info["tip_xy"]], [], []
             while True:
