@@ -91,6 +91,7 @@ __all__ = [
     "LowPassAction",
     "SpeedCap",
     "MissPenalty",
+    "LateralPenalty",
     "OBSERVATIONS",
     "PathEndIsTimeLimit",
     "RandomStart",
@@ -358,6 +359,48 @@ class MissPenalty(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class LateralPenalty(gym.Wrapper):
+    """Training under ``open`` only: each step costs ``weight`` times the speed across the
+    line from the tip to the next waypoint of the x-y command the env applied (after the
+    policy's speed cap and filter; a share of full speed, 80 mm/s), added to
+    ``info["training_penalty"]``.
+
+    Why: the open ACORD with ``--action-filter 0.8`` weaved across the path 0.55-0.65 times a
+    second away from sharp corners, where the scripted tracer sent through the same filter
+    flips 0.19 times (``docs/experiments/chatter_at_corners.py``). Eq. 2's heading gate
+    (``--heading-cos``) makes every direction inside its cone equally good, and the
+    action-rate penalty prices how fast the command turns, not where it points; this prices
+    pointing beside the waypoint, in proportion.
+    """
+
+    def __init__(self, env: gym.Env, weight: float) -> None:
+        super().__init__(env)
+        if not weight > 0.0:
+            raise ValueError(f"lateral penalty weight must be > 0, got {weight}")
+        self.weight = float(weight)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._obs = np.asarray(obs)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        if self._obs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        direction = _waypoint_direction(self._obs)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._obs = np.asarray(obs)
+        applied = np.asarray(self.env.unwrapped.previous_action, dtype=float)[:2]
+        across = 0.0 if direction is None else \
+            abs(float(applied[0] * direction[1] - applied[1] * direction[0]))
+        info = dict(info)
+        info["across_speed"] = across
+        info["training_penalty"] = float(info.get("training_penalty", 0.0)) \
+            + self.weight * across
+        return obs, reward, terminated, truncated, info
+
+
 class PathEndIsTimeLimit(gym.Wrapper):
     """Training under ``paper``: the end of the reference path truncates an episode rather
     than terminating it, so SAC bootstraps through it (as through any time limit).
@@ -418,7 +461,7 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       action_filter: float = 0.0, strict_reach: bool = False,
                       miss_penalty: float = 0.0, speed_cap: float | None = None,
                       filter_axes: Sequence[int] | None = None,
-                      reach_margin: float = 0.0) -> gym.Env:
+                      reach_margin: float = 0.0, lateral_penalty: float = 0.0) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -433,7 +476,9 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     waypoint it missed; ``miss_penalty`` (``open`` only): :class:`MissPenalty` (0: none);
     ``speed_cap`` (``open`` only): :class:`SpeedCap`, outside the filter (None: none);
     ``reach_margin`` (mm, ``open`` only): a waypoint counts as reached only that much inside
-    the shape's tolerance (``PaintingEnv(reach_margin_mm=...)``)."""
+    the shape's tolerance (``PaintingEnv(reach_margin_mm=...)``); ``lateral_penalty``
+    (``open`` only): :class:`LateralPenalty` with that weight (0: none), outside the cap and
+    the filter so it prices the command the env applies."""
     spec = load_protocol(protocol)
     if reach_margin and spec.xy != "controller":
         raise ValueError(f"reach_margin needs a protocol whose controller moves x-y, not "
@@ -465,6 +510,11 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
             raise ValueError(f"speed_cap needs a protocol whose controller moves x-y, not "
                              f"{protocol!r}")
         env = SpeedCap(env, speed_cap)  # applied before the filter, as the controllers do
+    if lateral_penalty:
+        if spec.xy != "controller":
+            raise ValueError(f"lateral_penalty needs a protocol whose controller moves x-y, "
+                             f"not {protocol!r}")
+        env = LateralPenalty(env, lateral_penalty)
     if spec.xy == "reference":
         env = StyleActions(env)
     return RandomStart(env)
@@ -706,6 +756,9 @@ class TrainingOptions:
         (``results/acord-open/notes.md``): 1.5 mm with ``--miss-penalty 15`` completed 9 of 12
         shapes (8 without); with ``--strict-reach`` it completed none. ``heading_cos`` is
         what cured the grazing.
+    :param lateral_penalty: Under ``open``, the weight of :class:`LateralPenalty`: each
+        training step costs it times the applied x-y command's speed across the line to the
+        next waypoint, as a share of full speed (0: off).
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -733,6 +786,7 @@ class TrainingOptions:
     speed_cap: float | None = None
     xy_only_smoothing: bool = False
     reach_margin: float = 0.0
+    lateral_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -752,6 +806,8 @@ class TrainingOptions:
             raise ValueError(f"heading_cos must be in (-1, 1), got {self.heading_cos}")
         if self.miss_penalty < 0:
             raise ValueError(f"miss_penalty must be >= 0, got {self.miss_penalty}")
+        if self.lateral_penalty < 0:
+            raise ValueError(f"lateral_penalty must be >= 0, got {self.lateral_penalty}")
         if self.speed_cap is not None and not self.threshold < self.speed_cap <= 1.0:
             raise ValueError(f"speed_cap must lie above the progress threshold "
                              f"({self.threshold:g}) and at most 1, got {self.speed_cap}")
@@ -761,7 +817,8 @@ class TrainingOptions:
             raise ValueError(f"reach_margin must be in [0, 4) mm (the generated shapes' "
                              f"tolerance is 4 mm), got {self.reach_margin}")
         for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
-                     "miss_penalty", "speed_cap", "xy_only_smoothing", "reach_margin"):
+                     "miss_penalty", "speed_cap", "xy_only_smoothing", "reach_margin",
+                     "lateral_penalty"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
@@ -807,7 +864,8 @@ class TrainingOptions:
                                  strict_reach=self.strict_reach,
                                  miss_penalty=self.miss_penalty,
                                  speed_cap=self.speed_cap, filter_axes=self.filter_axes,
-                                 reach_margin=self.reach_margin)
+                                 reach_margin=self.reach_margin,
+                                 lateral_penalty=self.lateral_penalty)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
@@ -872,6 +930,8 @@ class TrainingOptions:
             args.append("--xy-only-smoothing")
         if self.reach_margin:
             args += ["--reach-margin", f"{self.reach_margin:g}"]
+        if self.lateral_penalty:
+            args += ["--lateral-penalty", f"{self.lateral_penalty:g}"]
         return args
 
     @property

@@ -91,6 +91,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                         "without the tip reaching it costs P (ten steps of no progress is "
                         "50; with --strict-reach: each waypoint the benchmark's rule would "
                         "have passed unreached); 0: nothing (default)")
+    p.add_argument("--lateral-penalty", type=float, default=0.0, metavar="W",
+                   help="--protocol open: in training each step costs W times the applied "
+                        "x-y command's speed across the line to the next waypoint (a share "
+                        "of full speed); 0: off (default)")
     p.add_argument("--speed-cap", type=float, default=None, metavar="SHARE",
                    help="--protocol open: cap the policy's x-y speed at SHARE of full speed "
                         "(80 mm/s; the protocol's 40 mm/s is 0.5), part of the policy (the "
@@ -146,6 +150,7 @@ def _options(args: argparse.Namespace) -> object:
             speed_cap=args.speed_cap,
             xy_only_smoothing=args.xy_only_smoothing,
             reach_margin=args.reach_margin,
+            lateral_penalty=args.lateral_penalty,
         )
     except AcordBenchError:
         raise  # an unknown protocol or a malformed protocol file says so itself

@@ -302,7 +302,8 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
                   "--ent-coef", "auto_0.1", "--workspace-guard", "--min-slope", "0.5"],
             "b": ["--anchor-weight", "0", "--no-soft-clip", "--no-press-anchor"],
             "c": ["--protocol", "open", "--smoothness", "0.5", "--smooth-xy",
-                  "--action-filter", "0.8", "--strict-reach", "--paint-progress"]}
+                  "--action-filter", "0.8", "--strict-reach", "--paint-progress",
+                  "--lateral-penalty", "3"]}
     for name, switches in runs.items():
         assert main(["train", "acord", "--steps", "150", "--seed", "2", "--no-progress",
                      "--out", str(tmp_path / name), *switches]) == 0
@@ -332,6 +333,7 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
     assert (opts_c["action_filter"], opts_c["strict_reach"], opts_c["paint_progress"]) == (
         0.8, True, True)
     assert c["extra"]["action_filter"] == 0.8 and "action_filter" not in a["extra"]
+    assert opts_c["lateral_penalty"] == 3.0 and opts_a["lateral_penalty"] == 0.0
     for data, switches in zip((a, b, c), runs.values()):
         assert all(word in data["training"]["command"] for word in switches)
 
@@ -512,6 +514,50 @@ def test_speed_cap_bounds_the_x_y_command_before_the_filter() -> None:
         TrainingOptions(protocol="open", speed_cap=0.2)  # under h's threshold of 0.3
     with pytest.raises(ValueError, match="speed_cap"):
         TrainingOptions(protocol="paper", speed_cap=0.5)
+
+
+def test_lateral_penalty_prices_the_applied_command_across_the_line_to_the_waypoint() -> None:
+    # --lateral-penalty 2: a step costs 2 x the speed (share of full) of the command the env
+    # applied, after the cap and filter, across the line from the tip to the next waypoint.
+    # Pointing at the waypoint costs nothing; pointing beside it costs in proportion.
+    from acord_bench.policies.painting_task import LateralPenalty, TrainingOptions
+
+    options = TrainingOptions(protocol="open", lateral_penalty=2.0, speed_cap=0.5,
+                              action_filter=0.5)
+    assert options.cli_args()[-2:] == ["--lateral-penalty", "2"]
+
+    def charged(turn_deg: float) -> tuple[float, float, float]:
+        env = options.env()
+        try:
+            obs, _ = env.reset(seed=0)
+            rel = np.asarray(obs)[LAYOUT["waypoints"]][:2].astype(float)
+            d = rel / np.linalg.norm(rel)
+            c, s = np.cos(np.radians(turn_deg)), np.sin(np.radians(turn_deg))
+            command = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], 0.0, 0.0])
+            info = env.step(command.astype(np.float32))[4]
+            applied = np.asarray(env.unwrapped.previous_action, dtype=float)[:2]
+            across = abs(applied[0] * d[1] - applied[1] * d[0])
+            return info["training_penalty"], info["across_speed"], across
+        finally:
+            env.close()
+
+    on_line, beside = charged(0.0), charged(90.0)
+    assert on_line[1] == pytest.approx(on_line[2], abs=1e-6)
+    assert beside[1] == pytest.approx(beside[2], abs=1e-6) and beside[1] > 0.1
+    assert beside[0] == pytest.approx(2.0 * beside[1], abs=1e-6)
+    assert on_line[0] < 0.1 * beside[0]
+    env = options.eval_env()  # evaluation is the benchmark's env, unpriced
+    try:
+        wrapper = env
+        while isinstance(wrapper, gym.Wrapper):
+            assert not isinstance(wrapper, LateralPenalty)
+            wrapper = wrapper.env
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="lateral_penalty"):
+        TrainingOptions(protocol="paper", lateral_penalty=1.0)
+    with pytest.raises(ValueError, match="lateral_penalty"):
+        TrainingOptions(protocol="open", lateral_penalty=-1.0)
 
 
 def test_a_miss_penalty_under_strict_reach_prices_what_the_benchmark_would_miss() -> None:

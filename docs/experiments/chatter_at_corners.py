@@ -1,0 +1,129 @@
+"""Where the open-protocol chatter comes from: corners, and the action filter
+(``results/acord-open/notes.md``).
+
+For each controller, on heart and house with the random k schedules of
+``results/acord-open.md``: the chatter metric (flips/s of the across-path speed); the share
+of its flips that fall within ``NEAR_MM`` of a sharp corner (a waypoint where the path turns
+by more than ``CORNER_DEG``, the scripted tracer's corner rule), beside the share of all its
+counted steps that lie there; and the flips per second away from sharp corners.
+
+Besides the policies it measures the scripted tracer twice: as it is, and with its command
+sent through the policies' low-pass filter (beta ``BETA``, x-y only, as ``--action-filter
+0.8 --xy-only-smoothing`` trains it). The filtered tracer heads as exactly as the tracer, so
+what it adds is what the filter alone costs at the corners.
+
+    python docs/experiments/chatter_at_corners.py [EPISODES_PER_SHAPE] [POLICY ...]
+
+POLICY: a run directory or manifest (default: the shipped ``acord``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from acord_bench.controllers.base import Controller, TaskInfo, UserInput
+from acord_bench.evaluation.learned import SHAPES, _random_schedule, drive
+from acord_bench.metrics import CHATTER_DEADBAND, path_scores
+from acord_bench.policies.serving import low_pass
+from acord_bench.scenarios.env import observation_layout
+
+CORNER_DEG = 25.0
+NEAR_MM = 15.0
+BETA = 0.8
+
+
+class FilteredTracer(Controller):
+    """The scripted tracer with its x-y command low-passed as a filtered policy's is."""
+
+    name = "tracer-filtered"
+
+    def __init__(self, beta: float = BETA) -> None:
+        from acord_bench.controllers.tracer import TracerController
+
+        super().__init__()
+        self.inner, self.beta = TracerController(), beta
+
+    def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
+        super().reset(task, seed, choice)
+        self.inner.reset(task, seed, choice)
+        self._previous = observation_layout(task.lookahead)["previous_action"]
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        action = self.inner.act(obs, user_input)
+        return low_pass(action, obs[self._previous], self.beta, axes=(0, 1))
+
+
+def sharp_corners(waypoints: np.ndarray) -> np.ndarray:
+    d = np.diff(waypoints, axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    turn = np.degrees(np.arccos(np.clip(np.sum(d[:-1] * d[1:], axis=1), -1.0, 1.0)))
+    return waypoints[1:-1][turn > CORNER_DEG]
+
+
+def where_flips(result: dict) -> dict[str, float]:
+    xy = np.stack([result["tip_x"], result["tip_y"]], axis=1)
+    wps, dt = result["waypoints"], result["dt"]
+    moves = np.diff(xy, axis=0)
+    idx = np.clip(result["waypoint_index"][1:].astype(int), 1, len(wps) - 1)
+    tangent = wps[idx] - wps[idx - 1]
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    lateral = (moves[:, 0] * -tangent[:, 1] + moves[:, 1] * tangent[:, 0]) / dt
+    kept = np.flatnonzero(np.abs(lateral) > CHATTER_DEADBAND)
+    signs = np.sign(lateral[kept])
+    at = kept[1:][signs[1:] != signs[:-1]]
+    corners = sharp_corners(wps)
+    def near(steps: np.ndarray) -> np.ndarray:
+        if not len(corners):
+            return np.zeros(len(steps), dtype=bool)
+        gap = np.linalg.norm(xy[steps + 1][:, None, :] - corners[None], axis=2).min(axis=1)
+        return gap * 1000.0 <= NEAR_MM
+    duration = len(xy) * dt
+    chatter = path_scores({"tip_x": result["tip_x"], "tip_y": result["tip_y"],
+                           "waypoint_index": result["waypoint_index"]}, wps, dt)["chatter"]
+    flips_near = near(at)
+    return {"chatter": chatter,
+            "near_corner": float(flips_near.mean()) if len(at) else 0.0,
+            "steps_near_corner": float(near(kept).mean()) if len(kept) else 0.0,
+            "away": float(np.count_nonzero(~flips_near)) / duration,
+            "success": float(bool(result["success"]))}
+
+
+def measure(controller: Controller, episodes: int, seed: int = 1000) -> dict[str, float]:
+    rows = []
+    for shape in SHAPES:
+        for e in range(episodes):
+            rng = np.random.default_rng([seed, e, len(shape)])
+            rows.append(where_flips(drive(controller, shape, seed + e,
+                                          _random_schedule(rng), protocol="open")))
+    return {key: float(np.mean([r[key] for r in rows])) for key in rows[0]}
+
+
+def main(episodes: int, policies: list[str]) -> None:
+    from acord_bench.controllers.acord import AcordController
+    from acord_bench.controllers.tracer import TracerController
+
+    named: list[tuple[str, Controller]] = [("scripted tracer", TracerController()),
+                                           (f"tracer, filtered (beta {BETA:g}, x-y)",
+                                            FilteredTracer())]
+    for policy in policies or [None]:
+        path = None if policy is None else Path(policy)
+        if path is not None and path.is_dir():
+            path = path / "policy.json"
+        named.append((policy or "acord (shipped)", AcordController(policy=path)))
+    print(f"| controller | chatter (flips/s) | flips within {NEAR_MM:g} mm of a sharp corner "
+          f"| counted steps there | flips/s away from sharp corners | success |")
+    print("|---|---|---|---|---|---|")
+    for name, controller in named:
+        m = measure(controller, episodes)
+        print(f"| {name} | {m['chatter']:.2f} | {100 * m['near_corner']:.0f} % "
+              f"| {100 * m['steps_near_corner']:.0f} % | {m['away']:.2f} "
+              f"| {100 * m['success']:.0f} % |")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and not sys.argv[1].isdigit():
+        raise SystemExit(__doc__)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 3, sys.argv[2:])
