@@ -5,7 +5,10 @@ For each controller, on heart and house with the random k schedules of
 ``results/acord-open.md``: the chatter metric (flips/s of the across-path speed); the share
 of its flips that fall within ``NEAR_MM`` of a sharp corner (a waypoint where the path turns
 by more than ``CORNER_DEG``, the scripted tracer's corner rule), beside the share of all its
-counted steps that lie there; and the flips per second away from sharp corners.
+counted steps that lie there; the flips per second away from sharp corners; and how often a
+second the brush crosses from one side of the path to the other (its signed distance to the
+nearest segment changing sign; offsets under ``CROSSING_DEADBAND_M`` do not count), a weave
+measure that does not depend on how finely the shape is cut into segments.
 
 Besides the policies it measures the scripted tracer twice: as it is, and with its command
 sent through the policies' low-pass filter (beta ``BETA``, x-y only, as ``--action-filter
@@ -32,6 +35,8 @@ from acord_bench.scenarios.env import observation_layout
 
 CORNER_DEG = 25.0
 NEAR_MM = 15.0
+#: Offsets from the path smaller than this (m) do not count as a side of it.
+CROSSING_DEADBAND_M = 0.0005
 BETA = 0.8
 
 
@@ -63,6 +68,25 @@ def sharp_corners(waypoints: np.ndarray) -> np.ndarray:
     return waypoints[1:-1][turn > CORNER_DEG]
 
 
+def signed_offsets(xy: np.ndarray, wps: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Each tip position's signed distance (m; + left of the path) to the nearest of the
+    segments around the waypoint being traced."""
+    out = np.zeros(len(xy))
+    for i, (p, k) in enumerate(zip(xy, index)):
+        best = np.inf
+        for j in range(max(1, int(k) - 2), min(len(wps), int(k) + 3)):
+            a, b = wps[j - 1], wps[j]
+            ab = b - a
+            u = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
+            gap = p - (a + u * ab)
+            dist = float(np.linalg.norm(gap))
+            if dist < abs(best):
+                side = float(np.sign(ab[0] * gap[1] - ab[1] * gap[0]))
+                best = dist if side >= 0 else -dist
+        out[i] = best
+    return out
+
+
 def where_flips(result: dict) -> dict[str, float]:
     xy = np.stack([result["tip_x"], result["tip_y"]], axis=1)
     wps, dt = result["waypoints"], result["dt"]
@@ -84,7 +108,10 @@ def where_flips(result: dict) -> dict[str, float]:
     chatter = path_scores({"tip_x": result["tip_x"], "tip_y": result["tip_y"],
                            "waypoint_index": result["waypoint_index"]}, wps, dt)["chatter"]
     flips_near = near(at)
-    return {"chatter": chatter,
+    offset = signed_offsets(xy, wps, result["waypoint_index"])
+    side = np.sign(offset[np.abs(offset) > CROSSING_DEADBAND_M])
+    crossings = float(np.count_nonzero(side[1:] != side[:-1])) / duration
+    return {"chatter": chatter, "crossings": crossings,
             "near_corner": float(flips_near.mean()) if len(at) else 0.0,
             "steps_near_corner": float(near(kept).mean()) if len(kept) else 0.0,
             "away": float(np.count_nonzero(~flips_near)) / duration,
@@ -114,13 +141,14 @@ def main(episodes: int, policies: list[str]) -> None:
             path = path / "policy.json"
         named.append((policy or "acord (shipped)", AcordController(policy=path)))
     print(f"| controller | chatter (flips/s) | flips within {NEAR_MM:g} mm of a sharp corner "
-          f"| counted steps there | flips/s away from sharp corners | success |")
-    print("|---|---|---|---|---|---|")
+          f"| counted steps there | flips/s away from sharp corners "
+          f"| path crossings (/s) | success |")
+    print("|---|---|---|---|---|---|---|")
     for name, controller in named:
         m = measure(controller, episodes)
         print(f"| {name} | {m['chatter']:.2f} | {100 * m['near_corner']:.0f} % "
               f"| {100 * m['steps_near_corner']:.0f} % | {m['away']:.2f} "
-              f"| {100 * m['success']:.0f} % |")
+              f"| {m['crossings']:.2f} | {100 * m['success']:.0f} % |")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ the style held after the first second, the mean press and pitch errors, the brus
 the shape's, its across-path chatter and its speed, beside the scripted tracer's. Without a
 run directory it measures the shipped ``policies/trained/library-<style>``; with one (the
 ``--out`` of ``acord-bench train library --protocol open``) the six ``<style>/policy.json``
-in it.
+in it (a style the run lacks: the shipped policy).
 
     python docs/experiments/open_library.py [RUN_DIR] [EPISODES_PER_SHAPE]
 """
@@ -21,6 +21,8 @@ from acord_bench.evaluation.learned import library_scores
 from acord_bench.policies.painting_task import copy_policy
 from acord_bench.scenarios.styles import load_styles
 
+SHIPPED = Path(__file__).resolve().parents[2] / "policies" / "trained"
+
 
 def main(run_dir: Path | None, episodes: int) -> None:
     with tempfile.TemporaryDirectory() as tmp:
@@ -28,8 +30,11 @@ def main(run_dir: Path | None, episodes: int) -> None:
         if run_dir is not None:
             policy_dir = Path(tmp)
             for style in load_styles().presets:
-                copy_policy(run_dir / style.name / "policy.json",
-                            policy_dir / f"library-{style.name}")
+                trained = run_dir / style.name / "policy.json"
+                if not trained.exists():  # a run of some styles: the others as shipped
+                    trained = SHIPPED / f"library-{style.name}.json"
+                    print(f"{style.name}: not in {run_dir}, measuring the shipped policy")
+                copy_policy(trained, policy_dir / f"library-{style.name}")
         out = library_scores(episodes, protocol="open", policy_dir=policy_dir)
     t = out["tracer"]
     print("| policy | completion | held (0.5 mm, 2 deg) | press error (mm) | pitch error (deg) "
