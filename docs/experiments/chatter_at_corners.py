@@ -17,7 +17,9 @@ what it adds is what the filter alone costs at the corners.
 
     python docs/experiments/chatter_at_corners.py [EPISODES_PER_SHAPE] [POLICY ...]
 
-POLICY: a run directory or manifest (default: the shipped ``acord``).
+POLICY: an ACORD run directory or manifest (default: the shipped ``acord``); ``library``
+(the shipped style library, one row per style) or ``library:RUN_DIR`` (the ``--out`` of
+``acord-bench train library --protocol open``; a style it lacks: the shipped policy).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from acord_bench.metrics import CHATTER_DEADBAND, path_scores
 from acord_bench.policies.serving import low_pass
 from acord_bench.scenarios.env import observation_layout
 
+SHIPPED = Path(__file__).resolve().parents[2] / "policies" / "trained"
 CORNER_DEG = 25.0
 NEAR_MM = 15.0
 #: Offsets from the path smaller than this (m) do not count as a side of it.
@@ -118,34 +121,63 @@ def where_flips(result: dict) -> dict[str, float]:
             "success": float(bool(result["success"]))}
 
 
-def measure(controller: Controller, episodes: int, seed: int = 1000) -> dict[str, float]:
+def measure(controller: Controller, episodes: int, seed: int = 1000,
+            choice: int | None = None) -> dict[str, float]:
+    """``choice``: a library style's menu index (the library takes no k schedule)."""
     rows = []
     for shape in SHAPES:
         for e in range(episodes):
             rng = np.random.default_rng([seed, e, len(shape)])
-            rows.append(where_flips(drive(controller, shape, seed + e,
-                                          _random_schedule(rng), protocol="open")))
+            inputs = _random_schedule(rng) if choice is None else (lambda t: None)
+            rows.append(where_flips(drive(controller, shape, seed + e, inputs, choice=choice,
+                                          protocol="open")))
     return {key: float(np.mean([r[key] for r in rows])) for key in rows[0]}
 
 
+def _library(spec: str, into: Path) -> list[tuple[str, Controller, int]]:
+    """``library`` (the shipped six) or ``library:RUN_DIR`` (a training run's ``<style>``
+    directories; a style it lacks: the shipped policy), one entry per style."""
+    from acord_bench.controllers.library import StyleLibraryController
+    from acord_bench.policies.painting_task import copy_policy
+    from acord_bench.scenarios.styles import load_styles
+
+    policy_dir = None
+    if ":" in spec:
+        run, policy_dir = Path(spec.split(":", 1)[1]), into
+        for style in load_styles().presets:
+            trained = run / style.name / "policy.json"
+            if not trained.exists():
+                trained = SHIPPED / f"library-{style.name}.json"
+            copy_policy(trained, policy_dir / f"library-{style.name}")
+    controller = StyleLibraryController(policy_dir)
+    return [(f"{spec} {style.name}", controller, i)
+            for i, style in enumerate(controller.menu())]
+
+
 def main(episodes: int, policies: list[str]) -> None:
+    import tempfile
+
     from acord_bench.controllers.acord import AcordController
     from acord_bench.controllers.tracer import TracerController
 
-    named: list[tuple[str, Controller]] = [("scripted tracer", TracerController()),
-                                           (f"tracer, filtered (beta {BETA:g}, x-y)",
-                                            FilteredTracer())]
+    named: list[tuple[str, Controller, int | None]] = [
+        ("scripted tracer", TracerController(), None),
+        (f"tracer, filtered (beta {BETA:g}, x-y)", FilteredTracer(), None)]
+    tmp = tempfile.TemporaryDirectory()
     for policy in policies or [None]:
+        if policy is not None and policy.split(":", 1)[0] == "library":
+            named += _library(policy, Path(tmp.name) / policy.replace("/", "_"))
+            continue
         path = None if policy is None else Path(policy)
         if path is not None and path.is_dir():
             path = path / "policy.json"
-        named.append((policy or "acord (shipped)", AcordController(policy=path)))
+        named.append((policy or "acord (shipped)", AcordController(policy=path), None))
     print(f"| controller | chatter (flips/s) | flips within {NEAR_MM:g} mm of a sharp corner "
           f"| counted steps there | flips/s away from sharp corners "
           f"| path crossings (/s) | success |")
     print("|---|---|---|---|---|---|---|")
-    for name, controller in named:
-        m = measure(controller, episodes)
+    for name, controller, choice in named:
+        m = measure(controller, episodes, choice=choice)
         print(f"| {name} | {m['chatter']:.2f} | {100 * m['near_corner']:.0f} % "
               f"| {100 * m['steps_near_corner']:.0f} % | {m['away']:.2f} "
               f"| {m['crossings']:.2f} | {100 * m['success']:.0f} % |")
