@@ -365,12 +365,13 @@ class LateralPenalty(gym.Wrapper):
     policy's speed cap and filter; a share of full speed, 80 mm/s), added to
     ``info["training_penalty"]``.
 
-    Why: the open ACORD with ``--action-filter 0.8`` weaved across the path 0.55-0.65 times a
-    second away from sharp corners, where the scripted tracer sent through the same filter
-    flips 0.19 times (``docs/experiments/chatter_at_corners.py``). Eq. 2's heading gate
-    (``--heading-cos``) makes every direction inside its cone equally good, and the
-    action-rate penalty prices how fast the command turns, not where it points; this prices
-    pointing beside the waypoint, in proportion.
+    Why: Eq. 2's heading gate (``--heading-cos``) makes every direction inside its cone
+    equally good, and the action-rate penalty prices how fast the command turns, not where
+    it points; this prices pointing beside the waypoint, in proportion. It was tried on the
+    open ACORD's chatter away from sharp corners (0.65 flips/s against the filtered tracer's
+    0.19; ``docs/experiments/chatter_at_corners.py``). Measured with ``--action-filter 0.7``
+    (``results/acord-open/notes.md``): W = 5 left ACORD's chatter at 1.05 flips/s. The shipped
+    open library is trained with it (and the workspace guard).
     """
 
     def __init__(self, env: gym.Env, weight: float) -> None:
