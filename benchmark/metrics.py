@@ -154,13 +154,21 @@ def path_scores(trace: dict[str, np.ndarray], waypoints: np.ndarray,
     moves = np.diff(xy, axis=0)
     path_ratio = float(np.linalg.norm(moves, axis=1).sum() / shape_length) \
         if shape_length > 0 else math.nan
-    # The path's direction at each step: the segment into the waypoint being traced.
-    idx = np.clip(trace["waypoint_index"][1:].astype(int), 1, len(waypoints) - 1)
-    tangent = waypoints[idx] - waypoints[idx - 1]
-    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
-    tangent = np.divide(tangent, norm, out=np.zeros_like(tangent), where=norm > 0)
-    lateral = (moves[:, 0] * -tangent[:, 1] + moves[:, 1] * tangent[:, 0]) / control_dt
+    lateral = across_path_speed(trace, waypoints, control_dt)
     signs = np.sign(lateral[np.abs(lateral) > CHATTER_DEADBAND])
     flips = int(np.count_nonzero(signs[1:] != signs[:-1]))
     duration = len(xy) * control_dt
     return {"path_ratio": path_ratio, "chatter": flips / duration if duration > 0 else 0.0}
+
+
+def across_path_speed(trace: dict[str, np.ndarray], waypoints: np.ndarray,
+                      control_dt: float) -> np.ndarray:
+    """The tip's signed speed (m/s) across the path at each step after the first: its move
+    against the segment into the waypoint being traced, the direction chatter counts."""
+    xy = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)
+    moves = np.diff(xy, axis=0)
+    idx = np.clip(trace["waypoint_index"][1:].astype(int), 1, len(waypoints) - 1)
+    tangent = waypoints[idx] - waypoints[idx - 1]
+    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = np.divide(tangent, norm, out=np.zeros_like(tangent), where=norm > 0)
+    return (moves[:, 0] * -tangent[:, 1] + moves[:, 1] * tangent[:, 0]) / control_dt

@@ -31,7 +31,7 @@ import numpy as np
 
 from acord_bench.controllers.base import Controller, TaskInfo, UserInput
 from acord_bench.evaluation.learned import SHAPES, _random_schedule, drive
-from acord_bench.metrics import CHATTER_DEADBAND, path_scores
+from acord_bench.metrics import CHATTER_DEADBAND, across_path_speed, path_scores
 from acord_bench.policies.serving import low_pass
 from acord_bench.scenarios.env import observation_layout
 
@@ -93,11 +93,7 @@ def signed_offsets(xy: np.ndarray, wps: np.ndarray, index: np.ndarray) -> np.nda
 def where_flips(result: dict) -> dict[str, float]:
     xy = np.stack([result["tip_x"], result["tip_y"]], axis=1)
     wps, dt = result["waypoints"], result["dt"]
-    moves = np.diff(xy, axis=0)
-    idx = np.clip(result["waypoint_index"][1:].astype(int), 1, len(wps) - 1)
-    tangent = wps[idx] - wps[idx - 1]
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
-    lateral = (moves[:, 0] * -tangent[:, 1] + moves[:, 1] * tangent[:, 0]) / dt
+    lateral = across_path_speed(result, wps, dt)
     kept = np.flatnonzero(np.abs(lateral) > CHATTER_DEADBAND)
     signs = np.sign(lateral[kept])
     at = kept[1:][signs[1:] != signs[:-1]]

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from acord_bench.evaluation.learned import SHAPES, _random_schedule, drive
-from acord_bench.metrics import CHATTER_DEADBAND
+from acord_bench.metrics import CHATTER_DEADBAND, across_path_speed
 
 #: Lateral accelerations below this (m/s^2) do not count as a turn (tracker noise).
 TURN_DEADBAND = 0.04
@@ -35,9 +35,7 @@ def flips(result: dict) -> dict[str, float]:
     wps, dt = result["waypoints"], result["dt"]
     moves = np.diff(xy, axis=0)
     idx = np.clip(result["waypoint_index"][1:].astype(int), 1, len(wps) - 1)
-    tangent = wps[idx] - wps[idx - 1]
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
-    lateral = (moves[:, 0] * -tangent[:, 1] + moves[:, 1] * tangent[:, 0]) / dt
+    lateral = across_path_speed(result, wps, dt)
     kept = np.flatnonzero(np.abs(lateral) > CHATTER_DEADBAND)
     signs = np.sign(lateral[kept])
     at = kept[1:][signs[1:] != signs[:-1]]
