@@ -65,9 +65,11 @@ from acord_bench.policies.acord_reward import BehaviorFeature, ProgressFn
 from acord_bench.policies.serving import (
     LOOKAHEAD,
     cap_speed,
+    library_policy_name,
     low_pass,
     observation_scale,
     scale_observation,
+    shipped_policy_path,
 )
 from acord_bench.protocol import DEFAULT as DEFAULT_PROTOCOL
 from acord_bench.protocol import load_protocol
@@ -101,6 +103,7 @@ __all__ = [
     "TrainingOptions",
     "WorkspaceGuard",
     "copy_policy",
+    "library_from_run",
     "make_painting_env",
     "make_training_env",
     "observation_entries",
@@ -1013,6 +1016,28 @@ def copy_policy(manifest: Path, destination: Path) -> Path:
     new_manifest = destination.with_name(destination.name + ".json")
     new_manifest.write_text(json.dumps(data, indent=2) + "\n")
     return new_manifest
+
+
+def library_from_run(run_dir: Path, destination: Path, protocol: str = "open") -> list[str]:
+    """Lay a library training run out as a policy directory ``StyleLibraryController`` reads.
+
+    Each preset's ``run_dir/<style>/policy.json`` (the ``--out`` of ``acord-bench train
+    library``) is copied to ``destination/library[-paper]-<style>``; a style the run lacks
+    is copied from the shipped policies instead (a run of some styles is measured beside the
+    shipped rest). Returns the styles taken from the shipped policies.
+    """
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"{run_dir} is not a directory: pass the --out of "
+                                f"'acord-bench train library'")
+    shipped = []
+    for style in load_styles().presets:
+        name = library_policy_name(style.name, protocol)
+        trained = run_dir / style.name / "policy.json"
+        if not trained.exists():
+            trained = shipped_policy_path(name).with_suffix(".json")
+            shipped.append(style.name)
+        copy_policy(trained, destination / name)
+    return shipped
 
 
 class ShipRefused(AcordBenchError):

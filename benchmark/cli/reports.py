@@ -96,6 +96,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    metavar="FILE", help="the sweep's resumable store")
     p.add_argument("--seeds", type=seeds, default=list(range(3)))
     p.add_argument("--workers", type=workers_arg, default=None)
+    p.add_argument("--no-progress", action="store_true",
+                   help="hide the progress bar (for a log file: it rewrites one line)")
     p.set_defaults(func=validity_report)
 
     p = sub.add_parser("perf", help="each part's speed as a ratio to the limit it rides on "
@@ -147,7 +149,8 @@ def condition_report(args: argparse.Namespace) -> int:
     from acord_bench.reports.condition import write_condition_report
 
     path = write_condition_report(args.controller, args.out, seeds=args.seeds,
-                                  workers=workers(args.workers), command=command_line(args))
+                                  workers=workers(args.workers), command=command_line(args),
+                          progress=not args.no_progress)
     print(f"wrote {path}")
     return 0
 

@@ -150,7 +150,7 @@ def shapes_table(rows: Sequence[EpisodeRow], shapes: Sequence[str]) -> list[str]
 
 def write_validity(out_md: Path, *, store: Path, seeds: Sequence[int] = range(3),
                    users: Sequence[str] | None = None, workers: int = 2,
-                   command: str = "acord-bench validity-report") -> Path:
+                   command: str = "acord-bench validity-report", progress: bool = True) -> Path:
     from acord_bench.provenance import code_versions, describe_machine
     from acord_bench.scenarios.users import builtin_users
     from acord_bench.sweep.engine import plan, run_sweep, select_rows
@@ -160,7 +160,7 @@ def write_validity(out_md: Path, *, store: Path, seeds: Sequence[int] = range(3)
     shapes = list(PAPER_SHAPES + NEW_SHAPES)
     jobs = plan(list(CONTROLLERS), shapes, users, list(seeds), protocols=["paper", "open"])
     with ResultsStore(store) as st:
-        run_sweep(jobs, st, workers=workers)
+        run_sweep(jobs, st, workers=workers, progress=progress)
         rows = [r for r in select_rows(st, jobs) if r.status == "ok"]
     out = [
         "# Validity: the paper's findings beside the benchmark's", "",

@@ -35,7 +35,6 @@ from acord_bench.metrics import CHATTER_DEADBAND, across_path_speed, path_scores
 from acord_bench.policies.serving import low_pass
 from acord_bench.scenarios.env import observation_layout
 
-SHIPPED = Path(__file__).resolve().parents[2] / "policies" / "trained"
 CORNER_DEG = 25.0
 NEAR_MM = 15.0
 #: Offsets from the path smaller than this (m) do not count as a side of it.
@@ -134,17 +133,12 @@ def _library(spec: str, into: Path) -> list[tuple[str, Controller, int]]:
     """``library`` (the shipped six) or ``library:RUN_DIR`` (a training run's ``<style>``
     directories; a style it lacks: the shipped policy), one entry per style."""
     from acord_bench.controllers.library import StyleLibraryController
-    from acord_bench.policies.painting_task import copy_policy
-    from acord_bench.scenarios.styles import load_styles
+    from acord_bench.policies.painting_task import library_from_run
 
     policy_dir = None
     if ":" in spec:
-        run, policy_dir = Path(spec.split(":", 1)[1]), into
-        for style in load_styles().presets:
-            trained = run / style.name / "policy.json"
-            if not trained.exists():
-                trained = SHIPPED / f"library-{style.name}.json"
-            copy_policy(trained, policy_dir / f"library-{style.name}")
+        policy_dir = into
+        library_from_run(Path(spec.split(":", 1)[1]), policy_dir)
     controller = StyleLibraryController(policy_dir)
     return [(f"{spec} {style.name}", controller, i)
             for i, style in enumerate(controller.menu())]

@@ -18,10 +18,7 @@ import tempfile
 from pathlib import Path
 
 from acord_bench.evaluation.learned import library_scores
-from acord_bench.policies.painting_task import copy_policy
-from acord_bench.scenarios.styles import load_styles
-
-SHIPPED = Path(__file__).resolve().parents[2] / "policies" / "trained"
+from acord_bench.policies.painting_task import library_from_run
 
 
 def main(run_dir: Path | None, episodes: int) -> None:
@@ -29,12 +26,8 @@ def main(run_dir: Path | None, episodes: int) -> None:
         policy_dir = None
         if run_dir is not None:
             policy_dir = Path(tmp)
-            for style in load_styles().presets:
-                trained = run_dir / style.name / "policy.json"
-                if not trained.exists():  # a run of some styles: the others as shipped
-                    trained = SHIPPED / f"library-{style.name}.json"
-                    print(f"{style.name}: not in {run_dir}, measuring the shipped policy")
-                copy_policy(trained, policy_dir / f"library-{style.name}")
+            for style in library_from_run(run_dir, policy_dir):
+                print(f"{style}: not in {run_dir}, measuring the shipped policy")
         out = library_scores(episodes, protocol="open", policy_dir=policy_dir)
     t = out["tracer"]
     print("| policy | completion | held (0.5 mm, 2 deg) | press error (mm) | pitch error (deg) "

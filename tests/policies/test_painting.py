@@ -18,13 +18,20 @@ from acord_bench.policies.painting_acord import train_painting_acord
 from acord_bench.policies.painting_task import (
     PAINTING_REWARD_KWARGS,
     ScaledObservation,
+    copy_policy,
+    library_from_run,
     make_painting_env,
     painting_failure,
     painting_features,
     painting_progress,
     policy_extra,
 )
-from acord_bench.policies.serving import load_policy, observation_scale
+from acord_bench.policies.serving import (
+    library_policy_name,
+    load_policy,
+    observation_scale,
+    shipped_policy_path,
+)
 from acord_bench.policies.style_library import StyleRewardWrapper, train_library_policy
 from acord_bench.scenarios.env import PaintingEnv, observation_layout
 from acord_bench.scenarios.styles import load_styles
@@ -807,3 +814,26 @@ def test_failure_scale_prices_every_failure_in_both_learners(tiny_sac, tiny_eval
         env.close()
     with pytest.raises(ValueError, match="failure_scale"):
         TrainingOptions(failure_scale=0.0)
+
+
+def test_library_from_run_takes_the_runs_styles_and_the_shipped_rest(tmp_path: Path) -> None:
+    from acord_bench.controllers.library import StyleLibraryController
+
+    # A run that trained one style, told apart from the shipped policy by its command.
+    donor = shipped_policy_path(library_policy_name("heavy-tilted")).with_suffix(".json")
+    run = tmp_path / "run"
+    trained = copy_policy(donor, run / "heavy-tilted" / "policy")
+    manifest = json.loads(trained.read_text())
+    manifest["training"]["command"] = "acord-bench train library --style heavy-tilted"
+    trained.write_text(json.dumps(manifest))
+    shipped = library_from_run(run, tmp_path / "lib")
+    styles = [s.name for s in load_styles().presets]
+    assert sorted(shipped) == sorted(set(styles) - {"heavy-tilted"})
+    taken = json.loads((tmp_path / "lib" / "library-heavy-tilted.json").read_text())
+    assert taken["training"]["command"] == manifest["training"]["command"]
+    assert [m.name for m in StyleLibraryController(tmp_path / "lib").menu()] == styles
+
+
+def test_library_from_run_names_a_missing_run(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="train library"):
+        library_from_run(tmp_path / "nowhere", tmp_path / "lib")
