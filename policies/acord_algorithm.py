@@ -48,7 +48,11 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from acord_bench.errors import AcordBenchError
-from acord_bench.policies.acord_evaluation import BehaviorEvaluation, evaluate_behavior
+from acord_bench.policies.acord_evaluation import (
+    BehaviorEvaluation,
+    evaluate_behavior,
+    evaluate_completion,
+)
 from acord_bench.policies.acord_reward import (
     AcordReward,
     BehaviorFeature,
@@ -377,6 +381,12 @@ class Acord:
         )
         self.evaluations.append(result)
         return result
+
+    def evaluate_completion(self, episodes: int = 4, k: float = 0.5, seed: int = 54_321) -> float:
+        """The share of whole evaluation-env episodes finished in success with k held (see
+        :func:`evaluate_completion`)."""
+        return evaluate_completion(lambda obs: self.predict(obs, deterministic=True)[0],
+                                   self._evaluation_env(), episodes=episodes, k=k, seed=seed)
 
     def predict(
         self, observation: np.ndarray, deterministic: bool = True

@@ -15,7 +15,7 @@ from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrappe
 from acord_bench.rollout import CONTROLLER_ERROR, EpisodeSeeds, PolicyController, rollout
 from acord_bench.stats import spearman_rho
 
-__all__ = ["BehaviorEvaluation", "evaluate_behavior"]
+__all__ = ["BehaviorEvaluation", "evaluate_behavior", "evaluate_completion"]
 
 
 @dataclass(frozen=True)
@@ -161,3 +161,40 @@ def evaluate_behavior(
         rho_by_base=tuple(tuple(float(v) for v in row) for row in rho_by_base),
         spread_by_base=tuple(tuple(float(v) for v in row) for row in spread_by_base),
     )
+
+
+def evaluate_completion(
+    act: Callable[[np.ndarray], np.ndarray],
+    env: BehaviorParameterWrapper,
+    episodes: int = 4,
+    k: float | Sequence[float] = 0.5,
+    seed: int = 54_321,
+) -> float:
+    """The share of whole episodes the policy ends in success, with k held (one value for
+    every k, or one each), seeds ``seed, seed + 1, ...``.
+
+    Why beside :func:`evaluate_behavior`: its rollouts are short and it counts failures
+    only, so a policy that holds its style but never finishes the task (stays put, painting
+    in place until the time limit) scores a perfect map and no failures.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    m = env.n_features
+    held = np.broadcast_to(np.asarray(k, dtype=np.float32), (m,)).copy()
+    if not np.all((held >= 0.0) & (held <= 1.0)):
+        raise ValueError(f"k must lie in [0, 1], got {k!r}")
+    resample, saved_k = env.resample, env.k
+    env.resample = False
+    controller = PolicyController(act)
+    successes = 0
+    try:
+        for episode in range(episodes):
+            env.set_k(held)
+            record = rollout(env, controller, seeds=EpisodeSeeds(env=seed + episode),
+                             check_actions=False)
+            _raise_controller_error(record.failure)
+            successes += int(record.success)
+    finally:
+        env.resample = resample
+        env.set_k(saved_k)
+    return successes / episodes

@@ -58,6 +58,8 @@ PAINTING_EVAL_KWARGS: dict[str, Any] = {
 }
 #: About half of a generated shape's episode (a heart takes about 230 steps at 4 cm/s).
 RESAMPLE_EVERY = 120
+#: Whole generated shapes the final evaluation traces (k held at 0.5) for the ship gate.
+COMPLETION_EPISODES = 4
 
 
 def make_painting_acord(
@@ -165,6 +167,9 @@ def train_painting_acord(
                                for row in final.rho_by_base],
             "failure_rate": final.failure_rate,
             "mean_return": final.mean_return,
+            # Whole shapes, k at 0.5: the map sweep above cannot see a policy that stays put.
+            "completion": acord.evaluate_completion(episodes=COMPLETION_EPISODES),
+            "completion_episodes": COMPLETION_EPISODES,
         }
         manifest = save_policy(
             acord,

@@ -1047,7 +1047,10 @@ class ShipRefused(AcordBenchError):
 #: The ACORD policy's evaluation gate, on the training evaluation's numbers (generated shapes):
 #: at most this share of evaluation episodes may fail, every k must move its feature the right
 #: way (signed Spearman rho at least this), over at least this share of the feature's range.
-ACORD_GATE = {"max_failure_rate": 0.1, "min_rho": 0.8, "min_range_share": 0.5}
+#: It must also finish this share of whole shapes (``completion``; manifests written before
+#: it was measured carry none and are not held to it).
+ACORD_GATE = {"max_failure_rate": 0.1, "min_rho": 0.8, "min_range_share": 0.5,
+              "min_completion": 0.75}
 #: A library policy's gate: completion and mean style error (normalised units) after warm-up.
 LIBRARY_GATE = {"min_completion": 0.9, "max_style_error": 0.15}
 
@@ -1067,6 +1070,12 @@ def acord_gate(manifest: dict[str, Any]) -> list[str]:
     failure = _number(scores.get("failure_rate"))
     if not failure <= ACORD_GATE["max_failure_rate"]:
         problems.append(f"completion {1 - failure:.2f} < {1 - ACORD_GATE['max_failure_rate']:.2f}")
+    if "completion" in scores:
+        completion = _number(scores["completion"])
+        if not completion >= ACORD_GATE["min_completion"]:
+            problems.append(f"whole shapes finished {completion:.2f} < "
+                            f"{ACORD_GATE['min_completion']:.2f} (the policy does not trace "
+                            "the shape to its end)")
     features = manifest.get("behavior", {}).get("features", [])
     for feature in features:
         name = feature.get("name")

@@ -11,7 +11,11 @@ from gymnasium import spaces
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.policies.acord_algorithm import Acord
-from acord_bench.policies.acord_evaluation import BehaviorEvaluation, evaluate_behavior
+from acord_bench.policies.acord_evaluation import (
+    BehaviorEvaluation,
+    evaluate_behavior,
+    evaluate_completion,
+)
 from acord_bench.policies.acord_reward import AcordReward, BehaviorFeature
 from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
 from acord_bench.policies.discriminator import (
@@ -481,3 +485,31 @@ def test_slope_floor_keeps_the_map_from_going_flat_inside_the_anchors() -> None:
     assert penalty < 0.1
     with pytest.raises(ValueError, match="min_slope"):
         DiscriminatorSet([(0.0, 1.0)], [1], min_slope=1.5)
+
+
+class GoalLineEnv(LineEnv):
+    """LineEnv whose episode ends in success when x reaches 0.9 (else the time limit)."""
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self._x >= 0.9:
+            return obs, reward, True, False, {"success": True}
+        return obs, reward, terminated, truncated, info
+
+
+def test_completion_counts_whole_episodes_a_policy_that_stays_put_finishes_none() -> None:
+    env = BehaviorParameterWrapper(GoalLineEnv(horizon=60), [X], resample=False)
+
+    def stays(obs: np.ndarray) -> np.ndarray:  # parks x where k says: no failure, no goal
+        return np.clip([(2 * obs[-1] - 1 - obs[0]) * 10], -1, 1).astype(np.float32)
+
+    def goes_if_k_high(obs: np.ndarray) -> np.ndarray:
+        return np.array([1.0 if obs[-1] > 0.5 else 0.0], dtype=np.float32)
+
+    assert evaluate_behavior(stays, env, levels=3, rollout_steps=30).failure_rate == 0.0
+    assert evaluate_completion(stays, env, episodes=3) == 0.0
+    assert evaluate_completion(goes_if_k_high, env, episodes=3, k=0.9) == 1.0
+    assert evaluate_completion(goes_if_k_high, env, episodes=3, k=0.1) == 0.0
+    assert env.resample is False
+    with pytest.raises(ValueError, match="k must lie"):
+        evaluate_completion(stays, env, k=1.5)

@@ -114,6 +114,8 @@ def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(
     assert data["training"]["steps"] == 300 and data["training"]["seed"] == 1
     assert data["extra"]["observation_scale"] == pytest.approx(observation_scale().tolist())
     assert [f["name"] for f in data["behavior"]["features"]] == ["press", "pitch"]
+    scores = data["evaluation"]["scores"]
+    assert 0.0 <= scores["completion"] <= 1.0 and scores["completion_episodes"] == 4
     assert actor.obs_dim == observation_scale().size + 2
     assert load_discriminators(manifest).n_features == 2
     action = actor.act(np.zeros(actor.obs_dim, np.float32))
@@ -837,3 +839,18 @@ def test_library_from_run_takes_the_runs_styles_and_the_shipped_rest(tmp_path: P
 def test_library_from_run_names_a_missing_run(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="train library"):
         library_from_run(tmp_path / "nowhere", tmp_path / "lib")
+
+
+def test_the_acord_gate_refuses_a_policy_that_does_not_finish_whole_shapes() -> None:
+    from acord_bench.policies.painting_task import acord_gate
+
+    shipped = json.loads(shipped_policy_path("acord").with_suffix(".json").read_text())
+    assert "completion" not in shipped["evaluation"]["scores"]  # measured before: not held to it
+    assert acord_gate(shipped) == []
+    finishing = json.loads(json.dumps(shipped))
+    finishing["evaluation"]["scores"]["completion"] = 1.0
+    assert acord_gate(finishing) == []
+    # A perfect map with no failures, painting in place until the time limit.
+    stalled = json.loads(json.dumps(shipped))
+    stalled["evaluation"]["scores"]["completion"] = 0.0
+    assert any("whole shapes finished 0.00" in p for p in acord_gate(stalled))
