@@ -149,8 +149,7 @@ def condition_report(args: argparse.Namespace) -> int:
     from acord_bench.reports.condition import write_condition_report
 
     path = write_condition_report(args.controller, args.out, seeds=args.seeds,
-                                  workers=workers(args.workers), command=command_line(args),
-                          progress=not args.no_progress)
+                                  workers=workers(args.workers), command=command_line(args))
     print(f"wrote {path}")
     return 0
 
@@ -188,7 +187,8 @@ def validity_report(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.validity import write_validity
 
     path = write_validity(args.out, store=args.store, seeds=args.seeds,
-                          workers=workers(args.workers), command=command_line(args))
+                          workers=workers(args.workers), command=command_line(args),
+                          progress=not args.no_progress)
     print(path.read_text())
     return 0
 

@@ -77,3 +77,43 @@ def test_a_finding_without_both_controllers_is_not_run() -> None:
     table = findings_table(rows({"acord": {"coverage": 0.9}}))
     assert all("not run" in x for x in table if x.startswith("| Coverage: SA above RL |"))
     assert len([x for x in table if x.startswith("| ") and "not run" in x]) == len(FINDINGS)
+
+
+def test_validity_report_command_passes_its_options_through(
+        tmp_path, monkeypatch, capsys) -> None:
+    import acord_bench.evaluation.validity as validity
+    from acord_bench.cli import main
+
+    seen: dict = {}
+
+    def fake(out_md, **kwargs):
+        seen.update(kwargs)
+        out_md.write_text("# Validity\n")
+        return out_md
+
+    monkeypatch.setattr(validity, "write_validity", fake)
+    out = tmp_path / "validity.md"
+    assert main(["validity-report", "--out", str(out), "--seeds", "2", "--no-progress",
+                 "--store", str(tmp_path / "s.sqlite")]) == 0
+    assert seen["progress"] is False and list(seen["seeds"]) == [0, 1]
+    assert "--no-progress" in seen["command"]
+    assert main(["validity-report", "--out", str(out), "--store",
+                 str(tmp_path / "s.sqlite")]) == 0
+    assert seen["progress"] is True
+    assert "# Validity" in capsys.readouterr().out
+
+
+def test_condition_report_command_reaches_its_writer(tmp_path, monkeypatch) -> None:
+    import acord_bench.reports.condition as condition
+    from acord_bench.cli import main
+
+    seen: dict = {}
+
+    def fake(controller, out_md, **kwargs):
+        seen.update(controller=controller, **kwargs)
+        return out_md
+
+    monkeypatch.setattr(condition, "write_condition_report", fake)
+    assert main(["condition-report", "--controller", "tracer", "--out",
+                 str(tmp_path / "c.md")]) == 0
+    assert seen["controller"] == "tracer" and "condition-report" in seen["command"]
