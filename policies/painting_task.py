@@ -373,8 +373,9 @@ class LateralPenalty(gym.Wrapper):
     it points; this prices pointing beside the waypoint, in proportion. It was tried on the
     open ACORD's chatter away from sharp corners (0.65 flips/s against the filtered tracer's
     0.19; ``docs/experiments/chatter_at_corners.py``). Measured with ``--action-filter 0.7``
-    (``results/acord-open/notes.md``): W = 5 left ACORD's chatter at 1.05 flips/s. The shipped
-    open library is trained with it (and the workspace guard).
+    (``results/acord-open/notes.md``): W = 5 left ACORD's chatter at 1.05 flips/s; with W = 20
+    and 50 ACORD learned to stay put (it finished no shape in 120k steps). The shipped open
+    library is trained with W = 5 (and the workspace guard).
     """
 
     def __init__(self, env: gym.Env, weight: float) -> None:
