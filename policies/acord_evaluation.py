@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -72,6 +73,19 @@ class BehaviorEvaluation:
         )
 
 
+@contextmanager
+def _k_held(env: BehaviorParameterWrapper) -> Iterator[None]:
+    """Inside: the wrapper keeps whatever k the caller sets (no resampling); after: its
+    resampling and k as they were, so an evaluation mid-training leaves training's k alone."""
+    resample, saved_k = env.resample, env.k
+    env.resample = False
+    try:
+        yield
+    finally:
+        env.resample = resample
+        env.set_k(saved_k)
+
+
 def _raise_controller_error(failure: str | None) -> None:
     # The rollout turns a raising policy into a failed episode; an evaluation should raise.
     if failure is not None and failure.startswith(CONTROLLER_ERROR):
@@ -113,10 +127,8 @@ def evaluate_behavior(
     m = env.n_features
     means = np.zeros((len(bases), m, levels))
     failures, returns, rollouts = 0, [], 0
-    held, saved_k = env.resample, env.k
-    env.resample = False
     controller = PolicyController(act)
-    try:
+    with _k_held(env):
         for j in range(m):
 
             def fields(info: Mapping[str, Any], j: int = j) -> dict[str, Any]:
@@ -142,9 +154,6 @@ def evaluate_behavior(
                     returns.append(record.total_reward)
                     rollouts += 1
                 means[base_index, j, level_index] = float(np.mean(per_episode))
-    finally:
-        env.resample = held
-        env.set_k(saved_k)
     rho_by_base = np.array([[spearman_rho(grid, row) for row in per_base] for per_base in means])
     spread_by_base = np.ptp(means, axis=2)
     return BehaviorEvaluation(
@@ -183,18 +192,13 @@ def evaluate_completion(
     held = np.broadcast_to(np.asarray(k, dtype=np.float32), (m,)).copy()
     if not np.all((held >= 0.0) & (held <= 1.0)):
         raise ValueError(f"k must lie in [0, 1], got {k!r}")
-    resample, saved_k = env.resample, env.k
-    env.resample = False
     controller = PolicyController(act)
     successes = 0
-    try:
+    with _k_held(env):
         for episode in range(episodes):
             env.set_k(held)
             record = rollout(env, controller, seeds=EpisodeSeeds(env=seed + episode),
                              check_actions=False)
             _raise_controller_error(record.failure)
             successes += int(record.success)
-    finally:
-        env.resample = resample
-        env.set_k(saved_k)
     return successes / episodes

@@ -1070,7 +1070,8 @@ def acord_gate(manifest: dict[str, Any]) -> list[str]:
     problems = []
     failure = _number(scores.get("failure_rate"))
     if not failure <= ACORD_GATE["max_failure_rate"]:
-        problems.append(f"completion {1 - failure:.2f} < {1 - ACORD_GATE['max_failure_rate']:.2f}")
+        problems.append(f"failure-free rollouts {1 - failure:.2f} < "
+                        f"{1 - ACORD_GATE['max_failure_rate']:.2f}")
     if "completion" in scores:
         completion = _number(scores["completion"])
         if not completion >= ACORD_GATE["min_completion"]:

@@ -70,6 +70,14 @@ def sharp_corners(waypoints: np.ndarray) -> np.ndarray:
     return waypoints[1:-1][turn > CORNER_DEG]
 
 
+def near_corners(xy: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """For each tip position (m), whether it lies within ``NEAR_MM`` of one of ``corners``."""
+    if not len(corners):
+        return np.zeros(len(xy), dtype=bool)
+    gap = np.linalg.norm(xy[:, None, :] - corners[None], axis=2).min(axis=1)
+    return gap * 1000.0 <= NEAR_MM
+
+
 def signed_offsets(xy: np.ndarray, wps: np.ndarray, index: np.ndarray) -> np.ndarray:
     """Each tip position's signed distance (m; + left of the path) to the nearest of the
     segments around the waypoint being traced."""
@@ -98,10 +106,7 @@ def where_flips(result: dict) -> dict[str, float]:
     at = kept[1:][signs[1:] != signs[:-1]]
     corners = sharp_corners(wps)
     def near(steps: np.ndarray) -> np.ndarray:
-        if not len(corners):
-            return np.zeros(len(steps), dtype=bool)
-        gap = np.linalg.norm(xy[steps + 1][:, None, :] - corners[None], axis=2).min(axis=1)
-        return gap * 1000.0 <= NEAR_MM
+        return near_corners(xy[steps + 1], corners)
     duration = len(xy) * dt
     chatter = path_scores({"tip_x": result["tip_x"], "tip_y": result["tip_y"],
                            "waypoint_index": result["waypoint_index"]}, wps, dt)["chatter"]

@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from chatter_at_corners import CORNER_DEG, NEAR_MM, sharp_corners
+from chatter_at_corners import CORNER_DEG, NEAR_MM, near_corners, sharp_corners
 
 from acord_bench.controllers.library import StyleLibraryController
 from acord_bench.evaluation.learned import (
@@ -62,9 +62,7 @@ def band(controller: StyleLibraryController, choice: int, episodes: int,
             pitch_off = np.abs(r["pitch"][hold] - style.pitch) > HOLD_PITCH_RAD
             out = press_off | pitch_off
             xy = np.stack([r["tip_x"], r["tip_y"]], axis=1)[hold]
-            corners = sharp_corners(r["waypoints"])
-            near = (np.linalg.norm(xy[:, None, :] - corners[None], axis=2).min(axis=1)
-                    * 1000.0 <= NEAR_MM) if len(corners) else np.zeros(len(xy), dtype=bool)
+            near = near_corners(xy, sharp_corners(r["waypoints"]))
             step = np.arange(HOLD_AFTER_STEPS, HOLD_AFTER_STEPS + len(out))
             counts["steps"] += len(out)
             counts["out"] += int(out.sum())
