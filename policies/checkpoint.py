@@ -54,6 +54,7 @@ from acord_bench.policies.serving import (
     sha256_file,
     tensor_section,
 )
+from acord_bench.policies.training_phases import finish_phase, start_phase
 from acord_bench.provenance import code_versions
 
 __all__ = [
@@ -136,6 +137,7 @@ def save_policy(
     scores: Mapping[str, Any] | None = None,
     wall_time_s: float | None = None,
     extra: Mapping[str, Any] | None = None,
+    phases: list[dict[str, Any]] | None = None,
 ) -> Path:
     """Write ``<path>.pt`` (weights only) and ``<path>.json`` (manifest); return the manifest path.
 
@@ -147,6 +149,8 @@ def save_policy(
     :param scores: Extra evaluation scores to record (JSON-able).
     :param wall_time_s: Training wall time (default: the Acord's accumulated time).
     :param extra: Anything else JSON-able to store under ``"extra"``.
+    :param phases: Which command trained which steps
+        (:mod:`~acord_bench.policies.training_phases`); recorded under ``training``.
     """
     weights_path, manifest_path = policy_paths(path)
     weights_path.parent.mkdir(parents=True, exist_ok=True)
@@ -188,6 +192,7 @@ def save_policy(
                 else (acord.wall_time_s if acord is not None else None)
             ),
             "created_unix": time.time(),
+            **({"phases": phases} if phases else {}),
         },
         "evaluation": {"history": evaluations, "scores": dict(scores or {})},
         "versions": code_versions(),
@@ -420,11 +425,17 @@ def refuse_existing_checkpoint(out_dir: Path, resume: bool) -> None:
 
 
 def train_resumably(acord: Any, out_dir: Path, steps: int, *, resume: bool,
-                    checkpoint_every: int, progress_bar: bool, tb_log_name: str) -> Any:
+                    checkpoint_every: int, progress_bar: bool, tb_log_name: str,
+                    command: str | None, training_options: Mapping[str, Any],
+                    fine_tune: bool = False) -> tuple[Any, list[dict[str, Any]]]:
     """Train ``acord`` to ``steps`` env steps in all, resuming ``out_dir``'s checkpoint when
     asked; checkpoint every ``checkpoint_every`` steps and once more after a final
-    evaluation, which it returns (a ``BehaviorEvaluation``)."""
+    evaluation. Return that evaluation (a ``BehaviorEvaluation``) and the run's phases
+    (:mod:`~acord_bench.policies.training_phases`: which command trained which steps;
+    ``fine_tune`` lets a resume change ``training_options``)."""
     resumed = resume and load_training_checkpoint(acord, out_dir)
+    start_phase(out_dir, int(acord.num_timesteps), command=command,
+                training_options=dict(training_options), fine_tune=fine_tune)
     remaining = steps - acord.num_timesteps
     if remaining > 0:
         acord.learn(
@@ -439,4 +450,4 @@ def train_resumably(acord: Any, out_dir: Path, steps: int, *, resume: bool,
     if not acord.evaluations or acord.evaluations[-1].timesteps != acord.num_timesteps:
         acord.evaluate()
     save_training_checkpoint(acord, out_dir)
-    return acord.evaluations[-1]
+    return acord.evaluations[-1], finish_phase(out_dir, int(acord.num_timesteps))

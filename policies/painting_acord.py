@@ -112,6 +112,7 @@ def train_painting_acord(
     out_dir: str | Path = "runs/acord",
     *,
     resume: bool = False,
+    fine_tune: bool = False,
     checkpoint_every: int = 25_000,
     progress_bar: bool = True,
     ship_to: str | Path | None = None,
@@ -136,6 +137,8 @@ def train_painting_acord(
 
     :param resume: Continue from ``out_dir/checkpoint``; without it a directory that holds one
         is refused rather than overwritten.
+    :param fine_tune: With ``resume``: train the remaining steps with ``options`` other than
+        the run's (a second phase in the manifest); without it other options are refused.
     """
     options = TrainingOptions() if options is None else options
     out_dir = Path(out_dir)
@@ -153,10 +156,13 @@ def train_painting_acord(
         torch_threads=torch_threads,
         options=options,
     )
+    command = command or train_command("acord", steps, seed, out_dir, options.cli_args())
     try:
-        final = train_resumably(acord, out_dir, steps, resume=resume,
-                                checkpoint_every=checkpoint_every, progress_bar=progress_bar,
-                                tb_log_name="acord_painting")
+        final, phases = train_resumably(acord, out_dir, steps, resume=resume,
+                                        checkpoint_every=checkpoint_every,
+                                        progress_bar=progress_bar, tb_log_name="acord_painting",
+                                        command=command, training_options=options.as_dict(),
+                                        fine_tune=fine_tune)
         scores = {
             "shapes": "generated (training distribution, other seeds)",
             "rho": dict(zip(final.feature_names, final.rho, strict=True)),
@@ -174,11 +180,11 @@ def train_painting_acord(
         manifest = save_policy(
             acord,
             out_dir / "policy",
-            command=command or train_command("acord", steps, seed, out_dir,
-                                             options.cli_args()),
+            command=command,
             seed=seed,
             scores=to_jsonable(scores),
             extra=policy_extra(options),
+            phases=phases,
         )
         if ship_to is not None:
             manifest = ship_policy(manifest, Path(ship_to), acord_gate, force=force)

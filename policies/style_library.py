@@ -45,6 +45,7 @@ from acord_bench.policies.painting_task import (
     train_command,
 )
 from acord_bench.policies.serving import library_policy_name
+from acord_bench.policies.training_phases import finish_phase, start_phase
 from acord_bench.policies.training_tools import TqdmProgressBar
 from acord_bench.rollout import CONTROLLER_ERROR, EpisodeSeeds, PolicyController, rollout
 from acord_bench.scenarios.styles import Style, load_styles
@@ -237,6 +238,7 @@ def train_library_policy(
     out_dir: str | Path = "runs/library",
     *,
     resume: bool = False,
+    fine_tune: bool = False,
     checkpoint_every: int = 25_000,
     eval_freq: int = 10_000,
     eval_episodes: int = 4,
@@ -259,6 +261,8 @@ def train_library_policy(
 
     :param resume: Continue from ``out_dir/<style>/checkpoint``; without it a directory that
         holds one is refused rather than overwritten.
+    :param fine_tune: With ``resume``: train the remaining steps with ``options`` other than
+        the run's (a second phase in the manifest); without it other options are refused.
     """
     options = TrainingOptions() if options is None else options
     styles = load_styles()
@@ -270,8 +274,12 @@ def train_library_policy(
         torch.set_num_threads(torch_threads)
     run = _LibraryRun(chosen, seed, run_dir,
                       {**options.sac_overrides(), **dict(sac_kwargs or {})}, options)
+    command = command or train_command("library", steps, seed, Path(out_dir),
+                                       ["--style", chosen.name, *options.cli_args()])
     try:
         resumed = resume and load_training_checkpoint(run, run_dir)
+        start_phase(run_dir, int(run.model.num_timesteps), command=command,
+                    training_options=options.as_dict(), fine_tune=fine_tune)
         remaining = steps - int(run.model.num_timesteps)
         if remaining > 0:
             callbacks: list[BaseCallback] = [
@@ -293,6 +301,7 @@ def train_library_policy(
                 run.wall_time_s += time.perf_counter() - started
         final = run.evaluate(episodes=eval_episodes)
         save_training_checkpoint(run, run_dir)
+        phases = finish_phase(run_dir, int(run.model.num_timesteps))
         scores = {
             "shapes": "generated (training distribution, other seeds)",
             "episodes": eval_episodes,
@@ -303,13 +312,12 @@ def train_library_policy(
         manifest = save_policy(
             run.model,
             run_dir / "policy",
-            command=command or train_command("library", steps, seed, Path(out_dir),
-                                             ["--style", chosen.name,
-                                              *options.cli_args()]),
+            command=command,
             seed=seed,
             scores=to_jsonable(scores),
             wall_time_s=run.wall_time_s,
             extra={**policy_extra(options), "style": chosen.name},
+            phases=phases,
         )
         if ship_to is not None:
             name = library_policy_name(chosen.name, options.protocol)

@@ -229,9 +229,11 @@ def train_walker(
         torch_threads=torch_threads,
     )
     try:
-        final = train_resumably(acord, out_dir, steps, resume=resume,
-                                checkpoint_every=checkpoint_every, progress_bar=progress_bar,
-                                tb_log_name="acord_walker")
+        command = command or _default_command(steps, seed, out_dir)
+        final, phases = train_resumably(acord, out_dir, steps, resume=resume,
+                                        checkpoint_every=checkpoint_every,
+                                        progress_bar=progress_bar, tb_log_name="acord_walker",
+                                        command=command, training_options={"hardcore": hardcore})
         scores = {
             "rho": dict(zip(final.feature_names, final.rho, strict=True)),
             "feature_range": dict(zip(final.feature_names, final.spread, strict=True)),
@@ -241,10 +243,11 @@ def train_walker(
         return save_policy(
             acord,
             out_dir / "policy",
-            command=command or _default_command(steps, seed, out_dir),
+            command=command,
             seed=seed,
             scores=to_jsonable(scores),
             extra={"env_id": WALKER_ENV_ID, "hardcore": hardcore},
+            phases=phases,
         )
     finally:
         acord.close()

@@ -38,6 +38,10 @@ def _ship_switches(parser: argparse.ArgumentParser, what: str) -> None:
 
 
 def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
+    p.add_argument("--fine-tune", action="store_true",
+                   help="with --resume: train the remaining steps with switches other than "
+                        "the run's (the manifest records both phases); without it a resume "
+                        "with other switches is refused")
     p.add_argument("--protocol", default="paper", metavar="NAME",
                    help="paper (default: the env moves x-y, the policy learns press and pitch; "
                         "shipped as *-paper) or open (the policy commands all four axes)")
@@ -214,7 +218,7 @@ def _cmd_acord(args: argparse.Namespace) -> int:
 
     options = _options(args)
     manifest = train_painting_acord(
-        args.steps, args.seed, args.out, resume=args.resume,
+        args.steps, args.seed, args.out, resume=args.resume, fine_tune=args.fine_tune,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
         ship_to=_trained_dir() / acord_policy_name(args.protocol) if args.ship else None,
         force=args.force, verbose=1, command=command_line(args),
@@ -228,6 +232,7 @@ def _cmd_library(args: argparse.Namespace) -> int:
 
     manifests = train_library(
         args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
+        fine_tune=args.fine_tune,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,
         ship_to=_trained_dir() if args.ship else None, force=args.force, command=command_line(args),
         options=_options(args), eval_episodes=args.eval_episodes)

@@ -18,6 +18,7 @@ from acord_bench.policies.painting_acord import train_painting_acord
 from acord_bench.policies.painting_task import (
     PAINTING_REWARD_KWARGS,
     ScaledObservation,
+    TrainingOptions,
     copy_policy,
     library_from_run,
     make_painting_env,
@@ -127,7 +128,21 @@ def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(
     resumed = train_painting_acord(400, seed=1, out_dir=out, resume=True, progress_bar=False,
                                    sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
                                    discriminator_kwargs={"hidden_sizes": (8, 8)})
-    assert json.loads(resumed.read_text())["training"]["steps"] == 400
+    training = json.loads(resumed.read_text())["training"]
+    assert training["steps"] == 400 and len(training["phases"]) == 1
+    # Other switches on a resume: refused unless it is asked to fine-tune.
+    with pytest.raises(CheckpointError, match="--fine-tune"):
+        train_painting_acord(500, seed=1, out_dir=out, resume=True, progress_bar=False,
+                             sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
+                             discriminator_kwargs={"hidden_sizes": (8, 8)},
+                             options=TrainingOptions(anchor_weight=0.0))
+    tuned = train_painting_acord(500, seed=1, out_dir=out, resume=True, fine_tune=True,
+                                 progress_bar=False, sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
+                                 discriminator_kwargs={"hidden_sizes": (8, 8)},
+                                 options=TrainingOptions(anchor_weight=0.0))
+    phases = json.loads(tuned.read_text())["training"]["phases"]
+    assert [(p["from_step"], p["to_step"]) for p in phases] == [(0, 400), (400, 500)]
+    assert [p["training_options"]["anchor_weight"] for p in phases] == [1.0, 0.0]
 
 
 def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path, tiny_sac: dict) -> None:
@@ -192,6 +207,30 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(
                                     **{**run, "eval_episodes": 2})
     data = json.loads(manifest.read_text())
     assert data["training"]["steps"] == 400 and data["evaluation"]["scores"]["episodes"] == 2
+    # Resumes with the run's switches are one phase, from its first command.
+    [phase] = data["training"]["phases"]
+    assert (phase["from_step"], phase["to_step"]) == (0, 400)
+    assert "--resume" not in phase["command"]
+
+
+def test_a_resume_with_other_switches_needs_fine_tune_and_records_both_phases(
+        tmp_path: Path, tiny_sac: dict) -> None:
+    run = dict(seed=2, out_dir=tmp_path / "lib", eval_freq=0, eval_episodes=1,
+               progress_bar=False, sac_kwargs=tiny_sac)
+    train_library_policy("light-upright", 200, **run)
+    smoother = TrainingOptions(smoothness=0.5)
+    with pytest.raises(CheckpointError, match=r"smoothness: 0\.0 -> 0\.5.*--fine-tune"):
+        train_library_policy("light-upright", 300, resume=True, options=smoother, **run)
+    manifest = train_library_policy("light-upright", 300, resume=True, fine_tune=True,
+                                    options=smoother, command="second", **run)
+    data = json.loads(manifest.read_text())
+    first, second = data["training"]["phases"]
+    assert (first["from_step"], first["to_step"], second["from_step"], second["to_step"]) == (
+        0, 200, 200, 300)
+    assert first["training_options"]["smoothness"] == 0.0
+    assert second["training_options"]["smoothness"] == 0.5 and second["command"] == "second"
+    # The manifest's top-level switches are the last phase's, which made the final weights.
+    assert data["extra"]["training_options"]["smoothness"] == 0.5
 
 
 # -- protocols and training switches ------------------------------------------------------

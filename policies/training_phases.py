@@ -1,0 +1,122 @@
+"""Which command trained which steps of a run: its *phases*, kept in ``<run_dir>/phases.json``.
+
+A run resumed with the switches it started with is one phase. A run resumed with other
+switches (fine-tuning: ``train ... --resume --fine-tune``) gets a second phase, so the
+manifest never says a policy was trained all along with what only its last steps saw.
+Resuming with other switches *without* ``--fine-tune`` is refused: a typo on a resume must
+not quietly change the recipe.
+
+Each phase is ``{"from_step", "to_step", "command", "training_options"}``; ``to_step`` is
+``None`` while the phase runs. Runs started before phases were recorded have no
+``phases.json``: their first phase is read from the run's ``policy.json`` when it was written
+at the checkpoint's step, and is otherwise recorded with unknown command and switches (a
+resume then cannot be checked, and starts a new phase).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from acord_bench.errors import CheckpointError
+from acord_bench.jsonable import to_jsonable
+
+__all__ = ["PHASES_FILE", "finish_phase", "start_phase"]
+
+PHASES_FILE = "phases.json"
+
+
+def _write(run_dir: Path, phases: list[dict[str, Any]]) -> None:
+    path = run_dir / PHASES_FILE
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(to_jsonable(phases), indent=1, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+def _legacy_phase(run_dir: Path, steps_done: int) -> dict[str, Any]:
+    """The first phase of a run from before ``phases.json``, from its ``policy.json``."""
+    unknown: dict[str, Any] = {"from_step": 0, "to_step": steps_done, "command": None,
+                               "training_options": None}
+    try:
+        manifest = json.loads((run_dir / "policy.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return unknown
+    training = manifest.get("training") or {}
+    if training.get("steps") != steps_done:
+        return unknown  # the manifest is of another point in the run
+    options = (manifest.get("extra") or {}).get("training_options")
+    return {**unknown, "command": training.get("command"), "training_options": options}
+
+
+def _read(run_dir: Path, steps_done: int) -> list[dict[str, Any]]:
+    if steps_done == 0:
+        return []
+    path = run_dir / PHASES_FILE
+    if not path.is_file():
+        return [_legacy_phase(run_dir, steps_done)]
+    try:
+        phases = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise CheckpointError(f"{path} is unreadable: {error}") from error
+    if not isinstance(phases, list) or not all(isinstance(p, dict) for p in phases):
+        raise CheckpointError(f"{path} is not a list of phases")
+    # A phase killed before its first checkpoint trained nothing that was kept.
+    return [p for p in phases if int(p["from_step"]) < steps_done]
+
+
+def _changed(before: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    keys = sorted(set(before) | set(now))
+    return [f"{key}: {before.get(key)!r} -> {now.get(key)!r}"
+            for key in keys if before.get(key) != now.get(key)]
+
+
+def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
+                training_options: dict[str, Any], fine_tune: bool = False
+                ) -> list[dict[str, Any]]:
+    """Record that ``command`` trains ``run_dir`` from ``steps_done`` on; return the phases.
+
+    :param steps_done: Env steps the run holds now (0 for a fresh run, the checkpoint's
+        steps for a resumed one).
+    :param training_options: The switches that shape training (compared across resumes).
+    :param fine_tune: Allow switches other than the last phase's (a new phase).
+    :raises CheckpointError: other switches than the run was trained with, without
+        ``fine_tune``; or ``fine_tune`` on a fresh run.
+    """
+    run_dir = Path(run_dir)
+    phases = _read(run_dir, steps_done)
+    if not phases and fine_tune:
+        raise CheckpointError(
+            f"--fine-tune continues a trained run, but {run_dir} holds no checkpoint: train "
+            "it first (or copy the run to fine-tune into this directory) and pass --resume")
+    current = to_jsonable(dict(training_options))
+    if phases:
+        last = phases[-1]
+        last["to_step"] = steps_done
+        before = last.get("training_options")
+        if before == current:
+            last["to_step"] = None  # the same recipe: one phase
+            _write(run_dir, phases)
+            return phases
+        if before is not None and not fine_tune:
+            changes = "; ".join(_changed(before, current))
+            raise CheckpointError(
+                f"{run_dir} was trained to {steps_done} steps with other switches ({changes}). "
+                "Repeat the switches of its command to resume it, or pass --fine-tune to "
+                "train the remaining steps with the new ones (the manifest records both "
+                f"phases). Its command: {last.get('command')}")
+    phases.append({"from_step": steps_done, "to_step": None, "command": command,
+                   "training_options": current})
+    _write(run_dir, phases)
+    return phases
+
+
+def finish_phase(run_dir: str | Path, steps_done: int) -> list[dict[str, Any]]:
+    """Close the running phase at ``steps_done``; return the phases (for the manifest)."""
+    run_dir = Path(run_dir)
+    phases = _read(run_dir, steps_done) if steps_done else []
+    if phases:
+        phases[-1]["to_step"] = steps_done
+        _write(run_dir, phases)
+    return phases
