@@ -374,8 +374,10 @@ class LateralPenalty(gym.Wrapper):
     open ACORD's chatter away from sharp corners (0.65 flips/s against the filtered tracer's
     0.19; ``docs/experiments/chatter_at_corners.py``). Measured with ``--action-filter 0.7``
     (``results/acord-open/notes.md``): W = 5 left ACORD's chatter at 1.05 flips/s; with W = 20
-    and 50 ACORD learned to stay put (it finished no shape in 120k steps). The shipped open
-    library is trained with W = 5 (and the workspace guard).
+    and 50 ACORD learned to stay put (it finished no shape in 120k steps). Fine-tuning a
+    policy that already traces (``--resume --fine-tune``, 60k more steps) with W = 20 or 50
+    left its chatter at 0.98 and 1.22 flips/s and narrowed its maps below the ship gate. The
+    shipped open library is trained with W = 5 (and the workspace guard).
     """
 
     def __init__(self, env: gym.Env, weight: float) -> None:
