@@ -91,23 +91,22 @@ def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
             f"--fine-tune continues a trained run, but {run_dir} holds no checkpoint: train "
             "it first (or copy the run to fine-tune into this directory) and pass --resume")
     current = to_jsonable(dict(training_options))
-    if phases:
-        last = phases[-1]
-        last["to_step"] = steps_done
-        before = last.get("training_options")
-        if before == current:
-            last["to_step"] = None  # the same recipe: one phase
-            _write(run_dir, phases)
-            return phases
-        if before is not None and not fine_tune:
-            changes = "; ".join(_changed(before, current))
-            raise CheckpointError(
-                f"{run_dir} was trained to {steps_done} steps with other switches ({changes}). "
-                "Repeat the switches of its command to resume it, or pass --fine-tune to "
-                "train the remaining steps with the new ones (the manifest records both "
-                f"phases). Its command: {last.get('command')}")
-    phases.append({"from_step": steps_done, "to_step": None, "command": command,
-                   "training_options": current})
+    last = phases[-1] if phases else None
+    before = last.get("training_options") if last is not None else None
+    if last is not None and before == current:
+        last["to_step"] = None  # the same recipe: one phase
+    else:
+        if last is not None:
+            if before is not None and not fine_tune:
+                changes = "; ".join(_changed(before, current))
+                raise CheckpointError(
+                    f"{run_dir} was trained to {steps_done} steps with other switches "
+                    f"({changes}). Repeat the switches of its command to resume it, or pass "
+                    "--fine-tune to train the remaining steps with the new ones (the manifest "
+                    f"records both phases). Its command: {last.get('command')}")
+            last["to_step"] = steps_done
+        phases.append({"from_step": steps_done, "to_step": None, "command": command,
+                       "training_options": current})
     _write(run_dir, phases)
     return phases
 
@@ -115,7 +114,7 @@ def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
 def finish_phase(run_dir: str | Path, steps_done: int) -> list[dict[str, Any]]:
     """Close the running phase at ``steps_done``; return the phases (for the manifest)."""
     run_dir = Path(run_dir)
-    phases = _read(run_dir, steps_done) if steps_done else []
+    phases = _read(run_dir, steps_done)
     if phases:
         phases[-1]["to_step"] = steps_done
         _write(run_dir, phases)
