@@ -22,8 +22,10 @@ from acord_bench.errors import CheckpointError
 from acord_bench.policies.serving import (
     ACORD_PAPER_POLICY_NAME,
     ACORD_POLICY_NAME,
+    HeldDecision,
     PolicyCommand,
     load_painting_policy,
+    policy_action_repeat,
     policy_fingerprint,
     policy_observation_scale,
     previous_action,
@@ -64,6 +66,8 @@ class AcordController(Controller):
         self.actor, self._base_dim, self._scale = self._actors[True]
         self._commands = {xy: PolicyCommand.of(actor) for xy, (actor, _, _)
                           in self._actors.items()}
+        self._decisions = {xy: HeldDecision(policy_action_repeat(actor))
+                           for xy, (actor, _, _) in self._actors.items()}
         self.k = np.full(2, 0.5, np.float32)
 
     @staticmethod
@@ -88,6 +92,7 @@ class AcordController(Controller):
         super().reset(task, seed, choice)
         self.controls_xy = bool(task.controls_xy)
         self.actor, self._base_dim, self._scale = self._actors[self.controls_xy]
+        self._decisions[self.controls_xy].reset()
         self.k = np.full(2, 0.5, np.float32)
 
     def set_k(self, user_input: UserInput) -> np.ndarray:
@@ -113,9 +118,10 @@ class AcordController(Controller):
         if base.shape != (self._base_dim,):
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
                              f"{self._base_dim}")
-        action = _four_axes(
-            np.clip(self.actor.act(np.concatenate([base * self._scale, k])), -1.0, 1.0))
-        # The policy's own speed cap and low-pass filter (none for one trained without).
+        # The policy's own action repeat, speed cap and low-pass filter (each off for one
+        # trained without).
+        action = _four_axes(np.clip(self._decisions[self.controls_xy](
+            lambda: self.actor.act(np.concatenate([base * self._scale, k]))), -1.0, 1.0))
         action = self._commands[self.controls_xy](action, previous_action(base))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol

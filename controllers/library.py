@@ -20,9 +20,11 @@ import numpy as np
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import (
+    HeldDecision,
     PolicyCommand,
     library_policy_name,
     load_painting_policy,
+    policy_action_repeat,
     policy_fingerprint,
     policy_observation_entries,
     policy_observation_scale,
@@ -59,6 +61,8 @@ class StyleLibraryController(Controller):
         #: Per protocol, which policy set serves it ("paper" or, where no paper-protocol
         #: policy of a style ships, "open": its x-y output is then ignored by the env).
         self.policy_protocol: dict[bool, list[str]] = {}
+        #: Per protocol, each policy's action repeat (its decisions held as in training).
+        self._decisions: dict[bool, list[HeldDecision]] = {}
         for controls_xy, protocol in ((True, "open"), (False, "paper")):
             policies: list[DeterministicActor] = []
             scales: list[np.ndarray] = []
@@ -88,6 +92,8 @@ class StyleLibraryController(Controller):
                 inputs.append(entries)
                 commands.append(PolicyCommand.of(actor))
             self._sets[controls_xy] = (policies, scales, inputs, commands)
+            self._decisions[controls_xy] = [HeldDecision(policy_action_repeat(actor))
+                                            for actor in policies]
             self.policy_protocol[controls_xy] = served
         self.controls_xy = True
         self.policies, self.scales, self.inputs, self.commands = self._sets[True]
@@ -120,6 +126,7 @@ class StyleLibraryController(Controller):
                 f"menu choice {choice} is out of range: pick 0..{len(self.policies) - 1}"
             )
         self.choice = int(choice)
+        self._decisions[self.controls_xy][self.choice].reset()
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         if self.choice is None:
@@ -130,7 +137,9 @@ class StyleLibraryController(Controller):
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
                              f"{scale.shape[0]}")
         scaled = base * scale
-        action = self.policies[self.choice].act(scaled if entries is None else scaled[entries])
+        policy = self.policies[self.choice]
+        action = self._decisions[self.controls_xy][self.choice](
+            lambda: policy.act(scaled if entries is None else scaled[entries]))
         action = _four_axes(np.clip(action, -1.0, 1.0))
         action = self.commands[self.choice](action, previous_action(base))
         if not self.controls_xy:

@@ -64,6 +64,7 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.policies.acord_reward import BehaviorFeature, ProgressFn
 from acord_bench.policies.serving import (
     LOOKAHEAD,
+    MAX_ACTION_REPEAT,
     cap_speed,
     library_policy_name,
     low_pass,
@@ -408,6 +409,41 @@ class LateralPenalty(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class ActionRepeat(gym.Wrapper):
+    """Each action held for ``repeat`` env steps (fewer where the episode ends first): one
+    policy decision per ``repeat`` control steps. The rewards are summed, as are the
+    training penalties the inner wrappers add to ``info["training_penalty"]``; the
+    observation and the rest of ``info`` are the last step's. Part of the policy: the
+    manifest records ``extra["action_repeat"]`` and the controllers hold each decision as
+    long (:class:`~acord_bench.policies.serving.HeldDecision`).
+
+    Why: the low-pass filter smooths a command by lagging it, and a policy behind a lagging
+    filter has to turn before a waypoint to pass it on the line, which is the curve-following
+    the across-path chatter counts (``results/acord-open/notes.md``). Holding a decision
+    lowers the rate at which the command can change without lagging it; it is the field's
+    other smoothing tool (frame skip)."""
+
+    def __init__(self, env: gym.Env, repeat: int) -> None:
+        super().__init__(env)
+        if not (isinstance(repeat, int) and 1 <= repeat <= MAX_ACTION_REPEAT):
+            raise ValueError(f"action repeat must be an integer in 1..{MAX_ACTION_REPEAT}, "
+                             f"got {repeat!r}")
+        self.repeat = repeat
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        total, penalty = 0.0, 0.0
+        for _ in range(self.repeat):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            penalty += float(info.get("training_penalty", 0.0))
+            if terminated or truncated:
+                break
+        info = dict(info)
+        if penalty:
+            info["training_penalty"] = penalty
+        return obs, total, terminated, truncated, info
+
+
 class PathEndIsTimeLimit(gym.Wrapper):
     """Training under ``paper``: the end of the reference path truncates an episode rather
     than terminating it, so SAC bootstraps through it (as through any time limit).
@@ -468,7 +504,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       action_filter: float = 0.0, strict_reach: bool = False,
                       miss_penalty: float = 0.0, speed_cap: float | None = None,
                       filter_axes: Sequence[int] | None = None,
-                      reach_margin: float = 0.0, lateral_penalty: float = 0.0) -> gym.Env:
+                      reach_margin: float = 0.0, lateral_penalty: float = 0.0,
+                      action_repeat: int = 1) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -485,7 +522,9 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     ``reach_margin`` (mm, ``open`` only): a waypoint counts as reached only that much inside
     the shape's tolerance (``PaintingEnv(reach_margin_mm=...)``); ``lateral_penalty``
     (``open`` only): :class:`LateralPenalty` with that weight (0: none), outside the cap and
-    the filter so it prices the command the env applies."""
+    the filter so it prices the command the env applies; ``action_repeat``:
+    :class:`ActionRepeat` (1: a decision every step), outermost, so each held decision is one
+    step of the policy and everything inside prices every control step."""
     spec = load_protocol(protocol)
     if reach_margin and spec.xy != "controller":
         raise ValueError(f"reach_margin needs a protocol whose controller moves x-y, not "
@@ -524,6 +563,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
         env = LateralPenalty(env, lateral_penalty)
     if spec.xy == "reference":
         env = StyleActions(env)
+    if action_repeat != 1:
+        env = ActionRepeat(env, action_repeat)
     return RandomStart(env)
 
 
@@ -766,6 +807,9 @@ class TrainingOptions:
     :param lateral_penalty: Under ``open``, the weight of :class:`LateralPenalty`: each
         training step costs it times the applied x-y command's speed across the line to the
         next waypoint, as a share of full speed (0: off).
+    :param action_repeat: Hold each policy decision for this many control steps
+        (:class:`ActionRepeat`; 1: a decision every step). Part of the policy, like the action
+        filter: the manifest records it and the controllers hold each decision as long.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -794,6 +838,7 @@ class TrainingOptions:
     xy_only_smoothing: bool = False
     reach_margin: float = 0.0
     lateral_penalty: float = 0.0
+    action_repeat: int = 1
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -829,6 +874,10 @@ class TrainingOptions:
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
+        if not (isinstance(self.action_repeat, int) and not isinstance(self.action_repeat, bool)
+                and 1 <= self.action_repeat <= MAX_ACTION_REPEAT):
+            raise ValueError(f"action_repeat must be an integer in 1..{MAX_ACTION_REPEAT}, "
+                             f"got {self.action_repeat!r}")
         if not 0.0 <= self.min_slope <= 1.0:
             raise ValueError(f"min_slope must be in [0, 1], got {self.min_slope}")
         if self.anchor_weight < 0 or self.smoothness < 0:
@@ -872,15 +921,18 @@ class TrainingOptions:
                                  miss_penalty=self.miss_penalty,
                                  speed_cap=self.speed_cap, filter_axes=self.filter_axes,
                                  reach_margin=self.reach_margin,
-                                 lateral_penalty=self.lateral_penalty)
+                                 lateral_penalty=self.lateral_penalty,
+                                 action_repeat=self.action_repeat)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
         waypoint rule, so a policy's scores count every workspace failure it would have in
-        the benchmark; with the policy's speed cap and action filter, part of the policy."""
+        the benchmark; with the policy's speed cap, action filter and action repeat, part of
+        the policy."""
         return make_training_env(self.protocol, observation=self.observation,
                                  action_filter=self.action_filter, speed_cap=self.speed_cap,
-                                 filter_axes=self.filter_axes)
+                                 filter_axes=self.filter_axes,
+                                 action_repeat=self.action_repeat)
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
@@ -939,6 +991,8 @@ class TrainingOptions:
             args += ["--reach-margin", f"{self.reach_margin:g}"]
         if self.lateral_penalty:
             args += ["--lateral-penalty", f"{self.lateral_penalty:g}"]
+        if self.action_repeat != 1:
+            args += ["--action-repeat", str(self.action_repeat)]
         return args
 
     @property
@@ -1001,6 +1055,8 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
                 extra["action_filter_axes"] = list(options.filter_axes)
         if options.speed_cap is not None:
             extra["speed_cap"] = options.speed_cap  # applied by serving.PolicyCommand too
+        if options.action_repeat != 1:
+            extra["action_repeat"] = options.action_repeat  # serving.HeldDecision holds it
         entries = observation_entries(options.observation)
         if entries is not None:
             # The controllers feed the policy these entries of the scaled observation.

@@ -11,7 +11,8 @@ What the controllers need at run time, and nothing that pulls in a training libr
 * the painting observation scaling (:func:`observation_scale`, :func:`scale_observation`,
   and :func:`policy_observation_scale`, the scale a manifest records);
 * what stands between a painting policy's output and the env (:class:`PolicyCommand`: the
-  speed cap and the low-pass filter its manifest records);
+  speed cap and the low-pass filter its manifest records; :class:`HeldDecision`: its action
+  repeat);
 * the actor's forward pass (:class:`DeterministicActor`, loaded by :func:`load_policy`),
   from :mod:`acord_bench.policies.actor`, the one part that imports torch, and only when a
   policy is loaded (planning a sweep reads manifests alone).
@@ -61,6 +62,9 @@ __all__ = [
     "cap_speed",
     "low_pass",
     "policy_action_filter",
+    "policy_action_repeat",
+    "MAX_ACTION_REPEAT",
+    "HeldDecision",
     "observation_scale",
     "policy_observation_entries",
     "policy_observation_scale",
@@ -340,6 +344,43 @@ class PolicyCommand:
         action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
         return low_pass(cap_speed(action, self.speed_cap), previous, self.action_filter,
                         self.filter_axes)
+
+
+#: The longest action repeat a policy may hold (``train --action-repeat``; 0.4 s at 20 Hz).
+MAX_ACTION_REPEAT = 8
+
+
+def policy_action_repeat(actor: DeterministicActor) -> int:
+    """How many control steps a painting policy holds each decision (its manifest's
+    ``extra["action_repeat"]``; absent: 1, a decision every step)."""
+    value = actor.manifest.get("extra", {}).get("action_repeat", 1)
+    if isinstance(value, bool) or not isinstance(value, int) \
+            or not 1 <= value <= MAX_ACTION_REPEAT:
+        raise CheckpointError(f"policy manifest's action_repeat {value!r} is not an integer "
+                              f"in 1..{MAX_ACTION_REPEAT}")
+    return value
+
+
+class HeldDecision:
+    """A policy's decisions held for its action repeat, as training's ``ActionRepeat`` held
+    them: the policy is asked on the first step after :meth:`reset` and every ``repeat``-th
+    step after; in between, its last answer stands (an ACORD slider moved in between is
+    taken at the next decision, as training drew a new k between decisions)."""
+
+    def __init__(self, repeat: int = 1) -> None:
+        self.repeat = int(repeat)
+        self.reset()
+
+    def reset(self) -> None:
+        self._held: np.ndarray | None = None
+        self._left = 0
+
+    def __call__(self, decide: Callable[[], np.ndarray]) -> np.ndarray:
+        if self._held is None or self._left == 0:
+            self._held = np.asarray(decide(), dtype=np.float32).copy()
+            self._left = self.repeat
+        self._left -= 1
+        return self._held.copy()
 
 
 def previous_action(observation: np.ndarray) -> np.ndarray:

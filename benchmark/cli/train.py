@@ -74,6 +74,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                    help="low-pass filter on the policy's command, part of the policy (the "
                         "manifest records it, the controllers apply it): a = BETA * previous "
                         "+ (1 - BETA) * policy; 0: none (default)")
+    p.add_argument("--action-repeat", type=int, default=1, metavar="N",
+                   help="hold each policy decision for N control steps (frame skip), part "
+                        "of the policy (the manifest records it, the controllers hold each "
+                        "decision as long); 1: a decision every step (default)")
     p.add_argument("--strict-reach", action=argparse.BooleanOptionalAction, default=False,
                    help="--protocol open: in training the next waypoint moves on only when "
                         "the tip reaches it within the tolerance, never when it passes nearby")
@@ -155,6 +159,7 @@ def _options(args: argparse.Namespace) -> object:
             xy_only_smoothing=args.xy_only_smoothing,
             reach_margin=args.reach_margin,
             lateral_penalty=args.lateral_penalty,
+            action_repeat=args.action_repeat,
         )
     except AcordBenchError:
         raise  # an unknown protocol or a malformed protocol file says so itself

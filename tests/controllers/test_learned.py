@@ -257,3 +257,54 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
         path.write_text(json.dumps(data))
         with pytest.raises(CheckpointError, match=key):
             make()
+
+
+@pytest.mark.parametrize("which", ["acord", "library"])
+def test_controllers_hold_each_decision_for_the_action_repeat_a_manifest_records(
+        tmp_path: Path, which: str) -> None:
+    # A policy trained with --action-repeat N (extra["action_repeat"]) decides on the first
+    # step after a reset and every N-th step after; in between its last decision stands,
+    # whatever the observation (and ACORD's sliders) did. A repeat that is no integer in
+    # 1..8 is a checkpoint error.
+    import json
+
+    trained = _copy_trained(tmp_path)
+    name = "acord" if which == "acord" else "library-light-upright"
+    path = trained / f"{name}.json"
+    data = json.loads(path.read_text())
+    for key in ("action_filter", "action_filter_axes", "speed_cap", "action_repeat"):
+        data["extra"].pop(key, None)
+
+    def make(repeat: int | None) -> AcordController | StyleLibraryController:
+        if repeat is not None:
+            data["extra"]["action_repeat"] = repeat
+        path.write_text(json.dumps(data))
+        if which == "acord":
+            return AcordController(policy=trained / "acord", paper_policy=trained / "acord")
+        return StyleLibraryController(policy_dir=trained)
+
+    plain, held = make(None), make(3)
+    env = PaintingEnv("heart", paint=False)
+    try:
+        env.reset(seed=0)
+        task = TaskInfo.from_env(env)
+        rng = np.random.default_rng(0)
+        for episode in range(2):  # a reset starts a new decision
+            for controller in (plain, held):
+                controller.reset(task, seed=episode, choice=0)
+            decided = None
+            for step in range(7):
+                obs, *_ = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+                k = rng.uniform(0, 1, 2) if which == "acord" else None
+                fresh, out = plain.act(obs, k), held.act(obs, k)
+                if step % 3 == 0:
+                    decided = fresh
+                assert decided is not None
+                assert np.allclose(out, decided, atol=1e-6), (episode, step)
+                if step % 3:
+                    assert not np.allclose(fresh, decided, atol=1e-4)  # the policy moved on
+    finally:
+        env.close()
+    for bad in (0, 9, 1.5, True):
+        with pytest.raises(CheckpointError, match="action_repeat"):
+            make(bad)  # type: ignore[arg-type]

@@ -351,7 +351,7 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
             "b": ["--anchor-weight", "0", "--no-soft-clip", "--no-press-anchor"],
             "c": ["--protocol", "open", "--smoothness", "0.5", "--smooth-xy",
                   "--action-filter", "0.8", "--strict-reach", "--paint-progress",
-                  "--lateral-penalty", "3"]}
+                  "--lateral-penalty", "3", "--action-repeat", "2"]}
     for name, switches in runs.items():
         assert main(["train", "acord", "--steps", "150", "--seed", "2", "--no-progress",
                      "--out", str(tmp_path / name), *switches]) == 0
@@ -382,6 +382,8 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
         0.8, True, True)
     assert c["extra"]["action_filter"] == 0.8 and "action_filter" not in a["extra"]
     assert opts_c["lateral_penalty"] == 3.0 and opts_a["lateral_penalty"] == 0.0
+    assert opts_c["action_repeat"] == c["extra"]["action_repeat"] == 2
+    assert opts_a["action_repeat"] == 1 and "action_repeat" not in a["extra"]
     for data, switches in zip((a, b, c), runs.values()):
         assert all(word in data["training"]["command"] for word in switches)
 
@@ -606,6 +608,69 @@ def test_lateral_penalty_prices_the_applied_command_across_the_line_to_the_waypo
         TrainingOptions(protocol="paper", lateral_penalty=1.0)
     with pytest.raises(ValueError, match="lateral_penalty"):
         TrainingOptions(protocol="open", lateral_penalty=-1.0)
+
+
+def test_action_repeat_holds_a_decision_for_n_control_steps_and_sums_what_they_cost() -> None:
+    # --action-repeat 3: one policy step is three control steps of the same command; their
+    # rewards and the training penalties inner wrappers charge are summed, the observation
+    # is the last one's; an episode that ends inside a hold ends the step. The evaluation
+    # env holds decisions too: the repeat is part of the policy.
+    from acord_bench.policies.painting_task import ActionRepeat
+
+    guarded = TrainingOptions(protocol="open", lateral_penalty=2.0)
+    repeated = TrainingOptions(protocol="open", lateral_penalty=2.0, action_repeat=3)
+    assert repeated.cli_args()[-2:] == ["--action-repeat", "3"]
+    command = np.array([0.9, 0.9, -1.0, 1.0], dtype=np.float32)
+    single, held = guarded.env(), repeated.env()
+    try:
+        single.reset(seed=4)
+        held.reset(seed=4)
+        rewards, penalties = [], []
+        for _ in range(3):
+            obs, reward, *_, info = single.step(command)
+            rewards.append(float(reward))
+            penalties.append(float(info.get("training_penalty", 0.0)))
+        held_obs, held_reward, *_, held_info = held.step(command)
+        assert np.allclose(held_obs, obs)
+        assert held_reward == pytest.approx(sum(rewards))
+        assert min(penalties) > 0  # the lateral penalty charged every step of the hold
+        assert held_info["training_penalty"] == pytest.approx(sum(penalties))
+        assert held.unwrapped.steps == 3
+    finally:
+        single.close()
+        held.close()
+
+    class EndsAtStep(gym.Wrapper):
+        def __init__(self, env: gym.Env, at: int) -> None:
+            super().__init__(env)
+            self.at, self.count = at, 0
+
+        def step(self, action):  # type: ignore[no-untyped-def]
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            self.count += 1
+            return obs, reward, terminated or self.count == self.at, truncated, info
+
+    ending = ActionRepeat(EndsAtStep(make_painting_env(), 2), 3)
+    try:
+        ending.reset(seed=0)
+        assert ending.step(np.zeros(4, dtype=np.float32))[2] is True
+        assert ending.unwrapped.steps == 2  # the hold stopped where the episode ended
+    finally:
+        ending.close()
+    env = repeated.eval_env()
+    try:
+        wrapper, found = env, False
+        while isinstance(wrapper, gym.Wrapper):
+            found = found or isinstance(wrapper, ActionRepeat)
+            wrapper = wrapper.env
+        assert found
+    finally:
+        env.close()
+    assert "action_repeat" not in policy_extra(guarded)
+    assert policy_extra(repeated)["action_repeat"] == 3
+    for bad in (0, 9, True):
+        with pytest.raises(ValueError, match="action_repeat"):
+            TrainingOptions(protocol="open", action_repeat=bad)
 
 
 def test_a_miss_penalty_under_strict_reach_prices_what_the_benchmark_would_miss() -> None:
