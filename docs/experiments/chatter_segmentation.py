@@ -15,7 +15,11 @@ thing that changes between those rows is how finely the shape is cut. Corners wh
 shape's polyline turns by more than 25 deg (the tracer's corner rule) stay corners: the
 spline is fit piece by piece between them.
 
-    python docs/experiments/chatter_segmentation.py [SHAPE ...]   (default: heart house)
+    python docs/experiments/chatter_segmentation.py [SHAPE ...]
+
+SHAPE: a scenario name or file, or one of the generated evaluation shapes
+(``corners-1``, ``strokes-1``, ``spiral-1``, ...: ``shapes.unseen_scenarios()``);
+default: heart house spiral-1.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import numpy as np
 
 from acord_bench.metrics import path_scores
 from acord_bench.scenarios.env import PaintingEnv
+from acord_bench.scenarios.shapes import unseen_scenarios
 
 SPEED_M_S = 0.040
 CONTROL_DT = 0.05
@@ -113,8 +118,9 @@ def trace_along(path: np.ndarray, waypoints: np.ndarray) -> dict[str, np.ndarray
 def main(shapes: list[str]) -> None:
     print("| shape | waypoints scored against | waypoints | brush path | chatter (flips/s) |")
     print("|---|---|---|---|---|")
+    generated = {s.name: s for s in unseen_scenarios()}
     for name in shapes:
-        env = PaintingEnv(name, paint=False)
+        env = PaintingEnv(generated.get(name, name), paint=False)
         try:
             env.reset(seed=0)
             own = np.asarray(env.waypoints, dtype=float)
@@ -134,4 +140,4 @@ def main(shapes: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or ["heart", "house"])
+    main(sys.argv[1:] or ["heart", "house", "spiral-1"])
