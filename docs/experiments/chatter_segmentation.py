@@ -11,7 +11,9 @@ env's 20 Hz, scored by the benchmark's own :func:`~acord_bench.metrics.path_scor
 
 Each is scored against the shape's own waypoints and against the same curve cut into
 finer and coarser polylines (the curve resampled every ``SPACINGS_MM``), so the only
-thing that changes between those rows is how finely the shape is cut. Corners where the
+thing that changes between those rows is how finely the shape is cut. Beside the metric:
+path crossings a second (``chatter_at_corners.py``'s weave measure: the brush's signed
+distance to the path changing sign, offsets under 0.5 mm not counting). Corners where the
 shape's polyline turns by more than 25 deg (the tracer's corner rule) stay corners: the
 spline is fit piece by piece between them.
 
@@ -25,12 +27,16 @@ default: heart house spiral-1.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from acord_bench.metrics import path_scores
 from acord_bench.scenarios.env import PaintingEnv
 from acord_bench.scenarios.shapes import unseen_scenarios
+
+sys.path.insert(0, str(Path(__file__).parent))
+from chatter_at_corners import CROSSING_DEADBAND_M, signed_offsets  # noqa: E402
 
 SPEED_M_S = 0.040
 CONTROL_DT = 0.05
@@ -116,8 +122,9 @@ def trace_along(path: np.ndarray, waypoints: np.ndarray) -> dict[str, np.ndarray
 
 
 def main(shapes: list[str]) -> None:
-    print("| shape | waypoints scored against | waypoints | brush path | chatter (flips/s) |")
-    print("|---|---|---|---|---|")
+    print("| shape | waypoints scored against | waypoints | brush path | chatter (flips/s) "
+          "| path crossings (/s) |")
+    print("|---|---|---|---|---|---|")
     generated = {s.name: s for s in unseen_scenarios()}
     for name in shapes:
         env = PaintingEnv(generated.get(name, name), paint=False)
@@ -134,9 +141,14 @@ def main(shapes: list[str]) -> None:
                  for mm in SPACINGS_MM]
         for label, waypoints in cuts:
             for motion, path in (("chords", waypoints), ("curve", curve)):
-                scores = path_scores(trace_along(path, waypoints), waypoints, CONTROL_DT)
+                trace = trace_along(path, waypoints)
+                scores = path_scores(trace, waypoints, CONTROL_DT)
+                xy = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)
+                offset = signed_offsets(xy, waypoints, trace["waypoint_index"])
+                side = np.sign(offset[np.abs(offset) > CROSSING_DEADBAND_M])
+                crossings = np.count_nonzero(side[1:] != side[:-1]) / (len(xy) * CONTROL_DT)
                 print(f"| {name} | {label} | {len(waypoints)} | {motion} | "
-                      f"{scores['chatter']:.2f} |")
+                      f"{scores['chatter']:.2f} | {crossings:.2f} |")
 
 
 if __name__ == "__main__":
