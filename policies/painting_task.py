@@ -1110,8 +1110,13 @@ class ShipRefused(AcordBenchError):
 #: it was measured carry none and are not held to it).
 ACORD_GATE = {"max_failure_rate": 0.1, "min_rho": 0.8, "min_range_share": 0.5,
               "min_completion": 0.75}
-#: A library policy's gate: completion and mean style error (normalised units) after warm-up.
-LIBRARY_GATE = {"min_completion": 0.9, "max_style_error": 0.15}
+#: A library policy's gate: completion, mean style error (normalised units) after warm-up, and
+#: the share of steps after the first second within 0.5 mm and 2 deg of the preset (issue
+#: 10's tolerance; manifests written before it was measured carry none and are not held to
+#: it). The held share is a floor, not issue 10's "every step": the shipped policies hold
+#: 99.0-100 % on training's evaluation shapes, and the same weights move by 0.3 points
+#: between two sets of generated shapes (``results/acord-open/notes.md``).
+LIBRARY_GATE = {"min_completion": 0.9, "max_style_error": 0.15, "min_held_share": 0.98}
 
 
 def _number(value: Any) -> float:
@@ -1163,6 +1168,11 @@ def library_gate(manifest: dict[str, Any]) -> list[str]:
     if not error <= LIBRARY_GATE["max_style_error"]:
         problems.append(f"style error {error:.3f} > {LIBRARY_GATE['max_style_error']:.3f} "
                         "(style tolerance)")
+    if "within_0.5mm_2deg" in scores:
+        held = _number(scores["within_0.5mm_2deg"])
+        if not held >= LIBRARY_GATE["min_held_share"]:
+            problems.append(f"style held within 0.5 mm and 2 deg on {held:.1%} of the steps "
+                            f"after the first second < {LIBRARY_GATE['min_held_share']:.0%}")
     return problems
 
 

@@ -144,7 +144,10 @@ def evaluate_library_policy(
     """Completion rate, mean style error (normalised units, after a warm-up of
     ``warmup_steps``) and the share of steps within 0.5 mm and 2 deg of the style after
     ``hold_after_steps`` (20: the first second), on generated shapes; ``act`` maps a scaled
-    observation to an action."""
+    observation to an action. Both counts are control steps: a policy with an action repeat
+    (``options.action_repeat``) records one step of the trace per decision."""
+    per = 1 if options is None else options.action_repeat
+    warmup_steps, hold_after_steps = -(-warmup_steps // per), -(-hold_after_steps // per)
     env = _library_env(style, options, evaluation=True)  # never guarded
     controller = PolicyController(act)
     completed, errors = 0, []

@@ -219,6 +219,23 @@ def test_ship_refuses_a_worse_policy_unless_forced(tmp_path: Path):
     assert [p.name for p in shipped.glob("library-x.pt.bak-*")]
 
 
+def test_the_library_gate_refuses_a_policy_that_does_not_hold_its_preset():
+    # Issue 10's tolerance (0.5 mm, 2 deg after the first second): a policy that finishes
+    # every shape with a small mean style error but leaves the band on a tenth of its steps
+    # is refused; a manifest from before the held share was measured is not held to it.
+    from acord_bench.policies.painting_task import LIBRARY_GATE, library_gate
+
+    def gate(**scores: float) -> list[str]:
+        return library_gate({"evaluation": {"scores": {"completion": 1.0,
+                                                       "style_error": 0.01, **scores}}})
+
+    assert gate() == [] and gate(**{"within_0.5mm_2deg": 0.995}) == []
+    assert gate(**{"within_0.5mm_2deg": LIBRARY_GATE["min_held_share"]}) == []
+    (problem,) = gate(**{"within_0.5mm_2deg": 0.9})
+    assert "90.0% of the steps" in problem
+    assert gate(**{"within_0.5mm_2deg": float("nan")})  # unmeasured is not passed
+
+
 def test_env_passes_check_env_and_refuses_steps_after_the_end():
     import warnings
 
