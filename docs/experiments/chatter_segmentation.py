@@ -13,7 +13,9 @@ Each is scored against the shape's own waypoints and against the same curve cut 
 finer and coarser polylines (the curve resampled every ``SPACINGS_MM``), so the only
 thing that changes between those rows is how finely the shape is cut. Beside the metric:
 path crossings a second (``chatter_at_corners.py``'s weave measure: the brush's signed
-distance to the path changing sign, offsets under 0.5 mm not counting). Corners where the
+distance to the path changing sign, offsets under 0.5 mm not counting) and turn reversals a
+second (``chatter_at_switches.py``'s: sign flips of the brush's heading change, which use no
+waypoints at all). Corners where the
 shape's polyline turns by more than 25 deg (the tracer's corner rule) stay corners: the
 spline is fit piece by piece between them.
 
@@ -37,6 +39,7 @@ from acord_bench.scenarios.shapes import unseen_scenarios
 
 sys.path.insert(0, str(Path(__file__).parent))
 from chatter_at_corners import CROSSING_DEADBAND_M, signed_offsets  # noqa: E402
+from chatter_at_switches import flips  # noqa: E402
 
 SPEED_M_S = 0.040
 CONTROL_DT = 0.05
@@ -123,8 +126,8 @@ def trace_along(path: np.ndarray, waypoints: np.ndarray) -> dict[str, np.ndarray
 
 def main(shapes: list[str]) -> None:
     print("| shape | waypoints scored against | waypoints | brush path | chatter (flips/s) "
-          "| path crossings (/s) |")
-    print("|---|---|---|---|---|---|")
+          "| path crossings (/s) | turn reversals (/s) |")
+    print("|---|---|---|---|---|---|---|")
     generated = {s.name: s for s in unseen_scenarios()}
     for name in shapes:
         env = PaintingEnv(generated.get(name, name), paint=False)
@@ -147,8 +150,10 @@ def main(shapes: list[str]) -> None:
                 offset = signed_offsets(xy, waypoints, trace["waypoint_index"])
                 side = np.sign(offset[np.abs(offset) > CROSSING_DEADBAND_M])
                 crossings = np.count_nonzero(side[1:] != side[:-1]) / (len(xy) * CONTROL_DT)
+                turns = flips({**trace, "waypoints": waypoints, "dt": CONTROL_DT})
                 print(f"| {name} | {label} | {len(waypoints)} | {motion} | "
-                      f"{scores['chatter']:.2f} | {crossings:.2f} |")
+                      f"{scores['chatter']:.2f} | {crossings:.2f} | "
+                      f"{turns['turn_reversals']:.2f} |")
 
 
 if __name__ == "__main__":
