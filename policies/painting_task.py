@@ -417,11 +417,13 @@ class ActionRepeat(gym.Wrapper):
     manifest records ``extra["action_repeat"]`` and the controllers hold each decision as
     long (:class:`~acord_bench.policies.serving.HeldDecision`).
 
-    Why: the low-pass filter smooths a command by lagging it, and a policy behind a lagging
-    filter has to turn before a waypoint to pass it on the line, which is the curve-following
-    the across-path chatter counts (``results/acord-open/notes.md``). Holding a decision
-    lowers the rate at which the command can change without lagging it; it is the field's
-    other smoothing tool (frame skip)."""
+    Why: the low-pass filter smooths a command by lagging it, so a policy behind it must turn
+    before a waypoint to pass it on the line, and the across-path chatter counts that
+    curve-following. Holding a decision lowers the rate at which the command can change
+    without lagging it; it is the field's other smoothing tool (frame skip). Measured
+    (``results/acord-open/notes.md``): the open ACORD's recipe with ``--action-repeat 2`` in
+    place of ``--action-filter 0.8`` never learned to trace in 100k decisions (one seed); no
+    shipped policy uses it."""
 
     def __init__(self, env: gym.Env, repeat: int) -> None:
         super().__init__(env)
