@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,22 @@ def _copy_trained(tmp_path: Path) -> Path:
     target = tmp_path / "trained"
     shutil.copytree(TRAINED, target)
     return target
+
+
+def _served_copy(tmp_path: Path, which: str) -> tuple[
+        Path, dict, Callable[[], AcordController | StyleLibraryController]]:
+    """A copy of the shipped policies; the manifest (path and data) of the one ``which``
+    controller serves first, and a constructor of that controller from the copy."""
+    trained = _copy_trained(tmp_path)
+    name = "acord" if which == "acord" else "library-light-upright"
+    path = trained / f"{name}.json"
+
+    def build() -> AcordController | StyleLibraryController:
+        if which == "acord":
+            return AcordController(policy=trained / "acord", paper_policy=trained / "acord")
+        return StyleLibraryController(policy_dir=trained)
+
+    return path, json.loads(path.read_text()), build
 
 
 def test_registered_under_their_names() -> None:
@@ -139,7 +157,6 @@ def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names
     # A paper-protocol policy trained on tip height and pitch alone: the controller must give
     # it exactly those entries of the scaled observation, and a manifest whose entries do not
     # fit is a checkpoint error.
-    import json
 
     from acord_bench.policies.painting_task import TrainingOptions
     from acord_bench.policies.serving import load_policy, observation_scale
@@ -179,17 +196,7 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
     # A policy trained behind a low-pass filter (extra["action_filter"]) is served behind the
     # same filter, fed with the command the env applied last; a beta outside [0, 1) is a
     # checkpoint error.
-    import json
-
-    trained = _copy_trained(tmp_path)
-    name = "acord" if which == "acord" else "library-light-upright"
-    path = trained / f"{name}.json"
-    data = json.loads(path.read_text())
-
-    def make() -> AcordController | StyleLibraryController:
-        if which == "acord":
-            return AcordController(policy=trained / "acord", paper_policy=trained / "acord")
-        return StyleLibraryController(policy_dir=trained)
+    path, data, make = _served_copy(tmp_path, which)
 
     # Served as recorded: start from a manifest that records neither (the shipped open
     # acord was trained behind both).
@@ -266,12 +273,7 @@ def test_controllers_hold_each_decision_for_the_action_repeat_a_manifest_records
     # step after a reset and every N-th step after; in between its last decision stands,
     # whatever the observation (and ACORD's sliders) did. A repeat that is no integer in
     # 1..8 is a checkpoint error.
-    import json
-
-    trained = _copy_trained(tmp_path)
-    name = "acord" if which == "acord" else "library-light-upright"
-    path = trained / f"{name}.json"
-    data = json.loads(path.read_text())
+    path, data, build = _served_copy(tmp_path, which)
     for key in ("action_filter", "action_filter_axes", "speed_cap", "action_repeat"):
         data["extra"].pop(key, None)
 
@@ -279,9 +281,7 @@ def test_controllers_hold_each_decision_for_the_action_repeat_a_manifest_records
         if repeat is not None:
             data["extra"]["action_repeat"] = repeat
         path.write_text(json.dumps(data))
-        if which == "acord":
-            return AcordController(policy=trained / "acord", paper_policy=trained / "acord")
-        return StyleLibraryController(policy_dir=trained)
+        return build()
 
     plain, held = make(None), make(3)
     env = PaintingEnv("heart", paint=False)
