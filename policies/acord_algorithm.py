@@ -65,6 +65,7 @@ from acord_bench.policies.acord_wrapper import (
     AcordReplayBuffer,
     BehaviorParameterWrapper,
 )
+from acord_bench.policies.action_smoothness import TemporalSmoothness
 from acord_bench.policies.discriminator import DiscriminatorSet, DiscriminatorStats
 from acord_bench.policies.training_tools import TqdmProgressBar
 
@@ -130,6 +131,9 @@ class _AcordCallback(BaseCallback):
             self.logger.record(f"acord/discriminator_range/{feature.name}", stats.spread[j])
         for key, value in self.acord.relabeler.pop_stats().items():
             self.logger.record(f"acord/relabel_{key}", value)
+        if self.acord.temporal_smoothness is not None:
+            self.logger.record("acord/temporal_smoothness",
+                               self.acord.temporal_smoothness.last_value)
 
     def _log_evaluation(self, result: BehaviorEvaluation) -> None:
         for j, name in enumerate(result.feature_names):
@@ -183,6 +187,8 @@ class Acord:
     :param smoothness: Weight of the action-rate penalty ``w * mean |a_t - a_{t-1}|`` over
         ``smooth_axes`` (subtracted from Eq. 2's match term; 0: off).
     :param smooth_axes: Action entries the penalty covers.
+    :param temporal_smoothness: Weight of CAPS's temporal term on the actor's loss
+        (:class:`~acord_bench.policies.action_smoothness.TemporalSmoothness`; 0: off).
     """
 
     def __init__(
@@ -205,6 +211,7 @@ class Acord:
         torch_threads: int | None = None,
         smoothness: float = 0.0,
         smooth_axes: Sequence[int] = (),
+        temporal_smoothness: float = 0.0,
     ) -> None:
         self.features = tuple(features)
         if not self.features:
@@ -246,6 +253,9 @@ class Acord:
             device=device,
         )
         self.relabeler = RewardRelabeler(self.discriminators, self.reward)
+        self.temporal_smoothness = (TemporalSmoothness(temporal_smoothness,
+                                                       held_entries=len(self.features))
+                                    if temporal_smoothness else None)
         self.model = SAC(
             sac.pop("policy", "MlpPolicy"),
             self.env,
@@ -268,6 +278,8 @@ class Acord:
         if not isinstance(model.replay_buffer, AcordReplayBuffer):
             raise AcordBenchError("the SAC model must use AcordReplayBuffer")
         model.replay_buffer.relabeler = self.relabeler
+        if self.temporal_smoothness is not None:
+            self.temporal_smoothness.attach(model)
         self.model = model
 
     @property
@@ -410,6 +422,8 @@ class Acord:
             },
             "sac": sac,
             "eval": dict(self.eval_config),
+            "temporal_smoothness": 0.0 if self.temporal_smoothness is None
+            else self.temporal_smoothness.weight,
         }
 
     def close(self) -> None:

@@ -256,6 +256,7 @@ class AcordReplayBuffer(ReplayBuffer):
         self.progress = np.zeros(shape, dtype=np.float32)
         self.penalties = np.zeros(shape, dtype=np.float32)
         self.relabeler: RewardRelabeler | None = None
+        self.last_samples: ReplayBufferSamples | None = None
 
     def add(
         self,
@@ -313,13 +314,16 @@ class AcordReplayBuffer(ReplayBuffer):
         at = (batch_inds, env_indices)
         # Timeouts are not terminal: bootstrapping continues through them.
         dones = (self.dones[at] * (1 - self.timeouts[at])).reshape(-1, 1)
-        return ReplayBufferSamples(
+        samples = ReplayBufferSamples(
             observations=self.to_torch(self.observations[at]),
             actions=self.to_torch(self.actions[at]),
             next_observations=self.to_torch(self.next_observations[at]),
             dones=self.to_torch(dones),
             rewards=self.relabel(batch_inds, env_indices),
         )
+        # The batch of this update, for a term on the actor's loss (TemporalSmoothness).
+        self.last_samples = samples
+        return samples
 
     def sample_behavior(self, batch_size: int) -> tuple[torch.Tensor, torch.Tensor]:
         """A uniform batch of (features, k), each (B, m), for training the discriminators."""
@@ -335,4 +339,5 @@ class AcordReplayBuffer(ReplayBuffer):
         # The relabeler holds live networks; they are saved as weights elsewhere.
         state = self.__dict__.copy()
         state["relabeler"] = None
+        state["last_samples"] = None
         return state

@@ -103,6 +103,7 @@ def make_painting_acord(
         torch_threads=torch_threads,
         smoothness=options.smoothness,
         smooth_axes=options.smooth_axes,
+        temporal_smoothness=options.temporal_smoothness,
     )
 
 

@@ -115,6 +115,7 @@ __all__ = [
     "painting_progress",
     "policy_extra",
     "soft_clip",
+    "steps_to_reach",
     "train_command",
 ]
 
@@ -173,6 +174,9 @@ class RandomStart(gym.Wrapper):
     def __init__(self, env: gym.Env, height_range: tuple[float, float] = (-0.008, 0.003)) -> None:
         super().__init__(env)
         self.height_range = height_range
+        #: the last episode's starting (press m, pitch rad): how far the style it must hold
+        #: is from where it starts (:func:`steps_to_reach`)
+        self.start_style: tuple[float, float] | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -184,7 +188,20 @@ class RandomStart(gym.Wrapper):
         rng = base.np_random
         base.start_height = float(rng.uniform(*self.height_range))
         pitch = float(rng.uniform(*load_styles().pitch_range))
+        self.start_style = (-base.start_height, pitch)
         return self.env.reset(options={**(options or {}), "pitch": pitch})
+
+
+def steps_to_reach(start: tuple[float, float], target: tuple[float, float],
+                   tolerance: tuple[float, float], rates: tuple[float, float],
+                   control_dt: float) -> int:
+    """The fewest control steps after which a brush starting at ``start`` (press m, pitch
+    rad) can be within ``tolerance`` of ``target``, moving each axis at its full ``rates``
+    (m/s, rad/s): the env's rate limits bound how soon any controller can hold a style."""
+    steps = 0
+    for a, b, tol, rate in zip(start, target, tolerance, rates, strict=True):
+        steps = max(steps, math.ceil(max(abs(a - b) - tol, 0.0) / (rate * control_dt) - 1e-9))
+    return steps
 
 
 class StyleActions(gym.ActionWrapper):
@@ -812,6 +829,9 @@ class TrainingOptions:
     :param action_repeat: Hold each policy decision for this many control steps
         (:class:`ActionRepeat`; 1: a decision every step). Part of the policy, like the action
         filter: the manifest records it and the controllers hold each decision as long.
+    :param temporal_smoothness: ACORD: the weight of CAPS's temporal term on the actor's loss
+        (:class:`~acord_bench.policies.action_smoothness.TemporalSmoothness`; 0: off). It
+        shapes the policy's weights only: nothing of it is applied when the policy serves.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -841,6 +861,7 @@ class TrainingOptions:
     reach_margin: float = 0.0
     lateral_penalty: float = 0.0
     action_repeat: int = 1
+    temporal_smoothness: float = 0.0
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -882,8 +903,8 @@ class TrainingOptions:
                              f"got {self.action_repeat!r}")
         if not 0.0 <= self.min_slope <= 1.0:
             raise ValueError(f"min_slope must be in [0, 1], got {self.min_slope}")
-        if self.anchor_weight < 0 or self.smoothness < 0:
-            raise ValueError("anchor_weight and smoothness must be >= 0")
+        if self.anchor_weight < 0 or self.smoothness < 0 or self.temporal_smoothness < 0:
+            raise ValueError("anchor_weight, smoothness and temporal_smoothness must be >= 0")
         if self.xy_only_smoothing and not (self.smoothness or self.action_filter):
             raise ValueError("xy_only_smoothing restricts the smoothness penalty and the "
                              "action filter to x-y: set smoothness or action_filter too")
@@ -957,6 +978,8 @@ class TrainingOptions:
             args += ["--progress-threshold", f"{self.progress_threshold:g}"]
         if self.smoothness:
             args += ["--smoothness", f"{self.smoothness:g}"]
+        if self.temporal_smoothness:
+            args += ["--temporal-smoothness", f"{self.temporal_smoothness:g}"]
         if not self.press_anchor:
             args.append("--no-press-anchor")
         if self.ent_coef is not None:

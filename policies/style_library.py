@@ -42,6 +42,7 @@ from acord_bench.policies.painting_task import (
     painting_progress,
     policy_extra,
     ship_policy,
+    steps_to_reach,
     train_command,
 )
 from acord_bench.policies.serving import library_policy_name
@@ -137,6 +138,25 @@ def _style_error(info: Any) -> dict[str, Any]:
     return {"style_error": info["style_error"], "press": info["press"], "pitch": info["pitch"]}
 
 
+#: The band a library policy must hold its preset in: press (m), pitch (rad).
+HOLD_TOLERANCE = (0.0005, math.radians(2.0))
+
+
+def hold_from_step(env: gym.Env, style: Style, hold_after_steps: int = 20,
+                   action_repeat: int = 1) -> int:
+    """The first trace entry of the episode ``env`` (an evaluation env, with a
+    :class:`~acord_bench.policies.painting_task.RandomStart`) just started that the held
+    share judges: ``hold_after_steps`` control steps, or the fewest the rate limits need from
+    its start to the band, whichever is more; in entries of a trace that records one per
+    decision of ``action_repeat`` steps."""
+    base = env.unwrapped
+    scale = base.action_scale
+    reach = steps_to_reach(env.get_wrapper_attr("start_style"), (style.press, style.pitch),
+                           HOLD_TOLERANCE, (scale.height_rate, scale.pitch_rate),
+                           base.control_dt)
+    return -(-max(hold_after_steps, reach) // action_repeat)
+
+
 def evaluate_library_policy(
     act: Any, style: Style, episodes: int = 2, seed: int = 54_321, warmup_steps: int = 40,
     options: TrainingOptions | None = None, hold_after_steps: int = 20,
@@ -145,9 +165,14 @@ def evaluate_library_policy(
     ``warmup_steps``) and the share of steps within 0.5 mm and 2 deg of the style after
     ``hold_after_steps`` (20: the first second), on generated shapes; ``act`` maps a scaled
     observation to an action. Both counts are control steps: a policy with an action repeat
-    (``options.action_repeat``) records one step of the trace per decision."""
+    (``options.action_repeat``) records one step of the trace per decision.
+
+    The held share counts from the first second, or from the first step the env's rate
+    limits let any brush be within the band from the episode's random start
+    (:func:`hold_from_step`), whichever is later: from 40 deg an upright preset is 1.3 s
+    away at full pitch rate, so the first second alone judged steps no controller can hold."""
     per = 1 if options is None else options.action_repeat
-    warmup_steps, hold_after_steps = -(-warmup_steps // per), -(-hold_after_steps // per)
+    warmup_steps = -(-warmup_steps // per)
     env = _library_env(style, options, evaluation=True)  # never guarded
     controller = PolicyController(act)
     completed, errors = 0, []
@@ -160,14 +185,15 @@ def evaluate_library_policy(
             if record.failure is not None and record.failure.startswith(CONTROLLER_ERROR):
                 raise AcordBenchError(f"the policy under evaluation failed: {record.failure}")
             errors.extend(record.trace.get("style_error", np.zeros(0))[warmup_steps:].tolist())
-            press_err.extend(np.abs(record.trace.get("press", np.zeros(0))[hold_after_steps:]
+            hold = hold_from_step(env, style, hold_after_steps, per)
+            press_err.extend(np.abs(record.trace.get("press", np.zeros(0))[hold:]
                                     - style.press).tolist())
-            pitch_err.extend(np.abs(record.trace.get("pitch", np.zeros(0))[hold_after_steps:]
+            pitch_err.extend(np.abs(record.trace.get("pitch", np.zeros(0))[hold:]
                                     - style.pitch).tolist())
             completed += int(record.success)
     finally:
         env.close()
-    within = [p <= 0.0005 and q <= math.radians(2.0)
+    within = [p <= HOLD_TOLERANCE[0] and q <= HOLD_TOLERANCE[1]
               for p, q in zip(press_err, pitch_err, strict=True)]
     return {
         "completion": completed / episodes,
@@ -268,6 +294,9 @@ def train_library_policy(
         the run's (a second phase in the manifest); without it other options are refused.
     """
     options = TrainingOptions() if options is None else options
+    if options.temporal_smoothness:
+        raise ValueError("temporal_smoothness is an ACORD switch: the style library's SAC "
+                         "runs have no such term")
     styles = load_styles()
     chosen = style if isinstance(style, Style) else styles.get(style)
     run_dir = Path(out_dir) / chosen.name

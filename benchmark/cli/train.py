@@ -56,6 +56,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                        help="soft-clip the features to their axes (default on)")
         p.add_argument("--press-anchor", action=argparse.BooleanOptionalAction, default=True,
                        help="k1 = 0 at the lightest touch that paints (0.5 mm), not 0 mm")
+        p.add_argument("--temporal-smoothness", type=float, default=0.0, metavar="W",
+                       help="CAPS's temporal term on the actor's loss: W * mean squared change "
+                            "of the policy's action from one state to the next (0: off, "
+                            "default)")
     p.add_argument("--progress-threshold", type=float, default=None, metavar="X",
                    help="h's threshold: under paper the press (m) that counts as painting "
                         "(default 0.00025), under open the share of full speed toward the "
@@ -160,6 +164,7 @@ def _options(args: argparse.Namespace) -> object:
             reach_margin=args.reach_margin,
             lateral_penalty=args.lateral_penalty,
             action_repeat=args.action_repeat,
+            temporal_smoothness=getattr(args, "temporal_smoothness", 0.0),
         )
     except AcordBenchError:
         raise  # an unknown protocol or a malformed protocol file says so itself

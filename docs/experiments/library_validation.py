@@ -2,11 +2,12 @@
 (``results/acord-open/notes.md``).
 
 For each policy manifest: completion, style error and the share of steps within 0.5 mm and
-2 deg after the first second on EPISODES generated shapes from SEED on (default 48 from
-70000: neither training nor its final evaluation, seeds 54321 on, uses them), in training's
-own evaluation env (``style_library.evaluate_library_policy``, the numbers the shipping rule
-compares). Then where the steps outside that band fall: in the first 1.5 s, in a shape's
-last 6 steps, or elsewhere.
+2 deg after the first second (or, from a start further away, after the fewest steps the
+rate limits allow: ``style_library.hold_from_step``) on EPISODES generated shapes from SEED
+on (default 48 from 70000: neither training nor its final evaluation, seeds 54321 on, uses
+them), in training's own evaluation env (``style_library.evaluate_library_policy``, the
+numbers the shipping rule compares). Then where the steps outside that band fall: in the
+first 1.5 s, in a shape's last 6 steps, or elsewhere.
 
     python docs/experiments/library_validation.py [EPISODES] [SEED] MANIFEST ...
 """
@@ -28,6 +29,7 @@ from acord_bench.policies.style_library import (
     _library_env,
     _style_error,
     evaluate_library_policy,
+    hold_from_step,
 )
 from acord_bench.rollout import EpisodeSeeds, PolicyController, rollout
 from acord_bench.scenarios.styles import Style, load_styles
@@ -56,7 +58,8 @@ def where_out(act: Any, style: Style, options: TrainingOptions, episodes: int,
             pitch = record.trace["pitch"]
             out = (np.abs(press - style.press) > 0.0005) | \
                 (np.abs(pitch - style.pitch) > math.radians(2.0))
-            steps = np.flatnonzero(out[HOLD_AFTER:]) + HOLD_AFTER
+            hold = hold_from_step(env, style, HOLD_AFTER)  # the held share's own window
+            steps = np.flatnonzero(out[hold:]) + hold
             counts["start"] += int(np.sum(steps < START_STEPS))
             counts["end"] += int(np.sum(steps >= max(len(press) - END_STEPS, START_STEPS)))
             counts["elsewhere"] += int(np.sum((steps >= START_STEPS)

@@ -26,6 +26,7 @@ from acord_bench.policies.painting_task import (
     painting_features,
     painting_progress,
     policy_extra,
+    steps_to_reach,
 )
 from acord_bench.policies.serving import (
     library_policy_name,
@@ -33,7 +34,12 @@ from acord_bench.policies.serving import (
     observation_scale,
     shipped_policy_path,
 )
-from acord_bench.policies.style_library import StyleRewardWrapper, train_library_policy
+from acord_bench.policies.style_library import (
+    StyleRewardWrapper,
+    _library_env,
+    hold_from_step,
+    train_library_policy,
+)
 from acord_bench.scenarios.env import PaintingEnv, observation_layout
 from acord_bench.scenarios.styles import load_styles
 
@@ -958,3 +964,29 @@ def test_the_acord_gate_refuses_a_policy_that_does_not_finish_whole_shapes() -> 
     stalled = json.loads(json.dumps(shipped))
     stalled["evaluation"]["scores"]["completion"] = 0.0
     assert any("whole shapes finished 0.00" in p for p in acord_gate(stalled))
+
+
+def test_steps_to_reach_is_the_rate_limited_time_to_the_band() -> None:
+    # 0.5 rad/s at 20 Hz is 0.025 rad a step; 0.3 rad away with 0.05 tolerance: 10 steps.
+    assert steps_to_reach((0.005, 0.3), (0.005, 0.0), (0.0005, 0.05), (0.02, 0.5), 0.05) == 10
+    assert steps_to_reach((0.005, 0.01), (0.005, 0.0), (0.0005, 0.05), (0.02, 0.5), 0.05) == 0
+    # the slower axis decides: 8 mm at 1 mm a step, less the 0.5 mm band
+    assert steps_to_reach((-0.003, 0.0), (0.005, 0.0), (0.0005, 0.05), (0.02, 0.5), 0.05) == 8
+
+
+def test_library_held_share_never_judges_steps_the_rate_limits_rule_out() -> None:
+    style = load_styles().get("medium-upright")
+    env = _library_env(style, TrainingOptions(protocol="open"), evaluation=True)
+    try:
+        windows = {}
+        for seed in range(40):
+            env.reset(seed=seed)
+            press, pitch = env.get_wrapper_attr("start_style")
+            windows[seed] = (math.degrees(pitch), hold_from_step(env, style, 20))
+    finally:
+        env.close()
+    for start_deg, hold in windows.values():
+        least = math.ceil((start_deg - 2.0) / math.degrees(0.5 * 0.05) - 1e-9)
+        assert hold == max(20, least)  # from 40 deg an upright preset is 27 steps away
+    assert any(hold > 20 for _, hold in windows.values())
+    assert any(hold == 20 for _, hold in windows.values())

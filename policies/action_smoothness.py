@@ -1,0 +1,77 @@
+"""A smoothness term on the policy itself: CAPS's temporal term (Mysore et al., "Regularizing
+Action Policies for Smooth Control with Reinforcement Learning", ICRA 2021).
+
+Why beside the reward's action-rate penalty (``--smoothness``): that penalty reaches the policy
+only through the critic, as one more noisy reward term that SAC's exploration swamps. Five
+times the shipped weight halved the open ACORD's chatter, ten times stopped it learning
+(``results/acord-open/notes.md``). CAPS adds ``weight * mean ||mu(s) - mu(s')||^2`` (``mu``:
+the actor's deterministic action, ``s -> s'`` a stored transition) straight to the actor's
+loss, so the gradient asks for a policy whose command changes little from one step to the
+next without changing what the critic learns.
+
+The term rides on SB3's own update through a step pre-hook on the actor's optimizer, run after
+SB3's actor loss has been back-propagated: its gradient adds to the actor's before the step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from stable_baselines3 import SAC
+
+from acord_bench.policies.acord_wrapper import AcordReplayBuffer
+
+
+class TemporalSmoothness:
+    """CAPS's temporal term on ``model``'s actor, on the batch SB3 just sampled.
+
+    :param weight: ``lambda_T``; the term is ``weight`` times the batch mean of the squared
+        change (summed over action entries) of the deterministic action from ``s`` to ``s'``.
+    :param held_entries: The last ``held_entries`` observation entries are a command the
+        policy must follow (ACORD's k): ``s'`` keeps ``s``'s, so a change of k between the two
+        (a resample) is never smoothed away.
+    """
+
+    def __init__(self, weight: float, held_entries: int = 0) -> None:
+        if not weight > 0:
+            raise ValueError(f"the temporal smoothness weight must be > 0, got {weight}")
+        self.weight, self.held_entries = float(weight), int(held_entries)
+        self.last_value = 0.0
+        self._model: SAC | None = None
+        self._handle: Any = None
+
+    def attach(self, model: SAC) -> None:
+        """Act on ``model`` from its next update on (again after a checkpoint is loaded: a new
+        model has a new optimizer)."""
+        buffer = model.replay_buffer
+        if not isinstance(buffer, AcordReplayBuffer):
+            raise TypeError("TemporalSmoothness needs an AcordReplayBuffer (it keeps the batch "
+                            f"it last sampled), not {type(buffer).__name__}")
+        if not hasattr(buffer, "last_samples"):  # unpickled from before the term existed
+            buffer.last_samples = None
+        if self._handle is not None:
+            self._handle.remove()
+        self._model = model
+        self._handle = model.actor.optimizer.register_step_pre_hook(self._add_gradient)
+
+    def loss(self, observations: torch.Tensor, next_observations: torch.Tensor) -> torch.Tensor:
+        assert self._model is not None, "attach() first"
+        nxt = next_observations.clone()
+        if self.held_entries:
+            nxt[:, -self.held_entries:] = observations[:, -self.held_entries:]
+        actor = self._model.actor
+        change = actor(observations, deterministic=True) - actor(nxt, deterministic=True)
+        return self.weight * change.pow(2).sum(dim=1).mean()
+
+    def _add_gradient(self, optimizer: torch.optim.Optimizer, args: Any, kwargs: Any) -> None:
+        assert self._model is not None
+        buffer = self._model.replay_buffer
+        assert isinstance(buffer, AcordReplayBuffer)
+        batch = buffer.last_samples
+        if batch is None:
+            return
+        with torch.enable_grad():
+            loss = self.loss(batch.observations, batch.next_observations)
+            loss.backward()
+        self.last_value = float(loss.detach())

@@ -1,0 +1,71 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch
+
+from acord_bench.policies.painting_acord import make_painting_acord, train_painting_acord
+from acord_bench.policies.painting_task import TrainingOptions
+
+
+def _acord(tiny_sac: dict[str, Any], tiny_eval: dict[str, Any], weight: float) -> Any:
+    return make_painting_acord(seed=0, sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
+                               discriminator_kwargs={"hidden_sizes": (8, 8)},
+                               options=TrainingOptions(protocol="open",
+                                                       temporal_smoothness=weight))
+
+
+def _batch(acord: Any, n: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
+    torch.manual_seed(0)
+    dim = acord.model.observation_space.shape[0]
+    obs = torch.rand(n, dim)
+    return obs, obs + 0.5 * torch.randn(n, dim)
+
+
+def test_the_term_makes_the_actors_own_updates_smooth_the_policy(
+        tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]) -> None:
+    acord = _acord(tiny_sac, tiny_eval, weight=5.0)
+    term, buffer, optimizer = acord.temporal_smoothness, acord.replay_buffer, \
+        acord.model.actor.optimizer
+    obs, nxt = _batch(acord)
+    buffer.last_samples = type("Batch", (), {"observations": obs, "next_observations": nxt})
+    before = float(term.loss(obs, nxt).detach())
+    for _ in range(100):  # nothing but the hook puts a gradient there
+        optimizer.zero_grad()
+        optimizer.step()
+    assert before > 0 and float(term.loss(obs, nxt).detach()) < 0.2 * before
+    acord.close()
+
+
+def test_a_change_of_k_alone_is_never_smoothed_away(
+        tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]) -> None:
+    acord = _acord(tiny_sac, tiny_eval, weight=1.0)
+    obs, _ = _batch(acord)
+    nxt = obs.clone()
+    nxt[:, -2:] = 1.0 - obs[:, -2:]  # the sliders moved (a resample of k), nothing else
+    assert float(acord.temporal_smoothness.loss(obs, nxt).detach()) == 0.0
+    nxt[:, 0] += 0.3
+    assert float(acord.temporal_smoothness.loss(obs, nxt).detach()) > 0.0
+    acord.close()
+
+
+def test_the_switch_reaches_the_manifest_and_is_refused_where_it_means_nothing(
+        tmp_path: Path, tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]) -> None:
+    manifest = train_painting_acord(300, seed=0, out_dir=tmp_path / "run", progress_bar=False,
+                                    sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
+                                    discriminator_kwargs={"hidden_sizes": (8, 8)},
+                                    options=TrainingOptions(protocol="open",
+                                                            temporal_smoothness=2.0))
+    data = json.loads(manifest.read_text())
+    assert data["extra"]["training_options"]["temporal_smoothness"] == 2.0
+    assert "--temporal-smoothness 2" in data["training"]["command"]
+    with pytest.raises(ValueError, match="temporal_smoothness"):
+        TrainingOptions(temporal_smoothness=-1.0)
+    from acord_bench.policies.style_library import train_library_policy
+
+    with pytest.raises(ValueError, match="ACORD switch"):
+        train_library_policy("heavy-tilted", 10, out_dir=tmp_path / "lib", progress_bar=False,
+                             options=TrainingOptions(temporal_smoothness=1.0))
