@@ -8,6 +8,13 @@ the same env seed at the style ACORD actually held (its mean press and pitch aft
 first 2 s). The difference in consistency (and coverage) is then what ACORD's own control
 costs the painting, with the style held equal. Target (issue 10): within 0.02 of the
 tracer's consistency.
+
+Where ACORD moves the brush in x-y itself (``open``), the gap is split in two by replaying
+ACORD's own tip path step for step
+(:class:`~acord_bench.controllers.replay.PathReplayController`): once at ACORD's press and pitch of
+each step (``replay-own``, which checks that the replay repeats ACORD's painting), once at
+its mean style held still (``replay-held``). ``replay-held - tracer`` is then what ACORD's
+path costs, ``replay-own - replay-held`` what the wobble of its style costs.
 """
 
 from __future__ import annotations
@@ -27,6 +34,24 @@ WARMUP_STEPS = 40
 TARGET = 0.02
 
 
+def line_miss_mm(trace: dict[str, np.ndarray], waypoints: np.ndarray,
+                 step_mm: float = 0.5) -> float:
+    """The 95th percentile of how far points every ``step_mm`` along the waypoints' polyline
+    lie from the nearest tip position on the paper (mm): how closely the path follows the
+    shape's line, whatever the style."""
+    pieces = [waypoints[:1]]
+    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+        n = max(int(np.linalg.norm(b - a) * 1000 / step_mm), 1)
+        pieces.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    line = np.concatenate(pieces)
+    tip = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)[np.asarray(trace["in_contact"],
+                                                                        dtype=bool)]
+    if len(tip) == 0:
+        return math.inf
+    d = np.sqrt(((line[:, None, :] - tip[None, :, :]) ** 2).sum(-1)).min(axis=1)
+    return float(np.percentile(d, 95) * 1000)
+
+
 def _episode(controller: Any, scenario: Any, seed: int, protocol: str,
              k: np.ndarray | None) -> dict[str, Any]:
     from acord_bench.protocol import load_protocol
@@ -44,6 +69,9 @@ def _episode(controller: Any, scenario: Any, seed: int, protocol: str,
                 "success": bool(scores["success"]), "failure": scores.get("failure"),
                 "press": float(np.mean(record.trace["press"][keep])),
                 "pitch": float(np.mean(record.trace["pitch"][keep])),
+                "line_miss_mm": line_miss_mm(record.trace, env.waypoints),
+                "xy": np.stack([record.trace["tip_x"], record.trace["tip_y"]], axis=1),
+                "style": np.stack([record.trace["press"], record.trace["pitch"]], axis=1),
                 "paint": record.paint, "template": record.template}
     finally:
         env.close()
@@ -54,12 +82,15 @@ def compare(protocol: str = "paper", seed: int = 5000,
             shapes: Sequence[Any] | None = None) -> dict[str, Any]:
     """Every shape x held k: ACORD's and the tracer's scores at ACORD's achieved style."""
     from acord_bench.controllers.acord import AcordController
+    from acord_bench.controllers.replay import PathReplayController
     from acord_bench.controllers.tracer import TracerController
+    from acord_bench.protocol import load_protocol
     from acord_bench.scenarios.shapes import load_scenario, unseen_scenarios
 
     if shapes is None:
         shapes = [load_scenario("heart"), load_scenario("house"), *unseen_scenarios()]
     acord = AcordController()
+    controls_xy = load_protocol(protocol).xy == "controller"
     rows, pictures = [], {}
     for shape in shapes:
         for k1, k2 in k_levels:
@@ -78,7 +109,20 @@ def compare(protocol: str = "paper", seed: int = 5000,
                          "difference": a["consistency"] - t["consistency"],
                          "acord_coverage": a["coverage"], "tracer_coverage": t["coverage"],
                          "acord_completed": a["success"] and a["failure"] is None,
-                         "tracer_completed": t["success"] and t["failure"] is None})
+                         "tracer_completed": t["success"] and t["failure"] is None,
+                         "acord_line_miss_mm": a["line_miss_mm"],
+                         "tracer_line_miss_mm": t["line_miss_mm"]})
+            if controls_xy:
+                held = np.repeat([[a["press"], a["pitch"]]], len(a["style"]), axis=0)
+                own = _episode(PathReplayController(a["xy"], a["style"]), shape, seed,
+                               protocol, None)
+                still = _episode(PathReplayController(a["xy"], held), shape, seed, protocol,
+                                 None)
+                rows[-1].update({
+                    "replay_own_consistency": own["consistency"],
+                    "replay_held_consistency": still["consistency"],
+                    "path_part": still["consistency"] - t["consistency"],
+                    "wobble_part": own["consistency"] - still["consistency"]})
             if (k1, k2) == (0.5, 0.5):
                 pictures[shape.name] = (a["paint"], a["template"], t["paint"])
     worst = min(r["difference"] for r in rows)
@@ -121,6 +165,34 @@ def _figure(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _split_table(rows: list[dict[str, Any]]) -> list[str]:
+    """Where the gap comes from (only where the controller moved x-y and was replayed)."""
+    if not rows or "path_part" not in rows[0]:
+        return []
+
+    def mean(key: str, mine: list[dict[str, Any]]) -> float:
+        return float(np.mean([r[key] for r in mine]))
+
+    replay_error = max(abs(r["replay_own_consistency"] - r["acord_consistency"]) for r in rows)
+    gap, path, wobble = (mean(key, rows) for key in ("difference", "path_part", "wobble_part"))
+    lines = ["", f"Where the gap comes from (mean over all pairs): {gap:+.3f} = ACORD's path "
+             f"{path:+.3f} + the wobble of its style {wobble:+.3f} + the replay's own error "
+             f"{gap - path - wobble:+.3f} (largest |ACORD - replay-own| {replay_error:.3f}). "
+             "Path part: ACORD's tip path replayed at its mean style held still, less the "
+             "tracer; wobble part: the same path at ACORD's press and pitch of each step, less "
+             "the path held still. Line miss: 95 % of the points along the shape's line lie "
+             "within this distance of the tip's path on the paper.", "",
+             "| shape | mean gap | path part | wobble part | line miss, ACORD (mm) | line miss, "
+             "tracer (mm) |", "|---|---|---|---|---|---|"]
+    for name in dict.fromkeys(r["shape"] for r in rows):
+        mine = [r for r in rows if r["shape"] == name]
+        lines.append(f"| {name} | {mean('difference', mine):+.3f} | "
+                     f"{mean('path_part', mine):+.3f} | {mean('wobble_part', mine):+.3f} | "
+                     f"{mean('acord_line_miss_mm', mine):.1f} | "
+                     f"{mean('tracer_line_miss_mm', mine):.1f} |")
+    return lines
+
+
 def write_report(results: Sequence[dict[str, Any]], out: Path, command: str) -> Path:
     """``out`` (markdown) and one PNG per protocol beside it, in ``out``'s stem folder."""
     from acord_bench.jsonable import to_jsonable
@@ -160,9 +232,11 @@ def write_report(results: Sequence[dict[str, Any]], out: Path, command: str) -> 
                 f"{worst['difference']:+.3f} (k = {worst['k'][0]:g}, {worst['k'][1]:g}) | "
                 f"{mean('acord_coverage'):.3f} | {mean('tracer_coverage'):.3f} | "
                 f"{sum(r['acord_completed'] for r in mine)}/{len(mine)} |")
-        png = folder / f"paintings_{result['protocol']}.png"
-        _figure(result, png)
-        lines += ["", f"![paintings]({folder.name}/{png.name})", ""]
+        lines += _split_table(rows)
+        if result["pictures"]:  # the paintings at k = (0.5, 0.5), when that k was held
+            png = folder / f"paintings_{result['protocol']}.png"
+            _figure(result, png)
+            lines += ["", f"![paintings]({folder.name}/{png.name})", ""]
     out.write_text("\n".join(lines) + "\n")
     import json
 

@@ -36,3 +36,17 @@ def test_the_tracer_is_compared_at_the_style_acord_held(tmp_path: Path) -> None:
     text = out.read_text()
     assert f"| {shape.name} | 2 |" in text
     assert (tmp_path / "unseen" / "paintings_paper.png").stat().st_size > 0
+
+
+def test_under_open_the_gap_is_split_into_path_and_style_wobble(tmp_path: Path) -> None:
+    shape = unseen_scenarios(per_family=1)[1]  # an open zigzag: short
+    result = compare("open", k_levels=[(0.8, 0.2)], shapes=[shape])
+    (row,) = result["rows"]
+    # the replay of ACORD's own path and style repeats its painting
+    assert abs(row["replay_own_consistency"] - row["acord_consistency"]) < 0.005
+    assert row["path_part"] == row["replay_held_consistency"] - row["tracer_consistency"]
+    assert row["wobble_part"] == row["replay_own_consistency"] - row["replay_held_consistency"]
+    assert 0 < row["tracer_line_miss_mm"] < 5 and 0 < row["acord_line_miss_mm"] < 10
+    text = write_report([result], tmp_path / "unseen.md", "acord-bench unseen-report").read_text()
+    assert "Where the gap comes from" in text and f"| {shape.name} | {row['difference']:+.3f} |" \
+        in text
