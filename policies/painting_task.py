@@ -95,6 +95,7 @@ __all__ = [
     "SpeedCap",
     "MissPenalty",
     "LateralPenalty",
+    "OffsetPenalty",
     "OBSERVATIONS",
     "PathEndIsTimeLimit",
     "RandomStart",
@@ -104,6 +105,7 @@ __all__ = [
     "TrainingOptions",
     "WorkspaceGuard",
     "copy_policy",
+    "line_offset",
     "library_from_run",
     "make_painting_env",
     "make_training_env",
@@ -426,6 +428,51 @@ class LateralPenalty(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class OffsetPenalty(gym.Wrapper):
+    """Training under ``open`` only: each step costs ``weight`` times the tip's distance from
+    the shape's line (the segment into the waypoint being traced; before the first waypoint,
+    the distance to it), as a share of the shape's reach tolerance, added to
+    ``info["training_penalty"]``.
+
+    Why: the open ACORD's consistency gap on unseen shapes is its path, not its style (the
+    replay split of ``acord-bench unseen-report``): 95 % of the shape's line lies within
+    1.8-2.6 mm of its path against the tracer's 1.0 mm. Eq. 2 only asks the tip to come within
+    the reach tolerance (4 mm) of each waypoint, so nothing in training prices running 2 mm
+    beside the line between them; :class:`LateralPenalty` prices the command's direction,
+    not where the tip is.
+    """
+
+    def __init__(self, env: gym.Env, weight: float) -> None:
+        super().__init__(env)
+        if not weight > 0.0:
+            raise ValueError(f"offset penalty weight must be > 0, got {weight}")
+        self.weight = float(weight)
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        base = self.env.unwrapped
+        offset = line_offset(np.asarray(info["tip_xy"], dtype=float), base.waypoints,
+                             int(info["waypoint_index"]))
+        info = dict(info)
+        info["line_offset"] = offset
+        info["training_penalty"] = float(info.get("training_penalty", 0.0)) \
+            + self.weight * offset / (base.scenario.reach_tolerance_mm / 1000.0)
+        return obs, reward, terminated, truncated, info
+
+
+def line_offset(tip: np.ndarray, waypoints: np.ndarray, index: int) -> float:
+    """The tip's distance (m) from the segment into waypoint ``index`` (the one being traced;
+    past the last, the last segment; at the first, the distance to that waypoint)."""
+    index = min(index, len(waypoints) - 1)
+    b = waypoints[index]
+    if index == 0:
+        return float(np.linalg.norm(tip - b))
+    a = waypoints[index - 1]
+    ab = b - a
+    t = float(np.clip((tip - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
+    return float(np.linalg.norm(tip - (a + t * ab)))
+
+
 class ActionRepeat(gym.Wrapper):
     """Each action held for ``repeat`` env steps (fewer where the episode ends first): one
     policy decision per ``repeat`` control steps. The rewards are summed, as are the
@@ -524,7 +571,7 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       miss_penalty: float = 0.0, speed_cap: float | None = None,
                       filter_axes: Sequence[int] | None = None,
                       reach_margin: float = 0.0, lateral_penalty: float = 0.0,
-                      action_repeat: int = 1) -> gym.Env:
+                      action_repeat: int = 1, offset_penalty: float = 0.0) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -541,7 +588,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     ``reach_margin`` (mm, ``open`` only): a waypoint counts as reached only that much inside
     the shape's tolerance (``PaintingEnv(reach_margin_mm=...)``); ``lateral_penalty``
     (``open`` only): :class:`LateralPenalty` with that weight (0: none), outside the cap and
-    the filter so it prices the command the env applies; ``action_repeat``:
+    the filter so it prices the command the env applies; ``offset_penalty`` (``open``
+    only): :class:`OffsetPenalty` with that weight (0: none); ``action_repeat``:
     :class:`ActionRepeat` (1: a decision every step), outermost, so each held decision is one
     step of the policy and everything inside prices every control step."""
     spec = load_protocol(protocol)
@@ -580,6 +628,11 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
             raise ValueError(f"lateral_penalty needs a protocol whose controller moves x-y, "
                              f"not {protocol!r}")
         env = LateralPenalty(env, lateral_penalty)
+    if offset_penalty:
+        if spec.xy != "controller":
+            raise ValueError(f"offset_penalty needs a protocol whose controller moves x-y, "
+                             f"not {protocol!r}")
+        env = OffsetPenalty(env, offset_penalty)
     if spec.xy == "reference":
         env = StyleActions(env)
     if action_repeat != 1:
@@ -826,6 +879,9 @@ class TrainingOptions:
     :param lateral_penalty: Under ``open``, the weight of :class:`LateralPenalty`: each
         training step costs it times the applied x-y command's speed across the line to the
         next waypoint, as a share of full speed (0: off).
+    :param offset_penalty: Under ``open``, the weight of :class:`OffsetPenalty`: each
+        training step costs it times the tip's distance from the shape's line, as a share of
+        the reach tolerance (0: off).
     :param action_repeat: Hold each policy decision for this many control steps
         (:class:`ActionRepeat`; 1: a decision every step). Part of the policy, like the action
         filter: the manifest records it and the controllers hold each decision as long.
@@ -862,6 +918,7 @@ class TrainingOptions:
     lateral_penalty: float = 0.0
     action_repeat: int = 1
     temporal_smoothness: float = 0.0
+    offset_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -883,6 +940,8 @@ class TrainingOptions:
             raise ValueError(f"miss_penalty must be >= 0, got {self.miss_penalty}")
         if self.lateral_penalty < 0:
             raise ValueError(f"lateral_penalty must be >= 0, got {self.lateral_penalty}")
+        if self.offset_penalty < 0:
+            raise ValueError(f"offset_penalty must be >= 0, got {self.offset_penalty}")
         if self.speed_cap is not None and not self.threshold < self.speed_cap <= 1.0:
             raise ValueError(f"speed_cap must lie above the progress threshold "
                              f"({self.threshold:g}) and at most 1, got {self.speed_cap}")
@@ -893,7 +952,7 @@ class TrainingOptions:
                              f"tolerance is 4 mm), got {self.reach_margin}")
         for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
                      "miss_penalty", "speed_cap", "xy_only_smoothing", "reach_margin",
-                     "lateral_penalty"):
+                     "lateral_penalty", "offset_penalty"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
@@ -945,6 +1004,7 @@ class TrainingOptions:
                                  speed_cap=self.speed_cap, filter_axes=self.filter_axes,
                                  reach_margin=self.reach_margin,
                                  lateral_penalty=self.lateral_penalty,
+                                 offset_penalty=self.offset_penalty,
                                  action_repeat=self.action_repeat)
 
     def eval_env(self) -> gym.Env:
@@ -1016,6 +1076,8 @@ class TrainingOptions:
             args += ["--reach-margin", f"{self.reach_margin:g}"]
         if self.lateral_penalty:
             args += ["--lateral-penalty", f"{self.lateral_penalty:g}"]
+        if self.offset_penalty:
+            args += ["--offset-penalty", f"{self.offset_penalty:g}"]
         if self.action_repeat != 1:
             args += ["--action-repeat", str(self.action_repeat)]
         return args

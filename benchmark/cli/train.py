@@ -107,6 +107,10 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                    help="--protocol open: in training each step costs W times the applied "
                         "x-y command's speed across the line to the next waypoint (a share "
                         "of full speed); 0: off (default)")
+    p.add_argument("--offset-penalty", type=float, default=0.0, metavar="W",
+                   help="--protocol open: in training each step costs W times the tip's "
+                        "distance from the shape's line (a share of the reach tolerance); "
+                        "0: off (default)")
     p.add_argument("--speed-cap", type=float, default=None, metavar="SHARE",
                    help="--protocol open: cap the policy's x-y speed at SHARE of full speed "
                         "(80 mm/s; the protocol's 40 mm/s is 0.5), part of the policy (the "
@@ -163,6 +167,7 @@ def _options(args: argparse.Namespace) -> object:
             xy_only_smoothing=args.xy_only_smoothing,
             reach_margin=args.reach_margin,
             lateral_penalty=args.lateral_penalty,
+            offset_penalty=args.offset_penalty,
             action_repeat=args.action_repeat,
             temporal_smoothness=getattr(args, "temporal_smoothness", 0.0),
         )

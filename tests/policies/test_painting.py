@@ -616,6 +616,51 @@ def test_lateral_penalty_prices_the_applied_command_across_the_line_to_the_waypo
         TrainingOptions(protocol="open", lateral_penalty=-1.0)
 
 
+def test_line_offset_is_the_distance_from_the_segment_being_traced() -> None:
+    from acord_bench.policies.painting_task import line_offset
+
+    wps = np.array([[0.0, 0.0], [0.01, 0.0], [0.01, 0.01]])
+    assert line_offset(np.array([0.005, 0.002]), wps, 1) == pytest.approx(0.002)
+    assert line_offset(np.array([-0.003, 0.004]), wps, 1) == pytest.approx(0.005)  # a's end
+    assert line_offset(np.array([0.012, 0.005]), wps, 2) == pytest.approx(0.002)
+    assert line_offset(np.array([0.012, 0.005]), wps, 3) == pytest.approx(0.002)  # past the end
+    assert line_offset(np.array([0.003, 0.004]), wps, 0) == pytest.approx(0.005)
+
+
+def test_offset_penalty_prices_the_tip_beside_the_shape_in_training_only() -> None:
+    # --offset-penalty 3: a step costs 3 x the tip's distance from the shape's line, as a
+    # share of the reach tolerance; evaluation is the benchmark's env, unpriced.
+    from acord_bench.policies.painting_task import OffsetPenalty, TrainingOptions, line_offset
+
+    options = TrainingOptions(protocol="open", offset_penalty=3.0)
+    assert options.cli_args()[-2:] == ["--offset-penalty", "3"]
+    env = options.env()
+    try:
+        env.reset(seed=0)
+        for _ in range(5):
+            info = env.step(np.array([0.0, 1.0, 0.0, 0.0], dtype=np.float32))[4]
+        base = env.unwrapped
+        offset = line_offset(np.asarray(info["tip_xy"]), base.waypoints,
+                             int(info["waypoint_index"]))
+        tolerance = base.scenario.reach_tolerance_mm / 1000.0
+        assert info["line_offset"] == pytest.approx(offset) and offset > 0.001
+        assert info["training_penalty"] == pytest.approx(3.0 * offset / tolerance)
+    finally:
+        env.close()
+    env = options.eval_env()
+    try:
+        wrapper = env
+        while isinstance(wrapper, gym.Wrapper):
+            assert not isinstance(wrapper, OffsetPenalty)
+            wrapper = wrapper.env
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="offset_penalty"):
+        TrainingOptions(protocol="paper", offset_penalty=1.0)
+    with pytest.raises(ValueError, match="offset_penalty"):
+        TrainingOptions(protocol="open", offset_penalty=-1.0)
+
+
 def test_action_repeat_holds_a_decision_for_n_control_steps_and_sums_what_they_cost() -> None:
     # --action-repeat 3: one policy step is three control steps of the same command; their
     # rewards and the training penalties inner wrappers charge are summed, the observation
