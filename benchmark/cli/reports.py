@@ -44,6 +44,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("results/acord-unseen.md"), metavar="FILE")
     p.add_argument("--protocol", action="append", choices=("paper", "open"), default=None,
                    help="repeatable (default: paper and open)")
+    p.add_argument("--policy", type=Path, default=None, metavar="MANIFEST",
+                   help="ACORD serves this policy (trained for the one --protocol given) "
+                        "instead of the shipped one")
     p.set_defaults(func=unseen_report)
 
     p = sub.add_parser("learned-report", help="evaluate the shipped ACORD and style-library "
@@ -230,7 +233,13 @@ def perf(args: argparse.Namespace) -> int:
 def unseen_report(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.unseen import compare, write_report
 
-    results = [compare(protocol) for protocol in (args.protocol or ["paper", "open"])]
+    protocols = args.protocol or ["paper", "open"]
+    if args.policy is not None and len(protocols) != 1:
+        from acord_bench.errors import BadArgumentError
+
+        raise BadArgumentError("unseen-report --policy: name the one protocol the policy was "
+                               "trained for (--protocol paper or --protocol open)")
+    results = [compare(protocol, policy=args.policy) for protocol in protocols]
     path = write_report(results, args.out, command_line())
     print(path.read_text())
     return 0

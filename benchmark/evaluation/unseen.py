@@ -79,8 +79,11 @@ def _episode(controller: Any, scenario: Any, seed: int, protocol: str,
 
 def compare(protocol: str = "paper", seed: int = 5000,
             k_levels: Sequence[tuple[float, float]] = K_LEVELS,
-            shapes: Sequence[Any] | None = None) -> dict[str, Any]:
-    """Every shape x held k: ACORD's and the tracer's scores at ACORD's achieved style."""
+            shapes: Sequence[Any] | None = None,
+            policy: str | Path | None = None) -> dict[str, Any]:
+    """Every shape x held k: ACORD's and the tracer's scores at ACORD's achieved style;
+    ACORD serves ``policy`` (a manifest trained for ``protocol``) instead of the shipped one
+    when given."""
     from acord_bench.controllers.acord import AcordController
     from acord_bench.controllers.replay import PathReplayController
     from acord_bench.controllers.tracer import TracerController
@@ -89,7 +92,15 @@ def compare(protocol: str = "paper", seed: int = 5000,
 
     if shapes is None:
         shapes = [load_scenario("heart"), load_scenario("house"), *unseen_scenarios()]
-    acord = AcordController()
+    if policy is not None:
+        from acord_bench.errors import BadArgumentError
+        from acord_bench.policies.serving import read_manifest
+
+        trained_for = read_manifest(policy)[0].get("extra", {}).get("protocol")
+        if trained_for != protocol:
+            raise BadArgumentError(f"{policy} was trained for the {trained_for!r} protocol, "
+                                   f"not {protocol!r}: pass --protocol {trained_for}")
+    acord = AcordController() if policy is None else AcordController(policy=policy)
     controls_xy = load_protocol(protocol).xy == "controller"
     rows, pictures = [], {}
     for shape in shapes:
@@ -126,7 +137,9 @@ def compare(protocol: str = "paper", seed: int = 5000,
             if (k1, k2) == (0.5, 0.5):
                 pictures[shape.name] = (a["paint"], a["template"], t["paint"])
     worst = min(r["difference"] for r in rows)
-    return {"protocol": protocol, "seed": seed, "k_levels": [list(k) for k in k_levels],
+    return {"protocol": protocol, "seed": seed,
+            "policy": None if policy is None else str(policy),
+            "k_levels": [list(k) for k in k_levels],
             "rows": rows, "pictures": pictures, "worst_difference": worst,
             "largest_gap": max(abs(r["difference"]) for r in rows),
             "met": all(abs(r["difference"]) <= TARGET for r in rows)}
@@ -213,6 +226,8 @@ def write_report(results: Sequence[dict[str, Any]], out: Path, command: str) -> 
     for result in results:
         rows = result["rows"]
         lines += [f"## Protocol `{result['protocol']}`", "",
+                  *([f"ACORD serves `{result['policy']}`, not the shipped policy.", ""]
+                    if result.get("policy") else []),
                   f"Largest gap {result['largest_gap']:.3f} (worst ACORD - tracer "
                   f"{result['worst_difference']:+.3f}): target "
                   f"{'met' if result['met'] else 'missed'} over {len(rows)} pairs.", "",

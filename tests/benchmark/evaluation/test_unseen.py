@@ -50,3 +50,20 @@ def test_under_open_the_gap_is_split_into_path_and_style_wobble(tmp_path: Path) 
     text = write_report([result], tmp_path / "unseen.md", "acord-bench unseen-report").read_text()
     assert "Where the gap comes from" in text and f"| {shape.name} | {row['difference']:+.3f} |" \
         in text
+
+
+def test_another_policy_serves_when_given_and_must_fit_the_protocol(tmp_path: Path) -> None:
+    import pytest
+
+    from acord_bench.errors import BadArgumentError
+    from acord_bench.policies.serving import shipped_policy_path
+
+    shape = unseen_scenarios(per_family=1)[1]
+    paper = shipped_policy_path("acord-paper").with_suffix(".json")
+    result = compare("paper", k_levels=[(0.5, 0.5)], shapes=[shape], policy=paper)
+    shipped = compare("paper", k_levels=[(0.5, 0.5)], shapes=[shape])
+    assert result["rows"] == shipped["rows"]  # the shipped paper policy, named explicitly
+    text = write_report([result], tmp_path / "u.md", "acord-bench unseen-report").read_text()
+    assert f"ACORD serves `{paper}`" in text
+    with pytest.raises(BadArgumentError, match="--protocol open"):
+        compare("paper", shapes=[shape], policy=shipped_policy_path("acord").with_suffix(".json"))
