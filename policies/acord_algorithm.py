@@ -188,7 +188,8 @@ class Acord:
         ``smooth_axes`` (subtracted from Eq. 2's match term; 0: off).
     :param smooth_axes: Action entries the penalty covers.
     :param temporal_smoothness: Weight of CAPS's temporal term on the actor's loss
-        (:class:`~acord_bench.policies.action_smoothness.TemporalSmoothness`; 0: off).
+        (:class:`~acord_bench.policies.action_smoothness.TemporalSmoothness`; 0: off), over
+        ``smooth_axes`` (all entries when empty).
     """
 
     def __init__(
@@ -253,9 +254,10 @@ class Acord:
             device=device,
         )
         self.relabeler = RewardRelabeler(self.discriminators, self.reward)
-        self.temporal_smoothness = (TemporalSmoothness(temporal_smoothness,
-                                                       held_entries=len(self.features))
-                                    if temporal_smoothness else None)
+        self.temporal_smoothness = (
+            TemporalSmoothness(temporal_smoothness, held_entries=len(self.features),
+                               axes=list(smooth_axes) if smooth_axes else None)
+            if temporal_smoothness else None)
         self.model = SAC(
             sac.pop("policy", "MlpPolicy"),
             self.env,
@@ -424,6 +426,8 @@ class Acord:
             "eval": dict(self.eval_config),
             "temporal_smoothness": 0.0 if self.temporal_smoothness is None
             else self.temporal_smoothness.weight,
+            "temporal_smoothness_axes": None if self.temporal_smoothness is None
+            else self.temporal_smoothness.axes,
         }
 
     def close(self) -> None:

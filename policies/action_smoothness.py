@@ -15,6 +15,7 @@ SB3's actor loss has been back-propagated: its gradient adds to the actor's befo
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import torch
@@ -31,12 +32,18 @@ class TemporalSmoothness:
     :param held_entries: The last ``held_entries`` observation entries are a command the
         policy must follow (ACORD's k): ``s'`` keeps ``s``'s, so a change of k between the two
         (a resample) is never smoothed away.
+    :param axes: The action entries the change is summed over (``None``: all). Why: on all
+        four axes of the open ACORD (weight 1) the pitch map went flat (its range under 1.5
+        deg from 40k steps on), likely because every move to a new pitch is a change of the
+        pitch rate command; the across-path chatter is in x-y.
     """
 
-    def __init__(self, weight: float, held_entries: int = 0) -> None:
+    def __init__(self, weight: float, held_entries: int = 0,
+                 axes: Sequence[int] | None = None) -> None:
         if not weight > 0:
             raise ValueError(f"the temporal smoothness weight must be > 0, got {weight}")
         self.weight, self.held_entries = float(weight), int(held_entries)
+        self.axes = None if axes is None else list(axes)
         self.last_value = 0.0
         self._model: SAC | None = None
         self._handle: Any = None
@@ -62,6 +69,8 @@ class TemporalSmoothness:
             nxt[:, -self.held_entries:] = observations[:, -self.held_entries:]
         actor = self._model.actor
         change = actor(observations, deterministic=True) - actor(nxt, deterministic=True)
+        if self.axes is not None:
+            change = change[:, self.axes]
         return self.weight * change.pow(2).sum(dim=1).mean()
 
     def _add_gradient(self, optimizer: torch.optim.Optimizer, args: Any, kwargs: Any) -> None:

@@ -886,8 +886,9 @@ class TrainingOptions:
         (:class:`ActionRepeat`; 1: a decision every step). Part of the policy, like the action
         filter: the manifest records it and the controllers hold each decision as long.
     :param temporal_smoothness: ACORD: the weight of CAPS's temporal term on the actor's loss
-        (:class:`~acord_bench.policies.action_smoothness.TemporalSmoothness`; 0: off). It
-        shapes the policy's weights only: nothing of it is applied when the policy serves.
+        (:class:`~acord_bench.policies.action_smoothness.TemporalSmoothness`; 0: off), over
+        the action entries the action-rate penalty covers (:attr:`smooth_axes`). It shapes
+        the policy's weights only: nothing of it is applied when the policy serves.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.

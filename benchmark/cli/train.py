@@ -58,8 +58,9 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                        help="k1 = 0 at the lightest touch that paints (0.5 mm), not 0 mm")
         p.add_argument("--temporal-smoothness", type=float, default=0.0, metavar="W",
                        help="CAPS's temporal term on the actor's loss: W * mean squared change "
-                            "of the policy's action from one state to the next (0: off, "
-                            "default)")
+                            "of the policy's action from one state to the next, on the axes "
+                            "the action-rate penalty covers (--smooth-xy, --xy-only-smoothing); "
+                            "0: off (default)")
     p.add_argument("--progress-threshold", type=float, default=None, metavar="X",
                    help="h's threshold: under paper the press (m) that counts as painting "
                         "(default 0.00025), under open the share of full speed toward the "

@@ -69,3 +69,23 @@ def test_the_switch_reaches_the_manifest_and_is_refused_where_it_means_nothing(
     with pytest.raises(ValueError, match="ACORD switch"):
         train_library_policy("heavy-tilted", 10, out_dir=tmp_path / "lib", progress_bar=False,
                              options=TrainingOptions(temporal_smoothness=1.0))
+
+
+def test_the_term_covers_the_axes_the_action_rate_penalty_covers(
+        tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]) -> None:
+    # --xy-only-smoothing: the penalty, the filter and this term cover x and y alone
+    acord = make_painting_acord(seed=0, sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
+                                discriminator_kwargs={"hidden_sizes": (8, 8)},
+                                options=TrainingOptions(protocol="open", temporal_smoothness=1.0,
+                                                        smoothness=1.0, xy_only_smoothing=True))
+    term = acord.temporal_smoothness
+    assert term.axes == [0, 1]
+    obs, nxt = _batch(acord)
+    with torch.no_grad():
+        held = nxt.clone()
+        held[:, -2:] = obs[:, -2:]
+        change = acord.model.actor(obs, deterministic=True) \
+            - acord.model.actor(held, deterministic=True)
+        assert float(term.loss(obs, nxt)) == pytest.approx(
+            float(change[:, :2].pow(2).sum(dim=1).mean()), rel=1e-5)
+    acord.close()
