@@ -11,6 +11,11 @@ next without changing what the critic learns.
 
 The term rides on SB3's own update through a step pre-hook on the actor's optimizer, run after
 SB3's actor loss has been back-propagated: its gradient adds to the actor's before the step.
+
+Measured on the open ACORD (``results/acord-open/notes.md``, session 10; the shipped recipe
+plus the term, seed 0, 120k steps): on x-y alone W = 1 and 5 left the chatter at 0.99 and 1.02
+flips/s (the shipped policy's 0.99) and both failed the ship gate on their maps; on all four
+axes the maps ran backwards by 40k steps. No shipped policy uses it.
 """
 
 from __future__ import annotations
