@@ -439,7 +439,9 @@ class OffsetPenalty(gym.Wrapper):
     1.8-2.6 mm of its path against the tracer's 1.0 mm. Eq. 2 only asks the tip to come within
     the reach tolerance (4 mm) of each waypoint, so nothing in training prices running 2 mm
     beside the line between them; :class:`LateralPenalty` prices the command's direction,
-    not where the tip is.
+    not where the tip is. Measured (``results/acord-open/notes.md``, session 10): the shipped
+    open recipe with W = 2, trained from scratch, stopped tracing (0 of 4 whole shapes). No
+    shipped policy uses it.
     """
 
     def __init__(self, env: gym.Env, weight: float) -> None:
