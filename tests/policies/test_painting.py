@@ -572,6 +572,20 @@ def test_speed_cap_bounds_the_x_y_command_before_the_filter() -> None:
         TrainingOptions(protocol="paper", speed_cap=0.5)
 
 
+def _eval_env_wraps(options: TrainingOptions, wrapper_type: type) -> bool:
+    """Whether the options' evaluation env has a ``wrapper_type`` anywhere in its stack."""
+    env = options.eval_env()
+    try:
+        wrapper = env
+        while isinstance(wrapper, gym.Wrapper):
+            if isinstance(wrapper, wrapper_type):
+                return True
+            wrapper = wrapper.env
+        return False
+    finally:
+        env.close()
+
+
 def test_lateral_penalty_prices_the_applied_command_across_the_line_to_the_waypoint() -> None:
     # --lateral-penalty 2: a step costs 2 x the speed (share of full) of the command the env
     # applied, after the cap and filter, across the line from the tip to the next waypoint.
@@ -602,14 +616,7 @@ def test_lateral_penalty_prices_the_applied_command_across_the_line_to_the_waypo
     assert beside[1] == pytest.approx(beside[2], abs=1e-6) and beside[1] > 0.1
     assert beside[0] == pytest.approx(2.0 * beside[1], abs=1e-6)
     assert on_line[0] < 0.1 * beside[0]
-    env = options.eval_env()  # evaluation is the benchmark's env, unpriced
-    try:
-        wrapper = env
-        while isinstance(wrapper, gym.Wrapper):
-            assert not isinstance(wrapper, LateralPenalty)
-            wrapper = wrapper.env
-    finally:
-        env.close()
+    assert not _eval_env_wraps(options, LateralPenalty)  # the benchmark's env, unpriced
     with pytest.raises(ValueError, match="lateral_penalty"):
         TrainingOptions(protocol="paper", lateral_penalty=1.0)
     with pytest.raises(ValueError, match="lateral_penalty"):
@@ -647,14 +654,7 @@ def test_offset_penalty_prices_the_tip_beside_the_shape_in_training_only() -> No
         assert info["training_penalty"] == pytest.approx(3.0 * offset / tolerance)
     finally:
         env.close()
-    env = options.eval_env()
-    try:
-        wrapper = env
-        while isinstance(wrapper, gym.Wrapper):
-            assert not isinstance(wrapper, OffsetPenalty)
-            wrapper = wrapper.env
-    finally:
-        env.close()
+    assert not _eval_env_wraps(options, OffsetPenalty)
     with pytest.raises(ValueError, match="offset_penalty"):
         TrainingOptions(protocol="paper", offset_penalty=1.0)
     with pytest.raises(ValueError, match="offset_penalty"):
