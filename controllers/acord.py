@@ -28,7 +28,6 @@ from acord_bench.policies.serving import (
     policy_action_repeat,
     policy_fingerprint,
     policy_observation_scale,
-    previous_action,
 )
 
 if TYPE_CHECKING:
@@ -122,7 +121,7 @@ class AcordController(Controller):
         # trained without).
         action = _four_axes(np.clip(self._decisions[self.controls_xy](
             lambda: self.actor.act(np.concatenate([base * self._scale, k]))), -1.0, 1.0))
-        action = self._commands[self.controls_xy](action, previous_action(base))
+        action = self._commands[self.controls_xy](action, base)
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action

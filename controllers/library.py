@@ -29,7 +29,6 @@ from acord_bench.policies.serving import (
     policy_observation_entries,
     policy_observation_scale,
     policy_paths,
-    previous_action,
     shipped_policy_path,
 )
 
@@ -141,7 +140,7 @@ class StyleLibraryController(Controller):
         action = self._decisions[self.controls_xy][self.choice](
             lambda: policy.act(scaled if entries is None else scaled[entries]))
         action = _four_axes(np.clip(action, -1.0, 1.0))
-        action = self.commands[self.choice](action, previous_action(base))
+        action = self.commands[self.choice](action, base)
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action

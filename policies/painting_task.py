@@ -63,6 +63,7 @@ from gymnasium import spaces
 from acord_bench.errors import AcordBenchError
 from acord_bench.policies.acord_reward import BehaviorFeature, ProgressFn
 from acord_bench.policies.serving import (
+    ACTION_FRAMES,
     LOOKAHEAD,
     MAX_ACTION_REPEAT,
     cap_speed,
@@ -71,6 +72,7 @@ from acord_bench.policies.serving import (
     observation_scale,
     scale_observation,
     shipped_policy_path,
+    waypoint_frame_to_world,
 )
 from acord_bench.protocol import DEFAULT as DEFAULT_PROTOCOL
 from acord_bench.protocol import load_protocol
@@ -103,6 +105,7 @@ __all__ = [
     "SelectObservation",
     "StyleActions",
     "TrainingOptions",
+    "WaypointFrameAction",
     "WorkspaceGuard",
     "copy_policy",
     "line_offset",
@@ -115,6 +118,7 @@ __all__ = [
     "painting_pitch",
     "painting_press",
     "painting_progress",
+    "progress_in_world",
     "policy_extra",
     "soft_clip",
     "steps_to_reach",
@@ -475,6 +479,52 @@ def line_offset(tip: np.ndarray, waypoints: np.ndarray, index: int) -> float:
     return float(np.linalg.norm(tip - (a + t * ab)))
 
 
+class WaypointFrameAction(gym.Wrapper):
+    """The policy's x-y action read in the ``waypoint`` frame, part of the policy: (along,
+    across) the line from the brush to the next waypoint, turned into the env's x-y by
+    :func:`~acord_bench.policies.serving.waypoint_frame_to_world` from the observation acted
+    on. The manifest records ``extra["action_frame"]`` and the controllers turn it the same
+    way (:class:`~acord_bench.policies.serving.PolicyCommand`).
+
+    Why: every smoothing of the world-frame command tried on the open ACORD (action-rate
+    penalties, a low-pass filter, frame skip, CAPS, lateral and offset penalties) left it
+    about 1 flip/s across the path, or cost it the maps (``results/acord-open/notes.md``).
+    In world x-y the output that traces turns with each segment, and the filter that smooths
+    it also rounds every corner (0.75 flips/s for a perfect heading behind beta 0.8). In
+    this frame the tracer's motion is one constant output, and the action-rate penalty prices
+    a change of heading relative to the path, not the path's own turns. It is a rotation: any
+    x-y motion stays reachable."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._obs = np.asarray(obs)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        if self._obs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        world = waypoint_frame_to_world(np.asarray(action, dtype=np.float32), self._obs)
+        obs, reward, terminated, truncated, info = self.env.step(world)
+        self._obs = np.asarray(obs)
+        return obs, reward, terminated, truncated, info
+
+
+def progress_in_world(progress: ProgressFn) -> ProgressFn:
+    """``progress`` (h of Eq. 2, which reads the action's x-y as the env's) for a policy
+    whose action is in the ``waypoint`` frame: the action is turned into world x-y from the
+    observation acted on first, as :class:`WaypointFrameAction` turns it."""
+
+    def h(obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
+          info: dict[str, Any]) -> float:
+        return progress(obs, waypoint_frame_to_world(action, obs), next_obs, info)
+
+    return h
+
+
 class ActionRepeat(gym.Wrapper):
     """Each action held for ``repeat`` env steps (fewer where the episode ends first): one
     policy decision per ``repeat`` control steps. The rewards are summed, as are the
@@ -573,7 +623,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       miss_penalty: float = 0.0, speed_cap: float | None = None,
                       filter_axes: Sequence[int] | None = None,
                       reach_margin: float = 0.0, lateral_penalty: float = 0.0,
-                      action_repeat: int = 1, offset_penalty: float = 0.0) -> gym.Env:
+                      action_repeat: int = 1, offset_penalty: float = 0.0,
+                      action_frame: str = "world") -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -591,7 +642,10 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     the shape's tolerance (``PaintingEnv(reach_margin_mm=...)``); ``lateral_penalty``
     (``open`` only): :class:`LateralPenalty` with that weight (0: none), outside the cap and
     the filter so it prices the command the env applies; ``offset_penalty`` (``open``
-    only): :class:`OffsetPenalty` with that weight (0: none); ``action_repeat``:
+    only): :class:`OffsetPenalty` with that weight (0: none); ``action_frame`` (``open``
+    only): ``waypoint`` reads the policy's x-y action along and across the line to the next
+    waypoint (:class:`WaypointFrameAction`, outside the cap, the filter and the penalties,
+    which all see the world command); ``action_repeat``:
     :class:`ActionRepeat` (1: a decision every step), outermost, so each held decision is one
     step of the policy and everything inside prices every control step."""
     spec = load_protocol(protocol)
@@ -635,6 +689,14 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
             raise ValueError(f"offset_penalty needs a protocol whose controller moves x-y, "
                              f"not {protocol!r}")
         env = OffsetPenalty(env, offset_penalty)
+    if action_frame not in ACTION_FRAMES:
+        raise ValueError(f"action_frame must be one of {list(ACTION_FRAMES)}, got "
+                         f"{action_frame!r}")
+    if action_frame == "waypoint":
+        if spec.xy != "controller":
+            raise ValueError(f"action_frame 'waypoint' needs a protocol whose controller moves "
+                             f"x-y, not {protocol!r}")
+        env = WaypointFrameAction(env)
     if spec.xy == "reference":
         env = StyleActions(env)
     if action_repeat != 1:
@@ -891,6 +953,12 @@ class TrainingOptions:
         (:class:`~acord_bench.policies.action_smoothness.TemporalSmoothness`; 0: off), over
         the action entries the action-rate penalty covers (:attr:`smooth_axes`). It shapes
         the policy's weights only: nothing of it is applied when the policy serves.
+    :param action_frame: Under ``open``, the frame the policy's x-y action is read in
+        (:data:`~acord_bench.policies.serving.ACTION_FRAMES`): ``world`` (the env's x and y)
+        or ``waypoint`` (along and across the line from the brush to the next waypoint,
+        :class:`WaypointFrameAction`). Part of the policy: the manifest records it and the
+        controllers turn the action the same way. The action-rate penalty then prices the
+        change of the policy's own output, in its frame.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -922,6 +990,7 @@ class TrainingOptions:
     action_repeat: int = 1
     temporal_smoothness: float = 0.0
     offset_penalty: float = 0.0
+    action_frame: str = "world"
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -953,6 +1022,12 @@ class TrainingOptions:
         if not 0.0 <= self.reach_margin < 4.0:
             raise ValueError(f"reach_margin must be in [0, 4) mm (the generated shapes' "
                              f"tolerance is 4 mm), got {self.reach_margin}")
+        if self.action_frame not in ACTION_FRAMES:
+            raise ValueError(f"action_frame must be one of {list(ACTION_FRAMES)}, got "
+                             f"{self.action_frame!r}")
+        if self.action_frame != "world" and not self.controls_xy:
+            raise ValueError(f"action_frame {self.action_frame!r} needs a protocol whose "
+                             f"controller moves x-y, not {self.protocol!r}")
         for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
                      "miss_penalty", "speed_cap", "xy_only_smoothing", "reach_margin",
                      "lateral_penalty", "offset_penalty"):
@@ -985,13 +1060,16 @@ class TrainingOptions:
         return MIN_PROGRESS_SPEED if self.controls_xy else PAPER_MIN_PRESS
 
     def progress(self) -> ProgressFn:
-        if self.controls_xy:
-            if not self.paint_progress and self.max_speed is None and self.heading_cos is None:
-                return partial(painting_progress, threshold=self.threshold)
-            return partial(painting_xy_paint_progress, threshold=self.threshold,
-                           min_press=PAPER_MIN_PRESS if self.paint_progress else None,
-                           max_speed=self.max_speed, heading_cos=self.heading_cos)
-        return partial(painting_contact_progress, threshold=self.threshold)
+        if not self.controls_xy:
+            return partial(painting_contact_progress, threshold=self.threshold)
+        h: ProgressFn
+        if not self.paint_progress and self.max_speed is None and self.heading_cos is None:
+            h = partial(painting_progress, threshold=self.threshold)
+        else:
+            h = partial(painting_xy_paint_progress, threshold=self.threshold,
+                        min_press=PAPER_MIN_PRESS if self.paint_progress else None,
+                        max_speed=self.max_speed, heading_cos=self.heading_cos)
+        return progress_in_world(h) if self.action_frame == "waypoint" else h
 
     def features(self) -> list[BehaviorFeature]:
         return painting_features(PRESS_ANCHOR_LOW if self.press_anchor else None,
@@ -1008,17 +1086,20 @@ class TrainingOptions:
                                  reach_margin=self.reach_margin,
                                  lateral_penalty=self.lateral_penalty,
                                  offset_penalty=self.offset_penalty,
-                                 action_repeat=self.action_repeat)
+                                 action_repeat=self.action_repeat,
+                                 action_frame=self.action_frame)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
         waypoint rule, so a policy's scores count every workspace failure it would have in
-        the benchmark; with the policy's speed cap, action filter and action repeat, part of
+        the benchmark; with the policy's action frame, speed cap, action filter and action
+        repeat, part of
         the policy."""
         return make_training_env(self.protocol, observation=self.observation,
                                  action_filter=self.action_filter, speed_cap=self.speed_cap,
                                  filter_axes=self.filter_axes,
-                                 action_repeat=self.action_repeat)
+                                 action_repeat=self.action_repeat,
+                                 action_frame=self.action_frame)
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
@@ -1029,7 +1110,9 @@ class TrainingOptions:
                 + (", at most cos(a_xy, p_i - p_brush) - heading_cos"
                    if self.heading_cos is not None else ""),
                 "smooth_axes": list(self.smooth_axes),
-                "action": "x, y, height rate, pitch rate" if self.controls_xy
+                "action": ("along, across the line to the next waypoint"
+                           if self.action_frame == "waypoint" else "x, y")
+                + ", height rate, pitch rate" if self.controls_xy
                 else "height rate, pitch rate (the env moves x-y)",
                 "protocol_spec": load_protocol(self.protocol).as_dict()}
 
@@ -1083,6 +1166,8 @@ class TrainingOptions:
             args += ["--offset-penalty", f"{self.offset_penalty:g}"]
         if self.action_repeat != 1:
             args += ["--action-repeat", str(self.action_repeat)]
+        if self.action_frame != "world":
+            args += ["--action-frame", self.action_frame]
         return args
 
     @property
@@ -1147,6 +1232,8 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
             extra["speed_cap"] = options.speed_cap  # applied by serving.PolicyCommand too
         if options.action_repeat != 1:
             extra["action_repeat"] = options.action_repeat  # serving.HeldDecision holds it
+        if options.action_frame != "world":
+            extra["action_frame"] = options.action_frame  # serving.PolicyCommand turns it
         entries = observation_entries(options.observation)
         if entries is not None:
             # The controllers feed the policy these entries of the scaled observation.

@@ -61,7 +61,10 @@ __all__ = [
     "PolicyCommand",
     "cap_speed",
     "low_pass",
+    "ACTION_FRAMES",
     "policy_action_filter",
+    "policy_action_frame",
+    "waypoint_frame_to_world",
     "policy_action_repeat",
     "MAX_ACTION_REPEAT",
     "HeldDecision",
@@ -319,31 +322,82 @@ def _filter_axes(actor: DeterministicActor) -> tuple[int, ...] | None:
     return tuple(axes)
 
 
+#: The frames a painting policy's x-y action can be read in (``train --action-frame``):
+#: ``world`` (the env's x and y) or ``waypoint`` (along and across the line from the brush to
+#: the next waypoint; :func:`waypoint_frame_to_world`).
+ACTION_FRAMES = ("world", "waypoint")
+
+
+def waypoint_frame_to_world(action: np.ndarray, observation: np.ndarray) -> np.ndarray:
+    """A ``waypoint``-frame action as the env's: its x-y entries, (along, across) the line
+    from the brush to the next waypoint (across: 90 deg counter-clockwise from along), turned
+    into world x-y, then shortened to at most full speed (length 1) so no per-axis clip bends
+    its direction. The other entries pass clipped to [-1, 1]. ``observation`` is the painting
+    observation acted on, raw or scaled (only the direction of its first waypoint offset is
+    read). On the waypoint itself the frame is the world's.
+
+    Why a frame: in world x-y, tracing a shape asks the network for an output that turns with
+    every segment; along the line it is one constant (the speed, 0 across), the motion of the
+    scripted tracer. The policy can still command any x-y motion: this is a rotation."""
+    action = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+    rel = np.asarray(observation, dtype=np.float64).reshape(-1)[
+        observation_layout(LOOKAHEAD)["waypoints"]][:2]
+    dist = float(np.hypot(rel[0], rel[1]))
+    if dist < 1e-12:
+        along, across = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+    else:
+        along = rel / dist
+        across = np.array([-along[1], along[0]])
+    xy = float(action[0]) * along + float(action[1]) * across
+    speed = float(np.hypot(xy[0], xy[1]))
+    if speed > 1.0:
+        xy /= speed
+    out = action.copy()
+    out[:2] = xy
+    return out
+
+
+def policy_action_frame(actor: DeterministicActor) -> str:
+    """The frame a painting policy's x-y action is read in (its manifest's
+    ``extra["action_frame"]``; absent: ``world``)."""
+    frame = actor.manifest.get("extra", {}).get("action_frame", "world")
+    if frame not in ACTION_FRAMES:
+        raise CheckpointError(f"policy manifest's action_frame {frame!r} is not one of "
+                              f"{list(ACTION_FRAMES)}")
+    return str(frame)
+
+
 @dataclass(frozen=True)
 class PolicyCommand:
     """What stands between a painting policy's output and the env, as its manifest records
-    it: the x-y speed cap (``extra["speed_cap"]``), then the low-pass filter
+    it: its action frame (``extra["action_frame"]``, :func:`waypoint_frame_to_world`), the
+    x-y speed cap (``extra["speed_cap"]``), then the low-pass filter
     (``extra["action_filter"]``, on the entries ``extra["action_filter_axes"]`` names, all
-    when absent). Both are part of the policy: training applied them in the same order (the
-    cap first, so the filtered command stays within it)."""
+    when absent). All are part of the policy: training applied them in the same order (the
+    cap before the filter, so the filtered command stays within it)."""
 
     action_filter: float = 0.0
     speed_cap: float | None = None
     filter_axes: tuple[int, ...] | None = None
+    action_frame: str = "world"
 
     @classmethod
     def of(cls, actor: DeterministicActor) -> PolicyCommand:
         return cls(policy_action_filter(actor),
                    _manifest_number(actor, "speed_cap", None, lambda c: 0.0 < c <= 1.0,
                                     "(0, 1]"),
-                   _filter_axes(actor))
+                   _filter_axes(actor), policy_action_frame(actor))
 
-    def __call__(self, action: np.ndarray, previous: np.ndarray) -> np.ndarray:
-        """The command sent: ``action`` (clipped to [-1, 1]) capped, then filtered against
-        ``previous``, the command the env applied last."""
+    def __call__(self, action: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        """The command sent for the raw painting ``observation`` acted on: ``action``
+        (clipped to [-1, 1]) turned into world x-y (``waypoint`` frame), capped, then
+        filtered against the command the env applied last (the observation's
+        ``previous_action``)."""
         action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
-        return low_pass(cap_speed(action, self.speed_cap), previous, self.action_filter,
-                        self.filter_axes)
+        if self.action_frame == "waypoint":
+            action = waypoint_frame_to_world(action, observation)
+        return low_pass(cap_speed(action, self.speed_cap), previous_action(observation),
+                        self.action_filter, self.filter_axes)
 
 
 #: The longest action repeat a policy may hold (``train --action-repeat``; 0.4 s at 20 Hz).

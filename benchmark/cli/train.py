@@ -83,6 +83,12 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                    help="hold each policy decision for N control steps (frame skip), part "
                         "of the policy (the manifest records it, the controllers hold each "
                         "decision as long); 1: a decision every step (default)")
+    p.add_argument("--action-frame", choices=("world", "waypoint"), default="world",
+                   help="--protocol open: the frame the policy's x-y action is read in: "
+                        "world (the env's x and y, default) or waypoint (along and across "
+                        "the line from the brush to the next waypoint), part of the policy "
+                        "(the manifest records it, the controllers turn the action the same "
+                        "way)")
     p.add_argument("--strict-reach", action=argparse.BooleanOptionalAction, default=False,
                    help="--protocol open: in training the next waypoint moves on only when "
                         "the tip reaches it within the tolerance, never when it passes nearby")
@@ -170,6 +176,7 @@ def _options(args: argparse.Namespace) -> object:
             lateral_penalty=args.lateral_penalty,
             offset_penalty=args.offset_penalty,
             action_repeat=args.action_repeat,
+            action_frame=args.action_frame,
             temporal_smoothness=getattr(args, "temporal_smoothness", 0.0),
         )
     except AcordBenchError:

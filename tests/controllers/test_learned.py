@@ -17,7 +17,7 @@ from acord_bench.controllers.registry import controller_class
 from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import shipped_policy_path
 from acord_bench.rollout import run_episode
-from acord_bench.scenarios.env import PaintingEnv
+from acord_bench.scenarios.env import PaintingEnv, observation_layout
 from acord_bench.scenarios.styles import load_styles
 
 TRAINED = shipped_policy_path("acord").parent
@@ -308,3 +308,42 @@ def test_controllers_hold_each_decision_for_the_action_repeat_a_manifest_records
     for bad in (0, 9, 1.5, True):
         with pytest.raises(CheckpointError, match="action_repeat"):
             make(bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("which", ["acord", "library"])
+def test_controllers_turn_a_waypoint_frame_action_into_world_x_y(
+        tmp_path: Path, which: str) -> None:
+    # A policy trained with --action-frame waypoint (extra["action_frame"]) outputs x-y along
+    # and across the line to the next waypoint: the controller turns it into the env's x-y
+    # before the speed cap and the filter, keeping its length; an unknown frame is refused.
+    path, data, build = _served_copy(tmp_path, which)
+    for key in ("action_filter", "action_filter_axes", "speed_cap", "action_repeat",
+                "action_frame"):
+        data["extra"].pop(key, None)
+
+    def make(frame: str | None) -> AcordController | StyleLibraryController:
+        if frame is not None:
+            data["extra"]["action_frame"] = frame
+        path.write_text(json.dumps(data))
+        return build()
+
+    world, framed = make(None), make("waypoint")
+    env = PaintingEnv("heart", paint=False)
+    try:
+        obs, _ = env.reset(seed=0)
+        for controller in (world, framed):
+            controller.reset(TaskInfo.from_env(env), seed=0, choice=0)
+        obs, *_ = env.step(np.array([0.3, -0.2, 0.0, 0.0], dtype=np.float32))
+        k = np.array([0.3, 0.7]) if which == "acord" else None
+        raw, out = world.act(obs, k), framed.act(obs, k)
+        rel = obs[observation_layout(2)["waypoints"]][:2]
+        along = rel / np.linalg.norm(rel)
+        across = np.array([-along[1], along[0]])
+        expected = raw[0] * along + raw[1] * across
+        expected /= max(1.0, float(np.linalg.norm(expected)))
+        assert np.allclose(out[:2], expected, atol=1e-5)
+        assert np.allclose(out[2:], raw[2:], atol=1e-6)
+    finally:
+        env.close()
+    with pytest.raises(CheckpointError, match="action_frame"):
+        make("polar")

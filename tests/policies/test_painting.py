@@ -357,7 +357,8 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
             "b": ["--anchor-weight", "0", "--no-soft-clip", "--no-press-anchor"],
             "c": ["--protocol", "open", "--smoothness", "0.5", "--smooth-xy",
                   "--action-filter", "0.8", "--strict-reach", "--paint-progress",
-                  "--lateral-penalty", "3", "--action-repeat", "2"]}
+                  "--lateral-penalty", "3", "--action-repeat", "2",
+                  "--action-frame", "waypoint"]}
     for name, switches in runs.items():
         assert main(["train", "acord", "--steps", "150", "--seed", "2", "--no-progress",
                      "--out", str(tmp_path / name), *switches]) == 0
@@ -390,6 +391,8 @@ def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
     assert opts_c["lateral_penalty"] == 3.0 and opts_a["lateral_penalty"] == 0.0
     assert opts_c["action_repeat"] == c["extra"]["action_repeat"] == 2
     assert opts_a["action_repeat"] == 1 and "action_repeat" not in a["extra"]
+    assert opts_c["action_frame"] == c["extra"]["action_frame"] == "waypoint"
+    assert opts_a["action_frame"] == "world" and "action_frame" not in a["extra"]
     for data, switches in zip((a, b, c), runs.values()):
         assert all(word in data["training"]["command"] for word in switches)
 
@@ -722,6 +725,55 @@ def test_action_repeat_holds_a_decision_for_n_control_steps_and_sums_what_they_c
     for bad in (0, 9, True):
         with pytest.raises(ValueError, match="action_repeat"):
             TrainingOptions(protocol="open", action_repeat=bad)
+
+
+def test_waypoint_frame_reads_the_x_y_action_along_and_across_the_line_to_the_waypoint(
+) -> None:
+    # --action-frame waypoint: the env applies the policy's (along, across) turned into world
+    # x-y, so a constant (1, 0) heads at each next waypoint in turn and traces the shape, as
+    # the scripted tracer does; h of Eq. 2 reads the same turned command. Training's env and
+    # the evaluation env both turn it (part of the policy); paper and unknown frames refused.
+    from acord_bench.policies.painting_task import WaypointFrameAction
+
+    framed = TrainingOptions(protocol="open", speed_cap=0.5, action_frame="waypoint")
+    assert framed.cli_args()[-2:] == ["--action-frame", "waypoint"]
+    assert policy_extra(framed)["action_frame"] == "waypoint"
+    assert "action_frame" not in policy_extra(TrainingOptions(protocol="open"))
+    for make in (framed.env, framed.eval_env):
+        env = make()
+        try:
+            wrapper, found = env, False
+            while isinstance(wrapper, gym.Wrapper):
+                found = found or isinstance(wrapper, WaypointFrameAction)
+                wrapper = wrapper.env
+            assert found
+            obs, _ = env.reset(seed=3)
+            waypoints = observation_layout(2)["waypoints"]
+            for _ in range(120):
+                rel = np.asarray(obs, dtype=float)[waypoints][:2]
+                obs, _, terminated, truncated, _ = env.step(
+                    np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+                applied = np.asarray(env.unwrapped.previous_action[:2], dtype=float)
+                # Capped to 0.5 and pointing at the waypoint it saw.
+                assert np.hypot(*applied) == pytest.approx(0.5, abs=1e-5)
+                assert applied @ rel / np.linalg.norm(rel) == pytest.approx(0.5, abs=1e-5)
+                if terminated or truncated:
+                    break
+            base = env.unwrapped
+            assert base.waypoint_index > 20 and base.reached[:base.waypoint_index].all()
+        finally:
+            env.close()
+    # h: across the line earns nothing toward the waypoint; along it earns its speed.
+    h = framed.progress()
+    obs = np.zeros(observation_layout(2)["progress"].stop, dtype=np.float32)
+    obs[observation_layout(2)["waypoints"]] = [0.0, 0.02, 0.03, 0.02]
+    info = {"press": 0.001}
+    assert float(h(obs, np.array([0.8, 0.0, 0, 0]), obs, info)) == pytest.approx(0.5)
+    assert float(h(obs, np.array([0.0, 0.8, 0, 0]), obs, info)) == pytest.approx(-0.3)
+    for bad in ({"protocol": "paper", "action_frame": "waypoint"},
+                {"protocol": "open", "action_frame": "polar"}):
+        with pytest.raises(ValueError, match="action_frame"):
+            TrainingOptions(**bad)  # type: ignore[arg-type]
 
 
 def test_a_miss_penalty_under_strict_reach_prices_what_the_benchmark_would_miss() -> None:

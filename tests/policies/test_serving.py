@@ -17,6 +17,7 @@ from acord_bench.policies.serving import (
     load_policy,
     read_manifest,
     shipped_policy_path,
+    waypoint_frame_to_world,
 )
 from acord_bench.scenarios.styles import load_styles
 
@@ -143,3 +144,27 @@ def test_a_loaded_policy_is_reused_and_a_tampered_one_still_refused(tmp_path: Pa
     weights.write_bytes(bytes(data))
     with pytest.raises(CheckpointError, match="does not match its manifest"):
         load_policy(copy)
+
+
+def test_a_waypoint_frame_action_turns_into_world_x_y_and_keeps_its_direction() -> None:
+    # (along, across) the line from the brush to the next waypoint; across is 90 deg
+    # counter-clockwise. The turned x-y is shortened to full speed (never clipped per axis,
+    # which would bend it); the style entries pass clipped; on the waypoint the frame is the
+    # world's.
+    import numpy as np
+
+    from acord_bench.scenarios.env import observation_layout
+
+    obs = np.zeros(observation_layout(2)["progress"].stop, dtype=np.float32)
+    waypoints = observation_layout(2)["waypoints"]
+    obs[waypoints] = [0.03, 0.04, 0.0, 0.0]  # the next waypoint 5 cm away, at (0.6, 0.8)
+    out = waypoint_frame_to_world(np.array([0.5, 0.0, 2.0, -0.3]), obs)
+    assert np.allclose(out, [0.3, 0.4, 1.0, -0.3], atol=1e-6)
+    assert np.allclose(waypoint_frame_to_world(np.array([0.0, 0.5, 0, 0]), obs)[:2],
+                       [-0.4, 0.3], atol=1e-6)
+    diagonal = waypoint_frame_to_world(np.array([1.0, 1.0, 0, 0]), obs)[:2]
+    assert np.hypot(*diagonal) == pytest.approx(1.0)
+    assert np.allclose(diagonal, np.array([0.6 - 0.8, 0.8 + 0.6]) / np.sqrt(2), atol=1e-6)
+    obs[waypoints] = 0.0
+    assert np.allclose(waypoint_frame_to_world(np.array([0.2, -0.7, 0, 0]), obs)[:2],
+                       [0.2, -0.7], atol=1e-6)
