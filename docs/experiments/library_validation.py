@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ import numpy as np
 from acord_bench.policies.painting_task import TrainingOptions
 from acord_bench.policies.serving import load_policy
 from acord_bench.policies.style_library import (
+    HOLD_TOLERANCE,
     _library_env,
     _style_error,
     evaluate_library_policy,
@@ -56,8 +56,8 @@ def where_out(act: Any, style: Style, options: TrainingOptions, episodes: int,
                              fields=_style_error, check_actions=False)
             press = record.trace["press"]
             pitch = record.trace["pitch"]
-            out = (np.abs(press - style.press) > 0.0005) | \
-                (np.abs(pitch - style.pitch) > math.radians(2.0))
+            out = (np.abs(press - style.press) > HOLD_TOLERANCE[0]) | \
+                (np.abs(pitch - style.pitch) > HOLD_TOLERANCE[1])
             hold = hold_from_step(env, style, HOLD_AFTER)  # the held share's own window
             steps = np.flatnonzero(out[hold:]) + hold
             counts["start"] += int(np.sum(steps < START_STEPS))
