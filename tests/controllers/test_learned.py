@@ -274,7 +274,9 @@ def test_controllers_hold_each_decision_for_the_action_repeat_a_manifest_records
     # whatever the observation (and ACORD's sliders) did. A repeat that is no integer in
     # 1..8 is a checkpoint error.
     path, data, build = _served_copy(tmp_path, which)
-    for key in ("action_filter", "action_filter_axes", "speed_cap", "action_repeat"):
+    # Without a frame (which turns a held decision with each step's waypoint direction).
+    for key in ("action_filter", "action_filter_axes", "speed_cap", "action_repeat",
+                "action_frame"):
         data["extra"].pop(key, None)
 
     def make(repeat: int | None) -> AcordController | StyleLibraryController:
