@@ -36,7 +36,8 @@ SWITCHES = ("anchor_weight", "soft_clip", "smoothness", "smooth_xy", "press_anch
             "progress_threshold", "ent_coef", "workspace_guard", "path_end_truncates",
             "min_slope", "action_filter", "strict_reach", "paint_progress",
             "max_speed", "heading_cos", "miss_penalty", "speed_cap", "failure_scale",
-            "xy_only_smoothing")
+            "xy_only_smoothing", "reach_margin", "lateral_penalty", "offset_penalty",
+            "action_repeat", "temporal_smoothness", "action_frame")
 
 
 #: Issue 10's smooth-motion target under ``open``: the brush path within 10 % of the shape's
@@ -229,7 +230,11 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
     for path in runs:
         key = hashlib.sha256(policy_manifest(path).read_bytes()).hexdigest()
         if key in before.get("runs", {}):
-            run = {**before["runs"][key], "name": _run_name(path), "path": str(path)}
+            # The measurements are reused; what the manifest says of the training is read
+            # again, so a switch this code has learned to name shows on the old rows too.
+            manifest = json.loads(policy_manifest(path).read_text())
+            run = {**before["runs"][key], "training": to_jsonable(_training(manifest)),
+                   "name": _run_name(path), "path": str(path)}
             reused += 1
         else:
             run = {**evaluate_run(path, episodes, levels, others), "manifest_sha256": key}

@@ -88,7 +88,19 @@ def _switches(row: dict[str, Any]) -> str:
                if row.get("speed_cap") is not None else "")
             + (f", failure scale {_f(row['failure_scale'], 'g')}"
                if row.get("failure_scale", 1.0) != 1.0 else "")
-            + (", smoothing on x-y only" if row.get("xy_only_smoothing") else ""))
+            + (", smoothing on x-y only" if row.get("xy_only_smoothing") else "")
+            + (f", reach margin {_f(row['reach_margin'], 'g')} mm"
+               if row.get("reach_margin") else "")
+            + (f", lateral penalty {_f(row['lateral_penalty'], 'g')}"
+               if row.get("lateral_penalty") else "")
+            + (f", offset penalty {_f(row['offset_penalty'], 'g')}"
+               if row.get("offset_penalty") else "")
+            + (f", action repeat {row['action_repeat']}"
+               if (row.get("action_repeat") or 1) != 1 else "")
+            + (f", temporal smoothness {_f(row['temporal_smoothness'], 'g')}"
+               if row.get("temporal_smoothness") else "")
+            + (f", {row['action_frame']} frame"
+               if row.get("action_frame") not in (None, "world") else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,

@@ -23,6 +23,7 @@ from acord_bench.controllers.tracer import TracerController
 from acord_bench.evaluation.validity import PAPER_SHAPES
 from acord_bench.rollout import run_episode
 from acord_bench.scenarios.users import builtin_users
+from acord_bench.stats import paired_comparison
 
 WARMUP_STEPS = 20
 
@@ -44,8 +45,8 @@ def _path_cost(controller: str, shape: str, user: str, seed: int) -> tuple[float
 
 
 def main(seeds: int = 3) -> None:
-    print("| shape | pairs | RL - ACORD consistency | of which the paths | the rest (style) | "
-          "path cost RL | path cost ACORD |")
+    print("| shape | pairs | RL - ACORD consistency (BF10) | of which the paths | the rest "
+          "(style; BF10) | path cost RL | path cost ACORD |")
     print("|---|---|---|---|---|---|---|")
     for shape in PAPER_SHAPES:
         rows = []
@@ -54,9 +55,13 @@ def main(seeds: int = 3) -> None:
                 lib, lib_path = _path_cost("library", shape, user, seed)
                 acord, acord_path = _path_cost("acord", shape, user, seed)
                 rows.append((lib - acord, lib_path - acord_path, lib_path, acord_path))
-        m = np.mean(np.asarray(rows), axis=0)
-        print(f"| {shape} | {len(rows)} | {m[0]:+.4f} | {m[1]:+.4f} | {m[0] - m[1]:+.4f} | "
-              f"{m[2]:+.4f} | {m[3]:+.4f} |")
+        data = np.asarray(rows)
+        m = data.mean(axis=0)
+        whole = paired_comparison("library", "acord", "consistency", data[:, 0])
+        rest = paired_comparison("library", "acord", "consistency less the paths",
+                                 data[:, 0] - data[:, 1])
+        print(f"| {shape} | {len(rows)} | {m[0]:+.4f} ({whole.bf10:.3g}) | {m[1]:+.4f} | "
+              f"{m[0] - m[1]:+.4f} ({rest.bf10:.3g}) | {m[2]:+.4f} | {m[3]:+.4f} |")
 
 
 if __name__ == "__main__":

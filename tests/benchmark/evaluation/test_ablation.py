@@ -71,7 +71,9 @@ def test_ablation_report_reuses_runs_measured_from_the_same_manifest(
     from acord_bench.evaluation import ablation
 
     # An open run: the page also holds the scripted tracer's reference, reused with the runs.
-    first = _tiny_run(tmp_path / "first", TrainingOptions(protocol="open", smoothness=0.3),
+    first = _tiny_run(tmp_path / "first",
+                      TrainingOptions(protocol="open", smoothness=0.3, lateral_penalty=2.0,
+                                      action_frame="waypoint"),
                       tiny_sac, tiny_eval)
     out = tmp_path / "abl.md"
     params = {"episodes": 1, "levels": 2, "others": (0.5, 1.0)}
@@ -79,6 +81,12 @@ def test_ablation_report_reuses_runs_measured_from_the_same_manifest(
     figures = json.loads((tmp_path / "abl" / "figures.json").read_text())
     rows, tracer = figures["rows"], figures["tracer_open"]
     assert tracer is not None
+    assert "lateral penalty 2, waypoint frame" in out.read_text()
+    # A page measured before this code named a switch: the reused run's switches are read
+    # from its manifest again, so the row names it.
+    for run in figures["runs"]:
+        del run["training"]["switches"]["action_frame"]
+    (tmp_path / "abl" / "figures.json").write_text(json.dumps(figures))
 
     def measured_again(*args: object, **kwargs: object) -> None:
         raise AssertionError("re-measured a run figures.json already holds")
