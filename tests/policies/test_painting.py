@@ -1052,9 +1052,12 @@ def test_the_acord_gate_refuses_a_policy_that_does_not_finish_whole_shapes() -> 
     from acord_bench.policies.painting_task import acord_gate
 
     shipped = json.loads(shipped_policy_path("acord").with_suffix(".json").read_text())
-    assert "completion" not in shipped["evaluation"]["scores"]  # measured before: not held to it
-    assert acord_gate(shipped) == []
-    finishing = json.loads(json.dumps(shipped))
+    assert acord_gate(shipped) == []  # the shipped open ACORD finishes its shapes
+    # A manifest written before completion was measured is not held to it.
+    before = json.loads(json.dumps(shipped))
+    del before["evaluation"]["scores"]["completion"]
+    assert acord_gate(before) == []
+    finishing = json.loads(json.dumps(before))
     finishing["evaluation"]["scores"]["completion"] = 1.0
     assert acord_gate(finishing) == []
     # A perfect map with no failures, painting in place until the time limit.
