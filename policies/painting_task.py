@@ -386,7 +386,29 @@ class MissPenalty(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-class LateralPenalty(gym.Wrapper):
+class ObservationMemory(gym.Wrapper):
+    """A wrapper whose step needs the observation the action was chosen on: the last one
+    ``reset`` or ``step`` returned (:meth:`acted_on`; :meth:`remember` keeps the next)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._obs = np.asarray(obs)
+        return obs, info
+
+    def acted_on(self) -> np.ndarray:
+        if self._obs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        return self._obs
+
+    def remember(self, obs: Any) -> None:
+        self._obs = np.asarray(obs)
+
+
+class LateralPenalty(ObservationMemory):
     """Training under ``open`` only: each step costs ``weight`` times the speed across the
     line from the tip to the next waypoint of the x-y command the env applied (after the
     policy's speed cap and filter; a share of full speed, 80 mm/s), added to
@@ -409,19 +431,11 @@ class LateralPenalty(gym.Wrapper):
         if not weight > 0.0:
             raise ValueError(f"lateral penalty weight must be > 0, got {weight}")
         self.weight = float(weight)
-        self._obs: np.ndarray | None = None
-
-    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        self._obs = np.asarray(obs)
-        return obs, info
 
     def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
-        if self._obs is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        direction = _waypoint_direction(self._obs)
+        direction = _waypoint_direction(self.acted_on())
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self._obs = np.asarray(obs)
+        self.remember(obs)
         applied = np.asarray(self.env.unwrapped.previous_action, dtype=float)[:2]
         across = 0.0 if direction is None else \
             abs(float(applied[0] * direction[1] - applied[1] * direction[0]))
@@ -479,7 +493,7 @@ def line_offset(tip: np.ndarray, waypoints: np.ndarray, index: int) -> float:
     return float(np.linalg.norm(tip - (a + t * ab)))
 
 
-class WaypointFrameAction(gym.Wrapper):
+class WaypointFrameAction(ObservationMemory):
     """The policy's x-y action read in the ``waypoint`` frame, part of the policy: (along,
     across) the line from the brush to the next waypoint, turned into the env's x-y by
     :func:`~acord_bench.policies.serving.waypoint_frame_to_world` from the observation acted
@@ -495,21 +509,10 @@ class WaypointFrameAction(gym.Wrapper):
     a change of heading relative to the path, not the path's own turns. It is a rotation: any
     x-y motion stays reachable."""
 
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self._obs: np.ndarray | None = None
-
-    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        self._obs = np.asarray(obs)
-        return obs, info
-
     def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
-        if self._obs is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        world = waypoint_frame_to_world(np.asarray(action, dtype=np.float32), self._obs)
+        world = waypoint_frame_to_world(np.asarray(action, dtype=np.float32), self.acted_on())
         obs, reward, terminated, truncated, info = self.env.step(world)
-        self._obs = np.asarray(obs)
+        self.remember(obs)
         return obs, reward, terminated, truncated, info
 
 

@@ -575,16 +575,20 @@ def test_speed_cap_bounds_the_x_y_command_before_the_filter() -> None:
         TrainingOptions(protocol="paper", speed_cap=0.5)
 
 
+def _wraps(env: gym.Env, kind: type) -> bool:
+    """Whether a wrapper of ``kind`` is anywhere in ``env``'s stack."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, kind):
+            return True
+        env = env.env
+    return False
+
+
 def _eval_env_wraps(options: TrainingOptions, wrapper_type: type) -> bool:
     """Whether the options' evaluation env has a ``wrapper_type`` anywhere in its stack."""
     env = options.eval_env()
     try:
-        wrapper = env
-        while isinstance(wrapper, gym.Wrapper):
-            if isinstance(wrapper, wrapper_type):
-                return True
-            wrapper = wrapper.env
-        return False
+        return _wraps(env, wrapper_type)
     finally:
         env.close()
 
@@ -711,15 +715,7 @@ def test_action_repeat_holds_a_decision_for_n_control_steps_and_sums_what_they_c
         assert ending.unwrapped.steps == 2  # the hold stopped where the episode ended
     finally:
         ending.close()
-    env = repeated.eval_env()
-    try:
-        wrapper, found = env, False
-        while isinstance(wrapper, gym.Wrapper):
-            found = found or isinstance(wrapper, ActionRepeat)
-            wrapper = wrapper.env
-        assert found
-    finally:
-        env.close()
+    assert _eval_env_wraps(repeated, ActionRepeat)
     assert "action_repeat" not in policy_extra(guarded)
     assert policy_extra(repeated)["action_repeat"] == 3
     for bad in (0, 9, True):
@@ -742,11 +738,7 @@ def test_waypoint_frame_reads_the_x_y_action_along_and_across_the_line_to_the_wa
     for make in (framed.env, framed.eval_env):
         env = make()
         try:
-            wrapper, found = env, False
-            while isinstance(wrapper, gym.Wrapper):
-                found = found or isinstance(wrapper, WaypointFrameAction)
-                wrapper = wrapper.env
-            assert found
+            assert _wraps(env, WaypointFrameAction)
             obs, _ = env.reset(seed=3)
             waypoints = observation_layout(2)["waypoints"]
             for _ in range(120):
