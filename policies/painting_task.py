@@ -72,6 +72,7 @@ from acord_bench.policies.serving import (
     observation_scale,
     scale_observation,
     shipped_policy_path,
+    waypoint_direction,
     waypoint_frame_to_world,
 )
 from acord_bench.protocol import DEFAULT as DEFAULT_PROTOCOL
@@ -433,7 +434,7 @@ class LateralPenalty(ObservationMemory):
         self.weight = float(weight)
 
     def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
-        direction = _waypoint_direction(self.acted_on())
+        direction = waypoint_direction(self.acted_on())
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.remember(obs)
         applied = np.asarray(self.env.unwrapped.previous_action, dtype=float)[:2]
@@ -803,14 +804,6 @@ def painting_features(
 MIN_PROGRESS_SPEED = 0.3
 
 
-def _waypoint_direction(obs: np.ndarray) -> np.ndarray | None:
-    """Unit x-y vector from the brush to the next waypoint, from the observation; ``None`` on
-    the waypoint."""
-    rel = np.asarray(obs, dtype=float)[observation_layout(LOOKAHEAD)["waypoints"]][:2]
-    dist = float(np.linalg.norm(rel))
-    return None if dist < 1e-12 else rel / dist
-
-
 def painting_progress(
     obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any],
     threshold: float = MIN_PROGRESS_SPEED,
@@ -824,7 +817,7 @@ def painting_progress(
     discount of 0.99 nothing beyond about 100 steps rewards finishing. By default h > 0 needs
     at least 30 % of full speed (2.4 cm/s) toward the next waypoint.
     """
-    direction = _waypoint_direction(obs)
+    direction = waypoint_direction(obs)
     if direction is None:
         return 1.0  # on the waypoint: any direction is fine
     return float(np.asarray(action, dtype=float)[:2] @ direction) - threshold
@@ -864,7 +857,7 @@ def painting_xy_paint_progress(
     and full speed sideways is progress), the zigzag that makes the chatter."""
     if min_press is not None and float(info["press"]) <= min_press:
         return -1.0
-    direction = _waypoint_direction(obs)
+    direction = waypoint_direction(obs)
     xy = np.asarray(action, dtype=float)[:2]
     toward = None if direction is None else float(xy @ direction)
     h = 1.0 if toward is None else toward - threshold

@@ -64,6 +64,7 @@ __all__ = [
     "ACTION_FRAMES",
     "policy_action_filter",
     "policy_action_frame",
+    "waypoint_direction",
     "waypoint_frame_to_world",
     "policy_action_repeat",
     "MAX_ACTION_REPEAT",
@@ -328,6 +329,16 @@ def _filter_axes(actor: DeterministicActor) -> tuple[int, ...] | None:
 ACTION_FRAMES = ("world", "waypoint")
 
 
+def waypoint_direction(observation: np.ndarray) -> np.ndarray | None:
+    """Unit x-y vector from the brush to the next waypoint, read from a painting observation
+    (raw or scaled: only the direction of its first waypoint offset is used); ``None`` on the
+    waypoint itself."""
+    rel = np.asarray(observation, dtype=np.float64).reshape(-1)[
+        observation_layout(LOOKAHEAD)["waypoints"]][:2]
+    dist = float(np.hypot(rel[0], rel[1]))
+    return None if dist < 1e-12 else rel / dist
+
+
 def waypoint_frame_to_world(action: np.ndarray, observation: np.ndarray) -> np.ndarray:
     """A ``waypoint``-frame action as the env's: its x-y entries, (along, across) the line
     from the brush to the next waypoint (across: 90 deg counter-clockwise from along), turned
@@ -340,14 +351,9 @@ def waypoint_frame_to_world(action: np.ndarray, observation: np.ndarray) -> np.n
     every segment; along the line it is one constant (the speed, 0 across), the motion of the
     scripted tracer. The policy can still command any x-y motion: this is a rotation."""
     action = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
-    rel = np.asarray(observation, dtype=np.float64).reshape(-1)[
-        observation_layout(LOOKAHEAD)["waypoints"]][:2]
-    dist = float(np.hypot(rel[0], rel[1]))
-    if dist < 1e-12:
-        along, across = np.array([1.0, 0.0]), np.array([0.0, 1.0])
-    else:
-        along = rel / dist
-        across = np.array([-along[1], along[0]])
+    direction = waypoint_direction(observation)
+    along = np.array([1.0, 0.0]) if direction is None else direction
+    across = np.array([-along[1], along[0]])
     xy = float(action[0]) * along + float(action[1]) * across
     speed = float(np.hypot(xy[0], xy[1]))
     if speed > 1.0:
