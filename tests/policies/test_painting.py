@@ -326,6 +326,22 @@ def test_paper_smoke_training_records_its_switches(
     assert {"command", "seed", "steps", "wall_time_s"} <= set(data["training"])
 
 
+def test_train_parser_offers_the_frames_the_controllers_serve() -> None:
+    # The CLI spells the choices out (it imports no policy module at start-up); a frame added
+    # to serving.ACTION_FRAMES must be offered by both trainings.
+    import argparse
+
+    from acord_bench.cli.train import add_parser
+    from acord_bench.policies.serving import ACTION_FRAMES
+
+    parser = argparse.ArgumentParser()
+    add_parser(parser.add_subparsers())
+    for command in ("acord", "library"):
+        for frame in ACTION_FRAMES:
+            assert parser.parse_args(["train", command, "--action-frame", frame]).action_frame \
+                == frame
+
+
 def test_train_parser_takes_the_protocol_and_reward_switches() -> None:
     import argparse
 
