@@ -83,6 +83,8 @@ def make_painting_acord(
     if options.observation != "full":
         raise ValueError(f"observation {options.observation!r} is for the style library; the "
                          "ACORD controller feeds its policy the full observation")
+    if options.hold_penalty:
+        raise ValueError("hold_penalty is a style-library switch: ACORD holds no fixed style")
     discriminator = {**PAINTING_DISCRIMINATOR_KWARGS, "anchor_weight": options.anchor_weight,
                      "min_slope": options.min_slope, **(discriminator_kwargs or {})}
     return Acord(

@@ -955,6 +955,12 @@ class TrainingOptions:
         :class:`WaypointFrameAction`). Part of the policy: the manifest records it and the
         controllers turn the action the same way. The action-rate penalty then prices the
         change of the policy's own output, in its frame.
+    :param hold_penalty: The style library: each training step costs it times how far the
+        achieved press and pitch lie beyond half the hold band, in units of that half
+        (0.25 mm, 1 deg), summed over the two axes (0: off). Why: Eq. 2's
+        ``-log(e + 0.05)`` is nearly flat across the band's edge (0.5 mm off costs 0.18 a
+        step more than 0.25 mm), so nothing in it asks for the band on every step, which
+        issue 10 asks of the library.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -987,6 +993,7 @@ class TrainingOptions:
     temporal_smoothness: float = 0.0
     offset_penalty: float = 0.0
     action_frame: str = "world"
+    hold_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -1008,6 +1015,8 @@ class TrainingOptions:
             raise ValueError(f"miss_penalty must be >= 0, got {self.miss_penalty}")
         if self.lateral_penalty < 0:
             raise ValueError(f"lateral_penalty must be >= 0, got {self.lateral_penalty}")
+        if self.hold_penalty < 0:
+            raise ValueError(f"hold_penalty must be >= 0, got {self.hold_penalty}")
         if self.offset_penalty < 0:
             raise ValueError(f"offset_penalty must be >= 0, got {self.offset_penalty}")
         if self.speed_cap is not None and not self.threshold < self.speed_cap <= 1.0:
@@ -1164,6 +1173,8 @@ class TrainingOptions:
             args += ["--action-repeat", str(self.action_repeat)]
         if self.action_frame != "world":
             args += ["--action-frame", self.action_frame]
+        if self.hold_penalty:
+            args += ["--hold-penalty", f"{self.hold_penalty:g}"]
         return args
 
     @property

@@ -79,8 +79,10 @@ class StyleRewardWrapper(gym.Wrapper):
         progress: Any = painting_progress,
         smoothness: float = 0.0,
         smooth_axes: Sequence[int] = (2, 3),
+        hold_penalty: float = 0.0,
     ) -> None:
         super().__init__(env)
+        self.hold_penalty = float(hold_penalty)
         self.progress, self.smoothness = progress, float(smoothness)
         self.smooth_axes = tuple(smooth_axes)
         self._last_action: np.ndarray | None = None
@@ -115,6 +117,9 @@ class StyleRewardWrapper(gym.Wrapper):
             shaped = -self.scale * math.log(error + self.log_eps)
             # A training wrapper's penalty (the workspace guard's clipped command).
             shaped -= float(info.get("training_penalty", 0.0))
+            if self.hold_penalty > 0:
+                shaped -= self.hold_penalty * hold_excess(
+                    np.array([info["press"], info["pitch"]]) - self.style.as_array())
             if self.smoothness > 0:
                 act = np.asarray(action, dtype=float).reshape(-1)
                 previous = np.zeros_like(act) if self._last_action is None else self._last_action
@@ -131,7 +136,8 @@ def _library_env(style: Style, options: TrainingOptions | None = None,
     return StyleRewardWrapper(options.eval_env() if evaluation else options.env(), style,
                               progress=options.progress(), smoothness=options.smoothness,
                               smooth_axes=options.smooth_axes,
-                              failure_scale=options.failure_scale)
+                              failure_scale=options.failure_scale,
+                              hold_penalty=options.hold_penalty)
 
 
 def _style_error(info: Any) -> dict[str, Any]:
@@ -140,6 +146,14 @@ def _style_error(info: Any) -> dict[str, Any]:
 
 #: The band a library policy must hold its preset in: press (m), pitch (rad).
 HOLD_TOLERANCE = (0.0005, math.radians(2.0))
+
+
+def hold_excess(error: np.ndarray) -> float:
+    """How far a (press, pitch) error lies beyond half the hold band, in units of that half,
+    summed over the two axes: 0 within (0.25 mm, 1 deg); 1 at 0.5 mm off on one axis and exactly on
+    the other."""
+    share = np.abs(np.asarray(error, dtype=float)) / np.array(HOLD_TOLERANCE)
+    return float(np.sum(np.maximum(share - 0.5, 0.0)) * 2.0)
 
 
 def hold_from_step(env: gym.Env, style: Style, hold_after_steps: int = 20,

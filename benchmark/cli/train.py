@@ -61,6 +61,11 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                             "of the policy's action from one state to the next, on the axes "
                             "the action-rate penalty covers (--smooth-xy, --xy-only-smoothing); "
                             "0: off (default)")
+    if not acord:
+        p.add_argument("--hold-penalty", type=float, default=0.0, metavar="W",
+                       help="each training step costs W times how far press and pitch lie "
+                            "beyond half the hold band, in units of that half (0.25 mm, 1 deg), "
+                            "summed over the two axes; 0: off (default)")
     p.add_argument("--progress-threshold", type=float, default=None, metavar="X",
                    help="h's threshold: under paper the press (m) that counts as painting "
                         "(default 0.00025), under open the share of full speed toward the "
@@ -178,6 +183,7 @@ def _options(args: argparse.Namespace) -> object:
             action_repeat=args.action_repeat,
             action_frame=args.action_frame,
             temporal_smoothness=getattr(args, "temporal_smoothness", 0.0),
+            hold_penalty=getattr(args, "hold_penalty", 0.0),
         )
     except AcordBenchError:
         raise  # an unknown protocol or a malformed protocol file says so itself

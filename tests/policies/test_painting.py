@@ -35,8 +35,10 @@ from acord_bench.policies.serving import (
     shipped_policy_path,
 )
 from acord_bench.policies.style_library import (
+    HOLD_TOLERANCE,
     StyleRewardWrapper,
     _library_env,
+    hold_excess,
     hold_from_step,
     train_library_policy,
 )
@@ -107,6 +109,36 @@ def test_style_reward_follows_eq2_terms() -> None:
         assert reward == -PAINTING_REWARD_KWARGS["progress_penalty"]
     finally:
         env.close()
+
+
+def test_hold_penalty_prices_the_style_beyond_half_the_band() -> None:
+    press, pitch = HOLD_TOLERANCE
+    assert hold_excess(np.array([press / 2, -pitch / 2])) == 0.0  # within half the band
+    assert hold_excess(np.array([press, 0.0])) == pytest.approx(1.0)
+    assert hold_excess(np.array([-press, 2 * pitch])) == pytest.approx(4.0)
+    style = load_styles().get("heavy-tilted")
+    plain = StyleRewardWrapper(make_painting_env("heart"), style)
+    held = StyleRewardWrapper(make_painting_env("heart"), style, hold_penalty=3.0)
+    try:
+        obs, _ = plain.reset(seed=0)
+        held.reset(seed=0)
+        rel = obs[LAYOUT["waypoints"]][:2]
+        toward = np.concatenate([rel / np.linalg.norm(rel), [0.0, 0.0]])
+        _, r_plain, *_, info = plain.step(toward)
+        _, r_held, *_ = held.step(toward)
+        excess = hold_excess(np.array([info["press"], info["pitch"]]) - style.as_array())
+        assert excess > 0  # the episode starts far from the heaviest, tilted preset
+        assert r_plain - r_held == pytest.approx(3.0 * excess)
+    finally:
+        plain.close()
+        held.close()
+    assert "--hold-penalty 2" in " ".join(TrainingOptions(hold_penalty=2.0).cli_args())
+    with pytest.raises(ValueError, match="hold_penalty"):
+        TrainingOptions(hold_penalty=-1.0)
+    from acord_bench.policies.painting_acord import make_painting_acord
+
+    with pytest.raises(ValueError, match="style-library switch"):
+        make_painting_acord(options=TrainingOptions(hold_penalty=1.0))
 
 
 def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(
@@ -359,6 +391,10 @@ def test_train_parser_takes_the_protocol_and_reward_switches() -> None:
     assert (options.progress_threshold, options.smoothness) == (0.4, 0.5)
     args = parser.parse_args(["train", "library", "--protocol", "paper", "--smoothness", "1"])
     assert _options(args).smoothness == 1.0
+    args = parser.parse_args(["train", "library", "--hold-penalty", "2"])
+    assert _options(args).hold_penalty == 2.0
+    with pytest.raises(SystemExit):  # a library switch: ACORD holds no fixed style
+        parser.parse_args(["train", "acord", "--hold-penalty", "2"])
 
 
 def test_train_command_switches_land_in_the_manifest(tmp_path: Path) -> None:
