@@ -956,8 +956,9 @@ class TrainingOptions:
         controllers turn the action the same way. The action-rate penalty then prices the
         change of the policy's own output, in its frame.
     :param hold_penalty: The style library: each training step costs it times how far the
-        achieved press and pitch lie beyond half the hold band, in units of that half
-        (0.25 mm, 1 deg), summed over the two axes (0: off). Why: Eq. 2's
+        achieved press and pitch lie beyond half the hold band (0.25 mm, 1 deg), per axis as
+        a share of the band's other half and at most 1, summed over the two axes (0: off;
+        :func:`~acord_bench.policies.style_library.hold_excess`). Why: Eq. 2's
         ``-log(e + 0.05)`` is nearly flat across the band's edge (0.5 mm off costs 0.18 a
         step more than 0.25 mm), so nothing in it asks for the band on every step, which
         issue 10 asks of the library.

@@ -149,11 +149,14 @@ HOLD_TOLERANCE = (0.0005, math.radians(2.0))
 
 
 def hold_excess(error: np.ndarray) -> float:
-    """How far a (press, pitch) error lies beyond half the hold band, in units of that half,
-    summed over the two axes: 0 within (0.25 mm, 1 deg); 1 at 0.5 mm off on one axis and exactly on
-    the other."""
+    """How far a (press, pitch) error lies beyond half the hold band, per axis as a share of
+    the band's other half, each at most 1, summed: 0 within (0.25 mm, 1 deg), 1 per axis at
+    the band's edge and beyond. Bounded so that, at a weight below half the progress
+    penalty, progressing out of the band still pays more than not progressing: unbounded,
+    an episode starting far from the preset (8 mm off: 31 units) taught a fine-tune to stall
+    until the style had settled."""
     share = np.abs(np.asarray(error, dtype=float)) / np.array(HOLD_TOLERANCE)
-    return float(np.sum(np.maximum(share - 0.5, 0.0)) * 2.0)
+    return float(np.sum(np.clip(2.0 * share - 1.0, 0.0, 1.0)))
 
 
 def hold_from_step(env: gym.Env, style: Style, hold_after_steps: int = 20,

@@ -64,8 +64,9 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
     if not acord:
         p.add_argument("--hold-penalty", type=float, default=0.0, metavar="W",
                        help="each training step costs W times how far press and pitch lie "
-                            "beyond half the hold band, in units of that half (0.25 mm, 1 deg), "
-                            "summed over the two axes; 0: off (default)")
+                            "beyond half the hold band (0.25 mm, 1 deg), per axis as a share "
+                            "of the band's other half and at most 1, summed over the two "
+                            "axes; 0: off (default)")
     p.add_argument("--progress-threshold", type=float, default=None, metavar="X",
                    help="h's threshold: under paper the press (m) that counts as painting "
                         "(default 0.00025), under open the share of full speed toward the "

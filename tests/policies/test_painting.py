@@ -115,7 +115,8 @@ def test_hold_penalty_prices_the_style_beyond_half_the_band() -> None:
     press, pitch = HOLD_TOLERANCE
     assert hold_excess(np.array([press / 2, -pitch / 2])) == 0.0  # within half the band
     assert hold_excess(np.array([press, 0.0])) == pytest.approx(1.0)
-    assert hold_excess(np.array([-press, 2 * pitch])) == pytest.approx(4.0)
+    assert hold_excess(np.array([0.75 * press, 0.0])) == pytest.approx(0.5)
+    assert hold_excess(np.array([-3 * press, 9 * pitch])) == pytest.approx(2.0)  # bounded
     style = load_styles().get("heavy-tilted")
     plain = StyleRewardWrapper(make_painting_env("heart"), style)
     held = StyleRewardWrapper(make_painting_env("heart"), style, hold_penalty=3.0)
