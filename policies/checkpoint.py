@@ -427,7 +427,8 @@ def refuse_existing_checkpoint(out_dir: Path, resume: bool) -> None:
 def train_resumably(acord: Any, out_dir: Path, steps: int, *, resume: bool,
                     checkpoint_every: int, progress_bar: bool, tb_log_name: str,
                     command: str | None, training_options: Mapping[str, Any],
-                    fine_tune: bool = False) -> tuple[Any, list[dict[str, Any]]]:
+                    fine_tune: bool = False, option_defaults: Mapping[str, Any] | None = None
+                    ) -> tuple[Any, list[dict[str, Any]]]:
     """Train ``acord`` to ``steps`` env steps in all, resuming ``out_dir``'s checkpoint when
     asked; checkpoint every ``checkpoint_every`` steps and once more after a final
     evaluation. Return that evaluation (a ``BehaviorEvaluation``) and the run's phases
@@ -435,7 +436,8 @@ def train_resumably(acord: Any, out_dir: Path, steps: int, *, resume: bool,
     ``fine_tune`` lets a resume change ``training_options``)."""
     resumed = resume and load_training_checkpoint(acord, out_dir)
     start_phase(out_dir, int(acord.num_timesteps), command=command,
-                training_options=dict(training_options), fine_tune=fine_tune)
+                training_options=dict(training_options), fine_tune=fine_tune,
+                defaults=None if option_defaults is None else dict(option_defaults))
     remaining = steps - acord.num_timesteps
     if remaining > 0:
         acord.learn(

@@ -165,6 +165,7 @@ def train_painting_acord(
                                         checkpoint_every=checkpoint_every,
                                         progress_bar=progress_bar, tb_log_name="acord_painting",
                                         command=command, training_options=options.as_dict(),
+                                        option_defaults=TrainingOptions.defaults(),
                                         fine_tune=fine_tune)
         scores = {
             "shapes": "generated (training distribution, other seeds)",

@@ -1055,6 +1055,12 @@ class TrainingOptions:
             raise ValueError(f"smooth_xy needs a protocol whose controller moves x-y, not "
                              f"{self.protocol!r}")
 
+    @classmethod
+    def defaults(cls) -> dict[str, Any]:
+        """Every switch at its default (what a run recorded before a switch existed trained
+        with)."""
+        return asdict(cls())
+
     @property
     def controls_xy(self) -> bool:
         return load_protocol(self.protocol).xy == "controller"

@@ -328,7 +328,8 @@ def train_library_policy(
     try:
         resumed = resume and load_training_checkpoint(run, run_dir)
         start_phase(run_dir, int(run.model.num_timesteps), command=command,
-                    training_options=options.as_dict(), fine_tune=fine_tune)
+                    training_options=options.as_dict(), fine_tune=fine_tune,
+                    defaults=TrainingOptions.defaults())
         remaining = steps - int(run.model.num_timesteps)
         if remaining > 0:
             callbacks: list[BaseCallback] = [

@@ -73,14 +73,17 @@ def _changed(before: dict[str, Any], now: dict[str, Any]) -> list[str]:
 
 
 def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
-                training_options: dict[str, Any], fine_tune: bool = False
-                ) -> list[dict[str, Any]]:
+                training_options: dict[str, Any], fine_tune: bool = False,
+                defaults: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Record that ``command`` trains ``run_dir`` from ``steps_done`` on; return the phases.
 
     :param steps_done: Env steps the run holds now (0 for a fresh run, the checkpoint's
         steps for a resumed one).
     :param training_options: The switches that shape training (compared across resumes).
     :param fine_tune: Allow switches other than the last phase's (a new phase).
+    :param defaults: Each switch's default. A switch the last phase does not record was added
+        after that phase ran, so the phase trained with its default: only another value
+        counts as a change.
     :raises CheckpointError: other switches than the run was trained with, without
         ``fine_tune``; or ``fine_tune`` on a fresh run.
     """
@@ -93,6 +96,9 @@ def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
     current = to_jsonable(dict(training_options))
     last = phases[-1] if phases else None
     before = last.get("training_options") if last is not None else None
+    if before is not None and defaults:
+        before = {**{k: v for k, v in to_jsonable(dict(defaults)).items() if k not in before},
+                  **before}
     if last is not None and before == current:
         last["to_step"] = None  # the same recipe: one phase
     else:

@@ -32,6 +32,20 @@ def test_other_switches_are_refused_without_fine_tune(tmp_path: Path) -> None:
     assert len(json.loads((tmp_path / PHASES_FILE).read_text())) == 1
 
 
+def test_a_switch_added_after_a_run_resumes_at_its_default_only(tmp_path: Path) -> None:
+    # The run was recorded before "hold_penalty" existed: it trained with the default.
+    defaults = {"smoothness": 0.0, "lateral_penalty": 0.0, "hold_penalty": 0.0}
+    start_phase(tmp_path, 0, command="first", training_options=PLAIN)
+    finish_phase(tmp_path, 100)
+    [phase] = start_phase(tmp_path, 100, command="first --resume", defaults=defaults,
+                          training_options={**PLAIN, "hold_penalty": 0.0})
+    assert phase["command"] == "first"
+    finish_phase(tmp_path, 150)
+    with pytest.raises(CheckpointError, match=r"hold_penalty: 0\.0 -> 1\.0"):
+        start_phase(tmp_path, 150, command="second", defaults=defaults,
+                    training_options={**PLAIN, "hold_penalty": 1.0})
+
+
 def test_fine_tune_starts_a_phase_and_its_own_resume_continues_it(tmp_path: Path) -> None:
     start_phase(tmp_path, 0, command="first", training_options=PLAIN)
     start_phase(tmp_path, 100, command="second", training_options=PENALISED, fine_tune=True)
