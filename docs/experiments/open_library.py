@@ -127,5 +127,5 @@ def main(run_dir: Path | None, episodes: int) -> None:
 if __name__ == "__main__":
     if len(sys.argv) > 3:
         raise SystemExit(__doc__)
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else None,
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 and sys.argv[1] else None,
          int(sys.argv[2]) if len(sys.argv) > 2 else 3)
