@@ -437,7 +437,7 @@ def train_resumably(acord: Any, out_dir: Path, steps: int, *, resume: bool,
     resumed = resume and load_training_checkpoint(acord, out_dir)
     start_phase(out_dir, int(acord.num_timesteps), command=command,
                 training_options=dict(training_options), fine_tune=fine_tune,
-                defaults=None if option_defaults is None else dict(option_defaults))
+                defaults=option_defaults)
     remaining = steps - acord.num_timesteps
     if remaining > 0:
         acord.learn(

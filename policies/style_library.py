@@ -106,7 +106,8 @@ class StyleRewardWrapper(gym.Wrapper):
             raise gym.error.ResetNeeded("call reset() before step()")
         obs, reward, terminated, truncated, info = self.env.step(action)
         info = dict(info)
-        achieved = self.styles.normalise(np.array([info["press"], info["pitch"]]))
+        style = np.array([info["press"], info["pitch"]])
+        achieved = self.styles.normalise(style)
         error = float(np.mean(np.abs(achieved - self.target)))
         info["style_error"] = error
         if painting_failure(obs, float(reward), terminated, truncated, info):
@@ -118,8 +119,7 @@ class StyleRewardWrapper(gym.Wrapper):
             # A training wrapper's penalty (the workspace guard's clipped command).
             shaped -= float(info.get("training_penalty", 0.0))
             if self.hold_penalty > 0:
-                shaped -= self.hold_penalty * hold_excess(
-                    np.array([info["press"], info["pitch"]]) - self.style.as_array())
+                shaped -= self.hold_penalty * hold_excess(style - self.style.as_array())
             if self.smoothness > 0:
                 act = np.asarray(action, dtype=float).reshape(-1)
                 previous = np.zeros_like(act) if self._last_action is None else self._last_action

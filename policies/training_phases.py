@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,7 @@ def _changed(before: dict[str, Any], now: dict[str, Any]) -> list[str]:
 
 def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
                 training_options: dict[str, Any], fine_tune: bool = False,
-                defaults: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+                defaults: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
     """Record that ``command`` trains ``run_dir`` from ``steps_done`` on; return the phases.
 
     :param steps_done: Env steps the run holds now (0 for a fresh run, the checkpoint's
