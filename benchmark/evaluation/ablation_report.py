@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from acord_bench.evaluation.formatting import percent
+
 __all__ = ["addition_effects", "plot_maps", "render_markdown"]
 
 DEFAULT_TITLE = "ACORD ablations: what the anchor term, the soft clip and the smoothness term buy"
@@ -219,12 +221,12 @@ def _open_lines(fig: dict[str, Any]) -> list[str]:
              "input).", "",
              "| run | completion | path / shape | chatter (flips/s) | mean abs(da) | target |",
              "|---|---|---|---|---|---|",
-             f"| scripted tracer | {_f(tracer['completion'], '.0%')} ({tracer['episodes']}) | "
+             f"| scripted tracer | {percent(tracer['completion'])} % ({tracer['episodes']}) | "
              f"{_f(tracer['path_ratio'])} | {_f(tracer['chatter'], '.1f')} | "
              f"{_f(tracer['style_action_rate'], '.3f')} | (reference) |"]
     for r in rows:
         verdict = "met" if not r.get("open_gate") else "not met: " + "; ".join(r["open_gate"])
-        lines.append(f"| {r['name']} | {_f(r['completion'], '.0%')} ({r['episodes']}) | "
+        lines.append(f"| {r['name']} | {percent(r['completion'])} % ({r['episodes']}) | "
                      f"{_f(r['path_ratio'])} | {_f(r['chatter'], '.1f')} | "
                      f"{_f(r['style_action_rate'], '.3f')} | {verdict} |")
     return lines
@@ -269,11 +271,11 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['name']} | {_switches(r)} | {_f(r['completion'], '.0%')} "
-            f"({r['episodes']}) | {_f(r['held_k_completion'], '.0%')} | "
-            f"{_f(r['press_on_axis'], '.0%')} | {_f(r['press_rho'])} | "
+            f"| {r['name']} | {_switches(r)} | {percent(r['completion'])} % "
+            f"({r['episodes']}) | {percent(r['held_k_completion'])} % | "
+            f"{percent(r['press_on_axis'])} % | {_f(r['press_rho'])} | "
             f"{_f(r['press_worst_rho'])} | {_f(r['press_lowest'], '.1f', PRESS_MM)}.."
-            f"{_f(r['press_highest'], '.1f', PRESS_MM)} | {_f(r['pitch_on_axis'], '.0%')} | "
+            f"{_f(r['press_highest'], '.1f', PRESS_MM)} | {percent(r['pitch_on_axis'])} % | "
             f"{_f(r['pitch_rho'])} | {_f(r['pitch_worst_rho'])} | "
             f"{_f(r['pitch_lowest'], '.0f', PITCH_DEG)}..{_f(r['pitch_highest'], '.0f', PITCH_DEG)}"
             f" | {_f(r['t90_worst_s'])} / {_f(r['t90_median_s'])} | {r['t90_missing']} | "
@@ -314,10 +316,10 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
                 lines.append(
                     f"| {run['name']} | {shape} | {f['feature']} | "
                     + " / ".join(_f(v) for v in f["rho_all_others"])
-                    + f" | {_f(f['range_share_other_0.5'], '.0%')} | "
-                    f"{_f(f['in_axis_share_other_0.5'], '.0%')} | "
+                    + f" | {percent(f['range_share_other_0.5'])} % | "
+                    f"{percent(f['in_axis_share_other_0.5'])} % | "
                     f"{_f(f['lowest'], '.1f', scale)}..{_f(f['highest'], '.1f', scale)} {unit} | "
-                    f"{_f(data['held_k_completion'], '.0%')} |")
+                    f"{percent(data['held_k_completion'])} % |")
     lines += ["", "## Training commands", ""]
     lines += [f"- {run['name']}: `{run['training']['command']}`" for run in runs]
     # The reading is a person's, kept apart from the measured tables so a re-run keeps it.

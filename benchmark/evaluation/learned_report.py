@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from acord_bench.controllers.base import Controller
+from acord_bench.evaluation.formatting import percent
 from acord_bench.evaluation.learned import WARMUP_STEPS, drive
 
 __all__ = ["plot_maps", "plot_step", "render_markdown"]
@@ -130,8 +131,8 @@ def _related_lines(fig_dir: Path, shipped: str) -> list[str]:
                 f"| {r['name']} | {_f(r['anchor_weight'], 'g')} | "
                 f"{'on' if r['soft_clip'] else 'off'} | {_f(r.get('min_slope') or 0.0, 'g')} | "
                 f"{_f(r['smoothness'], 'g')} | "
-                f"{r['steps']} | {_f(r['completion'], '.0%')} | {_f(r['press_on_axis'], '.0%')}"
-                f" | {_f(r['press_worst_rho'])} | {_f(r['pitch_on_axis'], '.0%')} | "
+                f"{r['steps']} | {percent(r['completion'])} % | {percent(r['press_on_axis'])} %"
+                f" | {_f(r['press_worst_rho'])} | {percent(r['pitch_on_axis'])} % | "
                 f"{_f(r['pitch_worst_rho'])} | {_f(r['t90_worst_s'])} | "
                 f"{_f(r['press_flips_per_s'], '.1f')} | {_f(r['style_action_rate'], '.3f')} |")
     for page, what in (("acord-unseen.md", "ACORD on generated stars, zigzags and spirals "
@@ -176,7 +177,7 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
         "",
         "k redrawn uniformly in [0, 1]^2 after holds of 1-3 s (piecewise constant), heart and "
         f"house, {c['episodes']} episodes: **{c['completed']}/{c['episodes']} = "
-        f"{100 * c['completion']:.0f} %** completed without failure (target >= 95 %). "
+        f"{percent(c['completion'])} %** completed without failure (target >= 95 %). "
         f"Not completed, by cause: {c['not_completed_by_cause'] or 'none'}; "
         f"mean episode length {c['mean_steps']:.0f} steps.",
         "",
@@ -203,12 +204,12 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
             lines.append(
                 f"| {shape} | {f['feature']} | {_f(f['rho_other_0.5'])} | {rhos} | "
                 f"{factor * f['range_other_0.5']:.1f} {unit} | "
-                f"{100 * f['range_share_other_0.5']:.0f} % | "
-                f"{100 * f.get('in_axis_share_other_0.5', float('nan')):.0f} % | "
-                f"{100 * f.get('usable_axis_share_other_0.5', float('nan')):.0f} % | "
-                f"{100 * f['min_range_share']:.0f} % |"
+                f"{percent(f['range_share_other_0.5'])} % | "
+                f"{percent(f.get('in_axis_share_other_0.5'))} % | "
+                f"{percent(f.get('usable_axis_share_other_0.5'))} % | "
+                f"{percent(f['min_range_share'])} % |"
                 f" {factor * f['lowest']:.1f}..{factor * f['highest']:.1f} {unit} |")
-    held = [f"{shape} {100 * d['held_k_completion']:.0f} % of {d['held_k_episodes']}"
+    held = [f"{shape} {percent(d['held_k_completion'])} % of {d['held_k_episodes']}"
             for shape, d in fig["maps"]["shapes"].items() if "held_k_completion" in d]
     if held:
         lines += ["", "Completion without failure in these sweep episodes (k held constant "
@@ -254,7 +255,7 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
               + (" path / shape | chatter (flips/s) | speed (mm/s) |" if motion else ""),
               "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|" if motion else "")]
     for s in fig["library"]["styles"]:
-        held = _f(None if s.get("held_share") is None else 100 * s["held_share"], ".0f")
+        held = percent(s.get("held_share"))
         dev = (f"{_f(s.get('max_press_dev_mm'))} mm, {_f(s.get('max_pitch_dev_deg'), '.1f')} deg"
                if "max_press_dev_mm" in s else "n/a")
         lines.append(
@@ -262,13 +263,13 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
             f"{s['achieved_press_mm']:.1f} mm, {s['achieved_pitch_deg']:.1f} deg | "
             f"{s['press_error_mm']:.2f} mm | {s['pitch_error_deg']:.1f} deg | "
             f"{'yes' if s['within_tolerance'] else 'no'} | {held} % | {dev} | "
-            f"{100 * s['completion']:.0f} % | {s['episodes']} |"
+            f"{percent(s['completion'])} % | {s['episodes']} |"
             + (f" {_f(s['path_ratio'])} | {_f(s['chatter'], '.1f')} | "
                f"{_f(s['speed_mm_s'], '.0f')} |" if motion else ""))
     tracer = fig["library"].get("tracer")
     if motion and tracer:
         lines.append(f"| scripted tracer (reference) | medium-upright | | | | | | | "
-                     f"{100 * tracer['completion']:.0f} % | {tracer['episodes']} | "
+                     f"{percent(tracer['completion'])} % | {tracer['episodes']} | "
                      f"{_f(tracer['path_ratio'])} | {_f(tracer['chatter'], '.1f')} | "
                      f"{_f(tracer['speed_mm_s'], '.0f')} |")
     lines += ["", "## Through the episode runner (simulated users, paint model, scoring)", "",
