@@ -27,6 +27,7 @@ import numpy as np
 from chatter_at_corners import CORNER_DEG, NEAR_MM, near_corners, sharp_corners
 
 from acord_bench.controllers.library import StyleLibraryController
+from acord_bench.evaluation.formatting import percent
 from acord_bench.evaluation.learned import (
     HOLD_AFTER_STEPS,
     HOLD_PITCH_RAD,
@@ -102,11 +103,11 @@ def main(run_dir: Path | None, episodes: int) -> None:
     print("| policy | completion | held (0.5 mm, 2 deg) | press error (mm) | pitch error (deg) "
           "| path / shape | chatter (flips/s) | speed (mm/s) |")
     print("|---|---|---|---|---|---|---|---|")
-    print(f"| scripted tracer | {100 * t['completion']:.0f} % | | | | {t['path_ratio']:.2f} | "
+    print(f"| scripted tracer | {percent(t['completion'])} % | | | | {t['path_ratio']:.2f} | "
           f"{t['chatter']:.1f} | {t['speed_mm_s']:.0f} |")
     for row in out["styles"]:
-        print(f"| {row['style']} | {100 * row['completion']:.0f} % | "
-              f"{100 * row['held_share']:.0f} % | {row['press_error_mm']:.1f} | "
+        print(f"| {row['style']} | {percent(row['completion'])} % | "
+              f"{percent(row['held_share'])} % | {row['press_error_mm']:.1f} | "
               f"{row['pitch_error_deg']:.1f} | {row['path_ratio']:.2f} | {row['chatter']:.1f} | "
               f"{row['speed_mm_s']:.0f} |")
     print()
