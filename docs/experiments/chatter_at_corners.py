@@ -63,11 +63,18 @@ class FilteredTracer(Controller):
         return low_pass(action, obs[self._previous], self.beta, axes=(0, 1))
 
 
-def sharp_corners(waypoints: np.ndarray) -> np.ndarray:
+def turn_degrees(waypoints: np.ndarray) -> np.ndarray:
+    """How far the path turns at each waypoint (deg; 0 at both ends)."""
     d = np.diff(waypoints, axis=0)
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
-    turn = np.degrees(np.arccos(np.clip(np.sum(d[:-1] * d[1:], axis=1), -1.0, 1.0)))
-    return waypoints[1:-1][turn > CORNER_DEG]
+    turn = np.zeros(len(waypoints))
+    turn[1:-1] = np.degrees(np.arccos(np.clip(np.sum(d[:-1] * d[1:], axis=1), -1.0, 1.0)))
+    return turn
+
+
+def sharp_corners(waypoints: np.ndarray, min_deg: float = CORNER_DEG) -> np.ndarray:
+    """The waypoints where the path turns by more than ``min_deg``."""
+    return waypoints[turn_degrees(waypoints) > min_deg]
 
 
 def near_corners(xy: np.ndarray, corners: np.ndarray) -> np.ndarray:

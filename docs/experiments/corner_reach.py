@@ -15,6 +15,7 @@ ahead, while the tracer remembers a corner it was shown and goes all the way in
 from __future__ import annotations
 
 import numpy as np
+from chatter_at_corners import sharp_corners
 
 from acord_bench.controllers.acord import AcordController
 from acord_bench.controllers.tracer import TracerController
@@ -26,13 +27,6 @@ from acord_bench.scenarios.shapes import unseen_scenarios
 SHARP_DEG = 90.0
 K = np.array([0.5, 0.5], dtype=np.float32)
 SEED = 5000  # the unseen report's
-
-
-def sharp_points(waypoints: np.ndarray) -> np.ndarray:
-    seg = np.diff(waypoints, axis=0)
-    cos = np.einsum("ij,ij->i", seg[:-1], seg[1:]) / (
-        np.linalg.norm(seg[:-1], axis=1) * np.linalg.norm(seg[1:], axis=1) + 1e-12)
-    return waypoints[1:-1][cos < np.cos(np.radians(SHARP_DEG))]
 
 
 def closest_mm(xy: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -61,7 +55,7 @@ def main() -> None:
         t = _episode(tracer, shape, SEED, "open", None)
         env = PaintingEnv(shape, **load_protocol("open").env_kwargs())
         env.reset(seed=SEED)
-        points = sharp_points(np.asarray(env.waypoints, dtype=float))
+        points = sharp_corners(np.asarray(env.waypoints, dtype=float), SHARP_DEG)
         env.close()
         da, dt = closest_mm(a["xy"], points), closest_mm(t["xy"], points)
         print(f"| {shape.name} | {len(points)} | {np.median(da):.1f} / {da.max():.1f} | "

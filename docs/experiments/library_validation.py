@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from chatter_at_corners import turn_degrees
 
 from acord_bench.controllers.tracer import ScriptedTracer
 from acord_bench.policies.painting_task import ScaledObservation, TrainingOptions
@@ -61,15 +62,9 @@ def _fields(info: Any) -> dict[str, Any]:
 def near_hairpin(waypoints: np.ndarray) -> np.ndarray:
     """Per waypoint: whether a waypoint within ``HAIRPIN_REACH`` of it turns the path by more
     than ``HAIRPIN_DEG``."""
-    seg = np.diff(waypoints, axis=0)
-    cos = np.einsum("ij,ij->i", seg[:-1], seg[1:]) / (
-        np.linalg.norm(seg[:-1], axis=1) * np.linalg.norm(seg[1:], axis=1) + 1e-12)
-    sharp = np.zeros(len(waypoints), dtype=bool)
-    sharp[1:-1] = cos < np.cos(np.radians(HAIRPIN_DEG))
-    near = np.zeros_like(sharp)
-    for shift in range(-HAIRPIN_REACH, HAIRPIN_REACH + 1):
-        near |= np.roll(sharp, shift) if shift else sharp
-    return near
+    sharp = np.flatnonzero(turn_degrees(waypoints) > HAIRPIN_DEG)
+    index = np.arange(len(waypoints))
+    return np.any(np.abs(index[:, None] - sharp[None, :]) <= HAIRPIN_REACH, axis=1)
 
 
 def where_out(act: Any, style: Style, env: Any, episodes: int, seed: int,
