@@ -24,6 +24,7 @@ from acord_bench.policies.serving import (
     ACORD_POLICY_NAME,
     HeldDecision,
     PolicyCommand,
+    TracingRules,
     load_painting_policy,
     policy_action_repeat,
     policy_fingerprint,
@@ -67,6 +68,7 @@ class AcordController(Controller):
                           in self._actors.items()}
         self._decisions = {xy: HeldDecision(policy_action_repeat(actor))
                            for xy, (actor, _, _) in self._actors.items()}
+        self._rules = {xy: TracingRules.of(actor) for xy, (actor, _, _) in self._actors.items()}
         self.k = np.full(2, 0.5, np.float32)
 
     @staticmethod
@@ -92,6 +94,7 @@ class AcordController(Controller):
         self.controls_xy = bool(task.controls_xy)
         self.actor, self._base_dim, self._scale = self._actors[self.controls_xy]
         self._decisions[self.controls_xy].reset()
+        self._rules[self.controls_xy].reset()
         self.k = np.full(2, 0.5, np.float32)
 
     def set_k(self, user_input: UserInput) -> np.ndarray:
@@ -117,11 +120,13 @@ class AcordController(Controller):
         if base.shape != (self._base_dim,):
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
                              f"{self._base_dim}")
-        # The policy's own action repeat, speed cap and low-pass filter (each off for one
-        # trained without).
+        # The policy's own tracing rules, action repeat, speed cap and low-pass filter (each
+        # off for one trained without).
+        rules = self._rules[self.controls_xy]
+        base = rules.observe(base)
         action = _four_axes(np.clip(self._decisions[self.controls_xy](
             lambda: self.actor.act(np.concatenate([base * self._scale, k]))), -1.0, 1.0))
-        action = self._commands[self.controls_xy](action, base)
+        action = rules.command(self._commands[self.controls_xy](action, base))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action

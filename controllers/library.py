@@ -22,6 +22,7 @@ from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import (
     HeldDecision,
     PolicyCommand,
+    TracingRules,
     library_policy_name,
     load_painting_policy,
     policy_action_repeat,
@@ -62,6 +63,8 @@ class StyleLibraryController(Controller):
         self.policy_protocol: dict[bool, list[str]] = {}
         #: Per protocol, each policy's action repeat (its decisions held as in training).
         self._decisions: dict[bool, list[HeldDecision]] = {}
+        #: Per protocol, each policy's tracing rules (corner memory, settle first).
+        self._rules: dict[bool, list[TracingRules]] = {}
         for controls_xy, protocol in ((True, "open"), (False, "paper")):
             policies: list[DeterministicActor] = []
             scales: list[np.ndarray] = []
@@ -93,6 +96,7 @@ class StyleLibraryController(Controller):
             self._sets[controls_xy] = (policies, scales, inputs, commands)
             self._decisions[controls_xy] = [HeldDecision(policy_action_repeat(actor))
                                             for actor in policies]
+            self._rules[controls_xy] = [TracingRules.of(actor) for actor in policies]
             self.policy_protocol[controls_xy] = served
         self.controls_xy = True
         self.policies, self.scales, self.inputs, self.commands = self._sets[True]
@@ -126,6 +130,7 @@ class StyleLibraryController(Controller):
             )
         self.choice = int(choice)
         self._decisions[self.controls_xy][self.choice].reset()
+        self._rules[self.controls_xy][self.choice].reset()
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         if self.choice is None:
@@ -135,12 +140,14 @@ class StyleLibraryController(Controller):
         if base.shape != scale.shape:
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
                              f"{scale.shape[0]}")
+        rules = self._rules[self.controls_xy][self.choice]
+        base = rules.observe(base)
         scaled = base * scale
         policy = self.policies[self.choice]
         action = self._decisions[self.controls_xy][self.choice](
             lambda: policy.act(scaled if entries is None else scaled[entries]))
         action = _four_axes(np.clip(action, -1.0, 1.0))
-        action = self.commands[self.choice](action, base)
+        action = rules.command(self.commands[self.choice](action, base))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action

@@ -9,12 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
+from acord_bench.scenarios.corners import CORNER_DEG, CORNER_PRECISION, CornerMemory
 from acord_bench.scenarios.env import ActionScale, observation_layout
-
-
-def _cos(a: np.ndarray, b: np.ndarray) -> float:
-    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
-    return 1.0 if na < 1e-12 or nb < 1e-12 else float(a @ b) / (na * nb)
 
 
 class ScriptedTracer:
@@ -27,23 +23,20 @@ class ScriptedTracer:
 
     def __init__(self, press: float = 0.004, pitch: float = 0.0, *, speed: float = 0.04,
                  style_gain: float = 8.0, action_scale: ActionScale = ActionScale(),
-                 lookahead: int = 2, control_dt: float = 0.05, corner_deg: float = 25.0,
-                 corner_precision: float = 0.0005) -> None:
+                 lookahead: int = 2, control_dt: float = 0.05,
+                 corner_deg: float = CORNER_DEG,
+                 corner_precision: float = CORNER_PRECISION) -> None:
         self.press, self.pitch, self.speed = press, pitch, speed
         self.style_gain = style_gain
         self.scale = action_scale.as_array()
         self.layout = observation_layout(lookahead)
         self.control_dt = control_dt
-        self.corner_cos = float(np.cos(np.radians(corner_deg)))
-        self.corner_precision = corner_precision
+        self.corners = CornerMemory(corner_deg, corner_precision)
         self._settled = False
-        self._corner: np.ndarray | None = None
-        self._heading: np.ndarray | None = None
 
     def reset(self) -> None:
         self._settled = False
-        self._corner = None
-        self._heading = None
+        self.corners.reset()
 
     def xy_velocity(self, obs: np.ndarray) -> np.ndarray:
         """The tracing velocity (m/s) toward the next waypoint.
@@ -54,18 +47,9 @@ class ScriptedTracer:
         """
         tip = obs[self.layout["tip_position"]][:2].astype(float)
         wps = obs[self.layout["waypoints"]].astype(float).reshape(-1, 2)
-        target = tip + wps[0]
-        if self._heading is not None and self._corner is None:
-            new_dir = target - self._heading
-            old_dir = self._heading - tip
-            if not np.allclose(target, self._heading) and np.linalg.norm(old_dir) > \
-                    self.corner_precision and _cos(old_dir, new_dir) < self.corner_cos:
-                self._corner = self._heading  # the task moved on before we reached it
-        if self._corner is not None:
-            if np.linalg.norm(self._corner - tip) > self.corner_precision:
-                return self._toward(self._corner - tip, self.speed)
-            self._corner = None
-        self._heading = target
+        aim = self.corners.aim(tip, tip + wps[0])
+        if self.corners.holding:
+            return self._toward(aim - tip, self.speed)
         rel = wps[0]
         # Slow down only when the next waypoint is the last one (identical lookahead points).
         last = np.allclose(wps[0], wps[-1])

@@ -66,6 +66,7 @@ from acord_bench.policies.serving import (
     ACTION_FRAMES,
     LOOKAHEAD,
     MAX_ACTION_REPEAT,
+    TracingRules,
     cap_speed,
     library_policy_name,
     low_pass,
@@ -163,11 +164,36 @@ class ScaledObservation(gym.ObservationWrapper):
 TRAIN_MAX_STEPS = 600
 
 
+class TracingRulesWrapper(gym.Wrapper):
+    """:class:`~acord_bench.policies.serving.TracingRules` in training, on the raw painting
+    env (inside the observation scaling and every other wrapper): what the policy and every
+    reward term see is the observation the rules show, and what the env applies is the
+    command they let through, exactly as the controllers serve the policy."""
+
+    def __init__(self, env: gym.Env, rules: TracingRules) -> None:
+        super().__init__(env)
+        self.rules = rules
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self.rules.reset()
+        return self.rules.observe(obs), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(self.rules.command(action))
+        return self.rules.observe(obs), reward, terminated, truncated, info
+
+
 def make_painting_env(
-    scenario: Any = RANDOM_SCENARIO, paint: bool = False, **env_kwargs: Any
+    scenario: Any = RANDOM_SCENARIO, paint: bool = False, rules: TracingRules | None = None,
+    **env_kwargs: Any
 ) -> gym.Env:
-    """A scaled :class:`PaintingEnv`; by default a new generated shape every reset."""
-    return ScaledObservation(PaintingEnv(scenario, paint=paint, lookahead=LOOKAHEAD, **env_kwargs))
+    """A scaled :class:`PaintingEnv`; by default a new generated shape every reset;
+    ``rules``: :class:`TracingRulesWrapper` inside the scaling."""
+    env: gym.Env = PaintingEnv(scenario, paint=paint, lookahead=LOOKAHEAD, **env_kwargs)
+    if rules is not None and rules.active:
+        env = TracingRulesWrapper(env, rules)
+    return ScaledObservation(env)
 
 
 class RandomStart(gym.Wrapper):
@@ -628,7 +654,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       filter_axes: Sequence[int] | None = None,
                       reach_margin: float = 0.0, lateral_penalty: float = 0.0,
                       action_repeat: int = 1, offset_penalty: float = 0.0,
-                      action_frame: str = "world") -> gym.Env:
+                      action_frame: str = "world", corner_hold: bool = False,
+                      settle_first: bool = False) -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -651,14 +678,19 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     waypoint (:class:`WaypointFrameAction`, outside the cap, the filter and the penalties,
     which all see the world command); ``action_repeat``:
     :class:`ActionRepeat` (1: a decision every step), outermost, so each held decision is one
-    step of the policy and everything inside prices every control step."""
+    step of the policy and everything inside prices every control step; ``corner_hold`` and
+    ``settle_first`` (``open`` only): :class:`TracingRulesWrapper`, innermost."""
     spec = load_protocol(protocol)
     if reach_margin and spec.xy != "controller":
         raise ValueError(f"reach_margin needs a protocol whose controller moves x-y, not "
                          f"{protocol!r}")
     env_kwargs = {**spec.env_kwargs(), **({"pass_radius_factor": 1.0} if strict_reach else {}),
                   **({"reach_margin_mm": reach_margin} if reach_margin else {})}
-    env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS, **env_kwargs)
+    if (corner_hold or settle_first) and spec.xy != "controller":
+        raise ValueError(f"corner_hold and settle_first need a protocol whose controller "
+                         f"moves x-y, not {protocol!r}")
+    env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS,
+                            rules=TracingRules(corner_hold, settle_first), **env_kwargs)
     entries = observation_entries(observation)
     if entries is not None:
         env = SelectObservation(env, entries)
@@ -962,6 +994,13 @@ class TrainingOptions:
         ``-log(e + 0.05)`` is nearly flat across the band's edge (0.5 mm off costs 0.18 a
         step more than 0.25 mm), so nothing in it asks for the band on every step, which
         issue 10 asks of the library.
+    :param corner_hold: Under ``open``, the policy is shown a sharp corner the env moved past
+        before the tip reached it until the tip reaches it (the scripted tracer's corner
+        rule; :class:`~acord_bench.policies.serving.TracingRules`). Part of the policy: the
+        manifest records it and the controllers apply it.
+    :param settle_first: Under ``open``, the x-y command is held at zero until the brush
+        first touches the paper (the tracer's settle). Part of the policy, like
+        ``corner_hold``.
     :param workspace_guard: Train behind :class:`WorkspaceGuard` (a command past the
         workspace limits is clipped and penalised instead of ending the episode); off: the
         scene's failures end training episodes, as they end evaluated ones.
@@ -995,6 +1034,8 @@ class TrainingOptions:
     offset_penalty: float = 0.0
     action_frame: str = "world"
     hold_penalty: float = 0.0
+    corner_hold: bool = False
+    settle_first: bool = False
 
     def __post_init__(self) -> None:
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
@@ -1036,7 +1077,7 @@ class TrainingOptions:
                              f"controller moves x-y, not {self.protocol!r}")
         for name in ("strict_reach", "paint_progress", "max_speed", "heading_cos",
                      "miss_penalty", "speed_cap", "xy_only_smoothing", "reach_margin",
-                     "lateral_penalty", "offset_penalty"):
+                     "lateral_penalty", "offset_penalty", "corner_hold", "settle_first"):
             if getattr(self, name) not in (False, None) and not self.controls_xy:
                 raise ValueError(f"{name} needs a protocol whose controller moves x-y, not "
                                  f"{self.protocol!r}")
@@ -1099,19 +1140,22 @@ class TrainingOptions:
                                  lateral_penalty=self.lateral_penalty,
                                  offset_penalty=self.offset_penalty,
                                  action_repeat=self.action_repeat,
-                                 action_frame=self.action_frame)
+                                 action_frame=self.action_frame,
+                                 corner_hold=self.corner_hold,
+                                 settle_first=self.settle_first)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
         waypoint rule, so a policy's scores count every workspace failure it would have in
-        the benchmark; with the policy's action frame, speed cap, action filter and action
-        repeat, part of
-        the policy."""
+        the benchmark; with the policy's action frame, speed cap, action filter, action
+        repeat and tracing rules, part of the policy."""
         return make_training_env(self.protocol, observation=self.observation,
                                  action_filter=self.action_filter, speed_cap=self.speed_cap,
                                  filter_axes=self.filter_axes,
                                  action_repeat=self.action_repeat,
-                                 action_frame=self.action_frame)
+                                 action_frame=self.action_frame,
+                                 corner_hold=self.corner_hold,
+                                 settle_first=self.settle_first)
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
@@ -1182,6 +1226,10 @@ class TrainingOptions:
             args += ["--action-frame", self.action_frame]
         if self.hold_penalty:
             args += ["--hold-penalty", f"{self.hold_penalty:g}"]
+        if self.corner_hold:
+            args.append("--corner-hold")
+        if self.settle_first:
+            args.append("--settle-first")
         return args
 
     @property
@@ -1248,6 +1296,10 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
             extra["action_repeat"] = options.action_repeat  # serving.HeldDecision holds it
         if options.action_frame != "world":
             extra["action_frame"] = options.action_frame  # serving.PolicyCommand turns it
+        if options.corner_hold:
+            extra["corner_hold"] = True  # serving.TracingRules applies both
+        if options.settle_first:
+            extra["settle_first"] = True
         entries = observation_entries(options.observation)
         if entries is not None:
             # The controllers feed the policy these entries of the scaled observation.

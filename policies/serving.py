@@ -12,7 +12,7 @@ What the controllers need at run time, and nothing that pulls in a training libr
   and :func:`policy_observation_scale`, the scale a manifest records);
 * what stands between a painting policy's output and the env (:class:`PolicyCommand`: the
   speed cap and the low-pass filter its manifest records; :class:`HeldDecision`: its action
-  repeat);
+  repeat; :class:`TracingRules`: its corner memory and its settle before moving off);
 * the actor's forward pass (:class:`DeterministicActor`, loaded by :func:`load_policy`),
   from :mod:`acord_bench.policies.actor`, the one part that imports torch, and only when a
   policy is loaded (planning a sweep reads manifests alone).
@@ -35,6 +35,7 @@ import numpy as np
 from gymnasium import spaces
 
 from acord_bench.errors import CheckpointError
+from acord_bench.scenarios.corners import CornerMemory
 from acord_bench.scenarios.env import observation_layout
 
 if TYPE_CHECKING:
@@ -69,6 +70,7 @@ __all__ = [
     "policy_action_repeat",
     "MAX_ACTION_REPEAT",
     "HeldDecision",
+    "TracingRules",
     "observation_scale",
     "policy_observation_entries",
     "policy_observation_scale",
@@ -441,6 +443,77 @@ class HeldDecision:
             self._left = self.repeat
         self._left -= 1
         return self._held.copy()
+
+
+class TracingRules:
+    """Two rules of the scripted tracer, as part of an ``open`` painting policy (its
+    manifest's ``extra["corner_hold"]`` and ``extra["settle_first"]``; ``train
+    --corner-hold --settle-first``). Stateful: :meth:`reset` at every episode.
+
+    * ``corner_hold``: :meth:`observe` shows the policy a sharp corner the env moved past
+      before the tip reached it as its next waypoint (the env's next one after it) until
+      the tip reaches it or goes past it (:class:`~acord_bench.scenarios.corners.
+      CornerMemory`). Why: the env moves on 4 mm before a waypoint and a policy that sees only
+      the waypoints ahead then cuts every sharp point by 3-4 mm; that was the open ACORD's
+      whole consistency gap to the tracer on the unseen stars (``results/acord-open/
+      notes.md``, session 14).
+    * ``settle_first``: :meth:`command` holds the x-y command at zero until the brush tip
+      first touches the paper, as the tracer settles before moving off. Why: a policy that
+      moves while it lowers the brush leaves the first millimetres of the stroke unpainted.
+
+    Training applies the same object between the env and everything else
+    (``painting_task.TracingRulesWrapper``), so the policy learns with what it serves with.
+    """
+
+    def __init__(self, corner_hold: bool = False, settle_first: bool = False) -> None:
+        self.corner_hold, self.settle_first = bool(corner_hold), bool(settle_first)
+        self.corners = CornerMemory(release_on_pass=True)
+        self._layout = observation_layout(LOOKAHEAD)
+        self.reset()
+
+    @classmethod
+    def of(cls, actor: DeterministicActor) -> TracingRules:
+        extra = actor.manifest.get("extra", {})
+        flags = []
+        for key in ("corner_hold", "settle_first"):
+            value = extra.get(key, False)
+            if not isinstance(value, bool):
+                raise CheckpointError(f"policy manifest's {key} {value!r} is not true or false")
+            flags.append(value)
+        return cls(*flags)
+
+    @property
+    def active(self) -> bool:
+        return self.corner_hold or self.settle_first
+
+    def reset(self) -> None:
+        self.corners.reset()
+        self.touched = False
+
+    def observe(self, observation: np.ndarray) -> np.ndarray:
+        """The raw painting observation as the policy is shown it (a copy; unchanged
+        without ``corner_hold`` or while no corner is held)."""
+        obs = np.array(observation, dtype=np.float32).reshape(-1)
+        tip = obs[self._layout["tip_position"]].astype(float)
+        if tip[2] <= 0.0:
+            self.touched = True
+        if not self.corner_hold:
+            return obs
+        waypoints = self._layout["waypoints"]
+        ahead = obs[waypoints].astype(float).reshape(-1, 2)
+        aim = self.corners.aim(tip[:2], tip[:2] + ahead[0])
+        if self.corners.holding:
+            shown = np.concatenate([[aim - tip[:2]], ahead[:-1]]).reshape(-1)
+            obs[waypoints] = shown.astype(np.float32)
+        return obs
+
+    def command(self, action: np.ndarray) -> np.ndarray:
+        """The env's command (a copy): x-y held at zero before the first touch with
+        ``settle_first``."""
+        out = np.array(action, dtype=np.float32).reshape(-1)
+        if self.settle_first and not self.touched:
+            out[:2] = 0.0
+        return out
 
 
 def previous_action(observation: np.ndarray) -> np.ndarray:

@@ -124,6 +124,15 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                    help="--protocol open: in training each step costs W times the tip's "
                         "distance from the shape's line (a share of the reach tolerance); "
                         "0: off (default)")
+    p.add_argument("--corner-hold", action=argparse.BooleanOptionalAction, default=False,
+                   help="--protocol open: show the policy a sharp corner the env moved past "
+                        "before the tip reached it until the tip reaches it (the scripted "
+                        "tracer's corner rule), part of the policy (the manifest records it, "
+                        "the controllers apply it); default off")
+    p.add_argument("--settle-first", action=argparse.BooleanOptionalAction, default=False,
+                   help="--protocol open: hold the x-y command at zero until the brush first "
+                        "touches the paper (the tracer's settle), part of the policy like "
+                        "--corner-hold; default off")
     p.add_argument("--speed-cap", type=float, default=None, metavar="SHARE",
                    help="--protocol open: cap the policy's x-y speed at SHARE of full speed "
                         "(80 mm/s; the protocol's 40 mm/s is 0.5), part of the policy (the "
@@ -185,6 +194,8 @@ def _options(args: argparse.Namespace) -> object:
             action_frame=args.action_frame,
             temporal_smoothness=getattr(args, "temporal_smoothness", 0.0),
             hold_penalty=getattr(args, "hold_penalty", 0.0),
+            corner_hold=args.corner_hold,
+            settle_first=args.settle_first,
         )
     except AcordBenchError:
         raise  # an unknown protocol or a malformed protocol file says so itself

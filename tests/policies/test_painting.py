@@ -1135,3 +1135,59 @@ def test_library_held_share_never_judges_steps_the_rate_limits_rule_out() -> Non
         assert hold == max(20, least)  # from 40 deg an upright preset is 27 steps away
     assert any(hold > 20 for _, hold in windows.values())
     assert any(hold == 20 for _, hold in windows.values())
+
+
+def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers(
+        tmp_path: Path) -> None:
+    # --corner-hold --settle-first: training's env and its evaluation env put the rules
+    # innermost (the env applies no x-y before the brush touches the paper), the manifest
+    # records them and the controller serves them; under paper they are refused.
+    from acord_bench.cli import main
+    from acord_bench.controllers.acord import AcordController
+    from acord_bench.controllers.base import TaskInfo
+    from acord_bench.policies.painting_task import TracingRulesWrapper
+
+    options = TrainingOptions(protocol="open", corner_hold=True, settle_first=True)
+    assert options.cli_args()[-2:] == ["--corner-hold", "--settle-first"]
+    extra = policy_extra(options)
+    assert extra["corner_hold"] is True and extra["settle_first"] is True
+    assert "corner_hold" not in policy_extra(TrainingOptions(protocol="open"))
+    for make in (options.env, options.eval_env):
+        env = make()
+        try:
+            assert _wraps(env, TracingRulesWrapper)
+            obs, _ = env.reset(seed=4)
+            moved = False
+            for _ in range(40):
+                tip_z = float(obs[LAYOUT["tip_position"]][2])
+                down = -0.5 if tip_z > -0.2 else 0.0  # (scaled: 2 mm into the paper)
+                rel = np.asarray(obs[LAYOUT["waypoints"]][:2], dtype=float)
+                toward = 0.4 * rel / max(float(np.linalg.norm(rel)), 1e-9)
+                obs, _, terminated, truncated, info = env.step(
+                    np.array([*toward, down, 0.0], dtype=np.float32))
+                applied = np.asarray(env.unwrapped.previous_action[:2], dtype=float)
+                if tip_z > 0.0:
+                    assert np.allclose(applied, 0.0)
+                else:
+                    moved = moved or bool(np.abs(applied).max() > 0.0)
+                assert not (terminated or truncated), info.get("failure")
+            assert moved
+        finally:
+            env.close()
+    with pytest.raises(ValueError, match="corner_hold"):
+        TrainingOptions(protocol="paper", corner_hold=True)
+    assert main(["train", "acord", "--steps", "150", "--seed", "2", "--no-progress",
+                 "--protocol", "open", "--corner-hold", "--settle-first",
+                 "--out", str(tmp_path / "r")]) == 0
+    manifest = json.loads((tmp_path / "r" / "policy.json").read_text())
+    assert manifest["extra"]["corner_hold"] is True
+    assert "--corner-hold --settle-first" in manifest["training"]["command"]
+    controller = AcordController(policy=tmp_path / "r" / "policy.json")
+    env = PaintingEnv("heart")
+    try:
+        obs, _ = env.reset(seed=0)
+        controller.reset(TaskInfo.from_env(env), seed=0)
+        assert float(obs[LAYOUT["tip_position"]][2]) > 0.0
+        assert np.allclose(controller.act(obs, [0.5, 0.5])[:2], 0.0)
+    finally:
+        env.close()

@@ -168,3 +168,46 @@ def test_a_waypoint_frame_action_turns_into_world_x_y_and_keeps_its_direction() 
     obs[waypoints] = 0.0
     assert np.allclose(waypoint_frame_to_world(np.array([0.2, -0.7, 0, 0]), obs)[:2],
                        [0.2, -0.7], atol=1e-6)
+
+
+def test_tracing_rules_show_a_passed_sharp_corner_and_settle_before_moving_off() -> None:
+    # corner_hold: while a sharp corner the env moved past is unreached, the policy is shown
+    # it as the next waypoint and the env's next one after it; settle_first: no x-y command
+    # before the tip first touches the paper. Neither changes anything when off.
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from acord_bench.policies.serving import TracingRules
+    from acord_bench.scenarios.env import observation_layout
+
+    layout = observation_layout(2)
+
+    def obs(tip: tuple[float, float, float], ahead: list[float]) -> np.ndarray:
+        out = np.zeros(layout["progress"].stop, dtype=np.float32)
+        out[layout["tip_position"]] = tip
+        out[layout["waypoints"]] = ahead
+        return out
+
+    rules, plain = TracingRules(corner_hold=True, settle_first=True), TracingRules()
+    first = obs((-0.010, 0.0, 0.002), [0.010, 0.0, 0.0, 0.004])  # the corner at the origin
+    moved_on = obs((-0.004, 0.0, -0.001), [0.0, 0.004, 0.01, 0.004])  # a hairpin back
+    for r in (rules, plain):
+        r.reset()
+    assert np.array_equal(rules.observe(first), first)
+    command = np.array([0.5, -0.2, 0.3, 0.1], dtype=np.float32)
+    assert np.allclose(rules.command(command), [0.0, 0.0, 0.3, 0.1])  # still in the air
+    shown = rules.observe(moved_on)
+    assert np.allclose(shown[layout["waypoints"]], [0.004, 0.0, 0.0, 0.004])
+    assert np.allclose(rules.command(command), command)  # touching now
+    assert np.array_equal(plain.observe(first), first)
+    assert np.array_equal(plain.observe(moved_on), moved_on)
+    assert np.allclose(plain.command(command), command)
+    rules.reset()
+    assert np.allclose(rules.command(command)[:2], 0.0)
+    # The manifest says which; anything but true or false is refused.
+    actor = SimpleNamespace(manifest={"extra": {"corner_hold": True}})
+    loaded = TracingRules.of(actor)  # type: ignore[arg-type]
+    assert (loaded.corner_hold, loaded.settle_first) == (True, False)
+    with pytest.raises(CheckpointError, match="settle_first"):
+        TracingRules.of(SimpleNamespace(manifest={"extra": {"settle_first": "yes"}}))  # type: ignore[arg-type]
