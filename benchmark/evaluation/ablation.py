@@ -37,7 +37,8 @@ SWITCHES = ("anchor_weight", "soft_clip", "smoothness", "smooth_xy", "press_anch
             "min_slope", "action_filter", "strict_reach", "paint_progress",
             "max_speed", "heading_cos", "miss_penalty", "speed_cap", "failure_scale",
             "xy_only_smoothing", "reach_margin", "lateral_penalty", "offset_penalty",
-            "action_repeat", "temporal_smoothness", "action_frame")
+            "action_repeat", "temporal_smoothness", "action_frame", "corner_hold",
+            "settle_first")
 
 
 #: Issue 10's smooth-motion target under ``open``: the brush path within 10 % of the shape's

@@ -102,7 +102,9 @@ def _switches(row: dict[str, Any]) -> str:
             + (f", temporal smoothness {_f(row['temporal_smoothness'], 'g')}"
                if row.get("temporal_smoothness") else "")
             + (f", {row['action_frame']} frame"
-               if row.get("action_frame") not in (None, "world") else ""))
+               if row.get("action_frame") not in (None, "world") else "")
+            + (", corner hold" if row.get("corner_hold") else "")
+            + (", settle first" if row.get("settle_first") else ""))
 
 
 def _find(rows: list[dict[str, Any]], anchor: bool, clip: bool,
