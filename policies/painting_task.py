@@ -64,6 +64,7 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.policies.acord_reward import BehaviorFeature, ProgressFn
 from acord_bench.policies.serving import (
     ACTION_FRAMES,
+    CORNER_TURNS,
     LOOKAHEAD,
     MAX_ACTION_REPEAT,
     TracingRules,
@@ -655,7 +656,7 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
                       reach_margin: float = 0.0, lateral_penalty: float = 0.0,
                       action_repeat: int = 1, offset_penalty: float = 0.0,
                       action_frame: str = "world", corner_hold: bool = False,
-                      settle_first: bool = False) -> gym.Env:
+                      settle_first: bool = False, corner_turns: str = "tip") -> gym.Env:
     """The training env: generated shapes, no paint model, :data:`TRAIN_MAX_STEPS`, random
     starting style (:class:`RandomStart`); under ``protocol`` (``paper``: the env's reference
     follower moves x-y at the protocol's speed after its settle, and the policy's action is
@@ -678,8 +679,9 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
     waypoint (:class:`WaypointFrameAction`, outside the cap, the filter and the penalties,
     which all see the world command); ``action_repeat``:
     :class:`ActionRepeat` (1: a decision every step), outermost, so each held decision is one
-    step of the policy and everything inside prices every control step; ``corner_hold`` and
-    ``settle_first`` (``open`` only): :class:`TracingRulesWrapper`, innermost."""
+    step of the policy and everything inside prices every control step; ``corner_hold``,
+    ``settle_first`` (``open`` only) and ``corner_turns``: :class:`TracingRulesWrapper`,
+    innermost."""
     spec = load_protocol(protocol)
     if reach_margin and spec.xy != "controller":
         raise ValueError(f"reach_margin needs a protocol whose controller moves x-y, not "
@@ -690,7 +692,8 @@ def make_training_env(protocol: str = "open", workspace_guard: bool = False,
         raise ValueError(f"corner_hold and settle_first need a protocol whose controller "
                          f"moves x-y, not {protocol!r}")
     env = make_painting_env(RANDOM_SCENARIO, max_steps=TRAIN_MAX_STEPS,
-                            rules=TracingRules(corner_hold, settle_first), **env_kwargs)
+                            rules=TracingRules(corner_hold, settle_first, corner_turns),
+                            **env_kwargs)
     entries = observation_entries(observation)
     if entries is not None:
         env = SelectObservation(env, entries)
@@ -998,6 +1001,9 @@ class TrainingOptions:
         before the tip reached it until the tip reaches it (the scripted tracer's corner
         rule; :class:`~acord_bench.policies.serving.TracingRules`). Part of the policy: the
         manifest records it and the controllers apply it.
+    :param corner_turns: With ``corner_hold``, how a sharp corner is told
+        (:data:`~acord_bench.policies.serving.CORNER_TURNS`): ``tip`` (the tip's heading
+        against the way on, the tracer's rule) or ``path`` (the path's own turn there).
     :param settle_first: Under ``open``, the x-y command is held at zero until the brush
         first touches the paper (the tracer's settle). Part of the policy, like
         ``corner_hold``.
@@ -1036,8 +1042,15 @@ class TrainingOptions:
     hold_penalty: float = 0.0
     corner_hold: bool = False
     settle_first: bool = False
+    corner_turns: str = "tip"
 
     def __post_init__(self) -> None:
+        if self.corner_turns not in CORNER_TURNS:
+            raise ValueError(f"corner_turns must be one of {list(CORNER_TURNS)}, got "
+                             f"{self.corner_turns!r}")
+        if self.corner_turns != "tip" and not self.corner_hold:
+            raise ValueError("corner_turns says how corner_hold tells a corner: set "
+                             "corner_hold too")
         load_protocol(self.protocol)  # unknown names fail here, with the known ones
         observation_entries(self.observation)  # unknown names fail here
         if self.observation != "full" and self.controls_xy:
@@ -1142,7 +1155,8 @@ class TrainingOptions:
                                  action_repeat=self.action_repeat,
                                  action_frame=self.action_frame,
                                  corner_hold=self.corner_hold,
-                                 settle_first=self.settle_first)
+                                 settle_first=self.settle_first,
+                                 corner_turns=self.corner_turns)
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
@@ -1155,7 +1169,8 @@ class TrainingOptions:
                                  action_repeat=self.action_repeat,
                                  action_frame=self.action_frame,
                                  corner_hold=self.corner_hold,
-                                 settle_first=self.settle_first)
+                                 settle_first=self.settle_first,
+                                 corner_turns=self.corner_turns)
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
@@ -1230,6 +1245,8 @@ class TrainingOptions:
             args.append("--corner-hold")
         if self.settle_first:
             args.append("--settle-first")
+        if self.corner_turns != "tip":
+            args += ["--corner-turns", self.corner_turns]
         return args
 
     @property
@@ -1298,6 +1315,8 @@ def policy_extra(options: TrainingOptions | None = None) -> dict[str, Any]:
             extra["action_frame"] = options.action_frame  # serving.PolicyCommand turns it
         if options.corner_hold:
             extra["corner_hold"] = True  # serving.TracingRules applies both
+            if options.corner_turns != "tip":
+                extra["corner_turns"] = options.corner_turns
         if options.settle_first:
             extra["settle_first"] = True
         entries = observation_entries(options.observation)

@@ -71,6 +71,7 @@ __all__ = [
     "MAX_ACTION_REPEAT",
     "HeldDecision",
     "TracingRules",
+    "CORNER_TURNS",
     "observation_scale",
     "policy_observation_entries",
     "policy_observation_scale",
@@ -445,6 +446,12 @@ class HeldDecision:
         return self._held.copy()
 
 
+#: How :class:`TracingRules` tells a sharp corner (``train --corner-turns``): ``tip`` (the
+#: angle between the tip's heading and the way on, the tracer's rule) or ``path`` (the angle
+#: between the path's own segments; :class:`~acord_bench.scenarios.corners.CornerMemory`).
+CORNER_TURNS = ("tip", "path")
+
+
 class TracingRules:
     """Two rules of the scripted tracer, as part of an ``open`` painting policy (its
     manifest's ``extra["corner_hold"]`` and ``extra["settle_first"]``; ``train
@@ -465,9 +472,14 @@ class TracingRules:
     (``painting_task.TracingRulesWrapper``), so the policy learns with what it serves with.
     """
 
-    def __init__(self, corner_hold: bool = False, settle_first: bool = False) -> None:
+    def __init__(self, corner_hold: bool = False, settle_first: bool = False,
+                 corner_turns: str = "tip") -> None:
+        if corner_turns not in CORNER_TURNS:
+            raise ValueError(f"corner_turns must be one of {list(CORNER_TURNS)}, got "
+                             f"{corner_turns!r}")
         self.corner_hold, self.settle_first = bool(corner_hold), bool(settle_first)
-        self.corners = CornerMemory(release_on_pass=True)
+        self.corner_turns = corner_turns
+        self.corners = CornerMemory(release_on_pass=True, path_turns=corner_turns == "path")
         self._layout = observation_layout(LOOKAHEAD)
         self.reset()
 
@@ -480,7 +492,11 @@ class TracingRules:
             if not isinstance(value, bool):
                 raise CheckpointError(f"policy manifest's {key} {value!r} is not true or false")
             flags.append(value)
-        return cls(*flags)
+        turns = extra.get("corner_turns", "tip")
+        if turns not in CORNER_TURNS:
+            raise CheckpointError(f"policy manifest's corner_turns {turns!r} is not one of "
+                                  f"{list(CORNER_TURNS)}")
+        return cls(*flags, corner_turns=turns)
 
     @property
     def active(self) -> bool:

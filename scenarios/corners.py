@@ -35,14 +35,21 @@ class CornerMemory:
     (world, m) and returns the point to head for: that waypoint, or the corner it replaced
     while the tip has not reached it. A corner is remembered when the waypoint shown moves on
     while the tip is still more than ``precision`` from the old one and the path turns there
-    by more than ``corner_deg``. It is let go once the tip comes within ``precision``; with
-    ``release_on_pass`` also once the tip has gone past it (beyond the line through the
-    corner square to the way the tip was heading when it was remembered), so a controller
-    that overshoots by a hair does not turn back for it.
+    by more than ``corner_deg``: the angle between the way the tip was heading (to the old
+    waypoint) and the way on, or with ``path_turns`` between the path's own segments into and
+    out of the old waypoint (from the waypoint shown before it; the tip's heading for the
+    first). It is let go once the tip comes within ``precision``; with ``release_on_pass``
+    also once the tip has gone past it (beyond the line through the corner square to that
+    incoming direction), so a controller that overshoots by a hair does not turn back for it.
+
+    Why ``path_turns`` for the policies: a tip that runs a millimetre beside the line sees a
+    gentle bend as a sharp turn when the env moves on close to the waypoint, and would be
+    sent sideways to a point the path does not turn at. The tracer keeps the tip's heading
+    (it runs on the line, and its figures stay as they were).
     """
 
     def __init__(self, corner_deg: float = CORNER_DEG, precision: float = CORNER_PRECISION,
-                 release_on_pass: bool = False) -> None:
+                 release_on_pass: bool = False, path_turns: bool = False) -> None:
         if not 0.0 < corner_deg < 180.0:
             raise ValueError(f"corner_deg must be in (0, 180), got {corner_deg}")
         if not precision > 0.0:
@@ -50,9 +57,11 @@ class CornerMemory:
         self.corner_cos = math.cos(math.radians(corner_deg))
         self.precision = float(precision)
         self.release_on_pass = bool(release_on_pass)
+        self.path_turns = bool(path_turns)
         self.reset()
 
     def reset(self) -> None:
+        self._previous: np.ndarray | None = None
         self._heading: np.ndarray | None = None
         self._corner: np.ndarray | None = None
         self._came: np.ndarray | None = None
@@ -66,12 +75,15 @@ class CornerMemory:
         """The point to head for, given the tip's x-y and the next waypoint shown."""
         tip = np.asarray(tip, dtype=float)
         target = np.asarray(target, dtype=float)
-        if self._heading is not None and self._corner is None:
+        if self._heading is not None and self._corner is None \
+                and not np.allclose(target, self._heading):
             old_dir = self._heading - tip
-            if not np.allclose(target, self._heading) \
-                    and np.linalg.norm(old_dir) > self.precision \
-                    and _cos(old_dir, target - self._heading) < self.corner_cos:
-                self._corner, self._came = self._heading, old_dir
+            came = old_dir if not self.path_turns or self._previous is None \
+                else self._heading - self._previous
+            if np.linalg.norm(old_dir) > self.precision \
+                    and _cos(came, target - self._heading) < self.corner_cos:
+                self._corner, self._came = self._heading, came
+            self._previous = self._heading
         if self._corner is not None:
             passed = self.release_on_pass and self._came is not None \
                 and float((tip - self._corner) @ self._came) >= 0.0

@@ -129,6 +129,11 @@ def _painting_switches(p: argparse.ArgumentParser, acord: bool) -> None:
                         "before the tip reached it until the tip reaches it (the scripted "
                         "tracer's corner rule), part of the policy (the manifest records it, "
                         "the controllers apply it); default off")
+    p.add_argument("--corner-turns", choices=("tip", "path"), default="tip",
+                   help="with --corner-hold: tell a sharp corner by the tip's heading against "
+                        "the way on (tip, default: the tracer's rule) or by the path's own turn "
+                        "there (path: a tip beside the line does not see a gentle bend as a "
+                        "corner)")
     p.add_argument("--settle-first", action=argparse.BooleanOptionalAction, default=False,
                    help="--protocol open: hold the x-y command at zero until the brush first "
                         "touches the paper (the tracer's settle), part of the policy like "
@@ -196,6 +201,7 @@ def _options(args: argparse.Namespace) -> object:
             hold_penalty=getattr(args, "hold_penalty", 0.0),
             corner_hold=args.corner_hold,
             settle_first=args.settle_first,
+            corner_turns=args.corner_turns,
         )
     except AcordBenchError:
         raise  # an unknown protocol or a malformed protocol file says so itself

@@ -1149,6 +1149,8 @@ def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers
 
     options = TrainingOptions(protocol="open", corner_hold=True, settle_first=True)
     assert options.cli_args()[-2:] == ["--corner-hold", "--settle-first"]
+    assert TrainingOptions(protocol="open", corner_hold=True, corner_turns="path").cli_args()[
+        -3:] == ["--corner-hold", "--corner-turns", "path"]
     extra = policy_extra(options)
     assert extra["corner_hold"] is True and extra["settle_first"] is True
     assert "corner_hold" not in policy_extra(TrainingOptions(protocol="open"))
@@ -1176,12 +1178,15 @@ def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers
             env.close()
     with pytest.raises(ValueError, match="corner_hold"):
         TrainingOptions(protocol="paper", corner_hold=True)
+    with pytest.raises(ValueError, match="corner_hold"):
+        TrainingOptions(protocol="open", corner_turns="path")
     assert main(["train", "acord", "--steps", "150", "--seed", "2", "--no-progress",
-                 "--protocol", "open", "--corner-hold", "--settle-first",
-                 "--out", str(tmp_path / "r")]) == 0
+                 "--protocol", "open", "--corner-hold", "--settle-first", "--corner-turns",
+                 "path", "--out", str(tmp_path / "r")]) == 0
     manifest = json.loads((tmp_path / "r" / "policy.json").read_text())
     assert manifest["extra"]["corner_hold"] is True
-    assert "--corner-hold --settle-first" in manifest["training"]["command"]
+    assert manifest["extra"]["corner_turns"] == "path"
+    assert "--corner-hold --settle-first --corner-turns path" in manifest["training"]["command"]
     controller = AcordController(policy=tmp_path / "r" / "policy.json")
     env = PaintingEnv("heart")
     try:

@@ -209,5 +209,11 @@ def test_tracing_rules_show_a_passed_sharp_corner_and_settle_before_moving_off()
     actor = SimpleNamespace(manifest={"extra": {"corner_hold": True}})
     loaded = TracingRules.of(actor)  # type: ignore[arg-type]
     assert (loaded.corner_hold, loaded.settle_first) == (True, False)
+    assert loaded.corner_turns == "tip" and not loaded.corners.path_turns
+    path = TracingRules.of(SimpleNamespace(  # type: ignore[arg-type]
+        manifest={"extra": {"corner_hold": True, "corner_turns": "path"}}))
+    assert path.corner_turns == "path" and path.corners.path_turns
     with pytest.raises(CheckpointError, match="settle_first"):
         TracingRules.of(SimpleNamespace(manifest={"extra": {"settle_first": "yes"}}))  # type: ignore[arg-type]
+    with pytest.raises(CheckpointError, match="corner_turns"):
+        TracingRules.of(SimpleNamespace(manifest={"extra": {"corner_turns": "bend"}}))  # type: ignore[arg-type]

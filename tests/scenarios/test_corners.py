@@ -56,3 +56,22 @@ def test_release_on_pass_lets_a_corner_go_once_the_tip_is_past_it() -> None:
 def test_out_of_range_settings_are_refused(bad: dict[str, float]) -> None:
     with pytest.raises(ValueError, match=next(iter(bad))):
         CornerMemory(**bad)
+
+
+def test_path_turns_judge_the_paths_own_bend_not_the_tips_heading() -> None:
+    # The path runs along x and bends by 9 deg at the origin; the tip runs 0.6 mm beside it
+    # and the env moves on 0.8 mm short of the waypoint. From there the tip's heading to the
+    # waypoint is some 37 deg off the path, so the tip rule sees a corner and sends the tip
+    # sideways; the path rule sees the 9 deg bend and goes on. At a real corner both hold.
+    tip_rule, path_rule = CornerMemory(), CornerMemory(path_turns=True)
+    before, beside = np.array([-0.02, 0.0]), np.array([-0.0008, 0.0006])
+    for memory in (tip_rule, path_rule):
+        memory.aim(np.array([-0.03, 0.0006]), before)
+        memory.aim(np.array([-0.0201, 0.0003]), CORNER)  # the env moved on to CORNER
+        memory.aim(beside, CORNER)
+    assert np.allclose(tip_rule.aim(beside, AFTER_GENTLE), CORNER)
+    assert np.allclose(path_rule.aim(beside, AFTER_GENTLE), AFTER_GENTLE)
+    sharp = CornerMemory(path_turns=True)
+    sharp.aim(np.array([-0.03, 0.0]), before)
+    sharp.aim(np.array([-0.0201, 0.0]), CORNER)
+    assert np.allclose(sharp.aim(np.array([-0.004, 0.0]), AFTER_SHARP), CORNER)
