@@ -199,8 +199,10 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
     path, data, make = _served_copy(tmp_path, which)
 
     # Served as recorded: start from a manifest that records neither (the shipped open
-    # acord was trained behind both).
-    for key in ("action_filter", "action_filter_axes", "speed_cap"):
+    # acord was trained behind both), nor the tracing rules (settle_first would hold this
+    # first step's x-y at zero: the brush starts above the paper).
+    for key in ("action_filter", "action_filter_axes", "speed_cap", "corner_hold",
+                "settle_first", "corner_turns"):
         data["extra"].pop(key, None)
     path.write_text(json.dumps(data))
     plain = make()
