@@ -1141,36 +1141,31 @@ class TrainingOptions:
         return painting_features(PRESS_ANCHOR_LOW if self.press_anchor else None,
                                  soft_clipped=self.soft_clip)
 
+    def _policy_parts(self) -> dict[str, Any]:
+        """The ``make_training_env`` switches that are part of the policy (the controllers
+        apply the same ones when it serves), so training and evaluation share them."""
+        return {"observation": self.observation, "action_filter": self.action_filter,
+                "speed_cap": self.speed_cap, "filter_axes": self.filter_axes,
+                "action_repeat": self.action_repeat, "action_frame": self.action_frame,
+                "corner_hold": self.corner_hold, "settle_first": self.settle_first,
+                "corner_turns": self.corner_turns}
+
     def env(self) -> gym.Env:
         return make_training_env(self.protocol, workspace_guard=self.workspace_guard,
                                  path_end_truncates=self.path_end_truncates,
-                                 observation=self.observation,
-                                 action_filter=self.action_filter,
                                  strict_reach=self.strict_reach,
                                  miss_penalty=self.miss_penalty,
-                                 speed_cap=self.speed_cap, filter_axes=self.filter_axes,
                                  reach_margin=self.reach_margin,
                                  lateral_penalty=self.lateral_penalty,
                                  offset_penalty=self.offset_penalty,
-                                 action_repeat=self.action_repeat,
-                                 action_frame=self.action_frame,
-                                 corner_hold=self.corner_hold,
-                                 settle_first=self.settle_first,
-                                 corner_turns=self.corner_turns)
+                                 **self._policy_parts())
 
     def eval_env(self) -> gym.Env:
         """The training env as evaluations see it: never guarded and with the benchmark's
         waypoint rule, so a policy's scores count every workspace failure it would have in
-        the benchmark; with the policy's action frame, speed cap, action filter, action
-        repeat and tracing rules, part of the policy."""
-        return make_training_env(self.protocol, observation=self.observation,
-                                 action_filter=self.action_filter, speed_cap=self.speed_cap,
-                                 filter_axes=self.filter_axes,
-                                 action_repeat=self.action_repeat,
-                                 action_frame=self.action_frame,
-                                 corner_hold=self.corner_hold,
-                                 settle_first=self.settle_first,
-                                 corner_turns=self.corner_turns)
+        the benchmark; with the policy's own parts (:meth:`_policy_parts`: action frame,
+        speed cap, action filter, action repeat and tracing rules)."""
+        return make_training_env(self.protocol, **self._policy_parts())
 
     def as_dict(self) -> dict[str, Any]:
         return {**asdict(self), "progress_threshold_used": self.threshold,
