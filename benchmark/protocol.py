@@ -6,6 +6,10 @@ file with the same fields).
   (``xy = "reference"``); controllers command press and pitch only. The same scenario x user x
   seed then gives the same x-y path and the same number of steps for every controller.
 - ``open``: each controller commands all four axes (``xy = "controller"``).
+- ``paper-dynamic`` and ``open-dynamic``: the same on the dynamic arm (``arm = "dynamic"``,
+  :mod:`acord_bench.scenarios.arm_dynamics`): physics steps the Gen3 after the IK's plan and
+  the brush pushes back, so a press or a tilt can disturb the tracing. ``arm = "kinematic"``
+  (the default) puts the tip exactly where IK says.
 
 A protocol is recorded with every result and is part of the store's key; rows of different
 protocols are never averaged together.
@@ -13,16 +17,29 @@ protocols are never averaged together.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
+from pydantic import model_validator
+
 from acord_bench import tomlfile
 from acord_bench.errors import UnknownNameError
 
 DEFAULT = "paper"
+
+
+class DynamicsTable(tomlfile.FileModel):
+    """The dynamic arm's constants (:class:`~acord_bench.scenarios.arm_dynamics.ArmDynamics`)."""
+
+    physics_hz: tomlfile.between(240.0, 10000.0) = 240.0  # type: ignore[valid-type]
+    joint_bandwidth_hz: tomlfile.Positive = 8.0
+    damping_ratio: tomlfile.Positive = 1.0
+    tuft_stiffness: tomlfile.between(0.0, 1.0e5) = 150.0  # type: ignore[valid-type]
+    friction_coefficient: tomlfile.between(0.0, 10.0) = 0.6  # type: ignore[valid-type]
+    friction_reference_speed: tomlfile.Positive = 0.04
 
 
 class ProtocolTable(tomlfile.FileModel):
@@ -31,6 +48,23 @@ class ProtocolTable(tomlfile.FileModel):
     xy: Literal["reference", "controller"]
     reference_speed_mm_s: tomlfile.Positive = 40.0
     settle_s: tomlfile.between(0.0, 10.0) = 1.0  # type: ignore[valid-type]
+    arm: Literal["kinematic", "dynamic"] = "kinematic"
+    dynamics: DynamicsTable | None = None
+
+    @model_validator(mode="after")
+    def _dynamics_for_dynamic_arm(self) -> ProtocolTable:
+        if self.dynamics is None:
+            return self
+        if self.arm != "dynamic":
+            raise tomlfile.fail('is for arm = "dynamic" only: remove the table or set '
+                                'arm = "dynamic"', "dynamics")
+        from acord_bench.scenarios.arm_dynamics import ArmDynamics
+
+        try:
+            ArmDynamics.from_dict(self.dynamics.model_dump())
+        except ValueError as exc:
+            raise tomlfile.fail(str(exc), "dynamics") from exc
+        return self
 
 
 class ProtocolFile(tomlfile.FileModel):
@@ -45,17 +79,29 @@ class Protocol:
     xy: str
     reference_speed_mm_s: float = 40.0
     settle_s: float = 1.0
+    arm: str = "kinematic"
+    #: the dynamic arm's constants (all of them, resolved), empty for the kinematic arm
+    dynamics: dict[str, float] = field(default_factory=dict, hash=False)
 
     def env_kwargs(self) -> dict[str, Any]:
         """What the painting env needs to run under this protocol."""
+        out: dict[str, Any] = {}
         if self.xy == "reference":
-            return {"reference_speed": self.reference_speed_mm_s / 1000.0,
-                    "settle_s": self.settle_s}
-        return {}
+            out = {"reference_speed": self.reference_speed_mm_s / 1000.0,
+                   "settle_s": self.settle_s}
+        if self.arm != "kinematic":
+            out.update(arm=self.arm, arm_dynamics=dict(self.dynamics))
+        return out
 
     def as_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "description": self.description, "xy": self.xy,
-                "reference_speed_mm_s": self.reference_speed_mm_s, "settle_s": self.settle_s}
+        out: dict[str, Any] = {
+            "name": self.name, "description": self.description, "xy": self.xy,
+            "reference_speed_mm_s": self.reference_speed_mm_s, "settle_s": self.settle_s}
+        # The kinematic arm adds nothing, so every row stored before the dynamic arm existed
+        # keeps its key (a protocol's fields are part of the store's key).
+        if self.arm != "kinematic":
+            out.update(arm=self.arm, dynamics=dict(self.dynamics))
+        return out
 
 
 def _root() -> Any:
@@ -78,6 +124,12 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
     else:
         raise UnknownNameError("protocol", text, builtin_protocols())
     t = data.protocol
+    dynamics: dict[str, float] = {}
+    if t.arm == "dynamic":
+        from acord_bench.scenarios.arm_dynamics import ArmDynamics
+
+        given = t.dynamics.model_dump() if t.dynamics is not None else {}
+        dynamics = ArmDynamics.from_dict(given).as_dict()  # checked by the file's model
     return Protocol(t.name, t.description, t.xy, float(t.reference_speed_mm_s),
-                    float(t.settle_s))
+                    float(t.settle_s), t.arm, dynamics)
 

@@ -25,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas
 from acord_bench.scenarios.raster import stroke_polyline
 from acord_bench.scenarios.shapes import (
@@ -86,6 +87,9 @@ class PaintingEnv(gym.Env):
     ``brush_kwargs`` go to :class:`BrushParams` (``drag=False`` turns bristle drag off),
     ``world_kwargs`` to :class:`PaintingWorld`; or ``world`` lends an open one (a sweep
     worker reuses one world for all its episodes; the env does not close it).
+    ``arm="dynamic"`` steps the arm's physics after the IK's plan, the brush pushing back on
+    the tip (``arm_dynamics``: the fields of :class:`ArmDynamics`); the default
+    ``"kinematic"`` arm puts the tip exactly where IK says.
     ``paint=False`` skips the paint model (for learning code that does not score
     paintings); ``canvas_resolution`` is the paint raster's metres per pixel (0.5 mm).
 
@@ -143,6 +147,8 @@ class PaintingEnv(gym.Env):
         pass_radius_factor: float = PASS_RADIUS_FACTOR,
         pass_rule: str = "capped-bisector",
         reach_margin_mm: float = 0.0,
+        arm: str = "kinematic",
+        arm_dynamics: dict[str, Any] | None = None,
     ) -> None:
         if world is not None and (world_kwargs or render_mode == "human"):
             raise ValueError("pass either world (an open PaintingWorld to borrow) or "
@@ -156,6 +162,11 @@ class PaintingEnv(gym.Env):
             raise ValueError(f"pass_radius_factor must be >= 1, got {pass_radius_factor}")
         if not reach_margin_mm >= 0.0:  # below each shape's tolerance: checked on reset
             raise ValueError(f"reach_margin_mm must be >= 0, got {reach_margin_mm}")
+        if arm not in ARM_MODES:
+            raise ValueError(f"arm must be one of {ARM_MODES}, got {arm!r}")
+        if arm_dynamics and arm != "dynamic":
+            raise ValueError("arm_dynamics is for arm='dynamic' only")
+        dynamics = ArmDynamics.from_dict(arm_dynamics) if arm == "dynamic" else None
         if pass_rule not in PASS_RULES:
             raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {pass_rule!r}")
         if not settle_s >= 0.0:
@@ -198,6 +209,8 @@ class PaintingEnv(gym.Env):
         # episode carries over.
         self._owns_world = world is None
         self.world = world if world is not None else PaintingWorld(**world_kwargs)
+        self.arm = arm
+        self.world.set_arm(arm, dynamics)
         self.brush = Brush(BrushParams(**(brush_kwargs or {})))
         self.canvas = Canvas(center_xy=self.world.paper_center, size_m=self.world.paper_size,
                              resolution=canvas_resolution)

@@ -14,12 +14,18 @@ Conventions every other module relies on:
   (cos θ/2, 0, sin θ/2, 0): a half turn about the unit vector (cos θ/2, 0, sin θ/2).
 * Control is a tip velocity (vx, vy, vz, vpitch) held for dt; see :meth:`PaintingWorld.apply`.
 
-The arm is moved kinematically: joint angles are set directly (``resetJointStatesMultiDof``)
-and the physics is never stepped. That makes a run a pure function of its commands (no solver
-tolerances, no contact impulses), costs a fraction of a dynamics step, and loses nothing: the
-brush touches the paper only through the soft tuft, and the tuft's interaction with the
-paper belongs to the paint model, not to rigid-body physics. Rigid collisions (arm or handle
-with the table, arm with itself) end the episode instead of being resolved.
+By default (``arm="kinematic"``) the arm is moved kinematically: joint angles are set
+directly (``resetJointStatesMultiDof``) and the physics is never stepped. That makes a run a
+pure function of its commands (no solver tolerances, no contact impulses), costs a fraction
+of a dynamics step, and loses nothing the kinematic protocols need: the brush touches the
+paper only through the soft tuft, and the tuft's interaction with the paper belongs to the
+paint model, not to rigid-body physics. Rigid collisions (arm or handle with the table, arm
+with itself) end the episode instead of being resolved.
+
+With ``arm="dynamic"`` the same IK on the same commands makes a joint plan, and PyBullet's
+physics steps the arm after it under torque-limited joint impedance control while the brush
+pushes back on the tip (:mod:`acord_bench.scenarios.arm_dynamics`): a press or a tilt then
+disturbs the tracing, as on the real arm. Rigid collisions still end the episode.
 
 Reachability: the Gen3's wrist centre (joint 6) sits flange_to_tip + 0.1675 m up the brush
 axis from the tip, and it can be between about 0.20 m (elbow folded to its ±2.66 limit) and
@@ -44,10 +50,12 @@ import numpy as np
 import pybullet as p
 
 from acord_bench.errors import AcordBenchError, SimulationError
+from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics, JointImpedanceDrive
 from acord_bench.scenarios.gen3 import (
     BRUSH_FERRULE_LINK,
     BRUSH_HANDLE_LINK,
     BRUSH_TIP_LINK,
+    BRUSH_TUFT_LINK,
     JOINT_LIMITS,
     TOOL_FLANGE_LINK,
     VELOCITY_LIMITS,
@@ -136,6 +144,8 @@ class PaintingWorld:
         paper_size: tuple[float, float] = DEFAULT_PAPER_SIZE,
         brush: BrushGeometry | None = None,
         home_joints: tuple[float, ...] = HOME_JOINTS,
+        arm: str = "kinematic",
+        dynamics: ArmDynamics | None = None,
     ) -> None:
         self.client = -1
         self._closed = True
@@ -153,8 +163,11 @@ class PaintingWorld:
         self._flange: tuple[Any, Any] | None = None
         self._tip_state: TipState | None = None
         self._step_dt, self._step_vmax = math.nan, np.zeros(7)
+        self.arm = "kinematic"
+        self._drive: JointImpedanceDrive | None = None
         try:
             self._build()
+            self.set_arm(arm, dynamics)
             self.reset(self.paper_center, 0.02, 0.0)
         except BaseException:
             self.close()
@@ -181,6 +194,30 @@ class PaintingWorld:
         self._revolute = np.asarray(revolute, dtype=int)
         self._rev_lower = np.asarray([JOINT_LIMITS[j][0] for j in revolute]) + JOINT_LIMIT_MARGIN
         self._rev_upper = np.asarray([JOINT_LIMITS[j][1] for j in revolute]) - JOINT_LIMIT_MARGIN
+
+    def set_arm(self, arm: str = "kinematic", dynamics: ArmDynamics | None = None) -> None:
+        """Drive the arm ``"kinematic"``-ally (joints set from IK) or ``"dynamic"``-ally
+        (physics after the IK's plan, with ``dynamics``, default :class:`ArmDynamics`).
+
+        An env sets this on the world it borrows; call :meth:`reset` after it. The kinematic
+        arm never steps the physics, so a world driven dynamically before gives the same
+        kinematic episodes as a new one.
+        """
+        if arm not in ARM_MODES:
+            raise AcordBenchError(f"arm must be one of {', '.join(ARM_MODES)}, got {arm!r}")
+        if arm == "kinematic":
+            self._drive = None
+        else:
+            self._drive = JointImpedanceDrive(
+                self.client, self.robot, self.tip_link, self._links[BRUSH_TUFT_LINK],
+                PAPER_TOP, dynamics if dynamics is not None else ArmDynamics())
+            self._drive.engage()
+        self.arm = arm
+
+    @property
+    def dynamics(self) -> ArmDynamics | None:
+        """The dynamic arm's constants, or None for the kinematic arm."""
+        return self._drive.dynamics if self._drive is not None else None
 
     # ------------------------------------------------------------- template
     def draw_template(
@@ -213,8 +250,9 @@ class PaintingWorld:
         )
 
     def joint_positions(self) -> np.ndarray:
-        """The seven joint angles (rad)."""
-        return self._q.copy()
+        """The seven joint angles (rad) the arm stands at (on the dynamic arm, the measured
+        ones, not the plan's)."""
+        return (self._q if self._drive is None else self._q_arm).copy()
 
     def _measure_tip(self) -> tuple[float, float, float, float, float]:
         """Achieved tip (x, y, world z, pitch) and the angle from commanded to actual axis.
@@ -312,6 +350,7 @@ class PaintingWorld:
                 f"{axis_error:.3f} rad off. The pose is probably out of the arm's reach."
             )
         self._target = goal
+        self._q_arm = self._q.copy()
         self._forget_motion()
 
     def _tip_pose(self) -> np.ndarray:
@@ -338,14 +377,29 @@ class PaintingWorld:
         The commanded pose integrates the command exactly (the arm's own error never feeds
         back into it); IK turns it into joint angles, each joint moves at most its velocity
         limit times dt (the whole step shrinks when one joint would exceed it), and the joints
-        are set directly. Returns the failure, one of :data:`FAILURE_REASONS`, or None.
+        are set directly, or, on the dynamic arm, become the plan the physical arm follows.
+        Returns the failure, one of :data:`FAILURE_REASONS`, or None.
         """
         v = np.asarray(tip_velocity, dtype=float)
         if v.shape != (4,) or not np.isfinite(v).all():
             raise AcordBenchError(f"tip_velocity must be 4 finite numbers, got {tip_velocity!r}")
         if not dt > 0:
             raise AcordBenchError(f"dt must be > 0, got {dt}")
+        if self._drive is not None:
+            return self._apply_dynamic(v, dt)
         self._target += v * dt
+        q = self._planned_step(dt)
+        self._set_joints(q)
+        self._q = q
+
+        x, y, z, pitch, axis_error = self._measure_tip()
+        self._record_motion(x, y, z, pitch, dt)
+        self._count_ik_miss(x, y, z, axis_error)
+        return self._failure(x, y, z - PAPER_TOP, pitch)
+
+    def _planned_step(self, dt: float) -> np.ndarray:
+        """The joints IK gives for the commanded target, the step from the plan's last
+        joints shrunk to the velocity limits. The body must stand at the plan's joints."""
         q_ik = np.asarray(self._solve_ik())
         # Scaling the whole step, rather than clipping joints one by one, keeps the joints
         # moving in the direction IK chose, so a too-fast command makes the tip lag along
@@ -354,11 +408,39 @@ class PaintingWorld:
         if dt != self._step_dt:
             self._step_dt, self._step_vmax = dt, self._vmax * dt
         ratio = float((np.abs(dq) / self._step_vmax).max())
-        q = self._q + (dq / ratio if ratio > 1.0 else dq)
-        self._set_joints(q)
-        self._q = q
+        return self._q + (dq / ratio if ratio > 1.0 else dq)
 
-        x, y, z, pitch, axis_error = self._measure_tip()
+    def _apply_dynamic(self, v: np.ndarray, dt: float) -> str | None:
+        """One control step of the dynamic arm: the kinematic arm's plan, then physics.
+
+        The plan is made exactly as the kinematic arm moves (IK seeded by the plan's own last
+        joints), on the body put at the plan for the purpose; then the body gets the
+        physical arm's joint angles and rates back and the drive steps it after the plan. An
+        IK miss is the plan's (the IK could not follow the command); how far the physical
+        tip lags its plan is the dynamics, not a failure.
+        """
+        drive = self._drive
+        assert drive is not None
+        q_arm, qd_arm = drive.state()
+        self._target += v * dt
+        self._set_joints(self._q)
+        plan = self._planned_step(dt)
+        self._set_joints(plan)
+        x, y, z, _, axis_error = self._measure_tip()
+        self._count_ik_miss(x, y, z, axis_error)
+        q_from, self._q = self._q, plan
+        self._flange = None
+        p.resetJointStatesMultiDof(self.robot, self._joint_ids, [[a] for a in q_arm],
+                                   targetVelocities=[[w] for w in qd_arm],
+                                   physicsClientId=self.client)
+        drive.follow(q_from, plan, dt)
+        self._q_arm = drive.state()[0]
+        x, y, z, pitch, _ = self._measure_tip()
+        self._record_motion(x, y, z, pitch, dt)
+        return self._failure(x, y, z - PAPER_TOP, pitch)
+
+    def _record_motion(self, x: float, y: float, z: float, pitch: float, dt: float) -> None:
+        """The tip now stands at (x, y, world z, pitch); its rates over the last ``dt``."""
         height = z - PAPER_TOP
         inv_dt = 1.0 / dt
         tip = self._tip
@@ -369,13 +451,14 @@ class PaintingWorld:
         self._tip = np.array([x, y, height])
         self._pitch = pitch
         self._tip_state = None
+
+    def _count_ik_miss(self, x: float, y: float, z: float, axis_error: float) -> None:
         t = self._target
         err2 = (x - t[0]) ** 2 + (y - t[1]) ** 2 + (z - t[2]) ** 2
         if err2 > IK_POSITION_TOLERANCE**2 or axis_error > IK_ANGLE_TOLERANCE:
             self._ik_misses += 1
         else:
             self._ik_misses = 0
-        return self._failure(x, y, height, pitch)
 
     def _failure(self, x: float, y: float, height: float, pitch: float) -> str | None:
         cx, cy = self.paper_center
@@ -390,7 +473,7 @@ class PaintingWorld:
         hit = self.collision()
         if hit is not None:
             return hit
-        rev = self._q[self._revolute]
+        rev = (self._q if self._drive is None else self._q_arm)[self._revolute]
         if (rev <= self._rev_lower).any() or (rev >= self._rev_upper).any():
             return "joint_limit"
         if self._ik_misses >= IK_FAILURE_STEPS:
@@ -416,6 +499,7 @@ class PaintingWorld:
         if joints.shape != (7,) or not np.isfinite(joints).all():
             raise AcordBenchError(f"joint positions must be 7 finite numbers, got {q!r}")
         self._q = joints.copy()
+        self._q_arm = joints.copy()
         self._set_joints(self._q)
         self._target = self._tip_pose()
         self._forget_motion()

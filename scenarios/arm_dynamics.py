@@ -1,0 +1,197 @@
+"""The dynamic arm: PyBullet's physics steps the Gen3, its joints under torque-limited
+impedance control, while the brush pushes back on the tip.
+
+The kinematic arm (:mod:`acord_bench.scenarios.world`, ``arm = "kinematic"``) puts the tip
+exactly where IK says. Here the same IK, on the same commands, makes a joint *plan*, and the
+physical arm follows it: every physics step (``physics_hz``, 240 Hz by default, under the
+unchanged 20 Hz control step) each joint gets
+
+    tau = g(q) + M(q) (omega^2 (q_plan - q) + 2 zeta omega (qdot_plan - qdot)),
+
+clipped at Kinova's published efforts (39 N m joints 1-4, 9 N m joints 5-7), with PyBullet's
+joint velocity limit set to the published ones. ``g`` is gravity (gravity is on; the arm
+carries the URDF's link masses, whose inertias are those of the link cylinders) and ``M``
+the joint-space mass matrix, both from PyBullet's inverse dynamics of the measured state once
+per control step. So each joint's error behaves as a critically damped second-order system of
+natural frequency ``joint_bandwidth_hz``: a finite-bandwidth position servo, the Gen3's own
+control mode (joint position targets tracked by torque-sensing actuators) as closely as
+PyBullet allows.
+
+Why not PyBullet's ``POSITION_CONTROL`` motor: it is a hard velocity constraint solved with
+the contacts, so a load below the torque limit moves nothing at all. It could never let a
+press or a tilt disturb the tracing, which is the whole point of this arm. Why the mass
+matrix: with diagonal gains, the wrist's small inertias coupled through ``M`` make an
+explicit PD at 240 Hz unstable; the mass-matrix form is the textbook computed-torque
+controller, stable at any joint, and its stiffness follows the inertia it moves (the light
+wrist yields more than the heavy shoulder, as a real arm's does).
+
+The brush pushes back (:func:`brush_force`), on the tuft at the tip, every physics step:
+
+* a **normal force** ``tuft_stiffness * press`` up the world z, the tuft's spring
+  (150 N/m: about 1.2 N at 8 mm of press, a soft round brush that splays fully under the
+  weight of a hand resting on it);
+* a **friction force** against the tip's horizontal velocity and proportional to it,
+  ``friction_coefficient * F_normal * v / friction_reference_speed``: a wet tuft on paper is
+  lubricated, so its drag is viscous (it grows with speed rather than jumping to a constant),
+  and it grows with how hard the bristles are pressed, as any friction does. The coefficient
+  0.6 makes it 0.6 of the normal force at the tracer's 40 mm/s, inside the 0.3-0.7 range of
+  fibre-on-paper friction; the page ``results/dynamics.md`` shows what it does.
+
+So a firmer press makes the tip lag along the path and swing round corners; a pitch change
+about the tip swings the whole wrist, which lags its plan and moves the tip for a moment. The
+paint model's own bristle drag (the patch bending off the tip) is unchanged: it acts on the
+paint, this on the arm.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from acord_bench.scenarios.gen3 import EFFORT_LIMITS, VELOCITY_LIMITS
+
+#: What ``arm`` may be, in a protocol file or for :class:`~acord_bench.scenarios.env.PaintingEnv`.
+ARM_MODES = ("kinematic", "dynamic")
+
+
+@dataclass(frozen=True)
+class ArmDynamics:
+    """The dynamic arm's constants (SI units); see the module notes for why each is what it is."""
+
+    physics_hz: float = 240.0
+    joint_bandwidth_hz: float = 8.0
+    damping_ratio: float = 1.0
+    tuft_stiffness: float = 150.0  # N/m
+    friction_coefficient: float = 0.6
+    friction_reference_speed: float = 0.04  # m/s
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.physics_hz) and self.physics_hz >= 240.0):
+            raise ValueError(f"ArmDynamics.physics_hz must be >= 240, got {self.physics_hz}")
+        for name in ("joint_bandwidth_hz", "damping_ratio", "friction_reference_speed"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"ArmDynamics.{name} must be positive, got {value}")
+        for name in ("tuft_stiffness", "friction_coefficient"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"ArmDynamics.{name} must be >= 0, got {value}")
+        # An explicit step of the servo must stay well inside its stability limit.
+        omega = 2.0 * math.pi * self.joint_bandwidth_hz
+        if omega / self.physics_hz > 0.5:
+            raise ValueError(
+                f"ArmDynamics.joint_bandwidth_hz = {self.joint_bandwidth_hz:g} is too fast for "
+                f"physics_hz = {self.physics_hz:g}: keep 2 pi bandwidth / physics_hz <= 0.5 "
+                "(raise physics_hz or lower the bandwidth)")
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any] | None) -> ArmDynamics:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values or {}) - known)
+        if unknown:
+            raise ValueError(f"unknown arm dynamics field(s) {unknown}; known: {sorted(known)}")
+        return cls(**{k: float(v) for k, v in (values or {}).items()})
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+    def substeps(self, dt: float) -> int:
+        """Physics steps per control step of ``dt`` s (at least ``physics_hz``)."""
+        return max(1, math.ceil(dt * self.physics_hz - 1e-9))
+
+
+def brush_force(dynamics: ArmDynamics, press: float, velocity_xy: tuple[float, float]
+                ) -> tuple[float, float, float]:
+    """The force (N, world frame) that the paper puts on the brush tip at ``press`` (m, > 0
+    when pressed in) moving at ``velocity_xy`` (m/s): the tuft's spring up, viscous friction
+    against the motion. Zero above the paper."""
+    if press <= 0.0:
+        return 0.0, 0.0, 0.0
+    normal = dynamics.tuft_stiffness * press
+    drag = dynamics.friction_coefficient * normal / dynamics.friction_reference_speed
+    return -drag * velocity_xy[0], -drag * velocity_xy[1], normal
+
+
+class JointImpedanceDrive:
+    """Steps client ``cid``'s arm ``body`` after a joint plan, under :class:`ArmDynamics`.
+
+    ``tip_link`` is the massless brush-tip frame (where the brush force acts, through the
+    tuft link it hangs from, ``force_link``); ``paper_top`` the paper's world z.
+    """
+
+    def __init__(self, cid: int, body: int, tip_link: int, force_link: int, paper_top: float,
+                 dynamics: ArmDynamics) -> None:
+        self.cid, self.body, self.tip_link, self.force_link = cid, body, tip_link, force_link
+        self.paper_top = paper_top
+        self.dynamics = dynamics
+        self._joints = list(range(7))
+        self._effort = np.asarray(EFFORT_LIMITS, dtype=float)
+        self._omega = 2.0 * math.pi * dynamics.joint_bandwidth_hz
+        self._zero = [0.0] * 7
+        #: the largest share of any joint's effort limit asked for in the last control step
+        self.peak_effort_share = 0.0
+        #: the brush's normal force at the end of the last control step (N)
+        self.normal_force = 0.0
+
+    def engage(self) -> None:
+        """Hand the joints to this drive: PyBullet's default velocity motors off (they would
+        hold every joint), the published velocity limits on, no artificial damping."""
+        cid, body = self.cid, self.body
+        p.setJointMotorControlArray(body, self._joints, p.VELOCITY_CONTROL,
+                                    forces=self._zero, physicsClientId=cid)
+        for j in self._joints:
+            p.changeDynamics(body, j, maxJointVelocity=VELOCITY_LIMITS[j], linearDamping=0.0,
+                             angularDamping=0.0, jointDamping=0.0, physicsClientId=cid)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The measured joint angles and rates."""
+        states = p.getJointStates(self.body, self._joints, physicsClientId=self.cid)
+        return (np.array([s[0] for s in states]), np.array([s[1] for s in states]))
+
+    def follow(self, q_from: np.ndarray, q_to: np.ndarray, dt: float) -> None:
+        """Track the plan from ``q_from`` to ``q_to`` (moving at a constant joint rate) for
+        one control step of ``dt`` s."""
+        cid, body, joints = self.cid, self.body, self._joints
+        dyn = self.dynamics
+        n = dyn.substeps(dt)
+        h = dt / n
+        p.setPhysicsEngineParameter(fixedTimeStep=h, physicsClientId=cid)
+        q, qd = self.state()
+        # Gravity and the mass matrix once per control step: over 50 ms the arm moves a few
+        # milliradians, and the servo's own feedback absorbs what that changes.
+        gravity = np.array(p.calculateInverseDynamics(body, list(q), self._zero, self._zero,
+                                                      physicsClientId=cid))
+        mass = np.array(p.calculateMassMatrix(body, list(q), physicsClientId=cid))
+        kp, kd = self._omega ** 2, 2.0 * dyn.damping_ratio * self._omega
+        step = q_to - q_from
+        qd_plan = step / dt
+        peak = 0.0
+        for i in range(n):
+            if i:
+                q, qd = self.state()
+            q_plan = q_from + step * ((i + 1) / n)
+            tau = gravity + mass @ (kp * (q_plan - q) + kd * (qd_plan - qd))
+            peak = max(peak, float(np.max(np.abs(tau) / self._effort)))
+            tau = np.minimum(np.maximum(tau, -self._effort), self._effort)
+            p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=tau.tolist(),
+                                        physicsClientId=cid)
+            self._push_back()
+            p.stepSimulation(physicsClientId=cid)
+        self.peak_effort_share = peak
+
+    def _push_back(self) -> None:
+        """The paper's force on the tip, for the next physics step (PyBullet clears external
+        forces after each)."""
+        state = p.getLinkState(self.body, self.tip_link, computeLinkVelocity=1,
+                               physicsClientId=self.cid)
+        position, velocity = state[4], state[6]
+        force = brush_force(self.dynamics, self.paper_top - position[2],
+                            (velocity[0], velocity[1]))
+        self.normal_force = force[2]
+        if force[2] > 0.0:
+            p.applyExternalForce(self.body, self.force_link, force, position, p.WORLD_FRAME,
+                                 physicsClientId=self.cid)
