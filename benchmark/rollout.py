@@ -307,7 +307,9 @@ def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]
 def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", seed: int = 0,
                 *, protocol: Any = "paper", env_kwargs: dict[str, Any] | None = None,
                 controller_kwargs: dict[str, Any] | None = None,
-                world: Any = None, timings: dict[str, float] | None = None) -> EpisodeRecord:
+                world: Any = None, timings: dict[str, float] | None = None,
+                fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
+                ) -> EpisodeRecord:
     """Run one scored leaderboard episode.
 
     ``controller``: a registered name, ``module:Class`` or a :class:`Controller` instance.
@@ -317,7 +319,9 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     controller seeds are streams of ``seed``. ``world``: an open
     :class:`~acord_bench.scenarios.world.PaintingWorld` to borrow rather than build one
     (a sweep worker's; the scores are the same either way). ``timings``: as for
-    :func:`rollout`, plus ``setup`` (controller, user and env) and ``scoring``.
+    :func:`rollout`, plus ``setup`` (controller, user and env) and ``scoring``. ``fields``:
+    what each step adds to the trace, as for :func:`rollout` (it must keep
+    :func:`painting_fields`' entries, which scoring reads).
     """
     from acord_bench.controllers.registry import make_controller
     from acord_bench.protocol import Protocol, load_protocol
@@ -341,7 +345,8 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     if timings is not None:
         _lap(timings, "setup", started)
     try:
-        record = rollout(env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed), timings=timings)
+        record = rollout(env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed), timings=timings,
+                         fields=fields)
         record.controller, record.user, record.seed = controller_name, user_name, seed
         scoring = time.perf_counter()
         record.scores = score(record, env, styles)

@@ -436,6 +436,9 @@ class PaintingEnv(gym.Env):
             "waypoint_index": self.waypoint_index,
             "n_waypoints": len(self.waypoints),
             "tip_xy": tip.position[:2].copy(),
+            # Where the commands have put the tip: the dynamic arm's tip lags and swings off
+            # it (on the kinematic arm they agree to the IK's residual).
+            "commanded_xy": self.world.commanded_tip()[:2],
             "tip_z": float(tip.position[2]),
             "press": -float(tip.position[2]),
             "pitch": float(tip.pitch),

@@ -1,6 +1,6 @@
 """The subcommands that measure and write a report under ``results/``: ``speed``,
 ``scene-report``, ``condition-report``, ``unseen-report``, ``learned-report``,
-``ablation-report``, ``validity-report`` and ``sweep-report``."""
+``ablation-report``, ``validity-report``, ``dynamics-report`` and ``sweep-report``."""
 
 from __future__ import annotations
 
@@ -93,8 +93,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=ablation_report)
 
     p = sub.add_parser("validity-report", help="the paper's findings beside the benchmark's, "
-                                               "under both protocols, on seven shapes")
+                                               "under each protocol, on seven shapes")
     p.add_argument("--out", type=Path, default=Path("results/validity.md"), metavar="FILE")
+    p.add_argument("--protocols", type=csv_list, default=["paper", "open", "paper-dynamic"],
+                   help="comma-separated protocols, each its own section (default: "
+                        "paper,open,paper-dynamic)")
     p.add_argument("--store", type=Path, default=Path("out/validity/results.sqlite"),
                    metavar="FILE", help="the sweep's resumable store")
     p.add_argument("--seeds", type=seeds, default=list(range(3)))
@@ -102,6 +105,20 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true",
                    help="hide the progress bar (for a log file: it rewrites one line)")
     p.set_defaults(func=validity_report)
+
+    p = sub.add_parser("dynamics-report", help="what the dynamic arm does to the tracing: "
+                                               "tracking error against press, pitch rate and "
+                                               "curvature, both arms paired, transfer",
+                       description="Write FILE (markdown), its plots and figures.json in "
+                                   "FILE's stem folder.")
+    p.add_argument("--out", type=Path, default=Path("results/dynamics.md"), metavar="FILE")
+    p.add_argument("--seeds", type=seeds, default=list(range(2)))
+    p.add_argument("--users", type=csv_list, default=None,
+                   help="comma-separated built-in users (default: all)")
+    p.add_argument("--no-transfer", action="store_true",
+                   help="skip the shipped policies' transfer test (the slowest part)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.set_defaults(func=dynamics_report)
 
     p = sub.add_parser("perf", help="each part's speed as a ratio to the limit it rides on "
                                      "(raw PyBullet, the env alone, plain SAC, 1 worker)")
@@ -191,8 +208,18 @@ def validity_report(args: argparse.Namespace) -> int:
 
     path = write_validity(args.out, store=args.store, seeds=args.seeds,
                           workers=workers(args.workers), command=command_line(args),
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, protocols=args.protocols)
     print(path.read_text())
+    return 0
+
+
+def dynamics_report(args: argparse.Namespace) -> int:
+    from acord_bench.evaluation.dynamics_report import write_dynamics
+
+    path = write_dynamics(args.out, seeds=args.seeds, users=args.users,
+                          transfer=not args.no_transfer, command=command_line(args),
+                          progress=not args.no_progress)
+    print(f"wrote {path} and its plots in {path.parent / path.stem}/")
     return 0
 
 

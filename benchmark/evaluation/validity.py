@@ -150,7 +150,8 @@ def shapes_table(rows: Sequence[EpisodeRow], shapes: Sequence[str]) -> list[str]
 
 def write_validity(out_md: Path, *, store: Path, seeds: Sequence[int] = range(3),
                    users: Sequence[str] | None = None, workers: int = 2,
-                   command: str = "acord-bench validity-report", progress: bool = True) -> Path:
+                   command: str = "acord-bench validity-report", progress: bool = True,
+                   protocols: Sequence[str] = ("paper", "open", "paper-dynamic")) -> Path:
     from acord_bench.provenance import code_versions, describe_machine
     from acord_bench.scenarios.users import builtin_users
     from acord_bench.sweep.engine import plan, run_sweep, select_rows
@@ -158,7 +159,10 @@ def write_validity(out_md: Path, *, store: Path, seeds: Sequence[int] = range(3)
 
     users = list(users or builtin_users())
     shapes = list(PAPER_SHAPES + NEW_SHAPES)
-    jobs = plan(list(CONTROLLERS), shapes, users, list(seeds), protocols=["paper", "open"])
+    from acord_bench.protocol import load_protocol
+
+    names = [load_protocol(p).name for p in protocols]
+    jobs = plan(list(CONTROLLERS), shapes, users, list(seeds), protocols=list(protocols))
     with ResultsStore(store) as st:
         run_sweep(jobs, st, workers=workers, progress=progress)
         rows = [r for r in select_rows(st, jobs) if r.status == "ok"]
@@ -167,7 +171,7 @@ def write_validity(out_md: Path, *, store: Path, seeds: Sequence[int] = range(3)
         f"Made by `{command}` on {describe_machine()}; git {code_versions()['git_commit']}. "
         f"{len(rows)} episodes: controllers {', '.join(CONTROLLERS)}; shapes "
         f"{', '.join(shapes)}; users {', '.join(users)}; seeds "
-        f"{', '.join(map(str, seeds))}; protocols paper and open.", "",
+        f"{', '.join(map(str, seeds))}; protocols {', '.join(names)}.", "",
         "Each finding is tested as the paper tested it: a Bayesian paired t-test (JZS prior, "
         "r = 0.707) over the episodes both controllers ran (same shape, user and seed), on "
         "the paper's two shapes. *reproduced*: the same direction with BF10 > 3; *reversed*: "
@@ -176,7 +180,7 @@ def write_validity(out_md: Path, *, store: Path, seeds: Sequence[int] = range(3)
         "each reversal from the code.", "",
     ]
     groups = by_protocol(rows)
-    for protocol in ("paper", "open"):
+    for protocol in names:
         members = groups.get(protocol, [])
         out += [f"## Protocol `{protocol}`", "", *findings_table(members), "",
                 f"### Every shape (`{protocol}`)", "",

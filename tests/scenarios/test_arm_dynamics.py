@@ -1,0 +1,150 @@
+"""The dynamic arm: a press and a tilt disturb the tracing, deterministically, and the
+kinematic arm is untouched by it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from acord_bench.protocol import load_protocol
+from acord_bench.rollout import EpisodeSeeds, rollout, run_episode
+from acord_bench.scenarios.arm_dynamics import ArmDynamics, brush_force
+from acord_bench.scenarios.env import PaintingEnv
+from acord_bench.scenarios.world import PaintingWorld
+
+DYNAMIC = load_protocol("paper-dynamic")
+
+
+def _tracking_mm(trace: dict[str, np.ndarray], start: int = 30) -> np.ndarray:
+    tip = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)
+    cmd = np.stack([trace["cmd_x"], trace["cmd_y"]], axis=1)
+    return 1000.0 * np.linalg.norm(tip - cmd, axis=1)[start:]
+
+
+def _fields(info: dict) -> dict:
+    from acord_bench.rollout import painting_fields
+
+    return {**painting_fields(info), "cmd_x": info["commanded_xy"][0],
+            "cmd_y": info["commanded_xy"][1]}
+
+
+def _tracer(press_mm: float, protocol: str = "paper-dynamic", steps: int = 120) -> dict:
+    from acord_bench.controllers.tracer import TracerController
+
+    env = PaintingEnv("heart", max_steps=steps, **load_protocol(protocol).env_kwargs())
+    try:
+        record = rollout(env, TracerController(press=press_mm / 1000.0, pitch=0.0),
+                         seeds=EpisodeSeeds(3), fields=_fields)
+    finally:
+        env.close()
+    return record.trace
+
+
+def test_brush_force_is_the_tufts_spring_and_viscous_friction() -> None:
+    dyn = ArmDynamics()
+    assert brush_force(dyn, -0.001, (0.04, 0.0)) == (0.0, 0.0, 0.0)  # above the paper
+    fx, fy, fz = brush_force(dyn, 0.004, (0.04, -0.02))
+    assert fz == pytest.approx(dyn.tuft_stiffness * 0.004)
+    # against the motion, proportional to its speed and to the press
+    assert fx < 0 < fy and fx / fy == pytest.approx(-2.0)
+    fx2, _, _ = brush_force(dyn, 0.008, (0.04, -0.02))
+    fx3, _, _ = brush_force(dyn, 0.004, (0.08, -0.04))
+    assert fx2 == pytest.approx(2 * fx) and fx3 == pytest.approx(2 * fx)
+    assert fx == pytest.approx(-dyn.friction_coefficient * fz)  # at the reference speed
+
+
+def test_a_heavier_press_makes_a_larger_tracking_error_on_the_same_path() -> None:
+    light, heavy = _tracer(2.0), _tracer(8.0)
+    np.testing.assert_allclose(light["cmd_x"][:60], heavy["cmd_x"][:60])  # the same path
+    assert _tracking_mm(heavy).mean() > 2.0 * _tracking_mm(light).mean()
+    assert _tracking_mm(heavy).mean() > 0.5
+    # on the kinematic arm the tip is where it was told, whatever the press
+    assert _tracking_mm(_tracer(8.0, "paper")).max() < 0.01
+
+
+def test_an_abrupt_pitch_step_gives_a_tip_transient_that_a_constant_pitch_does_not() -> None:
+    """A pitch about the tip swings the whole wrist; the servos lag it, so the dynamic tip
+    leaves the kinematic arm's for a moment, then settles (pressed in at the new tilt, the
+    tuft's spring holds it a steady fraction of a millimetre away)."""
+
+    def tips(arm: str, step: bool) -> np.ndarray:
+        with PaintingWorld(arm=arm) as world:
+            world.reset(world.paper_center, -0.004, 0.0)
+            out = []
+            for i in range(40):
+                tilt = 4.0 if step and 10 <= i < 12 else 0.0  # 0.4 rad, as fast as it goes
+                world.apply((0.0, 0.0, 0.0, tilt), 0.05)
+                out.append(world.tip_state().position[:2].copy())
+        return np.array(out)
+
+    def gap_mm(step: bool) -> np.ndarray:
+        return 1000.0 * np.linalg.norm(tips("dynamic", step) - tips("kinematic", step), axis=1)
+
+    steady, stepped = gap_mm(False), gap_mm(True)
+    assert steady.max() < 0.1
+    assert stepped[10:22].max() > 1.0
+    assert stepped[-10:].std() < 0.01 and stepped[-1] < 0.5 * stepped.max()  # it died away
+
+
+def test_the_same_seed_gives_the_same_painting_on_the_dynamic_arm() -> None:
+    a = run_episode("shared_autonomy", "heart", "steps", 4, protocol="paper-dynamic")
+    b = run_episode("shared_autonomy", "heart", "steps", 4, protocol="paper-dynamic")
+    assert np.array_equal(a.paint, b.paint)
+    assert {k: v for k, v in a.scores.items() if k != "wall_time_s"} == \
+        {k: v for k, v in b.scores.items() if k != "wall_time_s"}
+
+
+def test_a_world_driven_dynamically_gives_the_same_kinematic_episodes_as_a_new_one() -> None:
+    fresh = run_episode("tracer", "house", "steady", 2, protocol="paper")
+    with PaintingWorld() as world:
+        run_episode("tracer", "house", "steady", 2, protocol="paper-dynamic", world=world)
+        reused = run_episode("tracer", "house", "steady", 2, protocol="paper", world=world)
+        assert world.arm == "kinematic"
+    assert np.array_equal(fresh.paint, reused.paint)
+    assert fresh.scores["coverage"] == reused.scores["coverage"]
+    assert np.array_equal(fresh.trace["tip_x"], reused.trace["tip_x"])
+
+
+def test_dynamic_protocols_load_and_the_kinematic_ones_keep_their_store_keys() -> None:
+    paper, dyn, open_dyn = (load_protocol(n) for n in ("paper", "paper-dynamic",
+                                                       "open-dynamic"))
+    # A kinematic protocol's recorded definition (part of every store key) is what it was
+    # before the dynamic arm existed, so committed results keep their keys.
+    assert set(paper.as_dict()) == {"name", "description", "xy", "reference_speed_mm_s",
+                                    "settle_s"}
+    assert "arm" not in paper.env_kwargs()
+    assert dyn.as_dict()["arm"] == "dynamic" and dyn.xy == "reference"
+    assert dyn.dynamics == open_dyn.dynamics == ArmDynamics().as_dict()
+    assert open_dyn.env_kwargs()["arm"] == "dynamic" and open_dyn.xy == "controller"
+
+
+def test_bad_dynamics_in_a_protocol_file_name_the_file_and_field(tmp_path) -> None:
+    from acord_bench.errors import ConfigFileError
+
+    base = '[protocol]\nname = "mine"\nxy = "reference"\n'
+    cases = {
+        "kinematic.toml": (base + '[protocol.dynamics]\nphysics_hz = 480.0\n',
+                           'dynamics'),
+        "fast.toml": (base + 'arm = "dynamic"\n[protocol.dynamics]\n'
+                      'joint_bandwidth_hz = 60.0\n', "too fast"),
+        "typo.toml": (base + 'arm = "dynamic"\n[protocol.dynamics]\nstiffnes = 1.0\n',
+                      "stiffnes"),
+        "arm.toml": (base + 'arm = "floppy"\n', "arm"),
+    }
+    for name, (text, expected) in cases.items():
+        path = tmp_path / name
+        path.write_text(text)
+        with pytest.raises(ConfigFileError, match=expected) as err:
+            load_protocol(path)
+        assert name in str(err.value)
+
+
+def test_arm_dynamics_refuses_an_unstable_servo() -> None:
+    with pytest.raises(ValueError, match="too fast"):
+        ArmDynamics(joint_bandwidth_hz=40.0)
+    with pytest.raises(ValueError, match="physics_hz"):
+        ArmDynamics(physics_hz=100.0)
+    assert ArmDynamics().substeps(0.05) == 12
+    assert math.isclose(ArmDynamics(physics_hz=1000.0).substeps(0.05), 50)
