@@ -4,8 +4,8 @@ The joint origins, axes, limits and link masses follow Kinova's published descri
 Gen3 (see the brief's joint table). The link shapes are primitives of about the real sizes:
 one cylinder per link, spanning from the link's joint to the next joint, so that the geometry
 an observer sees and the geometry that collides are the same. Inertias are those of the
-cylinders; they only matter to anyone who steps the dynamics, which the painting world does
-not do.
+cylinders, with Kinova's link masses; the dynamic arm (``arm = "dynamic"``,
+:mod:`acord_bench.scenarios.arm_dynamics`) steps them, the kinematic arm never does.
 
 Continuous joints (1, 3, 5, 7) are written as URDF ``continuous`` joints. PyBullet loads
 them as revolute joints without limits (lower 0 > upper -1), and its inverse kinematics

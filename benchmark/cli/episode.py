@@ -19,7 +19,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--user", default="steady", help="simulated user name or path to a .toml")
     p.add_argument("--seed", type=seed, default=0, help="0 or more (default 0)")
     p.add_argument("--protocol", default="paper",
-                   help="paper (default), open, or a protocol .toml (see `acord-bench run`)")
+                   help="paper (default), open, paper-dynamic, open-dynamic, or a protocol "
+                        ".toml (see `acord-bench run`)")
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
     p.add_argument("--out", type=Path, default=Path("out/episode"), metavar="DIR")
     p.set_defaults(func=run)

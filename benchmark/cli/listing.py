@@ -1,4 +1,4 @@
-"""``acord-bench list``: the controllers, scenarios, users and styles there are."""
+"""``acord-bench list``: the controllers, protocols, scenarios, users and styles there are."""
 
 from __future__ import annotations
 
@@ -6,12 +6,14 @@ import argparse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("list", help="list the known controllers, scenarios, users and styles")
+    p = sub.add_parser("list", help="list the known controllers, protocols, scenarios, users "
+                                    "and styles")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from acord_bench.controllers.registry import available
+    from acord_bench.protocol import builtin_protocols, load_protocol
     from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario
     from acord_bench.scenarios.styles import load_styles
     from acord_bench.scenarios.users import builtin_users, load_user
@@ -19,6 +21,10 @@ def run(args: argparse.Namespace) -> int:
     print("controllers:")
     for name, target in available().items():
         print(f"  {name:18s} {target}")
+    print("protocols:")
+    for name in builtin_protocols():
+        proto = load_protocol(name)
+        print(f"  {name:18s} x-y: {proto.xy}, {proto.arm} arm")
     print("scenarios:")
     for name in builtin_scenarios():
         print(f"  {name:18s} {load_scenario(name).description}")

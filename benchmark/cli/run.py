@@ -24,8 +24,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--protocol", type=csv_list, default=["paper"], metavar="NAME[,NAME]",
                    help="paper (default: one painting policy moves x-y for every controller; "
                         "they command press and pitch), open (each controller commands all "
-                        "four axes), a protocol .toml, or several comma-separated (each gets "
-                        "its own leaderboard section)")
+                        "four axes), paper-dynamic / open-dynamic (the same on the dynamic "
+                        "arm), a protocol .toml, or several comma-separated (each gets its own "
+                        "leaderboard section)")
     p.add_argument("--controllers", type=csv_list, default=None,
                    help="comma-separated names or module:Class (default: every registered)")
     p.add_argument("--scenarios", type=csv_list, default=["heart", "house"],

@@ -75,7 +75,7 @@ def per_step(trace: Mapping[str, np.ndarray], dt: float) -> dict[str, np.ndarray
     }
 
 
-def episode(controller: str, scenario: str, user: str, seed: int, protocol: str,
+def episode(controller: str, scenario: str, user: str, seed: int, protocol: Any,
             controller_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     """One scored episode with its per-step coupling measures."""
     from acord_bench.rollout import run_episode
@@ -87,7 +87,8 @@ def episode(controller: str, scenario: str, user: str, seed: int, protocol: str,
     track = steps["tracking_mm"][touching] if touching.any() else steps["tracking_mm"]
     return {
         "controller": controller, "scenario": scenario, "user": user, "seed": seed,
-        "protocol": protocol, "scores": dict(record.scores), "steps": steps,
+        "protocol": getattr(protocol, "name", protocol), "scores": dict(record.scores),
+        "steps": steps,
         "paint": record.paint, "template": record.template,
         "tracking_mm": float(track.mean()), "tracking_p95_mm": float(np.percentile(track, 95)),
         "lag_mm": float(steps["lag_mm"][touching].mean()) if touching.any() else 0.0,
@@ -124,6 +125,37 @@ def controllers_with_users(users: Sequence[str], seeds: Sequence[int],
             for user in users for seed in seeds for proto in protocols]
     return [episode(c, shape, user, seed, proto)
             for c, shape, user, seed, proto in _progress(jobs, "controllers x users", show)]
+
+
+#: the dynamic arm's constants the sensitivity table halves and doubles
+SENSITIVITY = ("joint_bandwidth_hz", "tuft_stiffness", "friction_coefficient")
+
+
+def sensitivity(seeds: Sequence[int], presses_mm: Sequence[float] = (2.0, 8.0),
+                show: bool = True) -> list[dict[str, Any]]:
+    """The tracer at a light and a heavy press on the dynamic arm with each constant of
+    :data:`SENSITIVITY` halved and doubled (the others as shipped)."""
+    import dataclasses
+
+    from acord_bench.protocol import load_protocol
+
+    base = load_protocol(DYNAMIC)
+    variants = [("as shipped", 1.0, base)]
+    for name in SENSITIVITY:
+        for factor in (0.5, 2.0):
+            constants = {**base.dynamics, name: base.dynamics[name] * factor}
+            variants.append((name, factor, dataclasses.replace(base, dynamics=constants)))
+    jobs = [(v, press, shape, seed) for v in variants for press in presses_mm
+            for shape in SHAPES for seed in seeds]
+    out = []
+    for (name, factor, proto), press, shape, seed in _progress(jobs, "sensitivity", show):
+        row = episode("tracer", shape, "steady", seed, proto, {"press": press / 1000.0,
+                                                               "pitch": 0.0})
+        out.append({"constant": name, "factor": factor, "press_mm": press, "scenario": shape,
+                    "seed": seed, "tracking_mm": row["tracking_mm"], "lag_mm": row["lag_mm"],
+                    "coverage": row["scores"]["coverage"],
+                    "consistency": row["scores"]["consistency"]})
+    return out
 
 
 def binned(rows: Sequence[dict[str, Any]], x_key: str, y_key: str, edges: Sequence[float],

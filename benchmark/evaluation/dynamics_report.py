@@ -46,7 +46,8 @@ def _press_figure(tracer: Sequence[dict[str, Any]], path: Path) -> None:
             p95 = [np.mean([r["tracking_p95_mm"] for r in rows if r["press_mm"] == x])
                    for x in xs]
             label = f"{'dynamic' if proto == dyn.DYNAMIC else 'kinematic'}, pitch {pitch:g} deg"
-            ax.plot(xs, means, style, color=colour, marker="o", label=label + " (mean)")
+            ax.plot(xs, means, style, color=colour, marker="o" if proto == dyn.DYNAMIC else "x",
+                    label=label + " (mean)")
             if proto == dyn.DYNAMIC:
                 ax.fill_between(xs, means, p95, color=colour, alpha=0.15)
     ax.set_xlabel("tracer's press (mm)")
@@ -83,21 +84,32 @@ def _binned_figure(series: dict[str, list[dict[str, float]]], xlabel: str, ylabe
     plt.close(fig)
 
 
+def _cropped(image: np.ndarray, ink: np.ndarray, margin: int = 12) -> np.ndarray:
+    """``image`` cut to the box around ``ink`` (the shape and both paintings) and a margin."""
+    rows, cols = np.nonzero(ink)
+    if not len(rows):
+        return image
+    r0, r1 = max(0, rows.min() - margin), min(ink.shape[0], rows.max() + margin + 1)
+    c0, c1 = max(0, cols.min() - margin), min(ink.shape[1], cols.max() + margin + 1)
+    return image[r0:r1, c0:c1]
+
+
 def _paintings_figure(pairs: Sequence[tuple[str, dict[str, Any], dict[str, Any]]],
                       path: Path) -> None:
     from acord_bench.scenarios.render import painting_image
 
     plt = _plt()
-    fig, axes = plt.subplots(len(pairs), 2, figsize=(6.4, 3.2 * len(pairs)))
+    fig, axes = plt.subplots(len(pairs), 2, figsize=(7.0, 3.4 * len(pairs)))
     axes = np.atleast_2d(axes)
     for row, (label, kin, dy) in enumerate(pairs):
         for col, (arm, ep) in enumerate((("kinematic", kin), ("dynamic", dy))):
             ax = axes[row, col]
-            ax.imshow(painting_image(ep["paint"], ep["template"]))
+            ax.imshow(_cropped(painting_image(ep["paint"], ep["template"]),
+                               kin["template"] | kin["paint"] | dy["paint"]))
             s = ep["scores"]
             ax.set_title(f"{label}, {arm}\ncoverage {s['coverage']:.3f}, consistency "
                          f"{s['consistency']:.3f}, tracking {ep['tracking_mm']:.2f} mm",
-                         fontsize=8)
+                         fontsize=7)
             ax.axis("off")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -174,6 +186,30 @@ def _transfer_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def _sensitivity_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
+    presses = sorted({r["press_mm"] for r in rows})
+    head = "| constant | factor | value | " + " | ".join(
+        f"tracking / coverage / consistency at {p:g} mm" for p in presses) + " |"
+    lines = [head, "|---|---|---|" + "---|" * len(presses)]
+    from acord_bench.scenarios.arm_dynamics import ArmDynamics
+
+    shipped = ArmDynamics().as_dict()
+    seen = []
+    for r in rows:
+        key = (r["constant"], r["factor"])
+        if key in seen:
+            continue
+        seen.append(key)
+        cells = []
+        for p in presses:
+            mine = [x for x in rows if (x["constant"], x["factor"]) == key and x["press_mm"] == p]
+            cells.append(" / ".join(f"{np.mean([x[k] for x in mine]):.{d}f}" for k, d in
+                                    (("tracking_mm", 2), ("coverage", 3), ("consistency", 3))))
+        value = "" if key[0] == "as shipped" else f"{shipped[key[0]] * key[1]:g}"
+        lines.append(f"| {key[0]} | {key[1]:g} | {value} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_dynamics(out_md: Path, *, seeds: Sequence[int] = (0, 1),
                    users: Sequence[str] | None = None, transfer: bool = True,
                    command: str = "acord-bench dynamics-report", progress: bool = True) -> Path:
@@ -188,6 +224,7 @@ def write_dynamics(out_md: Path, *, seeds: Sequence[int] = (0, 1),
     protocols = (dyn.KINEMATIC, dyn.DYNAMIC)
     tracer = dyn.tracer_styles(seeds, protocols, show=progress)
     with_users = dyn.controllers_with_users(users, seeds, protocols, show=progress)
+    sensitivity = dyn.sensitivity(seeds, show=progress)
     moved = dyn.transfer([(dyn.KINEMATIC, dyn.DYNAMIC), ("open", "open-dynamic")]) \
         if transfer else []
 
@@ -220,6 +257,7 @@ def write_dynamics(out_md: Path, *, seeds: Sequence[int] = (0, 1),
                       "consistency": r["scores"]["consistency"]} for r in tracer],
         "curvature": curvature, "inside": inside, "pitch_rate": pitch_rate,
         "paired": table, "dynamic_success": success, "transfer": moved,
+        "sensitivity": sensitivity,
         "seeds": list(seeds), "users": users,
     }
     (folder / "figures.json").write_text(json.dumps(to_jsonable(figures), indent=1))
@@ -269,7 +307,11 @@ def write_dynamics(out_md: Path, *, seeds: Sequence[int] = (0, 1),
     lines += ["", "Success on the dynamic arm: " + ", ".join(
         f"{c} {v:.2f}" for c, v in success.items()) + ".", "",
         "## The same episode under both arms", "",
-        "![paintings](dynamics/paintings.png)", ""]
+        "![paintings](dynamics/paintings.png)", "",
+        "## How much rests on the declared constants", "",
+        "The tracer (upright, heart and house) on the dynamic arm with each constant halved "
+        "and doubled, the others as shipped: tracking error (mm) / coverage / consistency.",
+        "", *_sensitivity_lines(sensitivity), ""]
     if moved:
         lines += ["## The shipped policies on the dynamic arm (a sim-to-sim transfer test)", "",
                   "Trained on the kinematic arm, not retrained. ACORD: completion over random "

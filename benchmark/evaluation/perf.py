@@ -8,7 +8,9 @@ process, in one run.
 - consistency, ms per painting: target < 5;
 - ACORD training steps/s over plain SB3 SAC on the same env and nets: target >= 0.9;
 - 2 workers over 1 worker on the same matrix: target >= 1.9; Ray over the local pool on the
-  same cores: target >= 0.9.
+  same cores: target >= 0.9;
+- a sweep episode on the dynamic arm (``paper-dynamic``) over the same episode on the
+  kinematic arm (``paper``): target <= 3.
 
 Timings are medians of repeats; nothing here is asserted in tests.
 """
@@ -32,6 +34,7 @@ TARGETS = {
     "acord_over_sac": (">=", 0.9),
     "two_workers_speedup": (">=", 1.9),
     "ray_over_local": (">=", 0.9),
+    "dynamic_over_kinematic": ("<=", 3.0),
 }
 
 
@@ -226,6 +229,33 @@ def episode_overhead(controllers: Sequence[str], *, scenario: str = "heart",
     return out
 
 
+def arm_cost(controllers: Sequence[str], *, scenario: str = "heart", user: str = "steps",
+             seed: int = 0, repeats: int = 3) -> dict[str, Any]:
+    """Per controller: a sweep episode's wall time on the dynamic arm (``paper-dynamic``) over
+    the same episode on the kinematic arm (``paper``), in the same worker world."""
+    from acord_bench.scenarios.world import PaintingWorld
+    from acord_bench.sweep.engine import plan, run_job
+
+    out: dict[str, Any] = {}
+    with PaintingWorld() as world:
+        for controller in controllers:
+            medians = {}
+            for protocol in ("paper", "paper-dynamic"):
+                job = next(iter(plan([controller], [scenario], [user], [seed],
+                                     protocols=[protocol])))
+                run_job(job, world)  # warm
+                times = []
+                for _ in range(repeats):
+                    start = time.perf_counter()
+                    run_job(job, world)
+                    times.append(time.perf_counter() - start)
+                medians[protocol] = float(np.median(times))
+            out[controller] = {"kinematic_ms": 1000 * medians["paper"],
+                               "dynamic_ms": 1000 * medians["paper-dynamic"],
+                               "ratio": medians["paper-dynamic"] / medians["paper"]}
+    return out
+
+
 def scoring_ms(repeats: int = 20) -> dict[str, Any]:
     """Coverage and consistency of one real painting (the tracer on the heart), ms each."""
     from acord_bench.controllers.tracer import TracerController
@@ -353,6 +383,8 @@ def measure(out_root: Path, *, training: bool = True, ray: bool = True) -> dict[
     report["env_step_us"] = env_step_parts(actions=actions)
     report["episodes"] = episode_overhead(["tracer", "shared_autonomy", "acord", "library"])
     report["episode_over_env"] = max(v["ratio"] for v in report["episodes"].values())
+    report["arms"] = arm_cost(["tracer", "shared_autonomy", "acord", "library"])
+    report["dynamic_over_kinematic"] = max(v["ratio"] for v in report["arms"].values())
     report.update(scoring_ms())
     if training:
         from acord_bench.evaluation.learned import painting_throughput
@@ -381,6 +413,9 @@ def table(report: dict[str, Any]) -> list[str]:
          f"{report['env_steps_per_s_paint']:.0f} / {report['raw_steps_per_s']:.0f}"),
         ("worst sweep episode / env alone (same steps)", "episode_over_env",
          ", ".join(f"{c} {v['ratio']:.2f}" for c, v in report["episodes"].items())),
+        ("worst sweep episode, dynamic arm / kinematic arm", "dynamic_over_kinematic",
+         ", ".join(f"{c} {v['ratio']:.2f} ({v['dynamic_ms']:.0f} / {v['kinematic_ms']:.0f} ms)"
+                   for c, v in report.get("arms", {}).items())),
         ("consistency, ms per painting", "consistency_ms",
          f"coverage {report['coverage_ms']:.2f} ms"),
         ("ACORD training / plain SAC steps/s", "acord_over_sac",

@@ -96,15 +96,21 @@ def test_the_same_seed_gives_the_same_painting_on_the_dynamic_arm() -> None:
         {k: v for k, v in b.scores.items() if k != "wall_time_s"}
 
 
-def test_a_world_driven_dynamically_gives_the_same_kinematic_episodes_as_a_new_one() -> None:
-    fresh = run_episode("tracer", "house", "steady", 2, protocol="paper")
+def test_a_reused_world_gives_the_same_episodes_on_either_arm_as_a_new_one() -> None:
+    """A sweep worker lends one world to every episode, of any protocol: no episode may
+    depend on what that world ran before (physics state, motors, solver caches)."""
+    fresh_kin = run_episode("tracer", "house", "steady", 2, protocol="paper")
+    fresh_dyn = run_episode("tracer", "house", "steps", 2, protocol="paper-dynamic")
     with PaintingWorld() as world:
-        run_episode("tracer", "house", "steady", 2, protocol="paper-dynamic", world=world)
-        reused = run_episode("tracer", "house", "steady", 2, protocol="paper", world=world)
+        run_episode("tracer", "heart", "steady", 5, protocol="open-dynamic", world=world)
+        kin = run_episode("tracer", "house", "steady", 2, protocol="paper", world=world)
         assert world.arm == "kinematic"
-    assert np.array_equal(fresh.paint, reused.paint)
-    assert fresh.scores["coverage"] == reused.scores["coverage"]
-    assert np.array_equal(fresh.trace["tip_x"], reused.trace["tip_x"])
+        dyn = run_episode("tracer", "house", "steps", 2, protocol="paper-dynamic", world=world)
+        assert world.arm == "dynamic"
+    for fresh, reused in ((fresh_kin, kin), (fresh_dyn, dyn)):
+        assert np.array_equal(fresh.paint, reused.paint)
+        assert fresh.scores["coverage"] == reused.scores["coverage"]
+        assert np.array_equal(fresh.trace["tip_x"], reused.trace["tip_x"])
 
 
 def test_dynamic_protocols_load_and_the_kinematic_ones_keep_their_store_keys() -> None:
