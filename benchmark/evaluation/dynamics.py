@@ -127,6 +127,35 @@ def controllers_with_users(users: Sequence[str], seeds: Sequence[int],
             for c, shape, user, seed, proto in _progress(jobs, "controllers x users", show)]
 
 
+def pitch_step(presses_mm: Sequence[float] = (2.0, 8.0), tilt_rad: float = 0.4,
+               rate_rad_s: float = 4.0, steps: int = 40) -> dict[str, Any]:
+    """The tip's departure from the kinematic arm's (mm, per 50 ms step) when the brush,
+    pressed in and still, tilts by ``tilt_rad`` about its tip as fast as the joints allow,
+    starting at step 10; the same with a constant pitch, for reference."""
+    from acord_bench.scenarios.world import PaintingWorld
+
+    dt = 0.05
+    moving = int(round(tilt_rad / rate_rad_s / dt))
+
+    def tips(arm: str, press: float, step: bool) -> np.ndarray:
+        with PaintingWorld(arm=arm) as world:
+            world.reset(world.paper_center, -press / 1000.0, 0.0)
+            out = []
+            for i in range(steps):
+                rate = rate_rad_s if step and 10 <= i < 10 + moving else 0.0
+                world.apply((0.0, 0.0, 0.0, rate), dt)
+                out.append(world.tip_state().position[:2].copy())
+        return np.array(out)
+
+    series = {}
+    for press in presses_mm:
+        for step in (True, False):
+            gap = tips("dynamic", press, step) - tips("kinematic", press, step)
+            label = f"{press:g} mm, {'tilt step' if step else 'constant pitch'}"
+            series[label] = (1000.0 * np.linalg.norm(gap, axis=1)).tolist()
+    return {"dt": dt, "start_step": 10, "tilt_rad": tilt_rad, "series": series}
+
+
 #: the dynamic arm's constants the sensitivity table halves and doubles
 SENSITIVITY = ("joint_bandwidth_hz", "tuft_stiffness", "friction_coefficient")
 

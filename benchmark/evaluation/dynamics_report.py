@@ -20,6 +20,7 @@ from acord_bench.evaluation import dynamics as dyn
 
 CURVATURE_EDGES = (0.0, 5.0, 20.0, 60.0, 150.0, 400.0, 5000.0)  # 1/m
 PITCH_RATE_EDGES = (0.0, 1.0, 5.0, 15.0, 40.0, 100.0, 1000.0)  # deg/s
+PRESS_EDGES = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 13.0)  # mm
 #: the episodes painted side by side (controller, scenario, user, seed)
 SIDE_BY_SIDE = (("tracer-8mm", "heart", "steady", 0), ("acord", "heart", "steps", 0),
                 ("shared_autonomy", "house", "sweep", 0), ("library", "house", "steps", 0))
@@ -94,6 +95,25 @@ def _cropped(image: np.ndarray, ink: np.ndarray, margin: int = 12) -> np.ndarray
     return image[r0:r1, c0:c1]
 
 
+def _pitch_step_figure(result: dict[str, Any], path: Path) -> None:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    dt = result["dt"]
+    for label, values in result["series"].items():
+        t = (np.arange(len(values)) + 1) * dt
+        ax.plot(t, values, "-" if "step" in label else ":", marker=".", label=label)
+    ax.axvline(result["start_step"] * dt, color="grey", lw=0.8)
+    ax.set_xlabel("time (s); the tilt starts at the grey line")
+    ax.set_ylabel("dynamic tip - kinematic tip (mm)")
+    ax.set_title(f"A {math.degrees(result['tilt_rad']):.0f} deg tilt about the tip, "
+                 "as fast as the joints go")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _paintings_figure(pairs: Sequence[tuple[str, dict[str, Any], dict[str, Any]]],
                       path: Path) -> None:
     from acord_bench.scenarios.render import painting_image
@@ -127,12 +147,15 @@ def _curvature_series(tracer: Sequence[dict[str, Any]], key: str) -> dict[str, A
     return out
 
 
-def _pitch_rate_series(users: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def _controller_series(users: Sequence[dict[str, Any]], x_key: str,
+                       edges: Sequence[float]) -> dict[str, Any]:
+    """Per controller, on the dynamic arm over every user: per-step tracking error binned by
+    ``x_key``."""
     out = {}
     for c in dyn.CONTROLLERS:
         rows = [r for r in users if r["controller"] == c and r["protocol"] == dyn.DYNAMIC]
         if rows:
-            out[c] = dyn.binned(rows, "pitch_rate", "tracking_mm", PITCH_RATE_EDGES)
+            out[c] = dyn.binned(rows, x_key, "tracking_mm", edges)
     return out
 
 
@@ -238,10 +261,16 @@ def write_dynamics(out_md: Path, *, seeds: Sequence[int] = (0, 1),
                    "offset toward the inside of the turn (mm)",
                    "Does the tip cut inside curves? (tracer, upright)",
                    folder / "inside_vs_curvature.png", logx=True)
-    pitch_rate = _pitch_rate_series(with_users)
+    pitch_rate = _controller_series(with_users, "pitch_rate", PITCH_RATE_EDGES)
+    press = _controller_series(with_users, "press_mm", PRESS_EDGES)
+    _binned_figure(press, "press at that step (mm)", "tip tracking error (mm)",
+                   "Tracking error against press (dynamic arm, every user)",
+                   folder / "error_vs_press_controllers.png")
     _binned_figure(pitch_rate, "tip pitch rate (deg/s)", "tip tracking error (mm)",
                    "Tracking error against pitch-change rate (dynamic arm, every user)",
                    folder / "error_vs_pitch_rate.png", logx=True)
+    step = dyn.pitch_step()
+    _pitch_step_figure(step, folder / "pitch_step.png")
     pairs = _side_by_side(tracer, with_users)
     _paintings_figure(pairs, folder / "paintings.png")
 
@@ -256,6 +285,7 @@ def write_dynamics(out_md: Path, *, seeds: Sequence[int] = (0, 1),
                    | {"coverage": r["scores"]["coverage"],
                       "consistency": r["scores"]["consistency"]} for r in tracer],
         "curvature": curvature, "inside": inside, "pitch_rate": pitch_rate,
+        "press_controllers": press, "pitch_step": step,
         "paired": table, "dynamic_success": success, "transfer": moved,
         "sensitivity": sensitivity,
         "seeds": list(seeds), "users": users,
@@ -289,10 +319,17 @@ def write_dynamics(out_md: Path, *, seeds: Sequence[int] = (0, 1),
             cells = " | ".join(f"{tracer_cell(p, pitch, key):.2f}" for p in dyn.TRACER_PRESSES_MM)
             lines.append(f"| pitch {pitch:g} deg, {what} | {cells} |")
     lines += [
+        "", "Every controller with its users, step by step (the press each step painted at):",
+        "", "![error against press, controllers](dynamics/error_vs_press_controllers.png)",
         "", "## Curvature: lag along the path, little across it", "",
         "![error against curvature](dynamics/error_vs_curvature.png)", "",
         "![inside offset against curvature](dynamics/inside_vs_curvature.png)", "",
         "## Pitch-change rate: a tilt swings the wrist", "",
+        "A tilt about the tip, pressed in and otherwise still, as fast as the joints go "
+        "(0.4 rad at 4 rad/s asked; the joint limits spread it over more steps):", "",
+        "![pitch step](dynamics/pitch_step.png)", "",
+        "Every controller with its users, step by step (users who tilt fast also press "
+        "harder, so this mixes both):", "",
         "![error against pitch rate](dynamics/error_vs_pitch_rate.png)", "",
         "## Every controller with every user, both arms", "",
         "Paired by scenario x user x seed (dynamic - kinematic, 95 % CI, BF10 of the "
