@@ -117,15 +117,20 @@ def brush_force(dynamics: ArmDynamics, press: float, velocity_xy: tuple[float, f
 
 
 class JointImpedanceDrive:
-    """Steps client ``cid``'s arm ``body`` after a joint plan, under :class:`ArmDynamics`.
+    """The physical arm: its own PyBullet client holding only the Gen3 with ``brush``,
+    stepped after a joint plan under :class:`ArmDynamics`.
 
-    ``tip_link`` is the massless brush-tip frame (where the brush force acts, through the
-    tuft link it hangs from, ``force_link``); ``paper_top`` the paper's world z.
+    Why a client of its own: the painting world's client holds the table and checks the arm's
+    collisions once per control step, and a collision ends the episode rather than being
+    resolved, so the physics needs no contacts. Bullet's collision detection is two thirds of
+    a physics step in the world's client (77 against 21 us); here the arm has none.
+
+    Call :meth:`place` at every reset, :meth:`follow` every control step, and :meth:`close`.
     """
 
-    def __init__(self, cid: int, body: int, tip_link: int, force_link: int, paper_top: float,
-                 dynamics: ArmDynamics) -> None:
-        self.cid, self.body, self.tip_link, self.force_link = cid, body, tip_link, force_link
+    def __init__(self, brush: Any, paper_top: float, dynamics: ArmDynamics) -> None:
+        from acord_bench.scenarios.gen3 import BRUSH_TIP_LINK, BRUSH_TUFT_LINK, write_gen3_urdf
+
         self.paper_top = paper_top
         self.dynamics = dynamics
         self._joints = list(range(7))
@@ -136,25 +141,41 @@ class JointImpedanceDrive:
         self.peak_effort_share = 0.0
         #: the brush's normal force at the end of the last control step (N)
         self.normal_force = 0.0
+        self.cid = p.connect(p.DIRECT)
+        try:
+            p.setGravity(0.0, 0.0, -9.81, physicsClientId=self.cid)
+            self.body = p.loadURDF(str(write_gen3_urdf(brush=brush)), basePosition=[0, 0, 0],
+                                   useFixedBase=True, physicsClientId=self.cid)
+            links = {p.getJointInfo(self.body, j, physicsClientId=self.cid)[12].decode(): j
+                     for j in range(p.getNumJoints(self.body, physicsClientId=self.cid))}
+            self.tip_link, self.force_link = links[BRUSH_TIP_LINK], links[BRUSH_TUFT_LINK]
+            for link in [-1, *links.values()]:
+                p.setCollisionFilterGroupMask(self.body, link, 0, 0, physicsClientId=self.cid)
+            # PyBullet's default velocity motors would hold every joint: off. The published
+            # velocity limits on, no artificial damping.
+            p.setJointMotorControlArray(self.body, self._joints, p.VELOCITY_CONTROL,
+                                        forces=self._zero, physicsClientId=self.cid)
+            for j in self._joints:
+                p.changeDynamics(self.body, j, maxJointVelocity=VELOCITY_LIMITS[j],
+                                 linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                                 physicsClientId=self.cid)
+        except BaseException:
+            self.close()
+            raise
 
-    def engage(self) -> None:
-        """Hand the joints to this drive: PyBullet's default velocity motors off (they would
-        hold every joint), the published velocity limits on, no artificial damping."""
-        cid, body = self.cid, self.body
-        p.setJointMotorControlArray(body, self._joints, p.VELOCITY_CONTROL,
-                                    forces=self._zero, physicsClientId=cid)
-        for j in self._joints:
-            p.changeDynamics(body, j, maxJointVelocity=VELOCITY_LIMITS[j], linearDamping=0.0,
-                             angularDamping=0.0, jointDamping=0.0, physicsClientId=cid)
+    def place(self, q: np.ndarray) -> None:
+        """Put the arm at joint angles ``q``, at rest."""
+        p.resetJointStatesMultiDof(self.body, self._joints, [[float(a)] for a in q],
+                                   targetVelocities=[[0.0]] * 7, physicsClientId=self.cid)
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """The measured joint angles and rates."""
         states = p.getJointStates(self.body, self._joints, physicsClientId=self.cid)
         return (np.array([s[0] for s in states]), np.array([s[1] for s in states]))
 
-    def follow(self, q_from: np.ndarray, q_to: np.ndarray, dt: float) -> None:
+    def follow(self, q_from: np.ndarray, q_to: np.ndarray, dt: float) -> np.ndarray:
         """Track the plan from ``q_from`` to ``q_to`` (moving at a constant joint rate) for
-        one control step of ``dt`` s."""
+        one control step of ``dt`` s; returns the joint angles the arm ends at."""
         cid, body, joints = self.cid, self.body, self._joints
         dyn = self.dynamics
         n = dyn.substeps(dt)
@@ -167,21 +188,27 @@ class JointImpedanceDrive:
                                                       physicsClientId=cid))
         mass = np.array(p.calculateMassMatrix(body, list(q), physicsClientId=cid))
         kp, kd = self._omega ** 2, 2.0 * dyn.damping_ratio * self._omega
+        # tau_i = g + M (kp (q_plan_i - q) + kd (qd_plan - qd)): the plan's part of every
+        # physics step at once, so each step only subtracts M (kp q + kd qd).
         step = q_to - q_from
-        qd_plan = step / dt
-        peak = 0.0
+        fractions = np.arange(1, n + 1, dtype=float)[:, None] / n
+        planned = (kp * (q_from + fractions * step) + kd * (step / dt)) @ mass.T + gravity
+        effort = self._effort
+        asked = np.empty((n, 7))
         for i in range(n):
             if i:
                 q, qd = self.state()
-            q_plan = q_from + step * ((i + 1) / n)
-            tau = gravity + mass @ (kp * (q_plan - q) + kd * (qd_plan - qd))
-            peak = max(peak, float(np.max(np.abs(tau) / self._effort)))
-            tau = np.minimum(np.maximum(tau, -self._effort), self._effort)
-            p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL, forces=tau.tolist(),
+            tau = planned[i] - mass @ (kp * q + kd * qd)
+            asked[i] = tau
+            p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL,
+                                        forces=np.minimum(np.maximum(tau, -effort),
+                                                          effort).tolist(),
                                         physicsClientId=cid)
             self._push_back()
             p.stepSimulation(physicsClientId=cid)
+        peak = float(np.max(np.abs(asked) / effort))
         self.peak_effort_share = peak
+        return self.state()[0]
 
     def _push_back(self) -> None:
         """The paper's force on the tip, for the next physics step (PyBullet clears external
@@ -195,3 +222,13 @@ class JointImpedanceDrive:
         if force[2] > 0.0:
             p.applyExternalForce(self.body, self.force_link, force, position, p.WORLD_FRAME,
                                  physicsClientId=self.cid)
+
+    def close(self) -> None:
+        """Disconnect the drive's client; safe to call more than once."""
+        cid, self.cid = getattr(self, "cid", -1), -1
+        if cid >= 0:
+            try:
+                if p.isConnected(physicsClientId=cid):
+                    p.disconnect(physicsClientId=cid)
+            except p.error:
+                pass

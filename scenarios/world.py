@@ -55,7 +55,6 @@ from acord_bench.scenarios.gen3 import (
     BRUSH_FERRULE_LINK,
     BRUSH_HANDLE_LINK,
     BRUSH_TIP_LINK,
-    BRUSH_TUFT_LINK,
     JOINT_LIMITS,
     TOOL_FLANGE_LINK,
     VELOCITY_LIMITS,
@@ -205,13 +204,14 @@ class PaintingWorld:
         """
         if arm not in ARM_MODES:
             raise AcordBenchError(f"arm must be one of {', '.join(ARM_MODES)}, got {arm!r}")
-        if arm == "kinematic":
+        if self._drive is not None:
+            self._drive.close()
             self._drive = None
-        else:
+        if arm == "dynamic":
             self._drive = JointImpedanceDrive(
-                self.client, self.robot, self.tip_link, self._links[BRUSH_TUFT_LINK],
-                PAPER_TOP, dynamics if dynamics is not None else ArmDynamics())
-            self._drive.engage()
+                self.brush, PAPER_TOP, dynamics if dynamics is not None else ArmDynamics())
+            # Where the arm stands now (reset() places it again).
+            self._drive.place(getattr(self, "_q", np.asarray(self.home_joints)))
         self.arm = arm
 
     @property
@@ -351,6 +351,8 @@ class PaintingWorld:
             )
         self._target = goal
         self._q_arm = self._q.copy()
+        if self._drive is not None:
+            self._drive.place(self._q)
         self._forget_motion()
 
     def _tip_pose(self) -> np.ndarray:
@@ -414,14 +416,13 @@ class PaintingWorld:
         """One control step of the dynamic arm: the kinematic arm's plan, then physics.
 
         The plan is made exactly as the kinematic arm moves (IK seeded by the plan's own last
-        joints), on the body put at the plan for the purpose; then the body gets the
-        physical arm's joint angles and rates back and the drive steps it after the plan. An
-        IK miss is the plan's (the IK could not follow the command); how far the physical
-        tip lags its plan is the dynamics, not a failure.
+        joints), on the world's body put at the plan for the purpose; the drive steps the
+        physical arm (in its own client) after the plan, and the world's body is put where
+        the physical arm ended. An IK miss is the plan's (the IK could not follow the
+        command); how far the physical tip lags its plan is the dynamics, not a failure.
         """
         drive = self._drive
         assert drive is not None
-        q_arm, qd_arm = drive.state()
         self._target += v * dt
         self._set_joints(self._q)
         plan = self._planned_step(dt)
@@ -429,12 +430,10 @@ class PaintingWorld:
         x, y, z, _, axis_error = self._measure_tip()
         self._count_ik_miss(x, y, z, axis_error)
         q_from, self._q = self._q, plan
-        self._flange = None
-        p.resetJointStatesMultiDof(self.robot, self._joint_ids, [[a] for a in q_arm],
-                                   targetVelocities=[[w] for w in qd_arm],
-                                   physicsClientId=self.client)
-        drive.follow(q_from, plan, dt)
-        self._q_arm = drive.state()[0]
+        self._q_arm = drive.follow(q_from, plan, dt)
+        # The world's body stands where the physical arm does, for the tip, the flange and
+        # the collision check.
+        self._set_joints(self._q_arm)
         x, y, z, pitch, _ = self._measure_tip()
         self._record_motion(x, y, z, pitch, dt)
         return self._failure(x, y, z - PAPER_TOP, pitch)
@@ -500,6 +499,8 @@ class PaintingWorld:
             raise AcordBenchError(f"joint positions must be 7 finite numbers, got {q!r}")
         self._q = joints.copy()
         self._q_arm = joints.copy()
+        if self._drive is not None:
+            self._drive.place(joints)
         self._set_joints(self._q)
         self._target = self._tip_pose()
         self._forget_motion()
@@ -537,6 +538,8 @@ class PaintingWorld:
         if self._closed:
             return
         self._closed = True
+        if self._drive is not None:
+            self._drive.close()
         try:
             if p.isConnected(physicsClientId=self.client):
                 p.disconnect(physicsClientId=self.client)
