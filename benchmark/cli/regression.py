@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from acord_bench.cli.common import csv_list, workers, workers_arg
-from acord_bench.errors import AcordBenchError
+from acord_bench.errors import BadArgumentError
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
@@ -41,13 +41,23 @@ def baseline(args: argparse.Namespace) -> int:
 def check(args: argparse.Namespace) -> int:
     from acord_bench.sweep.regression import check as check_baseline
 
-    substitute = {}
-    for item in args.substitute:
-        name, sep, spec = item.partition("=")
-        if not sep or not name or not spec:
-            raise AcordBenchError(f"--substitute takes NAME=SPEC, got {item!r}")
-        substitute[name] = spec
     passed, table = check_baseline(args.baseline, workers=workers(args.workers),
-                                   substitute=substitute)
+                                   substitute=substitutes(args.substitute))
     print(table)
     return 0 if passed else 1
+
+
+def substitutes(items: list[str]) -> dict[str, str]:
+    """``--substitute NAME=SPEC`` options -> {NAME: SPEC}; a NAME given twice is refused
+    (the last would otherwise win silently)."""
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, spec = (part.strip() for part in item.partition("="))
+        if not sep or not name or not spec:
+            raise BadArgumentError(f"--substitute takes NAME=SPEC (e.g. acord=my_pkg:MyAcord), "
+                                   f"got {item!r}")
+        if name in out:
+            raise BadArgumentError(f"--substitute {name}=... is given twice ({out[name]!r} and "
+                                   f"{spec!r}); give each controller one substitute")
+        out[name] = spec
+    return out

@@ -178,7 +178,8 @@ def _baseline(tmp_path: Path, **change) -> Path:
             "matrix": {"protocol": "paper", "controllers": ["tracer"], "scenarios": ["heart"],
                        "users": ["steady"], "seeds": [0]},
             "tolerance": {"consistency": 0.02, "coverage": 0.02},
-            "scores": {"tracer": {"heart": {"consistency": 0.9, "coverage": 0.9}}}}
+            "scores": {"tracer": {"heart": {"consistency": 0.9, "coverage": 0.9,
+                                            "episodes": 1, "failures": []}}}}
     data.update(change)
     path = tmp_path / "b.json"
     path.write_text(json.dumps(data))
@@ -186,9 +187,10 @@ def _baseline(tmp_path: Path, **change) -> Path:
 
 
 @pytest.mark.parametrize("change, extra, message", [
-    ({"scores": {}}, [], "'scores' is empty"),
-    ({"tolerance": {"consistency": -1}}, [], "'tolerance.consistency'"),
-    ({"scores": {"tracer": {"heart": {"consistency": "high", "coverage": 1}}}}, [],
+    ({"scores": {}}, [], "field 'scores': is empty"),
+    ({"tolerance": {"consistency": -1, "coverage": 0.02}}, [], "'tolerance.consistency'"),
+    ({"scores": {"tracer": {"heart": {"consistency": "high", "coverage": 1, "episodes": 1,
+                                      "failures": []}}}}, [],
      "must be a number"),
     ({}, ["--substitute", "acord=tracer"], "has no controller 'acord'"),
 ])
