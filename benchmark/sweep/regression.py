@@ -304,8 +304,16 @@ def load_baseline(path: Path) -> Baseline:
     try:
         return tomlfile.validate(Baseline, data, path)
     except ConfigFileError as exc:
-        raise ConfigFileError(path, exc.field, f"{exc.problem}; fix it, or "
-                                               f"{_regenerate(path)}") from None
+        raise ConfigFileError(path, _shown(exc.field), f"{exc.problem}; fix it, or "
+                                                       f"{_regenerate(path)}") from None
+
+
+def _shown(field: str | None) -> str | None:
+    """A dotted field as it may reach a terminal: a key the file made up may hold escape
+    sequences or right-to-left overrides, which are written out as escapes instead."""
+    if field is None or field.isprintable():
+        return field
+    return field.encode("unicode_escape").decode("ascii")
 
 
 # ---- running the matrix -----------------------------------------------------------------------
@@ -346,8 +354,12 @@ def _plan(matrix: Matrix, actual: Mapping[str, str], source: str | Path) -> Plan
     """The matrix's jobs, every name resolved before anything runs (a scenario, user or
     protocol the matrix names that does not resolve is the baseline's field)."""
     from acord_bench.errors import UnknownNameError
-    from acord_bench.sweep.engine import plan
+    from acord_bench.sweep.engine import MAX_PLANNED, plan
 
+    n = len(actual) * len(matrix.scenarios) * matrix.episodes_per_cell
+    if n > MAX_PLANNED:  # plan's own refusal would point at a --yes the check does not have
+        raise ConfigFileError(source, "matrix", f"runs {n:,} episodes, more than "
+                                                f"{MAX_PLANNED:,}; a baseline's matrix is small")
     try:
         return plan(list(dict.fromkeys(actual.values())), matrix.scenarios, matrix.users,
                     matrix.seeds, protocols=[matrix.protocol])
