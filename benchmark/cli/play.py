@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
+
+from acord_bench.cli.common import seed
 
 NO_DISPLAY = ("acord-bench {cmd}: no display (DISPLAY is unset): run it under Xvfb "
               "(xvfb-run -a acord-bench {cmd} ...), pass --direct with --script, or use the "
@@ -22,6 +25,37 @@ def display_missing(cmd: str, args: argparse.Namespace) -> bool:
     return True
 
 
+def speed_arg(text: str) -> float:
+    """``--speed``: a number above 0 (1 real time), or ``max`` (unpaced, as ``math.inf``)."""
+    if text.strip().lower() == "max":
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(
+            f"--speed must be a number above 0 (1 is real time, 2 twice as fast) or 'max' (as "
+            f"fast as it goes), got {text!r}")
+    return value
+
+
+def participant_arg(text: str) -> str:
+    """``--participant``: a safe id (it names a folder; see :data:`PARTICIPANT_RULE`)."""
+    from acord_bench.errors import BadArgumentError
+    from acord_bench.human.study import check_participant
+
+    try:
+        return check_participant(text)
+    except BadArgumentError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def optional_participant_arg(text: str) -> str:
+    """``play --participant``: a safe id, or empty (no one named)."""
+    return participant_arg(text) if text else ""
+
+
 def add_session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--protocol", default="paper",
                    help="paper (default), open, or a protocol .toml")
@@ -34,8 +68,9 @@ def add_session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--script", type=Path, default=None, metavar="FILE",
                    help="a scripted input (TOML/JSON: choice, keyframes [[t, a, b], ...]) "
                         "standing in for the person")
-    p.add_argument("--speed", type=float, default=1.0,
-                   help="1: real time at the control rate (default); 0: as fast as it goes")
+    p.add_argument("--speed", type=speed_arg, default=1.0,
+                   help="1: real time at the control rate (default), 2 twice as fast, any "
+                        "number above 0; max: as fast as it goes")
     p.add_argument("--direct", action="store_true",
                    help="no GUI (PyBullet DIRECT); needs --script")
     p.add_argument("--no-questions", action="store_true", help="skip the questionnaire")
@@ -50,10 +85,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "trace.csv, screenshot.png and recording.json.")
     p.add_argument("--controller", required=True)
     p.add_argument("--scenario", default="heart", help="scenario name or path to a .toml")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--participant", default="")
+    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument("--participant", type=optional_participant_arg, default="",
+                   help="the person's id, stored with the recording (letters, digits, '-', "
+                        "'_', '.')")
     add_session_arguments(p)
-    p.add_argument("--out", type=Path, default=Path("out/play"), metavar="DIR")
+    p.add_argument("--out", type=Path, default=Path("out/play"), metavar="DIR",
+                   help="a new folder (or one acord-bench made that holds no session yet)")
     p.set_defaults(func=run)
 
 

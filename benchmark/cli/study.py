@@ -5,8 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from acord_bench.cli.common import csv_list
-from acord_bench.cli.play import add_session_arguments, display_missing, make_source
+from acord_bench.cli.common import csv_list, seed
+from acord_bench.cli.play import (
+    add_session_arguments,
+    display_missing,
+    make_source,
+    participant_arg,
+)
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
@@ -15,12 +20,19 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                                    "Latin square over participant numbers), a practice run "
                                    "per condition, one trial per scenario and the "
                                    "questionnaire; write DIR/<participant>/.")
-    p.add_argument("--participant", required=True, help="an id; its number picks the order")
+    p.add_argument("--participant", required=True, type=participant_arg,
+                   help="an id (letters, digits, '-', '_', '.'; it names the folder); its "
+                        "number picks the order. A person's data is never replaced: an id "
+                        "that has a folder already is refused (see --resume)")
     p.add_argument("--controllers", type=csv_list, default=["acord", "shared_autonomy",
                                                             "library"])
     p.add_argument("--scenarios", type=csv_list, default=["heart", "house"])
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--no-practice", action="store_true")
+    p.add_argument("--resume", action="store_true",
+                   help="go on with this participant's study: run only the trials not finished "
+                        "(finished ones are kept as they are), with the switches it was "
+                        "started with")
     add_session_arguments(p)
     p.set_defaults(intent="return")
     p.add_argument("--out", type=Path, default=Path("out/study"), metavar="DIR")
@@ -49,7 +61,8 @@ def run_study(args: argparse.Namespace) -> int:
     folder = study(args.participant, args.controllers, args.scenarios, out=args.out,
                    make_source=source, protocol=args.protocol, seed=args.seed,
                    intent=args.intent, gui=not args.direct, speed=args.speed,
-                   questions=not args.no_questions, practice=not args.no_practice)
+                   questions=not args.no_questions, practice=not args.no_practice,
+                   resume=args.resume)
     print(f"wrote {folder}/ (study.json, one folder per trial)")
     return 0
 

@@ -19,21 +19,18 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from acord_bench.errors import AcordBenchError
+from acord_bench.errors import AcordBenchError, BadArgumentError
 from acord_bench.human.sources import InputSource
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.intents import Intent
 from acord_bench.scenarios.perception import Seen
-from acord_bench.scenarios.recorded_user import InputUser, Recording
-
-#: The paper's questionnaire items (7-point Likert); ``agree`` answers are >= AGREE.
-QUESTIONS: tuple[tuple[str, str], ...] = (
-    ("in_control", "I felt in control of how the robot painted (1 strongly disagree - "
-                   "7 strongly agree)"),
-    ("easy_to_use", "It was easy to use (1 strongly disagree - 7 strongly agree)"),
-    ("mental_demand", "How mentally demanding was it? (1 very low - 7 very high)"),
+from acord_bench.scenarios.recorded_user import (  # the format's questionnaire, re-exported
+    AGREE,
+    QUESTIONS,
+    InputUser,
+    Recording,
+    scenario_digest,
 )
-AGREE = 5
 
 
 class LiveUser(InputUser):
@@ -159,10 +156,12 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
 
     ``source``: the person's input (default: the GUI's sliders, gamepad or keys, or menu);
     ``gui=False`` runs it in DIRECT mode (only with a scripted source). ``speed``: 1 is real
-    time, 0 as fast as it goes.
+    time, 2 twice as fast, ``math.inf`` as fast as it goes. ``out`` must not hold a session
+    already (a person's recording is never replaced) nor files acord-bench did not make.
     """
     from acord_bench.controllers.registry import make_controller
     from acord_bench.human.sources import gui_source
+    from acord_bench.human.study import check_participant
     from acord_bench.human.view import LiveView, screenshot, textured_quad
     from acord_bench.protocol import load_protocol
     from acord_bench.provenance import code_versions
@@ -172,8 +171,10 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
     from acord_bench.scenarios.styles import load_styles
     from acord_bench.scenarios.users import load_intent
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_speed(speed)
+    if participant:
+        check_participant(participant)
+    out = session_folder(out)
     styles = load_styles()
     ctrl = make_controller(controller)
     kind = InputKind(ctrl.input_kind)
@@ -217,6 +218,7 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
     recording = Recording(
         controller=controller, input_kind=kind.value, scenario=str(scenario),
         protocol=str(protocol), seed=int(seed), control_dt=float(env.control_dt),
+        scenario_digest=scenario_digest(env.scenario), protocol_definition=proto.as_dict(),
         t=user.t, progress=user.progress, inputs=user.inputs, menu_choice=user.choice,
         name=user.name, participant=participant, intent=intent, source=source.name,
         versions=code_versions(), scores=_comparable(record.scores),
@@ -227,10 +229,36 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
     return Session(record, recording, out)
 
 
+def check_speed(speed: float) -> float:
+    """A session's pace: a number above 0 (1 real time, 2 twice as fast), or ``math.inf``
+    for as fast as it goes."""
+    if isinstance(speed, bool) or not isinstance(speed, (int, float)) or math.isnan(speed) \
+            or speed <= 0:
+        raise BadArgumentError(f"speed must be above 0 (1 is real time, 2 twice as fast; "
+                               f"'max' as fast as it goes), got {speed!r}")
+    return float(speed)
+
+
+#: A file only an acord-bench session writes: a folder holding it is a session's.
+SESSION_FILES = ("paint.npz",)
+
+
+def session_folder(out: str | Path) -> Path:
+    """``out`` as a session's folder: new, empty, or one acord-bench made, and holding no
+    recorded session yet (a person's recording is never replaced)."""
+    from acord_bench.outputs import claim_folder
+
+    out = Path(out)
+    if (out / "recording.json").exists():
+        raise BadArgumentError(f"{out} already holds a recorded session (recording.json); a "
+                               "person's session is never replaced: choose a new --out folder")
+    return claim_folder(out, ours_if=SESSION_FILES)
+
+
 def _comparable(scores: Mapping[str, Any]) -> dict[str, Any]:
     """The scores a replay must reproduce (everything but the wall time)."""
     return {k: v for k, v in scores.items() if k != "wall_time_s"}
 
 
-__all__ = ["AGREE", "QUESTIONS", "LiveUser", "Session", "ask_questions", "play",
-           "preset_examples"]
+__all__ = ["AGREE", "QUESTIONS", "LiveUser", "Session", "ask_questions", "check_speed", "play",
+           "preset_examples", "session_folder"]

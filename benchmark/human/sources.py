@@ -7,7 +7,8 @@ same three questions: :meth:`InputSource.choose` (the menu pick), :meth:`InputSo
 (this step's input) and :meth:`InputSource.describe`.
 
 A script file (TOML or JSON) gives ``choice`` (a menu index, 0-5) and ``keyframes``: rows
-``[t_s, a, b]``, interpolated linearly in time (held after the last)::
+``[t_s, a, b]`` (finite, times 0 or more and increasing, inputs in -1..1), interpolated
+linearly in time (held after the last); :class:`ScriptFile` is its schema::
 
     choice = 2
     keyframes = [[0.0, 0.5, 0.5], [4.0, 0.9, 0.2], [8.0, 0.3, 0.7]]
@@ -15,17 +16,18 @@ A script file (TOML or JSON) gives ``choice`` (a menu index, 0-5) and ``keyframe
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Annotated, Any, Protocol
 
 import numpy as np
 import pybullet as p
+from pydantic import AfterValidator, Strict, model_validator
 
 from acord_bench.errors import AcordBenchError, ConfigFileError
 from acord_bench.scenarios.inputs import InputKind
+from acord_bench.tomlfile import FileModel, Number, fail
 
 SLIDER_START = 0.5
 
@@ -36,6 +38,40 @@ class InputSource(Protocol):
     def start(self, kind: InputKind, cid: int | None) -> None: ...
     def choose(self, options: Sequence[Any]) -> int: ...
     def read(self, t: float) -> Sequence[float] | None: ...
+
+
+def _check_choice(value: int) -> int:
+    if value < 0:
+        raise fail(f"must be a menu index (0 or more), got {value}")
+    return value
+
+
+def _check_keyframe(row: list[float]) -> list[float]:
+    if len(row) != 3:
+        raise fail(f"must be [t_s, a, b], got {row!r}")
+    if row[0] < 0:
+        raise fail(f"its time must be 0 or more, got {row[0]!r}", 0)
+    for j in (1, 2):
+        if not -1.0 <= row[j] <= 1.0:
+            raise fail(f"an input must be between -1 and 1 (a joystick; sliders take 0 to 1), "
+                       f"got {row[j]!r}", j)
+    return row
+
+
+class ScriptFile(FileModel):
+    """A script file: ``choice`` (a menu index) and ``keyframes`` (rows ``[t_s, a, b]``, in
+    increasing time)."""
+
+    choice: Annotated[int, Strict(), AfterValidator(_check_choice)] | None = None
+    keyframes: list[Annotated[list[Number], AfterValidator(_check_keyframe)]] = []
+
+    @model_validator(mode="after")
+    def _increasing(self) -> ScriptFile:
+        for i in range(1, len(self.keyframes)):
+            if self.keyframes[i][0] <= self.keyframes[i - 1][0]:
+                raise fail(f"keyframe times must increase: {self.keyframes[i][0]!r} comes "
+                           f"after {self.keyframes[i - 1][0]!r}", "keyframes", i, 0)
+        return self
 
 
 class ScriptedSource:
@@ -62,23 +98,20 @@ class ScriptedSource:
 
     @classmethod
     def from_file(cls, path: str | Path) -> ScriptedSource:
+        """A script file (TOML, or JSON by its suffix) checked against :class:`ScriptFile`."""
         from acord_bench import tomlfile
+        from acord_bench.scenarios.recorded_user import read_json
 
         path = Path(path)
-        if not path.is_file():
-            raise ConfigFileError(path, None, "no such file")
+        source = str(path)
         if path.suffix.lower() == ".json":
-            raw = json.loads(path.read_text())
+            raw = read_json(path, what="script")
         else:
-            raw = tomlfile.parse(tomlfile.read_toml_text(path, what="script"), str(path))
-        choice = raw.get("choice")
-        if choice is not None and not isinstance(choice, int):
-            raise ConfigFileError(path, "choice", f"must be a menu index, got {choice!r}")
-        frames = raw.get("keyframes", [])
-        for i, row in enumerate(frames):
-            if not (isinstance(row, list) and len(row) == 3):
-                raise ConfigFileError(path, f"keyframes[{i}]", f"must be [t_s, a, b], got {row!r}")
-        return cls.from_keyframes(frames, choice, name=f"script:{path.name}")
+            raw = tomlfile.parse(tomlfile.read_toml_text(path, what="script"), source)
+        if not isinstance(raw, dict):
+            raise ConfigFileError(source, None, "must be a table with `choice` and `keyframes`")
+        script = tomlfile.validate(ScriptFile, raw, source)
+        return cls.from_keyframes(script.keyframes, script.choice, name=f"script:{path.name}")
 
     def start(self, kind: InputKind, cid: int | None) -> None:
         pass
@@ -224,5 +257,6 @@ def gui_source(kind: InputKind, device: str = "auto") -> InputSource:
     return ScriptedSource(lambda t: None, name="none")
 
 
-__all__ = ["GuiMenu", "GuiSliders", "Gamepad", "InputSource", "Keyboard", "ScriptedSource",
+__all__ = ["GuiMenu", "GuiSliders", "Gamepad", "InputSource", "Keyboard", "ScriptFile",
+           "ScriptedSource",
            "gui_menu_choice", "gui_source"]

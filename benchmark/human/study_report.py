@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import json
 import math
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from acord_bench.human.session import AGREE, QUESTIONS
+from acord_bench.errors import AcordBenchError, BadArgumentError, ConfigFileError
+from acord_bench.outputs import claim_folder, is_claimed, md_text, safe_stem
+from acord_bench.scenarios.recorded_user import AGREE, QUESTIONS, Recording, load_recording
 
 #: The persona fields fitted, with the grid each takes ("quick" and "full").
 FIT_GRIDS: dict[str, dict[str, Sequence[float]]] = {
@@ -32,6 +34,8 @@ FIT_GRIDS: dict[str, dict[str, Sequence[float]]] = {
     "full": {"effective_delay": (0.2, 0.3, 0.4), "crossover": (2.0, 4.0, 6.0),
              "motor_noise": (0.02, 0.15)},
 }
+#: A study report's first line: a file that starts otherwise is not one (and is not replaced).
+REPORT_HEAD = "# Study report"
 QUESTION_PHRASES = {"in_control": "agree they felt in control with",
                     "easy_to_use": "agree it was easy to use",
                     "mental_demand": "rate it mentally demanding (>= 5)"}
@@ -43,26 +47,92 @@ class Trial:
     controller: str
     scenario: str
     folder: Path
-    recording: dict[str, Any]
+    recording: Recording
     scores: dict[str, Any]
     paint: np.ndarray
     template: np.ndarray
 
 
+def _score(rec: Recording, source: Path, key: str) -> float:
+    value = rec.scores.get(key, "missing")
+    if value is None:  # a NaN score, as strict JSON writes it
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigFileError(source, f"scores.{key}", f"must be a number or null, got {value!r}")
+    return float(value)
+
+
+def _painting(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The trial's painting and template (``paint.npz``), or the file's error."""
+    path = folder / "paint.npz"
+    if not path.is_file():
+        raise ConfigFileError(path, None, "no such file (every trial folder has one: was the "
+                                          "trial copied whole?)")
+    try:
+        with np.load(path, allow_pickle=False) as npz:  # a pickle in it never runs
+            paint, template = npz["paint"], npz["template"]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigFileError(path, None, f"cannot be read as a painting ({exc})") from None
+    if paint.ndim != 2 or paint.shape != template.shape or paint.size == 0:
+        raise ConfigFileError(path, "paint", f"must be a 2-D raster of the template's shape "
+                                             f"{template.shape}, got {paint.shape}")
+    return paint.astype(bool), template.astype(bool)
+
+
 def load_trials(study_dir: str | Path) -> list[Trial]:
-    """Every scored trial (practice runs left out) under ``study_dir``."""
+    """Every scored trial (practice runs left out) under ``study_dir``; a damaged file is its
+    own error, naming it."""
     trials = []
     for rec_path in sorted(Path(study_dir).glob("*/*/recording.json")):
         folder = rec_path.parent
         if folder.name.startswith("practice-"):
             continue
-        rec = json.loads(rec_path.read_text())
-        scores = json.loads((folder / "scores.json").read_text())
-        npz = np.load(folder / "paint.npz")
-        trials.append(Trial(rec.get("participant") or folder.parent.name, rec["controller"],
-                            Path(rec["scenario"]).stem, folder, rec, scores,
-                            npz["paint"].astype(bool), npz["template"].astype(bool)))
+        rec = load_recording(rec_path)
+        scores = {key: _score(rec, rec_path, key) for key in ("coverage", "consistency")}
+        paint, template = _painting(folder)
+        trials.append(Trial(rec.participant or folder.parent.name, rec.controller,
+                            Path(rec.scenario).stem, folder, rec, scores, paint, template))
     return trials
+
+
+def check_study(study_dir: str | Path) -> list[Trial]:
+    """The study's trials, or a :class:`BadArgumentError` saying why there are none."""
+    folder = Path(study_dir)
+    if not folder.is_dir():
+        raise BadArgumentError(f"{folder} is not a folder; give the --out folder of "
+                               "acord-bench study")
+    trials = load_trials(folder)
+    if not trials:
+        raise BadArgumentError(
+            f"{folder} holds no study trials (<participant>/<NN>-<controller>-<scenario>/"
+            "recording.json; practice runs do not count): give the --out folder of "
+            "acord-bench study, after at least one trial")
+    _check_comparable(trials)
+    return trials
+
+
+def _check_comparable(trials: list[Trial]) -> None:
+    """Refuse what would pool unlike trials: protocols mixed, one person's trial twice
+    (a copied folder), two shapes under one name."""
+    protocols = sorted({t.recording.protocol for t in trials})
+    if len(protocols) > 1:
+        raise BadArgumentError(f"the study mixes protocols {', '.join(map(repr, protocols))}; "
+                               "trials of different protocols are never pooled: report each "
+                               "protocol's study folder on its own")
+    seen: dict[tuple[str, str, str], Trial] = {}
+    shapes: dict[str, Trial] = {}
+    for t in trials:
+        key = (t.participant, t.scenario, t.controller)
+        if key in seen:
+            raise BadArgumentError(
+                f"{seen[key].folder} and {t.folder} are both {t.participant}'s {t.controller} "
+                f"on {t.scenario}; a trial counted twice would weigh double: keep one (a "
+                "copied participant folder?)")
+        seen[key] = t
+        first = shapes.setdefault(t.scenario, t)
+        if not np.array_equal(first.template, t.template):
+            raise BadArgumentError(f"{first.folder} and {t.folder} are two different shapes "
+                                   f"both called {t.scenario!r}; rename one scenario file")
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -82,13 +152,13 @@ def heatmaps(trials: list[Trial], img_dir: Path) -> list[str]:
     for t in trials:
         groups.setdefault((t.scenario, t.controller), []).append(t)
     for (scenario, controller), group in sorted(groups.items()):
-        res = float(group[0].recording.get("extra", {}).get("resolution", 0.0005))
+        res = float(group[0].recording.extra.get("resolution", 0.0005))
         density, _ = aligned_density([t.paint for t in group], group[0].template,
                                      resolution=res)
-        name = f"heat-{scenario}-{controller}.png"
+        name = f"heat-{safe_stem(scenario)}-{safe_stem(controller)}.png"
         save_png(_heat_image(density, group[0].template, lut), img_dir / name)
-        lines.append(f"![{controller} on {scenario}]({img_dir.name}/{name}) "
-                     f"{controller} on {scenario} (n = {len(group)})")
+        what = f"{md_text(controller)} on {md_text(scenario)}"
+        lines.append(f"![{what}]({img_dir.name}/{name}) {what} (n = {len(group)})")
         lines.append("")
     return lines
 
@@ -102,7 +172,7 @@ def score_tables(trials: list[Trial]) -> list[str]:
     for c in conditions:
         cov = [t.scores["coverage"] for t in trials if t.controller == c]
         con = [t.scores["consistency"] for t in trials if t.controller == c]
-        lines.append(f"| {c} | {len(cov)} | {_fmt(np.mean(cov))} +- {_fmt(np.std(cov))} | "
+        lines.append(f"| {md_text(c)} | {len(cov)} | {_fmt(np.mean(cov))} +- {_fmt(np.std(cov))} | "
                      f"{_fmt(np.mean(con))} +- {_fmt(np.std(con))} |")
     lines += ["", "Paired over participant x scenario (mean of a - b, 95 % interval, Bayes "
               "factor of the Bayesian paired t-test):", "",
@@ -116,7 +186,8 @@ def score_tables(trials: list[Trial]) -> list[str]:
             diffs = [index[(p, s, a)].scores[metric] - index[(p, s, b)].scores[metric]
                      for p, s in keys]
             pc = paired_comparison(a, b, metric, diffs)
-            lines.append(f"| {a} | {b} | {metric} | {pc.n} | {_fmt(pc.mean_difference)} | "
+            lines.append(f"| {md_text(a)} | {md_text(b)} | {metric} | {pc.n} | "
+                         f"{_fmt(pc.mean_difference)} | "
                          f"[{_fmt(pc.ci_low)}, {_fmt(pc.ci_high)}] | {_fmt(pc.bf10, 2)} | "
                          f"{pc.evidence} |")
     lines.append("")
@@ -126,7 +197,7 @@ def score_tables(trials: list[Trial]) -> list[str]:
 def questionnaire(trials: list[Trial]) -> list[str]:
     answers: dict[tuple[str, str], dict[str, Any]] = {}
     for t in trials:  # one set of answers per participant and condition
-        q = t.recording.get("questionnaire") or {}
+        q = t.recording.questionnaire
         if q:
             answers[(t.participant, t.controller)] = q
     lines = ["## Questionnaire", "",
@@ -144,8 +215,9 @@ def questionnaire(trials: list[Trial]) -> list[str]:
                 continue
             share = 100.0 * sum(v >= AGREE for v in vals) / len(vals)
             cells.append(f"{share:.0f} % (n = {len(vals)})")
-            sentences.append(f"- {share:.0f} % {QUESTION_PHRASES[key]} {c} (n = {len(vals)})")
-        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+            sentences.append(f"- {share:.0f} % {QUESTION_PHRASES[key]} {md_text(c)} "
+                             f"(n = {len(vals)})")
+        lines.append(f"| {md_text(c)} | " + " | ".join(cells) + " |")
     lines += ["", *sentences, ""]
     if not answers:
         lines.append("No questionnaire answers in this study.\n")
@@ -163,17 +235,23 @@ def _input_distance(sim: np.ndarray, person: np.ndarray, kind: str) -> float:
 def fit_simulated(trial: Trial, grid: dict[str, Sequence[float]],
                   base_persona: str = "careful") -> dict[str, Any] | None:
     """The simulated user closest to ``trial``'s person: the same intent, the persona fields
-    of ``grid`` searched, distance = mean |input difference| per step (normalised)."""
+    of ``grid`` searched, distance = mean |input difference| per step (normalised).
+
+    Only a registered controller (built-in or an installed plug-in's entry point) is run: a
+    ``module:Class`` written in a recording would import code a study folder names."""
+    from acord_bench.controllers.registry import available
     from acord_bench.rollout import run_episode
-    from acord_bench.scenarios.recorded_user import load_recording
     from acord_bench.scenarios.users import UserSpec, load_intent, load_persona
 
     rec = trial.recording
-    if not rec.get("intent"):
+    if not rec.intent:
         return None
-    recording = load_recording(trial.folder / "recording.json")
-    person = recording.input_array()
-    intent = load_intent(rec["intent"])
+    if rec.controller not in available():
+        raise BadArgumentError(f"its controller {rec.controller!r} is not a registered name; "
+                               "study-report runs no code a recording names (register the "
+                               "plug-in as an entry point, docs/controllers.md)")
+    person = rec.input_array()
+    intent = load_intent(rec.intent)
     base = load_persona(base_persona)
     keys = list(grid)
     best: dict[str, Any] | None = None
@@ -183,13 +261,13 @@ def fit_simulated(trial: Trial, grid: dict[str, Sequence[float]],
             changes["effective_delay"] = max(changes["effective_delay"], base.perception_delay)
         persona = dataclasses.replace(base, name="fitted", **changes)
         spec = UserSpec("fitted", "", persona, intent)
-        record = run_episode(rec["controller"], rec["scenario"], spec, int(rec["seed"]),
-                             protocol=rec["protocol"])
-        if rec["input_kind"] == "menu":
-            dist = float(record.config.get("menu_choice") != rec.get("menu_choice"))
+        record = run_episode(rec.controller, rec.scenario, spec, rec.seed,
+                             protocol=rec.protocol)
+        if rec.input_kind == "menu":
+            dist = float(record.config.get("menu_choice") != rec.menu_choice)
         else:
             dist = _input_distance(np.asarray(record.trace["input"], dtype=float), person,
-                                   rec["input_kind"])
+                                   rec.input_kind)
         if best is None or dist < best["distance"]:
             best = {"params": changes, "distance": dist, "scores": record.scores}
     return best
@@ -210,16 +288,20 @@ def simulated_vs_human(trials: list[Trial], grid: str) -> list[str]:
               "|---|---|---|---|---|---|---|---|"]
     gaps = []
     for t in trials:
-        best = fit_simulated(t, fields)
+        who = f"| {md_text(t.participant)} | {md_text(t.controller)} | {md_text(t.scenario)} |"
+        try:
+            best = fit_simulated(t, fields)
+        except AcordBenchError as exc:  # this trial cannot be fitted here; the row says why
+            lines.append(f"{who} not fitted: {md_text(exc)} | | | | |")
+            continue
         if best is None:
-            lines.append(f"| {t.participant} | {t.controller} | {t.scenario} | no intent | "
-                         "| | | |")
+            lines.append(f"{who} no intent | | | | |")
             continue
         params = ", ".join(f"{k} {v:g}" for k, v in best["params"].items()) or "careful"
         sim = best["scores"]
         gap = t.scores["consistency"] - sim["consistency"]
         gaps.append(abs(gap))
-        lines.append(f"| {t.participant} | {t.controller} | {t.scenario} | {params} | "
+        lines.append(f"{who} {params} | "
                      f"{_fmt(best['distance'])} | {_fmt(t.scores['coverage'])} / "
                      f"{_fmt(sim['coverage'])} | {_fmt(t.scores['consistency'])} / "
                      f"{_fmt(sim['consistency'])} | {gap:+.3f} |")
@@ -230,23 +312,62 @@ def simulated_vs_human(trials: list[Trial], grid: str) -> list[str]:
     return lines
 
 
+def _claim_report(out: Path, img_dir: Path) -> None:
+    """Refuse to write over a file or a picture folder this command did not make."""
+    if out.is_dir():
+        raise BadArgumentError(f"--out {out} is a folder; give the report's file name "
+                               "(FILE.md)")
+    if out.exists():
+        try:
+            head = out.read_text(encoding="utf-8", errors="replace")[:len(REPORT_HEAD)]
+        except OSError as exc:
+            raise BadArgumentError(f"--out {out} cannot be read ({exc}); choose another "
+                                   "file") from None
+        if head != REPORT_HEAD:
+            raise BadArgumentError(f"--out {out} exists and is not a study report; choose a "
+                                   "new file (a report is written over only by itself)")
+    if img_dir.exists() and not is_claimed(img_dir):
+        # a picture folder from before the marker existed holds this command's heatmaps only
+        foreign = [p.name for p in img_dir.iterdir() if not
+                   (p.name.startswith("heat-") and p.name.endswith(".png"))] \
+            if img_dir.is_dir() else [img_dir.name]
+        if foreign:
+            raise BadArgumentError(f"{img_dir} (the report's pictures) already holds files "
+                                   f"this command did not make ({', '.join(sorted(foreign)[:4])}"
+                                   "); choose another --out")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        claim_folder(img_dir, force=True, what="the report's picture folder")
+    except OSError as exc:
+        raise BadArgumentError(f"cannot write beside --out {out}: {exc}") from None
+
+
 def study_report(study_dir: str | Path, out: str | Path, *, fit: str = "quick") -> Path:
-    """Write the report (Markdown, pictures beside it in ``<stem>_img/``)."""
+    """Write the report (Markdown, pictures beside it in ``<stem>_img/``). A folder with no
+    trial is an error (a report of nothing would pass for a study's result)."""
+    if fit not in FIT_GRIDS:
+        raise BadArgumentError(f"--fit must be one of {', '.join(FIT_GRIDS)}, got {fit!r}")
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    trials = load_trials(study_dir)
+    trials = check_study(study_dir)
+    img_dir = out.parent / f"{out.stem}_img"
+    _claim_report(out, img_dir)
     participants = sorted({t.participant for t in trials})
-    lines = ["# Study report", "",
-             f"Made by `acord-bench study-report {study_dir} --out {out}` from "
-             f"{len(trials)} trials of {len(participants)} participants "
-             f"({', '.join(participants)}); practice runs left out.", ""]
-    if trials:
-        lines += heatmaps(trials, out.parent / f"{out.stem}_img")
-        lines += score_tables(trials)
-        lines += questionnaire(trials)
-        lines += simulated_vs_human(trials, fit)
-    out.write_text("\n".join(lines) + "\n")
+    lines = [REPORT_HEAD, "",
+             f"Made by `acord-bench study-report {md_text(study_dir)} --out {md_text(out)}` "
+             f"from {len(trials)} trials of {len(participants)} participants "
+             f"({', '.join(md_text(p) for p in participants)}); practice runs left out.", ""]
+    lines += heatmaps(trials, img_dir)
+    lines += score_tables(trials)
+    lines += questionnaire(trials)
+    lines += simulated_vs_human(trials, fit)
+    write_text_atomic(out, "\n".join(lines) + "\n")
     return out
 
 
-__all__ = ["FIT_GRIDS", "fit_simulated", "load_trials", "study_report"]
+def write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+__all__ = ["FIT_GRIDS", "check_study", "fit_simulated", "load_trials", "study_report"]

@@ -9,6 +9,7 @@ every step through unchanged and only draws and waits.
 
 from __future__ import annotations
 
+import math
 import tempfile
 import time
 from pathlib import Path
@@ -59,14 +60,17 @@ def textured_quad(cid: int, center: tuple[float, float, float], size: tuple[floa
 class LiveView(gym.Wrapper):
     """Draw the painting as it is laid down, show the style, and pace the episode in real time.
 
-    ``speed``: 1 runs at the control rate (0.05 s a step), 2 twice as fast, 0 as fast as the
-    machine goes. ``status(t, info)`` may return a line of text shown above the paper.
+    ``speed``: 1 runs at the control rate (0.05 s a step), 2 twice as fast, ``math.inf`` as
+    fast as the machine goes (anything else is refused: NaN or a negative would silently mean
+    "unpaced"). ``status(t, info)`` may return a line of text shown above the paper.
     """
 
     def __init__(self, env: gym.Env, *, speed: float = 1.0, status: Any = None,
                  refresh_steps: int = REFRESH_STEPS) -> None:
+        from acord_bench.human.session import check_speed
+
         super().__init__(env)
-        self.speed = float(speed)
+        self.speed = check_speed(speed)
         self.status = status
         self.refresh_steps = max(1, int(refresh_steps))
         base = env.unwrapped
@@ -150,7 +154,7 @@ class LiveView(gym.Wrapper):
             line = self.status(self._steps * base.control_dt, info)
             if line:
                 self.show_text(line)
-        if self.speed > 0:
+        if math.isfinite(self.speed):
             due = self._t0 + self._steps * base.control_dt / self.speed
             wait = due - time.perf_counter()
             if wait > 0:

@@ -71,7 +71,7 @@ def test_play_under_xvfb_paints_and_replays(tmp_path: Path, files: tuple[Path, P
     heart.write_text(text.read_text().replace("scale = 1.0", "scale = 0.55"))
     out = tmp_path / "play"
     done = _cli("play", "--controller", "acord", "--scenario", str(heart), "--script",
-                str(script), "--no-questions", "--speed", "0", "--out", str(out),
+                str(script), "--no-questions", "--speed", "max", "--out", str(out),
                 wrap=["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24"])
     assert done.returncode == 0, done.stderr[-3000:]
     for name in ("painting.png", "scores.json", "style.png", "trace.csv", "recording.json",
@@ -110,7 +110,7 @@ def test_recording_replays_to_the_same_scores(tmp_path: Path, files) -> None:  #
     line, script = files
     for controller in ("shared_autonomy", "library"):
         session = play(controller, str(line), out=tmp_path / controller,
-                       source=ScriptedSource.from_file(script), gui=False, speed=0,
+                       source=ScriptedSource.from_file(script), gui=False,
                        questions=False, seed=3, intent="steady")
         replay = run_episode(controller, str(line), tmp_path / controller / "recording.json",
                              seed=3)
@@ -126,10 +126,10 @@ def test_a_recording_is_refused_by_a_controller_of_another_kind(tmp_path: Path,
     from acord_bench.rollout import run_episode
 
     line, script = files
-    play("acord", str(line), out=tmp_path, source=ScriptedSource.from_file(script),
-         gui=False, speed=0, questions=False)
+    play("acord", str(line), out=tmp_path / "play", source=ScriptedSource.from_file(script),
+         gui=False, questions=False)
     with pytest.raises(AcordBenchError, match="holds sliders input.*takes joystick"):
-        run_episode("shared_autonomy", str(line), tmp_path / "recording.json")
+        run_episode("shared_autonomy", str(line), tmp_path / "play" / "recording.json")
 
 
 def test_without_a_display_play_and_study_say_so(files) -> None:  # noqa: ANN001
@@ -176,7 +176,7 @@ def test_study_and_its_report(tmp_path: Path, files) -> None:  # noqa: ANN001
         done = subprocess.run(
             [sys.executable, "-m", "acord_bench.cli", "study", "--participant", who,
              "--controllers", "acord,library", "--scenarios", str(line), "--direct",
-             "--script", str(script), "--speed", "0", "--intent", "steady",
+             "--script", str(script), "--speed", "max", "--intent", "steady",
              "--out", str(out)], input=answers, capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr[-3000:]
     log1 = json.loads((out / "P1" / "study.json").read_text())
