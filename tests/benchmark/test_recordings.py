@@ -1,0 +1,325 @@
+"""A recording is one strict schema: every malformed file is a ConfigFileError naming the file
+and the field, whatever is wrong with it; every recording `play` writes (now, and before the
+schema) reads back; a recording replays only on the scenario and protocol it was made on."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from acord_bench.errors import AcordBenchError, ConfigFileError
+from acord_bench.scenarios.recorded_user import (
+    RecordedUser,
+    Recording,
+    load_recording,
+    replay_problem,
+)
+
+DATA = Path(__file__).parent / "data"
+#: Recordings written by `play` before the schema existed (scripted, on the LINE scenario,
+#: seed 3, intent steady): one per input kind.
+EARLY = {kind: DATA / f"early-recording-{controller}.json" for kind, controller in
+         (("sliders", "acord"), ("joystick", "shared_autonomy"), ("menu", "library"))}
+
+LINE = """
+[scenario]
+name = "line"
+description = "A short stroke."
+
+[shape]
+closed = false
+points_mm = [[-30, 0], [30, 0]]
+
+[placement]
+center_mm = [0.0, 0.0]
+rotation_deg = 0.0
+scale = 1.0
+
+[task]
+waypoint_spacing_mm = 8.0
+reach_tolerance_mm = 4.0
+template_width_mm = 1.5
+max_steps = 400
+"""
+SCRIPT = """
+choice = 2
+keyframes = [[0.0, 0.5, 0.5], [1.5, 0.15, 0.2], [3.0, 0.9, 0.8], [6.0, 0.2, 0.4]]
+"""
+
+
+def _early(kind: str = "sliders") -> dict[str, Any]:
+    return json.loads(EARLY[kind].read_text())
+
+
+def _write(tmp: Path, data: Any, name: str = "rec.json") -> Path:
+    path = tmp / name
+    path.write_text(data if isinstance(data, str) else json.dumps(data, allow_nan=True))
+    return path
+
+
+def _refused(tmp: Path, data: Any) -> ConfigFileError:
+    path = _write(tmp, data)
+    with pytest.raises(ConfigFileError) as info:
+        load_recording(path)
+    assert info.value.path == str(path)
+    return info.value
+
+
+def _set(data: dict[str, Any], where: tuple[Any, ...], value: Any) -> dict[str, Any]:
+    out = copy.deepcopy(data)
+    node = out
+    for key in where[:-1]:
+        node = node[key]
+    if value is _DELETE:
+        del node[where[-1]]
+    else:
+        node[where[-1]] = value
+    return out
+
+
+_DELETE = object()
+
+# (where, new value, the field the error must name, words it must say)
+BAD: list[tuple[tuple[Any, ...], Any, str, str]] = [
+    (("t", 3), math.nan, "t[3]", "finite"),
+    (("t", 3), math.inf, "t[3]", "finite"),
+    (("progress", 5), -math.inf, "progress[5]", "finite"),
+    (("inputs", 7, 1), math.nan, "inputs[7][1]", "finite"),
+    (("control_dt",), math.inf, "control_dt", "finite"),
+    (("scores", "coverage"), math.nan, "scores.coverage", "finite"),
+    (("t", 4), 0.01, "t[4]", "increase"),                      # time running backwards
+    (("t", 4), 0.5, "t[4]", "0.2 s"),                          # a step skipped
+    (("progress", 10), 1.5, "progress[10]", "between 0 and 1"),
+    (("progress", 0), -0.1, "progress[0]", "between 0 and 1"),
+    (("progress", 49), 0.01, "progress[49]", "never goes back"),
+    (("seed",), True, "seed", "whole number"),                 # a boolean for a number
+    (("seed",), 3.0, "seed", "whole number"),
+    (("seed",), -1, "seed", "0 or more"),
+    (("inputs", 2, 0), True, "inputs[2][0]", "number"),
+    (("control_dt",), False, "control_dt", "number"),
+    (("control_dt",), "0.05", "control_dt", "number"),
+    (("control_dt",), 0, "control_dt", "positive"),
+    (("inputs", 2, 0), 1.5, "inputs[2][0]", "between 0 and 1"),
+    (("inputs", 2), [0.5], "inputs[2]", "2 numbers"),
+    (("inputs", 2), None, "inputs[2]", "every step"),
+    (("inputs",), [], "inputs", "at least one step"),
+    (("t",), [0.0], "t", "one entry per step"),
+    (("menu_choice",), 2, "menu_choice", "no menu pick"),
+    (("input_kind",), "telepathy", "input_kind", "one of"),
+    (("format_version",), 99, "format_version", "newer"),
+    (("format_version",), 0, "format_version", "must be 1"),
+    (("format",), "something-else", "format", "acord-bench-recording"),
+    (("wobble",), 1, "wobble", "unknown field"),
+    (("extra", "colour"), "red", "extra.colour", "unknown field"),
+    (("controller",), _DELETE, "controller", "missing"),
+    (("inputs",), _DELETE, "inputs", "missing"),
+    (("controller",), "", "controller", "non-empty"),
+    (("name",), "a\u202eb", "name", "U+202E"),               # a bidi override in a name
+    (("participant",), "P1\nP2", "participant", "one line"),
+    (("scenario_digest",), "not-a-digest", "scenario_digest", "sha256"),
+    (("questionnaire",), {"in_control": 9}, "questionnaire.in_control", "1 to 7"),
+    (("questionnaire",), {"in_control": True}, "questionnaire.in_control", "whole number"),
+    (("questionnaire",), {"fun": 3}, "questionnaire.fun", "unknown item"),
+    (("versions",), {"numpy": 2}, "versions.numpy", "string"),
+]
+
+
+@pytest.mark.parametrize(("where", "value", "field", "words"), BAD,
+                         ids=[f"{b[2]}={b[1]!r}" for b in BAD])
+def test_each_kind_of_bad_recording_names_its_field(tmp_path: Path, where, value, field,
+                                                     words) -> None:  # noqa: ANN001
+    err = _refused(tmp_path, _set(_early(), where, value))
+    assert err.field == field, str(err)
+    assert words in err.problem, str(err)
+
+
+def test_a_menu_recording_needs_its_pick_and_no_inputs(tmp_path: Path) -> None:
+    menu = _early("menu")
+    assert _refused(tmp_path, _set(menu, ("menu_choice",), None)).field == "menu_choice"
+    assert _refused(tmp_path, _set(menu, ("menu_choice",), -1)).field == "menu_choice"
+    assert _refused(tmp_path, _set(menu, ("inputs", 0), [0.5, 0.5])).field == "inputs[0]"
+    joystick = _early("joystick")
+    assert _refused(tmp_path, _set(joystick, ("inputs", 3, 1), -1.5)).field == "inputs[3][1]"
+    assert load_recording(_write(tmp_path, _set(joystick, ("inputs", 3), [-1.0, 1.0])))
+
+
+@pytest.mark.parametrize(("text", "problem"), [
+    ("", "not valid JSON"),
+    ("{", "not valid JSON"),
+    ("[1, 2]", "must be a JSON object"),
+    ('"acord-bench-recording"', "must be a JSON object"),
+    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ('{"format": "acord-bench-recording", "format": "x"}', "given twice"),
+])
+def test_unparseable_files_name_the_file(tmp_path: Path, text: str, problem: str) -> None:
+    err = _refused(tmp_path, text)
+    assert problem in str(err)
+
+
+def test_a_binary_or_missing_file_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "rec.json"
+    path.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ConfigFileError, match="cannot be read"):
+        load_recording(path)
+    with pytest.raises(ConfigFileError, match="no such recording file"):
+        load_recording(tmp_path / "absent.json")
+    with pytest.raises(ConfigFileError, match="no such recording file"):
+        load_recording(tmp_path)
+
+
+_JSON = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**20, 10**20)
+    | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4)
+    | st.dictionaries(st.text(max_size=6), inner, max_size=4),
+    max_leaves=12)
+_FIELDS = sorted(_early())
+
+
+@st.composite
+def _mutated(draw: st.DrawFn) -> dict[str, Any]:
+    """An early recording with a few fields, or entries of its step lists, replaced by
+    arbitrary JSON (or deleted), or a new field added."""
+    data = _early(draw(st.sampled_from(sorted(EARLY))))
+    for _ in range(draw(st.integers(1, 3))):
+        key = draw(st.sampled_from([*_FIELDS, "extra_field"]))
+        if key in ("t", "progress", "inputs") and draw(st.booleans()):
+            where: tuple[Any, ...] = (key, draw(st.integers(0, len(data[key]) - 1)))
+        else:
+            where = (key,)
+        value = _DELETE if draw(st.integers(0, 9)) == 0 and key in data else draw(_JSON)
+        data = _set(data, where, value)
+    return data
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_mutated())
+def test_any_mutation_is_read_whole_or_refused_naming_the_file(data: dict[str, Any]) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = _write(Path(tmp), data)
+        try:
+            rec = load_recording(path)
+        except ConfigFileError as exc:  # never another exception
+            assert exc.path == str(path)
+            return
+        # what is accepted holds the schema's promises, and reads back as itself
+        assert len(rec.inputs) == len(rec.t) == len(rec.progress) >= 1
+        assert all(math.isfinite(x) for x in [*rec.t, *rec.progress, rec.control_dt])
+        assert all(b > a for a, b in zip(rec.t, rec.t[1:]))
+        assert all(0 <= p <= 1 + 1e-9 for p in rec.progress)
+        assert isinstance(rec.seed, int) and not isinstance(rec.seed, bool) and rec.seed >= 0
+        again = rec.save(Path(tmp) / "again.json")
+        assert load_recording(again) == rec
+
+
+# ---- recordings play writes --------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def line_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("line")
+    (tmp / "line.toml").write_text(LINE)
+    (tmp / "script.toml").write_text(SCRIPT)
+    return tmp / "line.toml", tmp / "script.toml"
+
+
+@pytest.fixture(scope="module")
+def recorded(line_files: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A recording written by today's play (scripted, DIRECT), as the existing tests make it."""
+    from acord_bench.human.session import play
+    from acord_bench.human.sources import ScriptedSource
+
+    line, script = line_files
+    out = tmp_path_factory.mktemp("play") / "session"
+    play("acord", str(line), out=out, source=ScriptedSource.from_file(script), gui=False,
+         questions=False, seed=3, intent="steady")
+    return out / "recording.json"
+
+
+def test_what_play_writes_reads_back_and_carries_where_it_was_made(recorded: Path) -> None:
+    rec = load_recording(recorded)
+    assert rec.scenario_digest is not None and len(rec.scenario_digest) == 64
+    assert rec.protocol_definition is not None and rec.protocol_definition["name"] == "paper"
+    assert rec == load_recording(rec.save(recorded.parent / "copy.json"))
+
+
+@pytest.mark.parametrize("kind", sorted(EARLY))
+def test_recordings_made_before_the_schema_still_read_and_replay(
+        kind: str, line_files: tuple[Path, Path], tmp_path: Path) -> None:
+    from acord_bench.rollout import run_episode
+
+    line, _ = line_files
+    rec = load_recording(EARLY[kind])
+    assert rec.input_kind == kind and rec.scenario_digest is None
+    user = RecordedUser(rec)
+    user.check_episode(str(line), "paper")  # its scenario file is gone: told by its name
+    with pytest.raises(AcordBenchError, match="recorded on scenario 'line.toml'"):
+        user.check_episode("heart", "paper")
+    with pytest.raises(AcordBenchError, match="under protocol 'paper'"):
+        user.check_episode(str(line), "open")
+    replay = run_episode(rec.controller, str(line), EARLY[kind], seed=rec.seed)
+    assert replay.steps == len(rec.inputs)
+
+
+def test_a_recording_replays_only_on_its_scenario_and_protocol(
+        recorded: Path, line_files: tuple[Path, Path], tmp_path: Path) -> None:
+    line, _ = line_files
+    rec = load_recording(recorded)
+    # the same shape under another file name and scenario name is the same scenario
+    twin = tmp_path / "twin.toml"
+    twin.write_text(LINE.replace('name = "line"', 'name = "twin"'))
+    assert replay_problem(rec, str(twin), "paper") == ""
+    # a shape one millimetre longer is not, nor the built-in heart, nor another protocol
+    longer = tmp_path / "line.toml"
+    longer.write_text(LINE.replace("[30, 0]", "[31, 0]"))
+    for scenario, protocol, words in ((str(longer), "paper", "recorded on scenario"),
+                                      ("heart", "paper", "recorded on scenario"),
+                                      (str(line), "open", "under protocol 'paper'"),
+                                      (str(line), "paper-dynamic", "under protocol 'paper'")):
+        with pytest.raises(AcordBenchError, match=words):
+            RecordedUser(rec).check_episode(scenario, protocol)
+    # the protocol's definition, not its name, decides: a copy of paper under another name
+    copy_of_paper = tmp_path / "mine.toml"
+    from acord_bench.protocol import _root
+
+    copy_of_paper.write_text((_root() / "paper.toml").read_text()
+                             .replace('name = "paper"', 'name = "mine"'))
+    assert replay_problem(rec, str(line), str(copy_of_paper)) == ""
+
+
+@pytest.mark.xfail(strict=True, reason="needs benchmark/rollout.py's run_episode to call "
+                                       "user.check_episode(scenario, proto) (a file outside "
+                                       "this change); remove this marker once it does")
+def test_an_episode_refuses_a_recording_of_another_scenario(recorded: Path) -> None:
+    from acord_bench.rollout import run_episode
+
+    with pytest.raises(AcordBenchError, match="recorded on scenario"):
+        run_episode("acord", "heart", recorded)
+
+
+def test_a_bad_recording_is_one_line_at_the_command_line(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    from acord_bench.cli import main
+
+    path = _write(tmp_path, _set(_early(), ("t", 3), math.nan))
+    code = main(["episode", "--controller", "acord", "--user", str(path),
+                 "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert err[-1].startswith("acord-bench: error: ") and f"{path}: field 't[3]'" in err[-1]
+    assert not any("unexpected" in line for line in err)
+
+
+def test_recording_save_refuses_what_it_could_not_read(tmp_path: Path) -> None:
+    rec = load_recording(EARLY["sliders"])
+    broken = Recording(**{**rec.__dict__, "t": list(reversed(rec.t))})
+    with pytest.raises(ConfigFileError, match="field 't\\[0\\]'"):
+        broken.save(tmp_path / "rec.json")
+    assert not (tmp_path / "rec.json").exists()
