@@ -209,7 +209,7 @@ def test_damaged_or_foreign_training_checkpoints_raise(tmp_path: Path) -> None:
     other = BehaviorFeature("cos", extract=0, low=-1.0, high=1.0)
     with pytest.raises(CheckpointError, match="different set-up"):
         load_training_checkpoint(_acord([other]), tmp_path)
-    model_zip = tmp_path / "checkpoint" / "model.zip"
+    model_zip = tmp_path / "checkpoint" / "model.pt"
     model_zip.write_bytes(model_zip.read_bytes()[:-10])
     with pytest.raises(CheckpointError, match="damaged"):
         load_training_checkpoint(_acord(), tmp_path)
