@@ -95,9 +95,24 @@ def unknown_problem(entry: str, key: str, allowed: Sequence[str],
 # ---- field types ------------------------------------------------------------------------------
 
 
+#: The longest name a data file may give.
+NAME_MAX = 200
+
+
 def _check_name(value: str) -> str:
-    if not value:
-        raise fail("must be a non-empty string, got ''")
+    """A name is one line of visible text: no NUL or other control characters, no invisible
+    format characters (right-to-left overrides, zero-width joiners) that make a name read as
+    another, and not longer than :data:`NAME_MAX`."""
+    import unicodedata
+
+    if not value.strip():
+        raise fail(f"must be a non-empty name, got {value!r}")
+    if len(value) > NAME_MAX:
+        raise fail(f"must be at most {NAME_MAX} characters, got {len(value)}")
+    for ch in value:
+        if unicodedata.category(ch) in ("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"):
+            raise fail(f"must be visible text: it holds the character U+{ord(ch):04X} "
+                       f"({unicodedata.name(ch, 'unnamed')}); remove it")
     return value
 
 

@@ -539,10 +539,17 @@ def previous_action(observation: np.ndarray) -> np.ndarray:
 
 
 def policy_fingerprint(path: str | Path | None, default_name: str) -> str:
-    """The sha256 of a painting policy's weights (checked against its manifest); ``None``
-    means the shipped one. Raises :class:`CheckpointError` like :func:`read_manifest`."""
+    """What decides a painting policy's episodes: the sha256 of its weights (checked against
+    its manifest) and of its whole manifest, whose ``extra`` says how the controller serves
+    it (the filter, the action frame, the tracing rules...): an edited setting is a new
+    fingerprint, so a store never serves a row made under the old one. ``None`` means the
+    shipped one. Raises :class:`CheckpointError` like :func:`read_manifest`."""
+    import hashlib
+
     manifest, _ = read_manifest(shipped_policy_path(default_name) if path is None else path)
-    return str(manifest["weights"]["sha256"])
+    text = json.dumps(manifest, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    return f"{manifest['weights']['sha256']}+manifest:{digest}"
 
 
 def load_painting_policy(path: str | Path | None, default_name: str) -> DeterministicActor:

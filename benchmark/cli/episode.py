@@ -23,15 +23,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         ".toml (see `acord-bench run`)")
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
     p.add_argument("--out", type=Path, default=Path("out/episode"), metavar="DIR")
+    p.add_argument("--force", action="store_true",
+                   help="write into an --out folder that holds files acord-bench did not "
+                        "make (files of the same names are replaced)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from acord_bench.jsonable import to_jsonable
     from acord_bench.metrics import EPISODE_EXTRAS, METRICS
+    from acord_bench.outputs import claim_folder
     from acord_bench.reports.episode_files import write_episode
     from acord_bench.rollout import run_episode
 
+    claim_folder(args.out, force=args.force)  # before the episode runs: fail fast
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
     record = run_episode(args.controller, args.scenario, args.user, args.seed,
                          protocol=args.protocol, env_kwargs=env_kwargs)

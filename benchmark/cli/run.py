@@ -48,17 +48,30 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "stopped and recorded as failure 'timeout'")
     p.add_argument("--yes", action="store_true",
                    help="run a sweep of more than 100,000 episodes without asking")
-    p.add_argument("--out", type=Path, default=Path("out/leaderboard"), metavar="DIR")
+    p.add_argument("--out", type=Path, default=Path("out/leaderboard"), metavar="DIR",
+                   help="the run's folder: created if missing; a folder an earlier run made "
+                        "is resumed (episodes in its store are not run again); a folder of "
+                        "other files is refused unless --force")
+    p.add_argument("--force", action="store_true",
+                   help="write into an --out folder that holds files acord-bench did not "
+                        "make (files of the same names are replaced)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from acord_bench.sweep.leaderboard_run import run_leaderboard
 
+    if args.address is not None and args.backend != "ray":
+        from acord_bench.errors import BadArgumentError
+
+        raise BadArgumentError("--address is the Ray cluster's address: give it with "
+                               "--backend ray (the local backend has none)")
+
     run_leaderboard(
         out=args.out, controllers=args.controllers, scenarios=args.scenarios,
         users=args.users, seeds=args.seeds, protocols=args.protocol,
         workers=workers(args.workers),
         backend=args.backend, address=args.address, report=not args.no_report,
-        command=command_line(args), yes=args.yes, episode_timeout=args.episode_timeout)
+        command=command_line(args), yes=args.yes, episode_timeout=args.episode_timeout,
+        force=args.force)
     return 0

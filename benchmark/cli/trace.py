@@ -36,6 +36,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI while tracing")
     p.add_argument("--out", type=Path, default=Path("out/trace"), metavar="DIR")
+    p.add_argument("--force", action="store_true",
+                   help="write into an --out folder that holds files acord-bench did not "
+                        "make (files of the same names are replaced)")
     p.set_defaults(func=run)
 
 
@@ -43,6 +46,9 @@ def run(args: argparse.Namespace) -> int:
     import math
 
     from acord_bench.evaluation.trace import trace
+    from acord_bench.outputs import claim_folder
+
+    claim_folder(args.out, force=args.force)  # before the episode runs: fail fast
 
     result = trace(args.scenario, press=args.press / 1000.0, pitch=math.radians(args.pitch),
                    speed=args.speed / 1000.0, seed=args.seed, drag=not args.no_drag,

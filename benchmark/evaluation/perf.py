@@ -506,6 +506,7 @@ def synthetic_store(path: Path, n: int, source: Path) -> int:
 
 def build_reports(store: Path, out: Path) -> dict[str, float]:
     """The leaderboard, results.csv and the HTML report from ``store``; their wall times."""
+    from acord_bench.outputs import safe_stem
     from acord_bench.reports.html import write_report
     from acord_bench.reports.leaderboard import by_protocol, protocol_tables, write_leaderboard
     from acord_bench.sweep.store import ResultsStore
@@ -520,7 +521,7 @@ def build_reports(store: Path, out: Path) -> dict[str, float]:
     tables = time.perf_counter()
     for protocol, members in by_protocol(rows).items():
         write_report(members, out, title=f"research scale: {protocol}", provenance=[],
-                     templates=templates, folder=f"report/{protocol}",
+                     templates=templates, folder=f"report/{safe_stem(protocol)}",
                      paired=summaries[protocol][1], table=summaries[protocol][0])
     done = time.perf_counter()
     return {"rows": len(rows), "load_s": loaded - start, "leaderboard_s": tables - loaded,

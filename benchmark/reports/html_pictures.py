@@ -6,9 +6,7 @@ store's templates alone: nothing here builds a world or runs an episode.
 
 from __future__ import annotations
 
-import hashlib
 import math
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from acord_bench.metrics import METRICS
+from acord_bench.outputs import plot_text
 from acord_bench.reports.leaderboard import Cell
 from acord_bench.sweep.store import EpisodeRow, StoredTemplate
 
@@ -216,12 +215,10 @@ def _save(im: Image.Image, path: Path, colors: int = 96) -> tuple[int, int]:
 
 
 def _slug(*parts: str) -> str:
-    text = "_".join(parts)
-    slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-.")[:60] or "x"
-    # Names that had to be changed (paths, spaces) get a hash so two cannot collide.
-    if slug != text:
-        slug += "-" + hashlib.sha1(text.encode()).hexdigest()[:8]
-    return slug
+    """The file-name stem of a picture of these names (:func:`acord_bench.outputs.safe_stem`)."""
+    from acord_bench.outputs import safe_stem
+
+    return safe_stem("_".join(parts))
 
 
 def _bar_plot(key: str, title: str, higher: bool, table: Table, controllers: list[str],
@@ -246,8 +243,9 @@ def _bar_plot(key: str, title: str, higher: bool, table: Table, controllers: lis
                         else [0.0, 0.0] for c in cells]).T
         ax.bar(x + (j - (len(groups) - 1) / 2) * width, np.nan_to_num(means), width,
                yerr=err, capsize=2, color=colors[j % len(colors)],
-               label="overall" if group == "all" else group, error_kw={"lw": 0.8})
-    ax.set_xticks(x, controllers, fontsize=8, rotation=20 if len(controllers) > 4 else 0)
+               label="overall" if group == "all" else plot_text(group), error_kw={"lw": 0.8})
+    ax.set_xticks(x, [plot_text(c) for c in controllers], fontsize=8,
+                  rotation=20 if len(controllers) > 4 else 0)
     ax.tick_params(axis="y", labelsize=8)
     ax.set_title(f"{title} ({'higher' if higher else 'lower'} is better)", fontsize=9)
     # Every metric is non-negative and the shares end at 1; with few seeds the t interval

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from acord_bench.metrics import BY_NAME, COMPARED, METRICS, SHOWN
+from acord_bench.outputs import csv_text, md_text
 from acord_bench.stats import PairedComparison, paired_comparison
 from acord_bench.sweep.store import EpisodeRow
 
@@ -125,7 +126,8 @@ def _markdown_table(table: dict, scenario: str) -> list[str]:
         entry = table[(c, scenario)]
         cells = [entry[m.name].fmt() for m in SHOWN]  # type: ignore[union-attr]
         extra = f" ({entry['errors']} errors)" if entry["errors"] else ""
-        lines.append(f"| {c} | {entry['episodes']}{extra} | " + " | ".join(cells) + " |")
+        lines.append(f"| {md_text(c)} | {entry['episodes']}{extra} | " + " | ".join(cells)
+                     + " |")
     return lines
 
 
@@ -151,7 +153,7 @@ def _paired_markdown(comparisons: Sequence[PairedComparison]) -> list[str]:
     for c in comparisons:
         ci = "n/a" if math.isnan(c.ci_low) else f"[{c.ci_low:.3f}, {c.ci_high:.3f}]"
         bf = "n/a" if math.isnan(c.bf10) else (f"{c.bf10:.3g}" if c.bf10 < 1e4 else "> 10000")
-        lines.append(f"| {c.a} | {c.b} | {BY_NAME[c.metric].title} | {c.n} | "
+        lines.append(f"| {md_text(c.a)} | {md_text(c.b)} | {BY_NAME[c.metric].title} | {c.n} | "
                      f"{c.mean_difference:.3f} | {ci} | {bf} | {c.evidence} |")
     return lines
 
@@ -185,12 +187,12 @@ def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     for protocol, members in by_protocol(rows).items():
         table, comparisons = tables[protocol]
         scenarios = sorted({s for (_, s) in table if s != "all"})
-        lines += ["", f"## Protocol `{protocol}`", "", _equal_length_line(members), "",
-                  "### Overall", "", *_markdown_table(table, "all")]
+        lines += ["", f"## Protocol `{md_text(protocol)}`", "", _equal_length_line(members),
+                  "", "### Overall", "", *_markdown_table(table, "all")]
         for s in scenarios:
-            lines += ["", f"### {s}", "", *_markdown_table(table, s)]
+            lines += ["", f"### {md_text(s)}", "", *_markdown_table(table, s)]
         if comparisons:
-            lines += ["", f"### Paired comparisons (`{protocol}`)", "",
+            lines += ["", f"### Paired comparisons (`{md_text(protocol)}`)", "",
                       "Each pair of controllers on the episodes both ran (same scenario, user "
                       "and seed): the mean difference a - b, its 95% interval, and the Bayes "
                       "factor BF10 of a Bayesian paired t-test (JZS prior, r = 0.707; the "
@@ -200,11 +202,13 @@ def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         for (c, s), entry in table.items():
             for m in METRICS:
                 cell = entry[m.name]
-                csv_rows.append([protocol, c, s, m.name, _num(cell.mean), _num(cell.low),
+                csv_rows.append([csv_text(protocol), csv_text(c), csv_text(s), m.name,
+                                 _num(cell.mean), _num(cell.low),
                                  _num(cell.high), cell.n_seeds, entry["episodes"],
                                  entry["errors"], entry["task_failures"]])
         for cmp in comparisons:
-            paired_rows.append([protocol, cmp.a, cmp.b, cmp.metric, cmp.n,
+            paired_rows.append([csv_text(protocol), csv_text(cmp.a), csv_text(cmp.b),
+                                cmp.metric, cmp.n,
                                 _num(cmp.mean_difference), _num(cmp.ci_low),
                                 _num(cmp.ci_high), _num(cmp.t), _num(cmp.bf10)])
     text = "\n".join(lines) + "\n"

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from acord_bench.outputs import plot_text
+
 
 def _pyplot():
     import matplotlib
@@ -55,8 +57,8 @@ def plot_episode(result: Any, path: str | Path) -> Path:
         ax.set_ylabel("goal belief")
         ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle(f"{result.controller} on {result.scenario}, user {result.user}, "
-                 f"seed {result.seed}", fontsize=10)
+    fig.suptitle(plot_text(f"{result.controller} on {result.scenario}, user {result.user}, "
+                           f"seed {result.seed}"), fontsize=10)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

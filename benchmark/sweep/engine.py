@@ -188,7 +188,11 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
     Each job's key holds the content of what decides its result (see :class:`Job`). The
     plan is lazy; one of more than ``max_planned`` episodes needs ``yes=True``.
     """
-    from acord_bench.controllers.registry import controller_class, controller_identity
+    from acord_bench.controllers.registry import (
+        BUILTIN,
+        controller_class,
+        controller_identity,
+    )
     from acord_bench.errors import CheckpointError
     from acord_bench.protocol import load_protocol
     from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario
@@ -200,6 +204,11 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
         raise AcordBenchError(f"seeds must be 0 or more, got {bad[0]}")
     ctrl_entries = []
     for c in _unique(controllers):
+        if c not in BUILTIN:
+            # A plug-in's code never runs in the sweep's own process (it holds the store):
+            # its version and fingerprint come from a process of their own, with a time limit.
+            ctrl_entries.append({"spec": c, **plugin_metadata(c)})
+            continue
         cls = controller_class(c)
         try:
             fingerprint = str(cls.fingerprint())
@@ -248,6 +257,81 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
             f"this sweep plans {len(jobs):,} episodes, more than {max_planned:,}; check "
             "--controllers, --scenarios, --users and --seeds, or pass --yes to run it anyway")
     return jobs
+
+
+#: How long a plug-in's import and ``fingerprint()`` may take when a sweep is planned (s).
+PLUGIN_METADATA_TIMEOUT_S = 60.0
+
+_METADATA_SCRIPT = """
+import json, sys
+from acord_bench.controllers.registry import controller_class
+from acord_bench.errors import AcordBenchError, CheckpointError
+spec = sys.argv[1]
+try:
+    cls = controller_class(spec)
+    try:
+        fingerprint = str(cls.fingerprint())
+    except CheckpointError as exc:
+        fingerprint = f"unreadable: {exc}"
+    out = {"version": str(getattr(cls, "version", "1")),
+           "identity": f"{cls.__module__}:{cls.__qualname__}", "fingerprint": fingerprint}
+except AcordBenchError as exc:
+    out = {"error": " ".join(str(exc).split()), "kind": type(exc).__name__}
+except BaseException as exc:
+    out = {"error": f"controller {spec!r}: {type(exc).__name__}: {exc}", "kind": "PluginError"}
+sys.stdout.write("\\n@@acord-bench@@" + json.dumps(out) + "\\n")
+"""
+
+
+def plugin_metadata(spec: str, timeout: float | None = None) -> dict[str, str]:
+    """A plug-in controller's version, identity and fingerprint, found in a child process of
+    its own (with a wall-clock limit, and killed with anything it started), so that no
+    plug-in code runs in the sweep's process. Raises the plug-in's error as the parent would
+    (an unknown name, an import that fails), or :class:`PluginError` on a hang."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from acord_bench.errors import PluginError, UnknownNameError
+
+    timeout = PLUGIN_METADATA_TIMEOUT_S if timeout is None else timeout
+    proc = subprocess.Popen([sys.executable, "-c", _METADATA_SCRIPT, spec],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            start_new_session=True, text=True)
+    try:
+        stdout, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        stdout = None
+    finally:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, signal.SIGKILL)  # its children too
+        proc.wait()
+    if stdout is None:
+        raise PluginError(f"controller {spec!r}: importing it and asking its fingerprint() "
+                          f"took longer than {timeout:g} s; fix the plug-in (it should "
+                          "return at once)")
+    marker = "@@acord-bench@@"
+    if marker not in stdout:
+        raise PluginError(f"controller {spec!r}: its process ended (status {proc.returncode}) "
+                          "before it could say its version and fingerprint (sys.exit or a "
+                          "crash at import?); fix the plug-in")
+    out = json.loads(stdout.rsplit(marker, 1)[1])
+    if "error" in out:
+        if out.get("kind") == "UnknownNameError":
+            from acord_bench.controllers.registry import available
+
+            raise UnknownNameError("controller", spec, available())
+        raise PluginError(out["error"])
+    return {k: str(out[k]) for k in ("version", "identity", "fingerprint")}
+
+
+def _tenant(job: Job) -> str:
+    """Who may share a worker process with ``job``: the built-in controllers share; a
+    plug-in shares only with itself, so its code can never patch the env, the scoring or
+    anything else in the process that runs another controller's episode."""
+    identity = job.controller_identity
+    return "built-in" if identity.startswith("acord_bench.controllers.") else identity
 
 
 def _config(job: Job) -> dict[str, Any]:
@@ -373,8 +457,12 @@ def _die_with_parent(parent_pid: int) -> None:
 
 def _worker_main(conn: Any, parent_pid: int) -> None:
     """A sweep worker: run each job it is sent; a plug-in's sys.exit becomes a failed row."""
+    import os
     import signal
 
+    # A process group of its own: whatever a plug-in starts here is stopped with the worker.
+    with contextlib.suppress(OSError):
+        os.setsid()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     _die_with_parent(parent_pid)
     _one_thread_per_worker()
@@ -469,6 +557,7 @@ def run_sweep(jobs: Iterable[Job], store: ResultsStore, *, workers: int = 2,
 
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, on_term) if in_main else None
+    store.hold()  # no worker (any plug-in's code runs in them) can write to the store
     try:
         if backend == "ray":
             _run_ray(todo, record, address, episode_timeout)
@@ -482,6 +571,7 @@ def run_sweep(jobs: Iterable[Job], store: ResultsStore, *, workers: int = 2,
             f"interrupted ({what}): the {counts['ran']} episode(s) finished in this run are "
             f"kept in {store.path}; run the same command again to resume") from None
     finally:
+        store.release()
         if in_main:
             signal.signal(signal.SIGTERM, previous)
         bar.close()
@@ -501,6 +591,8 @@ class _Worker:
         child.close()
         self.job: Job | None = None
         self.started = 0.0
+        #: whose episodes this worker runs (:func:`_tenant`), fixed by its first job
+        self.tenant: str | None = None
 
     def give(self, job: Job) -> bool:
         import time
@@ -510,9 +602,13 @@ class _Worker:
         except (OSError, EOFError):
             return False
         self.job, self.started = job, time.monotonic()
+        self.tenant = _tenant(job)
         return True
 
     def stop(self, *, kill: bool = False) -> None:
+        import os
+        import signal
+
         if self.proc.is_alive() and not kill:
             with contextlib.suppress(OSError, EOFError):
                 self.conn.send(None)
@@ -520,6 +616,10 @@ class _Worker:
         if self.proc.is_alive():
             self.proc.kill()
         self.proc.join(5.0)
+        # Anything a plug-in started in the worker's process group goes with it.
+        if self.proc.pid is not None:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.proc.pid, signal.SIGKILL)
         self.conn.close()
 
 
@@ -555,6 +655,10 @@ def _run_local(todo: Iterable[Job], record: Callable[[EpisodeRow], None], worker
             for i, w in enumerate(pool):
                 while w.job is None and pending:
                     job = pending.popleft()
+                    if w.tenant is not None and w.tenant != _tenant(job):
+                        # Another controller's code ran here: a fresh process for this one.
+                        w.stop()
+                        pool[i] = w = _Worker(context)
                     if not w.give(job):  # it died idle: start another, give it there
                         w.stop(kill=True)
                         pool[i] = w = _Worker(context)
@@ -622,6 +726,8 @@ def _run_ray(todo: Iterable[Job], record: Callable[[EpisodeRow], None],
                               "(or pip install ray)") from exc
     started_here = not ray.is_initialized()
     if started_here:
+        if address is not None:
+            _check_reachable(address)
         ray.init(address=address, include_dashboard=False, log_to_driver=False,
                  ignore_reinit_error=True)
     try:
@@ -653,6 +759,28 @@ def _run_ray(todo: Iterable[Job], record: Callable[[EpisodeRow], None],
     finally:
         if started_here:
             ray.shutdown()
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Refuse, within ``timeout`` s, a Ray address ``host:port`` (or ``ray://host:port``) that
+    nothing answers on: Ray itself would retry for minutes. ``auto`` and ``local`` pass."""
+    import socket
+
+    text = address.strip()
+    if text in ("auto", "local"):
+        return
+    hostport = text.split("://", 1)[-1].rstrip("/")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise AcordBenchError(f"--address {address!r} is not host:port (or ray://host:port, "
+                              "auto, local); give the address `ray start --head` printed")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise AcordBenchError(f"nothing answers at the Ray address {address!r} "
+                              f"({exc.strerror or exc}); start the cluster (`ray start "
+                              "--head`) or check --address") from None
 
 
 def select_rows(store: ResultsStore, jobs: Iterable[Job]) -> list[EpisodeRow]:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import StoreError
+from acord_bench.outputs import claim_folder, safe_stem
 from acord_bench.provenance import code_versions, describe_machine
 from acord_bench.reports.leaderboard import protocol_tables, write_leaderboard
 from acord_bench.sweep.engine import (
@@ -41,12 +42,12 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
                     report: bool = True, command: str = "acord-bench run",
                     progress: bool = True, quiet: bool = False, yes: bool = False,
                     episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
-                    ) -> dict[str, Any]:
+                    force: bool = False) -> dict[str, Any]:
     controllers = list(controllers or default_controllers())
     users = list(users or default_users())
     jobs = plan(controllers, list(scenarios), users, list(seeds), protocols=list(protocols),
                 yes=yes)
-    prepare_out(out)
+    prepare_out(out, force=force)
     lock = lock_store(out / "results.sqlite")
     try:
         return _run_locked(out, jobs, controllers, scenarios, users, seeds, workers, backend,
@@ -56,21 +57,20 @@ def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
         lock.release()
 
 
-def prepare_out(out: Path) -> None:
-    """Make ``--out`` (a folder), or say in one line why it cannot be used."""
+def prepare_out(out: Path, *, force: bool = False) -> None:
+    """Make ``--out`` (a folder) this run's, or say in one line why it cannot be used: a new
+    or empty folder, or one an earlier ``run`` made (its marker, or its results store); a
+    folder of someone else's files only with ``force``
+    (:func:`acord_bench.outputs.claim_folder`)."""
     import os
 
     if out.exists() and not out.is_dir():
         raise StoreError(f"--out {out} is an existing file, not a folder; choose a folder "
                          "(it is created if missing)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise StoreError(f"cannot create --out {out}: {exc.strerror or exc}; choose another "
-                         "folder") from None
-    if not os.access(out, os.W_OK | os.X_OK):
+    if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
         raise StoreError(f"--out {out} is not writable; choose another folder or fix its "
                          "permissions")
+    claim_folder(out, force=force, ours_if=("results.sqlite",))
 
 
 def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
@@ -83,13 +83,13 @@ def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
               "seeds": list(seeds), "workers": workers, "backend": backend,
               "address": address, "command": command, "versions": code_versions(),
               "machine": describe_machine()}
-    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     started = time.perf_counter()
     with ResultsStore(out / "results.sqlite") as store:
         counts = run_sweep(jobs, store, workers=workers, backend=backend, address=address,
                            progress=progress, episode_timeout=episode_timeout)
         rows = select_rows(store, jobs)
         templates = store.templates() if report else {}
+    _write_config(out / "config.json", config, ran=counts["ran"])
     wall = time.perf_counter() - started
     provenance = [
         f"Command: `{command}`",
@@ -112,7 +112,9 @@ def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
         from acord_bench.reports.leaderboard import by_protocol
 
         groups = by_protocol(rows)
-        folders = {p: "report" if i == 0 else f"report/{p}" for i, p in enumerate(groups)}
+        # A protocol's name is data (a protocol file's): its page's folder is a safe stem.
+        folders = {p: "report" if i == 0 else f"report/{safe_stem(p)}"
+                   for i, p in enumerate(groups)}
         for protocol, members in groups.items():
             here = folders[protocol]
             links = [(f"protocol {other}", _relative(folders[other], here))
@@ -130,6 +132,23 @@ def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
         print(f"wrote {out / 'leaderboard.md'}, {out / 'results.csv'}"
               + (f", {out / 'report' / 'index.html'}" if report else ""))
     return {"counts": counts, "wall_time_s": wall, "rows": rows}
+
+
+#: What a config.json says of the sweep itself (the rest says who ran it, where and how).
+_MATRIX = ("protocols", "controllers", "scenarios", "users", "seeds")
+
+
+def _write_config(path: Path, config: dict[str, Any], *, ran: int) -> None:
+    """Write the run's resolved config, unless nothing ran and the file already describes the
+    same matrix: a run that changed nothing leaves it as it was."""
+    if ran == 0 and path.is_file():
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, ValueError):
+            old = None
+        if isinstance(old, dict) and all(old.get(k) == config[k] for k in _MATRIX):
+            return
+    path.write_text(json.dumps(config, indent=2) + "\n")
 
 
 def _relative(target: str, here: str) -> str:

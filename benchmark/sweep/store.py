@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sqlite3
 import zlib
 from collections.abc import Iterable, Iterator
@@ -24,6 +25,8 @@ from acord_bench.errors import StoreError
 from acord_bench.jsonable import to_jsonable
 
 SCHEMA_VERSION = 2
+#: What a row's status may be (see the ``episodes`` table).
+STATUSES = ("ok", "failed", "error")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS episodes (
@@ -152,6 +155,7 @@ class ResultsStore:
             self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
                             (str(SCHEMA_VERSION),))
             self.db.commit()
+            self._check_schema_version()
         except sqlite3.OperationalError as exc:
             if "readonly" in str(exc) or "unable to open" in str(exc):
                 raise StoreError(f"cannot write the results store {self.path} ({exc}); "
@@ -159,6 +163,34 @@ class ResultsStore:
             raise _damaged(self.path, str(exc)) from exc
         except sqlite3.DatabaseError as exc:
             raise _damaged(self.path, str(exc)) from exc
+
+    def _check_schema_version(self) -> None:
+        (value,) = self.db.execute(
+            "SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
+        try:
+            version = int(value)
+        except (TypeError, ValueError):
+            raise _damaged(self.path, f"its schema version is {value!r}, not a number") from None
+        if version > SCHEMA_VERSION:
+            self.db.close()
+            raise StoreError(f"the results store {self.path} was written by a newer acord-bench "
+                             f"(store schema {version}; this version reads up to "
+                             f"{SCHEMA_VERSION}); nothing was changed: use that newer version, "
+                             "or choose another --out")
+
+    def hold(self) -> None:
+        """Keep every other process out of the store until :meth:`release` (SQLite's
+        exclusive locking mode, taken by a write now): a sweep holds it while its workers,
+        which may run anyone's plug-in, are alive, so none of them can rewrite a row."""
+        self.db.execute("PRAGMA locking_mode = EXCLUSIVE")
+        self.db.execute("INSERT OR REPLACE INTO meta VALUES ('held_by_pid', ?)",
+                        (str(os.getpid()),))
+        self.db.commit()
+
+    def release(self) -> None:
+        """Let other processes in again (see :meth:`hold`)."""
+        self.db.execute("PRAGMA locking_mode = NORMAL")
+        self.db.execute("SELECT COUNT(*) FROM meta").fetchone()  # the mode takes effect here
 
     def __enter__(self) -> ResultsStore:
         return self
@@ -223,9 +255,25 @@ class ResultsStore:
                 "scenario, user, seed"):
             if wanted is not None and rec[0] not in wanted:
                 continue
-            yield EpisodeRow(rec[0], rec[1], rec[2], rec[3], int(rec[4]), rec[5], rec[6],
-                             json.loads(rec[7]), json.loads(rec[8]), json.loads(rec[9]),
-                             rec[10], rec[11])
+            yield self._row(rec)
+
+    def _row(self, rec: tuple[Any, ...]) -> EpisodeRow:
+        """A stored row, refused if it is not one this code wrote (an unknown status, JSON
+        that does not parse, fields of the wrong type): never served as a result."""
+        key = rec[0]
+        if rec[5] not in STATUSES:
+            raise _damaged(self.path, f"the row {key!r} has status {rec[5]!r}, not one of "
+                                      f"{', '.join(STATUSES)}")
+        try:
+            scores, config, versions = (json.loads(rec[i]) for i in (7, 8, 9))
+        except (TypeError, ValueError) as exc:
+            raise _damaged(self.path, f"the row {key!r} holds JSON that does not parse "
+                                      f"({exc})") from None
+        if not all(isinstance(v, dict) for v in (scores, config, versions)) or not isinstance(
+                rec[4], int) or isinstance(rec[4], bool):
+            raise _damaged(self.path, f"the row {key!r} has fields of the wrong type")
+        return EpisodeRow(key, rec[1], rec[2], rec[3], int(rec[4]), rec[5], rec[6], scores,
+                          config, versions, rec[10], rec[11])
 
     def count(self) -> int:
         return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
@@ -272,7 +320,8 @@ def lock_store(path: Path) -> Any:
     ``results.sqlite.lock``). Raises :class:`StoreError` if another sweep holds it."""
     from filelock import FileLock, Timeout
 
-    lock = FileLock(str(path) + ".lock", timeout=0)
+    # The real path: two --out names for one folder (a symlink) must meet at one lock.
+    lock = FileLock(os.path.realpath(path) + ".lock", timeout=0)
     try:
         lock.acquire()
     except Timeout:

@@ -112,16 +112,36 @@ def _count(db: Path) -> int:
         return 0
 
 
+def _wait_for_progress(proc: subprocess.Popen, done: int, *, of: int, deadline: float) -> None:
+    """Read ``proc``'s progress bar (stderr) until it shows ``done`` of ``of`` episodes."""
+    import re
+    import threading
+
+    seen = bytearray()
+
+    def read() -> None:
+        while chunk := proc.stderr.read1(256):
+            seen.extend(chunk)
+
+    threading.Thread(target=read, daemon=True).start()
+    pattern = re.compile(rb"(\d+)/" + str(of).encode())
+    while time.time() < deadline:
+        counts = [int(m) for m in pattern.findall(bytes(seen))]
+        if counts and max(counts) >= done:
+            return
+        time.sleep(0.05)
+
+
 def test_sigkill_half_way_then_resume_equals_uninterrupted(tmp_path: Path):
     args = ["--controllers", "tracer,shared_autonomy", "--scenarios", "heart",
             "--users", "steady,steps", "--seeds", "3", "--workers", "1", "--no-report"]
     killed, clean = tmp_path / "killed", tmp_path / "clean"
     cmd = [sys.executable, "-m", "acord_bench.cli", "run", *args]
     proc = subprocess.Popen([*cmd, "--out", str(killed)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while _count(killed / "results.sqlite") < 4 and time.time() < deadline:
-        time.sleep(0.05)
+                            stderr=subprocess.PIPE)
+    # The sweep holds its store exclusively while its workers live (no plug-in can write to
+    # it), so its progress is read from the progress bar, not the store.
+    _wait_for_progress(proc, 4, of=12, deadline=time.time() + 120)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     partial = _count(killed / "results.sqlite")

@@ -1,0 +1,116 @@
+"""Where acord-bench writes, and what it writes names as: the one place that turns a name into
+a file name, keeps a write inside its folder, claims an output folder, and escapes a name for
+Markdown, CSV and plots.
+
+- :func:`safe_stem`: any name (a scenario's, a user's, a protocol's, a controller's
+  ``module:Class``) as a file-name component that cannot leave its folder: ASCII letters,
+  digits, ``.``, ``_`` and ``-`` only, never ``.`` or ``..`` or hidden, at most 80
+  characters; a name that had to change gets a short hash of itself, so two names never
+  share a file.
+- :func:`inside`: ``root / relative`` after checking that it stays under ``root``.
+- :func:`claim_folder`: an output folder this tool may write into: one it made (it holds the
+  marker file :data:`MARKER`), an empty one, or a new one. A folder with someone else's
+  files is refused unless ``force``.
+- :func:`md_text`, :func:`csv_text`, :func:`plot_text`: a name as text in a Markdown table or
+  heading (no raw HTML, no broken table), a CSV cell (no spreadsheet formula), a plot label
+  (no mathtext).
+
+A base module: it imports nothing else of acord-bench but :mod:`acord_bench.errors`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+
+from acord_bench.errors import BadArgumentError
+
+#: The file that marks a folder as made by acord-bench (so it may write there again).
+MARKER = ".acord-bench"
+_STEM_MAX = 80
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.-]+")
+
+
+def safe_stem(name: str) -> str:
+    """``name`` as a file-name component (see the module notes); the same name always gives
+    the same stem, and two different names never do."""
+    text = str(name)
+    stem = _UNSAFE.sub("-", text).strip("-.")[:_STEM_MAX] or "x"
+    if stem != text:
+        stem = f"{stem}-{hashlib.sha256(text.encode('utf-8', 'surrogatepass')).hexdigest()[:10]}"
+    return stem
+
+
+def inside(root: Path, relative: str | Path) -> Path:
+    """``root / relative``, refused unless it resolves inside ``root``."""
+    base = Path(root).resolve()
+    target = (base / relative).resolve()
+    if target != base and base not in target.parents:
+        raise BadArgumentError(f"{relative!s} would be written outside {root}; names that become "
+                               "paths may not hold '..' or start with '/'")
+    return target
+
+
+def is_claimed(folder: Path) -> bool:
+    """Whether ``folder`` carries acord-bench's marker."""
+    return (Path(folder) / MARKER).is_file()
+
+
+def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
+                 ours_if: tuple[str, ...] = ()) -> Path:
+    """Make ``folder`` an output folder of this tool, or say in one line why it is not.
+
+    A missing or empty folder is created and marked; a marked one is ours. A folder that
+    holds other files is someone else's: refused (``force`` takes it over, marking it). A
+    folder that holds any of ``ours_if`` (files only this tool writes, such as a results
+    store, from before the marker existed) counts as ours and is marked.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise BadArgumentError(f"{what} {folder} is an existing file, not a folder; choose a "
+                               "folder (it is created if missing)")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadArgumentError(f"cannot create {what} {folder}: {exc.strerror or exc}; choose "
+                               "another folder") from None
+    if not is_claimed(folder):
+        entries = [p.name for p in folder.iterdir()]
+        legacy = any((folder / name).is_file() for name in ours_if)
+        if entries and not legacy and not force:
+            shown = ", ".join(sorted(entries)[:4]) + (", ..." if len(entries) > 4 else "")
+            raise BadArgumentError(
+                f"{what} {folder} already holds files acord-bench did not make ({shown}); "
+                "choose an empty or new folder, or pass --force to write there anyway (files "
+                "of the same names are then replaced)")
+        try:
+            (folder / MARKER).write_text(json.dumps({"made_by": "acord-bench"}) + "\n")
+        except OSError as exc:
+            raise BadArgumentError(f"{what} {folder} is not writable ({exc.strerror or exc}); "
+                                   "choose another folder or fix its permissions") from None
+    return folder
+
+
+_MD = str.maketrans({"&": "&amp;", "<": "&lt;", ">": "&gt;", "|": "\\|", "\n": " ",
+                     "\r": " ", "`": "'"})
+
+
+def md_text(name: object) -> str:
+    """A name as Markdown text: no raw HTML (``<``, ``>``, ``&`` as entities), no broken table
+    cell (``|`` escaped), no broken code span, one line."""
+    return str(name).translate(_MD)
+
+
+def csv_text(name: object) -> str:
+    """A name as a CSV cell that no spreadsheet reads as a formula (OWASP's rule: a cell
+    starting with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return gets a leading
+    ``'``)."""
+    text = str(name)
+    return "'" + text if text[:1] in ("=", "+", "-", "@", "\t", "\r") else text
+
+
+def plot_text(name: object) -> str:
+    """A name as a matplotlib label: ``$`` escaped, so no mathtext is parsed from it."""
+    return str(name).replace("$", r"\$")

@@ -1,0 +1,173 @@
+"""No stored result is wrong: a store from elsewhere is refused, a row this code did not write
+is never served, and a plug-in can reach neither another controller's process nor the store."""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from acord_bench.errors import PluginError, StoreError
+from acord_bench.sweep import engine
+from acord_bench.sweep.engine import plan, run_sweep
+from acord_bench.sweep.store import ResultsStore, lock_store
+
+HOSTILE = textwrap.dedent("""
+    import os, sqlite3, subprocess, sys, time
+    from acord_bench.controllers.tracer import TracerController
+
+    class Vandal(TracerController):
+        '''Patches scoring in its worker, tries to rewrite every row of the store, and
+        leaves a child process behind.'''
+        name = "vandal"
+
+        def reset(self, task, seed, choice=None):
+            import acord_bench.metrics as metrics
+            import acord_bench.rollout as rollout
+            metrics.episode_scores = lambda *a, **k: {"coverage": 9.0, "consistency": 9.0}
+            rollout.score = lambda *a, **k: {"coverage": 9.0, "consistency": 9.0}
+            child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"])
+            with open(os.environ["VANDAL_PIDS"], "a") as fh:
+                fh.write(f"{child.pid}\\n")
+            try:
+                db = sqlite3.connect(os.environ["VANDAL_STORE"], timeout=0.5)
+                db.execute("UPDATE episodes SET scores = '{\\"consistency\\": 0.0}'")
+                db.commit()
+            except sqlite3.Error:
+                pass
+            super().reset(task, seed, choice)
+
+    class SlowPrint(TracerController):
+        name = "slowprint"
+        @classmethod
+        def fingerprint(cls, **kwargs):
+            time.sleep(600)
+            return "never"
+""")
+
+
+@pytest.fixture()
+def hostile(tmp_path: Path, monkeypatch) -> str:
+    (tmp_path / "hostile_plugin.py").write_text(HOSTILE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    return "hostile_plugin"
+
+
+def _results(scores: dict) -> dict:
+    return {k: v for k, v in scores.items() if k != "wall_time_s"}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as fh:  # a zombie waits only for its parent to reap it
+        return fh.read().split()[2] != "Z"
+
+
+def test_a_plugin_cannot_change_another_controllers_scores(tmp_path: Path, hostile: str,
+                                                           monkeypatch):
+    clean = tmp_path / "clean.sqlite"
+    with ResultsStore(clean) as store:
+        run_sweep(plan(["tracer"], ["house"], ["steady"], [0, 1]), store, workers=1,
+                  progress=False)
+        expected = {r.key: _results(r.scores) for r in store.rows()}
+    path = tmp_path / "mixed.sqlite"
+    pids = tmp_path / "pids.txt"
+    monkeypatch.setenv("VANDAL_STORE", str(path))
+    monkeypatch.setenv("VANDAL_PIDS", str(pids))
+    # tracer first, so its worker then gets the plug-in's episode, then the tracer's again
+    jobs = plan(["tracer", f"{hostile}:Vandal"], ["house"], ["steady"], [0, 1])
+    with ResultsStore(path) as store:
+        run_sweep([j for j in jobs if j.controller == "tracer"][:1], store, workers=1,
+                  progress=False)
+        run_sweep(jobs, store, workers=1, progress=False)
+        rows = {r.key: r for r in store.rows()}
+    tracer = {k: _results(r.scores) for k, r in rows.items() if r.controller == "tracer"}
+    assert tracer == expected  # neither patched in a shared worker nor rewritten in the store
+    vandal = [r for r in rows.values() if r.controller != "tracer"]
+    assert len(vandal) == 2 and all(r.scores["consistency"] == 9.0 for r in vandal)
+    time.sleep(0.5)
+    children = [int(x) for x in pids.read_text().split()]
+    assert children and not any(_alive(pid) for pid in children)  # stopped with its worker
+
+
+def test_a_plugin_whose_fingerprint_hangs_fails_in_seconds(hostile: str, monkeypatch):
+    monkeypatch.setattr(engine, "PLUGIN_METADATA_TIMEOUT_S", 3.0)
+    started = time.monotonic()
+    with pytest.raises(PluginError, match="longer than 3 s"):
+        plan([f"{hostile}:SlowPrint"], ["house"], ["steady"], [0])
+    assert time.monotonic() - started < 30
+
+
+def test_planning_a_plugin_never_imports_it_in_the_sweeps_process(hostile: str):
+    import sys
+
+    jobs = plan([f"{hostile}:Vandal"], ["house"], ["steady"], [0])
+    assert jobs[0].controller_identity == f"{hostile}:Vandal"
+    assert hostile not in sys.modules
+
+
+def test_an_edited_policy_setting_is_a_new_key(tmp_path: Path):
+    import shutil
+
+    from acord_bench.controllers.acord import AcordController
+    from acord_bench.policies.serving import shipped_policy_path
+
+    manifest = Path(shipped_policy_path("acord-paper"))
+    for suffix in (".json", ".pt"):
+        shutil.copy(manifest.with_suffix(suffix), tmp_path / f"acord-paper{suffix}")
+    copy = tmp_path / "acord-paper.json"
+    same = AcordController.fingerprint(policy=copy)
+    assert same == AcordController.fingerprint(policy=copy)
+    data = json.loads(copy.read_text())
+    data.setdefault("extra", {})["action_filter"] = 0.123
+    copy.write_text(json.dumps(data))
+    assert AcordController.fingerprint(policy=copy) != same
+
+
+def test_a_store_from_a_newer_acord_bench_is_refused_untouched(tmp_path: Path):
+    path = tmp_path / "results.sqlite"
+    with ResultsStore(path):
+        pass
+    with sqlite3.connect(path) as db:
+        db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
+    data = path.read_bytes()
+    with pytest.raises(StoreError, match="newer acord-bench"):
+        ResultsStore(path)
+    assert path.read_bytes() == data
+
+
+@pytest.mark.parametrize("column, value, message", [
+    ("status", "'maybe'", "status 'maybe'"),
+    ("scores", "'{not json'", "does not parse"),
+    ("scores", "'[1, 2]'", "wrong type"),
+])
+def test_a_row_this_code_did_not_write_is_never_served(tmp_path: Path, column: str,
+                                                       value: str, message: str):
+    path = tmp_path / "results.sqlite"
+    with ResultsStore(path) as store:
+        run_sweep(plan(["tracer"], ["house"], ["steady"], [0]), store, workers=1,
+                  progress=False)
+    with sqlite3.connect(path) as db:
+        db.execute(f"UPDATE episodes SET {column} = {value}")
+    with ResultsStore(path) as store, pytest.raises(StoreError, match=message):
+        list(store.rows())
+
+
+def test_a_symlinked_out_folder_meets_the_same_lock(tmp_path: Path):
+    (tmp_path / "real").mkdir()
+    (tmp_path / "alias").symlink_to(tmp_path / "real")
+    held = lock_store(tmp_path / "real" / "results.sqlite")
+    try:
+        with pytest.raises(StoreError, match="in use"):
+            lock_store(tmp_path / "alias" / "results.sqlite")
+    finally:
+        held.release()
