@@ -341,9 +341,9 @@ class _WrapperState(FileModel):
 
 
 class _SacState(FileModel):
-    """The numbers SB3's SAC keeps between ``learn`` calls (its ``save`` pickled them)."""
+    """The numbers SB3's SAC keeps between ``learn`` calls (its ``save`` pickled them), but
+    for ``num_timesteps`` (at the top of state.json)."""
 
-    num_timesteps: _Count
     n_updates: _Count
     episode_num: _Count
     progress_remaining: _Share
@@ -379,6 +379,7 @@ class _State(FileModel):
 
     kind: str
     format_version: int
+    num_timesteps: _Count
     seed: int | None
     wall_time_s: Annotated[float, Strict(), Field(ge=0)]
     fingerprint: dict[str, Any]
@@ -413,7 +414,6 @@ def _model_tensors(model: SAC) -> dict[str, Any]:
 
 def _sac_numbers(model: SAC) -> dict[str, Any]:
     return to_jsonable({
-        "num_timesteps": int(model.num_timesteps),
         "n_updates": int(model._n_updates),
         "episode_num": int(model._episode_num),
         "progress_remaining": float(model._current_progress_remaining),
@@ -459,6 +459,7 @@ def save_training_checkpoint(run: Run, run_dir: str | Path) -> Path:
     state: dict[str, Any] = {
         "kind": TRAINING_KIND,
         "format_version": TRAINING_FORMAT_VERSION,
+        "num_timesteps": int(model.num_timesteps),
         "seed": run.seed,
         "wall_time_s": run.wall_time_s,
         "fingerprint": _fingerprint(run),
@@ -781,8 +782,8 @@ def _evaluations(run: Run, state: _State, path: Path) -> list[Any]:
     return [BehaviorEvaluation.from_dict(e.model_dump()) for e in checked]
 
 
-def _restore_model(model: SAC, env: gym.Env, loaded: dict[str, Any], sac: _SacState,
-                   buffer: tuple[int, bool, dict[str, np.ndarray]], seed: int | None) -> None:
+def _restore_model(model: SAC, env: gym.Env, loaded: dict[str, Any], state: _State,
+                   buffer: tuple[int, bool, dict[str, np.ndarray]]) -> None:
     """Load checked state into ``model``, the run's own SAC, as ``SAC.load`` would have."""
     # A fresh Monitor and VecEnv around the run's env, as SAC.load(env=...) made: no seed is
     # pending for the next reset (the constructor's would replay the run's first episodes),
@@ -800,7 +801,8 @@ def _restore_model(model: SAC, env: gym.Env, loaded: dict[str, Any], sac: _SacSt
     for name, array in arrays.items():
         getattr(replay, name)[: len(array)] = array
     replay.pos, replay.full = pos, full
-    model.num_timesteps = sac.num_timesteps
+    sac = state.sac
+    model.num_timesteps = state.num_timesteps
     model._n_updates = sac.n_updates
     model._episode_num = sac.episode_num
     model._current_progress_remaining = sac.progress_remaining
@@ -813,7 +815,7 @@ def _restore_model(model: SAC, env: gym.Env, loaded: dict[str, Any], sac: _SacSt
         generator = model.action_space.np_random
         if isinstance(generator.bit_generator, np.random.PCG64):
             generator.bit_generator.state = sac.action_space_rng.model_dump()
-    model.seed = seed
+    model.seed = state.seed
 
 
 def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
@@ -862,9 +864,9 @@ def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
             discriminators = _discriminator_state(acord, directory, state)
     except CheckpointError as error:
         raise _cannot_resume(directory, str(error)) from error
-    _restore_model(model, run.env, loaded, state.sac, buffer, state.seed)
+    _restore_model(model, run.env, loaded, state, buffer)
     # Fresh but reproducible global streams for the rest of the run.
-    set_random_seed((int(state.seed or 0) + state.sac.num_timesteps) % (2**32))
+    set_random_seed((int(state.seed or 0) + state.num_timesteps) % (2**32))
     if acord is not None:
         acord.discriminators.load_state_dict(discriminators["model"])
         acord.discriminators.optimizer.load_state_dict(discriminators["optimizer"])

@@ -440,10 +440,12 @@ DAMAGE: dict[str, tuple[Edit, str]] = {
     "discriminators without their optimiser": (_edit_tensors("discriminators.pt", lambda s: s.pop(
         "optimizer")), "model and optimizer"),
     # state.json
-    "a count missing": (_edit_state(lambda s: s["sac"].pop("num_timesteps")),
-                        "'sac.num_timesteps': missing"),
-    "a count of another type": (_edit_state(lambda s: _set(s["sac"], "n_updates", "12")),
-                                "'sac.n_updates'"),
+    "a count missing": (_edit_state(lambda s: s["sac"].pop("n_updates")),
+                        "'sac.n_updates': missing"),
+    "steps of another type": (_edit_state(lambda s: _set(s, "num_timesteps", 1.5)),
+                              "'num_timesteps'"),
+    "a count of another type": (_edit_state(lambda s: _set(s["sac"], "episode_num", "12")),
+                                "'sac.episode_num'"),
     "k outside [0, 1]": (_edit_state(lambda s: _set(s["wrapper"], "k", [2.0])),
                          r"'wrapper.k\[0\]'"),
     "k of the wrong length": (_edit_state(lambda s: _set(s["wrapper"], "k", [0.1, 0.2])),
