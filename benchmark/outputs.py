@@ -93,6 +93,29 @@ def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
     return folder
 
 
+def claim_report(path: Path, *, force: bool = False, folder: bool = False) -> Path:
+    """Make ``path`` a report file this tool may write: new, or one it wrote before (its text
+    names acord-bench); with ``folder``, its companion folder (``path``'s stem beside it, for
+    figures) claimed as by :func:`claim_folder`. Anything else only with ``force``."""
+    path = Path(path)
+    if path.is_dir():
+        raise BadArgumentError(f"--out {path} is a folder; give the report's file name "
+                               "(FILE.md), its figures go in a folder beside it")
+    if path.is_file() and not force:
+        try:
+            head = path.read_text(errors="replace")[:4000]
+        except OSError as exc:
+            raise BadArgumentError(f"--out {path} cannot be read ({exc.strerror or exc}); "
+                                   "choose another file") from None
+        if "acord-bench" not in head:
+            raise BadArgumentError(f"--out {path} exists and was not written by acord-bench; "
+                                   "choose another file, or pass --force to replace it")
+    if folder:
+        claim_folder(path.parent / path.stem, force=force, what="the report's folder",
+                     ours_if=("figures.json",))
+    return path
+
+
 _MD = str.maketrans({"&": "&amp;", "<": "&lt;", ">": "&gt;", "|": "\\|", "\n": " ",
                      "\r": " ", "`": "'"})
 

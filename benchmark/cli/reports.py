@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 from acord_bench.cli.common import command_line, csv_list, int_at_least, seeds, workers, workers_arg
 from acord_bench.errors import AcordBenchError
@@ -25,7 +26,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                                             "x drag), measure speed, write a markdown report")
     p.add_argument("--out", type=Path, default=Path("results/scene.md"), metavar="FILE")
     p.add_argument("--no-speed", action="store_true", help="skip the speed measurement")
-    p.set_defaults(func=scene_report)
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write (and write into its folder)")
+    p.set_defaults(func=_claiming(scene_report, folder=False))
 
     p = sub.add_parser("condition-report", help="one controller on every scenario x user, "
                                                 "with scores, paintings and style plots")
@@ -33,7 +36,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=seeds, default=list(range(5)))
     p.add_argument("--workers", type=workers_arg, default=None)
     p.add_argument("--out", type=Path, required=True, metavar="FILE.md")
-    p.set_defaults(func=condition_report)
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write (and write into its folder)")
+    p.set_defaults(func=_claiming(condition_report, folder=False))
 
     from acord_bench.evaluation.learned import SECTIONS
 
@@ -47,7 +52,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", type=Path, default=None, metavar="MANIFEST",
                    help="ACORD serves this policy (trained for the one --protocol given) "
                         "instead of the shipped one")
-    p.set_defaults(func=unseen_report)
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write (and write into its folder)")
+    p.set_defaults(func=_claiming(unseen_report, folder=True))
 
     p = sub.add_parser("learned-report", help="evaluate the shipped ACORD and style-library "
                                               "policies: maps, step response, completion, cost",
@@ -90,7 +97,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    help="measure every RUN again (by default a RUN that FILE/figures.json "
                         "measured from the same manifest, with the same parameters, is "
                         "reused); use it after changing the measuring code")
-    p.set_defaults(func=ablation_report)
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write (and write into its folder)")
+    p.set_defaults(func=_claiming(ablation_report, folder=True))
 
     p = sub.add_parser("validity-report", help="the paper's findings beside the benchmark's, "
                                                "under each protocol, on seven shapes")
@@ -104,7 +113,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=workers_arg, default=None)
     p.add_argument("--no-progress", action="store_true",
                    help="hide the progress bar (for a log file: it rewrites one line)")
-    p.set_defaults(func=validity_report)
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write (and write into its folder)")
+    p.set_defaults(func=_claiming(validity_report, folder=False))
 
     p = sub.add_parser("dynamics-report", help="what the dynamic arm does to the tracing: "
                                                "tracking error against press, pitch rate and "
@@ -118,7 +129,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-transfer", action="store_true",
                    help="skip the shipped policies' transfer test (the slowest part)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    p.set_defaults(func=dynamics_report)
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write (and write into its folder)")
+    p.set_defaults(func=_claiming(dynamics_report, folder=True))
 
     p = sub.add_parser("perf", help="each part's speed as a ratio to the limit it rides on "
                                      "(raw PyBullet, the env alone, plain SAC, 1 worker)")
@@ -144,7 +157,23 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("results/sweep.md"), metavar="FILE")
     p.add_argument("--matrix", nargs=argparse.REMAINDER, default=[],
                    help="extra `acord-bench run` options for the matrix")
-    p.set_defaults(func=sweep_report)
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write (and write into its folder)")
+    p.set_defaults(func=_claiming(sweep_report, folder=False))
+
+
+def _claiming(report: Any, *, folder: bool) -> Any:
+    """``report``, after checking that its --out FILE (and, with ``folder``, the folder of
+    figures beside it) is this tool's to write (:func:`acord_bench.outputs.claim_report`)."""
+
+    def run(args: argparse.Namespace) -> int:
+        from acord_bench.outputs import claim_report
+
+        claim_report(args.out, force=args.force, folder=folder)
+        return int(report(args) or 0)
+
+    run.__name__ = run.__qualname__ = report.__name__
+    return run
 
 
 def speed(args: argparse.Namespace) -> int:
