@@ -30,6 +30,7 @@ from acord_bench.scenarios.recorded_user import (  # the format's questionnaire,
     InputUser,
     Recording,
     scenario_digest,
+    text_problem,
 )
 
 
@@ -59,7 +60,16 @@ class LiveUser(InputUser):
         return self._chose(choice)
 
     def next_input(self, seen: Seen) -> Sequence[float] | None:
-        return self.source.read(seen.t)
+        raw = self.source.read(seen.t)
+        if raw is not None:
+            # A device or script giving NaN, inf or a wrong shape is broken: say so now, not
+            # as a recording that cannot be written at the end of the person's session.
+            u = np.asarray(raw, dtype=float)
+            if u.shape != (2,) or not np.all(np.isfinite(u)):
+                raise AcordBenchError(f"the input source {self.source.name!r} gave "
+                                      f"{np.ravel(u).tolist()} at t = {seen.t:.2f} s; an input is "
+                                      "two finite numbers")
+        return raw
 
     def act(self, seen: Seen) -> np.ndarray | None:
         u = super().act(seen)
@@ -174,6 +184,10 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
     check_speed(speed)
     if participant:
         check_participant(participant)
+    user_name = name or f"{participant or 'person'}-{controller}-{Path(scenario).stem}"
+    _check_texts({"--controller": controller, "--scenario": str(scenario),
+                  "--protocol": str(protocol), "--intent": intent or "",
+                  "the session's name": user_name})
     out = session_folder(out)
     styles = load_styles()
     ctrl = make_controller(controller)
@@ -182,6 +196,7 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
         if not gui:
             raise AcordBenchError("without the GUI a session needs a scripted input (--script)")
         source = gui_source(kind)
+    _check_texts({"the input source's name": source.name})
     the_intent = load_intent(intent, styles) if intent else None
     proto = load_protocol(protocol)
     env = PaintingEnv(scenario, render_mode="human" if gui else None, **proto.env_kwargs())
@@ -197,7 +212,7 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
             view.show_text("choose a preset: keys 1-6, or the preset slider and 'start'")
 
     user = LiveUser(source, the_intent, cid=cid if gui else None, on_menu=on_menu,
-                    name=name or f"{participant or 'person'}-{controller}-{Path(scenario).stem}")
+                    name=user_name)
     try:
         record = rollout(view if view is not None else env, ctrl, user,
                          seeds=EpisodeSeeds.derive(seed))
@@ -227,6 +242,15 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
         recording.questionnaire = ask_questions(stdin)
     recording.save(out / "recording.json")
     return Session(record, recording, out)
+
+
+def _check_texts(texts: Mapping[str, str]) -> None:
+    """What the recording stores as text must be storable: checked before the session, so a
+    person's session never ends in a recording that cannot be written."""
+    for what, text in texts.items():
+        problem = text_problem(text)
+        if problem:
+            raise BadArgumentError(f"{what} {text[:80]!r} cannot be recorded: it {problem}")
 
 
 def check_speed(speed: float) -> float:

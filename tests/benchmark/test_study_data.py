@@ -332,3 +332,22 @@ def test_a_bad_script_names_its_field(tmp_path: Path, text: str, field: str) -> 
     as_json.write_text('{"keyframes": [[0.0, NaN, 0.5]]}')
     with pytest.raises(ConfigFileError, match="keyframes\\[0\\]\\[1\\].*finite"):
         ScriptedSource.from_file(as_json)
+
+
+def test_a_session_that_could_not_be_recorded_is_refused_before_it_runs(
+        tmp_path: Path, files) -> None:  # noqa: ANN001
+    from acord_bench.human.session import play
+
+    line, script = files
+    odd = tmp_path / "li\nne.toml"
+    odd.write_text(LINE)
+    with pytest.raises(BadArgumentError, match="--scenario .* cannot be recorded"):
+        play("acord", str(odd), out=tmp_path / "out", source=ScriptedSource.from_file(script),
+             gui=False, questions=False)
+    assert not (tmp_path / "out").exists()
+    # a source giving NaN stops the session with the reason, and nothing is recorded
+    broken = ScriptedSource(lambda t: [math.nan, 0.5] if t > 0.5 else [0.5, 0.5])
+    with pytest.raises(AcordBenchError, match=r"gave \[nan, 0.5\] at t = 0.55 s"):
+        play("acord", str(line), out=tmp_path / "nan", source=broken, gui=False,
+             questions=False)
+    assert not (tmp_path / "nan" / "recording.json").exists()
