@@ -45,6 +45,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--fit", choices=["none", "quick", "full"], default="quick",
                    help="the persona grid fitted to each person (quick: 4 points, full: 18)")
     r.add_argument("--out", type=Path, default=Path("out/study/report.md"), metavar="FILE.md")
+    r.add_argument("--force", action="store_true",
+                   help="write over FILE.md and FILE_img/ even if this command did not make "
+                        "them")
     r.set_defaults(func=run_report)
 
 
@@ -70,6 +73,6 @@ def run_study(args: argparse.Namespace) -> int:
 def run_report(args: argparse.Namespace) -> int:
     from acord_bench.human.study_report import study_report
 
-    out = study_report(args.study_dir, args.out, fit=args.fit)
+    out = study_report(args.study_dir, args.out, fit=args.fit, force=args.force)
     print(f"wrote {out}")
     return 0

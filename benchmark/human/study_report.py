@@ -312,21 +312,23 @@ def simulated_vs_human(trials: list[Trial], grid: str) -> list[str]:
     return lines
 
 
-def _claim_report(out: Path, img_dir: Path) -> None:
-    """Refuse to write over a file or a picture folder this command did not make."""
+def _claim_report(out: Path, img_dir: Path, force: bool = False) -> None:
+    """Refuse to write over a file or a picture folder this command did not make (unless
+    ``force``). Stricter than :func:`acord_bench.outputs.claim_report`: only a study report
+    is replaced by one, not any file acord-bench wrote (a leaderboard, say)."""
     if out.is_dir():
         raise BadArgumentError(f"--out {out} is a folder; give the report's file name "
                                "(FILE.md)")
-    if out.exists():
+    if out.exists() and not force:
         try:
             head = out.read_text(encoding="utf-8", errors="replace")[:len(REPORT_HEAD)]
         except OSError as exc:
             raise BadArgumentError(f"--out {out} cannot be read ({exc}); choose another "
                                    "file") from None
         if head != REPORT_HEAD:
-            raise BadArgumentError(f"--out {out} exists and is not a study report; choose a "
-                                   "new file (a report is written over only by itself)")
-    if img_dir.exists() and not is_claimed(img_dir):
+            raise BadArgumentError(f"--out {out} exists and is not a study report; choose "
+                                   "another file, or pass --force to replace it")
+    if img_dir.exists() and not is_claimed(img_dir) and not force:
         # a picture folder from before the marker existed holds this command's heatmaps only
         foreign = [p.name for p in img_dir.iterdir() if not
                    (p.name.startswith("heat-") and p.name.endswith(".png"))] \
@@ -334,7 +336,7 @@ def _claim_report(out: Path, img_dir: Path) -> None:
         if foreign:
             raise BadArgumentError(f"{img_dir} (the report's pictures) already holds files "
                                    f"this command did not make ({', '.join(sorted(foreign)[:4])}"
-                                   "); choose another --out")
+                                   "); choose another --out, or pass --force")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         claim_folder(img_dir, force=True, what="the report's picture folder")
@@ -342,15 +344,17 @@ def _claim_report(out: Path, img_dir: Path) -> None:
         raise BadArgumentError(f"cannot write beside --out {out}: {exc}") from None
 
 
-def study_report(study_dir: str | Path, out: str | Path, *, fit: str = "quick") -> Path:
+def study_report(study_dir: str | Path, out: str | Path, *, fit: str = "quick",
+                 force: bool = False) -> Path:
     """Write the report (Markdown, pictures beside it in ``<stem>_img/``). A folder with no
-    trial is an error (a report of nothing would pass for a study's result)."""
+    trial is an error (a report of nothing would pass for a study's result); ``out`` and its
+    picture folder are written over only if this command made them, or with ``force``."""
     if fit not in FIT_GRIDS:
         raise BadArgumentError(f"--fit must be one of {', '.join(FIT_GRIDS)}, got {fit!r}")
     out = Path(out)
     trials = check_study(study_dir)
     img_dir = out.parent / f"{out.stem}_img"
-    _claim_report(out, img_dir)
+    _claim_report(out, img_dir, force)
     participants = sorted({t.participant for t in trials})
     lines = [REPORT_HEAD, "",
              f"Made by `acord-bench study-report {md_text(study_dir)} --out {md_text(out)}` "

@@ -351,3 +351,16 @@ def test_a_session_that_could_not_be_recorded_is_refused_before_it_runs(
         play("acord", str(line), out=tmp_path / "nan", source=broken, gui=False,
              questions=False)
     assert not (tmp_path / "nan" / "recording.json").exists()
+
+
+def test_a_report_replaces_only_a_study_report_unless_forced(tmp_path: Path, study: Path,
+                                                             capsys) -> None:  # noqa: ANN001
+    report = tmp_path / "r.md"
+    assert _report(study, report, capsys)[0] == 0
+    assert _report(study, report, capsys)[0] == 0  # its own report: written again
+    other = tmp_path / "leaderboard.md"
+    other.write_text("# Leaderboard\n\nMade by acord-bench run\n")
+    code, err = _report(study, other, capsys)
+    assert code == 2 and "--force" in err[-1] and other.read_text().startswith("# Leaderboard")
+    code = main(["study-report", str(study), "--fit", "none", "--force", "--out", str(other)])
+    assert code == 0 and other.read_text().startswith("# Study report")
