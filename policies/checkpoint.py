@@ -569,10 +569,12 @@ def _module_state(module: nn.Module, saved: Any, where: str) -> dict[str, torch.
     current = module.state_dict()
     if not isinstance(saved, dict):
         raise CheckpointError(f"{where} is {_describe(saved)}, not a state dict")
-    missing, unknown = sorted(set(current) - set(saved)), sorted(set(saved) - set(current))
+    # Sorted as text: a file's keys need not all be strings.
+    missing = sorted(set(current) - set(saved))
+    unknown = sorted(map(str, set(saved) - set(current)))
     if missing or unknown:
         raise CheckpointError(f"{where} does not fit the run's networks (missing "
-                              f"{missing[:3]}, unknown {[str(k) for k in unknown[:3]]})")
+                              f"{missing[:3]}, unknown {unknown[:3]})")
     for key, value in current.items():
         problem = _tensor_problem(saved[key], tuple(value.shape), value.dtype)
         if problem:

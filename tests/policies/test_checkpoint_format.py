@@ -380,7 +380,7 @@ def _first_weight(saved: dict[str, Any]) -> str:
     return next(key for key in saved["policy"] if key.endswith("weight"))
 
 
-def _set(container: dict[str, Any], key: str, value: Any) -> None:
+def _set(container: dict[Any, Any], key: Any, value: Any) -> None:
     container[key] = value
 
 
@@ -415,6 +415,8 @@ DAMAGE: dict[str, tuple[Edit, str]] = {
         s["policy"], _first_weight(s), torch.zeros(3, 3))), "shape"),
     "a weight missing": (_edit_tensors("model.pt", lambda s: s["policy"].pop(_first_weight(s))),
                          "missing"),
+    "a weight under a number": (_edit_tensors("model.pt", lambda s: _set(
+        s["policy"], 5, torch.zeros(1))), r"unknown \['5'\]"),
     "a weight that is a list": (_edit_tensors("model.pt", lambda s: _set(
         s["policy"], _first_weight(s), [1.0, 2.0])), "is a list"),
     "a non-finite weight": (_edit_tensors("model.pt", lambda s: s["policy"][
@@ -526,14 +528,10 @@ _JSON = st.recursive(
 )
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(data=st.data())
-def test_any_value_anywhere_in_state_json_loads_or_is_a_checkpoint_error(
-    pristine: Path, data: st.DataObject
-) -> None:
-    state = json.loads((pristine / "state.json").read_text())
-    # Walk down to a random entry, then replace it by any JSON value or remove it.
-    node: Any = state
+def _replace_somewhere(tree: Any, data: st.DataObject, values: st.SearchStrategy[Any]) -> None:
+    """Walk down ``tree`` (dicts and lists) to a random entry; replace it by a drawn value,
+    remove it, or add a drawn value beside it under a new key."""
+    node = tree
     while True:
         keys = list(node) if isinstance(node, dict) else list(range(len(node)))
         key = data.draw(st.sampled_from(keys))
@@ -541,13 +539,69 @@ def test_any_value_anywhere_in_state_json_loads_or_is_a_checkpoint_error(
         if not (isinstance(child, dict | list) and child) or data.draw(st.booleans()):
             break
         node = child
-    if isinstance(node, dict) and data.draw(st.booleans()):
+    change = data.draw(st.sampled_from(["replace", "remove", "add"]))
+    if isinstance(node, dict) and change == "remove":
         del node[key]
+    elif isinstance(node, dict) and change == "add":
+        node[data.draw(st.integers(-2, 999) | st.text(max_size=4))] = data.draw(values)
     else:
-        node[key] = data.draw(_JSON)
+        node[key] = data.draw(values)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_any_value_anywhere_in_state_json_loads_or_is_a_checkpoint_error(
+    pristine: Path, data: st.DataObject
+) -> None:
+    state = json.loads((pristine / "state.json").read_text())
+    _replace_somewhere(state, data, _JSON)
     with tempfile.TemporaryDirectory() as folder:
         shutil.copytree(pristine, Path(folder) / "checkpoint")
         (Path(folder) / "checkpoint" / "state.json").write_text(json.dumps(state))
+        try:
+            loaded = load_training_checkpoint(_acord(seed=3), Path(folder))
+        except CheckpointError:
+            return
+        assert loaded
+
+
+_TENSORS = st.builds(
+    lambda shape, dtype, fill: torch.full(shape, fill).to(dtype),
+    shape=st.lists(st.integers(0, 4), max_size=3).map(tuple),
+    dtype=st.sampled_from([torch.float32, torch.float64, torch.int64, torch.bool]),
+    fill=st.sampled_from([0.0, 1.0, -1.0, float("nan"), float("inf")]),
+)
+_TENSOR_FILE_VALUES = _TENSORS | _JSON | st.tuples(st.floats(allow_nan=False), st.integers())
+_ARRAYS = st.builds(
+    lambda shape, dtype, fill: np.full(shape, fill).astype(dtype),
+    shape=st.lists(st.integers(0, 4), max_size=3).map(tuple),
+    dtype=st.sampled_from([np.float32, np.float64, np.int64, np.bool_, np.uint8]),
+    fill=st.sampled_from([0.0, 1.0, -1.0, 0.5]),
+)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(name=st.sampled_from(FILES), data=st.data())
+def test_any_value_anywhere_in_a_tensor_or_array_file_loads_or_is_a_checkpoint_error(
+    pristine: Path, name: str, data: st.DataObject
+) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        directory = Path(folder) / "checkpoint"
+        shutil.copytree(pristine, directory)
+        path = directory / name
+        if name.endswith(".npz"):
+            with np.load(path, allow_pickle=False) as npz:
+                arrays = {key: npz[key] for key in npz.files}
+            arrays[data.draw(st.sampled_from([*arrays, "extra"]))] = data.draw(_ARRAYS)
+            if data.draw(st.booleans()):
+                del arrays[data.draw(st.sampled_from(sorted(arrays)))]
+            with open(path, "wb") as handle:
+                np.savez(handle, **arrays)
+        else:
+            saved = torch.load(path, weights_only=True)
+            _replace_somewhere(saved, data, _TENSOR_FILE_VALUES)
+            torch.save(saved, path)
+        _rehash(directory)
         try:
             loaded = load_training_checkpoint(_acord(seed=3), Path(folder))
         except CheckpointError:
