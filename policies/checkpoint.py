@@ -279,7 +279,9 @@ class SacRun(Protocol):
     """A plain SAC run that the checkpoint scheme saves and resumes (e.g. a library policy).
 
     ``evaluations`` is a JSON-able history; ``fingerprint()`` what must match for a resume
-    to make sense (set-up and spaces).
+    to make sense (set-up and spaces). To resume, the trainer builds the run (``model`` with
+    the command's own SAC settings, on ``env``) and hands it to
+    :func:`load_training_checkpoint`, which loads the checkpoint's state into it.
     """
 
     model: SAC
@@ -851,7 +853,7 @@ def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
     for name in _files(run):
         file = directory / name
         if not file.is_file() or sha256_file(file) != state.sha256.get(name):
-            raise CheckpointError(f"{file} is missing or damaged (sha256 mismatch)")
+            raise _cannot_resume(directory, f"{file} is missing or damaged (sha256 mismatch)")
     acord = run if isinstance(run, Acord) else None
     model = run.model
     try:
