@@ -244,14 +244,25 @@ _KINDS = {
 
 
 def dotted(loc: Sequence[str | int]) -> str:
-    """``("intent", "steps", 2, "at_s")`` -> ``"intent.steps[2].at_s"``."""
+    """``("intent", "steps", 2, "at_s")`` -> ``"intent.steps[2].at_s"``. A key the file made up
+    is shown escaped where it holds invisible or control characters (terminal escapes,
+    right-to-left marks), so an error message cannot rewrite the user's terminal."""
     out = ""
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            out += f".{part}" if out else str(part)
+            text = _visible(str(part))
+            out += f".{text}" if out else text
     return out
+
+
+def _visible(text: str) -> str:
+    import unicodedata
+
+    if all(unicodedata.category(ch)[0] != "C" and ch not in "\u2028\u2029" for ch in text):
+        return text
+    return text.encode("unicode_escape").decode("ascii")
 
 
 def as_config_error(exc: ValidationError, source: str | Path,

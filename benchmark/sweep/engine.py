@@ -732,6 +732,9 @@ def _run_ray(todo: Iterable[Job], record: Callable[[EpisodeRow], None],
                  ignore_reinit_error=True)
     try:
         remote = ray.remote(max_retries=0)(_ray_job)
+        # A plug-in's episode gets a Ray worker process of its own (it exits after the
+        # task), so its code never shares a process with another controller's episode.
+        isolated = ray.remote(max_retries=0, max_calls=1)(_ray_job)
         # Keep no more in flight than the cluster has CPUs, so a task's submission time is
         # about its start time and the wall-clock limit can be kept from here.
         slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -740,7 +743,8 @@ def _run_ray(todo: Iterable[Job], record: Callable[[EpisodeRow], None],
         while pending or refs:
             while pending and len(refs) < slots:
                 job = pending.popleft()
-                refs[remote.remote(job)] = (job, time.monotonic())
+                task = remote if _tenant(job) == "built-in" else isolated
+                refs[task.remote(job)] = (job, time.monotonic())
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
             for ref in ready:
                 job, _start = refs.pop(ref)

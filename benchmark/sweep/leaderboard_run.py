@@ -70,7 +70,7 @@ def prepare_out(out: Path, *, force: bool = False) -> None:
     if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
         raise StoreError(f"--out {out} is not writable; choose another folder or fix its "
                          "permissions")
-    claim_folder(out, force=force, ours_if=("results.sqlite",))
+    claim_folder(out, force=force, ours_if=("results.sqlite", "results.sqlite.lock"))
 
 
 def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
