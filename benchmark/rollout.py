@@ -341,6 +341,9 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     user_name = getattr(user_spec, "name", str(user))
     sim_user = make_user(user_spec, styles)
     proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
+    check = getattr(sim_user, "check_episode", None)
+    if check is not None:  # a recording replays only on its own scenario and protocol
+        check(scenario, proto)
     env = PaintingEnv(scenario, world=world, **{**proto.env_kwargs(), **(env_kwargs or {})})
     if timings is not None:
         _lap(timings, "setup", started)

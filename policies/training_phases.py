@@ -63,8 +63,18 @@ def _read(run_dir: Path, steps_done: int) -> list[dict[str, Any]]:
         raise CheckpointError(f"{path} is unreadable: {error}") from error
     if not isinstance(phases, list) or not all(isinstance(p, dict) for p in phases):
         raise CheckpointError(f"{path} is not a list of phases")
+    for i, phase in enumerate(phases):
+        start, end = phase.get("from_step"), phase.get("to_step")
+        if not _whole(start) or not (end is None or _whole(end)):
+            raise CheckpointError(f"{path} is not a list of phases: phase {i} needs from_step "
+                                  "(a whole number, 0 or more) and to_step (one, or null); "
+                                  "restore the file or train the run again")
     # A phase killed before its first checkpoint trained nothing that was kept.
     return [p for p in phases if int(p["from_step"]) < steps_done]
+
+
+def _whole(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
 def _changed(before: dict[str, Any], now: dict[str, Any]) -> list[str]:

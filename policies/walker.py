@@ -66,7 +66,8 @@ __all__ = [
 WALKER_ENV_ID = "BipedalWalker-v3"
 
 #: Walker-specific settings over :data:`DEFAULT_SAC_KWARGS`. A 300k buffer keeps the
-#: checkpoint's pickled buffer near 100 MB; learning starts after 10k random steps.
+#: checkpoint's replay buffer (replay_buffer.npz) near 100 MB; learning starts after 10k
+#: random steps.
 WALKER_SAC_KWARGS: dict[str, Any] = {"buffer_size": 300_000, "learning_starts": 10_000}
 #: The original walker code updated its discriminators every 1000 env steps.
 WALKER_DISCRIMINATOR_KWARGS: dict[str, Any] = {"update_every": 1_000}

@@ -33,10 +33,15 @@ def run(args: argparse.Namespace) -> int:
     from acord_bench.jsonable import to_jsonable
     from acord_bench.metrics import EPISODE_EXTRAS, METRICS
     from acord_bench.outputs import claim_folder
+    from acord_bench.protocol import load_protocol
     from acord_bench.reports.episode_files import write_episode
     from acord_bench.rollout import run_episode
+    from acord_bench.scenarios.shapes import load_scenario
+    from acord_bench.scenarios.users import load_user
 
-    claim_folder(args.out, force=args.force)  # before the episode runs: fail fast
+    # Names and files first, then the folder, then the episode: a bad input leaves nothing.
+    load_protocol(args.protocol), load_scenario(args.scenario), load_user(args.user)
+    claim_folder(args.out, force=args.force)
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
     record = run_episode(args.controller, args.scenario, args.user, args.seed,
                          protocol=args.protocol, env_kwargs=env_kwargs)

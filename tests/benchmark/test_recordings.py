@@ -191,7 +191,9 @@ def _mutated(draw: st.DrawFn) -> dict[str, Any]:
     data = _early(draw(st.sampled_from(sorted(EARLY))))
     for _ in range(draw(st.integers(1, 3))):
         key = draw(st.sampled_from([*_FIELDS, "extra_field"]))
-        if key in ("t", "progress", "inputs") and draw(st.booleans()):
+        # (an earlier mutation may have deleted or replaced the list)
+        if (key in ("t", "progress", "inputs") and isinstance(data.get(key), list)
+                and data[key] and draw(st.booleans())):
             where: tuple[Any, ...] = (key, draw(st.integers(0, len(data[key]) - 1)))
         else:
             where = (key,)
@@ -295,9 +297,6 @@ def test_a_recording_replays_only_on_its_scenario_and_protocol(
     assert replay_problem(rec, str(line), str(copy_of_paper)) == ""
 
 
-@pytest.mark.xfail(strict=True, reason="needs benchmark/rollout.py's run_episode to call "
-                                       "user.check_episode(scenario, proto) (a file outside "
-                                       "this change); remove this marker once it does")
 def test_an_episode_refuses_a_recording_of_another_scenario(recorded: Path) -> None:
     from acord_bench.rollout import run_episode
 

@@ -88,7 +88,7 @@ def test_validity_report_command_passes_its_options_through(
 
     def fake(out_md, **kwargs):
         seen.update(kwargs)
-        out_md.write_text("# Validity\n")
+        out_md.write_text("# Validity\n\nMade by `acord-bench validity-report`.\n")
         return out_md
 
     monkeypatch.setattr(validity, "write_validity", fake)
