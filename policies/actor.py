@@ -8,6 +8,8 @@ comes here to load one.
 from __future__ import annotations
 
 import os
+import pickle
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -130,10 +132,22 @@ class DeterministicActor(nn.Module):
 
 
 def load_tensors(weights_path: Path) -> dict[str, torch.Tensor]:
+    """The tensors of a weights file, read without running anything it holds: a file that is
+    not plain tensors is a :class:`CheckpointError` in one line (torch's own message would
+    advise loading it with ``weights_only=False``, which runs its code)."""
     try:
-        tensors = torch.load(weights_path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch warns of a pickle protocol it does not expect
+            warnings.simplefilter("ignore", UserWarning)
+            tensors = torch.load(weights_path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:  # also weights_only refusing an object unbuilt
+        raise CheckpointError(
+            f"cannot read weights file {weights_path}: it is damaged, or holds objects other "
+            "than tensors (code, perhaps), which are never loaded; use a policy written by "
+            "acord-bench train") from error
     except Exception as error:  # torch raises many types for a bad file
-        raise CheckpointError(f"cannot read weights file {weights_path}: {error}") from error
+        first = (str(error).strip().splitlines() or [""])[0][:300]
+        raise CheckpointError(f"cannot read weights file {weights_path} "
+                              f"({type(error).__name__}: {first})") from error
     if not isinstance(tensors, dict):
         raise CheckpointError(f"{weights_path} does not hold a dict of tensors")
     return tensors

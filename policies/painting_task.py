@@ -51,7 +51,7 @@ import shlex
 import shutil
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -1044,7 +1044,26 @@ class TrainingOptions:
     settle_first: bool = False
     corner_turns: str = "tip"
 
+    def _check_numbers(self) -> None:
+        """NaN passes every range check below (each comparison with it is False), and the
+        entropy coefficient is SB3's text, which SB3 would read as any float: both are
+        checked first."""
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"{item.name} must be a finite number, got {value}")
+        if self.ent_coef is not None and self.ent_coef != "auto":
+            text = self.ent_coef.removeprefix("auto_")
+            try:
+                value = float(text)
+            except ValueError:
+                value = math.nan
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ent_coef must be auto, auto_X (tuned, from X) or X (fixed), "
+                                 f"X a number above 0, got {self.ent_coef!r}")
+
     def __post_init__(self) -> None:
+        self._check_numbers()
         if self.corner_turns not in CORNER_TURNS:
             raise ValueError(f"corner_turns must be one of {list(CORNER_TURNS)}, got "
                              f"{self.corner_turns!r}")
