@@ -30,6 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from acord_bench.errors import PluginError
     from acord_bench.jsonable import to_jsonable
     from acord_bench.metrics import EPISODE_EXTRAS, METRICS
     from acord_bench.outputs import claim_folder
@@ -43,8 +44,13 @@ def run(args: argparse.Namespace) -> int:
     load_protocol(args.protocol), load_scenario(args.scenario), load_user(args.user)
     claim_folder(args.out, force=args.force)
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
-    record = run_episode(args.controller, args.scenario, args.user, args.seed,
-                         protocol=args.protocol, env_kwargs=env_kwargs)
+    try:
+        record = run_episode(args.controller, args.scenario, args.user, args.seed,
+                             protocol=args.protocol, env_kwargs=env_kwargs)
+    except SystemExit as stop:  # a plug-in's sys.exit would end the command without a word
+        raise PluginError(f"controller {args.controller!r} called sys.exit({stop.code!r}) "
+                          "during the episode, so nothing was written (a bug in the plug-in; "
+                          "a sweep records it as a failed episode)") from None
     write_episode(record, args.out)
     shown = [m.name for m in METRICS] + list(EPISODE_EXTRAS)
     print(json.dumps(to_jsonable({k: record.scores[k] for k in shown}), indent=2))

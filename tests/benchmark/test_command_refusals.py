@@ -1,0 +1,62 @@
+"""Two command-line faults the reliability probes found: ``speed --out`` replaced a file of
+the user's, and a plug-in's ``sys.exit`` in ``episode`` ended the command with its status
+and no word."""
+
+from __future__ import annotations
+
+import os
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from acord_bench.cli import main
+
+EXITS = textwrap.dedent("""
+    import sys
+    from acord_bench.controllers.tracer import TracerController
+
+    class Exits(TracerController):
+        name = "exits"
+        def act(self, obs, user_input):
+            sys.exit(4)
+""")
+
+
+def _errors(capsys) -> list[str]:  # noqa: ANN001
+    return [x for x in capsys.readouterr().err.splitlines()
+            if x.strip() and not x.startswith("pybullet build time")]
+
+
+def test_speed_never_replaces_a_file_it_did_not_write(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    mine = tmp_path / "mine.json"
+    mine.write_text('{"mine": 1}\n')
+    assert main(["speed", "--scenario", "house", "--steps", "5", "--out", str(mine)]) == 2
+    (line,) = _errors(capsys)
+    assert "was not written by acord-bench" in line and "--force" in line
+    assert mine.read_text() == '{"mine": 1}\n'
+    ours = tmp_path / "speed.json"
+    for _ in range(2):  # its own file is written again
+        assert main(["speed", "--scenario", "house", "--steps", "5", "--out", str(ours)]) == 0
+    assert '"steps_per_s_painting"' in ours.read_text()
+    assert main(["speed", "--scenario", "house", "--steps", "5", "--force",
+                 "--out", str(mine)]) == 0
+    assert '"steps_per_s_painting"' in mine.read_text()
+
+
+@pytest.fixture()
+def exits_plugin(tmp_path: Path, monkeypatch) -> str:  # noqa: ANN001
+    (tmp_path / "exits_plugin.py").write_text(EXITS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    return "exits_plugin:Exits"
+
+
+def test_a_plugins_sys_exit_in_episode_is_one_clear_line(tmp_path: Path, exits_plugin: str,
+                                                         capsys) -> None:  # noqa: ANN001
+    out = tmp_path / "out"
+    code = main(["episode", "--controller", exits_plugin, "--scenario", "house",
+                 "--out", str(out)])
+    (line,) = _errors(capsys)
+    assert code == 2 and f"controller '{exits_plugin}' called sys.exit(4)" in line
+    assert not (out / "scores.json").exists()
