@@ -1,6 +1,7 @@
 """The subcommands that measure and write a report under ``results/``: ``speed``,
 ``scene-report``, ``condition-report``, ``unseen-report``, ``learned-report``,
-``ablation-report``, ``validity-report``, ``dynamics-report`` and ``sweep-report``."""
+``ablation-report``, ``validity-report``, ``dynamics-report``, ``sweep-report`` and
+``reliability-report``."""
 
 from __future__ import annotations
 
@@ -20,6 +21,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int_at_least(1, "--steps"), default=2000)
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="also write the measurements as JSON here")
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write")
     p.set_defaults(func=speed)
 
     p = sub.add_parser("scene-report", help="trace the showcase matrix (shapes x press x pitch "
@@ -161,6 +164,20 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
                    help="replace a FILE acord-bench did not write (and write into its folder)")
     p.set_defaults(func=_claiming(sweep_report, folder=False))
 
+    p = sub.add_parser("reliability-report", help="run the reliability probes (hostile and "
+                                                  "careless inputs) and write their verdicts",
+                       description="Run every probe of benchmark/evaluation/"
+                                   "reliability_probes.py, each in a sandbox of its own, 2 at "
+                                   "a time, and write FILE (markdown): the verdict counts and "
+                                   "one table per class.")
+    p.add_argument("--out", type=Path, default=Path("results/reliability.md"), metavar="FILE")
+    p.add_argument("--only", default=None, metavar="CLASS",
+                   help="run one class of probes (a section's title or its slug, e.g. "
+                        "plug-ins)")
+    p.add_argument("--force", action="store_true",
+                   help="replace a FILE acord-bench did not write (and write into its folder)")
+    p.set_defaults(func=_claiming(reliability_report, folder=False))
+
 
 def _claiming(report: Any, *, folder: bool) -> Any:
     """``report``, after checking that its --out FILE (and, with ``folder``, the folder of
@@ -178,12 +195,17 @@ def _claiming(report: Any, *, folder: bool) -> Any:
 
 def speed(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.speed import measure_scene_speed
+    from acord_bench.outputs import claim_report
 
+    if args.out:  # before measuring: a file of the user's is refused at once, unchanged
+        claim_report(args.out, force=args.force)
     report = measure_scene_speed(args.scenario, steps=args.steps)
     print(json.dumps(report, indent=2))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(report, indent=2) + "\n")
+        # "made_by" first: claim_report knows the file as this tool's when it is run again
+        args.out.write_text(json.dumps({"made_by": "acord-bench speed", **report}, indent=2)
+                            + "\n")
     return 0
 
 
@@ -306,4 +328,27 @@ def sweep_report(args: argparse.Namespace) -> int:
 
     path = measure_sweep(args.out, args.matrix)
     print(path.read_text())
+    return 0
+
+
+def reliability_report(args: argparse.Namespace) -> int:
+    import sys
+
+    from acord_bench.evaluation.reliability import PASSING, Outcome, select, write_reliability
+    from acord_bench.evaluation.reliability_probes import PROBES
+
+    total = len(select(PROBES, args.only))  # an unknown --only fails here, before any run
+    done = 0
+
+    def progress(outcome: Outcome) -> None:
+        nonlocal done
+        done += 1
+        mark = "" if outcome.verdict in PASSING else "  <-- "
+        print(f"[{done}/{total}] {outcome.verdict:17} {outcome.probe.name}{mark}",
+              file=sys.stderr, flush=True)
+
+    outcomes = write_reliability(args.out, only=args.only, command=command_line(args),
+                                 progress=progress)
+    failing = sum(o.verdict not in PASSING for o in outcomes)
+    print(f"wrote {args.out}: {len(outcomes)} probes, {failing} not passing")
     return 0
