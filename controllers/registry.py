@@ -46,6 +46,10 @@ def _import_target(target: str, shown_as: str) -> type[Controller]:
         raise PluginError(
             f"controller {shown_as!r}: cannot import module {module_name!r} ({exc}); "
             "is the package that provides it installed?") from exc
+    except SystemExit as exc:  # would end acord-bench with its status and without a word
+        raise PluginError(
+            f"controller {shown_as!r}: importing module {module_name!r} called "
+            f"sys.exit({exc.code!r}) (a bug in the plug-in)") from None
     except Exception as exc:  # a plug-in's own bug at import time: name it, no traceback
         raise PluginError(
             f"controller {shown_as!r}: importing module {module_name!r} failed with "
@@ -87,6 +91,9 @@ def make_controller(spec: str, **kwargs: Any) -> Controller:
         return cls(**kwargs)
     except AcordBenchError:
         raise
+    except SystemExit as exc:  # would end acord-bench with its status and without a word
+        raise PluginError(f"controller {spec!r}: its constructor called "
+                          f"sys.exit({exc.code!r}) (a bug in the plug-in)") from None
     except Exception as exc:  # a plug-in's constructor failed: say which, no traceback
         raise PluginError(
             f"controller {spec!r}: its constructor raised {type(exc).__name__}: {exc} "

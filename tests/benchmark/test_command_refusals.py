@@ -1,6 +1,6 @@
-"""Two command-line faults the reliability probes found: ``speed --out`` replaced a file of
-the user's, and a plug-in's ``sys.exit`` in ``episode`` ended the command with its status
-and no word."""
+"""Command-line faults the reliability probes found: ``speed --out`` replaced a file of the
+user's, and a plug-in's ``sys.exit`` (in ``act``, at import, in its constructor) ended the
+command with the plug-in's exit status and no word."""
 
 from __future__ import annotations
 
@@ -20,6 +20,11 @@ EXITS = textwrap.dedent("""
         name = "exits"
         def act(self, obs, user_input):
             sys.exit(4)
+
+    class ExitsInInit(TracerController):
+        name = "exits_in_init"
+        def __init__(self, **kwargs):
+            sys.exit(5)
 """)
 
 
@@ -47,6 +52,7 @@ def test_speed_never_replaces_a_file_it_did_not_write(tmp_path: Path, capsys) ->
 @pytest.fixture()
 def exits_plugin(tmp_path: Path, monkeypatch) -> str:  # noqa: ANN001
     (tmp_path / "exits_plugin.py").write_text(EXITS)
+    (tmp_path / "exits_at_import.py").write_text("import sys\nsys.exit(3)\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     return "exits_plugin:Exits"
@@ -60,3 +66,15 @@ def test_a_plugins_sys_exit_in_episode_is_one_clear_line(tmp_path: Path, exits_p
     (line,) = _errors(capsys)
     assert code == 2 and f"controller '{exits_plugin}' called sys.exit(4)" in line
     assert not (out / "scores.json").exists()
+
+
+@pytest.mark.parametrize("spec, says", [
+    ("exits_at_import:X", "importing module 'exits_at_import' called sys.exit(3)"),
+    ("exits_plugin:ExitsInInit", "its constructor called sys.exit(5)"),
+])
+def test_a_plugins_sys_exit_at_import_or_in_its_constructor_is_one_line(
+        tmp_path: Path, exits_plugin: str, spec: str, says: str, capsys) -> None:  # noqa: ANN001
+    code = main(["episode", "--controller", spec, "--scenario", "house",
+                 "--out", str(tmp_path / "out")])
+    (line,) = _errors(capsys)
+    assert code == 2 and says in line and "a bug in the plug-in" in line
