@@ -126,6 +126,12 @@ class BadInit(TracerController):
         raise RuntimeError("no such device")
 
 
+class ExitsInInit(TracerController):
+    name = "exits_in_init"
+    def __init__(self, **kwargs):
+        sys.exit(5)
+
+
 class Raises(TracerController):
     name = "raises"
     def act(self, obs, user_input):
@@ -872,8 +878,16 @@ def plugin_probes() -> list[Probe]:
             setup=plugins),
         err(s, "raises at import (run)", sweep("badimport:X", "tracer"),
             "plug-in broken at import", setup=plugins),
-        err(s, "sys.exit at import (run)", sweep("exitimport:X", "tracer"), "exitimport",
+        err(s, "sys.exit at import (run)", sweep("exitimport:X", "tracer"),
+            "importing module 'exitimport' called sys.exit(3) (a bug in the plug-in)",
             setup=plugins),
+        err(s, "sys.exit at import (episode)", ["episode", "--controller", "exitimport:X",
+                                                "--out", "$S/out"],
+            "importing module 'exitimport' called sys.exit(3) (a bug in the plug-in)",
+            setup=plugins),
+        err(s, "sys.exit in its constructor (episode)",
+            ["episode", "--controller", "relplug:ExitsInInit", "--out", "$S/out"],
+            "its constructor called sys.exit(5)", setup=plugins),
         err(s, "raises in its constructor (episode)",
             ["episode", "--controller", "relplug:BadInit", "--out", "$S/out"],
             "its constructor raised RuntimeError: no such device", setup=plugins),
@@ -1091,6 +1105,8 @@ def folder_probes() -> list[Probe]:
             setup=files(afile="x"), mine=("afile",), writes=()),
         err(s, "--out cannot be made", ["run", *Q, "--out", "/proc/acord-out"],
             "cannot create", writes=()),
+        err(s, "--out not permitted", ["run", *Q, "--out", "/sys/acord-out"],
+            "cannot create", writes=()),
         ok(s, "a resumed run", ["run", *Q, "--out", "$S/out"],
            "exit 0; 0 episodes run now, 1 already", resume_check,
            setup=run_first("run", *Q, "--out", "$S/out")),
@@ -1257,10 +1273,13 @@ def started(cmd):
     p = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
                          start_new_session=True)
     seen, deadline = b"", time.monotonic() + 200
-    while not re.search(rb"\\| ?([3-9]|[1-9][0-9])/@N@ \\[", seen):
+    while max(map(int, re.findall(rb"(\\d+)/@N@\\b", seen)), default=0) < 3:
         chunk = os.read(p.stderr.fileno(), 4096)
-        if not chunk or time.monotonic() > deadline:
-            break
+        if not chunk or time.monotonic() > deadline:  # say so: the probe itself failed
+            sys.stderr.write("probe: no signal sent, the sweep's progress never showed 3 "
+                             "episodes done: " + seen[-300:].decode(errors="replace"))
+            os.killpg(p.pid, signal.SIGKILL)
+            sys.exit(3)
         seen += chunk
     return p, seen
 def run(out):
