@@ -512,12 +512,13 @@ def _short(text: str, limit: int = 220) -> str:
 
 
 def render_page(outcomes: Sequence[Outcome], *, command: str, wall_s: float,
-                only: str | None = None) -> str:
-    """The page: notes, command and machine, the verdict counts, one table per class."""
+                only: str | None = None, notes: str = "") -> str:
+    """The page: notes (the harness's, then the catalogue's ``notes``), command and machine,
+    the verdict counts, one table per class."""
     from acord_bench.provenance import code_versions, describe_machine
 
     versions = ", ".join(f"{k} {v}" for k, v in code_versions().items())
-    lines = ["# Reliability probes", "", NOTES,
+    lines = ["# Reliability probes", "", NOTES, *([notes, ""] if notes else []),
              f"Command: `{command}`" + (f" (only the class `{only}`)" if only else ""), "",
              f"Machine: {describe_machine()}; {len(outcomes)} probes in {wall_s:.0f} s, "
              f"{PARALLEL} at a time.", "", f"Versions: {versions}.", "",
@@ -546,14 +547,17 @@ def write_reliability(out: Path, *, only: str | None = None, command: str,
                       probes: Sequence[Probe] | None = None,
                       progress: Callable[[Outcome], None] | None = None) -> list[Outcome]:
     """Run the probes (all, ``only`` one class, or ``probes``), write the page to ``out``."""
+    notes = ""
     if probes is None:
+        from acord_bench.evaluation.reliability_probes import NOTES as notes
         from acord_bench.evaluation.reliability_probes import PROBES
 
         probes = PROBES
     chosen = select(probes, only)
     started = time.monotonic()
     outcomes = run_probes(chosen, progress=progress)
-    page = render_page(outcomes, command=command, wall_s=time.monotonic() - started, only=only)
+    page = render_page(outcomes, command=command, wall_s=time.monotonic() - started, only=only,
+                       notes=notes)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
     tmp.write_text(page)

@@ -37,6 +37,23 @@ from acord_bench.evaluation.reliability import (
     Sandbox,
 )
 
+#: What the page says of these probes, under the harness's notes.
+NOTES = """\
+Why the probes are these: each is an input a careless or hostile user can give, from the
+classes of issue 34, and the old hand-made page's 49. A sweep is kept tiny (the tracer on the
+house for the steady user, seed 0, one worker, no HTML report unless the probe reads it;
+the signal probes need 40 episodes to land mid-sweep). The plug-ins
+are written to `$S/plugins`: `relplug:<Class>` misbehaves as the probe says (sleeps,
+`sys.exit`, `os._exit`, reads address 0, SIGKILLs itself, NaN or a wrong shape, a child
+process, patched scoring, writes to the store, a `fingerprint()` that hangs or raises),
+`badimport` and `exitimport` fail at import, and `acord_marker` leaves a file when imported, so
+a data file that makes acord-bench import it shows as *outside its place*. The recording and
+the study are made once per page by `play` and `study` (scripted, no GUI) on a 60 mm line.
+A right result's check is the one the user relies on: rows and their reasons in the store,
+scores equal to a clean run's, files inside `--out`, names inert in the Markdown, the CSV
+and the HTML, no process left behind.
+"""
+
 # ---- the sections (the page's tables), in order -------------------------------------------
 
 NUMBERS = "Bad numbers"
@@ -1269,6 +1286,9 @@ _BIG_EPISODES = 40
 #: while the workers live, so it cannot be read from outside until the sweep ends).
 _WAIT = """\
 import json, os, re, signal, sqlite3, subprocess, sys, time
+# Ctrl-C as a terminal gives it: a report started in the background (nohup, `&`) has SIGINT
+# ignored, and an ignored signal stays ignored across exec, so the sweep would never see it.
+signal.signal(signal.SIGINT, signal.SIG_DFL)
 def started(cmd):
     p = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
                          start_new_session=True)
