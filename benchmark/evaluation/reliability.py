@@ -518,7 +518,8 @@ def render_page(outcomes: Sequence[Outcome], *, command: str, wall_s: float,
     from acord_bench.provenance import code_versions, describe_machine
 
     versions = ", ".join(f"{k} {v}" for k, v in code_versions().items())
-    lines = ["# Reliability probes", "", NOTES, *([notes, ""] if notes else []),
+    lines = ["# Reliability probes", "", NOTES.rstrip(), "",
+             *([notes.rstrip(), ""] if notes else []),
              f"Command: `{command}`" + (f" (only the class `{only}`)" if only else ""), "",
              f"Machine: {describe_machine()}; {len(outcomes)} probes in {wall_s:.0f} s, "
              f"{PARALLEL} at a time.", "", f"Versions: {versions}.", "",

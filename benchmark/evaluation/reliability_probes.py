@@ -1068,7 +1068,7 @@ def path_probes() -> list[Probe]:
            ("run", "--controllers", "acord", "--scenarios", "$S/line.toml", "--users",
             "$S/rec.json", "--seeds", "1", "--workers", "1", "--out", "$S/out"),
            "exit 0; every file under --out", _inside_out,
-           setup=recording(lambda d: d.update(name="../../victim/r"))),
+           setup=recording(_set("name", value="../../victim/r"))),
         study_id("../../x"),
         study_id("/tmp/abs"),
         study_id(".."),
@@ -1274,7 +1274,10 @@ def store_probes() -> list[Probe]:
                "the fingerprint (in every row's key) changes",
                json_out(lambda d: (d["before"] != d["after"],
                                    f"{d['before'][:19]}... became {d['after'][:19]}...")),
-               setup=lambda sb: (sb.s / "out").mkdir() and None),
+               setup=lambda sb: (sb.s / "out").mkdir() and None,
+               shown="python -c: AcordController.fingerprint(policy=COPY) of a copy of the "
+                     "shipped acord-paper policy, before and after setting extra.action_filter "
+                     "= 0.123 in its manifest"),
     ]
 
 
@@ -1781,7 +1784,7 @@ def text_probes() -> list[Probe]:
            ("run", "--controllers", "acord", "--scenarios", "$S/line.toml", "--users",
             "$S/rec.json", "--seeds", "1", "--workers", "1", "--out", "$S/out"),
            "exit 0; markup shown as text", _markup,
-           setup=recording(lambda d: d.update(name="<script>alert(4)</script>"))),
+           setup=recording(_set("name", value="<script>alert(4)</script>"))),
     ]
 
 
@@ -1810,13 +1813,15 @@ def env_probes() -> list[Probe]:
     return [
         api_ok(s, "check_env", make + "from gymnasium.utils.env_checker import check_env\n"
                "check_env(env)\nprint('{\"passed\": true}')",
-               "passes gymnasium's check_env", json_out(lambda d: (d["passed"], "passes"))),
+               "passes gymnasium's check_env", json_out(lambda d: (d["passed"], "passes")),
+               shown="python -c: check_env(gym.make('acord_bench/Painting-v0').unwrapped)"),
         api_ok(s, "step after the end", make + "env.reset(seed=0)\nenv._ended = 'truncated'\n"
                "try:\n    env.step(env.action_space.sample())\n    print('{\"said\": \"\"}')\n"
                "except RuntimeError as exc:\n"
                "    import json; print(json.dumps({'said': str(exc)}))",
                "RuntimeError: call reset()",
-               json_out(lambda d: ("reset" in d["said"], d["said"] or "stepped on"))),
+               json_out(lambda d: ("reset" in d["said"], d["said"] or "stepped on")),
+               shown="python -c: env.step(...) after the episode was truncated"),
         api_ok(s, "a NaN action", make + "import json\nenv.reset(seed=0)\n"
                "try:\n    out = env.step(np.full(4, np.nan, dtype=np.float32))\n"
                "    print(json.dumps({'obs_finite': bool(np.isfinite(out[0]).all()), "
@@ -1824,7 +1829,8 @@ def env_probes() -> list[Probe]:
                "except ValueError as exc:\n"
                "    print(json.dumps({'obs_finite': True, 'said': str(exc)}))",
                "refused (ValueError) or a finite observation",
-               json_out(lambda d: (d["obs_finite"], d["said"] or "observation stays finite"))),
+               json_out(lambda d: (d["obs_finite"], d["said"] or "observation stays finite")),
+               shown="python -c: env.step(np.full(4, np.nan))"),
         api_err(s, "env on a malformed scenario file",
                 "from acord_bench.scenarios.env import PaintingEnv\n"
                 "PaintingEnv('$S/s.toml')", "field 'placement.scale'",
