@@ -65,7 +65,8 @@ def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
     A missing or empty folder is created and marked; a marked one is ours. A folder that
     holds other files is someone else's: refused (``force`` takes it over, marking it). A
     folder that holds any of ``ours_if`` (files only this tool writes, such as a results
-    store, from before the marker existed) counts as ours and is marked.
+    store, from before the marker existed; glob patterns relative to the folder) counts as
+    ours and is marked.
     """
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
@@ -78,7 +79,7 @@ def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
                                "another folder") from None
     if not is_claimed(folder):
         entries = [p.name for p in folder.iterdir()]
-        legacy = any((folder / name).is_file() for name in ours_if)
+        legacy = any(p.is_file() for pattern in ours_if for p in folder.glob(pattern))
         if entries and not legacy and not force:
             shown = ", ".join(sorted(entries)[:4]) + (", ..." if len(entries) > 4 else "")
             raise BadArgumentError(

@@ -259,10 +259,31 @@ def _trained_dir() -> Path:
     return shipped_policy_path("x").parent
 
 
+#: A training checkpoint of a run, or of one style's run in a library's folder.
+_CHECKPOINTS = ("checkpoint*/state.json", "*/checkpoint*/state.json")
+#: Files only a training run writes (a run folder from before the output marker existed).
+_RUN_FILES = ("phases.json", "*/phases.json", *_CHECKPOINTS)
+
+
+def _prepare_out(args: argparse.Namespace) -> None:
+    """``--out`` must be a run folder of this tool's (or new, or empty): a folder of the
+    user's files is never trained into; ``--resume`` needs a checkpoint there to resume."""
+    from acord_bench.errors import CheckpointError
+    from acord_bench.outputs import claim_folder
+
+    out = Path(args.out)
+    if args.resume and not any(p.is_file() for pattern in _CHECKPOINTS
+                               for p in out.glob(pattern)):
+        raise CheckpointError(f"--resume: {out} holds no training checkpoint to resume; run "
+                              "without --resume to start the run there, or check --out")
+    claim_folder(out, ours_if=_RUN_FILES)
+
+
 def _cmd_acord(args: argparse.Namespace) -> int:
     from acord_bench.policies.painting_acord import train_painting_acord
     from acord_bench.policies.serving import acord_policy_name
 
+    _prepare_out(args)
     options = _options(args)
     manifest = train_painting_acord(
         args.steps, args.seed, args.out, resume=args.resume, fine_tune=args.fine_tune,
@@ -277,6 +298,7 @@ def _cmd_acord(args: argparse.Namespace) -> int:
 def _cmd_library(args: argparse.Namespace) -> int:
     from acord_bench.policies.style_library import train_library
 
+    _prepare_out(args)
     manifests = train_library(
         args.steps, args.seed, args.out, styles=args.style, resume=args.resume,
         fine_tune=args.fine_tune,
@@ -295,6 +317,7 @@ def _cmd_walker(args: argparse.Namespace) -> int:
         rates = walker.walker_throughput(args.throughput, seed=args.seed, repeats=args.repeats)
         print(json.dumps(rates, indent=2))
         return 0
+    _prepare_out(args)
     manifest = walker.train_walker(
         args.steps, args.seed, args.out, resume=args.resume,
         checkpoint_every=args.checkpoint_every, progress_bar=not args.no_progress,

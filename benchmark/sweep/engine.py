@@ -250,6 +250,7 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
     for p in _unique(protocols):
         proto = load_protocol(p)
         resolved.append((p, proto.as_dict()))
+    _check_recordings(users, scenarios, protocols)
     jobs = Plan(resolved, ctrl_entries, scen_entries, user_entries, seeds,
                 dict(env_kwargs or {}))
     if len(jobs) > max_planned and not yes:
@@ -332,6 +333,27 @@ def _tenant(job: Job) -> str:
     anything else in the process that runs another controller's episode."""
     identity = job.controller_identity
     return "built-in" if identity.startswith("acord_bench.controllers.") else identity
+
+
+def _check_recordings(users: Sequence[str], scenarios: Sequence[str],
+                      protocols: Sequence[str]) -> None:
+    """A recording replays only on the scenario and protocol it was recorded on: refuse a
+    plan that pairs one with another before anything runs (each episode would only be an
+    error row, retried at every sweep)."""
+    from acord_bench.scenarios.recorded_user import RecordingSpec, replay_problem
+    from acord_bench.scenarios.users import load_user
+
+    for u in _unique(users):
+        spec = load_user(u)
+        if not isinstance(spec, RecordingSpec):
+            continue
+        for s in _unique(scenarios):
+            for p in _unique(protocols):
+                problem = replay_problem(spec.recording, s, p)
+                if problem:
+                    raise AcordBenchError(f"user {u!r}: the recording {problem} (and "
+                                          "--protocol of the recording); a sweep over other "
+                                          "scenarios takes a recording of each")
 
 
 def _config(job: Job) -> dict[str, Any]:

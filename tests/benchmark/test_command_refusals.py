@@ -78,3 +78,17 @@ def test_a_plugins_sys_exit_at_import_or_in_its_constructor_is_one_line(
                  "--out", str(tmp_path / "out")])
     (line,) = _errors(capsys)
     assert code == 2 and says in line and "a bug in the plug-in" in line
+
+
+def test_train_never_trains_into_a_folder_of_the_users_files(tmp_path, capsys) -> None:  # noqa: ANN001
+    from acord_bench.cli import main
+
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "policy.json").write_text("my own notes")
+    code = main(["train", "acord", "--steps", "5", "--out", str(out)])
+    assert code == 2 and "did not make" in capsys.readouterr().err
+    assert (out / "policy.json").read_text() == "my own notes"
+    assert sorted(p.name for p in out.iterdir()) == ["policy.json"]
+    code = main(["train", "acord", "--steps", "5", "--resume", "--out", str(tmp_path / "new")])
+    assert code == 2 and "holds no training checkpoint" in capsys.readouterr().err

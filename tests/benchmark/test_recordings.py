@@ -304,6 +304,17 @@ def test_an_episode_refuses_a_recording_of_another_scenario(recorded: Path) -> N
         run_episode("acord", "heart", recorded)
 
 
+def test_a_sweep_pairing_a_recording_with_another_scenario_is_refused_before_it_runs(
+        recorded: Path, line_files: tuple[Path, Path], tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    from acord_bench.cli import main
+
+    out = tmp_path / "lb"
+    code = main(["run", "--controllers", "acord", "--scenarios", "heart", "--users",
+                 str(recorded), "--seeds", "1", "--no-report", "--out", str(out)])
+    assert code == 2 and "recorded on scenario" in capsys.readouterr().err
+    assert not out.exists()  # refused while planning: nothing was made
+
+
 def test_a_bad_recording_is_one_line_at_the_command_line(tmp_path: Path, capsys) -> None:  # noqa: ANN001
     from acord_bench.cli import main
 

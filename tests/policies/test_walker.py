@@ -88,6 +88,9 @@ def test_train_walker_command_parses_its_arguments(
     argv = ["train", "walker", "--steps", "1234", "--seed", "5", "--out", str(tmp_path),
             "--resume"]
     monkeypatch.setattr("sys.argv", ["acord-bench", *argv])
+    assert cli_main(argv) == 2 and not seen  # --resume with nothing to resume: refused
+    (tmp_path / "checkpoint").mkdir()
+    (tmp_path / "checkpoint" / "state.json").write_text("{}")
     assert cli_main(argv) == 0
     assert seen["steps"] == 1234 and seen["seed"] == 5 and seen["resume"] is True
     assert seen["out_dir"] == tmp_path
