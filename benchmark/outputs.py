@@ -66,7 +66,7 @@ def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
     holds other files is someone else's: refused (``force`` takes it over, marking it). A
     folder that holds any of ``ours_if`` (files only this tool writes, such as a results
     store, from before the marker existed; glob patterns relative to the folder) counts as
-    ours and is marked.
+    ours, and is left unmarked: nothing is written there before the command's own checks.
     """
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
@@ -80,7 +80,9 @@ def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
     if not is_claimed(folder):
         entries = [p.name for p in folder.iterdir()]
         legacy = any(p.is_file() for pattern in ours_if for p in folder.glob(pattern))
-        if entries and not legacy and not force:
+        if entries and legacy:
+            return folder  # ours by its files; nothing is written before the command's checks
+        if entries and not force:
             shown = ", ".join(sorted(entries)[:4]) + (", ..." if len(entries) > 4 else "")
             raise BadArgumentError(
                 f"{what} {folder} already holds files acord-bench did not make ({shown}); "
