@@ -137,10 +137,6 @@ class JointImpedanceDrive:
         self._effort = np.asarray(EFFORT_LIMITS, dtype=float)
         self._omega = 2.0 * math.pi * dynamics.joint_bandwidth_hz
         self._zero = [0.0] * 7
-        #: the largest share of any joint's effort limit asked for in the last control step
-        self.peak_effort_share = 0.0
-        #: the brush's normal force at the end of the last control step (N)
-        self.normal_force = 0.0
         self.cid = p.connect(p.DIRECT)
         try:
             p.setGravity(0.0, 0.0, -9.81, physicsClientId=self.cid)
@@ -194,20 +190,16 @@ class JointImpedanceDrive:
         fractions = np.arange(1, n + 1, dtype=float)[:, None] / n
         planned = (kp * (q_from + fractions * step) + kd * (step / dt)) @ mass.T + gravity
         effort = self._effort
-        asked = np.empty((n, 7))
         for i in range(n):
             if i:
                 q, qd = self.state()
             tau = planned[i] - mass @ (kp * q + kd * qd)
-            asked[i] = tau
             p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL,
                                         forces=np.minimum(np.maximum(tau, -effort),
                                                           effort).tolist(),
                                         physicsClientId=cid)
             self._push_back()
             p.stepSimulation(physicsClientId=cid)
-        peak = float(np.max(np.abs(asked) / effort))
-        self.peak_effort_share = peak
         return self.state()[0]
 
     def _push_back(self) -> None:
@@ -218,7 +210,6 @@ class JointImpedanceDrive:
         position, velocity = state[4], state[6]
         force = brush_force(self.dynamics, self.paper_top - position[2],
                             (velocity[0], velocity[1]))
-        self.normal_force = force[2]
         if force[2] > 0.0:
             p.applyExternalForce(self.body, self.force_link, force, position, p.WORLD_FRAME,
                                  physicsClientId=self.cid)

@@ -29,30 +29,10 @@ DATA = Path(__file__).parent / "data"
 EARLY = {kind: DATA / f"early-recording-{controller}.json" for kind, controller in
          (("sliders", "acord"), ("joystick", "shared_autonomy"), ("menu", "library"))}
 
-LINE = """
-[scenario]
-name = "line"
-description = "A short stroke."
-
-[shape]
-closed = false
-points_mm = [[-30, 0], [30, 0]]
-
-[placement]
-center_mm = [0.0, 0.0]
-rotation_deg = 0.0
-scale = 1.0
-
-[task]
-waypoint_spacing_mm = 8.0
-reach_tolerance_mm = 4.0
-template_width_mm = 1.5
-max_steps = 400
-"""
-SCRIPT = """
-choice = 2
-keyframes = [[0.0, 0.5, 0.5], [1.5, 0.15, 0.2], [3.0, 0.9, 0.8], [6.0, 0.2, 0.4]]
-"""
+# A 60 mm stroke and a scripted input for it, shared by the people-in-the-loop tests.
+_DATA = Path(__file__).parent / "data"
+LINE = (_DATA / "line.toml").read_text()
+SCRIPT = (_DATA / "line_script.toml").read_text()
 
 
 def _early(kind: str = "sliders") -> dict[str, Any]:
