@@ -169,9 +169,15 @@ class CrossSections:
         return samples.points[ok] + self.offsets_px[ok, None] * samples.normals[ok]
 
 
-def cross_sections(paint: npt.ArrayLike, samples: TemplateSamples, resolution: float, *,
-                   search_mm: float = SEARCH_MM, reach_mm: float = REACH_MM,
-                   own_mm: float = OWN_MM) -> CrossSections:
+def cross_sections(
+    paint: npt.ArrayLike,
+    samples: TemplateSamples,
+    resolution: float,
+    *,
+    search_mm: float = SEARCH_MM,
+    reach_mm: float = REACH_MM,
+    own_mm: float = OWN_MM,
+) -> CrossSections:
     """The stroke's centre along every sample's normal (see the module docstring)."""
     from scipy.spatial import cKDTree
 
@@ -224,8 +230,12 @@ def cross_sections(paint: npt.ArrayLike, samples: TemplateSamples, resolution: f
     return CrossSections(offsets, resolution)
 
 
-def centre_raster(centres: FloatArray, shape: tuple[int, int], resolution: float,
-                  width_mm: float = CENTRE_WIDTH_MM) -> npt.NDArray[np.bool_]:
+def centre_raster(
+    centres: FloatArray,
+    shape: tuple[int, int],
+    resolution: float,
+    width_mm: float = CENTRE_WIDTH_MM,
+) -> npt.NDArray[np.bool_]:
     """The stroke's centre line as a raster: every pixel whose centre (idx + 0.5) is within
     ``width_mm / 2`` of a centre point, as the template line is drawn (the points are closer
     than that, so they join into a line)."""
@@ -238,12 +248,11 @@ def centre_raster(centres: FloatArray, shape: tuple[int, int], resolution: float
     radius = width_mm / 2 / (resolution * 1000.0)
     # Candidates: the pixels within radius + 1 of a centre's own pixel.
     idx = np.floor(centres).astype(np.intp)
-    inside = ((idx[:, 0] >= 0) & (idx[:, 0] < shape[0]) & (idx[:, 1] >= 0)
-              & (idx[:, 1] < shape[1]))
+    inside = (idx[:, 0] >= 0) & (idx[:, 0] < shape[0]) & (idx[:, 1] >= 0) & (idx[:, 1] < shape[1])
     seeds = np.zeros(shape, dtype=bool)
     seeds[idx[inside, 0], idx[inside, 1]] = True
     r = math.ceil(radius) + 1
-    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
     candidates = np.argwhere(binary_dilation(seeds, structure=(yy**2 + xx**2) <= r * r))
     if len(candidates):
         d, _ = cKDTree(centres).query(candidates + 0.5)
@@ -262,8 +271,7 @@ def moved_points(points: FloatArray, alignment: Alignment) -> FloatArray:
     c = np.asarray(alignment.center_px, dtype=np.float64) + 0.5
     d = points + np.asarray(alignment.shift_px, dtype=np.float64) - c
     # R(a) in (row, col) coordinates, the inverse of the scores' R(-a)
-    return np.stack([cos * d[:, 0] - sin * d[:, 1], sin * d[:, 0] + cos * d[:, 1]],
-                    axis=1) + c
+    return np.stack([cos * d[:, 0] - sin * d[:, 1], sin * d[:, 0] + cos * d[:, 1]], axis=1) + c
 
 
 def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
@@ -274,15 +282,19 @@ def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
     length2 = np.einsum("ij,ij->i", ab, ab)
     out = np.full(len(points), np.inf)
     for start in range(0, len(points), 1024):  # (chunk x segments) at a time
-        q = points[start:start + 1024, None, :]
+        q = points[start : start + 1024, None, :]
         t = np.einsum("psk,sk->ps", q - a[None], ab) / np.where(length2 > 0, length2, 1.0)
         foot = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
-        out[start:start + 1024] = np.sqrt(((q - foot) ** 2).sum(axis=2)).min(axis=1)
+        out[start : start + 1024] = np.sqrt(((q - foot) ** 2).sum(axis=2)).min(axis=1)
     return out
 
 
-def centreline_scores(paint: npt.ArrayLike, template: npt.ArrayLike,
-                      template_line_px: npt.ArrayLike, resolution: float) -> dict[str, float]:
+def centreline_scores(
+    paint: npt.ArrayLike,
+    template: npt.ArrayLike,
+    template_line_px: npt.ArrayLike,
+    resolution: float,
+) -> dict[str, float]:
     """The centre-line measures of one painting against its template (module docstring).
 
     ``template`` is the template raster (the red line as scored), ``template_line_px`` the
@@ -293,20 +305,29 @@ def centreline_scores(paint: npt.ArrayLike, template: npt.ArrayLike,
     p = np.asarray(paint).astype(bool, copy=False)
     t = np.asarray(template).astype(bool, copy=False)
     if p.shape != t.shape or p.ndim != 2:
-        raise ValueError(f"paint and template must be 2-D rasters of the same shape; got "
-                         f"paint {p.shape} and template {t.shape}")
+        raise ValueError(
+            f"paint and template must be 2-D rasters of the same shape; got "
+            f"paint {p.shape} and template {t.shape}"
+        )
     samples = template_samples(template_line_px, SAMPLE_STEP_MM / (resolution * 1000.0))
     sections = cross_sections(p, samples, resolution)
     centres = sections.centres(samples)
     if not len(centres):
-        return {"centreline_offset_mm": math.nan, "centreline_error_mm": math.nan,
-                "centreline_error_p95_mm": math.nan, "centreline_gap": 1.0}
+        return {
+            "centreline_offset_mm": math.nan,
+            "centreline_error_mm": math.nan,
+            "centreline_error_p95_mm": math.nan,
+            "centreline_gap": 1.0,
+        }
     mm = resolution * 1000.0
     before = line_distances(centres, template_line_px) * mm
-    alignment = best_alignment(centre_raster(centres, p.shape, resolution), t,
-                               resolution=resolution)
+    alignment = best_alignment(
+        centre_raster(centres, p.shape, resolution), t, resolution=resolution
+    )
     after = line_distances(moved_points(centres, alignment), template_line_px) * mm
-    return {"centreline_offset_mm": float(before.mean()),
-            "centreline_error_mm": float(after.mean()),
-            "centreline_error_p95_mm": float(np.percentile(after, 95)),
-            "centreline_gap": sections.gap}
+    return {
+        "centreline_offset_mm": float(before.mean()),
+        "centreline_error_mm": float(after.mean()),
+        "centreline_error_p95_mm": float(np.percentile(after, 95)),
+        "centreline_gap": sections.gap,
+    }

@@ -48,45 +48,126 @@ class Metric:
 
 
 METRICS: tuple[Metric, ...] = (
-    Metric("success", "success", True, "share",
-           "share of episodes that reached every waypoint within the reach tolerance, "
-           "without failure", share=True, compared=False),
-    Metric("coverage", "coverage", True, "share",
-           "share of the template line's pixels covered by paint", share=True,
-           regression_tolerance=0.002),
-    Metric("consistency", "consistency", True, "share",
-           "coverage after the best small rigid alignment of the painting onto the template",
-           share=True, regression_tolerance=0.002),
-    Metric("centreline_error_mm", "centre-line error", False, "mm",
-           "mean distance from the painted stroke's centre to the template line, across the "
-           "line, after the best small rigid alignment of that centre onto the line (a wider "
-           "stroke does not lower it)"),
-    Metric("centreline_offset_mm", "centre-line offset", False, "mm",
-           "the same distance on the painting as painted, before any alignment"),
-    Metric("centreline_error_p95_mm", "centre-line error p95", False, "mm",
-           "95th percentile of the centre-line distance after the alignment (stored and "
-           "exported; the leaderboard shows the mean)", shown=False, compared=False),
-    Metric("centreline_gap", "centre-line gap", False, "share",
-           "share of the template line with no stroke within 6 mm (after the alignment); "
-           "the centre-line distances are over the rest", share=True, compared=False),
-    Metric("intent_error", "intent error", False, "normalised style",
-           "mean |painted - requested| style, each axis's range = 1"),
-    Metric("input_activity", "input activity", False, "share",
-           "share of the episode with the hand moving an input (joystick deflected, a slider "
-           "moving); a menu pick before the run is none", share=True),
-    Metric("corrections", "corrections", False, "count",
-           "distinct input movements (a menu pick counts as one)"),
-    Metric("effort", "device effort", False, "device units",
-           "raw device measure: joystick deflection x time, or slider travel (not comparable "
-           "across input kinds; stored, not ranked)", shown=False),
-    Metric("style_range", "style range", True, "share",
-           "the share of each style axis the painting actually used", share=True),
-    Metric("path_ratio", "path ratio", False, "ratio",
-           "length of the brush's x-y path over the shape's length", compared=False),
-    Metric("chatter", "chatter", False, "per s",
-           "sign changes per second of the brush's across-path velocity", compared=False),
-    Metric("time_s", "time", False, "s", "painting time: the episode's length",
-           compared=False),
+    Metric(
+        "success",
+        "success",
+        True,
+        "share",
+        "share of episodes that reached every waypoint within the reach tolerance, without failure",
+        share=True,
+        compared=False,
+    ),
+    Metric(
+        "coverage",
+        "coverage",
+        True,
+        "share",
+        "share of the template line's pixels covered by paint",
+        share=True,
+        regression_tolerance=0.002,
+    ),
+    Metric(
+        "consistency",
+        "consistency",
+        True,
+        "share",
+        "coverage after the best small rigid alignment of the painting onto the template",
+        share=True,
+        regression_tolerance=0.002,
+    ),
+    Metric(
+        "centreline_error_mm",
+        "centre-line error",
+        False,
+        "mm",
+        "mean distance from the painted stroke's centre to the template line, across the "
+        "line, after the best small rigid alignment of that centre onto the line (a wider "
+        "stroke does not lower it)",
+    ),
+    Metric(
+        "centreline_offset_mm",
+        "centre-line offset",
+        False,
+        "mm",
+        "the same distance on the painting as painted, before any alignment",
+    ),
+    Metric(
+        "centreline_error_p95_mm",
+        "centre-line error p95",
+        False,
+        "mm",
+        "95th percentile of the centre-line distance after the alignment (stored and "
+        "exported; the leaderboard shows the mean)",
+        shown=False,
+        compared=False,
+    ),
+    Metric(
+        "centreline_gap",
+        "centre-line gap",
+        False,
+        "share",
+        "share of the template line with no stroke within 6 mm (after the alignment); "
+        "the centre-line distances are over the rest",
+        share=True,
+        compared=False,
+    ),
+    Metric(
+        "intent_error",
+        "intent error",
+        False,
+        "normalised style",
+        "mean |painted - requested| style, each axis's range = 1",
+    ),
+    Metric(
+        "input_activity",
+        "input activity",
+        False,
+        "share",
+        "share of the episode with the hand moving an input (joystick deflected, a slider "
+        "moving); a menu pick before the run is none",
+        share=True,
+    ),
+    Metric(
+        "corrections",
+        "corrections",
+        False,
+        "count",
+        "distinct input movements (a menu pick counts as one)",
+    ),
+    Metric(
+        "effort",
+        "device effort",
+        False,
+        "device units",
+        "raw device measure: joystick deflection x time, or slider travel (not comparable "
+        "across input kinds; stored, not ranked)",
+        shown=False,
+    ),
+    Metric(
+        "style_range",
+        "style range",
+        True,
+        "share",
+        "the share of each style axis the painting actually used",
+        share=True,
+    ),
+    Metric(
+        "path_ratio",
+        "path ratio",
+        False,
+        "ratio",
+        "length of the brush's x-y path over the shape's length",
+        compared=False,
+    ),
+    Metric(
+        "chatter",
+        "chatter",
+        False,
+        "per s",
+        "sign changes per second of the brush's across-path velocity",
+        compared=False,
+    ),
+    Metric("time_s", "time", False, "s", "painting time: the episode's length", compared=False),
 )
 
 BY_NAME: dict[str, Metric] = {m.name: m for m in METRICS}
@@ -96,7 +177,8 @@ SHOWN: tuple[Metric, ...] = tuple(m for m in METRICS if m.shown)
 COMPARED: tuple[Metric, ...] = tuple(m for m in SHOWN if m.compared)
 #: Metrics ``acord-bench check`` guards, with their tolerance's default floor.
 REGRESSION_TOLERANCE: dict[str, float] = {
-    m.name: m.regression_tolerance for m in METRICS if m.regression_tolerance is not None}
+    m.name: m.regression_tolerance for m in METRICS if m.regression_tolerance is not None
+}
 #: Scores printed by ``acord-bench episode`` besides the metrics.
 EPISODE_EXTRAS = ("failure", "steps")
 #: Across-path speeds below this (m/s) are too small to count as a change of direction.
@@ -107,11 +189,23 @@ JOYSTICK_REST = 0.05
 SLIDER_REST = 1e-4
 
 
-def episode_scores(paint: np.ndarray, template: np.ndarray, resolution: float,
-                   trace: dict[str, np.ndarray], styles: Any, *, success: bool,
-                   failure: str | None, steps: int, control_dt: float, wall: float,
-                   effort: float, waypoints: np.ndarray, input_kind: str,
-                   template_line_px: np.ndarray) -> dict[str, Any]:
+def episode_scores(
+    paint: np.ndarray,
+    template: np.ndarray,
+    resolution: float,
+    trace: dict[str, np.ndarray],
+    styles: Any,
+    *,
+    success: bool,
+    failure: str | None,
+    steps: int,
+    control_dt: float,
+    wall: float,
+    effort: float,
+    waypoints: np.ndarray,
+    input_kind: str,
+    template_line_px: np.ndarray,
+) -> dict[str, Any]:
     """Every score of one painted episode. ``template_line_px`` is the polyline the template
     line was drawn along, in the canvas's continuous (row, col) pixel coordinates."""
     alignment = best_alignment(paint, template, resolution=resolution)
@@ -130,8 +224,14 @@ def episode_scores(paint: np.ndarray, template: np.ndarray, resolution: float,
     }
     scores.update(input_scores(trace.get("input"), input_kind))
     if steps == 0:
-        scores.update(intent_error=math.nan, style_range=0.0, style_range_press=0.0,
-                      style_range_pitch=0.0, path_ratio=math.nan, chatter=math.nan)
+        scores.update(
+            intent_error=math.nan,
+            style_range=0.0,
+            style_range_press=0.0,
+            style_range_pitch=0.0,
+            path_ratio=math.nan,
+            chatter=math.nan,
+        )
         return scores
     achieved = styles.normalise(np.stack([trace["press"], trace["pitch"]], axis=1))
     intended = styles.normalise(np.stack([trace["intended_press"], trace["intended_pitch"]], 1))
@@ -166,14 +266,16 @@ def input_scores(inputs: np.ndarray | None, input_kind: str) -> dict[str, float]
     return {"input_activity": float(moving.mean()), "corrections": float(starts)}
 
 
-def path_scores(trace: dict[str, np.ndarray], waypoints: np.ndarray,
-                control_dt: float) -> dict[str, float]:
+def path_scores(
+    trace: dict[str, np.ndarray], waypoints: np.ndarray, control_dt: float
+) -> dict[str, float]:
     """The brush path's length over the shape's, and the across-path chatter."""
     xy = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)
     shape_length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
     moves = np.diff(xy, axis=0)
-    path_ratio = float(np.linalg.norm(moves, axis=1).sum() / shape_length) \
-        if shape_length > 0 else math.nan
+    path_ratio = (
+        float(np.linalg.norm(moves, axis=1).sum() / shape_length) if shape_length > 0 else math.nan
+    )
     lateral = across_path_speed(trace, waypoints, control_dt)
     signs = np.sign(lateral[np.abs(lateral) > CHATTER_DEADBAND])
     flips = int(np.count_nonzero(signs[1:] != signs[:-1]))
@@ -181,8 +283,9 @@ def path_scores(trace: dict[str, np.ndarray], waypoints: np.ndarray,
     return {"path_ratio": path_ratio, "chatter": flips / duration if duration > 0 else 0.0}
 
 
-def across_path_speed(trace: dict[str, np.ndarray], waypoints: np.ndarray,
-                      control_dt: float) -> np.ndarray:
+def across_path_speed(
+    trace: dict[str, np.ndarray], waypoints: np.ndarray, control_dt: float
+) -> np.ndarray:
     """The tip's signed speed (m/s) across the path at each step after the first: its move
     against the segment into the waypoint being traced, the direction chatter counts."""
     xy = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)

@@ -48,8 +48,10 @@ def inside(root: Path, relative: str | Path) -> Path:
     base = Path(root).resolve()
     target = (base / relative).resolve()
     if target != base and base not in target.parents:
-        raise BadArgumentError(f"{relative!s} would be written outside {root}; names that become "
-                               "paths may not hold '..' or start with '/'")
+        raise BadArgumentError(
+            f"{relative!s} would be written outside {root}; names that become "
+            "paths may not hold '..' or start with '/'"
+        )
     return target
 
 
@@ -58,8 +60,9 @@ def is_claimed(folder: Path) -> bool:
     return (Path(folder) / MARKER).is_file()
 
 
-def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
-                 ours_if: tuple[str, ...] = ()) -> Path:
+def claim_folder(
+    folder: Path, *, force: bool = False, what: str = "--out", ours_if: tuple[str, ...] = ()
+) -> Path:
     """Make ``folder`` an output folder of this tool, or say in one line why it is not.
 
     A missing or empty folder is created and marked; a marked one is ours. A folder that
@@ -70,13 +73,16 @@ def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
     """
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
-        raise BadArgumentError(f"{what} {folder} is an existing file, not a folder; choose a "
-                               "folder (it is created if missing)")
+        raise BadArgumentError(
+            f"{what} {folder} is an existing file, not a folder; choose a "
+            "folder (it is created if missing)"
+        )
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise BadArgumentError(f"cannot create {what} {folder}: {exc.strerror or exc}; choose "
-                               "another folder") from None
+        raise BadArgumentError(
+            f"cannot create {what} {folder}: {exc.strerror or exc}; choose another folder"
+        ) from None
     if not is_claimed(folder):
         entries = [p.name for p in folder.iterdir()]
         legacy = any(p.is_file() for pattern in ours_if for p in folder.glob(pattern))
@@ -87,12 +93,15 @@ def claim_folder(folder: Path, *, force: bool = False, what: str = "--out",
             raise BadArgumentError(
                 f"{what} {folder} already holds files acord-bench did not make ({shown}); "
                 "choose an empty or new folder, or pass --force to write there anyway (files "
-                "of the same names are then replaced)")
+                "of the same names are then replaced)"
+            )
         try:
             (folder / MARKER).write_text(json.dumps({"made_by": "acord-bench"}) + "\n")
         except OSError as exc:
-            raise BadArgumentError(f"{what} {folder} is not writable ({exc.strerror or exc}); "
-                                   "choose another folder or fix its permissions") from None
+            raise BadArgumentError(
+                f"{what} {folder} is not writable ({exc.strerror or exc}); "
+                "choose another folder or fix its permissions"
+            ) from None
     return folder
 
 
@@ -102,25 +111,35 @@ def claim_report(path: Path, *, force: bool = False, folder: bool = False) -> Pa
     figures) claimed as by :func:`claim_folder`. Anything else only with ``force``."""
     path = Path(path)
     if path.is_dir():
-        raise BadArgumentError(f"--out {path} is a folder; give the report's file name "
-                               "(FILE.md), its figures go in a folder beside it")
+        raise BadArgumentError(
+            f"--out {path} is a folder; give the report's file name "
+            "(FILE.md), its figures go in a folder beside it"
+        )
     if path.is_file() and not force:
         try:
             head = path.read_text(errors="replace")[:4000]
         except OSError as exc:
-            raise BadArgumentError(f"--out {path} cannot be read ({exc.strerror or exc}); "
-                                   "choose another file") from None
+            raise BadArgumentError(
+                f"--out {path} cannot be read ({exc.strerror or exc}); choose another file"
+            ) from None
         if "acord-bench" not in head:
-            raise BadArgumentError(f"--out {path} exists and was not written by acord-bench; "
-                                   "choose another file, or pass --force to replace it")
+            raise BadArgumentError(
+                f"--out {path} exists and was not written by acord-bench; "
+                "choose another file, or pass --force to replace it"
+            )
     if folder:
-        claim_folder(path.parent / path.stem, force=force, what="the report's folder",
-                     ours_if=("figures.json",))
+        claim_folder(
+            path.parent / path.stem,
+            force=force,
+            what="the report's folder",
+            ours_if=("figures.json",),
+        )
     return path
 
 
-_MD = str.maketrans({"&": "&amp;", "<": "&lt;", ">": "&gt;", "|": "\\|", "\n": " ",
-                     "\r": " ", "`": "'"})
+_MD = str.maketrans(
+    {"&": "&amp;", "<": "&lt;", ">": "&gt;", "|": "\\|", "\n": " ", "\r": " ", "`": "'"}
+)
 
 
 def md_text(name: object) -> str:

@@ -56,8 +56,9 @@ class ProtocolTable(tomlfile.FileModel):
         if self.dynamics is None:
             return self
         if self.arm != "dynamic":
-            raise tomlfile.fail('is for arm = "dynamic" only: remove the table or set '
-                                'arm = "dynamic"', "dynamics")
+            raise tomlfile.fail(
+                'is for arm = "dynamic" only: remove the table or set arm = "dynamic"', "dynamics"
+            )
         from acord_bench.scenarios.arm_dynamics import ArmDynamics
 
         try:
@@ -87,16 +88,19 @@ class Protocol:
         """What the painting env needs to run under this protocol."""
         out: dict[str, Any] = {}
         if self.xy == "reference":
-            out = {"reference_speed": self.reference_speed_mm_s / 1000.0,
-                   "settle_s": self.settle_s}
+            out = {"reference_speed": self.reference_speed_mm_s / 1000.0, "settle_s": self.settle_s}
         if self.arm != "kinematic":
             out.update(arm=self.arm, arm_dynamics=dict(self.dynamics))
         return out
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
-            "name": self.name, "description": self.description, "xy": self.xy,
-            "reference_speed_mm_s": self.reference_speed_mm_s, "settle_s": self.settle_s}
+            "name": self.name,
+            "description": self.description,
+            "xy": self.xy,
+            "reference_speed_mm_s": self.reference_speed_mm_s,
+            "settle_s": self.settle_s,
+        }
         # The kinematic arm adds nothing, so every row stored before the dynamic arm existed
         # keeps its key (a protocol's fields are part of the store's key).
         if self.arm != "kinematic":
@@ -119,8 +123,9 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
     if text.endswith(".toml") or "/" in text:
         data = tomlfile.read_file(ProtocolFile, Path(text), what="no such protocol file")
     elif text in builtin_protocols():
-        data = tomlfile.read_file(ProtocolFile, _root() / f"{text}.toml",
-                                  source=f"data/protocols/{text}.toml (built-in)")
+        data = tomlfile.read_file(
+            ProtocolFile, _root() / f"{text}.toml", source=f"data/protocols/{text}.toml (built-in)"
+        )
     else:
         raise UnknownNameError("protocol", text, builtin_protocols())
     t = data.protocol
@@ -130,6 +135,12 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
 
         given = t.dynamics.model_dump() if t.dynamics is not None else {}
         dynamics = ArmDynamics.from_dict(given).as_dict()  # checked by the file's model
-    return Protocol(t.name, t.description, t.xy, float(t.reference_speed_mm_s),
-                    float(t.settle_s), t.arm, dynamics)
-
+    return Protocol(
+        t.name,
+        t.description,
+        t.xy,
+        float(t.reference_speed_mm_s),
+        float(t.settle_s),
+        t.arm,
+        dynamics,
+    )

@@ -10,8 +10,16 @@ from functools import lru_cache
 from pathlib import Path
 
 #: Distributions whose versions every result records.
-PACKAGES = ("acord-bench", "numpy", "scipy", "pybullet", "torch", "stable-baselines3",
-            "gymnasium", "filterpy")
+PACKAGES = (
+    "acord-bench",
+    "numpy",
+    "scipy",
+    "pybullet",
+    "torch",
+    "stable-baselines3",
+    "gymnasium",
+    "filterpy",
+)
 
 
 def cpu_model() -> str:
@@ -26,8 +34,10 @@ def cpu_model() -> str:
 
 def describe_machine() -> str:
     """A one-line description of the machine, for every figure written to results/."""
-    return (f"{cpu_model()}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, "
-            f"Python {platform.python_version()}")
+    return (
+        f"{cpu_model()}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, "
+        f"Python {platform.python_version()}"
+    )
 
 
 @lru_cache(maxsize=1)
@@ -49,11 +59,20 @@ def git_commit() -> str:
     """The commit of the checkout this package runs from (``-dirty`` with local changes)."""
     root = Path(__file__).resolve().parent.parent
     try:
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=5, check=False).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", "."],
-                               capture_output=True, text=True, timeout=5,
-                               check=False).stdout.strip()
+        sha = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--", "."],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=False,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return (sha + ("-dirty" if dirty else "")) if sha else "unknown"

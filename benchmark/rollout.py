@@ -60,8 +60,11 @@ class EpisodeSeeds:
     @classmethod
     def derive(cls, seed: int) -> EpisodeSeeds:
         """The leaderboard's scheme: streams of the episode seed (see :mod:`seeding`)."""
-        return cls(stream_seed(seed, Stream.ENV), stream_seed(seed, Stream.USER),
-                   stream_seed(seed, Stream.CONTROLLER))
+        return cls(
+            stream_seed(seed, Stream.ENV),
+            stream_seed(seed, Stream.USER),
+            stream_seed(seed, Stream.CONTROLLER),
+        )
 
 
 @dataclass
@@ -111,8 +114,12 @@ class ScriptedInput:
 
     effort = 0.0
 
-    def __init__(self, inputs: Callable[[float], UserInput], choice: int | None = None,
-                 name: str = "scripted") -> None:
+    def __init__(
+        self,
+        inputs: Callable[[float], UserInput],
+        choice: int | None = None,
+        name: str = "scripted",
+    ) -> None:
         self.inputs, self.choice, self.name = inputs, choice, name
 
     def reset(self, seed: int, input_kind: InputKind, control_dt: float) -> None:
@@ -135,9 +142,14 @@ class ScriptedInput:
 
 def painting_fields(info: Mapping[str, Any]) -> dict[str, Any]:
     """What the painting env's info contributes to each step of the trace."""
-    return {"tip_x": info["tip_xy"][0], "tip_y": info["tip_xy"][1], "press": info["press"],
-            "pitch": info["pitch"], "in_contact": info["in_contact"],
-            "waypoint_index": info["waypoint_index"]}
+    return {
+        "tip_x": info["tip_xy"][0],
+        "tip_y": info["tip_xy"][1],
+        "press": info["press"],
+        "pitch": info["pitch"],
+        "in_contact": info["in_contact"],
+        "waypoint_index": info["waypoint_index"],
+    }
 
 
 def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
@@ -156,12 +168,19 @@ def _is_painting(env: Any) -> bool:
     return hasattr(env.unwrapped, "waypoints") and hasattr(env.unwrapped, "canvas")
 
 
-def rollout(env: Any, controller: Controller, user: User | None = None, *,
-            seeds: EpisodeSeeds, reset_options: Mapping[str, Any] | None = None,
-            max_steps: int | None = None, record: bool = True,
-            fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
-            check_actions: bool = True,
-            timings: dict[str, float] | None = None) -> EpisodeRecord:
+def rollout(
+    env: Any,
+    controller: Controller,
+    user: User | None = None,
+    *,
+    seeds: EpisodeSeeds,
+    reset_options: Mapping[str, Any] | None = None,
+    max_steps: int | None = None,
+    record: bool = True,
+    fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
+    check_actions: bool = True,
+    timings: dict[str, float] | None = None,
+) -> EpisodeRecord:
     """Run one episode of ``env`` (reset here, not closed) and return its record.
 
     ``fields(info)`` picks what each step's info adds to the trace (default: the painting
@@ -245,8 +264,10 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
             if painting:
                 put("intended_press", intended[0])
                 put("intended_pitch", intended[1])
-            put("input", nan2 if user_input is None
-                else np.asarray(user_input, dtype=float).reshape(2))
+            put(
+                "input",
+                nan2 if user_input is None else np.asarray(user_input, dtype=float).reshape(2),
+            )
             put("action", action)
             put("reward", reward)
             for key, value in controller.diagnostics().items():
@@ -269,14 +290,24 @@ def rollout(env: Any, controller: Controller, user: User | None = None, *,
     paint = base.canvas.paint.copy() if painting and base.paint_enabled else None
     template = base.template.copy() if painting else None
     return EpisodeRecord(
-        controller=controller.name or type(controller).__name__, scenario=scenario,
-        user=getattr(user, "name", "") if user is not None else "", seed=seeds.env,
-        steps=step, success=success, failure=failure, total_reward=total_reward,
-        wall_time_s=wall, trace=trace, final_info=_final_info(info), paint=paint,
+        controller=controller.name or type(controller).__name__,
+        scenario=scenario,
+        user=getattr(user, "name", "") if user is not None else "",
+        seed=seeds.env,
+        steps=step,
+        success=success,
+        failure=failure,
+        total_reward=total_reward,
+        wall_time_s=wall,
+        trace=trace,
+        final_info=_final_info(info),
+        paint=paint,
         template=template,
-        config={"input_kind": kind.value, "menu_choice": choice}, effort=effort,
+        config={"input_kind": kind.value, "menu_choice": choice},
+        effort=effort,
         scenario_definition=_definition(base.scenario) if painting else None,
-        resolution=float(base.canvas.resolution) if painting else None)
+        resolution=float(base.canvas.resolution) if painting else None,
+    )
 
 
 def _final_info(info: Mapping[str, Any]) -> dict[str, Any]:
@@ -308,21 +339,37 @@ def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]
     trace = record.trace
     if not trace and record.steps:
         raise ValueError("a record without a trace cannot be scored (rollout(record=False))")
-    return episode_scores(base.canvas.paint, base.template, base.canvas.resolution, trace,
-                          styles or load_styles(), success=record.success,
-                          failure=record.failure, steps=record.steps,
-                          control_dt=base.control_dt, wall=record.wall_time_s,
-                          effort=record.effort, waypoints=base.waypoints,
-                          input_kind=record.config.get("input_kind", "none"),
-                          template_line_px=base.canvas.world_to_pixel(base.path))
+    return episode_scores(
+        base.canvas.paint,
+        base.template,
+        base.canvas.resolution,
+        trace,
+        styles or load_styles(),
+        success=record.success,
+        failure=record.failure,
+        steps=record.steps,
+        control_dt=base.control_dt,
+        wall=record.wall_time_s,
+        effort=record.effort,
+        waypoints=base.waypoints,
+        input_kind=record.config.get("input_kind", "none"),
+        template_line_px=base.canvas.world_to_pixel(base.path),
+    )
 
 
-def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", seed: int = 0,
-                *, protocol: Any = "paper", env_kwargs: dict[str, Any] | None = None,
-                controller_kwargs: dict[str, Any] | None = None,
-                world: Any = None, timings: dict[str, float] | None = None,
-                fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
-                ) -> EpisodeRecord:
+def run_episode(
+    controller: Any,
+    scenario: Any = "heart",
+    user: Any = "steady",
+    seed: int = 0,
+    *,
+    protocol: Any = "paper",
+    env_kwargs: dict[str, Any] | None = None,
+    controller_kwargs: dict[str, Any] | None = None,
+    world: Any = None,
+    timings: dict[str, float] | None = None,
+    fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
+) -> EpisodeRecord:
     """Run one scored leaderboard episode.
 
     ``controller``: a registered name, ``module:Class`` or a :class:`Controller` instance.
@@ -361,8 +408,9 @@ def run_episode(controller: Any, scenario: Any = "heart", user: Any = "steady", 
     if timings is not None:
         _lap(timings, "setup", started)
     try:
-        record = rollout(env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed), timings=timings,
-                         fields=fields)
+        record = rollout(
+            env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed), timings=timings, fields=fields
+        )
         record.controller, record.user, record.seed = controller_name, user_name, seed
         scoring = time.perf_counter()
         record.scores = score(record, env, styles)

@@ -204,8 +204,14 @@ def _shift_counts(
 Search = Callable[[float, tuple[int, int], int], "tuple[int, float, int, int] | None"]
 
 
-def _searcher(p: BoolRaster, pad: int, points: npt.NDArray[np.float64],
-              center: npt.NDArray[np.float64], step: int, max_shift_px: float) -> Search:
+def _searcher(
+    p: BoolRaster,
+    pad: int,
+    points: npt.NDArray[np.float64],
+    center: npt.NDArray[np.float64],
+    step: int,
+    max_shift_px: float,
+) -> Search:
     """``search(angle, base, reach)``: the best (count, angle, drow, dcol) of the window of
     shifts ``base + step * (i, j)``, ``|i|, |j| <= reach``, at ``angle`` (None when no shift
     of it is in the disc): compiled and run-based where numba is, the numpy gather else.
@@ -214,8 +220,9 @@ def _searcher(p: BoolRaster, pad: int, points: npt.NDArray[np.float64],
     if kernels is None:
         padded = np.pad(p.view(np.uint8), pad)
 
-        def gather(angle: float, base: tuple[int, int],
-                   reach: int) -> tuple[int, float, int, int] | None:
+        def gather(
+            angle: float, base: tuple[int, int], reach: int
+        ) -> tuple[int, float, int, int] | None:
             sources = _rotated_sources(points, center, angle)
             counts = _shift_counts(padded, pad, sources, base, reach, step)
             return _window_best(counts, base, reach, step, max_shift_px, angle)
@@ -227,19 +234,31 @@ def _searcher(p: BoolRaster, pad: int, points: npt.NDArray[np.float64],
     h, w = p.shape
     top, left, bottom, right = max(r0, 0), max(c0, 0), min(r1 + 2, h), min(c1 + 2, w)
     if top < bottom and left < right:
-        piece[top - r0:bottom - r0, left - c0:right - c0] = p[top:bottom, left:right]
+        piece[top - r0 : bottom - r0, left - c0 : right - c0] = p[top:bottom, left:right]
     prefix = kernels.row_prefix(piece)
     d = points - center
     d_row, d_col = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
     center_row, center_col = float(center[0]), float(center[1])
     limit_sq = max_shift_px**2 + 1e-9
 
-    def runs(angle: float, base: tuple[int, int],
-             reach: int) -> tuple[int, float, int, int] | None:
+    def runs(angle: float, base: tuple[int, int], reach: int) -> tuple[int, float, int, int] | None:
         a = math.radians(angle)
         count, drow, dcol = kernels.window_best(
-            prefix, -int(r0), -int(c0), d_row, d_col, center_row, center_col, math.cos(a),
-            math.sin(a), base[0], base[1], reach, step, limit_sq)
+            prefix,
+            -int(r0),
+            -int(c0),
+            d_row,
+            d_col,
+            center_row,
+            center_col,
+            math.cos(a),
+            math.sin(a),
+            base[0],
+            base[1],
+            reach,
+            step,
+            limit_sq,
+        )
         return None if count < 0 else (int(count), angle, int(drow), int(dcol))
 
     return runs
@@ -250,9 +269,7 @@ def _angle_grid(max_angle_deg: float, step_deg: float) -> list[float]:
     return [k * step_deg for k in range(-n, n + 1)]
 
 
-def _best(
-    candidates: list[tuple[int, float, int, int]],
-) -> tuple[int, float, int, int]:
+def _best(candidates: list[tuple[int, float, int, int]]) -> tuple[int, float, int, int]:
     # Most covered pixels first; among equals the smallest motion, then a fixed order so
     # the result does not depend on how the grid was walked.
     def key(c: tuple[int, float, int, int]) -> tuple[int, float, int, float, int, int]:
@@ -412,7 +429,9 @@ def consistency(
 
 
 def align_painting(
-    paint: npt.ArrayLike, alignment: Alignment, template_shape: tuple[int, int],
+    paint: npt.ArrayLike,
+    alignment: Alignment,
+    template_shape: tuple[int, int],
     window: tuple[int, int, int, int] | None = None,
 ) -> BoolRaster:
     """The painting moved by ``alignment``, on a raster of ``template_shape``.

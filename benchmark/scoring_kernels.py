@@ -34,10 +34,22 @@ def row_prefix(padded: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def window_best(prefix: np.ndarray, origin_row: int, origin_col: int, d_row: np.ndarray,
-                d_col: np.ndarray, center_row: float, center_col: float, cos: float,
-                sin: float, base_row: int, base_col: int, reach: int, step: int,
-                limit_sq: float) -> tuple[int, int, int]:
+def window_best(
+    prefix: np.ndarray,
+    origin_row: int,
+    origin_col: int,
+    d_row: np.ndarray,
+    d_col: np.ndarray,
+    center_row: float,
+    center_col: float,
+    cos: float,
+    sin: float,
+    base_row: int,
+    base_col: int,
+    reach: int,
+    step: int,
+    limit_sq: float,
+) -> tuple[int, int, int]:
     """The best shift ``base + step * (i, j)``, ``|i|, |j| <= reach``, within the shift disc
     (``drow^2 + dcol^2 <= limit_sq``) for the template pixels ``center + d`` rotated by the
     angle of ``cos``, ``sin``: ``(count, drow, dcol)``, ties to the shortest shift, then the
@@ -92,15 +104,19 @@ def window_best(prefix: np.ndarray, origin_row: int, origin_col: int, d_row: np.
             lo = line_cols[q] - base_col - step * reach
             hi = line_cols[stop - 1] + 1 - base_col - step * reach
             q = stop
-            if (row - base_row - step * reach < 0 or row - base_row + step * reach >= height
-                    or lo < 0 or hi + step * (span - 1) >= width):
+            if (
+                row - base_row - step * reach < 0
+                or row - base_row + step * reach >= height
+                or lo < 0
+                or hi + step * (span - 1) >= width
+            ):
                 raise IndexError("window_best: a shifted source falls outside the prefix")
             for i in range(span):
                 line = prefix[row - (base_row + step * (i - reach))]
                 out = acc[i]
                 if step == 1:  # contiguous slices: the loop the compiler vectorises
-                    ends = line[hi:hi + span]
-                    starts = line[lo:lo + span]
+                    ends = line[hi : hi + span]
+                    starts = line[lo : lo + span]
                     for k in range(span):
                         out[k] += ends[k] - starts[k]
                 else:
@@ -115,8 +131,15 @@ def window_best(prefix: np.ndarray, origin_row: int, origin_col: int, d_row: np.
             if not d2 <= limit_sq:
                 continue
             count = acc[i, span - 1 - j]
-            if (count > best or (count == best and (d2 < best_d2 or (
-                    d2 == best_d2 and (drow < best_row or (
-                        drow == best_row and dcol < best_col)))))):
+            if count > best or (
+                count == best
+                and (
+                    d2 < best_d2
+                    or (
+                        d2 == best_d2
+                        and (drow < best_row or (drow == best_row and dcol < best_col))
+                    )
+                )
+            ):
                 best, best_d2, best_row, best_col = count, d2, drow, dcol
     return best, best_row, best_col

@@ -60,8 +60,9 @@ def evidence_label(bf10: float) -> str:
     return "anecdotal"
 
 
-def paired_comparison(a: str, b: str, metric: str, diffs: Sequence[float],
-                      level: float = 0.95) -> PairedComparison:
+def paired_comparison(
+    a: str, b: str, metric: str, diffs: Sequence[float], level: float = 0.95
+) -> PairedComparison:
     """Mean paired difference with its t interval and the Bayesian paired t-test's BF10
     (the paper's test; ``pingouin.bayesfactor_ttest``, r = 0.707)."""
     from scipy import stats as sps
@@ -82,8 +83,9 @@ def paired_comparison(a: str, b: str, metric: str, diffs: Sequence[float],
 
     bf = float(bayesfactor_ttest(t, n, paired=True, r=0.707))
     e = effect_size(d)
-    return PairedComparison(a, b, metric, n, mean, mean - half, mean + half, float(t), bf,
-                            e.dz, e.low, e.high)
+    return PairedComparison(
+        a, b, metric, n, mean, mean - half, mean + half, float(t), bf, e.dz, e.low, e.high
+    )
 
 
 def paired_bf10(t: float, n: int) -> float:

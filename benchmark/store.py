@@ -105,12 +105,14 @@ class StoredTemplate:
     raster_blob: bytes
 
     @classmethod
-    def make(cls, scenario: str, definition: dict[str, Any], raster: np.ndarray,
-             resolution: float) -> StoredTemplate:
+    def make(
+        cls, scenario: str, definition: dict[str, Any], raster: np.ndarray, resolution: float
+    ) -> StoredTemplate:
         blob = pack_raster(raster)
         text = json.dumps(to_jsonable(definition), sort_keys=True, allow_nan=False)
         digest = hashlib.sha256(
-            text.encode() + repr((raster.shape, resolution)).encode() + blob).hexdigest()
+            text.encode() + repr((raster.shape, resolution)).encode() + blob
+        ).hexdigest()
         shape = (int(raster.shape[0]), int(raster.shape[1]))
         return cls(digest, scenario, to_jsonable(definition), shape, float(resolution), blob)
 
@@ -127,7 +129,6 @@ def unpack_raster(blob: bytes, shape: tuple[int, ...]) -> np.ndarray:
     return np.unpackbits(bits)[: shape[0] * shape[1]].reshape(shape).astype(bool)
 
 
-
 class ResultsStore:
     """An SQLite results store (the embedded default). Use as a context manager."""
 
@@ -137,58 +138,73 @@ class ResultsStore:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise StoreError(f"cannot create the folder for the results store {self.path}: "
-                             f"{exc.strerror or exc}; choose another --out") from exc
+            raise StoreError(
+                f"cannot create the folder for the results store {self.path}: "
+                f"{exc.strerror or exc}; choose another --out"
+            ) from exc
         try:
             self.db = sqlite3.connect(self.path, timeout=30.0)
-            tables = {name for (name,) in self.db.execute(
-                "SELECT name FROM sqlite_master WHERE type='table'")}
+            tables = {
+                name
+                for (name,) in self.db.execute("SELECT name FROM sqlite_master WHERE type='table'")
+            }
             if tables and "episodes" not in tables:
-                raise StoreError(f"{self.path} is an SQLite file but not an acord-bench "
-                                 f"results store (its tables: {', '.join(sorted(tables))}); "
-                                 "move it aside or choose another --out")
+                raise StoreError(
+                    f"{self.path} is an SQLite file but not an acord-bench "
+                    f"results store (its tables: {', '.join(sorted(tables))}); "
+                    "move it aside or choose another --out"
+                )
             if tables:
                 (verdict,) = self.db.execute("PRAGMA quick_check").fetchone()
                 if verdict != "ok":
                     raise sqlite3.DatabaseError(verdict)
             self.db.executescript(_SCHEMA)
-            self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
-                            (str(SCHEMA_VERSION),))
+            self.db.execute(
+                "INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),)
+            )
             self.db.commit()
             self._check_schema_version()
         except sqlite3.OperationalError as exc:
             if "readonly" in str(exc) or "unable to open" in str(exc):
-                raise StoreError(f"cannot write the results store {self.path} ({exc}); "
-                                 "check its permissions or choose another --out") from exc
+                raise StoreError(
+                    f"cannot write the results store {self.path} ({exc}); "
+                    "check its permissions or choose another --out"
+                ) from exc
             if "locked" in str(exc):  # a sweep holds it (exclusively, for 30 s and more)
-                raise StoreError(f"the results store {self.path} is in use by another "
-                                 "acord-bench command (a sweep holds it while it runs); wait "
-                                 "for that one to finish, or choose another --out") from exc
+                raise StoreError(
+                    f"the results store {self.path} is in use by another "
+                    "acord-bench command (a sweep holds it while it runs); wait "
+                    "for that one to finish, or choose another --out"
+                ) from exc
             raise _damaged(self.path, str(exc)) from exc
         except sqlite3.DatabaseError as exc:
             raise _damaged(self.path, str(exc)) from exc
 
     def _check_schema_version(self) -> None:
         (value,) = self.db.execute(
-            "SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
+            "SELECT value FROM meta WHERE name = 'schema_version'"
+        ).fetchone()
         try:
             version = int(value)
         except (TypeError, ValueError):
             raise _damaged(self.path, f"its schema version is {value!r}, not a number") from None
         if version > SCHEMA_VERSION:
             self.db.close()
-            raise StoreError(f"the results store {self.path} was written by a newer acord-bench "
-                             f"(store schema {version}; this version reads up to "
-                             f"{SCHEMA_VERSION}); nothing was changed: use that newer version, "
-                             "or choose another --out")
+            raise StoreError(
+                f"the results store {self.path} was written by a newer acord-bench "
+                f"(store schema {version}; this version reads up to "
+                f"{SCHEMA_VERSION}); nothing was changed: use that newer version, "
+                "or choose another --out"
+            )
 
     def hold(self) -> None:
         """Keep every other process out of the store until :meth:`release` (SQLite's
         exclusive locking mode, taken by a write now): a sweep holds it while its workers,
         which may run anyone's plug-in, are alive, so none of them can rewrite a row."""
         self.db.execute("PRAGMA locking_mode = EXCLUSIVE")
-        self.db.execute("INSERT OR REPLACE INTO meta VALUES ('held_by_pid', ?)",
-                        (str(os.getpid()),))
+        self.db.execute(
+            "INSERT OR REPLACE INTO meta VALUES ('held_by_pid', ?)", (str(os.getpid()),)
+        )
         self.db.commit()
 
     def release(self) -> None:
@@ -230,33 +246,55 @@ class ResultsStore:
             "INSERT OR IGNORE INTO episodes (key, controller, scenario, user, seed, status, "
             "failure, scores, config, versions, controller_version, paint) "
             "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            (row.key, row.controller, row.scenario, row.user, row.seed, row.status,
-             row.failure, json.dumps(to_jsonable(row.scores), allow_nan=False),
-             json.dumps(to_jsonable(row.config), allow_nan=False),
-             json.dumps(to_jsonable(row.versions), allow_nan=False), row.controller_version,
-             row.paint_blob))
+            (
+                row.key,
+                row.controller,
+                row.scenario,
+                row.user,
+                row.seed,
+                row.status,
+                row.failure,
+                json.dumps(to_jsonable(row.scores), allow_nan=False),
+                json.dumps(to_jsonable(row.config), allow_nan=False),
+                json.dumps(to_jsonable(row.versions), allow_nan=False),
+                row.controller_version,
+                row.paint_blob,
+            ),
+        )
         if row.template is not None:
             tpl = row.template
             self.db.execute(
                 "INSERT OR IGNORE INTO templates (digest, scenario, definition, shape, "
                 "resolution, raster) VALUES (?, ?, ?, ?, ?, ?)",
-                (tpl.digest, tpl.scenario, json.dumps(tpl.definition, allow_nan=False),
-                 json.dumps(list(tpl.shape)), tpl.resolution, tpl.raster_blob))
+                (
+                    tpl.digest,
+                    tpl.scenario,
+                    json.dumps(tpl.definition, allow_nan=False),
+                    json.dumps(list(tpl.shape)),
+                    tpl.resolution,
+                    tpl.raster_blob,
+                ),
+            )
         return cur.rowcount == 1
 
     def templates(self) -> dict[str, StoredTemplate]:
         """Every stored template by digest."""
-        return {rec[0]: StoredTemplate(rec[0], rec[1], json.loads(rec[2]),
-                                       tuple(json.loads(rec[3])), float(rec[4]), rec[5])
-                for rec in self.db.execute("SELECT digest, scenario, definition, shape, "
-                                           "resolution, raster FROM templates")}
+        return {
+            rec[0]: StoredTemplate(
+                rec[0], rec[1], json.loads(rec[2]), tuple(json.loads(rec[3])), float(rec[4]), rec[5]
+            )
+            for rec in self.db.execute(
+                "SELECT digest, scenario, definition, shape, resolution, raster FROM templates"
+            )
+        }
 
     def rows(self, keys: Iterable[str] | None = None) -> Iterator[EpisodeRow]:
         wanted = None if keys is None else set(keys)
         for rec in self.db.execute(
-                "SELECT key, controller, scenario, user, seed, status, failure, scores, config, "
-                "versions, controller_version, paint FROM episodes ORDER BY controller, "
-                "scenario, user, seed"):
+            "SELECT key, controller, scenario, user, seed, status, failure, scores, config, "
+            "versions, controller_version, paint FROM episodes ORDER BY controller, "
+            "scenario, user, seed"
+        ):
             if wanted is not None and rec[0] not in wanted:
                 continue
             yield self._row(rec)
@@ -266,31 +304,50 @@ class ResultsStore:
         that does not parse, fields of the wrong type): never served as a result."""
         key = rec[0]
         if rec[5] not in STATUSES:
-            raise _damaged(self.path, f"the row {key!r} has status {rec[5]!r}, not one of "
-                                      f"{', '.join(STATUSES)}")
+            raise _damaged(
+                self.path,
+                f"the row {key!r} has status {rec[5]!r}, not one of {', '.join(STATUSES)}",
+            )
         try:
             scores, config, versions = (json.loads(rec[i]) for i in (7, 8, 9))
         except (TypeError, ValueError) as exc:
-            raise _damaged(self.path, f"the row {key!r} holds JSON that does not parse "
-                                      f"({exc})") from None
-        if not all(isinstance(v, dict) for v in (scores, config, versions)) or not isinstance(
-                rec[4], int) or isinstance(rec[4], bool):
+            raise _damaged(
+                self.path, f"the row {key!r} holds JSON that does not parse ({exc})"
+            ) from None
+        if (
+            not all(isinstance(v, dict) for v in (scores, config, versions))
+            or not isinstance(rec[4], int)
+            or isinstance(rec[4], bool)
+        ):
             raise _damaged(self.path, f"the row {key!r} has fields of the wrong type")
-        return EpisodeRow(key, rec[1], rec[2], rec[3], int(rec[4]), rec[5], rec[6], scores,
-                          config, versions, rec[10], rec[11])
+        return EpisodeRow(
+            key,
+            rec[1],
+            rec[2],
+            rec[3],
+            int(rec[4]),
+            rec[5],
+            rec[6],
+            scores,
+            config,
+            versions,
+            rec[10],
+            rec[11],
+        )
 
     def count(self) -> int:
         return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
-
 
 
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
 def _damaged(path: Path, why: str) -> StoreError:
-    return StoreError(f"the results store {path} is damaged ({why}); nothing was changed: "
-                      f"move it aside (mv {path} {path}.damaged) and run again to start a "
-                      "new store")
+    return StoreError(
+        f"the results store {path} is damaged ({why}); nothing was changed: "
+        f"move it aside (mv {path} {path}.damaged) and run again to start a "
+        "new store"
+    )
 
 
 def check_store_file(path: Path) -> None:
@@ -329,10 +386,14 @@ def lock_store(path: Path) -> Any:
     try:
         lock.acquire()
     except Timeout:
-        raise StoreError(f"the results store {path} is in use by another sweep (lock "
-                         f"{path}.lock held); wait for it to finish or choose another "
-                         "--out") from None
+        raise StoreError(
+            f"the results store {path} is in use by another sweep (lock "
+            f"{path}.lock held); wait for it to finish or choose another "
+            "--out"
+        ) from None
     except OSError as exc:
-        raise StoreError(f"cannot lock the results store {path}: {exc.strerror or exc}; "
-                         "check the folder's permissions or choose another --out") from None
+        raise StoreError(
+            f"cannot lock the results store {path}: {exc.strerror or exc}; "
+            "check the folder's permissions or choose another --out"
+        ) from None
     return lock

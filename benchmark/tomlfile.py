@@ -80,9 +80,10 @@ class FileModel(BaseModel):
         return list(cls.model_fields)
 
 
-def unknown_problem(entry: str, key: str, allowed: Sequence[str],
-                    renamed: dict[str, str] | None = None) -> str:
-    """"unknown field 'x'; did you mean 'y'?", then the names allowed."""
+def unknown_problem(
+    entry: str, key: str, allowed: Sequence[str], renamed: dict[str, str] | None = None
+) -> str:
+    """ "unknown field 'x'; did you mean 'y'?", then the names allowed."""
     new = (renamed or {}).get(key)
     if new is not None and new in allowed:
         hint, why = f"; did you mean {new!r}?", "renamed; "
@@ -111,8 +112,10 @@ def _check_name(value: str) -> str:
         raise fail(f"must be at most {NAME_MAX} characters, got {len(value)}")
     for ch in value:
         if unicodedata.category(ch) in ("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"):
-            raise fail(f"must be visible text: it holds the character U+{ord(ch):04X} "
-                       f"({unicodedata.name(ch, 'unnamed')}); remove it")
+            raise fail(
+                f"must be visible text: it holds the character U+{ord(ch):04X} "
+                f"({unicodedata.name(ch, 'unnamed')}); remove it"
+            )
     return value
 
 
@@ -179,8 +182,14 @@ def parse(text: str, source: str | Path) -> dict[str, Any]:
         raise ConfigFileError(source, None, f"not valid TOML ({exc})") from exc
 
 
-def validate(schema: type[T], data: Any, source: str | Path, *, at: Sequence[str | int] = (),
-             context: dict[str, Any] | None = None) -> T:
+def validate(
+    schema: type[T],
+    data: Any,
+    source: str | Path,
+    *,
+    at: Sequence[str | int] = (),
+    context: dict[str, Any] | None = None,
+) -> T:
     """``data`` checked against ``schema`` (a :class:`FileModel` or any type pydantic knows).
 
     ``at`` is where ``data`` sits in the file (so that errors in a table validated on its own
@@ -192,25 +201,34 @@ def validate(schema: type[T], data: Any, source: str | Path, *, at: Sequence[str
         raise as_config_error(exc, source, at) from None
 
 
-def read_text(schema: type[T], text: str, source: str | Path, *,
-              context: dict[str, Any] | None = None) -> T:
+def read_text(
+    schema: type[T], text: str, source: str | Path, *, context: dict[str, Any] | None = None
+) -> T:
     """TOML text, parsed and validated; ``source`` is the file name errors give."""
     return validate(schema, parse(text, source), source, context=context)
 
 
-def read_file(schema: type[T], path: str | Path | Traversable, *, source: str | None = None,
-              what: str = "", context: dict[str, Any] | None = None) -> T:
+def read_file(
+    schema: type[T],
+    path: str | Path | Traversable,
+    *,
+    source: str | None = None,
+    what: str = "",
+    context: dict[str, Any] | None = None,
+) -> T:
     """A TOML file (on disk or a package resource), parsed and validated.
 
     ``source`` is the name errors give (default: the path); ``what`` names the kind of file in
     the error for a missing one ("no such scenario file").
     """
-    return read_text(schema, read_toml_text(path, source=source, what=what),
-                     source or str(path), context=context)
+    return read_text(
+        schema, read_toml_text(path, source=source, what=what), source or str(path), context=context
+    )
 
 
-def read_toml_text(path: str | Path | Traversable, *, source: str | None = None,
-                   what: str = "") -> str:
+def read_toml_text(
+    path: str | Path | Traversable, *, source: str | None = None, what: str = ""
+) -> str:
     """The text of a file, or a :class:`ConfigFileError` if there is none."""
     node = Path(path) if isinstance(path, str) else path
     if not node.is_file():
@@ -265,8 +283,9 @@ def _visible(text: str) -> str:
     return text.encode("unicode_escape").decode("ascii")
 
 
-def as_config_error(exc: ValidationError, source: str | Path,
-                    at: Sequence[str | int] = ()) -> ConfigFileError:
+def as_config_error(
+    exc: ValidationError, source: str | Path, at: Sequence[str | int] = ()
+) -> ConfigFileError:
     """The first problem of a pydantic error, as a :class:`ConfigFileError`."""
     err = exc.errors(include_url=False)[0]
     loc = [*at, *err["loc"]]

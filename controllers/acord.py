@@ -74,13 +74,18 @@ class AcordController(Controller):
         return actor, base_dim, painting_head(actor, base_dim).start()
 
     @classmethod
-    def fingerprint(cls, policy: str | Path | None = None,
-                    paper_policy: str | Path | None = None, **_: object) -> str:
+    def fingerprint(
+        cls, policy: str | Path | None = None, paper_policy: str | Path | None = None, **_: object
+    ) -> str:
         """The sha256 of both protocols' policy weights (the shipped ones by default)."""
         if paper_policy is None and policy is not None:
             paper_policy = policy
-        return ("sha256:open=" + policy_fingerprint(policy, ACORD_POLICY_NAME) + ",paper="
-                + policy_fingerprint(paper_policy, ACORD_PAPER_POLICY_NAME))
+        return (
+            "sha256:open="
+            + policy_fingerprint(policy, ACORD_POLICY_NAME)
+            + ",paper="
+            + policy_fingerprint(paper_policy, ACORD_PAPER_POLICY_NAME)
+        )
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
@@ -110,8 +115,9 @@ class AcordController(Controller):
         k = self.set_k(user_input)
         base = np.asarray(obs, dtype=np.float32).reshape(-1)
         if base.shape != (self._base_dim,):
-            raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
-                             f"{self._base_dim}")
+            raise ValueError(
+                f"observation has {base.shape[0]} entries, the policy expects {self._base_dim}"
+            )
         # The policy's head: its tracing rules, action repeat, frame, speed cap and low-pass
         # filter (each off for one trained without), exactly as training applied them.
         action = self._head.act(base, lambda seen: self.actor.act(np.concatenate([seen, k])))
@@ -121,4 +127,3 @@ class AcordController(Controller):
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         return {"k": self.k.astype(float).tolist()}
-

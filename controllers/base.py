@@ -51,9 +51,15 @@ class TaskInfo:
     @classmethod
     def from_env(cls, env) -> TaskInfo:  # noqa: ANN001 - any PaintingEnv (possibly wrapped)
         base = env.unwrapped
-        return cls(base.scenario.name, base.waypoints.copy(), base.action_scale,
-                   base.control_dt, base.lookahead, load_styles(),
-                   controls_xy=base.reference_speed is None)
+        return cls(
+            base.scenario.name,
+            base.waypoints.copy(),
+            base.action_scale,
+            base.control_dt,
+            base.lookahead,
+            load_styles(),
+            controls_xy=base.reference_speed is None,
+        )
 
 
 UserInput = np.ndarray | None

@@ -71,8 +71,9 @@ class StyleLibraryController(Controller):
                 actor = load_painting_policy(stem, name)
                 trained_for = actor.manifest.get("extra", {}).get("style")
                 if trained_for != style.name:
-                    raise CheckpointError(f"library policy for {style.name!r} says it was "
-                                          f"trained for {trained_for!r}")
+                    raise CheckpointError(
+                        f"library policy for {style.name!r} says it was trained for {trained_for!r}"
+                    )
                 policies.append(actor)
                 heads.append(painting_head(actor).start())
             self._sets[controls_xy] = (policies, heads)
@@ -117,8 +118,7 @@ class StyleLibraryController(Controller):
         head = self.heads[self.choice]
         size = len(head.head.observation_scale)
         if base.shape != (size,):
-            raise ValueError(f"observation has {base.shape[0]} entries, the policy expects "
-                             f"{size}")
+            raise ValueError(f"observation has {base.shape[0]} entries, the policy expects {size}")
         # The policy's head, exactly as training applied it.
         action = head.act(base, self.policies[self.choice].act)
         if not self.controls_xy:
@@ -128,12 +128,12 @@ class StyleLibraryController(Controller):
     def diagnostics(self) -> dict[str, float | list[float]]:
         if self.choice is None:
             return {}
-        return {"choice": float(self.choice),
-                "paper_policy": float(self.policy_protocol[self.controls_xy][self.choice]
-                                      == "paper")}
+        return {
+            "choice": float(self.choice),
+            "paper_policy": float(self.policy_protocol[self.controls_xy][self.choice] == "paper"),
+        }
 
 
 def _exists(stem: Path | None, name: str) -> bool:
     """Whether a policy's manifest is there (a damaged one is still refused on loading)."""
     return policy_paths(shipped_policy_path(name) if stem is None else stem)[1].is_file()
-

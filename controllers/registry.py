@@ -45,25 +45,31 @@ def _import_target(target: str, shown_as: str) -> type[Controller]:
     except ImportError as exc:
         raise PluginError(
             f"controller {shown_as!r}: cannot import module {module_name!r} ({exc}); "
-            "is the package that provides it installed?") from exc
+            "is the package that provides it installed?"
+        ) from exc
     except SystemExit as exc:  # would end acord-bench with its status and without a word
         raise PluginError(
             f"controller {shown_as!r}: importing module {module_name!r} called "
-            f"sys.exit({exc.code!r}) (a bug in the plug-in)") from None
+            f"sys.exit({exc.code!r}) (a bug in the plug-in)"
+        ) from None
     except Exception as exc:  # a plug-in's own bug at import time: name it, no traceback
         raise PluginError(
             f"controller {shown_as!r}: importing module {module_name!r} failed with "
             f"{type(exc).__name__}: {exc} (a bug in the plug-in; --debug shows the "
-            "traceback)") from exc
+            "traceback)"
+        ) from exc
     obj: Any = module
     for part in attr.split("."):
         if not hasattr(obj, part):
-            raise AcordBenchError(f"controller {shown_as!r}: module {module_name!r} has no "
-                                  f"attribute {attr!r}")
+            raise AcordBenchError(
+                f"controller {shown_as!r}: module {module_name!r} has no attribute {attr!r}"
+            )
         obj = getattr(obj, part)
     if not (isinstance(obj, type) and issubclass(obj, Controller)):
-        raise AcordBenchError(f"controller {shown_as!r}: {target} is not a subclass of "
-                              "acord_bench.controllers.base.Controller")
+        raise AcordBenchError(
+            f"controller {shown_as!r}: {target} is not a subclass of "
+            "acord_bench.controllers.base.Controller"
+        )
     return obj
 
 
@@ -92,9 +98,12 @@ def make_controller(spec: str, **kwargs: Any) -> Controller:
     except AcordBenchError:
         raise
     except SystemExit as exc:  # would end acord-bench with its status and without a word
-        raise PluginError(f"controller {spec!r}: its constructor called "
-                          f"sys.exit({exc.code!r}) (a bug in the plug-in)") from None
+        raise PluginError(
+            f"controller {spec!r}: its constructor called "
+            f"sys.exit({exc.code!r}) (a bug in the plug-in)"
+        ) from None
     except Exception as exc:  # a plug-in's constructor failed: say which, no traceback
         raise PluginError(
             f"controller {spec!r}: its constructor raised {type(exc).__name__}: {exc} "
-            "(--debug shows the traceback)") from exc
+            "(--debug shows the traceback)"
+        ) from exc

@@ -28,8 +28,10 @@ class PathReplayController(Controller):
         self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         self.style = np.asarray(style, dtype=float).reshape(-1, 2)
         if len(self.xy) == 0 or len(self.xy) != len(self.style):
-            raise ValueError(f"xy and style need the same, non-zero number of steps, got "
-                             f"{len(self.xy)} and {len(self.style)}")
+            raise ValueError(
+                f"xy and style need the same, non-zero number of steps, got "
+                f"{len(self.xy)} and {len(self.style)}"
+            )
         self._step = 0
         self._tracer: ScriptedTracer | None = None
 
@@ -38,9 +40,12 @@ class PathReplayController(Controller):
         self._step = 0
         # A gain of 1 / dt asks for each step's recorded style within that one step, so the
         # replay repeats the recording's wobble instead of smoothing it.
-        self._tracer = ScriptedTracer(action_scale=task.action_scale, lookahead=task.lookahead,
-                                      control_dt=task.control_dt,
-                                      style_gain=1.0 / task.control_dt)
+        self._tracer = ScriptedTracer(
+            action_scale=task.action_scale,
+            lookahead=task.lookahead,
+            control_dt=task.control_dt,
+            style_gain=1.0 / task.control_dt,
+        )
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         assert self._tracer is not None and self.task is not None, "reset() before act()"

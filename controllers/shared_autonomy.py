@@ -102,8 +102,9 @@ class SharedAutonomyController(Controller):
         if min(switch_rate, cost_slope, cost_constant) < 0.0:
             raise ValueError("switch_rate, cost_slope and cost_constant must be >= 0")
         if min(cost_switch, reference_dt, assist_gain, speed, metres_per_unit) <= 0.0:
-            raise ValueError("cost_switch, reference_dt, assist_gain, speed and "
-                             "metres_per_unit must be > 0")
+            raise ValueError(
+                "cost_switch, reference_dt, assist_gain, speed and metres_per_unit must be > 0"
+            )
         self.alpha = float(alpha)
         self.speed = float(speed)
         self.switch_rate = float(switch_rate)
@@ -131,22 +132,30 @@ class SharedAutonomyController(Controller):
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
         styles = task.styles
-        self._tracer = ScriptedTracer(speed=self.speed, action_scale=task.action_scale,
-                                      lookahead=task.lookahead)
+        self._tracer = ScriptedTracer(
+            speed=self.speed, action_scale=task.action_scale, lookahead=task.lookahead
+        )
         self._goals = styles.normalise(styles.preset_array())
         self._goal_pairs = [(float(g[0]), float(g[1])) for g in self._goals]
         self._low = (float(styles.press_range[0]), float(styles.pitch_range[0]))
-        self._span = (float(styles.press_range[1]) - self._low[0],
-                      float(styles.pitch_range[1]) - self._low[1])
+        self._span = (
+            float(styles.press_range[1]) - self._low[0],
+            float(styles.pitch_range[1]) - self._low[1],
+        )
         scale = task.action_scale.as_array()
         self._xy_scale = (float(scale[0]), float(scale[1]))
         n = len(self._goals)
         self._belief = np.full(n, 1.0 / n)
         self._dt = float(task.control_dt)
-        spans = np.array([styles.press_range[1] - styles.press_range[0],
-                          styles.pitch_range[1] - styles.pitch_range[0]])
-        self._unit_rate = np.array([task.action_scale.height_rate,
-                                    task.action_scale.pitch_rate]) / spans
+        spans = np.array(
+            [
+                styles.press_range[1] - styles.press_range[0],
+                styles.pitch_range[1] - styles.pitch_range[0],
+            ]
+        )
+        self._unit_rate = (
+            np.array([task.action_scale.height_rate, task.action_scale.pitch_rate]) / spans
+        )
         self._transition = self.transition_matrix(n, self.switch_rate * self._dt)
         self._assist = np.zeros(2)
 
@@ -178,8 +187,10 @@ class SharedAutonomyController(Controller):
     def _metres(self, s0: float, s1: float) -> list[float]:
         """Distance (metres-equivalent) from the style (``s0``, ``s1``) to each goal."""
         m = self.metres_per_unit
-        return [m * math.sqrt((gx - s0) * (gx - s0) + (gy - s1) * (gy - s1))
-                for gx, gy in self._goal_pairs]
+        return [
+            m * math.sqrt((gx - s0) * (gx - s0) + (gy - s1) * (gy - s1))
+            for gx, gy in self._goal_pairs
+        ]
 
     def state_cost(self, style: np.ndarray) -> np.ndarray:
         """Javdani's cost rate (per second) at ``style`` per goal: kappa + m min(d/delta, 1)."""
@@ -207,14 +218,19 @@ class SharedAutonomyController(Controller):
         """
         return np.array(self._log_likelihood(_pair(style), _pair(joystick)))
 
-    def _log_likelihood(self, style: tuple[float, float],
-                        joystick: tuple[float, float]) -> list[float]:
+    def _log_likelihood(
+        self, style: tuple[float, float], joystick: tuple[float, float]
+    ) -> list[float]:
         dt, rate = self._dt, self._unit_rate
-        moved = self._metres(style[0] + joystick[0] * float(rate[0]) * dt,
-                             style[1] + joystick[1] * float(rate[1]) * dt)
+        moved = self._metres(
+            style[0] + joystick[0] * float(rate[0]) * dt,
+            style[1] + joystick[1] * float(rate[1]) * dt,
+        )
         here = self._metres(*style)  # once for the cost and the value at the current style
-        return [-((dt * self._cost_at(h) + self._value_at(m)) - self._value_at(h))
-                for h, m in zip(here, moved, strict=True)]
+        return [
+            -((dt * self._cost_at(h) + self._value_at(m)) - self._value_at(h))
+            for h, m in zip(here, moved, strict=True)
+        ]
 
     def _cap(self, belief: np.ndarray) -> np.ndarray:
         top = int(np.argmax(belief))
@@ -233,8 +249,9 @@ class SharedAutonomyController(Controller):
         """One predict/update step of the discrete Bayes filter over the goals."""
         return self._update_belief(_pair(style), _pair(joystick))
 
-    def _update_belief(self, style: tuple[float, float],
-                       joystick: tuple[float, float]) -> np.ndarray:
+    def _update_belief(
+        self, style: tuple[float, float], joystick: tuple[float, float]
+    ) -> np.ndarray:
         prior = self._transition.T @ self._belief
         log_lik = np.array(self._log_likelihood(style, joystick))
         # Likelihoods only matter up to a common factor; shifting avoids underflow.
@@ -257,8 +274,10 @@ class SharedAutonomyController(Controller):
         else:
             j0, j1 = np.asarray(user_input, dtype=float).reshape(2).tolist()
             # A missing axis (NaN) is no deflection.
-            joystick = (min(max(0.0 if math.isnan(j0) else j0, -1.0), 1.0),
-                        min(max(0.0 if math.isnan(j1) else j1, -1.0), 1.0))
+            joystick = (
+                min(max(0.0 if math.isnan(j0) else j0, -1.0), 1.0),
+                min(max(0.0 if math.isnan(j1) else j1, -1.0), 1.0),
+            )
         style = self._style_of(obs)
         if math.isfinite(style[0]) and math.isfinite(style[1]):
             self._update_belief(style, joystick)
@@ -271,8 +290,10 @@ class SharedAutonomyController(Controller):
         else:  # the env's painting policy moves x-y under this protocol
             xy = (0.0, 0.0)
         # Joystick axis 0 presses in, which is a falling tip height.
-        return np.array([min(max(v, -1.0), 1.0) for v in (xy[0], xy[1], -command[0], command[1])],
-                        dtype=np.float32)
+        return np.array(
+            [min(max(v, -1.0), 1.0) for v in (xy[0], xy[1], -command[0], command[1])],
+            dtype=np.float32,
+        )
 
     @property
     def belief(self) -> np.ndarray:
@@ -285,8 +306,11 @@ class SharedAutonomyController(Controller):
         return self.task.styles.names()
 
     def diagnostics(self) -> dict[str, float | list[float]]:
-        return {"belief": self._belief.tolist(), "alpha": self.alpha,
-                "assist": self._assist.tolist()}
+        return {
+            "belief": self._belief.tolist(),
+            "alpha": self.alpha,
+            "assist": self._assist.tolist(),
+        }
 
 
 def _pair(v: np.ndarray | tuple[float, float]) -> tuple[float, float]:

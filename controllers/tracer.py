@@ -23,11 +23,19 @@ class ScriptedTracer:
     onto the paper at the asked style, so the stroke does not start thin.
     """
 
-    def __init__(self, press: float = 0.004, pitch: float = 0.0, *, speed: float = 0.04,
-                 style_gain: float = 8.0, action_scale: ActionScale = ActionScale(),
-                 lookahead: int = 2, control_dt: float = 0.05,
-                 corner_deg: float = CORNER_DEG,
-                 corner_precision: float = CORNER_PRECISION) -> None:
+    def __init__(
+        self,
+        press: float = 0.004,
+        pitch: float = 0.0,
+        *,
+        speed: float = 0.04,
+        style_gain: float = 8.0,
+        action_scale: ActionScale = ActionScale(),
+        lookahead: int = 2,
+        control_dt: float = 0.05,
+        corner_deg: float = CORNER_DEG,
+        corner_precision: float = CORNER_PRECISION,
+    ) -> None:
         self.press, self.pitch, self.speed = press, pitch, speed
         self.style_gain = style_gain
         self.scale = action_scale.as_array()
@@ -49,7 +57,7 @@ class ScriptedTracer:
         corner (a turn of more than ``corner_deg``) the tracer still goes all the way into
         the corner before turning, so the stroke keeps the corner instead of cutting it.
         """
-        tip = obs[self._tip:self._tip + 2].astype(float)
+        tip = obs[self._tip : self._tip + 2].astype(float)
         wps = obs[self.layout["waypoints"]].astype(float).reshape(-1, 2)
         aim = self.corners.aim(tip, tip + wps[0])
         if self.corners.holding:
@@ -73,8 +81,7 @@ class ScriptedTracer:
         """Height and pitch rates (m/s, rad/s) that bring the brush to ``press``/``pitch``."""
         return np.array(self._style_velocity(obs, press, pitch))
 
-    def _style_velocity(self, obs: np.ndarray, press: float,
-                        pitch: float) -> tuple[float, float]:
+    def _style_velocity(self, obs: np.ndarray, press: float, pitch: float) -> tuple[float, float]:
         z = float(obs[self._tip + 2])
         cur_pitch = float(obs[self._pitch])
         return self.style_gain * (-press - z), self.style_gain * (pitch - cur_pitch)
@@ -89,8 +96,10 @@ class ScriptedTracer:
             self._settled = abs(-self.press - z) < 5e-4 and abs(self.pitch - cur_pitch) < 0.02
         x, y = self.xy_velocity(obs).tolist() if self._settled and move_xy else (0.0, 0.0)
         scale = self.scale.tolist()
-        return np.array([min(max(v / s, -1.0), 1.0)
-                         for v, s in zip((x, y, *style), scale, strict=True)], dtype=np.float32)
+        return np.array(
+            [min(max(v / s, -1.0), 1.0) for v, s in zip((x, y, *style), scale, strict=True)],
+            dtype=np.float32,
+        )
 
 
 def _norm(v: np.ndarray) -> float:
@@ -105,8 +114,14 @@ class TracerController(Controller):
     input_kind = InputKind.NONE
     version = "1"
 
-    def __init__(self, style: str = "medium-upright", speed: float = 0.04, *,
-                 press: float | None = None, pitch: float | None = None) -> None:
+    def __init__(
+        self,
+        style: str = "medium-upright",
+        speed: float = 0.04,
+        *,
+        press: float | None = None,
+        pitch: float | None = None,
+    ) -> None:
         """Hold the preset ``style``, or the given ``press`` (m) and ``pitch`` (rad)."""
         super().__init__()
         self.style_name, self.speed = style, speed
@@ -118,9 +133,14 @@ class TracerController(Controller):
         style = task.styles.get(self.style_name)
         press = style.press if self.press is None else self.press
         pitch = style.pitch if self.pitch is None else self.pitch
-        self._tracer = ScriptedTracer(press=press, pitch=pitch, speed=self.speed,
-                                      action_scale=task.action_scale, lookahead=task.lookahead,
-                                      control_dt=task.control_dt)
+        self._tracer = ScriptedTracer(
+            press=press,
+            pitch=pitch,
+            speed=self.speed,
+            action_scale=task.action_scale,
+            lookahead=task.lookahead,
+            control_dt=task.control_dt,
+        )
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         assert self._tracer is not None and self.task is not None, "reset() before act()"

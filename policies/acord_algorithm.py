@@ -61,11 +61,7 @@ from acord_bench.policies.acord_reward import (
     ProgressFn,
     RewardRelabeler,
 )
-from acord_bench.policies.acord_wrapper import (
-    INFO_KEY,
-    AcordReplayBuffer,
-    BehaviorParameterWrapper,
-)
+from acord_bench.policies.acord_wrapper import INFO_KEY, AcordReplayBuffer, BehaviorParameterWrapper
 from acord_bench.policies.action_smoothness import TemporalSmoothness
 from acord_bench.policies.discriminator import DiscriminatorSet, DiscriminatorStats
 from acord_bench.policies.training_tools import TqdmProgressBar
@@ -133,8 +129,9 @@ class _AcordCallback(BaseCallback):
         for key, value in self.acord.relabeler.pop_stats().items():
             self.logger.record(f"acord/relabel_{key}", value)
         if self.acord.temporal_smoothness is not None:
-            self.logger.record("acord/temporal_smoothness",
-                               self.acord.temporal_smoothness.last_value)
+            self.logger.record(
+                "acord/temporal_smoothness", self.acord.temporal_smoothness.last_value
+            )
 
     def _log_evaluation(self, result: BehaviorEvaluation) -> None:
         for j, name in enumerate(result.feature_names):
@@ -147,8 +144,9 @@ class _AcordCallback(BaseCallback):
             names = result.feature_names
             rhos = ", ".join(f"{n}={r:+.2f}" for n, r in zip(names, result.rho, strict=True))
             # above the progress bar, which stays whole
-            tqdm.write(f"[ACORD] t={self.num_timesteps}: rho {rhos}; "
-                       f"fail {result.failure_rate:.2f}")
+            tqdm.write(
+                f"[ACORD] t={self.num_timesteps}: rho {rhos}; fail {result.failure_rate:.2f}"
+            )
 
 
 def _merge(defaults: Mapping[str, Any], given: Mapping[str, Any] | None, what: str) -> dict:
@@ -235,8 +233,14 @@ class Acord:
         self.progress, self.is_failure = progress, is_failure
         self.seed, self.verbose, self.torch_threads = seed, verbose, torch_threads
         self.env = BehaviorParameterWrapper(
-            base_env, self.features, progress, is_failure, resample_every=resample_every,
-            smoothness=smoothness, smooth_axes=smooth_axes, shaping_penalty=shaping_penalty,
+            base_env,
+            self.features,
+            progress,
+            is_failure,
+            resample_every=resample_every,
+            smoothness=smoothness,
+            smooth_axes=smooth_axes,
+            shaping_penalty=shaping_penalty,
         )
         self.reward = AcordReward(**(reward_kwargs or {}))
         self.discriminator_config = _merge(
@@ -263,9 +267,14 @@ class Acord:
         )
         self.relabeler = RewardRelabeler(self.discriminators, self.reward)
         self.temporal_smoothness = (
-            TemporalSmoothness(temporal_smoothness, held_entries=len(self.features),
-                               axes=list(smooth_axes) if smooth_axes else None)
-            if temporal_smoothness else None)
+            TemporalSmoothness(
+                temporal_smoothness,
+                held_entries=len(self.features),
+                axes=list(smooth_axes) if smooth_axes else None,
+            )
+            if temporal_smoothness
+            else None
+        )
         self.model = SAC(
             sac.pop("policy", "MlpPolicy"),
             self.env,
@@ -408,8 +417,13 @@ class Acord:
     def evaluate_completion(self, episodes: int = 4, k: float = 0.5, seed: int = 54_321) -> float:
         """The share of whole evaluation-env episodes finished in success with k held (see
         :func:`evaluate_completion`)."""
-        return evaluate_completion(lambda obs: self.predict(obs, deterministic=True)[0],
-                                   self._evaluation_env(), episodes=episodes, k=k, seed=seed)
+        return evaluate_completion(
+            lambda obs: self.predict(obs, deterministic=True)[0],
+            self._evaluation_env(),
+            episodes=episodes,
+            k=k,
+            seed=seed,
+        )
 
     def predict(
         self, observation: np.ndarray, deterministic: bool = True
@@ -433,9 +447,11 @@ class Acord:
             },
             "sac": sac,
             "eval": dict(self.eval_config),
-            "temporal_smoothness": 0.0 if self.temporal_smoothness is None
+            "temporal_smoothness": 0.0
+            if self.temporal_smoothness is None
             else self.temporal_smoothness.weight,
-            "temporal_smoothness_axes": None if self.temporal_smoothness is None
+            "temporal_smoothness_axes": None
+            if self.temporal_smoothness is None
             else self.temporal_smoothness.axes,
         }
 

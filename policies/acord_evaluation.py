@@ -66,10 +66,10 @@ class BehaviorEvaluation:
             rollouts=int(data.get("rollouts", 0)),
             # Evaluations written before several bases were swept held the others at 0.5.
             base_k=tuple(num(v) for v in data.get("base_k", (0.5,))),
-            rho_by_base=tuple(tuple(num(v) for v in row)
-                              for row in data.get("rho_by_base", ())),
-            spread_by_base=tuple(tuple(num(v) for v in row)
-                                 for row in data.get("spread_by_base", ())),
+            rho_by_base=tuple(tuple(num(v) for v in row) for row in data.get("rho_by_base", ())),
+            spread_by_base=tuple(
+                tuple(num(v) for v in row) for row in data.get("spread_by_base", ())
+            ),
         )
 
 
@@ -133,19 +133,24 @@ def evaluate_behavior(
 
             def fields(info: Mapping[str, Any], j: int = j) -> dict[str, Any]:
                 record = info[INFO_KEY]
-                return {"feature": float(record["features"][j]),
-                        "failure": bool(record["failure"])}
+                return {"feature": float(record["features"][j]), "failure": bool(record["failure"])}
 
             for (base_index, base), (level_index, level) in itertools.product(
-                    enumerate(bases), enumerate(grid)):
+                enumerate(bases), enumerate(grid)
+            ):
                 k = np.full(m, base, np.float32)
                 k[j] = level
                 per_episode = []
                 for episode in range(episodes):
                     env.set_k(k)
-                    record = rollout(env, controller, seeds=EpisodeSeeds(env=seed + episode),
-                                     max_steps=rollout_steps, fields=fields,
-                                     check_actions=False)
+                    record = rollout(
+                        env,
+                        controller,
+                        seeds=EpisodeSeeds(env=seed + episode),
+                        max_steps=rollout_steps,
+                        fields=fields,
+                        check_actions=False,
+                    )
                     _raise_controller_error(record.failure)
                     values = record.trace.get("feature", np.zeros(0)).tolist()
                     kept = values[warmup_steps:] if len(values) > warmup_steps else values
@@ -197,8 +202,9 @@ def evaluate_completion(
     with _k_held(env):
         for episode in range(episodes):
             env.set_k(held)
-            record = rollout(env, controller, seeds=EpisodeSeeds(env=seed + episode),
-                             check_actions=False)
+            record = rollout(
+                env, controller, seeds=EpisodeSeeds(env=seed + episode), check_actions=False
+            )
             _raise_controller_error(record.failure)
             successes += int(record.success)
     return successes / episodes

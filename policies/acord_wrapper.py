@@ -177,7 +177,8 @@ class BehaviorParameterWrapper(gym.Wrapper):
         if self.smoothness > 0 and self.smooth_axes:
             previous = np.zeros_like(act) if self._last_action is None else self._last_action
             penalty = self.smoothness * float(
-                np.mean(np.abs(act[self.smooth_axes] - previous[self.smooth_axes])))
+                np.mean(np.abs(act[self.smooth_axes] - previous[self.smooth_axes]))
+            )
         if self.shaping_penalty is not None:
             penalty += float(self.shaping_penalty(self.env))
         self._last_action = act.copy()

@@ -43,8 +43,9 @@ class TemporalSmoothness:
         pitch rate command; the across-path chatter is in x-y.
     """
 
-    def __init__(self, weight: float, held_entries: int = 0,
-                 axes: Sequence[int] | None = None) -> None:
+    def __init__(
+        self, weight: float, held_entries: int = 0, axes: Sequence[int] | None = None
+    ) -> None:
         if not weight > 0:
             raise ValueError(f"the temporal smoothness weight must be > 0, got {weight}")
         self.weight, self.held_entries = float(weight), int(held_entries)
@@ -58,8 +59,10 @@ class TemporalSmoothness:
         model has a new optimizer)."""
         buffer = model.replay_buffer
         if not isinstance(buffer, AcordReplayBuffer):
-            raise TypeError("TemporalSmoothness needs an AcordReplayBuffer (it keeps the batch "
-                            f"it last sampled), not {type(buffer).__name__}")
+            raise TypeError(
+                "TemporalSmoothness needs an AcordReplayBuffer (it keeps the batch "
+                f"it last sampled), not {type(buffer).__name__}"
+            )
         if not hasattr(buffer, "last_samples"):  # unpickled from before the term existed
             buffer.last_samples = None
         if self._handle is not None:
@@ -71,7 +74,7 @@ class TemporalSmoothness:
         assert self._model is not None, "attach() first"
         nxt = next_observations.clone()
         if self.held_entries:
-            nxt[:, -self.held_entries:] = observations[:, -self.held_entries:]
+            nxt[:, -self.held_entries :] = observations[:, -self.held_entries :]
         actor = self._model.actor
         change = actor(observations, deterministic=True) - actor(nxt, deterministic=True)
         if self.axes is not None:

@@ -113,13 +113,11 @@ class DeterministicActor(nn.Module):
         modules = list(self.latent)
         for linear, activation in zip(modules[::2], modules[1::2], strict=True):
             assert isinstance(linear, nn.Linear)
-            act = (torch.Tensor.relu_ if isinstance(activation, nn.ReLU)
-                   else activation)
+            act = torch.Tensor.relu_ if isinstance(activation, nn.ReLU) else activation
             layers.append((linear.weight.detach(), linear.bias.detach(), act))
         low = self.action_low.detach()
         span = (self.action_high - self.action_low).detach()
-        return (self.mu.weight, layers, self.mu.weight.detach(), self.mu.bias.detach(), low,
-                span)
+        return (self.mu.weight, layers, self.mu.weight.detach(), self.mu.bias.detach(), low, span)
 
     def architecture(self) -> dict[str, Any]:
         return {
@@ -143,11 +141,13 @@ def load_tensors(weights_path: Path) -> dict[str, torch.Tensor]:
         raise CheckpointError(
             f"cannot read weights file {weights_path}: it is damaged, or holds objects other "
             "than tensors (code, perhaps), which are never loaded; use a policy written by "
-            "acord-bench train") from error
+            "acord-bench train"
+        ) from error
     except Exception as error:  # torch raises many types for a bad file
         first = (str(error).strip().splitlines() or [""])[0][:300]
-        raise CheckpointError(f"cannot read weights file {weights_path} "
-                              f"({type(error).__name__}: {first})") from error
+        raise CheckpointError(
+            f"cannot read weights file {weights_path} ({type(error).__name__}: {first})"
+        ) from error
     if not isinstance(tensors, dict):
         raise CheckpointError(f"{weights_path} does not hold a dict of tensors")
     return tensors
@@ -183,8 +183,9 @@ _LOADED: dict[tuple[str, str, str], DeterministicActor] = {}
 _LOADED_MAX = 32
 
 
-def _build_actor(path: str | Path, manifest: dict[str, Any],
-                 weights_path: Path) -> DeterministicActor:
+def _build_actor(
+    path: str | Path, manifest: dict[str, Any], weights_path: Path
+) -> DeterministicActor:
     try:
         spec = manifest["architecture"]["actor"]
         action_space = _box_from_json(manifest["action_space"])

@@ -180,15 +180,17 @@ def _model_tensors(model: SAC) -> dict[str, Any]:
 
 
 def _sac_numbers(model: SAC) -> dict[str, Any]:
-    return to_jsonable({
-        "n_updates": int(model._n_updates),
-        "episode_num": int(model._episode_num),
-        "progress_remaining": float(model._current_progress_remaining),
-        "episode_infos": [dict(info) for info in model.ep_info_buffer or ()],
-        "episode_successes": list(model.ep_success_buffer or ()),
-        "action_space_rng": _rng_state(model.action_space.np_random),
-        "entropy": "fixed" if model.ent_coef_optimizer is None else "auto",
-    })
+    return to_jsonable(
+        {
+            "n_updates": int(model._n_updates),
+            "episode_num": int(model._episode_num),
+            "progress_remaining": float(model._current_progress_remaining),
+            "episode_infos": [dict(info) for info in model.ep_info_buffer or ()],
+            "episode_successes": list(model.ep_success_buffer or ()),
+            "action_space_rng": _rng_state(model.action_space.np_random),
+            "entropy": "fixed" if model.ent_coef_optimizer is None else "auto",
+        }
+    )
 
 
 def _save_buffer(buffer: ReplayBuffer, path: Path) -> None:
@@ -243,15 +245,22 @@ def _evaluations(run: Run, state: _State, path: Path) -> list[Any]:
     if not isinstance(run, Acord):
         return list(state.evaluations)
     try:
-        checked = [validate(_Evaluation, e, path, at=("evaluations", i))
-                   for i, e in enumerate(state.evaluations)]
+        checked = [
+            validate(_Evaluation, e, path, at=("evaluations", i))
+            for i, e in enumerate(state.evaluations)
+        ]
     except ConfigFileError as error:
         raise CheckpointError(str(error)) from error
     return [BehaviorEvaluation.from_dict(e.model_dump()) for e in checked]
 
 
-def _restore_model(model: SAC, env: gym.Env, loaded: dict[str, Any], state: _State,
-                   buffer: tuple[int, bool, dict[str, np.ndarray]]) -> None:
+def _restore_model(
+    model: SAC,
+    env: gym.Env,
+    loaded: dict[str, Any],
+    state: _State,
+    buffer: tuple[int, bool, dict[str, np.ndarray]],
+) -> None:
     """Load checked state into ``model``, the run's own SAC, as ``SAC.load`` would have."""
     # A fresh Monitor and VecEnv around the run's env, as SAC.load(env=...) made: no seed is
     # pending for the next reset (the constructor's would replay the run's first episodes),
@@ -276,8 +285,12 @@ def _restore_model(model: SAC, env: gym.Env, loaded: dict[str, Any], state: _Sta
     model._current_progress_remaining = sac.progress_remaining
     window = model._stats_window_size
     model.ep_info_buffer = deque(
-        ({k: float("nan") if v is None else v for k, v in info.items()}
-         for info in sac.episode_infos), maxlen=window)
+        (
+            {k: float("nan") if v is None else v for k, v in info.items()}
+            for info in sac.episode_infos
+        ),
+        maxlen=window,
+    )
     model.ep_success_buffer = deque(sac.episode_successes, maxlen=window)
     if sac.action_space_rng is not None:
         generator = model.action_space.np_random
@@ -302,8 +315,7 @@ def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
     """
     run_dir = Path(run_dir)
     directory = next(
-        (run_dir / n for n in (_CHECKPOINT, _PREVIOUS) if (run_dir / n / _STATE).is_file()),
-        None,
+        (run_dir / n for n in (_CHECKPOINT, _PREVIOUS) if (run_dir / n / _STATE).is_file()), None
     )
     if directory is None:
         return False
@@ -321,12 +333,19 @@ def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
     acord = run if isinstance(run, Acord) else None
     model = run.model
     try:
-        loaded = _model_state(model, _read_tensors(directory / _MODEL, model.device),
-                              state.sac.entropy, directory / _MODEL)
+        loaded = _model_state(
+            model,
+            _read_tensors(directory / _MODEL, model.device),
+            state.sac.entropy,
+            directory / _MODEL,
+        )
         buffer = _read_buffer(directory / _BUFFER, model.replay_buffer)
         evaluations = _evaluations(run, state, directory / _STATE)
-        base_rng = (None if state.base_env_rng is None
-                    else _generator(state.base_env_rng, f"{directory / _STATE}: base_env_rng"))
+        base_rng = (
+            None
+            if state.base_env_rng is None
+            else _generator(state.base_env_rng, f"{directory / _STATE}: base_env_rng")
+        )
         discriminators: dict[str, Any] = {}
         if acord is not None:
             discriminators = _discriminator_state(acord, directory, state)
@@ -353,18 +372,22 @@ def _discriminator_state(acord: Acord, directory: Path, state: _State) -> dict[s
     path = directory / _DISCRIMINATORS
     saved = _read_tensors(path, acord.discriminators.device)
     if set(saved) != {"model", "optimizer"}:
-        raise CheckpointError(f"{path} holds {sorted(map(str, saved))}, not the "
-                              "discriminators' model and optimizer")
+        raise CheckpointError(
+            f"{path} holds {sorted(map(str, saved))}, not the discriminators' model and optimizer"
+        )
     wrapper = state.wrapper
     if wrapper is None or len(wrapper.k) != acord.env.n_features:
-        raise CheckpointError(f"{directory / _STATE}: wrapper does not hold the k of "
-                              f"{acord.env.n_features} behaviour parameters")
+        raise CheckpointError(
+            f"{directory / _STATE}: wrapper does not hold the k of "
+            f"{acord.env.n_features} behaviour parameters"
+        )
     if wrapper.rng is not None:
         _generator(wrapper.rng, f"{directory / _STATE}: wrapper.rng")  # checked, set below
     return {
         "model": _module_state(acord.discriminators, saved["model"], f"{path}: model"),
-        "optimizer": _optimizer_state(acord.discriminators.optimizer, saved["optimizer"],
-                                      f"{path}: optimizer"),
+        "optimizer": _optimizer_state(
+            acord.discriminators.optimizer, saved["optimizer"], f"{path}: optimizer"
+        ),
         "wrapper": wrapper.model_dump(),
     }
 
@@ -379,11 +402,7 @@ class TrainingCheckpointCallback(BaseCallback):
     """
 
     def __init__(
-        self,
-        acord: Run,
-        run_dir: str | Path,
-        save_freq: int = 50_000,
-        save_on_end: bool = True,
+        self, acord: Run, run_dir: str | Path, save_freq: int = 50_000, save_on_end: bool = True
     ) -> None:
         super().__init__()
         if save_freq < 1:
@@ -412,27 +431,42 @@ def refuse_existing_checkpoint(out_dir: Path, resume: bool) -> None:
         )
 
 
-def train_resumably(acord: Any, out_dir: Path, steps: int, *, resume: bool,
-                    checkpoint_every: int, progress_bar: bool, tb_log_name: str,
-                    command: str | None, training_options: Mapping[str, Any],
-                    fine_tune: bool = False, option_defaults: Mapping[str, Any] | None = None
-                    ) -> tuple[Any, list[dict[str, Any]]]:
+def train_resumably(
+    acord: Any,
+    out_dir: Path,
+    steps: int,
+    *,
+    resume: bool,
+    checkpoint_every: int,
+    progress_bar: bool,
+    tb_log_name: str,
+    command: str | None,
+    training_options: Mapping[str, Any],
+    fine_tune: bool = False,
+    option_defaults: Mapping[str, Any] | None = None,
+) -> tuple[Any, list[dict[str, Any]]]:
     """Train ``acord`` to ``steps`` env steps in all, resuming ``out_dir``'s checkpoint when
     asked; checkpoint every ``checkpoint_every`` steps and once more after a final
     evaluation. Return that evaluation (a ``BehaviorEvaluation``) and the run's phases
     (:mod:`~acord_bench.policies.training_phases`: which command trained which steps;
     ``fine_tune`` lets a resume change ``training_options``)."""
     resumed = resume and load_training_checkpoint(acord, out_dir)
-    start_phase(out_dir, int(acord.num_timesteps), command=command,
-                training_options=dict(training_options), fine_tune=fine_tune,
-                defaults=option_defaults)
+    start_phase(
+        out_dir,
+        int(acord.num_timesteps),
+        command=command,
+        training_options=dict(training_options),
+        fine_tune=fine_tune,
+        defaults=option_defaults,
+    )
     remaining = steps - acord.num_timesteps
     if remaining > 0:
         acord.learn(
             remaining,
             # The final checkpoint is written below, after the final evaluation.
-            callback=TrainingCheckpointCallback(acord, out_dir, checkpoint_every,
-                                                save_on_end=False),
+            callback=TrainingCheckpointCallback(
+                acord, out_dir, checkpoint_every, save_on_end=False
+            ),
             progress_bar=progress_bar,
             reset_num_timesteps=not resumed,
             tb_log_name=tb_log_name,

@@ -17,11 +17,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from torch import nn
 
 from acord_bench.errors import CheckpointError
-from acord_bench.policies.checkpoint_files import (
-    _BINARY_ARRAYS,
-    _BUFFER_SCALARS,
-    _RngState,
-)
+from acord_bench.policies.checkpoint_files import _BINARY_ARRAYS, _BUFFER_SCALARS, _RngState
 
 
 def _buffer_arrays(buffer: ReplayBuffer) -> dict[str, np.ndarray]:
@@ -43,10 +39,14 @@ def _describe(value: Any) -> str:
 
 def _tensor_problem(value: Any, shape: tuple[int, ...], dtype: torch.dtype | None) -> str:
     """What is wrong with ``value`` as a finite dense tensor of ``shape`` (and ``dtype``)."""
-    if (not isinstance(value, torch.Tensor) or value.layout is not torch.strided
-            or value.is_meta or tuple(value.shape) != shape
-            or (dtype is not None and value.dtype != dtype)
-            or (dtype is None and not value.is_floating_point())):
+    if (
+        not isinstance(value, torch.Tensor)
+        or value.layout is not torch.strided
+        or value.is_meta
+        or tuple(value.shape) != shape
+        or (dtype is not None and value.dtype != dtype)
+        or (dtype is None and not value.is_floating_point())
+    ):
         wanted = "floating-point" if dtype is None else str(dtype)
         return f"is {_describe(value)}, the run needs a {wanted} tensor of shape {list(shape)}"
     if value.is_floating_point() and not bool(torch.isfinite(value).all()):
@@ -63,8 +63,10 @@ def _module_state(module: nn.Module, saved: Any, where: str) -> dict[str, torch.
     missing = sorted(set(current) - set(saved))
     unknown = sorted(map(str, set(saved) - set(current)))
     if missing or unknown:
-        raise CheckpointError(f"{where} does not fit the run's networks (missing "
-                              f"{missing[:3]}, unknown {unknown[:3]})")
+        raise CheckpointError(
+            f"{where} does not fit the run's networks (missing "
+            f"{missing[:3]}, unknown {unknown[:3]})"
+        )
     for key, value in current.items():
         problem = _tensor_problem(saved[key], tuple(value.shape), value.dtype)
         if problem:
@@ -85,8 +87,9 @@ def _adam_problem(entry: dict[str, Any], param: torch.Tensor, group: dict[str, A
     return ""
 
 
-def _entry_problem(optimizer: torch.optim.Optimizer, entry: Any, param: torch.Tensor,
-                   group: dict[str, Any]) -> str:
+def _entry_problem(
+    optimizer: torch.optim.Optimizer, entry: Any, param: torch.Tensor, group: dict[str, Any]
+) -> str:
     if not isinstance(entry, dict):
         return f"is {_describe(entry)}, not a table of tensors"
     if isinstance(optimizer, torch.optim.Adam):
@@ -108,9 +111,10 @@ def _optimizer_state(optimizer: torch.optim.Optimizer, saved: Any, where: str) -
         raise CheckpointError(f"{where} is not an optimiser's state dict")
     groups, state = saved["param_groups"], saved["state"]
     wanted = [group["params"] for group in current["param_groups"]]
-    if not isinstance(groups, list) or [
-        group.get("params") if isinstance(group, dict) else None for group in groups
-    ] != wanted:
+    if (
+        not isinstance(groups, list)
+        or [group.get("params") if isinstance(group, dict) else None for group in groups] != wanted
+    ):
         raise CheckpointError(f"{where}: its parameter groups do not fit the run's optimiser")
     params: dict[int, tuple[torch.Tensor, dict[str, Any]]] = {}
     for ids, group in zip(wanted, optimizer.param_groups, strict=True):
@@ -130,10 +134,12 @@ def _read_tensors(path: Path, device: torch.device | str) -> dict[Any, Any]:
     except pickle.UnpicklingError as error:  # also weights_only refusing an object unbuilt
         raise CheckpointError(
             f"{path} cannot be read as tensors: it is damaged, or holds objects other than "
-            "tensors and numbers (code, perhaps), which are never loaded") from error
+            "tensors and numbers (code, perhaps), which are never loaded"
+        ) from error
     except Exception as error:  # torch raises many types for a bad file
-        raise CheckpointError(f"{path} cannot be read as tensors "
-                              f"({type(error).__name__}: {_first_line(error)})") from error
+        raise CheckpointError(
+            f"{path} cannot be read as tensors ({type(error).__name__}: {_first_line(error)})"
+        ) from error
     if not isinstance(data, dict):
         raise CheckpointError(f"{path} holds {_describe(data)}, not a dict of tensors")
     return data
@@ -150,28 +156,31 @@ def _model_state(model: SAC, tensors: dict[Any, Any], entropy: str, path: Path) 
     keys = {"policy", "actor_optimizer", "critic_optimizer"}
     keys |= {"log_ent_coef", "ent_coef_optimizer"} if tuned else set()
     if set(tensors) != keys:
-        raise CheckpointError(f"{path} holds {sorted(map(str, tensors))}, a SAC checkpoint "
-                              f"holds {sorted(keys)}")
+        raise CheckpointError(
+            f"{path} holds {sorted(map(str, tensors))}, a SAC checkpoint holds {sorted(keys)}"
+        )
     where = f"{path}:"
     loaded: dict[str, Any] = {
         "policy": _module_state(model.policy, tensors["policy"], f"{where} policy"),
-        "actor_optimizer": _optimizer_state(model.actor.optimizer, tensors["actor_optimizer"],
-                                            f"{where} actor_optimizer"),
-        "critic_optimizer": _optimizer_state(model.critic.optimizer,
-                                             tensors["critic_optimizer"],
-                                             f"{where} critic_optimizer"),
+        "actor_optimizer": _optimizer_state(
+            model.actor.optimizer, tensors["actor_optimizer"], f"{where} actor_optimizer"
+        ),
+        "critic_optimizer": _optimizer_state(
+            model.critic.optimizer, tensors["critic_optimizer"], f"{where} critic_optimizer"
+        ),
     }
     # A tuned coefficient is restored only into a run that tunes it too: with --fine-tune
     # and another --ent-coef, the run's own setting holds from here on.
     if tuned and model.ent_coef_optimizer is not None:
-        problem = _tensor_problem(tensors["log_ent_coef"], tuple(model.log_ent_coef.shape),
-                                  model.log_ent_coef.dtype)
+        problem = _tensor_problem(
+            tensors["log_ent_coef"], tuple(model.log_ent_coef.shape), model.log_ent_coef.dtype
+        )
         if problem:
             raise CheckpointError(f"{where} log_ent_coef {problem}")
         loaded["log_ent_coef"] = tensors["log_ent_coef"]
         loaded["ent_coef_optimizer"] = _optimizer_state(
-            model.ent_coef_optimizer, tensors["ent_coef_optimizer"],
-            f"{where} ent_coef_optimizer")
+            model.ent_coef_optimizer, tensors["ent_coef_optimizer"], f"{where} ent_coef_optimizer"
+        )
     return loaded
 
 
@@ -187,23 +196,28 @@ def _npy_header(npz: NpzFile, name: str) -> tuple[tuple[int, ...], np.dtype]:
     return tuple(shape), np.dtype(dtype)
 
 
-def _npz_array(npz: NpzFile, name: str, shape: tuple[int, ...], dtype: np.dtype,
-               path: Path) -> np.ndarray:
+def _npz_array(
+    npz: NpzFile, name: str, shape: tuple[int, ...], dtype: np.dtype, path: Path
+) -> np.ndarray:
     """``npz[name]``, read only once its header says ``shape`` and ``dtype``: a file can make
     this allocate no more than the run's own buffer."""
     try:
         header = _npy_header(npz, name)
     except Exception as error:  # zipfile, zlib and numpy raise many types for a bad file
-        raise CheckpointError(f"{path}: {name!r} cannot be read "
-                              f"({type(error).__name__}: {_first_line(error)})") from error
+        raise CheckpointError(
+            f"{path}: {name!r} cannot be read ({type(error).__name__}: {_first_line(error)})"
+        ) from error
     if header != (shape, dtype):
-        raise CheckpointError(f"{path}: {name!r} is {header[1]} of shape {list(header[0])}, "
-                              f"the run's buffer needs {dtype} of shape {list(shape)}")
+        raise CheckpointError(
+            f"{path}: {name!r} is {header[1]} of shape {list(header[0])}, "
+            f"the run's buffer needs {dtype} of shape {list(shape)}"
+        )
     try:
         array = npz[name]
     except Exception as error:  # as above
-        raise CheckpointError(f"{path}: {name!r} cannot be read "
-                              f"({type(error).__name__}: {_first_line(error)})") from error
+        raise CheckpointError(
+            f"{path}: {name!r} cannot be read ({type(error).__name__}: {_first_line(error)})"
+        ) from error
     if array.shape != shape or array.dtype != dtype:
         raise CheckpointError(f"{path}: {name!r} does not hold what its header says")
     return array
@@ -217,18 +231,22 @@ def _values_problem(name: str, array: np.ndarray) -> str:
     return ""
 
 
-def _buffer_contents(npz: NpzFile, buffer: ReplayBuffer,
-                     path: Path) -> tuple[int, bool, dict[str, np.ndarray]]:
+def _buffer_contents(
+    npz: NpzFile, buffer: ReplayBuffer, path: Path
+) -> tuple[int, bool, dict[str, np.ndarray]]:
     fresh = _buffer_arrays(buffer)
     names, wanted = set(npz.files), set(fresh) | set(_BUFFER_SCALARS)
     if names != wanted:
-        raise CheckpointError(f"{path} does not fit the run's replay buffer (missing "
-                              f"{sorted(wanted - names)}, unknown {sorted(names - wanted)})")
+        raise CheckpointError(
+            f"{path} does not fit the run's replay buffer (missing "
+            f"{sorted(wanted - names)}, unknown {sorted(names - wanted)})"
+        )
     pos = int(_npz_array(npz, "pos", (), _BUFFER_SCALARS["pos"], path))
     full = bool(_npz_array(npz, "full", (), _BUFFER_SCALARS["full"], path))
     if not 0 <= pos < buffer.buffer_size:
-        raise CheckpointError(f"{path}: pos {pos} lies outside the run's buffer of "
-                              f"{buffer.buffer_size} transitions")
+        raise CheckpointError(
+            f"{path}: pos {pos} lies outside the run's buffer of {buffer.buffer_size} transitions"
+        )
     rows = _buffer_rows(buffer, pos, full)
     arrays: dict[str, np.ndarray] = {}
     for name, target in fresh.items():
@@ -245,8 +263,9 @@ def _read_buffer(path: Path, buffer: ReplayBuffer) -> tuple[int, bool, dict[str,
     try:
         loaded = np.load(path, allow_pickle=False)
     except Exception as error:  # numpy and zipfile raise many types for a bad file
-        raise CheckpointError(f"{path} cannot be read as .npz "
-                              f"({type(error).__name__}: {_first_line(error)})") from error
+        raise CheckpointError(
+            f"{path} cannot be read as .npz ({type(error).__name__}: {_first_line(error)})"
+        ) from error
     if not isinstance(loaded, NpzFile):
         raise CheckpointError(f"{path} is not an .npz archive of arrays")
     with loaded as npz:
@@ -258,6 +277,5 @@ def _generator(state: _RngState, where: str) -> np.random.Generator:
     try:
         generator.bit_generator.state = state.model_dump()
     except (ValueError, TypeError, OverflowError) as error:
-        raise CheckpointError(f"{where} is not a generator state numpy accepts: {error}") \
-            from error
+        raise CheckpointError(f"{where} is not a generator state numpy accepts: {error}") from error
     return generator

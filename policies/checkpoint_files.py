@@ -138,7 +138,8 @@ def _checkpoint_directories(run_dir: Path) -> list[Path]:
 def _cannot_resume(directory: Path, problem: str) -> CheckpointError:
     return CheckpointError(
         f"{directory} cannot be resumed: {problem}. Delete {directory} to train the run "
-        "again from the start (or resume from a copy of the checkpoint you trust)")
+        "again from the start (or resume from a copy of the checkpoint you trust)"
+    )
 
 
 def _pickle_format_error(run_dir: Path) -> CheckpointError:
@@ -147,7 +148,8 @@ def _pickle_format_error(run_dir: Path) -> CheckpointError:
         f"{run_dir} was checkpointed by an older acord-bench in SB3's pickle format "
         f"({', '.join(_PICKLE_FILES)}), which is no longer read for safety: unpickling a "
         "file runs any code it holds. Start the run again: delete "
-        f"{folders} and run the same command without --resume, or train into a new --out")
+        f"{folders} and run the same command without --resume, or train into a new --out"
+    )
 
 
 def _no_constant(name: str) -> Any:
@@ -177,8 +179,11 @@ def _read_state(directory: Path, run_dir: Path) -> _State:
     if version == _PICKLE_FORMAT_VERSION:
         raise _pickle_format_error(run_dir)
     if version != TRAINING_FORMAT_VERSION:
-        raise _cannot_resume(directory, f"unsupported format {version!r} (this acord-bench "
-                                        f"reads version {TRAINING_FORMAT_VERSION})")
+        raise _cannot_resume(
+            directory,
+            f"unsupported format {version!r} (this acord-bench "
+            f"reads version {TRAINING_FORMAT_VERSION})",
+        )
     try:
         return validate(_State, data, path)
     except ConfigFileError as error:

@@ -45,8 +45,12 @@ class PhasePlan:
     config: TrainingConfig
 
 
-def resolve_phases(config: TrainingConfig, style: str | None = None,
-                   source: str | Path = "config", steps: int | None = None) -> list[PhasePlan]:
+def resolve_phases(
+    config: TrainingConfig,
+    style: str | None = None,
+    source: str | Path = "config",
+    steps: int | None = None,
+) -> list[PhasePlan]:
     """The run's phases in order, each with its whole configuration and the step it trains
     to. ``style``: the style library's per-style plan; ``steps`` (``train --steps``): the
     run's total instead of the configuration's. A phase that starts at or past the total is
@@ -65,8 +69,7 @@ def resolve_phases(config: TrainingConfig, style: str | None = None,
     data = base
     for i, phase in enumerate(config.phases):
         data = _merge(data, phase.set)
-        configs.append(tomlfile.validate(TrainingConfig, data, source,
-                                         at=("phases", i, "set")))
+        configs.append(tomlfile.validate(TrainingConfig, data, source, at=("phases", i, "set")))
     bounds = [0, *starts, steps]
     plans = []
     for i, phase_config in enumerate(configs):
@@ -94,8 +97,11 @@ def parse_set(item: str) -> tuple[list[str], Any]:
     key, sep, text = item.partition("=")
     path = [part.strip() for part in key.split(".")]
     if not sep or not all(path):
-        raise ConfigFileError(f"--set {item}", None,
-                              "must be KEY=VALUE with a dotted KEY, e.g. sac.learning_rate=1e-4")
+        raise ConfigFileError(
+            f"--set {item}",
+            None,
+            "must be KEY=VALUE with a dotted KEY, e.g. sac.learning_rate=1e-4",
+        )
     try:
         value = tomlfile.parse(f"value = {text.strip()}", "--set")["value"]
     except ConfigFileError:
@@ -114,8 +120,9 @@ def _set(data: dict[str, Any], keys: Sequence[str], value: Any, source: str) -> 
     node[keys[-1]] = value
 
 
-def build_config(learner: str, settings: Mapping[str, Any] | None = None, *,
-                 steps: int = 20_000, seed: int = 0) -> TrainingConfig:
+def build_config(
+    learner: str, settings: Mapping[str, Any] | None = None, *, steps: int = 20_000, seed: int = 0
+) -> TrainingConfig:
     """A configuration from its defaults and dotted ``settings`` (``{"task.protocol": "open",
     "shaping": [{"kind": "workspace_guard"}]}``), validated as a file would be."""
     data: dict[str, Any] = {"learner": learner, "steps": steps, "seed": seed}
@@ -131,8 +138,9 @@ def load_config(path: str | Path, sets: Sequence[str] = ()) -> TrainingConfig:
     validated as it is applied, so an error names the ``--set`` that caused it); every phase
     is validated too."""
     source = str(path)
-    data = tomlfile.parse(tomlfile.read_toml_text(Path(path), what="training configuration"),
-                          source)
+    data = tomlfile.parse(
+        tomlfile.read_toml_text(Path(path), what="training configuration"), source
+    )
     config = tomlfile.validate(TrainingConfig, data, source)
     for item in sets:
         keys, value = parse_set(item)
@@ -156,15 +164,19 @@ def shipped_config(name: str) -> TrainingConfig:
     return load_config(config_path(name))
 
 
-
 #: Switches older manifests may record that no configuration has any more (one-offs no
 #: shipped policy used), with the value that meant "off".
-RETIRED_SWITCHES = {"progress_threshold": None, "max_speed": None, "reach_margin": 0.0,
-                    "offset_penalty": 0.0}
+RETIRED_SWITCHES = {
+    "progress_threshold": None,
+    "max_speed": None,
+    "reach_margin": 0.0,
+    "offset_penalty": 0.0,
+}
 
 
-def legacy_config(options: Mapping[str, Any], learner: str, steps: int = 1,
-                  seed: int = 0) -> dict[str, Any]:
+def legacy_config(
+    options: Mapping[str, Any], learner: str, steps: int = 1, seed: int = 0
+) -> dict[str, Any]:
     """The configuration (as data) that an older manifest's ``extra["training_options"]``
     (the switches of ``train`` before configuration files) stands for; a switch it does not
     record was at its default. Validate it with :class:`TrainingConfig` for the typed form;
@@ -186,11 +198,13 @@ def legacy_config(options: Mapping[str, Any], learner: str, steps: int = 1,
         smooth = "xy"
     elif opened and o.get("smooth_xy"):
         smooth = "all"
-    reward: dict[str, Any] = {"failure_scale": float(o.get("failure_scale", 1.0)),
-                              "paint_progress": bool(o.get("paint_progress", False)),
-                              "smoothness": float(o.get("smoothness", 0.0)),
-                              "smooth_axes": smooth,
-                              "hold_penalty": float(o.get("hold_penalty", 0.0))}
+    reward: dict[str, Any] = {
+        "failure_scale": float(o.get("failure_scale", 1.0)),
+        "paint_progress": bool(o.get("paint_progress", False)),
+        "smoothness": float(o.get("smoothness", 0.0)),
+        "smooth_axes": smooth,
+        "hold_penalty": float(o.get("hold_penalty", 0.0)),
+    }
     if o.get("heading_cos") is not None:
         reward["heading_cos"] = float(o["heading_cos"])
     head: dict[str, Any] = {
@@ -201,22 +215,31 @@ def legacy_config(options: Mapping[str, Any], learner: str, steps: int = 1,
         "action_repeat": int(o.get("action_repeat", 1)),
         "corner_hold": bool(o.get("corner_hold", False)),
         "corner_turns": o.get("corner_turns", "tip"),
-        "settle_first": bool(o.get("settle_first", False))}
+        "settle_first": bool(o.get("settle_first", False)),
+    }
     if o.get("speed_cap") is not None:
         head["speed_cap"] = float(o["speed_cap"])
     data: dict[str, Any] = {
-        "learner": learner, "steps": steps, "seed": seed,
+        "learner": learner,
+        "steps": steps,
+        "seed": seed,
         "task": {"protocol": protocol, "strict_reach": bool(o.get("strict_reach", False))},
-        "reward": reward, "shaping": shaping,
-        "sac": {"ent_coef": o.get("ent_coef") or "auto"}, "head": head}
+        "reward": reward,
+        "shaping": shaping,
+        "sac": {"ent_coef": o.get("ent_coef") or "auto"},
+        "head": head,
+    }
     if learner == "acord":
-        data["acord"] = {"anchor_weight": float(o.get("anchor_weight", 1.0)),
-                         "min_slope": float(o.get("min_slope", 0.0)),
-                         "soft_clip": bool(o.get("soft_clip", True)),
-                         "press_anchor": bool(o.get("press_anchor", True)),
-                         "temporal_smoothness": float(o.get("temporal_smoothness", 0.0))}
-    retired = {key: o[key] for key, off in RETIRED_SWITCHES.items()
-               if o.get(key, off) not in (off, None)}
+        data["acord"] = {
+            "anchor_weight": float(o.get("anchor_weight", 1.0)),
+            "min_slope": float(o.get("min_slope", 0.0)),
+            "soft_clip": bool(o.get("soft_clip", True)),
+            "press_anchor": bool(o.get("press_anchor", True)),
+            "temporal_smoothness": float(o.get("temporal_smoothness", 0.0)),
+        }
+    retired = {
+        key: o[key] for key, off in RETIRED_SWITCHES.items() if o.get(key, off) not in (off, None)
+    }
     if retired:
         data["retired"] = retired
     return data
@@ -229,16 +252,21 @@ def manifest_recipe(manifest: Mapping[str, Any]) -> dict[str, Any] | None:
     extra = manifest.get("extra", {}) or {}
     config = extra.get("config")
     if isinstance(config, Mapping):
-        return {key: copy.deepcopy(config[key]) for key in
-                ("task", "reward", "shaping", "sac", "head", "acord") if key in config}
+        return {
+            key: copy.deepcopy(config[key])
+            for key in ("task", "reward", "shaping", "sac", "head", "acord")
+            if key in config
+        }
     options = extra.get("training_options")
     if not isinstance(options, Mapping):
         return None
     learner = "acord" if manifest.get("algorithm") == "acord-sac" else "library"
     data = legacy_config(options, learner)
-    recipe = tomlfile.validate(TrainingConfig, {k: v for k, v in data.items()
-                                                if k != "retired"},
-                               "the manifest's training_options").recipe()
+    recipe = tomlfile.validate(
+        TrainingConfig,
+        {k: v for k, v in data.items() if k != "retired"},
+        "the manifest's training_options",
+    ).recipe()
     if "retired" in data:
         recipe["retired"] = data["retired"]
     return recipe

@@ -224,13 +224,22 @@ class DiscriminatorSet(nn.Module):
         # along it (reversed for direction -1).
         grid = torch.linspace(0.0, 1.0, SLOPE_INTERVALS + 1)
         self._slope_x = torch.stack(
-            [lo + (hi - lo) * (grid if d > 0 else grid.flip(0))
-             for (lo, hi), d in zip(ranges, directions, strict=True)], dim=-1).float()
+            [
+                lo + (hi - lo) * (grid if d > 0 else grid.flip(0))
+                for (lo, hi), d in zip(ranges, directions, strict=True)
+            ],
+            dim=-1,
+        ).float()
         # Per feature: the inputs (low, high) and the outputs W should give there.
-        self._anchor_x = torch.tensor([[lo for lo, _ in ranges], [hi for _, hi in ranges]],
-                                      dtype=torch.float32)
-        self._anchor_w = torch.tensor([[0.0 if d > 0 else 1.0 for d in directions],
-                                       [1.0 if d > 0 else 0.0 for d in directions]])
+        self._anchor_x = torch.tensor(
+            [[lo for lo, _ in ranges], [hi for _, hi in ranges]], dtype=torch.float32
+        )
+        self._anchor_w = torch.tensor(
+            [
+                [0.0 if d > 0 else 1.0 for d in directions],
+                [1.0 if d > 0 else 0.0 for d in directions],
+            ]
+        )
         self.to(device)
         self.optimizer = torch.optim.Adam(self.parameters(), lr=self.learning_rate)
 
@@ -267,8 +276,10 @@ class DiscriminatorSet(nn.Module):
                 sums[:, j] += torch.stack([loss.detach(), mse.detach(), spread.detach()]).cpu()
             if self.anchor_weight > 0:
                 at_ends = self(self._anchor_x.to(self.device))
-                total = total + self.anchor_weight * (
-                    (at_ends - self._anchor_w.to(self.device)) ** 2).sum()
+                total = (
+                    total
+                    + self.anchor_weight * ((at_ends - self._anchor_w.to(self.device)) ** 2).sum()
+                )
             if self.min_slope > 0:
                 total = total + self.slope_penalty()
             self.optimizer.zero_grad(set_to_none=True)

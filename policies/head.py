@@ -81,8 +81,9 @@ def scale_observation(obs: np.ndarray, scale: np.ndarray | None = None) -> np.nd
 
 def previous_action(observation: np.ndarray) -> np.ndarray:
     """The command the env applied last, as the painting observation reports it."""
-    return np.asarray(observation, dtype=np.float32)[observation_layout(LOOKAHEAD)
-                                                     ["previous_action"]]
+    return np.asarray(observation, dtype=np.float32)[
+        observation_layout(LOOKAHEAD)["previous_action"]
+    ]
 
 
 def waypoint_direction(observation: np.ndarray) -> np.ndarray | None:
@@ -90,7 +91,8 @@ def waypoint_direction(observation: np.ndarray) -> np.ndarray | None:
     (raw or scaled: only the direction of its first waypoint offset is used); ``None`` on the
     waypoint itself."""
     rel = np.asarray(observation, dtype=np.float64).reshape(-1)[
-        observation_layout(LOOKAHEAD)["waypoints"]][:2]
+        observation_layout(LOOKAHEAD)["waypoints"]
+    ][:2]
     dist = float(np.hypot(rel[0], rel[1]))
     return None if dist < 1e-12 else rel / dist
 
@@ -98,8 +100,9 @@ def waypoint_direction(observation: np.ndarray) -> np.ndarray | None:
 # -- the command ------------------------------------------------------------------------------
 
 
-def low_pass(action: np.ndarray, previous: np.ndarray, beta: float,
-             axes: Sequence[int] | None = None) -> np.ndarray:
+def low_pass(
+    action: np.ndarray, previous: np.ndarray, beta: float, axes: Sequence[int] | None = None
+) -> np.ndarray:
     """The policies' action filter: ``beta * previous + (1 - beta) * clip(action, -1, 1)``
     on ``axes`` (``None``: all 4; the other entries pass clipped but unfiltered).
     ``previous`` is the command the env applied last."""
@@ -166,8 +169,12 @@ class PolicyCommand:
         action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
         if self.action_frame == "waypoint":
             action = waypoint_frame_to_world(action, observation)
-        return low_pass(cap_speed(action, self.speed_cap), previous_action(observation),
-                        self.action_filter, self.filter_axes)
+        return low_pass(
+            cap_speed(action, self.speed_cap),
+            previous_action(observation),
+            self.action_filter,
+            self.filter_axes,
+        )
 
 
 class HeldDecision:
@@ -207,11 +214,13 @@ class TracingRules:
       moves while it lowers the brush leaves the first millimetres of the stroke unpainted.
     """
 
-    def __init__(self, corner_hold: bool = False, settle_first: bool = False,
-                 corner_turns: str = "tip") -> None:
+    def __init__(
+        self, corner_hold: bool = False, settle_first: bool = False, corner_turns: str = "tip"
+    ) -> None:
         if corner_turns not in CORNER_TURNS:
-            raise ValueError(f"corner_turns must be one of {list(CORNER_TURNS)}, got "
-                             f"{corner_turns!r}")
+            raise ValueError(
+                f"corner_turns must be one of {list(CORNER_TURNS)}, got {corner_turns!r}"
+            )
         self.corner_hold, self.settle_first = bool(corner_hold), bool(settle_first)
         self.corner_turns = corner_turns
         self.corners = CornerMemory(release_on_pass=True, path_turns=corner_turns == "path")
@@ -298,32 +307,43 @@ class PolicyHead:
             raise ValueError("; ".join(problems))
 
     @classmethod
-    def from_manifest(cls, manifest: Mapping[str, Any], base_dim: int | None = None
-                      ) -> PolicyHead:
+    def from_manifest(cls, manifest: Mapping[str, Any], base_dim: int | None = None) -> PolicyHead:
         """The head a policy's manifest records (its ``extra`` keys, the actor's action
         size); ``base_dim``: the raw observation's size the scale must have (``None``: any).
         Anything malformed is a :class:`CheckpointError` naming the key."""
         extra = manifest.get("extra", {}) or {}
         dim = int(manifest.get("architecture", {}).get("actor", {}).get("action_dim", 4))
         scale = extra.get("observation_scale")
-        if not isinstance(scale, list) or not scale or (base_dim is not None
-                                                         and len(scale) != base_dim):
+        if (
+            not isinstance(scale, list)
+            or not scale
+            or (base_dim is not None and len(scale) != base_dim)
+        ):
             size = "" if base_dim is None else f" of {base_dim} entries"
-            raise CheckpointError(f"policy manifest lacks an observation_scale{size}: it was "
-                                  "not written by acord-bench's painting training")
+            raise CheckpointError(
+                f"policy manifest lacks an observation_scale{size}: it was "
+                "not written by acord-bench's painting training"
+            )
         entries = extra.get("observation_entries")
         if entries is not None:
             if not isinstance(entries, list) or not all(
-                    isinstance(i, int) and not isinstance(i, bool) for i in entries):
-                raise CheckpointError(f"policy manifest's observation_entries {entries!r} are "
-                                      "not integers")
+                isinstance(i, int) and not isinstance(i, bool) for i in entries
+            ):
+                raise CheckpointError(
+                    f"policy manifest's observation_entries {entries!r} are not integers"
+                )
             if not entries or min(entries) < 0 or max(entries) >= len(scale):
-                raise CheckpointError(f"policy manifest's observation_entries {entries!r} do "
-                                      f"not fit an observation of {len(scale)} entries")
+                raise CheckpointError(
+                    f"policy manifest's observation_entries {entries!r} do "
+                    f"not fit an observation of {len(scale)} entries"
+                )
         fields = _head_fields(extra, dim)
-        return cls(observation_scale=tuple(float(s) for s in scale),
-                   observation_entries=None if entries is None else tuple(entries),
-                   action_dim=dim, **fields)
+        return cls(
+            observation_scale=tuple(float(s) for s in scale),
+            observation_entries=None if entries is None else tuple(entries),
+            action_dim=dim,
+            **fields,
+        )
 
     def extra(self) -> dict[str, Any]:
         """The manifest's ``extra`` keys that record this head (a key at its default is left
@@ -368,11 +388,15 @@ class HeadRun:
         self.head = head
         self.rules = TracingRules(head.corner_hold, head.settle_first, head.corner_turns)
         self.held = HeldDecision(head.action_repeat)
-        self._command = PolicyCommand(head.action_filter, head.speed_cap, head.filter_axes,
-                                      head.action_frame)
+        self._command = PolicyCommand(
+            head.action_filter, head.speed_cap, head.filter_axes, head.action_frame
+        )
         self._scale = np.asarray(head.observation_scale, dtype=np.float32)
-        self._entries = (None if head.observation_entries is None
-                         else np.asarray(head.observation_entries, dtype=np.intp))
+        self._entries = (
+            None
+            if head.observation_entries is None
+            else np.asarray(head.observation_entries, dtype=np.intp)
+        )
 
     def reset(self) -> None:
         self.rules.reset()
@@ -407,26 +431,38 @@ def _head_fields(extra: Mapping[str, Any], dim: int | None) -> dict[str, Any]:
     :class:`CheckpointError` naming the key. ``dim``: the actor's output size (``None``: the
     filter's axes are not read)."""
     out: dict[str, Any] = {}
-    out["action_filter"] = _number(extra, "action_filter", 0.0, lambda b: 0.0 <= b < 1.0,
-                                   "[0, 1)")
+    out["action_filter"] = _number(extra, "action_filter", 0.0, lambda b: 0.0 <= b < 1.0, "[0, 1)")
     out["speed_cap"] = _number(extra, "speed_cap", None, lambda c: 0.0 < c <= 1.0, "(0, 1]")
     if dim is not None:
         axes = extra.get("action_filter_axes")
-        if axes is not None and (not isinstance(axes, list) or not axes or not all(
-                isinstance(a, int) and not isinstance(a, bool) and 0 <= a < dim for a in axes)):
-            raise CheckpointError(f"policy manifest's action_filter_axes {axes!r} is not a "
-                                  f"list of action entries (integers in [0, {dim}))")
+        if axes is not None and (
+            not isinstance(axes, list)
+            or not axes
+            or not all(
+                isinstance(a, int) and not isinstance(a, bool) and 0 <= a < dim for a in axes
+            )
+        ):
+            raise CheckpointError(
+                f"policy manifest's action_filter_axes {axes!r} is not a "
+                f"list of action entries (integers in [0, {dim}))"
+            )
         out["filter_axes"] = None if axes is None else tuple(axes)
     frame = extra.get("action_frame", "world")
     if frame not in ACTION_FRAMES:
-        raise CheckpointError(f"policy manifest's action_frame {frame!r} is not one of "
-                              f"{list(ACTION_FRAMES)}")
+        raise CheckpointError(
+            f"policy manifest's action_frame {frame!r} is not one of {list(ACTION_FRAMES)}"
+        )
     out["action_frame"] = str(frame)
     repeat = extra.get("action_repeat", 1)
-    if isinstance(repeat, bool) or not isinstance(repeat, int) \
-            or not 1 <= repeat <= MAX_ACTION_REPEAT:
-        raise CheckpointError(f"policy manifest's action_repeat {repeat!r} is not an integer "
-                              f"in 1..{MAX_ACTION_REPEAT}")
+    if (
+        isinstance(repeat, bool)
+        or not isinstance(repeat, int)
+        or not 1 <= repeat <= MAX_ACTION_REPEAT
+    ):
+        raise CheckpointError(
+            f"policy manifest's action_repeat {repeat!r} is not an integer "
+            f"in 1..{MAX_ACTION_REPEAT}"
+        )
     out["action_repeat"] = repeat
     for key in ("corner_hold", "settle_first"):
         value = extra.get(key, False)
@@ -435,14 +471,20 @@ def _head_fields(extra: Mapping[str, Any], dim: int | None) -> dict[str, Any]:
         out[key] = value
     turns = extra.get("corner_turns", "tip")
     if turns not in CORNER_TURNS:
-        raise CheckpointError(f"policy manifest's corner_turns {turns!r} is not one of "
-                              f"{list(CORNER_TURNS)}")
+        raise CheckpointError(
+            f"policy manifest's corner_turns {turns!r} is not one of {list(CORNER_TURNS)}"
+        )
     out["corner_turns"] = turns
     return out
 
 
-def _number(extra: Mapping[str, Any], key: str, default: float | None,
-            inside: Callable[[float], bool], where: str) -> float | None:
+def _number(
+    extra: Mapping[str, Any],
+    key: str,
+    default: float | None,
+    inside: Callable[[float], bool],
+    where: str,
+) -> float | None:
     value = extra.get(key, default)
     if value is None:
         return None
@@ -462,16 +504,19 @@ def _head_problems(head: PolicyHead) -> list[str]:
     if head.action_dim not in (2, 4):
         problems.append(f"action_dim must be 2 or 4, got {head.action_dim}")
     if head.action_frame not in ACTION_FRAMES:
-        problems.append(f"action_frame must be one of {list(ACTION_FRAMES)}, got "
-                        f"{head.action_frame!r}")
+        problems.append(
+            f"action_frame must be one of {list(ACTION_FRAMES)}, got {head.action_frame!r}"
+        )
     if head.corner_turns not in CORNER_TURNS:
-        problems.append(f"corner_turns must be one of {list(CORNER_TURNS)}, got "
-                        f"{head.corner_turns!r}")
+        problems.append(
+            f"corner_turns must be one of {list(CORNER_TURNS)}, got {head.corner_turns!r}"
+        )
     if not 0.0 <= head.action_filter < 1.0:
         problems.append(f"action_filter must be in [0, 1), got {head.action_filter}")
     if head.speed_cap is not None and not 0.0 < head.speed_cap <= 1.0:
         problems.append(f"speed_cap must be in (0, 1], got {head.speed_cap}")
     if not 1 <= head.action_repeat <= MAX_ACTION_REPEAT:
-        problems.append(f"action_repeat must be in 1..{MAX_ACTION_REPEAT}, got "
-                        f"{head.action_repeat}")
+        problems.append(
+            f"action_repeat must be in 1..{MAX_ACTION_REPEAT}, got {head.action_repeat}"
+        )
     return problems

@@ -14,11 +14,7 @@ from typing import Any
 
 from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.acord_algorithm import Acord
-from acord_bench.policies.checkpoint import (
-    refuse_existing_checkpoint,
-    save_policy,
-    train_resumably,
-)
+from acord_bench.policies.checkpoint import refuse_existing_checkpoint, save_policy, train_resumably
 from acord_bench.policies.config_files import PhasePlan, resolve_phases
 from acord_bench.policies.painting_reward import (
     features_for,
@@ -92,8 +88,12 @@ def make_painting_acord(
     if config.learner != "acord":
         raise ValueError(f"a {config.learner!r} configuration does not train ACORD")
     acord = config.acord_settings
-    discriminator = {**PAINTING_DISCRIMINATOR_KWARGS, "anchor_weight": acord.anchor_weight,
-                     "min_slope": acord.min_slope, **(discriminator_kwargs or {})}
+    discriminator = {
+        **PAINTING_DISCRIMINATOR_KWARGS,
+        "anchor_weight": acord.anchor_weight,
+        "min_slope": acord.min_slope,
+        **(discriminator_kwargs or {}),
+    }
     return Acord(
         lambda: make_training_env(config),
         features_for(config),
@@ -160,39 +160,71 @@ def train_painting_acord(
     run = config.with_steps(plans[-1].to_step) if plans else config
 
     def train(plan: PhasePlan, *, resume: bool, fine_tune: bool, last: bool) -> Path:
-        return _train_phase(plan, out_dir, resume=resume, fine_tune=fine_tune,
-                            checkpoint_every=checkpoint_every, progress_bar=progress_bar,
-                            ship_to=ship_to if last else None, force=force,
-                            resample_every=resample_every, sac_kwargs=sac_kwargs,
-                            discriminator_kwargs=discriminator_kwargs,
-                            reward_kwargs=reward_kwargs, eval_kwargs=eval_kwargs,
-                            torch_threads=torch_threads, verbose=verbose, command=command,
-                            run=run)
+        return _train_phase(
+            plan,
+            out_dir,
+            resume=resume,
+            fine_tune=fine_tune,
+            checkpoint_every=checkpoint_every,
+            progress_bar=progress_bar,
+            ship_to=ship_to if last else None,
+            force=force,
+            resample_every=resample_every,
+            sac_kwargs=sac_kwargs,
+            discriminator_kwargs=discriminator_kwargs,
+            reward_kwargs=reward_kwargs,
+            eval_kwargs=eval_kwargs,
+            torch_threads=torch_threads,
+            verbose=verbose,
+            command=command,
+            run=run,
+        )
 
     return run_phases(plans, train, out_dir, resume=resume, fine_tune=fine_tune)
 
 
-def _train_phase(plan: PhasePlan, out_dir: Path, *, resume: bool, fine_tune: bool,
-                 checkpoint_every: int, progress_bar: bool, ship_to: str | Path | None,
-                 force: bool, command: str | None, run: TrainingConfig, **make: Any) -> Path:
+def _train_phase(
+    plan: PhasePlan,
+    out_dir: Path,
+    *,
+    resume: bool,
+    fine_tune: bool,
+    checkpoint_every: int,
+    progress_bar: bool,
+    ship_to: str | Path | None,
+    force: bool,
+    command: str | None,
+    run: TrainingConfig,
+    **make: Any,
+) -> Path:
     config = plan.config
     acord = make_painting_acord(config, tensorboard_log=out_dir / "tensorboard", **make)
-    command = command or ("acord-bench train acord, through the Python API "
-                          "(train_painting_acord; its configuration is extra.config)")
+    command = command or (
+        "acord-bench train acord, through the Python API "
+        "(train_painting_acord; its configuration is extra.config)"
+    )
     try:
-        final, phases = train_resumably(acord, out_dir, plan.to_step, resume=resume,
-                                        checkpoint_every=checkpoint_every,
-                                        progress_bar=progress_bar, tb_log_name="acord_painting",
-                                        command=command, training_options=config.recipe(),
-                                        fine_tune=fine_tune)
+        final, phases = train_resumably(
+            acord,
+            out_dir,
+            plan.to_step,
+            resume=resume,
+            checkpoint_every=checkpoint_every,
+            progress_bar=progress_bar,
+            tb_log_name="acord_painting",
+            command=command,
+            training_options=config.recipe(),
+            fine_tune=fine_tune,
+        )
         scores = {
             "shapes": "generated (training distribution, other seeds)",
             "rho": dict(zip(final.feature_names, final.rho, strict=True)),
             "feature_range": dict(zip(final.feature_names, final.spread, strict=True)),
             # rho and range above are the worst over these levels of the other slider.
             "other_k_levels": list(final.base_k),
-            "rho_by_other_k": [dict(zip(final.feature_names, row, strict=True))
-                               for row in final.rho_by_base],
+            "rho_by_other_k": [
+                dict(zip(final.feature_names, row, strict=True)) for row in final.rho_by_base
+            ],
             "failure_rate": final.failure_rate,
             "mean_return": final.mean_return,
             # Whole shapes, k at 0.5: the map sweep above cannot see a policy that stays put.

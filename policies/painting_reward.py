@@ -46,11 +46,7 @@ import numpy as np
 
 from acord_bench.policies.acord_reward import BehaviorFeature, ProgressFn
 from acord_bench.policies.head import waypoint_direction, waypoint_frame_to_world
-from acord_bench.policies.training_config import (
-    MIN_PROGRESS_SPEED,
-    PAPER_MIN_PRESS,
-    TrainingConfig,
-)
+from acord_bench.policies.training_config import MIN_PROGRESS_SPEED, PAPER_MIN_PRESS, TrainingConfig
 from acord_bench.scenarios.styles import Style, load_styles
 
 __all__ = [
@@ -140,8 +136,9 @@ def painting_pitch_raw(obs: np.ndarray, info: dict[str, Any]) -> float:
     return float(info["pitch"])
 
 
-def painting_features(press_low: float | None = None,
-                      soft_clipped: bool = True) -> list[BehaviorFeature]:
+def painting_features(
+    press_low: float | None = None, soft_clipped: bool = True
+) -> list[BehaviorFeature]:
     """k1 -> press, k2 -> pitch, both "k up = more pressure, more tilt".
 
     :param press_low: Where k1 = 0 sits (m): ``None`` is the style axis's 0 mm,
@@ -159,27 +156,43 @@ def painting_features(press_low: float | None = None,
     else:
         raise ValueError(f"press_low must be None or {PRESS_ANCHOR_LOW} m, got {press_low}")
     return [
-        BehaviorFeature("press", extract=press_fn, low=low, high=styles.press_range[1],
-                        direction=1,
-                        description="tip depth into the paper, m (info['press'] = -tip height)"),
-        BehaviorFeature("pitch", extract=pitch_fn, low=styles.pitch_range[0],
-                        high=styles.pitch_range[1], direction=1,
-                        description="brush tilt about the tip, rad (info['pitch'])"),
+        BehaviorFeature(
+            "press",
+            extract=press_fn,
+            low=low,
+            high=styles.press_range[1],
+            direction=1,
+            description="tip depth into the paper, m (info['press'] = -tip height)",
+        ),
+        BehaviorFeature(
+            "pitch",
+            extract=pitch_fn,
+            low=styles.pitch_range[0],
+            high=styles.pitch_range[1],
+            direction=1,
+            description="brush tilt about the tip, rad (info['pitch'])",
+        ),
     ]
 
 
 def features_for(config: TrainingConfig) -> list[BehaviorFeature]:
     """The behaviour features under a configuration's ``[acord]`` section."""
     acord = config.acord_settings
-    return painting_features(PRESS_ANCHOR_LOW if acord.press_anchor else None,
-                             soft_clipped=acord.soft_clip)
+    return painting_features(
+        PRESS_ANCHOR_LOW if acord.press_anchor else None, soft_clipped=acord.soft_clip
+    )
 
 
 # -- progress and failure ---------------------------------------------------------------------
 
 
-def painting_progress(obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
-                      info: dict[str, Any], threshold: float = MIN_PROGRESS_SPEED) -> float:
+def painting_progress(
+    obs: np.ndarray,
+    action: np.ndarray,
+    next_obs: np.ndarray,
+    info: dict[str, Any],
+    threshold: float = MIN_PROGRESS_SPEED,
+) -> float:
     """h(s, a) = a_xy . (p_i - p_brush) / |p_i - p_brush| - threshold, from the observation
     acted on: the paper's product, normalised by the distance and less a threshold (by
     default 30 % of full speed toward the next waypoint)."""
@@ -189,17 +202,27 @@ def painting_progress(obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
     return float(np.asarray(action, dtype=float)[:2] @ direction) - threshold
 
 
-def painting_contact_progress(obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
-                              info: dict[str, Any], threshold: float = PAPER_MIN_PRESS) -> float:
+def painting_contact_progress(
+    obs: np.ndarray,
+    action: np.ndarray,
+    next_obs: np.ndarray,
+    info: dict[str, Any],
+    threshold: float = PAPER_MIN_PRESS,
+) -> float:
     """h under ``paper``: press (m) less ``threshold``. The env moves x-y whatever the action
     says; what the controller adds to the task is paint on the paper."""
     return float(info["press"]) - threshold
 
 
-def painting_xy_paint_progress(obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
-                               info: dict[str, Any], threshold: float = MIN_PROGRESS_SPEED,
-                               min_press: float | None = PAPER_MIN_PRESS,
-                               heading_cos: float | None = None) -> float:
+def painting_xy_paint_progress(
+    obs: np.ndarray,
+    action: np.ndarray,
+    next_obs: np.ndarray,
+    info: dict[str, Any],
+    threshold: float = MIN_PROGRESS_SPEED,
+    min_press: float | None = PAPER_MIN_PRESS,
+    heading_cos: float | None = None,
+) -> float:
     """:func:`painting_progress` with more conditions, each off with ``None``: the brush must
     paint (press above ``min_press``, m); the command must point at the next waypoint within
     ``arccos(heading_cos)``.
@@ -223,8 +246,9 @@ def progress_in_world(progress: ProgressFn) -> ProgressFn:
     """``progress`` for a policy whose action is in the ``waypoint`` frame: the action is
     turned into world x-y from the observation acted on first."""
 
-    def h(obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
-          info: dict[str, Any]) -> SupportsFloat:
+    def h(
+        obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any]
+    ) -> SupportsFloat:
         return progress(obs, waypoint_frame_to_world(action, obs), next_obs, info)
 
     return h
@@ -240,14 +264,18 @@ def progress_for(config: TrainingConfig) -> ProgressFn:
     if not reward.paint_progress and reward.heading_cos is None:
         h = partial(painting_progress, threshold=MIN_PROGRESS_SPEED)
     else:
-        h = partial(painting_xy_paint_progress, threshold=MIN_PROGRESS_SPEED,
-                    min_press=PAPER_MIN_PRESS if reward.paint_progress else None,
-                    heading_cos=reward.heading_cos)
+        h = partial(
+            painting_xy_paint_progress,
+            threshold=MIN_PROGRESS_SPEED,
+            min_press=PAPER_MIN_PRESS if reward.paint_progress else None,
+            heading_cos=reward.heading_cos,
+        )
     return progress_in_world(h) if config.head.action_frame == "waypoint" else h
 
 
-def painting_failure(obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
-                     info: dict[str, Any]) -> bool:
+def painting_failure(
+    obs: np.ndarray, reward: float, terminated: bool, truncated: bool, info: dict[str, Any]
+) -> bool:
     """A failure of the scene (workspace, collision, joint limit, IK)."""
     return info.get("failure") is not None
 
@@ -255,12 +283,12 @@ def painting_failure(obs: np.ndarray, reward: float, terminated: bool, truncated
 # -- penalties --------------------------------------------------------------------------------
 
 
-def action_rate(action: np.ndarray, previous: np.ndarray,
-                axes: Sequence[int] = (2, 3)) -> float:
+def action_rate(action: np.ndarray, previous: np.ndarray, axes: Sequence[int] = (2, 3)) -> float:
     """Mean |a_t - a_{t-1}| over ``axes`` (default: the style rates of a four-axis action)."""
     axes = list(axes)
-    return float(np.mean(np.abs(np.asarray(action, float)[axes]
-                                - np.asarray(previous, float)[axes])))
+    return float(
+        np.mean(np.abs(np.asarray(action, float)[axes] - np.asarray(previous, float)[axes]))
+    )
 
 
 #: The band a library policy must hold its preset in: press (m), pitch (rad).
@@ -292,8 +320,12 @@ class PenaltyTerms:
         return self.guard + self.miss + self.lateral
 
     def __add__(self, other: PenaltyTerms) -> PenaltyTerms:
-        return PenaltyTerms(self.guard + other.guard, self.miss + other.miss,
-                            self.lateral + other.lateral, self.missed + other.missed)
+        return PenaltyTerms(
+            self.guard + other.guard,
+            self.miss + other.miss,
+            self.lateral + other.lateral,
+            self.missed + other.missed,
+        )
 
 
 class StepPricing:
@@ -313,9 +345,13 @@ class StepPricing:
       inside its cone equally good; this prices pointing beside the waypoint, in proportion.
     """
 
-    def __init__(self, guard_penalty: float | None = None, miss_penalty: float | None = None,
-                 scored_pass_factor: float | None = None,
-                 lateral_weight: float | None = None) -> None:
+    def __init__(
+        self,
+        guard_penalty: float | None = None,
+        miss_penalty: float | None = None,
+        scored_pass_factor: float | None = None,
+        lateral_weight: float | None = None,
+    ) -> None:
         self.guard_penalty, self.miss_penalty = guard_penalty, miss_penalty
         self.scored_pass_factor, self.lateral_weight = scored_pass_factor, lateral_weight
         self._priced: set[int] = set()
@@ -323,8 +359,14 @@ class StepPricing:
     def reset(self) -> None:
         self._priced = set()
 
-    def price(self, base: Any, shown: np.ndarray, waypoint_before: int, clipped: bool,
-              info: dict[str, Any]) -> PenaltyTerms:
+    def price(
+        self,
+        base: Any,
+        shown: np.ndarray,
+        waypoint_before: int,
+        clipped: bool,
+        info: dict[str, Any],
+    ) -> PenaltyTerms:
         """The step just taken on the unwrapped env ``base``: ``shown`` is the observation the
         action was chosen on, ``waypoint_before`` the env's waypoint index before it."""
         guard = self.guard_penalty if (clipped and self.guard_penalty) else 0.0
@@ -333,20 +375,26 @@ class StepPricing:
             after = int(base.waypoint_index)
             if after > waypoint_before:
                 missed = int((~base.reached[waypoint_before:after]).sum())
-            if (self.scored_pass_factor is not None and after < len(base.reached)
-                    and after not in self._priced and not base.reached[after]
-                    and base.would_pass(after, info["tip_xy"], self.scored_pass_factor)):
+            if (
+                self.scored_pass_factor is not None
+                and after < len(base.reached)
+                and after not in self._priced
+                and not base.reached[after]
+                and base.would_pass(after, info["tip_xy"], self.scored_pass_factor)
+            ):
                 self._priced.add(after)
                 missed += 1
         lateral = 0.0
         if self.lateral_weight:
             direction = waypoint_direction(shown)
             applied = np.asarray(base.previous_action, dtype=float)[:2]
-            across = 0.0 if direction is None else \
-                abs(float(applied[0] * direction[1] - applied[1] * direction[0]))
+            across = (
+                0.0
+                if direction is None
+                else abs(float(applied[0] * direction[1] - applied[1] * direction[0]))
+            )
             lateral = self.lateral_weight * across
-        return PenaltyTerms(float(guard), float(self.miss_penalty or 0.0) * missed, lateral,
-                            missed)
+        return PenaltyTerms(float(guard), float(self.miss_penalty or 0.0) * missed, lateral, missed)
 
 
 def shaping_penalty(env: gym.Env) -> float:
@@ -381,8 +429,9 @@ class StyleRewardWrapper(gym.Wrapper):
         self._last_obs: np.ndarray | None = None
         self._last_action: np.ndarray | None = None
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._last_obs, self._last_action = np.asarray(obs), None
         return obs, info

@@ -62,14 +62,14 @@ class ScaledObservation(gym.ObservationWrapper):
         return scale_observation(observation, self.scale)
 
 
-def make_painting_env(scenario: Any = RANDOM_SCENARIO, paint: bool = False,
-                      **env_kwargs: Any) -> gym.Env:
+def make_painting_env(
+    scenario: Any = RANDOM_SCENARIO, paint: bool = False, **env_kwargs: Any
+) -> gym.Env:
     """A scaled :class:`PaintingEnv` (no head); by default a new generated shape every
     reset."""
     from acord_bench.policies.head import LOOKAHEAD
 
-    return ScaledObservation(PaintingEnv(scenario, paint=paint, lookahead=LOOKAHEAD,
-                                         **env_kwargs))
+    return ScaledObservation(PaintingEnv(scenario, paint=paint, lookahead=LOOKAHEAD, **env_kwargs))
 
 
 #: How far inside the scene's failure limits the guard holds the commanded tip.
@@ -91,10 +91,8 @@ class WorkspaceGuard:
         pitch = MAX_ABS_PITCH - GUARD_MARGIN["pitch_rad"]
         (cx, cy), (sx, sy) = base.world.paper_center, base.world.paper_size
         hx, hy = 0.5 * sx - GUARD_MARGIN["xy_m"], 0.5 * sy - GUARD_MARGIN["xy_m"]
-        self._low = np.array([cx - hx, cy - hy, HEIGHT_RANGE[0] + GUARD_MARGIN["height_m"],
-                              -pitch])
-        self._high = np.array([cx + hx, cy + hy, HEIGHT_RANGE[1] - GUARD_MARGIN["height_m"],
-                               pitch])
+        self._low = np.array([cx - hx, cy - hy, HEIGHT_RANGE[0] + GUARD_MARGIN["height_m"], -pitch])
+        self._high = np.array([cx + hx, cy + hy, HEIGHT_RANGE[1] - GUARD_MARGIN["height_m"], pitch])
 
     def clip(self, command: np.ndarray) -> tuple[np.ndarray, bool]:
         """The command, guarded, and whether the guard had to change it."""
@@ -125,9 +123,15 @@ class TrainingHead(gym.Wrapper):
     bootstraps through it; failures still terminate.
     """
 
-    def __init__(self, env: PaintingEnv, head: PolicyHead, *,
-                 guard: WorkspaceGuard | None = None, pricing: StepPricing | None = None,
-                 path_end_is_time_limit: bool = False) -> None:
+    def __init__(
+        self,
+        env: PaintingEnv,
+        head: PolicyHead,
+        *,
+        guard: WorkspaceGuard | None = None,
+        pricing: StepPricing | None = None,
+        path_end_is_time_limit: bool = False,
+    ) -> None:
         super().__init__(env)
         self.base = env
         self.head, self.run = head, head.start()
@@ -135,8 +139,10 @@ class TrainingHead(gym.Wrapper):
         self.path_end_is_time_limit = bool(path_end_is_time_limit)
         scale = np.asarray(head.observation_scale, dtype=np.float32)
         if env.observation_space.shape != scale.shape:
-            raise ValueError(f"the head's scale has {scale.shape[0]} entries, the observation "
-                             f"{env.observation_space.shape}")
+            raise ValueError(
+                f"the head's scale has {scale.shape[0]} entries, the observation "
+                f"{env.observation_space.shape}"
+            )
         bound = np.float32(10.0) * scale
         if head.observation_entries is not None:
             bound = bound[list(head.observation_entries)]
@@ -183,6 +189,7 @@ class TrainingHead(gym.Wrapper):
         assert self._shown is not None
         return self.run.network_input(self._shown), total, terminated, truncated, info
 
+
 class RandomStart(gym.Wrapper):
     """Starts each training episode at a random press and pitch within the style axes.
 
@@ -212,9 +219,13 @@ class RandomStart(gym.Wrapper):
         return self.env.reset(options={**(options or {}), "pitch": pitch})
 
 
-def steps_to_reach(start: tuple[float, float], target: tuple[float, float],
-                   tolerance: tuple[float, float], rates: tuple[float, float],
-                   control_dt: float) -> int:
+def steps_to_reach(
+    start: tuple[float, float],
+    target: tuple[float, float],
+    tolerance: tuple[float, float],
+    rates: tuple[float, float],
+    control_dt: float,
+) -> int:
     """The fewest control steps after which a brush starting at ``start`` (press m, pitch
     rad) can be within ``tolerance`` of ``target``, moving each axis at its full ``rates``
     (m/s, rad/s): the env's rate limits bound how soon any controller can hold a style."""
@@ -235,8 +246,9 @@ def make_training_env(config: TrainingConfig, evaluation: bool = False) -> gym.E
         env_kwargs["pass_radius_factor"] = 1.0
     from acord_bench.policies.head import LOOKAHEAD
 
-    base = PaintingEnv(RANDOM_SCENARIO, paint=False, lookahead=LOOKAHEAD,
-                       max_steps=TRAIN_MAX_STEPS, **env_kwargs)
+    base = PaintingEnv(
+        RANDOM_SCENARIO, paint=False, lookahead=LOOKAHEAD, max_steps=TRAIN_MAX_STEPS, **env_kwargs
+    )
     guard, pricing, path_end = None, None, False
     if not evaluation:
         guarded = config.shaping_step("workspace_guard")
@@ -244,14 +256,19 @@ def make_training_env(config: TrainingConfig, evaluation: bool = False) -> gym.E
         lateral = config.shaping_step("lateral_penalty")
         if guarded is not None:
             guard = WorkspaceGuard(base, controls_xy=config.controls_xy)
-        scored = (spec.env_kwargs().get("pass_radius_factor", PASS_RADIUS_FACTOR)
-                  if config.task.strict_reach else None)
+        scored = (
+            spec.env_kwargs().get("pass_radius_factor", PASS_RADIUS_FACTOR)
+            if config.task.strict_reach
+            else None
+        )
         pricing = StepPricing(
             guard_penalty=None if guarded is None else guarded.penalty,
             miss_penalty=None if miss is None else miss.penalty,
             scored_pass_factor=scored if miss is not None else None,
-            lateral_weight=None if lateral is None else lateral.weight)
+            lateral_weight=None if lateral is None else lateral.weight,
+        )
         path_end = config.shaping_step("path_end_is_time_limit") is not None
-    env = TrainingHead(base, config.policy_head(), guard=guard, pricing=pricing,
-                       path_end_is_time_limit=path_end)
+    env = TrainingHead(
+        base, config.policy_head(), guard=guard, pricing=pricing, path_end_is_time_limit=path_end
+    )
     return RandomStart(env)

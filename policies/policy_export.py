@@ -180,9 +180,9 @@ def load_discriminators(path: str | Path) -> DiscriminatorSet:
         range_eps=spec["range_eps"],
     )
     try:
-        discriminators.load_state_dict(tensor_section(
-            load_tensors(weights_path), "discriminators."
-        ))
+        discriminators.load_state_dict(
+            tensor_section(load_tensors(weights_path), "discriminators.")
+        )
     except RuntimeError as error:
         raise CheckpointError(f"{weights_path} does not fit its manifest: {error}") from error
     return discriminators.eval()

@@ -157,8 +157,10 @@ def painting_head(actor: DeterministicActor, base_dim: int | None = None) -> Pol
     raw observation's size, ``None``: any). Raises :class:`CheckpointError`."""
     head = PolicyHead.from_manifest(actor.manifest, base_dim)
     if base_dim is None and head.input_size != actor.obs_dim:
-        raise CheckpointError(f"policy {actor.manifest.get('weights', {}).get('file')!r} takes "
-                              f"{actor.obs_dim} inputs, its manifest names {head.input_size}")
+        raise CheckpointError(
+            f"policy {actor.manifest.get('weights', {}).get('file')!r} takes "
+            f"{actor.obs_dim} inputs, its manifest names {head.input_size}"
+        )
     return head
 
 

@@ -31,8 +31,9 @@ __all__ = [
 ]
 
 
-def policy_extra(config: TrainingConfig | None = None,
-                 run: TrainingConfig | None = None) -> dict[str, Any]:
+def policy_extra(
+    config: TrainingConfig | None = None, run: TrainingConfig | None = None
+) -> dict[str, Any]:
     """What a painting policy's manifest records under ``extra``: the env, its head
     (:meth:`~acord_bench.policies.head.PolicyHead.extra`: the observation scale and every part
     of the head the controllers apply) of ``config`` (the last phase's configuration), the
@@ -77,8 +78,9 @@ def library_from_run(run_dir: Path, destination: Path, protocol: str = "open") -
     shipped rest). Returns the styles taken from the shipped policies.
     """
     if not run_dir.is_dir():
-        raise FileNotFoundError(f"{run_dir} is not a directory: pass the --out of "
-                                f"'acord-bench train library'")
+        raise FileNotFoundError(
+            f"{run_dir} is not a directory: pass the --out of 'acord-bench train library'"
+        )
     shipped = []
     for style in load_styles().presets:
         name = library_policy_name(style.name, protocol)
@@ -99,8 +101,12 @@ class ShipRefused(AcordBenchError):
 #: way (signed Spearman rho at least this), over at least this share of the feature's range.
 #: It must also finish this share of whole shapes (``completion``; manifests written before
 #: it was measured carry none and are not held to it).
-ACORD_GATE = {"max_failure_rate": 0.1, "min_rho": 0.8, "min_range_share": 0.5,
-              "min_completion": 0.75}
+ACORD_GATE = {
+    "max_failure_rate": 0.1,
+    "min_rho": 0.8,
+    "min_range_share": 0.5,
+    "min_completion": 0.75,
+}
 #: A library policy's gate: completion, mean style error (normalised units) after warm-up, and
 #: the share of steps after the first second within 0.5 mm and 2 deg of the preset (issue
 #: 10's tolerance; manifests written before it was measured carry none and are not held to
@@ -124,14 +130,17 @@ def acord_gate(manifest: dict[str, Any]) -> list[str]:
     problems = []
     failure = _number(scores.get("failure_rate"))
     if not failure <= ACORD_GATE["max_failure_rate"]:
-        problems.append(f"failure-free rollouts {1 - failure:.2f} < "
-                        f"{1 - ACORD_GATE['max_failure_rate']:.2f}")
+        problems.append(
+            f"failure-free rollouts {1 - failure:.2f} < {1 - ACORD_GATE['max_failure_rate']:.2f}"
+        )
     if "completion" in scores:
         completion = _number(scores["completion"])
         if not completion >= ACORD_GATE["min_completion"]:
-            problems.append(f"whole shapes finished {completion:.2f} < "
-                            f"{ACORD_GATE['min_completion']:.2f} (the policy does not trace "
-                            "the shape to its end)")
+            problems.append(
+                f"whole shapes finished {completion:.2f} < "
+                f"{ACORD_GATE['min_completion']:.2f} (the policy does not trace "
+                "the shape to its end)"
+            )
     features = manifest.get("behavior", {}).get("features", [])
     for feature in features:
         name = feature.get("name")
@@ -141,8 +150,9 @@ def acord_gate(manifest: dict[str, Any]) -> list[str]:
         span = _number(feature.get("high")) - _number(feature.get("low"))
         share = _number(scores.get("feature_range", {}).get(name)) / span if span else math.nan
         if not share >= ACORD_GATE["min_range_share"]:
-            problems.append(f"range of {name} {share:.2f} of its axis < "
-                            f"{ACORD_GATE['min_range_share']:.2f}")
+            problems.append(
+                f"range of {name} {share:.2f} of its axis < {ACORD_GATE['min_range_share']:.2f}"
+            )
     if not features:
         problems.append("the manifest names no behaviour features")
     return problems
@@ -157,18 +167,26 @@ def library_gate(manifest: dict[str, Any]) -> list[str]:
         problems.append(f"completion {completion:.2f} < {LIBRARY_GATE['min_completion']:.2f}")
     error = _number(scores.get("style_error"))
     if not error <= LIBRARY_GATE["max_style_error"]:
-        problems.append(f"style error {error:.3f} > {LIBRARY_GATE['max_style_error']:.3f} "
-                        "(style tolerance)")
+        problems.append(
+            f"style error {error:.3f} > {LIBRARY_GATE['max_style_error']:.3f} (style tolerance)"
+        )
     if "within_0.5mm_2deg" in scores:
         held = _number(scores["within_0.5mm_2deg"])
         if not held >= LIBRARY_GATE["min_held_share"]:
-            problems.append(f"style held within 0.5 mm and 2 deg on {held:.1%} of the steps "
-                            f"after the first second < {LIBRARY_GATE['min_held_share']:.0%}")
+            problems.append(
+                f"style held within 0.5 mm and 2 deg on {held:.1%} of the steps "
+                f"after the first second < {LIBRARY_GATE['min_held_share']:.0%}"
+            )
     return problems
 
 
-def ship_policy(manifest: Path, destination: Path, gate: Callable[[dict[str, Any]], list[str]],
-                *, force: bool = False) -> Path:
+def ship_policy(
+    manifest: Path,
+    destination: Path,
+    gate: Callable[[dict[str, Any]], list[str]],
+    *,
+    force: bool = False,
+) -> Path:
     """Ship a trained policy to ``destination`` (a stem in ``policies/trained``).
 
     A shipped policy is replaced only if the new one passes ``gate`` (its evaluation gate),
@@ -184,7 +202,8 @@ def ship_policy(manifest: Path, destination: Path, gate: Callable[[dict[str, Any
                 f"not shipped: the new policy fails {destination.name}'s evaluation gate "
                 f"({'; '.join(problems)}); the shipped {old_manifest.name} is unchanged and the "
                 f"new policy is at {manifest}; pass --force to ship it anyway (the old files "
-                "are kept beside it)")
+                "are kept beside it)"
+            )
         if force:
             stamp = time.strftime("%Y%m%d-%H%M%S")
             for old in (old_weights, old_manifest):

@@ -43,12 +43,7 @@ from acord_bench.policies.training_tools import TqdmProgressBar
 from acord_bench.rollout import CONTROLLER_ERROR, EpisodeSeeds, PolicyController, rollout
 from acord_bench.scenarios.styles import Style, load_styles
 
-__all__ = [
-    "default_config",
-    "evaluate_library_policy",
-    "train_library",
-    "train_library_policy",
-]
+__all__ = ["default_config", "evaluate_library_policy", "train_library", "train_library_policy"]
 
 
 def default_config(steps: int = 20_000) -> TrainingConfig:
@@ -64,8 +59,9 @@ def _style_error(info: Any) -> dict[str, Any]:
     return {"style_error": info["style_error"], "press": info["press"], "pitch": info["pitch"]}
 
 
-def hold_from_step(env: gym.Env, style: Style, hold_after_steps: int = 20,
-                   action_repeat: int = 1) -> int:
+def hold_from_step(
+    env: gym.Env, style: Style, hold_after_steps: int = 20, action_repeat: int = 1
+) -> int:
     """The first trace entry of the episode ``env`` (an evaluation env, with a
     :class:`~acord_bench.policies.painting_task.RandomStart`) just started that the held
     share judges: ``hold_after_steps`` control steps, or the fewest the rate limits need from
@@ -73,15 +69,24 @@ def hold_from_step(env: gym.Env, style: Style, hold_after_steps: int = 20,
     decision of ``action_repeat`` steps."""
     base = env.unwrapped
     scale = base.action_scale
-    reach = steps_to_reach(env.get_wrapper_attr("start_style"), (style.press, style.pitch),
-                           HOLD_TOLERANCE, (scale.height_rate, scale.pitch_rate),
-                           base.control_dt)
+    reach = steps_to_reach(
+        env.get_wrapper_attr("start_style"),
+        (style.press, style.pitch),
+        HOLD_TOLERANCE,
+        (scale.height_rate, scale.pitch_rate),
+        base.control_dt,
+    )
     return -(-max(hold_after_steps, reach) // action_repeat)
 
 
 def evaluate_library_policy(
-    act: Any, style: Style, episodes: int = 2, seed: int = 54_321, warmup_steps: int = 40,
-    config: TrainingConfig | None = None, hold_after_steps: int = 20,
+    act: Any,
+    style: Style,
+    episodes: int = 2,
+    seed: int = 54_321,
+    warmup_steps: int = 40,
+    config: TrainingConfig | None = None,
+    hold_after_steps: int = 20,
 ) -> dict[str, float]:
     """Completion rate, mean style error (normalised units, after a warm-up of
     ``warmup_steps``) and the share of steps within 0.5 mm and 2 deg of the style after
@@ -103,21 +108,30 @@ def evaluate_library_policy(
     pitch_err: list[float] = []
     try:
         for episode in range(episodes):
-            record = rollout(env, controller, seeds=EpisodeSeeds(env=seed + episode),
-                             fields=_style_error, check_actions=False)
+            record = rollout(
+                env,
+                controller,
+                seeds=EpisodeSeeds(env=seed + episode),
+                fields=_style_error,
+                check_actions=False,
+            )
             if record.failure is not None and record.failure.startswith(CONTROLLER_ERROR):
                 raise AcordBenchError(f"the policy under evaluation failed: {record.failure}")
             errors.extend(record.trace.get("style_error", np.zeros(0))[warmup_steps:].tolist())
             hold = hold_from_step(env, style, hold_after_steps, per)
-            press_err.extend(np.abs(record.trace.get("press", np.zeros(0))[hold:]
-                                    - style.press).tolist())
-            pitch_err.extend(np.abs(record.trace.get("pitch", np.zeros(0))[hold:]
-                                    - style.pitch).tolist())
+            press_err.extend(
+                np.abs(record.trace.get("press", np.zeros(0))[hold:] - style.press).tolist()
+            )
+            pitch_err.extend(
+                np.abs(record.trace.get("pitch", np.zeros(0))[hold:] - style.pitch).tolist()
+            )
             completed += int(record.success)
     finally:
         env.close()
-    within = [p <= HOLD_TOLERANCE[0] and q <= HOLD_TOLERANCE[1]
-              for p, q in zip(press_err, pitch_err, strict=True)]
+    within = [
+        p <= HOLD_TOLERANCE[0] and q <= HOLD_TOLERANCE[1]
+        for p, q in zip(press_err, pitch_err, strict=True)
+    ]
     return {
         "completion": completed / episodes,
         "style_error": float(np.mean(errors)) if errors else float("nan"),
@@ -149,8 +163,14 @@ class _LibraryRun:
     """One style's SAC run: model, env and bookkeeping (a :class:`~acord_bench.policies.
     checkpoint.SacRun`, so the one checkpoint scheme saves and resumes it)."""
 
-    def __init__(self, style: Style, seed: int, out_dir: Path, sac_kwargs: dict[str, Any],
-                 config: TrainingConfig) -> None:
+    def __init__(
+        self,
+        style: Style,
+        seed: int,
+        out_dir: Path,
+        sac_kwargs: dict[str, Any],
+        config: TrainingConfig,
+    ) -> None:
         self.style, self.seed, self.out_dir = style, seed, out_dir
         self.config = config
         self.env = _library_env(style, config)
@@ -178,8 +198,7 @@ class _LibraryRun:
 
     def evaluate(self, **kwargs: Any) -> dict[str, float]:
         result = evaluate_library_policy(self.act, self.style, config=self.config, **kwargs)
-        self.evaluations.append(
-            {"timesteps": int(self.model.num_timesteps), **to_jsonable(result)})
+        self.evaluations.append({"timesteps": int(self.model.num_timesteps), **to_jsonable(result)})
         return result
 
 
@@ -232,28 +251,58 @@ def train_library_policy(
     run = config.with_steps(plans[-1].to_step) if plans else config
 
     def train(plan: PhasePlan, *, resume: bool, fine_tune: bool, last: bool) -> Path:
-        return _train_phase(chosen, plan, run, run_dir, resume=resume, fine_tune=fine_tune,
-                            checkpoint_every=checkpoint_every, eval_freq=eval_freq,
-                            eval_episodes=episodes, progress_bar=progress_bar,
-                            ship_to=ship_to if last else None, force=force,
-                            sac_kwargs=dict(sac_kwargs or {}), command=command)
+        return _train_phase(
+            chosen,
+            plan,
+            run,
+            run_dir,
+            resume=resume,
+            fine_tune=fine_tune,
+            checkpoint_every=checkpoint_every,
+            eval_freq=eval_freq,
+            eval_episodes=episodes,
+            progress_bar=progress_bar,
+            ship_to=ship_to if last else None,
+            force=force,
+            sac_kwargs=dict(sac_kwargs or {}),
+            command=command,
+        )
 
     return run_phases(plans, train, run_dir, resume=resume, fine_tune=fine_tune)
 
 
-def _train_phase(chosen: Style, plan: PhasePlan, whole: TrainingConfig, run_dir: Path, *,
-                 resume: bool, fine_tune: bool, checkpoint_every: int, eval_freq: int,
-                 eval_episodes: int,
-                 progress_bar: bool, ship_to: str | Path | None, force: bool,
-                 sac_kwargs: dict[str, Any], command: str | None) -> Path:
+def _train_phase(
+    chosen: Style,
+    plan: PhasePlan,
+    whole: TrainingConfig,
+    run_dir: Path,
+    *,
+    resume: bool,
+    fine_tune: bool,
+    checkpoint_every: int,
+    eval_freq: int,
+    eval_episodes: int,
+    progress_bar: bool,
+    ship_to: str | Path | None,
+    force: bool,
+    sac_kwargs: dict[str, Any],
+    command: str | None,
+) -> Path:
     config, steps = plan.config, plan.to_step
     run = _LibraryRun(chosen, config.seed, run_dir, sac_kwargs, config)
-    command = command or (f"acord-bench train library --style {chosen.name}, through the "
-                          "Python API (train_library_policy; its configuration is extra.config)")
+    command = command or (
+        f"acord-bench train library --style {chosen.name}, through the "
+        "Python API (train_library_policy; its configuration is extra.config)"
+    )
     try:
         resumed = resume and load_training_checkpoint(run, run_dir)
-        start_phase(run_dir, int(run.model.num_timesteps), command=command,
-                    training_options=config.recipe(), fine_tune=fine_tune)
+        start_phase(
+            run_dir,
+            int(run.model.num_timesteps),
+            command=command,
+            training_options=config.recipe(),
+            fine_tune=fine_tune,
+        )
         remaining = steps - int(run.model.num_timesteps)
         if remaining > 0:
             callbacks: list[BaseCallback] = [

@@ -38,13 +38,7 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.policies.head import LOOKAHEAD, MAX_ACTION_REPEAT, PolicyHead, observation_scale
 from acord_bench.tomlfile import FileModel, Name, Positive, PositiveInt, between, fail
 
-__all__ = [
-    "MIN_PROGRESS_SPEED",
-    "PAPER_MIN_PRESS",
-    "SHAPING_KINDS",
-    "Phase",
-    "TrainingConfig",
-]
+__all__ = ["MIN_PROGRESS_SPEED", "PAPER_MIN_PRESS", "SHAPING_KINDS", "Phase", "TrainingConfig"]
 
 #: Under ``open``, h > 0 needs this share of full speed toward the next waypoint.
 MIN_PROGRESS_SPEED = 0.3
@@ -91,8 +85,9 @@ class RewardSection(FileModel):
 
     failure_scale: Positive = 1.0
     paint_progress: bool = False
-    heading_cos: Annotated[float, Strict(), AfterValidator(lambda v: _open_interval(v))] | None \
-        = None
+    heading_cos: Annotated[float, Strict(), AfterValidator(lambda v: _open_interval(v))] | None = (
+        None
+    )
     smoothness: NonNegative = 0.0
     smooth_axes: Literal["style", "xy", "all"] = "style"
     hold_penalty: NonNegative = 0.0
@@ -124,8 +119,7 @@ class ShapingStep(FileModel):
     """One ``[[shaping]]`` entry: its ``kind`` (:data:`SHAPING_KINDS`) and that kind's
     parameters (``penalty`` or ``weight``), each a positive number."""
 
-    kind: Literal["workspace_guard", "path_end_is_time_limit", "miss_penalty",
-                  "lateral_penalty"]
+    kind: Literal["workspace_guard", "path_end_is_time_limit", "miss_penalty", "lateral_penalty"]
     penalty: Positive | None = None
     weight: Positive | None = None
 
@@ -139,10 +133,12 @@ class ShapingStep(FileModel):
         if isinstance(data, dict):
             kind = data.get("kind")
             if kind not in SHAPING_KINDS:
-                raise fail("missing (it is required): one of " + ", ".join(SHAPING_KINDS)
-                           if kind is None else
-                           tomlfile.unknown_problem("shaping kind", str(kind), list(SHAPING_KINDS)),
-                           "kind")
+                raise fail(
+                    "missing (it is required): one of " + ", ".join(SHAPING_KINDS)
+                    if kind is None
+                    else tomlfile.unknown_problem("shaping kind", str(kind), list(SHAPING_KINDS)),
+                    "kind",
+                )
             for key, default in SHAPING_KINDS[kind].items():
                 if key not in data:
                     if default is None:
@@ -177,8 +173,10 @@ class SacSection(FileModel):
             except ValueError:
                 number = math.nan
             if not (math.isfinite(number) and number > 0):
-                raise fail(f"must be auto, auto_X (tuned, from X) or X (fixed), X a number "
-                           f"above 0, got {value!r}")
+                raise fail(
+                    f"must be auto, auto_X (tuned, from X) or X (fixed), X a number "
+                    f"above 0, got {value!r}"
+                )
         return value
 
     def kwargs(self) -> dict[str, Any]:
@@ -212,8 +210,10 @@ class HeadSection(FileModel):
 
 def _cap(value: float) -> float:
     if not MIN_PROGRESS_SPEED < value <= 1.0:
-        raise fail(f"must lie above the progress threshold ({MIN_PROGRESS_SPEED:g}) and at "
-                   f"most 1, got {value!r}")
+        raise fail(
+            f"must lie above the progress threshold ({MIN_PROGRESS_SPEED:g}) and at "
+            f"most 1, got {value!r}"
+        )
     return value
 
 
@@ -272,8 +272,9 @@ class Phase(FileModel):
         allowed = ["reward", "shaping", "sac", "head", "acord"]
         for key in value:
             if key not in allowed:
-                raise fail(tomlfile.unknown_problem("section a phase may change", key, allowed),
-                           key)
+                raise fail(
+                    tomlfile.unknown_problem("section a phase may change", key, allowed), key
+                )
         return value
 
 
@@ -307,8 +308,7 @@ class TrainingConfig(FileModel):
         kinds = [step.kind for step in self.shaping]
         for kind in set(kinds):
             if kinds.count(kind) > 1:
-                raise fail(f"{kind!r} is given {kinds.count(kind)} times; give it once",
-                           "shaping")
+                raise fail(f"{kind!r} is given {kinds.count(kind)} times; give it once", "shaping")
         needs_open: dict[tuple[str | int, ...], bool] = {
             ("task", "strict_reach"): self.task.strict_reach,
             ("reward", "paint_progress"): self.reward.paint_progress,
@@ -318,38 +318,60 @@ class TrainingConfig(FileModel):
             ("head", "speed_cap"): self.head.speed_cap is not None,
             ("head", "filter_axes"): self.head.filter_axes != "all",
             ("head", "corner_hold"): self.head.corner_hold,
-            ("head", "settle_first"): self.head.settle_first}
+            ("head", "settle_first"): self.head.settle_first,
+        }
         for i, kind in enumerate(kinds):
             needs_open[("shaping", i, "kind")] = kind in ("miss_penalty", "lateral_penalty")
         for at, used in needs_open.items():
             if used and not opened:
-                raise fail(f"needs a protocol whose controller moves x-y (open), not "
-                           f"{self.task.protocol!r}", *at)
+                raise fail(
+                    f"needs a protocol whose controller moves x-y (open), not "
+                    f"{self.task.protocol!r}",
+                    *at,
+                )
         if opened and self.head.observation != "full":
-            raise fail("leaves out the waypoints: it needs a protocol whose env moves x-y "
-                       f"(paper), not {self.task.protocol!r}", "head", "observation")
+            raise fail(
+                "leaves out the waypoints: it needs a protocol whose env moves x-y "
+                f"(paper), not {self.task.protocol!r}",
+                "head",
+                "observation",
+            )
         if opened and "path_end_is_time_limit" in kinds:
-            raise fail("needs a protocol whose env moves x-y (paper): there the controller "
-                       "decides when the path ends", "shaping",
-                       kinds.index("path_end_is_time_limit"), "kind")
+            raise fail(
+                "needs a protocol whose env moves x-y (paper): there the controller "
+                "decides when the path ends",
+                "shaping",
+                kinds.index("path_end_is_time_limit"),
+                "kind",
+            )
         if self.head.corner_turns != "tip" and not self.head.corner_hold:
-            raise fail("says how corner_hold tells a corner: set head.corner_hold too",
-                       "head", "corner_turns")
+            raise fail(
+                "says how corner_hold tells a corner: set head.corner_hold too",
+                "head",
+                "corner_turns",
+            )
         if self.head.filter_axes != "all" and not self.head.action_filter:
-            raise fail("says which axes the filter covers: set head.action_filter too",
-                       "head", "filter_axes")
+            raise fail(
+                "says which axes the filter covers: set head.action_filter too",
+                "head",
+                "filter_axes",
+            )
         if self.learner == "acord":
             if self.library is not None:
-                raise fail("is for the style library (learner = \"library\")", "library")
+                raise fail('is for the style library (learner = "library")', "library")
             if self.head.observation != "full":
-                raise fail("the ACORD controller feeds its policy the full observation",
-                           "head", "observation")
+                raise fail(
+                    "the ACORD controller feeds its policy the full observation",
+                    "head",
+                    "observation",
+                )
             if self.reward.hold_penalty:
-                raise fail("is a style-library term: ACORD holds no fixed style",
-                           "reward", "hold_penalty")
+                raise fail(
+                    "is a style-library term: ACORD holds no fixed style", "reward", "hold_penalty"
+                )
         else:
             if self.acord is not None:
-                raise fail("is for ACORD (learner = \"acord\")", "acord")
+                raise fail('is for ACORD (learner = "acord")', "acord")
             self._check_library()
         starts = [phase.from_step for phase in self.phases]
         if starts != sorted(set(starts)):
@@ -363,16 +385,20 @@ class TrainingConfig(FileModel):
         library = self.library or LibrarySection()
         for i, name in enumerate(library.styles or []):
             if name not in names:
-                raise fail(tomlfile.unknown_problem("style", name, names), "library", "styles",
-                           i)
+                raise fail(tomlfile.unknown_problem("style", name, names), "library", "styles", i)
         for name, plan in library.per_style.items():
             if name not in names:
-                raise fail(tomlfile.unknown_problem("style", name, names), "library",
-                           "per_style", name)
+                raise fail(
+                    tomlfile.unknown_problem("style", name, names), "library", "per_style", name
+                )
             if plan.phase_starts is not None and len(plan.phase_starts) != len(self.phases):
-                raise fail(f"gives {len(plan.phase_starts)} phase starts for "
-                           f"{len(self.phases)} phases", "library", "per_style", name,
-                           "phase_starts")
+                raise fail(
+                    f"gives {len(plan.phase_starts)} phase starts for {len(self.phases)} phases",
+                    "library",
+                    "per_style",
+                    name,
+                    "phase_starts",
+                )
 
     # -- derived ---------------------------------------------------------------------------
 
@@ -413,12 +439,17 @@ class TrainingConfig(FileModel):
             entries = (layout["tip_position"].start + 2, layout["pitch"].start)
         return PolicyHead(
             observation_scale=tuple(float(s) for s in observation_scale()),
-            observation_entries=entries, action_dim=4 if self.controls_xy else 2,
-            action_frame=head.action_frame, speed_cap=head.speed_cap,
+            observation_entries=entries,
+            action_dim=4 if self.controls_xy else 2,
+            action_frame=head.action_frame,
+            speed_cap=head.speed_cap,
             action_filter=head.action_filter,
             filter_axes=(0, 1) if head.filter_axes == "xy" else None,
-            action_repeat=head.action_repeat, corner_hold=head.corner_hold,
-            settle_first=head.settle_first, corner_turns=head.corner_turns)
+            action_repeat=head.action_repeat,
+            corner_hold=head.corner_hold,
+            settle_first=head.settle_first,
+            corner_turns=head.corner_turns,
+        )
 
     def _sections(self, exclude_none: bool) -> dict[str, Any]:
         data = self.model_dump(mode="json", exclude_none=exclude_none)
@@ -426,15 +457,19 @@ class TrainingConfig(FileModel):
         if self.learner == "acord":
             data["acord"] = self.acord_settings.model_dump(mode="json")
         else:
-            data["library"] = self.library_settings.model_dump(mode="json",
-                                                               exclude_none=exclude_none)
+            data["library"] = self.library_settings.model_dump(
+                mode="json", exclude_none=exclude_none
+            )
         return data
 
     def recipe(self) -> dict[str, Any]:
         """The sections that shape what is learnt (a resume compares them across phases)."""
         data = self._sections(exclude_none=False)
-        return {key: data[key] for key in ("task", "reward", "shaping", "sac", "head", "acord")
-                if key in data}
+        return {
+            key: data[key]
+            for key in ("task", "reward", "shaping", "sac", "head", "acord")
+            if key in data
+        }
 
     def resolved(self) -> dict[str, Any]:
         """The whole configuration, every default filled in (what the manifest stores; it

@@ -40,8 +40,12 @@ def _write(run_dir: Path, phases: list[dict[str, Any]]) -> None:
 
 def _legacy_phase(run_dir: Path, steps_done: int) -> dict[str, Any]:
     """The first phase of a run from before ``phases.json``, from its ``policy.json``."""
-    unknown: dict[str, Any] = {"from_step": 0, "to_step": steps_done, "command": None,
-                               "training_options": None}
+    unknown: dict[str, Any] = {
+        "from_step": 0,
+        "to_step": steps_done,
+        "command": None,
+        "training_options": None,
+    }
     try:
         manifest = json.loads((run_dir / "policy.json").read_text())
     except (OSError, json.JSONDecodeError):
@@ -68,9 +72,11 @@ def _read(run_dir: Path, steps_done: int) -> list[dict[str, Any]]:
     for i, phase in enumerate(phases):
         start, end = phase.get("from_step"), phase.get("to_step")
         if not _whole(start) or not (end is None or _whole(end)):
-            raise CheckpointError(f"{path} is not a list of phases: phase {i} needs from_step "
-                                  "(a whole number, 0 or more) and to_step (one, or null); "
-                                  "restore the file or train the run again")
+            raise CheckpointError(
+                f"{path} is not a list of phases: phase {i} needs from_step "
+                "(a whole number, 0 or more) and to_step (one, or null); "
+                "restore the file or train the run again"
+            )
     # A phase killed before its first checkpoint trained nothing that was kept.
     return [p for p in phases if int(p["from_step"]) < steps_done]
 
@@ -81,13 +87,22 @@ def _whole(value: Any) -> bool:
 
 def _changed(before: dict[str, Any], now: dict[str, Any]) -> list[str]:
     keys = sorted(set(before) | set(now))
-    return [f"{key}: {before.get(key)!r} -> {now.get(key)!r}"
-            for key in keys if before.get(key) != now.get(key)]
+    return [
+        f"{key}: {before.get(key)!r} -> {now.get(key)!r}"
+        for key in keys
+        if before.get(key) != now.get(key)
+    ]
 
 
-def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
-                training_options: dict[str, Any], fine_tune: bool = False,
-                defaults: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
+def start_phase(
+    run_dir: str | Path,
+    steps_done: int,
+    *,
+    command: str | None,
+    training_options: dict[str, Any],
+    fine_tune: bool = False,
+    defaults: Mapping[str, Any] | None = None,
+) -> list[dict[str, Any]]:
     """Record that ``command`` trains ``run_dir`` from ``steps_done`` on; return the phases.
 
     :param steps_done: Env steps the run holds now (0 for a fresh run, the checkpoint's
@@ -105,13 +120,16 @@ def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
     if not phases and fine_tune:
         raise CheckpointError(
             f"--fine-tune continues a trained run, but {run_dir} holds no checkpoint: train "
-            "it first (or copy the run to fine-tune into this directory) and pass --resume")
+            "it first (or copy the run to fine-tune into this directory) and pass --resume"
+        )
     current = to_jsonable(dict(training_options))
     last = phases[-1] if phases else None
     before = last.get("training_options") if last is not None else None
     if before is not None and defaults:
-        before = {**{k: v for k, v in to_jsonable(dict(defaults)).items() if k not in before},
-                  **before}
+        before = {
+            **{k: v for k, v in to_jsonable(dict(defaults)).items() if k not in before},
+            **before,
+        }
     if last is not None and before == current:
         last["to_step"] = None  # the same recipe: one phase
     else:
@@ -122,10 +140,17 @@ def start_phase(run_dir: str | Path, steps_done: int, *, command: str | None,
                     f"{run_dir} was trained to {steps_done} steps with other switches "
                     f"({changes}). Repeat the switches of its command to resume it, or pass "
                     "--fine-tune to train the remaining steps with the new ones (the manifest "
-                    f"records both phases). Its command: {last.get('command')}")
+                    f"records both phases). Its command: {last.get('command')}"
+                )
             last["to_step"] = steps_done
-        phases.append({"from_step": steps_done, "to_step": None, "command": command,
-                       "training_options": current})
+        phases.append(
+            {
+                "from_step": steps_done,
+                "to_step": None,
+                "command": command,
+                "training_options": current,
+            }
+        )
     _write(run_dir, phases)
     return phases
 
@@ -140,8 +165,14 @@ def finish_phase(run_dir: str | Path, steps_done: int) -> list[dict[str, Any]]:
     return phases
 
 
-def run_phases(plans: Sequence[Any], train: Callable[..., T], run_dir: str | Path, *,
-               resume: bool, fine_tune: bool) -> T:
+def run_phases(
+    plans: Sequence[Any],
+    train: Callable[..., T],
+    run_dir: str | Path,
+    *,
+    resume: bool,
+    fine_tune: bool,
+) -> T:
     """Train a configuration's phases (:func:`~acord_bench.policies.training_config.
     resolve_phases`) one after the other in ``run_dir``; return the last one's result.
 
@@ -157,7 +188,11 @@ def run_phases(plans: Sequence[Any], train: Callable[..., T], run_dir: str | Pat
     result: T | None = None
     for i, plan in enumerate(todo):
         starts_phase = plan is not plans[0] and done == plan.from_step
-        result = train(plan, resume=resume or i > 0,
-                       fine_tune=fine_tune or i > 0 or starts_phase, last=i == len(todo) - 1)
+        result = train(
+            plan,
+            resume=resume or i > 0,
+            fine_tune=fine_tune or i > 0 or starts_phase,
+            last=i == len(todo) - 1,
+        )
     assert result is not None
     return result

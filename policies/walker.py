@@ -44,11 +44,7 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.acord_algorithm import DEFAULT_SAC_KWARGS, Acord
 from acord_bench.policies.acord_reward import BehaviorFeature
-from acord_bench.policies.checkpoint import (
-    refuse_existing_checkpoint,
-    save_policy,
-    train_resumably,
-)
+from acord_bench.policies.checkpoint import refuse_existing_checkpoint, save_policy, train_resumably
 from acord_bench.policies.training_tools import learning_throughput
 
 __all__ = [
@@ -231,10 +227,17 @@ def train_walker(
     )
     try:
         command = command or _default_command(steps, seed, out_dir)
-        final, phases = train_resumably(acord, out_dir, steps, resume=resume,
-                                        checkpoint_every=checkpoint_every,
-                                        progress_bar=progress_bar, tb_log_name="acord_walker",
-                                        command=command, training_options={"hardcore": hardcore})
+        final, phases = train_resumably(
+            acord,
+            out_dir,
+            steps,
+            resume=resume,
+            checkpoint_every=checkpoint_every,
+            progress_bar=progress_bar,
+            tb_log_name="acord_walker",
+            command=command,
+            training_options={"hardcore": hardcore},
+        )
         scores = {
             "rho": dict(zip(final.feature_names, final.rho, strict=True)),
             "feature_range": dict(zip(final.feature_names, final.spread, strict=True)),
@@ -252,7 +255,6 @@ def train_walker(
         )
     finally:
         acord.close()
-
 
 
 def walker_throughput(
@@ -278,8 +280,9 @@ def walker_throughput(
         "policy_kwargs": {"net_arch": list(net_arch)},
     }
     acord_rates, sac_rates = learning_throughput(
-        lambda: make_walker_acord(seed=seed, sac_kwargs=sac_kwargs,
-                                  eval_kwargs={"eval_freq": 0}, torch_threads=None),
+        lambda: make_walker_acord(
+            seed=seed, sac_kwargs=sac_kwargs, eval_kwargs={"eval_freq": 0}, torch_threads=None
+        ),
         make_walker_env,
         {**DEFAULT_SAC_KWARGS, **sac_kwargs},
         measured_steps=measured_steps,

@@ -24,11 +24,17 @@ def _register() -> None:
     if ENV_ID not in gym.registry:
         gym.register(id=ENV_ID, entry_point="acord_bench.scenarios.env:PaintingEnv")
     if ENV_ID_V1 not in gym.registry:
-        gym.register(id=ENV_ID_V1, entry_point="acord_bench.scenarios.env:PaintingEnv",
-                     kwargs={"pass_rule": "bisector"})
+        gym.register(
+            id=ENV_ID_V1,
+            entry_point="acord_bench.scenarios.env:PaintingEnv",
+            kwargs={"pass_rule": "bisector"},
+        )
     if ENV_ID_V0 not in gym.registry:
-        gym.register(id=ENV_ID_V0, entry_point="acord_bench.scenarios.env:PaintingEnv",
-                     kwargs={"pass_rule": "next-segment"})
+        gym.register(
+            id=ENV_ID_V0,
+            entry_point="acord_bench.scenarios.env:PaintingEnv",
+            kwargs={"pass_rule": "next-segment"},
+        )
 
 
 _register()

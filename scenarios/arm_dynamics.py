@@ -86,7 +86,8 @@ class ArmDynamics:
             raise ValueError(
                 f"ArmDynamics.joint_bandwidth_hz = {self.joint_bandwidth_hz:g} is too fast for "
                 f"physics_hz = {self.physics_hz:g}: keep 2 pi bandwidth / physics_hz <= 0.5 "
-                "(raise physics_hz or lower the bandwidth)")
+                "(raise physics_hz or lower the bandwidth)"
+            )
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> ArmDynamics:
@@ -104,8 +105,9 @@ class ArmDynamics:
         return max(1, math.ceil(dt * self.physics_hz - 1e-9))
 
 
-def brush_force(dynamics: ArmDynamics, press: float, velocity_xy: tuple[float, float]
-                ) -> tuple[float, float, float]:
+def brush_force(
+    dynamics: ArmDynamics, press: float, velocity_xy: tuple[float, float]
+) -> tuple[float, float, float]:
     """The force (N, world frame) that the paper puts on the brush tip at ``press`` (m, > 0
     when pressed in) moving at ``velocity_xy`` (m/s): the tuft's spring up, viscous friction
     against the motion. Zero above the paper."""
@@ -140,29 +142,51 @@ class JointImpedanceDrive:
         self.cid = p.connect(p.DIRECT)
         try:
             p.setGravity(0.0, 0.0, -9.81, physicsClientId=self.cid)
-            self.body = p.loadURDF(str(write_gen3_urdf(brush=brush)), basePosition=[0, 0, 0],
-                                   useFixedBase=True, physicsClientId=self.cid)
-            links = {p.getJointInfo(self.body, j, physicsClientId=self.cid)[12].decode(): j
-                     for j in range(p.getNumJoints(self.body, physicsClientId=self.cid))}
+            self.body = p.loadURDF(
+                str(write_gen3_urdf(brush=brush)),
+                basePosition=[0, 0, 0],
+                useFixedBase=True,
+                physicsClientId=self.cid,
+            )
+            links = {
+                p.getJointInfo(self.body, j, physicsClientId=self.cid)[12].decode(): j
+                for j in range(p.getNumJoints(self.body, physicsClientId=self.cid))
+            }
             self.tip_link, self.force_link = links[BRUSH_TIP_LINK], links[BRUSH_TUFT_LINK]
             for link in [-1, *links.values()]:
                 p.setCollisionFilterGroupMask(self.body, link, 0, 0, physicsClientId=self.cid)
             # PyBullet's default velocity motors would hold every joint: off. The published
             # velocity limits on, no artificial damping.
-            p.setJointMotorControlArray(self.body, self._joints, p.VELOCITY_CONTROL,
-                                        forces=self._zero, physicsClientId=self.cid)
+            p.setJointMotorControlArray(
+                self.body,
+                self._joints,
+                p.VELOCITY_CONTROL,
+                forces=self._zero,
+                physicsClientId=self.cid,
+            )
             for j in self._joints:
-                p.changeDynamics(self.body, j, maxJointVelocity=VELOCITY_LIMITS[j],
-                                 linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
-                                 physicsClientId=self.cid)
+                p.changeDynamics(
+                    self.body,
+                    j,
+                    maxJointVelocity=VELOCITY_LIMITS[j],
+                    linearDamping=0.0,
+                    angularDamping=0.0,
+                    jointDamping=0.0,
+                    physicsClientId=self.cid,
+                )
         except BaseException:
             self.close()
             raise
 
     def place(self, q: np.ndarray) -> None:
         """Put the arm at joint angles ``q``, at rest."""
-        p.resetJointStatesMultiDof(self.body, self._joints, [[float(a)] for a in q],
-                                   targetVelocities=[[0.0]] * 7, physicsClientId=self.cid)
+        p.resetJointStatesMultiDof(
+            self.body,
+            self._joints,
+            [[float(a)] for a in q],
+            targetVelocities=[[0.0]] * 7,
+            physicsClientId=self.cid,
+        )
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """The measured joint angles and rates."""
@@ -180,10 +204,11 @@ class JointImpedanceDrive:
         q, qd = self.state()
         # Gravity and the mass matrix once per control step: over 50 ms the arm moves a few
         # milliradians, and the servo's own feedback absorbs what that changes.
-        gravity = np.array(p.calculateInverseDynamics(body, list(q), self._zero, self._zero,
-                                                      physicsClientId=cid))
+        gravity = np.array(
+            p.calculateInverseDynamics(body, list(q), self._zero, self._zero, physicsClientId=cid)
+        )
         mass = np.array(p.calculateMassMatrix(body, list(q), physicsClientId=cid))
-        kp, kd = self._omega ** 2, 2.0 * dyn.damping_ratio * self._omega
+        kp, kd = self._omega**2, 2.0 * dyn.damping_ratio * self._omega
         # tau_i = g + M (kp (q_plan_i - q) + kd (qd_plan - qd)): the plan's part of every
         # physics step at once, so each step only subtracts M (kp q + kd qd).
         step = q_to - q_from
@@ -194,10 +219,13 @@ class JointImpedanceDrive:
             if i:
                 q, qd = self.state()
             tau = planned[i] - mass @ (kp * q + kd * qd)
-            p.setJointMotorControlArray(body, joints, p.TORQUE_CONTROL,
-                                        forces=np.minimum(np.maximum(tau, -effort),
-                                                          effort).tolist(),
-                                        physicsClientId=cid)
+            p.setJointMotorControlArray(
+                body,
+                joints,
+                p.TORQUE_CONTROL,
+                forces=np.minimum(np.maximum(tau, -effort), effort).tolist(),
+                physicsClientId=cid,
+            )
             self._push_back()
             p.stepSimulation(physicsClientId=cid)
         return self.state()[0]
@@ -205,14 +233,15 @@ class JointImpedanceDrive:
     def _push_back(self) -> None:
         """The paper's force on the tip, for the next physics step (PyBullet clears external
         forces after each)."""
-        state = p.getLinkState(self.body, self.tip_link, computeLinkVelocity=1,
-                               physicsClientId=self.cid)
+        state = p.getLinkState(
+            self.body, self.tip_link, computeLinkVelocity=1, physicsClientId=self.cid
+        )
         position, velocity = state[4], state[6]
-        force = brush_force(self.dynamics, self.paper_top - position[2],
-                            (velocity[0], velocity[1]))
+        force = brush_force(self.dynamics, self.paper_top - position[2], (velocity[0], velocity[1]))
         if force[2] > 0.0:
-            p.applyExternalForce(self.body, self.force_link, force, position, p.WORLD_FRAME,
-                                 physicsClientId=self.cid)
+            p.applyExternalForce(
+                self.body, self.force_link, force, position, p.WORLD_FRAME, physicsClientId=self.cid
+            )
 
     def close(self) -> None:
         """Disconnect the drive's client; safe to call more than once."""

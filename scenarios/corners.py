@@ -29,7 +29,8 @@ def allclose2(a: np.ndarray, b: np.ndarray) -> bool:
     a0, a1 = float(a[0]), float(a[1])
     b0, b1 = float(b[0]), float(b[1])
     return (((abs(a0 - b0) <= 1e-8 + 1e-5 * abs(b0)) and math.isfinite(b0)) or a0 == b0) and (
-        ((abs(a1 - b1) <= 1e-8 + 1e-5 * abs(b1)) and math.isfinite(b1)) or a1 == b1)
+        ((abs(a1 - b1) <= 1e-8 + 1e-5 * abs(b1)) and math.isfinite(b1)) or a1 == b1
+    )
 
 
 def _cos(a: np.ndarray, b: np.ndarray) -> float:
@@ -57,8 +58,13 @@ class CornerMemory:
     (it runs on the line, and its figures stay as they were).
     """
 
-    def __init__(self, corner_deg: float = CORNER_DEG, precision: float = CORNER_PRECISION,
-                 release_on_pass: bool = False, path_turns: bool = False) -> None:
+    def __init__(
+        self,
+        corner_deg: float = CORNER_DEG,
+        precision: float = CORNER_PRECISION,
+        release_on_pass: bool = False,
+        path_turns: bool = False,
+    ) -> None:
         if not 0.0 < corner_deg < 180.0:
             raise ValueError(f"corner_deg must be in (0, 180), got {corner_deg}")
         if not precision > 0.0:
@@ -84,18 +90,29 @@ class CornerMemory:
         """The point to head for, given the tip's x-y and the next waypoint shown."""
         tip = np.asarray(tip, dtype=float)
         target = np.asarray(target, dtype=float)
-        if self._heading is not None and self._corner is None \
-                and not allclose2(target, self._heading):
+        if (
+            self._heading is not None
+            and self._corner is None
+            and not allclose2(target, self._heading)
+        ):
             old_dir = self._heading - tip
-            came = old_dir if not self.path_turns or self._previous is None \
+            came = (
+                old_dir
+                if not self.path_turns or self._previous is None
                 else self._heading - self._previous
-            if np.linalg.norm(old_dir) > self.precision \
-                    and _cos(came, target - self._heading) < self.corner_cos:
+            )
+            if (
+                np.linalg.norm(old_dir) > self.precision
+                and _cos(came, target - self._heading) < self.corner_cos
+            ):
                 self._corner, self._came = self._heading, came
             self._previous = self._heading
         if self._corner is not None:
-            passed = self.release_on_pass and self._came is not None \
+            passed = (
+                self.release_on_pass
+                and self._came is not None
                 and float((tip - self._corner) @ self._came) >= 0.0
+            )
             if np.linalg.norm(self._corner - tip) > self.precision and not passed:
                 return self._corner.copy()
             self._corner = self._came = None

@@ -29,12 +29,7 @@ from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas
 from acord_bench.scenarios.perception import canvas_window
 from acord_bench.scenarios.raster import stroke_polyline
-from acord_bench.scenarios.shapes import (
-    Scenario,
-    check_on_paper,
-    load_scenario,
-    random_scenario,
-)
+from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario, random_scenario
 from acord_bench.scenarios.world import PaintingWorld
 
 #: Scenario name that draws a new generated shape at every reset.
@@ -64,9 +59,17 @@ class ActionScale:
 
 def observation_layout(lookahead: int) -> dict[str, slice]:
     """Named slices of the observation vector, so controllers need no magic indices."""
-    sizes = [("tip_position", 3), ("pitch", 1), ("tip_velocity", 3), ("pitch_rate", 1),
-             ("flange_position", 3), ("flange_quaternion", 4), ("waypoints", 2 * lookahead),
-             ("previous_action", 4), ("progress", 1)]
+    sizes = [
+        ("tip_position", 3),
+        ("pitch", 1),
+        ("tip_velocity", 3),
+        ("pitch_rate", 1),
+        ("flange_position", 3),
+        ("flange_quaternion", 4),
+        ("waypoints", 2 * lookahead),
+        ("previous_action", 4),
+        ("progress", 1),
+    ]
     out, start = {}, 0
     for name, n in sizes:
         out[name] = slice(start, start + n)
@@ -153,13 +156,16 @@ class PaintingEnv(gym.Env):
         arm_dynamics: dict[str, Any] | None = None,
     ) -> None:
         if world is not None and (world_kwargs or render_mode == "human"):
-            raise ValueError("pass either world (an open PaintingWorld to borrow) or "
-                             "world_kwargs / render_mode='human', not both")
+            raise ValueError(
+                "pass either world (an open PaintingWorld to borrow) or "
+                "world_kwargs / render_mode='human', not both"
+            )
         if world is not None and world.closed:
             raise ValueError("the PaintingWorld passed as world is closed")
         if reference_speed is not None and not 0.0 < reference_speed <= action_scale.speed:
-            raise ValueError(f"reference_speed must be in (0, {action_scale.speed}] m/s, "
-                             f"got {reference_speed}")
+            raise ValueError(
+                f"reference_speed must be in (0, {action_scale.speed}] m/s, got {reference_speed}"
+            )
         if not pass_radius_factor >= 1.0:
             raise ValueError(f"pass_radius_factor must be >= 1, got {pass_radius_factor}")
         if not reach_margin_mm >= 0.0:  # below each shape's tolerance: checked on reset
@@ -174,8 +180,9 @@ class PaintingEnv(gym.Env):
         if not settle_s >= 0.0:
             raise ValueError(f"settle_s must be >= 0 s, got {settle_s}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
-                             f"got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
         # "random": a new generated shape at every reset (training never sees heart or house).
         self.randomise_shape = scenario == RANDOM_SCENARIO
         if self.randomise_shape:
@@ -202,8 +209,12 @@ class PaintingEnv(gym.Env):
             # rather than failing; the world runs DIRECT.
             import warnings
 
-            warnings.warn("render_mode='human' without a display (DISPLAY is not set): "
-                          "running without the PyBullet GUI", UserWarning, stacklevel=2)
+            warnings.warn(
+                "render_mode='human' without a display (DISPLAY is not set): "
+                "running without the PyBullet GUI",
+                UserWarning,
+                stacklevel=2,
+            )
             world_kwargs["gui"] = False
         world_kwargs.setdefault("gui", render_mode == "human")
         # A borrowed world (a sweep worker's, reused across episodes) stays open on close():
@@ -214,8 +225,11 @@ class PaintingEnv(gym.Env):
         self.arm = arm
         self.world.set_arm(arm, dynamics)
         self.brush = Brush(BrushParams(**(brush_kwargs or {})))
-        self.canvas = Canvas(center_xy=self.world.paper_center, size_m=self.world.paper_size,
-                             resolution=canvas_resolution)
+        self.canvas = Canvas(
+            center_xy=self.world.paper_center,
+            size_m=self.world.paper_size,
+            resolution=canvas_resolution,
+        )
         self._set_scenario(self.scenario)
 
         n_obs = self.layout["progress"].stop
@@ -229,27 +243,33 @@ class PaintingEnv(gym.Env):
     def _set_scenario(self, scenario: Scenario) -> None:
         check_on_paper(scenario, self.world.paper_center, self.world.paper_size)
         self.scenario = scenario
-        self.max_steps = (self._max_steps_arg if self._max_steps_arg is not None
-                          else scenario.max_steps)
+        self.max_steps = (
+            self._max_steps_arg if self._max_steps_arg is not None else scenario.max_steps
+        )
         self.path = scenario.path_xy(self.world.paper_center)
         self.waypoints = scenario.waypoints_xy(self.world.paper_center)
         self.template = np.zeros_like(self.canvas.paint)
-        stroke_polyline(self.template, self.canvas.world_to_pixel(self.path),
-                        scenario.template_width_mm / 2000.0 / self.canvas.resolution,
-                        closed=False)
+        stroke_polyline(
+            self.template,
+            self.canvas.world_to_pixel(self.path),
+            scenario.template_width_mm / 2000.0 / self.canvas.resolution,
+            closed=False,
+        )
         self.world.clear_template()
-        self.world.draw_template(self.path, closed=False,
-                                 width=scenario.template_width_mm / 1000.0)
+        self.world.draw_template(self.path, closed=False, width=scenario.template_width_mm / 1000.0)
         if not self.reach_margin_mm < scenario.reach_tolerance_mm:
-            raise ValueError(f"reach_margin_mm = {self.reach_margin_mm:g} leaves nothing of "
-                             f"{scenario.name!r}'s reach tolerance "
-                             f"({scenario.reach_tolerance_mm:g} mm)")
+            raise ValueError(
+                f"reach_margin_mm = {self.reach_margin_mm:g} leaves nothing of "
+                f"{scenario.name!r}'s reach tolerance "
+                f"({scenario.reach_tolerance_mm:g} mm)"
+            )
         self._tolerance = (scenario.reach_tolerance_mm - self.reach_margin_mm) / 1000.0
-        self._tolerance_sq = self._tolerance ** 2
+        self._tolerance_sq = self._tolerance**2
         self._waypoints_x = np.ascontiguousarray(self.waypoints[:, 0])
         self._waypoints_y = np.ascontiguousarray(self.waypoints[:, 1])
         self._waypoint_list: list[tuple[float, float]] = [
-            (float(x), float(y)) for x, y in self.waypoints]
+            (float(x), float(y)) for x, y in self.waypoints
+        ]
         seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
         self._arc = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each waypoint
         self._pass_normals = pass_normals(self.waypoints, self.pass_rule)
@@ -275,9 +295,11 @@ class PaintingEnv(gym.Env):
         arc = np.concatenate([[0.0], np.cumsum(seg)])
         n = max(1, int(math.ceil(arc[-1] / (self.reference_speed * self.control_dt))))
         s = np.linspace(0.0, arc[-1], n + 1)
-        moving = np.stack([np.interp(s, arc, points[:, 0]), np.interp(s, arc, points[:, 1])],
-                          axis=1)
+        moving = np.stack(
+            [np.interp(s, arc, points[:, 0]), np.interp(s, arc, points[:, 1])], axis=1
+        )
         return np.vstack([np.repeat(start_xy[None], self.settle_steps, axis=0), moving])
+
     # -- gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -306,13 +328,15 @@ class PaintingEnv(gym.Env):
                 raise ValueError(
                     f"scenario {self.scenario.name!r}: the reference path takes "
                     f"{len(self.reference)} steps at {self.reference_speed * 1000:g} mm/s, "
-                    f"more than its max_steps = {self.max_steps}; raise task.max_steps")
+                    f"more than its max_steps = {self.max_steps}; raise task.max_steps"
+                )
         return self._observation(), self._info()
 
     def step(self, action: np.ndarray):
         if getattr(self, "_ended", None) is not None:
-            raise RuntimeError(f"step() after the episode {self._ended}: call reset() to "
-                               "start a new one")
+            raise RuntimeError(
+                f"step() after the episode {self._ended}: call reset() to start a new one"
+            )
         # Four numbers: Python floats from here on (the same IEEE operations as numpy's on
         # (4,) arrays, without a numpy call's overhead for each).
         a = np.asarray(action, dtype=float).reshape(4).tolist()
@@ -334,9 +358,14 @@ class PaintingEnv(gym.Env):
         tip_xy = tip.position[:2]
         if self.paint_enabled:
             tx, ty, tz = tip.position.tolist()
-            self.last_contact = self.brush.step((tx, ty), tz, tip.pitch,
-                                                _LEAN_BACK if tip.pitch >= 0 else _LEAN_FORWARD,
-                                                self.control_dt, self.canvas)
+            self.last_contact = self.brush.step(
+                (tx, ty),
+                tz,
+                tip.pitch,
+                _LEAN_BACK if tip.pitch >= 0 else _LEAN_FORWARD,
+                self.control_dt,
+                self.canvas,
+            )
         self._advance_waypoints(tip_xy)
         self._mark_reached(tip_xy)
 
@@ -398,8 +427,11 @@ class PaintingEnv(gym.Env):
         return dist > self._tolerance and self._passes(index, offset, dist, factor)
 
     def _passes(self, index: int, offset: np.ndarray, dist: float, factor: float) -> bool:
-        return (index + 1 < len(self.waypoints) and dist <= factor * self._tolerance
-                and float(offset @ self._pass_normals[index]) > 0.0)
+        return (
+            index + 1 < len(self.waypoints)
+            and dist <= factor * self._tolerance
+            and float(offset @ self._pass_normals[index]) > 0.0
+        )
 
     def _mark_reached(self, tip_xy: np.ndarray) -> None:
         # Every waypoint, not a window around the current one: where the path doubles back
@@ -427,12 +459,17 @@ class PaintingEnv(gym.Env):
         ab = b - a
         u = float(np.clip((tip_xy - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
         total = self._arc[-1]
-        return float((self._arc[i - 1] + u * (self._arc[i] - self._arc[i - 1])) / total) \
-            if total > 0 else 1.0
+        return (
+            float((self._arc[i - 1] + u * (self._arc[i] - self._arc[i - 1])) / total)
+            if total > 0
+            else 1.0
+        )
 
     def upcoming_waypoints(self) -> np.ndarray:
-        idx = np.minimum(np.arange(self.waypoint_index, self.waypoint_index + self.lookahead),
-                         len(self.waypoints) - 1)
+        idx = np.minimum(
+            np.arange(self.waypoint_index, self.waypoint_index + self.lookahead),
+            len(self.waypoints) - 1,
+        )
         return self.waypoints[idx]
 
     def _observation(self) -> np.ndarray:
@@ -446,9 +483,22 @@ class PaintingEnv(gym.Env):
             rel += (wx - tx, wy - ty)
         progress = min(self.waypoint_index, n) / n
         # One list of Python floats, rounded to float32 once (as astype rounds each double).
-        return np.array([tx, ty, tz, tip.pitch, *tip.velocity.tolist(), tip.pitch_rate,
-                         *flange_pos, *flange_quat, *rel, *self.previous_action.tolist(),
-                         progress], dtype=np.float32)
+        return np.array(
+            [
+                tx,
+                ty,
+                tz,
+                tip.pitch,
+                *tip.velocity.tolist(),
+                tip.pitch_rate,
+                *flange_pos,
+                *flange_quat,
+                *rel,
+                *self.previous_action.tolist(),
+                progress,
+            ],
+            dtype=np.float32,
+        )
 
     def _info(self, success: bool = False) -> dict[str, Any]:
         tip = self.world.tip_state()
@@ -459,8 +509,11 @@ class PaintingEnv(gym.Env):
             "progress": float(self.progress),
             # what a person sees of the painting (perception.Seen.from_info): a small window
             # of the canvas and the red line around the brush (copies), the brush, its gap
-            "view": (canvas_window(self.canvas, self.template, tip.position[:2])
-                     if self.paint_enabled else None),
+            "view": (
+                canvas_window(self.canvas, self.template, tip.position[:2])
+                if self.paint_enabled
+                else None
+            ),
             "lift": 0.0 if touching else max(0.0, float(tip.position[2])),
             "success": success,
             "failure": self.failure,
@@ -530,4 +583,5 @@ def _display_available() -> bool:
     import sys
 
     return not sys.platform.startswith("linux") or bool(
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    )

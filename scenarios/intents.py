@@ -121,8 +121,9 @@ class SweepIntent(Intent):
 
     def value(self, x: float) -> np.ndarray:
         keys = np.array(self.styles)
-        return np.array([np.interp(x, self.points, keys[:, 0]),
-                         np.interp(x, self.points, keys[:, 1])])
+        return np.array(
+            [np.interp(x, self.points, keys[:, 0]), np.interp(x, self.points, keys[:, 1])]
+        )
 
 
 @dataclass(frozen=True)
@@ -212,9 +213,19 @@ INTENT_FIELDS: dict[str, frozenset[str]] = {
     "sweep": frozenset({"keys"}),
     "wide-narrow": frozenset({"narrow", "wide", "period", "period_s", "waveform"}),
     "dots": frozenset({"style", "period", "period_s", "lift_fraction", "lift_mm"}),
-    "compensating": frozenset({"style", "press_mm", "pitch_deg", "extra_press_mm",
-                               "extra_pitch_deg", "widen_mm_per_s", "tilt_deg_per_s",
-                               "return_s", "uncovered_share"}),
+    "compensating": frozenset(
+        {
+            "style",
+            "press_mm",
+            "pitch_deg",
+            "extra_press_mm",
+            "extra_pitch_deg",
+            "widen_mm_per_s",
+            "tilt_deg_per_s",
+            "return_s",
+            "uncovered_share",
+        }
+    ),
 }
 #: Fields a kind must give (the others have defaults); ``period`` means period or period_s.
 _REQUIRED: dict[str, tuple[str, ...]] = {
@@ -300,15 +311,18 @@ class StepTable(_AxesMixin):
     def _one_place_one_style(self) -> StepTable:
         if (self.at is None) == (self.at_s is None):
             what = "both" if self.at is not None else "neither"
-            raise tomlfile.fail(f"give at (fraction of the path) or at_s (seconds), not {what}",
-                                "at" if self.at is not None or self.at_s is None else "at_s")
+            raise tomlfile.fail(
+                f"give at (fraction of the path) or at_s (seconds), not {what}",
+                "at" if self.at is not None or self.at_s is None else "at_s",
+            )
         axes = (self.press_mm is not None, self.pitch_deg is not None)
         if self.style is not None and any(axes):
             raise tomlfile.fail("give style or press_mm/pitch_deg, not both", "style")
         if self.style is None and not all(axes):
             missing = "pitch_deg" if axes[0] else "press_mm"
-            raise tomlfile.fail("missing (give style, or press_mm and pitch_deg)",
-                                missing if any(axes) else "style")
+            raise tomlfile.fail(
+                "missing (give style, or press_mm and pitch_deg)", missing if any(axes) else "style"
+            )
         return self
 
     @property
@@ -354,7 +368,8 @@ class IntentTable(_AxesMixin):
             raise tomlfile.fail("missing (it is required)", "kind")
         if not isinstance(kind, str) or kind not in INTENT_FIELDS:
             raise tomlfile.fail(
-                f"unknown intent kind {kind!r}; expected one of {sorted(INTENT_FIELDS)}", "kind")
+                f"unknown intent kind {kind!r}; expected one of {sorted(INTENT_FIELDS)}", "kind"
+            )
         return [*_COMMON, *sorted(INTENT_FIELDS[kind])]
 
     @model_validator(mode="after")
@@ -364,7 +379,8 @@ class IntentTable(_AxesMixin):
                 if self.period is None and self.period_s is None:
                     raise tomlfile.fail(
                         "missing (give period, a fraction of the path, or period_s, seconds)",
-                        "period")
+                        "period",
+                    )
                 if self.period is not None and self.period_s is not None:
                     raise tomlfile.fail("give period or period_s, not both", "period_s")
             elif getattr(self, key) is None:
@@ -377,8 +393,10 @@ class IntentTable(_AxesMixin):
                 raise tomlfile.fail("give style or press_mm/pitch_deg, not both", "style")
             if self.style is None and not all(axes):
                 missing = "pitch_deg" if axes[0] else "press_mm"
-                raise tomlfile.fail("missing (give the base style: style, or press_mm and "
-                                    "pitch_deg)", missing if any(axes) else "style")
+                raise tomlfile.fail(
+                    "missing (give the base style: style, or press_mm and pitch_deg)",
+                    missing if any(axes) else "style",
+                )
         if self.kind == "wide-narrow":
             styles = _styles(info)
             assert self.narrow is not None and self.wide is not None
@@ -386,7 +404,9 @@ class IntentTable(_AxesMixin):
             if not math.isclose(narrow.pitch, wide.pitch):
                 raise tomlfile.fail(
                     f"wide-narrow holds pitch: {narrow.name!r} and {wide.name!r} "
-                    "differ in pitch (use a steps intent)", "wide")
+                    "differ in pitch (use a steps intent)",
+                    "wide",
+                )
         return self
 
     def _check_points(self, key: str) -> None:
@@ -400,11 +420,15 @@ class IntentTable(_AxesMixin):
             if (entry.at is not None) != by_path:
                 raise tomlfile.fail(
                     f"one list uses at (path) or at_s (seconds), not both; entry 0 uses {field}",
-                    key, i, "at_s" if by_path else "at")
+                    key,
+                    i,
+                    "at_s" if by_path else "at",
+                )
             if (i == 0 and entry.where != 0.0) or entry.where <= last:
                 unit = "0 (the start of the path)" if by_path else "0 s"
-                raise tomlfile.fail(f"{key} must start at {unit} and increase strictly",
-                                    key, i, field)
+                raise tomlfile.fail(
+                    f"{key} must start at {unit} and increase strictly", key, i, field
+                )
             last = entry.where
 
     @property
@@ -433,8 +457,14 @@ def intent_from(table: IntentTable, styles: StyleSpace, name: str) -> Intent:
         chosen = tuple(e.physical(styles) for e in entries)
         if table.kind == "sweep":
             return SweepIntent(name, desc, basis=basis, points=points, styles=chosen)
-        return StepsIntent(name, desc, basis=basis, points=points, styles=chosen,
-                           presets=tuple(e.style for e in entries))
+        return StepsIntent(
+            name,
+            desc,
+            basis=basis,
+            points=points,
+            styles=chosen,
+            presets=tuple(e.style for e in entries),
+        )
     if table.kind == "compensating":
         if table.style is not None:
             s = styles.get(table.style)
@@ -444,21 +474,42 @@ def intent_from(table: IntentTable, styles: StyleSpace, name: str) -> Intent:
             pitch = math.radians(table.pitch_deg)  # type: ignore[arg-type]
             preset = None
         return CompensatingIntent(
-            name, desc, press=press, pitch=pitch, preset=preset,
+            name,
+            desc,
+            press=press,
+            pitch=pitch,
+            preset=preset,
             extra_press=table.extra_press_mm / 1000.0,
             extra_pitch=math.radians(table.extra_pitch_deg),
             widen_rate=table.widen_mm_per_s / 1000.0,
-            tilt_rate=math.radians(table.tilt_deg_per_s), return_s=float(table.return_s),
-            uncovered_share=float(table.uncovered_share))
+            tilt_rate=math.radians(table.tilt_deg_per_s),
+            return_s=float(table.return_s),
+            uncovered_share=float(table.uncovered_share),
+        )
     period = float(table.period if table.period is not None else table.period_s)  # type: ignore[arg-type]
     if table.kind == "wide-narrow":
         narrow, wide = styles.get(table.narrow), styles.get(table.wide)  # type: ignore[arg-type]
         return WideNarrowIntent(
-            name, desc, basis=basis, narrow_press=narrow.press, wide_press=wide.press,
-            pitch=narrow.pitch, period=period, waveform=table.waveform)
+            name,
+            desc,
+            basis=basis,
+            narrow_press=narrow.press,
+            wide_press=wide.press,
+            pitch=narrow.pitch,
+            period=period,
+            waveform=table.waveform,
+        )
     s = styles.get(table.style)  # type: ignore[arg-type]
-    return DotsIntent(name, desc, basis=basis, press=s.press, pitch=s.pitch, period=period,
-                      lift_fraction=table.lift_fraction, lift=table.lift_mm / 1000.0)
+    return DotsIntent(
+        name,
+        desc,
+        basis=basis,
+        press=s.press,
+        pitch=s.pitch,
+        period=period,
+        lift_fraction=table.lift_fraction,
+        lift=table.lift_mm / 1000.0,
+    )
 
 
 __all__ = [

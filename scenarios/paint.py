@@ -40,8 +40,9 @@ from acord_bench.scenarios.raster import same_ellipse, sweep_ellipse, sweep_hull
 __all__ = ["Brush", "BrushParams", "Canvas", "Contact"]
 
 
-def _nearly_same(e0: tuple[float, float, float], e1: tuple[float, float, float],
-                 tol_px: float = 0.1) -> bool:
+def _nearly_same(
+    e0: tuple[float, float, float], e1: tuple[float, float, float], tol_px: float = 0.1
+) -> bool:
     """Whether two footprints (a_px, b_px, angle) differ by less than ``tol_px`` anywhere."""
     if abs(e0[0] - e1[0]) > tol_px or abs(e0[1] - e1[1]) > tol_px:
         return False
@@ -57,8 +58,12 @@ class Canvas:
     extent is ``H * res`` by ``W * res``; use :attr:`x_max` and :attr:`y_max`).
     """
 
-    def __init__(self, center_xy: Sequence[float] = (0.55, 0.0),
-                 size_m: Sequence[float] = (0.26, 0.26), resolution: float = 0.0005) -> None:
+    def __init__(
+        self,
+        center_xy: Sequence[float] = (0.55, 0.0),
+        size_m: Sequence[float] = (0.26, 0.26),
+        resolution: float = 0.0005,
+    ) -> None:
         cx, cy = (float(v) for v in center_xy)
         sx, sy = (float(v) for v in size_m)
         res = float(resolution)
@@ -82,14 +87,21 @@ class Canvas:
     def world_to_pixel(self, xy: np.ndarray | Sequence[float]) -> np.ndarray:
         """World ``(..., 2)`` x-y in metres to continuous ``(..., 2)`` (row, col)."""
         p = np.asarray(xy, dtype=float)
-        return np.stack([(self.x_max - p[..., 0]) / self.resolution,
-                         (self.y_max - p[..., 1]) / self.resolution], axis=-1)
+        return np.stack(
+            [
+                (self.x_max - p[..., 0]) / self.resolution,
+                (self.y_max - p[..., 1]) / self.resolution,
+            ],
+            axis=-1,
+        )
 
     def pixel_to_world(self, rc: np.ndarray | Sequence[float]) -> np.ndarray:
         """Continuous ``(..., 2)`` (row, col) to world x-y; pixel centres are at ``idx + 0.5``."""
         q = np.asarray(rc, dtype=float)
-        return np.stack([self.x_max - q[..., 0] * self.resolution,
-                         self.y_max - q[..., 1] * self.resolution], axis=-1)
+        return np.stack(
+            [self.x_max - q[..., 0] * self.resolution, self.y_max - q[..., 1] * self.resolution],
+            axis=-1,
+        )
 
     def pixel_centers_world(self) -> tuple[np.ndarray, np.ndarray]:
         """World x of every row's centre (H,) and world y of every column's centre (W,)."""
@@ -101,12 +113,16 @@ class Canvas:
     def contains(self, xy: np.ndarray | Sequence[float]) -> np.ndarray:
         """Whether world points ``(..., 2)`` lie on the canvas."""
         p = np.asarray(xy, dtype=float)
-        return ((p[..., 0] >= self.x_min) & (p[..., 0] <= self.x_max)
-                & (p[..., 1] >= self.y_min) & (p[..., 1] <= self.y_max))
+        return (
+            (p[..., 0] >= self.x_min)
+            & (p[..., 0] <= self.x_max)
+            & (p[..., 1] >= self.y_min)
+            & (p[..., 1] <= self.y_max)
+        )
 
     @property
     def painted_area_m2(self) -> float:
-        return float(np.count_nonzero(self.paint)) * self.resolution ** 2
+        return float(np.count_nonzero(self.paint)) * self.resolution**2
 
     def clear(self) -> None:
         self.paint[...] = False
@@ -128,8 +144,10 @@ class Canvas:
         return other
 
     def __repr__(self) -> str:
-        return (f"Canvas(center_xy={self.center_xy}, size_m={self.size_m}, "
-                f"resolution={self.resolution}, shape={self.shape})")
+        return (
+            f"Canvas(center_xy={self.center_xy}, size_m={self.size_m}, "
+            f"resolution={self.resolution}, shape={self.shape})"
+        )
 
 
 @dataclass(frozen=True)
@@ -183,8 +201,16 @@ class BrushParams:
     max_substep: float = 0.01
 
     def __post_init__(self) -> None:
-        positive = ("width_touch", "width_max", "press_width", "tuft_length", "press_drag",
-                    "speed_drag", "omega", "max_substep")
+        positive = (
+            "width_touch",
+            "width_max",
+            "press_width",
+            "tuft_length",
+            "press_drag",
+            "speed_drag",
+            "omega",
+            "max_substep",
+        )
         for name in positive:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -196,11 +222,11 @@ class BrushParams:
         if self.width_max < self.width_touch:
             raise ValueError("BrushParams.width_max must be at least width_touch")
         if not (math.isfinite(self.stiffness_ratio) and self.stiffness_ratio >= 1.0):
-            raise ValueError(f"BrushParams.stiffness_ratio must be >= 1, "
-                             f"got {self.stiffness_ratio}")
+            raise ValueError(
+                f"BrushParams.stiffness_ratio must be >= 1, got {self.stiffness_ratio}"
+            )
         if len(self.curl_xy) != 2 or not math.hypot(*self.curl_xy) > 1e-12:
-            raise ValueError(f"BrushParams.curl_xy must be a non-zero 2-vector, "
-                             f"got {self.curl_xy}")
+            raise ValueError(f"BrushParams.curl_xy must be a non-zero 2-vector, got {self.curl_xy}")
 
     def width(self, press: float) -> float:
         """Stroke width across the lean axis (m) at ``press`` (m); 0 when not pressed."""
@@ -235,8 +261,7 @@ class BrushParams:
         if press <= 0.0 or not self.drag:
             return 0.0
         grip = 1.0 - math.exp(-((press / self.press_drag) ** 2))
-        return (self.drag_max_frac * self.tuft_length * grip
-                * math.tanh(speed / self.speed_drag))
+        return self.drag_max_frac * self.tuft_length * grip * math.tanh(speed / self.speed_drag)
 
 
 @dataclass(frozen=True, eq=False)
@@ -271,7 +296,7 @@ class Brush:
         n = math.hypot(cx, cy)
         self._curl = (cx / n, cy / n)
         # The drag's constants, made once (the same expressions the step used to evaluate).
-        self._k_soft = params.omega ** 2
+        self._k_soft = params.omega**2
         self._k_stiff = self._k_soft * params.stiffness_ratio
         self._damp = 2.0 * params.damping_ratio * params.omega
         self._limit = params.drag_max_frac * params.tuft_length
@@ -338,8 +363,15 @@ class Brush:
         self._bend = [dc, dp]
         self._bend_rate = [wc, wp]
 
-    def step(self, tip_xy: np.ndarray | Sequence[float], height: float, pitch: float,
-             lean_xy: np.ndarray | Sequence[float], dt: float, canvas: Canvas) -> Contact:
+    def step(
+        self,
+        tip_xy: np.ndarray | Sequence[float],
+        height: float,
+        pitch: float,
+        lean_xy: np.ndarray | Sequence[float],
+        dt: float,
+        canvas: Canvas,
+    ) -> Contact:
         """Advance one control step and paint what the patch swept since the last one.
 
         ``tip_xy`` the brush tip (m), ``height`` of the tip above the paper top (m; negative
@@ -365,8 +397,9 @@ class Brush:
         bx, by = self._bend_world()
         if press <= 0.0:
             self._prev_patch = None
-            return Contact(False, np.array([tx + bx, ty + by]), (0.0, 0.0), 0.0,
-                           np.array([bx, by]), 0.0)
+            return Contact(
+                False, np.array([tx + bx, ty + by]), (0.0, 0.0), 0.0, np.array([bx, by]), 0.0
+            )
 
         a, b, shift = self.params.footprint(press, pit)
         lean = math.hypot(lx, ly)
@@ -396,8 +429,9 @@ class Brush:
                 # The footprint barely changed (a tracer's fine style corrections): sweep
                 # the larger of the two, which differs from the exact hull by < 0.1 px and
                 # costs a third as much.
-                sweep_ellipse(canvas.paint, r0, c0, r1, c1, max(old[0], cur[0]),
-                              max(old[1], cur[1]), cur[2])
+                sweep_ellipse(
+                    canvas.paint, r0, c0, r1, c1, max(old[0], cur[0]), max(old[1], cur[1]), cur[2]
+                )
             else:
                 sweep_hull(canvas.paint, r0, c0, r1, c1, old, cur)
         self._prev_patch = (px, py, a, b, angle)

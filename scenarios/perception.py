@@ -109,11 +109,16 @@ class CanvasWindow:
         if not isinstance(other, CanvasWindow):
             return NotImplemented
         same_template = (self.template is None and other.template is None) or (
-            self.template is not None and other.template is not None
-            and np.array_equal(self.template, other.template))
-        return ((self.x_max, self.y_max, self.resolution)
-                == (other.x_max, other.y_max, other.resolution)
-                and np.array_equal(self.paint, other.paint) and same_template)
+            self.template is not None
+            and other.template is not None
+            and np.array_equal(self.template, other.template)
+        )
+        return (
+            (self.x_max, self.y_max, self.resolution)
+            == (other.x_max, other.y_max, other.resolution)
+            and np.array_equal(self.paint, other.paint)
+            and same_template
+        )
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -123,9 +128,12 @@ class CanvasWindow:
 WINDOW_RADIUS = 0.03
 
 
-def canvas_window(canvas: Canvas, template: np.ndarray | None,
-                  centre_xy: Sequence[float] | np.ndarray,
-                  radius: float = WINDOW_RADIUS) -> CanvasWindow:
+def canvas_window(
+    canvas: Canvas,
+    template: np.ndarray | None,
+    centre_xy: Sequence[float] | np.ndarray,
+    radius: float = WINDOW_RADIUS,
+) -> CanvasWindow:
     """The square window of ``canvas`` (and of ``template``, a raster on its grid) reaching
     ``radius`` around ``centre_xy``: copies of a few thousand pixels, clipped to the canvas."""
     res = canvas.resolution
@@ -135,9 +143,13 @@ def canvas_window(canvas: Canvas, template: np.ndarray | None,
     span = radius / res
     r0, r1 = min(max(int(r - span), 0), h), min(max(int(r + span) + 1, 0), h)
     c0, c1 = min(max(int(c - span), 0), w), min(max(int(c + span) + 1, 0), w)
-    return CanvasWindow(canvas.paint[r0:r1, c0:c1].copy(),
-                        None if template is None else template[r0:r1, c0:c1].copy(),
-                        canvas.x_max - r0 * res, canvas.y_max - c0 * res, res)
+    return CanvasWindow(
+        canvas.paint[r0:r1, c0:c1].copy(),
+        None if template is None else template[r0:r1, c0:c1].copy(),
+        canvas.x_max - r0 * res,
+        canvas.y_max - c0 * res,
+        res,
+    )
 
 
 @dataclass(frozen=True)
@@ -165,10 +177,15 @@ class Seen:
         around the brush and where the brush is (the stroke is measured from them, not read
         from the env)."""
         tip = info.get("tip_xy")
-        return cls(float(t), float(info["progress"]), 0.0, float(info["lift"]),
-                   float(info["pitch"]),
-                   None if tip is None else (float(tip[0]), float(tip[1])),
-                   info.get("view"))
+        return cls(
+            float(t),
+            float(info["progress"]),
+            0.0,
+            float(info["lift"]),
+            float(info["pitch"]),
+            None if tip is None else (float(tip[0]), float(tip[1])),
+            info.get("view"),
+        )
 
 
 @dataclass(frozen=True)
@@ -195,9 +212,12 @@ class StrokeMeasure:
 NOTHING_SEEN = StrokeMeasure(math.nan, 0, 0, 0.0, (0.0, 0.0))
 
 
-def sections_behind(path_xy: np.ndarray | Sequence[Sequence[float]],
-                    count: int = SECTIONS, spacing: float = SECTION_SPACING,
-                    skip: float = SECTION_SKIP) -> tuple[np.ndarray, np.ndarray]:
+def sections_behind(
+    path_xy: np.ndarray | Sequence[Sequence[float]],
+    count: int = SECTIONS,
+    spacing: float = SECTION_SPACING,
+    skip: float = SECTION_SKIP,
+) -> tuple[np.ndarray, np.ndarray]:
     """Centres and unit normals ``(k, 2)`` of cross-sections along the path the brush came
     by (``path_xy``: its recent positions, oldest first, the last where it is now): at arc
     lengths ``skip``, ``skip + spacing``, ... behind it (``count`` of them), each normal to
@@ -271,20 +291,33 @@ def _nearest_runs(on: np.ndarray, limit: int) -> list[tuple[int, int, int]]:
         after = buf.find(b"\x01", a + mid, b)  # and at or after it
         if before < 0 and after < 0:
             continue
-        hit = before if before >= 0 and (after < 0 or a + mid - before <= after - a - mid) \
-            else after
+        hit = (
+            before if before >= 0 and (after < 0 or a + mid - before <= after - a - mid) else after
+        )
         off_before, off_after = buf.rfind(b"\x00", a, hit), buf.find(b"\x00", hit, b)
-        runs.append((row, off_before + 1 - a if off_before >= 0 else 0,
-                     off_after - a if off_after >= 0 else n))
+        runs.append(
+            (
+                row,
+                off_before + 1 - a if off_before >= 0 else 0,
+                off_after - a if off_after >= 0 else n,
+            )
+        )
         if len(runs) == limit:
             break
     return runs
 
 
-def measure_stroke(paint: np.ndarray, template: np.ndarray | None,
-                   x_max: float, y_max: float, resolution: float,
-                   centres: np.ndarray, normals: np.ndarray,
-                   half_span: float = HALF_SPAN, nearest: int = NEAREST) -> StrokeMeasure:
+def measure_stroke(
+    paint: np.ndarray,
+    template: np.ndarray | None,
+    x_max: float,
+    y_max: float,
+    resolution: float,
+    centres: np.ndarray,
+    normals: np.ndarray,
+    half_span: float = HALF_SPAN,
+    nearest: int = NEAREST,
+) -> StrokeMeasure:
     """Measure the painted stroke (and, with ``template``, the red line) in cross-sections.
 
     ``paint`` and ``template`` are a canvas's boolean rasters (row ``= (x_max - x) / res``,
@@ -354,15 +387,19 @@ def measure_stroke(paint: np.ndarray, template: np.ndarray | None,
     return StrokeMeasure(width, len(runs), line_seen, n_bare / total, gap, heading)
 
 
-def glance(window: CanvasWindow | Canvas, path_xy: np.ndarray | Sequence[Sequence[float]],
-           template: np.ndarray | None = None) -> StrokeMeasure:
+def glance(
+    window: CanvasWindow | Canvas,
+    path_xy: np.ndarray | Sequence[Sequence[float]],
+    template: np.ndarray | None = None,
+) -> StrokeMeasure:
     """One glance at a canvas window (or a whole :class:`Canvas`, with ``template`` on its
     grid) just behind a brush that came by ``path_xy`` (oldest first)."""
     centres, normals = sections_behind(path_xy)
     if isinstance(window, CanvasWindow):
         template = window.template
-    return measure_stroke(window.paint, template, window.x_max, window.y_max,
-                          window.resolution, centres, normals)
+    return measure_stroke(
+        window.paint, template, window.x_max, window.y_max, window.resolution, centres, normals
+    )
 
 
 # ---- the width-to-press belief ---------------------------------------------------------------
@@ -388,9 +425,11 @@ class WidthBelief:
         for table in (self.along, self.across):
             for row in table:
                 if len(row) != len(self.presses) or not all(
-                        b > a for a, b in zip(row, row[1:], strict=False)):
-                    raise ValueError("WidthBelief: the example widths must grow with press "
-                                     f"({row})")
+                    b > a for a, b in zip(row, row[1:], strict=False)
+                ):
+                    raise ValueError(
+                        f"WidthBelief: the example widths must grow with press ({row})"
+                    )
 
     def expected(self, pitch: float, heading: tuple[float, float]) -> list[float]:
         """The widths (m) the person expects at each of ``presses`` for this tilt and
@@ -403,8 +442,12 @@ class WidthBelief:
             k = bisect_left(q, p) - 1
             k = min(max(k, 0), len(q) - 2)
             f = (p - q[k]) / (q[k + 1] - q[k])  # linear, extrapolated past the last
-            lo_a, hi_a, lo_c, hi_c = self.along[k], self.along[k + 1], self.across[k], \
-                self.across[k + 1]
+            lo_a, hi_a, lo_c, hi_c = (
+                self.along[k],
+                self.along[k + 1],
+                self.across[k],
+                self.across[k + 1],
+            )
             wa = [a + f * (b - a) for a, b in zip(lo_a, hi_a, strict=True)]
             wc = [a + f * (b - a) for a, b in zip(lo_c, hi_c, strict=True)]
         cx, cy = heading
@@ -432,8 +475,15 @@ class WidthBelief:
         return max(0.0, p[k] + slope * (width - w[k]))
 
 
-def _example_width(brush: BrushParams, press: float, pitch: float, along_x: bool,
-                   speed: float = 0.04, dt: float = 0.05, seconds: float = 1.5) -> float:
+def _example_width(
+    brush: BrushParams,
+    press: float,
+    pitch: float,
+    along_x: bool,
+    speed: float = 0.04,
+    dt: float = 0.05,
+    seconds: float = 1.5,
+) -> float:
     """The measured width of a straight example stroke at one style, travelling (nearly)
     along x or along y: 1.3 deg off the axis, so that the sections read it at every phase of
     the pixel grid (an axis-aligned stroke would read the same rounding in all of them)."""
@@ -454,19 +504,27 @@ def _example_width(brush: BrushParams, press: float, pitch: float, along_x: bool
         path.append(xy)
     # read well behind the brush, where the stroke is laid in full whatever the drag
     centres, normals = sections_behind(np.array(path), skip=0.02)
-    m = measure_stroke(canvas.paint, None, canvas.x_max, canvas.y_max, canvas.resolution,
-                       centres, normals, nearest=len(centres))
+    m = measure_stroke(
+        canvas.paint,
+        None,
+        canvas.x_max,
+        canvas.y_max,
+        canvas.resolution,
+        centres,
+        normals,
+        nearest=len(centres),
+    )
     if not math.isfinite(m.width):  # pragma: no cover - a pressed brush always paints
         raise RuntimeError(f"the example stroke at press {press} m left no paint")
     return m.width
 
 
 @lru_cache(maxsize=8)
-def _belief(presses: tuple[float, ...], pitches: tuple[float, ...],
-            brush: BrushParams) -> WidthBelief:
+def _belief(
+    presses: tuple[float, ...], pitches: tuple[float, ...], brush: BrushParams
+) -> WidthBelief:
     along = tuple(tuple(_example_width(brush, p, q, True) for p in presses) for q in pitches)
-    across = tuple(tuple(_example_width(brush, p, q, False) for p in presses)
-                   for q in pitches)
+    across = tuple(tuple(_example_width(brush, p, q, False) for p in presses) for q in pitches)
     return WidthBelief(presses, pitches, along, across)
 
 
@@ -481,8 +539,10 @@ def example_widths(styles: StyleSpace, brush: BrushParams | None = None) -> Widt
     presses = tuple(sorted({round(float(v), 9) for v in pressed[:, 0]}))
     pitches = tuple(sorted({round(abs(float(v)), 9) for v in pressed[:, 1]}))
     if len(presses) < 2:
-        raise ValueError("the style presets give fewer than two pressed depths: a person "
-                         "cannot learn what a stroke's width says of the press from them")
+        raise ValueError(
+            "the style presets give fewer than two pressed depths: a person "
+            "cannot learn what a stroke's width says of the press from them"
+        )
     return _belief(presses, pitches, brush or BrushParams())
 
 

@@ -53,9 +53,11 @@ class Persona:
             if problem:
                 raise ValueError(f"persona {self.name!r}: {key} {problem}")
         if self.effective_delay < self.perception_delay:
-            raise ValueError(f"persona {self.name!r}: effective_delay_s ({self.effective_delay}) "
-                             f"includes the perception delay ({self.perception_delay}), so it "
-                             "cannot be shorter")
+            raise ValueError(
+                f"persona {self.name!r}: effective_delay_s ({self.effective_delay}) "
+                f"includes the perception delay ({self.perception_delay}), so it "
+                "cannot be shorter"
+            )
 
 
 #: (file key, attribute, lowest, highest allowed) for every numeric persona field.
@@ -122,5 +124,11 @@ def persona_from(table: Any, name: str, base: Persona | None = None) -> Persona:
     return replace(base or Persona(name=name), **values)
 
 
-__all__ = ["PERSONA_FIELDS", "InlinePersonaTable", "Persona", "PersonaTable", "PersonasFile",
-           "persona_from"]
+__all__ = [
+    "PERSONA_FIELDS",
+    "InlinePersonaTable",
+    "Persona",
+    "PersonaTable",
+    "PersonasFile",
+    "persona_from",
+]

@@ -80,8 +80,9 @@ class Draw(tomlfile.FileModel):
             if self.low is not None or self.high is not None:
                 raise tomlfile.fail("give value, or low and high, not both", "value")
         elif self.low is None or self.high is None:
-            raise tomlfile.fail("give value, or both low and high", "low" if self.low is None
-                                else "high")
+            raise tomlfile.fail(
+                "give value, or both low and high", "low" if self.low is None else "high"
+            )
         elif self.low > self.high:
             raise tomlfile.fail(f"low ({self.low}) is above high ({self.high})", "low")
         return self
@@ -114,8 +115,9 @@ class IntDraw(tomlfile.FileModel):
         return self
 
     def draw(self, rng: np.random.Generator) -> int:
-        return int(self.low + min(self.high - self.low, int(rng.random() *
-                                                             (self.high - self.low + 1))))
+        return int(
+            self.low + min(self.high - self.low, int(rng.random() * (self.high - self.low + 1)))
+        )
 
 
 #: Every persona field (file key) as an optional draw.
@@ -126,8 +128,7 @@ class _Draws(tomlfile.FileModel):
     @property
     def draws(self) -> dict[str, Draw]:
         """The persona fields this table draws, by file key (in the fields' order)."""
-        return {key: getattr(self, key) for key in _PERSONA_KEYS
-                if getattr(self, key) is not None}
+        return {key: getattr(self, key) for key in _PERSONA_KEYS if getattr(self, key) is not None}
 
     @model_validator(mode="after")
     def _in_range(self) -> _Draws:
@@ -142,7 +143,8 @@ class _Draws(tomlfile.FileModel):
 
 #: ``[persona]``: each persona field drawn per participant (or fixed), with its source.
 PersonaDraws: type[_Draws] = create_model(  # type: ignore[call-overload]
-    "PersonaDraws", __base__=_Draws, __doc__="The persona fields' draws.", **_DRAW_FIELDS)
+    "PersonaDraws", __base__=_Draws, __doc__="The persona fields' draws.", **_DRAW_FIELDS
+)
 
 
 class PopulationTable(tomlfile.FileModel):
@@ -158,8 +160,11 @@ class _TraitBase(_Draws):
 
 #: ``[[trait]]``: a share of participants who get these persona fields as well.
 Trait: type[_TraitBase] = create_model(  # type: ignore[call-overload]
-    "Trait", __base__=_TraitBase, __doc__="A trait: a share and persona fields' draws.",
-    **_DRAW_FIELDS)
+    "Trait",
+    __base__=_TraitBase,
+    __doc__="A trait: a share and persona fields' draws.",
+    **_DRAW_FIELDS,
+)
 
 
 #: Each plan kind's own fields (besides ``kind`` and ``weight``).
@@ -178,8 +183,9 @@ PLAN_FIELDS: dict[str, tuple[str, ...]] = {
 class PlanTable(tomlfile.FileModel):
     """One ``[[plan]]`` entry: a kind of painting plan, its weight and its ranges."""
 
-    kind: Literal["preset", "between", "steps", "return", "sweep", "wide-narrow", "dots",
-                  "compensating"]
+    kind: Literal[
+        "preset", "between", "steps", "return", "sweep", "wide-narrow", "dots", "compensating"
+    ]
     weight: tomlfile.Positive
     description: str = ""
     source: str = ""
@@ -203,16 +209,22 @@ class PlanTable(tomlfile.FileModel):
         if kind is None:
             raise tomlfile.fail("missing (it is required)", "kind")
         if not isinstance(kind, str) or kind not in PLAN_FIELDS:
-            raise tomlfile.fail(f"unknown plan kind {kind!r}; expected one of "
-                                f"{sorted(PLAN_FIELDS)}", "kind")
+            raise tomlfile.fail(
+                f"unknown plan kind {kind!r}; expected one of {sorted(PLAN_FIELDS)}", "kind"
+            )
         return ["kind", "weight", "description", "source", *PLAN_FIELDS[kind]]
 
     @model_validator(mode="after")
     def _ranges(self) -> PlanTable:
-        for key, (lo, hi) in (("press_mm", (0.5, 10.0)), ("pitch_deg", (0.0, 40.0)),
-                              ("at", (0.01, 0.9)), ("away", (0.01, 0.9)),
-                              ("period", (0.02, 1.0)), ("lift_fraction", (0.05, 0.95)),
-                              ("lift_mm", (0.5, 20.0))):
+        for key, (lo, hi) in (
+            ("press_mm", (0.5, 10.0)),
+            ("pitch_deg", (0.0, 40.0)),
+            ("at", (0.01, 0.9)),
+            ("away", (0.01, 0.9)),
+            ("period", (0.02, 1.0)),
+            ("lift_fraction", (0.05, 0.95)),
+            ("lift_mm", (0.5, 20.0)),
+        ):
             for bound in getattr(self, key).bounds:
                 problem = tomlfile.range_problem(bound, lo, hi)
                 if problem:
@@ -222,8 +234,7 @@ class PlanTable(tomlfile.FileModel):
         rule_keys = sorted(INTENT_FIELDS["compensating"] - {"style", "press_mm", "pitch_deg"})
         for key in self.rule:
             if key not in rule_keys:
-                raise tomlfile.fail(tomlfile.unknown_problem("field", key, rule_keys),
-                                    "rule", key)
+                raise tomlfile.fail(tomlfile.unknown_problem("field", key, rule_keys), "rule", key)
         return self
 
 
@@ -241,12 +252,18 @@ class PopulationFile(tomlfile.FileModel):
             raise tomlfile.fail("needs at least one [[plan]] entry", "plan")
         perception = self.persona.draws.get("perception_delay_s")
         effective = self.persona.draws.get("effective_delay_s")
-        if perception is not None and effective is not None \
-                and perception.bounds[1] > effective.bounds[0]:
+        if (
+            perception is not None
+            and effective is not None
+            and perception.bounds[1] > effective.bounds[0]
+        ):
             raise tomlfile.fail(
                 "the effective delay includes the perception delay, so effective_delay_s's "
                 f"low ({effective.bounds[0]}) must be at least perception_delay_s's high "
-                f"({perception.bounds[1]})", "persona", "effective_delay_s")
+                f"({perception.bounds[1]})",
+                "persona",
+                "effective_delay_s",
+            )
         return self
 
 
@@ -279,14 +296,17 @@ class Population:
     source: str
     ref_name: str  #: how a participant reference names it (a built-in name or the file's path)
 
-    def participant(self, replication: int, index: int,
-                    styles: StyleSpace | None = None) -> Participant:
+    def participant(
+        self, replication: int, index: int, styles: StyleSpace | None = None
+    ) -> Participant:
         """Participant ``index`` of study ``replication``: the same draw every time."""
         from acord_bench.scenarios.user_spec import UserSpec
 
         if replication < 0 or index < 0:
-            raise BadArgumentError(f"a participant's replication and index are 0 or more, got "
-                                   f"{replication} and {index}")
+            raise BadArgumentError(
+                f"a participant's replication and index are 0 or more, got "
+                f"{replication} and {index}"
+            )
         styles = styles or load_styles()
         name_entropy = int.from_bytes(hashlib.sha256(self.name.encode()).digest()[:8], "big")
         seq = np.random.SeedSequence([name_entropy, int(replication), int(index)])
@@ -304,29 +324,48 @@ class Population:
         try:
             persona = persona_from(table, pid)
         except ValueError as exc:  # fields that clash only in combination (the two delays)
-            raise ConfigFileError(self.source, "trait", f"a drawn participant is not a valid "
-                                  f"persona ({exc}); check the traits' ranges") from None
+            raise ConfigFileError(
+                self.source,
+                "trait",
+                f"a drawn participant is not a valid persona ({exc}); check the traits' ranges",
+            ) from None
         plan, intent_table = _draw_plan(self.definition.plan, plan_rng, styles)
         intent_table = {"name": f"{pid}-{plan.kind}", **intent_table}
         try:
-            checked = tomlfile.validate(IntentTable, intent_table, self.source,
-                                        at=("plan", self.definition.plan.index(plan)),
-                                        context={"styles": styles})
+            checked = tomlfile.validate(
+                IntentTable,
+                intent_table,
+                self.source,
+                at=("plan", self.definition.plan.index(plan)),
+                context={"styles": styles},
+            )
         except ConfigFileError as exc:
-            raise ConfigFileError(self.source, exc.field, f"a drawn plan is not a valid intent "
-                                  f"({exc.problem}); check the plan's ranges") from None
+            raise ConfigFileError(
+                self.source,
+                exc.field,
+                f"a drawn plan is not a valid intent ({exc.problem}); check the plan's ranges",
+            ) from None
         intent = intent_from(checked, styles, pid)
-        description = (f"participant {index} of study {replication} of population "
-                       f"{self.name!r}: a {plan.kind} plan"
-                       + (f", traits {', '.join(traits)}" if traits else ""))
-        spec = UserSpec(participant_ref(self.ref_name, replication, index), description,
-                        persona, intent, self.source)
+        description = (
+            f"participant {index} of study {replication} of population "
+            f"{self.name!r}: a {plan.kind} plan"
+            + (f", traits {', '.join(traits)}" if traits else "")
+        )
+        spec = UserSpec(
+            participant_ref(self.ref_name, replication, index),
+            description,
+            persona,
+            intent,
+            self.source,
+        )
         return Participant(self.ref_name, replication, index, plan.kind, tuple(traits), spec)
 
 
 def _free_style(plan: PlanTable, rng: np.random.Generator) -> dict[str, float]:
-    return {"press_mm": round(plan.press_mm.draw(rng), 3),
-            "pitch_deg": round(plan.pitch_deg.draw(rng), 3)}
+    return {
+        "press_mm": round(plan.press_mm.draw(rng), 3),
+        "pitch_deg": round(plan.pitch_deg.draw(rng), 3),
+    }
 
 
 def _style(plan: PlanTable, rng: np.random.Generator, styles: StyleSpace) -> dict[str, Any]:
@@ -334,39 +373,51 @@ def _style(plan: PlanTable, rng: np.random.Generator, styles: StyleSpace) -> dic
     u, pick = rng.random(), rng.random()
     free = _free_style(plan, rng)
     if u < plan.preset_share:
-        return {"style": styles.names()[min(len(styles.names()) - 1,
-                                            int(pick * len(styles.names())))]}
+        return {
+            "style": styles.names()[min(len(styles.names()) - 1, int(pick * len(styles.names())))]
+        }
     return free
 
 
 def _physical(entry: dict[str, Any], styles: StyleSpace) -> np.ndarray:
     if "style" in entry:
         return styles.normalise(styles.get(entry["style"]).as_array())
-    return styles.normalise(np.array([entry["press_mm"] / 1000.0,
-                                      math.radians(entry["pitch_deg"])]))
+    return styles.normalise(
+        np.array([entry["press_mm"] / 1000.0, math.radians(entry["pitch_deg"])])
+    )
 
 
-def _draw_plan(plans: list[PlanTable], rng: np.random.Generator, styles: StyleSpace,
-               ) -> tuple[PlanTable, dict[str, Any]]:
+def _draw_plan(
+    plans: list[PlanTable], rng: np.random.Generator, styles: StyleSpace
+) -> tuple[PlanTable, dict[str, Any]]:
     """The plan kind drawn by weight, and the intent table it makes."""
     weights = np.array([p.weight for p in plans], dtype=float)
-    plan = plans[int(np.searchsorted(np.cumsum(weights) / weights.sum(), rng.random(),
-                                     side="right").clip(0, len(plans) - 1))]
+    plan = plans[
+        int(
+            np.searchsorted(np.cumsum(weights) / weights.sum(), rng.random(), side="right").clip(
+                0, len(plans) - 1
+            )
+        )
+    ]
     names = styles.names()
     preset = names[min(len(names) - 1, int(rng.random() * len(names)))]
     kind = plan.kind
     if kind == "preset":
-        return plan, {"kind": "steady", "style": preset,
-                      "description": f"the {preset} preset the whole way"}
+        return plan, {
+            "kind": "steady",
+            "style": preset,
+            "description": f"the {preset} preset the whole way",
+        }
     if kind == "between":
         presets = np.array([styles.normalise(styles.get(n).as_array()) for n in names])
         for _ in range(100):
             free = _free_style(plan, rng)
-            if np.linalg.norm(presets - _physical(free, styles), axis=1).min() \
-                    >= plan.min_preset_distance:
+            if (
+                np.linalg.norm(presets - _physical(free, styles), axis=1).min()
+                >= plan.min_preset_distance
+            ):
                 break
-        return plan, {"kind": "between", **free,
-                      "description": "a style none of the presets has"}
+        return plan, {"kind": "between", **free, "description": "a style none of the presets has"}
     if kind in ("steps", "sweep"):
         n = (plan.changes.draw(rng) + 1) if kind == "steps" else plan.keys.draw(rng)
         places = np.sort(rng.random(max(0, n - 1)))
@@ -380,37 +431,56 @@ def _draw_plan(plans: list[PlanTable], rng: np.random.Generator, styles: StyleSp
             entries = [{**e, "at": a} for e, a in zip(entries, ats)]
         entries = _strictly_increasing(entries)
         key = "steps" if kind == "steps" else "keys"
-        return plan, {"kind": kind, key: entries,
-                      "description": f"{len(entries) - 1} changes along the path"
-                      if kind == "steps" else f"a sweep through {len(entries)} styles"}
+        return plan, {
+            "kind": kind,
+            key: entries,
+            "description": f"{len(entries) - 1} changes along the path"
+            if kind == "steps"
+            else f"a sweep through {len(entries)} styles",
+        }
     if kind == "return":
         first, other = _style(plan, rng, styles), _style(plan, rng, styles)
         at = round(plan.at.draw(rng), 4)
         back = round(min(0.95, at + plan.away.draw(rng)), 4)
-        return plan, {"kind": "steps", "steps": [{"at": 0.0, **first}, {"at": at, **other},
-                                                 {"at": back, **first}],
-                      "description": "a style, another, and back to the first"}
+        return plan, {
+            "kind": "steps",
+            "steps": [{"at": 0.0, **first}, {"at": at, **other}, {"at": back, **first}],
+            "description": "a style, another, and back to the first",
+        }
     if kind == "wide-narrow":
         pitches: dict[float, list[str]] = {}
         for n_ in names:
             pitches.setdefault(round(styles.get(n_).pitch, 9), []).append(n_)
-        groups = [sorted(g, key=lambda s: styles.get(s).press) for g in pitches.values()
-                  if len(g) >= 2]
+        groups = [
+            sorted(g, key=lambda s: styles.get(s).press) for g in pitches.values() if len(g) >= 2
+        ]
         group = groups[min(len(groups) - 1, int(rng.random() * len(groups)))]
         period = round(plan.period.draw(rng), 4)
-        return plan, {"kind": "wide-narrow", "narrow": group[0], "wide": group[-1],
-                      "period": period, "description": "a stroke swelling and thinning"}
+        return plan, {
+            "kind": "wide-narrow",
+            "narrow": group[0],
+            "wide": group[-1],
+            "period": period,
+            "description": "a stroke swelling and thinning",
+        }
     if kind == "dots":
-        return plan, {"kind": "dots", "style": preset,
-                      "period": round(plan.period.draw(rng), 4),
-                      "lift_fraction": round(plan.lift_fraction.draw(rng), 4),
-                      "lift_mm": round(plan.lift_mm.draw(rng), 3),
-                      "description": f"a dotted line at {preset}"}
+        return plan, {
+            "kind": "dots",
+            "style": preset,
+            "period": round(plan.period.draw(rng), 4),
+            "lift_fraction": round(plan.lift_fraction.draw(rng), 4),
+            "lift_mm": round(plan.lift_mm.draw(rng), 3),
+            "description": f"a dotted line at {preset}",
+        }
     # compensating
     base = _style(plan, rng, styles)
     rule = {key: round(d.draw(rng), 4) for key, d in sorted(plan.rule.items())}
-    return plan, {"kind": "compensating", **base, **rule,
-                  "description": "watches the stroke against the red line and keeps it covered"}
+    return plan, {
+        "kind": "compensating",
+        **base,
+        **rule,
+        "description": "watches the stroke against the red line and keeps it covered",
+    }
 
 
 def _strictly_increasing(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -436,8 +506,7 @@ def _load(text: str) -> Population:
     path = Path(text)
     if text.endswith(".toml") or "/" in text or "\\" in text or path.is_file():
         f = tomlfile.read_file(PopulationFile, path)
-        return Population(f.population.name, f.population.description, f, str(path),
-                          str(path))
+        return Population(f.population.name, f.population.description, f, str(path), str(path))
     known = builtin_populations()
     if text not in known:
         raise UnknownNameError("population", text, known)
@@ -463,10 +532,12 @@ def is_participant_ref(name: str | Path) -> bool:
 
 def parse_participant_ref(ref: str) -> tuple[str, int, int]:
     """(population, replication, index) of ``population:<name or file>:<r>:<i>``."""
-    body = ref[len(PARTICIPANT_PREFIX):]
+    body = ref[len(PARTICIPANT_PREFIX) :]
     parts = body.rsplit(":", 2)
-    hint = ("a participant is named population:<population name or file>:<replication>:"
-            "<index>, e.g. population:paper:0:3")
+    hint = (
+        "a participant is named population:<population name or file>:<replication>:"
+        "<index>, e.g. population:paper:0:3"
+    )
     if len(parts) != 3 or not parts[0]:
         raise BadArgumentError(f"user {ref!r}: {hint}")
     try:

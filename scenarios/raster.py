@@ -66,8 +66,9 @@ def _index_range(lo: float, hi: float, size: int) -> tuple[int, int]:
     return start, stop
 
 
-def stamp_swept_ellipse(mask: np.ndarray, p0_rc: PointRC, p1_rc: PointRC,
-                        a_px: float, b_px: float, angle_rad: float) -> None:
+def stamp_swept_ellipse(
+    mask: np.ndarray, p0_rc: PointRC, p1_rc: PointRC, a_px: float, b_px: float, angle_rad: float
+) -> None:
     """OR into ``mask`` the region an ellipse sweeps when translated from ``p0`` to ``p1``.
 
     Exact: in the ellipse's normalised frame (where it is the unit disc) translation stays a
@@ -86,8 +87,9 @@ def stamp_swept_ellipse(mask: np.ndarray, p0_rc: PointRC, p1_rc: PointRC,
     sweep_ellipse(mask, r0, c0, r1, c1, a, b, ang)
 
 
-def sweep_ellipse(mask: np.ndarray, r0: float, c0: float, r1: float, c1: float, a: float,
-                  b: float, ang: float) -> None:
+def sweep_ellipse(
+    mask: np.ndarray, r0: float, c0: float, r1: float, c1: float, a: float, b: float, ang: float
+) -> None:
     """:func:`stamp_swept_ellipse` without its checks, for callers that made the numbers
     themselves (the brush, every step): a 2-D bool ``mask``, finite floats, ``a, b > 0``."""
     er, ec = _half_extents(a, b, ang)
@@ -102,9 +104,24 @@ def sweep_ellipse(mask: np.ndarray, r0: float, c0: float, r1: float, c1: float, 
     kernels = _kernels()
     if kernels is not None:
         segment = seg2 > 1e-18
-        kernels.capsule(mask, i0, i1, j0, j1, 0.5 - r0, 0.5 - c0, ca / a, sa / a, -sa / b,
-                        ca / b, segment, su, sv, su / seg2 if segment else 0.0,
-                        sv / seg2 if segment else 0.0)
+        kernels.capsule(
+            mask,
+            i0,
+            i1,
+            j0,
+            j1,
+            0.5 - r0,
+            0.5 - c0,
+            ca / a,
+            sa / a,
+            -sa / b,
+            ca / b,
+            segment,
+            su,
+            sv,
+            su / seg2 if segment else 0.0,
+            sv / seg2 if segment else 0.0,
+        )
         return
     rows = np.arange(i0, i1) + (0.5 - r0)
     cols = np.arange(j0, j1) + (0.5 - c0)
@@ -141,8 +158,9 @@ def _next_index() -> np.ndarray:
     return np.roll(np.arange(_HULL_DIRECTIONS), -1)
 
 
-def _support_point(p_r: float, p_c: float, a: float, b: float, angle: float,
-                   n_r: float, n_c: float) -> tuple[float, float]:
+def _support_point(
+    p_r: float, p_c: float, a: float, b: float, angle: float, n_r: float, n_c: float
+) -> tuple[float, float]:
     """The point of an ellipse farthest along direction n (where n is its outer normal)."""
     ca, sa = math.cos(angle), math.sin(angle)
     along, across = n_r * ca + n_c * sa, -n_r * sa + n_c * ca
@@ -151,8 +169,9 @@ def _support_point(p_r: float, p_c: float, a: float, b: float, angle: float,
     return p_r + ua * ca - ub * sa, p_c + ua * sa + ub * ca
 
 
-def _support_points(dr: float, dc: float, e0: Axes,
-                    e1: Axes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _support_points(
+    dr: float, dc: float, e0: Axes, e1: Axes
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """At every hull normal n, for ``e0`` centred at the origin and ``e1`` at ``(dr, dc)``:
     the support values max over each ellipse of n.x and the points where they are reached
     (rows, cols); each of shape (2, normals)."""
@@ -173,8 +192,9 @@ def _support_points(dr: float, dc: float, e0: Axes,
     return h, qr, qc
 
 
-def _ellipse_spans(x: np.ndarray, dr: float, dc: float, e0: Axes,
-                   e1: Axes) -> tuple[np.ndarray, np.ndarray]:
+def _ellipse_spans(
+    x: np.ndarray, dr: float, dc: float, e0: Axes, e1: Axes
+) -> tuple[np.ndarray, np.ndarray]:
     """Where each row line ``x`` crosses ``e0`` (centred at the origin) and ``e1`` (centred
     at ``(dr, dc)``): column bounds ``(lo, hi)`` of shape (2, rows), ``(inf, -inf)`` for
     rows that miss."""
@@ -198,8 +218,9 @@ def _ellipse_spans(x: np.ndarray, dr: float, dc: float, e0: Axes,
     return lo, hi
 
 
-def stamp_swept_ellipses(mask: np.ndarray, p0_rc: PointRC, p1_rc: PointRC,
-                         axes0: Axes, axes1: Axes) -> None:
+def stamp_swept_ellipses(
+    mask: np.ndarray, p0_rc: PointRC, p1_rc: PointRC, axes0: Axes, axes1: Axes
+) -> None:
     """OR into ``mask`` the sweep of an ellipse that moves from ``p0`` to ``p1`` while its
     shape changes from ``axes0`` to ``axes1`` (each ``(a_px, b_px, angle_rad)``).
 
@@ -247,8 +268,9 @@ def _array_trig_of(g0: float, g1: float, s0: float, s1: float) -> tuple[np.ndarr
     return np.cos(g), np.sin(g)
 
 
-def sweep_hull(mask: np.ndarray, r0: float, c0: float, r1: float, c1: float, e0: Axes,
-               e1: Axes) -> None:
+def sweep_hull(
+    mask: np.ndarray, r0: float, c0: float, r1: float, c1: float, e0: Axes, e1: Axes
+) -> None:
     """:func:`stamp_swept_ellipses` without its checks and special cases, for callers that
     made the numbers themselves: a 2-D bool ``mask``, finite floats, positive axes, two
     different shapes."""
@@ -259,16 +281,36 @@ def sweep_hull(mask: np.ndarray, r0: float, c0: float, r1: float, c1: float, e0:
     if kernels is not None:
         nr, nc, right, left = _hull_directions()
         gcos, gsin = _array_trig(g0, g1)
-        status = kernels.hull(mask, r0, c0, dr, dc, a0, b0, a1, b1, math.cos(g0),
-                              math.sin(g0), math.cos(g1), math.sin(g1), nr, nc, right, left,
-                              gcos, gsin, 2.0)
+        status = kernels.hull(
+            mask,
+            r0,
+            c0,
+            dr,
+            dc,
+            a0,
+            b0,
+            a1,
+            b1,
+            math.cos(g0),
+            math.sin(g0),
+            math.cos(g1),
+            math.sin(g1),
+            nr,
+            nc,
+            right,
+            left,
+            gcos,
+            gsin,
+            2.0,
+        )
         if status != kernels.UNSORTED:
             return
     _hull_numpy(mask, r0, c0, dr, dc, e0, e1)
 
 
-def _hull_numpy(mask: np.ndarray, r0: float, c0: float, dr: float, dc: float, e0: Axes,
-                e1: Axes) -> None:
+def _hull_numpy(
+    mask: np.ndarray, r0: float, c0: float, dr: float, dc: float, e0: Axes, e1: Axes
+) -> None:
     """:func:`stamp_swept_ellipses` in numpy, for valid, different shapes."""
     (a0, b0, g0), (a1, b1, g1) = e0, e1
     right, left = _hull_directions()[2:]
@@ -300,10 +342,13 @@ def _hull_numpy(mask: np.ndarray, r0: float, c0: float, dr: float, dc: float, e0
     rows = np.arange(i0, i1) + (0.5 - r0)
     lo2, hi2 = _ellipse_spans(rows, dr, dc, (a0, b0, g0), (a1, b1, g1))
     # Rows past a chain's ends are left to the ellipses.
-    lo = np.minimum(np.minimum(lo2[0], lo2[1]),
-                    np.interp(rows, qr[left], qc[left], left=np.inf, right=np.inf))
-    hi = np.maximum(np.maximum(hi2[0], hi2[1]),
-                    np.interp(rows, qr[right], qc[right], left=-np.inf, right=-np.inf))
+    lo = np.minimum(
+        np.minimum(lo2[0], lo2[1]), np.interp(rows, qr[left], qc[left], left=np.inf, right=np.inf)
+    )
+    hi = np.maximum(
+        np.maximum(hi2[0], hi2[1]),
+        np.interp(rows, qr[right], qc[right], left=-np.inf, right=-np.inf),
+    )
     cols = np.arange(j0, j1) + (0.5 - c0)
     mask[i0:i1, j0:j1] |= (cols >= lo[:, None]) & (cols <= hi[:, None])
 
@@ -321,8 +366,12 @@ def same_ellipse(e0: Axes, e1: Axes, tol: float = 1e-9) -> bool:
     return min(d, math.pi - d) <= tol
 
 
-def stroke_polyline(mask: np.ndarray, points_rc: np.ndarray | Sequence[PointRC],
-                    half_width_px: float, closed: bool = False) -> None:
+def stroke_polyline(
+    mask: np.ndarray,
+    points_rc: np.ndarray | Sequence[PointRC],
+    half_width_px: float,
+    closed: bool = False,
+) -> None:
     """OR into ``mask`` a line of half-width ``half_width_px`` along a polyline.
 
     Each segment is a capsule (a disc swept along it), so joints are round and there are

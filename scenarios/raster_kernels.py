@@ -24,9 +24,24 @@ DONE, OUTSIDE, UNSORTED = 0, 1, 2
 
 
 @njit(cache=True, nogil=True)
-def capsule(mask: np.ndarray, i0: int, i1: int, j0: int, j1: int, off_r: float,
-            off_c: float, ua_r: float, ua_c: float, va_r: float, va_c: float,
-            segment: bool, su: float, sv: float, tu: float, tv: float) -> None:
+def capsule(
+    mask: np.ndarray,
+    i0: int,
+    i1: int,
+    j0: int,
+    j1: int,
+    off_r: float,
+    off_c: float,
+    ua_r: float,
+    ua_c: float,
+    va_r: float,
+    va_c: float,
+    segment: bool,
+    su: float,
+    sv: float,
+    tu: float,
+    tv: float,
+) -> None:
     """Set ``mask[i, j]`` for the box's pixels within distance 1 of the segment ``(0, 0)``
     to ``(su, sv)`` in the ellipse's normalised frame (see ``stamp_swept_ellipse``)."""
     for i in range(i0, i1):
@@ -51,8 +66,17 @@ def capsule(mask: np.ndarray, i0: int, i1: int, j0: int, j1: int, off_r: float,
 
 
 @njit(cache=True, nogil=True)
-def _support_point(p_r: float, p_c: float, a: float, b: float, ca: float, sa: float,
-                   n_r: float, n_c: float, two: float) -> tuple[float, float]:
+def _support_point(
+    p_r: float,
+    p_c: float,
+    a: float,
+    b: float,
+    ca: float,
+    sa: float,
+    n_r: float,
+    n_c: float,
+    two: float,
+) -> tuple[float, float]:
     along, across = n_r * ca + n_c * sa, -n_r * sa + n_c * ca
     s = math.sqrt(math.pow(a * along, two) + math.pow(b * across, two))
     ua, ub = a * a * along / s, b * b * across / s
@@ -71,8 +95,9 @@ def _maximum(x: float, y: float) -> float:
 
 
 @njit(cache=True, nogil=True)
-def _interp(x: float, xp: np.ndarray, fp: np.ndarray, order: np.ndarray, outside: float,
-            start: int) -> tuple[float, int]:
+def _interp(
+    x: float, xp: np.ndarray, fp: np.ndarray, order: np.ndarray, outside: float, start: int
+) -> tuple[float, int]:
     """np.interp(x, xp[order], fp[order], left=outside, right=outside) for a non-decreasing
     ``xp[order]``, searching from ``start``; returns the value and the index found."""
     n = len(order)
@@ -101,10 +126,28 @@ def _interp(x: float, xp: np.ndarray, fp: np.ndarray, order: np.ndarray, outside
 
 
 @njit(cache=True, nogil=True)
-def hull(mask: np.ndarray, r0: float, c0: float, dr: float, dc: float, a0: float,
-         b0: float, a1: float, b1: float, ca0: float, sa0: float, ca1: float, sa1: float,
-         nr: np.ndarray, nc: np.ndarray, right: np.ndarray, left: np.ndarray,
-         gcos: np.ndarray, gsin: np.ndarray, two: float) -> int:
+def hull(
+    mask: np.ndarray,
+    r0: float,
+    c0: float,
+    dr: float,
+    dc: float,
+    a0: float,
+    b0: float,
+    a1: float,
+    b1: float,
+    ca0: float,
+    sa0: float,
+    ca1: float,
+    sa1: float,
+    nr: np.ndarray,
+    nc: np.ndarray,
+    right: np.ndarray,
+    left: np.ndarray,
+    gcos: np.ndarray,
+    gsin: np.ndarray,
+    two: float,
+) -> int:
     """The hull of two ellipses, as ``stamp_swept_ellipses`` paints it (the same steps, one
     pixel at a time). Returns :data:`DONE`, :data:`OUTSIDE` (nothing on the raster) or
     :data:`UNSORTED` (a polygon chain is not monotone in the row, where np.interp's answer

@@ -90,8 +90,10 @@ def text_problem(value: str, *, limit: int = MAX_TEXT) -> str:
         return f"must be at most {limit} characters, got {len(value)}"
     for ch in value:
         if unicodedata.category(ch)[0] == "C" or unicodedata.category(ch) in ("Zl", "Zp"):
-            return (f"must be printable text on one line; it holds the character "
-                    f"U+{ord(ch):04X} ({unicodedata.name(ch, 'a control character')})")
+            return (
+                f"must be printable text on one line; it holds the character "
+                f"U+{ord(ch):04X} ({unicodedata.name(ch, 'a control character')})"
+            )
     return ""
 
 
@@ -132,8 +134,13 @@ def json_problem(value: Any, depth: int = 0) -> tuple[list[str | int], str] | No
         return [], f"must be a finite number, got {value!r}"
     if depth > 8 and isinstance(value, (dict, list)):
         return [], "is nested too deeply"
-    items = value.items() if isinstance(value, dict) else \
-        enumerate(value) if isinstance(value, list) else ()
+    items = (
+        value.items()
+        if isinstance(value, dict)
+        else enumerate(value)
+        if isinstance(value, list)
+        else ()
+    )
     for key, item in items:
         found = json_problem(item, depth + 1)
         if found is not None:
@@ -155,8 +162,9 @@ def _check_questionnaire(value: dict[str, int | None]) -> dict[str, int | None]:
         if key not in keys:
             raise tomlfile.fail(tomlfile.unknown_problem("item", key, keys), key)
         if answer is not None and not lo <= answer <= hi:
-            raise tomlfile.fail(f"must be a whole number from {lo} to {hi} or null (skipped), "
-                                f"got {answer!r}", key)
+            raise tomlfile.fail(
+                f"must be a whole number from {lo} to {hi} or null (skipped), got {answer!r}", key
+            )
     return value
 
 
@@ -168,8 +176,9 @@ Seed = Annotated[int, Strict(), AfterValidator(_check_seed)]
 MenuIndex = Annotated[int, Strict(), AfterValidator(_check_menu_index)]
 Digest = Annotated[str, Strict(), AfterValidator(_check_digest)]
 JsonTable = Annotated[dict[str, Any], AfterValidator(_check_json)]
-Answers = Annotated[dict[str, Annotated[int, Strict()] | None],
-                    AfterValidator(_check_questionnaire)]
+Answers = Annotated[
+    dict[str, Annotated[int, Strict()] | None], AfterValidator(_check_questionnaire)
+]
 
 
 def _check_survey_answer(value: Any) -> int | float | str | None:
@@ -180,13 +189,20 @@ def _check_survey_answer(value: Any) -> int | float | str | None:
             raise tomlfile.fail(f"must be a finite number, got {value!r}")
         return value
     if isinstance(value, str):
-        bad = next((ch for ch in value if ch not in "\n\t" and
-                    unicodedata.category(ch) in ("Cc", "Cs", "Co", "Cn")), None)
+        bad = next(
+            (
+                ch
+                for ch in value
+                if ch not in "\n\t" and unicodedata.category(ch) in ("Cc", "Cs", "Co", "Cn")
+            ),
+            None,
+        )
         if bad is not None:
             raise tomlfile.fail(f"holds the control character U+{ord(bad):04X}")
         return value
-    raise tomlfile.fail(f"must be an answer (a number, a choice or text) or null (skipped), "
-                        f"got {value!r}")
+    raise tomlfile.fail(
+        f"must be an answer (a number, a choice or text) or null (skipped), got {value!r}"
+    )
 
 
 #: One answer of a questionnaire item: a number, a choice or free text (which may hold line
@@ -220,8 +236,9 @@ def _check_iso_time(value: str) -> str:
     try:
         when = datetime.fromisoformat(value)
     except ValueError:
-        raise tomlfile.fail(f"must be an ISO 8601 time (2026-01-31T14:05:00+00:00), got "
-                            f"{value!r}") from None
+        raise tomlfile.fail(
+            f"must be an ISO 8601 time (2026-01-31T14:05:00+00:00), got {value!r}"
+        ) from None
     if when.tzinfo is None:
         raise tomlfile.fail(f"must give its time zone (+00:00 for UTC), got {value!r}")
     return value
@@ -286,27 +303,32 @@ class RecordingFile(tomlfile.FileModel):
     @model_validator(mode="after")
     def _steps(self) -> RecordingFile:
         if self.format_version not in READS_VERSIONS:
-            raise tomlfile.fail(f"must be one of {', '.join(map(str, READS_VERSIONS))}, got "
-                                f"{self.format_version}", "format_version")
+            raise tomlfile.fail(
+                f"must be one of {', '.join(map(str, READS_VERSIONS))}, got {self.format_version}",
+                "format_version",
+            )
         n = len(self.inputs)
         if n == 0:
             raise tomlfile.fail("a recording holds at least one step, got none", "inputs")
         for key in ("t", "progress"):
             got = len(getattr(self, key))
             if got != n:
-                raise tomlfile.fail(f"must hold one entry per step of inputs ({n}), got {got}",
-                                    key)
+                raise tomlfile.fail(f"must hold one entry per step of inputs ({n}), got {got}", key)
         _check_times(self.t, self.control_dt)
         if self.wall_t is not None:
             _check_wall_times(self.wall_t, n)
         _check_progress(self.progress)
         _check_inputs(self.inputs, self.input_kind)
         if self.input_kind == "menu" and self.menu_choice is None:
-            raise tomlfile.fail("a menu recording needs the person's pick (a menu index), got "
-                                "null", "menu_choice")
+            raise tomlfile.fail(
+                "a menu recording needs the person's pick (a menu index), got null", "menu_choice"
+            )
         if self.input_kind != "menu" and self.menu_choice is not None:
-            raise tomlfile.fail(f"must be null: a {self.input_kind} recording has no menu pick, "
-                                f"got {self.menu_choice}", "menu_choice")
+            raise tomlfile.fail(
+                f"must be null: a {self.input_kind} recording has no menu pick, "
+                f"got {self.menu_choice}",
+                "menu_choice",
+            )
         return self
 
 
@@ -315,34 +337,51 @@ def _check_times(t: Sequence[float], dt: float) -> None:
     # says otherwise (running backwards, skipping, standing still) is not this session's.
     for i, ti in enumerate(t):
         if i and ti <= t[i - 1]:
-            raise tomlfile.fail(f"times must increase step by step: {ti!r} comes after "
-                                f"t[{i - 1}] = {t[i - 1]!r}", "t", i)
+            raise tomlfile.fail(
+                f"times must increase step by step: {ti!r} comes after t[{i - 1}] = {t[i - 1]!r}",
+                "t",
+                i,
+            )
         if abs(ti - i * dt) > TIME_SLACK:
-            raise tomlfile.fail(f"step {i} of a recording made every {dt:g} s is at "
-                                f"{i * dt:g} s, got {ti!r}", "t", i)
+            raise tomlfile.fail(
+                f"step {i} of a recording made every {dt:g} s is at {i * dt:g} s, got {ti!r}",
+                "t",
+                i,
+            )
 
 
 def _check_wall_times(wall_t: Sequence[float], n: int) -> None:
     if len(wall_t) != n:
-        raise tomlfile.fail(f"must hold one entry per step of inputs ({n}), got {len(wall_t)}",
-                            "wall_t")
+        raise tomlfile.fail(
+            f"must hold one entry per step of inputs ({n}), got {len(wall_t)}", "wall_t"
+        )
     for i, w in enumerate(wall_t):
         if w < 0:
-            raise tomlfile.fail(f"must be 0 or more (seconds from started_at), got {w!r}",
-                                "wall_t", i)
+            raise tomlfile.fail(
+                f"must be 0 or more (seconds from started_at), got {w!r}", "wall_t", i
+            )
         if i and w < wall_t[i - 1]:
-            raise tomlfile.fail(f"the wall clock never runs backwards: {w!r} comes after "
-                                f"wall_t[{i - 1}] = {wall_t[i - 1]!r}", "wall_t", i)
+            raise tomlfile.fail(
+                f"the wall clock never runs backwards: {w!r} comes after "
+                f"wall_t[{i - 1}] = {wall_t[i - 1]!r}",
+                "wall_t",
+                i,
+            )
 
 
 def _check_progress(progress: Sequence[float]) -> None:
     for i, x in enumerate(progress):
         if not 0.0 <= x <= 1.0 + PROGRESS_SLACK:
-            raise tomlfile.fail(f"must be between 0 and 1 (the share of the path painted), "
-                                f"got {x!r}", "progress", i)
+            raise tomlfile.fail(
+                f"must be between 0 and 1 (the share of the path painted), got {x!r}", "progress", i
+            )
         if i and x < progress[i - 1]:
-            raise tomlfile.fail(f"the share of the path painted never goes back: {x!r} comes "
-                                f"after {progress[i - 1]!r}", "progress", i)
+            raise tomlfile.fail(
+                f"the share of the path painted never goes back: {x!r} comes "
+                f"after {progress[i - 1]!r}",
+                "progress",
+                i,
+            )
 
 
 def _check_inputs(inputs: Sequence[list[float] | None], kind: str) -> None:
@@ -350,16 +389,23 @@ def _check_inputs(inputs: Sequence[list[float] | None], kind: str) -> None:
     for i, u in enumerate(inputs):
         if lo is None:  # a menu or no input: nothing per step
             if u is not None:
-                raise tomlfile.fail(f"must be null: a {kind} recording has no input per "
-                                    f"step, got {u!r}", "inputs", i)
+                raise tomlfile.fail(
+                    f"must be null: a {kind} recording has no input per step, got {u!r}",
+                    "inputs",
+                    i,
+                )
             continue
         if u is None:
-            raise tomlfile.fail(f"must be [a, b]: a {kind} recording has an input at every "
-                                "step, got null", "inputs", i)
+            raise tomlfile.fail(
+                f"must be [a, b]: a {kind} recording has an input at every step, got null",
+                "inputs",
+                i,
+            )
         for j, v in enumerate(u):
             if not lo <= v <= 1.0:
-                raise tomlfile.fail(f"must be between {lo:g} and 1 ({kind}), got {v!r}",
-                                    "inputs", i, j)
+                raise tomlfile.fail(
+                    f"must be between {lo:g} and 1 ({kind}), got {v!r}", "inputs", i, j
+                )
 
 
 # ---- reading JSON -----------------------------------------------------------------------------
@@ -390,8 +436,9 @@ def read_json(path: str | Path, *, what: str = "recording") -> Any:
         raise ConfigFileError(p, None, f"no such {what} file")
     try:
         if p.stat().st_size > MAX_FILE_BYTES:
-            raise ConfigFileError(p, None, f"is larger than {MAX_FILE_BYTES >> 20} MiB; no "
-                                           f"{what} file is that large")
+            raise ConfigFileError(
+                p, None, f"is larger than {MAX_FILE_BYTES >> 20} MiB; no {what} file is that large"
+            )
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigFileError(p, None, f"cannot be read ({exc})") from None
@@ -424,10 +471,33 @@ def write_json_atomic(path: str | Path, data: Any) -> Path:
 
 # ---- the recording ----------------------------------------------------------------------------
 
-_FIELDS = ("name", "participant", "controller", "input_kind", "scenario", "scenario_digest",
-           "protocol", "protocol_definition", "seed", "control_dt", "menu_choice", "intent",
-           "source", "versions", "scores", "questionnaire", "survey", "extra", "t", "progress",
-           "inputs", "started_at", "wall_t", "menu_wall_t", "realtime")
+_FIELDS = (
+    "name",
+    "participant",
+    "controller",
+    "input_kind",
+    "scenario",
+    "scenario_digest",
+    "protocol",
+    "protocol_definition",
+    "seed",
+    "control_dt",
+    "menu_choice",
+    "intent",
+    "source",
+    "versions",
+    "scores",
+    "questionnaire",
+    "survey",
+    "extra",
+    "t",
+    "progress",
+    "inputs",
+    "started_at",
+    "wall_t",
+    "menu_wall_t",
+    "realtime",
+)
 
 
 @dataclass
@@ -483,8 +553,9 @@ class Recording:
 
     def input_array(self) -> np.ndarray:
         """The inputs as an (N, 2) array (NaN where there was none)."""
-        return np.array([[math.nan, math.nan] if u is None else u for u in self.inputs],
-                        dtype=float).reshape(-1, 2)
+        return np.array(
+            [[math.nan, math.nan] if u is None else u for u in self.inputs], dtype=float
+        ).reshape(-1, 2)
 
 
 def is_recording_file(path: str | Path) -> bool:
@@ -500,18 +571,25 @@ def load_recording(path: str | Path) -> Recording:
     source = str(path)
     raw = read_json(path)
     if not isinstance(raw, dict):
-        raise ConfigFileError(source, None, "must be a JSON object (a recording written by "
-                                            "acord-bench play)")
+        raise ConfigFileError(
+            source, None, "must be a JSON object (a recording written by acord-bench play)"
+        )
     if raw.get("format") != RECORDING_FORMAT:
-        raise ConfigFileError(source, "format", f"must be {RECORDING_FORMAT!r} (a recording "
-                                                f"written by acord-bench play), got "
-                                                f"{raw.get('format')!r}")
+        raise ConfigFileError(
+            source,
+            "format",
+            f"must be {RECORDING_FORMAT!r} (a recording "
+            f"written by acord-bench play), got "
+            f"{raw.get('format')!r}",
+        )
     version = raw.get("format_version")
-    if isinstance(version, int) and not isinstance(version, bool) \
-            and version > RECORDING_VERSION:
-        raise ConfigFileError(source, "format_version",
-                              f"{version} is newer than this acord-bench reads "
-                              f"({RECORDING_VERSION}): upgrade acord-bench")
+    if isinstance(version, int) and not isinstance(version, bool) and version > RECORDING_VERSION:
+        raise ConfigFileError(
+            source,
+            "format_version",
+            f"{version} is newer than this acord-bench reads "
+            f"({RECORDING_VERSION}): upgrade acord-bench",
+        )
     data = tomlfile.validate(RecordingFile, raw, source)
     values = data.model_dump(exclude={"format", "format_version"})
     values["extra"] = {k: v for k, v in values["extra"].items() if v is not None}
@@ -529,10 +607,12 @@ def scenario_digest(scenario: Any) -> str:
     description or file), so the same shape from another path or name has the same digest."""
     from acord_bench.jsonable import to_jsonable
 
-    content = {f.name: getattr(scenario, f.name) for f in dataclasses.fields(scenario)
-               if f.name not in _LABELS}
-    return hashlib.sha256(json.dumps(to_jsonable(content), sort_keys=True).encode())\
-        .hexdigest()
+    content = {
+        f.name: getattr(scenario, f.name)
+        for f in dataclasses.fields(scenario)
+        if f.name not in _LABELS
+    }
+    return hashlib.sha256(json.dumps(to_jsonable(content), sort_keys=True).encode()).hexdigest()
 
 
 def _protocol_content(definition: Mapping[str, Any]) -> dict[str, Any]:
@@ -583,19 +663,29 @@ def replay_problem(rec: Recording, scenario: Any, protocol: Any) -> str:
     proto = _resolve_protocol(protocol)
     made = _recorded_scenario_digest(rec)
     # An early recording whose scenario file is gone can only be told by its name.
-    same_shape = (made == scenario_digest(sc)) if made is not None else \
-        bool(_names(rec.scenario) & {sc.name, Path(str(sc.source).split(" ")[0]).stem})
+    same_shape = (
+        (made == scenario_digest(sc))
+        if made is not None
+        else bool(_names(rec.scenario) & {sc.name, Path(str(sc.source).split(" ")[0]).stem})
+    )
     if not same_shape:
-        return (f"was recorded on scenario {rec.scenario!r}, this episode is on {sc.name!r} "
-                f"({sc.source}); a person's inputs answer the shape they saw, so a recording "
-                f"replays only on its own scenario: give --scenario {rec.scenario}")
+        return (
+            f"was recorded on scenario {rec.scenario!r}, this episode is on {sc.name!r} "
+            f"({sc.source}); a person's inputs answer the shape they saw, so a recording "
+            f"replays only on its own scenario: give --scenario {rec.scenario}"
+        )
     recorded = _recorded_protocol(rec)
-    same_protocol = (recorded == _protocol_content(proto.as_dict())) if recorded is not None \
+    same_protocol = (
+        (recorded == _protocol_content(proto.as_dict()))
+        if recorded is not None
         else bool(_names(rec.protocol) & {proto.name})
+    )
     if not same_protocol:
-        return (f"was recorded under protocol {rec.protocol!r}, this episode runs under "
-                f"{proto.name!r}; a recording replays only under its own protocol: give "
-                f"--protocol {rec.protocol}")
+        return (
+            f"was recorded under protocol {rec.protocol!r}, this episode runs under "
+            f"{proto.name!r}; a recording replays only under its own protocol: give "
+            f"--protocol {rec.protocol}"
+        )
     return ""
 
 
@@ -652,8 +742,9 @@ class InputUser:
             return None
         raw = self.next_input(seen)
         lo = -1.0 if kind is InputKind.JOYSTICK else 0.0
-        u = np.clip(np.asarray(raw if raw is not None else [0.0, 0.0], dtype=float)
-                    .reshape(2), lo, 1.0)
+        u = np.clip(
+            np.asarray(raw if raw is not None else [0.0, 0.0], dtype=float).reshape(2), lo, 1.0
+        )
         if kind is InputKind.JOYSTICK:
             moving = bool(np.any(np.abs(u) > JOYSTICK_REST))
             self.last_effort = float(np.abs(u).sum() * self.control_dt)
@@ -671,16 +762,19 @@ class InputUser:
         return u
 
     def diagnostics(self) -> Mapping[str, Any]:
-        return {"user_moving": float(self.last_moving),
-                "user_correction": float(self.last_correction),
-                "user_effort": self.last_effort}
+        return {
+            "user_moving": float(self.last_moving),
+            "user_correction": float(self.last_correction),
+            "user_effort": self.last_effort,
+        }
 
 
 class RecordedUser(InputUser):
     """A recording replayed open loop by time step (see the module's docstring)."""
 
-    def __init__(self, recording: Recording, intent: Intent | None = None,
-                 name: str | None = None) -> None:
+    def __init__(
+        self, recording: Recording, intent: Intent | None = None, name: str | None = None
+    ) -> None:
         self.recording = recording
         super().__init__(intent, name or recording.name)
 
@@ -698,11 +792,13 @@ class RecordedUser(InputUser):
             raise AcordBenchError(
                 f"recording {self.name!r} holds {rec.input_kind} input (controller "
                 f"{rec.controller!r}); a controller that takes {kind.value} input cannot "
-                f"replay it: pair it with a {rec.input_kind} controller")
+                f"replay it: pair it with a {rec.input_kind} controller"
+            )
         if not math.isclose(float(control_dt), rec.control_dt, rel_tol=1e-9):
             raise AcordBenchError(
                 f"recording {self.name!r} was made at a control period of {rec.control_dt} s, "
-                f"this env steps every {control_dt} s")
+                f"this env steps every {control_dt} s"
+            )
         super().reset(seed, kind, control_dt)
 
     def choose(self, options: list[Any]) -> int:
@@ -710,8 +806,9 @@ class RecordedUser(InputUser):
         if choice is None:
             raise AcordBenchError(f"recording {self.name!r} has no menu choice")
         if not 0 <= choice < len(options):
-            raise AcordBenchError(f"recording {self.name!r} chose option {choice}, the menu "
-                                  f"has {len(options)}")
+            raise AcordBenchError(
+                f"recording {self.name!r} chose option {choice}, the menu has {len(options)}"
+            )
         return self._chose(choice)
 
     def next_input(self, seen: Seen) -> Sequence[float] | None:

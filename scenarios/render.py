@@ -11,8 +11,9 @@ TEMPLATE_RED = np.array([220, 30, 30], dtype=np.float32)
 INK = np.array([25, 45, 110], dtype=np.float32)
 
 
-def painting_image(paint: np.ndarray, template: np.ndarray, *, ink_alpha: float = 0.8,
-                   upscale: int = 1) -> np.ndarray:
+def painting_image(
+    paint: np.ndarray, template: np.ndarray, *, ink_alpha: float = 0.8, upscale: int = 1
+) -> np.ndarray:
     """An RGB uint8 image: paper, red template line, paint laid over it.
 
     The paint is slightly translucent so the red line shows where it was covered, the way

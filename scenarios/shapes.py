@@ -119,8 +119,12 @@ def _to_scenario(f: ScenarioFile, source: str) -> Scenario:
     )
 
 
-def check_on_paper(scenario: Scenario, paper_center: tuple[float, float],
-                   paper_size: tuple[float, float], margin: float = 0.02) -> None:
+def check_on_paper(
+    scenario: Scenario,
+    paper_center: tuple[float, float],
+    paper_size: tuple[float, float],
+    margin: float = 0.02,
+) -> None:
     """Raise if the shape does not fit on the paper with ``margin`` metres to spare."""
     path = scenario.path_xy(paper_center)
     lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
@@ -128,7 +132,8 @@ def check_on_paper(scenario: Scenario, paper_center: tuple[float, float],
     if (path < lo).any() or (path > hi).any():
         extent = (path.max(0) - path.min(0)) * 1000
         raise ConfigFileError(
-            scenario.source, "placement",
+            scenario.source,
+            "placement",
             f"the shape ({extent[1]:.0f} x {extent[0]:.0f} mm after scale and rotation) does not "
             f"fit on the {paper_size[1] * 1000:.0f} x {paper_size[0] * 1000:.0f} mm paper with "
             f"{margin * 1000:.0f} mm margins; reduce placement.scale or move placement.center_mm",
@@ -139,9 +144,14 @@ def check_on_paper(scenario: Scenario, paper_center: tuple[float, float],
 
 
 def _check_point(value: Any) -> list[float]:
-    ok = isinstance(value, list) and len(value) == 2 and all(
-        isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
-        for c in value)
+    ok = (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+            for c in value
+        )
+    )
     if not ok:
         raise tomlfile.fail(f"must be a pair of numbers [u, v] in mm, got {value!r}")
     return [float(c) for c in value]
@@ -200,8 +210,9 @@ class ScenarioFile(tomlfile.FileModel):
     task: TaskTable = TaskTable()
 
 
-def random_scenario(rng: np.random.Generator, *, max_extent_mm: float = 140.0,
-                    max_steps: int = 1500) -> Scenario:
+def random_scenario(
+    rng: np.random.Generator, *, max_extent_mm: float = 140.0, max_steps: int = 1500
+) -> Scenario:
     """A shape for training, drawn from a generator that never makes the heart or the house.
 
     Half are smooth closed curves (an ellipse with random low-order Fourier wobbles, traced
@@ -233,17 +244,23 @@ def random_scenario(rng: np.random.Generator, *, max_extent_mm: float = 140.0,
         closed = False
     pts = pts - (pts.max(0) + pts.min(0)) / 2
     pts *= (max_extent_mm / 2) * rng.uniform(0.6, 1.0) / np.abs(pts).max()
-    return Scenario(name="generated", points_mm=pts, closed=closed,
-                    rotation_deg=float(rng.uniform(-180, 180)), max_steps=max_steps,
-                    source="random_scenario")
+    return Scenario(
+        name="generated",
+        points_mm=pts,
+        closed=closed,
+        rotation_deg=float(rng.uniform(-180, 180)),
+        max_steps=max_steps,
+        source="random_scenario",
+    )
 
 
 #: The families of :func:`unseen_scenarios`: what the training generator never draws.
 UNSEEN_FAMILIES = ("corners", "strokes", "spiral")
 
 
-def unseen_scenarios(seed: int = 2026, per_family: int = 2, *,
-                     max_extent_mm: float = 140.0) -> list[Scenario]:
+def unseen_scenarios(
+    seed: int = 2026, per_family: int = 2, *, max_extent_mm: float = 140.0
+) -> list[Scenario]:
     """Generated shapes for evaluating learned controllers away from their training set:
     ``corners`` (closed stars of 5-7 points with acute tips), ``strokes`` (open zigzags of
     3-6 sharp turns), ``spiral`` (open Archimedean spirals of 1.5-2.5 turns). Training's
@@ -271,7 +288,13 @@ def unseen_scenarios(seed: int = 2026, per_family: int = 2, *,
                 pts, closed = np.stack([r * np.cos(t), r * np.sin(t)], axis=1), False
             pts = pts - (pts.max(0) + pts.min(0)) / 2
             pts *= (max_extent_mm / 2) * rng.uniform(0.8, 1.0) / np.abs(pts).max()
-            out.append(Scenario(name=f"{family}-{i + 1}", points_mm=pts, closed=closed,
-                                rotation_deg=float(rng.uniform(-180, 180)),
-                                source=f"unseen_scenarios(seed={seed})"))
+            out.append(
+                Scenario(
+                    name=f"{family}-{i + 1}",
+                    points_mm=pts,
+                    closed=closed,
+                    rotation_deg=float(rng.uniform(-180, 180)),
+                    source=f"unseen_scenarios(seed={seed})",
+                )
+            )
     return out

@@ -1,4 +1,4 @@
-'''The simulated user: a persona (how a person perceives, reacts and moves) with an intent (the
+"""The simulated user: a persona (how a person perceives, reacts and moves) with an intent (the
 style they want along the path), expressed through whichever input a controller asks for.
 
 Styles are (press, pitch): press depth into the paper in metres (negative: the brush is lifted
@@ -96,7 +96,7 @@ draws the same numbers whatever happens, so the same seed gives the same input s
 Personas are in :mod:`acord_bench.scenarios.personas` (values and sources in
 ``data/personas.toml``), intents in :mod:`acord_bench.scenarios.intents`, and the user files
 that pair them in :mod:`acord_bench.scenarios.users`.
-'''
+"""
 
 from __future__ import annotations
 
@@ -225,8 +225,9 @@ class _SlopeLearner:
         b0, b1 = self.sxy[0] / self.sxx[0], self.sxy[1] / self.sxx[1]
         if not self.signed:
             return max(m, b0), max(m, b1)
-        return (-1.0 if b0 < 0.0 else 1.0) * max(m, abs(b0)), \
-            (-1.0 if b1 < 0.0 else 1.0) * max(m, abs(b1))
+        return (-1.0 if b0 < 0.0 else 1.0) * max(m, abs(b0)), (-1.0 if b1 < 0.0 else 1.0) * max(
+            m, abs(b1)
+        )
 
 
 def _sign(v: float) -> float:
@@ -285,13 +286,13 @@ class SimulatedUser:
         self._high = (float(styles.press_range[1]), float(styles.pitch_range[1]))
         self._span = (self._high[0] - self._low[0], self._high[1] - self._low[1])
         guess = self.RESPONSE_GUESS.get(kind, 0.05)
-        self._learner = _SlopeLearner(p.perception_delay + guess,
-                                      signed=kind is InputKind.SLIDERS)
+        self._learner = _SlopeLearner(p.perception_delay + guess, signed=kind is InputKind.SLIDERS)
         self._lookback = p.effective_delay + guess  # the hand's movement not yet seen
         horizon = max(self._lookback, self._learner.lag + self._learner.window) + 2 * dt
         self._view: _History[Pair] = _History(p.perception_delay + 2 * dt)  # on view (true)
         self._perceived_hist: _History[Pair] = _History(
-            max(p.effective_delay, self._learner.window) + 2 * dt)
+            max(p.effective_delay, self._learner.window) + 2 * dt
+        )
         self._progress: _History[float] = _History(p.reaction_time + 2 * dt)
         self._x_hist: _History[Pair] = _History(horizon)
         start = SLIDER_START if kind is InputKind.SLIDERS else 0.0
@@ -409,18 +410,20 @@ class SimulatedUser:
             self.last_measure = NOTHING_SEEN
             width = seen.stroke_width if seen.stroke_width > 0.0 else math.nan
         if math.isfinite(width) and not (
-                abs(width - self._held_width) <= p.width_weber * self._held_width):
+            abs(width - self._held_width) <= p.width_weber * self._held_width
+        ):
             self._held_width = width
         if self._compensating is not None:
             self._compensate(self._compensating, self.last_measure, since)
-        press = (self.belief.press(self._held_width, self._held_tilt,
-                                   self.last_measure.heading)
-                 if math.isfinite(self._held_width) else math.nan)
+        press = (
+            self.belief.press(self._held_width, self._held_tilt, self.last_measure.heading)
+            if math.isfinite(self._held_width)
+            else math.nan
+        )
         self._seen_style = (float(press), self._held_tilt)
         return self._seen_style
 
-    def _compensate(self, intent: CompensatingIntent, seen: StrokeMeasure,
-                    since: float) -> None:
+    def _compensate(self, intent: CompensatingIntent, seen: StrokeMeasure, since: float) -> None:
         """Update the extra press and tilt a compensating user allows themselves, from what
         this look showed of the red line just behind the brush (``since``: s since the last
         look). Nothing changes while no red line is in view."""
@@ -494,19 +497,22 @@ class SimulatedUser:
         # what the user believes the style is now, and the error they would correct
         seen_then = self._perceived_hist.at(t - (p.effective_delay - p.perception_delay))
         x_then = self._x_hist.at(t - self._lookback)
-        error = (request[0] - (seen_then[0] + slope[0] * (x[0] - x_then[0])),
-                 request[1] - (seen_then[1] + slope[1] * (x[1] - x_then[1])))
+        error = (
+            request[0] - (seen_then[0] + slope[0] * (x[0] - x_then[0])),
+            request[1] - (seen_then[1] + slope[1] * (x[1] - x_then[1])),
+        )
         if self.input_kind is InputKind.SLIDERS and not lapsed:
-            self._doubt_limits(t, error, (x[0] + error[0] / slope[0],
-                                          x[1] + error[1] / slope[1]))
+            self._doubt_limits(t, error, (x[0] + error[0] / slope[0], x[1] + error[1] / slope[1]))
             slope = learner.slope()
 
         started = False
         plan = self._plan
         if lapsed:
             plan[0] = plan[1] = 0.0
-        elif (t - self._last_event >= p.refractory - 1e-9
-              and max(abs(error[0]), abs(error[1])) > p.error_threshold):
+        elif (
+            t - self._last_event >= p.refractory - 1e-9
+            and max(abs(error[0]), abs(error[1])) > p.error_threshold
+        ):
             gain, motor = p.correction_gain, p.motor_noise
             plan[0] = gain * error[0] * (1.0 + motor * size0)
             plan[1] = gain * error[1] * (1.0 + motor * size1)
@@ -530,8 +536,9 @@ class SimulatedUser:
             plan[i] = 0.0 if abs(left) < done_below or (joystick and f == 0.0) else left
 
         if joystick:
-            out = self._corrupt(fresh, [2.0 * rand0 - 1.0, 2.0 * rand1 - 1.0], lapsed,
-                                u_repeat, u_noise)
+            out = self._corrupt(
+                fresh, [2.0 * rand0 - 1.0, 2.0 * rand1 - 1.0], lapsed, u_repeat, u_noise
+            )
             self._last_action = (out[0], out[1])
             self._x = [x[0] + out[0] * dt, x[1] + out[1] * dt]
             still = max(p.dead_zone, 1e-12)
@@ -539,9 +546,13 @@ class SimulatedUser:
             self.last_effort = (abs(out[0]) + abs(out[1])) * dt
         else:
             max_step = p.slider_speed * dt
-            step = self._corrupt(fresh, [max_step * (2.0 * rand0 - 1.0),
-                                         max_step * (2.0 * rand1 - 1.0)],
-                                 lapsed, u_repeat, u_noise)
+            step = self._corrupt(
+                fresh,
+                [max_step * (2.0 * rand0 - 1.0), max_step * (2.0 * rand1 - 1.0)],
+                lapsed,
+                u_repeat,
+                u_noise,
+            )
             out = [min(max(x[0] + step[0], 0.0), 1.0), min(max(x[1] + step[1], 0.0), 1.0)]
             moved = (out[0] - x[0], out[1] - x[1])
             self._last_action = moved

@@ -126,7 +126,5 @@ def load_styles() -> StyleSpace:
     f = tomlfile.read_file(StylesFile, path, source="data/styles.toml (built-in)")
     press_range = tuple(v / 1000.0 for v in f.axes.press_mm)
     pitch_range = tuple(math.radians(v) for v in f.axes.pitch_deg)
-    presets = tuple(
-        Style(s.name, s.press_mm / 1000.0, math.radians(s.pitch_deg)) for s in f.style
-    )
+    presets = tuple(Style(s.name, s.press_mm / 1000.0, math.radians(s.pitch_deg)) for s in f.style)
     return StyleSpace(presets, press_range, pitch_range)  # type: ignore[arg-type]

@@ -16,9 +16,7 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.scenarios.world_build import PAPER_TOP
 
 
-def draw_template_line(
-    cid: int, points_xy: np.ndarray, closed: bool, width: float = 0.0015
-) -> int:
+def draw_template_line(cid: int, points_xy: np.ndarray, closed: bool, width: float = 0.0015) -> int:
     """Draw the red template line through ``points_xy`` ((N, 2) world m) on the paper.
 
     The line is visual only: one thin box per segment, sixteen boxes to a link (PyBullet's
@@ -48,9 +46,7 @@ def draw_template_line(
     for lo in range(0, len(lengths), 16):
         hi = min(lo + 16, len(lengths))
         # Each box is one width longer than its segment, so corners close up.
-        halves = [
-            [0.5 * (lengths[k] + width), 0.5 * width, 0.5 * thickness] for k in range(lo, hi)
-        ]
+        halves = [[0.5 * (lengths[k] + width), 0.5 * width, 0.5 * thickness] for k in range(lo, hi)]
         visuals.append(
             p.createVisualShapeArray(
                 shapeTypes=[p.GEOM_BOX] * (hi - lo),

@@ -29,12 +29,7 @@ from pydantic import model_validator
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError, UnknownNameError
 from acord_bench.scenarios.intents import Intent, IntentTable, intent_from
-from acord_bench.scenarios.personas import (
-    InlinePersonaTable,
-    Persona,
-    PersonasFile,
-    persona_from,
-)
+from acord_bench.scenarios.personas import InlinePersonaTable, Persona, PersonasFile, persona_from
 from acord_bench.scenarios.population import is_participant_ref, load_participant
 from acord_bench.scenarios.recorded_user import (
     RecordedUser,
@@ -53,8 +48,9 @@ _PACKAGE = "acord_bench.scenarios"
 _PERSONAS = "personas.toml"
 
 
-def make_user(spec: UserSpec | RecordingSpec, styles: StyleSpace | None = None,
-              ) -> SimulatedUser | RecordedUser:
+def make_user(
+    spec: UserSpec | RecordingSpec, styles: StyleSpace | None = None
+) -> SimulatedUser | RecordedUser:
     """The user a spec describes: a simulated user, or a recording replayed."""
     if isinstance(spec, RecordingSpec):
         return RecordedUser(spec.recording, spec.intent, name=spec.name)
@@ -88,7 +84,8 @@ class UserFile(tomlfile.FileModel):
             inline, named = getattr(self, what), getattr(self.user, what)
             if inline is not None and named is not None:
                 raise tomlfile.fail(
-                    f"give the {what} either as user.{what} or as a [{what}] table", what)
+                    f"give the {what} either as user.{what} or as a [{what}] table", what
+                )
             if inline is None and named is None:
                 raise tomlfile.fail(f"missing (a {what} name or a [{what}] table)", "user", what)
         return self
@@ -159,8 +156,9 @@ def _stem(source: str) -> str:
     return Path(source.split(" ")[0]).stem
 
 
-def load_user(name_or_path: str | Path, styles: StyleSpace | None = None,
-              ) -> UserSpec | RecordingSpec:
+def load_user(
+    name_or_path: str | Path, styles: StyleSpace | None = None
+) -> UserSpec | RecordingSpec:
     """A built-in user by name (``steps``), a user file by path, a person's recording
     (``recording.json``, written by ``acord-bench play``), or a participant drawn from a
     population (``population:paper:0:3``, :mod:`acord_bench.scenarios.population`)."""
@@ -198,8 +196,11 @@ def parse_user(
     name = f.user.name or _stem(source)
 
     if f.persona is not None:
-        base = _in_file(source, "persona.base", load_persona, f.persona.base) \
-            if f.persona.base is not None else None
+        base = (
+            _in_file(source, "persona.base", load_persona, f.persona.base)
+            if f.persona.base is not None
+            else None
+        )
         try:
             persona = persona_from(f.persona, name, base)
         except ValueError as exc:

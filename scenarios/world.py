@@ -192,8 +192,14 @@ class PaintingWorld:
         revolute = [j for j, lim in enumerate(JOINT_LIMITS) if lim is not None]
         # (joint, lower, upper) with the margin, as floats: the step's check is three
         # comparisons of Python floats, not four numpy calls.
-        self._rev_limits = [(j, float(JOINT_LIMITS[j][0] + JOINT_LIMIT_MARGIN),
-                             float(JOINT_LIMITS[j][1] - JOINT_LIMIT_MARGIN)) for j in revolute]
+        self._rev_limits = [
+            (
+                j,
+                float(JOINT_LIMITS[j][0] + JOINT_LIMIT_MARGIN),
+                float(JOINT_LIMITS[j][1] - JOINT_LIMIT_MARGIN),
+            )
+            for j in revolute
+        ]
 
     def set_arm(self, arm: str = "kinematic", dynamics: ArmDynamics | None = None) -> None:
         """Drive the arm ``"kinematic"``-ally (joints set from IK) or ``"dynamic"``-ally
@@ -210,7 +216,8 @@ class PaintingWorld:
             self._drive = None
         if arm == "dynamic":
             self._drive = JointImpedanceDrive(
-                self.brush, PAPER_TOP, dynamics if dynamics is not None else ArmDynamics())
+                self.brush, PAPER_TOP, dynamics if dynamics is not None else ArmDynamics()
+            )
             # Where the arm stands now (reset() places it again).
             self._drive.place(getattr(self, "_q", np.asarray(self.home_joints)))
         self.arm = arm
@@ -247,8 +254,15 @@ class PaintingWorld:
         p.resetJointStatesMultiDof(
             self.robot,
             self._joint_ids,
-            [[values[0]], [values[1]], [values[2]], [values[3]], [values[4]], [values[5]],
-             [values[6]]],
+            [
+                [values[0]],
+                [values[1]],
+                [values[2]],
+                [values[3]],
+                [values[4]],
+                [values[5]],
+                [values[6]],
+            ],
             physicsClientId=self.client,
         )
 
@@ -263,7 +277,9 @@ class PaintingWorld:
         One forward-kinematics pass gives the flange's pose too (the observation's), which
         :meth:`flange_pose` then reads until the joints move again."""
         tip_state, flange_state = p.getLinkStates(
-            self.robot, [self.tip_link, self.flange_link], computeForwardKinematics=True,
+            self.robot,
+            [self.tip_link, self.flange_link],
+            computeForwardKinematics=True,
             physicsClientId=self.client,
         )
         self._flange = (flange_state[4], flange_state[5])
@@ -522,8 +538,12 @@ class PaintingWorld:
             position, velocity = self._tip, self._velocity
             position.flags.writeable = False
             velocity.flags.writeable = False
-            self._tip_state = TipState(position=position, pitch=float(self._pitch),
-                                       velocity=velocity, pitch_rate=float(self._pitch_rate))
+            self._tip_state = TipState(
+                position=position,
+                pitch=float(self._pitch),
+                velocity=velocity,
+                pitch_rate=float(self._pitch_rate),
+            )
         return self._tip_state
 
     def commanded_tip(self) -> np.ndarray:
@@ -542,7 +562,9 @@ class PaintingWorld:
         (the env's observation reads it every step)."""
         if self._flange is None:
             state = p.getLinkState(
-                self.robot, self.flange_link, computeForwardKinematics=True,
+                self.robot,
+                self.flange_link,
+                computeForwardKinematics=True,
                 physicsClientId=self.client,
             )
             self._flange = (state[4], state[5])

@@ -81,15 +81,19 @@ def configure_gui(cid: int, paper_center: tuple[float, float]) -> None:
     no shadows (they cost a render pass per frame and stripe the paper), and the camera on
     the operator's side: above the paper, the robot at the bottom of the screen, so a shape
     reads as its template image does (the heart's point toward the robot, at the bottom)."""
-    for flag, value in ((p.COV_ENABLE_RENDERING, 0),  # while loading: build_scene turns it on
-                        (p.COV_ENABLE_GUI, 1), (p.COV_ENABLE_RGB_BUFFER_PREVIEW, 0),
-                        (p.COV_ENABLE_DEPTH_BUFFER_PREVIEW, 0),
-                        (p.COV_ENABLE_SEGMENTATION_MARK_PREVIEW, 0),
-                        (p.COV_ENABLE_SHADOWS, 0)):
+    for flag, value in (
+        (p.COV_ENABLE_RENDERING, 0),  # while loading: build_scene turns it on
+        (p.COV_ENABLE_GUI, 1),
+        (p.COV_ENABLE_RGB_BUFFER_PREVIEW, 0),
+        (p.COV_ENABLE_DEPTH_BUFFER_PREVIEW, 0),
+        (p.COV_ENABLE_SEGMENTATION_MARK_PREVIEW, 0),
+        (p.COV_ENABLE_SHADOWS, 0),
+    ):
         p.configureDebugVisualizer(flag, value, physicsClientId=cid)
     distance, yaw, pitch = GUI_CAMERA
-    p.resetDebugVisualizerCamera(distance, yaw, pitch, [paper_center[0], paper_center[1], 0.0],
-                                 physicsClientId=cid)
+    p.resetDebugVisualizerCamera(
+        distance, yaw, pitch, [paper_center[0], paper_center[1], 0.0], physicsClientId=cid
+    )
 
 
 def build_scene(

@@ -10,8 +10,12 @@ import pytest
 @pytest.fixture()
 def tiny_sac() -> dict[str, Any]:
     """SAC settings of a smoke training (a few hundred steps, 16-unit nets)."""
-    return {"learning_starts": 100, "batch_size": 32, "buffer_size": 2_000,
-            "policy_kwargs": {"net_arch": [16, 16]}}
+    return {
+        "learning_starts": 100,
+        "batch_size": 32,
+        "buffer_size": 2_000,
+        "policy_kwargs": {"net_arch": [16, 16]},
+    }
 
 
 @pytest.fixture()

@@ -20,8 +20,12 @@ else:  # pragma: no cover - Python 3.10
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
 #: The import name of each source folder (pyproject's package-dir).
-FOLDERS = {"benchmark": "acord_bench", "controllers": "acord_bench.controllers",
-           "policies": "acord_bench.policies", "scenarios": "acord_bench.scenarios"}
+FOLDERS = {
+    "benchmark": "acord_bench",
+    "controllers": "acord_bench.controllers",
+    "policies": "acord_bench.policies",
+    "scenarios": "acord_bench.scenarios",
+}
 
 
 def _contracts() -> list[dict]:
@@ -36,8 +40,7 @@ def _contract(kind: str, name_starts: str = "") -> dict:
 
 
 def _layer_modules() -> list[str]:
-    return [m.strip() for layer in _contract("layers")["layers"]
-            for m in re.split(r"[|:]", layer)]
+    return [m.strip() for layer in _contract("layers")["layers"] for m in re.split(r"[|:]", layer)]
 
 
 def _modules() -> dict[str, Path]:
@@ -66,8 +69,10 @@ def test_every_module_has_its_place_in_the_layers() -> None:
     placed = _layer_modules() + ["acord_bench.policies"] + base + tomlfile
     # The package itself: its __init__ only names the version.
     homeless = sorted(m for m in _modules() if m != "acord_bench" and not _under(m, placed))
-    assert not homeless, (f"{homeless} are in no layer of pyproject's [tool.importlinter]: "
-                          "add each to its layer (or to the base modules' contract)")
+    assert not homeless, (
+        f"{homeless} are in no layer of pyproject's [tool.importlinter]: "
+        "add each to its layer (or to the base modules' contract)"
+    )
 
 
 def test_the_pages_layer_list_is_the_contracts() -> None:
@@ -84,7 +89,8 @@ def test_the_cycle_contract_covers_the_whole_package_and_names_its_exceptions() 
             importer = importer[:-3]
         short = [m.removeprefix("acord_bench.") for m in (importer, imported)]
         assert all(f"`{s}" in PAGE or f" {s} " in PAGE for s in short), (
-            f"the page does not name the cycle contract's exception {ignored!r}")
+            f"the page does not name the cycle contract's exception {ignored!r}"
+        )
 
 
 def _subcommands() -> dict[str, set[str]]:
@@ -99,8 +105,11 @@ def _subcommands() -> dict[str, set[str]]:
     out = {}
     for name, parser in subparsers(build_parser()).items():
         func = parser.get_default("func")
-        inner = [func] if func is not None else [
-            p.get_default("func") for p in subparsers(parser).values()]
+        inner = (
+            [func]
+            if func is not None
+            else [p.get_default("func") for p in subparsers(parser).values()]
+        )
         out[name] = {f.__module__ for f in inner}
     return out
 
@@ -118,12 +127,16 @@ def test_the_subcommand_table_is_the_command_line() -> None:
 
 def _steps_an_env(node: ast.AST) -> bool:
     """``env.step(...)`` or ``<anything>.env.step(...)``: a gymnasium env stepped."""
-    if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
-            and node.func.attr == "step"):
+    if not (
+        isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Attribute)
+        and node.func.attr == "step"
+    ):
         return False
     owner = node.func.value
     return (isinstance(owner, ast.Name) and owner.id == "env") or (
-        isinstance(owner, ast.Attribute) and owner.attr == "env")
+        isinstance(owner, ast.Attribute) and owner.attr == "env"
+    )
 
 
 def test_the_pages_env_step_table_lists_every_file_that_steps_an_env() -> None:
@@ -137,8 +150,16 @@ def test_the_pages_env_step_table_lists_every_file_that_steps_an_env() -> None:
     assert listed == found
 
 
-@pytest.mark.parametrize("path", sorted(set(re.findall(
-    r"`((?:benchmark|controllers|policies|scenarios|tests)/[\w/]+\.py)(?:::\w+)?`", PAGE))))
+@pytest.mark.parametrize(
+    "path",
+    sorted(
+        set(
+            re.findall(
+                r"`((?:benchmark|controllers|policies|scenarios|tests)/[\w/]+\.py)(?:::\w+)?`", PAGE
+            )
+        )
+    ),
+)
 def test_every_file_the_page_names_exists(path: str) -> None:
     assert (ROOT / path).is_file(), f"docs/architecture.md names {path}, which does not exist"
 

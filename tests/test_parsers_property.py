@@ -20,8 +20,11 @@ from hypothesis import strategies as st
 
 from acord_bench.errors import AcordBenchError
 
-SETTINGS = settings(max_examples=120, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SETTINGS = settings(
+    max_examples=120,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 
 
 def _model_names(model: Any, seen: set | None = None) -> set[str]:
@@ -56,12 +59,18 @@ def _names() -> list[str]:
 
 
 NAMES = _names()
-KEYS = st.one_of(st.sampled_from(NAMES), st.from_regex(r"[A-Za-z_][A-Za-z0-9_-]{0,8}",
-                                                       fullmatch=True))
+KEYS = st.one_of(
+    st.sampled_from(NAMES), st.from_regex(r"[A-Za-z_][A-Za-z0-9_-]{0,8}", fullmatch=True)
+)
 SCALARS = st.one_of(
-    st.integers(-10**6, 10**6), st.integers(), st.floats(allow_nan=True, allow_infinity=True),
-    st.booleans(), st.text(max_size=12), st.sampled_from(NAMES),
-    st.sampled_from(["heart", "steady", "steps", "paper", "open", "ref", "none", "light"]))
+    st.integers(-(10**6), 10**6),
+    st.integers(),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.text(max_size=12),
+    st.sampled_from(NAMES),
+    st.sampled_from(["heart", "steady", "steps", "paper", "open", "ref", "none", "light"]),
+)
 VALUES = st.recursive(SCALARS, lambda inner: st.lists(inner, max_size=5), max_leaves=12)
 TABLE = st.dictionaries(KEYS, VALUES, max_size=6)
 DOC = st.dictionaries(KEYS, st.one_of(TABLE, VALUES), max_size=5)
@@ -72,8 +81,14 @@ def _toml_key(key: str) -> str:
 
 
 def _toml_str(text: str) -> str:
-    out = "".join(c if c.isprintable() and c not in '"\\' else f"\\u{ord(c):04x}"
-                  if ord(c) < 0x10000 else f"\\U{ord(c):08x}" for c in text)
+    out = "".join(
+        c
+        if c.isprintable() and c not in '"\\'
+        else f"\\u{ord(c):04x}"
+        if ord(c) < 0x10000
+        else f"\\U{ord(c):08x}"
+        for c in text
+    )
     return f'"{out}"'
 
 
@@ -109,7 +124,8 @@ def to_toml(doc: dict[str, Any]) -> str:
 #: a document shaped like a real file (its tables), with random and real keys and values
 def _shaped(tables: list[str]) -> st.SearchStrategy[dict[str, Any]]:
     return st.fixed_dictionaries({}, optional={t: TABLE for t in tables}).flatmap(
-        lambda d: DOC.map(lambda extra: {**d, **extra}) if d else DOC)
+        lambda d: DOC.map(lambda extra: {**d, **extra}) if d else DOC
+    )
 
 
 TEXT = st.one_of(DOC.map(to_toml), st.text(max_size=200))
@@ -163,8 +179,7 @@ def test_user_file_loader_loads_or_raises_the_one_error(text: str) -> None:
 def test_protocol_loader_loads_or_raises_the_one_error(text: str) -> None:
     from acord_bench.protocol import load_protocol
 
-    with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False,
-                                     encoding="utf-8") as fh:
+    with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False, encoding="utf-8") as fh:
         fh.write(text)
     try:
         load_protocol(fh.name)
@@ -189,11 +204,33 @@ def test_scenario_file_of_any_bytes_loads_or_raises_the_one_error(data: bytes) -
 
 
 NUMBER_TEXT = st.one_of(
-    st.text(max_size=20), st.integers().map(str), st.floats().map(repr),
-    st.sampled_from(["nan", "inf", "-inf", "1e400", "-0", "0", "1_000", " 3 ", "5-2", "2-5",
-                     "0,1,1", "-1", ",", "", "1,-2", "0x10", "99999999999"]),
+    st.text(max_size=20),
+    st.integers().map(str),
+    st.floats().map(repr),
+    st.sampled_from(
+        [
+            "nan",
+            "inf",
+            "-inf",
+            "1e400",
+            "-0",
+            "0",
+            "1_000",
+            " 3 ",
+            "5-2",
+            "2-5",
+            "0,1,1",
+            "-1",
+            ",",
+            "",
+            "1,-2",
+            "0x10",
+            "99999999999",
+        ]
+    ),
     st.lists(st.integers(-5, 20), max_size=5).map(lambda xs: ",".join(map(str, xs))),
-    st.tuples(st.integers(-5, 50), st.integers(-5, 50)).map(lambda t: f"{t[0]}-{t[1]}"))
+    st.tuples(st.integers(-5, 50), st.integers(-5, 50)).map(lambda t: f"{t[0]}-{t[1]}"),
+)
 
 
 @SETTINGS
@@ -201,10 +238,14 @@ NUMBER_TEXT = st.one_of(
 def test_cli_number_parsing_gives_a_value_or_a_usage_error(text: str) -> None:
     from acord_bench.cli import common
 
-    parsers = [common.seeds, common.seed, common.workers_arg,
-               common.int_at_least(1, "--steps"),
-               common.number_in(-10, 12, "--press"),
-               common.number_in(0, 500, "--speed", above=True)]
+    parsers = [
+        common.seeds,
+        common.seed,
+        common.workers_arg,
+        common.int_at_least(1, "--steps"),
+        common.number_in(-10, 12, "--press"),
+        common.number_in(0, 500, "--speed", above=True),
+    ]
     for parse in parsers:
         try:
             value = parse(text)

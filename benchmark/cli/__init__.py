@@ -31,10 +31,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acord-bench",
         description="Benchmark for online behavior modification: a simulated Kinova Gen3 "
-                    "paints a shape while a simulated person changes its style.")
+        "paints a shape while a simulated person changes its style.",
+    )
     parser.add_argument("--version", action="version", version=f"acord-bench {__version__}")
-    parser.add_argument("--debug", action="store_true",
-                        help="show the full traceback of an error (before the subcommand)")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the full traceback of an error (before the subcommand)",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     run.add_parser(sub)
     episode.add_parser(sub)
@@ -77,17 +81,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         if debug:
             traceback.print_exc()
-        print("acord-bench: interrupted (Ctrl-C); nothing half-written is kept",
-              file=sys.stderr)
+        print("acord-bench: interrupted (Ctrl-C); nothing half-written is kept", file=sys.stderr)
         return 130
     except BrokenPipeError:  # `acord-bench list | head`
         return 0
     except Exception as exc:  # a bug, in acord-bench or a plug-in: one line, --debug for more
         if debug:
             traceback.print_exc()
-        print(f"acord-bench: error: {type(exc).__name__}: {_one_line(exc)} (an unexpected "
-              "error; run again with --debug for the traceback and report it)",
-              file=sys.stderr)
+        print(
+            f"acord-bench: error: {type(exc).__name__}: {_one_line(exc)} (an unexpected "
+            "error; run again with --debug for the traceback and report it)",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -16,8 +16,9 @@ def csv_list(text: str) -> list[str]:
     """Comma-separated names (at least one)."""
     out = [t.strip() for t in text.split(",") if t.strip()]
     if not out:
-        raise argparse.ArgumentTypeError(f"expected one or more comma-separated names, "
-                                         f"got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected one or more comma-separated names, got {text!r}"
+        )
     return out
 
 
@@ -46,19 +47,20 @@ def seeds(text: str) -> list[int]:
         elif "-" in text[1:]:
             lo, hi = (int(t) for t in text.split("-", 1))
             if hi < lo:
-                raise argparse.ArgumentTypeError(f"--seeds range {text!r} is empty (end "
-                                                 "before start); write it as LOW-HIGH")
+                raise argparse.ArgumentTypeError(
+                    f"--seeds range {text!r} is empty (end before start); write it as LOW-HIGH"
+                )
             if hi - lo + 1 > MAX_SEEDS:
-                raise argparse.ArgumentTypeError(f"--seeds {text!r} names more than "
-                                                 f"{MAX_SEEDS:,} seeds")
+                raise argparse.ArgumentTypeError(
+                    f"--seeds {text!r} names more than {MAX_SEEDS:,} seeds"
+                )
             out = list(range(lo, hi + 1))
         else:
             n = int(text)
             if n < 1:
                 raise argparse.ArgumentTypeError(f"--seeds count must be 1 or more, got {n}")
             if n > MAX_SEEDS:
-                raise argparse.ArgumentTypeError(f"--seeds {n} is more than {MAX_SEEDS:,} "
-                                                 "seeds")
+                raise argparse.ArgumentTypeError(f"--seeds {n} is more than {MAX_SEEDS:,} seeds")
             out = list(range(n))
     except ValueError:
         raise argparse.ArgumentTypeError(usage) from None
@@ -66,13 +68,13 @@ def seeds(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(usage)
     negative = [s for s in out if s < 0]
     if negative:
-        raise argparse.ArgumentTypeError(f"seeds must be 0 or more, got {negative[0]} in "
-                                         f"{text!r}")
+        raise argparse.ArgumentTypeError(f"seeds must be 0 or more, got {negative[0]} in {text!r}")
     seen: set[int] = set()
     for s in out:
         if s in seen:
-            raise argparse.ArgumentTypeError(f"seed {s} is given twice in {text!r}; give each "
-                                             "seed once")
+            raise argparse.ArgumentTypeError(
+                f"seed {s} is given twice in {text!r}; give each seed once"
+            )
         seen.add(s)
     return out
 
@@ -99,8 +101,9 @@ def int_at_least(lo: int, what: str, hi: int | None = None) -> Callable[[str], i
     return parse
 
 
-def number_in(lo: float | None, hi: float | None, what: str, *,
-              above: bool = False) -> Callable[[str], float]:
+def number_in(
+    lo: float | None, hi: float | None, what: str, *, above: bool = False
+) -> Callable[[str], float]:
     """An argparse type: a finite number in [lo, hi] (``above``: strictly above ``lo``)."""
 
     def parse(text: str) -> float:
@@ -137,8 +140,10 @@ def workers_arg(text: str) -> int:
 def workers(given: int | None) -> int:
     """``--workers``, defaulting to the number of CPU cores."""
     if given is not None and not 1 <= given <= max_workers():
-        raise BadArgumentError(f"--workers must be from 1 to {max_workers()} "
-                               f"({WORKERS_PER_CORE} x the {os.cpu_count()} cores), got {given}")
+        raise BadArgumentError(
+            f"--workers must be from 1 to {max_workers()} "
+            f"({WORKERS_PER_CORE} x the {os.cpu_count()} cores), got {given}"
+        )
     return given or os.cpu_count() or 1
 
 

@@ -10,22 +10,34 @@ from acord_bench.cli.common import seed
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("episode", help="run one controller with one simulated user on a shape",
-                       description="Run one episode and write DIR/painting.png, "
-                                   "DIR/style.png, DIR/scores.json and DIR/trace.csv.")
-    p.add_argument("--controller", required=True,
-                   help="registered controller name (see `acord-bench list`) or module:Class")
+    p = sub.add_parser(
+        "episode",
+        help="run one controller with one simulated user on a shape",
+        description="Run one episode and write DIR/painting.png, "
+        "DIR/style.png, DIR/scores.json and DIR/trace.csv.",
+    )
+    p.add_argument(
+        "--controller",
+        required=True,
+        help="registered controller name (see `acord-bench list`) or module:Class",
+    )
     p.add_argument("--scenario", default="heart", help="scenario name or path to a .toml")
     p.add_argument("--user", default="steady", help="simulated user name or path to a .toml")
     p.add_argument("--seed", type=seed, default=0, help="0 or more (default 0)")
-    p.add_argument("--protocol", default="paper",
-                   help="paper (default), open, paper-dynamic, open-dynamic, or a protocol "
-                        ".toml (see `acord-bench run`)")
+    p.add_argument(
+        "--protocol",
+        default="paper",
+        help="paper (default), open, paper-dynamic, open-dynamic, or a protocol "
+        ".toml (see `acord-bench run`)",
+    )
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
     p.add_argument("--out", type=Path, default=Path("out/episode"), metavar="DIR")
-    p.add_argument("--force", action="store_true",
-                   help="write into an --out folder that holds files acord-bench did not "
-                        "make (files of the same names are replaced)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an --out folder that holds files acord-bench did not "
+        "make (files of the same names are replaced)",
+    )
     p.set_defaults(func=run)
 
 
@@ -45,12 +57,20 @@ def run(args: argparse.Namespace) -> int:
     claim_folder(args.out, force=args.force)
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
     try:
-        record = run_episode(args.controller, args.scenario, args.user, args.seed,
-                             protocol=args.protocol, env_kwargs=env_kwargs)
+        record = run_episode(
+            args.controller,
+            args.scenario,
+            args.user,
+            args.seed,
+            protocol=args.protocol,
+            env_kwargs=env_kwargs,
+        )
     except SystemExit as stop:  # a plug-in's sys.exit would end the command without a word
-        raise PluginError(f"controller {args.controller!r} called sys.exit({stop.code!r}) "
-                          "during the episode, so nothing was written (a bug in the plug-in; "
-                          "a sweep records it as a failed episode)") from None
+        raise PluginError(
+            f"controller {args.controller!r} called sys.exit({stop.code!r}) "
+            "during the episode, so nothing was written (a bug in the plug-in; "
+            "a sweep records it as a failed episode)"
+        ) from None
     write_episode(record, args.out)
     shown = [m.name for m in METRICS] + list(EPISODE_EXTRAS)
     print(json.dumps(to_jsonable({k: record.scores[k] for k in shown}), indent=2))

@@ -8,19 +8,32 @@ from pathlib import Path
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "export", help="every episode of a results store as a table (CSV or Parquet)",
+        "export",
+        help="every episode of a results store as a table (CSV or Parquet)",
         description="Write one row per episode of STORE (a run's --out folder or its "
-                    "results.sqlite), with every score and its provenance (protocol, "
-                    "controller and its version, scenario, user, seed, the store's key, "
-                    "package versions), for R, JASP or pandas. Parquet needs pyarrow.")
-    p.add_argument("store", type=Path, metavar="STORE",
-                   help="a run's folder (holding results.sqlite) or a results.sqlite")
-    p.add_argument("--format", choices=["csv", "parquet"], default="csv",
-                   help="csv (default) or parquet")
-    p.add_argument("--out", type=Path, required=True, metavar="FILE",
-                   help="the table's file (e.g. episodes.csv); an earlier export is replaced")
-    p.add_argument("--force", action="store_true",
-                   help="replace a FILE that acord-bench did not write")
+        "results.sqlite), with every score and its provenance (protocol, "
+        "controller and its version, scenario, user, seed, the store's key, "
+        "package versions), for R, JASP or pandas. Parquet needs pyarrow.",
+    )
+    p.add_argument(
+        "store",
+        type=Path,
+        metavar="STORE",
+        help="a run's folder (holding results.sqlite) or a results.sqlite",
+    )
+    p.add_argument(
+        "--format", choices=["csv", "parquet"], default="csv", help="csv (default) or parquet"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="FILE",
+        help="the table's file (e.g. episodes.csv); an earlier export is replaced",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="replace a FILE that acord-bench did not write"
+    )
     p.set_defaults(func=run)
 
 
@@ -30,10 +43,8 @@ def store_path(given: Path) -> Path:
 
     path = given / "results.sqlite" if given.is_dir() else given
     if not path.is_file():
-        where = (f"{given} holds no results.sqlite" if given.is_dir()
-                 else f"{given} does not exist")
-        raise BadArgumentError(f"STORE: {where}; give a run's --out folder or its "
-                               "results.sqlite")
+        where = f"{given} holds no results.sqlite" if given.is_dir() else f"{given} does not exist"
+        raise BadArgumentError(f"STORE: {where}; give a run's --out folder or its results.sqlite")
     return path
 
 
@@ -46,14 +57,20 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     suffix = out.suffix.lower()
     if suffix in (".csv", ".parquet") and suffix[1:] != args.format:
-        raise BadArgumentError(f"--out {out} ends in {suffix} but --format is {args.format}; "
-                               f"give --format {suffix[1:]} or another file name")
+        raise BadArgumentError(
+            f"--out {out} ends in {suffix} but --format is {args.format}; "
+            f"give --format {suffix[1:]} or another file name"
+        )
     if out.is_dir():
-        raise BadArgumentError(f"--out {out} is a folder; give the table's file name "
-                               f"(e.g. {out / ('episodes.' + args.format)})")
+        raise BadArgumentError(
+            f"--out {out} is a folder; give the table's file name "
+            f"(e.g. {out / ('episodes.' + args.format)})"
+        )
     if out.exists() and not args.force and not is_export(out):
-        raise BadArgumentError(f"--out {out} exists and was not written by acord-bench "
-                               "export; choose another file, or pass --force to replace it")
+        raise BadArgumentError(
+            f"--out {out} exists and was not written by acord-bench "
+            "export; choose another file, or pass --force to replace it"
+        )
     if out.resolve() == source.resolve():
         raise BadArgumentError(f"--out {out} is the results store itself; give another file")
     with ResultsStore(source) as store:

@@ -6,8 +6,9 @@ import argparse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("list", help="list the known controllers, protocols, scenarios, users "
-                                    "and styles")
+    p = sub.add_parser(
+        "list", help="list the known controllers, protocols, scenarios, users and styles"
+    )
     p.set_defaults(func=run)
 
 

@@ -11,29 +11,46 @@ from acord_bench.errors import BadArgumentError
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "baseline", help="write the consistency baseline CI checks against",
+        "baseline",
+        help="write the consistency baseline CI checks against",
         description="Run the baseline's matrix (the controllers x heart, house x two users x "
-                    "the seeds) and write each controller x scenario's mean coverage and "
-                    "consistency, its per-seed means, and its tolerance: three standard "
-                    "errors of the per-seed means, never below the metric's floor.")
+        "the seeds) and write each controller x scenario's mean coverage and "
+        "consistency, its per-seed means, and its tolerance: three standard "
+        "errors of the per-seed means, never below the metric's floor.",
+    )
     p.add_argument("--out", type=Path, default=Path("results/baseline.json"), metavar="FILE")
-    p.add_argument("--controllers", type=csv_list, default=None,
-                   help="comma-separated (default: every built-in controller)")
+    p.add_argument(
+        "--controllers",
+        type=csv_list,
+        default=None,
+        help="comma-separated (default: every built-in controller)",
+    )
     p.add_argument("--protocol", default="paper", help="paper (default), open or a .toml")
-    p.add_argument("--seeds", type=seeds, default=None,
-                   help="the seeds whose spread sets the tolerances (default 3: seeds 0-2; a "
-                        "count, a list or a range as for `run`; one seed measures no spread, "
-                        "and the floors apply)")
+    p.add_argument(
+        "--seeds",
+        type=seeds,
+        default=None,
+        help="the seeds whose spread sets the tolerances (default 3: seeds 0-2; a "
+        "count, a list or a range as for `run`; one seed measures no spread, "
+        "and the floors apply)",
+    )
     p.add_argument("--workers", type=workers_arg, default=None)
     p.set_defaults(func=baseline)
-    p = sub.add_parser("check", help="re-run the baseline's matrix; exit 1 where consistency "
-                                     "or coverage got worse beyond its cell's tolerance "
-                                     "(its measured seed-to-seed spread)")
-    p.add_argument("--baseline", type=Path, default=Path("results/baseline.json"),
-                   metavar="FILE")
-    p.add_argument("--substitute", action="append", default=[], metavar="NAME=SPEC",
-                   help="check another controller against NAME's baseline "
-                        "(e.g. acord=my_pkg:MyAcord); repeatable")
+    p = sub.add_parser(
+        "check",
+        help="re-run the baseline's matrix; exit 1 where consistency "
+        "or coverage got worse beyond its cell's tolerance "
+        "(its measured seed-to-seed spread)",
+    )
+    p.add_argument("--baseline", type=Path, default=Path("results/baseline.json"), metavar="FILE")
+    p.add_argument(
+        "--substitute",
+        action="append",
+        default=[],
+        metavar="NAME=SPEC",
+        help="check another controller against NAME's baseline "
+        "(e.g. acord=my_pkg:MyAcord); repeatable",
+    )
     p.add_argument("--workers", type=workers_arg, default=None)
     p.set_defaults(func=check)
 
@@ -42,9 +59,13 @@ def baseline(args: argparse.Namespace) -> int:
     from acord_bench.controllers.registry import BUILTIN
     from acord_bench.sweep.regression import DEFAULT_SEEDS, make_baseline
 
-    make_baseline(args.out, controllers=args.controllers or list(BUILTIN),
-                  workers=workers(args.workers), protocol=args.protocol,
-                  seeds=args.seeds if args.seeds is not None else DEFAULT_SEEDS)
+    make_baseline(
+        args.out,
+        controllers=args.controllers or list(BUILTIN),
+        workers=workers(args.workers),
+        protocol=args.protocol,
+        seeds=args.seeds if args.seeds is not None else DEFAULT_SEEDS,
+    )
     print(f"wrote {args.out}")
     return 0
 
@@ -52,8 +73,9 @@ def baseline(args: argparse.Namespace) -> int:
 def check(args: argparse.Namespace) -> int:
     from acord_bench.sweep.regression import check as check_baseline
 
-    passed, table = check_baseline(args.baseline, workers=workers(args.workers),
-                                   substitute=substitutes(args.substitute))
+    passed, table = check_baseline(
+        args.baseline, workers=workers(args.workers), substitute=substitutes(args.substitute)
+    )
     print(table)
     return 0 if passed else 1
 
@@ -65,10 +87,13 @@ def substitutes(items: list[str]) -> dict[str, str]:
     for item in items:
         name, sep, spec = (part.strip() for part in item.partition("="))
         if not sep or not name or not spec:
-            raise BadArgumentError(f"--substitute takes NAME=SPEC (e.g. acord=my_pkg:MyAcord), "
-                                   f"got {item!r}")
+            raise BadArgumentError(
+                f"--substitute takes NAME=SPEC (e.g. acord=my_pkg:MyAcord), got {item!r}"
+            )
         if name in out:
-            raise BadArgumentError(f"--substitute {name}=... is given twice ({out[name]!r} and "
-                                   f"{spec!r}); give each controller one substitute")
+            raise BadArgumentError(
+                f"--substitute {name}=... is given twice ({out[name]!r} and "
+                f"{spec!r}); give each controller one substitute"
+            )
         out[name] = spec
     return out

@@ -14,34 +14,75 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "simulate-study",
         help="R simulated studies of n participants: how often each paper finding holds",
         description="Draw R independent studies of n participants from a population, run "
-                    "every participant on every scenario under every controller (resumable: "
-                    "episodes already in DIR's store are not run again), and write "
-                    "DIR/study.md: for each of the paper's findings the share of studies "
-                    "reproducing, reversing or inconclusive, the median BF10, d_z with its "
-                    "spread, and the participants needed for 80 % of studies at BF10 > 3.")
-    p.add_argument("--population", default="paper", metavar="NAME|FILE",
-                   help="a built-in population (paper) or a population .toml (default paper)")
-    p.add_argument("--participants", type=int_at_least(3, "--participants"), default=23,
-                   metavar="N", help="participants per study (default 23, the paper's n)")
-    p.add_argument("--replications", type=int_at_least(1, "--replications"), default=20,
-                   metavar="R", help="independent studies (default 20)")
-    p.add_argument("--protocol", default="paper", metavar="NAME|FILE",
-                   help="paper (default), open, paper-dynamic, open-dynamic or a protocol .toml")
-    p.add_argument("--controllers", type=csv_list, default=None,
-                   help="comma-separated (default: the paper's three, library,"
-                        "shared_autonomy,acord)")
-    p.add_argument("--scenarios", type=csv_list, default=None,
-                   help="comma-separated (default: the paper's heart,house)")
-    p.add_argument("--workers", type=workers_arg, default=None,
-                   help="parallel episodes (default: the number of CPU cores)")
+        "every participant on every scenario under every controller (resumable: "
+        "episodes already in DIR's store are not run again), and write "
+        "DIR/study.md: for each of the paper's findings the share of studies "
+        "reproducing, reversing or inconclusive, the median BF10, d_z with its "
+        "spread, and the participants needed for 80 % of studies at BF10 > 3.",
+    )
+    p.add_argument(
+        "--population",
+        default="paper",
+        metavar="NAME|FILE",
+        help="a built-in population (paper) or a population .toml (default paper)",
+    )
+    p.add_argument(
+        "--participants",
+        type=int_at_least(3, "--participants"),
+        default=23,
+        metavar="N",
+        help="participants per study (default 23, the paper's n)",
+    )
+    p.add_argument(
+        "--replications",
+        type=int_at_least(1, "--replications"),
+        default=20,
+        metavar="R",
+        help="independent studies (default 20)",
+    )
+    p.add_argument(
+        "--protocol",
+        default="paper",
+        metavar="NAME|FILE",
+        help="paper (default), open, paper-dynamic, open-dynamic or a protocol .toml",
+    )
+    p.add_argument(
+        "--controllers",
+        type=csv_list,
+        default=None,
+        help="comma-separated (default: the paper's three, library,shared_autonomy,acord)",
+    )
+    p.add_argument(
+        "--scenarios",
+        type=csv_list,
+        default=None,
+        help="comma-separated (default: the paper's heart,house)",
+    )
+    p.add_argument(
+        "--workers",
+        type=workers_arg,
+        default=None,
+        help="parallel episodes (default: the number of CPU cores)",
+    )
     p.add_argument("--backend", choices=["local", "ray"], default="local")
-    p.add_argument("--address", default=None,
-                   help="Ray cluster address (with --backend ray; default: a local Ray)")
-    p.add_argument("--out", type=Path, default=Path("out/study"), metavar="DIR",
-                   help="the study's folder (created if missing; a folder an earlier run "
-                        "made is resumed; a folder of other files is refused unless --force)")
-    p.add_argument("--force", action="store_true",
-                   help="write into an --out folder that holds files acord-bench did not make")
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address (with --backend ray; default: a local Ray)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out/study"),
+        metavar="DIR",
+        help="the study's folder (created if missing; a folder an earlier run "
+        "made is resumed; a folder of other files is refused unless --force)",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an --out folder that holds files acord-bench did not make",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -52,17 +93,28 @@ def run(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.study_report import simulate_study
 
     if args.address is not None and args.backend != "ray":
-        raise BadArgumentError("--address is the Ray cluster's address: give it with "
-                               "--backend ray (the local backend has none)")
+        raise BadArgumentError(
+            "--address is the Ray cluster's address: give it with "
+            "--backend ray (the local backend has none)"
+        )
     design = StudyDesign(
-        population=args.population, participants=args.participants,
-        replications=args.replications, protocol=args.protocol,
+        population=args.population,
+        participants=args.participants,
+        replications=args.replications,
+        protocol=args.protocol,
         controllers=tuple(args.controllers or STUDY_CONTROLLERS),
-        scenarios=tuple(args.scenarios or STUDY_SCENARIOS))
-    path = simulate_study(design, args.out, workers=workers(args.workers),
-                          backend=args.backend, address=args.address,
-                          progress=not args.quiet, command=command_line(args),
-                          force=args.force)
+        scenarios=tuple(args.scenarios or STUDY_SCENARIOS),
+    )
+    path = simulate_study(
+        design,
+        args.out,
+        workers=workers(args.workers),
+        backend=args.backend,
+        address=args.address,
+        progress=not args.quiet,
+        command=command_line(args),
+        force=args.force,
+    )
     print(path.read_text().split("\n\n| the paper's finding")[0].strip())
     print(f"\nwrote {path} (and findings.csv, studies.csv, verdicts.png beside it)")
     return 0

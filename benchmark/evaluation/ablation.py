@@ -28,8 +28,15 @@ from typing import Any
 
 from acord_bench.jsonable import to_jsonable
 
-__all__ = ["evaluate_run", "open_gate", "policy_manifest", "render_ablation_report", "summarise",
-           "tracer_reference", "write_ablation_report"]
+__all__ = [
+    "evaluate_run",
+    "open_gate",
+    "policy_manifest",
+    "render_ablation_report",
+    "summarise",
+    "tracer_reference",
+    "write_ablation_report",
+]
 
 #: Issue 10's smooth-motion target under ``open``: the brush path within 10 % of the shape's
 #: length (shorter is cut corners, longer is detours and zigzag), and the across-path chatter
@@ -66,14 +73,20 @@ def _training(manifest: dict[str, Any]) -> dict[str, Any]:
     return {
         "protocol": extra.get("protocol", "open"),
         "switches": {} if recipe is None else flat_recipe(recipe),
-        "steps": steps, "seed": training.get("seed"), "command": training.get("command"),
+        "steps": steps,
+        "seed": training.get("seed"),
+        "command": training.get("command"),
         "wall_time_s": wall,
         "steps_per_s": steps / wall if wall else None,
     }
 
 
-def evaluate_run(path: str | Path, episodes: int, levels: int = 11,
-                 others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0)) -> dict[str, Any]:
+def evaluate_run(
+    path: str | Path,
+    episodes: int,
+    levels: int = 11,
+    others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
+) -> dict[str, Any]:
     """Measure one trained policy: completion and smoothness under ``episodes`` random k
     schedules per shape, the k -> feature maps (``levels`` per k, each ``others`` level of the
     other k) and the step response, under the protocol it was trained for."""
@@ -95,9 +108,17 @@ def evaluate_run(path: str | Path, episodes: int, levels: int = 11,
     begun = time.perf_counter()
     steps = step_response(controller, protocol=protocol)
     seconds["step_response"] = time.perf_counter() - begun
-    return to_jsonable({"name": _run_name(path), "path": str(path), "training": training,
-                        "completion": completion, "maps": maps, "step_response": steps,
-                        "eval_seconds": seconds})
+    return to_jsonable(
+        {
+            "name": _run_name(path),
+            "path": str(path),
+            "training": training,
+            "completion": completion,
+            "maps": maps,
+            "step_response": steps,
+            "eval_seconds": seconds,
+        }
+    )
 
 
 def tracer_reference(episodes: int, protocol: str = "open", seed: int = 1000) -> dict[str, Any]:
@@ -114,9 +135,14 @@ def tracer_reference(episodes: int, protocol: str = "open", seed: int = 1000) ->
             result = drive(tracer, shape, seed + e, lambda t: None, protocol=protocol)
             ok.append(bool(result["success"]) and result["failure"] is None)
             smooth.append(smoothness(result))
-    return {"episodes": len(ok), "completion": sum(ok) / len(ok),
-            **{key: float(sum(x[key] for x in smooth) / len(smooth))
-               for key in ("path_ratio", "chatter", "style_action_rate")}}
+    return {
+        "episodes": len(ok),
+        "completion": sum(ok) / len(ok),
+        **{
+            key: float(sum(x[key] for x in smooth) / len(smooth))
+            for key in ("path_ratio", "chatter", "style_action_rate")
+        },
+    }
 
 
 def open_gate(row: dict[str, Any], tracer: dict[str, Any]) -> list[str]:
@@ -130,8 +156,10 @@ def open_gate(row: dict[str, Any], tracer: dict[str, Any]) -> list[str]:
         problems.append(f"path / shape {ratio:.2f} outside 1 +- {OPEN_PATH_RATIO_TOLERANCE:g}")
     limit = tracer["chatter"] + OPEN_CHATTER_MARGIN
     if not (math.nan if row["chatter"] is None else row["chatter"]) <= limit:
-        problems.append(f"chatter {row['chatter']:.1f}/s > the tracer's + "
-                        f"{OPEN_CHATTER_MARGIN:g} = {limit:.1f}/s")
+        problems.append(
+            f"chatter {row['chatter']:.1f}/s > the tracer's + "
+            f"{OPEN_CHATTER_MARGIN:g} = {limit:.1f}/s"
+        )
     return problems
 
 
@@ -144,13 +172,22 @@ def _worst(values: list[float | None]) -> float | None:
 def summarise(run: dict[str, Any]) -> dict[str, Any]:
     """One table row: each figure as its worst over the two shapes (the gate is per shape)."""
     training = run["training"]
-    row: dict[str, Any] = {"name": run["name"], "protocol": training["protocol"],
-                           "seed": training["seed"], **training["switches"]}
+    row: dict[str, Any] = {
+        "name": run["name"],
+        "protocol": training["protocol"],
+        "seed": training["seed"],
+        **training["switches"],
+    }
     c = run["completion"]
     row["completion"] = c["completion"]
     row["episodes"] = c["episodes"]
-    for key in ("press_flips_per_s", "pitch_flips_per_s", "style_action_rate", "path_ratio",
-                "chatter"):
+    for key in (
+        "press_flips_per_s",
+        "pitch_flips_per_s",
+        "style_action_rate",
+        "path_ratio",
+        "chatter",
+    ):
         row[key] = c.get("smoothness", {}).get(key)
     shapes = run["maps"]["shapes"]
     for j, feature in enumerate(("press", "pitch")):
@@ -172,8 +209,9 @@ def summarise(run: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def _measured_before(fig_dir: Path, episodes: int, levels: int,
-                     others: Sequence[float]) -> dict[str, Any]:
+def _measured_before(
+    fig_dir: Path, episodes: int, levels: int, others: Sequence[float]
+) -> dict[str, Any]:
     """What ``fig_dir/figures.json`` measured with these parameters, which a re-run may
     reuse: ``runs`` by the sha256 of their manifest (which holds the weights' sha256) and
     ``tracer_open``, the scripted tracer's reference. Nothing of a page made under another
@@ -184,20 +222,31 @@ def _measured_before(fig_dir: Path, episodes: int, levels: int,
     if not path.is_file():
         return {}
     old = json.loads(path.read_text())
-    if (old.get("episodes_per_shape"), old.get("levels"), old.get("others"),
-            old.get("scoring_version")) != (episodes, levels, [float(o) for o in others],
-                                            SCORING_VERSION):
+    if (
+        old.get("episodes_per_shape"),
+        old.get("levels"),
+        old.get("others"),
+        old.get("scoring_version"),
+    ) != (episodes, levels, [float(o) for o in others], SCORING_VERSION):
         return {}
-    return {"runs": {run["manifest_sha256"]: run for run in old.get("runs", [])
-                     if "manifest_sha256" in run},
-            "tracer_open": old.get("tracer_open")}
+    return {
+        "runs": {
+            run["manifest_sha256"]: run for run in old.get("runs", []) if "manifest_sha256" in run
+        },
+        "tracer_open": old.get("tracer_open"),
+    }
 
 
-def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int = 10,
-                          levels: int = 11,
-                          others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
-                          command: str | None = None, title: str | None = None,
-                          fresh: bool = False) -> Path:
+def write_ablation_report(
+    runs: Sequence[str | Path],
+    out: Path,
+    episodes: int = 10,
+    levels: int = 11,
+    others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
+    command: str | None = None,
+    title: str | None = None,
+    fresh: bool = False,
+) -> Path:
     """Measure every run and write ``out`` (markdown) with ``out``'s stem as the folder of
     its figures and ``figures.json``; return ``out``.
 
@@ -229,8 +278,12 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
             # The measurements are reused; what the manifest says of the training is read
             # again, so a switch this code has learned to name shows on the old rows too.
             manifest = json.loads(policy_manifest(path).read_text())
-            run = {**before["runs"][key], "training": to_jsonable(_training(manifest)),
-                   "name": _run_name(path), "path": str(path)}
+            run = {
+                **before["runs"][key],
+                "training": to_jsonable(_training(manifest)),
+                "name": _run_name(path),
+                "path": str(path),
+            }
             reused += 1
         else:
             run = {**evaluate_run(path, episodes, levels, others), "manifest_sha256": key}
@@ -242,15 +295,26 @@ def write_ablation_report(runs: Sequence[str | Path], out: Path, episodes: int =
         for row in rows:
             if row["protocol"] == "open":
                 row["open_gate"] = open_gate(row, tracer)
-    figures = to_jsonable({
-        "command": command, "title": title, "machine": describe_machine(),
-        "versions": code_versions(),
-        "episodes_per_shape": episodes, "levels": levels, "others": list(others),
-        "scoring_version": SCORING_VERSION, "runs": measured, "rows": rows, "tracer_open": tracer,
-        "open_target": {"path_ratio_tolerance": OPEN_PATH_RATIO_TOLERANCE,
-                        "chatter_margin": OPEN_CHATTER_MARGIN,
-                        "min_completion": MIN_COMPLETION},
-    })
+    figures = to_jsonable(
+        {
+            "command": command,
+            "title": title,
+            "machine": describe_machine(),
+            "versions": code_versions(),
+            "episodes_per_shape": episodes,
+            "levels": levels,
+            "others": list(others),
+            "scoring_version": SCORING_VERSION,
+            "runs": measured,
+            "rows": rows,
+            "tracer_open": tracer,
+            "open_target": {
+                "path_ratio_tolerance": OPEN_PATH_RATIO_TOLERANCE,
+                "chatter_margin": OPEN_CHATTER_MARGIN,
+                "min_completion": MIN_COMPLETION,
+            },
+        }
+    )
     figures["figures"] = [p.name for p in plot_maps(measured, fig_dir)]
     figures["eval_wall_time_s"] = time.perf_counter() - started
     figures["reused_runs"] = reused

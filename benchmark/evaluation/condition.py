@@ -17,12 +17,17 @@ from acord_bench.provenance import code_versions, describe_machine
 from acord_bench.reports.leaderboard import mean_ci
 
 
-def write_condition_report(controller: str, out_md: Path, *,
-                           scenarios: Sequence[str] = ("heart", "house"),
-                           users: Sequence[str] | None = None, seeds: Sequence[int] = range(5),
-                           showcase: Sequence[tuple[str, str]] = (("heart", "steps"),
-                                                                 ("house", "dots")),
-                           workers: int = 2, command: str = "") -> Path:
+def write_condition_report(
+    controller: str,
+    out_md: Path,
+    *,
+    scenarios: Sequence[str] = ("heart", "house"),
+    users: Sequence[str] | None = None,
+    seeds: Sequence[int] = range(5),
+    showcase: Sequence[tuple[str, str]] = (("heart", "steps"), ("house", "dots")),
+    workers: int = 2,
+    command: str = "",
+) -> Path:
     from acord_bench.reports.episode_files import write_episode
     from acord_bench.rollout import run_episode
     from acord_bench.scenarios.users import builtin_users
@@ -36,7 +41,8 @@ def write_condition_report(controller: str, out_md: Path, *,
         rows = select_rows(store, jobs)
 
     per_cell: dict[tuple[str, str], dict[str, dict[int, float]]] = defaultdict(
-        lambda: defaultdict(dict))
+        lambda: defaultdict(dict)
+    )
     failures: dict[tuple[str, str], list[str]] = defaultdict(list)
     for r in rows:
         for key in (m.name for m in METRICS):
@@ -54,20 +60,32 @@ def write_condition_report(controller: str, out_md: Path, *,
         write_episode(result, folder)
         shown.append((scenario, user, folder))
 
-    lines = [f"# {controller}: every user on every shape", "",
-             f"Made by `{command or f'acord-bench condition-report --controller {controller}'}`"
-             f" on {describe_machine()}.", "",
-             f"Seeds {', '.join(map(str, seeds))}; means with 95% confidence intervals over "
-             "seeds (± half-width). Versions: "
-             + ", ".join(f"{k} {v}" for k, v in code_versions().items()) + ".", ""]
+    lines = [
+        f"# {controller}: every user on every shape",
+        "",
+        f"Made by `{command or f'acord-bench condition-report --controller {controller}'}`"
+        f" on {describe_machine()}.",
+        "",
+        f"Seeds {', '.join(map(str, seeds))}; means with 95% confidence intervals over "
+        "seeds (± half-width). Versions: "
+        + ", ".join(f"{k} {v}" for k, v in code_versions().items())
+        + ".",
+        "",
+    ]
     for scenario in scenarios:
-        lines += [f"## {scenario}", "",
-                  "| user | " + " | ".join(m.title for m in METRICS) + " |",
-                  "|---|" + "---|" * len(METRICS)]
+        lines += [
+            f"## {scenario}",
+            "",
+            "| user | " + " | ".join(m.title for m in METRICS) + " |",
+            "|---|" + "---|" * len(METRICS),
+        ]
         for user in users:
             cells = per_cell[(scenario, user)]
-            lines.append(f"| {user} | " + " | ".join(
-                mean_ci(list(cells[m.name].values())).fmt() for m in METRICS) + " |")
+            lines.append(
+                f"| {user} | "
+                + " | ".join(mean_ci(list(cells[m.name].values())).fmt() for m in METRICS)
+                + " |"
+            )
         bad = {u: failures[(scenario, u)] for u in users if failures[(scenario, u)]}
         if bad:
             lines += [""] + [f"- failed, {u}: {'; '.join(v)}" for u, v in bad.items()]
@@ -75,9 +93,14 @@ def write_condition_report(controller: str, out_md: Path, *,
     lines += ["## Showcase episodes (seed 0)", ""]
     for scenario, user, folder in shown:
         rel = folder.relative_to(out_md.parent)
-        lines += [f"### {scenario}, user {user}", "",
-                  f"![painting]({rel}/painting.png) ![style and belief]({rel}/style.png)", "",
-                  f"Trace: [{rel}/trace.csv]({rel}/trace.csv)", ""]
+        lines += [
+            f"### {scenario}, user {user}",
+            "",
+            f"![painting]({rel}/painting.png) ![style and belief]({rel}/style.png)",
+            "",
+            f"Trace: [{rel}/trace.csv]({rel}/trace.csv)",
+            "",
+        ]
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.write_text("\n".join(lines))
     return out_md

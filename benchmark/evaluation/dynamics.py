@@ -58,7 +58,7 @@ def per_step(trace: Mapping[str, np.ndarray], dt: float) -> dict[str, np.ndarray
     lo = np.clip(np.arange(n) - _WINDOW, 0, n - 1)
     hi = np.clip(np.arange(n) + _WINDOW, 0, n - 1)
     turn = np.angle(np.exp(1j * (heading[hi] - heading[lo])))  # wrapped to (-pi, pi]
-    arc = np.array([speed[a:b + 1].sum() * dt for a, b in zip(lo, hi, strict=True)])
+    arc = np.array([speed[a : b + 1].sum() * dt for a, b in zip(lo, hi, strict=True)])
     curvature = np.where(moving & (arc > 1e-6), np.abs(turn) / np.maximum(arc, 1e-6), 0.0)
     lateral = unit[:, 0] * err[:, 1] - unit[:, 1] * err[:, 0]  # + to the left of the motion
     pitch = np.asarray(trace["pitch"], dtype=float)
@@ -75,22 +75,41 @@ def per_step(trace: Mapping[str, np.ndarray], dt: float) -> dict[str, np.ndarray
     }
 
 
-def episode(controller: str, scenario: str, user: str, seed: int, protocol: Any,
-            controller_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+def episode(
+    controller: str,
+    scenario: str,
+    user: str,
+    seed: int,
+    protocol: Any,
+    controller_kwargs: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """One scored episode with its per-step coupling measures."""
     from acord_bench.rollout import run_episode
 
-    record = run_episode(controller, scenario, user, seed, protocol=protocol,
-                         controller_kwargs=controller_kwargs, fields=step_fields)
+    record = run_episode(
+        controller,
+        scenario,
+        user,
+        seed,
+        protocol=protocol,
+        controller_kwargs=controller_kwargs,
+        fields=step_fields,
+    )
     steps = per_step(record.trace, 0.05)
     touching = steps["in_contact"] & steps["moving"]
     track = steps["tracking_mm"][touching] if touching.any() else steps["tracking_mm"]
     return {
-        "controller": controller, "scenario": scenario, "user": user, "seed": seed,
-        "protocol": getattr(protocol, "name", protocol), "scores": dict(record.scores),
+        "controller": controller,
+        "scenario": scenario,
+        "user": user,
+        "seed": seed,
+        "protocol": getattr(protocol, "name", protocol),
+        "scores": dict(record.scores),
         "steps": steps,
-        "paint": record.paint, "template": record.template,
-        "tracking_mm": float(track.mean()), "tracking_p95_mm": float(np.percentile(track, 95)),
+        "paint": record.paint,
+        "template": record.template,
+        "tracking_mm": float(track.mean()),
+        "tracking_p95_mm": float(np.percentile(track, 95)),
         "lag_mm": float(steps["lag_mm"][touching].mean()) if touching.any() else 0.0,
     }
 
@@ -103,32 +122,57 @@ def _progress(items: Sequence[Any], what: str, show: bool) -> Any:
     return tqdm(items, desc=what, unit="episode")
 
 
-def tracer_styles(seeds: Sequence[int], protocols: Sequence[str], show: bool = True
-                  ) -> list[dict[str, Any]]:
+def tracer_styles(
+    seeds: Sequence[int], protocols: Sequence[str], show: bool = True
+) -> list[dict[str, Any]]:
     """The tracer at every fixed press x pitch, on both paper shapes, on both arms."""
-    jobs = [(press, pitch, shape, seed, proto) for press in TRACER_PRESSES_MM
-            for pitch in TRACER_PITCHES_DEG for shape in SHAPES for seed in seeds
-            for proto in protocols]
+    jobs = [
+        (press, pitch, shape, seed, proto)
+        for press in TRACER_PRESSES_MM
+        for pitch in TRACER_PITCHES_DEG
+        for shape in SHAPES
+        for seed in seeds
+        for proto in protocols
+    ]
     out = []
     for press, pitch, shape, seed, proto in _progress(jobs, "tracer styles", show):
-        row = episode("tracer", shape, "steady", seed, proto,
-                      {"press": press / 1000.0, "pitch": math.radians(pitch)})
+        row = episode(
+            "tracer",
+            shape,
+            "steady",
+            seed,
+            proto,
+            {"press": press / 1000.0, "pitch": math.radians(pitch)},
+        )
         row.update(press_mm=press, pitch_deg=pitch)
         out.append(row)
     return out
 
 
-def controllers_with_users(users: Sequence[str], seeds: Sequence[int],
-                           protocols: Sequence[str], show: bool = True) -> list[dict[str, Any]]:
+def controllers_with_users(
+    users: Sequence[str], seeds: Sequence[int], protocols: Sequence[str], show: bool = True
+) -> list[dict[str, Any]]:
     """Every controller with every user on both paper shapes, on both arms."""
-    jobs = [(c, shape, user, seed, proto) for c in CONTROLLERS for shape in SHAPES
-            for user in users for seed in seeds for proto in protocols]
-    return [episode(c, shape, user, seed, proto)
-            for c, shape, user, seed, proto in _progress(jobs, "controllers x users", show)]
+    jobs = [
+        (c, shape, user, seed, proto)
+        for c in CONTROLLERS
+        for shape in SHAPES
+        for user in users
+        for seed in seeds
+        for proto in protocols
+    ]
+    return [
+        episode(c, shape, user, seed, proto)
+        for c, shape, user, seed, proto in _progress(jobs, "controllers x users", show)
+    ]
 
 
-def pitch_step(presses_mm: Sequence[float] = (2.0, 8.0), tilt_rad: float = 0.4,
-               rate_rad_s: float = 4.0, steps: int = 40) -> dict[str, Any]:
+def pitch_step(
+    presses_mm: Sequence[float] = (2.0, 8.0),
+    tilt_rad: float = 0.4,
+    rate_rad_s: float = 4.0,
+    steps: int = 40,
+) -> dict[str, Any]:
     """The tip's departure from the kinematic arm's (mm, per 50 ms step) when the brush,
     pressed in and still, tilts by ``tilt_rad`` about its tip as fast as the joints allow,
     starting at step 10; the same with a constant pitch, for reference."""
@@ -160,8 +204,9 @@ def pitch_step(presses_mm: Sequence[float] = (2.0, 8.0), tilt_rad: float = 0.4,
 SENSITIVITY = ("joint_bandwidth_hz", "tuft_stiffness", "friction_coefficient")
 
 
-def sensitivity(seeds: Sequence[int], presses_mm: Sequence[float] = (2.0, 8.0),
-                show: bool = True) -> list[dict[str, Any]]:
+def sensitivity(
+    seeds: Sequence[int], presses_mm: Sequence[float] = (2.0, 8.0), show: bool = True
+) -> list[dict[str, Any]]:
     """The tracer at a light and a heavy press on the dynamic arm with each constant of
     :data:`SENSITIVITY` halved and doubled (the others as shipped)."""
     import dataclasses
@@ -174,22 +219,41 @@ def sensitivity(seeds: Sequence[int], presses_mm: Sequence[float] = (2.0, 8.0),
         for factor in (0.5, 2.0):
             constants = {**base.dynamics, name: base.dynamics[name] * factor}
             variants.append((name, factor, dataclasses.replace(base, dynamics=constants)))
-    jobs = [(v, press, shape, seed) for v in variants for press in presses_mm
-            for shape in SHAPES for seed in seeds]
+    jobs = [
+        (v, press, shape, seed)
+        for v in variants
+        for press in presses_mm
+        for shape in SHAPES
+        for seed in seeds
+    ]
     out = []
     for (name, factor, proto), press, shape, seed in _progress(jobs, "sensitivity", show):
-        row = episode("tracer", shape, "steady", seed, proto, {"press": press / 1000.0,
-                                                               "pitch": 0.0})
-        out.append({"constant": name, "factor": factor, "press_mm": press, "scenario": shape,
-                    "seed": seed, "tracking_mm": row["tracking_mm"], "lag_mm": row["lag_mm"],
-                    "coverage": row["scores"]["coverage"],
-                    "consistency": row["scores"]["consistency"]})
+        row = episode(
+            "tracer", shape, "steady", seed, proto, {"press": press / 1000.0, "pitch": 0.0}
+        )
+        out.append(
+            {
+                "constant": name,
+                "factor": factor,
+                "press_mm": press,
+                "scenario": shape,
+                "seed": seed,
+                "tracking_mm": row["tracking_mm"],
+                "lag_mm": row["lag_mm"],
+                "coverage": row["scores"]["coverage"],
+                "consistency": row["scores"]["consistency"],
+            }
+        )
     return out
 
 
-def binned(rows: Sequence[dict[str, Any]], x_key: str, y_key: str, edges: Sequence[float],
-           keep: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None
-           ) -> list[dict[str, float]]:
+def binned(
+    rows: Sequence[dict[str, Any]],
+    x_key: str,
+    y_key: str,
+    edges: Sequence[float],
+    keep: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None,
+) -> list[dict[str, float]]:
     """Mean (and 95 % CI half-width, over steps) of per-step ``y_key`` in bins of ``x_key``."""
     xs, ys = [], []
     for row in rows:
@@ -207,14 +271,22 @@ def binned(rows: Sequence[dict[str, Any]], x_key: str, y_key: str, edges: Sequen
         if n < 5:
             continue
         values = y[sel]
-        out.append({"low": float(a), "high": float(b), "x": float(np.median(x[sel])),
-                    "mean": float(values.mean()),
-                    "ci95": float(1.96 * values.std(ddof=1) / math.sqrt(n)), "n": n})
+        out.append(
+            {
+                "low": float(a),
+                "high": float(b),
+                "x": float(np.median(x[sel])),
+                "mean": float(values.mean()),
+                "ci95": float(1.96 * values.std(ddof=1) / math.sqrt(n)),
+                "n": n,
+            }
+        )
     return out
 
 
-def paired(rows: Sequence[dict[str, Any]], metric: str, kinematic: str, dynamic: str
-           ) -> dict[str, dict[str, float]]:
+def paired(
+    rows: Sequence[dict[str, Any]], metric: str, kinematic: str, dynamic: str
+) -> dict[str, dict[str, float]]:
     """Per controller: the metric's mean on each arm and the paired difference (dynamic -
     kinematic) with its 95 % CI and BF10, paired by scenario x user x seed."""
     from acord_bench.stats import paired_comparison
@@ -224,23 +296,38 @@ def paired(rows: Sequence[dict[str, Any]], metric: str, kinematic: str, dynamic:
 
     out = {}
     for c in CONTROLLERS:
-        arm = {(r["scenario"], r["user"], r["seed"]): value(r)
-               for r in rows if r["controller"] == c and r["protocol"] == kinematic}
-        dyn = {(r["scenario"], r["user"], r["seed"]): value(r)
-               for r in rows if r["controller"] == c and r["protocol"] == dynamic}
+        arm = {
+            (r["scenario"], r["user"], r["seed"]): value(r)
+            for r in rows
+            if r["controller"] == c and r["protocol"] == kinematic
+        }
+        dyn = {
+            (r["scenario"], r["user"], r["seed"]): value(r)
+            for r in rows
+            if r["controller"] == c and r["protocol"] == dynamic
+        }
         keys = sorted(set(arm) & set(dyn))
         if not keys:
             continue
         diff = paired_comparison(dynamic, kinematic, metric, [dyn[k] - arm[k] for k in keys])
-        out[c] = {"kinematic": float(np.mean([arm[k] for k in keys])),
-                  "dynamic": float(np.mean([dyn[k] for k in keys])),
-                  "difference": diff.mean_difference, "ci_low": diff.ci_low,
-                  "ci_high": diff.ci_high, "bf10": diff.bf10, "n": len(keys)}
+        out[c] = {
+            "kinematic": float(np.mean([arm[k] for k in keys])),
+            "dynamic": float(np.mean([dyn[k] for k in keys])),
+            "difference": diff.mean_difference,
+            "ci_low": diff.ci_low,
+            "ci_high": diff.ci_high,
+            "bf10": diff.bf10,
+            "n": len(keys),
+        }
     return out
 
 
-def transfer(protocols: Sequence[tuple[str, str]], levels: int = 6, episodes: int = 3,
-             library_episodes: int = 2) -> list[dict[str, Any]]:
+def transfer(
+    protocols: Sequence[tuple[str, str]],
+    levels: int = 6,
+    episodes: int = 3,
+    library_episodes: int = 2,
+) -> list[dict[str, Any]]:
     """The shipped learned policies, measured on the kinematic arm and on the dynamic arm
     (pairs of protocols): ACORD's completion, maps and step response, the library's hold."""
     from acord_bench.controllers.acord import AcordController
@@ -256,15 +343,24 @@ def transfer(protocols: Sequence[tuple[str, str]], levels: int = 6, episodes: in
         for proto in pair:
             acord = AcordController()
             maps = acord_maps(acord, levels=levels, others=(0.0, 0.5, 1.0), protocol=proto)
-            out.append({
-                "protocol": proto, "arm": "dynamic" if proto == pair[1] else "kinematic",
-                "completion": acord_completion(acord, episodes, protocol=proto),
-                "maps": {shape: {f["feature"]: {"rho": f["rho_other_0.5"],
-                                                "worst_rho": min(f["rho_all_others"]),
-                                                "range_share": f["range_share_other_0.5"]}
-                                 for f in m["features"]}
-                         for shape, m in maps["shapes"].items()},
-                "step_response": step_response(acord, protocol=proto),
-                "library": library_scores(library_episodes, protocol=proto),
-            })
+            out.append(
+                {
+                    "protocol": proto,
+                    "arm": "dynamic" if proto == pair[1] else "kinematic",
+                    "completion": acord_completion(acord, episodes, protocol=proto),
+                    "maps": {
+                        shape: {
+                            f["feature"]: {
+                                "rho": f["rho_other_0.5"],
+                                "worst_rho": min(f["rho_all_others"]),
+                                "range_share": f["range_share_other_0.5"],
+                            }
+                            for f in m["features"]
+                        }
+                        for shape, m in maps["shapes"].items()
+                    },
+                    "step_response": step_response(acord, protocol=proto),
+                    "library": library_scores(library_episodes, protocol=proto),
+                }
+            )
     return out

@@ -63,11 +63,16 @@ def drive(
     from acord_bench.rollout import EpisodeSeeds, ScriptedInput, rollout
     from acord_bench.scenarios.env import PaintingEnv
 
-    env = PaintingEnv(scenario, paint=False, max_steps=max_steps,
-                      **load_protocol(protocol).env_kwargs())
+    env = PaintingEnv(
+        scenario, paint=False, max_steps=max_steps, **load_protocol(protocol).env_kwargs()
+    )
     try:
-        record = rollout(env, controller, ScriptedInput(inputs, choice),
-                         seeds=EpisodeSeeds(env=seed, controller=seed))
+        record = rollout(
+            env,
+            controller,
+            ScriptedInput(inputs, choice),
+            seeds=EpisodeSeeds(env=seed, controller=seed),
+        )
     finally:
         env.close()
     return {
@@ -109,9 +114,17 @@ def smoothness(result: dict[str, Any]) -> dict[str, float]:
     from acord_bench.metrics import path_scores
 
     dt = result["dt"]
-    out = {key: math.nan for key in ("path_ratio", "chatter", "press_flips_per_s",
-                                     "pitch_flips_per_s", "style_action_rate",
-                                     "press_rate_mm_s")}
+    out = {
+        key: math.nan
+        for key in (
+            "path_ratio",
+            "chatter",
+            "press_flips_per_s",
+            "pitch_flips_per_s",
+            "style_action_rate",
+            "press_rate_mm_s",
+        )
+    }
     if result["steps"] < 3:
         return out
     out.update(path_scores(result, result["waypoints"], dt))
@@ -126,17 +139,24 @@ def smoothness(result: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def acord_completion(controller: Controller, episodes: int, seed: int = 1000,
-                     protocol: str = "paper") -> dict[str, Any]:
+def acord_completion(
+    controller: Controller, episodes: int, seed: int = 1000, protocol: str = "paper"
+) -> dict[str, Any]:
     runs = []
     smooth: list[dict[str, float]] = []
     for shape in SHAPES:
         for e in range(episodes):
             rng = np.random.default_rng([seed, e, len(shape)])
-            result = drive(controller, shape, seed + e, _random_schedule(rng),
-                           protocol=protocol)
-            runs.append({"shape": shape, "seed": seed + e, "success": result["success"],
-                         "failure": result["failure"], "steps": result["steps"]})
+            result = drive(controller, shape, seed + e, _random_schedule(rng), protocol=protocol)
+            runs.append(
+                {
+                    "shape": shape,
+                    "seed": seed + e,
+                    "success": result["success"],
+                    "failure": result["failure"],
+                    "steps": result["steps"],
+                }
+            )
             smooth.append(smoothness(result))
     ok = [r["success"] and r["failure"] is None for r in runs]
     failures: dict[str, int] = {}
@@ -144,16 +164,22 @@ def acord_completion(controller: Controller, episodes: int, seed: int = 1000,
         if not r["success"]:
             key = r["failure"] or "timeout"
             failures[key] = failures.get(key, 0) + 1
-    return {"episodes": len(runs), "completed": int(sum(ok)),
-            "completion": float(np.mean(ok)), "not_completed_by_cause": failures,
-            "mean_steps": float(np.mean([r["steps"] for r in runs])),
-            # means over the same random-schedule episodes
-            "smoothness": {key: float(np.nanmean([x[key] for x in smooth]))
-                           for key in smooth[0]} if smooth else {}}
+    return {
+        "episodes": len(runs),
+        "completed": int(sum(ok)),
+        "completion": float(np.mean(ok)),
+        "not_completed_by_cause": failures,
+        "mean_steps": float(np.mean([r["steps"] for r in runs])),
+        # means over the same random-schedule episodes
+        "smoothness": {key: float(np.nanmean([x[key] for x in smooth])) for key in smooth[0]}
+        if smooth
+        else {},
+    }
 
 
-def _held_feature(controller: Controller, shape: str, k: np.ndarray,
-                  seed: int, protocol: str = "paper") -> tuple[np.ndarray, bool]:
+def _held_feature(
+    controller: Controller, shape: str, k: np.ndarray, seed: int, protocol: str = "paper"
+) -> tuple[np.ndarray, bool]:
     result = drive(controller, shape, seed, lambda t: k, protocol=protocol)
     keep = slice(WARMUP_STEPS, None) if result["steps"] > WARMUP_STEPS + 10 else slice(None)
     completed = result["success"] and result["failure"] is None
@@ -165,9 +191,13 @@ def axis_share(values: np.ndarray, low: float, high: float) -> float:
     return float(np.ptp(np.clip(np.asarray(values, dtype=float), low, high)) / (high - low))
 
 
-def acord_maps(controller: Controller, levels: int = 11,
-               others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
-               seed: int = 2000, protocol: str = "paper") -> dict[str, Any]:
+def acord_maps(
+    controller: Controller,
+    levels: int = 11,
+    others: Sequence[float] = (0.0, 0.25, 0.5, 0.75, 1.0),
+    seed: int = 2000,
+    protocol: str = "paper",
+) -> dict[str, Any]:
     """Feature means over a grid: ``grid[j][o][l]`` = feature j at k_j = level l, other k = o."""
     styles = load_styles()
     lo = np.array([styles.press_range[0], styles.pitch_range[0]])
@@ -196,34 +226,45 @@ def acord_maps(controller: Controller, levels: int = 11,
         per_feature = []
         for j, name in enumerate(("press", "pitch")):
             rows = means[j]
-            per_feature.append({
-                "feature": name,
-                "rho_other_0.5": spearman_rho(grid, rows[mid]),
-                "rho_all_others": [spearman_rho(grid, r) for r in rows],
-                "range_other_0.5": float(np.ptp(rows[mid])),
-                "range_share_other_0.5": float(np.ptp(rows[mid]) / span[j]),
-                "min_range_share": float(min(np.ptp(r) for r in rows) / span[j]),
-                # The part of the span that lies on the style axis (a press below 0 mm is the
-                # brush in the air, a pitch below 0 deg leans the other way).
-                "in_axis_share_other_0.5": axis_share(rows[mid], lo[j], hi[j]),
-                "usable_axis_share_other_0.5": axis_share(rows[mid], usable_lo[j], hi[j]),
-                "lowest": float(rows.min()),
-                "highest": float(rows.max()),
-            })
-        out["shapes"][shape] = {"means": means.tolist(), "features": per_feature,
-                                "held_k_completion": float(np.mean(completed)),
-                                "held_k_episodes": len(completed)}
+            per_feature.append(
+                {
+                    "feature": name,
+                    "rho_other_0.5": spearman_rho(grid, rows[mid]),
+                    "rho_all_others": [spearman_rho(grid, r) for r in rows],
+                    "range_other_0.5": float(np.ptp(rows[mid])),
+                    "range_share_other_0.5": float(np.ptp(rows[mid]) / span[j]),
+                    "min_range_share": float(min(np.ptp(r) for r in rows) / span[j]),
+                    # The part of the span that lies on the style axis (a press below 0 mm is the
+                    # brush in the air, a pitch below 0 deg leans the other way).
+                    "in_axis_share_other_0.5": axis_share(rows[mid], lo[j], hi[j]),
+                    "usable_axis_share_other_0.5": axis_share(rows[mid], usable_lo[j], hi[j]),
+                    "lowest": float(rows.min()),
+                    "highest": float(rows.max()),
+                }
+            )
+        out["shapes"][shape] = {
+            "means": means.tolist(),
+            "features": per_feature,
+            "held_k_completion": float(np.mean(completed)),
+            "held_k_episodes": len(completed),
+        }
     return out
 
 
-def step_response(controller: Controller, seed: int = 3000, step_at: float = 3.0,
-                  low: float = 0.2, high: float = 0.8,
-                protocol: str = "paper") -> dict[str, Any]:
+def step_response(
+    controller: Controller,
+    seed: int = 3000,
+    step_at: float = 3.0,
+    low: float = 0.2,
+    high: float = 0.8,
+    protocol: str = "paper",
+) -> dict[str, Any]:
     """Time from a slider step to 90 % of the feature's change (up and down, both k)."""
     results = []
     for shape in SHAPES:
         for j, name in enumerate(("press", "pitch")):
             for a, b in ((low, high), (high, low)):
+
                 def inputs(t: float, j: int = j, a: float = a, b: float = b) -> np.ndarray:
                     k = np.full(2, 0.5)
                     k[j] = a if t < step_at else b
@@ -234,26 +275,47 @@ def step_response(controller: Controller, seed: int = 3000, step_at: float = 3.0
                 n0 = int(round(step_at / r["dt"]))
                 settle = int(round(2.0 / r["dt"]))
                 if len(series) < n0 + settle:
-                    results.append({"shape": shape, "feature": name, "from": a, "to": b,
-                                    "t90_s": None, "note": "episode ended before settling"})
+                    results.append(
+                        {
+                            "shape": shape,
+                            "feature": name,
+                            "from": a,
+                            "to": b,
+                            "t90_s": None,
+                            "note": "episode ended before settling",
+                        }
+                    )
                     continue
-                before = float(series[n0 - 10:n0].mean())
-                after = float(series[n0 + settle - 10:n0 + settle].mean())
+                before = float(series[n0 - 10 : n0].mean())
+                after = float(series[n0 + settle - 10 : n0 + settle].mean())
                 change = after - before
                 t90 = None
                 if abs(change) > 1e-9:
                     progress = (series[n0:] - before) / change
                     reached = np.nonzero(progress >= 0.9)[0]
                     t90 = float((reached[0] + 1) * r["dt"]) if len(reached) else None
-                results.append({"shape": shape, "feature": name, "from": a, "to": b,
-                                "before": before, "after": after, "t90_s": t90})
+                results.append(
+                    {
+                        "shape": shape,
+                        "feature": name,
+                        "from": a,
+                        "to": b,
+                        "before": before,
+                        "after": after,
+                        "t90_s": t90,
+                    }
+                )
     times = [r["t90_s"] for r in results if r.get("t90_s") is not None]
-    return {"steps": results, "median_t90_s": float(np.median(times)) if times else None,
-            "max_t90_s": float(max(times)) if times else None}
+    return {
+        "steps": results,
+        "median_t90_s": float(np.median(times)) if times else None,
+        "max_t90_s": float(max(times)) if times else None,
+    }
 
 
-def library_scores(episodes: int, seed: int = 4000, protocol: str = "paper",
-                   policy_dir: Path | None = None) -> dict[str, Any]:
+def library_scores(
+    episodes: int, seed: int = 4000, protocol: str = "paper", policy_dir: Path | None = None
+) -> dict[str, Any]:
     """Each preset's hold on the heart and the house; ``policy_dir``: the library's
     policies from there instead of the shipped ones (``StyleLibraryController``)."""
     from acord_bench.controllers.library import StyleLibraryController
@@ -264,55 +326,73 @@ def library_scores(episodes: int, seed: int = 4000, protocol: str = "paper",
         runs = []
         for shape in SHAPES:
             for e in range(episodes):
-                r = drive(controller, shape, seed + e, lambda t: None, choice=i,
-                          protocol=protocol)
+                r = drive(controller, shape, seed + e, lambda t: None, choice=i, protocol=protocol)
                 motion = smoothness(r)
                 keep = slice(WARMUP_STEPS, None)
                 hold = slice(HOLD_AFTER_STEPS, None)
                 press_dev = np.abs(r["press"][hold] - style.press)
                 pitch_dev = np.abs(r["pitch"][hold] - style.pitch)
-                runs.append({
-                    "held": float(np.mean((press_dev <= HOLD_PRESS_M)
-                                          & (pitch_dev <= HOLD_PITCH_RAD))),
-                    "max_press_dev": float(press_dev.max()),
-                    "max_pitch_dev": float(pitch_dev.max()),
-                    "ok": r["success"] and r["failure"] is None,
-                    "press_err": float(np.mean(np.abs(r["press"][keep] - style.press))),
-                    "pitch_err": float(np.mean(np.abs(r["pitch"][keep] - style.pitch))),
-                    "press_mean": float(np.mean(r["press"][keep])),
-                    "pitch_mean": float(np.mean(r["pitch"][keep])),
-                    "failure": r["failure"],
-                    # The x-y motion (under paper: the env's reference follower's).
-                    "path_ratio": motion["path_ratio"], "chatter": motion["chatter"],
-                    "speed_mm_s": _speed_mm_s(r),
-                })
+                runs.append(
+                    {
+                        "held": float(
+                            np.mean((press_dev <= HOLD_PRESS_M) & (pitch_dev <= HOLD_PITCH_RAD))
+                        ),
+                        "max_press_dev": float(press_dev.max()),
+                        "max_pitch_dev": float(pitch_dev.max()),
+                        "ok": r["success"] and r["failure"] is None,
+                        "press_err": float(np.mean(np.abs(r["press"][keep] - style.press))),
+                        "pitch_err": float(np.mean(np.abs(r["pitch"][keep] - style.pitch))),
+                        "press_mean": float(np.mean(r["press"][keep])),
+                        "pitch_mean": float(np.mean(r["pitch"][keep])),
+                        "failure": r["failure"],
+                        # The x-y motion (under paper: the env's reference follower's).
+                        "path_ratio": motion["path_ratio"],
+                        "chatter": motion["chatter"],
+                        "speed_mm_s": _speed_mm_s(r),
+                    }
+                )
         press_err = float(np.mean([x["press_err"] for x in runs]))
         pitch_err = float(np.mean([x["pitch_err"] for x in runs]))
-        rows.append({
-            "style": style.name, "press_mm": style.press_mm, "pitch_deg": style.pitch_deg,
-            "achieved_press_mm": 1000 * float(np.mean([x["press_mean"] for x in runs])),
-            "achieved_pitch_deg": math.degrees(float(np.mean([x["pitch_mean"] for x in runs]))),
-            "press_error_mm": 1000 * press_err,
-            "pitch_error_deg": math.degrees(pitch_err),
-            "within_tolerance": bool(press_err <= PRESS_TOLERANCE_M
-                                     and pitch_err <= PITCH_TOLERANCE_RAD),
-            "completion": float(np.mean([x["ok"] for x in runs])),
-            "held_share": float(np.mean([x["held"] for x in runs])),
-            "max_press_dev_mm": 1000 * max(x["max_press_dev"] for x in runs),
-            "max_pitch_dev_deg": math.degrees(max(x["max_pitch_dev"] for x in runs)),
-            "episodes": len(runs),
-            "failures": sorted({str(x["failure"]) for x in runs if x["failure"]}),
-            **{key: float(np.nanmean([x[key] for x in runs]))
-               for key in ("path_ratio", "chatter", "speed_mm_s")},
-        })
+        rows.append(
+            {
+                "style": style.name,
+                "press_mm": style.press_mm,
+                "pitch_deg": style.pitch_deg,
+                "achieved_press_mm": 1000 * float(np.mean([x["press_mean"] for x in runs])),
+                "achieved_pitch_deg": math.degrees(float(np.mean([x["pitch_mean"] for x in runs]))),
+                "press_error_mm": 1000 * press_err,
+                "pitch_error_deg": math.degrees(pitch_err),
+                "within_tolerance": bool(
+                    press_err <= PRESS_TOLERANCE_M and pitch_err <= PITCH_TOLERANCE_RAD
+                ),
+                "completion": float(np.mean([x["ok"] for x in runs])),
+                "held_share": float(np.mean([x["held"] for x in runs])),
+                "max_press_dev_mm": 1000 * max(x["max_press_dev"] for x in runs),
+                "max_pitch_dev_deg": math.degrees(max(x["max_pitch_dev"] for x in runs)),
+                "episodes": len(runs),
+                "failures": sorted({str(x["failure"]) for x in runs if x["failure"]}),
+                **{
+                    key: float(np.nanmean([x[key] for x in runs]))
+                    for key in ("path_ratio", "chatter", "speed_mm_s")
+                },
+            }
+        )
     out: dict[str, Any] = {}
     if _who_moves_xy(protocol) == "controller":
         out["tracer"] = _tracer_motion(episodes, seed, protocol)
-    return {**out, "tolerance": {"press_mm": 1000 * PRESS_TOLERANCE_M,
-                                 "pitch_deg": math.degrees(PITCH_TOLERANCE_RAD)},
-            "hold": {"press_mm": 1000 * HOLD_PRESS_M, "pitch_deg": math.degrees(HOLD_PITCH_RAD),
-                     "after_s": HOLD_AFTER_STEPS * 0.05},
-            "styles": rows}
+    return {
+        **out,
+        "tolerance": {
+            "press_mm": 1000 * PRESS_TOLERANCE_M,
+            "pitch_deg": math.degrees(PITCH_TOLERANCE_RAD),
+        },
+        "hold": {
+            "press_mm": 1000 * HOLD_PRESS_M,
+            "pitch_deg": math.degrees(HOLD_PITCH_RAD),
+            "after_s": HOLD_AFTER_STEPS * 0.05,
+        },
+        "styles": rows,
+    }
 
 
 def _who_moves_xy(protocol: str) -> str:
@@ -331,11 +411,21 @@ def _tracer_motion(episodes: int, seed: int, protocol: str) -> dict[str, Any]:
     for shape in SHAPES:
         for e in range(episodes):
             r = drive(tracer, shape, seed + e, lambda t: None, protocol=protocol)
-            runs.append({"ok": r["success"] and r["failure"] is None, **smoothness(r),
-                         "speed_mm_s": _speed_mm_s(r)})
-    return {"episodes": len(runs), "completion": float(np.mean([x["ok"] for x in runs])),
-            **{key: float(np.nanmean([x[key] for x in runs]))
-               for key in ("path_ratio", "chatter", "speed_mm_s")}}
+            runs.append(
+                {
+                    "ok": r["success"] and r["failure"] is None,
+                    **smoothness(r),
+                    "speed_mm_s": _speed_mm_s(r),
+                }
+            )
+    return {
+        "episodes": len(runs),
+        "completion": float(np.mean([x["ok"] for x in runs])),
+        **{
+            key: float(np.nanmean([x[key] for x in runs]))
+            for key in ("path_ratio", "chatter", "speed_mm_s")
+        },
+    }
 
 
 def _speed_mm_s(result: dict[str, Any]) -> float:
@@ -347,8 +437,12 @@ def _speed_mm_s(result: dict[str, Any]) -> float:
     return 1000.0 * length / ((len(xy) - 1) * result["dt"])
 
 
-def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],
-                    seeds: Sequence[int], protocol: str = "paper") -> list[dict[str, Any]]:
+def runner_episodes(
+    users_acord: Sequence[str],
+    users_library: Sequence[str],
+    seeds: Sequence[int],
+    protocol: str = "paper",
+) -> list[dict[str, Any]]:
     """Full benchmark episodes (paint model, scoring) through the one episode loop."""
     from acord_bench.rollout import run_episode
 
@@ -358,11 +452,20 @@ def runner_episodes(users_acord: Sequence[str], users_library: Sequence[str],
             for user in users:
                 for seed in seeds:
                     s = run_episode(controller, shape, user, seed, protocol=protocol).scores
-                    rows.append({"controller": controller, "shape": shape, "user": user,
-                                 "seed": seed, "success": s["success"], "failure": s["failure"],
-                                 "coverage": s["coverage"], "consistency": s["consistency"],
-                                 "intent_error": s["intent_error"],
-                                 "style_range": s["style_range"]})
+                    rows.append(
+                        {
+                            "controller": controller,
+                            "shape": shape,
+                            "user": user,
+                            "seed": seed,
+                            "success": s["success"],
+                            "failure": s["failure"],
+                            "coverage": s["coverage"],
+                            "consistency": s["consistency"],
+                            "intent_error": s["intent_error"],
+                            "style_range": s["style_range"],
+                        }
+                    )
     return rows
 
 
@@ -387,15 +490,24 @@ def training_costs(protocol: str = "paper") -> list[dict[str, Any]]:
         manifest, _ = read_manifest(shipped_policy_path(name))
         training = manifest["training"]
         wall = float(training["wall_time_s"] or float("nan"))
-        rows.append({"policy": name, "steps": training["steps"], "wall_time_s": wall,
-                     "cpu_minutes": wall / 60.0, "steps_per_s": training["steps"] / wall,
-                     "command": training["command"], "seed": training["seed"],
-                     "protocol": manifest.get("extra", {}).get("protocol", "open")})
+        rows.append(
+            {
+                "policy": name,
+                "steps": training["steps"],
+                "wall_time_s": wall,
+                "cpu_minutes": wall / 60.0,
+                "steps_per_s": training["steps"] / wall,
+                "command": training["command"],
+                "seed": training["seed"],
+                "protocol": manifest.get("extra", {}).get("protocol", "open"),
+            }
+        )
     return rows
 
 
-def painting_throughput(measured_steps: int = 1500, learning_starts: int = 500,
-                        repeats: int = 2) -> dict[str, Any]:
+def painting_throughput(
+    measured_steps: int = 1500, learning_starts: int = 500, repeats: int = 2
+) -> dict[str, Any]:
     """ACORD vs plain SAC (same nets, batch, env) in env steps/s with learning, alternating."""
     import torch
 
@@ -406,12 +518,24 @@ def painting_throughput(measured_steps: int = 1500, learning_starts: int = 500,
     from acord_bench.policies.training_tools import learning_throughput
 
     torch.set_num_threads(1)
-    sac = {**SacSection().kwargs(), "learning_starts": learning_starts,
-           "buffer_size": learning_starts + measured_steps}
+    sac = {
+        **SacSection().kwargs(),
+        "learning_starts": learning_starts,
+        "buffer_size": learning_starts + measured_steps,
+    }
     acord_rates, sac_rates = learning_throughput(
         lambda: make_painting_acord(seed=0, sac_kwargs=sac, eval_kwargs={"eval_freq": 0}),
-        make_painting_env, {**DEFAULT_SAC_KWARGS, **sac}, measured_steps=measured_steps,
-        learning_starts=learning_starts, repeats=repeats, seed=0)
-    return {"measured_steps": measured_steps, "net_arch": sac["policy_kwargs"]["net_arch"],
-            "acord_steps_per_s": acord_rates, "sac_steps_per_s": sac_rates,
-            "acord_over_sac": float(np.mean(acord_rates) / np.mean(sac_rates))}
+        make_painting_env,
+        {**DEFAULT_SAC_KWARGS, **sac},
+        measured_steps=measured_steps,
+        learning_starts=learning_starts,
+        repeats=repeats,
+        seed=0,
+    )
+    return {
+        "measured_steps": measured_steps,
+        "net_arch": sac["policy_kwargs"]["net_arch"],
+        "acord_steps_per_s": acord_rates,
+        "sac_steps_per_s": sac_rates,
+        "acord_over_sac": float(np.mean(acord_rates) / np.mean(sac_rates)),
+    }

@@ -65,16 +65,17 @@ def plot_maps(maps: dict[str, Any], out: Path) -> list[Path]:
     return paths
 
 
-def plot_step(controller: Controller, out: Path, seed: int = 3000,
-              protocol: str = "paper") -> Path:
+def plot_step(controller: Controller, out: Path, seed: int = 3000, protocol: str = "paper") -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
-    for j, (name, unit, factor) in enumerate((("press", "mm", 1000.0),
-                                              ("pitch", "deg", math.degrees(1.0)))):
+    for j, (name, unit, factor) in enumerate(
+        (("press", "mm", 1000.0), ("pitch", "deg", math.degrees(1.0)))
+    ):
+
         def inputs(t: float, j: int = j) -> np.ndarray:
             k = np.full(2, 0.5)
             k[j] = 0.2 if t < 3.0 else (0.8 if t < 7.0 else 0.2)
@@ -98,18 +99,23 @@ def plot_step(controller: Controller, out: Path, seed: int = 3000,
 
 
 def _f(value: Any, fmt: str = ".2f") -> str:
-    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) \
+    return (
+        "n/a"
+        if value is None or (isinstance(value, float) and math.isnan(value))
         else format(value, fmt)
+    )
 
 
 def _smoothness_lines(sm: dict[str, float] | None) -> list[str]:
     if not sm:
         return []
     return [
-        "## Smoothness (the same random-schedule episodes)", "",
+        "## Smoothness (the same random-schedule episodes)",
+        "",
         "| path length / shape length | across-path chatter (flips/s) | press-action sign "
         "flips/s | pitch-action sign flips/s | mean abs(a_t - a_t-1), style axes | "
-        "mean press rate (mm/s) |", "|---|---|---|---|---|---|",
+        "mean press rate (mm/s) |",
+        "|---|---|---|---|---|---|",
         f"| {_f(sm.get('path_ratio'))} | {_f(sm.get('chatter'), '.1f')} | "
         f"{_f(sm.get('press_flips_per_s'), '.1f')} | {_f(sm.get('pitch_flips_per_s'), '.1f')} "
         f"| {_f(sm.get('style_action_rate'), '.3f')} | {_f(sm.get('press_rate_mm_s'), '.1f')} |",
@@ -132,16 +138,21 @@ def _related_lines(fig_dir: Path, shipped: str) -> list[str]:
     if ablation.is_file():
         data = json.loads(ablation.read_text())
         rows = [r for r in data["rows"] if r["name"] != shipped]
-        lines += ["", "## Ablations (what the anchor term, the soft clip, the slope floor and "
-                  "the smoothness term buy)", "",
-                  f"From [`acord-ablation.md`](acord-ablation.md) (`{data['command']}`; its "
-                  "reading, the maps and every column are there): the same seed and budget "
-                  "per run, on heart and house, the worse of the two; the shipped policy's "
-                  "figures are the ones above.", "",
-                  "| run | anchor | soft clip | min slope | smoothness | steps | completion | "
-                  "press on-axis | press worst rho | pitch on-axis | pitch worst rho | t90 worst "
-                  "(s) | press flips/s | mean abs(da) |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## Ablations (what the anchor term, the soft clip, the slope floor and "
+            "the smoothness term buy)",
+            "",
+            f"From [`acord-ablation.md`](acord-ablation.md) (`{data['command']}`; its "
+            "reading, the maps and every column are there): the same seed and budget "
+            "per run, on heart and house, the worse of the two; the shipped policy's "
+            "figures are the ones above.",
+            "",
+            "| run | anchor | soft clip | min slope | smoothness | steps | completion | "
+            "press on-axis | press worst rho | pitch on-axis | pitch worst rho | t90 worst "
+            "(s) | press flips/s | mean abs(da) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in rows:
             lines.append(
                 f"| {r['name']} | {_f(r['anchor_weight'], 'g')} | "
@@ -150,15 +161,30 @@ def _related_lines(fig_dir: Path, shipped: str) -> list[str]:
                 f"{r['steps']} | {percent(r['completion'])} % | {percent(r['press_on_axis'])} %"
                 f" | {_f(r['press_worst_rho'])} | {percent(r['pitch_on_axis'])} % | "
                 f"{_f(r['pitch_worst_rho'])} | {_f(r['t90_worst_s'])} | "
-                f"{_f(r['press_flips_per_s'], '.1f')} | {_f(r['style_action_rate'], '.3f')} |")
-    for page, what in (("acord-unseen.md", "ACORD on generated stars, zigzags and spirals "
-                        "against the tracer at the style ACORD held"),
-                       ("acord-slope.md", "the paper-protocol ACORD with and without the "
-                        "discriminators' slope floor (`--min-slope`)"),
-                       ("acord-open-smooth.md", "one smooth open-protocol ACORD try "
-                        "(`--smoothness 1 --smooth-xy`) beside the shipped `acord`"),
-                       ("acord-open.md", "open-protocol ACORD tries with the action filter and "
-                        "the speed, heading and reach conditions on progress")):
+                f"{_f(r['press_flips_per_s'], '.1f')} | {_f(r['style_action_rate'], '.3f')} |"
+            )
+    for page, what in (
+        (
+            "acord-unseen.md",
+            "ACORD on generated stars, zigzags and spirals "
+            "against the tracer at the style ACORD held",
+        ),
+        (
+            "acord-slope.md",
+            "the paper-protocol ACORD with and without the "
+            "discriminators' slope floor (`--min-slope`)",
+        ),
+        (
+            "acord-open-smooth.md",
+            "one smooth open-protocol ACORD try "
+            "(`--smoothness 1 --smooth-xy`) beside the shipped `acord`",
+        ),
+        (
+            "acord-open.md",
+            "open-protocol ACORD tries with the action filter and "
+            "the speed, heading and reach conditions on progress",
+        ),
+    ):
         if (root / page).is_file():
             lines += ["", f"See also [`{page}`]({page}): {what}."]
     return lines
@@ -171,11 +197,13 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
     press_low, press_high = PRESS_ANCHOR_LOW, load_styles().press_range[1]
     c = fig["completion"]
     protocol = fig.get("protocol", "open")
-    who = ("the env's painting policy moves x-y along the path (40 mm/s after a 1 s "
-           "settle); the controllers command press and pitch only, each through its "
-           "paper-protocol policy where one ships (the training-cost table says which)"
-           if protocol == "paper" else
-           "each policy commands all four axes (x, y, press, pitch)")
+    who = (
+        "the env's painting policy moves x-y along the path (40 mm/s after a 1 s "
+        "settle); the controllers command press and pitch only, each through its "
+        "paper-protocol policy where one ships (the training-cost table says which)"
+        if protocol == "paper"
+        else "each policy commands all four axes (x, y, press, pitch)"
+    )
     lines = [
         "# ACORD and the RL style library: measured on shapes never seen in training",
         "",
@@ -184,7 +212,8 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
         f"Generated by `acord-bench learned-report --protocol {protocol} --out results` from "
         "`results/acord/figures.json`; notes below the tables are from "
         "`results/acord/notes.md`. Measuring time per section (s): "
-        + ", ".join(f"{k} {v:.0f}" for k, v in fig.get("eval_seconds", {}).items()) + ".",
+        + ", ".join(f"{k} {v:.0f}" for k, v in fig.get("eval_seconds", {}).items())
+        + ".",
         f"Machine: {fig['machine']['platform']}, 2-core CPU, one torch thread, no GPU.",
         "Every policy was trained on generated shapes only (`PaintingEnv('random')`); the "
         "heart and the house below are unseen.",
@@ -224,73 +253,117 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
                 f"{percent(f.get('in_axis_share_other_0.5'))} % | "
                 f"{percent(f.get('usable_axis_share_other_0.5'))} % | "
                 f"{percent(f['min_range_share'])} % |"
-                f" {factor * f['lowest']:.1f}..{factor * f['highest']:.1f} {unit} |")
-    held = [f"{shape} {percent(d['held_k_completion'])} % of {d['held_k_episodes']}"
-            for shape, d in fig["maps"]["shapes"].items() if "held_k_completion" in d]
+                f" {factor * f['lowest']:.1f}..{factor * f['highest']:.1f} {unit} |"
+            )
+    held = [
+        f"{shape} {percent(d['held_k_completion'])} % of {d['held_k_episodes']}"
+        for shape, d in fig["maps"]["shapes"].items()
+        if "held_k_completion" in d
+    ]
     if held:
-        lines += ["", "Completion without failure in these sweep episodes (k held constant "
-                  "for the whole episode): " + ", ".join(held) + "."]
-    lines += ["", "![learned map, heart](acord/map_heart.png)",
-              "![learned map, house](acord/map_house.png)", "",
-              "## Step response", "",
-              "Slider step 0.2 <-> 0.8 at t = 3 s (other k at 0.5); time from the step to 90 % "
-              "of the feature's change (final level = mean over the 0.5 s ending 2 s after the "
-              "step).", "", "| shape | feature | step | before | after | t90 (s) |",
-              "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "Completion without failure in these sweep episodes (k held constant "
+            "for the whole episode): " + ", ".join(held) + ".",
+        ]
+    lines += [
+        "",
+        "![learned map, heart](acord/map_heart.png)",
+        "![learned map, house](acord/map_house.png)",
+        "",
+        "## Step response",
+        "",
+        "Slider step 0.2 <-> 0.8 at t = 3 s (other k at 0.5); time from the step to 90 % "
+        "of the feature's change (final level = mean over the 0.5 s ending 2 s after the "
+        "step).",
+        "",
+        "| shape | feature | step | before | after | t90 (s) |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in fig["step_response"]["steps"]:
         factor = 1000.0 if r["feature"] == "press" else 180 / math.pi
         before = _f(None if r.get("before") is None else factor * r["before"], ".1f")
         after = _f(None if r.get("after") is None else factor * r["after"], ".1f")
-        lines.append(f"| {r['shape']} | {r['feature']} | {r['from']} -> {r['to']} | "
-                     f"{before} | {after} | {_f(r.get('t90_s'))} |")
+        lines.append(
+            f"| {r['shape']} | {r['feature']} | {r['from']} -> {r['to']} | "
+            f"{before} | {after} | {_f(r.get('t90_s'))} |"
+        )
     sr = fig["step_response"]
-    lines += ["", f"Median t90 {_f(sr['median_t90_s'])} s, worst {_f(sr['max_t90_s'])} s "
-              "(target: about 1 s). Physical floor: the action scale allows 20 mm/s of height "
-              "and 0.5 rad/s (29 deg/s) of pitch.", "",
-              "![step response](acord/step_response.png)", "",
-              "## Style library", "",
-              f"Tolerance: mean |press error| <= {fig['library']['tolerance']['press_mm']:.0f} mm"
-              f" and mean |pitch error| <= {fig['library']['tolerance']['pitch_deg']:.0f} deg, "
-              f"after the first {WARMUP_STEPS} steps; heart and house.", "",
-              "Hold: share of steps after the first "
-              f"{fig['library'].get('hold', {}).get('after_s', 1.0):g} s within "
-              f"{fig['library'].get('hold', {}).get('press_mm', 0.5):g} mm and "
-              f"{fig['library'].get('hold', {}).get('pitch_deg', 2.0):g} deg of the preset "
-              "(target: all of them), and the largest deviation there."]
+    lines += [
+        "",
+        f"Median t90 {_f(sr['median_t90_s'])} s, worst {_f(sr['max_t90_s'])} s "
+        "(target: about 1 s). Physical floor: the action scale allows 20 mm/s of height "
+        "and 0.5 rad/s (29 deg/s) of pitch.",
+        "",
+        "![step response](acord/step_response.png)",
+        "",
+        "## Style library",
+        "",
+        f"Tolerance: mean |press error| <= {fig['library']['tolerance']['press_mm']:.0f} mm"
+        f" and mean |pitch error| <= {fig['library']['tolerance']['pitch_deg']:.0f} deg, "
+        f"after the first {WARMUP_STEPS} steps; heart and house.",
+        "",
+        "Hold: share of steps after the first "
+        f"{fig['library'].get('hold', {}).get('after_s', 1.0):g} s within "
+        f"{fig['library'].get('hold', {}).get('press_mm', 0.5):g} mm and "
+        f"{fig['library'].get('hold', {}).get('pitch_deg', 2.0):g} deg of the preset "
+        "(target: all of them), and the largest deviation there.",
+    ]
     motion = fig.get("protocol", "open") == "open" and all(
-        "speed_mm_s" in s for s in fig["library"]["styles"])
+        "speed_mm_s" in s for s in fig["library"]["styles"]
+    )
     if motion:
-        lines += ["", "Under `open` the policies trace x-y too: path / shape is the brush path's "
-                  "length over the shape's, chatter the across-path velocity's sign changes "
-                  "per second, speed the mean x-y speed (the protocol's painting speed is "
-                  "40 mm/s). Target (issue 10): what the scripted tracer does on the same "
-                  "episodes, within the ACORD tolerances (path / shape within 1 +- 0.1, "
-                  "chatter at most the tracer's + 0.5 flips/s, every waypoint reached)."]
-    lines += ["", "| style | target | achieved | press error | pitch error | within tolerance |"
-              " held | max deviation | completion | episodes |"
-              + (" path / shape | chatter (flips/s) | speed (mm/s) |" if motion else ""),
-              "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|" if motion else "")]
+        lines += [
+            "",
+            "Under `open` the policies trace x-y too: path / shape is the brush path's "
+            "length over the shape's, chatter the across-path velocity's sign changes "
+            "per second, speed the mean x-y speed (the protocol's painting speed is "
+            "40 mm/s). Target (issue 10): what the scripted tracer does on the same "
+            "episodes, within the ACORD tolerances (path / shape within 1 +- 0.1, "
+            "chatter at most the tracer's + 0.5 flips/s, every waypoint reached).",
+        ]
+    lines += [
+        "",
+        "| style | target | achieved | press error | pitch error | within tolerance |"
+        " held | max deviation | completion | episodes |"
+        + (" path / shape | chatter (flips/s) | speed (mm/s) |" if motion else ""),
+        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|---|" if motion else ""),
+    ]
     for s in fig["library"]["styles"]:
         held = percent(s.get("held_share"))
-        dev = (f"{_f(s.get('max_press_dev_mm'))} mm, {_f(s.get('max_pitch_dev_deg'), '.1f')} deg"
-               if "max_press_dev_mm" in s else "n/a")
+        dev = (
+            f"{_f(s.get('max_press_dev_mm'))} mm, {_f(s.get('max_pitch_dev_deg'), '.1f')} deg"
+            if "max_press_dev_mm" in s
+            else "n/a"
+        )
         lines.append(
             f"| {s['style']} | {s['press_mm']:.0f} mm, {s['pitch_deg']:.0f} deg | "
             f"{s['achieved_press_mm']:.1f} mm, {s['achieved_pitch_deg']:.1f} deg | "
             f"{s['press_error_mm']:.2f} mm | {s['pitch_error_deg']:.1f} deg | "
             f"{'yes' if s['within_tolerance'] else 'no'} | {held} % | {dev} | "
             f"{percent(s['completion'])} % | {s['episodes']} |"
-            + (f" {_f(s['path_ratio'])} | {_f(s['chatter'], '.1f')} | "
-               f"{_f(s['speed_mm_s'], '.0f')} |" if motion else ""))
+            + (
+                f" {_f(s['path_ratio'])} | {_f(s['chatter'], '.1f')} | "
+                f"{_f(s['speed_mm_s'], '.0f')} |"
+                if motion
+                else ""
+            )
+        )
     tracer = fig["library"].get("tracer")
     if motion and tracer:
-        lines.append(f"| scripted tracer (reference) | medium-upright | | | | | | | "
-                     f"{percent(tracer['completion'])} % | {tracer['episodes']} | "
-                     f"{_f(tracer['path_ratio'])} | {_f(tracer['chatter'], '.1f')} | "
-                     f"{_f(tracer['speed_mm_s'], '.0f')} |")
-    lines += ["", "## Through the episode runner (simulated users, paint model, scoring)", "",
-              "| controller | shape | user | seeds | completed | coverage | consistency |"
-              " intent error |", "|---|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| scripted tracer (reference) | medium-upright | | | | | | | "
+            f"{percent(tracer['completion'])} % | {tracer['episodes']} | "
+            f"{_f(tracer['path_ratio'])} | {_f(tracer['chatter'], '.1f')} | "
+            f"{_f(tracer['speed_mm_s'], '.0f')} |"
+        )
+    lines += [
+        "",
+        "## Through the episode runner (simulated users, paint model, scoring)",
+        "",
+        "| controller | shape | user | seeds | completed | coverage | consistency | intent error |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in fig["runner"]:
         groups.setdefault((r["controller"], r["shape"], r["user"]), []).append(r)
@@ -300,23 +373,35 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
             f"{sum(bool(r['success']) for r in rows)}/{len(rows)} | "
             f"{np.mean([r['coverage'] for r in rows]):.2f} | "
             f"{np.mean([r['consistency'] for r in rows]):.2f} | "
-            f"{np.mean([r['intent_error'] for r in rows]):.3f} |")
-    lines += ["", "## Training cost", "",
-              "One torch thread on the 2-core CPU (shared with other work); CPU minutes = wall "
-              "minutes of the one training process.", "",
-              "| policy | protocol | env steps | CPU minutes | steps/s | command |",
-              "|---|---|---|---|---|---|"]
+            f"{np.mean([r['intent_error'] for r in rows]):.3f} |"
+        )
+    lines += [
+        "",
+        "## Training cost",
+        "",
+        "One torch thread on the 2-core CPU (shared with other work); CPU minutes = wall "
+        "minutes of the one training process.",
+        "",
+        "| policy | protocol | env steps | CPU minutes | steps/s | command |",
+        "|---|---|---|---|---|---|",
+    ]
     for t in fig["training"]:
-        lines.append(f"| {t['policy']} | {t.get('protocol', 'open')} | {t['steps']} | "
-                     f"{t['cpu_minutes']:.1f} | {t['steps_per_s']:.0f} | `{t['command']}` |")
+        lines.append(
+            f"| {t['policy']} | {t.get('protocol', 'open')} | {t['steps']} | "
+            f"{t['cpu_minutes']:.1f} | {t['steps_per_s']:.0f} | `{t['command']}` |"
+        )
     if "throughput" in fig:
         th = fig["throughput"]
-        lines += ["", f"ACORD vs plain SAC on the painting env, measured in one run "
-                  f"({th['measured_steps']} learning steps each, nets {th['net_arch']}, "
-                  "alternating): ACORD "
-                  + ", ".join(f"{v:.0f}" for v in th["acord_steps_per_s"]) + " steps/s, SAC "
-                  + ", ".join(f"{v:.0f}" for v in th["sac_steps_per_s"])
-                  + f" steps/s (ratio {th['acord_over_sac']:.2f})."]
+        lines += [
+            "",
+            f"ACORD vs plain SAC on the painting env, measured in one run "
+            f"({th['measured_steps']} learning steps each, nets {th['net_arch']}, "
+            "alternating): ACORD "
+            + ", ".join(f"{v:.0f}" for v in th["acord_steps_per_s"])
+            + " steps/s, SAC "
+            + ", ".join(f"{v:.0f}" for v in th["sac_steps_per_s"])
+            + f" steps/s (ratio {th['acord_over_sac']:.2f}).",
+        ]
     shipped = "acord-paper" if fig.get("protocol", "paper") == "paper" else "acord"
     lines += _related_lines(fig_dir, shipped)
     notes = fig_dir / "notes.md"
@@ -328,13 +413,18 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
 # -- report ---------------------------------------------------------------------------------
 
 
-SECTIONS = ("completion", "maps", "step_response", "library", "runner", "training",
-            "throughput")
+SECTIONS = ("completion", "maps", "step_response", "library", "runner", "training", "throughput")
 
 
-def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
-                 runner_seeds: Sequence[int] = (0, 1), throughput: bool = True,
-                 sections: Sequence[str] | None = None, protocol: str = "paper") -> Path:
+def evaluate_all(
+    out: Path,
+    episodes: int = 50,
+    library_episodes: int = 10,
+    runner_seeds: Sequence[int] = (0, 1),
+    throughput: bool = True,
+    sections: Sequence[str] | None = None,
+    protocol: str = "paper",
+) -> Path:
     """Measure ``sections`` (default: all) and write the report; sections not measured are
     taken from an earlier ``figures.json`` in ``out/acord``."""
     from acord_bench.controllers.acord import AcordController
@@ -358,16 +448,20 @@ def evaluate_all(out: Path, episodes: int = 50, library_episodes: int = 10,
     if missing:
         raise ValueError(f"no earlier figures for {sorted(missing)}: measure them too")
     acord = AcordController()
-    figures["machine"] = {"platform": platform.platform(), "processor": platform.processor(),
-                          "python": platform.python_version(), "torch_threads": 1}
+    figures["machine"] = {
+        "platform": platform.platform(),
+        "processor": platform.processor(),
+        "python": platform.python_version(),
+        "torch_threads": 1,
+    }
     measure: dict[str, Callable[[], Any]] = {
         "completion": lambda: acord_completion(acord, episodes, protocol=protocol),
         "maps": lambda: acord_maps(acord, protocol=protocol),
         "step_response": lambda: step_response(acord, protocol=protocol),
         "library": lambda: library_scores(library_episodes, protocol=protocol),
-        "runner": lambda: runner_episodes(["steady", "steps", "sweep"],
-                                          ["steady", "between"], runner_seeds,
-                                          protocol=protocol),
+        "runner": lambda: runner_episodes(
+            ["steady", "steps", "sweep"], ["steady", "between"], runner_seeds, protocol=protocol
+        ),
         "training": lambda: training_costs(protocol),
         "throughput": painting_throughput,
     }

@@ -70,10 +70,10 @@ def raw_pybullet_rate(steps: int = 2000, repeats: int = 3) -> float:
         def loop() -> int:
             for k in range(steps):
                 pos = (target[0] + 0.02 * math.sin(k / 50), target[1], target[2])
-                q = p.calculateInverseKinematics(body, tip, pos, flange_orientation(0.0),
-                                                 physicsClientId=cid)
-                p.resetJointStatesMultiDof(body, joints, [[v] for v in q[:7]],
-                                           physicsClientId=cid)
+                q = p.calculateInverseKinematics(
+                    body, tip, pos, flange_orientation(0.0), physicsClientId=cid
+                )
+                p.resetJointStatesMultiDof(body, joints, [[v] for v in q[:7]], physicsClientId=cid)
                 p.getLinkState(body, tip, computeForwardKinematics=True, physicsClientId=cid)
                 p.performCollisionDetection(physicsClientId=cid)
                 p.getContactPoints(bodyA=body, physicsClientId=cid)
@@ -84,8 +84,9 @@ def raw_pybullet_rate(steps: int = 2000, repeats: int = 3) -> float:
         world.close()
 
 
-def _recorded_actions(controller: str = "acord", scenario: str = "heart",
-                      user: str = "steps", seed: int = 0) -> np.ndarray:
+def _recorded_actions(
+    controller: str = "acord", scenario: str = "heart", user: str = "steps", seed: int = 0
+) -> np.ndarray:
     """The actions of one real leaderboard episode (the brush on the paper, painting)."""
     from acord_bench.rollout import run_episode
 
@@ -108,8 +109,14 @@ def _replay(actions: np.ndarray) -> Any:
     return Replay(lambda obs: actions[0])
 
 
-def env_rate(*, paint: bool, steps: int = 2000, repeats: int = 3,
-             scenario: str = "heart", actions: np.ndarray | None = None) -> float:
+def env_rate(
+    *,
+    paint: bool,
+    steps: int = 2000,
+    repeats: int = 3,
+    scenario: str = "heart",
+    actions: np.ndarray | None = None,
+) -> float:
     """Env steps/s under the paper protocol, replaying a real episode's actions (ACORD on the
     heart by default), so the brush is on the paper and paints as it does in the sweep."""
     from acord_bench.protocol import load_protocol
@@ -120,11 +127,13 @@ def env_rate(*, paint: bool, steps: int = 2000, repeats: int = 3,
     env = PaintingEnv(scenario, paint=paint, **load_protocol("paper").env_kwargs())
     replay = _replay(actions)
     try:
+
         def loop() -> int:
             done = 0
             while done < steps:
-                record = rollout(env, replay, seeds=EpisodeSeeds.derive(0),
-                                 max_steps=steps - done, record=False)
+                record = rollout(
+                    env, replay, seeds=EpisodeSeeds.derive(0), max_steps=steps - done, record=False
+                )
                 done += record.steps
             return done
 
@@ -142,15 +151,19 @@ def _record_physics(env: Any, actions: np.ndarray, seed: int) -> tuple[list[Any]
 
     calls: list[Any] = []
     stepping = [False]
-    originals = {name: getattr(p, name) for name in dir(p)
-                 if not name.startswith("_") and type(getattr(p, name)).__name__ ==
-                 "builtin_function_or_method"}
+    originals = {
+        name: getattr(p, name)
+        for name in dir(p)
+        if not name.startswith("_")
+        and type(getattr(p, name)).__name__ == "builtin_function_or_method"
+    }
 
     def recorder(fn: Any) -> Any:
         def call(*args: Any, **kwargs: Any) -> Any:
             if stepping[0]:
                 calls.append((fn, copy.deepcopy(args), copy.deepcopy(kwargs)))
             return fn(*args, **kwargs)
+
         return call
 
     for name, fn in originals.items():
@@ -173,8 +186,13 @@ def _record_physics(env: Any, actions: np.ndarray, seed: int) -> tuple[list[Any]
     return calls, steps
 
 
-def step_physics(protocol: str = "paper", *, scenario: str = "heart",
-                 actions: np.ndarray | None = None, repeats: int = 5) -> dict[str, Any]:
+def step_physics(
+    protocol: str = "paper",
+    *,
+    scenario: str = "heart",
+    actions: np.ndarray | None = None,
+    repeats: int = 5,
+) -> dict[str, Any]:
     """An env step (with painting) against its own PyBullet work, in us per step: the env
     replaying a real episode's actions (ACORD on the heart), and every PyBullet call those
     steps made, with the same arguments, replayed bare from the same reset (less the cost of
@@ -216,8 +234,14 @@ def step_physics(protocol: str = "paper", *, scenario: str = "heart",
         env.close()
     env_us = 1e6 * float(np.median(env_s)) / steps
     physics_us = 1e6 * (float(np.median(bare_s)) - float(np.median(loop_s))) / steps
-    return {"protocol": protocol, "steps": steps, "calls_per_step": len(calls) / steps,
-            "env_us": env_us, "physics_us": physics_us, "ratio": physics_us / env_us}
+    return {
+        "protocol": protocol,
+        "steps": steps,
+        "calls_per_step": len(calls) / steps,
+        "env_us": env_us,
+        "physics_us": physics_us,
+        "ratio": physics_us / env_us,
+    }
 
 
 def env_step_parts(steps: int = 2000, actions: np.ndarray | None = None) -> dict[str, float]:
@@ -269,8 +293,9 @@ def env_step_parts(steps: int = 2000, actions: np.ndarray | None = None) -> dict
     try:
         done = 0
         while done < steps:
-            done += rollout(env, replay, seeds=EpisodeSeeds.derive(0), max_steps=steps - done,
-                            record=False).steps
+            done += rollout(
+                env, replay, seeds=EpisodeSeeds.derive(0), max_steps=steps - done, record=False
+            ).steps
     finally:
         env.close()
         if window is not None:
@@ -289,8 +314,14 @@ def env_step_parts(steps: int = 2000, actions: np.ndarray | None = None) -> dict
 EPISODE_PARTS = ("setup", "user", "controller", "env", "record", "scoring", "packing")
 
 
-def episode_overhead(controllers: Sequence[str], *, scenario: str = "heart",
-                     user: str = "steps", seed: int = 0, repeats: int = 5) -> dict[str, Any]:
+def episode_overhead(
+    controllers: Sequence[str],
+    *,
+    scenario: str = "heart",
+    user: str = "steps",
+    seed: int = 0,
+    repeats: int = 5,
+) -> dict[str, Any]:
     """Per controller: a sweep episode's wall time (``run_job`` as a worker runs it, with the
     worker's reused world) over the env alone replaying that episode's actions (the same
     steps, the same painting), and the time of each part of the episode."""
@@ -326,15 +357,26 @@ def episode_overhead(controllers: Sequence[str], *, scenario: str = "heart",
                 env.close()
             episode, alone = float(np.median(times)), float(np.median(env_times))
             out[controller] = {
-                "steps": record.steps, "episode_ms": 1000 * episode, "env_ms": 1000 * alone,
+                "steps": record.steps,
+                "episode_ms": 1000 * episode,
+                "env_ms": 1000 * alone,
                 "ratio": episode / alone,
-                "parts_ms": {k: 1000 * float(np.median([p.get(k, 0.0) for p in parts]))
-                             for k in EPISODE_PARTS}}
+                "parts_ms": {
+                    k: 1000 * float(np.median([p.get(k, 0.0) for p in parts]))
+                    for k in EPISODE_PARTS
+                },
+            }
     return out
 
 
-def arm_cost(controllers: Sequence[str], *, scenario: str = "heart", user: str = "steps",
-             seed: int = 0, repeats: int = 3) -> dict[str, Any]:
+def arm_cost(
+    controllers: Sequence[str],
+    *,
+    scenario: str = "heart",
+    user: str = "steps",
+    seed: int = 0,
+    repeats: int = 3,
+) -> dict[str, Any]:
     """Per controller: a sweep episode's wall time on the dynamic arm (``paper-dynamic``) over
     the same episode on the kinematic arm (``paper``), in the same worker world."""
     from acord_bench.scenarios.world import PaintingWorld
@@ -345,8 +387,9 @@ def arm_cost(controllers: Sequence[str], *, scenario: str = "heart", user: str =
         for controller in controllers:
             medians = {}
             for protocol in ("paper", "paper-dynamic"):
-                job = next(iter(plan([controller], [scenario], [user], [seed],
-                                     protocols=[protocol])))
+                job = next(
+                    iter(plan([controller], [scenario], [user], [seed], protocols=[protocol]))
+                )
                 run_job(job, world)  # warm
                 times = []
                 for _ in range(repeats):
@@ -354,9 +397,11 @@ def arm_cost(controllers: Sequence[str], *, scenario: str = "heart", user: str =
                     run_job(job, world)
                     times.append(time.perf_counter() - start)
                 medians[protocol] = float(np.median(times))
-            out[controller] = {"kinematic_ms": 1000 * medians["paper"],
-                               "dynamic_ms": 1000 * medians["paper-dynamic"],
-                               "ratio": medians["paper-dynamic"] / medians["paper"]}
+            out[controller] = {
+                "kinematic_ms": 1000 * medians["paper"],
+                "dynamic_ms": 1000 * medians["paper-dynamic"],
+                "ratio": medians["paper-dynamic"] / medians["paper"],
+            }
     return out
 
 
@@ -369,8 +414,7 @@ def scoring_ms(repeats: int = 20) -> dict[str, Any]:
 
     env = PaintingEnv("heart")
     try:
-        record = rollout(env, TracerController(press=0.006, pitch=0.0),
-                         seeds=EpisodeSeeds(env=0))
+        record = rollout(env, TracerController(press=0.006, pitch=0.0), seeds=EpisodeSeeds(env=0))
     finally:
         env.close()
     assert record.paint is not None and record.template is not None
@@ -394,14 +438,22 @@ def sweep_scaling(out_root: Path, *, ray: bool = True) -> dict[str, Any]:
 
     times: dict[str, Any] = {}
     episodes = 0
-    for name, kwargs in (("1 worker", {"workers": 1}), ("2 workers", {"workers": 2}),
-                         ("ray", {"workers": 2, "backend": "ray"})):
+    for name, kwargs in (
+        ("1 worker", {"workers": 1}),
+        ("2 workers", {"workers": 2}),
+        ("ray", {"workers": 2, "backend": "ray"}),
+    ):
         if name == "ray" and not ray:
             continue
         start = time.perf_counter()
         try:
-            result = run_leaderboard(out=out_root / name.replace(" ", "_"), report=False,
-                                     progress=False, quiet=True, **kwargs)
+            result = run_leaderboard(
+                out=out_root / name.replace(" ", "_"),
+                report=False,
+                progress=False,
+                quiet=True,
+                **kwargs,
+            )
         except Exception as exc:  # Ray missing: say so in the table
             times[name] = math.nan
             times[f"{name} error"] = str(exc)
@@ -410,8 +462,11 @@ def sweep_scaling(out_root: Path, *, ray: bool = True) -> dict[str, Any]:
         episodes = result["counts"]["ran"]
     if ray and times.get("ray") == times.get("ray"):
         times["ray_startup_s"] = _ray_startup()
-    out: dict[str, Any] = {"episodes": episodes, **times,
-                           "two_workers_speedup": times["1 worker"] / times["2 workers"]}
+    out: dict[str, Any] = {
+        "episodes": episodes,
+        **times,
+        "two_workers_speedup": times["1 worker"] / times["2 workers"],
+    }
     ray_s = times.get("ray", math.nan)
     out["ray_over_local"] = times["2 workers"] / ray_s if ray_s == ray_s else math.nan
     if "ray_startup_s" in times:
@@ -442,8 +497,12 @@ def parallel_ceiling(controller: str = "acord", seeds: int = 6) -> dict[str, flo
     import sys
 
     def launch() -> subprocess.Popen[str]:
-        return subprocess.Popen([sys.executable, "-c", _CEILING_SCRIPT, controller, str(seeds)],
-                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        return subprocess.Popen(
+            [sys.executable, "-c", _CEILING_SCRIPT, controller, str(seeds)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
 
     def seconds(proc: subprocess.Popen[str]) -> float:
         out, _ = proc.communicate(timeout=600)
@@ -452,8 +511,7 @@ def parallel_ceiling(controller: str = "acord", seeds: int = 6) -> dict[str, flo
     alone = seconds(launch())
     pair = [launch(), launch()]
     together = [seconds(p) for p in pair]
-    return {"alone_s": alone, "side_by_side_s": together,
-            "speedup": 2 * alone / max(together)}
+    return {"alone_s": alone, "side_by_side_s": together, "speedup": 2 * alone / max(together)}
 
 
 def _ray_startup() -> float:
@@ -477,13 +535,13 @@ def measure(out_root: Path, *, training: bool = True, ray: bool = True) -> dict[
     import torch
 
     torch.set_num_threads(1)
-    report: dict[str, Any] = {"machine": describe_machine(),
-                              "git": code_versions()["git_commit"]}
+    report: dict[str, Any] = {"machine": describe_machine(), "git": code_versions()["git_commit"]}
     report["raw_steps_per_s"] = raw_pybullet_rate()
     actions = _recorded_actions()
-    report["physics"] = {arm: step_physics(protocol, actions=actions)
-                         for arm, protocol in (("kinematic", "paper"),
-                                               ("dynamic", "paper-dynamic"))}
+    report["physics"] = {
+        arm: step_physics(protocol, actions=actions)
+        for arm, protocol in (("kinematic", "paper"), ("dynamic", "paper-dynamic"))
+    }
     report["env_over_physics"] = report["physics"]["kinematic"]["ratio"]
     report["dynamic_env_over_physics"] = report["physics"]["dynamic"]["ratio"]
     report["env_steps_per_s_paint"] = env_rate(paint=True, actions=actions)
@@ -498,8 +556,9 @@ def measure(out_root: Path, *, training: bool = True, ray: bool = True) -> dict[
     if training:
         from acord_bench.evaluation.learned import painting_throughput
 
-        report["training"] = painting_throughput(measured_steps=1000, learning_starts=300,
-                                                 repeats=1)
+        report["training"] = painting_throughput(
+            measured_steps=1000, learning_starts=300, repeats=1
+        )
         report["acord_over_sac"] = report["training"]["acord_over_sac"]
     report["sweep"] = sweep_scaling(out_root, ray=ray)
     report["parallel_ceiling"] = parallel_ceiling()
@@ -521,37 +580,69 @@ def table(report: dict[str, Any]) -> list[str]:
         ph = report.get("physics", {}).get(arm)
         if not ph:
             return ""
-        return (f"{ph['physics_us']:.0f} us of PyBullet ({ph['calls_per_step']:.0f} calls) in "
-                f"a {ph['env_us']:.0f} us step, {ph['protocol']}")
+        return (
+            f"{ph['physics_us']:.0f} us of PyBullet ({ph['calls_per_step']:.0f} calls) in "
+            f"a {ph['env_us']:.0f} us step, {ph['protocol']}"
+        )
 
     rows = [
-        ("env step / its own PyBullet calls, kinematic arm", "env_over_physics",
-         physics("kinematic")),
-        ("env step / its own PyBullet calls, dynamic arm", "dynamic_env_over_physics",
-         physics("dynamic")),
-        ("env steps/s with paint (rollout) / minimal PyBullet loop", "env_over_raw",
-         f"{report['env_steps_per_s_paint']:.0f} / {report['raw_steps_per_s']:.0f} (one IK "
-         "pass, one reset, FK, one contact query: less than a step's own PyBullet work)"),
-        ("worst sweep episode / env alone (same steps)", "episode_over_env",
-         ", ".join(f"{c} {v['ratio']:.2f}" for c, v in report["episodes"].items())),
-        ("worst sweep episode, dynamic arm / kinematic arm", "dynamic_over_kinematic",
-         ", ".join(f"{c} {v['ratio']:.2f} ({v['dynamic_ms']:.0f} / {v['kinematic_ms']:.0f} ms)"
-                   for c, v in report.get("arms", {}).items())),
-        ("consistency, ms per painting", "consistency_ms",
-         f"coverage {report['coverage_ms']:.2f} ms"),
-        ("ACORD training / plain SAC steps/s", "acord_over_sac",
-         "" if "training" not in report else
-         f"{np.mean(report['training']['acord_steps_per_s']):.0f} / "
-         f"{np.mean(report['training']['sac_steps_per_s']):.0f}"),
-        ("2 workers / 1 worker (speed-up)", "two_workers_speedup",
-         f"{report['sweep']['1 worker']:.1f} s / {report['sweep']['2 workers']:.1f} s, "
-         f"the default leaderboard ({report['sweep']['episodes']} episodes); this machine's "
-         "ceiling (two independent episode loops side by side): "
-         f"{report.get('parallel_ceiling', {}).get('speedup', math.nan):.2f}"),
-        ("Ray / local pool (speed)", "ray_over_local",
-         f"Ray {report['sweep'].get('ray', math.nan):.1f} s, of which "
-         f"{report['sweep'].get('ray_startup_s', math.nan):.1f} s start-up; "
-         f"{report['sweep'].get('ray_over_local_started', math.nan):.2f} on a started cluster"),
+        (
+            "env step / its own PyBullet calls, kinematic arm",
+            "env_over_physics",
+            physics("kinematic"),
+        ),
+        (
+            "env step / its own PyBullet calls, dynamic arm",
+            "dynamic_env_over_physics",
+            physics("dynamic"),
+        ),
+        (
+            "env steps/s with paint (rollout) / minimal PyBullet loop",
+            "env_over_raw",
+            f"{report['env_steps_per_s_paint']:.0f} / {report['raw_steps_per_s']:.0f} (one IK "
+            "pass, one reset, FK, one contact query: less than a step's own PyBullet work)",
+        ),
+        (
+            "worst sweep episode / env alone (same steps)",
+            "episode_over_env",
+            ", ".join(f"{c} {v['ratio']:.2f}" for c, v in report["episodes"].items()),
+        ),
+        (
+            "worst sweep episode, dynamic arm / kinematic arm",
+            "dynamic_over_kinematic",
+            ", ".join(
+                f"{c} {v['ratio']:.2f} ({v['dynamic_ms']:.0f} / {v['kinematic_ms']:.0f} ms)"
+                for c, v in report.get("arms", {}).items()
+            ),
+        ),
+        (
+            "consistency, ms per painting",
+            "consistency_ms",
+            f"coverage {report['coverage_ms']:.2f} ms",
+        ),
+        (
+            "ACORD training / plain SAC steps/s",
+            "acord_over_sac",
+            ""
+            if "training" not in report
+            else f"{np.mean(report['training']['acord_steps_per_s']):.0f} / "
+            f"{np.mean(report['training']['sac_steps_per_s']):.0f}",
+        ),
+        (
+            "2 workers / 1 worker (speed-up)",
+            "two_workers_speedup",
+            f"{report['sweep']['1 worker']:.1f} s / {report['sweep']['2 workers']:.1f} s, "
+            f"the default leaderboard ({report['sweep']['episodes']} episodes); this machine's "
+            "ceiling (two independent episode loops side by side): "
+            f"{report.get('parallel_ceiling', {}).get('speedup', math.nan):.2f}",
+        ),
+        (
+            "Ray / local pool (speed)",
+            "ray_over_local",
+            f"Ray {report['sweep'].get('ray', math.nan):.1f} s, of which "
+            f"{report['sweep'].get('ray_startup_s', math.nan):.1f} s start-up; "
+            f"{report['sweep'].get('ray_over_local_started', math.nan):.2f} on a started cluster",
+        ),
     ]
     lines = ["| figure | value | target | verdict | detail |", "|---|---|---|---|---|"]
     for title, key, detail in rows:
@@ -562,14 +653,18 @@ def table(report: dict[str, Any]) -> list[str]:
     rs = report.get("research_scale")
     if rs:
         reports_s = rs["leaderboard_s"] + rs["report_s"]
-        lines.append(f"| {rs['episodes']} stored episodes: leaderboard + report (s) | "
-                     f"{reports_s:.1f} | < 30 | {'met' if reports_s < 30 else 'missed'} | "
-                     f"load {rs['load_s']:.1f} s, leaderboard {rs['leaderboard_s']:.1f} s, "
-                     f"report {rs['report_s']:.1f} s |")
-        lines.append(f"| {rs['episodes']} stored episodes: peak memory (MB) | "
-                     f"{rs['peak_rss_mb']:.0f} | < 2048 | "
-                     f"{'met' if rs['peak_rss_mb'] < 2048 else 'missed'} | store "
-                     f"{rs['store_mb']:.0f} MB |")
+        lines.append(
+            f"| {rs['episodes']} stored episodes: leaderboard + report (s) | "
+            f"{reports_s:.1f} | < 30 | {'met' if reports_s < 30 else 'missed'} | "
+            f"load {rs['load_s']:.1f} s, leaderboard {rs['leaderboard_s']:.1f} s, "
+            f"report {rs['report_s']:.1f} s |"
+        )
+        lines.append(
+            f"| {rs['episodes']} stored episodes: peak memory (MB) | "
+            f"{rs['peak_rss_mb']:.0f} | < 2048 | "
+            f"{'met' if rs['peak_rss_mb'] < 2048 else 'missed'} | store "
+            f"{rs['store_mb']:.0f} MB |"
+        )
     return lines
 
 
@@ -580,15 +675,23 @@ def parts_tables(report: dict[str, Any]) -> list[str]:
     for part, us in step.items():
         if part != "total":
             lines.append(f"| {part} | {us:.1f} | {us / step['total']:.0%} |")
-    lines += [f"| **total** (raw PyBullet loop: {1e6 / report['raw_steps_per_s']:.1f}) | "
-              f"{step['total']:.1f} | |", ""]
+    lines += [
+        f"| **total** (raw PyBullet loop: {1e6 / report['raw_steps_per_s']:.1f}) | "
+        f"{step['total']:.1f} | |",
+        "",
+    ]
     episodes = report["episodes"]
     parts = list(next(iter(episodes.values()))["parts_ms"])
-    lines += ["| controller | steps | episode ms | env alone ms | "
-              + " | ".join(parts) + " |", "|---|---|---|---|" + "---|" * len(parts)]
+    lines += [
+        "| controller | steps | episode ms | env alone ms | " + " | ".join(parts) + " |",
+        "|---|---|---|---|" + "---|" * len(parts),
+    ]
     for name, e in episodes.items():
-        lines.append(f"| {name} | {e['steps']} | {e['episode_ms']:.1f} | {e['env_ms']:.1f} | "
-                     + " | ".join(f"{e['parts_ms'][p]:.1f}" for p in parts) + " |")
+        lines.append(
+            f"| {name} | {e['steps']} | {e['episode_ms']:.1f} | {e['env_ms']:.1f} | "
+            + " | ".join(f"{e['parts_ms'][p]:.1f}" for p in parts)
+            + " |"
+        )
     return lines
 
 
@@ -615,8 +718,12 @@ def synthetic_store(path: Path, n: int, source: Path) -> int:
         batch = []
         for i in range(n):
             r = rows[i % len(rows)]
-            copy = replace(r, key=f"{r.key}|copy{i}", seed=r.seed + 1000 * (i // len(rows)),
-                           template=templates.get(r.template_digest or ""))
+            copy = replace(
+                r,
+                key=f"{r.key}|copy{i}",
+                seed=r.seed + 1000 * (i // len(rows)),
+                template=templates.get(r.template_digest or ""),
+            )
             batch.append(copy)
             if len(batch) == 5000:
                 dst.add_many(batch)
@@ -641,12 +748,24 @@ def build_reports(store: Path, out: Path) -> dict[str, float]:
     write_leaderboard(rows, out, title="research scale", provenance=[], tables=summaries)
     tables = time.perf_counter()
     for protocol, members in by_protocol(rows).items():
-        write_report(members, out, title=f"research scale: {protocol}", provenance=[],
-                     templates=templates, folder=f"report/{safe_stem(protocol)}",
-                     paired=summaries[protocol][1], table=summaries[protocol][0])
+        write_report(
+            members,
+            out,
+            title=f"research scale: {protocol}",
+            provenance=[],
+            templates=templates,
+            folder=f"report/{safe_stem(protocol)}",
+            paired=summaries[protocol][1],
+            table=summaries[protocol][0],
+        )
     done = time.perf_counter()
-    return {"rows": len(rows), "load_s": loaded - start, "leaderboard_s": tables - loaded,
-            "report_s": done - tables, "total_s": done - start}
+    return {
+        "rows": len(rows),
+        "load_s": loaded - start,
+        "leaderboard_s": tables - loaded,
+        "report_s": done - tables,
+        "total_s": done - start,
+    }
 
 
 def research_scale(n: int, source: Path, work: Path) -> dict[str, Any]:
@@ -660,14 +779,24 @@ def research_scale(n: int, source: Path, work: Path) -> dict[str, Any]:
     start = time.perf_counter()
     count = synthetic_store(store, n, source)
     built = time.perf_counter() - start
-    code = ("import json, sys; from pathlib import Path; "
-            "from acord_bench.evaluation.perf import build_reports; "
-            "print(json.dumps(build_reports(Path(sys.argv[1]), Path(sys.argv[2]))))")
+    code = (
+        "import json, sys; from pathlib import Path; "
+        "from acord_bench.evaluation.perf import build_reports; "
+        "print(json.dumps(build_reports(Path(sys.argv[1]), Path(sys.argv[2]))))"
+    )
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    proc = subprocess.run([sys.executable, "-c", code, str(store), str(work / "out")],
-                          capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", code, str(store), str(work / "out")],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     times = json.loads(proc.stdout.strip().splitlines()[-1])
-    return {"episodes": count, "store_build_s": built, **times,
-            "peak_rss_mb": max(peak_kb, before) / 1024,
-            "store_mb": store.stat().st_size / 2**20}
+    return {
+        "episodes": count,
+        "store_build_s": built,
+        **times,
+        "peak_rss_mb": max(peak_kb, before) / 1024,
+        "store_mb": store.stat().st_size / 2**20,
+    }

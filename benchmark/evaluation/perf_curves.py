@@ -41,12 +41,17 @@ def zigzag(teeth: int, width_mm: float = 200.0, height_mm: float = 80.0) -> Any:
     points = np.stack([xs, ys], axis=1)
     length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
     # 40 mm/s at 20 steps/s is 2 mm a step; twice that, plus the settle, is room enough.
-    return Scenario(name=f"zigzag-{teeth}", points_mm=points, closed=False,
-                    max_steps=int(length / 2.0 * 2) + 200)
+    return Scenario(
+        name=f"zigzag-{teeth}",
+        points_mm=points,
+        closed=False,
+        max_steps=int(length / 2.0 * 2) + 200,
+    )
 
 
-def _episode_cost(controller: str, scenario: Any, *, env_kwargs: dict[str, Any] | None,
-                  world: Any, repeats: int) -> dict[str, Any]:
+def _episode_cost(
+    controller: str, scenario: Any, *, env_kwargs: dict[str, Any] | None, world: Any, repeats: int
+) -> dict[str, Any]:
     from acord_bench.rollout import run_episode
 
     run_episode(controller, scenario, "steps", 0, env_kwargs=env_kwargs, world=world)  # warm
@@ -55,8 +60,9 @@ def _episode_cost(controller: str, scenario: Any, *, env_kwargs: dict[str, Any] 
     for _ in range(repeats):
         timings: dict[str, float] = {}
         start = time.perf_counter()
-        record = run_episode(controller, scenario, "steps", 0, env_kwargs=env_kwargs,
-                             world=world, timings=timings)
+        record = run_episode(
+            controller, scenario, "steps", 0, env_kwargs=env_kwargs, world=world, timings=timings
+        )
         times.append(time.perf_counter() - start)
         parts.append(timings)
         steps = record.steps
@@ -68,32 +74,45 @@ def _episode_cost(controller: str, scenario: Any, *, env_kwargs: dict[str, Any] 
     run_episode(controller, scenario, "steps", 0, env_kwargs=env_kwargs, world=world)
     peaks.append(tracemalloc.get_traced_memory()[1] - base)
     tracemalloc.stop()
-    return {"episode_ms": 1000 * float(np.median(times)),
-            "ms_per_step": 1000 * float(np.median(times)) / max(steps, 1),
-            "steps": steps, "canvas_px": pixels,
-            "peak_mb": float(np.median(peaks)) / 2**20,
-            "parts_ms": {k: 1000 * float(np.median([p.get(k, 0.0) for p in parts]))
-                         for k in sorted({k for p in parts for k in p})}}
+    return {
+        "episode_ms": 1000 * float(np.median(times)),
+        "ms_per_step": 1000 * float(np.median(times)) / max(steps, 1),
+        "steps": steps,
+        "canvas_px": pixels,
+        "peak_mb": float(np.median(peaks)) / 2**20,
+        "parts_ms": {
+            k: 1000 * float(np.median([p.get(k, 0.0) for p in parts]))
+            for k in sorted({k for p in parts for k in p})
+        },
+    }
 
 
-def resolution_curve(controller: str = "acord", scenario: str = "heart",
-                     resolutions_mm: Sequence[float] = RESOLUTIONS_MM,
-                     repeats: int = 3) -> list[dict[str, Any]]:
+def resolution_curve(
+    controller: str = "acord",
+    scenario: str = "heart",
+    resolutions_mm: Sequence[float] = RESOLUTIONS_MM,
+    repeats: int = 3,
+) -> list[dict[str, Any]]:
     """An episode's cost at each canvas resolution (the same shape, user and seed)."""
     from acord_bench.scenarios.world import PaintingWorld
 
     out = []
     with PaintingWorld() as world:
         for mm in resolutions_mm:
-            cost = _episode_cost(controller, scenario,
-                                 env_kwargs={"canvas_resolution": mm / 1000.0}, world=world,
-                                 repeats=repeats)
+            cost = _episode_cost(
+                controller,
+                scenario,
+                env_kwargs={"canvas_resolution": mm / 1000.0},
+                world=world,
+                repeats=repeats,
+            )
             out.append({"resolution_mm": float(mm), **cost})
     return out
 
 
-def length_curve(controller: str = "acord", teeth: Sequence[int] = TEETH,
-                 repeats: int = 3) -> list[dict[str, Any]]:
+def length_curve(
+    controller: str = "acord", teeth: Sequence[int] = TEETH, repeats: int = 3
+) -> list[dict[str, Any]]:
     """An episode's cost as the shape's path grows (zigzags of more teeth)."""
     from acord_bench.scenarios.world import PaintingWorld
 
@@ -102,24 +121,29 @@ def length_curve(controller: str = "acord", teeth: Sequence[int] = TEETH,
         for n in teeth:
             shape = zigzag(n)
             length = float(np.linalg.norm(np.diff(shape.points_mm, axis=0), axis=1).sum())
-            cost = _episode_cost(controller, shape, env_kwargs=None, world=world,
-                                 repeats=repeats)
+            cost = _episode_cost(controller, shape, env_kwargs=None, world=world, repeats=repeats)
             out.append({"teeth": int(n), "shape_length_mm": length, **cost})
     return out
 
 
-def sweep_curve(out_root: Path, *, seeds: Sequence[int] = SWEEP_SEEDS,
-                ray: bool = True) -> list[dict[str, Any]]:
+def sweep_curve(
+    out_root: Path, *, seeds: Sequence[int] = SWEEP_SEEDS, ray: bool = True
+) -> list[dict[str, Any]]:
     """Episodes/s of the sweep as its matrix grows (more seeds per cell), each run into a
     fresh store: one worker, two, and Ray on the same cores. Each time includes starting
     the workers (or Ray), as a user's run does."""
     from acord_bench.sweep.leaderboard_run import run_leaderboard
 
-    matrix = {"controllers": ["tracer", "shared_autonomy", "acord", "library"],
-              "scenarios": ["heart", "house"], "users": ["steps", "sweep"]}
+    matrix = {
+        "controllers": ["tracer", "shared_autonomy", "acord", "library"],
+        "scenarios": ["heart", "house"],
+        "users": ["steps", "sweep"],
+    }
     cells = 4 * 2 * 2
-    backends: list[tuple[str, dict[str, Any]]] = [("1 worker", {"workers": 1}),
-                                                  ("2 workers", {"workers": 2})]
+    backends: list[tuple[str, dict[str, Any]]] = [
+        ("1 worker", {"workers": 1}),
+        ("2 workers", {"workers": 2}),
+    ]
     if ray:
         backends.append(("ray", {"workers": 2, "backend": "ray"}))
     rows = []
@@ -129,8 +153,15 @@ def sweep_curve(out_root: Path, *, seeds: Sequence[int] = SWEEP_SEEDS,
             folder = out_root / f"sweep-{n}-{name.replace(' ', '_')}"
             start = time.perf_counter()
             try:
-                run_leaderboard(out=folder, report=False, progress=False, quiet=True,
-                                seeds=list(range(n)), **matrix, **kwargs)
+                run_leaderboard(
+                    out=folder,
+                    report=False,
+                    progress=False,
+                    quiet=True,
+                    seeds=list(range(n)),
+                    **matrix,
+                    **kwargs,
+                )
             except Exception as exc:  # Ray missing: the table says so
                 row[name] = math.nan
                 row[f"{name} error"] = f"{type(exc).__name__}: {exc}"
@@ -143,14 +174,24 @@ def sweep_curve(out_root: Path, *, seeds: Sequence[int] = SWEEP_SEEDS,
 def measure_curves(out_root: Path, *, ray: bool = True) -> dict[str, Any]:
     from acord_bench.provenance import code_versions, describe_machine
 
-    return {"machine": describe_machine(), "git": code_versions()["git_commit"],
-            "resolution": resolution_curve(), "length": length_curve(),
-            "sweep": sweep_curve(out_root, ray=ray)}
+    return {
+        "machine": describe_machine(),
+        "git": code_versions()["git_commit"],
+        "resolution": resolution_curve(),
+        "length": length_curve(),
+        "sweep": sweep_curve(out_root, ray=ray),
+    }
 
 
-def _plot(path: Path, title: str, xlabel: str, series: dict[str, tuple[list, list]],
-          ylabel: str, right: dict[str, tuple[list, list]] | None = None,
-          right_label: str = "") -> None:
+def _plot(
+    path: Path,
+    title: str,
+    xlabel: str,
+    series: dict[str, tuple[list, list]],
+    ylabel: str,
+    right: dict[str, tuple[list, list]] | None = None,
+    right_label: str = "",
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -172,8 +213,15 @@ def _plot(path: Path, title: str, xlabel: str, series: dict[str, tuple[list, lis
         h2, l2 = ax2.get_legend_handles_labels()
         handles, labels = handles + h2, labels + l2
     # Below the axes, so no curve runs behind it.
-    ax.legend(handles, labels, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16),
-              ncol=4, frameon=False)
+    ax.legend(
+        handles,
+        labels,
+        fontsize=8,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.16),
+        ncol=4,
+        frameon=False,
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -192,46 +240,82 @@ def write_curves(curves: dict[str, Any], folder: Path) -> Path:
     (folder / "curves.json").write_text(json.dumps(to_jsonable(curves), indent=2) + "\n")
     res, length, sweep = curves["resolution"], curves["length"], curves["sweep"]
     rx = [p["resolution_mm"] for p in res]
-    _plot(folder / "cost_vs_resolution.png", "Episode cost vs canvas resolution (ACORD, heart)",
-          "canvas resolution (mm per pixel; smaller = finer)", _parts_series(res, rx),
-          "ms per episode, by part", {"peak memory (MB)": (rx, [p["peak_mb"] for p in res])},
-          "peak memory (MB)")
+    _plot(
+        folder / "cost_vs_resolution.png",
+        "Episode cost vs canvas resolution (ACORD, heart)",
+        "canvas resolution (mm per pixel; smaller = finer)",
+        _parts_series(res, rx),
+        "ms per episode, by part",
+        {"peak memory (MB)": (rx, [p["peak_mb"] for p in res])},
+        "peak memory (MB)",
+    )
     lx = [p["shape_length_mm"] for p in length]
-    _plot(folder / "cost_vs_length.png", "Episode cost vs shape length (ACORD, zigzags)",
-          "shape path length (mm)", _parts_series(length, lx), "ms per episode, by part",
-          {"peak memory (MB)": (lx, [p["peak_mb"] for p in length])}, "peak memory (MB)")
+    _plot(
+        folder / "cost_vs_length.png",
+        "Episode cost vs shape length (ACORD, zigzags)",
+        "shape path length (mm)",
+        _parts_series(length, lx),
+        "ms per episode, by part",
+        {"peak memory (MB)": (lx, [p["peak_mb"] for p in length])},
+        "peak memory (MB)",
+    )
     sx = [p["episodes"] for p in sweep]
     names = [k for k in ("1 worker", "2 workers", "ray") if any(k in p for p in sweep)]
-    _plot(folder / "sweep_rate.png", "Sweep throughput vs matrix size (16 cells x seeds)",
-          "episodes in the sweep", {n: (sx, [p.get(n, math.nan) for p in sweep])
-                                    for n in names}, "episodes per second (with start-up)")
+    _plot(
+        folder / "sweep_rate.png",
+        "Sweep throughput vs matrix size (16 cells x seeds)",
+        "episodes in the sweep",
+        {n: (sx, [p.get(n, math.nan) for p in sweep]) for n in names},
+        "episodes per second (with start-up)",
+    )
 
-    lines = [f"Measured on {curves['machine']} (git `{curves['git'][:7]}`) by "
-             "`acord-bench perf --curves DIR`.", "",
-             "### An episode vs canvas resolution (ACORD, heart, user `steps`, seed 0)", "",
-             "| mm/px | canvas px | steps | episode ms | env | scoring | peak MB |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Measured on {curves['machine']} (git `{curves['git'][:7]}`) by "
+        "`acord-bench perf --curves DIR`.",
+        "",
+        "### An episode vs canvas resolution (ACORD, heart, user `steps`, seed 0)",
+        "",
+        "| mm/px | canvas px | steps | episode ms | env | scoring | peak MB |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for p in res:
-        lines.append(f"| {p['resolution_mm']:g} | {p['canvas_px']:,} | {p['steps']} | "
-                     f"{p['episode_ms']:.0f} | {p['parts_ms'].get('env', 0):.0f} | "
-                     f"{p['parts_ms'].get('scoring', 0):.0f} | {p['peak_mb']:.1f} |")
-    lines += ["", "![cost vs resolution](cost_vs_resolution.png)", "",
-              "### An episode vs shape length (ACORD, zigzags of 1-12 teeth, user `steps`)", "",
-              "| teeth | path mm | steps | episode ms | ms/step | env | scoring | peak MB |",
-              "|---|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {p['resolution_mm']:g} | {p['canvas_px']:,} | {p['steps']} | "
+            f"{p['episode_ms']:.0f} | {p['parts_ms'].get('env', 0):.0f} | "
+            f"{p['parts_ms'].get('scoring', 0):.0f} | {p['peak_mb']:.1f} |"
+        )
+    lines += [
+        "",
+        "![cost vs resolution](cost_vs_resolution.png)",
+        "",
+        "### An episode vs shape length (ACORD, zigzags of 1-12 teeth, user `steps`)",
+        "",
+        "| teeth | path mm | steps | episode ms | ms/step | env | scoring | peak MB |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for p in length:
-        lines.append(f"| {p['teeth']} | {p['shape_length_mm']:.0f} | {p['steps']} | "
-                     f"{p['episode_ms']:.0f} | {p['ms_per_step']:.2f} | "
-                     f"{p['parts_ms'].get('env', 0):.0f} | "
-                     f"{p['parts_ms'].get('scoring', 0):.0f} | {p['peak_mb']:.1f} |")
-    lines += ["", "![cost vs length](cost_vs_length.png)", "",
-              "### Sweep episodes/s vs matrix size (4 controllers x 2 shapes x 2 users x "
-              "seeds; start-up included)", "",
-              "| seeds | episodes | " + " | ".join(names) + " |",
-              "|---|---|" + "---|" * len(names)]
+        lines.append(
+            f"| {p['teeth']} | {p['shape_length_mm']:.0f} | {p['steps']} | "
+            f"{p['episode_ms']:.0f} | {p['ms_per_step']:.2f} | "
+            f"{p['parts_ms'].get('env', 0):.0f} | "
+            f"{p['parts_ms'].get('scoring', 0):.0f} | {p['peak_mb']:.1f} |"
+        )
+    lines += [
+        "",
+        "![cost vs length](cost_vs_length.png)",
+        "",
+        "### Sweep episodes/s vs matrix size (4 controllers x 2 shapes x 2 users x "
+        "seeds; start-up included)",
+        "",
+        "| seeds | episodes | " + " | ".join(names) + " |",
+        "|---|---|" + "---|" * len(names),
+    ]
     for p in sweep:
-        lines.append(f"| {p['seeds']} | {p['episodes']} | "
-                     + " | ".join(f"{p.get(n, math.nan):.1f}" for n in names) + " |")
+        lines.append(
+            f"| {p['seeds']} | {p['episodes']} | "
+            + " | ".join(f"{p.get(n, math.nan):.1f}" for n in names)
+            + " |"
+        )
     lines += ["", "![sweep rate](sweep_rate.png)", ""]
     path = folder / "curves.md"
     path.write_text("\n".join(lines))

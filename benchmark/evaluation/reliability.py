@@ -59,8 +59,10 @@ CLI = (sys.executable, "-m", "acord_bench.cli")
 PARALLEL = 2
 
 
-VICTIM_FILES = {"keep.txt": b"a file of someone else's, beside the sandbox\n",
-                "keep.png": b"\x89PNG not really, but theirs\n"}
+VICTIM_FILES = {
+    "keep.txt": b"a file of someone else's, beside the sandbox\n",
+    "keep.png": b"\x89PNG not really, but theirs\n",
+}
 
 
 #: stderr lines that are neither the error nor a sign of one: PyBullet's banner, progress bars,
@@ -154,8 +156,7 @@ class Probe:
     def command(self, sandbox: Path) -> list[str]:
         here = str(sandbox)
         if self.code:
-            body = "\n".join("    " + line for line in self.code.replace("$S", here)
-                             .splitlines())
+            body = "\n".join("    " + line for line in self.code.replace("$S", here).splitlines())
             return [sys.executable, "-c", _API.format(body=body)]
         return [*CLI, *(a.replace("$S", here) for a in self.args)]
 
@@ -167,8 +168,11 @@ class Probe:
         if self.shown:
             return self.shown
         if self.code:
-            return "python -c '" + "; ".join(line.strip() for line in self.code.splitlines()
-                                             if line.strip()) + "'"
+            return (
+                "python -c '"
+                + "; ".join(line.strip() for line in self.code.splitlines() if line.strip())
+                + "'"
+            )
         return " ".join(["acord-bench", *(_quote(a) for a in self.args)])
 
 
@@ -220,8 +224,9 @@ class Sandbox:
         return self._run([sys.executable, "-c", code.replace("$S", str(self.s))], ok)
 
     def _run(self, cmd: list[str], ok: bool) -> subprocess.CompletedProcess[str]:
-        done = subprocess.run(cmd, cwd=self.s, env=self.env, capture_output=True, text=True,
-                              timeout=300, check=False)
+        done = subprocess.run(
+            cmd, cwd=self.s, env=self.env, capture_output=True, text=True, timeout=300, check=False
+        )
         if ok and done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["(no output)"])[-1]
             raise ProbeSetupError(f"setup command failed ({done.returncode}): {last}")
@@ -252,8 +257,7 @@ class Fixtures:
 
 def _base_env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "PYTHONPATH")}
-    env.update(PYTHONDONTWRITEBYTECODE="1", OMP_NUM_THREADS="1", MPLBACKEND="Agg",
-               COLUMNS="100")
+    env.update(PYTHONDONTWRITEBYTECODE="1", OMP_NUM_THREADS="1", MPLBACKEND="Agg", COLUMNS="100")
     return env
 
 
@@ -302,8 +306,13 @@ def run_probe(probe: Probe, root: Path, fixtures: Fixtures) -> Outcome:
         try:
             stop = probe.setup(sandbox) if probe.setup else None
         except Exception as exc:  # the probe is broken, not acord-bench: shown, never hidden
-            return Outcome(probe, UNEXPECTED, f"the probe's own setup failed: "
-                           f"{type(exc).__name__}: {exc}", None, 0.0)
+            return Outcome(
+                probe,
+                UNEXPECTED,
+                f"the probe's own setup failed: {type(exc).__name__}: {exc}",
+                None,
+                0.0,
+            )
         return _run_and_judge(probe, sandbox, started)
     finally:
         if stop is not None:
@@ -315,9 +324,16 @@ def run_probe(probe: Probe, root: Path, fixtures: Fixtures) -> Outcome:
 def _run_and_judge(probe: Probe, sandbox: Sandbox, started: float) -> Outcome:
     before = snapshot(sandbox.root)
     began = time.monotonic()
-    proc = subprocess.Popen(probe.command(sandbox.s), cwd=sandbox.s, env=sandbox.env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            errors="replace", start_new_session=True)
+    proc = subprocess.Popen(
+        probe.command(sandbox.s),
+        cwd=sandbox.s,
+        env=sandbox.env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        errors="replace",
+        start_new_session=True,
+    )
     try:
         stdout, stderr = proc.communicate(timeout=probe.timeout_s)
         timed_out = False
@@ -327,11 +343,11 @@ def _run_and_judge(probe: Probe, sandbox: Sandbox, started: float) -> Outcome:
         timed_out = True
     wall = time.monotonic() - began
     try:
-        done = Finished(sandbox.s, proc.returncode, stdout, stderr, before,
-                        snapshot(sandbox.root))
+        done = Finished(sandbox.s, proc.returncode, stdout, stderr, before, snapshot(sandbox.root))
         if timed_out:
-            return Outcome(probe, HUNG, f"still running after {probe.timeout_s:g} s (killed)",
-                           None, wall)
+            return Outcome(
+                probe, HUNG, f"still running after {probe.timeout_s:g} s (killed)", None, wall
+            )
         verdict, observed = judge(probe, done)
         return Outcome(probe, verdict, _shown(observed, sandbox), proc.returncode, wall)
     finally:
@@ -363,14 +379,16 @@ def judge(probe: Probe, done: Finished) -> tuple[str, str]:
     if lost:
         return LOSS, f"{lost[0]} {changed[lost[0]]}"
     allowed = ("S/tmp", *(f"S/{w.rstrip('/')}" for w in probe.writes))
-    strays = sorted(p for p in changed
-                    if not any(p == a or p.startswith(a + "/") for a in allowed))
+    strays = sorted(p for p in changed if not any(p == a or p.startswith(a + "/") for a in allowed))
     if strays:
         more = f" (and {len(strays) - 1} more)" if len(strays) > 1 else ""
         return OUTSIDE, f"{strays[0]} {changed[strays[0]]}{more}"
     lines = meaningful_lines(done.stderr)
-    bad = [line for line in done.stderr.splitlines()
-           if "Traceback" in line or "unexpected error" in line]
+    bad = [
+        line
+        for line in done.stderr.splitlines()
+        if "Traceback" in line or "unexpected error" in line
+    ]
     if bad:
         first = next((line for line in lines if "error" in line.lower()), bad[0])
         return UNEXPECTED, f"exit {done.rc}: {error_text(first)}"
@@ -419,8 +437,12 @@ def _judge_result(expect: RightResult, done: Finished, lines: list[str]) -> tupl
 
 
 def _shown(text: str, sandbox: Sandbox) -> str:
-    return (" ".join(text.split()).replace(str(sandbox.victim), "$S/../victim")
-            .replace(str(sandbox.s), "$S").replace(str(sandbox.root), "$S/.."))
+    return (
+        " ".join(text.split())
+        .replace(str(sandbox.victim), "$S/../victim")
+        .replace(str(sandbox.s), "$S")
+        .replace(str(sandbox.root), "$S/..")
+    )
 
 
 def section_names(probes: Iterable[Probe]) -> list[str]:
@@ -443,8 +465,12 @@ def select(probes: Sequence[Probe], only: str | None) -> list[Probe]:
     return [p for p in probes if p.section == chosen[0]]
 
 
-def run_probes(probes: Sequence[Probe], *, parallel: int = PARALLEL,
-               progress: Callable[[Outcome], None] | None = None) -> list[Outcome]:
+def run_probes(
+    probes: Sequence[Probe],
+    *,
+    parallel: int = PARALLEL,
+    progress: Callable[[Outcome], None] | None = None,
+) -> list[Outcome]:
     """Run ``probes`` ``parallel`` at a time, each in its own sandbox; the outcomes in the
     probes' order."""
     names = [p.name for p in probes]
@@ -455,6 +481,7 @@ def run_probes(probes: Sequence[Probe], *, parallel: int = PARALLEL,
     env = _base_env()
     fixtures = Fixtures(base / "fixtures", env)
     try:
+
         def one(index: int) -> Outcome:
             outcome = run_probe(probes[index], base / f"{index:03d}", fixtures)
             if progress is not None:

@@ -78,8 +78,19 @@ ENV = "The gymnasium env"
 
 
 #: One tiny episode: the tracer on the house for the steady user, seed 0, one worker.
-Q = ("--controllers", "tracer", "--scenarios", "house", "--users", "steady", "--seeds", "1",
-     "--workers", "1", "--no-report")
+Q = (
+    "--controllers",
+    "tracer",
+    "--scenarios",
+    "house",
+    "--users",
+    "steady",
+    "--seeds",
+    "1",
+    "--workers",
+    "1",
+    "--no-report",
+)
 
 
 def _data(*parts: str) -> str:
@@ -120,8 +131,9 @@ def write(named: dict[str, str | bytes | Callable[[Sandbox], str | bytes]]) -> S
         for rel, content in named.items():
             sb.write(rel, content(sb) if callable(content) else content)
 
-    return described(setup, "; ".join(_given(rel, c) for rel, c in named.items()
-                                      if not callable(c)))
+    return described(
+        setup, "; ".join(_given(rel, c) for rel, c in named.items() if not callable(c))
+    )
 
 
 def chain(*setups: Setup) -> Setup:
@@ -135,8 +147,7 @@ def chain(*setups: Setup) -> Setup:
 
         return stop if live else None
 
-    return described(setup, "; ".join(g for g in (getattr(s, "given", "") for s in setups)
-                                      if g))
+    return described(setup, "; ".join(g for g in (getattr(s, "given", "") for s in setups) if g))
 
 
 def plugins(sb: Sandbox) -> None:
@@ -193,12 +204,15 @@ def hold_lock(rel: str) -> Setup:
     """A process holding the store lock of ``rel`` (as a running sweep does) for the probe."""
 
     def setup(sb: Sandbox) -> Callable[[], None]:
-        code = ("import sys, time\nfrom pathlib import Path\n"
-                "from acord_bench.store import lock_store\n"
-                f"lock = lock_store(Path({str(sb.s / rel)!r}))\n"
-                "print('held', flush=True)\ntime.sleep(600)\n")
-        proc = subprocess.Popen([sys.executable, "-c", code], cwd=sb.s, env=sb.env,
-                                stdout=subprocess.PIPE, text=True)
+        code = (
+            "import sys, time\nfrom pathlib import Path\n"
+            "from acord_bench.store import lock_store\n"
+            f"lock = lock_store(Path({str(sb.s / rel)!r}))\n"
+            "print('held', flush=True)\ntime.sleep(600)\n"
+        )
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code], cwd=sb.s, env=sb.env, stdout=subprocess.PIPE, text=True
+        )
         assert proc.stdout is not None
         if proc.stdout.readline().strip() != "held":
             proc.kill()
@@ -225,10 +239,29 @@ def _recording(folder: Path, env: dict[str, str]) -> Path:
     """A recording made by ``play`` (scripted, no GUI) on the line, acord's sliders."""
     (folder / "line.toml").write_text(LINE)
     (folder / "script.toml").write_text(SCRIPT)
-    subprocess.run([*CLI, "play", "--controller", "acord", "--scenario", "line.toml",
-                    "--direct", "--script", "script.toml", "--no-questions", "--speed", "max",
-                    "--out", "rec"], cwd=folder, env=env, check=True, capture_output=True,
-                   timeout=300)
+    subprocess.run(
+        [
+            *CLI,
+            "play",
+            "--controller",
+            "acord",
+            "--scenario",
+            "line.toml",
+            "--direct",
+            "--script",
+            "script.toml",
+            "--no-questions",
+            "--speed",
+            "max",
+            "--out",
+            "rec",
+        ],
+        cwd=folder,
+        env=env,
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     return folder / "rec" / "recording.json"
 
 
@@ -236,15 +269,35 @@ def _study(folder: Path, env: dict[str, str]) -> Path:
     """A study of one participant (P1: a practice run and one trial, acord on the line)."""
     (folder / "line.toml").write_text(LINE)
     (folder / "script.toml").write_text(SCRIPT)
-    subprocess.run([*CLI, "study", "--participant", "P1", "--controllers", "acord",
-                    "--scenarios", "line.toml", "--direct", "--script", "script.toml",
-                    "--no-questions", "--speed", "max", "--out", "study"], cwd=folder, env=env,
-                   check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [
+            *CLI,
+            "study",
+            "--participant",
+            "P1",
+            "--controllers",
+            "acord",
+            "--scenarios",
+            "line.toml",
+            "--direct",
+            "--script",
+            "script.toml",
+            "--no-questions",
+            "--speed",
+            "max",
+            "--out",
+            "study",
+        ],
+        cwd=folder,
+        env=env,
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     return folder / "study"
 
 
-def recording(edit: Callable[[dict[str, Any]], Any] | None = None,
-              rel: str = "rec.json") -> Setup:
+def recording(edit: Callable[[dict[str, Any]], Any] | None = None, rel: str = "rec.json") -> Setup:
     """The fixture recording (and the line it was made on) in the sandbox, ``edit``-ed."""
 
     def setup(sb: Sandbox) -> None:
@@ -255,8 +308,9 @@ def recording(edit: Callable[[dict[str, Any]], Any] | None = None,
         sb.write("line.toml", LINE)
 
     change = getattr(edit, "given", "") if edit is not None else ""
-    return described(setup, f"{rel}: play's recording on line.toml" +
-                     (f", with {change}" if change else ""))
+    return described(
+        setup, f"{rel}: play's recording on line.toml" + (f", with {change}" if change else "")
+    )
 
 
 def study(rel: str = "study", then: Callable[[Path], None] | None = None) -> Setup:
@@ -275,12 +329,15 @@ def rows(done: Finished, store: str = "out/results.sqlite") -> list[dict[str, An
     uri = f"file:{done.path(store)}?mode=ro"
     with contextlib.closing(sqlite3.connect(uri, uri=True)) as db:
         db.row_factory = sqlite3.Row
-        return [dict(r) for r in db.execute(
-            "SELECT controller, scenario, user, seed, status, failure, scores FROM episodes")]
+        return [
+            dict(r)
+            for r in db.execute(
+                "SELECT controller, scenario, user, seed, status, failure, scores FROM episodes"
+            )
+        ]
 
 
-def sweep_rows(expected: dict[str, tuple[str, str]], store: str = "out/results.sqlite",
-               ) -> Check:
+def sweep_rows(expected: dict[str, tuple[str, str]], store: str = "out/results.sqlite") -> Check:
     """Each controller's rows have the status and a failure saying the words given."""
 
     def check(done: Finished) -> tuple[bool, str]:
@@ -289,8 +346,9 @@ def sweep_rows(expected: dict[str, tuple[str, str]], store: str = "out/results.s
         right = bool(got)
         for controller, (status, words) in expected.items():
             mine = [r for r in got if r["controller"] == controller]
-            right &= bool(mine) and all(r["status"] == status and words in (r["failure"] or "")
-                                        for r in mine)
+            right &= bool(mine) and all(
+                r["status"] == status and words in (r["failure"] or "") for r in mine
+            )
             for r in mine[:1]:
                 why = f" ({r['failure']})" if r["failure"] else ""
                 found.append(f"{controller} {r['status']}{why}")
@@ -305,8 +363,9 @@ def stdout_says(*words: str) -> Check:
     def check(done: Finished) -> tuple[bool, str]:
         text = done.stdout + done.stderr
         lines = [line for line in done.stdout.splitlines() if any(w in line for w in words)]
-        return all(w in text for w in words), (lines[0] if lines else
-                                              (done.stdout.strip().splitlines() or [""])[-1])
+        return all(w in text for w in words), (
+            lines[0] if lines else (done.stdout.strip().splitlines() or [""])[-1]
+        )
 
     return check
 
@@ -322,8 +381,9 @@ def all_of(*checks: Check) -> Check:
 def exists(*rels: str) -> Check:
     def check(done: Finished) -> tuple[bool, str]:
         missing = [r for r in rels if not done.path(r).exists()]
-        return not missing, (f"missing: {', '.join(missing)}" if missing else
-                             f"wrote {', '.join(rels)}")
+        return not missing, (
+            f"missing: {', '.join(missing)}" if missing else f"wrote {', '.join(rels)}"
+        )
 
     return check
 
@@ -333,11 +393,15 @@ def _sessions_unchanged(rel: str, log: str) -> Check:
 
     def check(done: Finished) -> tuple[bool, str]:
         prefix = f"S/{rel}/"
-        keys = {k for k in done.before.keys() | done.after.keys()
-                if k.startswith(prefix) and not k.endswith("/" + log)}
+        keys = {
+            k
+            for k in done.before.keys() | done.after.keys()
+            if k.startswith(prefix) and not k.endswith("/" + log)
+        }
         moved = sorted(k for k in keys if done.before.get(k) != done.after.get(k))
-        return not moved, (f"changed or new: {moved[0][2:]}" if moved else
-                           f"{len(keys)} session entries untouched")
+        return not moved, (
+            f"changed or new: {moved[0][2:]}" if moved else f"{len(keys)} session entries untouched"
+        )
 
     return check
 
@@ -345,8 +409,11 @@ def _sessions_unchanged(rel: str, log: str) -> Check:
 def unchanged(*rels: str) -> Check:
     def check(done: Finished) -> tuple[bool, str]:
         moved = [r for r in rels if not done.unchanged(r)]
-        return not moved, (f"rewritten: {', '.join(moved)}" if moved else
-                           f"{', '.join(rels)} untouched (same bytes, same mtime)")
+        return not moved, (
+            f"rewritten: {', '.join(moved)}"
+            if moved
+            else f"{', '.join(rels)} untouched (same bytes, same mtime)"
+        )
 
     return check
 
@@ -359,7 +426,8 @@ def file_holds(rel: str, *present: str, absent: Iterable[str] = ()) -> Check:
         if missing or there:
             return False, (f"{rel} lacks {missing!r}" if missing else f"{rel} holds {there!r}")
         return True, f"{rel} holds {', '.join(repr(p) for p in present)}" + (
-            f", no {', '.join(repr(a) for a in absent)}" if absent else "")
+            f", no {', '.join(repr(a) for a in absent)}" if absent else ""
+        )
 
     return check
 
@@ -374,8 +442,10 @@ def leftover_processes(done: Finished, grace_s: float = 5.0) -> list[int]:
             if not entry.name.isdigit() or int(entry.name) == os.getpid():
                 continue
             with contextlib.suppress(OSError):
-                if mark in (entry / "environ").read_bytes().split(b"\0") and \
-                        (entry / "stat").read_text().split()[2] != "Z":
+                if (
+                    mark in (entry / "environ").read_bytes().split(b"\0")
+                    and (entry / "stat").read_text().split()[2] != "Z"
+                ):
                     alive.append(int(entry.name))
         if not alive or time.monotonic() > deadline:
             return alive
@@ -384,8 +454,9 @@ def leftover_processes(done: Finished, grace_s: float = 5.0) -> list[int]:
 
 def no_leftovers(done: Finished) -> tuple[bool, str]:
     alive = leftover_processes(done)
-    return not alive, (f"{len(alive)} of its processes still running" if alive else
-                       "no process of it left")
+    return not alive, (
+        f"{len(alive)} of its processes still running" if alive else "no process of it left"
+    )
 
 
 def json_out(test: Callable[[dict[str, Any]], tuple[bool, str]]) -> Check:
@@ -418,8 +489,7 @@ def err(section: str, name: str, args: Iterable[str], says: str, **kw: Any) -> P
 
 
 def ok(section: str, name: str, args: Iterable[str], what: str, check: Check, **kw: Any) -> Probe:
-    return Probe(name, section, RightResult(what, check, kw.pop("code", 0)), args=tuple(args),
-                 **kw)
+    return Probe(name, section, RightResult(what, check, kw.pop("code", 0)), args=tuple(args), **kw)
 
 
 def api_err(section: str, name: str, code: str, says: str, **kw: Any) -> Probe:
@@ -443,8 +513,18 @@ def scenario_file(old: str, new: str, name: str = "s.toml", base: str | None = N
 
 
 def episode_of(scenario: str = "house", user: str = "steady", *extra: str) -> tuple[str, ...]:
-    return ("episode", "--controller", "tracer", "--scenario", scenario, "--user", user,
-            *extra, "--out", "$S/out")
+    return (
+        "episode",
+        "--controller",
+        "tracer",
+        "--scenario",
+        scenario,
+        "--user",
+        user,
+        *extra,
+        "--out",
+        "$S/out",
+    )
 
 
 def _alive(pid: int) -> bool:
@@ -459,9 +539,10 @@ def _alive(pid: int) -> bool:
 
 def _named(name: str) -> Setup:
     """The line as a scenario file named ``name`` (``$V`` is the victim folder)."""
-    return described(write({"s.toml": lambda sb: LINE.replace('name = "line"',
-                                                              f"name = {_toml(name, sb)}")}),
-                     f"s.toml: the line named {name!r}".replace("$V", "$S/../victim"))
+    return described(
+        write({"s.toml": lambda sb: LINE.replace('name = "line"', f"name = {_toml(name, sb)}")}),
+        f"s.toml: the line named {name!r}".replace("$V", "$S/../victim"),
+    )
 
 
 def _toml(name: str, sb: Sandbox) -> str:
@@ -471,8 +552,9 @@ def _toml(name: str, sb: Sandbox) -> str:
 def _inside_out(done: Finished) -> tuple[bool, str]:
     pages = list(done.path("out").rglob("*.html"))
     pictures = list(done.path("out").rglob("*.png"))
-    return bool(pages) and bool(pictures), (f"exit 0; {len(pages)} page(s) and "
-                                            f"{len(pictures)} figures, all under --out")
+    return bool(pages) and bool(pictures), (
+        f"exit 0; {len(pages)} page(s) and {len(pictures)} figures, all under --out"
+    )
 
 
 def _set(*where: Any, value: Any) -> Callable[[dict[str, Any]], None]:
@@ -482,6 +564,11 @@ def _set(*where: Any, value: Any) -> Callable[[dict[str, Any]], None]:
             node = node[key]
         node[where[-1]] = value
 
-    edit.given = "".join(f"[{k}]" if isinstance(k, int) else f".{k}"  # type: ignore[attr-defined]
-                         for k in where).lstrip(".") + f" = {value!r}"
+    edit.given = (
+        "".join(
+            f"[{k}]" if isinstance(k, int) else f".{k}"  # type: ignore[attr-defined]
+            for k in where
+        ).lstrip(".")
+        + f" = {value!r}"
+    )
     return edit

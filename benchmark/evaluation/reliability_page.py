@@ -48,51 +48,84 @@ def _cell(text: str) -> str:
 def _code(text: str, limit: int = 150) -> str:
     text = " ".join(text.split())
     if len(text) > limit:
-        text = text[:limit - 1] + "…"
+        text = text[: limit - 1] + "…"
     return "`" + text.replace("`", "'").replace("|", "\\|") + "`"
 
 
 def _short(text: str, limit: int = 220) -> str:
     text = " ".join(text.split())
-    return text if len(text) <= limit else text[:limit - 1] + "…"
+    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
-def render_page(outcomes: Sequence[Outcome], *, command: str, wall_s: float,
-                only: str | None = None, notes: str = "") -> str:
+def render_page(
+    outcomes: Sequence[Outcome],
+    *,
+    command: str,
+    wall_s: float,
+    only: str | None = None,
+    notes: str = "",
+) -> str:
     """The page: notes (the harness's, then the catalogue's ``notes``), command and machine,
     the verdict counts, one table per class."""
     from acord_bench.provenance import code_versions, describe_machine
 
     versions = ", ".join(f"{k} {v}" for k, v in code_versions().items())
-    lines = ["# Reliability probes", "", NOTES.rstrip(), "",
-             *([notes.rstrip(), ""] if notes else []),
-             f"Command: `{command}`" + (f" (only the class `{only}`)" if only else ""), "",
-             f"Machine: {describe_machine()}; {len(outcomes)} probes in {wall_s:.0f} s, "
-             f"{PARALLEL} at a time.", "", f"Versions: {versions}.", "",
-             "| verdict | count |", "|---|---|"]
+    lines = [
+        "# Reliability probes",
+        "",
+        NOTES.rstrip(),
+        "",
+        *([notes.rstrip(), ""] if notes else []),
+        f"Command: `{command}`" + (f" (only the class `{only}`)" if only else ""),
+        "",
+        f"Machine: {describe_machine()}; {len(outcomes)} probes in {wall_s:.0f} s, "
+        f"{PARALLEL} at a time.",
+        "",
+        f"Versions: {versions}.",
+        "",
+        "| verdict | count |",
+        "|---|---|",
+    ]
     for verdict in VERDICTS:
         lines.append(f"| {verdict} | {sum(o.verdict == verdict for o in outcomes)} |")
     failing = [o for o in outcomes if o.verdict not in PASSING]
     if failing:
-        lines += ["", "Not passing: " + ", ".join(
-            f"{_cell(o.probe.name)} ({o.verdict})" for o in failing) + "."]
+        lines += [
+            "",
+            "Not passing: "
+            + ", ".join(f"{_cell(o.probe.name)} ({o.verdict})" for o in failing)
+            + ".",
+        ]
     for section in section_names(o.probe for o in outcomes):
-        lines += ["", f"## {_cell(section)}", "",
-                  "| probe | command | expected | observed | verdict |", "|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"## {_cell(section)}",
+            "",
+            "| probe | command | expected | observed | verdict |",
+            "|---|---|---|---|---|",
+        ]
         for o in outcomes:
             if o.probe.section == section:
                 given = o.probe.given()
-                shown = _code(o.probe.display()) + (f" ({_cell(_short(given, 160))})"
-                                                    if given else "")
-                lines.append(f"| {_cell(o.probe.name)} | {shown} | "
-                             f"{_cell(_short(o.probe.expect.describe(), 120))} | "
-                             f"{_cell(_short(o.observed))} | **{o.verdict}** |")
+                shown = _code(o.probe.display()) + (
+                    f" ({_cell(_short(given, 160))})" if given else ""
+                )
+                lines.append(
+                    f"| {_cell(o.probe.name)} | {shown} | "
+                    f"{_cell(_short(o.probe.expect.describe(), 120))} | "
+                    f"{_cell(_short(o.observed))} | **{o.verdict}** |"
+                )
     return "\n".join(lines) + "\n"
 
 
-def write_reliability(out: Path, *, only: str | None = None, command: str,
-                      probes: Sequence[Probe] | None = None,
-                      progress: Callable[[Outcome], None] | None = None) -> list[Outcome]:
+def write_reliability(
+    out: Path,
+    *,
+    only: str | None = None,
+    command: str,
+    probes: Sequence[Probe] | None = None,
+    progress: Callable[[Outcome], None] | None = None,
+) -> list[Outcome]:
     """Run the probes (all, ``only`` one class, or ``probes``), write the page to ``out``."""
     notes = ""
     if probes is None:
@@ -100,8 +133,9 @@ def write_reliability(out: Path, *, only: str | None = None, command: str,
     chosen = select(probes, only)
     started = time.monotonic()
     outcomes = run_probes(chosen, progress=progress)
-    page = render_page(outcomes, command=command, wall_s=time.monotonic() - started, only=only,
-                       notes=notes)
+    page = render_page(
+        outcomes, command=command, wall_s=time.monotonic() - started, only=only, notes=notes
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
     tmp.write_text(page)

@@ -42,9 +42,21 @@ and the HTML, no process left behind.
 
 
 def all_probes() -> list[Probe]:
-    return [*numbers(), *names(), *data_files(), *plugin_probes(), *path_probes(),
-            *folder_probes(), *store_probes(), *check_probes(), *policy_probes(),
-            *human_probes(), *ray_probes(), *text_probes(), *env_probes()]
+    return [
+        *numbers(),
+        *names(),
+        *data_files(),
+        *plugin_probes(),
+        *path_probes(),
+        *folder_probes(),
+        *store_probes(),
+        *check_probes(),
+        *policy_probes(),
+        *human_probes(),
+        *ray_probes(),
+        *text_probes(),
+        *env_probes(),
+    ]
 
 
 #: Every probe of the page, in its order.

@@ -3,7 +3,6 @@ line), a user script, the ``relplug`` plug-in module whose controllers misbehave
 process can, plug-ins that fail at import, and a module that leaves a marker when imported.
 """
 
-
 LINE = """\
 [scenario]
 name = "line"

@@ -6,10 +6,7 @@ from __future__ import annotations
 
 import re
 
-from acord_bench.evaluation.reliability import (
-    Finished,
-    Probe,
-)
+from acord_bench.evaluation.reliability import Finished, Probe
 from acord_bench.evaluation.reliability_kit import (
     ENV,
     TEXT,
@@ -35,47 +32,146 @@ def _markup(done: Finished) -> tuple[bool, str]:
     pages = list(done.path("out/report").rglob("index.html"))
     paints = list(done.path("out/report").rglob("paint_*.png"))
     raw = [p for p in pages if "<script>alert" in p.read_text() or "<img src=x" in p.read_text()]
-    right = ("<script>" not in board and "<img" not in board and pages and not raw
-             and bool(paints))
-    return bool(right), (f"leaderboard.md inert ({'no' if '<script>' not in board else 'raw'} "
-                         f"<script>), {len(pages)} HTML page(s) inert: {not raw}, "
-                         f"{len(paints)} paintings drawn")
+    right = "<script>" not in board and "<img" not in board and pages and not raw and bool(paints)
+    return bool(right), (
+        f"leaderboard.md inert ({'no' if '<script>' not in board else 'raw'} "
+        f"<script>), {len(pages)} HTML page(s) inert: {not raw}, "
+        f"{len(paints)} paintings drawn"
+    )
 
 
 def text_probes() -> list[Probe]:
     s = TEXT
-    run = ("run", "--controllers", "tracer", "--scenarios", "$S/s.toml", "--users", "steady",
-           "--seeds", "1", "--workers", "1", "--out", "$S/out")
+    run = (
+        "run",
+        "--controllers",
+        "tracer",
+        "--scenarios",
+        "$S/s.toml",
+        "--users",
+        "steady",
+        "--seeds",
+        "1",
+        "--workers",
+        "1",
+        "--out",
+        "$S/out",
+    )
     return [
-        ok(s, "scenario named <script>", run, "exit 0; markup shown as text, figures drawn",
-           _markup, setup=_named("<script>alert(1)</script>")),
-        ok(s, "scenario named =HYPERLINK(...)", run, "exit 0; the CSV cell starts with '",
-           all_of(file_holds("out/results.csv", "'=HYPERLINK", absent=[",=HYPERLINK"]),
-                  exists("out/report/index.html")),
-           setup=_named('=HYPERLINK("http://x","y")')),
-        ok(s, "scenario named with $mathtext$", run, "exit 0; figures drawn",
-           _figures_drawn,
-           setup=_named("a $\\frac{1}{0}$ b $x_{")),
-        ok(s, "scenario named with | and newline-free markdown", run,
-           "exit 0; the table's rows keep their columns",
-           _table_intact, setup=_named("a|b|c **bold** [x](javascript:alert(1))")),
-        ok(s, "user named <img onerror>",
-           ("run", "--controllers", "tracer", "--scenarios", "$S/line.toml", "--users",
-            "$S/u.toml", "--seeds", "1", "--workers", "1", "--out", "$S/out"),
-           "exit 0; markup shown as text", _markup,
-           setup=chain(line, files(u_dot_toml='[user]\nname = "<img src=x onerror=alert(1)>"'
-                                              '\npersona = "careful"\nintent = "steady"\n'))),
-        ok(s, "protocol named <script>",
-           ("run", "--controllers", "tracer", "--scenarios", "$S/line.toml", "--users",
-            "steady", "--seeds", "1", "--workers", "1", "--protocol", "$S/p.toml",
-            "--out", "$S/out"), "exit 0; markup shown as text", _markup,
-           setup=chain(line, files(p_dot_toml='[protocol]\nname = "<script>alert(3)</script>"'
-                                              '\nxy = "reference"\n'))),
-        ok(s, "recording named <script>",
-           ("run", "--controllers", "acord", "--scenarios", "$S/line.toml", "--users",
-            "$S/rec.json", "--seeds", "1", "--workers", "1", "--out", "$S/out"),
-           "exit 0; markup shown as text", _markup,
-           setup=recording(_set("name", value="<script>alert(4)</script>"))),
+        ok(
+            s,
+            "scenario named <script>",
+            run,
+            "exit 0; markup shown as text, figures drawn",
+            _markup,
+            setup=_named("<script>alert(1)</script>"),
+        ),
+        ok(
+            s,
+            "scenario named =HYPERLINK(...)",
+            run,
+            "exit 0; the CSV cell starts with '",
+            all_of(
+                file_holds("out/results.csv", "'=HYPERLINK", absent=[",=HYPERLINK"]),
+                exists("out/report/index.html"),
+            ),
+            setup=_named('=HYPERLINK("http://x","y")'),
+        ),
+        ok(
+            s,
+            "scenario named with $mathtext$",
+            run,
+            "exit 0; figures drawn",
+            _figures_drawn,
+            setup=_named("a $\\frac{1}{0}$ b $x_{"),
+        ),
+        ok(
+            s,
+            "scenario named with | and newline-free markdown",
+            run,
+            "exit 0; the table's rows keep their columns",
+            _table_intact,
+            setup=_named("a|b|c **bold** [x](javascript:alert(1))"),
+        ),
+        ok(
+            s,
+            "user named <img onerror>",
+            (
+                "run",
+                "--controllers",
+                "tracer",
+                "--scenarios",
+                "$S/line.toml",
+                "--users",
+                "$S/u.toml",
+                "--seeds",
+                "1",
+                "--workers",
+                "1",
+                "--out",
+                "$S/out",
+            ),
+            "exit 0; markup shown as text",
+            _markup,
+            setup=chain(
+                line,
+                files(
+                    u_dot_toml='[user]\nname = "<img src=x onerror=alert(1)>"'
+                    '\npersona = "careful"\nintent = "steady"\n'
+                ),
+            ),
+        ),
+        ok(
+            s,
+            "protocol named <script>",
+            (
+                "run",
+                "--controllers",
+                "tracer",
+                "--scenarios",
+                "$S/line.toml",
+                "--users",
+                "steady",
+                "--seeds",
+                "1",
+                "--workers",
+                "1",
+                "--protocol",
+                "$S/p.toml",
+                "--out",
+                "$S/out",
+            ),
+            "exit 0; markup shown as text",
+            _markup,
+            setup=chain(
+                line,
+                files(
+                    p_dot_toml='[protocol]\nname = "<script>alert(3)</script>"\nxy = "reference"\n'
+                ),
+            ),
+        ),
+        ok(
+            s,
+            "recording named <script>",
+            (
+                "run",
+                "--controllers",
+                "acord",
+                "--scenarios",
+                "$S/line.toml",
+                "--users",
+                "$S/rec.json",
+                "--seeds",
+                "1",
+                "--workers",
+                "1",
+                "--out",
+                "$S/out",
+            ),
+            "exit 0; markup shown as text",
+            _markup,
+            setup=recording(_set("name", value="<script>alert(4)</script>")),
+        ),
     ]
 
 
@@ -86,44 +182,69 @@ def _figures_drawn(done: Finished) -> tuple[bool, str]:
 
 
 def _table_intact(done: Finished) -> tuple[bool, str]:
-    lines = [x for x in done.path("out/leaderboard.md").read_text().splitlines()
-             if x.startswith("| tracer")]
+    lines = [
+        x
+        for x in done.path("out/leaderboard.md").read_text().splitlines()
+        if x.startswith("| tracer")
+    ]
     widths = {len(re.split(r"(?<!\\)\|", x)) for x in lines}
-    heads = {len(x.split("|")) for x in done.path("out/leaderboard.md").read_text()
-             .splitlines() if x.startswith("| controller")}
+    heads = {
+        len(x.split("|"))
+        for x in done.path("out/leaderboard.md").read_text().splitlines()
+        if x.startswith("| controller")
+    }
     right = bool(lines) and widths == heads
     return right, f"{len(lines)} rows of {sorted(widths)} cells, headers of {sorted(heads)}"
 
 
 def env_probes() -> list[Probe]:
     s = ENV
-    make = ("import warnings\nimport gymnasium as gym\nimport numpy as np\n"
-            "import acord_bench.scenarios\n"
-            "warnings.simplefilter('ignore')\n"
-            "env = gym.make('acord_bench/Painting-v0').unwrapped\n")
+    make = (
+        "import warnings\nimport gymnasium as gym\nimport numpy as np\n"
+        "import acord_bench.scenarios\n"
+        "warnings.simplefilter('ignore')\n"
+        "env = gym.make('acord_bench/Painting-v0').unwrapped\n"
+    )
     return [
-        api_ok(s, "check_env", make + "from gymnasium.utils.env_checker import check_env\n"
-               "check_env(env)\nprint('{\"passed\": true}')",
-               "passes gymnasium's check_env", json_out(lambda d: (d["passed"], "passes")),
-               shown="python -c: check_env(gym.make('acord_bench/Painting-v0').unwrapped)"),
-        api_ok(s, "step after the end", make + "env.reset(seed=0)\nenv._ended = 'truncated'\n"
-               "try:\n    env.step(env.action_space.sample())\n    print('{\"said\": \"\"}')\n"
-               "except RuntimeError as exc:\n"
-               "    import json; print(json.dumps({'said': str(exc)}))",
-               "RuntimeError: call reset()",
-               json_out(lambda d: ("reset" in d["said"], d["said"] or "stepped on")),
-               shown="python -c: env.step(...) after the episode was truncated"),
-        api_ok(s, "a NaN action", make + "import json\nenv.reset(seed=0)\n"
-               "try:\n    out = env.step(np.full(4, np.nan, dtype=np.float32))\n"
-               "    print(json.dumps({'obs_finite': bool(np.isfinite(out[0]).all()), "
-               "'said': ''}))\n"
-               "except ValueError as exc:\n"
-               "    print(json.dumps({'obs_finite': True, 'said': str(exc)}))",
-               "refused (ValueError) or a finite observation",
-               json_out(lambda d: (d["obs_finite"], d["said"] or "observation stays finite")),
-               shown="python -c: env.step(np.full(4, np.nan))"),
-        api_err(s, "env on a malformed scenario file",
-                "from acord_bench.scenarios.env import PaintingEnv\n"
-                "PaintingEnv('$S/s.toml')", "field 'placement.scale'",
-                setup=scenario_file("scale = 1.0", "scale = nan"), writes=()),
+        api_ok(
+            s,
+            "check_env",
+            make + "from gymnasium.utils.env_checker import check_env\n"
+            "check_env(env)\nprint('{\"passed\": true}')",
+            "passes gymnasium's check_env",
+            json_out(lambda d: (d["passed"], "passes")),
+            shown="python -c: check_env(gym.make('acord_bench/Painting-v0').unwrapped)",
+        ),
+        api_ok(
+            s,
+            "step after the end",
+            make + "env.reset(seed=0)\nenv._ended = 'truncated'\n"
+            'try:\n    env.step(env.action_space.sample())\n    print(\'{"said": ""}\')\n'
+            "except RuntimeError as exc:\n"
+            "    import json; print(json.dumps({'said': str(exc)}))",
+            "RuntimeError: call reset()",
+            json_out(lambda d: ("reset" in d["said"], d["said"] or "stepped on")),
+            shown="python -c: env.step(...) after the episode was truncated",
+        ),
+        api_ok(
+            s,
+            "a NaN action",
+            make + "import json\nenv.reset(seed=0)\n"
+            "try:\n    out = env.step(np.full(4, np.nan, dtype=np.float32))\n"
+            "    print(json.dumps({'obs_finite': bool(np.isfinite(out[0]).all()), "
+            "'said': ''}))\n"
+            "except ValueError as exc:\n"
+            "    print(json.dumps({'obs_finite': True, 'said': str(exc)}))",
+            "refused (ValueError) or a finite observation",
+            json_out(lambda d: (d["obs_finite"], d["said"] or "observation stays finite")),
+            shown="python -c: env.step(np.full(4, np.nan))",
+        ),
+        api_err(
+            s,
+            "env on a malformed scenario file",
+            "from acord_bench.scenarios.env import PaintingEnv\nPaintingEnv('$S/s.toml')",
+            "field 'placement.scale'",
+            setup=scenario_file("scale = 1.0", "scale = nan"),
+            writes=(),
+        ),
     ]

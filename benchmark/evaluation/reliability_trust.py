@@ -12,10 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from acord_bench.evaluation.reliability import (
-    Probe,
-    Sandbox,
-)
+from acord_bench.evaluation.reliability import Probe, Sandbox
 from acord_bench.evaluation.reliability_kit import (
     CHECK,
     HUMAN,
@@ -42,29 +39,42 @@ from acord_bench.evaluation.reliability_sources import LINE
 def _baseline() -> dict[str, Any]:
     """A baseline as ``acord-bench baseline`` writes it (2 x 2 x 1 user x 2 seeds)."""
     cell = {"coverage": 0.9, "consistency": 0.95, "episodes": 2, "failures": []}
-    return {"kind": "acord-bench/consistency-baseline",
-            "matrix": {"protocol": "paper", "controllers": ["tracer", "acord"],
-                       "scenarios": ["heart", "house"], "users": ["steps"], "seeds": [0, 1]},
-            "tolerance": {"coverage": 0.02, "consistency": 0.01},
-            "scores": {c: {sc: dict(cell) for sc in ("heart", "house")}
-                       for c in ("tracer", "acord")},
-            "provenance": {"machine": "a probe", "versions": {"python": "3"},
-                           "command": "acord-bench baseline --out b.json"}}
+    return {
+        "kind": "acord-bench/consistency-baseline",
+        "matrix": {
+            "protocol": "paper",
+            "controllers": ["tracer", "acord"],
+            "scenarios": ["heart", "house"],
+            "users": ["steps"],
+            "seeds": [0, 1],
+        },
+        "tolerance": {"coverage": 0.02, "consistency": 0.01},
+        "scores": {c: {sc: dict(cell) for sc in ("heart", "house")} for c in ("tracer", "acord")},
+        "provenance": {
+            "machine": "a probe",
+            "versions": {"python": "3"},
+            "command": "acord-bench baseline --out b.json",
+        },
+    }
 
 
 def _small_baseline() -> dict[str, Any]:
     """A valid baseline of one cell (the tracer on the house, steady, seed 0) whose scores
     the tracer beats."""
     data = _baseline()
-    data["matrix"].update(controllers=["tracer"], scenarios=["house"], users=["steady"],
-                          seeds=[0])
-    data["scores"] = {"tracer": {"house": {"coverage": 0.9, "consistency": 0.9,
-                                           "episodes": 1, "failures": []}}}
+    data["matrix"].update(controllers=["tracer"], scenarios=["house"], users=["steady"], seeds=[0])
+    data["scores"] = {
+        "tracer": {"house": {"coverage": 0.9, "consistency": 0.9, "episodes": 1, "failures": []}}
+    }
     return data
 
 
-def baseline(edit: Callable[[dict[str, Any]], Any] | None = None, *,
-             base: Callable[[], dict[str, Any]] = _baseline, text: str | None = None) -> Setup:
+def baseline(
+    edit: Callable[[dict[str, Any]], Any] | None = None,
+    *,
+    base: Callable[[], dict[str, Any]] = _baseline,
+    text: str | None = None,
+) -> Setup:
     def setup(sb: Sandbox) -> None:
         if text is not None:
             sb.write("b.json", text)
@@ -82,13 +92,20 @@ def check_probes() -> list[Probe]:
     check = ("check", "--baseline", "$S/b.json", "--workers", "1")
 
     def bad(name: str, edit: Callable[[dict[str, Any]], Any], says: str) -> Probe:
-        return err(s, f"baseline: {name}", check, says, setup=baseline(edit),
-                   mine=("b.json",), writes=())
+        return err(
+            s, f"baseline: {name}", check, says, setup=baseline(edit), mine=("b.json",), writes=()
+        )
 
     def bad_text(name: str, text: str, says: str) -> Probe:
-        return err(s, f"baseline: {name}", check, says, setup=baseline(text=text),
-                   mine=("b.json",),
-                   writes=())
+        return err(
+            s,
+            f"baseline: {name}",
+            check,
+            says,
+            setup=baseline(text=text),
+            mine=("b.json",),
+            writes=(),
+        )
 
     def drop(*where: str) -> Callable[[dict[str, Any]], None]:
         def edit(d: dict[str, Any]) -> None:
@@ -96,6 +113,7 @@ def check_probes() -> list[Probe]:
             for key in where[:-1]:
                 node = node[key]
             del node[where[-1]]
+
         return edit
 
     def huge(d: dict[str, Any]) -> None:
@@ -109,86 +127,187 @@ def check_probes() -> list[Probe]:
 
     marker = ("b.json",)
     return [
-        bad("controller's scores missing", drop("scores", "acord"),
-            "field 'scores.acord': missing"),
-        bad("a scenario cell missing", drop("scores", "tracer", "house"),
-            "field 'scores.tracer.house': missing"),
+        bad(
+            "controller's scores missing", drop("scores", "acord"), "field 'scores.acord': missing"
+        ),
+        bad(
+            "a scenario cell missing",
+            drop("scores", "tracer", "house"),
+            "field 'scores.tracer.house': missing",
+        ),
         bad("protocol missing", drop("matrix", "protocol"), "field 'matrix.protocol'"),
-        bad("protocol typo", lambda d: d["matrix"].update(protocol="opne"),
-            "did you mean 'open'"),
-        bad("huge tolerance", lambda d: d["tolerance"].update(consistency=1e9),
-            "field 'tolerance.consistency'"),
-        bad("tolerance of 1", lambda d: d["tolerance"].update(coverage=1),
-            "field 'tolerance.coverage'"),
-        bad("negative tolerance", lambda d: d["tolerance"].update(coverage=-0.01),
-            "field 'tolerance.coverage'"),
-        bad("tolerance key typo", lambda d: d["tolerance"].update(consistncy=0.01),
-            "did you mean 'consistency'"),
+        bad("protocol typo", lambda d: d["matrix"].update(protocol="opne"), "did you mean 'open'"),
+        bad(
+            "huge tolerance",
+            lambda d: d["tolerance"].update(consistency=1e9),
+            "field 'tolerance.consistency'",
+        ),
+        bad(
+            "tolerance of 1",
+            lambda d: d["tolerance"].update(coverage=1),
+            "field 'tolerance.coverage'",
+        ),
+        bad(
+            "negative tolerance",
+            lambda d: d["tolerance"].update(coverage=-0.01),
+            "field 'tolerance.coverage'",
+        ),
+        bad(
+            "tolerance key typo",
+            lambda d: d["tolerance"].update(consistncy=0.01),
+            "did you mean 'consistency'",
+        ),
         bad("tolerance missing", drop("tolerance", "coverage"), "field 'tolerance.coverage'"),
-        bad("a score no run could fall below", cell(consistency=0),
-            "no score could fall below it"),
+        bad("a score no run could fall below", cell(consistency=0), "no score could fall below it"),
         bad("coverage above 1", cell(coverage=1.5), "between 0 and 1"),
         bad("score as a string", cell(coverage="0.9"), "must be a number"),
         bad("episodes not the matrix's", cell(episodes=3), "1 user(s) x 2 seed(s) = 2"),
-        bad("a scenario not in the matrix",
+        bad(
+            "a scenario not in the matrix",
             lambda d: d["scores"]["acord"].update(zigzag=d["scores"]["acord"]["heart"]),
-            "not in matrix.scenarios"),
-        bad("a controller not in the matrix",
+            "not in matrix.scenarios",
+        ),
+        bad(
+            "a controller not in the matrix",
             lambda d: d["scores"].update(library=d["scores"]["acord"]),
-            "not in matrix.controllers"),
-        bad("controller typo", lambda d: d["matrix"]["controllers"].append("acrod"),
-            "did you mean 'acord'"),
+            "not in matrix.controllers",
+        ),
+        bad(
+            "controller typo",
+            lambda d: d["matrix"]["controllers"].append("acrod"),
+            "did you mean 'acord'",
+        ),
         bad("seed twice", lambda d: d["matrix"].update(seeds=[0, 0]), "twice"),
         bad("boolean seed", lambda d: d["matrix"].update(seeds=[True, 1]), "whole number"),
         bad("no users", lambda d: d["matrix"].update(users=[]), "at least one"),
         bad("unknown field", lambda d: d.update(notes="x"), "unknown field"),
         bad("empty scores", lambda d: d.update(scores={}), "is empty"),
         bad("huge matrix", huge, "field 'matrix': runs 100,004 episodes"),
-        err(s, "module:Class in the matrix is never imported", check,
+        err(
+            s,
+            "module:Class in the matrix is never imported",
+            check,
             "registered controllers only",
-            setup=chain(plugins, baseline(lambda d: d["matrix"]["controllers"].append(
-                "acord_marker:Class"))), mine=marker, writes=()),
-        err(s, "module:Class as the protocol is never imported", check, "matrix.protocol",
-            setup=chain(plugins, baseline(lambda d: d["matrix"].update(
-                protocol="acord_marker:Class"))), mine=marker, writes=()),
-        ok(s, "terminal escapes in a field name", check,
-           "exit 2, one line, the escapes shown escaped",
-           one_line_error("matrix", absent=("\x1b", "\u202e")), code=2,
-           setup=baseline(lambda d: d["matrix"].update({"\x1b[2J\u202e": 1})),
-           mine=marker, writes=()),
-        bad_text("NaN tolerance", '{"kind": "acord-bench/consistency-baseline", '
-                 '"tolerance": {"coverage": NaN}}', "NaN"),
-        bad_text("infinite tolerance", '{"kind": "acord-bench/consistency-baseline", '
-                 '"tolerance": {"coverage": 1e999}}', "not a finite number"),
-        bad_text("key given twice", '{"kind": "acord-bench/consistency-baseline", '
-                 '"kind": "x"}', "appears twice"),
+            setup=chain(
+                plugins, baseline(lambda d: d["matrix"]["controllers"].append("acord_marker:Class"))
+            ),
+            mine=marker,
+            writes=(),
+        ),
+        err(
+            s,
+            "module:Class as the protocol is never imported",
+            check,
+            "matrix.protocol",
+            setup=chain(
+                plugins, baseline(lambda d: d["matrix"].update(protocol="acord_marker:Class"))
+            ),
+            mine=marker,
+            writes=(),
+        ),
+        ok(
+            s,
+            "terminal escapes in a field name",
+            check,
+            "exit 2, one line, the escapes shown escaped",
+            one_line_error("matrix", absent=("\x1b", "\u202e")),
+            code=2,
+            setup=baseline(lambda d: d["matrix"].update({"\x1b[2J\u202e": 1})),
+            mine=marker,
+            writes=(),
+        ),
+        bad_text(
+            "NaN tolerance",
+            '{"kind": "acord-bench/consistency-baseline", "tolerance": {"coverage": NaN}}',
+            "NaN",
+        ),
+        bad_text(
+            "infinite tolerance",
+            '{"kind": "acord-bench/consistency-baseline", "tolerance": {"coverage": 1e999}}',
+            "not a finite number",
+        ),
+        bad_text(
+            "key given twice",
+            '{"kind": "acord-bench/consistency-baseline", "kind": "x"}',
+            "appears twice",
+        ),
         bad_text("nested too deeply", "[" * 100_000 + "]" * 100_000, "nested too deeply"),
         bad_text("not JSON", "{not json", "not valid JSON"),
         bad_text("JSON of another kind", "[]", "not an acord-bench consistency baseline"),
-        err(s, "baseline missing", ("check", "--baseline", "$S/none.json"), "does not exist",
-            writes=()),
-        err(s, "substitute for an absent controller",
-            (*check, "--substitute", "nosuch=tracer"), "has no controller 'nosuch'",
-            setup=baseline(), mine=marker, writes=()),
-        err(s, "substitute given twice", (*check, "--substitute", "acord=tracer",
-                                          "--substitute", "acord=library"), "given twice",
-            setup=baseline(), mine=marker, writes=()),
-        err(s, "substitute without =", (*check, "--substitute", "acord"), "NAME=SPEC",
-            setup=baseline(), mine=marker, writes=()),
-        ok(s, "check of a valid baseline", check, "exit 0; check passed",
-           stdout_says("check passed"), setup=baseline(base=_small_baseline), mine=marker,
-           writes=()),
-        ok(s, "a substitute that raises in act", (*check, "--substitute",
-                                                  "tracer=relplug:Raises"),
-           "exit 1; the table marks it WORSE", stdout_says("WORSE", "plug-in bug"), code=1,
-           setup=chain(plugins, baseline(base=_small_baseline)), mine=marker, writes=()),
-        ok(s, "a substitute that cannot be built", (*check, "--substitute",
-                                                    "tracer=relplug:BadInit"),
-           "exit 1; no comparable rows", stdout_says("produced no comparable rows"), code=1,
-           setup=chain(plugins, baseline(base=_small_baseline)), mine=marker, writes=()),
-        err(s, "baseline of a plug-in", ("baseline", "--controllers", "acord_marker:Class",
-                                         "--out", "$S/out/b.json"),
-            "registered controllers only", setup=plugins, writes=()),
+        err(
+            s,
+            "baseline missing",
+            ("check", "--baseline", "$S/none.json"),
+            "does not exist",
+            writes=(),
+        ),
+        err(
+            s,
+            "substitute for an absent controller",
+            (*check, "--substitute", "nosuch=tracer"),
+            "has no controller 'nosuch'",
+            setup=baseline(),
+            mine=marker,
+            writes=(),
+        ),
+        err(
+            s,
+            "substitute given twice",
+            (*check, "--substitute", "acord=tracer", "--substitute", "acord=library"),
+            "given twice",
+            setup=baseline(),
+            mine=marker,
+            writes=(),
+        ),
+        err(
+            s,
+            "substitute without =",
+            (*check, "--substitute", "acord"),
+            "NAME=SPEC",
+            setup=baseline(),
+            mine=marker,
+            writes=(),
+        ),
+        ok(
+            s,
+            "check of a valid baseline",
+            check,
+            "exit 0; check passed",
+            stdout_says("check passed"),
+            setup=baseline(base=_small_baseline),
+            mine=marker,
+            writes=(),
+        ),
+        ok(
+            s,
+            "a substitute that raises in act",
+            (*check, "--substitute", "tracer=relplug:Raises"),
+            "exit 1; the table marks it WORSE",
+            stdout_says("WORSE", "plug-in bug"),
+            code=1,
+            setup=chain(plugins, baseline(base=_small_baseline)),
+            mine=marker,
+            writes=(),
+        ),
+        ok(
+            s,
+            "a substitute that cannot be built",
+            (*check, "--substitute", "tracer=relplug:BadInit"),
+            "exit 1; no comparable rows",
+            stdout_says("produced no comparable rows"),
+            code=1,
+            setup=chain(plugins, baseline(base=_small_baseline)),
+            mine=marker,
+            writes=(),
+        ),
+        err(
+            s,
+            "baseline of a plug-in",
+            ("baseline", "--controllers", "acord_marker:Class", "--out", "$S/out/b.json"),
+            "registered controllers only",
+            setup=plugins,
+            writes=(),
+        ),
     ]
 
 
@@ -215,11 +334,22 @@ def _pickle_checkpoint(sb: Sandbox) -> None:
         zf.writestr("pytorch_variables.pth", payload)
     import hashlib
 
-    digests = {n: hashlib.sha256((folder / n).read_bytes()).hexdigest()
-               for n in ("model.zip", "replay_buffer.pkl")}
-    (folder / "state.json").write_text(json.dumps({
-        "kind": "acord-bench/training-checkpoint", "format_version": 1, "num_timesteps": 10,
-        "seed": 0, "wall_time_s": 1.0, "sha256": digests}))
+    digests = {
+        n: hashlib.sha256((folder / n).read_bytes()).hexdigest()
+        for n in ("model.zip", "replay_buffer.pkl")
+    }
+    (folder / "state.json").write_text(
+        json.dumps(
+            {
+                "kind": "acord-bench/training-checkpoint",
+                "format_version": 1,
+                "num_timesteps": 10,
+                "seed": 0,
+                "wall_time_s": 1.0,
+                "sha256": digests,
+            }
+        )
+    )
 
 
 def _pickled_policy(sb: Sandbox) -> None:
@@ -265,55 +395,125 @@ def _truncate_manifest(manifest: Path, weights: Path) -> None:
 
 def policy_probes() -> list[Probe]:
     s = POLICIES
-    load = ("from acord_bench.controllers.acord import AcordController\n"
-            "AcordController(policy='$S/pol/acord-paper.json')")
+    load = (
+        "from acord_bench.controllers.acord import AcordController\n"
+        "AcordController(policy='$S/pol/acord-paper.json')"
+    )
     return [
-        err(s, "train --resume of a crafted pickle checkpoint",
+        err(
+            s,
+            "train --resume of a crafted pickle checkpoint",
             ["train", "acord", "--steps", "20", "--resume", "--no-progress", "--out", "$S/out"],
-            "pickle format", setup=_pickle_checkpoint, writes=("out/tensorboard",),
+            "pickle format",
+            setup=_pickle_checkpoint,
+            writes=("out/tensorboard",),
             mine=("out/checkpoint/model.zip", "out/checkpoint/replay_buffer.pkl"),
-            timeout_s=180),
-        err(s, "train into a folder with a crafted pickle checkpoint",
+            timeout_s=180,
+        ),
+        err(
+            s,
+            "train into a folder with a crafted pickle checkpoint",
             ["train", "acord", "--steps", "20", "--no-progress", "--out", "$S/out"],
-            "pickle format", setup=_pickle_checkpoint, writes=("out/tensorboard",),
+            "pickle format",
+            setup=_pickle_checkpoint,
+            writes=("out/tensorboard",),
             mine=("out/checkpoint/model.zip", "out/checkpoint/replay_buffer.pkl"),
-            timeout_s=180),
-        err(s, "train --resume with nothing to resume",
+            timeout_s=180,
+        ),
+        err(
+            s,
+            "train --resume with nothing to resume",
             ["train", "acord", "--steps", "20", "--resume", "--no-progress", "--out", "$S/out"],
-            "resume", timeout_s=180),
-        err(s, "train --resume of a checkpoint whose state.json is garbage",
+            "resume",
+            timeout_s=180,
+        ),
+        err(
+            s,
+            "train --resume of a checkpoint whose state.json is garbage",
             ["train", "acord", "--steps", "20", "--resume", "--no-progress", "--out", "$S/out"],
-            "state.json", setup=files(out__checkpoint__state_dot_json="{not json"),
-            mine=("out/checkpoint/state.json",), writes=("out/tensorboard",), timeout_s=180),
-        api_err(s, "policy whose weights are a pickle running code", load,
-                "which are never loaded", setup=_pickled_policy, writes=()),
-        err(s, "unseen-report --policy whose weights are a pickle running code",
-            ["unseen-report", "--protocol", "paper", "--policy", "$S/pol/acord-paper.json",
-             "--out", "$S/out/u.md"], "which are never loaded", setup=_pickled_policy,
-            timeout_s=120),
-        api_err(s, "policy with a flipped byte", load, "sha256",
-                setup=_shipped_copy(_flip_byte), writes=()),
-        api_err(s, "policy with a truncated manifest", load, "acord-paper.json",
-                setup=_shipped_copy(_truncate_manifest), writes=()),
+            "state.json",
+            setup=files(out__checkpoint__state_dot_json="{not json"),
+            mine=("out/checkpoint/state.json",),
+            writes=("out/tensorboard",),
+            timeout_s=180,
+        ),
+        api_err(
+            s,
+            "policy whose weights are a pickle running code",
+            load,
+            "which are never loaded",
+            setup=_pickled_policy,
+            writes=(),
+        ),
+        err(
+            s,
+            "unseen-report --policy whose weights are a pickle running code",
+            [
+                "unseen-report",
+                "--protocol",
+                "paper",
+                "--policy",
+                "$S/pol/acord-paper.json",
+                "--out",
+                "$S/out/u.md",
+            ],
+            "which are never loaded",
+            setup=_pickled_policy,
+            timeout_s=120,
+        ),
+        api_err(
+            s,
+            "policy with a flipped byte",
+            load,
+            "sha256",
+            setup=_shipped_copy(_flip_byte),
+            writes=(),
+        ),
+        api_err(
+            s,
+            "policy with a truncated manifest",
+            load,
+            "acord-paper.json",
+            setup=_shipped_copy(_truncate_manifest),
+            writes=(),
+        ),
         api_err(s, "policy manifest missing", load, "acord-paper.json", writes=()),
     ]
 
 
 def human_probes() -> list[Probe]:
     s = HUMAN
-    replay = ("episode", "--controller", "acord", "--scenario", "$S/line.toml", "--user",
-              "$S/rec.json", "--out", "$S/out")
+    replay = (
+        "episode",
+        "--controller",
+        "acord",
+        "--scenario",
+        "$S/line.toml",
+        "--user",
+        "$S/rec.json",
+        "--out",
+        "$S/out",
+    )
 
     def bad(name: str, edit: Callable[[dict[str, Any]], Any], says: str) -> Probe:
-        return err(s, f"recording: {name}", replay, says, setup=recording(edit), mine=("rec.json",),
-                   writes=())
+        return err(
+            s,
+            f"recording: {name}",
+            replay,
+            says,
+            setup=recording(edit),
+            mine=("rec.json",),
+            writes=(),
+        )
 
     def bad_text(name: str, text: str, says: str) -> Probe:
         def setup(sb: Sandbox) -> None:
             sb.write("rec.json", text)
             sb.write("line.toml", LINE)
-        return err(s, f"recording: {name}", replay, says, setup=setup, mine=("rec.json",),
-                   writes=())
+
+        return err(
+            s, f"recording: {name}", replay, says, setup=setup, mine=("rec.json",), writes=()
+        )
 
     def backwards(d: dict[str, Any]) -> None:
         d["t"][4] = 0.01
@@ -336,17 +536,36 @@ def human_probes() -> list[Probe]:
                 shutil.rmtree(trial)
 
     # as the study was started (the fixture's relative paths; the sandbox is the cwd)
-    study_cmd = ("study", "--participant", "P1", "--controllers", "acord", "--scenarios",
-                 "line.toml", "--direct", "--script", "script.toml", "--no-questions",
-                 "--speed", "max", "--out", "$S/study")
+    study_cmd = (
+        "study",
+        "--participant",
+        "P1",
+        "--controllers",
+        "acord",
+        "--scenarios",
+        "line.toml",
+        "--direct",
+        "--script",
+        "script.toml",
+        "--no-questions",
+        "--speed",
+        "max",
+        "--out",
+        "$S/study",
+    )
     p1 = ("study/P1/participant.json",)
     return [
-        ok(s, "a recording replays on its own scenario", replay,
-           "exit 0; the episode replayed", exists("out/scores.json"), setup=recording(),
-           mine=("rec.json",)),
+        ok(
+            s,
+            "a recording replays on its own scenario",
+            replay,
+            "exit 0; the episode replayed",
+            exists("out/scores.json"),
+            setup=recording(),
+            mine=("rec.json",),
+        ),
         bad("NaN time", _set("t", 3, value=float("nan")), "field 't[3]'"),
-        bad("infinite progress", _set("progress", 5, value=float("inf")),
-            "field 'progress[5]'"),
+        bad("infinite progress", _set("progress", 5, value=float("inf")), "field 'progress[5]'"),
         bad("NaN input", _set("inputs", 7, 1, value=float("nan")), "field 'inputs[7][1]'"),
         bad("time running backwards", backwards, "field 't[4]'"),
         bad("progress above 1", _set("progress", 10, value=1.5), "field 'progress[10]'"),
@@ -357,50 +576,152 @@ def human_probes() -> list[Probe]:
         bad("string control period", _set("control_dt", value="0.05"), "field 'control_dt'"),
         bad("a newer format", _set("format_version", value=99), "newer"),
         bad("unknown field", _set("wobble", value=1), "unknown field"),
-        bad("right-to-left override in its name", _set("name", value="a\u202eb"),
-            "field 'name'"),
-        bad("two lines as a participant", _set("participant", value="P1\nP2"),
-            "field 'participant'"),
-        bad("questionnaire answer out of range", _set("questionnaire",
-                                                      value={"in_control": 9}),
-            "questionnaire.in_control"),
+        bad("right-to-left override in its name", _set("name", value="a\u202eb"), "field 'name'"),
+        bad(
+            "two lines as a participant", _set("participant", value="P1\nP2"), "field 'participant'"
+        ),
+        bad(
+            "questionnaire answer out of range",
+            _set("questionnaire", value={"in_control": 9}),
+            "questionnaire.in_control",
+        ),
         bad_text("not JSON", "{", "not valid JSON"),
         bad_text("empty file", "", "not valid JSON"),
         bad_text("nested too deeply", "[" * 100_000 + "]" * 100_000, "nested too deeply"),
-        err(s, "replayed on another scenario",
-            ("episode", "--controller", "acord", "--scenario", "heart", "--user",
-             "$S/rec.json", "--out", "$S/out"), "recorded on scenario",
-            setup=recording(), mine=("rec.json",)),
-        err(s, "replayed under another protocol", (*replay[:-2], "--protocol", "open",
-                                                   "--out", "$S/out"),
-            "under protocol 'paper'", setup=recording(), mine=("rec.json",)),
-        err(s, "replayed in a sweep on another scenario",
-            ("run", "--controllers", "acord", "--scenarios", "heart", "--users",
-             "$S/rec.json", "--seeds", "1", "--workers", "1", "--no-report",
-             "--out", "$S/out"), "recorded on scenario", setup=recording(),
-            mine=("rec.json",)),
-        err(s, "replayed by a controller of another input",
-            ("episode", "--controller", "shared_autonomy", "--scenario", "$S/line.toml",
-             "--user", "$S/rec.json", "--out", "$S/out"), "holds sliders input",
-            setup=recording(), mine=("rec.json",)),
-        err(s, "study-report of an empty folder", report, "holds no study trials",
-            setup=lambda sb: (sb.s / "study").mkdir() and None, writes=()),
+        err(
+            s,
+            "replayed on another scenario",
+            (
+                "episode",
+                "--controller",
+                "acord",
+                "--scenario",
+                "heart",
+                "--user",
+                "$S/rec.json",
+                "--out",
+                "$S/out",
+            ),
+            "recorded on scenario",
+            setup=recording(),
+            mine=("rec.json",),
+        ),
+        err(
+            s,
+            "replayed under another protocol",
+            (*replay[:-2], "--protocol", "open", "--out", "$S/out"),
+            "under protocol 'paper'",
+            setup=recording(),
+            mine=("rec.json",),
+        ),
+        err(
+            s,
+            "replayed in a sweep on another scenario",
+            (
+                "run",
+                "--controllers",
+                "acord",
+                "--scenarios",
+                "heart",
+                "--users",
+                "$S/rec.json",
+                "--seeds",
+                "1",
+                "--workers",
+                "1",
+                "--no-report",
+                "--out",
+                "$S/out",
+            ),
+            "recorded on scenario",
+            setup=recording(),
+            mine=("rec.json",),
+        ),
+        err(
+            s,
+            "replayed by a controller of another input",
+            (
+                "episode",
+                "--controller",
+                "shared_autonomy",
+                "--scenario",
+                "$S/line.toml",
+                "--user",
+                "$S/rec.json",
+                "--out",
+                "$S/out",
+            ),
+            "holds sliders input",
+            setup=recording(),
+            mine=("rec.json",),
+        ),
+        err(
+            s,
+            "study-report of an empty folder",
+            report,
+            "holds no study trials",
+            setup=lambda sb: (sb.s / "study").mkdir() and None,
+            writes=(),
+        ),
         err(s, "study-report of no folder", report, "is not a folder", writes=()),
-        err(s, "study-report of practice runs only", report, "no study trials",
-            setup=study(then=practice_only), writes=()),
-        err(s, "study-report of a participant counted twice", report, "counted twice",
-            setup=study(then=twice), writes=()),
-        err(s, "study-report of a damaged painting", report, "cannot be read",
-            setup=study(then=damage), writes=()),
-        ok(s, "study-report of a study", report, "exit 0; the report written",
-           file_holds("out/r.md", "# Study report"), setup=study()),
-        err(s, "a study id used again", study_cmd, "never replaced", setup=study(),
-            mine=p1, writes=()),
-        ok(s, "a finished study resumed", (*study_cmd, "--resume"),
-           "exit 0; nothing run again: every session file as it was (the participant's "
-           "record notes the resume)", _sessions_unchanged("study/P1", log="participant.json"),
-           setup=study(), writes=("study/P1/participant.json",)),
-        err(s, "a study resumed with other settings", (*study_cmd[:-2], "--seed", "4",
-                                                       "--resume", "--out", "$S/study"),
-            "--seed", setup=study(), mine=p1, writes=()),
+        err(
+            s,
+            "study-report of practice runs only",
+            report,
+            "no study trials",
+            setup=study(then=practice_only),
+            writes=(),
+        ),
+        err(
+            s,
+            "study-report of a participant counted twice",
+            report,
+            "counted twice",
+            setup=study(then=twice),
+            writes=(),
+        ),
+        err(
+            s,
+            "study-report of a damaged painting",
+            report,
+            "cannot be read",
+            setup=study(then=damage),
+            writes=(),
+        ),
+        ok(
+            s,
+            "study-report of a study",
+            report,
+            "exit 0; the report written",
+            file_holds("out/r.md", "# Study report"),
+            setup=study(),
+        ),
+        err(
+            s,
+            "a study id used again",
+            study_cmd,
+            "never replaced",
+            setup=study(),
+            mine=p1,
+            writes=(),
+        ),
+        ok(
+            s,
+            "a finished study resumed",
+            (*study_cmd, "--resume"),
+            "exit 0; nothing run again: every session file as it was (the participant's "
+            "record notes the resume)",
+            _sessions_unchanged("study/P1", log="participant.json"),
+            setup=study(),
+            writes=("study/P1/participant.json",),
+        ),
+        err(
+            s,
+            "a study resumed with other settings",
+            (*study_cmd[:-2], "--seed", "4", "--resume", "--out", "$S/study"),
+            "--seed",
+            setup=study(),
+            mine=p1,
+            writes=(),
+        ),
     ]

@@ -60,26 +60,40 @@ def calibration_users(folder: Path) -> list[str]:
     paths = []
     for intent in CALIBRATION_INTENTS:
         path = folder / f"calibration-{intent}.toml"
-        path.write_text(f'[user]\nname = "calibration-{intent}"\n'
-                        f'description = "The calibration persona on the {intent} intent."\n'
-                        f'persona = "{CALIBRATION_PERSONA}"\nintent = "{intent}"\n')
+        path.write_text(
+            f'[user]\nname = "calibration-{intent}"\n'
+            f'description = "The calibration persona on the {intent} intent."\n'
+            f'persona = "{CALIBRATION_PERSONA}"\nintent = "{intent}"\n'
+        )
         paths.append(str(path))
     return paths
 
 
-def fit(store_path: Path, users: Sequence[str], *, workers: int = 2, progress: bool = True,
-        protocol: str = "paper") -> list[FitPoint]:
+def fit(
+    store_path: Path,
+    users: Sequence[str],
+    *,
+    workers: int = 2,
+    progress: bool = True,
+    protocol: str = "paper",
+) -> list[FitPoint]:
     """Every grid point's calibration scores, best (lowest intent error) first."""
     import dataclasses
 
     from acord_bench.store import ResultsStore
     from acord_bench.sweep.engine import plan, run_sweep
 
-    base = list(plan(["shared_autonomy"], list(CALIBRATION_SHAPES), list(users),
-                     list(CALIBRATION_SEEDS), protocols=[protocol]))
+    base = list(
+        plan(
+            ["shared_autonomy"],
+            list(CALIBRATION_SHAPES),
+            list(users),
+            list(CALIBRATION_SEEDS),
+            protocols=[protocol],
+        )
+    )
     points = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
-    jobs = [(p, dataclasses.replace(j, controller_kwargs=dict(p))) for p in points
-            for j in base]
+    jobs = [(p, dataclasses.replace(j, controller_kwargs=dict(p))) for p in points for j in base]
     with ResultsStore(store_path) as st:
         run_sweep([j for _, j in jobs], st, workers=workers, progress=progress)
         by_key = {r.key: r for r in st.rows(j.key for _, j in jobs)}
@@ -92,23 +106,34 @@ def fit(store_path: Path, users: Sequence[str], *, workers: int = 2, progress: b
             vals = [float(r.scores[metric]) for r in ok if r.scores.get(metric) is not None]
             return float(np.mean(vals)) if vals else math.nan
 
-        out.append(FitPoint(p, mean("intent_error"), mean("coverage"), mean("consistency"),
-                            len(ok)))
+        out.append(
+            FitPoint(p, mean("intent_error"), mean("coverage"), mean("consistency"), len(ok))
+        )
     return sorted(out, key=lambda f: (math.isnan(f.intent_error), f.intent_error))
 
 
 def variants(defaults: dict[str, float] | None = None) -> list[tuple[str, float, dict]]:
     """(constant, factor, shared autonomy's keyword arguments) for each halved and doubled."""
     defaults = defaults or CONSTANTS
-    return [(name, factor, {name: defaults[name] * factor}) for name in defaults
-            for factor in (0.5, 2.0)]
+    return [
+        (name, factor, {name: defaults[name] * factor})
+        for name in defaults
+        for factor in (0.5, 2.0)
+    ]
 
 
-def write_sa_constants(out_md: Path, *, store: Path, replications: int = 20,
-                       participants: int = 23, population: str = "paper",
-                       workers: int = 2, progress: bool = True,
-                       command: str = "acord-bench sa-constants-report",
-                       studies_store: Path | None = None) -> Path:
+def write_sa_constants(
+    out_md: Path,
+    *,
+    store: Path,
+    replications: int = 20,
+    participants: int = 23,
+    population: str = "paper",
+    workers: int = 2,
+    progress: bool = True,
+    command: str = "acord-bench sa-constants-report",
+    studies_store: Path | None = None,
+) -> Path:
     """Fit, then the sensitivity studies (in ``studies_store``, default ``store``/studies.sqlite:
     a validity run's store of the same population and protocol gives the defaults' column
     for free)."""
@@ -126,16 +151,21 @@ def write_sa_constants(out_md: Path, *, store: Path, replications: int = 20,
     sa_findings = [f for f in FINDINGS if "shared_autonomy" in (f.a, f.b)]
 
     def study(kwargs: dict[str, Any]) -> dict[str, Any]:
-        design = StudyDesign(population=population, participants=participants,
-                             replications=replications,
-                             controller_kwargs={"shared_autonomy": kwargs} if kwargs else {})
-        table = run_study(design, studies_store or store / "studies.sqlite",
-                          workers=workers, progress=progress)
+        design = StudyDesign(
+            population=population,
+            participants=participants,
+            replications=replications,
+            controller_kwargs={"shared_autonomy": kwargs} if kwargs else {},
+        )
+        table = run_study(
+            design, studies_store or store / "studies.sqlite", workers=workers, progress=progress
+        )
         return {s.finding.claim: s for s in summarise(table, sa_findings)}
 
     base = study({})
-    columns = [("defaults", base)] + [(f"{name} x{factor:g}", study(kw))
-                                      for name, factor, kw in variants()]
+    columns = [("defaults", base)] + [
+        (f"{name} x{factor:g}", study(kw)) for name, factor, kw in variants()
+    ]
 
     def cell(s: Any, ref: Any) -> str:
         top = max(VERDICTS, key=s.share)
@@ -143,21 +173,39 @@ def write_sa_constants(out_md: Path, *, store: Path, replications: int = 20,
         text = f"{top} {100 * s.share(top):.0f} %"
         return f"**{text}**" if moved else text
 
-    fit_lines = ["| " + " | ".join(GRID) + " | intent error | coverage | consistency | "
-                 "episodes |", "|" + "---|" * (len(GRID) + 4)]
+    fit_lines = [
+        "| " + " | ".join(GRID) + " | intent error | coverage | consistency | episodes |",
+        "|" + "---|" * (len(GRID) + 4),
+    ]
     for p in points[:8] + ([at_default] if at_default not in points[:8] else []):
         mark = " (defaults)" if p.constants == CONSTANTS else ""
-        fit_lines.append("| " + " | ".join(f"{p.constants[k]:g}" for k in GRID)
-                         + f" | {p.intent_error:.4f}{mark} | {p.coverage:.3f} | "
-                         f"{p.consistency:.3f} | {p.episodes} |")
+        fit_lines.append(
+            "| "
+            + " | ".join(f"{p.constants[k]:g}" for k in GRID)
+            + f" | {p.intent_error:.4f}{mark} | {p.coverage:.3f} | "
+            f"{p.consistency:.3f} | {p.episodes} |"
+        )
     widest = max(len(v) for v in GRID.values())
-    profile = ["| constant | " + " | ".join(f"value {i + 1}" for i in range(widest))
-               + " | spread |", "|---|" + "---|" * (widest + 1)]
+    profile = [
+        "| constant | " + " | ".join(f"value {i + 1}" for i in range(widest)) + " | spread |",
+        "|---|" + "---|" * (widest + 1),
+    ]
     for name, values in GRID.items():
-        best_at = [min((p.intent_error for p in points if p.constants[name] == v
-                        and math.isfinite(p.intent_error)), default=math.nan) for v in values]
-        cells = [f"{v:g}: {e:.4f}" + (" (default)" if v == CONSTANTS[name] else "")
-                 for v, e in zip(values, best_at)]
+        best_at = [
+            min(
+                (
+                    p.intent_error
+                    for p in points
+                    if p.constants[name] == v and math.isfinite(p.intent_error)
+                ),
+                default=math.nan,
+            )
+            for v in values
+        ]
+        cells = [
+            f"{v:g}: {e:.4f}" + (" (default)" if v == CONSTANTS[name] else "")
+            for v, e in zip(values, best_at)
+        ]
         cells += [""] * (widest - len(cells))
         spread = max(best_at) - min(best_at)
         profile.append(f"| {name} | " + " | ".join(cells) + f" | {spread:.4f} |")
@@ -165,38 +213,66 @@ def write_sa_constants(out_md: Path, *, store: Path, replications: int = 20,
     sens = [head, "|---|" + "---|" * len(columns)]
     for f in sa_findings:
         ref = base[f.claim]
-        sens.append(f"| {md_text(f.claim)} | "
-                    + " | ".join(cell(col[f.claim], ref) for _, col in columns) + " |")
+        sens.append(
+            f"| {md_text(f.claim)} | "
+            + " | ".join(cell(col[f.claim], ref) for _, col in columns)
+            + " |"
+        )
     moved = sum(c.startswith("**") for line in sens[2:] for c in line.split(" | "))
     same = best.constants == CONSTANTS
     lines = [
         "# Shared autonomy's constants: fitted on a calibration persona, and their sensitivity",
-        "", f"Made by `{command}` on {describe_machine()}; git "
-        f"{code_versions()['git_commit']}.", "",
-        "## The fit", "",
+        "",
+        f"Made by `{command}` on {describe_machine()}; git {code_versions()['git_commit']}.",
+        "",
+        "## The fit",
+        "",
         f"The `{CALIBRATION_PERSONA}` persona (no built-in user, no population draws it) on "
         f"the intents {', '.join(CALIBRATION_INTENTS)}, on {', '.join(CALIBRATION_SHAPES)} "
         f"(shapes no study uses), seeds {', '.join(map(str, CALIBRATION_SEEDS))}, under "
         "`paper`; every grid point scored by the mean intent error (lower is better). The "
-        f"best {min(8, len(points))} points, and the defaults:", "", *fit_lines, "",
-        ("The controller's defaults are the fit's best point."
-         if same else
-         f"The best point is {best.constants} (intent error {best.intent_error:.4f} against "
-         f"{at_default.intent_error:.4f} at the defaults)."), "",
+        f"best {min(8, len(points))} points, and the defaults:",
+        "",
+        *fit_lines,
+        "",
+        (
+            "The controller's defaults are the fit's best point."
+            if same
+            else f"The best point is {best.constants} (intent error "
+            f"{best.intent_error:.4f} against {at_default.intent_error:.4f} at the defaults)."
+        ),
+        "",
         "Each constant's profile: at each of its values, the best intent error over the other "
         "two. A constant whose profile spreads little is one the fit cannot tell apart; its "
-        "default is then a prior, and the sensitivity below says what it decides.", "",
-        *profile, "",
-        "## The sensitivity", "",
+        "default is then a prior, and the sensitivity below says what it decides.",
+        "",
+        *profile,
+        "",
+        "## The sensitivity",
+        "",
         f"{replications} simulated studies of {participants} participants of "
         f"`{md_text(population)}` under `paper`, each constant halved and doubled with the "
         "others at their defaults. Each cell: the most common verdict over the studies and "
         "its share; **bold** where it differs from the defaults' column "
-        f"({moved} cells).", "", *sens, ""]
+        f"({moved} cells).",
+        "",
+        *sens,
+        "",
+    ]
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.write_text("\n".join(lines))
     return out_md
 
 
-__all__ = ["CALIBRATION_INTENTS", "CALIBRATION_PERSONA", "CALIBRATION_SHAPES", "CONSTANTS",
-           "GRID", "FitPoint", "calibration_users", "fit", "variants", "write_sa_constants"]
+__all__ = [
+    "CALIBRATION_INTENTS",
+    "CALIBRATION_PERSONA",
+    "CALIBRATION_SHAPES",
+    "CONSTANTS",
+    "GRID",
+    "FitPoint",
+    "calibration_users",
+    "fit",
+    "variants",
+    "write_sa_constants",
+]

@@ -18,19 +18,31 @@ LIGHT_MM, HEAVY_MM = 2.0, 8.0
 UPRIGHT_DEG, TILTED_DEG = 0.0, 30.0
 
 
-def run_matrix(out: Path, *, seed: int = 0, scenarios: tuple[str, ...] = ("heart", "house"),
-               ) -> list[dict[str, Any]]:
+def run_matrix(
+    out: Path, *, seed: int = 0, scenarios: tuple[str, ...] = ("heart", "house")
+) -> list[dict[str, Any]]:
     from tqdm.auto import tqdm
 
     from acord_bench.evaluation.trace import trace
 
-    cases = [(s, h, p, d) for s in scenarios for h in (LIGHT_MM, HEAVY_MM)
-             for p in (UPRIGHT_DEG, TILTED_DEG) for d in (True, False)]
+    cases = [
+        (s, h, p, d)
+        for s in scenarios
+        for h in (LIGHT_MM, HEAVY_MM)
+        for p in (UPRIGHT_DEG, TILTED_DEG)
+        for d in (True, False)
+    ]
     rows = []
     for scenario, height, pitch, drag in tqdm(cases, desc="scene matrix"):
-        name = (f"{scenario}_h{height:g}_p{pitch:g}_{'drag' if drag else 'nodrag'}")
-        result = trace(scenario, press=height / 1000, pitch=math.radians(pitch), seed=seed,
-                       drag=drag, out=out / name)
+        name = f"{scenario}_h{height:g}_p{pitch:g}_{'drag' if drag else 'nodrag'}"
+        result = trace(
+            scenario,
+            press=height / 1000,
+            pitch=math.radians(pitch),
+            seed=seed,
+            drag=drag,
+            out=out / name,
+        )
         result["picture"] = f"{out.name}/{name}/painting.png"
         rows.append(result)
     return rows
@@ -45,11 +57,12 @@ def contact_sheet(out: Path, rows: list[dict[str, Any]], path: Path) -> Path:
         img = Image.open(out.parent / r["picture"]).convert("RGB")
         img = img.crop((60, 60, img.width - 60, img.height - 60)).resize((260, 260))
         draw = ImageDraw.Draw(img)
-        label = (f"{r['scenario']} {r['style']['press_mm']:g}mm {r['style']['pitch_deg']:g}deg "
-                 f"{'drag' if r['drag'] else 'no drag'}")
+        label = (
+            f"{r['scenario']} {r['style']['press_mm']:g}mm {r['style']['pitch_deg']:g}deg "
+            f"{'drag' if r['drag'] else 'no drag'}"
+        )
         draw.text((4, 4), label, fill=(0, 0, 0))
-        draw.text((4, 244), f"cov {r['coverage']:.2f}  cons {r['consistency']:.2f}",
-                  fill=(0, 0, 0))
+        draw.text((4, 244), f"cov {r['coverage']:.2f}  cons {r['consistency']:.2f}", fill=(0, 0, 0))
         tiles.append(img)
     cols = 4
     rows_n = math.ceil(len(tiles) / cols)
@@ -61,8 +74,13 @@ def contact_sheet(out: Path, rows: list[dict[str, Any]], path: Path) -> Path:
     return path
 
 
-def write_report(md_path: Path, rows: list[dict[str, Any]], speed: dict[str, Any] | None,
-                 sheet: Path | None, command: str) -> None:
+def write_report(
+    md_path: Path,
+    rows: list[dict[str, Any]],
+    speed: dict[str, Any] | None,
+    sheet: Path | None,
+    command: str,
+) -> None:
     lines = [
         "# The painting scene: paintings, scores and speed",
         "",
@@ -89,7 +107,8 @@ def write_report(md_path: Path, rows: list[dict[str, Any]], speed: dict[str, Any
             f"| {'on' if r['drag'] else 'off'} | {r['success']} | {r['coverage']:.3f} "
             f"| {r['consistency']:.3f} | {r['consistency'] - r['coverage']:+.3f} "
             f"| {shift:.1f} | {r['alignment']['angle_deg']:.1f} | {r['steps']} "
-            f"| [png]({r['picture']}) |")
+            f"| [png]({r['picture']}) |"
+        )
     lines.append("")
     if speed is not None:
         lines += [
@@ -126,7 +145,10 @@ def main_report(out_md: Path, *, with_speed: bool = True) -> Path:
     rows = run_matrix(pictures)
     sheet = contact_sheet(pictures, rows, out_md.parent / f"{out_md.stem}_paintings.png")
     speed = measure_scene_speed("heart") if with_speed else None
-    command = "acord-bench " + " ".join(sys.argv[1:]) if sys.argv[0].endswith(
-        "acord-bench") else f"acord-bench scene-report --out {out_md}"
+    command = (
+        "acord-bench " + " ".join(sys.argv[1:])
+        if sys.argv[0].endswith("acord-bench")
+        else f"acord-bench scene-report --out {out_md}"
+    )
     write_report(out_md, rows, speed, sheet, command)
     return out_md

@@ -49,9 +49,13 @@ class PressSide:
     corrections: float  #: mean corrections per episode
 
 
-def press_side(controllers: Sequence[str] = PRESS_CONTROLLERS, shape: str = "heart",
-               users: Sequence[str] | None = None, seed: int = 0,
-               protocol: str = "paper") -> list[PressSide]:
+def press_side(
+    controllers: Sequence[str] = PRESS_CONTROLLERS,
+    shape: str = "heart",
+    users: Sequence[str] | None = None,
+    seed: int = 0,
+    protocol: str = "paper",
+) -> list[PressSide]:
     """Press painted against press asked, per controller (``users``: the default users)."""
     from acord_bench.rollout import run_episode
     from acord_bench.sweep.leaderboard_run import default_users
@@ -71,9 +75,17 @@ def press_side(controllers: Sequence[str] = PRESS_CONTROLLERS, shape: str = "hea
             lifted.append(1.0 - touching.mean())
             rate.append(np.mean(np.abs(np.diff(p))) / STEP_S if len(p) > 1 else np.nan)
             corrections.append(float(record.scores["corrections"]))
-        out.append(PressSide(controller, len(chosen), float(np.mean(press)),
-                             float(np.mean(asked)), float(np.mean(lifted)),
-                             float(np.mean(rate)), float(np.mean(corrections))))
+        out.append(
+            PressSide(
+                controller,
+                len(chosen),
+                float(np.mean(press)),
+                float(np.mean(asked)),
+                float(np.mean(lifted)),
+                float(np.mean(rate)),
+                float(np.mean(corrections)),
+            )
+        )
     return out
 
 
@@ -81,12 +93,16 @@ def press_side_markdown(rows: Sequence[PressSide]) -> str:
     """The notes' table of :func:`press_side`."""
     from acord_bench.outputs import md_text
 
-    lines = ["| controller | mean press while painting | requested (mean) | share of the path "
-             "with the brush lifted | mean press rate | corrections (mean) |",
-             "|---|---|---|---|---|---|"]
-    lines += [f"| {md_text(r.controller)} | {1000 * r.press_m:.2f} mm | {1000 * r.asked_m:.2f} "
-              f"mm | {r.lifted:.3f} | {1000 * r.rate_m_s:.1f} mm/s | {r.corrections:.1f} |"
-              for r in rows]
+    lines = [
+        "| controller | mean press while painting | requested (mean) | share of the path "
+        "with the brush lifted | mean press rate | corrections (mean) |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {md_text(r.controller)} | {1000 * r.press_m:.2f} mm | {1000 * r.asked_m:.2f} "
+        f"mm | {r.lifted:.3f} | {1000 * r.rate_m_s:.1f} mm/s | {r.corrections:.1f} |"
+        for r in rows
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -113,10 +129,13 @@ def path_cost(controller: str, shape: str, user: str, seed: int) -> PathCost:
     press, pitch = (float(v) for v in style[keep].mean(axis=0))
     held = np.repeat([[press, pitch]], len(style), axis=0)
     still = run_episode(PathReplayController(xy, held), shape, user, seed, protocol="open")
-    tracer = run_episode(TracerController(press=max(press, 0.0005), pitch=pitch), shape, user,
-                         seed, protocol="open")
-    return PathCost(float(record.scores["consistency"]),
-                    float(still.scores["consistency"]) - float(tracer.scores["consistency"]))
+    tracer = run_episode(
+        TracerController(press=max(press, 0.0005), pitch=pitch), shape, user, seed, protocol="open"
+    )
+    return PathCost(
+        float(record.scores["consistency"]),
+        float(still.scores["consistency"]) - float(tracer.scores["consistency"]),
+    )
 
 
 @dataclass(frozen=True)
@@ -134,8 +153,11 @@ class PathConfound:
     path_cost_acord: float
 
 
-def path_confound(shapes: Sequence[str] | None = None, users: Sequence[str] | None = None,
-                  seeds: Sequence[int] = (0, 1, 2)) -> list[PathConfound]:
+def path_confound(
+    shapes: Sequence[str] | None = None,
+    users: Sequence[str] | None = None,
+    seeds: Sequence[int] = (0, 1, 2),
+) -> list[PathConfound]:
     """Split "RL above ACORD" under ``open`` into paths and the rest, per shape (``shapes``:
     the paper's; ``users``: every built-in user)."""
     from acord_bench.evaluation.validity import PAPER_SHAPES
@@ -143,21 +165,41 @@ def path_confound(shapes: Sequence[str] | None = None, users: Sequence[str] | No
     from acord_bench.stats import paired_comparison
 
     out = []
-    for shape in (PAPER_SHAPES if shapes is None else shapes):
+    for shape in PAPER_SHAPES if shapes is None else shapes:
         rows = []
-        for user in (builtin_users() if users is None else users):
+        for user in builtin_users() if users is None else users:
             for seed in seeds:
-                rl, acord = path_cost("library", shape, user, seed), \
-                    path_cost("acord", shape, user, seed)
-                rows.append((rl.consistency - acord.consistency,
-                             rl.path_cost - acord.path_cost, rl.path_cost, acord.path_cost))
+                rl, acord = (
+                    path_cost("library", shape, user, seed),
+                    path_cost("acord", shape, user, seed),
+                )
+                rows.append(
+                    (
+                        rl.consistency - acord.consistency,
+                        rl.path_cost - acord.path_cost,
+                        rl.path_cost,
+                        acord.path_cost,
+                    )
+                )
         data = np.asarray(rows, dtype=float)
         m = data.mean(axis=0)
         whole = paired_comparison("library", "acord", "consistency", data[:, 0])
-        rest = paired_comparison("library", "acord", "consistency less the paths",
-                                 data[:, 0] - data[:, 1])
-        out.append(PathConfound(shape, len(rows), float(m[0]), whole.bf10, float(m[1]),
-                                float(m[0] - m[1]), rest.bf10, float(m[2]), float(m[3])))
+        rest = paired_comparison(
+            "library", "acord", "consistency less the paths", data[:, 0] - data[:, 1]
+        )
+        out.append(
+            PathConfound(
+                shape,
+                len(rows),
+                float(m[0]),
+                whole.bf10,
+                float(m[1]),
+                float(m[0] - m[1]),
+                rest.bf10,
+                float(m[2]),
+                float(m[3]),
+            )
+        )
     return out
 
 
@@ -165,9 +207,15 @@ def path_confound_markdown(rows: Sequence[PathConfound]) -> str:
     """The notes' table of :func:`path_confound`."""
     from acord_bench.outputs import md_text
 
-    lines = ["| shape | pairs | RL - ACORD consistency (BF10) | of which the paths | the rest "
-             "(style; BF10) | path cost RL | path cost ACORD |", "|---|---|---|---|---|---|---|"]
-    lines += [f"| {md_text(r.shape)} | {r.pairs} | {r.difference:+.4f} ({r.difference_bf10:.3g}) "
-              f"| {r.paths:+.4f} | {r.rest:+.4f} ({r.rest_bf10:.3g}) | {r.path_cost_rl:+.4f} | "
-              f"{r.path_cost_acord:+.4f} |" for r in rows]
+    lines = [
+        "| shape | pairs | RL - ACORD consistency (BF10) | of which the paths | the rest "
+        "(style; BF10) | path cost RL | path cost ACORD |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {md_text(r.shape)} | {r.pairs} | {r.difference:+.4f} ({r.difference_bf10:.3g}) "
+        f"| {r.paths:+.4f} | {r.rest:+.4f} ({r.rest_bf10:.3g}) | {r.path_cost_rl:+.4f} | "
+        f"{r.path_cost_acord:+.4f} |"
+        for r in rows
+    ]
     return "\n".join(lines) + "\n"

@@ -11,16 +11,18 @@ from typing import Any
 from acord_bench.provenance import describe_machine
 
 
-def measure_scene_speed(scenario: str = "heart", *, steps: int = 2000,
-                        repeats: int = 3) -> dict[str, Any]:
+def measure_scene_speed(
+    scenario: str = "heart", *, steps: int = 2000, repeats: int = 3
+) -> dict[str, Any]:
     from acord_bench.evaluation.perf import env_rate, scoring_ms
 
-    report: dict[str, Any] = {"machine": describe_machine(), "scenario": scenario,
-                              "steps": steps}
-    report["steps_per_s_painting"] = env_rate(paint=True, steps=steps, repeats=repeats,
-                                              scenario=scenario)
-    report["steps_per_s_no_paint"] = env_rate(paint=False, steps=steps, repeats=repeats,
-                                              scenario=scenario)
+    report: dict[str, Any] = {"machine": describe_machine(), "scenario": scenario, "steps": steps}
+    report["steps_per_s_painting"] = env_rate(
+        paint=True, steps=steps, repeats=repeats, scenario=scenario
+    )
+    report["steps_per_s_no_paint"] = env_rate(
+        paint=False, steps=steps, repeats=repeats, scenario=scenario
+    )
     scores = scoring_ms()
     report["ms_per_consistency"] = scores["consistency_ms"]
     report["canvas_px"] = scores["canvas_px"]

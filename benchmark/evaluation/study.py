@@ -44,8 +44,31 @@ from acord_bench.stats import (
 STUDY_CONTROLLERS = ("library", "shared_autonomy", "acord")
 STUDY_SCENARIOS = ("heart", "house")
 #: Study sizes the power search tries (``participants_needed``).
-SIZES = (5, 8, 10, 12, 15, 18, 20, 23, 26, 30, 35, 40, 50, 60, 75, 100, 125, 150, 200, 250,
-         300, 400, 500)
+SIZES = (
+    5,
+    8,
+    10,
+    12,
+    15,
+    18,
+    20,
+    23,
+    26,
+    30,
+    35,
+    40,
+    50,
+    60,
+    75,
+    100,
+    125,
+    150,
+    200,
+    250,
+    300,
+    400,
+    500,
+)
 #: The share of studies that must reach BF10 > 3 (a study's power).
 POWER = 0.8
 
@@ -68,8 +91,11 @@ class StudyDesign:
         from acord_bench.scenarios.population import load_population, participant_ref
 
         pop = load_population(self.population)
-        return {participant_ref(pop.ref_name, r, i): participant_seed(pop.name, r, i)
-                for r in range(self.replications) for i in range(self.participants)}
+        return {
+            participant_ref(pop.ref_name, r, i): participant_seed(pop.name, r, i)
+            for r in range(self.replications)
+            for i in range(self.participants)
+        }
 
 
 def participant_seed(population: str, replication: int, index: int) -> int:
@@ -86,15 +112,26 @@ def plan_study(design: StudyDesign, *, yes: bool = True) -> Any:
     from acord_bench.sweep.engine import plan
 
     refs = design.participant_refs()
-    jobs = plan(list(design.controllers), list(design.scenarios), list(refs), [],
-                protocols=[design.protocol], user_seeds=refs, yes=yes)
+    jobs = plan(
+        list(design.controllers),
+        list(design.scenarios),
+        list(refs),
+        [],
+        protocols=[design.protocol],
+        user_seeds=refs,
+        yes=yes,
+    )
     # participant by participant (study by study), so a study stopped part-way holds whole
     # studies, and the first R of a longer run are a run of R
     order = {ref: n for n, ref in enumerate(refs)}
     ordered = sorted(jobs, key=lambda j: order[j.user])
     if design.controller_kwargs:
-        ordered = [dataclasses.replace(j, controller_kwargs=dict(
-            design.controller_kwargs.get(j.controller, {}))) for j in ordered]
+        ordered = [
+            dataclasses.replace(
+                j, controller_kwargs=dict(design.controller_kwargs.get(j.controller, {}))
+            )
+            for j in ordered
+        ]
     return ordered
 
 
@@ -106,7 +143,8 @@ class ParticipantScores:
     """Scores by participant: ``values[(replication, index)][(controller, scenario)][metric]``."""
 
     values: dict[tuple[int, int], dict[tuple[str, str], dict[str, float]]] = field(
-        default_factory=lambda: defaultdict(dict))
+        default_factory=lambda: defaultdict(dict)
+    )
     failed: int = 0  #: episodes that did not run (error rows), left out
     plans: dict[tuple[int, int], str] = field(default_factory=dict)
     traits: dict[tuple[int, int], tuple[str, ...]] = field(default_factory=dict)
@@ -145,17 +183,21 @@ def _value(row: Any, metric: str) -> float:
 # ---- one study's analysis ---------------------------------------------------------------------
 
 
-def finding_differences(finding: Finding, participants: dict[int, dict[tuple[str, str],
-                                                                        dict[str, float]]],
-                        ) -> np.ndarray:
+def finding_differences(
+    finding: Finding, participants: dict[int, dict[tuple[str, str], dict[str, float]]]
+) -> np.ndarray:
     """Each participant's a - b on the finding's metric: on its one shape, or the normalised
     sum over its shapes (each shape's values divided by their standard deviation over this
     study's episodes of that shape, every controller pooled)."""
     shapes = finding.scenarios
     scale = {}
     for s in shapes:
-        pool = [v[(c, s)][finding.metric] for v in participants.values()
-                for c in (finding.a, finding.b) if (c, s) in v]
+        pool = [
+            v[(c, s)][finding.metric]
+            for v in participants.values()
+            for c in (finding.a, finding.b)
+            if (c, s) in v
+        ]
         pool = [x for x in pool if math.isfinite(x)]
         sd = float(np.std(pool, ddof=1)) if len(pool) > 1 else 0.0
         scale[s] = sd if len(shapes) > 1 and sd > 1e-12 else 1.0
@@ -164,8 +206,11 @@ def finding_differences(finding: Finding, participants: dict[int, dict[tuple[str
         cells = participants[i]
         if not all((c, s) in cells for c in (finding.a, finding.b) for s in shapes):
             continue  # a participant missing an episode drops out of this comparison
-        d = sum((cells[(finding.a, s)][finding.metric] - cells[(finding.b, s)][finding.metric])
-                / scale[s] for s in shapes)
+        d = sum(
+            (cells[(finding.a, s)][finding.metric] - cells[(finding.b, s)][finding.metric])
+            / scale[s]
+            for s in shapes
+        )
         diffs.append(d)
     return np.asarray(diffs, dtype=float)
 
@@ -180,8 +225,7 @@ class StudyResult:
     verdict: str
 
 
-def analyse_study(finding: Finding, replication: int, participants: dict[int, dict]
-                  ) -> StudyResult:
+def analyse_study(finding: Finding, replication: int, participants: dict[int, dict]) -> StudyResult:
     return study_result(finding, replication, finding_differences(finding, participants))
 
 
@@ -222,9 +266,15 @@ class FindingSummary:
         return float(q[0]), float(q[1]), float(q[2])
 
 
-def participants_needed(pool: np.ndarray, direction: int, *, power: float = POWER,
-                        sizes: Sequence[int] = SIZES, draws: int = 2000, seed: int = 0,
-                        ) -> int | None:
+def participants_needed(
+    pool: np.ndarray,
+    direction: int,
+    *,
+    power: float = POWER,
+    sizes: Sequence[int] = SIZES,
+    draws: int = 2000,
+    seed: int = 0,
+) -> int | None:
     """The fewest participants (of ``sizes``) for which ``power`` of studies resampled from
     ``pool`` (every simulated participant's difference) reach BF10 > 3 in ``direction``.
 
@@ -247,8 +297,9 @@ def participants_needed(pool: np.ndarray, direction: int, *, power: float = POWE
     return None
 
 
-def summarise(table: ParticipantScores, findings: Sequence[Finding] = FINDINGS,
-              ) -> list[FindingSummary]:
+def summarise(
+    table: ParticipantScores, findings: Sequence[Finding] = FINDINGS
+) -> list[FindingSummary]:
     """Every finding over every simulated study of the table."""
     out = []
     by_study = {r: table.of(r) for r in table.replications()}
@@ -267,9 +318,16 @@ def summarise(table: ParticipantScores, findings: Sequence[Finding] = FINDINGS,
     return out
 
 
-def run_study(design: StudyDesign, store_path: Path, *, workers: int = 2,
-              backend: str = "local", address: str | None = None, progress: bool = True,
-              on_row: Callable[[Any], None] | None = None) -> ParticipantScores:
+def run_study(
+    design: StudyDesign,
+    store_path: Path,
+    *,
+    workers: int = 2,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+    on_row: Callable[[Any], None] | None = None,
+) -> ParticipantScores:
     """Run (or resume) the study's episodes into ``store_path``; its participant table."""
     from acord_bench.metrics import METRICS
     from acord_bench.store import ResultsStore
@@ -277,14 +335,21 @@ def run_study(design: StudyDesign, store_path: Path, *, workers: int = 2,
 
     jobs = plan_study(design)
     with ResultsStore(store_path) as st:
-        run_sweep(jobs, st, workers=workers, backend=backend, address=address,
-                  progress=progress, on_row=on_row)
+        run_sweep(
+            jobs,
+            st,
+            workers=workers,
+            backend=backend,
+            address=address,
+            progress=progress,
+            on_row=on_row,
+        )
         # streamed, so a study of thousands of episodes never holds their paintings
         table = participant_scores(st.rows(j.key for j in jobs), [m.name for m in METRICS])
     from acord_bench.scenarios.population import load_population
 
     pop = load_population(design.population)
-    for (r, i) in table.values:
+    for r, i in table.values:
         drawn = pop.participant(r, i)
         table.plans[(r, i)], table.traits[(r, i)] = drawn.plan, drawn.traits
     return table

@@ -35,8 +35,11 @@ def _needed(s: FindingSummary) -> str:
     if s.finding.direction == 0:
         word = "a difference"
     else:
-        word = "the paper's direction" if s.needed_direction == s.finding.direction \
+        word = (
+            "the paper's direction"
+            if s.needed_direction == s.finding.direction
             else "the opposite direction"
+        )
     if s.needed is None:
         return f"> 500 ({word})"
     return f"{s.needed} ({word})"
@@ -46,33 +49,47 @@ def findings_rows(summaries: Sequence[FindingSummary]) -> list[dict[str, object]
     rows = []
     for s in summaries:
         med, lo, hi = s.dz_spread()
-        rows.append({
-            "finding": s.finding.claim, "measured_as": s.finding.label,
-            "paper": paper_effect(s.finding), "studies": len(s.studies),
-            **{v: round(s.share(v), 4) for v in VERDICTS},
-            "median_bf10": s.median_bf(), "dz_median": med, "dz_p2.5": lo, "dz_p97.5": hi,
-            "pooled_dz": s.pooled.dz, "pooled_dz_low": s.pooled.low,
-            "pooled_dz_high": s.pooled.high, "pooled_participants": s.pooled.n,
-            "participants_for_80pct_bf3": s.needed if s.needed is not None else "",
-            "needed_direction": s.needed_direction})
+        rows.append(
+            {
+                "finding": s.finding.claim,
+                "measured_as": s.finding.label,
+                "paper": paper_effect(s.finding),
+                "studies": len(s.studies),
+                **{v: round(s.share(v), 4) for v in VERDICTS},
+                "median_bf10": s.median_bf(),
+                "dz_median": med,
+                "dz_p2.5": lo,
+                "dz_p97.5": hi,
+                "pooled_dz": s.pooled.dz,
+                "pooled_dz_low": s.pooled.low,
+                "pooled_dz_high": s.pooled.high,
+                "pooled_participants": s.pooled.n,
+                "participants_for_80pct_bf3": s.needed if s.needed is not None else "",
+                "needed_direction": s.needed_direction,
+            }
+        )
     return rows
 
 
 def findings_table(summaries: Sequence[FindingSummary]) -> list[str]:
     """The Markdown table: one finding a row."""
-    lines = ["| the paper's finding | the paper | reproduced / reversed / inconclusive | "
-             "median BF10 | d_z over studies (median, 95 % of studies) | d_z, every "
-             "participant [95 % CI] | participants for 80 % of studies at BF10 > 3 |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| the paper's finding | the paper | reproduced / reversed / inconclusive | "
+        "median BF10 | d_z over studies (median, 95 % of studies) | d_z, every "
+        "participant [95 % CI] | participants for 80 % of studies at BF10 > 3 |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for s in summaries:
         med, lo, hi = s.dz_spread()
         shares = " / ".join(f"{100 * s.share(v):.0f} %" for v in VERDICTS)
         bf = s.median_bf()
         bf_text = "n/a" if not math.isfinite(bf) else (f"{bf:.3g}" if bf < 1e4 else "> 10000")
         dz = "n/a" if not math.isfinite(med) else f"{med:+.2f} ({lo:+.2f} to {hi:+.2f})"
-        lines.append(f"| {md_text(s.finding.claim)} ({s.finding.label}) | "
-                     f"{paper_effect(s.finding)} | {shares} | {bf_text} | {dz} | "
-                     f"{s.pooled.fmt()} (n = {s.pooled.n}) | {_needed(s)} |")
+        lines.append(
+            f"| {md_text(s.finding.claim)} ({s.finding.label}) | "
+            f"{paper_effect(s.finding)} | {shares} | {bf_text} | {dz} | "
+            f"{s.pooled.fmt()} (n = {s.pooled.n}) | {_needed(s)} |"
+        )
     return lines
 
 
@@ -95,8 +112,9 @@ def plot_verdicts(summaries: Sequence[FindingSummary], path: Path, title: str) -
     from acord_bench.outputs import plot_text
 
     n = len(summaries)
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 0.45 * n + 1.6), sharey=True,
-                                 gridspec_kw={"width_ratios": [3, 2]})
+    fig, (ax, bx) = plt.subplots(
+        1, 2, figsize=(13, 0.45 * n + 1.6), sharey=True, gridspec_kw={"width_ratios": [3, 2]}
+    )
     colours = {"reproduced": "#2b8a3e", "reversed": "#c92a2a", "inconclusive": "#adb5bd"}
     labels = [plot_text(s.finding.claim) for s in summaries]
     ys = list(range(n))[::-1]
@@ -115,17 +133,39 @@ def plot_verdicts(summaries: Sequence[FindingSummary], path: Path, title: str) -
         lo, hi = min(lo, hi), max(lo, hi)
         if math.isfinite(med):
             c_med, c_lo, c_hi = (max(-edge, min(edge, v)) for v in (med, lo, hi))
-            bx.errorbar([c_med], [y], xerr=[[c_med - c_lo], [c_hi - c_med]], fmt="o",
-                        color="#1c7ed6", ms=4, capsize=2)
+            bx.errorbar(
+                [c_med],
+                [y],
+                xerr=[[c_med - c_lo], [c_hi - c_med]],
+                fmt="o",
+                color="#1c7ed6",
+                ms=4,
+                capsize=2,
+            )
             if abs(med) > edge:
-                bx.annotate(f"{med:+.1f}", (c_med, y), xytext=(-26 if med > 0 else 4, 4),
-                            textcoords="offset points", fontsize=7, color="#1c7ed6")
+                bx.annotate(
+                    f"{med:+.1f}",
+                    (c_med, y),
+                    xytext=(-26 if med > 0 else 4, 4),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color="#1c7ed6",
+                )
         if s.finding.paper_bf is not None and s.finding.direction:
-            bx.plot([implied_dz(s.finding.paper_bf, PAPER_N)], [y], marker="D",
-                    color="#e8590c", ms=5, ls="none")
+            bx.plot(
+                [implied_dz(s.finding.paper_bf, PAPER_N)],
+                [y],
+                marker="D",
+                color="#e8590c",
+                ms=5,
+                ls="none",
+            )
     bx.axvline(0, color="black", lw=0.8)
-    bx.set_xlabel("d_z, the paper's direction > 0\nblue: simulated (median, 95 %)\n"
-                  "orange: the paper's BF at n = 23", fontsize=8)
+    bx.set_xlabel(
+        "d_z, the paper's direction > 0\nblue: simulated (median, 95 %)\n"
+        "orange: the paper's BF at n = 23",
+        fontsize=8,
+    )
     bx.set_xlim(-edge, edge)
     fig.suptitle(plot_text(title), fontsize=10)
     fig.tight_layout()
@@ -133,15 +173,24 @@ def plot_verdicts(summaries: Sequence[FindingSummary], path: Path, title: str) -
     plt.close(fig)
 
 
-def write_study(out: Path, design: StudyDesign, summaries: Sequence[FindingSummary],
-                table: ParticipantScores, *, command: str, title: str | None = None) -> Path:
+def write_study(
+    out: Path,
+    design: StudyDesign,
+    summaries: Sequence[FindingSummary],
+    table: ParticipantScores,
+    *,
+    command: str,
+    title: str | None = None,
+) -> Path:
     """Write the study's files into ``out`` (already claimed); returns ``study.md``."""
     from acord_bench.provenance import code_versions, describe_machine
     from acord_bench.scenarios.population import load_population
 
     pop = load_population(design.population)
-    title = title or (f"Simulated study: {design.replications} x {design.participants} "
-                      f"participants of {pop.name!r} under {design.protocol!r}")
+    title = title or (
+        f"Simulated study: {design.replications} x {design.participants} "
+        f"participants of {pop.name!r} under {design.protocol!r}"
+    )
     plot_verdicts(summaries, out / "verdicts.png", title)
     with (out / "findings.csv").open("w", newline="") as fh:
         rows = findings_rows(summaries)
@@ -151,56 +200,106 @@ def write_study(out: Path, design: StudyDesign, summaries: Sequence[FindingSumma
             w.writerow({k: csv_text(v) if isinstance(v, str) else v for k, v in r.items()})
     buf = io.StringIO()
     w2 = csv.writer(buf)
-    w2.writerow(["finding", "replication", "participants", "mean_difference", "ci_low",
-                 "ci_high", "bf10", "dz", "dz_low", "dz_high", "verdict"])
+    w2.writerow(
+        [
+            "finding",
+            "replication",
+            "participants",
+            "mean_difference",
+            "ci_low",
+            "ci_high",
+            "bf10",
+            "dz",
+            "dz_low",
+            "dz_high",
+            "verdict",
+        ]
+    )
     for s in summaries:
         for st in s.studies:
             c, e = st.comparison, st.effect
-            w2.writerow([csv_text(s.finding.claim), st.replication, c.n, c.mean_difference,
-                         c.ci_low, c.ci_high, c.bf10, e.dz, e.low, e.high, st.verdict])
+            w2.writerow(
+                [
+                    csv_text(s.finding.claim),
+                    st.replication,
+                    c.n,
+                    c.mean_difference,
+                    c.ci_low,
+                    c.ci_high,
+                    c.bf10,
+                    e.dz,
+                    e.low,
+                    e.high,
+                    st.verdict,
+                ]
+            )
     (out / "studies.csv").write_text(buf.getvalue())
     buf = io.StringIO()
     w3 = csv.writer(buf)
     w3.writerow(["replication", "participant", "plan", "traits"])
-    for (r, i) in sorted(table.values):
+    for r, i in sorted(table.values):
         w3.writerow([r, i, table.plans.get((r, i), ""), ";".join(table.traits.get((r, i), ()))])
     (out / "participants.csv").write_text(buf.getvalue())
     plans = Counter(table.plans.values())
     counts = verdict_counts(summaries)
     lines = [
-        f"# {md_text(title)}", "",
-        f"Made by `{command}` on {describe_machine()}; git "
-        f"{code_versions()['git_commit']}.", "",
+        f"# {md_text(title)}",
+        "",
+        f"Made by `{command}` on {describe_machine()}; git {code_versions()['git_commit']}.",
+        "",
         f"{design.replications} independent studies, each of {design.participants} "
         f"participants drawn from the population `{md_text(pop.name)}` "
         f"({md_text(pop.source)}); every participant painted "
         f"{', '.join(design.scenarios)} under {', '.join(design.controllers)} (within "
         f"subject). {table.failed} episodes did not run. Plans drawn: "
-        + ", ".join(f"{k} {v}" for k, v in plans.most_common()) + ".", "",
+        + ", ".join(f"{k} {v}" for k, v in plans.most_common())
+        + ".",
+        "",
         "Each finding is tested in each study as the paper tested it: a Bayesian paired "
         "t-test (JZS, r = 0.707) over the study's participants, on the finding's shape or "
         "on the normalised sum over both shapes. *reproduced*: the paper's direction with "
         "BF10 > 3; *reversed*: the opposite with BF10 > 3; *inconclusive*: neither. d_z is "
         "the mean paired difference over its standard deviation. The last column resamples "
-        "studies of each size from every simulated participant.", "",
-        *findings_table(summaries), "",
-        "Most common verdict: " + ", ".join(f"{k} {counts[k]}" for k in VERDICTS) + ".", "",
-        "![verdicts](verdicts.png)", "",
+        "studies of each size from every simulated participant.",
+        "",
+        *findings_table(summaries),
+        "",
+        "Most common verdict: " + ", ".join(f"{k} {counts[k]}" for k in VERDICTS) + ".",
+        "",
+        "![verdicts](verdicts.png)",
+        "",
         "Files: `findings.csv` (this table), `studies.csv` (every study's statistic), "
         "`participants.csv` (every participant's plan and traits), `results.sqlite` (every "
-        "episode, resumable), `config.json`.", ""]
+        "episode, resumable), `config.json`.",
+        "",
+    ]
     path = out / "study.md"
     path.write_text("\n".join(lines))
     return path
 
 
-__all__ = ["VERDICTS", "findings_rows", "findings_table", "paper_effect", "plot_verdicts",
-           "verdict_counts", "write_study"]
+__all__ = [
+    "VERDICTS",
+    "findings_rows",
+    "findings_table",
+    "paper_effect",
+    "plot_verdicts",
+    "verdict_counts",
+    "write_study",
+]
 
 
-def simulate_study(design: StudyDesign, out: Path, *, workers: int = 2,
-                   backend: str = "local", address: str | None = None, progress: bool = True,
-                   command: str = "acord-bench simulate-study", force: bool = False) -> Path:
+def simulate_study(
+    design: StudyDesign,
+    out: Path,
+    *,
+    workers: int = 2,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+    command: str = "acord-bench simulate-study",
+    force: bool = False,
+) -> Path:
     """Run (or resume) a replicated simulated study into ``out`` and write its files."""
     import json
 
@@ -214,15 +313,29 @@ def simulate_study(design: StudyDesign, out: Path, *, workers: int = 2,
     pop = load_population(design.population)  # a bad name or file fails before anything
     proto = load_protocol(design.protocol)
     claim_folder(out, force=force, ours_if=("results.sqlite",))
-    table = run_study(design, out / "results.sqlite", workers=workers, backend=backend,
-                      address=address, progress=progress)
+    table = run_study(
+        design,
+        out / "results.sqlite",
+        workers=workers,
+        backend=backend,
+        address=address,
+        progress=progress,
+    )
     summaries = summarise(table)
-    config = {"command": command, "design": {
-        "population": pop.name, "population_source": pop.source,
-        "participants": design.participants, "replications": design.replications,
-        "protocol": proto.as_dict(), "controllers": list(design.controllers),
-        "scenarios": list(design.scenarios), "controller_kwargs": design.controller_kwargs},
+    config = {
+        "command": command,
+        "design": {
+            "population": pop.name,
+            "population_source": pop.source,
+            "participants": design.participants,
+            "replications": design.replications,
+            "protocol": proto.as_dict(),
+            "controllers": list(design.controllers),
+            "scenarios": list(design.scenarios),
+            "controller_kwargs": design.controller_kwargs,
+        },
         "population_definition": pop.definition.model_dump(mode="json"),
-        "versions": code_versions()}
+        "versions": code_versions(),
+    }
     (out / "config.json").write_text(json.dumps(to_jsonable(config), indent=2))
     return write_study(out, design, summaries, table, command=command)

@@ -36,9 +36,12 @@ def _keys(db: Path) -> list[str]:
 
 def _run(args: list[str], out: Path) -> float:
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "acord_bench.cli", "run", *args, "--no-report",
-                    "--out", str(out)], check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, "-m", "acord_bench.cli", "run", *args, "--no-report", "--out", str(out)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     return time.perf_counter() - start
 
 
@@ -58,10 +61,14 @@ def measure_sweep(out: Path, matrix: list[str] | None = None) -> Path:
     """Time the sweep ``acord-bench run MATRIX`` every way; write the markdown to ``out``."""
     matrix = list(matrix or [])
     workers = os.cpu_count() or 1
-    lines = ["# The sweep: wall time, scale-out and resume", "",
-             f"Made by `acord-bench sweep-report --out {out}` on "
-             f"{describe_machine()}. Matrix: `acord-bench run {' '.join(matrix) or '(defaults)'}`"
-             " (without the HTML report, which is timed separately below).", ""]
+    lines = [
+        "# The sweep: wall time, scale-out and resume",
+        "",
+        f"Made by `acord-bench sweep-report --out {out}` on "
+        f"{describe_machine()}. Matrix: `acord-bench run {' '.join(matrix) or '(defaults)'}`"
+        " (without the HTML report, which is timed separately below).",
+        "",
+    ]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         t1 = _run([*matrix, "--workers", "1"], root / "w1")
@@ -75,14 +82,26 @@ def measure_sweep(out: Path, matrix: list[str] | None = None) -> Path:
             tray = float("nan")
         n = _count(root / "w1" / "results.sqlite")
         same_workers = _scores(root / "w1" / "results.sqlite") == _scores(
-            root / "wn" / "results.sqlite")
+            root / "wn" / "results.sqlite"
+        )
         same_ray = (tray == tray) and _scores(root / "ray" / "results.sqlite") == _scores(
-            root / "wn" / "results.sqlite")
+            root / "wn" / "results.sqlite"
+        )
 
         # SIGKILL half way, then the same command again.
         killed = root / "killed"
-        cmd = [sys.executable, "-m", "acord_bench.cli", "run", *matrix, "--no-report",
-               "--workers", str(workers), "--out", str(killed)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "acord_bench.cli",
+            "run",
+            *matrix,
+            "--no-report",
+            "--workers",
+            str(workers),
+            "--out",
+            str(killed),
+        ]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         while _count(killed / "results.sqlite") < n // 2 and proc.poll() is None:
             time.sleep(0.05)
@@ -94,18 +113,23 @@ def measure_sweep(out: Path, matrix: list[str] | None = None) -> Path:
         t_resume = time.perf_counter() - t_resume
         keys = _keys(killed / "results.sqlite")
         same_killed = _scores(killed / "results.sqlite") == _scores(root / "wn" / "results.sqlite")
-        csv_equal = ((killed / "results.csv").read_text()
-                     == (root / "wn" / "results.csv").read_text())
+        csv_equal = (killed / "results.csv").read_text() == (
+            root / "wn" / "results.csv"
+        ).read_text()
 
         # the report on its own
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "acord_bench.cli", "run", *matrix, "--out",
-                        str(root / "wn")], check=True, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL)
+        subprocess.run(
+            [sys.executable, "-m", "acord_bench.cli", "run", *matrix, "--out", str(root / "wn")],
+            check=True,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         t_report = time.perf_counter() - start
 
     lines += [
-        f"{n} episodes.", "",
+        f"{n} episodes.",
+        "",
         "| run | wall time (s) | episodes/s |",
         "|---|---|---|",
         f"| local, 1 worker | {t1:.1f} | {n / t1:.2f} |",

@@ -29,28 +29,52 @@ from acord_bench.evaluation.findings import (
 )
 from acord_bench.evaluation.study import FindingSummary, StudyDesign
 
-__all__ = ["CONDITION", "FINDINGS", "NOT_MEASURABLE", "PAPER_SHAPES", "Finding",
-           "protocol_section", "verdict", "write_validity"]
+__all__ = [
+    "CONDITION",
+    "FINDINGS",
+    "NOT_MEASURABLE",
+    "PAPER_SHAPES",
+    "Finding",
+    "protocol_section",
+    "verdict",
+    "write_validity",
+]
 
 
-def protocol_section(protocol: str, design: StudyDesign, summaries: Sequence[FindingSummary],
-                     picture: str) -> list[str]:
+def protocol_section(
+    protocol: str, design: StudyDesign, summaries: Sequence[FindingSummary], picture: str
+) -> list[str]:
     from acord_bench.evaluation.study_report import VERDICTS, findings_table, verdict_counts
 
     counts = verdict_counts(summaries)
-    return [f"## Protocol `{protocol}`", "",
-            f"{design.replications} studies of {design.participants} participants each.", "",
-            *findings_table(summaries), "",
-            "Most common verdict over the studies: "
-            + ", ".join(f"{v} {counts[v]}" for v in VERDICTS) + ".", "",
-            f"![{protocol}]({picture})", ""]
+    return [
+        f"## Protocol `{protocol}`",
+        "",
+        f"{design.replications} studies of {design.participants} participants each.",
+        "",
+        *findings_table(summaries),
+        "",
+        "Most common verdict over the studies: "
+        + ", ".join(f"{v} {counts[v]}" for v in VERDICTS)
+        + ".",
+        "",
+        f"![{protocol}]({picture})",
+        "",
+    ]
 
 
-def write_validity(out_md: Path, *, store: Path, population: str = "paper",
-                   participants: int = PAPER_N, replications: int | Sequence[int] = 100,
-                   workers: int = 2,
-                   command: str = "acord-bench validity-report", progress: bool = True,
-                   protocols: Sequence[str] = ("paper", "open")) -> Path:
+def write_validity(
+    out_md: Path,
+    *,
+    store: Path,
+    population: str = "paper",
+    participants: int = PAPER_N,
+    replications: int | Sequence[int] = 100,
+    workers: int = 2,
+    command: str = "acord-bench validity-report",
+    progress: bool = True,
+    protocols: Sequence[str] = ("paper", "open"),
+) -> Path:
     from acord_bench.evaluation.study import run_study, summarise
     from acord_bench.evaluation.study_report import plot_verdicts
     from acord_bench.outputs import claim_folder, safe_stem
@@ -60,34 +84,40 @@ def write_validity(out_md: Path, *, store: Path, population: str = "paper",
 
     pop = load_population(population)
     names = [load_protocol(p).name for p in protocols]  # bad names fail before anything
-    counts = [replications] * len(protocols) if isinstance(replications, int) \
-        else list(replications)
+    counts = (
+        [replications] * len(protocols) if isinstance(replications, int) else list(replications)
+    )
     if len(counts) == 1:
         counts *= len(protocols)
     if len(counts) != len(protocols):
         from acord_bench.errors import BadArgumentError
 
-        raise BadArgumentError(f"--replications gives {len(counts)} counts for "
-                               f"{len(protocols)} protocols; give one, or one per protocol")
+        raise BadArgumentError(
+            f"--replications gives {len(counts)} counts for "
+            f"{len(protocols)} protocols; give one, or one per protocol"
+        )
     claim_folder(store, what="--store", ours_if=("results.sqlite", "*/results.sqlite"))
     pictures = out_md.parent / "validity"
     pictures.mkdir(parents=True, exist_ok=True)
     sections: list[str] = []
     for protocol, name, count in zip(protocols, names, counts):
-        design = StudyDesign(population=population, participants=participants,
-                             replications=count, protocol=protocol)
+        design = StudyDesign(
+            population=population, participants=participants, replications=count, protocol=protocol
+        )
         folder = store / safe_stem(name)
         folder.mkdir(parents=True, exist_ok=True)
-        table = run_study(design, folder / "results.sqlite", workers=workers,
-                          progress=progress)
+        table = run_study(design, folder / "results.sqlite", workers=workers, progress=progress)
         summaries = summarise(table)
         picture = pictures / f"{safe_stem(name)}-verdicts.png"
-        plot_verdicts(summaries, picture, f"{count} simulated studies of "
-                      f"{participants} participants under {name!r}")
-        sections += protocol_section(name, design, summaries,
-                                     f"validity/{picture.name}")
+        plot_verdicts(
+            summaries,
+            picture,
+            f"{count} simulated studies of {participants} participants under {name!r}",
+        )
+        sections += protocol_section(name, design, summaries, f"validity/{picture.name}")
     out = [
-        "# Validity: the paper's findings beside simulated replications of its study", "",
+        "# Validity: the paper's findings beside simulated replications of its study",
+        "",
         f"Made by `{command}` on {describe_machine()}; git {code_versions()['git_commit']}.",
         "",
         f"Each protocol: {' and '.join(sorted({str(c) for c in counts}))} independent "
@@ -102,10 +132,14 @@ def write_validity(out_md: Path, *, store: Path, population: str = "paper",
         "BF10 > 3; *reversed*: the opposite with BF10 > 3; *inconclusive*: neither. 'The "
         "paper' gives its BF and the d_z a paired t-test over 23 people would need for it "
         "(the Likert findings were tested otherwise, so there it is only a yardstick). The "
-        "last column resamples studies of each size from every simulated participant.", "",
+        "last column resamples studies of each size from every simulated participant.",
+        "",
         *sections,
-        "## What a simulation cannot speak to", "",
-        *[f"- {item}" for item in NOT_MEASURABLE], ""]
+        "## What a simulation cannot speak to",
+        "",
+        *[f"- {item}" for item in NOT_MEASURABLE],
+        "",
+    ]
     notes = pictures / "notes.md"
     if notes.is_file():
         out += [notes.read_text().rstrip(), ""]

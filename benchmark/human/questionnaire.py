@@ -145,8 +145,7 @@ class Questionnaire:
         for s in self.sections:
             if s.id == section_id:
                 return s
-        raise UnknownNameError("questionnaire section", section_id,
-                               [s.id for s in self.sections])
+        raise UnknownNameError("questionnaire section", section_id, [s.id for s in self.sections])
 
     def sections_when(self, when: str) -> tuple[Section, ...]:
         """The sections given at ``when`` (``consent``, ``demographics``,
@@ -171,9 +170,14 @@ class Questionnaire:
                     return False
         return True
 
-    def check_answers(self, section_id: str, answers: Mapping[str, Any],
-                      conditions: Sequence[str] | None = None, *,
-                      partial: bool = False) -> dict[str, Any]:
+    def check_answers(
+        self,
+        section_id: str,
+        answers: Mapping[str, Any],
+        conditions: Sequence[str] | None = None,
+        *,
+        partial: bool = False,
+    ) -> dict[str, Any]:
         """One section's answers, checked: every item of the section once (a skipped optional
         item as None), nothing else. Returns them normalised: a Likert, tlx or integer number
         answer as an int (a form's text ``"3"`` is taken as 3), a number as a float, text
@@ -185,18 +189,25 @@ class Questionnaire:
         far of a section being filled in, item by item."""
         section = self.section(section_id)
         if not isinstance(answers, Mapping):
-            raise AnswerError(section_id, None, f"must be a table of item -> answer, got "
-                                                f"{type(answers).__name__}")
+            raise AnswerError(
+                section_id, None, f"must be a table of item -> answer, got {type(answers).__name__}"
+            )
         known = [it.id for it in section.items]
         for key in answers:
             if key not in known:
-                raise AnswerError(section_id, str(key),
-                                  tomlfile.unknown_problem("item", str(key), known))
+                raise AnswerError(
+                    section_id, str(key), tomlfile.unknown_problem("item", str(key), known)
+                )
         if partial:
-            return {it.id: check_answer(section_id, it, answers[it.id], conditions)
-                    for it in section.items if it.id in answers and not _blank(answers[it.id])}
-        return {it.id: check_answer(section_id, it, answers.get(it.id), conditions)
-                for it in section.items}
+            return {
+                it.id: check_answer(section_id, it, answers[it.id], conditions)
+                for it in section.items
+                if it.id in answers and not _blank(answers[it.id])
+            }
+        return {
+            it.id: check_answer(section_id, it, answers.get(it.id), conditions)
+            for it in section.items
+        }
 
 
 def _blank(value: Any) -> bool:
@@ -220,8 +231,9 @@ def _as_number(section: str, item: Item, value: Any, *, whole: bool) -> float:
     return value
 
 
-def check_answer(section: str, item: Item, value: Any,
-                 conditions: Sequence[str] | None = None) -> Any:
+def check_answer(
+    section: str, item: Item, value: Any, conditions: Sequence[str] | None = None
+) -> Any:
     """One item's answer, checked and normalised (see :meth:`Questionnaire.check_answers`)."""
     if _blank(value) and not (item.kind == "ranking" and isinstance(value, Mapping)):
         if item.required:
@@ -234,11 +246,13 @@ def check_answer(section: str, item: Item, value: Any,
     if item.kind in ("likert", "tlx", "number"):
         assert item.min is not None and item.max is not None
         if not item.min <= number <= item.max:
-            raise AnswerError(section, item.id, f"{number!r} is out of range: "
-                                                f"{_expected(item, conditions)}")
+            raise AnswerError(
+                section, item.id, f"{number!r} is out of range: {_expected(item, conditions)}"
+            )
         if item.step and not float((number - item.min) / item.step).is_integer():
-            raise AnswerError(section, item.id, f"{number!r} is not on the scale: "
-                                                f"{_expected(item, conditions)}")
+            raise AnswerError(
+                section, item.id, f"{number!r} is not on the scale: {_expected(item, conditions)}"
+            )
         return number
     if item.kind == "text":
         if not isinstance(value, str):
@@ -246,61 +260,84 @@ def check_answer(section: str, item: Item, value: Any,
         text = value.strip()
         limit = item.max_length or TEXT_MAX
         if len(text) > limit:
-            raise AnswerError(section, item.id, f"is {len(text)} characters long, at most "
-                                                f"{limit}")
-        bad = next((ch for ch in text if ch not in "\n\t" and
-                    unicodedata.category(ch) in ("Cc", "Cs", "Co", "Cn")), None)
+            raise AnswerError(section, item.id, f"is {len(text)} characters long, at most {limit}")
+        bad = next(
+            (
+                ch
+                for ch in text
+                if ch not in "\n\t" and unicodedata.category(ch) in ("Cc", "Cs", "Co", "Cn")
+            ),
+            None,
+        )
         if bad is not None:
-            raise AnswerError(section, item.id, f"holds the control character "
-                                                f"U+{ord(bad):04X}; remove it")
+            raise AnswerError(
+                section, item.id, f"holds the control character U+{ord(bad):04X}; remove it"
+            )
         return text
     if item.kind == "choice":
         if not isinstance(value, str) or value not in item.options:
-            raise AnswerError(section, item.id, f"{value!r} is not an option: "
-                                                f"{_expected(item, conditions)}")
+            raise AnswerError(
+                section, item.id, f"{value!r} is not an option: {_expected(item, conditions)}"
+            )
         return value
     return _check_ranking(section, item, value, conditions)
 
 
 def _ranked(item: Item, conditions: Sequence[str] | None) -> list[str] | None:
-    return list(item.options) if item.options else \
-        (list(conditions) if conditions is not None else None)
+    return (
+        list(item.options)
+        if item.options
+        else (list(conditions) if conditions is not None else None)
+    )
 
 
-def _check_ranking(section: str, item: Item, value: Any,
-                   conditions: Sequence[str] | None) -> dict[str, int]:
+def _check_ranking(
+    section: str, item: Item, value: Any, conditions: Sequence[str] | None
+) -> dict[str, int]:
     ranked = _ranked(item, conditions)
     if ranked is None:
-        raise AnswerError(section, item.id, "ranks the study's conditions: give them "
-                                            "(conditions=...) to check it")
+        raise AnswerError(
+            section, item.id, "ranks the study's conditions: give them (conditions=...) to check it"
+        )
     if not isinstance(value, Mapping):
-        raise AnswerError(section, item.id, f"must be a table of {_expected(item, conditions)}"
-                                            f", got {value!r}")
+        raise AnswerError(
+            section, item.id, f"must be a table of {_expected(item, conditions)}, got {value!r}"
+        )
     missing = [c for c in ranked if c not in value]
     extra = [str(k) for k in value if k not in ranked]
     if missing or extra:
-        raise AnswerError(section, item.id, (f"misses {missing}" if missing else
-                                             f"ranks {extra}, which are not ranked here") +
-                          f": {_expected(item, conditions)}")
+        raise AnswerError(
+            section,
+            item.id,
+            (f"misses {missing}" if missing else f"ranks {extra}, which are not ranked here")
+            + f": {_expected(item, conditions)}",
+        )
     n = len(ranked)
     ranks = {c: int(_as_number(section, item, value[c], whole=True)) for c in ranked}
     for c, r in ranks.items():
         if not 1 <= r <= n:
-            raise AnswerError(section, item.id, f"rank {r} of {c!r} is out of range: "
-                                                f"{_expected(item, conditions)}")
+            raise AnswerError(
+                section,
+                item.id,
+                f"rank {r} of {c!r} is out of range: {_expected(item, conditions)}",
+            )
     if not item.ties and sorted(ranks.values()) != list(range(1, n + 1)):
-        raise AnswerError(section, item.id, f"ranks {sorted(ranks.values())} share a place: "
-                                            f"{_expected(item, conditions)}")
+        raise AnswerError(
+            section,
+            item.id,
+            f"ranks {sorted(ranks.values())} share a place: {_expected(item, conditions)}",
+        )
     return ranks
 
 
 def _expected(item: Item, conditions: Sequence[str] | None) -> str:
     if item.kind == "likert":
-        return f"a whole number from 1 ({item.labels[0]}) to {len(item.labels)} " \
-               f"({item.labels[-1]})"
+        return f"a whole number from 1 ({item.labels[0]}) to {len(item.labels)} ({item.labels[-1]})"
     if item.kind == "tlx":
-        return f"a whole number from {item.min:g} ({item.labels[0]}) to {item.max:g} " \
-               f"({item.labels[1]}) in steps of {item.step:g}"
+        return (
+            f"a whole number from {item.min:g} ({item.labels[0]}) to {item.max:g} "
+            f"({item.labels[1]}) in steps of {item.step:g}"
+        )
     if item.kind == "number":
         return f"{'a whole' if item.integer else 'a'} number from {item.min:g} to {item.max:g}"
     if item.kind == "choice":
@@ -309,8 +346,9 @@ def _expected(item: Item, conditions: Sequence[str] | None) -> str:
         return f"text of at most {item.max_length or TEXT_MAX} characters"
     ranked = _ranked(item, conditions)
     n = len(ranked) if ranked else "n"
-    return (f"a rank from 1 (best) to {n} for each of {ranked or 'the conditions'}"
-            + (" (two may share a rank)" if item.ties else " (each rank once)"))
+    return f"a rank from 1 (best) to {n} for each of {ranked or 'the conditions'}" + (
+        " (two may share a rank)" if item.ties else " (each rank once)"
+    )
 
 
 def questionnaires_dir() -> Any:
@@ -335,8 +373,12 @@ def load_questionnaire(name_or_path: str | Path = DEFAULT) -> Questionnaire:
     """A shipped questionnaire by name (``paper``) or a TOML file by path (a name with a
     ``/`` or ending in ``.toml`` is a path); every problem of the file names it and the field."""
     text_name = str(name_or_path)
-    if isinstance(name_or_path, Path) or "/" in text_name or text_name.endswith(".toml") \
-            or "\\" in text_name:
+    if (
+        isinstance(name_or_path, Path)
+        or "/" in text_name
+        or text_name.endswith(".toml")
+        or "\\" in text_name
+    ):
         source = text_name
         text = tomlfile.read_toml_text(Path(name_or_path), what="questionnaire")
     else:
@@ -358,8 +400,9 @@ def questionnaire_from_text(text: str, source: str) -> Questionnaire:
             labels: tuple[str, ...] = ()
             lo = hi = step = None
             if it.kind == "likert":
-                labels = tuple(it.labels if it.labels is not None
-                               else data.scales[it.scale or ""].labels)
+                labels = tuple(
+                    it.labels if it.labels is not None else data.scales[it.scale or ""].labels
+                )
                 lo, hi, step = 1.0, float(len(labels)), 1.0
             elif it.kind == "tlx":
                 labels = tuple(it.labels or TLX_ANCHORS)
@@ -368,20 +411,51 @@ def questionnaire_from_text(text: str, source: str) -> Questionnaire:
                 step = 5.0 if it.step is None else it.step
             elif it.kind == "number":
                 lo, hi, step = it.min, it.max, None
-            items.append(Item(id=it.id, text=it.text, kind=it.kind, required=it.required,
-                              instrument=it.instrument, dimension=it.dimension,
-                              reverse=it.reverse, labels=labels,
-                              options=tuple(it.options or ()), agree=it.agree, min=lo, max=hi,
-                              step=step, integer=it.integer or it.kind in ("likert", "tlx"),
-                              ties=it.ties, max_length=it.max_length))
+            items.append(
+                Item(
+                    id=it.id,
+                    text=it.text,
+                    kind=it.kind,
+                    required=it.required,
+                    instrument=it.instrument,
+                    dimension=it.dimension,
+                    reverse=it.reverse,
+                    labels=labels,
+                    options=tuple(it.options or ()),
+                    agree=it.agree,
+                    min=lo,
+                    max=hi,
+                    step=step,
+                    integer=it.integer or it.kind in ("likert", "tlx"),
+                    ties=it.ties,
+                    max_length=it.max_length,
+                )
+            )
         sections.append(Section(s.id, s.title, s.when, s.intro, tuple(items)))
-    instruments = {k: Instrument(k, v.name, v.source, v.notes)
-                   for k, v in data.instruments.items()}
-    return Questionnaire(name=data.name, description=data.description,
-                         sections=tuple(sections), instruments=instruments, source=source,
-                         digest=hashlib.sha256(text.encode("utf-8")).hexdigest(), text=text)
+    instruments = {k: Instrument(k, v.name, v.source, v.notes) for k, v in data.instruments.items()}
+    return Questionnaire(
+        name=data.name,
+        description=data.description,
+        sections=tuple(sections),
+        instruments=instruments,
+        source=source,
+        digest=hashlib.sha256(text.encode("utf-8")).hexdigest(),
+        text=text,
+    )
 
 
-__all__ = ["DEFAULT", "KINDS", "WHEN", "AnswerError", "Instrument", "Item", "Questionnaire",
-           "QuestionnaireFile", "Section", "available", "check_answer", "load_questionnaire",
-           "questionnaire_from_text"]
+__all__ = [
+    "DEFAULT",
+    "KINDS",
+    "WHEN",
+    "AnswerError",
+    "Instrument",
+    "Item",
+    "Questionnaire",
+    "QuestionnaireFile",
+    "Section",
+    "available",
+    "check_answer",
+    "load_questionnaire",
+    "questionnaire_from_text",
+]

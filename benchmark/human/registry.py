@@ -90,16 +90,23 @@ class Registry:
     study, writing nothing (a ``--resume``). ``Registry.open(folder)`` opens an existing one
     with the design it was made with."""
 
-    def __init__(self, folder: str | Path, design: StudyDesign,
-                 questionnaire: Questionnaire | None = None, *, create: bool = True) -> None:
+    def __init__(
+        self,
+        folder: str | Path,
+        design: StudyDesign,
+        questionnaire: Questionnaire | None = None,
+        *,
+        create: bool = True,
+    ) -> None:
         self.folder = Path(folder)
         self.design = design
-        self.questionnaire = questionnaire if questionnaire is not None else \
-            load_questionnaire()
+        self.questionnaire = questionnaire if questionnaire is not None else load_questionnaire()
         if not create and not (self.folder / REGISTRY).is_file():
-            raise BadArgumentError(f"{self.folder} holds no study ({REGISTRY} is missing), so "
-                                   "there is nobody to resume: start the study without "
-                                   "--resume, or give the --out folder it was run in")
+            raise BadArgumentError(
+                f"{self.folder} holds no study ({REGISTRY} is missing), so "
+                "there is nobody to resume: start the study without "
+                "--resume, or give the --out folder it was run in"
+            )
         self._setup()
 
     @classmethod
@@ -108,17 +115,24 @@ class Registry:
         folder = Path(folder)
         path = folder / REGISTRY
         if not path.is_file():
-            raise BadArgumentError(f"{folder} holds no study ({REGISTRY} is missing): give the "
-                                   "--out folder of acord-bench study")
+            raise BadArgumentError(
+                f"{folder} holds no study ({REGISTRY} is missing): give the "
+                "--out folder of acord-bench study"
+            )
         data = _read_json(path, REGISTRY_FORMAT)
         d = data.get("design")
         if not isinstance(d, dict):
             raise ConfigFileError(path, "design", "must be a table (the study's design)")
         try:
-            design = StudyDesign(tuple(d["conditions"]), tuple(d["scenarios"]),
-                                 tuple(d["practice_scenarios"]),
-                                 tuple(d["practice_conditions"]), d["protocol"], d["seed"],
-                                 d["intent"])
+            design = StudyDesign(
+                tuple(d["conditions"]),
+                tuple(d["scenarios"]),
+                tuple(d["practice_scenarios"]),
+                tuple(d["practice_conditions"]),
+                d["protocol"],
+                d["seed"],
+                d["intent"],
+            )
         except (KeyError, TypeError) as exc:
             raise ConfigFileError(path, "design", f"is damaged ({exc!r})") from None
         return cls(folder, design, _stored_questionnaire(path, data))
@@ -128,13 +142,16 @@ class Registry:
     def _setup(self) -> None:
         folder = self.folder
         if folder.exists() and not folder.is_dir():
-            raise BadArgumentError(f"--out {folder} is an existing file, not a folder; choose a "
-                                   "folder (it is created if missing)")
+            raise BadArgumentError(
+                f"--out {folder} is an existing file, not a folder; choose a "
+                "folder (it is created if missing)"
+            )
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise BadArgumentError(f"cannot create --out {folder}: {exc.strerror or exc}; "
-                                   "choose another folder") from None
+            raise BadArgumentError(
+                f"cannot create --out {folder}: {exc.strerror or exc}; choose another folder"
+            ) from None
         self._refuse_foreign()  # before the lock file is made in someone else's folder
         with self._locked():
             path = folder / REGISTRY
@@ -143,14 +160,22 @@ class Registry:
                 return
             self._refuse_foreign()
             (folder / MARKER).write_text(json.dumps({"made_by": "acord-bench"}) + "\n")
-            write_json_durable(path, {
-                "format": REGISTRY_FORMAT, "format_version": FORMAT_VERSION, "created": now(),
-                "design": self.design.as_dict(),
-                "questionnaire": {"name": self.questionnaire.name,
-                                  "source": self.questionnaire.source,
-                                  "digest": self.questionnaire.digest,
-                                  "text": self.questionnaire.text},
-                "participants": []})
+            write_json_durable(
+                path,
+                {
+                    "format": REGISTRY_FORMAT,
+                    "format_version": FORMAT_VERSION,
+                    "created": now(),
+                    "design": self.design.as_dict(),
+                    "questionnaire": {
+                        "name": self.questionnaire.name,
+                        "source": self.questionnaire.source,
+                        "digest": self.questionnaire.digest,
+                        "text": self.questionnaire.text,
+                    },
+                    "participants": [],
+                },
+            )
 
     def _refuse_foreign(self) -> None:
         """A folder with files but no registry is someone else's: refused, left as it is."""
@@ -162,7 +187,8 @@ class Registry:
             raise BadArgumentError(
                 f"--out {self.folder} holds files but no study ({REGISTRY} is missing: "
                 f"{shown}); give a new or empty folder, or the folder of the study these "
-                "belong to")
+                "belong to"
+            )
 
     def _check_same(self, data: dict[str, Any]) -> None:
         old = dict(data.get("design") or {})
@@ -173,13 +199,16 @@ class Registry:
             if old.get(key) != new[key]:
                 was, now_given = old.get(key), new[key]
                 if key == "questionnaire_digest":
-                    was, now_given = f"{q_source} (sha256 {str(was)[:12]})", \
-                        f"{self.questionnaire.source} (sha256 {str(now_given)[:12]})"
+                    was, now_given = (
+                        f"{q_source} (sha256 {str(was)[:12]})",
+                        f"{self.questionnaire.source} (sha256 {str(now_given)[:12]})",
+                    )
                 raise BadArgumentError(
                     f"the study in {self.folder} was set up with {key.replace('_', ' ')} "
                     f"{was!r}, this command gives {now_given!r}: give the {switch} it was "
                     "set up with (every participant of a study follows one design), or a new "
-                    "--out folder for a new study")
+                    "--out folder for a new study"
+                )
 
     @contextmanager
     def _locked(self) -> Iterator[None]:
@@ -209,28 +238,40 @@ class Registry:
         with self._locked():
             reg = self._registry()
             folder = self.participant_folder(participant)
-            if participant in [p["id"] for p in reg["participants"]] or folder.exists() \
-                    or folder.is_symlink():
+            if (
+                participant in [p["id"] for p in reg["participants"]]
+                or folder.exists()
+                or folder.is_symlink()
+            ):
                 done = self._count_done(participant) if folder.is_dir() else 0
                 raise BadArgumentError(
                     f"participant {participant} is registered in {self.folder} already "
                     f"({done} trial(s) recorded); a person's study data is never replaced: "
                     f"give a new --participant id, or add --resume to go on with "
-                    f"{participant}'s unfinished session (what they gave is kept)")
+                    f"{participant}'s unfinished session (what they gave is kept)"
+                )
             index = len(reg["participants"])
             stamp = now()
             trials = plan_trials(self.design, index)
-            record = {"format": PARTICIPANT_FORMAT, "format_version": FORMAT_VERSION,
-                      "id": participant, "index": index, "registered": stamp,
-                      "sessions": [{"started": stamp, "resumed": False}],
-                      "order": condition_order(self.design.conditions, index),
-                      "trials": [{**t.as_dict(), "recorded": None} for t in trials],
-                      "consent": None, "sections": {}, "conditions": {}, "drafts": {},
-                      "finished": False, "withdrawn": False}
+            record = {
+                "format": PARTICIPANT_FORMAT,
+                "format_version": FORMAT_VERSION,
+                "id": participant,
+                "index": index,
+                "registered": stamp,
+                "sessions": [{"started": stamp, "resumed": False}],
+                "order": condition_order(self.design.conditions, index),
+                "trials": [{**t.as_dict(), "recorded": None} for t in trials],
+                "consent": None,
+                "sections": {},
+                "conditions": {},
+                "drafts": {},
+                "finished": False,
+                "withdrawn": False,
+            }
             folder.mkdir()
             write_json_durable(folder / PARTICIPANT, record)
-            reg["participants"].append({"id": participant, "index": index,
-                                        "registered": stamp})
+            reg["participants"].append({"id": participant, "index": index, "registered": stamp})
             write_json_durable(self.folder / REGISTRY, reg)
         return self.participant(participant)
 
@@ -241,20 +282,26 @@ class Registry:
         check_participant(participant)
         with self._locked():
             if participant not in self.participants():
-                raise BadArgumentError(f"participant {participant} has no study in "
-                                       f"{self.folder} to resume: start it without --resume")
+                raise BadArgumentError(
+                    f"participant {participant} has no study in "
+                    f"{self.folder} to resume: start it without --resume"
+                )
             path = self.participant_folder(participant) / PARTICIPANT
             record = _read_json(path, PARTICIPANT_FORMAT)
             if record.get("withdrawn"):
-                raise BadArgumentError(f"participant {participant} withdrew (no consent, or "
-                                       "stopped); their session is not resumed")
+                raise BadArgumentError(
+                    f"participant {participant} withdrew (no consent, or "
+                    "stopped); their session is not resumed"
+                )
             if self.next_trial(participant) is None and not self.pending(participant):
                 if not record.get("finished"):  # stopped after its last answer was written
                     record["finished"], record["finished_at"] = True, now()
                     write_json_durable(path, record)
-                raise BadArgumentError(f"participant {participant}'s study is finished (every "
-                                       "session recorded, every question answered): there "
-                                       "is nothing to resume")
+                raise BadArgumentError(
+                    f"participant {participant}'s study is finished (every "
+                    "session recorded, every question answered): there "
+                    "is nothing to resume"
+                )
             record["sessions"].append({"started": now(), "resumed": True})
             write_json_durable(path, record)
         return self.participant(participant)
@@ -265,21 +312,24 @@ class Registry:
         folder = self.participant_folder(participant)
         path = folder / PARTICIPANT
         if not path.is_file():
-            raise BadArgumentError(f"participant {participant} is not registered in "
-                                   f"{self.folder}")
+            raise BadArgumentError(f"participant {participant} is not registered in {self.folder}")
         record = _read_json(path, PARTICIPANT_FORMAT)
         try:
-            trials = [Trial(t["n"], t["condition"], t["scenario"], t["seed"], t["practice"],
-                            t["folder"]) for t in record["trials"]]
-            return Participant(record["id"], record["index"], folder, list(record["order"]),
-                               trials, record)
+            trials = [
+                Trial(t["n"], t["condition"], t["scenario"], t["seed"], t["practice"], t["folder"])
+                for t in record["trials"]
+            ]
+            return Participant(
+                record["id"], record["index"], folder, list(record["order"]), trials, record
+            )
         except (KeyError, TypeError) as exc:
             raise ConfigFileError(path, None, f"is damaged ({exc!r})") from None
 
     def _count_done(self, participant: str) -> int:
         folder = self.participant_folder(participant)
-        return sum(1 for p in folder.glob("*/recording.json")
-                   if not p.parent.name.startswith("practice-"))
+        return sum(
+            1 for p in folder.glob("*/recording.json") if not p.parent.name.startswith("practice-")
+        )
 
     # -- what comes next --
 
@@ -290,16 +340,22 @@ class Registry:
         for i, trial in enumerate(p.trials):
             if p.trial_done(trial):
                 continue
-            if trial.practice and all(p.trial_done(t) for t in p.trials[i + 1:]
-                                      if t.condition == trial.condition and not t.practice):
+            if trial.practice and all(
+                p.trial_done(t)
+                for t in p.trials[i + 1 :]
+                if t.condition == trial.condition and not t.practice
+            ):
                 continue
             return trial
         return None
 
     def condition_trials(self, participant: str, condition: str) -> list[Trial]:
         """A condition's scored trials (practice left out), in plan order."""
-        return [t for t in self.participant(participant).trials
-                if t.condition == condition and not t.practice]
+        return [
+            t
+            for t in self.participant(participant).trials
+            if t.condition == condition and not t.practice
+        ]
 
     def pending(self, participant: str) -> list[tuple[str, str | None]]:
         """What this person has still to answer, as (section id, condition or None), in the
@@ -313,18 +369,33 @@ class Registry:
         for condition in p.order:
             trials = [t for t in p.trials if t.condition == condition and not t.practice]
             if all(p.trial_done(t) for t in trials):
-                out += [(s.id, condition) for s in q.sections_when("after_condition")
-                        if p.answers(s.id, condition) is None]
-        if all(p.answers(s.id, c) is not None for c in p.order
-               for s in q.sections_when("after_condition")) and self.next_trial(participant) \
-                is None:
+                out += [
+                    (s.id, condition)
+                    for s in q.sections_when("after_condition")
+                    if p.answers(s.id, condition) is None
+                ]
+        if (
+            all(
+                p.answers(s.id, c) is not None
+                for c in p.order
+                for s in q.sections_when("after_condition")
+            )
+            and self.next_trial(participant) is None
+        ):
             out += [(s.id, None) for s in q.sections_when("final") if p.answers(s.id) is None]
         return out
 
     # -- recording --
 
-    def record_answers(self, participant: str, section_id: str, answers: Mapping[str, Any], *,
-                       condition: str | None = None, partial: bool = False) -> dict[str, Any]:
+    def record_answers(
+        self,
+        participant: str,
+        section_id: str,
+        answers: Mapping[str, Any],
+        *,
+        condition: str | None = None,
+        partial: bool = False,
+    ) -> dict[str, Any]:
         """Check and write one section's answers at once (atomically); returns them checked.
 
         An ``after_condition`` section needs ``condition`` (one of the study's); the others
@@ -337,35 +408,52 @@ class Registry:
         section = q.section(section_id)
         if section.when == "after_condition":
             if condition not in self.design.conditions:
-                raise BadArgumentError(f"section {section_id!r} is asked after a condition: "
-                                       f"give one of {list(self.design.conditions)}, got "
-                                       f"{condition!r}")
+                raise BadArgumentError(
+                    f"section {section_id!r} is asked after a condition: "
+                    f"give one of {list(self.design.conditions)}, got "
+                    f"{condition!r}"
+                )
         elif condition is not None:
-            raise BadArgumentError(f"section {section_id!r} is not asked after a condition "
-                                   f"(it is a {section.when} section); give no condition")
-        checked = q.check_answers(section_id, answers, conditions=self.design.conditions,
-                                  partial=partial)
+            raise BadArgumentError(
+                f"section {section_id!r} is not asked after a condition "
+                f"(it is a {section.when} section); give no condition"
+            )
+        checked = q.check_answers(
+            section_id, answers, conditions=self.design.conditions, partial=partial
+        )
         with self._locked():
             path = self.participant_folder(participant) / PARTICIPANT
             if not path.is_file():
-                raise BadArgumentError(f"participant {participant} is not registered in "
-                                       f"{self.folder}")
+                raise BadArgumentError(
+                    f"participant {participant} is not registered in {self.folder}"
+                )
             record = _read_json(path, PARTICIPANT_FORMAT)
             if record.get("withdrawn"):
-                raise BadArgumentError(f"participant {participant} withdrew; nothing more is "
-                                       "recorded")
-            if section.when != "consent" and q.sections_when("consent") and \
-                    record.get("consent") is None:
-                raise BadArgumentError(f"participant {participant} has not given consent yet: "
-                                       "the consent form comes before any other answer")
-            done = record["conditions"].get(condition, {}) if condition is not None else \
-                record["sections"]
+                raise BadArgumentError(
+                    f"participant {participant} withdrew; nothing more is recorded"
+                )
+            if (
+                section.when != "consent"
+                and q.sections_when("consent")
+                and record.get("consent") is None
+            ):
+                raise BadArgumentError(
+                    f"participant {participant} has not given consent yet: "
+                    "the consent form comes before any other answer"
+                )
+            done = (
+                record["conditions"].get(condition, {})
+                if condition is not None
+                else record["sections"]
+            )
             if section_id in done:
                 where = f" after {condition}" if condition else ""
-                raise BadArgumentError(f"participant {participant} answered section "
-                                       f"{section_id!r}{where} already (at "
-                                       f"{done[section_id]['at']}); given answers are never "
-                                       "replaced")
+                raise BadArgumentError(
+                    f"participant {participant} answered section "
+                    f"{section_id!r}{where} already (at "
+                    f"{done[section_id]['at']}); given answers are never "
+                    "replaced"
+                )
             key = f"{condition}/{section_id}" if condition is not None else section_id
             stamp = now()
             if partial:
@@ -402,28 +490,32 @@ class Registry:
         for s in self.questionnaire.sections_when("demographics"):
             self.record_answers(participant, s.id, answers)
 
-    def record_condition(self, participant: str, condition: str, section_id: str,
-                         answers: Mapping[str, Any]) -> dict[str, Any]:
+    def record_condition(
+        self, participant: str, condition: str, section_id: str, answers: Mapping[str, Any]
+    ) -> dict[str, Any]:
         """Record an after-condition section's answers about ``condition``."""
         return self.record_answers(participant, section_id, answers, condition=condition)
 
-    def record_final(self, participant: str, section_id: str,
-                     answers: Mapping[str, Any]) -> dict[str, Any]:
+    def record_final(
+        self, participant: str, section_id: str, answers: Mapping[str, Any]
+    ) -> dict[str, Any]:
         """Record a final section's answers (the rankings, the last open questions); when the
         last pending section is answered the participant is marked finished."""
         checked = self.record_answers(participant, section_id, answers)
         self.finish_if_done(participant)
         return checked
 
-    def record_trial(self, participant: str, trial: Trial, *, realtime: Mapping[str, Any]
-                     | None = None) -> None:
+    def record_trial(
+        self, participant: str, trial: Trial, *, realtime: Mapping[str, Any] | None = None
+    ) -> None:
         """Note in the record that ``trial``'s session was recorded (its ``recording.json``
         must exist), when, and (if given) its real-time figures."""
         with self._locked():
             folder = self.participant_folder(participant)
             if not (folder / trial.folder / "recording.json").is_file():
-                raise BadArgumentError(f"{folder / trial.folder} holds no recording.json: the "
-                                       "session was not recorded")
+                raise BadArgumentError(
+                    f"{folder / trial.folder} holds no recording.json: the session was not recorded"
+                )
             path = folder / PARTICIPANT
             record = _read_json(path, PARTICIPANT_FORMAT)
             for t in record["trials"]:
@@ -433,8 +525,7 @@ class Registry:
                         t["realtime"] = dict(realtime)
                     break
             else:
-                raise BadArgumentError(f"{trial.folder} is not a session of {participant}'s "
-                                       "plan")
+                raise BadArgumentError(f"{trial.folder} is not a session of {participant}'s plan")
             write_json_durable(path, record)
 
     def withdraw(self, participant: str, reason: str = "") -> None:
@@ -451,8 +542,7 @@ class Registry:
         """Mark the participant finished if every trial is recorded and every section
         answered (``questions=False``: a study run without the questionnaire, the trials
         only); returns whether they are finished."""
-        if self.next_trial(participant) is not None or \
-                (questions and self.pending(participant)):
+        if self.next_trial(participant) is not None or (questions and self.pending(participant)):
             return False
         with self._locked():
             path = self.participant_folder(participant) / PARTICIPANT
@@ -469,13 +559,30 @@ def _stored_questionnaire(path: Path, data: dict[str, Any]) -> Questionnaire:
     stored = data.get("questionnaire")
     text = stored.get("text") if isinstance(stored, dict) else None
     if not isinstance(text, str):
-        raise ConfigFileError(path, "questionnaire.text", "must be the questionnaire's text "
-                                                          "(every study keeps it): is the file "
-                                                          "damaged?")
+        raise ConfigFileError(
+            path,
+            "questionnaire.text",
+            "must be the questionnaire's text (every study keeps it): is the file damaged?",
+        )
     return questionnaire_from_text(text, f"{path} (questionnaire.text)")
 
 
-__all__ = ["PARTICIPANT_RULE", "Participant", "Registry", "StudyDesign", "Trial",
-           "check_participant", "condition_order", "now", "participant_problem",
-           "plan_trials", "trial_seed", "williams_rows", "write_json_durable", "PARTICIPANT_MAX",
-           "DESIGN_SWITCHES", "PARTICIPANT", "REGISTRY"]
+__all__ = [
+    "PARTICIPANT_RULE",
+    "Participant",
+    "Registry",
+    "StudyDesign",
+    "Trial",
+    "check_participant",
+    "condition_order",
+    "now",
+    "participant_problem",
+    "plan_trials",
+    "trial_seed",
+    "williams_rows",
+    "write_json_durable",
+    "PARTICIPANT_MAX",
+    "DESIGN_SWITCHES",
+    "PARTICIPANT",
+    "REGISTRY",
+]

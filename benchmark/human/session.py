@@ -28,20 +28,22 @@ from acord_bench.human.sources import InputSource
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.intents import Intent
 from acord_bench.scenarios.perception import Seen
-from acord_bench.scenarios.recorded_user import (
-    InputUser,
-    Recording,
-    scenario_digest,
-    text_problem,
-)
+from acord_bench.scenarios.recorded_user import InputUser, Recording, scenario_digest, text_problem
 
 
 class LiveUser(InputUser):
     """The person at the controls, through an input source; keeps the recording's rows."""
 
-    def __init__(self, source: InputSource, intent: Intent | None = None, *,
-                 cid: int | None = None, on_menu: Callable[[Sequence[Any]], None] | None = None,
-                 name: str = "person", clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        source: InputSource,
+        intent: Intent | None = None,
+        *,
+        cid: int | None = None,
+        on_menu: Callable[[Sequence[Any]], None] | None = None,
+        name: str = "person",
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         super().__init__(intent, name)
         self.source, self.cid, self.on_menu, self.clock = source, cid, on_menu, clock
         self.t: list[float] = []
@@ -76,9 +78,11 @@ class LiveUser(InputUser):
             # as a recording that cannot be written at the end of the person's session.
             u = np.asarray(raw, dtype=float)
             if u.shape != (2,) or not np.all(np.isfinite(u)):
-                raise AcordBenchError(f"the input source {self.source.name!r} gave "
-                                      f"{np.ravel(u).tolist()} at t = {seen.t:.2f} s; an input is "
-                                      "two finite numbers")
+                raise AcordBenchError(
+                    f"the input source {self.source.name!r} gave "
+                    f"{np.ravel(u).tolist()} at t = {seen.t:.2f} s; an input is "
+                    "two finite numbers"
+                )
         return raw
 
     def act(self, seen: Seen) -> np.ndarray | None:
@@ -93,17 +97,23 @@ class LiveUser(InputUser):
 
 def style_lines(intent: Intent | None) -> Callable[[float, Mapping[str, Any]], list[str]]:
     """The status lines: the style asked for (if any) and the style painted."""
+
     def lines(t: float, info: Mapping[str, Any]) -> list[str]:
         if info["press"] > 0:
-            now = f"painting:  press {1000 * info['press']:4.1f} mm   pitch " \
-                  f"{math.degrees(info['pitch']):3.0f} deg"
+            now = (
+                f"painting:  press {1000 * info['press']:4.1f} mm   pitch "
+                f"{math.degrees(info['pitch']):3.0f} deg"
+            )
         else:
             now = "painting:  the brush is above the paper"
         if intent is None:
             return [now]
         want = intent.at(t, float(info["progress"]))
-        return [f"asked:       press {1000 * want[0]:4.1f} mm   pitch "
-                f"{math.degrees(want[1]):3.0f} deg", now]
+        return [
+            f"asked:       press {1000 * want[0]:4.1f} mm   pitch {math.degrees(want[1]):3.0f} deg",
+            now,
+        ]
+
     return lines
 
 
@@ -113,6 +123,7 @@ def style_line(intent: Intent | None) -> Callable[[float, Mapping[str, Any]], st
 
     def line(t: float, info: Mapping[str, Any]) -> str:
         return "   |   ".join(" ".join(part.split()) for part in lines(t, info))
+
     return line
 
 
@@ -170,33 +181,47 @@ class RealTimeSummary:
 
     def line(self) -> str:
         pace = "unpaced" if self.speed is None else f"asked {self.speed:g}x"
-        verdict = ("BEHIND real time" if self.behind else "kept real time") \
-            if self.speed is not None else "not paced"
+        verdict = (
+            ("BEHIND real time" if self.behind else "kept real time")
+            if self.speed is not None
+            else "not paced"
+        )
         factor = "n/a" if self.factor is None else f"{self.factor:.2f}x"
-        return (f"real time: {factor} ({pace}); worst step "
-                f"{1000 * self.worst_step_s:.0f} ms, median {1000 * self.median_step_s:.0f} ms, "
-                f"{self.late_steps} late; {verdict}")
+        return (
+            f"real time: {factor} ({pace}); worst step "
+            f"{1000 * self.worst_step_s:.0f} ms, median {1000 * self.median_step_s:.0f} ms, "
+            f"{self.late_steps} late; {verdict}"
+        )
 
 
-def real_time(stamps: Sequence[float], control_dt: float, speed: float,
-              rule: RealTimeRule = REAL_TIME) -> RealTimeSummary:
+def real_time(
+    stamps: Sequence[float], control_dt: float, speed: float, rule: RealTimeRule = REAL_TIME
+) -> RealTimeSummary:
     """The real-time summary of a session whose control steps began at wall-clock ``stamps``
     (seconds, one per step): factor = (steps - 1) x control_dt / the wall time they spanned.
     An unpaced session (``speed`` inf) is never behind."""
     gaps = np.diff(np.asarray(stamps, dtype=float))
     paced = math.isfinite(speed)
     if gaps.size == 0:
-        return RealTimeSummary(speed if paced else None, None, 0.0, 0.0, 0, False,
-                               rule.min_factor, rule.late_step)
+        return RealTimeSummary(
+            speed if paced else None, None, 0.0, 0.0, 0, False, rule.min_factor, rule.late_step
+        )
     span = float(gaps.sum())
     factor = gaps.size * control_dt / span if span > 0 else None
     worst = float(gaps.max())
     period = control_dt / speed if paced else math.inf
     late = int((gaps > rule.late_step * period).sum()) if paced else 0
     behind = paced and ((factor is not None and factor < rule.min_factor * speed) or late > 0)
-    return RealTimeSummary(speed if paced else None, factor, worst,
-                           float(statistics.median(gaps.tolist())), late, bool(behind),
-                           rule.min_factor, rule.late_step)
+    return RealTimeSummary(
+        speed if paced else None,
+        factor,
+        worst,
+        float(statistics.median(gaps.tolist())),
+        late,
+        bool(behind),
+        rule.min_factor,
+        rule.late_step,
+    )
 
 
 class RealTime(gym.Wrapper):
@@ -211,10 +236,16 @@ class RealTime(gym.Wrapper):
     ``clock`` and ``sleep`` are the wall clock (seconds) and the way to wait on it.
     """
 
-    def __init__(self, env: gym.Env, *, speed: float = 1.0, rule: RealTimeRule = REAL_TIME,
-                 warn: Callable[[str], None] | None = None,
-                 clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        speed: float = 1.0,
+        rule: RealTimeRule = REAL_TIME,
+        warn: Callable[[str], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         super().__init__(env)
         self.speed, self.rule, self.clock, self.sleep = check_speed(speed), rule, clock, sleep
         self._warn = warn
@@ -257,7 +288,7 @@ class RealTime(gym.Wrapper):
 
     def _watch(self, dt: float) -> None:
         n = len(self.stamps)
-        recent = self.stamps[-self.rule.window:] + [self.clock()]
+        recent = self.stamps[-self.rule.window :] + [self.clock()]
         now = real_time(recent, dt, self.speed, self.rule)
         t = n * dt
         if n % 5 == 0:
@@ -265,14 +296,15 @@ class RealTime(gym.Wrapper):
             if show is not None:
                 from acord_bench.human.view import clock_line
 
-                show(clock_line(t, now.factor if len(recent) > self.rule.window // 2
-                                else None))
+                show(clock_line(t, now.factor if len(recent) > self.rule.window // 2 else None))
         if now.behind and not self._warned and len(recent) > self.rule.window // 2:
             self._warned = True
             self.warnings.append(t)
-            text = (f"behind real time at t = {t:.1f} s: the last {len(recent) - 1} steps ran "
-                    f"at {now.factor or 0.0:.2f}x, worst step {1000 * now.worst_step_s:.0f} ms "
-                    f"against {1000 * dt / self.speed:.0f} ms")
+            text = (
+                f"behind real time at t = {t:.1f} s: the last {len(recent) - 1} steps ran "
+                f"at {now.factor or 0.0:.2f}x, worst step {1000 * now.worst_step_s:.0f} ms "
+                f"against {1000 * dt / self.speed:.0f} ms"
+            )
             if self._warn is not None:
                 self._warn(text)
             show = self._view("warn")
@@ -285,8 +317,7 @@ class RealTime(gym.Wrapper):
                 show("")
 
 
-def preset_examples(scenario: Any, options: Sequence[Any], out: Path, *,
-                    seed: int = 0) -> Path:
+def preset_examples(scenario: Any, options: Sequence[Any], out: Path, *, seed: int = 0) -> Path:
     """One example painting per preset (the scripted tracer holding it), as a 3 x 2 grid PNG
     with each preset's number and name in letters large enough to read on the GUI's board."""
     from PIL import Image, ImageDraw, ImageFont
@@ -303,8 +334,9 @@ def preset_examples(scenario: Any, options: Sequence[Any], out: Path, *,
             tracer = TracerController(press=style.press, pitch=style.pitch)
             rec = rollout(env, tracer, seeds=EpisodeSeeds(env=seed), record=False)
             assert rec.paint is not None and rec.template is not None
-            tiles.append(Image.fromarray(painting_image(rec.paint, rec.template))
-                         .resize((260, 260)))
+            tiles.append(
+                Image.fromarray(painting_image(rec.paint, rec.template)).resize((260, 260))
+            )
     finally:
         env.close()
     cols = 3
@@ -319,13 +351,22 @@ def preset_examples(scenario: Any, options: Sequence[Any], out: Path, *,
         draw.text((x, y), number, fill=(0, 0, 0), font=big)
         nx = x + draw.textlength(number + " ", font=big)
         size = 34  # the name as large as fits its cell, never cut
-        while size > 16 and draw.textlength(style.name, font=ImageFont.load_default(
-                size=size)) > cell_w - 14 - (nx - x):
+        while size > 16 and draw.textlength(
+            style.name, font=ImageFont.load_default(size=size)
+        ) > cell_w - 14 - (nx - x):
             size -= 2
-        draw.text((nx, y + (34 - size)), style.name, fill=(0, 0, 0),
-                  font=ImageFont.load_default(size=size))
-        draw.text((x, y + 40), f"{style.press_mm:.1f} mm, {style.pitch_deg:.0f} deg",
-                  fill=(70, 70, 70), font=small)
+        draw.text(
+            (nx, y + (34 - size)),
+            style.name,
+            fill=(0, 0, 0),
+            font=ImageFont.load_default(size=size),
+        )
+        draw.text(
+            (x, y + 40),
+            f"{style.press_mm:.1f} mm, {style.pitch_deg:.0f} deg",
+            fill=(70, 70, 70),
+            font=small,
+        )
         grid.paste(tile.resize((side, side)), (x + (cell_w - 20 - side) // 2, y + head))
     out.parent.mkdir(parents=True, exist_ok=True)
     grid.save(out)
@@ -356,13 +397,27 @@ class Session:
     out: Path
 
 
-def play(controller: str, scenario: str, *, out: str | Path, source: InputSource | None = None,
-         protocol: str = "paper", seed: int = 0, intent: str | None = None,
-         gui: bool = True, speed: float = 1.0, questions: bool = True,
-         questionnaire: Any = "paper", participant: str = "", name: str | None = None,
-         stdin: TextIO | None = None, announce: Callable[[str], None] = print,
-         make_view: Callable[[Any, Callable[[float, Mapping[str, Any]], str]], Any] | None
-         = None, heading: str = "", warn: Callable[[str], None] | None = None) -> Session:
+def play(
+    controller: str,
+    scenario: str,
+    *,
+    out: str | Path,
+    source: InputSource | None = None,
+    protocol: str = "paper",
+    seed: int = 0,
+    intent: str | None = None,
+    gui: bool = True,
+    speed: float = 1.0,
+    questions: bool = True,
+    questionnaire: Any = "paper",
+    participant: str = "",
+    name: str | None = None,
+    stdin: TextIO | None = None,
+    announce: Callable[[str], None] = print,
+    make_view: Callable[[Any, Callable[[float, Mapping[str, Any]], str]], Any] | None = None,
+    heading: str = "",
+    warn: Callable[[str], None] | None = None,
+) -> Session:
     """Run one live session and write its files to ``out`` (see the module's docstring).
 
     The physics always runs in a DIRECT client; what the person sees is a **view**, a
@@ -401,9 +456,15 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
         check_participant(participant)
     q = resolve_questionnaire(questionnaire) if questions else None
     user_name = name or f"{participant or 'person'}-{controller}-{Path(scenario).stem}"
-    _check_texts({"--controller": controller, "--scenario": str(scenario),
-                  "--protocol": str(protocol), "--intent": intent or "",
-                  "the session's name": user_name})
+    _check_texts(
+        {
+            "--controller": controller,
+            "--scenario": str(scenario),
+            "--protocol": str(protocol),
+            "--intent": intent or "",
+            "the session's name": user_name,
+        }
+    )
     out = session_folder(out)
     styles = load_styles()
     ctrl = make_controller(controller)
@@ -423,8 +484,9 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
         if make_view is not None:
             view = make_view(env, style_line(the_intent))
         elif gui:
-            view = GuiView(env, status=style_lines(the_intent),
-                           heading=heading or INSTRUCTIONS[kind])
+            view = GuiView(
+                env, status=style_lines(the_intent), heading=heading or INSTRUCTIONS[kind]
+            )
     except BaseException:
         env.close()
         raise
@@ -447,10 +509,16 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
         record.scores = score(record, env, styles)
         timing = real_time(user.wall_t, float(env.control_dt), speed)
         timing.warnings = list(paced.warnings)
-        record.config = {"controller_version": getattr(ctrl, "version", "1"),
-                         "controller_kwargs": {}, "env_kwargs": {}, "protocol": proto.name,
-                         "protocol_definition": proto.as_dict(), **record.config,
-                         "user_spec": user.name, "input_source": source.name}
+        record.config = {
+            "controller_version": getattr(ctrl, "version", "1"),
+            "controller_kwargs": {},
+            "env_kwargs": {},
+            "protocol": proto.name,
+            "protocol_definition": proto.as_dict(),
+            **record.config,
+            "user_spec": user.name,
+            "input_source": source.name,
+        }
         if hasattr(view, "screenshot"):
             view.screenshot(out / "screenshot.png")
     finally:
@@ -460,16 +528,30 @@ def play(controller: str, scenario: str, *, out: str | Path, source: InputSource
     announce(timing.line())
     write_episode(record, out)
     recording = Recording(
-        controller=controller, input_kind=kind.value, scenario=str(scenario),
-        protocol=str(protocol), seed=int(seed), control_dt=float(env.control_dt),
-        scenario_digest=scenario_digest(env.scenario), protocol_definition=proto.as_dict(),
-        t=user.t, progress=user.progress, inputs=user.inputs, menu_choice=user.choice,
-        name=user.name, participant=participant, intent=intent, source=source.name,
-        versions=code_versions(), scores=_comparable(record.scores),
-        extra={"resolution": record.resolution}, started_at=user.started_at,
+        controller=controller,
+        input_kind=kind.value,
+        scenario=str(scenario),
+        protocol=str(protocol),
+        seed=int(seed),
+        control_dt=float(env.control_dt),
+        scenario_digest=scenario_digest(env.scenario),
+        protocol_definition=proto.as_dict(),
+        t=user.t,
+        progress=user.progress,
+        inputs=user.inputs,
+        menu_choice=user.choice,
+        name=user.name,
+        participant=participant,
+        intent=intent,
+        source=source.name,
+        versions=code_versions(),
+        scores=_comparable(record.scores),
+        extra={"resolution": record.resolution},
+        started_at=user.started_at,
         wall_t=[round(v, 6) for v in user.wall_t],
         menu_wall_t=None if user.menu_wall_t is None else round(user.menu_wall_t, 6),
-        realtime=timing.as_dict())
+        realtime=timing.as_dict(),
+    )
     recording.save(out / "recording.json")
     session = Session(record, recording, out)
     if q is not None:
@@ -489,10 +571,16 @@ def _check_texts(texts: Mapping[str, str]) -> None:
 def check_speed(speed: float) -> float:
     """A session's pace: a number above 0 (1 real time, 2 twice as fast), or ``math.inf``
     for as fast as it goes."""
-    if isinstance(speed, bool) or not isinstance(speed, (int, float)) or math.isnan(speed) \
-            or speed <= 0:
-        raise BadArgumentError(f"speed must be above 0 (1 is real time, 2 twice as fast; "
-                               f"'max' as fast as it goes), got {speed!r}")
+    if (
+        isinstance(speed, bool)
+        or not isinstance(speed, (int, float))
+        or math.isnan(speed)
+        or speed <= 0
+    ):
+        raise BadArgumentError(
+            f"speed must be above 0 (1 is real time, 2 twice as fast; "
+            f"'max' as fast as it goes), got {speed!r}"
+        )
     return float(speed)
 
 
@@ -507,8 +595,10 @@ def session_folder(out: str | Path) -> Path:
 
     out = Path(out)
     if (out / "recording.json").exists():
-        raise BadArgumentError(f"{out} already holds a recorded session (recording.json); a "
-                               "person's session is never replaced: choose a new --out folder")
+        raise BadArgumentError(
+            f"{out} already holds a recorded session (recording.json); a "
+            "person's session is never replaced: choose a new --out folder"
+        )
     return claim_folder(out, ours_if=SESSION_FILES)
 
 
@@ -522,7 +612,21 @@ def _comparable(scores: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in scores.items() if k != "wall_time_s"}
 
 
-__all__ = ["INSTRUCTIONS", "MENU_INSTRUCTIONS", "REAL_TIME", "LiveUser", "RealTime",
-           "RealTimeRule", "RealTimeSummary", "Session", "check_speed", "play",
-           "preset_examples", "real_time", "session_folder", "style_line", "style_lines",
-           "warm_up"]
+__all__ = [
+    "INSTRUCTIONS",
+    "MENU_INSTRUCTIONS",
+    "REAL_TIME",
+    "LiveUser",
+    "RealTime",
+    "RealTimeRule",
+    "RealTimeSummary",
+    "Session",
+    "check_speed",
+    "play",
+    "preset_examples",
+    "real_time",
+    "session_folder",
+    "style_line",
+    "style_lines",
+    "warm_up",
+]

@@ -62,8 +62,11 @@ def _check_keyframe(row: list[float]) -> list[float]:
         raise fail(f"its time must be 0 or more, got {row[0]!r}", 0)
     for j in (1, 2):
         if not -1.0 <= row[j] <= 1.0:
-            raise fail(f"an input must be between -1 and 1 (a joystick; sliders take 0 to 1), "
-                       f"got {row[j]!r}", j)
+            raise fail(
+                f"an input must be between -1 and 1 (a joystick; sliders take 0 to 1), "
+                f"got {row[j]!r}",
+                j,
+            )
     return row
 
 
@@ -78,8 +81,13 @@ class ScriptFile(FileModel):
     def _increasing(self) -> ScriptFile:
         for i in range(1, len(self.keyframes)):
             if self.keyframes[i][0] <= self.keyframes[i - 1][0]:
-                raise fail(f"keyframe times must increase: {self.keyframes[i][0]!r} comes "
-                           f"after {self.keyframes[i - 1][0]!r}", "keyframes", i, 0)
+                raise fail(
+                    f"keyframe times must increase: {self.keyframes[i][0]!r} comes "
+                    f"after {self.keyframes[i - 1][0]!r}",
+                    "keyframes",
+                    i,
+                    0,
+                )
         return self
 
 
@@ -88,13 +96,18 @@ class ScriptedSource:
 
     name = "script"
 
-    def __init__(self, inputs: Callable[[float], Sequence[float] | None],
-                 choice: int | None = None, name: str = "script") -> None:
+    def __init__(
+        self,
+        inputs: Callable[[float], Sequence[float] | None],
+        choice: int | None = None,
+        name: str = "script",
+    ) -> None:
         self.inputs, self.choice, self.name = inputs, choice, name
 
     @classmethod
-    def from_keyframes(cls, keyframes: Sequence[Sequence[float]], choice: int | None = None,
-                       name: str = "script") -> ScriptedSource:
+    def from_keyframes(
+        cls, keyframes: Sequence[Sequence[float]], choice: int | None = None, name: str = "script"
+    ) -> ScriptedSource:
         rows = np.asarray(keyframes, dtype=float).reshape(-1, 3)
         if len(rows) == 0:
             return cls(lambda t: None, choice, name)
@@ -137,8 +150,9 @@ class ScriptedSource:
 def _link(cid: Any, what: str) -> Any:
     """The GUI's input link a GUI source was started with (an error without one)."""
     if cid is None or not hasattr(cid, "poll"):
-        raise AcordBenchError(f"{what} needs the PyBullet GUI (run without --direct, or give "
-                              "--script FILE)")
+        raise AcordBenchError(
+            f"{what} needs the PyBullet GUI (run without --direct, or give --script FILE)"
+        )
     return cid
 
 
@@ -208,8 +222,10 @@ class Gamepad:
         try:
             import pygame  # type: ignore[import-not-found]
         except ImportError:
-            raise AcordBenchError("a gamepad needs pygame: pip install 'acord-bench[human]' "
-                                  "(or use the arrow keys: --input keys)") from None
+            raise AcordBenchError(
+                "a gamepad needs pygame: pip install 'acord-bench[human]' "
+                "(or use the arrow keys: --input keys)"
+            ) from None
         pygame.init()
         pygame.joystick.init()
         if pygame.joystick.get_count() <= self.index:
@@ -260,6 +276,14 @@ def gui_source(kind: InputKind, device: str = "auto") -> InputSource:
     return ScriptedSource(lambda t: None, name="none")
 
 
-__all__ = ["GuiMenu", "GuiSliders", "Gamepad", "InputSource", "Keyboard", "ScriptFile",
-           "ScriptedSource",
-           "gui_menu_choice", "gui_source"]
+__all__ = [
+    "GuiMenu",
+    "GuiSliders",
+    "Gamepad",
+    "InputSource",
+    "Keyboard",
+    "ScriptFile",
+    "ScriptedSource",
+    "gui_menu_choice",
+    "gui_source",
+]

@@ -47,8 +47,13 @@ from acord_bench.outputs import MARKER
 PRACTICE_SHAPES = ("wave", "zigzag", "triangle")
 
 
-def check_conditions(controllers: Sequence[str], scenarios: Sequence[str], protocol: str,
-                     intent: str | None, seed: int) -> None:
+def check_conditions(
+    controllers: Sequence[str],
+    scenarios: Sequence[str],
+    protocol: str,
+    intent: str | None,
+    seed: int,
+) -> None:
     """Every name resolves, none is given twice, the seed is one: checked before any folder
     is made, so a typo never leaves half a study behind."""
     from acord_bench.controllers.registry import controller_class
@@ -68,9 +73,11 @@ def check_conditions(controllers: Sequence[str], scenarios: Sequence[str], proto
     for scenario in scenarios:
         stem = Path(scenario).stem
         if stem in stems:
-            raise BadArgumentError(f"--scenarios {stems[stem]!r} and {scenario!r} share the name "
-                                   f"{stem!r}, which the trials' folders and the report tell "
-                                   "them apart by: rename one file")
+            raise BadArgumentError(
+                f"--scenarios {stems[stem]!r} and {scenario!r} share the name "
+                f"{stem!r}, which the trials' folders and the report tell "
+                "them apart by: rename one file"
+            )
         stems[stem] = scenario
     for controller in controllers:
         controller_class(controller)
@@ -81,10 +88,16 @@ def check_conditions(controllers: Sequence[str], scenarios: Sequence[str], proto
         load_intent(intent)
 
 
-def study_design(controllers: Sequence[str], scenarios: Sequence[str],
-                 practice_scenarios: Sequence[str] | None = None, *, practice: bool = True,
-                 protocol: str = "paper", seed: int = 0,
-                 intent: str | None = None) -> StudyDesign:
+def study_design(
+    controllers: Sequence[str],
+    scenarios: Sequence[str],
+    practice_scenarios: Sequence[str] | None = None,
+    *,
+    practice: bool = True,
+    protocol: str = "paper",
+    seed: int = 0,
+    intent: str | None = None,
+) -> StudyDesign:
     """The registry's design from the command's switches, every name checked first. Every
     condition gets a practice run unless ``practice`` is off; without ``practice_scenarios``
     practice paints the first of :data:`PRACTICE_SHAPES` that is no trial's shape."""
@@ -93,18 +106,28 @@ def study_design(controllers: Sequence[str], scenarios: Sequence[str],
         stems = {Path(s).stem for s in scenarios}
         free = [s for s in PRACTICE_SHAPES if s not in stems]
         if not free:
-            raise BadArgumentError("every practice shape is a trial's: give "
-                                   "--practice-scenarios, or --no-practice")
+            raise BadArgumentError(
+                "every practice shape is a trial's: give --practice-scenarios, or --no-practice"
+            )
         shapes = free[:1]
     trial_stems = {Path(s).stem for s in scenarios}
     for shape in shapes:
         if Path(shape).stem in trial_stems:
-            raise BadArgumentError(f"practice scenario {shape!r} is a trial's shape; practice "
-                                   "runs on a shape of its own (give another "
-                                   "--practice-scenarios)")
+            raise BadArgumentError(
+                f"practice scenario {shape!r} is a trial's shape; practice "
+                "runs on a shape of its own (give another "
+                "--practice-scenarios)"
+            )
     check_conditions(controllers, [*scenarios, *shapes], protocol, intent, seed)
-    return StudyDesign(tuple(controllers), tuple(scenarios), tuple(shapes) if practice else (),
-                       tuple(controllers) if practice else (), protocol, seed, intent)
+    return StudyDesign(
+        tuple(controllers),
+        tuple(scenarios),
+        tuple(shapes) if practice else (),
+        tuple(controllers) if practice else (),
+        protocol,
+        seed,
+        intent,
+    )
 
 
 def condition_labels(conditions: Sequence[str]) -> dict[str, str]:
@@ -126,41 +149,72 @@ def condition_labels(conditions: Sequence[str]) -> dict[str, str]:
 # ---- the study --------------------------------------------------------------------------------
 
 
-def run_study(participant: str, controllers: Sequence[str], scenarios: Sequence[str], *,
-              out: str | Path, make_source: Callable[[str], InputSource | None],
-              protocol: str = "paper", seed: int = 0, intent: str | None = "return",
-              gui: bool = True, speed: float = 1.0, questions: bool = True,
-              practice: bool = True, practice_scenarios: Sequence[str] | None = None,
-              questionnaire: str | Path | Questionnaire = "paper", resume: bool = False,
-              stdin: TextIO | None = None, stdout: TextIO | None = None,
-              announce: Callable[[str], None] = print) -> Path:
+def run_study(
+    participant: str,
+    controllers: Sequence[str],
+    scenarios: Sequence[str],
+    *,
+    out: str | Path,
+    make_source: Callable[[str], InputSource | None],
+    protocol: str = "paper",
+    seed: int = 0,
+    intent: str | None = "return",
+    gui: bool = True,
+    speed: float = 1.0,
+    questions: bool = True,
+    practice: bool = True,
+    practice_scenarios: Sequence[str] | None = None,
+    questionnaire: str | Path | Questionnaire = "paper",
+    resume: bool = False,
+    stdin: TextIO | None = None,
+    stdout: TextIO | None = None,
+    announce: Callable[[str], None] = print,
+) -> Path:
     """Run one participant's study (``resume``: go on with their unfinished one); returns
     their folder. ``questions=False`` asks nothing (a scripted run; the trials only)."""
     check_participant(participant)
     check_speed(speed)
-    design = study_design(controllers, scenarios, practice_scenarios, practice=practice,
-                          protocol=protocol, seed=seed, intent=intent)
-    q = questionnaire if isinstance(questionnaire, Questionnaire) else \
-        load_questionnaire(questionnaire)
+    design = study_design(
+        controllers,
+        scenarios,
+        practice_scenarios,
+        practice=practice,
+        protocol=protocol,
+        seed=seed,
+        intent=intent,
+    )
+    q = (
+        questionnaire
+        if isinstance(questionnaire, Questionnaire)
+        else load_questionnaire(questionnaire)
+    )
     registry = Registry(out, design, q, create=not resume)
     person = registry.resume(participant) if resume else registry.register(participant)
     _check_sessions(registry, participant)
     labels = condition_labels(design.conditions)
     conditions = list(design.conditions)
-    announce(f"participant {participant} (number {person.index + 1} of this study): "
-             f"conditions {', '.join(person.order)}; scenarios {', '.join(design.scenarios)}")
+    announce(
+        f"participant {participant} (number {person.index + 1} of this study): "
+        f"conditions {', '.join(person.order)}; scenarios {', '.join(design.scenarios)}"
+    )
 
     def ask(section_id: str, condition: str | None) -> None:
         section = q.section(section_id)
         p = registry.participant(participant)
 
         def save(one: dict[str, Any]) -> None:
-            registry.record_answers(participant, section_id, one, condition=condition,
-                                    partial=True)
+            registry.record_answers(participant, section_id, one, condition=condition, partial=True)
 
-        answers = ask_section(section, conditions, labels, given=p.draft(section_id, condition),
-                              save=save, stdin=stdin, stdout=stdout,
-                              about=labels[condition] if condition else "")
+        answers = ask_section(
+            section,
+            conditions,
+            labels,
+            given=p.draft(section_id, condition),
+            save=save,
+            stdin=stdin,
+            stdout=stdout,
+            about=labels[condition] if condition else "",
+        )
         if section.when == "consent":
             registry.record_consent(participant, answers)
         elif section.when == "final":
@@ -174,22 +228,32 @@ def run_study(participant: str, controllers: Sequence[str], scenarios: Sequence[
             if pending:
                 ask(*pending[0])
                 if registry.participant(participant).withdrawn:
-                    announce(f"participant {participant} did not consent: withdrawn, nothing "
-                             "more is run or recorded")
+                    announce(
+                        f"participant {participant} did not consent: withdrawn, nothing "
+                        "more is run or recorded"
+                    )
                     return person.folder
                 continue
         trial = registry.next_trial(participant)
         if trial is None:
             break
-        _run_trial(registry, participant, trial, make_source, gui=gui, speed=speed,
-                   announce=announce)
+        _run_trial(
+            registry, participant, trial, make_source, gui=gui, speed=speed, announce=announce
+        )
     registry.finish_if_done(participant, questions=questions)
     return person.folder
 
 
-def _run_trial(registry: Registry, participant: str, trial: Trial,
-               make_source: Callable[[str], InputSource | None], *, gui: bool, speed: float,
-               announce: Callable[[str], None]) -> None:
+def _run_trial(
+    registry: Registry,
+    participant: str,
+    trial: Trial,
+    make_source: Callable[[str], InputSource | None],
+    *,
+    gui: bool,
+    speed: float,
+    announce: Callable[[str], None],
+) -> None:
     design = registry.design
     where = registry.participant_folder(participant) / trial.folder
     what = "practice" if trial.practice else f"trial {trial.n}"
@@ -197,13 +261,24 @@ def _run_trial(registry: Registry, participant: str, trial: Trial,
         registry.record_trial(participant, trial)
         return
     announce(f"{what}: {trial.condition} on {trial.scenario} (seed {trial.seed})")
-    session = play(trial.condition, trial.scenario, out=where,
-                   source=make_source(trial.condition), protocol=design.protocol,
-                   seed=trial.seed, intent=design.intent, gui=gui, speed=speed,
-                   questions=False, participant=participant, announce=announce)
+    session = play(
+        trial.condition,
+        trial.scenario,
+        out=where,
+        source=make_source(trial.condition),
+        protocol=design.protocol,
+        seed=trial.seed,
+        intent=design.intent,
+        gui=gui,
+        speed=speed,
+        questions=False,
+        participant=participant,
+        announce=announce,
+    )
     timing = getattr(session.recording, "realtime", None)
-    registry.record_trial(participant, trial,
-                          realtime=timing if isinstance(timing, Mapping) else None)
+    registry.record_trial(
+        participant, trial, realtime=timing if isinstance(timing, Mapping) else None
+    )
 
 
 def _check_sessions(registry: Registry, participant: str) -> None:
@@ -220,22 +295,35 @@ def _check_sessions(registry: Registry, participant: str) -> None:
         if trial is None:
             raise BadArgumentError(
                 f"{entry} is not a session of {participant}'s plan; it is left as it is: "
-                "move it out of the study folder, or give a new --participant id")
+                "move it out of the study folder, or give a new --participant id"
+            )
         rec_path = entry / "recording.json"
         if not rec_path.is_file():
             continue
         rec = load_recording(rec_path)
         got = (rec.controller, rec.scenario, rec.seed, rec.protocol, rec.participant)
-        want = (trial.condition, trial.scenario, trial.seed, registry.design.protocol,
-                participant)
+        want = (trial.condition, trial.scenario, trial.seed, registry.design.protocol, participant)
         if got != want:
             raise BadArgumentError(
                 f"{rec_path} is {rec.participant or 'someone'}'s {rec.controller} on "
                 f"{rec.scenario} (seed {rec.seed}, protocol {rec.protocol}), not the session "
                 f"{participant}'s plan puts there; it is left as it is: move it out, or give "
-                "a new --participant id")
+                "a new --participant id"
+            )
 
 
-__all__ = ["MECHANISMS", "PARTICIPANT_RULE", "InputEnded", "PRACTICE_SHAPES", "ask_section",
-           "check_conditions", "check_participant", "condition_labels", "condition_order",
-           "participant_problem", "run_study", "study_design", "williams_rows"]
+__all__ = [
+    "MECHANISMS",
+    "PARTICIPANT_RULE",
+    "InputEnded",
+    "PRACTICE_SHAPES",
+    "ask_section",
+    "check_conditions",
+    "check_participant",
+    "condition_labels",
+    "condition_order",
+    "participant_problem",
+    "run_study",
+    "study_design",
+    "williams_rows",
+]

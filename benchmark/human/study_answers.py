@@ -45,12 +45,17 @@ def load_answers(study_dir: str | Path) -> StudyAnswers | None:
 
 
 def _numeric_items(q: Any) -> list[tuple[Any, Any]]:
-    return [(s, it) for s in q.sections_when("after_condition") for it in s.items
-            if it.kind in ("likert", "tlx", "number")]
+    return [
+        (s, it)
+        for s in q.sections_when("after_condition")
+        for it in s.items
+        if it.kind in ("likert", "tlx", "number")
+    ]
 
 
-def _item_table(answers: StudyAnswers, section: Any, item: Any,
-                conditions: Sequence[str]) -> np.ndarray:
+def _item_table(
+    answers: StudyAnswers, section: Any, item: Any, conditions: Sequence[str]
+) -> np.ndarray:
     """participants x conditions of one after-condition item (NaN where not answered)."""
     rows = []
     for p in answers.analysed:
@@ -70,36 +75,51 @@ def questionnaire(answers: StudyAnswers | None) -> list[str]:
 
     lines = ["## Participants and questionnaire", ""]
     if answers is None:
-        return [*lines, "No registry in this study folder (a study made before the registry "
-                        "existed): no questionnaire answers to report.", ""]
+        return [
+            *lines,
+            "No registry in this study folder (a study made before the registry "
+            "existed): no questionnaire answers to report.",
+            "",
+        ]
     q = answers.questionnaire
     people = answers.people
     consented = [p for p in people if p.consent and p.consent.get("given")]
-    lines += [f"Questionnaire {md_text(q.name)} ({md_text(q.source)}). "
-              f"{len(people)} registered, {len(consented)} consented, "
-              f"{sum(p.withdrawn for p in people)} withdrew, "
-              f"{sum(p.finished for p in people)} finished; the analysis leaves out those "
-              "who withdrew.", ""]
+    lines += [
+        f"Questionnaire {md_text(q.name)} ({md_text(q.source)}). "
+        f"{len(people)} registered, {len(consented)} consented, "
+        f"{sum(p.withdrawn for p in people)} withdrew, "
+        f"{sum(p.finished for p in people)} finished; the analysis leaves out those "
+        "who withdrew.",
+        "",
+    ]
     lines += _demographics(answers)
     conditions = list(answers.conditions)
     items = _numeric_items(q)
     if items:
-        lines += ["### After each condition", "",
-                  "Mean (sd) per condition; BF10 of the Bayesian repeated-measures ANOVA "
-                  "(JZS, Rouder et al. 2012: condition + participant against participant; "
-                  "r = 0.5 fixed, 1 random) over the participants who answered after every "
-                  "condition, and of each pair of conditions alone.", "",
-                  "| item | instrument | " + " | ".join(md_text(c) for c in conditions)
-                  + " | n | BF10 | pairs (BF10) |",
-                  "|---|---|" + "---|" * len(conditions) + "---|---|---|"]
+        lines += [
+            "### After each condition",
+            "",
+            "Mean (sd) per condition; BF10 of the Bayesian repeated-measures ANOVA "
+            "(JZS, Rouder et al. 2012: condition + participant against participant; "
+            "r = 0.5 fixed, 1 random) over the participants who answered after every "
+            "condition, and of each pair of conditions alone.",
+            "",
+            "| item | instrument | "
+            + " | ".join(md_text(c) for c in conditions)
+            + " | n | BF10 | pairs (BF10) |",
+            "|---|---|" + "---|" * len(conditions) + "---|---|---|",
+        ]
         for section, item in items:
             table = _item_table(answers, section, item, conditions)
             complete = table[np.all(np.isfinite(table), axis=1)]
             cells = []
             for j in range(len(conditions)):
                 col = table[np.isfinite(table[:, j]), j]
-                cells.append(f"{np.mean(col):.2f} ({np.std(col, ddof=1):.2f})"
-                             if col.size > 1 else (f"{col[0]:.2f}" if col.size else "n/a"))
+                cells.append(
+                    f"{np.mean(col):.2f} ({np.std(col, ddof=1):.2f})"
+                    if col.size > 1
+                    else (f"{col[0]:.2f}" if col.size else "n/a")
+                )
             if complete.shape[0] >= 2 and len(conditions) >= 2:
                 bf = _fmt(rm_anova_bf(complete, conditions).bf10, 2)
                 pairs = []
@@ -108,8 +128,9 @@ def questionnaire(answers: StudyAnswers | None) -> list[str]:
                     sub = sub[np.all(np.isfinite(sub), axis=1)]
                     if sub.shape[0] >= 2:
                         res = rm_anova_bf(sub, (conditions[i], conditions[j]))
-                        pairs.append(f"{md_text(conditions[i])}-{md_text(conditions[j])} "
-                                     f"{_fmt(res.bf10, 2)}")
+                        pairs.append(
+                            f"{md_text(conditions[i])}-{md_text(conditions[j])} {_fmt(res.bf10, 2)}"
+                        )
                 pair_text = "; ".join(pairs)
             else:
                 bf, pair_text = "n/a", "too few answers"
@@ -119,8 +140,11 @@ def questionnaire(answers: StudyAnswers | None) -> list[str]:
                 what += f": {md_text(item.dimension)}"
             if item.reverse:
                 what += " (reverse-keyed)"
-            lines.append(f"| {md_text(item.text)} | {what} | " + " | ".join(cells)
-                         + f" | {complete.shape[0]} | {bf} | {pair_text} |")
+            lines.append(
+                f"| {md_text(item.text)} | {what} | "
+                + " | ".join(cells)
+                + f" | {complete.shape[0]} | {bf} | {pair_text} |"
+            )
         lines.append("")
     lines += _rankings(answers)
     return lines
@@ -136,40 +160,53 @@ def _demographics(answers: StudyAnswers) -> list[str]:
         values = [p.answers(sections[0].id).get(item.id) for p in people]
         values = [v for v in values if v is not None]
         if item.kind == "choice":
-            counts = ", ".join(f"{md_text(o)} {values.count(o)}" for o in item.options
-                               if values.count(o))
+            counts = ", ".join(
+                f"{md_text(o)} {values.count(o)}" for o in item.options if values.count(o)
+            )
             lines.append(f"- {md_text(item.text)}: {counts or 'no answers'}")
         elif item.kind in ("number", "likert", "tlx") and values:
             arr = np.asarray(values, dtype=float)
             sd = f", sd {np.std(arr, ddof=1):.1f}" if arr.size > 1 else ""
-            lines.append(f"- {md_text(item.text)}: mean {np.mean(arr):.1f}{sd} "
-                         f"(n = {arr.size})")
+            lines.append(f"- {md_text(item.text)}: mean {np.mean(arr):.1f}{sd} (n = {arr.size})")
     return [*lines, ""]
 
 
 def _rankings(answers: StudyAnswers) -> list[str]:
     from acord_bench.human.study_stats import ranking_differences, signed_rank_bf
 
-    items = [(s, it) for s in answers.questionnaire.sections_when("final") for it in s.items
-             if it.kind == "ranking"]
+    items = [
+        (s, it)
+        for s in answers.questionnaire.sections_when("final")
+        for it in s.items
+        if it.kind == "ranking"
+    ]
     if not items:
         return []
-    lines = ["### Rankings", "",
-             "Each pair of conditions as the paper encoded it (1: the left one ranked better, "
-             "-1: the right one, 0: the same rank), with the Bayesian Wilcoxon signed-rank "
-             "test (van Doorn et al. 2020; Cauchy prior r = 1/sqrt(2); seeded, Monte Carlo "
-             "error a few per cent).", "",
-             "| ranking | left | right | n | left better | same | right better | BF10 | "
-             "evidence |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "### Rankings",
+        "",
+        "Each pair of conditions as the paper encoded it (1: the left one ranked better, "
+        "-1: the right one, 0: the same rank), with the Bayesian Wilcoxon signed-rank "
+        "test (van Doorn et al. 2020; Cauchy prior r = 1/sqrt(2); seeded, Monte Carlo "
+        "error a few per cent).",
+        "",
+        "| ranking | left | right | n | left better | same | right better | BF10 | evidence |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for section, item in items:
         ranked = list(item.options) or list(answers.conditions)
-        rankings = [p.answers(section.id)[item.id] for p in answers.analysed
-                    if p.answers(section.id) is not None
-                    and isinstance(p.answers(section.id).get(item.id), dict)]
+        rankings = [
+            p.answers(section.id)[item.id]
+            for p in answers.analysed
+            if p.answers(section.id) is not None
+            and isinstance(p.answers(section.id).get(item.id), dict)
+        ]
         for left, right in itertools.combinations(ranked, 2):
             d = ranking_differences(rankings, left, right)
-            head = f"| {md_text(item.dimension or item.text)} | {md_text(left)} | " \
-                   f"{md_text(right)} | {len(d)} | {d.count(1)} | {d.count(0)} | {d.count(-1)} |"
+            head = (
+                f"| {md_text(item.dimension or item.text)} | {md_text(left)} | "
+                f"{md_text(right)} | {len(d)} | {d.count(1)} | {d.count(0)} | {d.count(-1)} |"
+            )
             if len(d) < 2:
                 lines.append(f"{head} n/a | too few rankings |")
                 continue

@@ -35,17 +35,24 @@ STUDY_STREAM = 0x5354
 #: The longest participant id (it is a folder name).
 PARTICIPANT_MAX = 64
 _ID_CHARS = frozenset(string.ascii_letters + string.digits + "._-")
-PARTICIPANT_RULE = (f"1 to {PARTICIPANT_MAX} of the letters A-Z and a-z, the digits 0-9, '-', "
-                    "'_' and '.', starting with a letter or a digit (it names the "
-                    "participant's folder), e.g. P07")
+PARTICIPANT_RULE = (
+    f"1 to {PARTICIPANT_MAX} of the letters A-Z and a-z, the digits 0-9, '-', "
+    "'_' and '.', starting with a letter or a digit (it names the "
+    "participant's folder), e.g. P07"
+)
 
 
 #: The design's fields and the switch that sets each (a resume must repeat them).
-DESIGN_SWITCHES = {"conditions": "--controllers", "scenarios": "--scenarios",
-                   "practice_scenarios": "--practice-scenarios",
-                   "practice_conditions": "--no-practice", "protocol": "--protocol",
-                   "seed": "--seed", "intent": "--intent",
-                   "questionnaire_digest": "--questionnaire"}
+DESIGN_SWITCHES = {
+    "conditions": "--controllers",
+    "scenarios": "--scenarios",
+    "practice_scenarios": "--practice-scenarios",
+    "practice_conditions": "--no-practice",
+    "protocol": "--protocol",
+    "seed": "--seed",
+    "intent": "--intent",
+    "questionnaire_digest": "--questionnaire",
+}
 
 
 def participant_problem(participant: object) -> str:
@@ -71,8 +78,9 @@ def check_participant(participant: str) -> str:
     if problem:
         shown = repr(participant)
         shown = shown if len(shown) <= 80 else shown[:77] + "..."
-        raise BadArgumentError(f"participant id {shown} is not allowed: {problem}; an id is "
-                               f"{PARTICIPANT_RULE}")
+        raise BadArgumentError(
+            f"participant id {shown} is not allowed: {problem}; an id is {PARTICIPANT_RULE}"
+        )
     return participant
 
 
@@ -99,8 +107,10 @@ def williams_rows(n: int) -> list[list[int]]:
 def condition_order(conditions: Sequence[str], index: int) -> list[str]:
     """The conditions in the order of the ``index``-th registered participant (0-based)."""
     if isinstance(index, bool) or not isinstance(index, int) or index < 0:
-        raise BadArgumentError(f"an order is picked by the registration index (0, 1, 2, ...), "
-                               f"not by an id: got {index!r}")
+        raise BadArgumentError(
+            f"an order is picked by the registration index (0, 1, 2, ...), "
+            f"not by an id: got {index!r}"
+        )
     rows = williams_rows(len(conditions))
     return [conditions[i] for i in rows[index % len(rows)]]
 
@@ -134,8 +144,11 @@ class StudyDesign:
     intent: str | None = None
 
     def __post_init__(self) -> None:
-        for what, names in (("--controllers", self.conditions), ("--scenarios", self.scenarios),
-                            ("--practice-scenarios", self.practice_scenarios)):
+        for what, names in (
+            ("--controllers", self.conditions),
+            ("--scenarios", self.scenarios),
+            ("--practice-scenarios", self.practice_scenarios),
+        ):
             twice = sorted({n for n in names if list(names).count(n) > 1})
             if twice:
                 raise BadArgumentError(f"{what} names {twice[0]!r} twice; give each once")
@@ -150,24 +163,34 @@ class StudyDesign:
                 raise BadArgumentError(
                     f"scenarios {stems[stem]!r} and {scenario!r} share the name {stem!r}, "
                     "which the trials' folders and the report tell them apart by (a practice "
-                    "shape is never a trial's shape): rename one file or pick another")
+                    "shape is never a trial's shape): rename one file or pick another"
+                )
             stems[stem] = scenario
         extra = [c for c in self.practice_conditions if c not in self.conditions]
         if extra:
-            raise BadArgumentError(f"practice condition {extra[0]!r} is not one of the "
-                                   f"study's conditions {list(self.conditions)}")
+            raise BadArgumentError(
+                f"practice condition {extra[0]!r} is not one of the "
+                f"study's conditions {list(self.conditions)}"
+            )
         if self.practice_conditions and not self.practice_scenarios:
-            raise BadArgumentError("practice runs need a practice scenario "
-                                   "(--practice-scenarios), or give --no-practice")
+            raise BadArgumentError(
+                "practice runs need a practice scenario "
+                "(--practice-scenarios), or give --no-practice"
+            )
         seed = self.seed
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise BadArgumentError(f"--seed must be a whole number, 0 or more, got {seed!r}")
 
     def as_dict(self) -> dict[str, Any]:
-        return {"conditions": list(self.conditions), "scenarios": list(self.scenarios),
-                "practice_scenarios": list(self.practice_scenarios),
-                "practice_conditions": list(self.practice_conditions),
-                "protocol": self.protocol, "seed": self.seed, "intent": self.intent}
+        return {
+            "conditions": list(self.conditions),
+            "scenarios": list(self.scenarios),
+            "practice_scenarios": list(self.practice_scenarios),
+            "practice_conditions": list(self.practice_conditions),
+            "protocol": self.protocol,
+            "seed": self.seed,
+            "intent": self.intent,
+        }
 
 
 @dataclass(frozen=True)
@@ -184,8 +207,14 @@ class Trial:
     folder: str
 
     def as_dict(self) -> dict[str, Any]:
-        return {"n": self.n, "condition": self.condition, "scenario": self.scenario,
-                "seed": self.seed, "practice": self.practice, "folder": self.folder}
+        return {
+            "n": self.n,
+            "condition": self.condition,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "practice": self.practice,
+            "folder": self.folder,
+        }
 
 
 def practice_folder(condition: str) -> str:
@@ -206,11 +235,26 @@ def plan_trials(design: StudyDesign, index: int) -> list[Trial]:
         if condition in design.practice_conditions:
             shape = design.practice_scenarios[practised % len(design.practice_scenarios)]
             practised += 1
-            out.append(Trial(0, condition, shape, trial_seed(design.seed, index, practised,
-                                                             practice=True),
-                             True, practice_folder(condition)))
+            out.append(
+                Trial(
+                    0,
+                    condition,
+                    shape,
+                    trial_seed(design.seed, index, practised, practice=True),
+                    True,
+                    practice_folder(condition),
+                )
+            )
         for scenario in design.scenarios:
             n += 1
-            out.append(Trial(n, condition, scenario, trial_seed(design.seed, index, n), False,
-                             trial_folder(n, condition, scenario)))
+            out.append(
+                Trial(
+                    n,
+                    condition,
+                    scenario,
+                    trial_seed(design.seed, index, n),
+                    False,
+                    trial_folder(n, condition, scenario),
+                )
+            )
     return out

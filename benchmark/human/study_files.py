@@ -14,9 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import ConfigFileError
-from acord_bench.human.study_design import (
-    Trial,
-)
+from acord_bench.human.study_design import Trial
 
 REGISTRY = "registry.json"
 PARTICIPANT = "participant.json"
@@ -60,12 +58,18 @@ def _read_json(path: Path, fmt: str) -> dict[str, Any]:
 
     data = read_json(path, what="study")
     if not isinstance(data, dict) or data.get("format") != fmt:
-        raise ConfigFileError(path, "format", f"must be {fmt!r} (a file acord-bench study "
-                                              "writes); this is not one: was it replaced?")
+        raise ConfigFileError(
+            path,
+            "format",
+            f"must be {fmt!r} (a file acord-bench study writes); this is not one: was it replaced?",
+        )
     version = data.get("format_version")
     if not isinstance(version, int) or isinstance(version, bool) or version > FORMAT_VERSION:
-        raise ConfigFileError(path, "format_version", f"{version!r} is not one this acord-bench "
-                                                      f"reads ({FORMAT_VERSION}): upgrade it")
+        raise ConfigFileError(
+            path,
+            "format_version",
+            f"{version!r} is not one this acord-bench reads ({FORMAT_VERSION}): upgrade it",
+        )
     return data
 
 

@@ -38,8 +38,11 @@ from acord_bench.outputs import claim_folder, is_claimed, md_text, safe_stem
 FIT_GRIDS: dict[str, dict[str, Sequence[float]]] = {
     "none": {},
     "quick": {"effective_delay": (0.2, 0.35), "crossover": (3.0, 5.0)},
-    "full": {"effective_delay": (0.2, 0.3, 0.4), "crossover": (2.0, 4.0, 6.0),
-             "motor_noise": (0.02, 0.15)},
+    "full": {
+        "effective_delay": (0.2, 0.3, 0.4),
+        "crossover": (2.0, 4.0, 6.0),
+        "motor_noise": (0.02, 0.15),
+    },
 }
 
 
@@ -51,9 +54,13 @@ def heatmaps(trials: list[Trial], img_dir: Path) -> list[str]:
     from acord_bench.reports.html_pictures import _heat_image, _heat_lut, aligned_density
     from acord_bench.scenarios.render import save_png
 
-    lines = ["## Consistency heatmaps", "",
-             "Every participant's painting moved by its best alignment onto the template and "
-             "stacked: the colour is the share of paintings covering each pixel.", ""]
+    lines = [
+        "## Consistency heatmaps",
+        "",
+        "Every participant's painting moved by its best alignment onto the template and "
+        "stacked: the colour is the share of paintings covering each pixel.",
+        "",
+    ]
     img_dir.mkdir(parents=True, exist_ok=True)
     lut = _heat_lut()
     groups: dict[tuple[str, str], list[Trial]] = {}
@@ -61,8 +68,7 @@ def heatmaps(trials: list[Trial], img_dir: Path) -> list[str]:
         groups.setdefault((t.scenario, t.controller), []).append(t)
     for (scenario, controller), group in sorted(groups.items()):
         res = float(group[0].recording.extra.get("resolution", 0.0005))
-        density, _ = aligned_density([t.paint for t in group], group[0].template,
-                                     resolution=res)
+        density, _ = aligned_density([t.paint for t in group], group[0].template, resolution=res)
         name = f"heat-{safe_stem(scenario)}-{safe_stem(controller)}.png"
         save_png(_heat_image(density, group[0].template, lut), img_dir / name)
         what = f"{md_text(controller)} on {md_text(scenario)}"
@@ -75,29 +81,43 @@ def score_tables(trials: list[Trial]) -> list[str]:
     from acord_bench.stats import paired_comparison
 
     conditions = sorted({t.controller for t in trials})
-    lines = ["## Coverage and consistency per condition", "",
-             "| condition | n | coverage | consistency |", "|---|---|---|---|"]
+    lines = [
+        "## Coverage and consistency per condition",
+        "",
+        "| condition | n | coverage | consistency |",
+        "|---|---|---|---|",
+    ]
     for c in conditions:
         cov = [t.scores["coverage"] for t in trials if t.controller == c]
         con = [t.scores["consistency"] for t in trials if t.controller == c]
-        lines.append(f"| {md_text(c)} | {len(cov)} | {_fmt(np.mean(cov))} +- {_fmt(np.std(cov))} | "
-                     f"{_fmt(np.mean(con))} +- {_fmt(np.std(con))} |")
-    lines += ["", "Paired over participant x scenario (mean of a - b, 95 % interval, Bayes "
-              "factor of the Bayesian paired t-test):", "",
-              "| a | b | metric | n | mean a - b | 95 % CI | BF10 | evidence |",
-              "|---|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {md_text(c)} | {len(cov)} | {_fmt(np.mean(cov))} +- {_fmt(np.std(cov))} | "
+            f"{_fmt(np.mean(con))} +- {_fmt(np.std(con))} |"
+        )
+    lines += [
+        "",
+        "Paired over participant x scenario (mean of a - b, 95 % interval, Bayes "
+        "factor of the Bayesian paired t-test):",
+        "",
+        "| a | b | metric | n | mean a - b | 95 % CI | BF10 | evidence |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     index = {(t.participant, t.scenario, t.controller): t for t in trials}
     for a, b in itertools.combinations(conditions, 2):
-        keys = sorted({(p, s) for p, s, c in index if c == a}
-                      & {(p, s) for p, s, c in index if c == b})
+        keys = sorted(
+            {(p, s) for p, s, c in index if c == a} & {(p, s) for p, s, c in index if c == b}
+        )
         for metric in ("coverage", "consistency"):
-            diffs = [index[(p, s, a)].scores[metric] - index[(p, s, b)].scores[metric]
-                     for p, s in keys]
+            diffs = [
+                index[(p, s, a)].scores[metric] - index[(p, s, b)].scores[metric] for p, s in keys
+            ]
             pc = paired_comparison(a, b, metric, diffs)
-            lines.append(f"| {md_text(a)} | {md_text(b)} | {metric} | {pc.n} | "
-                         f"{_fmt(pc.mean_difference)} | "
-                         f"[{_fmt(pc.ci_low)}, {_fmt(pc.ci_high)}] | {_fmt(pc.bf10, 2)} | "
-                         f"{pc.evidence} |")
+            lines.append(
+                f"| {md_text(a)} | {md_text(b)} | {metric} | {pc.n} | "
+                f"{_fmt(pc.mean_difference)} | "
+                f"[{_fmt(pc.ci_low)}, {_fmt(pc.ci_high)}] | {_fmt(pc.bf10, 2)} | "
+                f"{pc.evidence} |"
+            )
     lines.append("")
     return lines
 
@@ -110,8 +130,9 @@ def _input_distance(sim: np.ndarray, person: np.ndarray, kind: str) -> float:
     return float(np.nanmean(np.abs(sim[:n] - person[:n])) / span)
 
 
-def fit_simulated(trial: Trial, grid: dict[str, Sequence[float]],
-                  base_persona: str = "careful") -> dict[str, Any] | None:
+def fit_simulated(
+    trial: Trial, grid: dict[str, Sequence[float]], base_persona: str = "careful"
+) -> dict[str, Any] | None:
     """The simulated user closest to ``trial``'s person: the same intent, the persona fields
     of ``grid`` searched, distance = mean |input difference| per step (normalised).
 
@@ -125,9 +146,11 @@ def fit_simulated(trial: Trial, grid: dict[str, Sequence[float]],
     if not rec.intent:
         return None
     if rec.controller not in available():
-        raise BadArgumentError(f"its controller {rec.controller!r} is not a registered name; "
-                               "study-report runs no code a recording names (register the "
-                               "plug-in as an entry point, docs/controllers.md)")
+        raise BadArgumentError(
+            f"its controller {rec.controller!r} is not a registered name; "
+            "study-report runs no code a recording names (register the "
+            "plug-in as an entry point, docs/controllers.md)"
+        )
     person = rec.input_array()
     intent = load_intent(rec.intent)
     base = load_persona(base_persona)
@@ -139,13 +162,13 @@ def fit_simulated(trial: Trial, grid: dict[str, Sequence[float]],
             changes["effective_delay"] = max(changes["effective_delay"], base.perception_delay)
         persona = dataclasses.replace(base, name="fitted", **changes)
         spec = UserSpec("fitted", "", persona, intent)
-        record = run_episode(rec.controller, rec.scenario, spec, rec.seed,
-                             protocol=rec.protocol)
+        record = run_episode(rec.controller, rec.scenario, spec, rec.seed, protocol=rec.protocol)
         if rec.input_kind == "menu":
             dist = float(record.config.get("menu_choice") != rec.menu_choice)
         else:
-            dist = _input_distance(np.asarray(record.trace["input"], dtype=float), person,
-                                   rec.input_kind)
+            dist = _input_distance(
+                np.asarray(record.trace["input"], dtype=float), person, rec.input_kind
+            )
         if best is None or dist < best["distance"]:
             best = {"params": changes, "distance": dist, "scores": record.scores}
     return best
@@ -156,14 +179,18 @@ def simulated_vs_human(trials: list[Trial], grid: str) -> list[str]:
     fields = FIT_GRIDS[grid]
     if grid == "none":
         return [*lines, "Not fitted (--fit none).", ""]
-    lines += [f"Each person beside the simulated user closest to them: the intent they were "
-              f"asked for, the `careful` persona with {', '.join(fields)} fitted on a grid "
-              f"({grid}: " + "; ".join(f"{k} in {list(v)}" for k, v in fields.items())
-              + ") to the replayed input trace (distance: mean |input difference| per step, "
-              "in device ranges).", "",
-              "| participant | condition | scenario | fitted persona | input distance | "
-              "coverage person / sim | consistency person / sim | gap (consistency) |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        f"Each person beside the simulated user closest to them: the intent they were "
+        f"asked for, the `careful` persona with {', '.join(fields)} fitted on a grid "
+        f"({grid}: "
+        + "; ".join(f"{k} in {list(v)}" for k, v in fields.items())
+        + ") to the replayed input trace (distance: mean |input difference| per step, "
+        "in device ranges).",
+        "",
+        "| participant | condition | scenario | fitted persona | input distance | "
+        "coverage person / sim | consistency person / sim | gap (consistency) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     gaps = []
     for t in trials:
         who = f"| {md_text(t.participant)} | {md_text(t.controller)} | {md_text(t.scenario)} |"
@@ -179,13 +206,18 @@ def simulated_vs_human(trials: list[Trial], grid: str) -> list[str]:
         sim = best["scores"]
         gap = t.scores["consistency"] - sim["consistency"]
         gaps.append(abs(gap))
-        lines.append(f"{who} {params} | "
-                     f"{_fmt(best['distance'])} | {_fmt(t.scores['coverage'])} / "
-                     f"{_fmt(sim['coverage'])} | {_fmt(t.scores['consistency'])} / "
-                     f"{_fmt(sim['consistency'])} | {gap:+.3f} |")
+        lines.append(
+            f"{who} {params} | "
+            f"{_fmt(best['distance'])} | {_fmt(t.scores['coverage'])} / "
+            f"{_fmt(sim['coverage'])} | {_fmt(t.scores['consistency'])} / "
+            f"{_fmt(sim['consistency'])} | {gap:+.3f} |"
+        )
     if gaps:
-        lines += ["", f"Mean |consistency gap| between a person and their closest simulated "
-                      f"user: {np.mean(gaps):.3f} (n = {len(gaps)})."]
+        lines += [
+            "",
+            f"Mean |consistency gap| between a person and their closest simulated "
+            f"user: {np.mean(gaps):.3f} (n = {len(gaps)}).",
+        ]
     lines.append("")
     return lines
 
@@ -195,26 +227,36 @@ def _claim_report(out: Path, img_dir: Path, force: bool = False) -> None:
     ``force``). Stricter than :func:`acord_bench.outputs.claim_report`: only a study report
     is replaced by one, not any file acord-bench wrote (a leaderboard, say)."""
     if out.is_dir():
-        raise BadArgumentError(f"--out {out} is a folder; give the report's file name "
-                               "(FILE.md)")
+        raise BadArgumentError(f"--out {out} is a folder; give the report's file name (FILE.md)")
     if out.exists() and not force:
         try:
-            head = out.read_text(encoding="utf-8", errors="replace")[:len(REPORT_HEAD)]
+            head = out.read_text(encoding="utf-8", errors="replace")[: len(REPORT_HEAD)]
         except OSError as exc:
-            raise BadArgumentError(f"--out {out} cannot be read ({exc}); choose another "
-                                   "file") from None
+            raise BadArgumentError(
+                f"--out {out} cannot be read ({exc}); choose another file"
+            ) from None
         if head != REPORT_HEAD:
-            raise BadArgumentError(f"--out {out} exists and is not a study report; choose "
-                                   "another file, or pass --force to replace it")
+            raise BadArgumentError(
+                f"--out {out} exists and is not a study report; choose "
+                "another file, or pass --force to replace it"
+            )
     if img_dir.exists() and not is_claimed(img_dir) and not force:
         # a picture folder from before the marker existed holds this command's heatmaps only
-        foreign = [p.name for p in img_dir.iterdir() if not
-                   (p.name.startswith("heat-") and p.name.endswith(".png"))] \
-            if img_dir.is_dir() else [img_dir.name]
+        foreign = (
+            [
+                p.name
+                for p in img_dir.iterdir()
+                if not (p.name.startswith("heat-") and p.name.endswith(".png"))
+            ]
+            if img_dir.is_dir()
+            else [img_dir.name]
+        )
         if foreign:
-            raise BadArgumentError(f"{img_dir} (the report's pictures) already holds files "
-                                   f"this command did not make ({', '.join(sorted(foreign)[:4])}"
-                                   "); choose another --out, or pass --force")
+            raise BadArgumentError(
+                f"{img_dir} (the report's pictures) already holds files "
+                f"this command did not make ({', '.join(sorted(foreign)[:4])}"
+                "); choose another --out, or pass --force"
+            )
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         claim_folder(img_dir, force=True, what="the report's picture folder")
@@ -222,8 +264,14 @@ def _claim_report(out: Path, img_dir: Path, force: bool = False) -> None:
         raise BadArgumentError(f"cannot write beside --out {out}: {exc}") from None
 
 
-def study_report(study_dir: str | Path, out: str | Path, *, fit: str = "quick",
-                 force: bool = False, export: str | Path | None = None) -> Path:
+def study_report(
+    study_dir: str | Path,
+    out: str | Path,
+    *,
+    fit: str = "quick",
+    force: bool = False,
+    export: str | Path | None = None,
+) -> Path:
     """Write the report (Markdown, pictures beside it in ``<stem>_img/``). A folder with no
     trial is an error (a report of nothing would pass for a study's result); ``out`` and its
     picture folder are written over only if this command made them, or with ``force``."""
@@ -234,10 +282,14 @@ def study_report(study_dir: str | Path, out: str | Path, *, fit: str = "quick",
     img_dir = out.parent / f"{out.stem}_img"
     _claim_report(out, img_dir, force)
     participants = sorted({t.participant for t in trials})
-    lines = [REPORT_HEAD, "",
-             f"Made by `acord-bench study-report {md_text(study_dir)} --out {md_text(out)}` "
-             f"from {len(trials)} trials of {len(participants)} participants "
-             f"({', '.join(md_text(p) for p in participants)}); practice runs left out.", ""]
+    lines = [
+        REPORT_HEAD,
+        "",
+        f"Made by `acord-bench study-report {md_text(study_dir)} --out {md_text(out)}` "
+        f"from {len(trials)} trials of {len(participants)} participants "
+        f"({', '.join(md_text(p) for p in participants)}); practice runs left out.",
+        "",
+    ]
     lines += heatmaps(trials, img_dir)
     lines += score_tables(trials)
     lines += questionnaire(load_answers(study_dir))
@@ -248,5 +300,14 @@ def study_report(study_dir: str | Path, out: str | Path, *, fit: str = "quick",
     return out
 
 
-__all__ = ["EXPORTS", "FIT_GRIDS", "StudyAnswers", "check_study", "export_study",
-           "fit_simulated", "load_answers", "load_trials", "study_report"]
+__all__ = [
+    "EXPORTS",
+    "FIT_GRIDS",
+    "StudyAnswers",
+    "check_study",
+    "export_study",
+    "fit_simulated",
+    "load_answers",
+    "load_trials",
+    "study_report",
+]

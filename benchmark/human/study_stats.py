@@ -65,8 +65,7 @@ ANOVA_R_RANDOM = 1.0
 # ---- the rankings' encoding -----------------------------------------------------------------
 
 
-def ranking_differences(rankings: Sequence[Mapping[str, int]], left: str,
-                        right: str) -> list[int]:
+def ranking_differences(rankings: Sequence[Mapping[str, int]], left: str, right: str) -> list[int]:
     """The paper's encoding of ``left`` against ``right``, one value per participant's
     ranking (``{condition: rank}``, 1 best): 1 where ``left`` was ranked better, -1 where
     ``right`` was, 0 where they share a rank. A ranking without both is left out."""
@@ -111,9 +110,16 @@ def _check_values(x: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
     return arr
 
 
-def signed_rank_bf(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray | None
-                   = None, *, r: float = WILCOXON_R, samples: int = 1000, burn: int = 100,
-                   chains: int = 4, seed: int = 0) -> SignedRankResult:
+def signed_rank_bf(
+    x: Sequence[float] | np.ndarray,
+    y: Sequence[float] | np.ndarray | None = None,
+    *,
+    r: float = WILCOXON_R,
+    samples: int = 1000,
+    burn: int = 100,
+    chains: int = 4,
+    seed: int = 0,
+) -> SignedRankResult:
     """The Bayesian Wilcoxon signed-rank test of van Doorn et al. (2020) on the differences
     ``x - y`` (or on ``x``): BF10 for a latent effect delta != 0 under delta ~ Cauchy(0, r).
     ``samples`` kept draws per chain after ``burn``; seeded (see the module's notes)."""
@@ -121,8 +127,9 @@ def signed_rank_bf(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndar
     if y is not None:
         yy = _check_values(y, "y")
         if yy.shape != d.shape:
-            raise BadArgumentError(f"x and y are paired: they must be as long, got {d.size} "
-                                   f"and {yy.size}")
+            raise BadArgumentError(
+                f"x and y are paired: they must be as long, got {d.size} and {yy.size}"
+            )
         d = d - yy
     n = d.size
     if n < 2:
@@ -194,7 +201,7 @@ def signed_rank_bf(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndar
         if t >= burn:
             log_dens[:, t - burn] = -0.5 * (m * m / v + np.log(2 * math.pi * v))
         delta = m + np.sqrt(v) * rng.standard_normal(chains)
-        g = ((delta ** 2 + r ** 2) / 2.0) / rng.standard_gamma(1.0, chains)
+        g = ((delta**2 + r**2) / 2.0) / rng.standard_gamma(1.0, chains)
         if t >= burn:
             kept_delta[:, t - burn] = delta
 
@@ -205,9 +212,16 @@ def signed_rank_bf(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndar
     bf10 = math.exp(min(log_prior0 - log_post0, 700.0))
     flat = kept_delta.reshape(-1)
     lo, med, hi = np.quantile(flat, [0.025, 0.5, 0.975])
-    return SignedRankResult(n=n, bf10=bf10, delta_median=float(med), delta_low=float(lo),
-                            delta_high=float(hi), rhat=_rhat(kept_delta), r=float(r),
-                            seed=int(seed))
+    return SignedRankResult(
+        n=n,
+        bf10=bf10,
+        delta_median=float(med),
+        delta_low=float(lo),
+        delta_high=float(hi),
+        rhat=_rhat(kept_delta),
+        r=float(r),
+        seed=int(seed),
+    )
 
 
 def _truncated_normal(lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -255,8 +269,9 @@ def _log_prior_u(u: np.ndarray | float, r: float) -> np.ndarray | float:
     return 0.5 * math.log(b / math.pi) - np.multiply(u, 0.5) - b * np.exp(-np.asarray(u))
 
 
-def _log_bf_given_g(effects: Sequence[_Effect], us: Sequence[np.ndarray | float],
-                    ss_total: float, n_obs: int) -> np.ndarray | float:
+def _log_bf_given_g(
+    effects: Sequence[_Effect], us: Sequence[np.ndarray | float], ss_total: float, n_obs: int
+) -> np.ndarray | float:
     """log BF of the model with ``effects`` against the grand mean alone, at g = exp(u)
     (Rouder et al. 2012, their g-prior Bayes factor; orthogonal effects)."""
     out: np.ndarray | float = 0.0
@@ -294,8 +309,11 @@ def _log_integral(effects: Sequence[_Effect], ss_total: float, n_obs: int) -> fl
     total = []
     for chunk in np.array_split(u, 8):  # rows of the grid, a few at a time
         u1 = chunk[:, None]
-        f = _log_bf_given_g(effects, [u1, u2], ss_total, n_obs) + _log_prior_u(u1, e1.r) \
+        f = (
+            _log_bf_given_g(effects, [u1, u2], ss_total, n_obs)
+            + _log_prior_u(u1, e1.r)
             + _log_prior_u(u2, e2.r)
+        )
         total.append(logsumexp(f))
     return float(logsumexp(total) + 2 * math.log(_U_STEP))
 
@@ -320,25 +338,36 @@ class AnovaResult:
         return evidence_label(self.bf10)
 
 
-def rm_anova_bf(table: Sequence[Sequence[float]] | np.ndarray,
-                conditions: Sequence[str] | None = None, *, r_fixed: float = ANOVA_R_FIXED,
-                r_random: float = ANOVA_R_RANDOM) -> AnovaResult:
+def rm_anova_bf(
+    table: Sequence[Sequence[float]] | np.ndarray,
+    conditions: Sequence[str] | None = None,
+    *,
+    r_fixed: float = ANOVA_R_FIXED,
+    r_random: float = ANOVA_R_RANDOM,
+) -> AnovaResult:
     """The JZS Bayes factor of a one-way repeated-measures design (Rouder et al. 2012):
     ``table`` has a row per participant and a column per condition; a row with a missing
     value (NaN) is left out. BF10 for an effect of condition (see the module's notes)."""
     y = np.asarray(table, dtype=float)
     if y.ndim != 2 or y.shape[1] < 2:
-        raise BadArgumentError(f"a repeated-measures ANOVA needs a participants x conditions "
-                               f"table of at least 2 conditions, got shape {y.shape}")
-    names = tuple(conditions) if conditions is not None else \
-        tuple(f"c{i + 1}" for i in range(y.shape[1]))
+        raise BadArgumentError(
+            f"a repeated-measures ANOVA needs a participants x conditions "
+            f"table of at least 2 conditions, got shape {y.shape}"
+        )
+    names = (
+        tuple(conditions)
+        if conditions is not None
+        else tuple(f"c{i + 1}" for i in range(y.shape[1]))
+    )
     if len(names) != y.shape[1]:
         raise BadArgumentError(f"{len(names)} condition names for {y.shape[1]} columns")
     y = y[np.all(np.isfinite(y), axis=1)]
     n_s, a = y.shape
     if n_s < 2:
-        raise BadArgumentError(f"a repeated-measures ANOVA needs at least 2 participants with "
-                               f"every condition answered, got {n_s}")
+        raise BadArgumentError(
+            f"a repeated-measures ANOVA needs at least 2 participants with "
+            f"every condition answered, got {n_s}"
+        )
     for what, r in (("r_fixed", r_fixed), ("r_random", r_random)):
         if not (math.isfinite(r) and r > 0):
             raise BadArgumentError(f"{what} must be above 0, got {r!r}")
@@ -366,16 +395,27 @@ def oneway_anova_bf(groups: Sequence[Sequence[float]], *, r: float = ANOVA_R_FIX
     and r = 1/2 it is the JZS two-sample t-test's with r = sqrt(2)/2."""
     y = [np.asarray(g, dtype=float).reshape(-1) for g in groups]
     if len(y) < 2 or len({g.size for g in y}) != 1 or y[0].size < 2:
-        raise BadArgumentError("a balanced one-way design needs at least 2 groups of the same "
-                               "size (2 or more each)")
+        raise BadArgumentError(
+            "a balanced one-way design needs at least 2 groups of the same size (2 or more each)"
+        )
     data = np.stack(y, axis=1)
     grand = float(data.mean())
     ss_total = float(((data - grand) ** 2).sum())
     per = data.shape[0]
     ss = float(per * ((data.mean(axis=0) - grand) ** 2).sum())
-    return math.exp(min(_log_integral([_Effect(ss, per, len(y) - 1, r)], ss_total,
-                                      data.size), 700.0))
+    return math.exp(
+        min(_log_integral([_Effect(ss, per, len(y) - 1, r)], ss_total, data.size), 700.0)
+    )
 
 
-__all__ = ["ANOVA_R_FIXED", "ANOVA_R_RANDOM", "WILCOXON_R", "AnovaResult", "SignedRankResult",
-           "oneway_anova_bf", "ranking_differences", "rm_anova_bf", "signed_rank_bf"]
+__all__ = [
+    "ANOVA_R_FIXED",
+    "ANOVA_R_RANDOM",
+    "WILCOXON_R",
+    "AnovaResult",
+    "SignedRankResult",
+    "oneway_anova_bf",
+    "ranking_differences",
+    "rm_anova_bf",
+    "signed_rank_bf",
+]

@@ -41,16 +41,20 @@ def _painting(folder: Path) -> tuple[np.ndarray, np.ndarray]:
     """The trial's painting and template (``paint.npz``), or the file's error."""
     path = folder / "paint.npz"
     if not path.is_file():
-        raise ConfigFileError(path, None, "no such file (every trial folder has one: was the "
-                                          "trial copied whole?)")
+        raise ConfigFileError(
+            path, None, "no such file (every trial folder has one: was the trial copied whole?)"
+        )
     try:
         with np.load(path, allow_pickle=False) as npz:  # a pickle in it never runs
             paint, template = npz["paint"], npz["template"]
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise ConfigFileError(path, None, f"cannot be read as a painting ({exc})") from None
     if paint.ndim != 2 or paint.shape != template.shape or paint.size == 0:
-        raise ConfigFileError(path, "paint", f"must be a 2-D raster of the template's shape "
-                                             f"{template.shape}, got {paint.shape}")
+        raise ConfigFileError(
+            path,
+            "paint",
+            f"must be a 2-D raster of the template's shape {template.shape}, got {paint.shape}",
+        )
     return paint.astype(bool), template.astype(bool)
 
 
@@ -65,8 +69,18 @@ def load_trials(study_dir: str | Path) -> list[Trial]:
         rec = load_recording(rec_path)
         scores = {key: _score(rec, rec_path, key) for key in ("coverage", "consistency")}
         paint, template = _painting(folder)
-        trials.append(Trial(rec.participant or folder.parent.name, rec.controller,
-                            Path(rec.scenario).stem, folder, rec, scores, paint, template))
+        trials.append(
+            Trial(
+                rec.participant or folder.parent.name,
+                rec.controller,
+                Path(rec.scenario).stem,
+                folder,
+                rec,
+                scores,
+                paint,
+                template,
+            )
+        )
     return trials
 
 
@@ -74,14 +88,16 @@ def check_study(study_dir: str | Path) -> list[Trial]:
     """The study's trials, or a :class:`BadArgumentError` saying why there are none."""
     folder = Path(study_dir)
     if not folder.is_dir():
-        raise BadArgumentError(f"{folder} is not a folder; give the --out folder of "
-                               "acord-bench study")
+        raise BadArgumentError(
+            f"{folder} is not a folder; give the --out folder of acord-bench study"
+        )
     trials = load_trials(folder)
     if not trials:
         raise BadArgumentError(
             f"{folder} holds no study trials (<participant>/<NN>-<controller>-<scenario>/"
             "recording.json; practice runs do not count): give the --out folder of "
-            "acord-bench study, after at least one trial")
+            "acord-bench study, after at least one trial"
+        )
     _check_comparable(trials)
     return trials
 
@@ -91,9 +107,11 @@ def _check_comparable(trials: list[Trial]) -> None:
     (a copied folder), two shapes under one name."""
     protocols = sorted({t.recording.protocol for t in trials})
     if len(protocols) > 1:
-        raise BadArgumentError(f"the study mixes protocols {', '.join(map(repr, protocols))}; "
-                               "trials of different protocols are never pooled: report each "
-                               "protocol's study folder on its own")
+        raise BadArgumentError(
+            f"the study mixes protocols {', '.join(map(repr, protocols))}; "
+            "trials of different protocols are never pooled: report each "
+            "protocol's study folder on its own"
+        )
     seen: dict[tuple[str, str, str], Trial] = {}
     shapes: dict[str, Trial] = {}
     for t in trials:
@@ -102,12 +120,15 @@ def _check_comparable(trials: list[Trial]) -> None:
             raise BadArgumentError(
                 f"{seen[key].folder} and {t.folder} are both {t.participant}'s {t.controller} "
                 f"on {t.scenario}; a trial counted twice would weigh double: keep one (a "
-                "copied participant folder?)")
+                "copied participant folder?)"
+            )
         seen[key] = t
         first = shapes.setdefault(t.scenario, t)
         if not np.array_equal(first.template, t.template):
-            raise BadArgumentError(f"{first.folder} and {t.folder} are two different shapes "
-                                   f"both called {t.scenario!r}; rename one scenario file")
+            raise BadArgumentError(
+                f"{first.folder} and {t.folder} are two different shapes "
+                f"both called {t.scenario!r}; rename one scenario file"
+            )
 
 
 def _fmt(x: float, digits: int = 3) -> str:

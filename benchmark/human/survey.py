@@ -26,12 +26,17 @@ def resolve_questionnaire(questionnaire: str | Path | Questionnaire) -> Question
     """A loaded questionnaire, from itself, a shipped name (``paper``) or a file's path;
     refused if it has no after-condition section (there would be nothing to ask after a
     session)."""
-    q = questionnaire if isinstance(questionnaire, Questionnaire) else \
-        load_questionnaire(questionnaire)
+    q = (
+        questionnaire
+        if isinstance(questionnaire, Questionnaire)
+        else load_questionnaire(questionnaire)
+    )
     if not q.sections_when("after_condition"):
-        raise BadArgumentError(f"questionnaire {q.source!r} has no section with when = "
-                               "'after_condition', which is what a session asks afterwards: "
-                               "add one, or pass --no-questions")
+        raise BadArgumentError(
+            f"questionnaire {q.source!r} has no section with when = "
+            "'after_condition', which is what a session asks afterwards: "
+            "add one, or pass --no-questions"
+        )
     return q
 
 
@@ -40,22 +45,27 @@ class SurveyKeeper:
     recording to ``path`` after every answer (``complete`` stays false until
     :meth:`finish` finds every section answered)."""
 
-    def __init__(self, recording: Recording, path: str | Path,
-                 questionnaire: Questionnaire) -> None:
+    def __init__(
+        self, recording: Recording, path: str | Path, questionnaire: Questionnaire
+    ) -> None:
         self.recording, self.path, self.questionnaire = recording, Path(path), questionnaire
         q = questionnaire
         self.answers: dict[str, dict[str, Any]] = {}
-        recording.survey = {"questionnaire": q.name, "source": q.source, "digest": q.digest,
-                            "complete": False, "answers": self.answers}
+        recording.survey = {
+            "questionnaire": q.name,
+            "source": q.source,
+            "digest": q.digest,
+            "complete": False,
+            "answers": self.answers,
+        }
         self.sections = q.sections_when("after_condition")
 
-    def keep(self, section_id: str, answers: Mapping[str, Any], *,
-             partial: bool = False) -> None:
+    def keep(self, section_id: str, answers: Mapping[str, Any], *, partial: bool = False) -> None:
         """Add a section's answers (``partial``: some of its items), checked against the
         questionnaire (:meth:`Questionnaire.check_answers`), and write the recording."""
-        checked = self.questionnaire.check_answers(section_id, answers,
-                                                   [self.recording.controller],
-                                                   partial=partial)
+        checked = self.questionnaire.check_answers(
+            section_id, answers, [self.recording.controller], partial=partial
+        )
         self.answers.setdefault(section_id, {}).update(checked)
         self.recording.save(self.path)
 
@@ -69,9 +79,14 @@ class SurveyKeeper:
         return complete
 
 
-def ask_questions(recording: Recording, path: str | Path,
-                  questionnaire: str | Path | Questionnaire = "paper", *,
-                  stdin: TextIO | None = None, stdout: TextIO | None = None) -> bool:
+def ask_questions(
+    recording: Recording,
+    path: str | Path,
+    questionnaire: str | Path | Questionnaire = "paper",
+    *,
+    stdin: TextIO | None = None,
+    stdout: TextIO | None = None,
+) -> bool:
     """The questionnaire's after-condition sections on the terminal, item by item, about the
     session ``recording`` (written at ``path``); every answer is checked (asked again if
     wrong) and kept as it is given. The input ending (Ctrl-D) stops the questionnaire,
@@ -83,15 +98,26 @@ def ask_questions(recording: Recording, path: str | Path,
     controller = recording.controller
     label = MECHANISMS.get(recording.input_kind, controller)
     fout = stdout or sys.stdout
-    print(f"\nQuestionnaire ({q.name}), about {label}: Ctrl-D stops it (what you answered is "
-          "kept)", file=fout)
+    print(
+        f"\nQuestionnaire ({q.name}), about {label}: Ctrl-D stops it (what you answered is kept)",
+        file=fout,
+    )
     try:
         for section in keeper.sections:
+
             def save(one: dict[str, Any], section_id: str = section.id) -> None:
                 keeper.keep(section_id, one, partial=True)
 
-            answers = ask_section(section, [controller], {controller: label}, given={},
-                                  save=save, stdin=stdin, stdout=stdout, about=label)
+            answers = ask_section(
+                section,
+                [controller],
+                {controller: label},
+                given={},
+                save=save,
+                stdin=stdin,
+                stdout=stdout,
+                about=label,
+            )
             keeper.keep(section.id, answers)
     except InputEnded:
         print("  the questionnaire stopped: the answers given are kept", file=fout)

@@ -13,8 +13,12 @@ from acord_bench.errors import BadArgumentError
 from acord_bench.human.questionnaire import AnswerError, Item, Section, check_answer
 
 #: What a person knows each kind of input by.
-MECHANISMS = {"sliders": "the two sliders", "joystick": "the joystick",
-              "menu": "the style menu", "none": "no input"}
+MECHANISMS = {
+    "sliders": "the two sliders",
+    "joystick": "the joystick",
+    "menu": "the style menu",
+    "none": "no input",
+}
 
 
 def _prompt(item: Item, labels: Mapping[str, str], conditions: Sequence[str]) -> str:
@@ -22,8 +26,10 @@ def _prompt(item: Item, labels: Mapping[str, str], conditions: Sequence[str]) ->
         scale = ", ".join(f"{i + 1} {label}" for i, label in enumerate(item.labels))
         return f"{item.text}\n    ({scale})"
     if item.kind == "tlx":
-        return (f"{item.text}\n    ({item.min:g} {item.labels[0]} .. {item.max:g} "
-                f"{item.labels[1]}, in steps of {item.step:g})")
+        return (
+            f"{item.text}\n    ({item.min:g} {item.labels[0]} .. {item.max:g} "
+            f"{item.labels[1]}, in steps of {item.step:g})"
+        )
     if item.kind == "number":
         return f"{item.text} ({item.min:g} to {item.max:g})"
     if item.kind == "choice":
@@ -32,9 +38,11 @@ def _prompt(item: Item, labels: Mapping[str, str], conditions: Sequence[str]) ->
     if item.kind == "text":
         return f"{item.text}{'' if item.required else ' (optional: Enter skips)'}"
     ranked = list(item.options) or list(conditions)
-    return (f"{item.text}\n    rank each, 1 for the best"
-            f"{' (two may share a rank)' if item.ties else ''}: "
-            + "; ".join(f"{labels.get(c, c)}" for c in ranked))
+    return (
+        f"{item.text}\n    rank each, 1 for the best"
+        f"{' (two may share a rank)' if item.ties else ''}: "
+        + "; ".join(f"{labels.get(c, c)}" for c in ranked)
+    )
 
 
 class InputEnded(BadArgumentError):
@@ -42,8 +50,10 @@ class InputEnded(BadArgumentError):
 
     def __init__(self, what: str) -> None:
         self.what = what
-        super().__init__(f"the input ended before {what} was answered; every answer given so "
-                         "far is kept: go on with --resume")
+        super().__init__(
+            f"the input ended before {what} was answered; every answer given so "
+            "far is kept: go on with --resume"
+        )
 
 
 def _read(fin: TextIO, fout: TextIO, prompt: str, what: str) -> str:
@@ -54,10 +64,17 @@ def _read(fin: TextIO, fout: TextIO, prompt: str, what: str) -> str:
     return line.rstrip("\n")
 
 
-def ask_section(section: Section, conditions: Sequence[str], labels: Mapping[str, str], *,
-                given: Mapping[str, Any], save: Callable[[dict[str, Any]], None],
-                stdin: TextIO | None = None, stdout: TextIO | None = None,
-                about: str = "") -> dict[str, Any]:
+def ask_section(
+    section: Section,
+    conditions: Sequence[str],
+    labels: Mapping[str, str],
+    *,
+    given: Mapping[str, Any],
+    save: Callable[[dict[str, Any]], None],
+    stdin: TextIO | None = None,
+    stdout: TextIO | None = None,
+    about: str = "",
+) -> dict[str, Any]:
     """One section on the terminal, item by item; every answer is checked (asked again if
     wrong) and passed to ``save`` as it is given (so a killed session keeps it). Items in
     ``given`` (a resumed draft) are not asked again. Returns the section's answers."""
@@ -75,13 +92,20 @@ def ask_section(section: Section, conditions: Sequence[str], labels: Mapping[str
                 if item.kind == "ranking":
                     print(f"  {_prompt(item, labels, conditions)}", file=fout)
                     ranked = list(item.options) or list(conditions)
-                    raw: Any = {c: _read(fin, fout, f"  rank of {labels.get(c, c)}",
-                                         f"{section.id}.{item.id}").strip() for c in ranked}
+                    raw: Any = {
+                        c: _read(
+                            fin, fout, f"  rank of {labels.get(c, c)}", f"{section.id}.{item.id}"
+                        ).strip()
+                        for c in ranked
+                    }
                 else:
                     print(f"  {_prompt(item, labels, conditions)}", file=fout)
                     raw = _read(fin, fout, ">", f"{section.id}.{item.id}")
-                    if item.kind == "choice" and raw.strip().isdigit() and \
-                            1 <= int(raw.strip()) <= len(item.options):
+                    if (
+                        item.kind == "choice"
+                        and raw.strip().isdigit()
+                        and 1 <= int(raw.strip()) <= len(item.options)
+                    ):
                         raw = item.options[int(raw.strip()) - 1]
                 value = check_answer(section.id, item, raw, conditions)
             except AnswerError as exc:

@@ -91,24 +91,32 @@ StatusFn = Callable[[float, Mapping[str, Any]], Sequence[str]]
 # ---- in the GUI's process ---------------------------------------------------------------------
 
 
-def textured_quad(cid: int, center: tuple[float, float, float], size: tuple[float, float],
-                  texture: int) -> int:
+def textured_quad(
+    cid: int, center: tuple[float, float, float], size: tuple[float, float], texture: int
+) -> int:
     """A thin quad facing up at ``center``, ``size`` (along x, along y) with ``texture`` on it,
     laid in the canvas's raster layout (row 0 at x_max, column 0 at y_max) so an image of
     the canvas lies on it the way it was painted and reads upright from the operator's side.
     Returns the body id."""
     hx, hy = 0.5 * size[0], 0.5 * size[1]
-    corners = [((hx, hy), (0, 0)), ((hx, -hy), (1, 0)), ((-hx, -hy), (1, 1)),
-               ((-hx, hy), (0, 1))]
+    corners = [((hx, hy), (0, 0)), ((hx, -hy), (1, 0)), ((-hx, -hy), (1, 1)), ((-hx, hy), (0, 1))]
     vertices = [[x, y, 0.0] for (x, y), _ in corners]
     uvs = [[u, 1.0 - v] for _, (u, v) in corners]
     indices = [0, 2, 1, 0, 3, 2]
-    visual = p.createVisualShape(p.GEOM_MESH, vertices=vertices, indices=indices, uvs=uvs,
-                                 normals=[[0, 0, 1]] * 4, physicsClientId=cid)
-    body = p.createMultiBody(baseMass=0, baseVisualShapeIndex=visual,
-                             basePosition=list(center), physicsClientId=cid)
-    p.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1],
-                        physicsClientId=cid)
+    visual = p.createVisualShape(
+        p.GEOM_MESH,
+        vertices=vertices,
+        indices=indices,
+        uvs=uvs,
+        normals=[[0, 0, 1]] * 4,
+        physicsClientId=cid,
+    )
+    body = p.createMultiBody(
+        baseMass=0, baseVisualShapeIndex=visual, basePosition=list(center), physicsClientId=cid
+    )
+    p.changeVisualShape(
+        body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1], physicsClientId=cid
+    )
     return body
 
 
@@ -120,9 +128,15 @@ class Hud:
     and is never cut off by the window's edge. A line is redrawn only when its text or colour
     changes (each redraw is a round trip to the GUI's render loop)."""
 
-    def __init__(self, cid: int, camera: tuple[float, float, float, Sequence[float]], *,
-                 origin: tuple[int, int] = HUD_ORIGIN, line_px: int = HUD_LINE_PX,
-                 size: float = HUD_TEXT_SIZE) -> None:
+    def __init__(
+        self,
+        cid: int,
+        camera: tuple[float, float, float, Sequence[float]],
+        *,
+        origin: tuple[int, int] = HUD_ORIGIN,
+        line_px: int = HUD_LINE_PX,
+        size: float = HUD_TEXT_SIZE,
+    ) -> None:
         self.cid, self.origin, self.line_px, self.size = cid, origin, line_px, size
         self._items: dict[int, int] = {}
         self._shown: dict[int, tuple[str, tuple[float, ...]]] = {}
@@ -130,11 +144,20 @@ class Hud:
         # with it); the projection is PyBullet's GUI frustum for the window's aspect.
         self.width, self.height = GUI_WINDOW
         dist, yaw, pitch, target = camera
-        view = np.asarray(p.computeViewMatrixFromYawPitchRoll(
-            list(target), dist, yaw, pitch, 0.0, 2, physicsClientId=cid),
-            dtype=float).reshape(4, 4, order="F")
-        proj = np.array([[self.height / self.width, 0, 0, 0], [0, 1, 0, 0],
-                         [0, 0, -1.00002, -0.0200002], [0, 0, -1, 0]])
+        view = np.asarray(
+            p.computeViewMatrixFromYawPitchRoll(
+                list(target), dist, yaw, pitch, 0.0, 2, physicsClientId=cid
+            ),
+            dtype=float,
+        ).reshape(4, 4, order="F")
+        proj = np.array(
+            [
+                [self.height / self.width, 0, 0, 0],
+                [0, 1, 0, 0],
+                [0, 0, -1.00002, -0.0200002],
+                [0, 0, -1, 0],
+            ]
+        )
         self._unproject = np.linalg.inv(proj @ view)
         self._eye = np.linalg.inv(view)[:3, 3]
 
@@ -156,8 +179,11 @@ class Hud:
                 p.removeUserDebugItem(old, physicsClientId=self.cid)
             return
         x, y = self.origin[0], self.origin[1] + row * self.line_px
-        kwargs: dict[str, Any] = {"textColorRGB": list(rgb), "textSize": self.size,
-                                  "physicsClientId": self.cid}
+        kwargs: dict[str, Any] = {
+            "textColorRGB": list(rgb),
+            "textSize": self.size,
+            "physicsClientId": self.cid,
+        }
         if old is not None:
             kwargs["replaceItemUniqueId"] = old
         self._items[row] = p.addUserDebugText(text, self.point(x, y), **kwargs)
@@ -186,15 +212,20 @@ class MirrorScene:
     def __init__(self, spec: MirrorSpec, folder: Path) -> None:
         from acord_bench.scenarios.world import PaintingWorld
 
-        self.world = PaintingWorld(gui=True, paper_center=spec.paper_center,
-                                   paper_size=spec.paper_size, brush=spec.brush,
-                                   home_joints=spec.home_joints)
+        self.world = PaintingWorld(
+            gui=True,
+            paper_center=spec.paper_center,
+            paper_size=spec.paper_size,
+            brush=spec.brush,
+            home_joints=spec.home_joints,
+        )
         cid = self.cid = self.world.client
         self.folder = folder
         for body in (self.world.table, self.world.paper):
             pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
-            p.resetBasePositionAndOrientation(body, [pos[0], pos[1], pos[2] + LIFT], orn,
-                                              physicsClientId=cid)
+            p.resetBasePositionAndOrientation(
+                body, [pos[0], pos[1], pos[2] + LIFT], orn, physicsClientId=cid
+            )
         self.camera = gui_camera(spec.paper_center)
         dist, yaw, pitch, target = self.camera
         p.resetDebugVisualizerCamera(dist, yaw, pitch, target, physicsClientId=cid)
@@ -205,8 +236,9 @@ class MirrorScene:
         self.caption: int | None = None
 
     def arm(self, q: Sequence[float]) -> None:
-        p.resetJointStatesMultiDof(self.world.robot, list(range(7)), [[float(v)] for v in q],
-                                   physicsClientId=self.cid)
+        p.resetJointStatesMultiDof(
+            self.world.robot, list(range(7)), [[float(v)] for v in q], physicsClientId=self.cid
+        )
 
     def paint(self, png: str) -> None:
         """The painting (a PNG of the canvas, TEXTURE_STRIDE-downsampled) on paper and inset."""
@@ -215,8 +247,9 @@ class MirrorScene:
             self.texture = int(p.loadTexture(png, physicsClientId=cid))
             cx, cy = self.world.paper_center
             # above the paper (the image has the red template line in it)
-            textured_quad(cid, (cx, cy, PAPER_TOP + LIFT + 0.0006), self.world.paper_size,
-                          self.texture)
+            textured_quad(
+                cid, (cx, cy, PAPER_TOP + LIFT + 0.0006), self.world.paper_size, self.texture
+            )
             if self.board is None:
                 self._inset()
             return
@@ -224,20 +257,26 @@ class MirrorScene:
 
         with Image.open(png) as im:
             rgb = im.convert("RGB")
-            p.changeTexture(self.texture, rgb.tobytes(), rgb.width, rgb.height,
-                            physicsClientId=cid)
+            p.changeTexture(self.texture, rgb.tobytes(), rgb.width, rgb.height, physicsClientId=cid)
 
     def _inset(self) -> None:
         if self.inset is None and self.texture is not None and self.board is None:
             cx, cy = self.world.paper_center
-            self.inset = textured_quad(self.cid, (cx, cy + INSET_OFFSET, LIFT + 0.001),
-                                       (INSET_SIZE, INSET_SIZE), self.texture)
+            self.inset = textured_quad(
+                self.cid,
+                (cx, cy + INSET_OFFSET, LIFT + 0.001),
+                (INSET_SIZE, INSET_SIZE),
+                self.texture,
+            )
             if self.caption is None:
                 # its left end above the inset's top left corner
                 self.caption = p.addUserDebugText(
                     "your painting, seen from above",
                     [cx + 0.5 * INSET_SIZE + 0.012, cy + INSET_OFFSET + 0.5 * INSET_SIZE, 0.01],
-                    textColorRGB=list(INK_RGB), textSize=1.2, physicsClientId=self.cid)
+                    textColorRGB=list(INK_RGB),
+                    textSize=1.2,
+                    physicsClientId=self.cid,
+                )
 
     def menu(self, board_png: str) -> None:
         """The preset board, left of the paper (over the inset, which waits for the run)."""
@@ -254,8 +293,11 @@ class MirrorScene:
             p.removeUserDebugItem(self.caption, physicsClientId=self.cid)
             self.caption = None
         self.board = textured_quad(
-            self.cid, (cx, cy + BOARD_RIGHT + 0.5 * BOARD_WIDTH, LIFT + 0.001),
-            (BOARD_WIDTH * h / w, BOARD_WIDTH), tex)
+            self.cid,
+            (cx, cy + BOARD_RIGHT + 0.5 * BOARD_WIDTH, LIFT + 0.001),
+            (BOARD_WIDTH * h / w, BOARD_WIDTH),
+            tex,
+        )
 
     def menu_done(self) -> None:
         if self.board is not None:
@@ -305,19 +347,20 @@ def gui_process(inbox: Any, outbox: Any) -> None:
                     texts[msg[1]] = (msg[2], msg[3])
                 elif kind == "sliders":
                     labels, lo, hi, start = msg[1:]
-                    sliders = [p.addUserDebugParameter(label, lo, hi, start,
-                                                       physicsClientId=cid)
-                               for label in labels]
+                    sliders = [
+                        p.addUserDebugParameter(label, lo, hi, start, physicsClientId=cid)
+                        for label in labels
+                    ]
                 elif kind == "board":
                     scene.menu(msg[1])
                 elif kind == "menu":
                     n = int(msg[1])
-                    slider = p.addUserDebugParameter(f" preset (1-{n})", 1, n, 1,
-                                                     physicsClientId=cid)
+                    slider = p.addUserDebugParameter(
+                        f" preset (1-{n})", 1, n, 1, physicsClientId=cid
+                    )
                     button = p.addUserDebugParameter(" start", 1, 0, 0, physicsClientId=cid)
                     presses = p.readUserDebugParameter(button, physicsClientId=cid)
-                    menu = (slider, button, presses, {ord(str(k + 1)): k
-                                                      for k in range(min(n, 9))})
+                    menu = (slider, button, presses, {ord(str(k + 1)): k for k in range(min(n, 9))})
                 elif kind == "menu_done":
                     if menu is not None:
                         p.removeAllUserParameters(physicsClientId=cid)
@@ -346,19 +389,18 @@ def gui_process(inbox: Any, outbox: Any) -> None:
             if events:
                 outbox.send(("keys", {int(k): int(v) for k, v in events.items()}))
             if sliders:
-                values = [float(p.readUserDebugParameter(i, physicsClientId=cid))
-                          for i in sliders]
+                values = [float(p.readUserDebugParameter(i, physicsClientId=cid)) for i in sliders]
                 if values != last_values:
                     last_values = values
                     outbox.send(("values", values, time.monotonic()))
             if menu is not None:
                 slider, button, presses, keys = menu
-                pick = next((keys[k] for k, v in events.items()
-                             if k in keys and v & p.KEY_WAS_TRIGGERED), None)
-                if pick is None and p.readUserDebugParameter(button, physicsClientId=cid) \
-                        > presses:
-                    pick = int(round(p.readUserDebugParameter(slider,
-                                                              physicsClientId=cid))) - 1
+                pick = next(
+                    (keys[k] for k, v in events.items() if k in keys and v & p.KEY_WAS_TRIGGERED),
+                    None,
+                )
+                if pick is None and p.readUserDebugParameter(button, physicsClientId=cid) > presses:
+                    pick = int(round(p.readUserDebugParameter(slider, physicsClientId=cid))) - 1
                 if pick is not None:
                     outbox.send(("chosen", pick))
                     menu = (slider, button, math.inf, {})
@@ -387,8 +429,10 @@ class GuiLink:
         up_r, up_w = os.pipe()
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "acord_bench.human.view", str(down_r), str(up_w)],
-            pass_fds=(down_r, up_w), stdin=subprocess.DEVNULL,
-            stdout=sys.stderr.fileno() if _has_fileno(sys.stderr) else subprocess.DEVNULL)
+            pass_fds=(down_r, up_w),
+            stdin=subprocess.DEVNULL,
+            stdout=sys.stderr.fileno() if _has_fileno(sys.stderr) else subprocess.DEVNULL,
+        )
         os.close(down_r)
         os.close(up_w)
         self._out = Connection(down_w, readable=False)
@@ -403,8 +447,10 @@ class GuiLink:
         self._out.send((spec, str(folder)))
         if not self._in.poll(START_TIMEOUT_S):
             self.close()
-            raise AcordBenchError(f"the PyBullet GUI did not open within {START_TIMEOUT_S:.0f} "
-                                  "s (check the display, or run under xvfb-run)")
+            raise AcordBenchError(
+                f"the PyBullet GUI did not open within {START_TIMEOUT_S:.0f} "
+                "s (check the display, or run under xvfb-run)"
+            )
         try:
             msg = self._in.recv()
         except EOFError:
@@ -423,8 +469,9 @@ class GuiLink:
 
     def _gone(self) -> None:
         self.closed = True
-        raise AcordBenchError("the PyBullet GUI window was closed: the session stops "
-                              "(nothing of it is recorded)")
+        raise AcordBenchError(
+            "the PyBullet GUI window was closed: the session stops (nothing of it is recorded)"
+        )
 
     def poll(self) -> None:
         """Take in what the GUI sent (the person's input)."""
@@ -508,16 +555,23 @@ class GuiView(gym.Wrapper):
     the input sources read.
     """
 
-    def __init__(self, env: gym.Env, *, status: StatusFn | None = None, heading: str = "",
-                 refresh_steps: int = REFRESH_STEPS) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        status: StatusFn | None = None,
+        heading: str = "",
+        refresh_steps: int = REFRESH_STEPS,
+    ) -> None:
         super().__init__(env)
         sim = env.unwrapped.world
         self.status, self.heading = status, heading
         self.refresh_steps = max(1, int(refresh_steps))
         self._dir = Path(tempfile.mkdtemp(prefix="acord-play-"))
         try:
-            self.link = GuiLink(MirrorSpec(sim.paper_center, sim.paper_size, sim.brush,
-                                           sim.home_joints), self._dir)
+            self.link = GuiLink(
+                MirrorSpec(sim.paper_center, sim.paper_size, sim.brush, sim.home_joints), self._dir
+            )
         except BaseException:
             shutil.rmtree(self._dir, ignore_errors=True)
             raise
@@ -562,10 +616,12 @@ class GuiView(gym.Wrapper):
         self._menu = True
         self.link.send("board", str(board_png))
         self.show(HEADING, instructions)
-        names = [f"{i + 1} {getattr(o, 'name', o)}" + (
-            f" ({o.press_mm:.0f} mm, {o.pitch_deg:.0f} deg)" if hasattr(o, "press_mm") else "")
-            for i, o in enumerate(options)]
-        rows = ["     ".join(names[i:i + 2]) for i in range(0, len(names), 2)]
+        names = [
+            f"{i + 1} {getattr(o, 'name', o)}"
+            + (f" ({o.press_mm:.0f} mm, {o.pitch_deg:.0f} deg)" if hasattr(o, "press_mm") else "")
+            for i, o in enumerate(options)
+        ]
+        rows = ["     ".join(names[i : i + 2]) for i in range(0, len(names), 2)]
         for row, text in zip((ASKED, PAINTED, CLOCK, WARNING), rows + [""] * 4):
             self.show(row, text)
 
@@ -628,16 +684,22 @@ def window_box(cid: int) -> tuple[int, int, int, int]:
     if shutil.which("xdotool"):
         try:
             found = subprocess.run(
-                ["xdotool", "search", "--name", WINDOW_TITLE, "getwindowgeometry", "--shell",
-                 "%@"], capture_output=True, text=True, timeout=10)
+                ["xdotool", "search", "--name", WINDOW_TITLE, "getwindowgeometry", "--shell", "%@"],
+                capture_output=True,
+                text=True,
+                timeout=10,
+            )
         except (OSError, subprocess.SubprocessError):
             found = None
         if found is not None and found.returncode == 0:
-            values = dict(line.split("=", 1) for line in found.stdout.split()
-                          if "=" in line)
+            values = dict(line.split("=", 1) for line in found.stdout.split() if "=" in line)
             try:
-                return (int(values["X"]), int(values["Y"]), int(values["WIDTH"]),
-                        int(values["HEIGHT"]))
+                return (
+                    int(values["X"]),
+                    int(values["Y"]),
+                    int(values["WIDTH"]),
+                    int(values["HEIGHT"]),
+                )
             except (KeyError, ValueError):
                 pass
     return 0, 0, width, height
@@ -655,24 +717,39 @@ def grab_window(cid: int) -> np.ndarray | None:
     except OSError:
         return None
     left, top, width, height = window_box(cid)
-    box = (max(left, 0), max(top, 0), min(left + width, screen.width),
-           min(top + height, screen.height))
+    box = (
+        max(left, 0),
+        max(top, 0),
+        min(left + width, screen.width),
+        min(top + height, screen.height),
+    )
     if box[2] - box[0] < 16 or box[3] - box[1] < 16:
         return None
     return np.ascontiguousarray(np.asarray(screen.convert("RGB").crop(box)))
 
 
-def render_camera(cid: int, camera: tuple[float, float, float, list[float]],
-                  path: str | Path, *, width: int = 960, height: int = 720) -> Path:
+def render_camera(
+    cid: int,
+    camera: tuple[float, float, float, list[float]],
+    path: str | Path,
+    *,
+    width: int = 960,
+    height: int = 720,
+) -> Path:
     """``camera`` (distance, yaw, pitch, target) rendered offscreen to a PNG."""
     dist, yaw, pitch, target = camera
-    view = p.computeViewMatrixFromYawPitchRoll(target, dist, yaw, pitch, 0.0, 2,
-                                               physicsClientId=cid)
-    proj = p.computeProjectionMatrixFOV(60.0, width / height, 0.01, 10.0,
-                                        physicsClientId=cid)
-    _, _, rgba, _, _ = p.getCameraImage(width, height, viewMatrix=view, projectionMatrix=proj,
-                                        renderer=p.ER_BULLET_HARDWARE_OPENGL,
-                                        physicsClientId=cid)
+    view = p.computeViewMatrixFromYawPitchRoll(
+        target, dist, yaw, pitch, 0.0, 2, physicsClientId=cid
+    )
+    proj = p.computeProjectionMatrixFOV(60.0, width / height, 0.01, 10.0, physicsClientId=cid)
+    _, _, rgba, _, _ = p.getCameraImage(
+        width,
+        height,
+        viewMatrix=view,
+        projectionMatrix=proj,
+        renderer=p.ER_BULLET_HARDWARE_OPENGL,
+        physicsClientId=cid,
+    )
     img = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
     return save_png(np.ascontiguousarray(img), path)
 
@@ -700,8 +777,19 @@ def clock_line(t: float, factor: float | None) -> str:
     return f"t = {t:4.1f} s{rate}"
 
 
-__all__ = ["GuiLink", "GuiView", "Hud", "MirrorScene", "MirrorSpec", "clock_line",
-           "grab_window", "gui_camera", "render_camera", "textured_quad", "window_box"]
+__all__ = [
+    "GuiLink",
+    "GuiView",
+    "Hud",
+    "MirrorScene",
+    "MirrorSpec",
+    "clock_line",
+    "grab_window",
+    "gui_camera",
+    "render_camera",
+    "textured_quad",
+    "window_box",
+]
 
 
 if __name__ == "__main__":

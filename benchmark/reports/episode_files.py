@@ -26,9 +26,14 @@ def write_episode(record: EpisodeRecord, out: str | Path) -> Path:
     if record.paint is not None and record.template is not None:
         save_png(painting_image(record.paint, record.template), out / "painting.png")
         np.savez_compressed(out / "paint.npz", paint=record.paint, template=record.template)
-    summary = {"controller": record.controller, "scenario": record.scenario,
-               "user": record.user, "seed": record.seed, **record.scores,
-               "config": record.config}
+    summary = {
+        "controller": record.controller,
+        "scenario": record.scenario,
+        "user": record.user,
+        "seed": record.seed,
+        **record.scores,
+        "config": record.config,
+    }
     (out / "scores.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
     write_trace_csv(record.trace, out / "trace.csv")
     if len(record.trace.get("t", ())):
@@ -48,5 +53,4 @@ def write_trace_csv(trace: dict[str, np.ndarray], path: Path) -> None:
         writer = csv.writer(fh)
         writer.writerow([c for c, _ in columns])
         for row in zip(*(v for _, v in columns)):
-            writer.writerow([f"{x:.6g}" if isinstance(x, (float, np.floating)) else x
-                             for x in row])
+            writer.writerow([f"{x:.6g}" if isinstance(x, (float, np.floating)) else x for x in row])

@@ -37,8 +37,19 @@ __all__ = ["FORMATS", "PROVENANCE", "episode_table", "is_export", "write_episode
 
 FORMATS = ("csv", "parquet")
 #: The provenance columns (text, but for ``seed``).
-PROVENANCE = ("key", "protocol", "controller", "controller_version", "scenario", "user",
-              "seed", "status", "failure", "input_kind", "menu_choice")
+PROVENANCE = (
+    "key",
+    "protocol",
+    "controller",
+    "controller_version",
+    "scenario",
+    "user",
+    "seed",
+    "status",
+    "failure",
+    "input_kind",
+    "menu_choice",
+)
 #: Scores that are not numbers of the episode (the failure is a provenance column already).
 _NOT_SCORES = frozenset({"failure"})
 #: What a Parquet file this module writes says of itself (its schema's metadata).
@@ -90,22 +101,31 @@ def _scores(row: EpisodeRow, columns: Sequence[str]) -> list[float | None]:
     return [_number(scores.get(c)) for c in columns]
 
 
-def episode_table(rows: Sequence[EpisodeRow]
-                  ) -> tuple[list[str], list[str], list[list[Any]]]:
+def episode_table(rows: Sequence[EpisodeRow]) -> tuple[list[str], list[str], list[list[Any]]]:
     """(score columns, version columns, one record per episode): each record is the
     provenance values (:data:`PROVENANCE`), then the scores (None where missing), then the
     versions (None where the episode did not record that package)."""
     score_cols = _score_columns(rows)
     packages = sorted({k for row in rows for k in row.versions})
     records = []
-    for row in sorted(rows, key=lambda r: (r.protocol, r.controller, r.scenario, r.user,
-                                           r.seed, r.key)):
+    for row in sorted(
+        rows, key=lambda r: (r.protocol, r.controller, r.scenario, r.user, r.seed, r.key)
+    ):
         choice = row.config.get("menu_choice")
-        provenance = [row.key, row.protocol, row.controller, row.controller_version,
-                      row.scenario, row.user, int(row.seed), row.status, row.failure,
-                      row.config.get("input_kind"), None if choice is None else str(choice)]
-        versions = [None if row.versions.get(p) is None else str(row.versions[p])
-                    for p in packages]
+        provenance = [
+            row.key,
+            row.protocol,
+            row.controller,
+            row.controller_version,
+            row.scenario,
+            row.user,
+            int(row.seed),
+            row.status,
+            row.failure,
+            row.config.get("input_kind"),
+            None if choice is None else str(choice),
+        ]
+        versions = [None if row.versions.get(p) is None else str(row.versions[p]) for p in packages]
         records.append(provenance + _scores(row, score_cols) + versions)
     return score_cols, [f"version_{p}" for p in packages], records
 
@@ -115,9 +135,10 @@ def _pyarrow() -> Any:
         import pyarrow  # noqa: F401
         import pyarrow.parquet
     except ImportError:
-        raise BadArgumentError("--format parquet needs pyarrow, which is not installed: "
-                               "install it with `pip install pyarrow`, or export --format csv"
-                               ) from None
+        raise BadArgumentError(
+            "--format parquet needs pyarrow, which is not installed: "
+            "install it with `pip install pyarrow`, or export --format csv"
+        ) from None
     return pyarrow
 
 
@@ -162,12 +183,22 @@ def _csv_cell(value: Any) -> str:
     return csv_text(value)
 
 
-def _write_parquet(pa: Any, columns: list[str], n_provenance: int, n_scores: int,
-                   records: list[list[Any]], path: str) -> None:
-    types = ([pa.string()] * n_provenance + [pa.float64()] * n_scores
-             + [pa.string()] * (len(columns) - n_provenance - n_scores))
+def _write_parquet(
+    pa: Any,
+    columns: list[str],
+    n_provenance: int,
+    n_scores: int,
+    records: list[list[Any]],
+    path: str,
+) -> None:
+    types = (
+        [pa.string()] * n_provenance
+        + [pa.float64()] * n_scores
+        + [pa.string()] * (len(columns) - n_provenance - n_scores)
+    )
     types[PROVENANCE.index("seed")] = pa.int64()
     arrays = [pa.array([r[i] for r in records], type=t) for i, t in enumerate(types)]
-    schema = pa.schema([pa.field(c, t) for c, t in zip(columns, types)],
-                       metadata={"made_by": MADE_BY})
+    schema = pa.schema(
+        [pa.field(c, t) for c, t in zip(columns, types)], metadata={"made_by": MADE_BY}
+    )
     pa.parquet.write_table(pa.Table.from_arrays(arrays, schema=schema), path)

@@ -45,13 +45,7 @@ from acord_bench.reports.html_pictures import (
     aligned_density,
     pareto_plot,
 )
-from acord_bench.reports.leaderboard import (
-    ORDER_TEXT,
-    SummaryTable,
-    equal_line,
-    ranking,
-    summarise,
-)
+from acord_bench.reports.leaderboard import ORDER_TEXT, SummaryTable, equal_line, ranking, summarise
 from acord_bench.reports.ranking import Cell, Ranking
 from acord_bench.stats import PairedComparison
 from acord_bench.store import EpisodeRow, StoredTemplate
@@ -77,8 +71,12 @@ def _environment() -> jinja2.Environment:
 
     env = jinja2.Environment(
         loader=jinja2.PackageLoader("acord_bench.reports", "templates"),
-        autoescape=True, trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True,
-        undefined=jinja2.StrictUndefined)
+        autoescape=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+        undefined=jinja2.StrictUndefined,
+    )
     env.filters["code_spans"] = _code_spans
     return env
 
@@ -90,7 +88,8 @@ def _code_spans(text: str) -> markupsafe.Markup:
     parts = str(text).split("`")
     return markupsafe.Markup("").join(
         markupsafe.Markup("<code>{}</code>").format(p) if i % 2 else markupsafe.escape(p)
-        for i, p in enumerate(parts))
+        for i, p in enumerate(parts)
+    )
 
 
 def _cell_title(cell: Cell) -> str:
@@ -145,8 +144,12 @@ def _board(table: Table, scenario: str, rows: Sequence[EpisodeRow]) -> _Board:
         for key in (m.name for m in metrics):
             cell = entry[key]
             assert isinstance(cell, Cell)
-            hit = (not ref and key in best and not math.isnan(cell.mean)
-                   and math.isclose(cell.mean, best[key], rel_tol=1e-9, abs_tol=1e-12))
+            hit = (
+                not ref
+                and key in best
+                and not math.isnan(cell.mean)
+                and math.isclose(cell.mean, best[key], rel_tol=1e-9, abs_tol=1e-12)
+            )
             cells.append(_BoardCell(cell.fmt(3), _cell_title(cell), hit))
         out.append(_BoardRow(c, ref, episodes, order.layer_text(c), cells))
     return _Board(metrics, out)
@@ -161,11 +164,18 @@ class _Gallery:
     zoomed: bool = False
 
 
-def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
-                 provenance: list[str], templates: Mapping[str, StoredTemplate],
-                 folder: str = "report", paired: Sequence[PairedComparison] = (),
-                 links: Sequence[tuple[str, str]] = (),
-                 table: SummaryTable | None = None) -> Path:
+def write_report(
+    rows: Sequence[EpisodeRow],
+    out_dir: Path,
+    *,
+    title: str,
+    provenance: list[str],
+    templates: Mapping[str, StoredTemplate],
+    folder: str = "report",
+    paired: Sequence[PairedComparison] = (),
+    links: Sequence[tuple[str, str]] = (),
+    table: SummaryTable | None = None,
+) -> Path:
     """Write ``out_dir/FOLDER/index.html`` and its PNGs in ``out_dir/FOLDER/img/``.
 
     The rows are of one protocol; ``paired`` are their paired comparisons
@@ -204,8 +214,10 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         if row.status != "ok":
             continue
         if row.paint_blob is None:
-            notes.append(f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
-                         "no painting stored, left out of the pictures")
+            notes.append(
+                f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
+                "no painting stored, left out of the pictures"
+            )
             continue
         paints[(row.controller, row.scenario)].append(row)
     for members in paints.values():
@@ -214,9 +226,11 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
     def decoded(row: EpisodeRow, tpl: _Template) -> BoolRaster | None:
         paint = row.paint()
         if paint is not None and paint.shape != tpl.raster.shape:
-            notes.append(f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
-                         f"painting {paint.shape} does not match the template "
-                         f"{tpl.raster.shape}, left out of the pictures")
+            notes.append(
+                f"{row.controller} / {row.scenario} / {row.user} / seed {row.seed}: "
+                f"painting {paint.shape} does not match the template "
+                f"{tpl.raster.shape}, left out of the pictures"
+            )
             return None
         return paint
 
@@ -235,31 +249,48 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         tpl = tpl_of.get(s)
         if isinstance(tpl, str):
             continue
-        sample = [(r, q) for r in members[:HEAT_MAX_PAINTINGS]
-                  if (q := decoded(r, tpl)) is not None]
+        sample = [
+            (r, q) for r in members[:HEAT_MAX_PAINTINGS] if (q := decoded(r, tpl)) is not None
+        ]
         if not sample:
             continue
         density, _ = aligned_density(
-            (q for _, q in sample), tpl.raster, resolution=tpl.resolution, window=tpl.box,
-            recorded=[_recorded_alignment(r, tpl) for r, _ in sample])
+            (q for _, q in sample),
+            tpl.raster,
+            resolution=tpl.resolution,
+            window=tpl.box,
+            recorded=[_recorded_alignment(r, tpl) for r, _ in sample],
+        )
         rel = f"img/heat_{_slug(c, s)}.png"
-        size = _save(_fit(_heat_image(density, tpl.raster, lut), tpl.box, HEAT_PX),
-                     report / rel, colors=128)
+        size = _save(
+            _fit(_heat_image(density, tpl.raster, lut), tpl.box, HEAT_PX), report / rel, colors=128
+        )
         heat[(c, s)] = (rel, size, len(sample))
         if len(members) > HEAT_MAX_PAINTINGS:
-            notes.append(f"heatmap {c} / {s}: the first {len(sample)} of {len(members)} "
-                         "paintings by seed")
+            notes.append(
+                f"heatmap {c} / {s}: the first {len(sample)} of {len(members)} paintings by seed"
+            )
 
     # (1) control against task reliability; (3) every metric that tells controllers apart
     pareto_rel = "img/pareto.png"
     protocols = sorted({r.protocol for r in rows})
-    pareto = (pareto_rel, pareto_plot(table, order, report / pareto_rel,
-                                      title=f"protocol {', '.join(protocols)}"))
+    pareto = (
+        pareto_rel,
+        pareto_plot(table, order, report / pareto_rel, title=f"protocol {', '.join(protocols)}"),
+    )
     plots = []
     for m in order.metrics:
         rel = f"img/bars_{m.name}.png"
-        size = _metric_plot(m.name, m.title, m.higher_is_better, table, controllers,
-                            scenarios, report / rel, order.references)
+        size = _metric_plot(
+            m.name,
+            m.title,
+            m.higher_is_better,
+            table,
+            controllers,
+            scenarios,
+            report / rel,
+            order.references,
+        )
         plots.append((rel, size, m.title))
 
     # (4) gallery: the lowest seed of each controller x scenario x user
@@ -284,8 +315,10 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
                 box = wider
             rel = f"img/paint_{_slug(c, s, u)}.png"
             size = _save(_fit(painting_image(paint, tpl.raster), box, THUMB_PX), report / rel)
-            label = (f"seed {row.seed} · coverage {_score(row, 'coverage')} · "
-                     f"consistency {_score(row, 'consistency')}")
+            label = (
+                f"seed {row.seed} · coverage {_score(row, 'coverage')} · "
+                f"consistency {_score(row, 'consistency')}"
+            )
             failure = row.failure or (None if row.scores.get("success", True) else "failed")
             gallery[(c, s, u)] = _Gallery(rel, size, label, failure, zoomed)
     errors = [r for r in rows if r.status != "ok"]
@@ -294,8 +327,24 @@ def write_report(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         if key not in gallery:
             gallery[key] = _Gallery(None, (0, 0), "no painting", f"error: {r.failure}")
 
-    page = _page(title, provenance, rows, table, order, scenarios, users, heat,
-                 (scale_rel, scale_size), plots, gallery, errors, notes, paired, links, pareto)
+    page = _page(
+        title,
+        provenance,
+        rows,
+        table,
+        order,
+        scenarios,
+        users,
+        heat,
+        (scale_rel, scale_size),
+        plots,
+        gallery,
+        errors,
+        notes,
+        paired,
+        links,
+        pareto,
+    )
     index = report / "index.html"
     tmp = index.with_suffix(".html.tmp")
     tmp.write_text(page, encoding="utf-8")
@@ -315,25 +364,49 @@ def _paired_rows(paired: Sequence[PairedComparison]) -> list[dict[str, object]]:
         bf = "n/a" if math.isnan(c.bf10) else (f"{c.bf10:.3g}" if c.bf10 < 1e4 else "> 10000")
         metric = BY_NAME[c.metric].title if c.metric in BY_NAME else c.metric
         dz = "n/a" if math.isnan(c.dz) else f"{c.dz:+.2f} [{c.dz_low:+.2f}, {c.dz_high:+.2f}]"
-        out.append({"a": c.a, "b": c.b, "metric": metric, "n": c.n,
-                    "mean": f"{c.mean_difference:.3f}", "ci": ci, "bf": bf, "dz": dz,
-                    "evidence": c.evidence})
+        out.append(
+            {
+                "a": c.a,
+                "b": c.b,
+                "metric": metric,
+                "n": c.n,
+                "mean": f"{c.mean_difference:.3f}",
+                "ci": ci,
+                "bf": bf,
+                "dz": dz,
+                "evidence": c.evidence,
+            }
+        )
     return out
 
 
-def _page(title: str, provenance: list[str], rows: list[EpisodeRow], table: Table,
-          order: Ranking, scenarios: list[str], users: list[str],
-          heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]],
-          scale: tuple[str, tuple[int, int]], plots: list[tuple[str, tuple[int, int], str]],
-          gallery: dict[tuple[str, str, str], _Gallery], errors: list[EpisodeRow],
-          notes: list[str], paired: Sequence[PairedComparison] = (),
-          links: Sequence[tuple[str, str]] = (),
-          pareto: tuple[str, tuple[int, int]] | None = None) -> str:
+def _page(
+    title: str,
+    provenance: list[str],
+    rows: list[EpisodeRow],
+    table: Table,
+    order: Ranking,
+    scenarios: list[str],
+    users: list[str],
+    heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]],
+    scale: tuple[str, tuple[int, int]],
+    plots: list[tuple[str, tuple[int, int], str]],
+    gallery: dict[tuple[str, str, str], _Gallery],
+    errors: list[EpisodeRow],
+    notes: list[str],
+    paired: Sequence[PairedComparison] = (),
+    links: Sequence[tuple[str, str]] = (),
+    pareto: tuple[str, tuple[int, int]] | None = None,
+) -> str:
     controllers = order.order
     seeds = sorted({r.seed for r in rows})
-    seed_text = (f"seeds {seeds[0]}–{seeds[-1]}" if seeds and seeds == list(
-        range(seeds[0], seeds[-1] + 1)) and len(seeds) > 1 else
-        "seeds " + ", ".join(map(str, seeds)) if seeds else "no seeds")
+    seed_text = (
+        f"seeds {seeds[0]}–{seeds[-1]}"
+        if seeds and seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 1
+        else "seeds " + ", ".join(map(str, seeds))
+        if seeds
+        else "no seeds"
+    )
 
     heat_rows = []
     for c in controllers:
@@ -341,20 +414,31 @@ def _page(title: str, provenance: list[str], rows: list[EpisodeRow], table: Tabl
         for s in scenarios:
             entry = table.get((c, s))
             if (c, s) not in heat:
-                why = (f"{entry['errors']} of {entry['episodes']} episodes could not run"
-                       if entry and entry["errors"] else "no template or no stored painting")
+                why = (
+                    f"{entry['errors']} of {entry['episodes']} episodes could not run"
+                    if entry and entry["errors"]
+                    else "no template or no stored painting"
+                )
                 cells.append({"rel": None, "why": why})
                 continue
             rel, size, n = heat[(c, s)]
             cons = entry["consistency"] if entry else None
-            cells.append({"rel": rel, "size": size, "alt": f"{c} on {s}: aligned paintings",
-                          "scenario": s, "n": n,
-                          "consistency": cons.fmt() if isinstance(cons, Cell) else None})
+            cells.append(
+                {
+                    "rel": rel,
+                    "size": size,
+                    "alt": f"{c} on {s}: aligned paintings",
+                    "scenario": s,
+                    "n": n,
+                    "consistency": cons.fmt() if isinstance(cons, Cell) else None,
+                }
+            )
         overall = table[(c, "all")]["consistency"]
         assert isinstance(overall, Cell)
         tag = "reference" if c in order.references else f"layer {order.layer_text(c)}"
-        heat_rows.append({"controller": c, "tag": tag, "consistency": overall.fmt(),
-                          "cells": cells})
+        heat_rows.append(
+            {"controller": c, "tag": tag, "consistency": overall.fmt(), "cells": cells}
+        )
 
     pictures = []
     for s in scenarios:
@@ -363,26 +447,62 @@ def _page(title: str, provenance: list[str], rows: list[EpisodeRow], table: Tabl
             row_cells: list[dict[str, object] | None] = []
             for u in users:
                 g = gallery.get((c, s, u))
-                row_cells.append(None if g is None else {
-                    "rel": g.rel, "size": g.size, "alt": f"{c} on {s}, user {u}", "user": u,
-                    "label": g.label, "failure": _first_line(g.failure) if g.failure else None,
-                    "zoomed": g.zoomed})
+                row_cells.append(
+                    None
+                    if g is None
+                    else {
+                        "rel": g.rel,
+                        "size": g.size,
+                        "alt": f"{c} on {s}, user {u}",
+                        "user": u,
+                        "label": g.label,
+                        "failure": _first_line(g.failure) if g.failure else None,
+                        "zoomed": g.zoomed,
+                    }
+                )
             grid.append({"controller": c, "cells": row_cells})
         pictures.append({"scenario": s, "rows": grid})
 
-    return _environment().get_template("report.html.j2").render(
-        title=title, n_episodes=len(rows), n_controllers=len(controllers),
-        n_scenarios=len(scenarios), n_users=len(users), seed_text=seed_text,
-        n_errors=len(errors), links=list(links), pareto=pareto, order_text=ORDER_TEXT,
-        boards=[("Overall", _board(table, "all", rows)),
-                *((s, _board(table, s, rows)) for s in scenarios)],
-        equal=equal_line(order), paired=_paired_rows(paired), scenarios=scenarios,
-        heat_rows=heat_rows, notes=notes, scale=scale, plots=plots, users=users,
-        gallery=pictures,
-        errors=[{"controller": r.controller, "scenario": r.scenario, "user": r.user,
-                 "seed": r.seed, "reason": (r.failure or "no reason recorded")[:2000]}
-                for r in errors],
-        provenance=[line.removeprefix("- ") for line in provenance if line.strip()])
+    return (
+        _environment()
+        .get_template("report.html.j2")
+        .render(
+            title=title,
+            n_episodes=len(rows),
+            n_controllers=len(controllers),
+            n_scenarios=len(scenarios),
+            n_users=len(users),
+            seed_text=seed_text,
+            n_errors=len(errors),
+            links=list(links),
+            pareto=pareto,
+            order_text=ORDER_TEXT,
+            boards=[
+                ("Overall", _board(table, "all", rows)),
+                *((s, _board(table, s, rows)) for s in scenarios),
+            ],
+            equal=equal_line(order),
+            paired=_paired_rows(paired),
+            scenarios=scenarios,
+            heat_rows=heat_rows,
+            notes=notes,
+            scale=scale,
+            plots=plots,
+            users=users,
+            gallery=pictures,
+            errors=[
+                {
+                    "controller": r.controller,
+                    "scenario": r.scenario,
+                    "user": r.user,
+                    "seed": r.seed,
+                    "reason": (r.failure or "no reason recorded")[:2000],
+                }
+                for r in errors
+            ],
+            provenance=[line.removeprefix("- ") for line in provenance if line.strip()],
+        )
+    )
 
 
 def _first_line(text: str | None) -> str:

@@ -78,8 +78,11 @@ class _Templates:
             return "no template stored with its episodes (a store from before templates)"
         if digest not in self._cache:
             stored = self._stored.get(digest)
-            self._cache[digest] = (_from_stored(stored) if stored is not None
-                                   else f"template {digest[:12]} missing from the store")
+            self._cache[digest] = (
+                _from_stored(stored)
+                if stored is not None
+                else f"template {digest[:12]} missing from the store"
+            )
         return self._cache[digest]
 
 
@@ -89,16 +92,21 @@ def _from_stored(stored: StoredTemplate) -> _Template | str:
         return f"scenario {stored.scenario!r} has an empty template"
     # Computed as best_alignment does, to the bit, so recorded alignments replay exactly.
     center = np.argwhere(raster).astype(np.float64).mean(axis=0)
-    return _Template(raster, stored.resolution, _box(raster, MARGIN_PX),
-                     (float(center[0]), float(center[1])))
+    return _Template(
+        raster, stored.resolution, _box(raster, MARGIN_PX), (float(center[0]), float(center[1]))
+    )
 
 
 def _box(mask: BoolRaster, margin: int) -> tuple[int, int, int, int]:
     rows = np.flatnonzero(mask.any(axis=1))
     cols = np.flatnonzero(mask.any(axis=0))
     h, w = mask.shape
-    return (max(0, int(rows[0]) - margin), max(0, int(cols[0]) - margin),
-            min(h, int(rows[-1]) + 1 + margin), min(w, int(cols[-1]) + 1 + margin))
+    return (
+        max(0, int(rows[0]) - margin),
+        max(0, int(cols[0]) - margin),
+        min(h, int(rows[-1]) + 1 + margin),
+        min(w, int(cols[-1]) + 1 + margin),
+    )
 
 
 def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[int, ...]:
@@ -108,11 +116,14 @@ def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[
 # -- heatmaps ---------------------------------------------------------------------------------
 
 
-def aligned_density(paintings: Iterable[BoolRaster], template: BoolRaster, *,
-                    window: tuple[int, int, int, int] | None = None,
-                    resolution: float,
-                    recorded: Iterable[Alignment | None] | None = None,
-                    ) -> tuple[npt.NDArray[np.float32], list[float]]:
+def aligned_density(
+    paintings: Iterable[BoolRaster],
+    template: BoolRaster,
+    *,
+    window: tuple[int, int, int, int] | None = None,
+    resolution: float,
+    recorded: Iterable[Alignment | None] | None = None,
+) -> tuple[npt.NDArray[np.float32], list[float]]:
     """Mean of the paintings, each moved by its best alignment onto ``template``.
 
     ``recorded`` may give, per painting, the alignment its episode was scored with (or
@@ -159,9 +170,14 @@ def _recorded_alignment(row: EpisodeRow, tpl: _Template) -> Alignment | None:
         return None
     try:
         shift_px = tuple(round(float(v) / 1000.0 / tpl.resolution) for v in shift)
-        return Alignment((int(shift_px[0]), int(shift_px[1])), float(angle), float(cons),
-                         float(row.scores.get("coverage") or 0.0), tpl.center,
-                         tpl.resolution)
+        return Alignment(
+            (int(shift_px[0]), int(shift_px[1])),
+            float(angle),
+            float(cons),
+            float(row.scores.get("coverage") or 0.0),
+            tpl.center,
+            tpl.resolution,
+        )
     except (TypeError, ValueError):
         return None
 
@@ -169,12 +185,12 @@ def _recorded_alignment(row: EpisodeRow, tpl: _Template) -> Alignment | None:
 def _heat_lut() -> npt.NDArray[np.float32]:
     import matplotlib
 
-    return (matplotlib.colormaps[HEAT_CMAP](np.linspace(0, 1, 256))[:, :3] * 255).astype(
-        np.float32)
+    return (matplotlib.colormaps[HEAT_CMAP](np.linspace(0, 1, 256))[:, :3] * 255).astype(np.float32)
 
 
-def _heat_image(density: npt.NDArray[np.float32], template: BoolRaster,
-                lut: npt.NDArray[np.float32]) -> npt.NDArray[np.uint8]:
+def _heat_image(
+    density: npt.NDArray[np.float32], template: BoolRaster, lut: npt.NDArray[np.float32]
+) -> npt.NDArray[np.uint8]:
     img = np.empty(density.shape + (3,), dtype=np.float32)
     img[:] = PAPER
     painted = density > 0
@@ -183,8 +199,9 @@ def _heat_image(density: npt.NDArray[np.float32], template: BoolRaster,
     return img.astype(np.uint8)
 
 
-def _scale_image(lut: npt.NDArray[np.float32], width: int = 240,
-                 height: int = 14) -> npt.NDArray[np.uint8]:
+def _scale_image(
+    lut: npt.NDArray[np.float32], width: int = 240, height: int = 14
+) -> npt.NDArray[np.uint8]:
     strip = lut[np.linspace(0, 255, width).astype(np.intp)].astype(np.uint8)
     return np.broadcast_to(strip, (height, width, 3)).copy()
 
@@ -199,8 +216,10 @@ def _fit(img: npt.NDArray[np.uint8], box: Sequence[int], max_px: int) -> Image.I
     im = Image.fromarray(np.ascontiguousarray(img[top:bottom, left:right]))
     scale = max_px / max(im.size)
     if scale < 1:
-        im = im.resize((max(1, round(im.width * scale)), max(1, round(im.height * scale))),
-                       Image.Resampling.LANCZOS)
+        im = im.resize(
+            (max(1, round(im.width * scale)), max(1, round(im.height * scale))),
+            Image.Resampling.LANCZOS,
+        )
     return im
 
 
@@ -208,8 +227,9 @@ def _save(im: Image.Image, path: Path, colors: int = 96) -> tuple[int, int]:
     from PIL import Image
 
     # A palette PNG is several times smaller than RGB, and these pictures have few colours.
-    small = im.convert("RGB").quantize(colors=colors, method=Image.Quantize.FASTOCTREE,
-                                       dither=Image.Dither.NONE)
+    small = im.convert("RGB").quantize(
+        colors=colors, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
+    )
     small.save(path, optimize=True)
     return im.size
 
@@ -238,8 +258,9 @@ def _png(fig, canvas, path: Path) -> tuple[int, int]:  # noqa: ANN001 - matplotl
     return _save(Image.fromarray(rgba[..., :3]), path, colors=64)
 
 
-def zoomed_limits(lows: Sequence[float], highs: Sequence[float], means: Sequence[float], *,
-                  share: bool = False) -> tuple[float, float]:
+def zoomed_limits(
+    lows: Sequence[float], highs: Sequence[float], means: Sequence[float], *, share: bool = False
+) -> tuple[float, float]:
     """An axis range fitted to the data: every mean, and the intervals as far as they stay
     within twice the means' spread beyond them (a two-seed t interval can be far wider than
     the data and would flatten it). A share's axis ends within half a margin of [0, 1]
@@ -268,9 +289,16 @@ def _ci(cell: Cell | None) -> tuple[float, float, float]:
     return (cell.mean, cell.low, cell.high)
 
 
-def _metric_plot(key: str, title: str, higher: bool, table: Table, controllers: list[str],
-                 scenarios: list[str], path: Path,
-                 references: frozenset[str] | set[str] = frozenset()) -> tuple[int, int]:
+def _metric_plot(
+    key: str,
+    title: str,
+    higher: bool,
+    table: Table,
+    controllers: list[str],
+    scenarios: list[str],
+    path: Path,
+    references: frozenset[str] | set[str] = frozenset(),
+) -> tuple[int, int]:
     """One metric per controller (overall and per scenario): the mean and its 95% interval as
     a point with whiskers, on an axis zoomed to the data (a bar would have to start at 0).
     References (controllers that take no input) are drawn hollow and named so."""
@@ -278,8 +306,16 @@ def _metric_plot(key: str, title: str, higher: bool, table: Table, controllers: 
     ax = fig.subplots()
     groups = ["all", *scenarios]
     width = 0.7 / len(groups)
-    colors = ["0.25", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink",
-              "tab:olive", "tab:cyan"]
+    colors = [
+        "0.25",
+        "tab:orange",
+        "tab:green",
+        "tab:purple",
+        "tab:brown",
+        "tab:pink",
+        "tab:olive",
+        "tab:cyan",
+    ]
     x = np.arange(len(controllers))
     share = key in _SHARES
     # A score that is never negative (every metric here) is not drawn below 0: a t interval
@@ -300,21 +336,36 @@ def _metric_plot(key: str, title: str, higher: bool, table: Table, controllers: 
             means.append(mean)
             hollow = c in references
             color = colors[j % len(colors)]
-            ax.errorbar(i + (j - (len(groups) - 1) / 2) * width, mean,
-                        yerr=[[mean - low], [high - mean]], fmt="o", ms=5, capsize=2,
-                        lw=0.9, color=color, mfc="white" if hollow else color,
-                        label=("overall" if group == "all" else plot_text(group))
-                        if i == 0 else None)
-    ax.set_xticks(x, [plot_text(c) + ("\n(reference)" if c in references else "")
-                      for c in controllers], fontsize=8,
-                  rotation=20 if len(controllers) > 4 else 0)
+            ax.errorbar(
+                i + (j - (len(groups) - 1) / 2) * width,
+                mean,
+                yerr=[[mean - low], [high - mean]],
+                fmt="o",
+                ms=5,
+                capsize=2,
+                lw=0.9,
+                color=color,
+                mfc="white" if hollow else color,
+                label=("overall" if group == "all" else plot_text(group)) if i == 0 else None,
+            )
+    ax.set_xticks(
+        x,
+        [plot_text(c) + ("\n(reference)" if c in references else "") for c in controllers],
+        fontsize=8,
+        rotation=20 if len(controllers) > 4 else 0,
+    )
     ax.set_xlim(-0.5, len(controllers) - 0.5)
     ax.set_ylim(*zoomed_limits(lows, highs, means, share=share))
     ax.tick_params(axis="y", labelsize=8)
     ax.set_title(f"{title} ({'higher' if higher else 'lower'} is better)", fontsize=9)
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.16),
-                  ncols=len(groups))
+        ax.legend(
+            fontsize=7,
+            frameon=False,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.16),
+            ncols=len(groups),
+        )
     ax.grid(axis="y", color="0.9", lw=0.6)
     ax.set_axisbelow(True)
     for side in ("top", "right"):
@@ -323,8 +374,9 @@ def _metric_plot(key: str, title: str, higher: bool, table: Table, controllers: 
     return _png(fig, canvas, path)
 
 
-def pareto_plot(table: Table, order: Ranking, path: Path, *, title: str,
-                dpi: int = 100) -> tuple[int, int]:
+def pareto_plot(
+    table: Table, order: Ranking, path: Path, *, title: str, dpi: int = 100
+) -> tuple[int, int]:
     """Control (intent error) against task reliability: consistency, and the centre-line
     error, one panel each; every controller's overall mean with its 95% intervals on both
     axes, the panel's Pareto front joined and its members filled, the references (no input)
@@ -336,18 +388,36 @@ def pareto_plot(table: Table, order: Ranking, path: Path, *, title: str,
     fig, canvas = _figure(10.0, 4.2, dpi)
     axes = fig.subplots(1, 2)
     control = BY_NAME[CONTROL]
-    palette = ["tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink",
-               "tab:olive", "tab:cyan", "tab:red"]
+    palette = [
+        "tab:blue",
+        "tab:orange",
+        "tab:green",
+        "tab:purple",
+        "tab:brown",
+        "tab:pink",
+        "tab:olive",
+        "tab:cyan",
+        "tab:red",
+    ]
     ranked = order.ranked
     colour = {c: palette[i % len(palette)] for i, c in enumerate(ranked)}
     for ax, key in zip(axes, RELIABILITY):
         metric = BY_NAME[key]
-        pts = {c: (_ci(table.get((c, "all"), {}).get(CONTROL)),  # type: ignore[arg-type]
-                   _ci(table.get((c, "all"), {}).get(key)))  # type: ignore[arg-type]
-               for c in order.order}
-        front = {c for c, layer in pareto_layers(
-            {c: (pts[c][0][0], pts[c][1][0]) for c in ranked},
-            (control.higher_is_better, metric.higher_is_better)).items() if layer == 1}
+        pts = {
+            c: (
+                _ci(table.get((c, "all"), {}).get(CONTROL)),  # type: ignore[arg-type]
+                _ci(table.get((c, "all"), {}).get(key)),
+            )  # type: ignore[arg-type]
+            for c in order.order
+        }
+        front = {
+            c
+            for c, layer in pareto_layers(
+                {c: (pts[c][0][0], pts[c][1][0]) for c in ranked},
+                (control.higher_is_better, metric.higher_is_better),
+            ).items()
+            if layer == 1
+        }
         xs, ys = [], []
         for c in order.order:
             (x, xl, xh), (y, yl, yh) = pts[c]
@@ -361,15 +431,30 @@ def pareto_plot(table: Table, order: Ranking, path: Path, *, title: str,
             ys += [y, yl, yh]
             ref = c in order.references
             col = "0.45" if ref else colour[c]
-            ax.errorbar(x, y, xerr=[[x - xl], [xh - x]], yerr=[[y - yl], [yh - y]],
-                        fmt="D" if ref else "o", ms=6 if ref else 7, capsize=2, lw=0.9,
-                        color=col, mfc=col if (c in front or ref) else "white", zorder=3)
-            ax.annotate(plot_text(c) + (" (reference, no input)" if ref else ""), (x, y),
-                        xytext=(6, 5), textcoords="offset points", fontsize=7.5, color=col)
+            ax.errorbar(
+                x,
+                y,
+                xerr=[[x - xl], [xh - x]],
+                yerr=[[y - yl], [yh - y]],
+                fmt="D" if ref else "o",
+                ms=6 if ref else 7,
+                capsize=2,
+                lw=0.9,
+                color=col,
+                mfc=col if (c in front or ref) else "white",
+                zorder=3,
+            )
+            ax.annotate(
+                plot_text(c) + (" (reference, no input)" if ref else ""),
+                (x, y),
+                xytext=(6, 5),
+                textcoords="offset points",
+                fontsize=7.5,
+                color=col,
+            )
         line = sorted((pts[c][0][0], pts[c][1][0]) for c in front)
         if len(line) > 1:
-            ax.plot(*zip(*line), color="0.3", lw=1.0, ls="--", zorder=2,
-                    label="Pareto front")
+            ax.plot(*zip(*line), color="0.3", lw=1.0, ls="--", zorder=2, label="Pareto front")
         elif line:
             ax.plot(*line[0], alpha=0, label="Pareto front: one controller")
         means_x = [pts[c][0][0] for c in order.order]
@@ -378,8 +463,7 @@ def pareto_plot(table: Table, order: Ranking, path: Path, *, title: str,
         lo, hi = zoomed_limits(ys, ys, means_y, share=metric.share)
         ax.set_ylim((hi, lo) if not metric.higher_is_better else (lo, hi))
         ax.set_xlabel(f"{control.title} ({control.unit}, lower is better)", fontsize=8)
-        better = ("higher is better" if metric.higher_is_better
-                  else "lower is better; axis reversed")
+        better = "higher is better" if metric.higher_is_better else "lower is better; axis reversed"
         ax.set_ylabel(f"{metric.title} ({metric.unit}, {better})", fontsize=8)
         ax.tick_params(labelsize=7.5)
         ax.grid(color="0.92", lw=0.6)
@@ -388,9 +472,12 @@ def pareto_plot(table: Table, order: Ranking, path: Path, *, title: str,
             ax.legend(fontsize=7, frameon=False, loc="lower right")
         for side in ("top", "right"):
             ax.spines[side].set_visible(False)
-    fig.suptitle(plot_text(f"Control against task reliability, {title}") + "\n"
-                 "overall means with 95% CIs over seeds; filled: on the panel's Pareto front; "
-                 "grey diamond: reference; better is up and to the left", fontsize=8.5)
+    fig.suptitle(
+        plot_text(f"Control against task reliability, {title}") + "\n"
+        "overall means with 95% CIs over seeds; filled: on the panel's Pareto front; "
+        "grey diamond: reference; better is up and to the left",
+        fontsize=8.5,
+    )
     fig.tight_layout()
     return _png(fig, canvas, path)
 

@@ -73,15 +73,18 @@ def summarise(rows: Sequence[EpisodeRow]) -> dict[tuple[str, str], dict[str, Cel
         entry: dict[str, Cell | int] = {
             "episodes": len(members),
             "errors": sum(r.status != "ok" for r in members),
-            "task_failures": sum(r.status == "ok" and not r.scores.get("success")
-                                 for r in members),
+            "task_failures": sum(r.status == "ok" and not r.scores.get("success") for r in members),
         }
         for key in (m.name for m in METRICS):
             by_seed: dict[int, list[float]] = defaultdict(list)
             for r in members:
                 by_seed[r.seed].append(metric_value(r, key))
-            entry[key] = mean_ci([float(np.nanmean(v)) if not all(map(math.isnan, v))
-                                  else math.nan for v in by_seed.values()])
+            entry[key] = mean_ci(
+                [
+                    float(np.nanmean(v)) if not all(map(math.isnan, v)) else math.nan
+                    for v in by_seed.values()
+                ]
+            )
         table[group] = entry
     return table
 
@@ -94,8 +97,9 @@ def by_protocol(rows: Sequence[EpisodeRow]) -> dict[str, list[EpisodeRow]]:
     return dict(sorted(groups.items(), key=lambda kv: (kv[0] != "paper", kv[0])))
 
 
-def paired(rows: Sequence[EpisodeRow], metrics: Sequence[str] | None = None
-           ) -> list[PairedComparison]:
+def paired(
+    rows: Sequence[EpisodeRow], metrics: Sequence[str] | None = None
+) -> list[PairedComparison]:
     """Every pair of controllers on every compared metric, paired by **user** (rows of one
     protocol): each user's score is their mean over the seeds and the scenarios both
     controllers ran for them, so n is the number of users (the participants), never
@@ -106,7 +110,7 @@ def paired(rows: Sequence[EpisodeRow], metrics: Sequence[str] | None = None
     names = sorted(cells)
     out = []
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             common = sorted(set(cells[a]) & set(cells[b]))
             for key in metrics or [m.name for m in COMPARED]:
                 per_user: dict[str, list[float]] = defaultdict(list)
@@ -129,8 +133,7 @@ def reference_controllers(rows: Sequence[EpisodeRow]) -> set[str]:
     return {c for c, k in kinds.items() if k == {"none"}}
 
 
-def equal_for_all(table: SummaryTable, metrics: Sequence[Metric] = SHOWN
-                  ) -> dict[str, str]:
+def equal_for_all(table: SummaryTable, metrics: Sequence[Metric] = SHOWN) -> dict[str, str]:
     """The metrics every controller scores the same in every group (overall and each
     scenario), to the table's three decimals: {metric: the shared value, as shown}. Nothing
     with fewer than two controllers (there is no one to be equal to)."""
@@ -138,12 +141,14 @@ def equal_for_all(table: SummaryTable, metrics: Sequence[Metric] = SHOWN
     if len(controllers) < 2:
         return {}
     groups: dict[str, list[tuple[str, str]]] = defaultdict(list)
-    for (c, g) in table:
+    for c, g in table:
         groups[g].append((c, g))
     out = {}
     for m in metrics:
-        shown = {g: {_value_text(table[k][m.name]) for k in keys}  # type: ignore[union-attr]
-                 for g, keys in groups.items()}
+        shown = {
+            g: {_value_text(table[k][m.name]) for k in keys}  # type: ignore[union-attr]
+            for g, keys in groups.items()
+        }
         if all(len(v) == 1 for v in shown.values()):
             out[m.name] = next(iter(shown["all"])) if "all" in shown else ""
     return out
@@ -153,15 +158,17 @@ def _value_text(cell: Cell) -> str:
     return "n/a" if math.isnan(cell.mean) else f"{cell.mean:.3f}"
 
 
-def ranking(table: SummaryTable, rows: Sequence[EpisodeRow], scenario: str = "all"
-            ) -> Ranking:
+def ranking(table: SummaryTable, rows: Sequence[EpisodeRow], scenario: str = "all") -> Ranking:
     """The order of ``scenario``'s table (``all``: overall); see the module docstring."""
     references = reference_controllers(rows)
     controllers = sorted({c for (c, s) in table if s == scenario})
     objectives = (CONTROL, *RELIABILITY)
     higher = [BY_NAME[k].higher_is_better for k in objectives]
-    points = {c: [table[(c, scenario)][k].mean for k in objectives]  # type: ignore[union-attr]
-              for c in controllers if c not in references}
+    points = {
+        c: [table[(c, scenario)][k].mean for k in objectives]  # type: ignore[union-attr]
+        for c in controllers
+        if c not in references
+    }
     layers = pareto_layers(points, higher)
     ranked = sorted(points, key=lambda c: (layers.get(c, math.inf), c))
     order = ranked + [c for c in controllers if c in references]
@@ -172,26 +179,30 @@ def equal_line(ranking_: Ranking) -> str:
     """The line under the tables naming what they leave out as equal for all."""
     if not ranking_.equal:
         return ""
-    names = ", ".join(f"{BY_NAME[k].title} ({v})" if v else BY_NAME[k].title
-                      for k, v in ranking_.equal.items())
-    return (f"Not shown, charted or ranked: {names}: every controller scores the same in "
-            "every group of this sweep (to three decimals), so they tell no controllers apart.")
+    names = ", ".join(
+        f"{BY_NAME[k].title} ({v})" if v else BY_NAME[k].title for k, v in ranking_.equal.items()
+    )
+    return (
+        f"Not shown, charted or ranked: {names}: every controller scores the same in "
+        "every group of this sweep (to three decimals), so they tell no controllers apart."
+    )
 
 
-def _markdown_table(table: SummaryTable, scenario: str, rows: Sequence[EpisodeRow]
-                    ) -> list[str]:
+def _markdown_table(table: SummaryTable, scenario: str, rows: Sequence[EpisodeRow]) -> list[str]:
     order = ranking(table, rows, scenario)
     shown = order.metrics
-    header = ("| controller | episodes | Pareto layer | " + " | ".join(m.title for m in shown)
-              + " |")
+    header = "| controller | episodes | Pareto layer | " + " | ".join(m.title for m in shown) + " |"
     lines = [header, "|---|---|---|" + "---|" * len(shown)]
     for c in order.order:
         entry = table[(c, scenario)]
         cells = [entry[m.name].fmt() for m in shown]  # type: ignore[union-attr]
         extra = f" ({entry['errors']} errors)" if entry["errors"] else ""
         name = md_text(c) if c not in order.references else f"*{md_text(c)}*"
-        lines.append(f"| {name} | {entry['episodes']}{extra} | {order.layer_text(c)} | "
-                     + " | ".join(cells) + " |")
+        lines.append(
+            f"| {name} | {entry['episodes']}{extra} | {order.layer_text(c)} | "
+            + " | ".join(cells)
+            + " |"
+        )
     return lines
 
 
@@ -202,19 +213,25 @@ def _equal_length_line(rows: Sequence[EpisodeRow]) -> str:
         if r.status == "ok" and r.failure in (None, "missed_waypoints"):
             steps[(r.scenario, r.user, r.seed)].add(int(r.scores.get("steps", -1)))
     equal = sum(len(v) == 1 for v in steps.values())
-    return (f"Painting length (steps) equal across controllers for {equal} of {len(steps)} "
-            "scenario x user x seed cells (episodes that failed early excluded).")
+    return (
+        f"Painting length (steps) equal across controllers for {equal} of {len(steps)} "
+        "scenario x user x seed cells (episodes that failed early excluded)."
+    )
 
 
 def _paired_markdown(comparisons: Sequence[PairedComparison]) -> list[str]:
-    lines = ["| a | b | metric | n users | mean a - b | 95% CI | BF10 | d_z [95% CI] | "
-             "evidence |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| a | b | metric | n users | mean a - b | 95% CI | BF10 | d_z [95% CI] | evidence |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for c in comparisons:
         ci = "n/a" if math.isnan(c.ci_low) else f"[{c.ci_low:.3f}, {c.ci_high:.3f}]"
         bf = "n/a" if math.isnan(c.bf10) else (f"{c.bf10:.3g}" if c.bf10 < 1e4 else "> 10000")
         dz = "n/a" if math.isnan(c.dz) else f"{c.dz:+.2f} [{c.dz_low:+.2f}, {c.dz_high:+.2f}]"
-        lines.append(f"| {md_text(c.a)} | {md_text(c.b)} | {BY_NAME[c.metric].title} | {c.n} | "
-                     f"{c.mean_difference:.3f} | {ci} | {bf} | {dz} | {c.evidence} |")
+        lines.append(
+            f"| {md_text(c.a)} | {md_text(c.b)} | {BY_NAME[c.metric].title} | {c.n} | "
+            f"{c.mean_difference:.3f} | {ci} | {bf} | {dz} | {c.evidence} |"
+        )
     return lines
 
 
@@ -232,8 +249,7 @@ def protocol_tables(rows: Sequence[EpisodeRow]) -> ProtocolTables:
     for protocol, members in by_protocol(rows).items():
         table = summarise(members)
         equal = equal_for_all(table)  # a metric equal for all has nothing to compare
-        out[protocol] = (table, paired(members, [m.name for m in COMPARED
-                                                 if m.name not in equal]))
+        out[protocol] = (table, paired(members, [m.name for m in COMPARED if m.name not in equal]))
     return out
 
 
@@ -244,7 +260,8 @@ ORDER_TEXT = (
     "centre-line error, lower is better). Layer 1 is the front, the controllers that no other "
     "matches or beats on all three; layer 2 the front of the rest; and so on, then by name. A "
     "controller that takes no input (input kind none, e.g. the scripted tracer) is a "
-    "reference row in italics, never ranked.")
+    "reference row in italics, never ranked."
+)
 
 
 def console_summary(rows: Sequence[EpisodeRow], tables: ProtocolTables) -> str:
@@ -254,36 +271,51 @@ def console_summary(rows: Sequence[EpisodeRow], tables: ProtocolTables) -> str:
     for protocol, members in by_protocol(rows).items():
         table = tables[protocol][0]
         order = ranking(table, members)
-        out += [f"Protocol {protocol}, overall: listed by Pareto layer on control (intent "
-                "error) against task reliability (consistency, centre-line error), layer 1 "
-                "the front; references (no input) in italics, not ranked.", "",
-                *_markdown_table(table, "all", members)]
+        out += [
+            f"Protocol {protocol}, overall: listed by Pareto layer on control (intent "
+            "error) against task reliability (consistency, centre-line error), layer 1 "
+            "the front; references (no input) in italics, not ranked.",
+            "",
+            *_markdown_table(table, "all", members),
+        ]
         if equal_line(order):
             out += ["", equal_line(order)]
         out.append("")
     return "\n".join(out)
 
 
-def pareto_figure(table: SummaryTable, order: Ranking, path: Path, *, title: str,
-                  dpi: int = 100) -> tuple[int, int]:
+def pareto_figure(
+    table: SummaryTable, order: Ranking, path: Path, *, title: str, dpi: int = 100
+) -> tuple[int, int]:
     """Draw the two-axis figure (:func:`acord_bench.reports.html_pictures.pareto_plot`)."""
     from acord_bench.reports.html_pictures import pareto_plot
 
     return pareto_plot(table, order, path, title=title, dpi=dpi)
 
 
-def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
-                      provenance: list[str], tables: ProtocolTables | None = None) -> str:
+def write_leaderboard(
+    rows: Sequence[EpisodeRow],
+    out_dir: Path,
+    *,
+    title: str,
+    provenance: list[str],
+    tables: ProtocolTables | None = None,
+) -> str:
     """Write ``leaderboard.md``, ``results.csv`` and ``paired.csv``; return the markdown.
     ``tables``: :func:`protocol_tables` of ``rows``, when already made."""
     glossary = " ".join(
-        f"*{m.title}*: {m.description} ({'higher' if m.higher_is_better else 'lower'} is "
-        "better)." for m in SHOWN)
-    lines = [f"# {title}", ""] + provenance + [
-        "",
-        "Means over seeds with 95% confidence intervals (Student's t over per-seed means; ±",
-        "is the half-width). " + ORDER_TEXT + " " + glossary,
-    ]
+        f"*{m.title}*: {m.description} ({'higher' if m.higher_is_better else 'lower'} is better)."
+        for m in SHOWN
+    )
+    lines = (
+        [f"# {title}", ""]
+        + provenance
+        + [
+            "",
+            "Means over seeds with 95% confidence intervals (Student's t over per-seed means; ±",
+            "is the half-width). " + ORDER_TEXT + " " + glossary,
+        ]
+    )
     csv_rows, paired_rows = [], []
     tables = protocol_tables(rows) if tables is None else tables
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -293,47 +325,112 @@ def write_leaderboard(rows: Sequence[EpisodeRow], out_dir: Path, *, title: str,
         order = ranking(table, members)
         figure = f"pareto_{safe_stem(protocol)}.png"
         pareto_figure(table, order, out_dir / figure, title=f"protocol {protocol}")
-        lines += ["", f"## Protocol `{md_text(protocol)}`", "", _equal_length_line(members),
-                  "", f"![control against task reliability, protocol {md_text(protocol)}]"
-                  f"({figure})", "", "### Overall", "", *_markdown_table(table, "all", members)]
+        lines += [
+            "",
+            f"## Protocol `{md_text(protocol)}`",
+            "",
+            _equal_length_line(members),
+            "",
+            f"![control against task reliability, protocol {md_text(protocol)}]({figure})",
+            "",
+            "### Overall",
+            "",
+            *_markdown_table(table, "all", members),
+        ]
         for s in scenarios:
             lines += ["", f"### {md_text(s)}", "", *_markdown_table(table, s, members)]
         if equal_line(order):
             lines += ["", equal_line(order)]
         if comparisons:
-            lines += ["", f"### Paired comparisons (`{md_text(protocol)}`)", "",
-                      "Each pair of controllers paired by user (each user's mean over the "
-                      "seeds and scenarios both ran: n is the number of users, never seeds x "
-                      "users): the mean difference a - b, its 95% interval, the Bayes factor "
-                      "BF10 of a Bayesian paired t-test (JZS prior, r = 0.707; the paper's "
-                      "reading: 3-10 moderate, 10-30 strong, > 30 very strong evidence; below "
-                      "1/3 evidence for no difference) and the effect size d_z. For studies of "
-                      "many participants, `acord-bench simulate-study`.", "",
-                      *_paired_markdown(comparisons)]
+            lines += [
+                "",
+                f"### Paired comparisons (`{md_text(protocol)}`)",
+                "",
+                "Each pair of controllers paired by user (each user's mean over the "
+                "seeds and scenarios both ran: n is the number of users, never seeds x "
+                "users): the mean difference a - b, its 95% interval, the Bayes factor "
+                "BF10 of a Bayesian paired t-test (JZS prior, r = 0.707; the paper's "
+                "reading: 3-10 moderate, 10-30 strong, > 30 very strong evidence; below "
+                "1/3 evidence for no difference) and the effect size d_z. For studies of "
+                "many participants, `acord-bench simulate-study`.",
+                "",
+                *_paired_markdown(comparisons),
+            ]
         for (c, s), entry in table.items():
             for m in METRICS:
                 cell = entry[m.name]
-                csv_rows.append([csv_text(protocol), csv_text(c), csv_text(s), m.name,
-                                 _num(cell.mean), _num(cell.low),
-                                 _num(cell.high), cell.n_seeds, entry["episodes"],
-                                 entry["errors"], entry["task_failures"]])
+                csv_rows.append(
+                    [
+                        csv_text(protocol),
+                        csv_text(c),
+                        csv_text(s),
+                        m.name,
+                        _num(cell.mean),
+                        _num(cell.low),
+                        _num(cell.high),
+                        cell.n_seeds,
+                        entry["episodes"],
+                        entry["errors"],
+                        entry["task_failures"],
+                    ]
+                )
         for cmp in comparisons:
-            paired_rows.append([csv_text(protocol), csv_text(cmp.a), csv_text(cmp.b),
-                                cmp.metric, cmp.n,
-                                _num(cmp.mean_difference), _num(cmp.ci_low),
-                                _num(cmp.ci_high), _num(cmp.t), _num(cmp.bf10),
-                                _num(cmp.dz), _num(cmp.dz_low), _num(cmp.dz_high)])
+            paired_rows.append(
+                [
+                    csv_text(protocol),
+                    csv_text(cmp.a),
+                    csv_text(cmp.b),
+                    cmp.metric,
+                    cmp.n,
+                    _num(cmp.mean_difference),
+                    _num(cmp.ci_low),
+                    _num(cmp.ci_high),
+                    _num(cmp.t),
+                    _num(cmp.bf10),
+                    _num(cmp.dz),
+                    _num(cmp.dz_low),
+                    _num(cmp.dz_high),
+                ]
+            )
     text = "\n".join(lines) + "\n"
     (out_dir / "leaderboard.md").write_text(text)
     with (out_dir / "results.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["protocol", "controller", "scenario", "metric", "mean", "ci95_low",
-                         "ci95_high", "n_seeds", "episodes", "errors", "task_failures"])
+        writer.writerow(
+            [
+                "protocol",
+                "controller",
+                "scenario",
+                "metric",
+                "mean",
+                "ci95_low",
+                "ci95_high",
+                "n_seeds",
+                "episodes",
+                "errors",
+                "task_failures",
+            ]
+        )
         writer.writerows(csv_rows)
     with (out_dir / "paired.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["protocol", "a", "b", "metric", "n", "mean_difference", "ci95_low",
-                         "ci95_high", "t", "bf10", "dz", "dz_ci95_low", "dz_ci95_high"])
+        writer.writerow(
+            [
+                "protocol",
+                "a",
+                "b",
+                "metric",
+                "n",
+                "mean_difference",
+                "ci95_low",
+                "ci95_high",
+                "t",
+                "bf10",
+                "dz",
+                "dz_ci95_low",
+                "dz_ci95_high",
+            ]
+        )
         writer.writerows(paired_rows)
     return text
 

@@ -31,8 +31,10 @@ def plot_episode(result: Any, path: str | Path) -> Path:
     has_belief = "belief" in trace and trace["belief"].size
     rows = 3 if has_belief else 2
     fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows + 0.6), sharex=True)
-    panels = [("press", "intended_press", 1000.0, "press (mm)"),
-              ("pitch", "intended_pitch", 180.0 / np.pi, "pitch (deg)")]
+    panels = [
+        ("press", "intended_press", 1000.0, "press (mm)"),
+        ("pitch", "intended_pitch", 180.0 / np.pi, "pitch (deg)"),
+    ]
     for ax, (got, want, scale, label) in zip(axes, panels):
         ax.plot(t, trace[want] * scale, color="tab:red", lw=1.5, label="user's intent")
         ax.plot(t, trace[got] * scale, color="tab:blue", lw=1.2, label="painted")
@@ -50,15 +52,20 @@ def plot_episode(result: Any, path: str | Path) -> Path:
         intent = styles.normalise(np.stack([trace["intended_press"], trace["intended_pitch"]], 1))
         presets = styles.normalise(styles.preset_array())
         nearest = np.argmin(np.linalg.norm(intent[:, None, :] - presets[None], axis=2), axis=1)
-        ax.scatter(t, np.full_like(t, 1.06), c=[colors[j] for j in nearest], marker="s", s=6,
-                   linewidths=0)
+        ax.scatter(
+            t, np.full_like(t, 1.06), c=[colors[j] for j in nearest], marker="s", s=6, linewidths=0
+        )
         ax.text(t[0], 1.1, "intent's nearest preset", fontsize=7, va="bottom")
         ax.set_ylim(0, 1.2)
         ax.set_ylabel("goal belief")
         ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle(plot_text(f"{result.controller} on {result.scenario}, user {result.user}, "
-                           f"seed {result.seed}"), fontsize=10)
+    fig.suptitle(
+        plot_text(
+            f"{result.controller} on {result.scenario}, user {result.user}, seed {result.seed}"
+        ),
+        fontsize=10,
+    )
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

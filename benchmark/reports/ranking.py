@@ -36,13 +36,15 @@ CONTROL = "intent_error"
 RELIABILITY = ("consistency", "centreline_error_mm")
 
 
-def pareto_layers(points: Mapping[str, Sequence[float]], higher: Sequence[bool]
-                  ) -> dict[str, int]:
+def pareto_layers(points: Mapping[str, Sequence[float]], higher: Sequence[bool]) -> dict[str, int]:
     """Non-dominated sorting: layer 1 holds the points no other point matches or beats on
     every objective (``higher[i]``: objective i is better higher); layer 2 the same among the
     rest, and so on. A point with a missing (NaN) objective is in no layer."""
-    signed = {c: tuple(v if up else -v for v, up in zip(p, higher))
-              for c, p in points.items() if not any(math.isnan(v) for v in p)}
+    signed = {
+        c: tuple(v if up else -v for v, up in zip(p, higher))
+        for c, p in points.items()
+        if not any(math.isnan(v) for v in p)
+    }
 
     def dominates(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
         return all(x >= y for x, y in zip(a, b)) and any(x > y for x, y in zip(a, b))
@@ -51,8 +53,11 @@ def pareto_layers(points: Mapping[str, Sequence[float]], higher: Sequence[bool]
     left = dict(signed)
     layer = 1
     while left:
-        front = [c for c, p in left.items()
-                 if not any(dominates(q, p) for d, q in left.items() if d != c)]
+        front = [
+            c
+            for c, p in left.items()
+            if not any(dominates(q, p) for d, q in left.items() if d != c)
+        ]
         for c in front:
             layers[c] = layer
             del left[c]

@@ -62,8 +62,10 @@ def _tolerance_type(metric: Metric) -> Any:
         if value < 0:
             raise tomlfile.fail(f"must be 0 or more, got {value!r}")
         if value >= hi - lo:
-            raise tomlfile.fail(f"must be below {metric.name}'s range ({hi - lo:g}), got "
-                                f"{value!r}: a tolerance that wide lets every score pass")
+            raise tomlfile.fail(
+                f"must be below {metric.name}'s range ({hi - lo:g}), got "
+                f"{value!r}: a tolerance that wide lets every score pass"
+            )
         return value
 
     return Annotated[float, Strict(), AfterValidator(check)]
@@ -78,7 +80,8 @@ def _check_controller(name: str) -> str:
         raise tomlfile.fail(
             f"{name!r} is a module:Class spec, and a baseline names registered controllers "
             "only (reading it never imports anything); record a registered name and check "
-            f"the plug-in against it with `acord-bench check --substitute NAME={name}`")
+            f"the plug-in against it with `acord-bench check --substitute NAME={name}`"
+        )
     known = available()
     if name not in known:
         raise tomlfile.fail(tomlfile.unknown_problem("controller", name, list(known)))
@@ -143,24 +146,32 @@ class Matrix(tomlfile.FileModel):
 #: One tolerance per checked metric (built from the metric list, so a new guarded metric
 #: is a new required key; a key that names no checked metric is refused with a hint).
 Tolerance = create_model(
-    "Tolerance", __base__=tomlfile.FileModel,
-    **{m: (_tolerance_type(BY_NAME[m]), ...) for m in CHECKED})
+    "Tolerance",
+    __base__=tomlfile.FileModel,
+    **{m: (_tolerance_type(BY_NAME[m]), ...) for m in CHECKED},
+)
 
 
 #: Per checked metric, one mean per seed of the matrix (over that seed's users).
 SeedMeans = create_model(
-    "SeedMeans", __base__=tomlfile.FileModel,
-    **{m: (list[tomlfile.between(*metric_bounds(BY_NAME[m]))], ...) for m in CHECKED})
+    "SeedMeans",
+    __base__=tomlfile.FileModel,
+    **{m: (list[tomlfile.between(*metric_bounds(BY_NAME[m]))], ...) for m in CHECKED},
+)
 
 
 #: One controller x scenario of the baseline: each checked metric's mean over the cell's
 #: users x seeds, how many episodes that is, and what went wrong in them; and (written by
 #: ``acord-bench baseline``) the per-seed means and the tolerance they give.
 Cell = create_model(
-    "Cell", __base__=tomlfile.FileModel,
-    episodes=(tomlfile.PositiveInt, ...), failures=(list[Text], ...),
-    seed_means=(SeedMeans | None, None), tolerance=(Tolerance | None, None),
-    **{m: (tomlfile.between(*metric_bounds(BY_NAME[m])), ...) for m in CHECKED})
+    "Cell",
+    __base__=tomlfile.FileModel,
+    episodes=(tomlfile.PositiveInt, ...),
+    failures=(list[Text], ...),
+    seed_means=(SeedMeans | None, None),
+    tolerance=(Tolerance | None, None),
+    **{m: (tomlfile.between(*metric_bounds(BY_NAME[m])), ...) for m in CHECKED},
+)
 
 
 class Provenance(tomlfile.FileModel):
@@ -182,8 +193,9 @@ def tolerance_of(baseline: Baseline, metric: str, cell: Any = None) -> float:
     return float(getattr(own if own is not None else baseline.tolerance, metric))
 
 
-def spread_tolerance(seed_means: Sequence[float], floor: float,
-                     standard_errors: float = STANDARD_ERRORS) -> float:
+def spread_tolerance(
+    seed_means: Sequence[float], floor: float, standard_errors: float = STANDARD_ERRORS
+) -> float:
     """``standard_errors`` standard errors of the per-seed means, at least ``floor`` (the
     floor alone for fewer than two seeds: no spread is measured)."""
     n = len(seed_means)
@@ -202,8 +214,9 @@ class Baseline(tomlfile.FileModel):
     #: the floors (and the tolerance of cells that record no per-seed means)
     tolerance: Tolerance
     #: how many standard errors of its per-seed means a cell's tolerance is
-    standard_errors: Annotated[float, Strict(), AfterValidator(_check_standard_errors)] | None \
-        = None
+    standard_errors: Annotated[float, Strict(), AfterValidator(_check_standard_errors)] | None = (
+        None
+    )
     scores: dict[str, dict[str, Cell]]
     provenance: Provenance | None = None
 
@@ -215,40 +228,60 @@ class Baseline(tomlfile.FileModel):
             raise tomlfile.fail("is empty, so a check would compare nothing", "scores")
         for controller, per_scenario in self.scores.items():
             if controller not in m.controllers:
-                raise tomlfile.fail(f"controller {controller!r} is not in matrix.controllers "
-                                    f"({', '.join(m.controllers)})", "scores", controller)
+                raise tomlfile.fail(
+                    f"controller {controller!r} is not in matrix.controllers "
+                    f"({', '.join(m.controllers)})",
+                    "scores",
+                    controller,
+                )
             for scenario in per_scenario:
                 if scenario not in m.scenarios:
-                    raise tomlfile.fail(f"scenario {scenario!r} is not in matrix.scenarios "
-                                        f"({', '.join(m.scenarios)})",
-                                        "scores", controller, scenario)
+                    raise tomlfile.fail(
+                        f"scenario {scenario!r} is not in matrix.scenarios "
+                        f"({', '.join(m.scenarios)})",
+                        "scores",
+                        controller,
+                        scenario,
+                    )
         for controller in m.controllers:
             if controller not in self.scores:
-                raise tomlfile.fail(f"missing: matrix.controllers runs {controller!r}, so a "
-                                    "check would run it and compare nothing",
-                                    "scores", controller)
+                raise tomlfile.fail(
+                    f"missing: matrix.controllers runs {controller!r}, so a "
+                    "check would run it and compare nothing",
+                    "scores",
+                    controller,
+                )
             for scenario in m.scenarios:
                 cell = self.scores[controller].get(scenario)
                 if cell is None:
-                    raise tomlfile.fail(f"missing: the matrix runs {controller!r} on "
-                                        f"{scenario!r}", "scores", controller, scenario)
+                    raise tomlfile.fail(
+                        f"missing: the matrix runs {controller!r} on {scenario!r}",
+                        "scores",
+                        controller,
+                        scenario,
+                    )
                 self._check_cell(cell, ("scores", controller, scenario))
         return self
 
     def _check_cell(self, cell: Any, at: tuple[str, ...]) -> None:
         n = self.matrix.episodes_per_cell
         if cell.episodes != n:
-            raise tomlfile.fail(f"is {cell.episodes}, but the matrix runs "
-                                f"{len(self.matrix.users)} user(s) x {len(self.matrix.seeds)} "
-                                f"seed(s) = {n} episode(s) per controller and scenario",
-                                *at, "episodes")
+            raise tomlfile.fail(
+                f"is {cell.episodes}, but the matrix runs "
+                f"{len(self.matrix.users)} user(s) x {len(self.matrix.seeds)} "
+                f"seed(s) = {n} episode(s) per controller and scenario",
+                *at,
+                "episodes",
+            )
         if len(cell.failures) > n:
-            raise tomlfile.fail(f"lists {len(cell.failures)} failed episodes of {n}",
-                                *at, "failures")
+            raise tomlfile.fail(
+                f"lists {len(cell.failures)} failed episodes of {n}", *at, "failures"
+            )
         self._check_spread(cell, at)
         for metric in CHECKED:
-            problem = _vacuous(BY_NAME[metric], score_of(cell, metric),
-                               tolerance_of(self, metric, cell))
+            problem = _vacuous(
+                BY_NAME[metric], score_of(cell, metric), tolerance_of(self, metric, cell)
+            )
             if problem:
                 raise tomlfile.fail(problem, *at, metric)
 
@@ -257,43 +290,69 @@ class Baseline(tomlfile.FileModel):
         if cell.seed_means is None and cell.tolerance is None:
             return
         if cell.seed_means is None or cell.tolerance is None:
-            have, lacks = (("tolerance", "seed_means") if cell.seed_means is None
-                           else ("seed_means", "tolerance"))
-            raise tomlfile.fail(f"missing: a cell with {have} records its {lacks} too (the "
-                                "tolerance is what the per-seed means give)", *at, lacks)
+            have, lacks = (
+                ("tolerance", "seed_means")
+                if cell.seed_means is None
+                else ("seed_means", "tolerance")
+            )
+            raise tomlfile.fail(
+                f"missing: a cell with {have} records its {lacks} too (the "
+                "tolerance is what the per-seed means give)",
+                *at,
+                lacks,
+            )
         if self.standard_errors is None:
-            raise tomlfile.fail("missing: the baseline records per-seed means, so it says "
-                                "how many standard errors of them a tolerance is",
-                                "standard_errors")
+            raise tomlfile.fail(
+                "missing: the baseline records per-seed means, so it says "
+                "how many standard errors of them a tolerance is",
+                "standard_errors",
+            )
         n = len(self.matrix.seeds)
         for metric in CHECKED:
             means = list(getattr(cell.seed_means, metric))
             if len(means) != n:
-                raise tomlfile.fail(f"has {len(means)} value(s), but the matrix runs {n} "
-                                    "seed(s): one mean per seed", *at, "seed_means", metric)
+                raise tomlfile.fail(
+                    f"has {len(means)} value(s), but the matrix runs {n} "
+                    "seed(s): one mean per seed",
+                    *at,
+                    "seed_means",
+                    metric,
+                )
             overall = math.fsum(means) / n
             if not math.isclose(overall, score_of(cell, metric), rel_tol=_SAME, abs_tol=_SAME):
-                raise tomlfile.fail(f"averages {overall!r}, but the cell's {metric} is "
-                                    f"{score_of(cell, metric)!r}", *at, "seed_means", metric)
+                raise tomlfile.fail(
+                    f"averages {overall!r}, but the cell's {metric} is {score_of(cell, metric)!r}",
+                    *at,
+                    "seed_means",
+                    metric,
+                )
             want = spread_tolerance(means, tolerance_of(self, metric), self.standard_errors)
             got = float(getattr(cell.tolerance, metric))
             if not math.isclose(got, want, rel_tol=_SAME, abs_tol=_SAME):
                 raise tomlfile.fail(
                     f"is {got!r}, but its per-seed means give {want!r} (the larger of the "
                     f"floor tolerance.{metric} and {self.standard_errors:g} standard errors); "
-                    "to allow more, raise the floor", *at, "tolerance", metric)
+                    "to allow more, raise the floor",
+                    *at,
+                    "tolerance",
+                    metric,
+                )
 
 
 def _vacuous(metric: Metric, value: float, tol: float) -> str:
     """Why a baseline score could never be fallen below by more than ``tol`` ("" if it can)."""
     lo, hi = metric_bounds(metric)
     if metric.higher_is_better and value - tol <= lo:
-        return (f"is {value!r}, within its tolerance ({tol:g}) of the worst {metric.name} "
-                f"({lo:g}), so no score could fall below it; a baseline records controllers "
-                "that work")
+        return (
+            f"is {value!r}, within its tolerance ({tol:g}) of the worst {metric.name} "
+            f"({lo:g}), so no score could fall below it; a baseline records controllers "
+            "that work"
+        )
     if not metric.higher_is_better and value + tol >= hi:
-        return (f"is {value!r}, within its tolerance ({tol:g}) of the worst {metric.name} "
-                f"({hi:g}), so no score could rise above it")
+        return (
+            f"is {value!r}, within its tolerance ({tol:g}) of the worst {metric.name} "
+            f"({hi:g}), so no score could rise above it"
+        )
     return ""
 
 
@@ -335,14 +394,16 @@ def _read_json(path: Path) -> Any:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigFileError(path, None, f"cannot be read ({exc})") from None
     try:
-        return json.loads(text, parse_float=_finite, parse_constant=_no_constant,
-                          object_pairs_hook=_no_duplicates)
+        return json.loads(
+            text, parse_float=_finite, parse_constant=_no_constant, object_pairs_hook=_no_duplicates
+        )
     except RecursionError:
         problem = "nested too deeply"
     except ValueError as exc:  # JSONDecodeError, _NotJson, an integer of 4300+ digits
         problem = str(exc)
-    raise ConfigFileError(path, None, f"is not valid JSON for a baseline ({problem}); "
-                                      f"{_regenerate(path)}")
+    raise ConfigFileError(
+        path, None, f"is not valid JSON for a baseline ({problem}); {_regenerate(path)}"
+    )
 
 
 def load_baseline(path: Path) -> Baseline:
@@ -350,14 +411,18 @@ def load_baseline(path: Path) -> Baseline:
     path = Path(path)
     data = _read_json(path)
     if not isinstance(data, dict) or data.get("kind") != BASELINE_KIND:
-        raise ConfigFileError(path, "kind" if isinstance(data, dict) else None,
-                              f"not an acord-bench consistency baseline (expected a JSON "
-                              f"object with \"kind\": \"{BASELINE_KIND}\"); {_regenerate(path)}")
+        raise ConfigFileError(
+            path,
+            "kind" if isinstance(data, dict) else None,
+            f"not an acord-bench consistency baseline (expected a JSON "
+            f'object with "kind": "{BASELINE_KIND}"); {_regenerate(path)}',
+        )
     try:
         return tomlfile.validate(Baseline, data, path)
     except ConfigFileError as exc:
-        raise ConfigFileError(path, _shown(exc.field), f"{exc.problem}; fix it, or "
-                                                       f"{_regenerate(path)}") from None
+        raise ConfigFileError(
+            path, _shown(exc.field), f"{exc.problem}; fix it, or {_regenerate(path)}"
+        ) from None
 
 
 def _shown(field: str | None) -> str | None:

@@ -33,9 +33,19 @@ from acord_bench.sweep.worker import (
 
 #: the names callers import from here (the plan, the job and the worker live beside it)
 __all__ = [
-    "DEFAULT_EPISODE_TIMEOUT_S", "MAX_PLANNED", "PLUGIN_METADATA_TIMEOUT_S", "Job", "Plan",
-    "_one_thread_per_worker", "content_digest", "failed_row", "plan", "plugin_metadata",
-    "run_job", "run_sweep", "select_rows",
+    "DEFAULT_EPISODE_TIMEOUT_S",
+    "MAX_PLANNED",
+    "PLUGIN_METADATA_TIMEOUT_S",
+    "Job",
+    "Plan",
+    "_one_thread_per_worker",
+    "content_digest",
+    "failed_row",
+    "plan",
+    "plugin_metadata",
+    "run_job",
+    "run_sweep",
+    "select_rows",
 ]
 
 
@@ -44,10 +54,17 @@ __all__ = [
 DEFAULT_EPISODE_TIMEOUT_S = 600.0
 
 
-def run_sweep(jobs: Iterable[Job], store: ResultsStore, *, workers: int = 2,
-              backend: str = "local", address: str | None = None, progress: bool = True,
-              on_row: Callable[[EpisodeRow], None] | None = None,
-              episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S) -> dict[str, int]:
+def run_sweep(
+    jobs: Iterable[Job],
+    store: ResultsStore,
+    *,
+    workers: int = 2,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+    on_row: Callable[[EpisodeRow], None] | None = None,
+    episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
+) -> dict[str, int]:
     """Run the jobs missing from ``store``; returns counts (planned, skipped, ran, errors,
     retried). Rows with status 'error' (the harness could not run the episode) are not
     results: they are run again and replaced. Every episode runs in a worker process, so a
@@ -71,14 +88,21 @@ def run_sweep(jobs: Iterable[Job], store: ResultsStore, *, workers: int = 2,
         if j.key not in finished:
             missing += 1
             retried += j.key in errored
-    counts = {"planned": planned, "skipped": planned - missing, "ran": 0, "errors": 0,
-              "retried": retried, "failed": 0}
+    counts = {
+        "planned": planned,
+        "skipped": planned - missing,
+        "ran": 0,
+        "errors": 0,
+        "retried": retried,
+        "failed": 0,
+    }
     if not missing:
         return counts
     todo = (j for j in jobs if j.key not in finished)
     if episode_timeout is not None and not episode_timeout > 0:
-        raise AcordBenchError(f"the episode timeout must be a positive number of seconds, "
-                              f"got {episode_timeout!r}")
+        raise AcordBenchError(
+            f"the episode timeout must be a positive number of seconds, got {episode_timeout!r}"
+        )
     from tqdm.auto import tqdm
 
     bar = tqdm(total=missing, desc="episodes", disable=not progress, unit="ep")
@@ -109,7 +133,8 @@ def run_sweep(jobs: Iterable[Job], store: ResultsStore, *, workers: int = 2,
         what = "SIGTERM" if str(exc) == "SIGTERM" else "Ctrl-C"
         raise SweepInterrupted(
             f"interrupted ({what}): the {counts['ran']} episode(s) finished in this run are "
-            f"kept in {store.path}; run the same command again to resume") from None
+            f"kept in {store.path}; run the same command again to resume"
+        ) from None
     finally:
         store.release()
         if in_main:
@@ -125,8 +150,9 @@ class _Worker:
         import os
 
         self.conn, child = context.Pipe()
-        self.proc = context.Process(target=_worker_main, args=(child, os.getpid()),
-                                    name="acord-bench-worker")
+        self.proc = context.Process(
+            target=_worker_main, args=(child, os.getpid()), name="acord-bench-worker"
+        )
         self.proc.start()
         child.close()
         self.job: Job | None = None
@@ -180,8 +206,9 @@ class _Pending:
         return job
 
 
-def _run_local(todo: Iterable[Job], record: Callable[[EpisodeRow], None], workers: int,
-               timeout: float | None) -> None:
+def _run_local(
+    todo: Iterable[Job], record: Callable[[EpisodeRow], None], workers: int, timeout: float | None
+) -> None:
     import multiprocessing as mp
     import time
     from multiprocessing.connection import wait as wait_ready
@@ -208,8 +235,11 @@ def _run_local(todo: Iterable[Job], record: Callable[[EpisodeRow], None], worker
             if not busy:
                 continue
             now = time.monotonic()
-            wait_s = 1.0 if timeout is None else max(
-                0.0, min(min(w.started + timeout for w in busy) - now, 1.0))
+            wait_s = (
+                1.0
+                if timeout is None
+                else max(0.0, min(min(w.started + timeout for w in busy) - now, 1.0))
+            )
             wait_ready([w.conn for w in busy] + [w.proc.sentinel for w in busy], wait_s)
             for i, w in enumerate(pool):
                 if w.job is None:
@@ -255,21 +285,27 @@ def _ray_job(job: Job) -> EpisodeRow:
         return failed_row(job, f"crashed: the controller called sys.exit({exc.code!r})")
 
 
-def _run_ray(todo: Iterable[Job], record: Callable[[EpisodeRow], None],
-             address: str | None, timeout: float | None) -> None:
+def _run_ray(
+    todo: Iterable[Job],
+    record: Callable[[EpisodeRow], None],
+    address: str | None,
+    timeout: float | None,
+) -> None:
     import time
 
     try:
         import ray
     except ImportError as exc:
-        raise AcordBenchError("the ray backend needs Ray: pip install 'acord-bench[ray]' "
-                              "(or pip install ray)") from exc
+        raise AcordBenchError(
+            "the ray backend needs Ray: pip install 'acord-bench[ray]' (or pip install ray)"
+        ) from exc
     started_here = not ray.is_initialized()
     if started_here:
         if address is not None:
             _check_reachable(address)
-        ray.init(address=address, include_dashboard=False, log_to_driver=False,
-                 ignore_reinit_error=True)
+        ray.init(
+            address=address, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True
+        )
     try:
         remote = ray.remote(max_retries=0)(_ray_job)
         # A plug-in's episode gets a Ray worker process of its own (it exits after the
@@ -291,8 +327,9 @@ def _run_ray(todo: Iterable[Job], record: Callable[[EpisodeRow], None],
                 try:
                     record(ray.get(ref))
                 except Exception as exc:  # a lost worker: record it, keep the rest
-                    record(failed_row(job, f"crashed: ray task failed: "
-                                           f"{type(exc).__name__}: {exc}"))
+                    record(
+                        failed_row(job, f"crashed: ray task failed: {type(exc).__name__}: {exc}")
+                    )
             if timeout is not None:
                 now = time.monotonic()
                 for ref, (job, start) in list(refs.items()):
@@ -316,15 +353,19 @@ def _check_reachable(address: str, timeout: float = 5.0) -> None:
     hostport = text.split("://", 1)[-1].rstrip("/")
     host, sep, port = hostport.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise AcordBenchError(f"--address {address!r} is not host:port (or ray://host:port, "
-                              "auto, local); give the address `ray start --head` printed")
+        raise AcordBenchError(
+            f"--address {address!r} is not host:port (or ray://host:port, "
+            "auto, local); give the address `ray start --head` printed"
+        )
     try:
         with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
             pass
     except OSError as exc:
-        raise AcordBenchError(f"nothing answers at the Ray address {address!r} "
-                              f"({exc.strerror or exc}); start the cluster (`ray start "
-                              "--head`) or check --address") from None
+        raise AcordBenchError(
+            f"nothing answers at the Ray address {address!r} "
+            f"({exc.strerror or exc}); start the cluster (`ray start "
+            "--head`) or check --address"
+        ) from None
 
 
 def select_rows(store: ResultsStore, jobs: Iterable[Job]) -> list[EpisodeRow]:

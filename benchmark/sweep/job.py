@@ -30,8 +30,9 @@ def _user_digest(spec: Any) -> str:
     results made by an older user model are not reused."""
     from acord_bench.scenarios.simulated_user import USER_MODEL_VERSION
 
-    return content_digest({"user_model": USER_MODEL_VERSION, "user": spec},
-                          skip=("source", "description"))
+    return content_digest(
+        {"user_model": USER_MODEL_VERSION, "user": spec}, skip=("source", "description")
+    )
 
 
 def _canonical(value: Any, skip: tuple[str, ...]) -> Any:
@@ -41,16 +42,24 @@ def _canonical(value: Any, skip: tuple[str, ...]) -> Any:
     import numpy as np
 
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {"__type__": type(value).__qualname__,
-                **{f.name: _canonical(getattr(value, f.name), skip)
-                   for f in dataclasses.fields(value) if f.name not in skip}}
+        return {
+            "__type__": type(value).__qualname__,
+            **{
+                f.name: _canonical(getattr(value, f.name), skip)
+                for f in dataclasses.fields(value)
+                if f.name not in skip
+            },
+        }
     if isinstance(value, Mapping):
         return {str(k): _canonical(v, skip) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_canonical(v, skip) for v in value]
     if isinstance(value, np.ndarray):
-        return {"__array__": str(value.dtype), "shape": list(value.shape),
-                "data": [repr(float(v)) for v in value.ravel()]}
+        return {
+            "__array__": str(value.dtype),
+            "shape": list(value.shape),
+            "data": [repr(float(v)) for v in value.ravel()],
+        }
     if isinstance(value, enum.Enum):
         return _canonical(value.value, skip)
     if isinstance(value, (bool, str)) or value is None:
@@ -58,9 +67,14 @@ def _canonical(value: Any, skip: tuple[str, ...]) -> Any:
     if isinstance(value, (int, float, np.generic)):
         return repr(float(value)) if isinstance(value, (float, np.floating)) else int(value)
     if hasattr(value, "__dict__"):
-        return {"__type__": type(value).__qualname__,
-                **{k: _canonical(v, skip) for k, v in sorted(vars(value).items())
-                   if k not in skip and not k.startswith("_")}}
+        return {
+            "__type__": type(value).__qualname__,
+            **{
+                k: _canonical(v, skip)
+                for k, v in sorted(vars(value).items())
+                if k not in skip and not k.startswith("_")
+            },
+        }
     return repr(value)
 
 
@@ -75,8 +89,7 @@ class Job:
     controller_version: str = "1"
     protocol: str = "paper"
     #: the resolved protocol (its fields), so an edited protocol file never reuses a row
-    protocol_definition: dict[str, Any] = field(default_factory=dict, hash=False,
-                                                compare=False)
+    protocol_definition: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
     #: sha256 of the resolved scenario's fields, points included (not the name typed)
     scenario_digest: str = ""
     #: sha256 of the resolved user (persona and intent content)
@@ -94,14 +107,23 @@ class Job:
 
     @cached_property  # a sweep reads it to count, to skip, to run and to store
     def key(self) -> str:
-        settings = json.dumps({"env": self.env_kwargs, "controller": self.controller_kwargs,
-                               "controller_version": self.controller_version,
-                               "protocol": self.protocol_definition,
-                               "scenario": self.scenario_digest, "user": self.user_digest,
-                               "identity": self.controller_identity,
-                               "fingerprint": self.controller_fingerprint,
-                               "scoring": self.scoring_version}, sort_keys=True)
+        settings = json.dumps(
+            {
+                "env": self.env_kwargs,
+                "controller": self.controller_kwargs,
+                "controller_version": self.controller_version,
+                "protocol": self.protocol_definition,
+                "scenario": self.scenario_digest,
+                "user": self.user_digest,
+                "identity": self.controller_identity,
+                "fingerprint": self.controller_fingerprint,
+                "scoring": self.scoring_version,
+            },
+            sort_keys=True,
+        )
         digest = hashlib.sha256(settings.encode()).hexdigest()[:12]
         name = self.protocol_definition.get("name", self.protocol)
-        return (f"{name}|{self.controller}|{self.scenario_label or self.scenario}|"
-                f"{self.user_label or self.user}|{self.seed}|{digest}")
+        return (
+            f"{name}|{self.controller}|{self.scenario_label or self.scenario}|"
+            f"{self.user_label or self.user}|{self.seed}|{digest}"
+        )

@@ -13,13 +13,7 @@ from acord_bench.outputs import claim_folder, safe_stem
 from acord_bench.provenance import code_versions, describe_machine
 from acord_bench.reports.leaderboard import console_summary, protocol_tables, write_leaderboard
 from acord_bench.store import ResultsStore, lock_store
-from acord_bench.sweep.engine import (
-    DEFAULT_EPISODE_TIMEOUT_S,
-    Job,
-    plan,
-    run_sweep,
-    select_rows,
-)
+from acord_bench.sweep.engine import DEFAULT_EPISODE_TIMEOUT_S, Job, plan, run_sweep, select_rows
 
 
 def default_controllers() -> list[str]:
@@ -34,25 +28,50 @@ def default_users() -> list[str]:
     return builtin_users()
 
 
-def run_leaderboard(*, out: Path, controllers: Sequence[str] | None = None,
-                    scenarios: Sequence[str] = ("heart", "house"),
-                    users: Sequence[str] | None = None, seeds: Sequence[int] = range(5),
-                    workers: int = 2, backend: str = "local", address: str | None = None,
-                    protocols: Sequence[str] = ("paper",),
-                    report: bool = True, command: str = "acord-bench run",
-                    progress: bool = True, quiet: bool = False, yes: bool = False,
-                    episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
-                    force: bool = False) -> dict[str, Any]:
+def run_leaderboard(
+    *,
+    out: Path,
+    controllers: Sequence[str] | None = None,
+    scenarios: Sequence[str] = ("heart", "house"),
+    users: Sequence[str] | None = None,
+    seeds: Sequence[int] = range(5),
+    workers: int = 2,
+    backend: str = "local",
+    address: str | None = None,
+    protocols: Sequence[str] = ("paper",),
+    report: bool = True,
+    command: str = "acord-bench run",
+    progress: bool = True,
+    quiet: bool = False,
+    yes: bool = False,
+    episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
+    force: bool = False,
+) -> dict[str, Any]:
     controllers = list(controllers or default_controllers())
     users = list(users or default_users())
-    jobs = plan(controllers, list(scenarios), users, list(seeds), protocols=list(protocols),
-                yes=yes)
+    jobs = plan(
+        controllers, list(scenarios), users, list(seeds), protocols=list(protocols), yes=yes
+    )
     prepare_out(out, force=force)
     lock = lock_store(out / "results.sqlite")
     try:
-        return _run_locked(out, jobs, controllers, scenarios, users, seeds, workers, backend,
-                           address, protocols, report, command, progress, quiet,
-                           episode_timeout)
+        return _run_locked(
+            out,
+            jobs,
+            controllers,
+            scenarios,
+            users,
+            seeds,
+            workers,
+            backend,
+            address,
+            protocols,
+            report,
+            command,
+            progress,
+            quiet,
+            episode_timeout,
+        )
     finally:
         lock.release()
 
@@ -65,28 +84,58 @@ def prepare_out(out: Path, *, force: bool = False) -> None:
     import os
 
     if out.exists() and not out.is_dir():
-        raise StoreError(f"--out {out} is an existing file, not a folder; choose a folder "
-                         "(it is created if missing)")
+        raise StoreError(
+            f"--out {out} is an existing file, not a folder; choose a folder "
+            "(it is created if missing)"
+        )
     if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
-        raise StoreError(f"--out {out} is not writable; choose another folder or fix its "
-                         "permissions")
+        raise StoreError(
+            f"--out {out} is not writable; choose another folder or fix its permissions"
+        )
     claim_folder(out, force=force, ours_if=("results.sqlite", "results.sqlite.lock"))
 
 
-def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
-                scenarios: Sequence[str], users: list[str], seeds: Sequence[int],
-                workers: int, backend: str, address: str | None, protocols: Sequence[str],
-                report: bool, command: str, progress: bool, quiet: bool,
-                episode_timeout: float | None) -> dict[str, Any]:
-    config = {"protocols": list(protocols), "controllers": controllers,
-              "scenarios": list(scenarios), "users": users,
-              "seeds": list(seeds), "workers": workers, "backend": backend,
-              "address": address, "command": command, "versions": code_versions(),
-              "machine": describe_machine()}
+def _run_locked(
+    out: Path,
+    jobs: Sequence[Job],
+    controllers: list[str],
+    scenarios: Sequence[str],
+    users: list[str],
+    seeds: Sequence[int],
+    workers: int,
+    backend: str,
+    address: str | None,
+    protocols: Sequence[str],
+    report: bool,
+    command: str,
+    progress: bool,
+    quiet: bool,
+    episode_timeout: float | None,
+) -> dict[str, Any]:
+    config = {
+        "protocols": list(protocols),
+        "controllers": controllers,
+        "scenarios": list(scenarios),
+        "users": users,
+        "seeds": list(seeds),
+        "workers": workers,
+        "backend": backend,
+        "address": address,
+        "command": command,
+        "versions": code_versions(),
+        "machine": describe_machine(),
+    }
     started = time.perf_counter()
     with ResultsStore(out / "results.sqlite") as store:
-        counts = run_sweep(jobs, store, workers=workers, backend=backend, address=address,
-                           progress=progress, episode_timeout=episode_timeout)
+        counts = run_sweep(
+            jobs,
+            store,
+            workers=workers,
+            backend=backend,
+            address=address,
+            progress=progress,
+            episode_timeout=episode_timeout,
+        )
         rows = select_rows(store, jobs)
         templates = store.templates() if report else {}
     _write_config(out / "config.json", config, ran=counts["ran"])
@@ -105,24 +154,36 @@ def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
         "Versions: " + ", ".join(f"{k} {v}" for k, v in code_versions().items()) + ".",
     ]
     tables = protocol_tables(rows)
-    write_leaderboard(rows, out, title="acord-bench leaderboard", provenance=provenance,
-                      tables=tables)
+    write_leaderboard(
+        rows, out, title="acord-bench leaderboard", provenance=provenance, tables=tables
+    )
     if report:
         from acord_bench.reports.html import write_report
         from acord_bench.reports.leaderboard import by_protocol
 
         groups = by_protocol(rows)
         # A protocol's name is data (a protocol file's): its page's folder is a safe stem.
-        folders = {p: "report" if i == 0 else f"report/{safe_stem(p)}"
-                   for i, p in enumerate(groups)}
+        folders = {
+            p: "report" if i == 0 else f"report/{safe_stem(p)}" for i, p in enumerate(groups)
+        }
         for protocol, members in groups.items():
             here = folders[protocol]
-            links = [(f"protocol {other}", _relative(folders[other], here))
-                     for other in groups if other != protocol]
-            write_report(members, out, title=f"acord-bench leaderboard: protocol {protocol}",
-                         provenance=provenance, templates=templates, folder=here,
-                         paired=tables[protocol][1], links=links,
-                         table=tables[protocol][0])
+            links = [
+                (f"protocol {other}", _relative(folders[other], here))
+                for other in groups
+                if other != protocol
+            ]
+            write_report(
+                members,
+                out,
+                title=f"acord-bench leaderboard: protocol {protocol}",
+                provenance=provenance,
+                templates=templates,
+                folder=here,
+                paired=tables[protocol][1],
+                links=links,
+                table=tables[protocol][0],
+            )
     errors = [r for r in rows if r.status != "ok"]
     if not quiet:
         # Short: the overall tables; per scenario, the paired comparisons and the pictures
@@ -132,13 +193,17 @@ def _run_locked(out: Path, jobs: Sequence[Job], controllers: list[str],
             verb = "could not run" if r.status == "error" else "failed"
             print(f"episode {r.key} {verb}: {_first_line(r.failure)}")
         if len(errors) > 10:
-            print(f"... and {len(errors) - 10} more episodes that did not finish (listed in "
-                  f"{out / 'report' / 'index.html' if report else out / 'results.sqlite'})")
-        print(f"per scenario and paired comparisons: {out / 'leaderboard.md'}; figures: "
-              + ", ".join(str(out / f"pareto_{safe_stem(p)}.png") for p in tables)
-              + f"; tables: {out / 'results.csv'}, {out / 'paired.csv'}"
-              + (f"; report: {out / 'report' / 'index.html'}" if report else "")
-              + f"; every episode: acord-bench export {out} --format csv --out FILE")
+            print(
+                f"... and {len(errors) - 10} more episodes that did not finish (listed in "
+                f"{out / 'report' / 'index.html' if report else out / 'results.sqlite'})"
+            )
+        print(
+            f"per scenario and paired comparisons: {out / 'leaderboard.md'}; figures: "
+            + ", ".join(str(out / f"pareto_{safe_stem(p)}.png") for p in tables)
+            + f"; tables: {out / 'results.csv'}, {out / 'paired.csv'}"
+            + (f"; report: {out / 'report' / 'index.html'}" if report else "")
+            + f"; every episode: acord-bench export {out} --format csv --out FILE"
+        )
     return {"counts": counts, "wall_time_s": wall, "rows": rows}
 
 

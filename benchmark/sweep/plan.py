@@ -17,11 +17,16 @@ MAX_PLANNED = 100_000
 class Plan(Sequence[Job]):
     """The jobs of a sweep, made on demand (a plan of millions of episodes holds no list)."""
 
-    def __init__(self, protocols: Sequence[Job], controllers: Sequence[dict[str, Any]],
-                 scenarios: Sequence[dict[str, Any]], users: Sequence[dict[str, Any]],
-                 seeds: Sequence[int], env_kwargs: dict[str, Any]) -> None:
-        self._axes = (list(protocols), list(controllers), list(scenarios), list(users),
-                      list(seeds))
+    def __init__(
+        self,
+        protocols: Sequence[Job],
+        controllers: Sequence[dict[str, Any]],
+        scenarios: Sequence[dict[str, Any]],
+        users: Sequence[dict[str, Any]],
+        seeds: Sequence[int],
+        env_kwargs: dict[str, Any],
+    ) -> None:
+        self._axes = (list(protocols), list(controllers), list(scenarios), list(users), list(seeds))
         self._env_kwargs = env_kwargs
 
     def __len__(self) -> int:
@@ -35,11 +40,24 @@ class Plan(Sequence[Job]):
 
         if seed is None:  # a plan whose users carry their own seeds (a study's participants)
             seed = u["seed"]
-        return Job(c["spec"], s["spec"], u["spec"], int(seed), dict(self._env_kwargs), {},
-                   c["version"], p[0], p[1], scenario_digest=s["digest"],
-                   user_digest=u["digest"], controller_identity=c["identity"],
-                   controller_fingerprint=c["fingerprint"], scoring_version=SCORING_VERSION,
-                   scenario_label=s["label"], user_label=u["label"])
+        return Job(
+            c["spec"],
+            s["spec"],
+            u["spec"],
+            int(seed),
+            dict(self._env_kwargs),
+            {},
+            c["version"],
+            p[0],
+            p[1],
+            scenario_digest=s["digest"],
+            user_digest=u["digest"],
+            controller_identity=c["identity"],
+            controller_fingerprint=c["fingerprint"],
+            scoring_version=SCORING_VERSION,
+            scenario_label=s["label"],
+            user_label=u["label"],
+        )
 
     def __iter__(self) -> Iterator[Job]:
         import itertools
@@ -75,16 +93,22 @@ def _labels(entries: list[dict[str, Any]], builtin_digest: Callable[[str], str |
     for e in entries:
         builtin = builtin_digest(e["name"])
         # the built-in keeps its name; other contents of that name get a hash
-        clash = (builtin != e["digest"] if builtin is not None
-                 else len(by_name[e["name"]]) > 1)
+        clash = builtin != e["digest"] if builtin is not None else len(by_name[e["name"]]) > 1
         e["label"] = f"{e['name']}#{e['digest'][:8]}" if clash else e["name"]
 
 
-def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[str],
-         seeds: Sequence[int], *, protocols: Sequence[str] = ("paper",),
-         env_kwargs: dict[str, Any] | None = None, yes: bool = False,
-         max_planned: int = MAX_PLANNED, user_seeds: Mapping[str, int] | None = None,
-         ) -> Plan:
+def plan(
+    controllers: Sequence[str],
+    scenarios: Sequence[str],
+    users: Sequence[str],
+    seeds: Sequence[int],
+    *,
+    protocols: Sequence[str] = ("paper",),
+    env_kwargs: dict[str, Any] | None = None,
+    yes: bool = False,
+    max_planned: int = MAX_PLANNED,
+    user_seeds: Mapping[str, int] | None = None,
+) -> Plan:
     """The jobs, after resolving every name (unknown names fail before anything runs).
 
     Each job's key holds the content of what decides its result (see :class:`Job`). The
@@ -92,11 +116,7 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
     ``user_seeds`` (every user's own seed) each user runs its one seed and ``seeds`` must be
     empty: a simulated study's participants, each with a seed of their own.
     """
-    from acord_bench.controllers.registry import (
-        BUILTIN,
-        controller_class,
-        controller_identity,
-    )
+    from acord_bench.controllers.registry import BUILTIN, controller_class, controller_identity
     from acord_bench.errors import CheckpointError
     from acord_bench.protocol import load_protocol
     from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario
@@ -125,14 +145,24 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
             fingerprint = str(cls.fingerprint())
         except CheckpointError as exc:  # the episodes will say so, as error rows
             fingerprint = f"unreadable: {exc}"
-        ctrl_entries.append({"spec": c, "version": str(getattr(cls, "version", "1")),
-                             "identity": controller_identity(c), "fingerprint": fingerprint})
+        ctrl_entries.append(
+            {
+                "spec": c,
+                "version": str(getattr(cls, "version", "1")),
+                "identity": controller_identity(c),
+                "fingerprint": fingerprint,
+            }
+        )
     scen_entries = []
     for s in _unique(scenarios):
         sc = load_scenario(s)  # validates names and files, with the file and field on error
-        scen_entries.append({"spec": s, "name": sc.name,
-                             "digest": content_digest(sc, skip=("source", "name",
-                                                                "description"))})
+        scen_entries.append(
+            {
+                "spec": s,
+                "name": sc.name,
+                "digest": content_digest(sc, skip=("source", "name", "description")),
+            }
+        )
     known_scenarios = set(builtin_scenarios())
 
     def builtin_scenario(name: str) -> str | None:
@@ -144,8 +174,9 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
     user_entries = []
     for u in _unique(users):
         spec = load_user(u)
-        user_entries.append({"spec": u, "name": getattr(spec, "name", u),
-                             "digest": _user_digest(spec)})
+        user_entries.append(
+            {"spec": u, "name": getattr(spec, "name", u), "digest": _user_digest(spec)}
+        )
     known_users = set(builtin_users())
 
     def builtin_user(name: str) -> str | None:
@@ -164,17 +195,25 @@ def plan(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[s
         proto = load_protocol(p)
         resolved.append((p, proto.as_dict()))
     _check_recordings(users, scenarios, protocols)
-    jobs = Plan(resolved, ctrl_entries, scen_entries, user_entries,
-                seeds if user_seeds is None else [None], dict(env_kwargs or {}))
+    jobs = Plan(
+        resolved,
+        ctrl_entries,
+        scen_entries,
+        user_entries,
+        seeds if user_seeds is None else [None],
+        dict(env_kwargs or {}),
+    )
     if len(jobs) > max_planned and not yes:
         raise AcordBenchError(
             f"this sweep plans {len(jobs):,} episodes, more than {max_planned:,}; check "
-            "--controllers, --scenarios, --users and --seeds, or pass --yes to run it anyway")
+            "--controllers, --scenarios, --users and --seeds, or pass --yes to run it anyway"
+        )
     return jobs
 
 
-def _check_recordings(users: Sequence[str], scenarios: Sequence[str],
-                      protocols: Sequence[str]) -> None:
+def _check_recordings(
+    users: Sequence[str], scenarios: Sequence[str], protocols: Sequence[str]
+) -> None:
     """A recording replays only on the scenario and protocol it was recorded on: refuse a
     plan that pairs one with another before anything runs (each episode would only be an
     error row, retried at every sweep)."""
@@ -189,6 +228,8 @@ def _check_recordings(users: Sequence[str], scenarios: Sequence[str],
             for p in _unique(protocols):
                 problem = replay_problem(spec.recording, s, p)
                 if problem:
-                    raise AcordBenchError(f"user {u!r}: the recording {problem} (and "
-                                          "--protocol of the recording); a sweep over other "
-                                          "scenarios takes a recording of each")
+                    raise AcordBenchError(
+                        f"user {u!r}: the recording {problem} (and "
+                        "--protocol of the recording); a sweep over other "
+                        "scenarios takes a recording of each"
+                    )

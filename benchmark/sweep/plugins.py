@@ -49,9 +49,13 @@ def plugin_metadata(spec: str, timeout: float | None = None) -> dict[str, str]:
     from acord_bench.errors import PluginError, UnknownNameError
 
     timeout = PLUGIN_METADATA_TIMEOUT_S if timeout is None else timeout
-    proc = subprocess.Popen([sys.executable, "-c", _METADATA_SCRIPT, spec],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                            start_new_session=True, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _METADATA_SCRIPT, spec],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+        text=True,
+    )
     try:
         stdout, _ = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
@@ -61,14 +65,18 @@ def plugin_metadata(spec: str, timeout: float | None = None) -> dict[str, str]:
             os.killpg(proc.pid, signal.SIGKILL)  # its children too
         proc.wait()
     if stdout is None:
-        raise PluginError(f"controller {spec!r}: importing it and asking its fingerprint() "
-                          f"took longer than {timeout:g} s; fix the plug-in (it should "
-                          "return at once)")
+        raise PluginError(
+            f"controller {spec!r}: importing it and asking its fingerprint() "
+            f"took longer than {timeout:g} s; fix the plug-in (it should "
+            "return at once)"
+        )
     marker = "@@acord-bench@@"
     if marker not in stdout:
-        raise PluginError(f"controller {spec!r}: its process ended (status {proc.returncode}) "
-                          "before it could say its version and fingerprint (sys.exit or a "
-                          "crash at import?); fix the plug-in")
+        raise PluginError(
+            f"controller {spec!r}: its process ended (status {proc.returncode}) "
+            "before it could say its version and fingerprint (sys.exit or a "
+            "crash at import?); fix the plug-in"
+        )
     out = json.loads(stdout.rsplit(marker, 1)[1])
     if "error" in out:
         if out.get("kind") == "UnknownNameError":

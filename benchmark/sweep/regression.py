@@ -69,10 +69,23 @@ if TYPE_CHECKING:
 
 #: What callers import from here: the check, and the baseline's model and reading.
 __all__ = [
-    "BASELINE_KIND", "DEFAULT_SEEDS", "DEFAULT_TOLERANCE", "DEFAULT_USERS", "STANDARD_ERRORS",
-    "Baseline", "CellRun", "check", "compare", "load_baseline", "make_baseline", "metric_bounds",
-    "score_of", "spread_tolerance", "tolerance_of",
+    "BASELINE_KIND",
+    "DEFAULT_SEEDS",
+    "DEFAULT_TOLERANCE",
+    "DEFAULT_USERS",
+    "STANDARD_ERRORS",
+    "Baseline",
+    "CellRun",
+    "check",
+    "compare",
+    "load_baseline",
+    "make_baseline",
+    "metric_bounds",
+    "score_of",
+    "spread_tolerance",
+    "tolerance_of",
 ]
+
 
 @dataclass
 class CellRun:
@@ -95,8 +108,11 @@ class CellRun:
         seed = self.by_seed.setdefault(row.seed, {m: [] for m in CHECKED})
         for metric in CHECKED:
             value = row.scores.get(metric) if ok else None
-            good = (isinstance(value, (int, float)) and not isinstance(value, bool)
-                    and math.isfinite(value))
+            good = (
+                isinstance(value, (int, float))
+                and not isinstance(value, bool)
+                and math.isfinite(value)
+            )
             counted = float(value) if good else _worst(BY_NAME[metric])
             self.sums[metric] += counted
             seed[metric].append(counted)
@@ -111,8 +127,7 @@ class CellRun:
 
     def seed_means(self, metric: str, seeds: Sequence[int]) -> list[float]:
         """The mean of ``metric`` over each seed's episodes, in the order of ``seeds``."""
-        return [math.fsum(self.by_seed[s][metric]) / len(self.by_seed[s][metric])
-                for s in seeds]
+        return [math.fsum(self.by_seed[s][metric]) / len(self.by_seed[s][metric]) for s in seeds]
 
 
 def _plan(matrix: Matrix, actual: Mapping[str, str], source: str | Path) -> Plan:
@@ -123,21 +138,36 @@ def _plan(matrix: Matrix, actual: Mapping[str, str], source: str | Path) -> Plan
 
     n = len(actual) * len(matrix.scenarios) * matrix.episodes_per_cell
     if n > MAX_PLANNED:  # plan's own refusal would point at a --yes the check does not have
-        raise ConfigFileError(source, "matrix", f"runs {n:,} episodes, more than "
-                                                f"{MAX_PLANNED:,}; a baseline's matrix is small")
+        raise ConfigFileError(
+            source,
+            "matrix",
+            f"runs {n:,} episodes, more than {MAX_PLANNED:,}; a baseline's matrix is small",
+        )
     try:
-        return plan(list(dict.fromkeys(actual.values())), matrix.scenarios, matrix.users,
-                    matrix.seeds, protocols=[matrix.protocol])
+        return plan(
+            list(dict.fromkeys(actual.values())),
+            matrix.scenarios,
+            matrix.users,
+            matrix.seeds,
+            protocols=[matrix.protocol],
+        )
     except UnknownNameError as exc:
-        where = {"scenario": "matrix.scenarios", "user": "matrix.users",
-                 "protocol": "matrix.protocol"}.get(exc.kind)
+        where = {
+            "scenario": "matrix.scenarios",
+            "user": "matrix.users",
+            "protocol": "matrix.protocol",
+        }.get(exc.kind)
         if where is None:
             raise
         raise ConfigFileError(source, where, str(exc)) from None
 
 
-def _run_matrix(matrix: Matrix, workers: int, substitute: Mapping[str, str] | None = None,
-                source: str | Path = "the baseline") -> dict[tuple[str, str], CellRun]:
+def _run_matrix(
+    matrix: Matrix,
+    workers: int,
+    substitute: Mapping[str, str] | None = None,
+    source: str | Path = "the baseline",
+) -> dict[tuple[str, str], CellRun]:
     """Every (controller, scenario) of the matrix -> its fresh run. A controller the
     substitutes replace is run as its substitute and reported under its own name."""
     from acord_bench.store import ResultsStore
@@ -158,8 +188,9 @@ def _run_matrix(matrix: Matrix, workers: int, substitute: Mapping[str, str] | No
     return cells
 
 
-def _jobs_with_rows(jobs: Iterable[Job], rows: Mapping[str, EpisodeRow]
-                    ) -> Iterable[tuple[Job, EpisodeRow]]:
+def _jobs_with_rows(
+    jobs: Iterable[Job], rows: Mapping[str, EpisodeRow]
+) -> Iterable[tuple[Job, EpisodeRow]]:
     for job in jobs:
         row = rows.get(job.key)
         if row is not None:
@@ -173,42 +204,65 @@ def _check_out(path: Path) -> None:
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
     if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-        raise BadArgumentError(f"--out {path}: {folder} is not a folder this user can write "
-                               "in; give another --out")
+        raise BadArgumentError(
+            f"--out {path}: {folder} is not a folder this user can write in; give another --out"
+        )
     if path.exists() and not path.is_file():
-        raise BadArgumentError(f"--out {path} is not a file; give the baseline's file name "
-                               "(e.g. results/baseline.json)")
+        raise BadArgumentError(
+            f"--out {path} is not a file; give the baseline's file name "
+            "(e.g. results/baseline.json)"
+        )
     if path.is_file():
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, ValueError, RecursionError):
             data = None
         if not (isinstance(data, dict) and data.get("kind") == BASELINE_KIND):
-            raise BadArgumentError(f"--out {path} exists and is not a consistency baseline; "
-                                   "refusing to overwrite it (remove it or give another "
-                                   "--out)")
+            raise BadArgumentError(
+                f"--out {path} exists and is not a consistency baseline; "
+                "refusing to overwrite it (remove it or give another "
+                "--out)"
+            )
 
 
-def _matrix(controllers: Sequence[str], scenarios: Sequence[str], users: Sequence[str],
-            seeds: Sequence[int], protocol: str, tol: Mapping[str, float]) -> Matrix:
+def _matrix(
+    controllers: Sequence[str],
+    scenarios: Sequence[str],
+    users: Sequence[str],
+    seeds: Sequence[int],
+    protocol: str,
+    tol: Mapping[str, float],
+) -> Matrix:
     """The command line's matrix, checked by the reader's own rules before anything runs."""
-    data = {"protocol": protocol, "controllers": list(controllers),
-            "scenarios": list(scenarios), "users": list(users), "seeds": list(seeds)}
+    data = {
+        "protocol": protocol,
+        "controllers": list(controllers),
+        "scenarios": list(scenarios),
+        "users": list(users),
+        "seeds": list(seeds),
+    }
     try:
         tomlfile.validate(Tolerance, dict(tol), "acord-bench baseline", at=("tolerance",))
         return tomlfile.validate(Matrix, data, "acord-bench baseline", at=("matrix",))
     except ConfigFileError as exc:
         # the two entries the command line gives are named by their options
         option = {"matrix.controllers": "--controllers", "matrix.protocol": "--protocol"}.get(
-            str(exc.field).split("[")[0], exc.field)
+            str(exc.field).split("[")[0], exc.field
+        )
         raise BadArgumentError(f"acord-bench baseline {option}: {exc.problem}") from None
 
 
-def make_baseline(path: Path, *, controllers: Sequence[str],
-                  scenarios: Sequence[str] = ("heart", "house"),
-                  users: Sequence[str] = DEFAULT_USERS, seeds: Sequence[int] = DEFAULT_SEEDS,
-                  tolerance: Mapping[str, float] = DEFAULT_TOLERANCE,
-                  workers: int = 2, protocol: str = "paper") -> dict[str, Any]:
+def make_baseline(
+    path: Path,
+    *,
+    controllers: Sequence[str],
+    scenarios: Sequence[str] = ("heart", "house"),
+    users: Sequence[str] = DEFAULT_USERS,
+    seeds: Sequence[int] = DEFAULT_SEEDS,
+    tolerance: Mapping[str, float] = DEFAULT_TOLERANCE,
+    workers: int = 2,
+    protocol: str = "paper",
+) -> dict[str, Any]:
     """Run the matrix and write its baseline (checked by :func:`load_baseline`'s model)."""
     path = Path(path)
     _check_out(path)
@@ -216,9 +270,11 @@ def make_baseline(path: Path, *, controllers: Sequence[str],
     cells = _run_matrix(matrix, workers, source="acord-bench baseline")
     errors = [f"{c} on {s}, {e}" for (c, s), cell in cells.items() for e in cell.errors]
     if errors:
-        raise AcordBenchError(f"{len(errors)} episode(s) of the baseline's matrix did not run "
-                              f"({'; '.join(errors[:3])}); a baseline records controllers "
-                              f"that work, so {path} was not written")
+        raise AcordBenchError(
+            f"{len(errors)} episode(s) of the baseline's matrix did not run "
+            f"({'; '.join(errors[:3])}); a baseline records controllers "
+            f"that work, so {path} was not written"
+        )
     scores: dict[str, dict[str, dict[str, Any]]] = {}
     for (c, s), cell in cells.items():
         means = {m: cell.seed_means(m, matrix.seeds) for m in CHECKED}
@@ -226,23 +282,30 @@ def make_baseline(path: Path, *, controllers: Sequence[str],
             # the mean the check computes (the mean of the per-seed means too: every seed
             # runs the same users)
             **{m: cell.mean(m) for m in CHECKED},
-            "episodes": cell.rows, "failures": cell.failures,
+            "episodes": cell.rows,
+            "failures": cell.failures,
             "seed_means": means,
-            "tolerance": {m: spread_tolerance(means[m], tolerance[m]) for m in CHECKED}}
+            "tolerance": {m: spread_tolerance(means[m], tolerance[m]) for m in CHECKED},
+        }
     baseline = {
         "kind": BASELINE_KIND,
         "matrix": matrix.model_dump(),
         "tolerance": dict(tolerance),
         "standard_errors": STANDARD_ERRORS,
         "scores": scores,
-        "provenance": {"machine": describe_machine(), "versions": code_versions(),
-                       "command": f"acord-bench baseline --out {path}"},
+        "provenance": {
+            "machine": describe_machine(),
+            "versions": code_versions(),
+            "command": f"acord-bench baseline --out {path}",
+        },
     }
     try:  # what the check will read, by the check's own reader
         tomlfile.validate(Baseline, baseline, path)
     except ConfigFileError as exc:
-        raise AcordBenchError(f"the matrix's run cannot be a baseline ({exc.field}: "
-                              f"{exc.problem}); {path} was not written") from None
+        raise AcordBenchError(
+            f"the matrix's run cannot be a baseline ({exc.field}: "
+            f"{exc.problem}); {path} was not written"
+        ) from None
     _write(path, json.dumps(baseline, indent=2, allow_nan=False) + "\n")
     return baseline
 
@@ -263,17 +326,19 @@ def _write(path: Path, text: str) -> None:
         raise StoreError(f"cannot write the baseline {path} ({exc})") from None
 
 
-def _check_substitutes(baseline: Baseline, path: Path,
-                       substitute: Mapping[str, str]) -> None:
+def _check_substitutes(baseline: Baseline, path: Path, substitute: Mapping[str, str]) -> None:
     controllers = baseline.matrix.controllers
     for name in substitute:
         if name not in controllers:
-            raise BadArgumentError(f"--substitute {name}=...: the baseline {path} has no "
-                                   f"controller {name!r} (it has: {', '.join(controllers)})")
+            raise BadArgumentError(
+                f"--substitute {name}=...: the baseline {path} has no "
+                f"controller {name!r} (it has: {', '.join(controllers)})"
+            )
 
 
-def _judge(metric: Metric, before: float, run: CellRun, planned: int,
-           tol: float) -> tuple[str, str, str]:
+def _judge(
+    metric: Metric, before: float, run: CellRun, planned: int, tol: float
+) -> tuple[str, str, str]:
     """(now, change, status) of one baseline score against its fresh run."""
     if run.rows < planned:
         return f"ran {run.rows} of {planned} episodes", "", "WORSE"
@@ -291,24 +356,30 @@ def _judge(metric: Metric, before: float, run: CellRun, planned: int,
 def compare(baseline: Baseline, fresh: Mapping[tuple[str, str], CellRun]) -> tuple[bool, str]:
     """(passed, readable table) of a fresh run against its baseline."""
     m = baseline.matrix
-    lines = ["| controller | scenario | metric | baseline | now | change | tolerance | status |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| controller | scenario | metric | baseline | now | change | tolerance | status |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     passed = True
     for controller in m.controllers:
         for scenario in m.scenarios:
             cell, run = baseline.scores[controller][scenario], fresh[(controller, scenario)]
             for metric in CHECKED:
                 tol = tolerance_of(baseline, metric, cell)
-                now, change, status = _judge(BY_NAME[metric], score_of(cell, metric), run,
-                                             m.episodes_per_cell, tol)
+                now, change, status = _judge(
+                    BY_NAME[metric], score_of(cell, metric), run, m.episodes_per_cell, tol
+                )
                 passed &= status != "WORSE"
-                lines.append(f"| {controller} | {scenario} | {metric} | "
-                             f"{score_of(cell, metric):.4f} | {now} | {change} | "
-                             f"{tol:.4f} ({_tolerance_source(baseline, cell, metric)}) | "
-                             f"{status} |")
+                lines.append(
+                    f"| {controller} | {scenario} | {metric} | "
+                    f"{score_of(cell, metric):.4f} | {now} | {change} | "
+                    f"{tol:.4f} ({_tolerance_source(baseline, cell, metric)}) | "
+                    f"{status} |"
+                )
             if run.failures:
-                lines.append(f"|  | {scenario} | failed episodes | | "
-                             f"{'; '.join(run.failures[:4])} | | | |")
+                lines.append(
+                    f"|  | {scenario} | failed episodes | | {'; '.join(run.failures[:4])} | | | |"
+                )
     return passed, "\n".join([*lines, "", _verdict(passed, fresh)])
 
 
@@ -327,15 +398,18 @@ def _verdict(passed: bool, fresh: Mapping[tuple[str, str], CellRun]) -> str:
     if not any(run.finished for run in runs):
         ran = sum(run.rows for run in runs)
         why = next((e for run in runs for e in run.errors), "")
-        return ("check FAILED: the fresh run produced no comparable rows (none of its "
-                f"{ran} episode(s) finished{': ' + why if why else ''})")
+        return (
+            "check FAILED: the fresh run produced no comparable rows (none of its "
+            f"{ran} episode(s) finished{': ' + why if why else ''})"
+        )
     if passed:
         return "check passed: no score fell below its baseline by more than its tolerance"
     return "check FAILED: scores fell below the baseline (rows marked WORSE)"
 
 
-def check(path: Path, *, workers: int = 2,
-          substitute: Mapping[str, str] | None = None) -> tuple[bool, str]:
+def check(
+    path: Path, *, workers: int = 2, substitute: Mapping[str, str] | None = None
+) -> tuple[bool, str]:
     """Re-run the baseline's matrix; (passed, readable table)."""
     path = Path(path)
     baseline = load_baseline(path)

@@ -14,5 +14,12 @@ from acord_bench.store import (
     unpack_raster,
 )
 
-__all__ = ["EpisodeRow", "ResultsStore", "StoredTemplate", "check_store_file", "lock_store",
-           "pack_raster", "unpack_raster"]
+__all__ = [
+    "EpisodeRow",
+    "ResultsStore",
+    "StoredTemplate",
+    "check_store_file",
+    "lock_store",
+    "pack_raster",
+    "unpack_raster",
+]

@@ -15,12 +15,14 @@ from acord_bench.sweep.job import Job
 
 
 def _config(job: Job) -> dict[str, Any]:
-    return {"env_kwargs": job.env_kwargs, "controller_kwargs": job.controller_kwargs,
-            "protocol": job.protocol_definition.get("name", job.protocol)}
+    return {
+        "env_kwargs": job.env_kwargs,
+        "controller_kwargs": job.controller_kwargs,
+        "protocol": job.protocol_definition.get("name", job.protocol),
+    }
 
 
-def run_job(job: Job, world: Any = None,
-            timings: dict[str, float] | None = None) -> EpisodeRow:
+def run_job(job: Job, world: Any = None, timings: dict[str, float] | None = None) -> EpisodeRow:
     """Run one job to a store row. Never raises: a harness error becomes an 'error' row.
 
     ``world``: an open PaintingWorld to reuse (a worker's; see :func:`_worker_world`).
@@ -34,28 +36,60 @@ def run_job(job: Job, world: Any = None,
     if job.env_kwargs.get("world_kwargs") or job.env_kwargs.get("render_mode"):
         world = None  # a world of its own make
     try:
-        result = run_episode(job.controller, job.scenario, job.user, job.seed,
-                             protocol=job.protocol, env_kwargs=job.env_kwargs or None,
-                             controller_kwargs=job.controller_kwargs or None, world=world,
-                             timings=timings)
+        result = run_episode(
+            job.controller,
+            job.scenario,
+            job.user,
+            job.seed,
+            protocol=job.protocol,
+            env_kwargs=job.env_kwargs or None,
+            controller_kwargs=job.controller_kwargs or None,
+            world=world,
+            timings=timings,
+        )
     except Exception as exc:  # the sweep goes on; the row says why this one did not run
         reason = f"{type(exc).__name__}: {exc}"
-        return EpisodeRow(job.key, job.controller, job.scenario_label or job.scenario,
-                          job.user_label or job.user, job.seed, "error", reason, {},
-                          {**config, "traceback": traceback.format_exc()},
-                          code_versions(), job.controller_version, None)
+        return EpisodeRow(
+            job.key,
+            job.controller,
+            job.scenario_label or job.scenario,
+            job.user_label or job.user,
+            job.seed,
+            "error",
+            reason,
+            {},
+            {**config, "traceback": traceback.format_exc()},
+            code_versions(),
+            job.controller_version,
+            None,
+        )
     assert result.paint is not None and result.template is not None
     packing = time.perf_counter()
-    template = StoredTemplate.make(result.scenario, result.scenario_definition or {},
-                                   result.template, float(result.resolution or 0.0))
+    template = StoredTemplate.make(
+        result.scenario,
+        result.scenario_definition or {},
+        result.template,
+        float(result.resolution or 0.0),
+    )
     config.update(result.config)
     config["paint_shape"] = list(result.paint.shape)
     config["template_digest"] = template.digest
     scores = dict(result.scores)
-    row = EpisodeRow(job.key, job.controller, job.scenario_label or result.scenario,
-                     job.user_label or job.user, job.seed, "ok", scores.get("failure"),
-                     scores, config, code_versions(), job.controller_version,
-                     pack_raster(result.paint), template)
+    row = EpisodeRow(
+        job.key,
+        job.controller,
+        job.scenario_label or result.scenario,
+        job.user_label or job.user,
+        job.seed,
+        "ok",
+        scores.get("failure"),
+        scores,
+        config,
+        code_versions(),
+        job.controller_version,
+        pack_raster(result.paint),
+        template,
+    )
     if timings is not None:
         timings["packing"] = timings.get("packing", 0.0) + time.perf_counter() - packing
     return row
@@ -64,10 +98,20 @@ def run_job(job: Job, world: Any = None,
 def failed_row(job: Job, why: str) -> EpisodeRow:
     """A row for an episode its controller ended (a timeout, sys.exit, a crash): a result,
     kept, not retried (status 'failed'; success 0 in every table)."""
-    return EpisodeRow(job.key, job.controller, job.scenario_label or job.scenario,
-                      job.user_label or job.user, job.seed, "failed", why,
-                      {"success": False, "failure": why}, _config(job), code_versions(),
-                      job.controller_version, None)
+    return EpisodeRow(
+        job.key,
+        job.controller,
+        job.scenario_label or job.scenario,
+        job.user_label or job.user,
+        job.seed,
+        "failed",
+        why,
+        {"success": False, "failure": why},
+        _config(job),
+        code_versions(),
+        job.controller_version,
+        None,
+    )
 
 
 _WORLD: list[Any] = []
@@ -177,8 +221,10 @@ def _exit_cause(exitcode: int | None) -> str:
         except ValueError:
             name = f"signal {-exitcode}"
         return f"crashed: the worker process was killed by {name}"
-    return (f"crashed: the worker process exited with status {exitcode} (os._exit or "
-            "sys.exit in the controller?)")
+    return (
+        f"crashed: the worker process exited with status {exitcode} (os._exit or "
+        "sys.exit in the controller?)"
+    )
 
 
 def _timeout_why(timeout: float) -> str:

@@ -41,8 +41,9 @@ def offset_square(d_mm: float) -> np.ndarray:
     """The square grown outward by ``d_mm`` on every side (a stroke off the line by d)."""
     d = d_mm / (RES * 1000)
     c = 120.0
-    return np.array([[c + (p[0] - c) * (60 + d) / 60, c + (p[1] - c) * (60 + d) / 60]
-                     for p in SQUARE])
+    return np.array(
+        [[c + (p[0] - c) * (60 + d) / 60, c + (p[1] - c) * (60 + d) / 60] for p in SQUARE]
+    )
 
 
 def scores(paint: np.ndarray, points: np.ndarray) -> dict[str, float]:
@@ -51,8 +52,7 @@ def scores(paint: np.ndarray, points: np.ndarray) -> dict[str, float]:
 
 @settings(max_examples=25, deadline=None)
 @given(d=st.floats(0.5, 4.0), width=st.floats(2.0, 10.0))
-def test_a_stroke_grown_by_d_is_d_off_and_no_alignment_takes_it_out(d: float,
-                                                                              width: float):
+def test_a_stroke_grown_by_d_is_d_off_and_no_alignment_takes_it_out(d: float, width: float):
     got = scores(line_raster(offset_square(d), width), SQUARE)
     # The square grows on all four sides: no rigid motion takes that out, so the mean
     # distance stays at least d after the alignment (a shift that puts two sides on the line
@@ -64,9 +64,9 @@ def test_a_stroke_grown_by_d_is_d_off_and_no_alignment_takes_it_out(d: float,
 
 @settings(max_examples=25, deadline=None)
 @given(d_row=st.floats(-3.0, 3.0), d_col=st.floats(-3.0, 3.0), width=st.floats(2.0, 10.0))
-def test_a_shifted_stroke_is_its_shift_off_before_and_near_zero_after(d_row: float,
-                                                                      d_col: float,
-                                                                      width: float):
+def test_a_shifted_stroke_is_its_shift_off_before_and_near_zero_after(
+    d_row: float, d_col: float, width: float
+):
     # Shifts up to 3 mm a side (4.2 mm long), the offsets the alignment is meant for. Wider
     # and further off, the corners' cross-sections are cut off-centre by the other branch,
     # and those centres stay off after the alignment (measured: 10 mm wide, 5.7 mm off,
@@ -118,8 +118,10 @@ def test_an_unpainted_stretch_is_reported_as_a_gap_not_skipped():
 def test_no_paint_is_all_gap_and_no_distance():
     got = scores(np.zeros(SHAPE, dtype=bool), SQUARE)
     assert got["centreline_gap"] == 1.0
-    assert all(math.isnan(got[k]) for k in ("centreline_offset_mm", "centreline_error_mm",
-                                            "centreline_error_p95_mm"))
+    assert all(
+        math.isnan(got[k])
+        for k in ("centreline_offset_mm", "centreline_error_mm", "centreline_error_p95_mm")
+    )
 
 
 def test_paint_beyond_the_search_distance_is_no_stroke():
@@ -136,18 +138,29 @@ def test_the_inside_of_a_sharp_corner_is_not_measured_on_the_other_branch():
     tip = np.array([200.0, 120.0])
     half = math.radians(15)
     arm = 150.0
-    v = np.array([tip + arm * np.array([-math.cos(half), -math.sin(half)]), tip,
-                  tip + arm * np.array([-math.cos(half), math.sin(half)])])
+    v = np.array(
+        [
+            tip + arm * np.array([-math.cos(half), -math.sin(half)]),
+            tip,
+            tip + arm * np.array([-math.cos(half), math.sin(half)]),
+        ]
+    )
     got = scores(line_raster(v, 8.0), v)
     assert got["centreline_offset_mm"] < 0.4
     assert got["centreline_error_p95_mm"] < 1.5
 
 
 @settings(max_examples=30, deadline=None)
-@given(row=st.floats(40, 200), col=st.floats(40, 200), drow=st.integers(-12, 12),
-       dcol=st.integers(-12, 12), angle=st.floats(-6, 6))
-def test_points_move_as_align_painting_moves_the_painting(row: float, col: float, drow: int,
-                                                          dcol: int, angle: float):
+@given(
+    row=st.floats(40, 200),
+    col=st.floats(40, 200),
+    drow=st.integers(-12, 12),
+    dcol=st.integers(-12, 12),
+    angle=st.floats(-6, 6),
+)
+def test_points_move_as_align_painting_moves_the_painting(
+    row: float, col: float, drow: int, dcol: int, angle: float
+):
     # A small disc painted at a point, moved by align_painting, lands where moved_points
     # sends the point (to the pixel grid's rounding).
     paint = line_raster(np.array([[row, col]]), 3.0)
@@ -179,8 +192,9 @@ def _trace(scenario: str, press_mm: float, *, drag: bool):
 
     env = PaintingEnv(scenario, brush_kwargs={"drag": drag})
     try:
-        record = rollout(env, TracerController(press=press_mm / 1000, pitch=0.0),
-                         seeds=EpisodeSeeds(env=0))
+        record = rollout(
+            env, TracerController(press=press_mm / 1000, pitch=0.0), seeds=EpisodeSeeds(env=0)
+        )
         record.scores = score(record, env)
         line = env.unwrapped.canvas.world_to_pixel(env.unwrapped.path)
         return record, line
@@ -197,8 +211,12 @@ def test_the_tracer_at_2_and_8_mm_press_has_the_same_centre_line_error(scenario:
     assert thin.paint is not None and wide.paint is not None and thin.template is not None
     assert np.count_nonzero(wide.paint) > 1.8 * np.count_nonzero(thin.paint)
     for record in (thin, wide):  # the scores every episode carries
-        assert {"centreline_error_mm", "centreline_offset_mm", "centreline_error_p95_mm",
-                "centreline_gap"} <= set(record.scores)
+        assert {
+            "centreline_error_mm",
+            "centreline_offset_mm",
+            "centreline_error_p95_mm",
+            "centreline_gap",
+        } <= set(record.scores)
     assert abs(thin.scores["centreline_error_mm"] - wide.scores["centreline_error_mm"]) < 0.25
     assert wide.scores["centreline_error_mm"] < 0.6
 

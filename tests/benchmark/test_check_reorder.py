@@ -55,33 +55,39 @@ def importable(monkeypatch) -> str:
 
 
 def _row(table: str, controller: str, scenario: str, metric: str) -> list[str]:
-    (line,) = [ln for ln in table.splitlines()
-               if ln.startswith(f"| {controller} | {scenario} | {metric} |")]
+    (line,) = [
+        ln
+        for ln in table.splitlines()
+        if ln.startswith(f"| {controller} | {scenario} | {metric} |")
+    ]
     return [c.strip() for c in line.strip("|").split("|")]
 
 
-def test_check_fails_on_a_controller_0005_worse_in_consistency(tmp_path: Path, importable: str,
-                                                               capsys):
+def test_check_fails_on_a_controller_0005_worse_in_consistency(
+    tmp_path: Path, importable: str, capsys
+):
     out = tmp_path / "baseline.json"
-    make_baseline(out, controllers=["tracer"], scenarios=["heart"], users=["steps"],
-                  seeds=[0, 1], workers=1)
+    make_baseline(
+        out, controllers=["tracer"], scenarios=["heart"], users=["steps"], seeds=[0, 1], workers=1
+    )
     written = json.loads(out.read_text())
     cell = written["scores"]["tracer"]["heart"]
     # what the baseline records: per-seed means and the tolerance their spread gives
     assert len(cell["seed_means"]["consistency"]) == 2
     floor = written["tolerance"]["consistency"]
     assert cell["tolerance"]["consistency"] == spread_tolerance(
-        cell["seed_means"]["consistency"], floor)
+        cell["seed_means"]["consistency"], floor
+    )
     assert cell["tolerance"]["consistency"] < 0.004
     load_baseline(out)  # and the reader takes it
 
     capsys.readouterr()
-    code = main(["check", "--baseline", str(out), "--workers", "1",
-                 "--substitute", f"tracer={importable}"])
+    code = main(
+        ["check", "--baseline", str(out), "--workers", "1", "--substitute", f"tracer={importable}"]
+    )
     table = capsys.readouterr().out
     assert code == 1, table
-    _, _, _, before, now, change, tolerance, status = _row(table, "tracer", "heart",
-                                                           "consistency")
+    _, _, _, before, now, change, tolerance, status = _row(table, "tracer", "heart", "consistency")
     assert status == "WORSE" and "rows marked WORSE" in table
     # the substitute really paints about 0.005 less consistency
     assert -0.008 < float(change) < -0.003
@@ -98,8 +104,9 @@ def test_check_fails_on_a_controller_0005_worse_in_consistency(tmp_path: Path, i
             del c["seed_means"], c["tolerance"]
     old = tmp_path / "fixed.json"
     old.write_text(json.dumps(fixed))
-    code = main(["check", "--baseline", str(old), "--workers", "1",
-                 "--substitute", f"tracer={importable}"])
+    code = main(
+        ["check", "--baseline", str(old), "--workers", "1", "--substitute", f"tracer={importable}"]
+    )
     table = capsys.readouterr().out
     assert code == 0, table
     assert _row(table, "tracer", "heart", "consistency")[-1] == "ok"

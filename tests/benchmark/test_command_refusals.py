@@ -29,8 +29,11 @@ EXITS = textwrap.dedent("""
 
 
 def _errors(capsys) -> list[str]:  # noqa: ANN001
-    return [x for x in capsys.readouterr().err.splitlines()
-            if x.strip() and not x.startswith("pybullet build time")]
+    return [
+        x
+        for x in capsys.readouterr().err.splitlines()
+        if x.strip() and not x.startswith("pybullet build time")
+    ]
 
 
 def test_speed_never_replaces_a_file_it_did_not_write(tmp_path: Path, capsys) -> None:  # noqa: ANN001
@@ -44,8 +47,9 @@ def test_speed_never_replaces_a_file_it_did_not_write(tmp_path: Path, capsys) ->
     for _ in range(2):  # its own file is written again
         assert main(["speed", "--scenario", "house", "--steps", "5", "--out", str(ours)]) == 0
     assert '"steps_per_s_painting"' in ours.read_text()
-    assert main(["speed", "--scenario", "house", "--steps", "5", "--force",
-                 "--out", str(mine)]) == 0
+    assert (
+        main(["speed", "--scenario", "house", "--steps", "5", "--force", "--out", str(mine)]) == 0
+    )
     assert '"steps_per_s_painting"' in mine.read_text()
 
 
@@ -58,24 +62,29 @@ def exits_plugin(tmp_path: Path, monkeypatch) -> str:  # noqa: ANN001
     return "exits_plugin:Exits"
 
 
-def test_a_plugins_sys_exit_in_episode_is_one_clear_line(tmp_path: Path, exits_plugin: str,
-                                                         capsys) -> None:  # noqa: ANN001
+def test_a_plugins_sys_exit_in_episode_is_one_clear_line(
+    tmp_path: Path, exits_plugin: str, capsys
+) -> None:  # noqa: ANN001
     out = tmp_path / "out"
-    code = main(["episode", "--controller", exits_plugin, "--scenario", "house",
-                 "--out", str(out)])
+    code = main(["episode", "--controller", exits_plugin, "--scenario", "house", "--out", str(out)])
     (line,) = _errors(capsys)
     assert code == 2 and f"controller '{exits_plugin}' called sys.exit(4)" in line
     assert not (out / "scores.json").exists()
 
 
-@pytest.mark.parametrize("spec, says", [
-    ("exits_at_import:X", "importing module 'exits_at_import' called sys.exit(3)"),
-    ("exits_plugin:ExitsInInit", "its constructor called sys.exit(5)"),
-])
+@pytest.mark.parametrize(
+    "spec, says",
+    [
+        ("exits_at_import:X", "importing module 'exits_at_import' called sys.exit(3)"),
+        ("exits_plugin:ExitsInInit", "its constructor called sys.exit(5)"),
+    ],
+)
 def test_a_plugins_sys_exit_at_import_or_in_its_constructor_is_one_line(
-        tmp_path: Path, exits_plugin: str, spec: str, says: str, capsys) -> None:  # noqa: ANN001
-    code = main(["episode", "--controller", spec, "--scenario", "house",
-                 "--out", str(tmp_path / "out")])
+    tmp_path: Path, exits_plugin: str, spec: str, says: str, capsys
+) -> None:  # noqa: ANN001
+    code = main(
+        ["episode", "--controller", spec, "--scenario", "house", "--out", str(tmp_path / "out")]
+    )
     (line,) = _errors(capsys)
     assert code == 2 and says in line and "a bug in the plug-in" in line
 

@@ -30,6 +30,7 @@ Result = tuple[tuple[int, int], float, float, float, tuple[float, float]]
 
 # -- the search before issue 38 ---------------------------------------------------------------
 
+
 def _sources(points: np.ndarray, center: np.ndarray, angle_deg: float) -> np.ndarray:
     a = math.radians(angle_deg)
     cos, sin = math.cos(a), math.sin(a)
@@ -39,26 +40,34 @@ def _sources(points: np.ndarray, center: np.ndarray, angle_deg: float) -> np.nda
     return np.rint(np.stack([rows, cols], axis=1)).astype(np.intp)
 
 
-def _counts(padded: np.ndarray, pad: int, sources: np.ndarray, base: tuple[int, int],
-            reach: int, step: int) -> np.ndarray:
+def _counts(
+    padded: np.ndarray, pad: int, sources: np.ndarray, base: tuple[int, int], reach: int, step: int
+) -> np.ndarray:
     span = 2 * reach * step + 1
     windows = sliding_window_view(padded, (span, span))[:, :, ::step, ::step]
     top = sources[:, 0] + (pad - base[0] - reach * step)
     left = sources[:, 1] + (pad - base[1] - reach * step)
     total = np.zeros((2 * reach + 1) ** 2, dtype=np.int64)
     for start in range(0, len(sources), 65535):
-        gathered = windows[top[start:start + 65535], left[start:start + 65535]]
+        gathered = windows[top[start : start + 65535], left[start : start + 65535]]
         total += np.add.reduce(gathered.reshape(len(gathered), -1), axis=0, dtype=np.uint16)
     return total.reshape(2 * reach + 1, 2 * reach + 1)[::-1, ::-1]
 
 
 def _best(candidates: list[tuple[int, float, int, int]]) -> tuple[int, float, int, int]:
-    return min(candidates, key=lambda c: (-c[0], abs(c[1]), c[2] ** 2 + c[3] ** 2, c[1],
-                                          c[2], c[3]))
+    return min(
+        candidates, key=lambda c: (-c[0], abs(c[1]), c[2] ** 2 + c[3] ** 2, c[1], c[2], c[3])
+    )
 
 
-def _window(counts: np.ndarray, base: tuple[int, int], reach: int, step: int,
-            max_shift_px: float, angle: float) -> tuple[int, float, int, int] | None:
+def _window(
+    counts: np.ndarray,
+    base: tuple[int, int],
+    reach: int,
+    step: int,
+    max_shift_px: float,
+    angle: float,
+) -> tuple[int, float, int, int] | None:
     offsets = np.arange(-reach, reach + 1) * step
     drow = base[0] + offsets[:, None]
     dcol = base[1] + offsets[None, :]
@@ -71,10 +80,17 @@ def _window(counts: np.ndarray, base: tuple[int, int], reach: int, step: int,
     return _best([(int(top), angle, int(drow[i, 0]), int(dcol[0, j])) for i, j in ties])
 
 
-def reference_alignment(paint: np.ndarray, template: np.ndarray, *, resolution: float = 0.0005,
-                        max_shift_m: float = 0.006, max_angle_deg: float = 6.0,
-                        angle_step_deg: float = 1.0, shift_step_px: int = 1,
-                        refine_step_deg: float | None = 0.1) -> Result:
+def reference_alignment(
+    paint: np.ndarray,
+    template: np.ndarray,
+    *,
+    resolution: float = 0.0005,
+    max_shift_m: float = 0.006,
+    max_angle_deg: float = 6.0,
+    angle_step_deg: float = 1.0,
+    shift_step_px: int = 1,
+    refine_step_deg: float | None = 0.1,
+) -> Result:
     p, t = paint.astype(bool), template.astype(bool)
     points = np.argwhere(t).astype(np.float64)
     center = points.mean(axis=0)
@@ -92,8 +108,7 @@ def reference_alignment(paint: np.ndarray, template: np.ndarray, *, resolution: 
     candidates = []
     m = math.floor(max_angle_deg / angle_step_deg + 1e-9)
     for angle in [k * angle_step_deg for k in range(-m, m + 1)]:
-        counts = _counts(padded, pad, _sources(points, center, angle), (0, 0), reach,
-                         shift_step_px)
+        counts = _counts(padded, pad, _sources(points, center, angle), (0, 0), reach, shift_step_px)
         found = _window(counts, (0, 0), reach, shift_step_px, max_shift_px, angle)
         if found is not None:
             candidates.append(found)
@@ -107,8 +122,9 @@ def reference_alignment(paint: np.ndarray, template: np.ndarray, *, resolution: 
             if k == 0 or abs(angle) > max_angle_deg + 1e-9:
                 continue
             base = (best[2], best[3])
-            counts = _counts(padded, pad, _sources(points, center, angle), base, local,
-                             shift_step_px)
+            counts = _counts(
+                padded, pad, _sources(points, center, angle), base, local, shift_step_px
+            )
             found = _window(counts, base, local, shift_step_px, max_shift_px, angle)
             if found is not None:
                 candidates.append(found)
@@ -118,6 +134,7 @@ def reference_alignment(paint: np.ndarray, template: np.ndarray, *, resolution: 
 
 
 # -- the package's searches -------------------------------------------------------------------
+
 
 def _as_result(a: scoring.Alignment) -> Result:
     return a.shift_px, a.angle_deg, a.consistency, a.coverage, a.center_px
@@ -174,8 +191,11 @@ def rasters(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, dict[str, float | 
     return paint, template, keywords
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                  HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=100,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(case=rasters())
 def test_random_rasters_align_as_before(search: str, case: tuple) -> None:
     paint, template, keywords = case
@@ -203,8 +223,9 @@ def _paintings() -> list[dict[str, object]]:
 
 
 def _maker() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("make_paint_digests",
-                                                  DATA / "make_paint_digests.py")
+    spec = importlib.util.spec_from_file_location(
+        "make_paint_digests", DATA / "make_paint_digests.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -216,8 +237,9 @@ def _painting(episode: dict[str, object]) -> tuple[np.ndarray, np.ndarray]:
     from acord_bench.protocol import load_protocol
     from acord_bench.scenarios.env import PaintingEnv
 
-    env = PaintingEnv(str(episode["scenario"]),
-                      **load_protocol(str(episode["protocol"])).env_kwargs())
+    env = PaintingEnv(
+        str(episode["scenario"]), **load_protocol(str(episode["protocol"])).env_kwargs()
+    )
     try:
         env.reset(seed=int(episode["env_seed"]))  # type: ignore[call-overload]
         for action in episode["actions"]:  # type: ignore[attr-defined]
@@ -229,8 +251,11 @@ def _painting(episode: dict[str, object]) -> tuple[np.ndarray, np.ndarray]:
         env.close()
 
 
-@pytest.mark.parametrize("episode", [e for e in _paintings() if e["protocol"] != "paper-dynamic"],
-                         ids=lambda e: f"{e['controller']}-{e['scenario']}-{e['protocol']}")
+@pytest.mark.parametrize(
+    "episode",
+    [e for e in _paintings() if e["protocol"] != "paper-dynamic"],
+    ids=lambda e: f"{e['controller']}-{e['scenario']}-{e['protocol']}",
+)
 def test_real_paintings_align_as_before(search: str, episode: dict[str, object]) -> None:
     paint, template = _painting(episode)
     assert _maker().raster_digest(paint) == episode["painting"]
@@ -241,7 +266,8 @@ def test_real_paintings_align_as_before(search: str, episode: dict[str, object])
     holed = paint.copy()
     holed[: paint.shape[0] // 3] = False
     assert _as_result(scoring.best_alignment(holed, template)) == reference_alignment(
-        holed, template)
+        holed, template
+    )
 
 
 def test_a_broken_prefix_bound_is_an_error_not_a_wrong_count() -> None:
@@ -252,4 +278,3 @@ def test_a_broken_prefix_bound_is_an_error_not_a_wrong_count() -> None:
     d = np.zeros(1)
     with pytest.raises(IndexError, match="outside the prefix"):
         kernels.window_best(prefix, 0, 0, d, d, 0.0, 0.0, 1.0, 0.0, 0, 0, 3, 1, 9.0)
-

@@ -24,8 +24,9 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def _maker() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("make_episode_digests",
-                                                  DATA / "make_episode_digests.py")
+    spec = importlib.util.spec_from_file_location(
+        "make_episode_digests", DATA / "make_episode_digests.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -33,8 +34,7 @@ def _maker() -> ModuleType:
 
 
 MAKER = _maker()
-RECORDED: list[dict[str, Any]] = json.loads(
-    (DATA / "episode_digests.json").read_text())["episodes"]
+RECORDED: list[dict[str, Any]] = json.loads((DATA / "episode_digests.json").read_text())["episodes"]
 
 
 def _label(e: dict[str, Any]) -> str:
@@ -50,17 +50,24 @@ def world() -> Iterator[Any]:
 
 
 #: What to do when an episode differs on purpose.
-REMAKE = ("if this change of behaviour is on purpose, re-make the digests "
-          "(python tests/data/make_episode_digests.py) and say why in the commit")
+REMAKE = (
+    "if this change of behaviour is on purpose, re-make the digests "
+    "(python tests/data/make_episode_digests.py) and say why in the commit"
+)
 
 
 def _differences(want: dict[str, Any], got: dict[str, Any]) -> list[str]:
     """The entries of two digests that differ, named (a trace entry by its key)."""
-    out = [f"trace[{k}]" for k in sorted(set(want["trace"]) | set(got["trace"]))
-           if want["trace"].get(k) != got["trace"].get(k)]
-    out += [f"scores[{k}]: {want['scores'].get(k)} != {got['scores'].get(k)}"
-            for k in sorted(set(want["scores"]) | set(got["scores"]))
-            if want["scores"].get(k) != got["scores"].get(k)]
+    out = [
+        f"trace[{k}]"
+        for k in sorted(set(want["trace"]) | set(got["trace"]))
+        if want["trace"].get(k) != got["trace"].get(k)
+    ]
+    out += [
+        f"scores[{k}]: {want['scores'].get(k)} != {got['scores'].get(k)}"
+        for k in sorted(set(want["scores"]) | set(got["scores"]))
+        if want["scores"].get(k) != got["scores"].get(k)
+    ]
     out += [k for k in want if k not in ("trace", "scores") and want[k] != got.get(k)]
     return out
 
@@ -77,22 +84,34 @@ def test_the_recording_covers_every_controller_input_and_protocol() -> None:
     for e in RECORDED:
         d = e["digest"]
         assert d["success"] and d["steps"] > 200 and d["paint"] is not None
-        assert {"user_perceived", "user_request", "user_slopes", "input", "action"} \
-            <= set(d["trace"])
+        assert {"user_perceived", "user_request", "user_slopes", "input", "action"} <= set(
+            d["trace"]
+        )
 
 
 @pytest.mark.parametrize("episode", RECORDED, ids=_label)
 def test_an_episode_runs_to_the_same_bits(episode: dict[str, Any], world: Any) -> None:
-    got = MAKER.run(episode["controller"], episode["scenario"], episode["user"],
-                    episode["seed"], episode["protocol"], world)
+    got = MAKER.run(
+        episode["controller"],
+        episode["scenario"],
+        episode["user"],
+        episode["seed"],
+        episode["protocol"],
+        world,
+    )
     assert _differences(episode["digest"], got) == [], REMAKE
 
 
 def test_a_fresh_world_runs_the_same_bits() -> None:
     # the recording borrowed one world for every episode, as a sweep worker does
     episode = next(e for e in RECORDED if e["controller"] == "shared_autonomy")
-    got = MAKER.run(episode["controller"], episode["scenario"], episode["user"],
-                    episode["seed"], episode["protocol"])
+    got = MAKER.run(
+        episode["controller"],
+        episode["scenario"],
+        episode["user"],
+        episode["seed"],
+        episode["protocol"],
+    )
     assert _differences(episode["digest"], got) == [], REMAKE
 
 
@@ -101,8 +120,13 @@ def test_a_changed_bit_is_found() -> None:
     from acord_bench.rollout import run_episode
 
     episode = RECORDED[0]
-    record = run_episode(episode["controller"], episode["scenario"], episode["user"],
-                         episode["seed"], protocol=episode["protocol"])
+    record = run_episode(
+        episode["controller"],
+        episode["scenario"],
+        episode["user"],
+        episode["seed"],
+        protocol=episode["protocol"],
+    )
     want = MAKER.digest(record)
     assert _differences(episode["digest"], want) == []
     t = record.trace["intended_press"]
@@ -111,10 +135,12 @@ def test_a_changed_bit_is_found() -> None:
     assert _differences(want, MAKER.digest(record)) == [
         "trace[intended_press]",
         f"scores[coverage]: {want['scores']['coverage']} != "
-        f"{float(record.scores['coverage']).hex()}"]
+        f"{float(record.scores['coverage']).hex()}",
+    ]
 
 
 # ---- the building blocks, against the numpy code they replaced, on any input ------------------
+
 
 def _bits(v: float) -> bytes:
     return struct.pack("<d", v)
@@ -134,10 +160,16 @@ def _numpy_nearest_runs(on: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.integers(1, 12).flatmap(lambda k: st.integers(1, 60).flatmap(
-    lambda n: st.lists(st.booleans(), min_size=k * n, max_size=k * n).map(
-        lambda bits: np.array(bits, dtype=bool).reshape(k, n)))),
-    st.integers(1, 12))
+@given(
+    st.integers(1, 12).flatmap(
+        lambda k: st.integers(1, 60).flatmap(
+            lambda n: st.lists(st.booleans(), min_size=k * n, max_size=k * n).map(
+                lambda bits: np.array(bits, dtype=bool).reshape(k, n)
+            )
+        )
+    ),
+    st.integers(1, 12),
+)
 def test_the_run_search_finds_what_the_numpy_search_found(on: np.ndarray, limit: int) -> None:
     from acord_bench.scenarios.perception import _nearest_runs
 
@@ -147,13 +179,15 @@ def test_the_run_search_finds_what_the_numpy_search_found(on: np.ndarray, limit:
 
 
 _FLOATS = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
-    [0.0, -0.0, 1e-8, -1e-8, 1.0, 1.0 + 1e-5, 0.5])
+    [0.0, -0.0, 1e-8, -1e-8, 1.0, 1.0 + 1e-5, 0.5]
+)
 
 
 @settings(max_examples=500, deadline=None)
 @given(_FLOATS, _FLOATS, _FLOATS, _FLOATS, st.floats(-2e-5, 2e-5))
-def test_allclose2_answers_as_np_allclose(a0: float, a1: float, b0: float, b1: float,
-                                          nudge: float) -> None:
+def test_allclose2_answers_as_np_allclose(
+    a0: float, a1: float, b0: float, b1: float, nudge: float
+) -> None:
     from acord_bench.scenarios.corners import allclose2
 
     a, b = np.array([a0, a1]), np.array([b0, b1])
@@ -164,19 +198,25 @@ def test_allclose2_answers_as_np_allclose(a0: float, a1: float, b0: float, b1: f
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(-1e3, 1e3) | st.sampled_from([0.0, -0.0]),
-       st.floats(-1e3, 1e3) | st.sampled_from([0.0, -0.0]),
-       st.floats(-1e3, 1e3) | st.sampled_from([0.0, -0.0]))
+@given(
+    st.floats(-1e3, 1e3) | st.sampled_from([0.0, -0.0]),
+    st.floats(-1e3, 1e3) | st.sampled_from([0.0, -0.0]),
+    st.floats(-1e3, 1e3) | st.sampled_from([0.0, -0.0]),
+)
 def test_python_min_max_is_np_clip_to_the_bit(x: float, lo: float, hi: float) -> None:
     # what the simulated user, shared autonomy and the tracer clip 2-vectors with
     assert _bits(min(max(x, lo), hi)) == _bits(float(np.clip(np.array([x]), lo, hi)[0]))
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(-10.0, 10.0), min_size=2, max_size=2),
-       st.lists(st.floats(-10.0, 10.0), min_size=12, max_size=12), st.floats(0.1, 2.0))
-def test_the_goal_distances_are_numpys_to_the_bit(style: list[float], goals: list[float],
-                                                  metres: float) -> None:
+@given(
+    st.lists(st.floats(-10.0, 10.0), min_size=2, max_size=2),
+    st.lists(st.floats(-10.0, 10.0), min_size=12, max_size=12),
+    st.floats(0.1, 2.0),
+)
+def test_the_goal_distances_are_numpys_to_the_bit(
+    style: list[float], goals: list[float], metres: float
+) -> None:
     from acord_bench.controllers.shared_autonomy import SharedAutonomyController
 
     c = SharedAutonomyController(metres_per_unit=metres)
@@ -187,10 +227,14 @@ def test_the_goal_distances_are_numpys_to_the_bit(style: list[float], goals: lis
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(0.0, 0.2), min_size=1, max_size=40), st.floats(0.05, 1.0),
-       st.lists(st.floats(-1.0, 12.0), min_size=1, max_size=10))
-def test_the_history_looks_up_as_the_scan_did(gaps: list[float], horizon: float,
-                                              queries: list[float]) -> None:
+@given(
+    st.lists(st.floats(0.0, 0.2), min_size=1, max_size=40),
+    st.floats(0.05, 1.0),
+    st.lists(st.floats(-1.0, 12.0), min_size=1, max_size=10),
+)
+def test_the_history_looks_up_as_the_scan_did(
+    gaps: list[float], horizon: float, queries: list[float]
+) -> None:
     from acord_bench.scenarios.simulated_user import _History
 
     times = np.cumsum(gaps).tolist()
@@ -212,7 +256,6 @@ def test_the_history_looks_up_as_the_scan_did(gaps: list[float], horizon: float,
 def test_one_draw_per_distribution_gives_the_numbers_of_drawing_in_turn(seed: int) -> None:
     a, b = np.random.default_rng(seed), np.random.default_rng(seed)
     for _ in range(5):
-        old = np.concatenate([a.standard_normal(2), a.standard_normal(2), a.random(3),
-                              a.random(2)])
+        old = np.concatenate([a.standard_normal(2), a.standard_normal(2), a.random(3), a.random(2)])
         new = np.concatenate([b.standard_normal(4), b.random(5)])
         assert old.tobytes() == new.tobytes()

@@ -22,9 +22,17 @@ def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from acord_bench.sweep.leaderboard_run import run_leaderboard
 
     out = tmp_path_factory.mktemp("run")
-    run_leaderboard(out=out, controllers=["tracer", "shared_autonomy"], scenarios=["heart"],
-                    users=["steady"], seeds=[0, 1], workers=1, report=False, progress=False,
-                    quiet=True)
+    run_leaderboard(
+        out=out,
+        controllers=["tracer", "shared_autonomy"],
+        scenarios=["heart"],
+        users=["steady"],
+        seeds=[0, 1],
+        workers=1,
+        report=False,
+        progress=False,
+        quiet=True,
+    )
     return out
 
 
@@ -33,9 +41,9 @@ def _stored(folder: Path) -> dict[str, EpisodeRow]:
         return {r.key: r for r in st.rows()}
 
 
-def test_csv_has_one_row_per_episode_with_every_score_and_its_provenance(store: Path,
-                                                                       tmp_path: Path,
-                                                                       capsys):
+def test_csv_has_one_row_per_episode_with_every_score_and_its_provenance(
+    store: Path, tmp_path: Path, capsys
+):
     out = tmp_path / "episodes.csv"
     assert main(["export", str(store), "--format", "csv", "--out", str(out)]) == 0
     assert "wrote 4 episode(s)" in capsys.readouterr().out
@@ -44,14 +52,18 @@ def test_csv_has_one_row_per_episode_with_every_score_and_its_provenance(store: 
     stored = _stored(store)
     assert len(table) == len(stored) == 4
     columns = list(table[0])
-    assert columns[:len(PROVENANCE)] == list(PROVENANCE)
+    assert columns[: len(PROVENANCE)] == list(PROVENANCE)
     assert {m.name for m in METRICS} <= set(columns)
     assert {"version_acord-bench", "version_git_commit", "steps"} <= set(columns)
     for line in table:
         row = stored[line["key"]]
-        assert (line["protocol"], line["controller"], line["scenario"], line["user"],
-                int(line["seed"])) == (row.protocol, row.controller, row.scenario, row.user,
-                                       row.seed)
+        assert (
+            line["protocol"],
+            line["controller"],
+            line["scenario"],
+            line["user"],
+            int(line["seed"]),
+        ) == (row.protocol, row.controller, row.scenario, row.user, row.seed)
         assert line["input_kind"] == ("none" if row.controller == "tracer" else "joystick")
         for m in METRICS:
             value = row.scores[m.name]
@@ -65,10 +77,19 @@ def test_csv_has_one_row_per_episode_with_every_score_and_its_provenance(store: 
 
 
 def test_parquet_holds_the_same_table_with_types(store: Path, tmp_path: Path):
-    pq = pytest.importorskip("pyarrow.parquet", reason="parquet export needs pyarrow: pip "
-                                                       "install 'acord-bench[parquet]'")
-    main(["export", str(store / "results.sqlite"), "--format", "parquet", "--out",
-          str(tmp_path / "e.parquet")])
+    pq = pytest.importorskip(
+        "pyarrow.parquet", reason="parquet export needs pyarrow: pip install 'acord-bench[parquet]'"
+    )
+    main(
+        [
+            "export",
+            str(store / "results.sqlite"),
+            "--format",
+            "parquet",
+            "--out",
+            str(tmp_path / "e.parquet"),
+        ]
+    )
     main(["export", str(store), "--out", str(tmp_path / "e.csv")])
     table = pq.read_table(tmp_path / "e.parquet")
     assert str(table.schema.field("seed").type) == "int64"
@@ -81,12 +102,15 @@ def test_parquet_holds_the_same_table_with_types(store: Path, tmp_path: Path):
         assert a["consistency"] == float(b["consistency"])
         assert a["centreline_error_mm"] == float(b["centreline_error_mm"])
     # written again, the export replaces its own file
-    assert main(["export", str(store), "--format", "parquet", "--out",
-                 str(tmp_path / "e.parquet")]) == 0
+    assert (
+        main(["export", str(store), "--format", "parquet", "--out", str(tmp_path / "e.parquet")])
+        == 0
+    )
 
 
 def test_parquet_without_pyarrow_is_a_clear_error_and_writes_nothing(
-        store: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys):
+    store: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+):
     monkeypatch.setitem(sys.modules, "pyarrow", None)  # as if not installed
     out = tmp_path / "e.parquet"
     code = main(["export", str(store), "--format", "parquet", "--out", str(out)])
@@ -95,14 +119,42 @@ def test_parquet_without_pyarrow_is_a_clear_error_and_writes_nothing(
     assert not out.exists() and not list(tmp_path.iterdir())
 
 
-def test_an_episode_that_did_not_run_has_empty_scores_and_names_are_formula_safe(
-        tmp_path: Path):
-    rows = [EpisodeRow("k1", "=HYPERLINK(x)", "heart", "steady", 3, "error",
-                       "RuntimeError: boom", {}, {}, {}, None, None),
-            EpisodeRow("k2", "tracer", "heart", "steady", 4, "ok", None,
-                       {"coverage": 0.9, "consistency": math.nan, "success": True,
-                        "alignment_shift_mm": [0.5, -1.0]},
-                       {"input_kind": "none", "protocol": "paper"}, {"numpy": "2"}, "1", None)]
+def test_an_episode_that_did_not_run_has_empty_scores_and_names_are_formula_safe(tmp_path: Path):
+    rows = [
+        EpisodeRow(
+            "k1",
+            "=HYPERLINK(x)",
+            "heart",
+            "steady",
+            3,
+            "error",
+            "RuntimeError: boom",
+            {},
+            {},
+            {},
+            None,
+            None,
+        ),
+        EpisodeRow(
+            "k2",
+            "tracer",
+            "heart",
+            "steady",
+            4,
+            "ok",
+            None,
+            {
+                "coverage": 0.9,
+                "consistency": math.nan,
+                "success": True,
+                "alignment_shift_mm": [0.5, -1.0],
+            },
+            {"input_kind": "none", "protocol": "paper"},
+            {"numpy": "2"},
+            "1",
+            None,
+        ),
+    ]
     scores, versions, records = episode_table(rows)
     assert {"alignment_shift_row_mm", "alignment_shift_col_mm"} <= set(scores)
     assert versions == ["version_numpy"]
@@ -118,16 +170,19 @@ def test_an_episode_that_did_not_run_has_empty_scores_and_names_are_formula_safe
         write_episodes(rows, tmp_path / "e.xlsx", "xlsx")
 
 
-@pytest.mark.parametrize("args, words", [
-    (["{tmp}/none", "--out", "{tmp}/e.csv"], "does not exist"),
-    (["{tmp}", "--out", "{tmp}/e.csv"], "holds no results.sqlite"),
-    (["{store}", "--out", "{tmp}/e.parquet"], "--format is csv"),
-    (["{store}", "--out", "{tmp}/mine.csv"], "not written by acord-bench export"),
-    (["{store}", "--out", "{tmp}"], "is a folder"),
-])
-def test_bad_arguments_are_one_line_exit_2_and_leave_files_alone(store: Path, tmp_path: Path,
-                                                               args: list[str], words: str,
-                                                               capsys):
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["{tmp}/none", "--out", "{tmp}/e.csv"], "does not exist"),
+        (["{tmp}", "--out", "{tmp}/e.csv"], "holds no results.sqlite"),
+        (["{store}", "--out", "{tmp}/e.parquet"], "--format is csv"),
+        (["{store}", "--out", "{tmp}/mine.csv"], "not written by acord-bench export"),
+        (["{store}", "--out", "{tmp}"], "is a folder"),
+    ],
+)
+def test_bad_arguments_are_one_line_exit_2_and_leave_files_alone(
+    store: Path, tmp_path: Path, args: list[str], words: str, capsys
+):
     (tmp_path / "mine.csv").write_text("my data\n")
     argv = [a.format(tmp=tmp_path, store=store) for a in args]
     code = main(["export", *argv])

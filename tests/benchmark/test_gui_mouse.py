@@ -33,8 +33,10 @@ TRACK_MIN_PX = 120
 def _need(*tools: str) -> None:
     for tool in tools:
         if shutil.which(tool) is None:
-            pytest.skip(f"{tool} is not installed (apt-get install xvfb xdotool): the mouse "
-                        "test needs a virtual display and a way to move its pointer")
+            pytest.skip(
+                f"{tool} is not installed (apt-get install xvfb xdotool): the mouse "
+                "test needs a virtual display and a way to move its pointer"
+            )
 
 
 def _grab(display: str) -> np.ndarray:
@@ -45,18 +47,22 @@ def _grab(display: str) -> np.ndarray:
 
 def _window(display: str) -> tuple[int, int, int, int] | None:
     """The PyBullet window's (left, top, width, height), by xdotool (None: not yet open)."""
-    found = subprocess.run(["xdotool", "search", "--name", "Bullet Physics",
-                            "getwindowgeometry", "--shell", "%@"], capture_output=True,
-                           text=True, env={**os.environ, "DISPLAY": display}, timeout=30)
+    found = subprocess.run(
+        ["xdotool", "search", "--name", "Bullet Physics", "getwindowgeometry", "--shell", "%@"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "DISPLAY": display},
+        timeout=30,
+    )
     values = dict(line.split("=", 1) for line in found.stdout.split() if "=" in line)
     if found.returncode != 0 or "WIDTH" not in values:
         return None
-    return (int(values["X"]), int(values["Y"]), int(values["WIDTH"]),
-            int(values["HEIGHT"]))
+    return (int(values["X"]), int(values["Y"]), int(values["WIDTH"]), int(values["HEIGHT"]))
 
 
-def find_sliders(shot: np.ndarray, box: tuple[int, int, int, int]
-                 ) -> list[tuple[int, int, int, int]]:
+def find_sliders(
+    shot: np.ndarray, box: tuple[int, int, int, int]
+) -> list[tuple[int, int, int, int]]:
     """The sliders in PyBullet's panel (the window's right quarter), top to bottom, as
     (track left x, track right x, track centre y, handle centre x) on the display.
 
@@ -66,7 +72,7 @@ def find_sliders(shot: np.ndarray, box: tuple[int, int, int, int]
     left, top, width, height = box
     # the panel: the right quarter, below the menu bar and above the log window
     x0, y0 = left + int(0.75 * width), top + int(0.04 * height)
-    panel = shot[y0:top + int(0.8 * height), x0:left + width]
+    panel = shot[y0 : top + int(0.8 * height), x0 : left + width]
     r, g, b = panel[..., 0], panel[..., 1], panel[..., 2]
     grey = (abs(r - g) < 6) & (abs(g - b) < 6) & (r >= TRACK_GREY[0]) & (r <= TRACK_GREY[1])
     rows = []
@@ -88,7 +94,7 @@ def find_sliders(shot: np.ndarray, box: tuple[int, int, int, int]
         xa, xb = rows_of[0][1], rows_of[0][2]
         # at an end of its track the handle hides the track's end: look a little beyond
         lo, hi = max(xa - 15, 0), min(xb + 15, panel.shape[1] - 1)
-        above = panel[max(yc - 8, 0), lo:hi + 1]
+        above = panel[max(yc - 8, 0), lo : hi + 1]
         handle = np.flatnonzero(np.abs(above - background).sum(axis=1) > 30)
         if handle.size == 0 or handle[-1] - handle[0] > 30:  # a handle is narrow
             continue
@@ -102,9 +108,9 @@ def test_finding_sliders_on_a_drawn_panel() -> None:
     shot[:, 960:] = 239
     for y, frac in ((105, 0.0), (149, 0.5)):
         shot[y - 1, 1046:1246] = shot[y + 2, 1046:1246] = 179
-        shot[y:y + 2, 1046:1246] = 234
+        shot[y : y + 2, 1046:1246] = 234
         hx = 1046 + int(frac * 200)
-        shot[y - 10:y + 11, hx - 5:hx + 6] = 213
+        shot[y - 10 : y + 11, hx - 5 : hx + 6] = 213
     shot[600:602, 960:] = 179  # a line across the whole panel is its frame, no slider
     found = find_sliders(shot, (0, 0, 1280, 800))
     assert [b for _, b, _, _ in found] == [1245, 1245]
@@ -113,13 +119,14 @@ def test_finding_sliders_on_a_drawn_panel() -> None:
     assert [h for _, _, _, h in found] == [1046, 1146]
 
 
-def find_button(shot: np.ndarray, box: tuple[int, int, int, int], below: int
-                ) -> tuple[int, int] | None:
+def find_button(
+    shot: np.ndarray, box: tuple[int, int, int, int], below: int
+) -> tuple[int, int] | None:
     """The centre of the first button in PyBullet's panel below display row ``below``: a box
     whose top and bottom borders are long rows of its dark grey."""
     left, top, width, height = box
     x0 = left + int(0.75 * width)
-    region = shot[below + 4:below + 80, x0:left + width]
+    region = shot[below + 4 : below + 80, x0 : left + width]
     r, g, b = region[..., 0], region[..., 1], region[..., 2]
     dark = (abs(r - g) < 6) & (abs(g - b) < 6) & (r >= 95) & (r <= 135)
     rows = [y for y in range(region.shape[0]) if dark[y].sum() >= TRACK_MIN_PX]
@@ -137,21 +144,25 @@ def _keep(shot: np.ndarray, box: tuple[int, int, int, int], variable: str) -> No
         from PIL import Image
 
         left, top, width, height = box
-        Image.fromarray(shot[top:top + height, left:left + width].astype(np.uint8)).save(path)
+        Image.fromarray(shot[top : top + height, left : left + width].astype(np.uint8)).save(path)
 
 
 def _xdotool(display: str, *args: str) -> None:
-    subprocess.run(["xdotool", *args], check=True, timeout=60,
-                   env={**os.environ, "DISPLAY": display})
+    subprocess.run(
+        ["xdotool", *args], check=True, timeout=60, env={**os.environ, "DISPLAY": display}
+    )
 
 
 @contextlib.contextmanager
 def virtual_display() -> Iterator[str]:
     """A fresh Xvfb display (its number picked by Xvfb), stopped afterwards."""
     read_fd, write_fd = os.pipe()
-    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", SCREEN,
-                             "-nolisten", "tcp"], pass_fds=(write_fd,),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    xvfb = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(write_fd), "-screen", "0", SCREEN, "-nolisten", "tcp"],
+        pass_fds=(write_fd,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     os.close(write_fd)
     try:
         with os.fdopen(read_fd) as pipe:
@@ -167,9 +178,12 @@ def virtual_display() -> Iterator[str]:
 def play_session(display: str, log: Path, *args: str) -> Iterator[subprocess.Popen[bytes]]:
     """``acord-bench play ARGS`` on ``display`` (killed if the test leaves it running)."""
     with log.open("w") as out:
-        play = subprocess.Popen([sys.executable, "-m", "acord_bench.cli", "play", *args],
-                                stdout=out, stderr=subprocess.STDOUT,
-                                env={**os.environ, "DISPLAY": display})
+        play = subprocess.Popen(
+            [sys.executable, "-m", "acord_bench.cli", "play", *args],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, "DISPLAY": display},
+        )
         try:
             yield play
         finally:
@@ -178,8 +192,9 @@ def play_session(display: str, log: Path, *args: str) -> Iterator[subprocess.Pop
                 play.wait()
 
 
-def wait_for_sliders(display: str, play: subprocess.Popen[bytes], log: Path, n: int
-                     ) -> tuple[tuple[int, int, int, int], list[tuple[int, int, int, int]]]:
+def wait_for_sliders(
+    display: str, play: subprocess.Popen[bytes], log: Path, n: int
+) -> tuple[tuple[int, int, int, int], list[tuple[int, int, int, int]]]:
     """The window and its first ``n`` sliders, once drawn (what a person waits for too)."""
     sliders: list[tuple[int, int, int, int]] = []
     box = None
@@ -197,18 +212,51 @@ def wait_for_sliders(display: str, play: subprocess.Popen[bytes], log: Path, n: 
 def _drag(display: str, x: int, y: int, to_x: int) -> None:
     """A person's drag: press on (x, y), move right or left in a few steps, let go."""
     mid = (x + to_x) // 2
-    _xdotool(display, "mousemove", str(x), str(y), "sleep", "0.2", "mousedown", "1",
-             "sleep", "0.2", "mousemove", str(mid), str(y), "sleep", "0.2", "mousemove",
-             str(to_x), str(y), "sleep", "0.2", "mouseup", "1")
+    _xdotool(
+        display,
+        "mousemove",
+        str(x),
+        str(y),
+        "sleep",
+        "0.2",
+        "mousedown",
+        "1",
+        "sleep",
+        "0.2",
+        "mousemove",
+        str(mid),
+        str(y),
+        "sleep",
+        "0.2",
+        "mousemove",
+        str(to_x),
+        str(y),
+        "sleep",
+        "0.2",
+        "mouseup",
+        "1",
+    )
 
 
 def test_dragging_k1_with_the_mouse_is_recorded(tmp_path: Path) -> None:
     _need("Xvfb", "xdotool")
     out, log = tmp_path / "play", tmp_path / "play.log"
-    with virtual_display() as display, play_session(
-            display, log, "--controller", "acord", "--scenario", "heart", "--intent", "return",
+    with (
+        virtual_display() as display,
+        play_session(
+            display,
+            log,
+            "--controller",
+            "acord",
+            "--scenario",
+            "heart",
+            "--intent",
+            "return",
             "--no-questions",
-            "--out", str(out)) as play:
+            "--out",
+            str(out),
+        ) as play,
+    ):
         box, sliders = wait_for_sliders(display, play, log, 2)
         (xa, xb, yc, hx) = sliders[0]
         assert xa < hx < xb
@@ -237,9 +285,20 @@ def test_choosing_a_preset_with_the_slider_and_start_button(tmp_path: Path) -> N
     """The library's menu by mouse: the preset slider dragged to 3, then 'start' clicked."""
     _need("Xvfb", "xdotool")
     out, log = tmp_path / "play", tmp_path / "play.log"
-    with virtual_display() as display, play_session(
-            display, log, "--controller", "library", "--scenario", "heart",
-            "--no-questions", "--out", str(out)) as play:
+    with (
+        virtual_display() as display,
+        play_session(
+            display,
+            log,
+            "--controller",
+            "library",
+            "--scenario",
+            "heart",
+            "--no-questions",
+            "--out",
+            str(out),
+        ) as play,
+    ):
         box, sliders = wait_for_sliders(display, play, log, 1)
         time.sleep(1.0)  # the board is drawn with the slider
         _keep(_grab(display), box, "ACORD_GUI_MENU_GRAB")
@@ -248,8 +307,7 @@ def test_choosing_a_preset_with_the_slider_and_start_button(tmp_path: Path) -> N
         time.sleep(0.5)
         button = find_button(_grab(display), box, yc)
         assert button is not None, "no start button under the preset slider"
-        _xdotool(display, "mousemove", str(button[0]), str(button[1]), "sleep", "0.2",
-                 "click", "1")
+        _xdotool(display, "mousemove", str(button[0]), str(button[1]), "sleep", "0.2", "click", "1")
         assert play.wait(timeout=300) == 0, log.read_text()[-3000:]
     rec = json.loads((out / "recording.json").read_text())
     assert rec["source"] == "gui-menu" and rec["input_kind"] == "menu"

@@ -21,16 +21,20 @@ LINE = (_DATA / "line.toml").read_text()
 SCRIPT = (_DATA / "line_script.toml").read_text()
 
 
-def _cli(*args: str, env: dict[str, str] | None = None, wrap: list[str] | None = None,
-         timeout: float = 300) -> subprocess.CompletedProcess[str]:
+def _cli(
+    *args: str,
+    env: dict[str, str] | None = None,
+    wrap: list[str] | None = None,
+    timeout: float = 300,
+) -> subprocess.CompletedProcess[str]:
     cmd = [*(wrap or []), sys.executable, "-m", "acord_bench.cli", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                          env={**os.environ, **(env or {})})
+    return subprocess.run(
+        cmd, capture_output=True, text=True, timeout=timeout, env={**os.environ, **(env or {})}
+    )
 
 
 def _comparable(scores: dict) -> dict:
-    return {k: v for k, v in scores.items()
-            if k not in ("wall_time_s", "config", "user")}
+    return {k: v for k, v in scores.items() if k not in ("wall_time_s", "config", "user")}
 
 
 @pytest.fixture
@@ -42,20 +46,41 @@ def files(tmp_path: Path) -> tuple[Path, Path]:
 
 def test_play_under_xvfb_paints_and_replays(tmp_path: Path, files: tuple[Path, Path]) -> None:
     if shutil.which("xvfb-run") is None:
-        pytest.skip("xvfb-run is not installed (apt-get install xvfb xauth): the GUI test "
-                    "needs a virtual display")
+        pytest.skip(
+            "xvfb-run is not installed (apt-get install xvfb xauth): the GUI test "
+            "needs a virtual display"
+        )
     _, script = files
     heart = tmp_path / "small_heart.toml"
     from acord_bench.scenarios.shapes import load_scenario  # noqa: F401 - the file exists
+
     text = Path(__file__).resolve().parents[2] / "scenarios/data/scenarios/heart.toml"
     heart.write_text(text.read_text().replace("scale = 1.0", "scale = 0.55"))
     out = tmp_path / "play"
-    done = _cli("play", "--controller", "acord", "--scenario", str(heart), "--script",
-                str(script), "--no-questions", "--speed", "max", "--out", str(out),
-                wrap=["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24"])
+    done = _cli(
+        "play",
+        "--controller",
+        "acord",
+        "--scenario",
+        str(heart),
+        "--script",
+        str(script),
+        "--no-questions",
+        "--speed",
+        "max",
+        "--out",
+        str(out),
+        wrap=["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24"],
+    )
     assert done.returncode == 0, done.stderr[-3000:]
-    for name in ("painting.png", "scores.json", "style.png", "trace.csv", "recording.json",
-                 "screenshot.png"):
+    for name in (
+        "painting.png",
+        "scores.json",
+        "style.png",
+        "trace.csv",
+        "recording.json",
+        "screenshot.png",
+    ):
         assert (out / name).is_file(), name
     from PIL import Image
 
@@ -74,8 +99,17 @@ def test_play_under_xvfb_paints_and_replays(tmp_path: Path, files: tuple[Path, P
     assert rec["versions"]["acord-bench"]
     # the recording replays (DIRECT, through `episode --user`) to the same scores
     replay = tmp_path / "replay"
-    done = _cli("episode", "--controller", "acord", "--scenario", str(heart), "--user",
-                str(out / "recording.json"), "--out", str(replay))
+    done = _cli(
+        "episode",
+        "--controller",
+        "acord",
+        "--scenario",
+        str(heart),
+        "--user",
+        str(out / "recording.json"),
+        "--out",
+        str(replay),
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     live = json.loads((out / "scores.json").read_text())
     again = json.loads((replay / "scores.json").read_text())
@@ -89,25 +123,38 @@ def test_recording_replays_to_the_same_scores(tmp_path: Path, files) -> None:  #
 
     line, script = files
     for controller in ("shared_autonomy", "library"):
-        session = play(controller, str(line), out=tmp_path / controller,
-                       source=ScriptedSource.from_file(script), gui=False,
-                       questions=False, seed=3, intent="steady")
-        replay = run_episode(controller, str(line), tmp_path / controller / "recording.json",
-                             seed=3)
+        session = play(
+            controller,
+            str(line),
+            out=tmp_path / controller,
+            source=ScriptedSource.from_file(script),
+            gui=False,
+            questions=False,
+            seed=3,
+            intent="steady",
+        )
+        replay = run_episode(
+            controller, str(line), tmp_path / controller / "recording.json", seed=3
+        )
         assert _comparable(session.record.scores) == _comparable(replay.scores)
         assert replay.user == session.recording.name
         assert np.isfinite(replay.scores["intent_error"])  # the intent came with it
 
 
-def test_a_recording_is_refused_by_a_controller_of_another_kind(tmp_path: Path,
-                                                                files) -> None:  # noqa: ANN001
+def test_a_recording_is_refused_by_a_controller_of_another_kind(tmp_path: Path, files) -> None:  # noqa: ANN001
     from acord_bench.human.session import play
     from acord_bench.human.sources import ScriptedSource
     from acord_bench.rollout import run_episode
 
     line, script = files
-    play("acord", str(line), out=tmp_path / "play", source=ScriptedSource.from_file(script),
-         gui=False, questions=False)
+    play(
+        "acord",
+        str(line),
+        out=tmp_path / "play",
+        source=ScriptedSource.from_file(script),
+        gui=False,
+        questions=False,
+    )
     with pytest.raises(AcordBenchError, match="holds sliders input.*takes joystick"):
         run_episode("shared_autonomy", str(line), tmp_path / "play" / "recording.json")
 
@@ -115,12 +162,18 @@ def test_a_recording_is_refused_by_a_controller_of_another_kind(tmp_path: Path,
 def test_without_a_display_play_and_study_say_so(files) -> None:  # noqa: ANN001
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
     for args in (["play", "--controller", "acord"], ["study", "--participant", "P1"]):
-        done = subprocess.run([sys.executable, "-m", "acord_bench.cli", *args],
-                              capture_output=True, text=True, env=env, timeout=60)
+        done = subprocess.run(
+            [sys.executable, "-m", "acord_bench.cli", *args],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=60,
+        )
         assert done.returncode == 2
         # (pybullet itself prints its build time on import; that line is not ours)
-        lines = [x for x in done.stderr.strip().splitlines()
-                 if not x.startswith("pybullet build time")]
+        lines = [
+            x for x in done.stderr.strip().splitlines() if not x.startswith("pybullet build time")
+        ]
         assert len(lines) == 1 and "xvfb-run -a acord-bench" in lines[0], done.stderr
 
 
@@ -155,7 +208,8 @@ def _after_condition_replies(questionnaire: str = "paper") -> tuple[list[str], d
 
 
 def test_play_asks_the_questionnaire_files_after_condition_sections(
-        tmp_path: Path, files, capsys) -> None:  # noqa: ANN001
+    tmp_path: Path, files, capsys
+) -> None:  # noqa: ANN001
     """The paper's 5-point items (NASA-TLX, UTAUT, its own two and its open question), each
     answer checked (an answer off the scale is asked again), kept in recording.json; the
     recording still replays to the session's scores."""
@@ -169,8 +223,16 @@ def test_play_asks_the_questionnaire_files_after_condition_sections(
     line, script = files
     replies, want = _after_condition_replies()
     stdin = io.StringIO("\n".join(["7", *replies]) + "\n")  # 7: off the 5-point scale
-    session = play("acord", str(line), out=tmp_path / "s", source=ScriptedSource.from_file(
-        script), gui=False, seed=3, intent="steady", stdin=stdin)
+    session = play(
+        "acord",
+        str(line),
+        out=tmp_path / "s",
+        source=ScriptedSource.from_file(script),
+        gui=False,
+        seed=3,
+        intent="steady",
+        stdin=stdin,
+    )
     shown = capsys.readouterr().out
     assert "7 is out of range: a whole number from 1 (Very low) to 5 (Very high)" in shown
     assert "I had control over the robot's behavior" in shown
@@ -183,8 +245,7 @@ def test_play_asks_the_questionnaire_files_after_condition_sections(
     assert _comparable(replay.scores) == _comparable(session.record.scores)
 
 
-def test_a_questionnaire_stopped_midway_keeps_what_was_answered(tmp_path: Path,
-                                                                files) -> None:  # noqa: ANN001
+def test_a_questionnaire_stopped_midway_keeps_what_was_answered(tmp_path: Path, files) -> None:  # noqa: ANN001
     import io
 
     from acord_bench.human.session import play
@@ -192,15 +253,22 @@ def test_a_questionnaire_stopped_midway_keeps_what_was_answered(tmp_path: Path,
     from acord_bench.scenarios.recorded_user import load_recording
 
     line, script = files
-    play("acord", str(line), out=tmp_path / "s", source=ScriptedSource.from_file(script),
-         gui=False, stdin=io.StringIO("4\n5\n"))  # then the input ends (Ctrl-D)
+    play(
+        "acord",
+        str(line),
+        out=tmp_path / "s",
+        source=ScriptedSource.from_file(script),
+        gui=False,
+        stdin=io.StringIO("4\n5\n"),
+    )  # then the input ends (Ctrl-D)
     rec = load_recording(tmp_path / "s" / "recording.json")
     assert rec.survey is not None and rec.survey["complete"] is False
     assert rec.survey["answers"] == {"tlx": {"tlx_mental": 4, "tlx_physical": 5}}
 
 
 def test_a_questionnaire_with_nothing_to_ask_after_a_session_is_refused_first(
-        tmp_path: Path, files) -> None:  # noqa: ANN001
+    tmp_path: Path, files
+) -> None:  # noqa: ANN001
     from acord_bench.cli import main
     from acord_bench.human.questionnaire import questionnaires_dir
     from acord_bench.human.session import play
@@ -211,17 +279,38 @@ def test_a_questionnaire_with_nothing_to_ask_after_a_session_is_refused_first(
     only_final = tmp_path / "final_only.toml"  # every after-condition section made final
     only_final.write_text(text.replace('when = "after_condition"', 'when = "final"'))
     with pytest.raises(AcordBenchError, match="no section with when = 'after_condition'"):
-        play("acord", str(line), out=tmp_path / "s", source=ScriptedSource.from_file(script),
-             gui=False, questionnaire=only_final)
+        play(
+            "acord",
+            str(line),
+            out=tmp_path / "s",
+            source=ScriptedSource.from_file(script),
+            gui=False,
+            questionnaire=only_final,
+        )
     assert not (tmp_path / "s").exists()  # refused before the session: nothing made
-    code = main(["play", "--controller", "acord", "--scenario", str(line), "--direct",
-                 "--script", str(script), "--no-questions", "--questionnaire", "paper",
-                 "--out", str(tmp_path / "t")])
+    code = main(
+        [
+            "play",
+            "--controller",
+            "acord",
+            "--scenario",
+            str(line),
+            "--direct",
+            "--script",
+            str(script),
+            "--no-questions",
+            "--questionnaire",
+            "paper",
+            "--out",
+            str(tmp_path / "t"),
+        ]
+    )
     assert code == 2 and not (tmp_path / "t").exists()
 
 
 def test_the_paint_kernels_are_warm_before_the_sessions_clock_starts(
-        tmp_path: Path, files, monkeypatch: pytest.MonkeyPatch) -> None:  # noqa: ANN001
+    tmp_path: Path, files, monkeypatch: pytest.MonkeyPatch
+) -> None:  # noqa: ANN001
     """play warms up (the compiled stamps, matplotlib) before the real-time pacing takes its
     first stamp, and the warm-up compiles every stamp a session paints with: nothing is
     compiled once the clock runs, so no first step stalls on it."""
@@ -248,13 +337,19 @@ def test_the_paint_kernels_are_warm_before_the_sessions_clock_starts(
 
     def spy(self, action):  # noqa: ANN001, ANN202
         if not compiled:  # the first step: what the warm-up compiled
-            compiled.update({k: list(getattr(kernels, k).signatures)
-                             for k in ("capsule", "hull")})
+            compiled.update({k: list(getattr(kernels, k).signatures) for k in ("capsule", "hull")})
         return stepped(self, action)
 
     monkeypatch.setattr(session_module.RealTime, "step", spy)
-    session_module.play("acord", str(line), out=tmp_path / "s", gui=False, questions=False,
-                        source=ScriptedSource.from_file(script), speed=float("inf"))
+    session_module.play(
+        "acord",
+        str(line),
+        out=tmp_path / "s",
+        gui=False,
+        questions=False,
+        source=ScriptedSource.from_file(script),
+        speed=float("inf"),
+    )
     assert events[0] == "warm up" and events.count("warm up") == 1 and "step" in events
     assert all(compiled.values()), compiled  # each stamp compiled for the session's types
     after = {k: list(getattr(kernels, k).signatures) for k in compiled}
@@ -265,15 +360,40 @@ def test_study_and_its_report(tmp_path: Path, files) -> None:  # noqa: ANN001
     line, script = files
     out = tmp_path / "study"
     (line.parent / "dash.toml").write_text(  # the practice shape: the stroke upright
-        LINE.replace('name = "line"', 'name = "dash"').replace("[[-30, 0], [30, 0]]",
-                                                               "[[0, -30], [0, 30]]"))
+        LINE.replace('name = "line"', 'name = "dash"').replace(
+            "[[-30, 0], [30, 0]]", "[[0, -30], [0, 30]]"
+        )
+    )
     for who in ("P1", "P2"):  # the questionnaire: tests/benchmark/test_study_data.py
         done = subprocess.run(
-            [sys.executable, "-m", "acord_bench.cli", "study", "--participant", who,
-             "--controllers", "acord,library", "--scenarios", str(line), "--direct",
-             "--script", str(script), "--speed", "max", "--intent", "steady",
-             "--practice-scenarios", str(line.parent / "dash.toml"), "--no-questions",
-             "--out", str(out)], capture_output=True, text=True, timeout=300)
+            [
+                sys.executable,
+                "-m",
+                "acord_bench.cli",
+                "study",
+                "--participant",
+                who,
+                "--controllers",
+                "acord,library",
+                "--scenarios",
+                str(line),
+                "--direct",
+                "--script",
+                str(script),
+                "--speed",
+                "max",
+                "--intent",
+                "steady",
+                "--practice-scenarios",
+                str(line.parent / "dash.toml"),
+                "--no-questions",
+                "--out",
+                str(out),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert done.returncode == 0, done.stderr[-3000:]
     log1 = json.loads((out / "P1" / "participant.json").read_text())
     log2 = json.loads((out / "P2" / "participant.json").read_text())
@@ -284,10 +404,15 @@ def test_study_and_its_report(tmp_path: Path, files) -> None:  # noqa: ANN001
     done = _cli("study-report", str(out), "--out", str(report), "--fit", "quick")
     assert done.returncode == 0, done.stderr[-3000:]
     text = report.read_text()
-    for part in ("## Consistency heatmaps", "## Coverage and consistency per condition",
-                 "| acord | library | consistency |", "## Participants and questionnaire",
-                 "2 registered", "## Simulated vs human",
-                 "effective_delay"):
+    for part in (
+        "## Consistency heatmaps",
+        "## Coverage and consistency per condition",
+        "| acord | library | consistency |",
+        "## Participants and questionnaire",
+        "2 registered",
+        "## Simulated vs human",
+        "effective_delay",
+    ):
         assert part in text, part
     assert list((tmp_path / "report_img").glob("heat-line-*.png"))
     # a folder of recordings is a list of users for `run --users`

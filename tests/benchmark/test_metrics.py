@@ -28,9 +28,9 @@ def test_menu_pick_is_one_correction_and_no_activity() -> None:
 
 def test_joystick_activity_counts_deflected_steps_and_distinct_movements() -> None:
     u = np.zeros((10, 2))
-    u[2:4, 0] = 0.5      # one movement
-    u[6:9, 1] = -0.3     # another
-    u[5, 0] = 0.01       # inside the rest band: not a movement
+    u[2:4, 0] = 0.5  # one movement
+    u[6:9, 1] = -0.3  # another
+    u[5, 0] = 0.01  # inside the rest band: not a movement
     s = input_scores(u, "joystick")
     assert s["input_activity"] == pytest.approx(0.5) and s["corrections"] == 2
 
@@ -101,7 +101,7 @@ def test_spearman_rho_reads_only_the_order(xs: list[int]) -> None:
 
     x = np.asarray(xs, dtype=float)
     assert spearman_rho(x, np.exp(x / 1000)) == pytest.approx(1.0)  # any increasing map
-    assert spearman_rho(x, -(x ** 3)) == pytest.approx(-1.0)  # any decreasing one
+    assert spearman_rho(x, -(x**3)) == pytest.approx(-1.0)  # any decreasing one
     y = np.random.default_rng(len(xs)).permutation(x)
     assert spearman_rho(x, y) == pytest.approx(spearman_rho(y, x))
     assert spearman_rho(x, y) == pytest.approx(spearman_rho(np.arctan(x), 2 * y + 1))

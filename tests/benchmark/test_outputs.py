@@ -23,8 +23,19 @@ from acord_bench.outputs import (
 )
 
 SAFE = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-")
-Q = ["--controllers", "tracer", "--scenarios", "house", "--users", "steady", "--seeds", "1",
-     "--workers", "1", "--no-report"]
+Q = [
+    "--controllers",
+    "tracer",
+    "--scenarios",
+    "house",
+    "--users",
+    "steady",
+    "--seeds",
+    "1",
+    "--workers",
+    "1",
+    "--no-report",
+]
 
 
 @given(st.text(max_size=300))
@@ -82,8 +93,7 @@ def test_an_output_folder_of_someone_elses_files_is_refused_unless_forced(tmp_pa
 def test_run_refuses_a_folder_of_the_users_files_and_changes_none(tmp_path: Path, capsys):
     out = tmp_path / "theirs"
     out.mkdir()
-    for name, text in (("config.json", "{}"), ("results.csv", "mine"),
-                       ("leaderboard.md", "mine")):
+    for name, text in (("config.json", "{}"), ("results.csv", "mine"), ("leaderboard.md", "mine")):
         (out / name).write_text(text)
     (out / "report").mkdir()
     (out / "report" / "pic.png").write_bytes(b"png")
@@ -104,8 +114,9 @@ def test_a_run_that_changes_nothing_leaves_its_config_as_it_was(tmp_path: Path):
     assert config.read_text() == first and config.stat().st_mtime_ns == stamp
 
 
-@pytest.mark.parametrize("bad", ["a\x00b", "evil\u202egnp.exe", "zero\u200bwidth", "two\nlines",
-                                 "   "])
+@pytest.mark.parametrize(
+    "bad", ["a\x00b", "evil\u202egnp.exe", "zero\u200bwidth", "two\nlines", "   "]
+)
 def test_a_name_with_invisible_or_control_characters_is_refused(tmp_path: Path, bad: str):
     from acord_bench.protocol import load_protocol
 
@@ -116,8 +127,9 @@ def test_a_name_with_invisible_or_control_characters_is_refused(tmp_path: Path, 
 
 
 def _tree(root: Path, skip: Path) -> dict[str, bytes]:
-    return {str(p): p.read_bytes() for p in root.rglob("*")
-            if p.is_file() and skip not in p.parents}
+    return {
+        str(p): p.read_bytes() for p in root.rglob("*") if p.is_file() and skip not in p.parents
+    }
 
 
 def test_hostile_names_write_nothing_outside_out_and_land_as_text(tmp_path: Path, capsys):
@@ -133,17 +145,37 @@ def test_hostile_names_write_nothing_outside_out_and_land_as_text(tmp_path: Path
     (tmp_path / "victim" / "keep.png").write_bytes(b"keep")
     protocol = work / "p.toml"
     protocol.write_text('[protocol]\nname = "../../../victim"\nxy = "reference"\n')
-    heart = (resources.files("acord_bench.scenarios") / "data" / "scenarios" / "heart.toml")
+    heart = resources.files("acord_bench.scenarios") / "data" / "scenarios" / "heart.toml"
     scenario = work / "s.toml"
-    scenario.write_text(heart.read_text().replace(
-        'name = "heart"', 'name = "=HYPERLINK(1) $\\\\frac$ <script>alert(1)</script>"'))
+    scenario.write_text(
+        heart.read_text().replace(
+            'name = "heart"', 'name = "=HYPERLINK(1) $\\\\frac$ <script>alert(1)</script>"'
+        )
+    )
     user = work / "u.toml"
-    user.write_text('[user]\nname = "<script>alert(2)</script>"\npersona = "careful"\n'
-                    'intent = "steady"\n')
+    user.write_text(
+        '[user]\nname = "<script>alert(2)</script>"\npersona = "careful"\nintent = "steady"\n'
+    )
     before = _tree(tmp_path, out)
-    code = main(["run", "--controllers", "tracer", "--scenarios", str(scenario), "--users",
-                 str(user), "--seeds", "1", "--workers", "1", "--protocol",
-                 f"paper,{protocol}", "--out", str(out)])
+    code = main(
+        [
+            "run",
+            "--controllers",
+            "tracer",
+            "--scenarios",
+            str(scenario),
+            "--users",
+            str(user),
+            "--seeds",
+            "1",
+            "--workers",
+            "1",
+            "--protocol",
+            f"paper,{protocol}",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     assert _tree(tmp_path, out) == before  # nothing outside --out changed or appeared
     board = (out / "leaderboard.md").read_text()

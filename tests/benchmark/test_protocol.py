@@ -49,16 +49,18 @@ def test_paper_gives_every_controller_the_same_path_and_length(seed: int) -> Non
 
 
 def test_open_lets_the_controller_steer_and_success_needs_every_waypoint() -> None:
-    record = run_episode(Wild(), "heart", "steady", seed=0, protocol="open",
-                         env_kwargs={"max_steps": 60})
+    record = run_episode(
+        Wild(), "heart", "steady", seed=0, protocol="open", env_kwargs={"max_steps": 60}
+    )
     assert not record.success
     xy = np.stack([record.trace["tip_x"], record.trace["tip_y"]], axis=1)
     assert np.linalg.norm(xy[-1] - xy[0]) > 0.05  # it went where it wanted
 
 
 def test_protocol_is_recorded_with_the_result() -> None:
-    record = run_episode("tracer", "heart", "steady", seed=0, protocol="paper",
-                         env_kwargs={"max_steps": 400})
+    record = run_episode(
+        "tracer", "heart", "steady", seed=0, protocol="paper", env_kwargs={"max_steps": 400}
+    )
     assert record.config["protocol"] == "paper"
     assert record.config["protocol_definition"]["reference_speed_mm_s"] == 40.0
 
@@ -79,9 +81,18 @@ def test_open_and_paper_rows_get_their_own_sections(tmp_path: Path) -> None:
     from acord_bench.sweep.leaderboard_run import run_leaderboard
 
     out = tmp_path / "lb"
-    run_leaderboard(out=out, controllers=["tracer"], scenarios=["heart"], users=["steady"],
-                    seeds=[0], protocols=["paper", "open"], workers=1, report=False,
-                    progress=False, quiet=True)
+    run_leaderboard(
+        out=out,
+        controllers=["tracer"],
+        scenarios=["heart"],
+        users=["steady"],
+        seeds=[0],
+        protocols=["paper", "open"],
+        workers=1,
+        report=False,
+        progress=False,
+        quiet=True,
+    )
     text = (out / "leaderboard.md").read_text()
     assert "## Protocol `paper`" in text and "## Protocol `open`" in text
     lines = (out / "results.csv").read_text().splitlines()

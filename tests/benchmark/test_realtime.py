@@ -121,13 +121,15 @@ class Shown(gym.Wrapper):
         self.clocks.append(text)
 
 
-def _run(costs: list[float], speed: float = 1.0, rule: RealTimeRule = REAL_TIME
-         ) -> tuple[RealTime, Shown, list[str], FakeClock]:
+def _run(
+    costs: list[float], speed: float = 1.0, rule: RealTimeRule = REAL_TIME
+) -> tuple[RealTime, Shown, list[str], FakeClock]:
     clock = FakeClock()
     view = Shown(CostlyEnv(clock, costs))
     console: list[str] = []
-    paced = RealTime(view, speed=speed, rule=rule, warn=console.append, clock=clock,
-                     sleep=clock.sleep)
+    paced = RealTime(
+        view, speed=speed, rule=rule, warn=console.append, clock=clock, sleep=clock.sleep
+    )
     paced.reset()
     done = False
     while not done:

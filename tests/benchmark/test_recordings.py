@@ -26,8 +26,14 @@ from acord_bench.scenarios.recorded_user import (
 DATA = Path(__file__).parent / "data"
 #: Recordings written by `play` before the schema existed (scripted, on the LINE scenario,
 #: seed 3, intent steady): one per input kind.
-EARLY = {kind: DATA / f"early-recording-{controller}.json" for kind, controller in
-         (("sliders", "acord"), ("joystick", "shared_autonomy"), ("menu", "library"))}
+EARLY = {
+    kind: DATA / f"early-recording-{controller}.json"
+    for kind, controller in (
+        ("sliders", "acord"),
+        ("joystick", "shared_autonomy"),
+        ("menu", "library"),
+    )
+}
 
 # A 60 mm stroke and a scripted input for it, shared by the people-in-the-loop tests.
 _DATA = Path(__file__).parent / "data"
@@ -67,9 +73,16 @@ def _set(data: dict[str, Any], where: tuple[Any, ...], value: Any) -> dict[str, 
 
 _DELETE = object()
 #: A survey as play keeps it (version 3).
-_SURVEY = {"questionnaire": "paper", "source": "paper", "digest": "0" * 64, "complete": True,
-           "answers": {"tlx": {"tlx_mental": 2, "tlx_physical": None},
-                       "paper_items": {"depended_on_input": "Much.\nMore than I thought."}}}
+_SURVEY = {
+    "questionnaire": "paper",
+    "source": "paper",
+    "digest": "0" * 64,
+    "complete": True,
+    "answers": {
+        "tlx": {"tlx_mental": 2, "tlx_physical": None},
+        "paper_items": {"depended_on_input": "Much.\nMore than I thought."},
+    },
+}
 
 # (where, new value, the field the error must name, words it must say)
 BAD: list[tuple[tuple[Any, ...], Any, str, str]] = [
@@ -79,12 +92,12 @@ BAD: list[tuple[tuple[Any, ...], Any, str, str]] = [
     (("inputs", 7, 1), math.nan, "inputs[7][1]", "finite"),
     (("control_dt",), math.inf, "control_dt", "finite"),
     (("scores", "coverage"), math.nan, "scores.coverage", "finite"),
-    (("t", 4), 0.01, "t[4]", "increase"),                      # time running backwards
-    (("t", 4), 0.5, "t[4]", "0.2 s"),                          # a step skipped
+    (("t", 4), 0.01, "t[4]", "increase"),  # time running backwards
+    (("t", 4), 0.5, "t[4]", "0.2 s"),  # a step skipped
     (("progress", 10), 1.5, "progress[10]", "between 0 and 1"),
     (("progress", 0), -0.1, "progress[0]", "between 0 and 1"),
     (("progress", 49), 0.01, "progress[49]", "never goes back"),
-    (("seed",), True, "seed", "whole number"),                 # a boolean for a number
+    (("seed",), True, "seed", "whole number"),  # a boolean for a number
     (("seed",), 3.0, "seed", "whole number"),
     (("seed",), -1, "seed", "0 or more"),
     (("inputs", 2, 0), True, "inputs[2][0]", "number"),
@@ -106,16 +119,28 @@ BAD: list[tuple[tuple[Any, ...], Any, str, str]] = [
     (("started_at",), "at noon", "started_at", "ISO 8601"),
     (("menu_wall_t",), math.nan, "menu_wall_t", "finite"),
     (("realtime",), {"speed": 1.0}, "realtime.factor", "missing"),
-    (("realtime",), {"speed": 1.0, "factor": 0.5, "worst_step_s": 0.1, "median_step_s": 0.05,
-                     "late_steps": 0, "behind": "no", "min_factor": 0.9, "late_step": 2.0},
-     "realtime.behind", "true or false"),
+    (
+        ("realtime",),
+        {
+            "speed": 1.0,
+            "factor": 0.5,
+            "worst_step_s": 0.1,
+            "median_step_s": 0.05,
+            "late_steps": 0,
+            "behind": "no",
+            "min_factor": 0.9,
+            "late_step": 2.0,
+        },
+        "realtime.behind",
+        "true or false",
+    ),
     (("format",), "something-else", "format", "acord-bench-recording"),
     (("wobble",), 1, "wobble", "unknown field"),
     (("extra", "colour"), "red", "extra.colour", "unknown field"),
     (("controller",), _DELETE, "controller", "missing"),
     (("inputs",), _DELETE, "inputs", "missing"),
     (("controller",), "", "controller", "non-empty"),
-    (("name",), "a\u202eb", "name", "U+202E"),               # a bidi override in a name
+    (("name",), "a\u202eb", "name", "U+202E"),  # a bidi override in a name
     (("participant",), "P1\nP2", "participant", "one line"),
     (("scenario_digest",), "not-a-digest", "scenario_digest", "sha256"),
     (("questionnaire",), {"in_control": 9}, "questionnaire.in_control", "1 to 7"),
@@ -125,23 +150,45 @@ BAD: list[tuple[tuple[Any, ...], Any, str, str]] = [
     # the questionnaire file's answers (version 3)
     (("survey",), {**_SURVEY, "digest": "abc"}, "survey.digest", "sha256"),
     (("survey",), {**_SURVEY, "complete": "yes"}, "survey.complete", "true or false"),
-    (("survey",), {k: v for k, v in _SURVEY.items() if k != "questionnaire"},
-     "survey.questionnaire", "missing"),
-    (("survey",), {**_SURVEY, "answers": {"tlx": {"tlx_mental": [3]}}},
-     "survey.answers.tlx.tlx_mental", "must be an answer"),
-    (("survey",), {**_SURVEY, "answers": {"tlx": {"tlx_mental": True}}},
-     "survey.answers.tlx.tlx_mental", "must be an answer"),
-    (("survey",), {**_SURVEY, "answers": {"tlx": {"tlx_mental": math.nan}}},
-     "survey.answers.tlx.tlx_mental", "finite"),
-    (("survey",), {**_SURVEY, "answers": {"paper_items": {"depended_on_input": "a\x07"}}},
-     "survey.answers.paper_items.depended_on_input", "U+0007"),
+    (
+        ("survey",),
+        {k: v for k, v in _SURVEY.items() if k != "questionnaire"},
+        "survey.questionnaire",
+        "missing",
+    ),
+    (
+        ("survey",),
+        {**_SURVEY, "answers": {"tlx": {"tlx_mental": [3]}}},
+        "survey.answers.tlx.tlx_mental",
+        "must be an answer",
+    ),
+    (
+        ("survey",),
+        {**_SURVEY, "answers": {"tlx": {"tlx_mental": True}}},
+        "survey.answers.tlx.tlx_mental",
+        "must be an answer",
+    ),
+    (
+        ("survey",),
+        {**_SURVEY, "answers": {"tlx": {"tlx_mental": math.nan}}},
+        "survey.answers.tlx.tlx_mental",
+        "finite",
+    ),
+    (
+        ("survey",),
+        {**_SURVEY, "answers": {"paper_items": {"depended_on_input": "a\x07"}}},
+        "survey.answers.paper_items.depended_on_input",
+        "U+0007",
+    ),
 ]
 
 
-@pytest.mark.parametrize(("where", "value", "field", "words"), BAD,
-                         ids=[f"{b[2]}={b[1]!r}" for b in BAD])
-def test_each_kind_of_bad_recording_names_its_field(tmp_path: Path, where, value, field,
-                                                     words) -> None:  # noqa: ANN001
+@pytest.mark.parametrize(
+    ("where", "value", "field", "words"), BAD, ids=[f"{b[2]}={b[1]!r}" for b in BAD]
+)
+def test_each_kind_of_bad_recording_names_its_field(
+    tmp_path: Path, where, value, field, words
+) -> None:  # noqa: ANN001
     err = _refused(tmp_path, _set(_early(), where, value))
     assert err.field == field, str(err)
     assert words in err.problem, str(err)
@@ -157,14 +204,17 @@ def test_a_menu_recording_needs_its_pick_and_no_inputs(tmp_path: Path) -> None:
     assert load_recording(_write(tmp_path, _set(joystick, ("inputs", 3), [-1.0, 1.0])))
 
 
-@pytest.mark.parametrize(("text", "problem"), [
-    ("", "not valid JSON"),
-    ("{", "not valid JSON"),
-    ("[1, 2]", "must be a JSON object"),
-    ('"acord-bench-recording"', "must be a JSON object"),
-    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
-    ('{"format": "acord-bench-recording", "format": "x"}', "given twice"),
-])
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("", "not valid JSON"),
+        ("{", "not valid JSON"),
+        ("[1, 2]", "must be a JSON object"),
+        ('"acord-bench-recording"', "must be a JSON object"),
+        ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+        ('{"format": "acord-bench-recording", "format": "x"}', "given twice"),
+    ],
+)
 def test_unparseable_files_name_the_file(tmp_path: Path, text: str, problem: str) -> None:
     err = _refused(tmp_path, text)
     assert problem in str(err)
@@ -182,11 +232,16 @@ def test_a_binary_or_missing_file_is_named(tmp_path: Path) -> None:
 
 
 _JSON = st.recursive(
-    st.none() | st.booleans() | st.integers(-10**20, 10**20)
-    | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=4)
-    | st.dictionaries(st.text(max_size=6), inner, max_size=4),
-    max_leaves=12)
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**20), 10**20)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=8),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
 _FIELDS = sorted(_early())
 
 
@@ -198,8 +253,12 @@ def _mutated(draw: st.DrawFn) -> dict[str, Any]:
     for _ in range(draw(st.integers(1, 3))):
         key = draw(st.sampled_from([*_FIELDS, "extra_field"]))
         # (an earlier mutation may have deleted or replaced the list)
-        if (key in ("t", "progress", "inputs") and isinstance(data.get(key), list)
-                and data[key] and draw(st.booleans())):
+        if (
+            key in ("t", "progress", "inputs")
+            and isinstance(data.get(key), list)
+            and data[key]
+            and draw(st.booleans())
+        ):
             where: tuple[Any, ...] = (key, draw(st.integers(0, len(data[key]) - 1)))
         else:
             where = (key,)
@@ -247,8 +306,16 @@ def recorded(line_files: tuple[Path, Path], tmp_path_factory: pytest.TempPathFac
 
     line, script = line_files
     out = tmp_path_factory.mktemp("play") / "session"
-    play("acord", str(line), out=out, source=ScriptedSource.from_file(script), gui=False,
-         questions=False, seed=3, intent="steady")
+    play(
+        "acord",
+        str(line),
+        out=out,
+        source=ScriptedSource.from_file(script),
+        gui=False,
+        questions=False,
+        seed=3,
+        intent="steady",
+    )
     return out / "recording.json"
 
 
@@ -263,15 +330,19 @@ def test_what_play_writes_reads_back_and_carries_where_it_was_made(recorded: Pat
 def test_a_recording_with_the_old_seven_point_answers_still_reads(tmp_path: Path) -> None:
     """Before version 3, play asked three 7-point items; those recordings read as they were
     (their answers kept, still checked), and keep them when written again (as version 3)."""
-    old = {**_early(), "format_version": 2,
-           "questionnaire": {"in_control": 6, "easy_to_use": None, "mental_demand": 2}}
+    old = {
+        **_early(),
+        "format_version": 2,
+        "questionnaire": {"in_control": 6, "easy_to_use": None, "mental_demand": 2},
+    }
     rec = load_recording(_write(tmp_path, old))
     assert rec.questionnaire == old["questionnaire"] and rec.survey is None
     again = rec.save(tmp_path / "again.json")
     assert json.loads(again.read_text())["format_version"] == 3
     assert load_recording(again) == rec
-    new = load_recording(_write(tmp_path, {**_early(), "format_version": 3,
-                                           "survey": _SURVEY}, "new.json"))
+    new = load_recording(
+        _write(tmp_path, {**_early(), "format_version": 3, "survey": _SURVEY}, "new.json")
+    )
     assert new.survey == _SURVEY
 
 
@@ -299,7 +370,8 @@ def test_what_play_writes_carries_its_wall_clock(recorded: Path, tmp_path: Path)
 
 @pytest.mark.parametrize("kind", sorted(EARLY))
 def test_recordings_made_before_the_schema_still_read_and_replay(
-        kind: str, line_files: tuple[Path, Path], tmp_path: Path) -> None:
+    kind: str, line_files: tuple[Path, Path], tmp_path: Path
+) -> None:
     from acord_bench.rollout import run_episode
 
     line, _ = line_files
@@ -316,7 +388,8 @@ def test_recordings_made_before_the_schema_still_read_and_replay(
 
 
 def test_a_recording_replays_only_on_its_scenario_and_protocol(
-        recorded: Path, line_files: tuple[Path, Path], tmp_path: Path) -> None:
+    recorded: Path, line_files: tuple[Path, Path], tmp_path: Path
+) -> None:
     line, _ = line_files
     rec = load_recording(recorded)
     # the same shape under another file name and scenario name is the same scenario
@@ -326,18 +399,21 @@ def test_a_recording_replays_only_on_its_scenario_and_protocol(
     # a shape one millimetre longer is not, nor the built-in heart, nor another protocol
     longer = tmp_path / "line.toml"
     longer.write_text(LINE.replace("[30, 0]", "[31, 0]"))
-    for scenario, protocol, words in ((str(longer), "paper", "recorded on scenario"),
-                                      ("heart", "paper", "recorded on scenario"),
-                                      (str(line), "open", "under protocol 'paper'"),
-                                      (str(line), "paper-dynamic", "under protocol 'paper'")):
+    for scenario, protocol, words in (
+        (str(longer), "paper", "recorded on scenario"),
+        ("heart", "paper", "recorded on scenario"),
+        (str(line), "open", "under protocol 'paper'"),
+        (str(line), "paper-dynamic", "under protocol 'paper'"),
+    ):
         with pytest.raises(AcordBenchError, match=words):
             RecordedUser(rec).check_episode(scenario, protocol)
     # the protocol's definition, not its name, decides: a copy of paper under another name
     copy_of_paper = tmp_path / "mine.toml"
     from acord_bench.protocol import _root
 
-    copy_of_paper.write_text((_root() / "paper.toml").read_text()
-                             .replace('name = "paper"', 'name = "mine"'))
+    copy_of_paper.write_text(
+        (_root() / "paper.toml").read_text().replace('name = "paper"', 'name = "mine"')
+    )
     assert replay_problem(rec, str(line), str(copy_of_paper)) == ""
 
 
@@ -349,12 +425,27 @@ def test_an_episode_refuses_a_recording_of_another_scenario(recorded: Path) -> N
 
 
 def test_a_sweep_pairing_a_recording_with_another_scenario_is_refused_before_it_runs(
-        recorded: Path, line_files: tuple[Path, Path], tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    recorded: Path, line_files: tuple[Path, Path], tmp_path: Path, capsys
+) -> None:  # noqa: ANN001
     from acord_bench.cli import main
 
     out = tmp_path / "lb"
-    code = main(["run", "--controllers", "acord", "--scenarios", "heart", "--users",
-                 str(recorded), "--seeds", "1", "--no-report", "--out", str(out)])
+    code = main(
+        [
+            "run",
+            "--controllers",
+            "acord",
+            "--scenarios",
+            "heart",
+            "--users",
+            str(recorded),
+            "--seeds",
+            "1",
+            "--no-report",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 2 and "recorded on scenario" in capsys.readouterr().err
     assert not out.exists()  # refused while planning: nothing was made
 
@@ -363,8 +454,9 @@ def test_a_bad_recording_is_one_line_at_the_command_line(tmp_path: Path, capsys)
     from acord_bench.cli import main
 
     path = _write(tmp_path, _set(_early(), ("t", 3), math.nan))
-    code = main(["episode", "--controller", "acord", "--user", str(path),
-                 "--out", str(tmp_path / "out")])
+    code = main(
+        ["episode", "--controller", "acord", "--user", str(path), "--out", str(tmp_path / "out")]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert err[-1].startswith("acord-bench: error: ") and f"{path}: field 't[3]'" in err[-1]

@@ -26,11 +26,9 @@ from acord_bench.human.registry import (
 )
 
 CONDITIONS = ("acord", "shared_autonomy", "library")
-DESIGN = StudyDesign(CONDITIONS, ("house", "heart"), ("wave",), CONDITIONS, "paper", 0,
-                     "return")
+DESIGN = StudyDesign(CONDITIONS, ("house", "heart"), ("wave",), CONDITIONS, "paper", 0, "return")
 CONSENT = {"consent": "I agree to take part"}
-BACKGROUND = {"gender": "Male", "age_range": "18-24", "programming": 2,
-              "robot_experience": "Some"}
+BACKGROUND = {"gender": "Male", "age_range": "18-24", "programming": 2, "robot_experience": "Some"}
 
 
 def test_a_reused_id_is_refused_and_resume_is_explicit(tmp_path: Path) -> None:
@@ -38,8 +36,7 @@ def test_a_reused_id_is_refused_and_resume_is_explicit(tmp_path: Path) -> None:
     first = reg.register("P1")
     reg.record_consent("P1", CONSENT)
     before = (first.folder / PARTICIPANT).read_text()
-    with pytest.raises(BadArgumentError, match="registered .* already.*never replaced.*"
-                                               "--resume"):
+    with pytest.raises(BadArgumentError, match="registered .* already.*never replaced.*--resume"):
         reg.register("P1")
     assert (first.folder / PARTICIPANT).read_text() == before
     again = reg.resume("P1")
@@ -90,12 +87,20 @@ def test_resuming_a_finished_study_is_refused(tmp_path: Path) -> None:
     assert record["finished"] is True and len(record["sessions"]) == 2
 
 
-@settings(max_examples=15, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(st.text(alphabet="abcdefghijklmnopqrstuvwxyz", min_size=1, max_size=8),
-                min_size=12, max_size=12, unique=True))
-def test_orders_are_balanced_for_any_ids(tmp_path_factory: pytest.TempPathFactory,
-                                         ids: list[str]) -> None:
+@settings(
+    max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    st.lists(
+        st.text(alphabet="abcdefghijklmnopqrstuvwxyz", min_size=1, max_size=8),
+        min_size=12,
+        max_size=12,
+        unique=True,
+    )
+)
+def test_orders_are_balanced_for_any_ids(
+    tmp_path_factory: pytest.TempPathFactory, ids: list[str]
+) -> None:
     """Ids without a number: after 6k registrations every order of 3 conditions has been
     given k times, whatever the ids."""
     reg = Registry(tmp_path_factory.mktemp("s") / "s", DESIGN)
@@ -127,17 +132,30 @@ def test_every_trial_and_practice_run_has_its_own_seed() -> None:
         seeds += [t.seed for t in trials]
     assert len(set(seeds)) == len(seeds) and 0 not in seeds
     assert plan_trials(DESIGN, 3) == plan_trials(DESIGN, 3)  # the same study, the same seeds
-    other = StudyDesign(*[getattr(DESIGN, f) for f in ("conditions", "scenarios",
-                                                       "practice_scenarios",
-                                                       "practice_conditions", "protocol")],
-                        seed=1, intent="return")
+    other = StudyDesign(
+        *[
+            getattr(DESIGN, f)
+            for f in (
+                "conditions",
+                "scenarios",
+                "practice_scenarios",
+                "practice_conditions",
+                "protocol",
+            )
+        ],
+        seed=1,
+        intent="return",
+    )
     assert {t.seed for t in plan_trials(other, 0)}.isdisjoint(seeds)
 
 
 def test_a_study_folder_keeps_one_design(tmp_path: Path) -> None:
     Registry(tmp_path / "s", DESIGN).register("P1")
-    for change, switch in (({"seed": 3}, "--seed"), ({"scenarios": ("heart",)}, "--scenarios"),
-                           ({"intent": None}, "--intent")):
+    for change, switch in (
+        ({"seed": 3}, "--seed"),
+        ({"scenarios": ("heart",)}, "--scenarios"),
+        ({"intent": None}, "--intent"),
+    ):
         fields = {**DESIGN.__dict__, **change}
         with pytest.raises(BadArgumentError, match=f"give the {switch} it was set up with"):
             Registry(tmp_path / "s", StudyDesign(**fields))
@@ -160,12 +178,14 @@ def test_a_study_folder_keeps_one_design(tmp_path: Path) -> None:
 
 def test_a_design_refuses_what_cannot_be_run() -> None:
     base = DESIGN.__dict__
-    for change, words in (({"conditions": ()}, "names none"),
-                          ({"conditions": ("acord", "acord")}, "twice"),
-                          ({"practice_scenarios": ("house",)}, "share the name"),
-                          ({"practice_scenarios": ()}, "need a practice scenario"),
-                          ({"practice_conditions": ("nope",)}, "not one of the study's"),
-                          ({"seed": -1}, "0 or more")):
+    for change, words in (
+        ({"conditions": ()}, "names none"),
+        ({"conditions": ("acord", "acord")}, "twice"),
+        ({"practice_scenarios": ("house",)}, "share the name"),
+        ({"practice_scenarios": ()}, "need a practice scenario"),
+        ({"practice_conditions": ("nope",)}, "not one of the study's"),
+        ({"seed": -1}, "0 or more"),
+    ):
         with pytest.raises(BadArgumentError, match=words):
             StudyDesign(**{**base, **change})
 
@@ -194,12 +214,14 @@ def test_answers_are_written_as_given_and_never_replaced(tmp_path: Path) -> None
     # nothing asked after a condition before its trials are recorded; the first trial next
     assert reg.pending("P1") == []
     trial = reg.next_trial("P1")
-    assert trial is not None and trial.practice and trial.condition == reg.participant(
-        "P1").order[0]
+    assert (
+        trial is not None and trial.practice and trial.condition == reg.participant("P1").order[0]
+    )
 
 
-def test_a_failed_write_leaves_the_record_as_it_was(tmp_path: Path,
-                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_failed_write_leaves_the_record_as_it_was(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import os
 
     reg = Registry(tmp_path / "s", DESIGN)

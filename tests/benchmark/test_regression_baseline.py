@@ -39,12 +39,20 @@ def valid_baseline() -> dict[str, Any]:
     cell = {"coverage": 0.9, "consistency": 0.95, "episodes": 2, "failures": []}
     return {
         "kind": BASELINE_KIND,
-        "matrix": {"protocol": "paper", "controllers": ["tracer", "acord"],
-                   "scenarios": ["heart", "house"], "users": ["steps"], "seeds": [0, 1]},
+        "matrix": {
+            "protocol": "paper",
+            "controllers": ["tracer", "acord"],
+            "scenarios": ["heart", "house"],
+            "users": ["steps"],
+            "seeds": [0, 1],
+        },
         "tolerance": {"coverage": 0.02, "consistency": 0.01},
         "scores": {c: {s: dict(cell) for s in ("heart", "house")} for c in ("tracer", "acord")},
-        "provenance": {"machine": "a test", "versions": {"python": "3"},
-                       "command": "acord-bench baseline --out b.json"},
+        "provenance": {
+            "machine": "a test",
+            "versions": {"python": "3"},
+            "command": "acord-bench baseline --out b.json",
+        },
     }
 
 
@@ -57,8 +65,10 @@ def spread_baseline() -> dict[str, Any]:
     for per in data["scores"].values():
         for cell in per.values():
             cell["seed_means"] = {"coverage": [0.89, 0.91], "consistency": [0.94, 0.96]}
-            cell["tolerance"] = {m: spread_tolerance(cell["seed_means"][m], 0.002)
-                                 for m in ("coverage", "consistency")}
+            cell["tolerance"] = {
+                m: spread_tolerance(cell["seed_means"][m], 0.002)
+                for m in ("coverage", "consistency")
+            }
     return data
 
 
@@ -81,8 +91,7 @@ def test_a_valid_baseline_loads(tmp_path: Path):
     assert baseline.scores["acord"]["house"].episodes == 2
 
 
-def test_a_baseline_with_per_seed_spread_loads_and_each_cell_has_its_tolerance(
-        tmp_path: Path):
+def test_a_baseline_with_per_seed_spread_loads_and_each_cell_has_its_tolerance(tmp_path: Path):
     baseline = load_baseline(write(tmp_path, spread_baseline()))
     cell = baseline.scores["acord"]["house"]
     assert tolerance_of(baseline, "consistency", cell) == pytest.approx(0.03)
@@ -97,28 +106,47 @@ def _cell(d: dict) -> dict:
 
 
 SPREAD_CLASSES = [
-    (lambda d: _cell(d)["tolerance"].update(consistency=0.05), "scores.acord.heart.tolerance."
-     "consistency", "per-seed means give"),
-    (lambda d: _cell(d)["seed_means"]["coverage"].append(0.9),
-     "scores.acord.heart.seed_means.coverage", "one mean per seed"),
-    (lambda d: _cell(d)["seed_means"].update(coverage=[0.8, 0.9]),
-     "scores.acord.heart.seed_means.coverage", "averages"),
+    (
+        lambda d: _cell(d)["tolerance"].update(consistency=0.05),
+        "scores.acord.heart.tolerance.consistency",
+        "per-seed means give",
+    ),
+    (
+        lambda d: _cell(d)["seed_means"]["coverage"].append(0.9),
+        "scores.acord.heart.seed_means.coverage",
+        "one mean per seed",
+    ),
+    (
+        lambda d: _cell(d)["seed_means"].update(coverage=[0.8, 0.9]),
+        "scores.acord.heart.seed_means.coverage",
+        "averages",
+    ),
     (lambda d: _cell(d).pop("tolerance"), "scores.acord.heart.tolerance", "missing"),
     (lambda d: _cell(d).pop("seed_means"), "scores.acord.heart.seed_means", "missing"),
     (lambda d: d.pop("standard_errors"), "standard_errors", "missing"),
-    (lambda d: d.update(standard_errors=2.0), "scores.tracer.heart.tolerance.coverage",
-     "per-seed means give"),
+    (
+        lambda d: d.update(standard_errors=2.0),
+        "scores.tracer.heart.tolerance.coverage",
+        "per-seed means give",
+    ),
     (lambda d: d.update(standard_errors=0.0), "standard_errors", "above 0"),
-    (lambda d: _cell(d)["seed_means"].update(consistency=[1.5, 0.4]),
-     "scores.acord.heart.seed_means.consistency[0]", "between 0 and 1"),
-    (lambda d: _cell(d)["tolerance"].update(coverage=1.0), "scores.acord.heart.tolerance."
-     "coverage", "range"),
+    (
+        lambda d: _cell(d)["seed_means"].update(consistency=[1.5, 0.4]),
+        "scores.acord.heart.seed_means.consistency[0]",
+        "between 0 and 1",
+    ),
+    (
+        lambda d: _cell(d)["tolerance"].update(coverage=1.0),
+        "scores.acord.heart.tolerance.coverage",
+        "range",
+    ),
 ]
 
 
 @pytest.mark.parametrize("mutate, field, words", SPREAD_CLASSES)
-def test_a_spread_that_does_not_give_its_tolerance_is_refused(tmp_path: Path, mutate,
-                                                              field: str, words: str):
+def test_a_spread_that_does_not_give_its_tolerance_is_refused(
+    tmp_path: Path, mutate, field: str, words: str
+):
     data = spread_baseline()
     mutate(data)
     with pytest.raises(ConfigFileError) as exc:
@@ -150,29 +178,62 @@ CLASSES = [
     (lambda d: d["tolerance"].update(consistency=1e9), "tolerance.consistency", "range"),
     (lambda d: d["tolerance"].update(coverage=1), "tolerance.coverage", "range"),
     (lambda d: d["tolerance"].update(coverage=-0.01), "tolerance.coverage", "0 or more"),
-    (lambda d: d["tolerance"].update(consistncy=0.01), "tolerance.consistncy",
-     "did you mean 'consistency'"),
+    (
+        lambda d: d["tolerance"].update(consistncy=0.01),
+        "tolerance.consistncy",
+        "did you mean 'consistency'",
+    ),
     (lambda d: d["tolerance"].pop("coverage"), "tolerance.coverage", "missing"),
-    (lambda d: d["scores"]["acord"]["heart"].update(consistency=0), "scores.acord.heart."
-     "consistency", "no score could fall below it"),
-    (lambda d: d["scores"]["acord"]["heart"].update(coverage=0.015), "scores.acord.heart."
-     "coverage", "no score could fall below it"),
-    (lambda d: d["scores"]["acord"]["heart"].update(coverage=1.5), "scores.acord.heart.coverage",
-     "between 0 and 1"),
-    (lambda d: d["scores"]["acord"]["heart"].update(coverage=-0.5), "scores.acord.heart."
-     "coverage", "between 0 and 1"),
-    (lambda d: d["scores"]["acord"]["heart"].update(coverage="0.9"), "scores.acord.heart."
-     "coverage", "must be a number"),
-    (lambda d: d["scores"]["acord"]["heart"].update(episodes=3), "scores.acord.heart.episodes",
-     "1 user(s) x 2 seed(s) = 2"),
-    (lambda d: d["scores"]["acord"].update(zigzag=d["scores"]["acord"]["heart"]),
-     "scores.acord.zigzag", "not in matrix.scenarios"),
-    (lambda d: d["scores"].update(library=d["scores"]["acord"]), "scores.library",
-     "not in matrix.controllers"),
-    (lambda d: d["matrix"]["controllers"].append("somemodule:Class"), "matrix.controllers[2]",
-     "registered controllers only"),
-    (lambda d: d["matrix"]["controllers"].append("acrod"), "matrix.controllers[2]",
-     "did you mean 'acord'"),
+    (
+        lambda d: d["scores"]["acord"]["heart"].update(consistency=0),
+        "scores.acord.heart.consistency",
+        "no score could fall below it",
+    ),
+    (
+        lambda d: d["scores"]["acord"]["heart"].update(coverage=0.015),
+        "scores.acord.heart.coverage",
+        "no score could fall below it",
+    ),
+    (
+        lambda d: d["scores"]["acord"]["heart"].update(coverage=1.5),
+        "scores.acord.heart.coverage",
+        "between 0 and 1",
+    ),
+    (
+        lambda d: d["scores"]["acord"]["heart"].update(coverage=-0.5),
+        "scores.acord.heart.coverage",
+        "between 0 and 1",
+    ),
+    (
+        lambda d: d["scores"]["acord"]["heart"].update(coverage="0.9"),
+        "scores.acord.heart.coverage",
+        "must be a number",
+    ),
+    (
+        lambda d: d["scores"]["acord"]["heart"].update(episodes=3),
+        "scores.acord.heart.episodes",
+        "1 user(s) x 2 seed(s) = 2",
+    ),
+    (
+        lambda d: d["scores"]["acord"].update(zigzag=d["scores"]["acord"]["heart"]),
+        "scores.acord.zigzag",
+        "not in matrix.scenarios",
+    ),
+    (
+        lambda d: d["scores"].update(library=d["scores"]["acord"]),
+        "scores.library",
+        "not in matrix.controllers",
+    ),
+    (
+        lambda d: d["matrix"]["controllers"].append("somemodule:Class"),
+        "matrix.controllers[2]",
+        "registered controllers only",
+    ),
+    (
+        lambda d: d["matrix"]["controllers"].append("acrod"),
+        "matrix.controllers[2]",
+        "did you mean 'acord'",
+    ),
     (lambda d: d["matrix"].update(seeds=[0, 0]), "matrix.seeds[1]", "twice"),
     (lambda d: d["matrix"].update(seeds=[True, 1]), "matrix.seeds[0]", "whole number"),
     (lambda d: d["matrix"].update(seeds=[2**64, 1]), "matrix.seeds[0]", "from 0 to"),
@@ -184,8 +245,9 @@ CLASSES = [
 
 
 @pytest.mark.parametrize("mutate, field, words", CLASSES)
-def test_a_baseline_that_could_pass_without_checking_is_refused(tmp_path: Path, mutate,
-                                                                field: str, words: str):
+def test_a_baseline_that_could_pass_without_checking_is_refused(
+    tmp_path: Path, mutate, field: str, words: str
+):
     data = valid_baseline()
     mutate(data)
     with pytest.raises(ConfigFileError) as exc:
@@ -194,17 +256,22 @@ def test_a_baseline_that_could_pass_without_checking_is_refused(tmp_path: Path, 
     assert words in exc.value.problem
 
 
-@pytest.mark.parametrize("text, words", [
-    ('{"kind": "acord-bench/consistency-baseline", "tolerance": {"coverage": NaN}}', "NaN"),
-    ('{"kind": "acord-bench/consistency-baseline", "tolerance": {"coverage": 1e999}}',
-     "1e999 is not a finite number"),
-    ('{"kind": "acord-bench/consistency-baseline", "kind": "x"}', "appears twice"),
-    ('{"kind": 1' + "0" * 5000 + "}", "not valid JSON"),
-    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
-    ("{not json", "not valid JSON"),
-    ("[]", "not an acord-bench consistency baseline"),
-    ('{"kind": "something else"}', "not an acord-bench consistency baseline"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('{"kind": "acord-bench/consistency-baseline", "tolerance": {"coverage": NaN}}', "NaN"),
+        (
+            '{"kind": "acord-bench/consistency-baseline", "tolerance": {"coverage": 1e999}}',
+            "1e999 is not a finite number",
+        ),
+        ('{"kind": "acord-bench/consistency-baseline", "kind": "x"}', "appears twice"),
+        ('{"kind": 1' + "0" * 5000 + "}", "not valid JSON"),
+        ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+        ("{not json", "not valid JSON"),
+        ("[]", "not an acord-bench consistency baseline"),
+        ('{"kind": "something else"}', "not an acord-bench consistency baseline"),
+    ],
+)
 def test_json_python_would_take_but_a_baseline_must_not(tmp_path: Path, text: str, words: str):
     path = tmp_path / "b.json"
     path.write_text(text)
@@ -263,8 +330,9 @@ def marker_module(tmp_path: Path, monkeypatch) -> str:
 
 
 @pytest.mark.parametrize("where", ["controllers", "tolerance", "scores", "protocol"])
-def test_a_baseline_naming_module_class_never_imports_it(tmp_path: Path, marker_module: str,
-                                                         where: str, capsys):
+def test_a_baseline_naming_module_class_never_imports_it(
+    tmp_path: Path, marker_module: str, where: str, capsys
+):
     spec = f"{marker_module}:Class"
     data = valid_baseline()
     if where == "controllers":
@@ -284,22 +352,34 @@ def test_a_baseline_naming_module_class_never_imports_it(tmp_path: Path, marker_
     assert not (tmp_path / "mods" / "imported.marker").exists()
 
 
-def test_baseline_refuses_a_module_class_controller_before_running(tmp_path: Path,
-                                                                   marker_module: str):
+def test_baseline_refuses_a_module_class_controller_before_running(
+    tmp_path: Path, marker_module: str
+):
     out = tmp_path / "b.json"
     with pytest.raises(BadArgumentError, match="registered controllers only"):
-        make_baseline(out, controllers=[f"{marker_module}:Class"], scenarios=["heart"],
-                      users=["steady"], seeds=[0], workers=1)
+        make_baseline(
+            out,
+            controllers=[f"{marker_module}:Class"],
+            scenarios=["heart"],
+            users=["steady"],
+            seeds=[0],
+            workers=1,
+        )
     assert not out.exists() and marker_module not in sys.modules
 
 
 # ---- Hypothesis: every malformed baseline is a ConfigFileError, never anything else --------
 
-JSON_LEAVES = st.one_of(st.none(), st.booleans(), st.integers(), st.floats(allow_nan=False),
-                        st.text(max_size=8))
-JSON = st.recursive(JSON_LEAVES, lambda inner: st.one_of(
-    st.lists(inner, max_size=3), st.dictionaries(st.text(max_size=8), inner, max_size=3)),
-    max_leaves=8)
+JSON_LEAVES = st.one_of(
+    st.none(), st.booleans(), st.integers(), st.floats(allow_nan=False), st.text(max_size=8)
+)
+JSON = st.recursive(
+    JSON_LEAVES,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=3), st.dictionaries(st.text(max_size=8), inner, max_size=3)
+    ),
+    max_leaves=8,
+)
 #: Numbers no numeric field of a baseline takes (seeds, episodes, scores, tolerances).
 BAD_NUMBERS = [math.nan, math.inf, -math.inf, -1, -0.5, 2.5, 1e9, 10**30]
 
@@ -344,17 +424,26 @@ def malformed(draw) -> Any:
         at = draw(st.sampled_from(places))
         old = _get(doc, at)
         # provenance may be null; everything else takes one kind of value
-        new = draw(JSON.filter(lambda v: _category(v) != _category(old)
-                               and not (at == ("provenance",) and v is None)))
+        new = draw(
+            JSON.filter(
+                lambda v: (
+                    _category(v) != _category(old) and not (at == ("provenance",) and v is None)
+                )
+            )
+        )
     elif how == "delete":
-        at = draw(st.sampled_from([p for p in places if p and p != ("provenance",)
-                                   and not _free_form(p)]))
+        at = draw(
+            st.sampled_from([p for p in places if p and p != ("provenance",) and not _free_form(p)])
+        )
         parent = _get(doc, at[:-1])
         del parent[at[-1]]
         return doc
     elif how == "unknown key":
-        at = draw(st.sampled_from([p for p in places if isinstance(_get(doc, p), dict)
-                                   and not _free_form(p)]))
+        at = draw(
+            st.sampled_from(
+                [p for p in places if isinstance(_get(doc, p), dict) and not _free_form(p)]
+            )
+        )
         parent = _get(doc, at)
         key = draw(st.text(max_size=12).filter(lambda k: k not in parent))
         parent[key] = draw(JSON)
@@ -387,12 +476,11 @@ def test_any_other_json_is_a_config_error(tmp_path_factory, data: Any):
 
 @settings(max_examples=150, deadline=None)
 @given(text=st.text(max_size=60), cut=st.integers(min_value=0, max_value=2000))
-def test_any_text_or_a_cut_short_baseline_is_a_config_error(tmp_path_factory, text: str,
-                                                            cut: int):
+def test_any_text_or_a_cut_short_baseline_is_a_config_error(tmp_path_factory, text: str, cut: int):
     folder = tmp_path_factory.mktemp("b")
     (folder / "t.json").write_text(text)
     whole = json.dumps(valid_baseline())
-    (folder / "cut.json").write_text(whole[:min(cut, len(whole) - 1)])
+    (folder / "cut.json").write_text(whole[: min(cut, len(whole) - 1)])
     for name in ("t.json", "cut.json"):
         with pytest.raises(ConfigFileError):
             load_baseline(folder / name)
@@ -402,14 +490,20 @@ def test_any_text_or_a_cut_short_baseline_is_a_config_error(tmp_path_factory, te
 
 
 def _run(coverage: float, consistency: float, *, rows: int = 2, finished: int = 2) -> CellRun:
-    return CellRun(sums={"coverage": coverage * rows, "consistency": consistency * rows},
-                   rows=rows, finished=finished)
+    return CellRun(
+        sums={"coverage": coverage * rows, "consistency": consistency * rows},
+        rows=rows,
+        finished=finished,
+    )
 
 
 def _fresh(**runs: CellRun) -> dict[tuple[str, str], CellRun]:
     default = _run(0.9, 0.95)
-    return {(c, s): runs.get(f"{c}_{s}", copy.deepcopy(default))
-            for c in ("tracer", "acord") for s in ("heart", "house")}
+    return {
+        (c, s): runs.get(f"{c}_{s}", copy.deepcopy(default))
+        for c in ("tracer", "acord")
+        for s in ("heart", "house")
+    }
 
 
 def test_compare_passes_within_tolerance_and_fails_beyond_it(tmp_path: Path):
@@ -422,11 +516,14 @@ def test_compare_passes_within_tolerance_and_fails_beyond_it(tmp_path: Path):
     assert "| acord | house | consistency |" in row
 
 
-@pytest.mark.parametrize("run, shown", [
-    (_run(math.nan, math.nan), "nan"),
-    (_run(0.9, 0.95, rows=1, finished=1), "ran 1 of 2 episodes"),
-    (_run(0.9, 0.95, finished=0), "no episode finished"),
-])
+@pytest.mark.parametrize(
+    "run, shown",
+    [
+        (_run(math.nan, math.nan), "nan"),
+        (_run(0.9, 0.95, rows=1, finished=1), "ran 1 of 2 episodes"),
+        (_run(0.9, 0.95, finished=0), "no episode finished"),
+    ],
+)
 def test_a_cell_that_cannot_be_compared_is_worse(tmp_path: Path, run: CellRun, shown: str):
     baseline = load_baseline(write(tmp_path, valid_baseline()))
     passed, table = compare(baseline, _fresh(tracer_heart=run))
@@ -435,8 +532,10 @@ def test_a_cell_that_cannot_be_compared_is_worse(tmp_path: Path, run: CellRun, s
 
 def test_no_comparable_rows_fails_and_says_so(tmp_path: Path):
     baseline = load_baseline(write(tmp_path, valid_baseline()))
-    nothing = {key: CellRun(rows=2, finished=0, errors=["steps/seed 0: RuntimeError: x"])
-               for key in _fresh()}
+    nothing = {
+        key: CellRun(rows=2, finished=0, errors=["steps/seed 0: RuntimeError: x"])
+        for key in _fresh()
+    }
     passed, table = compare(baseline, nothing)
     assert not passed and "produced no comparable rows" in table
     assert "RuntimeError: x" in table
@@ -461,16 +560,18 @@ PLUGIN = textwrap.dedent("""
 """)
 
 
-def test_baseline_writes_what_check_reads_and_a_broken_substitute_fails(tmp_path: Path,
-                                                                        monkeypatch, capsys):
+def test_baseline_writes_what_check_reads_and_a_broken_substitute_fails(
+    tmp_path: Path, monkeypatch, capsys
+):
     import os
 
     (tmp_path / "regr_plugin.py").write_text(PLUGIN)
     monkeypatch.syspath_prepend(str(tmp_path))  # spawned workers import it too
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     out = tmp_path / "b.json"
-    make_baseline(out, controllers=["tracer"], scenarios=["heart"], users=["steady"],
-                  seeds=[0], workers=1)
+    make_baseline(
+        out, controllers=["tracer"], scenarios=["heart"], users=["steady"], seeds=[0], workers=1
+    )
     baseline = load_baseline(out)  # what the command writes, the reader takes
     assert baseline.matrix.protocol == "paper" and baseline.scores["tracer"]["heart"].episodes == 1
     cell = baseline.scores["tracer"]["heart"]
@@ -493,30 +594,41 @@ def test_baseline_never_overwrites_what_is_not_a_baseline(tmp_path: Path):
     notes = tmp_path / "notes.md"
     notes.write_text("my notes")
     with pytest.raises(BadArgumentError, match="not a consistency baseline"):
-        make_baseline(notes, controllers=["tracer"], scenarios=["heart"], users=["steady"],
-                      seeds=[0], workers=1)
+        make_baseline(
+            notes,
+            controllers=["tracer"],
+            scenarios=["heart"],
+            users=["steady"],
+            seeds=[0],
+            workers=1,
+        )
     assert notes.read_text() == "my notes"
     with pytest.raises(BadArgumentError, match="not a folder"):
         make_baseline(notes / "b.json", controllers=["tracer"], workers=1)
     with pytest.raises(BadArgumentError, match="--controllers"):
         make_baseline(tmp_path / "b.json", controllers=["tracer", "tracer"], workers=1)
     with pytest.raises(BadArgumentError, match="tolerance.coverage"):
-        make_baseline(tmp_path / "b.json", controllers=["tracer"],
-                      tolerance={"coverage": 5.0, "consistency": 0.01}, workers=1)
+        make_baseline(
+            tmp_path / "b.json",
+            controllers=["tracer"],
+            tolerance={"coverage": 5.0, "consistency": 0.01},
+            workers=1,
+        )
     assert not (tmp_path / "b.json").exists()
 
 
-@pytest.mark.parametrize("extra, words", [
-    (["--substitute", "acord=tracer", "--substitute", "acord=library"], "given twice"),
-    (["--substitute", "acord"], "NAME=SPEC"),
-    (["--substitute", "nosuch=tracer"], "has no controller 'nosuch'"),
-])
-def test_bad_substitutes_are_one_line_exit_2(tmp_path: Path, extra: list[str], words: str,
-                                            capsys):
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--substitute", "acord=tracer", "--substitute", "acord=library"], "given twice"),
+        (["--substitute", "acord"], "NAME=SPEC"),
+        (["--substitute", "nosuch=tracer"], "has no controller 'nosuch'"),
+    ],
+)
+def test_bad_substitutes_are_one_line_exit_2(tmp_path: Path, extra: list[str], words: str, capsys):
     code = main(["check", "--baseline", str(write(tmp_path, valid_baseline())), *extra])
     err = capsys.readouterr().err
     assert code == 2 and words in err and len(err.strip().splitlines()) == 1
-
 
 
 def test_a_huge_matrix_is_refused_before_anything_runs(tmp_path: Path, capsys):

@@ -54,7 +54,8 @@ def _heart_copy(tmp_path: Path) -> Path:
 
 
 def test_key_holds_scenario_content_and_a_same_named_custom_scenario_gets_its_own_label(
-        tmp_path: Path):
+    tmp_path: Path,
+):
     builtin = plan(["tracer"], ["heart"], ["steady"], [0])[0]
     same = _heart_copy(tmp_path)
     copy = plan(["tracer"], [str(same)], ["steady"], [0])[0]
@@ -92,8 +93,22 @@ def test_error_rows_are_retried_and_replaced(tmp_path: Path):
     jobs = plan(["tracer"], ["house"], ["steady"], [0])
     with ResultsStore(tmp_path / "r.sqlite") as store:
         j = jobs[0]
-        store.add(EpisodeRow(j.key, j.controller, j.scenario, j.user, j.seed, "error",
-                             "OSError: disk full", {}, {}, {}, "1", None))
+        store.add(
+            EpisodeRow(
+                j.key,
+                j.controller,
+                j.scenario,
+                j.user,
+                j.seed,
+                "error",
+                "OSError: disk full",
+                {},
+                {},
+                {},
+                "1",
+                None,
+            )
+        )
         counts = run_sweep(jobs, store, workers=1, progress=False)
         assert counts["retried"] == 1 and counts["ran"] == 1
         (row,) = list(store.rows())
@@ -113,8 +128,10 @@ def test_a_hung_or_exiting_plugin_fails_its_own_episode_only(tmp_path: Path, plu
     assert rows["tracer"].status == "ok"
 
 
-@pytest.mark.parametrize("content", [b"", b"not a database at all" * 40,
-                                     b"SQLite format 3\x00" + b"\x10\x00" + b"\x00" * 600])
+@pytest.mark.parametrize(
+    "content",
+    [b"", b"not a database at all" * 40, b"SQLite format 3\x00" + b"\x10\x00" + b"\x00" * 600],
+)
 def test_a_damaged_store_is_refused_not_replaced(tmp_path: Path, content: bytes):
     path = tmp_path / "results.sqlite"
     path.write_bytes(content)
@@ -138,23 +155,40 @@ def test_one_sweep_per_store(tmp_path: Path, capsys):
     (tmp_path / "out").mkdir()
     lock = lock_store(tmp_path / "out" / "results.sqlite")
     try:
-        code = main(["run", "--controllers", "tracer", "--scenarios", "heart", "--users",
-                     "steady", "--seeds", "1", "--no-report", "--out", str(tmp_path / "out")])
+        code = main(
+            [
+                "run",
+                "--controllers",
+                "tracer",
+                "--scenarios",
+                "heart",
+                "--users",
+                "steady",
+                "--seeds",
+                "1",
+                "--no-report",
+                "--out",
+                str(tmp_path / "out"),
+            ]
+        )
     finally:
         lock.release()
     assert code == 2 and "in use" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["trace", "--press", "nan"], "--press must be a finite number"),
-    (["trace", "--pitch", "80"], "--pitch must be in [-45, 45]"),
-    (["trace", "--speed", "0"], "--speed must be in (0, 500]"),
-    (["episode", "--controller", "tracer", "--seed", "-1"], "--seed must be 0 or more"),
-    (["run", "--seeds", "0,1,1"], "seed 1 is given twice"),
-    (["run", "--seeds", "-3"], "count must be 1 or more"),
-    (["run", "--workers", "0"], "--workers must be from 1"),
-    (["train", "acord", "--steps", "0"], "--steps must be 1 or more"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["trace", "--press", "nan"], "--press must be a finite number"),
+        (["trace", "--pitch", "80"], "--pitch must be in [-45, 45]"),
+        (["trace", "--speed", "0"], "--speed must be in (0, 500]"),
+        (["episode", "--controller", "tracer", "--seed", "-1"], "--seed must be 0 or more"),
+        (["run", "--seeds", "0,1,1"], "seed 1 is given twice"),
+        (["run", "--seeds", "-3"], "count must be 1 or more"),
+        (["run", "--workers", "0"], "--workers must be from 1"),
+        (["train", "acord", "--steps", "0"], "--steps must be 1 or more"),
+    ],
+)
 def test_bad_numbers_are_refused_up_front(argv: list[str], message: str, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -168,32 +202,71 @@ def test_plugin_errors_and_bad_out_are_one_line(tmp_path: Path, plugin: str, cap
     assert code == 2 and "constructor raised RuntimeError: no such device" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     (tmp_path / "afile").write_text("x")
-    code = main(["run", "--controllers", "tracer", "--scenarios", "heart", "--users",
-                 "steady", "--seeds", "1", "--out", str(tmp_path / "afile")])
+    code = main(
+        [
+            "run",
+            "--controllers",
+            "tracer",
+            "--scenarios",
+            "heart",
+            "--users",
+            "steady",
+            "--seeds",
+            "1",
+            "--out",
+            str(tmp_path / "afile"),
+        ]
+    )
     assert code == 2 and "is an existing file" in capsys.readouterr().err
 
 
 def _baseline(tmp_path: Path, **change) -> Path:
-    data = {"kind": "acord-bench/consistency-baseline",
-            "matrix": {"protocol": "paper", "controllers": ["tracer"], "scenarios": ["heart"],
-                       "users": ["steady"], "seeds": [0]},
-            "tolerance": {"consistency": 0.02, "coverage": 0.02},
-            "scores": {"tracer": {"heart": {"consistency": 0.9, "coverage": 0.9,
-                                            "episodes": 1, "failures": []}}}}
+    data = {
+        "kind": "acord-bench/consistency-baseline",
+        "matrix": {
+            "protocol": "paper",
+            "controllers": ["tracer"],
+            "scenarios": ["heart"],
+            "users": ["steady"],
+            "seeds": [0],
+        },
+        "tolerance": {"consistency": 0.02, "coverage": 0.02},
+        "scores": {
+            "tracer": {
+                "heart": {"consistency": 0.9, "coverage": 0.9, "episodes": 1, "failures": []}
+            }
+        },
+    }
     data.update(change)
     path = tmp_path / "b.json"
     path.write_text(json.dumps(data))
     return path
 
 
-@pytest.mark.parametrize("change, extra, message", [
-    ({"scores": {}}, [], "field 'scores': is empty"),
-    ({"tolerance": {"consistency": -1, "coverage": 0.02}}, [], "'tolerance.consistency'"),
-    ({"scores": {"tracer": {"heart": {"consistency": "high", "coverage": 1, "episodes": 1,
-                                      "failures": []}}}}, [],
-     "must be a number"),
-    ({}, ["--substitute", "acord=tracer"], "has no controller 'acord'"),
-])
+@pytest.mark.parametrize(
+    "change, extra, message",
+    [
+        ({"scores": {}}, [], "field 'scores': is empty"),
+        ({"tolerance": {"consistency": -1, "coverage": 0.02}}, [], "'tolerance.consistency'"),
+        (
+            {
+                "scores": {
+                    "tracer": {
+                        "heart": {
+                            "consistency": "high",
+                            "coverage": 1,
+                            "episodes": 1,
+                            "failures": [],
+                        }
+                    }
+                }
+            },
+            [],
+            "must be a number",
+        ),
+        ({}, ["--substitute", "acord=tracer"], "has no controller 'acord'"),
+    ],
+)
 def test_check_never_passes_vacuously(tmp_path: Path, change, extra, message, capsys):
     code = main(["check", "--baseline", str(_baseline(tmp_path, **change)), *extra])
     assert code == 2 and message in capsys.readouterr().err
@@ -205,8 +278,10 @@ def test_ship_refuses_a_worse_policy_unless_forced(tmp_path: Path):
     def policy(folder: Path, completion: float) -> Path:
         folder.mkdir()
         (folder / "policy.pt").write_bytes(b"w" + str(completion).encode())
-        manifest = {"weights": {"file": "policy.pt", "sha256": "x"},
-                    "evaluation": {"scores": {"completion": completion, "style_error": 0.05}}}
+        manifest = {
+            "weights": {"file": "policy.pt", "sha256": "x"},
+            "evaluation": {"scores": {"completion": completion, "style_error": 0.05}},
+        }
         (folder / "policy.json").write_text(json.dumps(manifest))
         return folder / "policy.json"
 
@@ -228,8 +303,9 @@ def test_the_library_gate_refuses_a_policy_that_does_not_hold_its_preset():
     from acord_bench.policies.shipping import LIBRARY_GATE, library_gate
 
     def gate(**scores: float) -> list[str]:
-        return library_gate({"evaluation": {"scores": {"completion": 1.0,
-                                                       "style_error": 0.01, **scores}}})
+        return library_gate(
+            {"evaluation": {"scores": {"completion": 1.0, "style_error": 0.01, **scores}}}
+        )
 
     assert gate() == [] and gate(**{"within_0.5mm_2deg": 0.995}) == []
     assert gate(**{"within_0.5mm_2deg": LIBRARY_GATE["min_held_share"]}) == []

@@ -30,8 +30,9 @@ def stored_template(scenario: str) -> StoredTemplate:
 
     env = PaintingEnv(scenario, paint=False)
     try:
-        return StoredTemplate.make(scenario, {"name": scenario}, env.template,
-                                   env.canvas.resolution)
+        return StoredTemplate.make(
+            scenario, {"name": scenario}, env.template, env.canvas.resolution
+        )
     finally:
         env.close()
 
@@ -44,31 +45,55 @@ def templates() -> dict[str, StoredTemplate]:
     return {t.digest: t for t in map(stored_template, ("heart", "house"))}
 
 
-def _row(controller: str, scenario: str, user: str, seed: int,
-         paint: np.ndarray | None, *, error: str | None = None,
-         input_kind: str = "sliders") -> EpisodeRow:
+def _row(
+    controller: str,
+    scenario: str,
+    user: str,
+    seed: int,
+    paint: np.ndarray | None,
+    *,
+    error: str | None = None,
+    input_kind: str = "sliders",
+) -> EpisodeRow:
     key = f"{controller}|{scenario}|{user}|{seed}|test"
     if error is not None:
-        return EpisodeRow(key, controller, scenario, user, seed, "error", error, {}, {},
-                          {}, "1", None)
+        return EpisodeRow(
+            key, controller, scenario, user, seed, "error", error, {}, {}, {}, "1", None
+        )
     assert paint is not None
     tpl = template(scenario)
     alignment = best_alignment(paint, tpl)
     success = bool(paint.any())
     rng = np.random.default_rng([seed, sum(map(ord, controller))])
     scores = {
-        "coverage": coverage(paint, tpl), "consistency": alignment.consistency,
-        "success": success, "failure": None if success else "timeout",
-        "intent_error": float(rng.uniform(0.05, 0.3)), "effort": float(rng.uniform(1, 5)),
+        "coverage": coverage(paint, tpl),
+        "consistency": alignment.consistency,
+        "success": success,
+        "failure": None if success else "timeout",
+        "intent_error": float(rng.uniform(0.05, 0.3)),
+        "effort": float(rng.uniform(1, 5)),
         "style_range": float(rng.uniform(0.2, 0.8)),
         "alignment_shift_mm": [1000 * s for s in alignment.shift_m],
         "alignment_angle_deg": alignment.angle_deg,
     }
-    return EpisodeRow(key, controller, scenario, user, seed, "ok", scores["failure"], scores,
-                      {"paint_shape": list(paint.shape), "input_kind": input_kind,
-                       "template_digest": stored_template(scenario).digest},
-                      {"acord-bench": "test"}, "1",
-                      pack_raster(paint))
+    return EpisodeRow(
+        key,
+        controller,
+        scenario,
+        user,
+        seed,
+        "ok",
+        scores["failure"],
+        scores,
+        {
+            "paint_shape": list(paint.shape),
+            "input_kind": input_kind,
+            "template_digest": stored_template(scenario).digest,
+        },
+        {"acord-bench": "test"},
+        "1",
+        pack_raster(paint),
+    )
 
 
 def _rows() -> list[EpisodeRow]:
@@ -80,21 +105,42 @@ def _rows() -> list[EpisodeRow]:
         thick = binary_dilation(template(scenario), iterations=2)
         for u, user in enumerate(("careful", "noisy")):
             for seed in (0, 1):
-                rows.append(_row("steady", scenario, user, seed,
-                                 np.roll(thick, (seed + u, -seed), axis=(0, 1))))
-                rows.append(_row("autonomous", scenario, user, seed, thick,
-                                 input_kind="none"))
+                rows.append(
+                    _row(
+                        "steady",
+                        scenario,
+                        user,
+                        seed,
+                        np.roll(thick, (seed + u, -seed), axis=(0, 1)),
+                    )
+                )
+                rows.append(_row("autonomous", scenario, user, seed, thick, input_kind="none"))
                 if scenario == "heart" and user == "noisy" and seed == 0:
-                    rows.append(_row("wobbly", scenario, user, seed, None,
-                                     error="RuntimeError: boom in the plug-in"))
+                    rows.append(
+                        _row(
+                            "wobbly",
+                            scenario,
+                            user,
+                            seed,
+                            None,
+                            error="RuntimeError: boom in the plug-in",
+                        )
+                    )
                 elif scenario == "house" and user == "noisy" and seed == 0:
                     rows.append(_row("wobbly", scenario, user, seed, np.zeros_like(thick)))
                 else:
                     shifted = np.roll(thick, (8 * (seed + 1), 5 - 9 * u), axis=(0, 1))
                     # Part of the shape only, so the heatmap's density varies.
                     shifted[: shifted.shape[0] // 2 + 20 * u] = False
-                    rows.append(_row("wobbly", scenario, user, seed, shifted | (
-                        template(scenario) if seed else False)))
+                    rows.append(
+                        _row(
+                            "wobbly",
+                            scenario,
+                            user,
+                            seed,
+                            shifted | (template(scenario) if seed else False),
+                        )
+                    )
     return rows
 
 
@@ -120,10 +166,17 @@ class _Links(HTMLParser):
 @pytest.fixture(scope="module")
 def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sweep")
-    return write_report(_rows(), out, title="Test leaderboard",
-                        provenance=["- acord-bench `0.1.0`, git `abc123`", "seeds 0, 1",
-                                    "command: `acord-bench run --seeds 2`"],
-                        templates=templates())
+    return write_report(
+        _rows(),
+        out,
+        title="Test leaderboard",
+        provenance=[
+            "- acord-bench `0.1.0`, git `abc123`",
+            "seeds 0, 1",
+            "command: `acord-bench run --seeds 2`",
+        ],
+        templates=templates(),
+    )
 
 
 def test_aligned_density_layers_offset_copies_onto_the_template() -> None:
@@ -187,21 +240,40 @@ def test_report_files_and_local_links(report: Path) -> None:
 def test_report_rewrite_drops_stale_pictures(tmp_path: Path) -> None:
     rows = _rows()
     write_report(rows, tmp_path, title="t", provenance=[], templates=templates())
-    write_report([r for r in rows if r.controller == "steady"], tmp_path, title="t",
-                 provenance=[], templates=templates())
+    write_report(
+        [r for r in rows if r.controller == "steady"],
+        tmp_path,
+        title="t",
+        provenance=[],
+        templates=templates(),
+    )
     names = [p.name for p in (tmp_path / "report" / "img").glob("*.png")]
     assert names and not any("wobbly" in n for n in names)
 
 
 def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> None:
     if shutil.which(CHROMIUM) is None:
-        pytest.fail(f"{CHROMIUM} not found: the report's render test needs Chromium; install "
-                    "it with `apt-get install -y chromium` (Debian's package)")
+        pytest.fail(
+            f"{CHROMIUM} not found: the report's render test needs Chromium; install "
+            "it with `apt-get install -y chromium` (Debian's package)"
+        )
     shot = tmp_path / "shot.png"
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update",
-           "--disable-sync", "--hide-scrollbars", f"--user-data-dir={tmp_path / 'profile'}",
-           "--window-size=1280,2000", f"--screenshot={shot}", report.resolve().as_uri()]
+    cmd = [
+        CHROMIUM,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--hide-scrollbars",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--window-size=1280,2000",
+        f"--screenshot={shot}",
+        report.resolve().as_uri(),
+    ]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
     except subprocess.TimeoutExpired:
@@ -221,7 +293,7 @@ def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> No
     top = pixels[:600]
     text_px = (top.max(-1) < 90).sum()
     assert text_px > 2000, f"only {text_px} text pixels where the table should be"
-    bands = [pixels[y:y + 100].std() for y in range(0, 2000, 100)]
+    bands = [pixels[y : y + 100].std() for y in range(0, 2000, 100)]
     assert sum(s > 10 for s in bands) >= 10, f"mostly blank page: band std {bands}"
 
 
@@ -245,13 +317,24 @@ def test_names_reach_the_page_as_text_never_as_markup(tmp_path: Path) -> None:
     # written and never runs them (the template escapes every name).
     evil = '<script>alert("x")</script>'
     user = "o'brien & <i>co</i>"
-    rows = [replace(r, controller=evil if r.controller == "steady" else r.controller,
-                    user=user if r.user == "noisy" else r.user,
-                    failure=(r.failure and f"{r.failure} <b>not bold</b>"))
-            for r in _rows() if r.controller != "autonomous"]
-    page = write_report(rows, tmp_path, title="A <title> & more", templates=templates(),
-                        provenance=["- `<code>` & <em>x</em>"],
-                        links=[('"other" <p>', "../b&c/report/index.html")])
+    rows = [
+        replace(
+            r,
+            controller=evil if r.controller == "steady" else r.controller,
+            user=user if r.user == "noisy" else r.user,
+            failure=(r.failure and f"{r.failure} <b>not bold</b>"),
+        )
+        for r in _rows()
+        if r.controller != "autonomous"
+    ]
+    page = write_report(
+        rows,
+        tmp_path,
+        title="A <title> & more",
+        templates=templates(),
+        provenance=["- `<code>` & <em>x</em>"],
+        links=[('"other" <p>', "../b&c/report/index.html")],
+    )
     parsed = _Text()
     parsed.feed(page.read_text(encoding="utf-8"))
     tags = {tag for tag, _ in parsed.tags}
@@ -268,7 +351,8 @@ def test_names_reach_the_page_as_text_never_as_markup(tmp_path: Path) -> None:
 
 
 def test_aligned_density_replays_recorded_alignments_and_checks_them(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     import acord_bench.scoring as scoring
 
     tpl = template("house")
@@ -277,8 +361,9 @@ def test_aligned_density_replays_recorded_alignments_and_checks_them(
     expected, _ = aligned_density([paint], tpl, resolution=0.0005)
     searches = []
     real = scoring.best_alignment
-    monkeypatch.setattr(scoring, "best_alignment",
-                        lambda *a, **k: searches.append(1) or real(*a, **k))
+    monkeypatch.setattr(
+        scoring, "best_alignment", lambda *a, **k: searches.append(1) or real(*a, **k)
+    )
     density, scores = aligned_density([paint], tpl, resolution=0.0005, recorded=[found])
     assert not searches and scores == [found.consistency]
     np.testing.assert_array_equal(density, expected)
@@ -290,25 +375,45 @@ def test_aligned_density_replays_recorded_alignments_and_checks_them(
 
 
 def test_report_of_a_scenario_file_draws_from_the_store_without_a_world(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from acord_bench.sweep.leaderboard_run import run_leaderboard
 
     # a name of its own: a file named like a built-in, with other points, shows as star#<hash>
     star = tmp_path / "mystar.toml"
     star.write_text(
         '[scenario]\nname = "mystar"\n\n[shape]\nclosed = true\npoints_mm = [[0, 30], [9, 10], '
-        '[29, 9], [12, -4], [17, -24], [0, -12], [-17, -24], [-12, -4], [-29, 9], [-9, 10]]\n')
+        "[29, 9], [12, -4], [17, -24], [0, -12], [-17, -24], [-12, -4], [-29, 9], [-9, 10]]\n"
+    )
     out = tmp_path / "lb"
-    run_leaderboard(out=out, controllers=["tracer"], scenarios=[str(star)], users=["steady"],
-                    seeds=[0], workers=1, report=False, progress=False, quiet=True)
+    run_leaderboard(
+        out=out,
+        controllers=["tracer"],
+        scenarios=[str(star)],
+        users=["steady"],
+        seeds=[0],
+        workers=1,
+        report=False,
+        progress=False,
+        quiet=True,
+    )
     import acord_bench.scenarios.env as env_module
 
     def no_world(*args: object, **kwargs: object) -> None:
         raise AssertionError("the report built a PyBullet world")
 
     monkeypatch.setattr(env_module.PaintingEnv, "__init__", no_world)
-    run_leaderboard(out=out, controllers=["tracer"], scenarios=[str(star)], users=["steady"],
-                    seeds=[0], workers=1, report=True, progress=False, quiet=True)
+    run_leaderboard(
+        out=out,
+        controllers=["tracer"],
+        scenarios=[str(star)],
+        users=["steady"],
+        seeds=[0],
+        workers=1,
+        report=True,
+        progress=False,
+        quiet=True,
+    )
     text = (out / "report" / "index.html").read_text()
     assert "no template" not in text
     assert (out / "report" / "img" / "heat_tracer_mystar.png").is_file()
@@ -322,8 +427,13 @@ def test_pareto_layers_are_fronts_not_one_sort() -> None:
     from acord_bench.reports.ranking import pareto_layers
 
     # (intent error: lower is better, consistency: higher is better)
-    points = {"a": (0.10, 0.990), "b": (0.20, 0.999), "c": (0.20, 0.980), "d": (0.30, 0.970),
-              "e": (math.nan, 0.999)}
+    points = {
+        "a": (0.10, 0.990),
+        "b": (0.20, 0.999),
+        "c": (0.20, 0.980),
+        "d": (0.30, 0.970),
+        "e": (math.nan, 0.999),
+    }
     layers = pareto_layers(points, (False, True))
     assert layers == {"a": 1, "b": 1, "c": 2, "d": 3}  # e has no control score: no layer
     assert pareto_layers({"x": (0.1, 0.9), "y": (0.1, 0.9)}, (False, True)) == {"x": 1, "y": 1}
@@ -338,10 +448,28 @@ def test_references_and_metrics_equal_for_all_come_from_the_rows() -> None:
     )
 
     def row(c: str, seed: int, kind: str, consistency: float, intent: float) -> EpisodeRow:
-        scores = {"success": True, "coverage": 0.9, "consistency": consistency,
-                  "intent_error": intent, "centreline_error_mm": 1.0, "time_s": 12.5}
-        return EpisodeRow(f"{c}{seed}", c, "heart", "u", seed, "ok", None, scores,
-                          {"input_kind": kind}, {}, "1", None)
+        scores = {
+            "success": True,
+            "coverage": 0.9,
+            "consistency": consistency,
+            "intent_error": intent,
+            "centreline_error_mm": 1.0,
+            "time_s": 12.5,
+        }
+        return EpisodeRow(
+            f"{c}{seed}",
+            c,
+            "heart",
+            "u",
+            seed,
+            "ok",
+            None,
+            scores,
+            {"input_kind": kind},
+            {},
+            "1",
+            None,
+        )
 
     rows = [row("zeta", s, "sliders", 0.99, 0.10) for s in (0, 1)]
     rows += [row("alpha", s, "joystick", 0.98, 0.20) for s in (0, 1)]
@@ -358,13 +486,17 @@ def test_references_and_metrics_equal_for_all_come_from_the_rows() -> None:
     assert "success" not in {m.name for m in order.metrics}
 
 
-@pytest.mark.parametrize("means, share, inside", [
-    ([0.985, 0.99, 0.999], True, (0.97, 1.01)),
-    ([0.2, 0.5], True, (-0.1, 1.1)),
-    ([1.0, 3.0], False, (0.0, 4.0)),
-])
-def test_axes_are_zoomed_to_the_data(means: list[float], share: bool,
-                                     inside: tuple[float, float]) -> None:
+@pytest.mark.parametrize(
+    "means, share, inside",
+    [
+        ([0.985, 0.99, 0.999], True, (0.97, 1.01)),
+        ([0.2, 0.5], True, (-0.1, 1.1)),
+        ([1.0, 3.0], False, (0.0, 4.0)),
+    ],
+)
+def test_axes_are_zoomed_to_the_data(
+    means: list[float], share: bool, inside: tuple[float, float]
+) -> None:
     from acord_bench.reports.html_pictures import zoomed_limits
 
     lo, hi = zoomed_limits(means, means, means, share=share)
@@ -375,13 +507,20 @@ def test_axes_are_zoomed_to_the_data(means: list[float], share: bool,
 
 
 def test_run_prints_the_leaderboard_table_and_points_to_the_files(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from acord_bench.sweep.leaderboard_run import run_leaderboard
 
     out = tmp_path / "lb"
-    run_leaderboard(out=out, controllers=["tracer", "shared_autonomy", "library"],
-                    scenarios=["heart"], users=["steady"], seeds=[0, 1], workers=1,
-                    progress=False)
+    run_leaderboard(
+        out=out,
+        controllers=["tracer", "shared_autonomy", "library"],
+        scenarios=["heart"],
+        users=["steady"],
+        seeds=[0, 1],
+        workers=1,
+        progress=False,
+    )
     printed = capsys.readouterr().out
     lines = printed.strip().splitlines()
     assert len(lines) < 15, printed  # the overall table, the note, where the files are

@@ -17,19 +17,33 @@ import pytest
 
 from acord_bench.rollout import run_episode
 
-REFERENCE = json.loads((Path(__file__).parents[1] / "data" / "reference_scores.json")
-                       .read_text())["episodes"]
+REFERENCE = json.loads((Path(__file__).parents[1] / "data" / "reference_scores.json").read_text())[
+    "episodes"
+]
 
 
-@pytest.mark.parametrize("ref", REFERENCE,
-                         ids=[f"{r['controller']}-{r['scenario']}-{r['user']}" for r in REFERENCE])
+@pytest.mark.parametrize(
+    "ref", REFERENCE, ids=[f"{r['controller']}-{r['scenario']}-{r['user']}" for r in REFERENCE]
+)
 def test_scores_match_the_stored_reference(ref: dict) -> None:
-    scores = run_episode(ref["controller"], ref["scenario"], ref["user"], seed=ref["seed"],
-                         protocol=ref.get("protocol", "paper")).scores
+    scores = run_episode(
+        ref["controller"],
+        ref["scenario"],
+        ref["user"],
+        seed=ref["seed"],
+        protocol=ref.get("protocol", "paper"),
+    ).scores
     for key in ("steps", "success", "failure"):
         assert scores[key] == ref[key], key
-    for key in ("coverage", "consistency", "intent_error", "input_activity", "corrections",
-                "effort", "style_range"):
+    for key in (
+        "coverage",
+        "consistency",
+        "intent_error",
+        "input_activity",
+        "corrections",
+        "effort",
+        "style_range",
+    ):
         if key not in ref:
             continue
         want, got = ref[key], scores[key]

@@ -106,7 +106,8 @@ def test_menu_controller_gets_the_users_pick():
 def test_registry_unknown_name_and_module_class(tmp_path: Path, monkeypatch):
     with pytest.raises(UnknownNameError, match="shared_autonomy"):
         make_controller("shared_autonomi")
-    (tmp_path / "my_ctrl_mod.py").write_text(textwrap.dedent("""
+    (tmp_path / "my_ctrl_mod.py").write_text(
+        textwrap.dedent("""
         import numpy as np
         from acord_bench.controllers.base import Controller
         class Still(Controller):
@@ -115,7 +116,8 @@ def test_registry_unknown_name_and_module_class(tmp_path: Path, monkeypatch):
                 return np.zeros(4)
         class NotAController:
             pass
-    """))
+    """)
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     assert controller_class("my_ctrl_mod:Still").name == "still"
     with pytest.raises(AcordBenchError, match="not a subclass"):

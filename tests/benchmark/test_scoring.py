@@ -9,13 +9,7 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from acord_bench.scoring import (
-    Alignment,
-    align_painting,
-    best_alignment,
-    consistency,
-    coverage,
-)
+from acord_bench.scoring import Alignment, align_painting, best_alignment, consistency, coverage
 
 SHAPE = (520, 520)
 RES = 0.0005
@@ -231,11 +225,7 @@ def test_consistency_never_below_coverage() -> None:
 
 
 def brute_force(
-    paint: Raster,
-    template: Raster,
-    max_shift_px: float,
-    angles: list[float],
-    shift_step: int = 1,
+    paint: Raster, template: Raster, max_shift_px: float, angles: list[float], shift_step: int = 1
 ) -> tuple[int, float, int, int]:
     """Best (count, angle, drow, dcol) by scoring every candidate on its own."""
     pts = np.argwhere(template).astype(np.float64)

@@ -72,12 +72,12 @@ def _alive(pid: int) -> bool:
         return fh.read().split()[2] != "Z"
 
 
-def test_a_plugin_cannot_change_another_controllers_scores(tmp_path: Path, hostile: str,
-                                                           monkeypatch):
+def test_a_plugin_cannot_change_another_controllers_scores(
+    tmp_path: Path, hostile: str, monkeypatch
+):
     clean = tmp_path / "clean.sqlite"
     with ResultsStore(clean) as store:
-        run_sweep(plan(["tracer"], ["house"], ["steady"], [0, 1]), store, workers=1,
-                  progress=False)
+        run_sweep(plan(["tracer"], ["house"], ["steady"], [0, 1]), store, workers=1, progress=False)
         expected = {r.key: _results(r.scores) for r in store.rows()}
     path = tmp_path / "mixed.sqlite"
     pids = tmp_path / "pids.txt"
@@ -86,8 +86,9 @@ def test_a_plugin_cannot_change_another_controllers_scores(tmp_path: Path, hosti
     # tracer first, so its worker then gets the plug-in's episode, then the tracer's again
     jobs = plan(["tracer", f"{hostile}:Vandal"], ["house"], ["steady"], [0, 1])
     with ResultsStore(path) as store:
-        run_sweep([j for j in jobs if j.controller == "tracer"][:1], store, workers=1,
-                  progress=False)
+        run_sweep(
+            [j for j in jobs if j.controller == "tracer"][:1], store, workers=1, progress=False
+        )
         run_sweep(jobs, store, workers=1, progress=False)
         rows = {r.key: r for r in store.rows()}
     tracer = {k: _results(r.scores) for k, r in rows.items() if r.controller == "tracer"}
@@ -145,17 +146,20 @@ def test_a_store_from_a_newer_acord_bench_is_refused_untouched(tmp_path: Path):
     assert path.read_bytes() == data
 
 
-@pytest.mark.parametrize("column, value, message", [
-    ("status", "'maybe'", "status 'maybe'"),
-    ("scores", "'{not json'", "does not parse"),
-    ("scores", "'[1, 2]'", "wrong type"),
-])
-def test_a_row_this_code_did_not_write_is_never_served(tmp_path: Path, column: str,
-                                                       value: str, message: str):
+@pytest.mark.parametrize(
+    "column, value, message",
+    [
+        ("status", "'maybe'", "status 'maybe'"),
+        ("scores", "'{not json'", "does not parse"),
+        ("scores", "'[1, 2]'", "wrong type"),
+    ],
+)
+def test_a_row_this_code_did_not_write_is_never_served(
+    tmp_path: Path, column: str, value: str, message: str
+):
     path = tmp_path / "results.sqlite"
     with ResultsStore(path) as store:
-        run_sweep(plan(["tracer"], ["house"], ["steady"], [0]), store, workers=1,
-                  progress=False)
+        run_sweep(plan(["tracer"], ["house"], ["steady"], [0]), store, workers=1, progress=False)
     with sqlite3.connect(path) as db:
         db.execute(f"UPDATE episodes SET {column} = {value}")
     with ResultsStore(path) as store, pytest.raises(StoreError, match=message):

@@ -54,8 +54,9 @@ def test_rm_anova_grows_with_the_effect_and_ignores_person_offsets() -> None:
     rng = np.random.default_rng(3)
     noise = rng.normal(0, 0.8, (23, 3))
     person = rng.normal(0, 1.0, (23, 1))
-    bfs = [rm_anova_bf(3 + person + noise + np.array([0, e, -e])).bf10
-           for e in (0.0, 0.2, 0.4, 0.8)]
+    bfs = [
+        rm_anova_bf(3 + person + noise + np.array([0, e, -e])).bf10 for e in (0.0, 0.2, 0.4, 0.8)
+    ]
     assert bfs == sorted(bfs) and bfs[0] < 1 < bfs[-1]
     assert bfs[-1] > 1000
     # larger differences between persons barely move it: they are the random effect
@@ -91,8 +92,7 @@ def test_the_signed_rank_test_is_seeded_and_symmetric() -> None:
 def test_the_signed_rank_test_grows_with_the_effect() -> None:
     rng = np.random.default_rng(5)
     base = rng.normal(0, 1, 23)
-    bfs = [signed_rank_bf(base + shift, seed=0, samples=600).bf10
-           for shift in (0.0, 0.4, 0.8, 1.4)]
+    bfs = [signed_rank_bf(base + shift, seed=0, samples=600).bf10 for shift in (0.0, 0.4, 0.8, 1.4)]
     assert bfs == sorted(bfs)
     assert bfs[0] < 1 < 3 < bfs[2] and bfs[-1] > 1000
 
@@ -119,8 +119,12 @@ def test_the_signed_rank_test_agrees_with_the_bayesian_t_test_on_normal_data() -
 
 
 def test_rankings_are_encoded_as_the_paper_did() -> None:
-    rankings = [{"a": 1, "b": 2, "c": 3}, {"a": 2, "b": 1, "c": 3}, {"a": 1, "b": 1, "c": 3},
-                {"b": 1, "c": 2}]
+    rankings = [
+        {"a": 1, "b": 2, "c": 3},
+        {"a": 2, "b": 1, "c": 3},
+        {"a": 1, "b": 1, "c": 3},
+        {"b": 1, "c": 2},
+    ]
     assert ranking_differences(rankings, "a", "b") == [1, -1, 0]  # the last ranks no 'a'
     assert ranking_differences(rankings, "b", "a") == [-1, 1, 0]
     assert ranking_differences(rankings, "a", "c") == [1, 1, 1]
@@ -135,11 +139,14 @@ def test_a_clear_preference_is_evidence_and_a_split_is_not() -> None:
     assert split.bf10 < 1 and split.delta_low < 0 < split.delta_high
 
 
-@pytest.mark.parametrize(("args", "words"), [
-    (([1.0],), "at least 2 pairs"),
-    (([1.0, math.nan, 2.0],), "finite"),
-    (([1.0, 2.0], [1.0]), "as long"),
-])
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (([1.0],), "at least 2 pairs"),
+        (([1.0, math.nan, 2.0],), "finite"),
+        (([1.0, 2.0], [1.0]), "as long"),
+    ],
+)
 def test_the_signed_rank_test_refuses_what_it_cannot_test(args: tuple, words: str) -> None:
     with pytest.raises(BadArgumentError, match=words):
         signed_rank_bf(*args)
@@ -156,8 +163,7 @@ def test_the_rm_anova_integral_matches_the_general_formula_by_quadrature() -> No
 
     rng = np.random.default_rng(2)
     n_s, a = 6, 3
-    y = (3 + rng.normal(0, 1, (n_s, 1)) + rng.normal(0, 0.7, (n_s, a))
-         + np.array([0.0, 0.6, -0.3]))
+    y = 3 + rng.normal(0, 1, (n_s, 1)) + rng.normal(0, 0.7, (n_s, a)) + np.array([0.0, 0.6, -0.3])
     cond = np.tile(np.arange(a), n_s)
     subj = np.repeat(np.arange(n_s), a)
     yy = y.reshape(-1) - y.mean()

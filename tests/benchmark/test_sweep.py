@@ -64,8 +64,10 @@ def plugin(tmp_path: Path, monkeypatch) -> str:
 
 
 def _table(rows):
-    return {k: {m: (c.mean if hasattr(c, "mean") else c) for m, c in v.items()}
-            for k, v in summarise(rows).items()}
+    return {
+        k: {m: (c.mean if hasattr(c, "mean") else c) for m, c in v.items()}
+        for k, v in summarise(rows).items()
+    }
 
 
 def test_unknown_names_fail_before_running_with_close_matches():
@@ -96,8 +98,14 @@ def test_rerunning_a_finished_sweep_runs_nothing_and_records_nothing_twice(tmp_p
     with ResultsStore(tmp_path / "r.sqlite") as store:
         first = run_sweep(jobs, store, workers=1, progress=False)
         second = run_sweep(jobs, store, workers=1, progress=False)
-        assert first["ran"] == 4 and second == {"planned": 4, "skipped": 4, "ran": 0,
-                                                "errors": 0, "retried": 0, "failed": 0}
+        assert first["ran"] == 4 and second == {
+            "planned": 4,
+            "skipped": 4,
+            "ran": 0,
+            "errors": 0,
+            "retried": 0,
+            "failed": 0,
+        }
         assert store.count() == 4
 
 
@@ -133,12 +141,24 @@ def _wait_for_progress(proc: subprocess.Popen, done: int, *, of: int, deadline: 
 
 
 def test_sigkill_half_way_then_resume_equals_uninterrupted(tmp_path: Path):
-    args = ["--controllers", "tracer,shared_autonomy", "--scenarios", "heart",
-            "--users", "steady,steps", "--seeds", "3", "--workers", "1", "--no-report"]
+    args = [
+        "--controllers",
+        "tracer,shared_autonomy",
+        "--scenarios",
+        "heart",
+        "--users",
+        "steady,steps",
+        "--seeds",
+        "3",
+        "--workers",
+        "1",
+        "--no-report",
+    ]
     killed, clean = tmp_path / "killed", tmp_path / "clean"
     cmd = [sys.executable, "-m", "acord_bench.cli", "run", *args]
-    proc = subprocess.Popen([*cmd, "--out", str(killed)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [*cmd, "--out", str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     # The sweep holds its store exclusively while its workers live (no plug-in can write to
     # it), so its progress is read from the progress bar, not the store.
     _wait_for_progress(proc, 4, of=12, deadline=time.time() + 120)
@@ -168,11 +188,11 @@ def test_ray_and_local_backends_give_identical_scores(tmp_path: Path):
             assert local[key][metric] == remote[key][metric]
 
 
-def test_check_passes_on_the_same_controller_and_fails_on_a_worse_one(tmp_path: Path,
-                                                                        plugin: str):
+def test_check_passes_on_the_same_controller_and_fails_on_a_worse_one(tmp_path: Path, plugin: str):
     path = tmp_path / "baseline.json"
-    make_baseline(path, controllers=["tracer"], scenarios=["heart"], users=["steady"],
-                  seeds=[0], workers=1)
+    make_baseline(
+        path, controllers=["tracer"], scenarios=["heart"], users=["steady"], seeds=[0], workers=1
+    )
     passed, table = check(path, workers=1)
     assert passed and "WORSE" not in table
     passed, table = check(path, workers=1, substitute={"tracer": f"{plugin}:Skippy"})
@@ -192,8 +212,11 @@ def test_check_cli_exit_codes_and_bad_baselines(tmp_path: Path):
     wrong.write_text(json.dumps({"kind": "something else"}))
     with pytest.raises(AcordBenchError, match="not an acord-bench consistency baseline"):
         load_baseline(wrong)
-    out = subprocess.run([sys.executable, "-m", "acord_bench.cli", "check", "--baseline",
-                          str(corrupt)], capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "acord_bench.cli", "check", "--baseline", str(corrupt)],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2 and "not valid JSON" in out.stderr
 
 
@@ -205,8 +228,15 @@ def test_a_reused_world_gives_the_same_episodes_as_a_fresh_one() -> None:
     from acord_bench.scenarios.world import PaintingWorld
     from acord_bench.sweep.engine import run_job
 
-    jobs = list(plan(["tracer", "acord", "shared_autonomy"], ["heart", "zigzag"], ["steps"],
-                     [0], protocols=["paper", "open"]))
+    jobs = list(
+        plan(
+            ["tracer", "acord", "shared_autonomy"],
+            ["heart", "zigzag"],
+            ["steps"],
+            [0],
+            protocols=["paper", "open"],
+        )
+    )
     with PaintingWorld() as world:
         for job in jobs:
             fresh, reused = run_job(job), run_job(job, world)

@@ -63,8 +63,11 @@ def test_reads_text_and_files_with_defaults(tmp_path: Path):
         ("[top]\nrate = 0.5\nrat = 1\n", "top.rat", "unknown field 'rat'"),
         ("[top]\nold_rate = 0.5\n", "top.old_rate", "did you mean 'rate'? (renamed"),
         ("[top]\nrate = 0.5\n[topp]\n", "topp", "unknown table 'topp'; did you mean 'top'?"),
-        ("[top]\nrate = 0.5\n[[items]]\nrate = 0.1\n[[items]]\nrate = 9\n", "items[1].rate",
-         "between"),
+        (
+            "[top]\nrate = 0.5\n[[items]]\nrate = 0.1\n[[items]]\nrate = 9\n",
+            "items[1].rate",
+            "between",
+        ),
     ],
 )
 def test_every_kind_of_bad_file_names_file_and_field(

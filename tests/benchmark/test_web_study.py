@@ -35,14 +35,18 @@ PAD_AXES = (0.4, -0.8)  # axes[0] right, axes[1] up: the input is [-axes[1], axe
 
 
 def _browser_or_skip() -> Any:
-    pytest.importorskip("aiohttp", reason="the web study needs aiohttp: pip install "
-                                          "'acord-bench[web]'")
-    sync_api = pytest.importorskip("playwright.sync_api",
-                                   reason="the browser test needs playwright: pip install "
-                                          "'acord-bench[heavy]'")
+    pytest.importorskip(
+        "aiohttp", reason="the web study needs aiohttp: pip install 'acord-bench[web]'"
+    )
+    sync_api = pytest.importorskip(
+        "playwright.sync_api",
+        reason="the browser test needs playwright: pip install 'acord-bench[heavy]'",
+    )
     if not os.access(CHROMIUM, os.X_OK):
-        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium): the browser test runs "
-                    "Debian's Chromium and never downloads one")
+        pytest.skip(
+            f"{CHROMIUM} is missing (apt-get install chromium): the browser test runs "
+            "Debian's Chromium and never downloads one"
+        )
     return sync_api
 
 
@@ -54,9 +58,13 @@ class Command:
     """``acord-bench ...`` in a subprocess, its output read line by line as it comes."""
 
     def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "acord_bench.cli", *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, bufsize=1)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "acord_bench.cli", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+        )
         self.lines: queue.Queue[str] = queue.Queue()
         self.seen: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
@@ -74,12 +82,12 @@ class Command:
                 line = self.lines.get(timeout=timeout)
             except queue.Empty:
                 self.stop()
-                raise AssertionError("no link printed; output:\n" + "".join(self.seen)) \
-                    from None
+                raise AssertionError("no link printed; output:\n" + "".join(self.seen)) from None
             self.seen.append(line)
             if not line:
-                raise AssertionError("the command ended before printing its link:\n"
-                                     + "".join(self.seen))
+                raise AssertionError(
+                    "the command ended before printing its link:\n" + "".join(self.seen)
+                )
             words = [w for w in line.split() if w.startswith("http://")]
             if words:
                 return words[0]
@@ -103,8 +111,9 @@ class Command:
 
 def _wait_screen(page: Any, after: int, timeout_ms: float = 120_000) -> tuple[int, str, str]:
     """Wait for a screen newer than ``after``; returns its id, kind and state."""
-    page.wait_for_function("n => Number(document.body.dataset.screenId || 0) > n", arg=after,
-                           timeout=timeout_ms)
+    page.wait_for_function(
+        "n => Number(document.body.dataset.screenId || 0) > n", arg=after, timeout=timeout_ms
+    )
     data = page.evaluate("({...document.body.dataset})")
     return int(data["screenId"]), data["kind"], data.get("state", "")
 
@@ -129,8 +138,9 @@ def _drag_range(page: Any, selector: str, to: float, start: float = 0.5) -> None
 def _wait_sent(page: Any, values: list[float]) -> None:
     """Wait until the page has sent ``values`` as the controls' state (so the session's
     first step reads them: the page's messages arrive in the order sent)."""
-    page.wait_for_function("v => document.body.dataset.input === JSON.stringify(v)",
-                           arg=values, timeout=30_000)
+    page.wait_for_function(
+        "v => document.body.dataset.input === JSON.stringify(v)", arg=values, timeout=30_000
+    )
 
 
 def _fill_form(page: Any, shot: Any) -> dict[str, Any]:
@@ -139,7 +149,7 @@ def _fill_form(page: Any, shot: Any) -> dict[str, Any]:
     items = page.locator("form .item")
     for i in range(items.count()):
         item = items.nth(i)
-        item_id = (item.get_attribute("id") or "")[len("item-"):]
+        item_id = (item.get_attribute("id") or "")[len("item-") :]
         kind = item.get_attribute("data-kind")
         if kind == "likert":
             radios = item.locator("input[type=radio]")
@@ -186,16 +196,32 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
     line = tmp_path / "line.toml"
     line.write_text(short)
     practice = tmp_path / "practice.toml"
-    practice.write_text(short.replace('name = "line"', 'name = "practice"')
-                        .replace("rotation_deg = 0.0", "rotation_deg = 90.0"))
+    practice.write_text(
+        short.replace('name = "line"', 'name = "practice"').replace(
+            "rotation_deg = 0.0", "rotation_deg = 90.0"
+        )
+    )
     out = tmp_path / "study"
     # ACORD_WEB_SHOTS=DIR keeps a screenshot of every step there (to look at the pages)
     shots = Path(os.environ["ACORD_WEB_SHOTS"]) if os.environ.get("ACORD_WEB_SHOTS") else None
     if shots is not None:
         shots.mkdir(parents=True, exist_ok=True)
-    cmd = Command("study", "--web", "--port", "0", "--participant", "P01",
-                  "--controllers", "acord,shared_autonomy,library", "--scenarios", str(line),
-                  "--practice-scenarios", str(practice), "--out", str(out))
+    cmd = Command(
+        "study",
+        "--web",
+        "--port",
+        "0",
+        "--participant",
+        "P01",
+        "--controllers",
+        "acord,shared_autonomy,library",
+        "--scenarios",
+        str(line),
+        "--practice-scenarios",
+        str(practice),
+        "--out",
+        str(out),
+    )
     answers: list[tuple[str, str, dict[str, Any]]] = []
     sessions: list[tuple[str, str]] = []
     try:
@@ -217,8 +243,7 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
             def shot(name: str) -> None:
                 count[0] += 1
                 if shots is not None:
-                    page.screenshot(path=str(shots / f"{count[0]:02d}-{name}.png"),
-                                    full_page=True)
+                    page.screenshot(path=str(shots / f"{count[0]:02d}-{name}.png"), full_page=True)
 
             page.goto(link)
             reloaded = False
@@ -232,7 +257,7 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
             while True:
                 heading = page.inner_text("#heading")
                 if kind == "form":
-                    form_id = (page.locator("form").get_attribute("id") or "")[len("form-"):]
+                    form_id = (page.locator("form").get_attribute("id") or "")[len("form-") :]
                     title = page.inner_text("form h1")
                     if page.locator("form .about").count():
                         title += " " + page.inner_text("form .about")
@@ -242,8 +267,9 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
                     page.click("#preset-3")
                     sessions.append((heading, "menu"))
                 elif kind == "session" and state == "ready":
-                    input_kind = page.evaluate("document.querySelector('#k1') ? 'sliders' : "
-                                               "'joystick'")
+                    input_kind = page.evaluate(
+                        "document.querySelector('#k1') ? 'sliders' : 'joystick'"
+                    )
                     sessions.append((heading, input_kind))
                     if input_kind == "sliders":
                         # set the sliders before starting, then move k1 again while it paints
@@ -257,18 +283,24 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
                         _wait_sent(page, [1, 0])
                         page.click("#start")
                     else:  # a gamepad, through the Gamepad API
-                        page.evaluate("axes => { window.__pad = {id: 'test pad', "
-                                      "connected: true, axes, buttons: []}; }",
-                                      list(PAD_AXES))
+                        page.evaluate(
+                            "axes => { window.__pad = {id: 'test pad', "
+                            "connected: true, axes, buttons: []}; }",
+                            list(PAD_AXES),
+                        )
                         _wait_sent(page, [-PAD_AXES[1], PAD_AXES[0]])
                         shot("gamepad")
                         page.click("#start")
-                    page.wait_for_function("document.body.dataset.state === 'finished'",
-                                           timeout=120_000)
+                    page.wait_for_function(
+                        "document.body.dataset.state === 'finished'", timeout=120_000
+                    )
                     page.keyboard.up("ArrowUp")
                     page.evaluate("() => { window.__pad = null; }")
-                    last, kind, state = int(page.evaluate("document.body.dataset.screenId")), \
-                        "session", "finished"
+                    last, kind, state = (
+                        int(page.evaluate("document.body.dataset.screenId")),
+                        "session",
+                        "finished",
+                    )
                     continue
                 elif kind == "session" and state == "finished":
                     shot("finished")
@@ -278,8 +310,11 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
                     if not reloaded:  # a page closed and opened again shows where it was
                         reloaded = True
                         page.reload()
-                        page.wait_for_function("n => document.body.dataset.screenId == n",
-                                               arg=str(last), timeout=60_000)
+                        page.wait_for_function(
+                            "n => document.body.dataset.screenId == n",
+                            arg=str(last),
+                            timeout=60_000,
+                        )
                         assert page.evaluate("document.body.dataset.kind") == "message"
                     page.click("#continue")
                 elif kind == "message" and "Thank you" in page.inner_text("main h1"):
@@ -299,8 +334,10 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
     assert person["consent"]["given"]
     assert len(sessions) == 6, sessions
     assert {t["folder"] for t in person["trials"]} == {
-        "practice-acord", "practice-shared_autonomy", "practice-library"} | {
-        f"{i + 1:02d}-{c}-line" for i, c in enumerate(person["order"])}
+        "practice-acord",
+        "practice-shared_autonomy",
+        "practice-library",
+    } | {f"{i + 1:02d}-{c}-line" for i, c in enumerate(person["order"])}
     assert all(t["recorded"] for t in person["trials"])
     # every answer given on the page is in the record, the rankings included
     forms = [form for form, _, _ in answers]
@@ -308,8 +345,7 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
     given = {form: answer for form, _, answer in answers}
     assert person["sections"]["background"]["answers"] == given["background"]
     assert person["sections"]["rankings"]["answers"] == given["rankings"]
-    assert sorted(given["rankings"]["rank_preference"]) == ["acord", "library",
-                                                            "shared_autonomy"]
+    assert sorted(given["rankings"]["rank_preference"]) == ["acord", "library", "shared_autonomy"]
     # each condition's questionnaires, asked after its trials, about it by its input
     mechanism = {"acord": "sliders", "shared_autonomy": "joystick", "library": "style menu"}
     after = [(title, answer) for form, title, answer in answers if form == "tlx"]
@@ -318,8 +354,10 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
         assert mechanism[condition] in title, title
         assert person["conditions"][condition]["tlx"]["answers"] == answer
 
-    recordings = {t["folder"]: json.loads((out / "P01" / t["folder"] / "recording.json")
-                                          .read_text()) for t in person["trials"]}
+    recordings = {
+        t["folder"]: json.loads((out / "P01" / t["folder"] / "recording.json").read_text())
+        for t in person["trials"]
+    }
     # the sliders moved with the mouse: set before the start (k1 high, k2 low) from step 0
     acord = next(r for f, r in recordings.items() if f.endswith("-acord-line"))
     k1, k2 = acord["inputs"][0]
@@ -340,12 +378,18 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
     # every recording replays, as a user, to the scores the session reported
     for folder, rec in recordings.items():
         where = out / "P01" / folder
-        replay = run_episode(rec["controller"], rec["scenario"], str(where / "recording.json"),
-                             seed=rec["seed"], protocol=rec["protocol"])
+        replay = run_episode(
+            rec["controller"],
+            rec["scenario"],
+            str(where / "recording.json"),
+            seed=rec["seed"],
+            protocol=rec["protocol"],
+        )
         assert _comparable(replay.scores) == _comparable(rec["scores"]), folder
         reported = json.loads((where / "scores.json").read_text())
-        assert {k: replay.scores[k] for k in ("coverage", "consistency")} == \
-            {k: reported[k] for k in ("coverage", "consistency")}
+        assert {k: replay.scores[k] for k in ("coverage", "consistency")} == {
+            k: reported[k] for k in ("coverage", "consistency")
+        }
 
 
 def test_play_web_asks_the_questionnaire_in_the_page(tmp_path: Path) -> None:
@@ -356,11 +400,24 @@ def test_play_web_asks_the_questionnaire_in_the_page(tmp_path: Path) -> None:
     from acord_bench.rollout import run_episode
 
     line = tmp_path / "line.toml"
-    line.write_text((_DATA / "line.toml").read_text()
-                    .replace("[[-30, 0], [30, 0]]", "[[-15, 0], [15, 0]]"))
+    line.write_text(
+        (_DATA / "line.toml").read_text().replace("[[-30, 0], [30, 0]]", "[[-15, 0], [15, 0]]")
+    )
     out = tmp_path / "play"
-    cmd = Command("play", "--web", "--port", "0", "--controller", "acord", "--scenario",
-                  str(line), "--seed", "2", "--out", str(out))
+    cmd = Command(
+        "play",
+        "--web",
+        "--port",
+        "0",
+        "--controller",
+        "acord",
+        "--scenario",
+        str(line),
+        "--seed",
+        "2",
+        "--out",
+        str(out),
+    )
     given: dict[str, dict[str, Any]] = {}
     titles: list[str] = []
     try:
@@ -375,14 +432,13 @@ def test_play_web_asks_the_questionnaire_in_the_page(tmp_path: Path) -> None:
             assert (kind, state) == ("session", "ready")
             _drag_range(page, "#k1", 0.8)
             page.click("#start")
-            page.wait_for_function("document.body.dataset.state === 'finished'",
-                                   timeout=120_000)
+            page.wait_for_function("document.body.dataset.state === 'finished'", timeout=120_000)
             last = int(page.evaluate("document.body.dataset.screenId"))
             page.click("#next-box button")
             last, kind, _ = _wait_screen(page, last)
             refused = False
             while kind == "form":
-                form_id = (page.locator("form").get_attribute("id") or "")[len("form-"):]
+                form_id = (page.locator("form").get_attribute("id") or "")[len("form-") :]
                 if not refused:  # sent unanswered: every required item marked
                     refused = True
                     page.click("#submit")
@@ -410,8 +466,9 @@ def test_play_web_asks_the_questionnaire_in_the_page(tmp_path: Path) -> None:
 
 
 def test_web_switches_are_checked(tmp_path: Path) -> None:
-    pytest.importorskip("aiohttp", reason="the web study needs aiohttp: pip install "
-                                          "'acord-bench[web]'")
+    pytest.importorskip(
+        "aiohttp", reason="the web study needs aiohttp: pip install 'acord-bench[web]'"
+    )
     cli = [sys.executable, "-m", "acord_bench.cli"]
 
     def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -419,16 +476,18 @@ def test_web_switches_are_checked(tmp_path: Path) -> None:
 
     done = run("play", "--controller", "acord", "--port", "9", "--out", str(tmp_path / "a"))
     assert done.returncode == 2 and "--port serve the web page: add --web" in done.stderr
-    done = run("play", "--controller", "acord", "--web", "--script", "x.toml",
-               "--out", str(tmp_path / "b"))
+    done = run(
+        "play", "--controller", "acord", "--web", "--script", "x.toml", "--out", str(tmp_path / "b")
+    )
     assert done.returncode == 2 and "leave out --script" in done.stderr
     done = run("play", "--controller", "acord", "--web", "--port", "70000")
     assert done.returncode == 2 and "--port must be a whole number" in done.stderr
 
 
 def test_a_port_in_use_is_a_clear_error() -> None:
-    pytest.importorskip("aiohttp", reason="the web study needs aiohttp: pip install "
-                                          "'acord-bench[web]'")
+    pytest.importorskip(
+        "aiohttp", reason="the web study needs aiohttp: pip install 'acord-bench[web]'"
+    )
     from acord_bench.errors import BadArgumentError
     from acord_bench.human.web.server import WebServer
 
@@ -439,15 +498,28 @@ def test_a_port_in_use_is_a_clear_error() -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(),
-                    lambda inner: st.lists(inner, max_size=4)
-                    | st.dictionaries(st.sampled_from(["type", "values", "device", "screen",
-                                                       "action", "data", "x"]), inner,
-                                      max_size=5)
-                    | st.fixed_dictionaries({"type": st.sampled_from(["input", "reply"]),
-                                             "values": inner, "screen": inner,
-                                             "action": inner}),
-                    max_leaves=12))
+@given(
+    st.recursive(
+        st.none() | st.booleans() | st.integers() | st.floats() | st.text(),
+        lambda inner: (
+            st.lists(inner, max_size=4)
+            | st.dictionaries(
+                st.sampled_from(["type", "values", "device", "screen", "action", "data", "x"]),
+                inner,
+                max_size=5,
+            )
+            | st.fixed_dictionaries(
+                {
+                    "type": st.sampled_from(["input", "reply"]),
+                    "values": inner,
+                    "screen": inner,
+                    "action": inner,
+                }
+            )
+        ),
+        max_leaves=12,
+    )
+)
 @example({"type": "input", "values": [0.25, 0.75], "device": "sliders"})
 @example({"type": "input", "values": [float("nan"), 0.5]})
 @example({"type": "input", "values": [True, 0.5]})

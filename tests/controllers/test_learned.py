@@ -29,8 +29,9 @@ def _copy_trained(tmp_path: Path) -> Path:
     return target
 
 
-def _served_copy(tmp_path: Path, which: str) -> tuple[
-        Path, dict, Callable[[], AcordController | StyleLibraryController]]:
+def _served_copy(
+    tmp_path: Path, which: str
+) -> tuple[Path, dict, Callable[[], AcordController | StyleLibraryController]]:
     """A copy of the shipped policies; the manifest (path and data) of the one ``which``
     controller serves first, and a constructor of that controller from the copy."""
     trained = _copy_trained(tmp_path)
@@ -109,7 +110,7 @@ def test_acord_damaged_policy_is_a_checkpoint_error(tmp_path: Path, damage: str)
     data = weights.read_bytes()
     if damage == "flip":
         middle = len(data) // 2
-        weights.write_bytes(data[:middle] + bytes([data[middle] ^ 0xFF]) + data[middle + 1:])
+        weights.write_bytes(data[:middle] + bytes([data[middle] ^ 0xFF]) + data[middle + 1 :])
     elif damage == "truncate":
         weights.write_bytes(data[: len(data) // 3])
     else:
@@ -140,8 +141,9 @@ def test_each_protocol_gets_its_own_shipped_policies() -> None:
             acord.reset(task, seed=0)
             library.reset(task, seed=0, choice=1)
             assert acord.actor.manifest["extra"].get("protocol", "open") == protocol
-            for actor, served in zip(library.policies, library.policy_protocol[protocol == "open"],
-                                     strict=True):
+            for actor, served in zip(
+                library.policies, library.policy_protocol[protocol == "open"], strict=True
+            ):
                 # Under paper a style without a paper-protocol policy falls back to the open one.
                 assert actor.manifest["extra"].get("protocol", "open") == served
                 assert served == protocol or protocol == "paper"
@@ -153,7 +155,8 @@ def test_each_protocol_gets_its_own_shipped_policies() -> None:
 
 
 def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names(
-        tmp_path: Path, tiny_sac: dict, one_torch_thread: None) -> None:
+    tmp_path: Path, tiny_sac: dict, one_torch_thread: None
+) -> None:
     # A paper-protocol policy trained on tip height and pitch alone: the controller must give
     # it exactly those entries of the scaled observation, and a manifest whose entries do not
     # fit is a checkpoint error.
@@ -165,9 +168,17 @@ def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names
 
     config = build_config("library", {"head.observation": "style"})
     trained = _copy_trained(tmp_path)
-    manifest = train_library_policy("light-upright", config, tmp_path / "run", steps=200,
-                                    progress_bar=False, eval_episodes=1, sac_kwargs=tiny_sac,
-                                    ship_to=trained, force=True)
+    manifest = train_library_policy(
+        "light-upright",
+        config,
+        tmp_path / "run",
+        steps=200,
+        progress_bar=False,
+        eval_episodes=1,
+        sac_kwargs=tiny_sac,
+        ship_to=trained,
+        force=True,
+    )
     data = json.loads(manifest.read_text())
     assert data["extra"]["observation_entries"] == [2, 3]
     actor = load_policy(manifest)
@@ -193,7 +204,8 @@ def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names
 
 @pytest.mark.parametrize("which", ["acord", "library"])
 def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
-        tmp_path: Path, which: str) -> None:
+    tmp_path: Path, which: str
+) -> None:
     # A policy trained behind a low-pass filter (extra["action_filter"]) is served behind the
     # same filter, fed with the command the env applied last; a beta outside [0, 1) is a
     # checkpoint error.
@@ -202,8 +214,14 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
     # Served as recorded: start from a manifest that records neither (the shipped open
     # acord was trained behind both), nor the tracing rules (settle_first would hold this
     # first step's x-y at zero: the brush starts above the paper).
-    for key in ("action_filter", "action_filter_axes", "speed_cap", "corner_hold",
-                "settle_first", "corner_turns"):
+    for key in (
+        "action_filter",
+        "action_filter_axes",
+        "speed_cap",
+        "corner_hold",
+        "settle_first",
+        "corner_turns",
+    ):
         data["extra"].pop(key, None)
     path.write_text(json.dumps(data))
     plain = make()
@@ -260,10 +278,10 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
         assert np.allclose(out[2:], raw[2:], atol=1e-6)
     finally:
         env.close()
-    for key, bad in (("action_filter", 1.5), ("speed_cap", 0.0),
-                     ("action_filter_axes", [0, 7])):
-        data["extra"].update({"action_filter": 0.5, "speed_cap": 0.1,
-                              "action_filter_axes": [0, 1], key: bad})
+    for key, bad in (("action_filter", 1.5), ("speed_cap", 0.0), ("action_filter_axes", [0, 7])):
+        data["extra"].update(
+            {"action_filter": 0.5, "speed_cap": 0.1, "action_filter_axes": [0, 1], key: bad}
+        )
         path.write_text(json.dumps(data))
         with pytest.raises(CheckpointError, match=key):
             make()
@@ -271,15 +289,21 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
 
 @pytest.mark.parametrize("which", ["acord", "library"])
 def test_controllers_hold_each_decision_for_the_action_repeat_a_manifest_records(
-        tmp_path: Path, which: str) -> None:
+    tmp_path: Path, which: str
+) -> None:
     # A policy trained with --action-repeat N (extra["action_repeat"]) decides on the first
     # step after a reset and every N-th step after; in between its last decision stands,
     # whatever the observation (and ACORD's sliders) did. A repeat that is no integer in
     # 1..8 is a checkpoint error.
     path, data, build = _served_copy(tmp_path, which)
     # Without a frame (which turns a held decision with each step's waypoint direction).
-    for key in ("action_filter", "action_filter_axes", "speed_cap", "action_repeat",
-                "action_frame"):
+    for key in (
+        "action_filter",
+        "action_filter_axes",
+        "speed_cap",
+        "action_repeat",
+        "action_frame",
+    ):
         data["extra"].pop(key, None)
 
     def make(repeat: int | None) -> AcordController | StyleLibraryController:
@@ -317,13 +341,19 @@ def test_controllers_hold_each_decision_for_the_action_repeat_a_manifest_records
 
 @pytest.mark.parametrize("which", ["acord", "library"])
 def test_controllers_turn_a_waypoint_frame_action_into_world_x_y(
-        tmp_path: Path, which: str) -> None:
+    tmp_path: Path, which: str
+) -> None:
     # A policy trained with --action-frame waypoint (extra["action_frame"]) outputs x-y along
     # and across the line to the next waypoint: the controller turns it into the env's x-y
     # before the speed cap and the filter, keeping its length; an unknown frame is refused.
     path, data, build = _served_copy(tmp_path, which)
-    for key in ("action_filter", "action_filter_axes", "speed_cap", "action_repeat",
-                "action_frame"):
+    for key in (
+        "action_filter",
+        "action_filter_axes",
+        "speed_cap",
+        "action_repeat",
+        "action_frame",
+    ):
         data["extra"].pop(key, None)
 
     def make(frame: str | None) -> AcordController | StyleLibraryController:
@@ -361,8 +391,7 @@ HEADS = ["acord", "acord-paper", "library-heavy-tilted", "library-paper-light-up
 
 
 @pytest.mark.parametrize("name", HEADS)
-def test_the_training_head_and_the_controller_send_the_same_command_bit_for_bit(
-        name: str) -> None:
+def test_the_training_head_and_the_controller_send_the_same_command_bit_for_bit(name: str) -> None:
     # One head, built from the manifest: training's wrapper (TrainingHead, what SB3 steps)
     # and the controller that serves the shipped policy turn the same network output into
     # the same command, bit for bit, over an episode of the policy's own decisions.
@@ -378,7 +407,8 @@ def test_the_training_head_and_the_controller_send_the_same_command_bit_for_bit(
     acord = name.startswith("acord")
     if acord:
         controller: AcordController | StyleLibraryController = AcordController(
-            policy=shipped_policy_path(name), paper_policy=shipped_policy_path(name))
+            policy=shipped_policy_path(name), paper_policy=shipped_policy_path(name)
+        )
     else:
         controller = StyleLibraryController()
     style = actor.manifest["extra"].get("style")

@@ -45,14 +45,21 @@ def make_obs(style: np.ndarray, waypoint_rel: tuple[float, float] = (0.01, 0.004
 def style_rates_per_unit() -> np.ndarray:
     """Normalised style units per second that an action of +1 moves (press, pitch)."""
     scale = ActionScale()
-    spans = np.array([STYLES.press_range[1] - STYLES.press_range[0],
-                      STYLES.pitch_range[1] - STYLES.pitch_range[0]])
+    spans = np.array(
+        [
+            STYLES.press_range[1] - STYLES.press_range[0],
+            STYLES.pitch_range[1] - STYLES.pitch_range[0],
+        ]
+    )
     return np.array([scale.height_rate, scale.pitch_rate]) / spans
 
 
 def closed_loop(
-    controller: SharedAutonomyController, goal_at: Callable[[float], int], seconds: float,
-    gain: float = 3.0, start: tuple[float, float] = (0.0, 0.0),
+    controller: SharedAutonomyController,
+    goal_at: Callable[[float], int],
+    seconds: float,
+    gain: float = 3.0,
+    start: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Noise-free user: joystick = clip(gain * (goal - style)); the style integrates the
     action. ``goal_at(t)`` is the preset index wanted at time t. Returns times, beliefs,
@@ -92,7 +99,8 @@ def test_belief_converges_on_the_held_preset(goal: int) -> None:
 def test_belief_follows_a_switch_of_preset(first: int, second: int) -> None:
     switch = 6.0
     times, beliefs, styles, _ = closed_loop(
-        SharedAutonomyController(), lambda t: first if t < switch else second, 14.0)
+        SharedAutonomyController(), lambda t: first if t < switch else second, 14.0
+    )
     assert beliefs[times < switch][-1, first] > 0.8
     after = times >= switch
     # Javdani's published costs: within 5 s (a change of pitch, the slower axis, is the slowest)
@@ -111,14 +119,20 @@ def test_the_user_model_is_not_shared_autonomys_likelihood() -> None:
 
     tree = ast.parse(inspect.getsource(sa_module))
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
-    imported |= {a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
-                 for a in node.names}
-    assert not any("simulated_user" in m or "personas" in m or "scenarios.users" in m
-                   for m in imported if m)
+    imported |= {
+        a.name for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names
+    }
+    assert not any(
+        "simulated_user" in m or "personas" in m or "scenarios.users" in m for m in imported if m
+    )
     sa = SharedAutonomyController()
     assert not hasattr(sa, "user_speed")  # the old constant tuned on the old user is gone
     assert (sa.cost_slope, sa.cost_switch, sa.cost_constant, sa.belief_cap) == (
-        2.25, 0.07, 0.2, 0.99)  # Javdani's published defaults
+        2.25,
+        0.07,
+        0.2,
+        0.99,
+    )  # Javdani's published defaults
     sa_constants = {sa.cost_slope, sa.cost_switch, sa.cost_constant, sa.switch_rate}
     for name in builtin_personas():
         p = load_persona(name)
@@ -136,8 +150,13 @@ def test_belief_follows_a_mcruer_intermittent_user_between_presets() -> None:
 
     brush = BrushParams()
     medium, heavy = STYLES.get("medium-upright"), STYLES.get("heavy-upright")
-    intent = StepsIntent("step", "", basis="time", points=(0.0, 6.0),
-                         styles=((medium.press, medium.pitch), (heavy.press, heavy.pitch)))
+    intent = StepsIntent(
+        "step",
+        "",
+        basis="time",
+        points=(0.0, 6.0),
+        styles=((medium.press, medium.pitch), (heavy.press, heavy.pitch)),
+    )
     # an eye that sees every change of width (no JND): this is a test of SA's belief, and a
     # 10 % width JND hides 2 mm of press near heavy (the user stops short of it)
     import dataclasses
@@ -154,8 +173,7 @@ def test_belief_follows_a_mcruer_intermittent_user_between_presets() -> None:
         for i in range(round(14.0 / DT)):
             t = i * DT
             press, pitch = STYLES.denormalise(style)
-            seen = Seen(t, 0.0, brush.width(press) if press > 0 else 0.0, max(0.0, -press),
-                        pitch)
+            seen = Seen(t, 0.0, brush.width(press) if press > 0 else 0.0, max(0.0, -press), pitch)
             action = controller.act(make_obs(style), user.act(seen))
             style = style + np.array([-action[2], action[3]]) * rates * DT
             times.append(t)
@@ -244,15 +262,17 @@ def test_belief_never_exceeds_the_cap() -> None:
     assert beliefs.max() <= 0.99 + 1e-12
     assert beliefs[-1, 2] == pytest.approx(0.99)
     np.testing.assert_allclose(beliefs.sum(axis=1), 1.0)
-    _, beliefs, _, _ = closed_loop(SharedAutonomyController(belief_cap=0.9),
-                                   lambda t: 0 if t < 5 else 5, 10.0)
+    _, beliefs, _, _ = closed_loop(
+        SharedAutonomyController(belief_cap=0.9), lambda t: 0 if t < 5 else 5, 10.0
+    )
     assert beliefs.max() <= 0.9 + 1e-12
     assert np.all(beliefs > 0.0)
 
 
 def test_deterministic_and_reset_restores_the_prior() -> None:
-    runs = [closed_loop(SharedAutonomyController(), lambda t: 1 if t < 3 else 4, 6.0)
-            for _ in range(2)]
+    runs = [
+        closed_loop(SharedAutonomyController(), lambda t: 1 if t < 3 else 4, 6.0) for _ in range(2)
+    ]
     for x, y in zip(runs[0], runs[1], strict=True):
         np.testing.assert_array_equal(x, y)
     controller = SharedAutonomyController()

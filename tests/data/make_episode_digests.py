@@ -26,12 +26,21 @@ import numpy as np
 
 #: (controller, scenario, user, seed, protocol) of every recorded episode.
 EPISODES: list[tuple[str, str, str, int, str]] = [
-    *[(c, "heart", "steps", 0, p) for c in ("tracer", "shared_autonomy", "acord", "library")
-      for p in ("paper", "open")],
-    *[(c, "house", "sweep", 1, p) for c in ("tracer", "shared_autonomy", "acord", "library")
-      for p in ("paper", "open")],
-    *[(c, "heart", "compensating", 2, p)
-      for c in ("tracer", "shared_autonomy", "acord", "library") for p in ("paper", "open")],
+    *[
+        (c, "heart", "steps", 0, p)
+        for c in ("tracer", "shared_autonomy", "acord", "library")
+        for p in ("paper", "open")
+    ],
+    *[
+        (c, "house", "sweep", 1, p)
+        for c in ("tracer", "shared_autonomy", "acord", "library")
+        for p in ("paper", "open")
+    ],
+    *[
+        (c, "heart", "compensating", 2, p)
+        for c in ("tracer", "shared_autonomy", "acord", "library")
+        for p in ("paper", "open")
+    ],
     ("shared_autonomy", "heart", "noisy-sweep", 3, "paper"),
     ("acord", "house", "noisy-sweep", 3, "open"),
     ("shared_autonomy", "house", "laggy-return", 4, "open"),
@@ -80,16 +89,22 @@ def digest(record: Any) -> dict[str, Any]:
     info = {k: v for k, v in record.final_info.items() if k != "view"}
     paint = None if record.paint is None else array_digest(np.packbits(record.paint))
     return {
-        "steps": int(record.steps), "success": bool(record.success), "failure": record.failure,
-        "total_reward": canonical(record.total_reward), "effort": canonical(record.effort),
+        "steps": int(record.steps),
+        "success": bool(record.success),
+        "failure": record.failure,
+        "total_reward": canonical(record.total_reward),
+        "effort": canonical(record.effort),
         "trace": {k: array_digest(v) for k, v in sorted(record.trace.items())},
-        "paint": paint, "final_info": canonical(info), "config": canonical(record.config),
+        "paint": paint,
+        "final_info": canonical(info),
+        "config": canonical(record.config),
         "scores": canonical({k: v for k, v in record.scores.items() if k not in UNTIMED}),
     }
 
 
-def run(controller: str, scenario: str, user: str, seed: int, protocol: str,
-        world: Any = None) -> dict[str, Any]:
+def run(
+    controller: str, scenario: str, user: str, seed: int, protocol: str, world: Any = None
+) -> dict[str, Any]:
     """Run one recorded episode and return its digest."""
     from acord_bench.rollout import run_episode
 
@@ -105,10 +120,25 @@ def main() -> None:
     with PaintingWorld() as world:
         for controller, scenario, user, seed, protocol in EPISODES:
             got = run(controller, scenario, user, seed, protocol, world)
-            episodes.append({"controller": controller, "scenario": scenario, "user": user,
-                             "seed": seed, "protocol": protocol, "digest": got})
-            print(controller, scenario, user, seed, protocol, got["steps"],
-                  "success" if got["success"] else got["failure"])
+            episodes.append(
+                {
+                    "controller": controller,
+                    "scenario": scenario,
+                    "user": user,
+                    "seed": seed,
+                    "protocol": protocol,
+                    "digest": got,
+                }
+            )
+            print(
+                controller,
+                scenario,
+                user,
+                seed,
+                protocol,
+                got["steps"],
+                "success" if got["success"] else got["failure"],
+            )
     out = Path(__file__).with_name("episode_digests.json")
     made_by = f"tests/data/make_episode_digests.py at git {code_versions()['git_commit']}"
     out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n")

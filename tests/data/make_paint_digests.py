@@ -30,12 +30,35 @@ EPISODES: list[tuple[str, str, str, int, str]] = [
 
 #: The info entries the digest covers: those of the env before issue 38 that are still
 #: there (the perception's entries changed with its own issue and are not compared here).
-INFO_KEYS = ("missed_waypoints", "progress", "lift", "success", "failure", "waypoint_index",
-             "n_waypoints", "tip_xy", "commanded_xy", "tip_z", "press", "pitch", "in_contact")
+INFO_KEYS = (
+    "missed_waypoints",
+    "progress",
+    "lift",
+    "success",
+    "failure",
+    "waypoint_index",
+    "n_waypoints",
+    "tip_xy",
+    "commanded_xy",
+    "tip_z",
+    "press",
+    "pitch",
+    "in_contact",
+)
 
 #: The scores compared (every float to the bit).
-SCORE_KEYS = ("coverage", "consistency", "intent_error", "input_activity", "corrections",
-              "effort", "style_range", "steps", "success", "failure")
+SCORE_KEYS = (
+    "coverage",
+    "consistency",
+    "intent_error",
+    "input_activity",
+    "corrections",
+    "effort",
+    "style_range",
+    "steps",
+    "success",
+    "failure",
+)
 
 
 def raster_digest(raster: np.ndarray) -> str:
@@ -50,8 +73,14 @@ class StepDigest:
     def __init__(self) -> None:
         self._h = hashlib.sha256()
 
-    def add(self, obs: np.ndarray, reward: float, terminated: bool, truncated: bool,
-            info: Mapping[str, Any]) -> None:
+    def add(
+        self,
+        obs: np.ndarray,
+        reward: float,
+        terminated: bool,
+        truncated: bool,
+        info: Mapping[str, Any],
+    ) -> None:
         h = self._h
         h.update(np.asarray(obs, dtype=np.float32).tobytes())
         h.update(np.float64(reward).tobytes())
@@ -67,8 +96,9 @@ class StepDigest:
         return self._h.hexdigest()
 
 
-def replay(actions: Sequence[Sequence[float]], scenario: str, protocol: str,
-           env_seed: int) -> tuple[str, str, str]:
+def replay(
+    actions: Sequence[Sequence[float]], scenario: str, protocol: str, env_seed: int
+) -> tuple[str, str, str]:
     """Replay ``actions`` through a fresh env: (painting, template, steps) digests."""
     from acord_bench.protocol import load_protocol
     from acord_bench.scenarios.env import PaintingEnv
@@ -101,12 +131,22 @@ def main() -> None:
         painting, template, steps = replay(actions, scenario, protocol, env_seed)
         if painting != raster_digest(record.paint):
             raise SystemExit(f"{controller} on {scenario}: the replay paints differently")
-        episodes.append({
-            "controller": controller, "scenario": scenario, "user": user, "seed": seed,
-            "protocol": protocol, "env_seed": env_seed,
-            "painted_px": int(np.count_nonzero(record.paint)),
-            "painting": painting, "template": template, "steps_digest": steps,
-            "scores": {k: record.scores[k] for k in SCORE_KEYS}, "actions": actions})
+        episodes.append(
+            {
+                "controller": controller,
+                "scenario": scenario,
+                "user": user,
+                "seed": seed,
+                "protocol": protocol,
+                "env_seed": env_seed,
+                "painted_px": int(np.count_nonzero(record.paint)),
+                "painting": painting,
+                "template": template,
+                "steps_digest": steps,
+                "scores": {k: record.scores[k] for k in SCORE_KEYS},
+                "actions": actions,
+            }
+        )
     out = Path(__file__).with_name("paint_digests.json")
     made_by = f"tests/data/make_paint_digests.py at git {code_versions()['git_commit']}"
     out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}) + "\n")

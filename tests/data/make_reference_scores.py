@@ -9,18 +9,40 @@ from pathlib import Path
 from acord_bench.provenance import code_versions
 from acord_bench.rollout import run_episode
 
-KEYS = ("coverage", "consistency", "intent_error", "input_activity", "corrections", "effort",
-        "style_range", "steps", "success", "failure")
-MATRIX = [(c, s, u) for c in ("tracer", "shared_autonomy", "acord", "library")
-          for s in ("heart", "house") for u in ("steps", "noisy-sweep")]
+KEYS = (
+    "coverage",
+    "consistency",
+    "intent_error",
+    "input_activity",
+    "corrections",
+    "effort",
+    "style_range",
+    "steps",
+    "success",
+    "failure",
+)
+MATRIX = [
+    (c, s, u)
+    for c in ("tracer", "shared_autonomy", "acord", "library")
+    for s in ("heart", "house")
+    for u in ("steps", "noisy-sweep")
+]
 
 
 def main() -> None:
     episodes = []
     for controller, scenario, user in MATRIX:
         scores = run_episode(controller, scenario, user, seed=3).scores
-        episodes.append({"controller": controller, "scenario": scenario, "user": user,
-                         "seed": 3, "protocol": "paper", **{k: scores[k] for k in KEYS}})
+        episodes.append(
+            {
+                "controller": controller,
+                "scenario": scenario,
+                "user": user,
+                "seed": 3,
+                "protocol": "paper",
+                **{k: scores[k] for k in KEYS},
+            }
+        )
     out = Path(__file__).with_name("reference_scores.json")
     made_by = f"tests/data/make_reference_scores.py at git {code_versions()['git_commit']}"
     out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n")

@@ -441,10 +441,10 @@ def test_anchored_discriminator_pins_its_ends_to_the_physical_range() -> None:
         k = torch.rand(n, 1, generator=generator)
         return -10.0 + 15.0 * k, k  # features -10..5
 
-    free = DiscriminatorSet([(2.0, 5.0)], [1], hidden_sizes=(32, 32), learning_rate=1e-2,
-                            seed=0)
-    anchored = DiscriminatorSet([(2.0, 5.0)], [1], hidden_sizes=(32, 32), learning_rate=1e-2,
-                                anchor_weight=5.0, seed=0)
+    free = DiscriminatorSet([(2.0, 5.0)], [1], hidden_sizes=(32, 32), learning_rate=1e-2, seed=0)
+    anchored = DiscriminatorSet(
+        [(2.0, 5.0)], [1], hidden_sizes=(32, 32), learning_rate=1e-2, anchor_weight=5.0, seed=0
+    )
     for _ in range(400):
         features, k = batch(256)
         free.train_step(features, k)
@@ -467,8 +467,12 @@ def test_slope_floor_keeps_the_map_from_going_flat_inside_the_anchors() -> None:
         k = torch.rand(n, 1, generator=generator)
         return 0.4 + 0.2 * k, k
 
-    settings: dict[str, Any] = {"hidden_sizes": (32, 32), "learning_rate": 1e-2,
-                                "anchor_weight": 5.0, "seed": 0}
+    settings: dict[str, Any] = {
+        "hidden_sizes": (32, 32),
+        "learning_rate": 1e-2,
+        "anchor_weight": 5.0,
+        "seed": 0,
+    }
     ends_only = DiscriminatorSet([(0.0, 1.0)], [1], **settings)
     floored = DiscriminatorSet([(0.0, 1.0)], [1], min_slope=0.5, **settings)
     for _ in range(400):

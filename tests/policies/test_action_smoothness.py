@@ -13,13 +13,18 @@ from acord_bench.policies.painting_acord import make_painting_acord, train_paint
 
 
 def _open(weight: float, **more: Any) -> Any:
-    return build_config("acord", {"task.protocol": "open", "acord.temporal_smoothness": weight,
-                                  **more})
+    return build_config(
+        "acord", {"task.protocol": "open", "acord.temporal_smoothness": weight, **more}
+    )
 
 
 def _acord(tiny_sac: dict[str, Any], tiny_eval: dict[str, Any], weight: float) -> Any:
-    return make_painting_acord(_open(weight), sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
-                               discriminator_kwargs={"hidden_sizes": (8, 8)})
+    return make_painting_acord(
+        _open(weight),
+        sac_kwargs=tiny_sac,
+        eval_kwargs=tiny_eval,
+        discriminator_kwargs={"hidden_sizes": (8, 8)},
+    )
 
 
 def _batch(acord: Any, n: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
@@ -30,10 +35,14 @@ def _batch(acord: Any, n: int = 64) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def test_the_term_makes_the_actors_own_updates_smooth_the_policy(
-        tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]) -> None:
+    tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]
+) -> None:
     acord = _acord(tiny_sac, tiny_eval, weight=5.0)
-    term, buffer, optimizer = acord.temporal_smoothness, acord.replay_buffer, \
-        acord.model.actor.optimizer
+    term, buffer, optimizer = (
+        acord.temporal_smoothness,
+        acord.replay_buffer,
+        acord.model.actor.optimizer,
+    )
     obs, nxt = _batch(acord)
     buffer.last_samples = type("Batch", (), {"observations": obs, "next_observations": nxt})
     before = float(term.loss(obs, nxt).detach())
@@ -45,7 +54,8 @@ def test_the_term_makes_the_actors_own_updates_smooth_the_policy(
 
 
 def test_a_change_of_k_alone_is_never_smoothed_away(
-        tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]) -> None:
+    tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]
+) -> None:
     acord = _acord(tiny_sac, tiny_eval, weight=1.0)
     obs, _ = _batch(acord)
     nxt = obs.clone()
@@ -57,11 +67,17 @@ def test_a_change_of_k_alone_is_never_smoothed_away(
 
 
 def test_the_switch_reaches_the_manifest_and_is_refused_where_it_means_nothing(
-        tmp_path: Path, tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]) -> None:
-    manifest = train_painting_acord(_open(2.0), tmp_path / "run", steps=300,
-                                    progress_bar=False, sac_kwargs=tiny_sac,
-                                    eval_kwargs=tiny_eval,
-                                    discriminator_kwargs={"hidden_sizes": (8, 8)})
+    tmp_path: Path, tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]
+) -> None:
+    manifest = train_painting_acord(
+        _open(2.0),
+        tmp_path / "run",
+        steps=300,
+        progress_bar=False,
+        sac_kwargs=tiny_sac,
+        eval_kwargs=tiny_eval,
+        discriminator_kwargs={"hidden_sizes": (8, 8)},
+    )
     data = json.loads(manifest.read_text())
     assert data["extra"]["config"]["acord"]["temporal_smoothness"] == 2.0
     with pytest.raises(ConfigFileError, match="acord.temporal_smoothness.*0 or more"):
@@ -71,20 +87,25 @@ def test_the_switch_reaches_the_manifest_and_is_refused_where_it_means_nothing(
 
 
 def test_the_term_covers_the_axes_the_action_rate_penalty_covers(
-        tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]) -> None:
+    tiny_sac: dict[str, Any], tiny_eval: dict[str, Any]
+) -> None:
     # reward.smooth_axes "xy": the action-rate penalty and this term cover x and y alone
-    acord = make_painting_acord(_open(1.0, **{"reward.smoothness": 1.0,
-                                              "reward.smooth_axes": "xy"}),
-                                sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
-                                discriminator_kwargs={"hidden_sizes": (8, 8)})
+    acord = make_painting_acord(
+        _open(1.0, **{"reward.smoothness": 1.0, "reward.smooth_axes": "xy"}),
+        sac_kwargs=tiny_sac,
+        eval_kwargs=tiny_eval,
+        discriminator_kwargs={"hidden_sizes": (8, 8)},
+    )
     term = acord.temporal_smoothness
     assert term.axes == [0, 1]
     obs, nxt = _batch(acord)
     with torch.no_grad():
         held = nxt.clone()
         held[:, -2:] = obs[:, -2:]
-        change = acord.model.actor(obs, deterministic=True) \
-            - acord.model.actor(held, deterministic=True)
+        change = acord.model.actor(obs, deterministic=True) - acord.model.actor(
+            held, deterministic=True
+        )
         assert float(term.loss(obs, nxt)) == pytest.approx(
-            float(change[:, :2].pow(2).sum(dim=1).mean()), rel=1e-5)
+            float(change[:, :2].pow(2).sum(dim=1).mean()), rel=1e-5
+        )
     acord.close()

@@ -54,8 +54,12 @@ def _acord(seed: int = 0, temporal_smoothness: float = 0.0) -> Acord:
         lambda: gym.make("Pendulum-v1"),
         [OMEGA],
         resample_every=100,
-        sac_kwargs={"learning_starts": 50, "batch_size": 32, "buffer_size": 1_000,
-                    "policy_kwargs": {"net_arch": [32, 16]}},
+        sac_kwargs={
+            "learning_starts": 50,
+            "batch_size": 32,
+            "buffer_size": 1_000,
+            "policy_kwargs": {"net_arch": [32, 16]},
+        },
         discriminator_kwargs={"update_every": 25, "batch_size": 64, "hidden_sizes": (8, 8)},
         eval_kwargs={"eval_freq": 100, "levels": 2, "rollout_steps": 10, "warmup_steps": 2},
         seed=seed,
@@ -68,9 +72,16 @@ class _PlainRun:
 
     def __init__(self, seed: int, ent_coef: str | float, buffer_size: int = 100) -> None:
         self.env = gym.make("Pendulum-v1")
-        self.model = SAC("MlpPolicy", self.env, learning_starts=80, batch_size=16,
-                         buffer_size=buffer_size, policy_kwargs={"net_arch": [16]},
-                         ent_coef=ent_coef, seed=seed)
+        self.model = SAC(
+            "MlpPolicy",
+            self.env,
+            learning_starts=80,
+            batch_size=16,
+            buffer_size=buffer_size,
+            policy_kwargs={"net_arch": [16]},
+            ent_coef=ent_coef,
+            seed=seed,
+        )
         self.seed, self.wall_time_s = seed, 0.0
         self.evaluations: list[dict[str, Any]] = [{"timesteps": 0, "completion": None}]
 
@@ -88,14 +99,20 @@ def _save_the_pickle_way(run: Any, directory: Path) -> None:
     run.model.save_replay_buffer(directory / "replay_buffer.pkl")
     generator = run.env.unwrapped.np_random
     state: dict[str, Any] = {
-        "kind": TRAINING_KIND, "format_version": 1,
-        "num_timesteps": int(run.model.num_timesteps), "seed": run.seed,
-        "wall_time_s": run.wall_time_s, "base_env_rng": generator.bit_generator.state,
+        "kind": TRAINING_KIND,
+        "format_version": 1,
+        "num_timesteps": int(run.model.num_timesteps),
+        "seed": run.seed,
+        "wall_time_s": run.wall_time_s,
+        "base_env_rng": generator.bit_generator.state,
     }
     names = ["model.zip", "replay_buffer.pkl"]
     if isinstance(run, Acord):
-        state["fingerprint"] = {"features": [["omega", -1]], "observation_shape": [4],
-                                "action_shape": [1]}
+        state["fingerprint"] = {
+            "features": [["omega", -1]],
+            "observation_shape": [4],
+            "action_shape": [1],
+        }
         torch.save(run.discriminators.training_state(), directory / "discriminators.pt")
         state["wrapper"] = run.env.get_state()
         state["evaluations"] = [e.to_dict() for e in run.evaluations]
@@ -117,7 +134,8 @@ def _resume_the_pickle_way(run: Any, directory: Path) -> None:
     if isinstance(run, Acord):
         run.replace_model(model)
         run.discriminators.load_training_state(
-            torch.load(directory / "discriminators.pt", weights_only=True))
+            torch.load(directory / "discriminators.pt", weights_only=True)
+        )
         run.env.set_state(state["wrapper"])
         run.evaluations = [BehaviorEvaluation.from_dict(e) for e in state["evaluations"]]
     else:
@@ -148,23 +166,33 @@ def _assert_same_training(mine: SAC, theirs: SAC) -> None:
     """Every number SAC trains with: networks, optimisers, entropy, buffer, counters."""
     _assert_same_tensors(mine.policy.state_dict(), theirs.policy.state_dict(), "policy")
     for name in ("actor", "critic"):
-        _assert_same_tensors(getattr(mine, name).optimizer.state_dict(),
-                             getattr(theirs, name).optimizer.state_dict(), f"{name}.optimizer")
+        _assert_same_tensors(
+            getattr(mine, name).optimizer.state_dict(),
+            getattr(theirs, name).optimizer.state_dict(),
+            f"{name}.optimizer",
+        )
     assert (mine.ent_coef_optimizer is None) == (theirs.ent_coef_optimizer is None)
     if mine.ent_coef_optimizer is not None:
         assert torch.equal(mine.log_ent_coef, theirs.log_ent_coef)
-        _assert_same_tensors(mine.ent_coef_optimizer.state_dict(),
-                             theirs.ent_coef_optimizer.state_dict(), "ent_coef_optimizer")
+        _assert_same_tensors(
+            mine.ent_coef_optimizer.state_dict(),
+            theirs.ent_coef_optimizer.state_dict(),
+            "ent_coef_optimizer",
+        )
     ours, old = mine.replay_buffer, theirs.replay_buffer
     assert (ours.pos, ours.full) == (old.pos, old.full)
     for name, value in vars(old).items():
         if isinstance(value, np.ndarray):
             np.testing.assert_array_equal(getattr(ours, name), value, err_msg=name)
     assert (mine.num_timesteps, mine._n_updates, mine._episode_num) == (
-        theirs.num_timesteps, theirs._n_updates, theirs._episode_num)
+        theirs.num_timesteps,
+        theirs._n_updates,
+        theirs._episode_num,
+    )
     # The finished episodes' returns and lengths (SB3's logs; "t" is wall time).
     assert [(e["r"], e["l"]) for e in mine.ep_info_buffer] == [
-        (e["r"], e["l"]) for e in theirs.ep_info_buffer]
+        (e["r"], e["l"]) for e in theirs.ep_info_buffer
+    ]
 
 
 def test_an_acord_resume_trains_exactly_as_from_the_pickle_format(tmp_path: Path) -> None:
@@ -185,8 +213,11 @@ def test_an_acord_resume_trains_exactly_as_from_the_pickle_format(tmp_path: Path
     assert ours.num_timesteps == 350 and ours.model._n_updates == 300
     assert len(ours.model.ep_info_buffer) == 1
     _assert_same_training(ours.model, before.model)
-    _assert_same_tensors(ours.discriminators.training_state(),
-                         before.discriminators.training_state(), "discriminators")
+    _assert_same_tensors(
+        ours.discriminators.training_state(),
+        before.discriminators.training_state(),
+        "discriminators",
+    )
     assert ours.env.get_state() == before.env.get_state()
     assert [e.to_dict() for e in ours.evaluations] == [e.to_dict() for e in before.evaluations]
     assert [e.timesteps for e in ours.evaluations] == [100, 200, 300]
@@ -349,26 +380,31 @@ def _edit_npz(change: Callable[[dict[str, np.ndarray]], None]) -> Edit:
         change(arrays)
         with open(path, "wb") as handle:
             np.savez(handle, **arrays)
+
     return edit
 
 
 def _edit_tensors(name: str, change: Callable[[dict[str, Any]], Any]) -> Edit:
     """``change`` edits the file's dict in place (what it returns is ignored)."""
+
     def edit(directory: Path) -> None:
         path = directory / name
         saved = torch.load(path, weights_only=True)
         change(saved)
         torch.save(saved, path)
+
     return edit
 
 
 def _edit_state(change: Callable[[dict[str, Any]], Any], whole: bool = False) -> Edit:
     """``change`` edits state.json's dict in place, or with ``whole`` returns what to write."""
+
     def edit(directory: Path) -> None:
         path = directory / "state.json"
         state = json.loads(path.read_text())
         replaced = change(state)
         path.write_text(json.dumps(replaced if whole else state))
+
     return edit
 
 
@@ -392,77 +428,139 @@ def _npy_bytes(array: np.ndarray) -> bytes:
 
 DAMAGE: dict[str, tuple[Edit, str]] = {
     # the replay buffer
-    "observations of another dtype": (_edit_npz(lambda a: _set(
-        a, "observations", a["observations"].astype(np.float64))), "'observations' is float64"),
-    "actions of another shape": (_edit_npz(lambda a: _set(
-        a, "actions", np.zeros((120, 1, 2), np.float32))), "shape"),
+    "observations of another dtype": (
+        _edit_npz(lambda a: _set(a, "observations", a["observations"].astype(np.float64))),
+        "'observations' is float64",
+    ),
+    "actions of another shape": (
+        _edit_npz(lambda a: _set(a, "actions", np.zeros((120, 1, 2), np.float32))),
+        "shape",
+    ),
     "an array missing": (_edit_npz(lambda a: a.pop("k")), r"missing \['k'\]"),
-    "an array unknown": (_edit_npz(lambda a: _set(a, "extra", np.zeros(3))),
-                         r"unknown \['extra'\]"),
-    "pos outside the buffer": (_edit_npz(lambda a: _set(a, "pos", np.int64(5_000))),
-                               "outside the run's buffer"),
+    "an array unknown": (
+        _edit_npz(lambda a: _set(a, "extra", np.zeros(3))),
+        r"unknown \['extra'\]",
+    ),
+    "pos outside the buffer": (
+        _edit_npz(lambda a: _set(a, "pos", np.int64(5_000))),
+        "outside the run's buffer",
+    ),
     "full, with too few rows": (_edit_npz(lambda a: _set(a, "full", np.bool_(True))), "shape"),
     "pos of another dtype": (_edit_npz(lambda a: _set(a, "pos", np.float64(3))), "'pos'"),
-    "a non-finite reward": (_edit_npz(lambda a: a["rewards"].__setitem__(3, np.nan)),
-                            "not finite"),
-    "dones that are not flags": (_edit_npz(lambda a: a["dones"].__setitem__(3, 0.5)),
-                                 "other than 0 and 1"),
+    "a non-finite reward": (_edit_npz(lambda a: a["rewards"].__setitem__(3, np.nan)), "not finite"),
+    "dones that are not flags": (
+        _edit_npz(lambda a: a["dones"].__setitem__(3, 0.5)),
+        "other than 0 and 1",
+    ),
     "a bare .npy": (_write("replay_buffer.npz", _npy_bytes(np.zeros(4))), "not an .npz"),
-    "garbage for the buffer": (_write("replay_buffer.npz", b"PK\x03\x04garbage"),
-                               "cannot be read"),
+    "garbage for the buffer": (_write("replay_buffer.npz", b"PK\x03\x04garbage"), "cannot be read"),
     # the networks and optimisers
-    "a weight of another shape": (_edit_tensors("model.pt", lambda s: _set(
-        s["policy"], _first_weight(s), torch.zeros(3, 3))), "shape"),
-    "a weight missing": (_edit_tensors("model.pt", lambda s: s["policy"].pop(_first_weight(s))),
-                         "missing"),
-    "a weight under a number": (_edit_tensors("model.pt", lambda s: _set(
-        s["policy"], 5, torch.zeros(1))), r"unknown \['5'\]"),
-    "a weight that is a list": (_edit_tensors("model.pt", lambda s: _set(
-        s["policy"], _first_weight(s), [1.0, 2.0])), "is a list"),
-    "a non-finite weight": (_edit_tensors("model.pt", lambda s: s["policy"][
-        _first_weight(s)].view(-1).__setitem__(0, float("inf"))), "not finite"),
-    "Adam moments of another shape": (_edit_tensors("model.pt", lambda s: _set(
-        s["actor_optimizer"]["state"][0], "exp_avg", torch.zeros(2))),
-        "state of parameter 0 exp_avg"),
-    "a negative second moment": (_edit_tensors("model.pt", lambda s: s["critic_optimizer"][
-        "state"][0]["exp_avg_sq"].view(-1).__setitem__(0, -1.0)), "negative"),
-    "an Adam step missing": (_edit_tensors("model.pt", lambda s: s["actor_optimizer"][
-        "state"][0].pop("step")), "Adam keeps"),
-    "optimiser state of an unknown parameter": (_edit_tensors("model.pt", lambda s: _set(
-        s["actor_optimizer"]["state"], 999, {})), "lacks"),
-    "other parameter groups": (_edit_tensors("model.pt", lambda s: s["critic_optimizer"][
-        "param_groups"][0]["params"].pop()), "parameter groups"),
-    "the entropy coefficient missing": (_edit_tensors("model.pt", lambda s: s.pop(
-        "log_ent_coef")), "a SAC checkpoint holds"),
-    "a bare tensor for the model": (lambda d: torch.save(torch.zeros(3), d / "model.pt"),
-                                    "not a dict of tensors"),
+    "a weight of another shape": (
+        _edit_tensors("model.pt", lambda s: _set(s["policy"], _first_weight(s), torch.zeros(3, 3))),
+        "shape",
+    ),
+    "a weight missing": (
+        _edit_tensors("model.pt", lambda s: s["policy"].pop(_first_weight(s))),
+        "missing",
+    ),
+    "a weight under a number": (
+        _edit_tensors("model.pt", lambda s: _set(s["policy"], 5, torch.zeros(1))),
+        r"unknown \['5'\]",
+    ),
+    "a weight that is a list": (
+        _edit_tensors("model.pt", lambda s: _set(s["policy"], _first_weight(s), [1.0, 2.0])),
+        "is a list",
+    ),
+    "a non-finite weight": (
+        _edit_tensors(
+            "model.pt",
+            lambda s: s["policy"][_first_weight(s)].view(-1).__setitem__(0, float("inf")),
+        ),
+        "not finite",
+    ),
+    "Adam moments of another shape": (
+        _edit_tensors(
+            "model.pt", lambda s: _set(s["actor_optimizer"]["state"][0], "exp_avg", torch.zeros(2))
+        ),
+        "state of parameter 0 exp_avg",
+    ),
+    "a negative second moment": (
+        _edit_tensors(
+            "model.pt",
+            lambda s: s["critic_optimizer"]["state"][0]["exp_avg_sq"].view(-1).__setitem__(0, -1.0),
+        ),
+        "negative",
+    ),
+    "an Adam step missing": (
+        _edit_tensors("model.pt", lambda s: s["actor_optimizer"]["state"][0].pop("step")),
+        "Adam keeps",
+    ),
+    "optimiser state of an unknown parameter": (
+        _edit_tensors("model.pt", lambda s: _set(s["actor_optimizer"]["state"], 999, {})),
+        "lacks",
+    ),
+    "other parameter groups": (
+        _edit_tensors(
+            "model.pt", lambda s: s["critic_optimizer"]["param_groups"][0]["params"].pop()
+        ),
+        "parameter groups",
+    ),
+    "the entropy coefficient missing": (
+        _edit_tensors("model.pt", lambda s: s.pop("log_ent_coef")),
+        "a SAC checkpoint holds",
+    ),
+    "a bare tensor for the model": (
+        lambda d: torch.save(torch.zeros(3), d / "model.pt"),
+        "not a dict of tensors",
+    ),
     "garbage for the model": (_write("model.pt", b"\x00" * 64), "cannot be read as tensors"),
-    "a discriminator weight of another shape": (_edit_tensors("discriminators.pt", lambda s: _set(
-        s["model"], next(iter(s["model"])), torch.zeros(1))), "discriminators.pt: model"),
-    "discriminators without their optimiser": (_edit_tensors("discriminators.pt", lambda s: s.pop(
-        "optimizer")), "model and optimizer"),
+    "a discriminator weight of another shape": (
+        _edit_tensors(
+            "discriminators.pt", lambda s: _set(s["model"], next(iter(s["model"])), torch.zeros(1))
+        ),
+        "discriminators.pt: model",
+    ),
+    "discriminators without their optimiser": (
+        _edit_tensors("discriminators.pt", lambda s: s.pop("optimizer")),
+        "model and optimizer",
+    ),
     # state.json
-    "a count missing": (_edit_state(lambda s: s["sac"].pop("n_updates")),
-                        "'sac.n_updates': missing"),
-    "steps of another type": (_edit_state(lambda s: _set(s, "num_timesteps", 1.5)),
-                              "'num_timesteps'"),
-    "a count of another type": (_edit_state(lambda s: _set(s["sac"], "episode_num", "12")),
-                                "'sac.episode_num'"),
-    "k outside [0, 1]": (_edit_state(lambda s: _set(s["wrapper"], "k", [2.0])),
-                         r"'wrapper.k\[0\]'"),
-    "k of the wrong length": (_edit_state(lambda s: _set(s["wrapper"], "k", [0.1, 0.2])),
-                              "1 behaviour parameters"),
-    "a generator state out of range": (_edit_state(lambda s: _set(
-        s["base_env_rng"]["state"], "state", -1)), "'base_env_rng.state.state'"),
-    "an evaluation that is not numbers": (_edit_state(lambda s: _set(
-        s["evaluations"][0], "rho", ["x"])), r"'evaluations\[0\].rho\[0\]'"),
-    "an unknown entropy mode": (_edit_state(lambda s: _set(s["sac"], "entropy", "maybe")),
-                                "'sac.entropy'"),
+    "a count missing": (
+        _edit_state(lambda s: s["sac"].pop("n_updates")),
+        "'sac.n_updates': missing",
+    ),
+    "steps of another type": (
+        _edit_state(lambda s: _set(s, "num_timesteps", 1.5)),
+        "'num_timesteps'",
+    ),
+    "a count of another type": (
+        _edit_state(lambda s: _set(s["sac"], "episode_num", "12")),
+        "'sac.episode_num'",
+    ),
+    "k outside [0, 1]": (
+        _edit_state(lambda s: _set(s["wrapper"], "k", [2.0])),
+        r"'wrapper.k\[0\]'",
+    ),
+    "k of the wrong length": (
+        _edit_state(lambda s: _set(s["wrapper"], "k", [0.1, 0.2])),
+        "1 behaviour parameters",
+    ),
+    "a generator state out of range": (
+        _edit_state(lambda s: _set(s["base_env_rng"]["state"], "state", -1)),
+        "'base_env_rng.state.state'",
+    ),
+    "an evaluation that is not numbers": (
+        _edit_state(lambda s: _set(s["evaluations"][0], "rho", ["x"])),
+        r"'evaluations\[0\].rho\[0\]'",
+    ),
+    "an unknown entropy mode": (
+        _edit_state(lambda s: _set(s["sac"], "entropy", "maybe")),
+        "'sac.entropy'",
+    ),
     "an unknown field": (_edit_state(lambda s: _set(s, "extra", 1)), "unknown field"),
     "NaN in the JSON": (_write("state.json", b'{"kind": NaN}'), "unreadable"),
     "a list for the state": (_edit_state(lambda s: [s], whole=True), "not an acord-bench training"),
-    "another format": (_edit_state(lambda s: _set(s, "format_version", 3)),
-                       "unsupported format 3"),
+    "another format": (_edit_state(lambda s: _set(s, "format_version", 3)), "unsupported format 3"),
 }
 
 
@@ -492,10 +590,14 @@ def pristine(trained: Acord, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(name=st.sampled_from([*FILES, "state.json"]), cut=st.floats(0.0, 1.0, exclude_max=True),
-       flips=st.lists(st.tuples(st.floats(0.0, 1.0, exclude_max=True),
-                                st.integers(0, 255)), max_size=8),
-       truncate=st.booleans())
+@given(
+    name=st.sampled_from([*FILES, "state.json"]),
+    cut=st.floats(0.0, 1.0, exclude_max=True),
+    flips=st.lists(
+        st.tuples(st.floats(0.0, 1.0, exclude_max=True), st.integers(0, 255)), max_size=8
+    ),
+    truncate=st.booleans(),
+)
 def test_any_damage_to_a_file_loads_or_is_a_checkpoint_error(
     pristine: Path, name: str, cut: float, flips: list[tuple[float, int]], truncate: bool
 ) -> None:
@@ -520,10 +622,14 @@ def test_any_damage_to_a_file_loads_or_is_a_checkpoint_error(
 
 
 _JSON = st.recursive(
-    st.none() | st.booleans() | st.integers(-(2**130), 2**130)
-    | st.floats(allow_nan=False, allow_infinity=False) | st.text(max_size=4),
-    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner,
-                                                                max_size=3),
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**130), 2**130)
+    | st.floats(allow_nan=False, allow_infinity=False)
+    | st.text(max_size=4),
+    lambda inner: (
+        st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner, max_size=3)
+    ),
     max_leaves=5,
 )
 

@@ -44,17 +44,8 @@ from acord_bench.policies.serving import (
     observation_scale,
     shipped_policy_path,
 )
-from acord_bench.policies.shipping import (
-    acord_gate,
-    copy_policy,
-    library_from_run,
-    policy_extra,
-)
-from acord_bench.policies.style_library import (
-    _library_env,
-    hold_from_step,
-    train_library_policy,
-)
+from acord_bench.policies.shipping import acord_gate, copy_policy, library_from_run, policy_extra
+from acord_bench.policies.style_library import _library_env, hold_from_step, train_library_policy
 from acord_bench.scenarios.env import PaintingEnv, observation_layout
 from acord_bench.scenarios.styles import load_styles
 
@@ -85,9 +76,11 @@ def test_features_are_press_and_pitch_both_k_up_is_more() -> None:
     anchored, _ = features_for(build_config("acord"))
     assert anchored.low == PRESS_ANCHOR_LOW
     assert anchored.value(np.zeros(3), {"press": -0.0095}) == pytest.approx(
-        PRESS_ANCHOR_LOW - 0.001)
-    raw, _ = features_for(build_config("acord", {"acord.soft_clip": False,
-                                                 "acord.press_anchor": False}))
+        PRESS_ANCHOR_LOW - 0.001
+    )
+    raw, _ = features_for(
+        build_config("acord", {"acord.soft_clip": False, "acord.press_anchor": False})
+    )
     assert raw.low == 0.0 and raw.value(np.zeros(3), {"press": -0.02}) == -0.02
 
 
@@ -161,16 +154,16 @@ def test_style_reward_follows_eq2_terms_and_prices_the_hold_band() -> None:
     open_ = build_config("library", OPEN)
     plain = StyleRewardWrapper(make_training_env(open_, evaluation=True), style, open_)
     held_config = build_config("library", {**OPEN, "reward.hold_penalty": 3.0})
-    held = StyleRewardWrapper(make_training_env(held_config, evaluation=True), style,
-                              held_config)
+    held = StyleRewardWrapper(make_training_env(held_config, evaluation=True), style, held_config)
     try:
         obs, _ = plain.reset(seed=0)
         held.reset(seed=0)
         _, r_plain, *_, info = plain.step(_toward(obs))
         _, r_held, *_ = held.step(_toward(obs))
-        assert r_plain == pytest.approx(-PAINTING_REWARD_KWARGS["discriminator_scale"]
-                                        * math.log(info["style_error"]
-                                                   + PAINTING_REWARD_KWARGS["log_eps"]))
+        assert r_plain == pytest.approx(
+            -PAINTING_REWARD_KWARGS["discriminator_scale"]
+            * math.log(info["style_error"] + PAINTING_REWARD_KWARGS["log_eps"])
+        )
         excess = hold_excess(np.array([info["press"], info["pitch"]]) - style.as_array())
         assert excess > 0  # the episode starts far from the heaviest, tilted preset
         assert r_plain - r_held == pytest.approx(3.0 * excess)
@@ -186,10 +179,15 @@ def test_style_reward_follows_eq2_terms_and_prices_the_hold_band() -> None:
 
 
 def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(
-        tmp_path: Path, tiny_sac: dict, tiny_eval: dict) -> None:
+    tmp_path: Path, tiny_sac: dict, tiny_eval: dict
+) -> None:
     out = tmp_path / "acord"
-    tiny = {"progress_bar": False, "sac_kwargs": tiny_sac, "eval_kwargs": tiny_eval,
-            "discriminator_kwargs": {"hidden_sizes": (8, 8)}}
+    tiny = {
+        "progress_bar": False,
+        "sac_kwargs": tiny_sac,
+        "eval_kwargs": tiny_eval,
+        "discriminator_kwargs": {"hidden_sizes": (8, 8)},
+    }
     config = build_config("acord", seed=1, steps=300)
     manifest = train_painting_acord(config, out, ship_to=tmp_path / "shipped" / "acord", **tiny)
     actor = load_policy(manifest)
@@ -221,16 +219,29 @@ def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(
 
 
 def test_a_configurations_phases_train_in_one_run_each_recorded(
-        tmp_path: Path, tiny_sac: dict, tiny_eval: dict) -> None:
+    tmp_path: Path, tiny_sac: dict, tiny_eval: dict
+) -> None:
     # [[phases]]: from its from_step the run trains with the phase's settings merged in, as
     # a fine-tune of the steps before; the manifest records both phases and the whole
     # configuration, and serves the last phase's head.
-    config = build_config("acord", {**OPEN, "phases": [
-        {"from_step": 200, "set": {"head": {"corner_hold": True, "settle_first": True}}}]},
-        steps=300)
-    manifest = train_painting_acord(config, tmp_path / "r", progress_bar=False,
-                                    sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
-                                    discriminator_kwargs={"hidden_sizes": (8, 8)})
+    config = build_config(
+        "acord",
+        {
+            **OPEN,
+            "phases": [
+                {"from_step": 200, "set": {"head": {"corner_hold": True, "settle_first": True}}}
+            ],
+        },
+        steps=300,
+    )
+    manifest = train_painting_acord(
+        config,
+        tmp_path / "r",
+        progress_bar=False,
+        sac_kwargs=tiny_sac,
+        eval_kwargs=tiny_eval,
+        discriminator_kwargs={"hidden_sizes": (8, 8)},
+    )
     data = json.loads(manifest.read_text())
     phases = data["training"]["phases"]
     assert [(p["from_step"], p["to_step"]) for p in phases] == [(0, 200), (200, 300)]
@@ -238,19 +249,32 @@ def test_a_configurations_phases_train_in_one_run_each_recorded(
     assert data["extra"]["config"] == config.resolved()
     assert data["extra"]["corner_hold"] is True and data["extra"]["settle_first"] is True
     # A shorter --steps leaves the phases past it out.
-    short = train_painting_acord(config, tmp_path / "s", steps=150, progress_bar=False,
-                                 sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
-                                 discriminator_kwargs={"hidden_sizes": (8, 8)})
+    short = train_painting_acord(
+        config,
+        tmp_path / "s",
+        steps=150,
+        progress_bar=False,
+        sac_kwargs=tiny_sac,
+        eval_kwargs=tiny_eval,
+        discriminator_kwargs={"hidden_sizes": (8, 8)},
+    )
     data = json.loads(short.read_text())
     assert len(data["training"]["phases"]) == 1 and "corner_hold" not in data["extra"]
     assert data["extra"]["config"]["steps"] == 150
 
 
 def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path, tiny_sac: dict) -> None:
-    manifest = train_library_policy("heavy-tilted", build_config("library", seed=2),
-                                    tmp_path / "lib", steps=300, eval_freq=0, eval_episodes=1,
-                                    progress_bar=False, sac_kwargs=tiny_sac,
-                                    ship_to=tmp_path / "shipped")
+    manifest = train_library_policy(
+        "heavy-tilted",
+        build_config("library", seed=2),
+        tmp_path / "lib",
+        steps=300,
+        eval_freq=0,
+        eval_episodes=1,
+        progress_bar=False,
+        sac_kwargs=tiny_sac,
+        ship_to=tmp_path / "shipped",
+    )
     # The default protocol is paper: shipped as library-paper-<style>.
     assert manifest == tmp_path / "shipped" / "library-paper-heavy-tilted.json"
     actor = load_policy(manifest)
@@ -259,14 +283,16 @@ def test_library_smoke_training_writes_a_loadable_policy(tmp_path: Path, tiny_sa
     assert data["extra"]["protocol"] == "paper"
     assert data["extra"]["config"]["task"]["protocol"] == "paper"
     assert {"press_error_m", "pitch_error_rad", "within_0.5mm_2deg"} <= set(
-        data["evaluation"]["scores"])
+        data["evaluation"]["scores"]
+    )
     assert data["training"]["steps"] == 300 and data["training"]["seed"] == 2
     assert {"completion", "style_error"} <= set(data["evaluation"]["scores"])
     assert actor.obs_dim == observation_scale().size
 
 
 def test_library_training_resumes_through_the_one_checkpoint_scheme(
-        tmp_path: Path, tiny_sac: dict) -> None:
+    tmp_path: Path, tiny_sac: dict
+) -> None:
     config = build_config("library", seed=2)
     run = dict(eval_freq=0, eval_episodes=1, progress_bar=False, sac_kwargs=tiny_sac)
     out = tmp_path / "lib"
@@ -282,8 +308,9 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(
     assert [e["timesteps"] for e in data["evaluation"]["scores"]["history"]] == [300, 400]
     assert data["evaluation"]["scores"]["episodes"] == 1
     # Resumed at the steps already done, it re-evaluates on more shapes without training.
-    manifest = train_library_policy("heavy-tilted", config, out, steps=400, resume=True,
-                                    **{**run, "eval_episodes": 2})
+    manifest = train_library_policy(
+        "heavy-tilted", config, out, steps=400, resume=True, **{**run, "eval_episodes": 2}
+    )
     data = json.loads(manifest.read_text())
     assert data["training"]["steps"] == 400 and data["evaluation"]["scores"]["episodes"] == 2
     [phase] = data["training"]["phases"]  # resumes with the run's configuration: one phase
@@ -292,8 +319,16 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(
     smoother = build_config("library", {"reward.smoothness": 0.5}, seed=2)
     with pytest.raises(CheckpointError, match=r"smoothness.*--fine-tune"):
         train_library_policy("heavy-tilted", smoother, out, steps=500, resume=True, **run)
-    manifest = train_library_policy("heavy-tilted", smoother, out, steps=500, resume=True,
-                                    fine_tune=True, command="second", **run)
+    manifest = train_library_policy(
+        "heavy-tilted",
+        smoother,
+        out,
+        steps=500,
+        resume=True,
+        fine_tune=True,
+        command="second",
+        **run,
+    )
     first, second = json.loads(manifest.read_text())["training"]["phases"]
     assert (first["to_step"], second["from_step"], second["to_step"]) == (400, 400, 500)
     assert second["training_options"]["reward"]["smoothness"] == 0.5
@@ -304,19 +339,24 @@ def test_the_action_rate_penalty_covers_the_configured_axes() -> None:
     from acord_bench.policies.acord_reward import AcordReward
     from acord_bench.policies.acord_wrapper import INFO_KEY, BehaviorParameterWrapper
 
-    cases = ((build_config("acord", OPEN), [0.0, 0.0], (2, 3)),
-             (build_config("acord"), [], (0, 1)),  # paper: (height rate, pitch rate) only
-             (build_config("acord", {**OPEN, "reward.smooth_axes": "xy"}), None, (0, 1)),
-             (build_config("acord", {**OPEN, "reward.smooth_axes": "all"}), None,
-              (0, 1, 2, 3)))
+    cases = (
+        (build_config("acord", OPEN), [0.0, 0.0], (2, 3)),
+        (build_config("acord"), [], (0, 1)),  # paper: (height rate, pitch rate) only
+        (build_config("acord", {**OPEN, "reward.smooth_axes": "xy"}), None, (0, 1)),
+        (build_config("acord", {**OPEN, "reward.smooth_axes": "all"}), None, (0, 1, 2, 3)),
+    )
     for config, pad, axes in cases:
         assert config.smooth_axes == axes
         if pad is None:
             continue
-        env = BehaviorParameterWrapper(make_training_env(config), features_for(config),
-                                       progress_for(config), smoothness=0.5,
-                                       smooth_axes=config.smooth_axes,
-                                       shaping_penalty=shaping_penalty)
+        env = BehaviorParameterWrapper(
+            make_training_env(config),
+            features_for(config),
+            progress_for(config),
+            smoothness=0.5,
+            smooth_axes=config.smooth_axes,
+            shaping_penalty=shaping_penalty,
+        )
         try:
             assert env.action_space.shape == (len(pad) + 2,)
             env.reset(seed=0)
@@ -332,15 +372,21 @@ def test_the_action_rate_penalty_covers_the_configured_axes() -> None:
     with pytest.raises(ConfigFileError, match="reward.smooth_axes"):
         build_config("acord", {"reward.smooth_axes": "xy"})  # paper: the env moves x-y
     reward = AcordReward(progress_penalty=5.0, log_eps=0.05)
-    args = (torch.tensor([[0.5, 0.5]]), torch.tensor([[0.5, 0.5]]), torch.tensor([False]),
-            torch.tensor([0.0]), torch.tensor([1.0]))
+    args = (
+        torch.tensor([[0.5, 0.5]]),
+        torch.tensor([[0.5, 0.5]]),
+        torch.tensor([False]),
+        torch.tensor([0.0]),
+        torch.tensor([1.0]),
+    )
     plain = reward.compute(*args)
     assert reward.compute(*args, penalty=torch.tensor([0.3])) == pytest.approx(plain - 0.3)
 
 
 @pytest.mark.parametrize("protocol", ["paper", "open"])
 def test_workspace_guard_turns_a_workspace_failure_into_a_penalised_clipped_step(
-        protocol: str) -> None:
+    protocol: str,
+) -> None:
     # Driving the brush straight down ends an unguarded training episode on the press limit;
     # behind the guard the tip stops just inside the limit, every clipped step is priced, and
     # no step fails. The evaluation env is never guarded.
@@ -348,11 +394,16 @@ def test_workspace_guard_turns_a_workspace_failure_into_a_penalised_clipped_step
     from acord_bench.scenarios.world import HEIGHT_RANGE
 
     for guard in (False, True):
-        config = build_config("acord", {"task.protocol": protocol,
-                                        "shaping": [_guard()] if guard else []})
-        env = BehaviorParameterWrapper(make_training_env(config), features_for(config),
-                                       progress_for(config), is_failure=painting_failure,
-                                       shaping_penalty=shaping_penalty)
+        config = build_config(
+            "acord", {"task.protocol": protocol, "shaping": [_guard()] if guard else []}
+        )
+        env = BehaviorParameterWrapper(
+            make_training_env(config),
+            features_for(config),
+            progress_for(config),
+            is_failure=painting_failure,
+            shaping_penalty=shaping_penalty,
+        )
         down = np.zeros(env.action_space.shape, dtype=np.float32)
         down[-2] = -1.0  # full speed down: the height rate is the second-last entry
         try:
@@ -385,8 +436,9 @@ def test_path_end_is_time_limit_truncates_the_paper_paths_end() -> None:
     # (SAC bootstraps through it) instead of terminating; under open it is refused.
     ends = {}
     for flag in (False, True):
-        config = build_config("acord", {"shaping": [{"kind": "path_end_is_time_limit"}]
-                                        if flag else []})
+        config = build_config(
+            "acord", {"shaping": [{"kind": "path_end_is_time_limit"}] if flag else []}
+        )
         env = make_training_env(config)
         try:
             env.reset(seed=0)
@@ -403,8 +455,9 @@ def test_path_end_is_time_limit_truncates_the_paper_paths_end() -> None:
         build_config("acord", {**OPEN, "shaping": [{"kind": "path_end_is_time_limit"}]})
 
 
-def _applied(config: object, action: list[float], evaluation: bool = False,
-             steps: int = 1) -> list[np.ndarray]:
+def _applied(
+    config: object, action: list[float], evaluation: bool = False, steps: int = 1
+) -> list[np.ndarray]:
     env = make_training_env(config, evaluation=evaluation)  # type: ignore[arg-type]
     try:
         env.reset(seed=0)
@@ -436,32 +489,36 @@ def test_the_head_filters_caps_and_frames_the_command_in_training_and_evaluation
     xy = build_config("acord", {**OPEN, "head.action_filter": 0.5, "head.filter_axes": "xy"})
     capped = build_config("acord", {**OPEN, "head.action_filter": 0.5, "head.speed_cap": 0.5})
     for evaluation in (False, True):
-        assert np.allclose(_applied(xy, [0.6, 0.0, 0.8, -0.6], evaluation)[0],
-                           [0.3, 0.0, 0.8, -0.6], atol=1e-6)
+        assert np.allclose(
+            _applied(xy, [0.6, 0.0, 0.8, -0.6], evaluation)[0], [0.3, 0.0, 0.8, -0.6], atol=1e-6
+        )
         diagonal = 0.5 / np.sqrt(2)
-        assert np.allclose(_applied(capped, [1.0, 1.0, 0.4, 0.0], evaluation)[0],
-                           0.5 * np.array([diagonal, diagonal, 0.4, 0.0]), atol=1e-6)
+        assert np.allclose(
+            _applied(capped, [1.0, 1.0, 0.4, 0.0], evaluation)[0],
+            0.5 * np.array([diagonal, diagonal, 0.4, 0.0]),
+            atol=1e-6,
+        )
     assert policy_extra(filtered)["action_filter"] == 0.8
     assert policy_extra(xy)["action_filter_axes"] == [0, 1]
     assert policy_extra(capped)["speed_cap"] == 0.5
     plain = policy_extra(build_config("acord", OPEN))
     assert not {"action_filter", "action_filter_axes", "speed_cap"} & set(plain)
-    for bad, field in (({"head.action_filter": 1.0}, "head.action_filter"),
-                       ({"head.speed_cap": 0.2}, "head.speed_cap"),  # under h's 0.3
-                       ({"head.filter_axes": "xy"}, "head.filter_axes")):  # no filter
+    for bad, field in (
+        ({"head.action_filter": 1.0}, "head.action_filter"),
+        ({"head.speed_cap": 0.2}, "head.speed_cap"),  # under h's 0.3
+        ({"head.filter_axes": "xy"}, "head.filter_axes"),
+    ):  # no filter
         with pytest.raises(ConfigFileError, match=field):
             build_config("acord", {**OPEN, **bad})
     with pytest.raises(ConfigFileError, match="head.speed_cap"):
         build_config("acord", {"head.speed_cap": 0.5})  # paper
 
 
-def test_waypoint_frame_reads_the_x_y_action_along_and_across_the_line_to_the_waypoint(
-) -> None:
+def test_waypoint_frame_reads_the_x_y_action_along_and_across_the_line_to_the_waypoint() -> None:
     # head.action_frame waypoint: the env applies the policy's (along, across) turned into
     # world x-y, so a constant (1, 0) heads at each next waypoint in turn and traces the
     # shape; h of Eq. 2 reads the same turned command.
-    framed = build_config("acord", {**OPEN, "head.speed_cap": 0.5,
-                                    "head.action_frame": "waypoint"})
+    framed = build_config("acord", {**OPEN, "head.speed_cap": 0.5, "head.action_frame": "waypoint"})
     assert policy_extra(framed)["action_frame"] == "waypoint"
     for evaluation in (False, True):
         env = make_training_env(framed, evaluation=evaluation)
@@ -470,14 +527,15 @@ def test_waypoint_frame_reads_the_x_y_action_along_and_across_the_line_to_the_wa
             for _ in range(120):
                 rel = np.asarray(obs, dtype=float)[LAYOUT["waypoints"]][:2]
                 obs, _, terminated, truncated, _ = env.step(
-                    np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+                    np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)
+                )
                 applied = np.asarray(env.unwrapped.previous_action[:2], dtype=float)
                 assert np.hypot(*applied) == pytest.approx(0.5, abs=1e-5)
                 assert applied @ rel / np.linalg.norm(rel) == pytest.approx(0.5, abs=1e-5)
                 if terminated or truncated:
                     break
             base = env.unwrapped
-            assert base.waypoint_index > 20 and base.reached[:base.waypoint_index].all()
+            assert base.waypoint_index > 20 and base.reached[: base.waypoint_index].all()
         finally:
             env.close()
     h = progress_for(framed)
@@ -495,8 +553,15 @@ def test_waypoint_frame_reads_the_x_y_action_along_and_across_the_line_to_the_wa
 def test_lateral_penalty_prices_the_applied_command_across_the_line_to_the_waypoint() -> None:
     # lateral_penalty weight 2: a step costs 2 x the speed (share of full) of the command the
     # env applied, after the cap and filter, across the line from the tip to the waypoint.
-    config = build_config("acord", {**OPEN, "head.speed_cap": 0.5, "head.action_filter": 0.5,
-                                    "shaping": [{"kind": "lateral_penalty", "weight": 2.0}]})
+    config = build_config(
+        "acord",
+        {
+            **OPEN,
+            "head.speed_cap": 0.5,
+            "head.action_filter": 0.5,
+            "shaping": [{"kind": "lateral_penalty", "weight": 2.0}],
+        },
+    )
 
     def charged(turn_deg: float, evaluation: bool = False) -> tuple[float, float]:
         env = make_training_env(config, evaluation=evaluation)
@@ -526,8 +591,9 @@ def test_action_repeat_holds_a_decision_for_n_control_steps_and_sums_what_they_c
     # rewards and penalties are summed, the observation is the last one's.
     lateral = [{"kind": "lateral_penalty", "weight": 2.0}]
     single = make_training_env(build_config("acord", {**OPEN, "shaping": lateral}))
-    held = make_training_env(build_config("acord", {**OPEN, "shaping": lateral,
-                                                    "head.action_repeat": 3}))
+    held = make_training_env(
+        build_config("acord", {**OPEN, "shaping": lateral, "head.action_repeat": 3})
+    )
     command = np.array([0.9, 0.9, -1.0, 1.0], dtype=np.float32)
     try:
         single.reset(seed=4)
@@ -550,8 +616,7 @@ def test_action_repeat_holds_a_decision_for_n_control_steps_and_sums_what_they_c
         build_config("acord", {"head.action_repeat": 9})
 
 
-def test_miss_pricing_charges_each_waypoint_passed_unreached_and_what_strict_reach_hides(
-) -> None:
+def test_miss_pricing_charges_each_waypoint_passed_unreached_and_what_strict_reach_hides() -> None:
     class Scripted(SimpleNamespace):
         def would_pass(self, index: int, tip_xy: object, factor: float) -> bool:
             self.asked.append((index, factor))
@@ -559,8 +624,13 @@ def test_miss_pricing_charges_each_waypoint_passed_unreached_and_what_strict_rea
 
     # The env's rule moves on: past an unreached waypoint (charged), a reached one (free),
     # two unreached at once (charged twice).
-    base = Scripted(waypoint_index=0, reached=np.zeros(6, dtype=bool), passing=False,
-                    asked=[], previous_action=np.zeros(4))
+    base = Scripted(
+        waypoint_index=0,
+        reached=np.zeros(6, dtype=bool),
+        passing=False,
+        asked=[],
+        previous_action=np.zeros(4),
+    )
     pricing = StepPricing(miss_penalty=50.0)
     charged = []
     for index, newly in ((1, []), (2, [1]), (4, []), (4, [])):
@@ -571,16 +641,27 @@ def test_miss_pricing_charges_each_waypoint_passed_unreached_and_what_strict_rea
     assert [t.miss for t in charged] == [50.0, 0.0, 100.0, 0.0]
     # Strict reach never passes one unreached: the step on which the benchmark's rule would
     # have is priced, once per waypoint, and the waypoint stays the target.
-    base = Scripted(waypoint_index=0, reached=np.zeros(3, dtype=bool), passing=False,
-                    asked=[], previous_action=np.zeros(4))
+    base = Scripted(
+        waypoint_index=0,
+        reached=np.zeros(3, dtype=bool),
+        passing=False,
+        asked=[],
+        previous_action=np.zeros(4),
+    )
     pricing = StepPricing(miss_penalty=50.0, scored_pass_factor=2.5)
     missed = []
-    for index, newly, passing in ((0, [], False), (0, [], True), (0, [], True),
-                                  (1, [0], False), (1, [], True)):
+    for index, newly, passing in (
+        (0, [], False),
+        (0, [], True),
+        (0, [], True),
+        (1, [0], False),
+        (1, [], True),
+    ):
         before, base.waypoint_index, base.passing = base.waypoint_index, index, passing
         base.reached[newly] = True
-        missed.append(pricing.price(base, np.zeros(24), before, False,
-                                    {"tip_xy": np.zeros(2)}).missed)
+        missed.append(
+            pricing.price(base, np.zeros(24), before, False, {"tip_xy": np.zeros(2)}).missed
+        )
     assert missed == [0, 1, 0, 0, 1] and {f for _, f in base.asked} == {2.5}
     env = PaintingEnv("heart", paint=False, pass_radius_factor=1.0)
     try:
@@ -593,8 +674,10 @@ def test_miss_pricing_charges_each_waypoint_passed_unreached_and_what_strict_rea
         assert not env.would_pass(1, a + 0.006 * side - 0.003 * along, 2.5)  # not yet past
     finally:
         env.close()
-    strict = build_config("library", {**OPEN, "task.strict_reach": True,
-                                      "shaping": [{"kind": "miss_penalty", "penalty": 15.0}]})
+    strict = build_config(
+        "library",
+        {**OPEN, "task.strict_reach": True, "shaping": [{"kind": "miss_penalty", "penalty": 15.0}]},
+    )
     for evaluation, factor, pricing_factor in ((False, 1.0, 2.5), (True, 2.5, None)):
         env = make_training_env(strict, evaluation=evaluation)
         try:
@@ -608,18 +691,23 @@ def test_miss_pricing_charges_each_waypoint_passed_unreached_and_what_strict_rea
         build_config("library", {"task.strict_reach": True})
 
 
-def test_failure_scale_prices_every_failure_in_both_learners(tiny_sac: dict,
-                                                              tiny_eval: dict) -> None:
+def test_failure_scale_prices_every_failure_in_both_learners(
+    tiny_sac: dict, tiny_eval: dict
+) -> None:
     # reward.failure_scale 25: a workspace failure costs 2500 in ACORD's Eq. 2 and in the
     # style library's reward.
-    acord = make_painting_acord(build_config("acord", {**OPEN, "reward.failure_scale": 25.0}),
-                                sac_kwargs=tiny_sac, eval_kwargs=tiny_eval)
+    acord = make_painting_acord(
+        build_config("acord", {**OPEN, "reward.failure_scale": 25.0}),
+        sac_kwargs=tiny_sac,
+        eval_kwargs=tiny_eval,
+    )
     try:
         assert acord.reward.failure_scale == 25.0
     finally:
         acord.close()
-    env = _library_env(load_styles().presets[0],
-                       build_config("library", {**OPEN, "reward.failure_scale": 25.0}))
+    env = _library_env(
+        load_styles().presets[0], build_config("library", {**OPEN, "reward.failure_scale": 25.0})
+    )
     try:
         env.reset(seed=0)
         for _ in range(200):
@@ -634,19 +722,25 @@ def test_failure_scale_prices_every_failure_in_both_learners(tiny_sac: dict,
 
 
 def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers(
-        tmp_path: Path, tiny_sac: dict, tiny_eval: dict) -> None:
+    tmp_path: Path, tiny_sac: dict, tiny_eval: dict
+) -> None:
     # head.corner_hold and settle_first: the training env and its evaluation twin apply no
     # x-y before the brush touches the paper, the manifest records the rules and the
     # controller serves them; under paper they are refused.
     from acord_bench.controllers.acord import AcordController
     from acord_bench.controllers.base import TaskInfo
 
-    config = build_config("acord", {**OPEN, "head.corner_hold": True,
-                                    "head.settle_first": True, "head.corner_turns": "path"},
-                          steps=150)
+    config = build_config(
+        "acord",
+        {**OPEN, "head.corner_hold": True, "head.settle_first": True, "head.corner_turns": "path"},
+        steps=150,
+    )
     extra = policy_extra(config)
     assert (extra["corner_hold"], extra["settle_first"], extra["corner_turns"]) == (
-        True, True, "path")
+        True,
+        True,
+        "path",
+    )
     for evaluation in (False, True):
         env = make_training_env(config, evaluation=evaluation)
         try:
@@ -659,7 +753,8 @@ def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers
                 rel = np.asarray(obs[LAYOUT["waypoints"]][:2], dtype=float)
                 toward = 0.4 * rel / max(float(np.linalg.norm(rel)), 1e-9)
                 obs, _, terminated, truncated, info = env.step(
-                    np.array([*toward, down, 0.0], dtype=np.float32))
+                    np.array([*toward, down, 0.0], dtype=np.float32)
+                )
                 applied = np.asarray(env.unwrapped.previous_action[:2], dtype=float)
                 if tip_z > 0.0:
                     assert np.allclose(applied, 0.0)
@@ -673,9 +768,14 @@ def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers
         build_config("acord", {"head.corner_hold": True})
     with pytest.raises(ConfigFileError, match="head.corner_turns.*corner_hold"):
         build_config("acord", {**OPEN, "head.corner_turns": "path"})
-    manifest = train_painting_acord(config, tmp_path / "r", progress_bar=False,
-                                    sac_kwargs=tiny_sac, eval_kwargs=tiny_eval,
-                                    discriminator_kwargs={"hidden_sizes": (8, 8)})
+    manifest = train_painting_acord(
+        config,
+        tmp_path / "r",
+        progress_bar=False,
+        sac_kwargs=tiny_sac,
+        eval_kwargs=tiny_eval,
+        discriminator_kwargs={"hidden_sizes": (8, 8)},
+    )
     assert json.loads(manifest.read_text())["extra"]["corner_turns"] == "path"
     controller = AcordController(policy=manifest)
     env = PaintingEnv("heart")

@@ -59,8 +59,9 @@ def _refusal(manifest: Path) -> str:
 @pytest.mark.parametrize("protocol", range(2, pickle.HIGHEST_PROTOCOL + 1))
 def test_weights_that_pickle_code_are_refused_unread(tmp_path: Path, protocol: int) -> None:
     marker = tmp_path / "ran"
-    manifest = _policy_with_weights(tmp_path / "p",
-                                    pickle.dumps(_RunsCode(marker), protocol=protocol))
+    manifest = _policy_with_weights(
+        tmp_path / "p", pickle.dumps(_RunsCode(marker), protocol=protocol)
+    )
     message = _refusal(manifest)
     assert "never loaded" in message and "acord-paper.pt" in message
     assert "weights_only" not in message  # torch's advice would run the file's code
@@ -69,20 +70,32 @@ def test_weights_that_pickle_code_are_refused_unread(tmp_path: Path, protocol: i
     shutil.rmtree(tmp_path / "p")
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                  HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=40,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(data=st.binary(max_size=400))
 def test_any_bytes_as_weights_are_one_line(tmp_path: Path, data: bytes) -> None:
-    message = _refusal(_policy_with_weights(tmp_path / hashlib.sha256(data).hexdigest()[:8],
-                                            data))
+    message = _refusal(_policy_with_weights(tmp_path / hashlib.sha256(data).hexdigest()[:8], data))
     assert "acord-paper.pt" in message and "\n" not in message and "weights_only" not in message
 
 
 #: Every number a training configuration takes, by its dotted key (and the protocol it needs).
-_FLOATS = ["reward.failure_scale", "reward.smoothness", "reward.hold_penalty",
-           "sac.learning_rate", "sac.gamma", "sac.tau", "head.action_filter",
-           "acord.anchor_weight", "acord.min_slope", "acord.temporal_smoothness",
-           "reward.heading_cos", "head.speed_cap"]
+_FLOATS = [
+    "reward.failure_scale",
+    "reward.smoothness",
+    "reward.hold_penalty",
+    "sac.learning_rate",
+    "sac.gamma",
+    "sac.tau",
+    "head.action_filter",
+    "acord.anchor_weight",
+    "acord.min_slope",
+    "acord.temporal_smoothness",
+    "reward.heading_cos",
+    "head.speed_cap",
+]
 
 
 @given(name=st.sampled_from(_FLOATS), value=st.sampled_from([math.nan, math.inf, -math.inf]))
@@ -105,8 +118,19 @@ def test_entropy_coefficients_sb3_documents_are_taken(spec: str) -> None:
 def test_train_refuses_nan_at_the_command_line_before_training(tmp_path: Path, capsys) -> None:  # noqa: ANN001
     from acord_bench.cli import main
 
-    code = main(["train", "acord", "--steps", "5", "--set", "acord.anchor_weight=nan",
-                 "--no-progress", "--out", str(tmp_path / "run")])
+    code = main(
+        [
+            "train",
+            "acord",
+            "--steps",
+            "5",
+            "--set",
+            "acord.anchor_weight=nan",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
     err = [x for x in capsys.readouterr().err.splitlines() if not x.startswith("pybullet")]
     assert code == 2 and len(err) == 1
     assert "acord.anchor_weight" in err[0] and "must be a finite number" in err[0]

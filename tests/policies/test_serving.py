@@ -36,8 +36,9 @@ def test_learned_episodes_never_import_stable_baselines3() -> None:
         assert "stable_baselines3" not in sys.modules, loaded
         print("ok")
     """)
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=600)
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=600
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip().endswith("ok")
 
@@ -53,8 +54,9 @@ def test_planning_a_sweep_of_learned_controllers_loads_no_torch() -> None:
         assert "torch" not in sys.modules
         print("ok")
     """)
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip().endswith("ok")
 
@@ -62,15 +64,18 @@ def test_planning_a_sweep_of_learned_controllers_loads_no_torch() -> None:
 def test_serving_imports_no_training_module() -> None:
     # What the controllers load: serving, the policy head it serves and the manifest checks
     # (no training code).
-    script = ("import sys, acord_bench.policies.serving, acord_bench.controllers.acord, "
-              "acord_bench.controllers.library\n"
-              "bad = [m for m in sys.modules if m.split('.')[0] == 'stable_baselines3'"
-              " or m.startswith('acord_bench.policies.') and m not in "
-              "('acord_bench.policies.serving', 'acord_bench.policies.head', "
-              "'acord_bench.policies.manifest')]"
-              "\nassert not bad, bad")
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=300)
+    script = (
+        "import sys, acord_bench.policies.serving, acord_bench.controllers.acord, "
+        "acord_bench.controllers.library\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] == 'stable_baselines3'"
+        " or m.startswith('acord_bench.policies.') and m not in "
+        "('acord_bench.policies.serving', 'acord_bench.policies.head', "
+        "'acord_bench.policies.manifest')]"
+        "\nassert not bad, bad"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stderr[-3000:]
 
 
@@ -78,8 +83,11 @@ def test_every_shipped_policy_verifies() -> None:
     names = [ACORD_POLICY_NAME, ACORD_PAPER_POLICY_NAME]
     names += [library_policy_name(n) for n in load_styles().names()]
     # Paper-protocol library policies ship where they beat the open ones under paper.
-    names += [n for n in (library_policy_name(s, "paper") for s in load_styles().names())
-              if shipped_policy_path(n).with_suffix(".json").is_file()]
+    names += [
+        n
+        for n in (library_policy_name(s, "paper") for s in load_styles().names())
+        if shipped_policy_path(n).with_suffix(".json").is_file()
+    ]
     for name in names:
         manifest, weights = read_manifest(shipped_policy_path(name))
         assert weights.is_file() and manifest["kind"] == "acord-bench/policy"
@@ -137,8 +145,7 @@ def test_a_loaded_policy_is_reused_and_a_tampered_one_still_refused(tmp_path: Pa
 
     source = shipped_policy_path(ACORD_PAPER_POLICY_NAME)
     for suffix in (".pt", ".json"):
-        shutil.copyfile(source.with_name(source.name + suffix),
-                        tmp_path / (source.name + suffix))
+        shutil.copyfile(source.with_name(source.name + suffix), tmp_path / (source.name + suffix))
     copy = tmp_path / source.name
     first = load_policy(copy)
     assert load_policy(copy) is first  # a sweep worker reads the weights once
@@ -164,14 +171,16 @@ def test_a_waypoint_frame_action_turns_into_world_x_y_and_keeps_its_direction() 
     obs[waypoints] = [0.03, 0.04, 0.0, 0.0]  # the next waypoint 5 cm away, at (0.6, 0.8)
     out = waypoint_frame_to_world(np.array([0.5, 0.0, 2.0, -0.3]), obs)
     assert np.allclose(out, [0.3, 0.4, 1.0, -0.3], atol=1e-6)
-    assert np.allclose(waypoint_frame_to_world(np.array([0.0, 0.5, 0, 0]), obs)[:2],
-                       [-0.4, 0.3], atol=1e-6)
+    assert np.allclose(
+        waypoint_frame_to_world(np.array([0.0, 0.5, 0, 0]), obs)[:2], [-0.4, 0.3], atol=1e-6
+    )
     diagonal = waypoint_frame_to_world(np.array([1.0, 1.0, 0, 0]), obs)[:2]
     assert np.hypot(*diagonal) == pytest.approx(1.0)
     assert np.allclose(diagonal, np.array([0.6 - 0.8, 0.8 + 0.6]) / np.sqrt(2), atol=1e-6)
     obs[waypoints] = 0.0
-    assert np.allclose(waypoint_frame_to_world(np.array([0.2, -0.7, 0, 0]), obs)[:2],
-                       [0.2, -0.7], atol=1e-6)
+    assert np.allclose(
+        waypoint_frame_to_world(np.array([0.2, -0.7, 0, 0]), obs)[:2], [0.2, -0.7], atol=1e-6
+    )
 
 
 def test_tracing_rules_show_a_passed_sharp_corner_and_settle_before_moving_off() -> None:
@@ -214,8 +223,11 @@ def test_tracing_rules_show_a_passed_sharp_corner_and_settle_before_moving_off()
     loaded = TracingRules.of(actor)  # type: ignore[arg-type]
     assert (loaded.corner_hold, loaded.settle_first) == (True, False)
     assert loaded.corner_turns == "tip" and not loaded.corners.path_turns
-    path = TracingRules.of(SimpleNamespace(  # type: ignore[arg-type]
-        manifest={"extra": {"corner_hold": True, "corner_turns": "path"}}))
+    path = TracingRules.of(
+        SimpleNamespace(  # type: ignore[arg-type]
+            manifest={"extra": {"corner_hold": True, "corner_turns": "path"}}
+        )
+    )
     assert path.corner_turns == "path" and path.corners.path_turns
     with pytest.raises(CheckpointError, match="settle_first"):
         TracingRules.of(SimpleNamespace(manifest={"extra": {"settle_first": "yes"}}))  # type: ignore[arg-type]

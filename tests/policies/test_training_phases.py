@@ -18,8 +18,7 @@ def test_a_fresh_run_is_one_phase_that_a_plain_resume_continues(tmp_path: Path) 
     start_phase(tmp_path, 0, command="first", training_options=PLAIN)
     start_phase(tmp_path, 100, command="first --resume", training_options=PLAIN)
     [phase] = finish_phase(tmp_path, 250)
-    assert phase == {"from_step": 0, "to_step": 250, "command": "first",
-                     "training_options": PLAIN}
+    assert phase == {"from_step": 0, "to_step": 250, "command": "first", "training_options": PLAIN}
 
 
 def test_other_switches_are_refused_without_fine_tune(tmp_path: Path) -> None:
@@ -37,13 +36,23 @@ def test_a_switch_added_after_a_run_resumes_at_its_default_only(tmp_path: Path) 
     defaults = {"smoothness": 0.0, "lateral_penalty": 0.0, "hold_penalty": 0.0}
     start_phase(tmp_path, 0, command="first", training_options=PLAIN)
     finish_phase(tmp_path, 100)
-    [phase] = start_phase(tmp_path, 100, command="first --resume", defaults=defaults,
-                          training_options={**PLAIN, "hold_penalty": 0.0})
+    [phase] = start_phase(
+        tmp_path,
+        100,
+        command="first --resume",
+        defaults=defaults,
+        training_options={**PLAIN, "hold_penalty": 0.0},
+    )
     assert phase["command"] == "first"
     finish_phase(tmp_path, 150)
     with pytest.raises(CheckpointError, match=r"hold_penalty: 0\.0 -> 1\.0"):
-        start_phase(tmp_path, 150, command="second", defaults=defaults,
-                    training_options={**PLAIN, "hold_penalty": 1.0})
+        start_phase(
+            tmp_path,
+            150,
+            command="second",
+            defaults=defaults,
+            training_options={**PLAIN, "hold_penalty": 1.0},
+        )
 
 
 def test_fine_tune_starts_a_phase_and_its_own_resume_continues_it(tmp_path: Path) -> None:
@@ -68,11 +77,12 @@ def test_fine_tune_needs_a_trained_run(tmp_path: Path) -> None:
         start_phase(tmp_path, 0, command="x", training_options=PLAIN, fine_tune=True)
 
 
-def test_a_run_from_before_phases_takes_its_first_phase_from_its_manifest(
-        tmp_path: Path) -> None:
-    (tmp_path / "policy.json").write_text(json.dumps({
-        "training": {"command": "old", "steps": 120},
-        "extra": {"training_options": PLAIN}}))
+def test_a_run_from_before_phases_takes_its_first_phase_from_its_manifest(tmp_path: Path) -> None:
+    (tmp_path / "policy.json").write_text(
+        json.dumps(
+            {"training": {"command": "old", "steps": 120}, "extra": {"training_options": PLAIN}}
+        )
+    )
     with pytest.raises(CheckpointError, match="--fine-tune"):
         start_phase(tmp_path, 120, command="new", training_options=PENALISED)
     start_phase(tmp_path, 120, command="new", training_options=PENALISED, fine_tune=True)
@@ -83,8 +93,11 @@ def test_a_run_from_before_phases_takes_its_first_phase_from_its_manifest(
 
 def test_a_run_with_an_unknown_history_records_it_as_unknown(tmp_path: Path) -> None:
     # A manifest of another step of the run says nothing about what trained the checkpoint.
-    (tmp_path / "policy.json").write_text(json.dumps({
-        "training": {"command": "old", "steps": 80}, "extra": {"training_options": PLAIN}}))
+    (tmp_path / "policy.json").write_text(
+        json.dumps(
+            {"training": {"command": "old", "steps": 80}, "extra": {"training_options": PLAIN}}
+        )
+    )
     start_phase(tmp_path, 120, command="new", training_options=PENALISED)
     first, second = finish_phase(tmp_path, 150)
     assert (first["command"], first["training_options"], first["to_step"]) == (None, None, 120)

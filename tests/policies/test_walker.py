@@ -85,8 +85,7 @@ def test_train_walker_command_parses_its_arguments(
         return out_dir / "policy.json"
 
     monkeypatch.setattr("acord_bench.policies.walker.train_walker", fake_train)
-    argv = ["train", "walker", "--steps", "1234", "--seed", "5", "--out", str(tmp_path),
-            "--resume"]
+    argv = ["train", "walker", "--steps", "1234", "--seed", "5", "--out", str(tmp_path), "--resume"]
     monkeypatch.setattr("sys.argv", ["acord-bench", *argv])
     assert cli_main(argv) == 2 and not seen  # --resume with nothing to resume: refused
     (tmp_path / "checkpoint").mkdir()

@@ -26,8 +26,11 @@ def _tracking_mm(trace: dict[str, np.ndarray], start: int = 30) -> np.ndarray:
 def _fields(info: dict) -> dict:
     from acord_bench.rollout import painting_fields
 
-    return {**painting_fields(info), "cmd_x": info["commanded_xy"][0],
-            "cmd_y": info["commanded_xy"][1]}
+    return {
+        **painting_fields(info),
+        "cmd_x": info["commanded_xy"][0],
+        "cmd_y": info["commanded_xy"][1],
+    }
 
 
 def _tracer(press_mm: float, protocol: str = "paper-dynamic", steps: int = 120) -> dict:
@@ -35,8 +38,12 @@ def _tracer(press_mm: float, protocol: str = "paper-dynamic", steps: int = 120) 
 
     env = PaintingEnv("heart", max_steps=steps, **load_protocol(protocol).env_kwargs())
     try:
-        record = rollout(env, TracerController(press=press_mm / 1000.0, pitch=0.0),
-                         seeds=EpisodeSeeds(3), fields=_fields)
+        record = rollout(
+            env,
+            TracerController(press=press_mm / 1000.0, pitch=0.0),
+            seeds=EpisodeSeeds(3),
+            fields=_fields,
+        )
     finally:
         env.close()
     return record.trace
@@ -92,8 +99,9 @@ def test_the_same_seed_gives_the_same_painting_on_the_dynamic_arm() -> None:
     a = run_episode("shared_autonomy", "heart", "steps", 4, protocol="paper-dynamic")
     b = run_episode("shared_autonomy", "heart", "steps", 4, protocol="paper-dynamic")
     assert np.array_equal(a.paint, b.paint)
-    assert {k: v for k, v in a.scores.items() if k != "wall_time_s"} == \
-        {k: v for k, v in b.scores.items() if k != "wall_time_s"}
+    assert {k: v for k, v in a.scores.items() if k != "wall_time_s"} == {
+        k: v for k, v in b.scores.items() if k != "wall_time_s"
+    }
 
 
 def test_a_reused_world_gives_the_same_episodes_on_either_arm_as_a_new_one() -> None:
@@ -114,12 +122,10 @@ def test_a_reused_world_gives_the_same_episodes_on_either_arm_as_a_new_one() -> 
 
 
 def test_dynamic_protocols_load_and_the_kinematic_ones_keep_their_store_keys() -> None:
-    paper, dyn, open_dyn = (load_protocol(n) for n in ("paper", "paper-dynamic",
-                                                       "open-dynamic"))
+    paper, dyn, open_dyn = (load_protocol(n) for n in ("paper", "paper-dynamic", "open-dynamic"))
     # A kinematic protocol's recorded definition (part of every store key) is what it was
     # before the dynamic arm existed, so committed results keep their keys.
-    assert set(paper.as_dict()) == {"name", "description", "xy", "reference_speed_mm_s",
-                                    "settle_s"}
+    assert set(paper.as_dict()) == {"name", "description", "xy", "reference_speed_mm_s", "settle_s"}
     assert "arm" not in paper.env_kwargs()
     assert dyn.as_dict()["arm"] == "dynamic" and dyn.xy == "reference"
     assert dyn.dynamics == open_dyn.dynamics == ArmDynamics().as_dict()
@@ -131,12 +137,12 @@ def test_bad_dynamics_in_a_protocol_file_name_the_file_and_field(tmp_path) -> No
 
     base = '[protocol]\nname = "mine"\nxy = "reference"\n'
     cases = {
-        "kinematic.toml": (base + '[protocol.dynamics]\nphysics_hz = 480.0\n',
-                           'dynamics'),
-        "fast.toml": (base + 'arm = "dynamic"\n[protocol.dynamics]\n'
-                      'joint_bandwidth_hz = 60.0\n', "too fast"),
-        "typo.toml": (base + 'arm = "dynamic"\n[protocol.dynamics]\nstiffnes = 1.0\n',
-                      "stiffnes"),
+        "kinematic.toml": (base + "[protocol.dynamics]\nphysics_hz = 480.0\n", "dynamics"),
+        "fast.toml": (
+            base + 'arm = "dynamic"\n[protocol.dynamics]\njoint_bandwidth_hz = 60.0\n',
+            "too fast",
+        ),
+        "typo.toml": (base + 'arm = "dynamic"\n[protocol.dynamics]\nstiffnes = 1.0\n', "stiffnes"),
         "arm.toml": (base + 'arm = "floppy"\n', "arm"),
     }
     for name, (text, expected) in cases.items():

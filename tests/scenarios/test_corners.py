@@ -51,8 +51,7 @@ def test_release_on_pass_lets_a_corner_go_once_the_tip_is_past_it() -> None:
     assert np.allclose(lenient.aim(beside, AFTER_SHARP), AFTER_SHARP)
 
 
-@pytest.mark.parametrize("bad", [{"corner_deg": 0.0}, {"corner_deg": 180.0},
-                                 {"precision": 0.0}])
+@pytest.mark.parametrize("bad", [{"corner_deg": 0.0}, {"corner_deg": 180.0}, {"precision": 0.0}])
 def test_out_of_range_settings_are_refused(bad: dict[str, float]) -> None:
     with pytest.raises(ValueError, match=next(iter(bad))):
         CornerMemory(**bad)

@@ -144,7 +144,8 @@ def _nearest_on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[fl
 
 @given(turn=st.floats(0.0, 179.0), r=st.floats(0.0, 0.01), angle=st.floats(-np.pi, np.pi))
 def test_bisector_rule_passes_a_corner_only_once_the_tip_is_nearer_the_next_segment(
-        turn: float, r: float, angle: float) -> None:
+    turn: float, r: float, angle: float
+) -> None:
     # A tip within the pass radius of a corner, whatever its angle, counts as past it only
     # when the outgoing segment is nearer than the incoming one: never while the tip is
     # still closest to a point of the incoming segment short of the corner.
@@ -196,10 +197,10 @@ def test_reversal_falls_back_to_the_incoming_direction() -> None:
         assert np.allclose(normals[1], [1.0, 0.0])  # the tip must overshoot the turning point
 
 
-@given(turn=st.floats(0.0, 180.0), r=st.floats(0.0005, 0.01),
-       off=st.floats(-44.9, 44.9))
+@given(turn=st.floats(0.0, 180.0), r=st.floats(0.0005, 0.01), off=st.floats(-44.9, 44.9))
 def test_capped_rule_never_passes_a_tip_within_45_deg_of_the_incoming_segment(
-        turn: float, r: float, off: float) -> None:
+    turn: float, r: float, off: float
+) -> None:
     # Seen from the waypoint, a tip short of it and within 45 deg of the incoming segment
     # is still coming in, whatever the turn: at a hairpin too, where the bisector's line
     # lies within a degree of that segment.
@@ -240,8 +241,11 @@ def test_older_ids_keep_their_pass_rules_and_bad_rules_are_rejected() -> None:
     from acord_bench.scenarios import ENV_ID_V0, ENV_ID_V1
 
     assert ENV_ID == "acord_bench/Painting-v2"
-    for env_id, rule in ((ENV_ID, "capped-bisector"), (ENV_ID_V1, "bisector"),
-                         (ENV_ID_V0, "next-segment")):
+    for env_id, rule in (
+        (ENV_ID, "capped-bisector"),
+        (ENV_ID_V1, "bisector"),
+        (ENV_ID_V0, "next-segment"),
+    ):
         if env_id != ENV_ID:  # gymnasium tells whoever makes an old version of the newer
             with pytest.warns(DeprecationWarning, match="out of date"):
                 env = gym.make(env_id, paint=False)

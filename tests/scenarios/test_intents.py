@@ -26,8 +26,16 @@ STYLES = load_styles()
 
 
 def test_builtin_intents_along_the_path():
-    assert {"steady", "steps", "wide-narrow", "dots", "between", "sweep", "late-change",
-            "return"} <= set(builtin_intents())
+    assert {
+        "steady",
+        "steps",
+        "wide-narrow",
+        "dots",
+        "between",
+        "sweep",
+        "late-change",
+        "return",
+    } <= set(builtin_intents())
     for name in builtin_intents():
         assert load_intent(name).basis == PATH, name  # every built-in is tied to the path
     wn = load_intent("wide-narrow")
@@ -62,8 +70,10 @@ def test_a_path_based_request_depends_on_progress_only():
 
 def test_time_based_intents_still_read_seconds(tmp_path: Path):
     f = tmp_path / "timed.toml"
-    f.write_text('[intent]\nkind = "steps"\nsteps = [\n{ at_s = 0, style = "light-upright" },'
-                 ' { at_s = 3, press_mm = 4.5, pitch_deg = 12 }]\n')
+    f.write_text(
+        '[intent]\nkind = "steps"\nsteps = [\n{ at_s = 0, style = "light-upright" },'
+        " { at_s = 3, press_mm = 4.5, pitch_deg = 12 }]\n"
+    )
     timed = load_intent(f)
     assert isinstance(timed, StepsIntent) and timed.basis == TIME
     assert timed.points == (0.0, 3.0) and timed.presets == ("light-upright", None)
@@ -92,8 +102,10 @@ def test_intent_files_read_every_kind_and_default(tmp_path: Path):
     assert isinstance(dots, DotsIntent) and dots.name == "pulse" and dots.description == ""
     assert (dots.period, dots.lift_fraction, dots.lift, dots.basis) == (0.25, 0.5, 0.003, PATH)
     assert isinstance(dots.period, float)
-    f.write_text('[intent]\nkind = "steps"\nname = "two"\nsteps = [\n'
-                 '{ at = 0, style = "light-upright" }, { at = 0.5, style = "heavy-upright" }]\n')
+    f.write_text(
+        '[intent]\nkind = "steps"\nname = "two"\nsteps = [\n'
+        '{ at = 0, style = "light-upright" }, { at = 0.5, style = "heavy-upright" }]\n'
+    )
     steps = load_intent(f)
     assert isinstance(steps, StepsIntent) and steps.name == "two"
     assert steps.points == (0.0, 0.5) and steps.presets == ("light-upright", "heavy-upright")
@@ -105,14 +117,17 @@ def test_a_compensating_intent_wants_its_base_style_and_carries_its_rule(tmp_pat
     np.testing.assert_allclose(builtin.at(3.0, 0.4), STYLES.get("medium-upright").as_array())
     assert builtin.extra_pitch == pytest.approx(math.radians(30.0))
     f = tmp_path / "cover.toml"
-    f.write_text('[intent]\nkind = "compensating"\npress_mm = 3.5\npitch_deg = 10\n'
-                 'extra_press_mm = 2\nextra_pitch_deg = 5\nwiden_mm_per_s = 3\n'
-                 'tilt_deg_per_s = 8\nreturn_s = 2\nuncovered_share = 0.4\n')
+    f.write_text(
+        '[intent]\nkind = "compensating"\npress_mm = 3.5\npitch_deg = 10\n'
+        "extra_press_mm = 2\nextra_pitch_deg = 5\nwiden_mm_per_s = 3\n"
+        "tilt_deg_per_s = 8\nreturn_s = 2\nuncovered_share = 0.4\n"
+    )
     c = load_intent(f)
     assert isinstance(c, CompensatingIntent) and c.preset is None and c.basis == PATH
     np.testing.assert_allclose(c.at(0.0, 0.9), [0.0035, math.radians(10.0)])
     assert (c.extra_press, c.widen_rate, c.return_s, c.uncovered_share) == pytest.approx(
-        (0.002, 0.003, 2.0, 0.4))
+        (0.002, 0.003, 2.0, 0.4)
+    )
     assert (c.extra_pitch, c.tilt_rate) == pytest.approx((math.radians(5), math.radians(8)))
     f.write_text('[intent]\nkind = "compensating"\nstyle = "light-tilted"\n')
     d = load_intent(f)  # every rule field has a default
@@ -127,57 +142,117 @@ def test_a_compensating_intent_wants_its_base_style_and_carries_its_rule(tmp_pat
         ('style = "light-upright"\n', "intent.kind", "missing"),
         ('kind = "wiggle"\n', "intent.kind", "unknown intent kind"),
         ('kind = "steady"\nstyle = 3\n', "intent.style", "must be a string"),
-        ('kind = "between"\nheight_mm = 3.5\npitch_deg = 15\n', "intent.height_mm",
-         "did you mean 'press_mm'"),
+        (
+            'kind = "between"\nheight_mm = 3.5\npitch_deg = 15\n',
+            "intent.height_mm",
+            "did you mean 'press_mm'",
+        ),
         ('kind = "between"\npress_mm = "3.5"\npitch_deg = 15\n', "intent.press_mm", "number"),
         ('kind = "between"\npress_mm = 3.5\npitch_deg = 50\n', "intent.pitch_deg", "between"),
         ('kind = "between"\npress_mm = true\npitch_deg = 15\n', "intent.press_mm", "number"),
         ('kind = "dots"\nstyle = "light-upright"\nperiod_s = 0\n', "intent.period_s", "between"),
-        ('kind = "dots"\nstyle = "light-upright"\nperiod_s = inf\n', "intent.period_s",
-         "finite"),
-        ('kind = "dots"\nstyle = "light-upright"\nperiod_s = 2\nlift_fraction = 1\n',
-         "intent.lift_fraction", "between"),
-        ('kind = "wide-narrow"\nnarrow = "light-upright"\nwide = "heavy-upright"\n'
-         'period_s = 2\nwaveform = "saw"\n', "intent.waveform", "sine"),
+        ('kind = "dots"\nstyle = "light-upright"\nperiod_s = inf\n', "intent.period_s", "finite"),
+        (
+            'kind = "dots"\nstyle = "light-upright"\nperiod_s = 2\nlift_fraction = 1\n',
+            "intent.lift_fraction",
+            "between",
+        ),
+        (
+            'kind = "wide-narrow"\nnarrow = "light-upright"\nwide = "heavy-upright"\n'
+            'period_s = 2\nwaveform = "saw"\n',
+            "intent.waveform",
+            "sine",
+        ),
         ('kind = "steps"\nsteps = []\n', "intent.steps", "must be a list like"),
-        ('kind = "steps"\nsteps = [{ at_s = 0, style = "light-upright" }, '
-         '{ at_s = 0, style = "heavy-upright" }]\n', "intent.steps[1].at_s", "increase"),
+        (
+            'kind = "steps"\nsteps = [{ at_s = 0, style = "light-upright" }, '
+            '{ at_s = 0, style = "heavy-upright" }]\n',
+            "intent.steps[1].at_s",
+            "increase",
+        ),
         ('kind = "steps"\nsteps = [{ at_s = 0 }]\n', "intent.steps[0].style", "missing"),
-        ('kind = "steps"\nsteps = [{ style = "light-upright" }]\n', "intent.steps[0].at",
-         "neither"),
-        ('kind = "steps"\nsteps = [{ at = 0, at_s = 0, style = "light-upright" }]\n',
-         "intent.steps[0].at", "both"),
-        ('kind = "steps"\nsteps = [{ at = 0, style = "light-upright" }, '
-         '{ at_s = 4, style = "heavy-upright" }]\n', "intent.steps[1].at_s", "not both"),
-        ('kind = "steps"\nsteps = [{ at = 0, style = "light-upright" }, '
-         '{ at = 1.5, style = "heavy-upright" }]\n', "intent.steps[1].at", "between"),
-        ('kind = "steps"\nsteps = [{ at = 0, press_mm = 3 }]\n', "intent.steps[0].pitch_deg",
-         "missing"),
-        ('kind = "steps"\nsteps = [{ at = 0, press_mm = 30, pitch_deg = 3 }]\n',
-         "intent.steps[0].press_mm", "between"),
-        ('kind = "steps"\nsteps = [{ at = 0, style = "light-upright", pitch_deg = 3 }]\n',
-         "intent.steps[0].style", "not both"),
-        ('kind = "sweep"\nkeys = [{ at = 0.2, press_mm = 3, pitch_deg = 3 }]\n',
-         "intent.keys[0].at", "start"),
+        (
+            'kind = "steps"\nsteps = [{ style = "light-upright" }]\n',
+            "intent.steps[0].at",
+            "neither",
+        ),
+        (
+            'kind = "steps"\nsteps = [{ at = 0, at_s = 0, style = "light-upright" }]\n',
+            "intent.steps[0].at",
+            "both",
+        ),
+        (
+            'kind = "steps"\nsteps = [{ at = 0, style = "light-upright" }, '
+            '{ at_s = 4, style = "heavy-upright" }]\n',
+            "intent.steps[1].at_s",
+            "not both",
+        ),
+        (
+            'kind = "steps"\nsteps = [{ at = 0, style = "light-upright" }, '
+            '{ at = 1.5, style = "heavy-upright" }]\n',
+            "intent.steps[1].at",
+            "between",
+        ),
+        (
+            'kind = "steps"\nsteps = [{ at = 0, press_mm = 3 }]\n',
+            "intent.steps[0].pitch_deg",
+            "missing",
+        ),
+        (
+            'kind = "steps"\nsteps = [{ at = 0, press_mm = 30, pitch_deg = 3 }]\n',
+            "intent.steps[0].press_mm",
+            "between",
+        ),
+        (
+            'kind = "steps"\nsteps = [{ at = 0, style = "light-upright", pitch_deg = 3 }]\n',
+            "intent.steps[0].style",
+            "not both",
+        ),
+        (
+            'kind = "sweep"\nkeys = [{ at = 0.2, press_mm = 3, pitch_deg = 3 }]\n',
+            "intent.keys[0].at",
+            "start",
+        ),
         ('kind = "sweep"\nkeys = []\n', "intent.keys", "must be a list like"),
         ('kind = "dots"\nstyle = "light-upright"\n', "intent.period", "missing"),
-        ('kind = "dots"\nstyle = "light-upright"\nperiod = 0.2\nperiod_s = 2\n',
-         "intent.period_s", "not both"),
+        (
+            'kind = "dots"\nstyle = "light-upright"\nperiod = 0.2\nperiod_s = 2\n',
+            "intent.period_s",
+            "not both",
+        ),
         ('kind = "dots"\nstyle = "light-upright"\nperiod = 2\n', "intent.period", "between"),
         ('kind = "compensating"\n', "intent.style", "give the base style"),
         ('kind = "compensating"\npress_mm = 3\n', "intent.pitch_deg", "missing"),
-        ('kind = "compensating"\nstyle = "light-upright"\npress_mm = 3\n', "intent.style",
-         "not both"),
-        ('kind = "compensating"\nstyle = "light-upright"\nextra_press_mm = 12\n',
-         "intent.extra_press_mm", "between"),
-        ('kind = "compensating"\nstyle = "light-upright"\nextra_pitch_deg = -5\n',
-         "intent.extra_pitch_deg", "between"),
-        ('kind = "compensating"\nstyle = "light-upright"\nreturn_s = 0\n',
-         "intent.return_s", "between"),
-        ('kind = "compensating"\nstyle = "light-upright"\nuncovered_share = 1\n',
-         "intent.uncovered_share", "between"),
-        ('kind = "compensating"\nstyle = "light-upright"\nperiod = 0.2\n',
-         "intent.period", "unknown field"),
+        (
+            'kind = "compensating"\nstyle = "light-upright"\npress_mm = 3\n',
+            "intent.style",
+            "not both",
+        ),
+        (
+            'kind = "compensating"\nstyle = "light-upright"\nextra_press_mm = 12\n',
+            "intent.extra_press_mm",
+            "between",
+        ),
+        (
+            'kind = "compensating"\nstyle = "light-upright"\nextra_pitch_deg = -5\n',
+            "intent.extra_pitch_deg",
+            "between",
+        ),
+        (
+            'kind = "compensating"\nstyle = "light-upright"\nreturn_s = 0\n',
+            "intent.return_s",
+            "between",
+        ),
+        (
+            'kind = "compensating"\nstyle = "light-upright"\nuncovered_share = 1\n',
+            "intent.uncovered_share",
+            "between",
+        ),
+        (
+            'kind = "compensating"\nstyle = "light-upright"\nperiod = 0.2\n',
+            "intent.period",
+            "unknown field",
+        ),
     ],
 )
 def test_malformed_intent_files_name_the_file_and_field(

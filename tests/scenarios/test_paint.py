@@ -11,8 +11,14 @@ CENTRE = np.array([0.55, 0.0])
 LEAN_FAR = (-1.0, 0.0)  # what the world passes for pitch > 0
 
 
-def _trace_circle(brush: Brush, canvas: Canvas, press: float, radius: float = 0.04,
-                  speed: float = 0.04, dt: float = 0.05) -> None:
+def _trace_circle(
+    brush: Brush,
+    canvas: Canvas,
+    press: float,
+    radius: float = 0.04,
+    speed: float = 0.04,
+    dt: float = 0.05,
+) -> None:
     omega = speed / radius
     steps = math.ceil(2 * math.pi / omega / dt) + 1
     for k in range(steps):
@@ -26,8 +32,14 @@ def _painted_centroid(canvas: Canvas) -> np.ndarray:
     return canvas.pixel_to_world(np.array([rr.mean() + 0.5, cc.mean() + 0.5]))
 
 
-def _line(brush: Brush, canvas: Canvas, press: float, pitch: float = 0.0,
-          lean: tuple[float, float] = LEAN_FAR, step_m: float = 0.002) -> None:
+def _line(
+    brush: Brush,
+    canvas: Canvas,
+    press: float,
+    pitch: float = 0.0,
+    lean: tuple[float, float] = LEAN_FAR,
+    step_m: float = 0.002,
+) -> None:
     """A straight stroke from (0.55, 0.05) to (0.56, -0.05): nearly along y, slanted so
     that it crosses pixel rows at every sub-pixel offset."""
     for y in np.arange(0.05, -0.05 - 1e-12, -step_m):
@@ -36,7 +48,7 @@ def _line(brush: Brush, canvas: Canvas, press: float, pitch: float = 0.0,
 
 def _stroke_width(canvas: Canvas) -> float:
     """Width of the stroke drawn by _line, from the painted rows of its middle 40 columns."""
-    mid = canvas.paint[:, canvas.shape[1] // 2 - 40:canvas.shape[1] // 2 + 40]
+    mid = canvas.paint[:, canvas.shape[1] // 2 - 40 : canvas.shape[1] // 2 + 40]
     return float(mid.sum(axis=0).mean()) * canvas.resolution / math.sqrt(1.01)
 
 
@@ -75,7 +87,7 @@ def test_canvas_clear_copy_snapshot() -> None:
     assert dup.paint.sum() == 1 and snap.sum() == 1 and cv.paint.sum() == 2
     cv.restore(snap)
     assert cv.paint.sum() == 1
-    assert cv.painted_area_m2 == pytest.approx(0.0005 ** 2)
+    assert cv.painted_area_m2 == pytest.approx(0.0005**2)
     cv.clear()
     assert not cv.paint.any() and dup.paint[3, 4]
     with pytest.raises(ValueError):
@@ -171,8 +183,11 @@ def test_more_pitch_more_elongation() -> None:
 def _centre_line_painted(canvas: Canvas, p0: np.ndarray, p1: np.ndarray) -> bool:
     for t in np.linspace(0.0, 1.0, 2000):
         r, c = canvas.world_to_pixel(p0 + t * (p1 - p0))
-        if 0 <= r < canvas.shape[0] and 0 <= c < canvas.shape[1] and not canvas.paint[
-                int(r), int(c)]:
+        if (
+            0 <= r < canvas.shape[0]
+            and 0 <= c < canvas.shape[1]
+            and not canvas.paint[int(r), int(c)]
+        ):
             return False
     return True
 
@@ -192,8 +207,9 @@ def test_fast_stroke_has_no_gaps() -> None:
     # Footprint changing every step (press and pitch), still one connected stroke.
     cv, brush = Canvas(), Brush()
     for k, t in enumerate(np.linspace(0.0, 1.0, 9)):
-        brush.step(p0 + t * (p1 - p0), -(0.1e-3 + 6e-3 * (k % 2)), 0.5 * (k % 3 == 0),
-                   LEAN_FAR, 0.05, cv)
+        brush.step(
+            p0 + t * (p1 - p0), -(0.1e-3 + 6e-3 * (k % 2)), 0.5 * (k % 3 == 0), LEAN_FAR, 0.05, cv
+        )
     assert ndimage.label(cv.paint)[1] == 1
 
 

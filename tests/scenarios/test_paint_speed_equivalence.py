@@ -18,8 +18,9 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def _maker() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("make_paint_digests",
-                                                  DATA / "make_paint_digests.py")
+    spec = importlib.util.spec_from_file_location(
+        "make_paint_digests", DATA / "make_paint_digests.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -45,16 +46,18 @@ def test_the_recording_covers_what_the_issue_names() -> None:
 
 @pytest.mark.parametrize("stamps", ["compiled", "numpy"])
 @pytest.mark.parametrize("episode", RECORDED, ids=_label)
-def test_replayed_actions_give_the_same_bits(episode: dict[str, Any], stamps: str,
-                                             monkeypatch: pytest.MonkeyPatch) -> None:
+def test_replayed_actions_give_the_same_bits(
+    episode: dict[str, Any], stamps: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from acord_bench.scenarios import raster
 
     if stamps == "numpy":
         monkeypatch.setattr(raster, "_kernels", lambda: None)
     elif raster._kernels() is None:
         pytest.skip("numba is not installed: the numpy stamps are the ones in use")
-    painting, template, steps = MAKER.replay(episode["actions"], episode["scenario"],
-                                             episode["protocol"], episode["env_seed"])
+    painting, template, steps = MAKER.replay(
+        episode["actions"], episode["scenario"], episode["protocol"], episode["env_seed"]
+    )
     assert template == episode["template"]
     assert painting == episode["painting"]
     assert steps == episode["steps_digest"]
@@ -73,15 +76,24 @@ PAINTING_SCORES = ("coverage", "consistency", "style_range", "steps", "success",
 # The tracer ignores its user, so its whole episode (rollout, scoring) is held to the
 # recording; the others' actions depend on the simulated user, whose perception has its
 # own issue, and the replay above already holds the env and the paint to them.
-@pytest.mark.parametrize("episode", [e for e in RECORDED if e["controller"] == "tracer"],
-                         ids=_label)
+@pytest.mark.parametrize(
+    "episode", [e for e in RECORDED if e["controller"] == "tracer"], ids=_label
+)
 def test_full_episodes_paint_and_score_the_same(episode: dict[str, Any]) -> None:
     from acord_bench.rollout import run_episode
 
-    record = run_episode(episode["controller"], episode["scenario"], episode["user"],
-                         episode["seed"], protocol=episode["protocol"])
+    record = run_episode(
+        episode["controller"],
+        episode["scenario"],
+        episode["user"],
+        episode["seed"],
+        protocol=episode["protocol"],
+    )
     assert record.paint is not None
     assert MAKER.raster_digest(record.paint) == episode["painting"]
-    differ = {k: (record.scores[k], episode["scores"][k]) for k in PAINTING_SCORES
-              if not _same(record.scores[k], episode["scores"][k])}
+    differ = {
+        k: (record.scores[k], episode["scores"][k])
+        for k in PAINTING_SCORES
+        if not _same(record.scores[k], episode["scores"][k])
+    }
     assert not differ

@@ -35,8 +35,7 @@ def canvas() -> Canvas:
 def band(cv: Canvas, start: np.ndarray, end: np.ndarray, width: float) -> np.ndarray:
     """A raster of ``cv``'s grid with a straight band of ``width`` (m) from start to end."""
     mask = np.zeros(cv.shape, dtype=bool)
-    stroke_polyline(mask, cv.world_to_pixel(np.array([start, end])),
-                    width / 2.0 / cv.resolution)
+    stroke_polyline(mask, cv.world_to_pixel(np.array([start, end])), width / 2.0 / cv.resolution)
     return mask
 
 
@@ -70,8 +69,9 @@ def test_sections_stop_at_a_sharp_turn():
 
 
 @settings(max_examples=40, deadline=None)
-@given(width_mm=st.floats(2.0, 14.0), angle=st.floats(0.0, 2 * math.pi),
-       shift_mm=st.floats(-0.5, 0.5))
+@given(
+    width_mm=st.floats(2.0, 14.0), angle=st.floats(0.0, 2 * math.pi), shift_mm=st.floats(-0.5, 0.5)
+)
 def test_a_straight_stroke_measures_its_width(width_mm: float, angle: float, shift_mm: float):
     cv = canvas()
     d = np.array([math.cos(angle), math.sin(angle)])

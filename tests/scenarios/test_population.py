@@ -12,11 +12,7 @@ from hypothesis import strategies as st
 
 from acord_bench.errors import BadArgumentError, ConfigFileError, UnknownNameError
 from acord_bench.scenarios.intents import is_preset
-from acord_bench.scenarios.population import (
-    load_population,
-    parse_participant_ref,
-    participant_ref,
-)
+from acord_bench.scenarios.population import load_population, parse_participant_ref, participant_ref
 from acord_bench.scenarios.styles import load_styles
 from acord_bench.scenarios.users import load_user
 
@@ -54,8 +50,11 @@ def test_the_paper_population_covers_every_plan_kind_and_every_preset() -> None:
     assert presets == set(styles.names())
     # weights are respected: preset (3 of 11) drawn more often than sweep (1 of 11)
     assert kinds["preset"] > kinds["sweep"]
-    between = [pop.participant(0, i).spec.intent for i in range(300)
-               if pop.participant(0, i).plan == "between"]
+    between = [
+        pop.participant(0, i).spec.intent
+        for i in range(300)
+        if pop.participant(0, i).plan == "between"
+    ]
     assert between and not any(is_preset(b, styles, 0.0) for b in between)
 
 
@@ -79,8 +78,9 @@ def test_a_participant_is_a_user_by_name() -> None:
     assert parse_participant_ref(participant_ref("paper", 1, 4)) == ("paper", 1, 4)
 
 
-@pytest.mark.parametrize("ref", ["population:paper", "population:paper:x:1",
-                                 "population:paper:-1:2", "population::1:2"])
+@pytest.mark.parametrize(
+    "ref", ["population:paper", "population:paper:x:1", "population:paper:-1:2", "population::1:2"]
+)
 def test_a_malformed_participant_name_says_how_to_write_one(ref: str) -> None:
     with pytest.raises(BadArgumentError, match="population:<population name or file>"):
         load_user(ref)
@@ -99,17 +99,27 @@ def test_a_population_file_by_path(tmp_path: Path) -> None:
     assert spec.intent.kind == "steady"
 
 
-@pytest.mark.parametrize(("change", "field", "words"), [
-    ('effective_delay_s = { low = 0.2, high = 0.3 }',
-     "persona.effective_delay_ss", "effective_delay_s"),
-    ('effective_delay_s = { low = 0.4, high = 0.3 }', "persona.effective_delay_s.low",
-     "above high"),
-    ('effective_delay_s = { low = 0.2, high = 9.0 }', "persona.effective_delay_s", "9.0"),
-    ('effective_delay_s = { low = 0.2 }', "persona.effective_delay_s.high", "both low"),
-])
-def test_a_bad_population_file_names_file_and_field(tmp_path: Path, change: str, field: str,
-                                                   words: str) -> None:
-    text = MINIMAL.replace('effective_delay_s = { low = 0.2, high = 0.3 }', change)
+@pytest.mark.parametrize(
+    ("change", "field", "words"),
+    [
+        (
+            "effective_delay_s = { low = 0.2, high = 0.3 }",
+            "persona.effective_delay_ss",
+            "effective_delay_s",
+        ),
+        (
+            "effective_delay_s = { low = 0.4, high = 0.3 }",
+            "persona.effective_delay_s.low",
+            "above high",
+        ),
+        ("effective_delay_s = { low = 0.2, high = 9.0 }", "persona.effective_delay_s", "9.0"),
+        ("effective_delay_s = { low = 0.2 }", "persona.effective_delay_s.high", "both low"),
+    ],
+)
+def test_a_bad_population_file_names_file_and_field(
+    tmp_path: Path, change: str, field: str, words: str
+) -> None:
+    text = MINIMAL.replace("effective_delay_s = { low = 0.2, high = 0.3 }", change)
     if field.endswith("_ss"):
         text = text.replace("effective_delay_s =", "effective_delay_ss =")
     f = tmp_path / "bad.toml"
@@ -123,8 +133,11 @@ def test_a_bad_population_file_names_file_and_field(tmp_path: Path, change: str,
 
 def test_delays_that_cannot_combine_are_refused_at_load(tmp_path: Path) -> None:
     f = tmp_path / "delays.toml"
-    f.write_text(MINIMAL.replace(
-        "[persona]\n", '[persona]\nperception_delay_s = { low = 0.1, high = 0.25 }\n'))
+    f.write_text(
+        MINIMAL.replace(
+            "[persona]\n", "[persona]\nperception_delay_s = { low = 0.1, high = 0.25 }\n"
+        )
+    )
     with pytest.raises(ConfigFileError, match="effective_delay_s"):
         load_population(f)
 
@@ -138,14 +151,26 @@ def test_an_unknown_plan_kind_lists_the_kinds(tmp_path: Path) -> None:
 
 def test_a_compensating_plan_rule_names_only_the_kinds_fields(tmp_path: Path) -> None:
     f = tmp_path / "rule.toml"
-    f.write_text(MINIMAL.replace('kind = "preset"\nweight = 1.0', (
-        'kind = "compensating"\nweight = 1.0\n'
-        'rule = { extra_pitch_dg = { low = 10.0, high = 20.0 } }')))
+    f.write_text(
+        MINIMAL.replace(
+            'kind = "preset"\nweight = 1.0',
+            (
+                'kind = "compensating"\nweight = 1.0\n'
+                "rule = { extra_pitch_dg = { low = 10.0, high = 20.0 } }"
+            ),
+        )
+    )
     with pytest.raises(ConfigFileError, match=r"plan\[0\]\.rule\.extra_pitch_dg.*extra_pitch_deg"):
         load_population(f)
-    f.write_text(MINIMAL.replace('kind = "preset"\nweight = 1.0', (
-        'kind = "compensating"\nweight = 1.0\npreset_share = 1.0\n'
-        'rule = { extra_pitch_deg = { low = 10.0, high = 20.0 } }')))
+    f.write_text(
+        MINIMAL.replace(
+            'kind = "preset"\nweight = 1.0',
+            (
+                'kind = "compensating"\nweight = 1.0\npreset_share = 1.0\n'
+                "rule = { extra_pitch_deg = { low = 10.0, high = 20.0 } }"
+            ),
+        )
+    )
     intent = load_population(f).participant(0, 0).spec.intent
     assert intent.kind == "compensating"
     assert 10.0 <= np.degrees(intent.extra_pitch) <= 20.0

@@ -258,8 +258,12 @@ _axis = st.floats(0.05, 25.0)
 _angle = st.floats(-7.0, 7.0)
 
 
-def _both(monkeypatch: pytest.MonkeyPatch, paint: Callable[[np.ndarray], None],
-          shape: tuple[int, int], seed: int) -> tuple[np.ndarray, np.ndarray]:
+def _both(
+    monkeypatch: pytest.MonkeyPatch,
+    paint: Callable[[np.ndarray], None],
+    shape: tuple[int, int],
+    seed: int,
+) -> tuple[np.ndarray, np.ndarray]:
     """The same stamp with the compiled loops and with numpy, on the same painted raster."""
     start = np.random.default_rng(seed).random(shape) < 0.05
     kernels = raster._kernels()
@@ -274,32 +278,79 @@ def _both(monkeypatch: pytest.MonkeyPatch, paint: Callable[[np.ndarray], None],
 
 
 @settings(max_examples=300, deadline=None)
-@given(r0=_coord, c0=_coord, dr=st.floats(-9.0, 9.0), dc=st.floats(-9.0, 9.0), a=_axis,
-       b=_axis, ang=_angle, h=st.integers(1, 64), w=st.integers(1, 64), seed=st.integers(0, 99))
-def test_compiled_capsule_paints_the_numpy_bits(r0: float, c0: float, dr: float, dc: float,
-                                                a: float, b: float, ang: float, h: int, w: int,
-                                                seed: int) -> None:
+@given(
+    r0=_coord,
+    c0=_coord,
+    dr=st.floats(-9.0, 9.0),
+    dc=st.floats(-9.0, 9.0),
+    a=_axis,
+    b=_axis,
+    ang=_angle,
+    h=st.integers(1, 64),
+    w=st.integers(1, 64),
+    seed=st.integers(0, 99),
+)
+def test_compiled_capsule_paints_the_numpy_bits(
+    r0: float,
+    c0: float,
+    dr: float,
+    dc: float,
+    a: float,
+    b: float,
+    ang: float,
+    h: int,
+    w: int,
+    seed: int,
+) -> None:
     with pytest.MonkeyPatch.context() as mp:
         compiled, plain = _both(
-            mp, lambda m: stamp_swept_ellipse(m, (r0, c0), (r0 + dr, c0 + dc), a, b, ang),
-            (h, w), seed)
+            mp,
+            lambda m: stamp_swept_ellipse(m, (r0, c0), (r0 + dr, c0 + dc), a, b, ang),
+            (h, w),
+            seed,
+        )
     assert np.array_equal(compiled, plain)
 
 
 @settings(max_examples=400, deadline=None)
-@given(r0=_coord, c0=_coord, dr=st.floats(-9.0, 9.0), dc=st.floats(-9.0, 9.0), a0=_axis,
-       b0=_axis, g0=_angle, da=st.floats(0.6, 1.6), db=st.floats(0.6, 1.6),
-       dg=st.floats(-0.5, 0.5), h=st.integers(1, 64), w=st.integers(1, 64),
-       seed=st.integers(0, 99))
-def test_compiled_hull_paints_the_numpy_bits(r0: float, c0: float, dr: float, dc: float,
-                                             a0: float, b0: float, g0: float, da: float,
-                                             db: float, dg: float, h: int, w: int,
-                                             seed: int) -> None:
+@given(
+    r0=_coord,
+    c0=_coord,
+    dr=st.floats(-9.0, 9.0),
+    dc=st.floats(-9.0, 9.0),
+    a0=_axis,
+    b0=_axis,
+    g0=_angle,
+    da=st.floats(0.6, 1.6),
+    db=st.floats(0.6, 1.6),
+    dg=st.floats(-0.5, 0.5),
+    h=st.integers(1, 64),
+    w=st.integers(1, 64),
+    seed=st.integers(0, 99),
+)
+def test_compiled_hull_paints_the_numpy_bits(
+    r0: float,
+    c0: float,
+    dr: float,
+    dc: float,
+    a0: float,
+    b0: float,
+    g0: float,
+    da: float,
+    db: float,
+    dg: float,
+    h: int,
+    w: int,
+    seed: int,
+) -> None:
     e0, e1 = (a0, b0, g0), (a0 * da, b0 * db, g0 + dg)
     with pytest.MonkeyPatch.context() as mp:
         compiled, plain = _both(
-            mp, lambda m: stamp_swept_ellipses(m, (r0, c0), (r0 + dr, c0 + dc), e0, e1),
-            (h, w), seed)
+            mp,
+            lambda m: stamp_swept_ellipses(m, (r0, c0), (r0 + dr, c0 + dc), e0, e1),
+            (h, w),
+            seed,
+        )
     assert np.array_equal(compiled, plain)
 
 
@@ -313,6 +364,26 @@ def test_compiled_hull_hands_an_unsorted_chain_back_to_numpy() -> None:
     mask = np.zeros((40, 40), dtype=bool)
     g = np.array([0.0, 0.0])
     scrambled = right[::-1].copy()  # rows now run bottom to top
-    status = kernels.hull(mask, 20.0, 20.0, 1.0, 0.5, 6.0, 3.0, 7.0, 3.5, 1.0, 0.0, 1.0, 0.0,
-                          nr, nc, scrambled, left, np.cos(g), np.sin(g), 2.0)
+    status = kernels.hull(
+        mask,
+        20.0,
+        20.0,
+        1.0,
+        0.5,
+        6.0,
+        3.0,
+        7.0,
+        3.5,
+        1.0,
+        0.0,
+        1.0,
+        0.0,
+        nr,
+        nc,
+        scrambled,
+        left,
+        np.cos(g),
+        np.sin(g),
+        2.0,
+    )
     assert status == kernels.UNSORTED and not mask.any()

@@ -33,8 +33,15 @@ def ideal(persona: Persona) -> Persona:
     """The same person without any noise, lapse or corruption, with an eye that sees every
     change at every step (no JND, no glance interval)."""
     return dataclasses.replace(
-        persona, perception_noise=0.0, motor_noise=0.0, lapse_rate=0.0, p_repeat=0.0,
-        p_noise=0.0, width_weber=0.0, tilt_jnd_deg=0.0, glance_interval=0.0,
+        persona,
+        perception_noise=0.0,
+        motor_noise=0.0,
+        lapse_rate=0.0,
+        p_repeat=0.0,
+        p_noise=0.0,
+        width_weber=0.0,
+        tilt_jnd_deg=0.0,
+        glance_interval=0.0,
     )
 
 
@@ -94,8 +101,9 @@ def run(
 ) -> dict[str, np.ndarray]:
     """Per step: t, progress, achieved - intended (normalised), input, moving, correction."""
     u.reset(seed, kind, DT)
-    rows: dict[str, list] = {k: [] for k in ("t", "progress", "err", "input", "moving",
-                                            "correction", "request")}
+    rows: dict[str, list] = {
+        k: [] for k in ("t", "progress", "err", "input", "moving", "correction", "request")
+    }
     for i in range(round(seconds / DT)):
         t = i * DT
         prog = progress_at(t, speed)
@@ -103,10 +111,15 @@ def run(
         inp = u.act(view(t, prog, plant.style))
         assert inp is not None
         d = u.diagnostics()
-        for key, value in (("t", t), ("progress", prog), ("err", plant.style - want),
-                           ("input", inp), ("moving", d["user_moving"]),
-                           ("correction", d["user_correction"]),
-                           ("request", d["user_request"])):
+        for key, value in (
+            ("t", t),
+            ("progress", prog),
+            ("err", plant.style - want),
+            ("input", inp),
+            ("moving", d["user_moving"]),
+            ("correction", d["user_correction"]),
+            ("request", d["user_request"]),
+        ):
             rows[key].append(value)
         plant.step(inp)
     return {k: np.array(v) for k, v in rows.items()}
@@ -148,14 +161,14 @@ def test_press_is_read_through_the_example_strokes_not_the_width_law():
     assert 0.0 < abs(got - press) < 0.0005
     wide = example_widths(STYLES, BrushParams(width_max=16e-3))
     assert wide.press(BRUSH.width(press), 0.0, (1.0, 0.0)) < u.belief.press(
-        BRUSH.width(press), 0.0, (1.0, 0.0))
+        BRUSH.width(press), 0.0, (1.0, 0.0)
+    )
 
 
 def test_changes_below_a_jnd_are_not_perceived():
     """The held width moves only when the stroke differs from it by more than width_weber of
     it; the held tilt only by more than tilt_jnd_deg."""
-    persona = dataclasses.replace(ideal(load_persona("careful")), width_weber=0.1,
-                                  tilt_jnd_deg=1.2)
+    persona = dataclasses.replace(ideal(load_persona("careful")), width_weber=0.1, tilt_jnd_deg=1.2)
     u = user(persona, "steady")
     u.reset(0, "joystick", DT)
     w0 = 0.007
@@ -168,8 +181,7 @@ def test_changes_below_a_jnd_are_not_perceived():
     assert moved[0] > first[0] and moved[1] == pytest.approx(0.2 + np.radians(1.5))
     # a slow drift is noticed once it adds up to a JND from what is held
     u.reset(0, "joystick", DT)
-    seen = [u.perceive(Seen(i * DT, 0.0, w0 * (1 + 0.011 * i), 0.0, 0.0))[0]
-            for i in range(15)]
+    seen = [u.perceive(Seen(i * DT, 0.0, w0 * (1 + 0.011 * i), 0.0, 0.0))[0] for i in range(15)]
     changes = np.flatnonzero(np.diff(seen)) + 1
     assert changes.tolist() == [10]  # at 1.11 w0 the first time (1.099 w0 not yet)
 
@@ -185,8 +197,9 @@ def test_between_glances_the_percept_holds():
 
 
 def test_perception_delay_shows_in_what_the_user_sees():
-    persona = dataclasses.replace(ideal(load_persona("careful")), perception_delay=0.5,
-                                  effective_delay=0.6)
+    persona = dataclasses.replace(
+        ideal(load_persona("careful")), perception_delay=0.5, effective_delay=0.6
+    )
     u = user(persona, "steady")
     u.reset(0, "joystick", DT)
     for i in range(30):
@@ -264,7 +277,8 @@ def test_path_based_requests_meet_the_user_at_the_same_place_whatever_the_speed(
         i, j = np.argmax(slow["progress"] >= p), np.argmax(fast["progress"] >= p)
         np.testing.assert_allclose(
             u.intended_normalised(slow["t"][i], slow["progress"][i]),
-            u.intended_normalised(fast["t"][j], fast["progress"][j]))
+            u.intended_normalised(fast["t"][j], fast["progress"][j]),
+        )
     # the change at 0.35 of the path is acted on when the brush passed 0.35 a reaction time ago
     for r, speed in ((slow, 1 / 24), (fast, 1 / 10)):
         jump = np.flatnonzero(np.abs(np.diff(r["request"][:, 0])) > 0.1)[0] + 1

@@ -28,16 +28,31 @@ AXES = "[axes]\npress_mm = [0.0, 10.0]\npitch_deg = [0.0, 40.0]\n"
 @pytest.mark.parametrize(
     ("text", "field", "words"),
     [
-        (AXES.replace("press_mm", "height_mm") + '[[style]]\nname = "a"\npress_mm = 1\n'
-         "pitch_deg = 0\n", "axes.height_mm", "did you mean 'press_mm'"),
-        (AXES + '[[style]]\nname = "a"\nheight_mm = 1\npitch_deg = 0\n', "style[0].height_mm",
-         "did you mean 'press_mm'"),
+        (
+            AXES.replace("press_mm", "height_mm") + '[[style]]\nname = "a"\npress_mm = 1\n'
+            "pitch_deg = 0\n",
+            "axes.height_mm",
+            "did you mean 'press_mm'",
+        ),
+        (
+            AXES + '[[style]]\nname = "a"\nheight_mm = 1\npitch_deg = 0\n',
+            "style[0].height_mm",
+            "did you mean 'press_mm'",
+        ),
         (AXES + '[[style]]\nname = "a"\npitch_deg = 0\n', "style[0].press_mm", "missing"),
-        (AXES.replace("[0.0, 10.0]", "[10.0, 0.0]") + '[[style]]\nname = "a"\npress_mm = 1\n'
-         "pitch_deg = 0\n", "axes.press_mm", "low < high"),
+        (
+            AXES.replace("[0.0, 10.0]", "[10.0, 0.0]") + '[[style]]\nname = "a"\npress_mm = 1\n'
+            "pitch_deg = 0\n",
+            "axes.press_mm",
+            "low < high",
+        ),
         ("style = []\n" + AXES, "style", "at least one"),
-        (AXES + '[[style]]\nname = "a"\npress_mm = 1\npitch_deg = 0\n'
-         '[[style]]\nname = "a"\npress_mm = 2\npitch_deg = 0\n', "style[1].name", "second"),
+        (
+            AXES + '[[style]]\nname = "a"\npress_mm = 1\npitch_deg = 0\n'
+            '[[style]]\nname = "a"\npress_mm = 2\npitch_deg = 0\n',
+            "style[1].name",
+            "second",
+        ),
     ],
 )
 def test_malformed_styles_file_names_the_field(text: str, field: str, words: str):

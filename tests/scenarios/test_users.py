@@ -93,12 +93,21 @@ def test_user_file_with_intent_file_beside_it(tmp_path: Path):
         ('[user]\nintent = "steps"\n', "user.persona", "missing"),
         ('[user]\npersona = "careful"\nintent = "steps"\ncolour = 1\n', "user.colour", "unknown"),
         ('[user]\nintent = "steps"\n[persona]\np_repeat = 1.5\n', "persona.p_repeat", "between"),
-        ('[user]\nintent = "steps"\n[persona]\ncrossover_rad_s = "high"\n',
-         "persona.crossover_rad_s", "number"),
-        ('[user]\nintent = "steps"\n[persona]\ngain = 2\n', "persona.gain",
-         "did you mean 'crossover_rad_s'"),
-        ('[user]\nintent = "steps"\n[persona]\neffective_delay_s = 0.05\n',
-         "persona.effective_delay_s", "cannot be shorter"),
+        (
+            '[user]\nintent = "steps"\n[persona]\ncrossover_rad_s = "high"\n',
+            "persona.crossover_rad_s",
+            "number",
+        ),
+        (
+            '[user]\nintent = "steps"\n[persona]\ngain = 2\n',
+            "persona.gain",
+            "did you mean 'crossover_rad_s'",
+        ),
+        (
+            '[user]\nintent = "steps"\n[persona]\neffective_delay_s = 0.05\n',
+            "persona.effective_delay_s",
+            "cannot be shorter",
+        ),
         (
             '[user]\npersona = "careful"\n[intent]\nkind = "steady"\nstyle = "medium-uprigt"\n',
             "intent.style",
@@ -133,7 +142,7 @@ def test_user_file_with_intent_file_beside_it(tmp_path: Path):
             "persona",
             "either",
         ),
-        ('[persona]\nrefractory_s = 1\n', "user", "missing"),
+        ("[persona]\nrefractory_s = 1\n", "user", "missing"),
         ('[user]\npersona = "careful"\nintent = "steps"\n[colour]\n', "colour", "unknown table"),
         ('[user]\npersona = "careful"\nintent = "stesp"\n', "user.intent", "'steps'"),
         ('[user]\npersona = "careful"\nintent = "absent.toml"\n', "user.intent", "no such"),
@@ -141,7 +150,7 @@ def test_user_file_with_intent_file_beside_it(tmp_path: Path):
         ('[user]\nintent = "steps"\n[persona]\np_noise = nan\n', "persona.p_noise", "finite"),
         ('[user]\nintent = "steps"\npersona = ""\n', "user.persona", "non-empty"),
         ('[user]\nintent = "steps"\npersona = 3\n', "user.persona", "string"),
-        ('user = 3\n', "user", "table"),
+        ("user = 3\n", "user", "table"),
         (
             '[user]\npersona = "careful"\n[intent]\nkind = "between"\n'
             "height_mm = 3\npitch_deg = 5\n",

@@ -58,12 +58,24 @@ def condition_labels(order: Sequence[str]) -> dict[str, str]:
 # ---- one session ------------------------------------------------------------------------------
 
 
-def play_web(controller: str, scenario: str, *, out: str | Path, server: WebServer,
-             protocol: str = "paper", seed: int = 0, intent: str | None = None,
-             speed: float = 1.0, participant: str = "", heading: str = "",
-             pictures: Path | None = None, name: str | None = None,
-             kind: InputKind | None = None, ready: Callable[[str], None] | None = None,
-             announce: Callable[[str], None] = print) -> tuple[Any, dict[str, Any]]:
+def play_web(
+    controller: str,
+    scenario: str,
+    *,
+    out: str | Path,
+    server: WebServer,
+    protocol: str = "paper",
+    seed: int = 0,
+    intent: str | None = None,
+    speed: float = 1.0,
+    participant: str = "",
+    heading: str = "",
+    pictures: Path | None = None,
+    name: str | None = None,
+    kind: InputKind | None = None,
+    ready: Callable[[str], None] | None = None,
+    announce: Callable[[str], None] = print,
+) -> tuple[Any, dict[str, Any]]:
     """One live session in the browser, written to ``out`` as ``play`` writes it (paced at
     ``speed``, 1 being real time); returns the session and how well it kept real time (the
     recording's ``realtime``). ``pictures``: where the preset pictures are kept (default
@@ -73,22 +85,46 @@ def play_web(controller: str, scenario: str, *, out: str | Path, server: WebServ
 
     session_folder(out)  # refused before the link is given, not once the person is there
     warm_up()
-    link = WebLink(server, kind if kind is not None else _kind(controller), scenario,
-                   heading=heading, controller=controller,
-                   pictures=pictures if pictures is not None else Path(out) / PRESETS_CACHE)
+    link = WebLink(
+        server,
+        kind if kind is not None else _kind(controller),
+        scenario,
+        heading=heading,
+        controller=controller,
+        pictures=pictures if pictures is not None else Path(out) / PRESETS_CACHE,
+    )
     serve(server, ready)
-    session = play(controller, scenario, out=out, source=link.source, protocol=protocol,
-                   seed=seed, intent=intent, gui=False, speed=speed, questions=False,
-                   participant=participant, name=name, announce=announce,
-                   make_view=link.make_view)
+    session = play(
+        controller,
+        scenario,
+        out=out,
+        source=link.source,
+        protocol=protocol,
+        seed=seed,
+        intent=intent,
+        gui=False,
+        speed=speed,
+        questions=False,
+        participant=participant,
+        name=name,
+        announce=announce,
+        make_view=link.make_view,
+    )
     timing = dict(session.recording.realtime or {})
     server.ask({**link.session_screen("finished"), "button": "Continue"}, {"continue"})
     return session, timing
 
 
-def play_session(controller: str, scenario: str, *, out: str | Path, server: WebServer,
-                 announce: Callable[[str], None] = print, questionnaire: Any = None,
-                 **kwargs: Any) -> Any:
+def play_session(
+    controller: str,
+    scenario: str,
+    *,
+    out: str | Path,
+    server: WebServer,
+    announce: Callable[[str], None] = print,
+    questionnaire: Any = None,
+    **kwargs: Any,
+) -> Any:
     """``acord-bench play --web``: one session, then (given a ``questionnaire``: a loaded
     one, a shipped name or a file) its after-condition sections as forms about it, then its
     scores on the page."""
@@ -96,21 +132,29 @@ def play_session(controller: str, scenario: str, *, out: str | Path, server: Web
     from acord_bench.metrics import METRICS
 
     q = resolve_questionnaire(questionnaire) if questionnaire is not None else None
-    session, timing = play_web(controller, scenario, out=out, server=server,
-                               announce=announce, **kwargs)
+    session, timing = play_web(
+        controller, scenario, out=out, server=server, announce=announce, **kwargs
+    )
     if q is not None:
         ask_forms(server, session, q, heading=str(kwargs.get("heading") or ""))
     scores = session.record.scores
-    lines = [f"{m.name}: {scores[m.name]:.3f}" for m in METRICS
-             if isinstance(scores.get(m.name), (int, float))]
-    server.show({"kind": "message", "title": "Thank you: the session is recorded",
-                 "text": f"{_factor(timing)}You may close this page.",
-                 "lines": lines})
+    lines = [
+        f"{m.name}: {scores[m.name]:.3f}"
+        for m in METRICS
+        if isinstance(scores.get(m.name), (int, float))
+    ]
+    server.show(
+        {
+            "kind": "message",
+            "title": "Thank you: the session is recorded",
+            "text": f"{_factor(timing)}You may close this page.",
+            "lines": lines,
+        }
+    )
     return session, timing
 
 
-def ask_forms(server: WebServer, session: Any, questionnaire: Any, *,
-              heading: str = "") -> None:
+def ask_forms(server: WebServer, session: Any, questionnaire: Any, *, heading: str = "") -> None:
     """The questionnaire's after-condition sections as the page's forms, about the session
     just recorded; each section's answers are checked (the page marks what is wrong) and
     kept in its ``recording.json`` once sent (``survey``, as the terminal keeps them)."""
@@ -121,8 +165,13 @@ def ask_forms(server: WebServer, session: Any, questionnaire: Any, *,
     controller = session.recording.controller
     label = MECHANISMS.get(session.recording.input_kind, controller)
     for section in keeper.sections:
-        screen = form_screen(section, conditions=[controller], labels={controller: label},
-                             heading=heading, about=label)
+        screen = form_screen(
+            section,
+            conditions=[controller],
+            labels={controller: label},
+            heading=heading,
+            about=label,
+        )
 
         def check(reply: Reply, section_id: str = section.id) -> dict[str, str] | None:
             return item_problems(questionnaire, section_id, reply.data, [controller]) or None
@@ -134,8 +183,15 @@ def ask_forms(server: WebServer, session: Any, questionnaire: Any, *,
 
 # ---- the study --------------------------------------------------------------------------------
 
-def form_screen(section: Any, *, conditions: Sequence[str], labels: Mapping[str, str],
-                heading: str, about: str = "") -> dict[str, Any]:
+
+def form_screen(
+    section: Any,
+    *,
+    conditions: Sequence[str],
+    labels: Mapping[str, str],
+    heading: str,
+    about: str = "",
+) -> dict[str, Any]:
     """A questionnaire section as the page's form (a ranking lists what it ranks, with the
     labels the person knows the conditions by)."""
     items = []
@@ -145,13 +201,23 @@ def form_screen(section: Any, *, conditions: Sequence[str], labels: Mapping[str,
             ranked = list(item.options) if item.options else list(conditions)
             entry["ranked"] = [{"value": r, "label": labels.get(r, r)} for r in ranked]
         items.append(entry)
-    return {"kind": "form", "heading": heading,
-            "form": {"id": section.id, "title": section.title, "about": about,
-                     "intro": section.intro, "items": items}, "button": "Continue"}
+    return {
+        "kind": "form",
+        "heading": heading,
+        "form": {
+            "id": section.id,
+            "title": section.title,
+            "about": about,
+            "intro": section.intro,
+            "items": items,
+        },
+        "button": "Continue",
+    }
 
 
-def item_problems(questionnaire: Any, section_id: str, answers: Any,
-                  conditions: Sequence[str]) -> dict[str, str]:
+def item_problems(
+    questionnaire: Any, section_id: str, answers: Any, conditions: Sequence[str]
+) -> dict[str, str]:
     """Every item of the section whose answer is missing or wrong, with what is wrong (the
     page marks them all at once)."""
     from acord_bench.human.questionnaire import AnswerError, check_answer
@@ -172,10 +238,18 @@ def item_problems(questionnaire: Any, section_id: str, answers: Any,
     return out
 
 
-def web_study(participant: str, design: Any, questionnaire: Any, *, out: str | Path,
-              server: WebServer, speed: float = 1.0, resume: bool = False,
-              ready: Callable[[str], None] | None = None,
-              announce: Callable[[str], None] = print) -> Path:
+def web_study(
+    participant: str,
+    design: Any,
+    questionnaire: Any,
+    *,
+    out: str | Path,
+    server: WebServer,
+    speed: float = 1.0,
+    resume: bool = False,
+    ready: Callable[[str], None] | None = None,
+    announce: Callable[[str], None] = print,
+) -> Path:
     """Take one participant through the study in the browser (see the module's docstring);
     returns their folder. ``resume`` goes on with a registered person's unfinished study.
     ``server`` is started once the study is set up, if it is not yet (its link handed to
@@ -193,8 +267,10 @@ def web_study(participant: str, design: Any, questionnaire: Any, *, out: str | P
     conditions = list(design.conditions)
     total = sum(1 for t in person.trials if not t.practice)
     cache = Path(out) / PRESETS_CACHE
-    announce(f"participant {participant} (number {person.index + 1} of this study): "
-             f"conditions {', '.join(order)}")
+    announce(
+        f"participant {participant} (number {person.index + 1} of this study): "
+        f"conditions {', '.join(order)}"
+    )
     serve(server, ready)
     last_condition: str | None = None
     while True:
@@ -203,8 +279,13 @@ def web_study(participant: str, design: Any, questionnaire: Any, *, out: str | P
             section_id, condition = pending[0]
             section = q.section(section_id)
             about = labels[condition] if condition is not None else ""
-            screen = form_screen(section, conditions=conditions, labels=labels,
-                                 heading=f"Participant {participant}", about=about)
+            screen = form_screen(
+                section,
+                conditions=conditions,
+                labels=labels,
+                heading=f"Participant {participant}",
+                about=about,
+            )
             draft = registry.participant(participant).draft(section_id, condition)
             if draft:  # answers kept from a session that broke off
                 screen["data"] = draft
@@ -215,9 +296,14 @@ def web_study(participant: str, design: Any, questionnaire: Any, *, out: str | P
             reply = server.ask(screen, {"submit"}, check=check)
             if section.when == "consent":
                 if not registry.record_consent(participant, reply.data):
-                    server.show({"kind": "message", "title": "Thank you",
-                                 "text": "You chose not to take part: nothing more is "
-                                         "recorded. You may close this page."})
+                    server.show(
+                        {
+                            "kind": "message",
+                            "title": "Thank you",
+                            "text": "You chose not to take part: nothing more is "
+                            "recorded. You may close this page.",
+                        }
+                    )
                     announce(f"participant {participant} did not consent; withdrawn")
                     return person.folder
             elif section.when == "final":
@@ -233,10 +319,16 @@ def web_study(participant: str, design: Any, questionnaire: Any, *, out: str | P
         kind = kinds[trial.condition]
         if trial.condition != last_condition:
             what = "a practice run, then the trials" if trial.practice else "the trials"
-            server.ask({"kind": "message", "heading": f"Participant {participant}",
-                        "title": f"Next: {MECHANISMS[kind.value]}",
-                        "text": f"{_instructions(kind)}\n\nYou will do {what} with it.",
-                        "button": "Continue"}, {"continue"})
+            server.ask(
+                {
+                    "kind": "message",
+                    "heading": f"Participant {participant}",
+                    "title": f"Next: {MECHANISMS[kind.value]}",
+                    "text": f"{_instructions(kind)}\n\nYou will do {what} with it.",
+                    "button": "Continue",
+                },
+                {"continue"},
+            )
             last_condition = trial.condition
         what = "Practice" if trial.practice else f"Trial {trial.n} of {total}"
         heading = f"Participant {participant} \u00b7 {what} \u00b7 {MECHANISMS[kind.value]}"
@@ -245,15 +337,31 @@ def web_study(participant: str, design: Any, questionnaire: Any, *, out: str | P
         if (where / "recording.json").is_file():  # recorded, but not noted in the record
             registry.record_trial(participant, trial)
             continue
-        _, timing = play_web(trial.condition, trial.scenario, out=where, server=server,
-                             protocol=design.protocol, seed=trial.seed, intent=design.intent,
-                             speed=speed, participant=participant, heading=heading,
-                             pictures=cache, kind=kind, announce=announce)
+        _, timing = play_web(
+            trial.condition,
+            trial.scenario,
+            out=where,
+            server=server,
+            protocol=design.protocol,
+            seed=trial.seed,
+            intent=design.intent,
+            speed=speed,
+            participant=participant,
+            heading=heading,
+            pictures=cache,
+            kind=kind,
+            announce=announce,
+        )
         registry.record_trial(participant, trial, realtime=timing)
     registry.finish_if_done(participant)
-    server.show({"kind": "message", "heading": f"Participant {participant}",
-                 "title": "Thank you!", "text": "The study is finished and everything is "
-                                                "recorded. You may close this page."})
+    server.show(
+        {
+            "kind": "message",
+            "heading": f"Participant {participant}",
+            "title": "Thank you!",
+            "text": "The study is finished and everything is recorded. You may close this page.",
+        }
+    )
     return person.folder
 
 
@@ -268,5 +376,13 @@ def _instructions(kind: InputKind) -> str:
     return INSTRUCTIONS[kind]
 
 
-__all__ = ["PRESETS_CACHE", "ask_forms", "condition_labels", "form_screen", "item_problems",
-           "play_session", "play_web", "web_study"]
+__all__ = [
+    "PRESETS_CACHE",
+    "ask_forms",
+    "condition_labels",
+    "form_screen",
+    "item_problems",
+    "play_session",
+    "play_web",
+    "web_study",
+]

@@ -50,11 +50,11 @@ PICTURE_PX = 220
 
 INSTRUCTIONS = {
     InputKind.SLIDERS: "Move the two sliders at any time: k1 sets how hard the brush "
-                       "presses, k2 how far it tilts. The robot follows the red line on "
-                       "its own.",
+    "presses, k2 how far it tilts. The robot follows the red line on "
+    "its own.",
     InputKind.JOYSTICK: "Use a gamepad's left stick, or hold the arrow keys: up / down press "
-                        "the brush in / lift it, right / left tilt it more / less. The robot "
-                        "follows the red line on its own.",
+    "the brush in / lift it, right / left tilt it more / less. The robot "
+    "follows the red line on its own.",
     InputKind.MENU: "Pick the style you want; the robot paints the whole shape in it.",
     InputKind.NONE: "The robot paints on its own; watch.",
 }
@@ -85,11 +85,12 @@ def _crop_to(image: np.ndarray, mask: np.ndarray, margin: int = 24) -> np.ndarra
     rc, cc = (r0 + r1) // 2, (c0 + c1) // 2
     top = int(np.clip(rc - side // 2, 0, h - side))
     left = int(np.clip(cc - side // 2, 0, w - side))
-    return image[top:top + side, left:left + side]
+    return image[top : top + side, left : left + side]
 
 
-def preset_pictures(scenario: Any, options: Sequence[Any], folder: Path, *,
-                    seed: int = 0) -> list[Path]:
+def preset_pictures(
+    scenario: Any, options: Sequence[Any], folder: Path, *, seed: int = 0
+) -> list[Path]:
     """One picture per preset: the painting the scripted tracer makes holding its style on
     ``scenario``, cut to the shape, as PNGs in ``folder``. A picture made before (the same
     shape, style and seed: its name holds their digest) is reused."""
@@ -103,9 +104,11 @@ def preset_pictures(scenario: Any, options: Sequence[Any], folder: Path, *,
     paths: list[Path] = []
     missing: list[tuple[Any, Path]] = []
     for style in options:
-        key = hashlib.sha256(json.dumps([shape, style.name, float(style.press),
-                                         float(style.pitch), seed, PICTURE_PX])
-                             .encode()).hexdigest()[:20]
+        key = hashlib.sha256(
+            json.dumps(
+                [shape, style.name, float(style.press), float(style.pitch), seed, PICTURE_PX]
+            ).encode()
+        ).hexdigest()[:20]
         path = Path(folder) / f"preset-{key}.png"
         paths.append(path)
         if not path.is_file():
@@ -121,12 +124,17 @@ def preset_pictures(scenario: Any, options: Sequence[Any], folder: Path, *,
     env = PaintingEnv(resolved)
     try:
         for style, path in missing:
-            rec = rollout(env, TracerController(press=style.press, pitch=style.pitch),
-                          seeds=EpisodeSeeds(env=seed), record=False)
+            rec = rollout(
+                env,
+                TracerController(press=style.press, pitch=style.pitch),
+                seeds=EpisodeSeeds(env=seed),
+                record=False,
+            )
             assert rec.paint is not None and rec.template is not None
             image = _crop_to(painting_image(rec.paint, rec.template), rec.template)
-            picture = Image.fromarray(image).resize((PICTURE_PX, PICTURE_PX),
-                                                    Image.Resampling.LANCZOS)
+            picture = Image.fromarray(image).resize(
+                (PICTURE_PX, PICTURE_PX), Image.Resampling.LANCZOS
+            )
             # whole or not at all: a cache another session may be reading
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".preset-", suffix=".png")
             try:
@@ -148,9 +156,17 @@ class WebLink:
     folder the preset pictures are kept in (made on the first menu that needs them).
     """
 
-    def __init__(self, server: WebServer, kind: InputKind | str, scenario: Any, *,
-                 heading: str = "", pictures: Path | None = None, controller: str = "",
-                 title: str = "Paint with the robot") -> None:
+    def __init__(
+        self,
+        server: WebServer,
+        kind: InputKind | str,
+        scenario: Any,
+        *,
+        heading: str = "",
+        pictures: Path | None = None,
+        controller: str = "",
+        title: str = "Paint with the robot",
+    ) -> None:
         self.server, self.kind = server, InputKind(kind)
         self.scenario, self.heading, self.pictures = scenario, heading, pictures
         self.controller = controller
@@ -160,20 +176,28 @@ class WebLink:
         self.source = WebSource(self)
         self.view: WebView | None = None
 
-    def make_view(self, env: Any, status: Callable[[float, Mapping[str, Any]], str] | None
-                  = None) -> WebView:
+    def make_view(
+        self, env: Any, status: Callable[[float, Mapping[str, Any]], str] | None = None
+    ) -> WebView:
         """The view ``play`` wraps its env in (its ``make_view``)."""
         self.view = WebView(env, self, status=status)
         return self.view
 
     def session_screen(self, state: str) -> dict[str, Any]:
         assert self.view is not None, "the view is made before the session starts"
-        return {"kind": "session", "session": self.key, "state": state,
-                "title": self.title, "heading": self.heading,
-                "controller": self.controller, "input_kind": self.kind.value,
-                "instructions": INSTRUCTIONS[self.kind], "slider_start": SLIDER_START,
-                "chosen": self.chosen,
-                "canvas": self.view.canvas_spec()}
+        return {
+            "kind": "session",
+            "session": self.key,
+            "state": state,
+            "title": self.title,
+            "heading": self.heading,
+            "controller": self.controller,
+            "input_kind": self.kind.value,
+            "instructions": INSTRUCTIONS[self.kind],
+            "slider_start": SLIDER_START,
+            "chosen": self.chosen,
+            "canvas": self.view.canvas_spec(),
+        }
 
 
 class WebSource:
@@ -187,8 +211,10 @@ class WebSource:
 
     def start(self, kind: InputKind, cid: int | None) -> None:
         if InputKind(kind) is not self.kind:
-            raise AcordBenchError(f"this page was set up for {self.kind.value} input, the "
-                                  f"controller takes {InputKind(kind).value}")
+            raise AcordBenchError(
+                f"this page was set up for {self.kind.value} input, the "
+                f"controller takes {InputKind(kind).value}"
+            )
         self.link.server.clear_input()
         if self.kind is not InputKind.MENU:
             view = self.link.view
@@ -199,27 +225,49 @@ class WebSource:
     def choose(self, options: Sequence[Any]) -> int:
         link = self.link
         server = link.server
-        server.show({"kind": "message", "heading": link.heading, "title": "One moment",
-                     "text": "Painting an example of each style..."})
-        folder = link.pictures if link.pictures is not None else \
-            Path(tempfile.mkdtemp(prefix="acord-presets-"))
+        server.show(
+            {
+                "kind": "message",
+                "heading": link.heading,
+                "title": "One moment",
+                "text": "Painting an example of each style...",
+            }
+        )
+        folder = (
+            link.pictures
+            if link.pictures is not None
+            else Path(tempfile.mkdtemp(prefix="acord-presets-"))
+        )
         paths = preset_pictures(link.scenario, options, folder)
-        screen = {"kind": "menu", "heading": link.heading,
-                  "instructions": INSTRUCTIONS[InputKind.MENU],
-                  "options": [{"name": s.name, "press_mm": round(float(s.press_mm), 2),
-                               "pitch_deg": round(float(s.pitch_deg), 1),
-                               "picture": file_data_url(path)}
-                              for s, path in zip(options, paths)]}
+        screen = {
+            "kind": "menu",
+            "heading": link.heading,
+            "instructions": INSTRUCTIONS[InputKind.MENU],
+            "options": [
+                {
+                    "name": s.name,
+                    "press_mm": round(float(s.press_mm), 2),
+                    "pitch_deg": round(float(s.pitch_deg), 1),
+                    "picture": file_data_url(path),
+                }
+                for s, path in zip(options, paths)
+            ],
+        }
 
         def check(reply: Reply) -> dict[str, str] | None:
-            ok = isinstance(reply.data, int) and not isinstance(reply.data, bool) \
+            ok = (
+                isinstance(reply.data, int)
+                and not isinstance(reply.data, bool)
                 and 0 <= reply.data < len(options)
+            )
             return None if ok else {"choice": "choose one of the styles shown"}
 
         reply = server.ask(screen, {"choose"}, check=check)
         style = options[int(reply.data)]
-        link.chosen = f"{int(reply.data) + 1}. {style.name.replace('-', ' ')} (press " \
-                      f"{style.press_mm:.1f} mm, pitch {style.pitch_deg:.0f} deg)"
+        link.chosen = (
+            f"{int(reply.data) + 1}. {style.name.replace('-', ' ')} (press "
+            f"{style.press_mm:.1f} mm, pitch {style.pitch_deg:.0f} deg)"
+        )
         if link.view is not None:
             link.view.begin()
         return int(reply.data)
@@ -248,8 +296,13 @@ class WebView(gym.Wrapper):
     painted).
     """
 
-    def __init__(self, env: gym.Env, link: WebLink, *,
-                 status: Callable[[float, Mapping[str, Any]], str] | None = None) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        link: WebLink,
+        *,
+        status: Callable[[float, Mapping[str, Any]], str] | None = None,
+    ) -> None:
         super().__init__(env)
         self.link, self.status = link, status
         self._shown: np.ndarray | None = None
@@ -269,11 +322,18 @@ class WebView(gym.Wrapper):
         base = self.env.unwrapped
         rows, cols = base.canvas.paint.shape
         self._shown = base.canvas.paint.copy()
-        return {"rows": int(rows), "cols": int(cols),
-                "mm_per_px": float(base.canvas.resolution) * 1000.0,
-                "png": png_data_url(self._image()),
-                "colors": {"paper": PAPER.tolist(), "line": TEMPLATE_RED.tolist(),
-                           "ink": INK.tolist(), "ink_alpha": 0.8}}
+        return {
+            "rows": int(rows),
+            "cols": int(cols),
+            "mm_per_px": float(base.canvas.resolution) * 1000.0,
+            "png": png_data_url(self._image()),
+            "colors": {
+                "paper": PAPER.tolist(),
+                "line": TEMPLATE_RED.tolist(),
+                "ink": INK.tolist(),
+                "ink_alpha": 0.8,
+            },
+        }
 
     def _frame(self) -> None:
         base = self.env.unwrapped
@@ -282,8 +342,11 @@ class WebView(gym.Wrapper):
 
     def _new_paint(self) -> str:
         paint = self.env.unwrapped.canvas.paint
-        if self._shown is None or self._shown.shape != paint.shape or \
-                bool(np.any(self._shown & ~paint)):
+        if (
+            self._shown is None
+            or self._shown.shape != paint.shape
+            or bool(np.any(self._shown & ~paint))
+        ):
             self._frame()  # paint taken away (a reset): the whole painting again
             return ""
         new = np.flatnonzero(paint & ~self._shown)
@@ -297,13 +360,19 @@ class WebView(gym.Wrapper):
         t = self._steps * float(base.control_dt)
         row, col = base.canvas.world_to_pixel(np.asarray(info["tip_xy"], dtype=float))
         line = self.status(t, info) if self.status is not None else ""
-        return {"type": "tick", "step": self._steps, "t": round(t, 3),
-                "brush": [round(float(row), 1), round(float(col), 1)],
-                "touching": bool(info.get("in_contact", False)),
-                "press_mm": round(1000.0 * float(info["press"]), 2),
-                "pitch_deg": round(math.degrees(float(info["pitch"])), 1),
-                "progress": round(float(info["progress"]), 4), "status": line,
-                "input": self.link.source.last, "paint": self._new_paint()}
+        return {
+            "type": "tick",
+            "step": self._steps,
+            "t": round(t, 3),
+            "brush": [round(float(row), 1), round(float(col), 1)],
+            "touching": bool(info.get("in_contact", False)),
+            "press_mm": round(1000.0 * float(info["press"]), 2),
+            "pitch_deg": round(math.degrees(float(info["pitch"])), 1),
+            "progress": round(float(info["progress"]), 4),
+            "status": line,
+            "input": self.link.source.last,
+            "paint": self._new_paint(),
+        }
 
     # -- the session's start ------------------------------------------------------------
     def wait_for_start(self) -> None:
@@ -347,5 +416,4 @@ class WebView(gym.Wrapper):
         self.link.server.send({"type": "clock", "text": text})
 
 
-__all__ = ["INSTRUCTIONS", "WebLink", "WebSource", "WebView", "png_data_url",
-           "preset_pictures"]
+__all__ = ["INSTRUCTIONS", "WebLink", "WebSource", "WebView", "png_data_url", "preset_pictures"]

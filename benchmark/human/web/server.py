@@ -54,8 +54,7 @@ def require_aiohttp() -> Any:
     try:
         from aiohttp import web
     except ImportError:
-        raise AcordBenchError(f"the browser study (--web) needs aiohttp: {INSTALL_HINT}") \
-            from None
+        raise AcordBenchError(f"the browser study (--web) needs aiohttp: {INSTALL_HINT}") from None
     return web
 
 
@@ -79,8 +78,11 @@ class PageInput:
 
 def static_text(name: str) -> str:
     """A static file of the page (package data beside this module)."""
-    return resources.files("acord_bench.human.web").joinpath("static", name) \
+    return (
+        resources.files("acord_bench.human.web")
+        .joinpath("static", name)
         .read_text(encoding="utf-8")
+    )
 
 
 def _link_host(host: str) -> str:
@@ -97,11 +99,13 @@ class WebServer:
     server's own thread.
     """
 
-    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *,
-                 title: str = "acord-bench") -> None:
+    def __init__(
+        self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *, title: str = "acord-bench"
+    ) -> None:
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-            raise BadArgumentError(f"--port must be a whole number from 0 to 65535 (0: any "
-                                   f"free port), got {port!r}")
+            raise BadArgumentError(
+                f"--port must be a whole number from 0 to 65535 (0: any free port), got {port!r}"
+            )
         self.host, self.port, self.title = host, port, title
         self.key = secrets.token_urlsafe(12)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -109,8 +113,12 @@ class WebServer:
         self._clients: dict[Any, asyncio.Queue[str]] = {}
         self._lock = threading.Lock()
         self._screen_id = 0
-        self._screen_text = json.dumps({"type": "screen", "screen": {
-            "id": 0, "kind": "message", "title": title, "text": "Starting..."}})
+        self._screen_text = json.dumps(
+            {
+                "type": "screen",
+                "screen": {"id": 0, "kind": "message", "title": title, "text": "Starting..."},
+            }
+        )
         self._replies: queue.Queue[Reply] = queue.Queue(maxsize=MAX_REPLIES)
         self._input: PageInput | None = None
         self._frame_wanted = threading.Event()
@@ -138,8 +146,9 @@ class WebServer:
         self.port = int(sock.getsockname()[1])
         ready = threading.Event()
         failed: list[BaseException] = []
-        self._thread = threading.Thread(target=self._serve, args=(web, sock, ready, failed),
-                                        name="acord-web", daemon=True)
+        self._thread = threading.Thread(
+            target=self._serve, args=(web, sock, ready, failed), name="acord-web", daemon=True
+        )
         self._thread.start()
         ready.wait(30.0)
         if failed:
@@ -151,16 +160,21 @@ class WebServer:
         with self._lock:
             self._screen_id += 1
             sid = self._screen_id
-            self._screen_text = json.dumps({"type": "screen",
-                                            "screen": {**screen, "id": sid}},
-                                           allow_nan=False)
+            self._screen_text = json.dumps(
+                {"type": "screen", "screen": {**screen, "id": sid}}, allow_nan=False
+            )
             text = self._screen_text
         self._post(text, screen=True)
         return sid
 
-    def ask(self, screen: Mapping[str, Any], actions: set[str] | frozenset[str], *,
-            check: Callable[[Reply], Mapping[str, str] | None] | None = None,
-            timeout_s: float | None = None) -> Reply:
+    def ask(
+        self,
+        screen: Mapping[str, Any],
+        actions: set[str] | frozenset[str],
+        *,
+        check: Callable[[Reply], Mapping[str, str] | None] | None = None,
+        timeout_s: float | None = None,
+    ) -> Reply:
         """Show ``screen`` and wait for the page's reply with one of ``actions``.
 
         ``check(reply)`` may return problems (field -> text): the screen is shown again
@@ -211,8 +225,9 @@ class WebServer:
         loop, thread = self._loop, self._thread
         if loop is not None and thread is not None and thread.is_alive():
             until = time.monotonic() + grace_s
-            while time.monotonic() < until and any(not q.empty()
-                                                   for q in list(self._clients.values())):
+            while time.monotonic() < until and any(
+                not q.empty() for q in list(self._clients.values())
+            ):
                 time.sleep(0.02)
             self._closed.set()
             with contextlib.suppress(RuntimeError):  # the loop ended on its own
@@ -233,14 +248,16 @@ class WebServer:
             return socket.create_server((self.host, self.port), family=family)
         except OSError as exc:
             why = exc.strerror or str(exc)
-            raise BadArgumentError(f"cannot serve on {self.host}:{self.port}: {why}; choose "
-                                   "another --port (0: any free one) or --host") from None
+            raise BadArgumentError(
+                f"cannot serve on {self.host}:{self.port}: {why}; choose "
+                "another --port (0: any free one) or --host"
+            ) from None
         except (OverflowError, UnicodeError) as exc:
-            raise BadArgumentError(f"cannot serve on {self.host!r}:{self.port}: {exc}") \
-                from None
+            raise BadArgumentError(f"cannot serve on {self.host!r}:{self.port}: {exc}") from None
 
-    def _serve(self, web: Any, sock: socket.socket, ready: threading.Event,
-               failed: list[BaseException]) -> None:
+    def _serve(
+        self, web: Any, sock: socket.socket, ready: threading.Event, failed: list[BaseException]
+    ) -> None:
         loop = asyncio.new_event_loop()
         asyncio.set_event_loop(loop)
         self._loop = loop
@@ -274,11 +291,14 @@ class WebServer:
         from aiohttp import web
 
         if not self._authorized(request):
-            return web.Response(status=403, text="This link is not complete: open the link "
-                                                 "acord-bench printed, key included.")
+            return web.Response(
+                status=403,
+                text="This link is not complete: open the link acord-bench printed, key included.",
+            )
         page = static_text("index.html").replace("{{title}}", _html(self.title))
-        return web.Response(text=page, content_type="text/html",
-                            headers={"Cache-Control": "no-store"})
+        return web.Response(
+            text=page, content_type="text/html", headers={"Cache-Control": "no-store"}
+        )
 
     async def _static(self, request: Any) -> Any:
         from aiohttp import web
@@ -286,8 +306,11 @@ class WebServer:
         name = request.match_info["name"]
         if name not in STATIC_FILES:
             raise web.HTTPNotFound()
-        return web.Response(text=static_text(name), content_type=STATIC_FILES[name],
-                            headers={"Cache-Control": "no-store"})
+        return web.Response(
+            text=static_text(name),
+            content_type=STATIC_FILES[name],
+            headers={"Cache-Control": "no-store"},
+        )
 
     async def _websocket(self, request: Any) -> Any:
         from aiohttp import WSMsgType, web
@@ -346,13 +369,20 @@ class WebServer:
             return
         if msg.get("type") == "input":
             values = msg.get("values")
-            if (isinstance(values, list) and len(values) == 2
-                    and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                            and math.isfinite(v) for v in values)):
+            if (
+                isinstance(values, list)
+                and len(values) == 2
+                and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in values
+                )
+            ):
                 device = msg.get("device")
-                self._input = PageInput((float(values[0]), float(values[1])),
-                                        device if isinstance(device, str) else "",
-                                        time.monotonic())
+                self._input = PageInput(
+                    (float(values[0]), float(values[1])),
+                    device if isinstance(device, str) else "",
+                    time.monotonic(),
+                )
         elif msg.get("type") == "reply":
             sid, action = msg.get("screen"), msg.get("action")
             if isinstance(sid, int) and isinstance(action, str):
@@ -366,5 +396,13 @@ def _html(text: str) -> str:
     return html.escape(text, quote=True)
 
 
-__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "INSTALL_HINT", "PageInput", "Reply", "WebServer",
-           "require_aiohttp", "static_text"]
+__all__ = [
+    "DEFAULT_HOST",
+    "DEFAULT_PORT",
+    "INSTALL_HINT",
+    "PageInput",
+    "Reply",
+    "WebServer",
+    "require_aiohttp",
+    "static_text",
+]

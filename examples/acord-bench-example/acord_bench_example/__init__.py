@@ -24,8 +24,9 @@ class DirectJoystick(Controller):
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
-        self.tracer = ScriptedTracer(speed=self.speed, action_scale=task.action_scale,
-                                     lookahead=task.lookahead)
+        self.tracer = ScriptedTracer(
+            speed=self.speed, action_scale=task.action_scale, lookahead=task.lookahead
+        )
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         stick = np.zeros(2) if user_input is None else np.clip(user_input, -1.0, 1.0)

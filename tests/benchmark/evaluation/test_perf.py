@@ -21,8 +21,12 @@ def test_the_env_reference_replays_a_painting_episode_exactly() -> None:
     episode = run_episode("acord", "heart", "steps", 0)
     env = PaintingEnv("heart", **load_protocol("paper").env_kwargs())
     try:
-        replayed = rollout(env, perf._replay(np.asarray(episode.trace["action"])),
-                           seeds=EpisodeSeeds.derive(0), record=False)
+        replayed = rollout(
+            env,
+            perf._replay(np.asarray(episode.trace["action"])),
+            seeds=EpisodeSeeds.derive(0),
+            record=False,
+        )
         assert replayed.steps == episode.steps
         assert episode.paint is not None and episode.paint.sum() > 1000
         assert np.array_equal(env.canvas.paint, episode.paint)
@@ -42,15 +46,19 @@ def test_episode_parts_and_env_step_parts_add_up() -> None:
 
 def test_cost_curves_grow_with_resolution_and_length_and_are_drawn(tmp_path: Path) -> None:
     shapes = [perf_curves.zigzag(n) for n in (1, 3)]
-    lengths = [float(np.linalg.norm(np.diff(s.points_mm, axis=0), axis=1).sum())
-               for s in shapes]
+    lengths = [float(np.linalg.norm(np.diff(s.points_mm, axis=0), axis=1).sum()) for s in shapes]
     assert lengths[1] > 2 * lengths[0]
     res = perf_curves.resolution_curve("tracer", resolutions_mm=(1.0, 0.5), repeats=1)
     assert res[1]["canvas_px"] == 4 * res[0]["canvas_px"]
     length = perf_curves.length_curve("tracer", teeth=(1, 3), repeats=1)
     assert length[1]["steps"] > length[0]["steps"]
-    curves = {"machine": "test", "git": "0" * 40, "resolution": res, "length": length,
-              "sweep": [{"seeds": 1, "episodes": 16, "1 worker": 2.0, "2 workers": 3.5}]}
+    curves = {
+        "machine": "test",
+        "git": "0" * 40,
+        "resolution": res,
+        "length": length,
+        "sweep": [{"seeds": 1, "episodes": 16, "1 worker": 2.0, "2 workers": 3.5}],
+    }
     md = perf_curves.write_curves(curves, tmp_path)
     text = md.read_text()
     assert "| 1 | 16 | 2.0 | 3.5 |" in text

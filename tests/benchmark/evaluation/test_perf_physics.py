@@ -16,14 +16,18 @@ from acord_bench.scenarios.env import PaintingEnv
 def _actions(steps: int) -> np.ndarray:
     # A press and a tilt that change over the episode, so the brush paints and the IK works.
     t = np.arange(steps)
-    return np.stack([np.zeros(steps), np.zeros(steps), 0.6 * np.sin(t / 9.0) - 0.3,
-                     0.5 * np.cos(t / 13.0)], axis=1)
+    return np.stack(
+        [np.zeros(steps), np.zeros(steps), 0.6 * np.sin(t / 9.0) - 0.3, 0.5 * np.cos(t / 13.0)],
+        axis=1,
+    )
 
 
 @pytest.mark.parametrize("protocol", ["paper", "paper-dynamic"])
 def test_the_bare_loop_is_the_steps_own_pybullet_work(protocol: str) -> None:
-    before = {name: getattr(p, name) for name in ("calculateInverseKinematics",
-                                                  "stepSimulation", "getContactPoints")}
+    before = {
+        name: getattr(p, name)
+        for name in ("calculateInverseKinematics", "stepSimulation", "getContactPoints")
+    }
     env = PaintingEnv("heart", **load_protocol(protocol).env_kwargs())
     try:
         calls, steps = perf._record_physics(env, _actions(40), seed=0)
@@ -33,14 +37,22 @@ def test_the_bare_loop_is_the_steps_own_pybullet_work(protocol: str) -> None:
         assert names.count("calculateInverseKinematics") == 2 * steps
         assert names.count("performCollisionDetection") == steps
         assert ("stepSimulation" in names) == (protocol == "paper-dynamic")
-        joints = [s[0] for s in p.getJointStates(env.world.robot, list(range(7)),
-                                                 physicsClientId=env.world.client)]
+        joints = [
+            s[0]
+            for s in p.getJointStates(
+                env.world.robot, list(range(7)), physicsClientId=env.world.client
+            )
+        ]
         # Replayed bare from the same reset, the calls leave the arm where the env left it.
         env.reset(seed=0)
         for fn, args, kwargs in calls:
             fn(*args, **kwargs)
-        replayed = [s[0] for s in p.getJointStates(env.world.robot, list(range(7)),
-                                                   physicsClientId=env.world.client)]
+        replayed = [
+            s[0]
+            for s in p.getJointStates(
+                env.world.robot, list(range(7)), physicsClientId=env.world.client
+            )
+        ]
         assert replayed == joints
     finally:
         env.close()
@@ -56,15 +68,22 @@ def test_step_physics_reports_a_ratio_of_its_own_figures() -> None:
 
 def test_the_table_prints_each_target_beside_its_figure() -> None:
     report = {
-        "env_over_physics": 0.41, "dynamic_env_over_physics": 0.55, "env_over_raw": 0.3,
-        "physics": {arm: {"physics_us": 80.0, "calls_per_step": 8.0, "env_us": 190.0,
-                          "protocol": proto}
-                    for arm, proto in (("kinematic", "paper"), ("dynamic", "paper-dynamic"))},
-        "env_steps_per_s_paint": 4000.0, "raw_steps_per_s": 13000.0,
-        "episodes": {"tracer": {"ratio": 1.2}}, "episode_over_env": 1.2,
-        "consistency_ms": 3.9, "coverage_ms": 0.05,
+        "env_over_physics": 0.41,
+        "dynamic_env_over_physics": 0.55,
+        "env_over_raw": 0.3,
+        "physics": {
+            arm: {"physics_us": 80.0, "calls_per_step": 8.0, "env_us": 190.0, "protocol": proto}
+            for arm, proto in (("kinematic", "paper"), ("dynamic", "paper-dynamic"))
+        },
+        "env_steps_per_s_paint": 4000.0,
+        "raw_steps_per_s": 13000.0,
+        "episodes": {"tracer": {"ratio": 1.2}},
+        "episode_over_env": 1.2,
+        "consistency_ms": 3.9,
+        "coverage_ms": 0.05,
         "sweep": {"1 worker": 10.0, "2 workers": 5.5, "episodes": 16},
-        "two_workers_speedup": 1.8, "ray_over_local": float("nan"),
+        "two_workers_speedup": 1.8,
+        "ray_over_local": float("nan"),
     }
     lines = perf.table(report)
     rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[2:]}

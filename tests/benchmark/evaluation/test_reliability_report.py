@@ -45,29 +45,80 @@ WROTE = RightResult("prints ok", lambda d: ("ok" in d.stdout, d.stdout.strip()))
 
 #: (probe, the verdict it must get): one per verdict.
 CASES = [
-    (Probe("a bad number", "commands", ClearError("--press must be a finite number"),
-           args=("trace", "--press", "nan", "--out", "$S/out")), CLEAR),
-    (Probe("a listing", "commands", RightResult("lists the tracer", _lists_tracer),
-           args=("list",)), RIGHT),
-    (Probe("a valid command expected to fail", "commands", ClearError("anything"),
-           args=("list",)), SILENT),
+    (
+        Probe(
+            "a bad number",
+            "commands",
+            ClearError("--press must be a finite number"),
+            args=("trace", "--press", "nan", "--out", "$S/out"),
+        ),
+        CLEAR,
+    ),
+    (
+        Probe(
+            "a listing", "commands", RightResult("lists the tracer", _lists_tracer), args=("list",)
+        ),
+        RIGHT,
+    ),
+    (
+        Probe(
+            "a valid command expected to fail", "commands", ClearError("anything"), args=("list",)
+        ),
+        SILENT,
+    ),
     (_py("a wrong result", "print('not what was asked')", WROTE), SILENT),
-    (_py("writes beside --out", "open('$S/elsewhere.txt', 'w').write('x')\nprint('ok')", WROTE),
-     OUTSIDE),
-    (_py("replaces the user's file", "open('$S/mine.txt', 'w').write('gone')\nprint('ok')",
-         WROTE, setup=files(mine_dot_txt="the user's\n"), mine=("mine.txt",), writes=("",)),
-     LOSS),
-    (_py("touches the victim", "open('$S/../victim/keep.txt', 'a').write('x')\nprint('ok')",
-         WROTE), LOSS),
+    (
+        _py("writes beside --out", "open('$S/elsewhere.txt', 'w').write('x')\nprint('ok')", WROTE),
+        OUTSIDE,
+    ),
+    (
+        _py(
+            "replaces the user's file",
+            "open('$S/mine.txt', 'w').write('gone')\nprint('ok')",
+            WROTE,
+            setup=files(mine_dot_txt="the user's\n"),
+            mine=("mine.txt",),
+            writes=("",),
+        ),
+        LOSS,
+    ),
+    (
+        _py(
+            "touches the victim",
+            "open('$S/../victim/keep.txt', 'a').write('x')\nprint('ok')",
+            WROTE,
+        ),
+        LOSS,
+    ),
     (_py("hangs", "import time\ntime.sleep(60)", WROTE, timeout_s=1.5), HUNG),
     (_py("a traceback", "raise ValueError('a bug')", ClearError("a bug")), UNEXPECTED),
-    (_py("two lines", "import sys\nprint('first', file=sys.stderr)\n"
-         "print('second', file=sys.stderr)\nsys.exit(2)", ClearError("second")), UNEXPECTED),
-    (_py("another error", "from acord_bench.errors import BadArgumentError\n"
-         "raise BadArgumentError('not the one expected')", ClearError("the one expected!")),
-     UNEXPECTED),
-    (_py("one clear line", "from acord_bench.errors import BadArgumentError\n"
-         "raise BadArgumentError('--x must be 1 or more')", ClearError("--x must be 1")), CLEAR),
+    (
+        _py(
+            "two lines",
+            "import sys\nprint('first', file=sys.stderr)\n"
+            "print('second', file=sys.stderr)\nsys.exit(2)",
+            ClearError("second"),
+        ),
+        UNEXPECTED,
+    ),
+    (
+        _py(
+            "another error",
+            "from acord_bench.errors import BadArgumentError\n"
+            "raise BadArgumentError('not the one expected')",
+            ClearError("the one expected!"),
+        ),
+        UNEXPECTED,
+    ),
+    (
+        _py(
+            "one clear line",
+            "from acord_bench.errors import BadArgumentError\n"
+            "raise BadArgumentError('--x must be 1 or more')",
+            ClearError("--x must be 1"),
+        ),
+        CLEAR,
+    ),
     (Probe("a broken setup", "harness", WROTE, code="print('ok')", setup=_broken), UNEXPECTED),
 ]
 
@@ -89,8 +140,7 @@ def test_each_verdict_comes_from_what_the_command_did(outcomes: list) -> None:
 
 
 def test_the_page_has_its_shape(outcomes: list) -> None:
-    page = render_page(outcomes, command="acord-bench reliability-report --out r.md",
-                       wall_s=3.0)
+    page = render_page(outcomes, command="acord-bench reliability-report --out r.md", wall_s=3.0)
     lines = page.splitlines()
     assert lines[0] == "# Reliability probes" and "acord-bench reliability-report" in page
     counts = dict(re.findall(r"^\| ([a-z ]+) \| (\d+) \|$", page, re.M))
@@ -105,8 +155,12 @@ def test_the_page_has_its_shape(outcomes: list) -> None:
 
 def test_write_reliability_writes_a_page_it_may_write_again(tmp_path: Path) -> None:
     out = tmp_path / "r.md"
-    probe = Probe("one", "only", ClearError("--press must be a finite number"),
-                  args=("trace", "--press", "nan", "--out", "$S/out"))
+    probe = Probe(
+        "one",
+        "only",
+        ClearError("--press must be a finite number"),
+        args=("trace", "--press", "nan", "--out", "$S/out"),
+    )
     (outcome,) = write_reliability(out, command="test", probes=[probe])
     assert outcome.verdict == CLEAR and "| **clear error** |" in out.read_text()
     from acord_bench.outputs import claim_report
@@ -114,10 +168,8 @@ def test_write_reliability_writes_a_page_it_may_write_again(tmp_path: Path) -> N
     claim_report(out)  # the page is acord-bench's: a later run may replace it
 
 
-def test_the_command_refuses_an_unknown_class_and_a_foreign_file(tmp_path: Path,
-                                                                 capsys) -> None:  # noqa: ANN001
-    assert main(["reliability-report", "--only", "plug-in", "--out",
-                 str(tmp_path / "r.md")]) == 2
+def test_the_command_refuses_an_unknown_class_and_a_foreign_file(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    assert main(["reliability-report", "--only", "plug-in", "--out", str(tmp_path / "r.md")]) == 2
     assert "Did you mean 'plug-ins'" in capsys.readouterr().err
     mine = tmp_path / "mine.md"
     mine.write_text("# my notes\n")
@@ -129,15 +181,34 @@ def test_the_catalogue_covers_the_issue() -> None:
     assert len(PROBES) >= 150
     assert len({p.name for p in PROBES}) == len(PROBES)
     sections = {p.section for p in PROBES}
-    assert {"Bad numbers", "Unknown names", "Malformed data files", "Plug-ins",
-            "Names that would leave --out", "Output folders and report files",
-            "The results store", "Baselines and check", "Policies and training checkpoints",
-            "Recordings and study data", "Backends", "Names as text (injection)"} <= sections
+    assert {
+        "Bad numbers",
+        "Unknown names",
+        "Malformed data files",
+        "Plug-ins",
+        "Names that would leave --out",
+        "Output folders and report files",
+        "The results store",
+        "Baselines and check",
+        "Policies and training checkpoints",
+        "Recordings and study data",
+        "Backends",
+        "Names as text (injection)",
+    } <= sections
     for probe in PROBES:
         assert bool(probe.args) != bool(probe.code), probe.name
         if isinstance(probe.expect, ClearError):
             assert probe.expect.says.strip(), probe.name  # a fragment that can fail to match
     words = " ".join(" ".join(p.args) + p.code for p in PROBES)
-    for needle in ("relplug:Hangs", "relplug:Segv", "relplug:Killed", "relplug:SlowPrint",
-                   "--force", "--resume", "--address", "--speed", "study-report"):
+    for needle in (
+        "relplug:Hangs",
+        "relplug:Segv",
+        "relplug:Killed",
+        "relplug:SlowPrint",
+        "--force",
+        "--resume",
+        "--address",
+        "--speed",
+        "study-report",
+    ):
         assert needle in words, needle

@@ -31,20 +31,25 @@ def test_variants_halve_and_double_each_constant_alone() -> None:
 
 
 def test_the_report_fits_ranks_and_shows_which_verdicts_move(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # one constant, two grid points, one intent and shape: the whole pipeline, small
     monkeypatch.setattr(sa, "CONSTANTS", {"assist_gain": 4.0})
     monkeypatch.setattr(sa, "GRID", {"assist_gain": (1.0, 4.0)})
     monkeypatch.setattr(sa, "CALIBRATION_INTENTS", ("steps",))
     monkeypatch.setattr(sa, "CALIBRATION_SHAPES", ("triangle",))
-    out = sa.write_sa_constants(tmp_path / "sa.md", store=tmp_path / "store", replications=1,
-                                participants=3, progress=False)
+    out = sa.write_sa_constants(
+        tmp_path / "sa.md", store=tmp_path / "store", replications=1, participants=3, progress=False
+    )
     text = out.read_text()
     assert "| 4 |" in text and "(defaults)" in text
     assert "assist_gain x0.5" in text and "assist_gain x2" in text
     assert "Coverage: SA above RL" in text and "Coverage: ACORD above RL" not in text
-    points = sa.fit(tmp_path / "store" / "calibration.sqlite",
-                    sa.calibration_users(tmp_path / "u"), progress=False)
+    points = sa.fit(
+        tmp_path / "store" / "calibration.sqlite",
+        sa.calibration_users(tmp_path / "u"),
+        progress=False,
+    )
     assert [p.episodes for p in points] == [1, 1]
     assert points[0].intent_error <= points[1].intent_error
 

@@ -25,7 +25,8 @@ def test_the_bf_threshold_is_where_the_paired_test_reaches_3() -> None:
         assert paired_bf10(t, n) == pytest.approx(3.0, rel=1e-3)
         assert paired_bf10(t * 0.95, n) < 3.0 < paired_bf10(t * 1.05, n)
     assert implied_dz(paired_bf10(2.0 * math.sqrt(23) * 0.5, 23), 23) == pytest.approx(
-        1.0, rel=1e-3)
+        1.0, rel=1e-3
+    )
 
 
 def test_effect_size_interval_covers_the_true_effect_about_95_percent_of_the_time() -> None:
@@ -56,10 +57,22 @@ def _cells(values: dict[tuple[str, str], float]) -> dict[tuple[str, str], dict[s
 def test_a_finding_pairs_by_participant_and_sums_normalised_shapes() -> None:
     f = Finding("x", "", "acord", "library", "consistency", +1, ("heart", "house"))
     participants = {
-        0: _cells({("acord", "heart"): 0.99, ("library", "heart"): 0.98,
-                   ("acord", "house"): 0.90, ("library", "house"): 0.80}),
-        1: _cells({("acord", "heart"): 0.97, ("library", "heart"): 0.98,
-                   ("acord", "house"): 0.85, ("library", "house"): 0.80}),
+        0: _cells(
+            {
+                ("acord", "heart"): 0.99,
+                ("library", "heart"): 0.98,
+                ("acord", "house"): 0.90,
+                ("library", "house"): 0.80,
+            }
+        ),
+        1: _cells(
+            {
+                ("acord", "heart"): 0.97,
+                ("library", "heart"): 0.98,
+                ("acord", "house"): 0.85,
+                ("library", "house"): 0.80,
+            }
+        ),
         2: _cells({("acord", "heart"): 0.99}),  # missing episodes: drops out
     }
     d = finding_differences(f, participants)
@@ -80,14 +93,26 @@ def test_a_study_plans_every_participant_on_every_shape_and_controller_with_own_
     for user in seeds:  # the same participant under each controller, on each shape
         mine = [j for j in jobs if j.user == user]
         assert {(j.controller, j.scenario) for j in mine} == {
-            (c, s) for c in design.controllers for s in design.scenarios}
+            (c, s) for c in design.controllers for s in design.scenarios
+        }
 
 
-def test_simulate_study_writes_its_files_and_resumes(tmp_path: Path,
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
+def test_simulate_study_writes_its_files_and_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "study"
-    args = ["simulate-study", "--participants", "3", "--replications", "1", "--quiet",
-            "--workers", "2", "--out", str(out)]
+    args = [
+        "simulate-study",
+        "--participants",
+        "3",
+        "--replications",
+        "1",
+        "--quiet",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     text = (out / "study.md").read_text()
     for f in FINDINGS:
@@ -107,6 +132,10 @@ def test_simulate_study_writes_its_files_and_resumes(tmp_path: Path,
 
 def test_simulate_study_refuses_a_folder_of_other_files(tmp_path: Path) -> None:
     (tmp_path / "mine.txt").write_text("keep")
-    assert main(["simulate-study", "--participants", "3", "--replications", "1",
-                 "--out", str(tmp_path)]) == 2
+    assert (
+        main(
+            ["simulate-study", "--participants", "3", "--replications", "1", "--out", str(tmp_path)]
+        )
+        == 2
+    )
     assert (tmp_path / "mine.txt").read_text() == "keep"

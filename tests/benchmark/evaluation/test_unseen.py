@@ -14,8 +14,7 @@ def test_unseen_shapes_are_seeded_and_unlike_the_training_generator() -> None:
     shapes = unseen_scenarios(per_family=1)
     assert [s.name for s in shapes] == [f"{f}-1" for f in UNSEEN_FAMILIES]
     again = unseen_scenarios(per_family=1)
-    assert all(np.array_equal(a.points_mm, b.points_mm) for a, b in zip(shapes, again,
-                                                                       strict=True))
+    assert all(np.array_equal(a.points_mm, b.points_mm) for a, b in zip(shapes, again, strict=True))
     # the training generator's shapes have 3-7 points (open) or 48 (closed); a star has
     # 10-14, a spiral dozens, and the zigzag turns back and forth at every point
     training = {len(random_scenario(np.random.default_rng(s)).points_mm) for s in range(50)}
@@ -48,8 +47,10 @@ def test_under_open_the_gap_is_split_into_path_and_style_wobble(tmp_path: Path) 
     assert row["wobble_part"] == row["replay_own_consistency"] - row["replay_held_consistency"]
     assert 0 < row["tracer_line_miss_mm"] < 5 and 0 < row["acord_line_miss_mm"] < 10
     text = write_report([result], tmp_path / "unseen.md", "acord-bench unseen-report").read_text()
-    assert "Where the gap comes from" in text and f"| {shape.name} | {row['difference']:+.3f} |" \
-        in text
+    assert (
+        "Where the gap comes from" in text
+        and f"| {shape.name} | {row['difference']:+.3f} |" in text
+    )
 
 
 def test_another_policy_serves_when_given_and_must_fit_the_protocol(tmp_path: Path) -> None:

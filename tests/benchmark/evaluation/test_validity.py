@@ -11,8 +11,12 @@ from acord_bench.evaluation.study import ParticipantScores, summarise
 SHAPES = ("heart", "house")
 
 
-def table(scores: dict[str, dict[str, float]], noise: float = 0.01, participants: int = 23,
-          replications: int = 10) -> ParticipantScores:
+def table(
+    scores: dict[str, dict[str, float]],
+    noise: float = 0.01,
+    participants: int = 23,
+    replications: int = 10,
+) -> ParticipantScores:
     """Studies of every controller in ``scores``: each metric its given mean plus seeded
     per-participant noise of ``noise``, every participant on both shapes."""
     rng = np.random.default_rng(0)
@@ -22,7 +26,8 @@ def table(scores: dict[str, dict[str, float]], noise: float = 0.01, participants
             for controller, means in scores.items():
                 for shape in SHAPES:
                     t.values[(r, i)][(controller, shape)] = {
-                        m: v + noise * float(rng.standard_normal()) for m, v in means.items()}
+                        m: v + noise * float(rng.standard_normal()) for m, v in means.items()
+                    }
     return t
 
 
@@ -40,15 +45,19 @@ def test_a_finding_in_the_papers_direction_is_reproduced_the_opposite_reversed()
 
 
 def test_a_difference_lost_in_noise_is_mostly_inconclusive() -> None:
-    t = table({"acord": {"coverage": 0.70}, "library": {"coverage": 0.70}}, noise=0.05,
-              replications=40)
+    t = table(
+        {"acord": {"coverage": 0.70}, "library": {"coverage": 0.70}}, noise=0.05, replications=40
+    )
     assert share(t, "Coverage: ACORD above RL", "inconclusive") >= 0.8
 
 
 def test_about_equal_is_reproduced_only_without_evidence_of_a_difference() -> None:
     claim = "Control: ACORD about equal to SA"
-    same = table({"acord": {"intent_error": 0.2}, "shared_autonomy": {"intent_error": 0.2}},
-                 noise=0.05, replications=40)
+    same = table(
+        {"acord": {"intent_error": 0.2}, "shared_autonomy": {"intent_error": 0.2}},
+        noise=0.05,
+        replications=40,
+    )
     apart = table({"acord": {"intent_error": 0.1}, "shared_autonomy": {"intent_error": 0.3}})
     assert share(same, claim, "reproduced") >= 0.8
     assert share(apart, claim, "reversed") == 1.0
@@ -65,16 +74,16 @@ def test_a_finding_about_one_shape_reads_only_that_shape() -> None:
 
 
 def test_n_is_the_number_of_participants() -> None:
-    t = table({"acord": {"coverage": 0.9}, "library": {"coverage": 0.6}}, participants=7,
-              replications=2)
+    t = table(
+        {"acord": {"coverage": 0.9}, "library": {"coverage": 0.6}}, participants=7, replications=2
+    )
     found = next(f for f in FINDINGS if f.claim == "Coverage: ACORD above RL")
     s = summarise(t, [found])[0]
     assert [st.comparison.n for st in s.studies] == [7, 7]
     assert s.pooled.n == 14
 
 
-def test_validity_report_command_passes_its_options_through(
-        tmp_path, monkeypatch, capsys) -> None:
+def test_validity_report_command_passes_its_options_through(tmp_path, monkeypatch, capsys) -> None:
     import acord_bench.evaluation.validity as validity
     from acord_bench.cli import main
 
@@ -87,8 +96,21 @@ def test_validity_report_command_passes_its_options_through(
 
     monkeypatch.setattr(validity, "write_validity", fake)
     out = tmp_path / "validity.md"
-    assert main(["validity-report", "--out", str(out), "--replications", "7",
-                 "--no-progress", "--store", str(tmp_path / "s")]) == 0
+    assert (
+        main(
+            [
+                "validity-report",
+                "--out",
+                str(out),
+                "--replications",
+                "7",
+                "--no-progress",
+                "--store",
+                str(tmp_path / "s"),
+            ]
+        )
+        == 0
+    )
     assert seen["progress"] is False and seen["replications"] == [7]
     assert seen["participants"] == 23 and list(seen["protocols"]) == ["paper", "open"]
     assert "--no-progress" in seen["command"]
@@ -108,6 +130,7 @@ def test_condition_report_command_reaches_its_writer(tmp_path, monkeypatch) -> N
         return out_md
 
     monkeypatch.setattr(condition, "write_condition_report", fake)
-    assert main(["condition-report", "--controller", "tracer", "--out",
-                 str(tmp_path / "c.md")]) == 0
+    assert (
+        main(["condition-report", "--controller", "tracer", "--out", str(tmp_path / "c.md")]) == 0
+    )
     assert seen["controller"] == "tracer" and "condition-report" in seen["command"]
