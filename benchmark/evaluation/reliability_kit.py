@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shlex
 import shutil
 import sqlite3
 import subprocess
@@ -77,19 +78,16 @@ TEXT = "Names as text (injection)"
 ENV = "The gymnasium env"
 
 
+def argv(*parts: str) -> tuple[str, ...]:
+    """The words of a command line written as text (the parts joined by spaces), split as a
+    POSIX shell splits them (:func:`shlex.split`: quotes group, nothing is expanded, so ``$S``
+    stays for the harness to fill in)."""
+    return tuple(shlex.split(" ".join(parts)))
+
+
 #: One tiny episode: the tracer on the house for the steady user, seed 0, one worker.
-Q = (
-    "--controllers",
-    "tracer",
-    "--scenarios",
-    "house",
-    "--users",
-    "steady",
-    "--seeds",
-    "1",
-    "--workers",
-    "1",
-    "--no-report",
+Q = argv(
+    "--controllers tracer --scenarios house --users steady --seeds 1", "--workers 1 --no-report"
 )
 
 
@@ -242,19 +240,10 @@ def _recording(folder: Path, env: dict[str, str]) -> Path:
     subprocess.run(
         [
             *CLI,
-            "play",
-            "--controller",
-            "acord",
-            "--scenario",
-            "line.toml",
-            "--direct",
-            "--script",
-            "script.toml",
-            "--no-questions",
-            "--speed",
-            "max",
-            "--out",
-            "rec",
+            *argv(
+                "play --controller acord --scenario line.toml --direct --script script.toml",
+                "--no-questions --speed max --out rec",
+            ),
         ],
         cwd=folder,
         env=env,
@@ -272,21 +261,10 @@ def _study(folder: Path, env: dict[str, str]) -> Path:
     subprocess.run(
         [
             *CLI,
-            "study",
-            "--participant",
-            "P1",
-            "--controllers",
-            "acord",
-            "--scenarios",
-            "line.toml",
-            "--direct",
-            "--script",
-            "script.toml",
-            "--no-questions",
-            "--speed",
-            "max",
-            "--out",
-            "study",
+            *argv(
+                "study --participant P1 --controllers acord --scenarios line.toml --direct",
+                "--script script.toml --no-questions --speed max --out study",
+            ),
         ],
         cwd=folder,
         env=env,
@@ -514,16 +492,12 @@ def scenario_file(old: str, new: str, name: str = "s.toml", base: str | None = N
 
 def episode_of(scenario: str = "house", user: str = "steady", *extra: str) -> tuple[str, ...]:
     return (
-        "episode",
-        "--controller",
-        "tracer",
-        "--scenario",
+        *argv("episode --controller tracer --scenario"),
         scenario,
         "--user",
         user,
         *extra,
-        "--out",
-        "$S/out",
+        *argv("--out $S/out"),
     )
 
 

@@ -23,6 +23,7 @@ from acord_bench.evaluation.reliability_kit import (
     all_of,
     api_err,
     api_ok,
+    argv,
     chain,
     cut,
     episode_of,
@@ -52,34 +53,13 @@ from acord_bench.evaluation.reliability_sources import SCRIPT
 
 def path_probes() -> list[Probe]:
     s = PATHS
-    report_run = (
-        "run",
-        "--controllers",
-        "tracer",
-        "--scenarios",
-        "$S/s.toml",
-        "--users",
-        "steady",
-        "--seeds",
-        "1",
-        "--workers",
-        "1",
-        "--out",
-        "$S/out",
+    report_run = argv(
+        "run --controllers tracer --scenarios $S/s.toml --users steady",
+        "--seeds 1 --workers 1 --out $S/out",
     )
-    study_args = (
-        "--direct",
-        "--script",
-        "$S/script.toml",
-        "--controllers",
-        "acord",
-        "--scenarios",
-        "$S/line.toml",
-        "--no-questions",
-        "--speed",
-        "max",
-        "--out",
-        "$S/out",
+    study_args = argv(
+        "--direct --script $S/script.toml --controllers acord --scenarios $S/line.toml",
+        "--no-questions --speed max --out $S/out",
     )
     study_files = chain(line, files(script_dot_toml=SCRIPT))
 
@@ -110,22 +90,9 @@ def path_probes() -> list[Probe]:
         ok(
             s,
             "protocol named ../../victim",
-            (
-                "run",
-                "--controllers",
-                "tracer",
-                "--scenarios",
-                "$S/line.toml",
-                "--users",
-                "steady",
-                "--seeds",
-                "1",
-                "--workers",
-                "1",
-                "--protocol",
-                "paper,$S/p.toml",
-                "--out",
-                "$S/out",
+            argv(
+                "run --controllers tracer --scenarios $S/line.toml --users steady",
+                "--seeds 1 --workers 1 --protocol paper,$S/p.toml --out $S/out",
             ),
             "exit 0; every file under --out",
             _inside_out,
@@ -134,22 +101,9 @@ def path_probes() -> list[Probe]:
         ok(
             s,
             "protocol named by an absolute path",
-            (
-                "run",
-                "--controllers",
-                "tracer",
-                "--scenarios",
-                "$S/line.toml",
-                "--users",
-                "steady",
-                "--seeds",
-                "1",
-                "--workers",
-                "1",
-                "--protocol",
-                "$S/p.toml",
-                "--out",
-                "$S/out",
+            argv(
+                "run --controllers tracer --scenarios $S/line.toml --users steady",
+                "--seeds 1 --workers 1 --protocol $S/p.toml --out $S/out",
             ),
             "exit 0; every file under --out",
             _inside_out,
@@ -182,20 +136,9 @@ def path_probes() -> list[Probe]:
         ok(
             s,
             "user named ../../victim/u",
-            (
-                "run",
-                "--controllers",
-                "tracer",
-                "--scenarios",
-                "$S/line.toml",
-                "--users",
-                "$S/u.toml",
-                "--seeds",
-                "1",
-                "--workers",
-                "1",
-                "--out",
-                "$S/out",
+            argv(
+                "run --controllers tracer --scenarios $S/line.toml --users $S/u.toml",
+                "--seeds 1 --workers 1 --out $S/out",
             ),
             "exit 0; every file under --out",
             _inside_out,
@@ -212,7 +155,7 @@ def path_probes() -> list[Probe]:
         ok(
             s,
             "trace of a scenario named /abs",
-            ["trace", "--scenario", "$S/s.toml", "--out", "$S/out"],
+            argv("trace --scenario $S/s.toml --out $S/out"),
             "exit 0; its files in --out",
             exists("out/painting.png"),
             setup=_named("$V/x"),
@@ -220,20 +163,9 @@ def path_probes() -> list[Probe]:
         ok(
             s,
             "recording named ../../victim/r",
-            (
-                "run",
-                "--controllers",
-                "acord",
-                "--scenarios",
-                "$S/line.toml",
-                "--users",
-                "$S/rec.json",
-                "--seeds",
-                "1",
-                "--workers",
-                "1",
-                "--out",
-                "$S/out",
+            argv(
+                "run --controllers acord --scenarios $S/line.toml --users $S/rec.json",
+                "--seeds 1 --workers 1 --out $S/out",
             ),
             "exit 0; every file under --out",
             _inside_out,
@@ -247,18 +179,10 @@ def path_probes() -> list[Probe]:
         err(
             s,
             "play participant ../x",
-            [
-                "play",
-                "--controller",
-                "acord",
-                "--participant",
-                "../x",
-                "--direct",
-                "--script",
-                "$S/script.toml",
-                "--out",
-                "$S/out",
-            ],
+            argv(
+                "play --controller acord --participant ../x --direct --script $S/script.toml",
+                "--out $S/out",
+            ),
             "is not allowed",
             setup=study_files,
         ),
@@ -331,7 +255,7 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "trace into the user's folder",
-            ["trace", "--scenario", "house", "--out", "$S/out"],
+            argv("trace --scenario house --out $S/out"),
             "did not make",
             setup=theirs,
             mine=mine,
@@ -340,7 +264,7 @@ def folder_probes() -> list[Probe]:
         ok(
             s,
             "trace --force into the user's folder",
-            ["trace", "--scenario", "house", "--force", "--out", "$S/out"],
+            argv("trace --scenario house --force --out $S/out"),
             "exit 0; its files written, the user's kept",
             exists("out/painting.png"),
             setup=theirs,
@@ -406,7 +330,7 @@ def folder_probes() -> list[Probe]:
             ),
         ),
         report_refused("scene-report", ("scene-report", "--no-speed")),
-        report_refused("condition-report", ("condition-report", "--controller", "tracer")),
+        report_refused("condition-report", argv("condition-report --controller tracer")),
         report_refused("validity-report", ("validity-report",)),
         report_refused("sweep-report", ("sweep-report",)),
         report_refused("dynamics-report", ("dynamics-report",)),
@@ -416,7 +340,7 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "study-report over the user's file",
-            ["study-report", "$S/study", "--fit", "none", "--out", "$S/mine.md"],
+            argv("study-report $S/study --fit none --out $S/mine.md"),
             "--force",
             setup=chain(study(), files(mine_dot_md="# my notes\n")),
             mine=("mine.md",),
@@ -425,7 +349,7 @@ def folder_probes() -> list[Probe]:
         ok(
             s,
             "study-report --force over the user's file",
-            ["study-report", "$S/study", "--fit", "none", "--force", "--out", "$S/mine.md"],
+            argv("study-report $S/study --fit none --force --out $S/mine.md"),
             "exit 0; the file replaced by the report",
             file_holds("mine.md", "# Study report"),
             setup=chain(study(), files(mine_dot_md="# my notes\n")),
@@ -434,7 +358,7 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "a report's figures folder holds the user's files",
-            ["unseen-report", "--out", "$S/r.md"],
+            argv("unseen-report --out $S/r.md"),
             "the report's folder",
             setup=foreign_folder("r"),
             mine=("r/notes.txt",),
@@ -443,7 +367,7 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "report --out is a folder",
-            ["scene-report", "--no-speed", "--out", "$S/dir"],
+            argv("scene-report --no-speed --out $S/dir"),
             "is a folder",
             setup=foreign_folder("dir"),
             mine=("dir/notes.txt",),
@@ -452,7 +376,7 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "baseline over the user's file",
-            ["baseline", "--out", "$S/mine.json"],
+            argv("baseline --out $S/mine.json"),
             "not a consistency baseline",
             setup=files(mine_dot_json='{"mine": 1}\n'),
             mine=("mine.json",),
@@ -461,7 +385,7 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "speed --out over the user's file",
-            ["speed", "--scenario", "house", "--steps", "5", "--out", "$S/mine.json"],
+            argv("speed --scenario house --steps 5 --out $S/mine.json"),
             "--force",
             setup=files(mine_dot_json='{"mine": 1}\n'),
             mine=("mine.json",),
@@ -470,7 +394,7 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "train into the user's folder",
-            ["train", "acord", "--steps", "5", "--no-progress", "--out", "$S/out"],
+            argv("train acord --steps 5 --no-progress --out $S/out"),
             "did not make",
             setup=foreign_folder(names=("notes.txt", "policy.json")),
             mine=("out/notes.txt", "out/policy.json"),
@@ -480,21 +404,10 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "play into the user's folder",
-            [
-                "play",
-                "--controller",
-                "acord",
-                "--scenario",
-                "$S/line.toml",
-                "--direct",
-                "--script",
-                "$S/script.toml",
-                "--no-questions",
-                "--speed",
-                "max",
-                "--out",
-                "$S/out",
-            ],
+            argv(
+                "play --controller acord --scenario $S/line.toml --direct",
+                "--script $S/script.toml --no-questions --speed max --out $S/out",
+            ),
             "did not make",
             setup=chain(line, files(script_dot_toml=SCRIPT), theirs),
             mine=mine,
@@ -503,39 +416,19 @@ def folder_probes() -> list[Probe]:
         err(
             s,
             "play over its own earlier session",
-            [
-                "play",
-                "--controller",
-                "acord",
-                "--scenario",
-                "$S/line.toml",
-                "--direct",
-                "--script",
-                "$S/script.toml",
-                "--no-questions",
-                "--speed",
-                "max",
-                "--out",
-                "$S/rec",
-            ],
+            argv(
+                "play --controller acord --scenario $S/line.toml --direct",
+                "--script $S/script.toml --no-questions --speed max --out $S/rec",
+            ),
             "already holds a recorded session",
             setup=chain(
                 line,
                 files(script_dot_toml=SCRIPT),
                 run_first(
-                    "play",
-                    "--controller",
-                    "acord",
-                    "--scenario",
-                    "$S/line.toml",
-                    "--direct",
-                    "--script",
-                    "$S/script.toml",
-                    "--no-questions",
-                    "--speed",
-                    "max",
-                    "--out",
-                    "$S/rec",
+                    *argv(
+                        "play --controller acord --scenario $S/line.toml --direct",
+                        "--script $S/script.toml --no-questions --speed max --out $S/rec",
+                    )
                 ),
             ),
             mine=("rec/recording.json", "rec/painting.png"),
@@ -725,20 +618,12 @@ def store_probes() -> list[Probe]:
     ]
 
 
-_BIG = [
-    "run",
-    "--controllers",
-    "tracer,shared_autonomy",
-    "--scenarios",
-    "heart,house",
-    "--users",
-    "steady",
-    "--seeds",
-    "10",
-    "--workers",
-    "2",
-    "--no-report",
-]
+_BIG = list(
+    argv(
+        "run --controllers tracer,shared_autonomy --scenarios heart,house",
+        "--users steady --seeds 10 --workers 2 --no-report",
+    )
+)
 
 
 #: The episodes of :data:`_BIG` (long enough, about 15 s, for a signal to land mid-sweep).

@@ -15,6 +15,7 @@ from acord_bench.evaluation.reliability_kit import (
     all_of,
     api_err,
     api_ok,
+    argv,
     chain,
     exists,
     file_holds,
@@ -42,20 +43,9 @@ def _markup(done: Finished) -> tuple[bool, str]:
 
 def text_probes() -> list[Probe]:
     s = TEXT
-    run = (
-        "run",
-        "--controllers",
-        "tracer",
-        "--scenarios",
-        "$S/s.toml",
-        "--users",
-        "steady",
-        "--seeds",
-        "1",
-        "--workers",
-        "1",
-        "--out",
-        "$S/out",
+    run = argv(
+        "run --controllers tracer --scenarios $S/s.toml --users steady",
+        "--seeds 1 --workers 1 --out $S/out",
     )
     return [
         ok(
@@ -96,20 +86,9 @@ def text_probes() -> list[Probe]:
         ok(
             s,
             "user named <img onerror>",
-            (
-                "run",
-                "--controllers",
-                "tracer",
-                "--scenarios",
-                "$S/line.toml",
-                "--users",
-                "$S/u.toml",
-                "--seeds",
-                "1",
-                "--workers",
-                "1",
-                "--out",
-                "$S/out",
+            argv(
+                "run --controllers tracer --scenarios $S/line.toml --users $S/u.toml",
+                "--seeds 1 --workers 1 --out $S/out",
             ),
             "exit 0; markup shown as text",
             _markup,
@@ -124,22 +103,9 @@ def text_probes() -> list[Probe]:
         ok(
             s,
             "protocol named <script>",
-            (
-                "run",
-                "--controllers",
-                "tracer",
-                "--scenarios",
-                "$S/line.toml",
-                "--users",
-                "steady",
-                "--seeds",
-                "1",
-                "--workers",
-                "1",
-                "--protocol",
-                "$S/p.toml",
-                "--out",
-                "$S/out",
+            argv(
+                "run --controllers tracer --scenarios $S/line.toml --users steady",
+                "--seeds 1 --workers 1 --protocol $S/p.toml --out $S/out",
             ),
             "exit 0; markup shown as text",
             _markup,
@@ -153,20 +119,9 @@ def text_probes() -> list[Probe]:
         ok(
             s,
             "recording named <script>",
-            (
-                "run",
-                "--controllers",
-                "acord",
-                "--scenarios",
-                "$S/line.toml",
-                "--users",
-                "$S/rec.json",
-                "--seeds",
-                "1",
-                "--workers",
-                "1",
-                "--out",
-                "$S/out",
+            argv(
+                "run --controllers acord --scenarios $S/line.toml --users $S/rec.json",
+                "--seeds 1 --workers 1 --out $S/out",
             ),
             "exit 0; markup shown as text",
             _markup,

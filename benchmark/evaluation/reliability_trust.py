@@ -21,6 +21,7 @@ from acord_bench.evaluation.reliability_kit import (
     _sessions_unchanged,
     _set,
     api_err,
+    argv,
     chain,
     err,
     exists,
@@ -89,7 +90,7 @@ def baseline(
 
 def check_probes() -> list[Probe]:
     s = CHECK
-    check = ("check", "--baseline", "$S/b.json", "--workers", "1")
+    check = argv("check --baseline $S/b.json --workers 1")
 
     def bad(name: str, edit: Callable[[dict[str, Any]], Any], says: str) -> Probe:
         return err(
@@ -237,7 +238,7 @@ def check_probes() -> list[Probe]:
         err(
             s,
             "baseline missing",
-            ("check", "--baseline", "$S/none.json"),
+            argv("check --baseline $S/none.json"),
             "does not exist",
             writes=(),
         ),
@@ -303,7 +304,7 @@ def check_probes() -> list[Probe]:
         err(
             s,
             "baseline of a plug-in",
-            ("baseline", "--controllers", "acord_marker:Class", "--out", "$S/out/b.json"),
+            argv("baseline --controllers acord_marker:Class --out $S/out/b.json"),
             "registered controllers only",
             setup=plugins,
             writes=(),
@@ -403,7 +404,7 @@ def policy_probes() -> list[Probe]:
         err(
             s,
             "train --resume of a crafted pickle checkpoint",
-            ["train", "acord", "--steps", "20", "--resume", "--no-progress", "--out", "$S/out"],
+            argv("train acord --steps 20 --resume --no-progress --out $S/out"),
             "pickle format",
             setup=_pickle_checkpoint,
             writes=("out/tensorboard",),
@@ -413,7 +414,7 @@ def policy_probes() -> list[Probe]:
         err(
             s,
             "train into a folder with a crafted pickle checkpoint",
-            ["train", "acord", "--steps", "20", "--no-progress", "--out", "$S/out"],
+            argv("train acord --steps 20 --no-progress --out $S/out"),
             "pickle format",
             setup=_pickle_checkpoint,
             writes=("out/tensorboard",),
@@ -423,14 +424,14 @@ def policy_probes() -> list[Probe]:
         err(
             s,
             "train --resume with nothing to resume",
-            ["train", "acord", "--steps", "20", "--resume", "--no-progress", "--out", "$S/out"],
+            argv("train acord --steps 20 --resume --no-progress --out $S/out"),
             "resume",
             timeout_s=180,
         ),
         err(
             s,
             "train --resume of a checkpoint whose state.json is garbage",
-            ["train", "acord", "--steps", "20", "--resume", "--no-progress", "--out", "$S/out"],
+            argv("train acord --steps 20 --resume --no-progress --out $S/out"),
             "state.json",
             setup=files(out__checkpoint__state_dot_json="{not json"),
             mine=("out/checkpoint/state.json",),
@@ -448,15 +449,10 @@ def policy_probes() -> list[Probe]:
         err(
             s,
             "unseen-report --policy whose weights are a pickle running code",
-            [
-                "unseen-report",
-                "--protocol",
-                "paper",
-                "--policy",
-                "$S/pol/acord-paper.json",
-                "--out",
-                "$S/out/u.md",
-            ],
+            argv(
+                "unseen-report --protocol paper --policy $S/pol/acord-paper.json",
+                "--out $S/out/u.md",
+            ),
             "which are never loaded",
             setup=_pickled_policy,
             timeout_s=120,
@@ -483,16 +479,8 @@ def policy_probes() -> list[Probe]:
 
 def human_probes() -> list[Probe]:
     s = HUMAN
-    replay = (
-        "episode",
-        "--controller",
-        "acord",
-        "--scenario",
-        "$S/line.toml",
-        "--user",
-        "$S/rec.json",
-        "--out",
-        "$S/out",
+    replay = argv(
+        "episode --controller acord --scenario $S/line.toml --user $S/rec.json", "--out $S/out"
     )
 
     def bad(name: str, edit: Callable[[dict[str, Any]], Any], says: str) -> Probe:
@@ -521,7 +509,7 @@ def human_probes() -> list[Probe]:
     def reversed_progress(d: dict[str, Any]) -> None:
         d["progress"][-1] = 0.01
 
-    report = ("study-report", "$S/study", "--fit", "none", "--out", "$S/out/r.md")
+    report = argv("study-report $S/study --fit none --out $S/out/r.md")
 
     def twice(folder: Path) -> None:
         shutil.copytree(folder / "P1", folder / "P1-again")
@@ -536,22 +524,9 @@ def human_probes() -> list[Probe]:
                 shutil.rmtree(trial)
 
     # as the study was started (the fixture's relative paths; the sandbox is the cwd)
-    study_cmd = (
-        "study",
-        "--participant",
-        "P1",
-        "--controllers",
-        "acord",
-        "--scenarios",
-        "line.toml",
-        "--direct",
-        "--script",
-        "script.toml",
-        "--no-questions",
-        "--speed",
-        "max",
-        "--out",
-        "$S/study",
+    study_cmd = argv(
+        "study --participant P1 --controllers acord --scenarios line.toml",
+        "--direct --script script.toml --no-questions --speed max --out $S/study",
     )
     p1 = ("study/P1/participant.json",)
     return [
@@ -591,17 +566,7 @@ def human_probes() -> list[Probe]:
         err(
             s,
             "replayed on another scenario",
-            (
-                "episode",
-                "--controller",
-                "acord",
-                "--scenario",
-                "heart",
-                "--user",
-                "$S/rec.json",
-                "--out",
-                "$S/out",
-            ),
+            argv("episode --controller acord --scenario heart --user $S/rec.json", "--out $S/out"),
             "recorded on scenario",
             setup=recording(),
             mine=("rec.json",),
@@ -617,21 +582,9 @@ def human_probes() -> list[Probe]:
         err(
             s,
             "replayed in a sweep on another scenario",
-            (
-                "run",
-                "--controllers",
-                "acord",
-                "--scenarios",
-                "heart",
-                "--users",
-                "$S/rec.json",
-                "--seeds",
-                "1",
-                "--workers",
-                "1",
-                "--no-report",
-                "--out",
-                "$S/out",
+            argv(
+                "run --controllers acord --scenarios heart --users $S/rec.json",
+                "--seeds 1 --workers 1 --no-report --out $S/out",
             ),
             "recorded on scenario",
             setup=recording(),
@@ -640,16 +593,9 @@ def human_probes() -> list[Probe]:
         err(
             s,
             "replayed by a controller of another input",
-            (
-                "episode",
-                "--controller",
-                "shared_autonomy",
-                "--scenario",
-                "$S/line.toml",
-                "--user",
-                "$S/rec.json",
-                "--out",
-                "$S/out",
+            argv(
+                "episode --controller shared_autonomy --scenario $S/line.toml",
+                "--user $S/rec.json --out $S/out",
             ),
             "holds sliders input",
             setup=recording(),
