@@ -10,21 +10,23 @@ import time
 from typing import Any
 
 from acord_bench.evaluation.reliability import Finished, Probe
+from acord_bench.evaluation.reliability_checks import (
+    all_of,
+    process_alive,
+    rows,
+    stdout_says,
+    sweep_rows,
+)
 from acord_bench.evaluation.reliability_kit import (
     PLUGINS,
     RAY,
     Q,
-    _alive,
-    all_of,
     argv,
     chain,
     err,
     ok,
     plugins,
-    rows,
     run_first,
-    stdout_says,
-    sweep_rows,
 )
 
 
@@ -261,7 +263,7 @@ def plugin_probes() -> list[Probe]:
 def _children_gone(done: Finished, rel: str) -> tuple[bool, str]:
     pids = [int(x) for x in done.path(rel).read_text().split()]
     time.sleep(0.5)
-    alive = [p for p in pids if _alive(p)]
+    alive = [p for p in pids if process_alive(p)]
     return bool(pids) and not alive, (
         f"{len(alive)} of {len(pids)} children still alive"
         if alive

@@ -13,12 +13,15 @@ happens to do. Episodes are kept tiny (one controller, one shape, one user, one 
 from __future__ import annotations
 
 from acord_bench.evaluation.reliability import Probe
-from acord_bench.evaluation.reliability_inputs import data_files, names, numbers
+from acord_bench.evaluation.reliability_baselines import check_probes
+from acord_bench.evaluation.reliability_data_files import data_files
+from acord_bench.evaluation.reliability_inputs import names, numbers
 from acord_bench.evaluation.reliability_kit import files
-from acord_bench.evaluation.reliability_outputs import folder_probes, path_probes, store_probes
+from acord_bench.evaluation.reliability_outputs import folder_probes, path_probes
 from acord_bench.evaluation.reliability_plugins import plugin_probes, ray_probes
+from acord_bench.evaluation.reliability_store import store_probes
 from acord_bench.evaluation.reliability_text import env_probes, text_probes
-from acord_bench.evaluation.reliability_trust import check_probes, human_probes, policy_probes
+from acord_bench.evaluation.reliability_trust import human_probes, policy_probes
 
 __all__ = ["NOTES", "PROBES", "all_probes", "files"]
 

@@ -7,20 +7,17 @@ from __future__ import annotations
 import re
 
 from acord_bench.evaluation.reliability import Finished, Probe
+from acord_bench.evaluation.reliability_checks import all_of, exists, file_holds, json_out
 from acord_bench.evaluation.reliability_kit import (
     ENV,
     TEXT,
     _named,
     _set,
-    all_of,
     api_err,
     api_ok,
     argv,
     chain,
-    exists,
-    file_holds,
     files,
-    json_out,
     line,
     ok,
     recording,
