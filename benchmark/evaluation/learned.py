@@ -18,7 +18,8 @@ What it measures (see ``results/acord.md`` for the numbers):
 * training cost from the shipped manifests, and ACORD's steps/s against plain SAC on the
   painting env, measured in one run.
 
-The measurements are here; the plots and the markdown are in
+The measurements are here, but for the full episodes and the training cost
+(:mod:`acord_bench.evaluation.learned_benchmark`); the plots and the markdown are in
 :mod:`acord_bench.evaluation.learned_report`.
 """
 
@@ -435,74 +436,6 @@ def _speed_mm_s(result: dict[str, Any]) -> float:
         return math.nan
     length = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
     return 1000.0 * length / ((len(xy) - 1) * result["dt"])
-
-
-def runner_episodes(
-    users_acord: Sequence[str],
-    users_library: Sequence[str],
-    seeds: Sequence[int],
-    protocol: str = "paper",
-) -> list[dict[str, Any]]:
-    """Full benchmark episodes (paint model, scoring) through the one episode loop."""
-    from acord_bench.rollout import run_episode
-
-    rows = []
-    for controller, users in (("acord", users_acord), ("library", users_library)):
-        for shape in SHAPES:
-            for user in users:
-                for seed in seeds:
-                    s = run_episode(controller, shape, user, seed, protocol=protocol).scores
-                    rows.append(
-                        {
-                            "controller": controller,
-                            "shape": shape,
-                            "user": user,
-                            "seed": seed,
-                            "success": s["success"],
-                            "failure": s["failure"],
-                            "coverage": s["coverage"],
-                            "consistency": s["consistency"],
-                            "intent_error": s["intent_error"],
-                            "style_range": s["style_range"],
-                        }
-                    )
-    return rows
-
-
-def training_costs(protocol: str = "paper") -> list[dict[str, Any]]:
-    from acord_bench.policies.serving import (
-        acord_policy_name,
-        library_policy_name,
-        read_manifest,
-        shipped_policy_path,
-    )
-    from acord_bench.scenarios.styles import load_styles
-
-    names = [acord_policy_name(protocol)]
-    for style in load_styles().names():
-        # Where no paper-protocol library policy ships, the controller uses the open one.
-        name = library_policy_name(style, protocol)
-        if not shipped_policy_path(name + ".json").is_file():
-            name = library_policy_name(style)
-        names.append(name)
-    rows = []
-    for name in names:
-        manifest, _ = read_manifest(shipped_policy_path(name))
-        training = manifest["training"]
-        wall = float(training["wall_time_s"] or float("nan"))
-        rows.append(
-            {
-                "policy": name,
-                "steps": training["steps"],
-                "wall_time_s": wall,
-                "cpu_minutes": wall / 60.0,
-                "steps_per_s": training["steps"] / wall,
-                "command": training["command"],
-                "seed": training["seed"],
-                "protocol": manifest.get("extra", {}).get("protocol", "open"),
-            }
-        )
-    return rows
 
 
 def painting_throughput(

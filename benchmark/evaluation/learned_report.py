@@ -26,10 +26,9 @@ from acord_bench.evaluation.learned import (
     drive,
     library_scores,
     painting_throughput,
-    runner_episodes,
     step_response,
-    training_costs,
 )
+from acord_bench.evaluation.learned_benchmark import runner_episodes, training_costs
 from acord_bench.jsonable import to_jsonable
 
 __all__ = ["SECTIONS", "evaluate_all", "plot_maps", "plot_step", "render_markdown"]

@@ -18,7 +18,7 @@ import sys
 from collections.abc import Callable, Iterable
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from acord_bench.evaluation.reliability import CLI, Check, ClearError, Probe, RightResult, Sandbox
 from acord_bench.evaluation.reliability_sources import (
@@ -91,12 +91,14 @@ def _house() -> str:
 
 
 Setup = Callable[[Sandbox], Callable[[], None] | None]
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 
-def described(setup: Setup, given: str) -> Setup:
-    """``setup``, saying what it writes (shown beside the probe's command)."""
-    setup.given = given  # type: ignore[attr-defined]
-    return setup
+def described(fn: _F, given: str) -> _F:
+    """``fn`` (a setup, or an edit of a recording), saying what it writes: its ``given``
+    attribute, shown beside the probe's command."""
+    fn.__dict__["given"] = given  # a function's attributes live in its __dict__
+    return fn
 
 
 def _given(rel: str, content: object) -> str:
@@ -351,11 +353,5 @@ def _set(*where: Any, value: Any) -> Callable[[dict[str, Any]], None]:
             node = node[key]
         node[where[-1]] = value
 
-    edit.given = (
-        "".join(
-            f"[{k}]" if isinstance(k, int) else f".{k}"  # type: ignore[attr-defined]
-            for k in where
-        ).lstrip(".")
-        + f" = {value!r}"
-    )
-    return edit
+    path = "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in where).lstrip(".")
+    return described(edit, f"{path} = {value!r}")

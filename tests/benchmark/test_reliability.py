@@ -121,10 +121,11 @@ def test_a_hung_or_exiting_plugin_fails_its_own_episode_only(tmp_path: Path, plu
     with ResultsStore(tmp_path / "r.sqlite") as store:
         run_sweep(jobs, store, workers=1, progress=False, episode_timeout=20)
         rows = {r.controller: r for r in store.rows()}
-    assert rows[f"{plugin}:Hangs"].status == "failed"
-    assert rows[f"{plugin}:Hangs"].failure.startswith("timeout")
-    assert rows[f"{plugin}:Exits"].status == "failed"
-    assert "sys.exit(4)" in rows[f"{plugin}:Exits"].failure
+    hung, exited = rows[f"{plugin}:Hangs"], rows[f"{plugin}:Exits"]
+    assert hung.status == "failed"
+    assert hung.failure is not None and hung.failure.startswith("timeout")
+    assert exited.status == "failed"
+    assert exited.failure is not None and "sys.exit(4)" in exited.failure
     assert rows["tracer"].status == "ok"
 
 
@@ -321,11 +322,13 @@ def test_env_passes_check_env_and_refuses_steps_after_the_end():
     from gymnasium.utils.env_checker import check_env
 
     import acord_bench.scenarios  # noqa: F401 - registers the env
+    from acord_bench.scenarios.env import PaintingEnv
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         env = gym.make("acord_bench/Painting-v0").unwrapped
         check_env(env)
+    assert isinstance(env, PaintingEnv)
     env.reset(seed=0)
     env._ended = "truncated"
     with pytest.raises(RuntimeError, match="reset"):

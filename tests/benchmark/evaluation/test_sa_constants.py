@@ -8,14 +8,22 @@ import pytest
 
 import acord_bench.evaluation.sa_constants as sa
 from acord_bench.scenarios.population import load_population
+from acord_bench.scenarios.user_spec import UserSpec
 from acord_bench.scenarios.users import load_user
+
+
+def _user_file(name: str | Path) -> UserSpec:
+    """A user file's user (the built-in and calibration users are files, no recordings)."""
+    user = load_user(name)
+    assert isinstance(user, UserSpec), f"{name} is a recording, not a user file"
+    return user
 
 
 def test_the_calibration_persona_is_no_participant_and_no_built_in_user(tmp_path: Path) -> None:
     from acord_bench.scenarios.users import builtin_users
 
-    assert all(load_user(u).persona.name != sa.CALIBRATION_PERSONA for u in builtin_users())
-    calibration = [load_user(u) for u in sa.calibration_users(tmp_path)]
+    assert all(_user_file(u).persona.name != sa.CALIBRATION_PERSONA for u in builtin_users())
+    calibration = [_user_file(u) for u in sa.calibration_users(tmp_path)]
     assert {u.persona.name for u in calibration} == {sa.CALIBRATION_PERSONA}
     pop = load_population("paper")
     people = [pop.participant(0, i).spec.persona for i in range(50)]
