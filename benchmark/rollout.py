@@ -220,6 +220,7 @@ def rollout(
     nan2 = np.full(2, np.nan)
     terminated = truncated = success = False
     total_reward, effort, step = 0.0, 0.0, 0
+    clock = 0.0  # the lap clock: read only where timings are kept
     while failure is None and not (terminated or truncated):
         if max_steps is not None and step >= max_steps:
             truncated = True
@@ -403,7 +404,7 @@ def run_episode(
     proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
     check = getattr(sim_user, "check_episode", None)
     if check is not None:  # a recording replays only on its own scenario and protocol
-        check(scenario, proto)
+        check(scenario, proto, load_protocol)
     env = PaintingEnv(scenario, world=world, **{**proto.env_kwargs(), **(env_kwargs or {})})
     if timings is not None:
         _lap(timings, "setup", started)

@@ -217,6 +217,7 @@ def _check_recordings(
     """A recording replays only on the scenario and protocol it was recorded on: refuse a
     plan that pairs one with another before anything runs (each episode would only be an
     error row, retried at every sweep)."""
+    from acord_bench.protocol import load_protocol
     from acord_bench.scenarios.recorded_user import RecordingSpec, replay_problem
     from acord_bench.scenarios.users import load_user
 
@@ -226,7 +227,7 @@ def _check_recordings(
             continue
         for s in _unique(scenarios):
             for p in _unique(protocols):
-                problem = replay_problem(spec.recording, s, p)
+                problem = replay_problem(spec.recording, s, load_protocol(p), load_protocol)
                 if problem:
                     raise AcordBenchError(
                         f"user {u!r}: the recording {problem} (and "

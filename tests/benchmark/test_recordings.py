@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from acord_bench.errors import AcordBenchError, ConfigFileError
+from acord_bench.protocol import load_protocol
 from acord_bench.scenarios.recorded_user import (
     RecordedUser,
     Recording,
@@ -378,11 +379,12 @@ def test_recordings_made_before_the_schema_still_read_and_replay(
     rec = load_recording(EARLY[kind])
     assert rec.input_kind == kind and rec.scenario_digest is None
     user = RecordedUser(rec)
-    user.check_episode(str(line), "paper")  # its scenario file is gone: told by its name
+    paper = load_protocol("paper")
+    user.check_episode(str(line), paper, load_protocol)  # its scenario file is gone: its name
     with pytest.raises(AcordBenchError, match="recorded on scenario 'line.toml'"):
-        user.check_episode("heart", "paper")
+        user.check_episode("heart", paper, load_protocol)
     with pytest.raises(AcordBenchError, match="under protocol 'paper'"):
-        user.check_episode(str(line), "open")
+        user.check_episode(str(line), load_protocol("open"), load_protocol)
     replay = run_episode(rec.controller, str(line), EARLY[kind], seed=rec.seed)
     assert replay.steps == len(rec.inputs)
 
@@ -395,7 +397,7 @@ def test_a_recording_replays_only_on_its_scenario_and_protocol(
     # the same shape under another file name and scenario name is the same scenario
     twin = tmp_path / "twin.toml"
     twin.write_text(LINE.replace('name = "line"', 'name = "twin"'))
-    assert replay_problem(rec, str(twin), "paper") == ""
+    assert replay_problem(rec, str(twin), load_protocol("paper"), load_protocol) == ""
     # a shape one millimetre longer is not, nor the built-in heart, nor another protocol
     longer = tmp_path / "line.toml"
     longer.write_text(LINE.replace("[30, 0]", "[31, 0]"))
@@ -406,7 +408,7 @@ def test_a_recording_replays_only_on_its_scenario_and_protocol(
         (str(line), "paper-dynamic", "under protocol 'paper'"),
     ):
         with pytest.raises(AcordBenchError, match=words):
-            RecordedUser(rec).check_episode(scenario, protocol)
+            RecordedUser(rec).check_episode(scenario, load_protocol(protocol), load_protocol)
     # the protocol's definition, not its name, decides: a copy of paper under another name
     copy_of_paper = tmp_path / "mine.toml"
     from acord_bench.protocol import _root
@@ -414,7 +416,8 @@ def test_a_recording_replays_only_on_its_scenario_and_protocol(
     copy_of_paper.write_text(
         (_root() / "paper.toml").read_text().replace('name = "paper"', 'name = "mine"')
     )
-    assert replay_problem(rec, str(line), str(copy_of_paper)) == ""
+    mine = load_protocol(str(copy_of_paper))
+    assert replay_problem(rec, str(line), mine, load_protocol) == ""
 
 
 def test_an_episode_refuses_a_recording_of_another_scenario(recorded: Path) -> None:
