@@ -64,12 +64,15 @@ nearest point of the template line:
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
+from functools import cache
+from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
 
-from acord_bench.scoring import Alignment
+from acord_bench.scoring import NUMPY_KERNELS_ENV, Alignment
 
 __all__ = [
     "CENTRE_WIDTH_MM",
@@ -103,6 +106,20 @@ CENTRE_WIDTH_MM = 1.5
 PROBE_STEP_PX = 0.5
 
 FloatArray = npt.NDArray[np.float64]
+
+
+@cache
+def _kernels() -> ModuleType | None:
+    """The compiled cross-sections and centre raster (:mod:`acord_bench.centreline_kernels`,
+    imported on the first score), or None where numba is not installed or
+    :data:`acord_bench.scoring.NUMPY_KERNELS_ENV` asks for numpy. Both give the same bits."""
+    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
+        return None
+    try:
+        from acord_bench import centreline_kernels
+    except ImportError:
+        return None
+    return centreline_kernels
 
 
 @dataclass(frozen=True)
@@ -169,6 +186,102 @@ class CrossSections:
         return samples.points[ok] + self.offsets_px[ok, None] * samples.normals[ok]
 
 
+@dataclass(frozen=True)
+class ProbeLayout:
+    """Where each probe of each template sample reads the painting: everything about the
+    cross-sections that depends on the template line and the canvas alone, not on the paint,
+    so it is computed once per scenario and canvas (:func:`probe_layout`)."""
+
+    #: (N, M) flat index (``row * W + col``) of the pixel each probe reads; -1 where the
+    #: probe is outside the raster or its pixel belongs to another sample (never painted)
+    pixels: npt.NDArray[np.intp]
+    #: (M,) the probes' signed positions along the normal, pixels
+    s: FloatArray
+    #: (M,) the probes within the search distance of the line
+    near: npt.NDArray[np.bool_]
+    shape: tuple[int, int]
+
+
+#: Probe layouts by their inputs: a worker scores the same few scenarios on one canvas.
+_LAYOUTS: dict[tuple[object, ...], ProbeLayout] = {}
+_LAYOUTS_KEPT = 16
+
+
+def probe_layout(
+    samples: TemplateSamples,
+    shape: tuple[int, int],
+    resolution: float,
+    *,
+    search_mm: float = SEARCH_MM,
+    reach_mm: float = REACH_MM,
+    own_mm: float = OWN_MM,
+) -> ProbeLayout:
+    """The probes of :func:`cross_sections` on a raster of ``shape``, with their pixels'
+    ownership (module docstring), kept for the next painting of the same template (the
+    last :data:`_LAYOUTS_KEPT` layouts are kept)."""
+    if resolution <= 0:
+        raise ValueError(f"resolution must be positive (m per pixel); got {resolution}")
+    key = (
+        samples.points.tobytes(),
+        samples.normals.tobytes(),
+        samples.arc.tobytes(),
+        samples.length,
+        samples.closed,
+        tuple(shape),
+        resolution,
+        search_mm,
+        reach_mm,
+        own_mm,
+    )
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        layout = _probe_layout(
+            samples, (int(shape[0]), int(shape[1])), resolution, search_mm, reach_mm, own_mm
+        )
+        while len(_LAYOUTS) >= _LAYOUTS_KEPT:
+            del _LAYOUTS[next(iter(_LAYOUTS))]
+        _LAYOUTS[key] = layout
+    return layout
+
+
+def _probe_layout(
+    samples: TemplateSamples,
+    shape: tuple[int, int],
+    resolution: float,
+    search_mm: float,
+    reach_mm: float,
+    own_mm: float,
+) -> ProbeLayout:
+    from scipy.spatial import cKDTree
+
+    px_per_mm = 1.0 / (resolution * 1000.0)
+    k = math.ceil(reach_mm * px_per_mm / PROBE_STEP_PX)
+    # (M,) probe positions along the normal, half a step off the line either side: a line on
+    # the pixel grid then has no probe on a pixel edge, which would bias its runs one way.
+    s = (np.arange(-k, k) + 0.5) * PROBE_STEP_PX
+    probes = samples.points[:, None, :] + s[None, :, None] * samples.normals[:, None, :]
+    idx = np.floor(probes).astype(np.intp)
+    rows, cols = idx[..., 0], idx[..., 1]
+    inside = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
+    # Ownership: a probe counts for this sample only if the nearest template sample to its
+    # pixel's centre is this one, up to own_mm of arc (the sample's Voronoi cell, give or
+    # take the discretisation). Asked once per distinct pixel.
+    pixels = np.full(rows.shape, -1, dtype=np.intp)
+    where = np.argwhere(inside)
+    if len(where):
+        flat = rows[inside] * shape[1] + cols[inside]
+        distinct, back = np.unique(flat, return_inverse=True)
+        centres = np.stack([distinct // shape[1], distinct % shape[1]], axis=1) + 0.5
+        _, nearest = cKDTree(samples.points).query(centres)
+        apart = np.abs(samples.arc[nearest[back]] - samples.arc[where[:, 0]])
+        if samples.closed:
+            apart = np.minimum(apart, samples.length - apart)
+        owned = apart <= own_mm * px_per_mm + 1e-9
+        pixels[where[owned, 0], where[owned, 1]] = flat[owned]
+    near = np.abs(s) <= search_mm * px_per_mm + 1e-9
+    return ProbeLayout(pixels, s, near, shape)
+
+
 def cross_sections(
     paint: npt.ArrayLike,
     samples: TemplateSamples,
@@ -179,41 +292,32 @@ def cross_sections(
     own_mm: float = OWN_MM,
 ) -> CrossSections:
     """The stroke's centre along every sample's normal (see the module docstring)."""
-    from scipy.spatial import cKDTree
-
     p = np.asarray(paint).astype(bool, copy=False)
     if p.ndim != 2:
         raise ValueError(f"paint must be a 2-D raster (H, W); got shape {p.shape}")
-    if resolution <= 0:
-        raise ValueError(f"resolution must be positive (m per pixel); got {resolution}")
-    px_per_mm = 1.0 / (resolution * 1000.0)
-    k = math.ceil(reach_mm * px_per_mm / PROBE_STEP_PX)
-    # (M,) probe positions along the normal, half a step off the line either side: a line on
-    # the pixel grid then has no probe on a pixel edge, which would bias its runs one way.
-    s = (np.arange(-k, k) + 0.5) * PROBE_STEP_PX
-    probes = samples.points[:, None, :] + s[None, :, None] * samples.normals[:, None, :]
-    idx = np.floor(probes).astype(np.intp)
-    rows, cols = idx[..., 0], idx[..., 1]
-    inside = (rows >= 0) & (rows < p.shape[0]) & (cols >= 0) & (cols < p.shape[1])
-    painted = np.zeros(rows.shape, dtype=bool)
-    painted[inside] = p[rows[inside], cols[inside]]
+    layout = probe_layout(
+        samples,
+        (p.shape[0], p.shape[1]),
+        resolution,
+        search_mm=search_mm,
+        reach_mm=reach_mm,
+        own_mm=own_mm,
+    )
+    flat = np.ascontiguousarray(p).reshape(-1).view(np.uint8)
+    kernels = _kernels()
+    if kernels is not None:
+        return CrossSections(
+            kernels.section_offsets(flat, layout.pixels, layout.s, layout.near), resolution
+        )
+    return CrossSections(_section_offsets(flat, layout), resolution)
 
-    # Ownership: a painted probe counts for this sample only if the nearest template sample
-    # to its pixel's centre is this one, up to own_mm of arc (the sample's Voronoi cell, give
-    # or take the discretisation). Asked once per distinct pixel.
-    where = np.argwhere(painted)
-    if len(where):
-        flat = rows[painted] * p.shape[1] + cols[painted]
-        pixels, back = np.unique(flat, return_inverse=True)
-        centres = np.stack([pixels // p.shape[1], pixels % p.shape[1]], axis=1) + 0.5
-        _, nearest = cKDTree(samples.points).query(centres)
-        apart = np.abs(samples.arc[nearest[back]] - samples.arc[where[:, 0]])
-        if samples.closed:
-            apart = np.minimum(apart, samples.length - apart)
-        painted[where[:, 0], where[:, 1]] = apart <= own_mm * px_per_mm + 1e-9
 
+def _section_offsets(flat: npt.NDArray[np.uint8], layout: ProbeLayout) -> FloatArray:
+    """:func:`acord_bench.centreline_kernels.section_offsets` in numpy."""
+    s, pixels = layout.s, layout.pixels
+    painted = (pixels >= 0) & (flat[np.maximum(pixels, 0)] != 0)
     n, m = painted.shape
-    near = painted & (np.abs(s)[None, :] <= search_mm * px_per_mm + 1e-9)
+    near = painted & layout.near[None, :]
     offsets = np.full(n, np.nan)
     hit = near.any(axis=1)
     if hit.any():
@@ -227,7 +331,7 @@ def cross_sections(
         # the run is probes lo + 1 .. hi - 1
         mid = (s[np.clip(lo + 1, 0, m - 1)] + s[np.clip(hi - 1, 0, m - 1)]) / 2
         offsets[hit] = mid[hit]
-    return CrossSections(offsets, resolution)
+    return offsets
 
 
 def centre_raster(
@@ -238,26 +342,49 @@ def centre_raster(
 ) -> npt.NDArray[np.bool_]:
     """The stroke's centre line as a raster: every pixel whose centre (idx + 0.5) is within
     ``width_mm / 2`` of a centre point, as the template line is drawn (the points are closer
-    than that, so they join into a line)."""
-    from scipy.ndimage import binary_dilation
-    from scipy.spatial import cKDTree
+    than that, so they join into a line).
 
+    Only pixels within ``ceil(radius) + 1`` (a disc of whole pixels) of the own pixel of a
+    centre inside the raster are candidates, which every pixel within the radius of such a
+    centre is; the distance is ``sqrt(dr * dr + dc * dc)``, as a nearest-neighbour query
+    gives it."""
+    radius = width_mm / 2 / (resolution * 1000.0)
+    reach = math.ceil(radius) + 1
+    c = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+    kernels = _kernels()
+    if kernels is not None:
+        return kernels.centre_pixels(c, int(shape[0]), int(shape[1]), radius, reach)
+    return _centre_pixels(c, (int(shape[0]), int(shape[1])), radius, reach)
+
+
+def _centre_pixels(
+    centres: FloatArray, shape: tuple[int, int], radius: float, reach: int
+) -> npt.NDArray[np.bool_]:
+    """:func:`acord_bench.centreline_kernels.centre_pixels` in numpy."""
+    h, w = shape
     out = np.zeros(shape, dtype=bool)
     if not len(centres):
         return out
-    radius = width_mm / 2 / (resolution * 1000.0)
-    # Candidates: the pixels within radius + 1 of a centre's own pixel.
     idx = np.floor(centres).astype(np.intp)
-    inside = (idx[:, 0] >= 0) & (idx[:, 0] < shape[0]) & (idx[:, 1] >= 0) & (idx[:, 1] < shape[1])
-    seeds = np.zeros(shape, dtype=bool)
-    seeds[idx[inside, 0], idx[inside, 1]] = True
-    r = math.ceil(radius) + 1
-    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-    candidates = np.argwhere(binary_dilation(seeds, structure=(yy**2 + xx**2) <= r * r))
-    if len(candidates):
-        d, _ = cKDTree(centres).query(candidates + 0.5)
-        keep = candidates[d <= radius + 1e-9]
-        out[keep[:, 0], keep[:, 1]] = True
+    yy, xx = np.mgrid[-reach : reach + 1, -reach : reach + 1]
+    # Candidates: the disc around the own pixel of every centre inside the raster.
+    own = idx[(idx[:, 0] >= 0) & (idx[:, 0] < h) & (idx[:, 1] >= 0) & (idx[:, 1] < w)]
+    disc = (yy**2 + xx**2) <= reach * reach
+    rows = (own[:, 0, None] + yy[disc][None, :]).ravel()
+    cols = (own[:, 1, None] + xx[disc][None, :]).ravel()
+    ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    candidate = np.zeros(shape, dtype=bool)
+    candidate[rows[ok], cols[ok]] = True
+    # Every centre's square of pixels, kept where a pixel is a candidate and near enough.
+    rows = idx[:, 0, None] + yy.ravel()[None, :]
+    cols = idx[:, 1, None] + xx.ravel()[None, :]
+    ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    rows, cols = rows[ok], cols[ok]
+    near = np.broadcast_to(centres[:, None, :], (*ok.shape, 2))[ok]
+    dr = (rows + 0.5) - near[:, 0]
+    dc = (cols + 0.5) - near[:, 1]
+    keep = candidate[rows, cols] & (np.sqrt(dr * dr + dc * dc) <= radius + 1e-9)
+    out[rows[keep], cols[keep]] = True
     return out
 
 

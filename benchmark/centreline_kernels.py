@@ -1,0 +1,94 @@
+"""Compiled (numba) cross-sections and centre raster for :mod:`acord_bench.centreline`.
+
+Each kernel does what the numpy code of :mod:`acord_bench.centreline` does, with the same
+floating-point operations in the same order, so both give the same bits
+(``tests/benchmark/test_centreline_kernels.py`` holds them equal on drawn paintings):
+
+* :func:`section_offsets`: along every sample's probes, the painted probe nearest the line
+  within the search distance (ties: the lower index), the run of painted probes holding it,
+  and that run's middle ``(s[lo] + s[hi]) / 2``;
+* :func:`centre_pixels`: the pixels within ``radius`` of a centre point (the distance as
+  ``sqrt(dr * dr + dc * dc)``, which is how ``scipy.spatial.cKDTree`` computes it), among
+  the candidates the numpy code dilates from the centres' own pixels.
+
+Importing this module imports numba; :mod:`acord_bench.centreline` does so on the first score
+and keeps its numpy code where numba is missing or ``ACORD_BENCH_NUMPY_KERNELS=1``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def section_offsets(
+    flat_paint: np.ndarray, pixels: np.ndarray, s: np.ndarray, near: np.ndarray
+) -> np.ndarray:
+    """The stroke's offset along every sample's normal, NaN where no probe within the search
+    distance is painted. ``flat_paint`` is the painting raveled (uint8 0/1), ``pixels[n, j]``
+    the flat pixel probe ``j`` of sample ``n`` reads (-1: never painted, outside the raster
+    or owned by another sample), ``s`` the probes' positions and ``near`` the probes within
+    the search distance."""
+    n, m = pixels.shape
+    out = np.full(n, np.nan)
+    painted = np.zeros(m, dtype=np.bool_)
+    for q in range(n):
+        k0 = -1
+        best = np.inf
+        for j in range(m):
+            px = pixels[q, j]
+            on = px >= 0 and flat_paint[px] != 0
+            painted[j] = on
+            # strict: among equally near probes the first (the lower side) wins, as argmin
+            if on and near[j] and abs(s[j]) < best:
+                best = abs(s[j])
+                k0 = j
+        if k0 < 0:
+            continue
+        lo = k0
+        while lo > 0 and painted[lo - 1]:
+            lo -= 1
+        hi = k0
+        while hi < m - 1 and painted[hi + 1]:
+            hi += 1
+        out[q] = (s[lo] + s[hi]) / 2
+    return out
+
+
+@njit(cache=True, nogil=True)
+def centre_pixels(
+    centres: np.ndarray, height: int, width: int, radius: float, reach: int
+) -> np.ndarray:
+    """The (height, width) raster of the pixels whose centre (index + 0.5) is within
+    ``radius`` (+1e-9) of a centre point and within ``reach`` (a disc of whole pixels) of the
+    own pixel of a centre inside the raster: the numpy code's candidates."""
+    out = np.zeros((height, width), dtype=np.bool_)
+    candidate = np.zeros((height, width), dtype=np.bool_)
+    k = len(centres)
+    for q in range(k):
+        r0 = math.floor(centres[q, 0])
+        c0 = math.floor(centres[q, 1])
+        if not (0 <= r0 < height and 0 <= c0 < width):
+            continue
+        for dr in range(-reach, reach + 1):
+            for dc in range(-reach, reach + 1):
+                r, c = r0 + dr, c0 + dc
+                if dr * dr + dc * dc <= reach * reach and 0 <= r < height and 0 <= c < width:
+                    candidate[r, c] = True
+    limit = radius + 1e-9
+    for q in range(k):
+        cr, cc = centres[q, 0], centres[q, 1]
+        r0 = math.floor(cr)
+        c0 = math.floor(cc)
+        for r in range(max(r0 - reach, 0), min(r0 + reach + 1, height)):
+            for c in range(max(c0 - reach, 0), min(c0 + reach + 1, width)):
+                if out[r, c] or not candidate[r, c]:
+                    continue
+                dr = (r + 0.5) - cr
+                dc = (c + 0.5) - cc
+                if math.sqrt(dr * dr + dc * dc) <= limit:
+                    out[r, c] = True
+    return out

@@ -1,0 +1,230 @@
+"""The cheaper centre-line measures (issue 38) find what the code before them found, to the
+bit: the cross-sections read from a per-template probe layout, and the centre raster drawn
+pixel by pixel, compiled (numba) and in numpy, on drawn paintings.
+
+``reference_cross_sections`` and ``reference_centre_raster`` below are the two functions as
+they were before that work (ownership asked of a k-d tree for the painted probes of each
+painting; the centre raster as a binary dilation and a k-d tree query), kept here, not in the
+package, as the references.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from acord_bench import centreline, scoring
+from acord_bench.centreline import (
+    OWN_MM,
+    PROBE_STEP_PX,
+    REACH_MM,
+    SAMPLE_STEP_MM,
+    SEARCH_MM,
+    TemplateSamples,
+    centre_raster,
+    centreline_scores,
+    cross_sections,
+    probe_layout,
+    template_samples,
+)
+from acord_bench.scenarios.raster import stroke_polyline
+
+RES = 0.0005
+
+
+# -- the code before issue 38 -----------------------------------------------------------------
+
+
+def reference_cross_sections(
+    paint: np.ndarray, samples: TemplateSamples, resolution: float
+) -> npt.NDArray[np.float64]:
+    from scipy.spatial import cKDTree
+
+    p = paint.astype(bool)
+    px_per_mm = 1.0 / (resolution * 1000.0)
+    k = math.ceil(REACH_MM * px_per_mm / PROBE_STEP_PX)
+    s = (np.arange(-k, k) + 0.5) * PROBE_STEP_PX
+    probes = samples.points[:, None, :] + s[None, :, None] * samples.normals[:, None, :]
+    idx = np.floor(probes).astype(np.intp)
+    rows, cols = idx[..., 0], idx[..., 1]
+    inside = (rows >= 0) & (rows < p.shape[0]) & (cols >= 0) & (cols < p.shape[1])
+    painted = np.zeros(rows.shape, dtype=bool)
+    painted[inside] = p[rows[inside], cols[inside]]
+    where = np.argwhere(painted)
+    if len(where):
+        flat = rows[painted] * p.shape[1] + cols[painted]
+        pixels, back = np.unique(flat, return_inverse=True)
+        centres = np.stack([pixels // p.shape[1], pixels % p.shape[1]], axis=1) + 0.5
+        _, nearest = cKDTree(samples.points).query(centres)
+        apart = np.abs(samples.arc[nearest[back]] - samples.arc[where[:, 0]])
+        if samples.closed:
+            apart = np.minimum(apart, samples.length - apart)
+        painted[where[:, 0], where[:, 1]] = apart <= OWN_MM * px_per_mm + 1e-9
+    n, m = painted.shape
+    near = painted & (np.abs(s)[None, :] <= SEARCH_MM * px_per_mm + 1e-9)
+    offsets = np.full(n, np.nan)
+    hit = near.any(axis=1)
+    if hit.any():
+        cols_m = np.arange(m)
+        dist = np.where(near, np.abs(s)[None, :], np.inf)
+        k0 = dist.argmin(axis=1)
+        gaps = ~painted
+        lo = np.where(gaps & (cols_m[None, :] < k0[:, None]), cols_m[None, :], -1).max(axis=1)
+        hi = np.where(gaps & (cols_m[None, :] > k0[:, None]), cols_m[None, :], m).min(axis=1)
+        mid = (s[np.clip(lo + 1, 0, m - 1)] + s[np.clip(hi - 1, 0, m - 1)]) / 2
+        offsets[hit] = mid[hit]
+    return offsets
+
+
+def reference_centre_raster(
+    centres: np.ndarray, shape: tuple[int, int], resolution: float, width_mm: float
+) -> np.ndarray:
+    from scipy.ndimage import binary_dilation
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(shape, dtype=bool)
+    if not len(centres):
+        return out
+    radius = width_mm / 2 / (resolution * 1000.0)
+    idx = np.floor(centres).astype(np.intp)
+    inside = (idx[:, 0] >= 0) & (idx[:, 0] < shape[0]) & (idx[:, 1] >= 0) & (idx[:, 1] < shape[1])
+    seeds = np.zeros(shape, dtype=bool)
+    seeds[idx[inside, 0], idx[inside, 1]] = True
+    r = math.ceil(radius) + 1
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    candidates = np.argwhere(binary_dilation(seeds, structure=(yy**2 + xx**2) <= r * r))
+    if len(candidates):
+        d, _ = cKDTree(centres).query(candidates + 0.5)
+        keep = candidates[d <= radius + 1e-9]
+        out[keep[:, 0], keep[:, 1]] = True
+    return out
+
+
+# -- the package's two paths ------------------------------------------------------------------
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
+    """Each test runs with the compiled kernels and with the numpy code."""
+    if request.param == "compiled":
+        if centreline._kernels() is None:
+            pytest.skip("numba is not installed: only the numpy code runs here")
+    else:
+        monkeypatch.setattr(centreline, "_kernels", lambda: None)
+        monkeypatch.setattr(scoring, "_kernels", lambda: None)
+    yield request.param
+
+
+def test_the_compiled_kernels_are_there_where_numba_is() -> None:
+    pytest.importorskip("numba")
+    assert centreline._kernels() is not None
+
+
+@st.composite
+def paintings(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A template polyline (open or closed, through sharp turns), its raster, and a painting
+    near it: a moved, widened, holed copy of the line, noise, or next to nothing."""
+    h, w = draw(st.integers(40, 110)), draw(st.integers(40, 110))
+    n = draw(st.integers(2, 6))
+    coords = st.tuples(st.floats(4.0, h - 4.0), st.floats(4.0, w - 4.0))
+    vertices = np.array(draw(st.lists(coords, min_size=n, max_size=n)))
+    if draw(st.booleans()):
+        vertices = np.vstack([vertices, vertices[:1]])
+    assume(np.linalg.norm(np.diff(vertices, axis=0), axis=1).sum() > 4.0)
+    template = np.zeros((h, w), dtype=bool)
+    stroke_polyline(template, vertices, 1.5)
+    assume(template.any())
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    paint = np.zeros((h, w), dtype=bool)
+    kind = draw(st.sampled_from(["moved", "moved", "noise", "speck"]))
+    if kind == "moved":
+        moved = vertices + rng.normal(0.0, 3.0, size=2) + rng.normal(0.0, 1.0, vertices.shape)
+        stroke_polyline(paint, moved, draw(st.floats(0.5, 12.0)))
+        paint &= rng.random((h, w)) > draw(st.floats(0.0, 0.3))
+    elif kind == "noise":
+        paint = rng.random((h, w)) < draw(st.floats(0.01, 0.6))
+    else:
+        paint[rng.integers(0, h), rng.integers(0, w)] = True
+    return paint, template, vertices
+
+
+SLOW = settings(
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+
+
+@SLOW
+@given(case=paintings())
+def test_cross_sections_are_those_of_before(path: str, case: tuple) -> None:
+    paint, _, line = case
+    samples = template_samples(line, SAMPLE_STEP_MM / (RES * 1000))
+    want = reference_cross_sections(paint, samples, RES)
+    got = cross_sections(paint, samples, RES).offsets_px
+    assert got.tobytes() == want.tobytes()
+
+
+@st.composite
+def centre_sets(draw: st.DrawFn) -> tuple[np.ndarray, tuple[int, int], float]:
+    """Centre points anywhere on and off a raster, some on the quarter-pixel grid (exact
+    distances on the radius), with a line width."""
+    h, w = draw(st.integers(1, 50)), draw(st.integers(1, 50))
+    k = draw(st.integers(0, 40))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    centres = rng.uniform(-6.0, max(h, w) + 6.0, size=(k, 2))
+    if draw(st.booleans()):
+        centres = np.round(centres * 4) / 4
+    return centres, (h, w), draw(st.sampled_from([0.5, 1.0, 1.5, 2.0, 3.3]))
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(case=centre_sets())
+def test_the_centre_raster_is_that_of_before(path: str, case: tuple) -> None:
+    centres, shape, width = case
+    want = reference_centre_raster(centres, shape, RES, width)
+    got = centre_raster(centres, shape, RES, width)
+    assert got.dtype == np.bool_ and got.shape == shape
+    assert np.array_equal(got, want)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=paintings())
+def test_compiled_and_numpy_scores_agree_to_the_bit(case: tuple) -> None:
+    if centreline._kernels() is None:
+        pytest.skip("numba is not installed: only the numpy code runs here")
+    paint, template, line = case
+    compiled = centreline_scores(paint, template, line, RES)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(centreline, "_kernels", lambda: None)
+        mp.setattr(scoring, "_kernels", lambda: None)
+        numpy = centreline_scores(paint, template, line, RES)
+    assert compiled.keys() == numpy.keys()
+    for key in compiled:
+        assert np.float64(compiled[key]).tobytes() == np.float64(numpy[key]).tobytes(), key
+
+
+def test_a_layout_is_made_once_per_template_and_canvas() -> None:
+    line = np.array([[10.0, 10.0], [10.0, 50.0], [40.0, 50.0]])
+    samples = template_samples(line, 1.0)
+    first = probe_layout(samples, (60, 60), RES)
+    assert probe_layout(samples, (60, 60), RES) is first
+    other = probe_layout(samples, (60, 61), RES)
+    assert other is not first and other.pixels.max() < 60 * 61
+    moved = template_samples(line + 1.0, 1.0)
+    assert probe_layout(moved, (60, 60), RES) is not first
+
+
+def test_a_layout_reads_no_pixel_outside_the_raster() -> None:
+    line = np.array([[2.0, 2.0], [2.0, 30.0]])  # its probes run off the top edge
+    layout = probe_layout(template_samples(line, 1.0), (20, 40), RES)
+    assert (layout.pixels >= -1).all() and layout.pixels.max() < 20 * 40
+    assert (layout.pixels == -1).any()
