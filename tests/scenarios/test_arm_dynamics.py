@@ -160,3 +160,42 @@ def test_arm_dynamics_refuses_an_unstable_servo() -> None:
         ArmDynamics(physics_hz=100.0)
     assert ArmDynamics().substeps(0.05) == 12
     assert math.isclose(ArmDynamics(physics_hz=1000.0).substeps(0.05), 50)
+
+
+def _dynamic_maker():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "data" / "make_dynamic_episode_digests.py"
+    spec = importlib.util.spec_from_file_location("make_dynamic_episode_digests", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_dynamic_episodes_run_to_the_bits_recorded_before_the_drive_was_made_cheaper() -> None:
+    """Every trace entry, the painting, the final info and the scores of full dynamic-arm
+    episodes (``tests/data/dynamic_episode_digests.json``, made by
+    ``tests/data/make_dynamic_episode_digests.py`` before issue 38's work on the env step and
+    the drive) come out to the bit."""
+    import json
+    from pathlib import Path
+
+    maker = _dynamic_maker()
+    episode_maker = maker.episode_maker()
+    data = Path(__file__).resolve().parents[1] / "data" / "dynamic_episode_digests.json"
+    recorded = json.loads(data.read_text())["episodes"]
+    assert {e["protocol"] for e in recorded} == {"paper-dynamic", "open-dynamic"}
+    assert [
+        (e["controller"], e["scenario"], e["user"], e["seed"], e["protocol"]) for e in recorded
+    ] == maker.EPISODES
+    with PaintingWorld() as world:
+        for e in recorded:
+            got = episode_maker.run(
+                e["controller"], e["scenario"], e["user"], e["seed"], e["protocol"], world
+            )
+            want = e["digest"]
+            differ = [k for k in want if k != "trace" and want[k] != got[k]]
+            differ += [k for k in want["trace"] if want["trace"][k] != got["trace"].get(k)]
+            assert differ == [], (e["controller"], e["protocol"], differ)
