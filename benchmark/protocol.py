@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import model_validator
 
@@ -34,11 +34,11 @@ DEFAULT = "paper"
 class DynamicsTable(tomlfile.FileModel):
     """The dynamic arm's constants (:class:`~acord_bench.scenarios.arm_dynamics.ArmDynamics`)."""
 
-    physics_hz: tomlfile.between(240.0, 10000.0) = 240.0  # type: ignore[valid-type]
+    physics_hz: Annotated[float, tomlfile.Between(240.0, 10000.0)] = 240.0
     joint_bandwidth_hz: tomlfile.Positive = 8.0
     damping_ratio: tomlfile.Positive = 1.0
-    tuft_stiffness: tomlfile.between(0.0, 1.0e5) = 150.0  # type: ignore[valid-type]
-    friction_coefficient: tomlfile.between(0.0, 10.0) = 0.6  # type: ignore[valid-type]
+    tuft_stiffness: Annotated[float, tomlfile.Between(0.0, 1.0e5)] = 150.0
+    friction_coefficient: Annotated[float, tomlfile.Between(0.0, 10.0)] = 0.6
     friction_reference_speed: tomlfile.Positive = 0.04
 
 
@@ -47,7 +47,7 @@ class ProtocolTable(tomlfile.FileModel):
     description: str = ""
     xy: Literal["reference", "controller"]
     reference_speed_mm_s: tomlfile.Positive = 40.0
-    settle_s: tomlfile.between(0.0, 10.0) = 1.0  # type: ignore[valid-type]
+    settle_s: Annotated[float, tomlfile.Between(0.0, 10.0)] = 1.0
     arm: Literal["kinematic", "dynamic"] = "kinematic"
     dynamics: DynamicsTable | None = None
 

@@ -5,7 +5,7 @@ interval and a Bayesian paired t-test)."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,12 +95,20 @@ def paired_bf10(t: float, n: int) -> float:
     return float(bayesfactor_ttest(float(t), int(n), paired=True, r=0.707))
 
 
+def _root(f: Callable[[float], float], lo: float, hi: float, xtol: float) -> float:
+    """The root of ``f`` in ``[lo, hi]`` by Brent's method (SciPy's ``brentq``, whose return
+    is not annotated: a float, or a tuple with ``full_output``, which is not asked for)."""
+    from scipy.optimize import brentq
+
+    root = brentq(f, lo, hi, xtol=xtol)
+    assert isinstance(root, float)
+    return float(root)
+
+
 def bf_threshold_t(n: int, bf: float = 3.0) -> float:
     """The ``|t|`` at which the paired test's BF10 over ``n`` pairs reaches ``bf`` (BF10
     rises with ``|t|`` at a fixed ``n``, so a study "reaches BF > bf" exactly when its
     ``|t|`` is above this)."""
-    from scipy.optimize import brentq
-
     if n < 2:
         return float("inf")
     target = math.log(bf)
@@ -115,7 +123,7 @@ def bf_threshold_t(n: int, bf: float = 3.0) -> float:
             return float("inf")
     if gap(0.0) >= 0:
         return 0.0
-    return float(brentq(gap, 0.0, hi, xtol=1e-6))
+    return _root(gap, 0.0, hi, 1e-6)
 
 
 def implied_dz(bf10: float, n: int) -> float:
@@ -145,7 +153,6 @@ def effect_size(diffs: Sequence[float] | np.ndarray, level: float = 0.95) -> Eff
     noncentrality delta sqrt(n); the interval inverts it: Cumming & Finch 2001, "A primer on
     the understanding, use, and calculation of confidence intervals that are based on central
     and noncentral distributions", Educ. Psychol. Meas. 61(4))."""
-    from scipy.optimize import brentq
     from scipy.stats import nct
 
     d = np.asarray([x for x in diffs if np.isfinite(x)], dtype=float)
@@ -166,7 +173,7 @@ def effect_size(diffs: Sequence[float] | np.ndarray, level: float = 0.95) -> Eff
             return float(nct.cdf(t, df, nc)) - p
 
         lo, hi = t - 10.0 - abs(t), t + 10.0 + abs(t)
-        return float(brentq(f, lo, hi, xtol=1e-8)) / root
+        return _root(f, lo, hi, 1e-8) / root
 
     try:
         return EffectSize(dz, solve(1.0 - tail), solve(tail), n)

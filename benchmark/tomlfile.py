@@ -4,7 +4,7 @@ file and the dotted field (``intent.steps[2].at_s``), never a pydantic or parser
 
 A file's schema is a tree of :class:`FileModel` classes (strict types, finite numbers, no
 unknown fields). Field types for the common cases live here too: :data:`Number`,
-:data:`Positive`, :func:`between`, :data:`Name`, :data:`Pair`. Validators that need to reject a
+:data:`Positive`, :class:`Between`, :data:`Name`, :data:`Pair`. Validators that need to reject a
 value call :func:`fail`, optionally naming a sub-field (``fail("...", "user", "persona")``).
 
 Use :func:`read_text` for TOML text, :func:`read_file` for a file on disk or in the package,
@@ -16,11 +16,13 @@ from __future__ import annotations
 import difflib
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar, TypeVar
 
+from annotated_types import GroupedMetadata
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -149,17 +151,30 @@ Name = Annotated[str, Strict(), AfterValidator(_check_name)]
 Pair = Annotated[list[Number], AfterValidator(_check_pair)]
 
 
-@cache
-def between(lo: float, hi: float) -> Any:
-    """A finite number in ``[lo, hi]``."""
+@dataclass(frozen=True)
+class Between(GroupedMetadata):
+    """A finite number in ``[lo, hi]``, as a field's metadata: ``Annotated[float,
+    Between(0.0, 1.0)]`` (the field's type stays ``float`` for a type checker)."""
 
-    def check(value: float) -> float:
-        problem = range_problem(value, lo, hi)
+    lo: float
+    hi: float
+
+    def __iter__(self) -> Iterator[Any]:
+        yield Strict()
+        yield AfterValidator(self._check)
+
+    def _check(self, value: float) -> float:
+        problem = range_problem(value, self.lo, self.hi)
         if problem:
             raise fail(problem)
         return value
 
-    return Annotated[float, Strict(), AfterValidator(check)]
+
+@cache
+def between(lo: float, hi: float) -> Any:
+    """A finite number in ``[lo, hi]``, as a type built at run time (a model made with
+    ``create_model``); a class's field is ``Annotated[float, Between(lo, hi)]``."""
+    return Annotated[float, Between(lo, hi)]
 
 
 def range_problem(value: Any, lo: float, hi: float) -> str:

@@ -73,12 +73,15 @@ from acord_bench.policies.acord_evaluation import BehaviorEvaluation
 from acord_bench.policies.checkpoint_checks import (
     _buffer_arrays,
     _buffer_rows,
+    _entropy_tuning,
     _generator,
     _model_state,
     _module_state,
     _optimizer_state,
     _read_buffer,
     _read_tensors,
+    _replay,
+    _set_pcg64,
 )
 from acord_bench.policies.checkpoint_files import (
     _BUFFER,
@@ -155,12 +158,18 @@ def _fingerprint(run: Run) -> dict[str, Any]:
     # What must match for a resume to make sense: the behaviour features and the spaces.
     return {
         "features": [[f.name, f.direction] for f in run.features],
-        "observation_shape": list(run.env.observation_space.shape),
-        "action_shape": list(run.env.action_space.shape),
+        "observation_shape": list(_box_shape(run.env.observation_space)),
+        "action_shape": list(_box_shape(run.env.action_space)),
     }
 
 
-def _rng_state(generator: np.random.Generator) -> dict[str, Any] | None:
+def _box_shape(space: gym.Space[Any]) -> tuple[int, ...]:
+    # ACORD runs on a Box observation and a Box action (Acord's constructor checks both).
+    assert space.shape is not None, "a Box space has a shape"
+    return space.shape
+
+
+def _rng_state(generator: np.random.Generator) -> Mapping[str, object] | None:
     if not isinstance(generator.bit_generator, np.random.PCG64):
         return None
     return generator.bit_generator.state
@@ -173,9 +182,11 @@ def _model_tensors(model: SAC) -> dict[str, Any]:
         "actor_optimizer": model.actor.optimizer.state_dict(),
         "critic_optimizer": model.critic.optimizer.state_dict(),
     }
-    if model.ent_coef_optimizer is not None:
-        tensors["log_ent_coef"] = model.log_ent_coef.detach().clone()
-        tensors["ent_coef_optimizer"] = model.ent_coef_optimizer.state_dict()
+    tuning = _entropy_tuning(model)
+    if tuning is not None:
+        log_ent_coef, optimizer = tuning
+        tensors["log_ent_coef"] = log_ent_coef.detach().clone()
+        tensors["ent_coef_optimizer"] = optimizer.state_dict()
     return tensors
 
 
@@ -195,9 +206,12 @@ def _sac_numbers(model: SAC) -> dict[str, Any]:
 
 def _save_buffer(buffer: ReplayBuffer, path: Path) -> None:
     rows = _buffer_rows(buffer, buffer.pos, buffer.full)
-    arrays = {name: value[:rows] for name, value in _buffer_arrays(buffer).items()}
+    # Each entry becomes a member of the .npz, named by its key (numpy before 2.1 has no
+    # allow_pickle keyword, so none is passed: a buffer's arrays are never objects).
+    contents: dict[str, Any] = {"pos": np.int64(buffer.pos), "full": np.bool_(buffer.full)}
+    contents |= {name: value[:rows] for name, value in _buffer_arrays(buffer).items()}
     with open(path, "wb") as handle:
-        np.savez(handle, pos=np.int64(buffer.pos), full=np.bool_(buffer.full), **arrays)
+        np.savez(handle, **contents)
 
 
 def save_training_checkpoint(run: Run, run_dir: str | Path) -> Path:
@@ -213,7 +227,7 @@ def save_training_checkpoint(run: Run, run_dir: str | Path) -> Path:
     incoming.mkdir(parents=True)
     model = run.model
     torch.save(_model_tensors(model), incoming / _MODEL)
-    _save_buffer(model.replay_buffer, incoming / _BUFFER)
+    _save_buffer(_replay(model), incoming / _BUFFER)
     state: dict[str, Any] = {
         "kind": TRAINING_KIND,
         "format_version": TRAINING_FORMAT_VERSION,
@@ -269,11 +283,14 @@ def _restore_model(
     model.policy.load_state_dict(loaded["policy"])
     model.actor.optimizer.load_state_dict(loaded["actor_optimizer"])
     model.critic.optimizer.load_state_dict(loaded["critic_optimizer"])
-    if "log_ent_coef" in loaded:
+    tuning = _entropy_tuning(model)
+    if "log_ent_coef" in loaded:  # only where the run tunes it too (_model_state)
+        assert tuning is not None, "a tuned coefficient loads only into a run that tunes it"
+        log_ent_coef, optimizer = tuning
         with torch.no_grad():
-            model.log_ent_coef.copy_(loaded["log_ent_coef"])
-        model.ent_coef_optimizer.load_state_dict(loaded["ent_coef_optimizer"])
-    replay = model.replay_buffer
+            log_ent_coef.copy_(loaded["log_ent_coef"])
+        optimizer.load_state_dict(loaded["ent_coef_optimizer"])
+    replay = _replay(model)
     pos, full, arrays = buffer
     for name, array in arrays.items():
         getattr(replay, name)[: len(array)] = array
@@ -295,7 +312,7 @@ def _restore_model(
     if sac.action_space_rng is not None:
         generator = model.action_space.np_random
         if isinstance(generator.bit_generator, np.random.PCG64):
-            generator.bit_generator.state = sac.action_space_rng.model_dump()
+            _set_pcg64(generator.bit_generator, sac.action_space_rng)
     model.seed = state.seed
 
 
@@ -339,7 +356,7 @@ def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
             state.sac.entropy,
             directory / _MODEL,
         )
-        buffer = _read_buffer(directory / _BUFFER, model.replay_buffer)
+        buffer = _read_buffer(directory / _BUFFER, _replay(model))
         evaluations = _evaluations(run, state, directory / _STATE)
         base_rng = (
             None

@@ -31,6 +31,15 @@ def _buffer_rows(buffer: ReplayBuffer, pos: int, full: bool) -> int:
     return buffer.buffer_size if full or buffer.optimize_memory_usage else pos
 
 
+def _entropy_tuning(model: SAC) -> tuple[torch.Tensor, torch.optim.Optimizer] | None:
+    """The tuned entropy coefficient's log and its optimiser, or None where the coefficient
+    is fixed (SB3's SAC makes both or neither)."""
+    if model.ent_coef_optimizer is None:
+        return None
+    assert model.log_ent_coef is not None, "SB3 makes log_ent_coef with its optimiser"
+    return model.log_ent_coef, model.ent_coef_optimizer
+
+
 def _describe(value: Any) -> str:
     if isinstance(value, torch.Tensor):
         return f"a {value.dtype} tensor of shape {list(value.shape)}"
@@ -171,20 +180,23 @@ def _model_state(model: SAC, tensors: dict[Any, Any], entropy: str, path: Path) 
     }
     # A tuned coefficient is restored only into a run that tunes it too: with --fine-tune
     # and another --ent-coef, the run's own setting holds from here on.
-    if tuned and model.ent_coef_optimizer is not None:
+    tuning = _entropy_tuning(model)
+    if tuned and tuning is not None:
+        log_ent_coef, optimizer = tuning
         problem = _tensor_problem(
-            tensors["log_ent_coef"], tuple(model.log_ent_coef.shape), model.log_ent_coef.dtype
+            tensors["log_ent_coef"], tuple(log_ent_coef.shape), log_ent_coef.dtype
         )
         if problem:
             raise CheckpointError(f"{where} log_ent_coef {problem}")
         loaded["log_ent_coef"] = tensors["log_ent_coef"]
         loaded["ent_coef_optimizer"] = _optimizer_state(
-            model.ent_coef_optimizer, tensors["ent_coef_optimizer"], f"{where} ent_coef_optimizer"
+            optimizer, tensors["ent_coef_optimizer"], f"{where} ent_coef_optimizer"
         )
     return loaded
 
 
 def _npy_header(npz: NpzFile, name: str) -> tuple[tuple[int, ...], np.dtype]:
+    assert npz.zip is not None, "an NpzFile's zip is None only once it is closed"
     with npz.zip.open(f"{name}.npy") as member:
         version = np.lib.format.read_magic(member)
         if version == (1, 0):
@@ -272,10 +284,27 @@ def _read_buffer(path: Path, buffer: ReplayBuffer) -> tuple[int, bool, dict[str,
         return _buffer_contents(npz, buffer, path)
 
 
+def _replay(model: SAC) -> ReplayBuffer:
+    """The run's replay buffer (SAC's constructor makes it; only SB3's own save drops it)."""
+    assert model.replay_buffer is not None, "SAC makes its replay buffer in its constructor"
+    return model.replay_buffer
+
+
+def _set_pcg64(bits: np.random.PCG64, state: _RngState) -> None:
+    """Put a checked generator state into ``bits``."""
+    bits.state = {
+        "bit_generator": state.bit_generator,
+        "state": {"state": state.state.state, "inc": state.state.inc},
+        "has_uint32": state.has_uint32,
+        "uinteger": state.uinteger,
+    }
+
+
 def _generator(state: _RngState, where: str) -> np.random.Generator:
-    generator = np.random.Generator(np.random.PCG64())
+    bits = np.random.PCG64()
+    generator = np.random.Generator(bits)
     try:
-        generator.bit_generator.state = state.model_dump()
+        _set_pcg64(bits, state)
     except (ValueError, TypeError, OverflowError) as error:
         raise CheckpointError(f"{where} is not a generator state numpy accepts: {error}") from error
     return generator

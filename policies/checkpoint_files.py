@@ -13,7 +13,7 @@ import numpy as np
 from pydantic import Field, Strict
 
 from acord_bench.errors import CheckpointError, ConfigFileError
-from acord_bench.tomlfile import FileModel, Number, between, validate
+from acord_bench.tomlfile import Between, FileModel, Number, validate
 
 TRAINING_KIND = "acord-bench/training-checkpoint"
 
@@ -36,7 +36,7 @@ _BINARY_ARRAYS = ("dones", "timeouts")
 
 _Count = Annotated[int, Strict(), Field(ge=0)]
 _Word = Annotated[int, Strict(), Field(ge=0, lt=2**128)]
-_Share = between(0.0, 1.0)
+_Share = Annotated[float, Between(0.0, 1.0)]
 _MaybeNumber = Number | None  # None: NaN (see acord_bench.jsonable)
 
 

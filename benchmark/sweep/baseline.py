@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
@@ -19,10 +19,6 @@ from pydantic import AfterValidator, Strict, create_model, model_validator
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError
 from acord_bench.metrics import BY_NAME, REGRESSION_TOLERANCE, Metric
-
-if TYPE_CHECKING:
-    pass
-
 
 BASELINE_KIND = "acord-bench/consistency-baseline"
 DEFAULT_USERS = ("steps", "noisy-sweep")
@@ -143,35 +139,54 @@ class Matrix(tomlfile.FileModel):
         return len(self.users) * len(self.seeds)
 
 
-#: One tolerance per checked metric (built from the metric list, so a new guarded metric
-#: is a new required key; a key that names no checked metric is refused with a hint).
-Tolerance = create_model(
-    "Tolerance",
-    __base__=tomlfile.FileModel,
-    **{m: (_tolerance_type(BY_NAME[m]), ...) for m in CHECKED},
-)
+def _per_metric(
+    name: str, field_type: Callable[[Metric], Any], base: type[tomlfile.FileModel]
+) -> Any:
+    """A model of ``base``'s fields and one required field per checked metric (built from the
+    metric list, so a new guarded metric is a new required key; a key that names no checked
+    metric is refused with a hint)."""
+    fields: dict[str, Any] = {m: (field_type(BY_NAME[m]), ...) for m in CHECKED}
+    return create_model(name, __base__=base, **fields)
 
 
-#: Per checked metric, one mean per seed of the matrix (over that seed's users).
-SeedMeans = create_model(
-    "SeedMeans",
-    __base__=tomlfile.FileModel,
-    **{m: (list[tomlfile.between(*metric_bounds(BY_NAME[m]))], ...) for m in CHECKED},
-)
+if TYPE_CHECKING:
+    # The checker's view of the models built from the metric list: each has one field per
+    # name in CHECKED, read with getattr (score_of, tolerance_of).
+
+    class Tolerance(tomlfile.FileModel):
+        def __getattr__(self, metric: str) -> float: ...
+
+    class SeedMeans(tomlfile.FileModel):
+        def __getattr__(self, metric: str) -> list[float]: ...
+
+else:
+    #: One tolerance per checked metric.
+    Tolerance = _per_metric("Tolerance", _tolerance_type, tomlfile.FileModel)
+    #: Per checked metric, one mean per seed of the matrix (over that seed's users).
+    SeedMeans = _per_metric(
+        "SeedMeans", lambda m: list[tomlfile.between(*metric_bounds(m))], tomlfile.FileModel
+    )
 
 
-#: One controller x scenario of the baseline: each checked metric's mean over the cell's
-#: users x seeds, how many episodes that is, and what went wrong in them; and (written by
-#: ``acord-bench baseline``) the per-seed means and the tolerance they give.
-Cell = create_model(
-    "Cell",
-    __base__=tomlfile.FileModel,
-    episodes=(tomlfile.PositiveInt, ...),
-    failures=(list[Text], ...),
-    seed_means=(SeedMeans | None, None),
-    tolerance=(Tolerance | None, None),
-    **{m: (tomlfile.between(*metric_bounds(BY_NAME[m])), ...) for m in CHECKED},
-)
+class _CellCounts(tomlfile.FileModel):
+    """A cell's fields that are not a metric's mean (see :data:`Cell`)."""
+
+    episodes: tomlfile.PositiveInt
+    failures: list[Text]
+    seed_means: SeedMeans | None = None
+    tolerance: Tolerance | None = None
+
+
+if TYPE_CHECKING:
+
+    class Cell(_CellCounts):
+        def __getattr__(self, metric: str) -> float: ...
+
+else:
+    #: One controller x scenario of the baseline: each checked metric's mean over the cell's
+    #: users x seeds, how many episodes that is, and what went wrong in them; and (written by
+    #: ``acord-bench baseline``) the per-seed means and the tolerance they give.
+    Cell = _per_metric("Cell", lambda m: tomlfile.between(*metric_bounds(m)), _CellCounts)
 
 
 class Provenance(tomlfile.FileModel):

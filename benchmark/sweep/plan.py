@@ -4,7 +4,7 @@ anything runs, as a lazy sequence of :class:`~acord_bench.sweep.job.Job` (:func:
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, overload
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.sweep.job import Job, _user_digest, content_digest
@@ -19,11 +19,11 @@ class Plan(Sequence[Job]):
 
     def __init__(
         self,
-        protocols: Sequence[Job],
+        protocols: Sequence[tuple[str, dict[str, Any]]],
         controllers: Sequence[dict[str, Any]],
         scenarios: Sequence[dict[str, Any]],
         users: Sequence[dict[str, Any]],
-        seeds: Sequence[int],
+        seeds: Sequence[int | None],
         env_kwargs: dict[str, Any],
     ) -> None:
         self._axes = (list(protocols), list(controllers), list(scenarios), list(users), list(seeds))
@@ -35,11 +35,18 @@ class Plan(Sequence[Job]):
             n *= len(axis)
         return n
 
-    def _job(self, p: Any, c: dict, s: dict, u: dict, seed: int) -> Job:
+    def _job(
+        self,
+        p: tuple[str, dict[str, Any]],
+        c: dict[str, Any],
+        s: dict[str, Any],
+        u: dict[str, Any],
+        seed: int | None,
+    ) -> Job:
         from acord_bench.metrics import SCORING_VERSION
 
         if seed is None:  # a plan whose users carry their own seeds (a study's participants)
-            seed = u["seed"]
+            seed = int(u["seed"])
         return Job(
             c["spec"],
             s["spec"],
@@ -65,9 +72,13 @@ class Plan(Sequence[Job]):
         for combo in itertools.product(*self._axes):
             yield self._job(*combo)
 
-    def __getitem__(self, index: int) -> Job:  # type: ignore[override]
+    @overload
+    def __getitem__(self, index: int) -> Job: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[Job]: ...
+    def __getitem__(self, index: int | slice) -> Job | list[Job]:
         if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]  # type: ignore[return-value]
+            return [self[i] for i in range(*index.indices(len(self)))]
         n = len(self)
         if index < 0:
             index += n

@@ -108,12 +108,13 @@ class CellRun:
         seed = self.by_seed.setdefault(row.seed, {m: [] for m in CHECKED})
         for metric in CHECKED:
             value = row.scores.get(metric) if ok else None
-            good = (
+            counted = _worst(BY_NAME[metric])
+            if (
                 isinstance(value, (int, float))
                 and not isinstance(value, bool)
                 and math.isfinite(value)
-            )
-            counted = float(value) if good else _worst(BY_NAME[metric])
+            ):
+                counted = float(value)
             self.sums[metric] += counted
             seed[metric].append(counted)
         what = f"{row.user}/seed {row.seed}: {row.failure}"
