@@ -218,7 +218,8 @@ def _run_local(
     pool: list[_Worker] = []
     try:
         pool = [_Worker(context) for _ in range(workers)]
-        while pending or any(w.job is not None for w in pool):
+
+        def dispatch() -> None:
             for i, w in enumerate(pool):
                 while w.job is None and pending:
                     job = pending.popleft()
@@ -231,6 +232,9 @@ def _run_local(
                         pool[i] = w = _Worker(context)
                         if not w.give(job):
                             record(failed_row(job, _exit_cause(w.proc.exitcode)))
+
+        while pending or any(w.job is not None for w in pool):
+            dispatch()
             busy = [w for w in pool if w.job is not None]
             if not busy:
                 continue
@@ -241,6 +245,9 @@ def _run_local(
                 else max(0.0, min(min(w.started + timeout for w in busy) - now, 1.0))
             )
             wait_ready([w.conn for w in busy] + [w.proc.sentinel for w in busy], wait_s)
+            # A finished worker gets its next job before its row is written (the row's
+            # commit waits on the disk), so no worker idles on the parent's store writes.
+            done: list[EpisodeRow] = []
             for i, w in enumerate(pool):
                 if w.job is None:
                     continue
@@ -253,7 +260,7 @@ def _run_local(
                     gone = True
                 if row is not None:
                     w.job = None
-                    record(row)
+                    done.append(row)
                 elif gone or not w.proc.is_alive():
                     w.proc.join(1.0)
                     cause = _exit_cause(w.proc.exitcode)
@@ -268,7 +275,16 @@ def _run_local(
                     if pool[i] is w:
                         w.job = None
                     record(failed_row(job, _timeout_why(timeout)))
+            try:
+                dispatch()
+            finally:
+                for row in done:
+                    record(row)
     finally:
+        for w in pool:  # every idle worker told to exit first, so they wind down together
+            if w.job is None:
+                with contextlib.suppress(OSError, EOFError):
+                    w.conn.send(None)
         for w in pool:
             w.stop(kill=not w.proc.is_alive() or w.job is not None)
 
@@ -322,14 +338,23 @@ def _run_ray(
                 task = remote if _tenant(job) == "built-in" else isolated
                 refs[task.remote(job)] = (job, time.monotonic())
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
+            done: list[EpisodeRow] = []
             for ref in ready:
                 job, _start = refs.pop(ref)
                 try:
-                    record(ray.get(ref))
+                    done.append(ray.get(ref))
                 except Exception as exc:  # a lost worker: record it, keep the rest
-                    record(
+                    done.append(
                         failed_row(job, f"crashed: ray task failed: {type(exc).__name__}: {exc}")
                     )
+            try:  # the freed slots get their next tasks before the rows are written
+                while pending and len(refs) < slots:
+                    job = pending.popleft()
+                    task = remote if _tenant(job) == "built-in" else isolated
+                    refs[task.remote(job)] = (job, time.monotonic())
+            finally:
+                for row in done:
+                    record(row)
             if timeout is not None:
                 now = time.monotonic()
                 for ref, (job, start) in list(refs.items()):
