@@ -230,9 +230,13 @@ def analyse_study(finding: Finding, replication: int, participants: dict[int, di
 
 
 def study_result(finding: Finding, replication: int, diffs: np.ndarray) -> StudyResult:
-    """One study's statistic and verdict from its participants' differences."""
+    """One study's statistic and verdict from its participants' differences (the effect
+    size is the comparison's own: :func:`~acord_bench.stats.paired_comparison` computes
+    :func:`~acord_bench.stats.effect_size` of the same differences, the costly part of a
+    study's analysis, so it is not computed twice)."""
     cmp = paired_comparison(finding.a, finding.b, finding.metric, diffs)
-    return StudyResult(replication, cmp, effect_size(diffs), verdict(finding, cmp))
+    effect = EffectSize(cmp.dz, cmp.dz_low, cmp.dz_high, cmp.n)
+    return StudyResult(replication, cmp, effect, verdict(finding, cmp))
 
 
 # ---- across studies ---------------------------------------------------------------------------
