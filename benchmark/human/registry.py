@@ -36,23 +36,21 @@ any point keeps every answer given before it, and two processes (a terminal and 
 server) never register one index twice.
 
 The design, ids, orders and seeds are :mod:`acord_bench.human.study_design` (importable from
-here too).
+here too); the folder as a whole (made, checked, opened, locked) is
+:mod:`acord_bench.human.study_folder`; what a participant has still to do is
+:mod:`acord_bench.human.study_progress`.
 """
 
 from __future__ import annotations
 
-import json
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import BadArgumentError, ConfigFileError
-from acord_bench.human.questionnaire import (
-    Questionnaire,
-    load_questionnaire,
-    questionnaire_from_text,
-)
+from acord_bench.human import study_progress
+from acord_bench.human.questionnaire import Questionnaire, load_questionnaire
 from acord_bench.human.study_design import (
     DESIGN_SWITCHES,
     PARTICIPANT_MAX,
@@ -69,7 +67,6 @@ from acord_bench.human.study_design import (
 )
 from acord_bench.human.study_files import (
     FORMAT_VERSION,
-    LOCK,
     PARTICIPANT,
     PARTICIPANT_FORMAT,
     REGISTRY,
@@ -78,7 +75,8 @@ from acord_bench.human.study_files import (
     _read_json,
     write_json_durable,
 )
-from acord_bench.outputs import MARKER, inside
+from acord_bench.human.study_folder import locked, read_folder, setup_folder
+from acord_bench.outputs import inside
 
 
 class Registry:
@@ -107,115 +105,18 @@ class Registry:
                 "there is nobody to resume: start the study without "
                 "--resume, or give the --out folder it was run in"
             )
-        self._setup()
+        setup_folder(self.folder, self.design, self.questionnaire)
 
     @classmethod
     def open(cls, folder: str | Path) -> Registry:
         """An existing study folder, with the design and questionnaire it was made with."""
-        folder = Path(folder)
-        path = folder / REGISTRY
-        if not path.is_file():
-            raise BadArgumentError(
-                f"{folder} holds no study ({REGISTRY} is missing): give the "
-                "--out folder of acord-bench study"
-            )
-        data = _read_json(path, REGISTRY_FORMAT)
-        d = data.get("design")
-        if not isinstance(d, dict):
-            raise ConfigFileError(path, "design", "must be a table (the study's design)")
-        try:
-            design = StudyDesign(
-                tuple(d["conditions"]),
-                tuple(d["scenarios"]),
-                tuple(d["practice_scenarios"]),
-                tuple(d["practice_conditions"]),
-                d["protocol"],
-                d["seed"],
-                d["intent"],
-            )
-        except (KeyError, TypeError) as exc:
-            raise ConfigFileError(path, "design", f"is damaged ({exc!r})") from None
-        return cls(folder, design, _stored_questionnaire(path, data))
+        design, questionnaire = read_folder(Path(folder))
+        return cls(folder, design, questionnaire)
 
     # -- the folder --
 
-    def _setup(self) -> None:
-        folder = self.folder
-        if folder.exists() and not folder.is_dir():
-            raise BadArgumentError(
-                f"--out {folder} is an existing file, not a folder; choose a "
-                "folder (it is created if missing)"
-            )
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise BadArgumentError(
-                f"cannot create --out {folder}: {exc.strerror or exc}; choose another folder"
-            ) from None
-        self._refuse_foreign()  # before the lock file is made in someone else's folder
-        with self._locked():
-            path = folder / REGISTRY
-            if path.is_file():
-                self._check_same(_read_json(path, REGISTRY_FORMAT))
-                return
-            self._refuse_foreign()
-            (folder / MARKER).write_text(json.dumps({"made_by": "acord-bench"}) + "\n")
-            write_json_durable(
-                path,
-                {
-                    "format": REGISTRY_FORMAT,
-                    "format_version": FORMAT_VERSION,
-                    "created": now(),
-                    "design": self.design.as_dict(),
-                    "questionnaire": {
-                        "name": self.questionnaire.name,
-                        "source": self.questionnaire.source,
-                        "digest": self.questionnaire.digest,
-                        "text": self.questionnaire.text,
-                    },
-                    "participants": [],
-                },
-            )
-
-    def _refuse_foreign(self) -> None:
-        """A folder with files but no registry is someone else's: refused, left as it is."""
-        if (self.folder / REGISTRY).is_file():
-            return
-        entries = [p.name for p in self.folder.iterdir() if p.name not in (MARKER, LOCK)]
-        if entries:
-            shown = ", ".join(sorted(entries)[:4]) + (", ..." if len(entries) > 4 else "")
-            raise BadArgumentError(
-                f"--out {self.folder} holds files but no study ({REGISTRY} is missing: "
-                f"{shown}); give a new or empty folder, or the folder of the study these "
-                "belong to"
-            )
-
-    def _check_same(self, data: dict[str, Any]) -> None:
-        old = dict(data.get("design") or {})
-        old["questionnaire_digest"] = (data.get("questionnaire") or {}).get("digest")
-        new = {**self.design.as_dict(), "questionnaire_digest": self.questionnaire.digest}
-        q_source = (data.get("questionnaire") or {}).get("source")
-        for key, switch in DESIGN_SWITCHES.items():
-            if old.get(key) != new[key]:
-                was, now_given = old.get(key), new[key]
-                if key == "questionnaire_digest":
-                    was, now_given = (
-                        f"{q_source} (sha256 {str(was)[:12]})",
-                        f"{self.questionnaire.source} (sha256 {str(now_given)[:12]})",
-                    )
-                raise BadArgumentError(
-                    f"the study in {self.folder} was set up with {key.replace('_', ' ')} "
-                    f"{was!r}, this command gives {now_given!r}: give the {switch} it was "
-                    "set up with (every participant of a study follows one design), or a new "
-                    "--out folder for a new study"
-                )
-
-    @contextmanager
-    def _locked(self) -> Iterator[None]:
-        from filelock import FileLock
-
-        with FileLock(str(self.folder / LOCK), timeout=60):
-            yield
+    def _locked(self) -> AbstractContextManager[None]:
+        return locked(self.folder)
 
     def _registry(self) -> dict[str, Any]:
         return _read_json(self.folder / REGISTRY, REGISTRY_FORMAT)
@@ -331,59 +232,22 @@ class Registry:
             1 for p in folder.glob("*/recording.json") if not p.parent.name.startswith("practice-")
         )
 
-    # -- what comes next --
+    # -- what comes next (:mod:`acord_bench.human.study_progress`) --
 
     def next_trial(self, participant: str) -> Trial | None:
         """The first session of the plan not recorded yet (practice runs of a condition whose
         trials are all recorded are skipped), or None when every trial is."""
-        p = self.participant(participant)
-        for i, trial in enumerate(p.trials):
-            if p.trial_done(trial):
-                continue
-            if trial.practice and all(
-                p.trial_done(t)
-                for t in p.trials[i + 1 :]
-                if t.condition == trial.condition and not t.practice
-            ):
-                continue
-            return trial
-        return None
+        return study_progress.next_trial(self.participant(participant))
 
     def condition_trials(self, participant: str, condition: str) -> list[Trial]:
         """A condition's scored trials (practice left out), in plan order."""
-        return [
-            t
-            for t in self.participant(participant).trials
-            if t.condition == condition and not t.practice
-        ]
+        return study_progress.condition_trials(self.participant(participant), condition)
 
     def pending(self, participant: str) -> list[tuple[str, str | None]]:
         """What this person has still to answer, as (section id, condition or None), in the
         order it is asked: consent and demographics first, each condition's sections once its
         trials are recorded, the final sections once every condition's are answered."""
-        p = self.participant(participant)
-        q = self.questionnaire
-        out: list[tuple[str, str | None]] = []
-        for when in ("consent", "demographics"):
-            out += [(s.id, None) for s in q.sections_when(when) if p.answers(s.id) is None]
-        for condition in p.order:
-            trials = [t for t in p.trials if t.condition == condition and not t.practice]
-            if all(p.trial_done(t) for t in trials):
-                out += [
-                    (s.id, condition)
-                    for s in q.sections_when("after_condition")
-                    if p.answers(s.id, condition) is None
-                ]
-        if (
-            all(
-                p.answers(s.id, c) is not None
-                for c in p.order
-                for s in q.sections_when("after_condition")
-            )
-            and self.next_trial(participant) is None
-        ):
-            out += [(s.id, None) for s in q.sections_when("final") if p.answers(s.id) is None]
-        return out
+        return study_progress.pending(self.participant(participant), self.questionnaire)
 
     # -- recording --
 
@@ -552,19 +416,6 @@ class Registry:
                 record["finished_at"] = now()
                 write_json_durable(path, record)
         return True
-
-
-def _stored_questionnaire(path: Path, data: dict[str, Any]) -> Questionnaire:
-    """The questionnaire kept in ``registry.json`` (its text; read as the file it was)."""
-    stored = data.get("questionnaire")
-    text = stored.get("text") if isinstance(stored, dict) else None
-    if not isinstance(text, str):
-        raise ConfigFileError(
-            path,
-            "questionnaire.text",
-            "must be the questionnaire's text (every study keeps it): is the file damaged?",
-        )
-    return questionnaire_from_text(text, f"{path} (questionnaire.text)")
 
 
 __all__ = [

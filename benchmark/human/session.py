@@ -6,6 +6,10 @@ PyBullet GUI while the arm paints, in real time; the session is written as an ep
 The episode runs through the one rollout with the leaderboard's seeds
 (:meth:`EpisodeSeeds.derive`) and the protocol's env, so ``acord-bench episode --user
 recording.json`` with the same controller, scenario, seed and protocol gives the same scores.
+Here: the session (:func:`play`) and its pacing in real time (:class:`RealTime`,
+:func:`real_time`). The person at the controls and the view's lines are
+:mod:`acord_bench.human.live_user`, the preset board :mod:`acord_bench.human.preset_board`
+(their names importable from here too).
 """
 
 from __future__ import annotations
@@ -16,7 +20,6 @@ import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -24,119 +27,17 @@ import gymnasium as gym
 import numpy as np
 
 from acord_bench.errors import AcordBenchError, BadArgumentError
+from acord_bench.human.live_user import (
+    INSTRUCTIONS,
+    MENU_INSTRUCTIONS,
+    LiveUser,
+    style_line,
+    style_lines,
+)
+from acord_bench.human.preset_board import preset_examples
 from acord_bench.human.sources import InputSource
 from acord_bench.scenarios.inputs import InputKind
-from acord_bench.scenarios.intents import Intent
-from acord_bench.scenarios.perception import Seen
-from acord_bench.scenarios.recorded_user import InputUser, Recording, scenario_digest, text_problem
-
-
-class LiveUser(InputUser):
-    """The person at the controls, through an input source; keeps the recording's rows."""
-
-    def __init__(
-        self,
-        source: InputSource,
-        intent: Intent | None = None,
-        *,
-        cid: int | None = None,
-        on_menu: Callable[[Sequence[Any]], None] | None = None,
-        name: str = "person",
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
-        super().__init__(intent, name)
-        self.source, self.cid, self.on_menu, self.clock = source, cid, on_menu, clock
-        self.t: list[float] = []
-        self.progress: list[float] = []
-        self.inputs: list[list[float] | None] = []
-        self.wall_t: list[float] = []
-        self.menu_wall_t: float | None = None
-        self.started = self.clock()
-        self.started_at = _utc_now()
-
-    def reset(self, seed: int, input_kind: InputKind | str, control_dt: float) -> None:
-        super().reset(seed, input_kind, control_dt)
-        self.t, self.progress, self.inputs, self.wall_t = [], [], [], []
-        self.menu_wall_t = None
-        self.started = self.clock()
-        self.started_at = _utc_now()
-        self.source.start(self.input_kind, self.cid)
-
-    def choose(self, options: list[Any]) -> int:
-        if self.on_menu is not None:
-            self.on_menu(options)
-        choice = int(self.source.choose(options))
-        if not 0 <= choice < len(options):
-            raise AcordBenchError(f"menu choice {choice} is not one of 0..{len(options) - 1}")
-        self.menu_wall_t = self.clock() - self.started
-        return self._chose(choice)
-
-    def next_input(self, seen: Seen) -> Sequence[float] | None:
-        raw = self.source.read(seen.t)
-        if raw is not None:
-            # A device or script giving NaN, inf or a wrong shape is broken: say so now, not
-            # as a recording that cannot be written at the end of the person's session.
-            u = np.asarray(raw, dtype=float)
-            if u.shape != (2,) or not np.all(np.isfinite(u)):
-                raise AcordBenchError(
-                    f"the input source {self.source.name!r} gave "
-                    f"{np.ravel(u).tolist()} at t = {seen.t:.2f} s; an input is "
-                    "two finite numbers"
-                )
-        return raw
-
-    def act(self, seen: Seen) -> np.ndarray | None:
-        u = super().act(seen)
-        # the wall clock when the input was read, from the session's start (reset)
-        self.wall_t.append(self.clock() - self.started)
-        self.t.append(float(seen.t))
-        self.progress.append(float(seen.progress))
-        self.inputs.append(None if u is None else [float(u[0]), float(u[1])])
-        return u
-
-
-def style_lines(intent: Intent | None) -> Callable[[float, Mapping[str, Any]], list[str]]:
-    """The status lines: the style asked for (if any) and the style painted."""
-
-    def lines(t: float, info: Mapping[str, Any]) -> list[str]:
-        if info["press"] > 0:
-            now = (
-                f"painting:  press {1000 * info['press']:4.1f} mm   pitch "
-                f"{math.degrees(info['pitch']):3.0f} deg"
-            )
-        else:
-            now = "painting:  the brush is above the paper"
-        if intent is None:
-            return [now]
-        want = intent.at(t, float(info["progress"]))
-        return [
-            f"asked:       press {1000 * want[0]:4.1f} mm   pitch {math.degrees(want[1]):3.0f} deg",
-            now,
-        ]
-
-    return lines
-
-
-def style_line(intent: Intent | None) -> Callable[[float, Mapping[str, Any]], str]:
-    """The status as one line: the style asked for (if any) and the style painted."""
-    lines = style_lines(intent)
-
-    def line(t: float, info: Mapping[str, Any]) -> str:
-        return "   |   ".join(" ".join(part.split()) for part in lines(t, info))
-
-    return line
-
-
-#: What to do during the run, by input kind: the GUI's heading line.
-INSTRUCTIONS = {
-    InputKind.SLIDERS: "Drag the sliders k1 (press) and k2 (pitch) on the right",
-    InputKind.JOYSTICK: "Arrow keys (or the gamepad): up/down press in/lift, right/left tilt",
-    InputKind.MENU: "The robot paints in the preset you chose",
-    InputKind.NONE: "Watch the robot paint",
-}
-#: What to do at the menu (before the run).
-MENU_INSTRUCTIONS = "Choose a preset: keys 1-6, or the preset slider and 'start' on the right"
-
+from acord_bench.scenarios.recorded_user import Recording, scenario_digest, text_problem
 
 # ---- real time --------------------------------------------------------------------------------
 
@@ -315,62 +216,6 @@ class RealTime(gym.Wrapper):
             show = self._view("warn")
             if show is not None:
                 show("")
-
-
-def preset_examples(scenario: Any, options: Sequence[Any], out: Path, *, seed: int = 0) -> Path:
-    """One example painting per preset (the scripted tracer holding it), as a 3 x 2 grid PNG
-    with each preset's number and name in letters large enough to read on the GUI's board."""
-    from PIL import Image, ImageDraw, ImageFont
-
-    from acord_bench.controllers.tracer import TracerController
-    from acord_bench.rollout import EpisodeSeeds, rollout
-    from acord_bench.scenarios.env import PaintingEnv
-    from acord_bench.scenarios.render import painting_image
-
-    tiles = []
-    env = PaintingEnv(scenario)
-    try:
-        for style in options:
-            tracer = TracerController(press=style.press, pitch=style.pitch)
-            rec = rollout(env, tracer, seeds=EpisodeSeeds(env=seed), record=False)
-            assert rec.paint is not None and rec.template is not None
-            tiles.append(
-                Image.fromarray(painting_image(rec.paint, rec.template)).resize((260, 260))
-            )
-    finally:
-        env.close()
-    cols = 3
-    rows = math.ceil(len(tiles) / cols)
-    big, small = ImageFont.load_default(size=34), ImageFont.load_default(size=28)
-    cell_w, cell_h, head, side = 250, 300, 78, 220
-    grid = Image.new("RGB", (cols * cell_w, rows * cell_h), (255, 255, 255))
-    draw = ImageDraw.Draw(grid)
-    for i, (tile, style) in enumerate(zip(tiles, options)):
-        x, y = (i % cols) * cell_w + 10, (i // cols) * cell_h + 4
-        number = f"{i + 1}"
-        draw.text((x, y), number, fill=(0, 0, 0), font=big)
-        nx = x + draw.textlength(number + " ", font=big)
-        size = 34  # the name as large as fits its cell, never cut
-        while size > 16 and draw.textlength(
-            style.name, font=ImageFont.load_default(size=size)
-        ) > cell_w - 14 - (nx - x):
-            size -= 2
-        draw.text(
-            (nx, y + (34 - size)),
-            style.name,
-            fill=(0, 0, 0),
-            font=ImageFont.load_default(size=size),
-        )
-        draw.text(
-            (x, y + 40),
-            f"{style.press_mm:.1f} mm, {style.pitch_deg:.0f} deg",
-            fill=(70, 70, 70),
-            font=small,
-        )
-        grid.paste(tile.resize((side, side)), (x + (cell_w - 20 - side) // 2, y + head))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    grid.save(out)
-    return out
 
 
 def warm_up() -> None:
@@ -600,11 +445,6 @@ def session_folder(out: str | Path) -> Path:
             "person's session is never replaced: choose a new --out folder"
         )
     return claim_folder(out, ours_if=SESSION_FILES)
-
-
-def _utc_now() -> str:
-    """Now, as an ISO 8601 UTC time to the second."""
-    return datetime.now(timezone.utc).replace(microsecond=0).isoformat()
 
 
 def _comparable(scores: Mapping[str, Any]) -> dict[str, Any]:

@@ -27,7 +27,9 @@ In the window:
 
 :class:`GuiView` is a gymnasium wrapper: the one rollout steps it like any env; it passes
 every step through unchanged and only sends the mirror what to draw. The session's pacing
-and timing are not the view's (:class:`acord_bench.human.session.RealTime`).
+and timing are not the view's (:class:`acord_bench.human.session.RealTime`). The mirror, in
+the GUI's process, is :mod:`acord_bench.human.gui_mirror`; its screenshots are
+:mod:`acord_bench.human.gui_capture` (their names importable from here too).
 """
 
 from __future__ import annotations
@@ -41,378 +43,36 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pybullet as p
 
 from acord_bench.errors import AcordBenchError
+from acord_bench.human.gui_capture import grab_window, render_camera, window_box
+from acord_bench.human.gui_mirror import (
+    INK_RGB,
+    Hud,
+    MirrorScene,
+    MirrorSpec,
+    gui_camera,
+    textured_quad,
+)
 from acord_bench.scenarios.render import painting_image, save_png
-from acord_bench.scenarios.world_build import GUI_CAMERA, GUI_WINDOW, PAPER_TOP
 
 #: The painting's texture is the canvas downsampled by this factor (0.5 mm -> 1 mm pixels).
 TEXTURE_STRIDE = 2
 #: The painting texture is refreshed every this many control steps (5 Hz at 20 Hz control).
 REFRESH_STEPS = 4
-#: The inset's centre from the paper's, in world y (m): beside the paper, on the screen's
-#: left, where the arm never reaches over it.
-INSET_OFFSET = 0.305
-#: The inset's side (m).
-INSET_SIZE = 0.28
-#: The preset board's width (m; along y, its height follows the image's aspect) and its
-#: right edge's offset from the paper's centre (in y): left of the paper, over the inset.
-BOARD_WIDTH = 0.45
-BOARD_RIGHT = 0.145
-#: The mirror's table and paper are raised this much (m) above the physics' z = 0, so the
-#: GUI's grid and its red x-axis line (drawn at z = 0, the table top's height) stay under
-#: the table instead of showing through as a second red line across the paper.
-LIFT = 0.002
-#: The status lines: the first one's left end and baseline in pixels from the window's top
-#: left corner, the line spacing (px) and PyBullet's text size.
-HUD_ORIGIN = (262, 56)
-HUD_LINE_PX = 30
-HUD_TEXT_SIZE = 1.6
 #: The status lines' rows.
 HEADING, ASKED, PAINTED, CLOCK, WARNING = range(5)
-#: The status lines' colours: ordinary and warning.
-INK_RGB = (0.05, 0.05, 0.05)
+#: The status lines' warning colour (the ordinary one is :data:`INK_RGB`).
 WARN_RGB = (0.85, 0.0, 0.0)
-#: The GUI window's title (PyBullet's), for finding it on the display.
-WINDOW_TITLE = "Bullet Physics ExampleBrowser"
 #: How long the GUI process may take to open its window (it imports acord-bench first).
 START_TIMEOUT_S = 120.0
 
 StatusFn = Callable[[float, Mapping[str, Any]], Sequence[str]]
-
-
-# ---- in the GUI's process ---------------------------------------------------------------------
-
-
-def textured_quad(
-    cid: int, center: tuple[float, float, float], size: tuple[float, float], texture: int
-) -> int:
-    """A thin quad facing up at ``center``, ``size`` (along x, along y) with ``texture`` on it,
-    laid in the canvas's raster layout (row 0 at x_max, column 0 at y_max) so an image of
-    the canvas lies on it the way it was painted and reads upright from the operator's side.
-    Returns the body id."""
-    hx, hy = 0.5 * size[0], 0.5 * size[1]
-    corners = [((hx, hy), (0, 0)), ((hx, -hy), (1, 0)), ((-hx, -hy), (1, 1)), ((-hx, hy), (0, 1))]
-    vertices = [[x, y, 0.0] for (x, y), _ in corners]
-    uvs = [[u, 1.0 - v] for _, (u, v) in corners]
-    indices = [0, 2, 1, 0, 3, 2]
-    visual = p.createVisualShape(
-        p.GEOM_MESH,
-        vertices=vertices,
-        indices=indices,
-        uvs=uvs,
-        normals=[[0, 0, 1]] * 4,
-        physicsClientId=cid,
-    )
-    body = p.createMultiBody(
-        baseMass=0, baseVisualShapeIndex=visual, basePosition=list(center), physicsClientId=cid
-    )
-    p.changeVisualShape(
-        body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1], physicsClientId=cid
-    )
-    return body
-
-
-class Hud:
-    """Lines of text at fixed places on the screen (the scene's top left).
-
-    PyBullet's debug text lives in the world; each line is anchored on the ray through its
-    pixel, a little in front of the camera, so it stays where it is put whatever the scene
-    and is never cut off by the window's edge. A line is redrawn only when its text or colour
-    changes (each redraw is a round trip to the GUI's render loop)."""
-
-    def __init__(
-        self,
-        cid: int,
-        camera: tuple[float, float, float, Sequence[float]],
-        *,
-        origin: tuple[int, int] = HUD_ORIGIN,
-        line_px: int = HUD_LINE_PX,
-        size: float = HUD_TEXT_SIZE,
-    ) -> None:
-        self.cid, self.origin, self.line_px, self.size = cid, origin, line_px, size
-        self._items: dict[int, int] = {}
-        self._shown: dict[int, tuple[str, tuple[float, ...]]] = {}
-        # The view matrix is computed (the GUI reports its camera only once it has drawn
-        # with it); the projection is PyBullet's GUI frustum for the window's aspect.
-        self.width, self.height = GUI_WINDOW
-        dist, yaw, pitch, target = camera
-        view = np.asarray(
-            p.computeViewMatrixFromYawPitchRoll(
-                list(target), dist, yaw, pitch, 0.0, 2, physicsClientId=cid
-            ),
-            dtype=float,
-        ).reshape(4, 4, order="F")
-        proj = np.array(
-            [
-                [self.height / self.width, 0, 0, 0],
-                [0, 1, 0, 0],
-                [0, 0, -1.00002, -0.0200002],
-                [0, 0, -1, 0],
-            ]
-        )
-        self._unproject = np.linalg.inv(proj @ view)
-        self._eye = np.linalg.inv(view)[:3, 3]
-
-    def point(self, px: float, py: float, depth: float = 0.25) -> list[float]:
-        """The world point ``depth`` metres from the eye on the ray through pixel (px, py)."""
-        ndc_x, ndc_y = 2.0 * px / self.width - 1.0, 1.0 - 2.0 * py / self.height
-        far = self._unproject @ np.array([ndc_x, ndc_y, 1.0, 1.0])
-        ray = far[:3] / far[3] - self._eye
-        return (self._eye + depth * ray / np.linalg.norm(ray)).tolist()
-
-    def show(self, row: int, text: str, rgb: Sequence[float] = INK_RGB) -> None:
-        key = (text, tuple(rgb))
-        if self._shown.get(row) == key:
-            return
-        self._shown[row] = key
-        old = self._items.pop(row, None)
-        if not text:
-            if old is not None:
-                p.removeUserDebugItem(old, physicsClientId=self.cid)
-            return
-        x, y = self.origin[0], self.origin[1] + row * self.line_px
-        kwargs: dict[str, Any] = {
-            "textColorRGB": list(rgb),
-            "textSize": self.size,
-            "physicsClientId": self.cid,
-        }
-        if old is not None:
-            kwargs["replaceItemUniqueId"] = old
-        self._items[row] = p.addUserDebugText(text, self.point(x, y), **kwargs)
-
-
-@dataclass(frozen=True)
-class MirrorSpec:
-    """What the GUI's process builds: the env's world geometry."""
-
-    paper_center: tuple[float, float]
-    paper_size: tuple[float, float]
-    brush: Any
-    home_joints: tuple[float, ...]
-
-
-def gui_camera(paper_center: Sequence[float]) -> tuple[float, float, float, list[float]]:
-    """The GUI camera (distance, yaw, pitch in degrees, target), framing paper and inset."""
-    cx, cy = paper_center
-    distance, yaw, pitch = GUI_CAMERA
-    return distance, yaw, pitch, [cx + 0.01, cy + 0.5 * INSET_OFFSET, 0.0]
-
-
-class MirrorScene:
-    """The GUI's scene, in the GUI's process: the mirror world and what is drawn over it."""
-
-    def __init__(self, spec: MirrorSpec, folder: Path) -> None:
-        from acord_bench.scenarios.world import PaintingWorld
-
-        self.world = PaintingWorld(
-            gui=True,
-            paper_center=spec.paper_center,
-            paper_size=spec.paper_size,
-            brush=spec.brush,
-            home_joints=spec.home_joints,
-        )
-        cid = self.cid = self.world.client
-        self.folder = folder
-        for body in (self.world.table, self.world.paper):
-            pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
-            p.resetBasePositionAndOrientation(
-                body, [pos[0], pos[1], pos[2] + LIFT], orn, physicsClientId=cid
-            )
-        self.camera = gui_camera(spec.paper_center)
-        dist, yaw, pitch, target = self.camera
-        p.resetDebugVisualizerCamera(dist, yaw, pitch, target, physicsClientId=cid)
-        self.hud = Hud(cid, self.camera)
-        self.texture: int | None = None
-        self.inset: int | None = None
-        self.board: int | None = None
-        self.caption: int | None = None
-
-    def arm(self, q: Sequence[float]) -> None:
-        p.resetJointStatesMultiDof(
-            self.world.robot, list(range(7)), [[float(v)] for v in q], physicsClientId=self.cid
-        )
-
-    def paint(self, png: str) -> None:
-        """The painting (a PNG of the canvas, TEXTURE_STRIDE-downsampled) on paper and inset."""
-        cid = self.cid
-        if self.texture is None:
-            self.texture = int(p.loadTexture(png, physicsClientId=cid))
-            cx, cy = self.world.paper_center
-            # above the paper (the image has the red template line in it)
-            textured_quad(
-                cid, (cx, cy, PAPER_TOP + LIFT + 0.0006), self.world.paper_size, self.texture
-            )
-            if self.board is None:
-                self._inset()
-            return
-        from PIL import Image
-
-        with Image.open(png) as im:
-            rgb = im.convert("RGB")
-            p.changeTexture(self.texture, rgb.tobytes(), rgb.width, rgb.height, physicsClientId=cid)
-
-    def _inset(self) -> None:
-        if self.inset is None and self.texture is not None and self.board is None:
-            cx, cy = self.world.paper_center
-            self.inset = textured_quad(
-                self.cid,
-                (cx, cy + INSET_OFFSET, LIFT + 0.001),
-                (INSET_SIZE, INSET_SIZE),
-                self.texture,
-            )
-            if self.caption is None:
-                # its left end above the inset's top left corner
-                self.caption = p.addUserDebugText(
-                    "your painting, seen from above",
-                    [cx + 0.5 * INSET_SIZE + 0.012, cy + INSET_OFFSET + 0.5 * INSET_SIZE, 0.01],
-                    textColorRGB=list(INK_RGB),
-                    textSize=1.2,
-                    physicsClientId=self.cid,
-                )
-
-    def menu(self, board_png: str) -> None:
-        """The preset board, left of the paper (over the inset, which waits for the run)."""
-        from PIL import Image
-
-        with Image.open(board_png) as im:
-            w, h = im.size
-        tex = int(p.loadTexture(board_png, physicsClientId=self.cid))
-        cx, cy = self.world.paper_center
-        if self.inset is not None:
-            p.removeBody(self.inset, physicsClientId=self.cid)
-            self.inset = None
-        if self.caption is not None:
-            p.removeUserDebugItem(self.caption, physicsClientId=self.cid)
-            self.caption = None
-        self.board = textured_quad(
-            self.cid,
-            (cx, cy + BOARD_RIGHT + 0.5 * BOARD_WIDTH, LIFT + 0.001),
-            (BOARD_WIDTH * h / w, BOARD_WIDTH),
-            tex,
-        )
-
-    def menu_done(self) -> None:
-        if self.board is not None:
-            p.removeBody(self.board, physicsClientId=self.cid)
-            self.board = None
-        self._inset()
-
-    def close(self) -> None:
-        self.world.close()
-
-
-def gui_process(inbox: Any, outbox: Any) -> None:
-    """The GUI's process: build the mirror (the first message is its :class:`MirrorSpec`),
-    then apply the session's messages and report the person's input until told to close,
-    the session is gone or the window is closed."""
-    # The session's process keeps the control rate; where the two compete for a CPU, the
-    # picture may lag, the session may not.
-    with contextlib.suppress(OSError, AttributeError):
-        os.nice(5)
-    try:
-        spec, folder = inbox.recv()
-        scene = MirrorScene(spec, Path(folder))
-    except Exception as exc:  # noqa: BLE001 - the parent says it, with the reason
-        outbox.send(("error", f"{type(exc).__name__}: {exc}"))
-        return
-    cid = scene.cid
-    outbox.send(("ready",))
-    sliders: list[int] = []
-    last_values: list[float] | None = None
-    menu: tuple[int, int, float, dict[int, int]] | None = None  # slider, button, presses, keys
-    try:
-        while True:
-            got = False
-            arm = paint = shot = None
-            texts: dict[int, tuple[str, Sequence[float]]] = {}
-            while inbox.poll():
-                got = True
-                msg = inbox.recv()
-                kind = msg[0]
-                if kind == "close":
-                    return
-                if kind == "arm":
-                    arm = msg[1]
-                elif kind == "paint":
-                    paint = msg[1]
-                elif kind == "text":
-                    texts[msg[1]] = (msg[2], msg[3])
-                elif kind == "sliders":
-                    labels, lo, hi, start = msg[1:]
-                    sliders = [
-                        p.addUserDebugParameter(label, lo, hi, start, physicsClientId=cid)
-                        for label in labels
-                    ]
-                elif kind == "board":
-                    scene.menu(msg[1])
-                elif kind == "menu":
-                    n = int(msg[1])
-                    slider = p.addUserDebugParameter(
-                        f" preset (1-{n})", 1, n, 1, physicsClientId=cid
-                    )
-                    button = p.addUserDebugParameter(" start", 1, 0, 0, physicsClientId=cid)
-                    presses = p.readUserDebugParameter(button, physicsClientId=cid)
-                    menu = (slider, button, presses, {ord(str(k + 1)): k for k in range(min(n, 9))})
-                elif kind == "menu_done":
-                    if menu is not None:
-                        p.removeAllUserParameters(physicsClientId=cid)
-                        menu = None
-                    scene.menu_done()
-                elif kind == "shot":
-                    shot = msg[1]
-            if arm is not None:
-                scene.arm(arm)
-            if paint is not None:
-                scene.paint(paint)
-            for row, (text, rgb) in sorted(texts.items()):
-                scene.hud.show(row, text, rgb)
-            if shot is not None:
-                time.sleep(0.3)  # a frame or two drawn with everything above
-                grabbed = grab_window(cid)
-                if grabbed is None:
-                    render_camera(cid, scene.camera, shot)
-                else:
-                    save_png(grabbed, shot)
-                outbox.send(("shot", shot, grabbed is not None))
-            if not p.isConnected(physicsClientId=cid):
-                outbox.send(("closed",))
-                return
-            events = p.getKeyboardEvents(physicsClientId=cid)
-            if events:
-                outbox.send(("keys", {int(k): int(v) for k, v in events.items()}))
-            if sliders:
-                values = [float(p.readUserDebugParameter(i, physicsClientId=cid)) for i in sliders]
-                if values != last_values:
-                    last_values = values
-                    outbox.send(("values", values, time.monotonic()))
-            if menu is not None:
-                slider, button, presses, keys = menu
-                pick = next(
-                    (keys[k] for k, v in events.items() if k in keys and v & p.KEY_WAS_TRIGGERED),
-                    None,
-                )
-                if pick is None and p.readUserDebugParameter(button, physicsClientId=cid) > presses:
-                    pick = int(round(p.readUserDebugParameter(slider, physicsClientId=cid))) - 1
-                if pick is not None:
-                    outbox.send(("chosen", pick))
-                    menu = (slider, button, math.inf, {})
-            if not got:
-                time.sleep(0.01)
-    except (EOFError, BrokenPipeError, OSError):
-        return  # the session is gone
-    finally:
-        scene.close()
-
-
-# ---- in the session's process -----------------------------------------------------------------
 
 
 class GuiLink:
@@ -428,7 +88,7 @@ class GuiLink:
         down_r, down_w = os.pipe()
         up_r, up_w = os.pipe()
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "acord_bench.human.view", str(down_r), str(up_w)],
+            [sys.executable, "-m", "acord_bench.human.gui_mirror", str(down_r), str(up_w)],
             pass_fds=(down_r, up_w),
             stdin=subprocess.DEVNULL,
             stdout=sys.stderr.fileno() if _has_fileno(sys.stderr) else subprocess.DEVNULL,
@@ -677,98 +337,12 @@ class GuiView(gym.Wrapper):
         super().close()
 
 
-def window_box(cid: int) -> tuple[int, int, int, int]:
-    """The GUI window's (left, top, width, height) on the display: found with xdotool when
-    it is installed, else the screen's top left corner (a window without a manager)."""
-    width, height = GUI_WINDOW
-    if shutil.which("xdotool"):
-        try:
-            found = subprocess.run(
-                ["xdotool", "search", "--name", WINDOW_TITLE, "getwindowgeometry", "--shell", "%@"],
-                capture_output=True,
-                text=True,
-                timeout=10,
-            )
-        except (OSError, subprocess.SubprocessError):
-            found = None
-        if found is not None and found.returncode == 0:
-            values = dict(line.split("=", 1) for line in found.stdout.split() if "=" in line)
-            try:
-                return (
-                    int(values["X"]),
-                    int(values["Y"]),
-                    int(values["WIDTH"]),
-                    int(values["HEIGHT"]),
-                )
-            except (KeyError, ValueError):
-                pass
-    return 0, 0, width, height
-
-
-def grab_window(cid: int) -> np.ndarray | None:
-    """The GUI window's pixels from the X display (None where it cannot be grabbed)."""
-    display = os.environ.get("DISPLAY")
-    if not display:
-        return None
-    from PIL import ImageGrab
-
-    try:
-        screen = ImageGrab.grab(xdisplay=display)
-    except OSError:
-        return None
-    left, top, width, height = window_box(cid)
-    box = (
-        max(left, 0),
-        max(top, 0),
-        min(left + width, screen.width),
-        min(top + height, screen.height),
-    )
-    if box[2] - box[0] < 16 or box[3] - box[1] < 16:
-        return None
-    return np.ascontiguousarray(np.asarray(screen.convert("RGB").crop(box)))
-
-
-def render_camera(
-    cid: int,
-    camera: tuple[float, float, float, list[float]],
-    path: str | Path,
-    *,
-    width: int = 960,
-    height: int = 720,
-) -> Path:
-    """``camera`` (distance, yaw, pitch, target) rendered offscreen to a PNG."""
-    dist, yaw, pitch, target = camera
-    view = p.computeViewMatrixFromYawPitchRoll(
-        target, dist, yaw, pitch, 0.0, 2, physicsClientId=cid
-    )
-    proj = p.computeProjectionMatrixFOV(60.0, width / height, 0.01, 10.0, physicsClientId=cid)
-    _, _, rgba, _, _ = p.getCameraImage(
-        width,
-        height,
-        viewMatrix=view,
-        projectionMatrix=proj,
-        renderer=p.ER_BULLET_HARDWARE_OPENGL,
-        physicsClientId=cid,
-    )
-    img = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
-    return save_png(np.ascontiguousarray(img), path)
-
-
 def _has_fileno(stream: Any) -> bool:
     try:
         stream.fileno()
     except (AttributeError, OSError, ValueError):
         return False
     return True
-
-
-def _child_main(argv: Sequence[str]) -> None:
-    """``python -m acord_bench.human.view IN_FD OUT_FD``: the GUI's process."""
-    from multiprocessing.connection import Connection
-
-    inbox = Connection(int(argv[1]), writable=False)
-    outbox = Connection(int(argv[2]), readable=False)
-    gui_process(inbox, outbox)
 
 
 def clock_line(t: float, factor: float | None) -> str:
@@ -790,7 +364,3 @@ __all__ = [
     "textured_quad",
     "window_box",
 ]
-
-
-if __name__ == "__main__":
-    _child_main(sys.argv)
