@@ -7,11 +7,8 @@ request at the same place on the shape, however fast it paints. Time-based inten
 ``period_s``) stay possible in files; then the request is a function of ``t`` (seconds since
 the episode began). :meth:`Intent.at` takes both and reads the one its ``basis`` names.
 
-An intent file (built-ins in ``data/intents/``) has one ``[intent]`` table with ``name``,
-``description``, ``kind`` and the kind's fields (lengths in mm, angles in deg); a user file may
-give the same table inline. A *style* is either a preset name from ``styles.toml``
-(``style = "medium-upright"``) or, where a kind allows it, any point of the axes
-(``press_mm = 3.5, pitch_deg = 15``).
+The kinds, and what each wants (their file fields, lengths in mm and angles in deg, are
+:mod:`acord_bench.scenarios.intent_file`'s):
 
 - ``steady``: ``style``.
 - ``between``: ``press_mm``, ``pitch_deg`` (a style between the presets).
@@ -44,23 +41,29 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from bisect import bisect_right
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar, Literal
+from functools import cached_property
 
 import numpy as np
-from pydantic import AfterValidator, ValidationInfo, field_validator, model_validator
 
-from acord_bench import tomlfile
-from acord_bench.errors import UnknownNameError
 from acord_bench.scenarios.styles import StyleSpace
 
 #: What an intent is a function of: the fraction of the path painted, or seconds.
 PATH, TIME = "path", "time"
 
+#: A wanted (press m, pitch rad) as two floats.
+Pair = tuple[float, float]
+
 
 @dataclass(frozen=True)
 class Intent(ABC):
-    """The style a user wants, in physical (press, pitch), along the path or over time."""
+    """The style a user wants, in physical (press, pitch), along the path or over time.
+
+    A kind implements :meth:`value`; the built-in ones implement :meth:`pair` as well, the
+    same numbers as two floats (a simulated user asks twice a step, and an array per ask
+    costs more than the arithmetic).
+    """
 
     name: str
     description: str
@@ -72,9 +75,18 @@ class Intent(ABC):
         """The wanted (press, pitch) at ``t`` seconds, where ``progress`` of the path is painted."""
         return self.value(progress if self.basis == PATH else t)
 
+    def pair_at(self, t: float, progress: float = 0.0) -> Pair:
+        """:meth:`at` as two floats."""
+        return self.pair(progress if self.basis == PATH else t)
+
     @abstractmethod
     def value(self, x: float) -> np.ndarray:
         """The wanted (press, pitch) at ``x``: progress (0..1) or seconds, as ``basis`` says."""
+
+    def pair(self, x: float) -> Pair:
+        """:meth:`value` as two floats."""
+        v = self.value(x)
+        return float(v[0]), float(v[1])
 
     def change_points(self) -> tuple[float, ...]:
         """Where (in ``basis`` units) the wanted style jumps (empty for smooth or constant)."""
@@ -91,7 +103,10 @@ class SteadyIntent(Intent):
     kind: str = "steady"
 
     def value(self, x: float) -> np.ndarray:
-        return np.array([self.press, self.pitch])
+        return np.array(self.pair(x))
+
+    def pair(self, x: float) -> Pair:
+        return float(self.press), float(self.pitch)
 
 
 @dataclass(frozen=True)
@@ -104,11 +119,40 @@ class StepsIntent(Intent):
     kind: str = "steps"
 
     def value(self, x: float) -> np.ndarray:
-        i = max(0, bisect_right(self.points, x) - 1)
-        return np.array(self.styles[i])
+        return np.array(self.pair(x))
+
+    def pair(self, x: float) -> Pair:
+        press, pitch = self.styles[max(0, bisect_right(self.points, x) - 1)]
+        return float(press), float(pitch)
 
     def change_points(self) -> tuple[float, ...]:
         return self.points[1:]
+
+
+def interp(x: float, xp: Sequence[float], fp: Sequence[float]) -> float:
+    """``np.interp(x, xp, fp)`` for one ``x`` (``xp`` increasing), to the bit: numpy's
+    search and its arithmetic, ``slope * (x - xp[j]) + fp[j]``, in its order (numpy's C
+    loop, built without fused multiply-add where the checks run:
+    ``tests/scenarios/test_intents.py`` holds the two equal)."""
+    n = len(xp)
+    if n == 1:
+        return float(fp[0])
+    if x != x:  # nan
+        return x
+    if x > xp[-1]:
+        return float(fp[-1])
+    if x < xp[0]:
+        return float(fp[0])
+    j = bisect_right(xp, x) - 1  # xp[j] <= x < xp[j + 1]
+    if j == n - 1 or xp[j] == x:
+        return float(fp[j])
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    out = slope * (x - xp[j]) + fp[j]
+    if math.isnan(out):  # numpy tries the other end, then the flat value
+        out = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(out) and fp[j] == fp[j + 1]:
+            out = fp[j]
+    return float(out)
 
 
 @dataclass(frozen=True)
@@ -119,11 +163,22 @@ class SweepIntent(Intent):
     styles: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
     kind: str = "sweep"
 
-    def value(self, x: float) -> np.ndarray:
-        keys = np.array(self.styles)
-        return np.array(
-            [np.interp(x, self.points, keys[:, 0]), np.interp(x, self.points, keys[:, 1])]
+    @cached_property
+    def _keys(self) -> tuple[list[float], list[float], list[float]]:
+        """The points and each axis's keys, as floats (as numpy reads them)."""
+        return (
+            [float(p) for p in self.points],
+            [float(s[0]) for s in self.styles],
+            [float(s[1]) for s in self.styles],
         )
+
+    def value(self, x: float) -> np.ndarray:
+        return np.array(self.pair(x))
+
+    def pair(self, x: float) -> Pair:
+        xp, press, pitch = self._keys
+        x = float(x)
+        return interp(x, xp, press), interp(x, xp, pitch)
 
 
 @dataclass(frozen=True)
@@ -138,12 +193,16 @@ class WideNarrowIntent(Intent):
     kind: str = "wide-narrow"
 
     def value(self, x: float) -> np.ndarray:
+        return np.array(self.pair(x))
+
+    def pair(self, x: float) -> Pair:
         phase = (x / self.period) % 1.0
         if self.waveform == "square":
             w = 0.0 if phase < 0.5 else 1.0
         else:
             w = 0.5 - 0.5 * math.cos(2.0 * math.pi * phase)
-        return np.array([self.narrow_press + w * (self.wide_press - self.narrow_press), self.pitch])
+        press = self.narrow_press + w * (self.wide_press - self.narrow_press)
+        return float(press), float(self.pitch)
 
     def change_points(self) -> tuple[float, ...]:
         return () if self.waveform != "square" else (self.period / 2.0,)
@@ -161,9 +220,12 @@ class DotsIntent(Intent):
     kind: str = "dots"
 
     def value(self, x: float) -> np.ndarray:
+        return np.array(self.pair(x))
+
+    def pair(self, x: float) -> Pair:
         phase = (x / self.period) % 1.0
         pressed = phase < 1.0 - self.lift_fraction
-        return np.array([self.press if pressed else -self.lift, self.pitch])
+        return float(self.press if pressed else -self.lift), float(self.pitch)
 
     def change_points(self) -> tuple[float, ...]:
         return ((1.0 - self.lift_fraction) * self.period, self.period)
@@ -186,7 +248,10 @@ class CompensatingIntent(Intent):
     kind: str = "compensating"
 
     def value(self, x: float) -> np.ndarray:
-        return np.array([self.press, self.pitch])
+        return np.array(self.pair(x))
+
+    def pair(self, x: float) -> Pair:
+        return float(self.press), float(self.pitch)
 
 
 def is_preset(intent: Intent, styles: StyleSpace, x: float, atol: float = 1e-9) -> bool:
@@ -203,329 +268,18 @@ def preset_share(intent: Intent, styles: StyleSpace, samples: int = 201) -> floa
     return float(np.mean([is_preset(intent, styles, float(x)) for x in xs]))
 
 
-# ---- the file's schema ------------------------------------------------------------------------
-
-#: Each intent kind's own fields (besides ``name``, ``description`` and ``kind``).
-INTENT_FIELDS: dict[str, frozenset[str]] = {
-    "steady": frozenset({"style"}),
-    "between": frozenset({"press_mm", "pitch_deg"}),
-    "steps": frozenset({"steps"}),
-    "sweep": frozenset({"keys"}),
-    "wide-narrow": frozenset({"narrow", "wide", "period", "period_s", "waveform"}),
-    "dots": frozenset({"style", "period", "period_s", "lift_fraction", "lift_mm"}),
-    "compensating": frozenset(
-        {
-            "style",
-            "press_mm",
-            "pitch_deg",
-            "extra_press_mm",
-            "extra_pitch_deg",
-            "widen_mm_per_s",
-            "tilt_deg_per_s",
-            "return_s",
-            "uncovered_share",
-        }
-    ),
-}
-#: Fields a kind must give (the others have defaults); ``period`` means period or period_s.
-_REQUIRED: dict[str, tuple[str, ...]] = {
-    "steady": ("style",),
-    "between": ("press_mm", "pitch_deg"),
-    "steps": ("steps",),
-    "sweep": ("keys",),
-    "wide-narrow": ("narrow", "wide", "period"),
-    "dots": ("style", "period"),
-    "compensating": (),  # style, or press_mm and pitch_deg: checked in IntentTable
-}
-_COMMON = ("name", "description", "kind")
-
-Period = tomlfile.between(0.1, 1e4)
-PathPeriod = tomlfile.between(0.01, 1.0)
-AtSeconds = tomlfile.between(0.0, 1e6)
-AtPath = tomlfile.between(0.0, 1.0)
-LiftFraction = tomlfile.between(0.01, 0.99)
-LiftMm = tomlfile.between(0.1, 100.0)
-ExtraPressMm = tomlfile.between(0.0, 10.0)
-ExtraPitchDeg = tomlfile.between(0.0, 40.0)
-RateMmPerS = tomlfile.between(0.01, 100.0)
-RateDegPerS = tomlfile.between(0.01, 1000.0)
-ReturnS = tomlfile.between(0.01, 600.0)
-Share = tomlfile.between(0.0, 0.99)
-
-
-def _styles(info: ValidationInfo) -> StyleSpace:
-    styles = (info.context or {}).get("styles")
-    if styles is None:  # pragma: no cover - the loaders always pass it
-        raise RuntimeError("intent tables are validated with context={'styles': StyleSpace}")
-    return styles
-
-
-def _check_preset(value: str, info: ValidationInfo) -> str:
-    try:
-        _styles(info).get(value)
-    except UnknownNameError as exc:
-        raise tomlfile.fail(str(exc)) from None
-    return value
-
-
-#: The name of a preset in ``styles.toml``.
-Preset = Annotated[tomlfile.Name, AfterValidator(_check_preset)]
-
-
-def _in_range(value: float | None, lo: float, hi: float) -> float | None:
-    if value is not None:
-        problem = tomlfile.range_problem(value, lo, hi)
-        if problem:
-            raise tomlfile.fail(problem)
-    return value
-
-
-class _AxesMixin(tomlfile.FileModel):
-    """``press_mm`` and ``pitch_deg``, each checked against the axes of ``styles.toml``."""
-
-    press_mm: tomlfile.Number | None = None
-    pitch_deg: tomlfile.Number | None = None
-
-    @field_validator("press_mm")
-    @classmethod
-    def _press_in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
-        lo, hi = _styles(info).press_range
-        return _in_range(value, lo * 1000, hi * 1000)
-
-    @field_validator("pitch_deg")
-    @classmethod
-    def _pitch_in_range(cls, value: float | None, info: ValidationInfo) -> float | None:
-        lo, hi = _styles(info).pitch_range
-        return _in_range(value, math.degrees(lo), math.degrees(hi))
-
-
-class StepTable(_AxesMixin):
-    """One entry of ``steps`` or ``keys``: where (``at``: fraction of the path, or ``at_s``:
-    seconds) and which style (``style``: a preset, or ``press_mm`` with ``pitch_deg``)."""
-
-    at: AtPath | None = None  # type: ignore[valid-type]
-    at_s: AtSeconds | None = None  # type: ignore[valid-type]
-    style: Preset | None = None
-
-    @model_validator(mode="after")
-    def _one_place_one_style(self) -> StepTable:
-        if (self.at is None) == (self.at_s is None):
-            what = "both" if self.at is not None else "neither"
-            raise tomlfile.fail(
-                f"give at (fraction of the path) or at_s (seconds), not {what}",
-                "at" if self.at is not None or self.at_s is None else "at_s",
-            )
-        axes = (self.press_mm is not None, self.pitch_deg is not None)
-        if self.style is not None and any(axes):
-            raise tomlfile.fail("give style or press_mm/pitch_deg, not both", "style")
-        if self.style is None and not all(axes):
-            missing = "pitch_deg" if axes[0] else "press_mm"
-            raise tomlfile.fail(
-                "missing (give style, or press_mm and pitch_deg)", missing if any(axes) else "style"
-            )
-        return self
-
-    @property
-    def where(self) -> float:
-        return float(self.at if self.at is not None else self.at_s)  # type: ignore[arg-type]
-
-    def physical(self, styles: StyleSpace) -> tuple[float, float]:
-        if self.style is not None:
-            s = styles.get(self.style)
-            return (s.press, s.pitch)
-        return (self.press_mm / 1000.0, math.radians(self.pitch_deg))  # type: ignore[operator,arg-type]
-
-
-class IntentTable(_AxesMixin):
-    """An ``[intent]`` table; which fields it may hold depends on its ``kind``."""
-
-    renamed: ClassVar[dict[str, str]] = {"height_mm": "press_mm"}
-
-    name: tomlfile.Name | None = None
-    description: str = ""
-    kind: Literal["steady", "between", "steps", "sweep", "wide-narrow", "dots", "compensating"]
-    style: Preset | None = None
-    steps: list[StepTable] | None = None
-    keys: list[StepTable] | None = None
-    narrow: Preset | None = None
-    wide: Preset | None = None
-    period: PathPeriod | None = None  # type: ignore[valid-type]
-    period_s: Period | None = None  # type: ignore[valid-type]
-    waveform: Literal["sine", "square"] = "sine"
-    lift_fraction: LiftFraction = 0.5  # type: ignore[valid-type]
-    lift_mm: LiftMm = 3.0  # type: ignore[valid-type]
-    extra_press_mm: ExtraPressMm = 3.0  # type: ignore[valid-type]
-    extra_pitch_deg: ExtraPitchDeg = 0.0  # type: ignore[valid-type]
-    widen_mm_per_s: RateMmPerS = 4.0  # type: ignore[valid-type]
-    tilt_deg_per_s: RateDegPerS = 10.0  # type: ignore[valid-type]
-    return_s: ReturnS = 1.5  # type: ignore[valid-type]
-    uncovered_share: Share = 0.25  # type: ignore[valid-type]
-
-    @classmethod
-    def allowed_entries(cls, data: dict[str, Any]) -> list[str]:
-        kind = data.get("kind")
-        if kind is None:
-            raise tomlfile.fail("missing (it is required)", "kind")
-        if not isinstance(kind, str) or kind not in INTENT_FIELDS:
-            raise tomlfile.fail(
-                f"unknown intent kind {kind!r}; expected one of {sorted(INTENT_FIELDS)}", "kind"
-            )
-        return [*_COMMON, *sorted(INTENT_FIELDS[kind])]
-
-    @model_validator(mode="after")
-    def _complete(self, info: ValidationInfo) -> IntentTable:
-        for key in _REQUIRED[self.kind]:
-            if key == "period":
-                if self.period is None and self.period_s is None:
-                    raise tomlfile.fail(
-                        "missing (give period, a fraction of the path, or period_s, seconds)",
-                        "period",
-                    )
-                if self.period is not None and self.period_s is not None:
-                    raise tomlfile.fail("give period or period_s, not both", "period_s")
-            elif getattr(self, key) is None:
-                raise tomlfile.fail("missing (it is required)", key)
-        if self.kind in ("steps", "sweep"):
-            self._check_points("steps" if self.kind == "steps" else "keys")
-        if self.kind == "compensating":
-            axes = (self.press_mm is not None, self.pitch_deg is not None)
-            if self.style is not None and any(axes):
-                raise tomlfile.fail("give style or press_mm/pitch_deg, not both", "style")
-            if self.style is None and not all(axes):
-                missing = "pitch_deg" if axes[0] else "press_mm"
-                raise tomlfile.fail(
-                    "missing (give the base style: style, or press_mm and pitch_deg)",
-                    missing if any(axes) else "style",
-                )
-        if self.kind == "wide-narrow":
-            styles = _styles(info)
-            assert self.narrow is not None and self.wide is not None
-            narrow, wide = styles.get(self.narrow), styles.get(self.wide)
-            if not math.isclose(narrow.pitch, wide.pitch):
-                raise tomlfile.fail(
-                    f"wide-narrow holds pitch: {narrow.name!r} and {wide.name!r} "
-                    "differ in pitch (use a steps intent)",
-                    "wide",
-                )
-        return self
-
-    def _check_points(self, key: str) -> None:
-        entries: list[StepTable] = getattr(self, key)
-        if not entries:
-            raise tomlfile.fail('must be a list like [{ at = 0.0, style = "..." }, ...]', key)
-        by_path = entries[0].at is not None
-        last = -math.inf
-        for i, entry in enumerate(entries):
-            field = "at" if by_path else "at_s"
-            if (entry.at is not None) != by_path:
-                raise tomlfile.fail(
-                    f"one list uses at (path) or at_s (seconds), not both; entry 0 uses {field}",
-                    key,
-                    i,
-                    "at_s" if by_path else "at",
-                )
-            if (i == 0 and entry.where != 0.0) or entry.where <= last:
-                unit = "0 (the start of the path)" if by_path else "0 s"
-                raise tomlfile.fail(
-                    f"{key} must start at {unit} and increase strictly", key, i, field
-                )
-            last = entry.where
-
-    @property
-    def basis(self) -> str:
-        if self.kind in ("steps", "sweep"):
-            entries = self.steps if self.kind == "steps" else self.keys
-            return PATH if entries and entries[0].at is not None else TIME
-        if self.kind in ("wide-narrow", "dots"):
-            return PATH if self.period is not None else TIME
-        return PATH
-
-
-def intent_from(table: IntentTable, styles: StyleSpace, name: str) -> Intent:
-    """The intent a validated table describes; its name is the table's ``name`` or ``name``."""
-    name, desc, basis = table.name or name, table.description, table.basis
-    if table.kind == "steady":
-        s = styles.get(table.style)  # type: ignore[arg-type]
-        return SteadyIntent(name, desc, press=s.press, pitch=s.pitch, preset=s.name)
-    if table.kind == "between":
-        press = table.press_mm / 1000.0  # type: ignore[operator]
-        pitch = math.radians(table.pitch_deg)  # type: ignore[arg-type]
-        return SteadyIntent(name, desc, press=press, pitch=pitch, kind="between")
-    if table.kind in ("steps", "sweep"):
-        entries = (table.steps if table.kind == "steps" else table.keys) or []
-        points = tuple(e.where for e in entries)
-        chosen = tuple(e.physical(styles) for e in entries)
-        if table.kind == "sweep":
-            return SweepIntent(name, desc, basis=basis, points=points, styles=chosen)
-        return StepsIntent(
-            name,
-            desc,
-            basis=basis,
-            points=points,
-            styles=chosen,
-            presets=tuple(e.style for e in entries),
-        )
-    if table.kind == "compensating":
-        if table.style is not None:
-            s = styles.get(table.style)
-            press, pitch, preset = s.press, s.pitch, s.name
-        else:
-            press = table.press_mm / 1000.0  # type: ignore[operator]
-            pitch = math.radians(table.pitch_deg)  # type: ignore[arg-type]
-            preset = None
-        return CompensatingIntent(
-            name,
-            desc,
-            press=press,
-            pitch=pitch,
-            preset=preset,
-            extra_press=table.extra_press_mm / 1000.0,
-            extra_pitch=math.radians(table.extra_pitch_deg),
-            widen_rate=table.widen_mm_per_s / 1000.0,
-            tilt_rate=math.radians(table.tilt_deg_per_s),
-            return_s=float(table.return_s),
-            uncovered_share=float(table.uncovered_share),
-        )
-    period = float(table.period if table.period is not None else table.period_s)  # type: ignore[arg-type]
-    if table.kind == "wide-narrow":
-        narrow, wide = styles.get(table.narrow), styles.get(table.wide)  # type: ignore[arg-type]
-        return WideNarrowIntent(
-            name,
-            desc,
-            basis=basis,
-            narrow_press=narrow.press,
-            wide_press=wide.press,
-            pitch=narrow.pitch,
-            period=period,
-            waveform=table.waveform,
-        )
-    s = styles.get(table.style)  # type: ignore[arg-type]
-    return DotsIntent(
-        name,
-        desc,
-        basis=basis,
-        press=s.press,
-        pitch=s.pitch,
-        period=period,
-        lift_fraction=table.lift_fraction,
-        lift=table.lift_mm / 1000.0,
-    )
-
-
 __all__ = [
-    "INTENT_FIELDS",
     "PATH",
     "TIME",
     "CompensatingIntent",
     "DotsIntent",
     "Intent",
-    "IntentTable",
+    "Pair",
     "SteadyIntent",
-    "StepTable",
     "StepsIntent",
     "SweepIntent",
     "WideNarrowIntent",
-    "intent_from",
+    "interp",
     "is_preset",
     "preset_share",
 ]

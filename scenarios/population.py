@@ -53,7 +53,7 @@ from pydantic import create_model, model_validator
 
 from acord_bench import tomlfile
 from acord_bench.errors import BadArgumentError, ConfigFileError, UnknownNameError
-from acord_bench.scenarios.intents import INTENT_FIELDS, IntentTable, intent_from
+from acord_bench.scenarios.intent_file import INTENT_FIELDS, IntentTable, intent_from
 from acord_bench.scenarios.personas import PERSONA_FIELDS, PersonaTable, persona_from
 from acord_bench.scenarios.styles import StyleSpace, load_styles
 

@@ -339,8 +339,7 @@ class SimulatedUser:
         return np.array(self._normalised(self._intended(t, progress)))
 
     def _intended(self, t: float, progress: float) -> Pair:
-        want = self.intent.at(t, progress)
-        w0, w1 = float(want[0]), float(want[1])
+        w0, w1 = self.intent.pair_at(t, progress)
         e0, e1 = self._extra
         if not (e0 or e1):
             return w0, w1
@@ -431,7 +430,7 @@ class SimulatedUser:
             return
         extra = self._extra
         if seen.uncovered > intent.uncovered_share:
-            base = intent.value(0.0)
+            base = intent.pair(0.0)
             low, high = self._low, self._high
             # within the intent's limits and the style axes
             press_hi = min(intent.extra_press, high[0] - float(base[0]))

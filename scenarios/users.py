@@ -28,7 +28,8 @@ from pydantic import model_validator
 
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError, UnknownNameError
-from acord_bench.scenarios.intents import Intent, IntentTable, intent_from
+from acord_bench.scenarios.intent_file import IntentTable, intent_from
+from acord_bench.scenarios.intents import Intent
 from acord_bench.scenarios.personas import InlinePersonaTable, Persona, PersonasFile, persona_from
 from acord_bench.scenarios.population import is_participant_ref, load_participant
 from acord_bench.scenarios.recorded_user import (

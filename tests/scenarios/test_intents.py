@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios.intents import (
@@ -14,9 +17,11 @@ from acord_bench.scenarios.intents import (
     TIME,
     CompensatingIntent,
     DotsIntent,
+    Intent,
     StepsIntent,
     SweepIntent,
     WideNarrowIntent,
+    interp,
     preset_share,
 )
 from acord_bench.scenarios.styles import load_styles
@@ -272,3 +277,51 @@ def test_an_intent_file_holds_only_the_intent_table(tmp_path: Path):
     with pytest.raises(ConfigFileError, match="unknown table") as info:
         load_intent(f)
     assert info.value.field == "user"
+
+
+# ---- the two-float request, against the numpy code it stands in for -------------------------
+
+_X = st.floats(allow_nan=True, allow_infinity=True, width=64) | st.sampled_from(
+    [0.0, -0.0, 0.25, 0.5, 1.0, 1.0 + 1e-12]
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=8, unique=True).map(sorted), st.data(), _X
+)
+def test_the_scalar_interp_is_np_interp_to_the_bit(
+    xp: list[float], data: st.DataObject, x: float
+) -> None:
+    fp = data.draw(
+        st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=len(xp), max_size=len(xp))
+    )
+    # points a key may hold (and between them)
+    for q in (x, *xp, *(0.5 * (a + b) for a, b in zip(xp, xp[1:], strict=False))):
+        with np.errstate(invalid="ignore", over="ignore"):
+            want = float(np.interp(q, xp, fp))
+        assert struct.pack("<d", interp(q, xp, fp)) == struct.pack("<d", want), (q, xp, fp)
+
+
+def _every_kind() -> list[Intent]:
+    return [load_intent(name, STYLES) for name in builtin_intents()] + [
+        SweepIntent(
+            "s", "", points=(0.0, 0.3, 0.7), styles=((0.001, 0.0), (0.009, 0.6), (0.004, 0.2))
+        ),
+        WideNarrowIntent(
+            "w", "", narrow_press=0.002, wide_press=0.008, period=0.3, waveform="square"
+        ),
+        DotsIntent("d", "", press=0.004, period=0.2, lift_fraction=0.3),
+    ]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-0.5, 40.0), st.floats(-0.2, 1.2))
+def test_the_two_float_request_is_the_arrays_to_the_bit(t: float, progress: float) -> None:
+    for intent in _every_kind():
+        want = intent.at(t, progress)
+        got = intent.pair_at(t, progress)
+        assert want.dtype == np.float64 and want.shape == (2,)
+        assert struct.pack("<2d", *got) == want.tobytes(), intent.name
+        x = progress if intent.basis == PATH else t
+        assert struct.pack("<2d", *intent.pair(x)) == intent.value(x).tobytes()

@@ -195,3 +195,82 @@ def test_a_window_at_the_edge_is_clipped_to_the_canvas():
     assert off.paint.size == 0
     m = glance(off, [(cv.x_max + 1.0, 0.0), (cv.x_max + 1.01, 0.0)])
     assert m.sections == 0
+
+
+# ---- the compiled section reader against the numpy code -------------------------------------
+
+
+def _bits(m: object) -> tuple[object, ...]:
+    """A measure's fields, floats by their bits (nan equal to nan)."""
+    out: list[object] = []
+    for v in vars(m).values():
+        for x in v if isinstance(v, tuple) else (v,):
+            out.append(float(x).hex() if isinstance(x, float) else x)
+    return tuple(out)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    size=st.integers(8, 90),
+    bands=st.lists(
+        st.tuples(
+            st.floats(-0.03, 0.03),
+            st.floats(-0.03, 0.03),
+            st.floats(0.0, 2 * math.pi),
+            st.floats(0.0005, 0.012),
+        ),
+        max_size=3,
+    ),
+    speckle=st.floats(0.0, 0.3),
+    red=st.booleans(),
+    sections=st.lists(
+        st.tuples(st.floats(-0.04, 0.04), st.floats(-0.04, 0.04), st.floats(0.0, 2 * math.pi)),
+        min_size=1,
+        max_size=12,
+    ),
+    nearest=st.integers(1, 12),
+    half_span=st.floats(0.001, 0.02),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_the_compiled_reader_measures_what_the_numpy_code_measures(
+    size: int,
+    bands: list[tuple[float, float, float, float]],
+    speckle: float,
+    red: bool,
+    sections: list[tuple[float, float, float]],
+    nearest: int,
+    half_span: float,
+    seed: int,
+) -> None:
+    from acord_bench.scenarios import stroke_measure
+
+    if stroke_measure._kernels() is None:
+        pytest.skip("numba is not installed: only the numpy code runs here")
+    rng = np.random.default_rng(seed)
+    cv = Canvas(center_xy=(0.0, 0.0), size_m=(size * 0.0005, size * 0.0005))
+    paint = rng.random(cv.shape) < speckle
+    for x, y, angle, width in bands:
+        d = 0.05 * np.array([math.cos(angle), math.sin(angle)])
+        paint |= band(cv, np.array([x, y]) - d, np.array([x, y]) + d, width)
+    template = band(cv, np.array([-0.03, 0.0]), np.array([0.03, 0.01]), 0.0015) if red else None
+    centres = np.array([[x, y] for x, y, _ in sections])
+    normals = np.array([[math.cos(a), math.sin(a)] for _, _, a in sections])
+    res = cv.resolution
+    half = max(1, int(round(half_span / res)))
+    want = stroke_measure._measure_numpy(
+        paint, template, cv.x_max, cv.y_max, res, centres, normals, half, nearest
+    )
+    got = measure_stroke(
+        paint, template, cv.x_max, cv.y_max, res, centres, normals, half_span, nearest
+    )
+    assert _bits(got) == _bits(want)
+
+
+def test_sections_and_a_template_off_the_paints_grid_are_refused():
+    cv = canvas()
+    paint = np.zeros(cv.shape, dtype=bool)
+    args = (cv.x_max, cv.y_max, cv.resolution)
+    with pytest.raises(ValueError, match=r"\(k, 2\)"):
+        measure_stroke(paint, None, *args, np.zeros((3, 2)), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="paint's grid"):
+        measure_stroke(paint, paint[1:], *args, np.zeros((3, 2)), np.ones((3, 2)))
