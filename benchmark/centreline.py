@@ -404,6 +404,11 @@ def moved_points(points: FloatArray, alignment: Alignment) -> FloatArray:
 def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
     """Each point's distance (pixels) to the nearest point of the polyline ``line_px``."""
     pts = np.asarray(line_px, dtype=np.float64)
+    kernels = _kernels()
+    if kernels is not None:
+        return kernels.line_distances(
+            np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(pts)
+        )
     a, b = pts[:-1], pts[1:]
     ab = b - a
     length2 = np.einsum("ij,ij->i", ab, ab)

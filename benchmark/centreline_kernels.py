@@ -7,6 +7,7 @@ floating-point operations in the same order, so both give the same bits
 * :func:`section_offsets`: along every sample's probes, the painted probe nearest the line
   within the search distance (ties: the lower index), the run of painted probes holding it,
   and that run's middle ``(s[lo] + s[hi]) / 2``;
+* :func:`line_distances`: each point's distance to the nearest point of a polyline;
 * :func:`centre_pixels`: the pixels within ``radius`` of a centre point (the distance as
   ``sqrt(dr * dr + dc * dc)``, which is how ``scipy.spatial.cKDTree`` computes it), among
   the candidates the numpy code dilates from the centres' own pixels.
@@ -91,4 +92,37 @@ def centre_pixels(
                 dc = (c + 0.5) - cc
                 if math.sqrt(dr * dr + dc * dc) <= limit:
                     out[r, c] = True
+    return out
+
+
+@njit(cache=True, nogil=True)
+def line_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Each point's distance to the nearest point of the polyline ``line``, as
+    ``centreline.line_distances`` computes it: the foot ``a + clip(t, 0, 1) * ab`` with
+    ``t = ((q - a) . ab) / |ab|^2`` (``|ab|^2`` 1 for a repeated point), then
+    ``sqrt(dr * dr + dc * dc)``, the least over the segments."""
+    k = len(points)
+    n = len(line) - 1
+    out = np.full(k, np.inf)
+    for q in range(k):
+        q0, q1 = points[q, 0], points[q, 1]
+        best = np.inf
+        for i in range(n):
+            a0, a1 = line[i, 0], line[i, 1]
+            ab0, ab1 = line[i + 1, 0] - a0, line[i + 1, 1] - a1
+            length2 = ab0 * ab0 + ab1 * ab1
+            t = ((q0 - a0) * ab0 + (q1 - a1) * ab1) / (length2 if length2 > 0 else 1.0)
+            if t < 0.0:  # np.clip: NaN stays NaN
+                t = 0.0
+            elif t > 1.0:
+                t = 1.0
+            d0 = q0 - (a0 + t * ab0)
+            d1 = q1 - (a1 + t * ab1)
+            d = math.sqrt(d0 * d0 + d1 * d1)
+            if d < best:
+                best = d
+            elif d != d:  # a NaN is the least, as np.min has it
+                best = d
+                break
+        out[q] = best
     return out

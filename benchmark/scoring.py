@@ -204,18 +204,70 @@ def _shift_counts(
 Search = Callable[[float, tuple[int, int], int], "tuple[int, float, int, int] | None"]
 
 
+Runs = tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]
+
+
+class _Template:
+    """What the search needs of a template raster alone, kept for its next painting: its
+    pixels, centroid and radius, and (compiled search) the runs of its rotation at every
+    angle searched so far (:func:`acord_bench.scoring_kernels.rotated_runs`)."""
+
+    def __init__(self, t: BoolRaster) -> None:
+        # np.argwhere(t), in the same row-major order, at a fifteenth of its cost.
+        self.points = np.stack(np.divmod(np.flatnonzero(t), t.shape[1]), axis=1).astype(np.float64)
+        self.center = self.points.mean(axis=0)
+        self.radius = float(np.sqrt(((self.points - self.center) ** 2).sum(axis=1)).max())
+        self._runs: dict[float, Runs] = {}
+
+    def rotations(self, kernels: ModuleType) -> Callable[[float], Runs]:
+        """``runs(angle)``: the template's runs rotated by ``angle`` degrees, made once."""
+        d = self.points - self.center
+        d_row, d_col = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
+        center_row, center_col = float(self.center[0]), float(self.center[1])
+        kept = self._runs
+
+        def runs(angle: float) -> Runs:
+            found = kept.get(angle)
+            if found is None:
+                if len(kept) >= _ANGLES_KEPT:
+                    kept.clear()
+                a = math.radians(angle)
+                found = kernels.rotated_runs(
+                    d_row, d_col, center_row, center_col, math.cos(a), math.sin(a)
+                )
+                kept[angle] = found
+            return found
+
+        return runs
+
+
+#: Templates by their raster (shape and set pixels): a worker scores the same few scenarios.
+_TEMPLATES: dict[tuple[tuple[int, ...], bytes], _Template] = {}
+_TEMPLATES_KEPT = 8
+#: Rotations kept per template: the default search's 13 grid and 120 fine angles, and more.
+_ANGLES_KEPT = 512
+
+
+def _template(t: BoolRaster) -> _Template:
+    """The search's view of the template raster ``t``, made once per template (the last
+    :data:`_TEMPLATES_KEPT` are kept)."""
+    key = (t.shape, np.packbits(t).tobytes())
+    found = _TEMPLATES.get(key)
+    if found is None:
+        while len(_TEMPLATES) >= _TEMPLATES_KEPT:
+            del _TEMPLATES[next(iter(_TEMPLATES))]
+        found = _TEMPLATES[key] = _Template(t)
+    return found
+
+
 def _searcher(
-    p: BoolRaster,
-    pad: int,
-    points: npt.NDArray[np.float64],
-    center: npt.NDArray[np.float64],
-    step: int,
-    max_shift_px: float,
+    p: BoolRaster, pad: int, template: _Template, step: int, max_shift_px: float
 ) -> Search:
     """``search(angle, base, reach)``: the best (count, angle, drow, dcol) of the window of
     shifts ``base + step * (i, j)``, ``|i|, |j| <= reach``, at ``angle`` (None when no shift
     of it is in the disc): compiled and run-based where numba is, the numpy gather else.
     ``pad`` is how far any source, shifted, can land outside the template's bounding box."""
+    points, center = template.points, template.center
     kernels = _kernels()
     if kernels is None:
         padded = np.pad(p.view(np.uint8), pad)
@@ -228,31 +280,27 @@ def _searcher(
             return _window_best(counts, base, reach, step, max_shift_px, angle)
 
         return gather
-    # Only the painting around the template, zero outside the raster, as a prefix table.
+    # Only the painting around the template, zero outside the raster, as a prefix table
+    # (LANES columns wider on the right, so that every run counts in whole vectors).
     (r0, c0), (r1, c1) = points.min(axis=0).astype(int) - pad, points.max(axis=0).astype(int) + pad
-    piece = np.zeros((r1 - r0 + 2, c1 - c0 + 2), dtype=np.uint8)
+    piece = np.zeros((r1 - r0 + 2, c1 - c0 + 2 + kernels.LANES), dtype=np.uint8)
     h, w = p.shape
     top, left, bottom, right = max(r0, 0), max(c0, 0), min(r1 + 2, h), min(c1 + 2, w)
     if top < bottom and left < right:
         piece[top - r0 : bottom - r0, left - c0 : right - c0] = p[top:bottom, left:right]
     prefix = kernels.row_prefix(piece)
-    d = points - center
-    d_row, d_col = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
-    center_row, center_col = float(center[0]), float(center[1])
     limit_sq = max_shift_px**2 + 1e-9
+    rotations = template.rotations(kernels)
 
     def runs(angle: float, base: tuple[int, int], reach: int) -> tuple[int, float, int, int] | None:
-        a = math.radians(angle)
-        count, drow, dcol = kernels.window_best(
+        run_row, run_lo, run_hi = rotations(angle)
+        count, drow, dcol = kernels.runs_best(
             prefix,
             -int(r0),
             -int(c0),
-            d_row,
-            d_col,
-            center_row,
-            center_col,
-            math.cos(a),
-            math.sin(a),
+            run_row,
+            run_lo,
+            run_hi,
             base[0],
             base[1],
             reach,
@@ -340,9 +388,8 @@ def best_alignment(
     if refine_step_deg is not None and refine_step_deg <= 0:
         raise ValueError(f"refine_step_deg must be positive or None; got {refine_step_deg}")
 
-    # np.argwhere(t), in the same row-major order, at a fifteenth of its cost.
-    points = np.stack(np.divmod(np.flatnonzero(t), t.shape[1]), axis=1).astype(np.float64)
-    center = points.mean(axis=0)
+    template_ = _template(t)
+    points, center, radius = template_.points, template_.center, template_.radius
     n_template = len(points)
     base_coverage = float(np.count_nonzero(p & t)) / n_template
     center_px = (float(center[0]), float(center[1]))
@@ -351,13 +398,12 @@ def best_alignment(
 
     max_shift_px = max_shift_m / resolution
     reach = math.floor(max_shift_px / shift_step_px + 1e-9)
-    radius = float(np.sqrt(((points - center) ** 2).sum(axis=1)).max())
     # Rotated sources can leave the raster by up to the largest arc a template pixel moves.
     sweep = math.ceil(math.radians(max_angle_deg) * radius) + 1
     # Refinement windows are centred on a shift up to ``reach`` steps out and reach as far
     # again.
     pad = 2 * reach * shift_step_px + sweep
-    search = _searcher(p, pad, points, center, shift_step_px, max_shift_px)
+    search = _searcher(p, pad, template_, shift_step_px, max_shift_px)
 
     # The identity's rotation first: where it covers every template pixel nothing can beat
     # it (a tie at another angle loses on the angle, and so does every refined angle).

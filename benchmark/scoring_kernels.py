@@ -2,11 +2,14 @@
 
 For one rotation of the template it counts, for every shift of a window, the template pixels
 whose backward-mapped source is painted, as the numpy search does, but from runs: the
-rotated template pixels are sorted into runs of consecutive columns of one row, and a run
-covers ``P[row, end] - P[row, start]`` painted pixels of a shifted row, ``P`` the painting's
-row-wise prefix sums. That is the same integer for every shift as the numpy gather's sum
-(``tests/benchmark/test_consistency_equivalence.py`` holds the two searches equal on random
-and real paintings), at a few per cent of its work for a 1.5 mm line.
+rotated template pixels are sorted into runs of consecutive columns of one row
+(:func:`rotated_runs`, which depends on the template and the angle only, so
+:mod:`acord_bench.scoring` keeps them for the next painting), and a run covers
+``P[row, end] - P[row, start]`` painted pixels of a shifted row, ``P`` the painting's
+row-wise prefix sums (:func:`runs_best`). That is the same integer for every shift as the
+numpy gather's sum (``tests/benchmark/test_consistency_equivalence.py`` holds the two
+searches equal on random and real paintings), at a few per cent of its work for a 1.5 mm
+line.
 
 The rotation is computed as ``scoring._rotated_sources`` computes it (the same floating-point
 operations in the same order, ``np.rint``), so the sources are the same pixels.
@@ -34,37 +37,27 @@ def row_prefix(padded: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def window_best(
-    prefix: np.ndarray,
-    origin_row: int,
-    origin_col: int,
+def rotated_runs(
     d_row: np.ndarray,
     d_col: np.ndarray,
     center_row: float,
     center_col: float,
     cos: float,
     sin: float,
-    base_row: int,
-    base_col: int,
-    reach: int,
-    step: int,
-    limit_sq: float,
-) -> tuple[int, int, int]:
-    """The best shift ``base + step * (i, j)``, ``|i|, |j| <= reach``, within the shift disc
-    (``drow^2 + dcol^2 <= limit_sq``) for the template pixels ``center + d`` rotated by the
-    angle of ``cos``, ``sin``: ``(count, drow, dcol)``, ties to the shortest shift, then the
-    smallest ``drow``, then ``dcol`` (``_window_best``'s rule); count -1 when no shift of
-    the window is in the disc. ``prefix`` is :func:`row_prefix` of a zero-padded piece of
-    the painting whose pixel ``(0, 0)`` is the painting's ``(-origin_row, -origin_col)``;
-    it must hold every pixel a shifted source reads."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The template pixels ``center + d`` rotated by the angle of ``cos``, ``sin`` (their
+    nearest painting pixels, as ``scoring._rotated_sources`` finds them), as runs of
+    consecutive columns of one row: ``(row, lo, hi)``, columns ``lo .. hi - 1``, in raster
+    coordinates, rows ascending and columns ascending within a row. A source that two template
+    pixels map to starts a new run, so every template pixel is counted once."""
     n = len(d_row)
     rows = np.empty(n, dtype=np.int64)
     cols = np.empty(n, dtype=np.int64)
     msin = -sin
     for q in range(n):
         # scoring._rotated_sources, operation for operation.
-        rows[q] = int(np.rint(cos * d_row[q] + sin * d_col[q] + center_row)) + origin_row
-        cols[q] = int(np.rint(msin * d_row[q] + cos * d_col[q] + center_col)) + origin_col
+        rows[q] = int(np.rint(cos * d_row[q] + sin * d_col[q] + center_row))
+        cols[q] = int(np.rint(msin * d_row[q] + cos * d_col[q] + center_col))
     # Sort the sources by row (counting sort), then each row's columns (insertion sort: a
     # row of a thin line holds a few pixels).
     top = rows.min()
@@ -88,40 +81,82 @@ def window_best(
                 line_cols[b + 1] = line_cols[b]
                 b -= 1
             line_cols[b + 1] = value
-    span = 2 * reach + 1
-    # acc[i, k]: shift row base_row + step * (i - reach), column base_col + step * (reach - k)
-    # (k runs against j, so the prefix is read forwards).
-    acc = np.zeros((span, span), dtype=np.int32)
-    height, width = prefix.shape
+    run_row = np.empty(n, dtype=np.int64)
+    run_lo = np.empty(n, dtype=np.int64)
+    run_hi = np.empty(n, dtype=np.int64)
+    count = 0
     for r in range(n_rows):
-        row = top + r
         q = start[r]
         while q < start[r + 1]:
-            # A run of consecutive columns; a repeated source starts a new one.
             stop = q + 1
             while stop < start[r + 1] and line_cols[stop] == line_cols[stop - 1] + 1:
                 stop += 1
-            lo = line_cols[q] - base_col - step * reach
-            hi = line_cols[stop - 1] + 1 - base_col - step * reach
+            run_row[count] = top + r
+            run_lo[count] = line_cols[q]
+            run_hi[count] = line_cols[stop - 1] + 1
+            count += 1
             q = stop
-            if (
-                row - base_row - step * reach < 0
-                or row - base_row + step * reach >= height
-                or lo < 0
-                or hi + step * (span - 1) >= width
-            ):
-                raise IndexError("window_best: a shifted source falls outside the prefix")
+    return run_row[:count].copy(), run_lo[:count].copy(), run_hi[:count].copy()
+
+
+#: Shifts of one row are counted this many at a time (the vector width of int32 adds): a
+#: prefix this much wider than a window lets the count run in whole vectors.
+LANES = 8
+
+
+@njit(cache=True, nogil=True)
+def runs_best(
+    prefix: np.ndarray,
+    origin_row: int,
+    origin_col: int,
+    run_row: np.ndarray,
+    run_lo: np.ndarray,
+    run_hi: np.ndarray,
+    base_row: int,
+    base_col: int,
+    reach: int,
+    step: int,
+    limit_sq: float,
+) -> tuple[int, int, int]:
+    """The best shift ``base + step * (i, j)``, ``|i|, |j| <= reach``, within the shift disc
+    (``drow^2 + dcol^2 <= limit_sq``) for the template pixels of the runs of
+    :func:`rotated_runs`: ``(count, drow, dcol)``, ties to the shortest shift, then the
+    smallest ``drow``, then ``dcol`` (``_window_best``'s rule); count -1 when no shift of
+    the window is in the disc. ``prefix`` is :func:`row_prefix` of a zero-padded piece of
+    the painting whose pixel ``(0, 0)`` is the painting's ``(-origin_row, -origin_col)``;
+    it must hold every pixel a shifted source reads (and, to count in whole vectors,
+    :data:`LANES` columns more on the right)."""
+    span = 2 * reach + 1
+    lanes = (span + LANES - 1) // LANES * LANES
+    # acc[i, k]: shift row base_row + step * (i - reach), column base_col + step * (reach - k)
+    # (k runs against j, so the prefix is read forwards).
+    acc = np.zeros((span, lanes), dtype=np.int32)
+    height, width = prefix.shape
+    for q in range(len(run_row)):
+        row = run_row[q] + origin_row
+        lo = run_lo[q] + origin_col - base_col - step * reach
+        hi = run_hi[q] + origin_col - base_col - step * reach
+        if (
+            row - base_row - step * reach < 0
+            or row - base_row + step * reach >= height
+            or lo < 0
+            or hi + step * (span - 1) >= width
+        ):
+            raise IndexError("window_best: a shifted source falls outside the prefix")
+        if step == 1 and hi + lanes <= width:  # whole vectors; lanes past span are unread
+            for i in range(span):
+                line = prefix[row - (base_row + i - reach)]
+                out = acc[i]
+                ends = line[hi : hi + lanes]
+                starts = line[lo : lo + lanes]
+                for k in range(lanes):
+                    out[k] += ends[k] - starts[k]
+        else:
             for i in range(span):
                 line = prefix[row - (base_row + step * (i - reach))]
                 out = acc[i]
-                if step == 1:  # contiguous slices: the loop the compiler vectorises
-                    ends = line[hi : hi + span]
-                    starts = line[lo : lo + span]
-                    for k in range(span):
-                        out[k] += ends[k] - starts[k]
-                else:
-                    for k in range(span):
-                        out[k] += line[hi + step * k] - line[lo + step * k]
+                for k in range(span):
+                    out[k] += line[hi + step * k] - line[lo + step * k]
     best, best_d2, best_row, best_col = -1, 0, 0, 0
     for i in range(span):
         drow = base_row + step * (i - reach)
@@ -143,3 +178,38 @@ def window_best(
             ):
                 best, best_d2, best_row, best_col = count, d2, drow, dcol
     return best, best_row, best_col
+
+
+@njit(cache=True, nogil=True)
+def window_best(
+    prefix: np.ndarray,
+    origin_row: int,
+    origin_col: int,
+    d_row: np.ndarray,
+    d_col: np.ndarray,
+    center_row: float,
+    center_col: float,
+    cos: float,
+    sin: float,
+    base_row: int,
+    base_col: int,
+    reach: int,
+    step: int,
+    limit_sq: float,
+) -> tuple[int, int, int]:
+    """:func:`runs_best` of the template pixels ``center + d`` rotated by the angle of
+    ``cos``, ``sin`` (:func:`rotated_runs` then :func:`runs_best`, in one call)."""
+    run_row, run_lo, run_hi = rotated_runs(d_row, d_col, center_row, center_col, cos, sin)
+    return runs_best(
+        prefix,
+        origin_row,
+        origin_col,
+        run_row,
+        run_lo,
+        run_hi,
+        base_row,
+        base_col,
+        reach,
+        step,
+        limit_sq,
+    )

@@ -30,6 +30,7 @@ from acord_bench.centreline import (
     centre_raster,
     centreline_scores,
     cross_sections,
+    line_distances,
     probe_layout,
     template_samples,
 )
@@ -194,6 +195,41 @@ def test_the_centre_raster_is_that_of_before(path: str, case: tuple) -> None:
     got = centre_raster(centres, shape, RES, width)
     assert got.dtype == np.bool_ and got.shape == shape
     assert np.array_equal(got, want)
+
+
+def reference_line_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    length2 = np.einsum("ij,ij->i", ab, ab)
+    out = np.full(len(points), np.inf)
+    for start in range(0, len(points), 1024):
+        q = points[start : start + 1024, None, :]
+        t = np.einsum("psk,sk->ps", q - a[None], ab) / np.where(length2 > 0, length2, 1.0)
+        foot = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+        out[start : start + 1024] = np.sqrt(((q - foot) ** 2).sum(axis=2)).min(axis=1)
+    return out
+
+
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_line=st.integers(2, 40),
+    n_points=st.integers(0, 2500),
+    grid=st.booleans(),
+)
+def test_line_distances_are_those_of_before(
+    path: str, seed: int, n_line: int, n_points: int, grid: bool
+) -> None:
+    rng = np.random.default_rng(seed)
+    line = rng.uniform(0.0, 300.0, size=(n_line, 2))
+    line[rng.integers(0, n_line)] = line[0]  # a repeated point is no segment
+    points = rng.uniform(-50.0, 350.0, size=(n_points, 2))
+    if grid:  # feet on segment ends and exact distances
+        line, points = np.round(line), np.round(points * 2) / 2
+    got = line_distances(points, line)
+    assert got.tobytes() == reference_line_distances(points, line).tobytes()
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
