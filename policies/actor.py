@@ -10,7 +10,8 @@ from __future__ import annotations
 import os
 import pickle
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,31 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {
 
 
 # -- the actor ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _PlainActor:
+    """The actor's weights as :meth:`DeterministicActor.act` runs them: detached views (of
+    the parameters ``source`` stands for), each hidden layer with its activation, and the
+    action bounds (``low``, ``span = high - low``) as float32 numpy."""
+
+    source: torch.Tensor
+    device: torch.device
+    layers: tuple[tuple[torch.Tensor, torch.Tensor, Callable[[torch.Tensor], torch.Tensor]], ...]
+    mu_weight: torch.Tensor
+    mu_bias: torch.Tensor
+    low: np.ndarray
+    span: np.ndarray
+
+    @property
+    def on_cpu(self) -> bool:
+        return self.device.type == "cpu"
+
+    def squashed(self, h: torch.Tensor) -> torch.Tensor:
+        """``tanh(mu(latent(h)))`` of a batch on the weights' device."""
+        for weight, bias, activation in self.layers:
+            h = activation(F.linear(h, weight, bias))
+        return F.linear(h, self.mu_weight, self.mu_bias).tanh_()
 
 
 class DeterministicActor(nn.Module):
@@ -81,43 +107,67 @@ class DeterministicActor(nn.Module):
         self.manifest: dict[str, Any] = {}
         self.observation_space: spaces.Box | None = None
         self.action_space: spaces.Box | None = None
-        self._plain: tuple[Any, ...] | None = None
+        self._plain: _PlainActor | None = None
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         squashed = torch.tanh(self.mu(self.latent(obs)))
-        return self.action_low + (0.5 * (squashed + 1.0) * (self.action_high - self.action_low))
+        low, high = self._bound("action_low"), self._bound("action_high")
+        return low + (0.5 * (squashed + 1.0) * (high - low))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Action(s) for one observation (obs_dim,) or a batch (B, obs_dim), as numpy.
 
         The same operations as :meth:`forward`, bit for bit, on detached views of the
-        weights: without the module call and autograd machinery a step's action costs
-        about half as much (a sweep calls this once per control step)."""
+        weights: the layers and the tanh in torch (numpy's float32 matmul and tanh round
+        differently), the squashed output's affine map to the action bounds in numpy (the
+        same float32 operations, elementwise, in the same order). Without the module call,
+        autograd's machinery and four small torch operations a step's action costs about a
+        third as much (a sweep calls this once per control step)."""
         x = np.asarray(obs, dtype=np.float32)
         single = x.ndim == 1
-        if self._plain is None or self._plain[0] is not self.mu.weight:
-            self._plain = self._detached()
-        _, layers, mu_w, mu_b, low, span = self._plain
-        h = torch.as_tensor(x.reshape(1, -1) if single else x, device=low.device)
-        for weight, bias, activation in layers:
-            h = F.linear(h, weight, bias)
-            h = activation(h)
-        squashed = F.linear(h, mu_w, mu_b).tanh_()
-        action = (low + (0.5 * (squashed + 1.0) * span)).cpu().numpy()
+        plain = self._plain
+        if plain is None or plain.source is not self._mu_weight():
+            plain = self._plain = self._detached()
+        h = torch.from_numpy(x.reshape(1, -1) if single else x)  # shares x, as as_tensor
+        if plain.on_cpu:
+            squashed = plain.squashed(h).numpy()
+        else:
+            squashed = plain.squashed(h.to(plain.device)).cpu().numpy()
+        action = plain.low + 0.5 * (squashed + 1.0) * plain.span
         return action[0] if single else action
 
-    def _detached(self) -> tuple[Any, ...]:
+    def _mu_weight(self) -> object:
+        # self.mu.weight without two nn.Module.__getattr__ calls (a few us a step): whether
+        # the cache still holds this actor's parameters (a .to() makes new ones).
+        mu = self._modules["mu"]
+        assert mu is not None  # set in __init__
+        return mu._parameters["weight"]
+
+    def _detached(self) -> _PlainActor:
         # Detached views share the parameters' storage, so a later load_state_dict (an
         # in-place copy) shows through; a .to() makes new parameters and a new cache.
+        layers: list[tuple[torch.Tensor, torch.Tensor, Callable[[torch.Tensor], torch.Tensor]]]
         layers = []
         modules = list(self.latent)
         for linear, activation in zip(modules[::2], modules[1::2], strict=True):
             assert isinstance(linear, nn.Linear)
             act = torch.Tensor.relu_ if isinstance(activation, nn.ReLU) else activation
             layers.append((linear.weight.detach(), linear.bias.detach(), act))
-        low = self.action_low.detach()
-        span = (self.action_high - self.action_low).detach()
-        return (self.mu.weight, layers, self.mu.weight.detach(), self.mu.bias.detach(), low, span)
+        low, high = self._bound("action_low"), self._bound("action_high")
+        # float32, as forward's (high - low) and its sums are
+        span = (high - low).detach().cpu().numpy()
+        return _PlainActor(
+            source=self.mu.weight,
+            device=self.mu.weight.device,
+            layers=tuple(layers),
+            mu_weight=self.mu.weight.detach(),
+            mu_bias=self.mu.bias.detach(),
+            low=low.detach().cpu().numpy(),
+            span=span,
+        )
+
+    def _bound(self, name: str) -> torch.Tensor:
+        return self.get_buffer(name)  # typed, where the attribute reads as Tensor | Module
 
     def architecture(self) -> dict[str, Any]:
         return {

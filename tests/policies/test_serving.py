@@ -70,6 +70,8 @@ def test_serving_imports_no_training_module() -> None:
         "bad = [m for m in sys.modules if m.split('.')[0] == 'stable_baselines3'"
         " or m.startswith('acord_bench.policies.') and m not in "
         "('acord_bench.policies.serving', 'acord_bench.policies.head', "
+        "'acord_bench.policies.head_manifest', 'acord_bench.policies.head_observation', "
+        "'acord_bench.policies.head_command', 'acord_bench.policies.tracing_rules', "
         "'acord_bench.policies.manifest')]"
         "\nassert not bad, bad"
     )

@@ -1,0 +1,178 @@
+"""What a painting policy's output becomes: the env's command, read in its action frame,
+capped, low-pass filtered, and held for its action repeat.
+
+Part of the policy head (:mod:`acord_bench.policies.head`). The functions
+(:func:`waypoint_frame_to_world`, :func:`cap_speed`, :func:`low_pass`) say each step on
+arrays; :class:`PolicyCommand`, which the head runs every control step, takes the same IEEE
+operations in the same order on the four entries as plain floats (a numpy call on a
+four-vector costs more than its arithmetic), each float32 result rounded as numpy rounds it,
+so its commands are the functions' to the bit (``tests/policies/test_serving.py`` checks
+it). No torch and no training library here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from acord_bench.policies.head_manifest import ACTION_FRAMES
+from acord_bench.policies.head_observation import layout, unit_xy, waypoint_direction
+
+__all__ = ["HeldDecision", "PolicyCommand", "cap_speed", "low_pass", "waypoint_frame_to_world"]
+
+
+def _f32(value: float) -> float:
+    """``value`` rounded to float32 as numpy rounds it (to nearest), as a float."""
+    return float(np.float32(value))
+
+
+def _frame_xy(a0: float, a1: float, direction: tuple[float, float] | None) -> tuple[float, float]:
+    """The x-y of a ``waypoint``-frame action (along, across) in world x-y, in float64,
+    shortened to length 1 at most (:func:`waypoint_frame_to_world`)."""
+    al0, al1 = (1.0, 0.0) if direction is None else direction
+    # float(a0) * along + float(a1) * across, across = (-along[1], along[0])
+    x = a0 * al0 + a1 * -al1
+    y = a0 * al1 + a1 * al0
+    speed = float(np.hypot(x, y))
+    if speed > 1.0:
+        x, y = x / speed, y / speed
+    return x, y
+
+
+def low_pass(
+    action: np.ndarray, previous: np.ndarray, beta: float, axes: Sequence[int] | None = None
+) -> np.ndarray:
+    """The policies' action filter: ``beta * previous + (1 - beta) * clip(action, -1, 1)``
+    on ``axes`` (``None``: all 4; the other entries pass clipped but unfiltered).
+    ``previous`` is the command the env applied last."""
+    action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+    if not beta:
+        return action
+    on = slice(None) if axes is None else list(axes)
+    action[on] = beta * np.asarray(previous, dtype=np.float32)[on] + (1.0 - beta) * action[on]
+    return action
+
+
+def cap_speed(action: np.ndarray, cap: float | None) -> np.ndarray:
+    """The policies' x-y speed cap: an x-y command longer than ``cap`` (a share of full
+    speed) is scaled down to that length, its direction kept; ``None``: no cap."""
+    action = np.asarray(action, dtype=np.float32)
+    if cap is None:
+        return action
+    speed = float(np.hypot(action[0], action[1]))
+    if speed <= cap:
+        return action
+    out = action.copy()
+    out[:2] *= cap / speed
+    return out
+
+
+def waypoint_frame_to_world(action: np.ndarray, observation: np.ndarray) -> np.ndarray:
+    """A ``waypoint``-frame action as the env's: its x-y entries, (along, across) the line
+    from the brush to the next waypoint (across: 90 deg counter-clockwise from along), turned
+    into world x-y, then shortened to at most full speed (length 1) so no per-axis clip bends
+    its direction. The other entries pass clipped to [-1, 1]. ``observation`` is the painting
+    observation acted on, raw or scaled (only the direction of its first waypoint offset is
+    read). On the waypoint itself the frame is the world's.
+
+    Why a frame: in world x-y, tracing a shape asks the network for an output that turns with
+    every segment; along the line it is one constant (the speed, 0 across), the motion of the
+    scripted tracer. The policy can still command any x-y motion: this is a rotation."""
+    action = np.clip(np.asarray(action, dtype=np.float32).reshape(-1), -1.0, 1.0)
+    direction = waypoint_direction(observation)
+    xy = _frame_xy(
+        float(action[0]),
+        float(action[1]),
+        None if direction is None else (float(direction[0]), float(direction[1])),
+    )
+    out = action.copy()
+    out[:2] = xy
+    return out
+
+
+@dataclass(frozen=True)
+class PolicyCommand:
+    """The policy's (four-axis) output as the env's command: turned into world x-y
+    (``waypoint`` frame), capped, then low-pass filtered (on ``filter_axes``; all when
+    ``None``) against the command the env applied last. The cap comes before the filter, so
+    the filtered command stays within it."""
+
+    action_filter: float = 0.0
+    speed_cap: float | None = None
+    filter_axes: tuple[int, ...] | None = None
+    action_frame: str = "world"
+    # The filter's factors as numpy rounds them in low_pass (float32), and its axes.
+    _beta: np.float32 = field(init=False, repr=False, compare=False)
+    _rest: np.float32 = field(init=False, repr=False, compare=False)
+    _axes: tuple[int, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.action_frame not in ACTION_FRAMES:
+            raise ValueError(
+                f"action_frame must be one of {list(ACTION_FRAMES)}, got {self.action_frame!r}"
+            )
+        # Each axis once: low_pass's fancy index filters a repeated one once.
+        axes = (
+            tuple(range(4)) if self.filter_axes is None else tuple(dict.fromkeys(self.filter_axes))
+        )
+        if any(not 0 <= a < 4 for a in axes):
+            raise ValueError(f"filter_axes must be entries of a 4-axis command, got {axes}")
+        object.__setattr__(self, "_beta", np.float32(self.action_filter))
+        object.__setattr__(self, "_rest", np.float32(1.0 - self.action_filter))
+        object.__setattr__(self, "_axes", axes)
+
+    def __call__(self, action: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        """The command sent for the raw painting ``observation`` acted on."""
+        values = np.asarray(action, dtype=np.float32).reshape(-1).tolist()
+        if len(values) != 4:
+            raise ValueError(f"a painting command has 4 entries, got {len(values)}")
+        return np.array(self.values(values, observation), dtype=np.float32)
+
+    def values(self, action: list[float], observation: np.ndarray) -> list[float]:
+        """:meth:`__call__` on the four entries of a float32 action as floats (each a float32
+        value), returning the command's four entries the same way."""
+        # np.clip(a, -1, 1), NaN and -0.0 passed as numpy passes them
+        a = [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in action]
+        flat = np.asarray(observation).reshape(-1)
+        if self.action_frame == "waypoint":
+            w = layout()["waypoints"].start
+            x, y = _frame_xy(a[0], a[1], unit_xy(float(flat[w]), float(flat[w + 1])))
+            a[0], a[1] = _f32(x), _f32(y)
+        cap = self.speed_cap
+        if cap is not None:
+            x32, y32 = np.float32(a[0]), np.float32(a[1])
+            speed = float(np.hypot(x32, y32))  # float32, as cap_speed's
+            if not speed <= cap:  # NaN too, as cap_speed
+                factor = np.float32(cap / speed)
+                a[0], a[1] = float(x32 * factor), float(y32 * factor)
+        if self.action_filter:
+            p = layout()["previous_action"].start
+            previous = flat[p : p + 4].astype(np.float32).tolist()
+            beta, rest = self._beta, self._rest
+            for i in self._axes:
+                a[i] = float(beta * np.float32(previous[i]) + rest * np.float32(a[i]))
+        return a
+
+
+class HeldDecision:
+    """A policy's decisions held for its action repeat: the policy is asked on the first step
+    after :meth:`reset` and every ``repeat``-th step after; in between, its last answer stands
+    (an ACORD slider moved in between is taken at the next decision)."""
+
+    def __init__(self, repeat: int = 1) -> None:
+        self.repeat = int(repeat)
+        self._held: np.ndarray | None = None
+        self._left = 0
+
+    def reset(self) -> None:
+        self._held = None
+        self._left = 0
+
+    def __call__(self, decide: Callable[[], np.ndarray]) -> np.ndarray:
+        if self._held is None or self._left == 0:
+            self._held = np.asarray(decide(), dtype=np.float32).copy()
+            self._left = self.repeat
+        self._left -= 1
+        return self._held.copy()
