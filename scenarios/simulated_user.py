@@ -9,17 +9,10 @@ units unless it says otherwise.
 
 **What the user sees** (:class:`~acord_bench.scenarios.perception.Seen`, nothing else comes
 in): the painted canvas near the brush, the red line on it, where the brush is, its visible
-tilt, and the gap under a lifted brush. Every ``glance_interval`` seconds the user looks: they
-measure the stroke just behind the brush on the raster
-(:func:`~acord_bench.scenarios.perception.glance`) and read its width as a press through what
-they learnt from the presets' example strokes
-(:class:`~acord_bench.scenarios.perception.WidthBelief`, never the paint model's own width
-law or numbers), the tilt from the handle, or a lifted brush's press as minus the gap. Changes
-below a just-noticeable difference are not perceived: each percept (width, tilt) holds until
-the measurement differs from it by more than its JND (``width_weber`` of the width,
-``tilt_jnd_deg``), the values and sources in :mod:`acord_bench.scenarios.perception`. The
-user acts on that view ``perception_delay`` seconds late, plus Gaussian noise (std
-``perception_noise``).
+tilt, and the gap under a lifted brush, read every ``glance_interval`` seconds through JNDs
+by the user's eye (:class:`~acord_bench.scenarios.user_eye.Eye`, the values and sources in
+:mod:`acord_bench.scenarios.perception`). The user acts on that view ``perception_delay``
+seconds late, plus Gaussian noise (std ``perception_noise``).
 
 **What the user wants**: the request of the intent at the user's place on the path
 (:meth:`SimulatedUser.intended`). A ``compensating`` intent
@@ -38,7 +31,8 @@ near the crossover frequency omega_c, with an effective delay tau_e of 0.2-0.4 s
 rate-controlled element (the joystick sets the style's rate: Y_c = K/s) the operator acts as a
 gain, u = (omega_c / K) e; for a position-controlled one (the sliders set the style through a
 lagging map: Y_c ~ K) as an integrator, dk/dt = (omega_c / K) e. The operator does not know K;
-it is learnt online from what they see (:class:`_SlopeLearner`): K-hat, style units per unit of
+it is learnt online from what they see
+(:class:`~acord_bench.scenarios.user_learning.SlopeLearner`): K-hat, style units per unit of
 ``x``, where ``x`` is the slider position, or for the joystick the deflection integrated over
 time.
 
@@ -64,13 +58,9 @@ zone, and the hand lets go: the joystick springs back to zero, a slider stays. B
 submovements the hand is still: the input moves in bursts with pauses (move and wait). A new
 submovement may start before the last one ends; it replaces the rest of the old plan.
 
-Sliders: the user does not know what the sliders do. They assume slider 1 acts on press and
-slider 2 on pitch (the labels say so) but learn each slider's direction and sensitivity online
-from their own moves and what they then see (starting from sliders at 0.5 and the guess "up
-means more, full travel spans the axis"). A user who holds a slider at its end, still wants
-more, and sees the style worse than it was at its best during that push, concludes the slider
-works the other way. Joystick: the direction is known (the stick is labelled and responds at
-once); only the rate is learnt.
+Sliders: the user does not know what the sliders do and learns each one's direction and
+sensitivity online; the joystick's direction is known and only its rate is learnt
+(:mod:`acord_bench.scenarios.user_learning`).
 
 Persona effects besides, in the order they apply each step:
 
@@ -101,138 +91,39 @@ that pair them in :mod:`acord_bench.scenarios.users`.
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
-from collections import deque
 from collections.abc import Sequence
-from typing import Generic, TypeVar
 
 import numpy as np
 
 from acord_bench.errors import UnknownNameError
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.intents import CompensatingIntent, Intent
-from acord_bench.scenarios.perception import (
-    NOTHING_SEEN,
-    Seen,
-    StrokeMeasure,
-    example_widths,
-    glance,
-)
+from acord_bench.scenarios.perception import Seen, StrokeMeasure
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.styles import Style, StyleSpace
+from acord_bench.scenarios.user_eye import Eye
+from acord_bench.scenarios.user_learning import (
+    SLIDER_START,
+    SLOPE_GUESS,
+    History,
+    Pair,
+    SlopeLearner,
+    sign,
+)
+from acord_bench.scenarios.width_belief import example_widths
 
 #: The version of the simulated user's behaviour: results stored under another were made by
 #: another model and are not reused (the sweep's user digest includes it). 2: the stroke is
 #: measured on the canvas and read through a learnt width belief, with JNDs; compensating.
 USER_MODEL_VERSION = "2"
-#: Brush positions a user remembers (the path the glance reads the stroke along).
-TIP_MEMORY = 24
-
-#: Where sliders start, and the user's first guess of each slope (normalised style per unit of
-#: ``x``): "up means more", spanning the axis over the slider's travel (or over a second of
-#: full joystick deflection).
-SLIDER_START = 0.5
-SLOPE_GUESS = 1.0
-
 # The per-step work runs on plain Python floats, a pair per 2-vector (a call into numpy costs
 # more than the arithmetic on two numbers). Each line does the IEEE operations the numpy code
 # before it did, in its order, so an episode's every number is the same to the bit
 # (tests/benchmark/test_episode_equivalence.py). Python's min(max(x, lo), hi) is np.clip,
 # ties and signed zeros included.
 
-#: A 2-vector: (press, pitch) or the two inputs.
-Pair = tuple[float, float]
-T = TypeVar("T")
-
-
-class _History(Generic[T]):
-    """Timed samples (added in time order), looked up as they were at an earlier time."""
-
-    def __init__(self, horizon: float) -> None:
-        self.horizon = horizon
-        self.times: list[float] = []
-        self.values: list[T] = []
-
-    def __len__(self) -> int:
-        return len(self.times)
-
-    def add(self, t: float, value: T) -> None:
-        times = self.times
-        times.append(t)
-        self.values.append(value)
-        # keep one sample older than the horizon, so a lookup at t - horizon still finds one
-        cut, drop = t - self.horizon, 0
-        while len(times) - drop > 2 and times[drop + 1] <= cut:
-            drop += 1
-        if drop:
-            del times[:drop], self.values[:drop]
-
-    def at(self, t: float) -> T:
-        """The latest sample taken at or before ``t`` (the earliest one if none was)."""
-        i = bisect_right(self.times, t + 1e-9)
-        return self.values[i - 1 if i else 0]
-
-
-class _SlopeLearner:
-    """Each input's slope (normalised style per unit of ``x``), learnt from the user's own moves.
-
-    The user compares how far ``x`` moved over a window of ``window`` seconds with how far the
-    style they see moved over the matching window ``lag`` seconds later (the time the brush and
-    their eyes take to respond). The slope is an exponentially forgetting least-squares fit of
-    one on the other, started from the prior "up means more" (:data:`SLOPE_GUESS`) with the
-    weight of a small move. Its size is kept above ``min_slope`` so the user always dares to
-    move; the sign may flip only when ``signed`` (sliders: the direction is unknown).
-    """
-
-    def __init__(
-        self,
-        lag: float,
-        signed: bool = True,
-        window: float = 0.5,
-        memory: float = 10.0,
-        prior_weight: float = 2e-3,
-        min_slope: float = 0.25,
-    ) -> None:
-        self.lag, self.signed, self.window, self.memory = lag, signed, window, memory
-        self.min_slope, self.prior_weight = min_slope, prior_weight
-        self.sxx = [prior_weight, prior_weight]
-        self.sxy = [prior_weight * SLOPE_GUESS] * 2
-        self._floor = prior_weight * 1e-3
-
-    def update(self, t: float, dt: float, xs: _History[Pair], seen: _History[Pair]) -> None:
-        x_now, x_then = xs.at(t - self.lag), xs.at(t - self.lag - self.window)
-        y_now, y_then = seen.at(t), seen.at(t - self.window)
-        forget = math.exp(-dt / self.memory)
-        for i in (0, 1):
-            x = x_now[i] - x_then[i]
-            y = y_now[i] - y_then[i]
-            sxx = forget * self.sxx[i] + x * x * dt
-            sxy = forget * self.sxy[i] + x * y * dt
-            # renormalise (keeping the ratio) so a long still spell cannot underflow to 0/0
-            if sxx < self._floor:
-                scale = self._floor / sxx
-                sxx, sxy = sxx * scale, sxy * scale
-            self.sxx[i], self.sxy[i] = sxx, sxy
-
-    def flip(self, i: int) -> None:
-        """Believe input ``i`` works the other way, with only a prior's weight behind it."""
-        b = self.slope()[i]
-        self.sxx[i] = self.prior_weight
-        self.sxy[i] = -b * self.prior_weight
-
-    def slope(self) -> Pair:
-        m = self.min_slope
-        b0, b1 = self.sxy[0] / self.sxx[0], self.sxy[1] / self.sxx[1]
-        if not self.signed:
-            return max(m, b0), max(m, b1)
-        return (-1.0 if b0 < 0.0 else 1.0) * max(m, abs(b0)), (-1.0 if b1 < 0.0 else 1.0) * max(
-            m, abs(b1)
-        )
-
-
-def _sign(v: float) -> float:
-    """np.sign of one float."""
-    return 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0 if v == 0.0 else v
+#: The timed history, by the name it had here (tests/benchmark/test_episode_equivalence.py).
+_History = History
 
 
 class SimulatedUser:
@@ -251,7 +142,7 @@ class SimulatedUser:
     DONE_SHARE = 0.25
     #: A compensating user tilts less (not more) when the bare red line lies at least this
     #: much (the cosine of its direction from the paint) towards the handle, -x.
-    TILT_SIDE = 0.5
+    TILT_SIDE = Eye.TILT_SIDE
 
     def __init__(
         self, persona: Persona, intent: Intent, styles: StyleSpace, name: str = ""
@@ -286,15 +177,23 @@ class SimulatedUser:
         self._high = (float(styles.press_range[1]), float(styles.pitch_range[1]))
         self._span = (self._high[0] - self._low[0], self._high[1] - self._low[1])
         guess = self.RESPONSE_GUESS.get(kind, 0.05)
-        self._learner = _SlopeLearner(p.perception_delay + guess, signed=kind is InputKind.SLIDERS)
+        self._learner = SlopeLearner(p.perception_delay + guess, signed=kind is InputKind.SLIDERS)
         self._lookback = p.effective_delay + guess  # the hand's movement not yet seen
         horizon = max(self._lookback, self._learner.lag + self._learner.window) + 2 * dt
-        self._view: _History[Pair] = _History(p.perception_delay + 2 * dt)  # on view (true)
-        self._perceived_hist: _History[Pair] = _History(
+        self._view: History[Pair] = History(p.perception_delay + 2 * dt)  # on view (true)
+        self._perceived_hist: History[Pair] = History(
             max(p.effective_delay, self._learner.window) + 2 * dt
         )
-        self._progress: _History[float] = _History(p.reaction_time + 2 * dt)
-        self._x_hist: _History[Pair] = _History(horizon)
+        self._progress: History[float] = History(p.reaction_time + 2 * dt)
+        self._x_hist: History[Pair] = History(horizon)
+        # per-step constants: a lapse's chance a step, where a submovement's axis ends, a
+        # still joystick, and how a slider pinned at its end is judged (_doubt_limits)
+        self._lapse_chance = -math.expm1(-p.lapse_rate * dt)
+        self._done_below = self.DONE_SHARE * p.error_threshold
+        self._still = max(p.dead_zone, 1e-12)
+        self._blend = 1.0 - math.exp(-self.control_dt / 0.3)
+        self._tolerance = p.error_threshold + 3.0 * p.perception_noise
+        self._near_end = 2.0 * p.slider_speed * self.control_dt
         start = SLIDER_START if kind is InputKind.SLIDERS else 0.0
         self._x = [start, start]
         self._plan = [0.0, 0.0]  # remaining planned style displacement, per axis
@@ -308,15 +207,10 @@ class SimulatedUser:
         self._perceived: Pair = (math.nan, math.nan)
         self._request: Pair = (math.nan, math.nan)
         self._moving = False
-        # what the eye holds between glances (percepts move only by more than a JND)
-        self._tips: deque[tuple[float, float]] = deque(maxlen=TIP_MEMORY)
-        self._next_glance = -math.inf
-        self._last_glance = math.nan
-        self._held_width = math.nan
-        self._held_tilt = math.nan
-        self._seen_style: Pair = (math.nan, math.nan)
-        self.last_measure: StrokeMeasure = NOTHING_SEEN
-        self._extra = [0.0, 0.0]  # a compensating user's extra (press m, pitch rad)
+        # what the eye holds between glances (percepts move only by more than a JND), and a
+        # compensating user's extra (press m, pitch rad)
+        self._eye = Eye(p, self.belief, self._compensating, self._low, self._high)
+        self._extra = self._eye.extra
         self.choice: int | None = None
         self.effort = 0.0
         self.last_effort = 0.0
@@ -387,67 +281,12 @@ class SimulatedUser:
         return np.array(self._perceive(seen))
 
     def _perceive(self, seen: Seen) -> Pair:
-        p, t = self.persona, float(seen.t)
-        if seen.tip_xy is not None:
-            self._tips.append(seen.tip_xy)
-        if t < self._next_glance - 1e-9:
-            return self._seen_style
-        since = t - self._last_glance if math.isfinite(self._last_glance) else 0.0
-        self._next_glance, self._last_glance = t + p.glance_interval, t
-        tilt_jnd = math.radians(p.tilt_jnd_deg)
-        if not (abs(seen.pitch - self._held_tilt) <= tilt_jnd):  # nan: the first look
-            self._held_tilt = float(seen.pitch)
-        if seen.lift > 0.0:
-            self._held_width = math.nan
-            self.last_measure = NOTHING_SEEN
-            self._seen_style = (-float(seen.lift), self._held_tilt)
-            return self._seen_style
-        if seen.window is not None and self._tips:
-            self.last_measure = glance(seen.window, self._tips)
-            width = self.last_measure.width
-        else:
-            self.last_measure = NOTHING_SEEN
-            width = seen.stroke_width if seen.stroke_width > 0.0 else math.nan
-        if math.isfinite(width) and not (
-            abs(width - self._held_width) <= p.width_weber * self._held_width
-        ):
-            self._held_width = width
-        if self._compensating is not None:
-            self._compensate(self._compensating, self.last_measure, since)
-        press = (
-            self.belief.press(self._held_width, self._held_tilt, self.last_measure.heading)
-            if math.isfinite(self._held_width)
-            else math.nan
-        )
-        self._seen_style = (float(press), self._held_tilt)
-        return self._seen_style
+        return self._eye.look(seen)
 
-    def _compensate(self, intent: CompensatingIntent, seen: StrokeMeasure, since: float) -> None:
-        """Update the extra press and tilt a compensating user allows themselves, from what
-        this look showed of the red line just behind the brush (``since``: s since the last
-        look). Nothing changes while no red line is in view."""
-        if seen.line_seen == 0 or since <= 0.0:
-            return
-        extra = self._extra
-        if seen.uncovered > intent.uncovered_share:
-            base = intent.pair(0.0)
-            low, high = self._low, self._high
-            # within the intent's limits and the style axes
-            press_hi = min(intent.extra_press, high[0] - float(base[0]))
-            extra[0] = min(extra[0] + intent.widen_rate * since, max(press_hi, 0.0))
-            gx, gy = seen.gap_xy
-            if intent.extra_pitch > 0.0:
-                # a tilted brush lays its belly down, away from the handle (towards +x at a
-                # positive tilt): a broader mark. Tilt more, unless the bare line lies
-                # clearly on the handle's side (-x), where less tilt brings the paint back
-                lo = max(-intent.extra_pitch, low[1] - float(base[1]))
-                hi = min(intent.extra_pitch, high[1] - float(base[1]))
-                toward_handle = gx < -self.TILT_SIDE * math.hypot(gx, gy)
-                step = -intent.tilt_rate * since if toward_handle else intent.tilt_rate * since
-                extra[1] = min(max(extra[1] + step, min(lo, 0.0)), max(hi, 0.0))
-        else:
-            fade = math.exp(-since / intent.return_s)
-            extra[0], extra[1] = extra[0] * fade, extra[1] * fade
+    @property
+    def last_measure(self) -> StrokeMeasure:
+        """What the last look measured (nothing, between looks, the look before)."""
+        return self._eye.last_measure
 
     # ---- closed-loop input ------------------------------------------------------------------
 
@@ -482,7 +321,7 @@ class SimulatedUser:
             self.last_effort, self.last_input, self.last_moving = 0.0, None, False
             return None
 
-        if t >= self._lapse_until and u_lapse < -math.expm1(-p.lapse_rate * dt):
+        if t >= self._lapse_until and u_lapse < self._lapse_chance:
             self._lapse_until = t + p.lapse_duration
         lapsed = t < self._lapse_until
         x = self._x
@@ -518,7 +357,7 @@ class SimulatedUser:
             self._last_event, started = t, True
 
         joystick = self.input_kind is InputKind.JOYSTICK
-        done_below = self.DONE_SHARE * p.error_threshold
+        done_below = self._done_below
         fresh = [0.0, 0.0]
         for i in (0, 1):
             rate = p.crossover * plan[i] / slope[i]  # dx/dt, the crossover law on the plan
@@ -540,7 +379,7 @@ class SimulatedUser:
             )
             self._last_action = (out[0], out[1])
             self._x = [x[0] + out[0] * dt, x[1] + out[1] * dt]
-            still = max(p.dead_zone, 1e-12)
+            still = self._still
             moving = abs(out[0]) >= still or abs(out[1]) >= still
             self.last_effort = (abs(out[0]) + abs(out[1])) * dt
         else:
@@ -602,16 +441,14 @@ class SimulatedUser:
         p = self.persona
         # an impression over a fraction of a second, and a margin beyond what noise alone
         # would show, so that a noisy eye does not talk itself out of the right direction
-        blend = 1.0 - math.exp(-self.control_dt / 0.3)
-        tolerance = p.error_threshold + 3.0 * p.perception_noise
-        near_end = 2.0 * p.slider_speed * self.control_dt
+        blend, tolerance, near_end = self._blend, self._tolerance, self._near_end
         for i in (0, 1):
             size = abs(error[i])
             hands_off = size <= p.error_threshold
             self._impression[i] += blend * (size - self._impression[i])
             worse = self._impression[i]
             k = self._x[i]
-            want = 0.0 if hands_off else _sign(raw_aim[i] - k)
+            want = 0.0 if hands_off else sign(raw_aim[i] - k)
             if want != self._push_dir[i]:
                 self._push_dir[i], self._push_best[i] = want, worse
             self._push_best[i] = min(self._push_best[i], worse)

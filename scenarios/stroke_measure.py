@@ -80,14 +80,28 @@ def sections_behind(
     if not pts:
         raise ValueError("sections_behind needs at least one brush position")
     pts.reverse()  # from the brush back
+    # The sections' grid reaches back at most ``reach``: the walk stops at the first point
+    # beyond it (every length the grid reads is then the one a full walk gives: the same sums
+    # in the same order, and each clamp at the total leaves a point inside ``reach`` alone).
+    reach = max(skip - spacing, skip + spacing * count, STILL_PATH)
     arc = [0.0]
-    for (x0, y0), (x1, y1) in zip(pts, pts[1:], strict=False):
-        arc.append(arc[-1] + math.hypot(x1 - x0, y1 - y0))
+    x0, y0 = pts[0]
+    for k in range(1, len(pts)):
+        x1, y1 = pts[k]
+        total = arc[-1] + math.hypot(x1 - x0, y1 - y0)
+        arc.append(total)
+        if total >= reach:
+            break
+        x0, y0 = x1, y1
     total = arc[-1]
     if total < STILL_PATH:
         x, y = float(pts[0][0]), float(pts[0][1])
         return np.tile([x, y], (count, 1)), np.tile([0.0, 1.0], (count, 1))
-    n = sum(1 for j in range(count) if skip + spacing * j <= total) or 1
+    n = 0
+    for j in range(count):
+        if skip + spacing * j <= total:
+            n += 1
+    n = n or 1
     # the path at skip + (j - 1) * spacing, j = 0 .. n + 1: section j's centre is point
     # j + 1, its heading from point j + 2 to point j (a spacing either side)
     grid, i = [], 1

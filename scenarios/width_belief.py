@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_left
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
@@ -45,6 +45,10 @@ class WidthBelief:
     pitches: tuple[float, ...]
     along: tuple[tuple[float, ...], ...]
     across: tuple[tuple[float, ...], ...]
+    #: the widths along and across at each tilt asked for (:func:`_widths_at_tilt`)
+    _at_tilt: dict[float, tuple[tuple[float, ...], tuple[float, ...]]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         if len(self.presses) < 2:
@@ -62,21 +66,13 @@ class WidthBelief:
         """The widths (m) the person expects at each of ``presses`` for this tilt and
         direction of travel (plain floats: a handful of numbers, read every glance)."""
         p = abs(float(pitch))
-        q = self.pitches
-        if len(q) == 1:
-            wa, wc = list(self.along[0]), list(self.across[0])
-        else:
-            k = bisect_left(q, p) - 1
-            k = min(max(k, 0), len(q) - 2)
-            f = (p - q[k]) / (q[k + 1] - q[k])  # linear, extrapolated past the last
-            lo_a, hi_a, lo_c, hi_c = (
-                self.along[k],
-                self.along[k + 1],
-                self.across[k],
-                self.across[k + 1],
-            )
-            wa = [a + f * (b - a) for a, b in zip(lo_a, hi_a, strict=True)]
-            wc = [a + f * (b - a) for a, b in zip(lo_c, hi_c, strict=True)]
+        known = self._at_tilt
+        widths = known.get(p)
+        if widths is None:
+            if len(known) >= 64:
+                known.clear()
+            widths = known[p] = _widths_at_tilt(self, p)
+        wa, wc = widths
         cx, cy = heading
         # across the travel the stroke shows the oval's extent normal to the heading
         return [math.hypot(a * cx, c * cy) for a, c in zip(wa, wc, strict=True)]
@@ -100,6 +96,25 @@ class WidthBelief:
         k = min(max(bisect_left(w, width) - 1, 0), len(w) - 2)
         slope = (p[k + 1] - p[k]) / max(w[k + 1] - w[k], 1e-9)
         return max(0.0, p[k] + slope * (width - w[k]))
+
+
+def _widths_at_tilt(belief: WidthBelief, p: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The example widths along and across at each press for a tilt of ``p`` rad (>= 0):
+    linear in tilt between the examples', extrapolated past the last. Cached: a person's held
+    tilt changes only past its JND, so the same few tilts come back glance after glance
+    (:attr:`WidthBelief._at_tilt` keeps them)."""
+    q = belief.pitches
+    if len(q) == 1:
+        return belief.along[0], belief.across[0]
+    k = bisect_left(q, p) - 1
+    k = min(max(k, 0), len(q) - 2)
+    f = (p - q[k]) / (q[k + 1] - q[k])
+    lo_a, hi_a = belief.along[k], belief.along[k + 1]
+    lo_c, hi_c = belief.across[k], belief.across[k + 1]
+    return (
+        tuple(a + f * (b - a) for a, b in zip(lo_a, hi_a, strict=True)),
+        tuple(a + f * (b - a) for a, b in zip(lo_c, hi_c, strict=True)),
+    )
 
 
 def _example_width(

@@ -274,3 +274,61 @@ def test_sections_and_a_template_off_the_paints_grid_are_refused():
         measure_stroke(paint, None, *args, np.zeros((3, 2)), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="paint's grid"):
         measure_stroke(paint, paint[1:], *args, np.zeros((3, 2)), np.ones((3, 2)))
+
+
+def _sections_of_the_full_walk(
+    pts: list[tuple[float, float]], count: int, spacing: float, skip: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``sections_behind`` before it stopped its walk at the sections' reach."""
+    pts = pts[::-1]
+    arc = [0.0]
+    for (x0, y0), (x1, y1) in zip(pts, pts[1:], strict=False):
+        arc.append(arc[-1] + math.hypot(x1 - x0, y1 - y0))
+    total = arc[-1]
+    if total < 0.002:
+        x, y = float(pts[0][0]), float(pts[0][1])
+        return np.tile([x, y], (count, 1)), np.tile([0.0, 1.0], (count, 1))
+    n = sum(1 for j in range(count) if skip + spacing * j <= total) or 1
+    grid, i = [], 1
+    for j in range(n + 2):
+        d = min(max(skip + (j - 1) * spacing, 0.0), total)
+        while i < len(arc) - 1 and arc[i] < d:
+            i += 1
+        seg = arc[i] - arc[i - 1]
+        f = (d - arc[i - 1]) / seg if seg > 0.0 else 0.0
+        (x0, y0), (x1, y1) = pts[i - 1], pts[i]
+        grid.append((x0 + f * (x1 - x0), y0 + f * (y1 - y0)))
+    centres, normals = [], []
+    first: tuple[float, float] | None = None
+    for j in range(n):
+        hx, hy = grid[j][0] - grid[j + 2][0], grid[j][1] - grid[j + 2][1]
+        norm = math.hypot(hx, hy)
+        hx, hy = (hx / norm, hy / norm) if norm > 1e-12 else (1.0, 0.0)
+        if first is None:
+            first = (hx, hy)
+        elif hx * first[0] + hy * first[1] < math.cos(math.radians(MAX_TURN_DEG)):
+            break
+        centres.append(grid[j + 1])
+        normals.append((-hy, hx))
+    return np.array(centres), np.array(normals)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    steps=st.lists(
+        st.tuples(st.floats(0.0, 0.006), st.floats(-math.pi, math.pi)), min_size=0, max_size=30
+    ),
+    count=st.integers(1, 14),
+    spacing=st.floats(-0.001, 0.004),
+    skip=st.floats(0.0, 0.03),
+)
+def test_the_walk_behind_the_brush_stops_where_the_sections_end(
+    steps: list[tuple[float, float]], count: int, spacing: float, skip: float
+) -> None:
+    pts, x, y = [(0.01, -0.02)], 0.01, -0.02
+    for length, angle in steps:
+        x, y = x + length * math.cos(angle), y + length * math.sin(angle)
+        pts.append((x, y))
+    want = _sections_of_the_full_walk(pts, count, spacing, skip)
+    got = sections_behind(pts, count, spacing, skip)
+    assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()

@@ -1,0 +1,134 @@
+"""A simulated user's eye: what they read off the view, held between glances, and what a
+compensating user allows themselves from it.
+
+Every ``glance_interval`` seconds the user looks (:meth:`Eye.look`): they measure the stroke
+just behind the brush on the raster (:func:`~acord_bench.scenarios.perception.glance`) and
+read its width as a press through what they learnt from the presets' example strokes
+(:class:`~acord_bench.scenarios.width_belief.WidthBelief`), the tilt from the handle, or a
+lifted brush's press as minus the gap. Each percept (width, tilt) holds until the measurement
+differs from it by more than its JND (``width_weber`` of the width, ``tilt_jnd_deg``).
+
+A compensating user (:class:`~acord_bench.scenarios.intents.CompensatingIntent`) judges each
+look's red line beside the stroke (:meth:`Eye.compensate`): more than ``uncovered_share`` of
+it bare, and they press harder and tilt more, within the intent's limits and the style axes;
+covered, and the extra decays with the time constant ``return_s``. The extra is
+:attr:`Eye.extra`, which :class:`~acord_bench.scenarios.simulated_user.SimulatedUser` adds to
+its request.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from acord_bench.scenarios.intents import CompensatingIntent
+from acord_bench.scenarios.perception import NOTHING_SEEN, Seen, StrokeMeasure, glance
+from acord_bench.scenarios.personas import Persona
+from acord_bench.scenarios.user_learning import Pair
+from acord_bench.scenarios.width_belief import WidthBelief
+
+#: Brush positions a user remembers (the path the glance reads the stroke along).
+TIP_MEMORY = 24
+
+
+class Eye:
+    """What one simulated user sees in one episode (made afresh at each reset)."""
+
+    #: A compensating user tilts less (not more) when the bare red line lies at least this
+    #: much (the cosine of its direction from the paint) towards the handle, -x.
+    TILT_SIDE = 0.5
+
+    def __init__(
+        self,
+        persona: Persona,
+        belief: WidthBelief,
+        compensating: CompensatingIntent | None,
+        low: Pair,
+        high: Pair,
+    ) -> None:
+        self.persona, self.belief, self.compensating = persona, belief, compensating
+        self._low, self._high = low, high  # the style axes (physical)
+        self._tilt_jnd = math.radians(persona.tilt_jnd_deg)
+        self.tips: deque[tuple[float, float]] = deque(maxlen=TIP_MEMORY)
+        self.next_glance = -math.inf
+        self.last_glance = math.nan
+        self.held_width = math.nan
+        self.held_tilt = math.nan
+        self.seen_style: Pair = (math.nan, math.nan)
+        self.last_measure: StrokeMeasure = NOTHING_SEEN
+        self.extra = [0.0, 0.0]  # a compensating user's extra (press m, pitch rad)
+
+    def look(self, seen: Seen) -> Pair:
+        """The (press, pitch) the user reads off the view (physical units; press nan while
+        nothing is painted yet). Called once a step: a new look every ``glance_interval``
+        seconds, the last percept between looks.
+
+        A look measures the stroke just behind the brush in the window of the canvas (or
+        takes the view's ``stroke_width`` when it brings no window), moves the held width and
+        tilt to the measured ones where they differ by more than a JND, and reads the press
+        off the held width through :attr:`belief`; a lifted brush shows its gap
+        (press = -lift) and ends the stroke the width was held for.
+        """
+        p, t = self.persona, float(seen.t)
+        if seen.tip_xy is not None:
+            self.tips.append(seen.tip_xy)
+        if t < self.next_glance - 1e-9:
+            return self.seen_style
+        since = t - self.last_glance if math.isfinite(self.last_glance) else 0.0
+        self.next_glance, self.last_glance = t + p.glance_interval, t
+        if not (abs(seen.pitch - self.held_tilt) <= self._tilt_jnd):  # nan: the first look
+            self.held_tilt = float(seen.pitch)
+        if seen.lift > 0.0:
+            self.held_width = math.nan
+            self.last_measure = NOTHING_SEEN
+            self.seen_style = (-float(seen.lift), self.held_tilt)
+            return self.seen_style
+        if seen.window is not None and self.tips:
+            self.last_measure = glance(seen.window, self.tips)
+            width = self.last_measure.width
+        else:
+            self.last_measure = NOTHING_SEEN
+            width = seen.stroke_width if seen.stroke_width > 0.0 else math.nan
+        if math.isfinite(width) and not (
+            abs(width - self.held_width) <= p.width_weber * self.held_width
+        ):
+            self.held_width = width
+        if self.compensating is not None:
+            self.compensate(self.compensating, self.last_measure, since)
+        press = (
+            self.belief.press(self.held_width, self.held_tilt, self.last_measure.heading)
+            if math.isfinite(self.held_width)
+            else math.nan
+        )
+        self.seen_style = (float(press), self.held_tilt)
+        return self.seen_style
+
+    def compensate(self, intent: CompensatingIntent, seen: StrokeMeasure, since: float) -> None:
+        """Update the extra press and tilt a compensating user allows themselves, from what
+        this look showed of the red line just behind the brush (``since``: s since the last
+        look). Nothing changes while no red line is in view."""
+        if seen.line_seen == 0 or since <= 0.0:
+            return
+        extra = self.extra
+        if seen.uncovered > intent.uncovered_share:
+            base = intent.pair(0.0)
+            low, high = self._low, self._high
+            # within the intent's limits and the style axes
+            press_hi = min(intent.extra_press, high[0] - base[0])
+            extra[0] = min(extra[0] + intent.widen_rate * since, max(press_hi, 0.0))
+            gx, gy = seen.gap_xy
+            if intent.extra_pitch > 0.0:
+                # a tilted brush lays its belly down, away from the handle (towards +x at a
+                # positive tilt): a broader mark. Tilt more, unless the bare line lies
+                # clearly on the handle's side (-x), where less tilt brings the paint back
+                lo = max(-intent.extra_pitch, low[1] - base[1])
+                hi = min(intent.extra_pitch, high[1] - base[1])
+                toward_handle = gx < -self.TILT_SIDE * math.hypot(gx, gy)
+                step = -intent.tilt_rate * since if toward_handle else intent.tilt_rate * since
+                extra[1] = min(max(extra[1] + step, min(lo, 0.0)), max(hi, 0.0))
+        else:
+            fade = math.exp(-since / intent.return_s)
+            extra[0], extra[1] = extra[0] * fade, extra[1] * fade
+
+
+__all__ = ["TIP_MEMORY", "Eye"]
