@@ -239,11 +239,10 @@ def check_answer(
         if item.required:
             raise AnswerError(section, item.id, f"is required ({_expected(item, conditions)})")
         return None
-    if item.kind in ("likert", "tlx") or (item.kind == "number" and item.integer):
-        number = int(_as_number(section, item, value, whole=True))
-    elif item.kind == "number":
-        number = float(_as_number(section, item, value, whole=False))
     if item.kind in ("likert", "tlx", "number"):
+        whole = item.kind != "number" or bool(item.integer)
+        given = _as_number(section, item, value, whole=whole)
+        number = int(given) if whole else float(given)
         assert item.min is not None and item.max is not None
         if not item.min <= number <= item.max:
             raise AnswerError(

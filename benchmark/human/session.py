@@ -149,6 +149,14 @@ class RealTime(gym.Wrapper):
     ) -> None:
         super().__init__(env)
         self.speed, self.rule, self.clock, self.sleep = check_speed(speed), rule, clock, sleep
+        dt = getattr(env.unwrapped, "control_dt", None)
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not dt > 0:
+            raise TypeError(
+                "RealTime paces an env with a control period (control_dt, seconds above 0); "
+                f"{type(env.unwrapped).__name__} has control_dt = {dt!r}"
+            )
+        #: the env's control period (s), fixed for the env's life
+        self.control_dt = float(dt)
         self._warn = warn
         self.stamps: list[float] = []
         self.warnings: list[float] = []
@@ -175,7 +183,7 @@ class RealTime(gym.Wrapper):
             self._due = now
         self.stamps.append(now)
         out = self.env.step(action)
-        dt = float(self.env.unwrapped.control_dt)
+        dt = self.control_dt
         if math.isfinite(self.speed):
             period = dt / self.speed
             self._due += period
@@ -324,7 +332,7 @@ def play(
     # before the window opens and the clock runs: never in the session's first steps
     warm_up()
     env = PaintingEnv(scenario, **proto.env_kwargs())
-    view: Any = None
+    view: gym.Env | None = None
     try:
         if make_view is not None:
             view = make_view(env, style_line(the_intent))
@@ -340,8 +348,9 @@ def play(
     def on_menu(options: Sequence[Any]) -> None:
         png = preset_examples(scenario, options, out / "presets.png", seed=seed)
         announce(f"the presets, each as the tracer paints it: {png}")
-        if hasattr(view, "show_menu"):
-            view.show_menu(options, png, MENU_INSTRUCTIONS)
+        show_menu = getattr(view, "show_menu", None)
+        if show_menu is not None:
+            show_menu(options, png, MENU_INSTRUCTIONS)
 
     def console(text: str) -> None:
         print(f"acord-bench: warning: {text}", file=sys.stderr, flush=True)
@@ -364,8 +373,9 @@ def play(
             "user_spec": user.name,
             "input_source": source.name,
         }
-        if hasattr(view, "screenshot"):
-            view.screenshot(out / "screenshot.png")
+        screenshot = getattr(view, "screenshot", None)
+        if screenshot is not None:
+            screenshot(out / "screenshot.png")
     finally:
         if view is not None:
             view.close()

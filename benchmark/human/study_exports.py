@@ -70,6 +70,7 @@ def export_study(study_dir: str | Path, out: str | Path, *, force: bool = False)
     folder = claim_folder(Path(out), force=force, what="--export", ours_if=EXPORTS)
     people = answers.people if answers is not None else []
     q = answers.questionnaire if answers is not None else None
+    conditions = list(answers.conditions) if answers is not None else []
     _write_csv(
         folder / "participants.csv",
         [
@@ -241,7 +242,7 @@ def export_study(study_dir: str | Path, out: str | Path, *, force: bool = False)
                         if isinstance(value, dict):
                             for c, rank in value.items():
                                 rank_rows.append([p.id, item.id, item.dimension, c, rank, at])
-                            ranked = list(item.options) or list(answers.conditions)
+                            ranked = list(item.options) or conditions
                             for left, right in itertools.combinations(ranked, 2):
                                 for v in ranking_differences([value], left, right):
                                     pair_rows.append([p.id, item.id, left, right, v])

@@ -91,8 +91,9 @@ def score_tables(trials: list[Trial]) -> list[str]:
         cov = [t.scores["coverage"] for t in trials if t.controller == c]
         con = [t.scores["consistency"] for t in trials if t.controller == c]
         lines.append(
-            f"| {md_text(c)} | {len(cov)} | {_fmt(np.mean(cov))} +- {_fmt(np.std(cov))} | "
-            f"{_fmt(np.mean(con))} +- {_fmt(np.std(con))} |"
+            f"| {md_text(c)} | {len(cov)} | {_fmt(float(np.mean(cov)))} +- "
+            f"{_fmt(float(np.std(cov)))} | {_fmt(float(np.mean(con)))} +- "
+            f"{_fmt(float(np.std(con)))} |"
         )
     lines += [
         "",

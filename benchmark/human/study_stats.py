@@ -50,10 +50,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from acord_bench.errors import BadArgumentError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: The paper's Cauchy prior scale for the signed-rank test (and JASP's default).
 WILCOXON_R = 1 / math.sqrt(2)
@@ -205,9 +209,7 @@ def signed_rank_bf(
         if t >= burn:
             kept_delta[:, t - burn] = delta
 
-    from scipy.special import logsumexp
-
-    log_post0 = float(logsumexp(log_dens) - math.log(log_dens.size))
+    log_post0 = _logsumexp(log_dens) - math.log(log_dens.size)
     log_prior0 = -math.log(math.pi * r)
     bf10 = math.exp(min(log_prior0 - log_post0, 700.0))
     flat = kept_delta.reshape(-1)
@@ -292,21 +294,29 @@ _U_RANGE = (-25.0, 45.0)
 _U_STEP = 0.1
 
 
+def _logsumexp(a: ArrayLike) -> float:
+    """log(sum(exp(a))) over all of ``a``, computed without overflow (scipy's ``logsumexp``,
+    which returns the value alone unless asked for its sign as well)."""
+    from scipy.special import logsumexp
+
+    out = logsumexp(a)
+    assert not isinstance(out, tuple)  # no return_sign: the value alone
+    return float(out)
+
+
 def _log_integral(effects: Sequence[_Effect], ss_total: float, n_obs: int) -> float:
     """log of the BF of ``effects`` (1 or 2 of them) against the grand mean, their g's
     integrated over their priors (in u = log g, on a grid: see :data:`_U_STEP`)."""
-    from scipy.special import logsumexp
-
     u = np.arange(_U_RANGE[0], _U_RANGE[1] + _U_STEP / 2, _U_STEP)
     if len(effects) == 1:
         e = effects[0]
         f = _log_bf_given_g(effects, [u], ss_total, n_obs) + _log_prior_u(u, e.r)
-        return float(logsumexp(f) + math.log(_U_STEP))
+        return _logsumexp(f) + math.log(_U_STEP)
     if len(effects) != 2:
         raise ValueError("one or two effects")
     e1, e2 = effects
     u2 = u[None, :]
-    total = []
+    total: list[float] = []
     for chunk in np.array_split(u, 8):  # rows of the grid, a few at a time
         u1 = chunk[:, None]
         f = (
@@ -314,8 +324,8 @@ def _log_integral(effects: Sequence[_Effect], ss_total: float, n_obs: int) -> fl
             + _log_prior_u(u1, e1.r)
             + _log_prior_u(u2, e2.r)
         )
-        total.append(logsumexp(f))
-    return float(logsumexp(total) + 2 * math.log(_U_STEP))
+        total.append(_logsumexp(f))
+    return _logsumexp(total) + 2 * math.log(_U_STEP)
 
 
 @dataclass(frozen=True)
@@ -389,7 +399,9 @@ def rm_anova_bf(
     return AnovaResult(n_s, names, means, bf, r_fixed, r_random)
 
 
-def oneway_anova_bf(groups: Sequence[Sequence[float]], *, r: float = ANOVA_R_FIXED) -> float:
+def oneway_anova_bf(
+    groups: Sequence[Sequence[float] | np.ndarray], *, r: float = ANOVA_R_FIXED
+) -> float:
     """The JZS Bayes factor of a balanced one-way between-subjects design (equal group
     sizes): BF10 for a difference between the groups (Rouder et al. 2012). With two groups
     and r = 1/2 it is the JZS two-sample t-test's with r = sqrt(2)/2."""

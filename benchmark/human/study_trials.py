@@ -131,5 +131,5 @@ def _check_comparable(trials: list[Trial]) -> None:
             )
 
 
-def _fmt(x: float, digits: int = 3) -> str:
+def _fmt(x: float | None, digits: int = 3) -> str:
     return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"

@@ -44,7 +44,7 @@ import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -60,6 +60,9 @@ from acord_bench.human.gui_mirror import (
     textured_quad,
 )
 from acord_bench.scenarios.render import painting_image, save_png
+
+if TYPE_CHECKING:
+    from acord_bench.scenarios.env import PaintingEnv
 
 #: The painting's texture is the canvas downsampled by this factor (0.5 mm -> 1 mm pixels).
 TEXTURE_STRIDE = 2
@@ -224,7 +227,14 @@ class GuiView(gym.Wrapper):
         refresh_steps: int = REFRESH_STEPS,
     ) -> None:
         super().__init__(env)
-        sim = env.unwrapped.world
+        from acord_bench.scenarios.env import PaintingEnv
+
+        painting = env.unwrapped
+        if not isinstance(painting, PaintingEnv):
+            raise TypeError(f"GuiView mirrors a PaintingEnv, got {type(painting).__name__}")
+        #: the painting env under the wrappers: its arm, canvas and template are drawn
+        self.painting: PaintingEnv = painting
+        sim = painting.world
         self.status, self.heading = status, heading
         self.refresh_steps = max(1, int(refresh_steps))
         self._dir = Path(tempfile.mkdtemp(prefix="acord-play-"))
@@ -241,11 +251,11 @@ class GuiView(gym.Wrapper):
         self._menu = False
 
     def camera(self) -> tuple[float, float, float, list[float]]:
-        return gui_camera(self.env.unwrapped.world.paper_center)
+        return gui_camera(self.painting.world.paper_center)
 
     # -- what is drawn ------------------------------------------------------------------
     def _send_painting(self) -> None:
-        base = self.env.unwrapped
+        base = self.painting
         s = TEXTURE_STRIDE
         img = painting_image(base.canvas.paint[::s, ::s], base.template[::s, ::s])
         self._frame += 1
@@ -256,7 +266,7 @@ class GuiView(gym.Wrapper):
         self.link.send("paint", str(path))
 
     def _send_arm(self) -> None:
-        q = self.env.unwrapped.world.joint_positions()
+        q = self.painting.world.joint_positions()
         self.link.send("arm", [float(v) for v in q])
 
     def show(self, row: int, text: str, rgb: Sequence[float] = INK_RGB) -> None:
@@ -316,7 +326,7 @@ class GuiView(gym.Wrapper):
         if phase == 0 or ended:
             self._send_painting()
         if phase == self.refresh_steps // 2 or ended or self.refresh_steps == 1:
-            self._status(self._steps * self.env.unwrapped.control_dt, info)
+            self._status(self._steps * self.painting.control_dt, info)
         self.link.poll()  # a closed window stops the session here
         return obs, reward, terminated, truncated, info
 

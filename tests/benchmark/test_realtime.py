@@ -32,7 +32,7 @@ def test_one_step_over_twice_the_period_marks_the_session() -> None:
     stamps = [i * DT for i in range(200)]
     stamps[100:] = [t + 0.07 for t in stamps[100:]]  # one step of 120 ms
     got = real_time(stamps, DT, 1.0)
-    assert got.factor > REAL_TIME.min_factor  # over the session, nearly real time...
+    assert got.factor is not None and got.factor > REAL_TIME.min_factor  # nearly real time...
     assert got.late_steps == 1 and got.behind  # ...but a person saw it stall
     assert got.worst_step_s == pytest.approx(0.12)
     assert "BEHIND" in got.line()
@@ -70,6 +70,7 @@ def test_steps_under_twice_the_period_are_never_late(gaps: list[float]) -> None:
     assert got.worst_step_s == pytest.approx(max(gaps))
     span = float(sum(gaps))
     if span > 0:
+        assert got.factor is not None
         assert got.factor == pytest.approx(len(gaps) * DT / span)
         assert got.behind == (got.factor < REAL_TIME.min_factor)
 

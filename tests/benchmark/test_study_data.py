@@ -11,6 +11,7 @@ import math
 import shutil
 import string
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -205,6 +206,7 @@ def test_a_reused_id_is_refused_and_resume_runs_only_unfinished_trials(
         _study("P3", out, script, line)
     assert _digests(folder) == finished
     # a resume with other settings than the study's own: refused, nothing touched
+    changed: dict[str, Any]
     for changed, switch in (
         ({"seed": 4}, "--seed"),
         ({"controllers": ("acord",)}, "--controllers"),
@@ -243,6 +245,7 @@ def test_a_reused_id_is_refused_and_resume_runs_only_unfinished_trials(
 def test_names_are_checked_before_a_folder_is_made(tmp_path: Path, files) -> None:  # noqa: ANN001
     line, script = files
     out = tmp_path / "study"
+    kwargs: dict[str, Any]
     for kwargs, words in (
         ({"controllers": ("acord", "nope")}, "unknown controller"),
         ({"controllers": ("acord", "acord")}, "twice"),
@@ -704,7 +707,9 @@ def test_study_report_exports_long_format_csvs_and_the_papers_tests(
         if t["condition"] == "library":  # the menu gives no input per step
             assert {r["input_0"] for r in mine} == {""} and t["menu_choice"] != ""
         else:
-            assert [float(r["input_0"]) for r in mine] == [u[0] for u in rec.inputs]
+            assert [float(r["input_0"]) for r in mine] == [
+                None if u is None else u[0] for u in rec.inputs
+            ]
     answers = rows("questionnaire.csv")
     assert {(a["when"], a["item"]) for a in answers} >= {
         ("consent", "consent"),

@@ -6,6 +6,7 @@ the Bayesian paired t-test on normal data)."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -20,6 +21,12 @@ from acord_bench.human.study_stats import (
 )
 
 
+def _statistic(result: Any) -> float:
+    """A scipy t-test's t (scipy builds its result's class at run time, so a type checker
+    cannot see its fields)."""
+    return float(result.statistic)
+
+
 def _jzs_t(t: float, nx: int, ny: int | None = None, *, paired: bool = False) -> float:
     from pingouin import bayesfactor_ttest
 
@@ -32,7 +39,7 @@ def test_two_groups_anova_is_the_jzs_t_test(effect: float, n: int) -> None:
     JZS t-test with r = sqrt(2)/2 (pingouin computes that one by its own integral)."""
     rng = np.random.default_rng(int(effect * 10) + n)
     x, y = rng.normal(0, 1, n), rng.normal(effect, 1, n)
-    t = float(stats.ttest_ind(x, y).statistic)
+    t = _statistic(stats.ttest_ind(x, y))
     assert oneway_anova_bf([x, y]) == pytest.approx(_jzs_t(t, n, n), rel=2e-3)
 
 
@@ -45,7 +52,7 @@ def test_a_two_condition_rm_anova_is_near_the_paired_t_test(effect: float) -> No
     person = rng.normal(0, 1.0, (25, 1))
     table = 3 + person + rng.normal(0, 0.7, (25, 2)) + np.array([0.0, effect * 0.7])
     d = table[:, 1] - table[:, 0]
-    t = float(stats.ttest_1samp(d, 0).statistic)
+    t = _statistic(stats.ttest_1samp(d, 0))
     bf = rm_anova_bf(table, r_fixed=1 / math.sqrt(2)).bf10
     assert math.log(bf) == pytest.approx(math.log(_jzs_t(t, 25, paired=True)), abs=0.25)
 
@@ -107,7 +114,7 @@ def test_the_signed_rank_test_agrees_with_the_bayesian_t_test_on_normal_data() -
     diffs = []
     for i in range(8):
         d = rng.normal(0.1 * i, 1, 23)
-        t = float(stats.ttest_1samp(d, 0).statistic)
+        t = _statistic(stats.ttest_1samp(d, 0))
         rank, jzs = signed_rank_bf(d, seed=i, samples=500).bf10, _jzs_t(t, 23, paired=True)
         if jzs < 30:
             diffs.append(math.log(rank) - math.log(jzs))
@@ -194,6 +201,6 @@ def test_the_rm_anova_integral_matches_the_general_formula_by_quadrature() -> No
     def null(us: float) -> float:
         return math.exp(log_bf(xs, np.full(n_s, math.exp(us))) + log_prior(us, 1.0))
 
-    num, _ = integrate.dblquad(full, -15, 25, -15, 25, epsrel=1e-7)
-    den, _ = integrate.quad(null, -15, 25, epsrel=1e-9, limit=200)
+    num = integrate.dblquad(full, -15, 25, -15, 25, epsrel=1e-7)[0]
+    den = integrate.quad(null, -15, 25, epsrel=1e-9, limit=200)[0]
     assert rm_anova_bf(y).bf10 == pytest.approx(num / den, rel=1e-4)

@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from acord_bench.human.session import warm_up
+from acord_bench.human.session import Session, warm_up
 from acord_bench.human.web.live import WebLink
 from acord_bench.human.web.server import Reply, WebServer
 from acord_bench.scenarios.inputs import InputKind
@@ -154,7 +154,9 @@ def play_session(
     return session, timing
 
 
-def ask_forms(server: WebServer, session: Any, questionnaire: Any, *, heading: str = "") -> None:
+def ask_forms(
+    server: WebServer, session: Session, questionnaire: Any, *, heading: str = ""
+) -> None:
     """The questionnaire's after-condition sections as the page's forms, about the session
     just recorded; each section's answers are checked (the page marks what is wrong) and
     kept in its ``recording.json`` once sent (``survey``, as the terminal keeps them)."""

@@ -32,7 +32,7 @@ import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -40,6 +40,9 @@ import numpy as np
 from acord_bench.errors import AcordBenchError
 from acord_bench.human.web.server import Reply, WebServer
 from acord_bench.scenarios.inputs import InputKind
+
+if TYPE_CHECKING:
+    from acord_bench.scenarios.env import PaintingEnv
 
 #: The sliders' start, as in the GUI (``acord_bench.human.sources.SLIDER_START``).
 SLIDER_START = 0.5
@@ -304,6 +307,13 @@ class WebView(gym.Wrapper):
         status: Callable[[float, Mapping[str, Any]], str] | None = None,
     ) -> None:
         super().__init__(env)
+        from acord_bench.scenarios.env import PaintingEnv
+
+        painting = env.unwrapped
+        if not isinstance(painting, PaintingEnv):
+            raise TypeError(f"WebView streams a PaintingEnv, got {type(painting).__name__}")
+        #: the painting env under the wrappers: its canvas and template are streamed
+        self.painting: PaintingEnv = painting
         self.link, self.status = link, status
         self._shown: np.ndarray | None = None
         self._begun = False
@@ -313,13 +323,13 @@ class WebView(gym.Wrapper):
     def _image(self) -> np.ndarray:
         from acord_bench.scenarios.render import painting_image
 
-        base = self.env.unwrapped
+        base = self.painting
         return painting_image(base.canvas.paint, base.template)
 
     def canvas_spec(self) -> dict[str, Any]:
         from acord_bench.scenarios.render import INK, PAPER, TEMPLATE_RED
 
-        base = self.env.unwrapped
+        base = self.painting
         rows, cols = base.canvas.paint.shape
         self._shown = base.canvas.paint.copy()
         return {
@@ -336,12 +346,12 @@ class WebView(gym.Wrapper):
         }
 
     def _frame(self) -> None:
-        base = self.env.unwrapped
+        base = self.painting
         self._shown = base.canvas.paint.copy()
         self.link.server.send({"type": "frame", "png": png_data_url(self._image())})
 
     def _new_paint(self) -> str:
-        paint = self.env.unwrapped.canvas.paint
+        paint = self.painting.canvas.paint
         if (
             self._shown is None
             or self._shown.shape != paint.shape
@@ -356,7 +366,7 @@ class WebView(gym.Wrapper):
         return base64.b64encode(new.astype("<u4").tobytes()).decode("ascii")
 
     def _tick(self, info: Mapping[str, Any]) -> dict[str, Any]:
-        base = self.env.unwrapped
+        base = self.painting
         t = self._steps * float(base.control_dt)
         row, col = base.canvas.world_to_pixel(np.asarray(info["tip_xy"], dtype=float))
         line = self.status(t, info) if self.status is not None else ""
