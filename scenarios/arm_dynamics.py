@@ -46,6 +46,7 @@ paint, this on the arm.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -137,8 +138,16 @@ class JointImpedanceDrive:
         self.dynamics = dynamics
         self._joints = list(range(7))
         self._effort = np.asarray(EFFORT_LIMITS, dtype=float)
+        # (-effort, effort) per joint, as numpy negated them: the torque's clip.
+        self._limits = list(zip((-self._effort).tolist(), self._effort.tolist()))
         self._omega = 2.0 * math.pi * dynamics.joint_bandwidth_hz
+        self._kp, self._kd = self._omega**2, 2.0 * dynamics.damping_ratio * self._omega
         self._zero = [0.0] * 7
+        # dt -> (physics steps, their length, the plan's fraction of the step at each)
+        self._plans: dict[float, tuple[int, float, np.ndarray]] = {}
+        self._time_step = math.nan  # what the client's fixedTimeStep was last set to
+        # (angles, rates) the last follow() ended at; None once place() moved the arm
+        self._state: tuple[list[float], list[float]] | None = None
         self.cid = p.connect(p.DIRECT)
         try:
             p.setGravity(0.0, 0.0, -9.81, physicsClientId=self.cid)
@@ -178,8 +187,9 @@ class JointImpedanceDrive:
             self.close()
             raise
 
-    def place(self, q: np.ndarray) -> None:
+    def place(self, q: Sequence[float]) -> None:
         """Put the arm at joint angles ``q``, at rest."""
+        self._state = None
         p.resetJointStatesMultiDof(
             self.body,
             self._joints,
@@ -190,45 +200,62 @@ class JointImpedanceDrive:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """The measured joint angles and rates."""
-        states = p.getJointStates(self.body, self._joints, physicsClientId=self.cid)
-        return (np.array([s[0] for s in states]), np.array([s[1] for s in states]))
+        q, qd = self._measure()
+        return np.array(q), np.array(qd)
 
-    def follow(self, q_from: np.ndarray, q_to: np.ndarray, dt: float) -> np.ndarray:
+    def _measure(self) -> tuple[list[float], list[float]]:
+        states = p.getJointStates(self.body, self._joints, physicsClientId=self.cid)
+        return [s[0] for s in states], [s[1] for s in states]
+
+    def follow(self, q_from: Sequence[float], q_to: Sequence[float], dt: float) -> list[float]:
         """Track the plan from ``q_from`` to ``q_to`` (moving at a constant joint rate) for
-        one control step of ``dt`` s; returns the joint angles the arm ends at."""
+        one control step of ``dt`` s; returns the joint angles the arm ends at.
+
+        The servo's arithmetic on the seven joints is Python floats (the same IEEE operations
+        as numpy's on arrays of seven), but for the mass matrix's products, which stay
+        numpy's (its matrix-vector product sums in its own order)."""
         cid, body, joints = self.cid, self.body, self._joints
-        dyn = self.dynamics
-        n = dyn.substeps(dt)
-        h = dt / n
-        p.setPhysicsEngineParameter(fixedTimeStep=h, physicsClientId=cid)
-        q, qd = self.state()
+        plan = self._plans.get(dt)
+        if plan is None:
+            n = self.dynamics.substeps(dt)
+            plan = self._plans[dt] = (n, dt / n, np.arange(1, n + 1, dtype=float)[:, None] / n)
+        n, h, fractions = plan
+        if h != self._time_step:  # the drive's client is its own: set once, kept
+            p.setPhysicsEngineParameter(fixedTimeStep=h, physicsClientId=cid)
+            self._time_step = h
+        # The state the last step ended at, unless the arm was placed since.
+        q, qd = self._state if self._state is not None else self._measure()
         # Gravity and the mass matrix once per control step: over 50 ms the arm moves a few
         # milliradians, and the servo's own feedback absorbs what that changes.
         gravity = np.array(
-            p.calculateInverseDynamics(body, list(q), self._zero, self._zero, physicsClientId=cid)
+            p.calculateInverseDynamics(body, q, self._zero, self._zero, physicsClientId=cid)
         )
-        mass = np.array(p.calculateMassMatrix(body, list(q), physicsClientId=cid))
-        kp, kd = self._omega**2, 2.0 * dyn.damping_ratio * self._omega
+        mass = np.array(p.calculateMassMatrix(body, q, physicsClientId=cid))
+        kp, kd = self._kp, self._kd
         # tau_i = g + M (kp (q_plan_i - q) + kd (qd_plan - qd)): the plan's part of every
         # physics step at once, so each step only subtracts M (kp q + kd qd).
-        step = q_to - q_from
-        fractions = np.arange(1, n + 1, dtype=float)[:, None] / n
-        planned = (kp * (q_from + fractions * step) + kd * (step / dt)) @ mass.T + gravity
-        effort = self._effort
+        start, end = np.array(q_from, dtype=float), np.array(q_to, dtype=float)
+        step = end - start
+        planned = ((kp * (start + fractions * step) + kd * (step / dt)) @ mass.T + gravity).tolist()
+        limits = self._limits
         for i in range(n):
             if i:
-                q, qd = self.state()
-            tau = planned[i] - mass @ (kp * q + kd * qd)
+                q, qd = self._measure()
+            feedback = (mass @ np.array([kp * a + kd * b for a, b in zip(q, qd)])).tolist()
             p.setJointMotorControlArray(
                 body,
                 joints,
                 p.TORQUE_CONTROL,
-                forces=np.minimum(np.maximum(tau, -effort), effort).tolist(),
+                forces=[
+                    min(max(t - f, low), high)
+                    for t, f, (low, high) in zip(planned[i], feedback, limits)
+                ],
                 physicsClientId=cid,
             )
             self._push_back()
             p.stepSimulation(physicsClientId=cid)
-        return self.state()[0]
+        self._state = self._measure()
+        return list(self._state[0])
 
     def _push_back(self) -> None:
         """The paper's force on the tip, for the next physics step (PyBullet clears external

@@ -18,7 +18,6 @@ leans toward the robot).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -26,60 +25,25 @@ import numpy as np
 from gymnasium import spaces
 
 from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
-from acord_bench.scenarios.paint import Brush, BrushParams, Canvas
+
+# The MDP's action scale, observation layout and rewards, still importable from here.
+from acord_bench.scenarios.env_spaces import DEFAULT_ACTION_SCALE as DEFAULT_ACTION_SCALE
+from acord_bench.scenarios.env_spaces import FAILURE_REWARD as FAILURE_REWARD
+from acord_bench.scenarios.env_spaces import RANDOM_SCENARIO as RANDOM_SCENARIO
+from acord_bench.scenarios.env_spaces import ActionScale as ActionScale
+from acord_bench.scenarios.env_spaces import observation_layout as observation_layout
+from acord_bench.scenarios.paint import Brush, BrushParams, Canvas, Contact
 from acord_bench.scenarios.perception import canvas_window
 from acord_bench.scenarios.raster import stroke_polyline
 from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario, random_scenario
+
+# The pass rules, still importable from here.
+from acord_bench.scenarios.waypoints import PASS_LINE_MIN_DEG as PASS_LINE_MIN_DEG
+from acord_bench.scenarios.waypoints import PASS_RADIUS_FACTOR as PASS_RADIUS_FACTOR
+from acord_bench.scenarios.waypoints import PASS_RULES as PASS_RULES
+from acord_bench.scenarios.waypoints import WaypointTracker
+from acord_bench.scenarios.waypoints import pass_normals as pass_normals
 from acord_bench.scenarios.world import PaintingWorld
-
-#: Scenario name that draws a new generated shape at every reset.
-RANDOM_SCENARIO = "random"
-
-#: Reward on each failure, after the paper's training code (-100 / -60 / -20).
-FAILURE_REWARD = {
-    "workspace": -100.0,
-    "table_collision": -100.0,
-    "self_collision": -100.0,
-    "joint_limit": -60.0,
-    "ik": -20.0,
-}
-
-
-@dataclass(frozen=True)
-class ActionScale:
-    """Physical rates that an action of +1 commands."""
-
-    speed: float = 0.08  # m/s in x and in y
-    height_rate: float = 0.02  # m/s
-    pitch_rate: float = 0.5  # rad/s (joint 6 limits faster tilts during motion)
-
-    def as_array(self) -> np.ndarray:
-        return np.array([self.speed, self.speed, self.height_rate, self.pitch_rate])
-
-
-def observation_layout(lookahead: int) -> dict[str, slice]:
-    """Named slices of the observation vector, so controllers need no magic indices."""
-    sizes = [
-        ("tip_position", 3),
-        ("pitch", 1),
-        ("tip_velocity", 3),
-        ("pitch_rate", 1),
-        ("flange_position", 3),
-        ("flange_quaternion", 4),
-        ("waypoints", 2 * lookahead),
-        ("previous_action", 4),
-        ("progress", 1),
-    ]
-    out, start = {}, 0
-    for name, n in sizes:
-        out[name] = slice(start, start + n)
-        start += n
-    return out
-
-
-#: The benchmark's pass rule: a waypoint within this many tolerances, once passed, is left
-#: behind (and scored missed unless reached).
-PASS_RADIUS_FACTOR = 2.5
 
 
 class PaintingEnv(gym.Env):
@@ -138,7 +102,7 @@ class PaintingEnv(gym.Env):
         render_mode: str | None = None,
         paint: bool = True,
         control_dt: float = 0.05,
-        action_scale: ActionScale = ActionScale(),
+        action_scale: ActionScale = DEFAULT_ACTION_SCALE,
         lookahead: int = 2,
         start_height: float = 0.004,
         start_jitter: float = 0.002,
@@ -179,6 +143,10 @@ class PaintingEnv(gym.Env):
             raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {pass_rule!r}")
         if not settle_s >= 0.0:
             raise ValueError(f"settle_s must be >= 0 s, got {settle_s}")
+        if not (math.isfinite(control_dt) and control_dt > 0.0):
+            raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt}")
+        if not all(map(math.isfinite, action_scale.as_array().tolist())):
+            raise ValueError(f"action_scale must be finite, got {action_scale}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
@@ -264,28 +232,41 @@ class PaintingEnv(gym.Env):
                 f"({scenario.reach_tolerance_mm:g} mm)"
             )
         self._tolerance = (scenario.reach_tolerance_mm - self.reach_margin_mm) / 1000.0
-        self._tolerance_sq = self._tolerance**2
-        self._waypoints_x = np.ascontiguousarray(self.waypoints[:, 0])
-        self._waypoints_y = np.ascontiguousarray(self.waypoints[:, 1])
-        self._waypoint_list: list[tuple[float, float]] = [
-            (float(x), float(y)) for x, y in self.waypoints
-        ]
-        seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
-        self._arc = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at each waypoint
-        self._pass_normals = pass_normals(self.waypoints, self.pass_rule)
+        #: the waypoints reached, the next one, the pass rule (:mod:`.waypoints`)
+        self.tracker = WaypointTracker(
+            self.waypoints, self._tolerance, self.pass_rule, self.pass_radius_factor
+        )
 
     def _reset_state(self) -> None:
         #: why the episode is over ("terminated", "truncated"), or None while it runs
         self._ended: str | None = None
         self.steps = 0
-        self.waypoint_index = 0
-        self.previous_action = np.zeros(4)
+        self.tracker.clear()
+        self._previous = [0.0, 0.0, 0.0, 0.0]
         self.failure: str | None = None
-        self.last_contact = None
-        self.reached = np.zeros(len(self.waypoints), dtype=bool)
+        self.last_contact: Contact | None = None
         self.progress = 0.0
         self.reference: np.ndarray | None = None
         self._reference_list: list[list[float]] | None = None
+
+    @property
+    def waypoint_index(self) -> int:
+        """The waypoint the tip heads for (``len(waypoints)`` once the path is done)."""
+        return self.tracker.index
+
+    @waypoint_index.setter
+    def waypoint_index(self, index: int) -> None:
+        self.tracker.index = index
+
+    @property
+    def reached(self) -> np.ndarray:
+        """Which waypoints the tip has reached (read it, do not write it)."""
+        return self.tracker.reached
+
+    @property
+    def previous_action(self) -> np.ndarray:
+        """The last action as it acted (clipped; the reference policy's x-y), (4,)."""
+        return np.array(self._previous)
 
     def _make_reference(self, start_xy: np.ndarray) -> np.ndarray:
         """The brush's x-y at every step under the reference painting policy."""
@@ -301,7 +282,9 @@ class PaintingEnv(gym.Env):
         return np.vstack([np.repeat(start_xy[None], self.settle_steps, axis=0), moving])
 
     # -- gymnasium API -------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = options or {}
         if "scenario" in options:
@@ -317,8 +300,7 @@ class PaintingEnv(gym.Env):
         start_xy = self.waypoints[0] + jitter
         self.world.reset(start_xy, self.start_height, start_pitch)
         # The first waypoint is where the brush starts; tracing begins at the second.
-        self.waypoint_index = 1
-        self.reached[0] = True
+        self.tracker.start()
         if self.reference_speed is not None:
             self.reference = self._make_reference(start_xy)
             self._reference_list = self.reference.tolist()
@@ -332,8 +314,8 @@ class PaintingEnv(gym.Env):
                 )
         return self._observation(), self._info()
 
-    def step(self, action: np.ndarray):
-        if getattr(self, "_ended", None) is not None:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._ended is not None:
             raise RuntimeError(
                 f"step() after the episode {self._ended}: call reset() to start a new one"
             )
@@ -343,44 +325,44 @@ class PaintingEnv(gym.Env):
         if not all(map(math.isfinite, a)):
             raise ValueError(f"action must be finite, got {np.asarray(a)}")
         a = [min(max(v, -1.0), 1.0) for v in a]
-        scale = self._scale_list
-        if self._reference_list is not None:
+        sx, sy, sz, sp = self._scale_list
+        dt = self.control_dt
+        reference = self._reference_list
+        if reference is not None:
             # The reference painting policy moves x-y; the controller's x and y are ignored.
-            k = min(self.steps, len(self._reference_list) - 2)
-            (x0, y0), (x1, y1) = self._reference_list[k], self._reference_list[k + 1]
-            a[0] = (x1 - x0) / (self.control_dt * scale[0])
-            a[1] = (y1 - y0) / (self.control_dt * scale[1])
-        action = np.array(a)
-        failure = self.world.apply(action * self._scale, self.control_dt)
+            k = min(self.steps, len(reference) - 2)
+            (x0, y0), (x1, y1) = reference[k], reference[k + 1]
+            a[0] = (x1 - x0) / (dt * sx)
+            a[1] = (y1 - y0) / (dt * sy)
+        # The env's own numbers, finite and dt > 0 (checked in __init__): the unchecked move.
+        failure = self.world._move((a[0] * sx, a[1] * sy, a[2] * sz, a[3] * sp), dt)
         self.steps += 1
-        self.previous_action = action
-        tip = self.world.tip_state()
-        tip_xy = tip.position[:2]
+        self._previous = a
+        (tx, ty, tz), pitch, _, _ = self.world.tip_values()
         if self.paint_enabled:
-            tx, ty, tz = tip.position.tolist()
             self.last_contact = self.brush.step(
-                (tx, ty),
-                tz,
-                tip.pitch,
-                _LEAN_BACK if tip.pitch >= 0 else _LEAN_FORWARD,
-                self.control_dt,
-                self.canvas,
+                (tx, ty), tz, pitch, _LEAN_BACK if pitch >= 0 else _LEAN_FORWARD, dt, self.canvas
             )
-        self._advance_waypoints(tip_xy)
-        self._mark_reached(tip_xy)
-
-        if self.reference is not None:
-            done = self.steps >= len(self.reference) - 1
+        tracker = self.tracker
+        tracker.advance(tx, ty)
+        tracker.mark_reached(tx, ty)
+        n = len(tracker.points)
+        if reference is not None:
+            k = min(self.steps, len(reference) - 1) - self.settle_steps
+            moving = len(reference) - 1 - self.settle_steps
+            self.progress = max(0.0, k / moving) if moving > 0 else 1.0
+            done = self.steps >= len(reference) - 1
         else:
-            done = self.waypoint_index >= len(self.waypoints)
-        success = done and bool(self.reached.all())
+            self.progress = max(self.progress, tracker.projected_progress(tx, ty))
+            done = tracker.index >= n
+        success = done and tracker.n_reached == n
         if failure is not None:
             self.failure = failure
             reward = FAILURE_REWARD[failure]
         else:
-            target = self.waypoints[min(self.waypoint_index, len(self.waypoints) - 1)]
-            gap = target - tip.position[:2]
-            reward = -math.sqrt(gap.dot(gap))
+            wx, wy = tracker.target()
+            gx, gy = wx - tx, wy - ty
+            reward = -math.sqrt(gx * gx + gy * gy)
         terminated = done or failure is not None
         truncated = not terminated and self.steps >= self.max_steps
         if terminated or truncated:
@@ -389,7 +371,7 @@ class PaintingEnv(gym.Env):
             self.render()
         return self._observation(), reward, terminated, truncated, self._info(success)
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode == "rgb_array":
             from acord_bench.scenarios.render import painting_image
 
@@ -403,130 +385,71 @@ class PaintingEnv(gym.Env):
             self.world.clear_template()
 
     # -- internals -----------------------------------------------------------------------
-    def _advance_waypoints(self, tip_xy: np.ndarray) -> None:
-        # A waypoint counts as reached within tolerance, or once the tip has passed it
-        # (crossed the switching line through it, see pass_normals) while close by.
-        while self.waypoint_index < len(self.waypoints):
-            wp = self.waypoints[self.waypoint_index]
-            offset = tip_xy - wp
-            dist = math.sqrt(offset.dot(offset))  # np.linalg.norm's value, without its wrapper
-            if dist <= self._tolerance:
-                self.waypoint_index += 1
-                continue
-            if self._passes(self.waypoint_index, offset, dist, self.pass_radius_factor):
-                self.waypoint_index += 1
-                continue
-            break
-
     def would_pass(self, index: int, tip_xy: np.ndarray, factor: float) -> bool:
         """Whether a tip at ``tip_xy``, outside the tolerance of waypoint ``index``, counts as
         past it under the pass rule with ``pass_radius_factor = factor`` (training with
         ``--strict-reach`` asks what the benchmark's rule would have done)."""
-        offset = np.asarray(tip_xy, dtype=float) - self.waypoints[index]
-        dist = math.sqrt(offset.dot(offset))
-        return dist > self._tolerance and self._passes(index, offset, dist, factor)
-
-    def _passes(self, index: int, offset: np.ndarray, dist: float, factor: float) -> bool:
-        return (
-            index + 1 < len(self.waypoints)
-            and dist <= factor * self._tolerance
-            and float(offset @ self._pass_normals[index]) > 0.0
-        )
-
-    def _mark_reached(self, tip_xy: np.ndarray) -> None:
-        # Every waypoint, not a window around the current one: where the path doubles back
-        # (the heart's cusp) the tip can pass one out of the traced order.
-        # The squared distance to every waypoint, x and y apart (einsum's own overhead is
-        # most of its cost on a few hundred numbers; the products and the sum are the same).
-        dx = self._waypoints_x - tip_xy[0]
-        dy = self._waypoints_y - tip_xy[1]
-        dx *= dx
-        dy *= dy
-        dx += dy
-        self.reached |= dx <= self._tolerance_sq
-        if self.reference is not None:
-            k = min(self.steps, len(self.reference) - 1) - self.settle_steps
-            moving = len(self.reference) - 1 - self.settle_steps
-            self.progress = max(0.0, k / moving) if moving > 0 else 1.0
-        else:
-            self.progress = max(self.progress, self._projected_progress(tip_xy))
-
-    def _projected_progress(self, tip_xy: np.ndarray) -> float:
-        """Fraction of the path's length up to the tip's closest point, near the current
-        waypoint (so a closed shape's end does not read as its start)."""
-        i = min(max(self.waypoint_index, 1), len(self.waypoints) - 1)
-        a, b = self.waypoints[i - 1], self.waypoints[i]
-        ab = b - a
-        u = float(np.clip((tip_xy - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
-        total = self._arc[-1]
-        return (
-            float((self._arc[i - 1] + u * (self._arc[i] - self._arc[i - 1])) / total)
-            if total > 0
-            else 1.0
-        )
+        return self.tracker.would_pass(index, tip_xy, factor)
 
     def upcoming_waypoints(self) -> np.ndarray:
-        idx = np.minimum(
-            np.arange(self.waypoint_index, self.waypoint_index + self.lookahead),
-            len(self.waypoints) - 1,
-        )
-        return self.waypoints[idx]
+        return self.tracker.upcoming(self.lookahead)
 
     def _observation(self) -> np.ndarray:
-        tip = self.world.tip_state()
+        (tx, ty, tz), pitch, (vx, vy, vz), pitch_rate = self.world.tip_values()
         flange_pos, flange_quat = self.world.flange_pose_values()
-        tx, ty, tz = tip.position.tolist()
-        n = len(self._waypoint_list)
-        rel = []
-        for i in range(self.waypoint_index, self.waypoint_index + self.lookahead):
-            wx, wy = self._waypoint_list[min(i, n - 1)]
+        points = self.tracker.points
+        index, n = self.tracker.index, len(points)
+        rel: list[float] = []
+        for i in range(index, index + self.lookahead):
+            wx, wy = points[min(i, n - 1)]
             rel += (wx - tx, wy - ty)
-        progress = min(self.waypoint_index, n) / n
         # One list of Python floats, rounded to float32 once (as astype rounds each double).
         return np.array(
             [
                 tx,
                 ty,
                 tz,
-                tip.pitch,
-                *tip.velocity.tolist(),
-                tip.pitch_rate,
+                pitch,
+                vx,
+                vy,
+                vz,
+                pitch_rate,
                 *flange_pos,
                 *flange_quat,
                 *rel,
-                *self.previous_action.tolist(),
-                progress,
+                *self._previous,
+                min(index, n) / n,
             ],
             dtype=np.float32,
         )
 
     def _info(self, success: bool = False) -> dict[str, Any]:
-        tip = self.world.tip_state()
+        (tx, ty, tz), pitch, _, _ = self.world.tip_values()
         contact = self.last_contact
         touching = bool(contact.in_contact) if contact is not None else False
+        tracker = self.tracker
+        n = len(tracker.points)
         return {
-            "missed_waypoints": len(self.reached) - int(np.count_nonzero(self.reached)),
+            "missed_waypoints": n - tracker.n_reached,
             "progress": float(self.progress),
             # what a person sees of the painting (perception.Seen.from_info): a small window
             # of the canvas and the red line around the brush (copies), the brush, its gap
             "view": (
-                canvas_window(self.canvas, self.template, tip.position[:2])
-                if self.paint_enabled
-                else None
+                canvas_window(self.canvas, self.template, (tx, ty)) if self.paint_enabled else None
             ),
-            "lift": 0.0 if touching else max(0.0, float(tip.position[2])),
+            "lift": 0.0 if touching else max(0.0, tz),
             "success": success,
             "failure": self.failure,
-            "waypoint_index": self.waypoint_index,
-            "n_waypoints": len(self.waypoints),
-            "tip_xy": tip.position[:2].copy(),
+            "waypoint_index": tracker.index,
+            "n_waypoints": n,
+            "tip_xy": np.array((tx, ty)),
             # Where the commands have put the tip: the dynamic arm's tip lags and swings off
             # it (on the kinematic arm they agree to the IK's residual).
-            "commanded_xy": self.world.commanded_tip()[:2],
-            "tip_z": float(tip.position[2]),
-            "press": -float(tip.position[2]),
-            "pitch": float(tip.pitch),
-            "in_contact": bool(contact.in_contact) if contact is not None else False,
+            "commanded_xy": np.array(self.world.commanded_xy()),
+            "tip_z": tz,
+            "press": -tz,
+            "pitch": pitch,
+            "in_contact": touching,
         }
 
 
@@ -534,47 +457,6 @@ class PaintingEnv(gym.Env):
 #: yaws): toward the robot (-x) at pitch >= 0, away from it otherwise.
 _LEAN_BACK = (-1.0, 0.0)
 _LEAN_FORWARD = (1.0, 0.0)
-
-#: What "the tip passed the waypoint" means (see :class:`PaintingEnv`).
-PASS_RULES = ("capped-bisector", "bisector", "next-segment")
-#: ``"capped-bisector"``: the pass line never lies nearer the incoming segment than this.
-PASS_LINE_MIN_DEG = 45.0
-
-
-def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
-    """Per waypoint, the normal of the line a tip must cross to pass it (row i, waypoint i).
-
-    ``"bisector"``: the sum of the unit incoming and outgoing directions; where the path
-    turns straight back (they cancel) the incoming direction, so the tip must overshoot.
-    ``"capped-bisector"``: the bisector up to a 90 deg turn; past it, the normal stays
-    :data:`PASS_LINE_MIN_DEG` from the incoming direction, turned toward the outgoing side
-    (at a straight reversal, the incoming direction). Why: past 90 deg the bisector's line
-    closes on the incoming segment (at a 178 deg hairpin it lies 1 deg off it), so a tip
-    still on that segment, 0.3-1.3 mm to one side and 6-9 mm short of the apex, counted as
-    past it (``results/acord-open/notes.md``).
-    ``"next-segment"``: the outgoing segment. The first and last rows are never used (the
-    brush starts on the first waypoint; the last must be reached).
-    """
-    step = np.diff(waypoints, axis=0)
-    if rule == "next-segment":
-        return np.vstack([step, np.zeros((1, 2))])
-    length = np.linalg.norm(step, axis=1, keepdims=True)
-    unit = np.divide(step, length, out=np.zeros_like(step), where=length > 0)
-    incoming = np.vstack([np.zeros((1, 2)), unit])
-    outgoing = np.vstack([unit, np.zeros((1, 2))])
-    normal = incoming + outgoing
-    if rule == "capped-bisector":
-        sharp = np.einsum("ij,ij->i", incoming, outgoing) < 0.0  # turns of more than 90 deg
-        cross = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
-        side = np.where(np.abs(cross) < 1e-9, 0.0, np.sign(cross))
-        left = np.stack([-incoming[:, 1], incoming[:, 0]], axis=1)  # incoming turned +90 deg
-        cap = math.radians(PASS_LINE_MIN_DEG)
-        capped = math.cos(cap) * incoming + math.sin(cap) * side[:, None] * left
-        capped[side == 0.0] = incoming[side == 0.0]  # a straight reversal: overshoot it
-        normal[sharp] = capped[sharp]
-    reversal = np.linalg.norm(normal, axis=1) < 1e-9
-    normal[reversal] = incoming[reversal]
-    return normal
 
 
 def _display_available() -> bool:

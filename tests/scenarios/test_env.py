@@ -11,6 +11,8 @@ import acord_bench.scenarios  # noqa: F401  (registers the env id)
 from acord_bench.controllers.tracer import ScriptedTracer
 from acord_bench.scenarios import ENV_ID
 from acord_bench.scenarios.env import FAILURE_REWARD, PaintingEnv, pass_normals
+from acord_bench.scenarios.shapes import load_scenario
+from acord_bench.scenarios.waypoints import WaypointTracker
 
 
 def _trace(env: PaintingEnv, seed: int, press: float = 0.004, steps: int | None = None):
@@ -130,6 +132,16 @@ def test_random_scenario_changes_shape_each_reset_deterministically():
         env.close()
 
 
+def _index_after(rule: str, waypoints: np.ndarray, tip_offset: tuple[float, float]) -> int:
+    """The next waypoint once a tip at ``tip_offset`` (m) from the second of ``waypoints``,
+    heading for it, is seen under ``rule`` (the heart's tolerance, the benchmark's factor)."""
+    tracker = WaypointTracker(waypoints, load_scenario("heart").reach_tolerance_mm / 1000.0, rule)
+    tracker.start()
+    tip = waypoints[1] + np.array(tip_offset)
+    tracker.advance(float(tip[0]), float(tip[1]))
+    return tracker.index
+
+
 def _corner(turn_deg: float) -> np.ndarray:
     """Three waypoints: 30 mm along +x, then 30 mm turned by ``turn_deg`` to the left."""
     t = np.radians(turn_deg)
@@ -164,31 +176,13 @@ def test_next_segment_rule_passes_sharp_corners_early_and_the_bisector_rule_does
     # The v0 rule: at a 90 deg (or sharper) corner a tip 9 mm short of it and 2 mm inside the
     # incoming segment counts as past it; v1 keeps the corner as the target.
     def index_after(rule: str, turn: float) -> int:
-        env = PaintingEnv("heart", paint=False, pass_rule=rule)
-        try:
-            env.reset(seed=0)
-            env.waypoints = _corner(turn) + env.world.paper_center
-            env._pass_normals = pass_normals(env.waypoints, rule)
-            env.waypoint_index = 1
-            env._advance_waypoints(env.waypoints[1] + np.array([-0.009, 0.002]))
-            return env.waypoint_index
-        finally:
-            env.close()
+        return _index_after(rule, _corner(turn), (-0.009, 0.002))
 
     for turn in (90.0, 120.0):
         assert index_after("next-segment", turn) == 2
         assert index_after("bisector", turn) == 1
     # Once the tip is past the bisector (on the outgoing segment, 6 mm on) both move on.
-    env = PaintingEnv("heart", paint=False)
-    try:
-        env.reset(seed=0)
-        env.waypoints = _corner(90.0) + env.world.paper_center
-        env._pass_normals = pass_normals(env.waypoints, "bisector")
-        env.waypoint_index = 1
-        env._advance_waypoints(env.waypoints[1] + np.array([0.0, 0.006]))
-        assert env.waypoint_index == 2
-    finally:
-        env.close()
+    assert _index_after("bisector", _corner(90.0), (0.0, 0.006)) == 2
 
 
 def test_reversal_falls_back_to_the_incoming_direction() -> None:
@@ -221,16 +215,7 @@ def test_hairpin_apex_stays_the_target_until_the_tip_gets_there() -> None:
     # outgoing side, counted as past it under v1 (the plain bisector); v2 keeps the apex. Once
     # the tip has gone beyond the apex and out toward the return leg, both move on.
     def index_after(rule: str, tip_offset: tuple[float, float]) -> int:
-        env = PaintingEnv("heart", paint=False, pass_rule=rule)
-        try:
-            env.reset(seed=0)
-            env.waypoints = _corner(178.0) + env.world.paper_center
-            env._pass_normals = pass_normals(env.waypoints, rule)
-            env.waypoint_index = 1
-            env._advance_waypoints(env.waypoints[1] + np.array(tip_offset))
-            return env.waypoint_index
-        finally:
-            env.close()
+        return _index_after(rule, _corner(178.0), tip_offset)
 
     assert index_after("bisector", (-0.008, 0.0003)) == 2
     assert index_after("capped-bisector", (-0.008, 0.0003)) == 1
@@ -257,3 +242,88 @@ def test_older_ids_keep_their_pass_rules_and_bad_rules_are_rejected() -> None:
             env.close()
     with pytest.raises(ValueError, match="pass_rule must be one of"):
         PaintingEnv("heart", paint=False, pass_rule="nearest")
+
+
+# ---- the waypoint bookkeeping in Python floats, against the numpy code it replaced ---------
+
+_COORD = st.floats(-0.2, 0.2, allow_nan=False)
+
+
+@given(
+    points=st.lists(st.tuples(_COORD, _COORD), min_size=2, max_size=40),
+    tips=st.lists(st.tuples(_COORD, _COORD), min_size=1, max_size=10),
+    tol_mm=st.floats(0.5, 30.0),
+    snap=st.booleans(),
+)
+def test_the_reached_waypoints_are_the_numpy_distance_tests(
+    points: list[tuple[float, float]], tips: list[tuple[float, float]], tol_mm: float, snap: bool
+) -> None:
+    waypoints = np.array(points)
+    tol = tol_mm / 1000.0
+    if snap:  # tips exactly a tolerance from a waypoint, on the edge of the test
+        tips = [(points[i % len(points)][0] + tol, points[i % len(points)][1]) for i in range(3)]
+    tracker = WaypointTracker(waypoints, tol, "capped-bisector")
+    tracker.start()
+    want = np.zeros(len(points), dtype=bool)
+    want[0] = True
+    for tx, ty in tips:
+        tracker.mark_reached(tx, ty)
+        dx, dy = waypoints[:, 0] - tx, waypoints[:, 1] - ty
+        want |= dx * dx + dy * dy <= tol**2
+        assert np.array_equal(tracker.reached, want)
+        assert tracker.n_reached == int(want.sum())
+
+
+def _numpy_advance(
+    waypoints: np.ndarray, index: int, tip: np.ndarray, tol: float, rule: str
+) -> int:
+    """The env's waypoint advance before issue 38, in numpy."""
+    normals = pass_normals(waypoints, rule)
+    while index < len(waypoints):
+        offset = tip - waypoints[index]
+        dist = float(np.linalg.norm(offset))
+        if dist <= tol or (
+            index + 1 < len(waypoints)
+            and dist <= 2.5 * tol
+            and float(offset @ normals[index]) > 0.0
+        ):
+            index += 1
+            continue
+        break
+    return index
+
+
+@given(
+    points=st.lists(st.tuples(_COORD, _COORD), min_size=2, max_size=12),
+    tip=st.tuples(_COORD, _COORD),
+    tol_mm=st.floats(0.5, 80.0),
+    rule=st.sampled_from(["capped-bisector", "bisector", "next-segment"]),
+    start=st.integers(0, 11),
+)
+def test_the_advance_and_the_progress_are_the_numpy_codes(
+    points: list[tuple[float, float]],
+    tip: tuple[float, float],
+    tol_mm: float,
+    rule: str,
+    start: int,
+) -> None:
+    waypoints, tol = np.array(points), tol_mm / 1000.0
+    tracker = WaypointTracker(waypoints, tol, rule)
+    tracker.index = start % len(points)
+    want = _numpy_advance(waypoints, tracker.index, np.array(tip), tol, rule)
+    tracker.advance(*tip)
+    assert tracker.index == want
+    # the projected progress: the tip's closest point on the segment into the next waypoint
+    i = min(max(tracker.index, 1), len(points) - 1)
+    a, b = waypoints[i - 1], waypoints[i]
+    ab = b - a
+    u = float(np.clip((np.array(tip) - a) @ ab / max(float(ab @ ab), 1e-18), 0.0, 1.0))
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1))])
+    total = arc[-1]
+    expected = float((arc[i - 1] + u * (arc[i] - arc[i - 1])) / total) if total > 0 else 1.0
+    assert tracker.projected_progress(*tip) == expected
+
+
+def test_a_tracker_refuses_an_unknown_pass_rule() -> None:
+    with pytest.raises(ValueError, match="pass_rule must be one of"):
+        WaypointTracker(_corner(90.0), 0.004, "nearest")

@@ -1,0 +1,206 @@
+"""Following a shape's waypoints: which one the tip heads for, which it has reached, how far
+along the path it is, and the pass rules that say when a waypoint is left behind.
+
+:class:`WaypointTracker` is the painting env's bookkeeping of a path
+(:class:`~acord_bench.scenarios.env.PaintingEnv`): a waypoint is *reached* when the tip comes
+within the tolerance of it (every waypoint is checked, not only the next: where the path
+doubles back, the heart's cusp, the tip can pass one out of the traced order), and the next
+waypoint moves on when the tip reaches it or *passes* it: within ``pass_radius_factor``
+tolerances of it and across its pass line (:func:`pass_normals`).
+
+Each step's work is Python floats on the waypoints near the tip (a grid of cells two
+tolerances wide finds them): the same IEEE operations, in the same order, as the numpy
+expressions on every waypoint that it stands in for, without a numpy call's overhead.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = [
+    "PASS_LINE_MIN_DEG",
+    "PASS_RADIUS_FACTOR",
+    "PASS_RULES",
+    "WaypointTracker",
+    "pass_normals",
+]
+
+#: The benchmark's pass rule: a waypoint within this many tolerances, once passed, is left
+#: behind (and scored missed unless reached).
+PASS_RADIUS_FACTOR = 2.5
+
+#: What "the tip passed the waypoint" means (see :class:`~acord_bench.scenarios.env.PaintingEnv`).
+PASS_RULES = ("capped-bisector", "bisector", "next-segment")
+#: ``"capped-bisector"``: the pass line never lies nearer the incoming segment than this.
+PASS_LINE_MIN_DEG = 45.0
+
+
+def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
+    """Per waypoint, the normal of the line a tip must cross to pass it (row i, waypoint i).
+
+    ``"bisector"``: the sum of the unit incoming and outgoing directions; where the path
+    turns straight back (they cancel) the incoming direction, so the tip must overshoot.
+    ``"capped-bisector"``: the bisector up to a 90 deg turn; past it, the normal stays
+    :data:`PASS_LINE_MIN_DEG` from the incoming direction, turned toward the outgoing side
+    (at a straight reversal, the incoming direction). Why: past 90 deg the bisector's line
+    closes on the incoming segment (at a 178 deg hairpin it lies 1 deg off it), so a tip
+    still on that segment, 0.3-1.3 mm to one side and 6-9 mm short of the apex, counted as
+    past it (``results/acord-open/notes.md``).
+    ``"next-segment"``: the outgoing segment. The first and last rows are never used (the
+    brush starts on the first waypoint; the last must be reached).
+    """
+    step = np.diff(waypoints, axis=0)
+    if rule == "next-segment":
+        return np.vstack([step, np.zeros((1, 2))])
+    length = np.linalg.norm(step, axis=1, keepdims=True)
+    unit = np.divide(step, length, out=np.zeros_like(step), where=length > 0)
+    incoming = np.vstack([np.zeros((1, 2)), unit])
+    outgoing = np.vstack([unit, np.zeros((1, 2))])
+    normal = incoming + outgoing
+    if rule == "capped-bisector":
+        sharp = np.einsum("ij,ij->i", incoming, outgoing) < 0.0  # turns of more than 90 deg
+        cross = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
+        side = np.where(np.abs(cross) < 1e-9, 0.0, np.sign(cross))
+        left = np.stack([-incoming[:, 1], incoming[:, 0]], axis=1)  # incoming turned +90 deg
+        cap = math.radians(PASS_LINE_MIN_DEG)
+        capped = math.cos(cap) * incoming + math.sin(cap) * side[:, None] * left
+        capped[side == 0.0] = incoming[side == 0.0]  # a straight reversal: overshoot it
+        normal[sharp] = capped[sharp]
+    reversal = np.linalg.norm(normal, axis=1) < 1e-9
+    normal[reversal] = incoming[reversal]
+    return normal
+
+
+class WaypointTracker:
+    """The next waypoint of ``waypoints`` ((N, 2) world m) and those reached, for a tip that
+    reaches one within ``tolerance`` (m) and passes one under ``pass_rule`` within
+    ``pass_radius_factor`` tolerances.
+
+    :meth:`start` puts the tip on the first waypoint, heading for the second; call
+    :meth:`advance` and :meth:`mark_reached` with each new tip position.
+    """
+
+    def __init__(
+        self,
+        waypoints: np.ndarray,
+        tolerance: float,
+        pass_rule: str,
+        pass_radius_factor: float = PASS_RADIUS_FACTOR,
+    ) -> None:
+        if pass_rule not in PASS_RULES:
+            raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {pass_rule!r}")
+        self.waypoints = np.asarray(waypoints, dtype=float)
+        self.tolerance = float(tolerance)
+        self.tolerance_sq = self.tolerance**2
+        self.pass_radius_factor = float(pass_radius_factor)
+        self.points: list[tuple[float, float]] = [(float(x), float(y)) for x, y in self.waypoints]
+        self.set_pass_rule(pass_rule)
+        seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
+        #: arc length (m) of the path at each waypoint
+        self.arc: list[float] = np.concatenate([[0.0], np.cumsum(seg)]).tolist()
+        # Every waypoint in a cell of a grid two tolerances wide: those within a tolerance
+        # of a tip lie in the (at most) 2 x 2 cells its tolerance box touches.
+        self._cell = 2.0 * self.tolerance
+        self._reach = 1.001 * self.tolerance  # the box's half size, over the tolerance
+        self._grid: dict[tuple[int, int], list[tuple[int, float, float]]] = {}
+        for i, (x, y) in enumerate(self.points):
+            key = (math.floor(x / self._cell), math.floor(y / self._cell))
+            self._grid.setdefault(key, []).append((i, x, y))
+        self.clear()
+
+    def set_pass_rule(self, rule: str) -> None:
+        """Pass waypoints under ``rule`` from now on (one of :data:`PASS_RULES`)."""
+        if rule not in PASS_RULES:
+            raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {rule!r}")
+        self.pass_rule = rule
+        self.normals = pass_normals(self.waypoints, rule)
+        self._normals: list[tuple[float, float]] = [(float(x), float(y)) for x, y in self.normals]
+
+    def clear(self) -> None:
+        """Nothing reached, heading for the first waypoint."""
+        self.index = 0
+        #: which waypoints the tip has reached
+        self.reached = np.zeros(len(self.points), dtype=bool)
+        self.n_reached = 0
+
+    def start(self) -> None:
+        """The tip starts on the first waypoint (reached); tracing begins at the second."""
+        self.clear()
+        self.index = 1
+        self.reached[0] = True
+        self.n_reached = 1
+
+    def target(self) -> tuple[float, float]:
+        """The waypoint the tip heads for (the last, once every one is behind it)."""
+        return self.points[min(self.index, len(self.points) - 1)]
+
+    def advance(self, tx: float, ty: float) -> None:
+        """Move the next waypoint on past every one the tip at (tx, ty) reaches or passes."""
+        points, normals = self.points, self._normals
+        n = len(points)
+        tol = self.tolerance
+        near = self.pass_radius_factor * tol
+        i = self.index
+        while i < n:
+            wx, wy = points[i]
+            ox, oy = tx - wx, ty - wy
+            dist = math.sqrt(ox * ox + oy * oy)
+            if dist <= tol:
+                i += 1
+                continue
+            if i + 1 < n and dist <= near:
+                nx, ny = normals[i]
+                if ox * nx + oy * ny > 0.0:
+                    i += 1
+                    continue
+            break
+        self.index = i
+
+    def would_pass(self, index: int, tip_xy: Sequence[float] | np.ndarray, factor: float) -> bool:
+        """Whether a tip at ``tip_xy``, outside the tolerance of waypoint ``index``, counts as
+        past it under the pass rule with ``pass_radius_factor = factor``."""
+        wx, wy = self.points[index]
+        ox, oy = float(tip_xy[0]) - wx, float(tip_xy[1]) - wy
+        dist = math.sqrt(ox * ox + oy * oy)
+        if not (dist > self.tolerance and index + 1 < len(self.points)):
+            return False
+        nx, ny = self._normals[index]
+        return dist <= factor * self.tolerance and ox * nx + oy * ny > 0.0
+
+    def mark_reached(self, tx: float, ty: float) -> None:
+        """Mark every waypoint within the tolerance of a tip at (tx, ty) reached."""
+        if not (math.isfinite(tx) and math.isfinite(ty)):
+            return  # nothing is within a tolerance of it (every comparison is false)
+        cell, reach, grid = self._cell, self._reach, self._grid
+        x0, x1 = math.floor((tx - reach) / cell), math.floor((tx + reach) / cell)
+        y0, y1 = math.floor((ty - reach) / cell), math.floor((ty + reach) / cell)
+        tol_sq, reached = self.tolerance_sq, self.reached
+        for cx in range(x0, x1 + 1):
+            for cy in range(y0, y1 + 1):
+                for i, wx, wy in grid.get((cx, cy), ()):
+                    if reached[i]:
+                        continue
+                    dx, dy = wx - tx, wy - ty
+                    if dx * dx + dy * dy <= tol_sq:
+                        reached[i] = True
+                        self.n_reached += 1
+
+    def projected_progress(self, tx: float, ty: float) -> float:
+        """Fraction of the path's length up to the tip's closest point on the segment into
+        the next waypoint (so a closed shape's end does not read as its start)."""
+        points, arc = self.points, self.arc
+        i = min(max(self.index, 1), len(points) - 1)
+        (ax, ay), (bx, by) = points[i - 1], points[i]
+        abx, aby = bx - ax, by - ay
+        along = (tx - ax) * abx + (ty - ay) * aby
+        u = min(max(along / max(abx * abx + aby * aby, 1e-18), 0.0), 1.0)
+        total = arc[-1]
+        return (arc[i - 1] + u * (arc[i] - arc[i - 1])) / total if total > 0 else 1.0
+
+    def upcoming(self, lookahead: int) -> np.ndarray:
+        """The next ``lookahead`` waypoints ((lookahead, 2); the last repeats at the end)."""
+        idx = np.minimum(np.arange(self.index, self.index + lookahead), len(self.points) - 1)
+        return self.waypoints[idx]
