@@ -85,14 +85,19 @@ PERSONA_FIELDS: tuple[tuple[str, str, float, float], ...] = (
 
 # ---- the file's schema ------------------------------------------------------------------------
 
+#: The fields of a persona table: each optional, a file key of PERSONA_FIELDS in its range.
+_TABLE_FIELDS: dict[str, Any] = {
+    "name": (tomlfile.Name | None, None),
+    "description": (str | None, None),
+    **{key: (tomlfile.between(lo, hi) | None, None) for key, _, lo, hi in PERSONA_FIELDS},
+}
+
 #: A table of ``personas.toml``: every field optional (absent: the default, or the base's).
-PersonaTable: type[tomlfile.FileModel] = create_model(  # type: ignore[call-overload]
+PersonaTable: type[tomlfile.FileModel] = create_model(
     "PersonaTable",
     __base__=tomlfile.FileModel,
     __doc__="One persona's fields, as in a [persona] table (file keys of PERSONA_FIELDS).",
-    name=(tomlfile.Name | None, None),
-    description=(str | None, None),
-    **{key: (tomlfile.between(lo, hi) | None, None) for key, _, lo, hi in PERSONA_FIELDS},
+    **_TABLE_FIELDS,
 )
 
 

@@ -90,9 +90,12 @@ def test_time_based_intents_still_read_seconds(tmp_path: Path):
 
 
 def test_defaults_mostly_want_styles_that_are_not_presets():
+    from acord_bench.scenarios.user_spec import UserSpec
     from acord_bench.scenarios.users import builtin_users, load_user
 
     users = [load_user(n) for n in builtin_users()]
+    assert all(isinstance(u, UserSpec) for u in users)
+    users = [u for u in users if isinstance(u, UserSpec)]
     non_preset = [u.name for u in users if preset_share(u.intent, STYLES) < 0.5]
     assert len(non_preset) >= len(users) / 2, non_preset
     # and the simulated pilots of Reddy et al. are among them

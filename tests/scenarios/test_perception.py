@@ -162,6 +162,7 @@ def test_the_env_hands_the_person_a_window_of_the_canvas_and_not_the_contact():
         _, info = env.reset(seed=0)
         assert "stroke_width" not in info
         tips = []
+        before = info["view"]
         for i in range(50):  # press in (4 mm above to about 4 mm in), then hold
             before = info["view"]
             _, _, _, _, info = env.step(np.array([0.0, 0.0, -0.6 if i < 13 else 0.0, 0.0]))

@@ -14,6 +14,7 @@ from acord_bench.errors import BadArgumentError, ConfigFileError, UnknownNameErr
 from acord_bench.scenarios.intents import is_preset
 from acord_bench.scenarios.population import load_population, parse_participant_ref, participant_ref
 from acord_bench.scenarios.styles import load_styles
+from acord_bench.scenarios.user_spec import UserSpec
 from acord_bench.scenarios.users import load_user
 
 MINIMAL = """
@@ -25,6 +26,13 @@ effective_delay_s = { low = 0.2, high = 0.3 }
 kind = "preset"
 weight = 1.0
 """
+
+
+def user_spec(name: str | Path) -> UserSpec:
+    """The spec of a user file (a persona with an intent), not a recording's."""
+    spec = load_user(name)
+    assert isinstance(spec, UserSpec), spec
+    return spec
 
 
 def test_a_participant_is_the_same_draw_every_time_and_another_is_another() -> None:
@@ -73,7 +81,7 @@ def test_every_draw_is_a_valid_persona_with_its_ranges(replication: int, index: 
 
 
 def test_a_participant_is_a_user_by_name() -> None:
-    spec = load_user("population:paper:1:4")
+    spec = user_spec("population:paper:1:4")
     assert spec.persona == load_population("paper").participant(1, 4).spec.persona
     assert parse_participant_ref(participant_ref("paper", 1, 4)) == ("paper", 1, 4)
 
@@ -94,7 +102,7 @@ def test_an_unknown_population_names_the_known_ones() -> None:
 def test_a_population_file_by_path(tmp_path: Path) -> None:
     f = tmp_path / "tiny.toml"
     f.write_text(MINIMAL)
-    spec = load_user(f"population:{f}:0:1")
+    spec = user_spec(f"population:{f}:0:1")
     assert 0.2 <= spec.persona.effective_delay <= 0.3
     assert spec.intent.kind == "steady"
 

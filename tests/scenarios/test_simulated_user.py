@@ -17,6 +17,7 @@ from acord_bench.scenarios.perception import Seen, example_widths
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.simulated_user import SimulatedUser
 from acord_bench.scenarios.styles import StyleSpace, load_styles
+from acord_bench.scenarios.user_spec import UserSpec
 from acord_bench.scenarios.users import load_intent, load_persona, load_user, make_user
 
 DT = 0.05
@@ -411,6 +412,7 @@ def test_same_seed_same_inputs_different_seed_different_inputs():
         ("sliders", lambda: SliderPlant(np.array([0.3, 0.3]), (-1.0, 1.0))),
     ):
         u = make_user(load_user("noisy-sweep"))
+        assert isinstance(u, SimulatedUser)
         a = run(u, plant_of(), kind, 8.0, seed=11)["input"]
         b = run(u, plant_of(), kind, 8.0, seed=11)["input"]
         c = run(u, plant_of(), kind, 8.0, seed=12)["input"]
@@ -430,6 +432,7 @@ def test_menu_picks_the_intended_preset():
             assert STYLES.presets[u.choose(list(STYLES.presets))] == preset
     # a step intent is chosen by its first style
     u = make_user(load_user("steps"))
+    assert isinstance(u, SimulatedUser)
     u.reset(0, "menu", DT)
     assert STYLES.presets[u.choose(list(STYLES.presets))].name == "medium-upright"
 
@@ -473,6 +476,7 @@ def test_a_compensating_user_covers_more_of_the_heart_than_a_steady_one(controll
     from acord_bench.rollout import run_episode
 
     steady_spec, comp_spec = load_user("steady"), load_user("compensating")
+    assert isinstance(steady_spec, UserSpec) and isinstance(comp_spec, UserSpec)
     assert comp_spec.persona == steady_spec.persona
     np.testing.assert_array_equal(comp_spec.intent.at(0.0, 0.5), steady_spec.intent.at(0.0, 0.5))
     gains = []

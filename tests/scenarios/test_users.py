@@ -23,6 +23,13 @@ from acord_bench.scenarios.users import (
 STYLES = load_styles()
 
 
+def user_spec(name: str | Path) -> UserSpec:
+    """The spec of a user file (a persona with an intent), not a recording's."""
+    spec = load_user(name)
+    assert isinstance(spec, UserSpec), spec
+    return spec
+
+
 def test_builtin_users_load_and_pair_personas_with_intents():
     names = builtin_users()
     assert set(names) == {
@@ -39,14 +46,14 @@ def test_builtin_users_load_and_pair_personas_with_intents():
     }
     assert {"careful", "noisy-pilot", "laggy-pilot"} <= set(builtin_personas())
     for name in names:
-        spec = load_user(name)
+        spec = user_spec(name)
         assert spec.name == name and spec.description
         assert make_user(spec, STYLES).name == name
-    assert load_user("noisy-sweep").persona.p_noise == 0.15
-    assert load_user("laggy-return").persona.p_repeat == 0.8
+    assert user_spec("noisy-sweep").persona.p_noise == 0.15
+    assert user_spec("laggy-return").persona.p_repeat == 0.8
     # the calibration persona (shared autonomy's fit) is no leaderboard user's
     assert "calibration" in builtin_personas()
-    assert all(load_user(n).persona.name != "calibration" for n in names)
+    assert all(user_spec(n).persona.name != "calibration" for n in names)
 
 
 # ---- files -----------------------------------------------------------------------------------
@@ -67,7 +74,7 @@ steps = [{ at_s = 0.0, style = "light-tilted" }, { at_s = 2.5, style = "heavy-up
 def test_user_file_with_inline_persona_and_intent(tmp_path: Path):
     f = tmp_path / "shaky.toml"
     f.write_text(INLINE)
-    spec = load_user(f)
+    spec = user_spec(f)
     assert isinstance(spec, UserSpec) and spec.name == "shaky"
     assert spec.persona.motor_noise == 0.2
     assert spec.persona.crossover == load_persona("careful").crossover
@@ -81,7 +88,7 @@ def test_user_file_with_intent_file_beside_it(tmp_path: Path):
         'period = 0.5\nwaveform = "square"\n'
     )
     (tmp_path / "u.toml").write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n')
-    spec = load_user(str(tmp_path / "u.toml"))
+    spec = user_spec(str(tmp_path / "u.toml"))
     assert spec.name == "u" and spec.intent.name == "swell"
     assert spec.intent.at(0.0, 0.3)[0] == pytest.approx(0.008)
 
