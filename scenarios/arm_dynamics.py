@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
+from operator import sub
 from typing import Any
 
 import numpy as np
@@ -138,8 +139,8 @@ class JointImpedanceDrive:
         self.dynamics = dynamics
         self._joints = list(range(7))
         self._effort = np.asarray(EFFORT_LIMITS, dtype=float)
-        # (-effort, effort) per joint, as numpy negated them: the torque's clip.
-        self._limits = list(zip((-self._effort).tolist(), self._effort.tolist()))
+        # -effort and effort per joint (as numpy negated them): the torque's clip.
+        self._lows, self._highs = (-self._effort).tolist(), self._effort.tolist()
         self._omega = 2.0 * math.pi * dynamics.joint_bandwidth_hz
         self._kp, self._kd = self._omega**2, 2.0 * dynamics.damping_ratio * self._omega
         self._zero = [0.0] * 7
@@ -237,20 +238,21 @@ class JointImpedanceDrive:
         start, end = np.array(q_from, dtype=float), np.array(q_to, dtype=float)
         step = end - start
         planned = ((kp * (start + fractions * step) + kd * (step / dt)) @ mass.T + gravity).tolist()
-        limits = self._limits
+        lows, highs = self._lows, self._highs
         for i in range(n):
             if i:
                 q, qd = self._measure()
-            feedback = (mass @ np.array([kp * a + kd * b for a, b in zip(q, qd)])).tolist()
+            # M (kp q + kd qd): numpy's matrix-vector product (dot and @ call the same BLAS
+            # routine), on the seven gains summed in Python.
+            feedback = mass.dot(np.array([kp * a + kd * b for a, b in zip(q, qd)])).tolist()
+            # tau = planned - feedback, clipped at the efforts as np.minimum(np.maximum(..))
+            # does (a NaN stays NaN).
+            forces = [
+                low if tau < low else high if tau > high else tau
+                for tau, low, high in zip(map(sub, planned[i], feedback), lows, highs)
+            ]
             p.setJointMotorControlArray(
-                body,
-                joints,
-                p.TORQUE_CONTROL,
-                forces=[
-                    min(max(t - f, low), high)
-                    for t, f, (low, high) in zip(planned[i], feedback, limits)
-                ],
-                physicsClientId=cid,
+                body, joints, p.TORQUE_CONTROL, forces=forces, physicsClientId=cid
             )
             self._push_back()
             p.stepSimulation(physicsClientId=cid)

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -264,22 +264,65 @@ class BrushParams:
         return self.drag_max_frac * self.tuft_length * grip * math.tanh(speed / self.speed_drag)
 
 
-@dataclass(frozen=True, eq=False)
 class Contact:
-    """What the brush did in one step (world metres and radians).
+    """What the brush did in one step (world metres and radians); read-only.
 
     ``patch_xy`` is the centre of the elliptical footprint, ``semi_axes`` its ``(a, b)``
     with ``a`` along ``angle`` (world angle of the major axis from +x towards +y),
     ``drag_offset`` the bend of the tuft tip from the brush tip. Out of contact the axes
-    are zero and ``patch_xy`` is where the tuft tip hangs.
+    are zero and ``patch_xy`` is where the tuft tip hangs. ``patch_xy`` and ``drag_offset``
+    are made as arrays when read (a new one each time); the brush makes one contact a step
+    and the env reads only ``in_contact``.
     """
 
-    in_contact: bool
-    patch_xy: np.ndarray
-    semi_axes: tuple[float, float]
-    angle: float
-    drag_offset: np.ndarray
-    press: float = field(default=0.0)
+    __slots__ = ("_angle", "_drag", "_in_contact", "_patch", "_press", "_semi_axes")
+
+    def __init__(
+        self,
+        in_contact: bool,
+        patch_xy: Sequence[float] | np.ndarray,
+        semi_axes: tuple[float, float],
+        angle: float,
+        drag_offset: Sequence[float] | np.ndarray,
+        press: float = 0.0,
+    ) -> None:
+        self._in_contact = in_contact
+        self._patch = (float(patch_xy[0]), float(patch_xy[1]))
+        self._semi_axes = semi_axes
+        self._angle = angle
+        self._drag = (float(drag_offset[0]), float(drag_offset[1]))
+        self._press = press
+
+    @property
+    def in_contact(self) -> bool:
+        return self._in_contact
+
+    @property
+    def patch_xy(self) -> np.ndarray:
+        return np.array(self._patch)
+
+    @property
+    def semi_axes(self) -> tuple[float, float]:
+        return self._semi_axes
+
+    @property
+    def angle(self) -> float:
+        return self._angle
+
+    @property
+    def drag_offset(self) -> np.ndarray:
+        return np.array(self._drag)
+
+    @property
+    def press(self) -> float:
+        return self._press
+
+    def __repr__(self) -> str:
+        return (
+            f"Contact(in_contact={self._in_contact}, patch_xy={self._patch}, "
+            f"semi_axes={self._semi_axes}, angle={self._angle}, drag_offset={self._drag}, "
+            f"press={self._press})"
+        )
 
 
 class Brush:
@@ -397,9 +440,7 @@ class Brush:
         bx, by = self._bend_world()
         if press <= 0.0:
             self._prev_patch = None
-            return Contact(
-                False, np.array([tx + bx, ty + by]), (0.0, 0.0), 0.0, np.array([bx, by]), 0.0
-            )
+            return Contact(False, (tx + bx, ty + by), (0.0, 0.0), 0.0, (bx, by), 0.0)
 
         a, b, shift = self.params.footprint(press, pit)
         lean = math.hypot(lx, ly)
@@ -435,4 +476,4 @@ class Brush:
             else:
                 sweep_hull(canvas.paint, r0, c0, r1, c1, old, cur)
         self._prev_patch = (px, py, a, b, angle)
-        return Contact(True, np.array([px, py]), (a, b), angle, np.array([bx, by]), press)
+        return Contact(True, (px, py), (a, b), angle, (bx, by), press)

@@ -105,10 +105,10 @@ class WaypointTracker:
         # of a tip lie in the (at most) 2 x 2 cells its tolerance box touches.
         self._cell = 2.0 * self.tolerance
         self._reach = 1.001 * self.tolerance  # the box's half size, over the tolerance
-        self._grid: dict[tuple[int, int], list[tuple[int, float, float]]] = {}
+        self._cells: dict[tuple[int, int], list[tuple[int, float, float]]] = {}
         for i, (x, y) in enumerate(self.points):
             key = (math.floor(x / self._cell), math.floor(y / self._cell))
-            self._grid.setdefault(key, []).append((i, x, y))
+            self._cells.setdefault(key, []).append((i, x, y))
         self.clear()
 
     def set_pass_rule(self, rule: str) -> None:
@@ -125,13 +125,14 @@ class WaypointTracker:
         #: which waypoints the tip has reached
         self.reached = np.zeros(len(self.points), dtype=bool)
         self.n_reached = 0
+        # The waypoints not reached yet, by cell (a reached one is never tested again).
+        self._grid = {key: list(cell) for key, cell in self._cells.items()}
 
     def start(self) -> None:
         """The tip starts on the first waypoint (reached); tracing begins at the second."""
         self.clear()
         self.index = 1
-        self.reached[0] = True
-        self.n_reached = 1
+        self._reach_now(0)
 
     def target(self) -> tuple[float, float]:
         """The waypoint the tip heads for (the last, once every one is behind it)."""
@@ -177,16 +178,27 @@ class WaypointTracker:
         cell, reach, grid = self._cell, self._reach, self._grid
         x0, x1 = math.floor((tx - reach) / cell), math.floor((tx + reach) / cell)
         y0, y1 = math.floor((ty - reach) / cell), math.floor((ty + reach) / cell)
-        tol_sq, reached = self.tolerance_sq, self.reached
+        tol_sq = self.tolerance_sq
         for cx in range(x0, x1 + 1):
             for cy in range(y0, y1 + 1):
-                for i, wx, wy in grid.get((cx, cy), ()):
-                    if reached[i]:
-                        continue
+                cell = grid.get((cx, cy))
+                if not cell:
+                    continue
+                hits = []
+                for i, wx, wy in cell:
                     dx, dy = wx - tx, wy - ty
                     if dx * dx + dy * dy <= tol_sq:
-                        reached[i] = True
-                        self.n_reached += 1
+                        hits.append(i)
+                for i in hits:
+                    self._reach_now(i)
+
+    def _reach_now(self, i: int) -> None:
+        """Waypoint ``i`` is reached (it was not)."""
+        self.reached[i] = True
+        self.n_reached += 1
+        x, y = self.points[i]
+        cell = self._grid[(math.floor(x / self._cell), math.floor(y / self._cell))]
+        cell[:] = [entry for entry in cell if entry[0] != i]
 
     def projected_progress(self, tx: float, ty: float) -> float:
         """Fraction of the path's length up to the tip's closest point on the segment into
