@@ -17,6 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
     from acord_bench.cli import (
         episode,
         export,
+        learned_reports,
         listing,
         play,
         regression,
@@ -47,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     regression.add_parsers(sub)
     train.add_parser(sub)
     reports.add_parsers(sub)
+    learned_reports.add_parsers(sub)
     play.add_parser(sub)
     study.add_parsers(sub)
     simulate_study.add_parser(sub)

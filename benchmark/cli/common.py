@@ -169,3 +169,19 @@ def user_list(text: str) -> list[str]:
         else:
             out.append(item)
     return out
+
+
+def claiming(
+    report: Callable[[argparse.Namespace], int | None], *, folder: bool
+) -> Callable[[argparse.Namespace], int]:
+    """``report``, after checking that its --out FILE (and, with ``folder``, the folder of
+    figures beside it) is this tool's to write (:func:`acord_bench.outputs.claim_report`)."""
+
+    def run(args: argparse.Namespace) -> int:
+        from acord_bench.outputs import claim_report
+
+        claim_report(args.out, force=args.force, folder=folder)
+        return int(report(args) or 0)
+
+    run.__name__ = run.__qualname__ = report.__name__
+    return run

@@ -53,7 +53,9 @@ def run(args: argparse.Namespace) -> int:
     from acord_bench.scenarios.users import load_user
 
     # Names and files first, then the folder, then the episode: a bad input leaves nothing.
-    load_protocol(args.protocol), load_scenario(args.scenario), load_user(args.user)
+    load_protocol(args.protocol)
+    load_scenario(args.scenario)
+    load_user(args.user)
     claim_folder(args.out, force=args.force)
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
     try:

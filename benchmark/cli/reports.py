@@ -1,16 +1,23 @@
-"""The subcommands that measure and write a report under ``results/``: ``speed``,
-``scene-report``, ``condition-report``, ``unseen-report``, ``learned-report``,
-``ablation-report``, ``validity-report``, ``dynamics-report``, ``sweep-report`` and
-``reliability-report``."""
+"""The subcommands that measure and write a report under ``results/`` (but the learned
+policies' reports, :mod:`acord_bench.cli.learned_reports`): ``speed``, ``scene-report``,
+``condition-report``, ``validity-report``, ``sa-constants-report``, ``dynamics-report``,
+``perf``, ``sweep-report`` and ``reliability-report``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 from pathlib import Path
-from typing import Any
 
-from acord_bench.cli.common import command_line, csv_list, int_at_least, seeds, workers, workers_arg
+from acord_bench.cli.common import (
+    claiming,
+    command_line,
+    csv_list,
+    int_at_least,
+    seeds,
+    workers,
+    workers_arg,
+)
 from acord_bench.errors import AcordBenchError
 
 
@@ -43,7 +50,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace a FILE acord-bench did not write (and write into its folder)",
     )
-    p.set_defaults(func=_claiming(scene_report, folder=False))
+    p.set_defaults(func=claiming(scene_report, folder=False))
 
     p = sub.add_parser(
         "condition-report",
@@ -58,130 +65,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace a FILE acord-bench did not write (and write into its folder)",
     )
-    p.set_defaults(func=_claiming(condition_report, folder=False))
-
-    from acord_bench.evaluation.learned_report import SECTIONS
-
-    p = sub.add_parser(
-        "unseen-report",
-        help="ACORD on shapes it never trained on, against the tracer at the style ACORD held",
-        description="Write FILE (markdown), a PNG per protocol and figures.json "
-        "in FILE's stem folder.",
-    )
-    p.add_argument("--out", type=Path, default=Path("results/acord-unseen.md"), metavar="FILE")
-    p.add_argument(
-        "--protocol",
-        action="append",
-        choices=("paper", "open"),
-        default=None,
-        help="repeatable (default: paper and open)",
-    )
-    p.add_argument(
-        "--policy",
-        type=Path,
-        default=None,
-        metavar="MANIFEST",
-        help="ACORD serves this policy (trained for the one --protocol given) "
-        "instead of the shipped one",
-    )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=_claiming(unseen_report, folder=True))
-
-    p = sub.add_parser(
-        "learned-report",
-        help="evaluate the shipped ACORD and style-library "
-        "policies: maps, step response, completion, cost",
-        description="Write DIR/acord.md, DIR/acord/figures.json and plots.",
-    )
-    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
-    p.add_argument(
-        "--episodes",
-        type=int_at_least(1, "--episodes"),
-        default=50,
-        help="random-schedule episodes per shape",
-    )
-    p.add_argument(
-        "--library-episodes",
-        type=int_at_least(1, "--library-episodes"),
-        default=10,
-        help="per shape and style",
-    )
-    p.add_argument(
-        "--runner-seeds",
-        type=int_at_least(1, "--runner-seeds"),
-        default=2,
-        help="seeds per controller, shape and user in the runner section",
-    )
-    p.add_argument("--no-throughput", action="store_true")
-    p.add_argument(
-        "--protocol",
-        default="paper",
-        choices=("paper", "open"),
-        help="evaluate under this protocol, with its policies (paper: acord-paper "
-        "and library-paper-*; open: acord and library-*)",
-    )
-    p.add_argument(
-        "--sections",
-        type=csv_list,
-        default=None,
-        help=f"comma-separated subset of {','.join(SECTIONS)} to measure; the "
-        "rest come from the earlier figures.json",
-    )
-    p.set_defaults(func=learned_report)
-
-    p = sub.add_parser(
-        "ablation-report",
-        help="trained ACORD runs side by side (the ablations): "
-        "completion, maps, step response, smoothness, "
-        "training cost",
-        description="Measure each run's policy on the heart and the house with "
-        "learned-report's measurements; write FILE.md and its "
-        "figures in FILE/.",
-    )
-    p.add_argument(
-        "runs",
-        nargs="*",
-        type=Path,
-        metavar="RUN",
-        help="a `train acord` run directory (its policy.json) or a policy manifest",
-    )
-    p.add_argument("--out", type=Path, default=Path("results/acord-ablation.md"), metavar="FILE.md")
-    p.add_argument(
-        "--episodes",
-        type=int_at_least(1, "--episodes"),
-        default=10,
-        help="random-schedule episodes per shape and run (default 10)",
-    )
-    p.add_argument(
-        "--levels",
-        type=int_at_least(2, "--levels"),
-        default=11,
-        help="levels of each k in the maps (default 11, as learned-report)",
-    )
-    p.add_argument("--title", default=None, help="the page's heading (default: the ablations')")
-    p.add_argument(
-        "--render-only",
-        action="store_true",
-        help="measure nothing: write FILE.md again from FILE/figures.json (after "
-        "editing FILE/notes.md)",
-    )
-    p.add_argument(
-        "--fresh",
-        action="store_true",
-        help="measure every RUN again (by default a RUN that FILE/figures.json "
-        "measured from the same manifest, with the same parameters, is "
-        "reused); use it after changing the measuring code",
-    )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=_claiming(ablation_report, folder=True))
+    p.set_defaults(func=claiming(condition_report, folder=False))
 
     p = sub.add_parser(
         "validity-report",
@@ -232,7 +116,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace a FILE acord-bench did not write (and write into its folder)",
     )
-    p.set_defaults(func=_claiming(validity_report, folder=False))
+    p.set_defaults(func=claiming(validity_report, folder=False))
 
     p = sub.add_parser(
         "sa-constants-report",
@@ -275,7 +159,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace a FILE acord-bench did not write (and write into its folder)",
     )
-    p.set_defaults(func=_claiming(sa_constants_report, folder=False))
+    p.set_defaults(func=claiming(sa_constants_report, folder=False))
 
     p = sub.add_parser(
         "dynamics-report",
@@ -300,7 +184,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace a FILE acord-bench did not write (and write into its folder)",
     )
-    p.set_defaults(func=_claiming(dynamics_report, folder=True))
+    p.set_defaults(func=claiming(dynamics_report, folder=True))
 
     p = sub.add_parser(
         "perf",
@@ -361,7 +245,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace a FILE acord-bench did not write (and write into its folder)",
     )
-    p.set_defaults(func=_claiming(sweep_report, folder=False))
+    p.set_defaults(func=claiming(sweep_report, folder=False))
 
     p = sub.add_parser(
         "reliability-report",
@@ -383,21 +267,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace a FILE acord-bench did not write (and write into its folder)",
     )
-    p.set_defaults(func=_claiming(reliability_report, folder=False))
-
-
-def _claiming(report: Any, *, folder: bool) -> Any:
-    """``report``, after checking that its --out FILE (and, with ``folder``, the folder of
-    figures beside it) is this tool's to write (:func:`acord_bench.outputs.claim_report`)."""
-
-    def run(args: argparse.Namespace) -> int:
-        from acord_bench.outputs import claim_report
-
-        claim_report(args.out, force=args.force, folder=folder)
-        return int(report(args) or 0)
-
-    run.__name__ = run.__qualname__ = report.__name__
-    return run
+    p.set_defaults(func=claiming(reliability_report, folder=False))
 
 
 def speed(args: argparse.Namespace) -> int:
@@ -431,46 +301,6 @@ def condition_report(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         workers=workers(args.workers),
         command=command_line(args),
-    )
-    print(f"wrote {path}")
-    return 0
-
-
-def learned_report(args: argparse.Namespace) -> int:
-    from acord_bench.evaluation.learned_report import evaluate_all
-
-    path = evaluate_all(
-        args.out,
-        args.episodes,
-        args.library_episodes,
-        runner_seeds=range(args.runner_seeds),
-        throughput=not args.no_throughput,
-        sections=args.sections,
-        protocol=args.protocol,
-    )
-    print(f"wrote {path}")
-    return 0
-
-
-def ablation_report(args: argparse.Namespace) -> int:
-    from acord_bench.errors import BadArgumentError
-    from acord_bench.evaluation.ablation import render_ablation_report, write_ablation_report
-
-    if args.render_only:
-        if args.runs:
-            raise BadArgumentError("--render-only takes no RUN (it reads FILE/figures.json)")
-        print(f"wrote {render_ablation_report(args.out)}")
-        return 0
-    if not args.runs:
-        raise BadArgumentError("give at least one RUN (a run directory or a policy manifest)")
-    path = write_ablation_report(
-        args.runs,
-        args.out,
-        episodes=args.episodes,
-        levels=args.levels,
-        command=command_line(args),
-        title=args.title,
-        fresh=args.fresh,
     )
     print(f"wrote {path}")
     return 0
@@ -556,23 +386,6 @@ def perf(args: argparse.Namespace) -> int:
     if args.json:
         write_json(report, args.json)
         print(f"wrote {args.json}")
-    return 0
-
-
-def unseen_report(args: argparse.Namespace) -> int:
-    from acord_bench.evaluation.unseen import compare, write_report
-
-    protocols = args.protocol or ["paper", "open"]
-    if args.policy is not None and len(protocols) != 1:
-        from acord_bench.errors import BadArgumentError
-
-        raise BadArgumentError(
-            "unseen-report --policy: name the one protocol the policy was "
-            "trained for (--protocol paper or --protocol open)"
-        )
-    results = [compare(protocol, policy=args.policy) for protocol in protocols]
-    path = write_report(results, args.out, command_line())
-    print(path.read_text())
     return 0
 
 

@@ -8,10 +8,10 @@ alignment onto the template), a plot of every metric that tells controllers apar
 confidence intervals on an axis zoomed to the data, a gallery of paintings and the provenance
 of the numbers. The page is a single file with inline CSS and relative
 links to local PNGs, so it works offline, copied elsewhere, or committed next to the results.
-This module gathers the page's content as plain text and numbers; the page itself is the
-Jinja2 template ``templates/report.html.j2`` (its CSS ``templates/report.css``), rendered with
-autoescaping, so every name is escaped by Jinja2; :mod:`acord_bench.reports.html_pictures`
-draws the pictures.
+This module decides what the page shows and has its pictures drawn
+(:mod:`acord_bench.reports.html_pictures`); :mod:`acord_bench.reports.html_page` makes that
+the page's text and numbers and renders it through the Jinja2 template
+``templates/report.html.j2`` (its CSS ``templates/report.css``) with autoescaping.
 """
 
 from __future__ import annotations
@@ -19,17 +19,13 @@ from __future__ import annotations
 import math
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-from acord_bench.metrics import BY_NAME, Metric
+from acord_bench.reports.html_page import GalleryItem, render_page
 from acord_bench.reports.html_pictures import (
     HEAT_PX,
     THUMB_PX,
     BoolRaster,
-    Table,
     _box,
     _fit,
     _heat_image,
@@ -45,123 +41,16 @@ from acord_bench.reports.html_pictures import (
     aligned_density,
     pareto_plot,
 )
-from acord_bench.reports.leaderboard import ORDER_TEXT, SummaryTable, equal_line, ranking, summarise
-from acord_bench.reports.ranking import Cell, Ranking
+from acord_bench.reports.leaderboard import ranking, summarise
+from acord_bench.reports.ranking import SummaryTable
 from acord_bench.stats import PairedComparison
 from acord_bench.store import EpisodeRow, StoredTemplate
-
-if TYPE_CHECKING:
-    import jinja2
-    import markupsafe
 
 __all__ = ["aligned_density", "write_report"]
 
 #: A condition's heatmap layers at most this many paintings (the lowest seeds), so a report
 #: of a research-scale store stays quick; the page says when it sampled.
 HEAT_MAX_PAINTINGS = 200
-
-# -- HTML -------------------------------------------------------------------------------------
-# The page is the Jinja2 template templates/report.html.j2 (with its CSS, report.css), rendered
-# with autoescaping: what this module hands it is plain text and numbers, escaped there.
-
-
-@cache
-def _environment() -> jinja2.Environment:
-    import jinja2
-
-    env = jinja2.Environment(
-        loader=jinja2.PackageLoader("acord_bench.reports", "templates"),
-        autoescape=True,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        keep_trailing_newline=True,
-        undefined=jinja2.StrictUndefined,
-    )
-    env.filters["code_spans"] = _code_spans
-    return env
-
-
-def _code_spans(text: str) -> markupsafe.Markup:
-    """Escaped text with markdown's `code` spans kept (provenance lines come as markdown)."""
-    import markupsafe
-
-    parts = str(text).split("`")
-    return markupsafe.Markup("").join(
-        markupsafe.Markup("<code>{}</code>").format(p) if i % 2 else markupsafe.escape(p)
-        for i, p in enumerate(parts)
-    )
-
-
-def _cell_title(cell: Cell) -> str:
-    if math.isnan(cell.low):
-        return f"{cell.n_seeds} seed(s), no interval"
-    return f"95% CI [{cell.low:.4g}, {cell.high:.4g}] over {cell.n_seeds} seeds"
-
-
-@dataclass(frozen=True)
-class _BoardCell:
-    text: str
-    title: str
-    best: bool
-
-
-@dataclass(frozen=True)
-class _BoardRow:
-    controller: str
-    reference: bool
-    episodes: str
-    layer: str
-    cells: list[_BoardCell]
-
-
-@dataclass(frozen=True)
-class _Board:
-    metrics: Sequence[Metric]
-    rows: list[_BoardRow]
-
-
-def _board(table: Table, scenario: str, rows: Sequence[EpisodeRow]) -> _Board:
-    order = ranking(table, rows, scenario)
-    metrics = order.metrics
-    best: dict[str, float] = {}
-    for key, higher in ((m.name, m.higher_is_better) for m in metrics):
-        # the best of the ranked controllers (a reference is not in the running)
-        means = [table[(c, scenario)][key].mean for c in order.ranked]  # type: ignore[union-attr]
-        means = [m for m in means if not math.isnan(m)]
-        if means:
-            best[key] = max(means) if higher else min(means)
-    out = []
-    for c in order.order:
-        entry = table[(c, scenario)]
-        ref = c in order.references
-        notes = []
-        if entry["errors"]:
-            notes.append(f"{entry['errors']} errors")
-        if entry["task_failures"]:
-            notes.append(f"{entry['task_failures']} failed")
-        episodes = f"{entry['episodes']}" + (f" ({', '.join(notes)})" if notes else "")
-        cells = []
-        for key in (m.name for m in metrics):
-            cell = entry[key]
-            assert isinstance(cell, Cell)
-            hit = (
-                not ref
-                and key in best
-                and not math.isnan(cell.mean)
-                and math.isclose(cell.mean, best[key], rel_tol=1e-9, abs_tol=1e-12)
-            )
-            cells.append(_BoardCell(cell.fmt(3), _cell_title(cell), hit))
-        out.append(_BoardRow(c, ref, episodes, order.layer_text(c), cells))
-    return _Board(metrics, out)
-
-
-@dataclass
-class _Gallery:
-    rel: str | None
-    size: tuple[int, int]
-    label: str
-    failure: str | None
-    zoomed: bool = False
 
 
 def write_report(
@@ -294,7 +183,7 @@ def write_report(
         plots.append((rel, size, m.title))
 
     # (4) gallery: the lowest seed of each controller x scenario x user
-    gallery: dict[tuple[str, str, str], _Gallery] = {}
+    gallery: dict[tuple[str, str, str], GalleryItem] = {}
     for (c, s), members in paints.items():
         tpl = tpl_of.get(s)
         if isinstance(tpl, str):
@@ -320,14 +209,14 @@ def write_report(
                 f"consistency {_score(row, 'consistency')}"
             )
             failure = row.failure or (None if row.scores.get("success", True) else "failed")
-            gallery[(c, s, u)] = _Gallery(rel, size, label, failure, zoomed)
+            gallery[(c, s, u)] = GalleryItem(rel, size, label, failure, zoomed)
     errors = [r for r in rows if r.status != "ok"]
     for r in errors:
         key = (r.controller, r.scenario, r.user)
         if key not in gallery:
-            gallery[key] = _Gallery(None, (0, 0), "no painting", f"error: {r.failure}")
+            gallery[key] = GalleryItem(None, (0, 0), "no painting", f"error: {r.failure}")
 
-    page = _page(
+    page = render_page(
         title,
         provenance,
         rows,
@@ -355,156 +244,3 @@ def write_report(
 def _score(row: EpisodeRow, key: str) -> str:
     value = row.scores.get(key)
     return "n/a" if value is None or math.isnan(float(value)) else f"{float(value):.2f}"
-
-
-def _paired_rows(paired: Sequence[PairedComparison]) -> list[dict[str, object]]:
-    out: list[dict[str, object]] = []
-    for c in paired:
-        ci = "n/a" if math.isnan(c.ci_low) else f"[{c.ci_low:.3f}, {c.ci_high:.3f}]"
-        bf = "n/a" if math.isnan(c.bf10) else (f"{c.bf10:.3g}" if c.bf10 < 1e4 else "> 10000")
-        metric = BY_NAME[c.metric].title if c.metric in BY_NAME else c.metric
-        dz = "n/a" if math.isnan(c.dz) else f"{c.dz:+.2f} [{c.dz_low:+.2f}, {c.dz_high:+.2f}]"
-        out.append(
-            {
-                "a": c.a,
-                "b": c.b,
-                "metric": metric,
-                "n": c.n,
-                "mean": f"{c.mean_difference:.3f}",
-                "ci": ci,
-                "bf": bf,
-                "dz": dz,
-                "evidence": c.evidence,
-            }
-        )
-    return out
-
-
-def _page(
-    title: str,
-    provenance: list[str],
-    rows: list[EpisodeRow],
-    table: Table,
-    order: Ranking,
-    scenarios: list[str],
-    users: list[str],
-    heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]],
-    scale: tuple[str, tuple[int, int]],
-    plots: list[tuple[str, tuple[int, int], str]],
-    gallery: dict[tuple[str, str, str], _Gallery],
-    errors: list[EpisodeRow],
-    notes: list[str],
-    paired: Sequence[PairedComparison] = (),
-    links: Sequence[tuple[str, str]] = (),
-    pareto: tuple[str, tuple[int, int]] | None = None,
-) -> str:
-    controllers = order.order
-    seeds = sorted({r.seed for r in rows})
-    seed_text = (
-        f"seeds {seeds[0]}–{seeds[-1]}"
-        if seeds and seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 1
-        else "seeds " + ", ".join(map(str, seeds))
-        if seeds
-        else "no seeds"
-    )
-
-    heat_rows = []
-    for c in controllers:
-        cells: list[dict[str, object]] = []
-        for s in scenarios:
-            entry = table.get((c, s))
-            if (c, s) not in heat:
-                why = (
-                    f"{entry['errors']} of {entry['episodes']} episodes could not run"
-                    if entry and entry["errors"]
-                    else "no template or no stored painting"
-                )
-                cells.append({"rel": None, "why": why})
-                continue
-            rel, size, n = heat[(c, s)]
-            cons = entry["consistency"] if entry else None
-            cells.append(
-                {
-                    "rel": rel,
-                    "size": size,
-                    "alt": f"{c} on {s}: aligned paintings",
-                    "scenario": s,
-                    "n": n,
-                    "consistency": cons.fmt() if isinstance(cons, Cell) else None,
-                }
-            )
-        overall = table[(c, "all")]["consistency"]
-        assert isinstance(overall, Cell)
-        tag = "reference" if c in order.references else f"layer {order.layer_text(c)}"
-        heat_rows.append(
-            {"controller": c, "tag": tag, "consistency": overall.fmt(), "cells": cells}
-        )
-
-    pictures = []
-    for s in scenarios:
-        grid = []
-        for c in controllers:
-            row_cells: list[dict[str, object] | None] = []
-            for u in users:
-                g = gallery.get((c, s, u))
-                row_cells.append(
-                    None
-                    if g is None
-                    else {
-                        "rel": g.rel,
-                        "size": g.size,
-                        "alt": f"{c} on {s}, user {u}",
-                        "user": u,
-                        "label": g.label,
-                        "failure": _first_line(g.failure) if g.failure else None,
-                        "zoomed": g.zoomed,
-                    }
-                )
-            grid.append({"controller": c, "cells": row_cells})
-        pictures.append({"scenario": s, "rows": grid})
-
-    return (
-        _environment()
-        .get_template("report.html.j2")
-        .render(
-            title=title,
-            n_episodes=len(rows),
-            n_controllers=len(controllers),
-            n_scenarios=len(scenarios),
-            n_users=len(users),
-            seed_text=seed_text,
-            n_errors=len(errors),
-            links=list(links),
-            pareto=pareto,
-            order_text=ORDER_TEXT,
-            boards=[
-                ("Overall", _board(table, "all", rows)),
-                *((s, _board(table, s, rows)) for s in scenarios),
-            ],
-            equal=equal_line(order),
-            paired=_paired_rows(paired),
-            scenarios=scenarios,
-            heat_rows=heat_rows,
-            notes=notes,
-            scale=scale,
-            plots=plots,
-            users=users,
-            gallery=pictures,
-            errors=[
-                {
-                    "controller": r.controller,
-                    "scenario": r.scenario,
-                    "user": r.user,
-                    "seed": r.seed,
-                    "reason": (r.failure or "no reason recorded")[:2000],
-                }
-                for r in errors
-            ],
-            provenance=[line.removeprefix("- ") for line in provenance if line.strip()],
-        )
-    )
-
-
-def _first_line(text: str | None) -> str:
-    line = (text or "").strip().splitlines()[0] if text and text.strip() else ""
-    return line[:200]

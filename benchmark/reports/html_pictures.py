@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 from acord_bench.metrics import METRICS
 from acord_bench.outputs import plot_text
-from acord_bench.reports.ranking import Cell, Ranking
+from acord_bench.reports.ranking import Cell, Ranking, SummaryTable
 from acord_bench.store import EpisodeRow, StoredTemplate
 
 if TYPE_CHECKING:
@@ -28,8 +28,6 @@ if TYPE_CHECKING:
 __all__ = ["aligned_density"]
 
 BoolRaster = npt.NDArray[np.bool_]
-#: What :func:`acord_bench.reports.leaderboard.summarise` returns.
-Table = dict[tuple[str, str], dict[str, Cell | int]]
 
 #: Around the template's bounding box, in pixels: 12 mm at 0.5 mm/px, twice the alignment
 #: search radius, so offset paintings still show whole in the frame.
@@ -151,7 +149,7 @@ def aligned_density(
             got = np.count_nonzero(aligned & template) / n_template
             if abs(got - hint.consistency) > 1e-9:
                 aligned = None
-        if aligned is None:
+        if aligned is None or hint is None:  # no hint, or one that does not score as recorded
             hint = best_alignment(paint, template, resolution=resolution)
             aligned = align_painting(paint, hint, template.shape, window)
         scores.append(hint.consistency)
@@ -280,6 +278,12 @@ def zoomed_limits(
     return (lo, hi)
 
 
+def _cell(table: SummaryTable, group: tuple[str, str], metric: str) -> Cell | None:
+    """``metric``'s cell in ``group`` of ``table`` (None where the group or metric is not in it)."""
+    entry = table.get(group)
+    return None if entry is None else entry.cells.get(metric)
+
+
 def _ci(cell: Cell | None) -> tuple[float, float, float]:
     """(mean, low, high) of a cell, the interval collapsed onto the mean where there is none."""
     if cell is None or math.isnan(cell.mean):
@@ -293,7 +297,7 @@ def _metric_plot(
     key: str,
     title: str,
     higher: bool,
-    table: Table,
+    table: SummaryTable,
     controllers: list[str],
     scenarios: list[str],
     path: Path,
@@ -320,12 +324,12 @@ def _metric_plot(
     share = key in _SHARES
     # A score that is never negative (every metric here) is not drawn below 0: a t interval
     # that reaches there is the normal approximation's, not the data's.
-    all_means = [_ci(entry.get(key))[0] for entry in table.values()]  # type: ignore[arg-type]
+    all_means = [_ci(entry.cells.get(key))[0] for entry in table.values()]
     floor = 0.0 if all(m >= 0 for m in all_means if not math.isnan(m)) else -math.inf
     lows, highs, means = [], [], []
     for j, group in enumerate(groups):
         for i, c in enumerate(controllers):
-            mean, low, high = _ci(table.get((c, group), {}).get(key))  # type: ignore[arg-type]
+            mean, low, high = _ci(_cell(table, (c, group), key))
             if math.isnan(mean):
                 continue
             low = max(low, floor)
@@ -375,7 +379,7 @@ def _metric_plot(
 
 
 def pareto_plot(
-    table: Table, order: Ranking, path: Path, *, title: str, dpi: int = 100
+    table: SummaryTable, order: Ranking, path: Path, *, title: str, dpi: int = 100
 ) -> tuple[int, int]:
     """Control (intent error) against task reliability: consistency, and the centre-line
     error, one panel each; every controller's overall mean with its 95% intervals on both
@@ -404,10 +408,7 @@ def pareto_plot(
     for ax, key in zip(axes, RELIABILITY):
         metric = BY_NAME[key]
         pts = {
-            c: (
-                _ci(table.get((c, "all"), {}).get(CONTROL)),  # type: ignore[arg-type]
-                _ci(table.get((c, "all"), {}).get(key)),
-            )  # type: ignore[arg-type]
+            c: (_ci(_cell(table, (c, "all"), CONTROL)), _ci(_cell(table, (c, "all"), key)))
             for c in order.order
         }
         front = {

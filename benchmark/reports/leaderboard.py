@@ -34,7 +34,15 @@ import numpy as np
 
 from acord_bench.metrics import BY_NAME, COMPARED, METRICS, SHOWN, Metric
 from acord_bench.outputs import csv_text, md_text, safe_stem
-from acord_bench.reports.ranking import CONTROL, RELIABILITY, Cell, Ranking, pareto_layers
+from acord_bench.reports.ranking import (
+    CONTROL,
+    RELIABILITY,
+    Cell,
+    GroupSummary,
+    Ranking,
+    pareto_layers,
+)
+from acord_bench.reports.ranking import SummaryTable as SummaryTable  # importable from here
 from acord_bench.stats import PairedComparison, paired_comparison
 from acord_bench.store import EpisodeRow
 
@@ -62,30 +70,31 @@ def mean_ci(per_seed: Sequence[float], level: float = 0.95) -> Cell:
     return Cell(mean, mean - half, mean + half, n)
 
 
-def summarise(rows: Sequence[EpisodeRow]) -> dict[tuple[str, str], dict[str, Cell | int]]:
-    """{(controller, scenario or 'all'): {metric: Cell, 'episodes': n, 'errors': n}}."""
+def summarise(rows: Sequence[EpisodeRow]) -> SummaryTable:
+    """{(controller, scenario or 'all'): its :class:`GroupSummary`}, in sorted order."""
     groups: dict[tuple[str, str], list[EpisodeRow]] = defaultdict(list)
     for row in rows:
         groups[(row.controller, "all")].append(row)
         groups[(row.controller, row.scenario)].append(row)
-    table: dict[tuple[str, str], dict[str, Cell | int]] = {}
+    table: SummaryTable = {}
     for group, members in sorted(groups.items()):
-        entry: dict[str, Cell | int] = {
-            "episodes": len(members),
-            "errors": sum(r.status != "ok" for r in members),
-            "task_failures": sum(r.status == "ok" and not r.scores.get("success") for r in members),
-        }
+        cells: dict[str, Cell] = {}
         for key in (m.name for m in METRICS):
             by_seed: dict[int, list[float]] = defaultdict(list)
             for r in members:
                 by_seed[r.seed].append(metric_value(r, key))
-            entry[key] = mean_ci(
+            cells[key] = mean_ci(
                 [
                     float(np.nanmean(v)) if not all(map(math.isnan, v)) else math.nan
                     for v in by_seed.values()
                 ]
             )
-        table[group] = entry
+        table[group] = GroupSummary(
+            episodes=len(members),
+            errors=sum(r.status != "ok" for r in members),
+            task_failures=sum(r.status == "ok" and not r.scores.get("success") for r in members),
+            cells=cells,
+        )
     return table
 
 
@@ -146,8 +155,7 @@ def equal_for_all(table: SummaryTable, metrics: Sequence[Metric] = SHOWN) -> dic
     out = {}
     for m in metrics:
         shown = {
-            g: {_value_text(table[k][m.name]) for k in keys}  # type: ignore[union-attr]
-            for g, keys in groups.items()
+            g: {_value_text(table[k].cells[m.name]) for k in keys} for g, keys in groups.items()
         }
         if all(len(v) == 1 for v in shown.values()):
             out[m.name] = next(iter(shown["all"])) if "all" in shown else ""
@@ -165,7 +173,7 @@ def ranking(table: SummaryTable, rows: Sequence[EpisodeRow], scenario: str = "al
     objectives = (CONTROL, *RELIABILITY)
     higher = [BY_NAME[k].higher_is_better for k in objectives]
     points = {
-        c: [table[(c, scenario)][k].mean for k in objectives]  # type: ignore[union-attr]
+        c: [table[(c, scenario)].cells[k].mean for k in objectives]
         for c in controllers
         if c not in references
     }
@@ -195,11 +203,11 @@ def _markdown_table(table: SummaryTable, scenario: str, rows: Sequence[EpisodeRo
     lines = [header, "|---|---|---|" + "---|" * len(shown)]
     for c in order.order:
         entry = table[(c, scenario)]
-        cells = [entry[m.name].fmt() for m in shown]  # type: ignore[union-attr]
-        extra = f" ({entry['errors']} errors)" if entry["errors"] else ""
+        cells = [entry.cells[m.name].fmt() for m in shown]
+        extra = f" ({entry.errors} errors)" if entry.errors else ""
         name = md_text(c) if c not in order.references else f"*{md_text(c)}*"
         lines.append(
-            f"| {name} | {entry['episodes']}{extra} | {order.layer_text(c)} | "
+            f"| {name} | {entry.episodes}{extra} | {order.layer_text(c)} | "
             + " | ".join(cells)
             + " |"
         )
@@ -235,10 +243,8 @@ def _paired_markdown(comparisons: Sequence[PairedComparison]) -> list[str]:
     return lines
 
 
-#: A summary table (:func:`summarise`) and a protocol's tables (:func:`protocol_tables`).
-SummaryTable = dict[tuple[str, str], dict[str, Cell | int]]
-
-
+#: A protocol's tables (:func:`protocol_tables`); a summary table is
+#: :data:`~acord_bench.reports.ranking.SummaryTable` (:func:`summarise`).
 ProtocolTables = dict[str, tuple[SummaryTable, list[PairedComparison]]]
 
 
@@ -358,7 +364,7 @@ def write_leaderboard(
             ]
         for (c, s), entry in table.items():
             for m in METRICS:
-                cell = entry[m.name]
+                cell = entry.cells[m.name]
                 csv_rows.append(
                     [
                         csv_text(protocol),
@@ -369,9 +375,9 @@ def write_leaderboard(
                         _num(cell.low),
                         _num(cell.high),
                         cell.n_seeds,
-                        entry["episodes"],
-                        entry["errors"],
-                        entry["task_failures"],
+                        entry.episodes,
+                        entry.errors,
+                        entry.task_failures,
                     ]
                 )
         for cmp in comparisons:

@@ -45,7 +45,8 @@ def plot_episode(result: Any, path: str | Path) -> Path:
         ax.legend(loc="upper right", fontsize=7, ncols=2)
     if has_belief:
         ax = axes[2]
-        colors = plt.get_cmap("tab10").colors
+        tab10 = plt.get_cmap("tab10")
+        colors = [tab10(j) for j in range(tab10.N)]  # its ten colours, as RGBA
         for j, name in enumerate(styles.names()):
             ax.plot(t, trace["belief"][:, j], color=colors[j], lw=1.3, label=name)
         # The preset nearest to what the user wants, as a coloured strip above the curves.

@@ -1,7 +1,8 @@
 """What the leaderboard ranks by, shared by its tables (:mod:`acord_bench.reports.leaderboard`)
 and its figures (:mod:`acord_bench.reports.html_pictures`): a mean with its interval
-(:class:`Cell`), the two axes (:data:`CONTROL` against :data:`RELIABILITY`), non-dominated
-sorting (:func:`pareto_layers`) and a protocol's order (:class:`Ranking`).
+(:class:`Cell`), a group's summary (:class:`GroupSummary`), the two axes (:data:`CONTROL`
+against :data:`RELIABILITY`), non-dominated sorting (:func:`pareto_layers`) and a protocol's
+order (:class:`Ranking`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,22 @@ class Cell:
         if math.isnan(self.low):
             return f"{self.mean:.{digits}f}"
         return f"{self.mean:.{digits}f} ± {(self.high - self.low) / 2:.{digits}f}"
+
+
+@dataclass(frozen=True)
+class GroupSummary:
+    """One group of a leaderboard table (a controller, overall or on one scenario): how many
+    episodes ran, could not run and failed the task, and each metric's :class:`Cell`."""
+
+    episodes: int
+    errors: int
+    task_failures: int
+    #: by metric name
+    cells: dict[str, Cell]
+
+
+#: A summary table: {(controller, scenario or ``"all"``): its :class:`GroupSummary`}.
+SummaryTable = dict[tuple[str, str], GroupSummary]
 
 
 #: Control: how closely the painting follows what the user asks (lower is better).

@@ -152,7 +152,7 @@ def _numpy_nearest_runs(on: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     k, n = on.shape
     idx = np.arange(n)
     dist = np.abs(idx - n // 2)
-    found = on.any(axis=1)
+    found = np.asarray(on.any(axis=1))
     hit = np.where(on, dist, n + 1).argmin(axis=1) + np.arange(0, k * n, n)
     last_off = np.maximum.accumulate(np.where(on, -1, idx), axis=1)
     next_off = np.minimum.accumulate(np.where(on, n, idx)[:, ::-1], axis=1)[:, ::-1]

@@ -21,6 +21,7 @@ class Wild(Controller):
     input_kind = InputKind.NONE
 
     def act(self, obs, user_input):
+        assert self.task is not None, "the rollout resets a controller before it acts"
         z = float(obs[self.task.layout["tip_position"]][2])
         return np.array([1.0, -1.0, np.clip(8.0 * (-0.002 - z) / 0.02, -1, 1), 0.0])
 

@@ -206,7 +206,8 @@ def test_answers_are_written_as_given_and_never_replaced(tmp_path: Path) -> None
     assert fresh.participant("P1").draft("background") == {}
     with pytest.raises(BadArgumentError, match="answered section 'background' already"):
         reg.record_demographics("P1", {**BACKGROUND, "gender": "Female"})
-    assert fresh.participant("P1").answers("background")["gender"] == "Male"
+    answers = fresh.participant("P1").answers("background")
+    assert answers is not None and answers["gender"] == "Male"
     with pytest.raises(AnswerError, match="tlx.tlx_mental: is required"):
         reg.record_condition("P1", "acord", "tlx", {})
     with pytest.raises(BadArgumentError, match="give one of"):
@@ -247,7 +248,8 @@ def test_no_consent_withdraws_and_nothing_more_is_recorded(tmp_path: Path) -> No
     reg.register("P1")
     assert reg.record_consent("P1", {"consent": "I do not agree"}) is False
     person = reg.participant("P1")
-    assert person.withdrawn and person.consent == {**person.consent, "given": False}
+    assert person.withdrawn and person.consent is not None
+    assert person.consent == {**person.consent, "given": False}
     with pytest.raises(BadArgumentError, match="withdrew"):
         reg.record_demographics("P1", BACKGROUND)
     with pytest.raises(BadArgumentError, match="withdrew"):

@@ -102,7 +102,7 @@ def _rows() -> list[EpisodeRow]:
     'autonomous', which takes no input (input kind none) and paints the line exactly."""
     rows = []
     for scenario in ("heart", "house"):
-        thick = binary_dilation(template(scenario), iterations=2)
+        thick = np.asarray(binary_dilation(template(scenario), iterations=2), dtype=bool)
         for u, user in enumerate(("careful", "noisy")):
             for seed in (0, 1):
                 rows.append(
@@ -356,7 +356,7 @@ def test_aligned_density_replays_recorded_alignments_and_checks_them(
     import acord_bench.scoring as scoring
 
     tpl = template("house")
-    paint = np.roll(binary_dilation(tpl), (5, -4), axis=(0, 1))
+    paint = np.roll(np.asarray(binary_dilation(tpl), dtype=bool), (5, -4), axis=(0, 1))
     found = best_alignment(paint, tpl)
     expected, _ = aligned_density([paint], tpl, resolution=0.0005)
     searches = []

@@ -4,11 +4,12 @@ import re
 import sys
 import textwrap
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from acord_bench.controllers.base import Controller, InputKind
+from acord_bench.controllers.base import Controller, InputKind, UserInput
 from acord_bench.controllers.registry import controller_class, make_controller
 from acord_bench.errors import AcordBenchError, UnknownNameError
 from acord_bench.reports.episode_files import write_episode
@@ -26,7 +27,7 @@ class _Bad(Controller):
         self.output, self.raises = output, raises
         self.calls = 0
 
-    def act(self, obs, user_input):
+    def act(self, obs: np.ndarray, user_input: UserInput) -> Any:  # any output, to be refused
         self.calls += 1
         if self.calls < 10:
             return np.array([0.5, 0.0, -0.5, 0.0])  # paint a little first
@@ -49,7 +50,8 @@ def test_bad_controller_ends_episode_as_failure_and_keeps_painting(controller, r
     assert result.scores["success"] is False
     assert result.scores["failure"].startswith("controller_error")
     assert reason in result.scores["failure"]
-    assert result.scores["steps"] == 9 and result.paint.any()
+    assert result.scores["steps"] == 9
+    assert result.paint is not None and result.paint.any()
 
 
 def test_same_seed_same_trace_and_painting():
@@ -93,6 +95,7 @@ def test_menu_controller_gets_the_users_pick():
 
         def reset(self, task, seed, choice=None):
             super().reset(task, seed, choice)
+            assert choice is not None, "a menu controller is reset with the user's pick"
             picks.append(self.menu()[choice].name)
 
         def act(self, obs, user_input):

@@ -177,29 +177,22 @@ def test_a_symlinked_out_folder_meets_the_same_lock(tmp_path: Path):
         held.release()
 
 
-def test_a_store_held_by_a_sweep_is_in_use_not_damaged(tmp_path) -> None:
-    import pytest
-
-    from acord_bench.errors import StoreError
-    from acord_bench.store import ResultsStore
-
+def test_a_store_held_by_a_sweep_is_in_use_not_damaged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     path = tmp_path / "results.sqlite"
     with ResultsStore(path) as held:
         held.hold()
-        import acord_bench.store as store_module
-
-        real_connect = store_module.sqlite3.connect
+        real_connect = sqlite3.connect
 
         def impatient(*args, **kwargs):  # the second command's wait, made short
             kwargs["timeout"] = 0.1
             return real_connect(*args, **kwargs)
 
-        store_module.sqlite3.connect = impatient
-        try:
+        with monkeypatch.context() as patch:
+            patch.setattr(sqlite3, "connect", impatient)
             with pytest.raises(StoreError, match="in use by another acord-bench") as info:
                 ResultsStore(path)
-        finally:
-            store_module.sqlite3.connect = real_connect
         assert "damaged" not in str(info.value)
         held.release()
     assert path.is_file()

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -14,7 +15,7 @@ import pytest
 
 from acord_bench.errors import AcordBenchError, UnknownNameError
 from acord_bench.reports.leaderboard import summarise
-from acord_bench.store import ResultsStore
+from acord_bench.store import EpisodeRow, ResultsStore
 from acord_bench.sweep.engine import plan, run_sweep, select_rows
 from acord_bench.sweep.regression import check, load_baseline, make_baseline
 
@@ -63,9 +64,15 @@ def plugin(tmp_path: Path, monkeypatch) -> str:
     return "sweep_plugin"
 
 
-def _table(rows):
+def _table(rows: list[EpisodeRow]) -> dict[tuple[str, str], dict[str, float]]:
+    """Each group's counts and metric means (the intervals left out)."""
     return {
-        k: {m: (c.mean if hasattr(c, "mean") else c) for m, c in v.items()}
+        k: {
+            "episodes": v.episodes,
+            "errors": v.errors,
+            "task_failures": v.task_failures,
+            **{m: c.mean for m, c in v.cells.items()},
+        }
         for k, v in summarise(rows).items()
     }
 
@@ -87,10 +94,10 @@ def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: 
         rows = {r.controller: r for r in select_rows(store, jobs)}
     assert counts["ran"] == 4
     assert rows["tracer"].status == "ok" and rows["tracer"].scores["success"]
-    assert "plug-in bug" in rows[f"{plugin}:Raises"].failure
-    assert "not finite" in rows[f"{plugin}:Nan"].failure
+    assert "plug-in bug" in (rows[f"{plugin}:Raises"].failure or "")
+    assert "not finite" in (rows[f"{plugin}:Nan"].failure or "")
     assert rows[f"{plugin}:Crashes"].status == "failed"  # its controller ended it: kept
-    assert "crashed" in rows[f"{plugin}:Crashes"].failure
+    assert "crashed" in (rows[f"{plugin}:Crashes"].failure or "")
 
 
 def test_rerunning_a_finished_sweep_runs_nothing_and_records_nothing_twice(tmp_path: Path):
@@ -120,15 +127,19 @@ def _count(db: Path) -> int:
         return 0
 
 
-def _wait_for_progress(proc: subprocess.Popen, done: int, *, of: int, deadline: float) -> None:
+def _wait_for_progress(
+    proc: subprocess.Popen[bytes], done: int, *, of: int, deadline: float
+) -> None:
     """Read ``proc``'s progress bar (stderr) until it shows ``done`` of ``of`` episodes."""
     import re
     import threading
 
     seen = bytearray()
+    stderr = proc.stderr
+    assert isinstance(stderr, io.BufferedReader), "start proc with stderr=subprocess.PIPE"
 
     def read() -> None:
-        while chunk := proc.stderr.read1(256):
+        while chunk := stderr.read1(256):
             seen.extend(chunk)
 
     threading.Thread(target=read, daemon=True).start()
@@ -244,5 +255,7 @@ def test_a_reused_world_gives_the_same_episodes_as_a_fresh_one() -> None:
             fresh_scores = {k: v for k, v in fresh.scores.items() if k != "wall_time_s"}
             reused_scores = {k: v for k, v in reused.scores.items() if k != "wall_time_s"}
             assert fresh_scores == reused_scores, job.key
-            assert np.array_equal(fresh.paint(), reused.paint())
+            fresh_paint, reused_paint = fresh.paint(), reused.paint()
+            assert fresh_paint is not None and reused_paint is not None, job.key
+            assert np.array_equal(fresh_paint, reused_paint)
         assert not world.closed and world.template_bodies == []

@@ -14,6 +14,7 @@ import pickle
 import shutil
 import tempfile
 import zipfile
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.utils import set_random_seed
 
@@ -82,7 +84,8 @@ class _PlainRun:
             ent_coef=ent_coef,
             seed=seed,
         )
-        self.seed, self.wall_time_s = seed, 0.0
+        self.seed: int | None = seed
+        self.wall_time_s = 0.0
         self.evaluations: list[dict[str, Any]] = [{"timesteps": 0, "completion": None}]
 
     def fingerprint(self) -> dict[str, Any]:
@@ -162,6 +165,17 @@ def _assert_same_tensors(mine: Any, theirs: Any, where: str) -> None:
         assert mine == theirs, where
 
 
+def _buffer(model: SAC) -> ReplayBuffer:
+    assert model.replay_buffer is not None, "SAC makes its buffer in its constructor"
+    return model.replay_buffer
+
+
+def _episodes(model: SAC) -> deque[dict[str, Any]]:
+    """SB3's record of the recent finished episodes (made when learning starts)."""
+    assert model.ep_info_buffer is not None, "the model has learned"
+    return model.ep_info_buffer
+
+
 def _assert_same_training(mine: SAC, theirs: SAC) -> None:
     """Every number SAC trains with: networks, optimisers, entropy, buffer, counters."""
     _assert_same_tensors(mine.policy.state_dict(), theirs.policy.state_dict(), "policy")
@@ -172,14 +186,15 @@ def _assert_same_training(mine: SAC, theirs: SAC) -> None:
             f"{name}.optimizer",
         )
     assert (mine.ent_coef_optimizer is None) == (theirs.ent_coef_optimizer is None)
-    if mine.ent_coef_optimizer is not None:
+    if mine.ent_coef_optimizer is not None and theirs.ent_coef_optimizer is not None:
+        assert mine.log_ent_coef is not None and theirs.log_ent_coef is not None
         assert torch.equal(mine.log_ent_coef, theirs.log_ent_coef)
         _assert_same_tensors(
             mine.ent_coef_optimizer.state_dict(),
             theirs.ent_coef_optimizer.state_dict(),
             "ent_coef_optimizer",
         )
-    ours, old = mine.replay_buffer, theirs.replay_buffer
+    ours, old = _buffer(mine), _buffer(theirs)
     assert (ours.pos, ours.full) == (old.pos, old.full)
     for name, value in vars(old).items():
         if isinstance(value, np.ndarray):
@@ -190,8 +205,8 @@ def _assert_same_training(mine: SAC, theirs: SAC) -> None:
         theirs._episode_num,
     )
     # The finished episodes' returns and lengths (SB3's logs; "t" is wall time).
-    assert [(e["r"], e["l"]) for e in mine.ep_info_buffer] == [
-        (e["r"], e["l"]) for e in theirs.ep_info_buffer
+    assert [(e["r"], e["l"]) for e in _episodes(mine)] == [
+        (e["r"], e["l"]) for e in _episodes(theirs)
     ]
 
 
@@ -199,7 +214,7 @@ def test_an_acord_resume_trains_exactly_as_from_the_pickle_format(tmp_path: Path
     # Temporal smoothness is on: its hook on the actor's optimiser must survive the load.
     acord = _acord(temporal_smoothness=1.0)
     acord.learn(250, progress_bar=False)  # one 200-step episode finished
-    assert len(acord.model.ep_info_buffer) == 1
+    assert len(_episodes(acord.model)) == 1
     save_training_checkpoint(acord, tmp_path / "new")
     _save_the_pickle_way(acord, tmp_path / "old" / "checkpoint")
 
@@ -211,7 +226,7 @@ def test_an_acord_resume_trains_exactly_as_from_the_pickle_format(tmp_path: Path
     before.learn(100, reset_num_timesteps=False, progress_bar=False)
 
     assert ours.num_timesteps == 350 and ours.model._n_updates == 300
-    assert len(ours.model.ep_info_buffer) == 1
+    assert len(_episodes(ours.model)) == 1
     _assert_same_training(ours.model, before.model)
     _assert_same_tensors(
         ours.discriminators.training_state(),
@@ -232,7 +247,7 @@ def test_a_plain_sac_resume_trains_exactly_as_from_the_pickle_format(
     # buffer wraps after the resume.
     run = _PlainRun(0, ent_coef)
     run.model.learn(60)
-    assert not run.model.replay_buffer.full
+    assert not _buffer(run.model).full
     save_training_checkpoint(run, tmp_path / "new")
     _save_the_pickle_way(run, tmp_path / "old" / "checkpoint")
 
@@ -243,7 +258,7 @@ def test_a_plain_sac_resume_trains_exactly_as_from_the_pickle_format(
     before = _PlainRun(3, ent_coef)
     _resume_the_pickle_way(before, tmp_path / "old" / "checkpoint")
     before.model.learn(140, reset_num_timesteps=False)
-    assert ours.model.replay_buffer.full and ours.model.num_timesteps == 200
+    assert _buffer(ours.model).full and ours.model.num_timesteps == 200
     _assert_same_training(ours.model, before.model)
     assert ours.evaluations == before.evaluations == [{"timesteps": 0, "completion": None}]
     assert ours.model.seed == 0
@@ -369,10 +384,10 @@ def test_code_pickled_into_any_checkpoint_file_is_never_run(
 
 # -- damaged or ill-shaped files are a CheckpointError ------------------------------------------
 
-Edit = Callable[[Path], None]
+Edit = Callable[[Path], object]  # what it returns is not read
 
 
-def _edit_npz(change: Callable[[dict[str, np.ndarray]], None]) -> Edit:
+def _edit_npz(change: Callable[[dict[str, np.ndarray]], object]) -> Edit:
     def edit(directory: Path) -> None:
         path = directory / "replay_buffer.npz"
         with np.load(path, allow_pickle=False) as npz:

@@ -27,9 +27,10 @@ class DirectJoystick(Controller):
         self.tracer = ScriptedTracer(
             speed=self.speed, action_scale=task.action_scale, lookahead=task.lookahead
         )
+        self.xy_scale = task.action_scale.as_array()[:2]
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         stick = np.zeros(2) if user_input is None else np.clip(user_input, -1.0, 1.0)
-        xy = self.tracer.xy_velocity(obs) / self.task.action_scale.as_array()[:2]
+        xy = self.tracer.xy_velocity(obs) / self.xy_scale
         # joystick axis 0 presses in (+), which lowers the tip (-z)
         return np.clip(np.array([xy[0], xy[1], -stick[0], stick[1]]), -1.0, 1.0)
