@@ -218,7 +218,8 @@ class SimulatedUser:
         self.corrections = 0
         self.last_moving = False
         self.last_correction = False
-        self.last_input: np.ndarray | None = None
+        self._last_out: Pair | None = None  # this step's input (last_input)
+        self._hands_free = kind in (InputKind.NONE, InputKind.MENU)
         self.last_corruption = ""  # "", "lapse", "repeat" or "noise"
         self.steps = 0
 
@@ -284,6 +285,11 @@ class SimulatedUser:
         return self._eye.look(seen)
 
     @property
+    def last_input(self) -> np.ndarray | None:
+        """This step's input, as :meth:`act` returned it (None for no input or a menu)."""
+        return None if self._last_out is None else np.array(self._last_out)
+
+    @property
     def last_measure(self) -> StrokeMeasure:
         """What the last look measured (nothing, between looks, the look before)."""
         return self._eye.last_measure
@@ -304,7 +310,7 @@ class SimulatedUser:
         u_lapse, u_repeat, u_noise, rand0, rand1 = self._rng.random(5).tolist()
 
         self._progress.add(t, float(seen.progress))
-        view = self._normalised(self._perceive(seen))
+        view = self._normalised(self._eye.look(seen))
         if math.isfinite(view[0]) and math.isfinite(view[1]):
             self._view.add(t, view)
         elif not self._view:
@@ -317,8 +323,8 @@ class SimulatedUser:
         self._request = request = self._acted_request(t)
         self.last_correction = False
 
-        if self.input_kind in (InputKind.NONE, InputKind.MENU):
-            self.last_effort, self.last_input, self.last_moving = 0.0, None, False
+        if self._hands_free:
+            self.last_effort, self._last_out, self.last_moving = 0.0, None, False
             return None
 
         if t >= self._lapse_until and u_lapse < self._lapse_chance:
@@ -404,7 +410,7 @@ class SimulatedUser:
         self.moving_steps += int(moving)
         self.corrections += int(self.last_correction)
         self.effort += self.last_effort
-        self.last_input = np.array(out)
+        self._last_out = (out[0], out[1])
         self.steps += 1
         return np.array(out)
 

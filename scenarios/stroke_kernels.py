@@ -9,8 +9,9 @@ sample's position is the same IEEE operations in the same order as the numpy cod
 ``fastmath=False``), truncated to a pixel as ``astype(np.intp)`` truncates, so every count
 and every run is the numpy code's; ``tests/scenarios/test_perception.py`` holds the two
 equal on random windows and sections, and ``tests/benchmark/test_episode_equivalence.py``
-on whole episodes. The bare samples' mean offset (a float sum and a small matrix product)
-stays in numpy, in :mod:`.stroke_measure`, so its rounding is the numpy code's.
+on whole episodes. Of the bare samples' mean offset the loop makes each sample's term, as the
+numpy code's arrays do (``(j - mid) * bare``); their sum and the small matrix product stay in
+numpy, in :mod:`.stroke_measure`, so their rounding is the numpy code's.
 
 Importing this module imports numba; :mod:`.stroke_measure` does so on the first glance and
 falls back to its numpy code when numba is missing or ``ACORD_BENCH_NUMPY_KERNELS=1``.
@@ -42,9 +43,10 @@ def read_sections(
     Returns ``runs`` (``(limit, 3)``: row, start, stop of the painted run nearest the middle
     sample, of two as near the one before it, in the first ``limit`` sections that hold
     paint), how many were found, which of them are laid in full (a run at least 3/4 of the
-    second longest), and with ``with_template`` (``template`` on ``paint``'s grid) the red
-    samples within ``margin`` pixels of each laid run that are bare (``(laid, samples)``),
-    and the red, bare and red-seeing section counts.
+    second longest), and with ``with_template`` (``template`` on ``paint``'s grid), of the
+    red samples within ``margin`` pixels of each laid run, each bare one's offset from the
+    run's middle (``(laid, samples)``, 0 where none), and the red, bare and red-seeing
+    section counts.
     """
     k = centres.shape[0]
     n = 2 * half + 1
@@ -96,9 +98,9 @@ def read_sections(
         runs[found, 2] = stop
         found += 1
     laid = np.zeros(limit, np.bool_)
-    bare = np.zeros((0, n), np.bool_)
+    offsets = np.zeros((0, n), np.float64)
     if found == 0:
-        return runs, found, laid, bare, 0, 0, 0
+        return runs, found, laid, offsets, 0, 0, 0
     lengths = np.empty(found, np.int64)
     for i in range(found):
         lengths[i] = runs[i, 2] - runs[i, 1]
@@ -110,9 +112,9 @@ def read_sections(
             laid[i] = True
             n_laid += 1
     if not with_template:
-        return runs, found, laid, bare, 0, 0, 0
+        return runs, found, laid, offsets, 0, 0, 0
     flat_template = template.ravel()
-    bare = np.zeros((n_laid, n), np.bool_)
+    offsets = np.empty((n_laid, n), np.float64)
     total = n_bare = line_seen = 0
     row = 0
     for i in range(found):
@@ -121,17 +123,20 @@ def read_sections(
         s = runs[i, 0]
         lo = runs[i, 1] - margin
         hi = runs[i, 2] + margin
+        mid = 0.5 * (lo + hi - 1.0)
         seen_here = False
         for j in range(n):
+            bare = 0.0
             if inside[s, j] and flat_template[flat[s, j]] and j >= lo and j < hi:
                 total += 1
                 seen_here = True
                 if not painted[s, j]:
-                    bare[row, j] = True
+                    bare = 1.0
                     n_bare += 1
+            offsets[row, j] = (j - mid) * bare
         line_seen += int(seen_here)
         row += 1
-    return runs, found, laid, bare, total, n_bare, line_seen
+    return runs, found, laid, offsets, total, n_bare, line_seen
 
 
 __all__ = ["read_sections"]

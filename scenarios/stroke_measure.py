@@ -240,7 +240,7 @@ def measure_stroke(
     ):
         return _measure_numpy(paint, template, x_max, y_max, res, centres, normals, half, limit)
     margin = 3.0e-3 / res
-    runs, found, laid_mask, bare, total, n_bare, line_seen = kernels.read_sections(
+    runs, found, laid_mask, offsets, total, n_bare, line_seen = kernels.read_sections(
         paint,
         paint if template is None else template,
         template is not None,
@@ -266,27 +266,21 @@ def measure_stroke(
     width = sum(stop - start for _, start, stop in laid) / len(laid) * res
     if template is None or total == 0:
         return StrokeMeasure(width, found, 0, 0.0, (0.0, 0.0), heading)
-    gap = _bare_offset(laid, bare, normals, res, margin, half, n_bare) if n_bare else (0.0, 0.0)
+    gap = _mean_offset(offsets, laid, normals, res, n_bare) if n_bare else (0.0, 0.0)
     return StrokeMeasure(width, found, line_seen, n_bare / total, gap, heading)
 
 
-def _bare_offset(
+def _mean_offset(
+    offsets: np.ndarray,
     laid: list[tuple[int, int, int]],
-    bare: np.ndarray,
     normals: np.ndarray,
     res: float,
-    margin: float,
-    half: int,
     n_bare: int,
 ) -> tuple[float, float]:
-    """The mean world vector from the paint's centre to the ``n_bare`` bare red samples
-    (``bare``: laid sections x samples) of the ``laid`` runs."""
-    lo = np.array([start for _, start, _ in laid]) - margin
-    hi = np.array([stop for _, _, stop in laid]) + margin
-    idx = _sample_index(2 * half + 1)
-    mid = 0.5 * (lo + hi - 1.0)
-    off = ((idx[None, :] - mid[:, None]) * bare).sum(axis=1)
-    vec = off @ normals[[row for row, _, _ in laid]] * (res / n_bare)
+    """The mean world vector from the paint's centre to the ``n_bare`` bare red samples of the
+    ``laid`` runs (``offsets``: laid sections x samples, each bare sample's offset in pixels
+    from its run's middle, 0 elsewhere)."""
+    vec = offsets.sum(axis=1) @ normals[[row for row, _, _ in laid]] * (res / n_bare)
     return (float(vec[0]), float(vec[1]))
 
 
@@ -339,7 +333,11 @@ def _measure_numpy(
         return StrokeMeasure(width, len(runs), 0, 0.0, (0.0, 0.0), heading)
     bare = red & ~painted[full]
     n_bare = int(np.count_nonzero(bare))
-    gap = _bare_offset(laid, bare, normals, res, margin, half, n_bare) if n_bare else (0.0, 0.0)
+    gap = (0.0, 0.0)
+    if n_bare:
+        # the mean vector from the paint's centre to the bare red samples
+        mid = 0.5 * (lo + hi - 1.0)
+        gap = _mean_offset((idx[None, :] - mid[:, None]) * bare, laid, normals, res, n_bare)
     line_seen = int(red.any(axis=1).sum())
     return StrokeMeasure(width, len(runs), line_seen, n_bare / total, gap, heading)
 
