@@ -36,7 +36,7 @@ from pydantic import AfterValidator, Strict, field_validator, model_validator
 from acord_bench import tomlfile
 from acord_bench.errors import AcordBenchError
 from acord_bench.policies.head import LOOKAHEAD, MAX_ACTION_REPEAT, PolicyHead, observation_scale
-from acord_bench.tomlfile import FileModel, Name, Positive, PositiveInt, between, fail
+from acord_bench.tomlfile import Between, FileModel, Name, Positive, PositiveInt, fail
 
 __all__ = ["MIN_PROGRESS_SPEED", "PAPER_MIN_PRESS", "SHAPING_KINDS", "Phase", "TrainingConfig"]
 
@@ -158,8 +158,8 @@ class SacSection(FileModel):
     ent_coef: Name = "auto"
     learning_rate: Positive = 3e-4
     batch_size: PositiveInt = 256
-    gamma: between(0.0, 1.0) = 0.99  # type: ignore[valid-type]
-    tau: between(0.0, 1.0) = 0.02  # type: ignore[valid-type]
+    gamma: Annotated[float, Between(0.0, 1.0)] = 0.99
+    tau: Annotated[float, Between(0.0, 1.0)] = 0.02
     buffer_size: PositiveInt = 300_000
     learning_starts: Whole = 2_000
     net_arch: list[PositiveInt] = [128, 128]
@@ -236,7 +236,7 @@ class AcordSection(FileModel):
     term on the actor's loss (0: off)."""
 
     anchor_weight: NonNegative = 1.0
-    min_slope: between(0.0, 1.0) = 0.0  # type: ignore[valid-type]
+    min_slope: Annotated[float, Between(0.0, 1.0)] = 0.0
     soft_clip: bool = True
     press_anchor: bool = True
     temporal_smoothness: NonNegative = 0.0
