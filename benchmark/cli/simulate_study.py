@@ -62,13 +62,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--workers",
         type=workers_arg,
         default=None,
-        help="parallel episodes (default: the number of CPU cores)",
+        help="parallel episodes on the local backend (default: the number of CPU cores; "
+        "on Ray, the cluster's CPUs)",
     )
-    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="where the episodes run: worker processes here (local, default) or a Ray "
+        "cluster; the store is the same, so a study stopped on one resumes on either",
+    )
     p.add_argument(
         "--address",
         default=None,
-        help="Ray cluster address (with --backend ray; default: a local Ray)",
+        help="Ray cluster address, host:port as `ray start --head` printed (with "
+        "--backend ray; default: a Ray started here for this run)",
     )
     p.add_argument(
         "--out",

@@ -1,7 +1,9 @@
 """How cost grows (``acord-bench perf --curves DIR``): an episode's time and memory as the
-canvas resolution and the shape's length grow, and a sweep's episodes/s as its matrix grows,
-with 1 and 2 workers and on Ray. Each curve is a table in ``DIR/curves.md``, a PNG beside
-it and every number in ``DIR/curves.json``.
+canvas resolution and the shape's length grow, a sweep's episodes/s as its matrix grows,
+with 1 and 2 workers and on Ray, and a simulated study's cost with workers, backends,
+participants, replications and arms (:mod:`~acord_bench.evaluation.perf_study_curves`).
+Each curve is a table in ``DIR/curves.md``, a PNG beside it and every number in
+``DIR/curves.json``.
 
 An episode here is ``run_job`` as a sweep worker runs it (a reused world, the policies
 loaded once), timed by part (see :func:`acord_bench.rollout.run_episode`); its memory is
@@ -171,15 +173,28 @@ def sweep_curve(
     return rows
 
 
-def measure_curves(out_root: Path, *, ray: bool = True) -> dict[str, Any]:
+def measure_curves(out_root: Path, *, ray: bool = True, quick: bool = False) -> dict[str, Any]:
+    """Every curve (``quick``: each at its smallest, a check that they run, not figures)."""
+    from acord_bench.evaluation.perf_study_curves import (
+        QUICK_STUDY_CURVES,
+        StudyCurveSizes,
+        study_growth,
+        study_scaling,
+    )
     from acord_bench.provenance import code_versions, describe_machine
 
+    studies = QUICK_STUDY_CURVES if quick else StudyCurveSizes()
+    repeats = 1 if quick else 3
     return {
         "machine": describe_machine(),
         "git": code_versions()["git_commit"],
-        "resolution": resolution_curve(),
-        "length": length_curve(),
-        "sweep": sweep_curve(out_root, ray=ray),
+        "resolution": resolution_curve(
+            resolutions_mm=(1.0, 0.5) if quick else RESOLUTIONS_MM, repeats=repeats
+        ),
+        "length": length_curve(teeth=(1, 2) if quick else TEETH, repeats=repeats),
+        "sweep": sweep_curve(out_root, seeds=(1,) if quick else SWEEP_SEEDS, ray=ray),
+        "study_scaling": study_scaling(out_root, studies, ray=ray),
+        "study_growth": study_growth(out_root, studies),
     }
 
 
@@ -317,6 +332,9 @@ def write_curves(curves: dict[str, Any], folder: Path) -> Path:
             + " |"
         )
     lines += ["", "![sweep rate](sweep_rate.png)", ""]
+    from acord_bench.evaluation.perf_study_curves import write_study_curves
+
+    lines += write_study_curves(curves, folder)
     path = folder / "curves.md"
     path.write_text("\n".join(lines))
     return path

@@ -183,9 +183,9 @@ def path_confound(
                 )
         data = np.asarray(rows, dtype=float)
         m = data.mean(axis=0)
-        whole = paired_comparison("library", "acord", "consistency", data[:, 0])
+        whole = paired_comparison("library", "acord", "consistency", data[:, 0].tolist())
         rest = paired_comparison(
-            "library", "acord", "consistency less the paths", data[:, 0] - data[:, 1]
+            "library", "acord", "consistency less the paths", (data[:, 0] - data[:, 1]).tolist()
         )
         out.append(
             PathConfound(

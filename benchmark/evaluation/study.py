@@ -234,7 +234,7 @@ def study_result(finding: Finding, replication: int, diffs: np.ndarray) -> Study
     size is the comparison's own: :func:`~acord_bench.stats.paired_comparison` computes
     :func:`~acord_bench.stats.effect_size` of the same differences, the costly part of a
     study's analysis, so it is not computed twice)."""
-    cmp = paired_comparison(finding.a, finding.b, finding.metric, diffs)
+    cmp = paired_comparison(finding.a, finding.b, finding.metric, diffs.tolist())
     effect = EffectSize(cmp.dz, cmp.dz_low, cmp.dz_high, cmp.n)
     return StudyResult(replication, cmp, effect, verdict(finding, cmp))
 
@@ -331,15 +331,26 @@ def run_study(
     address: str | None = None,
     progress: bool = True,
     on_row: Callable[[Any], None] | None = None,
+    timings: dict[str, float] | None = None,
 ) -> ParticipantScores:
-    """Run (or resume) the study's episodes into ``store_path``; its participant table."""
+    """Run (or resume) the study's episodes into ``store_path``; its participant table.
+
+    ``timings``: filled with the seconds of each part (``plan_s``, ``sweep_s``: the
+    episodes, workers' start-up included; ``table_s``: the rows read back and each
+    participant's plan drawn) and the episodes ``planned`` and ``ran`` in this call."""
+    import time
+
     from acord_bench.metrics import METRICS
+    from acord_bench.scenarios.population import load_population
     from acord_bench.store import ResultsStore
     from acord_bench.sweep.engine import run_sweep
 
+    laps = {} if timings is None else timings
+    start = time.perf_counter()
     jobs = plan_study(design)
+    planned = time.perf_counter()
     with ResultsStore(store_path) as st:
-        run_sweep(
+        counts = run_sweep(
             jobs,
             st,
             workers=workers,
@@ -348,14 +359,20 @@ def run_study(
             progress=progress,
             on_row=on_row,
         )
+        swept = time.perf_counter()
         # streamed, so a study of thousands of episodes never holds their paintings
         table = participant_scores(st.rows(j.key for j in jobs), [m.name for m in METRICS])
-    from acord_bench.scenarios.population import load_population
-
     pop = load_population(design.population)
     for r, i in table.values:
         drawn = pop.participant(r, i)
         table.plans[(r, i)], table.traits[(r, i)] = drawn.plan, drawn.traits
+    laps.update(
+        plan_s=planned - start,
+        sweep_s=swept - planned,
+        table_s=time.perf_counter() - swept,
+        planned=float(counts["planned"]),
+        ran=float(counts["ran"]),
+    )
     return table
 
 

@@ -299,9 +299,14 @@ def simulate_study(
     progress: bool = True,
     command: str = "acord-bench simulate-study",
     force: bool = False,
+    timings: dict[str, float] | None = None,
 ) -> Path:
-    """Run (or resume) a replicated simulated study into ``out`` and write its files."""
+    """Run (or resume) a replicated simulated study into ``out`` and write its files.
+
+    ``timings``: as for :func:`~acord_bench.evaluation.study.run_study`, plus
+    ``analysis_s`` (every finding over every study) and ``files_s`` (the files written)."""
     import json
+    import time
 
     from acord_bench.evaluation.study import run_study, summarise
     from acord_bench.jsonable import to_jsonable
@@ -313,6 +318,7 @@ def simulate_study(
     pop = load_population(design.population)  # a bad name or file fails before anything
     proto = load_protocol(design.protocol)
     claim_folder(out, force=force, ours_if=("results.sqlite",))
+    laps = {} if timings is None else timings
     table = run_study(
         design,
         out / "results.sqlite",
@@ -320,8 +326,11 @@ def simulate_study(
         backend=backend,
         address=address,
         progress=progress,
+        timings=laps,
     )
+    start = time.perf_counter()
     summaries = summarise(table)
+    analysed = time.perf_counter()
     config = {
         "command": command,
         "design": {
@@ -338,4 +347,6 @@ def simulate_study(
         "versions": code_versions(),
     }
     (out / "config.json").write_text(json.dumps(to_jsonable(config), indent=2))
-    return write_study(out, design, summaries, table, command=command)
+    path = write_study(out, design, summaries, table, command=command)
+    laps.update(analysis_s=analysed - start, files_s=time.perf_counter() - analysed)
+    return path

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from acord_bench.evaluation import perf, perf_curves
+from acord_bench.evaluation import perf, perf_curves, perf_episode
 
 
 def test_the_env_reference_replays_a_painting_episode_exactly() -> None:
@@ -23,7 +23,7 @@ def test_the_env_reference_replays_a_painting_episode_exactly() -> None:
     try:
         replayed = rollout(
             env,
-            perf._replay(np.asarray(episode.trace["action"])),
+            perf_episode._replay(np.asarray(episode.trace["action"])),
             seeds=EpisodeSeeds.derive(0),
             record=False,
         )

@@ -70,24 +70,18 @@ def test_the_table_prints_each_target_beside_its_figure() -> None:
     report = {
         "env_over_physics": 0.41,
         "dynamic_env_over_physics": 0.55,
-        "env_over_raw": 0.3,
         "physics": {
             arm: {"physics_us": 80.0, "calls_per_step": 8.0, "env_us": 190.0, "protocol": proto}
             for arm, proto in (("kinematic", "paper"), ("dynamic", "paper-dynamic"))
         },
-        "env_steps_per_s_paint": 4000.0,
-        "raw_steps_per_s": 13000.0,
-        "episodes": {"tracer": {"ratio": 1.2}},
-        "episode_over_env": 1.2,
         "consistency_ms": 3.9,
         "coverage_ms": 0.05,
-        "sweep": {"1 worker": 10.0, "2 workers": 5.5, "episodes": 16},
-        "two_workers_speedup": 1.8,
-        "ray_over_local": float("nan"),
     }
-    lines = perf.table(report)
+    lines = perf.table(report)  # a report of a few figures: the others "not measured"
     rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[2:]}
     kinematic = rows["env step / its own PyBullet calls, kinematic arm"]
     assert "| 0.41 | >= 0.5 | missed |" in kinematic
+    assert "80 us of PyBullet (8 calls) in a 190 us step, paper" in kinematic
     assert "| 0.55 | >= 0.5 | met |" in rows["env step / its own PyBullet calls, dynamic arm"]
-    assert "| 3.90 | <= 5.0 | met |" in rows["consistency, ms per painting"]
+    assert "| 3.90 | <= 5 | met |" in rows["consistency, ms per painting"]
+    assert "| n/a | <= 1.3 | not measured |" in rows["worst sweep episode / env alone (same steps)"]

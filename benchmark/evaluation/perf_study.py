@@ -1,0 +1,221 @@
+"""``acord-bench perf``'s study figures: ``simulate-study`` of the paper's three controllers under
+``paper``, run with 1 worker, 2 workers and on Ray, each into a fresh folder and timed by part
+(:func:`study_cost`), and from those runs:
+
+- the speed-up of 2 workers over 1 (the episodes' part of the run, workers' start-up
+  included) over this machine's ceiling for two processes on the same episodes
+  (:func:`~acord_bench.evaluation.perf_parallel.parallel_ceiling`);
+- Ray over the local pool on the same cores;
+- the cost of a study of ``target_replications`` (100 by default): a *projection*, the plan
+  and the analysis measured at that size (the plan drawn, the analysis run over the measured
+  participants copied to that many studies), the episodes at the rate the 2-worker run
+  measured;
+- the parent's own work per episode (the row's commit, the row's transfer, the plan's share):
+  what bounds a cluster of many workers, whose episodes are independent.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+#: The backends :func:`study_cost` runs, by name: (backend, workers).
+RUNS = {"1 worker": ("local", 1), "2 workers": ("local", 2), "ray": ("ray", 2)}
+
+
+def timed_study(design: Any, out: Path, *, backend: str = "local", workers: int = 2) -> dict:
+    """One ``simulate-study`` into ``out`` (a fresh folder), its seconds by part (see
+    :func:`~acord_bench.evaluation.study_report.simulate_study`), ``total_s`` and
+    ``episodes_per_s`` (the episodes over their part). On Ray a local cluster of ``workers``
+    CPUs is started first and stopped after: its start-up is ``startup_s``, apart from the
+    rest (a user with a running cluster, ``--address``, does not pay it)."""
+    from acord_bench.evaluation.study_report import simulate_study
+
+    timings: dict[str, float] = {}
+    startup = 0.0
+    if backend == "ray":
+        import ray
+
+        start = time.perf_counter()
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        ray.get(ray.remote(lambda: 0).remote())
+        startup = time.perf_counter() - start
+    try:
+        start = time.perf_counter()
+        simulate_study(
+            design,
+            out,
+            workers=workers,
+            backend=backend,
+            progress=False,
+            command="acord-bench perf",
+            timings=timings,
+        )
+        total = time.perf_counter() - start
+    finally:
+        if backend == "ray":
+            import ray
+
+            ray.shutdown()
+    return {
+        "backend": backend,
+        "workers": workers,
+        **timings,
+        "startup_s": startup,
+        "total_s": total,
+        "episodes_per_s": timings["ran"] / timings["sweep_s"] if timings["sweep_s"] else math.nan,
+    }
+
+
+def copied_table(table: Any, replications: int) -> Any:
+    """A participant table of ``replications`` studies made of ``table``'s participants copied
+    under new replication numbers (the same participants again: for the analysis's cost at
+    that size, not its result)."""
+    from acord_bench.evaluation.study import ParticipantScores
+
+    measured = sorted(table.values)
+    if not measured:
+        raise ValueError("the study holds no participant to copy")
+    per = 1 + max(r for r, _ in measured)
+    big = ParticipantScores()
+    for k in range(math.ceil(replications / per)):
+        for r, i in measured:
+            if k * per + r < replications:
+                big.values[(k * per + r, i)] = table.values[(r, i)]
+    return big
+
+
+def analysis_seconds(table: Any, replications: int) -> float:
+    """Seconds of the analysis (every finding over every study) of ``replications`` studies
+    of ``table``'s participants (:func:`copied_table`)."""
+    from acord_bench.evaluation.study import summarise
+
+    big = copied_table(table, replications)
+    start = time.perf_counter()
+    summarise(big)
+    return time.perf_counter() - start
+
+
+def parent_cost(store_path: Path, work: Path, *, rows: int = 200) -> dict[str, float]:
+    """The parent's work per episode, in ms: writing a row as the sweep does (one insert with
+    its template and one commit, the store held), and a row's transfer from a worker (a
+    pickle round trip, what the pipe does). Up to ``rows`` of the store at ``store_path`` are
+    written again into a fresh store in ``work``."""
+    import pickle
+
+    import numpy as np
+
+    from acord_bench.store import ResultsStore
+
+    with ResultsStore(store_path) as src:
+        templates = src.templates()
+        stored = [r for _, r in zip(range(rows), src.rows())]
+    if not stored:
+        raise ValueError(f"{store_path} holds no rows to write again")
+    stored = [replace(r, template=templates.get(r.template_digest or "")) for r in stored]
+    path = work / "parent-cost.sqlite"
+    path.unlink(missing_ok=True)
+    write, transfer = [], []
+    with ResultsStore(path) as dst:
+        dst.hold()
+        try:
+            for row in stored:
+                start = time.perf_counter()
+                pickle.loads(pickle.dumps(row))
+                middle = time.perf_counter()
+                dst.add(row)
+                transfer.append(middle - start)
+                write.append(time.perf_counter() - middle)
+        finally:
+            dst.release()
+    return {
+        "rows": float(len(stored)),
+        "write_ms": 1000 * float(np.median(write)),
+        "transfer_ms": 1000 * float(np.median(transfer)),
+    }
+
+
+def study_cost(
+    out_root: Path,
+    *,
+    participants: int = 23,
+    replications: int = 2,
+    target_replications: int = 100,
+    ray: bool = True,
+    ceiling_jobs: int = 40,
+    ceiling_repeats: int = 3,
+) -> dict[str, Any]:
+    """``simulate-study --participants P --replications R`` (the paper's three controllers,
+    ``paper``) with 1 and 2 workers and on Ray, the ceiling for two processes on a sample of
+    its episodes, the parent's work per episode and the projected cost of
+    ``target_replications`` studies (see the module notes)."""
+    from acord_bench.evaluation.perf_parallel import parallel_ceiling, sample_jobs
+    from acord_bench.evaluation.study import StudyDesign, participant_scores, plan_study
+    from acord_bench.metrics import METRICS
+    from acord_bench.store import ResultsStore
+
+    design = StudyDesign(participants=participants, replications=replications)
+    runs: dict[str, Any] = {}
+    for name, (backend, workers) in RUNS.items():
+        if backend == "ray" and not ray:
+            continue
+        folder = out_root / f"study-{name.replace(' ', '_')}"
+        try:
+            runs[name] = timed_study(design, folder, backend=backend, workers=workers)
+        except ImportError as exc:  # Ray missing: the table says so
+            runs[name] = {"error": f"{type(exc).__name__}: {exc}"}
+    two, one = runs["2 workers"], runs["1 worker"]
+    store = out_root / "study-2_workers" / "results.sqlite"
+    with ResultsStore(store) as st:
+        table = participant_scores(st.rows(), [m.name for m in METRICS])
+    target = replace(design, replications=target_replications)
+    start = time.perf_counter()
+    target_jobs = len(plan_study(target))
+    plan_target = time.perf_counter() - start
+    analysis_target = analysis_seconds(table, target_replications)
+    episodes_target = target_jobs / two["episodes_per_s"]
+    scale = target_replications / replications
+    projected = (
+        plan_target + episodes_target + two["table_s"] * scale + analysis_target + two["files_s"]
+    )
+    parent = parent_cost(store, out_root)
+    parent["plan_ms"] = 1000 * plan_target / target_jobs
+    parent["analysis_ms"] = 1000 * analysis_target / target_jobs
+    parent["per_episode_ms"] = parent["write_ms"] + parent["transfer_ms"] + parent["plan_ms"]
+    ceiling = parallel_ceiling(
+        sample_jobs(plan_study(design), ceiling_jobs), out_root / "ceiling", repeats=ceiling_repeats
+    )
+    speedup = one["sweep_s"] / two["sweep_s"]
+    out: dict[str, Any] = {
+        "participants": participants,
+        "replications": replications,
+        "controllers": list(design.controllers),
+        "protocol": design.protocol,
+        "episodes": int(two["planned"]),
+        "runs": runs,
+        "two_workers_speedup": speedup,
+        "ceiling": ceiling,
+        "two_workers_of_ceiling": speedup / ceiling["speedup"],
+        "parent": parent,
+        "projection": {
+            "replications": target_replications,
+            "episodes": target_jobs,
+            "plan_s": plan_target,
+            "episodes_s": episodes_target,
+            "table_s": two["table_s"] * scale,
+            "analysis_s": analysis_target,
+            "files_s": two["files_s"],
+            "total_s": projected,
+        },
+        "projected_minutes": projected / 60.0,
+    }
+    ray_run = runs.get("ray", {})
+    if "sweep_s" in ray_run:
+        out["ray_over_local"] = two["total_s"] / (ray_run["total_s"] + ray_run["startup_s"])
+        out["ray_over_local_started"] = two["sweep_s"] / ray_run["sweep_s"]
+    else:
+        out["ray_over_local"] = math.nan
+    return out
