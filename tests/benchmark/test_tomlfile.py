@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import ClassVar
+from typing import Annotated, Any, ClassVar
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pydantic import create_model
 
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError
@@ -14,7 +17,7 @@ from acord_bench.errors import ConfigFileError
 class Inner(tomlfile.FileModel):
     renamed: ClassVar[dict[str, str]] = {"old_rate": "rate"}
 
-    rate: tomlfile.between(0.0, 1.0)  # type: ignore[valid-type]
+    rate: Annotated[float, tomlfile.Between(0.0, 1.0)]
     size: tomlfile.Positive = 1.0
     label: tomlfile.Name = "x"
 
@@ -107,3 +110,41 @@ def test_range_problem():
     assert tomlfile.range_problem(0.5, 0.0, 1.0) == ""
     assert "finite" in tomlfile.range_problem(True, 0.0, 1.0)
     assert "between" in tomlfile.range_problem(1.5, 0.0, 1.0)
+
+
+class Ranged(tomlfile.FileModel):
+    value: Annotated[float, tomlfile.Between(-2.5, 4.0)]
+
+
+#: The same field, built at run time (as the baseline's per-metric models are).
+Built: Any = create_model(
+    "Built", __base__=tomlfile.FileModel, value=(tomlfile.between(-2.5, 4.0), ...)
+)
+
+
+def _outcome(model: Any, value: object) -> tuple[str, object]:
+    try:
+        return ("ok", tomlfile.validate(model, {"value": value}, "r.toml").value)
+    except ConfigFileError as error:
+        assert error.path == "r.toml" and error.field == "value"
+        return ("refused", error.problem)
+
+
+@given(
+    st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.integers(-10, 10),
+        st.booleans(),
+        st.text(max_size=3),
+        st.none(),
+    )
+)
+def test_a_range_takes_exactly_the_finite_numbers_in_it(value: object) -> None:
+    outcome = _outcome(Ranged, value)
+    assert outcome == _outcome(Built, value)  # the class field and the run-time type agree
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if outcome[0] == "ok":
+        assert number and tomlfile.range_problem(value, -2.5, 4.0) == ""
+        assert isinstance(outcome[1], float) and outcome[1] == value
+    else:
+        assert not number or tomlfile.range_problem(value, -2.5, 4.0) != ""
