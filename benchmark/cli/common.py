@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import shlex
@@ -183,5 +184,4 @@ def claiming(
         claim_report(args.out, force=args.force, folder=folder)
         return int(report(args) or 0)
 
-    run.__name__ = run.__qualname__ = report.__name__
-    return run
+    return functools.wraps(report)(run)  # report's name and module (the subcommand table's)
