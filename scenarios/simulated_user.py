@@ -107,8 +107,8 @@ from acord_bench.scenarios.user_learning import (
     SLOPE_GUESS,
     History,
     Pair,
+    SliderDoubt,
     SlopeLearner,
-    sign,
 )
 from acord_bench.scenarios.width_belief import example_widths
 
@@ -137,7 +137,7 @@ class SimulatedUser:
     #: delay (s): a guess a person makes, not the plant's true lag.
     RESPONSE_GUESS = {InputKind.SLIDERS: 0.3, InputKind.JOYSTICK: 0.05}
     #: How long (s) a user holds a slider against its end before doubting its direction.
-    PATIENCE = 1.0
+    PATIENCE = SliderDoubt.PATIENCE
     #: A submovement's axis ends when its remaining plan is below this share of the threshold.
     DONE_SHARE = 0.25
     #: A compensating user tilts less (not more) when the bare red line lies at least this
@@ -187,21 +187,15 @@ class SimulatedUser:
         self._progress: History[float] = History(p.reaction_time + 2 * dt)
         self._x_hist: History[Pair] = History(horizon)
         # per-step constants: a lapse's chance a step, where a submovement's axis ends, a
-        # still joystick, and how a slider pinned at its end is judged (_doubt_limits)
+        # still joystick
         self._lapse_chance = -math.expm1(-p.lapse_rate * dt)
         self._done_below = self.DONE_SHARE * p.error_threshold
         self._still = max(p.dead_zone, 1e-12)
-        self._blend = 1.0 - math.exp(-self.control_dt / 0.3)
-        self._tolerance = p.error_threshold + 3.0 * p.perception_noise
-        self._near_end = 2.0 * p.slider_speed * self.control_dt
         start = SLIDER_START if kind is InputKind.SLIDERS else 0.0
         self._x = [start, start]
         self._plan = [0.0, 0.0]  # remaining planned style displacement, per axis
         self._last_event = -math.inf
-        self._push_dir = [0.0, 0.0]  # direction each slider is being pushed (0: not)
-        self._push_best = [0.0, 0.0]  # smallest |error| seen during that push
-        self._pinned_since = [math.nan, math.nan]
-        self._impression = [0.0, 0.0]  # smoothed |error| the user judges a push by
+        self._doubt = SliderDoubt(p, self.control_dt, self._learner)
         self._last_action: Pair | None = None
         self._lapse_until = -math.inf
         self._perceived: Pair = (math.nan, math.nan)
@@ -346,7 +340,7 @@ class SimulatedUser:
             request[1] - (seen_then[1] + slope[1] * (x[1] - x_then[1])),
         )
         if self.input_kind is InputKind.SLIDERS and not lapsed:
-            self._doubt_limits(t, error, (x[0] + error[0] / slope[0], x[1] + error[1] / slope[1]))
+            self._doubt.judge(t, error, (x[0] + error[0] / slope[0], x[1] + error[1] / slope[1]), x)
             slope = learner.slope()
 
         started = False
@@ -434,43 +428,6 @@ class SimulatedUser:
             return random_action
         self.last_corruption = ""
         return fresh
-
-    def _doubt_limits(self, t: float, error: Pair, raw_aim: Pair) -> None:
-        """Flip a slider's believed direction when pushing it to its end made things worse.
-
-        Learning needs movement: a slider pinned at its end teaches nothing, so a user misled
-        early (say by the brush still settling at the start) could push the wrong way forever.
-        A person who holds a slider at its end, still wants more, and sees the style worse than
-        it was at its best during this push, tries the other way. One who sees it as good as it
-        got accepts the end of the slider's range.
-        """
-        p = self.persona
-        # an impression over a fraction of a second, and a margin beyond what noise alone
-        # would show, so that a noisy eye does not talk itself out of the right direction
-        blend, tolerance, near_end = self._blend, self._tolerance, self._near_end
-        for i in (0, 1):
-            size = abs(error[i])
-            hands_off = size <= p.error_threshold
-            self._impression[i] += blend * (size - self._impression[i])
-            worse = self._impression[i]
-            k = self._x[i]
-            want = 0.0 if hands_off else sign(raw_aim[i] - k)
-            if want != self._push_dir[i]:
-                self._push_dir[i], self._push_best[i] = want, worse
-            self._push_best[i] = min(self._push_best[i], worse)
-            pinned = (k >= 1.0 - near_end and raw_aim[i] > 1.0) or (
-                k <= near_end and raw_aim[i] < 0.0
-            )
-            if not pinned or hands_off:
-                self._pinned_since[i] = math.nan
-                continue
-            if math.isnan(self._pinned_since[i]):
-                self._pinned_since[i] = t
-            stuck_for = t - self._pinned_since[i]
-            if stuck_for >= self.PATIENCE and worse > self._push_best[i] + tolerance:
-                self._learner.flip(i)
-                self._pinned_since[i] = math.nan
-                self._push_dir[i] = 0.0
 
     # ---- introspection ----------------------------------------------------------------------
 

@@ -7,7 +7,7 @@ slider 2 on pitch (the labels say so) but learn each slider's direction and sens
 from their own moves and what they then see (starting from sliders at 0.5 and the guess "up
 means more, full travel spans the axis"). A user who holds a slider at its end, still wants
 more, and sees the style worse than it was at its best during that push, concludes the slider
-works the other way (``SimulatedUser._doubt_limits``). Joystick: the direction is known (the
+works the other way (:class:`SliderDoubt`). Joystick: the direction is known (the
 stick is labelled and responds at once); only the rate is learnt.
 
 Plain Python floats throughout, a pair per 2-vector: a call into numpy costs more than the
@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from typing import Generic, TypeVar
+
+from acord_bench.scenarios.personas import Persona
 
 #: Where sliders start, and the user's first guess of each slope (normalised style per unit of
 #: ``x``): "up means more", spanning the axis over the slider's travel (or over a second of
@@ -125,4 +127,60 @@ def sign(v: float) -> float:
     return 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0 if v == 0.0 else v
 
 
-__all__ = ["SLIDER_START", "SLOPE_GUESS", "History", "Pair", "SlopeLearner", "sign"]
+class SliderDoubt:
+    """Flip a slider's believed direction when pushing it to its end made things worse.
+
+    Learning needs movement: a slider pinned at its end teaches nothing, so a user misled
+    early (say by the brush still settling at the start) could push the wrong way forever.
+    A person who holds a slider at its end, still wants more, and sees the style worse than
+    it was at its best during this push, tries the other way. One who sees it as good as it
+    got accepts the end of the slider's range.
+    """
+
+    #: How long (s) a user holds a slider against its end before doubting its direction.
+    PATIENCE = 1.0
+
+    def __init__(self, persona: Persona, control_dt: float, learner: SlopeLearner) -> None:
+        p = self.persona = persona
+        self.learner = learner
+        # an impression over a fraction of a second, and a margin beyond what noise alone
+        # would show, so that a noisy eye does not talk itself out of the right direction
+        self._blend = 1.0 - math.exp(-control_dt / 0.3)
+        self._tolerance = p.error_threshold + 3.0 * p.perception_noise
+        self._near_end = 2.0 * p.slider_speed * control_dt
+        self.push_dir = [0.0, 0.0]  # direction each slider is being pushed (0: not)
+        self.push_best = [0.0, 0.0]  # smallest |error| seen during that push
+        self.pinned_since = [math.nan, math.nan]
+        self.impression = [0.0, 0.0]  # smoothed |error| the user judges a push by
+
+    def judge(self, t: float, error: Pair, raw_aim: Pair, x: list[float]) -> None:
+        """This step's judgement of each slider (at ``x``), given the error the user would
+        correct and where they would put the slider for it (``raw_aim``, unclipped)."""
+        p = self.persona
+        blend, tolerance, near_end = self._blend, self._tolerance, self._near_end
+        for i in (0, 1):
+            size = abs(error[i])
+            hands_off = size <= p.error_threshold
+            self.impression[i] += blend * (size - self.impression[i])
+            worse = self.impression[i]
+            k = x[i]
+            want = 0.0 if hands_off else sign(raw_aim[i] - k)
+            if want != self.push_dir[i]:
+                self.push_dir[i], self.push_best[i] = want, worse
+            self.push_best[i] = min(self.push_best[i], worse)
+            pinned = (k >= 1.0 - near_end and raw_aim[i] > 1.0) or (
+                k <= near_end and raw_aim[i] < 0.0
+            )
+            if not pinned or hands_off:
+                self.pinned_since[i] = math.nan
+                continue
+            if math.isnan(self.pinned_since[i]):
+                self.pinned_since[i] = t
+            stuck_for = t - self.pinned_since[i]
+            if stuck_for >= self.PATIENCE and worse > self.push_best[i] + tolerance:
+                self.learner.flip(i)
+                self.pinned_since[i] = math.nan
+                self.push_dir[i] = 0.0
+
+
+__all__ = ["SLIDER_START", "SLOPE_GUESS", "History", "Pair", "SliderDoubt", "SlopeLearner", "sign"]
