@@ -148,7 +148,7 @@ class JointImpedanceDrive:
         self._plans: dict[float, tuple[int, float, np.ndarray]] = {}
         self._time_step = math.nan  # what the client's fixedTimeStep was last set to
         # (angles, rates) the last follow() ended at; None once place() moved the arm
-        self._state: tuple[list[float], list[float]] | None = None
+        self._state: tuple[tuple[float, ...], tuple[float, ...]] | None = None
         self.cid = p.connect(p.DIRECT)
         try:
             p.setGravity(0.0, 0.0, -9.81, physicsClientId=self.cid)
@@ -204,9 +204,9 @@ class JointImpedanceDrive:
         q, qd = self._measure()
         return np.array(q), np.array(qd)
 
-    def _measure(self) -> tuple[list[float], list[float]]:
-        states = p.getJointStates(self.body, self._joints, physicsClientId=self.cid)
-        return [s[0] for s in states], [s[1] for s in states]
+    def _measure(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        q, qd, _, _ = zip(*p.getJointStates(self.body, self._joints, physicsClientId=self.cid))
+        return q, qd
 
     def follow(self, q_from: Sequence[float], q_to: Sequence[float], dt: float) -> list[float]:
         """Track the plan from ``q_from`` to ``q_to`` (moving at a constant joint rate) for
@@ -239,9 +239,10 @@ class JointImpedanceDrive:
         step = end - start
         planned = ((kp * (start + fractions * step) + kd * (step / dt)) @ mass.T + gravity).tolist()
         lows, highs = self._lows, self._highs
+        dyn, tip, tuft, paper_top = self.dynamics, self.tip_link, self.force_link, self.paper_top
         for i in range(n):
             if i:
-                q, qd = self._measure()
+                q, qd, _, _ = zip(*p.getJointStates(body, joints, physicsClientId=cid))
             # M (kp q + kd qd): numpy's matrix-vector product (dot and @ call the same BLAS
             # routine), on the seven gains summed in Python.
             feedback = mass.dot(np.array([kp * a + kd * b for a, b in zip(q, qd)])).tolist()
@@ -254,23 +255,18 @@ class JointImpedanceDrive:
             p.setJointMotorControlArray(
                 body, joints, p.TORQUE_CONTROL, forces=forces, physicsClientId=cid
             )
-            self._push_back()
+            # The paper's force on the tip, for the next physics step (PyBullet clears
+            # external forces after each).
+            link = p.getLinkState(body, tip, computeLinkVelocity=1, physicsClientId=cid)
+            position, velocity = link[4], link[6]
+            force = brush_force(dyn, paper_top - position[2], (velocity[0], velocity[1]))
+            if force[2] > 0.0:
+                p.applyExternalForce(
+                    body, tuft, force, position, p.WORLD_FRAME, physicsClientId=cid
+                )
             p.stepSimulation(physicsClientId=cid)
         self._state = self._measure()
         return list(self._state[0])
-
-    def _push_back(self) -> None:
-        """The paper's force on the tip, for the next physics step (PyBullet clears external
-        forces after each)."""
-        state = p.getLinkState(
-            self.body, self.tip_link, computeLinkVelocity=1, physicsClientId=self.cid
-        )
-        position, velocity = state[4], state[6]
-        force = brush_force(self.dynamics, self.paper_top - position[2], (velocity[0], velocity[1]))
-        if force[2] > 0.0:
-            p.applyExternalForce(
-                self.body, self.force_link, force, position, p.WORLD_FRAME, physicsClientId=self.cid
-            )
 
     def close(self) -> None:
         """Disconnect the drive's client; safe to call more than once."""

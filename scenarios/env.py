@@ -321,10 +321,14 @@ class PaintingEnv(gym.Env):
             )
         # Four numbers: Python floats from here on (the same IEEE operations as numpy's on
         # (4,) arrays, without a numpy call's overhead for each).
-        a = np.asarray(action, dtype=float).reshape(4).tolist()
+        if type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd":
+            a = action.tolist()  # float32 or float64: floats exactly as astype(float) makes
+        else:
+            a = np.asarray(action, dtype=float).reshape(4).tolist()
         if not all(map(math.isfinite, a)):
             raise ValueError(f"action must be finite, got {np.asarray(a)}")
-        a = [min(max(v, -1.0), 1.0) for v in a]
+        # Clipped to [-1, 1] (np.clip's value: the action is finite).
+        a = [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in a]
         sx, sy, sz, sp = self._scale_list
         dt = self.control_dt
         reference = self._reference_list

@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Sequence
+from operator import add, sub, truediv
 from types import TracebackType
 
 import numpy as np
@@ -233,13 +234,13 @@ class PaintingWorld(ArmKinematics):
         # moving in the direction IK chose, so a too-fast command makes the tip lag along
         # its path instead of veering off it. Every joint still stays within its limit.
         q = self._q
-        dq = [q_ik[j] - q[j] for j in range(7)]
+        dq = list(map(sub, q_ik[:7], q))
         if dt != self._step_dt:
             self._step_dt, self._step_vmax = dt, (self._vmax * dt).tolist()
-        ratio = max([abs(d) / vmax for d, vmax in zip(dq, self._step_vmax)])
+        ratio = max(map(truediv, map(abs, dq), self._step_vmax))
         if ratio > 1.0:
-            return [q[j] + dq[j] / ratio for j in range(7)]
-        return [q[j] + dq[j] for j in range(7)]
+            return [a + d / ratio for a, d in zip(q, dq)]
+        return list(map(add, q, dq))
 
     def _move_dynamic(self, drive: JointImpedanceDrive, dt: float) -> str | None:
         """One control step of the dynamic arm: the kinematic arm's plan, then physics.
