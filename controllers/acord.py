@@ -11,6 +11,7 @@ the slider positions appended.
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -99,11 +100,12 @@ class AcordController(Controller):
         if user_input is None:
             return self.k  # no new slider reading: hold the last one
         sliders = np.asarray(user_input, dtype=np.float32).reshape(-1)
-        if sliders.shape != (2,) or not np.all(np.isfinite(sliders)):
+        values = sliders.tolist()
+        if len(values) != 2 or not all(map(math.isfinite, values)):
             raise ValueError(f"ACORD needs two finite slider values, got {user_input!r}")
-        if sliders.min() < 0.0 or sliders.max() > 1.0:
+        if min(values) < 0.0 or max(values) > 1.0:
             warnings.warn(
-                f"ACORD slider values {sliders.tolist()} are outside [0, 1]; clipped",
+                f"ACORD slider values {values} are outside [0, 1]; clipped",
                 UserWarning,
                 stacklevel=3,
             )
@@ -120,7 +122,8 @@ class AcordController(Controller):
             )
         # The policy's head: its tracing rules, action repeat, frame, speed cap and low-pass
         # filter (each off for one trained without), exactly as training applied them.
-        action = self._head.act(base, lambda seen: self.actor.act(np.concatenate([seen, k])))
+        actor = self.actor
+        action = self._head.act(base, lambda seen: actor.act(np.concatenate((seen, k))))
         if not self.controls_xy:
             action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
         return action

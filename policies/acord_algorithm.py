@@ -226,9 +226,16 @@ class Acord:
         names = [f.name for f in self.features]
         if len(set(names)) != len(names):
             raise ValueError(f"feature names must be unique, got {names}")
-        is_factory = callable(env) and not isinstance(env, gym.Env)
-        base_env = env() if is_factory else env
-        self._eval_env_factory = eval_env if eval_env is not None else (env if is_factory else None)
+        factory: Callable[[], gym.Env] | None = None
+        if isinstance(env, gym.Env):
+            base_env = env
+        elif callable(env):
+            base_env, factory = env(), env
+        else:
+            raise TypeError(f"env must be a gymnasium Env or a factory of one, got {env!r}")
+        self._eval_env_factory: Callable[[], gym.Env] | None = (
+            eval_env if eval_env is not None else factory
+        )
         self._eval_env: BehaviorParameterWrapper | None = None
         self.progress, self.is_failure = progress, is_failure
         self.seed, self.verbose, self.torch_threads = seed, verbose, torch_threads
@@ -434,7 +441,9 @@ class Acord:
 
     def config(self) -> dict[str, Any]:
         """JSON-able description of this run's settings (for manifests)."""
-        sac = {k: v for k, v in self.sac_kwargs.items() if isinstance(v, int | float | str)}
+        sac: dict[str, Any] = {
+            k: v for k, v in self.sac_kwargs.items() if isinstance(v, int | float | str)
+        }
         sac["net_arch"] = list(self.model.policy.actor.net_arch)
         return {
             "features": [f.to_dict() for f in self.features],

@@ -232,7 +232,9 @@ class HeadRun:
     def act(self, raw: np.ndarray, decide: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
         """The command for a raw observation; ``decide`` maps the network input to the
         network's output (asked only when the held decision is due)."""
-        shown = self.observe(raw)
+        shown = self.rules.observe(raw)
+        if self.held.repeat == 1:  # asked every step: the held decision is the answer
+            return self.command(decide(self.network_input(shown)), shown)
         output = self.held(lambda: decide(self.network_input(shown)))
         return self.command(output, shown)
 

@@ -74,7 +74,10 @@ def export_actor(model: SAC) -> DeterministicActor:
     names = {cls_: name for name, cls_ in ACTIVATIONS.items()}
     if actor.activation_fn not in names:
         raise CheckpointError(f"cannot export activation {actor.activation_fn}")
-    obs_dim = int(np.prod(model.observation_space.shape))
+    shape = model.observation_space.shape
+    if shape is None:
+        raise CheckpointError("only observation spaces with a shape can be exported")
+    obs_dim = int(np.prod(shape))
     exported = DeterministicActor(
         obs_dim,
         int(np.prod(model.action_space.shape)),
@@ -118,8 +121,11 @@ def save_policy(
     """
     weights_path, manifest_path = policy_paths(path)
     weights_path.parent.mkdir(parents=True, exist_ok=True)
-    acord = source if isinstance(source, Acord) else None
-    model: SAC = source.model if acord is not None else source
+    acord: Acord | None = None
+    if isinstance(source, Acord):
+        acord, model = source, source.model
+    else:
+        model = source
     actor = export_actor(model)
     tensors = {f"actor.{key}": value.cpu().clone() for key, value in actor.state_dict().items()}
     architecture: dict[str, Any] = {"actor": actor.architecture()}

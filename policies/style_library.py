@@ -41,6 +41,7 @@ from acord_bench.policies.training_config import TrainingConfig
 from acord_bench.policies.training_phases import finish_phase, run_phases, start_phase
 from acord_bench.policies.training_tools import TqdmProgressBar
 from acord_bench.rollout import CONTROLLER_ERROR, EpisodeSeeds, PolicyController, rollout
+from acord_bench.scenarios.env import PaintingEnv
 from acord_bench.scenarios.styles import Style, load_styles
 
 __all__ = ["default_config", "evaluate_library_policy", "train_library", "train_library_policy"]
@@ -68,6 +69,8 @@ def hold_from_step(
     its start to the band, whichever is more; in entries of a trace that records one per
     decision of ``action_repeat`` steps."""
     base = env.unwrapped
+    if not isinstance(base, PaintingEnv):
+        raise TypeError(f"hold_from_step needs a painting env, got {type(base).__name__}")
     scale = base.action_scale
     reach = steps_to_reach(
         env.get_wrapper_attr("start_style"),
@@ -171,7 +174,8 @@ class _LibraryRun:
         sac_kwargs: dict[str, Any],
         config: TrainingConfig,
     ) -> None:
-        self.style, self.seed, self.out_dir = style, seed, out_dir
+        self.style, self.out_dir = style, out_dir
+        self.seed: int | None = seed  # as SacRun declares it (always given here)
         self.config = config
         self.env = _library_env(style, config)
         kwargs = {**DEFAULT_SAC_KWARGS, **config.sac.kwargs(), **sac_kwargs}
@@ -189,8 +193,8 @@ class _LibraryRun:
     def fingerprint(self) -> dict[str, Any]:
         return {
             "style": self.style.name,
-            "observation_shape": list(self.env.observation_space.shape),
-            "action_shape": list(self.env.action_space.shape),
+            "observation_shape": list(_shape(self.env.observation_space)),
+            "action_shape": list(_shape(self.env.action_space)),
         }
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -200,6 +204,12 @@ class _LibraryRun:
         result = evaluate_library_policy(self.act, self.style, config=self.config, **kwargs)
         self.evaluations.append({"timesteps": int(self.model.num_timesteps), **to_jsonable(result)})
         return result
+
+
+def _shape(space: gym.Space[Any]) -> tuple[int, ...]:
+    if space.shape is None:  # the painting env's spaces are Boxes, which have one
+        raise TypeError(f"a library policy's spaces have a shape, not {space!r}")
+    return space.shape
 
 
 def train_library_policy(

@@ -430,7 +430,9 @@ def test_the_training_head_and_the_controller_send_the_same_command_bit_for_bit(
             assert (term, trunc) == (done, cut)
             if done or cut:
                 break
-        assert env.unwrapped.steps > 100  # long enough to turn corners and hold them
+        base = env.unwrapped
+        assert isinstance(base, PaintingEnv)
+        assert base.steps > 100  # long enough to turn corners and hold them
     finally:
         env.close()
         wrapper.close()

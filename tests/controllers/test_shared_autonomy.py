@@ -293,8 +293,10 @@ def test_diagnostics_and_interface() -> None:
     assert np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1.0)
     diag = controller.diagnostics()
     assert diag["alpha"] == 0.3
-    assert len(diag["belief"]) == 6 and all(isinstance(b, float) for b in diag["belief"])
-    assert sum(diag["belief"]) == pytest.approx(1.0)
+    belief = diag["belief"]
+    assert isinstance(belief, list)
+    assert len(belief) == 6 and all(isinstance(b, float) for b in belief)
+    assert sum(belief) == pytest.approx(1.0)
 
 
 def test_no_input_favours_the_preset_at_hand() -> None:

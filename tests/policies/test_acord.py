@@ -106,9 +106,10 @@ def _k_sequence(seed: int, steps: int = 23, n: int = 5) -> list[np.ndarray]:
 
 def test_wrapper_appends_k_and_resamples_every_n_steps() -> None:
     env = BehaviorParameterWrapper(LineEnv(), [X, X], resample_every=5)
-    assert env.observation_space.shape == (4,)
-    np.testing.assert_array_equal(env.observation_space.low[-2:], [0.0, 0.0])
-    np.testing.assert_array_equal(env.observation_space.high[-2:], [1.0, 1.0])
+    space = env.observation_space
+    assert isinstance(space, spaces.Box) and space.shape == (4,)
+    np.testing.assert_array_equal(space.low[-2:], [0.0, 0.0])
+    np.testing.assert_array_equal(space.high[-2:], [1.0, 1.0])
 
     seen = _k_sequence(seed=3)
     for t in range(1, len(seen)):
@@ -233,9 +234,8 @@ def test_a_wrongly_declared_direction_cannot_fit() -> None:
     # The feature rises with k, but the user declared -1: a monotone W can only anti-correlate.
     generator = torch.Generator().manual_seed(1)
     discs = DiscriminatorSet([(2.0, 5.0)], [-1], hidden_sizes=(32, 32), learning_rate=3e-3)
-    for _ in range(200):
-        stats = discs.train_step(*_toy_batch(256, +1, generator))
-    assert stats.mse[0] > 0.1
+    stats = [discs.train_step(*_toy_batch(256, +1, generator)) for _ in range(200)]
+    assert stats[-1].mse[0] > 0.1
     feature, k = _toy_batch(500, +1, generator)
     with torch.no_grad():
         assert spearman_rho(k[:, 0].numpy(), discs(feature)[:, 0].numpy()) < -0.9

@@ -97,7 +97,7 @@ def test_the_term_covers_the_axes_the_action_rate_penalty_covers(
         discriminator_kwargs={"hidden_sizes": (8, 8)},
     )
     term = acord.temporal_smoothness
-    assert term.axes == [0, 1]
+    assert term is not None and term.axes == [0, 1]
     obs, nxt = _batch(acord)
     with torch.no_grad():
         held = nxt.clone()

@@ -7,7 +7,9 @@ import json
 import math
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -53,6 +55,13 @@ LAYOUT = observation_layout(2)
 OPEN = {"task.protocol": "open"}
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def _painting(env: gym.Env) -> PaintingEnv:
+    """The painting env under a training env's wrappers."""
+    base = env.unwrapped
+    assert isinstance(base, PaintingEnv)
+    return base
 
 
 def _guard(**params: float) -> dict[str, object]:
@@ -166,7 +175,7 @@ def test_style_reward_follows_eq2_terms_and_prices_the_hold_band() -> None:
         )
         excess = hold_excess(np.array([info["press"], info["pitch"]]) - style.as_array())
         assert excess > 0  # the episode starts far from the heaviest, tilted preset
-        assert r_plain - r_held == pytest.approx(3.0 * excess)
+        assert float(r_plain) - float(r_held) == pytest.approx(3.0 * excess)
         _, r_back, *_ = plain.step(-_toward(obs))
         assert r_back == -PAINTING_REWARD_KWARGS["progress_penalty"]
     finally:
@@ -294,7 +303,9 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(
     tmp_path: Path, tiny_sac: dict
 ) -> None:
     config = build_config("library", seed=2)
-    run = dict(eval_freq=0, eval_episodes=1, progress_bar=False, sac_kwargs=tiny_sac)
+    run: dict[str, Any] = dict(
+        eval_freq=0, eval_episodes=1, progress_bar=False, sac_kwargs=tiny_sac
+    )
     out = tmp_path / "lib"
     train_library_policy("heavy-tilted", config, out, steps=300, checkpoint_every=150, **run)
     state = json.loads((out / "heavy-tilted" / "checkpoint" / "state.json").read_text())
@@ -404,7 +415,9 @@ def test_workspace_guard_turns_a_workspace_failure_into_a_penalised_clipped_step
             is_failure=painting_failure,
             shaping_penalty=shaping_penalty,
         )
-        down = np.zeros(env.action_space.shape, dtype=np.float32)
+        shape = env.action_space.shape
+        assert shape is not None
+        down = np.zeros(shape, dtype=np.float32)
         down[-2] = -1.0  # full speed down: the height rate is the second-last entry
         try:
             env.reset(seed=0)
@@ -440,6 +453,8 @@ def test_path_end_is_time_limit_truncates_the_paper_paths_end() -> None:
             "acord", {"shaping": [{"kind": "path_end_is_time_limit"}] if flag else []}
         )
         env = make_training_env(config)
+        terminated = truncated = False
+        info: dict[str, Any] = {}
         try:
             env.reset(seed=0)
             for _ in range(1000):
@@ -464,7 +479,7 @@ def _applied(
         out = []
         for _ in range(steps):
             env.step(np.asarray(action, dtype=np.float32))
-            out.append(np.asarray(env.unwrapped.previous_action, dtype=float).copy())
+            out.append(np.asarray(_painting(env).previous_action, dtype=float).copy())
         return out
     finally:
         env.close()
@@ -482,7 +497,7 @@ def test_the_head_filters_caps_and_frames_the_command_in_training_and_evaluation
         applied = []
         for sign in (1.0, 1.0, -1.0):
             env.step(np.array([sign, 0.0, 0.0, 0.0], dtype=np.float32))
-            applied.append(float(env.unwrapped.previous_action[0]))
+            applied.append(float(_painting(env).previous_action[0]))
     finally:
         env.close()
     assert np.allclose(applied, [0.2, 0.36, 0.088], atol=1e-6)
@@ -529,12 +544,12 @@ def test_waypoint_frame_reads_the_x_y_action_along_and_across_the_line_to_the_wa
                 obs, _, terminated, truncated, _ = env.step(
                     np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)
                 )
-                applied = np.asarray(env.unwrapped.previous_action[:2], dtype=float)
+                applied = np.asarray(_painting(env).previous_action[:2], dtype=float)
                 assert np.hypot(*applied) == pytest.approx(0.5, abs=1e-5)
                 assert applied @ rel / np.linalg.norm(rel) == pytest.approx(0.5, abs=1e-5)
                 if terminated or truncated:
                     break
-            base = env.unwrapped
+            base = _painting(env)
             assert base.waypoint_index > 20 and base.reached[: base.waypoint_index].all()
         finally:
             env.close()
@@ -570,7 +585,7 @@ def test_lateral_penalty_prices_the_applied_command_across_the_line_to_the_waypo
             d = _toward(obs)[:2].astype(float)
             c, s = np.cos(np.radians(turn_deg)), np.sin(np.radians(turn_deg))
             env.step(np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], 0, 0], np.float32))
-            applied = np.asarray(env.unwrapped.previous_action, dtype=float)[:2]
+            applied = np.asarray(_painting(env).previous_action, dtype=float)[:2]
             return shaping_penalty(env), abs(applied[0] * d[1] - applied[1] * d[0])
         finally:
             env.close()
@@ -596,7 +611,7 @@ def test_action_repeat_holds_a_decision_for_n_control_steps_and_sums_what_they_c
     )
     command = np.array([0.9, 0.9, -1.0, 1.0], dtype=np.float32)
     try:
-        single.reset(seed=4)
+        obs, _ = single.reset(seed=4)
         held.reset(seed=4)
         rewards, penalties = [], []
         for _ in range(3):
@@ -608,7 +623,7 @@ def test_action_repeat_holds_a_decision_for_n_control_steps_and_sums_what_they_c
         assert held_reward == pytest.approx(sum(rewards))
         assert min(penalties) > 0  # the lateral penalty charged every step of the hold
         assert shaping_penalty(held) == pytest.approx(sum(penalties))
-        assert held.unwrapped.steps == 3
+        assert _painting(held).steps == 3
     finally:
         single.close()
         held.close()
@@ -681,7 +696,7 @@ def test_miss_pricing_charges_each_waypoint_passed_unreached_and_what_strict_rea
     for evaluation, factor, pricing_factor in ((False, 1.0, 2.5), (True, 2.5, None)):
         env = make_training_env(strict, evaluation=evaluation)
         try:
-            assert env.unwrapped.pass_radius_factor == factor  # evaluation keeps the rule
+            assert _painting(env).pass_radius_factor == factor  # evaluation keeps the rule
             priced = env.get_wrapper_attr("pricing")
             assert priced.scored_pass_factor == pricing_factor
             assert priced.miss_penalty == (None if evaluation else 15.0)
@@ -708,6 +723,7 @@ def test_failure_scale_prices_every_failure_in_both_learners(
     env = _library_env(
         load_styles().presets[0], build_config("library", {**OPEN, "reward.failure_scale": 25.0})
     )
+    shaped, info = 0.0, {}
     try:
         env.reset(seed=0)
         for _ in range(200):
@@ -744,7 +760,7 @@ def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers
     for evaluation in (False, True):
         env = make_training_env(config, evaluation=evaluation)
         try:
-            assert isinstance(env.env, TrainingHead)
+            assert isinstance(env, gym.Wrapper) and isinstance(env.env, TrainingHead)
             obs, _ = env.reset(seed=4)
             moved = False
             for _ in range(40):
@@ -755,7 +771,7 @@ def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers
                 obs, _, terminated, truncated, info = env.step(
                     np.array([*toward, down, 0.0], dtype=np.float32)
                 )
-                applied = np.asarray(env.unwrapped.previous_action[:2], dtype=float)
+                applied = np.asarray(_painting(env).previous_action[:2], dtype=float)
                 if tip_z > 0.0:
                     assert np.allclose(applied, 0.0)
                 else:
@@ -783,7 +799,7 @@ def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers
         obs, _ = env.reset(seed=0)
         controller.reset(TaskInfo.from_env(env), seed=0)
         assert float(obs[LAYOUT["tip_position"]][2]) > 0.0
-        assert np.allclose(controller.act(obs, [0.5, 0.5])[:2], 0.0)
+        assert np.allclose(controller.act(obs, np.array([0.5, 0.5]))[:2], 0.0)
     finally:
         env.close()
 
