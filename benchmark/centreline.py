@@ -153,7 +153,7 @@ def template_samples(line_px: npt.ArrayLike, step_px: float) -> TemplateSamples:
     cum = np.concatenate([[0.0], np.cumsum(seg_len)])
     length = float(cum[-1])
     n = max(1, math.floor(length / step_px))
-    arc = (np.arange(n) + 0.5) * (length / n)
+    arc = ((np.arange(n) + 0.5) * (length / n)).astype(np.float64, copy=False)
     which = np.clip(np.searchsorted(cum, arc, side="right") - 1, 0, len(seg) - 1)
     t = (arc - cum[which]) / seg_len[which]
     points = starts[which] + seg[which] * t[:, None]
@@ -252,13 +252,13 @@ def _probe_layout(
     reach_mm: float,
     own_mm: float,
 ) -> ProbeLayout:
-    from scipy.spatial import cKDTree
+    from scipy.spatial import KDTree
 
     px_per_mm = 1.0 / (resolution * 1000.0)
     k = math.ceil(reach_mm * px_per_mm / PROBE_STEP_PX)
     # (M,) probe positions along the normal, half a step off the line either side: a line on
     # the pixel grid then has no probe on a pixel edge, which would bias its runs one way.
-    s = (np.arange(-k, k) + 0.5) * PROBE_STEP_PX
+    s = ((np.arange(-k, k) + 0.5) * PROBE_STEP_PX).astype(np.float64, copy=False)
     probes = samples.points[:, None, :] + s[None, :, None] * samples.normals[:, None, :]
     idx = np.floor(probes).astype(np.intp)
     rows, cols = idx[..., 0], idx[..., 1]
@@ -272,7 +272,7 @@ def _probe_layout(
         flat = rows[inside] * shape[1] + cols[inside]
         distinct, back = np.unique(flat, return_inverse=True)
         centres = np.stack([distinct // shape[1], distinct % shape[1]], axis=1) + 0.5
-        _, nearest = cKDTree(samples.points).query(centres)
+        nearest = np.asarray(KDTree(samples.points).query(centres)[1], dtype=np.intp)
         apart = np.abs(samples.arc[nearest[back]] - samples.arc[where[:, 0]])
         if samples.closed:
             apart = np.minimum(apart, samples.length - apart)

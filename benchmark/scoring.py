@@ -59,6 +59,8 @@ import numpy as np
 import numpy.typing as npt
 from numpy.lib.stride_tricks import sliding_window_view
 
+from acord_bench.scoring_templates import Template, template_of
+
 __all__ = [
     "DEFAULT_MAX_ANGLE_DEG",
     "DEFAULT_MAX_SHIFT_M",
@@ -204,64 +206,8 @@ def _shift_counts(
 Search = Callable[[float, tuple[int, int], int], "tuple[int, float, int, int] | None"]
 
 
-Runs = tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]
-
-
-class _Template:
-    """What the search needs of a template raster alone, kept for its next painting: its
-    pixels, centroid and radius, and (compiled search) the runs of its rotation at every
-    angle searched so far (:func:`acord_bench.scoring_kernels.rotated_runs`)."""
-
-    def __init__(self, t: BoolRaster) -> None:
-        # np.argwhere(t), in the same row-major order, at a fifteenth of its cost.
-        self.points = np.stack(np.divmod(np.flatnonzero(t), t.shape[1]), axis=1).astype(np.float64)
-        self.center = self.points.mean(axis=0)
-        self.radius = float(np.sqrt(((self.points - self.center) ** 2).sum(axis=1)).max())
-        self._runs: dict[float, Runs] = {}
-
-    def rotations(self, kernels: ModuleType) -> Callable[[float], Runs]:
-        """``runs(angle)``: the template's runs rotated by ``angle`` degrees, made once."""
-        d = self.points - self.center
-        d_row, d_col = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
-        center_row, center_col = float(self.center[0]), float(self.center[1])
-        kept = self._runs
-
-        def runs(angle: float) -> Runs:
-            found = kept.get(angle)
-            if found is None:
-                if len(kept) >= _ANGLES_KEPT:
-                    kept.clear()
-                a = math.radians(angle)
-                found = kernels.rotated_runs(
-                    d_row, d_col, center_row, center_col, math.cos(a), math.sin(a)
-                )
-                kept[angle] = found
-            return found
-
-        return runs
-
-
-#: Templates by their raster (shape and set pixels): a worker scores the same few scenarios.
-_TEMPLATES: dict[tuple[tuple[int, ...], bytes], _Template] = {}
-_TEMPLATES_KEPT = 8
-#: Rotations kept per template: the default search's 13 grid and 120 fine angles, and more.
-_ANGLES_KEPT = 512
-
-
-def _template(t: BoolRaster) -> _Template:
-    """The search's view of the template raster ``t``, made once per template (the last
-    :data:`_TEMPLATES_KEPT` are kept)."""
-    key = (t.shape, np.packbits(t).tobytes())
-    found = _TEMPLATES.get(key)
-    if found is None:
-        while len(_TEMPLATES) >= _TEMPLATES_KEPT:
-            del _TEMPLATES[next(iter(_TEMPLATES))]
-        found = _TEMPLATES[key] = _Template(t)
-    return found
-
-
 def _searcher(
-    p: BoolRaster, pad: int, template: _Template, step: int, max_shift_px: float
+    p: BoolRaster, pad: int, template: Template, step: int, max_shift_px: float
 ) -> Search:
     """``search(angle, base, reach)``: the best (count, angle, drow, dcol) of the window of
     shifts ``base + step * (i, j)``, ``|i|, |j| <= reach``, at ``angle`` (None when no shift
@@ -288,7 +234,11 @@ def _searcher(
     top, left, bottom, right = max(r0, 0), max(c0, 0), min(r1 + 2, h), min(c1 + 2, w)
     if top < bottom and left < right:
         piece[top - r0 : bottom - r0, left - c0 : right - c0] = p[top:bottom, left:right]
-    prefix = kernels.row_prefix(piece)
+    # uint16 counts are exact below 2^16 template pixels (scoring_kernels.runs_best)
+    small = piece.shape[1] < 2**16 and len(points) < 2**16
+    prefix = kernels.row_prefix_into(
+        piece, np.empty((piece.shape[0], piece.shape[1] + 1), np.uint16 if small else np.int32)
+    )
     limit_sq = max_shift_px**2 + 1e-9
     rotations = template.rotations(kernels)
 
@@ -388,7 +338,7 @@ def best_alignment(
     if refine_step_deg is not None and refine_step_deg <= 0:
         raise ValueError(f"refine_step_deg must be positive or None; got {refine_step_deg}")
 
-    template_ = _template(t)
+    template_ = template_of(t)
     points, center, radius = template_.points, template_.center, template_.radius
     n_template = len(points)
     base_coverage = float(np.count_nonzero(p & t)) / n_template

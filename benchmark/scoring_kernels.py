@@ -24,16 +24,25 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def row_prefix(padded: np.ndarray) -> np.ndarray:
-    """``P[r, c]`` = painted pixels of row ``r`` left of column ``c`` (shape (H, W + 1))."""
+def row_prefix_into(padded: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Fills ``out`` (shape (H, W + 1), any integer type that holds W) with
+    ``P[r, c]`` = painted pixels of row ``r`` left of column ``c``, and returns it."""
     h, w = padded.shape
-    out = np.zeros((h, w + 1), dtype=np.int32)
     for r in range(h):
         acc = 0
+        out[r, 0] = 0
         for c in range(w):
             acc += padded[r, c]
             out[r, c + 1] = acc
     return out
+
+
+@njit(cache=True, nogil=True)
+def row_prefix(padded: np.ndarray) -> np.ndarray:
+    """``P[r, c]`` = painted pixels of row ``r`` left of column ``c`` (shape (H, W + 1)),
+    int32."""
+    h, w = padded.shape
+    return row_prefix_into(padded, np.empty((h, w + 1), dtype=np.int32))
 
 
 @njit(cache=True, nogil=True)
@@ -99,9 +108,10 @@ def rotated_runs(
     return run_row[:count].copy(), run_lo[:count].copy(), run_hi[:count].copy()
 
 
-#: Shifts of one row are counted this many at a time (the vector width of int32 adds): a
-#: prefix this much wider than a window lets the count run in whole vectors.
-LANES = 8
+#: Shifts of one row are counted in whole vectors of this many bytes (AVX2's): a prefix
+#: ``LANES`` columns wider than a window lets every run count in whole vectors.
+VECTOR_BYTES = 32
+LANES = VECTOR_BYTES // 2
 
 
 @njit(cache=True, nogil=True)
@@ -125,12 +135,18 @@ def runs_best(
     the window is in the disc. ``prefix`` is :func:`row_prefix` of a zero-padded piece of
     the painting whose pixel ``(0, 0)`` is the painting's ``(-origin_row, -origin_col)``;
     it must hold every pixel a shifted source reads (and, to count in whole vectors,
-    :data:`LANES` columns more on the right)."""
+    :data:`LANES` columns more on the right).
+
+    The counts are kept in the prefix's integer type: a uint16 prefix (half the memory and
+    twice the shifts a vector adds) is exact where the runs hold fewer than 65536 pixels, as
+    every count and every partial sum of one is then below 2^16 (the per-run differences
+    are taken modulo 2^16 and are never negative)."""
     span = 2 * reach + 1
-    lanes = (span + LANES - 1) // LANES * LANES
+    unit = VECTOR_BYTES // prefix.itemsize
+    lanes = (span + unit - 1) // unit * unit
     # acc[i, k]: shift row base_row + step * (i - reach), column base_col + step * (reach - k)
     # (k runs against j, so the prefix is read forwards).
-    acc = np.zeros((span, lanes), dtype=np.int32)
+    acc = np.zeros((span, lanes), dtype=prefix.dtype)
     height, width = prefix.shape
     for q in range(len(run_row)):
         row = run_row[q] + origin_row
@@ -165,7 +181,7 @@ def runs_best(
             d2 = drow * drow + dcol * dcol
             if not d2 <= limit_sq:
                 continue
-            count = acc[i, span - 1 - j]
+            count = int(acc[i, span - 1 - j])
             if count > best or (
                 count == best
                 and (

@@ -162,13 +162,15 @@ def test_points_move_as_align_painting_moves_the_painting(
     row: float, col: float, drow: int, dcol: int, angle: float
 ):
     # A small disc painted at a point, moved by align_painting, lands where moved_points
-    # sends the point (to the pixel grid's rounding).
+    # sends the point (to the pixel grid's rounding: the disc's raster and the nearest-pixel
+    # backward map each move its centroid by up to about half a pixel; 0.80 px is the most
+    # seen in 3000 draws, and Hypothesis found 0.751).
     paint = line_raster(np.array([[row, col]]), 3.0)
     alignment = Alignment((drow, dcol), angle, 0.0, 0.0, (121.3, 117.8), RES)
     moved = align_painting(paint, alignment, SHAPE)
     centroid = np.argwhere(moved).mean(axis=0) + 0.5
     (expected,) = moved_points(np.array([[row, col]]), alignment)
-    assert np.linalg.norm(centroid - expected) < 0.75
+    assert np.linalg.norm(centroid - expected) < 1.0
 
 
 def test_bad_input_is_refused_with_what_was_wrong():
@@ -196,7 +198,9 @@ def _trace(scenario: str, press_mm: float, *, drag: bool):
             env, TracerController(press=press_mm / 1000, pitch=0.0), seeds=EpisodeSeeds(env=0)
         )
         record.scores = score(record, env)
-        line = env.unwrapped.canvas.world_to_pixel(env.unwrapped.path)
+        base = env.unwrapped
+        assert isinstance(base, PaintingEnv)
+        line = base.canvas.world_to_pixel(base.path)
         return record, line
     finally:
         env.close()
@@ -223,8 +227,9 @@ def test_the_tracer_at_2_and_8_mm_press_has_the_same_centre_line_error(scenario:
     shift = (4, 3)  # pixels: 2.5 mm
     moved_template = np.roll(thin.template, shift, axis=(0, 1))
     moved_line = line + shift
-    cov = [coverage(r.paint, moved_template) for r in (thin, wide)]
-    got = [centreline_scores(r.paint, moved_template, moved_line, RES) for r in (thin, wide)]
+    paints = [thin.paint, wide.paint]
+    cov = [coverage(p, moved_template) for p in paints]
+    got = [centreline_scores(p, moved_template, moved_line, RES) for p in paints]
     assert cov[1] - cov[0] > 0.1  # width fills coverage
     for g in got:
         assert g["centreline_offset_mm"] > 1.0

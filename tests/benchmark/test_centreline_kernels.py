@@ -45,7 +45,7 @@ RES = 0.0005
 def reference_cross_sections(
     paint: np.ndarray, samples: TemplateSamples, resolution: float
 ) -> npt.NDArray[np.float64]:
-    from scipy.spatial import cKDTree
+    from scipy.spatial import KDTree
 
     p = paint.astype(bool)
     px_per_mm = 1.0 / (resolution * 1000.0)
@@ -62,12 +62,12 @@ def reference_cross_sections(
         flat = rows[painted] * p.shape[1] + cols[painted]
         pixels, back = np.unique(flat, return_inverse=True)
         centres = np.stack([pixels // p.shape[1], pixels % p.shape[1]], axis=1) + 0.5
-        _, nearest = cKDTree(samples.points).query(centres)
+        nearest = np.asarray(KDTree(samples.points).query(centres)[1], dtype=np.intp)
         apart = np.abs(samples.arc[nearest[back]] - samples.arc[where[:, 0]])
         if samples.closed:
             apart = np.minimum(apart, samples.length - apart)
         painted[where[:, 0], where[:, 1]] = apart <= OWN_MM * px_per_mm + 1e-9
-    n, m = painted.shape
+    n, m = len(samples.points), len(s)  # painted's shape
     near = painted & (np.abs(s)[None, :] <= SEARCH_MM * px_per_mm + 1e-9)
     offsets = np.full(n, np.nan)
     hit = near.any(axis=1)
@@ -87,7 +87,7 @@ def reference_centre_raster(
     centres: np.ndarray, shape: tuple[int, int], resolution: float, width_mm: float
 ) -> np.ndarray:
     from scipy.ndimage import binary_dilation
-    from scipy.spatial import cKDTree
+    from scipy.spatial import KDTree
 
     out = np.zeros(shape, dtype=bool)
     if not len(centres):
@@ -101,7 +101,7 @@ def reference_centre_raster(
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
     candidates = np.argwhere(binary_dilation(seeds, structure=(yy**2 + xx**2) <= r * r))
     if len(candidates):
-        d, _ = cKDTree(centres).query(candidates + 0.5)
+        d, _ = KDTree(centres).query(candidates + 0.5)
         keep = candidates[d <= radius + 1e-9]
         out[keep[:, 0], keep[:, 1]] = True
     return out

@@ -56,14 +56,14 @@ def test_path_ratio_and_chatter() -> None:
 def test_paired_comparison_matches_the_jzs_bayes_factor() -> None:
     rng = np.random.default_rng(0)
     diffs = 1.0 + rng.standard_normal(30)
-    c = paired_comparison("a", "b", "coverage", diffs)
+    c = paired_comparison("a", "b", "coverage", diffs.tolist())
     assert c.n == 30 and c.ci_low < c.mean_difference < c.ci_high
     from pingouin import bayesfactor_ttest
 
     t = diffs.mean() / (diffs.std(ddof=1) / math.sqrt(30))
     assert c.bf10 == pytest.approx(float(bayesfactor_ttest(t, 30, paired=True, r=0.707)))
     assert c.bf10 > 10 and "for a difference" in c.evidence
-    same = paired_comparison("a", "b", "coverage", rng.standard_normal(40) * 0.01)
+    same = paired_comparison("a", "b", "coverage", (rng.standard_normal(40) * 0.01).tolist())
     assert same.bf10 < 1
     assert evidence_label(0.02) == "very strong for no difference"
     assert math.isnan(paired_comparison("a", "b", "x", [0.1, 0.1, 0.1]).bf10)

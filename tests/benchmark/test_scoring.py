@@ -289,9 +289,17 @@ def test_grid_search_equals_brute_force(seed: int, shift_step: int) -> None:
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_refinement_lies_between_grid_and_full_fine_search(seed: int) -> None:
     paint, template = small_case(seed)
-    kw = {"max_shift_m": 0.003, "max_angle_deg": 4.0, "angle_step_deg": 1.0}
-    coarse = best_alignment(paint, template, refine_step_deg=None, **kw)
-    fine = best_alignment(paint, template, refine_step_deg=0.1, **kw)
+    coarse, fine = (
+        best_alignment(
+            paint,
+            template,
+            max_shift_m=0.003,
+            max_angle_deg=4.0,
+            angle_step_deg=1.0,
+            refine_step_deg=refine,
+        )
+        for refine in (None, 0.1)
+    )
     fine_angles = [
         round(coarse.angle_deg + k * 0.1, 10)
         for k in range(-5, 6)
@@ -303,3 +311,47 @@ def test_refinement_lies_between_grid_and_full_fine_search(seed: int) -> None:
     assert abs(fine.angle_deg - coarse.angle_deg) <= 0.5 + 1e-9
     # The reported motion is the one that was scored.
     assert coverage(align_painting(paint, fine, template.shape), template) == fine.consistency
+
+
+def test_a_template_of_more_than_65535_pixels_is_counted_past_uint16() -> None:
+    # The compiled search counts in uint16 below 2^16 template pixels; this one has more,
+    # and its best count is above 2^16 too.
+    shape = (300, 300)
+    template = np.zeros(shape, dtype=bool)
+    template[15:285, 15:285] = True  # 72900 pixels
+    rng = np.random.default_rng(3)
+    paint = np.roll(template, (1, -2), axis=(0, 1)) & (rng.random(shape) > 0.03)
+    a = best_alignment(paint, template, max_shift_m=0.0015, max_angle_deg=1.0, refine_step_deg=None)
+    count, angle, dr, dc = brute_force(paint, template, 3.0, [-1.0, 0.0, 1.0])
+    assert count > 2**16
+    assert a.consistency == count / int(template.sum())
+    assert (a.angle_deg, a.shift_px) == (angle, (dr, dc)) == (0.0, (-1, 2))
+
+
+def test_uint16_and_int32_counts_agree() -> None:
+    from acord_bench import scoring
+
+    kernels = scoring._kernels()
+    if kernels is None:
+        pytest.skip("numba is not installed: the compiled search is not used here")
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        piece = (rng.random((90, 100)) < rng.uniform(0.05, 0.9)).astype(np.uint8)
+        points = np.argwhere(polyline((60, 70), rng.uniform(5, 65, size=(4, 2)), 1.5))
+        d = (points - points.mean(axis=0)).astype(np.float64)
+        a = math.radians(rng.uniform(-6, 6))
+        runs = kernels.rotated_runs(
+            np.ascontiguousarray(d[:, 0]),
+            np.ascontiguousarray(d[:, 1]),
+            35.0,
+            40.0,
+            math.cos(a),
+            math.sin(a),
+        )
+        got = []
+        step = int(rng.integers(1, 3))
+        for dtype in (np.uint16, np.int32):
+            prefix = kernels.row_prefix_into(piece, np.empty((90, 101), dtype=dtype))
+            got.append(kernels.runs_best(prefix, 10, 10, *runs, 1, -1, 4 // step, step, 20.0))
+        assert got[0] == got[1]
+        assert got[0][0] >= 0

@@ -1,0 +1,80 @@
+"""What the consistency search (:func:`acord_bench.scoring.best_alignment`) keeps of a
+template raster between paintings.
+
+A sweep worker scores many paintings of the same few templates, and an episode aligns two
+rasters onto its template (the painting for consistency, the stroke's centre line for the
+centre-line error). Everything the search needs of the template alone is made once and kept
+here: its pixels (``np.argwhere``'s order), their centroid and radius, and, for the compiled
+search, the runs of its rotation at each angle searched
+(:func:`acord_bench.scoring_kernels.rotated_runs`). What is kept is the same array the search
+would compute afresh, so a kept template changes no bit of a score.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from types import ModuleType
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["Runs", "Template", "template_of"]
+
+BoolRaster = npt.NDArray[np.bool_]
+
+Runs = tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]
+
+
+class Template:
+    """What the search needs of a template raster alone, kept for its next painting: its
+    pixels, centroid and radius, and (compiled search) the runs of its rotation at every
+    angle searched so far (:func:`acord_bench.scoring_kernels.rotated_runs`)."""
+
+    def __init__(self, t: BoolRaster) -> None:
+        # np.argwhere(t), in the same row-major order, at a fifteenth of its cost.
+        self.points = np.stack(np.divmod(np.flatnonzero(t), t.shape[1]), axis=1).astype(np.float64)
+        self.center = self.points.mean(axis=0)
+        self.radius = float(np.sqrt(((self.points - self.center) ** 2).sum(axis=1)).max())
+        self.points.flags.writeable = self.center.flags.writeable = False  # shared: kept
+        self._runs: dict[float, Runs] = {}
+
+    def rotations(self, kernels: ModuleType) -> Callable[[float], Runs]:
+        """``runs(angle)``: the template's runs rotated by ``angle`` degrees, made once."""
+        d = self.points - self.center
+        d_row, d_col = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
+        center_row, center_col = float(self.center[0]), float(self.center[1])
+        kept = self._runs
+
+        def runs(angle: float) -> Runs:
+            found = kept.get(angle)
+            if found is None:
+                if len(kept) >= _ANGLES_KEPT:
+                    kept.clear()
+                a = math.radians(angle)
+                found = kernels.rotated_runs(
+                    d_row, d_col, center_row, center_col, math.cos(a), math.sin(a)
+                )
+                kept[angle] = found
+            return found
+
+        return runs
+
+
+#: Templates by their raster (shape and set pixels): a worker scores the same few scenarios.
+_TEMPLATES: dict[tuple[tuple[int, ...], bytes], Template] = {}
+_TEMPLATES_KEPT = 8
+#: Rotations kept per template: the default search's 13 grid and 120 fine angles, and more.
+_ANGLES_KEPT = 512
+
+
+def template_of(t: BoolRaster) -> Template:
+    """The search's view of the template raster ``t``, made once per template (the last
+    :data:`_TEMPLATES_KEPT` are kept)."""
+    key = (t.shape, np.packbits(t).tobytes())
+    found = _TEMPLATES.get(key)
+    if found is None:
+        while len(_TEMPLATES) >= _TEMPLATES_KEPT:
+            del _TEMPLATES[next(iter(_TEMPLATES))]
+        found = _TEMPLATES[key] = Template(t)
+    return found
