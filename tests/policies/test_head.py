@@ -1,0 +1,170 @@
+"""The policy head's per-step work (issue 38): the command on plain floats and the tracing
+rules' observation give the array functions' results to the bit, on any action and any
+observation; a malformed output or head is refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from acord_bench.policies.head import (
+    PolicyCommand,
+    PolicyHead,
+    TracingRules,
+    cap_speed,
+    low_pass,
+    observation_scale,
+    previous_action,
+    waypoint_frame_to_world,
+)
+from acord_bench.scenarios.corners import CornerMemory
+from acord_bench.scenarios.env import observation_layout
+
+LAYOUT = observation_layout(2)
+SIZE = LAYOUT["progress"].stop
+
+#: float32 entries, with the values the steps branch on: exact zeros, both signs, beyond the
+#: [-1, 1] clip, and NaN.
+entry = st.one_of(
+    st.floats(-3.0, 3.0, width=32), st.sampled_from([0.0, -0.0, 1.0, -1.0, 0.5, float("nan")])
+)
+#: A waypoint offset (m): on the waypoint, millimetres away, or centimetres.
+offset = st.one_of(
+    st.just(0.0),
+    st.floats(-0.003, 0.003).map(lambda v: float(np.float32(v))),
+    st.floats(-0.05, 0.05),
+)
+commands = st.builds(
+    PolicyCommand,
+    action_filter=st.sampled_from([0.0, 0.5, 0.3, 0.9]),
+    speed_cap=st.sampled_from([None, 0.5, 1.0, 0.05]),
+    filter_axes=st.sampled_from([None, (0, 1), (2, 3), (1,), (0, 0, 3)]),
+    action_frame=st.sampled_from(["world", "waypoint"]),
+)
+
+
+def _observation(waypoint: list[float], previous: list[float]) -> np.ndarray:
+    obs = np.zeros(SIZE, dtype=np.float32)
+    obs[LAYOUT["waypoints"]] = waypoint
+    obs[LAYOUT["previous_action"]] = previous
+    return obs
+
+
+def _reference(command: PolicyCommand, action: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """The command as the array functions make it (the head's steps before issue 38)."""
+    out = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
+    if command.action_frame == "waypoint":
+        out = waypoint_frame_to_world(out, obs)
+    return low_pass(
+        cap_speed(out, command.speed_cap),
+        previous_action(obs),
+        command.action_filter,
+        command.filter_axes,
+    )
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    command=commands,
+    action=st.lists(entry, min_size=4, max_size=4),
+    waypoint=st.lists(offset, min_size=4, max_size=4),
+    previous=st.lists(entry.filter(lambda v: v == v), min_size=4, max_size=4),
+)
+def test_the_command_on_floats_is_the_array_steps_to_the_bit(
+    command: PolicyCommand, action: list[float], waypoint: list[float], previous: list[float]
+) -> None:
+    obs = _observation(waypoint, previous)
+    act = np.array(action, dtype=np.float32)
+    want = _reference(command, act, obs)
+    assert _same(command(act, obs), want)
+    scaled = obs * observation_scale()  # the head reads the scaled observation as well
+    assert _same(command(act, scaled), _reference(command, act, scaled))
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    output=st.lists(entry, min_size=2, max_size=2),
+    waypoint=st.lists(offset, min_size=4, max_size=4),
+)
+def test_a_style_only_output_is_padded_with_zero_x_y(
+    output: list[float], waypoint: list[float]
+) -> None:
+    head = PolicyHead(tuple(observation_scale().tolist()), action_dim=2)
+    run = head.start()
+    obs = _observation(waypoint, [0.0] * 4)
+    padded = np.array([0.0, 0.0, *output], dtype=np.float32)
+    assert _same(
+        run.command(np.array(output, np.float32), obs), _reference(PolicyCommand(), padded, obs)
+    )
+
+
+class _ArrayRules:
+    """TracingRules.observe as it was written on arrays (before issue 38)."""
+
+    def __init__(self, corner_turns: str) -> None:
+        self.corners = CornerMemory(release_on_pass=True, path_turns=corner_turns == "path")
+        self.touched = False
+
+    def observe(self, observation: np.ndarray) -> np.ndarray:
+        obs = np.array(observation, dtype=np.float32).reshape(-1)
+        tip = obs[LAYOUT["tip_position"]].astype(float)
+        if tip[2] <= 0.0:
+            self.touched = True
+        ahead = obs[LAYOUT["waypoints"]].astype(float).reshape(-1, 2)
+        aim = self.corners.aim(tip[:2], tip[:2] + ahead[0])
+        if self.corners.holding:
+            shown = np.concatenate([[aim - tip[:2]], ahead[:-1]]).reshape(-1)
+            obs[LAYOUT["waypoints"]] = shown.astype(np.float32)
+        return obs
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    turns=st.sampled_from(["tip", "path"]),
+    seed=st.integers(0, 2**32 - 1),
+    length=st.integers(1, 60),
+)
+def test_the_tracing_rules_show_what_the_array_rules_showed(
+    turns: str, seed: int, length: int
+) -> None:
+    # A tip walking a zig-zag path whose next waypoint the env moves on a few mm early, so
+    # corners are remembered, held, reached and passed.
+    rng = np.random.default_rng(seed)
+    path = np.cumsum(rng.uniform(-0.01, 0.01, size=(length + 2, 2)), axis=0)
+    rules, reference = (
+        TracingRules(corner_hold=True, settle_first=True, corner_turns=turns),
+        _ArrayRules(turns),
+    )
+    tip = np.zeros(3)
+    index = 0
+    for _ in range(4 * length):
+        if index < length and np.linalg.norm(path[index] - tip[:2]) < rng.uniform(0.0, 0.006):
+            index += 1
+        obs = np.zeros(SIZE, dtype=np.float32)
+        obs[LAYOUT["tip_position"]] = tip
+        obs[LAYOUT["waypoints"]] = (path[index : index + 2] - tip[:2]).reshape(-1)
+        shown = rules.observe(obs)
+        assert _same(shown, reference.observe(obs))
+        assert rules.touched == reference.touched
+        step = shown[LAYOUT["waypoints"]][:2].astype(float)
+        tip[:2] += 0.6 * step + rng.normal(0.0, 0.0005, 2)
+        tip[2] = rng.choice([0.002, -0.001])
+
+
+def test_a_command_of_the_wrong_size_or_a_head_with_bad_axes_is_refused() -> None:
+    obs = np.zeros(SIZE, dtype=np.float32)
+    with pytest.raises(ValueError, match="4 entries, got 3"):
+        PolicyCommand()(np.zeros(3, np.float32), obs)
+    run = PolicyHead(tuple(observation_scale().tolist())).start()
+    with pytest.raises(ValueError, match="has 3 entries; a painting head takes 2 or 4"):
+        run.command(np.zeros(3, np.float32), obs)
+    with pytest.raises(ValueError, match="filter_axes must be command entries in 0..3"):
+        PolicyHead(tuple(observation_scale().tolist()), filter_axes=(4,))
+    with pytest.raises(ValueError, match="action_frame must be one of"):
+        PolicyCommand(action_frame="tool")
