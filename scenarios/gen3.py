@@ -202,7 +202,7 @@ def _arm_link(index: int) -> str:
     name = ARM_LINKS[index]
     end = np.array(_JOINT_ORIGINS[index][0])
     length = float(np.linalg.norm(end))
-    centre = 0.5 * end
+    centre = (0.5 * end).tolist()
     rpy = _rpy_from_z_to(end)
     radius = LINK_RADII[index]
     moments = _cylinder_inertia(LINK_MASSES[index], radius, length)

@@ -111,18 +111,18 @@ def _interp(
     while j + 1 < n and xp[order[j + 1]] <= x:
         j += 1
     if j == n - 1:
-        return fp[order[j]], j
+        return float(fp[order[j]]), j
     x0, x1 = xp[order[j]], xp[order[j + 1]]
     y0, y1 = fp[order[j]], fp[order[j + 1]]
     if x0 == x:
-        return y0, j
+        return float(y0), j
     slope = (y1 - y0) / (x1 - x0)
     y = slope * (x - x0) + y0
     if y != y:
         y = slope * (x - x1) + y1
         if y != y and y0 == y1:
             y = y0
-    return y, j
+    return float(y), j
 
 
 @njit(cache=True, nogil=True)

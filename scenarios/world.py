@@ -45,18 +45,18 @@ from acord_bench.scenarios.gen3 import (
     BrushGeometry,
 )
 from acord_bench.scenarios.template_line import draw_template_line, remove_bodies
+
+# The table's geometry, the pose conventions and the limits, still importable from here.
+from acord_bench.scenarios.world_build import PAPER_TOP as PAPER_TOP
+from acord_bench.scenarios.world_build import TABLE_CENTER as TABLE_CENTER
+from acord_bench.scenarios.world_build import TABLE_HALF_EXTENTS as TABLE_HALF_EXTENTS
 from acord_bench.scenarios.world_build import (
-    PAPER_TOP,
     arm_collision,
     build_scene,
     connect,
     filter_collisions,
     index_links,
 )
-
-# The table's geometry, the pose conventions and the limits, still importable from here.
-from acord_bench.scenarios.world_build import TABLE_CENTER as TABLE_CENTER
-from acord_bench.scenarios.world_build import TABLE_HALF_EXTENTS as TABLE_HALF_EXTENTS
 from acord_bench.scenarios.world_kinematics import ArmKinematics
 from acord_bench.scenarios.world_pose import DEFAULT_BRUSH as DEFAULT_BRUSH
 from acord_bench.scenarios.world_pose import DEFAULT_PAPER_CENTER as DEFAULT_PAPER_CENTER

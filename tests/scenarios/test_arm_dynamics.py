@@ -4,6 +4,8 @@ kinematic arm is untouched by it."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import pytest
@@ -23,7 +25,7 @@ def _tracking_mm(trace: dict[str, np.ndarray], start: int = 30) -> np.ndarray:
     return 1000.0 * np.linalg.norm(tip - cmd, axis=1)[start:]
 
 
-def _fields(info: dict) -> dict:
+def _fields(info: Mapping[str, Any]) -> dict[str, Any]:
     from acord_bench.rollout import painting_fields
 
     return {
@@ -98,6 +100,7 @@ def test_an_abrupt_pitch_step_gives_a_tip_transient_that_a_constant_pitch_does_n
 def test_the_same_seed_gives_the_same_painting_on_the_dynamic_arm() -> None:
     a = run_episode("shared_autonomy", "heart", "steps", 4, protocol="paper-dynamic")
     b = run_episode("shared_autonomy", "heart", "steps", 4, protocol="paper-dynamic")
+    assert a.paint is not None and b.paint is not None
     assert np.array_equal(a.paint, b.paint)
     assert {k: v for k, v in a.scores.items() if k != "wall_time_s"} == {
         k: v for k, v in b.scores.items() if k != "wall_time_s"
@@ -116,6 +119,7 @@ def test_a_reused_world_gives_the_same_episodes_on_either_arm_as_a_new_one() -> 
         dyn = run_episode("tracer", "house", "steps", 2, protocol="paper-dynamic", world=world)
         assert world.arm == "dynamic"
     for fresh, reused in ((fresh_kin, kin), (fresh_dyn, dyn)):
+        assert fresh.paint is not None and reused.paint is not None
         assert np.array_equal(fresh.paint, reused.paint)
         assert fresh.scores["coverage"] == reused.scores["coverage"]
         assert np.array_equal(fresh.trace["tip_x"], reused.trace["tip_x"])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -52,7 +54,7 @@ def test_release_on_pass_lets_a_corner_go_once_the_tip_is_past_it() -> None:
 
 
 @pytest.mark.parametrize("bad", [{"corner_deg": 0.0}, {"corner_deg": 180.0}, {"precision": 0.0}])
-def test_out_of_range_settings_are_refused(bad: dict[str, float]) -> None:
+def test_out_of_range_settings_are_refused(bad: dict[str, Any]) -> None:
     with pytest.raises(ValueError, match=next(iter(bad))):
         CornerMemory(**bad)
 

@@ -76,6 +76,8 @@ def test_failure_terminates_with_its_reward():
     env = PaintingEnv("heart")
     try:
         env.reset(seed=0)
+        terminated = truncated = False
+        reward, info = 0.0, {}
         # push the brush straight down: it leaves the workspace (pressed too deep)
         for _ in range(200):
             _, reward, terminated, truncated, info = env.step(np.array([0, 0, -1, 0], np.float32))
@@ -91,6 +93,7 @@ def test_truncation_is_not_termination():
     env = PaintingEnv("heart", max_steps=5)
     try:
         env.reset(seed=0)
+        terminated = truncated = False
         for _ in range(5):
             _, _, terminated, truncated, _ = env.step(np.zeros(4, np.float32))
         assert truncated and not terminated
@@ -237,7 +240,8 @@ def test_older_ids_keep_their_pass_rules_and_bad_rules_are_rejected() -> None:
         else:
             env = gym.make(env_id, paint=False)
         try:
-            assert env.unwrapped.pass_rule == rule
+            base = env.unwrapped
+            assert isinstance(base, PaintingEnv) and base.pass_rule == rule
         finally:
             env.close()
     with pytest.raises(ValueError, match="pass_rule must be one of"):

@@ -71,7 +71,8 @@ def test_seven_movable_joints_with_kinova_limits(client: int) -> None:
     joints = {j.get("name"): j for j in root.iter("joint")}
     kinds = {name: j.get("type") for name, j in joints.items()}
     for name in JOINT_NAMES:
-        assert joints[name].find("axis").get("xyz") == "0 0 1"
+        axis = joints[name].find("axis")
+        assert axis is not None and axis.get("xyz") == "0 0 1"
     assert [kinds[n] for n in JOINT_NAMES] == [
         "continuous",
         "revolute",

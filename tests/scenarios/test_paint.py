@@ -116,7 +116,8 @@ def test_drag_relaxes_when_lifted() -> None:
         brush.step((0.5 + 0.003 * k, 0.0), -0.008, 0.0, LEAN_FAR, 0.05, cv)
     assert np.linalg.norm(brush.drag_offset) > 0.005
     painted = cv.snapshot()
-    for _ in range(20):
+    c = brush.step((0.56, 0.0), 0.01, 0.0, LEAN_FAR, 0.05, cv)
+    for _ in range(19):
         c = brush.step((0.56, 0.0), 0.01, 0.0, LEAN_FAR, 0.05, cv)
     assert np.linalg.norm(c.drag_offset) < 1e-4
     assert np.array_equal(cv.paint, painted)
@@ -192,9 +193,16 @@ def _centre_line_painted(canvas: Canvas, p0: np.ndarray, p1: np.ndarray) -> bool
     return True
 
 
-def test_fast_stroke_has_no_gaps() -> None:
+def _components(mask: np.ndarray) -> int:
+    """The number of connected painted regions of ``mask``."""
     from scipy import ndimage
 
+    found = ndimage.label(mask)  # (labels, count): no output array is given
+    assert isinstance(found, tuple)
+    return int(found[1])
+
+
+def test_fast_stroke_has_no_gaps() -> None:
     # 2 m/s at dt = 0.05: 10 cm a step, with a footprint about a millimetre wide.
     p0, p1 = np.array([0.45, 0.12]), np.array([0.65, -0.12])
     for drag in (False, True):
@@ -203,14 +211,19 @@ def test_fast_stroke_has_no_gaps() -> None:
             brush.step(p0 + t * (p1 - p0), -0.1e-3, 0.0, LEAN_FAR, 0.05, cv)
         if not drag:
             assert _centre_line_painted(cv, p0, p1)
-        assert ndimage.label(cv.paint)[1] == 1
+        assert _components(cv.paint) == 1
     # Footprint changing every step (press and pitch), still one connected stroke.
     cv, brush = Canvas(), Brush()
     for k, t in enumerate(np.linspace(0.0, 1.0, 9)):
         brush.step(
-            p0 + t * (p1 - p0), -(0.1e-3 + 6e-3 * (k % 2)), 0.5 * (k % 3 == 0), LEAN_FAR, 0.05, cv
+            p0 + t * (p1 - p0),
+            -(0.1e-3 + 6e-3 * (k % 2)),
+            0.5 if k % 3 == 0 else 0.0,
+            LEAN_FAR,
+            0.05,
+            cv,
         )
-    assert ndimage.label(cv.paint)[1] == 1
+    assert _components(cv.paint) == 1
 
 
 def test_deterministic_and_reset() -> None:
@@ -236,7 +249,8 @@ def test_deterministic_and_reset() -> None:
 
 def test_drag_trails_the_tip() -> None:
     cv, brush = Canvas(), Brush()
-    for k in range(20):
+    c = brush.step((0.5, 0.0), -0.008, 0.0, LEAN_FAR, 0.05, cv)
+    for k in range(1, 20):
         c = brush.step((0.5 + 0.002 * k, 0.0), -0.008, 0.0, LEAN_FAR, 0.05, cv)
     # Moving +x at 4 cm/s: the tuft tip bends back, towards -x, by a good part of the tuft.
     assert c.drag_offset[0] < -0.5 * BrushParams().drag_max_frac * BrushParams().tuft_length
