@@ -98,8 +98,9 @@ class ArmKinematics:
             self.robot, self._fk_links, computeForwardKinematics=True, physicsClientId=self.client
         )
         self._flange = (flange_state[4], flange_state[5])
-        (x, y, z), quat = tip_state[4], tip_state[5]
-        zx, _, zz = flange_z(quat)
+        (x, y, z), (qx, qy, qz, qw) = tip_state[4], tip_state[5]
+        # The flange's +z (flange_z), its x and z parts.
+        zx, zz = 2.0 * (qx * qz + qw * qy), 1.0 - 2.0 * (qx * qx + qy * qy)
         pitch = math.atan2(zx, -zz)
         # The brush axis is -z; compare it with the commanded one.
         theta = self._target[3]
