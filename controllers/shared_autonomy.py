@@ -33,7 +33,7 @@ JAVDANI_SLOPE, JAVDANI_SWITCH_M, JAVDANI_CONSTANT = 2.25, 0.07, 0.2
 # The per-goal costs run on plain Python floats (six goals: a call into numpy costs more than
 # the arithmetic), each line the IEEE operations of the numpy expressions before it, in their
 # order (tests/benchmark/test_episode_equivalence.py holds episodes to the bit); the matrix
-# products, the exponential and the Bayes update stay numpy's.
+# products and the exponential stay numpy's (their summation order and exp are numpy's own).
 
 
 def huber(d: np.ndarray, delta: float) -> np.ndarray:
@@ -221,16 +221,25 @@ class SharedAutonomyController(Controller):
     def _log_likelihood(
         self, style: tuple[float, float], joystick: tuple[float, float]
     ) -> list[float]:
+        # _metres, _cost_at and _value_at inlined, their operations in their order (a method
+        # call per goal cost more than its arithmetic); test_shared_autonomy holds the two to
+        # the bit.
         dt, rate = self._dt, self._unit_rate
-        moved = self._metres(
-            style[0] + joystick[0] * float(rate[0]) * dt,
-            style[1] + joystick[1] * float(rate[1]) * dt,
-        )
-        here = self._metres(*style)  # once for the cost and the value at the current style
-        return [
-            -((dt * self._cost_at(h) + self._value_at(m)) - self._value_at(h))
-            for h, m in zip(here, moved, strict=True)
-        ]
+        s0, s1 = style
+        u0 = s0 + joystick[0] * float(rate[0]) * dt
+        u1 = s1 + joystick[1] * float(rate[1]) * dt
+        m, c, slope = self.metres_per_unit, self.cost_constant, self.cost_slope
+        delta = self.cost_switch
+        twice, half = 2.0 * delta, delta / 2.0
+        out = []
+        for gx, gy in self._goal_pairs:
+            h = m * math.sqrt((gx - s0) * (gx - s0) + (gy - s1) * (gy - s1))
+            d = m * math.sqrt((gx - u0) * (gx - u0) + (gy - u1) * (gy - u1))
+            cost = c + slope * min(1.0, h / delta)
+            value_here = c * h + slope * (h * h / twice if h <= delta else h - half)
+            value_moved = c * d + slope * (d * d / twice if d <= delta else d - half)
+            out.append(-((dt * cost + value_moved) - value_here))
+        return out
 
     def _cap(self, belief: np.ndarray) -> np.ndarray:
         top = int(np.argmax(belief))
@@ -253,16 +262,30 @@ class SharedAutonomyController(Controller):
         self, style: tuple[float, float], joystick: tuple[float, float]
     ) -> np.ndarray:
         prior = self._transition.T @ self._belief
-        log_lik = np.array(self._log_likelihood(style, joystick))
+        log_lik = self._log_likelihood(style, joystick)
         # Likelihoods only matter up to a common factor; shifting avoids underflow.
-        likelihood = np.exp(log_lik - log_lik.max())
-        self._belief = self._cap(bayes_update(likelihood, prior))
+        top = max(log_lik)
+        likelihood = np.exp(np.array([v - top for v in log_lik]))
+        # filterpy's update (prior * likelihood, over its sum added left to right) on floats
+        posterior = [p * q for p, q in zip(prior.tolist(), likelihood.tolist(), strict=True)]
+        total = 0.0
+        for p in posterior:
+            total += p
+        if not (total > 0.0 and math.isfinite(total)):  # degenerate: as filterpy does it
+            self._belief = self._cap(bayes_update(likelihood, prior))
+            return self._belief
+        belief = [p / total for p in posterior]
+        if max(belief) <= self.belief_cap:  # _cap would return it as it is
+            self._belief = np.array(belief)
+        else:
+            self._belief = self._cap(np.array(belief))
         return self._belief
 
     def assistance(self, style: np.ndarray) -> np.ndarray:
         """Belief-weighted joystick command that drives the style toward each goal."""
         per_goal = self.assist_gain * (self._goals - style) / self._unit_rate
-        return self._belief @ np.clip(per_goal, -1.0, 1.0)
+        # np.clip(per_goal, -1, 1), the same min(max(x, -1), 1), at half the cost
+        return self._belief @ np.minimum(np.maximum(per_goal, -1.0), 1.0)
 
     # ------------------------------------------------------------------ the interface
 

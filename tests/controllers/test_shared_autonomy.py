@@ -10,6 +10,8 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from acord_bench.controllers.base import InputKind, TaskInfo
 from acord_bench.controllers.registry import make_controller
@@ -314,6 +316,24 @@ def test_likelihood_prefers_the_goal_the_user_pushes_toward() -> None:
     style = (GOALS[0] + GOALS[2]) / 2
     log_lik = controller.log_likelihood(style, np.array([1.0, 0.0]))
     assert log_lik[2] > log_lik[1] > log_lik[0]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    style=st.tuples(st.floats(-0.5, 1.5), st.floats(-0.5, 1.5)),
+    joystick=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)),
+)
+def test_the_step_likelihood_is_its_costs_to_the_bit(
+    style: tuple[float, float], joystick: tuple[float, float]
+) -> None:
+    # The per-step likelihood (the costs inlined, issue 38) is -(dt c(s) + V(s + u dt) - V(s))
+    # of the public cost and value, exactly, on any style and joystick.
+    controller = SharedAutonomyController()
+    controller.reset(make_task(), seed=0)
+    here, push = np.array(style), np.array(joystick)
+    moved = here + push * controller._unit_rate * DT
+    want = -((DT * controller.state_cost(here) + controller.value(moved)) - controller.value(here))
+    assert controller.log_likelihood(here, push).tobytes() == want.tobytes()
 
 
 def test_huber_is_quadratic_then_linear() -> None:
