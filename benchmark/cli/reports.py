@@ -227,6 +227,34 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--curves-only", action="store_true", help="with --curves: measure only the curves"
     )
+    p.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also write the performance page (Markdown: the targets, a 100-replication "
+        "study's cost, the cluster bound, the growth plots of --curves DIR) here",
+    )
+    p.add_argument(
+        "--from",
+        dest="from_json",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="measure nothing: write --page from a report an earlier --json wrote "
+        "(and the curves already in --curves DIR)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="every measurement at its smallest: a check that perf runs end to end, "
+        "not figures to report",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a --page FILE or write into a --curves DIR acord-bench did not write",
+    )
     p.set_defaults(func=perf)
 
     p = sub.add_parser(
@@ -365,19 +393,48 @@ def dynamics_report(args: argparse.Namespace) -> int:
 def perf(args: argparse.Namespace) -> int:
     import tempfile
 
-    from acord_bench.evaluation.perf import measure, parts_tables, research_scale, table, write_json
+    from acord_bench.cli.common import command_line
+    from acord_bench.evaluation.perf_page import write_page
+    from acord_bench.evaluation.perf_table import parts_tables, read_json, table, write_json
+    from acord_bench.outputs import claim_folder, claim_report
 
     if args.curves_only and args.curves is None:
         raise AcordBenchError("--curves-only needs --curves DIR (where the plots go)")
+    if args.from_json is not None and args.page is None:
+        raise AcordBenchError("--from JSON writes the page: give --page FILE too")
+    if args.page is not None:
+        claim_report(args.page, force=args.force)
+    if args.curves is not None and args.from_json is None:
+        claim_folder(args.curves, force=args.force, what="--curves", ours_if=("curves.json",))
+    if args.from_json is not None:
+        assert args.page is not None  # refused above without it
+        report = read_json(args.from_json)
+        command = str(report.get("command") or "acord-bench perf")
+        write_page(
+            report, args.page, command=command, json_path=args.from_json, curves_dir=args.curves
+        )
+        print(f"wrote {args.page}")
+        return 0
+    from acord_bench.evaluation.perf import QUICK, Sizes, measure
+    from acord_bench.evaluation.perf_scale import research_scale
+
+    command = command_line(args)
     with tempfile.TemporaryDirectory() as tmp:
         if args.curves is not None:
             from acord_bench.evaluation.perf_curves import measure_curves, write_curves
 
-            path = write_curves(measure_curves(Path(tmp), ray=not args.no_ray), args.curves)
+            curves = measure_curves(Path(tmp), ray=not args.no_ray, quick=args.quick)
+            path = write_curves(curves, args.curves)
             print(f"wrote {path} and its plots")
             if args.curves_only:
                 return 0
-        report = measure(Path(tmp), training=not args.no_training, ray=not args.no_ray)
+        report = measure(
+            Path(tmp),
+            training=not args.no_training,
+            ray=not args.no_ray,
+            sizes=QUICK if args.quick else Sizes(),
+        )
+        report["command"] = command
         if args.research_scale:
             report["research_scale"] = research_scale(args.research_scale, args.source, Path(tmp))
     print("\n".join(table(report)))
@@ -386,6 +443,9 @@ def perf(args: argparse.Namespace) -> int:
     if args.json:
         write_json(report, args.json)
         print(f"wrote {args.json}")
+    if args.page is not None:
+        write_page(report, args.page, command=command, json_path=args.json, curves_dir=args.curves)
+        print(f"wrote {args.page}")
     return 0
 
 

@@ -66,11 +66,11 @@ def cluster_lines(study: dict[str, Any]) -> list[str]:
         "",
         f"Expected on n workers: min(n x {per_worker:.2f} x {ray_eff:.2f}, {bound:.0f}) "
         "episodes/s (one worker's rate here, per core; Ray's efficiency on a started cluster "
-        "measured here; the parent's bound), and a 100-replication study takes the fixed "
-        f"{fixed:.0f} s plus its {pr['episodes']:,} episodes at that rate. Computed, not "
-        "measured beyond 2 workers:",
+        f"measured here; the parent's bound), and a {pr['replications']}-replication study "
+        f"takes the fixed {fixed:.0f} s plus its {pr['episodes']:,} episodes at that rate. "
+        "Computed, not measured beyond 2 workers:",
         "",
-        "| workers | expected episodes/s | 100 replications, minutes |",
+        f"| workers | expected episodes/s | {pr['replications']} replications, minutes |",
         "|---|---|---|",
     ]
     for n in CLUSTER_WORKERS:
@@ -109,7 +109,8 @@ def write_page(
     lines += table(report)
     study = report.get("study")
     if study:
-        lines += ["", "## A study of 100 replications", ""]
+        n = study["projection"]["replications"]
+        lines += ["", f"## A study of {n} replications", ""]
         lines += study_cost_lines(study)
         lines += ["", "## On a cluster", ""]
         lines += cluster_lines(study)

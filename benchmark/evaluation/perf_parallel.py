@@ -16,9 +16,10 @@ mix); its two processes started their loops whenever their own imports ended, so
 process's loop ran beside the other's imports and policy loading, not beside its loop; and it
 timed one loop alone and one pair, once each, minutes apart, on a host whose load changes
 within a minute. The sweep's own figure was flattered too: with one worker, the parent wrote
-each row (an SQLite commit, 10-25 ms on this disk) before it gave the worker its next
-episode, so the one-worker run idled a tenth of its time, which two workers hide. The engine
-now gives out the next episode first (:mod:`acord_bench.sweep.engine`).
+each row (an SQLite commit, 10-25 ms on this disk, against 100-450 ms an episode) before it
+gave the worker its next episode, so the one-worker run idled through every commit, which
+two workers mostly hide. The engine now gives out the next episode first
+(:mod:`acord_bench.sweep.engine`).
 """
 
 from __future__ import annotations

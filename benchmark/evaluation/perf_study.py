@@ -171,6 +171,9 @@ def study_cost(
     store = out_root / "study-2_workers" / "results.sqlite"
     with ResultsStore(store) as st:
         table = participant_scores(st.rows(), [m.name for m in METRICS])
+        if not table.values:
+            why = next((r.failure for r in st.rows() if r.status == "error"), "no rows")
+            raise RuntimeError(f"the measured study ran no episode ({why}); see {store}")
     target = replace(design, replications=target_replications)
     start = time.perf_counter()
     target_jobs = len(plan_study(target))

@@ -143,12 +143,18 @@ def rows(report: dict[str, Any]) -> list[tuple[str, str, str]]:
             _workers_detail(report),
         ),
         ("Ray / local pool (speed, start-up included)", "ray_over_local", _ray_detail(report)),
-        (
-            "simulate-study --participants 23 --replications 100, minutes (2 workers)",
-            "study_minutes",
-            _study_detail(report),
-        ),
+        (_study_title(report), "study_minutes", _study_detail(report)),
     ]
+
+
+def _study_title(report: dict[str, Any]) -> str:
+    st = _study(report)
+    participants = st.get("participants", 23)
+    replications = st.get("projection", {}).get("replications", 100)
+    return (
+        f"simulate-study --participants {participants} --replications {replications}, "
+        "minutes (2 workers)"
+    )
 
 
 def table(report: dict[str, Any]) -> list[str]:
