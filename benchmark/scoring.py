@@ -235,22 +235,22 @@ def _searcher(
     if top < bottom and left < right:
         piece[top - r0 : bottom - r0, left - c0 : right - c0] = p[top:bottom, left:right]
     # uint16 counts are exact below 2^16 template pixels (scoring_kernels.runs_best)
-    small = piece.shape[1] < 2**16 and len(points) < 2**16
-    prefix = kernels.row_prefix_into(
-        piece, np.empty((piece.shape[0], piece.shape[1] + 1), np.uint16 if small else np.int32)
+    small = max(piece.shape) < 2**16 and len(points) < 2**16
+    counts = np.uint16 if small else np.int32
+    prefix = kernels.row_prefix_into(piece, np.empty((piece.shape[0], piece.shape[1] + 1), counts))
+    col_prefix = kernels.col_prefix_into(
+        piece, np.empty((piece.shape[0] + 1, piece.shape[1]), counts)
     )
     limit_sq = max_shift_px**2 + 1e-9
     rotations = template.rotations(kernels)
 
     def runs(angle: float, base: tuple[int, int], reach: int) -> tuple[int, float, int, int] | None:
-        run_row, run_lo, run_hi = rotations(angle)
         count, drow, dcol = kernels.runs_best(
             prefix,
+            col_prefix,
             -int(r0),
             -int(c0),
-            run_row,
-            run_lo,
-            run_hi,
+            *rotations(angle),
             base[0],
             base[1],
             reach,

@@ -6,7 +6,7 @@ rasters onto its template (the painting for consistency, the stroke's centre lin
 centre-line error). Everything the search needs of the template alone is made once and kept
 here: its pixels (``np.argwhere``'s order), their centroid and radius, and, for the compiled
 search, the runs of its rotation at each angle searched
-(:func:`acord_bench.scoring_kernels.rotated_runs`). What is kept is the same array the search
+(:func:`acord_bench.scoring_kernels.mixed_runs`). What is kept is the same array the search
 would compute afresh, so a kept template changes no bit of a score.
 """
 
@@ -23,13 +23,16 @@ __all__ = ["Runs", "Template", "template_of"]
 
 BoolRaster = npt.NDArray[np.bool_]
 
-Runs = tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]
+IntArray = npt.NDArray[np.int64]
+#: Row runs (row, lo, hi) and column runs (col, lo, hi) of :func:`acord_bench.scoring_kernels.
+#: mixed_runs`.
+Runs = tuple[IntArray, IntArray, IntArray, IntArray, IntArray, IntArray]
 
 
 class Template:
     """What the search needs of a template raster alone, kept for its next painting: its
     pixels, centroid and radius, and (compiled search) the runs of its rotation at every
-    angle searched so far (:func:`acord_bench.scoring_kernels.rotated_runs`)."""
+    angle searched so far (:func:`acord_bench.scoring_kernels.mixed_runs`)."""
 
     def __init__(self, t: BoolRaster) -> None:
         # np.argwhere(t), in the same row-major order, at a fifteenth of its cost.
@@ -52,7 +55,7 @@ class Template:
                 if len(kept) >= _ANGLES_KEPT:
                     kept.clear()
                 a = math.radians(angle)
-                found = kernels.rotated_runs(
+                found = kernels.mixed_runs(
                     d_row, d_col, center_row, center_col, math.cos(a), math.sin(a)
                 )
                 kept[angle] = found

@@ -328,30 +328,39 @@ def test_a_template_of_more_than_65535_pixels_is_counted_past_uint16() -> None:
     assert (a.angle_deg, a.shift_px) == (angle, (dr, dc)) == (0.0, (-1, 2))
 
 
-def test_uint16_and_int32_counts_agree() -> None:
+def test_mixed_runs_hold_every_pixel_once_and_count_as_row_runs() -> None:
+    # The compiled search splits a rotated template between row and column runs (fewer
+    # runs, the same pixels) and counts in uint16 or int32: every way counts the same.
     from acord_bench import scoring
 
     kernels = scoring._kernels()
     if kernels is None:
         pytest.skip("numba is not installed: the compiled search is not used here")
     rng = np.random.default_rng(11)
-    for _ in range(20):
+    for _ in range(30):
         piece = (rng.random((90, 100)) < rng.uniform(0.05, 0.9)).astype(np.uint8)
         points = np.argwhere(polyline((60, 70), rng.uniform(5, 65, size=(4, 2)), 1.5))
         d = (points - points.mean(axis=0)).astype(np.float64)
         a = math.radians(rng.uniform(-6, 6))
-        runs = kernels.rotated_runs(
-            np.ascontiguousarray(d[:, 0]),
-            np.ascontiguousarray(d[:, 1]),
-            35.0,
-            40.0,
-            math.cos(a),
-            math.sin(a),
+        args = (np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1]), 35.0, 40.0)
+        rows = kernels.rotated_runs(*args, math.cos(a), math.sin(a))
+        mixed = kernels.mixed_runs(*args, math.cos(a), math.sin(a))
+        pixels = sorted(
+            [(r, c) for r, lo, hi in zip(*mixed[:3], strict=True) for c in range(lo, hi)]
+            + [(r, c) for c, lo, hi in zip(*mixed[3:], strict=True) for r in range(lo, hi)]
         )
-        got = []
+        assert pixels == sorted(
+            (r, c) for r, lo, hi in zip(*rows, strict=True) for c in range(lo, hi)
+        )
+        assert len(pixels) == len(points)
+        none = np.empty(0, dtype=np.int64)
         step = int(rng.integers(1, 3))
+        got = []
         for dtype in (np.uint16, np.int32):
             prefix = kernels.row_prefix_into(piece, np.empty((90, 101), dtype=dtype))
-            got.append(kernels.runs_best(prefix, 10, 10, *runs, 1, -1, 4 // step, step, 20.0))
-        assert got[0] == got[1]
+            cols = kernels.col_prefix_into(piece, np.empty((91, 100), dtype=dtype))
+            window = (1, -1, 4 // step, step, 20.0)
+            got.append(kernels.runs_best(prefix, cols, 10, 10, *mixed, *window))
+            got.append(kernels.runs_best(prefix, cols, 10, 10, *rows, none, none, none, *window))
         assert got[0][0] >= 0
+        assert got == [got[0]] * 4
