@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from functools import cache
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -110,7 +111,14 @@ ACORD_PAPER_POLICY_NAME = "acord-paper"
 
 def shipped_policy_path(name: str) -> Path:
     """``policies/trained/<name>`` (no suffix) inside the installed package."""
-    return Path(str(resources.files("acord_bench.policies").joinpath("trained", name)))
+    return _trained() / name
+
+
+@cache
+def _trained() -> Path:
+    # Where the installed package's policies are does not change in a process; asking
+    # importlib.resources every time cost a third of building the style library's twelve.
+    return Path(str(resources.files("acord_bench.policies").joinpath("trained")))
 
 
 def acord_policy_name(protocol: str = "open") -> str:
