@@ -11,15 +11,18 @@ to the last loop's end. Alone and side by side alternate, and each is the median
 repeats, so a change of load on a shared host falls on both alike.
 
 The ceiling the first version measured was below the speed-up the sweep reached, which a
-ceiling cannot be. It ran other work than the sweep (ACORD alone, against the leaderboard's
-mix); its two processes started their loops whenever their own imports ended, so one
-process's loop ran beside the other's imports and policy loading, not beside its loop; and it
-timed one loop alone and one pair, once each, minutes apart, on a host whose load changes
-within a minute. The sweep's own figure was flattered too: with one worker, the parent wrote
-each row (an SQLite commit, 10-25 ms on this disk, against 100-450 ms an episode) before it
-gave the worker its next episode, so the one-worker run idled through every commit, which
-two workers mostly hide. The engine now gives out the next episode first
-(:mod:`acord_bench.sweep.engine`).
+ceiling cannot be. Two things were wrong. The sweep's figure was flattered: with one worker,
+the parent wrote each row (an SQLite commit, 10-25 ms on this disk, against 100-450 ms an
+episode) before it gave the worker its next episode, so the one-worker run idled through
+every commit, which two workers mostly hide (the engine now gives out the next episode
+first, :mod:`acord_bench.sweep.engine`). And the ceiling measured other work than the sweep
+(ACORD's episodes alone, against the leaderboard's mix of four controllers), from one loop
+alone and one pair, once each, minutes away from the sweep it was compared with, on a host
+whose load changes within a minute (two runs of the same loop alone, back to back, differed
+by 11 % here); and a loop that failed stopped perf without its reason (its errors went
+nowhere). Now the
+ceiling runs a sample of the measured sweep's own episodes, alternates alone and side by side
+with medians, starts the loops together after their start-up, and reports a loop that fails.
 """
 
 from __future__ import annotations
