@@ -25,7 +25,7 @@ from acord_bench.evaluation.study import (
 )
 from acord_bench.metrics import METRICS
 from acord_bench.stats import effect_size
-from acord_bench.store import ResultsStore
+from acord_bench.store import EpisodeRow, ResultsStore
 
 #: A study of three episodes (one controller, one shape): the machinery, not the findings.
 TINY = StudyDesign(participants=3, replications=1, controllers=("library",), scenarios=("heart",))
@@ -153,9 +153,13 @@ def test_a_ray_study_resumes_a_local_store_with_the_same_rows(tmp_path: Path) ->
     with ResultsStore(local / "results.sqlite") as a, ResultsStore(mixed / "results.sqlite") as b:
         ra, rb = list(a.rows()), list(b.rows())
     assert [r.key for r in ra] == [r.key for r in rb]
-    for x, y in zip(ra, rb):
-        assert (x.scores, x.paint_blob, x.status) == (y.scores, y.paint_blob, y.status)
-    names = [m.name for m in METRICS]
+
+    def result(row: EpisodeRow) -> tuple:  # all but the episode's wall-clock time
+        scores = {k: v for k, v in row.scores.items() if k != "wall_time_s"}
+        return (scores, row.paint_blob, row.status, row.config)
+
+    assert [result(x) for x in ra] == [result(y) for y in rb]
+    names = [m.name for m in METRICS if m.name != "wall_time_s"]
     assert participant_scores(ra, names).values == participant_scores(rb, names).values
     assert (mixed / "study.md").read_text().split("git")[1:] == (
         (local / "study.md").read_text().split("git")[1:]
