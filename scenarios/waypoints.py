@@ -90,8 +90,6 @@ class WaypointTracker:
         pass_rule: str,
         pass_radius_factor: float = PASS_RADIUS_FACTOR,
     ) -> None:
-        if pass_rule not in PASS_RULES:
-            raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {pass_rule!r}")
         self.waypoints = np.asarray(waypoints, dtype=float)
         self.tolerance = float(tolerance)
         self.tolerance_sq = self.tolerance**2
