@@ -168,3 +168,20 @@ def test_every_file_the_page_names_exists(path: str) -> None:
 def test_every_test_the_page_names_exists(path: str, test: str) -> None:
     tree = ast.parse((ROOT / path).read_text(encoding="utf-8"))
     assert test in {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+
+
+#: A module one person can hold in their head (docs/architecture.md says so): counted after
+#: `ruff format`, which CI checks, so the count cannot be lowered by packing lines.
+MAX_MODULE_LINES = 500
+
+
+def test_no_module_is_longer_than_the_page_allows() -> None:
+    long = {
+        str(path.relative_to(ROOT)): n
+        for folder in FOLDERS
+        for path in (ROOT / folder).rglob("*.py")
+        if "__pycache__" not in path.parts
+        and (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES
+    }
+    assert not long, f"split these by job (lines > {MAX_MODULE_LINES}): {long}"
+    assert f"{MAX_MODULE_LINES} lines" in PAGE, "docs/architecture.md states the limit"
