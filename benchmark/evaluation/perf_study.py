@@ -163,9 +163,12 @@ def study_cost(
         if backend == "ray" and not ray:
             continue
         folder = out_root / f"study-{name.replace(' ', '_')}"
+        if backend != "ray":
+            runs[name] = timed_study(design, folder, backend=backend, workers=workers)
+            continue
         try:
             runs[name] = timed_study(design, folder, backend=backend, workers=workers)
-        except ImportError as exc:  # Ray missing: the table says so
+        except Exception as exc:  # Ray missing or failing to start: the table says so
             runs[name] = {"error": f"{type(exc).__name__}: {exc}"}
     two, one = runs["2 workers"], runs["1 worker"]
     store = out_root / "study-2_workers" / "results.sqlite"

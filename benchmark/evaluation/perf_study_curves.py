@@ -70,7 +70,9 @@ def study_scaling(
             folder = out_root / f"scaling-{backend}-{workers}"
             try:
                 run = timed_study(design, folder, backend=backend, workers=workers)
-            except ImportError as exc:  # Ray missing: the table says so
+            except Exception as exc:  # Ray missing or failing to start: the table says so
+                if backend != "ray":
+                    raise
                 out.append({"backend": backend, "workers": workers, "error": str(exc)})
                 continue
             out.append(_point(run, design))
