@@ -94,6 +94,7 @@ def test_a_timed_study_names_its_parts_and_the_parent_writes_its_rows_again(tmp_
         assert a.templates().keys() == b.templates().keys()
 
 
+@pytest.mark.slow  # three processes, each starting up: about 30 s
 def test_the_ceiling_times_one_loop_alone_and_two_side_by_side(tmp_path: Path) -> None:
     jobs = list(plan_study(TINY))[:2]
     out = perf_parallel.parallel_ceiling(jobs, tmp_path, repeats=1)
