@@ -139,3 +139,19 @@ def test_simulate_study_refuses_a_folder_of_other_files(tmp_path: Path) -> None:
         == 2
     )
     assert (tmp_path / "mine.txt").read_text() == "keep"
+
+
+def test_simulate_study_refuses_an_address_without_ray_and_one_nothing_answers_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["simulate-study", "--participants", "3", "--replications", "1", "--quiet"]
+    out = tmp_path / "study"
+    assert main([*base, "--address", "127.0.0.1:1", "--out", str(out)]) == 2
+    assert "--backend ray" in capsys.readouterr().err
+    assert not out.exists()  # refused before anything was written
+    pytest.importorskip("ray")
+    ray_args = ["--backend", "ray", "--address", "127.0.0.1:1", "--out", str(out)]
+    assert main([*base, *ray_args]) == 2
+    err = capsys.readouterr().err
+    assert "nothing answers at the Ray address '127.0.0.1:1'" in err and "ray start" in err
+    assert not (out / "study.md").exists()
