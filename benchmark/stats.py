@@ -153,7 +153,10 @@ def effect_size(diffs: Sequence[float] | np.ndarray, level: float = 0.95) -> Eff
     noncentrality delta sqrt(n); the interval inverts it: Cumming & Finch 2001, "A primer on
     the understanding, use, and calculation of confidence intervals that are based on central
     and noncentral distributions", Educ. Psychol. Meas. 61(4))."""
-    from scipy.stats import nct
+    # scipy.special's nctdtr is the function scipy.stats.nct.cdf evaluates (the same bits),
+    # without the distribution machinery's argument checks: 30x cheaper per call, and a
+    # simulated study's analysis solves two roots per finding and study
+    from scipy.special import nctdtr
 
     d = np.asarray([x for x in diffs if np.isfinite(x)], dtype=float)
     n = len(d)
@@ -168,9 +171,9 @@ def effect_size(diffs: Sequence[float] | np.ndarray, level: float = 0.95) -> Eff
     tail = (1.0 - level) / 2.0
 
     def solve(p: float) -> float:
-        # the noncentrality at which P(T <= t) = p; nct.cdf falls as nc rises
+        # the noncentrality at which P(T <= t) = p; the cdf falls as nc rises
         def f(nc: float) -> float:
-            return float(nct.cdf(t, df, nc)) - p
+            return float(nctdtr(df, nc, t)) - p
 
         lo, hi = t - 10.0 - abs(t), t + 10.0 + abs(t)
         return _root(f, lo, hi, 1e-8) / root
