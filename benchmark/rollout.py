@@ -204,7 +204,9 @@ def rollout(
         choice = user.choose(controller.menu()) if kind is InputKind.MENU else None
     failure: str | None = None
     try:
-        controller.reset(task, seeds.controller, choice)  # type: ignore[arg-type]
+        # A non-painting env (the walker's evaluation) has no TaskInfo: the agents run there
+        # never read it, and a painting controller always gets one.
+        controller.reset(task, seeds.controller, choice)  # pyright: ignore[reportArgumentType]
     except Exception as exc:  # a plug-in's bug ends its episode, not the sweep
         failure = f"{CONTROLLER_ERROR}: reset raised {type(exc).__name__}: {exc}"
 
