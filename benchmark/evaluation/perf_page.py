@@ -133,6 +133,10 @@ def write_page(
         for name, what in plots:
             if (curves_dir / name).is_file():
                 lines += [f"![{what}]({rel}/{name})", ""]
+    if curves_dir is not None and (curves_dir / "notes.md").is_file():
+        # what the measurements above cannot say (a full-size run, what changed), written by
+        # hand and kept apart, so that re-making the page keeps them
+        lines += ["", (curves_dir / "notes.md").read_text(encoding="utf-8").rstrip()]
     page.parent.mkdir(parents=True, exist_ok=True)
     page.write_text("\n".join(lines).rstrip() + "\n")
     return page

@@ -174,6 +174,18 @@ def test_the_page_holds_the_targets_the_study_cost_and_the_cluster_bound(tmp_pat
     assert "[`performance.json`](performance.json)" in text
 
 
+def test_the_pages_notes_are_kept_when_it_is_made_again(tmp_path: Path) -> None:
+    curves = tmp_path / "performance"
+    curves.mkdir()
+    (curves / "curves.md").write_text("tables\n")
+    (curves / "notes.md").write_text("## Measured at full size\n\nA 100-replication study.\n")
+    kwargs = {"command": "acord-bench perf", "curves_dir": curves}
+    page = perf_page.write_page(report(), tmp_path / "performance.md", **kwargs)
+    first = page.read_text()
+    assert first.rstrip().endswith("## Measured at full size\n\nA 100-replication study.")
+    assert perf_page.write_page(report(), page, **kwargs).read_text() == first
+
+
 def test_the_cluster_table_grows_linearly_until_the_parents_bound() -> None:
     study = report()["study"]
     lines = perf_page.cluster_lines(study)
