@@ -185,7 +185,9 @@ BAD: list[tuple[tuple[Any, ...], Any, str, str]] = [
 
 
 @pytest.mark.parametrize(
-    ("where", "value", "field", "words"), BAD, ids=[f"{b[2]}={b[1]!r}" for b in BAD]
+    ("where", "value", "field", "words"),
+    BAD,
+    ids=[f"{b[2]}={'(deleted)' if b[1] is _DELETE else repr(b[1])}" for b in BAD],
 )
 def test_each_kind_of_bad_recording_names_its_field(
     tmp_path: Path, where, value, field, words
