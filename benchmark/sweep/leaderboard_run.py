@@ -197,6 +197,12 @@ def _run_locked(
                 f"... and {len(errors) - 10} more episodes that did not finish (listed in "
                 f"{out / 'report' / 'index.html' if report else out / 'results.sqlite'})"
             )
+        # what a resumed run did: a user (and the reliability probes) can tell "resumed,
+        # nothing to do" from "ran it all again"
+        print(
+            f"{counts['ran']} episodes run now, {counts['skipped']} already in the store "
+            f"({wall:.1f} s)"
+        )
         print(
             f"per scenario and paired comparisons: {out / 'leaderboard.md'}; figures: "
             + ", ".join(str(out / f"pareto_{safe_stem(p)}.png") for p in tables)
