@@ -78,7 +78,7 @@ def text_probes() -> list[Probe]:
             run,
             "exit 0; the table's rows keep their columns",
             _table_intact,
-            setup=_named("a|b|c **bold** [x](javascript:alert(1))"),
+            setup=_named(_BAD_NAME),
         ),
         ok(
             s,
@@ -133,20 +133,54 @@ def _figures_drawn(done: Finished) -> tuple[bool, str]:
     return bool(paints and bars), f"exit 0; {len(paints)} paintings, {len(bars)} bar charts"
 
 
+#: A Markdown table cell boundary: a ``|`` that ``md_text`` did not escape.
+_CELL = re.compile(r"(?<!\\)\|")
+_BAD_NAME = "a|b|c **bold** [x](javascript:alert(1))"
+
+
+def _tables(text: str) -> list[list[str]]:
+    """The Markdown tables of ``text``: each a run of lines that start with ``|``."""
+    tables: list[list[str]] = []
+    run: list[str] = []
+    for x in [*text.splitlines(), ""]:
+        if x.startswith("|"):
+            run.append(x)
+        elif run:
+            tables.append(run)
+            run = []
+    return tables
+
+
+def _broken(tables: list[list[str]]) -> list[str]:
+    """The rows that have not their table's header's number of cells."""
+    return [r for t in tables for r in t[1:] if len(_CELL.split(r)) != len(_CELL.split(t[0]))]
+
+
 def _table_intact(done: Finished) -> tuple[bool, str]:
-    lines = [
-        x
-        for x in done.path("out/leaderboard.md").read_text().splitlines()
-        if x.startswith("| tracer")
+    """Every table of the written ``leaderboard.md`` (and of the console's headline table)
+    has rows of its header's width, and the scenario's section, its heading the name with
+    every ``|`` escaped (read back as the name once ``\\|`` is unescaped), holds a table with
+    the tracer's row."""
+    board = done.path("out/leaderboard.md").read_text()
+    tables, shown = _tables(board), _tables(done.stdout)
+    broken = _broken(tables) + _broken(shown)
+    lines = board.splitlines()
+    heads = [i for i, x in enumerate(lines) if x.startswith("### ")]
+    named = [
+        i
+        for i in heads
+        if not _CELL.search(lines[i][4:]) and lines[i][4:].replace("\\|", "|") == _BAD_NAME
     ]
-    widths = {len(re.split(r"(?<!\\)\|", x)) for x in lines}
-    heads = {
-        len(x.split("|"))
-        for x in done.path("out/leaderboard.md").read_text().splitlines()
-        if x.startswith("| controller")
-    }
-    right = bool(lines) and widths == heads
-    return right, f"{len(lines)} rows of {sorted(widths)} cells, headers of {sorted(heads)}"
+    section = lines[named[0] + 1 : named[0] + 6] if len(named) == 1 else []
+    has_row = any(x.startswith("| *tracer*") or x.startswith("| tracer") for x in section)
+    right = bool(tables) and bool(shown) and not broken and len(named) == 1 and has_row
+    rows = sum(len(t) - 1 for t in tables)
+    return right, (
+        f"leaderboard.md: {len(tables)} tables, {rows} rows, {len(broken)} of another width "
+        f"than their header (console: {len(shown)} table(s)); the name read back from "
+        f"{len(named)} escaped heading(s), its table "
+        f"{'with' if has_row else 'without'} the tracer's row"
+    )
 
 
 def env_probes() -> list[Probe]:

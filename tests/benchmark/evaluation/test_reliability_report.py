@@ -212,3 +212,36 @@ def test_the_catalogue_covers_the_issue() -> None:
         "study-report",
     ):
         assert needle in words, needle
+
+
+_ROW = "| *tracer* | 1 | reference (no input) | 1.000 |"
+_HEAD = "| controller | episodes | Pareto layer | success |\n|---|---|---|---|"
+
+
+def _board(heading: str, row: str = _ROW) -> str:
+    table = f"{_HEAD}\n{_ROW}"
+    return f"# board\n\n### Overall\n\n{table}\n\n### {heading}\n\n{_HEAD}\n{row}\n"
+
+
+@pytest.mark.parametrize(
+    ("board", "right"),
+    [
+        (_board(r"a\|b\|c **bold** [x](javascript:alert(1))"), True),
+        (_board("a|b|c **bold** [x](javascript:alert(1))"), False),  # not escaped
+        (_board(r"a\|b\|c **bold**"), False),  # the name does not read back
+        (_board(r"a\|b\|c **bold** [x](javascript:alert(1))", _ROW + " a|b |"), False),
+        (_board(r"a\|b\|c **bold** [x](javascript:alert(1))", "| someone | 1 | 2 | 3 |"), False),
+    ],
+)
+def test_the_markdown_probe_reads_the_written_leaderboard(
+    tmp_path: Path, board: str, right: bool
+) -> None:
+    (probe,) = [p for p in PROBES if p.name.startswith("scenario named with |")]
+    assert isinstance(probe.expect, RightResult)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "leaderboard.md").write_text(board)
+    console = f"headline\n\n{_HEAD}\n{_ROW}\n\nper scenario: out/leaderboard.md\n"
+    done = Finished(tmp_path, 0, console, "", {}, {})
+    assert probe.expect.check(done)[0] is right
+    broken_console = Finished(tmp_path, 0, console.replace(" 1.000 |", " 1 | 000 |"), "", {}, {})
+    assert probe.expect.check(broken_console)[0] is False
