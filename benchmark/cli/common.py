@@ -1,4 +1,5 @@
-"""What the subcommands share: argument types and the command line as typed."""
+"""What the subcommands share: argument types, the ``--out`` and ``--force`` options, and the
+command line as typed."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import os
 import shlex
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 from acord_bench.errors import BadArgumentError
 
@@ -185,3 +187,48 @@ def claiming(
         return int(report(args) or 0)
 
     return functools.wraps(report)(run)  # report's name and module (the subcommand table's)
+
+
+#: ``--force``'s help where ``--out`` is a report FILE (its figures' folder beside it).
+FORCE_REPORT = "replace a FILE acord-bench did not write (and write into its folder)"
+#: ``--force``'s help where ``--out`` is a folder of an episode's files.
+FORCE_FOLDER = (
+    "write into an --out folder that holds files acord-bench did not "
+    "make (files of the same names are replaced)"
+)
+
+
+def add_out_option(
+    parser: argparse.ArgumentParser,
+    default: str | None,
+    *,
+    metavar: str = "FILE",
+    help: str | None = None,
+    required: bool = False,
+) -> None:
+    """``--out`` as a path (``default`` None: none unless given; ``required``: it must be)."""
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None if default is None else Path(default),
+        required=required,
+        metavar=metavar,
+        help=help,
+    )
+
+
+def add_force_option(parser: argparse.ArgumentParser, help: str = FORCE_REPORT) -> None:
+    """``--force``: write where an output that acord-bench did not write stands."""
+    parser.add_argument("--force", action="store_true", help=help)
+
+
+def set_claimed_report(
+    parser: argparse.ArgumentParser,
+    report: Callable[[argparse.Namespace], int | None],
+    *,
+    folder: bool,
+) -> None:
+    """The last options of a report's subcommand: ``--force`` (:data:`FORCE_REPORT`), and the
+    subcommand itself, ``report`` run once its ``--out`` FILE is claimed (:func:`claiming`)."""
+    add_force_option(parser)
+    parser.set_defaults(func=claiming(report, folder=folder))

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from acord_bench.cli.common import seed
+from acord_bench.cli.common import FORCE_FOLDER, add_force_option, add_out_option, seed
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -31,13 +30,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         ".toml (see `acord-bench run`)",
     )
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
-    p.add_argument("--out", type=Path, default=Path("out/episode"), metavar="DIR")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="write into an --out folder that holds files acord-bench did not "
-        "make (files of the same names are replaced)",
-    )
+    add_out_option(p, "out/episode", metavar="DIR")
+    add_force_option(p, help=FORCE_FOLDER)
     p.set_defaults(func=run)
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from acord_bench.cli.common import add_force_option, add_out_option
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -24,16 +26,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--format", choices=["csv", "parquet"], default="csv", help="csv (default) or parquet"
     )
-    p.add_argument(
-        "--out",
-        type=Path,
+    add_out_option(
+        p,
+        None,
         required=True,
-        metavar="FILE",
         help="the table's file (e.g. episodes.csv); an earlier export is replaced",
     )
-    p.add_argument(
-        "--force", action="store_true", help="replace a FILE that acord-bench did not write"
-    )
+    add_force_option(p, help="replace a FILE that acord-bench did not write")
     p.set_defaults(func=run)
 
 

@@ -7,7 +7,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from acord_bench.cli.common import claiming, command_line, csv_list, int_at_least
+from acord_bench.cli.common import (
+    add_out_option,
+    command_line,
+    csv_list,
+    int_at_least,
+    set_claimed_report,
+)
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +25,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         description="Write FILE (markdown), a PNG per protocol and figures.json "
         "in FILE's stem folder.",
     )
-    p.add_argument("--out", type=Path, default=Path("results/acord-unseen.md"), metavar="FILE")
+    add_out_option(p, "results/acord-unseen.md")
     p.add_argument(
         "--protocol",
         action="append",
@@ -35,12 +41,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="ACORD serves this policy (trained for the one --protocol given) "
         "instead of the shipped one",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(unseen_report, folder=True))
+    set_claimed_report(p, unseen_report, folder=True)
 
     p = sub.add_parser(
         "learned-report",
@@ -48,7 +49,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "policies: maps, step response, completion, cost",
         description="Write DIR/acord.md, DIR/acord/figures.json and plots.",
     )
-    p.add_argument("--out", type=Path, default=Path("results"), metavar="DIR")
+    add_out_option(p, "results", metavar="DIR")
     p.add_argument(
         "--episodes",
         type=int_at_least(1, "--episodes"),
@@ -100,7 +101,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         metavar="RUN",
         help="a `train acord` run directory (its policy.json) or a policy manifest",
     )
-    p.add_argument("--out", type=Path, default=Path("results/acord-ablation.md"), metavar="FILE.md")
+    add_out_option(p, "results/acord-ablation.md", metavar="FILE.md")
     p.add_argument(
         "--episodes",
         type=int_at_least(1, "--episodes"),
@@ -127,12 +128,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "measured from the same manifest, with the same parameters, is "
         "reused); use it after changing the measuring code",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(ablation_report, folder=True))
+    set_claimed_report(p, ablation_report, folder=True)
 
 
 def learned_report(args: argparse.Namespace) -> int:

@@ -10,7 +10,7 @@ import os
 import sys
 from pathlib import Path
 
-from acord_bench.cli.common import seed
+from acord_bench.cli.common import add_out_option, seed
 
 NO_DISPLAY = (
     "acord-bench {cmd}: no display (DISPLAY is unset): run it under Xvfb "
@@ -190,10 +190,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="the person's id, stored with the recording (letters, digits, '-', '_', '.')",
     )
     add_session_arguments(p)
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=Path("out/play"),
+    add_out_option(
+        p,
+        "out/play",
         metavar="DIR",
         help="a new folder (or one acord-bench made that holds no session yet)",
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from acord_bench.cli.common import csv_list, seeds, workers, workers_arg
+from acord_bench.cli.common import add_out_option, csv_list, seeds, workers, workers_arg
 from acord_bench.errors import BadArgumentError
 
 
@@ -18,7 +18,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "consistency, its per-seed means, and its tolerance: three standard "
         "errors of the per-seed means, never below the metric's floor.",
     )
-    p.add_argument("--out", type=Path, default=Path("results/baseline.json"), metavar="FILE")
+    add_out_option(p, "results/baseline.json")
     p.add_argument(
         "--controllers",
         type=csv_list,

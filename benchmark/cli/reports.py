@@ -10,11 +10,13 @@ import json
 from pathlib import Path
 
 from acord_bench.cli.common import (
-    claiming,
+    add_force_option,
+    add_out_option,
     command_line,
     csv_list,
     int_at_least,
     seeds,
+    set_claimed_report,
     workers,
     workers_arg,
 )
@@ -28,14 +30,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scenario", default="heart")
     p.add_argument("--steps", type=int_at_least(1, "--steps"), default=2000)
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        help="also write the measurements as JSON here",
-    )
-    p.add_argument("--force", action="store_true", help="replace a FILE acord-bench did not write")
+    add_out_option(p, None, help="also write the measurements as JSON here")
+    add_force_option(p, help="replace a FILE acord-bench did not write")
     p.set_defaults(func=speed)
 
     p = sub.add_parser(
@@ -43,14 +39,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="trace the showcase matrix (shapes x press x pitch "
         "x drag), measure speed, write a markdown report",
     )
-    p.add_argument("--out", type=Path, default=Path("results/scene.md"), metavar="FILE")
+    add_out_option(p, "results/scene.md")
     p.add_argument("--no-speed", action="store_true", help="skip the speed measurement")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(scene_report, folder=False))
+    set_claimed_report(p, scene_report, folder=False)
 
     p = sub.add_parser(
         "condition-report",
@@ -59,19 +50,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", required=True)
     p.add_argument("--seeds", type=seeds, default=list(range(5)))
     p.add_argument("--workers", type=workers_arg, default=None)
-    p.add_argument("--out", type=Path, required=True, metavar="FILE.md")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(condition_report, folder=False))
+    add_out_option(p, None, metavar="FILE.md", required=True)
+    set_claimed_report(p, condition_report, folder=False)
 
     p = sub.add_parser(
         "validity-report",
         help="the paper's findings beside replicated simulated studies, under each protocol",
     )
-    p.add_argument("--out", type=Path, default=Path("results/validity.md"), metavar="FILE")
+    add_out_option(p, "results/validity.md")
     p.add_argument(
         "--protocols",
         type=csv_list,
@@ -111,21 +97,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="hide the progress bar (for a log file: it rewrites one line)",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(validity_report, folder=False))
+    set_claimed_report(p, validity_report, folder=False)
 
     p = sub.add_parser(
         "sa-constants-report",
         help="shared autonomy's unsourced constants: fitted on a calibration "
         "persona, and the paper's verdicts with each halved and doubled",
     )
-    p.add_argument(
-        "--out", type=Path, default=Path("results/shared_autonomy_constants.md"), metavar="FILE"
-    )
+    add_out_option(p, "results/shared_autonomy_constants.md")
     p.add_argument(
         "--store",
         type=Path,
@@ -154,12 +133,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--population", default="paper", metavar="NAME|FILE")
     p.add_argument("--workers", type=workers_arg, default=None)
     p.add_argument("--no-progress", action="store_true")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(sa_constants_report, folder=False))
+    set_claimed_report(p, sa_constants_report, folder=False)
 
     p = sub.add_parser(
         "dynamics-report",
@@ -168,7 +142,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "curvature, both arms paired, transfer",
         description="Write FILE (markdown), its plots and figures.json in FILE's stem folder.",
     )
-    p.add_argument("--out", type=Path, default=Path("results/dynamics.md"), metavar="FILE")
+    add_out_option(p, "results/dynamics.md")
     p.add_argument("--seeds", type=seeds, default=list(range(2)))
     p.add_argument(
         "--users", type=csv_list, default=None, help="comma-separated built-in users (default: all)"
@@ -179,12 +153,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="skip the shipped policies' transfer test (the slowest part)",
     )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(dynamics_report, folder=True))
+    set_claimed_report(p, dynamics_report, folder=True)
 
     p = sub.add_parser(
         "perf",
@@ -250,10 +219,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="every measurement at its smallest: a check that perf runs end to end, "
         "not figures to report",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a --page FILE or write into a --curves DIR acord-bench did not write",
+    add_force_option(
+        p, help="replace a --page FILE or write into a --curves DIR acord-bench did not write"
     )
     p.set_defaults(func=perf)
 
@@ -261,19 +228,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "sweep-report",
         help="time the leaderboard sweep: 1 vs N workers, Ray vs local, SIGKILL and resume",
     )
-    p.add_argument("--out", type=Path, default=Path("results/sweep.md"), metavar="FILE")
+    add_out_option(p, "results/sweep.md")
     p.add_argument(
         "--matrix",
         nargs=argparse.REMAINDER,
         default=[],
         help="extra `acord-bench run` options for the matrix",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(sweep_report, folder=False))
+    set_claimed_report(p, sweep_report, folder=False)
 
     p = sub.add_parser(
         "reliability-report",
@@ -283,19 +245,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "a time, and write FILE (markdown): the verdict counts and "
         "one table per class.",
     )
-    p.add_argument("--out", type=Path, default=Path("results/reliability.md"), metavar="FILE")
+    add_out_option(p, "results/reliability.md")
     p.add_argument(
         "--only",
         default=None,
         metavar="CLASS",
         help="run one class of probes (a section's title or its slug, e.g. plug-ins)",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace a FILE acord-bench did not write (and write into its folder)",
-    )
-    p.set_defaults(func=claiming(reliability_report, folder=False))
+    set_claimed_report(p, reliability_report, folder=False)
 
 
 def speed(args: argparse.Namespace) -> int:

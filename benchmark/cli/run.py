@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from acord_bench.cli.common import (
+    FORCE_FOLDER,
+    add_force_option,
+    add_out_option,
     command_line,
     csv_list,
     number_in,
@@ -86,21 +88,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="run a sweep of more than 100,000 episodes without asking",
     )
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=Path("out/leaderboard"),
+    add_out_option(
+        p,
+        "out/leaderboard",
         metavar="DIR",
         help="the run's folder: created if missing; a folder an earlier run made "
         "is resumed (episodes in its store are not run again); a folder of "
         "other files is refused unless --force",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="write into an --out folder that holds files acord-bench did not "
-        "make (files of the same names are replaced)",
-    )
+    add_force_option(p, help=FORCE_FOLDER)
     p.set_defaults(func=run)
 
 

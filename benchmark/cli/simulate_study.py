@@ -4,9 +4,16 @@ power of each of the paper's findings."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from acord_bench.cli.common import command_line, csv_list, int_at_least, workers, workers_arg
+from acord_bench.cli.common import (
+    add_force_option,
+    add_out_option,
+    command_line,
+    csv_list,
+    int_at_least,
+    workers,
+    workers_arg,
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -78,19 +85,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="Ray cluster address, host:port as `ray start --head` printed (with "
         "--backend ray; default: a Ray started here for this run)",
     )
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=Path("out/study"),
+    add_out_option(
+        p,
+        "out/study",
         metavar="DIR",
         help="the study's folder (created if missing; a folder an earlier run "
         "made is resumed; a folder of other files is refused unless --force)",
     )
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="write into an --out folder that holds files acord-bench did not make",
-    )
+    add_force_option(p, help="write into an --out folder that holds files acord-bench did not make")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from acord_bench.cli.common import csv_list, seed
+from acord_bench.cli.common import add_force_option, add_out_option, csv_list, seed
 from acord_bench.cli.play import (
     add_session_arguments,
     check_web_arguments,
@@ -64,7 +64,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "of wave, zigzag, triangle not among --scenarios)",
     )
     p.set_defaults(intent="return")
-    p.add_argument("--out", type=Path, default=Path("out/study"), metavar="DIR")
+    add_out_option(p, "out/study", metavar="DIR")
     p.set_defaults(func=run_study)
 
     r = sub.add_parser(
@@ -79,11 +79,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         default="quick",
         help="the persona grid fitted to each person (quick: 4 points, full: 18)",
     )
-    r.add_argument("--out", type=Path, default=Path("out/study/report.md"), metavar="FILE.md")
-    r.add_argument(
-        "--force",
-        action="store_true",
-        help="write over FILE.md and FILE_img/ even if this command did not make them",
+    add_out_option(r, "out/study/report.md", metavar="FILE.md")
+    add_force_option(
+        r, help="write over FILE.md and FILE_img/ even if this command did not make them"
     )
     r.add_argument(
         "--export",

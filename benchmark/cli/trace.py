@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from acord_bench.cli.common import number_in, seed
+from acord_bench.cli.common import FORCE_FOLDER, add_force_option, add_out_option, number_in, seed
 
 #: --press in mm: the style axes' press range (styles.toml, 1-8 mm) with margin for a lifted
 #: brush (negative: held above the paper) and for pressing past the heaviest style.
@@ -54,13 +53,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--no-drag", action="store_true", help="turn bristle drag off")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI while tracing")
-    p.add_argument("--out", type=Path, default=Path("out/trace"), metavar="DIR")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="write into an --out folder that holds files acord-bench did not "
-        "make (files of the same names are replaced)",
-    )
+    add_out_option(p, "out/trace", metavar="DIR")
+    add_force_option(p, help=FORCE_FOLDER)
     p.set_defaults(func=run)
 
 

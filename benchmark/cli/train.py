@@ -15,7 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-from acord_bench.cli.common import command_line, int_at_least, seed
+from acord_bench.cli.common import add_out_option, command_line, int_at_least, seed
 
 __all__ = ["add_parser"]
 
@@ -34,7 +34,7 @@ def _common(p: argparse.ArgumentParser, steps: int | None, out: str) -> None:
         default=None if steps is None else 0,
         help="the seed (default " + ("the configuration's)" if steps is None else "0)"),
     )
-    p.add_argument("--out", type=Path, default=Path(out), metavar="DIR", help="run directory")
+    add_out_option(p, out, metavar="DIR", help="run directory")
     p.add_argument(
         "--resume", action="store_true", help="continue the checkpoint in DIR (interrupted runs)"
     )
