@@ -14,6 +14,7 @@ from pathlib import Path
 from acord_bench.evaluation.findings import PAPER_N, Finding
 from acord_bench.evaluation.study import FindingSummary, ParticipantScores, StudyDesign
 from acord_bench.outputs import csv_text, md_text
+from acord_bench.provenance import Provenance
 from acord_bench.stats import implied_dz
 
 VERDICTS = ("reproduced", "reversed", "inconclusive")
@@ -180,10 +181,11 @@ def write_study(
     table: ParticipantScores,
     *,
     command: str,
+    provenance: Provenance,
     title: str | None = None,
 ) -> Path:
-    """Write the study's files into ``out`` (already claimed); returns ``study.md``."""
-    from acord_bench.provenance import code_versions, describe_machine
+    """Write the study's files into ``out`` (already claimed); returns ``study.md``.
+    ``provenance``: the study's, taken when it started."""
     from acord_bench.scenarios.population import load_population
 
     pop = load_population(design.population)
@@ -245,7 +247,7 @@ def write_study(
     lines = [
         f"# {md_text(title)}",
         "",
-        f"Made by `{command}` on {describe_machine()}; git {code_versions()['git_commit']}.",
+        f"Made by `{command}` on {provenance.machine}; git {provenance.git_commit}.",
         "",
         f"{design.replications} independent studies, each of {design.participants} "
         f"participants drawn from the population `{md_text(pop.name)}` "
@@ -301,7 +303,8 @@ def simulate_study(
     force: bool = False,
     timings: dict[str, float] | None = None,
 ) -> Path:
-    """Run (or resume) a replicated simulated study into ``out`` and write its files.
+    """Run (or resume) a replicated simulated study into ``out`` and write its files, their
+    provenance (machine, versions, git commit) the one taken as it starts.
 
     ``timings``: as for :func:`~acord_bench.evaluation.study.run_study`, plus
     ``analysis_s`` (every finding over every study) and ``files_s`` (the files written)."""
@@ -312,12 +315,13 @@ def simulate_study(
     from acord_bench.jsonable import to_jsonable
     from acord_bench.outputs import claim_folder
     from acord_bench.protocol import load_protocol
-    from acord_bench.provenance import code_versions
+    from acord_bench.provenance import capture_provenance
     from acord_bench.scenarios.population import load_population
 
     pop = load_population(design.population)  # a bad name or file fails before anything
     proto = load_protocol(design.protocol)
     claim_folder(out, force=force, ours_if=("results.sqlite",))
+    provenance = capture_provenance()  # the code this study runs is the code of its start
     laps = {} if timings is None else timings
     table = run_study(
         design,
@@ -344,9 +348,10 @@ def simulate_study(
             "controller_kwargs": design.controller_kwargs,
         },
         "population_definition": pop.definition.model_dump(mode="json"),
-        "versions": code_versions(),
+        "versions": dict(provenance.versions),
+        "machine": provenance.machine,
     }
     (out / "config.json").write_text(json.dumps(to_jsonable(config), indent=2))
-    path = write_study(out, design, summaries, table, command=command)
+    path = write_study(out, design, summaries, table, command=command, provenance=provenance)
     laps.update(analysis_s=analysed - start, files_s=time.perf_counter() - analysed)
     return path

@@ -36,6 +36,7 @@ from acord_bench.human.live_user import (
 )
 from acord_bench.human.preset_board import preset_examples
 from acord_bench.human.sources import InputSource
+from acord_bench.provenance import Provenance
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.recorded_user import Recording, scenario_digest, text_problem
 
@@ -270,6 +271,7 @@ def play(
     make_view: Callable[[Any, Callable[[float, Mapping[str, Any]], str]], Any] | None = None,
     heading: str = "",
     warn: Callable[[str], None] | None = None,
+    provenance: Provenance | None = None,
 ) -> Session:
     """Run one live session and write its files to ``out`` (see the module's docstring).
 
@@ -289,7 +291,8 @@ def play(
     file, or a loaded one),
     the recording written first, so the session is kept whatever happens to the answers.
     ``out`` must not hold a session already (a person's recording is never replaced) nor
-    files acord-bench did not make.
+    files acord-bench did not make. ``provenance``: the recording's versions (a study's, taken
+    when it started; default: taken as this session starts).
     """
     from acord_bench.controllers.registry import make_controller
     from acord_bench.human.sources import gui_source
@@ -297,7 +300,7 @@ def play(
     from acord_bench.human.survey import ask_questions, resolve_questionnaire
     from acord_bench.human.view import GuiView
     from acord_bench.protocol import load_protocol
-    from acord_bench.provenance import code_versions
+    from acord_bench.provenance import capture_provenance
     from acord_bench.reports.episode_files import write_episode
     from acord_bench.rollout import EpisodeSeeds, rollout, score
     from acord_bench.scenarios.env import PaintingEnv
@@ -319,6 +322,7 @@ def play(
         }
     )
     out = session_folder(out)
+    provenance = provenance or capture_provenance()  # the code of the session's start
     styles = load_styles()
     ctrl = make_controller(controller)
     kind = InputKind(ctrl.input_kind)
@@ -399,7 +403,7 @@ def play(
         participant=participant,
         intent=intent,
         source=source.name,
-        versions=code_versions(),
+        versions=dict(provenance.versions),
         scores=_comparable(record.scores),
         extra={"resolution": record.resolution},
         started_at=user.started_at,

@@ -42,6 +42,7 @@ from acord_bench.human.session import check_speed, play
 from acord_bench.human.sources import InputSource
 from acord_bench.human.terminal_forms import MECHANISMS, InputEnded, ask_section
 from acord_bench.outputs import MARKER
+from acord_bench.provenance import Provenance, capture_provenance
 
 #: Practice shapes, in the order one is picked when none is given (never a trial's shape).
 PRACTICE_SHAPES = ("wave", "zigzag", "triangle")
@@ -171,7 +172,8 @@ def run_study(
     announce: Callable[[str], None] = print,
 ) -> Path:
     """Run one participant's study (``resume``: go on with their unfinished one); returns
-    their folder. ``questions=False`` asks nothing (a scripted run; the trials only)."""
+    their folder. ``questions=False`` asks nothing (a scripted run; the trials only). Every
+    session's recording names the versions taken as this call starts."""
     check_participant(participant)
     check_speed(speed)
     design = study_design(
@@ -189,6 +191,7 @@ def run_study(
         else load_questionnaire(questionnaire)
     )
     registry = Registry(out, design, q, create=not resume)
+    provenance = capture_provenance()  # the code every session of this run runs
     person = registry.resume(participant) if resume else registry.register(participant)
     _check_sessions(registry, participant)
     labels = condition_labels(design.conditions)
@@ -238,7 +241,14 @@ def run_study(
         if trial is None:
             break
         _run_trial(
-            registry, participant, trial, make_source, gui=gui, speed=speed, announce=announce
+            registry,
+            participant,
+            trial,
+            make_source,
+            gui=gui,
+            speed=speed,
+            announce=announce,
+            provenance=provenance,
         )
     registry.finish_if_done(participant, questions=questions)
     return person.folder
@@ -253,6 +263,7 @@ def _run_trial(
     gui: bool,
     speed: float,
     announce: Callable[[str], None],
+    provenance: Provenance,
 ) -> None:
     design = registry.design
     where = registry.participant_folder(participant) / trial.folder
@@ -274,6 +285,7 @@ def _run_trial(
         questions=False,
         participant=participant,
         announce=announce,
+        provenance=provenance,
     )
     timing = getattr(session.recording, "realtime", None)
     registry.record_trial(

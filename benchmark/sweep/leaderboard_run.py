@@ -10,7 +10,7 @@ from typing import Any
 
 from acord_bench.errors import StoreError
 from acord_bench.outputs import claim_folder, safe_stem
-from acord_bench.provenance import code_versions, describe_machine
+from acord_bench.provenance import capture_provenance
 from acord_bench.reports.leaderboard import console_summary, protocol_tables, write_leaderboard
 from acord_bench.store import ResultsStore, lock_store
 from acord_bench.sweep.engine import DEFAULT_EPISODE_TIMEOUT_S, Job, plan, run_sweep, select_rows
@@ -112,6 +112,7 @@ def _run_locked(
     quiet: bool,
     episode_timeout: float | None,
 ) -> dict[str, Any]:
+    prov = capture_provenance()  # the run's: its files name the code of its start
     config = {
         "protocols": list(protocols),
         "controllers": controllers,
@@ -122,8 +123,8 @@ def _run_locked(
         "backend": backend,
         "address": address,
         "command": command,
-        "versions": code_versions(),
-        "machine": describe_machine(),
+        "versions": dict(prov.versions),
+        "machine": prov.machine,
     }
     started = time.perf_counter()
     with ResultsStore(out / "results.sqlite") as store:
@@ -143,7 +144,7 @@ def _run_locked(
     provenance = [
         f"Command: `{command}`",
         "",
-        f"Machine: {describe_machine()}; {counts['ran']} episodes run now, {counts['skipped']} "
+        f"Machine: {prov.machine}; {counts['ran']} episodes run now, {counts['skipped']} "
         f"already in the store; sweep wall time {wall:.1f} s with {workers} worker(s), "
         f"{backend} backend.",
         "",
@@ -151,7 +152,7 @@ def _run_locked(
         f"Controllers: {', '.join(controllers)}. Scenarios: {', '.join(scenarios)}. "
         f"Users: {', '.join(users)}. Seeds: {', '.join(map(str, seeds))}.",
         "",
-        "Versions: " + ", ".join(f"{k} {v}" for k, v in code_versions().items()) + ".",
+        f"Versions: {prov.versions_line()}.",
     ]
     tables = protocol_tables(rows)
     write_leaderboard(
