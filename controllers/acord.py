@@ -30,7 +30,7 @@ from acord_bench.policies.serving import (
 )
 
 if TYPE_CHECKING:
-    from acord_bench.policies.serving import DeterministicActor
+    from acord_bench.policies.serving import ActorRun, DeterministicActor
 
 __all__ = ["AcordController"]
 
@@ -56,13 +56,16 @@ class AcordController(Controller):
         if paper_policy is None and policy is not None:
             paper_policy = policy
         # By protocol: controls_xy True (open) / False (paper): the actor, the size of the
-        # raw observation it serves, and its head (built from its manifest).
+        # raw observation it serves, its head (built from its manifest) and its forward pass
+        # on buffers of this controller's own (made at the first reset that needs it).
         self._actors: dict[bool, tuple[DeterministicActor, int, HeadRun]] = {
             True: self._load(policy, ACORD_POLICY_NAME),
             False: self._load(paper_policy, ACORD_PAPER_POLICY_NAME),
         }
+        self._runs: dict[bool, ActorRun] = {}
         self.controls_xy = True
         self.actor, self._base_dim, self._head = self._actors[True]
+        self._run: ActorRun | None = None
         self.k = np.full(2, 0.5, np.float32)
 
     @staticmethod
@@ -92,6 +95,7 @@ class AcordController(Controller):
         super().reset(task, seed, choice)
         self.controls_xy = bool(task.controls_xy)
         self.actor, self._base_dim, self._head = self._actors[self.controls_xy]
+        self._run = self._runs.get(self.controls_xy)
         self._head.reset()
         self.k = np.full(2, 0.5, np.float32)
 
@@ -101,9 +105,9 @@ class AcordController(Controller):
             return self.k  # no new slider reading: hold the last one
         sliders = np.asarray(user_input, dtype=np.float32).reshape(-1)
         values = sliders.tolist()
-        if len(values) != 2 or not all(map(math.isfinite, values)):
+        if len(values) != 2 or not (math.isfinite(values[0]) and math.isfinite(values[1])):
             raise ValueError(f"ACORD needs two finite slider values, got {user_input!r}")
-        if min(values) < 0.0 or max(values) > 1.0:
+        if not (0.0 <= values[0] <= 1.0 and 0.0 <= values[1] <= 1.0):
             warnings.warn(
                 f"ACORD slider values {values} are outside [0, 1]; clipped",
                 UserWarning,
@@ -114,19 +118,23 @@ class AcordController(Controller):
         return self.k
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        run = self._run
+        if run is None:  # the first step on this protocol's policy
+            run = self._run = self._runs[self.controls_xy] = self.actor.run()
         k = self.set_k(user_input)
         base = np.asarray(obs, dtype=np.float32).reshape(-1)
         if base.shape != (self._base_dim,):
             raise ValueError(
                 f"observation has {base.shape[0]} entries, the policy expects {self._base_dim}"
             )
+        # The network sees the scaled observation (the head writes it) and then k.
+        run.x[self._base_dim :] = k
         # The policy's head: its tracing rules, action repeat, frame, speed cap and low-pass
         # filter (each off for one trained without), exactly as training applied them.
-        actor = self.actor
-        action = self._head.act(base, lambda seen: actor.act(np.concatenate((seen, k))))
+        action = self._head.serve(base, run)
         if not self.controls_xy:
-            action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
-        return action
+            action[0] = action[1] = 0.0  # the env's painting policy moves x-y here
+        return np.array(action, dtype=np.float32)
 
     def diagnostics(self) -> dict[str, float | list[float]]:
-        return {"k": self.k.astype(float).tolist()}
+        return {"k": self.k.tolist()}  # float32 values as Python floats, as astype(float)

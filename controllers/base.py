@@ -78,7 +78,22 @@ class Controller(ABC):
 
     def __init__(self) -> None:
         self.task: TaskInfo | None = None
-        self.rng = np.random.default_rng()
+        self._rng: np.random.Generator | None = None
+        self._rng_seed: int | None = None
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """This episode's random stream: ``np.random.default_rng(seed)`` of the last
+        :meth:`reset` (unseeded before the first), made when first asked for (most
+        controllers never draw, and making one costs more than a control step)."""
+        rng = getattr(self, "_rng", None)
+        if rng is None:
+            rng = self._rng = np.random.default_rng(getattr(self, "_rng_seed", None))
+        return rng
+
+    @rng.setter
+    def rng(self, value: np.random.Generator) -> None:
+        self._rng = value
 
     @classmethod
     def fingerprint(cls, **kwargs: Any) -> str:
@@ -97,7 +112,7 @@ class Controller(ABC):
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         """Start a new episode of ``task``; ``choice`` is the user's menu pick, if any."""
         self.task = task
-        self.rng = np.random.default_rng(seed)
+        self._rng, self._rng_seed = None, seed  # self.rng: default_rng(seed), when first used
 
     @abstractmethod
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:

@@ -21,16 +21,17 @@ from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserIn
 from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import (
     HeadRun,
+    PolicyHead,
     library_policy_name,
     load_painting_policy,
     painting_head,
     policy_fingerprint,
-    policy_paths,
+    policy_manifest_path,
     shipped_policy_path,
 )
 
 if TYPE_CHECKING:
-    from acord_bench.policies.serving import DeterministicActor
+    from acord_bench.policies.serving import ActorRun, DeterministicActor
 from acord_bench.scenarios.styles import Style, load_styles
 
 __all__ = ["StyleLibraryController"]
@@ -52,14 +53,16 @@ class StyleLibraryController(Controller):
         super().__init__()
         self.styles: tuple[Style, ...] = load_styles().presets
         # By protocol: controls_xy True (open) / False (paper): the policies in menu order
-        # and their heads (each built from its manifest).
-        self._sets: dict[bool, tuple[list[DeterministicActor], list[HeadRun]]] = {}
+        # and their heads (each built from its manifest). An episode serves one of them: its
+        # running head and forward pass are made at the reset that picks it.
+        self._sets: dict[bool, tuple[list[DeterministicActor], list[PolicyHead]]] = {}
+        self._serving: dict[tuple[bool, int], tuple[HeadRun, ActorRun]] = {}
         #: Per protocol, which policy set serves it ("paper" or, where no paper-protocol
         #: policy of a style ships, "open": its x-y output is then ignored by the env).
         self.policy_protocol: dict[bool, list[str]] = {}
         for controls_xy, protocol in ((True, "open"), (False, "paper")):
             policies: list[DeterministicActor] = []
-            heads: list[HeadRun] = []
+            heads: list[PolicyHead] = []
             served: list[str] = []
             for style in self.styles:
                 name = library_policy_name(style.name, protocol)
@@ -75,12 +78,14 @@ class StyleLibraryController(Controller):
                         f"library policy for {style.name!r} says it was trained for {trained_for!r}"
                     )
                 policies.append(actor)
-                heads.append(painting_head(actor).start())
+                heads.append(painting_head(actor))
             self._sets[controls_xy] = (policies, heads)
             self.policy_protocol[controls_xy] = served
         self.controls_xy = True
         self.policies, self.heads = self._sets[True]
         self.choice: int | None = None
+        self._head: HeadRun | None = None
+        self._run: ActorRun | None = None
 
     @classmethod
     def fingerprint(cls, policy_dir: str | Path | None = None, **_: object) -> str:
@@ -109,21 +114,27 @@ class StyleLibraryController(Controller):
                 f"menu choice {choice} is out of range: pick 0..{len(self.policies) - 1}"
             )
         self.choice = int(choice)
-        self.heads[self.choice].reset()
+        which = (self.controls_xy, self.choice)
+        serving = self._serving.get(which)
+        if serving is None:
+            actor = self.policies[self.choice]
+            serving = self._serving[which] = (self.heads[self.choice].start(), actor.run())
+        self._head, self._run = serving
+        self._head.reset()
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
-        if self.choice is None:
+        head, run = self._head, self._run
+        if self.choice is None or head is None or run is None:
             raise AcordBenchError("reset(..., choice=i) before act()")
         base = np.asarray(obs, dtype=np.float32).reshape(-1)
-        head = self.heads[self.choice]
         size = len(head.head.observation_scale)
         if base.shape != (size,):
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects {size}")
         # The policy's head, exactly as training applied it.
-        action = head.act(base, self.policies[self.choice].act)
+        action = head.serve(base, run)
         if not self.controls_xy:
-            action[:2] = 0.0  # the env's painting policy moves x-y under this protocol
-        return action
+            action[0] = action[1] = 0.0  # the env's painting policy moves x-y here
+        return np.array(action, dtype=np.float32)
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         if self.choice is None:
@@ -136,4 +147,4 @@ class StyleLibraryController(Controller):
 
 def _exists(stem: Path | None, name: str) -> bool:
     """Whether a policy's manifest is there (a damaged one is still refused on loading)."""
-    return policy_paths(shipped_policy_path(name) if stem is None else stem)[1].is_file()
+    return policy_manifest_path(shipped_policy_path(name) if stem is None else stem).is_file()

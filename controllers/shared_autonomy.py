@@ -119,6 +119,8 @@ class SharedAutonomyController(Controller):
         self._goals = np.zeros((0, 2))
         self._belief = np.zeros(0)
         self._transition = np.zeros((0, 0))
+        self._transition_t = self._transition.T
+        self._z_at = self._pitch_at = 0  # where obs holds the tip height and pitch (reset)
         self._goal_pairs: list[tuple[float, float]] = []
         self._assist = np.zeros(2)
         # Normalised style units per second that a full joystick deflection moves, per axis.
@@ -157,7 +159,11 @@ class SharedAutonomyController(Controller):
             np.array([task.action_scale.height_rate, task.action_scale.pitch_rate]) / spans
         )
         self._transition = self.transition_matrix(n, self.switch_rate * self._dt)
+        self._transition_t = self._transition.T  # the same view as .T, made once
         self._assist = np.zeros(2)
+        layout = task.layout
+        self._z_at = layout["tip_position"].start + 2
+        self._pitch_at = layout["pitch"].start
 
     @staticmethod
     def transition_matrix(n: int, leave: float) -> np.ndarray:
@@ -178,9 +184,8 @@ class SharedAutonomyController(Controller):
 
     def _style_of(self, obs: np.ndarray) -> tuple[float, float]:
         assert self.task is not None
-        layout = self.task.layout
-        press = -float(obs[layout["tip_position"]][2])
-        pitch = float(obs[layout["pitch"]][0])
+        press = -float(obs[self._z_at])
+        pitch = float(obs[self._pitch_at])
         # as StyleSpace.normalise
         return (press - self._low[0]) / self._span[0], (pitch - self._low[1]) / self._span[1]
 
@@ -224,6 +229,8 @@ class SharedAutonomyController(Controller):
         # _metres, _cost_at and _value_at inlined, their operations in their order (a method
         # call per goal cost more than its arithmetic); test_shared_autonomy holds the two to
         # the bit.
+        # Each difference is taken once and squared (x * x, the same product as before);
+        # min(1.0, r) is r if r < 1.0 else 1.0 (NaN too), as the builtin decides it.
         dt, rate = self._dt, self._unit_rate
         s0, s1 = style
         u0 = s0 + joystick[0] * float(rate[0]) * dt
@@ -231,11 +238,14 @@ class SharedAutonomyController(Controller):
         m, c, slope = self.metres_per_unit, self.cost_constant, self.cost_slope
         delta = self.cost_switch
         twice, half = 2.0 * delta, delta / 2.0
+        sqrt = math.sqrt
         out = []
         for gx, gy in self._goal_pairs:
-            h = m * math.sqrt((gx - s0) * (gx - s0) + (gy - s1) * (gy - s1))
-            d = m * math.sqrt((gx - u0) * (gx - u0) + (gy - u1) * (gy - u1))
-            cost = c + slope * min(1.0, h / delta)
+            hx, hy, dx, dy = gx - s0, gy - s1, gx - u0, gy - u1
+            h = m * sqrt(hx * hx + hy * hy)
+            d = m * sqrt(dx * dx + dy * dy)
+            r = h / delta
+            cost = c + slope * (r if r < 1.0 else 1.0)
             value_here = c * h + slope * (h * h / twice if h <= delta else h - half)
             value_moved = c * d + slope * (d * d / twice if d <= delta else d - half)
             out.append(-((dt * cost + value_moved) - value_here))
@@ -261,7 +271,7 @@ class SharedAutonomyController(Controller):
     def _update_belief(
         self, style: tuple[float, float], joystick: tuple[float, float]
     ) -> np.ndarray:
-        prior = self._transition.T @ self._belief
+        prior = self._transition_t @ self._belief
         log_lik = self._log_likelihood(style, joystick)
         # Likelihoods only matter up to a common factor; shifting avoids underflow.
         top = max(log_lik)
@@ -291,7 +301,9 @@ class SharedAutonomyController(Controller):
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         assert self._tracer is not None and self.task is not None, "reset() before act()"
-        obs = np.asarray(obs, dtype=float)
+        # Read entry by entry (float() of a float32 entry is its float64 value, as a float64
+        # copy of obs would hold it; the tracer converts what it reads itself).
+        obs = np.asarray(obs)
         if user_input is None:
             joystick = (0.0, 0.0)
         else:

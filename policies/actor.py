@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from acord_bench.errors import CheckpointError
-from acord_bench.policies.manifest import _box_from_json, read_manifest
+from acord_bench.policies.manifest import _box_from_json, policy_paths, read_manifest
 
 #: Hidden activations an exported actor may use, by manifest name.
 ACTIVATIONS: dict[str, type[nn.Module]] = {
@@ -61,6 +62,67 @@ class _PlainActor:
         for weight, bias, activation in self.layers:
             h = activation(F.linear(h, weight, bias))
         return F.linear(h, self.mu_weight, self.mu_bias).tanh_()
+
+
+class ActorRun:
+    """:meth:`DeterministicActor.act` of one observation, on buffers of its own: write the
+    network input into :attr:`x` (float32, ``obs_dim`` entries; what is not rewritten stays),
+    then call it for the action (a new float32 array).
+
+    The same kernels as :meth:`DeterministicActor.act`, bit for bit: each layer is
+    ``torch.addmm(bias, h, weight.t())``, which is what ``F.linear`` runs for a batch of one
+    with a bias, here with ``out=`` into a buffer made once (no tensor is allocated, no numpy
+    array is wrapped per step); the activations in place as there; the affine map to the
+    bounds in numpy as there. The buffers are this object's alone: one per caller (a
+    controller makes its own), never shared. It reads the weights it was made from (detached
+    views: an in-place ``load_state_dict`` shows through; after a ``.to()`` make a new one).
+    A policy on another device than the CPU runs through :meth:`DeterministicActor.act`.
+    """
+
+    def __init__(self, plain: _PlainActor, obs_dim: int) -> None:
+        self._plain = plain
+        self.input = torch.zeros((1, obs_dim), dtype=torch.float32)
+        #: The network input: a view of the input buffer.
+        self.x: np.ndarray = self.input.numpy()[0]
+        steps: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]] = []
+        activations: list[Callable[[torch.Tensor], object]] = []
+        h = self.input
+        layers = [*plain.layers, (plain.mu_weight, plain.mu_bias, torch.Tensor.tanh_)]
+        for weight, bias, activation in layers:
+            out = torch.empty((1, weight.shape[0]), dtype=torch.float32)
+            steps.append((bias, h, weight.t(), out))
+            activations.append(_in_place(activation))
+            h = out
+        self._steps = tuple(zip(steps, activations, strict=True))
+        self._squashed = h.numpy()[0]
+        self._low, self._span = plain.low, plain.span
+        self._on_cpu = plain.on_cpu
+
+    def __call__(self) -> np.ndarray:
+        if not self._on_cpu:
+            x = torch.from_numpy(self.x.reshape(1, -1)).to(self._plain.device)
+            squashed = self._plain.squashed(x).cpu().numpy()[0]
+            return self._low + 0.5 * (squashed + 1.0) * self._span
+        addmm = torch.addmm
+        for (bias, h, weight_t, out), activation in self._steps:
+            addmm(bias, h, weight_t, out=out)
+            activation(out)
+        return self._low + 0.5 * (self._squashed + 1.0) * self._span
+
+
+def _in_place(
+    activation: Callable[[torch.Tensor], torch.Tensor],
+) -> Callable[[torch.Tensor], object]:
+    """``activation`` applied to a buffer, the result left in it: ReLU and tanh in place (the
+    same kernels, as :meth:`_PlainActor.squashed` runs them), any other module's result
+    copied back (its own operation)."""
+    if activation is torch.Tensor.relu_ or activation is torch.Tensor.tanh_:
+        return activation
+
+    def apply(buffer: torch.Tensor) -> object:
+        return buffer.copy_(activation(buffer))
+
+    return apply
 
 
 class DeterministicActor(nn.Module):
@@ -136,6 +198,14 @@ class DeterministicActor(nn.Module):
         action = plain.low + 0.5 * (squashed + 1.0) * plain.span
         return action[0] if single else action
 
+    def run(self) -> ActorRun:
+        """A forward pass of one observation at a time on buffers of the caller's own
+        (:class:`ActorRun`): what a controller calls every control step."""
+        plain = self._plain
+        if plain is None or plain.source is not self._mu_weight():
+            plain = self._plain = self._detached()
+        return ActorRun(plain, self.obs_dim)
+
     def _mu_weight(self) -> object:
         # self.mu.weight without two nn.Module.__getattr__ calls (a few us a step): whether
         # the cache still holds this actor's parameters (a .to() makes new ones).
@@ -210,27 +280,103 @@ def tensor_section(tensors: Mapping[str, torch.Tensor], prefix: str) -> dict[str
 def load_actor(path: str | Path, device: str | torch.device = "cpu") -> DeterministicActor:
     """Load a shipped policy as a :class:`DeterministicActor` (verified before reading).
 
+    A policy this process has verified and whose two files are as they were then (same
+    file, size, modification and change times: :data:`_VERIFIED`) is served from memory;
+    any change to either file, or a file that was still fresh when verified, has it read
+    and checked again.
+
     :param path: ``name``, ``name.pt`` or ``name.json``.
     :raises CheckpointError: missing, truncated, corrupt, tampered or wrong-kind files.
     """
+    asked = (path, str(device))
+    where = _WHERE.get(asked)
+    if where is None:
+        manifest_path = policy_paths(path)[1]
+        where = (os.path.abspath(manifest_path), str(device))
+        if manifest_path.is_absolute():  # a relative one depends on the working directory
+            if len(_WHERE) >= 256:
+                _WHERE.clear()
+            _WHERE[asked] = where
+    known = _VERIFIED.get(where)
+    if known is not None:
+        if known.files == (_file_state(known.manifest_path), _file_state(known.weights_path)):
+            return known.actor
+        del _VERIFIED[where]  # changed: verified again below, or refused
+    started = time.time_ns()
     manifest, weights_path = read_manifest(path)
-    key = (os.path.abspath(weights_path), str(manifest["weights"]["sha256"]), str(device))
-    cached = _LOADED.get(key)
-    if cached is not None and cached.manifest == manifest:
-        return cached
-    actor = _build_actor(path, manifest, weights_path).to(device).eval()
-    if len(_LOADED) >= _LOADED_MAX:
-        _LOADED.pop(next(iter(_LOADED)))
-    _LOADED[key] = actor
+    manifest_path, weights_file = Path(where[0]), Path(os.path.abspath(weights_path))
+    files = (_file_state(manifest_path), _file_state(weights_file))
+    key = (str(weights_file), str(manifest["weights"]["sha256"]), str(device))
+    actor = _LOADED.get(key)
+    if actor is None or actor.manifest != manifest:
+        actor = _build_actor(path, manifest, weights_path).to(device).eval()
+        _remember(_LOADED, key, actor)
+    if _settled(files, started):
+        _remember(_VERIFIED, where, _Verified(files, manifest_path, weights_file, actor))
     return actor
 
 
 #: Actors already loaded in this process, by weights file, verified sha256 and device: a
 #: sweep worker builds its controllers afresh for every episode, and reading the weights
-#: again (torch.load) cost more than the rest of the construction. The files are still
-#: checked against their manifests at every load; serving only ever calls ``act``.
+#: again (torch.load) cost more than the rest of the construction. Serving only ever calls
+#: ``act`` (or ``run``); treat an actor and its ``manifest`` as read-only.
 _LOADED: dict[tuple[str, str, str], DeterministicActor] = {}
 _LOADED_MAX = 32
+
+#: How long before its verification began both of a policy's files must have last changed
+#: for :data:`_VERIFIED` to keep it: a file system stamps a change with a coarse clock (a
+#: few ms; FAT 2 s), so a file changed again within that tick of its verification could look
+#: unchanged; one settled this long cannot, as any later change stamps a later time.
+_SETTLED_NS = 5_000_000_000
+
+#: What identifies a file's content without reading it: device, inode, size, modification
+#: and change time (ns). A rewrite, a replacement, a ``touch`` or an ``os.utime`` back to the
+#: old time (which still sets the change time) each give another.
+_FileState = tuple[int, int, int, int, int]
+
+
+@dataclass(frozen=True)
+class _Verified:
+    """A policy this process verified (:func:`read_manifest`: kind, version, the weights'
+    sha256) and loaded, and the state of its files (manifest, weights) then."""
+
+    files: tuple[_FileState | None, _FileState | None]
+    manifest_path: Path
+    weights_path: Path
+    actor: DeterministicActor
+
+
+#: Verified policies by manifest path and device: a sweep worker's every episode builds its
+#: controllers afresh, and the style library's twelve policies cost about 10 ms an episode
+#: to read and hash again. A policy is served from here only while both its files are as
+#: they were when it was verified (:func:`_file_state`), so a changed or tampered file is
+#: always read and checked again (and refused).
+_VERIFIED: dict[tuple[str, str], _Verified] = {}
+
+#: Where an absolute path given to :func:`load_actor` (and a device) finds its entry of
+#: :data:`_VERIFIED` (the manifest's absolute path), remembered per path.
+_WHERE: dict[tuple[str | Path, str], tuple[str, str]] = {}
+
+
+def _file_state(path: Path) -> _FileState | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+def _settled(files: tuple[_FileState | None, _FileState | None], started_ns: int) -> bool:
+    """Whether both files exist and had last changed :data:`_SETTLED_NS` before
+    ``started_ns``."""
+    latest = started_ns - _SETTLED_NS
+    return all(f is not None and max(f[3], f[4]) <= latest for f in files)
+
+
+def _remember(cache: dict[Any, Any], key: Any, value: Any) -> None:
+    if key not in cache and len(cache) >= _LOADED_MAX:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
 
 
 def _build_actor(

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -56,6 +56,7 @@ __all__ = [
     "MAX_ACTION_REPEAT",
     "HeadRun",
     "HeldDecision",
+    "NetworkRun",
     "PolicyCommand",
     "PolicyHead",
     "TracingRules",
@@ -182,6 +183,16 @@ class PolicyHead:
         return HeadRun(self)
 
 
+class NetworkRun(Protocol):
+    """A network's forward pass on buffers of its own (the actor's ``run()``): the input is
+    written into ``x``, then a call gives the output."""
+
+    @property
+    def x(self) -> np.ndarray: ...
+
+    def __call__(self) -> np.ndarray: ...
+
+
 class HeadRun:
     """A :class:`PolicyHead` serving one episode at a time: :meth:`reset` at each episode,
     :meth:`act` (or :meth:`observe`, :meth:`network_input`, :meth:`command`) each step."""
@@ -199,6 +210,8 @@ class HeadRun:
             if head.observation_entries is None
             else np.asarray(head.observation_entries, dtype=np.intp)
         )
+        # the scale of the entries picked, in their order (network_input's product)
+        self._entry_scale = self._scale if self._entries is None else self._scale[self._entries]
 
     def reset(self) -> None:
         self.rules.reset()
@@ -217,7 +230,14 @@ class HeadRun:
         """The env's four-axis command for the network's ``output`` (4 entries, or 2: a
         style-only policy, whose x-y the env moves itself, is padded with zero x-y) on
         ``shown``: the command's steps (:class:`PolicyCommand`), then the tracing rules'."""
-        values = np.asarray(output, dtype=np.float32).reshape(-1).tolist()
+        return np.array(self.command_values(output, shown), dtype=np.float32)
+
+    def command_values(self, output: np.ndarray, shown: np.ndarray) -> list[float]:
+        """:meth:`command`'s four entries as floats (each a float32 value)."""
+        if type(output) is np.ndarray and output.dtype == np.float32 and output.ndim == 1:
+            values = output.tolist()  # the network's own output, as it comes
+        else:
+            values = np.asarray(output, dtype=np.float32).reshape(-1).tolist()
         if len(values) == 2:
             values = [0.0, 0.0, *values]  # clipped with the rest in values()
         elif len(values) != 4:
@@ -227,7 +247,7 @@ class HeadRun:
         command = self._command.values(values, shown)
         if self.rules.holds_xy:
             command[0] = command[1] = 0.0
-        return np.array(command, dtype=np.float32)
+        return command
 
     def act(self, raw: np.ndarray, decide: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
         """The command for a raw observation; ``decide`` maps the network input to the
@@ -237,6 +257,28 @@ class HeadRun:
             return self.command(decide(self.network_input(shown)), shown)
         output = self.held(lambda: decide(self.network_input(shown)))
         return self.command(output, shown)
+
+    def serve(self, raw: np.ndarray, network: NetworkRun) -> list[float]:
+        """:meth:`act` with the network run on its own buffers (``network``, the actor's
+        ``run()``), as :meth:`command_values`: the shown observation, scaled and its entries
+        picked, is written into the first entries of ``network.x`` (a caller that adds
+        entries of its own, ACORD's k, writes them after these). The same operations, bit for
+        bit (``tests/policies/test_head.py`` checks it)."""
+        shown = self.rules.observe(raw)
+        if self.held.repeat == 1:
+            output = self._forward(network, shown)
+        else:
+            output = self.held(lambda: self._forward(network, shown))
+        return self.command_values(output, shown)
+
+    def _forward(self, network: NetworkRun, shown: np.ndarray) -> np.ndarray:
+        # network_input's product, written where the network reads it
+        entries = self._entries
+        if entries is None:
+            np.multiply(shown, self._scale, out=network.x[: len(self._scale)])
+        else:
+            np.multiply(shown[entries], self._entry_scale, out=network.x[: len(entries)])
+        return network()
 
 
 def _head_problems(head: PolicyHead) -> list[str]:

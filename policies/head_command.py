@@ -135,8 +135,8 @@ class PolicyCommand:
         value), returning the command's four entries the same way."""
         # np.clip(a, -1, 1), NaN and -0.0 passed as numpy passes them
         a = [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in action]
-        flat = np.asarray(observation).reshape(-1)
         if self.action_frame == "waypoint":
+            flat = np.asarray(observation).reshape(-1)
             w = layout()["waypoints"].start
             x, y = _frame_xy(a[0], a[1], unit_xy(float(flat[w]), float(flat[w + 1])))
             a[0], a[1] = _f32(x), _f32(y)
@@ -149,6 +149,7 @@ class PolicyCommand:
                 a[0], a[1] = float(x32 * factor), float(y32 * factor)
         if self.action_filter:
             p = layout()["previous_action"].start
+            flat = np.asarray(observation).reshape(-1)
             previous = flat[p : p + 4].astype(np.float32).tolist()
             beta, rest = self._beta, self._rest
             for i in self._axes:

@@ -37,6 +37,7 @@ from acord_bench.policies.head import (
     MAX_ACTION_REPEAT,
     HeadRun,
     HeldDecision,
+    NetworkRun,
     PolicyCommand,
     PolicyHead,
     TracingRules,
@@ -59,6 +60,7 @@ from acord_bench.policies.manifest import (
 if TYPE_CHECKING:
     from acord_bench.policies.actor import (
         ACTIVATIONS,
+        ActorRun,
         DeterministicActor,
         load_tensors,
         tensor_section,
@@ -74,9 +76,11 @@ __all__ = [
     "LOOKAHEAD",
     "MAX_ACTION_REPEAT",
     "POLICY_KIND",
+    "ActorRun",
     "DeterministicActor",
     "HeadRun",
     "HeldDecision",
+    "NetworkRun",
     "PolicyCommand",
     "PolicyHead",
     "TracingRules",
@@ -90,6 +94,7 @@ __all__ = [
     "observation_scale",
     "painting_head",
     "policy_fingerprint",
+    "policy_manifest_path",
     "policy_paths",
     "previous_action",
     "read_manifest",
@@ -109,9 +114,24 @@ ACORD_PAPER_POLICY_NAME = "acord-paper"
 # -- where the shipped policies are -----------------------------------------------------------
 
 
+@cache
 def shipped_policy_path(name: str) -> Path:
     """``policies/trained/<name>`` (no suffix) inside the installed package."""
     return _trained() / name
+
+
+def policy_manifest_path(path: str | Path) -> Path:
+    """The manifest's path of the policy ``path`` names (``policy_paths(path)[1]``),
+    remembered per path: a sweep worker's every episode asks it of the same few policies."""
+    found = _MANIFEST_PATHS.get(path)
+    if found is None:
+        if len(_MANIFEST_PATHS) >= 256:
+            _MANIFEST_PATHS.clear()
+        found = _MANIFEST_PATHS[path] = policy_paths(path)[1]
+    return found
+
+
+_MANIFEST_PATHS: dict[str | Path, Path] = {}
 
 
 @cache
@@ -144,7 +164,7 @@ def load_policy(path: str | Path, device: Any = "cpu") -> DeterministicActor:
     return load_actor(path, device)
 
 
-_TORCH_NAMES = ("ACTIVATIONS", "DeterministicActor", "load_tensors", "tensor_section")
+_TORCH_NAMES = ("ACTIVATIONS", "ActorRun", "DeterministicActor", "load_tensors", "tensor_section")
 
 
 def __getattr__(name: str) -> Any:
@@ -163,13 +183,27 @@ def painting_head(actor: DeterministicActor, base_dim: int | None = None) -> Pol
     """The :class:`PolicyHead` a loaded painting policy's manifest records, checked against
     the actor: the network must take as many inputs as the head gives it (``base_dim``: the
     raw observation's size, ``None``: any). Raises :class:`CheckpointError`."""
-    head = PolicyHead.from_manifest(actor.manifest, base_dim)
+    manifest = actor.manifest
+    known = _HEADS.get((id(actor), base_dim))
+    if known is not None and known[0] is actor and known[1] is manifest:
+        return known[2]
+    head = PolicyHead.from_manifest(manifest, base_dim)
     if base_dim is None and head.input_size != actor.obs_dim:
         raise CheckpointError(
-            f"policy {actor.manifest.get('weights', {}).get('file')!r} takes "
+            f"policy {manifest.get('weights', {}).get('file')!r} takes "
             f"{actor.obs_dim} inputs, its manifest names {head.input_size}"
         )
+    if len(_HEADS) >= 64:
+        _HEADS.clear()
+    _HEADS[(id(actor), base_dim)] = (actor, manifest, head)
     return head
+
+
+#: The heads already read, by actor and ``base_dim``: an actor is loaded once per process
+#: (:func:`load_policy`) and its manifest read once, and reading the head again cost a
+#: tenth of building the style library. A :class:`PolicyHead` is immutable; an entry holds
+#: its actor (so the id is not reused) and the very manifest read (another one is read again).
+_HEADS: dict[tuple[int, int | None], tuple[Any, Any, PolicyHead]] = {}
 
 
 def policy_fingerprint(path: str | Path | None, default_name: str) -> str:
