@@ -302,7 +302,7 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu") -> Determin
         if known.files == (_file_state(known.manifest_path), _file_state(known.weights_path)):
             return known.actor
         del _VERIFIED[where]  # changed: verified again below, or refused
-    started = time.time_ns()
+    started = _clock()
     manifest, weights_path = read_manifest(path)
     manifest_path, weights_file = Path(where[0]), Path(os.path.abspath(weights_path))
     files = (_file_state(manifest_path), _file_state(weights_file))
@@ -328,6 +328,8 @@ _LOADED_MAX = 32
 #: few ms; FAT 2 s), so a file changed again within that tick of its verification could look
 #: unchanged; one settled this long cannot, as any later change stamps a later time.
 _SETTLED_NS = 5_000_000_000
+#: The wall clock a verification starts by (the clock file systems stamp changes with).
+_clock = time.time_ns
 
 #: What identifies a file's content without reading it: device, inode, size, modification
 #: and change time (ns). A rewrite, a replacement, a ``touch`` or an ``os.utime`` back to the

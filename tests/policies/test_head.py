@@ -157,6 +157,71 @@ def test_the_tracing_rules_show_what_the_array_rules_showed(
         tip[2] = rng.choice([0.002, -0.001])
 
 
+class _Network:
+    """A network for the head to serve (numpy, float32): its input in ``x``, as the actor's
+    ``run()`` has it; ``of`` is the same map of an input given."""
+
+    def __init__(self, inputs: int, outputs: int, rng: np.random.Generator) -> None:
+        self.x = np.zeros(inputs, dtype=np.float32)
+        self.weights = rng.normal(size=(outputs, inputs)).astype(np.float32)
+
+    def of(self, x: np.ndarray) -> np.ndarray:
+        return np.tanh(self.weights @ np.asarray(x, dtype=np.float32)).astype(np.float32)
+
+    def __call__(self) -> np.ndarray:
+        return self.of(self.x)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    action_dim=st.sampled_from([2, 4]),
+    entries=st.sampled_from([None, (2, 3), (0, 5, 2)]),
+    extra=st.sampled_from([0, 2]),
+    repeat=st.integers(1, 3),
+    command=commands,
+    corner_hold=st.booleans(),
+    settle_first=st.booleans(),
+)
+def test_serving_into_the_network_s_buffer_is_act_to_the_bit(
+    seed: int,
+    action_dim: int,
+    entries: tuple[int, ...] | None,
+    extra: int,
+    repeat: int,
+    command: PolicyCommand,
+    corner_hold: bool,
+    settle_first: bool,
+) -> None:
+    rng = np.random.default_rng(seed)
+    head = PolicyHead(
+        tuple(observation_scale().tolist()),
+        observation_entries=entries,
+        action_dim=action_dim,
+        action_frame=command.action_frame,
+        speed_cap=command.speed_cap,
+        action_filter=command.action_filter,
+        filter_axes=command.filter_axes,
+        action_repeat=repeat,
+        corner_hold=corner_hold,
+        settle_first=settle_first,
+        corner_turns="path",
+    )
+    network = _Network(head.input_size + extra, action_dim, rng)
+    acting, serving = head.start(), head.start()
+    for run in (acting, serving):
+        run.reset()
+    for _ in range(12):
+        obs = rng.normal(0.0, 0.01, SIZE).astype(np.float32)
+        obs[LAYOUT["tip_position"]][2] = rng.choice([0.003, -0.001])
+        obs[LAYOUT["previous_action"]] = rng.uniform(-1.0, 1.0, 4)
+        tail = rng.uniform(0.0, 1.0, extra).astype(np.float32)  # ACORD's k, say
+        network.x[head.input_size :] = tail
+        expected = acting.act(obs, lambda seen, k=tail: network.of(np.concatenate((seen, k))))
+        got = np.array(serving.serve(obs, network), dtype=np.float32)
+        assert _same(got, expected)
+
+
 def test_a_command_of_the_wrong_size_or_a_head_with_bad_axes_is_refused() -> None:
     obs = np.zeros(SIZE, dtype=np.float32)
     with pytest.raises(ValueError, match="4 entries, got 3"):
