@@ -344,9 +344,8 @@ class PaintingEnv(gym.Env):
         self._previous = a
         (tx, ty, tz), pitch, _, _ = self.world.tip_values()
         if self.paint_enabled:
-            self.last_contact = self.brush.step(
-                (tx, ty), tz, pitch, _LEAN_BACK if pitch >= 0 else _LEAN_FORWARD, dt, self.canvas
-            )
+            lx, ly = _LEAN_BACK if pitch >= 0 else _LEAN_FORWARD
+            self.last_contact = self.brush.step_values(tx, ty, tz, pitch, lx, ly, dt, self.canvas)
         tracker = self.tracker
         tracker.advance(tx, ty)
         tracker.mark_reached(tx, ty)

@@ -32,10 +32,21 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
+from types import ModuleType
 
 import numpy as np
 
-from acord_bench.scenarios.raster import same_ellipse, sweep_ellipse, sweep_hull
+from acord_bench.scenarios import raster as _raster
+from acord_bench.scenarios.canvas import Canvas
+from acord_bench.scenarios.contact import Contact
+from acord_bench.scenarios.raster import (
+    _array_trig,
+    _hull_directions,
+    same_ellipse,
+    sweep_ellipse,
+    sweep_hull,
+)
 
 __all__ = ["Brush", "BrushParams", "Canvas", "Contact"]
 
@@ -48,106 +59,6 @@ def _nearly_same(
         return False
     d = (e0[2] - e1[2]) % math.pi
     return min(d, math.pi - d) * max(e0[0], e1[0]) <= tol_px
-
-
-class Canvas:
-    """A boolean paint raster over an axis-aligned rectangle of the paper.
-
-    ``size_m`` is ``(x extent, y extent)``; the raster has ``H = round(size_x / res)`` rows
-    and ``W = round(size_y / res)`` columns and is centred on ``center_xy`` (so its exact
-    extent is ``H * res`` by ``W * res``; use :attr:`x_max` and :attr:`y_max`).
-    """
-
-    def __init__(
-        self,
-        center_xy: Sequence[float] = (0.55, 0.0),
-        size_m: Sequence[float] = (0.26, 0.26),
-        resolution: float = 0.0005,
-    ) -> None:
-        cx, cy = (float(v) for v in center_xy)
-        sx, sy = (float(v) for v in size_m)
-        res = float(resolution)
-        if not all(map(math.isfinite, (cx, cy, sx, sy, res))):
-            raise ValueError("Canvas: center_xy, size_m and resolution must be finite")
-        if res <= 0.0:
-            raise ValueError(f"Canvas: resolution must be positive, got {res}")
-        h, w = round(sx / res), round(sy / res)
-        if h < 1 or w < 1:
-            raise ValueError(f"Canvas: size_m {tuple(size_m)} is under one pixel of {res} m")
-        self.center_xy: tuple[float, float] = (cx, cy)
-        self.size_m: tuple[float, float] = (sx, sy)
-        self.resolution: float = res
-        self.shape: tuple[int, int] = (h, w)
-        self.x_max: float = cx + 0.5 * h * res
-        self.y_max: float = cy + 0.5 * w * res
-        self.x_min: float = self.x_max - h * res
-        self.y_min: float = self.y_max - w * res
-        self.paint: np.ndarray = np.zeros(self.shape, dtype=bool)
-
-    def world_to_pixel(self, xy: np.ndarray | Sequence[float]) -> np.ndarray:
-        """World ``(..., 2)`` x-y in metres to continuous ``(..., 2)`` (row, col)."""
-        p = np.asarray(xy, dtype=float)
-        return np.stack(
-            [
-                (self.x_max - p[..., 0]) / self.resolution,
-                (self.y_max - p[..., 1]) / self.resolution,
-            ],
-            axis=-1,
-        )
-
-    def pixel_to_world(self, rc: np.ndarray | Sequence[float]) -> np.ndarray:
-        """Continuous ``(..., 2)`` (row, col) to world x-y; pixel centres are at ``idx + 0.5``."""
-        q = np.asarray(rc, dtype=float)
-        return np.stack(
-            [self.x_max - q[..., 0] * self.resolution, self.y_max - q[..., 1] * self.resolution],
-            axis=-1,
-        )
-
-    def pixel_centers_world(self) -> tuple[np.ndarray, np.ndarray]:
-        """World x of every row's centre (H,) and world y of every column's centre (W,)."""
-        res = self.resolution
-        xs = self.x_max - (np.arange(self.shape[0]) + 0.5) * res
-        ys = self.y_max - (np.arange(self.shape[1]) + 0.5) * res
-        return xs, ys
-
-    def contains(self, xy: np.ndarray | Sequence[float]) -> np.ndarray:
-        """Whether world points ``(..., 2)`` lie on the canvas."""
-        p = np.asarray(xy, dtype=float)
-        return (
-            (p[..., 0] >= self.x_min)
-            & (p[..., 0] <= self.x_max)
-            & (p[..., 1] >= self.y_min)
-            & (p[..., 1] <= self.y_max)
-        )
-
-    @property
-    def painted_area_m2(self) -> float:
-        return float(np.count_nonzero(self.paint)) * self.resolution**2
-
-    def clear(self) -> None:
-        self.paint[...] = False
-
-    def snapshot(self) -> np.ndarray:
-        """A copy of the paint raster (see :meth:`restore`)."""
-        return self.paint.copy()
-
-    def restore(self, paint: np.ndarray) -> None:
-        """Put back a raster taken with :meth:`snapshot`."""
-        if paint.shape != self.shape:
-            raise ValueError(f"Canvas.restore: raster shape {paint.shape} != {self.shape}")
-        self.paint[...] = paint
-
-    def copy(self) -> Canvas:
-        """An independent canvas with the same geometry and a copy of the paint."""
-        other = Canvas(self.center_xy, self.size_m, self.resolution)
-        other.paint[...] = self.paint
-        return other
-
-    def __repr__(self) -> str:
-        return (
-            f"Canvas(center_xy={self.center_xy}, size_m={self.size_m}, "
-            f"resolution={self.resolution}, shape={self.shape})"
-        )
 
 
 @dataclass(frozen=True)
@@ -264,73 +175,16 @@ class BrushParams:
         return self.drag_max_frac * self.tuft_length * grip * math.tanh(speed / self.speed_drag)
 
 
-class Contact:
-    """What the brush did in one step (world metres and radians); read-only.
-
-    ``patch_xy`` is the centre of the elliptical footprint, ``semi_axes`` its ``(a, b)``
-    with ``a`` along ``angle`` (world angle of the major axis from +x towards +y),
-    ``drag_offset`` the bend of the tuft tip from the brush tip. Out of contact the axes
-    are zero and ``patch_xy`` is where the tuft tip hangs. ``patch_xy`` and ``drag_offset``
-    are made as arrays when read (a new one each time); the brush makes one contact a step
-    and the env reads only ``in_contact``.
-    """
-
-    __slots__ = ("_angle", "_drag", "_in_contact", "_patch", "_press", "_semi_axes")
-
-    def __init__(
-        self,
-        in_contact: bool,
-        patch_xy: Sequence[float] | np.ndarray,
-        semi_axes: tuple[float, float],
-        angle: float,
-        drag_offset: Sequence[float] | np.ndarray,
-        press: float = 0.0,
-    ) -> None:
-        self._in_contact = in_contact
-        self._patch = (float(patch_xy[0]), float(patch_xy[1]))
-        self._semi_axes = semi_axes
-        self._angle = angle
-        self._drag = (float(drag_offset[0]), float(drag_offset[1]))
-        self._press = press
-
-    @property
-    def in_contact(self) -> bool:
-        return self._in_contact
-
-    @property
-    def patch_xy(self) -> np.ndarray:
-        return np.array(self._patch)
-
-    @property
-    def semi_axes(self) -> tuple[float, float]:
-        return self._semi_axes
-
-    @property
-    def angle(self) -> float:
-        return self._angle
-
-    @property
-    def drag_offset(self) -> np.ndarray:
-        return np.array(self._drag)
-
-    @property
-    def press(self) -> float:
-        return self._press
-
-    def __repr__(self) -> str:
-        return (
-            f"Contact(in_contact={self._in_contact}, patch_xy={self._patch}, "
-            f"semi_axes={self._semi_axes}, angle={self._angle}, drag_offset={self._drag}, "
-            f"press={self._press})"
-        )
-
-
 class Brush:
     """Paints on a :class:`Canvas` from the brush-tip pose of each control step.
 
     State: the tuft's bend and bend rate, the last tip position (for the tip velocity) and
     the last patch laid (None after a lift, so a new touch starts a new stroke). Call
     :meth:`reset` at the start of an episode.
+
+    Where numba is (:func:`.raster._kernels`), a step is one compiled call
+    (:func:`.paint_kernels.brush_step`), the state in one array; else, and for what the
+    compiled step hands back, the Python step below. The two give the same bits.
     """
 
     def __init__(self, params: BrushParams = BrushParams()) -> None:
@@ -345,33 +199,53 @@ class Brush:
         self._limit = params.drag_max_frac * params.tuft_length
         # dt -> (substeps, substep, the implicit step's divisor on the soft and stiff side)
         self._substeps: dict[float, tuple[int, float, float, float]] = {}
+        # The compiled step's constants (the layout of paint_kernels.CONSTANTS_SIZE).
+        self._constants = np.array(
+            [
+                params.width_touch,
+                params.width_max,
+                params.press_width,
+                params.tuft_length,
+                params.belly_gain,
+                params.belly_shift,
+                1.0 if params.drag else 0.0,
+                params.drag_max_frac,
+                params.press_drag,
+                params.speed_drag,
+                self._k_soft,
+                self._k_stiff,
+                self._limit,
+                self._damp,
+                params.max_substep,
+                2.0,
+                *self._curl,
+            ]
+        )
+        # The state (paint_kernels.STATE_SIZE): bend and bend rate in the curl frame (along
+        # curl_xy, then across it), whether there is a last tip and where, whether there is
+        # a last patch and its (x, y, a, b, angle); and the compiled step's output.
+        self._state = np.zeros(13)
+        self._out = np.zeros(19)
         self.reset()
 
     def reset(self) -> None:
         """Lift the brush: no previous patch, tuft straight and at rest."""
-        # Bend (tuft tip minus brush tip, m) and bend rate in the curl frame: component
-        # along curl_xy, then across it.
-        self._bend = [0.0, 0.0]
-        self._bend_rate = [0.0, 0.0]
-        self._prev_tip: tuple[float, float] | None = None
-        # (x, y, a, b, angle) of the last patch laid, None when the brush was lifted.
-        self._prev_patch: tuple[float, float, float, float, float] | None = None
+        self._state[:] = 0.0
 
     @property
     def drag_offset(self) -> np.ndarray:
         """Current bend of the tuft tip from the brush tip, world x-y (m)."""
-        return np.array(self._bend_world())
+        (ux, uy), (dc, dp) = self._curl, self._state[:2].tolist()
+        return np.array((dc * ux - dp * uy, dc * uy + dp * ux))
 
-    def _bend_world(self) -> tuple[float, float]:
-        (ux, uy), (dc, dp) = self._curl, self._bend
-        return dc * ux - dp * uy, dc * uy + dp * ux
-
-    def _advance_drag(self, vx: float, vy: float, press: float, dt: float) -> None:
+    def _advance_drag(
+        self, bend: list[float], vx: float, vy: float, press: float, dt: float
+    ) -> list[float]:
+        """The bend and bend rate ``bend`` (dc, dp, wc, wp) after a step at tip velocity
+        (vx, vy) and ``press``."""
         prm = self.params
         if not prm.drag:
-            self._bend = [0.0, 0.0]
-            self._bend_rate = [0.0, 0.0]
-            return
+            return [0.0, 0.0, 0.0, 0.0]
         ux, uy = self._curl
         speed = math.hypot(vx, vy)
         k_soft, k_stiff, limit = self._k_soft, self._k_stiff, self._limit
@@ -389,8 +263,7 @@ class Brush:
             steps = (n, h, 1.0 + h * damp + h * h * k_soft, 1.0 + h * damp + h * h * k_stiff)
             self._substeps[dt] = steps
         n, h, div_soft, div_stiff = steps
-        dc, dp = self._bend
-        wc, wp = self._bend_rate
+        dc, dp, wc, wp = bend
         for _ in range(n):
             soft = dc >= 0.0
             kc = k_soft if soft else k_stiff
@@ -403,8 +276,7 @@ class Brush:
             if mag > limit:  # the bristles cannot bend further than this
                 s = limit / mag
                 dc, dp, wc, wp = dc * s, dp * s, wc * s, wp * s
-        self._bend = [dc, dp]
-        self._bend_rate = [wc, wp]
+        return [dc, dp, wc, wp]
 
     def step(
         self,
@@ -423,23 +295,92 @@ class Brush:
         a round footprint), ``dt`` (s). The sign of ``pitch`` does not matter here:
         ``lean_xy`` says which way the handle leans.
         """
-        tx, ty = float(tip_xy[0]), float(tip_xy[1])
-        lx, ly = float(lean_xy[0]), float(lean_xy[1])
-        hgt, pit, dt = float(height), float(pitch), float(dt)
+        return self.step_values(
+            float(tip_xy[0]),
+            float(tip_xy[1]),
+            float(height),
+            float(pitch),
+            float(lean_xy[0]),
+            float(lean_xy[1]),
+            float(dt),
+            canvas,
+        )
+
+    def step_values(
+        self,
+        tx: float,
+        ty: float,
+        height: float,
+        pitch: float,
+        lx: float,
+        ly: float,
+        dt: float,
+        canvas: Canvas,
+    ) -> Contact:
+        """:meth:`step` for a caller whose numbers are Python floats already (the env's)."""
+        kernels = _brush_kernels()
+        if kernels is None:
+            return self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
+        global _TRIG
+        nr, nc, right, left = _hull_directions()
+        status = kernels.brush_step(
+            canvas.paint,
+            self._state,
+            self._constants,
+            _TRIG,
+            nr,
+            nc,
+            right,
+            left,
+            self._out,
+            tx,
+            ty,
+            height,
+            pitch,
+            lx,
+            ly,
+            dt,
+            canvas.x_max,
+            canvas.y_max,
+            canvas.resolution,
+        )
+        if status == kernels.PYTHON:
+            return self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
+        o = self._out.tolist()
+        if status == kernels.HULL:
+            e0, e1 = (o[13], o[14], o[15]), (o[16], o[17], o[18])
+            sweep_hull(canvas.paint, o[9], o[10], o[11], o[12], e0, e1)
+            _TRIG = _learn_trig(_TRIG, e0[2], e1[2])
+        return Contact.of_floats(o[0] != 0.0, (o[1], o[2]), (o[3], o[4]), o[5], (o[6], o[7]), o[8])
+
+    def _step_python(
+        self,
+        tx: float,
+        ty: float,
+        hgt: float,
+        pit: float,
+        lx: float,
+        ly: float,
+        dt: float,
+        canvas: Canvas,
+    ) -> Contact:
         if not all(map(math.isfinite, (tx, ty, lx, ly, hgt, pit, dt))):
             raise ValueError("Brush.step: tip_xy, height, pitch, lean_xy and dt must be finite")
         if dt <= 0.0:
             raise ValueError(f"Brush.step: dt must be positive, got {dt}")
+        state = self._state.tolist()
         press = max(0.0, -hgt)
-        if self._prev_tip is None:
+        if not state[4]:  # no last tip
             vx = vy = 0.0
         else:
-            vx, vy = (tx - self._prev_tip[0]) / dt, (ty - self._prev_tip[1]) / dt
-        self._prev_tip = (tx, ty)
-        self._advance_drag(vx, vy, press, dt)
-        bx, by = self._bend_world()
+            vx, vy = (tx - state[5]) / dt, (ty - state[6]) / dt
+        state[4:7] = 1.0, tx, ty
+        state[0:4] = self._advance_drag(state[0:4], vx, vy, press, dt)
+        (ux, uy), (dc, dp) = self._curl, state[0:2]
+        bx, by = dc * ux - dp * uy, dc * uy + dp * ux
         if press <= 0.0:
-            self._prev_patch = None
+            state[7] = 0.0  # no last patch: a new touch starts a new stroke
+            self._state[:] = state
             return Contact(False, (tx + bx, ty + by), (0.0, 0.0), 0.0, (bx, by), 0.0)
 
         a, b, shift = self.params.footprint(press, pit)
@@ -456,12 +397,12 @@ class Brush:
         # The world-to-pixel map is a half-turn (row = -x, col = -y), which leaves an
         # ellipse's axis angle unchanged modulo pi, so the world angle serves in pixels.
         cur = (a / res, b / res, angle)
-        prev = self._prev_patch
         # The numbers are this method's own, finite and positive (a press makes b >= half
         # the touch width): the stamps' unchecked entry points.
-        if prev is None:
+        if not state[7]:  # no last patch
             sweep_ellipse(canvas.paint, r1, c1, r1, c1, *cur)
         else:
+            prev = state[8:13]
             r0, c0 = (canvas.x_max - prev[0]) / res, (canvas.y_max - prev[1]) / res
             old = (prev[2] / res, prev[3] / res, prev[4])
             if same_ellipse(old, cur):
@@ -475,5 +416,41 @@ class Brush:
                 )
             else:
                 sweep_hull(canvas.paint, r0, c0, r1, c1, old, cur)
-        self._prev_patch = (px, py, a, b, angle)
+        state[7:13] = 1.0, px, py, a, b, angle
+        self._state[:] = state
         return Contact(True, (px, py), (a, b), angle, (bx, by), press)
+
+
+#: numpy's array cosines and sines of the angle pairs the compiled hull has met (rows of
+#: g0, its sign, g1, its sign, cos g0, cos g1, sin g0, sin g1; the brush's angles are 0 or pi).
+_TRIG = np.zeros((0, 8))
+_TRIG_ROWS = 16
+
+
+def _learn_trig(table: np.ndarray, g0: float, g1: float) -> np.ndarray:
+    """``table`` with the row of angles (g0, g1) added (as :func:`.raster.sweep_hull` takes
+    them), unless it is there or the table is full."""
+    s0, s1 = math.copysign(1.0, g0), math.copysign(1.0, g1)
+    for row in table.tolist():
+        if row[:4] == [g0, s0, g1, s1]:
+            return table
+    if len(table) >= _TRIG_ROWS:
+        return table
+    gcos, gsin = _array_trig(g0, g1)
+    row = [g0, s0, g1, s1, float(gcos[0]), float(gcos[1]), float(gsin[0]), float(gsin[1])]
+    return np.vstack([table, np.array([row])])
+
+
+def _brush_kernels() -> ModuleType | None:
+    """The compiled brush step (:mod:`.paint_kernels`) where the compiled stamps are in use
+    (:func:`.raster._kernels`), else None."""
+    return None if _raster._kernels() is None else _paint_kernels()
+
+
+@cache
+def _paint_kernels() -> ModuleType | None:
+    try:
+        from acord_bench.scenarios import paint_kernels
+    except ImportError:
+        return None
+    return paint_kernels

@@ -1,0 +1,177 @@
+"""The compiled brush step (:mod:`acord_bench.scenarios.paint_kernels`, issue 38) gives the
+Python step's bits: the same contact, the same state and the same painted pixels, step by
+step, on random strokes; and CPython's ``math.hypot`` to the bit."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from acord_bench.scenarios import paint, raster
+from acord_bench.scenarios.paint import Brush, BrushParams, Canvas, Contact
+
+kernels = pytest.importorskip("acord_bench.scenarios.paint_kernels")
+
+
+def _fields(c: Contact) -> tuple[Any, ...]:
+    # Floats compared by their bits (a -0.0 is not 0.0 here).
+    values = (*c.patch_xy.tolist(), *c.semi_axes, c.angle, *c.drag_offset.tolist(), c.press)
+    return (c.in_contact, *(float(v).hex() for v in values))
+
+
+def _run(
+    steps: list[tuple[float, ...]], params: BrushParams, compiled: bool
+) -> tuple[list[tuple[Any, ...]], list[list[float]], np.ndarray]:
+    """Every step's contact and state, and the painting, with one path or the other."""
+    brush, canvas = Brush(params), Canvas((0.55, 0.0), (0.08, 0.08))
+    contacts, states = [], []
+    with pytest.MonkeyPatch.context() as mp:
+        if not compiled:
+            mp.setattr(raster, "_kernels", lambda: None)
+        assert (paint._brush_kernels() is not None) == compiled
+        for tx, ty, height, pitch, lx, ly, dt in steps:
+            contact = brush.step((tx, ty), height, pitch, (lx, ly), dt, canvas)
+            contacts.append(_fields(contact))
+            states.append([v.hex() for v in brush._state.tolist()])
+    return contacts, states, canvas.paint
+
+
+def _same_both_ways(steps: list[tuple[float, ...]], params: BrushParams) -> None:
+    if raster._kernels() is None:
+        pytest.skip("numba is not installed: only the Python step runs here")
+    compiled, python = _run(steps, params, True), _run(steps, params, False)
+    assert compiled[0] == python[0]
+    assert compiled[1] == python[1]
+    assert np.array_equal(compiled[2], python[2])
+
+
+_step = st.tuples(
+    st.floats(-0.003, 0.003),  # tip x move (m)
+    st.floats(-0.003, 0.003),  # tip y move
+    st.floats(-0.012, 0.003),  # height: pressed in to lifted
+    st.floats(-0.8, 0.8),  # pitch
+    st.sampled_from([(-1.0, 0.0), (1.0, 0.0), (0.0, 0.0), (0.6, -0.8), (1e-13, 0.0)]),
+    st.sampled_from([0.05, 0.05, 0.03, 0.011]),
+)
+
+
+def _strokes(moves: list[tuple[Any, ...]]) -> list[tuple[float, ...]]:
+    x, y, out = 0.55, 0.0, []
+    for dx, dy, height, pitch, (lx, ly), dt in moves:
+        x, y = x + dx, y + dy
+        out.append((x, y, height, pitch, lx, ly, dt))
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    moves=st.lists(_step, min_size=1, max_size=40),
+    drag=st.booleans(),
+    stiffness=st.sampled_from([1.0, 4.0, 30.0]),
+    belly=st.sampled_from([0.0, 1.0, 2.5]),
+    damping=st.sampled_from([0.05, 1.0]),
+)
+def test_the_compiled_step_gives_the_python_steps_bits(
+    moves: list[tuple[Any, ...]], drag: bool, stiffness: float, belly: float, damping: float
+) -> None:
+    params = BrushParams(
+        drag=drag,
+        stiffness_ratio=stiffness,
+        belly_gain=belly,
+        damping_ratio=damping,
+        speed_drag=0.002,
+    )
+    _same_both_ways(_strokes(moves), params)
+
+
+def test_a_real_stroke_paints_the_same_both_ways() -> None:
+    # Around a circle at 4 cm/s, pressing and tilting in turn, off the canvas's edge too:
+    # every stamp (the swept ellipse, the near-same footprint, the hull) and the drag limit.
+    steps = []
+    for k in range(160):
+        th = 0.05 * k
+        press = 0.008 * (0.5 + 0.5 * math.sin(0.3 * k)) if k % 37 > 3 else -0.001
+        pitch = 0.5 * math.sin(0.11 * k)
+        lean = (-1.0, 0.0) if pitch >= 0 else (1.0, 0.0)
+        steps.append(
+            (0.55 + 0.045 * math.cos(th), 0.045 * math.sin(th), -press, pitch, *lean, 0.05)
+        )
+    # A lightly damped tuft overshoots to its bend limit now and then.
+    _same_both_ways(steps, BrushParams(drag_max_frac=0.9, speed_drag=0.002, damping_ratio=0.05))
+
+
+def test_what_the_compiled_step_cannot_take_goes_to_python_unchanged() -> None:
+    # A sub-normal lean and a first hull of a new pair of angles: the same bits anyway.
+    steps = [
+        (0.55, 0.0, -0.004, 0.3, 1e-310, 0.0, 0.05),
+        (0.551, 0.0, -0.005, 0.3, 0.3, 0.7, 0.05),
+        (0.552, 0.001, -0.006, 0.45, -0.3, 0.7, 0.05),
+    ]
+    _same_both_ways(steps, BrushParams())
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize(
+    "bad", [(math.nan, 0.0, -0.001, 0.0, 1.0, 0.0, 0.05), (0.55, 0.0, -0.001, 0.0, 1.0, 0.0, 0.0)]
+)
+def test_bad_numbers_are_refused_both_ways(compiled: bool, bad: tuple[float, ...]) -> None:
+    if compiled and raster._kernels() is None:
+        pytest.skip("numba is not installed")
+    brush, canvas = Brush(), Canvas()
+    tx, ty, height, pitch, lx, ly, dt = bad
+    with pytest.MonkeyPatch.context() as mp:
+        if not compiled:
+            mp.setattr(raster, "_kernels", lambda: None)
+        with pytest.raises(ValueError, match="Brush.step"):
+            brush.step_values(tx, ty, height, pitch, lx, ly, dt, canvas)
+    assert not canvas.paint.any() and not brush._state.any()
+
+
+def _hypot_both(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    many: Callable[[np.ndarray, np.ndarray], np.ndarray] = _many_hypot()
+    return many(x, y), np.array(list(map(math.hypot, x.tolist(), y.tolist())))
+
+
+def _many_hypot() -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    from numba import njit
+
+    @njit(cache=False)
+    def many(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        out = np.empty(len(x))
+        for i in range(len(x)):
+            out[i] = kernels.py_hypot(x[i], y[i])
+        return out
+
+    return many
+
+
+def test_the_compiled_hypot_is_cpythons_to_the_bit() -> None:
+    rng = np.random.default_rng(7)
+    n = 200_000
+    x = rng.standard_normal(n) * 2.0 ** rng.integers(-40, 40, n)
+    y = rng.standard_normal(n) * 2.0 ** rng.integers(-1060, 40, n)
+    x[:100] = 0.0
+    y[100:200] = -0.0
+    x, y = np.concatenate([x, y]), np.concatenate([y, x])
+    # Pairs whose larger magnitude is sub-normal go back to Python (tested below).
+    keep = (np.maximum(abs(x), abs(y)) >= kernels._TINY) | ((x == 0.0) & (y == 0.0))
+    got, want = _hypot_both(x[keep], y[keep])
+    assert keep.sum() > 390_000 and np.array_equal(got, want)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    x=st.floats(allow_nan=False, allow_infinity=False, min_value=-1e300, max_value=1e300),
+    y=st.floats(allow_nan=False, allow_infinity=False, min_value=-1e300, max_value=1e300),
+)
+def test_the_compiled_hypot_matches_on_any_finite_pair(x: float, y: float) -> None:
+    if 0.0 < max(abs(x), abs(y)) < kernels._TINY:
+        assert kernels._tiny(x, y)  # handed back to Python, never computed here
+        return
+    assert kernels.py_hypot(x, y) == math.hypot(x, y)
