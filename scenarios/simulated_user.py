@@ -110,6 +110,7 @@ from acord_bench.scenarios.user_learning import (
     SliderDoubt,
     SlopeLearner,
 )
+from acord_bench.scenarios.user_state import CORRUPTIONS, StepState, compiled_step
 from acord_bench.scenarios.width_belief import example_widths
 
 #: The version of the simulated user's behaviour: results stored under another were made by
@@ -117,10 +118,10 @@ from acord_bench.scenarios.width_belief import example_widths
 #: measured on the canvas and read through a learnt width belief, with JNDs; compensating.
 USER_MODEL_VERSION = "2"
 # The per-step work runs on plain Python floats, a pair per 2-vector (a call into numpy costs
-# more than the arithmetic on two numbers). Each line does the IEEE operations the numpy code
+# more than the arithmetic on two numbers), and what follows the look compiled where numba is
+# (user_kernels, the same operations). Each line does the IEEE operations the numpy code
 # before it did, in its order, so an episode's every number is the same to the bit
-# (tests/benchmark/test_episode_equivalence.py). Python's min(max(x, lo), hi) is np.clip,
-# ties and signed zeros included.
+# (tests/benchmark/test_episode_equivalence.py). Python's min(max(x, lo), hi) is np.clip.
 
 #: The timed history, by the name it had here (tests/benchmark/test_episode_equivalence.py).
 _History = History
@@ -216,6 +217,12 @@ class SimulatedUser:
         self._hands_free = kind in (InputKind.NONE, InputKind.MENU)
         self.last_corruption = ""  # "", "lapse", "repeat" or "noise"
         self.steps = 0
+        # the step after the look compiled where numba is (:mod:`.user_kernels`), the same
+        # bits; a hand-free user's few lines cost less than the call
+        self._step = None if self._hands_free else compiled_step()
+        self._state: StepState | None = (
+            None if self._step is None else StepState(self, horizon, start)
+        )
 
     # ---- what the user wants ----------------------------------------------------------------
 
@@ -264,15 +271,8 @@ class SimulatedUser:
 
     def perceive(self, seen: Seen) -> np.ndarray:
         """The (press, pitch) the user reads off the view (physical units; press nan while
-        nothing is painted yet). Called once a step: a new look every ``glance_interval``
-        seconds, the last percept between looks.
-
-        A look measures the stroke just behind the brush in the window of the canvas (or
-        takes the view's ``stroke_width`` when it brings no window), moves the held width and
-        tilt to the measured ones where they differ by more than a JND, and reads the press
-        off the held width through :attr:`belief`; a lifted brush shows its gap
-        (press = -lift) and ends the stroke the width was held for.
-        """
+        nothing is painted yet): :meth:`.Eye.look`, once a step (a new look every
+        ``glance_interval`` seconds, the last percept between looks)."""
         return np.array(self._perceive(seen))
 
     def _perceive(self, seen: Seen) -> Pair:
@@ -300,22 +300,23 @@ class SimulatedUser:
         # the same draws every step, whatever they are used for, so sequences stay aligned
         # (the perception and motor noise, then the lapse, repeat and noise draws and the
         # random action: one call per distribution, the numbers of drawing them in turn)
+        state = self._state
+        if state is not None:
+            self._rng.standard_normal(out=state.normal)
+            self._rng.random(out=state.uniform)
+            return self._after_look(state, t, *self._look(seen, t))
         see0, see1, size0, size1 = self._rng.standard_normal(4).tolist()
         u_lapse, u_repeat, u_noise, rand0, rand1 = self._rng.random(5).tolist()
-
-        self._progress.add(t, float(seen.progress))
-        view = self._normalised(self._eye.look(seen))
+        view, request = self._look(seen, t)
         if math.isfinite(view[0]) and math.isfinite(view[1]):
             self._view.add(t, view)
         elif not self._view:
-            self._view.add(t, self._acted_request(t))
+            self._view.add(t, request)
         shown = self._view.at(t - p.perception_delay)
         noise = p.perception_noise
         perceived = (shown[0] + noise * see0, shown[1] + noise * see1)
         self._perceived = perceived
         self._perceived_hist.add(t, perceived)
-        self._request = request = self._acted_request(t)
-        self.last_correction = False
 
         if self._hands_free:
             self.last_effort, self._last_out, self.last_moving = 0.0, None, False
@@ -408,6 +409,33 @@ class SimulatedUser:
         self.steps += 1
         return np.array(out)
 
+    def _look(self, seen: Seen, t: float) -> tuple[Pair, Pair]:
+        """The step's look (normalised) and the request acted on, after the progress seen."""
+        self._progress.add(t, float(seen.progress))
+        view = self._normalised(self._eye.look(seen))
+        self._request = request = self._acted_request(t)
+        self.last_correction = False
+        return view, request
+
+    def _after_look(
+        self, state: StepState, t: float, view: Pair, request: Pair
+    ) -> np.ndarray | None:
+        """The rest of :meth:`act`, compiled (:func:`.user_kernels.step`, the same bits)."""
+        assert self._step is not None
+        out0, out1, effort, flags = self._step(*state.args, t, *view, *request)
+        if flags & 8:  # user_kernels.F_FULL: a history has room for one sample only
+            state.grow()
+        self.last_moving = moving = bool(flags & 1)  # F_MOVING
+        self.last_correction = correction = bool(flags & 2)  # F_CORRECTION
+        self.last_corruption = CORRUPTIONS[(flags >> 4) & 3]
+        self.last_effort = effort
+        self.moving_steps += int(moving)
+        self.corrections += int(correction)
+        self.effort += effort
+        self._last_out = (out0, out1)
+        self.steps += 1
+        return np.array(self._last_out)
+
     def _corrupt(
         self,
         fresh: Sequence[float],
@@ -433,7 +461,11 @@ class SimulatedUser:
 
     def slopes(self) -> np.ndarray:
         """The user's current belief of each input's slope (normalised style per unit of x)."""
-        return np.array(self._learner.slope())
+        return np.array(self._learnt().slope())
+
+    def _learnt(self) -> SlopeLearner:
+        """The slope learner, holding the compiled step's sums where it runs."""
+        return self._learner if self._state is None else self._state.sync(self._learner)
 
     slider_slopes = slopes
 
@@ -443,7 +475,9 @@ class SimulatedUser:
         compensating user's extra press and pitch, ``user_extra``)."""
         corruption = self.last_corruption
         out: dict[str, float | list[float]] = {
-            "user_perceived": list(self._perceived),
+            "user_perceived": list(
+                self._perceived if self._state is None else self._state.perceived()
+            ),
             "user_request": list(self._request),
             "user_moving": float(self.last_moving),
             "user_correction": float(self.last_correction),
@@ -451,7 +485,7 @@ class SimulatedUser:
             "user_repeat": float(corruption == "repeat"),
             "user_noise": float(corruption == "noise"),
             "user_effort": self.last_effort,
-            "user_slopes": list(self._learner.slope()),
+            "user_slopes": list(self._learnt().slope()),
         }
         if self._compensating is not None:
             out["user_extra"] = list(self._extra)

@@ -145,9 +145,9 @@ class SliderDoubt:
         self.learner = learner
         # an impression over a fraction of a second, and a margin beyond what noise alone
         # would show, so that a noisy eye does not talk itself out of the right direction
-        self._blend = 1.0 - math.exp(-control_dt / 0.3)
-        self._tolerance = p.error_threshold + 3.0 * p.perception_noise
-        self._near_end = 2.0 * p.slider_speed * control_dt
+        self.blend = 1.0 - math.exp(-control_dt / 0.3)
+        self.tolerance = p.error_threshold + 3.0 * p.perception_noise
+        self.near_end = 2.0 * p.slider_speed * control_dt
         self.push_dir = [0.0, 0.0]  # direction each slider is being pushed (0: not)
         self.push_best = [0.0, 0.0]  # smallest |error| seen during that push
         self.pinned_since = [math.nan, math.nan]
@@ -157,7 +157,7 @@ class SliderDoubt:
         """This step's judgement of each slider (at ``x``), given the error the user would
         correct and where they would put the slider for it (``raw_aim``, unclipped)."""
         p = self.persona
-        blend, tolerance, near_end = self._blend, self._tolerance, self._near_end
+        blend, tolerance, near_end = self.blend, self.tolerance, self.near_end
         for i in (0, 1):
             size = abs(error[i])
             hands_off = size <= p.error_threshold

@@ -1,0 +1,302 @@
+"""Compiled (numba) per-step arithmetic of the simulated user (:mod:`.simulated_user`).
+
+:func:`step` is the part of :meth:`SimulatedUser.act` after the eye's look and the request:
+the timed histories of what the user saw and where their hand was, the perceived style, the
+slope learner and the slider doubt, the submovement, the corruption and the effort counts.
+Its state lives in flat arrays laid out by :mod:`.user_state` (the Python objects of
+:mod:`.user_learning` hold the same numbers on the plain-Python path). Every line does the
+IEEE operations of the Python code it mirrors, in its order (numba's default
+``fastmath=False``: no fused multiply-add, no reassociation); Python's ``max(a, b)`` and
+``min(a, b)`` are :func:`_max` and :func:`_min` (the first argument unless the second is
+strictly greater, or less: NaNs and signed zeros as Python has them), and a history's lookup
+is CPython's ``bisect_right``. ``tests/scenarios/test_user_kernels.py`` holds the two paths
+equal on random personas and views, ``tests/benchmark/test_episode_equivalence.py`` on whole
+episodes.
+
+Importing this module imports numba; :mod:`.simulated_user` does so on the first
+:meth:`~SimulatedUser.reset` and keeps its plain-Python path where numba is missing or
+``ACORD_BENCH_NUMPY_KERNELS=1``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# the layout (:mod:`.user_state` names the same slots)
+# constants
+C_DT, C_PERCEPTION_DELAY, C_PERCEPTION_NOISE, C_LAPSE_CHANCE, C_LAPSE_DURATION = 0, 1, 2, 3, 4
+C_EFFECTIVE_DELAY, C_LOOKBACK, C_REFRACTORY, C_THRESHOLD, C_GAIN = 5, 6, 7, 8, 9
+C_MOTOR, C_CROSSOVER, C_DEAD_ZONE, C_SLIDER_SPEED, C_DONE_BELOW = 10, 11, 12, 13, 14
+C_STILL, C_KIND, C_LAG, C_WINDOW, C_FORGET = 15, 16, 17, 18, 19
+C_FLOOR, C_MIN_SLOPE, C_SIGNED, C_PRIOR, C_BLEND = 20, 21, 22, 23, 24
+C_TOLERANCE, C_NEAR_END, C_PATIENCE, C_P_REPEAT, C_P_NOISE = 25, 26, 27, 28, 29
+C_HORIZON = 30  # three: the view, the perceived style, the hand (x)
+N_CONSTANTS = 33
+# state
+S_X, S_PLAN, S_LAST_EVENT, S_LAPSE_UNTIL, S_HAS_ACTION = 0, 2, 4, 5, 6
+S_ACTION, S_MOVING, S_SXX, S_SXY, S_PUSH_DIR = 7, 9, 10, 12, 14
+S_PUSH_BEST, S_PINNED, S_IMPRESSION, S_PERCEIVED = 16, 18, 20, 22
+N_STATE = 24
+# the histories
+H_VIEW, H_PERCEIVED, H_X = 0, 1, 2
+# the input kinds (a hand-free user runs the plain-Python step: its few lines cost less)
+K_JOYSTICK, K_SLIDERS = 1, 2
+# what :func:`step` returns in its flags
+F_MOVING, F_CORRECTION, F_FULL = 1, 2, 8
+F_CORRUPTION_SHIFT = 4  # (flags >> 4) & 3: 0 none, 1 lapse, 2 repeat, 3 noise
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _max(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` of two floats."""
+    return b if b > a else a
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _min(a: float, b: float) -> float:
+    """Python's ``min(a, b)`` of two floats."""
+    return b if b < a else a
+
+
+@njit(cache=True, nogil=True)
+def _add(
+    ht: np.ndarray,
+    hv: np.ndarray,
+    hn: np.ndarray,
+    k: int,
+    t: float,
+    v0: float,
+    v1: float,
+    horizon: float,
+) -> None:
+    """``History.add``: append, then drop all but one sample older than the horizon."""
+    n = hn[k]
+    ht[k, n] = t
+    hv[k, n, 0] = v0
+    hv[k, n, 1] = v1
+    n += 1
+    cut = t - horizon
+    drop = 0
+    while n - drop > 2 and ht[k, drop + 1] <= cut:
+        drop += 1
+    if drop:
+        for j in range(n - drop):
+            ht[k, j] = ht[k, j + drop]
+            hv[k, j, 0] = hv[k, j + drop, 0]
+            hv[k, j, 1] = hv[k, j + drop, 1]
+        n -= drop
+    hn[k] = n
+
+
+@njit(cache=True, nogil=True)
+def _at(ht: np.ndarray, hv: np.ndarray, hn: np.ndarray, k: int, t: float) -> tuple[float, float]:
+    """``History.at``: the latest sample at or before ``t`` (CPython's ``bisect_right``)."""
+    x = t + 1e-9
+    lo, hi = 0, hn[k]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < ht[k, mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    i = lo - 1 if lo else 0
+    return hv[k, i, 0], hv[k, i, 1]
+
+
+@njit(cache=True, nogil=True)
+def _slope(c: np.ndarray, s: np.ndarray, i: int) -> float:
+    """``SlopeLearner.slope()[i]``."""
+    m = c[C_MIN_SLOPE]
+    b = s[S_SXY + i] / s[S_SXX + i]
+    if c[C_SIGNED] == 0.0:
+        return _max(m, b)
+    return (-1.0 if b < 0.0 else 1.0) * _max(m, abs(b))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sign(v: float) -> float:
+    return 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0 if v == 0.0 else v
+
+
+@njit(cache=True, nogil=True)
+def _judge(
+    c: np.ndarray, s: np.ndarray, t: float, e0: float, e1: float, a0: float, a1: float
+) -> None:
+    """``SliderDoubt.judge`` at the hand's ``x`` (in the state)."""
+    blend, tolerance, near_end = c[C_BLEND], c[C_TOLERANCE], c[C_NEAR_END]
+    for i in range(2):
+        error = e0 if i == 0 else e1
+        raw_aim = a0 if i == 0 else a1
+        size = abs(error)
+        hands_off = size <= c[C_THRESHOLD]
+        s[S_IMPRESSION + i] += blend * (size - s[S_IMPRESSION + i])
+        worse = s[S_IMPRESSION + i]
+        k = s[S_X + i]
+        want = 0.0 if hands_off else _sign(raw_aim - k)
+        if want != s[S_PUSH_DIR + i]:
+            s[S_PUSH_DIR + i] = want
+            s[S_PUSH_BEST + i] = worse
+        s[S_PUSH_BEST + i] = _min(s[S_PUSH_BEST + i], worse)
+        pinned = (k >= 1.0 - near_end and raw_aim > 1.0) or (k <= near_end and raw_aim < 0.0)
+        if not pinned or hands_off:
+            s[S_PINNED + i] = math.nan
+            continue
+        if math.isnan(s[S_PINNED + i]):
+            s[S_PINNED + i] = t
+        stuck_for = t - s[S_PINNED + i]
+        if stuck_for >= c[C_PATIENCE] and worse > s[S_PUSH_BEST + i] + tolerance:
+            b = _slope(c, s, i)  # SlopeLearner.flip
+            s[S_SXX + i] = c[C_PRIOR]
+            s[S_SXY + i] = -b * c[C_PRIOR]
+            s[S_PINNED + i] = math.nan
+            s[S_PUSH_DIR + i] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def step(
+    c: np.ndarray,
+    s: np.ndarray,
+    ht: np.ndarray,
+    hv: np.ndarray,
+    hn: np.ndarray,
+    normal: np.ndarray,
+    uniform: np.ndarray,
+    t: float,
+    view0: float,
+    view1: float,
+    req0: float,
+    req1: float,
+) -> tuple[float, float, float, int]:
+    """One step of the user after their look (``view``, normalised; nan where nothing was
+    read) and the request they act on (``req``), with the step's draws (``normal``: the
+    perception and motor noise; ``uniform``: the lapse, repeat and noise draws and the random
+    action). Returns the input (two floats: a joystick's deflection or the sliders'
+    positions), the step's effort and the flags (``F_*``)."""
+    if math.isfinite(view0) and math.isfinite(view1):
+        _add(ht, hv, hn, H_VIEW, t, view0, view1, c[C_HORIZON + H_VIEW])
+    elif hn[H_VIEW] == 0:
+        _add(ht, hv, hn, H_VIEW, t, req0, req1, c[C_HORIZON + H_VIEW])
+    shown0, shown1 = _at(ht, hv, hn, H_VIEW, t - c[C_PERCEPTION_DELAY])
+    noise = c[C_PERCEPTION_NOISE]
+    p0, p1 = shown0 + noise * normal[0], shown1 + noise * normal[1]
+    s[S_PERCEIVED], s[S_PERCEIVED + 1] = p0, p1
+    _add(ht, hv, hn, H_PERCEIVED, t, p0, p1, c[C_HORIZON + H_PERCEIVED])
+    kind = c[C_KIND]
+    dt = c[C_DT]
+    if t >= s[S_LAPSE_UNTIL] and uniform[0] < c[C_LAPSE_CHANCE]:
+        s[S_LAPSE_UNTIL] = t + c[C_LAPSE_DURATION]
+    lapsed = t < s[S_LAPSE_UNTIL]
+    x0, x1 = s[S_X], s[S_X + 1]
+    if hn[H_X] == 0:
+        _add(ht, hv, hn, H_X, t - dt, x0, x1, c[C_HORIZON + H_X])
+    if not lapsed:  # SlopeLearner.update
+        lag, window, forget, floor = c[C_LAG], c[C_WINDOW], c[C_FORGET], c[C_FLOOR]
+        xn0, xn1 = _at(ht, hv, hn, H_X, t - lag)
+        xt0, xt1 = _at(ht, hv, hn, H_X, t - lag - window)
+        yn0, yn1 = _at(ht, hv, hn, H_PERCEIVED, t)
+        yt0, yt1 = _at(ht, hv, hn, H_PERCEIVED, t - window)
+        for i in range(2):
+            x = (xn0 - xt0) if i == 0 else (xn1 - xt1)
+            y = (yn0 - yt0) if i == 0 else (yn1 - yt1)
+            sxx = forget * s[S_SXX + i] + x * x * dt
+            sxy = forget * s[S_SXY + i] + x * y * dt
+            if sxx < floor:
+                scale = floor / sxx
+                sxx, sxy = sxx * scale, sxy * scale
+            s[S_SXX + i], s[S_SXY + i] = sxx, sxy
+    slope0, slope1 = _slope(c, s, 0), _slope(c, s, 1)
+
+    # what the user believes the style is now, and the error they would correct
+    seen0, seen1 = _at(ht, hv, hn, H_PERCEIVED, t - (c[C_EFFECTIVE_DELAY] - c[C_PERCEPTION_DELAY]))
+    xb0, xb1 = _at(ht, hv, hn, H_X, t - c[C_LOOKBACK])
+    e0 = req0 - (seen0 + slope0 * (x0 - xb0))
+    e1 = req1 - (seen1 + slope1 * (x1 - xb1))
+    sliders = kind == K_SLIDERS
+    if sliders and not lapsed:
+        _judge(c, s, t, e0, e1, x0 + e0 / slope0, x1 + e1 / slope1)
+        slope0, slope1 = _slope(c, s, 0), _slope(c, s, 1)
+
+    started = False
+    if lapsed:
+        s[S_PLAN] = s[S_PLAN + 1] = 0.0
+    elif t - s[S_LAST_EVENT] >= c[C_REFRACTORY] - 1e-9 and _max(abs(e0), abs(e1)) > c[C_THRESHOLD]:
+        gain, motor = c[C_GAIN], c[C_MOTOR]
+        s[S_PLAN] = gain * e0 * (1.0 + motor * normal[2])
+        s[S_PLAN + 1] = gain * e1 * (1.0 + motor * normal[3])
+        s[S_LAST_EVENT] = t
+        started = True
+
+    joystick = kind == K_JOYSTICK
+    done_below, crossover = c[C_DONE_BELOW], c[C_CROSSOVER]
+    f0 = f1 = 0.0
+    for i in range(2):
+        slope = slope0 if i == 0 else slope1
+        plan = s[S_PLAN + i]
+        rate = crossover * plan / slope  # dx/dt, the crossover law on the plan
+        if joystick:
+            f = _min(_max(rate, -1.0), 1.0)
+            if abs(f) < c[C_DEAD_ZONE]:
+                f = 0.0
+            moved_x = f * dt
+        else:
+            speed = c[C_SLIDER_SPEED]
+            f = _min(_max(rate, -speed), speed) * dt
+            moved_x = f
+        left = plan - slope * moved_x
+        if i == 0:
+            f0 = f
+        else:
+            f1 = f
+        s[S_PLAN + i] = 0.0 if abs(left) < done_below or (joystick and f == 0.0) else left
+
+    # the corruption (SimulatedUser._corrupt)
+    if joystick:
+        r0, r1 = 2.0 * uniform[3] - 1.0, 2.0 * uniform[4] - 1.0
+    else:
+        max_step = c[C_SLIDER_SPEED] * dt
+        r0, r1 = max_step * (2.0 * uniform[3] - 1.0), max_step * (2.0 * uniform[4] - 1.0)
+    if lapsed:
+        corruption, o0, o1 = 1, 0.0, 0.0
+    elif s[S_HAS_ACTION] != 0.0 and uniform[1] < c[C_P_REPEAT]:
+        corruption, o0, o1 = 2, s[S_ACTION], s[S_ACTION + 1]
+    elif uniform[2] < c[C_P_NOISE]:
+        corruption, o0, o1 = 3, r0, r1
+    else:
+        corruption, o0, o1 = 0, f0, f1
+
+    if joystick:
+        s[S_HAS_ACTION], s[S_ACTION], s[S_ACTION + 1] = 1.0, o0, o1
+        s[S_X], s[S_X + 1] = x0 + o0 * dt, x1 + o1 * dt
+        still = c[C_STILL]
+        moving = abs(o0) >= still or abs(o1) >= still
+        effort = (abs(o0) + abs(o1)) * dt
+    else:
+        o0, o1 = _min(_max(x0 + o0, 0.0), 1.0), _min(_max(x1 + o1, 0.0), 1.0)
+        m0, m1 = o0 - x0, o1 - x1
+        s[S_HAS_ACTION], s[S_ACTION], s[S_ACTION + 1] = 1.0, m0, m1
+        s[S_X], s[S_X + 1] = o0, o1
+        moving = abs(m0) > 1e-12 or abs(m1) > 1e-12
+        effort = abs(m0) + abs(m1)
+    _add(ht, hv, hn, H_X, t, s[S_X], s[S_X + 1], c[C_HORIZON + H_X])
+
+    correction = moving and (s[S_MOVING] == 0.0 or started)
+    s[S_MOVING] = 1.0 if moving else 0.0
+    flags = (F_MOVING if moving else 0) | (F_CORRECTION if correction else 0)
+    flags |= corruption << F_CORRUPTION_SHIFT
+    return o0, o1, effort, flags | _full(ht, hn)
+
+
+@njit(cache=True, nogil=True)
+def _full(ht: np.ndarray, hn: np.ndarray) -> int:
+    """``F_FULL`` when a history has room for one more sample only (the caller grows them)."""
+    cap = ht.shape[1]
+    for k in range(hn.shape[0]):
+        if hn[k] >= cap - 1:
+            return F_FULL
+    return 0
+
+
+__all__ = ["step"]

@@ -1,0 +1,167 @@
+"""The simulated user's compiled step (user_kernels) against its plain-Python step: the same
+inputs, percepts, requests, slopes, corruptions and effort, to the bit, for random personas,
+intents and views, in closed loop with a fake plant."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from acord_bench.scenarios import simulated_user, user_state
+from acord_bench.scenarios.intents import StepsIntent
+from acord_bench.scenarios.perception import Seen
+from acord_bench.scenarios.simulated_user import SimulatedUser
+from acord_bench.scenarios.styles import load_styles
+from acord_bench.scenarios.users import builtin_personas, load_persona
+
+STYLES = load_styles()
+DT = 0.05
+
+pytestmark = pytest.mark.skipif(
+    user_state.compiled_step() is None, reason="numba is not installed (or numpy asked for)"
+)
+
+
+def _bits(value: Any) -> Any:
+    """Every float of ``value`` by its bits (nan's payload included), the rest as is."""
+    if isinstance(value, float):
+        return struct.pack("<d", value)
+    if isinstance(value, (list, tuple)):
+        return [_bits(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tobytes()
+    return value
+
+
+def _pair(persona: Any, intent: Any) -> tuple[Any, Any]:
+    """The same user twice: the compiled step, and (made with numba hidden) the Python one."""
+    compiled = SimulatedUser(persona, intent, STYLES)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(simulated_user, "compiled_step", lambda: None)
+        plain = SimulatedUser(persona, intent, STYLES)
+        plain.reset(0, "none", DT)  # the step is chosen at reset
+    return compiled, plain
+
+
+def _run(
+    users: tuple[Any, Any],
+    kind: str,
+    seed: int,
+    steps: int,
+    widths: list[float],
+    lift_every: int,
+    repeat_t: bool,
+    sign: tuple[float, float] = (1.0, 1.0),
+) -> int:
+    """Run both users side by side, asserting the same bits each step; the sliders' direction
+    flips the compiled user made (``sign``: each slider's true direction, -1 against the
+    user's first guess)."""
+    compiled, plain = users
+    compiled.reset(seed, kind, DT)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(simulated_user, "compiled_step", lambda: None)
+        plain.reset(seed, kind, DT)
+    assert compiled._state is not None and plain._state is None
+    style = np.array([0.5, 0.5])  # a plant: the input moves the style seen
+    flips, before = 0, compiled.slopes()
+    for i in range(steps):
+        t = (i // 3 if repeat_t else i) * DT
+        progress = min(1.0, i / max(steps - 1, 1))
+        lift = 0.002 if lift_every and i % lift_every == lift_every - 1 else 0.0
+        width = widths[i % len(widths)] * (0.5 + style[0])
+        seen = Seen(t, progress, width, lift, 0.3 * (style[1] - 0.5))
+        outs = []
+        for u in (compiled, plain):
+            out = u.act(seen)
+            outs.append(
+                (
+                    _bits(out),
+                    _bits(u.intended(t, progress)),
+                    {k: _bits(v) for k, v in u.diagnostics().items()},
+                    u.last_corruption,
+                    _bits(u.effort),
+                    u.moving_steps,
+                    u.corrections,
+                    u.steps,
+                    _bits(u.last_input),
+                    _bits(u.slopes()),
+                )
+            )
+        assert outs[0] == outs[1], f"step {i}"
+        u_in = np.asarray(compiled.last_input)
+        if kind == "joystick":
+            style = np.clip(style + 0.4 * DT * u_in, 0.0, 1.0)
+        else:  # the sliders set the style through a lag, each up or down as ``sign`` says
+            goal = 0.5 + np.array(sign) * 0.8 * (u_in - 0.5)
+            style = np.clip(style + 0.3 * (goal - style), 0.0, 1.0)
+        flips += int(np.any(np.sign(compiled.slopes()) != np.sign(before)))
+        before = compiled.slopes()
+    return flips
+
+
+PERSONAS = builtin_personas()
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    persona=st.sampled_from(PERSONAS),
+    kind=st.sampled_from(["joystick", "sliders"]),
+    seed=st.integers(0, 2**31 - 1),
+    widths=st.lists(st.floats(0.0005, 0.02), min_size=1, max_size=6),
+    lift_every=st.sampled_from([0, 5, 17]),
+    repeat_p=st.floats(0.0, 0.6),
+    noise_p=st.floats(0.0, 0.6),
+    lapse_rate=st.floats(0.0, 2.0),
+    sign=st.tuples(st.sampled_from([1.0, -1.0]), st.sampled_from([1.0, -1.0])),
+)
+def test_the_compiled_step_gives_the_python_steps_bits(
+    persona: str,
+    kind: str,
+    seed: int,
+    widths: list[float],
+    lift_every: int,
+    repeat_p: float,
+    noise_p: float,
+    lapse_rate: float,
+    sign: tuple[float, float],
+) -> None:
+    p = dataclasses.replace(
+        load_persona(persona), p_repeat=repeat_p, p_noise=noise_p, lapse_rate=lapse_rate
+    )
+    intent = StepsIntent(
+        "s", "", points=(0.0, 0.3, 0.7), styles=((0.002, 0.0), (0.006, 0.3), (0.001, -0.2))
+    )
+    users = _pair(p, intent)
+    _run(users, kind, seed, 160, widths, lift_every, False, sign)
+
+
+def test_histories_that_outgrow_their_room_give_the_same_bits() -> None:
+    # the same t again and again: nothing gets old, every history keeps growing
+    intent = StepsIntent("s", "", points=(0.0, 0.5), styles=((0.002, 0.0), (0.006, 0.3)))
+    users = _pair(load_persona("careful"), intent)
+    _run(users, "sliders", 3, 3 * user_state.START_CAPACITY, [0.004], 0, True)
+    assert users[0]._state.times.shape[1] > user_state.START_CAPACITY
+
+
+def test_a_slider_that_works_the_other_way_is_flipped_alike() -> None:
+    # pushed to its end the wrong way, the user doubts the slider (SliderDoubt) on both paths
+    intent = StepsIntent("s", "", points=(0.0,), styles=((0.006, 0.3),))
+    users = _pair(load_persona("careful"), intent)
+    assert _run(users, "sliders", 1, 200, [0.004], 0, False, (-1.0, -1.0)) >= 1
+
+
+def test_a_hand_free_user_runs_the_python_step() -> None:
+    u = SimulatedUser(load_persona("careful"), StepsIntent("s", ""), STYLES)
+    for kind in ("none", "menu"):
+        u.reset(0, kind, DT)
+        assert u._state is None and u.act(Seen(0.0, 0.0, 0.004, 0.0, 0.0)) is None
+    u.reset(0, "joystick", DT)
+    out = u.act(Seen(0.0, 0.0, 0.004, 0.0, 0.0))
+    assert u._state is not None and out is not None and math.isfinite(float(out[0]))
