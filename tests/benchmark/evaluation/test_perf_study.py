@@ -162,6 +162,7 @@ def test_a_ray_study_resumes_a_local_store_with_the_same_rows(tmp_path: Path) ->
     assert [result(x) for x in ra] == [result(y) for y in rb]
     names = [m.name for m in METRICS if m.name != "wall_time_s"]
     assert participant_scores(ra, names).values == participant_scores(rb, names).values
-    assert (mixed / "study.md").read_text().split("git")[1:] == (
-        (local / "study.md").read_text().split("git")[1:]
+    # the same page but its "Made by" line (each run names the git commit of its own start)
+    assert (mixed / "study.md").read_text().split("\n", 3)[3] == (
+        (local / "study.md").read_text().split("\n", 3)[3]
     )

@@ -127,7 +127,10 @@ def test_simulate_study_writes_its_files_and_resumes(
         before = st.count()
     assert before == 3 * 2 * 3
     assert main(args) == 0  # resumed: nothing new to run, the same table
-    assert (out / "study.md").read_text().split("git")[1:] == text.split("git")[1:]
+    # the same page but its "Made by" line (each run names the git commit of its own start)
+    again = (out / "study.md").read_text()
+    assert again.split("\n", 3)[3] == text.split("\n", 3)[3]
+    assert again.split("\n")[2].startswith("Made by `acord-bench simulate-study")
 
 
 def test_simulate_study_refuses_a_folder_of_other_files(tmp_path: Path) -> None:
