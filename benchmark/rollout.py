@@ -140,16 +140,26 @@ class ScriptedInput:
         return {}
 
 
+#: The keys :func:`painting_fields` gives, in its order.
+PAINTING_FIELDS = ("tip_x", "tip_y", "press", "pitch", "in_contact", "waypoint_index")
+
+
 def painting_fields(info: Mapping[str, Any]) -> dict[str, Any]:
     """What the painting env's info contributes to each step of the trace."""
-    return {
-        "tip_x": info["tip_xy"][0],
-        "tip_y": info["tip_xy"][1],
-        "press": info["press"],
-        "pitch": info["pitch"],
-        "in_contact": info["in_contact"],
-        "waypoint_index": info["waypoint_index"],
-    }
+    return dict(zip(PAINTING_FIELDS, _painting_values(info), strict=True))
+
+
+def _painting_values(info: Mapping[str, Any]) -> tuple[Any, ...]:
+    """:func:`painting_fields`' values, in the order of :data:`PAINTING_FIELDS`."""
+    tip = info["tip_xy"]
+    return (
+        tip[0],
+        tip[1],
+        info["press"],
+        info["pitch"],
+        info["in_contact"],
+        info["waypoint_index"],
+    )
 
 
 def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
@@ -188,7 +198,8 @@ def rollout(
     (for speed measurements). ``max_steps`` stops the episode early (``truncated``).
     ``check_actions`` turns a bad action into a ``controller_error`` failure; without it
     the env itself raises. ``timings``, when given, gets the seconds spent in each part
-    added to it (``user``, ``controller``, ``env``, ``record``: see ``acord-bench perf``).
+    added to it (``user``, ``controller``, ``env``, ``record``: the trace, its arrays made at
+    the end included; see ``acord-bench perf``).
     """
     painting = _is_painting(env)
     if fields is None and painting:
@@ -210,15 +221,8 @@ def rollout(
     except Exception as exc:  # a plug-in's bug ends its episode, not the sweep
         failure = f"{CONTROLLER_ERROR}: reset raised {type(exc).__name__}: {exc}"
 
-    rows: dict[str, list[Any]] = {}
-
-    def put(key: str, value: Any) -> None:
-        column = rows.get(key)
-        if column is None:
-            rows[key] = [value]
-        else:
-            column.append(value)
-
+    steps = _Trace(painting)
+    no_entries: Mapping[str, Any] = {}
     nan2 = np.full(2, np.nan)
     terminated = truncated = success = False
     total_reward, effort, step = 0.0, 0.0, 0
@@ -260,24 +264,26 @@ def rollout(
         if user is not None:
             effort = float(user.effort)
         if record:
-            put("t", t)
-            if fields is not None:
-                for key, value in fields(info).items():
-                    put(key, value)
-            if painting:
-                put("intended_press", intended[0])
-                put("intended_pitch", intended[1])
-            put(
-                "input",
-                nan2 if user_input is None else np.asarray(user_input, dtype=float).reshape(2),
+            if fields is painting_fields:  # its values without its dict: the same entries
+                env_keys, env_values = PAINTING_FIELDS, _painting_values(info)
+            else:
+                env_part = no_entries if fields is None else fields(info)
+                env_keys, env_values = tuple(env_part), env_part.values()
+            mine = controller.diagnostics()
+            users = no_entries if user is None else user.diagnostics()
+            steps.add(
+                (env_keys, tuple(mine), tuple(users)),
+                [
+                    t,
+                    *env_values,
+                    *((intended[0], intended[1]) if painting else ()),
+                    nan2 if user_input is None else np.asarray(user_input, dtype=float).reshape(2),
+                    action,
+                    reward,
+                    *mine.values(),
+                    *users.values(),
+                ],
             )
-            put("action", action)
-            put("reward", reward)
-            for key, value in controller.diagnostics().items():
-                put(key, value)
-            if user is not None:
-                for key, value in user.diagnostics().items():
-                    put(key, value)
         success = bool(info.get("success", False))
         failure = info.get("failure")
         step += 1
@@ -287,7 +293,10 @@ def rollout(
         missed = int(info.get("missed_waypoints", 0))
         failure = "missed_waypoints" if terminated and missed else "timeout"
     wall = time.perf_counter() - started
-    trace = {k: np.asarray(v) for k, v in rows.items()}
+    assembling = time.perf_counter()
+    trace = {k: np.asarray(v) for k, v in steps.columns().items()}
+    if timings is not None:  # the trace's columns made arrays: part of recording it
+        _lap(timings, "record", assembling)
     base = env.unwrapped
     scenario = base.scenario.name if painting else str(getattr(base, "spec", None) or "")
     paint = base.canvas.paint.copy() if painting and base.paint_enabled else None
@@ -311,6 +320,54 @@ def rollout(
         scenario_definition=_definition(base.scenario) if painting else None,
         resolution=float(base.canvas.resolution) if painting else None,
     )
+
+
+class _Trace:
+    """A rollout's per-step trace, a column per key: as if each step's values were appended
+    to their keys' columns one by one (a key's column in step order, the columns in the
+    order their keys first came, a key twice in a step appended twice), but kept as one row
+    per step while the steps' keys stay the same, as they do in an episode, and turned into
+    columns once at the end: a step costs one append, not one per key (16,566 in 3 episodes).
+    """
+
+    def __init__(self, painting: bool) -> None:
+        self._intended = ("intended_press", "intended_pitch") if painting else ()
+        self._columns: dict[str, list[Any]] = {}
+        self._layout: tuple[tuple[str, ...], ...] | None = None
+        self._keys: tuple[str, ...] = ()
+        self._rows: list[list[Any]] = []
+
+    def add(self, entries: tuple[tuple[str, ...], ...], values: list[Any]) -> None:
+        """One step. ``entries``: the keys of the env's fields, the controller's and the
+        user's diagnostics; ``values``: those of ``t``, the env's fields, the intended press
+        and pitch (a painting env), ``input``, ``action``, ``reward``, the diagnostics."""
+        if entries != self._layout:
+            self._flush()
+            self._layout = entries
+            env_keys, mine, users = entries
+            self._keys = ("t", *env_keys, *self._intended, "input", "action", "reward")
+            self._keys += (*mine, *users)
+        self._rows.append(values)
+
+    def _flush(self) -> None:
+        rows, self._rows = self._rows, []
+        if not rows:
+            return
+        where: dict[str, list[int]] = {}
+        for i, key in enumerate(self._keys):
+            where.setdefault(key, []).append(i)
+        for key, at in where.items():
+            column = self._columns.setdefault(key, [])
+            if len(at) == 1:
+                i = at[0]
+                column.extend([row[i] for row in rows])
+            else:
+                column.extend([row[i] for row in rows for i in at])
+
+    def columns(self) -> dict[str, list[Any]]:
+        """Every key's values, in the order the steps gave them."""
+        self._flush()
+        return self._columns
 
 
 def _final_info(info: Mapping[str, Any]) -> dict[str, Any]:

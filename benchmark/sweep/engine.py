@@ -13,7 +13,9 @@ writes to the store, one committed row per finished episode.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextvars import ContextVar
+from dataclasses import dataclass, field
 from typing import Any
 
 from acord_bench.errors import AcordBenchError
@@ -46,12 +48,41 @@ __all__ = [
     "run_job",
     "run_sweep",
     "select_rows",
+    "SweepTimeline",
+    "sweep_timeline",
 ]
 
 
 #: The default per-episode wall-clock limit, in seconds (episodes take seconds; a hung plug-in
 #: is stopped and recorded as failure ``timeout``).
 DEFAULT_EPISODE_TIMEOUT_S = 600.0
+
+
+@dataclass
+class SweepTimeline:
+    """When a sweep's rows arrived (for ``acord-bench perf``, which tells a sweep's fixed
+    start-up from its steady rate): ``started``, the sweep's start, and each row's arrival,
+    ``rows``: (``time.perf_counter()``, the worker slot that ran it, -1 where none did or it
+    is not known: Ray, a worker that failed to start), in the order they were recorded."""
+
+    workers: int = 0
+    started: float = 0.0
+    ended: float = 0.0
+    rows: list[tuple[float, int]] = field(default_factory=list)
+
+
+_TIMELINE: ContextVar[SweepTimeline | None] = ContextVar("acord_bench_timeline", default=None)
+
+
+@contextlib.contextmanager
+def sweep_timeline() -> Iterator[SweepTimeline]:
+    """Within the block, the (last) sweep that runs episodes fills the timeline it yields."""
+    timeline = SweepTimeline()
+    token = _TIMELINE.set(timeline)
+    try:
+        yield timeline
+    finally:
+        _TIMELINE.reset(token)
 
 
 def run_sweep(
@@ -73,9 +104,13 @@ def run_sweep(
     every finished episode is in the store and the next run resumes."""
     import signal
     import threading
+    import time
 
     from acord_bench.errors import SweepInterrupted
 
+    timeline = _TIMELINE.get()
+    if timeline is not None:
+        timeline.started, timeline.rows = time.perf_counter(), []
     finished = store.keys(results_only=True)
     errored = store.keys() - finished
     # A plan is walked twice, to count and then to run, and never held as a list (a
@@ -106,8 +141,13 @@ def run_sweep(
     from tqdm.auto import tqdm
 
     bar = tqdm(total=missing, desc="episodes", disable=not progress, unit="ep")
+    pool_size = min(max(1, int(workers)), missing)
+    if timeline is not None:
+        timeline.workers = pool_size
 
-    def record(row: EpisodeRow) -> None:
+    def record(row: EpisodeRow, slot: int) -> None:
+        if timeline is not None:
+            timeline.rows.append((time.perf_counter(), slot))
         store.add(row)
         counts["ran"] += 1
         counts["errors"] += row.status == "error"
@@ -126,7 +166,7 @@ def run_sweep(
         if backend == "ray":
             _run_ray(todo, record, address, episode_timeout)
         elif backend == "local":
-            _run_local(todo, record, min(max(1, int(workers)), missing), episode_timeout)
+            _run_local(todo, record, pool_size, episode_timeout)
         else:
             raise AcordBenchError(f"unknown backend {backend!r}; use 'local' or 'ray'")
     except KeyboardInterrupt as exc:
@@ -140,6 +180,8 @@ def run_sweep(
         if in_main:
             signal.signal(signal.SIGTERM, previous)
         bar.close()
+        if timeline is not None:
+            timeline.ended = time.perf_counter()
     return counts
 
 
@@ -207,7 +249,10 @@ class _Pending:
 
 
 def _run_local(
-    todo: Iterable[Job], record: Callable[[EpisodeRow], None], workers: int, timeout: float | None
+    todo: Iterable[Job],
+    record: Callable[[EpisodeRow, int], None],
+    workers: int,
+    timeout: float | None,
 ) -> None:
     import multiprocessing as mp
     import time
@@ -231,7 +276,7 @@ def _run_local(
                         w.stop(kill=True)
                         pool[i] = w = _Worker(context)
                         if not w.give(job):
-                            record(failed_row(job, _exit_cause(w.proc.exitcode)))
+                            record(failed_row(job, _exit_cause(w.proc.exitcode)), -1)
 
         while pending or any(w.job is not None for w in pool):
             dispatch()
@@ -247,7 +292,7 @@ def _run_local(
             wait_ready([w.conn for w in busy] + [w.proc.sentinel for w in busy], wait_s)
             # A finished worker gets its next job before its row is written (the row's
             # commit waits on the disk), so no worker idles on the parent's store writes.
-            done: list[EpisodeRow] = []
+            done: list[tuple[EpisodeRow, int]] = []
             for i, w in enumerate(pool):
                 if w.job is None:
                     continue
@@ -260,7 +305,7 @@ def _run_local(
                     gone = True
                 if row is not None:
                     w.job = None
-                    done.append(row)
+                    done.append((row, i))
                 elif gone or not w.proc.is_alive():
                     w.proc.join(1.0)
                     cause = _exit_cause(w.proc.exitcode)
@@ -268,18 +313,18 @@ def _run_local(
                     pool[i] = _Worker(context) if pending else w
                     if pool[i] is w:
                         w.job = None
-                    record(failed_row(job, cause))
+                    record(failed_row(job, cause), i)
                 elif timeout is not None and time.monotonic() - w.started > timeout:
                     w.stop(kill=True)
                     pool[i] = _Worker(context) if pending else w
                     if pool[i] is w:
                         w.job = None
-                    record(failed_row(job, _timeout_why(timeout)))
+                    record(failed_row(job, _timeout_why(timeout)), i)
             try:
                 dispatch()
             finally:
-                for row in done:
-                    record(row)
+                for row, i in done:
+                    record(row, i)
     finally:
         for w in pool:  # every idle worker told to exit first, so they wind down together
             if w.job is None:
@@ -303,7 +348,7 @@ def _ray_job(job: Job) -> EpisodeRow:
 
 def _run_ray(
     todo: Iterable[Job],
-    record: Callable[[EpisodeRow], None],
+    record: Callable[[EpisodeRow, int], None],
     address: str | None,
     timeout: float | None,
 ) -> None:
@@ -354,14 +399,14 @@ def _run_ray(
                     refs[task.remote(job)] = (job, time.monotonic())
             finally:
                 for row in done:
-                    record(row)
+                    record(row, -1)
             if timeout is not None:
                 now = time.monotonic()
                 for ref, (job, start) in list(refs.items()):
                     if now - start > timeout:
                         ray.cancel(ref, force=True)
                         refs.pop(ref)
-                        record(failed_row(job, _timeout_why(timeout)))
+                        record(failed_row(job, _timeout_why(timeout)), -1)
     finally:
         if started_here:
             ray.shutdown()

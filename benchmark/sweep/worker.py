@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import contextlib
 import traceback
-from typing import Any
+from typing import Any, NoReturn
+
+import numpy as np
 
 from acord_bench.provenance import code_versions
 from acord_bench.quiet import import_pybullet_quietly
@@ -65,7 +67,7 @@ def run_job(job: Job, world: Any = None, timings: dict[str, float] | None = None
         )
     assert result.paint is not None and result.template is not None
     packing = time.perf_counter()
-    template = StoredTemplate.make(
+    template = _stored_template(
         result.scenario,
         result.scenario_definition or {},
         result.template,
@@ -112,6 +114,36 @@ def failed_row(job: Job, why: str) -> EpisodeRow:
         job.controller_version,
         None,
     )
+
+
+#: The templates this worker has stored, by everything :meth:`StoredTemplate.make` reads of
+#: its arguments (it is a pure function of them): a sweep's episodes share a few scenarios, and
+#: packing a template costs about 0.5 ms an episode (its raster compressed, then hashed).
+_TEMPLATES: dict[tuple[Any, ...], StoredTemplate] = {}
+#: How many :data:`_TEMPLATES` keeps (the oldest goes first).
+TEMPLATES_KEPT = 32
+
+
+def _stored_template(
+    scenario: str, definition: dict[str, Any], raster: np.ndarray, resolution: float
+) -> StoredTemplate:
+    """``StoredTemplate.make(scenario, definition, raster, resolution)``, made once per
+    distinct content in this worker."""
+    import json
+
+    try:
+        text = json.dumps(definition, sort_keys=True)
+    except (TypeError, ValueError):  # not plain JSON: made afresh, as it always was
+        return StoredTemplate.make(scenario, definition, raster, resolution)
+    bits = np.packbits(raster.astype(bool).ravel()).tobytes()
+    key = (scenario, text, repr(resolution), raster.shape, bits)
+    made = _TEMPLATES.get(key)
+    if made is None:
+        made = StoredTemplate.make(scenario, definition, raster, resolution)
+        while len(_TEMPLATES) >= TEMPLATES_KEPT:
+            del _TEMPLATES[next(iter(_TEMPLATES))]
+        _TEMPLATES[key] = made
+    return made
 
 
 _WORLD: list[Any] = []
@@ -195,9 +227,9 @@ def _worker_main(conn: Any, parent_pid: int) -> None:
         try:
             job = conn.recv()
         except (EOFError, OSError):
-            return
+            _exit_now()
         if job is None:
-            return
+            _exit_now()
         try:
             row = _run_in_worker(job)
         except SystemExit as exc:
@@ -207,7 +239,26 @@ def _worker_main(conn: Any, parent_pid: int) -> None:
         try:
             conn.send(row)
         except (EOFError, OSError):
-            return
+            _exit_now()
+
+
+def _exit_now() -> NoReturn:
+    """End a worker that has no episode left: its atexit handlers (a plug-in's too) run and
+    its output is flushed, but not the interpreter's teardown, which takes a second or more
+    once torch and numba are loaded (1.1 s measured here) and which the sweep would wait
+    for at its end and at every change of tenant. The episodes' state is all in memory
+    (a DIRECT PyBullet client is in-process): nothing is lost with it."""
+    import atexit
+    import os
+    import sys
+
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(0)
 
 
 def _exit_cause(exitcode: int | None) -> str:
