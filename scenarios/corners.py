@@ -33,9 +33,26 @@ def allclose2(a: np.ndarray, b: np.ndarray) -> bool:
     )
 
 
-def _cos(a: np.ndarray, b: np.ndarray) -> float:
-    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
-    return 1.0 if na < 1e-12 or nb < 1e-12 else float(a @ b) / (na * nb)
+def _close(a0: float, a1: float, b0: float, b1: float) -> bool:
+    """:func:`allclose2` of two pairs of floats."""
+    return (((abs(a0 - b0) <= 1e-8 + 1e-5 * abs(b0)) and math.isfinite(b0)) or a0 == b0) and (
+        ((abs(a1 - b1) <= 1e-8 + 1e-5 * abs(b1)) and math.isfinite(b1)) or a1 == b1
+    )
+
+
+def _norm(x: float, y: float) -> float:
+    """``np.linalg.norm`` of a 2-vector: the square root of its dot product with itself,
+    ``x * x + y * y`` (numpy's dot of two 2-vectors to the bit, tests/scenarios/test_corners.py
+    holds the two equal)."""
+    return math.sqrt(x * x + y * y)
+
+
+def _cos(a0: float, a1: float, b0: float, b1: float) -> float:
+    na, nb = _norm(a0, a1), _norm(b0, b1)
+    return 1.0 if na < 1e-12 or nb < 1e-12 else (a0 * b0 + a1 * b1) / (na * nb)
+
+
+Point = tuple[float, float]
 
 
 class CornerMemory:
@@ -76,10 +93,12 @@ class CornerMemory:
         self.reset()
 
     def reset(self) -> None:
-        self._previous: np.ndarray | None = None
-        self._heading: np.ndarray | None = None
-        self._corner: np.ndarray | None = None
-        self._came: np.ndarray | None = None
+        # plain floats, a pair per point (numpy's per-call cost on 2-vectors would dominate);
+        # every norm, product and difference the numpy code's, in its order
+        self._previous: Point | None = None
+        self._heading: Point | None = None
+        self._corner: Point | None = None
+        self._came: Point | None = None
 
     @property
     def holding(self) -> bool:
@@ -88,33 +107,40 @@ class CornerMemory:
 
     def aim(self, tip: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The point to head for, given the tip's x-y and the next waypoint shown."""
-        tip = np.asarray(tip, dtype=float)
-        target = np.asarray(target, dtype=float)
-        if (
-            self._heading is not None
-            and self._corner is None
-            and not allclose2(target, self._heading)
-        ):
-            old_dir = self._heading - tip
+        if len(tip) != 2 or len(target) != 2:
+            raise ValueError(
+                f"CornerMemory.aim takes the tip's and the target's x-y, got {len(tip)} and "
+                f"{len(target)} numbers"
+            )
+        tx, ty = float(tip[0]), float(tip[1])
+        gx, gy = float(target[0]), float(target[1])
+        heading = self._heading
+        if heading is not None and self._corner is None and not _close(gx, gy, *heading):
+            hx, hy = heading
+            ox, oy = hx - tx, hy - ty  # the way the tip was heading
+            previous = self._previous
             came = (
-                old_dir
-                if not self.path_turns or self._previous is None
-                else self._heading - self._previous
+                (ox, oy)
+                if not self.path_turns or previous is None
+                else (hx - previous[0], hy - previous[1])
             )
             if (
-                np.linalg.norm(old_dir) > self.precision
-                and _cos(came, target - self._heading) < self.corner_cos
+                _norm(ox, oy) > self.precision
+                and _cos(came[0], came[1], gx - hx, gy - hy) < self.corner_cos
             ):
-                self._corner, self._came = self._heading, came
-            self._previous = self._heading
-        if self._corner is not None:
+                self._corner, self._came = heading, came
+            self._previous = heading
+        corner = self._corner
+        if corner is not None:
+            cx, cy = corner
+            came = self._came
             passed = (
                 self.release_on_pass
-                and self._came is not None
-                and float((tip - self._corner) @ self._came) >= 0.0
+                and came is not None
+                and (tx - cx) * came[0] + (ty - cy) * came[1] >= 0.0
             )
-            if np.linalg.norm(self._corner - tip) > self.precision and not passed:
-                return self._corner.copy()
+            if _norm(cx - tx, cy - ty) > self.precision and not passed:
+                return np.array(corner)
             self._corner = self._came = None
-        self._heading = target
-        return target.copy()
+        self._heading = (gx, gy)
+        return np.array((gx, gy))

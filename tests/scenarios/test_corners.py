@@ -6,6 +6,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from acord_bench.scenarios.corners import CORNER_PRECISION, CornerMemory
 
@@ -76,3 +78,95 @@ def test_path_turns_judge_the_paths_own_bend_not_the_tips_heading() -> None:
     sharp.aim(np.array([-0.03, 0.0]), before)
     sharp.aim(np.array([-0.0201, 0.0]), CORNER)
     assert np.allclose(sharp.aim(np.array([-0.004, 0.0]), AFTER_SHARP), CORNER)
+
+
+class _NumpyCornerMemory:
+    """The corner rule as it was on numpy arrays (before issue 38), the reference for the
+    float code: the same aims, to the bit."""
+
+    def __init__(self, release_on_pass: bool, path_turns: bool) -> None:
+        import math
+
+        self.corner_cos = math.cos(math.radians(25.0))
+        self.precision, self.release_on_pass, self.path_turns = 0.0005, release_on_pass, path_turns
+        self.previous: np.ndarray | None = None
+        self.heading: np.ndarray | None = None
+        self.corner: np.ndarray | None = None
+        self.came: np.ndarray | None = None
+
+    @staticmethod
+    def _cos(a: np.ndarray, b: np.ndarray) -> float:
+        na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+        return 1.0 if na < 1e-12 or nb < 1e-12 else float(a @ b) / (na * nb)
+
+    def aim(self, tip: np.ndarray, target: np.ndarray) -> np.ndarray:
+        tip, target = np.asarray(tip, dtype=float), np.asarray(target, dtype=float)
+        if (
+            self.heading is not None
+            and self.corner is None
+            and not np.allclose(target, self.heading)
+        ):
+            old_dir = self.heading - tip
+            came = (
+                old_dir
+                if not self.path_turns or self.previous is None
+                else self.heading - self.previous
+            )
+            if (
+                np.linalg.norm(old_dir) > self.precision
+                and self._cos(came, target - self.heading) < self.corner_cos
+            ):
+                self.corner, self.came = self.heading, came
+            self.previous = self.heading
+        if self.corner is not None:
+            passed = (
+                self.release_on_pass
+                and self.came is not None
+                and float((tip - self.corner) @ self.came) >= 0.0
+            )
+            if np.linalg.norm(self.corner - tip) > self.precision and not passed:
+                return self.corner.copy()
+            self.corner = self.came = None
+        self.heading = target
+        return target.copy()
+
+
+_step = st.tuples(
+    st.floats(-0.004, 0.004), st.floats(-0.004, 0.004), st.integers(0, 3), st.floats(-0.02, 0.02)
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    steps=st.lists(_step, min_size=1, max_size=60),
+    release_on_pass=st.booleans(),
+    path_turns=st.booleans(),
+)
+def test_the_float_rule_aims_as_the_numpy_rule_did(
+    steps: list[tuple[float, float, int, float]], release_on_pass: bool, path_turns: bool
+) -> None:
+    new = CornerMemory(release_on_pass=release_on_pass, path_turns=path_turns)
+    old = _NumpyCornerMemory(release_on_pass, path_turns)
+    tip, target = np.array([0.0, 0.0]), np.array([0.01, 0.0])
+    for dx, dy, jump, turn in steps:
+        tip = tip + np.array([dx, dy])
+        if jump == 0:  # the env moves on: a waypoint somewhere ahead, sharp turns included
+            target = target + np.array([turn, 0.01 - abs(turn)])
+        got, want = new.aim(tip, target), old.aim(tip, target)
+        assert got.tobytes() == want.tobytes() and new.holding == (old.corner is not None)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0).map(lambda v: v * 10.0**-3), min_size=4, max_size=4))
+def test_a_norm_and_a_dot_on_floats_are_numpys(v: list[float]) -> None:
+    # the float rule's norms and products are numpy's dot of two 2-vectors, to the bit
+    from acord_bench.scenarios.corners import _cos, _norm
+
+    a, b = np.array(v[:2]), np.array(v[2:])
+    assert _norm(*v[:2]) == float(np.linalg.norm(a))
+    assert _cos(*v) == _NumpyCornerMemory._cos(a, b)
+
+
+def test_a_point_that_is_no_xy_pair_is_refused() -> None:
+    with pytest.raises(ValueError, match="x-y"):
+        CornerMemory().aim(np.zeros(3), np.zeros(2))
