@@ -46,9 +46,12 @@ paint, this on the arm.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
+from functools import cache
 from operator import sub
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -120,6 +123,24 @@ def brush_force(
     return -drag * velocity_xy[0], -drag * velocity_xy[1], normal
 
 
+#: Set to 1 to run the drive's arithmetic with numpy even where numba is installed.
+NUMPY_KERNELS_ENV = "ACORD_BENCH_NUMPY_KERNELS"
+
+
+@cache
+def _kernels() -> ModuleType | None:
+    """The compiled plan gains (:mod:`.arm_kernels`, imported on the first control step), or
+    None where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks for numpy. Both give
+    the same bits."""
+    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
+        return None
+    try:
+        from acord_bench.scenarios import arm_kernels
+    except ImportError:
+        return None
+    return arm_kernels
+
+
 class JointImpedanceDrive:
     """The physical arm: its own PyBullet client holding only the Gen3 with ``brush``,
     stepped after a joint plan under :class:`ArmDynamics`.
@@ -144,8 +165,9 @@ class JointImpedanceDrive:
         self._omega = 2.0 * math.pi * dynamics.joint_bandwidth_hz
         self._kp, self._kd = self._omega**2, 2.0 * dynamics.damping_ratio * self._omega
         self._zero = [0.0] * 7
-        # dt -> (physics steps, their length, the plan's fraction of the step at each)
-        self._plans: dict[float, tuple[int, float, np.ndarray]] = {}
+        # dt -> (physics steps, their length, the plan's fraction of the step at each, as a
+        # column and flat)
+        self._plans: dict[float, tuple[int, float, np.ndarray, np.ndarray]] = {}
         self._time_step = math.nan  # what the client's fixedTimeStep was last set to
         # (angles, rates) the last follow() ended at; None once place() moved the arm
         self._state: tuple[tuple[float, ...], tuple[float, ...]] | None = None
@@ -214,13 +236,15 @@ class JointImpedanceDrive:
 
         The servo's arithmetic on the seven joints is Python floats (the same IEEE operations
         as numpy's on arrays of seven), but for the mass matrix's products, which stay
-        numpy's (its matrix-vector product sums in its own order)."""
+        numpy's (its matrix-vector product sums in its own order), and the plan's gains,
+        compiled where numba is (:mod:`.arm_kernels`, the same bits)."""
         cid, body, joints = self.cid, self.body, self._joints
         plan = self._plans.get(dt)
         if plan is None:
             n = self.dynamics.substeps(dt)
-            plan = self._plans[dt] = (n, dt / n, np.arange(1, n + 1, dtype=float)[:, None] / n)
-        n, h, fractions = plan
+            fractions = np.arange(1, n + 1, dtype=float) / n
+            plan = self._plans[dt] = (n, dt / n, fractions[:, None], fractions)
+        n, h, fractions, flat = plan
         if h != self._time_step:  # the drive's client is its own: set once, kept
             p.setPhysicsEngineParameter(fixedTimeStep=h, physicsClientId=cid)
             self._time_step = h
@@ -236,34 +260,48 @@ class JointImpedanceDrive:
         # tau_i = g + M (kp (q_plan_i - q) + kd (qd_plan - qd)): the plan's part of every
         # physics step at once, so each step only subtracts M (kp q + kd qd).
         start, end = np.array(q_from, dtype=float), np.array(q_to, dtype=float)
-        step = end - start
-        planned = ((kp * (start + fractions * step) + kd * (step / dt)) @ mass.T + gravity).tolist()
+        kernels = _kernels()
+        if kernels is not None:
+            gains = kernels.plan_gains(start, end, flat, kp, kd, dt)
+        else:
+            step = end - start
+            gains = kp * (start + fractions * step) + kd * (step / dt)
+        planned = (gains @ mass.T + gravity).tolist()
         lows, highs = self._lows, self._highs
-        dyn, tip, tuft, paper_top = self.dynamics, self.tip_link, self.force_link, self.paper_top
+        tip, tuft, paper_top = self.tip_link, self.force_link, self.paper_top
+        # brush_force's constants: the normal force's stiffness and the friction's gain.
+        stiffness = self.dynamics.tuft_stiffness
+        friction = self.dynamics.friction_coefficient
+        reference = self.dynamics.friction_reference_speed
+        torque, world_frame = p.TORQUE_CONTROL, p.WORLD_FRAME
+        dot, array = mass.dot, np.array
         for i in range(n):
             if i:
                 q, qd, _, _ = zip(*p.getJointStates(body, joints, physicsClientId=cid))
             # M (kp q + kd qd): numpy's matrix-vector product (dot and @ call the same BLAS
             # routine), on the seven gains summed in Python.
-            feedback = mass.dot(np.array([kp * a + kd * b for a, b in zip(q, qd)])).tolist()
+            feedback = dot(array([kp * a + kd * b for a, b in zip(q, qd)])).tolist()
             # tau = planned - feedback, clipped at the efforts as np.minimum(np.maximum(..))
             # does (a NaN stays NaN).
             forces = [
                 low if tau < low else high if tau > high else tau
                 for tau, low, high in zip(map(sub, planned[i], feedback), lows, highs)
             ]
-            p.setJointMotorControlArray(
-                body, joints, p.TORQUE_CONTROL, forces=forces, physicsClientId=cid
-            )
+            p.setJointMotorControlArray(body, joints, torque, forces=forces, physicsClientId=cid)
             # The paper's force on the tip, for the next physics step (PyBullet clears
-            # external forces after each).
+            # external forces after each): brush_force, written out.
             link = p.getLinkState(body, tip, computeLinkVelocity=1, physicsClientId=cid)
-            position, velocity = link[4], link[6]
-            force = brush_force(dyn, paper_top - position[2], (velocity[0], velocity[1]))
-            if force[2] > 0.0:
-                p.applyExternalForce(
-                    body, tuft, force, position, p.WORLD_FRAME, physicsClientId=cid
-                )
+            position = link[4]
+            press = paper_top - position[2]
+            if press > 0.0:
+                normal = stiffness * press
+                if normal > 0.0:
+                    drag = friction * normal / reference
+                    velocity = link[6]
+                    force = (-drag * velocity[0], -drag * velocity[1], normal)
+                    p.applyExternalForce(
+                        body, tuft, force, position, world_frame, physicsClientId=cid
+                    )
             p.stepSimulation(physicsClientId=cid)
         self._state = self._measure()
         return list(self._state[0])

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from acord_bench.protocol import load_protocol
 from acord_bench.rollout import EpisodeSeeds, rollout, run_episode
@@ -203,3 +205,58 @@ def test_dynamic_episodes_run_to_the_bits_recorded_before_the_drive_was_made_che
             differ = [k for k in want if k != "trace" and want[k] != got[k]]
             differ += [k for k in want["trace"] if want["trace"][k] != got["trace"].get(k)]
             assert differ == [], (e["controller"], e["protocol"], differ)
+
+
+_angle = st.floats(-3.0, 3.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    start=st.lists(_angle, min_size=7, max_size=7),
+    end=st.lists(_angle, min_size=7, max_size=7),
+    n=st.integers(1, 40),
+    kp=st.floats(1.0, 1e5),
+    kd=st.floats(0.0, 1e3),
+    dt=st.floats(1e-3, 0.2),
+)
+def test_the_compiled_plan_gains_are_numpys_bits(
+    start: list[float], end: list[float], n: int, kp: float, kd: float, dt: float
+) -> None:
+    from acord_bench.scenarios import arm_dynamics
+
+    kernels = arm_dynamics._kernels()
+    if kernels is None:
+        pytest.skip("numba is not installed: only the numpy gains run here")
+    a, b = np.array(start), np.array(end)
+    fractions = np.arange(1, n + 1, dtype=float) / n
+    step = b - a
+    want = kp * (a + fractions[:, None] * step) + kd * (step / dt)
+    got = kernels.plan_gains(a, b, fractions, kp, kd, dt)
+    assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def test_the_drive_moves_the_arm_to_the_same_bits_with_numpy_or_compiled(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A pressed, tilting stretch of a dynamic episode: every joint angle and the painting
+    the same with the drive's compiled arithmetic and with numpy's."""
+    from acord_bench.scenarios import arm_dynamics
+
+    if arm_dynamics._kernels() is None:
+        pytest.skip("numba is not installed")
+
+    def run() -> tuple[list[float], bytes]:
+        env = PaintingEnv("heart", **DYNAMIC.env_kwargs())
+        try:
+            env.reset(seed=4)
+            angles: list[float] = []
+            for k in range(40):
+                env.step(np.array([0.0, 0.0, -0.5 if k < 12 else 0.0, 0.4 * math.sin(k / 5)]))
+                angles += env.world.joint_positions().tolist()
+            return angles, env.canvas.paint.tobytes()
+        finally:
+            env.close()
+
+    compiled = run()
+    monkeypatch.setattr(arm_dynamics, "_kernels", lambda: None)
+    assert run() == compiled
