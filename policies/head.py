@@ -210,8 +210,13 @@ class HeadRun:
             if head.observation_entries is None
             else np.asarray(head.observation_entries, dtype=np.intp)
         )
-        # the scale of the entries picked, in their order (network_input's product)
+        # the scale of the entries picked, in their order (network_input's product), and the
+        # entries as a slice where they are a run (a view, where an index array copies)
         self._entry_scale = self._scale if self._entries is None else self._scale[self._entries]
+        entries = head.observation_entries
+        self._picked: slice | np.ndarray | None = self._entries
+        if entries is not None and list(entries) == list(range(entries[0], entries[-1] + 1)):
+            self._picked = slice(entries[0], entries[-1] + 1)
 
     def reset(self) -> None:
         self.rules.reset()
@@ -273,11 +278,12 @@ class HeadRun:
 
     def _forward(self, network: NetworkRun, shown: np.ndarray) -> np.ndarray:
         # network_input's product, written where the network reads it
-        entries = self._entries
-        if entries is None:
+        picked = self._picked
+        if picked is None:
             np.multiply(shown, self._scale, out=network.x[: len(self._scale)])
         else:
-            np.multiply(shown[entries], self._entry_scale, out=network.x[: len(entries)])
+            scale = self._entry_scale
+            np.multiply(shown[picked], scale, out=network.x[: len(scale)])
         return network()
 
 
