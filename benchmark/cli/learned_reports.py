@@ -173,6 +173,7 @@ def ablation_report(args: argparse.Namespace) -> int:
 
 def unseen_report(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.unseen import compare, write_report
+    from acord_bench.provenance import capture_provenance
 
     protocols = args.protocol or ["paper", "open"]
     if args.policy is not None and len(protocols) != 1:
@@ -182,7 +183,8 @@ def unseen_report(args: argparse.Namespace) -> int:
             "unseen-report --policy: name the one protocol the policy was "
             "trained for (--protocol paper or --protocol open)"
         )
+    provenance = capture_provenance()  # the code the comparisons run: the code of the start
     results = [compare(protocol, policy=args.policy) for protocol in protocols]
-    path = write_report(results, args.out, command_line())
+    path = write_report(results, args.out, command_line(), provenance=provenance)
     print(path.read_text())
     return 0

@@ -374,13 +374,17 @@ def perf(args: argparse.Namespace) -> int:
         return 0
     from acord_bench.evaluation.perf import QUICK, Sizes, measure
     from acord_bench.evaluation.perf_scale import research_scale
+    from acord_bench.provenance import capture_provenance
 
     command = command_line(args)
+    provenance = capture_provenance()  # the curves' and the figures': the code of the start
     with tempfile.TemporaryDirectory() as tmp:
         if args.curves is not None:
             from acord_bench.evaluation.perf_curves import measure_curves, write_curves
 
-            curves = measure_curves(Path(tmp), ray=not args.no_ray, quick=args.quick)
+            curves = measure_curves(
+                Path(tmp), ray=not args.no_ray, quick=args.quick, provenance=provenance
+            )
             path = write_curves(curves, args.curves)
             print(f"wrote {path} and its plots")
             if args.curves_only:
@@ -390,6 +394,7 @@ def perf(args: argparse.Namespace) -> int:
             training=not args.no_training,
             ray=not args.no_ray,
             sizes=QUICK if args.quick else Sizes(),
+            provenance=provenance,
         )
         report["command"] = command
         if args.research_scale:

@@ -260,10 +260,11 @@ def write_ablation_report(
 
     from acord_bench.evaluation.ablation_report import plot_maps, render_markdown
     from acord_bench.metrics import SCORING_VERSION
-    from acord_bench.provenance import code_versions, describe_machine
+    from acord_bench.provenance import capture_provenance
 
     if not runs:
         raise ValueError("give at least one run directory or policy manifest")
+    provenance = capture_provenance()  # the code this report runs is the code of its start
     # One thread: the figures are then those of one core, as in results/acord.md.
     torch.set_num_threads(1)
     started = time.perf_counter()
@@ -299,8 +300,8 @@ def write_ablation_report(
         {
             "command": command,
             "title": title,
-            "machine": describe_machine(),
-            "versions": code_versions(),
+            "machine": provenance.machine,
+            "versions": dict(provenance.versions),
             "episodes_per_shape": episodes,
             "levels": levels,
             "others": list(others),

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from acord_bench.metrics import METRICS
-from acord_bench.provenance import code_versions, describe_machine
+from acord_bench.provenance import capture_provenance
 from acord_bench.reports.leaderboard import mean_ci
 
 
@@ -35,6 +35,7 @@ def write_condition_report(
     from acord_bench.sweep.engine import plan, run_sweep, select_rows
 
     users = list(users or builtin_users())
+    provenance = capture_provenance()  # the code this report runs is the code of its start
     jobs = plan([controller], list(scenarios), users, list(seeds))
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(Path(tmp) / "r.sqlite") as store:
         run_sweep(jobs, store, workers=workers)
@@ -64,12 +65,10 @@ def write_condition_report(
         f"# {controller}: every user on every shape",
         "",
         f"Made by `{command or f'acord-bench condition-report --controller {controller}'}`"
-        f" on {describe_machine()}.",
+        f" on {provenance.machine}.",
         "",
         f"Seeds {', '.join(map(str, seeds))}; means with 95% confidence intervals over "
-        "seeds (± half-width). Versions: "
-        + ", ".join(f"{k} {v}" for k, v in code_versions().items())
-        + ".",
+        "seeds (± half-width). Versions: " + provenance.versions_line() + ".",
         "",
     ]
     for scenario in scenarios:

@@ -282,10 +282,11 @@ def write_dynamics(
 ) -> Path:
     """Measure and write the page; figures in ``out_md``'s stem folder."""
     from acord_bench.jsonable import to_jsonable
-    from acord_bench.provenance import code_versions, describe_machine
+    from acord_bench.provenance import capture_provenance
     from acord_bench.scenarios.users import builtin_users
 
     users = list(users or builtin_users())
+    provenance = capture_provenance()  # the code this report runs is the code of its start
     folder = out_md.parent / out_md.stem
     folder.mkdir(parents=True, exist_ok=True)
     protocols = (dyn.KINEMATIC, dyn.DYNAMIC)
@@ -395,7 +396,7 @@ def write_dynamics(
     lines = [
         "# The dynamic arm: what a style change does to the tracing",
         "",
-        f"Made by `{command}` on {describe_machine()}; git {code_versions()['git_commit']}. "
+        f"Made by `{command}` on {provenance.machine}; git {provenance.git_commit}. "
         f"Seeds {', '.join(map(str, seeds))}; shapes {', '.join(dyn.SHAPES)}; users "
         f"{', '.join(users)}. Each episode ran on both arms with the same scenario, user and "
         f"seed: `{dyn.KINEMATIC}` (the kinematic arm) and `{dyn.DYNAMIC}` (the paper's fixed "

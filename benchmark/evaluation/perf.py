@@ -48,6 +48,7 @@ from acord_bench.evaluation.perf_parallel import parallel_ceiling, sweep_scaling
 from acord_bench.evaluation.perf_scale import build_reports, research_scale, synthetic_store
 from acord_bench.evaluation.perf_study import study_cost
 from acord_bench.evaluation.perf_table import TARGETS, parts_tables, table, write_json
+from acord_bench.provenance import Provenance, capture_provenance
 
 __all__ = [
     "EPISODE_PARTS",
@@ -353,17 +354,23 @@ def env_step_parts(steps: int = 2000, actions: np.ndarray | None = None) -> dict
 
 
 def measure(
-    out_root: Path, *, training: bool = True, ray: bool = True, sizes: Sizes = Sizes()
+    out_root: Path,
+    *,
+    training: bool = True,
+    ray: bool = True,
+    sizes: Sizes = Sizes(),
+    provenance: Provenance | None = None,
 ) -> dict[str, Any]:
-    """Every figure of the module docstring, in one process."""
-    from acord_bench.provenance import code_versions, describe_machine
+    """Every figure of the module docstring, in one process. ``provenance``: the run's,
+    taken when it started (default: taken as this starts)."""
+    provenance = provenance or capture_provenance()
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
     torch.set_num_threads(1)
     n, repeats = sizes.steps, sizes.repeats
-    report: dict[str, Any] = {"machine": describe_machine(), "git": code_versions()["git_commit"]}
+    report: dict[str, Any] = {"machine": provenance.machine, "git": provenance.git_commit}
     report["raw_steps_per_s"] = raw_pybullet_rate(steps=n, repeats=repeats)
     actions = _recorded_actions()
     report["physics"] = {

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from acord_bench.provenance import Provenance, capture_provenance
+
 #: Canvas resolutions (mm per pixel) of the resolution curve; 0.5 is the default.
 RESOLUTIONS_MM = (1.0, 0.75, 0.5, 0.35, 0.25)
 #: Teeth of the zigzag whose path length the length curve grows.
@@ -173,21 +175,24 @@ def sweep_curve(
     return rows
 
 
-def measure_curves(out_root: Path, *, ray: bool = True, quick: bool = False) -> dict[str, Any]:
-    """Every curve (``quick``: each at its smallest, a check that they run, not figures)."""
+def measure_curves(
+    out_root: Path, *, ray: bool = True, quick: bool = False, provenance: Provenance | None = None
+) -> dict[str, Any]:
+    """Every curve (``quick``: each at its smallest, a check that they run, not figures).
+    ``provenance``: the run's, taken when it started (default: taken as this starts)."""
     from acord_bench.evaluation.perf_study_curves import (
         QUICK_STUDY_CURVES,
         StudyCurveSizes,
         study_growth,
         study_scaling,
     )
-    from acord_bench.provenance import code_versions, describe_machine
 
+    provenance = provenance or capture_provenance()
     studies = QUICK_STUDY_CURVES if quick else StudyCurveSizes()
     repeats = 1 if quick else 3
     return {
-        "machine": describe_machine(),
-        "git": code_versions()["git_commit"],
+        "machine": provenance.machine,
+        "git": provenance.git_commit,
         "resolution": resolution_curve(
             resolutions_mm=(1.0, 0.5) if quick else RESOLUTIONS_MM, repeats=repeats
         ),

@@ -20,6 +20,7 @@ from acord_bench.evaluation.reliability import (
 )
 from acord_bench.evaluation.reliability_probes import NOTES as PROBE_NOTES
 from acord_bench.evaluation.reliability_probes import PROBES
+from acord_bench.provenance import Provenance, capture_provenance
 
 NOTES = """\
 Each probe is a careless or hostile input, run as the real command in a fresh sandbox folder
@@ -64,12 +65,12 @@ def render_page(
     wall_s: float,
     only: str | None = None,
     notes: str = "",
+    provenance: Provenance | None = None,
 ) -> str:
     """The page: notes (the harness's, then the catalogue's ``notes``), command and machine,
-    the verdict counts, one table per class."""
-    from acord_bench.provenance import code_versions, describe_machine
-
-    versions = ", ".join(f"{k} {v}" for k, v in code_versions().items())
+    the verdict counts, one table per class. ``provenance``: the run's, taken before the
+    probes ran (default: taken now)."""
+    provenance = provenance or capture_provenance()
     lines = [
         "# Reliability probes",
         "",
@@ -78,10 +79,10 @@ def render_page(
         *([notes.rstrip(), ""] if notes else []),
         f"Command: `{command}`" + (f" (only the class `{only}`)" if only else ""),
         "",
-        f"Machine: {describe_machine()}; {len(outcomes)} probes in {wall_s:.0f} s, "
+        f"Machine: {provenance.machine}; {len(outcomes)} probes in {wall_s:.0f} s, "
         f"{PARALLEL} at a time.",
         "",
-        f"Versions: {versions}.",
+        f"Versions: {provenance.versions_line()}.",
         "",
         "| verdict | count |",
         "|---|---|",
@@ -131,10 +132,16 @@ def write_reliability(
     if probes is None:
         notes, probes = PROBE_NOTES, PROBES
     chosen = select(probes, only)
+    provenance = capture_provenance()  # the code the probes run is the code of their start
     started = time.monotonic()
     outcomes = run_probes(chosen, progress=progress)
     page = render_page(
-        outcomes, command=command, wall_s=time.monotonic() - started, only=only, notes=notes
+        outcomes,
+        command=command,
+        wall_s=time.monotonic() - started,
+        only=only,
+        notes=notes,
+        provenance=provenance,
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")

@@ -141,9 +141,10 @@ def write_sa_constants(
     from acord_bench.evaluation.study import StudyDesign, run_study, summarise
     from acord_bench.evaluation.study_report import VERDICTS
     from acord_bench.outputs import claim_folder, md_text
-    from acord_bench.provenance import code_versions, describe_machine
+    from acord_bench.provenance import capture_provenance
 
     claim_folder(store, what="--store", ours_if=("*.sqlite",))
+    provenance = capture_provenance()  # the code this report runs is the code of its start
     users = calibration_users(store / "calibration-users")
     points = fit(store / "calibration.sqlite", users, workers=workers, progress=progress)
     best = points[0]
@@ -223,7 +224,7 @@ def write_sa_constants(
     lines = [
         "# Shared autonomy's constants: fitted on a calibration persona, and their sensitivity",
         "",
-        f"Made by `{command}` on {describe_machine()}; git {code_versions()['git_commit']}.",
+        f"Made by `{command}` on {provenance.machine}; git {provenance.git_commit}.",
         "",
         "## The fit",
         "",

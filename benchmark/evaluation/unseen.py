@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from acord_bench.provenance import Provenance, capture_provenance
+
 #: Held slider settings (k1 press, k2 pitch) of the comparison.
 K_LEVELS: tuple[tuple[float, float], ...] = (
     (0.2, 0.2),
@@ -249,17 +251,25 @@ def _split_table(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def write_report(results: Sequence[dict[str, Any]], out: Path, command: str) -> Path:
-    """``out`` (markdown) and one PNG per protocol beside it, in ``out``'s stem folder."""
+def write_report(
+    results: Sequence[dict[str, Any]],
+    out: Path,
+    command: str,
+    *,
+    provenance: Provenance | None = None,
+) -> Path:
+    """``out`` (markdown) and one PNG per protocol beside it, in ``out``'s stem folder.
+    ``provenance``: the run's, taken before ``results`` were measured (default: taken now)."""
     from acord_bench.jsonable import to_jsonable
-    from acord_bench.provenance import code_versions, describe_machine
+
+    provenance = provenance or capture_provenance()
 
     folder = out.with_suffix("")
     folder.mkdir(parents=True, exist_ok=True)
     lines = [
         "# ACORD on shapes it never trained on, against the tracer at the same style",
         "",
-        f"Made by `{command}` on {describe_machine()} (git `{code_versions()['git_commit'][:7]}`).",
+        f"Made by `{command}` on {provenance.machine} (git `{provenance.git_commit[:7]}`).",
         "",
         "Shapes: the heart, the house, and generated shapes no training run draws "
         "(`unseen_scenarios(seed=2026)`: `corners` = stars of 5-7 acute points, "

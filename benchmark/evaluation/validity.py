@@ -79,7 +79,7 @@ def write_validity(
     from acord_bench.evaluation.study_report import plot_verdicts
     from acord_bench.outputs import claim_folder, safe_stem
     from acord_bench.protocol import load_protocol
-    from acord_bench.provenance import code_versions, describe_machine
+    from acord_bench.provenance import capture_provenance
     from acord_bench.scenarios.population import load_population
 
     pop = load_population(population)
@@ -97,6 +97,7 @@ def write_validity(
             f"{len(protocols)} protocols; give one, or one per protocol"
         )
     claim_folder(store, what="--store", ours_if=("results.sqlite", "*/results.sqlite"))
+    provenance = capture_provenance()  # the code this report runs is the code of its start
     pictures = out_md.parent / "validity"
     pictures.mkdir(parents=True, exist_ok=True)
     sections: list[str] = []
@@ -118,7 +119,7 @@ def write_validity(
     out = [
         "# Validity: the paper's findings beside simulated replications of its study",
         "",
-        f"Made by `{command}` on {describe_machine()}; git {code_versions()['git_commit']}.",
+        f"Made by `{command}` on {provenance.machine}; git {provenance.git_commit}.",
         "",
         f"Each protocol: {' and '.join(sorted({str(c) for c in counts}))} independent "
         "simulated studies (its section says how many), each of "

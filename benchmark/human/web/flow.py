@@ -19,6 +19,7 @@ from typing import Any
 from acord_bench.human.session import Session, warm_up
 from acord_bench.human.web.live import WebLink
 from acord_bench.human.web.server import Reply, WebServer
+from acord_bench.provenance import Provenance, capture_provenance
 from acord_bench.scenarios.inputs import InputKind
 
 #: Where the preset pictures are kept in a study or session folder.
@@ -75,12 +76,14 @@ def play_web(
     kind: InputKind | None = None,
     ready: Callable[[str], None] | None = None,
     announce: Callable[[str], None] = print,
+    provenance: Provenance | None = None,
 ) -> tuple[Any, dict[str, Any]]:
     """One live session in the browser, written to ``out`` as ``play`` writes it (paced at
     ``speed``, 1 being real time); returns the session and how well it kept real time (the
     recording's ``realtime``). ``pictures``: where the preset pictures are kept (default
     ``out/.presets``). ``server`` is started here if it is not yet (its link handed to
-    ``ready``)."""
+    ``ready``). ``provenance``: the recording's versions (a study's, taken when it started;
+    default: taken as this session starts)."""
     from acord_bench.human.session import play, session_folder
 
     session_folder(out)  # refused before the link is given, not once the person is there
@@ -109,6 +112,7 @@ def play_web(
         name=name,
         announce=announce,
         make_view=link.make_view,
+        provenance=provenance,
     )
     timing = dict(session.recording.realtime or {})
     server.ask({**link.session_screen("finished"), "button": "Continue"}, {"continue"})
@@ -255,11 +259,12 @@ def web_study(
     """Take one participant through the study in the browser (see the module's docstring);
     returns their folder. ``resume`` goes on with a registered person's unfinished study.
     ``server`` is started once the study is set up, if it is not yet (its link handed to
-    ``ready``)."""
+    ``ready``). Every session's recording names the versions taken as this call starts."""
     from acord_bench.human.registry import Registry
     from acord_bench.human.study import MECHANISMS, _check_sessions
 
     registry = Registry(out, design, questionnaire)
+    provenance = capture_provenance()  # the code every session of this run runs
     person = registry.resume(participant) if resume else registry.register(participant)
     _check_sessions(registry, participant)
     q = registry.questionnaire
@@ -353,6 +358,7 @@ def web_study(
             pictures=cache,
             kind=kind,
             announce=announce,
+            provenance=provenance,
         )
         registry.record_trial(participant, trial, realtime=timing)
     registry.finish_if_done(participant)
