@@ -119,6 +119,18 @@ class CanvasWindow:
     __hash__ = None  # type: ignore[assignment]
 
 
+def _window(
+    paint: np.ndarray, template: np.ndarray | None, x_max: float, y_max: float, resolution: float
+) -> CanvasWindow:
+    """``CanvasWindow(paint, template, x_max, y_max, resolution)``, made without the frozen
+    dataclass's one ``object.__setattr__`` per field (the env makes one every step)."""
+    window = object.__new__(CanvasWindow)
+    window.__dict__.update(
+        paint=paint, template=template, x_max=x_max, y_max=y_max, resolution=resolution
+    )
+    return window
+
+
 #: How far around the brush (m) the env's window reaches: the sections' reach behind the
 #: brush and to each side.
 WINDOW_RADIUS = 0.03
@@ -132,14 +144,15 @@ def canvas_window(
 ) -> CanvasWindow:
     """The square window of ``canvas`` (and of ``template``, a raster on its grid) reaching
     ``radius`` around ``centre_xy``: copies of a few thousand pixels, clipped to the canvas."""
+    cx, cy = float(centre_xy[0]), float(centre_xy[1])
     res = canvas.resolution
     h, w = canvas.shape
-    r = (canvas.x_max - float(centre_xy[0])) / res
-    c = (canvas.y_max - float(centre_xy[1])) / res
+    r = (canvas.x_max - cx) / res
+    c = (canvas.y_max - cy) / res
     span = radius / res
     r0, r1 = min(max(int(r - span), 0), h), min(max(int(r + span) + 1, 0), h)
     c0, c1 = min(max(int(c - span), 0), w), min(max(int(c + span) + 1, 0), w)
-    return CanvasWindow(
+    return _window(
         canvas.paint[r0:r1, c0:c1].copy(),
         None if template is None else template[r0:r1, c0:c1].copy(),
         canvas.x_max - r0 * res,
