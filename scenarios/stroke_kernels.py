@@ -36,17 +36,17 @@ def read_sections(
     half: int,
     limit: int,
     margin: float,
-) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, int, int, int]:
+) -> tuple[int, np.ndarray, int, np.ndarray, int, int, int]:
     """Read the sections (``centres``, ``normals`` ``(k, 2)``) of a boolean ``paint`` raster,
     ``2 * half + 1`` samples each, one pixel apart, the middle one at the centre.
 
-    Returns ``runs`` (``(limit, 3)``: row, start, stop of the painted run nearest the middle
-    sample, of two as near the one before it, in the first ``limit`` sections that hold
-    paint), how many were found, which of them are laid in full (a run at least 3/4 of the
-    second longest), and with ``with_template`` (``template`` on ``paint``'s grid), of the
-    red samples within ``margin`` pixels of each laid run, each bare one's offset from the
-    run's middle (``(laid, samples)``, 0 where none), and the red, bare and red-seeing
-    section counts.
+    In each of the first ``limit`` sections that hold paint it takes the painted run nearest
+    the middle sample (of two as near, the one before it); those laid in full are the runs
+    at least 3/4 of the second longest. Returns how many sections found paint, the rows of
+    those laid in full and the sum of their run lengths (samples), and with
+    ``with_template`` (``template`` on ``paint``'s grid), of the red samples within
+    ``margin`` pixels of each laid run, each bare one's offset from the run's middle
+    (``(laid, samples)``, 0 where none), and the red, bare and red-seeing section counts.
     """
     k = centres.shape[0]
     n = 2 * half + 1
@@ -100,19 +100,27 @@ def read_sections(
     laid = np.zeros(limit, np.bool_)
     offsets = np.zeros((0, n), np.float64)
     if found == 0:
-        return runs, found, laid, offsets, 0, 0, 0
+        return 0, np.zeros(0, np.int64), 0, offsets, 0, 0, 0
     lengths = np.empty(found, np.int64)
     for i in range(found):
         lengths[i] = runs[i, 2] - runs[i, 1]
     ordered = np.sort(lengths)
     ref = ordered[found - 2] if found > 1 else ordered[0]
     n_laid = 0
+    laid_sum = 0
     for i in range(found):
         if lengths[i] >= 0.75 * ref:
             laid[i] = True
             n_laid += 1
+            laid_sum += lengths[i]
+    rows = np.empty(n_laid, np.int64)
+    k = 0
+    for i in range(found):
+        if laid[i]:
+            rows[k] = runs[i, 0]
+            k += 1
     if not with_template:
-        return runs, found, laid, offsets, 0, 0, 0
+        return found, rows, laid_sum, offsets, 0, 0, 0
     flat_template = template.ravel()
     offsets = np.empty((n_laid, n), np.float64)
     total = n_bare = line_seen = 0
@@ -136,7 +144,7 @@ def read_sections(
             offsets[row, j] = (j - mid) * bare
         line_seen += int(seen_here)
         row += 1
-    return runs, found, laid, offsets, total, n_bare, line_seen
+    return found, rows, laid_sum, offsets, total, n_bare, line_seen
 
 
 __all__ = ["read_sections"]

@@ -76,58 +76,77 @@ def sections_behind(
     :data:`MAX_TURN_DEG` from the heading at the first, are dropped; a brush that has not
     moved :data:`STILL_PATH` gets ``count`` sections at itself, normal to y."""
     # plain floats: a few dozen points, walked once (numpy's per-call cost would dominate)
-    pts = path_xy.tolist() if isinstance(path_xy, np.ndarray) else list(path_xy)
-    if not pts:
+    seq = path_xy.tolist() if isinstance(path_xy, np.ndarray) else path_xy
+    if not len(seq):
         raise ValueError("sections_behind needs at least one brush position")
-    pts.reverse()  # from the brush back
-    # The sections' grid reaches back at most ``reach``: the walk stops at the first point
-    # beyond it (every length the grid reads is then the one a full walk gives: the same sums
-    # in the same order, and each clamp at the total leaves a point inside ``reach`` alone).
+    # From the brush back. The sections' grid reaches back at most ``reach``: the walk stops
+    # at the first point beyond it (every length the grid reads is then the one a full walk
+    # gives: the same sums in the same order, and each clamp at the total leaves a point
+    # inside ``reach`` alone).
     reach = max(skip - spacing, skip + spacing * count, STILL_PATH)
+    back = reversed(seq)
+    here = next(back)
+    pts = [here]
     arc = [0.0]
-    x0, y0 = pts[0]
-    for k in range(1, len(pts)):
-        x1, y1 = pts[k]
-        total = arc[-1] + math.hypot(x1 - x0, y1 - y0)
+    x0, y0 = here
+    total = 0.0
+    hypot = math.hypot
+    for point in back:
+        x1, y1 = point
+        total = total + hypot(x1 - x0, y1 - y0)
         arc.append(total)
+        pts.append(point)
         if total >= reach:
             break
         x0, y0 = x1, y1
-    total = arc[-1]
     if total < STILL_PATH:
-        x, y = float(pts[0][0]), float(pts[0][1])
+        x, y = float(here[0]), float(here[1])
         return np.tile([x, y], (count, 1)), np.tile([0.0, 1.0], (count, 1))
     n = 0
     for j in range(count):
         if skip + spacing * j <= total:
             n += 1
+        elif spacing >= 0.0:  # the rest lie further back still
+            break
     n = n or 1
     # the path at skip + (j - 1) * spacing, j = 0 .. n + 1: section j's centre is point
-    # j + 1, its heading from point j + 2 to point j (a spacing either side)
-    grid, i = [], 1
+    # j + 1, its heading from point j + 2 to point j (a spacing either side); the clamps are
+    # Python's min(max(d, 0.0), total)
+    grid: list[tuple[float, float]] = []
+    i, last = 1, len(arc) - 1
     for j in range(n + 2):
-        d = min(max(skip + (j - 1) * spacing, 0.0), total)
-        while i < len(arc) - 1 and arc[i] < d:
+        d = skip + (j - 1) * spacing
+        if d < 0.0:
+            d = 0.0
+        if total < d:
+            d = total
+        while i < last and arc[i] < d:
             i += 1
-        seg = arc[i] - arc[i - 1]
-        f = (d - arc[i - 1]) / seg if seg > 0.0 else 0.0
+        a0 = arc[i - 1]
+        seg = arc[i] - a0
+        f = (d - a0) / seg if seg > 0.0 else 0.0
         (x0, y0), (x1, y1) = pts[i - 1], pts[i]
         grid.append((x0 + f * (x1 - x0), y0 + f * (y1 - y0)))
-    centres, normals = [], []
-    first: tuple[float, float] | None = None
+    rows: list[tuple[float, float]] = []  # the centres, then the normals
+    normals: list[tuple[float, float]] = []
+    fx = fy = 0.0
     for j in range(n):
-        hx, hy = grid[j][0] - grid[j + 2][0], grid[j][1] - grid[j + 2][1]
-        norm = math.hypot(hx, hy)
+        (ax, ay), (bx, by) = grid[j], grid[j + 2]
+        hx, hy = ax - bx, ay - by
+        norm = hypot(hx, hy)
         hx, hy = (hx / norm, hy / norm) if norm > 1e-12 else (1.0, 0.0)
-        if first is None:
-            first = (hx, hy)
-        elif hx * first[0] + hy * first[1] < _COS_TURN:
+        if j == 0:
+            fx, fy = hx, hy
+        elif hx * fx + hy * fy < _COS_TURN:
             # past a sharp turn (the heart's point) a section normal to the path there
             # would cut the stroke laid before the turn lengthwise: read only up to it
             break
-        centres.append(grid[j + 1])
+        rows.append(grid[j + 1])
         normals.append((-hy, hx))
-    return np.array(centres), np.array(normals)
+    k = len(rows)
+    rows += normals
+    both = np.array(rows)
+    return both[:k], both[k:]
 
 
 @lru_cache(maxsize=4)
@@ -240,7 +259,7 @@ def measure_stroke(
     ):
         return _measure_numpy(paint, template, x_max, y_max, res, centres, normals, half, limit)
     margin = 3.0e-3 / res
-    runs, found, laid_mask, offsets, total, n_bare, line_seen = kernels.read_sections(
+    found, rows, laid_sum, offsets, total, n_bare, line_seen = kernels.read_sections(
         paint,
         paint if template is None else template,
         template is not None,
@@ -256,31 +275,22 @@ def measure_stroke(
     if found == 0:
         return NOTHING_SEEN
     heading = (float(normals[0, 1]), float(-normals[0, 0]))
-    laid = [
-        (row, start, stop)
-        for (row, start, stop), keep in zip(
-            runs[:found].tolist(), laid_mask[:found].tolist(), strict=True
-        )
-        if keep
-    ]
-    width = sum(stop - start for _, start, stop in laid) / len(laid) * res
+    # the mean run length of the sections laid in full (a Python int over an int: the
+    # correctly rounded quotient, as the numpy code's sum over its list divides)
+    width = laid_sum / len(rows) * res
     if template is None or total == 0:
         return StrokeMeasure(width, found, 0, 0.0, (0.0, 0.0), heading)
-    gap = _mean_offset(offsets, laid, normals, res, n_bare) if n_bare else (0.0, 0.0)
+    gap = _mean_offset(offsets, rows, normals, res, n_bare) if n_bare else (0.0, 0.0)
     return StrokeMeasure(width, found, line_seen, n_bare / total, gap, heading)
 
 
 def _mean_offset(
-    offsets: np.ndarray,
-    laid: list[tuple[int, int, int]],
-    normals: np.ndarray,
-    res: float,
-    n_bare: int,
+    offsets: np.ndarray, rows: np.ndarray | list[int], normals: np.ndarray, res: float, n_bare: int
 ) -> tuple[float, float]:
     """The mean world vector from the paint's centre to the ``n_bare`` bare red samples of the
-    ``laid`` runs (``offsets``: laid sections x samples, each bare sample's offset in pixels
-    from its run's middle, 0 elsewhere)."""
-    vec = offsets.sum(axis=1) @ normals[[row for row, _, _ in laid]] * (res / n_bare)
+    runs laid in full in sections ``rows`` (``offsets``: laid sections x samples, each bare
+    sample's offset in pixels from its run's middle, 0 elsewhere)."""
+    vec = offsets.sum(axis=1) @ normals[rows] * (res / n_bare)
     return (float(vec[0]), float(vec[1]))
 
 
@@ -337,7 +347,7 @@ def _measure_numpy(
     if n_bare:
         # the mean vector from the paint's centre to the bare red samples
         mid = 0.5 * (lo + hi - 1.0)
-        gap = _mean_offset((idx[None, :] - mid[:, None]) * bare, laid, normals, res, n_bare)
+        gap = _mean_offset((idx[None, :] - mid[:, None]) * bare, full, normals, res, n_bare)
     line_seen = int(red.any(axis=1).sum())
     return StrokeMeasure(width, len(runs), line_seen, n_bare / total, gap, heading)
 
