@@ -6,12 +6,13 @@ Part of the policy head (:mod:`acord_bench.policies.head`). The functions
 arrays; :class:`PolicyCommand`, which the head runs every control step, takes the same IEEE
 operations in the same order on the four entries as plain floats (a numpy call on a
 four-vector costs more than its arithmetic), each float32 result rounded as numpy rounds it,
-so its commands are the functions' to the bit (``tests/policies/test_serving.py`` checks
+so its commands are the functions' to the bit (``tests/policies/test_head.py`` checks
 it). No torch and no training library here.
 """
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -28,6 +29,13 @@ def _f32(value: float) -> float:
     return float(np.float32(value))
 
 
+#: An x-y pair whose ``x * x + y * y`` is below this share of a length's square is surely no
+#: longer than that length as ``np.hypot`` computes it (within an ulp of the true length;
+#: the sum of squares is within two float64 ulps of its square: the margin is far wider),
+#: so the hypot, which only decides whether to shorten it, need not be taken.
+_SURELY_SHORTER = 1.0 - 1e-6
+
+
 def _frame_xy(a0: float, a1: float, direction: tuple[float, float] | None) -> tuple[float, float]:
     """The x-y of a ``waypoint``-frame action (along, across) in world x-y, in float64,
     shortened to length 1 at most (:func:`waypoint_frame_to_world`)."""
@@ -35,9 +43,10 @@ def _frame_xy(a0: float, a1: float, direction: tuple[float, float] | None) -> tu
     # float(a0) * along + float(a1) * across, across = (-along[1], along[0])
     x = a0 * al0 + a1 * -al1
     y = a0 * al1 + a1 * al0
-    speed = float(np.hypot(x, y))
-    if speed > 1.0:
-        x, y = x / speed, y / speed
+    if not x * x + y * y < _SURELY_SHORTER:  # NaN too
+        speed = float(np.hypot(x, y))
+        if speed > 1.0:
+            x, y = x / speed, y / speed
     return x, y
 
 
@@ -141,7 +150,7 @@ class PolicyCommand:
             x, y = _frame_xy(a[0], a[1], unit_xy(float(flat[w]), float(flat[w + 1])))
             a[0], a[1] = _f32(x), _f32(y)
         cap = self.speed_cap
-        if cap is not None:
+        if cap is not None and not a[0] * a[0] + a[1] * a[1] < cap * cap * _SURELY_SHORTER:
             x32, y32 = np.float32(a[0]), np.float32(a[1])
             speed = float(np.hypot(x32, y32))  # float32, as cap_speed's
             if not speed <= cap:  # NaN too, as cap_speed
@@ -151,9 +160,16 @@ class PolicyCommand:
             p = layout()["previous_action"].start
             flat = np.asarray(observation).reshape(-1)
             previous = flat[p : p + 4].astype(np.float32).tolist()
-            beta, rest = self._beta, self._rest
-            for i in self._axes:
-                a[i] = float(beta * np.float32(previous[i]) + rest * np.float32(a[i]))
+            # beta * previous + rest * a in float32: each product of two float32 values is
+            # exact in float64 and each sum of two rounds innocuously there (53 >= 2 * 24 + 2
+            # bits), so one rounding to float32 (array "f": a C cast, to nearest) of each is
+            # numpy's float32 arithmetic to the bit.
+            beta, rest, axes = float(self._beta), float(self._rest), self._axes
+            terms = array("f", [beta * previous[i] for i in axes] + [rest * a[i] for i in axes])
+            n = len(axes)
+            filtered = array("f", [terms[j] + terms[n + j] for j in range(n)])
+            for i, value in zip(axes, filtered, strict=True):
+                a[i] = value
         return a
 
 
