@@ -34,9 +34,16 @@ def study_cost_lines(study: dict[str, Any]) -> list[str]:
         "|---|---|---|",
         f"| plan ({pr['episodes']:,} episodes drawn and keyed) | {pr['plan_s']:.1f} | "
         f"measured at {pr['replications']} replications |",
-        f"| episodes | {pr['episodes_s']:.0f} | {pr['episodes']:,} at "
-        f"{two['episodes_per_s']:.2f} episodes/s, the rate measured over {study['episodes']} "
-        "(workers' start-up included) |",
+        (
+            f"| episodes | {pr['episodes_s']:.0f} | the sweep's fixed {pr['sweep_fixed_s']:.1f} s "
+            f"(workers' start-up and end, measured) + {pr['episodes']:,} at "
+            f"{pr['steady_episodes_per_s']:.2f} episodes/s, the steady rate measured over "
+            f"{study['episodes']} |"
+            if "steady_episodes_per_s" in pr
+            else f"| episodes | {pr['episodes_s']:.0f} | {pr['episodes']:,} at "
+            f"{two['episodes_per_s']:.2f} episodes/s, the rate measured over "
+            f"{study['episodes']} (workers' start-up included) |"
+        ),
         f"| rows read back, participants' plans | {pr['table_s']:.1f} | measured at {n}, scaled |",
         f"| analysis (every finding in every study, power) | {pr['analysis_s']:.1f} | measured "
         f"at {pr['replications']} (the measured participants copied) |",
@@ -48,12 +55,14 @@ def study_cost_lines(study: dict[str, Any]) -> list[str]:
 def cluster_lines(study: dict[str, Any]) -> list[str]:
     """What bounds a study on many workers, and the throughput expected on n of them."""
     parent, runs = study["parent"], study["runs"]
-    per_worker = runs["1 worker"]["episodes_per_s"]
+    one = runs["1 worker"]
+    per_worker = one.get("steady_episodes_per_s", one["episodes_per_s"])
     ray_eff = study.get("ray_over_local_started", math.nan)
     ray_eff = min(1.0, ray_eff) if math.isfinite(ray_eff) else 1.0
     bound = 1000.0 / parent["per_episode_ms"]
     pr = study["projection"]
     fixed = pr["plan_s"] + pr["table_s"] + pr["analysis_s"] + pr["files_s"]
+    fixed += pr.get("sweep_fixed_s", 0.0)  # the workers' start-up and end, once
     lines = [
         "Episodes are independent, so a study's episodes scale with workers until the parent "
         "binds: it plans, writes each finished episode's row (one SQLite commit, so a killed "

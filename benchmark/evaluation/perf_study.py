@@ -2,14 +2,20 @@
 ``paper``, run with 1 worker, 2 workers and on Ray, each into a fresh folder and timed by part
 (:func:`study_cost`), and from those runs:
 
-- the speed-up of 2 workers over 1 (the episodes' part of the run, workers' start-up
-  included) over this machine's ceiling for two processes on the same episodes
-  (:func:`~acord_bench.evaluation.perf_parallel.parallel_ceiling`);
+- the speed-up of 2 workers over 1 over this machine's ceiling for two processes on the same
+  episodes (:func:`~acord_bench.evaluation.perf_parallel.parallel_ceiling`). Both count the
+  same things: the ceiling times its loops after their start-up (imports, the world, the
+  policies, the first episode of each kind), so the speed-up is that of the sweeps' *steady*
+  rates (:func:`steady_rate`: the episodes finished once every worker has finished its
+  first, over the time from then to the last), not of their whole runs, which add the same
+  fixed start-up (seconds: torch and numba's caches loading in every worker) to both; the
+  whole runs' speed-up is reported beside it;
 - Ray over the local pool on the same cores;
 - the cost of a study of ``target_replications`` (100 by default): a *projection*, the plan
   and the analysis measured at that size (the plan drawn, the analysis run over the measured
-  participants copied to that many studies), the episodes at the rate the 2-worker run
-  measured;
+  participants copied to that many studies), the episodes as the 2-worker run's fixed part
+  (its sweep less its episodes at the steady rate: the workers' start-up and end, paid once
+  whatever the study's size) plus the target's episodes at its steady rate;
 - the parent's own work per episode (the row's commit, the row's transfer, the plan's share):
   what bounds a cluster of many workers, whose episodes are independent.
 """
@@ -20,19 +26,52 @@ import math
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from acord_bench.sweep.engine import SweepTimeline
 
 #: The backends :func:`study_cost` runs, by name: (backend, workers).
 RUNS = {"1 worker": ("local", 1), "2 workers": ("local", 2), "ray": ("ray", 2)}
 
 
+def steady_rate(timeline: SweepTimeline) -> dict[str, float]:
+    """A sweep's steady rate and its start-up, from when its rows arrived: ``first_s``,
+    the seconds from the sweep's start until every worker had finished an episode (where
+    the rows do not say which worker ran them, Ray's: until as many rows as workers had
+    come), and ``episodes_per_s``, the rows that came after that moment over the seconds
+    from it to the last row (the workers' last episodes, one finishing while the other
+    idles, included). NaN where no row came after it."""
+    rows = timeline.rows
+    nan = {"first_s": math.nan, "episodes_per_s": math.nan}
+    if not rows or timeline.workers < 1:
+        return nan
+    first: dict[int, float] = {}
+    for at, slot in rows:
+        first.setdefault(slot, at)
+    if -1 not in first and len(first) == timeline.workers:
+        since = max(first.values())
+    elif len(rows) >= timeline.workers:
+        since = rows[timeline.workers - 1][0]
+    else:
+        return nan
+    after = sum(at > since for at, _ in rows)
+    span = rows[-1][0] - since
+    if not after or span <= 0:
+        return nan
+    return {"first_s": since - timeline.started, "episodes_per_s": after / span}
+
+
 def timed_study(design: Any, out: Path, *, backend: str = "local", workers: int = 2) -> dict:
     """One ``simulate-study`` into ``out`` (a fresh folder), its seconds by part (see
     :func:`~acord_bench.evaluation.study_report.simulate_study`), ``total_s`` and
-    ``episodes_per_s`` (the episodes over their part). On Ray a local cluster of ``workers``
-    CPUs is started first and stopped after: its start-up is ``startup_s``, apart from the
-    rest (a user with a running cluster, ``--address``, does not pay it)."""
+    ``episodes_per_s`` (the episodes over their part); ``steady_episodes_per_s`` and
+    ``first_s`` (:func:`steady_rate`) and ``fixed_s``, the sweep's part that is not its
+    episodes at the steady rate (the workers' start-up and end). On Ray a local cluster of
+    ``workers`` CPUs is started first and stopped after: its start-up is ``startup_s``,
+    apart from the rest (a user with a running cluster, ``--address``, does not pay it)."""
     from acord_bench.evaluation.study_report import simulate_study
+    from acord_bench.sweep.engine import sweep_timeline
 
     timings: dict[str, float] = {}
     startup = 0.0
@@ -45,21 +84,24 @@ def timed_study(design: Any, out: Path, *, backend: str = "local", workers: int 
         startup = time.perf_counter() - start
     try:
         start = time.perf_counter()
-        simulate_study(
-            design,
-            out,
-            workers=workers,
-            backend=backend,
-            progress=False,
-            command="acord-bench perf",
-            timings=timings,
-        )
+        with sweep_timeline() as timeline:
+            simulate_study(
+                design,
+                out,
+                workers=workers,
+                backend=backend,
+                progress=False,
+                command="acord-bench perf",
+                timings=timings,
+            )
         total = time.perf_counter() - start
     finally:
         if backend == "ray":
             import ray
 
             ray.shutdown()
+    steady = steady_rate(timeline)
+    rate = steady["episodes_per_s"]
     return {
         "backend": backend,
         "workers": workers,
@@ -67,6 +109,9 @@ def timed_study(design: Any, out: Path, *, backend: str = "local", workers: int 
         "startup_s": startup,
         "total_s": total,
         "episodes_per_s": timings["ran"] / timings["sweep_s"] if timings["sweep_s"] else math.nan,
+        "steady_episodes_per_s": rate,
+        "first_s": steady["first_s"],
+        "fixed_s": timings["sweep_s"] - timings["ran"] / rate if math.isfinite(rate) else math.nan,
     }
 
 
@@ -182,7 +227,8 @@ def study_cost(
     target_jobs = len(plan_study(target))
     plan_target = time.perf_counter() - start
     analysis_target = analysis_seconds(table, target_replications)
-    episodes_target = target_jobs / two["episodes_per_s"]
+    # The fixed part once, then every episode at the steady rate (see the module notes).
+    episodes_target = two["fixed_s"] + target_jobs / two["steady_episodes_per_s"]
     scale = target_replications / replications
     projected = (
         plan_target + episodes_target + two["table_s"] * scale + analysis_target + two["files_s"]
@@ -194,7 +240,7 @@ def study_cost(
     ceiling = parallel_ceiling(
         sample_jobs(plan_study(design), ceiling_jobs), out_root / "ceiling", repeats=ceiling_repeats
     )
-    speedup = one["sweep_s"] / two["sweep_s"]
+    speedup = two["steady_episodes_per_s"] / one["steady_episodes_per_s"]
     out: dict[str, Any] = {
         "participants": participants,
         "replications": replications,
@@ -203,6 +249,7 @@ def study_cost(
         "episodes": int(two["planned"]),
         "runs": runs,
         "two_workers_speedup": speedup,
+        "two_workers_whole_run_speedup": one["sweep_s"] / two["sweep_s"],
         "ceiling": ceiling,
         "two_workers_of_ceiling": speedup / ceiling["speedup"],
         "parent": parent,
@@ -211,6 +258,8 @@ def study_cost(
             "episodes": target_jobs,
             "plan_s": plan_target,
             "episodes_s": episodes_target,
+            "sweep_fixed_s": two["fixed_s"],
+            "steady_episodes_per_s": two["steady_episodes_per_s"],
             "table_s": two["table_s"] * scale,
             "analysis_s": analysis_target,
             "files_s": two["files_s"],

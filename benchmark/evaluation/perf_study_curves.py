@@ -51,6 +51,8 @@ def _point(run: dict[str, Any], design: Any) -> dict[str, Any]:
         "sweep_s": run["sweep_s"],
         "fixed_s": fixed,
         "episodes_per_s": run["episodes_per_s"],
+        "steady_episodes_per_s": run["steady_episodes_per_s"],
+        "sweep_fixed_s": run["fixed_s"],
         "s_per_episode": run["sweep_s"] / episodes if episodes else math.nan,
     }
 
@@ -123,21 +125,29 @@ def write_study_curves(curves: dict[str, Any], folder: Path) -> list[str]:
             pts = [p for p in scaling if p["backend"] == backend]
             if pts:
                 label = "local pool" if backend == "local" else "Ray (started cluster)"
+                line = ax.plot(
+                    [p["workers"] for p in pts],
+                    [p["steady_episodes_per_s"] for p in pts],
+                    marker="o",
+                    label=f"{label}, steady",
+                )
                 ax.plot(
                     [p["workers"] for p in pts],
                     [p["episodes_per_s"] for p in pts],
                     marker="o",
-                    label=label,
+                    ls=":",
+                    color=line[0].get_color(),
+                    label=f"{label}, whole run (start-up included)",
                 )
         base = [p for p in scaling if p["backend"] == "local" and p["workers"] == 1]
         if base:
             ws = sorted({p["workers"] for p in scaling})
-            rate = base[0]["episodes_per_s"]
+            rate = base[0]["steady_episodes_per_s"]
             ax.plot(
                 ws, [rate * w for w in ws], ls="--", color="grey", label="linear (1 worker x n)"
             )
         ax.set_xlabel("workers")
-        ax.set_ylabel("episodes per second (the episodes' part)")
+        ax.set_ylabel("episodes per second")
         p0 = scaling[0]
         ax.set_title(
             f"simulate-study {p0['participants']} x {p0['replications']}: throughput vs workers"
@@ -153,13 +163,19 @@ def write_study_curves(curves: dict[str, Any], folder: Path) -> list[str]:
             f"### simulate-study {p0['participants']} participants x {p0['replications']} "
             "replication(s), the paper's three controllers: workers and backends",
             "",
-            "| backend | workers | episodes | total s | Ray start-up s | episodes s | episodes/s |",
-            "|---|---|---|---|---|---|---|",
+            "Steady: the episodes finished once every worker had finished its first, per second "
+            "from then to the last; fixed: the episodes' part less its episodes at that rate "
+            "(the workers' start-up and end).",
+            "",
+            "| backend | workers | episodes | total s | Ray start-up s | episodes s | "
+            "episodes/s | steady episodes/s | fixed s |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for p in scaling:
             lines.append(
                 f"| {p['backend']} | {p['workers']} | {p['episodes']} | {p['total_s']:.1f} | "
-                f"{p['startup_s']:.1f} | {p['sweep_s']:.1f} | {p['episodes_per_s']:.2f} |"
+                f"{p['startup_s']:.1f} | {p['sweep_s']:.1f} | {p['episodes_per_s']:.2f} | "
+                f"{p['steady_episodes_per_s']:.2f} | {p['sweep_fixed_s']:.1f} |"
             )
         lines += ["", "![study scaling](study_scaling.png)", ""]
     if growth:

@@ -58,9 +58,18 @@ def _workers_detail(report: dict[str, Any]) -> str:
         return ""
     one, two = st["runs"]["1 worker"], st["runs"]["2 workers"]
     ceiling = st["ceiling"]
+    if "steady_episodes_per_s" in two:  # the steady rates (reports from before: whole runs)
+        how = (
+            f"steady {two['steady_episodes_per_s']:.2f} / {one['steady_episodes_per_s']:.2f} "
+            f"episodes/s; whole runs {st['two_workers_whole_run_speedup']:.2f} = "
+            f"{one['sweep_s']:.1f} s / {two['sweep_s']:.1f} s, {two['fixed_s']:.1f} s of it "
+            "fixed"
+        )
+    else:
+        how = f"{one['sweep_s']:.1f} s / {two['sweep_s']:.1f} s"
     return (
-        f"speed-up {st['two_workers_speedup']:.2f} ({one['sweep_s']:.1f} s / "
-        f"{two['sweep_s']:.1f} s, the episodes of simulate-study {st['participants']} x "
+        f"speed-up {st['two_workers_speedup']:.2f} ({how}, the episodes of simulate-study "
+        f"{st['participants']} x "
         f"{st['replications']}, {st['episodes']} episodes); ceiling {ceiling['speedup']:.2f} "
         f"(two episode loops side by side vs one, {ceiling['episodes']} of its episodes, "
         f"median of {len(ceiling['alone_s'])})"
@@ -84,6 +93,14 @@ def _study_detail(report: dict[str, Any]) -> str:
     if not st:
         return ""
     pr, two = st["projection"], st["runs"]["2 workers"]
+    if "steady_episodes_per_s" in pr:
+        return (
+            f"a projection: {pr['sweep_fixed_s']:.0f} s fixed + {pr['episodes']} episodes at "
+            f"{pr['steady_episodes_per_s']:.2f} episodes/s (the steady rate measured, "
+            f"{st['replications']} replications, 2 workers) = {pr['episodes_s'] / 60:.1f} min, "
+            f"plan {pr['plan_s']:.1f} s and analysis {pr['analysis_s']:.1f} s (measured at "
+            f"{pr['replications']})"
+        )
     return (
         f"a projection: {pr['episodes']} episodes at {two['episodes_per_s']:.2f} episodes/s "
         f"(measured, {st['replications']} replications, 2 workers) = "

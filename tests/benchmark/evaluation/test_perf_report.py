@@ -29,6 +29,9 @@ def _run(backend: str, workers: int, sweep_s: float) -> dict[str, Any]:
         "startup_s": 3.0 if backend == "ray" else 0.0,
         "total_s": sweep_s + 3.1,
         "episodes_per_s": 276.0 / sweep_s,
+        "steady_episodes_per_s": 280.0 / (sweep_s - 4.0),
+        "first_s": 4.5,
+        "fixed_s": sweep_s - 276.0 * (sweep_s - 4.0) / 280.0,
     }
 
 
@@ -45,7 +48,8 @@ def report() -> dict[str, Any]:
             "2 workers": _run("local", 2, 33.0),
             "ray": _run("ray", 2, 35.0),
         },
-        "two_workers_speedup": 60.0 / 33.0,
+        "two_workers_speedup": 56.0 / 29.0,
+        "two_workers_whole_run_speedup": 60.0 / 33.0,
         "ceiling": {
             "episodes": 40,
             "processes": 2,
@@ -53,7 +57,7 @@ def report() -> dict[str, Any]:
             "side_by_side_s": [8.6, 8.9, 8.8],
             "speedup": 1.84,
         },
-        "two_workers_of_ceiling": (60.0 / 33.0) / 1.84,
+        "two_workers_of_ceiling": (56.0 / 29.0) / 1.84,
         "parent": {
             "rows": 200.0,
             "write_ms": 12.0,
@@ -67,6 +71,8 @@ def report() -> dict[str, Any]:
             "episodes": 13800,
             "plan_s": 2.0,
             "episodes_s": 1650.0,
+            "sweep_fixed_s": 4.4,
+            "steady_episodes_per_s": 280.0 / 29.0,
             "table_s": 10.0,
             "analysis_s": 9.0,
             "files_s": 1.0,
@@ -131,6 +137,31 @@ def test_every_target_has_a_row_with_its_value_target_and_verdict() -> None:
     assert rows[titles["study_minutes"]][2] == "<= 15"
     assert "a projection" in rows[titles["study_minutes"]][4]
     assert "ceiling 1.84" in rows[titles["two_workers_of_ceiling"]][4]
+    assert "steady 9.66 / 5.00 episodes/s" in rows[titles["two_workers_of_ceiling"]][4]
+    assert "4 s fixed + 13800 episodes at 9.66" in rows[titles["study_minutes"]][4]
+
+
+def _before_steady_rates(rep: dict[str, Any]) -> dict[str, Any]:
+    """``rep`` as a report made before the steady rates were measured."""
+    study = rep["study"]
+    for run in study["runs"].values():
+        for key in ("steady_episodes_per_s", "first_s", "fixed_s"):
+            run.pop(key, None)
+    for key in ("sweep_fixed_s", "steady_episodes_per_s"):
+        study["projection"].pop(key)
+    study.pop("two_workers_whole_run_speedup")
+    return rep
+
+
+def test_a_report_from_before_the_steady_rates_still_makes_its_table_and_page() -> None:
+    rep = _before_steady_rates(report())
+    rows = _rows(perf_table.table(rep))
+    titles = {key: title for title, key, _ in perf_table.rows(rep)}
+    assert "60.0 s / 33.0 s" in rows[titles["two_workers_of_ceiling"]][4]
+    assert "13800 episodes at 8.36 episodes/s" in rows[titles["study_minutes"]][4]
+    text = "\n".join(perf_page.study_cost_lines(rep["study"]))
+    assert "(workers' start-up included)" in text
+    assert perf_page.cluster_lines(rep["study"])
 
 
 def test_a_figure_not_measured_says_so() -> None:
@@ -194,7 +225,7 @@ def test_the_cluster_table_grows_linearly_until_the_parents_bound() -> None:
         for cells in ([c.strip() for c in line.strip("|").split("|")] for line in lines)
         if len(cells) == 3 and cells[0].isdigit()
     }
-    per_worker = study["runs"]["1 worker"]["episodes_per_s"]
+    per_worker = study["runs"]["1 worker"]["steady_episodes_per_s"]
     eff = study["ray_over_local_started"]
     bound = 1000 / study["parent"]["per_episode_ms"]
     for n, rate in rates.items():

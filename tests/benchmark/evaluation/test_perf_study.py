@@ -26,6 +26,7 @@ from acord_bench.evaluation.study import (
 from acord_bench.metrics import METRICS
 from acord_bench.stats import effect_size
 from acord_bench.store import EpisodeRow, ResultsStore
+from acord_bench.sweep.engine import SweepTimeline
 
 #: A study of three episodes (one controller, one shape): the machinery, not the findings.
 TINY = StudyDesign(participants=3, replications=1, controllers=("library",), scenarios=("heart",))
@@ -64,6 +65,47 @@ def test_the_copied_table_holds_every_study_of_the_same_participants() -> None:
         perf_study.copied_table(ParticipantScores(), 3)
 
 
+@given(
+    workers=st.integers(1, 4),
+    episodes=st.integers(2, 30),
+    startup=st.floats(0.0, 20.0),
+    each=st.floats(0.01, 5.0),
+    late=st.integers(0, 3),
+)
+@settings(max_examples=80, deadline=None)
+def test_the_steady_rate_leaves_out_the_start_up_whatever_it_costs(
+    workers: int, episodes: int, startup: float, each: float, late: int
+) -> None:
+    """Workers that start up for ``startup`` s, one of them ``late`` episodes later, then
+    finish an episode every ``each`` s: the steady rate is the rows after the last first
+    one over the time since, and the start-up is when that last first row came."""
+    timeline = SweepTimeline(workers=workers, started=100.0)
+    delay = late * each if workers > 1 else 0.0  # the last worker's, where it has others
+    rows = []
+    for w in range(workers):
+        begin = 100.0 + startup + (delay if w == workers - 1 else 0.0)
+        rows += [(begin + k * each, w) for k in range(1, episodes + 1)]
+    timeline.rows = sorted(rows)
+    got = perf_study.steady_rate(timeline)
+    since = 100.0 + startup + delay + each
+    after = sum(at > since for at, _ in rows)
+    assert got["first_s"] == since - 100.0
+    assert got["episodes_per_s"] == after / (max(at for at, _ in rows) - since)
+    # without the workers' slots (Ray's rows): from the row that makes one per worker
+    blind = SweepTimeline(
+        workers=workers, started=100.0, rows=[(at, -1) for at, _ in timeline.rows]
+    )
+    assert perf_study.steady_rate(blind)["first_s"] == timeline.rows[workers - 1][0] - 100.0
+
+
+def test_a_sweep_with_one_row_or_none_has_no_steady_rate() -> None:
+    for rows in ([], [(1.0, 0)]):
+        got = perf_study.steady_rate(SweepTimeline(workers=1, started=0.0, rows=rows))
+        assert math.isnan(got["episodes_per_s"])
+    two = SweepTimeline(workers=2, started=0.0, rows=[(1.0, 0)])
+    assert math.isnan(perf_study.steady_rate(two)["episodes_per_s"])
+
+
 def test_a_sample_of_jobs_keeps_the_plans_mix() -> None:
     jobs = list(plan_study(StudyDesign(participants=4, replications=1)))
     sample = perf_parallel.sample_jobs(jobs, 12)
@@ -81,6 +123,9 @@ def test_a_timed_study_names_its_parts_and_the_parent_writes_its_rows_again(tmp_
         assert run[part] >= 0.0
     assert run["planned"] == run["ran"] == 3.0
     assert run["episodes_per_s"] == run["ran"] / run["sweep_s"]
+    # 1 worker: its 2 episodes after the first, from the first row to the last
+    assert 0.0 < run["first_s"] < run["sweep_s"] and run["steady_episodes_per_s"] > 0.0
+    assert run["fixed_s"] == run["sweep_s"] - 3.0 / run["steady_episodes_per_s"]
     assert (tmp_path / "s" / "study.md").is_file()
     again = perf_study.timed_study(TINY, tmp_path / "s", workers=1)  # resumed: nothing to run
     assert again["planned"] == 3.0 and again["ran"] == 0.0
@@ -118,6 +163,8 @@ def test_the_study_curves_are_drawn_and_tabled(tmp_path: Path) -> None:
             "sweep_s": 0.2 * episodes,
             "fixed_s": 2.0,
             "episodes_per_s": 5.0 * workers,
+            "steady_episodes_per_s": 6.0 * workers,
+            "sweep_fixed_s": 1.5,
             "s_per_episode": 0.2,
         }
 
@@ -132,6 +179,7 @@ def test_the_study_curves_are_drawn_and_tabled(tmp_path: Path) -> None:
     lines = perf_study_curves.write_study_curves(curves, tmp_path)
     text = "\n".join(lines)
     assert "| ray | 2 | 138 |" in text
+    assert "| 10.00 | 12.00 | 1.5 |" in text  # whole run, steady, fixed
     assert "| arms | 4 | 1 | paper-dynamic | 24 |" in text
     for png in ("study_scaling.png", "study_growth.png"):
         assert (tmp_path / png).stat().st_size > 1000

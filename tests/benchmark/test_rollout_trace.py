@@ -1,0 +1,79 @@
+"""The rollout's trace recorder keeps what appending each step's values key by key kept: every
+column in step order, the columns in the order their keys first came, a key given twice in a
+step twice, whatever keys the steps bring and however they change."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from acord_bench.rollout import PAINTING_FIELDS, _Trace, painting_fields
+
+KEYS = st.sampled_from(["t", "reward", "belief", "alpha", "k", "user_noise", "choice"])
+GROUP = st.lists(KEYS, max_size=3)
+STEP = st.tuples(GROUP, GROUP, GROUP)
+
+
+def _appended(
+    painting: bool, steps: list[tuple[list[str], list[str], list[str]]]
+) -> dict[str, list[Any]]:
+    """The trace as the rollout kept it before: each value appended to its key's column."""
+    rows: dict[str, list[Any]] = {}
+    for n, (env_keys, mine, users) in enumerate(steps):
+        entries = [("t", n), *((k, (n, "env", k)) for k in env_keys)]
+        if painting:
+            entries += [("intended_press", n + 0.1), ("intended_pitch", n + 0.2)]
+        entries += [("input", (n, "input")), ("action", (n, "action")), ("reward", -n)]
+        entries += [(k, (n, "controller", k)) for k in mine]
+        entries += [(k, (n, "user", k)) for k in users]
+        for key, value in entries:
+            rows.setdefault(key, []).append(value)
+    return rows
+
+
+def _recorded(
+    painting: bool, steps: list[tuple[list[str], list[str], list[str]]]
+) -> dict[str, list[Any]]:
+    trace = _Trace(painting)
+    for n, (env_keys, mine, users) in enumerate(steps):
+        values: list[Any] = [n, *((n, "env", k) for k in env_keys)]
+        values += [n + 0.1, n + 0.2] if painting else []
+        values += [(n, "input"), (n, "action"), -n]
+        values += [(n, "controller", k) for k in mine] + [(n, "user", k) for k in users]
+        trace.add((tuple(env_keys), tuple(mine), tuple(users)), values)
+    return trace.columns()
+
+
+@given(
+    painting=st.booleans(),
+    layouts=st.lists(STEP, min_size=1, max_size=3),
+    runs=st.lists(st.integers(1, 4), min_size=3, max_size=3),
+)
+@settings(max_examples=200, deadline=None)
+def test_the_recorder_keeps_what_appending_key_by_key_kept(
+    painting: bool, layouts: list[Any], runs: list[int]
+) -> None:
+    # a few runs of steps with the same keys (an episode's usual shape), then a change
+    steps = [layout for layout, n in zip(layouts, runs, strict=False) for _ in range(n)]
+    want, got = _appended(painting, steps), _recorded(painting, steps)
+    assert list(got) == list(want)  # the columns' order too
+    assert got == want
+
+
+def test_no_step_no_column() -> None:
+    assert _Trace(True).columns() == {}
+
+
+def test_the_painting_fields_are_named_in_their_order() -> None:
+    info = {
+        "tip_xy": np.array([0.1, -0.2]),
+        "press": 0.3,
+        "pitch": 0.4,
+        "in_contact": True,
+        "waypoint_index": 5,
+    }
+    assert tuple(painting_fields(info)) == PAINTING_FIELDS
+    assert list(painting_fields(info).values()) == [0.1, -0.2, 0.3, 0.4, True, 5]
