@@ -157,6 +157,35 @@ def test_the_tracing_rules_show_what_the_array_rules_showed(
         tip[2] = rng.choice([0.002, -0.001])
 
 
+@pytest.mark.parametrize("cap", [None, 0.5, 0.05, 1.0])
+def test_an_x_y_at_the_cap_or_at_full_speed_is_shortened_as_np_hypot_decides(
+    cap: float | None,
+) -> None:
+    # Lengths within a few float32 ulps of the cap (or of 1, the waypoint frame's full
+    # speed), where a shortcut on the sum of squares would decide wrongly if it were too bold.
+    rng = np.random.default_rng(7)
+    frame = PolicyCommand(speed_cap=cap, action_frame="waypoint")
+    world = PolicyCommand(speed_cap=cap)
+    for k in range(-60, 61):
+        for angle in rng.uniform(0.0, 2 * np.pi, 8):
+            length = (1.0 if cap is None else cap) * (1.0 + k * 1e-8)
+            xy = [length * np.cos(angle), length * np.sin(angle)]
+            action = np.array([*xy, 0.25, -0.5], dtype=np.float32)
+            obs = _observation([0.01, 0.003, 0.02, 0.0], [0.0] * 4)
+            assert _same(world(action, obs), _reference(world, action, obs))
+            assert _same(frame(action, obs), _reference(frame, action, obs))
+            # the frame's own shortening, against np.hypot taken every time
+            r0, r1 = (float(v) for v in obs[LAYOUT["waypoints"]][:2])
+            al0, al1 = r0 / float(np.hypot(r0, r1)), r1 / float(np.hypot(r0, r1))
+            a0, a1 = (float(v) for v in action[:2])
+            x, y = a0 * al0 + a1 * -al1, a0 * al1 + a1 * al0
+            speed = float(np.hypot(x, y))
+            if speed > 1.0:
+                x, y = x / speed, y / speed
+            turned = waypoint_frame_to_world(action, obs)
+            assert turned[:2].tolist() == np.array([x, y], dtype=np.float32).tolist()
+
+
 class _Network:
     """A network for the head to serve (numpy, float32): its input in ``x``, as the actor's
     ``run()`` has it; ``of`` is the same map of an input given."""
