@@ -347,8 +347,7 @@ class PaintingEnv(gym.Env):
             lx, ly = _LEAN_BACK if pitch >= 0 else _LEAN_FORWARD
             self.last_contact = self.brush.step_values(tx, ty, tz, pitch, lx, ly, dt, self.canvas)
         tracker = self.tracker
-        tracker.advance(tx, ty)
-        tracker.mark_reached(tx, ty)
+        tracker.update(tx, ty)
         n = len(tracker.points)
         if reference is not None:
             k = min(self.steps, len(reference) - 1) - self.settle_steps

@@ -16,7 +16,10 @@ expressions on every waypoint that it stands in for, without a numpy call's over
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
+from functools import cache
+from types import ModuleType
 
 import numpy as np
 
@@ -36,6 +39,24 @@ PASS_RADIUS_FACTOR = 2.5
 PASS_RULES = ("capped-bisector", "bisector", "next-segment")
 #: ``"capped-bisector"``: the pass line never lies nearer the incoming segment than this.
 PASS_LINE_MIN_DEG = 45.0
+
+
+#: Set to 1 to run the tracker in Python even where numba is installed.
+NUMPY_KERNELS_ENV = "ACORD_BENCH_NUMPY_KERNELS"
+
+
+@cache
+def _kernels() -> ModuleType | None:
+    """The compiled update (:mod:`.waypoint_kernels`, imported on the first one), or None
+    where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks for Python. Both give the
+    same answers."""
+    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
+        return None
+    try:
+        from acord_bench.scenarios import waypoint_kernels
+    except ImportError:
+        return None
+    return waypoint_kernels
 
 
 def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
@@ -95,6 +116,9 @@ class WaypointTracker:
         self.tolerance_sq = self.tolerance**2
         self.pass_radius_factor = float(pass_radius_factor)
         self.points: list[tuple[float, float]] = [(float(x), float(y)) for x, y in self.waypoints]
+        # The waypoints' x and y apart, contiguous (the compiled update's).
+        self._xs = np.ascontiguousarray(self.waypoints[:, 0])
+        self._ys = np.ascontiguousarray(self.waypoints[:, 1])
         self.set_pass_rule(pass_rule)
         seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
         #: arc length (m) of the path at each waypoint
@@ -116,6 +140,8 @@ class WaypointTracker:
         self.pass_rule = rule
         self.normals = pass_normals(self.waypoints, rule)
         self._normals: list[tuple[float, float]] = [(float(x), float(y)) for x, y in self.normals]
+        self._nxs = np.ascontiguousarray(self.normals[:, 0], dtype=float)
+        self._nys = np.ascontiguousarray(self.normals[:, 1], dtype=float)
 
     def clear(self) -> None:
         """Nothing reached, heading for the first waypoint."""
@@ -125,6 +151,7 @@ class WaypointTracker:
         self.n_reached = 0
         # The waypoints not reached yet, by cell (a reached one is never tested again).
         self._grid = {key: list(cell) for key, cell in self._cells.items()}
+        self._grid_stale = False  # the compiled update marked waypoints the grid still has
 
     def start(self) -> None:
         """The tip starts on the first waypoint (reached); tracing begins at the second."""
@@ -135,6 +162,31 @@ class WaypointTracker:
     def target(self) -> tuple[float, float]:
         """The waypoint the tip heads for (the last, once every one is behind it)."""
         return self.points[min(self.index, len(self.points) - 1)]
+
+    def update(self, tx: float, ty: float) -> None:
+        """:meth:`advance`, then :meth:`mark_reached`, for a tip at (tx, ty) (floats): one
+        compiled call where numba is (:mod:`.waypoint_kernels`)."""
+        kernels = _kernels()
+        if kernels is None:
+            self.advance(tx, ty)
+            self.mark_reached(tx, ty)
+            return
+        self.index, count = kernels.update(
+            self._xs,
+            self._ys,
+            self._nxs,
+            self._nys,
+            self.reached,
+            self.index,
+            tx,
+            ty,
+            self.tolerance,
+            self.pass_radius_factor * self.tolerance,
+            self.tolerance_sq,
+        )
+        if count:
+            self.n_reached += count
+            self._grid_stale = True  # the Python path's grid still holds them
 
     def advance(self, tx: float, ty: float) -> None:
         """Move the next waypoint on past every one the tip at (tx, ty) reaches or passes."""
@@ -173,6 +225,13 @@ class WaypointTracker:
         """Mark every waypoint within the tolerance of a tip at (tx, ty) reached."""
         if not (math.isfinite(tx) and math.isfinite(ty)):
             return  # nothing is within a tolerance of it (every comparison is false)
+        if self._grid_stale:
+            reached = self.reached.tolist()
+            self._grid = {
+                key: [entry for entry in cell if not reached[entry[0]]]
+                for key, cell in self._cells.items()
+            }
+            self._grid_stale = False
         cell, reach, grid = self._cell, self._reach, self._grid
         x0, x1 = math.floor((tx - reach) / cell), math.floor((tx + reach) / cell)
         y0, y1 = math.floor((ty - reach) / cell), math.floor((ty + reach) / cell)

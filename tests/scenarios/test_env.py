@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import acord_bench.scenarios  # noqa: F401  (registers the env id)
@@ -326,6 +326,46 @@ def test_the_advance_and_the_progress_are_the_numpy_codes(
     total = arc[-1]
     expected = float((arc[i - 1] + u * (arc[i] - arc[i - 1])) / total) if total > 0 else 1.0
     assert tracker.projected_progress(*tip) == expected
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    points=st.lists(st.tuples(_COORD, _COORD), min_size=2, max_size=40),
+    tips=st.lists(st.tuples(_COORD, _COORD), min_size=1, max_size=12),
+    tol_mm=st.floats(0.5, 30.0),
+    rule=st.sampled_from(["capped-bisector", "bisector", "next-segment"]),
+    switch=st.integers(0, 12),
+)
+def test_the_compiled_tracker_update_is_the_python_advance_and_marking(
+    points: list[tuple[float, float]],
+    tips: list[tuple[float, float]],
+    tol_mm: float,
+    rule: str,
+    switch: int,
+) -> None:
+    """The env's one-call update (compiled where numba is): the same next waypoint, the same
+    waypoints reached, step by step, as advance() then mark_reached(); and a tracker that
+    goes from the compiled update to the Python one on the way (at ``switch``) agrees too."""
+    from acord_bench.scenarios import waypoints as waypoints_module
+
+    if waypoints_module._kernels() is None:
+        pytest.skip("numba is not installed: only the Python tracker runs here")
+    waypoints, tol = np.array(points), tol_mm / 1000.0
+    compiled, python = (WaypointTracker(waypoints, tol, rule) for _ in range(2))
+    compiled.start()
+    python.start()
+    for k, (tx, ty) in enumerate(tips):
+        if k >= switch:
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setattr(waypoints_module, "_kernels", lambda: None)
+                compiled.update(tx, ty)
+        else:
+            compiled.update(tx, ty)
+        python.advance(tx, ty)
+        python.mark_reached(tx, ty)
+        assert compiled.index == python.index
+        assert np.array_equal(compiled.reached, python.reached)
+        assert compiled.n_reached == python.n_reached == int(python.reached.sum())
 
 
 def test_a_tracker_refuses_an_unknown_pass_rule() -> None:
