@@ -461,11 +461,8 @@ class SimulatedUser:
 
     def slopes(self) -> np.ndarray:
         """The user's current belief of each input's slope (normalised style per unit of x)."""
-        return np.array(self._learnt().slope())
-
-    def _learnt(self) -> SlopeLearner:
-        """The slope learner, holding the compiled step's sums where it runs."""
-        return self._learner if self._state is None else self._state.sync(self._learner)
+        state = self._state
+        return np.array(self._learner.slope() if state is None else state.readout()[2:])
 
     slider_slopes = slopes
 
@@ -473,11 +470,14 @@ class SimulatedUser:
         """Per-step internals worth a trace: what the user saw and acted on, whether the hand
         moved or began a correction, lapses, corruptions, effort, the learnt slopes (and a
         compensating user's extra press and pitch, ``user_extra``)."""
-        corruption = self.last_corruption
+        corruption, state = self.last_corruption, self._state
+        if state is None:
+            perceived, slopes = list(self._perceived), list(self._learner.slope())
+        else:
+            p0, p1, b0, b1 = state.readout()
+            perceived, slopes = [p0, p1], [b0, b1]
         out: dict[str, float | list[float]] = {
-            "user_perceived": list(
-                self._perceived if self._state is None else self._state.perceived()
-            ),
+            "user_perceived": perceived,
             "user_request": list(self._request),
             "user_moving": float(self.last_moving),
             "user_correction": float(self.last_correction),
@@ -485,7 +485,7 @@ class SimulatedUser:
             "user_repeat": float(corruption == "repeat"),
             "user_noise": float(corruption == "noise"),
             "user_effort": self.last_effort,
-            "user_slopes": list(self._learnt().slope()),
+            "user_slopes": slopes,
         }
         if self._compensating is not None:
             out["user_extra"] = list(self._extra)

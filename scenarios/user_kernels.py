@@ -38,8 +38,8 @@ N_CONSTANTS = 33
 # state
 S_X, S_PLAN, S_LAST_EVENT, S_LAPSE_UNTIL, S_HAS_ACTION = 0, 2, 4, 5, 6
 S_ACTION, S_MOVING, S_SXX, S_SXY, S_PUSH_DIR = 7, 9, 10, 12, 14
-S_PUSH_BEST, S_PINNED, S_IMPRESSION, S_PERCEIVED = 16, 18, 20, 22
-N_STATE = 24
+S_PUSH_BEST, S_PINNED, S_IMPRESSION, S_PERCEIVED, S_SLOPE = 16, 18, 20, 22, 24
+N_STATE = 26
 # the histories
 H_VIEW, H_PERCEIVED, H_X = 0, 1, 2
 # the input kinds (a hand-free user runs the plain-Python step: its few lines cost less)
@@ -72,8 +72,11 @@ def _add(
     v1: float,
     horizon: float,
 ) -> None:
-    """``History.add``: append, then drop all but one sample older than the horizon."""
+    """``History.add``: append, then drop all but one sample older than the horizon (the
+    caller keeps room for the sample: :data:`F_FULL`)."""
     n = hn[k]
+    if n >= ht.shape[1]:
+        raise IndexError("a simulated user's history is full (StepState.grow makes room)")
     ht[k, n] = t
     hv[k, n, 0] = v0
     hv[k, n, 1] = v1
@@ -282,6 +285,7 @@ def step(
         effort = abs(m0) + abs(m1)
     _add(ht, hv, hn, H_X, t, s[S_X], s[S_X + 1], c[C_HORIZON + H_X])
 
+    s[S_SLOPE], s[S_SLOPE + 1] = slope0, slope1  # SlopeLearner.slope() after the step
     correction = moving and (s[S_MOVING] == 0.0 or started)
     s[S_MOVING] = 1.0 if moving else 0.0
     flags = (F_MOVING if moving else 0) | (F_CORRECTION if correction else 0)

@@ -111,6 +111,7 @@ class StepState:
         s[k.S_SXY : k.S_SXY + 2] = learner.sxy
         s[k.S_PINNED : k.S_PINNED + 2] = math.nan
         s[k.S_PERCEIVED : k.S_PERCEIVED + 2] = math.nan
+        s[k.S_SLOPE : k.S_SLOPE + 2] = learner.slope()
         self.constants, self.state = c, s
         self.times = np.zeros((3, START_CAPACITY))
         self.values = np.zeros((3, START_CAPACITY, 2))
@@ -140,19 +141,12 @@ class StepState:
         self.times, self.values = times, values
         self._pack()
 
-    def perceived(self) -> tuple[float, float]:
+    def readout(self) -> tuple[float, float, float, float]:
+        """The perceived style (normalised) and the learnt slopes after the last step."""
         from acord_bench.scenarios import user_kernels as k
 
-        a, b = self.state[k.S_PERCEIVED : k.S_PERCEIVED + 2].tolist()
-        return a, b
-
-    def sync(self, learner: SlopeLearner) -> SlopeLearner:
-        """``learner`` holding the compiled step's sums (for its :meth:`~SlopeLearner.slope`)."""
-        from acord_bench.scenarios import user_kernels as k
-
-        learner.sxx = self.state[k.S_SXX : k.S_SXX + 2].tolist()
-        learner.sxy = self.state[k.S_SXY : k.S_SXY + 2].tolist()
-        return learner
+        p0, p1, b0, b1 = self.state[k.S_PERCEIVED : k.S_SLOPE + 2].tolist()
+        return p0, p1, b0, b1
 
 
 __all__ = ["CORRUPTIONS", "START_CAPACITY", "ResetUser", "StepState", "compiled_step"]
