@@ -262,11 +262,11 @@ class JointImpedanceDrive:
         start, end = np.array(q_from, dtype=float), np.array(q_to, dtype=float)
         kernels = _kernels()
         if kernels is not None:
-            gains = kernels.plan_gains(start, end, flat, kp, kd, dt)
+            terms = kernels.plan_gains(start, end, flat, kp, kd, dt)
         else:
             step = end - start
-            gains = kp * (start + fractions * step) + kd * (step / dt)
-        planned = (gains @ mass.T + gravity).tolist()
+            terms = kp * (start + fractions * step) + kd * (step / dt)
+        planned = (terms @ mass.T + gravity).tolist()
         lows, highs = self._lows, self._highs
         tip, tuft, paper_top = self.tip_link, self.force_link, self.paper_top
         # brush_force's constants: the normal force's stiffness and the friction's gain.
@@ -275,12 +275,15 @@ class JointImpedanceDrive:
         reference = self.dynamics.friction_reference_speed
         torque, world_frame = p.TORQUE_CONTROL, p.WORLD_FRAME
         dot, array = mass.dot, np.array
+        # kp q + kd qd of the state the step starts from; then of each joint state measured.
+        gains = [kp * a + kd * b for a, b in zip(q, qd)]
         for i in range(n):
             if i:
-                q, qd, _, _ = zip(*p.getJointStates(body, joints, physicsClientId=cid))
+                states = p.getJointStates(body, joints, physicsClientId=cid)
+                gains = [kp * state[0] + kd * state[1] for state in states]
             # M (kp q + kd qd): numpy's matrix-vector product (dot and @ call the same BLAS
             # routine), on the seven gains summed in Python.
-            feedback = dot(array([kp * a + kd * b for a, b in zip(q, qd)])).tolist()
+            feedback = dot(array(gains)).tolist()
             # tau = planned - feedback, clipped at the efforts as np.minimum(np.maximum(..))
             # does (a NaN stays NaN).
             forces = [
