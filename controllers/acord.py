@@ -24,6 +24,7 @@ from acord_bench.policies.serving import (
     ACORD_PAPER_POLICY_NAME,
     ACORD_POLICY_NAME,
     HeadRun,
+    PolicyHead,
     load_painting_policy,
     painting_head,
     policy_fingerprint,
@@ -56,26 +57,36 @@ class AcordController(Controller):
         if paper_policy is None and policy is not None:
             paper_policy = policy
         # By protocol: controls_xy True (open) / False (paper): the actor, the size of the
-        # raw observation it serves, its head (built from its manifest) and its forward pass
-        # on buffers of this controller's own (made at the first reset that needs it).
-        self._actors: dict[bool, tuple[DeterministicActor, int, HeadRun]] = {
+        # raw observation it serves and its head (built from its manifest); its running head
+        # and its forward pass on buffers of this controller's own are made when first used.
+        self._actors: dict[bool, tuple[DeterministicActor, int, PolicyHead]] = {
             True: self._load(policy, ACORD_POLICY_NAME),
             False: self._load(paper_policy, ACORD_PAPER_POLICY_NAME),
         }
-        self._runs: dict[bool, ActorRun] = {}
+        self._serving: dict[bool, tuple[HeadRun, ActorRun]] = {}
         self.controls_xy = True
-        self.actor, self._base_dim, self._head = self._actors[True]
+        self.actor, self._base_dim, _ = self._actors[True]
+        self._head: HeadRun | None = None
         self._run: ActorRun | None = None
         self.k = np.full(2, 0.5, np.float32)
 
     @staticmethod
-    def _load(path: str | Path | None, name: str) -> tuple[DeterministicActor, int, HeadRun]:
+    def _load(path: str | Path | None, name: str) -> tuple[DeterministicActor, int, PolicyHead]:
         actor = load_painting_policy(path, name)
         k_slice = actor.manifest.get("behavior", {}).get("k_slice")
         if k_slice is None or k_slice[1] - k_slice[0] != 2:
             raise CheckpointError("the ACORD controller needs a policy with two behaviour k's")
         base_dim = int(k_slice[0])
-        return actor, base_dim, painting_head(actor, base_dim).start()
+        return actor, base_dim, painting_head(actor, base_dim)
+
+    def _serve(self, controls_xy: bool) -> tuple[HeadRun, ActorRun]:
+        """Serve the policy of a protocol: its actor, running head and forward pass."""
+        self.actor, self._base_dim, head = self._actors[controls_xy]
+        serving = self._serving.get(controls_xy)
+        if serving is None:
+            serving = self._serving[controls_xy] = (head.start(), self.actor.run())
+        self._head, self._run = serving
+        return serving
 
     @classmethod
     def fingerprint(
@@ -94,9 +105,7 @@ class AcordController(Controller):
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
         self.controls_xy = bool(task.controls_xy)
-        self.actor, self._base_dim, self._head = self._actors[self.controls_xy]
-        self._run = self._runs.get(self.controls_xy)
-        self._head.reset()
+        self._serve(self.controls_xy)[0].reset()
         self.k = np.full(2, 0.5, np.float32)
 
     def set_k(self, user_input: UserInput) -> np.ndarray:
@@ -118,9 +127,9 @@ class AcordController(Controller):
         return self.k
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
-        run = self._run
-        if run is None:  # the first step on this protocol's policy
-            run = self._run = self._runs[self.controls_xy] = self.actor.run()
+        head, run = self._head, self._run
+        if head is None or run is None:  # acting before any reset: the open protocol's
+            head, run = self._serve(self.controls_xy)
         k = self.set_k(user_input)
         base = np.asarray(obs, dtype=np.float32).reshape(-1)
         if base.shape != (self._base_dim,):
@@ -131,7 +140,7 @@ class AcordController(Controller):
         run.x[self._base_dim :] = k
         # The policy's head: its tracing rules, action repeat, frame, speed cap and low-pass
         # filter (each off for one trained without), exactly as training applied them.
-        action = self._head.serve(base, run)
+        action = head.serve(base, run)
         if not self.controls_xy:
             action[0] = action[1] = 0.0  # the env's painting policy moves x-y here
         return np.array(action, dtype=np.float32)
