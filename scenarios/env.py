@@ -244,10 +244,15 @@ class PaintingEnv(gym.Env):
         self.tracker.clear()
         self._previous = [0.0, 0.0, 0.0, 0.0]
         self.failure: str | None = None
-        self.last_contact: Contact | None = None
+        self._touching: bool | None = None  # whether the brush touched, None before a step
         self.progress = 0.0
         self.reference: np.ndarray | None = None
         self._reference_list: list[list[float]] | None = None
+
+    @property
+    def last_contact(self) -> Contact | None:
+        """What the brush did in the last step (None before the first, or without paint)."""
+        return None if self._touching is None else self.brush.last_contact()
 
     @property
     def waypoint_index(self) -> int:
@@ -345,7 +350,7 @@ class PaintingEnv(gym.Env):
         (tx, ty, tz), pitch, _, _ = self.world.tip_values()
         if self.paint_enabled:
             lx, ly = _LEAN_BACK if pitch >= 0 else _LEAN_FORWARD
-            self.last_contact = self.brush.step_values(tx, ty, tz, pitch, lx, ly, dt, self.canvas)
+            self._touching = self.brush.touch_values(tx, ty, tz, pitch, lx, ly, dt, self.canvas)
         tracker = self.tracker
         tracker.update(tx, ty)
         n = len(tracker.points)
@@ -427,8 +432,7 @@ class PaintingEnv(gym.Env):
 
     def _info(self, success: bool = False) -> dict[str, Any]:
         (tx, ty, tz), pitch, _, _ = self.world.tip_values()
-        contact = self.last_contact
-        touching = bool(contact.in_contact) if contact is not None else False
+        touching = bool(self._touching)
         tracker = self.tracker
         n = len(tracker.points)
         return {

@@ -199,33 +199,33 @@ class Brush:
         self._limit = params.drag_max_frac * params.tuft_length
         # dt -> (substeps, substep, the implicit step's divisor on the soft and stiff side)
         self._substeps: dict[float, tuple[int, float, float, float]] = {}
-        # The compiled step's constants (the layout of paint_kernels.CONSTANTS_SIZE).
-        self._constants = np.array(
-            [
-                params.width_touch,
-                params.width_max,
-                params.press_width,
-                params.tuft_length,
-                params.belly_gain,
-                params.belly_shift,
-                1.0 if params.drag else 0.0,
-                params.drag_max_frac,
-                params.press_drag,
-                params.speed_drag,
-                self._k_soft,
-                self._k_stiff,
-                self._limit,
-                self._damp,
-                params.max_substep,
-                2.0,
-                *self._curl,
-            ]
-        )
-        # The state (paint_kernels.STATE_SIZE): bend and bend rate in the curl frame (along
-        # curl_xy, then across it), whether there is a last tip and where, whether there is
-        # a last patch and its (x, y, a, b, angle); and the compiled step's output.
-        self._state = np.zeros(13)
-        self._out = np.zeros(19)
+        # One buffer for the compiled step: the state (13: bend and bend rate in the curl
+        # frame, along curl_xy then across it; whether there is a last tip and where;
+        # whether there is a last patch and its x, y, a, b, angle), the step's output (19)
+        # and the constants (18), in paint_kernels' layout.
+        constants = [
+            params.width_touch,
+            params.width_max,
+            params.press_width,
+            params.tuft_length,
+            params.belly_gain,
+            params.belly_shift,
+            1.0 if params.drag else 0.0,
+            params.drag_max_frac,
+            params.press_drag,
+            params.speed_drag,
+            self._k_soft,
+            self._k_stiff,
+            self._limit,
+            self._damp,
+            params.max_substep,
+            2.0,
+            *self._curl,
+        ]
+        self._buffer = np.array([0.0] * (13 + 19) + constants)
+        self._state = self._buffer[:13]
+        self._out = self._buffer[13:32]
+        self._contact: Contact | None = None  # the Python step's, else in _out
         self.reset()
 
     def reset(self) -> None:
@@ -317,40 +317,60 @@ class Brush:
         dt: float,
         canvas: Canvas,
     ) -> Contact:
-        """:meth:`step` for a caller whose numbers are Python floats already (the env's)."""
+        """:meth:`step` for a caller whose numbers are Python floats already."""
+        self.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas)
+        return self.last_contact()
+
+    def touch_values(
+        self,
+        tx: float,
+        ty: float,
+        height: float,
+        pitch: float,
+        lx: float,
+        ly: float,
+        dt: float,
+        canvas: Canvas,
+    ) -> bool:
+        """:meth:`step_values`, returning only whether the brush touches the paper (the env's
+        step); :meth:`last_contact` makes the step's :class:`Contact` when asked."""
         kernels = _brush_kernels()
-        if kernels is None:
-            return self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
-        global _TRIG
-        nr, nc, right, left = _hull_directions()
-        status = kernels.brush_step(
-            canvas.paint,
-            self._state,
-            self._constants,
-            _TRIG,
-            nr,
-            nc,
-            right,
-            left,
-            self._out,
-            tx,
-            ty,
-            height,
-            pitch,
-            lx,
-            ly,
-            dt,
-            canvas.x_max,
-            canvas.y_max,
-            canvas.resolution,
-        )
-        if status == kernels.PYTHON:
-            return self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
+        if kernels is not None:
+            global _TRIG
+            directions, chains = _hull_arrays()
+            status = kernels.brush_step(
+                canvas.paint,
+                self._buffer,
+                _TRIG,
+                directions,
+                chains,
+                tx,
+                ty,
+                height,
+                pitch,
+                lx,
+                ly,
+                dt,
+                canvas.x_max,
+                canvas.y_max,
+                canvas.resolution,
+            )
+            if status != kernels.PYTHON:
+                self._contact = None  # it is in the output buffer
+                if status == kernels.HULL:
+                    o = self._out.tolist()
+                    e0, e1 = (o[13], o[14], o[15]), (o[16], o[17], o[18])
+                    sweep_hull(canvas.paint, o[9], o[10], o[11], o[12], e0, e1)
+                    _TRIG = _learn_trig(_TRIG, e0[2], e1[2])
+                return self._out[0] != 0.0
+        self._contact = self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
+        return self._contact.in_contact
+
+    def last_contact(self) -> Contact:
+        """The :class:`Contact` of the last step (call it after one, before the next)."""
+        if self._contact is not None:
+            return self._contact
         o = self._out.tolist()
-        if status == kernels.HULL:
-            e0, e1 = (o[13], o[14], o[15]), (o[16], o[17], o[18])
-            sweep_hull(canvas.paint, o[9], o[10], o[11], o[12], e0, e1)
-            _TRIG = _learn_trig(_TRIG, e0[2], e1[2])
         return Contact.of_floats(o[0] != 0.0, (o[1], o[2]), (o[3], o[4]), o[5], (o[6], o[7]), o[8])
 
     def _step_python(
@@ -439,6 +459,14 @@ def _learn_trig(table: np.ndarray, g0: float, g1: float) -> np.ndarray:
     gcos, gsin = _array_trig(g0, g1)
     row = [g0, s0, g1, s1, float(gcos[0]), float(gcos[1]), float(gsin[0]), float(gsin[1])]
     return np.vstack([table, np.array([row])])
+
+
+@cache
+def _hull_arrays() -> tuple[np.ndarray, np.ndarray]:
+    """:func:`.raster._hull_directions` as the compiled step takes it: the normals' rows and
+    columns in one array, the right and left chains in another."""
+    nr, nc, right, left = _hull_directions()
+    return np.stack([nr, nc]), np.stack([right, left])
 
 
 def _brush_kernels() -> ModuleType | None:

@@ -213,14 +213,10 @@ def _trig_row(trig: np.ndarray, g0: float, g1: float) -> int:
 @njit(cache=True, nogil=True)
 def brush_step(
     paint: np.ndarray,
-    state: np.ndarray,
-    constants: np.ndarray,
+    buffer: np.ndarray,
     trig: np.ndarray,
-    nr: np.ndarray,
-    nc: np.ndarray,
-    right: np.ndarray,
-    left: np.ndarray,
-    out: np.ndarray,
+    directions: np.ndarray,
+    chains: np.ndarray,
     tx: float,
     ty: float,
     height: float,
@@ -233,11 +229,16 @@ def brush_step(
     res: float,
 ) -> int:
     """One :meth:`.paint.Brush.step` on ``paint`` (the canvas raster, its far-left corner at
-    (``x_max``, ``y_max``), ``res`` m per pixel); ``state`` is the brush's (updated in place
-    unless the step goes back to Python), ``constants`` :func:`.paint.Brush`'s, ``trig`` the
-    known array cosines of angle pairs, (``nr``, ``nc``, ``right``, ``left``) the hull's
-    directions; the contact goes to ``out``. Returns :data:`FINISHED`, :data:`HULL` or
-    :data:`PYTHON` (nothing changed)."""
+    (``x_max``, ``y_max``), ``res`` m per pixel). ``buffer`` is the brush's state
+    (:data:`STATE_SIZE`, updated in place unless the step goes back to Python), then the
+    contact's output (:data:`OUT_SIZE`), then the constants (:data:`CONSTANTS_SIZE`);
+    ``trig`` the known array cosines of angle pairs, ``directions`` the hull's normals (rows
+    and columns), ``chains`` its right and left chains. Returns :data:`FINISHED`,
+    :data:`HULL` or :data:`PYTHON` (nothing changed)."""
+    state = buffer[:STATE_SIZE]
+    out = buffer[STATE_SIZE : STATE_SIZE + OUT_SIZE]
+    constants = buffer[STATE_SIZE + OUT_SIZE :]
+    nr, nc, right, left = directions[0], directions[1], chains[0], chains[1]
     if not (
         math.isfinite(tx)
         and math.isfinite(ty)
