@@ -137,6 +137,23 @@ def test_building_the_style_library_again_reads_no_policy(reads: list[Path]) -> 
     assert reads == []
 
 
+def test_a_style_library_built_again_refuses_a_policy_tampered_in_between(
+    tmp_path: Path, reads: list[Path], later: None
+) -> None:
+    trained = tmp_path / "trained"
+    shutil.copytree(shipped_policy_path(ACORD_POLICY_NAME).parent, trained)
+    old = time.time_ns() - HOUR_NS
+    for path in trained.iterdir():
+        os.utime(path, ns=(old, old))
+    StyleLibraryController(trained)
+    StyleLibraryController(trained)
+    assert len(reads) == 12  # the second one, as a worker's next episode, read none
+    name = library_policy_name(load_styles().presets[0].name, "paper")
+    _flip_last_byte(trained / f"{name}.pt")
+    with pytest.raises(CheckpointError, match=f"{name}.pt does not match its manifest"):
+        StyleLibraryController(trained)
+
+
 def test_the_forward_pass_on_its_own_buffers_is_act_to_the_bit() -> None:
     names = [ACORD_POLICY_NAME, ACORD_PAPER_POLICY_NAME]
     for style in load_styles().presets:
