@@ -147,4 +147,131 @@ def read_sections(
     return found, rows, laid_sum, offsets, total, n_bare, line_seen
 
 
-__all__ = ["read_sections"]
+@njit(cache=True, nogil=True)
+def trail_grid(
+    xy: np.ndarray,
+    seg: np.ndarray,
+    head: int,
+    count: int,
+    sections: int,
+    spacing: float,
+    skip: float,
+    reach: float,
+    still_path: float,
+) -> tuple[bool, int, np.ndarray, np.ndarray]:
+    """The grid of :func:`.stroke_measure.sections_behind` along a ring of brush positions
+    (``xy``, the newest at ``head``, ``count`` of them kept) whose segment lengths ``seg``
+    were measured as they came (``seg[i]``: Python's ``math.hypot`` from position ``i`` to
+    the one before it): the walk from the brush back summing them in the same order, the
+    clamped grid points and each section's heading before its norm (which the caller takes
+    with Python's ``math.hypot``, the walk's). Returns whether the brush is still (less than
+    ``still_path`` behind it), the number of sections, the ``(n + 2, 2)`` grid and the
+    ``(n, 2)`` headings; for a still brush, its sections' centres and normals instead (all
+    ``sections`` of them at the brush, normal to y)."""
+    cap = xy.shape[0]
+    m = min(count, cap)
+    arc = np.empty(m, np.float64)
+    arc[0] = 0.0
+    walked = 1
+    total = 0.0
+    for k in range(1, m):
+        total = total + seg[(head - k + 1) % cap]
+        arc[k] = total
+        walked = k + 1
+        if total >= reach:
+            break
+    if total < still_path:  # the sections all at the brush, normal to y
+        centres = np.empty((sections, 2), np.float64)
+        normals = np.empty((sections, 2), np.float64)
+        for j in range(sections):
+            centres[j, 0], centres[j, 1] = xy[head, 0], xy[head, 1]
+            normals[j, 0], normals[j, 1] = 0.0, 1.0
+        return True, sections, centres, normals
+    n = 0
+    for j in range(sections):
+        if skip + spacing * j <= total:
+            n += 1
+        elif spacing >= 0.0:
+            break
+    n = n or 1
+    grid = np.empty((n + 2, 2), np.float64)
+    i, last = 1, walked - 1
+    for j in range(n + 2):
+        d = skip + (j - 1) * spacing
+        if d < 0.0:
+            d = 0.0
+        if total < d:
+            d = total
+        while i < last and arc[i] < d:
+            i += 1
+        a0 = arc[i - 1]
+        length = arc[i] - a0
+        f = (d - a0) / length if length > 0.0 else 0.0
+        p, q = (head - i + 1) % cap, (head - i) % cap
+        x0, y0, x1, y1 = xy[p, 0], xy[p, 1], xy[q, 0], xy[q, 1]
+        grid[j, 0] = x0 + f * (x1 - x0)
+        grid[j, 1] = y0 + f * (y1 - y0)
+    heads = np.empty((n, 2), np.float64)
+    for j in range(n):
+        heads[j, 0] = grid[j, 0] - grid[j + 2, 0]
+        heads[j, 1] = grid[j, 1] - grid[j + 2, 1]
+    return False, n, grid, heads
+
+
+@njit(cache=True, nogil=True)
+def trail_sections(
+    grid: np.ndarray, heads: np.ndarray, norms: np.ndarray, cos_turn: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The sections' centres and unit normals from :func:`trail_grid`'s grid and headings and
+    the headings' norms, up to the first turn past ``cos_turn`` (as
+    :func:`.stroke_measure.sections_behind` makes them)."""
+    n = heads.shape[0]
+    centres = np.empty((n, 2), np.float64)
+    normals = np.empty((n, 2), np.float64)
+    k = 0
+    fx = fy = 0.0
+    for j in range(n):
+        hx, hy = heads[j, 0], heads[j, 1]
+        norm = norms[j]
+        if norm > 1e-12:
+            hx, hy = hx / norm, hy / norm
+        else:
+            hx, hy = 1.0, 0.0
+        if j == 0:
+            fx, fy = hx, hy
+        elif hx * fx + hy * fy < cos_turn:
+            break
+        centres[k, 0] = grid[j + 1, 0]
+        centres[k, 1] = grid[j + 1, 1]
+        normals[k, 0] = -hy
+        normals[k, 1] = hx
+        k += 1
+    return centres[:k], normals[:k]
+
+
+@njit(cache=True, nogil=True)
+def read_trail(
+    grid: np.ndarray,
+    heads: np.ndarray,
+    norms: np.ndarray,
+    cos_turn: float,
+    paint: np.ndarray,
+    template: np.ndarray,
+    with_template: bool,
+    x_max: float,
+    y_max: float,
+    res: float,
+    half: int,
+    limit: int,
+    margin: float,
+) -> tuple[np.ndarray, int, np.ndarray, int, np.ndarray, int, int, int]:
+    """:func:`trail_sections` then :func:`read_sections` on them, in one call: the sections'
+    normals, then what :func:`read_sections` returns."""
+    centres, normals = trail_sections(grid, heads, norms, cos_turn)
+    found, rows, laid_sum, offsets, total, n_bare, line_seen = read_sections(
+        paint, template, with_template, x_max, y_max, res, centres, normals, half, limit, margin
+    )
+    return normals, found, rows, laid_sum, offsets, total, n_bare, line_seen
+
+
+__all__ = ["read_sections", "read_trail", "trail_grid", "trail_sections"]

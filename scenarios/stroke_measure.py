@@ -272,13 +272,31 @@ def measure_stroke(
         limit,
         margin,
     )
+    return _measured(
+        normals, res, template is not None, found, rows, laid_sum, offsets, total, n_bare, line_seen
+    )
+
+
+def _measured(
+    normals: np.ndarray,
+    res: float,
+    with_template: bool,
+    found: int,
+    rows: np.ndarray,
+    laid_sum: int,
+    offsets: np.ndarray,
+    total: int,
+    n_bare: int,
+    line_seen: int,
+) -> StrokeMeasure:
+    """The measure of what the compiled reader (:func:`.stroke_kernels.read_sections`) read."""
     if found == 0:
         return NOTHING_SEEN
     heading = (float(normals[0, 1]), float(-normals[0, 0]))
     # the mean run length of the sections laid in full (a Python int over an int: the
     # correctly rounded quotient, as the numpy code's sum over its list divides)
     width = laid_sum / len(rows) * res
-    if template is None or total == 0:
+    if not with_template or total == 0:
         return StrokeMeasure(width, found, 0, 0.0, (0.0, 0.0), heading)
     gap = _mean_offset(offsets, rows, normals, res, n_bare) if n_bare else (0.0, 0.0)
     return StrokeMeasure(width, found, line_seen, n_bare / total, gap, heading)

@@ -19,10 +19,10 @@ its request.
 from __future__ import annotations
 
 import math
-from collections import deque
 
+from acord_bench.scenarios.brush_trail import BrushTrail
 from acord_bench.scenarios.intents import CompensatingIntent
-from acord_bench.scenarios.perception import NOTHING_SEEN, Seen, StrokeMeasure, glance
+from acord_bench.scenarios.perception import NOTHING_SEEN, Seen, StrokeMeasure
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.user_learning import Pair
 from acord_bench.scenarios.width_belief import WidthBelief
@@ -49,7 +49,7 @@ class Eye:
         self.persona, self.belief, self.compensating = persona, belief, compensating
         self._low, self._high = low, high  # the style axes (physical)
         self._tilt_jnd = math.radians(persona.tilt_jnd_deg)
-        self.tips: deque[tuple[float, float]] = deque(maxlen=TIP_MEMORY)
+        self.trail = BrushTrail(TIP_MEMORY)  # where the brush has been, and the glance
         self.next_glance = -math.inf
         self.last_glance = math.nan
         self.held_width = math.nan
@@ -71,7 +71,7 @@ class Eye:
         """
         p, t = self.persona, float(seen.t)
         if seen.tip_xy is not None:
-            self.tips.append(seen.tip_xy)
+            self.trail.append(seen.tip_xy)
         if t < self.next_glance - 1e-9:
             return self.seen_style
         since = t - self.last_glance if math.isfinite(self.last_glance) else 0.0
@@ -83,8 +83,11 @@ class Eye:
             self.last_measure = NOTHING_SEEN
             self.seen_style = (-float(seen.lift), self.held_tilt)
             return self.seen_style
-        if seen.window is not None and self.tips:
-            self.last_measure = glance(seen.window, self.tips)
+        window = seen.window
+        if window is not None and self.trail:
+            self.last_measure = self.trail.measure(
+                window.paint, window.template, window.x_max, window.y_max, window.resolution
+            )
             width = self.last_measure.width
         else:
             self.last_measure = NOTHING_SEEN

@@ -1,0 +1,150 @@
+"""The brush positions a simulated user has watched, and their glance behind the brush.
+
+:class:`BrushTrail` keeps the last positions (oldest first, as
+:func:`.stroke_measure.sections_behind` reads them) and measures the stroke behind the brush
+on a window of the canvas (:meth:`BrushTrail.measure`): :func:`~.stroke_measure.sections_behind`
+then :func:`~.stroke_measure.measure_stroke`, to the bit. Where numba is, the positions are
+also kept in a ring with each segment's length, taken with Python's ``math.hypot`` as each
+position comes (the lengths the walk would take), and a glance runs compiled
+(:func:`.stroke_kernels.trail_grid`; the headings' norms with Python's ``math.hypot``, as the
+walk takes them; :func:`.stroke_kernels.read_trail`): three calls where the Python walk made a
+few hundred operations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from acord_bench.scenarios.stroke_measure import (
+    _COS_TURN,
+    HALF_SPAN,
+    NEAREST,
+    NOTHING_SEEN,
+    SECTION_SKIP,
+    SECTION_SPACING,
+    SECTIONS,
+    STILL_PATH,
+    StrokeMeasure,
+    _kernels,
+    _measured,
+    measure_stroke,
+    sections_behind,
+)
+
+#: How far back (m) the walk of :func:`sections_behind` reaches with the default sections.
+_REACH = max(SECTION_SKIP - SECTION_SPACING, SECTION_SKIP + SECTION_SPACING * SECTIONS, STILL_PATH)
+
+
+class BrushTrail:
+    """The brush positions a person has watched (the last ``memory``, oldest first in
+    :attr:`tips`), and their glance at a window of the canvas behind the brush."""
+
+    def __init__(self, memory: int) -> None:
+        if memory < 2:
+            raise ValueError(f"BrushTrail needs room for two positions at least, got {memory}")
+        self.tips: deque[tuple[float, float]] = deque(maxlen=memory)
+        self._kernels = _kernels()
+        self._xy = np.zeros((memory, 2))
+        self._seg = np.zeros(memory)
+        self._head, self._count = -1, 0
+        self._last: tuple[float, float] | None = None
+
+    def __len__(self) -> int:
+        return len(self.tips)
+
+    def append(self, tip: tuple[float, float]) -> None:
+        """The brush is at ``tip`` (world x-y, m)."""
+        self.tips.append(tip)
+        x, y = tip
+        h = self._head + 1
+        if h == len(self._seg):
+            h = 0
+        last = self._last
+        if last is not None:  # from here to the position before, as the walk measures it
+            self._seg[h] = math.hypot(last[0] - x, last[1] - y)
+        xy = self._xy
+        xy[h, 0], xy[h, 1] = x, y
+        self._head, self._count, self._last = h, self._count + 1, (x, y)
+
+    def measure(
+        self,
+        paint: np.ndarray,
+        template: np.ndarray | None,
+        x_max: float,
+        y_max: float,
+        resolution: float,
+    ) -> StrokeMeasure:
+        """:func:`measure_stroke` of the sections :func:`sections_behind` finds along
+        :attr:`tips` (the default sections), on a canvas window's rasters."""
+        k, res = self._kernels, float(resolution)
+        if (
+            k is None
+            or not self.tips
+            or not res > 0.0
+            or paint.ndim != 2
+            or paint.dtype != np.bool_
+            or (
+                template is not None
+                and (template.dtype != np.bool_ or template.shape != paint.shape)
+            )
+        ):
+            return measure_stroke(paint, template, x_max, y_max, res, *sections_behind(self.tips))
+        if paint.size == 0:
+            return NOTHING_SEEN
+        still, _, grid, heads = k.trail_grid(
+            self._xy,
+            self._seg,
+            self._head,
+            self._count,
+            SECTIONS,
+            SECTION_SPACING,
+            SECTION_SKIP,
+            _REACH,
+            STILL_PATH,
+        )
+        half, margin = max(1, int(round(HALF_SPAN / res))), 3.0e-3 / res
+        red = paint if template is None else template
+        if still:
+            centres, normals = grid, heads
+            return _measured(
+                normals,
+                res,
+                template is not None,
+                *k.read_sections(
+                    paint,
+                    red,
+                    template is not None,
+                    float(x_max),
+                    float(y_max),
+                    res,
+                    centres,
+                    normals,
+                    half,
+                    NEAREST,
+                    margin,
+                ),
+            )
+        hypot = math.hypot
+        norms = np.array([hypot(a, b) for a, b in heads.tolist()])
+        normals, *read = k.read_trail(
+            grid,
+            heads,
+            norms,
+            _COS_TURN,
+            paint,
+            red,
+            template is not None,
+            float(x_max),
+            float(y_max),
+            res,
+            half,
+            NEAREST,
+            margin,
+        )
+        return _measured(normals, res, template is not None, *read)
+
+
+__all__ = ["BrushTrail"]

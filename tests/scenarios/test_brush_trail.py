@@ -1,0 +1,95 @@
+"""A simulated user's brush trail: its glance (the compiled walk behind the brush and section
+reader) measures what the Python walk (sections_behind) and measure_stroke measure, to the bit,
+on random paths (still spells, sharp turns, more positions than it keeps) and random canvases."""
+
+from __future__ import annotations
+
+import math
+import struct
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from acord_bench.scenarios import brush_trail
+from acord_bench.scenarios.brush_trail import BrushTrail
+from acord_bench.scenarios.paint import Canvas
+from acord_bench.scenarios.raster import stroke_polyline
+from acord_bench.scenarios.stroke_measure import measure_stroke, sections_behind
+from acord_bench.scenarios.user_eye import TIP_MEMORY
+
+
+def _bits(value: Any) -> Any:
+    """A measure's numbers by their bits."""
+    if isinstance(value, float):
+        return struct.pack("<d", value)
+    if isinstance(value, tuple):
+        return tuple(_bits(v) for v in value)
+    if hasattr(value, "__dataclass_fields__"):
+        return tuple(_bits(getattr(value, f)) for f in value.__dataclass_fields__)
+    return value
+
+
+def _canvas(seed: int, speckle: float, red: bool) -> tuple[Canvas, np.ndarray, np.ndarray | None]:
+    rng = np.random.default_rng(seed)
+    cv = Canvas(center_xy=(0.0, 0.0), size_m=(0.06, 0.06))
+    paint = rng.random(cv.shape) < speckle
+    for _ in range(3):  # strokes across the middle, a few mm wide
+        ends = rng.uniform(-0.03, 0.03, (2, 2))
+        stroke_polyline(paint, cv.world_to_pixel(ends), rng.uniform(0.001, 0.004) / cv.resolution)
+    template = None
+    if red:
+        template = np.zeros(cv.shape, dtype=bool)
+        line = cv.world_to_pixel(np.array([[-0.03, -0.005], [0.03, 0.005]]))
+        stroke_polyline(template, line, 0.00075 / cv.resolution)
+    return cv, paint, template
+
+
+_moves = st.lists(
+    st.tuples(st.sampled_from([0.0, 0.0003, 0.001, 0.002, 0.004]), st.floats(-math.pi, math.pi)),
+    min_size=0,
+    max_size=40,
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    moves=_moves,
+    seed=st.integers(0, 2**32 - 1),
+    speckle=st.sampled_from([0.0, 0.05, 0.3]),
+    red=st.booleans(),
+)
+def test_a_glance_measures_what_the_walk_and_the_reader_measure(
+    moves: list[tuple[float, float]], seed: int, speckle: float, red: bool
+) -> None:
+    cv, paint, template = _canvas(seed, speckle, red)
+    trail = BrushTrail(TIP_MEMORY)
+    x, y = 0.003, -0.002
+    trail.append((x, y))
+    for length, angle in moves:
+        x, y = x + length * math.cos(angle), y + length * math.sin(angle)
+        trail.append((x, y))
+        tips = list(trail.tips)
+        assert len(tips) == min(len(trail), TIP_MEMORY)
+        args = (paint, template, cv.x_max, cv.y_max, cv.resolution)
+        want = measure_stroke(*args, *sections_behind(tips))
+        assert _bits(trail.measure(*args)) == _bits(want)
+
+
+def test_without_numba_the_trail_runs_the_python_walk(monkeypatch: pytest.MonkeyPatch) -> None:
+    cv, paint, template = _canvas(1, 0.0, True)
+    monkeypatch.setattr(brush_trail, "_kernels", lambda: None)
+    trail = BrushTrail(TIP_MEMORY)
+    for i in range(12):
+        trail.append((-0.01 + 0.002 * i, 0.001 * i))
+    args = (paint, template, cv.x_max, cv.y_max, cv.resolution)
+    assert _bits(trail.measure(*args)) == _bits(
+        measure_stroke(*args, *sections_behind(list(trail.tips)))
+    )
+
+
+def test_a_trail_needs_room_for_a_segment() -> None:
+    with pytest.raises(ValueError, match="two positions"):
+        BrushTrail(1)
