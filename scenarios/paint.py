@@ -337,6 +337,8 @@ class Brush:
         kernels = _brush_kernels()
         if kernels is not None:
             global _TRIG
+            if not len(_TRIG):
+                _TRIG = _seeded_trig()
             directions, chains = _hull_arrays()
             status = kernels.brush_step(
                 canvas.paint,
@@ -442,9 +444,18 @@ class Brush:
 
 
 #: numpy's array cosines and sines of the angle pairs the compiled hull has met (rows of
-#: g0, its sign, g1, its sign, cos g0, cos g1, sin g0, sin g1; the brush's angles are 0 or pi).
+#: g0, its sign, g1, its sign, cos g0, cos g1, sin g0, sin g1), made on the first step with
+#: the pairs of the env's angles (0 and pi: the handle leans along x).
 _TRIG = np.zeros((0, 8))
 _TRIG_ROWS = 16
+
+
+def _seeded_trig() -> np.ndarray:
+    table = np.zeros((0, 8))
+    for g0 in (0.0, math.pi):
+        for g1 in (0.0, math.pi):
+            table = _learn_trig(table, g0, g1)
+    return table
 
 
 def _learn_trig(table: np.ndarray, g0: float, g1: float) -> np.ndarray:
