@@ -47,10 +47,11 @@ class BrushTrail:
             raise ValueError(f"BrushTrail needs room for two positions at least, got {memory}")
         self.tips: deque[tuple[float, float]] = deque(maxlen=memory)
         self._kernels = _kernels()
-        self._xy = np.zeros((memory, 2))
-        self._seg = np.zeros(memory)
-        self._head, self._count = -1, 0
-        self._last: tuple[float, float] | None = None
+        # the ring: per position x, y and the length of the segment to the one before it,
+        # flat in a list (a list item costs a fraction of a numpy one; a glance makes it an
+        # array once)
+        self._ring = [0.0] * (3 * memory)
+        self._head, self._count = -3, 0
 
     def __len__(self) -> int:
         return len(self.tips)
@@ -59,15 +60,15 @@ class BrushTrail:
         """The brush is at ``tip`` (world x-y, m)."""
         self.tips.append(tip)
         x, y = tip
-        h = self._head + 1
-        if h == len(self._seg):
+        ring, last = self._ring, self._head
+        h = last + 3
+        if h == len(ring):
             h = 0
-        last = self._last
-        if last is not None:  # from here to the position before, as the walk measures it
-            self._seg[h] = math.hypot(last[0] - x, last[1] - y)
-        xy = self._xy
-        xy[h, 0], xy[h, 1] = x, y
-        self._head, self._count, self._last = h, self._count + 1, (x, y)
+        if self._count:  # from here to the position before, as the walk measures it
+            ring[h + 2] = math.hypot(ring[last] - x, ring[last + 1] - y)
+        ring[h], ring[h + 1] = x, y
+        self._head = h
+        self._count += 1
 
     def measure(
         self,
@@ -94,10 +95,10 @@ class BrushTrail:
             return measure_stroke(paint, template, x_max, y_max, res, *sections_behind(self.tips))
         if paint.size == 0:
             return NOTHING_SEEN
+        ring = np.fromiter(self._ring, float, len(self._ring)).reshape(-1, 3)
         still, _, grid, heads = k.trail_grid(
-            self._xy,
-            self._seg,
-            self._head,
+            ring,
+            self._head // 3,
             self._count,
             SECTIONS,
             SECTION_SPACING,

@@ -169,6 +169,8 @@ class SimulatedUser:
         menu_seq, act_seq = np.random.SeedSequence(self.seed).spawn(2)
         self._menu_rng = np.random.default_rng(menu_seq)
         self._rng = np.random.default_rng(act_seq)
+        # each step's draws land here (the numbers of drawing them afresh)
+        self._normal, self._uniform = np.zeros(4), np.zeros(5)
         p, dt = self.persona, self.control_dt
         styles = self.styles
         intent = self.intent
@@ -300,13 +302,12 @@ class SimulatedUser:
         # the same draws every step, whatever they are used for, so sequences stay aligned
         # (the perception and motor noise, then the lapse, repeat and noise draws and the
         # random action: one call per distribution, the numbers of drawing them in turn)
-        state = self._state
+        state, normal, uniform = self._state, self._normal, self._uniform
+        self._rng.standard_normal(out=normal)
+        self._rng.random(out=uniform)
         if state is not None:
-            self._rng.standard_normal(out=state.normal)
-            self._rng.random(out=state.uniform)
             return self._after_look(state, t, *self._look(seen, t))
-        see0, see1, size0, size1 = self._rng.standard_normal(4).tolist()
-        u_lapse, u_repeat, u_noise, rand0, rand1 = self._rng.random(5).tolist()
+        see0, see1, size0, size1 = normal.tolist()
         view, request = self._look(seen, t)
         if math.isfinite(view[0]) and math.isfinite(view[1]):
             self._view.add(t, view)
@@ -321,6 +322,7 @@ class SimulatedUser:
         if self._hands_free:
             self.last_effort, self._last_out, self.last_moving = 0.0, None, False
             return None
+        u_lapse, u_repeat, u_noise, rand0, rand1 = uniform.tolist()
 
         if t >= self._lapse_until and u_lapse < self._lapse_chance:
             self._lapse_until = t + p.lapse_duration

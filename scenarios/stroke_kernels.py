@@ -149,8 +149,7 @@ def read_sections(
 
 @njit(cache=True, nogil=True)
 def trail_grid(
-    xy: np.ndarray,
-    seg: np.ndarray,
+    ring: np.ndarray,
     head: int,
     count: int,
     sections: int,
@@ -160,22 +159,22 @@ def trail_grid(
     still_path: float,
 ) -> tuple[bool, int, np.ndarray, np.ndarray]:
     """The grid of :func:`.stroke_measure.sections_behind` along a ring of brush positions
-    (``xy``, the newest at ``head``, ``count`` of them kept) whose segment lengths ``seg``
-    were measured as they came (``seg[i]``: Python's ``math.hypot`` from position ``i`` to
-    the one before it): the walk from the brush back summing them in the same order, the
+    (``ring`` rows x, y and the segment's length: Python's ``math.hypot`` from that position
+    to the one before it, measured as they came; the newest at row ``head``, ``count``
+    positions seen in all): the walk from the brush back summing them in the same order, the
     clamped grid points and each section's heading before its norm (which the caller takes
     with Python's ``math.hypot``, the walk's). Returns whether the brush is still (less than
     ``still_path`` behind it), the number of sections, the ``(n + 2, 2)`` grid and the
     ``(n, 2)`` headings; for a still brush, its sections' centres and normals instead (all
     ``sections`` of them at the brush, normal to y)."""
-    cap = xy.shape[0]
+    cap = ring.shape[0]
     m = min(count, cap)
     arc = np.empty(m, np.float64)
     arc[0] = 0.0
     walked = 1
     total = 0.0
     for k in range(1, m):
-        total = total + seg[(head - k + 1) % cap]
+        total = total + ring[(head - k + 1) % cap, 2]
         arc[k] = total
         walked = k + 1
         if total >= reach:
@@ -184,7 +183,7 @@ def trail_grid(
         centres = np.empty((sections, 2), np.float64)
         normals = np.empty((sections, 2), np.float64)
         for j in range(sections):
-            centres[j, 0], centres[j, 1] = xy[head, 0], xy[head, 1]
+            centres[j, 0], centres[j, 1] = ring[head, 0], ring[head, 1]
             normals[j, 0], normals[j, 1] = 0.0, 1.0
         return True, sections, centres, normals
     n = 0
@@ -208,7 +207,7 @@ def trail_grid(
         length = arc[i] - a0
         f = (d - a0) / length if length > 0.0 else 0.0
         p, q = (head - i + 1) % cap, (head - i) % cap
-        x0, y0, x1, y1 = xy[p, 0], xy[p, 1], xy[q, 0], xy[q, 1]
+        x0, y0, x1, y1 = ring[p, 0], ring[p, 1], ring[q, 0], ring[q, 1]
         grid[j, 0] = x0 + f * (x1 - x0)
         grid[j, 1] = y0 + f * (y1 - y0)
     heads = np.empty((n, 2), np.float64)

@@ -55,6 +55,8 @@ class ResetUser(Protocol):
     _lookback: float
     _done_below: float
     _still: float
+    _normal: np.ndarray
+    _uniform: np.ndarray
 
 
 class StepState:
@@ -116,8 +118,7 @@ class StepState:
         self.times = np.zeros((3, START_CAPACITY))
         self.values = np.zeros((3, START_CAPACITY, 2))
         self.counts = np.zeros(3, dtype=np.int64)
-        self.normal = np.zeros(4)  # the step's draws, drawn into these
-        self.uniform = np.zeros(5)
+        self.normal, self.uniform = user._normal, user._uniform  # the step's draws
         self.args: tuple[Any, ...] = ()
         self._pack()
 

@@ -165,3 +165,15 @@ def test_a_hand_free_user_runs_the_python_step() -> None:
     u.reset(0, "joystick", DT)
     out = u.act(Seen(0.0, 0.0, 0.004, 0.0, 0.0))
     assert u._state is not None and out is not None and math.isfinite(float(out[0]))
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**63 - 1))
+def test_drawing_into_the_users_arrays_gives_the_numbers_of_drawing_afresh(seed: int) -> None:
+    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    normal, uniform = np.zeros(4), np.zeros(5)
+    for _ in range(20):
+        a.standard_normal(out=normal)
+        a.random(out=uniform)
+        assert normal.tobytes() == b.standard_normal(4).tobytes()
+        assert uniform.tobytes() == b.random(5).tobytes()
