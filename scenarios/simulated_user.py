@@ -222,9 +222,10 @@ class SimulatedUser:
         # the step after the look compiled where numba is (:mod:`.user_kernels`), the same
         # bits; a hand-free user's few lines cost less than the call
         self._step = None if self._hands_free else compiled_step()
-        self._state: StepState | None = (
-            None if self._step is None else StepState(self, horizon, start)
-        )
+        self._state: StepState | None = None
+        if self._step is not None:  # the draws land in the compiled step's own array
+            self._state = StepState(self, horizon, start)
+            self._normal, self._uniform = self._state.normal, self._state.uniform
 
     # ---- what the user wants ----------------------------------------------------------------
 

@@ -40,7 +40,11 @@ S_X, S_PLAN, S_LAST_EVENT, S_LAPSE_UNTIL, S_HAS_ACTION = 0, 2, 4, 5, 6
 S_ACTION, S_MOVING, S_SXX, S_SXY, S_PUSH_DIR = 7, 9, 10, 12, 14
 S_PUSH_BEST, S_PINNED, S_IMPRESSION, S_PERCEIVED, S_SLOPE = 16, 18, 20, 22, 24
 N_STATE = 26
-# the histories
+# the draws after the constants and the state, in the one flat array :func:`step` takes
+D_NORMAL = N_CONSTANTS + N_STATE
+D_UNIFORM = D_NORMAL + 4
+N_FLAT = D_UNIFORM + 5
+# the histories (``hist[k, i]``: time and the two values of sample ``i`` of history ``k``)
 H_VIEW, H_PERCEIVED, H_X = 0, 1, 2
 # the input kinds (a hand-free user runs the plain-Python step: its few lines cost less)
 K_JOYSTICK, K_SLIDERS = 1, 2
@@ -159,7 +163,7 @@ def _judge(
 
 
 @njit(cache=True, nogil=True)
-def step(
+def _step(
     c: np.ndarray,
     s: np.ndarray,
     ht: np.ndarray,
@@ -173,11 +177,7 @@ def step(
     req0: float,
     req1: float,
 ) -> tuple[float, float, float, int]:
-    """One step of the user after their look (``view``, normalised; nan where nothing was
-    read) and the request they act on (``req``), with the step's draws (``normal``: the
-    perception and motor noise; ``uniform``: the lapse, repeat and noise draws and the random
-    action). Returns the input (two floats: a joystick's deflection or the sliders'
-    positions), the step's effort and the flags (``F_*``)."""
+    """:func:`step` on the flat array's parts and the histories' times and values."""
     if math.isfinite(view0) and math.isfinite(view1):
         _add(ht, hv, hn, H_VIEW, t, view0, view1, c[C_HORIZON + H_VIEW])
     elif hn[H_VIEW] == 0:
@@ -291,6 +291,41 @@ def step(
     flags = (F_MOVING if moving else 0) | (F_CORRECTION if correction else 0)
     flags |= corruption << F_CORRUPTION_SHIFT
     return o0, o1, effort, flags | _full(ht, hn)
+
+
+@njit(cache=True, nogil=True)
+def step(
+    flat: np.ndarray,
+    hist: np.ndarray,
+    counts: np.ndarray,
+    t: float,
+    view0: float,
+    view1: float,
+    req0: float,
+    req1: float,
+) -> tuple[float, float, float, int]:
+    """One step of the user after their look (``view``, normalised; nan where nothing was
+    read) and the request they act on (``req``): the constants, the state and the step's
+    draws in ``flat`` (``N_FLAT``: the perception and motor noise at ``D_NORMAL``, the
+    lapse, repeat and noise draws and the random action at ``D_UNIFORM``), the histories in
+    ``hist`` (``(3, capacity, 3)``) with their sample ``counts``. Returns the input (two
+    floats: a joystick's deflection or the sliders' positions), the step's effort and the
+    flags (``F_*``). Three arrays, not seven: each array an argument costs the call a
+    fraction of a microsecond."""
+    return _step(
+        flat[:N_CONSTANTS],
+        flat[N_CONSTANTS:D_NORMAL],
+        hist[:, :, 0],
+        hist[:, :, 1:],
+        counts,
+        flat[D_NORMAL:D_UNIFORM],
+        flat[D_UNIFORM:N_FLAT],
+        t,
+        view0,
+        view1,
+        req0,
+        req1,
+    )
 
 
 @njit(cache=True, nogil=True)

@@ -13,7 +13,7 @@ import math
 import os
 from collections.abc import Callable
 from functools import cache
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -55,8 +55,6 @@ class ResetUser(Protocol):
     _lookback: float
     _done_below: float
     _still: float
-    _normal: np.ndarray
-    _uniform: np.ndarray
 
 
 class StepState:
@@ -70,7 +68,9 @@ class StepState:
 
         p, dt, learner, doubt = user.persona, user.control_dt, user._learner, user._doubt
         kind = k.K_JOYSTICK if user.input_kind is InputKind.JOYSTICK else k.K_SLIDERS
-        c = np.zeros(k.N_CONSTANTS)
+        self.flat = np.zeros(k.N_FLAT)
+        c = self.flat[: k.N_CONSTANTS]  # views: the constants, the state, the draws
+        s = self.flat[k.N_CONSTANTS : k.D_NORMAL]
         c[k.C_DT] = dt
         c[k.C_PERCEPTION_DELAY] = p.perception_delay
         c[k.C_PERCEPTION_NOISE] = p.perception_noise
@@ -106,7 +106,6 @@ class StepState:
             user._perceived_hist.horizon,
             x_horizon,
         )
-        s = np.zeros(k.N_STATE)
         s[k.S_X : k.S_X + 2] = start
         s[k.S_LAST_EVENT] = s[k.S_LAPSE_UNTIL] = -math.inf
         s[k.S_SXX : k.S_SXX + 2] = learner.sxx
@@ -115,32 +114,18 @@ class StepState:
         s[k.S_PERCEIVED : k.S_PERCEIVED + 2] = math.nan
         s[k.S_SLOPE : k.S_SLOPE + 2] = learner.slope()
         self.constants, self.state = c, s
-        self.times = np.zeros((3, START_CAPACITY))
-        self.values = np.zeros((3, START_CAPACITY, 2))
+        self.normal = self.flat[k.D_NORMAL : k.D_UNIFORM]  # the step's draws land here
+        self.uniform = self.flat[k.D_UNIFORM : k.N_FLAT]
+        self.hist = np.zeros((3, START_CAPACITY, 3))  # time and two values a sample
         self.counts = np.zeros(3, dtype=np.int64)
-        self.normal, self.uniform = user._normal, user._uniform  # the step's draws
-        self.args: tuple[Any, ...] = ()
-        self._pack()
-
-    def _pack(self) -> None:
-        self.args = (
-            self.constants,
-            self.state,
-            self.times,
-            self.values,
-            self.counts,
-            self.normal,
-            self.uniform,
-        )
+        self.args: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.flat, self.hist, self.counts)
 
     def grow(self) -> None:
         """Double the histories' room (a step left one with room for one sample only)."""
-        cap = 2 * self.times.shape[1]
-        times, values = np.zeros((3, cap)), np.zeros((3, cap, 2))
-        times[:, : self.times.shape[1]] = self.times
-        values[:, : self.values.shape[1]] = self.values
-        self.times, self.values = times, values
-        self._pack()
+        hist = np.zeros((3, 2 * self.hist.shape[1], 3))
+        hist[:, : self.hist.shape[1]] = self.hist
+        self.hist = hist
+        self.args = (self.flat, self.hist, self.counts)
 
     def readout(self) -> tuple[float, float, float, float]:
         """The perceived style (normalised) and the learnt slopes after the last step."""

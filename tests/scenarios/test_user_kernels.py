@@ -147,7 +147,7 @@ def test_histories_that_outgrow_their_room_give_the_same_bits() -> None:
     intent = StepsIntent("s", "", points=(0.0, 0.5), styles=((0.002, 0.0), (0.006, 0.3)))
     users = _pair(load_persona("careful"), intent)
     _run(users, "sliders", 3, 3 * user_state.START_CAPACITY, [0.004], 0, True)
-    assert users[0]._state.times.shape[1] > user_state.START_CAPACITY
+    assert users[0]._state.hist.shape[1] > user_state.START_CAPACITY
 
 
 def test_a_slider_that_works_the_other_way_is_flipped_alike() -> None:
