@@ -308,10 +308,11 @@ class SharedAutonomyController(Controller):
             joystick = (0.0, 0.0)
         else:
             j0, j1 = np.asarray(user_input, dtype=float).reshape(2).tolist()
-            # A missing axis (NaN) is no deflection.
+            # A missing axis (NaN) is no deflection; then clipped to [-1, 1] (as the command below).
+            j0, j1 = 0.0 if j0 != j0 else j0, 0.0 if j1 != j1 else j1
             joystick = (
-                min(max(0.0 if math.isnan(j0) else j0, -1.0), 1.0),
-                min(max(0.0 if math.isnan(j1) else j1, -1.0), 1.0),
+                -1.0 if j0 < -1.0 else 1.0 if j0 > 1.0 else j0,
+                -1.0 if j1 < -1.0 else 1.0 if j1 > 1.0 else j1,
             )
         style = self._style_of(obs)
         if math.isfinite(style[0]) and math.isfinite(style[1]):
@@ -324,9 +325,13 @@ class SharedAutonomyController(Controller):
             xy = (v0 / self._xy_scale[0], v1 / self._xy_scale[1])
         else:  # the env's painting policy moves x-y under this protocol
             xy = (0.0, 0.0)
-        # Joystick axis 0 presses in, which is a falling tip height.
+        # Joystick axis 0 presses in, which is a falling tip height. Each entry clipped as
+        # min(max(v, -1.0), 1.0) clips it (NaN and -0.0 pass), without the two calls.
         return np.array(
-            [min(max(v, -1.0), 1.0) for v in (xy[0], xy[1], -command[0], command[1])],
+            [
+                -1.0 if v < -1.0 else 1.0 if v > 1.0 else v
+                for v in (xy[0], xy[1], -command[0], command[1])
+            ],
             dtype=np.float32,
         )
 
