@@ -33,7 +33,7 @@ from acord_bench.scenarios.env_spaces import RANDOM_SCENARIO as RANDOM_SCENARIO
 from acord_bench.scenarios.env_spaces import ActionScale as ActionScale
 from acord_bench.scenarios.env_spaces import observation_layout as observation_layout
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas, Contact
-from acord_bench.scenarios.perception import canvas_window
+from acord_bench.scenarios.perception import WINDOW_RADIUS, CanvasWindow, canvas_window, window_of
 from acord_bench.scenarios.raster import stroke_polyline
 from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario, random_scenario
 
@@ -245,6 +245,7 @@ class PaintingEnv(gym.Env):
         self._previous = [0.0, 0.0, 0.0, 0.0]
         self.failure: str | None = None
         self._touching: bool | None = None  # whether the brush touched, None before a step
+        self._view: CanvasWindow | None = None  # the step's window, where the brush made it
         self.progress = 0.0
         self.reference: np.ndarray | None = None
         self._reference_list: list[list[float]] | None = None
@@ -350,7 +351,11 @@ class PaintingEnv(gym.Env):
         (tx, ty, tz), pitch, _, _ = self.world.tip_values()
         if self.paint_enabled:
             lx, ly = _LEAN_BACK if pitch >= 0 else _LEAN_FORWARD
-            self._touching = self.brush.touch_values(tx, ty, tz, pitch, lx, ly, dt, self.canvas)
+            # The brush's step and, in the same compiled call, the window a person sees.
+            self._touching, cut = self.brush.touch_and_look(
+                tx, ty, tz, pitch, lx, ly, dt, self.canvas, self.template, WINDOW_RADIUS
+            )
+            self._view = None if cut is None else window_of(self.canvas, *cut)
         tracker = self.tracker
         tracker.update(tx, ty)
         n = len(tracker.points)
@@ -398,6 +403,11 @@ class PaintingEnv(gym.Env):
         ``--strict-reach`` asks what the benchmark's rule would have done)."""
         return self.tracker.would_pass(index, tip_xy, factor)
 
+    def _window(self, tx: float, ty: float) -> CanvasWindow:
+        """The window around the tip: the one the brush's step made, once."""
+        view, self._view = self._view, None
+        return view if view is not None else canvas_window(self.canvas, self.template, (tx, ty))
+
     def upcoming_waypoints(self) -> np.ndarray:
         return self.tracker.upcoming(self.lookahead)
 
@@ -440,9 +450,7 @@ class PaintingEnv(gym.Env):
             "progress": float(self.progress),
             # what a person sees of the painting (perception.Seen.from_info): a small window
             # of the canvas and the red line around the brush (copies), the brush, its gap
-            "view": (
-                canvas_window(self.canvas, self.template, (tx, ty)) if self.paint_enabled else None
-            ),
+            "view": (self._window(tx, ty) if self.paint_enabled else None),
             "lift": 0.0 if touching else max(0.0, tz),
             "success": success,
             "failure": self.failure,

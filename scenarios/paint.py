@@ -31,13 +31,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from functools import cache
 from types import ModuleType
 
 import numpy as np
 
 from acord_bench.scenarios import raster as _raster
+from acord_bench.scenarios.brush_params import BrushParams
 from acord_bench.scenarios.canvas import Canvas
 from acord_bench.scenarios.contact import Contact
 from acord_bench.scenarios.raster import (
@@ -61,118 +61,8 @@ def _nearly_same(
     return min(d, math.pi - d) * max(e0[0], e1[0]) <= tol_px
 
 
-@dataclass(frozen=True)
-class BrushParams:
-    """Constants of the brush model (SI units: metres, seconds, radians).
-
-    Footprint (see the module docstring for the curves): ``width_touch``, ``width_max``,
-    ``press_width`` shape the press-to-width curve; ``tuft_length``, ``belly_gain`` and
-    ``belly_shift`` the pitch elongation and the shift of the patch away from the handle.
-
-    Bristle drag. While in contact, friction from the paper acts on the tuft tip against the
-    tip's motion; the tuft tip is a 2-D spring-damper in the paper plane (natural angular
-    frequency ``omega`` on the easy side, damping ratio ``damping_ratio``), integrated
-    semi-implicitly in substeps of at most ``max_substep``. The friction is scaled so that
-    its equilibrium bend on the easy side is
-    ``drag_max_frac * tuft_length * (1 - exp(-(p / press_drag)^2)) * tanh(|v| / speed_drag)``:
-    it saturates at a fraction of the tuft length, grows with speed like smoothed Coulomb
-    friction, and grows with press quadratically at first (at a touch only the bristle ends
-    brush the paper and slide over it without loading the tuft; pressed in, the belly grips).
-
-    Why anisotropic: a tuft that bends straight back along its path only moves the patch
-    along the curve it follows, so it paints the same curve again (around a circle, the
-    same circle turned in itself, and the bend averages to zero around a closed shape).
-    A real tuft has a curl, a set from use and drying: its bristles bend easily towards one
-    side and resist bending the other way. Here the component of the bend along ``curl_xy``
-    meets the easy stiffness ``omega^2`` when positive and ``stiffness_ratio`` times it when
-    negative (a bilinear spring, continuous in force); the component across ``curl_xy`` is
-    always easy. The brush never yaws, so ``curl_xy`` is fixed in the world. Where the
-    motion drags the tuft against its curl the bend is cut short along the curl but not
-    across it, so it turns off the path, sideways; around a closed shape those sideways
-    parts add up to a displacement of the whole painting towards ``curl_xy``: for a circle
-    ``(1 - 1/stiffness_ratio) * 2 / (3 pi)`` of the easy-side bend, about 2.5 mm with the
-    defaults at 8 mm of press and 4 cm/s. A rigid shift removes it, as with the persistent
-    offset the paper observed. At a light touch, or with ``drag=False``, it is near zero.
-    """
-
-    width_touch: float = 1.0e-3
-    width_max: float = 12.0e-3
-    press_width: float = 5.0e-3
-    tuft_length: float = 0.022
-    belly_gain: float = 1.0
-    belly_shift: float = 0.8
-    drag: bool = True
-    drag_max_frac: float = 0.7
-    press_drag: float = 4.0e-3
-    speed_drag: float = 0.01
-    omega: float = 40.0
-    damping_ratio: float = 1.0
-    curl_xy: tuple[float, float] = (0.0, -1.0)
-    stiffness_ratio: float = 4.0
-    max_substep: float = 0.01
-
-    def __post_init__(self) -> None:
-        positive = (
-            "width_touch",
-            "width_max",
-            "press_width",
-            "tuft_length",
-            "press_drag",
-            "speed_drag",
-            "omega",
-            "max_substep",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"BrushParams.{name} must be positive, got {value}")
-        for name in ("belly_gain", "belly_shift", "drag_max_frac", "damping_ratio"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"BrushParams.{name} must be non-negative, got {value}")
-        if self.width_max < self.width_touch:
-            raise ValueError("BrushParams.width_max must be at least width_touch")
-        if not (math.isfinite(self.stiffness_ratio) and self.stiffness_ratio >= 1.0):
-            raise ValueError(
-                f"BrushParams.stiffness_ratio must be >= 1, got {self.stiffness_ratio}"
-            )
-        if len(self.curl_xy) != 2 or not math.hypot(*self.curl_xy) > 1e-12:
-            raise ValueError(f"BrushParams.curl_xy must be a non-zero 2-vector, got {self.curl_xy}")
-
-    def width(self, press: float) -> float:
-        """Stroke width across the lean axis (m) at ``press`` (m); 0 when not pressed."""
-        if press <= 0.0:
-            return 0.0
-        splay = 1.0 - math.exp(-press / self.press_width)
-        return self.width_touch + (self.width_max - self.width_touch) * splay
-
-    def press_from_width(self, width: float) -> float:
-        """The press (m) whose stroke is ``width`` (m) wide: the inverse of :meth:`width`,
-        what a person infers from the stroke they see. Widths outside the brush's range give
-        the nearest end (0 at or below a touch, a 20-``press_width`` press near the widest)."""
-        if width <= self.width_touch:
-            return 0.0
-        splay = (width - self.width_touch) / (self.width_max - self.width_touch)
-        if splay >= 1.0 - math.exp(-20.0):
-            return 20.0 * self.press_width
-        return -self.press_width * math.log(1.0 - splay)
-
-    def footprint(self, press: float, pitch: float) -> tuple[float, float, float]:
-        """``(a, b, centre shift)`` in metres: semi-axis along the lean axis, semi-axis
-        across it, and how far the centre moves opposite the lean direction."""
-        if press <= 0.0:
-            return 0.0, 0.0, 0.0
-        splay = 1.0 - math.exp(-press / self.press_width)
-        b = 0.5 * (self.width_touch + (self.width_max - self.width_touch) * splay)
-        belly = self.belly_gain * self.tuft_length * abs(math.sin(pitch)) * splay
-        return b + 0.5 * belly, b, self.belly_shift * 0.5 * belly
-
-    def drag_bend(self, press: float, speed: float) -> float:
-        """Equilibrium easy-side bend (m) of the tuft tip at ``press`` and tip ``speed``."""
-        if press <= 0.0 or not self.drag:
-            return 0.0
-        grip = 1.0 - math.exp(-((press / self.press_drag) ** 2))
-        return self.drag_max_frac * self.tuft_length * grip * math.tanh(speed / self.speed_drag)
+#: The brush a Brush() has.
+_DEFAULT_PARAMS = BrushParams()
 
 
 class Brush:
@@ -187,7 +77,7 @@ class Brush:
     compiled step hands back, the Python step below. The two give the same bits.
     """
 
-    def __init__(self, params: BrushParams = BrushParams()) -> None:
+    def __init__(self, params: BrushParams = _DEFAULT_PARAMS) -> None:
         self.params: BrushParams = params
         cx, cy = self.params.curl_xy
         n = math.hypot(cx, cy)
@@ -332,41 +222,105 @@ class Brush:
         dt: float,
         canvas: Canvas,
     ) -> bool:
-        """:meth:`step_values`, returning only whether the brush touches the paper (the env's
-        step); :meth:`last_contact` makes the step's :class:`Contact` when asked."""
+        """:meth:`step_values`, returning only whether the brush touches the paper;
+        :meth:`last_contact` makes the step's :class:`Contact` when asked."""
         kernels = _brush_kernels()
-        if kernels is not None:
-            global _TRIG
-            if not len(_TRIG):
-                _TRIG = _seeded_trig()
-            directions, chains = _hull_arrays()
-            status = kernels.brush_step(
-                canvas.paint,
-                self._buffer,
-                _TRIG,
-                directions,
-                chains,
-                tx,
-                ty,
-                height,
-                pitch,
-                lx,
-                ly,
-                dt,
-                canvas.x_max,
-                canvas.y_max,
-                canvas.resolution,
-            )
-            if status != kernels.PYTHON:
-                self._contact = None  # it is in the output buffer
-                if status == kernels.HULL:
-                    o = self._out.tolist()
-                    e0, e1 = (o[13], o[14], o[15]), (o[16], o[17], o[18])
-                    sweep_hull(canvas.paint, o[9], o[10], o[11], o[12], e0, e1)
-                    _TRIG = _learn_trig(_TRIG, e0[2], e1[2])
-                return self._out[0] != 0.0
-        self._contact = self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
-        return self._contact.in_contact
+        if kernels is None:
+            self._contact = self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
+            return self._contact.in_contact
+        directions, chains = _hull_arrays()
+        status = kernels.brush_step(
+            canvas.paint,
+            self._buffer,
+            _trig(),
+            directions,
+            chains,
+            tx,
+            ty,
+            height,
+            pitch,
+            lx,
+            ly,
+            dt,
+            canvas.x_max,
+            canvas.y_max,
+            canvas.resolution,
+        )
+        return self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas)
+
+    def touch_and_look(
+        self,
+        tx: float,
+        ty: float,
+        height: float,
+        pitch: float,
+        lx: float,
+        ly: float,
+        dt: float,
+        canvas: Canvas,
+        template: np.ndarray,
+        radius: float,
+    ) -> tuple[bool, tuple[np.ndarray, np.ndarray, int, int] | None]:
+        """:meth:`touch_values`, and the window a person sees of ``canvas`` after it (its
+        paint and ``template``'s, copies, within ``radius`` of the tip, and its first row
+        and column, as :func:`.perception.canvas_window` takes them) where the compiled step
+        made it in the same call; None where the caller must make it (the env's step:
+        ``template`` on the canvas's grid, ``radius`` finite)."""
+        kernels = _brush_kernels()
+        if kernels is None:
+            return self.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas), None
+        directions, chains = _hull_arrays()
+        status, paint_window, template_window, r0, c0 = kernels.brush_step_window(
+            canvas.paint,
+            self._buffer,
+            _trig(),
+            directions,
+            chains,
+            template,
+            radius,
+            tx,
+            ty,
+            height,
+            pitch,
+            lx,
+            ly,
+            dt,
+            canvas.x_max,
+            canvas.y_max,
+            canvas.resolution,
+        )
+        touching = self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas)
+        if status != kernels.FINISHED:
+            return touching, None
+        return touching, (paint_window, template_window, r0, c0)
+
+    def _finish(
+        self,
+        status: int,
+        kernels: ModuleType,
+        tx: float,
+        ty: float,
+        height: float,
+        pitch: float,
+        lx: float,
+        ly: float,
+        dt: float,
+        canvas: Canvas,
+    ) -> bool:
+        """What the compiled step left, done: the Python step (``PYTHON``: nothing done
+        yet), or the hull's stamp (``HULL``: the state is the step's); whether the brush
+        touches."""
+        global _TRIG
+        if status == kernels.PYTHON:
+            self._contact = self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
+            return self._contact.in_contact
+        self._contact = None  # it is in the output buffer
+        if status == kernels.HULL:
+            o = self._out.tolist()
+            e0, e1 = (o[13], o[14], o[15]), (o[16], o[17], o[18])
+            sweep_hull(canvas.paint, o[9], o[10], o[11], o[12], e0, e1)
+            _TRIG = _learn_trig(_TRIG, e0[2], e1[2])
+        return self._out[0] != 0.0
 
     def last_contact(self) -> Contact:
         """The :class:`Contact` of the last step (call it after one, before the next)."""
@@ -450,12 +404,14 @@ _TRIG = np.zeros((0, 8))
 _TRIG_ROWS = 16
 
 
-def _seeded_trig() -> np.ndarray:
-    table = np.zeros((0, 8))
-    for g0 in (0.0, math.pi):
-        for g1 in (0.0, math.pi):
-            table = _learn_trig(table, g0, g1)
-    return table
+def _trig() -> np.ndarray:
+    """The table, with the env's angle pairs in it from the first step on."""
+    global _TRIG
+    if not len(_TRIG):
+        for g0 in (0.0, math.pi):
+            for g1 in (0.0, math.pi):
+                _TRIG = _learn_trig(_TRIG, g0, g1)
+    return _TRIG
 
 
 def _learn_trig(table: np.ndarray, g0: float, g1: float) -> np.ndarray:

@@ -373,3 +373,66 @@ def brush_step(
     state[4], state[5], state[6] = 1.0, tx, ty
     state[7], state[8], state[9], state[10], state[11], state[12] = 1.0, px, py, a, b, angle
     return status
+
+
+@njit(cache=True, nogil=True)
+def _bound(x: float, size: int) -> float:
+    """``x`` pulled into [-2, size + 2]: made an integer and clipped to [0, size] after, the
+    same index as Python's unbounded ``int()`` gives, without an int64 overflow."""
+    return -2.0 if x < -2.0 else size + 2.0 if x > size + 2.0 else x
+
+
+
+@njit(cache=True, nogil=True)
+def brush_step_window(
+    paint: np.ndarray,
+    buffer: np.ndarray,
+    trig: np.ndarray,
+    directions: np.ndarray,
+    chains: np.ndarray,
+    template: np.ndarray,
+    radius: float,
+    tx: float,
+    ty: float,
+    height: float,
+    pitch: float,
+    lx: float,
+    ly: float,
+    dt: float,
+    x_max: float,
+    y_max: float,
+    res: float,
+) -> tuple[int, np.ndarray, np.ndarray, int, int]:
+    """:func:`brush_step`, then, where it finished, :func:`.perception.canvas_window`'s
+    copies of the painted raster and of ``template`` (on its grid) within ``radius`` of the
+    tip, and the window's first row and column (empty copies otherwise: the caller makes the
+    window once its stamps are done). ``radius`` finite."""
+    status = brush_step(
+        paint,
+        buffer,
+        trig,
+        directions,
+        chains,
+        tx,
+        ty,
+        height,
+        pitch,
+        lx,
+        ly,
+        dt,
+        x_max,
+        y_max,
+        res,
+    )
+    if status != FINISHED:
+        empty = np.empty((0, 0), dtype=np.bool_)
+        return status, empty, empty.copy(), 0, 0
+    h, w = paint.shape
+    r = (x_max - tx) / res
+    c = (y_max - ty) / res
+    span = radius / res
+    r0 = min(max(int(_bound(r - span, h)), 0), h)
+    r1 = min(max(int(_bound(r + span, h)) + 1, 0), h)
+    c0 = min(max(int(_bound(c - span, w)), 0), w)
+    c1 = min(max(int(_bound(c + span, w)) + 1, 0), w)
+    return status, paint[r0:r1, c0:c1].copy(), template[r0:r1, c0:c1].copy(), r0, c0

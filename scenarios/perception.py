@@ -131,6 +131,16 @@ def _window(
     return window
 
 
+def window_of(
+    canvas: Canvas, paint: np.ndarray, template: np.ndarray | None, r0: int, c0: int
+) -> CanvasWindow:
+    """The :class:`CanvasWindow` of copies ``paint`` and ``template`` of ``canvas``'s rasters
+    from row ``r0`` and column ``c0`` (as :func:`canvas_window` cuts them: the compiled brush
+    step hands the env its window so)."""
+    res = canvas.resolution
+    return _window(paint, template, canvas.x_max - r0 * res, canvas.y_max - c0 * res, res)
+
+
 #: How far around the brush (m) the env's window reaches: the sections' reach behind the
 #: brush and to each side.
 WINDOW_RADIUS = 0.03
@@ -218,6 +228,7 @@ __all__ = [
     "WINDOW_RADIUS",
     "CanvasWindow",
     "canvas_window",
+    "window_of",
     "NOTHING_SEEN",
     "SECTIONS",
     "Seen",

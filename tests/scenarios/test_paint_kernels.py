@@ -175,3 +175,41 @@ def test_the_compiled_hypot_matches_on_any_finite_pair(x: float, y: float) -> No
         assert kernels._tiny(x, y)  # handed back to Python, never computed here
         return
     assert kernels.py_hypot(x, y) == math.hypot(x, y)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    moves=st.lists(_step, min_size=1, max_size=25),
+    offset=st.sampled_from([(0.0, 0.0), (0.035, 0.0), (0.0, -0.05), (0.2, 0.3)]),
+    radius=st.sampled_from([0.03, 0.0004, 0.5]),
+)
+def test_the_window_the_compiled_step_makes_is_canvas_windows(
+    moves: list[tuple[Any, ...]], offset: tuple[float, float], radius: float
+) -> None:
+    """The env's step asks the brush for the person's window in the same compiled call: the
+    same pixels, corner and template as canvas_window cuts after the step, on the canvas and
+    off it (an empty window)."""
+    from acord_bench.scenarios.perception import canvas_window, window_of
+
+    if paint._brush_kernels() is None:
+        pytest.skip("numba is not installed")
+    steps = [(x + offset[0], y + offset[1], *rest) for x, y, *rest in _strokes(moves)]
+    template = np.random.default_rng(len(steps)).random(Canvas((0.55, 0.0), (0.08, 0.08)).shape)
+    template = template < 0.2
+    looked, plain = Brush(), Brush()
+    canvas_a, canvas_b = Canvas((0.55, 0.0), (0.08, 0.08)), Canvas((0.55, 0.0), (0.08, 0.08))
+    made = 0
+    for tx, ty, height, pitch, lx, ly, dt in steps:
+        touch, cut = looked.touch_and_look(
+            tx, ty, height, pitch, lx, ly, dt, canvas_a, template, radius
+        )
+        assert touch == plain.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas_b)
+        assert np.array_equal(canvas_a.paint, canvas_b.paint)
+        if cut is not None:
+            made += 1
+            got = window_of(canvas_a, *cut)
+            want = canvas_window(canvas_b, template, (tx, ty), radius)
+            assert got == want and (got.x_max, got.y_max) == (want.x_max, want.y_max)
+            assert got.paint.flags.c_contiguous and got.paint.flags.writeable
+            assert not np.shares_memory(got.paint, canvas_a.paint)
+    assert made > 0
