@@ -96,8 +96,12 @@ class ScriptedTracer:
             self._settled = abs(-self.press - z) < 5e-4 and abs(self.pitch - cur_pitch) < 0.02
         x, y = self.xy_velocity(obs).tolist() if self._settled and move_xy else (0.0, 0.0)
         scale = self.scale.tolist()
+        # each v / s clipped as min(max(r, -1.0), 1.0) clips it (NaN and -0.0 pass)
         return np.array(
-            [min(max(v / s, -1.0), 1.0) for v, s in zip((x, y, *style), scale, strict=True)],
+            [
+                -1.0 if r < -1.0 else 1.0 if r > 1.0 else r
+                for r in [v / s for v, s in zip((x, y, *style), scale, strict=True)]
+            ],
             dtype=np.float32,
         )
 
