@@ -328,7 +328,7 @@ def env_step_parts(steps: int = 2000, actions: np.ndarray | None = None) -> dict
     timed(world, "_solve_ik", "IK (two passes)")
     timed(world, "_measure_tip", "forward kinematics")
     timed(world, "collision", "collision query")
-    timed(env.brush, "touch_values", "paint deposit")
+    timed(env.brush, "touch_and_look", "paint deposit")
     timed(env, "_observation", "observation")
     timed(env, "_info", "info")
     timed(env, "step", "step")
