@@ -125,6 +125,7 @@ class SharedAutonomyController(Controller):
         self._assist = np.zeros(2)
         # Normalised style units per second that a full joystick deflection moves, per axis.
         self._unit_rate = np.ones(2)
+        self._rate_pair = (1.0, 1.0)
         self._dt = 0.05
         self._low = self._span = (0.0, 1.0)  # the style axes' low ends and spans
         self._xy_scale = (1.0, 1.0)  # the action's x-y units (m/s)
@@ -158,6 +159,7 @@ class SharedAutonomyController(Controller):
         self._unit_rate = (
             np.array([task.action_scale.height_rate, task.action_scale.pitch_rate]) / spans
         )
+        self._rate_pair = (float(self._unit_rate[0]), float(self._unit_rate[1]))
         self._transition = self.transition_matrix(n, self.switch_rate * self._dt)
         self._transition_t = self._transition.T  # the same view as .T, made once
         self._assist = np.zeros(2)
@@ -297,6 +299,23 @@ class SharedAutonomyController(Controller):
         # np.clip(per_goal, -1, 1), the same min(max(x, -1), 1), at half the cost
         return self._belief @ np.minimum(np.maximum(per_goal, -1.0), 1.0)
 
+    def _assistance(self, style: tuple[float, float]) -> np.ndarray:
+        # assistance() with its elementwise steps on floats, each the IEEE operation of the
+        # numpy expression in its order (gain * (goal - style), then / rate; the clip as
+        # np.maximum then np.minimum decide it, NaN and -0.0 passed), the product numpy's own
+        # on the same (6, 2) array.
+        gain, (r0, r1), (s0, s1) = self.assist_gain, self._rate_pair, style
+        rows = []
+        for gx, gy in self._goal_pairs:
+            x, y = gain * (gx - s0) / r0, gain * (gy - s1) / r1
+            rows.append(
+                (
+                    -1.0 if x < -1.0 else 1.0 if x > 1.0 else x,
+                    -1.0 if y < -1.0 else 1.0 if y > 1.0 else y,
+                )
+            )
+        return self._belief @ np.array(rows)
+
     # ------------------------------------------------------------------ the interface
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
@@ -317,7 +336,7 @@ class SharedAutonomyController(Controller):
         style = self._style_of(obs)
         if math.isfinite(style[0]) and math.isfinite(style[1]):
             self._update_belief(style, joystick)
-            self._assist = self.assistance(np.array(style))
+            self._assist = self._assistance(style)
         a, (a0, a1) = self.alpha, self._assist.tolist()
         command = (a * joystick[0] + (1.0 - a) * a0, a * joystick[1] + (1.0 - a) * a1)
         if self.task.controls_xy:

@@ -336,6 +336,24 @@ def test_the_step_likelihood_is_its_costs_to_the_bit(
     assert controller.log_likelihood(here, push).tobytes() == want.tobytes()
 
 
+@settings(max_examples=200, deadline=None)
+@given(
+    style=st.tuples(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0)),
+    belief=st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6),
+    gain=st.sampled_from([1.0, 4.0, 0.3]),
+)
+def test_the_assistance_on_floats_is_the_array_expression_to_the_bit(
+    style: tuple[float, float], belief: list[float], gain: float
+) -> None:
+    # The step's assistance (its elementwise steps on floats, issue 38) is assistance() of
+    # the array, on any style (far outside the goals too: the clip) and any belief.
+    controller = SharedAutonomyController(assist_gain=gain)
+    controller.reset(make_task(), seed=0)
+    controller._belief = np.array(belief)
+    want = controller.assistance(np.array(style))
+    assert controller._assistance(style).tobytes() == want.tobytes()
+
+
 def test_huber_is_quadratic_then_linear() -> None:
     d = np.array([0.0, 0.05, 0.14, 0.5])
     np.testing.assert_allclose(huber(d, 0.14), [0.0, 0.05**2 / 0.28, 0.07, 0.43])
