@@ -23,6 +23,14 @@ by 11 % here); and a loop that failed stopped perf without its reason (its error
 nowhere). Now the
 ceiling runs a sample of the measured sweep's own episodes, alternates alone and side by side
 with medians, starts the loops together after their start-up, and reports a loop that fails.
+
+The sweep's speed-up it is set against (:mod:`~acord_bench.evaluation.perf_study`) counted
+what the ceiling leaves out: every worker's start-up (seconds: torch, numba's caches, the
+policies; 2.5-5 s a worker here) and, until the workers stopped without the interpreter's
+teardown, 1-2.5 s at the sweep's end, a fixed part of both runs that pulls their ratio towards
+1 (0.90 of the ceiling was measured so). It is now the ratio of the sweeps' steady rates, after
+every worker's first episode, as the ceiling's loops are timed after theirs; the whole runs'
+ratio is reported beside it.
 """
 
 from __future__ import annotations

@@ -8,6 +8,15 @@ again. Episodes run in worker processes (:mod:`acord_bench.sweep.worker`; the lo
 with one worker too) or on Ray (``backend="ray"``), each under a wall-clock limit; a plug-in
 shares a worker with no other controller (:mod:`acord_bench.sweep.plugins`). The parent alone
 writes to the store, one committed row per finished episode.
+
+Where a sweep's time goes, measured here (``simulate-study`` episodes, 2 workers, 2 cores): a
+worker's start-up (its first episode takes 2.5-5 s more than the next: torch, numba's cached
+kernels, the simulated user's and the policies' loading), then 0.2-2 ms idle between its
+episodes (a row is 4-6 kB pickled; the next job goes out before the row is written) and the
+parent's own work, about 2 ms of CPU an episode. A worker told to stop ends at once
+(``worker._exit_now``): the interpreter's teardown took 1-2.5 s more, which the sweep waited
+for at its end. ``acord-bench perf`` reads the row arrivals (:func:`sweep_timeline`) to tell
+the fixed start-up from the steady rate.
 """
 
 from __future__ import annotations
