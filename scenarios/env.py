@@ -249,6 +249,8 @@ class PaintingEnv(gym.Env):
         self.progress = 0.0
         self.reference: np.ndarray | None = None
         self._reference_list: list[list[float]] | None = None
+        # The reference policy's action x and y at each step (the step's expressions, once).
+        self._reference_rates: list[tuple[float, float]] = []
 
     @property
     def last_contact(self) -> Contact | None:
@@ -309,7 +311,14 @@ class PaintingEnv(gym.Env):
         self.tracker.start()
         if self.reference_speed is not None:
             self.reference = self._make_reference(start_xy)
-            self._reference_list = self.reference.tolist()
+            points: list[list[float]] = self.reference.tolist()
+            self._reference_list = points
+            sx, sy = self._scale_list[0], self._scale_list[1]
+            dt = self.control_dt
+            self._reference_rates = [
+                ((x1 - x0) / (dt * sx), (y1 - y0) / (dt * sy))
+                for (x0, y0), (x1, y1) in zip(points, points[1:])
+            ]
             # A scenario whose own step limit cannot hold the path is an error in the file;
             # an explicit max_steps shorter than the path just truncates (short tests).
             if self._max_steps_arg is None and len(self.reference) > self.max_steps:
@@ -340,10 +349,8 @@ class PaintingEnv(gym.Env):
         reference = self._reference_list
         if reference is not None:
             # The reference painting policy moves x-y; the controller's x and y are ignored.
-            k = min(self.steps, len(reference) - 2)
-            (x0, y0), (x1, y1) = reference[k], reference[k + 1]
-            a[0] = (x1 - x0) / (dt * sx)
-            a[1] = (y1 - y0) / (dt * sy)
+            rates = self._reference_rates
+            a[0], a[1] = rates[min(self.steps, len(rates) - 1)]
         # The env's own numbers, finite and dt > 0 (checked in __init__): the unchecked move.
         failure = self.world._move((a[0] * sx, a[1] * sy, a[2] * sz, a[3] * sp), dt)
         self.steps += 1
