@@ -97,7 +97,7 @@ import numpy as np
 
 from acord_bench.errors import UnknownNameError
 from acord_bench.scenarios.inputs import InputKind
-from acord_bench.scenarios.intents import CompensatingIntent, Intent
+from acord_bench.scenarios.intents import PATH, CompensatingIntent, Intent
 from acord_bench.scenarios.perception import Seen, StrokeMeasure
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.styles import Style, StyleSpace
@@ -175,6 +175,8 @@ class SimulatedUser:
         styles = self.styles
         intent = self.intent
         self._compensating = intent if isinstance(intent, CompensatingIntent) else None
+        path_pair = type(intent).pair_at is Intent.pair_at and intent.basis == PATH
+        self._want = intent.pair if path_pair else None
         # the style axes, for normalising (as StyleSpace.normalise does) and clipping
         self._low = (float(styles.press_range[0]), float(styles.pitch_range[0]))
         self._high = (float(styles.press_range[1]), float(styles.pitch_range[1]))
@@ -219,8 +221,7 @@ class SimulatedUser:
         self._hands_free = kind in (InputKind.NONE, InputKind.MENU)
         self.last_corruption = ""  # "", "lapse", "repeat" or "noise"
         self.steps = 0
-        # the step after the look compiled where numba is (:mod:`.user_kernels`), the same
-        # bits; a hand-free user's few lines cost less than the call
+        # the step after the look compiled (user_kernels, the same bits; not hands-free)
         self._step = None if self._hands_free else compiled_step()
         self._state: StepState | None = None
         if self._step is not None:  # the draws land in the compiled step's own array
@@ -238,7 +239,8 @@ class SimulatedUser:
         return np.array(self._normalised(self._intended(t, progress)))
 
     def _intended(self, t: float, progress: float) -> Pair:
-        w0, w1 = self.intent.pair_at(t, progress)
+        want = self._want  # a built-in path intent's pair, bound once an episode
+        w0, w1 = self.intent.pair_at(t, progress) if want is None else want(progress)
         e0, e1 = self._extra
         if not (e0 or e1):
             return w0, w1
@@ -253,9 +255,10 @@ class SimulatedUser:
     def _acted_request(self, t: float) -> Pair:
         """The request as it was ``reaction_time`` ago (at the progress of that moment)."""
         then = t - self.persona.reaction_time
-        if then < 0.0:
-            return self._normalised(self._intended(0.0, 0.0))
-        return self._normalised(self._intended(then, self._progress.at(then)))
+        at = (0.0, 0.0) if then < 0.0 else (then, self._progress.at(then))
+        w0, w1 = self._intended(*at)
+        lo, span = self._low, self._span  # normalised, as _normalised does
+        return (w0 - lo[0]) / span[0], (w1 - lo[1]) / span[1]
 
     # ---- menu -------------------------------------------------------------------------------
 
@@ -276,10 +279,7 @@ class SimulatedUser:
         """The (press, pitch) the user reads off the view (physical units; press nan while
         nothing is painted yet): :meth:`.Eye.look`, once a step (a new look every
         ``glance_interval`` seconds, the last percept between looks)."""
-        return np.array(self._perceive(seen))
-
-    def _perceive(self, seen: Seen) -> Pair:
-        return self._eye.look(seen)
+        return np.array(self._eye.look(seen))
 
     @property
     def last_input(self) -> np.ndarray | None:

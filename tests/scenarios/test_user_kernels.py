@@ -177,3 +177,15 @@ def test_drawing_into_the_users_arrays_gives_the_numbers_of_drawing_afresh(seed:
         a.random(out=uniform)
         assert normal.tobytes() == b.standard_normal(4).tobytes()
         assert uniform.tobytes() == b.random(5).tobytes()
+
+
+def test_a_time_based_intent_is_asked_at_the_time_and_a_path_one_at_the_progress() -> None:
+    # the user binds a built-in path intent's pair once an episode; a timed one keeps pair_at
+    styles = ((0.002, 0.0), (0.006, 0.3))
+    timed = StepsIntent("t", "", points=(0.0, 3.0), styles=styles, basis="time")
+    path = StepsIntent("p", "", points=(0.0, 0.5), styles=styles)
+    for intent, t, progress in ((timed, 4.0, 0.1), (path, 0.1, 0.7)):
+        u = SimulatedUser(load_persona("careful"), intent, STYLES)
+        u.reset(0, "sliders", DT)
+        assert u.intended(t, progress).tolist() == list(intent.pair_at(t, progress))
+        assert u.intended(t, progress).tolist() == [0.006, 0.3]
