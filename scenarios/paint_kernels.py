@@ -382,7 +382,6 @@ def _bound(x: float, size: int) -> float:
     return -2.0 if x < -2.0 else size + 2.0 if x > size + 2.0 else x
 
 
-
 @njit(cache=True, nogil=True)
 def brush_step_window(
     paint: np.ndarray,
