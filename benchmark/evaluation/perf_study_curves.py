@@ -144,7 +144,11 @@ def write_study_curves(curves: dict[str, Any], folder: Path) -> list[str]:
             ws = sorted({p["workers"] for p in scaling})
             rate = base[0]["steady_episodes_per_s"]
             ax.plot(
-                ws, [rate * w for w in ws], ls="--", color="grey", label="linear (1 worker x n)"
+                ws,
+                [rate * w for w in ws],
+                ls="--",
+                color="grey",
+                label="linear (1 worker steady x n)",
             )
         ax.set_xlabel("workers")
         ax.set_ylabel("episodes per second")
