@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar
@@ -99,7 +100,17 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
 def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
     """A scenario from the TOML text of a scenario file (``source`` names it in errors)."""
-    return _to_scenario(tomlfile.read_text(ScenarioFile, text, source), source)
+    return _to_scenario(_validated(text, source), source)
+
+
+@lru_cache(maxsize=64)
+def _validated(text: str, source: str) -> ScenarioFile:
+    # A worker builds an env for every episode, almost always from the same few files: the
+    # parse and validation (about 1 ms) is a pure function of the text, so it is done once
+    # per text. The model stays private: _to_scenario copies what it reads into a new
+    # Scenario (its own points array). A file whose text changes is parsed again; an
+    # invalid one raises every time (lru_cache keeps no exceptions).
+    return tomlfile.read_text(ScenarioFile, text, source)
 
 
 def _to_scenario(f: ScenarioFile, source: str) -> Scenario:
