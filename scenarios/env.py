@@ -340,21 +340,28 @@ class PaintingEnv(gym.Env):
             a = action.tolist()  # float32 or float64: floats exactly as astype(float) makes
         else:
             a = np.asarray(action, dtype=float).reshape(4).tolist()
-        if not all(map(math.isfinite, a)):
+        ax, ay, az, ap = a
+        # Finite: strictly between the infinities (false for a NaN).
+        inf = math.inf
+        if not (-inf < ax < inf and -inf < ay < inf and -inf < az < inf and -inf < ap < inf):
             raise ValueError(f"action must be finite, got {np.asarray(a)}")
         # Clipped to [-1, 1] (np.clip's value: the action is finite).
-        a = [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in a]
+        ax = -1.0 if ax < -1.0 else 1.0 if ax > 1.0 else ax
+        ay = -1.0 if ay < -1.0 else 1.0 if ay > 1.0 else ay
+        az = -1.0 if az < -1.0 else 1.0 if az > 1.0 else az
+        ap = -1.0 if ap < -1.0 else 1.0 if ap > 1.0 else ap
         sx, sy, sz, sp = self._scale_list
         dt = self.control_dt
         reference = self._reference_list
         if reference is not None:
             # The reference painting policy moves x-y; the controller's x and y are ignored.
             rates = self._reference_rates
-            a[0], a[1] = rates[min(self.steps, len(rates) - 1)]
+            steps = self.steps
+            ax, ay = rates[steps if steps < len(rates) else len(rates) - 1]
         # The env's own numbers, finite and dt > 0 (checked in __init__): the unchecked move.
-        failure = self.world._move((a[0] * sx, a[1] * sy, a[2] * sz, a[3] * sp), dt)
+        failure = self.world._move((ax * sx, ay * sy, az * sz, ap * sp), dt)
         self.steps += 1
-        self._previous = a
+        self._previous = [ax, ay, az, ap]
         (tx, ty, tz), pitch, _, _ = self.world.tip_values()
         if self.paint_enabled:
             lx, ly = _LEAN_BACK if pitch >= 0 else _LEAN_FORWARD
@@ -419,30 +426,29 @@ class PaintingEnv(gym.Env):
         return self.tracker.upcoming(self.lookahead)
 
     def _observation(self) -> np.ndarray:
-        (tx, ty, tz), pitch, (vx, vy, vz), pitch_rate = self.world.tip_values()
+        tip, pitch, velocity, pitch_rate = self.world.tip_values()
+        tx, ty, _ = tip
         flange_pos, flange_quat = self.world.flange_pose_values()
-        points = self.tracker.points
-        index, n = self.tracker.index, len(points)
+        tracker = self.tracker
+        points = tracker.points
+        index, n = tracker.index, len(points)
+        last = n - 1
         rel: list[float] = []
         for i in range(index, index + self.lookahead):
-            wx, wy = points[min(i, n - 1)]
+            wx, wy = points[i if i < last else last]
             rel += (wx - tx, wy - ty)
         # One list of Python floats, rounded to float32 once (as astype rounds each double).
         return np.array(
             [
-                tx,
-                ty,
-                tz,
+                *tip,
                 pitch,
-                vx,
-                vy,
-                vz,
+                *velocity,
                 pitch_rate,
                 *flange_pos,
                 *flange_quat,
                 *rel,
                 *self._previous,
-                min(index, n) / n,
+                (index if index < n else n) / n,
             ],
             dtype=np.float32,
         )

@@ -20,10 +20,7 @@ from numba import njit
 
 @njit(cache=True, nogil=True)
 def update(
-    xs: np.ndarray,
-    ys: np.ndarray,
-    nxs: np.ndarray,
-    nys: np.ndarray,
+    table: np.ndarray,
     reached: np.ndarray,
     index: int,
     tx: float,
@@ -34,7 +31,8 @@ def update(
 ) -> tuple[int, int]:
     """:meth:`.waypoints.WaypointTracker.advance` then ``mark_reached`` for a tip at (tx,
     ty): the new next index and how many waypoints were newly reached (``reached`` marked
-    in place)."""
+    in place). ``table``'s rows: the waypoints' x and y, the pass normals' x and y."""
+    xs, ys, nxs, nys = table[0], table[1], table[2], table[3]
     n = len(xs)
     i = index
     while i < n:

@@ -116,9 +116,6 @@ class WaypointTracker:
         self.tolerance_sq = self.tolerance**2
         self.pass_radius_factor = float(pass_radius_factor)
         self.points: list[tuple[float, float]] = [(float(x), float(y)) for x, y in self.waypoints]
-        # The waypoints' x and y apart, contiguous (the compiled update's).
-        self._xs = np.ascontiguousarray(self.waypoints[:, 0])
-        self._ys = np.ascontiguousarray(self.waypoints[:, 1])
         self.set_pass_rule(pass_rule)
         seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
         #: arc length (m) of the path at each waypoint
@@ -140,8 +137,11 @@ class WaypointTracker:
         self.pass_rule = rule
         self.normals = pass_normals(self.waypoints, rule)
         self._normals: list[tuple[float, float]] = [(float(x), float(y)) for x, y in self.normals]
-        self._nxs = np.ascontiguousarray(self.normals[:, 0], dtype=float)
-        self._nys = np.ascontiguousarray(self.normals[:, 1], dtype=float)
+        # The compiled update's table: rows the waypoints' x and y, the normals' x and y
+        # (one array argument, not four).
+        self._table = np.ascontiguousarray(
+            np.stack([self.waypoints[:, 0], self.waypoints[:, 1], *self.normals.T]), dtype=float
+        )
 
     def clear(self) -> None:
         """Nothing reached, heading for the first waypoint."""
@@ -172,10 +172,7 @@ class WaypointTracker:
             self.mark_reached(tx, ty)
             return
         self.index, count = kernels.update(
-            self._xs,
-            self._ys,
-            self._nxs,
-            self._nys,
+            self._table,
             self.reached,
             self.index,
             tx,

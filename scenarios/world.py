@@ -74,6 +74,7 @@ from acord_bench.scenarios.world_pose import brush_axis as brush_axis
 from acord_bench.scenarios.world_pose import flange_orientation as flange_orientation
 
 _IK_POSITION_TOLERANCE_SQ = IK_POSITION_TOLERANCE**2
+_HEIGHT_LOW, _HEIGHT_HIGH = HEIGHT_RANGE
 
 
 class PaintingWorld(ArmKinematics):
@@ -218,13 +219,54 @@ class PaintingWorld(ArmKinematics):
         t[3] += v[3] * dt
         if self._drive is not None:
             return self._move_dynamic(self._drive, dt)
-        q = self._planned_step(dt)
-        self._set_joints(q)
+        # The kinematic arm: _planned_step, _set_joints, _record_motion, _count_ik_miss and
+        # _failure inline (the same operations; a method call each less).
+        q_ik = self._solve_ik()
+        q = self._q
+        dq = list(map(sub, q_ik[:7], q))
+        if dt != self._step_dt:
+            self._step_dt, self._step_vmax = dt, (self._vmax * dt).tolist()
+        ratio = max(map(truediv, map(abs, dq), self._step_vmax))
+        q = [a + d / ratio for a, d in zip(q, dq)] if ratio > 1.0 else list(map(add, q, dq))
+        self._flange = None
+        p.resetJointStatesMultiDof(
+            self.robot,
+            self._joint_ids,
+            [[q[0]], [q[1]], [q[2]], [q[3]], [q[4]], [q[5]], [q[6]]],
+            physicsClientId=self.client,
+        )
         self._q = q
         x, y, z, pitch, axis_error = self._measure_tip()
-        self._record_motion(x, y, z, pitch, dt)
-        self._count_ik_miss(x, y, z, axis_error)
-        return self._failure(x, y, z - PAPER_TOP, pitch)
+        height = z - PAPER_TOP
+        inv_dt = 1.0 / dt
+        tx, ty, th = self._tip
+        self._velocity = ((x - tx) * inv_dt, (y - ty) * inv_dt, (height - th) * inv_dt)
+        self._pitch_rate = (pitch - self._pitch) * inv_dt
+        self._tip = (x, y, height)
+        self._pitch = pitch
+        self._tip_state = None
+        err2 = (x - t[0]) ** 2 + (y - t[1]) ** 2 + (z - t[2]) ** 2
+        if err2 > _IK_POSITION_TOLERANCE_SQ or axis_error > IK_ANGLE_TOLERANCE:
+            self._ik_misses += 1
+        else:
+            self._ik_misses = 0
+        cx, cy, hx, hy = self._paper_box
+        if (
+            abs(x - cx) > hx
+            or abs(y - cy) > hy
+            or not _HEIGHT_LOW <= height <= _HEIGHT_HIGH
+            or abs(pitch) > MAX_ABS_PITCH
+        ):
+            return "workspace"
+        hit = self.collision()
+        if hit is not None:
+            return hit
+        for j, lower, upper in self._rev_limits:
+            if q[j] <= lower or q[j] >= upper:
+                return "joint_limit"
+        if self._ik_misses >= IK_FAILURE_STEPS:
+            return "ik"
+        return None
 
     def _planned_step(self, dt: float) -> list[float]:
         """The joints IK gives for the commanded target, the step from the plan's last
