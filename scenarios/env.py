@@ -25,6 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
+from acord_bench.scenarios.env_layout import scenario_layout
 
 # The MDP's action scale, observation layout and rewards, still importable from here.
 from acord_bench.scenarios.env_spaces import DEFAULT_ACTION_SCALE as DEFAULT_ACTION_SCALE
@@ -34,7 +35,6 @@ from acord_bench.scenarios.env_spaces import ActionScale as ActionScale
 from acord_bench.scenarios.env_spaces import observation_layout as observation_layout
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas, Contact
 from acord_bench.scenarios.perception import WINDOW_RADIUS, CanvasWindow, canvas_window, window_of
-from acord_bench.scenarios.raster import stroke_polyline
 from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario, random_scenario
 
 # The pass rules, still importable from here.
@@ -214,15 +214,10 @@ class PaintingEnv(gym.Env):
         self.max_steps = (
             self._max_steps_arg if self._max_steps_arg is not None else scenario.max_steps
         )
-        self.path = scenario.path_xy(self.world.paper_center)
-        self.waypoints = scenario.waypoints_xy(self.world.paper_center)
-        self.template = np.zeros_like(self.canvas.paint)
-        stroke_polyline(
-            self.template,
-            self.canvas.world_to_pixel(self.path),
-            scenario.template_width_mm / 2000.0 / self.canvas.resolution,
-            closed=False,
-        )
+        # The path, waypoints and template raster: the same few shapes every episode on a
+        # worker, laid out once per process (copies here).
+        layout = scenario_layout(scenario, self.world.paper_center, self.canvas)
+        self.path, self.waypoints, self.template = layout.path, layout.waypoints, layout.template
         self.world.clear_template()
         self.world.draw_template(self.path, closed=False, width=scenario.template_width_mm / 1000.0)
         if not self.reach_margin_mm < scenario.reach_tolerance_mm:

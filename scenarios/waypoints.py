@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from functools import cache
+from functools import cache, lru_cache
 from types import ModuleType
 
 import numpy as np
@@ -115,19 +115,20 @@ class WaypointTracker:
         self.tolerance = float(tolerance)
         self.tolerance_sq = self.tolerance**2
         self.pass_radius_factor = float(pass_radius_factor)
-        self.points: list[tuple[float, float]] = [(float(x), float(y)) for x, y in self.waypoints]
-        self.set_pass_rule(pass_rule)
-        seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
+        # A worker builds a tracker for every episode on the same few shapes: what follows
+        # from the waypoints, the tolerance and the rule alone is made once per process
+        # (_path_tables, _rule_tables); the tracker holds its own lists and arrays.
+        self._key = (self.waypoints.tobytes(), self.waypoints.shape)
+        points, arc, cells = _path_tables(*self._key, self.tolerance)
+        self.points: list[tuple[float, float]] = list(points)
         #: arc length (m) of the path at each waypoint
-        self.arc: list[float] = np.concatenate([[0.0], np.cumsum(seg)]).tolist()
+        self.arc: list[float] = list(arc)
         # Every waypoint in a cell of a grid two tolerances wide: those within a tolerance
         # of a tip lie in the (at most) 2 x 2 cells its tolerance box touches.
         self._cell = 2.0 * self.tolerance
         self._reach = 1.001 * self.tolerance  # the box's half size, over the tolerance
-        self._cells: dict[tuple[int, int], list[tuple[int, float, float]]] = {}
-        for i, (x, y) in enumerate(self.points):
-            key = (math.floor(x / self._cell), math.floor(y / self._cell))
-            self._cells.setdefault(key, []).append((i, x, y))
+        self._cells: dict[tuple[int, int], tuple[tuple[int, float, float], ...]] = cells
+        self.set_pass_rule(pass_rule)
         self.clear()
 
     def set_pass_rule(self, rule: str) -> None:
@@ -135,13 +136,12 @@ class WaypointTracker:
         if rule not in PASS_RULES:
             raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {rule!r}")
         self.pass_rule = rule
-        self.normals = pass_normals(self.waypoints, rule)
-        self._normals: list[tuple[float, float]] = [(float(x), float(y)) for x, y in self.normals]
+        normals, normal_list, table = _rule_tables(*self._key, rule)
+        self.normals = normals.copy()
+        self._normals: list[tuple[float, float]] = list(normal_list)
         # The compiled update's table: rows the waypoints' x and y, the normals' x and y
         # (one array argument, not four).
-        self._table = np.ascontiguousarray(
-            np.stack([self.waypoints[:, 0], self.waypoints[:, 1], *self.normals.T]), dtype=float
-        )
+        self._table = table.copy()
 
     def clear(self) -> None:
         """Nothing reached, heading for the first waypoint."""
@@ -270,3 +270,47 @@ class WaypointTracker:
         """The next ``lookahead`` waypoints ((lookahead, 2); the last repeats at the end)."""
         idx = np.minimum(np.arange(self.index, self.index + lookahead), len(self.points) - 1)
         return self.waypoints[idx]
+
+
+def _waypoints_of(data: bytes, shape: tuple[int, ...]) -> np.ndarray:
+    return np.frombuffer(data, dtype=float).reshape(shape)
+
+
+@lru_cache(maxsize=32)
+def _path_tables(
+    data: bytes, shape: tuple[int, ...], tolerance: float
+) -> tuple[
+    tuple[tuple[float, float], ...],
+    tuple[float, ...],
+    dict[tuple[int, int], tuple[tuple[int, float, float], ...]],
+]:
+    """The waypoints with these bytes as float pairs, the path's arc length at each, and
+    the waypoints (index, x, y) by cell of a grid two ``tolerance`` wide (the caller never
+    changes the cells: :meth:`WaypointTracker.clear` copies them)."""
+    waypoints = _waypoints_of(data, shape)
+    points = tuple((float(x), float(y)) for x, y in waypoints)
+    seg = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+    arc = tuple(np.concatenate([[0.0], np.cumsum(seg)]).tolist())
+    cell = 2.0 * tolerance
+    cells: dict[tuple[int, int], list[tuple[int, float, float]]] = {}
+    for i, (x, y) in enumerate(points):
+        key = (math.floor(x / cell), math.floor(y / cell))
+        cells.setdefault(key, []).append((i, x, y))
+    return points, arc, {key: tuple(entries) for key, entries in cells.items()}
+
+
+@lru_cache(maxsize=32)
+def _rule_tables(
+    data: bytes, shape: tuple[int, ...], rule: str
+) -> tuple[np.ndarray, tuple[tuple[float, float], ...], np.ndarray]:
+    """The pass normals of the waypoints with these bytes under ``rule``, as an array and
+    as float pairs, and the compiled update's table (read-only: the caller copies them)."""
+    waypoints = _waypoints_of(data, shape)
+    normals = pass_normals(waypoints, rule)
+    pairs = tuple((float(x), float(y)) for x, y in normals)
+    table = np.ascontiguousarray(
+        np.stack([waypoints[:, 0], waypoints[:, 1], *normals.T]), dtype=float
+    )
+    normals.flags.writeable = False
+    table.flags.writeable = False
+    return normals, pairs, table

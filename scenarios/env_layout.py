@@ -1,0 +1,122 @@
+"""What a :class:`~acord_bench.scenarios.env.PaintingEnv` derives from its scenario and its
+canvas alone: the shape's path and waypoints on the paper, and the template raster.
+
+A sweep worker builds an env for every episode on its one shared world, almost always from
+the same few scenarios; these are pure functions of the scenario's numbers and the canvas's
+geometry, so each is made once per process (a small LRU cache keyed on those numbers: the
+points' bytes, the placement, the spacing, the line's width, the canvas's centre, size and
+resolution) and every env gets its own copy, the same bits a new computation gives. A
+:class:`~acord_bench.scenarios.shapes.Scenario` subclass (which may place its shape its own
+way) is computed afresh every time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from acord_bench.scenarios.canvas import Canvas
+from acord_bench.scenarios.raster import stroke_polyline
+from acord_bench.scenarios.shapes import Scenario
+
+
+@dataclass(frozen=True)
+class ScenarioLayout:
+    """The path (N, 2) and waypoints (M, 2) in world metres and the template raster (on the
+    canvas's grid): the env's own copies."""
+
+    path: np.ndarray
+    waypoints: np.ndarray
+    template: np.ndarray
+
+
+def scenario_layout(
+    scenario: Scenario, paper_center: tuple[float, float], canvas: Canvas
+) -> ScenarioLayout:
+    """``scenario``'s path and waypoints placed at ``paper_center`` and its template line
+    rastered on ``canvas``'s grid (the line ``template_width_mm`` wide): new arrays, from the
+    process's cache where the same numbers were laid out before."""
+    if type(scenario) is not Scenario:
+        path = scenario.path_xy(paper_center)
+        waypoints = scenario.waypoints_xy(paper_center)
+        return ScenarioLayout(path, waypoints, _template(canvas, path, scenario.template_width_mm))
+    points = np.asarray(scenario.points_mm, dtype=float)
+    placed = _placed(
+        points.tobytes(),
+        points.shape,
+        scenario.closed,
+        (float(scenario.center_mm[0]), float(scenario.center_mm[1])),
+        scenario.rotation_deg,
+        scenario.scale,
+        scenario.waypoint_spacing_mm,
+        (float(paper_center[0]), float(paper_center[1])),
+    )
+    path, waypoints = placed
+    template = _cached_template(
+        path.tobytes(),
+        path.shape,
+        scenario.template_width_mm,
+        canvas.center_xy,
+        canvas.size_m,
+        canvas.resolution,
+    )
+    return ScenarioLayout(path.copy(), waypoints.copy(), template.copy())
+
+
+@lru_cache(maxsize=32)
+def _placed(
+    points: bytes,
+    shape: tuple[int, ...],
+    closed: bool,
+    center_mm: tuple[float, float],
+    rotation_deg: float,
+    scale: float,
+    spacing_mm: float,
+    paper_center: tuple[float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`Scenario.path_xy` and :meth:`Scenario.waypoints_xy` of a scenario with these
+    numbers (read-only: the callers copy them)."""
+    scenario = Scenario(
+        name="<layout>",
+        points_mm=np.frombuffer(points, dtype=float).reshape(shape),
+        closed=closed,
+        center_mm=center_mm,
+        rotation_deg=rotation_deg,
+        scale=scale,
+        waypoint_spacing_mm=spacing_mm,
+    )
+    path = scenario.path_xy(paper_center)
+    waypoints = scenario.waypoints_xy(paper_center)
+    path.flags.writeable = False
+    waypoints.flags.writeable = False
+    return path, waypoints
+
+
+@lru_cache(maxsize=8)
+def _cached_template(
+    path: bytes,
+    shape: tuple[int, ...],
+    width_mm: float,
+    center_xy: tuple[float, float],
+    size_m: tuple[float, float],
+    resolution: float,
+) -> np.ndarray:
+    """The template raster of the path with these bytes on a canvas with this geometry
+    (read-only: the callers copy it). A handful of canvases' worth of pixels at most."""
+    canvas = Canvas(center_xy=center_xy, size_m=size_m, resolution=resolution)
+    points = np.frombuffer(path, dtype=float).reshape(shape)
+    template = _template(canvas, points, width_mm)
+    template.flags.writeable = False
+    return template
+
+
+def _template(canvas: Canvas, path: np.ndarray, width_mm: float) -> np.ndarray:
+    """The template line along ``path`` (world m), ``width_mm`` wide, rastered on
+    ``canvas``'s grid: a new raster."""
+    template = np.zeros_like(canvas.paint)
+    stroke_polyline(
+        template, canvas.world_to_pixel(path), width_mm / 2000.0 / canvas.resolution, closed=False
+    )
+    return template
