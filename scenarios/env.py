@@ -369,10 +369,11 @@ class PaintingEnv(gym.Env):
         tracker.update(tx, ty)
         n = len(tracker.points)
         if reference is not None:
-            k = min(self.steps, len(reference) - 1) - self.settle_steps
-            moving = len(reference) - 1 - self.settle_steps
-            self.progress = max(0.0, k / moving) if moving > 0 else 1.0
-            done = self.steps >= len(reference) - 1
+            steps, last, settle = self.steps, len(reference) - 1, self.settle_steps
+            k = (steps if steps < last else last) - settle
+            moving = last - settle
+            self.progress = (0.0 if k < 0 else k / moving) if moving > 0 else 1.0
+            done = steps >= last
         else:
             self.progress = max(self.progress, tracker.projected_progress(tx, ty))
             done = tracker.index >= n

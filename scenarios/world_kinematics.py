@@ -135,7 +135,13 @@ class ArmKinematics:
             maxNumIterations=1,
             physicsClientId=cid,
         )
-        self._set_joints(q)
+        self._flange = None  # _set_joints(q), inline
+        p.resetJointStatesMultiDof(
+            body,
+            self._joint_ids,
+            [[q[0]], [q[1]], [q[2]], [q[3]], [q[4]], [q[5]], [q[6]]],
+            physicsClientId=cid,
+        )
         return p.calculateInverseKinematics(
             body,
             tip,
