@@ -14,9 +14,9 @@ worker's start-up (its first episode takes 2.5-5 s more than the next: torch, nu
 kernels, the simulated user's and the policies' loading), then 0.2-2 ms idle between its
 episodes (a row is 4-6 kB pickled; the next job goes out before the row is written) and the
 parent's own work, about 2 ms of CPU an episode. A worker told to stop ends at once
-(``worker._exit_now``): the interpreter's teardown took 1-2.5 s more, which the sweep waited
-for at its end. ``acord-bench perf`` reads the row arrivals (:func:`sweep_timeline`) to tell
-the fixed start-up from the steady rate.
+(``worker._exit_now``): the interpreter's teardown took 1.1-1.3 s more (2.4-3.6 s on a
+loaded host), which the sweep waited for at its end. ``acord-bench perf`` reads the row
+arrivals (:func:`sweep_timeline`) to tell the fixed start-up from the steady rate.
 """
 
 from __future__ import annotations
