@@ -231,6 +231,31 @@ def test_template_is_visual_only(world: PaintingWorld) -> None:
         world.draw_template(np.zeros((1, 2)), closed=False)
 
 
+def test_a_line_drawn_again_is_the_same_line(world: PaintingWorld) -> None:
+    """The line's boxes are laid out once per process: the second drawing of a line (and of
+    a copy of its points) gives the same boxes as the first, a different line its own."""
+    cx, cy = _centre(world)
+    angles = np.linspace(0, 2 * math.pi, 40, endpoint=False)
+    points = np.stack([cx + 0.05 * np.cos(angles), cy + 0.03 * np.sin(angles)], axis=1)
+    cid = world.client
+
+    def boxes(body: int) -> list[tuple[object, ...]]:
+        # (link, geometry type, half extents' box dimensions, position, orientation)
+        return [
+            (d[1], d[2], d[3], d[5], d[6]) for d in p.getVisualShapeData(body, physicsClientId=cid)
+        ]
+
+    first = boxes(world.draw_template(points, closed=True)[0])
+    again = boxes(world.draw_template(points.copy(), closed=True)[0])
+    open_line = boxes(world.draw_template(points, closed=False)[0])
+    wider = boxes(world.draw_template(points, closed=True, width=0.003)[0])
+    world.clear_template()
+    assert again == first
+    assert len(first) == 40 and len(open_line) == 39  # closed: one segment more
+    assert [b[2] for b in wider] != [b[2] for b in first]
+    assert [b[3] for b in wider] == [b[3] for b in first]  # the same centres
+
+
 def test_bad_commands_are_refused(world: PaintingWorld) -> None:
     with pytest.raises(AcordBenchError, match="tip_velocity"):
         world.apply(np.zeros(3), DT)
