@@ -44,7 +44,7 @@ from acord_bench.evaluation.perf_episode import (
     episode_overhead,
     scoring_ms,
 )
-from acord_bench.evaluation.perf_parallel import parallel_ceiling, sweep_scaling
+from acord_bench.evaluation.perf_parallel import parallel_ceiling
 from acord_bench.evaluation.perf_scale import build_reports, research_scale, synthetic_store
 from acord_bench.evaluation.perf_study import study_cost
 from acord_bench.evaluation.perf_table import TARGETS, parts_tables, table, write_json
@@ -68,7 +68,6 @@ __all__ = [
     "scoring_ms",
     "step_physics",
     "study_cost",
-    "sweep_scaling",
     "synthetic_store",
     "table",
     "write_json",

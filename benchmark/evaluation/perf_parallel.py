@@ -1,6 +1,6 @@
 """``acord-bench perf``'s parallel figures: what two processes can gain on this machine at best
-(:func:`parallel_ceiling`), the sweep of the default leaderboard with 1 and 2 workers and on
-Ray (:func:`sweep_scaling`), and Ray's start-up (:func:`ray_startup`).
+(:func:`parallel_ceiling`) and Ray's start-up (:func:`ray_startup`); the study's own 1- and
+2-worker and Ray runs are :mod:`acord_bench.evaluation.perf_study`'s.
 
 The ceiling runs the same episodes in one process, then in two processes side by side, each
 process an independent episode loop (``run_job`` over a job list, with a reused world, as a
@@ -35,7 +35,6 @@ ratio is reported beside it.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -167,48 +166,3 @@ def ray_startup(num_cpus: int | None = None) -> float:
         return time.perf_counter() - start
     finally:
         ray.shutdown()
-
-
-def sweep_scaling(out_root: Path, *, ray: bool = True) -> dict[str, Any]:
-    """The default leaderboard (``acord-bench run``'s matrix) with 1 and 2 workers, and on
-    Ray, each into a fresh store; Ray's start-up (``ray.init`` and its first task) is also
-    timed on its own, since a user with a running cluster (``--address``) does not pay it."""
-    from acord_bench.sweep.leaderboard_run import run_leaderboard
-
-    times: dict[str, Any] = {}
-    episodes = 0
-    runs: list[tuple[str, dict[str, Any]]] = [
-        ("1 worker", {"workers": 1}),
-        ("2 workers", {"workers": 2}),
-        ("ray", {"workers": 2, "backend": "ray"}),
-    ]
-    for name, kwargs in runs:
-        if name == "ray" and not ray:
-            continue
-        start = time.perf_counter()
-        try:
-            result = run_leaderboard(
-                out=out_root / name.replace(" ", "_"),
-                report=False,
-                progress=False,
-                quiet=True,
-                **kwargs,
-            )
-        except Exception as exc:  # Ray missing: say so in the table
-            times[name] = math.nan
-            times[f"{name} error"] = str(exc)
-            continue
-        times[name] = time.perf_counter() - start
-        episodes = result["counts"]["ran"]
-    if ray and math.isfinite(times.get("ray", math.nan)):
-        times["ray_startup_s"] = ray_startup()
-    out: dict[str, Any] = {
-        "episodes": episodes,
-        **times,
-        "two_workers_speedup": times["1 worker"] / times["2 workers"],
-    }
-    ray_s = times.get("ray", math.nan)
-    out["ray_over_local"] = times["2 workers"] / ray_s if math.isfinite(ray_s) else math.nan
-    if "ray_startup_s" in times:
-        out["ray_over_local_started"] = times["2 workers"] / (ray_s - times["ray_startup_s"])
-    return out
