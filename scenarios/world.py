@@ -223,7 +223,7 @@ class PaintingWorld(ArmKinematics):
         # _failure inline (the same operations; a method call each less).
         q_ik = self._solve_ik()
         q = self._q
-        dq = list(map(sub, q_ik[:7], q))
+        dq = list(map(sub, q_ik, q))  # the arm's seven: map stops at the shorter
         if dt != self._step_dt:
             self._step_dt, self._step_vmax = dt, (self._vmax * dt).tolist()
         ratio = max(map(truediv, map(abs, dq), self._step_vmax))
