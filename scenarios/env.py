@@ -382,7 +382,8 @@ class PaintingEnv(gym.Env):
             self.failure = failure
             reward = FAILURE_REWARD[failure]
         else:
-            wx, wy = tracker.target()
+            index = tracker.index  # tracker.target(), inline
+            wx, wy = tracker.points[index if index < n else n - 1]
             gx, gy = wx - tx, wy - ty
             reward = -math.sqrt(gx * gx + gy * gy)
         terminated = done or failure is not None
