@@ -14,6 +14,16 @@ class AcordBenchError(Exception):
     exit_code: int = 2
 
 
+def _plural(noun: str) -> str:
+    """English plural of a kind's last word ("probe class" -> "probe classes", "policy" ->
+    "policies", "scenario" -> "scenarios")."""
+    if noun.endswith(("s", "x", "z", "ch", "sh")):
+        return noun + "es"
+    if noun.endswith("y") and noun[-2:-1] not in ("a", "e", "i", "o", "u", ""):
+        return noun[:-1] + "ies"
+    return noun + "s"
+
+
 class UnknownNameError(AcordBenchError, KeyError):
     """A controller, scenario, user or style name that is not registered."""
 
@@ -22,7 +32,7 @@ class UnknownNameError(AcordBenchError, KeyError):
         close = difflib.get_close_matches(name, self.known, n=3, cutoff=0.5)
         hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
         listing = ", ".join(self.known) if self.known else "(none)"
-        super().__init__(f"unknown {kind} {name!r}.{hint} Known {kind}s: {listing}.")
+        super().__init__(f"unknown {kind} {name!r}.{hint} Known {_plural(kind)}: {listing}.")
 
     def __str__(self) -> str:  # KeyError would otherwise quote the whole message
         return str(self.args[0])
