@@ -27,6 +27,7 @@ from acord_bench.policies.painting_task import make_training_env
 from acord_bench.policies.shipping import acord_gate, policy_extra, ship_policy
 from acord_bench.policies.training_config import TrainingConfig
 from acord_bench.policies.training_phases import run_phases
+from acord_bench.provenance import Provenance, capture_provenance
 
 __all__ = [
     "PAINTING_DISCRIMINATOR_KWARGS",
@@ -136,6 +137,7 @@ def train_painting_acord(
     torch_threads: int | None = 1,
     verbose: int = 0,
     command: str | None = None,
+    provenance: Provenance | None = None,
 ) -> Path:
     """Train the painting ACORD of ``config`` (its phases, to ``steps`` env steps in all:
     default the configuration's); return the policy manifest.
@@ -151,7 +153,11 @@ def train_painting_acord(
         is refused rather than overwritten.
     :param fine_tune: With ``resume``: train the remaining steps with a configuration other
         than the run's (a phase of its own in the manifest); without it that is refused.
+    :param provenance: The code that trains it (recorded as the manifest's ``versions``):
+        default :func:`~acord_bench.provenance.capture_provenance` when this call starts,
+        so a commit made while it trains is not the one its manifest names.
     """
+    provenance = capture_provenance() if provenance is None else provenance
     config = default_config() if config is None else config
     out_dir = Path(out_dir)
     refuse_existing_checkpoint(out_dir, resume)
@@ -178,6 +184,7 @@ def train_painting_acord(
             verbose=verbose,
             command=command,
             run=run,
+            provenance=provenance,
         )
 
     return run_phases(plans, train, out_dir, resume=resume, fine_tune=fine_tune)
@@ -195,6 +202,7 @@ def _train_phase(
     force: bool,
     command: str | None,
     run: TrainingConfig,
+    provenance: Provenance,
     **make: Any,
 ) -> Path:
     config = plan.config
@@ -239,6 +247,7 @@ def _train_phase(
             scores=to_jsonable(scores),
             extra=policy_extra(config, run),
             phases=phases,
+            provenance=provenance,
         )
         if ship_to is not None:
             manifest = ship_policy(manifest, Path(ship_to), acord_gate, force=force)

@@ -35,7 +35,7 @@ from acord_bench.policies.serving import (
     sha256_file,
     tensor_section,
 )
-from acord_bench.provenance import code_versions
+from acord_bench.provenance import Provenance, capture_provenance
 
 
 def _json_numbers(values: np.ndarray) -> list[float | str]:
@@ -105,6 +105,7 @@ def save_policy(
     wall_time_s: float | None = None,
     extra: Mapping[str, Any] | None = None,
     phases: list[dict[str, Any]] | None = None,
+    provenance: Provenance | None = None,
 ) -> Path:
     """Write ``<path>.pt`` (weights only) and ``<path>.json`` (manifest); return the manifest path.
 
@@ -118,7 +119,12 @@ def save_policy(
     :param extra: Anything else JSON-able to store under ``"extra"``.
     :param phases: Which command trained which steps
         (:mod:`~acord_bench.policies.training_phases`); recorded under ``training``.
+    :param provenance: The code that trained it, as
+        :func:`~acord_bench.provenance.capture_provenance` found it when training started
+        (recorded under ``versions``); the training functions pass theirs. Default: the code
+        now, for a model trained some other way.
     """
+    provenance = capture_provenance() if provenance is None else provenance
     weights_path, manifest_path = policy_paths(path)
     weights_path.parent.mkdir(parents=True, exist_ok=True)
     acord: Acord | None = None
@@ -165,7 +171,7 @@ def save_policy(
             **({"phases": phases} if phases else {}),
         },
         "evaluation": {"history": evaluations, "scores": dict(scores or {})},
-        "versions": code_versions(),
+        "versions": dict(provenance.versions),
         "extra": dict(extra or {}),
     }
     text = json.dumps(to_jsonable(manifest), indent=2, allow_nan=False)

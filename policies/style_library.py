@@ -40,6 +40,7 @@ from acord_bench.policies.shipping import library_gate, policy_extra, ship_polic
 from acord_bench.policies.training_config import TrainingConfig
 from acord_bench.policies.training_phases import finish_phase, run_phases, start_phase
 from acord_bench.policies.training_tools import TqdmProgressBar
+from acord_bench.provenance import Provenance, capture_provenance
 from acord_bench.rollout import CONTROLLER_ERROR, EpisodeSeeds, PolicyController, rollout
 from acord_bench.scenarios.env import PaintingEnv
 from acord_bench.scenarios.styles import Style, load_styles
@@ -229,6 +230,7 @@ def train_library_policy(
     sac_kwargs: dict[str, Any] | None = None,
     torch_threads: int | None = 1,
     command: str | None = None,
+    provenance: Provenance | None = None,
 ) -> Path:
     """Train one library policy (plain SAC holding ``style``) under ``config`` (default:
     :func:`default_config`), phase by phase, to ``steps`` env steps in all (default: the
@@ -244,7 +246,11 @@ def train_library_policy(
         holds one is refused rather than overwritten.
     :param fine_tune: With ``resume``: train the remaining steps with a configuration other
         than the run's (a phase of its own in the manifest); without it that is refused.
+    :param provenance: The code that trains it (recorded as the manifest's ``versions``):
+        default :func:`~acord_bench.provenance.capture_provenance` when this call starts,
+        so a commit made while it trains is not the one its manifest names.
     """
+    provenance = capture_provenance() if provenance is None else provenance
     config = default_config() if config is None else config
     if config.learner != "library":
         raise ValueError(f"a {config.learner!r} configuration does not train the style library")
@@ -276,6 +282,7 @@ def train_library_policy(
             force=force,
             sac_kwargs=dict(sac_kwargs or {}),
             command=command,
+            provenance=provenance,
         )
 
     return run_phases(plans, train, run_dir, resume=resume, fine_tune=fine_tune)
@@ -297,6 +304,7 @@ def _train_phase(
     force: bool,
     sac_kwargs: dict[str, Any],
     command: str | None,
+    provenance: Provenance,
 ) -> Path:
     config, steps = plan.config, plan.to_step
     run = _LibraryRun(chosen, config.seed, run_dir, sac_kwargs, config)
@@ -351,6 +359,7 @@ def _train_phase(
             wall_time_s=run.wall_time_s,
             extra={**policy_extra(config, whole), "style": chosen.name},
             phases=phases,
+            provenance=provenance,
         )
         if ship_to is not None:
             name = library_policy_name(chosen.name, config.task.protocol)
@@ -365,14 +374,20 @@ def train_library(
     out_dir: str | Path = "runs/library",
     *,
     styles: Sequence[str] | None = None,
+    provenance: Provenance | None = None,
     **kwargs: Any,
 ) -> list[Path]:
     """Train the named ``styles`` (default: the configuration's ``library.styles``, else all
-    six) one after the other."""
+    six) one after the other; every manifest names the code of this call's start
+    (``provenance``, default :func:`~acord_bench.provenance.capture_provenance` now)."""
+    provenance = capture_provenance() if provenance is None else provenance
     config = default_config() if config is None else config
     space = load_styles()
     names = list(styles or config.library_settings.styles or space.names())
     for name in names:
         if name not in space.names():
             raise UnknownNameError("style", name, space.names())
-    return [train_library_policy(name, config, out_dir, **kwargs) for name in names]
+    return [
+        train_library_policy(name, config, out_dir, provenance=provenance, **kwargs)
+        for name in names
+    ]

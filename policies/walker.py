@@ -46,6 +46,7 @@ from acord_bench.policies.acord_algorithm import DEFAULT_SAC_KWARGS, Acord
 from acord_bench.policies.acord_reward import BehaviorFeature
 from acord_bench.policies.checkpoint import refuse_existing_checkpoint, save_policy, train_resumably
 from acord_bench.policies.training_tools import learning_throughput
+from acord_bench.provenance import Provenance, capture_provenance
 
 __all__ = [
     "WALKER_ENV_ID",
@@ -190,6 +191,7 @@ def train_walker(
     torch_threads: int | None = 1,
     verbose: int = 0,
     command: str | None = None,
+    provenance: Provenance | None = None,
 ) -> Path:
     """Train ACORD on the walker for ``steps`` env steps in total; return the policy manifest.
 
@@ -208,7 +210,11 @@ def train_walker(
     :param eval_kwargs: Overrides of the periodic evaluation (``eval_freq`` 25k steps, ...).
     :param command: Recorded in the manifest (default: the equivalent ``acord-bench train
         walker`` command).
+    :param provenance: The code that trains it (recorded as the manifest's ``versions``):
+        default :func:`~acord_bench.provenance.capture_provenance` when this call starts,
+        so a commit made while it trains is not the one its manifest names.
     """
+    provenance = capture_provenance() if provenance is None else provenance
     out_dir = Path(out_dir)
     refuse_existing_checkpoint(out_dir, resume)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -252,6 +258,7 @@ def train_walker(
             scores=to_jsonable(scores),
             extra={"env_id": WALKER_ENV_ID, "hardcore": hardcore},
             phases=phases,
+            provenance=provenance,
         )
     finally:
         acord.close()

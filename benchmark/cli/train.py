@@ -197,7 +197,9 @@ def _cmd_acord(args: argparse.Namespace) -> int:
     from acord_bench.policies.painting_acord import train_painting_acord
     from acord_bench.policies.serving import acord_policy_name
     from acord_bench.policies.training_config import TrainingConfig
+    from acord_bench.provenance import capture_provenance
 
+    provenance = capture_provenance()  # the code this run trains with: the code of its start
     config = _config(args, "acord")
     assert isinstance(config, TrainingConfig)
     _prepare_out(args)
@@ -214,6 +216,7 @@ def _cmd_acord(args: argparse.Namespace) -> int:
         force=args.force,
         verbose=1,
         command=command_line(args),
+        provenance=provenance,
     )
     print(f"policy written: {manifest}")
     return 0
@@ -222,7 +225,9 @@ def _cmd_acord(args: argparse.Namespace) -> int:
 def _cmd_library(args: argparse.Namespace) -> int:
     from acord_bench.policies.style_library import train_library
     from acord_bench.policies.training_config import TrainingConfig
+    from acord_bench.provenance import capture_provenance
 
+    provenance = capture_provenance()  # every style's manifest: the code of the run's start
     config = _config(args, "library")
     assert isinstance(config, TrainingConfig)
     _prepare_out(args)
@@ -238,6 +243,7 @@ def _cmd_library(args: argparse.Namespace) -> int:
         ship_to=_trained_dir() if args.ship else None,
         force=args.force,
         command=command_line(args),
+        provenance=provenance,
     )
     for manifest in manifests:
         print(f"policy written: {manifest}")
@@ -246,11 +252,13 @@ def _cmd_library(args: argparse.Namespace) -> int:
 
 def _cmd_walker(args: argparse.Namespace) -> int:
     from acord_bench.policies import walker
+    from acord_bench.provenance import capture_provenance
 
     if args.throughput:
         rates = walker.walker_throughput(args.throughput, seed=args.seed, repeats=args.repeats)
         print(json.dumps(rates, indent=2))
         return 0
+    provenance = capture_provenance()  # the code this run trains with: the code of its start
     _prepare_out(args)
     manifest = walker.train_walker(
         args.steps,
@@ -260,6 +268,7 @@ def _cmd_walker(args: argparse.Namespace) -> int:
         checkpoint_every=args.checkpoint_every,
         progress_bar=not args.no_progress,
         command=command_line(args),
+        provenance=provenance,
     )
     print(f"policy written: {manifest}")
     return 0
