@@ -35,9 +35,13 @@ def episode_maker() -> ModuleType:
     return module
 
 
-def main() -> None:
-    from acord_bench.provenance import code_versions
+def main(out: Path | None = None) -> None:
+    """Run :data:`EPISODES` and write the file (``out``: default the committed one); its
+    ``made_by`` names the code of this run's start."""
+    from acord_bench.provenance import capture_provenance
     from acord_bench.scenarios.world import PaintingWorld
+
+    provenance = capture_provenance()  # the code of this run's start
 
     maker = episode_maker()
     episodes = []
@@ -55,8 +59,8 @@ def main() -> None:
                 }
             )
             print(controller, scenario, user, seed, protocol, got["steps"], got["failure"])
-    out = Path(__file__).with_name("dynamic_episode_digests.json")
-    made_by = f"tests/data/make_dynamic_episode_digests.py at git {code_versions()['git_commit']}"
+    out = Path(__file__).with_name("dynamic_episode_digests.json") if out is None else out
+    made_by = f"tests/data/make_dynamic_episode_digests.py at git {provenance.git_commit}"
     out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n")
     print(f"wrote {out}")
 

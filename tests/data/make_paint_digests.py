@@ -118,9 +118,13 @@ def replay(
         env.close()
 
 
-def main() -> None:
-    from acord_bench.provenance import code_versions
+def main(out: Path | None = None) -> None:
+    """Run :data:`EPISODES` and write the file (``out``: default the committed one); its
+    ``made_by`` names the code of this run's start."""
+    from acord_bench.provenance import capture_provenance
     from acord_bench.rollout import EpisodeSeeds, run_episode
+
+    provenance = capture_provenance()  # the code of this run's start
 
     episodes = []
     for controller, scenario, user, seed, protocol in EPISODES:
@@ -147,8 +151,8 @@ def main() -> None:
                 "actions": actions,
             }
         )
-    out = Path(__file__).with_name("paint_digests.json")
-    made_by = f"tests/data/make_paint_digests.py at git {code_versions()['git_commit']}"
+    out = Path(__file__).with_name("paint_digests.json") if out is None else out
+    made_by = f"tests/data/make_paint_digests.py at git {provenance.git_commit}"
     out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}) + "\n")
     print(f"wrote {out}")
 

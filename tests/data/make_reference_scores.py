@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from acord_bench.provenance import code_versions
+from acord_bench.provenance import capture_provenance
 from acord_bench.rollout import run_episode
 
 KEYS = (
@@ -29,7 +29,10 @@ MATRIX = [
 ]
 
 
-def main() -> None:
+def main(out: Path | None = None) -> None:
+    """Run :data:`MATRIX` and write the file (``out``: default the committed one); its
+    ``made_by`` names the code of this run's start."""
+    provenance = capture_provenance()  # the code of this run's start
     episodes = []
     for controller, scenario, user in MATRIX:
         scores = run_episode(controller, scenario, user, seed=3).scores
@@ -43,8 +46,8 @@ def main() -> None:
                 **{k: scores[k] for k in KEYS},
             }
         )
-    out = Path(__file__).with_name("reference_scores.json")
-    made_by = f"tests/data/make_reference_scores.py at git {code_versions()['git_commit']}"
+    out = Path(__file__).with_name("reference_scores.json") if out is None else out
+    made_by = f"tests/data/make_reference_scores.py at git {provenance.git_commit}"
     out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n")
     print(f"wrote {out}")
 
