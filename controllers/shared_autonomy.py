@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.discrete_bayes import update as bayes_update
 
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.controllers.tracer import ScriptedTracer
@@ -284,6 +283,10 @@ class SharedAutonomyController(Controller):
         for p in posterior:
             total += p
         if not (total > 0.0 and math.isfinite(total)):  # degenerate: as filterpy does it
+            # imported here, where it is used: filterpy's package import brings in most of
+            # SciPy (0.7 s of CPU a worker), and a finite step never reaches this line
+            from filterpy.discrete_bayes import update as bayes_update
+
             self._belief = self._cap(bayes_update(likelihood, prior))
             return self._belief
         belief = [p / total for p in posterior]

@@ -373,3 +373,71 @@ def test_transition_matrix_rows_sum_to_one() -> None:
     np.testing.assert_allclose(t.sum(axis=1), 1.0)
     assert t[0, 0] == pytest.approx(1 - 0.1 * DT)
     assert t[0, 1] == pytest.approx(0.1 * DT / 5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    style=st.tuples(st.floats(-0.5, 1.5), st.floats(-0.5, 1.5)),
+    joystick=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)),
+    belief=st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6).filter(lambda b: sum(b) > 0),
+)
+def test_the_belief_update_is_filterpys_to_the_bit(
+    style: tuple[float, float], joystick: tuple[float, float], belief: list[float]
+) -> None:
+    # The filter's step on floats is filterpy's discrete_bayes.update (then the cap), to the
+    # bit, from any belief (filterpy itself is imported only for a degenerate step, issue 38).
+    from filterpy.discrete_bayes import update
+
+    controller = SharedAutonomyController()
+    controller.reset(make_task(), seed=0)
+    start = np.array(belief) / sum(belief)
+    controller._belief = start.copy()
+    prior = controller._transition_t @ start
+    log_lik = np.array(controller.log_likelihood(np.array(style), np.array(joystick)))
+    want = controller._cap(update(np.exp(log_lik - log_lik.max()), prior))
+    got = controller.update_belief(np.array(style), np.array(joystick))
+    assert got.tobytes() == want.tobytes()
+
+
+def test_a_degenerate_step_is_filterpys_too() -> None:
+    # A belief with nothing left on any goal: the posterior sums to 0 (the float path would
+    # divide by it) and the step is filterpy's (its 0/0, then the cap), as it always was.
+    from filterpy.discrete_bayes import update
+
+    controller = SharedAutonomyController()
+    controller.reset(make_task(), seed=0)
+    here, push = np.array([0.2, 0.1]), np.array([1.0, 0.0])
+    log_lik = np.array(controller.log_likelihood(here, push))
+    controller._belief = np.zeros(6)
+    with np.errstate(invalid="ignore"):
+        want = controller._cap(update(np.exp(log_lik - log_lik.max()), np.zeros(6)))
+        got = controller.update_belief(here, push)
+    assert np.all(np.isfinite(got))
+    assert got.tobytes() == want.tobytes()
+
+
+def test_a_shared_autonomy_episode_never_imports_filterpy() -> None:
+    # filterpy's package import brings in most of SciPy (0.7 s of CPU in every sweep worker);
+    # only a degenerate step needs it (the tests above), so building and stepping the
+    # controller leaves it unimported (a fresh process: this one has imported it).
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "sys.path.insert(0, sys.argv[1])\n"
+        "from test_shared_autonomy import SharedAutonomyController, closed_loop\n"
+        "closed_loop(SharedAutonomyController(), lambda t: 1 if t < 1 else 4, 2.0)\n"
+        "assert 'filterpy' not in sys.modules, 'filterpy was imported'\n"
+        "print('ok')\n"
+    )
+    from pathlib import Path
+
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(Path(__file__).parent)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
