@@ -14,7 +14,7 @@ import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -24,6 +24,9 @@ from torch.nn import functional as F
 
 from acord_bench.errors import CheckpointError
 from acord_bench.policies.manifest import _box_from_json, policy_paths, read_manifest
+
+if TYPE_CHECKING:
+    from acord_bench.policies.actor_kernels import CompiledPass
 
 #: Hidden activations an exported actor may use, by manifest name.
 ACTIVATIONS: dict[str, type[nn.Module]] = {
@@ -102,9 +105,7 @@ class ActorRun:
 
     def __call__(self) -> np.ndarray:
         compiled = self._compiled
-        if compiled is not None:
-            return compiled.forward(compiled.plan, compiled.sgemm, compiled.vtanh, *compiled.bounds)
-        return self._torch_pass()
+        return compiled() if compiled is not None else self._torch_pass()
 
     def _torch_pass(self) -> np.ndarray:
         if not self._on_cpu:
@@ -118,101 +119,16 @@ class ActorRun:
         return self._low + 0.5 * (self._squashed + 1.0) * self._span
 
 
-@dataclass(frozen=True)
-class _CompiledPass:
-    """What :func:`.actor_kernels.forward` takes for one :class:`ActorRun`: its plan (the
-    buffers' addresses: the run keeps the tensors alive), the BLAS arguments the plan points
-    into, the two functions' addresses and the bounds."""
-
-    forward: Callable[..., np.ndarray]
-    plan: np.ndarray
-    arguments: np.ndarray
-    sgemm: int
-    vtanh: int
-    bounds: tuple[np.ndarray, np.ndarray]
-
-
-#: Architectures (each layer's width in and out, and activation) whose compiled pass gave
-#: torch's bits on the probe inputs in this process, and those whose pass did not.
-_PROBED: dict[tuple[tuple[int, int, int], ...], bool] = {}
-
-
-def _compiled_pass(run: ActorRun) -> _CompiledPass | None:
-    """The compiled pass of ``run`` where numba and torch's MKL are here, the kernels are
-    not switched off (``ACORD_BENCH_NUMPY_KERNELS``), every buffer is a contiguous float32
-    CPU tensor of the shapes torch's ``addmm`` hands BLAS as the kernel does, every
-    activation is an in-place ReLU or tanh, and the pass gives torch's bits on probe inputs (once
-    per architecture and process); else None, and torch runs the pass."""
+def _compiled_pass(run: ActorRun) -> CompiledPass | None:
+    """The compiled pass of ``run`` (:func:`.actor_kernels.compiled_pass`), or None where
+    numba is not installed or ``ACORD_BENCH_NUMPY_KERNELS`` asks for torch's pass."""
     if not run._on_cpu or os.environ.get("ACORD_BENCH_NUMPY_KERNELS", "") not in ("", "0"):
         return None
     try:
-        from acord_bench.policies import actor_kernels as kernels
+        from acord_bench.policies import actor_kernels
     except ImportError:
         return None
-    functions = kernels.torch_blas()
-    if functions is None:
-        return None
-    codes: dict[object, int] = {
-        torch.Tensor.relu_: kernels.ACT_RELU,
-        torch.Tensor.tanh_: kernels.ACT_TANH,
-    }
-    plan = np.zeros((len(run._steps), kernels.PLAN_COLUMNS), np.int64)
-    arguments = np.zeros((len(run._steps), 10), np.int32)
-    shape: list[tuple[int, int, int]] = []
-    for i, ((bias, h, weight_t, out), activation) in enumerate(run._steps):
-        weight = weight_t.t()
-        tensors = (bias, h, weight, out)
-        code = codes.get(activation)  # other activations: torch's pass
-        width, inputs = weight.shape
-        if (
-            code is None
-            or any(t.dtype != torch.float32 or not t.is_contiguous() for t in tensors)
-            or width < 2
-            or inputs < 2
-            or h.shape != (1, inputs)
-        ):
-            return None
-        words = arguments[i]
-        words[:8] = (ord("T"), ord("N"), width, 1, inputs, inputs, inputs, width)
-        words[8:] = np.array([1.0, 1.0], np.float32).view(np.int32)
-        plan[i] = (
-            weight.data_ptr(),
-            bias.data_ptr(),
-            h.data_ptr(),
-            out.data_ptr(),
-            width,
-            code,
-            words.ctypes.data,
-        )
-        shape.append((inputs, width, code))
-    bounds = (np.ascontiguousarray(run._low), np.ascontiguousarray(run._span))
-    if any(b.dtype != np.float32 or b.shape != run._squashed.shape for b in bounds):
-        return None
-    compiled = _CompiledPass(kernels.forward, plan, arguments, *functions, bounds=bounds)
-    key = tuple(shape)
-    if key not in _PROBED:
-        _PROBED[key] = _agrees(run, compiled)
-    return compiled if _PROBED[key] else None
-
-
-def _agrees(run: ActorRun, compiled: _CompiledPass) -> bool:
-    """Whether ``compiled`` gives ``run``'s torch pass's bits on seeded inputs at scales
-    from 0.01 to 10 (the run's input restored after)."""
-    saved = run.x.copy()
-    rng = np.random.default_rng(20240611)
-    try:
-        for scale in (0.01, 0.1, 1.0, 10.0):
-            for _ in range(4):
-                run.x[:] = rng.normal(0.0, scale, run.x.shape)
-                expected = run._torch_pass().view(np.uint32)
-                got = compiled.forward(
-                    compiled.plan, compiled.sgemm, compiled.vtanh, *compiled.bounds
-                )
-                if not np.array_equal(expected, got.view(np.uint32)):
-                    return False
-    finally:
-        run.x[:] = saved
-    return True
+    return actor_kernels.compiled_pass(run._steps, run._low, run._span, run.x, run._torch_pass)
 
 
 def _in_place(

@@ -25,16 +25,27 @@ from __future__ import annotations
 
 import ctypes
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from functools import cache
 from typing import Any, cast
 
 import numpy as np
+import torch
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["ACT_NONE", "ACT_RELU", "ACT_TANH", "PLAN_COLUMNS", "forward", "torch_blas"]
+__all__ = [
+    "ACT_NONE",
+    "ACT_RELU",
+    "ACT_TANH",
+    "PLAN_COLUMNS",
+    "CompiledPass",
+    "compiled_pass",
+    "forward",
+    "torch_blas",
+]
 
 #: A layer's activation in the plan.
 ACT_NONE, ACT_RELU, ACT_TANH = 0, 1, 2
@@ -46,12 +57,14 @@ PLAN_COLUMNS = 7
 _VML_MODE = 0x00000002 | 0x00140000 | 0x00000100
 
 
+#: How numba's intrinsics emit their code: (target context, IR builder, signature, args).
+Codegen = Callable[[Any, ir.IRBuilder, object, Any], Any]
+
+
 @cache
 def torch_blas() -> tuple[int, int] | None:
     """The addresses of ``sgemm_`` and ``vmsTanh`` in the ``libtorch_cpu`` torch has loaded,
     or None where torch is not an MKL build or its library is not found by that name."""
-    import torch
-
     if not torch.backends.mkl.is_available():
         return None
     path = os.path.join(os.path.dirname(torch.__file__), "lib", "libtorch_cpu.so")
@@ -66,32 +79,34 @@ def torch_blas() -> tuple[int, int] | None:
     return int(ctypes.cast(sgemm, address).value or 0), int(ctypes.cast(vtanh, address).value or 0)
 
 
-def _floats_at_typed(typingctx, address):  # type: ignore[no-untyped-def]  # numba's signature
+def _floats_at_typed(typingctx: object, address: object) -> tuple[object, Codegen]:
     """A float32 pointer at an integer address."""
     sig = types.CPointer(types.float32)(types.int64)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: ir.IRBuilder, signature: object, args: Any) -> Any:
         return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float32)))
 
     return sig, codegen
 
 
-def _sgemm_typed(typingctx, function, arguments, a, b, c):  # type: ignore[no-untyped-def]
+def _sgemm_typed(
+    typingctx: object, function: object, arguments: object, a: object, b: object, c: object
+) -> tuple[object, Codegen]:
     """Call the Fortran ``sgemm_`` at ``function`` with its scalar arguments at
     ``arguments`` (ten int32 words as :data:`PLAN_COLUMNS` says) and matrices ``a``, ``b``,
     ``c`` (addresses)."""
     sig = types.void(types.int64, types.int64, types.int64, types.int64, types.int64)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: ir.IRBuilder, signature: object, args: Any) -> Any:
         fn_address, base, pa, pb, pc = args
         byte_ptr = ir.IntType(8).as_pointer()
         fnty = ir.FunctionType(ir.VoidType(), [byte_ptr] * 13)
         fn = builder.inttoptr(fn_address, fnty.as_pointer())
 
-        def word(i: int) -> ir.Value:
+        def word(i: int) -> Any:
             return builder.inttoptr(builder.add(base, ir.Constant(base.type, 4 * i)), byte_ptr)
 
-        def at(x: ir.Value) -> ir.Value:
+        def at(x: Any) -> Any:
             return builder.inttoptr(x, byte_ptr)
 
         # transa, transb, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc
@@ -105,12 +120,14 @@ def _sgemm_typed(typingctx, function, arguments, a, b, c):  # type: ignore[no-un
     return sig, codegen
 
 
-def _vtanh_typed(typingctx, function, n, x):  # type: ignore[no-untyped-def]
+def _vtanh_typed(
+    typingctx: object, function: object, n: object, x: object
+) -> tuple[object, Codegen]:
     """Call MKL's ``vmsTanh(n, x, x, mode)`` at ``function``: tanh of ``n`` floats at ``x``,
     in place."""
     sig = types.void(types.int64, types.int64, types.int64)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: ir.IRBuilder, signature: object, args: Any) -> Any:
         fn_address, count, px = args
         byte_ptr = ir.IntType(8).as_pointer()
         i32, i64 = ir.IntType(32), ir.IntType(64)
@@ -157,3 +174,97 @@ def forward(
     for i in range(n):
         action[i] = low[i] + half * (squashed[i] + one) * span[i]
     return action
+
+
+@dataclass(frozen=True)
+class CompiledPass:
+    """What :func:`forward` takes for one :class:`.actor.ActorRun`: its plan (the buffers'
+    addresses: the run keeps the tensors alive), the BLAS arguments the plan points into, the
+    two functions' addresses and the bounds; :meth:`__call__` runs it."""
+
+    plan: np.ndarray
+    arguments: np.ndarray
+    sgemm: int
+    vtanh: int
+    low: np.ndarray
+    span: np.ndarray
+
+    def __call__(self) -> np.ndarray:
+        return forward(self.plan, self.sgemm, self.vtanh, self.low, self.span)
+
+
+#: A forward pass's layers as :class:`.actor.ActorRun` holds them: (bias, input, transposed
+#: weight, output) and the activation applied to the output in place.
+Layers = Sequence[tuple[tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], object]]
+
+#: Architectures (each layer's width in and out, and activation) whose compiled pass gave
+#: torch's bits on the probe inputs in this process, and those whose pass did not.
+_PROBED: dict[tuple[tuple[int, int, int], ...], bool] = {}
+
+
+def compiled_pass(
+    layers: Layers,
+    low: np.ndarray,
+    span: np.ndarray,
+    x: np.ndarray,
+    torch_pass: Callable[[], np.ndarray],
+) -> CompiledPass | None:
+    """The compiled pass of ``layers`` (reading ``x``, the first layer's input) where
+    torch's MKL is here, every buffer is a contiguous float32 tensor of the shapes torch's
+    ``addmm`` hands BLAS as the kernel does, every activation is an in-place ReLU or tanh,
+    and the pass gives ``torch_pass``'s bits on probe inputs (once per architecture and
+    process); else None, and torch runs the pass."""
+    functions = torch_blas()
+    if functions is None:
+        return None
+    codes: dict[object, int] = {torch.Tensor.relu_: ACT_RELU, torch.Tensor.tanh_: ACT_TANH}
+    plan = np.zeros((len(layers), PLAN_COLUMNS), np.int64)
+    arguments = np.zeros((len(layers), 10), np.int32)
+    shape: list[tuple[int, int, int]] = []
+    for i, ((bias, h, weight_t, out), activation) in enumerate(layers):
+        weight = weight_t.t()
+        code = codes.get(activation)  # other activations: torch's pass
+        width, inputs = weight.shape
+        if (
+            code is None
+            or any(
+                t.dtype != torch.float32 or t.device.type != "cpu" or not t.is_contiguous()
+                for t in (bias, h, weight, out)
+            )
+            or width < 2
+            or inputs < 2
+            or h.shape != (1, inputs)
+            or out.shape != (1, width)
+        ):
+            return None
+        words = arguments[i]
+        words[:8] = (ord("T"), ord("N"), width, 1, inputs, inputs, inputs, width)
+        words[8:] = np.array([1.0, 1.0], np.float32).view(np.int32)
+        addresses = (weight.data_ptr(), bias.data_ptr(), h.data_ptr(), out.data_ptr())
+        plan[i] = (*addresses, width, code, words.ctypes.data)
+        shape.append((inputs, width, code))
+    low, span = np.ascontiguousarray(low), np.ascontiguousarray(span)
+    if any(b.dtype != np.float32 or b.shape != (plan[-1, 4],) for b in (low, span)):
+        return None
+    compiled = CompiledPass(plan, arguments, *functions, low, span)
+    key = tuple(shape)
+    if key not in _PROBED:
+        _PROBED[key] = _agrees(compiled, x, torch_pass)
+    return compiled if _PROBED[key] else None
+
+
+def _agrees(compiled: CompiledPass, x: np.ndarray, torch_pass: Callable[[], np.ndarray]) -> bool:
+    """Whether ``compiled`` gives ``torch_pass``'s bits on seeded inputs written into
+    ``x`` at scales from 0.01 to 10 (``x`` restored after)."""
+    saved = x.copy()
+    rng = np.random.default_rng(20240611)
+    try:
+        for scale in (0.01, 0.1, 1.0, 10.0):
+            for _ in range(4):
+                x[:] = rng.normal(0.0, scale, x.shape)
+                expected = torch_pass().view(np.uint32)
+                if not np.array_equal(expected, compiled().view(np.uint32)):
+                    return False
+    finally:
+        x[:] = saved
+    return True

@@ -129,14 +129,13 @@ def test_the_kernels_switch_leaves_the_pass_to_torch(monkeypatch: pytest.MonkeyP
 
 @needs_mkl
 def test_a_pass_that_disagrees_on_the_probe_is_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
-    exact = kernels.forward
+    exact = kernels.CompiledPass.__call__
 
-    def off_by_one_ulp(*args: object) -> np.ndarray:
-        action = exact(*args)
-        return np.nextafter(action, np.float32(np.inf))
+    def off_by_one_ulp(self: object) -> np.ndarray:
+        return np.nextafter(exact(self), np.float32(np.inf))
 
-    monkeypatch.setattr(kernels, "forward", off_by_one_ulp)
-    monkeypatch.setattr(actor_module, "_PROBED", {})
+    monkeypatch.setattr(kernels.CompiledPass, "__call__", off_by_one_ulp)
+    monkeypatch.setattr(kernels, "_PROBED", {})
     torch.manual_seed(0)
     actor = actor_module.DeterministicActor(7, 2, (8,), "relu", [-1, -1], [1, 1])
     run = actor.run()
