@@ -196,15 +196,22 @@ class Seen:
         around the brush and where the brush is (the stroke is measured from them, not read
         from the env)."""
         tip = info.get("tip_xy")
-        return cls(
-            float(t),
-            float(info["progress"]),
-            0.0,
-            float(info["lift"]),
-            float(info["pitch"]),
-            None if tip is None else (float(tip[0]), float(tip[1])),
-            info.get("view"),
+        if tip is not None:
+            if isinstance(tip, np.ndarray):
+                tip = tip.tolist()
+            tip = (float(tip[0]), float(tip[1]))
+        # made without the frozen dataclass's one object.__setattr__ per field (once a step)
+        seen = object.__new__(cls)
+        seen.__dict__.update(
+            t=float(t),
+            progress=float(info["progress"]),
+            stroke_width=0.0,
+            lift=float(info["lift"]),
+            pitch=float(info["pitch"]),
+            tip_xy=tip,
+            window=info.get("view"),
         )
+        return seen
 
 
 def glance(

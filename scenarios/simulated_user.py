@@ -110,7 +110,7 @@ from acord_bench.scenarios.user_learning import (
     SliderDoubt,
     SlopeLearner,
 )
-from acord_bench.scenarios.user_state import CORRUPTIONS, StepState, compiled_step
+from acord_bench.scenarios.user_state import StepState, compiled_step
 from acord_bench.scenarios.width_belief import example_widths
 
 #: The version of the simulated user's behaviour: results stored under another were made by
@@ -168,7 +168,8 @@ class SimulatedUser:
         # separate streams: whether or not a menu was shown must not shift the step noise
         menu_seq, act_seq = np.random.SeedSequence(self.seed).spawn(2)
         self._menu_rng = np.random.default_rng(menu_seq)
-        self._rng = np.random.default_rng(act_seq)
+        self._rng = rng = np.random.default_rng(act_seq)
+        self._draw_normal, self._draw_uniform = rng.standard_normal, rng.random
         # each step's draws land here (the numbers of drawing them afresh)
         self._normal, self._uniform = np.zeros(4), np.zeros(5)
         p, dt = self.persona, self.control_dt
@@ -177,6 +178,9 @@ class SimulatedUser:
         self._compensating = intent if isinstance(intent, CompensatingIntent) else None
         path_pair = type(intent).pair_at is Intent.pair_at and intent.basis == PATH
         self._want = intent.pair if path_pair else None
+        # the last intended(t, progress) a path intent was asked (act takes its want again)
+        self._asked_t = self._asked_progress = math.nan
+        self._asked: Pair = (math.nan, math.nan)
         # the style axes, for normalising (as StyleSpace.normalise does) and clipping
         self._low = (float(styles.press_range[0]), float(styles.pitch_range[0]))
         self._high = (float(styles.press_range[1]), float(styles.pitch_range[1]))
@@ -221,8 +225,8 @@ class SimulatedUser:
         self._hands_free = kind in (InputKind.NONE, InputKind.MENU)
         self.last_corruption = ""  # "", "lapse", "repeat" or "noise"
         self.steps = 0
-        # the step after the look compiled (user_kernels, the same bits; not hands-free)
-        self._step = None if self._hands_free else compiled_step()
+        # the step after the look compiled (user_kernels, the same bits)
+        self._step = compiled_step()
         self._state: StepState | None = None
         if self._step is not None:  # the draws land in the compiled step's own array
             self._state = StepState(self, horizon, start)
@@ -233,7 +237,16 @@ class SimulatedUser:
     def intended(self, t: float, progress: float = 0.0) -> np.ndarray:
         """The request at ``t``, ``progress`` of the path painted: physical (press m, pitch rad);
         a compensating user's includes the extra they allow themselves now, within the axes."""
-        return np.array(self._intended(t, progress))
+        want = self._want
+        if want is None:
+            return np.array(self._intended(t, progress))
+        self._asked_t, self._asked_progress = t, progress
+        self._asked = w0, w1 = want(progress)  # act's want, when it comes at t and progress
+        e0, e1 = self._extra
+        if not (e0 or e1):
+            return np.array((w0, w1))
+        lo, hi = self._low, self._high
+        return np.array((min(max(w0 + e0, lo[0]), hi[0]), min(max(w1 + e1, lo[1]), hi[1])))
 
     def intended_normalised(self, t: float, progress: float = 0.0) -> np.ndarray:
         return np.array(self._normalised(self._intended(t, progress)))
@@ -254,11 +267,14 @@ class SimulatedUser:
 
     def _acted_request(self, t: float) -> Pair:
         """The request as it was ``reaction_time`` ago (at the progress of that moment)."""
-        then = t - self.persona.reaction_time
-        at = (0.0, 0.0) if then < 0.0 else (then, self._progress.at(then))
-        w0, w1 = self._intended(*at)
+        w0, w1 = self._acted_physical(t)
         lo, span = self._low, self._span  # normalised, as _normalised does
         return (w0 - lo[0]) / span[0], (w1 - lo[1]) / span[1]
+
+    def _acted_physical(self, t: float) -> Pair:
+        """:meth:`_acted_request` before normalising (physical)."""
+        then = t - self.persona.reaction_time
+        return self._intended(*((0.0, 0.0) if then < 0.0 else (then, self._progress.at(then))))
 
     # ---- menu -------------------------------------------------------------------------------
 
@@ -303,11 +319,11 @@ class SimulatedUser:
         # the same draws every step, whatever they are used for, so sequences stay aligned
         # (the perception and motor noise, then the lapse, repeat and noise draws and the
         # random action: one call per distribution, the numbers of drawing them in turn)
-        state, normal, uniform = self._state, self._normal, self._uniform
-        self._rng.standard_normal(out=normal)
-        self._rng.random(out=uniform)
-        if state is not None:
-            return self._after_look(state, t, *self._look(seen, t))
+        normal, uniform = self._normal, self._uniform
+        self._draw_normal(out=normal)
+        self._draw_uniform(out=uniform)
+        if self._state is not None:
+            return self._state.act(self, seen, t)
         see0, see1, size0, size1 = normal.tolist()
         view, request = self._look(seen, t)
         if math.isfinite(view[0]) and math.isfinite(view[1]):
@@ -420,25 +436,6 @@ class SimulatedUser:
         self.last_correction = False
         return view, request
 
-    def _after_look(
-        self, state: StepState, t: float, view: Pair, request: Pair
-    ) -> np.ndarray | None:
-        """The rest of :meth:`act`, compiled (:func:`.user_kernels.step`, the same bits)."""
-        assert self._step is not None
-        out0, out1, effort, flags = self._step(*state.args, t, *view, *request)
-        if flags & 8:  # user_kernels.F_FULL: a history has room for one sample only
-            state.grow()
-        self.last_moving = moving = bool(flags & 1)  # F_MOVING
-        self.last_correction = correction = bool(flags & 2)  # F_CORRECTION
-        self.last_corruption = CORRUPTIONS[(flags >> 4) & 3]
-        self.last_effort = effort
-        self.moving_steps += int(moving)
-        self.corrections += int(correction)
-        self.effort += effort
-        self._last_out = (out0, out1)
-        self.steps += 1
-        return np.array(self._last_out)
-
     def _corrupt(
         self,
         fresh: Sequence[float],
@@ -465,7 +462,7 @@ class SimulatedUser:
     def slopes(self) -> np.ndarray:
         """The user's current belief of each input's slope (normalised style per unit of x)."""
         state = self._state
-        return np.array(self._learner.slope() if state is None else state.readout()[2:])
+        return np.array(self._learner.slope() if state is None else state.readout()[2:4])
 
     slider_slopes = slopes
 
@@ -476,12 +473,13 @@ class SimulatedUser:
         corruption, state = self.last_corruption, self._state
         if state is None:
             perceived, slopes = list(self._perceived), list(self._learner.slope())
+            request = list(self._request)
         else:
-            p0, p1, b0, b1 = state.readout()
-            perceived, slopes = [p0, p1], [b0, b1]
+            p0, p1, b0, b1, r0, r1 = state.readout()
+            perceived, slopes, request = [p0, p1], [b0, b1], [r0, r1]
         out: dict[str, float | list[float]] = {
             "user_perceived": perceived,
-            "user_request": list(self._request),
+            "user_request": request,
             "user_moving": float(self.last_moving),
             "user_correction": float(self.last_correction),
             "user_lapsed": float(corruption == "lapse"),

@@ -1,8 +1,10 @@
 """Compiled (numba) per-step arithmetic of the simulated user (:mod:`.simulated_user`).
 
-:func:`step` is the part of :meth:`SimulatedUser.act` after the eye's look and the request:
-the timed histories of what the user saw and where their hand was, the perceived style, the
-slope learner and the slider doubt, the submovement, the corruption and the effort counts.
+:func:`step` is the part of :meth:`SimulatedUser.act` after the eye's look: the request acted
+on (a path intent's wants kept, one a step, and read ``reaction_time`` late, with a
+compensating user's extra), the timed histories of what the user saw and where their hand
+was, the perceived style (where a hand-free user's step ends), the slope learner and the
+slider doubt, the submovement, the corruption and the effort counts.
 Its state lives in flat arrays laid out by :mod:`.user_state` (the Python objects of
 :mod:`.user_learning` hold the same numbers on the plain-Python path). Every line does the
 IEEE operations of the Python code it mirrors, in its order (numba's default
@@ -33,21 +35,24 @@ C_MOTOR, C_CROSSOVER, C_DEAD_ZONE, C_SLIDER_SPEED, C_DONE_BELOW = 10, 11, 12, 13
 C_STILL, C_KIND, C_LAG, C_WINDOW, C_FORGET = 15, 16, 17, 18, 19
 C_FLOOR, C_MIN_SLOPE, C_SIGNED, C_PRIOR, C_BLEND = 20, 21, 22, 23, 24
 C_TOLERANCE, C_NEAR_END, C_PATIENCE, C_P_REPEAT, C_P_NOISE = 25, 26, 27, 28, 29
-C_HORIZON = 30  # three: the view, the perceived style, the hand (x)
-N_CONSTANTS = 33
+C_HORIZON = 30  # four: the view, the perceived style, the hand (x), the wants
+C_REACTION, C_LOW, C_HIGH, C_SPAN, C_WANT_START, C_WANTS = 34, 35, 37, 39, 41, 43
+N_CONSTANTS = 44
 # state
 S_X, S_PLAN, S_LAST_EVENT, S_LAPSE_UNTIL, S_HAS_ACTION = 0, 2, 4, 5, 6
 S_ACTION, S_MOVING, S_SXX, S_SXY, S_PUSH_DIR = 7, 9, 10, 12, 14
 S_PUSH_BEST, S_PINNED, S_IMPRESSION, S_PERCEIVED, S_SLOPE = 16, 18, 20, 22, 24
-N_STATE = 26
+S_REQUEST, S_EXTRA = 26, 28
+N_STATE = 30
 # the draws after the constants and the state, in the one flat array :func:`step` takes
 D_NORMAL = N_CONSTANTS + N_STATE
 D_UNIFORM = D_NORMAL + 4
 N_FLAT = D_UNIFORM + 5
 # the histories (``hist[k, i]``: time and the two values of sample ``i`` of history ``k``)
-H_VIEW, H_PERCEIVED, H_X = 0, 1, 2
-# the input kinds (a hand-free user runs the plain-Python step: its few lines cost less)
-K_JOYSTICK, K_SLIDERS = 1, 2
+H_VIEW, H_PERCEIVED, H_X, H_WANT = 0, 1, 2, 3
+N_HISTORIES = 4
+# the input kinds (a hand-free user's step ends with what they perceive)
+K_NONE, K_JOYSTICK, K_SLIDERS = 0, 1, 2
 # what :func:`step` returns in its flags
 F_MOVING, F_CORRECTION, F_FULL = 1, 2, 8
 F_CORRUPTION_SHIFT = 4  # (flags >> 4) & 3: 0 none, 1 lapse, 2 repeat, 3 noise
@@ -172,12 +177,31 @@ def _step(
     normal: np.ndarray,
     uniform: np.ndarray,
     t: float,
-    view0: float,
-    view1: float,
-    req0: float,
-    req1: float,
+    style0: float,
+    style1: float,
+    want0: float,
+    want1: float,
 ) -> tuple[float, float, float, int]:
     """:func:`step` on the flat array's parts and the histories' times and values."""
+    low0, low1, span0, span1 = c[C_LOW], c[C_LOW + 1], c[C_SPAN], c[C_SPAN + 1]
+    # the request acted on (SimulatedUser._acted_request), normalised
+    if c[C_WANTS] != 0.0:  # a path intent's wants, one a step, as they were reaction_time ago
+        _add(ht, hv, hn, H_WANT, t, want0, want1, c[C_HORIZON + H_WANT])
+        then = t - c[C_REACTION]
+        if then < 0.0:
+            a0, a1 = c[C_WANT_START], c[C_WANT_START + 1]
+        else:
+            a0, a1 = _at(ht, hv, hn, H_WANT, then)
+        e0, e1 = s[S_EXTRA], s[S_EXTRA + 1]
+        if e0 != 0.0 or e1 != 0.0:  # SimulatedUser._intended: within the axes
+            a0 = _min(_max(a0 + e0, low0), c[C_HIGH])
+            a1 = _min(_max(a1 + e1, low1), c[C_HIGH + 1])
+    else:  # the request as the user made it (physical)
+        a0, a1 = want0, want1
+    req0, req1 = (a0 - low0) / span0, (a1 - low1) / span1
+    s[S_REQUEST], s[S_REQUEST + 1] = req0, req1
+    # what the user sees, normalised (SimulatedUser._normalised)
+    view0, view1 = (style0 - low0) / span0, (style1 - low1) / span1
     if math.isfinite(view0) and math.isfinite(view1):
         _add(ht, hv, hn, H_VIEW, t, view0, view1, c[C_HORIZON + H_VIEW])
     elif hn[H_VIEW] == 0:
@@ -188,6 +212,8 @@ def _step(
     s[S_PERCEIVED], s[S_PERCEIVED + 1] = p0, p1
     _add(ht, hv, hn, H_PERCEIVED, t, p0, p1, c[C_HORIZON + H_PERCEIVED])
     kind = c[C_KIND]
+    if kind == K_NONE:  # hands free: what they perceive, nothing more
+        return 0.0, 0.0, 0.0, _full(ht, hn)
     dt = c[C_DT]
     if t >= s[S_LAPSE_UNTIL] and uniform[0] < c[C_LAPSE_CHANCE]:
         s[S_LAPSE_UNTIL] = t + c[C_LAPSE_DURATION]
@@ -299,19 +325,22 @@ def step(
     hist: np.ndarray,
     counts: np.ndarray,
     t: float,
-    view0: float,
-    view1: float,
-    req0: float,
-    req1: float,
+    style0: float,
+    style1: float,
+    want0: float,
+    want1: float,
 ) -> tuple[float, float, float, int]:
-    """One step of the user after their look (``view``, normalised; nan where nothing was
-    read) and the request they act on (``req``): the constants, the state and the step's
-    draws in ``flat`` (``N_FLAT``: the perception and motor noise at ``D_NORMAL``, the
-    lapse, repeat and noise draws and the random action at ``D_UNIFORM``), the histories in
-    ``hist`` (``(3, capacity, 3)``) with their sample ``counts``. Returns the input (two
-    floats: a joystick's deflection or the sliders' positions), the step's effort and the
-    flags (``F_*``). Three arrays, not seven: each array an argument costs the call a
-    fraction of a microsecond."""
+    """One step of the user after their look (``style``: the (press, pitch) their eye reads,
+    physical; nan where nothing was read) and what they want: with ``C_WANTS`` set, the
+    request of a path intent at this step's progress (``want``, physical, before any extra),
+    which the step keeps and acts on ``C_REACTION`` seconds late with the extra in the state
+    (``S_EXTRA``); else the request they act on (physical). The constants, the state and
+    the step's draws are in ``flat`` (``N_FLAT``: the perception and motor noise at
+    ``D_NORMAL``, the lapse, repeat and noise draws and the random action at ``D_UNIFORM``),
+    the histories in ``hist`` (``(N_HISTORIES, capacity, 3)``) with their sample ``counts``.
+    Returns the input (two floats: a joystick's deflection or the sliders' positions; zeros
+    for a hand-free user), the step's effort and the flags (``F_*``). Three arrays, not
+    seven: each array an argument costs the call a fraction of a microsecond."""
     return _step(
         flat[:N_CONSTANTS],
         flat[N_CONSTANTS:D_NORMAL],
@@ -321,10 +350,10 @@ def step(
         flat[D_NORMAL:D_UNIFORM],
         flat[D_UNIFORM:N_FLAT],
         t,
-        view0,
-        view1,
-        req0,
-        req1,
+        style0,
+        style1,
+        want0,
+        want1,
     )
 
 

@@ -1,6 +1,8 @@
 """A simulated user's per-step state as flat arrays, for the compiled step
 (:func:`.user_kernels.step`): the constants of an episode, the state that changes each step,
-and the timed histories (what the user saw, what they perceived, where their hand was).
+and the timed histories (what the user saw, what they perceived, where their hand was, what
+they wanted), and the step itself around the compiled call (:meth:`StepState.act`: the eye's
+look, the want, the counts).
 
 :class:`~acord_bench.scenarios.simulated_user.SimulatedUser` makes one at each
 :meth:`~SimulatedUser.reset` where numba is (:func:`compiled_step`); the plain-Python path
@@ -13,7 +15,7 @@ import math
 import os
 from collections.abc import Callable
 from functools import cache
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -21,6 +23,11 @@ from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.stroke_measure import NUMPY_KERNELS_ENV
 from acord_bench.scenarios.user_learning import History, Pair, SliderDoubt, SlopeLearner
+
+if TYPE_CHECKING:
+    from acord_bench.scenarios.intents import CompensatingIntent
+    from acord_bench.scenarios.perception import Seen
+    from acord_bench.scenarios.user_eye import Eye
 
 #: What ``last_corruption`` reads for each of the compiled step's corruption codes.
 CORRUPTIONS = ("", "lapse", "repeat", "noise")
@@ -51,10 +58,39 @@ class ResetUser(Protocol):
     _doubt: SliderDoubt
     _view: History[Pair]
     _perceived_hist: History[Pair]
+    _progress: History[float]
+    _want: Callable[[float], Pair] | None
+    _low: Pair
+    _high: Pair
+    _span: Pair
     _lapse_chance: float
     _lookback: float
     _done_below: float
     _still: float
+
+
+class StepUser(ResetUser, Protocol):
+    """What :meth:`StepState.act` reads and sets of a simulated user each step."""
+
+    _eye: Eye
+    _compensating: CompensatingIntent | None
+    _extra: list[float]
+    _asked_t: float
+    _asked_progress: float
+    _asked: Pair
+    _step: Callable[..., tuple[float, float, float, int]] | None
+    _hands_free: bool
+    _last_out: Pair | None
+    last_effort: float
+    last_moving: bool
+    last_correction: bool
+    last_corruption: str
+    moving_steps: int
+    corrections: int
+    effort: float
+    steps: int
+
+    def _acted_physical(self, t: float) -> Pair: ...
 
 
 class StepState:
@@ -67,7 +103,9 @@ class StepState:
         from acord_bench.scenarios import user_kernels as k
 
         p, dt, learner, doubt = user.persona, user.control_dt, user._learner, user._doubt
-        kind = k.K_JOYSTICK if user.input_kind is InputKind.JOYSTICK else k.K_SLIDERS
+        kind = {InputKind.JOYSTICK: k.K_JOYSTICK, InputKind.SLIDERS: k.K_SLIDERS}.get(
+            user.input_kind, k.K_NONE
+        )
         self.flat = np.zeros(k.N_FLAT)
         c = self.flat[: k.N_CONSTANTS]  # views: the constants, the state, the draws
         s = self.flat[k.N_CONSTANTS : k.D_NORMAL]
@@ -101,11 +139,20 @@ class StepState:
         c[k.C_PATIENCE] = SliderDoubt.PATIENCE
         c[k.C_P_REPEAT] = p.p_repeat
         c[k.C_P_NOISE] = p.p_noise
-        c[k.C_HORIZON : k.C_HORIZON + 3] = (
+        c[k.C_HORIZON : k.C_HORIZON + k.N_HISTORIES] = (
             user._view.horizon,
             user._perceived_hist.horizon,
             x_horizon,
+            user._progress.horizon,  # the wants', as the progress's
         )
+        c[k.C_REACTION] = p.reaction_time
+        c[k.C_LOW : k.C_LOW + 2] = user._low
+        c[k.C_HIGH : k.C_HIGH + 2] = user._high
+        c[k.C_SPAN : k.C_SPAN + 2] = user._span
+        want = user._want  # a path intent's: the step keeps the wants (else they come made)
+        if want is not None:
+            c[k.C_WANTS] = 1.0
+            c[k.C_WANT_START : k.C_WANT_START + 2] = want(0.0)  # before reaction_time is up
         s[k.S_X : k.S_X + 2] = start
         s[k.S_LAST_EVENT] = s[k.S_LAPSE_UNTIL] = -math.inf
         s[k.S_SXX : k.S_SXX + 2] = learner.sxx
@@ -113,26 +160,69 @@ class StepState:
         s[k.S_PINNED : k.S_PINNED + 2] = math.nan
         s[k.S_PERCEIVED : k.S_PERCEIVED + 2] = math.nan
         s[k.S_SLOPE : k.S_SLOPE + 2] = learner.slope()
+        s[k.S_REQUEST : k.S_REQUEST + 2] = math.nan
         self.constants, self.state = c, s
+        self._readout = s[k.S_PERCEIVED : k.S_REQUEST + 2]  # views: what readout reads
+        self._extra = s[k.S_EXTRA : k.S_EXTRA + 2]
         self.normal = self.flat[k.D_NORMAL : k.D_UNIFORM]  # the step's draws land here
         self.uniform = self.flat[k.D_UNIFORM : k.N_FLAT]
-        self.hist = np.zeros((3, START_CAPACITY, 3))  # time and two values a sample
-        self.counts = np.zeros(3, dtype=np.int64)
+        self.hist = np.zeros((k.N_HISTORIES, START_CAPACITY, 3))  # time, two values a sample
+        self.counts = np.zeros(k.N_HISTORIES, dtype=np.int64)
         self.args: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.flat, self.hist, self.counts)
+
+    def act(self, user: StepUser, seen: Seen, t: float) -> np.ndarray | None:
+        """The rest of :meth:`SimulatedUser.act` after the step's draws (into this state's
+        arrays): the look, then the step compiled (:func:`.user_kernels.step`, the same bits),
+        which keeps a path intent's wants."""
+        step = user._step
+        assert step is not None
+        eye = user._eye
+        style = eye.look(seen)
+        if user._compensating is not None and eye.last_glance == t:
+            self.set_extra(user._extra)  # this look's extra, for the request acted on
+        want = user._want
+        if want is None:  # the request itself, made here
+            user._progress.add(t, float(seen.progress))
+            w0, w1 = user._acted_physical(t)
+        elif t == user._asked_t and seen.progress == user._asked_progress:
+            w0, w1 = user._asked
+        else:
+            w0, w1 = want(float(seen.progress))
+        out0, out1, effort, flags = step(*self.args, t, style[0], style[1], w0, w1)
+        if flags & 8:  # user_kernels.F_FULL: a history has room for one sample only
+            self.grow()
+        if user._hands_free:
+            user.last_effort, user._last_out, user.last_moving = 0.0, None, False
+            user.last_correction = False
+            return None
+        user.last_moving = moving = (flags & 1) != 0  # F_MOVING
+        user.last_correction = correction = (flags & 2) != 0  # F_CORRECTION
+        user.last_corruption = CORRUPTIONS[(flags >> 4) & 3]
+        user.last_effort = effort
+        if moving:
+            user.moving_steps += 1
+        if correction:
+            user.corrections += 1
+        user.effort += effort
+        user._last_out = (out0, out1)
+        user.steps += 1
+        return np.array((out0, out1))
 
     def grow(self) -> None:
         """Double the histories' room (a step left one with room for one sample only)."""
-        hist = np.zeros((3, 2 * self.hist.shape[1], 3))
+        hist = np.zeros((self.hist.shape[0], 2 * self.hist.shape[1], 3))
         hist[:, : self.hist.shape[1]] = self.hist
         self.hist = hist
         self.args = (self.flat, self.hist, self.counts)
 
-    def readout(self) -> tuple[float, float, float, float]:
-        """The perceived style (normalised) and the learnt slopes after the last step."""
-        from acord_bench.scenarios import user_kernels as k
+    def readout(self) -> list[float]:
+        """The perceived style (normalised), the learnt slopes and the request acted on
+        (normalised) after the last step, six floats (``S_PERCEIVED`` to ``S_REQUEST``)."""
+        return self._readout.tolist()
 
-        p0, p1, b0, b1 = self.state[k.S_PERCEIVED : k.S_SLOPE + 2].tolist()
-        return p0, p1, b0, b1
+    def set_extra(self, extra: list[float]) -> None:
+        """A compensating user's extra (press m, pitch rad), as their last look left it."""
+        self._extra[:] = extra
 
 
-__all__ = ["CORRUPTIONS", "START_CAPACITY", "ResetUser", "StepState", "compiled_step"]
+__all__ = ["CORRUPTIONS", "START_CAPACITY", "ResetUser", "StepState", "StepUser", "compiled_step"]

@@ -5,7 +5,6 @@ intents and views, in closed loop with a fake plant."""
 from __future__ import annotations
 
 import dataclasses
-import math
 import struct
 from typing import Any
 
@@ -95,6 +94,9 @@ def _run(
                 )
             )
         assert outs[0] == outs[1], f"step {i}"
+        if compiled.last_input is None:  # hands free: the style drifts on its own
+            style = np.clip(style + np.array([0.01, -0.01]), 0.0, 1.0)
+            continue
         u_in = np.asarray(compiled.last_input)
         if kind == "joystick":
             style = np.clip(style + 0.4 * DT * u_in, 0.0, 1.0)
@@ -157,14 +159,15 @@ def test_a_slider_that_works_the_other_way_is_flipped_alike() -> None:
     assert _run(users, "sliders", 1, 200, [0.004], 0, False, (-1.0, -1.0)) >= 1
 
 
-def test_a_hand_free_user_runs_the_python_step() -> None:
-    u = SimulatedUser(load_persona("careful"), StepsIntent("s", ""), STYLES)
-    for kind in ("none", "menu"):
-        u.reset(0, kind, DT)
-        assert u._state is None and u.act(Seen(0.0, 0.0, 0.004, 0.0, 0.0)) is None
-    u.reset(0, "joystick", DT)
-    out = u.act(Seen(0.0, 0.0, 0.004, 0.0, 0.0))
-    assert u._state is not None and out is not None and math.isfinite(float(out[0]))
+@pytest.mark.parametrize("kind", ["none", "menu"])
+def test_a_hand_free_user_runs_the_compiled_step_to_the_python_steps_bits(kind: str) -> None:
+    # what they perceive and the request they would act on, with no input
+    intent = StepsIntent("s", "", points=(0.0, 0.5), styles=((0.002, 0.0), (0.006, 0.3)))
+    users = _pair(load_persona("careful"), intent)
+    _run(users, kind, 5, 120, [0.004, 0.006], 7, False)
+    u = users[0]
+    assert u._state is not None and u.act(Seen(9.0, 1.0, 0.004, 0.0, 0.0)) is None
+    assert u.last_input is None and u.steps == 0 and u.effort == 0.0
 
 
 @settings(max_examples=50, deadline=None)
