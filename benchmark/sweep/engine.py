@@ -22,10 +22,10 @@ arrivals (:func:`sweep_timeline`) to tell the fixed start-up from the steady rat
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextvars import ContextVar
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.store import EpisodeRow, ResultsStore
@@ -41,6 +41,9 @@ from acord_bench.sweep.worker import (
     failed_row,
     run_job,
 )
+
+if TYPE_CHECKING:
+    from acord_bench.provenance import Provenance
 
 #: the names callers import from here (the plan, the job and the worker live beside it)
 __all__ = [
@@ -104,13 +107,18 @@ def run_sweep(
     progress: bool = True,
     on_row: Callable[[EpisodeRow], None] | None = None,
     episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
+    provenance: Provenance | None = None,
 ) -> dict[str, int]:
     """Run the jobs missing from ``store``; returns counts (planned, skipped, ran, errors,
     retried). Rows with status 'error' (the harness could not run the episode) are not
     results: they are run again and replaced. Every episode runs in a worker process, so a
     plug-in that exits, crashes or hangs (over ``episode_timeout`` seconds) fails only its
     own episode. Ctrl-C or SIGTERM stops the workers and raises :class:`SweepInterrupted`;
-    every finished episode is in the store and the next run resumes."""
+    every finished episode is in the store and the next run resumes.
+
+    ``provenance``: the run's, taken when it started (``capture_provenance()``); every row
+    this call writes records its versions, whatever the checkout does while the episodes
+    run (a commit, an edit). Without one the sweep takes its own as it starts."""
     import signal
     import threading
     import time
@@ -147,6 +155,11 @@ def run_sweep(
         raise AcordBenchError(
             f"the episode timeout must be a positive number of seconds, got {episode_timeout!r}"
         )
+    if provenance is None:
+        from acord_bench.provenance import capture_provenance
+
+        provenance = capture_provenance()
+    versions = dict(provenance.versions)
     from tqdm.auto import tqdm
 
     bar = tqdm(total=missing, desc="episodes", disable=not progress, unit="ep")
@@ -173,9 +186,9 @@ def run_sweep(
     store.hold()  # no worker (any plug-in's code runs in them) can write to the store
     try:
         if backend == "ray":
-            _run_ray(todo, record, address, episode_timeout)
+            _run_ray(todo, record, address, episode_timeout, versions)
         elif backend == "local":
-            _run_local(todo, record, pool_size, episode_timeout)
+            _run_local(todo, record, pool_size, episode_timeout, versions)
         else:
             raise AcordBenchError(f"unknown backend {backend!r}; use 'local' or 'ray'")
     except KeyboardInterrupt as exc:
@@ -195,14 +208,16 @@ def run_sweep(
 
 
 class _Worker:
-    """One worker process and the pipe to it."""
+    """One worker process and the pipe to it; its rows record ``versions``, the sweep's."""
 
-    def __init__(self, context: Any) -> None:
+    def __init__(self, context: Any, versions: Mapping[str, str]) -> None:
         import os
 
         self.conn, child = context.Pipe()
         self.proc = context.Process(
-            target=_worker_main, args=(child, os.getpid()), name="acord-bench-worker"
+            target=_worker_main,
+            args=(child, os.getpid(), dict(versions)),
+            name="acord-bench-worker",
         )
         self.proc.start()
         child.close()
@@ -262,6 +277,7 @@ def _run_local(
     record: Callable[[EpisodeRow, int], None],
     workers: int,
     timeout: float | None,
+    versions: Mapping[str, str],
 ) -> None:
     import multiprocessing as mp
     import time
@@ -271,7 +287,7 @@ def _run_local(
     pending = _Pending(todo)
     pool: list[_Worker] = []
     try:
-        pool = [_Worker(context) for _ in range(workers)]
+        pool = [_Worker(context, versions) for _ in range(workers)]
 
         def dispatch() -> None:
             for i, w in enumerate(pool):
@@ -280,12 +296,12 @@ def _run_local(
                     if w.tenant is not None and w.tenant != _tenant(job):
                         # Another controller's code ran here: a fresh process for this one.
                         w.stop()
-                        pool[i] = w = _Worker(context)
+                        pool[i] = w = _Worker(context, versions)
                     if not w.give(job):  # it died idle: start another, give it there
                         w.stop(kill=True)
-                        pool[i] = w = _Worker(context)
+                        pool[i] = w = _Worker(context, versions)
                         if not w.give(job):
-                            record(failed_row(job, _exit_cause(w.proc.exitcode)), -1)
+                            record(failed_row(job, _exit_cause(w.proc.exitcode), versions), -1)
 
         while pending or any(w.job is not None for w in pool):
             dispatch()
@@ -319,16 +335,16 @@ def _run_local(
                     w.proc.join(1.0)
                     cause = _exit_cause(w.proc.exitcode)
                     w.stop(kill=True)
-                    pool[i] = _Worker(context) if pending else w
+                    pool[i] = _Worker(context, versions) if pending else w
                     if pool[i] is w:
                         w.job = None
-                    record(failed_row(job, cause), i)
+                    record(failed_row(job, cause, versions), i)
                 elif timeout is not None and time.monotonic() - w.started > timeout:
                     w.stop(kill=True)
-                    pool[i] = _Worker(context) if pending else w
+                    pool[i] = _Worker(context, versions) if pending else w
                     if pool[i] is w:
                         w.job = None
-                    record(failed_row(job, _timeout_why(timeout)), i)
+                    record(failed_row(job, _timeout_why(timeout), versions), i)
             try:
                 dispatch()
             finally:
@@ -343,16 +359,13 @@ def _run_local(
             w.stop(kill=not w.proc.is_alive() or w.job is not None)
 
 
-def _crash_row(job: Job, why: str = "worker process crashed") -> EpisodeRow:
-    return failed_row(job, why)
-
-
-def _ray_job(job: Job) -> EpisodeRow:
+def _ray_job(job: Job, versions: dict[str, str]) -> EpisodeRow:
     """``run_job`` on a Ray worker; a plug-in's sys.exit becomes a failed row."""
     try:
-        return _run_in_worker(job)
+        return _run_in_worker(job, versions)
     except SystemExit as exc:
-        return failed_row(job, f"crashed: the controller called sys.exit({exc.code!r})")
+        why = f"crashed: the controller called sys.exit({exc.code!r})"
+        return failed_row(job, why, versions)
 
 
 def _run_ray(
@@ -360,6 +373,7 @@ def _run_ray(
     record: Callable[[EpisodeRow, int], None],
     address: str | None,
     timeout: float | None,
+    versions: Mapping[str, str],
 ) -> None:
     import time
 
@@ -384,13 +398,14 @@ def _run_ray(
         # Keep no more in flight than the cluster has CPUs, so a task's submission time is
         # about its start time and the wall-clock limit can be kept from here.
         slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        stamp = ray.put(dict(versions))  # sent to the cluster once, not with every task
         pending = _Pending(todo)
         refs: dict[Any, tuple[Job, float]] = {}
         while pending or refs:
             while pending and len(refs) < slots:
                 job = pending.popleft()
                 task = remote if _tenant(job) == "built-in" else isolated
-                refs[task.remote(job)] = (job, time.monotonic())
+                refs[task.remote(job, stamp)] = (job, time.monotonic())
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
             done: list[EpisodeRow] = []
             for ref in ready:
@@ -399,13 +414,15 @@ def _run_ray(
                     done.append(ray.get(ref))
                 except Exception as exc:  # a lost worker: record it, keep the rest
                     done.append(
-                        failed_row(job, f"crashed: ray task failed: {type(exc).__name__}: {exc}")
+                        failed_row(
+                            job, f"crashed: ray task failed: {type(exc).__name__}: {exc}", versions
+                        )
                     )
             try:  # the freed slots get their next tasks before the rows are written
                 while pending and len(refs) < slots:
                     job = pending.popleft()
                     task = remote if _tenant(job) == "built-in" else isolated
-                    refs[task.remote(job)] = (job, time.monotonic())
+                    refs[task.remote(job, stamp)] = (job, time.monotonic())
             finally:
                 for row in done:
                     record(row, -1)
@@ -415,7 +432,7 @@ def _run_ray(
                     if now - start > timeout:
                         ray.cancel(ref, force=True)
                         refs.pop(ref)
-                        record(failed_row(job, _timeout_why(timeout)), -1)
+                        record(failed_row(job, _timeout_why(timeout), versions), -1)
     finally:
         if started_here:
             ray.shutdown()

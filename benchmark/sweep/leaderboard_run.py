@@ -136,6 +136,7 @@ def _run_locked(
             address=address,
             progress=progress,
             episode_timeout=episode_timeout,
+            provenance=prov,  # every row records the code of the run's start
         )
         rows = select_rows(store, jobs)
         templates = store.templates() if report else {}

@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 from acord_bench import tomlfile
 from acord_bench.errors import AcordBenchError, BadArgumentError, ConfigFileError, StoreError
 from acord_bench.metrics import BY_NAME, Metric
-from acord_bench.provenance import code_versions, describe_machine
+from acord_bench.provenance import Provenance, capture_provenance
 from acord_bench.sweep.baseline import (
     BASELINE_KIND,
     CHECKED,
@@ -168,16 +168,18 @@ def _run_matrix(
     workers: int,
     substitute: Mapping[str, str] | None = None,
     source: str | Path = "the baseline",
+    provenance: Provenance | None = None,
 ) -> dict[tuple[str, str], CellRun]:
     """Every (controller, scenario) of the matrix -> its fresh run. A controller the
-    substitutes replace is run as its substitute and reported under its own name."""
+    substitutes replace is run as its substitute and reported under its own name. The rows
+    record ``provenance``'s versions (the run's start; by default the sweep's own)."""
     from acord_bench.store import ResultsStore
     from acord_bench.sweep.engine import run_sweep, select_rows
 
     actual = {c: dict(substitute or {}).get(c, c) for c in matrix.controllers}
     jobs = _plan(matrix, actual, source)
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(Path(tmp) / "check.sqlite") as st:
-        run_sweep(jobs, st, workers=workers, progress=False)
+        run_sweep(jobs, st, workers=workers, progress=False, provenance=provenance)
         rows = {r.key: r for r in select_rows(st, jobs)}
     cells = {(c, s): CellRun() for c in matrix.controllers for s in matrix.scenarios}
     for job, row in _jobs_with_rows(jobs, rows):
@@ -268,7 +270,8 @@ def make_baseline(
     path = Path(path)
     _check_out(path)
     matrix = _matrix(controllers, scenarios, users, seeds, protocol, tolerance)
-    cells = _run_matrix(matrix, workers, source="acord-bench baseline")
+    provenance = capture_provenance()  # the baseline's: the code of its run's start
+    cells = _run_matrix(matrix, workers, source="acord-bench baseline", provenance=provenance)
     errors = [f"{c} on {s}, {e}" for (c, s), cell in cells.items() for e in cell.errors]
     if errors:
         raise AcordBenchError(
@@ -295,8 +298,8 @@ def make_baseline(
         "standard_errors": STANDARD_ERRORS,
         "scores": scores,
         "provenance": {
-            "machine": describe_machine(),
-            "versions": code_versions(),
+            "machine": provenance.machine,
+            "versions": dict(provenance.versions),
             "command": f"acord-bench baseline --out {path}",
         },
     }

@@ -1,11 +1,17 @@
 """One episode in a worker process: :func:`run_job` (a job to a store row, never raising), the
 worker's reused PaintingWorld, and the local worker process's main loop (its own process
-group, ended with the sweep that started it, one BLAS thread)."""
+group, ended with the sweep that started it, one BLAS thread).
+
+A row records the code that made it (``versions``): the sweep's, the provenance its run took
+when it started (:func:`~acord_bench.provenance.capture_provenance`), which the sweep hands
+its workers when it starts them; a worker reads no git and no package metadata of its own
+(:func:`run_job` alone, outside a sweep, records its process's :func:`code_versions`)."""
 
 from __future__ import annotations
 
 import contextlib
 import traceback
+from collections.abc import Mapping
 from typing import Any, NoReturn
 
 import numpy as np
@@ -24,12 +30,23 @@ def _config(job: Job) -> dict[str, Any]:
     }
 
 
-def run_job(job: Job, world: Any = None, timings: dict[str, float] | None = None) -> EpisodeRow:
+def _versions(versions: Mapping[str, str] | None) -> dict[str, str]:
+    """What a row records of the code: ``versions`` (the sweep's), else this process's."""
+    return code_versions() if versions is None else dict(versions)
+
+
+def run_job(
+    job: Job,
+    world: Any = None,
+    timings: dict[str, float] | None = None,
+    versions: Mapping[str, str] | None = None,
+) -> EpisodeRow:
     """Run one job to a store row. Never raises: a harness error becomes an 'error' row.
 
     ``world``: an open PaintingWorld to reuse (a worker's; see :func:`_worker_world`).
     ``timings``: seconds per part, as for :func:`~acord_bench.rollout.run_episode`, plus
-    ``packing`` (the row's painting and template)."""
+    ``packing`` (the row's painting and template). ``versions``: the code the row records,
+    the sweep's start provenance's (by default this process's :func:`code_versions`)."""
     import time
 
     from acord_bench.rollout import run_episode
@@ -61,7 +78,7 @@ def run_job(job: Job, world: Any = None, timings: dict[str, float] | None = None
             reason,
             {},
             {**config, "traceback": traceback.format_exc()},
-            code_versions(),
+            _versions(versions),
             job.controller_version,
             None,
         )
@@ -87,7 +104,7 @@ def run_job(job: Job, world: Any = None, timings: dict[str, float] | None = None
         scores.get("failure"),
         scores,
         config,
-        code_versions(),
+        _versions(versions),
         job.controller_version,
         pack_raster(result.paint),
         template,
@@ -97,9 +114,10 @@ def run_job(job: Job, world: Any = None, timings: dict[str, float] | None = None
     return row
 
 
-def failed_row(job: Job, why: str) -> EpisodeRow:
+def failed_row(job: Job, why: str, versions: Mapping[str, str] | None = None) -> EpisodeRow:
     """A row for an episode its controller ended (a timeout, sys.exit, a crash): a result,
-    kept, not retried (status 'failed'; success 0 in every table)."""
+    kept, not retried (status 'failed'; success 0 in every table). ``versions`` as for
+    :func:`run_job`."""
     return EpisodeRow(
         job.key,
         job.controller,
@@ -110,7 +128,7 @@ def failed_row(job: Job, why: str) -> EpisodeRow:
         why,
         {"success": False, "failure": why},
         _config(job),
-        code_versions(),
+        _versions(versions),
         job.controller_version,
         None,
     )
@@ -161,12 +179,12 @@ def _worker_world() -> Any:
     return _WORLD[0]
 
 
-def _run_in_worker(job: Job) -> EpisodeRow:
+def _run_in_worker(job: Job, versions: Mapping[str, str] | None = None) -> EpisodeRow:
     try:
         world = _worker_world()
     except Exception:  # the episode builds its own and reports what went wrong
         world = None
-    return run_job(job, world)
+    return run_job(job, world, versions=versions)
 
 
 def _one_thread_per_worker() -> None:
@@ -211,8 +229,9 @@ def _die_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="acord-bench-parent-watch", daemon=True).start()
 
 
-def _worker_main(conn: Any, parent_pid: int) -> None:
-    """A sweep worker: run each job it is sent; a plug-in's sys.exit becomes a failed row."""
+def _worker_main(conn: Any, parent_pid: int, versions: Mapping[str, str] | None = None) -> None:
+    """A sweep worker: run each job it is sent; a plug-in's sys.exit becomes a failed row.
+    Every row records ``versions``, the sweep's (see the module notes)."""
     import os
     import signal
 
@@ -231,11 +250,12 @@ def _worker_main(conn: Any, parent_pid: int) -> None:
         if job is None:
             _exit_now()
         try:
-            row = _run_in_worker(job)
+            row = _run_in_worker(job, versions)
         except SystemExit as exc:
-            row = failed_row(job, f"crashed: the controller called sys.exit({exc.code!r})")
+            why = f"crashed: the controller called sys.exit({exc.code!r})"
+            row = failed_row(job, why, versions)
         except BaseException as exc:  # pragma: no cover - anything else run_job lets out
-            row = failed_row(job, f"crashed: {type(exc).__name__}: {exc}")
+            row = failed_row(job, f"crashed: {type(exc).__name__}: {exc}", versions)
         try:
             conn.send(row)
         except (EOFError, OSError):
