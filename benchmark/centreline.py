@@ -133,10 +133,16 @@ class TemplateSamples:
     closed: bool
 
 
+#: Template samples by their line and step: a worker scores the same few scenarios.
+_SAMPLES: dict[tuple[object, ...], TemplateSamples] = {}
+_SAMPLES_KEPT = 16
+
+
 def template_samples(line_px: npt.ArrayLike, step_px: float) -> TemplateSamples:
     """Samples every ``step_px`` of arc length along the polyline ``line_px`` (continuous
     (row, col)), each at the middle of its stretch, with the normal of its segment. A line
-    whose last point is its first is closed."""
+    whose last point is its first is closed. The samples of a line are made once (the last
+    :data:`_SAMPLES_KEPT` lines' are kept; their arrays are read-only)."""
     pts = np.asarray(line_px, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
         raise ValueError(f"the template line must be (N >= 2, 2) points; got shape {pts.shape}")
@@ -144,6 +150,19 @@ def template_samples(line_px: npt.ArrayLike, step_px: float) -> TemplateSamples:
         raise ValueError("the template line's points must be finite")
     if step_px <= 0:
         raise ValueError(f"step_px must be positive; got {step_px}")
+    key = (pts.shape, pts.tobytes(), float(step_px))
+    samples = _SAMPLES.get(key)
+    if samples is None:
+        samples = _template_samples(pts, float(step_px))
+        for array in (samples.points, samples.normals, samples.arc):
+            array.flags.writeable = False
+        while len(_SAMPLES) >= _SAMPLES_KEPT:
+            del _SAMPLES[next(iter(_SAMPLES))]
+        _SAMPLES[key] = samples
+    return samples
+
+
+def _template_samples(pts: FloatArray, step_px: float) -> TemplateSamples:
     seg = np.diff(pts, axis=0)
     seg_len = np.linalg.norm(seg, axis=1)
     keep = seg_len > 1e-9  # a repeated point is no segment

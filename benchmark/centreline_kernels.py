@@ -65,28 +65,42 @@ def centre_pixels(
 ) -> np.ndarray:
     """The (height, width) raster of the pixels whose centre (index + 0.5) is within
     ``radius`` (+1e-9) of a centre point and within ``reach`` (a disc of whole pixels) of the
-    own pixel of a centre inside the raster: the numpy code's candidates."""
+    own pixel of a centre inside the raster: the numpy code's candidates.
+
+    A pixel within ``radius`` of a centre inside the raster is within ``reach`` of that
+    centre's own pixel (``reach = ceil(radius) + 1`` is more than ``radius`` plus the half
+    diagonal between a pixel's centre and any point of it), so it is a candidate: the
+    candidates are marked, and asked, only where some centre lies outside the raster."""
     out = np.zeros((height, width), dtype=np.bool_)
-    candidate = np.zeros((height, width), dtype=np.bool_)
     k = len(centres)
+    outside = False
     for q in range(k):
         r0 = math.floor(centres[q, 0])
         c0 = math.floor(centres[q, 1])
         if not (0 <= r0 < height and 0 <= c0 < width):
-            continue
-        for dr in range(-reach, reach + 1):
-            for dc in range(-reach, reach + 1):
-                r, c = r0 + dr, c0 + dc
-                if dr * dr + dc * dc <= reach * reach and 0 <= r < height and 0 <= c < width:
-                    candidate[r, c] = True
+            outside = True
+            break
+    candidate = np.zeros((height, width) if outside else (0, 0), dtype=np.bool_)
+    if outside:
+        for q in range(k):
+            r0 = math.floor(centres[q, 0])
+            c0 = math.floor(centres[q, 1])
+            if not (0 <= r0 < height and 0 <= c0 < width):
+                continue
+            for dr in range(-reach, reach + 1):
+                for dc in range(-reach, reach + 1):
+                    r, c = r0 + dr, c0 + dc
+                    if dr * dr + dc * dc <= reach * reach and 0 <= r < height and 0 <= c < width:
+                        candidate[r, c] = True
     limit = radius + 1e-9
     for q in range(k):
         cr, cc = centres[q, 0], centres[q, 1]
         r0 = math.floor(cr)
         c0 = math.floor(cc)
+        asked = outside and not (0 <= r0 < height and 0 <= c0 < width)
         for r in range(max(r0 - reach, 0), min(r0 + reach + 1, height)):
             for c in range(max(c0 - reach, 0), min(c0 + reach + 1, width)):
-                if out[r, c] or not candidate[r, c]:
+                if out[r, c] or (asked and not candidate[r, c]):
                     continue
                 dr = (r + 0.5) - cr
                 dc = (c + 0.5) - cc
@@ -100,29 +114,38 @@ def line_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     """Each point's distance to the nearest point of the polyline ``line``, as
     ``centreline.line_distances`` computes it: the foot ``a + clip(t, 0, 1) * ab`` with
     ``t = ((q - a) . ab) / |ab|^2`` (``|ab|^2`` 1 for a repeated point), then
-    ``sqrt(dr * dr + dc * dc)``, the least over the segments."""
+    ``sqrt(dr * dr + dc * dc)``, the least over the segments (a NaN the least, as np.min has
+    it). The square root is taken of the least ``dr * dr + dc * dc`` alone: it is monotonic
+    (correctly rounded), so that is the least of the segments' square roots, to the bit."""
     k = len(points)
     n = len(line) - 1
+    a0 = np.empty(n)
+    a1 = np.empty(n)
+    ab0 = np.empty(n)
+    ab1 = np.empty(n)
+    div = np.empty(n)
+    for i in range(n):
+        a0[i], a1[i] = line[i, 0], line[i, 1]
+        ab0[i], ab1[i] = line[i + 1, 0] - a0[i], line[i + 1, 1] - a1[i]
+        length2 = ab0[i] * ab0[i] + ab1[i] * ab1[i]
+        div[i] = length2 if length2 > 0 else 1.0
     out = np.full(k, np.inf)
+    d2 = np.empty(n)
     for q in range(k):
         q0, q1 = points[q, 0], points[q, 1]
+        for i in range(n):
+            t = ((q0 - a0[i]) * ab0[i] + (q1 - a1[i]) * ab1[i]) / div[i]
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)  # np.clip: NaN stays NaN
+            e0 = q0 - (a0[i] + t * ab0[i])
+            e1 = q1 - (a1[i] + t * ab1[i])
+            d2[i] = e0 * e0 + e1 * e1
         best = np.inf
         for i in range(n):
-            a0, a1 = line[i, 0], line[i, 1]
-            ab0, ab1 = line[i + 1, 0] - a0, line[i + 1, 1] - a1
-            length2 = ab0 * ab0 + ab1 * ab1
-            t = ((q0 - a0) * ab0 + (q1 - a1) * ab1) / (length2 if length2 > 0 else 1.0)
-            if t < 0.0:  # np.clip: NaN stays NaN
-                t = 0.0
-            elif t > 1.0:
-                t = 1.0
-            d0 = q0 - (a0 + t * ab0)
-            d1 = q1 - (a1 + t * ab1)
-            d = math.sqrt(d0 * d0 + d1 * d1)
+            d = d2[i]
             if d < best:
                 best = d
-            elif d != d:  # a NaN is the least, as np.min has it
+            elif d != d:
                 best = d
                 break
-        out[q] = best
+        out[q] = math.sqrt(best)
     return out

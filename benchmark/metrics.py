@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from acord_bench.centreline import centreline_scores
-from acord_bench.scoring import best_alignment, coverage
+from acord_bench.scoring import best_alignment
 
 #: The version of the scoring (this module and :mod:`acord_bench.scoring`): part of every
 #: episode's key in the results store, so a change to how episodes are scored re-runs them.
@@ -210,7 +210,7 @@ def episode_scores(
     line was drawn along, in the canvas's continuous (row, col) pixel coordinates."""
     alignment = best_alignment(paint, template, resolution=resolution)
     scores: dict[str, Any] = {
-        "coverage": coverage(paint, template),
+        "coverage": alignment.coverage,  # coverage(paint, template), counted once
         "consistency": alignment.consistency,
         **centreline_scores(paint, template, template_line_px, resolution),
         "success": success,

@@ -24,6 +24,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from acord_bench.controllers.base import Controller, TaskInfo, UserInput
+from acord_bench.rollout_trace import FULL, PAINTING_FIELDS, SCORED, Trace, painting_fields
+from acord_bench.rollout_trace import painting_values as _painting_values
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.perception import Seen
 from acord_bench.seeding import Stream, stream_seed
@@ -140,28 +142,6 @@ class ScriptedInput:
         return {}
 
 
-#: The keys :func:`painting_fields` gives, in its order.
-PAINTING_FIELDS = ("tip_x", "tip_y", "press", "pitch", "in_contact", "waypoint_index")
-
-
-def painting_fields(info: Mapping[str, Any]) -> dict[str, Any]:
-    """What the painting env's info contributes to each step of the trace."""
-    return dict(zip(PAINTING_FIELDS, _painting_values(info), strict=True))
-
-
-def _painting_values(info: Mapping[str, Any]) -> tuple[Any, ...]:
-    """:func:`painting_fields`' values, in the order of :data:`PAINTING_FIELDS`."""
-    tip = info["tip_xy"]
-    return (
-        tip[0],
-        tip[1],
-        info["press"],
-        info["pitch"],
-        info["in_contact"],
-        info["waypoint_index"],
-    )
-
-
 def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
     try:
         arr = np.asarray(action, dtype=float)
@@ -190,12 +170,15 @@ def rollout(
     fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
     check_actions: bool = True,
     timings: dict[str, float] | None = None,
+    trace: str = FULL,
 ) -> EpisodeRecord:
     """Run one episode of ``env`` (reset here, not closed) and return its record.
 
     ``fields(info)`` picks what each step's info adds to the trace (default: the painting
     env's tip, style and contact; none for other envs). ``record=False`` keeps no trace
-    (for speed measurements). ``max_steps`` stops the episode early (``truncated``).
+    (for speed measurements); ``trace="scored"`` keeps only the columns the scores read,
+    without asking the controller and the user for their diagnostics (a sweep's: see
+    :mod:`acord_bench.rollout_trace`). ``max_steps`` stops the episode early (``truncated``).
     ``check_actions`` turns a bad action into a ``controller_error`` failure; without it
     the env itself raises. ``timings``, when given, gets the seconds spent in each part
     added to it (``user``, ``controller``, ``env``, ``record``: the trace, its arrays made at
@@ -204,6 +187,8 @@ def rollout(
     painting = _is_painting(env)
     if fields is None and painting:
         fields = painting_fields
+    steps = Trace(painting, trace)  # checks ``trace`` before anything runs
+    scored = trace == SCORED
     started = time.perf_counter()
     obs, info = env.reset(seed=seeds.env, options=dict(reset_options) if reset_options else None)
     task = TaskInfo.from_env(env) if painting else None
@@ -221,7 +206,6 @@ def rollout(
     except Exception as exc:  # a plug-in's bug ends its episode, not the sweep
         failure = f"{CONTROLLER_ERROR}: reset raised {type(exc).__name__}: {exc}"
 
-    steps = _Trace(painting)
     no_entries: Mapping[str, Any] = {}
     nan2 = np.full(2, np.nan)
     terminated = truncated = success = False
@@ -269,21 +253,26 @@ def rollout(
             else:
                 env_part = no_entries if fields is None else fields(info)
                 env_keys, env_values = tuple(env_part), env_part.values()
-            mine = controller.diagnostics()
-            users = no_entries if user is None else user.diagnostics()
-            steps.add(
-                (env_keys, tuple(mine), tuple(users)),
-                [
-                    t,
-                    *env_values,
-                    *((intended[0], intended[1]) if painting else ()),
-                    nan2 if user_input is None else np.asarray(user_input, dtype=float).reshape(2),
-                    action,
-                    reward,
-                    *mine.values(),
-                    *users.values(),
-                ],
-            )
+            given = nan2 if user_input is None else np.asarray(user_input, dtype=float).reshape(2)
+            wanted = (intended[0], intended[1]) if painting else ()
+            if scored:
+                steps.add((env_keys,), [*env_values, *wanted, given])
+            else:
+                mine = controller.diagnostics()
+                users = no_entries if user is None else user.diagnostics()
+                steps.add(
+                    (env_keys, tuple(mine), tuple(users)),
+                    [
+                        t,
+                        *env_values,
+                        *wanted,
+                        given,
+                        action,
+                        reward,
+                        *mine.values(),
+                        *users.values(),
+                    ],
+                )
         success = bool(info.get("success", False))
         failure = info.get("failure")
         step += 1
@@ -294,7 +283,7 @@ def rollout(
         failure = "missed_waypoints" if terminated and missed else "timeout"
     wall = time.perf_counter() - started
     assembling = time.perf_counter()
-    trace = {k: np.asarray(v) for k, v in steps.columns().items()}
+    columns = {k: np.asarray(v) for k, v in steps.columns().items()}
     if timings is not None:  # the trace's columns made arrays: part of recording it
         _lap(timings, "record", assembling)
     base = env.unwrapped
@@ -311,7 +300,7 @@ def rollout(
         failure=failure,
         total_reward=total_reward,
         wall_time_s=wall,
-        trace=trace,
+        trace=columns,
         final_info=_final_info(info),
         paint=paint,
         template=template,
@@ -320,54 +309,6 @@ def rollout(
         scenario_definition=_definition(base.scenario) if painting else None,
         resolution=float(base.canvas.resolution) if painting else None,
     )
-
-
-class _Trace:
-    """A rollout's per-step trace, a column per key: as if each step's values were appended
-    to their keys' columns one by one (a key's column in step order, the columns in the
-    order their keys first came, a key twice in a step appended twice), but kept as one row
-    per step while the steps' keys stay the same, as they do in an episode, and turned into
-    columns once at the end: a step costs one append, not one per key (16,566 in 3 episodes).
-    """
-
-    def __init__(self, painting: bool) -> None:
-        self._intended = ("intended_press", "intended_pitch") if painting else ()
-        self._columns: dict[str, list[Any]] = {}
-        self._layout: tuple[tuple[str, ...], ...] | None = None
-        self._keys: tuple[str, ...] = ()
-        self._rows: list[list[Any]] = []
-
-    def add(self, entries: tuple[tuple[str, ...], ...], values: list[Any]) -> None:
-        """One step. ``entries``: the keys of the env's fields, the controller's and the
-        user's diagnostics; ``values``: those of ``t``, the env's fields, the intended press
-        and pitch (a painting env), ``input``, ``action``, ``reward``, the diagnostics."""
-        if entries != self._layout:
-            self._flush()
-            self._layout = entries
-            env_keys, mine, users = entries
-            self._keys = ("t", *env_keys, *self._intended, "input", "action", "reward")
-            self._keys += (*mine, *users)
-        self._rows.append(values)
-
-    def _flush(self) -> None:
-        rows, self._rows = self._rows, []
-        if not rows:
-            return
-        where: dict[str, list[int]] = {}
-        for i, key in enumerate(self._keys):
-            where.setdefault(key, []).append(i)
-        for key, at in where.items():
-            column = self._columns.setdefault(key, [])
-            if len(at) == 1:
-                i = at[0]
-                column.extend([row[i] for row in rows])
-            else:
-                column.extend([row[i] for row in rows for i in at])
-
-    def columns(self) -> dict[str, list[Any]]:
-        """Every key's values, in the order the steps gave them."""
-        self._flush()
-        return self._columns
 
 
 def _final_info(info: Mapping[str, Any]) -> dict[str, Any]:
@@ -429,6 +370,7 @@ def run_episode(
     world: Any = None,
     timings: dict[str, float] | None = None,
     fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
+    trace: str = FULL,
 ) -> EpisodeRecord:
     """Run one scored leaderboard episode.
 
@@ -441,7 +383,8 @@ def run_episode(
     (a sweep worker's; the scores are the same either way). ``timings``: as for
     :func:`rollout`, plus ``setup`` (controller, user and env) and ``scoring``. ``fields``:
     what each step adds to the trace, as for :func:`rollout` (it must keep
-    :func:`painting_fields`' entries, which scoring reads).
+    :func:`painting_fields`' entries, which scoring reads). ``trace``: ``full`` or
+    ``scored``, as for :func:`rollout` (the same scores either way).
     """
     from acord_bench.controllers.registry import make_controller
     from acord_bench.protocol import Protocol, load_protocol
@@ -469,7 +412,13 @@ def run_episode(
         _lap(timings, "setup", started)
     try:
         record = rollout(
-            env, ctrl, sim_user, seeds=EpisodeSeeds.derive(seed), timings=timings, fields=fields
+            env,
+            ctrl,
+            sim_user,
+            seeds=EpisodeSeeds.derive(seed),
+            timings=timings,
+            fields=fields,
+            trace=trace,
         )
         record.controller, record.user, record.seed = controller_name, user_name, seed
         scoring = time.perf_counter()

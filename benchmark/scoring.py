@@ -228,7 +228,8 @@ def _searcher(
         return gather
     # Only the painting around the template, zero outside the raster, as a prefix table
     # (LANES columns wider on the right, so that every run counts in whole vectors).
-    (r0, c0), (r1, c1) = points.min(axis=0).astype(int) - pad, points.max(axis=0).astype(int) + pad
+    r0, c0 = template.low[0] - pad, template.low[1] - pad
+    r1, c1 = template.high[0] + pad, template.high[1] + pad
     piece = np.zeros((r1 - r0 + 2, c1 - c0 + 2 + kernels.LANES), dtype=np.uint8)
     h, w = p.shape
     top, left, bottom, right = max(r0, 0), max(c0, 0), min(r1 + 2, h), min(c1 + 2, w)
@@ -341,7 +342,7 @@ def best_alignment(
     template_ = template_of(t)
     points, center, radius = template_.points, template_.center, template_.radius
     n_template = len(points)
-    base_coverage = float(np.count_nonzero(p & t)) / n_template
+    base_coverage = float(template_.painted(p)) / n_template
     center_px = (float(center[0]), float(center[1]))
     if not p.any():
         return Alignment((0, 0), 0.0, 0.0, 0.0, center_px, resolution)

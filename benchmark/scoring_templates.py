@@ -36,16 +36,29 @@ class Template:
 
     def __init__(self, t: BoolRaster) -> None:
         # np.argwhere(t), in the same row-major order, at a fifteenth of its cost.
-        self.points = np.stack(np.divmod(np.flatnonzero(t), t.shape[1]), axis=1).astype(np.float64)
+        #: the template pixels' flat indices (``row * W + col``), ascending
+        self.flat = np.flatnonzero(t)
+        rows, cols = np.divmod(self.flat, t.shape[1])
+        self.points = np.stack((rows, cols), axis=1).astype(np.float64)
         self.center = self.points.mean(axis=0)
         self.radius = float(np.sqrt(((self.points - self.center) ** 2).sum(axis=1)).max())
-        self.points.flags.writeable = self.center.flags.writeable = False  # shared: kept
+        #: the pixels' bounding box, (top, left) and (bottom, right), inclusive
+        self.low = (int(rows.min()), int(cols.min()))
+        self.high = (int(rows.max()), int(cols.max()))
+        d = self.points - self.center
+        self._d = (np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1]))
+        for kept in (self.flat, self.points, self.center, *self._d):  # shared: kept
+            kept.flags.writeable = False
         self._runs: dict[float, Runs] = {}
+
+    def painted(self, p: BoolRaster) -> int:
+        """How many template pixels the raster ``p`` (of the template's shape) has set:
+        ``count_nonzero(p & t)``, read at the template's pixels alone."""
+        return int(np.count_nonzero(p.reshape(-1)[self.flat]))
 
     def rotations(self, kernels: ModuleType) -> Callable[[float], Runs]:
         """``runs(angle)``: the template's runs rotated by ``angle`` degrees, made once."""
-        d = self.points - self.center
-        d_row, d_col = np.ascontiguousarray(d[:, 0]), np.ascontiguousarray(d[:, 1])
+        d_row, d_col = self._d
         center_row, center_col = float(self.center[0]), float(self.center[1])
         kept = self._runs
 

@@ -1,16 +1,19 @@
 """The rollout's trace recorder keeps what appending each step's values key by key kept: every
 column in step order, the columns in the order their keys first came, a key given twice in a
-step twice, whatever keys the steps bring and however they change."""
+step twice, whatever keys the steps bring and however they change. A sweep's scored trace is
+the full trace's scored columns to the bit, and gives the same scores."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from acord_bench.rollout import PAINTING_FIELDS, _Trace, painting_fields
+from acord_bench.rollout import run_episode
+from acord_bench.rollout_trace import PAINTING_FIELDS, Trace, painting_fields
 
 KEYS = st.sampled_from(["t", "reward", "belief", "alpha", "k", "user_noise", "choice"])
 GROUP = st.lists(KEYS, max_size=3)
@@ -37,7 +40,7 @@ def _appended(
 def _recorded(
     painting: bool, steps: list[tuple[list[str], list[str], list[str]]]
 ) -> dict[str, list[Any]]:
-    trace = _Trace(painting)
+    trace = Trace(painting)
     for n, (env_keys, mine, users) in enumerate(steps):
         values: list[Any] = [n, *((n, "env", k) for k in env_keys)]
         values += [n + 0.1, n + 0.2] if painting else []
@@ -64,7 +67,7 @@ def test_the_recorder_keeps_what_appending_key_by_key_kept(
 
 
 def test_no_step_no_column() -> None:
-    assert _Trace(True).columns() == {}
+    assert Trace(True).columns() == {}
 
 
 def test_the_painting_fields_are_named_in_their_order() -> None:
@@ -77,3 +80,39 @@ def test_the_painting_fields_are_named_in_their_order() -> None:
     }
     assert tuple(painting_fields(info)) == PAINTING_FIELDS
     assert list(painting_fields(info).values()) == [0.1, -0.2, 0.3, 0.4, True, 5]
+
+
+def test_a_trace_is_full_or_scored() -> None:
+    with pytest.raises(ValueError, match="full, scored; got 'lean'"):
+        Trace(True, "lean")
+
+
+def test_steps_that_give_too_few_values_are_refused() -> None:
+    trace = Trace(False)
+    trace.add(((), (), ()), [0.0, "input", "action"])  # no reward
+    with pytest.raises(ValueError, match="3 values for 4 keys"):
+        trace.columns()
+
+
+@pytest.mark.parametrize(
+    ("controller", "scenario", "user"),
+    [("acord", "heart", "steps"), ("shared_autonomy", "house", "noisy-sweep")],
+)
+def test_the_scored_trace_is_the_full_traces_scored_columns(
+    controller: str, scenario: str, user: str
+) -> None:
+    kwargs: dict[str, Any] = {"env_kwargs": {"max_steps": 60}}
+    full = run_episode(controller, scenario, user, 3, **kwargs)
+    scored = run_episode(controller, scenario, user, 3, trace="scored", **kwargs)
+    assert list(scored.trace) == [*PAINTING_FIELDS, "intended_press", "intended_pitch", "input"]
+    for key, column in scored.trace.items():
+        assert column.dtype == full.trace[key].dtype and column.shape == full.trace[key].shape
+        assert column.tobytes() == full.trace[key].tobytes(), key
+    assert set(full.trace) > set(scored.trace)  # diagnostics, t, action, reward
+
+    def timeless(scores: dict[str, Any]) -> str:
+        return repr({k: v for k, v in scores.items() if k != "wall_time_s"})
+
+    assert timeless(scored.scores) == timeless(full.scores)
+    assert scored.paint is not None and full.paint is not None
+    assert np.array_equal(scored.paint, full.paint)
