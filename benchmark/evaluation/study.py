@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from acord_bench.evaluation.findings import FINDINGS, Finding, verdict
+from acord_bench.provenance import Provenance
 from acord_bench.stats import (
     EffectSize,
     PairedComparison,
@@ -332,8 +333,10 @@ def run_study(
     progress: bool = True,
     on_row: Callable[[Any], None] | None = None,
     timings: dict[str, float] | None = None,
+    provenance: Provenance | None = None,
 ) -> ParticipantScores:
     """Run (or resume) the study's episodes into ``store_path``; its participant table.
+    ``provenance``: the study's start provenance, which every row records (``run_sweep``'s).
 
     ``timings``: filled with the seconds of each part (``plan_s``, ``sweep_s``: the
     episodes, workers' start-up included; ``table_s``: the rows read back and each
@@ -358,6 +361,7 @@ def run_study(
             address=address,
             progress=progress,
             on_row=on_row,
+            provenance=provenance,
         )
         swept = time.perf_counter()
         # streamed, so a study of thousands of episodes never holds their paintings

@@ -331,6 +331,7 @@ def simulate_study(
         address=address,
         progress=progress,
         timings=laps,
+        provenance=provenance,
     )
     start = time.perf_counter()
     summaries = summarise(table)

@@ -172,3 +172,22 @@ def test_ray_rows_record_the_runs_provenance(tmp_path: Path) -> None:
         run_sweep(jobs, store, backend="ray", progress=False, provenance=run)
         versions = [row.versions for row in store.rows()]
     assert versions == [{"python": "3.x", "git_commit": AT_START}] * 2
+
+
+def test_every_row_of_a_simulated_study_records_the_commit_of_its_start(
+    tmp_path: Path, git_at: Callable[[str], None], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from acord_bench.evaluation.study import StudyDesign
+    from acord_bench.evaluation.study_report import simulate_study
+    from acord_bench.sweep import engine
+
+    _moving_on(monkeypatch, engine, lambda: git_at(LATER))  # the study imports it as it runs
+    design = StudyDesign(
+        participants=2, replications=1, controllers=("shared_autonomy",), scenarios=("heart",)
+    )
+    simulate_study(design, tmp_path / "s", workers=1, progress=False)
+    config = json.loads((tmp_path / "s" / "config.json").read_text())
+    assert config["versions"]["git_commit"] == AT_START
+    with ResultsStore(tmp_path / "s" / "results.sqlite") as store:
+        versions = [row.versions for row in store.rows()]
+    assert len(versions) == 2 and all(v == config["versions"] for v in versions)
