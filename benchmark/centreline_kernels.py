@@ -109,14 +109,38 @@ def centre_pixels(
     return out
 
 
+#: Coordinates up to this size (pixels) let :func:`line_distances` skip the segments that
+#: cannot be nearest; a canvas's are far smaller.
+PRUNE_LIMIT = 1e6
+
+
+@njit(cache=True, nogil=True)
+def _segment_d2(
+    q0: float, q1: float, a0: float, a1: float, ab0: float, ab1: float, div: float
+) -> float:
+    t = ((q0 - a0) * ab0 + (q1 - a1) * ab1) / div
+    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)  # np.clip: NaN stays NaN
+    e0 = q0 - (a0 + t * ab0)
+    e1 = q1 - (a1 + t * ab1)
+    return e0 * e0 + e1 * e1
+
+
 @njit(cache=True, nogil=True)
 def line_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     """Each point's distance to the nearest point of the polyline ``line``, as
     ``centreline.line_distances`` computes it: the foot ``a + clip(t, 0, 1) * ab`` with
     ``t = ((q - a) . ab) / |ab|^2`` (``|ab|^2`` 1 for a repeated point), then
     ``sqrt(dr * dr + dc * dc)``, the least over the segments (a NaN the least, as np.min has
-    it). The square root is taken of the least ``dr * dr + dc * dc`` alone: it is monotonic
-    (correctly rounded), so that is the least of the segments' square roots, to the bit."""
+    it).
+
+    The square root is taken of the least ``dr * dr + dc * dc`` alone: it is monotonic
+    (correctly rounded), so that is the least of the segments' square roots, to the bit.
+    Where every coordinate is finite and within :data:`PRUNE_LIMIT`, a point first tries the
+    segment nearest the point before it (the points follow a line) and then skips every
+    segment whose bounding box is further than the least so far, with a margin (``1e-6`` of
+    it, and ``1e-6``) far above the rounding of either distance at such coordinates (below
+    ``1e-8`` of a pixel): a skipped segment's distance is never the least, so the least is
+    the same number."""
     k = len(points)
     n = len(line) - 1
     a0 = np.empty(n)
@@ -124,28 +148,52 @@ def line_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     ab0 = np.empty(n)
     ab1 = np.empty(n)
     div = np.empty(n)
+    box = np.empty((n, 4))  # the segment's rows low, high, columns low, high
+    tame = True
+    for i in range(n + 1):
+        if not (abs(line[i, 0]) <= PRUNE_LIMIT and abs(line[i, 1]) <= PRUNE_LIMIT):
+            tame = False  # NaN too
     for i in range(n):
         a0[i], a1[i] = line[i, 0], line[i, 1]
         ab0[i], ab1[i] = line[i + 1, 0] - a0[i], line[i + 1, 1] - a1[i]
         length2 = ab0[i] * ab0[i] + ab1[i] * ab1[i]
         div[i] = length2 if length2 > 0 else 1.0
+        box[i, 0], box[i, 1] = min(a0[i], line[i + 1, 0]), max(a0[i], line[i + 1, 0])
+        box[i, 2], box[i, 3] = min(a1[i], line[i + 1, 1]), max(a1[i], line[i + 1, 1])
     out = np.full(k, np.inf)
-    d2 = np.empty(n)
+    last = 0
     for q in range(k):
         q0, q1 = points[q, 0], points[q, 1]
-        for i in range(n):
-            t = ((q0 - a0[i]) * ab0[i] + (q1 - a1[i]) * ab1[i]) / div[i]
-            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)  # np.clip: NaN stays NaN
-            e0 = q0 - (a0[i] + t * ab0[i])
-            e1 = q1 - (a1[i] + t * ab1[i])
-            d2[i] = e0 * e0 + e1 * e1
         best = np.inf
-        for i in range(n):
-            d = d2[i]
-            if d < best:
-                best = d
-            elif d != d:
-                best = d
-                break
+        if n > 0 and tame and abs(q0) <= PRUNE_LIMIT and abs(q1) <= PRUNE_LIMIT:
+            best = _segment_d2(q0, q1, a0[last], a1[last], ab0[last], ab1[last], div[last])
+            nearest = last
+            for i in range(n):
+                if i == nearest:
+                    continue
+                g0 = (
+                    box[i, 0] - q0
+                    if q0 < box[i, 0]
+                    else (q0 - box[i, 1] if q0 > box[i, 1] else 0.0)
+                )
+                g1 = (
+                    box[i, 2] - q1
+                    if q1 < box[i, 2]
+                    else (q1 - box[i, 3] if q1 > box[i, 3] else 0.0)
+                )
+                if g0 * g0 + g1 * g1 > best + 1e-6 * (best + 1.0):
+                    continue
+                d = _segment_d2(q0, q1, a0[i], a1[i], ab0[i], ab1[i], div[i])
+                if d < best:
+                    best = d
+                    last = i
+        else:
+            for i in range(n):
+                d = _segment_d2(q0, q1, a0[i], a1[i], ab0[i], ab1[i], div[i])
+                if d < best:
+                    best = d
+                elif d != d:
+                    best = d
+                    break
         out[q] = math.sqrt(best)
     return out

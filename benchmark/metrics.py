@@ -276,7 +276,7 @@ def path_scores(
     path_ratio = (
         float(np.linalg.norm(moves, axis=1).sum() / shape_length) if shape_length > 0 else math.nan
     )
-    lateral = across_path_speed(trace, waypoints, control_dt)
+    lateral = _across(moves, trace["waypoint_index"], waypoints, control_dt)
     signs = np.sign(lateral[np.abs(lateral) > CHATTER_DEADBAND])
     flips = int(np.count_nonzero(signs[1:] != signs[:-1]))
     duration = len(xy) * control_dt
@@ -288,9 +288,15 @@ def across_path_speed(
 ) -> np.ndarray:
     """The tip's signed speed (m/s) across the path at each step after the first: its move
     against the segment into the waypoint being traced, the direction chatter counts."""
-    xy = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)
-    moves = np.diff(xy, axis=0)
-    idx = np.clip(trace["waypoint_index"][1:].astype(int), 1, len(waypoints) - 1)
+    moves = np.diff(np.stack([trace["tip_x"], trace["tip_y"]], axis=1), axis=0)
+    return _across(moves, trace["waypoint_index"], waypoints, control_dt)
+
+
+def _across(
+    moves: np.ndarray, waypoint_index: np.ndarray, waypoints: np.ndarray, control_dt: float
+) -> np.ndarray:
+    """:func:`across_path_speed` of the tip's moves (the steps' differences)."""
+    idx = np.clip(waypoint_index[1:].astype(int), 1, len(waypoints) - 1)
     tangent = waypoints[idx] - waypoints[idx - 1]
     norm = np.linalg.norm(tangent, axis=1, keepdims=True)
     tangent = np.divide(tangent, norm, out=np.zeros_like(tangent), where=norm > 0)

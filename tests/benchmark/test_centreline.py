@@ -244,3 +244,12 @@ def test_with_drag_the_wider_stroke_is_never_closer_to_the_line():
     thin, _ = _trace("heart", 2.0, drag=True)
     wide, _ = _trace("heart", 8.0, drag=True)
     assert wide.scores["centreline_error_mm"] > thin.scores["centreline_error_mm"]
+
+
+def test_a_lines_samples_are_made_once_and_kept_unchanged() -> None:
+    first = template_samples(ZIGZAG, 1.0)
+    assert template_samples(ZIGZAG.copy(), 1.0) is first
+    assert template_samples(ZIGZAG, 0.5) is not first
+    assert template_samples(ZIGZAG + 1.0, 1.0) is not first
+    with pytest.raises(ValueError, match="read-only"):
+        first.points[0, 0] = 0.0

@@ -197,6 +197,24 @@ def test_the_centre_raster_is_that_of_before(path: str, case: tuple) -> None:
     assert np.array_equal(got, want)
 
 
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(case=centre_sets(), seed=st.integers(0, 2**32 - 1))
+def test_the_centre_raster_of_centres_all_on_it_is_that_of_before(
+    path: str, case: tuple, seed: int
+) -> None:
+    """Centres all on the raster (a painting's, away from the canvas's edge): the candidates
+    are not marked, every pixel near a centre being one."""
+    centres, shape, width = case
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(0.0, 1.0, size=centres.shape) * np.asarray(shape) * (1 - 1e-9)
+    if rng.random() < 0.5:
+        centres = np.floor(centres * 4) / 4
+    want = reference_centre_raster(centres, shape, RES, width)
+    assert np.array_equal(centre_raster(centres, shape, RES, width), want)
+
+
 def reference_line_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     a, b = line[:-1], line[1:]
     ab = b - a
@@ -230,6 +248,49 @@ def test_line_distances_are_those_of_before(
         line, points = np.round(line), np.round(points * 2) / 2
     got = line_distances(points, line)
     assert got.tobytes() == reference_line_distances(points, line).tobytes()
+
+
+@settings(
+    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_line=st.integers(2, 40),
+    n_points=st.integers(1, 600),
+    spread=st.sampled_from([0.0, 0.5, 3.0, 40.0]),
+    offset=st.sampled_from([0.0, 0.5, 9.99e5, 1e6, 3e6, 1e12]),
+    odd=st.sampled_from(["none", "nan point", "inf point", "nan line"]),
+)
+def test_line_distances_of_points_along_the_line_are_those_of_before(
+    path: str, seed: int, n_line: int, n_points: int, spread: float, offset: float, odd: str
+) -> None:
+    """Points that follow the line, as a stroke's centres do (the segment of the point before
+    is tried first, the others skipped by their boxes), on and off the pixel grid, at
+    coordinates on both sides of the limit where segments are skipped, NaN and inf too."""
+    rng = np.random.default_rng(seed)
+    line = np.cumsum(rng.normal(0.0, 20.0, size=(n_line, 2)), axis=0) + offset
+    if rng.random() < 0.3:
+        line[rng.integers(0, n_line)] = line[0]
+    along = np.sort(rng.uniform(0, n_line - 1, n_points))
+    i = np.minimum(along.astype(int), n_line - 2)
+    f = (along - i)[:, None]
+    points = line[i] * (1 - f) + line[i + 1] * f + rng.normal(0.0, spread, (n_points, 2))
+    if spread == 0.5:
+        line, points = np.round(line), np.round(points * 2) / 2
+    if odd != "none":
+        where = (rng.integers(0, n_line), rng.integers(0, 2))
+        if odd == "nan line":
+            line[where] = np.nan
+        else:
+            points[rng.integers(0, n_points), rng.integers(0, 2)] = (
+                np.nan if odd == "nan point" else np.inf
+            )
+    with np.errstate(invalid="ignore"):
+        want = reference_line_distances(points, line)
+    got = line_distances(points, line)
+    # NaN where numpy has NaN (its sign bit, which numpy and the loop set apart, aside)
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+    assert got[~np.isnan(got)].tobytes() == want[~np.isnan(want)].tobytes()
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])

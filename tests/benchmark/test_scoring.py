@@ -8,6 +8,8 @@ import math
 import numpy as np
 import numpy.typing as npt
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from acord_bench.scoring import Alignment, align_painting, best_alignment, consistency, coverage
 
@@ -364,3 +366,33 @@ def test_mixed_runs_hold_every_pixel_once_and_count_as_row_runs() -> None:
             got.append(kernels.runs_best(prefix, cols, 10, 10, *rows, none, none, none, *window))
         assert got[0][0] >= 0
         assert got == [got[0]] * 4
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    h=st.integers(1, 40),
+    w=st.integers(1, 40),
+    seed=st.integers(0, 2**32 - 1),
+    density=st.floats(0.01, 1.0),
+    layout=st.sampled_from(["C", "F", "strided"]),
+)
+def test_what_a_template_keeps_is_what_its_raster_gives(
+    h: int, w: int, seed: int, density: float, layout: str
+) -> None:
+    """A kept template's pixels, box and painted count are those of the raster itself
+    (``argwhere``, its min and max, ``count_nonzero(p & t)``), whatever the painting's
+    memory layout."""
+    from acord_bench.scoring_templates import Template
+
+    rng = np.random.default_rng(seed)
+    t = rng.random((h, w)) < density
+    assume(t.any())
+    big = rng.random((2 * h, 2 * w)) < 0.5
+    p = {"C": big[:h, :w].copy(), "F": np.asfortranarray(big[:h, :w]), "strided": big[::2, ::2]}
+    template = Template(t)
+    assert np.array_equal(template.points, np.argwhere(t).astype(np.float64))
+    assert template.low == tuple(np.argwhere(t).min(axis=0))
+    assert template.high == tuple(np.argwhere(t).max(axis=0))
+    assert template.painted(p[layout]) == np.count_nonzero(p[layout] & t)
+    with pytest.raises(ValueError, match="read-only"):
+        template.points[0, 0] = -1.0
