@@ -26,6 +26,7 @@ from gymnasium import spaces
 
 from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
 from acord_bench.scenarios.env_layout import scenario_layout
+from acord_bench.scenarios.env_reference import reference_path, reference_rates
 
 # The MDP's action scale, observation layout and rewards, still importable from here.
 from acord_bench.scenarios.env_spaces import DEFAULT_ACTION_SCALE as DEFAULT_ACTION_SCALE
@@ -271,19 +272,6 @@ class PaintingEnv(gym.Env):
         """The last action as it acted (clipped; the reference policy's x-y), (4,)."""
         return np.array(self._previous)
 
-    def _make_reference(self, start_xy: np.ndarray) -> np.ndarray:
-        """The brush's x-y at every step under the reference painting policy."""
-        assert self.reference_speed is not None
-        points = np.vstack([start_xy, self.waypoints[1:]])
-        seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        arc = np.concatenate([[0.0], np.cumsum(seg)])
-        n = max(1, int(math.ceil(arc[-1] / (self.reference_speed * self.control_dt))))
-        s = np.linspace(0.0, arc[-1], n + 1)
-        moving = np.stack(
-            [np.interp(s, arc, points[:, 0]), np.interp(s, arc, points[:, 1])], axis=1
-        )
-        return np.vstack([np.repeat(start_xy[None], self.settle_steps, axis=0), moving])
-
     # -- gymnasium API -------------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -305,15 +293,14 @@ class PaintingEnv(gym.Env):
         # The first waypoint is where the brush starts; tracing begins at the second.
         self.tracker.start()
         if self.reference_speed is not None:
-            self.reference = self._make_reference(start_xy)
+            self.reference = reference_path(
+                self.waypoints, start_xy, self.reference_speed, self.control_dt, self.settle_steps
+            )
             points: list[list[float]] = self.reference.tolist()
             self._reference_list = points
-            sx, sy = self._scale_list[0], self._scale_list[1]
-            dt = self.control_dt
-            self._reference_rates = [
-                ((x1 - x0) / (dt * sx), (y1 - y0) / (dt * sy))
-                for (x0, y0), (x1, y1) in zip(points, points[1:])
-            ]
+            self._reference_rates = reference_rates(
+                points, self.control_dt, self._scale_list[0], self._scale_list[1]
+            )
             # A scenario whose own step limit cannot hold the path is an error in the file;
             # an explicit max_steps shorter than the path just truncates (short tests).
             if self._max_steps_arg is None and len(self.reference) > self.max_steps:
@@ -332,14 +319,13 @@ class PaintingEnv(gym.Env):
         # Four numbers: Python floats from here on (the same IEEE operations as numpy's on
         # (4,) arrays, without a numpy call's overhead for each).
         if type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd":
-            a = action.tolist()  # float32 or float64: floats exactly as astype(float) makes
+            ax, ay, az, ap = action.tolist()  # float32 or float64: as astype(float) makes them
         else:
-            a = np.asarray(action, dtype=float).reshape(4).tolist()
-        ax, ay, az, ap = a
+            ax, ay, az, ap = np.asarray(action, dtype=float).reshape(4).tolist()
         # Finite: strictly between the infinities (false for a NaN).
         inf = math.inf
         if not (-inf < ax < inf and -inf < ay < inf and -inf < az < inf and -inf < ap < inf):
-            raise ValueError(f"action must be finite, got {np.asarray(a)}")
+            raise ValueError(f"action must be finite, got {np.asarray([ax, ay, az, ap])}")
         # Clipped to [-1, 1] (np.clip's value: the action is finite).
         ax = -1.0 if ax < -1.0 else 1.0 if ax > 1.0 else ax
         ay = -1.0 if ay < -1.0 else 1.0 if ay > 1.0 else ay
@@ -347,52 +333,71 @@ class PaintingEnv(gym.Env):
         ap = -1.0 if ap < -1.0 else 1.0 if ap > 1.0 else ap
         sx, sy, sz, sp = self._scale_list
         dt = self.control_dt
+        steps = self.steps
         reference = self._reference_list
         if reference is not None:
             # The reference painting policy moves x-y; the controller's x and y are ignored.
             rates = self._reference_rates
-            steps = self.steps
             ax, ay = rates[steps if steps < len(rates) else len(rates) - 1]
+        world = self.world
         # The env's own numbers, finite and dt > 0 (checked in __init__): the unchecked move.
-        failure = self.world._move((ax * sx, ay * sy, az * sz, ap * sp), dt)
-        self.steps += 1
+        failure = world._move(ax * sx, ay * sy, az * sz, ap * sp, dt)
+        self.steps = steps = steps + 1
         self._previous = [ax, ay, az, ap]
-        (tx, ty, tz), pitch, _, _ = self.world.tip_values()
+        tx, ty, tz = world._tip  # world.tip_values(), read here
         if self.paint_enabled:
-            lx, ly = _LEAN_BACK if pitch >= 0 else _LEAN_FORWARD
-            # The brush's step and, in the same compiled call, the window a person sees.
+            pitch = world._pitch
+            # The handle leans toward the robot (-x) at pitch >= 0, away from it otherwise
+            # (_LEAN_BACK, _LEAN_FORWARD). The brush's step and, in the same compiled call,
+            # the window a person sees.
             self._touching, cut = self.brush.touch_and_look(
-                tx, ty, tz, pitch, lx, ly, dt, self.canvas, self.template, WINDOW_RADIUS
+                tx,
+                ty,
+                tz,
+                pitch,
+                -1.0 if pitch >= 0 else 1.0,
+                0.0,
+                dt,
+                self.canvas,
+                self.template,
+                WINDOW_RADIUS,
             )
             self._view = None if cut is None else window_of(self.canvas, *cut)
         tracker = self.tracker
         tracker.update(tx, ty)
-        n = len(tracker.points)
+        points = tracker.points
+        n = len(points)
+        index = tracker.index
         if reference is not None:
-            steps, last, settle = self.steps, len(reference) - 1, self.settle_steps
+            last, settle = len(reference) - 1, self.settle_steps
             k = (steps if steps < last else last) - settle
             moving = last - settle
             self.progress = (0.0 if k < 0 else k / moving) if moving > 0 else 1.0
             done = steps >= last
         else:
             self.progress = max(self.progress, tracker.projected_progress(tx, ty))
-            done = tracker.index >= n
-        success = done and tracker.n_reached == n
+            done = index >= n
         if failure is not None:
             self.failure = failure
             reward = FAILURE_REWARD[failure]
+            terminated = True
         else:
-            index = tracker.index  # tracker.target(), inline
-            wx, wy = tracker.points[index if index < n else n - 1]
+            wx, wy = points[index if index < n else n - 1]  # tracker.target(), inline
             gx, gy = wx - tx, wy - ty
             reward = -math.sqrt(gx * gx + gy * gy)
-        terminated = done or failure is not None
-        truncated = not terminated and self.steps >= self.max_steps
+            terminated = done
+        truncated = not terminated and steps >= self.max_steps
         if terminated or truncated:
             self._ended = "terminated" if terminated else "truncated"
         if self.render_mode == "human":
             self.render()
-        return self._observation(), reward, terminated, truncated, self._info(success)
+        return (
+            self._observation(),
+            reward,
+            terminated,
+            truncated,
+            self._info(done and tracker.n_reached == n),
+        )
 
     def render(self) -> np.ndarray | None:
         if self.render_mode == "rgb_array":
@@ -423,38 +428,38 @@ class PaintingEnv(gym.Env):
         return self.tracker.upcoming(self.lookahead)
 
     def _observation(self) -> np.ndarray:
-        tip, pitch, velocity, pitch_rate = self.world.tip_values()
+        world = self.world
+        tip = world._tip  # world.tip_values() and flange_pose_values(), read here
         tx, ty, _ = tip
-        flange_pos, flange_quat = self.world.flange_pose_values()
+        flange = world._flange
+        flange_pos, flange_quat = flange if flange is not None else world.flange_pose_values()
         tracker = self.tracker
         points = tracker.points
         index, n = tracker.index, len(points)
         last = n - 1
-        rel: list[float] = []
+        # One list of Python floats, rounded to float32 once (as astype rounds each double).
+        values = [
+            *tip,
+            world._pitch,
+            *world._velocity,
+            world._pitch_rate,
+            *flange_pos,
+            *flange_quat,
+        ]
         for i in range(index, index + self.lookahead):
             wx, wy = points[i if i < last else last]
-            rel += (wx - tx, wy - ty)
-        # One list of Python floats, rounded to float32 once (as astype rounds each double).
-        return np.array(
-            [
-                *tip,
-                pitch,
-                *velocity,
-                pitch_rate,
-                *flange_pos,
-                *flange_quat,
-                *rel,
-                *self._previous,
-                (index if index < n else n) / n,
-            ],
-            dtype=np.float32,
-        )
+            values += (wx - tx, wy - ty)
+        values += self._previous
+        values.append((index if index < n else n) / n)
+        return np.array(values, dtype=_FLOAT32)
 
     def _info(self, success: bool = False) -> dict[str, Any]:
-        (tx, ty, tz), pitch, _, _ = self.world.tip_values()
+        world = self.world
+        tx, ty, tz = world._tip  # world.tip_values(), read here
         touching = bool(self._touching)
         tracker = self.tracker
         n = len(tracker.points)
+        target = world._target  # world.commanded_xy(), read here
         return {
             "missed_waypoints": n - tracker.n_reached,
             "progress": float(self.progress),
@@ -469,10 +474,10 @@ class PaintingEnv(gym.Env):
             "tip_xy": np.array((tx, ty)),
             # Where the commands have put the tip: the dynamic arm's tip lags and swings off
             # it (on the kinematic arm they agree to the IK's residual).
-            "commanded_xy": np.array(self.world.commanded_xy()),
+            "commanded_xy": np.array((target[0], target[1])),
             "tip_z": tz,
             "press": -tz,
-            "pitch": pitch,
+            "pitch": world._pitch,
             "in_contact": touching,
         }
 
@@ -481,6 +486,8 @@ class PaintingEnv(gym.Env):
 #: yaws): toward the robot (-x) at pitch >= 0, away from it otherwise.
 _LEAN_BACK = (-1.0, 0.0)
 _LEAN_FORWARD = (1.0, 0.0)
+
+_FLOAT32 = np.float32
 
 
 def _display_available() -> bool:

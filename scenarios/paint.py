@@ -61,6 +61,9 @@ def _nearly_same(
     return min(d, math.pi - d) * max(e0[0], e1[0]) <= tol_px
 
 
+#: :data:`.paint_kernels.FINISHED` (the compiled step did it all), without importing numba.
+_FINISHED = 0
+
 #: The brush a Brush() has.
 _DEFAULT_PARAMS = BrushParams()
 
@@ -270,7 +273,7 @@ class Brush:
         if kernels is None:
             return self.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas), None
         directions, chains = _hull_arrays()
-        status, paint_window, template_window, r0, c0 = kernels.brush_step_window(
+        status, touching, paint_window, template_window, r0, c0 = kernels.brush_step_window(
             canvas.paint,
             self._buffer,
             _trig(),
@@ -289,10 +292,10 @@ class Brush:
             canvas.y_max,
             canvas.resolution,
         )
-        touching = self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas)
-        if status != kernels.FINISHED:
-            return touching, None
-        return touching, (paint_window, template_window, r0, c0)
+        if status == _FINISHED:  # the contact is in the output buffer
+            self._contact = None
+            return touching, (paint_window, template_window, r0, c0)
+        return self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas), None
 
     def _finish(
         self,

@@ -401,11 +401,12 @@ def brush_step_window(
     x_max: float,
     y_max: float,
     res: float,
-) -> tuple[int, np.ndarray, np.ndarray, int, int]:
-    """:func:`brush_step`, then, where it finished, :func:`.perception.canvas_window`'s
-    copies of the painted raster and of ``template`` (on its grid) within ``radius`` of the
-    tip, and the window's first row and column (empty copies otherwise: the caller makes the
-    window once its stamps are done). ``radius`` finite."""
+) -> tuple[int, bool, np.ndarray, np.ndarray, int, int]:
+    """:func:`brush_step`, then, where it finished, whether the brush touches the paper,
+    :func:`.perception.canvas_window`'s copies of the painted raster and of ``template`` (on
+    its grid) within ``radius`` of the tip, and the window's first row and column (False
+    and empty copies otherwise: the caller makes the window once its stamps are done).
+    ``radius`` finite."""
     status = brush_step(
         paint,
         buffer,
@@ -425,7 +426,7 @@ def brush_step_window(
     )
     if status != FINISHED:
         empty = np.empty((0, 0), dtype=np.bool_)
-        return status, empty, empty.copy(), 0, 0
+        return status, False, empty, empty, 0, 0
     h, w = paint.shape
     r = (x_max - tx) / res
     c = (y_max - ty) / res
@@ -434,4 +435,11 @@ def brush_step_window(
     r1 = min(max(int(_bound(r + span, h)) + 1, 0), h)
     c0 = min(max(int(_bound(c - span, w)), 0), w)
     c1 = min(max(int(_bound(c + span, w)) + 1, 0), w)
-    return status, paint[r0:r1, c0:c1].copy(), template[r0:r1, c0:c1].copy(), r0, c0
+    return (
+        status,
+        buffer[STATE_SIZE] != 0.0,
+        paint[r0:r1, c0:c1].copy(),
+        template[r0:r1, c0:c1].copy(),
+        r0,
+        c0,
+    )

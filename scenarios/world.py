@@ -50,13 +50,7 @@ from acord_bench.scenarios.template_line import draw_template_line, remove_bodie
 from acord_bench.scenarios.world_build import PAPER_TOP as PAPER_TOP
 from acord_bench.scenarios.world_build import TABLE_CENTER as TABLE_CENTER
 from acord_bench.scenarios.world_build import TABLE_HALF_EXTENTS as TABLE_HALF_EXTENTS
-from acord_bench.scenarios.world_build import (
-    arm_collision,
-    build_scene,
-    connect,
-    filter_collisions,
-    index_links,
-)
+from acord_bench.scenarios.world_build import build_scene, connect, filter_collisions, index_links
 from acord_bench.scenarios.world_kinematics import ArmKinematics
 from acord_bench.scenarios.world_pose import DEFAULT_BRUSH as DEFAULT_BRUSH
 from acord_bench.scenarios.world_pose import DEFAULT_PAPER_CENTER as DEFAULT_PAPER_CENTER
@@ -202,40 +196,64 @@ class PaintingWorld(ArmKinematics):
         Returns the failure, one of :data:`FAILURE_REASONS`, or None.
         """
         v = np.asarray(tip_velocity, dtype=float)
-        values = v.tolist()
+        values: list[float] = v.tolist()
         if v.shape != (4,) or not all(map(math.isfinite, values)):
             raise AcordBenchError(f"tip_velocity must be 4 finite numbers, got {tip_velocity!r}")
         if not dt > 0:
             raise AcordBenchError(f"dt must be > 0, got {dt}")
-        return self._move(values, dt)
+        vx, vy, vz, vp = values
+        return self._move(vx, vy, vz, vp, dt)
 
-    def _move(self, v: Sequence[float], dt: float) -> str | None:
-        """:meth:`apply` after its checks: ``v`` four finite floats, ``dt`` > 0 (the env's
-        step hands its own, checked once there)."""
+    def _move(self, vx: float, vy: float, vz: float, vp: float, dt: float) -> str | None:
+        """:meth:`apply` after its checks: the velocity's four parts finite floats, ``dt`` > 0
+        (the env's step hands its own, checked once there)."""
         t = self._target
-        t[0] += v[0] * dt
-        t[1] += v[1] * dt
-        t[2] += v[2] * dt
-        t[3] += v[3] * dt
+        t[0] += vx * dt
+        t[1] += vy * dt
+        t[2] += vz * dt
+        t[3] += vp * dt
         if self._drive is not None:
             return self._move_dynamic(self._drive, dt)
         # The kinematic arm: _planned_step, _set_joints, _record_motion, _count_ik_miss and
-        # _failure inline (the same operations; a method call each less).
+        # _failure inline, joint by joint (the same operations, in the same order; Python's
+        # max of seven numbers is max of the seven in a row).
         q_ik = self._solve_ik()
-        q = self._q
-        dq = list(map(sub, q_ik, q))  # the arm's seven: map stops at the shorter
+        a0, a1, a2, a3, a4, a5, a6 = self._q
+        d0, d1, d2, d3 = q_ik[0] - a0, q_ik[1] - a1, q_ik[2] - a2, q_ik[3] - a3
+        d4, d5, d6 = q_ik[4] - a4, q_ik[5] - a5, q_ik[6] - a6
         if dt != self._step_dt:
             self._step_dt, self._step_vmax = dt, (self._vmax * dt).tolist()
-        ratio = max(map(truediv, map(abs, dq), self._step_vmax))
-        q = [a + d / ratio for a, d in zip(q, dq)] if ratio > 1.0 else list(map(add, q, dq))
+        v0, v1, v2, v3, v4, v5, v6 = self._step_vmax
+        ratio = max(
+            abs(d0) / v0,
+            abs(d1) / v1,
+            abs(d2) / v2,
+            abs(d3) / v3,
+            abs(d4) / v4,
+            abs(d5) / v5,
+            abs(d6) / v6,
+        )
+        if ratio > 1.0:
+            a0, a1, a2, a3 = a0 + d0 / ratio, a1 + d1 / ratio, a2 + d2 / ratio, a3 + d3 / ratio
+            a4, a5, a6 = a4 + d4 / ratio, a5 + d5 / ratio, a6 + d6 / ratio
+        else:
+            a0, a1, a2, a3, a4, a5, a6 = (
+                a0 + d0,
+                a1 + d1,
+                a2 + d2,
+                a3 + d3,
+                a4 + d4,
+                a5 + d5,
+                a6 + d6,
+            )
         self._flange = None
         p.resetJointStatesMultiDof(
             self.robot,
             self._joint_ids,
-            [[q[0]], [q[1]], [q[2]], [q[3]], [q[4]], [q[5]], [q[6]]],
+            [[a0], [a1], [a2], [a3], [a4], [a5], [a6]],
             physicsClientId=self.client,
         )
-        self._q = q
+        q = self._q = [a0, a1, a2, a3, a4, a5, a6]
         x, y, z, pitch, axis_error = self._measure_tip()
         height = z - PAPER_TOP
         inv_dt = 1.0 / dt
@@ -351,9 +369,20 @@ class PaintingWorld(ArmKinematics):
 
         Returns "table_collision", "self_collision" or None.
 
-        See :func:`acord_bench.scenarios.world_build.arm_collision`.
+        Contact queries after one collision pass: the broadphase skips far pairs, so this
+        costs a few microseconds, where a getClosestPoints sweep would cost a millisecond.
+        Contacts count only when the shapes interpenetrate; Bullet also reports pairs
+        within its contact margin.
         """
-        return arm_collision(self.client, self.robot, self.table)
+        cid, body = self.client, self.robot
+        p.performCollisionDetection(physicsClientId=cid)
+        for contact in p.getContactPoints(bodyA=body, bodyB=self.table, physicsClientId=cid):
+            if contact[8] < 0.0:
+                return "table_collision"
+        for contact in p.getContactPoints(bodyA=body, bodyB=body, physicsClientId=cid):
+            if contact[8] < 0.0:
+                return "self_collision"
+        return None
 
     # ------------------------------------------------------------- lifetime
     def close(self) -> None:

@@ -215,23 +215,3 @@ def ik_bounds(home_joints: Sequence[float]) -> tuple[list[float], list[float], l
         upper.append(hi)
         ranges.append(hi - lo)
     return lower, upper, ranges
-
-
-def arm_collision(cid: int, body: int, table: int) -> str | None:
-    """Whether arm ``body`` as it stands now hits ``table`` or itself.
-
-    Returns "table_collision", "self_collision" or None.
-
-    Contact queries after one collision pass: the broadphase skips far pairs, so this
-    costs a few microseconds, where a getClosestPoints sweep would cost a millisecond.
-    Contacts count only when the shapes interpenetrate; Bullet also reports pairs
-    within its contact margin.
-    """
-    p.performCollisionDetection(physicsClientId=cid)
-    for contact in p.getContactPoints(bodyA=body, bodyB=table, physicsClientId=cid):
-        if contact[8] < 0.0:
-            return "table_collision"
-    for contact in p.getContactPoints(bodyA=body, bodyB=body, physicsClientId=cid):
-        if contact[8] < 0.0:
-            return "self_collision"
-    return None

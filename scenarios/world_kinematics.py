@@ -23,7 +23,10 @@ import pybullet as p
 from acord_bench.errors import AcordBenchError, SimulationError
 from acord_bench.scenarios.arm_dynamics import JointImpedanceDrive
 from acord_bench.scenarios.world_build import PAPER_TOP, ik_bounds
-from acord_bench.scenarios.world_pose import TipState, flange_orientation, flange_z
+from acord_bench.scenarios.world_pose import TipState, flange_z
+
+# The step's trigonometry, looked up once.
+_acos, _atan2, _cos, _sin = math.acos, math.atan2, math.cos, math.sin
 
 # The IK is damped least squares. With PyBullet's default damping the tip settles
 # millimetres off the target at strong pitches; 1e-3 converges to the exact pose.
@@ -101,12 +104,13 @@ class ArmKinematics:
         (x, y, z), (qx, qy, qz, qw) = tip_state[4], tip_state[5]
         # The flange's +z (flange_z), its x and z parts.
         zx, zz = 2.0 * (qx * qz + qw * qy), 1.0 - 2.0 * (qx * qx + qy * qy)
-        pitch = math.atan2(zx, -zz)
+        pitch = _atan2(zx, -zz)
         # The brush axis is -z; compare it with the commanded one.
         theta = self._target[3]
-        cos_err = zx * math.sin(theta) - zz * math.cos(theta)
-        axis_error = math.acos(max(-1.0, min(1.0, cos_err)))
-        return x, y, z, pitch, axis_error
+        cos_err = zx * _sin(theta) - zz * _cos(theta)
+        # max(-1.0, min(1.0, cos_err)), a NaN taken as 1.0 as min takes it
+        cos_err = cos_err if cos_err < 1.0 else 1.0
+        return x, y, z, pitch, _acos(cos_err if cos_err > -1.0 else -1.0)
 
     def _solve_ik(self) -> tuple[float, ...]:
         """Joint angles that put the tip at the commanded target, seeded by the current state.
@@ -122,7 +126,8 @@ class ArmKinematics:
         cid, body, tip = self.client, self.robot, self.tip_link
         t = self._target
         pos = (t[0], t[1], t[2])
-        quat = flange_orientation(t[3])
+        half = 0.5 * t[3]
+        quat = (_cos(half), 0.0, _sin(half), 0.0)  # flange_orientation(t[3])
         q = p.calculateInverseKinematics(
             body,
             tip,
