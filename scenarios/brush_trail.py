@@ -14,6 +14,7 @@ few hundred operations.
 from __future__ import annotations
 
 import math
+from array import array
 from collections import deque
 
 import numpy as np
@@ -36,6 +37,8 @@ from acord_bench.scenarios.stroke_measure import (
 
 #: How far back (m) the walk of :func:`sections_behind` reaches with the default sections.
 _REACH = max(SECTION_SKIP - SECTION_SPACING, SECTION_SKIP + SECTION_SPACING * SECTIONS, STILL_PATH)
+#: A boolean raster's dtype (numpy's one instance: an ``is`` test where ``==`` costs more).
+_BOOL = np.dtype(np.bool_)
 
 
 class BrushTrail:
@@ -48,10 +51,13 @@ class BrushTrail:
         self.tips: deque[tuple[float, float]] = deque(maxlen=memory)
         self._kernels = _kernels()
         # the ring: per position x, y and the length of the segment to the one before it,
-        # flat in a list (a list item costs a fraction of a numpy one; a glance makes it an
-        # array once)
-        self._ring = [0.0] * (3 * memory)
+        # flat in a C array of doubles (an item costs what a list's does) that a numpy view
+        # shares, so a glance hands the ring over as it is
+        self._ring = array("d", bytes(24 * memory))
+        self._ring_rows = np.frombuffer(self._ring, dtype=np.float64).reshape(memory, 3)
         self._head, self._count = -3, 0
+        self._res = math.nan  # the last glance's resolution, and its half span and margin
+        self._half, self._margin = 1, 0.0
 
     def __len__(self) -> int:
         return len(self.tips)
@@ -86,18 +92,20 @@ class BrushTrail:
             or not self.tips
             or not res > 0.0
             or paint.ndim != 2
-            or paint.dtype != np.bool_
+            or (paint.dtype is not _BOOL and paint.dtype != np.bool_)
             or (
                 template is not None
-                and (template.dtype != np.bool_ or template.shape != paint.shape)
+                and (
+                    (template.dtype is not _BOOL and template.dtype != np.bool_)
+                    or template.shape != paint.shape
+                )
             )
         ):
             return measure_stroke(paint, template, x_max, y_max, res, *sections_behind(self.tips))
         if paint.size == 0:
             return NOTHING_SEEN
-        ring = np.fromiter(self._ring, float, len(self._ring)).reshape(-1, 3)
         still, _, grid, heads = k.trail_grid(
-            ring,
+            self._ring_rows,
             self._head // 3,
             self._count,
             SECTIONS,
@@ -106,7 +114,13 @@ class BrushTrail:
             _REACH,
             STILL_PATH,
         )
-        half, margin = max(1, int(round(HALF_SPAN / res))), 3.0e-3 / res
+        if res != self._res:  # as measure_stroke makes them
+            self._res, self._half, self._margin = (
+                res,
+                max(1, int(round(HALF_SPAN / res))),
+                3.0e-3 / res,
+            )
+        half, margin = self._half, self._margin
         red = paint if template is None else template
         if still:
             centres, normals = grid, heads
@@ -128,8 +142,8 @@ class BrushTrail:
                     margin,
                 ),
             )
-        hypot = math.hypot
-        norms = np.array([hypot(a, b) for a, b in heads.tolist()])
+        hx, hy = heads.T.tolist()
+        norms = np.array(list(map(math.hypot, hx, hy)))  # Python's hypot, as the walk's
         normals, *read = k.read_trail(
             grid,
             heads,

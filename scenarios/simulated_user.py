@@ -101,6 +101,7 @@ from acord_bench.scenarios.intents import PATH, CompensatingIntent, Intent
 from acord_bench.scenarios.perception import Seen, StrokeMeasure
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.styles import Style, StyleSpace
+from acord_bench.scenarios.user_draws import StepDraws
 from acord_bench.scenarios.user_eye import Eye
 from acord_bench.scenarios.user_learning import (
     SLIDER_START,
@@ -168,10 +169,7 @@ class SimulatedUser:
         # separate streams: whether or not a menu was shown must not shift the step noise
         menu_seq, act_seq = np.random.SeedSequence(self.seed).spawn(2)
         self._menu_rng = np.random.default_rng(menu_seq)
-        self._rng = rng = np.random.default_rng(act_seq)
-        self._draw_normal, self._draw_uniform = rng.standard_normal, rng.random
-        # each step's draws land here (the numbers of drawing them afresh)
-        self._normal, self._uniform = np.zeros(4), np.zeros(5)
+        self._rng = np.random.default_rng(act_seq)
         p, dt = self.persona, self.control_dt
         styles = self.styles
         intent = self.intent
@@ -230,7 +228,8 @@ class SimulatedUser:
         self._state: StepState | None = None
         if self._step is not None:  # the draws land in the compiled step's own array
             self._state = StepState(self, horizon, start)
-            self._normal, self._uniform = self._state.normal, self._state.uniform
+        # each step's draws, a block of steps ahead (the numbers of drawing them a step each)
+        self._draws = StepDraws(self._rng) if self._state is None else self._state.draws
 
     # ---- what the user wants ----------------------------------------------------------------
 
@@ -318,13 +317,11 @@ class SimulatedUser:
         p, dt, t = self.persona, self.control_dt, float(seen.t)
         # the same draws every step, whatever they are used for, so sequences stay aligned
         # (the perception and motor noise, then the lapse, repeat and noise draws and the
-        # random action: one call per distribution, the numbers of drawing them in turn)
-        normal, uniform = self._normal, self._uniform
-        self._draw_normal(out=normal)
-        self._draw_uniform(out=uniform)
+        # random action: user_draws.StepDraws, a block of steps ahead)
         if self._state is not None:
             return self._state.act(self, seen, t)
-        see0, see1, size0, size1 = normal.tolist()
+        draws = self._draws.rows[self._draws.take()].tolist()
+        see0, see1, size0, size1, u_lapse, u_repeat, u_noise, rand0, rand1 = draws
         view, request = self._look(seen, t)
         if math.isfinite(view[0]) and math.isfinite(view[1]):
             self._view.add(t, view)
@@ -339,7 +336,6 @@ class SimulatedUser:
         if self._hands_free:
             self.last_effort, self._last_out, self.last_moving = 0.0, None, False
             return None
-        u_lapse, u_repeat, u_noise, rand0, rand1 = uniform.tolist()
 
         if t >= self._lapse_until and u_lapse < self._lapse_chance:
             self._lapse_until = t + p.lapse_duration

@@ -69,11 +69,17 @@ class Eye:
         off the held width through :attr:`belief`; a lifted brush shows its gap
         (press = -lift) and ends the stroke the width was held for.
         """
-        p, t = self.persona, float(seen.t)
+        t = float(seen.t)
         if seen.tip_xy is not None:
             self.trail.append(seen.tip_xy)
         if t < self.next_glance - 1e-9:
             return self.seen_style
+        return self.glance(seen, t)
+
+    def glance(self, seen: Seen, t: float) -> Pair:
+        """:meth:`look` when a look is due at ``t`` (the brush's position already in the
+        trail): the new percept."""
+        p = self.persona
         since = t - self.last_glance if math.isfinite(self.last_glance) else 0.0
         self.next_glance, self.last_glance = t + p.glance_interval, t
         if not (abs(seen.pitch - self.held_tilt) <= self._tilt_jnd):  # nan: the first look

@@ -44,10 +44,10 @@ S_ACTION, S_MOVING, S_SXX, S_SXY, S_PUSH_DIR = 7, 9, 10, 12, 14
 S_PUSH_BEST, S_PINNED, S_IMPRESSION, S_PERCEIVED, S_SLOPE = 16, 18, 20, 22, 24
 S_REQUEST, S_EXTRA = 26, 28
 N_STATE = 30
-# the draws after the constants and the state, in the one flat array :func:`step` takes
-D_NORMAL = N_CONSTANTS + N_STATE
-D_UNIFORM = D_NORMAL + 4
-N_FLAT = D_UNIFORM + 5
+# the draws after the constants and the state, in the one flat array :func:`step` takes: a
+# row of DRAW_SIZE a step (user_draws.StepDraws fills them), the normals then the uniforms
+D_DRAWS = N_CONSTANTS + N_STATE
+DRAW_UNIFORM, DRAW_SIZE = 4, 9
 # the histories (``hist[k, i]``: time and the two values of sample ``i`` of history ``k``)
 H_VIEW, H_PERCEIVED, H_X, H_WANT = 0, 1, 2, 3
 N_HISTORIES = 4
@@ -324,6 +324,7 @@ def step(
     flat: np.ndarray,
     hist: np.ndarray,
     counts: np.ndarray,
+    row: int,
     t: float,
     style0: float,
     style1: float,
@@ -335,20 +336,22 @@ def step(
     request of a path intent at this step's progress (``want``, physical, before any extra),
     which the step keeps and acts on ``C_REACTION`` seconds late with the extra in the state
     (``S_EXTRA``); else the request they act on (physical). The constants, the state and
-    the step's draws are in ``flat`` (``N_FLAT``: the perception and motor noise at
-    ``D_NORMAL``, the lapse, repeat and noise draws and the random action at ``D_UNIFORM``),
-    the histories in ``hist`` (``(N_HISTORIES, capacity, 3)``) with their sample ``counts``.
+    the draws are in ``flat``: the step's in row ``row`` of those from ``D_DRAWS`` on
+    (``DRAW_SIZE`` each: the perception and motor noise, then from ``DRAW_UNIFORM`` the lapse,
+    repeat and noise draws and the random action); the histories in ``hist``
+    (``(N_HISTORIES, capacity, 3)``) with their sample ``counts``.
     Returns the input (two floats: a joystick's deflection or the sliders' positions; zeros
     for a hand-free user), the step's effort and the flags (``F_*``). Three arrays, not
     seven: each array an argument costs the call a fraction of a microsecond."""
+    d = D_DRAWS + DRAW_SIZE * row
     return _step(
         flat[:N_CONSTANTS],
-        flat[N_CONSTANTS:D_NORMAL],
+        flat[N_CONSTANTS:D_DRAWS],
         hist[:, :, 0],
         hist[:, :, 1:],
         counts,
-        flat[D_NORMAL:D_UNIFORM],
-        flat[D_UNIFORM:N_FLAT],
+        flat[d : d + DRAW_UNIFORM],
+        flat[d + DRAW_UNIFORM : d + DRAW_SIZE],
         t,
         style0,
         style1,

@@ -22,6 +22,7 @@ import numpy as np
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.stroke_measure import NUMPY_KERNELS_ENV
+from acord_bench.scenarios.user_draws import BLOCK, PER_STEP, StepDraws
 from acord_bench.scenarios.user_learning import History, Pair, SliderDoubt, SlopeLearner
 
 if TYPE_CHECKING:
@@ -59,6 +60,7 @@ class ResetUser(Protocol):
     _view: History[Pair]
     _perceived_hist: History[Pair]
     _progress: History[float]
+    _rng: np.random.Generator
     _want: Callable[[float], Pair] | None
     _low: Pair
     _high: Pair
@@ -106,9 +108,10 @@ class StepState:
         kind = {InputKind.JOYSTICK: k.K_JOYSTICK, InputKind.SLIDERS: k.K_SLIDERS}.get(
             user.input_kind, k.K_NONE
         )
-        self.flat = np.zeros(k.N_FLAT)
+        assert k.DRAW_SIZE == PER_STEP  # the rows StepDraws fills are the ones step reads
+        self.flat = np.zeros(k.D_DRAWS + BLOCK * PER_STEP)
         c = self.flat[: k.N_CONSTANTS]  # views: the constants, the state, the draws
-        s = self.flat[k.N_CONSTANTS : k.D_NORMAL]
+        s = self.flat[k.N_CONSTANTS : k.D_DRAWS]
         c[k.C_DT] = dt
         c[k.C_PERCEPTION_DELAY] = p.perception_delay
         c[k.C_PERCEPTION_NOISE] = p.perception_noise
@@ -164,22 +167,29 @@ class StepState:
         self.constants, self.state = c, s
         self._readout = s[k.S_PERCEIVED : k.S_REQUEST + 2]  # views: what readout reads
         self._extra = s[k.S_EXTRA : k.S_EXTRA + 2]
-        self.normal = self.flat[k.D_NORMAL : k.D_UNIFORM]  # the step's draws land here
-        self.uniform = self.flat[k.D_UNIFORM : k.N_FLAT]
+        # the steps' draws, a block at a time, into the flat array's rows
+        self.draws = StepDraws(user._rng, self.flat[k.D_DRAWS :].reshape(BLOCK, PER_STEP))
         self.hist = np.zeros((k.N_HISTORIES, START_CAPACITY, 3))  # time, two values a sample
         self.counts = np.zeros(k.N_HISTORIES, dtype=np.int64)
         self.args: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.flat, self.hist, self.counts)
 
     def act(self, user: StepUser, seen: Seen, t: float) -> np.ndarray | None:
-        """The rest of :meth:`SimulatedUser.act` after the step's draws (into this state's
-        arrays): the look, then the step compiled (:func:`.user_kernels.step`, the same bits),
-        which keeps a path intent's wants."""
+        """:meth:`SimulatedUser.act` at ``t``: the step's draws (a row of this state's), the
+        look, then the step compiled (:func:`.user_kernels.step`, the same bits), which keeps
+        a path intent's wants."""
+        row = self.draws.take()
         step = user._step
         assert step is not None
-        eye = user._eye
-        style = eye.look(seen)
-        if user._compensating is not None and eye.last_glance == t:
-            self.set_extra(user._extra)  # this look's extra, for the request acted on
+        eye = user._eye  # Eye.look, its glance when one is due
+        tip = seen.tip_xy
+        if tip is not None:
+            eye.trail.append(tip)
+        if t < eye.next_glance - 1e-9:
+            style = eye.seen_style
+        else:
+            style = eye.glance(seen, t)
+            if user._compensating is not None:
+                self.set_extra(user._extra)  # this look's extra, for the request acted on
         want = user._want
         if want is None:  # the request itself, made here
             user._progress.add(t, float(seen.progress))
@@ -188,7 +198,7 @@ class StepState:
             w0, w1 = user._asked
         else:
             w0, w1 = want(float(seen.progress))
-        out0, out1, effort, flags = step(*self.args, t, style[0], style[1], w0, w1)
+        out0, out1, effort, flags = step(*self.args, row, t, style[0], style[1], w0, w1)
         if flags & 8:  # user_kernels.F_FULL: a history has room for one sample only
             self.grow()
         if user._hands_free:

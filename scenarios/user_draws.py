@@ -1,0 +1,57 @@
+"""A simulated user's random draws, made a block of steps at a time.
+
+Every step of :meth:`~acord_bench.scenarios.simulated_user.SimulatedUser.act` draws the same
+numbers from the user's generator, whatever they are used for: four standard normals (the
+perception and motor noise), then five uniforms (the lapse, repeat and noise draws and the
+random action). :class:`StepDraws` makes them :data:`BLOCK` steps ahead, in that order, step
+by step, into the rows of one array: the numbers each step would have drawn itself (the
+generator's stream is the same; it only runs ahead of the episode, and what is drawn past its
+last step is never used). A loop of draws in one go costs a fraction of the same draws one a
+step between the env's and the controller's work.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Steps drawn at a time.
+BLOCK = 64
+#: A step's draws: the normals at ``[0, 4)``, the uniforms at ``[4, 9)``.
+NORMALS, UNIFORMS, PER_STEP = 4, 5, 9
+
+
+class StepDraws:
+    """The draws of the steps of one episode, :data:`BLOCK` at a time, into ``rows``
+    (``(BLOCK, PER_STEP)`` float64, C-contiguous: a view into the compiled step's flat array,
+    or an array of its own)."""
+
+    def __init__(self, rng: np.random.Generator, rows: np.ndarray | None = None) -> None:
+        if rows is None:
+            rows = np.zeros((BLOCK, PER_STEP))
+        if rows.shape != (BLOCK, PER_STEP) or rows.dtype != np.float64:
+            raise ValueError(
+                f"StepDraws needs ({BLOCK}, {PER_STEP}) float64 rows, got {rows.shape} {rows.dtype}"
+            )
+        if not rows.flags.c_contiguous:
+            raise ValueError("StepDraws needs C-contiguous rows (each step's draws in a row)")
+        self.rng, self.rows = rng, rows
+        self.next = BLOCK  # the row of the next step's draws (none drawn yet)
+
+    def take(self) -> int:
+        """The row of this step's draws (the next :data:`BLOCK` steps' drawn first when the
+        last block is used up)."""
+        i = self.next
+        if i == BLOCK:
+            self._fill()
+            i = 0
+        self.next = i + 1
+        return i
+
+    def _fill(self) -> None:
+        normal, uniform = self.rng.standard_normal, self.rng.random
+        for row in self.rows:  # step by step: each step's normals, then its uniforms
+            normal(out=row[:NORMALS])
+            uniform(out=row[NORMALS:])
+
+
+__all__ = ["BLOCK", "NORMALS", "PER_STEP", "UNIFORMS", "StepDraws"]
