@@ -35,6 +35,8 @@ if TYPE_CHECKING:
 
 __all__ = ["AcordController"]
 
+_F32, _F64 = np.dtype(np.float32), np.dtype(np.float64)
+
 
 class AcordController(Controller):
     """ACORD with two sliders (k1 press, k2 pitch), each in [0, 1].
@@ -69,6 +71,10 @@ class AcordController(Controller):
         self._head: HeadRun | None = None
         self._run: ActorRun | None = None
         self.k = np.full(2, 0.5, np.float32)
+        # act's: the forward pass whose input holds which k (self.k is replaced, never
+        # changed in place), and the bytes of the last in-range slider reading
+        self._k_in: tuple[ActorRun | None, np.ndarray | None] = (None, None)
+        self._reading: bytes | None = None
 
     @staticmethod
     def _load(path: str | Path | None, name: str) -> tuple[DeterministicActor, int, PolicyHead]:
@@ -107,11 +113,18 @@ class AcordController(Controller):
         self.controls_xy = bool(task.controls_xy)
         self._serve(self.controls_xy)[0].reset()
         self.k = np.full(2, 0.5, np.float32)
+        self._reading = None
 
     def set_k(self, user_input: UserInput) -> np.ndarray:
         """Take slider positions; out-of-range values are clipped to [0, 1] with a warning."""
         if user_input is None:
             return self.k  # no new slider reading: hold the last one
+        self.k = self._sliders(user_input)
+        return self.k
+
+    def _sliders(self, user_input: np.ndarray) -> np.ndarray:
+        """The float32 slider positions of a reading (clipped to [0, 1] with a warning)."""
+        self._reading = None
         sliders = np.asarray(user_input, dtype=np.float32).reshape(-1)
         values = sliders.tolist()
         if len(values) != 2 or not (math.isfinite(values[0]) and math.isfinite(values[1])):
@@ -122,22 +135,37 @@ class AcordController(Controller):
                 UserWarning,
                 stacklevel=3,
             )
-            sliders = np.clip(sliders, 0.0, 1.0)
-        self.k = sliders
-        return self.k
+            return np.clip(sliders, 0.0, 1.0)
+        # a reading in range, as a person's sliders or a simulated user's give it (a float64
+        # pair): remembered, so the same reading next step is taken without a word of numpy
+        if type(user_input) is np.ndarray and user_input.dtype is _F64 and user_input.shape == (2,):
+            self._reading = user_input.tobytes()
+        return sliders
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         head, run = self._head, self._run
         if head is None or run is None:  # acting before any reset: the open protocol's
             head, run = self._serve(self.controls_xy)
-        k = self.set_k(user_input)
-        base = np.asarray(obs, dtype=np.float32).reshape(-1)
-        if base.shape != (self._base_dim,):
+        if user_input is not None and not (
+            type(user_input) is np.ndarray
+            and user_input.dtype is _F64
+            and user_input.shape == (2,)
+            and user_input.tobytes() == self._reading
+        ):  # a new reading (the same one as last step: the same k)
+            self.k = self._sliders(user_input)
+        base = obs
+        if type(base) is not np.ndarray or base.dtype is not _F32 or base.ndim != 1:
+            base = np.asarray(obs, dtype=np.float32).reshape(-1)
+        if base.shape[0] != self._base_dim:
             raise ValueError(
                 f"observation has {base.shape[0]} entries, the policy expects {self._base_dim}"
             )
-        # The network sees the scaled observation (the head writes it) and then k.
-        run.x[self._base_dim :] = k
+        # The network sees the scaled observation (the head writes it) and then k, written
+        # when k or the forward pass changes (nothing else writes there).
+        k = self.k
+        if self._k_in[0] is not run or self._k_in[1] is not k:
+            run.x[self._base_dim :] = k
+            self._k_in = (run, k)
         # The policy's head: its tracing rules, action repeat, frame, speed cap and low-pass
         # filter (each off for one trained without), exactly as training applied them.
         action = head.serve(base, run)

@@ -36,6 +36,8 @@ from acord_bench.scenarios.styles import Style, load_styles
 
 __all__ = ["StyleLibraryController"]
 
+_F32 = np.dtype(np.float32)
+
 
 class StyleLibraryController(Controller):
     """Six fixed-style SAC policies; ``reset(choice=i)`` picks preset ``i`` of :meth:`menu`.
@@ -126,9 +128,11 @@ class StyleLibraryController(Controller):
         head, run = self._head, self._run
         if self.choice is None or head is None or run is None:
             raise AcordBenchError("reset(..., choice=i) before act()")
-        base = np.asarray(obs, dtype=np.float32).reshape(-1)
+        base = obs
+        if type(base) is not np.ndarray or base.dtype is not _F32 or base.ndim != 1:
+            base = np.asarray(obs, dtype=np.float32).reshape(-1)
         size = len(head.head.observation_scale)
-        if base.shape != (size,):
+        if base.shape[0] != size:
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects {size}")
         # The policy's head, exactly as training applied it.
         action = head.serve(base, run)

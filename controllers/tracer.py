@@ -42,6 +42,11 @@ class ScriptedTracer:
         self.layout = observation_layout(lookahead)
         self._tip = self.layout["tip_position"].start  # x, y, z of the tip
         self._pitch = self.layout["pitch"].start
+        # the first and the last waypoint offsets' x entries
+        waypoints = self.layout["waypoints"]
+        self._first, self._last = waypoints.start, waypoints.stop - 2
+        # act's: the scale's four factors as floats, with the scale array they were read from
+        self._factors = (self.scale, tuple(self.scale.tolist()))
         self.control_dt = control_dt
         self.corners = CornerMemory(corner_deg, corner_precision)
         self._settled = False
@@ -57,25 +62,33 @@ class ScriptedTracer:
         corner (a turn of more than ``corner_deg``) the tracer still goes all the way into
         the corner before turning, so the stroke keeps the corner instead of cutting it.
         """
-        tip = obs[self._tip : self._tip + 2].astype(float)
-        wps = obs[self.layout["waypoints"]].astype(float).reshape(-1, 2)
-        aim = self.corners.aim(tip, tip + wps[0])
-        if self.corners.holding:
-            return self._toward(aim - tip, self.speed)
-        rel = wps[0]
-        # Slow down only when the next waypoint is the last one (identical lookahead points).
-        last = allclose2(wps[0], wps[-1])
-        if not last:
-            return self._toward(rel, self.speed)
-        return self._toward(rel, min(self.speed, 4.0 * _norm(rel)))
+        return np.array(self.xy_values(obs))
 
-    def _toward(self, rel: np.ndarray, speed: float) -> np.ndarray:
-        dist = _norm(rel)
+    def xy_values(self, obs: np.ndarray) -> tuple[float, float]:
+        """:meth:`xy_velocity` as two floats (the same values; no array made). The entries
+        are read as Python floats (their values exactly, as ``astype(float)`` reads them)
+        and each step is the array code's IEEE operations in its order."""
+        t, w = self._tip, self._first
+        tx, ty = float(obs[t]), float(obs[t + 1])
+        r0, r1 = float(obs[w]), float(obs[w + 1])
+        corners = self.corners
+        aim = corners.aim((tx, ty), (tx + r0, ty + r1))
+        if corners.holding:
+            ax, ay = aim.tolist()
+            return self._toward(ax - tx, ay - ty, self.speed)
+        # Slow down only when the next waypoint is the last one (identical lookahead points).
+        last = self._last
+        if not allclose2((r0, r1), (float(obs[last]), float(obs[last + 1]))):
+            return self._toward(r0, r1, self.speed)
+        return self._toward(r0, r1, min(self.speed, 4.0 * _norm(r0, r1)))
+
+    def _toward(self, r0: float, r1: float, speed: float) -> tuple[float, float]:
+        dist = _norm(r0, r1)
         if dist < 1e-9:
-            return np.zeros(2)
+            return 0.0, 0.0
         # never overshoot the point within one control step
         step = min(speed, dist / self.control_dt)
-        return np.array([float(rel[0]) / dist * step, float(rel[1]) / dist * step])
+        return r0 / dist * step, r1 / dist * step
 
     def style_velocity(self, obs: np.ndarray, press: float, pitch: float) -> np.ndarray:
         """Height and pitch rates (m/s, rad/s) that bring the brush to ``press``/``pitch``."""
@@ -89,26 +102,35 @@ class ScriptedTracer:
     def act(self, obs: np.ndarray, move_xy: bool = True) -> np.ndarray:
         """The action; ``move_xy=False`` (the ``paper`` protocol, where the env moves x-y)
         leaves x and y at zero and skips the tracing."""
-        style = self._style_velocity(obs, self.press, self.pitch)
+        z, cur_pitch = float(obs[self._tip + 2]), float(obs[self._pitch])
+        press, pitch, gain = self.press, self.pitch, self.style_gain
+        v2, v3 = gain * (-press - z), gain * (pitch - cur_pitch)  # _style_velocity's
         if not self._settled:
-            z = float(obs[self._tip + 2])
-            cur_pitch = float(obs[self._pitch])
-            self._settled = abs(-self.press - z) < 5e-4 and abs(self.pitch - cur_pitch) < 0.02
-        x, y = self.xy_velocity(obs).tolist() if self._settled and move_xy else (0.0, 0.0)
-        scale = self.scale.tolist()
+            self._settled = abs(-press - z) < 5e-4 and abs(pitch - cur_pitch) < 0.02
+        v0, v1 = self.xy_values(obs) if self._settled and move_xy else (0.0, 0.0)
+        scale, factors = self._factors
+        if scale is not self.scale:  # a scale set since
+            factors = tuple(self.scale.tolist())
+            self._factors = (self.scale, factors)
+        s0, s1, s2, s3 = factors
+        r0, r1, r2, r3 = v0 / s0, v1 / s1, v2 / s2, v3 / s3
         # each v / s clipped as min(max(r, -1.0), 1.0) clips it (NaN and -0.0 pass)
         return np.array(
             [
-                -1.0 if r < -1.0 else 1.0 if r > 1.0 else r
-                for r in [v / s for v, s in zip((x, y, *style), scale, strict=True)]
+                -1.0 if r0 < -1.0 else 1.0 if r0 > 1.0 else r0,
+                -1.0 if r1 < -1.0 else 1.0 if r1 > 1.0 else r1,
+                -1.0 if r2 < -1.0 else 1.0 if r2 > 1.0 else r2,
+                -1.0 if r3 < -1.0 else 1.0 if r3 > 1.0 else r3,
             ],
             dtype=np.float32,
         )
 
 
-def _norm(v: np.ndarray) -> float:
-    """``np.linalg.norm`` of a 1-D vector (the same dot product and square root)."""
-    return math.sqrt(v.dot(v))
+def _norm(x: float, y: float) -> float:
+    """``np.linalg.norm`` of a 2-vector: the square root of its dot product with itself
+    (numpy's dot of two 2-vectors to the bit, as :mod:`~acord_bench.scenarios.corners`
+    holds it)."""
+    return math.sqrt(x * x + y * y)
 
 
 class TracerController(Controller):

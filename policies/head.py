@@ -49,6 +49,8 @@ from acord_bench.policies.head_observation import (
 )
 from acord_bench.policies.tracing_rules import TracingRules
 
+_F32 = np.dtype(np.float32)
+
 __all__ = [
     "ACTION_FRAMES",
     "CORNER_TURNS",
@@ -217,6 +219,11 @@ class HeadRun:
         self._picked: slice | np.ndarray | None = self._entries
         if entries is not None and list(entries) == list(range(entries[0], entries[-1] + 1)):
             self._picked = slice(entries[0], entries[-1] + 1)
+        # serve's: the raw observation's shape it takes as it comes (flat float32), and the
+        # network buffer last written into with the view of it the product goes to
+        self._shape = (len(head.observation_scale),)
+        self._x: np.ndarray | None = None
+        self._into: np.ndarray = self._entry_scale
 
     def reset(self) -> None:
         self.rules.reset()
@@ -239,7 +246,7 @@ class HeadRun:
 
     def command_values(self, output: np.ndarray, shown: np.ndarray) -> list[float]:
         """:meth:`command`'s four entries as floats (each a float32 value)."""
-        if type(output) is np.ndarray and output.dtype == np.float32 and output.ndim == 1:
+        if type(output) is np.ndarray and output.dtype is _F32 and output.ndim == 1:
             values = output.tolist()  # the network's own output, as it comes
         else:
             values = np.asarray(output, dtype=np.float32).reshape(-1).tolist()
@@ -269,7 +276,10 @@ class HeadRun:
         picked, is written into the first entries of ``network.x`` (a caller that adds
         entries of its own, ACORD's k, writes them after these). The same operations, bit for
         bit (``tests/policies/test_head.py`` checks it)."""
-        shown = self.rules.observe(raw)
+        if type(raw) is np.ndarray and raw.dtype is _F32 and raw.shape == self._shape:
+            shown = self.rules.show(raw)  # raw itself where the rules change nothing
+        else:
+            shown = self.rules.observe(raw)
         if self.held.repeat == 1:
             output = self._forward(network, shown)
         else:
@@ -277,13 +287,14 @@ class HeadRun:
         return self.command_values(output, shown)
 
     def _forward(self, network: NetworkRun, shown: np.ndarray) -> np.ndarray:
-        # network_input's product, written where the network reads it
+        # network_input's product, written where the network reads it (the view of its
+        # buffer made once per buffer)
+        x = network.x
+        if x is not self._x:
+            self._into = x[: len(self._entry_scale)]
+            self._x = x
         picked = self._picked
-        if picked is None:
-            np.multiply(shown, self._scale, out=network.x[: len(self._scale)])
-        else:
-            scale = self._entry_scale
-            np.multiply(shown[picked], scale, out=network.x[: len(scale)])
+        np.multiply(shown if picked is None else shown[picked], self._entry_scale, out=self._into)
         return network()
 
 

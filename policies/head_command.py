@@ -12,21 +12,18 @@ it). No torch and no training library here.
 
 from __future__ import annotations
 
+import os
 from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
 from acord_bench.policies.head_manifest import ACTION_FRAMES
-from acord_bench.policies.head_observation import layout, unit_xy, waypoint_direction
+from acord_bench.policies.head_observation import layout, waypoint_direction
 
 __all__ = ["HeldDecision", "PolicyCommand", "cap_speed", "low_pass", "waypoint_frame_to_world"]
-
-
-def _f32(value: float) -> float:
-    """``value`` rounded to float32 as numpy rounds it (to nearest), as a float."""
-    return float(np.float32(value))
 
 
 #: An x-y pair whose ``x * x + y * y`` is below this share of a length's square is surely no
@@ -36,15 +33,43 @@ def _f32(value: float) -> float:
 _SURELY_SHORTER = 1.0 - 1e-6
 
 
-def _frame_xy(a0: float, a1: float, direction: tuple[float, float] | None) -> tuple[float, float]:
+Hypot = Callable[[float, float], float]
+
+
+def _np_hypot64(x: float, y: float) -> float:
+    return float(np.hypot(x, y))
+
+
+def _np_hypot32(x: float, y: float) -> float:
+    return float(np.hypot(np.float32(x), np.float32(y)))
+
+
+@cache
+def _hypots() -> tuple[Hypot, Hypot]:
+    """``np.hypot`` of two float64 numbers and of two float32 values (as floats, in and
+    out): the compiled twins (:mod:`.head_kernels`, imported on the first length taken), or
+    numpy's where numba is missing or ``ACORD_BENCH_NUMPY_KERNELS=1``. The same bits."""
+    if os.environ.get("ACORD_BENCH_NUMPY_KERNELS", "") not in ("", "0"):
+        return _np_hypot64, _np_hypot32
+    try:
+        from acord_bench.policies import head_kernels
+    except ImportError:
+        return _np_hypot64, _np_hypot32
+    return head_kernels.hypot64, head_kernels.hypot32
+
+
+def _frame_xy(
+    a0: float, a1: float, direction: tuple[float, float] | None, hypot: Hypot = _np_hypot64
+) -> tuple[float, float]:
     """The x-y of a ``waypoint``-frame action (along, across) in world x-y, in float64,
-    shortened to length 1 at most (:func:`waypoint_frame_to_world`)."""
+    shortened to length 1 at most (:func:`waypoint_frame_to_world`); ``hypot``: the length
+    (``np.hypot``'s, or its twin's)."""
     al0, al1 = (1.0, 0.0) if direction is None else direction
     # float(a0) * along + float(a1) * across, across = (-along[1], along[0])
     x = a0 * al0 + a1 * -al1
     y = a0 * al1 + a1 * al0
     if not x * x + y * y < _SURELY_SHORTER:  # NaN too
-        speed = float(np.hypot(x, y))
+        speed = hypot(x, y)
         if speed > 1.0:
             x, y = x / speed, y / speed
     return x, y
@@ -116,6 +141,12 @@ class PolicyCommand:
     _beta: np.float32 = field(init=False, repr=False, compare=False)
     _rest: np.float32 = field(init=False, repr=False, compare=False)
     _axes: tuple[int, ...] = field(init=False, repr=False, compare=False)
+    # values' own: the frame's, the cap's and the filter's constants, made once
+    _waypoint: bool = field(init=False, repr=False, compare=False)
+    _plain: bool = field(init=False, repr=False, compare=False)
+    _cap_sq: float = field(init=False, repr=False, compare=False)
+    _w: int = field(init=False, repr=False, compare=False)
+    _p: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.action_frame not in ACTION_FRAMES:
@@ -131,6 +162,13 @@ class PolicyCommand:
         object.__setattr__(self, "_beta", np.float32(self.action_filter))
         object.__setattr__(self, "_rest", np.float32(1.0 - self.action_filter))
         object.__setattr__(self, "_axes", axes)
+        waypoint, cap = self.action_frame == "waypoint", self.speed_cap
+        object.__setattr__(self, "_waypoint", waypoint)
+        object.__setattr__(self, "_plain", not (waypoint or cap is not None or self.action_filter))
+        object.__setattr__(self, "_cap_sq", 0.0 if cap is None else cap * cap * _SURELY_SHORTER)
+        named = layout()
+        object.__setattr__(self, "_w", named["waypoints"].start)
+        object.__setattr__(self, "_p", named["previous_action"].start)
 
     def __call__(self, action: np.ndarray, observation: np.ndarray) -> np.ndarray:
         """The command sent for the raw painting ``observation`` acted on."""
@@ -144,28 +182,41 @@ class PolicyCommand:
         value), returning the command's four entries the same way."""
         # np.clip(a, -1, 1), NaN and -0.0 passed as numpy passes them
         a = [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in action]
-        if self.action_frame == "waypoint":
-            flat = np.asarray(observation).reshape(-1)
-            w = layout()["waypoints"].start
-            x, y = _frame_xy(a[0], a[1], unit_xy(float(flat[w]), float(flat[w + 1])))
-            a[0], a[1] = _f32(x), _f32(y)
+        if self._plain:
+            return a
+        flat = (
+            observation
+            if type(observation) is np.ndarray and observation.ndim == 1
+            else np.asarray(observation).reshape(-1)
+        )
+        hypot64, hypot32 = _hypots()
+        if self._waypoint:
+            # unit_xy and the frame, each length the twin's of np.hypot
+            w = self._w
+            r0, r1 = flat.item(w), flat.item(w + 1)
+            dist = hypot64(r0, r1)
+            direction = None if dist < 1e-12 else (r0 / dist, r1 / dist)
+            a[0], a[1] = array(
+                "f", _frame_xy(a[0], a[1], direction, hypot64)
+            )  # rounded as np.float32
         cap = self.speed_cap
-        if cap is not None and not a[0] * a[0] + a[1] * a[1] < cap * cap * _SURELY_SHORTER:
-            x32, y32 = np.float32(a[0]), np.float32(a[1])
-            speed = float(np.hypot(x32, y32))  # float32, as cap_speed's
+        if cap is not None and not a[0] * a[0] + a[1] * a[1] < self._cap_sq:
+            speed = hypot32(a[0], a[1])  # float32, as cap_speed's
             if not speed <= cap:  # NaN too, as cap_speed
-                factor = np.float32(cap / speed)
-                a[0], a[1] = float(x32 * factor), float(y32 * factor)
+                (factor,) = array("f", (cap / speed,))  # np.float32(cap / speed)
+                # a float32 product, exact in float64, rounded once
+                a[0], a[1] = array("f", (a[0] * factor, a[1] * factor))
         if self.action_filter:
-            p = layout()["previous_action"].start
-            flat = np.asarray(observation).reshape(-1)
-            previous = flat[p : p + 4].astype(np.float32).tolist()
+            p, axes = self._p, self._axes
+            # the previous command's entries as float32 (astype's rounding: none for a
+            # float32 observation)
+            previous = array("f", [flat.item(p + i) for i in axes])
             # beta * previous + rest * a in float32: each product of two float32 values is
             # exact in float64 and each sum of two rounds innocuously there (53 >= 2 * 24 + 2
             # bits), so one rounding to float32 (array "f": a C cast, to nearest) of each is
             # numpy's float32 arithmetic to the bit.
-            beta, rest, axes = float(self._beta), float(self._rest), self._axes
-            terms = array("f", [beta * previous[i] for i in axes] + [rest * a[i] for i in axes])
+            beta, rest = float(self._beta), float(self._rest)
+            terms = array("f", [beta * v for v in previous] + [rest * a[i] for i in axes])
             n = len(axes)
             filtered = array("f", [terms[j] + terms[n + j] for j in range(n)])
             for i, value in zip(axes, filtered, strict=True):

@@ -72,19 +72,35 @@ class TracingRules:
     def observe(self, observation: np.ndarray) -> np.ndarray:
         """The raw painting observation as the policy is shown it (a copy; unchanged
         without ``corner_hold`` or while no corner is held)."""
-        obs = np.array(observation, dtype=np.float32).reshape(-1)
+        return self._apply(np.array(observation, dtype=np.float32).reshape(-1), copy=False)
+
+    def show(self, raw: np.ndarray) -> np.ndarray:
+        """:meth:`observe` of a raw observation that is flat float32 already, without the
+        copy where the rules change nothing: ``raw`` itself then (read it, never write it),
+        else a changed copy. The same state and the same entries as :meth:`observe`."""
+        return self._apply(raw, copy=True)
+
+    def _apply(self, obs: np.ndarray, copy: bool) -> np.ndarray:
+        # the entries read as Python floats (their float32 values exactly, as astype(float)
+        # reads them), the corner's offset computed in float64 and rounded to float32 as
+        # the array assignment rounds it
         t = self._tip
-        if float(obs[t + 2]) <= 0.0:
+        if obs.item(t + 2) <= 0.0:
             self.touched = True
         if not self.corner_hold:
             return obs
         start, stop = self._waypoints
-        tip = obs[t : t + 2].astype(float)
-        aim = self.corners.aim(tip, tip + obs[start : start + 2].astype(float))
-        if self.corners.holding:
+        tx, ty = obs.item(t), obs.item(t + 1)
+        corners = self.corners
+        aim = corners.aim((tx, ty), (tx + obs.item(start), ty + obs.item(start + 1)))
+        if corners.holding:
             # The corner first, then the waypoints the env shows, the last one dropped.
+            if copy:
+                obs = obs.copy()
             obs[start + 2 : stop] = obs[start : stop - 2].copy()
-            obs[start : start + 2] = aim - tip
+            ax, ay = aim.tolist()
+            obs[start] = ax - tx
+            obs[start + 1] = ay - ty
         return obs
 
     def command(self, action: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ CORNER_DEG = 25.0
 CORNER_PRECISION = 0.0005
 
 
-def allclose2(a: np.ndarray, b: np.ndarray) -> bool:
+def allclose2(a: np.ndarray | Point, b: np.ndarray | Point) -> bool:
     """``np.allclose(a, b)`` of two 2-vectors, the same answer at a fraction of the cost:
     ``|a - b| <= atol + rtol |b|`` with b finite, or ``a == b``, in each entry."""
     a0, a1 = float(a[0]), float(a[1])
@@ -105,7 +105,7 @@ class CornerMemory:
         """Whether a corner is remembered (:meth:`aim` returns it)."""
         return self._corner is not None
 
-    def aim(self, tip: np.ndarray, target: np.ndarray) -> np.ndarray:
+    def aim(self, tip: np.ndarray | Point, target: np.ndarray | Point) -> np.ndarray:
         """The point to head for, given the tip's x-y and the next waypoint shown."""
         if len(tip) != 2 or len(target) != 2:
             raise ValueError(
