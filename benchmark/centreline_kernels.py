@@ -25,6 +25,29 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
+def _outward(s: np.ndarray, near: np.ndarray) -> bool:
+    """Whether the probes ``s`` lie in pairs about the middle, ``s[h - 1 - d] == -s[h + d]``
+    (``h = len(s) // 2``), farther from the line with every pair ``d``, and the near ones are
+    the first pairs: then the painted near probe nearest the line is the first painted one of
+    the pairs taken outward, the lower of a pair first (:func:`section_offsets`)."""
+    m = len(s)
+    if m == 0 or m % 2:
+        return False
+    half = m // 2
+    was_near = True
+    for d in range(half):
+        a, b = half - 1 - d, half + d
+        if s[a] != -s[b] or near[a] != near[b]:
+            return False
+        if d > 0 and not abs(s[a]) > abs(s[a + 1]):
+            return False
+        if near[a] and not was_near:
+            return False
+        was_near = near[a]
+    return True
+
+
+@njit(cache=True, nogil=True)
 def section_offsets(
     flat_paint: np.ndarray, pixels: np.ndarray, s: np.ndarray, near: np.ndarray
 ) -> np.ndarray:
@@ -32,9 +55,41 @@ def section_offsets(
     distance is painted. ``flat_paint`` is the painting raveled (uint8 0/1), ``pixels[n, j]``
     the flat pixel probe ``j`` of sample ``n`` reads (-1: never painted, outside the raster
     or owned by another sample), ``s`` the probes' positions and ``near`` the probes within
-    the search distance."""
+    the search distance.
+
+    The probes of :func:`acord_bench.centreline.probe_layout` lie in pairs about the line
+    (:func:`_outward`): there the pairs are read outward until a near one is painted, and
+    the run from it only as far as it goes, not every probe of the sample; the probe found
+    is the one the full scan finds (the least ``abs(s)``, ties to the lower index), the run
+    the same probes."""
     n, m = pixels.shape
     out = np.full(n, np.nan)
+    if _outward(s, near):
+        half = m // 2
+        for q in range(n):
+            k0 = -1
+            for d in range(half):
+                a = half - 1 - d
+                if not near[a]:
+                    break
+                px = pixels[q, a]
+                if px >= 0 and flat_paint[px] != 0:
+                    k0 = a
+                    break
+                px = pixels[q, half + d]
+                if px >= 0 and flat_paint[px] != 0:
+                    k0 = half + d
+                    break
+            if k0 < 0:
+                continue
+            lo = k0
+            while lo > 0 and pixels[q, lo - 1] >= 0 and flat_paint[pixels[q, lo - 1]] != 0:
+                lo -= 1
+            hi = k0
+            while hi < m - 1 and pixels[q, hi + 1] >= 0 and flat_paint[pixels[q, hi + 1]] != 0:
+                hi += 1
+            out[q] = (s[lo] + s[hi]) / 2
+        return out
     painted = np.zeros(m, dtype=np.bool_)
     for q in range(n):
         k0 = -1

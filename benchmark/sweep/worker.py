@@ -65,6 +65,7 @@ def run_job(
             controller_kwargs=job.controller_kwargs or None,
             world=world,
             timings=timings,
+            trace="scored",  # a row keeps the scores, not the trace: no diagnostics asked
         )
     except Exception as exc:  # the sweep goes on; the row says why this one did not run
         reason = f"{type(exc).__name__}: {exc}"

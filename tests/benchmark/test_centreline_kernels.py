@@ -325,3 +325,35 @@ def test_a_layout_reads_no_pixel_outside_the_raster() -> None:
     layout = probe_layout(template_samples(line, 1.0), (20, 40), RES)
     assert (layout.pixels >= -1).all() and layout.pixels.max() < 20 * 40
     assert (layout.pixels == -1).any()
+
+
+@SLOW
+@given(case=paintings(), seed=st.integers(0, 2**32 - 1))
+def test_the_outward_and_the_full_scan_of_the_probes_agree(case: tuple, seed: int) -> None:
+    """A layout's probes lie in pairs about the line, so the compiled cross-sections read them
+    outward (reversed too: ties then go to the other side, as the full scan has them); probes
+    that do not (one moved) get the full scan; all give the numpy code's offsets."""
+    pytest.importorskip("numba")
+    from acord_bench import centreline_kernels
+
+    paint, _, line = case
+    samples = template_samples(line, SAMPLE_STEP_MM / (RES * 1000))
+    layout = probe_layout(samples, paint.shape, RES)
+    assert centreline_kernels._outward(layout.s, layout.near)
+    flat = np.ascontiguousarray(paint).reshape(-1).view(np.uint8)
+    rng = np.random.default_rng(seed)
+    # reversed, they still lie in pairs (the lower index of a pair now the far side)
+    backwards = (layout.s[::-1].copy(), layout.near[::-1].copy(), layout.pixels[:, ::-1].copy())
+    assert centreline_kernels._outward(backwards[0], backwards[1])
+    moved_s = layout.s.copy()
+    moved_s[rng.integers(0, len(moved_s))] += 0.25
+    assert not centreline_kernels._outward(moved_s, layout.near)
+    for probes in (
+        (layout.s, layout.near, layout.pixels),
+        backwards,
+        (moved_s, layout.near, layout.pixels),
+    ):
+        moved = centreline.ProbeLayout(probes[2], probes[0], probes[1], layout.shape)
+        want = centreline._section_offsets(flat, moved)
+        got = centreline_kernels.section_offsets(flat, probes[2], probes[0], probes[1])
+        assert got.tobytes() == want.tobytes()
