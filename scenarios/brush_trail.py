@@ -3,9 +3,10 @@
 :class:`BrushTrail` keeps the last positions (oldest first, as
 :func:`.stroke_measure.sections_behind` reads them) and measures the stroke behind the brush
 on a window of the canvas (:meth:`BrushTrail.measure`): :func:`~.stroke_measure.sections_behind`
-then :func:`~.stroke_measure.measure_stroke`, to the bit. Where numba is, the positions are
-also kept in a ring with each segment's length, taken with Python's ``math.hypot`` as each
-position comes (the lengths the walk would take), and a glance runs compiled
+then :func:`~.stroke_measure.measure_stroke`, to the bit. The positions are kept in a ring
+with each segment's length, taken with Python's ``math.hypot`` as each position comes (the
+lengths the walk would take; :attr:`BrushTrail.tips` reads the positions back), and where
+numba is a glance runs compiled
 (:func:`.stroke_kernels.trail_grid`; the headings' norms with Python's ``math.hypot``, as the
 walk takes them; :func:`.stroke_kernels.read_trail`): three calls where the Python walk made a
 few hundred operations.
@@ -15,7 +16,6 @@ from __future__ import annotations
 
 import math
 from array import array
-from collections import deque
 
 import numpy as np
 
@@ -48,7 +48,7 @@ class BrushTrail:
     def __init__(self, memory: int) -> None:
         if memory < 2:
             raise ValueError(f"BrushTrail needs room for two positions at least, got {memory}")
-        self.tips: deque[tuple[float, float]] = deque(maxlen=memory)
+        self.memory = memory
         self._kernels = _kernels()
         # the ring: per position x, y and the length of the segment to the one before it,
         # flat in a C array of doubles (an item costs what a list's does) that a numpy view
@@ -60,15 +60,22 @@ class BrushTrail:
         self._half, self._margin = 1, 0.0
 
     def __len__(self) -> int:
-        return len(self.tips)
+        return min(self._count, self.memory)
+
+    @property
+    def tips(self) -> list[tuple[float, float]]:
+        """The positions kept (the last :attr:`memory`), oldest first."""
+        ring, memory, n = self._ring, self.memory, len(self)
+        newest = self._head // 3
+        rows = [(newest - n + 1 + i) % memory for i in range(n)]
+        return [(ring[3 * r], ring[3 * r + 1]) for r in rows]
 
     def append(self, tip: tuple[float, float]) -> None:
         """The brush is at ``tip`` (world x-y, m)."""
-        self.tips.append(tip)
         x, y = tip
         ring, last = self._ring, self._head
         h = last + 3
-        if h == len(ring):
+        if h == 3 * self.memory:
             h = 0
         if self._count:  # from here to the position before, as the walk measures it
             ring[h + 2] = math.hypot(ring[last] - x, ring[last + 1] - y)
@@ -89,7 +96,7 @@ class BrushTrail:
         k, res = self._kernels, float(resolution)
         if (
             k is None
-            or not self.tips
+            or not self._count
             or not res > 0.0
             or paint.ndim != 2
             or (paint.dtype is not _BOOL and paint.dtype != np.bool_)

@@ -42,12 +42,13 @@ class StepDraws:
         last block is used up)."""
         i = self.next
         if i == BLOCK:
-            self._fill()
+            self.fill()
             i = 0
         self.next = i + 1
         return i
 
-    def _fill(self) -> None:
+    def fill(self) -> None:
+        """Draw the next :data:`BLOCK` steps' numbers into :attr:`rows`."""
         normal, uniform = self.rng.standard_normal, self.rng.random
         for row in self.rows:  # step by step: each step's normals, then its uniforms
             normal(out=row[:NORMALS])

@@ -80,7 +80,6 @@ class StepUser(ResetUser, Protocol):
     _asked_t: float
     _asked_progress: float
     _asked: Pair
-    _step: Callable[..., tuple[float, float, float, int]] | None
     _hands_free: bool
     _last_out: Pair | None
     last_effort: float
@@ -172,14 +171,18 @@ class StepState:
         self.hist = np.zeros((k.N_HISTORIES, START_CAPACITY, 3))  # time, two values a sample
         self.counts = np.zeros(k.N_HISTORIES, dtype=np.int64)
         self.args: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.flat, self.hist, self.counts)
+        self.step = k.step
 
     def act(self, user: StepUser, seen: Seen, t: float) -> np.ndarray | None:
         """:meth:`SimulatedUser.act` at ``t``: the step's draws (a row of this state's), the
         look, then the step compiled (:func:`.user_kernels.step`, the same bits), which keeps
         a path intent's wants."""
-        row = self.draws.take()
-        step = user._step
-        assert step is not None
+        draws, step = self.draws, self.step
+        row = draws.next  # StepDraws.take, inline
+        if row == BLOCK:
+            draws.fill()
+            row = 0
+        draws.next = row + 1
         eye = user._eye  # Eye.look, its glance when one is due
         tip = seen.tip_xy
         if tip is not None:

@@ -93,3 +93,18 @@ def test_without_numba_the_trail_runs_the_python_walk(monkeypatch: pytest.Monkey
 def test_a_trail_needs_room_for_a_segment() -> None:
     with pytest.raises(ValueError, match="two positions"):
         BrushTrail(1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    memory=st.integers(2, 30),
+    points=st.lists(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3)), max_size=80),
+)
+def test_the_trail_keeps_the_last_positions_oldest_first(
+    memory: int, points: list[tuple[float, float]]
+) -> None:
+    trail = BrushTrail(memory)
+    for i, p in enumerate(points):
+        trail.append(p)
+        kept = points[max(0, i + 1 - memory) : i + 1]
+        assert trail.tips == kept and len(trail) == len(kept)

@@ -58,10 +58,13 @@ def _run(
     lift_every: int,
     repeat_t: bool,
     sign: tuple[float, float] = (1.0, 1.0),
+    asked: str = "after",
 ) -> int:
     """Run both users side by side, asserting the same bits each step; the sliders' direction
     flips the compiled user made (``sign``: each slider's true direction, -1 against the
-    user's first guess)."""
+    user's first guess). ``asked``: when each step asks the user's request, ``"after"`` the
+    act, ``"before"`` (as the rollout does: the compiled step takes the want asked), or
+    ``"elsewhere"`` before it at another progress (the want asked is not the act's)."""
     compiled, plain = users
     compiled.reset(seed, kind, DT)
     with pytest.MonkeyPatch.context() as m:
@@ -78,9 +81,13 @@ def _run(
         seen = Seen(t, progress, width, lift, 0.3 * (style[1] - 0.5))
         outs = []
         for u in (compiled, plain):
+            first = None
+            if asked != "after":
+                first = u.intended(t, progress if asked == "before" else 1.0 - progress)
             out = u.act(seen)
             outs.append(
                 (
+                    _bits(first),
                     _bits(out),
                     _bits(u.intended(t, progress)),
                     {k: _bits(v) for k, v in u.diagnostics().items()},
@@ -142,6 +149,27 @@ def test_the_compiled_step_gives_the_python_steps_bits(
     )
     users = _pair(p, intent)
     _run(users, kind, seed, 160, widths, lift_every, False, sign)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    kind=st.sampled_from(["joystick", "sliders", "none"]),
+    seed=st.integers(0, 2**31 - 1),
+    asked=st.sampled_from(["before", "elsewhere"]),
+    basis=st.sampled_from(["path", "time"]),
+    reaction=st.sampled_from([0.0, 0.03, 0.4]),
+)
+def test_a_request_asked_before_the_act_gives_the_python_steps_bits(
+    kind: str, seed: int, asked: str, basis: str, reaction: float
+) -> None:
+    # a path intent's want asked at the act's time and progress is the act's (the compiled
+    # step keeps it); one asked elsewhere, or a time-based intent's, is made afresh
+    points = (0.0, 0.3, 0.7) if basis == "path" else (0.0, 1.5, 4.0)
+    intent = StepsIntent(
+        "s", "", points=points, styles=((0.002, 0.0), (0.006, 0.3), (0.001, -0.2)), basis=basis
+    )
+    persona = dataclasses.replace(load_persona("careful"), reaction_time=reaction)
+    _run(_pair(persona, intent), kind, seed, 130, [0.003, 0.006], 11, False, asked=asked)
 
 
 def test_histories_that_outgrow_their_room_give_the_same_bits() -> None:
