@@ -56,15 +56,20 @@ class BrushTrail:
         self._ring = array("d", bytes(24 * memory))
         self._ring_rows = np.frombuffer(self._ring, dtype=np.float64).reshape(memory, 3)
         self._head, self._count = -3, 0
+        # positions not yet in the ring: they go in, in order, when the trail is read (a
+        # glance's loop over a few costs a fraction of each step's own), or when there are
+        # as many as the ring holds
+        self.pending: list[tuple[float, float]] = []
         self._res = math.nan  # the last glance's resolution, and its half span and margin
         self._half, self._margin = 1, 0.0
 
     def __len__(self) -> int:
-        return min(self._count, self.memory)
+        return min(self._count + len(self.pending), self.memory)
 
     @property
     def tips(self) -> list[tuple[float, float]]:
         """The positions kept (the last :attr:`memory`), oldest first."""
+        self.flush()
         ring, memory, n = self._ring, self.memory, len(self)
         newest = self._head // 3
         rows = [(newest - n + 1 + i) % memory for i in range(n)]
@@ -72,16 +77,30 @@ class BrushTrail:
 
     def append(self, tip: tuple[float, float]) -> None:
         """The brush is at ``tip`` (world x-y, m)."""
-        x, y = tip
-        ring, last = self._ring, self._head
-        h = last + 3
-        if h == 3 * self.memory:
-            h = 0
-        if self._count:  # from here to the position before, as the walk measures it
-            ring[h + 2] = math.hypot(ring[last] - x, ring[last + 1] - y)
-        ring[h], ring[h + 1] = x, y
-        self._head = h
-        self._count += 1
+        pending = self.pending
+        pending.append(tip)
+        if len(pending) >= self.memory:
+            self.flush()
+
+    def flush(self) -> None:
+        """Put the pending positions into the ring, in order, each with the length of its
+        segment from the one before (Python's ``math.hypot``, as the walk measures it)."""
+        pending = self.pending
+        if not pending:
+            return
+        ring, last, count, end = self._ring, self._head, self._count, 3 * self.memory
+        hypot = math.hypot
+        for x, y in pending:
+            h = last + 3
+            if h == end:
+                h = 0
+            if count:
+                ring[h + 2] = hypot(ring[last] - x, ring[last + 1] - y)
+            ring[h], ring[h + 1] = x, y
+            last = h
+            count += 1
+        self._head, self._count = last, count
+        pending.clear()
 
     def measure(
         self,
@@ -96,7 +115,7 @@ class BrushTrail:
         k, res = self._kernels, float(resolution)
         if (
             k is None
-            or not self._count
+            or not len(self)
             or not res > 0.0
             or paint.ndim != 2
             or (paint.dtype is not _BOOL and paint.dtype != np.bool_)
@@ -111,6 +130,7 @@ class BrushTrail:
             return measure_stroke(paint, template, x_max, y_max, res, *sections_behind(self.tips))
         if paint.size == 0:
             return NOTHING_SEEN
+        self.flush()
         still, _, grid, heads = k.trail_grid(
             self._ring_rows,
             self._head // 3,

@@ -99,12 +99,20 @@ def test_a_trail_needs_room_for_a_segment() -> None:
 @given(
     memory=st.integers(2, 30),
     points=st.lists(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3)), max_size=80),
+    every=st.integers(1, 70),
 )
 def test_the_trail_keeps_the_last_positions_oldest_first(
-    memory: int, points: list[tuple[float, float]]
+    memory: int, points: list[tuple[float, float]], every: int
 ) -> None:
-    trail = BrushTrail(memory)
+    # read after every few positions (those since the last read wait to go into the ring)
+    trail, again = BrushTrail(memory), BrushTrail(memory)
     for i, p in enumerate(points):
         trail.append(p)
+        again.append(p)
         kept = points[max(0, i + 1 - memory) : i + 1]
-        assert trail.tips == kept and len(trail) == len(kept)
+        assert len(trail) == len(kept)
+        if i % every == every - 1:
+            assert trail.tips == kept
+        again.flush()  # the ring one position at a time: the same segment lengths
+    trail.flush()
+    assert trail._ring.tobytes() == again._ring.tobytes()
