@@ -32,6 +32,7 @@ from acord_bench.seeding import Stream, stream_seed
 
 #: Prefix of the failure of an episode whose controller misbehaved.
 CONTROLLER_ERROR = "controller_error"
+_F64 = np.dtype(np.float64)
 
 
 class User(Protocol):
@@ -253,7 +254,16 @@ def rollout(
             else:
                 env_part = no_entries if fields is None else fields(info)
                 env_keys, env_values = tuple(env_part), env_part.values()
-            given = nan2 if user_input is None else np.asarray(user_input, dtype=float).reshape(2)
+            if user_input is None:
+                given = nan2
+            elif (
+                type(user_input) is np.ndarray
+                and user_input.dtype is _F64
+                and user_input.shape == (2,)
+            ):
+                given = user_input  # what np.asarray(..., dtype=float).reshape(2) views
+            else:
+                given = np.asarray(user_input, dtype=float).reshape(2)
             wanted = (intended[0], intended[1]) if painting else ()
             if scored:
                 steps.add((env_keys,), [*env_values, *wanted, given])
