@@ -70,11 +70,27 @@ class AcordController(Controller):
         self.actor, self._base_dim, _ = self._actors[True]
         self._head: HeadRun | None = None
         self._run: ActorRun | None = None
+        # k, the slider positions: an array (self._k) or, taken from a reading as act takes
+        # it, two float32 values as floats (self._k_values) the array is made of when asked
+        self._k: np.ndarray | None = None
+        self._k_values: tuple[float, float] | None = None
         self.k = np.full(2, 0.5, np.float32)
-        # act's: the forward pass whose input holds which k (self.k is replaced, never
-        # changed in place), and the bytes of the last in-range slider reading
-        self._k_in: tuple[ActorRun | None, np.ndarray | None] = (None, None)
-        self._reading: bytes | None = None
+        # the forward pass last acted with and its input as float32 slots (a memoryview:
+        # an entry written as a float is cast to float32 in C, as numpy casts it)
+        self._slots: tuple[ActorRun | None, memoryview[float] | None] = (None, None)
+
+    @property
+    def k(self) -> np.ndarray:
+        """The slider positions now, (k1, k2) as float32."""
+        k = self._k
+        if k is None:
+            assert self._k_values is not None
+            k = self._k = np.array(self._k_values, dtype=np.float32)
+        return k
+
+    @k.setter
+    def k(self, value: np.ndarray) -> None:
+        self._k, self._k_values = value, None
 
     @staticmethod
     def _load(path: str | Path | None, name: str) -> tuple[DeterministicActor, int, PolicyHead]:
@@ -113,7 +129,6 @@ class AcordController(Controller):
         self.controls_xy = bool(task.controls_xy)
         self._serve(self.controls_xy)[0].reset()
         self.k = np.full(2, 0.5, np.float32)
-        self._reading = None
 
     def set_k(self, user_input: UserInput) -> np.ndarray:
         """Take slider positions; out-of-range values are clipped to [0, 1] with a warning."""
@@ -124,7 +139,6 @@ class AcordController(Controller):
 
     def _sliders(self, user_input: np.ndarray) -> np.ndarray:
         """The float32 slider positions of a reading (clipped to [0, 1] with a warning)."""
-        self._reading = None
         sliders = np.asarray(user_input, dtype=np.float32).reshape(-1)
         values = sliders.tolist()
         if len(values) != 2 or not (math.isfinite(values[0]) and math.isfinite(values[1])):
@@ -136,23 +150,34 @@ class AcordController(Controller):
                 stacklevel=3,
             )
             return np.clip(sliders, 0.0, 1.0)
-        # a reading in range, as a person's sliders or a simulated user's give it (a float64
-        # pair): remembered, so the same reading next step is taken without a word of numpy
-        if type(user_input) is np.ndarray and user_input.dtype is _F64 and user_input.shape == (2,):
-            self._reading = user_input.tobytes()
         return sliders
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         head, run = self._head, self._run
         if head is None or run is None:  # acting before any reset: the open protocol's
             head, run = self._serve(self.controls_xy)
-        if user_input is not None and not (
-            type(user_input) is np.ndarray
-            and user_input.dtype is _F64
-            and user_input.shape == (2,)
-            and user_input.tobytes() == self._reading
-        ):  # a new reading (the same one as last step: the same k)
-            self.k = self._sliders(user_input)
+        # The network sees the scaled observation (the head writes it) and then k: a reading
+        # as a person's or a simulated user's sliders give it (a float64 pair) is written
+        # into the input's k slots, which round it to float32 as np.asarray does, and taken
+        # as it is if in range; any other through _sliders (its checks, the clip and the
+        # warning), k's array written after it.
+        used, slots = self._slots
+        if used is not run or slots is None:
+            slots = run.x.data.cast("B").cast("f")
+            self._slots = (run, slots)
+        i = self._base_dim
+        if type(user_input) is np.ndarray and user_input.dtype is _F64 and user_input.shape == (2,):
+            slots[i], slots[i + 1] = user_input.tolist()
+            k0, k1 = slots[i], slots[i + 1]
+            if 0.0 <= k0 <= 1.0 and 0.0 <= k1 <= 1.0:
+                self._k, self._k_values = None, (k0, k1)
+            else:
+                self.k = self._sliders(user_input)
+                run.x[i:] = self.k
+        else:
+            if user_input is not None:  # else no new slider reading: hold the last one
+                self.k = self._sliders(user_input)
+            run.x[i:] = self.k
         base = obs
         if type(base) is not np.ndarray or base.dtype is not _F32 or base.ndim != 1:
             base = np.asarray(obs, dtype=np.float32).reshape(-1)
@@ -160,12 +185,6 @@ class AcordController(Controller):
             raise ValueError(
                 f"observation has {base.shape[0]} entries, the policy expects {self._base_dim}"
             )
-        # The network sees the scaled observation (the head writes it) and then k, written
-        # when k or the forward pass changes (nothing else writes there).
-        k = self.k
-        if self._k_in[0] is not run or self._k_in[1] is not k:
-            run.x[self._base_dim :] = k
-            self._k_in = (run, k)
         # The policy's head: its tracing rules, action repeat, frame, speed cap and low-pass
         # filter (each off for one trained without), exactly as training applied them.
         action = head.serve(base, run)
@@ -174,4 +193,5 @@ class AcordController(Controller):
         return np.array(action, dtype=np.float32)
 
     def diagnostics(self) -> dict[str, float | list[float]]:
-        return {"k": self.k.tolist()}  # float32 values as Python floats, as astype(float)
+        values = self._k_values  # float32 values as Python floats, as astype(float)
+        return {"k": self.k.tolist() if values is None else list(values)}

@@ -42,6 +42,7 @@ from acord_bench.policies.head_manifest import (
 )
 from acord_bench.policies.head_observation import (
     LOOKAHEAD,
+    layout,
     observation_scale,
     previous_action,
     scale_observation,
@@ -224,6 +225,14 @@ class HeadRun:
         self._shape = (len(head.observation_scale),)
         self._x: np.ndarray | None = None
         self._into: np.ndarray = self._entry_scale
+        # a head with no tracing rule, no held decision and a command that only clips: serve
+        # takes its whole step in one place (the same operations: _forward, command_values)
+        self._plain = (
+            not (head.corner_hold or head.settle_first)
+            and head.action_repeat == 1
+            and self._command.clips_only
+        )
+        self._tip_z = layout()["tip_position"].start + 2
 
     def reset(self) -> None:
         self.rules.reset()
@@ -277,6 +286,8 @@ class HeadRun:
         entries of its own, ACORD's k, writes them after these). The same operations, bit for
         bit (``tests/policies/test_head.py`` checks it)."""
         if type(raw) is np.ndarray and raw.dtype is _F32 and raw.shape == self._shape:
+            if self._plain:
+                return self._serve_plain(raw, network)
             shown = self.rules.show(raw)  # raw itself where the rules change nothing
         else:
             shown = self.rules.observe(raw)
@@ -285,6 +296,30 @@ class HeadRun:
         else:
             output = self.held(lambda: self._forward(network, shown))
         return self.command_values(output, shown)
+
+    def _serve_plain(self, raw: np.ndarray, network: NetworkRun) -> list[float]:
+        """:meth:`serve` of a plain head (see ``_plain``) on a flat float32 observation: the
+        rules' touch (TracingRules.show), the product (_forward) and the clip of the output
+        (command_values, PolicyCommand.values), in one call."""
+        if raw.item(self._tip_z) <= 0.0:
+            self.rules.touched = True
+        x = network.x
+        if x is not self._x:
+            self._into = x[: len(self._entry_scale)]
+            self._x = x
+        picked = self._picked
+        np.multiply(raw if picked is None else raw[picked], self._entry_scale, out=self._into)
+        output = network()
+        if type(output) is np.ndarray and output.dtype is _F32 and output.shape == (2,):
+            # np.clip(a, -1, 1), NaN and -0.0 passed as numpy passes them
+            v2, v3 = output.tolist()
+            return [
+                0.0,
+                0.0,
+                -1.0 if v2 < -1.0 else 1.0 if v2 > 1.0 else v2,
+                -1.0 if v3 < -1.0 else 1.0 if v3 > 1.0 else v3,
+            ]
+        return self.command_values(output, raw)
 
     def _forward(self, network: NetworkRun, shown: np.ndarray) -> np.ndarray:
         # network_input's product, written where the network reads it (the view of its

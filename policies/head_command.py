@@ -170,6 +170,12 @@ class PolicyCommand:
         object.__setattr__(self, "_w", named["waypoints"].start)
         object.__setattr__(self, "_p", named["previous_action"].start)
 
+    @property
+    def clips_only(self) -> bool:
+        """Whether the command is the action clipped to [-1, 1] and nothing more (the world
+        frame, no cap, no filter)."""
+        return self._plain
+
     def __call__(self, action: np.ndarray, observation: np.ndarray) -> np.ndarray:
         """The command sent for the raw painting ``observation`` acted on."""
         values = np.asarray(action, dtype=np.float32).reshape(-1).tolist()
