@@ -116,3 +116,21 @@ def test_the_scored_trace_is_the_full_traces_scored_columns(
     assert timeless(scored.scores) == timeless(full.scores)
     assert scored.paint is not None and full.paint is not None
     assert np.array_equal(scored.paint, full.paint)
+
+
+def test_a_scored_trace_asks_for_no_diagnostics() -> None:
+    from acord_bench.controllers.tracer import TracerController
+
+    class Asked(TracerController):
+        asked = 0
+
+        def diagnostics(self) -> dict[str, float | list[float]]:
+            Asked.asked += 1
+            return {"asked": float(Asked.asked)}
+
+    kwargs: dict[str, Any] = {"env_kwargs": {"max_steps": 12}}
+    scored = run_episode(Asked(), "heart", "steady", 0, trace="scored", **kwargs)
+    assert Asked.asked == 0 and "asked" not in scored.trace
+    full = run_episode(Asked(), "heart", "steady", 0, **kwargs)
+    assert Asked.asked == full.steps == 12
+    assert full.trace["asked"].tolist() == [float(n) for n in range(1, 13)]
