@@ -345,11 +345,12 @@ class PaintingEnv(gym.Env):
         self.steps = steps = steps + 1
         self._previous = [ax, ay, az, ap]
         tx, ty, tz = world._tip  # world.tip_values(), read here
+        tracker = self.tracker
         if self.paint_enabled:
             pitch = world._pitch
-            # The handle leans toward the robot (-x) at pitch >= 0, away from it otherwise
-            # (_LEAN_BACK, _LEAN_FORWARD). The brush's step and, in the same compiled call,
-            # the window a person sees.
+            # The handle leans from the tip toward the robot (-x) at pitch >= 0, away from it
+            # otherwise (the brush never yaws). The brush's step and, in the same compiled
+            # call, the window a person sees and the tracker's update.
             self._touching, cut = self.brush.touch_and_look(
                 tx,
                 ty,
@@ -361,10 +362,11 @@ class PaintingEnv(gym.Env):
                 self.canvas,
                 self.template,
                 WINDOW_RADIUS,
+                tracker,
             )
             self._view = None if cut is None else window_of(self.canvas, *cut)
-        tracker = self.tracker
-        tracker.update(tx, ty)
+        else:
+            tracker.update(tx, ty)
         points = tracker.points
         n = len(points)
         index = tracker.index
@@ -481,11 +483,6 @@ class PaintingEnv(gym.Env):
             "in_contact": touching,
         }
 
-
-#: Which way the handle leans from the tip in x-y, by the sign of the pitch (the brush never
-#: yaws): toward the robot (-x) at pitch >= 0, away from it otherwise.
-_LEAN_BACK = (-1.0, 0.0)
-_LEAN_FORWARD = (1.0, 0.0)
 
 _FLOAT32 = np.float32
 

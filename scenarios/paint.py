@@ -33,6 +33,7 @@ import math
 from collections.abc import Sequence
 from functools import cache
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -47,6 +48,9 @@ from acord_bench.scenarios.raster import (
     sweep_ellipse,
     sweep_hull,
 )
+
+if TYPE_CHECKING:
+    from acord_bench.scenarios.waypoints import WaypointTracker
 
 __all__ = ["Brush", "BrushParams", "Canvas", "Contact"]
 
@@ -63,6 +67,9 @@ def _nearly_same(
 
 #: :data:`.paint_kernels.FINISHED` (the compiled step did it all), without importing numba.
 _FINISHED = 0
+
+#: The compiled step's tracker arguments when it has no tracker to update: an empty table.
+_NO_TRACKER = (np.zeros((4, 0)), np.zeros(0, dtype=bool), 0, 0.0, 0.0, 0.0)
 
 #: The brush a Brush() has.
 _DEFAULT_PARAMS = BrushParams()
@@ -263,17 +270,24 @@ class Brush:
         canvas: Canvas,
         template: np.ndarray,
         radius: float,
+        tracker: WaypointTracker | None = None,
     ) -> tuple[bool, tuple[np.ndarray, np.ndarray, int, int] | None]:
         """:meth:`touch_values`, and the window a person sees of ``canvas`` after it (its
         paint and ``template``'s, copies, within ``radius`` of the tip, and its first row
         and column, as :func:`.perception.canvas_window` takes them) where the compiled step
         made it in the same call; None where the caller must make it (the env's step:
-        ``template`` on the canvas's grid, ``radius`` finite)."""
+        ``template`` a C-contiguous raster on the canvas's grid, ``radius`` finite). With
+        ``tracker``, then its :meth:`~.waypoints.WaypointTracker.update` for the tip at
+        (tx, ty), in the same compiled call where both are compiled."""
         kernels = _brush_kernels()
         if kernels is None:
-            return self.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas), None
+            touching = self.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas)
+            if tracker is not None:
+                tracker.update(tx, ty)
+            return touching, None
+        track = None if tracker is None else tracker.compiled_args()
         directions, chains = _hull_arrays()
-        status, touching, paint_window, template_window, r0, c0 = kernels.brush_step_window(
+        status, touching, window, r0, c0, index, count = kernels.brush_step_window(
             canvas.paint,
             self._buffer,
             _trig(),
@@ -291,10 +305,16 @@ class Brush:
             canvas.x_max,
             canvas.y_max,
             canvas.resolution,
+            *(_NO_TRACKER if track is None else track),
         )
+        if tracker is not None:
+            if track is not None:
+                tracker.updated(index, count)
+            else:  # the tracker in Python
+                tracker.update(tx, ty)
         if status == _FINISHED:  # the contact is in the output buffer
             self._contact = None
-            return touching, (paint_window, template_window, r0, c0)
+            return touching, (window[0], window[1], r0, c0)
         return self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas), None
 
     def _finish(

@@ -28,6 +28,8 @@ import numpy as np
 from numba import njit
 
 from acord_bench.scenarios.raster_kernels import DONE, OUTSIDE, capsule, hull
+from acord_bench.scenarios.waypoint_kernels import update
+from acord_bench.scenarios.window_kernels import cut_window, window_box
 
 #: What :func:`brush_step` returns: the step is done; the caller must stamp the hull from
 #: ``out`` (the state is the step's); the caller must run the Python step (nothing changed).
@@ -376,13 +378,6 @@ def brush_step(
 
 
 @njit(cache=True, nogil=True)
-def _bound(x: float, size: int) -> float:
-    """``x`` pulled into [-2, size + 2]: made an integer and clipped to [0, size] after, the
-    same index as Python's unbounded ``int()`` gives, without an int64 overflow."""
-    return -2.0 if x < -2.0 else size + 2.0 if x > size + 2.0 else x
-
-
-@njit(cache=True, nogil=True)
 def brush_step_window(
     paint: np.ndarray,
     buffer: np.ndarray,
@@ -401,12 +396,21 @@ def brush_step_window(
     x_max: float,
     y_max: float,
     res: float,
-) -> tuple[int, bool, np.ndarray, np.ndarray, int, int]:
+    table: np.ndarray,
+    reached: np.ndarray,
+    index: int,
+    tolerance: float,
+    near: float,
+    tolerance_sq: float,
+) -> tuple[int, bool, np.ndarray, int, int, int, int]:
     """:func:`brush_step`, then, where it finished, whether the brush touches the paper,
     :func:`.perception.canvas_window`'s copies of the painted raster and of ``template`` (on
-    its grid) within ``radius`` of the tip, and the window's first row and column (False
-    and empty copies otherwise: the caller makes the window once its stamps are done).
-    ``radius`` finite."""
+    its grid) within ``radius`` of the tip, in one (2, rows, columns) array
+    (:func:`.window_kernels.cut_window`), and the window's first row and column (False and
+    an empty array otherwise: the caller makes the window once its stamps are done);
+    then, either way, :func:`.waypoint_kernels.update` of the waypoint tracker (``table``
+    to ``tolerance_sq``; an empty table: none) for the tip at (tx, ty), its new index and
+    count last. ``radius`` finite."""
     status = brush_step(
         paint,
         buffer,
@@ -424,22 +428,9 @@ def brush_step_window(
         y_max,
         res,
     )
+    index, count = update(table, reached, index, tx, ty, tolerance, near, tolerance_sq)
     if status != FINISHED:
-        empty = np.empty((0, 0), dtype=np.bool_)
-        return status, False, empty, empty, 0, 0
-    h, w = paint.shape
-    r = (x_max - tx) / res
-    c = (y_max - ty) / res
-    span = radius / res
-    r0 = min(max(int(_bound(r - span, h)), 0), h)
-    r1 = min(max(int(_bound(r + span, h)) + 1, 0), h)
-    c0 = min(max(int(_bound(c - span, w)), 0), w)
-    c1 = min(max(int(_bound(c + span, w)) + 1, 0), w)
-    return (
-        status,
-        buffer[STATE_SIZE] != 0.0,
-        paint[r0:r1, c0:c1].copy(),
-        template[r0:r1, c0:c1].copy(),
-        r0,
-        c0,
-    )
+        return status, False, np.empty((2, 0, 0), dtype=np.bool_), 0, 0, index, count
+    r0, r1, c0, c1 = window_box(paint.shape, x_max, y_max, res, tx, ty, radius)
+    window = cut_window(paint, template, r0, r1, c0, c1)
+    return status, buffer[STATE_SIZE] != 0.0, window, r0, c0, index, count

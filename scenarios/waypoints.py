@@ -171,7 +171,7 @@ class WaypointTracker:
             self.advance(tx, ty)
             self.mark_reached(tx, ty)
             return
-        self.index, count = kernels.update(
+        index, count = kernels.update(
             self._table,
             self.reached,
             self.index,
@@ -181,6 +181,30 @@ class WaypointTracker:
             self.pass_radius_factor * self.tolerance,
             self.tolerance_sq,
         )
+        self.updated(index, count)
+
+    def compiled_args(self) -> tuple[np.ndarray, np.ndarray, int, float, float, float] | None:
+        """:func:`.waypoint_kernels.update`'s arguments but the tip's (the table, ``reached``,
+        the index, the tolerance, the pass radius, the tolerance squared), for a compiled
+        call that holds the update (then :meth:`updated`), or None where the tracker runs in
+        Python."""
+        if _kernels() is None:
+            return None
+        tolerance = self.tolerance
+        return (
+            self._table,
+            self.reached,
+            self.index,
+            tolerance,
+            self.pass_radius_factor * tolerance,
+            self.tolerance_sq,
+        )
+
+    def updated(self, index: int, count: int) -> None:
+        """What :func:`.waypoint_kernels.update` did (here or in a compiled call that holds
+        it, :meth:`.paint.Brush.touch_and_look`'s): the next waypoint is ``index``, ``count``
+        more are marked in :attr:`reached`."""
+        self.index = index
         if count:
             self.n_reached += count
             self._grid_stale = True  # the Python path's grid still holds them

@@ -368,6 +368,50 @@ def test_the_compiled_tracker_update_is_the_python_advance_and_marking(
         assert compiled.n_reached == python.n_reached == int(python.reached.sum())
 
 
+@settings(max_examples=100, deadline=None)
+@given(
+    points=st.lists(st.tuples(_COORD, _COORD), min_size=2, max_size=40),
+    tips=st.lists(st.tuples(_COORD, _COORD), min_size=1, max_size=12),
+    tol_mm=st.floats(0.5, 30.0),
+    rule=st.sampled_from(["capped-bisector", "bisector", "next-segment"]),
+    python_tracker=st.booleans(),
+)
+def test_the_tracker_update_in_the_brush_step_is_the_trackers_own(
+    points: list[tuple[float, float]],
+    tips: list[tuple[float, float]],
+    tol_mm: float,
+    rule: str,
+    python_tracker: bool,
+) -> None:
+    """The env's step hands the tracker to the brush, whose compiled call holds the update:
+    the same next waypoint and the same waypoints reached, step by step, as the tracker's
+    own update (the Python one where the tracker runs in Python), and the brush's step is
+    the same as without a tracker."""
+    from acord_bench.scenarios import waypoints as waypoints_module
+    from acord_bench.scenarios.paint import Brush, Canvas
+
+    # On the canvas (centred at x = 0.55 m), the brush pressed in at every other step.
+    waypoints, tol = np.array(points) + (0.55, 0.0), tol_mm / 1000.0
+    held, own = (WaypointTracker(waypoints, tol, rule) for _ in range(2))
+    held.start()
+    own.start()
+    brushes, canvases = (Brush(), Brush()), (Canvas(), Canvas())
+    template = np.zeros(canvases[0].shape, dtype=bool)
+    with pytest.MonkeyPatch.context() as mp:
+        if python_tracker:
+            mp.setattr(waypoints_module, "_kernels", lambda: None)
+        for k, (x, y) in enumerate(tips):
+            args = (x + 0.55, y, -0.003 * (k % 2), 0.1, -1.0, 0.0, 0.05)
+            with_tracker = brushes[0].touch_and_look(*args, canvases[0], template, 0.03, held)
+            alone = brushes[1].touch_and_look(*args, canvases[1], template, 0.03)
+            own.update(x + 0.55, y)
+            assert with_tracker[0] == alone[0]
+            assert np.array_equal(canvases[0].paint, canvases[1].paint)
+            assert held.index == own.index
+            assert np.array_equal(held.reached, own.reached)
+            assert held.n_reached == own.n_reached == int(own.reached.sum())
+
+
 def test_a_tracker_refuses_an_unknown_pass_rule() -> None:
     with pytest.raises(ValueError, match="pass_rule must be one of"):
         WaypointTracker(_corner(90.0), 0.004, "nearest")

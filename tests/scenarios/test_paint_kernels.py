@@ -213,3 +213,41 @@ def test_the_window_the_compiled_step_makes_is_canvas_windows(
             assert got.paint.flags.c_contiguous and got.paint.flags.writeable
             assert not np.shares_memory(got.paint, canvas_a.paint)
     assert made > 0
+
+
+def test_the_python_step_knows_when_the_compiled_one_finished() -> None:
+    assert paint._FINISHED == kernels.FINISHED
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    shape=st.tuples(st.integers(1, 40), st.integers(1, 40)),
+    rows=st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)),
+    cols=st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)),
+    seed=st.integers(0, 2**16),
+)
+def test_the_compiled_window_cut_is_the_two_slices_copied(
+    shape: tuple[int, int], rows: tuple[float, float], cols: tuple[float, float], seed: int
+) -> None:
+    """The window the compiled step cuts (row by row, memcpy): the paint's and the
+    template's pixels in the box, in one new array, at the canvas's edges and empty too."""
+    from acord_bench.scenarios import window_kernels
+
+    rng = np.random.default_rng(seed)
+    raster, template = rng.random(shape) < 0.5, rng.random(shape) < 0.3
+    (r0, r1), (c0, c1) = (
+        sorted(round(f * n) for f in pair) for pair, n in zip((rows, cols), shape)
+    )
+    window = window_kernels.cut_window(raster, template, r0, r1, c0, c1)
+    assert window.dtype == np.bool_ and window.shape == (2, r1 - r0, c1 - c0)
+    assert window.flags.c_contiguous and window.flags.writeable
+    assert np.array_equal(window[0], raster[r0:r1, c0:c1])
+    assert np.array_equal(window[1], template[r0:r1, c0:c1])
+    assert not np.shares_memory(window, raster) and not np.shares_memory(window, template)
+
+
+def test_a_template_off_the_canvas_grid_is_refused() -> None:
+    from acord_bench.scenarios import window_kernels
+
+    with pytest.raises(ValueError, match="canvas's grid"):
+        window_kernels.cut_window(np.zeros((5, 6), bool), np.zeros((5, 7), bool), 0, 2, 0, 2)
