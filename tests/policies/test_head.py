@@ -262,3 +262,118 @@ def test_a_command_of_the_wrong_size_or_a_head_with_bad_axes_is_refused() -> Non
         PolicyHead(tuple(observation_scale().tolist()), filter_axes=(4,))
     with pytest.raises(ValueError, match="action_frame must be one of"):
         PolicyCommand(action_frame="tool")
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    turns=st.sampled_from(["tip", "path"]),
+    corner_hold=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_showing_a_flat_float32_observation_is_observing_it_without_the_copy(
+    turns: str, corner_hold: bool, seed: int
+) -> None:
+    # The same walk as above: show (the serving path) and observe (a copy every time) show
+    # the same entries and keep the same state; show hands back the raw observation itself
+    # where the rules change nothing, and never writes into it.
+    rng = np.random.default_rng(seed)
+    path = np.cumsum(rng.uniform(-0.01, 0.01, size=(32, 2)), axis=0)
+    showing, observing = (
+        TracingRules(corner_hold=corner_hold, settle_first=True, corner_turns=turns)
+        for _ in range(2)
+    )
+    tip, index, held = np.zeros(3), 0, 0
+    for _ in range(120):
+        if index < 30 and np.linalg.norm(path[index] - tip[:2]) < rng.uniform(0.0, 0.006):
+            index += 1
+        raw = np.zeros(SIZE, dtype=np.float32)
+        raw[LAYOUT["tip_position"]] = tip
+        raw[LAYOUT["waypoints"]] = (path[index : index + 2] - tip[:2]).reshape(-1)
+        before = raw.copy()
+        shown = showing.show(raw)
+        assert _same(shown, observing.observe(raw))
+        assert _same(raw, before)
+        assert showing.touched == observing.touched
+        assert showing.corners.holding == observing.corners.holding
+        if showing.corners.holding:
+            held += 1
+            assert shown is not raw
+        else:
+            assert shown is raw
+        step = shown[LAYOUT["waypoints"]][:2].astype(float)
+        tip[:2] += 0.6 * step + rng.normal(0.0, 0.0005, 2)
+        tip[2] = rng.choice([0.002, -0.001])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    action_dim=st.sampled_from([2, 4]),
+    entries=st.sampled_from([None, (2, 3), (0, 5, 2)]),
+    extra=st.sampled_from([0, 2]),
+    outputs=st.lists(st.lists(entry, min_size=4, max_size=4), min_size=1, max_size=8),
+)
+def test_a_plain_head_serves_its_step_as_act_does_to_the_bit(
+    seed: int,
+    action_dim: int,
+    entries: tuple[int, ...] | None,
+    extra: int,
+    outputs: list[list[float]],
+) -> None:
+    # A head with no rule, no repeat and a command that only clips (the paper protocol's
+    # learned policies) takes serve's one-call path; the network's outputs include NaN, -0.0
+    # and values past the clip.
+    rng = np.random.default_rng(seed)
+    head = PolicyHead(
+        tuple(observation_scale().tolist()), observation_entries=entries, action_dim=action_dim
+    )
+    network = _Network(head.input_size + extra, action_dim, rng)
+    acting, serving = head.start(), head.start()
+    assert serving._plain  # the one-call path
+    for wanted in outputs:
+        out = np.array(wanted[:action_dim], dtype=np.float32)
+        obs = rng.normal(0.0, 0.01, SIZE).astype(np.float32)
+        obs[LAYOUT["tip_position"]][2] = rng.choice([0.003, -0.001])
+        network.x[head.input_size :] = rng.uniform(0.0, 1.0, extra).astype(np.float32)
+        seen: list[np.ndarray] = []
+
+        def decide(
+            x: np.ndarray, seen: list[np.ndarray] = seen, out: np.ndarray = out
+        ) -> np.ndarray:
+            seen.append(np.asarray(x, dtype=np.float32).copy())
+            return out
+
+        expected = acting.act(obs, decide)
+        served = _ServedNetwork(network.x, out)
+        got = np.array(serving.serve(obs, served), dtype=np.float32)
+        assert _same(got, expected)
+        assert _same(served.x[: head.input_size], seen[0])
+        assert serving.rules.touched == acting.rules.touched
+
+
+class _ServedNetwork:
+    """A network whose answer is given (``out``), its input buffer ``x``."""
+
+    def __init__(self, x: np.ndarray, out: np.ndarray) -> None:
+        self.x, self.out = x, out
+
+    def __call__(self) -> np.ndarray:
+        return self.out.copy()
+
+
+@pytest.mark.parametrize("frame", ["world", "waypoint"])
+def test_the_command_is_the_same_with_numpy_s_lengths(
+    frame: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from acord_bench.policies import head_command
+
+    rng = np.random.default_rng(11)
+    command = PolicyCommand(0.5, 0.5, (0, 1), frame)
+    cases = []
+    for _ in range(400):
+        obs = _observation(rng.normal(0.0, 0.01, 4).tolist(), rng.uniform(-1, 1, 4).tolist())
+        cases.append((rng.uniform(-1.5, 1.5, 4).astype(np.float32).tolist(), obs))
+    compiled = [command.values(a, obs) for a, obs in cases]
+    numpy_s = (head_command._np_hypot64, head_command._np_hypot32)
+    monkeypatch.setattr(head_command, "_hypots", lambda: numpy_s)
+    assert [command.values(a, obs) for a, obs in cases] == compiled
