@@ -294,6 +294,8 @@ class SimulatedUser:
         """The (press, pitch) the user reads off the view (physical units; press nan while
         nothing is painted yet): :meth:`.Eye.look`, once a step (a new look every
         ``glance_interval`` seconds, the last percept between looks)."""
+        if self._state is not None:
+            self._state.catch_up(self)
         return np.array(self._eye.look(seen))
 
     @property
@@ -304,6 +306,8 @@ class SimulatedUser:
     @property
     def last_measure(self) -> StrokeMeasure:
         """What the last look measured (nothing, between looks, the look before)."""
+        if self._state is not None:
+            self._state.catch_up(self)
         return self._eye.last_measure
 
     # ---- closed-loop input ------------------------------------------------------------------
@@ -458,6 +462,8 @@ class SimulatedUser:
     def slopes(self) -> np.ndarray:
         """The user's current belief of each input's slope (normalised style per unit of x)."""
         state = self._state
+        if state is not None:
+            state.catch_up(self)
         return np.array(self._learner.slope() if state is None else state.readout()[2:4])
 
     slider_slopes = slopes
@@ -471,6 +477,7 @@ class SimulatedUser:
             perceived, slopes = list(self._perceived), list(self._learner.slope())
             request = list(self._request)
         else:
+            state.catch_up(self)
             p0, p1, b0, b1, r0, r1 = state.readout()
             perceived, slopes, request = [p0, p1], [b0, b1], [r0, r1]
         out: dict[str, float | list[float]] = {

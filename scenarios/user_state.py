@@ -11,6 +11,7 @@ keeps the same numbers in :mod:`.user_learning`'s objects, and the two give the 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Callable
@@ -20,6 +21,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from acord_bench.scenarios.inputs import InputKind
+from acord_bench.scenarios.perception import CanvasWindow, Seen
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.stroke_measure import NUMPY_KERNELS_ENV
 from acord_bench.scenarios.user_draws import BLOCK, PER_STEP, StepDraws
@@ -27,7 +29,6 @@ from acord_bench.scenarios.user_learning import History, Pair, SliderDoubt, Slop
 
 if TYPE_CHECKING:
     from acord_bench.scenarios.intents import CompensatingIntent
-    from acord_bench.scenarios.perception import Seen
     from acord_bench.scenarios.user_eye import Eye
 
 #: What ``last_corruption`` reads for each of the compiled step's corruption codes.
@@ -65,6 +66,8 @@ class ResetUser(Protocol):
     _low: Pair
     _high: Pair
     _span: Pair
+    _hands_free: bool
+    _compensating: CompensatingIntent | None
     _lapse_chance: float
     _lookback: float
     _done_below: float
@@ -75,12 +78,10 @@ class StepUser(ResetUser, Protocol):
     """What :meth:`StepState.act` reads and sets of a simulated user each step."""
 
     _eye: Eye
-    _compensating: CompensatingIntent | None
     _extra: list[float]
     _asked_t: float
     _asked_progress: float
     _asked: Pair
-    _hands_free: bool
     _last_out: Pair | None
     last_effort: float
     last_moving: bool
@@ -172,36 +173,83 @@ class StepState:
         self.counts = np.zeros(k.N_HISTORIES, dtype=np.int64)
         self.args: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.flat, self.hist, self.counts)
         self.step = k.step
+        # A hand-free user who does not compensate: nothing of their step shows until their
+        # percepts are read (the input is none, the request unchanged by what they see), so
+        # the steps wait, kept as they came, and run in order when they are
+        # (:meth:`catch_up`; a sweep's scored episodes never read them)
+        self.lazy = user._hands_free and user._compensating is None
+        self.waiting: list[
+            tuple[float, int, Pair | None, tuple[float, float] | None, float, Seen | None]
+        ] = []
+        self._next_glance = -math.inf  # when a waiting step's look glances (Eye.next_glance)
 
     def act(self, user: StepUser, seen: Seen, t: float) -> np.ndarray | None:
         """:meth:`SimulatedUser.act` at ``t``: the step's draws (a row of this state's), the
         look, then the step compiled (:func:`.user_kernels.step`, the same bits), which keeps
-        a path intent's wants."""
-        draws, step = self.draws, self.step
+        a path intent's wants. A hand-free user's step waits (:attr:`lazy`)."""
+        draws = self.draws
         row = draws.next  # StepDraws.take, inline
         if row == BLOCK:
             draws.fill()
             row = 0
         draws.next = row + 1
+        if self.lazy:  # kept as it came, for when something reads what they perceived
+            user.last_effort, user._last_out, user.last_moving = 0.0, None, False
+            user.last_correction = False
+            asked = None  # the want intended() was just asked, if it is this step's
+            if t == user._asked_t and seen.progress == user._asked_progress:
+                asked = user._asked if user._want is not None else None
+            look = None
+            if t >= self._next_glance - 1e-9:  # this step's look glances: its view, kept
+                self._next_glance = t + user.persona.glance_interval
+                look = _kept(seen)
+            self.waiting.append((t, row, asked, seen.tip_xy, seen.progress, look))
+            return None
+        return self._step(user, t, row, None, seen.tip_xy, seen.progress, seen)
+
+    def catch_up(self, user: StepUser) -> None:
+        """Run the steps a hand-free user has waiting, in order (before anything reads their
+        percepts: :meth:`SimulatedUser.diagnostics`, ``slopes``, ``last_measure``)."""
+        waiting = self.waiting
+        if waiting:
+            for t, row, asked, tip, progress, look in waiting:
+                self._step(user, t, row, asked, tip, progress, look)
+            waiting.clear()
+
+    def _step(
+        self,
+        user: StepUser,
+        t: float,
+        row: int,
+        asked: Pair | None,
+        tip: tuple[float, float] | None,
+        progress: float,
+        seen: Seen | None,
+    ) -> np.ndarray | None:
+        """The step at ``t`` after its draws (row ``row``): the look (``tip``, and ``seen``
+        when a glance is due), the want (``asked``: the want intended() was asked for this
+        step, if known), the compiled step and the counts."""
         eye = user._eye  # Eye.look, its glance when one is due
-        tip = seen.tip_xy
         if tip is not None:
             eye.trail.append(tip)
         if t < eye.next_glance - 1e-9:
             style = eye.seen_style
         else:
+            assert seen is not None  # a waiting step's look is kept where it glances
             style = eye.glance(seen, t)
             if user._compensating is not None:
                 self.set_extra(user._extra)  # this look's extra, for the request acted on
         want = user._want
-        if want is None:  # the request itself, made here
-            user._progress.add(t, float(seen.progress))
+        if asked is not None:
+            w0, w1 = asked
+        elif want is None:  # the request itself, made here
+            user._progress.add(t, float(progress))
             w0, w1 = user._acted_physical(t)
-        elif t == user._asked_t and seen.progress == user._asked_progress:
+        elif t == user._asked_t and progress == user._asked_progress:
             w0, w1 = user._asked
         else:
-            w0, w1 = want(float(seen.progress))
-        out0, out1, effort, flags = step(*self.args, row, t, style[0], style[1], w0, w1)
+            w0, w1 = want(float(progress))
+        out0, out1, effort, flags = self.step(*self.args, row, t, style[0], style[1], w0, w1)
         if flags & 8:  # user_kernels.F_FULL: a history has room for one sample only
             self.grow()
         if user._hands_free:
@@ -236,6 +284,19 @@ class StepState:
     def set_extra(self, extra: list[float]) -> None:
         """A compensating user's extra (press m, pitch rad), as their last look left it."""
         self._extra[:] = extra
+
+
+def _kept(seen: Seen) -> Seen:
+    """``seen`` with copies of its window's rasters (a waiting step's glance reads them as
+    they were)."""
+    window = seen.window
+    if window is None:
+        return seen
+    template = None if window.template is None else window.template.copy()
+    kept = CanvasWindow(
+        window.paint.copy(), template, window.x_max, window.y_max, window.resolution
+    )
+    return dataclasses.replace(seen, window=kept)
 
 
 __all__ = ["CORRUPTIONS", "START_CAPACITY", "ResetUser", "StepState", "StepUser", "compiled_step"]

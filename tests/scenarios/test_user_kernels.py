@@ -5,6 +5,7 @@ intents and views, in closed loop with a fake plant."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import struct
 from typing import Any
 
@@ -220,3 +221,50 @@ def test_a_time_based_intent_is_asked_at_the_time_and_a_path_one_at_the_progress
         u.reset(0, "sliders", DT)
         assert u.intended(t, progress).tolist() == list(intent.pair_at(t, progress))
         assert u.intended(t, progress).tolist() == [0.006, 0.3]
+
+
+@pytest.mark.parametrize("kind", ["none", "menu"])
+@pytest.mark.parametrize("every", [1, 4, 1000])
+def test_a_hand_free_users_waiting_steps_give_the_python_steps_bits_when_read(
+    kind: str, every: int
+) -> None:
+    # their steps wait until something reads what they perceived (a sweep never does); read
+    # every few steps, or once at the end, they are the Python step's, even when the env has
+    # reused the window's rasters since (a waiting glance keeps copies)
+    from acord_bench.scenarios.canvas import Canvas
+    from acord_bench.scenarios.perception import canvas_window
+    from acord_bench.scenarios.raster import stroke_polyline
+
+    cv = Canvas(center_xy=(0.0, 0.0), size_m=(0.08, 0.08))
+    template = np.zeros(cv.shape, dtype=bool)
+    line = np.array([[-0.035, -0.01], [0.035, 0.012]])
+    stroke_polyline(template, cv.world_to_pixel(line), 0.00075 / cv.resolution)
+    intent = StepsIntent("s", "", points=(0.0, 0.5), styles=((0.002, 0.0), (0.006, 0.3)))
+    compiled, plain = _pair(load_persona("careful"), intent)
+    compiled.reset(7, kind, DT)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(simulated_user, "compiled_step", lambda: None)
+        plain.reset(7, kind, DT)
+    assert compiled._state is not None and compiled._state.lazy
+    for i in range(90):
+        t, x = i * DT, -0.03 + 0.0007 * i
+        tip = (x, -0.01 + 0.022 * (x + 0.035) / 0.07 + 0.0004 * math.sin(i))
+        stroke_polyline(cv.paint, cv.world_to_pixel(np.array([tip, tip])), 0.002 / cv.resolution)
+        outs = []
+        for u in (compiled, plain):
+            window = canvas_window(cv, template, tip)
+            seen = Seen(t, i / 89, 0.0, 0.002 if i % 23 == 22 else 0.0, 0.1, tip, window)
+            wanted = u.intended(t, i / 89)
+            assert u.act(seen) is None
+            window.paint[:] = False  # the env's next step writing over it
+            read = i % every == every - 1 or i == 89
+            outs.append(
+                (
+                    _bits(wanted),
+                    {k: _bits(v) for k, v in u.diagnostics().items()} if read else None,
+                    _bits(u.slopes()) if read else None,
+                    _bits(dataclasses.astuple(u.last_measure)) if read else None,
+                )
+            )
+        assert outs[0] == outs[1], f"step {i}"
+    assert compiled.last_measure.sections > 0  # the glances read the stroke
