@@ -199,6 +199,8 @@ class StepState:
             asked = None  # the want intended() was just asked, if it is this step's
             if t == user._asked_t and seen.progress == user._asked_progress:
                 asked = user._asked if user._want is not None else None
+            if not self.waiting:  # where the eye is (perceive() may have looked since)
+                self._next_glance = user._eye.next_glance
             look = None
             if t >= self._next_glance - 1e-9:  # this step's look glances: its view, kept
                 self._next_glance = t + user.persona.glance_interval

@@ -256,11 +256,14 @@ def test_a_hand_free_users_waiting_steps_give_the_python_steps_bits_when_read(
             seen = Seen(t, i / 89, 0.0, 0.002 if i % 23 == 22 else 0.0, 0.1, tip, window)
             wanted = u.intended(t, i / 89)
             assert u.act(seen) is None
+            # a look of its own between steps (its glance moves the next one on)
+            looked = _bits(u.perceive(dataclasses.replace(seen, t=t + 0.31))) if i == 40 else None
             window.paint[:] = False  # the env's next step writing over it
             read = i % every == every - 1 or i == 89
             outs.append(
                 (
                     _bits(wanted),
+                    looked,
                     {k: _bits(v) for k, v in u.diagnostics().items()} if read else None,
                     _bits(u.slopes()) if read else None,
                     _bits(dataclasses.astuple(u.last_measure)) if read else None,
