@@ -17,6 +17,7 @@ from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cache
+from types import ModuleType
 
 import numpy as np
 
@@ -24,6 +25,8 @@ from acord_bench.policies.head_manifest import ACTION_FRAMES
 from acord_bench.policies.head_observation import layout, waypoint_direction
 
 __all__ = ["HeldDecision", "PolicyCommand", "cap_speed", "low_pass", "waypoint_frame_to_world"]
+
+_F32 = np.dtype(np.float32)
 
 
 #: An x-y pair whose ``x * x + y * y`` is below this share of a length's square is surely no
@@ -45,17 +48,26 @@ def _np_hypot32(x: float, y: float) -> float:
 
 
 @cache
-def _hypots() -> tuple[Hypot, Hypot]:
-    """``np.hypot`` of two float64 numbers and of two float32 values (as floats, in and
-    out): the compiled twins (:mod:`.head_kernels`, imported on the first length taken), or
-    numpy's where numba is missing or ``ACORD_BENCH_NUMPY_KERNELS=1``. The same bits."""
+def _kernels() -> ModuleType | None:
+    """The compiled command and lengths (:mod:`.head_kernels`, imported on the first command
+    made), or None where numba is missing or ``ACORD_BENCH_NUMPY_KERNELS=1``. The same
+    bits."""
     if os.environ.get("ACORD_BENCH_NUMPY_KERNELS", "") not in ("", "0"):
-        return _np_hypot64, _np_hypot32
+        return None
     try:
         from acord_bench.policies import head_kernels
     except ImportError:
+        return None
+    return head_kernels
+
+
+def _hypots() -> tuple[Hypot, Hypot]:
+    """``np.hypot`` of two float64 numbers and of two float32 values (as floats, in and
+    out): the compiled twins where :func:`_kernels` has them, else numpy's."""
+    kernels = _kernels()
+    if kernels is None:
         return _np_hypot64, _np_hypot32
-    return head_kernels.hypot64, head_kernels.hypot32
+    return kernels.hypot64, kernels.hypot32
 
 
 def _frame_xy(
@@ -147,6 +159,7 @@ class PolicyCommand:
     _cap_sq: float = field(init=False, repr=False, compare=False)
     _w: int = field(init=False, repr=False, compare=False)
     _p: int = field(init=False, repr=False, compare=False)
+    _axis_bits: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.action_frame not in ACTION_FRAMES:
@@ -169,6 +182,7 @@ class PolicyCommand:
         named = layout()
         object.__setattr__(self, "_w", named["waypoints"].start)
         object.__setattr__(self, "_p", named["previous_action"].start)
+        object.__setattr__(self, "_axis_bits", sum(1 << a for a in axes))
 
     @property
     def clips_only(self) -> bool:
@@ -195,6 +209,9 @@ class PolicyCommand:
             if type(observation) is np.ndarray and observation.ndim == 1
             else np.asarray(observation).reshape(-1)
         )
+        kernels = _kernels()
+        if kernels is not None and flat.dtype is _F32:  # a painting observation's floats
+            return self._compiled(kernels, a, flat)
         hypot64, hypot32 = _hypots()
         if self._waypoint:
             # unit_xy and the frame, each length the twin's of np.hypot
@@ -228,6 +245,36 @@ class PolicyCommand:
             for i, value in zip(axes, filtered, strict=True):
                 a[i] = value
         return a
+
+    def _compiled(self, kernels: ModuleType, a: list[float], flat: np.ndarray) -> list[float]:
+        """:meth:`values` after the clip, by the compiled twin (:func:`.head_kernels.command`)."""
+        waypoint, filtering, cap = self._waypoint, bool(self.action_filter), self.speed_cap
+        w, p = self._w, self._p
+        r0, r1 = (flat.item(w), flat.item(w + 1)) if waypoint else (0.0, 0.0)
+        p0, p1, p2, p3 = flat[p : p + 4].tolist() if filtering else (0.0, 0.0, 0.0, 0.0)
+        return list(
+            kernels.command(
+                a[0],
+                a[1],
+                a[2],
+                a[3],
+                r0,
+                r1,
+                p0,
+                p1,
+                p2,
+                p3,
+                waypoint,
+                cap is not None,
+                0.0 if cap is None else cap,
+                self._cap_sq,
+                filtering,
+                float(self._beta),
+                float(self._rest),
+                self._axis_bits,
+                _SURELY_SHORTER,
+            )
+        )
 
 
 class HeldDecision:

@@ -4,11 +4,14 @@ observation; a malformed output or head is refused."""
 
 from __future__ import annotations
 
+from unittest import mock
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from acord_bench.policies import head_command
 from acord_bench.policies.head import (
     PolicyCommand,
     PolicyHead,
@@ -85,6 +88,11 @@ def test_the_command_on_floats_is_the_array_steps_to_the_bit(
     assert _same(command(act, obs), want)
     scaled = obs * observation_scale()  # the head reads the scaled observation as well
     assert _same(command(act, scaled), _reference(command, act, scaled))
+    # the compiled command and the Python path alike (a float64 observation takes the
+    # Python path)
+    with mock.patch.object(head_command, "_kernels", lambda: None):
+        assert _same(command(act, obs), want)
+    assert _same(command(act, obs.astype(np.float64)), want)
 
 
 @settings(max_examples=100, deadline=None)
@@ -362,18 +370,21 @@ class _ServedNetwork:
 
 
 @pytest.mark.parametrize("frame", ["world", "waypoint"])
-def test_the_command_is_the_same_with_numpy_s_lengths(
-    frame: str, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("axes", [None, (0, 1), (3,)])
+def test_the_compiled_command_is_the_python_path_s_on_many_steps(
+    frame: str, axes: tuple[int, ...] | None, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from acord_bench.policies import head_command
-
+    # Policy outputs around full speed and the cap (the lengths and the shortening decide
+    # there), waypoints near and far; NaN and -0.0 compared as bits.
     rng = np.random.default_rng(11)
-    command = PolicyCommand(0.5, 0.5, (0, 1), frame)
+    command = PolicyCommand(0.5, 0.5, axes, frame)
     cases = []
-    for _ in range(400):
+    for _ in range(2000):
         obs = _observation(rng.normal(0.0, 0.01, 4).tolist(), rng.uniform(-1, 1, 4).tolist())
-        cases.append((rng.uniform(-1.5, 1.5, 4).astype(np.float32).tolist(), obs))
-    compiled = [command.values(a, obs) for a, obs in cases]
-    numpy_s = (head_command._np_hypot64, head_command._np_hypot32)
-    monkeypatch.setattr(head_command, "_hypots", lambda: numpy_s)
-    assert [command.values(a, obs) for a, obs in cases] == compiled
+        action = rng.uniform(-1.5, 1.5, 4).astype(np.float32)
+        action[: rng.integers(0, 3)] = rng.choice([0.0, -0.0, np.nan, 1.0])
+        cases.append((action.tolist(), obs))
+    compiled = [np.array(command.values(a, obs), np.float32).tobytes() for a, obs in cases]
+    monkeypatch.setattr(head_command, "_kernels", lambda: None)
+    python = [np.array(command.values(a, obs), np.float32).tobytes() for a, obs in cases]
+    assert compiled == python

@@ -1,5 +1,6 @@
 """The policy head's compiled lengths (issue 38): each is ``np.hypot`` to the bit, on any
-two floats (infinities, NaN, signed zeros, subnormals), and numpy's is taken where asked."""
+two floats (infinities, NaN, signed zeros, subnormals), and numpy's is taken where asked.
+(The compiled command is held to the array steps in ``test_head.py``.)"""
 
 from __future__ import annotations
 
@@ -57,12 +58,14 @@ def test_many_lengths_of_every_scale_agree() -> None:
 def test_numpy_s_lengths_where_the_compiled_kernels_are_turned_off(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    head_command._hypots.cache_clear()
+    head_command._kernels.cache_clear()
     try:
         monkeypatch.setenv("ACORD_BENCH_NUMPY_KERNELS", "1")
+        assert head_command._kernels() is None
         assert head_command._hypots() == (head_command._np_hypot64, head_command._np_hypot32)
-        head_command._hypots.cache_clear()
+        head_command._kernels.cache_clear()
         monkeypatch.delenv("ACORD_BENCH_NUMPY_KERNELS")
+        assert head_command._kernels() is head_kernels
         assert head_command._hypots() == (head_kernels.hypot64, head_kernels.hypot32)
     finally:
-        head_command._hypots.cache_clear()
+        head_command._kernels.cache_clear()
