@@ -5,15 +5,20 @@ that names the content of everything that decides its result (:mod:`acord_bench.
 Jobs whose key already has a result in the store are skipped, so re-running a finished sweep
 costs nothing and a killed one picks up where it stopped; rows of harness errors are run
 again. Episodes run in worker processes (:mod:`acord_bench.sweep.worker`; the local backend,
-with one worker too) or on Ray (``backend="ray"``), each under a wall-clock limit; a plug-in
-shares a worker with no other controller (:mod:`acord_bench.sweep.plugins`). The parent alone
-writes to the store, one committed row per finished episode.
+with one worker too) or on Ray (``backend="ray"``, :mod:`acord_bench.sweep.ray_backend`),
+each under a wall-clock limit; a plug-in shares a worker with no other controller
+(:mod:`acord_bench.sweep.plugins`). The parent alone writes to the store, one committed row
+per finished episode, in its main thread; a thread of its own tends the local workers, so a
+commit never keeps a worker waiting for its next job.
 
 Where a sweep's time goes, measured here (``simulate-study`` episodes, 2 workers, 2 cores): a
-worker's start-up (its first episode takes 2.5-5 s more than the next: torch, numba's cached
-kernels, the simulated user's and the policies' loading), then 0.2-2 ms idle between its
-episodes (a row is 4-6 kB pickled; the next job goes out before the row is written) and the
-parent's own work, about 2 ms of CPU an episode. A worker told to stop ends at once
+worker's start-up (its first episode takes 2-4 s more than the next: torch for a learned
+controller, numba's cached kernels, the simulated user's and the policies' loading), then
+its wait for the next job after it sent a row: 3.6 ms a job on average (p90 8.6 ms, up to
+0.1 s) while the thread that gave out the jobs also wrote the rows (a commit waits on the
+disk, 1-25 ms), 1.6 ms (p90 4.6 ms) since (medians of 4 runs of 120 episodes each, back to
+back, on a loaded host). The parent's own work is about 0.4 ms of CPU a row (its write; the
+row, 4-6 kB, unpickles in 0.03 ms). A worker told to stop ends at once
 (``worker._exit_now``): the interpreter's teardown took 1.1-1.3 s more (2.4-3.6 s on a
 loaded host), which the sweep waited for at its end. ``acord-bench perf`` reads the row
 arrivals (:func:`sweep_timeline`) to tell the fixed start-up from the steady rate.
@@ -29,13 +34,12 @@ from typing import TYPE_CHECKING, Any
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.store import EpisodeRow, ResultsStore
-from acord_bench.sweep.job import Job, content_digest
+from acord_bench.sweep.job import Job, Pending, content_digest
 from acord_bench.sweep.plan import MAX_PLANNED, Plan, plan
 from acord_bench.sweep.plugins import PLUGIN_METADATA_TIMEOUT_S, _tenant, plugin_metadata
 from acord_bench.sweep.worker import (
     _exit_cause,
     _one_thread_per_worker,
-    _run_in_worker,
     _timeout_why,
     _worker_main,
     failed_row,
@@ -186,7 +190,9 @@ def run_sweep(
     store.hold()  # no worker (any plug-in's code runs in them) can write to the store
     try:
         if backend == "ray":
-            _run_ray(todo, record, address, episode_timeout, versions)
+            from acord_bench.sweep.ray_backend import run_ray
+
+            run_ray(todo, record, address, episode_timeout, versions)
         elif backend == "local":
             _run_local(todo, record, pool_size, episode_timeout, versions)
         else:
@@ -255,23 +261,6 @@ class _Worker:
         self.conn.close()
 
 
-class _Pending:
-    """The jobs still to give out, drawn from an iterator one at a time."""
-
-    def __init__(self, jobs: Iterable[Job]) -> None:
-        self._jobs = iter(jobs)
-        self._next: Job | None = next(self._jobs, None)
-
-    def __bool__(self) -> bool:
-        return self._next is not None
-
-    def popleft(self) -> Job:
-        job = self._next
-        assert job is not None
-        self._next = next(self._jobs, None)
-        return job
-
-
 def _run_local(
     todo: Iterable[Job],
     record: Callable[[EpisodeRow, int], None],
@@ -279,19 +268,98 @@ def _run_local(
     timeout: float | None,
     versions: Mapping[str, str],
 ) -> None:
+    """The local backend: ``workers`` worker processes, tended by a thread of their own
+    (:func:`_tend`), which gives a finished worker its next job the moment its row comes and
+    hands the row over; this thread, the store's, writes the rows in the order they came. A
+    row's commit waits on the disk (10-25 ms here, against 100-450 ms an episode): when the
+    thread that tends the workers also wrote the rows, a worker that finished during another
+    worker's commit idled until that commit was done (up to 40 ms, 2 ms a job in the median,
+    measured with 2 workers). Ctrl-C, SIGTERM or a failing write stops the tending thread
+    (and with it the workers); the rows it had handed over are written first."""
+    import queue
+    import threading
+    from multiprocessing.connection import Pipe
+
+    came: queue.SimpleQueue[tuple[EpisodeRow, int] | BaseException | None] = queue.SimpleQueue()
+    wake, woken = Pipe(duplex=False)  # (read end, write end): stopping wakes the thread
+    stopping = threading.Event()
+
+    def tend() -> None:
+        try:
+            _tend(
+                todo,
+                lambda row, slot: came.put((row, slot)),
+                workers,
+                timeout,
+                versions,
+                stopping,
+                wake,
+            )
+        except BaseException as exc:  # the store's thread raises it
+            came.put(exc)
+        else:
+            came.put(None)
+
+    thread = threading.Thread(target=tend, name="acord-bench-workers", daemon=True)
+    thread.start()
+    finished = False
+    try:
+        while True:
+            item = came.get()
+            if item is None:
+                finished = True
+                return
+            if isinstance(item, BaseException):
+                finished = True  # the tending thread has stopped, and its workers
+                raise item
+            record(*item)
+    except KeyboardInterrupt:
+        _stop_tending(thread, stopping, woken)
+        # the episodes that finished before the interruption are results: kept
+        while not came.empty():
+            item = came.get()
+            if isinstance(item, tuple):
+                record(*item)
+        raise
+    finally:
+        if not finished:
+            _stop_tending(thread, stopping, woken)
+
+
+def _stop_tending(thread: Any, stopping: Any, woken: Any) -> None:
+    """Tell the tending thread to stop (it stops the workers) and wait until it has."""
+    stopping.set()
+    with contextlib.suppress(OSError):
+        woken.send(None)
+    thread.join()
+
+
+def _tend(
+    todo: Iterable[Job],
+    handover: Callable[[EpisodeRow, int], None],
+    workers: int,
+    timeout: float | None,
+    versions: Mapping[str, str],
+    stopping: Any,
+    wake: Any,
+) -> None:
+    """Give out ``todo`` to ``workers`` worker processes until every job has its row or
+    ``stopping`` is set (``wake`` then has something to read); each row, a finished
+    episode's or one this makes for an episode that could not finish, goes to
+    ``handover`` (row, worker slot). The workers are stopped when it returns."""
     import multiprocessing as mp
     import time
     from multiprocessing.connection import wait as wait_ready
 
     context = mp.get_context("spawn")  # no inherited PyBullet clients or torch threads
-    pending = _Pending(todo)
+    pending = Pending(todo)
     pool: list[_Worker] = []
     try:
         pool = [_Worker(context, versions) for _ in range(workers)]
 
         def dispatch() -> None:
             for i, w in enumerate(pool):
-                while w.job is None and pending:
+                while w.job is None and pending and not stopping.is_set():
                     job = pending.popleft()
                     if w.tenant is not None and w.tenant != _tenant(job):
                         # Another controller's code ran here: a fresh process for this one.
@@ -301,9 +369,9 @@ def _run_local(
                         w.stop(kill=True)
                         pool[i] = w = _Worker(context, versions)
                         if not w.give(job):
-                            record(failed_row(job, _exit_cause(w.proc.exitcode), versions), -1)
+                            handover(failed_row(job, _exit_cause(w.proc.exitcode), versions), -1)
 
-        while pending or any(w.job is not None for w in pool):
+        while (pending or any(w.job is not None for w in pool)) and not stopping.is_set():
             dispatch()
             busy = [w for w in pool if w.job is not None]
             if not busy:
@@ -314,9 +382,8 @@ def _run_local(
                 if timeout is None
                 else max(0.0, min(min(w.started + timeout for w in busy) - now, 1.0))
             )
-            wait_ready([w.conn for w in busy] + [w.proc.sentinel for w in busy], wait_s)
-            # A finished worker gets its next job before its row is written (the row's
-            # commit waits on the disk), so no worker idles on the parent's store writes.
+            wait_ready([w.conn for w in busy] + [w.proc.sentinel for w in busy] + [wake], wait_s)
+            # A finished worker gets its next job before its row is handed over.
             done: list[tuple[EpisodeRow, int]] = []
             for i, w in enumerate(pool):
                 if w.job is None:
@@ -338,18 +405,18 @@ def _run_local(
                     pool[i] = _Worker(context, versions) if pending else w
                     if pool[i] is w:
                         w.job = None
-                    record(failed_row(job, cause, versions), i)
+                    handover(failed_row(job, cause, versions), i)
                 elif timeout is not None and time.monotonic() - w.started > timeout:
                     w.stop(kill=True)
                     pool[i] = _Worker(context, versions) if pending else w
                     if pool[i] is w:
                         w.job = None
-                    record(failed_row(job, _timeout_why(timeout), versions), i)
+                    handover(failed_row(job, _timeout_why(timeout), versions), i)
             try:
                 dispatch()
             finally:
                 for row, i in done:
-                    record(row, i)
+                    handover(row, i)
     finally:
         for w in pool:  # every idle worker told to exit first, so they wind down together
             if w.job is None:
@@ -357,111 +424,6 @@ def _run_local(
                     w.conn.send(None)
         for w in pool:
             w.stop(kill=not w.proc.is_alive() or w.job is not None)
-
-
-def _ray_job(job: Job, versions: dict[str, str]) -> EpisodeRow:
-    """``run_job`` on a Ray worker; a plug-in's sys.exit becomes a failed row."""
-    try:
-        return _run_in_worker(job, versions)
-    except SystemExit as exc:
-        why = f"crashed: the controller called sys.exit({exc.code!r})"
-        return failed_row(job, why, versions)
-
-
-def _run_ray(
-    todo: Iterable[Job],
-    record: Callable[[EpisodeRow, int], None],
-    address: str | None,
-    timeout: float | None,
-    versions: Mapping[str, str],
-) -> None:
-    import time
-
-    try:
-        import ray
-    except ImportError as exc:
-        raise AcordBenchError(
-            "the ray backend needs Ray: pip install 'acord-bench[ray]' (or pip install ray)"
-        ) from exc
-    started_here = not ray.is_initialized()
-    if started_here:
-        if address is not None:
-            _check_reachable(address)
-        ray.init(
-            address=address, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True
-        )
-    try:
-        remote = ray.remote(max_retries=0)(_ray_job)
-        # A plug-in's episode gets a Ray worker process of its own (it exits after the
-        # task), so its code never shares a process with another controller's episode.
-        isolated = ray.remote(max_retries=0, max_calls=1)(_ray_job)
-        # Keep no more in flight than the cluster has CPUs, so a task's submission time is
-        # about its start time and the wall-clock limit can be kept from here.
-        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        stamp = ray.put(dict(versions))  # sent to the cluster once, not with every task
-        pending = _Pending(todo)
-        refs: dict[Any, tuple[Job, float]] = {}
-        while pending or refs:
-            while pending and len(refs) < slots:
-                job = pending.popleft()
-                task = remote if _tenant(job) == "built-in" else isolated
-                refs[task.remote(job, stamp)] = (job, time.monotonic())
-            ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
-            done: list[EpisodeRow] = []
-            for ref in ready:
-                job, _start = refs.pop(ref)
-                try:
-                    done.append(ray.get(ref))
-                except Exception as exc:  # a lost worker: record it, keep the rest
-                    done.append(
-                        failed_row(
-                            job, f"crashed: ray task failed: {type(exc).__name__}: {exc}", versions
-                        )
-                    )
-            try:  # the freed slots get their next tasks before the rows are written
-                while pending and len(refs) < slots:
-                    job = pending.popleft()
-                    task = remote if _tenant(job) == "built-in" else isolated
-                    refs[task.remote(job, stamp)] = (job, time.monotonic())
-            finally:
-                for row in done:
-                    record(row, -1)
-            if timeout is not None:
-                now = time.monotonic()
-                for ref, (job, start) in list(refs.items()):
-                    if now - start > timeout:
-                        ray.cancel(ref, force=True)
-                        refs.pop(ref)
-                        record(failed_row(job, _timeout_why(timeout), versions), -1)
-    finally:
-        if started_here:
-            ray.shutdown()
-
-
-def _check_reachable(address: str, timeout: float = 5.0) -> None:
-    """Refuse, within ``timeout`` s, a Ray address ``host:port`` (or ``ray://host:port``) that
-    nothing answers on: Ray itself would retry for minutes. ``auto`` and ``local`` pass."""
-    import socket
-
-    text = address.strip()
-    if text in ("auto", "local"):
-        return
-    hostport = text.split("://", 1)[-1].rstrip("/")
-    host, sep, port = hostport.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise AcordBenchError(
-            f"--address {address!r} is not host:port (or ray://host:port, "
-            "auto, local); give the address `ray start --head` printed"
-        )
-    try:
-        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
-            pass
-    except OSError as exc:
-        raise AcordBenchError(
-            f"nothing answers at the Ray address {address!r} "
-            f"({exc.strerror or exc}); start the cluster (`ray start "
-            "--head`) or check --address"
-        ) from None
 
 
 def select_rows(store: ResultsStore, jobs: Iterable[Job]) -> list[EpisodeRow]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -127,3 +127,20 @@ class Job:
             f"{name}|{self.controller}|{self.scenario_label or self.scenario}|"
             f"{self.user_label or self.user}|{self.seed}|{digest}"
         )
+
+
+class Pending:
+    """The jobs still to give out, drawn from an iterator one at a time."""
+
+    def __init__(self, jobs: Iterable[Job]) -> None:
+        self._jobs = iter(jobs)
+        self._next: Job | None = next(self._jobs, None)
+
+    def __bool__(self) -> bool:
+        return self._next is not None
+
+    def popleft(self) -> Job:
+        job = self._next
+        assert job is not None
+        self._next = next(self._jobs, None)
+        return job

@@ -1,0 +1,120 @@
+"""The Ray backend of :func:`~acord_bench.sweep.engine.run_sweep`: each episode a Ray task
+(a plug-in's in a Ray worker process of its own), no more in flight than the cluster has CPUs,
+each under the sweep's wall-clock limit; and the check that an address answers before Ray is
+asked to join it."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+from acord_bench.errors import AcordBenchError
+from acord_bench.store import EpisodeRow
+from acord_bench.sweep.job import Job, Pending
+from acord_bench.sweep.plugins import _tenant
+from acord_bench.sweep.worker import _run_in_worker, _timeout_why, failed_row
+
+
+def _ray_job(job: Job, versions: dict[str, str]) -> EpisodeRow:
+    """``run_job`` on a Ray worker; a plug-in's sys.exit becomes a failed row."""
+    try:
+        return _run_in_worker(job, versions)
+    except SystemExit as exc:
+        why = f"crashed: the controller called sys.exit({exc.code!r})"
+        return failed_row(job, why, versions)
+
+
+def run_ray(
+    todo: Iterable[Job],
+    record: Callable[[EpisodeRow, int], None],
+    address: str | None,
+    timeout: float | None,
+    versions: Mapping[str, str],
+) -> None:
+    import time
+
+    try:
+        import ray
+    except ImportError as exc:
+        raise AcordBenchError(
+            "the ray backend needs Ray: pip install 'acord-bench[ray]' (or pip install ray)"
+        ) from exc
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address is not None:
+            check_reachable(address)
+        ray.init(
+            address=address, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True
+        )
+    try:
+        remote = ray.remote(max_retries=0)(_ray_job)
+        # A plug-in's episode gets a Ray worker process of its own (it exits after the
+        # task), so its code never shares a process with another controller's episode.
+        isolated = ray.remote(max_retries=0, max_calls=1)(_ray_job)
+        # Keep no more in flight than the cluster has CPUs, so a task's submission time is
+        # about its start time and the wall-clock limit can be kept from here.
+        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        stamp = ray.put(dict(versions))  # sent to the cluster once, not with every task
+        pending = Pending(todo)
+        refs: dict[Any, tuple[Job, float]] = {}
+        while pending or refs:
+            while pending and len(refs) < slots:
+                job = pending.popleft()
+                task = remote if _tenant(job) == "built-in" else isolated
+                refs[task.remote(job, stamp)] = (job, time.monotonic())
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
+            done: list[EpisodeRow] = []
+            for ref in ready:
+                job, _start = refs.pop(ref)
+                try:
+                    done.append(ray.get(ref))
+                except Exception as exc:  # a lost worker: record it, keep the rest
+                    done.append(
+                        failed_row(
+                            job, f"crashed: ray task failed: {type(exc).__name__}: {exc}", versions
+                        )
+                    )
+            try:  # the freed slots get their next tasks before the rows are written
+                while pending and len(refs) < slots:
+                    job = pending.popleft()
+                    task = remote if _tenant(job) == "built-in" else isolated
+                    refs[task.remote(job, stamp)] = (job, time.monotonic())
+            finally:
+                for row in done:
+                    record(row, -1)
+            if timeout is not None:
+                now = time.monotonic()
+                for ref, (job, start) in list(refs.items()):
+                    if now - start > timeout:
+                        ray.cancel(ref, force=True)
+                        refs.pop(ref)
+                        record(failed_row(job, _timeout_why(timeout), versions), -1)
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Refuse, within ``timeout`` s, a Ray address ``host:port`` (or ``ray://host:port``) that
+    nothing answers on: Ray itself would retry for minutes. ``auto`` and ``local`` pass."""
+    import socket
+
+    text = address.strip()
+    if text in ("auto", "local"):
+        return
+    hostport = text.split("://", 1)[-1].rstrip("/")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise AcordBenchError(
+            f"--address {address!r} is not host:port (or ray://host:port, "
+            "auto, local); give the address `ray start --head` printed"
+        )
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise AcordBenchError(
+            f"nothing answers at the Ray address {address!r} "
+            f"({exc.strerror or exc}); start the cluster (`ray start "
+            "--head`) or check --address"
+        ) from None
