@@ -233,6 +233,14 @@ class HeadRun:
             and self._command.clips_only
         )
         self._tip_z = layout()["tip_position"].start + 2
+        # a plain head given a few entries (a style-observation policy's two) writes each
+        # product as a float into the input's float32 slots (a memoryview: the float32
+        # product of two float32 values is exact in float64, the slot's C cast rounds it
+        # once, as numpy's float32 multiply does); more go through numpy's multiply
+        self._few: tuple[tuple[int, float], ...] | None = None
+        if entries is not None and len(entries) <= 4:
+            self._few = tuple(zip(entries, self._entry_scale.tolist(), strict=True))
+        self._slots: memoryview[float] | None = None
 
     def reset(self) -> None:
         self.rules.reset()
@@ -306,9 +314,16 @@ class HeadRun:
         x = network.x
         if x is not self._x:
             self._into = x[: len(self._entry_scale)]
+            float32 = x.dtype is _F32 and x.ndim == 1 and x.flags.c_contiguous
+            self._slots = x.data.cast("B").cast("f") if float32 else None
             self._x = x
-        picked = self._picked
-        np.multiply(raw if picked is None else raw[picked], self._entry_scale, out=self._into)
+        few, slots = self._few, self._slots
+        if few is not None and slots is not None:
+            for i, (entry, factor) in enumerate(few):
+                slots[i] = raw.item(entry) * factor
+        else:
+            picked = self._picked
+            np.multiply(raw if picked is None else raw[picked], self._entry_scale, out=self._into)
         output = network()
         if type(output) is np.ndarray and output.dtype is _F32 and output.shape == (2,):
             # np.clip(a, -1, 1), NaN and -0.0 passed as numpy passes them
@@ -327,6 +342,8 @@ class HeadRun:
         x = network.x
         if x is not self._x:
             self._into = x[: len(self._entry_scale)]
+            float32 = x.dtype is _F32 and x.ndim == 1 and x.flags.c_contiguous
+            self._slots = x.data.cast("B").cast("f") if float32 else None
             self._x = x
         picked = self._picked
         np.multiply(shown if picked is None else shown[picked], self._entry_scale, out=self._into)
