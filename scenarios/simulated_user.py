@@ -81,7 +81,8 @@ begun while moving; a menu pick counts as one). :meth:`SimulatedUser.diagnostics
 per step (``user_moving``, ``user_correction``).
 
 All randomness comes from generators seeded in :meth:`SimulatedUser.reset`, and every step
-draws the same numbers whatever happens, so the same seed gives the same input sequence.
+draws the same numbers whatever happens, so the same seed gives the same input sequence. (A
+hand-free user's steps run when their percepts are read: :class:`.user_state.StepState`.)
 
 Personas are in :mod:`acord_bench.scenarios.personas` (values and sources in
 ``data/personas.toml``), intents in :mod:`acord_bench.scenarios.intents`, and the user files
@@ -236,23 +237,21 @@ class SimulatedUser:
     def intended(self, t: float, progress: float = 0.0) -> np.ndarray:
         """The request at ``t``, ``progress`` of the path painted: physical (press m, pitch rad);
         a compensating user's includes the extra they allow themselves now, within the axes."""
-        want = self._want
-        if want is None:
+        if self._want is None:
             return np.array(self._intended(t, progress))
         self._asked_t, self._asked_progress = t, progress
-        self._asked = w0, w1 = want(progress)  # act's want, when it comes at t and progress
-        e0, e1 = self._extra
-        if not (e0 or e1):
-            return np.array((w0, w1))
-        lo, hi = self._low, self._high
-        return np.array((min(max(w0 + e0, lo[0]), hi[0]), min(max(w1 + e1, lo[1]), hi[1])))
+        self._asked = want = self._want(progress)  # act's, when it comes at t and progress
+        return np.array(self._within(*want))
 
     def intended_normalised(self, t: float, progress: float = 0.0) -> np.ndarray:
         return np.array(self._normalised(self._intended(t, progress)))
 
     def _intended(self, t: float, progress: float) -> Pair:
         want = self._want  # a built-in path intent's pair, bound once an episode
-        w0, w1 = self.intent.pair_at(t, progress) if want is None else want(progress)
+        return self._within(*(self.intent.pair_at(t, progress) if want is None else want(progress)))
+
+    def _within(self, w0: float, w1: float) -> Pair:
+        """A request with the extra a compensating user allows themselves, within the axes."""
         e0, e1 = self._extra
         if not (e0 or e1):
             return w0, w1
