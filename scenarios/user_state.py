@@ -2,7 +2,9 @@
 (:func:`.user_kernels.step`): the constants of an episode, the state that changes each step,
 and the timed histories (what the user saw, what they perceived, where their hand was, what
 they wanted), and the step itself around the compiled call (:meth:`StepState.act`: the eye's
-look, the want, the counts).
+look, the want, the counts). A hand-free user who does not compensate shows nothing of a step
+but what they perceive, so their steps wait, kept as they came, until something reads it
+(:meth:`StepState.catch_up`); a sweep's scored episode never does.
 
 :class:`~acord_bench.scenarios.simulated_user.SimulatedUser` makes one at each
 :meth:`~SimulatedUser.reset` where numba is (:func:`compiled_step`); the plain-Python path
