@@ -13,16 +13,18 @@ repeats, so a change of load on a shared host falls on both alike.
 The ceiling the first version measured was below the speed-up the sweep reached, which a
 ceiling cannot be. Two things were wrong. The sweep's figure was flattered: with one worker,
 the parent wrote each row (an SQLite commit, 10-25 ms on this disk, against 100-450 ms an
-episode) before it gave the worker its next episode, so the one-worker run idled through
-every commit, which two workers mostly hide (the engine now gives out the next episode
-first, :mod:`acord_bench.sweep.engine`). And the ceiling measured other work than the sweep
-(ACORD's episodes alone, against the leaderboard's mix of four controllers), from one loop
-alone and one pair, once each, minutes away from the sweep it was compared with, on a host
-whose load changes within a minute (two runs of the same loop alone, back to back, differed
-by 11 % here); and a loop that failed stopped perf without its reason (its errors went
-nowhere). Now the
-ceiling runs a sample of the measured sweep's own episodes, alternates alone and side by side
-with medians, starts the loops together after their start-up, and reports a loop that fails.
+episode) before it gave the worker its next episode, so the one-worker run idled through every
+commit, which two workers mostly hide (the engine now gives out the next episode first,
+:mod:`acord_bench.sweep.engine`; it now also writes the rows in a thread other than the one
+that tends the workers, so a commit no longer keeps the other worker of two waiting for its
+next job: 3.6 ms a job on average before, 1.6 ms after). And the ceiling measured other work
+than the sweep (ACORD's episodes alone, against the leaderboard's mix of four controllers),
+from one loop alone and one pair, once each, minutes away from the sweep it was compared with,
+on a host whose load changes within a minute (two runs of the same loop alone, back to back,
+differed by 11 % here); and a loop that failed stopped perf without its reason (its errors went
+nowhere). Now the ceiling runs a sample of the measured sweep's own episodes, alternates alone
+and side by side with medians, starts the loops together after their start-up, and reports a
+loop that fails.
 
 The sweep's speed-up it is set against (:mod:`~acord_bench.evaluation.perf_study`) counted
 what the ceiling leaves out: every worker's start-up (seconds: torch, numba's caches, the
