@@ -22,7 +22,7 @@ from __future__ import annotations
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 from pydantic import model_validator
 
@@ -111,10 +111,17 @@ def _data(*parts: str) -> Traversable:
 
 
 def _names(sub: str) -> list[str]:
+    return list(_shipped_names(sub))
+
+
+@lru_cache(maxsize=8)
+def _shipped_names(sub: str) -> tuple[str, ...]:
+    # The package's own data files: fixed while it runs, and listed for every episode a
+    # worker sets up (a sweep names its user by name), so listed once.
     root = _data(sub)
     if not root.is_dir():
-        return []
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+        return ()
+    return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
 
 
 def builtin_users() -> list[str]:
@@ -190,10 +197,11 @@ def parse_user(
     folder: Path | None = None,
 ) -> UserSpec:
     """A user from parsed TOML (or TOML text); relative intent paths resolve from ``folder``."""
-    if isinstance(raw, str):
-        raw = tomlfile.parse(raw, source)
     styles = styles or load_styles()
-    f = tomlfile.validate(UserFile, raw, source, context={"styles": styles})
+    if isinstance(raw, str):
+        f = _validated(UserFile, raw, source, styles)
+    else:
+        f = tomlfile.validate(UserFile, raw, source, context={"styles": styles})
     name = f.user.name or _stem(source)
 
     if f.persona is not None:
@@ -249,8 +257,21 @@ def load_intent(
     """A built-in intent by name (``steps``) or an intent file by path."""
     styles = styles or load_styles()
     text, source, _ = _locate("intent", name_or_path, "intents", builtin_intents(), base=base)
-    f = tomlfile.read_text(IntentFile, text, source, context={"styles": styles})
+    f = _validated(IntentFile, text, source, styles)
     return intent_from(f.intent, styles, _stem(source))
+
+
+_Model = TypeVar("_Model", bound=tomlfile.FileModel)
+
+
+@lru_cache(maxsize=64)
+def _validated(schema: type[_Model], text: str, source: str, styles: StyleSpace) -> _Model:
+    # A worker sets up a user for every episode, almost always from the same few files: the
+    # parse and validation (about 1 ms) is a pure function of the text, its source label and
+    # the styles, so it is done once per text. The model is frozen and what is built from
+    # it (persona, intent) is made anew each time. A file whose text changes is parsed
+    # again; an invalid one raises every time (lru_cache keeps no exceptions).
+    return tomlfile.read_text(schema, text, source, context={"styles": styles})
 
 
 __all__ = [

@@ -216,3 +216,31 @@ def test_unknown_names_suggest_close_matches():
     with pytest.raises(ConfigFileError, match="noisy-pilot") as info:
         parse_user('[user]\npersona = "noisy-pilt"\nintent = "steps"\n', source="u.toml")
     assert (info.value.path, info.value.field) == ("u.toml", "user.persona")
+
+
+def test_a_user_file_changed_between_loads_is_read_anew(tmp_path: Path):
+    # A worker parses a user's text once (issue 38); a file edited between two episodes'
+    # set-ups must still give its new persona and intent, and a file made invalid must fail.
+    f = tmp_path / "shaky.toml"
+    f.write_text(INLINE)
+    first = user_spec(f)
+    assert user_spec(f) is not first and user_spec(f) == first  # a new spec, equal
+    f.write_text(INLINE.replace("motor_noise = 0.2", "motor_noise = 0.3"))
+    assert user_spec(f).persona.motor_noise == 0.3
+    f.write_text(INLINE.replace("motor_noise = 0.2", 'motor_noise = "loud"'))
+    for _ in range(2):  # an invalid text raises every time it is read
+        with pytest.raises(ConfigFileError, match="motor_noise"):
+            user_spec(f)
+
+
+def test_an_intent_file_changed_between_loads_is_read_anew(tmp_path: Path):
+    swell = tmp_path / "swell.toml"
+    text = (
+        '[intent]\nkind = "wide-narrow"\nnarrow = "light-tilted"\nwide = "heavy-tilted"\n'
+        'period = 0.5\nwaveform = "square"\n'
+    )
+    swell.write_text(text)
+    assert load_intent(swell).at(0.0, 0.3)[0] == pytest.approx(0.008)
+    swell.write_text(text.replace('wide = "heavy-tilted"', 'wide = "medium-tilted"'))
+    changed = load_intent(swell)
+    assert changed.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("medium-tilted").press)
