@@ -17,6 +17,9 @@ Costs live in normalised style units (each axis of :class:`StyleSpace` mapped on
 from __future__ import annotations
 
 import math
+import os
+from functools import cache
+from types import ModuleType
 
 import numpy as np
 
@@ -33,6 +36,20 @@ JAVDANI_SLOPE, JAVDANI_SWITCH_M, JAVDANI_CONSTANT = 2.25, 0.07, 0.2
 # the arithmetic), each line the IEEE operations of the numpy expressions before it, in their
 # order (tests/benchmark/test_episode_equivalence.py holds episodes to the bit); the matrix
 # products and the exponential stay numpy's (their summation order and exp are numpy's own).
+
+
+@cache
+def _kernels() -> ModuleType | None:
+    """The compiled per-goal loops (:mod:`.shared_autonomy_kernels`, imported on the first
+    step), or None where numba is not installed or ``ACORD_BENCH_NUMPY_KERNELS`` asks for
+    the Python loops. Both give the same bits."""
+    if os.environ.get("ACORD_BENCH_NUMPY_KERNELS", "") not in ("", "0"):
+        return None
+    try:
+        from acord_bench.controllers import shared_autonomy_kernels
+    except ImportError:
+        return None
+    return shared_autonomy_kernels
 
 
 def huber(d: np.ndarray, delta: float) -> np.ndarray:
@@ -122,6 +139,7 @@ class SharedAutonomyController(Controller):
         self._z_at = self._pitch_at = 0  # where obs holds the tip height and pitch (reset)
         self._goal_pairs: list[tuple[float, float]] = []
         self._assist = np.zeros(2)
+        self._shifted, self._rows = np.zeros(0), np.zeros((0, 2))
         # Normalised style units per second that a full joystick deflection moves, per axis.
         self._unit_rate = np.ones(2)
         self._rate_pair = (1.0, 1.0)
@@ -162,6 +180,7 @@ class SharedAutonomyController(Controller):
         self._transition = self.transition_matrix(n, self.switch_rate * self._dt)
         self._transition_t = self._transition.T  # the same view as .T, made once
         self._assist = np.zeros(2)
+        self._shifted, self._rows = np.empty(n), np.empty((n, 2))  # the compiled step's
         layout = task.layout
         self._z_at = layout["tip_position"].start + 2
         self._pitch_at = layout["pitch"].start
@@ -277,6 +296,10 @@ class SharedAutonomyController(Controller):
         # Likelihoods only matter up to a common factor; shifting avoids underflow.
         top = max(log_lik)
         likelihood = np.exp(np.array([v - top for v in log_lik]))
+        return self._take_posterior(prior, likelihood)
+
+    def _take_posterior(self, prior: np.ndarray, likelihood: np.ndarray) -> np.ndarray:
+        """The belief from the predicted one and the likelihoods (both (n,) arrays)."""
         # filterpy's update (prior * likelihood, over its sum added left to right) on floats
         posterior = [p * q for p, q in zip(prior.tolist(), likelihood.tolist(), strict=True)]
         total = 0.0
@@ -319,6 +342,36 @@ class SharedAutonomyController(Controller):
             )
         return self._belief @ np.array(rows)
 
+    def _compiled_step(
+        self, kernels: ModuleType, style: tuple[float, float], joystick: tuple[float, float]
+    ) -> None:
+        """:meth:`_update_belief` then :meth:`_assistance`, the per-goal loops compiled
+        (:func:`.shared_autonomy_kernels.goal_terms`, the same operations), the products and
+        the exponential numpy's as there."""
+        dt, (r0, r1), (s0, s1) = self._dt, self._rate_pair, style
+        u0 = s0 + joystick[0] * r0 * dt  # as _log_likelihood's float(rate[i])
+        u1 = s1 + joystick[1] * r1 * dt
+        shifted, rows = self._shifted, self._rows
+        kernels.goal_terms(
+            self._goals,
+            s0,
+            s1,
+            u0,
+            u1,
+            self.metres_per_unit,
+            self.cost_constant,
+            self.cost_slope,
+            self.cost_switch,
+            dt,
+            self.assist_gain,
+            r0,
+            r1,
+            shifted,
+            rows,
+        )
+        self._take_posterior(self._transition_t @ self._belief, np.exp(shifted))
+        self._assist = self._belief @ rows
+
     # ------------------------------------------------------------------ the interface
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
@@ -338,8 +391,12 @@ class SharedAutonomyController(Controller):
             )
         style = self._style_of(obs)
         if math.isfinite(style[0]) and math.isfinite(style[1]):
-            self._update_belief(style, joystick)
-            self._assist = self._assistance(style)
+            kernels = _kernels()
+            if kernels is None:
+                self._update_belief(style, joystick)
+                self._assist = self._assistance(style)
+            else:
+                self._compiled_step(kernels, style, joystick)
         a, (a0, a1) = self.alpha, self._assist.tolist()
         command = (a * joystick[0] + (1.0 - a) * a0, a * joystick[1] + (1.0 - a) * a1)
         if self.task.controls_xy:

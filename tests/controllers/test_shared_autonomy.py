@@ -7,12 +7,14 @@ and a tiny closed loop integrates the commanded style rates.
 from __future__ import annotations
 
 from collections.abc import Callable
+from types import ModuleType
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from acord_bench.controllers import shared_autonomy as sa_module
 from acord_bench.controllers.base import InputKind, TaskInfo
 from acord_bench.controllers.registry import make_controller
 from acord_bench.controllers.shared_autonomy import SharedAutonomyController, huber
@@ -441,3 +443,63 @@ def test_a_shared_autonomy_episode_never_imports_filterpy() -> None:
         check=False,
     )
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
+
+
+# -- the per-goal loops compiled (issue 38): the Python loops' bits ------------------------
+
+
+def _sa_kernels() -> ModuleType:
+    """The compiled loops' module, or the test skipped where numba is missing."""
+    return pytest.importorskip("acord_bench.controllers.shared_autonomy_kernels")
+
+
+def _finite(low: float, high: float) -> st.SearchStrategy[float]:
+    return st.floats(low, high, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    style=st.tuples(_finite(-3.0, 3.0), _finite(-3.0, 3.0)),
+    joystick=st.tuples(_finite(-1.0, 1.0), _finite(-1.0, 1.0)),
+    belief=st.lists(_finite(0.0, 1.0), min_size=6, max_size=6).filter(lambda b: sum(b) > 0),
+    alpha=st.sampled_from([0.0, 0.3, 0.5, 1.0]),
+)
+def test_a_compiled_step_is_the_python_loops_to_the_bit(
+    style: tuple[float, float], joystick: tuple[float, float], belief: list[float], alpha: float
+) -> None:
+    python, compiled = SharedAutonomyController(alpha=alpha), SharedAutonomyController(alpha=alpha)
+    for controller in (python, compiled):
+        controller.reset(make_task(), seed=0)
+        controller._belief = np.array(belief) / sum(belief)
+    python._update_belief(style, joystick)
+    python._assist = python._assistance(style)
+    compiled._compiled_step(_sa_kernels(), style, joystick)
+    assert compiled._belief.tobytes() == python._belief.tobytes()
+    assert compiled._assist.tobytes() == python._assist.tobytes()
+
+
+def test_a_closed_loop_run_acts_the_same_with_and_without_kernels(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def run() -> tuple[np.ndarray, np.ndarray]:
+        _, beliefs, _, actions = closed_loop(
+            SharedAutonomyController(), lambda t: 1 if t < 1.5 else 4, 3.0
+        )
+        return beliefs, actions
+
+    with_kernels = run()
+    monkeypatch.setattr(sa_module, "_kernels", lambda: None)
+    without = run()
+    assert with_kernels[0].tobytes() == without[0].tobytes()
+    assert with_kernels[1].tobytes() == without[1].tobytes()
+
+
+def test_the_kernels_switch_leaves_the_python_loops(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ACORD_BENCH_NUMPY_KERNELS", "1")
+    sa_module._kernels.cache_clear()
+    try:
+        assert sa_module._kernels() is None
+    finally:
+        sa_module._kernels.cache_clear()
+    monkeypatch.delenv("ACORD_BENCH_NUMPY_KERNELS")
+    assert sa_module._kernels() is _sa_kernels()
