@@ -91,7 +91,7 @@ def write_condition_report(
     scenario_names, user_names = _labels(jobs)
     shows = _showcase_labels(controller, list(dict.fromkeys(showcase)), scenario_names)
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(Path(tmp) / "r.sqlite") as store:
-        run_sweep(jobs, store, workers=workers)
+        run_sweep(jobs, store, workers=workers, provenance=provenance)
         rows = select_rows(store, jobs)
 
     per_cell: dict[tuple[str, str], dict[str, dict[int, float]]] = defaultdict(

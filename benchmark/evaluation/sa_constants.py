@@ -24,9 +24,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from acord_bench.provenance import Provenance
 
 #: The three constants and the controller's defaults (``assist_gain`` from this fit; the
 #: other two are priors the fit cannot tell apart: see the page's profile table).
@@ -76,8 +79,10 @@ def fit(
     workers: int = 2,
     progress: bool = True,
     protocol: str = "paper",
+    provenance: Provenance | None = None,
 ) -> list[FitPoint]:
-    """Every grid point's calibration scores, best (lowest intent error) first."""
+    """Every grid point's calibration scores, best (lowest intent error) first (the rows
+    record ``provenance``'s versions: the run's start, taken here without one)."""
     import dataclasses
 
     from acord_bench.store import ResultsStore
@@ -95,7 +100,9 @@ def fit(
     points = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
     jobs = [(p, dataclasses.replace(j, controller_kwargs=dict(p))) for p in points for j in base]
     with ResultsStore(store_path) as st:
-        run_sweep([j for _, j in jobs], st, workers=workers, progress=progress)
+        run_sweep(
+            [j for _, j in jobs], st, workers=workers, progress=progress, provenance=provenance
+        )
         by_key = {r.key: r for r in st.rows(j.key for _, j in jobs)}
     out = []
     for p in points:
@@ -146,7 +153,13 @@ def write_sa_constants(
     claim_folder(store, what="--store", ours_if=("*.sqlite",))
     provenance = capture_provenance()  # the code this report runs is the code of its start
     users = calibration_users(store / "calibration-users")
-    points = fit(store / "calibration.sqlite", users, workers=workers, progress=progress)
+    points = fit(
+        store / "calibration.sqlite",
+        users,
+        workers=workers,
+        progress=progress,
+        provenance=provenance,
+    )
     best = points[0]
     at_default = next(p for p in points if p.constants == CONSTANTS)
     sa_findings = [f for f in FINDINGS if "shared_autonomy" in (f.a, f.b)]
@@ -159,7 +172,11 @@ def write_sa_constants(
             controller_kwargs={"shared_autonomy": kwargs} if kwargs else {},
         )
         table = run_study(
-            design, studies_store or store / "studies.sqlite", workers=workers, progress=progress
+            design,
+            studies_store or store / "studies.sqlite",
+            workers=workers,
+            progress=progress,
+            provenance=provenance,
         )
         return {s.finding.claim: s for s in summarise(table, sa_findings)}
 
