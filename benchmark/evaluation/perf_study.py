@@ -197,13 +197,13 @@ def study_cost(
     ``paper``) with 1 and 2 workers and on Ray, the ceiling for two processes on a sample of
     its episodes, the parent's work per episode and the projected cost of
     ``target_replications`` studies (see the module notes)."""
-    from acord_bench.evaluation.perf_parallel import parallel_ceiling, sample_jobs
     from acord_bench.evaluation.study import StudyDesign, participant_scores, plan_study
     from acord_bench.metrics import METRICS
     from acord_bench.store import ResultsStore
 
     design = StudyDesign(participants=participants, replications=replications)
     runs: dict[str, Any] = {}
+    ceiling: dict[str, Any] = {}
     for name, (backend, workers) in RUNS.items():
         if backend == "ray" and not ray:
             continue
@@ -211,10 +211,16 @@ def study_cost(
         if backend != "ray":
             runs[name] = timed_study(design, folder, backend=backend, workers=workers)
             continue
+        # The ceiling right after the local runs it is set against, and before Ray: a Ray
+        # instance's processes go on using the CPU for a while after it is shut down (a
+        # ceiling measured after it read 1.66 where one before it reads 1.96-2.02).
+        ceiling = _ceiling(design, out_root, ceiling_jobs, ceiling_repeats)
         try:
             runs[name] = timed_study(design, folder, backend=backend, workers=workers)
         except Exception as exc:  # Ray missing or failing to start: the table says so
             runs[name] = {"error": f"{type(exc).__name__}: {exc}"}
+    if not ceiling:
+        ceiling = _ceiling(design, out_root, ceiling_jobs, ceiling_repeats)
     two, one = runs["2 workers"], runs["1 worker"]
     store = out_root / "study-2_workers" / "results.sqlite"
     with ResultsStore(store) as st:
@@ -237,9 +243,6 @@ def study_cost(
     parent["plan_ms"] = 1000 * plan_target / target_jobs
     parent["analysis_ms"] = 1000 * analysis_target / target_jobs
     parent["per_episode_ms"] = parent["write_ms"] + parent["transfer_ms"] + parent["plan_ms"]
-    ceiling = parallel_ceiling(
-        sample_jobs(plan_study(design), ceiling_jobs), out_root / "ceiling", repeats=ceiling_repeats
-    )
     speedup = two["steady_episodes_per_s"] / one["steady_episodes_per_s"]
     out: dict[str, Any] = {
         "participants": participants,
@@ -274,3 +277,13 @@ def study_cost(
     else:
         out["ray_over_local"] = math.nan
     return out
+
+
+def _ceiling(design: Any, out_root: Path, jobs: int, repeats: int) -> dict[str, Any]:
+    """:func:`.perf_parallel.parallel_ceiling` on a sample of ``jobs`` of the study's
+    episodes."""
+    from acord_bench.evaluation.perf_parallel import parallel_ceiling, sample_jobs
+    from acord_bench.evaluation.study import plan_study
+
+    sample = sample_jobs(plan_study(design), jobs)
+    return parallel_ceiling(sample, out_root / "ceiling", repeats=repeats)
