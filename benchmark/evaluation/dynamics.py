@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from acord_bench.rollout import painting_fields
+from acord_bench.rollout_trace import painting_fields
 
 KINEMATIC, DYNAMIC = "paper", "paper-dynamic"
 CONTROLLERS = ("library", "shared_autonomy", "acord", "tracer")

@@ -28,7 +28,7 @@ def _tracking_mm(trace: dict[str, np.ndarray], start: int = 30) -> np.ndarray:
 
 
 def _fields(info: Mapping[str, Any]) -> dict[str, Any]:
-    from acord_bench.rollout import painting_fields
+    from acord_bench.rollout_trace import painting_fields
 
     return {
         **painting_fields(info),
