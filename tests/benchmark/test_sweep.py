@@ -148,7 +148,13 @@ def _wait_for_progress(
         counts = [int(m) for m in pattern.findall(bytes(seen))]
         if counts and max(counts) >= done:
             return
+        if proc.poll() is not None:
+            break
         time.sleep(0.05)
+    # Not a timing check: the sweep never got that far (it failed, or a fresh clone's
+    # first compile of every kernel outlasted the deadline), so there is nothing to test.
+    tail = bytes(seen)[-2000:]
+    raise AssertionError(f"the sweep never showed {done}/{of} episodes; its stderr ends {tail!r}")
 
 
 def test_sigkill_half_way_then_resume_equals_uninterrupted(tmp_path: Path):
@@ -172,7 +178,7 @@ def test_sigkill_half_way_then_resume_equals_uninterrupted(tmp_path: Path):
     )
     # The sweep holds its store exclusively while its workers live (no plug-in can write to
     # it), so its progress is read from the progress bar, not the store.
-    _wait_for_progress(proc, 4, of=12, deadline=time.time() + 120)
+    _wait_for_progress(proc, 4, of=12, deadline=time.time() + 600)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     partial = _count(killed / "results.sqlite")
