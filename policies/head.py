@@ -311,12 +311,8 @@ class HeadRun:
         (command_values, PolicyCommand.values), in one call."""
         if raw.item(self._tip_z) <= 0.0:
             self.rules.touched = True
-        x = network.x
-        if x is not self._x:
-            self._into = x[: len(self._entry_scale)]
-            float32 = x.dtype is _F32 and x.ndim == 1 and x.flags.c_contiguous
-            self._slots = x.data.cast("B").cast("f") if float32 else None
-            self._x = x
+        if network.x is not self._x:
+            self._bind_input(network.x)
         few, slots = self._few, self._slots
         if few is not None and slots is not None:
             for i, (entry, factor) in enumerate(few):
@@ -336,15 +332,20 @@ class HeadRun:
             ]
         return self.command_values(output, raw)
 
+    def _bind_input(self, x: np.ndarray) -> None:
+        """The views of a network's input buffer the head writes through (made once per
+        buffer): its first entries, and a float32 memoryview where the buffer is flat
+        float32."""
+        self._into = x[: len(self._entry_scale)]
+        float32 = x.dtype is _F32 and x.ndim == 1 and x.flags.c_contiguous
+        self._slots = x.data.cast("B").cast("f") if float32 else None
+        self._x = x
+
     def _forward(self, network: NetworkRun, shown: np.ndarray) -> np.ndarray:
         # network_input's product, written where the network reads it (the view of its
         # buffer made once per buffer)
-        x = network.x
-        if x is not self._x:
-            self._into = x[: len(self._entry_scale)]
-            float32 = x.dtype is _F32 and x.ndim == 1 and x.flags.c_contiguous
-            self._slots = x.data.cast("B").cast("f") if float32 else None
-            self._x = x
+        if network.x is not self._x:
+            self._bind_input(network.x)
         picked = self._picked
         np.multiply(shown if picked is None else shown[picked], self._entry_scale, out=self._into)
         return network()
