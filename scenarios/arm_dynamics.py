@@ -210,6 +210,12 @@ class JointImpedanceDrive:
             self.close()
             raise
 
+    def renew(self) -> None:
+        """Start again as a new drive would, on this client: nothing of the episodes it ran
+        is left (the arm is placed at rest by :meth:`place`, the time step stays the one it
+        set, the plans depend on ``dt`` alone)."""
+        self._state = None
+
     def place(self, q: Sequence[float]) -> None:
         """Put the arm at joint angles ``q``, at rest."""
         self._state = None

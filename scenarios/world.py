@@ -150,13 +150,18 @@ class PaintingWorld(ArmKinematics):
         """
         if arm not in ARM_MODES:
             raise AcordBenchError(f"arm must be one of {', '.join(ARM_MODES)}, got {arm!r}")
-        if self._drive is not None:
+        wanted = dynamics if dynamics is not None else ArmDynamics()
+        if arm == "dynamic" and self._drive is not None and self._drive.dynamics == wanted:
+            # The same physical arm again (a sweep worker's next episode): its client is kept
+            # (a new one costs about 30 ms, connecting and loading the arm), and the drive's
+            # renew() starts it as a new drive would (test_arm_dynamics holds the two to the bit).
+            self._drive.renew()
+        elif self._drive is not None:
             self._drive.close()
             self._drive = None
-        if arm == "dynamic":
-            self._drive = JointImpedanceDrive(
-                self.brush, PAPER_TOP, dynamics if dynamics is not None else ArmDynamics()
-            )
+        if arm == "dynamic" and self._drive is None:
+            self._drive = JointImpedanceDrive(self.brush, PAPER_TOP, wanted)
+        if self._drive is not None:
             # Where the arm stands now (reset() places it again).
             self._drive.place(self._q)
         self.arm = arm

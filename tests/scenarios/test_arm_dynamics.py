@@ -120,11 +120,44 @@ def test_a_reused_world_gives_the_same_episodes_on_either_arm_as_a_new_one() -> 
         assert world.arm == "kinematic"
         dyn = run_episode("tracer", "house", "steps", 2, protocol="paper-dynamic", world=world)
         assert world.arm == "dynamic"
-    for fresh, reused in ((fresh_kin, kin), (fresh_dyn, dyn)):
+        # Dynamic after dynamic: the physical arm's client is kept from episode to episode.
+        run_episode("acord", "heart", "sweep", 3, protocol="open-dynamic", world=world)
+        again = run_episode("tracer", "house", "steps", 2, protocol="paper-dynamic", world=world)
+    for fresh, reused in ((fresh_kin, kin), (fresh_dyn, dyn), (fresh_dyn, again)):
         assert fresh.paint is not None and reused.paint is not None
         assert np.array_equal(fresh.paint, reused.paint)
         assert fresh.scores["coverage"] == reused.scores["coverage"]
         assert np.array_equal(fresh.trace["tip_x"], reused.trace["tip_x"])
+
+
+def test_a_reused_world_follows_the_dynamics_each_episode_asks_for() -> None:
+    """The physical arm is kept across episodes only while its constants stay the same: a
+    softer servo in the next episode gets a drive with that servo, and moves as the arm of a
+    new world with that servo does."""
+    from acord_bench.scenarios.arm_dynamics import ArmDynamics
+
+    soft = ArmDynamics(joint_bandwidth_hz=3.0)
+
+    def tilt(world: PaintingWorld) -> np.ndarray:
+        world.reset(world.paper_center, -0.004, 0.0)
+        out = []
+        for i in range(16):
+            world.apply((0.0, 0.0, 0.0, 4.0 if 4 <= i < 6 else 0.0), 0.05)
+            out.append(world.tip_state().position.copy())
+        return np.array(out)
+
+    with PaintingWorld(arm="dynamic") as stiff_world:
+        stiff = tilt(stiff_world)
+    with PaintingWorld(arm="dynamic", dynamics=soft) as soft_world:
+        want = tilt(soft_world)
+    assert not np.array_equal(stiff, want)  # the servo's constants show in the motion
+    with PaintingWorld(arm="dynamic") as world:
+        assert np.array_equal(tilt(world), stiff)
+        world.set_arm("dynamic", soft)
+        assert world.dynamics == soft
+        assert np.array_equal(tilt(world), want)
+        world.set_arm("dynamic")
+        assert np.array_equal(tilt(world), stiff)
 
 
 def test_dynamic_protocols_load_and_the_kinematic_ones_keep_their_store_keys() -> None:
