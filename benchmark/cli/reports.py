@@ -17,6 +17,7 @@ from acord_bench.cli.common import (
     int_at_least,
     seeds,
     set_claimed_report,
+    user_list,
     workers,
     workers_arg,
 )
@@ -48,6 +49,19 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="one controller on every scenario x user, with scores, paintings and style plots",
     )
     p.add_argument("--controller", required=True)
+    p.add_argument(
+        "--scenarios",
+        type=csv_list,
+        default=["heart", "house"],
+        help="comma-separated scenario names or .toml paths (default: heart,house)",
+    )
+    p.add_argument(
+        "--users",
+        type=user_list,
+        default=None,
+        help="comma-separated user names, .toml paths, recordings or folders of them "
+        "(default: every built-in)",
+    )
     p.add_argument("--seeds", type=seeds, default=list(range(5)))
     p.add_argument("--workers", type=workers_arg, default=None)
     add_out_option(p, None, metavar="FILE.md", required=True)
@@ -283,6 +297,8 @@ def condition_report(args: argparse.Namespace) -> int:
     path = write_condition_report(
         args.controller,
         args.out,
+        scenarios=args.scenarios,
+        users=args.users,
         seeds=args.seeds,
         workers=workers(args.workers),
         command=command_line(args),

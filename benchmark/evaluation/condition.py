@@ -62,6 +62,21 @@ def _folder_name(scenario: str, user: str, taken: dict[str, tuple[str, str]]) ->
     return name
 
 
+#: The showcase of the default run: the heart with stepped styles, the house with dots.
+SHOWCASE: tuple[tuple[str, str], ...] = (("heart", "steps"), ("house", "dots"))
+
+
+def default_showcase(scenarios: Sequence[str], users: Sequence[str]) -> list[tuple[str, str]]:
+    """The episodes a report shows painted: :data:`SHOWCASE`'s pairs that the run holds,
+    else its first two scenarios, each with the first user the run has (of ``steps``,
+    ``dots``, then the run's own order)."""
+    pairs = [(s, u) for s, u in SHOWCASE if s in scenarios and u in users]
+    if pairs:
+        return pairs
+    preferred = [u for u in ("steps", "dots") if u in users] + list(users)
+    return [(s, preferred[0]) for s in list(scenarios)[:2]] if preferred else []
+
+
 def write_condition_report(
     controller: str,
     out_md: Path,
@@ -69,7 +84,7 @@ def write_condition_report(
     scenarios: Sequence[str] = ("heart", "house"),
     users: Sequence[str] | None = None,
     seeds: Sequence[int] = range(5),
-    showcase: Sequence[tuple[str, str]] = (("heart", "steps"), ("house", "dots")),
+    showcase: Sequence[tuple[str, str]] | None = None,
     workers: int = 2,
     command: str = "",
 ) -> Path:
@@ -77,7 +92,7 @@ def write_condition_report(
     user) episodes at seed 0, and write the report to ``out_md``, its pictures in the folder
     beside it of the report's stem. A scenario (or user) is a built-in's name or a file's
     path: the report names it as the leaderboard does (the scenario's own name) and says
-    which file a name came from."""
+    which file a name came from. ``showcase`` defaults to :func:`default_showcase`."""
     from acord_bench.reports.episode_files import write_episode
     from acord_bench.rollout import run_episode
     from acord_bench.scenarios.users import builtin_users
@@ -86,6 +101,8 @@ def write_condition_report(
 
     users = list(dict.fromkeys(users or builtin_users()))
     scenarios = list(dict.fromkeys(scenarios))
+    if showcase is None:
+        showcase = default_showcase(scenarios, users)
     provenance = capture_provenance()  # the code this report runs is the code of its start
     jobs = plan([controller], scenarios, users, list(seeds))
     scenario_names, user_names = _labels(jobs)

@@ -3,9 +3,8 @@ and by a path anywhere else: every table has its scores, each section and showca
 the scenario names itself (and says which file it came from), and every picture lands in the
 folder beside the report (never beside the user's scenario file).
 
-The command itself (``acord-bench condition-report``) takes no scenario: it runs the heart and
-the house by name (``tests/benchmark/evaluation/test_validity.py`` checks that it reaches this
-writer)."""
+The command (``acord-bench condition-report --scenarios ... --users ...``) passes its lists on
+as given (``tests/benchmark/evaluation/test_validity.py`` checks that it reaches this writer)."""
 
 from __future__ import annotations
 
@@ -16,7 +15,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from acord_bench.evaluation.condition import _folder_name, write_condition_report
+from acord_bench.evaluation.condition import _folder_name, default_showcase, write_condition_report
 
 REPO = Path(__file__).resolve().parents[3]
 LINE = Path("tests/benchmark/data/line.toml")  # inside the repository, as a user types it
@@ -78,3 +77,17 @@ def test_each_showcase_pair_gets_a_folder_of_its_own(pairs: list[tuple[str, str]
     clash: dict[str, tuple[str, str]] = {}
     assert _folder_name("a_b", "c", clash) == "a_b_c"
     assert _folder_name("a", "b_c", clash) == "a_b_c-2"
+
+
+def test_the_default_showcase_follows_the_run() -> None:
+    """The default run shows the heart with steps and the house with dots; a run of other
+    shapes or users shows what it ran, never an episode outside its tables."""
+    users = ["steady", "steps", "dots"]
+    assert default_showcase(["heart", "house"], users) == [("heart", "steps"), ("house", "dots")]
+    assert default_showcase(["house", "star"], users) == [("house", "dots")]
+    assert default_showcase(["star", "wave", "zigzag"], ["sweep", "dots"]) == [
+        ("star", "dots"),
+        ("wave", "dots"),
+    ]
+    assert default_showcase(["star"], ["my/user.toml"]) == [("star", "my/user.toml")]
+    assert default_showcase(["star"], []) == []

@@ -134,3 +134,10 @@ def test_condition_report_command_reaches_its_writer(tmp_path, monkeypatch) -> N
         main(["condition-report", "--controller", "tracer", "--out", str(tmp_path / "c.md")]) == 0
     )
     assert seen["controller"] == "tracer" and "condition-report" in seen["command"]
+    assert seen["scenarios"] == ["heart", "house"] and seen["users"] is None  # the defaults
+    line = tmp_path / "line.toml"
+    line.write_text("")  # a path is passed on as given; the writer reads it
+    out = str(tmp_path / "d.md")
+    argv = ["condition-report", "--controller", "tracer", "--out", out]
+    assert main([*argv, "--scenarios", f"star,{line}", "--users", "dots,steady"]) == 0
+    assert seen["scenarios"] == ["star", str(line)] and seen["users"] == ["dots", "steady"]
