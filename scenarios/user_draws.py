@@ -7,10 +7,14 @@ random action). :class:`StepDraws` makes them :data:`BLOCK` steps ahead, in that
 by step, into the rows of one array: the numbers each step would have drawn itself (the
 generator's stream is the same; it only runs ahead of the episode, and what is drawn past its
 last step is never used). A loop of draws in one go costs a fraction of the same draws one a
-step between the env's and the controller's work.
+step between the env's and the controller's work, and a compiled one
+(:func:`.user_kernels.fill_draws`, where the compiled step is) a fraction of numpy's 128 calls
+a block.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
@@ -23,9 +27,15 @@ NORMALS, UNIFORMS, PER_STEP = 4, 5, 9
 class StepDraws:
     """The draws of the steps of one episode, :data:`BLOCK` at a time, into ``rows``
     (``(BLOCK, PER_STEP)`` float64, C-contiguous: a view into the compiled step's flat array,
-    or an array of its own)."""
+    or an array of its own); ``compiled``: :func:`.user_kernels.fill_draws`, which fills them
+    with the same numbers, or None for numpy's calls."""
 
-    def __init__(self, rng: np.random.Generator, rows: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        rows: np.ndarray | None = None,
+        compiled: Callable[[np.random.Generator, np.ndarray], None] | None = None,
+    ) -> None:
         if rows is None:
             rows = np.zeros((BLOCK, PER_STEP))
         if rows.shape != (BLOCK, PER_STEP) or rows.dtype != np.float64:
@@ -34,7 +44,7 @@ class StepDraws:
             )
         if not rows.flags.c_contiguous:
             raise ValueError("StepDraws needs C-contiguous rows (each step's draws in a row)")
-        self.rng, self.rows = rng, rows
+        self.rng, self.rows, self._compiled = rng, rows, compiled
         self.next = BLOCK  # the row of the next step's draws (none drawn yet)
 
     def take(self) -> int:
@@ -49,6 +59,9 @@ class StepDraws:
 
     def fill(self) -> None:
         """Draw the next :data:`BLOCK` steps' numbers into :attr:`rows`."""
+        if self._compiled is not None:
+            self._compiled(self.rng, self.rows)
+            return
         normal, uniform = self.rng.standard_normal, self.rng.random
         for row in self.rows:  # step by step: each step's normals, then its uniforms
             normal(out=row[:NORMALS])

@@ -27,6 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+
 # the layout (:mod:`.user_state` names the same slots)
 # constants
 C_DT, C_PERCEPTION_DELAY, C_PERCEPTION_NOISE, C_LAPSE_CHANCE, C_LAPSE_DURATION = 0, 1, 2, 3, 4
@@ -361,6 +363,19 @@ def step(
 
 
 @njit(cache=True, nogil=True)
+def fill_draws(rng: np.random.Generator, rows: np.ndarray) -> None:
+    """:meth:`.user_draws.StepDraws.fill` compiled: each row's ``DRAW_UNIFORM`` standard
+    normals, then its uniforms, drawn from ``rng`` row by row (numba's Generator runs numpy's
+    own ziggurat and its 53-bit doubles on the generator's bit stream: the same numbers, the
+    generator left in the same state; tests/scenarios/test_user_draws.py)."""
+    for i in range(rows.shape[0]):
+        for j in range(DRAW_UNIFORM):
+            rows[i, j] = rng.standard_normal()
+        for j in range(DRAW_UNIFORM, rows.shape[1]):
+            rows[i, j] = rng.random()
+
+
+@njit(cache=True, nogil=True)
 def _full(ht: np.ndarray, hn: np.ndarray) -> int:
     """``F_FULL`` when a history has room for one more sample only (the caller grows them)."""
     cap = ht.shape[1]
@@ -370,4 +385,4 @@ def _full(ht: np.ndarray, hn: np.ndarray) -> int:
     return 0
 
 
-__all__ = ["step"]
+__all__ = ["fill_draws", "step"]

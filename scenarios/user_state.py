@@ -170,7 +170,9 @@ class StepState:
         self._readout = s[k.S_PERCEIVED : k.S_REQUEST + 2]  # views: what readout reads
         self._extra = s[k.S_EXTRA : k.S_EXTRA + 2]
         # the steps' draws, a block at a time, into the flat array's rows
-        self.draws = StepDraws(user._rng, self.flat[k.D_DRAWS :].reshape(BLOCK, PER_STEP))
+        self.draws = StepDraws(
+            user._rng, self.flat[k.D_DRAWS :].reshape(BLOCK, PER_STEP), k.fill_draws
+        )
         self.hist = np.zeros((k.N_HISTORIES, START_CAPACITY, 3))  # time, two values a sample
         self.counts = np.zeros(k.N_HISTORIES, dtype=np.int64)
         self.args: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.flat, self.hist, self.counts)

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from acord_bench.scenarios import user_state
 from acord_bench.scenarios.intents import StepsIntent
 from acord_bench.scenarios.perception import Seen
 from acord_bench.scenarios.simulated_user import SimulatedUser
@@ -27,6 +28,41 @@ def test_a_block_ahead_gives_each_step_the_numbers_of_drawing_it_then(
         row = draws.rows[draws.take()]
         want = np.concatenate([afresh.standard_normal(4), afresh.random(5)])
         assert row.tobytes() == want.tobytes()
+
+
+@pytest.mark.skipif(user_state.compiled_step() is None, reason="numba is not installed")
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**63 - 1), blocks=st.integers(1, 40))
+def test_the_compiled_fill_draws_numpys_numbers_and_leaves_its_generator_as_numpy_does(
+    seed: int, blocks: int
+) -> None:
+    from acord_bench.scenarios.user_kernels import fill_draws
+
+    plain_rng, compiled_rng = np.random.default_rng(seed), np.random.default_rng(seed)
+    plain = StepDraws(plain_rng)
+    compiled = StepDraws(compiled_rng, compiled=fill_draws)
+    for _ in range(blocks):
+        plain.fill()
+        compiled.fill()
+        assert compiled.rows.tobytes() == plain.rows.tobytes()
+    assert compiled_rng.bit_generator.state == plain_rng.bit_generator.state
+    assert compiled_rng.random() == plain_rng.random()  # and numpy's next number follows on
+
+
+@pytest.mark.skipif(user_state.compiled_step() is None, reason="numba is not installed")
+def test_the_compiled_fill_matches_numpy_far_into_the_normals_tails() -> None:
+    # 200,000 blocks' worth of rows: the ziggurat's rare wedge and tail draws come up
+    from acord_bench.scenarios.user_kernels import fill_draws
+
+    plain_rng, compiled_rng = np.random.default_rng(20261224), np.random.default_rng(20261224)
+    rows = np.zeros((200_000, PER_STEP))
+    fill_draws(compiled_rng, rows)
+    want = np.zeros_like(rows)
+    for row in want:
+        plain_rng.standard_normal(out=row[:4])
+        plain_rng.random(out=row[4:])
+    assert np.abs(want[:, :4]).max() > 4.0  # the tails were drawn
+    assert rows.tobytes() == want.tobytes()
 
 
 def test_a_user_acts_on_the_draws_of_its_own_generator_in_turn() -> None:
