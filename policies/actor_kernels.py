@@ -36,6 +36,8 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+
 __all__ = [
     "ACT_NONE",
     "ACT_RELU",

@@ -23,6 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+
 __all__ = ["command", "hypot32", "hypot64"]
 
 

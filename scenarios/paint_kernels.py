@@ -27,6 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
 from acord_bench.scenarios.raster_kernels import DONE, OUTSIDE, capsule, hull
 from acord_bench.scenarios.waypoint_kernels import update
 from acord_bench.scenarios.window_kernels import cut_window, window_box

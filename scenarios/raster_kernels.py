@@ -19,6 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+
 #: Statuses of :func:`hull`.
 DONE, OUTSIDE, UNSORTED = 0, 1, 2
 

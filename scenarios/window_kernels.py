@@ -19,6 +19,8 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+
 
 def _byte_raster(ty: Any) -> bool:
     """Whether numba type ``ty`` is a C-contiguous array of one-byte booleans (a flat offset
