@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+
 
 @njit(cache=True, nogil=True)
 def goal_terms(
