@@ -10,7 +10,10 @@ Markdown, CSV and plots.
 - :func:`inside`: ``root / relative`` after checking that it stays under ``root``.
 - :func:`claim_folder`: an output folder this tool may write into: one it made (it holds the
   marker file :data:`MARKER`), an empty one, or a new one. A folder with someone else's
-  files is refused unless ``force``.
+  files is refused unless ``force``. Its steps :func:`make_folder` (a folder, created if
+  missing, or one line why not) and :func:`mark_folder` (the marker written) serve a folder
+  with rules of its own too (a study's).
+- :func:`write_atomic`, :func:`write_text_atomic`: a file written whole or not at all.
 - :func:`md_text`, :func:`csv_text`, :func:`plot_text`: a name as text in a Markdown table or
   heading (no raw HTML, no broken table), a CSV cell (no spreadsheet formula), a plot label
   (no mathtext).
@@ -20,10 +23,15 @@ A base module: it imports nothing else of acord-bench but :mod:`acord_bench.erro
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
 import re
+import secrets
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 from acord_bench.errors import BadArgumentError
 
@@ -71,18 +79,7 @@ def claim_folder(
     store, from before the marker existed; glob patterns relative to the folder) counts as
     ours, and is left unmarked: nothing is written there before the command's own checks.
     """
-    folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        raise BadArgumentError(
-            f"{what} {folder} is an existing file, not a folder; choose a "
-            "folder (it is created if missing)"
-        )
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BadArgumentError(
-            f"cannot create {what} {folder}: {exc.strerror or exc}; choose another folder"
-        ) from None
+    folder = make_folder(folder, what=what)
     if not is_claimed(folder):
         entries = [p.name for p in folder.iterdir()]
         legacy = any(p.is_file() for pattern in ours_if for p in folder.glob(pattern))
@@ -95,14 +92,39 @@ def claim_folder(
                 "choose an empty or new folder, or pass --force to write there anyway (files "
                 "of the same names are then replaced)"
             )
-        try:
-            (folder / MARKER).write_text(json.dumps({"made_by": "acord-bench"}) + "\n")
-        except OSError as exc:
-            raise BadArgumentError(
-                f"{what} {folder} is not writable ({exc.strerror or exc}); "
-                "choose another folder or fix its permissions"
-            ) from None
+        mark_folder(folder, what=what)
     return folder
+
+
+def make_folder(folder: Path, *, what: str = "--out") -> Path:
+    """``folder``, created if missing, or a :class:`BadArgumentError` in one line: an
+    existing file of that name, or a folder that cannot be created (``what`` names the
+    option it came from)."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise BadArgumentError(
+            f"{what} {folder} is an existing file, not a folder; choose a "
+            "folder (it is created if missing)"
+        )
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadArgumentError(
+            f"cannot create {what} {folder}: {exc.strerror or exc}; choose another folder"
+        ) from None
+    return folder
+
+
+def mark_folder(folder: Path, *, what: str = "--out") -> None:
+    """Write acord-bench's marker (:data:`MARKER`) into ``folder``; a folder that cannot take
+    it is a :class:`BadArgumentError` in one line."""
+    try:
+        (Path(folder) / MARKER).write_text(json.dumps({"made_by": "acord-bench"}) + "\n")
+    except OSError as exc:
+        raise BadArgumentError(
+            f"{what} {folder} is not writable ({exc.strerror or exc}); "
+            "choose another folder or fix its permissions"
+        ) from None
 
 
 def claim_report(path: Path, *, force: bool = False, folder: bool = False) -> Path:
@@ -135,6 +157,82 @@ def claim_report(path: Path, *, force: bool = False, folder: bool = False) -> Pa
             ours_if=("figures.json",),
         )
     return path
+
+
+def write_atomic(
+    path: str | Path,
+    write: Callable[[BinaryIO], object],
+    *,
+    private: bool = False,
+    durable: bool = False,
+) -> Path:
+    """Write ``path`` whole or not at all: ``write`` fills a new temporary file beside it
+    (``.NAME.XXXXXXXX.tmp``, opened for binary writing), which is then renamed over
+    ``path``. A failure or an interruption before the rename leaves the old file as it was
+    (or none), and a failure removes the temporary file; a process killed mid-write leaves
+    at most that hidden temporary file. The folder is created if missing.
+
+    :param private: the file's mode is ``0o600`` (only its owner reads it: a person's
+        data); otherwise ``0o666`` less the umask, as an ordinary new file.
+    :param durable: the file is flushed to disk before the rename, and the rename after it
+        (the folder synced), so a power cut leaves the old file or the new one as well: for
+        data that cannot be made again (a study's). It costs a disk flush a write.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = _temporary_beside(path, 0o600 if private else 0o666)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise
+    if durable:
+        _sync_folder(path.parent)
+    return path
+
+
+def write_text_atomic(
+    path: str | Path, text: str, *, private: bool = False, durable: bool = False
+) -> Path:
+    """``text`` as UTF-8 at ``path``, byte for byte (no newline translation), whole or not
+    at all (:func:`write_atomic`, whose options these are)."""
+    data = text.encode("utf-8")
+    return write_atomic(path, lambda fh: fh.write(data), private=private, durable=durable)
+
+
+def _temporary_beside(path: Path, mode: int) -> tuple[int, Path]:
+    """A new file beside ``path``, opened for writing, and its name. Not
+    :func:`tempfile.mkstemp`: it always makes mode ``0o600``; ``os.open`` applies the umask
+    to ``mode``, as an ordinary open does."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    for _ in range(100):
+        tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+        try:
+            return os.open(tmp, flags, mode), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary file name beside {path}")
+
+
+def _sync_folder(folder: Path) -> None:
+    """Flush a rename in ``folder`` to disk (where a folder can be opened: not on Windows,
+    whose rename stands as it is)."""
+    try:
+        dir_fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dir_fd)
+    except OSError:
+        pass
+    finally:
+        os.close(dir_fd)
 
 
 _MD = str.maketrans(

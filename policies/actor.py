@@ -270,28 +270,53 @@ class DeterministicActor(nn.Module):
         }
 
 
-def load_tensors(weights_path: Path) -> dict[str, torch.Tensor]:
-    """The tensors of a weights file, read without running anything it holds: a file that is
-    not plain tensors is a :class:`CheckpointError` in one line (torch's own message would
-    advise loading it with ``weights_only=False``, which runs its code)."""
+def load_tensors(
+    path: Path,
+    *,
+    device: torch.device | str = "cpu",
+    subject: str | None = None,
+    holds: str = "tensors",
+    advice: str = "use a policy written by acord-bench train",
+) -> dict[Any, Any]:
+    """The dict of tensors a ``torch.save`` file holds, read without running anything in it
+    (``weights_only``; the one reader of policy weights and training checkpoints). A file
+    that is not such a dict is a :class:`CheckpointError` in one line (torch's own message
+    would advise loading it with ``weights_only=False``, which runs its code).
+
+    :param device: where the tensors are put (a checkpoint's: the resuming run's device).
+    :param subject: how the error opens (default ``cannot read weights file PATH``).
+    :param holds: what such a file holds besides nothing runnable (a checkpoint's optimiser
+        state holds numbers too), as the error names it.
+    :param advice: what the error ends with (how to get a good file; none when empty).
+    """
+    opening = f"cannot read weights file {path}" if subject is None else subject
     try:
         with warnings.catch_warnings():  # torch warns of a pickle protocol it does not expect
             warnings.simplefilter("ignore", UserWarning)
-            tensors = torch.load(weights_path, map_location="cpu", weights_only=True)
+            data = torch.load(path, map_location=device, weights_only=True)
     except pickle.UnpicklingError as error:  # also weights_only refusing an object unbuilt
         raise CheckpointError(
-            f"cannot read weights file {weights_path}: it is damaged, or holds objects other "
-            "than tensors (code, perhaps), which are never loaded; use a policy written by "
-            "acord-bench train"
+            f"{opening}: it is damaged, or holds objects other than {holds} (code, perhaps), "
+            "which are never loaded" + (f"; {advice}" if advice else "")
         ) from error
     except Exception as error:  # torch raises many types for a bad file
-        first = (str(error).strip().splitlines() or [""])[0][:300]
-        raise CheckpointError(
-            f"cannot read weights file {weights_path} ({type(error).__name__}: {first})"
-        ) from error
-    if not isinstance(tensors, dict):
-        raise CheckpointError(f"{weights_path} does not hold a dict of tensors")
-    return tensors
+        raise CheckpointError(f"{opening} ({type(error).__name__}: {first_line(error)})") from error
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{path} holds {describe_value(data)}, not a dict of tensors")
+    return data
+
+
+def first_line(error: BaseException) -> str:
+    """An error's first line, at most 300 characters (a reader's own message can run on)."""
+    lines = str(error).strip().splitlines()
+    return lines[0][:300] if lines else ""
+
+
+def describe_value(value: object) -> str:
+    """A value as an error names it: a tensor by dtype and shape, anything else by type."""
+    if isinstance(value, torch.Tensor):
+        return f"a {value.dtype} tensor of shape {list(value.shape)}"
+    return f"a {type(value).__name__}"
 
 
 def tensor_section(tensors: Mapping[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:

@@ -5,7 +5,6 @@ unpickled (``torch.load(weights_only=True)``, ``np.load(allow_pickle=False)``)."
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +16,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from torch import nn
 
 from acord_bench.errors import CheckpointError
+from acord_bench.policies.actor import describe_value, first_line, load_tensors
 from acord_bench.policies.checkpoint_files import _BINARY_ARRAYS, _BUFFER_SCALARS, _RngState
 
 
@@ -40,12 +40,6 @@ def _entropy_tuning(model: SAC) -> tuple[torch.Tensor, torch.optim.Optimizer] | 
     return model.log_ent_coef, model.ent_coef_optimizer
 
 
-def _describe(value: Any) -> str:
-    if isinstance(value, torch.Tensor):
-        return f"a {value.dtype} tensor of shape {list(value.shape)}"
-    return f"a {type(value).__name__}"
-
-
 def _tensor_problem(value: Any, shape: tuple[int, ...], dtype: torch.dtype | None) -> str:
     """What is wrong with ``value`` as a finite dense tensor of ``shape`` (and ``dtype``)."""
     if (
@@ -57,7 +51,7 @@ def _tensor_problem(value: Any, shape: tuple[int, ...], dtype: torch.dtype | Non
         or (dtype is None and not value.is_floating_point())
     ):
         wanted = "floating-point" if dtype is None else str(dtype)
-        return f"is {_describe(value)}, the run needs a {wanted} tensor of shape {list(shape)}"
+        return f"is {describe_value(value)}, the run needs a {wanted} tensor of shape {list(shape)}"
     if value.is_floating_point() and not bool(torch.isfinite(value).all()):
         return "holds values that are not finite"
     return ""
@@ -67,7 +61,7 @@ def _module_state(module: nn.Module, saved: Any, where: str) -> dict[str, torch.
     """``saved`` checked to be exactly ``module``'s state dict in names, shapes and dtypes."""
     current = module.state_dict()
     if not isinstance(saved, dict):
-        raise CheckpointError(f"{where} is {_describe(saved)}, not a state dict")
+        raise CheckpointError(f"{where} is {describe_value(saved)}, not a state dict")
     # Sorted as text: a file's keys need not all be strings.
     missing = sorted(set(current) - set(saved))
     unknown = sorted(map(str, set(saved) - set(current)))
@@ -100,7 +94,7 @@ def _entry_problem(
     optimizer: torch.optim.Optimizer, entry: Any, param: torch.Tensor, group: dict[str, Any]
 ) -> str:
     if not isinstance(entry, dict):
-        return f"is {_describe(entry)}, not a table of tensors"
+        return f"is {describe_value(entry)}, not a table of tensors"
     if isinstance(optimizer, torch.optim.Adam):
         return _adam_problem(entry, param, group)
     # Another optimiser: per-parameter tensors shaped like the parameter, or scalars.
@@ -138,25 +132,13 @@ def _optimizer_state(optimizer: torch.optim.Optimizer, saved: Any, where: str) -
 
 
 def _read_tensors(path: Path, device: torch.device | str) -> dict[Any, Any]:
-    try:
-        data = torch.load(path, map_location=device, weights_only=True)
-    except pickle.UnpicklingError as error:  # also weights_only refusing an object unbuilt
-        raise CheckpointError(
-            f"{path} cannot be read as tensors: it is damaged, or holds objects other than "
-            "tensors and numbers (code, perhaps), which are never loaded"
-        ) from error
-    except Exception as error:  # torch raises many types for a bad file
-        raise CheckpointError(
-            f"{path} cannot be read as tensors ({type(error).__name__}: {_first_line(error)})"
-        ) from error
-    if not isinstance(data, dict):
-        raise CheckpointError(f"{path} holds {_describe(data)}, not a dict of tensors")
-    return data
-
-
-def _first_line(error: BaseException) -> str:
-    lines = str(error).strip().splitlines()
-    return lines[0][:300] if lines else ""
+    return load_tensors(
+        path,
+        device=device,
+        subject=f"{path} cannot be read as tensors",
+        holds="tensors and numbers",
+        advice="",
+    )
 
 
 def _model_state(model: SAC, tensors: dict[Any, Any], entropy: str, path: Path) -> dict[str, Any]:
@@ -217,7 +199,7 @@ def _npz_array(
         header = _npy_header(npz, name)
     except Exception as error:  # zipfile, zlib and numpy raise many types for a bad file
         raise CheckpointError(
-            f"{path}: {name!r} cannot be read ({type(error).__name__}: {_first_line(error)})"
+            f"{path}: {name!r} cannot be read ({type(error).__name__}: {first_line(error)})"
         ) from error
     if header != (shape, dtype):
         raise CheckpointError(
@@ -228,7 +210,7 @@ def _npz_array(
         array = npz[name]
     except Exception as error:  # as above
         raise CheckpointError(
-            f"{path}: {name!r} cannot be read ({type(error).__name__}: {_first_line(error)})"
+            f"{path}: {name!r} cannot be read ({type(error).__name__}: {first_line(error)})"
         ) from error
     if array.shape != shape or array.dtype != dtype:
         raise CheckpointError(f"{path}: {name!r} does not hold what its header says")
@@ -276,7 +258,7 @@ def _read_buffer(path: Path, buffer: ReplayBuffer) -> tuple[int, bool, dict[str,
         loaded = np.load(path, allow_pickle=False)
     except Exception as error:  # numpy and zipfile raise many types for a bad file
         raise CheckpointError(
-            f"{path} cannot be read as .npz ({type(error).__name__}: {_first_line(error)})"
+            f"{path} cannot be read as .npz ({type(error).__name__}: {first_line(error)})"
         ) from error
     if not isinstance(loaded, NpzFile):
         raise CheckpointError(f"{path} is not an .npz archive of arrays")

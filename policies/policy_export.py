@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -22,6 +21,7 @@ from torch import nn
 
 from acord_bench.errors import CheckpointError
 from acord_bench.jsonable import to_jsonable
+from acord_bench.outputs import write_atomic, write_text_atomic
 from acord_bench.policies.acord_algorithm import Acord
 from acord_bench.policies.discriminator import DiscriminatorSet
 from acord_bench.policies.serving import (
@@ -53,13 +53,6 @@ def _box_to_json(space: spaces.Space) -> dict[str, Any]:
         "low": _json_numbers(space.low),
         "high": _json_numbers(space.high),
     }
-
-
-def _write_atomic(path: Path, write: Any) -> None:
-    # Write next to the target and rename, so a crash never leaves half a file under the name.
-    tmp = path.with_name(f".{path.name}.tmp")
-    write(tmp)
-    os.replace(tmp, path)
 
 
 def export_actor(model: SAC) -> DeterministicActor:
@@ -147,7 +140,10 @@ def save_policy(
             "k_slice": [actor.obs_dim - m, actor.obs_dim],
             "config": acord.config(),
         }
-    _write_atomic(weights_path, lambda tmp: torch.save(tensors, tmp))
+    # Whole or not at all, so a crash never leaves half a file under the name. Saved into an
+    # open file, torch names the archive inside it "archive" (saved to a path, it would name
+    # it after the file).
+    write_atomic(weights_path, lambda fh: torch.save(tensors, fh))
     evaluations = [e.to_dict() for e in acord.evaluations] if acord is not None else []
     manifest = {
         "kind": POLICY_KIND,
@@ -175,7 +171,7 @@ def save_policy(
         "extra": dict(extra or {}),
     }
     text = json.dumps(to_jsonable(manifest), indent=2, allow_nan=False)
-    _write_atomic(manifest_path, lambda tmp: tmp.write_text(text + "\n"))
+    write_text_atomic(manifest_path, text + "\n")
     return manifest_path
 
 

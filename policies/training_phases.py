@@ -16,13 +16,13 @@ resume then cannot be checked, and starts a new phase).
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
 from acord_bench.errors import CheckpointError
 from acord_bench.jsonable import to_jsonable
+from acord_bench.outputs import write_text_atomic
 
 __all__ = ["PHASES_FILE", "finish_phase", "run_phases", "start_phase"]
 
@@ -32,10 +32,8 @@ PHASES_FILE = "phases.json"
 
 
 def _write(run_dir: Path, phases: list[dict[str, Any]]) -> None:
-    path = run_dir / PHASES_FILE
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(to_jsonable(phases), indent=1, allow_nan=False) + "\n")
-    os.replace(tmp, path)
+    text = json.dumps(to_jsonable(phases), indent=1, allow_nan=False) + "\n"
+    write_text_atomic(run_dir / PHASES_FILE, text)
 
 
 def _legacy_phase(run_dir: Path, steps_done: int) -> dict[str, Any]:

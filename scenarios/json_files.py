@@ -6,12 +6,11 @@ and a study's files are read and written through them."""
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import ConfigFileError
+from acord_bench.outputs import write_text_atomic
 
 #: No recording is near this large (a 10-minute session is about 1 MB); a bigger file is not
 #: one, and reading it whole would only exhaust memory.
@@ -61,16 +60,7 @@ def read_json(path: str | Path, *, what: str = "recording") -> Any:
 
 def write_json_atomic(path: str | Path, data: Any) -> Path:
     """``data`` as strict JSON at ``path``, whole or not at all (a crash mid-write leaves the
-    old file or none, never half a file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    old file or none, never half a file), readable by its owner only (a recording is a
+    person's input): :func:`acord_bench.outputs.write_text_atomic`."""
     text = json.dumps(data, indent=1, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_text_atomic(path, text, private=True)

@@ -20,6 +20,7 @@ from acord_bench.evaluation.reliability import (
 )
 from acord_bench.evaluation.reliability_probes import NOTES as PROBE_NOTES
 from acord_bench.evaluation.reliability_probes import PROBES
+from acord_bench.outputs import write_text_atomic
 from acord_bench.provenance import Provenance, capture_provenance
 
 NOTES = """\
@@ -143,8 +144,5 @@ def write_reliability(
         notes=notes,
         provenance=provenance,
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(page)
-    tmp.replace(out)
+    write_text_atomic(out, page)
     return outcomes

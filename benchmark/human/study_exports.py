@@ -12,7 +12,7 @@ from typing import Any
 from acord_bench.errors import BadArgumentError
 from acord_bench.human.study_answers import load_answers
 from acord_bench.human.study_trials import load_trials
-from acord_bench.outputs import claim_folder, csv_text
+from acord_bench.outputs import claim_folder, csv_text, write_text_atomic
 from acord_bench.scenarios.recorded_user import load_recording
 
 #: The CSV files ``--export`` writes, each long format (one row per observation).
@@ -296,9 +296,3 @@ def _num(value: Any) -> float | None:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return None
     return float(value)
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8", newline="")
-    tmp.replace(path)

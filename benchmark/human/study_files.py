@@ -7,14 +7,13 @@ format checked, and a participant's record as read from ``participant.json``
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import ConfigFileError
 from acord_bench.human.study_design import Trial
+from acord_bench.outputs import write_text_atomic
 
 REGISTRY = "registry.json"
 PARTICIPANT = "participant.json"
@@ -25,32 +24,12 @@ FORMAT_VERSION = 1
 
 
 def write_json_durable(path: Path, data: Any) -> Path:
-    """``data`` as strict JSON at ``path``, whole or not at all: written to a temporary file
-    beside it, flushed to disk, renamed over it, and the rename flushed (a killed process or
-    a power cut leaves the old file or the new one, never half of one)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """``data`` as strict JSON at ``path``, whole or not at all, readable by its owner only:
+    written to a temporary file beside it, flushed to disk, renamed over it, and the rename
+    flushed (a killed process or a power cut leaves the old file or the new one, never half
+    of one): :func:`acord_bench.outputs.write_text_atomic`, ``durable``."""
     text = json.dumps(data, indent=1, allow_nan=False, ensure_ascii=False) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    try:
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:  # a platform that cannot open a folder (Windows): the rename stands
-        return path
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
-    return path
+    return write_text_atomic(path, text, private=True, durable=True)
 
 
 def _read_json(path: Path, fmt: str) -> dict[str, Any]:

@@ -7,7 +7,6 @@ terminal and a web server never register one index twice)."""
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,7 +23,7 @@ from acord_bench.human.study_files import (
     _read_json,
     write_json_durable,
 )
-from acord_bench.outputs import MARKER
+from acord_bench.outputs import MARKER, make_folder, mark_folder
 
 
 @contextmanager
@@ -39,17 +38,7 @@ def locked(folder: Path) -> Iterator[None]:
 def setup_folder(folder: Path, design: StudyDesign, questionnaire: Questionnaire) -> None:
     """Make ``folder`` a study folder of ``design`` and ``questionnaire``, or check that the
     study it holds is of them; a file, or a folder of someone else's files, is refused."""
-    if folder.exists() and not folder.is_dir():
-        raise BadArgumentError(
-            f"--out {folder} is an existing file, not a folder; choose a "
-            "folder (it is created if missing)"
-        )
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BadArgumentError(
-            f"cannot create --out {folder}: {exc.strerror or exc}; choose another folder"
-        ) from None
+    make_folder(folder)
     _refuse_foreign(folder)  # before the lock file is made in someone else's folder
     with locked(folder):
         path = folder / REGISTRY
@@ -57,7 +46,7 @@ def setup_folder(folder: Path, design: StudyDesign, questionnaire: Questionnaire
             _check_same(folder, _read_json(path, REGISTRY_FORMAT), design, questionnaire)
             return
         _refuse_foreign(folder)
-        (folder / MARKER).write_text(json.dumps({"made_by": "acord-bench"}) + "\n")
+        mark_folder(folder)
         write_json_durable(
             path,
             {

@@ -30,9 +30,9 @@ import numpy as np
 
 from acord_bench.errors import AcordBenchError, BadArgumentError
 from acord_bench.human.study_answers import StudyAnswers, load_answers, questionnaire
-from acord_bench.human.study_exports import EXPORTS, export_study, write_text_atomic
+from acord_bench.human.study_exports import EXPORTS, export_study
 from acord_bench.human.study_trials import Trial, _fmt, check_study, load_trials
-from acord_bench.outputs import claim_folder, is_claimed, md_text, safe_stem
+from acord_bench.outputs import claim_folder, is_claimed, md_text, safe_stem, write_text_atomic
 
 #: The persona fields fitted, with the grid each takes ("quick" and "full").
 FIT_GRIDS: dict[str, dict[str, Sequence[float]]] = {

@@ -35,6 +35,7 @@ the GUI's process, is :mod:`acord_bench.human.gui_mirror`; its screenshots are
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 import shutil
@@ -59,7 +60,8 @@ from acord_bench.human.gui_mirror import (
     gui_camera,
     textured_quad,
 )
-from acord_bench.scenarios.render import painting_image, save_png
+from acord_bench.outputs import write_atomic
+from acord_bench.scenarios.render import painting_image
 
 if TYPE_CHECKING:
     from acord_bench.scenarios.env import PaintingEnv
@@ -255,14 +257,15 @@ class GuiView(gym.Wrapper):
 
     # -- what is drawn ------------------------------------------------------------------
     def _send_painting(self) -> None:
+        from PIL import Image
+
         base = self.painting
         s = TEXTURE_STRIDE
         img = painting_image(base.canvas.paint[::s, ::s], base.template[::s, ::s])
         self._frame += 1
         path = self._dir / f"paint{self._frame % 3}.png"  # the GUI reads one, we write one
-        tmp = self._dir / "paint.tmp.png"
-        save_png(np.ascontiguousarray(img), tmp)
-        os.replace(tmp, path)
+        picture = Image.fromarray(np.ascontiguousarray(img))
+        write_atomic(path, functools.partial(picture.save, format="PNG"))  # never read half
         self.link.send("paint", str(path))
 
     def _send_arm(self) -> None:

@@ -21,16 +21,15 @@ spreadsheet reads as a formula (:func:`acord_bench.outputs.csv_text`). Parquet n
 from __future__ import annotations
 
 import csv
+import io
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from acord_bench.errors import BadArgumentError, StoreError
 from acord_bench.metrics import METRICS
-from acord_bench.outputs import csv_text
+from acord_bench.outputs import csv_text, write_atomic
 from acord_bench.store import EpisodeRow
 
 __all__ = ["FORMATS", "PROVENANCE", "episode_table", "is_export", "write_episodes"]
@@ -151,25 +150,23 @@ def write_episodes(rows: Sequence[EpisodeRow], out: Path, fmt: str = "csv") -> i
     score_cols, version_cols, records = episode_table(rows)
     columns = [*PROVENANCE, *score_cols, *version_cols]
     out = Path(out)
+
+    def write(fh: BinaryIO) -> None:
+        if pa is None:
+            text = io.TextIOWrapper(fh, encoding="utf-8", newline="")
+            writer = csv.writer(text)
+            writer.writerow(columns)
+            for record in records:
+                writer.writerow([_csv_cell(v) for v in record])
+            text.flush()
+            text.detach()  # the file stays open for write_atomic to close
+        else:
+            _write_parquet(pa, columns, len(PROVENANCE), len(score_cols), records, fh)
+
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+        write_atomic(out, write, private=True)
     except OSError as exc:
         raise StoreError(f"cannot write {out} ({exc.strerror or exc})") from None
-    try:
-        if pa is None:
-            with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-                writer = csv.writer(fh)
-                writer.writerow(columns)
-                for record in records:
-                    writer.writerow([_csv_cell(v) for v in record])
-        else:
-            os.close(fd)
-            _write_parquet(pa, columns, len(PROVENANCE), len(score_cols), records, tmp)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return len(records)
 
 
@@ -189,7 +186,7 @@ def _write_parquet(
     n_provenance: int,
     n_scores: int,
     records: list[list[Any]],
-    path: str,
+    fh: BinaryIO,
 ) -> None:
     types = (
         [pa.string()] * n_provenance
@@ -201,4 +198,4 @@ def _write_parquet(
     schema = pa.schema(
         [pa.field(c, t) for c, t in zip(columns, types)], metadata={"made_by": MADE_BY}
     )
-    pa.parquet.write_table(pa.Table.from_arrays(arrays, schema=schema), path)
+    pa.parquet.write_table(pa.Table.from_arrays(arrays, schema=schema), fh)

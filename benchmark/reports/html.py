@@ -21,6 +21,7 @@ from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from acord_bench.outputs import write_text_atomic
 from acord_bench.reports.html_page import GalleryItem, render_page
 from acord_bench.reports.html_pictures import (
     HEAT_PX,
@@ -234,11 +235,7 @@ def write_report(
         links,
         pareto,
     )
-    index = report / "index.html"
-    tmp = index.with_suffix(".html.tmp")
-    tmp.write_text(page, encoding="utf-8")
-    tmp.replace(index)
-    return index
+    return write_text_atomic(report / "index.html", page)
 
 
 def _score(row: EpisodeRow, key: str) -> str:

@@ -83,11 +83,6 @@ def prepare_out(out: Path, *, force: bool = False) -> None:
     (:func:`acord_bench.outputs.claim_folder`)."""
     import os
 
-    if out.exists() and not out.is_dir():
-        raise StoreError(
-            f"--out {out} is an existing file, not a folder; choose a folder "
-            "(it is created if missing)"
-        )
     if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
         raise StoreError(
             f"--out {out} is not writable; choose another folder or fix its permissions"

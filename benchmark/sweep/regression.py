@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 from acord_bench import tomlfile
 from acord_bench.errors import AcordBenchError, BadArgumentError, ConfigFileError, StoreError
 from acord_bench.metrics import BY_NAME, Metric
+from acord_bench.outputs import write_text_atomic
 from acord_bench.provenance import Provenance, capture_provenance
 from acord_bench.sweep.baseline import (
     BASELINE_KIND,
@@ -317,15 +318,7 @@ def make_baseline(
 def _write(path: Path, text: str) -> None:
     """Write through a temporary file, so an interrupted write leaves the old baseline."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_text_atomic(path, text, private=True)
     except OSError as exc:
         raise StoreError(f"cannot write the baseline {path} ({exc})") from None
 

@@ -81,6 +81,53 @@ def test_any_bytes_as_weights_are_one_line(tmp_path: Path, data: bytes) -> None:
     assert "acord-paper.pt" in message and "\n" not in message and "weights_only" not in message
 
 
+def test_one_reader_refuses_a_bad_tensor_file_in_each_callers_words(tmp_path: Path) -> None:
+    """Policy weights and a training checkpoint's tensors are read by one reader
+    (``policies.actor.load_tensors``); each caller's error says what it said before."""
+    import torch
+
+    from acord_bench.policies.actor import load_tensors
+    from acord_bench.policies.checkpoint_checks import _read_tensors
+
+    marker = tmp_path / "ran"
+    code, cut, bare, good = (tmp_path / f"{n}.pt" for n in ("code", "cut", "bare", "ok"))
+    code.write_bytes(pickle.dumps(_RunsCode(marker)))
+    torch.save(torch.zeros(3), bare)
+    torch.save({"actor.w": torch.arange(3.0)}, good)
+    cut.write_bytes(good.read_bytes()[:-30])  # a download cut short
+
+    def refusal(read: object, path: Path) -> str:
+        assert callable(read)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # torch's pickle-protocol warning must not escape
+            with pytest.raises(CheckpointError) as info:
+                read(path)
+        message = str(info.value)
+        assert "\n" not in message and "weights_only" not in message
+        return message
+
+    def checkpoint(path: Path) -> object:
+        return _read_tensors(path, "cpu")
+
+    never = "it is damaged, or holds objects other than {} (code, perhaps), which are never loaded"
+    assert refusal(load_tensors, code) == (
+        f"cannot read weights file {code}: {never.format('tensors')}; "
+        "use a policy written by acord-bench train"
+    )
+    assert refusal(checkpoint, code) == (
+        f"{code} cannot be read as tensors: {never.format('tensors and numbers')}"
+    )
+    torch_says = "(RuntimeError: PytorchStreamReader failed reading zip archive"
+    assert refusal(load_tensors, cut).startswith(f"cannot read weights file {cut} {torch_says}")
+    assert refusal(checkpoint, cut).startswith(f"{cut} cannot be read as tensors {torch_says}")
+    for read in (load_tensors, checkpoint):
+        assert refusal(read, bare) == (
+            f"{bare} holds a torch.float32 tensor of shape [3], not a dict of tensors"
+        )
+    assert not marker.exists()
+    assert torch.equal(load_tensors(good)["actor.w"], torch.arange(3.0))
+
+
 #: Every number a training configuration takes, by its dotted key (and the protocol it needs).
 _FLOATS = [
     "reward.failure_scale",

@@ -22,11 +22,11 @@ springs back to rest; sliders stay where they were.
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import io
 import json
 import math
-import os
 import secrets
 import tempfile
 import time
@@ -39,6 +39,7 @@ import numpy as np
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.human.web.server import Reply, WebServer
+from acord_bench.outputs import write_atomic
 from acord_bench.scenarios.inputs import InputKind
 
 if TYPE_CHECKING:
@@ -139,14 +140,7 @@ def preset_pictures(
                 (PICTURE_PX, PICTURE_PX), Image.Resampling.LANCZOS
             )
             # whole or not at all: a cache another session may be reading
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".preset-", suffix=".png")
-            try:
-                with os.fdopen(fd, "wb") as fh:
-                    picture.save(fh, format="PNG")
-                os.replace(tmp, path)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
+            write_atomic(path, functools.partial(picture.save, format="PNG"), private=True)
     finally:
         env.close()
     return paths
