@@ -16,15 +16,21 @@ Costs live in normalised style units (each axis of :class:`StyleSpace` mapped on
 
 from __future__ import annotations
 
+import copy
 import math
 import os
+from collections.abc import Callable
 from functools import cache
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.controllers.tracer import ScriptedTracer
+
+if TYPE_CHECKING:
+    from acord_bench.controllers.shared_autonomy_kernels import CompiledStep
 
 # Javdani's translation constants were per metre of end-effector travel; one normalised style
 # unit counts as this many metres when they are carried over (see the docs for why 0.5).
@@ -36,6 +42,11 @@ JAVDANI_SLOPE, JAVDANI_SWITCH_M, JAVDANI_CONSTANT = 2.25, 0.07, 0.2
 # the arithmetic), each line the IEEE operations of the numpy expressions before it, in their
 # order (tests/benchmark/test_episode_equivalence.py holds episodes to the bit); the matrix
 # products and the exponential stay numpy's (their summation order and exp are numpy's own).
+# With numba, a step is one compiled call (shared_autonomy_kernels.step) making the same
+# BLAS call and exp as numpy, checked against this path once per process.
+
+#: The joystick a step without user input reads.
+_STILL = np.zeros(2)
 
 
 @cache
@@ -139,7 +150,10 @@ class SharedAutonomyController(Controller):
         self._z_at = self._pitch_at = 0  # where obs holds the tip height and pitch (reset)
         self._goal_pairs: list[tuple[float, float]] = []
         self._assist = np.zeros(2)
-        self._shifted, self._rows = np.zeros(0), np.zeros((0, 2))
+        # the compiled step (made on an episode's first step; None: the Python path)
+        self._step: CompiledStep | None = None
+        self._step_made = False
+        self._kernel: Callable[..., int] | None = None
         # Normalised style units per second that a full joystick deflection moves, per axis.
         self._unit_rate = np.ones(2)
         self._rate_pair = (1.0, 1.0)
@@ -180,7 +194,7 @@ class SharedAutonomyController(Controller):
         self._transition = self.transition_matrix(n, self.switch_rate * self._dt)
         self._transition_t = self._transition.T  # the same view as .T, made once
         self._assist = np.zeros(2)
-        self._shifted, self._rows = np.empty(n), np.empty((n, 2))  # the compiled step's
+        self._step, self._step_made = None, False
         layout = task.layout
         self._z_at = layout["tip_position"].start + 2
         self._pitch_at = layout["pitch"].start
@@ -342,35 +356,46 @@ class SharedAutonomyController(Controller):
             )
         return self._belief @ np.array(rows)
 
-    def _compiled_step(
-        self, kernels: ModuleType, style: tuple[float, float], joystick: tuple[float, float]
-    ) -> None:
-        """:meth:`_update_belief` then :meth:`_assistance`, the per-goal loops compiled
-        (:func:`.shared_autonomy_kernels.goal_terms`, the same operations), the products and
-        the exponential numpy's as there."""
-        dt, (r0, r1), (s0, s1) = self._dt, self._rate_pair, style
-        u0 = s0 + joystick[0] * r0 * dt  # as _log_likelihood's float(rate[i])
-        u1 = s1 + joystick[1] * r1 * dt
-        shifted, rows = self._shifted, self._rows
-        kernels.goal_terms(
-            self._goals,
-            s0,
-            s1,
-            u0,
-            u1,
+    def _make_step(self) -> None:
+        """The compiled step (:func:`.shared_autonomy_kernels.compiled_step`), where numba is
+        here and it gives the Python path's bits; the constants are read now (the first
+        step of an episode) and the belief and the assistance move into its state."""
+        self._step_made = True
+        kernels = _kernels()
+        if kernels is None:
+            return
+        params = (
+            *self._low,
+            *self._span,
             self.metres_per_unit,
             self.cost_constant,
             self.cost_slope,
             self.cost_switch,
-            dt,
+            self._dt,
             self.assist_gain,
-            r0,
-            r1,
-            shifted,
-            rows,
+            *self._rate_pair,
+            self.belief_cap,
+            self.alpha,
         )
-        self._take_posterior(self._transition_t @ self._belief, np.exp(shifted))
-        self._assist = self._belief @ rows
+        step = kernels.compiled_step(
+            params, self._goals, self._transition, self._z_at, self._pitch_at, self._python_update
+        )
+        if step is None:
+            return
+        step.belief[:] = self._belief
+        step.assist[:] = self._assist
+        self._step, self._kernel = step, kernels.step
+        self._belief, self._assist = step.belief, step.assist
+
+    def _python_update(
+        self, belief: np.ndarray, style: tuple[float, float], joystick: tuple[float, float]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The Python path's belief and assistance after one step from ``belief`` (on a
+        copy: this controller's state is left as it is)."""
+        scratch = copy.copy(self)
+        scratch._belief = belief.copy()
+        scratch._update_belief(style, joystick)
+        return scratch._belief, scratch._assistance(style)
 
     # ------------------------------------------------------------------ the interface
 
@@ -379,31 +404,52 @@ class SharedAutonomyController(Controller):
         # Read entry by entry (float() of a float32 entry is its float64 value, as a float64
         # copy of obs would hold it; the tracer converts what it reads itself).
         obs = np.asarray(obs)
-        if user_input is None:
-            joystick = (0.0, 0.0)
-        else:
-            j0, j1 = np.asarray(user_input, dtype=float).reshape(2).tolist()
-            # A missing axis (NaN) is no deflection; then clipped to [-1, 1] (as the command below).
-            j0, j1 = 0.0 if j0 != j0 else j0, 0.0 if j1 != j1 else j1
-            joystick = (
-                -1.0 if j0 < -1.0 else 1.0 if j0 > 1.0 else j0,
-                -1.0 if j1 < -1.0 else 1.0 if j1 > 1.0 else j1,
-            )
-        style = self._style_of(obs)
-        if math.isfinite(style[0]) and math.isfinite(style[1]):
-            kernels = _kernels()
-            if kernels is None:
-                self._update_belief(style, joystick)
-                self._assist = self._assistance(style)
-            else:
-                self._compiled_step(kernels, style, joystick)
-        a, (a0, a1) = self.alpha, self._assist.tolist()
-        command = (a * joystick[0] + (1.0 - a) * a0, a * joystick[1] + (1.0 - a) * a1)
         if self.task.controls_xy:
-            v0, v1 = self._tracer.xy_velocity(obs).tolist()
+            v0, v1 = self._tracer.xy_values(obs)
             xy = (v0 / self._xy_scale[0], v1 / self._xy_scale[1])
         else:  # the env's painting policy moves x-y under this protocol
             xy = (0.0, 0.0)
+        if not self._step_made:
+            self._make_step()
+        step, kernel = self._step, self._kernel
+        if step is not None and kernel is not None:
+            if self._belief is not step.belief:  # set from outside since: taken in
+                step.belief[:] = self._belief
+                self._belief = step.belief
+            raw = _STILL if user_input is None else np.asarray(user_input, dtype=float).reshape(2)
+            action = np.empty(4, np.float32)
+            if kernel(obs, raw, xy[0], xy[1], step.state, step.plan, action) == 0:
+                return action
+            # a degenerate posterior: filterpy's step, from the compiled prior and likelihoods
+            self._take_posterior(step.prior.copy(), step.likelihood.copy())
+            step.belief[:] = self._belief
+            self._belief = step.belief
+            step.assist[:] = self._belief @ step.rows
+            return self._action(self._joystick(user_input), xy)
+        joystick = self._joystick(user_input)
+        style = self._style_of(obs)
+        if math.isfinite(style[0]) and math.isfinite(style[1]):
+            self._update_belief(style, joystick)
+            self._assist = self._assistance(style)
+        return self._action(joystick, xy)
+
+    @staticmethod
+    def _joystick(user_input: UserInput) -> tuple[float, float]:
+        """The user's two axes: a missing one (NaN) is no deflection; then clipped to [-1, 1]
+        (as the command is)."""
+        if user_input is None:
+            return (0.0, 0.0)
+        j0, j1 = np.asarray(user_input, dtype=float).reshape(2).tolist()
+        j0, j1 = 0.0 if j0 != j0 else j0, 0.0 if j1 != j1 else j1
+        return (
+            -1.0 if j0 < -1.0 else 1.0 if j0 > 1.0 else j0,
+            -1.0 if j1 < -1.0 else 1.0 if j1 > 1.0 else j1,
+        )
+
+    def _action(self, joystick: tuple[float, float], xy: tuple[float, float]) -> np.ndarray:
+        """The blend of ``joystick`` and the assistance on the style axes after ``xy``."""
+        a, (a0, a1) = self.alpha, self._assist.tolist()
+        command = (a * joystick[0] + (1.0 - a) * a0, a * joystick[1] + (1.0 - a) * a1)
         # Joystick axis 0 presses in, which is a falling tip height. Each entry clipped as
         # min(max(v, -1.0), 1.0) clips it (NaN and -0.0 pass), without the two calls.
         return np.array(

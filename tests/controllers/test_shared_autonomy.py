@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -21,6 +22,9 @@ from acord_bench.controllers.shared_autonomy import SharedAutonomyController, hu
 from acord_bench.controllers.tracer import ScriptedTracer
 from acord_bench.scenarios.env import ActionScale, observation_layout
 from acord_bench.scenarios.styles import load_styles
+
+if TYPE_CHECKING:
+    from acord_bench.controllers.shared_autonomy_kernels import CompiledStep
 
 DT = 0.05
 LOOKAHEAD = 2
@@ -457,25 +461,143 @@ def _finite(low: float, high: float) -> st.SearchStrategy[float]:
     return st.floats(low, high, allow_nan=False, allow_infinity=False)
 
 
+def _compiled(controller: SharedAutonomyController) -> CompiledStep:
+    """``controller`` with its compiled step made (the test skipped where numpy's BLAS is not
+    found or the step does not give the Python path's bits here: then it is not used)."""
+    _sa_kernels()
+    controller._make_step()
+    if controller._step is None:
+        pytest.skip("no compiled step here (numpy's OpenBLAS not found, or other bits)")
+    return controller._step
+
+
 @settings(max_examples=400, deadline=None)
 @given(
     style=st.tuples(_finite(-3.0, 3.0), _finite(-3.0, 3.0)),
     joystick=st.tuples(_finite(-1.0, 1.0), _finite(-1.0, 1.0)),
     belief=st.lists(_finite(0.0, 1.0), min_size=6, max_size=6).filter(lambda b: sum(b) > 0),
     alpha=st.sampled_from([0.0, 0.3, 0.5, 1.0]),
+    cap=st.sampled_from([0.99, 0.5, 0.2, 1.0]),
+    switch=st.sampled_from([0.1, 0.0, 3.0]),
 )
-def test_a_compiled_step_is_the_python_loops_to_the_bit(
-    style: tuple[float, float], joystick: tuple[float, float], belief: list[float], alpha: float
+def test_a_compiled_step_is_the_python_path_to_the_bit(
+    style: tuple[float, float],
+    joystick: tuple[float, float],
+    belief: list[float],
+    alpha: float,
+    cap: float,
+    switch: float,
 ) -> None:
-    python, compiled = SharedAutonomyController(alpha=alpha), SharedAutonomyController(alpha=alpha)
-    for controller in (python, compiled):
+    # Any belief (near one goal too, where the cap acts), style and joystick: the compiled
+    # step's belief and assistance (numpy's BLAS call and libm's exp) are the Python path's.
+    controller = SharedAutonomyController(alpha=alpha, belief_cap=cap, switch_rate=switch)
+    controller.reset(make_task(), seed=0)
+    step = _compiled(controller)
+    start = np.array(belief) / sum(belief)
+    want_belief, want_assist = controller._python_update(start, style, joystick)
+    step.belief[:] = start
+    assert step.update(style, joystick) == _sa_kernels().DONE
+    assert step.belief.tobytes() == want_belief.tobytes()
+    assert step.assist.tobytes() == want_assist.tobytes()
+
+
+_ANY_AXIS = st.one_of(_finite(-3.0, 3.0), st.just(float("nan")))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    styles=st.lists(st.tuples(_finite(-1.0, 2.0), _finite(-1.0, 2.0)), min_size=1, max_size=6),
+    joysticks=st.lists(st.none() | st.tuples(_ANY_AXIS, _ANY_AXIS), min_size=6, max_size=6),
+    belief=st.none() | st.lists(_finite(0.0, 1.0), min_size=6, max_size=6),
+    controls_xy=st.booleans(),
+    float32=st.booleans(),
+)
+def test_compiled_actions_are_the_python_paths_to_the_bit(
+    styles: list[tuple[float, float]],
+    joysticks: list[tuple[float, float] | None],
+    belief: list[float] | None,
+    controls_xy: bool,
+    float32: bool,
+) -> None:
+    # Whole acts (the style read from obs, a missing or wild joystick, a belief set from
+    # outside, a zero belief's degenerate step, both protocols, float32 and float64 obs): the
+    # compiled step's actions, beliefs and assistance are the Python path's.
+    task = make_task()
+    if not controls_xy:
+        task = TaskInfo(
+            "toy", task.waypoints, ActionScale(), DT, LOOKAHEAD, STYLES, controls_xy=False
+        )
+    dtype = np.float32 if float32 else np.float64
+    inputs = [
+        (make_obs(np.array(style)).astype(dtype), None if j is None else np.array(j))
+        for style, j in zip(styles * 6, joysticks, strict=False)
+    ]
+
+    def run(compiled: bool) -> list[bytes]:
+        controller = SharedAutonomyController()
+        controller.reset(task, seed=0)
+        if compiled:
+            _compiled(controller)
+        else:
+            controller._step_made = True
+        if belief is not None:
+            controller._belief = np.array(belief)
+        out = []
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for obs, joystick in inputs:
+                action = controller.act(obs, joystick)
+                out += [action.tobytes(), controller.belief.tobytes()]
+                out.append(np.array(controller.diagnostics()["assist"]).tobytes())
+        return out
+
+    assert run(True) == run(False)
+
+
+def test_a_compiled_degenerate_step_is_filterpys() -> None:
+    # A zero belief: the compiled step hands the posterior to the Python path (filterpy's
+    # 0/0, then the cap) and acts as it does.
+    def act(compiled: bool) -> tuple[bytes, bytes]:
+        controller = SharedAutonomyController()
         controller.reset(make_task(), seed=0)
-        controller._belief = np.array(belief) / sum(belief)
-    python._update_belief(style, joystick)
-    python._assist = python._assistance(style)
-    compiled._compiled_step(_sa_kernels(), style, joystick)
-    assert compiled._belief.tobytes() == python._belief.tobytes()
-    assert compiled._assist.tobytes() == python._assist.tobytes()
+        if compiled:
+            _compiled(controller)
+        else:
+            controller._step_made = True
+        controller._belief = np.zeros(6)
+        with np.errstate(invalid="ignore"):
+            action = controller.act(make_obs(np.array([0.2, 0.1])), np.array([1.0, 0.0]))
+        return action.tobytes(), controller.belief.tobytes()
+
+    assert act(True) == act(False)
+    assert np.all(np.isfinite(np.frombuffer(act(True)[1])))
+
+
+def test_a_step_that_disagrees_with_numpy_is_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Where the probe finds other bits (another CPU or BLAS), the Python path runs.
+    kernels = _sa_kernels()
+    monkeypatch.setattr(kernels, "_PROBED", {})
+    monkeypatch.setattr(kernels, "_agrees", lambda compiled, python: False)
+    controller = SharedAutonomyController()
+    controller.reset(make_task(), seed=0)
+    controller.act(make_obs(np.array([0.2, 0.1])), np.array([1.0, 0.0]))
+    assert controller._step is None and controller._step_made
+
+
+def test_the_probe_catches_other_bits() -> None:
+    # The probe compares the bits: a Python path one ulp off is refused.
+    kernels = _sa_kernels()
+    controller = SharedAutonomyController()
+    controller.reset(make_task(), seed=0)
+    step = _compiled(controller)
+
+    def off(
+        belief: np.ndarray, style: tuple[float, float], joystick: tuple[float, float]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        got, assist = controller._python_update(belief, style, joystick)
+        return np.nextafter(got, 2.0), assist
+
+    assert kernels._agrees(step, controller._python_update)
+    assert not kernels._agrees(step, off)
 
 
 def test_a_closed_loop_run_acts_the_same_with_and_without_kernels(
