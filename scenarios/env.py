@@ -25,7 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
-from acord_bench.scenarios.env_layout import scenario_layout
+from acord_bench.scenarios.env_layout import put_away_template, scenario_layout, show_template
 from acord_bench.scenarios.env_reference import reference_path, reference_rates
 
 # The MDP's action scale, observation layout and rewards, still importable from here.
@@ -219,8 +219,7 @@ class PaintingEnv(gym.Env):
         # worker, laid out once per process (copies here).
         layout = scenario_layout(scenario, self.world.paper_center, self.canvas)
         self.path, self.waypoints, self.template = layout.path, layout.waypoints, layout.template
-        self.world.clear_template()
-        self.world.draw_template(self.path, closed=False, width=scenario.template_width_mm / 1000.0)
+        show_template(self.world, self.path, scenario.template_width_mm / 1000.0)
         if not self.reach_margin_mm < scenario.reach_tolerance_mm:
             raise ValueError(
                 f"reach_margin_mm = {self.reach_margin_mm:g} leaves nothing of "
@@ -411,8 +410,8 @@ class PaintingEnv(gym.Env):
     def close(self) -> None:
         if self._owns_world:
             self.world.close()
-        else:
-            self.world.clear_template()
+        else:  # the borrowed world's line out of sight (parked for the next env on its shape)
+            put_away_template(self.world)
 
     # -- internals -----------------------------------------------------------------------
     def would_pass(self, index: int, tip_xy: np.ndarray, factor: float) -> bool:

@@ -12,14 +12,19 @@ way) is computed afresh every time.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from acord_bench.scenarios.canvas import Canvas
 from acord_bench.scenarios.raster import stroke_polyline
 from acord_bench.scenarios.shapes import Scenario
+
+if TYPE_CHECKING:
+    from acord_bench.scenarios.world import PaintingWorld
 
 
 @dataclass(frozen=True)
@@ -120,3 +125,64 @@ def _template(canvas: Canvas, path: np.ndarray, width_mm: float) -> np.ndarray:
         template, canvas.world_to_pixel(path), width_mm / 2000.0 / canvas.resolution, closed=False
     )
     return template
+
+
+#: Where a worker's world keeps the line of the last shape it showed while no env shows it:
+#: far under the floor, out of every camera's sight (a parked body is visual only).
+_PARKED_AT = (0.0, 0.0, -100.0)
+#: Per open world, the line :func:`show_template` drew there: the line's numbers, its body,
+#: and the world's list of template bodies it went into (the list object itself).
+_SHOWN: weakref.WeakKeyDictionary[Any, tuple[tuple[Any, ...], int, list[int]]] = (
+    weakref.WeakKeyDictionary()
+)
+#: Per open world, the line :func:`put_away_template` parked: its numbers and its body.
+_PARKED: weakref.WeakKeyDictionary[Any, tuple[tuple[Any, ...], int]] = weakref.WeakKeyDictionary()
+
+
+def show_template(world: PaintingWorld, path: np.ndarray, width: float) -> None:
+    """Show the template line along ``path`` ((N, 2) world m, an open polyline) ``width`` m
+    wide in ``world``, and no other line: ``world.clear_template()``, then
+    ``world.draw_template(path, closed=False, width=width)``, except that where
+    :func:`put_away_template` parked this same line (the same path's bytes and width) in this
+    world, that body comes back where it was drawn instead of a new one being made."""
+    import pybullet as p
+
+    points = np.ascontiguousarray(path, dtype=float)
+    key = (points.tobytes(), points.shape, float(width))
+    parked = _PARKED.pop(world, None)
+    _SHOWN.pop(world, None)
+    world.clear_template()
+    if parked is not None and parked[0] == key:
+        body = parked[1]
+        p.resetBasePositionAndOrientation(
+            body, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), physicsClientId=world.client
+        )
+        world.template_bodies.append(body)
+    else:
+        if parked is not None:
+            p.removeBody(parked[1], physicsClientId=world.client)
+        (body,) = world.draw_template(points, closed=False, width=width)
+    _SHOWN[world] = (key, body, world.template_bodies)
+
+
+def put_away_template(world: PaintingWorld) -> None:
+    """Take every template line out of ``world``'s sight, as ``world.clear_template()`` does
+    (``world.template_bodies`` is empty after), but where the world shows just the line
+    :func:`show_template` last put there (its template bodies untouched since: the same list,
+    holding that one body; ``clear_template`` makes a new list and ``draw_template`` adds to
+    it), that body is parked out of sight, for the next :func:`show_template` of that line."""
+    import pybullet as p
+
+    shown = _SHOWN.pop(world, None)
+    if shown is None or world.template_bodies is not shown[2] or shown[2] != [shown[1]]:
+        world.clear_template()
+        return
+    key, body, _ = shown
+    stale = _PARKED.pop(world, None)
+    if stale is not None:  # cannot be: show_template took it; removed all the same
+        p.removeBody(stale[1], physicsClientId=world.client)
+    p.resetBasePositionAndOrientation(
+        body, _PARKED_AT, (0.0, 0.0, 0.0, 1.0), physicsClientId=world.client
+    )
+    world.template_bodies = []
+    _PARKED[world] = (key, body)

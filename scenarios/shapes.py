@@ -74,13 +74,23 @@ class Scenario:
         return np.asarray(out)
 
 
+@lru_cache(maxsize=1)
 def _data() -> Traversable:
+    # The package's own data folder: where it is does not change while the package runs.
     return resources.files(_PACKAGE) / "data" / "scenarios"
 
 
 def builtin_scenarios() -> list[str]:
     """Names of the scenario files shipped with the package (``data/scenarios/``)."""
-    return sorted(p.name[:-5] for p in _data().iterdir() if p.name.endswith(".toml"))
+    return list(_shipped_names())
+
+
+@lru_cache(maxsize=1)
+def _shipped_names() -> tuple[str, ...]:
+    # The package's own data files: fixed while it runs, and listed for every env a worker
+    # builds (a sweep names its scenario by name), so listed once. A file's text is still
+    # read at every load, so an edited built-in file is parsed again.
+    return tuple(sorted(p.name[:-5] for p in _data().iterdir() if p.name.endswith(".toml")))
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
