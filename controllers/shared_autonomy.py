@@ -18,9 +18,7 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 from collections.abc import Callable
-from functools import cache
 from types import ModuleType
 from typing import TYPE_CHECKING
 
@@ -28,6 +26,7 @@ import numpy as np
 
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
 from acord_bench.controllers.tracer import ScriptedTracer
+from acord_bench.kernel_loader import load_kernels
 
 if TYPE_CHECKING:
     from acord_bench.controllers.shared_autonomy_kernels import CompiledStep
@@ -49,18 +48,11 @@ JAVDANI_SLOPE, JAVDANI_SWITCH_M, JAVDANI_CONSTANT = 2.25, 0.07, 0.2
 _STILL = np.zeros(2)
 
 
-@cache
 def _kernels() -> ModuleType | None:
-    """The compiled per-goal loops (:mod:`.shared_autonomy_kernels`, imported on the first
+    """The compiled step (:mod:`.shared_autonomy_kernels`, imported on the first
     step), or None where numba is not installed or ``ACORD_BENCH_NUMPY_KERNELS`` asks for
     the Python loops. Both give the same bits."""
-    if os.environ.get("ACORD_BENCH_NUMPY_KERNELS", "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench.controllers import shared_autonomy_kernels
-    except ImportError:
-        return None
-    return shared_autonomy_kernels
+    return load_kernels("acord_bench.controllers.shared_autonomy_kernels")
 
 
 def huber(d: np.ndarray, delta: float) -> np.ndarray:

@@ -12,15 +12,14 @@ it). No torch and no training library here.
 
 from __future__ import annotations
 
-import os
 from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cache
 from types import ModuleType
 
 import numpy as np
 
+from acord_bench.kernel_loader import load_kernels
 from acord_bench.policies.head_manifest import ACTION_FRAMES
 from acord_bench.policies.head_observation import layout, waypoint_direction
 
@@ -47,18 +46,11 @@ def _np_hypot32(x: float, y: float) -> float:
     return float(np.hypot(np.float32(x), np.float32(y)))
 
 
-@cache
 def _kernels() -> ModuleType | None:
     """The compiled command and lengths (:mod:`.head_kernels`, imported on the first command
     made), or None where numba is missing or ``ACORD_BENCH_NUMPY_KERNELS=1``. The same
     bits."""
-    if os.environ.get("ACORD_BENCH_NUMPY_KERNELS", "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench.policies import head_kernels
-    except ImportError:
-        return None
-    return head_kernels
+    return load_kernels("acord_bench.policies.head_kernels")
 
 
 def _hypots() -> tuple[Hypot, Hypot]:

@@ -20,6 +20,7 @@ from acord_bench.controllers.base import InputKind, TaskInfo
 from acord_bench.controllers.registry import make_controller
 from acord_bench.controllers.shared_autonomy import SharedAutonomyController, huber
 from acord_bench.controllers.tracer import ScriptedTracer
+from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.env import ActionScale, observation_layout
 from acord_bench.scenarios.styles import load_styles
 
@@ -618,10 +619,10 @@ def test_a_closed_loop_run_acts_the_same_with_and_without_kernels(
 
 def test_the_kernels_switch_leaves_the_python_loops(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("ACORD_BENCH_NUMPY_KERNELS", "1")
-    sa_module._kernels.cache_clear()
+    load_kernels.cache_clear()
     try:
         assert sa_module._kernels() is None
     finally:
-        sa_module._kernels.cache_clear()
+        load_kernels.cache_clear()
     monkeypatch.delenv("ACORD_BENCH_NUMPY_KERNELS")
     assert sa_module._kernels() is _sa_kernels()

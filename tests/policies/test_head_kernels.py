@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from acord_bench.kernel_loader import load_kernels
 from acord_bench.policies import head_command, head_kernels
 
 SPECIAL = [0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan, 5e-324, 1e-310, 1e308, 3.4e38, 1e-45]
@@ -58,14 +59,14 @@ def test_many_lengths_of_every_scale_agree() -> None:
 def test_numpy_s_lengths_where_the_compiled_kernels_are_turned_off(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    head_command._kernels.cache_clear()
+    load_kernels.cache_clear()
     try:
         monkeypatch.setenv("ACORD_BENCH_NUMPY_KERNELS", "1")
         assert head_command._kernels() is None
         assert head_command._hypots() == (head_command._np_hypot64, head_command._np_hypot32)
-        head_command._kernels.cache_clear()
+        load_kernels.cache_clear()
         monkeypatch.delenv("ACORD_BENCH_NUMPY_KERNELS")
         assert head_command._kernels() is head_kernels
         assert head_command._hypots() == (head_kernels.hypot64, head_kernels.hypot32)
     finally:
-        head_command._kernels.cache_clear()
+        load_kernels.cache_clear()
