@@ -64,15 +64,14 @@ nearest point of the template line:
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
-from functools import cache
 from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
 
-from acord_bench.scoring import NUMPY_KERNELS_ENV, Alignment
+from acord_bench.kernel_loader import load_kernels
+from acord_bench.scoring import Alignment
 
 __all__ = [
     "CENTRE_WIDTH_MM",
@@ -108,18 +107,12 @@ PROBE_STEP_PX = 0.5
 FloatArray = npt.NDArray[np.float64]
 
 
-@cache
 def _kernels() -> ModuleType | None:
     """The compiled cross-sections and centre raster (:mod:`acord_bench.centreline_kernels`,
-    imported on the first score), or None where numba is not installed or
-    :data:`acord_bench.scoring.NUMPY_KERNELS_ENV` asks for numpy. Both give the same bits."""
-    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench import centreline_kernels
-    except ImportError:
-        return None
-    return centreline_kernels
+    imported on the first score), or None where
+    :func:`~acord_bench.kernel_loader.load_kernels` runs numpy (numba missing, or
+    ``ACORD_BENCH_NUMPY_KERNELS=1``). Both give the same bits."""
+    return load_kernels("acord_bench.centreline_kernels")
 
 
 @dataclass(frozen=True)

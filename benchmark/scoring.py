@@ -49,16 +49,15 @@ rotation, then the shortest shift, so a painting that needs no correction gets n
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
 from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
 from numpy.lib.stride_tricks import sliding_window_view
 
+from acord_bench.kernel_loader import load_kernels
 from acord_bench.scoring_templates import Template, template_of
 
 __all__ = [
@@ -81,22 +80,12 @@ _SUM_CHUNK = 65535
 
 BoolRaster = npt.NDArray[np.bool_]
 
-#: Set to 1 to search with the numpy gather even where numba is installed.
-NUMPY_KERNELS_ENV = "ACORD_BENCH_NUMPY_KERNELS"
 
-
-@cache
 def _kernels() -> ModuleType | None:
     """The compiled run-based count (:mod:`acord_bench.scoring_kernels`, imported on the
-    first score), or None where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks for
-    numpy. Both give the same alignment."""
-    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench import scoring_kernels
-    except ImportError:
-        return None
-    return scoring_kernels
+    first score), or None where :func:`~acord_bench.kernel_loader.load_kernels` runs numpy
+    (numba missing, or ``ACORD_BENCH_NUMPY_KERNELS=1``). Both give the same alignment."""
+    return load_kernels("acord_bench.scoring_kernels")
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios import raster as _raster
 from acord_bench.scenarios.brush_params import BrushParams
 from acord_bench.scenarios.canvas import Canvas
@@ -462,13 +463,6 @@ def _hull_arrays() -> tuple[np.ndarray, np.ndarray]:
 def _brush_kernels() -> ModuleType | None:
     """The compiled brush step (:mod:`.paint_kernels`) where the compiled stamps are in use
     (:func:`.raster._kernels`), else None."""
-    return None if _raster._kernels() is None else _paint_kernels()
-
-
-@cache
-def _paint_kernels() -> ModuleType | None:
-    try:
-        from acord_bench.scenarios import paint_kernels
-    except ImportError:
+    if _raster._kernels() is None:
         return None
-    return paint_kernels
+    return load_kernels("acord_bench.scenarios.paint_kernels")

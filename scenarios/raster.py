@@ -12,12 +12,13 @@ in ``(row, col)`` space, semi-axis ``b`` across it.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from functools import cache, lru_cache
 from types import ModuleType
 
 import numpy as np
+
+from acord_bench.kernel_loader import load_kernels
 
 # Outer normals of the polygon that stands in for the hull of two ellipses (see
 # stamp_swept_ellipses). A multiple of 4, so that the polygon has edges square to the axes.
@@ -27,22 +28,11 @@ PointRC = Sequence[float] | np.ndarray
 Axes = tuple[float, float, float]
 
 
-#: Set to 1 to paint with the numpy code even where numba is installed.
-NUMPY_KERNELS_ENV = "ACORD_BENCH_NUMPY_KERNELS"
-
-
-@cache
 def _kernels() -> ModuleType | None:
     """The compiled stamps (:mod:`.raster_kernels`, imported on the first stamp), or None
-    where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks for numpy. Both paint
-    the same bits."""
-    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench.scenarios import raster_kernels
-    except ImportError:
-        return None
-    return raster_kernels
+    where :func:`~acord_bench.kernel_loader.load_kernels` runs numpy (numba missing, or
+    ``ACORD_BENCH_NUMPY_KERNELS=1``). Both paint the same bits."""
+    return load_kernels("acord_bench.scenarios.raster_kernels")
 
 
 def _check_mask(mask: np.ndarray) -> None:

@@ -16,12 +16,13 @@ expressions on every waypoint that it stands in for, without a numpy call's over
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
-from functools import cache, lru_cache
+from functools import lru_cache
 from types import ModuleType
 
 import numpy as np
+
+from acord_bench.kernel_loader import load_kernels
 
 __all__ = [
     "PASS_LINE_MIN_DEG",
@@ -41,22 +42,11 @@ PASS_RULES = ("capped-bisector", "bisector", "next-segment")
 PASS_LINE_MIN_DEG = 45.0
 
 
-#: Set to 1 to run the tracker in Python even where numba is installed.
-NUMPY_KERNELS_ENV = "ACORD_BENCH_NUMPY_KERNELS"
-
-
-@cache
 def _kernels() -> ModuleType | None:
     """The compiled update (:mod:`.waypoint_kernels`, imported on the first one), or None
-    where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks for Python. Both give the
-    same answers."""
-    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench.scenarios import waypoint_kernels
-    except ImportError:
-        return None
-    return waypoint_kernels
+    where :func:`~acord_bench.kernel_loader.load_kernels` runs Python (numba missing, or
+    ``ACORD_BENCH_NUMPY_KERNELS=1``). Both give the same answers."""
+    return load_kernels("acord_bench.scenarios.waypoint_kernels")
 
 
 def pass_normals(waypoints: np.ndarray, rule: str) -> np.ndarray:
