@@ -9,13 +9,18 @@ lengths the walk would take; :attr:`BrushTrail.tips` reads the positions back), 
 numba is a glance runs compiled
 (:func:`.stroke_kernels.trail_grid`; the headings' norms with Python's ``math.hypot``, as the
 walk takes them; :func:`.stroke_kernels.read_trail`): three calls where the Python walk made a
-few hundred operations.
+few hundred operations. Where the compiled twin of Python's ``math.hypot``
+(:func:`.stroke_kernels.py_hypot`, CPython 3.10's and 3.11's algorithm) gives the running
+Python's bits (:func:`hypot_twin_holds`), the glance is one call
+(:func:`.stroke_kernels.glance_ring`): the positions put into the ring, their lengths and the
+headings' norms by the twin, the walk and the reading.
 """
 
 from __future__ import annotations
 
 import math
 from array import array
+from functools import cache
 
 import numpy as np
 
@@ -39,6 +44,26 @@ from acord_bench.scenarios.stroke_measure import (
 _REACH = max(SECTION_SKIP - SECTION_SPACING, SECTION_SKIP + SECTION_SPACING * SECTIONS, STILL_PATH)
 #: A boolean raster's dtype (numpy's one instance: an ``is`` test where ``==`` costs more).
 _BOOL = np.dtype(np.bool_)
+#: Where the two known algorithms of ``math.hypot`` differ (CPython 3.11's and 3.12's).
+_HYPOT_TELLS = ((-0.1284, -0.0535), (0.1284, 0.0535))
+
+
+@cache
+def hypot_twin_holds() -> bool:
+    """Whether :func:`.stroke_kernels.py_hypot` gives this Python's ``math.hypot`` bits, on
+    pairs where the known algorithms differ and 4,000 seeded pairs of every scale (checked
+    once a process, on the first trail made where numba is)."""
+    k = _kernels()
+    if k is None:
+        return False
+    rng = np.random.default_rng(3_11)
+    x = rng.standard_normal(4000) * np.exp2(rng.integers(-1070, 1000, 4000))
+    y = rng.standard_normal(4000) * np.exp2(rng.integers(-1070, 1000, 4000))
+    y[:1000] = x[:1000] * (1.0 + 1e-3 * rng.standard_normal(1000))  # near-equal legs
+    tells = np.array(_HYPOT_TELLS)
+    x, y = np.concatenate([tells[:, 0], x]), np.concatenate([tells[:, 1], y])
+    want = np.array(list(map(math.hypot, x.tolist(), y.tolist())))
+    return bool(np.array_equal(k.py_hypots(x, y).view(np.uint64), want.view(np.uint64)))
 
 
 class BrushTrail:
@@ -56,15 +81,18 @@ class BrushTrail:
         self._ring = array("d", bytes(24 * memory))
         self._ring_rows = np.frombuffer(self._ring, dtype=np.float64).reshape(memory, 3)
         self._head, self._count = -3, 0
-        # positions not yet in the ring: they go in, in order, when the trail is read (a
-        # glance's loop over a few costs a fraction of each step's own), or when there are
-        # as many as the ring holds
-        self.pending: list[tuple[float, float]] = []
+        # positions not yet in the ring (x, y each, in a C array a numpy view shares): they
+        # go in, in order, when the trail is read (a glance's loop over a few costs a
+        # fraction of each step's own), or when there are as many as the ring holds
+        self._pending = array("d", bytes(16 * memory))
+        self._pending_rows = np.frombuffer(self._pending, dtype=np.float64).reshape(memory, 2)
+        self._n_pending = 0
+        self._fused = self._kernels is not None and hypot_twin_holds()
         self._res = math.nan  # the last glance's resolution, and its half span and margin
         self._half, self._margin = 1, 0.0
 
     def __len__(self) -> int:
-        return min(self._count + len(self.pending), self.memory)
+        return min(self._count + self._n_pending, self.memory)
 
     @property
     def tips(self) -> list[tuple[float, float]]:
@@ -77,20 +105,24 @@ class BrushTrail:
 
     def append(self, tip: tuple[float, float]) -> None:
         """The brush is at ``tip`` (world x-y, m)."""
-        pending = self.pending
-        pending.append(tip)
-        if len(pending) >= self.memory:
+        n = self._n_pending
+        if n == self.memory:
             self.flush()
+            n = 0
+        pending = self._pending
+        pending[2 * n], pending[2 * n + 1] = tip
+        self._n_pending = n + 1
 
     def flush(self) -> None:
         """Put the pending positions into the ring, in order, each with the length of its
         segment from the one before (Python's ``math.hypot``, as the walk measures it)."""
-        pending = self.pending
-        if not pending:
+        n = self._n_pending
+        if not n:
             return
         ring, last, count, end = self._ring, self._head, self._count, 3 * self.memory
-        hypot = math.hypot
-        for x, y in pending:
+        hypot, pending = math.hypot, self._pending
+        for i in range(0, 2 * n, 2):
+            x, y = pending[i], pending[i + 1]
             h = last + 3
             if h == end:
                 h = 0
@@ -100,7 +132,7 @@ class BrushTrail:
             last = h
             count += 1
         self._head, self._count = last, count
-        pending.clear()
+        self._n_pending = 0
 
     def measure(
         self,
@@ -130,6 +162,39 @@ class BrushTrail:
             return measure_stroke(paint, template, x_max, y_max, res, *sections_behind(self.tips))
         if paint.size == 0:
             return NOTHING_SEEN
+        if res != self._res:  # as measure_stroke makes them
+            self._res, self._half, self._margin = (
+                res,
+                max(1, int(round(HALF_SPAN / res))),
+                3.0e-3 / res,
+            )
+        half, margin = self._half, self._margin
+        red = paint if template is None else template
+        if self._fused:  # the whole glance in one call (the ring's lengths by the twin)
+            head, self._count, normals, *read = k.glance_ring(
+                self._ring_rows,
+                self._head // 3,
+                self._count,
+                self._pending_rows,
+                self._n_pending,
+                SECTIONS,
+                SECTION_SPACING,
+                SECTION_SKIP,
+                _REACH,
+                STILL_PATH,
+                _COS_TURN,
+                paint,
+                red,
+                template is not None,
+                float(x_max),
+                float(y_max),
+                res,
+                half,
+                NEAREST,
+                margin,
+            )
+            self._head, self._n_pending = 3 * head, 0
+            return _measured(normals, res, template is not None, *read)
         self.flush()
         still, _, grid, heads = k.trail_grid(
             self._ring_rows,
@@ -141,14 +206,6 @@ class BrushTrail:
             _REACH,
             STILL_PATH,
         )
-        if res != self._res:  # as measure_stroke makes them
-            self._res, self._half, self._margin = (
-                res,
-                max(1, int(round(HALF_SPAN / res))),
-                3.0e-3 / res,
-            )
-        half, margin = self._half, self._margin
-        red = paint if template is None else template
         if still:
             centres, normals = grid, heads
             return _measured(
@@ -189,4 +246,4 @@ class BrushTrail:
         return _measured(normals, res, template is not None, *read)
 
 
-__all__ = ["BrushTrail"]
+__all__ = ["BrushTrail", "hypot_twin_holds"]

@@ -19,10 +19,15 @@ falls back to its numpy code when numba is missing or ``ACORD_BENCH_NUMPY_KERNEL
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+
+#: Veltkamp's splitting constant for doubles, 2**27 + 1.
+_SPLIT = 134217729.0
 
 
 @njit(cache=True, nogil=True)
@@ -275,4 +280,145 @@ def read_trail(
     return normals, found, rows, laid_sum, offsets, total, n_bare, line_seen
 
 
-__all__ = ["read_sections", "read_trail", "trail_grid", "trail_sections"]
+@njit(cache=True, nogil=True)
+def py_hypot(x: float, y: float) -> float:
+    """Python's ``math.hypot(x, y)`` as CPython 3.10 and 3.11 compute it, to the bit: the
+    larger magnitude's power of two scales both (or, below 2**-1023, a division by it),
+    each scaled value is split in halves (Veltkamp) so its square is a sum of exact
+    products, the squares are summed with three compensations (Neumaier) from 1.0, and the
+    square root gets one differential correction. Another CPython computes it otherwise
+    (3.12 on: fused products); :func:`.brush_trail.hypot_twin_holds` checks this one
+    against the running Python's before a glance uses it."""
+    a, b = abs(x), abs(y)
+    m = 0.0
+    if a > m:
+        m = a
+    if b > m:
+        m = b
+    if math.isinf(m):
+        return m
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    if m == 0.0:
+        return m
+    e = math.frexp(m)[1]
+    csum, frac1, frac2, frac3 = 1.0, 0.0, 0.0, 0.0
+    if e < -1023:  # the scale would overflow: divide by the larger instead
+        for k in range(2):
+            v = (a if k == 0 else b) / m
+            v = v * v
+            old = csum
+            csum += v
+            frac1 += (old - csum) + v
+        return m * math.sqrt(csum - 1.0 + frac1)
+    scale = math.ldexp(1.0, -e)
+    for k in range(2):
+        v = (a if k == 0 else b) * scale
+        t = v * _SPLIT
+        hi = t - (t - v)
+        lo = v - hi
+        v = hi * hi
+        old = csum
+        csum += v
+        frac1 += (old - csum) + v
+        v = 2.0 * hi * lo
+        old = csum
+        csum += v
+        frac2 += (old - csum) + v
+        frac3 += lo * lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+    t = h * _SPLIT
+    hi = t - (t - h)
+    lo = h - hi
+    v = -hi * hi
+    old = csum
+    csum += v
+    frac1 += (old - csum) + v
+    v = -2.0 * hi * lo
+    old = csum
+    csum += v
+    frac2 += (old - csum) + v
+    v = -lo * lo
+    old = csum
+    csum += v
+    frac3 += (old - csum) + v
+    v = csum - 1.0 + (frac1 + frac2 + frac3)
+    return (h + v / (2.0 * h)) / scale
+
+
+@njit(cache=True, nogil=True)
+def py_hypots(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """:func:`py_hypot` of each pair (the twin's check and its tests)."""
+    out = np.empty(x.shape[0], np.float64)
+    for i in range(x.shape[0]):
+        out[i] = py_hypot(x[i], y[i])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def glance_ring(
+    ring: np.ndarray,
+    head: int,
+    count: int,
+    pending: np.ndarray,
+    n_pending: int,
+    sections: int,
+    spacing: float,
+    skip: float,
+    reach: float,
+    still_path: float,
+    cos_turn: float,
+    paint: np.ndarray,
+    template: np.ndarray,
+    with_template: bool,
+    x_max: float,
+    y_max: float,
+    res: float,
+    half: int,
+    limit: int,
+    margin: float,
+) -> tuple[int, int, np.ndarray, int, np.ndarray, int, np.ndarray, int, int, int]:
+    """A whole glance in one call: the ``n_pending`` positions of ``pending`` put into the
+    ring after row ``head`` (each with its segment's length, :func:`py_hypot`, as
+    ``BrushTrail.flush`` takes Python's), :func:`trail_grid`, the headings' norms
+    (:func:`py_hypot`) and :func:`trail_sections`, or a still brush's sections, then
+    :func:`read_sections`. Returns the ring's new head row and count, the sections'
+    normals, then what :func:`read_sections` returns."""
+    cap = ring.shape[0]
+    last = head
+    for i in range(n_pending):
+        x, y = pending[i, 0], pending[i, 1]
+        h = last + 1
+        if h == cap:
+            h = 0
+        if count:
+            ring[h, 2] = py_hypot(ring[last, 0] - x, ring[last, 1] - y)
+        ring[h, 0], ring[h, 1] = x, y
+        last = h
+        count += 1
+    still, _, grid, heads = trail_grid(
+        ring, last, count, sections, spacing, skip, reach, still_path
+    )
+    if still:
+        centres, normals = grid, heads
+    else:
+        n = heads.shape[0]
+        norms = np.empty(n, np.float64)
+        for j in range(n):
+            norms[j] = py_hypot(heads[j, 0], heads[j, 1])
+        centres, normals = trail_sections(grid, heads, norms, cos_turn)
+    found, rows, laid_sum, offsets, total, n_bare, line_seen = read_sections(
+        paint, template, with_template, x_max, y_max, res, centres, normals, half, limit, margin
+    )
+    return last, count, normals, found, rows, laid_sum, offsets, total, n_bare, line_seen
+
+
+__all__ = [
+    "glance_ring",
+    "py_hypot",
+    "py_hypots",
+    "read_sections",
+    "read_trail",
+    "trail_grid",
+    "trail_sections",
+]

@@ -116,3 +116,75 @@ def test_the_trail_keeps_the_last_positions_oldest_first(
         again.flush()  # the ring one position at a time: the same segment lengths
     trail.flush()
     assert trail._ring.tobytes() == again._ring.tobytes()
+
+
+_finite = st.floats(allow_nan=False, allow_infinity=False)
+_any_float = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True)
+
+
+@pytest.mark.skipif(not brush_trail.hypot_twin_holds(), reason="no compiled hypot twin here")
+@settings(max_examples=2000, deadline=None)
+@given(x=_any_float, y=_any_float, scale=st.integers(-60, 60))
+def test_the_compiled_hypot_gives_pythons_bits(x: float, y: float, scale: int) -> None:
+    from acord_bench.scenarios.stroke_kernels import py_hypot
+
+    for a, b in ((x, y), (x, x * 2.0**scale if math.isfinite(x) else y), (y, -x)):
+        got, want = py_hypot(a, b), math.hypot(a, b)
+        assert _bits(got) == _bits(want) or (math.isnan(got) and math.isnan(want)), (a, b)
+
+
+@pytest.mark.skipif(not brush_trail.hypot_twin_holds(), reason="no compiled hypot twin here")
+def test_the_compiled_hypot_gives_pythons_bits_on_a_million_pairs_of_every_scale() -> None:
+    from acord_bench.scenarios.stroke_kernels import py_hypots
+
+    rng = np.random.default_rng(2026)
+    n = 250_000
+    parts = [
+        (rng.normal(0.0, 1e-3, n), rng.normal(0.0, 1e-3, n)),  # a brush's steps, metres
+        (rng.integers(-2000, 2000, n) * 1e-4, rng.integers(-2000, 2000, n) * 1e-4),
+        tuple(rng.standard_normal(n) * np.exp2(rng.integers(-1074, 1000, n)) for _ in "xy"),
+        tuple(rng.integers(0, 2**64, n, dtype=np.uint64).view(np.float64) for _ in "xy"),
+    ]
+    for x, y in parts:
+        want = np.array(list(map(math.hypot, x.tolist(), y.tolist())))
+        got = py_hypots(x, y)
+        same = (got.view(np.uint64) == want.view(np.uint64)) | (np.isnan(got) & np.isnan(want))
+        assert same.all(), (x[~same][:3], y[~same][:3])
+
+
+def test_a_python_whose_hypot_differs_keeps_the_glance_on_pythons_hypot(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    cv, paint, template = _canvas(4, 0.05, True)
+    monkeypatch.setattr(brush_trail, "hypot_twin_holds", lambda: False)
+    trail = BrushTrail(TIP_MEMORY)
+    assert not trail._fused
+    for i in range(15):
+        trail.append((-0.01 + 0.0015 * i, 0.0007 * i * i))
+    args = (paint, template, cv.x_max, cv.y_max, cv.resolution)
+    assert _bits(trail.measure(*args)) == _bits(
+        measure_stroke(*args, *sections_behind(list(trail.tips)))
+    )
+
+
+@settings(max_examples=100, deadline=None)
+@given(moves=_moves, seed=st.integers(0, 2**32 - 1), red=st.booleans(), every=st.integers(1, 30))
+def test_a_glance_after_several_unread_positions_measures_what_the_walk_measures(
+    moves: list[tuple[float, float]], seed: int, red: bool, every: int
+) -> None:
+    # positions wait, unread, between glances (as a user's steps between looks): the one
+    # compiled glance puts them into the ring and measures; the walk reads them all
+    cv, paint, template = _canvas(seed, 0.05, red)
+    trail = BrushTrail(TIP_MEMORY)
+    x, y = 0.003, -0.002
+    path = [(x, y)]
+    trail.append((x, y))
+    args = (paint, template, cv.x_max, cv.y_max, cv.resolution)
+    for i, (length, angle) in enumerate(moves):
+        x, y = x + length * math.cos(angle), y + length * math.sin(angle)
+        trail.append((x, y))
+        path.append((x, y))
+        if i % every == every - 1:
+            want = measure_stroke(*args, *sections_behind(path[-TIP_MEMORY:]))
+            assert _bits(trail.measure(*args)) == _bits(want)
+    assert trail.tips == path[-TIP_MEMORY:]
