@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from functools import cache
 from operator import sub
@@ -141,6 +141,20 @@ def _kernels() -> ModuleType | None:
     return arm_kernels
 
 
+def _drive_kernels() -> ModuleType | None:
+    """The compiled physics step's torques (:mod:`.drive_kernels`, imported on the first
+    control step), or None where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks
+    for numpy. Both give the same bits."""
+    from acord_bench.kernel_loader import load_kernels
+
+    return load_kernels("acord_bench.scenarios.drive_kernels")
+
+
+#: What ``p.getJointStates`` gives for the arm's joints: per joint (angle, rate, the reaction
+#: wrench, the applied torque).
+JointStates = tuple[tuple[float, float, tuple[float, ...], float], ...]
+
+
 class JointImpedanceDrive:
     """The physical arm: its own PyBullet client holding only the Gen3 with ``brush``,
     stepped after a joint plan under :class:`ArmDynamics`.
@@ -160,8 +174,11 @@ class JointImpedanceDrive:
         self.dynamics = dynamics
         self._joints = list(range(7))
         self._effort = np.asarray(EFFORT_LIMITS, dtype=float)
-        # -effort and effort per joint (as numpy negated them): the torque's clip.
+        # -effort and effort per joint (as numpy negated them): the torque's clip, as lists
+        # and as the rows of an array (the compiled step's)
         self._lows, self._highs = (-self._effort).tolist(), self._effort.tolist()
+        self._bounds = np.array([self._lows, self._highs])
+        self._work = np.zeros(14)  # the compiled step's scratch: the gains, their product
         self._omega = 2.0 * math.pi * dynamics.joint_bandwidth_hz
         self._kp, self._kd = self._omega**2, 2.0 * dynamics.damping_ratio * self._omega
         self._zero = [0.0] * 7
@@ -169,8 +186,8 @@ class JointImpedanceDrive:
         # column and flat)
         self._plans: dict[float, tuple[int, float, np.ndarray, np.ndarray]] = {}
         self._time_step = math.nan  # what the client's fixedTimeStep was last set to
-        # (angles, rates) the last follow() ended at; None once place() moved the arm
-        self._state: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        # the joint states the last follow() ended at; None once place() moved the arm
+        self._states: JointStates | None = None
         self.cid = p.connect(p.DIRECT)
         try:
             p.setGravity(0.0, 0.0, -9.81, physicsClientId=self.cid)
@@ -214,11 +231,11 @@ class JointImpedanceDrive:
         """Start again as a new drive would, on this client: nothing of the episodes it ran
         is left (the arm is placed at rest by :meth:`place`, the time step stays the one it
         set, the plans depend on ``dt`` alone)."""
-        self._state = None
+        self._states = None
 
     def place(self, q: Sequence[float]) -> None:
         """Put the arm at joint angles ``q``, at rest."""
-        self._state = None
+        self._states = None
         p.resetJointStatesMultiDof(
             self.body,
             self._joints,
@@ -242,8 +259,10 @@ class JointImpedanceDrive:
 
         The servo's arithmetic on the seven joints is Python floats (the same IEEE operations
         as numpy's on arrays of seven), but for the mass matrix's products, which stay
-        numpy's (its matrix-vector product sums in its own order), and the plan's gains,
-        compiled where numba is (:mod:`.arm_kernels`, the same bits)."""
+        numpy's (its matrix-vector product sums in its own order). Where numba is, the plan's
+        gains are compiled (:mod:`.arm_kernels`) and so is each physics step's torque
+        (:mod:`.drive_kernels`, calling numpy's own BLAS routine for the product, where it
+        gives numpy's bits); the same bits."""
         cid, body, joints = self.cid, self.body, self._joints
         plan = self._plans.get(dt)
         if plan is None:
@@ -255,7 +274,10 @@ class JointImpedanceDrive:
             p.setPhysicsEngineParameter(fixedTimeStep=h, physicsClientId=cid)
             self._time_step = h
         # The state the last step ended at, unless the arm was placed since.
-        q, qd = self._state if self._state is not None else self._measure()
+        states = self._states
+        if states is None:
+            states = p.getJointStates(body, joints, physicsClientId=cid)
+        q = [state[0] for state in states]
         # Gravity and the mass matrix once per control step: over 50 ms the arm moves a few
         # milliradians, and the servo's own feedback absorbs what that changes.
         gravity = np.array(
@@ -272,34 +294,47 @@ class JointImpedanceDrive:
         else:
             step = end - start
             terms = kp * (start + fractions * step) + kd * (step / dt)
-        planned = (terms @ mass.T + gravity).tolist()
-        lows, highs = self._lows, self._highs
+        planned = terms @ mass.T + gravity
         tip, tuft, paper_top = self.tip_link, self.force_link, self.paper_top
         # brush_force's constants: the normal force's stiffness and the friction's gain.
         stiffness = self.dynamics.tuft_stiffness
         friction = self.dynamics.friction_coefficient
         reference = self.dynamics.friction_reference_speed
+        get_states, get_link = p.getJointStates, p.getLinkState
+        set_torques, push = p.setJointMotorControlArray, p.applyExternalForce
+        step_simulation = p.stepSimulation
         torque, world_frame = p.TORQUE_CONTROL, p.WORLD_FRAME
-        dot, array = mass.dot, np.array
-        # kp q + kd qd of the state the step starts from; then of each joint state measured.
-        gains = [kp * a + kd * b for a, b in zip(q, qd)]
+        # The compiled torques where numba is and numpy's BLAS routine is found (0 else).
+        compiled = _drive_kernels()
+        dgemv = (compiled.numpy_dgemv() or 0) if compiled is not None else 0
+        servo_torques = compiled.servo_torques if compiled is not None and dgemv else None
+        rows = planned.tolist() if servo_torques is None else []
+        dot, bounds, work = mass.dot, self._bounds, self._work
         for i in range(n):
             if i:
-                states = p.getJointStates(body, joints, physicsClientId=cid)
-                gains = [kp * state[0] + kd * state[1] for state in states]
-            # M (kp q + kd qd): numpy's matrix-vector product (dot and @ call the same BLAS
-            # routine), on the seven gains summed in Python.
-            feedback = dot(array(gains)).tolist()
-            # tau = planned - feedback, clipped at the efforts as np.minimum(np.maximum(..))
-            # does (a NaN stays NaN).
-            forces = [
-                low if tau < low else high if tau > high else tau
-                for tau, low, high in zip(map(sub, planned[i], feedback), lows, highs)
-            ]
-            p.setJointMotorControlArray(body, joints, torque, forces=forces, physicsClientId=cid)
+                states = get_states(body, joints, physicsClientId=cid)
+            if servo_torques is None:
+                forces = self._torques_numpy(states, rows[i], dot)
+            else:
+                # The fourteen floats straight to one compiled call: the same bits as the
+                # Python arithmetic (:mod:`.drive_kernels`).
+                (
+                    (a0, b0, _, _),
+                    (a1, b1, _, _),
+                    (a2, b2, _, _),
+                    (a3, b3, _, _),
+                    (a4, b4, _, _),
+                    (a5, b5, _, _),
+                    (a6, b6, _, _),
+                ) = states
+                forces = servo_torques(
+                    a0, b0, a1, b1, a2, b2, a3, b3, a4, b4, a5, b5, a6, b6,
+                    kp, kd, mass, planned, i, bounds, work, dgemv,
+                )  # fmt: skip
+            set_torques(body, joints, torque, forces=forces, physicsClientId=cid)
             # The paper's force on the tip, for the next physics step (PyBullet clears
             # external forces after each): brush_force, written out.
-            link = p.getLinkState(body, tip, computeLinkVelocity=1, physicsClientId=cid)
+            link = get_link(body, tip, computeLinkVelocity=1, physicsClientId=cid)
             position = link[4]
             press = paper_top - position[2]
             if press > 0.0:
@@ -308,12 +343,28 @@ class JointImpedanceDrive:
                     drag = friction * normal / reference
                     velocity = link[6]
                     force = (-drag * velocity[0], -drag * velocity[1], normal)
-                    p.applyExternalForce(
-                        body, tuft, force, position, world_frame, physicsClientId=cid
-                    )
-            p.stepSimulation(physicsClientId=cid)
-        self._state = self._measure()
-        return list(self._state[0])
+                    push(body, tuft, force, position, world_frame, physicsClientId=cid)
+            step_simulation(physicsClientId=cid)
+        states = self._states = get_states(body, joints, physicsClientId=cid)
+        return [state[0] for state in states]
+
+    def _torques_numpy(
+        self, states: JointStates, row: list[float], dot: Callable[[np.ndarray], np.ndarray]
+    ) -> list[float]:
+        """One physics step's torques from its joint ``states`` and the plan's ``row``, in
+        Python and numpy (``dot``: the mass matrix's); the reference of
+        :func:`.drive_kernels.servo_torques`."""
+        kp, kd, lows, highs = self._kp, self._kd, self._lows, self._highs
+        # M (kp q + kd qd): numpy's matrix-vector product (dot and @ call the same BLAS
+        # routine), on the seven gains summed in Python.
+        gains = [kp * state[0] + kd * state[1] for state in states]
+        feedback = dot(np.array(gains)).tolist()
+        # tau = planned - feedback, clipped at the efforts as np.minimum(np.maximum(..))
+        # does (a NaN stays NaN).
+        return [
+            low if tau < low else high if tau > high else tau
+            for tau, low, high in zip(map(sub, row, feedback), lows, highs)
+        ]
 
     def close(self) -> None:
         """Disconnect the drive's client; safe to call more than once."""

@@ -291,5 +291,8 @@ def test_the_drive_moves_the_arm_to_the_same_bits_with_numpy_or_compiled(
             env.close()
 
     compiled = run()
+    # the torques in Python (the plan's gains still compiled), then everything numpy's
+    monkeypatch.setattr(arm_dynamics, "_drive_kernels", lambda: None)
+    assert run() == compiled
     monkeypatch.setattr(arm_dynamics, "_kernels", lambda: None)
     assert run() == compiled

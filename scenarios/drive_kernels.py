@@ -1,0 +1,196 @@
+"""One compiled (numba) call for a physics step's joint torques on the dynamic arm
+(:meth:`.arm_dynamics.JointImpedanceDrive.follow`), through the very BLAS routine numpy
+calls, so the same bits.
+
+Every physics step the drive turns the seven measured joint states into torques: the gains
+``kp q + kd qd``, their product with the mass matrix, the plan's part less that product,
+clipped at the efforts. In Python that is a list, a numpy array, numpy's dispatch of a 7x7
+product and two more lists, several times the arithmetic (about 5 of the step's 9 us of
+Python). Here it is one call on the fourteen floats. The gains and the clip are the same
+IEEE operations in the same order as the Python code's (numba's default ``fastmath=False``:
+no fused multiply-add). The product is numpy's own: ``mass.dot(gains)`` on a C-contiguous
+(7, 7) float64 matrix is ``cblas_dgemv(RowMajor, NoTrans, 7, 7, 1.0, mass, 7, gains, 1,
+0.0, out, 1)`` in the OpenBLAS numpy ships (the ``libscipy_openblas64_`` of the wheels'
+``numpy.libs``, 64-bit integers), and this calls that function, found in the library numpy
+has loaded, with those arguments. The code holds no address (the function's comes in as an
+integer), so numba's cache keeps it across processes.
+
+:func:`numpy_dgemv` gives the function's address only where it finds that library and the
+call gives numpy's bits on probe inputs (once per process); elsewhere None, and the drive
+runs its Python arithmetic. ``tests/scenarios/test_drive_kernels.py`` holds the two equal
+bit for bit. Importing this module imports numba; :mod:`.arm_dynamics` does so only on the
+first control step, and keeps the Python arithmetic where numba is missing or
+``ACORD_BENCH_NUMPY_KERNELS=1``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+from collections.abc import Callable
+from functools import cache
+from typing import Any, cast
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+
+__all__ = ["JOINTS", "matvec", "numpy_dgemv", "openblas_dgemv", "servo_torques"]
+
+#: The arm's joints: :func:`servo_torques` takes and gives seven.
+JOINTS = 7
+#: The CBLAS enumerations numpy passes: row-major storage, no transpose.
+_ROW_MAJOR, _NO_TRANS = 101, 111
+#: The 64-bit-integer CBLAS ``dgemv`` of the OpenBLAS builds numpy's wheels bundle, by the
+#: names those builds give it (numpy 2's ``scipy_openblas64_``, numpy 1's ``openblas64_``).
+_DGEMV_NAMES = ("scipy_cblas_dgemv64_", "cblas_dgemv64_")
+
+#: How numba's intrinsics emit their code: (target context, IR builder, signature, args).
+Codegen = Callable[[Any, ir.IRBuilder, object, Any], Any]
+
+
+@cache
+def openblas_dgemv() -> int | None:
+    """The address of the 64-bit-integer ``cblas_dgemv`` in the OpenBLAS that numpy's wheel
+    bundles (``numpy.libs`` beside the package), or None where there is none by those names
+    (a numpy built against another BLAS)."""
+    folder = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
+    for path in sorted(glob.glob(os.path.join(folder, "lib*openblas*.so*"))):
+        try:
+            library = ctypes.CDLL(path)  # loaded already by numpy: the same handle
+        except OSError:
+            continue
+        for name in _DGEMV_NAMES:
+            function = getattr(library, name, None)
+            if function is not None:
+                return int(ctypes.cast(function, ctypes.c_void_p).value or 0) or None
+    return None
+
+
+def _dgemv_typed(
+    typingctx: object, function: object, n: object, a: object, x: object, y: object
+) -> tuple[object, Codegen]:
+    """``y = a x`` for the C-contiguous ``n`` x ``n`` float64 matrix at ``a`` and the
+    vectors at ``x`` and ``y`` (addresses), by the CBLAS ``dgemv`` at ``function`` called as
+    numpy calls it."""
+    sig = types.void(types.int64, types.int64, types.intp, types.intp, types.intp)
+
+    def codegen(context: Any, builder: ir.IRBuilder, signature: object, args: Any) -> Any:
+        fn_address, size, pa, px, py = args
+        byte_ptr = ir.IntType(8).as_pointer()
+        i32, i64, f64 = ir.IntType(32), ir.IntType(64), ir.DoubleType()
+        fnty = ir.FunctionType(
+            ir.VoidType(),
+            [i32, i32, i64, i64, f64, byte_ptr, i64, byte_ptr, i64, f64, byte_ptr, i64],
+        )
+        fn = builder.inttoptr(fn_address, fnty.as_pointer())
+        one = ir.Constant(i64, 1)
+        builder.call(
+            fn,
+            [
+                ir.Constant(i32, _ROW_MAJOR),
+                ir.Constant(i32, _NO_TRANS),
+                size,
+                size,
+                ir.Constant(f64, 1.0),
+                builder.inttoptr(pa, byte_ptr),
+                size,
+                builder.inttoptr(px, byte_ptr),
+                one,
+                ir.Constant(f64, 0.0),
+                builder.inttoptr(py, byte_ptr),
+                one,
+            ],
+        )
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+_dgemv = cast("Callable[[int, int, int, int, int], None]", intrinsic(_dgemv_typed))
+
+
+@njit(cache=True, nogil=True)
+def matvec(dgemv: int, a: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """``y[:] = a.dot(x)`` by the ``dgemv`` at ``dgemv``, for a C-contiguous square float64
+    ``a`` and contiguous float64 ``x`` and ``y`` of its size (not checked)."""
+    _dgemv(dgemv, a.shape[0], a.ctypes.data, x.ctypes.data, y.ctypes.data)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _clip(tau: float, low: float, high: float) -> float:
+    """``np.minimum(np.maximum(tau, low), high)`` of one float (a NaN stays NaN)."""
+    return low if tau < low else high if tau > high else tau
+
+
+@njit(cache=True, nogil=True)
+def servo_torques(
+    q0: float,
+    v0: float,
+    q1: float,
+    v1: float,
+    q2: float,
+    v2: float,
+    q3: float,
+    v3: float,
+    q4: float,
+    v4: float,
+    q5: float,
+    v5: float,
+    q6: float,
+    v6: float,
+    kp: float,
+    kd: float,
+    mass: np.ndarray,
+    planned: np.ndarray,
+    i: int,
+    bounds: np.ndarray,
+    work: np.ndarray,
+    dgemv: int,
+) -> tuple[float, float, float, float, float, float, float]:
+    """Physics step ``i``'s joint torques from the joint angles ``q*`` and rates ``v*``:
+    ``planned[i] - mass.dot(kp q + kd v)`` clipped to ``bounds`` (rows: the lows, the
+    highs), each as the drive's Python computes it. ``mass`` is the C-contiguous (7, 7)
+    mass matrix, ``work`` 14 contiguous floats of scratch (the gains, then the product),
+    ``dgemv`` :func:`numpy_dgemv`'s address."""
+    work[0] = kp * q0 + kd * v0
+    work[1] = kp * q1 + kd * v1
+    work[2] = kp * q2 + kd * v2
+    work[3] = kp * q3 + kd * v3
+    work[4] = kp * q4 + kd * v4
+    work[5] = kp * q5 + kd * v5
+    work[6] = kp * q6 + kd * v6
+    _dgemv(dgemv, 7, mass.ctypes.data, work.ctypes.data, work[7:].ctypes.data)
+    return (
+        _clip(planned[i, 0] - work[7], bounds[0, 0], bounds[1, 0]),
+        _clip(planned[i, 1] - work[8], bounds[0, 1], bounds[1, 1]),
+        _clip(planned[i, 2] - work[9], bounds[0, 2], bounds[1, 2]),
+        _clip(planned[i, 3] - work[10], bounds[0, 3], bounds[1, 3]),
+        _clip(planned[i, 4] - work[11], bounds[0, 4], bounds[1, 4]),
+        _clip(planned[i, 5] - work[12], bounds[0, 5], bounds[1, 5]),
+        _clip(planned[i, 6] - work[13], bounds[0, 6], bounds[1, 6]),
+    )
+
+
+@cache
+def numpy_dgemv() -> int | None:
+    """:func:`openblas_dgemv`'s address where calling it as :func:`matvec` does gives
+    numpy's ``dot`` bits on seeded (7, 7) inputs at scales from 1e-3 to 1e3 (checked once per
+    process); else None."""
+    function = openblas_dgemv()
+    if function is None:
+        return None
+    rng = np.random.default_rng(20261224)
+    out = np.empty(JOINTS)
+    for scale in (1e-3, 1.0, 1e3):
+        for _ in range(16):
+            a = rng.normal(0.0, scale, (JOINTS, JOINTS))
+            x = rng.normal(0.0, scale, JOINTS)
+            matvec(function, a, x, out)
+            if out.tobytes() != a.dot(x).tobytes():
+                return None
+    return function

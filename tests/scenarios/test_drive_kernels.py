@@ -1,0 +1,110 @@
+"""The dynamic arm's compiled physics step (:mod:`acord_bench.scenarios.drive_kernels`): its
+mass-matrix product is numpy's ``dot`` to the bit, and its torques are the drive's Python
+ones to the bit."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from types import ModuleType
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from acord_bench.scenarios.arm_dynamics import ArmDynamics, JointImpedanceDrive
+
+
+@pytest.fixture(scope="module")
+def kernels() -> ModuleType:
+    from acord_bench.scenarios import arm_dynamics
+
+    module = arm_dynamics._drive_kernels()
+    if module is None:
+        pytest.skip("numba is not installed: only the Python torques run here")
+    return module
+
+
+@pytest.fixture(scope="module")
+def dgemv(kernels: ModuleType) -> int:
+    function = kernels.openblas_dgemv()
+    if function is None:
+        pytest.skip("numpy bundles no OpenBLAS here: the drive keeps numpy's product")
+    return function
+
+
+@pytest.fixture(scope="module")
+def drive() -> Iterator[JointImpedanceDrive]:
+    from acord_bench.scenarios.world import PAPER_TOP, PaintingWorld
+
+    with PaintingWorld() as world:
+        brush = world.brush
+    made = JointImpedanceDrive(brush, PAPER_TOP, ArmDynamics())
+    yield made
+    made.close()
+
+
+def test_the_compiled_product_is_numpys_dot_on_100k_random_inputs(
+    kernels: ModuleType, dgemv: int
+) -> None:
+    """Matrices and vectors of every scale from 1e-6 to 1e6, signs mixed, some entries
+    zero; the vector also read at an odd offset in its buffer (the drive's scratch)."""
+    rng = np.random.default_rng(38)
+    out = np.empty(7)
+    buffer = np.empty(15)
+    differ = 0
+    for k in range(100_000):
+        scale_a, scale_x = 10.0 ** rng.uniform(-6, 6, 2)
+        a = rng.normal(0.0, scale_a, (7, 7))
+        a[rng.random((7, 7)) < 0.05] = 0.0
+        x = buffer[1:8] if k % 2 else buffer[:7]
+        x[:] = rng.normal(0.0, scale_x, 7)
+        kernels.matvec(dgemv, a, x, out)
+        differ += out.tobytes() != a.dot(x).tobytes()
+    assert differ == 0
+
+
+def test_the_probe_keeps_numpys_routine_here(kernels: ModuleType, dgemv: int) -> None:
+    assert kernels.numpy_dgemv() == dgemv
+
+
+_float = st.floats(allow_nan=False, allow_infinity=False, width=64)
+_angle = st.floats(-4.0, 4.0)
+_rate = st.floats(-20.0, 20.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    angles=st.lists(_angle, min_size=7, max_size=7),
+    rates=st.lists(_rate, min_size=7, max_size=7),
+    mass=st.lists(st.floats(-5.0, 5.0), min_size=49, max_size=49),
+    planned=st.lists(st.floats(-1e5, 1e5), min_size=14, max_size=14),
+    row=st.integers(0, 1),
+    wild=st.lists(_float, min_size=2, max_size=2),
+)
+def test_the_compiled_torques_are_the_pythons(
+    kernels: ModuleType,
+    dgemv: int,
+    drive: JointImpedanceDrive,
+    angles: list[float],
+    rates: list[float],
+    mass: list[float],
+    planned: list[float],
+    row: int,
+    wild: list[float],
+) -> None:
+    """Any joint state, mass matrix and plan: the same torques (clipped or not; a wild
+    angle and rate of any finite size in joint 3, which may overflow to inf or NaN)."""
+    angles[3], rates[3] = wild
+    states = tuple((a, b, (0.0,) * 6, 0.0) for a, b in zip(angles, rates))
+    m = np.array(mass).reshape(7, 7)
+    plan = np.array(planned).reshape(2, 7)
+    with np.errstate(over="ignore", invalid="ignore"):  # a wild joint may overflow
+        want = drive._torques_numpy(states, plan.tolist()[row], m.dot)
+    flat = [v for pair in zip(angles, rates) for v in pair]
+    work = np.zeros(14)
+    got = kernels.servo_torques(
+        *flat, drive._kp, drive._kd, m, plan, row, drive._bounds, work, dgemv
+    )
+    assert len(got) == 7
+    assert np.array(got).tobytes() == np.array(want).tobytes()
