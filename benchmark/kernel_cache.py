@@ -33,10 +33,10 @@ import hashlib
 import importlib.util
 import os
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import cache
 from importlib.machinery import ModuleSpec
-from typing import Any
+from typing import Any, cast
 
 from numba.core.caching import CacheImpl, _CacheLocator
 
@@ -92,13 +92,24 @@ def _read(
     with open(path, "rb") as file:
         text = file.read()
     imports: list[tuple[str, int, tuple[str, ...]]] = []
-    for node in ast.walk(ast.parse(text, filename=path)):
+    for node in _statements(ast.parse(text, filename=path).body):
         if isinstance(node, ast.Import):
             imports.extend((alias.name, 0, ()) for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
             names = tuple(alias.name for alias in node.names)
             imports.append((node.module or "", node.level, names))
     return hashlib.sha256(text).hexdigest(), tuple(imports)
+
+
+def _statements(body: list[ast.stmt]) -> Iterator[ast.stmt]:
+    """Every statement of ``body`` and of the blocks in it (a function's, a class's, an
+    ``if``'s, a ``try``'s, ...), without walking their expressions: where an import can be."""
+    for node in body:
+        yield node
+        for block in ("body", "orelse", "finalbody", "handlers", "cases"):
+            inner = getattr(node, block, None)
+            if isinstance(inner, list):
+                yield from _statements(cast("list[ast.stmt]", inner))
 
 
 def _package_imports(
