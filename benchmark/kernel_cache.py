@@ -13,12 +13,12 @@ Importing this module (each ``*_kernels`` module does, before its first ``@njit`
 front of each of numba's cache locators a twin that takes only functions of this package's
 modules and gives the same cache folder (the in-tree ``__pycache__``, or numba's fall-backs
 where that is read-only or ``NUMBA_CACHE_DIR`` is set), with one difference: its source
-stamp is the SHA-256 of every source of this package the function's file imports, followed
-through the imports (:func:`covered_sources`), not of that file alone. An edit to a callee
-file changes the caller's stamp, so numba finds the caller's index stale and compiles it
-again. The compiled code is what it was; other packages' functions get numba's own locators
-untouched. Where ``NUMBA_CACHE_LOCATOR_CLASSES`` names numba's locators (numba >= 0.62), numba
-uses those and this module has no effect.
+stamp is the SHA-256 of every source of this package the function's file imports at module
+level, followed through their imports (:func:`covered_sources`), not of that file alone.
+An edit to a callee's file changes the caller's stamp, so numba finds the caller's index
+stale and compiles it again. The compiled code is what it was; other packages' functions
+get numba's own locators untouched. Where ``NUMBA_CACHE_LOCATOR_CLASSES`` names the
+locators (newer numba), numba uses those and this module has no effect.
 
 The imports are read from the sources (:mod:`ast`), so nothing is imported to find them
 beyond the packages the import statements themselves import; the reading happens when numba
@@ -49,9 +49,10 @@ UNFOUND = "unfound"
 
 def covered_sources(module: str, path: str) -> dict[str, str]:
     """The sources whose text a cached function of ``module`` (at ``path``) depends on:
-    ``path`` and every module of this package it imports, and theirs in turn, each module
-    name with the SHA-256 of its source (:data:`UNFOUND` where its source is not a file).
-    This module itself is left out: it holds no jitted code."""
+    ``path`` and every module of this package it imports as it is imported (module-level
+    imports outside ``if TYPE_CHECKING:``, :func:`_module_level`), and theirs in turn, each
+    module name with the SHA-256 of its source (:data:`UNFOUND` where its source is not a
+    file). This module itself is left out: it holds no jitted code."""
     covered: dict[str, str] = {}
     todo: list[tuple[str, str | None]] = [(module, path)]
     while todo:
@@ -86,13 +87,13 @@ def _is_package(path: str) -> bool:
 def _read(
     path: str, mtime_ns: int, size: int
 ) -> tuple[str, tuple[tuple[str, int, tuple[str, ...]], ...]]:
-    """The SHA-256 of the source at ``path`` and its import statements, each as (module as
-    written, relative level, names imported from it; ``import a.b`` gives ``("a.b", 0,
-    ())``)."""
+    """The SHA-256 of the source at ``path`` and the import statements run when it is
+    imported (:func:`_module_level`), each as (module as written, relative level, names
+    imported from it; ``import a.b`` gives ``("a.b", 0, ())``)."""
     with open(path, "rb") as file:
         text = file.read()
     imports: list[tuple[str, int, tuple[str, ...]]] = []
-    for node in _statements(ast.parse(text, filename=path).body):
+    for node in _module_level(ast.parse(text, filename=path).body):
         if isinstance(node, ast.Import):
             imports.extend((alias.name, 0, ()) for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -101,15 +102,32 @@ def _read(
     return hashlib.sha256(text).hexdigest(), tuple(imports)
 
 
-def _statements(body: list[ast.stmt]) -> Iterator[ast.stmt]:
-    """Every statement of ``body`` and of the blocks in it (a function's, a class's, an
-    ``if``'s, a ``try``'s, ...), without walking their expressions: where an import can be."""
+def _module_level(body: list[ast.stmt]) -> Iterator[ast.stmt]:
+    """The statements of ``body`` that run when the module is imported: the module's own and
+    those in its ``if``, ``try``, ``with`` and loop blocks, not a function's or a class's
+    body and not an ``if TYPE_CHECKING:`` block. A jitted function reads only its module's
+    globals, so only these imports can put a callee or a constant into its machine code."""
     for node in body:
         yield node
-        for block in ("body", "orelse", "finalbody", "handlers", "cases"):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            continue
+        if isinstance(node, ast.If) and _is_type_checking(node.test):
+            yield from _module_level(node.orelse)
+            continue
+        for block in ("body", "orelse", "finalbody"):
             inner = getattr(node, block, None)
             if isinstance(inner, list):
-                yield from _statements(cast("list[ast.stmt]", inner))
+                yield from _module_level(cast("list[ast.stmt]", inner))
+        for handler in getattr(node, "handlers", None) or ():
+            if isinstance(handler, ast.ExceptHandler):
+                yield from _module_level(handler.body)
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    """Whether an ``if``'s test is ``TYPE_CHECKING`` (or ``typing.TYPE_CHECKING``)."""
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
 
 
 def _package_imports(

@@ -201,3 +201,50 @@ def test_install_is_done_once() -> None:
     assert CacheImpl._locator_classes == before
     twins = [c for c in before if issubclass(c, kernel_cache._CoversKernels)]
     assert len(twins) == len(before) // 2
+
+
+IMPORTS = """
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from numba import njit
+
+from acord_bench import kernel_cache
+from acord_bench.scenarios import raster_kernels
+from .window_kernels import cut_window
+
+try:
+    from acord_bench.scenarios.waypoint_kernels import update
+except ImportError:
+    pass
+
+if TYPE_CHECKING:
+    from acord_bench.scenarios.paint import Brush
+
+
+def plan():
+    from acord_bench import scoring
+"""
+
+
+def test_the_stamp_covers_what_the_module_imports_as_it_is_imported(tmp_path: Path) -> None:
+    """Module-level imports (also in ``try``), absolute and relative, count; an ``if
+    TYPE_CHECKING:`` block and a function's imports, which no jitted code can read, do not;
+    an edit to the file changes its digest."""
+    path = tmp_path / "probe_kernels.py"
+    path.write_text(IMPORTS)
+    name = "acord_bench.scenarios.probe_kernels"
+    covered = kernel_cache.covered_sources(name, str(path))
+    assert set(covered) == {
+        name,
+        "acord_bench.scenarios.raster_kernels",
+        "acord_bench.scenarios.window_kernels",
+        "acord_bench.scenarios.waypoint_kernels",
+    }
+    path.write_text(IMPORTS + "\nX = 1\n")
+    edited = kernel_cache.covered_sources(name, str(path))
+    assert edited[name] != covered[name]
+    assert {k: v for k, v in edited.items() if k != name} == {
+        k: v for k, v in covered.items() if k != name
+    }
