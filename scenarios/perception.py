@@ -214,6 +214,26 @@ class Seen:
         return seen
 
 
+def kept(seen: Seen) -> Seen:
+    """``seen`` with copies of its window's rasters (to be read later as they are now),
+    made as :meth:`Seen.from_info` makes a view (no dataclass machinery: a hand-free user
+    keeps one a glance)."""
+    window = seen.window
+    if window is None:
+        return seen
+    template = window.template
+    copies = _window(
+        window.paint.copy(),
+        None if template is None else template.copy(),
+        window.x_max,
+        window.y_max,
+        window.resolution,
+    )
+    out = object.__new__(Seen)
+    out.__dict__.update(seen.__dict__, window=copies)
+    return out
+
+
 def glance(
     window: CanvasWindow | Canvas,
     path_xy: np.ndarray | Sequence[Sequence[float]],
@@ -243,6 +263,7 @@ __all__ = [
     "WidthBelief",
     "example_widths",
     "glance",
+    "kept",
     "measure_stroke",
     "sections_behind",
 ]

@@ -8,8 +8,8 @@ by step, into the rows of one array: the numbers each step would have drawn itse
 generator's stream is the same; it only runs ahead of the episode, and what is drawn past its
 last step is never used). A loop of draws in one go costs a fraction of the same draws one a
 step between the env's and the controller's work, and a compiled one
-(:func:`.user_kernels.fill_draws`, where the compiled step is) a fraction of numpy's 128 calls
-a block.
+(:func:`.user_kernels.fill_draws`, where the compiled step is) a fraction of numpy's two calls
+a row.
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-#: Steps drawn at a time.
-BLOCK = 64
+#: Steps drawn at a time: a scored episode's worth (the heart's take 251), so that most
+#: episodes fill once (a compiled fill's call costs about what 200 rows' draws do).
+BLOCK = 256
 #: A step's draws: the normals at ``[0, 4)``, the uniforms at ``[4, 9)``.
 NORMALS, UNIFORMS, PER_STEP = 4, 5, 9
 

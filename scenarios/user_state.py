@@ -13,7 +13,6 @@ keeps the same numbers in :mod:`.user_learning`'s objects, and the two give the 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from collections.abc import Callable
@@ -23,7 +22,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from acord_bench.scenarios.inputs import InputKind
-from acord_bench.scenarios.perception import CanvasWindow, Seen
+from acord_bench.scenarios.perception import Seen, kept
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.stroke_measure import NUMPY_KERNELS_ENV
 from acord_bench.scenarios.user_draws import BLOCK, PER_STEP, StepDraws
@@ -208,7 +207,7 @@ class StepState:
             look = None
             if t >= self._next_glance - 1e-9:  # this step's look glances: its view, kept
                 self._next_glance = t + user.persona.glance_interval
-                look = _kept(seen)
+                look = kept(seen)  # its view, with copies of the window's rasters
             self.waiting.append((t, row, asked, seen.tip_xy, seen.progress, look))
             return None
         return self._step(user, t, row, None, seen.tip_xy, seen.progress, seen)
@@ -290,19 +289,6 @@ class StepState:
     def set_extra(self, extra: list[float]) -> None:
         """A compensating user's extra (press m, pitch rad), as their last look left it."""
         self._extra[:] = extra
-
-
-def _kept(seen: Seen) -> Seen:
-    """``seen`` with copies of its window's rasters (a waiting step's glance reads them as
-    they were)."""
-    window = seen.window
-    if window is None:
-        return seen
-    template = None if window.template is None else window.template.copy()
-    kept = CanvasWindow(
-        window.paint.copy(), template, window.x_max, window.y_max, window.resolution
-    )
-    return dataclasses.replace(seen, window=kept)
 
 
 __all__ = ["CORRUPTIONS", "START_CAPACITY", "ResetUser", "StepState", "StepUser", "compiled_step"]
