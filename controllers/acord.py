@@ -25,6 +25,7 @@ from acord_bench.policies.serving import (
     ACORD_POLICY_NAME,
     HeadRun,
     PolicyHead,
+    PolicyStep,
     load_painting_policy,
     painting_head,
     policy_fingerprint,
@@ -65,11 +66,12 @@ class AcordController(Controller):
             True: self._load(policy, ACORD_POLICY_NAME),
             False: self._load(paper_policy, ACORD_PAPER_POLICY_NAME),
         }
-        self._serving: dict[bool, tuple[HeadRun, ActorRun]] = {}
+        self._serving: dict[bool, PolicyStep] = {}
         self.controls_xy = True
         self.actor, self._base_dim, _ = self._actors[True]
         self._head: HeadRun | None = None
         self._run: ActorRun | None = None
+        self._step: PolicyStep | None = None
         # k, the slider positions: an array (self._k) or, taken from a reading as act takes
         # it, two float32 values as floats (self._k_values) the array is made of when asked
         self._k: np.ndarray | None = None
@@ -101,14 +103,14 @@ class AcordController(Controller):
         base_dim = int(k_slice[0])
         return actor, base_dim, painting_head(actor, base_dim)
 
-    def _serve(self, controls_xy: bool) -> tuple[HeadRun, ActorRun]:
+    def _serve(self, controls_xy: bool) -> PolicyStep:
         """Serve the policy of a protocol: its actor, running head and forward pass."""
         self.actor, self._base_dim, head = self._actors[controls_xy]
-        serving = self._serving.get(controls_xy)
-        if serving is None:
-            serving = self._serving[controls_xy] = (head.start(), self.actor.run())
-        self._head, self._run = serving
-        return serving
+        step = self._serving.get(controls_xy)
+        if step is None:
+            step = self._serving[controls_xy] = PolicyStep(head.start(), self.actor.run())
+        self._head, self._run, self._step = step.head, step.run, step
+        return step
 
     @classmethod
     def fingerprint(
@@ -127,7 +129,7 @@ class AcordController(Controller):
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
         self.controls_xy = bool(task.controls_xy)
-        self._serve(self.controls_xy)[0].reset()
+        self._serve(self.controls_xy).head.reset()
         self.k = np.full(2, 0.5, np.float32)
 
     def set_k(self, user_input: UserInput) -> np.ndarray:
@@ -153,9 +155,10 @@ class AcordController(Controller):
         return sliders
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
-        head, run = self._head, self._run
-        if head is None or run is None:  # acting before any reset: the open protocol's
-            head, run = self._serve(self.controls_xy)
+        step = self._step
+        if step is None:  # acting before any reset: the open protocol's
+            step = self._serve(self.controls_xy)
+        run = step.run
         # The network sees the scaled observation (the head writes it) and then k: a reading
         # as a person's or a simulated user's sliders give it (a float64 pair) is written
         # into the input's k slots, which round it to float32 as np.asarray does, and taken
@@ -187,10 +190,10 @@ class AcordController(Controller):
             )
         # The policy's head: its tracing rules, action repeat, frame, speed cap and low-pass
         # filter (each off for one trained without), exactly as training applied them.
-        action = head.serve(base, run)
+        action = step(base)
         if not self.controls_xy:
             action[0] = action[1] = 0.0  # the env's painting policy moves x-y here
-        return np.array(action, dtype=np.float32)
+        return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         values = self._k_values  # float32 values as Python floats, as astype(float)

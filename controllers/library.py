@@ -22,6 +22,7 @@ from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.policies.serving import (
     HeadRun,
     PolicyHead,
+    PolicyStep,
     library_policy_name,
     load_painting_policy,
     painting_head,
@@ -58,7 +59,7 @@ class StyleLibraryController(Controller):
         # and their heads (each built from its manifest). An episode serves one of them: its
         # running head and forward pass are made at the reset that picks it.
         self._sets: dict[bool, tuple[list[DeterministicActor], list[PolicyHead]]] = {}
-        self._serving: dict[tuple[bool, int], tuple[HeadRun, ActorRun]] = {}
+        self._serving: dict[tuple[bool, int], PolicyStep] = {}
         #: Per protocol, which policy set serves it ("paper" or, where no paper-protocol
         #: policy of a style ships, "open": its x-y output is then ignored by the env).
         self.policy_protocol: dict[bool, list[str]] = {}
@@ -88,6 +89,7 @@ class StyleLibraryController(Controller):
         self.choice: int | None = None
         self._head: HeadRun | None = None
         self._run: ActorRun | None = None
+        self._step: PolicyStep | None = None
 
     @classmethod
     def fingerprint(cls, policy_dir: str | Path | None = None, **_: object) -> str:
@@ -117,28 +119,28 @@ class StyleLibraryController(Controller):
             )
         self.choice = int(choice)
         which = (self.controls_xy, self.choice)
-        serving = self._serving.get(which)
-        if serving is None:
+        step = self._serving.get(which)
+        if step is None:
             actor = self.policies[self.choice]
-            serving = self._serving[which] = (self.heads[self.choice].start(), actor.run())
-        self._head, self._run = serving
-        self._head.reset()
+            step = self._serving[which] = PolicyStep(self.heads[self.choice].start(), actor.run())
+        self._head, self._run, self._step = step.head, step.run, step
+        step.head.reset()
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
-        head, run = self._head, self._run
-        if self.choice is None or head is None or run is None:
+        step = self._step
+        if self.choice is None or step is None:
             raise AcordBenchError("reset(..., choice=i) before act()")
         base = obs
         if type(base) is not np.ndarray or base.dtype is not _F32 or base.ndim != 1:
             base = np.asarray(obs, dtype=np.float32).reshape(-1)
-        size = len(head.head.observation_scale)
+        size = len(step.head.head.observation_scale)
         if base.shape[0] != size:
             raise ValueError(f"observation has {base.shape[0]} entries, the policy expects {size}")
         # The policy's head, exactly as training applied it.
-        action = head.serve(base, run)
+        action = step(base)
         if not self.controls_xy:
             action[0] = action[1] = 0.0  # the env's painting policy moves x-y here
-        return np.array(action, dtype=np.float32)
+        return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         if self.choice is None:

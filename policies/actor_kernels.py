@@ -28,7 +28,7 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
@@ -38,14 +38,21 @@ from numba.extending import intrinsic
 
 from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
 
+if TYPE_CHECKING:
+    from acord_bench.policies.actor import ActorRun
+    from acord_bench.policies.head import HeadRun
+
 __all__ = [
     "ACT_NONE",
     "ACT_RELU",
     "ACT_TANH",
     "PLAN_COLUMNS",
     "CompiledPass",
+    "PlainStep",
     "compiled_pass",
     "forward",
+    "plain_step",
+    "serve_plain",
     "torch_blas",
 ]
 
@@ -149,12 +156,9 @@ _vtanh = cast("Callable[[int, int, int], None]", intrinsic(_vtanh_typed))
 
 
 @njit(cache=True, nogil=True)
-def forward(
-    plan: np.ndarray, sgemm: int, vtanh: int, low: np.ndarray, span: np.ndarray
-) -> np.ndarray:
-    """The action of the input the plan's first layer reads (a new float32 array): every
-    layer of ``plan`` (rows as :data:`PLAN_COLUMNS` says) in order, then ``low + 0.5 *
-    (squashed + 1) * span`` on the last layer's output."""
+def _layers(plan: np.ndarray, sgemm: int, vtanh: int) -> None:
+    """Every layer of ``plan`` (rows as :data:`PLAN_COLUMNS` says) in order: the bias copied
+    into the output, BLAS's product added, the activation in place."""
     for layer in range(plan.shape[0]):
         weight, bias, x, out = plan[layer, 0], plan[layer, 1], plan[layer, 2], plan[layer, 3]
         width, activation, arguments = plan[layer, 4], plan[layer, 5], plan[layer, 6]
@@ -168,6 +172,16 @@ def forward(
                     out_ptr[i] = 0.0
         elif activation == ACT_TANH:
             _vtanh(vtanh, width, out)
+
+
+@njit(cache=True, nogil=True)
+def forward(
+    plan: np.ndarray, sgemm: int, vtanh: int, low: np.ndarray, span: np.ndarray
+) -> np.ndarray:
+    """The action of the input the plan's first layer reads (a new float32 array): every
+    layer of ``plan`` (rows as :data:`PLAN_COLUMNS` says) in order, then ``low + 0.5 *
+    (squashed + 1) * span`` on the last layer's output."""
+    _layers(plan, sgemm, vtanh)
     last = plan.shape[0] - 1
     squashed = _floats_at(plan[last, 3])
     n = low.shape[0]
@@ -176,6 +190,43 @@ def forward(
     for i in range(n):
         action[i] = low[i] + half * (squashed[i] + one) * span[i]
     return action
+
+
+#: A plain step's ``head`` plan: the addresses of ``sgemm_`` and ``vtanh``, where the
+#: observation holds the tip height, then the observation entries the network is given.
+_SGEMM, _VTANH, _TIP_Z, _PICKS = 0, 1, 2, 3
+
+
+@njit(cache=True, nogil=True)
+def serve_plain(
+    plan: np.ndarray,
+    head: np.ndarray,
+    factors: np.ndarray,
+    low: np.ndarray,
+    span: np.ndarray,
+    raw: np.ndarray,
+    command: np.ndarray,
+) -> bool:
+    """A plain head's step (:meth:`.head.HeadRun.serve` of a head with no tracing rule, no
+    held decision and a command that only clips) on the float32 observation ``raw``, in one
+    call: the picked entries times their float32 ``factors`` (a float32 product each, as
+    numpy's multiply) into the network input's first entries, :func:`forward`'s pass, and
+    the action clipped to [-1, 1] (NaN and -0.0 passed) into the float32 ``command`` (a
+    two-entry action after zero x-y). Whether the tip touches (its height <= 0)."""
+    x = _floats_at(plan[0, 2])
+    for i in range(factors.shape[0]):
+        x[i] = raw[head[_PICKS + i]] * factors[i]
+    _layers(plan, head[_SGEMM], head[_VTANH])
+    squashed = _floats_at(plan[plan.shape[0] - 1, 3])
+    n = low.shape[0]
+    first = 4 - n
+    for i in range(first):
+        command[i] = 0.0
+    half, one = np.float32(0.5), np.float32(1.0)
+    for i in range(n):
+        v = low[i] + half * (squashed[i] + one) * span[i]
+        command[first + i] = -1.0 if v < -1.0 else 1.0 if v > 1.0 else v
+    return bool(raw[head[_TIP_Z]] <= 0.0)
 
 
 @dataclass(frozen=True)
@@ -269,4 +320,86 @@ def _agrees(compiled: CompiledPass, x: np.ndarray, torch_pass: Callable[[], np.n
                     return False
     finally:
         x[:] = saved
+    return True
+
+
+@dataclass(frozen=True)
+class PlainStep:
+    """What :func:`serve_plain` takes for one running head and forward pass: the pass, the
+    ``head`` plan (int64: the two functions' addresses, where the tip height is, the picked
+    entries), their float32 ``factors``, and the raw observation's ``shape``."""
+
+    compiled: CompiledPass
+    head: np.ndarray
+    factors: np.ndarray
+    shape: tuple[int]
+
+    def __call__(self, raw: np.ndarray, command: np.ndarray) -> bool:
+        """:func:`serve_plain` on ``raw`` (flat float32 of :attr:`shape`) into ``command``."""
+        c = self.compiled
+        return serve_plain(c.plan, self.head, self.factors, c.low, c.span, raw, command)
+
+
+#: Plain steps (the pass's architecture, the picked entries and their factors) that gave
+#: the head's own serve's bits on the probe inputs in this process, and those that did not.
+_PLAIN_PROBED: dict[tuple[object, ...], bool] = {}
+
+
+def plain_step(head: HeadRun, run: ActorRun) -> PlainStep | None:
+    """The one-call step of ``head`` serving ``run`` (:func:`serve_plain`) where the head is
+    plain (:meth:`.head.HeadRun.plain_inputs`), the run's pass is compiled and reads the
+    network input the head writes, the action has 2 or 4 entries, and the step gives the
+    head's own :meth:`~.head.HeadRun.serve` bits on probe inputs (once per kind of step and
+    process); else None (the head serves)."""
+    # (the run's pass is this module's CompiledPass; the cast names it as this module does)
+    compiled = cast("CompiledPass | None", run._compiled)
+    inputs = head.plain_inputs()
+    if compiled is None or inputs is None:
+        return None
+    picks, factors, tip_z, size = inputs
+    x = run.x
+    if (
+        x.dtype != np.float32
+        or x.ndim != 1
+        or not x.flags.c_contiguous
+        or x.ctypes.data != int(compiled.plan[0, 2])
+        or len(compiled.low) not in (2, 4)
+        or len(picks) > len(x)
+        or not 0 <= tip_z < size
+        or (len(picks) and not 0 <= min(picks) <= max(picks) < size)
+    ):
+        return None
+    plan = np.array([compiled.sgemm, compiled.vtanh, tip_z, *picks], np.int64)
+    step = PlainStep(compiled, plan, np.ascontiguousarray(factors, np.float32), (size,))
+    key = (
+        tuple(map(tuple, compiled.plan[:, 4:6].tolist())),
+        tuple(compiled.arguments.reshape(-1).tolist()),
+        tuple(picks),
+        step.factors.tobytes(),
+    )
+    if key not in _PLAIN_PROBED:
+        _PLAIN_PROBED[key] = _plain_agrees(step, head, run)
+    return step if _PLAIN_PROBED[key] else None
+
+
+def _plain_agrees(step: PlainStep, head: HeadRun, run: ActorRun) -> bool:
+    """Whether ``step`` gives ``head.serve``'s command and touch on seeded observations at
+    scales from 0.001 to 10 (the network input and the head's touch restored after)."""
+    saved, touched = run.x.copy(), head.rules.touched
+    rng = np.random.default_rng(20240612)
+    try:
+        for scale in (0.001, 0.01, 0.1, 1.0, 10.0):
+            for _ in range(4):
+                raw = rng.normal(0.0, scale, step.shape).astype(np.float32)
+                head.rules.touched = False
+                expected = np.array(head.serve(raw, run), dtype=np.float32)
+                expected_touch = head.rules.touched
+                command = np.empty(4, np.float32)
+                if step(raw, command) != expected_touch:
+                    return False
+                if command.tobytes() != expected.tobytes():
+                    return False
+    finally:
+        run.x[:] = saved
+        head.rules.touched = touched
     return True

@@ -332,6 +332,18 @@ class HeadRun:
             ]
         return self.command_values(output, raw)
 
+    def plain_inputs(self) -> tuple[tuple[int, ...], np.ndarray, int, int] | None:
+        """For a plain head (no tracing rule, no held decision, a command that only clips):
+        the raw observation's entries the network is given, in order, their float32
+        factors, where the raw observation holds the tip height, and its size (what
+        :func:`.actor_kernels.plain_step` serves in one call); else None."""
+        if not self._plain:
+            return None
+        size = len(self.head.observation_scale)
+        entries = self.head.observation_entries
+        picks = tuple(range(size)) if entries is None else tuple(entries)
+        return picks, self._entry_scale, self._tip_z, size
+
     def _bind_input(self, x: np.ndarray) -> None:
         """The views of a network's input buffer the head writes through (made once per
         buffer): its first entries, and a float32 memoryview where the buffer is flat

@@ -29,6 +29,8 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from acord_bench.errors import CheckpointError
 from acord_bench.policies.head import (
     ACTION_FRAMES,
@@ -65,6 +67,7 @@ if TYPE_CHECKING:
         load_tensors,
         tensor_section,
     )
+    from acord_bench.policies.actor_kernels import PlainStep
 
 __all__ = [
     "ACORD_PAPER_POLICY_NAME",
@@ -83,6 +86,7 @@ __all__ = [
     "NetworkRun",
     "PolicyCommand",
     "PolicyHead",
+    "PolicyStep",
     "TracingRules",
     "acord_policy_name",
     "cap_speed",
@@ -204,6 +208,40 @@ def painting_head(actor: DeterministicActor, base_dim: int | None = None) -> Pol
 #: tenth of building the style library. A :class:`PolicyHead` is immutable; an entry holds
 #: its actor (so the id is not reused) and the very manifest read (another one is read again).
 _HEADS: dict[tuple[int, int | None], tuple[Any, Any, PolicyHead]] = {}
+
+
+_F32 = np.dtype(np.float32)
+
+
+class PolicyStep:
+    """A running head (``head``) serving a policy's forward pass (``run``, the actor's
+    ``run()``), one command a step: :meth:`__call__` gives the float32 four-axis command for
+    a raw observation, :meth:`.HeadRun.serve`'s to the bit. A plain head's step on a flat
+    float32 observation is one compiled call (:func:`.actor_kernels.plain_step`, where the
+    pass is compiled and the step gives the head's bits on its probe); any other goes
+    through the head."""
+
+    def __init__(self, head: HeadRun, run: ActorRun) -> None:
+        self.head, self.run = head, run
+        self._plain: PlainStep | None = None
+        if run._compiled is not None:  # then the kernels are imported, numba is here
+            from acord_bench.policies.actor_kernels import plain_step
+
+            self._plain = plain_step(head, run)
+
+    def __call__(self, raw: np.ndarray) -> np.ndarray:
+        plain = self._plain
+        if (
+            plain is not None
+            and type(raw) is np.ndarray
+            and raw.dtype is _F32
+            and raw.shape == plain.shape
+        ):
+            command = np.empty(4, np.float32)
+            if plain(raw, command):
+                self.head.rules.touched = True
+            return command
+        return np.array(self.head.serve(raw, self.run), dtype=np.float32)
 
 
 def policy_fingerprint(path: str | Path | None, default_name: str) -> str:
