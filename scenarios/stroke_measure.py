@@ -11,16 +11,15 @@ the sections are read (a few hundred pixels), never the whole canvas: compiled
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cache, lru_cache
+from functools import lru_cache
 from types import ModuleType
 
 import numpy as np
 
-#: Set to 1 to measure with the numpy code even where numba is installed.
-NUMPY_KERNELS_ENV = "ACORD_BENCH_NUMPY_KERNELS"
+# NUMPY_KERNELS_ENV: set to 1 to measure with the numpy code even where numba is installed.
+from acord_bench.kernel_loader import NUMPY_KERNELS_ENV, load_kernels
 
 #: Cross-sections a glance reads, how far apart along the path and how far behind the brush
 #: the nearest one lies (m), and how far to each side of the path each reaches (m).
@@ -191,18 +190,11 @@ def _nearest_runs(on: np.ndarray, limit: int) -> list[tuple[int, int, int]]:
     return runs
 
 
-@cache
 def _kernels() -> ModuleType | None:
     """The compiled section reader (:mod:`.stroke_kernels`, imported on the first glance), or
-    None where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks for numpy. Both
-    measure the same bits."""
-    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench.scenarios import stroke_kernels
-    except ImportError:
-        return None
-    return stroke_kernels
+    None where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks for numpy
+    (:func:`~acord_bench.kernel_loader.load_kernels`). Both measure the same bits."""
+    return load_kernels("acord_bench.scenarios.stroke_kernels")
 
 
 def measure_stroke(

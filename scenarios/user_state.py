@@ -14,17 +14,15 @@ keeps the same numbers in :mod:`.user_learning`'s objects, and the two give the 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
-from functools import cache
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.perception import Seen, kept
 from acord_bench.scenarios.personas import Persona
-from acord_bench.scenarios.stroke_measure import NUMPY_KERNELS_ENV
 from acord_bench.scenarios.user_draws import BLOCK, PER_STEP, StepDraws
 from acord_bench.scenarios.user_learning import History, Pair, SliderDoubt, SlopeLearner
 
@@ -38,17 +36,12 @@ CORRUPTIONS = ("", "lapse", "repeat", "noise")
 START_CAPACITY = 32
 
 
-@cache
 def compiled_step() -> Callable[..., tuple[float, float, float, int]] | None:
     """:func:`.user_kernels.step` (importing numba on the first call), or None where numba is
-    not installed or ``ACORD_BENCH_NUMPY_KERNELS`` asks for the plain-Python path."""
-    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench.scenarios import user_kernels
-    except ImportError:
-        return None
-    return user_kernels.step
+    not installed or ``ACORD_BENCH_NUMPY_KERNELS`` asks for the plain-Python path
+    (:func:`~acord_bench.kernel_loader.load_kernels`)."""
+    kernels = load_kernels("acord_bench.scenarios.user_kernels")
+    return None if kernels is None else kernels.step
 
 
 class ResetUser(Protocol):
