@@ -211,7 +211,10 @@ def rollout(
     nan2 = np.full(2, np.nan)
     terminated = truncated = success = False
     total_reward, effort, step = 0.0, 0.0, 0
-    clock = 0.0  # the lap clock: read only where timings are kept
+    # Each part's seconds (with ``timings``): summed here and added to ``timings`` at the end,
+    # each lap one clock read and one addition.
+    timed, perf = timings is not None, time.perf_counter
+    clock = spent_user = spent_controller = spent_env = spent_record = 0.0
     while failure is None and not (terminated or truncated):
         if max_steps is not None and step >= max_steps:
             truncated = True
@@ -219,16 +222,18 @@ def rollout(
         t = step * dt
         intended = nan2
         user_input: UserInput = None
-        if timings is not None:
-            clock = time.perf_counter()
+        if timed:
+            clock = perf()
         if user is not None:
             if painting:
                 intended = user.intended(t, float(info["progress"]))
                 user_input = user.act(Seen.from_info(t, info))
             else:
                 user_input = user.act(Seen(t, 0.0, 0.0, 0.0, 0.0))
-        if timings is not None:
-            clock = _lap(timings, "user", clock)
+        if timed:
+            now = perf()
+            spent_user += now - clock
+            clock = now
         try:
             raw_action = controller.act(obs, user_input)
         except Exception as exc:
@@ -240,11 +245,15 @@ def rollout(
                 break
         else:
             action = raw_action
-        if timings is not None:
-            clock = _lap(timings, "controller", clock)
+        if timed:
+            now = perf()
+            spent_controller += now - clock
+            clock = now
         obs, reward, terminated, truncated, info = env.step(action)
-        if timings is not None:
-            clock = _lap(timings, "env", clock)
+        if timed:
+            now = perf()
+            spent_env += now - clock
+            clock = now
         total_reward += float(reward)
         if user is not None:
             effort = float(user.effort)
@@ -286,8 +295,8 @@ def rollout(
         success = bool(info.get("success", False))
         failure = info.get("failure")
         step += 1
-        if timings is not None:
-            _lap(timings, "record", clock)
+        if timed:
+            spent_record += perf() - clock
     if failure is None and not success and painting:
         missed = int(info.get("missed_waypoints", 0))
         failure = "missed_waypoints" if terminated and missed else "timeout"
@@ -295,7 +304,14 @@ def rollout(
     assembling = time.perf_counter()
     columns = {k: np.asarray(v) for k, v in steps.columns().items()}
     if timings is not None:  # the trace's columns made arrays: part of recording it
-        _lap(timings, "record", assembling)
+        spent_record += time.perf_counter() - assembling
+        for part, spent in (
+            ("user", spent_user),
+            ("controller", spent_controller),
+            ("env", spent_env),
+            ("record", spent_record),
+        ):
+            timings[part] = timings.get(part, 0.0) + spent
     base = env.unwrapped
     scenario = base.scenario.name if painting else str(getattr(base, "spec", None) or "")
     paint = base.canvas.paint.copy() if painting and base.paint_enabled else None

@@ -17,6 +17,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 __all__ = ["FULL", "PAINTING_FIELDS", "SCORED", "TRACES", "Trace", "painting_fields"]
 
 #: The trace of everything a step gives (the default).
@@ -27,6 +29,7 @@ TRACES = (FULL, SCORED)
 
 #: The keys :func:`painting_fields` gives, in its order.
 PAINTING_FIELDS = ("tip_x", "tip_y", "press", "pitch", "in_contact", "waypoint_index")
+_F64 = np.dtype(np.float64)
 
 
 def painting_fields(info: Mapping[str, Any]) -> dict[str, Any]:
@@ -37,14 +40,10 @@ def painting_fields(info: Mapping[str, Any]) -> dict[str, Any]:
 def painting_values(info: Mapping[str, Any]) -> tuple[Any, ...]:
     """:func:`painting_fields`' values, in the order of :data:`PAINTING_FIELDS`."""
     tip = info["tip_xy"]
-    return (
-        tip[0],
-        tip[1],
-        info["press"],
-        info["pitch"],
-        info["in_contact"],
-        info["waypoint_index"],
-    )
+    # The painting env's tip is a (2,) float array: its two numbers as Python floats in one
+    # call (a column of them is the same float64 array as one of numpy's scalars).
+    x, y = tip.tolist() if type(tip) is np.ndarray and tip.dtype is _F64 else (tip[0], tip[1])
+    return (x, y, info["press"], info["pitch"], info["in_contact"], info["waypoint_index"])
 
 
 class Trace:

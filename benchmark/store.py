@@ -121,7 +121,8 @@ class StoredTemplate:
 
 
 def pack_raster(raster: np.ndarray) -> bytes:
-    return zlib.compress(np.packbits(raster.astype(bool).ravel()).tobytes(), 6)
+    # a bool raster (a painting, a template) packed as it is, without a copy first
+    return zlib.compress(np.packbits(np.asarray(raster, dtype=bool).ravel()).tobytes(), 6)
 
 
 def unpack_raster(blob: bytes, shape: tuple[int, ...]) -> np.ndarray:

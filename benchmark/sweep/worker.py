@@ -154,7 +154,7 @@ def _stored_template(
         text = json.dumps(definition, sort_keys=True)
     except (TypeError, ValueError):  # not plain JSON: made afresh, as it always was
         return StoredTemplate.make(scenario, definition, raster, resolution)
-    bits = np.packbits(raster.astype(bool).ravel()).tobytes()
+    bits = np.packbits(np.asarray(raster, dtype=bool).ravel()).tobytes()
     key = (scenario, text, repr(resolution), raster.shape, bits)
     made = _TEMPLATES.get(key)
     if made is None:

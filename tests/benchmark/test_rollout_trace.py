@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from acord_bench.rollout import run_episode
-from acord_bench.rollout_trace import PAINTING_FIELDS, Trace, painting_fields
+from acord_bench.rollout_trace import PAINTING_FIELDS, Trace, painting_fields, painting_values
 
 KEYS = st.sampled_from(["t", "reward", "belief", "alpha", "k", "user_noise", "choice"])
 GROUP = st.lists(KEYS, max_size=3)
@@ -80,6 +80,35 @@ def test_the_painting_fields_are_named_in_their_order() -> None:
     }
     assert tuple(painting_fields(info)) == PAINTING_FIELDS
     assert list(painting_fields(info).values()) == [0.1, -0.2, 0.3, 0.4, True, 5]
+
+
+@pytest.mark.parametrize(
+    "tip", [np.array([0.1, -0.2]), np.array([0.1, -0.2], dtype=np.float32), (0.1, -0.2)]
+)
+def test_a_tip_column_is_the_column_of_the_tips_own_numbers(tip: Any) -> None:
+    # the env's float64 tip is read as two Python floats: the same float64 column as
+    # numpy's scalars make; any other tip keeps its numbers' own type (float32 stays float32)
+    info = {"tip_xy": tip, "press": 0.3, "pitch": 0.4, "in_contact": True, "waypoint_index": 5}
+    trace = Trace(True, "scored")
+    for _ in range(3):
+        trace.add((PAINTING_FIELDS,), [*painting_values(info), 0.0, 0.0, np.zeros(2)])
+    columns = {k: np.asarray(v) for k, v in trace.columns().items()}
+    for key, i in (("tip_x", 0), ("tip_y", 1)):
+        want = np.asarray([tip[i]] * 3)
+        assert columns[key].dtype == want.dtype and columns[key].tobytes() == want.tobytes()
+
+
+def test_timings_hold_every_part_of_the_loop() -> None:
+    timings: dict[str, float] = {"setup": 1.0}
+    record = run_episode(
+        "tracer", "heart", "steps", 0, timings=timings, env_kwargs={"max_steps": 30}
+    )
+    assert record.steps == 30
+    parts = ("setup", "user", "controller", "env", "record", "scoring")
+    assert set(timings) == set(parts)
+    assert timings["setup"] > 1.0  # added to what was there
+    assert all(timings[part] > 0.0 for part in parts)
+    assert sum(timings[part] for part in ("user", "controller", "env")) <= record.wall_time_s
 
 
 def test_a_trace_is_full_or_scored() -> None:
