@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.gen3 import EFFORT_LIMITS, VELOCITY_LIMITS
 
 #: What ``arm`` may be, in a protocol file or for :class:`~acord_bench.scenarios.env.PaintingEnv`.
@@ -145,8 +146,6 @@ def _drive_kernels() -> ModuleType | None:
     """The compiled physics step's torques (:mod:`.drive_kernels`, imported on the first
     control step), or None where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks
     for numpy. Both give the same bits."""
-    from acord_bench.kernel_loader import load_kernels
-
     return load_kernels("acord_bench.scenarios.drive_kernels")
 
 
@@ -174,11 +173,8 @@ class JointImpedanceDrive:
         self.dynamics = dynamics
         self._joints = list(range(7))
         self._effort = np.asarray(EFFORT_LIMITS, dtype=float)
-        # -effort and effort per joint (as numpy negated them): the torque's clip, as lists
-        # and as the rows of an array (the compiled step's)
+        # -effort and effort per joint (as numpy negated them): the torque's clip.
         self._lows, self._highs = (-self._effort).tolist(), self._effort.tolist()
-        self._bounds = np.array([self._lows, self._highs])
-        self._work = np.zeros(14)  # the compiled step's scratch: the gains, their product
         self._omega = 2.0 * math.pi * dynamics.joint_bandwidth_hz
         self._kp, self._kd = self._omega**2, 2.0 * dynamics.damping_ratio * self._omega
         self._zero = [0.0] * 7
@@ -186,6 +182,7 @@ class JointImpedanceDrive:
         # column and flat)
         self._plans: dict[float, tuple[int, float, np.ndarray, np.ndarray]] = {}
         self._time_step = math.nan  # what the client's fixedTimeStep was last set to
+        self._frame: np.ndarray | None = None  # the compiled torques' constants, once made
         # the joint states the last follow() ended at; None once place() moved the arm
         self._states: JointStates | None = None
         self.cid = p.connect(p.DIRECT)
@@ -307,12 +304,15 @@ class JointImpedanceDrive:
         # The compiled torques where numba is and numpy's BLAS routine is found (0 else).
         compiled = _drive_kernels()
         dgemv = (compiled.numpy_dgemv() or 0) if compiled is not None else 0
-        servo_torques = compiled.servo_torques if compiled is not None and dgemv else None
+        servo_torques = frame = None
+        if compiled is not None and dgemv:
+            servo_torques = compiled.servo_torques
+            if self._frame is None:
+                self._frame = compiled.servo_frame(kp, kd, self._lows, self._highs)
+            frame = self._frame
         rows = planned.tolist() if servo_torques is None else []
-        dot, bounds, work = mass.dot, self._bounds, self._work
+        dot = mass.dot
         for i in range(n):
-            if i:
-                states = get_states(body, joints, physicsClientId=cid)
             if servo_torques is None:
                 forces = self._torques_numpy(states, rows[i], dot)
             else:
@@ -329,7 +329,7 @@ class JointImpedanceDrive:
                 ) = states
                 forces = servo_torques(
                     a0, b0, a1, b1, a2, b2, a3, b3, a4, b4, a5, b5, a6, b6,
-                    kp, kd, mass, planned, i, bounds, work, dgemv,
+                    mass, planned, i, frame, dgemv,
                 )  # fmt: skip
             set_torques(body, joints, torque, forces=forces, physicsClientId=cid)
             # The paper's force on the tip, for the next physics step (PyBullet clears
@@ -345,7 +345,8 @@ class JointImpedanceDrive:
                     force = (-drag * velocity[0], -drag * velocity[1], normal)
                     push(body, tuft, force, position, world_frame, physicsClientId=cid)
             step_simulation(physicsClientId=cid)
-        states = self._states = get_states(body, joints, physicsClientId=cid)
+            states = get_states(body, joints, physicsClientId=cid)
+        self._states = states
         return [state[0] for state in states]
 
     def _torques_numpy(

@@ -28,7 +28,7 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import cache
 from typing import Any, cast
 
@@ -39,10 +39,21 @@ from numba.extending import intrinsic
 
 from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
 
-__all__ = ["JOINTS", "matvec", "numpy_dgemv", "openblas_dgemv", "servo_torques"]
+__all__ = [
+    "FRAME_SIZE",
+    "JOINTS",
+    "matvec",
+    "numpy_dgemv",
+    "openblas_dgemv",
+    "servo_frame",
+    "servo_torques",
+]
 
 #: The arm's joints: :func:`servo_torques` takes and gives seven.
 JOINTS = 7
+#: Where :func:`servo_torques`'s scratch starts in its frame, and the frame's size.
+_WORK = 2 + 2 * JOINTS
+FRAME_SIZE = _WORK + 2 * JOINTS
 #: The CBLAS enumerations numpy passes: row-major storage, no transpose.
 _ROW_MAJOR, _NO_TRANS = 101, 111
 #: The 64-bit-integer CBLAS ``dgemv`` of the OpenBLAS builds numpy's wheels bundle, by the
@@ -143,20 +154,19 @@ def servo_torques(
     v5: float,
     q6: float,
     v6: float,
-    kp: float,
-    kd: float,
     mass: np.ndarray,
     planned: np.ndarray,
     i: int,
-    bounds: np.ndarray,
-    work: np.ndarray,
+    frame: np.ndarray,
     dgemv: int,
 ) -> tuple[float, float, float, float, float, float, float]:
     """Physics step ``i``'s joint torques from the joint angles ``q*`` and rates ``v*``:
-    ``planned[i] - mass.dot(kp q + kd v)`` clipped to ``bounds`` (rows: the lows, the
-    highs), each as the drive's Python computes it. ``mass`` is the C-contiguous (7, 7)
-    mass matrix, ``work`` 14 contiguous floats of scratch (the gains, then the product),
-    ``dgemv`` :func:`numpy_dgemv`'s address."""
+    ``planned[i] - mass.dot(kp q + kd v)`` clipped to the efforts, each as the drive's
+    Python computes it. ``mass`` is the C-contiguous (7, 7) mass matrix, ``frame`` the
+    drive's :data:`FRAME_SIZE` floats (:func:`servo_frame`: the gains, the clip, then
+    scratch for the gains and their product), ``dgemv`` :func:`numpy_dgemv`'s address."""
+    kp, kd = frame[0], frame[1]
+    work = frame[_WORK:]
     work[0] = kp * q0 + kd * v0
     work[1] = kp * q1 + kd * v1
     work[2] = kp * q2 + kd * v2
@@ -166,14 +176,28 @@ def servo_torques(
     work[6] = kp * q6 + kd * v6
     _dgemv(dgemv, 7, mass.ctypes.data, work.ctypes.data, work[7:].ctypes.data)
     return (
-        _clip(planned[i, 0] - work[7], bounds[0, 0], bounds[1, 0]),
-        _clip(planned[i, 1] - work[8], bounds[0, 1], bounds[1, 1]),
-        _clip(planned[i, 2] - work[9], bounds[0, 2], bounds[1, 2]),
-        _clip(planned[i, 3] - work[10], bounds[0, 3], bounds[1, 3]),
-        _clip(planned[i, 4] - work[11], bounds[0, 4], bounds[1, 4]),
-        _clip(planned[i, 5] - work[12], bounds[0, 5], bounds[1, 5]),
-        _clip(planned[i, 6] - work[13], bounds[0, 6], bounds[1, 6]),
+        _clip(planned[i, 0] - work[7], frame[2], frame[9]),
+        _clip(planned[i, 1] - work[8], frame[3], frame[10]),
+        _clip(planned[i, 2] - work[9], frame[4], frame[11]),
+        _clip(planned[i, 3] - work[10], frame[5], frame[12]),
+        _clip(planned[i, 4] - work[11], frame[6], frame[13]),
+        _clip(planned[i, 5] - work[12], frame[7], frame[14]),
+        _clip(planned[i, 6] - work[13], frame[8], frame[15]),
     )
+
+
+def servo_frame(kp: float, kd: float, lows: Sequence[float], highs: Sequence[float]) -> np.ndarray:
+    """The constants :func:`servo_torques` reads, in one array (one argument of the call,
+    not four): ``kp``, ``kd``, the seven lows and the seven highs of the clip, then room
+    for the gains and their product."""
+    if not len(lows) == len(highs) == JOINTS:
+        raise ValueError(
+            f"the clip needs {JOINTS} lows and highs, got {len(lows)} and {len(highs)}"
+        )
+    frame = np.zeros(FRAME_SIZE)
+    frame[0], frame[1] = kp, kd
+    frame[2 : 2 + JOINTS], frame[2 + JOINTS : _WORK] = lows, highs
+    return frame
 
 
 @cache

@@ -102,9 +102,7 @@ def test_the_compiled_torques_are_the_pythons(
     with np.errstate(over="ignore", invalid="ignore"):  # a wild joint may overflow
         want = drive._torques_numpy(states, plan.tolist()[row], m.dot)
     flat = [v for pair in zip(angles, rates) for v in pair]
-    work = np.zeros(14)
-    got = kernels.servo_torques(
-        *flat, drive._kp, drive._kd, m, plan, row, drive._bounds, work, dgemv
-    )
+    frame = kernels.servo_frame(drive._kp, drive._kd, drive._lows, drive._highs)
+    got = kernels.servo_torques(*flat, m, plan, row, frame, dgemv)
     assert len(got) == 7
     assert np.array(got).tobytes() == np.array(want).tobytes()
