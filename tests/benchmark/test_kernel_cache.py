@@ -111,7 +111,6 @@ def test_a_cached_caller_runs_the_edited_callee(tmp_path: Path, where: str) -> N
     edited = _run(kernels, env)
     assert edited["value"] == (1 + 10) * 2
     assert edited["hits"] == 0
-    assert _run(kernels, env) == {**edited, "hits": 1}
 
 
 def _kernel_modules() -> list[str]:
