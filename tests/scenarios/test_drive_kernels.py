@@ -48,16 +48,19 @@ def test_the_compiled_product_is_numpys_dot_on_100k_random_inputs(
     kernels: ModuleType, dgemv: int
 ) -> None:
     """Matrices and vectors of every scale from 1e-6 to 1e6, signs mixed, some entries
-    zero; the vector also read at an odd offset in its buffer (the drive's scratch)."""
+    zero; the vector and the product also at the offsets of the drive's scratch (seven
+    floats apart in one buffer) and one float off."""
     rng = np.random.default_rng(38)
-    out = np.empty(7)
-    buffer = np.empty(15)
+    buffer = np.empty(16)
     differ = 0
     for k in range(100_000):
         scale_a, scale_x = 10.0 ** rng.uniform(-6, 6, 2)
         a = rng.normal(0.0, scale_a, (7, 7))
         a[rng.random((7, 7)) < 0.05] = 0.0
-        x = buffer[1:8] if k % 2 else buffer[:7]
+        if k % 1000 == 0:  # now and then an infinity or a NaN, which numpy's BLAS carries
+            a[rng.integers(7), rng.integers(7)] = (np.inf, -np.inf, np.nan)[k // 1000 % 3]
+        offset = k % 2
+        x, out = buffer[offset : offset + 7], buffer[offset + 7 : offset + 14]
         x[:] = rng.normal(0.0, scale_x, 7)
         kernels.matvec(dgemv, a, x, out)
         differ += out.tobytes() != a.dot(x).tobytes()
@@ -65,6 +68,25 @@ def test_the_compiled_product_is_numpys_dot_on_100k_random_inputs(
 
 
 def test_the_probe_keeps_numpys_routine_here(kernels: ModuleType, dgemv: int) -> None:
+    assert kernels.numpy_dgemv() == dgemv
+
+
+def test_a_product_off_numpys_bits_is_refused(
+    kernels: ModuleType, dgemv: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where the call would not give numpy's bits (here: the product one ulp off), the probe
+    gives None and the drive keeps its Python arithmetic."""
+
+    def off_by_an_ulp(function: int, a: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        y[:] = np.nextafter(a.dot(x), np.inf)
+
+    monkeypatch.setattr(kernels, "matvec", off_by_an_ulp)
+    kernels.numpy_dgemv.cache_clear()
+    try:
+        assert kernels.numpy_dgemv() is None
+    finally:
+        monkeypatch.undo()
+        kernels.numpy_dgemv.cache_clear()
     assert kernels.numpy_dgemv() == dgemv
 
 
