@@ -298,7 +298,7 @@ class PaintingEnv(gym.Env):
             points: list[list[float]] = self.reference.tolist()
             self._reference_list = points
             self._reference_rates = reference_rates(
-                points, self.control_dt, self._scale_list[0], self._scale_list[1]
+                self.reference, self.control_dt, self._scale_list[0], self._scale_list[1]
             )
             # A scenario whose own step limit cannot hold the path is an error in the file;
             # an explicit max_steps shorter than the path just truncates (short tests).

@@ -32,11 +32,13 @@ def reference_path(
 
 
 def reference_rates(
-    points: list[list[float]], dt: float, scale_x: float, scale_y: float
+    points: np.ndarray | list[list[float]], dt: float, scale_x: float, scale_y: float
 ) -> list[tuple[float, float]]:
     """The action x and y (in [-1, 1] of the action scale ``scale_x``, ``scale_y`` m/s) that
-    move the brush from each of ``points`` to the next in ``dt`` s."""
-    return [
-        ((x1 - x0) / (dt * scale_x), (y1 - y0) / (dt * scale_y))
-        for (x0, y0), (x1, y1) in zip(points, points[1:])
-    ]
+    move the brush from each of ``points`` ((steps + 1, 2), world m) to the next in ``dt`` s:
+    ``((x1 - x0) / (dt * scale_x), (y1 - y0) / (dt * scale_y))``, each a Python float (numpy's
+    subtraction and division of float64 are the IEEE operations Python's are: the same bits)."""
+    moves = np.diff(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    rx = moves[:, 0] / (dt * scale_x)
+    ry = moves[:, 1] / (dt * scale_y)
+    return list(zip(rx.tolist(), ry.tolist(), strict=True))
