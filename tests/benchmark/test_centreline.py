@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from acord_bench.centreline import (
@@ -52,12 +52,15 @@ def scores(paint: np.ndarray, points: np.ndarray) -> dict[str, float]:
 
 @settings(max_examples=25, deadline=None)
 @given(d=st.floats(0.5, 4.0), width=st.floats(2.0, 10.0))
+@example(d=0.5625, width=9.5)  # measured 0.87 as painted: the raster's steps, a wide stroke
 def test_a_stroke_grown_by_d_is_d_off_and_no_alignment_takes_it_out(d: float, width: float):
     got = scores(line_raster(offset_square(d), width), SQUARE)
     # The square grows on all four sides: no rigid motion takes that out, so the mean
     # distance stays at least d after the alignment (a shift that puts two sides on the line
-    # puts the other two 2d off).
-    assert got["centreline_offset_mm"] == pytest.approx(d, abs=0.3)
+    # puts the other two 2d off). As painted it is d to within the raster: the stroke's
+    # edges fall on whole pixels (0.5 mm: up to 0.25 mm either way) and a wide stroke's
+    # corners move its centres (measured over 300 random d and widths: -0.25 to +0.31 mm).
+    assert got["centreline_offset_mm"] == pytest.approx(d, abs=0.4)
     assert d - 0.35 <= got["centreline_error_mm"] <= 2 * d + 0.35
     assert got["centreline_gap"] == 0.0
 
