@@ -46,6 +46,7 @@ JAVDANI_SLOPE, JAVDANI_SWITCH_M, JAVDANI_CONSTANT = 2.25, 0.07, 0.2
 
 #: The joystick a step without user input reads.
 _STILL = np.zeros(2)
+_F64 = np.dtype(np.float64)
 
 
 def _kernels() -> ModuleType | None:
@@ -408,7 +409,9 @@ class SharedAutonomyController(Controller):
             if self._belief is not step.belief:  # set from outside since: taken in
                 step.belief[:] = self._belief
                 self._belief = step.belief
-            raw = _STILL if user_input is None else np.asarray(user_input, dtype=float).reshape(2)
+            raw = user_input
+            if type(raw) is not np.ndarray or raw.dtype is not _F64 or raw.shape != (2,):
+                raw = _STILL if raw is None else np.asarray(raw, dtype=float).reshape(2)
             action = np.empty(4, np.float32)
             if kernel(obs, raw, xy[0], xy[1], step.state, step.plan, action) == 0:
                 return action

@@ -512,6 +512,7 @@ _ANY_AXIS = st.one_of(_finite(-3.0, 3.0), st.just(float("nan")))
     belief=st.none() | st.lists(_finite(0.0, 1.0), min_size=6, max_size=6),
     controls_xy=st.booleans(),
     float32=st.booleans(),
+    given_as=st.sampled_from(["float64", "float32", "row", "strided"]),
 )
 def test_compiled_actions_are_the_python_paths_to_the_bit(
     styles: list[tuple[float, float]],
@@ -519,18 +520,25 @@ def test_compiled_actions_are_the_python_paths_to_the_bit(
     belief: list[float] | None,
     controls_xy: bool,
     float32: bool,
+    given_as: str,
 ) -> None:
-    # Whole acts (the style read from obs, a missing or wild joystick, a belief set from
-    # outside, a zero belief's degenerate step, both protocols, float32 and float64 obs): the
-    # compiled step's actions, beliefs and assistance are the Python path's.
+    # Whole acts (the style read from obs, a missing or wild joystick in any array form, a
+    # belief set from outside, a zero belief's degenerate step, both protocols, float32 and
+    # float64 obs): the compiled step's actions, beliefs and assistance are the Python path's.
     task = make_task()
     if not controls_xy:
         task = TaskInfo(
             "toy", task.waypoints, ActionScale(), DT, LOOKAHEAD, STYLES, controls_xy=False
         )
     dtype = np.float32 if float32 else np.float64
+    forms: dict[str, Callable[[tuple[float, float]], np.ndarray]] = {
+        "float64": np.array,
+        "float32": lambda j: np.array(j, dtype=np.float32),
+        "row": lambda j: np.array([j]),
+        "strided": lambda j: np.array([[j[0], 9.0], [j[1], 9.0]])[:, 0],
+    }
     inputs = [
-        (make_obs(np.array(style)).astype(dtype), None if j is None else np.array(j))
+        (make_obs(np.array(style)).astype(dtype), None if j is None else forms[given_as](j))
         for style, j in zip(styles * 6, joysticks, strict=False)
     ]
 
