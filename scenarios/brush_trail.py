@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import math
 from array import array
+from collections.abc import Callable
 from functools import cache
+from typing import Any
 
 import numpy as np
 
@@ -87,7 +89,7 @@ class BrushTrail:
         self._pending = array("d", bytes(16 * memory))
         self._pending_rows = np.frombuffer(self._pending, dtype=np.float64).reshape(memory, 2)
         self._n_pending = 0
-        self._fused = self._kernels is not None and hypot_twin_holds()
+        self.fused = self._kernels is not None and hypot_twin_holds()  # one call a glance
         self._res = math.nan  # the last glance's resolution, and its half span and margin
         self._half, self._margin = 1, 0.0
 
@@ -134,6 +136,79 @@ class BrushTrail:
         self._head, self._count = last, count
         self._n_pending = 0
 
+    def _compiles(self, paint: np.ndarray, template: np.ndarray | None, res: float) -> bool:
+        """Whether the compiled reader reads these rasters (boolean, the red line's on the
+        paint's grid) at this resolution."""
+        return not (
+            not res > 0.0
+            or paint.ndim != 2
+            or (paint.dtype is not _BOOL and paint.dtype != np.bool_)
+            or (
+                template is not None
+                and (
+                    (template.dtype is not _BOOL and template.dtype != np.bool_)
+                    or template.shape != paint.shape
+                )
+            )
+        )
+
+    def _spans(self, res: float) -> tuple[int, float]:
+        """A section's half span (pixels) and the red line's margin (pixels) at ``res``, as
+        :func:`measure_stroke` makes them (kept from the last glance's resolution)."""
+        if res != self._res:
+            self._res, self._half, self._margin = (
+                res,
+                max(1, int(round(HALF_SPAN / res))),
+                3.0e-3 / res,
+            )
+        return self._half, self._margin
+
+    def read_with(
+        self,
+        reader: Callable[..., tuple[Any, ...]],
+        paint: np.ndarray,
+        template: np.ndarray | None,
+        x_max: float,
+        y_max: float,
+        resolution: float,
+        *extra: Any,
+    ) -> tuple[StrokeMeasure, tuple[Any, ...]] | None:
+        """The glance in one compiled call, :func:`.stroke_kernels.glance_ring` or a reader
+        that runs it first and takes ``extra`` after its arguments: the measure and what
+        else ``reader`` returns; None off the one-call path (no compiled hypot twin, nothing
+        kept, rasters the compiled reader does not read, an empty window)."""
+        res = float(resolution)
+        if not self.fused or not len(self) or not self._compiles(paint, template, res):
+            return None
+        if paint.size == 0:
+            return None
+        half, margin = self._spans(res)
+        head, self._count, normals, *read = reader(
+            self._ring_rows,
+            self._head // 3,
+            self._count,
+            self._pending_rows,
+            self._n_pending,
+            SECTIONS,
+            SECTION_SPACING,
+            SECTION_SKIP,
+            _REACH,
+            STILL_PATH,
+            _COS_TURN,
+            paint,
+            paint if template is None else template,
+            template is not None,
+            float(x_max),
+            float(y_max),
+            res,
+            half,
+            NEAREST,
+            margin,
+            *extra,
+        )
+        self._head, self._n_pending = 3 * head, 0
+        return _measured(normals, res, template is not None, *read[:7]), tuple(read[7:])
+
     def measure(
         self,
         paint: np.ndarray,
@@ -145,56 +220,16 @@ class BrushTrail:
         """:func:`measure_stroke` of the sections :func:`sections_behind` finds along
         :attr:`tips` (the default sections), on a canvas window's rasters."""
         k, res = self._kernels, float(resolution)
-        if (
-            k is None
-            or not len(self)
-            or not res > 0.0
-            or paint.ndim != 2
-            or (paint.dtype is not _BOOL and paint.dtype != np.bool_)
-            or (
-                template is not None
-                and (
-                    (template.dtype is not _BOOL and template.dtype != np.bool_)
-                    or template.shape != paint.shape
-                )
-            )
-        ):
+        if k is None or not len(self) or not self._compiles(paint, template, res):
             return measure_stroke(paint, template, x_max, y_max, res, *sections_behind(self.tips))
         if paint.size == 0:
             return NOTHING_SEEN
-        if res != self._res:  # as measure_stroke makes them
-            self._res, self._half, self._margin = (
-                res,
-                max(1, int(round(HALF_SPAN / res))),
-                3.0e-3 / res,
-            )
-        half, margin = self._half, self._margin
+        if self.fused:  # the whole glance in one call (the ring's lengths by the twin)
+            read = self.read_with(k.glance_ring, paint, template, x_max, y_max, res)
+            assert read is not None  # on the compiled path, as checked
+            return read[0]
+        half, margin = self._spans(res)
         red = paint if template is None else template
-        if self._fused:  # the whole glance in one call (the ring's lengths by the twin)
-            head, self._count, normals, *read = k.glance_ring(
-                self._ring_rows,
-                self._head // 3,
-                self._count,
-                self._pending_rows,
-                self._n_pending,
-                SECTIONS,
-                SECTION_SPACING,
-                SECTION_SKIP,
-                _REACH,
-                STILL_PATH,
-                _COS_TURN,
-                paint,
-                red,
-                template is not None,
-                float(x_max),
-                float(y_max),
-                res,
-                half,
-                NEAREST,
-                margin,
-            )
-            self._head, self._n_pending = 3 * head, 0
-            return _measured(normals, res, template is not None, *read)
         self.flush()
         still, _, grid, heads = k.trail_grid(
             self._ring_rows,

@@ -20,6 +20,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.brush_trail import BrushTrail
 from acord_bench.scenarios.intents import CompensatingIntent
 from acord_bench.scenarios.perception import NOTHING_SEEN, Seen, StrokeMeasure
@@ -57,6 +60,17 @@ class Eye:
         self.seen_style: Pair = (math.nan, math.nan)
         self.last_measure: StrokeMeasure = NOTHING_SEEN
         self.extra = [0.0, 0.0]  # a compensating user's extra (press m, pitch rad)
+        # where a glance is one compiled call: the width's JND and the press read in it too
+        # (:func:`.eye_kernels.glance_press`), with the belief's tables as arrays
+        self._reading: tuple[np.ndarray, ...] | None = None
+        if self.trail.fused and type(belief) is WidthBelief:
+            kernels = load_kernels("acord_bench.scenarios.eye_kernels")
+            if kernels is not None:
+                self._glance_press = kernels.glance_press
+                self._reading = tuple(
+                    np.array(v, dtype=np.float64)
+                    for v in (belief.presses, belief.pitches, belief.along, belief.across)
+                )
 
     def look(self, seen: Seen) -> Pair:
         """The (press, pitch) the user reads off the view (physical units; press nan while
@@ -90,6 +104,26 @@ class Eye:
             self.seen_style = (-float(seen.lift), self.held_tilt)
             return self.seen_style
         window = seen.window
+        reading = self._reading
+        if window is not None and reading is not None:  # the reading in the compiled glance
+            read = self.trail.read_with(
+                self._glance_press,
+                window.paint,
+                window.template,
+                window.x_max,
+                window.y_max,
+                window.resolution,
+                self.held_width,
+                p.width_weber,
+                self.held_tilt,
+                *reading,
+            )
+            if read is not None:
+                self.last_measure, (self.held_width, press) = read
+                if self.compensating is not None:
+                    self.compensate(self.compensating, self.last_measure, since)
+                self.seen_style = (press, self.held_tilt)
+                return self.seen_style
         if window is not None and self.trail:
             self.last_measure = self.trail.measure(
                 window.paint, window.template, window.x_max, window.y_max, window.resolution

@@ -158,7 +158,7 @@ def test_a_python_whose_hypot_differs_keeps_the_glance_on_pythons_hypot(
     cv, paint, template = _canvas(4, 0.05, True)
     monkeypatch.setattr(brush_trail, "hypot_twin_holds", lambda: False)
     trail = BrushTrail(TIP_MEMORY)
-    assert not trail._fused
+    assert not trail.fused
     for i in range(15):
         trail.append((-0.01 + 0.0015 * i, 0.0007 * i * i))
     args = (paint, template, cv.x_max, cv.y_max, cv.resolution)

@@ -1,0 +1,162 @@
+"""Compiled (numba) glance of a simulated user's eye (:meth:`.user_eye.Eye.glance`): the
+glance behind the brush (:func:`.stroke_kernels.glance_ring`), the held width moved past its
+JND, and the press read off it through the width belief
+(:meth:`.width_belief.WidthBelief.press`), in one call.
+
+Every line does the IEEE operations of the Python it mirrors, in its order (numba's default
+``fastmath=False``): the belief's widths at the held tilt (linear in tilt between the
+examples'), each expected width's oval extent by the twin of Python's ``math.hypot``
+(:func:`.stroke_kernels.py_hypot`; :mod:`.brush_trail` uses this only where the twin holds),
+the press linear between the example presses, CPython's ``bisect_left`` and Python's
+``max`` of two floats. ``tests/scenarios/test_user_eye.py`` holds it to the Python glance on
+random trails, canvases, tilts and beliefs; ``tests/benchmark/test_episode_equivalence.py``
+on whole episodes.
+
+Importing this module imports numba; :mod:`.user_eye` does so on the first eye made where
+the compiled glance is in use.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
+from acord_bench.scenarios.stroke_kernels import glance_ring, py_hypot
+
+
+@njit(cache=True, nogil=True)
+def _bisect_left(a: np.ndarray, x: float) -> int:
+    """CPython's ``bisect_left(a, x)`` on a float array."""
+    lo, hi = 0, a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, nogil=True)
+def belief_press(
+    width: float,
+    pitch: float,
+    cx: float,
+    cy: float,
+    presses: np.ndarray,
+    pitches: np.ndarray,
+    along: np.ndarray,
+    across: np.ndarray,
+) -> float:
+    """``WidthBelief.press(width, pitch, (cx, cy))`` of the belief with these tables
+    (``presses`` (P,), ``pitches`` (Q,), ``along`` and ``across`` (Q, P))."""
+    p = abs(pitch)  # WidthBelief.expected: the widths at this tilt (_widths_at_tilt)
+    n = presses.shape[0]
+    q = pitches.shape[0]
+    w = np.empty(n, np.float64)
+    if q == 1:
+        for j in range(n):
+            w[j] = py_hypot(along[0, j] * cx, across[0, j] * cy)
+    else:
+        k = _bisect_left(pitches, p) - 1
+        k = min(max(k, 0), q - 2)
+        f = (p - pitches[k]) / (pitches[k + 1] - pitches[k])
+        for j in range(n):
+            a = along[k, j] + f * (along[k + 1, j] - along[k, j])
+            c = across[k, j] + f * (across[k + 1, j] - across[k, j])
+            w[j] = py_hypot(a * cx, c * cy)
+    k = min(max(_bisect_left(w, width) - 1, 0), n - 2)
+    span = w[k + 1] - w[k]
+    slope = (presses[k + 1] - presses[k]) / (1e-9 if span < 1e-9 else span)
+    v = presses[k] + slope * (width - w[k])
+    return v if v > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def glance_press(
+    ring: np.ndarray,
+    head: int,
+    count: int,
+    pending: np.ndarray,
+    n_pending: int,
+    sections: int,
+    spacing: float,
+    skip: float,
+    reach: float,
+    still_path: float,
+    cos_turn: float,
+    paint: np.ndarray,
+    template: np.ndarray,
+    with_template: bool,
+    x_max: float,
+    y_max: float,
+    res: float,
+    half: int,
+    limit: int,
+    margin: float,
+    held_width: float,
+    weber: float,
+    held_tilt: float,
+    presses: np.ndarray,
+    pitches: np.ndarray,
+    along: np.ndarray,
+    across: np.ndarray,
+) -> tuple[int, int, np.ndarray, int, np.ndarray, int, np.ndarray, int, int, int, float, float]:
+    """:func:`.stroke_kernels.glance_ring` (the arguments up to ``margin``), then the eye's
+    reading of it: the measured width (nan where no section found paint) moves the held
+    width (``held_width``) where it differs by more than ``weber`` of it, and the press is
+    read off the held width at the held tilt and the heading of the section nearest the
+    brush. Returns what :func:`.stroke_kernels.glance_ring` returns, then the held width and
+    the press (nan while no width is held)."""
+    head, count, normals, found, rows, laid_sum, offsets, total, n_bare, line_seen = glance_ring(
+        ring,
+        head,
+        count,
+        pending,
+        n_pending,
+        sections,
+        spacing,
+        skip,
+        reach,
+        still_path,
+        cos_turn,
+        paint,
+        template,
+        with_template,
+        x_max,
+        y_max,
+        res,
+        half,
+        limit,
+        margin,
+    )
+    if found == 0:  # nothing seen: no width, the heading along x
+        width, cx, cy = math.nan, 1.0, 0.0
+    else:  # stroke_measure._measured's width and heading
+        width = laid_sum / rows.shape[0] * res
+        cx, cy = normals[0, 1], -normals[0, 0]
+    if math.isfinite(width) and not (abs(width - held_width) <= weber * held_width):
+        held_width = width
+    press = math.nan
+    if math.isfinite(held_width):
+        press = belief_press(held_width, held_tilt, cx, cy, presses, pitches, along, across)
+    return (
+        head,
+        count,
+        normals,
+        found,
+        rows,
+        laid_sum,
+        offsets,
+        total,
+        n_bare,
+        line_seen,
+        held_width,
+        press,
+    )
+
+
+__all__ = ["belief_press", "glance_press"]
