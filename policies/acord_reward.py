@@ -128,12 +128,25 @@ class AcordReward:
         ``penalty`` (B,), if given, is subtracted from the match term (the action-rate penalty
         and any training wrapper's penalty the wrapper records); a step without progress gets
         ``-c`` and a failure step its env reward instead, whatever its penalty."""
+        return self._rewards(prediction, k, failure, env_reward, progress <= 0, penalty)
+
+    def _rewards(
+        self,
+        prediction: torch.Tensor,
+        k: torch.Tensor,
+        failure: torch.Tensor,
+        env_reward: torch.Tensor,
+        no_progress: torch.Tensor,
+        penalty: torch.Tensor | None,
+    ) -> torch.Tensor:
+        # A scale of 1 multiplies nothing: x * 1.0 is x, to the bit.
         match = -torch.log((prediction - k).abs() + self.log_eps).mean(dim=-1)
-        reward = self.discriminator_scale * match
+        reward = match if self.discriminator_scale == 1.0 else self.discriminator_scale * match
         if penalty is not None:
             reward = reward - penalty.reshape(reward.shape)
-        reward = torch.where(progress <= 0, torch.full_like(reward, -self.progress_penalty), reward)
-        return torch.where(failure, self.failure_scale * env_reward, reward)
+        reward = reward.masked_fill(no_progress, -self.progress_penalty)
+        on_failure = env_reward if self.failure_scale == 1.0 else self.failure_scale * env_reward
+        return torch.where(failure, on_failure, reward)
 
 
 class RewardRelabeler:
@@ -156,11 +169,12 @@ class RewardRelabeler:
         penalty: torch.Tensor | None = None,
     ) -> torch.Tensor:
         prediction = self.discriminators(features.to(self.discriminators.device))
-        reward = self.reward.compute(prediction, k, failure, env_reward, progress, penalty)
+        no_progress = progress <= 0
+        reward = self.reward._rewards(prediction, k, failure, env_reward, no_progress, penalty)
         self._sums += [
             float(reward.mean()),
             float(failure.float().mean()),
-            float((progress <= 0).float().mean()),
+            float(no_progress.float().mean()),
         ]
         self._count += 1
         return reward

@@ -296,12 +296,12 @@ class AcordReplayBuffer(ReplayBuffer):
             )
         at = (batch_inds, env_indices)
         reward = self.relabeler(
-            self.to_torch(self.features[at]),
-            self.to_torch(self.k[at]),
-            torch.as_tensor(self.failures[at], device=self.device),
-            self.to_torch(self.env_rewards[at]),
-            self.to_torch(self.progress[at]),
-            penalty=self.to_torch(self._penalties()[at]),
+            self.to_torch(self.features[at], copy=False),
+            self.to_torch(self.k[at], copy=False),
+            self.to_torch(self.failures[at], copy=False),
+            self.to_torch(self.env_rewards[at], copy=False),
+            self.to_torch(self.progress[at], copy=False),
+            penalty=self.to_torch(self._penalties()[at], copy=False),
         )
         return reward.reshape(-1, 1).to(torch.float32)
 
@@ -320,11 +320,13 @@ class AcordReplayBuffer(ReplayBuffer):
         at = (batch_inds, env_indices)
         # Timeouts are not terminal: bootstrapping continues through them.
         dones = (self.dones[at] * (1 - self.timeouts[at])).reshape(-1, 1)
+        # Here and in relabel and sample_behavior: indexing with arrays copies already, so the
+        # tensors may share the copies' memory (to_torch's copy would be a second one).
         samples = ReplayBufferSamples(
-            observations=self.to_torch(self.observations[at]),
-            actions=self.to_torch(self.actions[at]),
-            next_observations=self.to_torch(self.next_observations[at]),
-            dones=self.to_torch(dones),
+            observations=self.to_torch(self.observations[at], copy=False),
+            actions=self.to_torch(self.actions[at], copy=False),
+            next_observations=self.to_torch(self.next_observations[at], copy=False),
+            dones=self.to_torch(dones, copy=False),
             rewards=self.relabel(batch_inds, env_indices),
         )
         # The batch of this update, for a term on the actor's loss (TemporalSmoothness).
@@ -339,7 +341,7 @@ class AcordReplayBuffer(ReplayBuffer):
         batch_inds = np.random.randint(0, upper, size=batch_size)
         env_indices = np.random.randint(0, high=self.n_envs, size=(batch_size,))
         at = (batch_inds, env_indices)
-        return self.to_torch(self.features[at]), self.to_torch(self.k[at])
+        return self.to_torch(self.features[at], copy=False), self.to_torch(self.k[at], copy=False)
 
     def __getstate__(self) -> dict[str, Any]:
         # The relabeler holds live networks; they are saved as weights elsewhere.

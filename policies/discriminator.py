@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import torch
 from torch import nn
@@ -91,6 +91,13 @@ class MonotoneMLP(nn.Module):
             if index < n_layers - 1:
                 x = torch.tanh(x)
         return x
+
+    def layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Each layer's (weight, bias), the weight the softplus of its free parameter: what
+        :meth:`forward` applies, for a caller that applies them itself."""
+        return [
+            (F.softplus(raw), bias) for raw, bias in zip(self.raw_weights, self.biases, strict=True)
+        ]
 
 
 class FeatureDiscriminator(nn.Module):
@@ -240,6 +247,12 @@ class DiscriminatorSet(nn.Module):
                 [1.0 if d > 0 else 0.0 for d in directions],
             ]
         )
+        # (the parameters, their versions, the layers made from them): see _layers
+        self._layers_cache: (
+            tuple[list[nn.Parameter], list[int], list[list[tuple[torch.Tensor, torch.Tensor]]]]
+            | None
+        ) = None
+        self.register_load_state_dict_post_hook(_forget_layers)
         self.to(device)
         self.optimizer = torch.optim.Adam(self.parameters(), lr=self.learning_rate)
 
@@ -252,9 +265,52 @@ class DiscriminatorSet(nn.Module):
         return next(self.parameters()).device
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        """Predicted k for a batch of feature vectors: (B, m) -> (B, m) in [0, 1]."""
+        """Predicted k for a batch of feature vectors: (B, m) -> (B, m) in [0, 1].
+
+        Without gradients (the relabelling of every replay batch, once per SAC update) it
+        takes :meth:`_predict`'s shorter way to the same numbers, to the bit."""
+        if not torch.is_grad_enabled():
+            return self._predict(features)
         columns = [disc(features[:, j]) for j, disc in enumerate(self.discriminators)]
         return torch.stack(columns, dim=-1)
+
+    def _predict(self, features: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward`'s operations in the same order on the same numbers, without the
+        modules' calls and with each layer's weight (the softplus of its parameter) made once
+        per change of the parameters rather than once per batch."""
+        columns = []
+        for j, (disc, layers) in enumerate(zip(self._features(), self._layers(), strict=True)):
+            x = disc.normalise(features[:, j]).unsqueeze(-1)
+            last = len(layers) - 1
+            for index, (weight, bias) in enumerate(layers):
+                x = F.linear(x, weight, bias)
+                if index < last:
+                    x = torch.tanh(x)
+            columns.append(torch.sigmoid(x.squeeze(-1)))
+        return torch.stack(columns, dim=-1)
+
+    def _layers(self) -> list[list[tuple[torch.Tensor, torch.Tensor]]]:
+        """Every discriminator's :meth:`MonotoneMLP.layers`, made again when a parameter has
+        changed since: an optimiser step or any other in-place change bumps its version; a
+        loaded state (:func:`_forget_layers`) or a move to another device (:meth:`_apply`)
+        drops them."""
+        cache = self._layers_cache
+        if cache is not None:
+            parameters, versions, layers = cache
+            if all(p._version == v for p, v in zip(parameters, versions, strict=True)):
+                return layers
+        parameters = list(self.parameters())
+        with torch.no_grad():
+            layers = [disc.net.layers() for disc in self._features()]
+        self._layers_cache = (parameters, [p._version for p in parameters], layers)
+        return layers
+
+    def _features(self) -> list[FeatureDiscriminator]:
+        return [cast(FeatureDiscriminator, disc) for disc in self.discriminators]
+
+    def _apply(self, fn: Any, recurse: bool = True) -> DiscriminatorSet:
+        self._layers_cache = None
+        return super()._apply(fn, recurse)
 
     def train_step(
         self, features: torch.Tensor, k: torch.Tensor, gradient_steps: int = 1
@@ -318,3 +374,10 @@ class DiscriminatorSet(nn.Module):
             "directions": [d.direction for d in self.discriminators],
             "range_eps": self.range_eps,
         }
+
+
+def _forget_layers(module: nn.Module, incompatible_keys: Any) -> None:
+    """After a state is loaded into a :class:`DiscriminatorSet` (perhaps as new parameters,
+    ``assign=True``), its layers are made again from the loaded ones."""
+    if isinstance(module, DiscriminatorSet):
+        module._layers_cache = None
