@@ -311,7 +311,14 @@ class JointImpedanceDrive:
                 self._frame = compiled.servo_frame(kp, kd, self._lows, self._highs)
             frame = self._frame
         rows = planned.tolist() if servo_torques is None else []
-        dot = mass.dot
+        dot, unused = mass.dot, self._zero
+        # The five PyBullet calls of a physics step take their arguments by position, the
+        # client id last: keyword parsing cost 0.2-0.5 us a call (PyBullet's argument
+        # lists: getJointStates(body, joints, client), setJointMotorControlArray(body,
+        # joints, mode, targetPositions, targetVelocities, forces, positionGains,
+        # velocityGains, client), of which torque control reads only the forces;
+        # getLinkState(body, link, computeLinkVelocity, computeForwardKinematics, client);
+        # applyExternalForce(body, link, force, position, flags, client); stepSimulation(client)).
         for i in range(n):
             if servo_torques is None:
                 forces = self._torques_numpy(states, rows[i], dot)
@@ -331,10 +338,10 @@ class JointImpedanceDrive:
                     a0, b0, a1, b1, a2, b2, a3, b3, a4, b4, a5, b5, a6, b6,
                     mass, planned, i, frame, dgemv,
                 )  # fmt: skip
-            set_torques(body, joints, torque, forces=forces, physicsClientId=cid)
+            set_torques(body, joints, torque, unused, unused, forces, unused, unused, cid)
             # The paper's force on the tip, for the next physics step (PyBullet clears
             # external forces after each): brush_force, written out.
-            link = get_link(body, tip, computeLinkVelocity=1, physicsClientId=cid)
+            link = get_link(body, tip, 1, 0, cid)  # with the link's velocity
             position = link[4]
             press = paper_top - position[2]
             if press > 0.0:
@@ -343,9 +350,9 @@ class JointImpedanceDrive:
                     drag = friction * normal / reference
                     velocity = link[6]
                     force = (-drag * velocity[0], -drag * velocity[1], normal)
-                    push(body, tuft, force, position, world_frame, physicsClientId=cid)
-            step_simulation(physicsClientId=cid)
-            states = get_states(body, joints, physicsClientId=cid)
+                    push(body, tuft, force, position, world_frame, cid)
+            step_simulation(cid)
+            states = get_states(body, joints, cid)
         self._states = states
         return [state[0] for state in states]
 
