@@ -141,6 +141,9 @@ def window_of(
     return _window(paint, template, canvas.x_max - r0 * res, canvas.y_max - c0 * res, res)
 
 
+#: float64's dtype (numpy's one instance: an ``is`` test where ``==`` costs more).
+_F64 = np.dtype(np.float64)
+
 #: How far around the brush (m) the env's window reaches: the sections' reach behind the
 #: brush and to each side.
 WINDOW_RADIUS = 0.03
@@ -197,9 +200,13 @@ class Seen:
         from the env)."""
         tip = info.get("tip_xy")
         if tip is not None:
-            if isinstance(tip, np.ndarray):
-                tip = tip.tolist()
-            tip = (float(tip[0]), float(tip[1]))
+            if type(tip) is np.ndarray and tip.dtype is _F64 and tip.shape == (2,):
+                x, y = tip.tolist()  # Python floats already
+                tip = (x, y)
+            else:
+                if isinstance(tip, np.ndarray):
+                    tip = tip.tolist()
+                tip = (float(tip[0]), float(tip[1]))
         # made without the frozen dataclass's one object.__setattr__ per field (once a step)
         seen = object.__new__(cls)
         seen.__dict__.update(

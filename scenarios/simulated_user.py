@@ -241,7 +241,7 @@ class SimulatedUser:
             return np.array(self._intended(t, progress))
         self._asked_t, self._asked_progress = t, progress
         self._asked = want = self._want(progress)  # act's, when it comes at t and progress
-        return np.array(self._within(*want))
+        return np.array(want if self._compensating is None else self._within(*want))
 
     def intended_normalised(self, t: float, progress: float = 0.0) -> np.ndarray:
         return np.array(self._normalised(self._intended(t, progress)))

@@ -333,3 +333,29 @@ def test_the_walk_behind_the_brush_stops_where_the_sections_end(
     want = _sections_of_the_full_walk(pts, count, spacing, skip)
     got = sections_behind(pts, count, spacing, skip)
     assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    x=st.floats(-1.0, 1.0),
+    y=st.floats(-1.0, 1.0),
+    form=st.sampled_from(["float64", "float32", "tuple", "list", "ints", "column"]),
+)
+def test_a_view_of_an_info_holds_the_brush_position_as_two_python_floats(
+    x: float, y: float, form: str
+) -> None:
+    tip: object = {
+        "float64": np.array((x, y)),
+        "float32": np.array((x, y), dtype=np.float32),
+        "tuple": (x, y),
+        "list": [x, y],
+        "ints": (int(x * 100), int(y * 100)),
+        "column": np.array([[x], [y]])[:, 0],  # a strided view
+    }[form]
+    info = {"progress": 0.5, "lift": 0.0, "pitch": 0.1, "tip_xy": tip}
+    seen = Seen.from_info(1.0, info)
+    assert seen.tip_xy is not None
+    assert all(type(v) is float for v in seen.tip_xy)
+    want = np.asarray(tip, dtype=float).tolist()
+    assert list(seen.tip_xy) == want
+    assert Seen.from_info(1.0, {**info, "tip_xy": None}).tip_xy is None
