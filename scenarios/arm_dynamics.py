@@ -46,10 +46,8 @@ paint, this on the arm.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
-from functools import cache
 from operator import sub
 from types import ModuleType
 from typing import Any
@@ -124,28 +122,17 @@ def brush_force(
     return -drag * velocity_xy[0], -drag * velocity_xy[1], normal
 
 
-#: Set to 1 to run the drive's arithmetic with numpy even where numba is installed.
-NUMPY_KERNELS_ENV = "ACORD_BENCH_NUMPY_KERNELS"
-
-
-@cache
 def _kernels() -> ModuleType | None:
     """The compiled plan gains (:mod:`.arm_kernels`, imported on the first control step), or
-    None where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks for numpy. Both give
-    the same bits."""
-    if os.environ.get(NUMPY_KERNELS_ENV, "") not in ("", "0"):
-        return None
-    try:
-        from acord_bench.scenarios import arm_kernels
-    except ImportError:
-        return None
-    return arm_kernels
+    None where :func:`~acord_bench.kernel_loader.load_kernels` runs numpy (numba missing,
+    or ``ACORD_BENCH_NUMPY_KERNELS=1``). Both give the same bits."""
+    return load_kernels("acord_bench.scenarios.arm_kernels")
 
 
 def _drive_kernels() -> ModuleType | None:
     """The compiled physics step's torques (:mod:`.drive_kernels`, imported on the first
-    control step), or None where numba is not installed or :data:`NUMPY_KERNELS_ENV` asks
-    for numpy. Both give the same bits."""
+    control step), or None where :func:`~acord_bench.kernel_loader.load_kernels` runs
+    Python (numba missing, or ``ACORD_BENCH_NUMPY_KERNELS=1``). Both give the same bits."""
     return load_kernels("acord_bench.scenarios.drive_kernels")
 
 
