@@ -289,9 +289,31 @@ def _measured(
     # correctly rounded quotient, as the numpy code's sum over its list divides)
     width = laid_sum / len(rows) * res
     if not with_template or total == 0:
-        return StrokeMeasure(width, found, 0, 0.0, (0.0, 0.0), heading)
+        return _measure(width, found, 0, 0.0, (0.0, 0.0), heading)
     gap = _mean_offset(offsets, rows, normals, res, n_bare) if n_bare else (0.0, 0.0)
-    return StrokeMeasure(width, found, line_seen, n_bare / total, gap, heading)
+    return _measure(width, found, line_seen, n_bare / total, gap, heading)
+
+
+def _measure(
+    width: float,
+    sections: int,
+    line_seen: int,
+    uncovered: float,
+    gap_xy: tuple[float, float],
+    heading: tuple[float, float],
+) -> StrokeMeasure:
+    """``StrokeMeasure(...)`` made without the frozen dataclass's one ``object.__setattr__``
+    per field (a glance makes one)."""
+    measure = object.__new__(StrokeMeasure)
+    measure.__dict__.update(
+        width=width,
+        sections=sections,
+        line_seen=line_seen,
+        uncovered=uncovered,
+        gap_xy=gap_xy,
+        heading=heading,
+    )
+    return measure
 
 
 def _mean_offset(
