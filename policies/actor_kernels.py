@@ -51,6 +51,7 @@ __all__ = [
     "PlainStep",
     "compiled_pass",
     "forward",
+    "forward_into",
     "plain_step",
     "serve_plain",
     "torch_blas",
@@ -175,20 +176,27 @@ def _layers(plan: np.ndarray, sgemm: int, vtanh: int) -> None:
 
 
 @njit(cache=True, nogil=True)
+def forward_into(
+    plan: np.ndarray, sgemm: int, vtanh: int, low: np.ndarray, span: np.ndarray, action: np.ndarray
+) -> None:
+    """The action of the input the plan's first layer reads, into the float32 ``action``:
+    every layer of ``plan`` (rows as :data:`PLAN_COLUMNS` says) in order, then ``low + 0.5 *
+    (squashed + 1) * span`` on the last layer's output. (Nothing is returned: a returned
+    array costs numba a boxing, and an unpickling of the array's type, each call.)"""
+    _layers(plan, sgemm, vtanh)
+    squashed = _floats_at(plan[plan.shape[0] - 1, 3])
+    half, one = np.float32(0.5), np.float32(1.0)
+    for i in range(low.shape[0]):
+        action[i] = low[i] + half * (squashed[i] + one) * span[i]
+
+
+@njit(cache=True, nogil=True)
 def forward(
     plan: np.ndarray, sgemm: int, vtanh: int, low: np.ndarray, span: np.ndarray
 ) -> np.ndarray:
-    """The action of the input the plan's first layer reads (a new float32 array): every
-    layer of ``plan`` (rows as :data:`PLAN_COLUMNS` says) in order, then ``low + 0.5 *
-    (squashed + 1) * span`` on the last layer's output."""
-    _layers(plan, sgemm, vtanh)
-    last = plan.shape[0] - 1
-    squashed = _floats_at(plan[last, 3])
-    n = low.shape[0]
-    action = np.empty(n, np.float32)
-    half, one = np.float32(0.5), np.float32(1.0)
-    for i in range(n):
-        action[i] = low[i] + half * (squashed[i] + one) * span[i]
+    """:func:`forward_into` a new float32 array."""
+    action = np.empty(low.shape[0], np.float32)
+    forward_into(plan, sgemm, vtanh, low, span, action)
     return action
 
 
@@ -231,9 +239,10 @@ def serve_plain(
 
 @dataclass(frozen=True)
 class CompiledPass:
-    """What :func:`forward` takes for one :class:`.actor.ActorRun`: its plan (the buffers'
-    addresses: the run keeps the tensors alive), the BLAS arguments the plan points into, the
-    two functions' addresses and the bounds; :meth:`__call__` runs it."""
+    """What :func:`forward_into` takes for one :class:`.actor.ActorRun`: its plan (the
+    buffers' addresses: the run keeps the tensors alive), the BLAS arguments the plan points
+    into, the two functions' addresses, the bounds and the action's buffer; :meth:`__call__`
+    runs it and gives a copy of the action (a new float32 array)."""
 
     plan: np.ndarray
     arguments: np.ndarray
@@ -241,9 +250,12 @@ class CompiledPass:
     vtanh: int
     low: np.ndarray
     span: np.ndarray
+    action: np.ndarray
 
     def __call__(self) -> np.ndarray:
-        return forward(self.plan, self.sgemm, self.vtanh, self.low, self.span)
+        action = self.action
+        forward_into(self.plan, self.sgemm, self.vtanh, self.low, self.span, action)
+        return action.copy()
 
 
 #: A forward pass's layers as :class:`.actor.ActorRun` holds them: (bias, input, transposed
@@ -299,7 +311,8 @@ def compiled_pass(
     low, span = np.ascontiguousarray(low), np.ascontiguousarray(span)
     if any(b.dtype != np.float32 or b.shape != (plan[-1, 4],) for b in (low, span)):
         return None
-    compiled = CompiledPass(plan, arguments, *functions, low, span)
+    action = np.empty(len(low), np.float32)
+    compiled = CompiledPass(plan, arguments, *functions, low, span, action)
     key = tuple(shape)
     if key not in _PROBED:
         _PROBED[key] = _agrees(compiled, x, torch_pass)

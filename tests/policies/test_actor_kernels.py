@@ -90,6 +90,16 @@ def test_each_call_returns_a_new_array_and_what_is_not_rewritten_stays() -> None
 
 
 @needs_mkl
+def test_the_action_is_numpy_s_own_float32_array() -> None:
+    # The head's fast paths take an output whose dtype is numpy's float32 itself (a returned
+    # numba array carries an unpickled copy of it): the compiled pass gives such an array.
+    run = load_painting_policy(None, ACORD_POLICY_NAME).run()
+    assert run._compiled is not None
+    got = run()
+    assert got.dtype is np.dtype(np.float32) and got.flags.owndata
+
+
+@needs_mkl
 def test_weights_loaded_in_place_show_through() -> None:
     torch.manual_seed(0)
     actor = actor_module.DeterministicActor(6, 3, (16, 16), "relu", [-1, 0, -2], [1, 2, 0.5])
