@@ -349,12 +349,41 @@ def _lap(timings: dict[str, float], part: str, since: float) -> float:
     return now
 
 
+#: The JSON text of each plain scenario's definition this process made, by every field's
+#: value (:func:`_definition`); :data:`DEFINITIONS_KEPT` at most, the oldest going first.
+_DEFINITIONS: dict[tuple[Any, ...], str] = {}
+DEFINITIONS_KEPT = 32
+
+
 def _definition(scenario: Any) -> dict[str, Any]:
-    from dataclasses import asdict
+    """``to_jsonable(asdict(scenario))``, a new dict each call. A plain
+    :class:`~acord_bench.scenarios.shapes.Scenario` (a worker's: the same few every episode)
+    comes from the JSON text of that dict, made once per distinct content (each field's type
+    and value: an array's bytes, any other value's repr, so 1 is not 1.0 nor -0.0 0.0); JSON
+    gives back every float to the bit."""
+    import json
+    from dataclasses import asdict, fields
 
     from acord_bench.jsonable import to_jsonable
+    from acord_bench.scenarios.shapes import Scenario
 
-    return to_jsonable(asdict(scenario))
+    if type(scenario) is not Scenario:
+        return to_jsonable(asdict(scenario))
+    key: list[tuple[Any, ...]] = []
+    for f in fields(scenario):
+        value = getattr(scenario, f.name)
+        if isinstance(value, np.ndarray):
+            key.append((f.name, "ndarray", value.dtype.str, value.shape, value.tobytes()))
+        else:
+            key.append((f.name, type(value).__name__, repr(value)))
+    made = tuple(key)
+    text = _DEFINITIONS.get(made)
+    if text is None:
+        text = json.dumps(to_jsonable(asdict(scenario)), allow_nan=False)
+        while len(_DEFINITIONS) >= DEFINITIONS_KEPT:
+            del _DEFINITIONS[next(iter(_DEFINITIONS))]
+        _DEFINITIONS[made] = text
+    return json.loads(text)
 
 
 def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]:
