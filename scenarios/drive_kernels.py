@@ -5,8 +5,9 @@ calls, so the same bits.
 Every physics step the drive turns the seven measured joint states into torques: the gains
 ``kp q + kd qd``, their product with the mass matrix, the plan's part less that product,
 clipped at the efforts. In Python that is a list, a numpy array, numpy's dispatch of a 7x7
-product and two more lists, several times the arithmetic (about 5 of the step's 9 us of
-Python). Here it is one call on the fourteen floats. The gains and the clip are the same
+product and two more lists, several times the arithmetic (5-7 us a physics step, against
+the step's 30 us of PyBullet calls). Here it is one call on the fourteen floats (about
+1.3 us, most of it numba's dispatch of the arguments). The gains and the clip are the same
 IEEE operations in the same order as the Python code's (numba's default ``fastmath=False``:
 no fused multiply-add). The product is numpy's own: ``mass.dot(gains)`` on a C-contiguous
 (7, 7) float64 matrix is ``cblas_dgemv(RowMajor, NoTrans, 7, 7, 1.0, mass, 7, gains, 1,
