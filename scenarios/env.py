@@ -210,14 +210,15 @@ class PaintingEnv(gym.Env):
         self._reset_state()
 
     def _set_scenario(self, scenario: Scenario) -> None:
-        check_on_paper(scenario, self.world.paper_center, self.world.paper_size)
+        # The path, waypoints and template raster: the same few shapes every episode on a
+        # worker, laid out once per process (copies here); the path is the one to check.
+        layout = scenario_layout(scenario, self.world.paper_center, self.canvas)
+        world = self.world
+        check_on_paper(scenario, world.paper_center, world.paper_size, path=layout.path)
         self.scenario = scenario
         self.max_steps = (
             self._max_steps_arg if self._max_steps_arg is not None else scenario.max_steps
         )
-        # The path, waypoints and template raster: the same few shapes every episode on a
-        # worker, laid out once per process (copies here).
-        layout = scenario_layout(scenario, self.world.paper_center, self.canvas)
         self.path, self.waypoints, self.template = layout.path, layout.waypoints, layout.template
         show_template(self.world, self.path, scenario.template_width_mm / 1000.0)
         if not self.reach_margin_mm < scenario.reach_tolerance_mm:

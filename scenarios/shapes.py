@@ -145,9 +145,13 @@ def check_on_paper(
     paper_center: tuple[float, float],
     paper_size: tuple[float, float],
     margin: float = 0.02,
+    *,
+    path: np.ndarray | None = None,
 ) -> None:
-    """Raise if the shape does not fit on the paper with ``margin`` metres to spare."""
-    path = scenario.path_xy(paper_center)
+    """Raise if the shape does not fit on the paper with ``margin`` metres to spare.
+    ``path``: ``scenario.path_xy(paper_center)`` where the caller has it already."""
+    if path is None:
+        path = scenario.path_xy(paper_center)
     lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
     hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
     if (path < lo).any() or (path > hi).any():

@@ -139,9 +139,11 @@ class WaypointTracker:
         #: which waypoints the tip has reached
         self.reached = np.zeros(len(self.points), dtype=bool)
         self.n_reached = 0
-        # The waypoints not reached yet, by cell (a reached one is never tested again).
-        self._grid = {key: list(cell) for key, cell in self._cells.items()}
-        self._grid_stale = False  # the compiled update marked waypoints the grid still has
+        # The waypoints not reached yet, by cell (a reached one is never tested again): made
+        # from ``reached`` when the Python path first needs it (:meth:`_fresh_grid`; the
+        # compiled update never does), and kept up to date by the Python path after.
+        self._grid: dict[tuple[int, int], list[tuple[int, float, float]]] = {}
+        self._grid_stale = True
 
     def start(self) -> None:
         """The tip starts on the first waypoint (reached); tracing begins at the second."""
@@ -236,14 +238,7 @@ class WaypointTracker:
         """Mark every waypoint within the tolerance of a tip at (tx, ty) reached."""
         if not (math.isfinite(tx) and math.isfinite(ty)):
             return  # nothing is within a tolerance of it (every comparison is false)
-        if self._grid_stale:
-            reached = self.reached.tolist()
-            self._grid = {
-                key: [entry for entry in cell if not reached[entry[0]]]
-                for key, cell in self._cells.items()
-            }
-            self._grid_stale = False
-        cell, reach, grid = self._cell, self._reach, self._grid
+        cell, reach, grid = self._cell, self._reach, self._fresh_grid()
         x0, x1 = math.floor((tx - reach) / cell), math.floor((tx + reach) / cell)
         y0, y1 = math.floor((ty - reach) / cell), math.floor((ty + reach) / cell)
         tol_sq = self.tolerance_sq
@@ -264,9 +259,23 @@ class WaypointTracker:
         """Waypoint ``i`` is reached (it was not)."""
         self.reached[i] = True
         self.n_reached += 1
+        if self._grid_stale:  # the grid, when it is made, is made without it
+            return
         x, y = self.points[i]
         cell = self._grid[(math.floor(x / self._cell), math.floor(y / self._cell))]
         cell[:] = [entry for entry in cell if entry[0] != i]
+
+    def _fresh_grid(self) -> dict[tuple[int, int], list[tuple[int, float, float]]]:
+        """The waypoints not reached yet, by cell, in each cell's order: made anew from
+        ``reached`` where the compiled update (or :meth:`clear`) left it stale."""
+        if self._grid_stale:
+            reached = self.reached.tolist()
+            self._grid = {
+                key: [entry for entry in cell if not reached[entry[0]]]
+                for key, cell in self._cells.items()
+            }
+            self._grid_stale = False
+        return self._grid
 
     def projected_progress(self, tx: float, ty: float) -> float:
         """Fraction of the path's length up to the tip's closest point on the segment into

@@ -156,3 +156,28 @@ def test_trackers_on_one_path_keep_their_own_state() -> None:
     for x, y in waypoints[:20]:
         second.update(float(x), float(y))
     assert second.index == first.index and second.n_reached == first.n_reached
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), switch=st.integers(0, 40))
+def test_a_tracker_started_again_is_a_new_tracker(seed: int, switch: int) -> None:
+    # one tracker through three episodes (a worker's env resets it), marking in Python from
+    # ``switch`` on and with the compiled update before it, against a new tracker for each
+    waypoints = load_scenario("heart").waypoints_xy(PAPER)
+    rng = np.random.default_rng(seed)
+    reused = WaypointTracker(waypoints, 0.004, "capped-bisector")
+    for _ in range(3):
+        walk = waypoints[rng.integers(0, len(waypoints), 60)] + rng.normal(0, 0.003, (60, 2))
+        fresh = WaypointTracker(waypoints, 0.004, "capped-bisector")
+        for tracker in (reused, fresh):
+            tracker.clear()
+            tracker.start()
+            for i, (x, y) in enumerate(walk.tolist()):
+                if i < switch:
+                    tracker.update(x, y)
+                else:
+                    tracker.advance(x, y)
+                    tracker.mark_reached(x, y)
+        assert reused.index == fresh.index and reused.n_reached == fresh.n_reached
+        assert np.array_equal(reused.reached, fresh.reached)
+        assert reused.n_reached == int(reused.reached.sum())
