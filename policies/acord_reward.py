@@ -158,7 +158,6 @@ class RewardRelabeler:
         self._sums = np.zeros(3)
         self._count = 0
 
-    @torch.no_grad()
     def __call__(
         self,
         features: torch.Tensor,
@@ -168,16 +167,19 @@ class RewardRelabeler:
         progress: torch.Tensor,
         penalty: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        prediction = self.discriminators(features.to(self.discriminators.device))
-        no_progress = progress <= 0
-        reward = self.reward._rewards(prediction, k, failure, env_reward, no_progress, penalty)
-        self._sums += [
-            float(reward.mean()),
-            float(failure.float().mean()),
-            float(no_progress.float().mean()),
-        ]
+        # Inference mode: the same numbers as under no_grad, with less bookkeeping per
+        # operation (this runs once per SAC update); the clone is an ordinary tensor again.
+        with torch.inference_mode():
+            prediction = self.discriminators(features.to(self.discriminators.device))
+            no_progress = progress <= 0
+            reward = self.reward._rewards(prediction, k, failure, env_reward, no_progress, penalty)
+            self._sums += [
+                float(reward.mean()),
+                float(failure.float().mean()),
+                float(no_progress.float().mean()),
+            ]
         self._count += 1
-        return reward
+        return reward.clone()
 
     def pop_stats(self) -> dict[str, float]:
         """Means over the batches relabelled since the last call (empty if none)."""
