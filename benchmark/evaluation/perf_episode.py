@@ -49,8 +49,9 @@ def episode_overhead(
     repeats: int = 5,
 ) -> dict[str, Any]:
     """Per controller: a sweep episode's wall time (``run_job`` as a worker runs it, with the
-    worker's reused world) over the env alone replaying that episode's actions (the same
-    steps, the same painting), and the time of each part of the episode."""
+    worker's reused world, no part timed) over the env alone replaying that episode's actions
+    (the same steps, the same painting), and the time of each part of the episode (from a
+    run of the same episode with its parts timed, beside each timed one)."""
     from acord_bench.protocol import load_protocol
     from acord_bench.rollout import EpisodeSeeds, rollout, run_episode
     from acord_bench.scenarios.env import PaintingEnv
@@ -64,10 +65,13 @@ def episode_overhead(
             run_job(job, world)  # warm: imports, policy loading
             times, parts = [], []
             for _ in range(repeats):
-                timings: dict[str, float] = {}
+                # The episode's time untimed (the clock reads of the parts' laps are not a
+                # sweep's cost); its parts from the same episode run again beside it.
                 start = time.perf_counter()
-                run_job(job, world, timings)
+                run_job(job, world)
                 times.append(time.perf_counter() - start)
+                timings: dict[str, float] = {}
+                run_job(job, world, timings)
                 parts.append(timings)
             record = run_episode(controller, scenario, user, seed, world=world)
             actions = np.asarray(record.trace["action"])
