@@ -290,20 +290,38 @@ class AcordReplayBuffer(ReplayBuffer):
 
     def relabel(self, batch_inds: np.ndarray, env_indices: np.ndarray) -> torch.Tensor:
         """Eq. 2 rewards, shape (B, 1), for stored transitions, from the current discriminators."""
+        return self._relabel(batch_inds * self.n_envs + env_indices)
+
+    def _relabel(self, flat: np.ndarray) -> torch.Tensor:
         if self.relabeler is None:
             raise AcordBenchError(
                 "AcordReplayBuffer has no relabeler: attach one (Acord does) before sampling"
             )
-        at = (batch_inds, env_indices)
         reward = self.relabeler(
-            self.to_torch(self.features[at], copy=False),
-            self.to_torch(self.k[at], copy=False),
-            self.to_torch(self.failures[at], copy=False),
-            self.to_torch(self.env_rewards[at], copy=False),
-            self.to_torch(self.progress[at], copy=False),
-            penalty=self.to_torch(self._penalties()[at], copy=False),
+            self._rows(self.features, flat),
+            self._rows(self.k, flat),
+            self._rows(self.failures, flat),
+            self._rows(self.env_rewards, flat),
+            self._rows(self.progress, flat),
+            penalty=self._rows(self._penalties(), flat),
         )
         return reward.reshape(-1, 1).to(torch.float32)
+
+    def _rows(self, array: np.ndarray, flat: np.ndarray) -> torch.Tensor:
+        """``array[batch_inds, env_indices]`` as a tensor (see :meth:`_take`)."""
+        return self._tensor(self._take(array, flat))
+
+    def _take(self, array: np.ndarray, flat: np.ndarray) -> np.ndarray:
+        """``array[batch_inds, env_indices]`` for ``flat = batch_inds * n_envs + env_indices``:
+        the same rows, taken from the array seen as (buffer_size * n_envs, ...), several times
+        quicker than numpy's indexing by two arrays."""
+        return array.reshape(self.buffer_size * self.n_envs, *array.shape[2:]).take(flat, axis=0)
+
+    def _tensor(self, rows: np.ndarray) -> torch.Tensor:
+        # The rows are a copy already: on the CPU the tensor shares their memory.
+        if self.device.type == "cpu":
+            return torch.from_numpy(rows)
+        return self.to_torch(rows, copy=False)
 
     def _penalties(self) -> np.ndarray:
         # Buffers pickled before the smoothness penalty existed have none.
@@ -317,17 +335,15 @@ class AcordReplayBuffer(ReplayBuffer):
         if env is not None:
             raise AcordBenchError("ACORD's relabelled rewards cannot be used with VecNormalize")
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        at = (batch_inds, env_indices)
+        flat = batch_inds * self.n_envs + env_indices
         # Timeouts are not terminal: bootstrapping continues through them.
-        dones = (self.dones[at] * (1 - self.timeouts[at])).reshape(-1, 1)
-        # Here and in relabel and sample_behavior: indexing with arrays copies already, so the
-        # tensors may share the copies' memory (to_torch's copy would be a second one).
+        dones = self._take(self.dones, flat) * (1 - self._take(self.timeouts, flat))
         samples = ReplayBufferSamples(
-            observations=self.to_torch(self.observations[at], copy=False),
-            actions=self.to_torch(self.actions[at], copy=False),
-            next_observations=self.to_torch(self.next_observations[at], copy=False),
-            dones=self.to_torch(dones, copy=False),
-            rewards=self.relabel(batch_inds, env_indices),
+            observations=self._rows(self.observations, flat),
+            actions=self._rows(self.actions, flat),
+            next_observations=self._rows(self.next_observations, flat),
+            dones=self._tensor(dones.reshape(-1, 1)),
+            rewards=self._relabel(flat),
         )
         # The batch of this update, for a term on the actor's loss (TemporalSmoothness).
         self.last_samples = samples
@@ -340,8 +356,8 @@ class AcordReplayBuffer(ReplayBuffer):
             raise AcordBenchError("the replay buffer is empty")
         batch_inds = np.random.randint(0, upper, size=batch_size)
         env_indices = np.random.randint(0, high=self.n_envs, size=(batch_size,))
-        at = (batch_inds, env_indices)
-        return self.to_torch(self.features[at], copy=False), self.to_torch(self.k[at], copy=False)
+        flat = batch_inds * self.n_envs + env_indices
+        return self._rows(self.features, flat), self._rows(self.k, flat)
 
     def __getstate__(self) -> dict[str, Any]:
         # The relabeler holds live networks; they are saved as weights elsewhere.

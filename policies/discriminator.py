@@ -252,6 +252,10 @@ class DiscriminatorSet(nn.Module):
             tuple[list[nn.Parameter], list[int], list[list[tuple[torch.Tensor, torch.Tensor]]]]
             | None
         ) = None
+        # (per dtype: each feature's low, high - low and direction, as a column): see
+        # _normalise_all
+        self._normalisers: dict[torch.dtype, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+        self._device: torch.device | None = None
         self.register_load_state_dict_post_hook(_forget_layers)
         self.to(device)
         self.optimizer = torch.optim.Adam(self.parameters(), lr=self.learning_rate)
@@ -262,7 +266,9 @@ class DiscriminatorSet(nn.Module):
 
     @property
     def device(self) -> torch.device:
-        return next(self.parameters()).device
+        if self._device is None:
+            self._device = next(self.parameters()).device
+        return self._device
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """Predicted k for a batch of feature vectors: (B, m) -> (B, m) in [0, 1].
@@ -279,8 +285,11 @@ class DiscriminatorSet(nn.Module):
         modules' calls and with each layer's weight (the softplus of its parameter) made once
         per change of the parameters rather than once per batch."""
         columns = []
+        normalised = self._normalise_all(features)
         for j, (disc, layers) in enumerate(zip(self._features(), self._layers(), strict=True)):
-            x = disc.normalise(features[:, j]).unsqueeze(-1)
+            x = (disc.normalise(features[:, j]) if normalised is None else normalised[j]).unsqueeze(
+                -1
+            )
             last = len(layers) - 1
             for index, (weight, bias) in enumerate(layers):
                 x = F.linear(x, weight, bias)
@@ -288,6 +297,29 @@ class DiscriminatorSet(nn.Module):
                     x = torch.tanh(x)
             columns.append(torch.sigmoid(x.squeeze(-1)))
         return torch.stack(columns, dim=-1)
+
+    def _normalise_all(self, features: torch.Tensor) -> torch.Tensor | None:
+        """Every feature's :meth:`FeatureDiscriminator.normalise` at once, (B, m) -> (m, B),
+        each row contiguous, the same operations on the same numbers; ``None`` for a dtype
+        other than float32 and float64 (whose arithmetic on a Python number is not that on a
+        tensor of the dtype)."""
+        if features.dtype not in (torch.float32, torch.float64):
+            return None
+        constants = self._normalisers.get(features.dtype)
+        if constants is None:
+            discs = self._features()
+
+            def column(values: list[float]) -> torch.Tensor:
+                return torch.tensor(values, dtype=features.dtype, device=features.device)[:, None]
+
+            constants = (
+                column([d.low for d in discs]),
+                column([d.high - d.low for d in discs]),
+                column([float(d.direction) for d in discs]),
+            )
+            self._normalisers[features.dtype] = constants
+        low, span, direction = constants
+        return (2.0 * (features.t().contiguous() - low) / span - 1.0) * direction
 
     def _layers(self) -> list[list[tuple[torch.Tensor, torch.Tensor]]]:
         """Every discriminator's :meth:`MonotoneMLP.layers`, made again when a parameter has
@@ -309,7 +341,8 @@ class DiscriminatorSet(nn.Module):
         return [cast(FeatureDiscriminator, disc) for disc in self.discriminators]
 
     def _apply(self, fn: Any, recurse: bool = True) -> DiscriminatorSet:
-        self._layers_cache = None
+        # A move or a cast (to(), double()...): what was made from the parameters goes.
+        self._layers_cache, self._normalisers, self._device = None, {}, None
         return super()._apply(fn, recurse)
 
     def train_step(
