@@ -19,7 +19,7 @@ an :class:`~acord_bench.errors.UnknownNameError`.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
@@ -103,8 +103,15 @@ class IntentFile(tomlfile.FileModel):
 # ---- built-in names ---------------------------------------------------------------------------
 
 
+@cache
+def _data_root() -> Traversable:
+    """The package's data folder: found once a process (``resources.files`` costs about
+    0.1 ms a call, and loading a user asked for it twice an episode)."""
+    return resources.files(_PACKAGE) / "data"
+
+
 def _data(*parts: str) -> Traversable:
-    node = resources.files(_PACKAGE) / "data"
+    node = _data_root()
     for part in parts:
         node = node / part
     return node
