@@ -86,6 +86,8 @@ class Sizes:
     scoring_repeats: int = 20
     training_steps: int = 1000
     learning_starts: int = 300
+    #: ACORD and SAC trainings taken in turn: one pair moved by about 5 % between runs
+    training_repeats: int = 3
     study_participants: int = 23
     study_replications: int = 2
     target_replications: int = 100
@@ -104,6 +106,7 @@ QUICK = Sizes(
     scoring_repeats=2,
     training_steps=60,
     learning_starts=30,
+    training_repeats=1,
     study_participants=3,
     study_replications=1,
     target_replications=4,
@@ -392,7 +395,9 @@ def measure(
         from acord_bench.evaluation.learned import painting_throughput
 
         report["training"] = painting_throughput(
-            measured_steps=sizes.training_steps, learning_starts=sizes.learning_starts, repeats=1
+            measured_steps=sizes.training_steps,
+            learning_starts=sizes.learning_starts,
+            repeats=sizes.training_repeats,
         )
         report["acord_over_sac"] = report["training"]["acord_over_sac"]
     study = study_cost(
