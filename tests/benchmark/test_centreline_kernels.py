@@ -124,6 +124,10 @@ def path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Ite
 
 def test_the_compiled_kernels_are_there_where_numba_is() -> None:
     pytest.importorskip("numba")
+    from acord_bench.kernel_loader import NUMPY_KERNELS_ENV, numpy_kernels_asked
+
+    if numpy_kernels_asked():
+        pytest.skip(f"{NUMPY_KERNELS_ENV} asks for the numpy references")
     assert centreline._kernels() is not None
 
 

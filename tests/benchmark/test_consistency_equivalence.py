@@ -156,6 +156,10 @@ def test_the_compiled_search_is_there_where_numba_is() -> None:
         import numba  # noqa: F401
     except ImportError:
         pytest.skip("numba is not installed")
+    from acord_bench.kernel_loader import NUMPY_KERNELS_ENV, numpy_kernels_asked
+
+    if numpy_kernels_asked():
+        pytest.skip(f"{NUMPY_KERNELS_ENV} asks for the numpy references")
     assert isinstance(scoring._kernels(), ModuleType)
 
 
