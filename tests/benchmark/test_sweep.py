@@ -117,14 +117,15 @@ def test_rerunning_a_finished_sweep_runs_nothing_and_records_nothing_twice(tmp_p
 
 
 def _count(db: Path) -> int:
-    # read-only: a plain connect would create an empty file there, which the store refuses
+    """The rows in the store at ``db`` once no sweep holds it. Opened for writing but never
+    created (``mode=rw``: a plain connect would make an empty file there, which the store
+    refuses): a sweep killed during a commit leaves a hot journal, which the next opener
+    rolls back (the store does so on resume), and a read-only reader cannot ("attempt to
+    write a readonly database", seen in CI once in a while)."""
     if not db.exists():
         return 0
-    try:
-        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1) as con:
-            return int(con.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
-    except sqlite3.OperationalError:
-        return 0
+    with sqlite3.connect(f"file:{db}?mode=rw", uri=True, timeout=10) as con:
+        return int(con.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
 
 
 def _wait_for_progress(
@@ -265,3 +266,26 @@ def test_a_reused_world_gives_the_same_episodes_as_a_fresh_one() -> None:
             assert fresh_paint is not None and reused_paint is not None, job.key
             assert np.array_equal(fresh_paint, reused_paint)
         assert not world.closed and world.template_bodies == []
+
+
+def test_a_store_killed_during_a_commit_keeps_every_row_committed_before(tmp_path: Path):
+    """SIGKILL while a row is being written (its pages already in the file, the journal
+    hot): the next opener rolls the half-written row back and finds every committed one."""
+    db = tmp_path / "r.sqlite"
+    jobs = plan(["tracer"], ["house"], ["steady", "dots"], [0, 1])
+    with ResultsStore(db) as store:
+        run_sweep(jobs, store, workers=1, progress=False)
+    script = (
+        "import os, signal, sqlite3, sys\n"
+        "con = sqlite3.connect(sys.argv[1])\n"
+        "con.execute('PRAGMA locking_mode = EXCLUSIVE')\n"
+        "con.execute('PRAGMA cache_size = 2')\n"  # the write spills to the file before commit
+        "for i in range(200):\n"
+        "    con.execute('INSERT INTO meta VALUES (?, ?)', (f'junk{i}', 'x' * 5000))\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    subprocess.run([sys.executable, "-c", script, str(db)], check=False)
+    assert db.with_name(db.name + "-journal").exists()  # hot: the kill came mid-write
+    assert _count(db) == 4
+    with ResultsStore(db) as store:
+        assert store.count() == 4 and store.keys() == {job.key for job in jobs}
