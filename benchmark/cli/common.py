@@ -198,6 +198,24 @@ FORCE_FOLDER = (
 )
 
 
+def add_scenario_and_user_options(p: argparse.ArgumentParser) -> None:
+    """``--scenarios`` (default the heart and the house) and ``--users`` (default every
+    built-in), as every command that sweeps a scenario x user matrix takes them."""
+    p.add_argument(
+        "--scenarios",
+        type=csv_list,
+        default=["heart", "house"],
+        help="comma-separated scenario names or .toml paths (default: heart,house)",
+    )
+    p.add_argument(
+        "--users",
+        type=user_list,
+        default=None,
+        help="comma-separated user names, .toml paths, recordings (recording.json) or "
+        "folders of them (default: every built-in)",
+    )
+
+
 def add_out_option(
     parser: argparse.ArgumentParser,
     default: str | None,

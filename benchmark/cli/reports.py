@@ -12,12 +12,12 @@ from pathlib import Path
 from acord_bench.cli.common import (
     add_force_option,
     add_out_option,
+    add_scenario_and_user_options,
     command_line,
     csv_list,
     int_at_least,
     seeds,
     set_claimed_report,
-    user_list,
     workers,
     workers_arg,
 )
@@ -49,19 +49,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help="one controller on every scenario x user, with scores, paintings and style plots",
     )
     p.add_argument("--controller", required=True)
-    p.add_argument(
-        "--scenarios",
-        type=csv_list,
-        default=["heart", "house"],
-        help="comma-separated scenario names or .toml paths (default: heart,house)",
-    )
-    p.add_argument(
-        "--users",
-        type=user_list,
-        default=None,
-        help="comma-separated user names, .toml paths, recordings or folders of them "
-        "(default: every built-in)",
-    )
+    add_scenario_and_user_options(p)
     p.add_argument("--seeds", type=seeds, default=list(range(5)))
     p.add_argument("--workers", type=workers_arg, default=None)
     add_out_option(p, None, metavar="FILE.md", required=True)

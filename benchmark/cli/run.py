@@ -8,11 +8,11 @@ from acord_bench.cli.common import (
     FORCE_FOLDER,
     add_force_option,
     add_out_option,
+    add_scenario_and_user_options,
     command_line,
     csv_list,
     number_in,
     seeds,
-    user_list,
     workers,
     workers_arg,
 )
@@ -43,19 +43,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="comma-separated names or module:Class (default: every registered)",
     )
-    p.add_argument(
-        "--scenarios",
-        type=csv_list,
-        default=["heart", "house"],
-        help="comma-separated scenario names or .toml paths (default: heart,house)",
-    )
-    p.add_argument(
-        "--users",
-        type=user_list,
-        default=None,
-        help="comma-separated user names, .toml paths, recordings (recording.json) or "
-        "folders of them (default: every built-in)",
-    )
+    add_scenario_and_user_options(p)
     p.add_argument(
         "--seeds",
         type=seeds,
