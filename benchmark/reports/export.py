@@ -164,7 +164,7 @@ def write_episodes(rows: Sequence[EpisodeRow], out: Path, fmt: str = "csv") -> i
             _write_parquet(pa, columns, len(PROVENANCE), len(score_cols), records, fh)
 
     try:
-        write_atomic(out, write, private=True)
+        write_atomic(out, write)
     except OSError as exc:
         raise StoreError(f"cannot write {out} ({exc.strerror or exc})") from None
     return len(records)

@@ -318,7 +318,7 @@ def make_baseline(
 def _write(path: Path, text: str) -> None:
     """Write through a temporary file, so an interrupted write leaves the old baseline."""
     try:
-        write_text_atomic(path, text, private=True)
+        write_text_atomic(path, text)
     except OSError as exc:
         raise StoreError(f"cannot write the baseline {path} ({exc})") from None
 

@@ -47,6 +47,9 @@ def test_csv_has_one_row_per_episode_with_every_score_and_its_provenance(
     out = tmp_path / "episodes.csv"
     assert main(["export", str(store), "--format", "csv", "--out", str(out)]) == 0
     assert "wrote 4 episode(s)" in capsys.readouterr().out
+    # a table for others' analysis: an ordinary file (0o666 less the umask), not 0o600
+    (tmp_path / "plain").write_text("x")
+    assert out.stat().st_mode & 0o777 == (tmp_path / "plain").stat().st_mode & 0o777
     with out.open(newline="") as fh:
         table = list(csv.DictReader(fh))
     stored = _stored(store)

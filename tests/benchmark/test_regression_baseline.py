@@ -573,6 +573,9 @@ def test_baseline_writes_what_check_reads_and_a_broken_substitute_fails(
         out, controllers=["tracer"], scenarios=["heart"], users=["steady"], seeds=[0], workers=1
     )
     baseline = load_baseline(out)  # what the command writes, the reader takes
+    # a baseline is committed and read by CI: an ordinary file, not its owner's only
+    (tmp_path / "plain").write_text("x")
+    assert out.stat().st_mode & 0o777 == (tmp_path / "plain").stat().st_mode & 0o777
     assert baseline.matrix.protocol == "paper" and baseline.scores["tracer"]["heart"].episodes == 1
     cell = baseline.scores["tracer"]["heart"]
     assert cell.seed_means is not None and len(cell.seed_means.consistency) == 1

@@ -140,7 +140,7 @@ def preset_pictures(
                 (PICTURE_PX, PICTURE_PX), Image.Resampling.LANCZOS
             )
             # whole or not at all: a cache another session may be reading
-            write_atomic(path, functools.partial(picture.save, format="PNG"), private=True)
+            write_atomic(path, functools.partial(picture.save, format="PNG"))
     finally:
         env.close()
     return paths
