@@ -32,6 +32,7 @@ from acord_bench.policies.serving import (
 )
 
 if TYPE_CHECKING:
+    from acord_bench.policies.actor_kernels import PlainStep
     from acord_bench.policies.serving import ActorRun, DeterministicActor
 
 __all__ = ["AcordController"]
@@ -72,10 +73,14 @@ class AcordController(Controller):
         self._head: HeadRun | None = None
         self._run: ActorRun | None = None
         self._step: PolicyStep | None = None
-        # k, the slider positions: an array (self._k) or, taken from a reading as act takes
-        # it, two float32 values as floats (self._k_values) the array is made of when asked
+        # the served step's one compiled call (None: none), its raw observation's shape,
+        # and whether act zeroes its x-y (a four-axis policy under the paper protocol)
+        self._plain: PlainStep | None = None
+        self._shape: tuple[int, ...] = (self._base_dim,)
+        self._zero_xy = False
+        # k, the slider positions: an array, or None where the served forward pass's input
+        # holds them (its two float32 slots after the base observation), as act wrote them
         self._k: np.ndarray | None = None
-        self._k_values: tuple[float, float] | None = None
         self.k = np.full(2, 0.5, np.float32)
         # the forward pass last acted with and its input as float32 slots (a memoryview:
         # an entry written as a float is cast to float32 in C, as numpy casts it)
@@ -86,13 +91,14 @@ class AcordController(Controller):
         """The slider positions now, (k1, k2) as float32."""
         k = self._k
         if k is None:
-            assert self._k_values is not None
-            k = self._k = np.array(self._k_values, dtype=np.float32)
+            assert self._run is not None
+            i = self._base_dim
+            k = self._k = self._run.x[i : i + 2].copy()
         return k
 
     @k.setter
     def k(self, value: np.ndarray) -> None:
-        self._k, self._k_values = value, None
+        self._k = value
 
     @staticmethod
     def _load(path: str | Path | None, name: str) -> tuple[DeterministicActor, int, PolicyHead]:
@@ -110,6 +116,8 @@ class AcordController(Controller):
         if step is None:
             step = self._serving[controls_xy] = PolicyStep(head.start(), self.actor.run())
         self._head, self._run, self._step = step.head, step.run, step
+        self._plain, self._shape = step._plain, (self._base_dim,)
+        self._zero_xy = not controls_xy and step._plain is not None and len(step._plain.low) == 4
         return step
 
     @classmethod
@@ -155,6 +163,44 @@ class AcordController(Controller):
         return sliders
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        # A flat float32 observation with a reading as a person's or a simulated user's
+        # sliders give it (a float64 pair) in range as float32: one compiled call
+        # (actor_kernels.serve_sliders: k written into the network input, rounded as
+        # np.asarray rounds it, then the plain step); anything else through _act.
+        plain = self._plain
+        if (
+            plain is not None
+            and type(obs) is np.ndarray
+            and obs.dtype is _F32
+            and obs.shape == self._shape
+            and type(user_input) is np.ndarray
+            and user_input.dtype is _F64
+            and user_input.shape == (2,)
+        ):
+            command = np.empty(4, np.float32)
+            touch = plain.sliders(
+                plain.plan,
+                plain.head,
+                plain.factors,
+                plain.low,
+                plain.span,
+                obs,
+                command,
+                user_input,
+                self._base_dim,
+            )
+            if touch >= 0:
+                self._k = None  # k: what the input's slots hold now
+                if touch:
+                    head = self._head
+                    assert head is not None  # set with self._plain
+                    head.rules.touched = True
+                if self._zero_xy:
+                    command[0] = command[1] = 0.0  # the env's painting policy moves x-y here
+                return command
+        return self._act(obs, user_input)
+
+    def _act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
         step = self._step
         if step is None:  # acting before any reset: the open protocol's
             step = self._serve(self.controls_xy)
@@ -173,7 +219,7 @@ class AcordController(Controller):
             slots[i], slots[i + 1] = user_input.tolist()
             k0, k1 = slots[i], slots[i + 1]
             if 0.0 <= k0 <= 1.0 and 0.0 <= k1 <= 1.0:
-                self._k, self._k_values = None, (k0, k1)
+                self._k = None  # k: what the input's slots hold now
             else:
                 self.k = self._sliders(user_input)
                 run.x[i:] = self.k
@@ -196,5 +242,4 @@ class AcordController(Controller):
         return action
 
     def diagnostics(self) -> dict[str, float | list[float]]:
-        values = self._k_values  # float32 values as Python floats, as astype(float)
-        return {"k": self.k.tolist() if values is None else list(values)}
+        return {"k": self.k.tolist()}  # float32 values as Python floats, as astype(float)

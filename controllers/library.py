@@ -32,6 +32,7 @@ from acord_bench.policies.serving import (
 )
 
 if TYPE_CHECKING:
+    from acord_bench.policies.actor_kernels import PlainStep
     from acord_bench.policies.serving import ActorRun, DeterministicActor
 from acord_bench.scenarios.styles import Style, load_styles
 
@@ -90,6 +91,11 @@ class StyleLibraryController(Controller):
         self._head: HeadRun | None = None
         self._run: ActorRun | None = None
         self._step: PolicyStep | None = None
+        # the served step's one compiled call (None: none), its raw observation's shape,
+        # and whether act zeroes its x-y (a four-axis policy under the paper protocol)
+        self._plain: PlainStep | None = None
+        self._shape: tuple[int, ...] = ()
+        self._zero_xy = False
 
     @classmethod
     def fingerprint(cls, policy_dir: str | Path | None = None, **_: object) -> str:
@@ -109,6 +115,7 @@ class StyleLibraryController(Controller):
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
+        self._plain = None  # until a policy is picked
         self.controls_xy = bool(task.controls_xy)
         self.policies, self.heads = self._sets[self.controls_xy]
         if choice is None:
@@ -124,9 +131,31 @@ class StyleLibraryController(Controller):
             actor = self.policies[self.choice]
             step = self._serving[which] = PolicyStep(self.heads[self.choice].start(), actor.run())
         self._head, self._run, self._step = step.head, step.run, step
+        plain = self._plain = step._plain
+        self._shape = (len(step.head.head.observation_scale),)
+        self._zero_xy = not self.controls_xy and plain is not None and len(plain.low) == 4
         step.head.reset()
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        plain = self._plain
+        if (
+            plain is not None
+            and type(obs) is np.ndarray
+            and obs.dtype is _F32
+            and obs.shape == self._shape
+        ):
+            # a flat float32 observation of a plain head's policy: one compiled call
+            # (actor_kernels.serve_plain), PolicyStep's own
+            command = np.empty(4, np.float32)
+            if plain.serve(
+                plain.plan, plain.head, plain.factors, plain.low, plain.span, obs, command
+            ):
+                head = self._head
+                assert head is not None  # set with self._plain
+                head.rules.touched = True
+            if self._zero_xy:
+                command[0] = command[1] = 0.0  # the env's painting policy moves x-y here
+            return command
         step = self._step
         if self.choice is None or step is None:
             raise AcordBenchError("reset(..., choice=i) before act()")

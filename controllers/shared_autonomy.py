@@ -153,6 +153,7 @@ class SharedAutonomyController(Controller):
         self._dt = 0.05
         self._low = self._span = (0.0, 1.0)  # the style axes' low ends and spans
         self._xy_scale = (1.0, 1.0)  # the action's x-y units (m/s)
+        self._controls_xy = True  # the task's, read at reset
 
     # ------------------------------------------------------------------ episode set-up
 
@@ -171,6 +172,7 @@ class SharedAutonomyController(Controller):
         )
         scale = task.action_scale.as_array()
         self._xy_scale = (float(scale[0]), float(scale[1]))
+        self._controls_xy = bool(task.controls_xy)
         n = len(self._goals)
         self._belief = np.full(n, 1.0 / n)
         self._dt = float(task.control_dt)
@@ -396,12 +398,13 @@ class SharedAutonomyController(Controller):
         assert self._tracer is not None and self.task is not None, "reset() before act()"
         # Read entry by entry (float() of a float32 entry is its float64 value, as a float64
         # copy of obs would hold it; the tracer converts what it reads itself).
-        obs = np.asarray(obs)
-        if self.task.controls_xy:
+        if type(obs) is not np.ndarray:
+            obs = np.asarray(obs)
+        if self._controls_xy:
             v0, v1 = self._tracer.xy_values(obs)
-            xy = (v0 / self._xy_scale[0], v1 / self._xy_scale[1])
+            x0, x1 = v0 / self._xy_scale[0], v1 / self._xy_scale[1]
         else:  # the env's painting policy moves x-y under this protocol
-            xy = (0.0, 0.0)
+            x0 = x1 = 0.0
         if not self._step_made:
             self._make_step()
         step, kernel = self._step, self._kernel
@@ -413,20 +416,20 @@ class SharedAutonomyController(Controller):
             if type(raw) is not np.ndarray or raw.dtype is not _F64 or raw.shape != (2,):
                 raw = _STILL if raw is None else np.asarray(raw, dtype=float).reshape(2)
             action = np.empty(4, np.float32)
-            if kernel(obs, raw, xy[0], xy[1], step.state, step.plan, action) == 0:
+            if kernel(obs, raw, x0, x1, step.state, step.plan, action) == 0:
                 return action
             # a degenerate posterior: filterpy's step, from the compiled prior and likelihoods
             self._take_posterior(step.prior.copy(), step.likelihood.copy())
             step.belief[:] = self._belief
             self._belief = step.belief
             step.assist[:] = self._belief @ step.rows
-            return self._action(self._joystick(user_input), xy)
+            return self._action(self._joystick(user_input), (x0, x1))
         joystick = self._joystick(user_input)
         style = self._style_of(obs)
         if math.isfinite(style[0]) and math.isfinite(style[1]):
             self._update_belief(style, joystick)
             self._assist = self._assistance(style)
-        return self._action(joystick, xy)
+        return self._action(joystick, (x0, x1))
 
     @staticmethod
     def _joystick(user_input: UserInput) -> tuple[float, float]:

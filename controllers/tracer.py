@@ -69,8 +69,11 @@ class ScriptedTracer:
         are read as Python floats (their values exactly, as ``astype(float)`` reads them)
         and each step is the array code's IEEE operations in its order."""
         t, w = self._tip, self._first
-        tx, ty = float(obs[t]), float(obs[t + 1])
-        r0, r1 = float(obs[w]), float(obs[w + 1])
+        if type(obs) is not np.ndarray:
+            obs = np.asarray(obs)  # read entry by entry below, as item reads them
+        item = obs.item
+        tx, ty = float(item(t)), float(item(t + 1))
+        r0, r1 = float(item(w)), float(item(w + 1))
         corners = self.corners
         aim = corners.aim((tx, ty), (tx + r0, ty + r1))
         if corners.holding:
@@ -78,7 +81,7 @@ class ScriptedTracer:
             return self._toward(ax - tx, ay - ty, self.speed)
         # Slow down only when the next waypoint is the last one (identical lookahead points).
         last = self._last
-        if not allclose2((r0, r1), (float(obs[last]), float(obs[last + 1]))):
+        if not allclose2((r0, r1), (float(item(last)), float(item(last + 1)))):
             return self._toward(r0, r1, self.speed)
         return self._toward(r0, r1, min(self.speed, 4.0 * _norm(r0, r1)))
 
@@ -102,7 +105,10 @@ class ScriptedTracer:
     def act(self, obs: np.ndarray, move_xy: bool = True) -> np.ndarray:
         """The action; ``move_xy=False`` (the ``paper`` protocol, where the env moves x-y)
         leaves x and y at zero and skips the tracing."""
-        z, cur_pitch = float(obs[self._tip + 2]), float(obs[self._pitch])
+        if type(obs) is np.ndarray:  # its entries as floats (float() of each, as item reads)
+            z, cur_pitch = obs.item(self._tip + 2), obs.item(self._pitch)
+        else:
+            z, cur_pitch = float(obs[self._tip + 2]), float(obs[self._pitch])
         press, pitch, gain = self.press, self.pitch, self.style_gain
         v2, v3 = gain * (-press - z), gain * (pitch - cur_pitch)  # _style_velocity's
         if not self._settled:
@@ -153,6 +159,7 @@ class TracerController(Controller):
         self.style_name, self.speed = style, speed
         self.press, self.pitch = press, pitch
         self._tracer: ScriptedTracer | None = None
+        self._move_xy = True  # the task's controls_xy, read at reset
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
@@ -167,7 +174,9 @@ class TracerController(Controller):
             lookahead=task.lookahead,
             control_dt=task.control_dt,
         )
+        self._move_xy = bool(task.controls_xy)
 
     def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
-        assert self._tracer is not None and self.task is not None, "reset() before act()"
-        return self._tracer.act(obs, move_xy=self.task.controls_xy)
+        tracer = self._tracer
+        assert tracer is not None, "reset() before act()"
+        return tracer.act(obs, self._move_xy)

@@ -26,7 +26,7 @@ from __future__ import annotations
 import ctypes
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from typing import TYPE_CHECKING, Any, cast
 
@@ -54,6 +54,7 @@ __all__ = [
     "forward_into",
     "plain_step",
     "serve_plain",
+    "serve_sliders",
     "torch_blas",
 ]
 
@@ -237,6 +238,31 @@ def serve_plain(
     return bool(raw[head[_TIP_Z]] <= 0.0)
 
 
+@njit(cache=True, nogil=True)
+def serve_sliders(
+    plan: np.ndarray,
+    head: np.ndarray,
+    factors: np.ndarray,
+    low: np.ndarray,
+    span: np.ndarray,
+    raw: np.ndarray,
+    command: np.ndarray,
+    sliders: np.ndarray,
+    at: int,
+) -> int:
+    """ACORD's step: the two float64 ``sliders`` rounded to float32 (as ``astype`` rounds)
+    written into the network input at ``at`` and ``at + 1``, then :func:`serve_plain`; 1
+    where the tip touches, else 0. Where either rounded value is not in [0, 1] (NaN too)
+    nothing is written nor served: -1 (the caller's checks, clip and warning take it)."""
+    k0, k1 = np.float32(sliders[0]), np.float32(sliders[1])
+    if not (k0 >= 0.0 and k0 <= 1.0 and k1 >= 0.0 and k1 <= 1.0):
+        return -1
+    x = _floats_at(plan[0, 2])
+    x[at] = k0
+    x[at + 1] = k1
+    return 1 if serve_plain(plan, head, factors, low, span, raw, command) else 0
+
+
 @dataclass(frozen=True)
 class CompiledPass:
     """What :func:`forward_into` takes for one :class:`.actor.ActorRun`: its plan (the
@@ -346,11 +372,25 @@ class PlainStep:
     head: np.ndarray
     factors: np.ndarray
     shape: tuple[int]
+    # the pass's plan and bounds, and the two kernels, as a controller's step calls them
+    # (each one attribute away: a step is a few microseconds, a lookup tens of nanoseconds)
+    plan: np.ndarray = field(init=False, repr=False, compare=False)
+    low: np.ndarray = field(init=False, repr=False, compare=False)
+    span: np.ndarray = field(init=False, repr=False, compare=False)
+    serve: Callable[..., bool] = field(init=False, repr=False, compare=False)
+    sliders: Callable[..., int] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        c = self.compiled
+        object.__setattr__(self, "plan", c.plan)
+        object.__setattr__(self, "low", c.low)
+        object.__setattr__(self, "span", c.span)
+        object.__setattr__(self, "serve", serve_plain)
+        object.__setattr__(self, "sliders", serve_sliders)
 
     def __call__(self, raw: np.ndarray, command: np.ndarray) -> bool:
         """:func:`serve_plain` on ``raw`` (flat float32 of :attr:`shape`) into ``command``."""
-        c = self.compiled
-        return serve_plain(c.plan, self.head, self.factors, c.low, c.span, raw, command)
+        return serve_plain(self.plan, self.head, self.factors, self.low, self.span, raw, command)
 
 
 #: Plain steps (the pass's architecture, the picked entries and their factors) that gave
