@@ -192,31 +192,14 @@ def _shift_counts(
     return total.reshape(2 * reach + 1, 2 * reach + 1)[::-1, ::-1]
 
 
-Search = Callable[[float, tuple[int, int], int], "tuple[int, float, int, int] | None"]
+Tables = tuple[npt.NDArray[np.integer], npt.NDArray[np.integer], int, int]
+Candidate = tuple[int, float, int, int]
 
 
-def _searcher(
-    p: BoolRaster, pad: int, template: Template, step: int, max_shift_px: float
-) -> Search:
-    """``search(angle, base, reach)``: the best (count, angle, drow, dcol) of the window of
-    shifts ``base + step * (i, j)``, ``|i|, |j| <= reach``, at ``angle`` (None when no shift
-    of it is in the disc): compiled and run-based where numba is, the numpy gather else.
-    ``pad`` is how far any source, shifted, can land outside the template's bounding box."""
-    points, center = template.points, template.center
-    kernels = _kernels()
-    if kernels is None:
-        padded = np.pad(p.view(np.uint8), pad)
-
-        def gather(
-            angle: float, base: tuple[int, int], reach: int
-        ) -> tuple[int, float, int, int] | None:
-            sources = _rotated_sources(points, center, angle)
-            counts = _shift_counts(padded, pad, sources, base, reach, step)
-            return _window_best(counts, base, reach, step, max_shift_px, angle)
-
-        return gather
-    # Only the painting around the template, zero outside the raster, as a prefix table
-    # (LANES columns wider on the right, so that every run counts in whole vectors).
+def _tables(p: BoolRaster, pad: int, template: Template, kernels: ModuleType) -> Tables:
+    """The row and column prefix tables of the painting around the template (``pad`` pixels
+    round its bounding box, zero outside the raster; :data:`LANES` columns wider on the
+    right, so that every run counts in whole vectors) and the table's top left pixel."""
     r0, c0 = template.low[0] - pad, template.low[1] - pad
     r1, c1 = template.high[0] + pad, template.high[1] + pad
     piece = np.zeros((r1 - r0 + 2, c1 - c0 + 2 + kernels.LANES), dtype=np.uint8)
@@ -225,29 +208,81 @@ def _searcher(
     if top < bottom and left < right:
         piece[top - r0 : bottom - r0, left - c0 : right - c0] = p[top:bottom, left:right]
     # uint16 counts are exact below 2^16 template pixels (scoring_kernels.runs_best)
-    small = max(piece.shape) < 2**16 and len(points) < 2**16
+    small = max(piece.shape) < 2**16 and len(template.points) < 2**16
     counts = np.uint16 if small else np.int32
-    prefix = kernels.row_prefix_into(piece, np.empty((piece.shape[0], piece.shape[1] + 1), counts))
-    col_prefix = kernels.col_prefix_into(
-        piece, np.empty((piece.shape[0] + 1, piece.shape[1]), counts)
+    rows = np.empty((piece.shape[0], piece.shape[1] + 1), counts)
+    cols = np.empty((piece.shape[0] + 1, piece.shape[1]), counts)
+    return (
+        kernels.row_prefix_into(piece, rows),
+        kernels.col_prefix_into(piece, cols),
+        int(r0),
+        int(c0),
     )
-    limit_sq = max_shift_px**2 + 1e-9
-    rotations = template.rotations(kernels)
 
-    def runs(angle: float, base: tuple[int, int], reach: int) -> tuple[int, float, int, int] | None:
-        count, drow, dcol = kernels.runs_best(
+
+#: ``search(angles, base, reach, best, settle)``: the best (count, angle, drow, dcol) of
+#: ``best`` and every shift ``base + step * (i, j)``, ``|i|, |j| <= reach``, in the disc, of
+#: every angle in turn, stopping after angle 0 where it covers ``settle`` pixels.
+Search = Callable[[tuple[float, ...], tuple[int, int], int, Candidate, int], Candidate]
+#: No candidate yet: any count beats it.
+_NONE: Candidate = (-1, 0.0, 0, 0)
+
+
+def _searcher(
+    p: BoolRaster, pad: int, template: Template, step: int, max_shift_px: float
+) -> Search:
+    """The search of some angles (:data:`Search`): compiled and run-based where numba is,
+    every angle in one call (:func:`~acord_bench.scoring_kernels.grid_best`), the numpy
+    gather of each angle in turn else. ``pad`` is how far any source, shifted, can land
+    outside the template's bounding box."""
+    kernels = _kernels()
+    if kernels is None:
+        padded = np.pad(p.view(np.uint8), pad)
+        points, center = template.points, template.center
+
+        def gather(
+            angles: tuple[float, ...],
+            base: tuple[int, int],
+            reach: int,
+            best: Candidate,
+            settle: int,
+        ) -> Candidate:
+            candidates = [best] if best[0] >= 0 else []
+            for angle in angles:
+                sources = _rotated_sources(points, center, angle)
+                counts = _shift_counts(padded, pad, sources, base, reach, step)
+                found = _window_best(counts, base, reach, step, max_shift_px, angle)
+                if found is not None:
+                    candidates.append(found)
+                    if angle == 0.0 and found[0] == settle:
+                        break
+            return _best(candidates)
+
+        return gather
+    prefix, col_prefix, r0, c0 = _tables(p, pad, template, kernels)
+    limit_sq = max_shift_px**2 + 1e-9
+
+    def runs(
+        angles: tuple[float, ...], base: tuple[int, int], reach: int, best: Candidate, settle: int
+    ) -> Candidate:
+        packed, starts = template.packed(kernels, angles)
+        count, angle, drow, dcol = kernels.grid_best(
             prefix,
             col_prefix,
-            -int(r0),
-            -int(c0),
-            *rotations(angle),
+            -r0,
+            -c0,
+            packed,
+            starts,
+            np.array(angles, np.float64),
             base[0],
             base[1],
             reach,
             step,
             limit_sq,
+            best,
+            settle,
         )
-        return None if count < 0 else (int(count), angle, int(drow), int(dcol))
+        return (int(count), float(angle), int(drow), int(dcol))
 
     return runs
 
@@ -344,17 +379,10 @@ def best_alignment(
     # again.
     pad = 2 * reach * shift_step_px + sweep
     search = _searcher(p, pad, template_, shift_step_px, max_shift_px)
-
     # The identity's rotation first: where it covers every template pixel nothing can beat
     # it (a tie at another angle loses on the angle, and so does every refined angle).
-    candidates = []
-    for angle in sorted(_angle_grid(max_angle_deg, angle_step_deg), key=abs):
-        found = search(angle, (0, 0), reach)
-        if found is not None:
-            candidates.append(found)
-            if angle == 0.0 and found[0] == n_template:
-                break
-    best = _best(candidates)
+    grid = tuple(sorted(_angle_grid(max_angle_deg, angle_step_deg), key=abs))
+    best = search(grid, (0, 0), reach, _NONE, n_template)
     settled = best[0] == n_template and best[1] == 0.0
 
     if not settled and refine_step_deg is not None and refine_step_deg < angle_step_deg:
@@ -366,15 +394,14 @@ def best_alignment(
         local = math.ceil(math.radians(half) * radius / shift_step_px) + 1
         local = min(local, reach)
         n_fine = math.floor(half / refine_step_deg + 1e-9)
+        fine = []
         for k in range(-n_fine, n_fine + 1):
             # Rounded so that the reported angle is the one that was scored, to the bit.
             angle = round(best[1] + k * refine_step_deg, 10)
-            if k == 0 or abs(angle) > max_angle_deg + 1e-9:
-                continue
-            found = search(angle, (best[2], best[3]), local)
-            if found is not None:
-                candidates.append(found)
-        best = _best(candidates)
+            if k != 0 and abs(angle) <= max_angle_deg + 1e-9:
+                fine.append(angle)
+        if fine:
+            best = search(tuple(fine), (best[2], best[3]), local, best, -1)
 
     count, angle, drow, dcol = best
     return Alignment(

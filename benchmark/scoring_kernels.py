@@ -238,11 +238,30 @@ def runs_best(
     twice the shifts a vector adds) is exact where the runs hold fewer than 65536 pixels, as
     every count and every partial sum of one is then below 2^16 (the per-run differences
     are taken modulo 2^16 and are never negative)."""
+    runs = (run_row, run_lo, run_hi, col_run, col_lo, col_hi)
+    acc = _counts(prefix, col_prefix, origin_row, origin_col, runs, base_row, base_col, reach, step)
+    return _pick(acc, base_row, base_col, reach, step, limit_sq)
+
+
+@njit(cache=True, nogil=True)
+def _counts(
+    prefix: np.ndarray,
+    col_prefix: np.ndarray,
+    origin_row: int,
+    origin_col: int,
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    base_row: int,
+    base_col: int,
+    reach: int,
+    step: int,
+) -> np.ndarray:
+    """:func:`runs_best`'s counts, in the prefix's type: ``acc[i, k]`` covers shift row
+    ``base_row + step * (i - reach)``, column ``base_col + step * (reach - k)`` (k runs
+    against j, so the prefix is read forwards); lanes past ``2 * reach + 1`` are unread."""
+    run_row, run_lo, run_hi, col_run, col_lo, col_hi = runs
     span = 2 * reach + 1
     unit = VECTOR_BYTES // prefix.itemsize
     lanes = (span + unit - 1) // unit * unit
-    # acc[i, k]: shift row base_row + step * (i - reach), column base_col + step * (reach - k)
-    # (k runs against j, so the prefix is read forwards).
     acc = np.zeros((span, lanes), dtype=prefix.dtype)
     height, width = prefix.shape
     for q in range(len(run_row)):
@@ -298,6 +317,16 @@ def runs_best(
                 out = acc[i]
                 for k in range(span):
                     out[k] += ends[col + step * k] - starts[col + step * k]
+    return acc
+
+
+@njit(cache=True, nogil=True)
+def _pick(
+    acc: np.ndarray, base_row: int, base_col: int, reach: int, step: int, limit_sq: float
+) -> tuple[int, int, int]:
+    """The best ``(count, drow, dcol)`` of :func:`_counts`' window within the disc
+    (:func:`runs_best`'s rule; count -1 where no shift is in it)."""
+    span = 2 * reach + 1
     best, best_d2, best_row, best_col = -1, 0, 0, 0
     for i in range(span):
         drow = base_row + step * (i - reach)
@@ -319,6 +348,78 @@ def runs_best(
             ):
                 best, best_d2, best_row, best_col = count, d2, drow, dcol
     return best, best_row, best_col
+
+
+@njit(cache=True, nogil=True)
+def _before(
+    count: int, angle: float, d2: int, drow: int, dcol: int, other: tuple[int, float, int, int]
+) -> bool:
+    """Whether ``(count, angle, drow, dcol)`` comes before ``other`` by ``scoring._best``'s
+    key: more pixels, then the smaller rotation, the shorter shift, the angle, drow, dcol."""
+    o_count, o_angle, o_row, o_col = other
+    if count != o_count:
+        return count > o_count
+    if abs(angle) != abs(o_angle):
+        return abs(angle) < abs(o_angle)
+    o_d2 = o_row * o_row + o_col * o_col
+    if d2 != o_d2:
+        return d2 < o_d2
+    if angle != o_angle:
+        return angle < o_angle
+    return drow < o_row or (drow == o_row and dcol < o_col)
+
+
+@njit(cache=True, nogil=True)
+def _angle_runs(
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    starts: tuple[np.ndarray, np.ndarray],
+    a: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r0, r1 = starts[0][a], starts[0][a + 1]
+    c0, c1 = starts[1][a], starts[1][a + 1]
+    return (
+        runs[0][r0:r1],
+        runs[1][r0:r1],
+        runs[2][r0:r1],
+        runs[3][c0:c1],
+        runs[4][c0:c1],
+        runs[5][c0:c1],
+    )
+
+
+@njit(cache=True, nogil=True)
+def grid_best(
+    prefix: np.ndarray,
+    col_prefix: np.ndarray,
+    origin_row: int,
+    origin_col: int,
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    starts: tuple[np.ndarray, np.ndarray],
+    angles: np.ndarray,
+    base_row: int,
+    base_col: int,
+    reach: int,
+    step: int,
+    limit_sq: float,
+    best: tuple[int, float, int, int],
+    settle: int,
+) -> tuple[int, float, int, int]:
+    """The best ``(count, angle, drow, dcol)`` by ``scoring._best``'s key of ``best`` and of
+    :func:`runs_best` of every angle ``angles[a]`` in turn, its row runs
+    ``runs[0:3][starts[0][a]:starts[0][a + 1]]``, its column runs ``runs[3:6]`` from
+    ``starts[1]``: the search's angles in one call. The search stops after angle 0 where it
+    covers ``settle`` pixels (the whole template: nothing after it can win; -1: never)."""
+    for a in range(len(angles)):
+        these = _angle_runs(runs, starts, a)
+        acc = _counts(
+            prefix, col_prefix, origin_row, origin_col, these, base_row, base_col, reach, step
+        )
+        count, drow, dcol = _pick(acc, base_row, base_col, reach, step, limit_sq)
+        if count >= 0 and _before(count, angles[a], drow * drow + dcol * dcol, drow, dcol, best):
+            best = (count, angles[a], drow, dcol)
+        if angles[a] == 0.0 and count == settle and count >= 0:
+            break
+    return best
 
 
 @njit(cache=True, nogil=True)

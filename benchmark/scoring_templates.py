@@ -27,6 +27,8 @@ IntArray = npt.NDArray[np.int64]
 #: Row runs (row, lo, hi) and column runs (col, lo, hi) of :func:`acord_bench.scoring_kernels.
 #: mixed_runs`.
 Runs = tuple[IntArray, IntArray, IntArray, IntArray, IntArray, IntArray]
+#: The runs of several angles end to end, with where each angle's row and column runs start.
+Packed = tuple[tuple[IntArray, ...], tuple[IntArray, ...]]
 
 
 class Template:
@@ -50,6 +52,7 @@ class Template:
         for kept in (self.flat, self.points, self.center, *self._d):  # shared: kept
             kept.flags.writeable = False
         self._runs: dict[float, Runs] = {}
+        self._packs: dict[tuple[float, ...], Packed] = {}
 
     def painted(self, p: BoolRaster) -> int:
         """How many template pixels the raster ``p`` (of the template's shape) has set:
@@ -76,12 +79,34 @@ class Template:
 
         return runs
 
+    def packed(self, kernels: ModuleType, angles: tuple[float, ...]) -> Packed:
+        """The runs of every angle of ``angles`` end to end, as
+        :func:`acord_bench.scoring_kernels.blocks_best` takes them: the six run arrays and
+        where each angle's row runs and column runs start (one more entry, the end), made
+        once per list of angles."""
+        found = self._packs.get(angles)
+        if found is None:
+            if len(self._packs) >= _PACKS_KEPT:
+                self._packs.clear()
+            rotations = self.rotations(kernels)
+            each = [rotations(angle) for angle in angles]
+            runs = tuple(np.concatenate([r[k] for r in each]) for k in range(6))
+            starts = tuple(
+                np.cumsum([0] + [len(r[k]) for r in each], dtype=np.int64) for k in (0, 3)
+            )
+            for kept in (*runs, *starts):
+                kept.flags.writeable = False
+            found = self._packs[angles] = (runs, starts)
+        return found
+
 
 #: Templates by their raster (shape and set pixels): a worker scores the same few scenarios.
 _TEMPLATES: dict[tuple[tuple[int, ...], bytes], Template] = {}
 _TEMPLATES_KEPT = 8
 #: Rotations kept per template: the default search's 13 grid and 120 fine angles, and more.
 _ANGLES_KEPT = 512
+#: Lists of angles packed per template: the grid's, and the fine angles round each grid angle.
+_PACKS_KEPT = 64
 
 
 def template_of(t: BoolRaster) -> Template:

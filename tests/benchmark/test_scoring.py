@@ -396,3 +396,67 @@ def test_what_a_template_keeps_is_what_its_raster_gives(
     assert template.painted(p[layout]) == np.count_nonzero(p[layout] & t)
     with pytest.raises(ValueError, match="read-only"):
         template.points[0, 0] = -1.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    density=st.floats(0.02, 0.95),
+    angles=st.lists(
+        st.sampled_from([0.0, -0.3, 0.5, 1.0, -1.0, 2.0, -4.5, 6.0]), min_size=1, max_size=6
+    ),
+    base=st.tuples(st.integers(-3, 3), st.integers(-3, 3)),
+    reach=st.integers(0, 4),
+    step=st.integers(1, 2),
+    prior=st.sampled_from([-1, 0, 150, 400]),
+    settle=st.booleans(),
+)
+def test_every_angle_in_one_call_is_each_angle_in_turn(
+    seed: int,
+    density: float,
+    angles: list[float],
+    base: tuple[int, int],
+    reach: int,
+    step: int,
+    prior: int,
+    settle: bool,
+) -> None:
+    """``grid_best`` (a stage's angles in one compiled call, the runs of every angle packed
+    end to end) finds what ``runs_best`` of each angle in turn finds, best by the search's
+    key, with the prior best among the candidates and the stop after a whole angle 0."""
+    from acord_bench import scoring
+    from acord_bench.scoring_templates import Template
+
+    kernels = scoring._kernels()
+    if kernels is None:
+        pytest.skip("numba is not installed: the compiled search is not used here")
+    rng = np.random.default_rng(seed)
+    t = polyline((70, 80), rng.uniform(20, 60, size=(4, 2)), 1.5)
+    template = Template(t)
+    n = len(template.points)
+    painted = rng.random((70, 80)) < density
+    paint = np.where(rng.random() < 0.3, painted | t, painted & ~t)
+    piece = np.zeros((110, 120), dtype=np.uint8)
+    piece[20:90, 20:100] = paint
+    dtype = np.uint16 if seed % 2 else np.int32
+    prefix = kernels.row_prefix_into(piece, np.empty((110, 121), dtype=dtype))
+    cols = kernels.col_prefix_into(piece, np.empty((111, 120), dtype=dtype))
+    limit = (3.5 * step) ** 2 + 1e-9
+    best = (-1, 0.0, 0, 0) if prior < 0 else (min(prior, n), 1.0, 1, -1)
+    stop = n if settle else -1
+    runs, starts = template.packed(kernels, tuple(angles))
+    got = kernels.grid_best(
+        prefix, cols, 20, 20, runs, starts, np.array(angles), *base, reach, step, limit, best, stop
+    )
+    candidates = [best] if best[0] >= 0 else []
+    rotations = template.rotations(kernels)
+    for angle in angles:
+        count, dr, dc = kernels.runs_best(
+            prefix, cols, 20, 20, *rotations(angle), *base, reach, step, limit
+        )
+        if count >= 0:
+            candidates.append((count, angle, dr, dc))
+            if angle == 0.0 and count == stop:
+                break
+    want = scoring._best(candidates) if candidates else (-1, 0.0, 0, 0)
+    assert tuple(got) == want
