@@ -139,14 +139,20 @@ class AcordReward:
         no_progress: torch.Tensor,
         penalty: torch.Tensor | None,
     ) -> torch.Tensor:
-        # A scale of 1 multiplies nothing: x * 1.0 is x, to the bit.
-        match = -torch.log((prediction - k).abs() + self.log_eps).mean(dim=-1)
-        reward = match if self.discriminator_scale == 1.0 else self.discriminator_scale * match
+        reward = self._match(prediction, k)
         if penalty is not None:
             reward = reward - penalty.reshape(reward.shape)
         reward = reward.masked_fill(no_progress, -self.progress_penalty)
-        on_failure = env_reward if self.failure_scale == 1.0 else self.failure_scale * env_reward
-        return torch.where(failure, on_failure, reward)
+        return torch.where(failure, self._on_failure(env_reward), reward)
+
+    def _match(self, prediction: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        """The match term of every row, ``scale * mean_i -log(|W_i - k_i| + eps)``, (B,)."""
+        match = -torch.log((prediction - k).abs() + self.log_eps).mean(dim=-1)
+        # A scale of 1 multiplies nothing: x * 1.0 is x, to the bit.
+        return match if self.discriminator_scale == 1.0 else self.discriminator_scale * match
+
+    def _on_failure(self, env_reward: torch.Tensor) -> torch.Tensor:
+        return env_reward if self.failure_scale == 1.0 else self.failure_scale * env_reward
 
 
 class RewardRelabeler:
@@ -155,7 +161,9 @@ class RewardRelabeler:
     def __init__(self, discriminators: DiscriminatorSet, reward: AcordReward) -> None:
         self.discriminators = discriminators
         self.reward = reward
-        self._sums = np.zeros(3)
+        # Each batch's (reward mean, failure share, no-progress share), summed in float64
+        # in batch order.
+        self._sums = [0.0, 0.0, 0.0]
         self._count = 0
 
     def __call__(
@@ -173,18 +181,85 @@ class RewardRelabeler:
             prediction = self.discriminators(features.to(self.discriminators.device))
             no_progress = progress <= 0
             reward = self.reward._rewards(prediction, k, failure, env_reward, no_progress, penalty)
-            self._sums += [
+            self._add_stats(
                 float(reward.mean()),
                 float(failure.float().mean()),
                 float(no_progress.float().mean()),
-            ]
-        self._count += 1
+            )
         return reward.clone()
+
+    def relabel_rows(
+        self,
+        features: np.ndarray,
+        k: np.ndarray,
+        failure: np.ndarray,
+        env_reward: np.ndarray,
+        progress: np.ndarray,
+        penalty: np.ndarray,
+    ) -> torch.Tensor:
+        """:meth:`__call__` on a replay buffer's rows as numpy arrays (features and k (B, m)
+        float32; failure (B,) bool; env reward, progress, penalty (B,) float32), the same
+        numbers to the bit, by a shorter way where the discriminators are on the CPU: the
+        masks and their shares are numpy's (a share of n flags is the float32 quotient of
+        two whole numbers, as torch's mean makes it), and a term that changes no row (no
+        failure in the batch, no step without progress, every penalty +0) is not applied, and
+        W is computed only for the rows whose reward uses it
+        (:meth:`~acord_bench.policies.discriminator.DiscriminatorSet.predict_rows`)."""
+        n = len(failure)
+        if self.discriminators.device.type != "cpu" or n > _EXACT_COUNT:
+            return self(
+                *(torch.from_numpy(a) for a in (features, k, failure, env_reward, progress)),
+                penalty=torch.from_numpy(penalty),
+            )
+        no_progress = progress <= 0
+        with torch.inference_mode():
+            # A failure's reward is its env reward and a step without progress gets -c: W
+            # of those rows is never used.
+            prediction = self.discriminators.predict_rows(features, ~(no_progress | failure))
+            reward = self.reward._match(prediction, torch.from_numpy(k))
+            # x - (+0.0) is x for every x; -0.0 would turn a -0.0 into +0.0.
+            if penalty.any() or np.signbit(penalty).any():
+                reward = reward - torch.from_numpy(penalty).reshape(reward.shape)
+            if no_progress.any():
+                reward = reward.masked_fill(
+                    torch.from_numpy(no_progress), -self.reward.progress_penalty
+                )
+            if failure.any():
+                reward = torch.where(
+                    torch.from_numpy(failure),
+                    self.reward._on_failure(torch.from_numpy(env_reward)),
+                    reward,
+                )
+            mean = float(reward.mean())
+        self._add_stats(
+            mean,
+            _share(int(np.count_nonzero(failure)), n),
+            _share(int(np.count_nonzero(no_progress)), n),
+        )
+        return reward.clone()
+
+    def _add_stats(self, reward_mean: float, failure_frac: float, no_progress_frac: float) -> None:
+        sums = self._sums
+        sums[0] += reward_mean
+        sums[1] += failure_frac
+        sums[2] += no_progress_frac
+        self._count += 1
 
     def pop_stats(self) -> dict[str, float]:
         """Means over the batches relabelled since the last call (empty if none)."""
         if self._count == 0:
             return {}
-        mean = self._sums / self._count
-        self._sums, self._count = np.zeros(3), 0
+        mean = np.array(self._sums) / self._count
+        self._sums, self._count = [0.0, 0.0, 0.0], 0
         return {"reward_mean": mean[0], "failure_frac": mean[1], "no_progress_frac": mean[2]}
+
+
+#: The most flags whose count float32 holds exactly (2**24): a share of up to that many is
+#: ``float32(count) / float32(n)`` both ways.
+_EXACT_COUNT = 2**24
+
+
+def _share(count: int, n: int) -> float:
+    """``float(mask.float().mean())`` for a mask of ``n`` flags, ``count`` of them set: torch
+    sums the flags (exactly, up to :data:`_EXACT_COUNT`) and divides by ``n`` in float32."""
+    return float(np.float32(count) / np.float32(n))

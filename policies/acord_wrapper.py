@@ -297,14 +297,28 @@ class AcordReplayBuffer(ReplayBuffer):
             raise AcordBenchError(
                 "AcordReplayBuffer has no relabeler: attach one (Acord does) before sampling"
             )
-        reward = self.relabeler(
-            self._rows(self.features, flat),
-            self._rows(self.k, flat),
-            self._rows(self.failures, flat),
-            self._rows(self.env_rewards, flat),
-            self._rows(self.progress, flat),
-            penalty=self._rows(self._penalties(), flat),
+        take = self._take
+        features, k, failures = (
+            take(self.features, flat),
+            take(self.k, flat),
+            take(self.failures, flat),
         )
+        env_rewards, progress = take(self.env_rewards, flat), take(self.progress, flat)
+        penalty = take(self._penalties(), flat)
+        if self.device.type == "cpu":
+            reward = self.relabeler.relabel_rows(
+                features, k, failures, env_rewards, progress, penalty
+            )
+        else:
+            tensor = self._tensor
+            reward = self.relabeler(
+                tensor(features),
+                tensor(k),
+                tensor(failures),
+                tensor(env_rewards),
+                tensor(progress),
+                penalty=tensor(penalty),
+            )
         return reward.reshape(-1, 1).to(torch.float32)
 
     def _rows(self, array: np.ndarray, flat: np.ndarray) -> torch.Tensor:

@@ -16,11 +16,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
 __all__ = [
+    "ROW_BLOCK",
     "SLOPE_INTERVALS",
     "SLOPE_WEIGHT",
     "DiscriminatorSet",
@@ -31,6 +33,12 @@ __all__ = [
 ]
 
 
+#: Rows a discriminator batch is computed in multiples of by :meth:`DiscriminatorSet.
+#: predict_rows`: torch's elementwise loops take two SIMD vectors a step (16 float32 on
+#: AVX2, 32 on AVX-512) and the remainder one number at a time, by other code (the output's
+#: sigmoid, one number per row, could differ in its last bit), so a batch of whole blocks
+#: has no remainder.
+ROW_BLOCK = 32
 #: Equal intervals of a feature's declared range over which the ``min_slope`` floor holds.
 SLOPE_INTERVALS = 10
 #: Weight of the slope-floor term. On a compressed map Eq. 1's range term pulls the other way
@@ -254,8 +262,13 @@ class DiscriminatorSet(nn.Module):
         ) = None
         # (per dtype: each feature's low, high - low and direction, as a column): see
         # _normalise_all
-        self._normalisers: dict[torch.dtype, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+        self._normalisers: dict[
+            torch.dtype, tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]
+        ] = {}
         self._device: torch.device | None = None
+        # (batch rows, rows computed, threads, dtype) -> whether a batch of those rows gives
+        # each row the whole batch's bits: see predict_rows
+        self._row_probes: dict[tuple[int, int, int, np.dtype], bool] = {}
         self.register_load_state_dict_post_hook(_forget_layers)
         self.to(device)
         self.optimizer = torch.optim.Adam(self.parameters(), lr=self.learning_rate)
@@ -282,25 +295,62 @@ class DiscriminatorSet(nn.Module):
 
     def _predict(self, features: torch.Tensor) -> torch.Tensor:
         """:meth:`forward`'s operations in the same order on the same numbers, without the
-        modules' calls and with each layer's weight (the softplus of its parameter) made once
-        per change of the parameters rather than once per batch."""
-        columns = []
+        modules' calls: each layer's weight (the softplus of its parameter) made once per
+        change of the parameters rather than once per batch, ``F.linear``'s own ``addmm``
+        called with that weight's transpose, every activation computed in place."""
         normalised = self._normalise_all(features)
-        for j, (disc, layers) in enumerate(zip(self._features(), self._layers(), strict=True)):
-            x = (disc.normalise(features[:, j]) if normalised is None else normalised[j]).unsqueeze(
-                -1
-            )
-            last = len(layers) - 1
-            for index, (weight, bias) in enumerate(layers):
-                x = F.linear(x, weight, bias)
-                if index < last:
-                    x = torch.tanh(x)
-            columns.append(torch.sigmoid(x.squeeze(-1)))
-        return torch.stack(columns, dim=-1)
+        if normalised is None:
+            inputs = [
+                disc.normalise(features[:, j]).unsqueeze(-1)
+                for j, disc in enumerate(self._features())
+            ]
+        else:
+            inputs = normalised.unsqueeze(-1).unbind(0)
+        columns = []
+        for x, layers in zip(inputs, self._layers(), strict=True):
+            *hidden, (weight_t, bias) = layers
+            for hidden_t, hidden_bias in hidden:
+                x = torch.addmm(hidden_bias, x, hidden_t).tanh_()
+            columns.append(torch.addmm(bias, x, weight_t).sigmoid_())
+        return torch.cat(columns, dim=-1)
+
+    def predict_rows(self, features: np.ndarray, needed: np.ndarray) -> torch.Tensor:
+        """:meth:`forward` without gradients for a batch (B, m) of which only the rows flagged
+        in ``needed`` (B,) are used: those rows come back with the bits the whole batch gives
+        them, the others as 0. Only the needed rows are computed, in a batch padded to whole
+        :data:`ROW_BLOCK` rows (for a batch of whole blocks), where that batch gives each row
+        what the whole batch does: every row's arithmetic is its own, but a matrix product's
+        kernel may depend on the row count, so each (batch, rows computed, threads, dtype) is
+        probed once per process against the whole batch, and where any bit differs the whole
+        batch is computed from then on."""
+        rows = np.flatnonzero(needed)
+        n, size = len(features), -(-len(rows) // ROW_BLOCK) * ROW_BLOCK
+        if n % ROW_BLOCK or size >= n:
+            return self._predict(torch.from_numpy(features))
+        out = np.zeros(features.shape, features.dtype)
+        if size == 0:
+            return torch.from_numpy(out)
+        padded = np.zeros(size, np.intp)  # padding: copies of row 0, computed and dropped
+        padded[: len(rows)] = rows
+        part = self._predict(torch.from_numpy(features.take(padded, axis=0))).numpy()
+        key = (n, size, torch.get_num_threads(), features.dtype)
+        same = self._row_probes.get(key)
+        if same is None:
+            whole = self._predict(torch.from_numpy(features)).numpy()
+            bits = np.dtype(f"u{features.dtype.itemsize}")
+            same = bool(np.array_equal(whole[rows].view(bits), part[: len(rows)].view(bits)))
+            self._row_probes[key] = same
+            if not same:
+                return torch.from_numpy(whole)
+        if not same:
+            return self._predict(torch.from_numpy(features))
+        out[rows] = part[: len(rows)]
+        return torch.from_numpy(out)
 
     def _normalise_all(self, features: torch.Tensor) -> torch.Tensor | None:
         """Every feature's :meth:`FeatureDiscriminator.normalise` at once, (B, m) -> (m, B),
-        each row contiguous, the same operations on the same numbers; ``None`` for a dtype
+        each row contiguous, the same operations on the same numbers (a direction of +1 for
+        every feature multiplies nothing: x * 1.0 is x, to the bit); ``None`` for a dtype
         other than float32 and float64 (whose arithmetic on a Python number is not that on a
         tensor of the dtype)."""
         if features.dtype not in (torch.float32, torch.float64):
@@ -312,17 +362,20 @@ class DiscriminatorSet(nn.Module):
             def column(values: list[float]) -> torch.Tensor:
                 return torch.tensor(values, dtype=features.dtype, device=features.device)[:, None]
 
+            directions = [float(d.direction) for d in discs]
             constants = (
                 column([d.low for d in discs]),
                 column([d.high - d.low for d in discs]),
-                column([float(d.direction) for d in discs]),
+                None if all(d == 1.0 for d in directions) else column(directions),
             )
             self._normalisers[features.dtype] = constants
         low, span, direction = constants
-        return (2.0 * (features.t().contiguous() - low) / span - 1.0) * direction
+        scaled = 2.0 * (features.t().contiguous() - low) / span - 1.0
+        return scaled if direction is None else scaled * direction
 
     def _layers(self) -> list[list[tuple[torch.Tensor, torch.Tensor]]]:
-        """Every discriminator's :meth:`MonotoneMLP.layers`, made again when a parameter has
+        """Every discriminator's :meth:`MonotoneMLP.layers`, each weight transposed (as
+        ``F.linear`` hands it to ``addmm``), made again when a parameter has
         changed since: an optimiser step or any other in-place change bumps its version; a
         loaded state (:func:`_forget_layers`) or a move to another device (:meth:`_apply`)
         drops them."""
@@ -333,7 +386,10 @@ class DiscriminatorSet(nn.Module):
                 return layers
         parameters = list(self.parameters())
         with torch.no_grad():
-            layers = [disc.net.layers() for disc in self._features()]
+            layers = [
+                [(weight.t(), bias) for weight, bias in disc.net.layers()]
+                for disc in self._features()
+            ]
         self._layers_cache = (parameters, [p._version for p in parameters], layers)
         return layers
 
@@ -343,6 +399,7 @@ class DiscriminatorSet(nn.Module):
     def _apply(self, fn: Any, recurse: bool = True) -> DiscriminatorSet:
         # A move or a cast (to(), double()...): what was made from the parameters goes.
         self._layers_cache, self._normalisers, self._device = None, {}, None
+        self._row_probes = {}
         return super()._apply(fn, recurse)
 
     def train_step(

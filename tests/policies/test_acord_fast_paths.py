@@ -169,3 +169,89 @@ def test_relabelling_statistics_are_the_batches_means() -> None:
         expected
     )
     assert relabeler.pop_stats() == {}
+
+
+def _discriminators(seed: int, steps: int = 2) -> DiscriminatorSet:
+    discriminators = DiscriminatorSet(
+        [(0.0005, 0.01), (0.0, 0.7)], [1, -1], hidden_sizes=(64, 64), anchor_weight=1.0, seed=seed
+    )
+    rng = torch.Generator().manual_seed(seed)
+    for _ in range(steps):
+        features = torch.rand(64, 2, generator=rng) * torch.tensor([0.02, 1.0])
+        discriminators.train_step(features, torch.rand(64, 2, generator=rng), 2)
+    return discriminators
+
+
+def _bits(array: np.ndarray) -> np.ndarray:
+    return array.view(np.uint32)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    batch=st.sampled_from([32, 64, 100, 256]), share=st.floats(0.0, 1.0), seed=st.integers(0, 2**16)
+)
+def test_predicting_some_rows_gives_them_the_whole_batchs_bits(
+    batch: int, share: float, seed: int
+) -> None:
+    discriminators = _discriminators(seed, steps=seed % 3)
+    rng = np.random.default_rng(seed)
+    features = (rng.normal(size=(batch, 2)) * [0.01, 0.5]).astype(np.float32)
+    needed = rng.uniform(size=batch) < share
+    with torch.inference_mode():
+        whole = discriminators(torch.from_numpy(features)).numpy()
+        some = discriminators.predict_rows(features, needed).numpy()
+    assert some.shape == whole.shape and some.dtype == whole.dtype
+    np.testing.assert_array_equal(_bits(some[needed]), _bits(whole[needed]))
+
+
+class _RowCountDependent(DiscriminatorSet):
+    """A set whose batch arithmetic depends on the batch's size, as a matrix product's kernel
+    may: the probe must see it and compute whole batches."""
+
+    def _predict(self, features: torch.Tensor) -> torch.Tensor:
+        return super()._predict(features) + 1e-3 * (len(features) != 256)
+
+
+def test_a_batch_that_would_change_bits_is_computed_whole() -> None:
+    discriminators = _RowCountDependent([(0.0, 1.0), (0.0, 1.0)], [1, 1], seed=0)
+    rng = np.random.default_rng(0)
+    features = rng.uniform(size=(256, 2)).astype(np.float32)
+    with torch.inference_mode():
+        whole = discriminators(torch.from_numpy(features)).numpy()
+        for _ in range(2):  # the probe's verdict, then the verdict remembered
+            needed = rng.uniform(size=256) < 0.3
+            some = discriminators.predict_rows(features, needed).numpy()
+            np.testing.assert_array_equal(_bits(some), _bits(whole))
+    assert set(discriminators._row_probes.values()) == {False}
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    batch=st.sampled_from([31, 64, 256]),
+    failures=st.sampled_from([0.0, 0.1, 1.0]),
+    stalls=st.sampled_from([0.0, 0.7, 1.0]),
+    penalties=st.sampled_from(["zero", "negative zero", "some"]),
+    seed=st.integers(0, 2**16),
+)
+def test_relabelling_rows_gives_the_plain_relabellings_bits_and_statistics(
+    batch: int, failures: float, stalls: float, penalties: str, seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    features = (rng.normal(size=(batch, 2)) * [0.01, 0.5]).astype(np.float32)
+    k = rng.uniform(size=(batch, 2)).astype(np.float32)
+    failure = rng.uniform(size=batch) < failures
+    env_reward = rng.normal(size=batch).astype(np.float32)
+    progress = np.where(rng.uniform(size=batch) < stalls, -1.0, 1.0).astype(np.float32)
+    penalty = {
+        "zero": np.zeros(batch, np.float32),
+        "negative zero": np.full(batch, -0.0, np.float32),
+        "some": (rng.uniform(size=batch) * (rng.uniform(size=batch) < 0.5)).astype(np.float32),
+    }[penalties]
+    reward = AcordReward(failure_scale=2.0, progress_penalty=5.0, log_eps=0.05)
+    fast = RewardRelabeler(_discriminators(seed), reward)
+    plain = RewardRelabeler(fast.discriminators, reward)
+    arrays = (features, k, failure, env_reward, progress)
+    expected = plain(*map(torch.from_numpy, arrays), penalty=torch.from_numpy(penalty))
+    got = fast.relabel_rows(*arrays, penalty)
+    np.testing.assert_array_equal(_bits(got.numpy()), _bits(expected.numpy()))
+    assert fast.pop_stats() == plain.pop_stats()
