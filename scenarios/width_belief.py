@@ -26,6 +26,7 @@ from acord_bench.scenarios.stroke_measure import (
     measure_stroke,
     sections_behind,
 )
+from acord_bench.stable_float import hypot
 
 if TYPE_CHECKING:
     from acord_bench.scenarios.paint import BrushParams
@@ -74,8 +75,9 @@ class WidthBelief:
             widths = known[p] = _widths_at_tilt(self, p)
         wa, wc = widths
         cx, cy = heading
-        # across the travel the stroke shows the oval's extent normal to the heading
-        return [math.hypot(a * cx, c * cy) for a, c in zip(wa, wc, strict=True)]
+        # across the travel the stroke shows the oval's extent normal to the heading (3.11's
+        # math.hypot on every Python, as the compiled glance's twin)
+        return [hypot(a * cx, c * cy) for a, c in zip(wa, wc, strict=True)]
 
     def width(self, press: float, pitch: float, heading: tuple[float, float]) -> float:
         """The width (m) the person expects of a stroke at ``press`` (m): the inverse of

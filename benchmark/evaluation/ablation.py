@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.jsonable import to_jsonable
+from acord_bench.stable_float import left_sum
 
 __all__ = [
     "evaluate_run",
@@ -139,7 +140,7 @@ def tracer_reference(episodes: int, protocol: str = "open", seed: int = 1000) ->
         "episodes": len(ok),
         "completion": sum(ok) / len(ok),
         **{
-            key: float(sum(x[key] for x in smooth) / len(smooth))
+            key: float(left_sum(x[key] for x in smooth) / len(smooth))
             for key in ("path_ratio", "chatter", "style_action_rate")
         },
     }

@@ -33,6 +33,7 @@ import numpy as np
 
 from acord_bench.evaluation.findings import FINDINGS, Finding, verdict
 from acord_bench.provenance import Provenance
+from acord_bench.stable_float import left_sum
 from acord_bench.stats import (
     EffectSize,
     PairedComparison,
@@ -207,7 +208,7 @@ def finding_differences(
         cells = participants[i]
         if not all((c, s) in cells for c in (finding.a, finding.b) for s in shapes):
             continue  # a participant missing an episode drops out of this comparison
-        d = sum(
+        d = left_sum(  # left to right, as 3.11's sum(): the same bits on every Python
             (cells[(finding.a, s)][finding.metric] - cells[(finding.b, s)][finding.metric])
             / scale[s]
             for s in shapes

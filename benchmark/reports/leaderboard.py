@@ -43,6 +43,7 @@ from acord_bench.reports.ranking import (
     pareto_layers,
 )
 from acord_bench.reports.ranking import SummaryTable as SummaryTable  # importable from here
+from acord_bench.stable_float import left_sum
 from acord_bench.stats import PairedComparison, paired_comparison
 from acord_bench.store import EpisodeRow
 
@@ -127,7 +128,9 @@ def paired(
                     d = metric_value(cells[a][c], key) - metric_value(cells[b][c], key)
                     if math.isfinite(d):
                         per_user[c[1]].append(d)
-                diffs = [sum(v) / len(v) for _, v in sorted(per_user.items())]
+                # each user's mean, added left to right (3.11's sum: the same bits on every
+                # Python; the built-in compensates from 3.12 on)
+                diffs = [left_sum(v) / len(v) for _, v in sorted(per_user.items())]
                 out.append(paired_comparison(a, b, key, diffs))
     return out
 
