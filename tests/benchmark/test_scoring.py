@@ -442,13 +442,15 @@ def test_every_angle_in_one_call_is_each_angle_in_turn(
     prefix = kernels.row_prefix_into(piece, np.empty((110, 121), dtype=dtype))
     cols = kernels.col_prefix_into(piece, np.empty((111, 120), dtype=dtype))
     limit = (3.5 * step) ** 2 + 1e-9
-    best = (-1, 0.0, 0, 0) if prior < 0 else (min(prior, n), 1.0, 1, -1)
+    best: tuple[int, float, int, int] = (
+        (-1, 0.0, 0, 0) if prior < 0 else (min(prior, n), 1.0, 1, -1)
+    )
     stop = n if settle else -1
     runs, starts = template.packed(kernels, tuple(angles))
     got = kernels.grid_best(
         prefix, cols, 20, 20, runs, starts, np.array(angles), *base, reach, step, limit, best, stop
     )
-    candidates = [best] if best[0] >= 0 else []
+    candidates: list[tuple[int, float, int, int]] = [best] if best[0] >= 0 else []
     rotations = template.rotations(kernels)
     for angle in angles:
         count, dr, dc = kernels.runs_best(
