@@ -344,6 +344,24 @@ class HeadRun:
         picks = tuple(range(size)) if entries is None else tuple(entries)
         return picks, self._entry_scale, self._tip_z, size
 
+    def step_inputs(
+        self,
+    ) -> (
+        tuple[tuple[int, ...], np.ndarray, int, tuple[int, int, int, int, tuple[float, ...]]] | None
+    ):
+        """For a head whose decision is taken every step (no held decision): the raw
+        observation's entries the network is given, in order, their float32 factors, the
+        raw observation's size and the command's compiled arguments
+        (:meth:`.PolicyCommand.compiled_arguments`): what
+        :func:`.head_step_kernels.head_step` serves in one call after the tracing rules
+        show the observation; else None."""
+        if self.held.repeat != 1:
+            return None
+        size = len(self.head.observation_scale)
+        entries = self.head.observation_entries
+        picks = tuple(range(size)) if entries is None else tuple(entries)
+        return picks, self._entry_scale, size, self._command.compiled_arguments()
+
     def _bind_input(self, x: np.ndarray) -> None:
         """The views of a network's input buffer the head writes through (made once per
         buffer): its first entries, and a float32 memoryview where the buffer is flat

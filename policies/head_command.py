@@ -23,7 +23,17 @@ from acord_bench.kernel_loader import load_kernels
 from acord_bench.policies.head_manifest import ACTION_FRAMES
 from acord_bench.policies.head_observation import layout, waypoint_direction
 
-__all__ = ["HeldDecision", "PolicyCommand", "cap_speed", "low_pass", "waypoint_frame_to_world"]
+__all__ = [
+    "COMMAND_CAPPED",
+    "COMMAND_CLIPS_ONLY",
+    "COMMAND_FILTERING",
+    "COMMAND_WAYPOINT",
+    "HeldDecision",
+    "PolicyCommand",
+    "cap_speed",
+    "low_pass",
+    "waypoint_frame_to_world",
+]
 
 _F32 = np.dtype(np.float32)
 
@@ -36,6 +46,10 @@ _SURELY_SHORTER = 1.0 - 1e-6
 
 
 Hypot = Callable[[float, float], float]
+
+#: :meth:`PolicyCommand.compiled_arguments`' flags: the waypoint frame, the cap, the filter,
+#: and a command that only clips.
+COMMAND_WAYPOINT, COMMAND_CAPPED, COMMAND_FILTERING, COMMAND_CLIPS_ONLY = 1, 2, 4, 8
 
 
 def _np_hypot64(x: float, y: float) -> float:
@@ -181,6 +195,29 @@ class PolicyCommand:
         """Whether the command is the action clipped to [-1, 1] and nothing more (the world
         frame, no cap, no filter)."""
         return self._plain
+
+    def compiled_arguments(self) -> tuple[int, int, int, int, tuple[float, ...]]:
+        """What :meth:`_compiled` gives :func:`.head_kernels.command` beside the action and
+        the observation's entries, for a compiled step of its own: the flags
+        (:data:`COMMAND_WAYPOINT`, :data:`COMMAND_CAPPED`, :data:`COMMAND_FILTERING`,
+        :data:`COMMAND_CLIPS_ONLY`), where the observation holds the first waypoint offset
+        and the previous command, the filter's axes as bits, and the cap, its test, the
+        filter's float32 factors and the frame's shortening test as floats."""
+        cap = self.speed_cap
+        flags = (
+            COMMAND_WAYPOINT * self._waypoint
+            | COMMAND_CAPPED * (cap is not None)
+            | COMMAND_FILTERING * bool(self.action_filter)
+            | COMMAND_CLIPS_ONLY * self._plain
+        )
+        floats = (
+            0.0 if cap is None else cap,
+            self._cap_sq,
+            float(self._beta),
+            float(self._rest),
+            _SURELY_SHORTER,
+        )
+        return flags, self._w, self._p, self._axis_bits, floats
 
     def __call__(self, action: np.ndarray, observation: np.ndarray) -> np.ndarray:
         """The command sent for the raw painting ``observation`` acted on."""

@@ -68,6 +68,7 @@ if TYPE_CHECKING:
         tensor_section,
     )
     from acord_bench.policies.actor_kernels import PlainStep
+    from acord_bench.policies.head_step_kernels import HeadStep
 
 __all__ = [
     "ACORD_PAPER_POLICY_NAME",
@@ -216,18 +217,24 @@ _F32 = np.dtype(np.float32)
 class PolicyStep:
     """A running head (``head``) serving a policy's forward pass (``run``, the actor's
     ``run()``), one command a step: :meth:`__call__` gives the float32 four-axis command for
-    a raw observation, :meth:`.HeadRun.serve`'s to the bit. A plain head's step on a flat
-    float32 observation is one compiled call (:func:`.actor_kernels.plain_step`, where the
-    pass is compiled and the step gives the head's bits on its probe); any other goes
-    through the head."""
+    a raw observation, :meth:`.HeadRun.serve`'s to the bit. On a flat float32 observation a
+    plain head's step is one compiled call (:func:`.actor_kernels.plain_step`), and any
+    other head deciding every step is its tracing rules then one compiled call
+    (:func:`.head_step_kernels.head_step`), where the pass is compiled and the step gives
+    the head's bits on its probe; any other goes through the head."""
 
     def __init__(self, head: HeadRun, run: ActorRun) -> None:
         self.head, self.run = head, run
         self._plain: PlainStep | None = None
+        self._ruled: HeadStep | None = None
         if run._compiled is not None:  # then the kernels are imported, numba is here
             from acord_bench.policies.actor_kernels import plain_step
 
             self._plain = plain_step(head, run)
+            if self._plain is None:
+                from acord_bench.policies.head_step_kernels import head_step
+
+                self._ruled = head_step(head, run)
 
     def __call__(self, raw: np.ndarray) -> np.ndarray:
         plain = self._plain
@@ -240,6 +247,28 @@ class PolicyStep:
             command = np.empty(4, np.float32)
             if plain(raw, command):
                 self.head.rules.touched = True
+            return command
+        ruled = self._ruled
+        if (
+            ruled is not None
+            and type(raw) is np.ndarray
+            and raw.dtype is _F32
+            and raw.shape == ruled.shape
+        ):
+            rules = self.head.rules
+            shown = rules.show(raw)  # raw itself where the rules change nothing
+            command = np.empty(4, np.float32)
+            ruled.serve(
+                ruled.plan,
+                ruled.head,
+                ruled.factors,
+                ruled.low,
+                ruled.span,
+                ruled.floats,
+                shown,
+                command,
+                rules.settle_first and not rules.touched,  # rules.holds_xy
+            )
             return command
         return np.array(self.head.serve(raw, self.run), dtype=np.float32)
 
