@@ -84,6 +84,7 @@ __all__ = [
     "centreline_scores",
     "cross_sections",
     "line_distances",
+    "linear_percentiles",
     "moved_points",
     "template_samples",
 ]
@@ -433,6 +434,34 @@ def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
     return out
 
 
+def linear_percentiles(values: FloatArray, percents: tuple[float, ...]) -> list[float]:
+    """``np.percentile(values, percents)`` of a 1-D float array (numpy's default ``linear``
+    method), to the bit, without numpy's general machinery (a tenth of its time on a
+    painting's few thousand distances): each percentile's neighbouring order statistics
+    (``np.partition``) and numpy's interpolation between them, the same float operations in
+    the same order (``_lerp``: ``a + (b - a) * t``, or ``b - (b - a) * (1 - t)`` from
+    ``t = 0.5``). An array with a NaN, or not 1-D or empty, is left to ``np.percentile``."""
+    a = np.asarray(values)
+    n = len(a) if a.ndim == 1 else 0
+    if n == 0 or a.dtype != np.float64 or np.isnan(a).any():
+        return [float(x) for x in np.percentile(a, percents)]
+    picks = []
+    for percent in percents:
+        virtual = (n - 1) * (percent / 100)
+        below = math.floor(virtual)
+        # numpy: at or past the last index both neighbours are the last value (index -1)
+        below, above = (-1, -1) if virtual >= n - 1 else (below, below + 1)
+        picks.append((virtual - below, below, above))
+    # numpy's own partition points, so that equal values (0.0 and -0.0) land as they do there
+    ranked = np.partition(a, sorted({0, -1, *(i for _, lo, hi in picks for i in (lo, hi))}))
+    out = []
+    for t, lo, hi in picks:
+        below, above = float(ranked[lo]), float(ranked[hi])
+        step = above - below
+        out.append(above - step * (1 - t) if t >= 0.5 else below + step * t)
+    return out
+
+
 def centreline_scores(
     paint: npt.ArrayLike,
     template: npt.ArrayLike,
@@ -472,6 +501,6 @@ def centreline_scores(
     return {
         "centreline_offset_mm": float(before.mean()),
         "centreline_error_mm": float(after.mean()),
-        "centreline_error_p95_mm": float(np.percentile(after, 95)),
+        "centreline_error_p95_mm": linear_percentiles(after, (95,))[0],
         "centreline_gap": sections.gap,
     }

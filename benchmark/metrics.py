@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from acord_bench.centreline import centreline_scores
+from acord_bench.centreline import centreline_scores, linear_percentiles
 from acord_bench.scoring import best_alignment
 
 #: The version of the scoring (this module and :mod:`acord_bench.scoring`): part of every
@@ -241,8 +241,9 @@ def episode_scores(
     span = np.zeros(2)
     if painting.any():
         # 5th to 95th percentile: the styles the painting holds, not the touch-down transient.
-        lo, hi = np.percentile(achieved[painting], [5, 95], axis=0)
-        span = hi - lo
+        held = achieved[painting]
+        lo, hi = zip(*(linear_percentiles(held[:, k], (5, 95)) for k in range(2)), strict=True)
+        span = np.asarray(hi) - np.asarray(lo)
     scores["style_range_press"], scores["style_range_pitch"] = float(span[0]), float(span[1])
     scores["style_range"] = float(span.mean())
     scores.update(path_scores(trace, waypoints, control_dt))

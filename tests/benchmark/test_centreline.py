@@ -256,3 +256,45 @@ def test_a_lines_samples_are_made_once_and_kept_unchanged() -> None:
     assert template_samples(ZIGZAG + 1.0, 1.0) is not first
     with pytest.raises(ValueError, match="read-only"):
         first.points[0, 0] = 0.0
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    values=st.lists(
+        st.one_of(
+            st.floats(allow_nan=False, width=64),
+            st.sampled_from([0.0, -0.0, 1.0, 2.5, math.inf, -math.inf]),
+        ),
+        min_size=1,
+        max_size=60,
+    ),
+    percents=st.lists(
+        st.one_of(st.integers(0, 100), st.floats(0.0, 100.0)), min_size=1, max_size=4
+    ),
+    nan=st.booleans(),
+)
+@example(values=[1.0, 2.0], percents=[50], nan=False)
+@example(values=[math.inf, math.inf], percents=[95, 100], nan=False)
+@example(values=[3.0], percents=[0, 5, 95], nan=False)
+@example(values=[0.0, -0.0, 0.0, -0.0, 0.0], percents=[45], nan=False)
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # inf - inf, numpy's too
+def test_linear_percentiles_are_numpys_to_the_bit(
+    values: list[float], percents: list[float], nan: bool
+) -> None:
+    """The scores' percentiles (the centre-line p95, the style range's 5th to 95th) are
+    ``np.percentile``'s, bit for bit, NaN and infinities included."""
+    from acord_bench.centreline import linear_percentiles
+
+    a = np.array(values + ([math.nan] if nan else []), dtype=np.float64)
+    want = np.percentile(a, percents)
+    got = linear_percentiles(a.copy(), tuple(percents))
+    assert np.array_equal(np.asarray(got).view(np.uint64), want.view(np.uint64))
+    assert np.array_equal(a, np.array(values + ([math.nan] if nan else [])), equal_nan=True)
+    # a column of a (rows, 2) array, as the style range takes them, is np.percentile's along
+    # axis 0
+    pairs = a[: len(a) // 2 * 2].reshape(-1, 2)
+    if len(pairs):
+        want = np.percentile(pairs, percents, axis=0)
+        for k in range(2):
+            got = linear_percentiles(pairs[:, k], tuple(percents))
+            assert np.array_equal(np.asarray(got).view(np.uint64), want[:, k].view(np.uint64))
