@@ -435,12 +435,10 @@ def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
 
 
 def linear_percentiles(values: FloatArray, percents: tuple[float, ...]) -> list[float]:
-    """``np.percentile(values, percents)`` of a 1-D float array (numpy's default ``linear``
-    method), to the bit, without numpy's general machinery (a tenth of its time on a
-    painting's few thousand distances): each percentile's neighbouring order statistics
-    (``np.partition``) and numpy's interpolation between them, the same float operations in
-    the same order (``_lerp``: ``a + (b - a) * t``, or ``b - (b - a) * (1 - t)`` from
-    ``t = 0.5``). An array with a NaN, or not 1-D or empty, is left to ``np.percentile``."""
+    """``np.percentile(values, percents)`` of a 1-D float64 array to the bit, at a tenth of
+    its time: numpy's order statistics (``np.partition`` at numpy's points, so that 0.0 and
+    -0.0 land as there) and its ``_lerp`` (``a + (b - a) * t``, from ``t = 0.5``
+    ``b - (b - a) * (1 - t)``). NaN, empty or other arrays are left to ``np.percentile``."""
     a = np.asarray(values)
     n = len(a) if a.ndim == 1 else 0
     if n == 0 or a.dtype != np.float64 or np.isnan(a).any():
@@ -448,17 +446,13 @@ def linear_percentiles(values: FloatArray, percents: tuple[float, ...]) -> list[
     picks = []
     for percent in percents:
         virtual = (n - 1) * (percent / 100)
-        below = math.floor(virtual)
-        # numpy: at or past the last index both neighbours are the last value (index -1)
-        below, above = (-1, -1) if virtual >= n - 1 else (below, below + 1)
-        picks.append((virtual - below, below, above))
-    # numpy's own partition points, so that equal values (0.0 and -0.0) land as they do there
+        lo = math.floor(virtual)  # at or past the last index, both neighbours are index -1
+        picks.append((virtual - lo, lo, lo + 1) if virtual < n - 1 else (virtual + 1, -1, -1))
     ranked = np.partition(a, sorted({0, -1, *(i for _, lo, hi in picks for i in (lo, hi))}))
     out = []
     for t, lo, hi in picks:
         below, above = float(ranked[lo]), float(ranked[hi])
-        step = above - below
-        out.append(above - step * (1 - t) if t >= 0.5 else below + step * t)
+        out.append(above - (above - below) * (1 - t) if t >= 0.5 else below + (above - below) * t)
     return out
 
 
