@@ -27,6 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
         study,
         trace,
         train,
+        warmup,
     )
 
     parser = argparse.ArgumentParser(
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_parsers(sub)
     simulate_study.add_parser(sub)
     export.add_parser(sub)
+    warmup.add_parser(sub)
     return parser
 
 

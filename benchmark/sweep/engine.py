@@ -120,6 +120,11 @@ def run_sweep(
     own episode. Ctrl-C or SIGTERM stops the workers and raises :class:`SweepInterrupted`;
     every finished episode is in the store and the next run resumes.
 
+    Where numba's cache lacks the compiled kernels (a fresh install), the local backend with
+    more than one worker first compiles each of them once, split between ``workers``
+    processes (:func:`~acord_bench.sweep.warmup.warm_before_sweep`), so the workers load
+    them rather than each compiling all of them at once.
+
     ``provenance``: the run's, taken when it started (``capture_provenance()``); every row
     this call writes records its versions, whatever the checkout does while the episodes
     run (a commit, an edit). Without one the sweep takes its own as it starts."""
@@ -166,7 +171,7 @@ def run_sweep(
     versions = dict(provenance.versions)
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=missing, desc="episodes", disable=not progress, unit="ep")
+    bar: Any = None  # made once the kernels are compiled (a first run's warm-up)
     pool_size = min(max(1, int(workers)), missing)
     if timeline is not None:
         timeline.workers = pool_size
@@ -189,6 +194,11 @@ def run_sweep(
     previous = signal.signal(signal.SIGTERM, on_term) if in_main else None
     store.hold()  # no worker (any plug-in's code runs in them) can write to the store
     try:
+        if backend == "local" and pool_size > 1:  # one worker never compiles a kernel twice
+            from acord_bench.sweep.warmup import warm_before_sweep
+
+            warm_before_sweep(pool_size, progress=progress)
+        bar = tqdm(total=missing, desc="episodes", disable=not progress, unit="ep")
         if backend == "ray":
             from acord_bench.sweep.ray_backend import run_ray
 
@@ -207,7 +217,8 @@ def run_sweep(
         store.release()
         if in_main:
             signal.signal(signal.SIGTERM, previous)
-        bar.close()
+        if bar is not None:
+            bar.close()
         if timeline is not None:
             timeline.ended = time.perf_counter()
     return counts
