@@ -26,6 +26,7 @@ from gymnasium import spaces
 
 from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
 from acord_bench.scenarios.env_layout import put_away_template, scenario_layout, show_template
+from acord_bench.scenarios.env_output import observation, step_info
 from acord_bench.scenarios.env_reference import reference_path, reference_rates
 
 # The MDP's action scale, observation layout and rewards, still importable from here.
@@ -34,8 +35,10 @@ from acord_bench.scenarios.env_spaces import FAILURE_REWARD as FAILURE_REWARD
 from acord_bench.scenarios.env_spaces import RANDOM_SCENARIO as RANDOM_SCENARIO
 from acord_bench.scenarios.env_spaces import ActionScale as ActionScale
 from acord_bench.scenarios.env_spaces import observation_layout as observation_layout
+from acord_bench.scenarios.env_view import StepView
+from acord_bench.scenarios.env_view import settle as settle_view
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas, Contact
-from acord_bench.scenarios.perception import WINDOW_RADIUS, CanvasWindow, canvas_window, window_of
+from acord_bench.scenarios.perception import WINDOW_RADIUS
 from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario, random_scenario
 
 # The pass rules, still importable from here.
@@ -207,6 +210,8 @@ class PaintingEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self._scale = action_scale.as_array()
         self._scale_list: list[float] = self._scale.tolist()
+        #: the last info's view, uncut (:mod:`.env_view`): settled before the canvas changes
+        self._open_view: StepView | None = None
         self._reset_state()
 
     def _set_scenario(self, scenario: Scenario) -> None:
@@ -241,7 +246,6 @@ class PaintingEnv(gym.Env):
         self._previous = [0.0, 0.0, 0.0, 0.0]
         self.failure: str | None = None
         self._touching: bool | None = None  # whether the brush touched, None before a step
-        self._view: CanvasWindow | None = None  # the step's window, where the brush made it
         self.progress = 0.0
         self.reference: np.ndarray | None = None
         self._reference_list: list[list[float]] | None = None
@@ -277,6 +281,7 @@ class PaintingEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
+        self._settle_view()  # the canvas is cleared below
         options = options or {}
         if "scenario" in options:
             given = options["scenario"]
@@ -350,8 +355,10 @@ class PaintingEnv(gym.Env):
             pitch = world._pitch
             # The handle leans from the tip toward the robot (-x) at pitch >= 0, away from it
             # otherwise (the brush never yaws). The brush's step and, in the same compiled
-            # call, the window a person sees and the tracker's update.
-            self._touching, cut = self.brush.touch_and_look(
+            # call, the tracker's update; the window a person sees is cut where it is read
+            # (:mod:`.env_view`), the last step's first if anything holds it.
+            self._settle_view()
+            self._touching, _ = self.brush.touch_and_look(
                 tx,
                 ty,
                 tz,
@@ -360,11 +367,10 @@ class PaintingEnv(gym.Env):
                 0.0,
                 dt,
                 self.canvas,
-                self.template,
+                None,
                 WINDOW_RADIUS,
                 tracker,
             )
-            self._view = None if cut is None else window_of(self.canvas, *cut)
         else:
             tracker.update(tx, ty)
         points = tracker.points
@@ -415,76 +421,36 @@ class PaintingEnv(gym.Env):
             put_away_template(self.world)
 
     # -- internals -----------------------------------------------------------------------
+    def _settle_view(self) -> None:
+        """Before the canvas changes: the last info's view cut now where anything holds it
+        (:func:`.env_view.settle`)."""
+        view = self._open_view
+        if view is not None:
+            self._open_view = None
+            settle_view(view)
+
     def would_pass(self, index: int, tip_xy: np.ndarray, factor: float) -> bool:
         """Whether a tip at ``tip_xy``, outside the tolerance of waypoint ``index``, counts as
         past it under the pass rule with ``pass_radius_factor = factor`` (training with
         ``--strict-reach`` asks what the benchmark's rule would have done)."""
         return self.tracker.would_pass(index, tip_xy, factor)
 
-    def _window(self, tx: float, ty: float) -> CanvasWindow:
-        """The window around the tip: the one the brush's step made, once."""
-        view, self._view = self._view, None
-        return view if view is not None else canvas_window(self.canvas, self.template, (tx, ty))
-
     def upcoming_waypoints(self) -> np.ndarray:
         return self.tracker.upcoming(self.lookahead)
 
     def _observation(self) -> np.ndarray:
-        world = self.world
-        tip = world._tip  # world.tip_values() and flange_pose_values(), read here
-        tx, ty, _ = tip
-        flange = world._flange
-        flange_pos, flange_quat = flange if flange is not None else world.flange_pose_values()
-        tracker = self.tracker
-        points = tracker.points
-        index, n = tracker.index, len(points)
-        last = n - 1
-        # One list of Python floats, rounded to float32 once (as astype rounds each double).
-        values = [
-            *tip,
-            world._pitch,
-            *world._velocity,
-            world._pitch_rate,
-            *flange_pos,
-            *flange_quat,
-        ]
-        for i in range(index, index + self.lookahead):
-            wx, wy = points[i if i < last else last]
-            values += (wx - tx, wy - ty)
-        values += self._previous
-        values.append((index if index < n else n) / n)
-        return np.array(values, dtype=_FLOAT32)
+        return observation(self.world, self.tracker, self._previous, self.lookahead)
 
     def _info(self, success: bool = False) -> dict[str, Any]:
-        world = self.world
-        tx, ty, tz = world._tip  # world.tip_values(), read here
-        touching = bool(self._touching)
-        tracker = self.tracker
-        n = len(tracker.points)
-        target = world._target  # world.commanded_xy(), read here
-        return {
-            "missed_waypoints": n - tracker.n_reached,
-            "progress": float(self.progress),
-            # what a person sees of the painting (perception.Seen.from_info): a small window
-            # of the canvas and the red line around the brush (copies), the brush, its gap
-            "view": (self._window(tx, ty) if self.paint_enabled else None),
-            "lift": 0.0 if touching else max(0.0, tz),
-            "success": success,
-            "failure": self.failure,
-            "waypoint_index": tracker.index,
-            "n_waypoints": n,
-            "tip_xy": np.array((tx, ty)),
-            # Where the commands have put the tip: the dynamic arm's tip lags and swings off
-            # it (on the kinematic arm they agree to the IK's residual).
-            "commanded_xy": np.array((target[0], target[1])),
-            "tip_z": tz,
-            "press": -tz,
-            "pitch": world._pitch,
-            "in_contact": touching,
-        }
-
-
-_FLOAT32 = np.float32
+        # the view is cut where it is read (:mod:`.env_view`)
+        if self.paint_enabled:
+            tx, ty, _ = self.world._tip
+            view = self._open_view = StepView(self.canvas, self.template, tx, ty)
+        else:
+            view = None
+        return step_info(
+            self.world, self.tracker, view, self._touching, self.progress, self.failure, success
+        )
 
 
 def _display_available() -> bool:

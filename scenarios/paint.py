@@ -269,17 +269,17 @@ class Brush:
         ly: float,
         dt: float,
         canvas: Canvas,
-        template: np.ndarray,
+        template: np.ndarray | None,
         radius: float,
         tracker: WaypointTracker | None = None,
     ) -> tuple[bool, tuple[np.ndarray, np.ndarray, int, int] | None]:
         """:meth:`touch_values`, and the window a person sees of ``canvas`` after it (its
         paint and ``template``'s, copies, within ``radius`` of the tip, and its first row
         and column, as :func:`.perception.canvas_window` takes them) where the compiled step
-        made it in the same call; None where the caller must make it (the env's step:
-        ``template`` a C-contiguous raster on the canvas's grid, ``radius`` finite). With
-        ``tracker``, then its :meth:`~.waypoints.WaypointTracker.update` for the tip at
-        (tx, ty), in the same compiled call where both are compiled."""
+        made it in the same call; None where the caller must make it (``template`` a
+        C-contiguous raster on the canvas's grid, ``radius`` finite), always with
+        ``template=None`` (the env's step: its window is cut where read). With ``tracker``,
+        its :meth:`~.waypoints.WaypointTracker.update` too, in the same compiled call."""
         kernels = _brush_kernels()
         if kernels is None:
             touching = self.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas)
@@ -287,27 +287,59 @@ class Brush:
                 tracker.update(tx, ty)
             return touching, None
         track = None if tracker is None else tracker.compiled_args()
+        table, reached, at, tolerance, near, tolerance_sq = _NO_TRACKER if track is None else track
         directions, chains = _hull_arrays()
-        status, touching, window, r0, c0, index, count = kernels.brush_step_window(
-            canvas.paint,
-            self._buffer,
-            _trig(),
-            directions,
-            chains,
-            template,
-            radius,
-            tx,
-            ty,
-            height,
-            pitch,
-            lx,
-            ly,
-            dt,
-            canvas.x_max,
-            canvas.y_max,
-            canvas.resolution,
-            *(_NO_TRACKER if track is None else track),
-        )
+        if template is None:
+            window, r0, c0 = None, 0, 0
+            status, touching, index, count = kernels.brush_step_track(
+                canvas.paint,
+                self._buffer,
+                _trig(),
+                directions,
+                chains,
+                tx,
+                ty,
+                height,
+                pitch,
+                lx,
+                ly,
+                dt,
+                canvas.x_max,
+                canvas.y_max,
+                canvas.resolution,
+                table,
+                reached,
+                at,
+                tolerance,
+                near,
+                tolerance_sq,
+            )
+        else:
+            status, touching, window, r0, c0, index, count = kernels.brush_step_window(
+                canvas.paint,
+                self._buffer,
+                _trig(),
+                directions,
+                chains,
+                template,
+                radius,
+                tx,
+                ty,
+                height,
+                pitch,
+                lx,
+                ly,
+                dt,
+                canvas.x_max,
+                canvas.y_max,
+                canvas.resolution,
+                table,
+                reached,
+                at,
+                tolerance,
+                near,
+                tolerance_sq,
+            )
         if tracker is not None:
             if track is not None:
                 tracker.updated(index, count)
@@ -315,7 +347,7 @@ class Brush:
                 tracker.update(tx, ty)
         if status == _FINISHED:  # the contact is in the output buffer
             self._contact = None
-            return touching, (window[0], window[1], r0, c0)
+            return touching, (None if window is None else (window[0], window[1], r0, c0))
         return self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas), None
 
     def _finish(

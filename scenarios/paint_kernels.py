@@ -435,3 +435,51 @@ def brush_step_window(
     r0, r1, c0, c1 = window_box(paint.shape, x_max, y_max, res, tx, ty, radius)
     window = cut_window(paint, template, r0, r1, c0, c1)
     return status, buffer[STATE_SIZE] != 0.0, window, r0, c0, index, count
+
+
+@njit(cache=True, nogil=True)
+def brush_step_track(
+    paint: np.ndarray,
+    buffer: np.ndarray,
+    trig: np.ndarray,
+    directions: np.ndarray,
+    chains: np.ndarray,
+    tx: float,
+    ty: float,
+    height: float,
+    pitch: float,
+    lx: float,
+    ly: float,
+    dt: float,
+    x_max: float,
+    y_max: float,
+    res: float,
+    table: np.ndarray,
+    reached: np.ndarray,
+    index: int,
+    tolerance: float,
+    near: float,
+    tolerance_sq: float,
+) -> tuple[int, bool, int, int]:
+    """:func:`brush_step_window` without the window (the env's step, whose window is cut
+    where someone reads it): the step's status, whether the brush touches the paper (False
+    where the step did not finish), and the tracker's new index and count."""
+    status = brush_step(
+        paint,
+        buffer,
+        trig,
+        directions,
+        chains,
+        tx,
+        ty,
+        height,
+        pitch,
+        lx,
+        ly,
+        dt,
+        x_max,
+        y_max,
+        res,
+    )
+    index, count = update(table, reached, index, tx, ty, tolerance, near, tolerance_sq)
+    return status, status == FINISHED and buffer[STATE_SIZE] != 0.0, index, count

@@ -215,6 +215,43 @@ def test_the_window_the_compiled_step_makes_is_canvas_windows(
     assert made > 0
 
 
+@settings(max_examples=40, deadline=None)
+@given(moves=st.lists(_step, min_size=1, max_size=25), tracked=st.booleans())
+def test_the_step_without_a_window_is_the_step_with_one(
+    moves: list[tuple[Any, ...]], tracked: bool
+) -> None:
+    """The env's step asks for no window (``template=None``: the compiled
+    ``brush_step_track``): the same touch, contact, state, painting and tracker, step by
+    step, as the step that cuts the window, and no window."""
+    from acord_bench.scenarios.waypoints import WaypointTracker
+
+    if paint._brush_kernels() is None:
+        pytest.skip("numba is not installed")
+    steps = _strokes(moves)
+    waypoints = np.array([(0.55, 0.0), (0.552, 0.004), (0.556, 0.003), (0.551, -0.004)])
+    trackers = [WaypointTracker(waypoints, 0.003, "capped-bisector") for _ in range(2)]
+    for tracker in trackers:
+        tracker.start()
+    brushes = (Brush(), Brush())
+    canvases = (Canvas((0.55, 0.0), (0.08, 0.08)), Canvas((0.55, 0.0), (0.08, 0.08)))
+    template = np.zeros(canvases[0].shape, dtype=bool)
+    for tx, ty, height, pitch, lx, ly, dt in steps:
+        args = (tx, ty, height, pitch, lx, ly, dt)
+        bare = brushes[0].touch_and_look(
+            *args, canvases[0], None, 0.03, trackers[0] if tracked else None
+        )
+        looked = brushes[1].touch_and_look(
+            *args, canvases[1], template, 0.03, trackers[1] if tracked else None
+        )
+        assert bare[1] is None and bare[0] == looked[0]
+        assert _fields(brushes[0].last_contact()) == _fields(brushes[1].last_contact())
+        assert brushes[0]._state.tobytes() == brushes[1]._state.tobytes()
+        assert np.array_equal(canvases[0].paint, canvases[1].paint)
+        assert trackers[0].index == trackers[1].index
+        assert np.array_equal(trackers[0].reached, trackers[1].reached)
+    assert canvases[0].paint.any() or not any(s[2] < 0 for s in steps)
+
+
 def test_the_python_step_knows_when_the_compiled_one_finished() -> None:
     assert paint._FINISHED == kernels.FINISHED
 
