@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from acord_bench.kernel_loader import NUMPY_KERNELS_ENV, numpy_kernels_asked
 from acord_bench.policies.head import PolicyHead
 from acord_bench.policies.serving import (
     ACORD_PAPER_POLICY_NAME,
@@ -25,7 +26,8 @@ from acord_bench.scenarios.styles import load_styles
 pytest.importorskip("torch")
 kernels = pytest.importorskip("acord_bench.policies.actor_kernels")
 needs_mkl = pytest.mark.skipif(
-    kernels.torch_blas() is None, reason="torch here is not an MKL build: torch runs the pass"
+    kernels.torch_blas() is None or numpy_kernels_asked(),
+    reason=f"torch here is not an MKL build, or {NUMPY_KERNELS_ENV} asks for torch's pass",
 )
 
 _PAPER = (ACORD_PAPER_POLICY_NAME, library_policy_name(load_styles().presets[2].name, "paper"))
