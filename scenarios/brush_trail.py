@@ -37,6 +37,8 @@ from acord_bench.scenarios.stroke_measure import (
     STILL_PATH,
     StrokeMeasure,
     _kernels,
+    _mean_offset,
+    _measure,
     _measured,
     measure_stroke,
     sections_behind,
@@ -92,6 +94,11 @@ class BrushTrail:
         self.fused = self._kernels is not None and hypot_twin_holds()  # one call a glance
         self._res = math.nan  # the last glance's resolution, and its half span and margin
         self._half, self._margin = 1, 0.0
+        # what a glance read into (:meth:`read_into`): the sections' normals, the rows laid
+        # in full and their bare samples' offsets (its width made at each resolution)
+        self._normals = np.zeros((SECTIONS, 2))
+        self._rows = np.zeros(NEAREST, dtype=np.int64)
+        self._offsets = np.zeros((NEAREST, 3))
 
     def __len__(self) -> int:
         return min(self._count + self._n_pending, self.memory)
@@ -161,6 +168,7 @@ class BrushTrail:
                 max(1, int(round(HALF_SPAN / res))),
                 3.0e-3 / res,
             )
+            self._offsets = np.zeros((NEAREST, 2 * self._half + 1))
         return self._half, self._margin
 
     def read_with(
@@ -208,6 +216,68 @@ class BrushTrail:
         )
         self._head, self._n_pending = 3 * head, 0
         return _measured(normals, res, template is not None, *read[:7]), tuple(read[7:])
+
+    def read_into(
+        self,
+        reader: Callable[..., tuple[Any, ...]],
+        paint: np.ndarray,
+        template: np.ndarray | None,
+        x_max: float,
+        y_max: float,
+        resolution: float,
+        *extra: Any,
+    ) -> tuple[StrokeMeasure, tuple[Any, ...]] | None:
+        """:meth:`read_with` of a reader that writes the glance's arrays into the trail's
+        own (:func:`.eye_kernels.glance_read`, ``extra`` then the arrays after
+        :func:`.stroke_kernels.glance_ring`'s arguments) and returns scalars only: the same
+        measure, and what else ``reader`` returns; None off the one-call path."""
+        res = float(resolution)
+        if not self.fused or not len(self) or not self._compiles(paint, template, res):
+            return None
+        if paint.size == 0:
+            return None
+        half, margin = self._spans(res)
+        normals, rows, offsets = self._normals, self._rows, self._offsets
+        with_template = template is not None
+        head, self._count, found, n_laid, laid_sum, total, n_bare, line_seen, h0, h1, *read = (
+            reader(
+                self._ring_rows,
+                self._head // 3,
+                self._count,
+                self._pending_rows,
+                self._n_pending,
+                SECTIONS,
+                SECTION_SPACING,
+                SECTION_SKIP,
+                _REACH,
+                STILL_PATH,
+                _COS_TURN,
+                paint,
+                paint if template is None else template,
+                with_template,
+                float(x_max),
+                float(y_max),
+                res,
+                half,
+                NEAREST,
+                margin,
+                *extra,
+                normals,
+                rows,
+                offsets,
+            )
+        )
+        self._head, self._n_pending = 3 * head, 0
+        if found == 0:
+            return NOTHING_SEEN, tuple(read)
+        # stroke_measure._measured, on what the reader wrote
+        width, heading = laid_sum / n_laid * res, (h0, h1)
+        if not with_template or total == 0:
+            return _measure(width, found, 0, 0.0, (0.0, 0.0), heading), tuple(read)
+        gap = (0.0, 0.0)
+        if n_bare:
+            gap = _mean_offset(offsets[:n_laid], rows[:n_laid], normals, res, n_bare)
+        return _measure(width, found, line_seen, n_bare / total, gap, heading), tuple(read)
 
     def measure(
         self,

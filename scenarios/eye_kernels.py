@@ -159,4 +159,86 @@ def glance_press(
     )
 
 
-__all__ = ["belief_press", "glance_press"]
+@njit(cache=True, nogil=True)
+def glance_read(
+    ring: np.ndarray,
+    head: int,
+    count: int,
+    pending: np.ndarray,
+    n_pending: int,
+    sections: int,
+    spacing: float,
+    skip: float,
+    reach: float,
+    still_path: float,
+    cos_turn: float,
+    paint: np.ndarray,
+    template: np.ndarray,
+    with_template: bool,
+    x_max: float,
+    y_max: float,
+    res: float,
+    half: int,
+    limit: int,
+    margin: float,
+    held_width: float,
+    weber: float,
+    held_tilt: float,
+    presses: np.ndarray,
+    pitches: np.ndarray,
+    along: np.ndarray,
+    across: np.ndarray,
+    out_normals: np.ndarray,
+    out_rows: np.ndarray,
+    out_offsets: np.ndarray,
+) -> tuple[int, int, int, int, int, int, int, int, float, float, float, float]:
+    """:func:`glance_press` with its arrays written into ``out_normals`` (the sections'
+    normals, ``(sections, 2)``), ``out_rows`` and ``out_offsets`` (``(limit,)`` and
+    ``(limit, 2 * half + 1)``: the rows laid in full and their bare samples' offsets) from
+    their first row on, not returned (each array a compiled call returns costs the call
+    more than its glance). Returns the ring's head row and count, how many sections found
+    paint and how many were laid in full, the laid runs' length sum, the red, bare and
+    red-seeing section counts, the heading of the section nearest the brush (``(1, 0)``
+    where none found paint), then the held width and the press."""
+    head, count, normals, found, rows, laid_sum, offsets, total, n_bare, line_seen, held, press = (
+        glance_press(
+            ring,
+            head,
+            count,
+            pending,
+            n_pending,
+            sections,
+            spacing,
+            skip,
+            reach,
+            still_path,
+            cos_turn,
+            paint,
+            template,
+            with_template,
+            x_max,
+            y_max,
+            res,
+            half,
+            limit,
+            margin,
+            held_width,
+            weber,
+            held_tilt,
+            presses,
+            pitches,
+            along,
+            across,
+        )
+    )
+    h0, h1 = 1.0, 0.0
+    if found:
+        h0, h1 = normals[0, 1], -normals[0, 0]  # stroke_measure._measured's heading
+    out_normals[: normals.shape[0]] = normals
+    n_laid = rows.shape[0]
+    out_rows[:n_laid] = rows
+    out_offsets[: offsets.shape[0]] = offsets
+    return head, count, found, n_laid, laid_sum, total, n_bare, line_seen, h0, h1, held, press
+
+
+__all__ = ["belief_press", "glance_press", "glance_read"]

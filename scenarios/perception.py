@@ -198,15 +198,7 @@ class Seen:
         """The view of the painting env's ``info`` at time ``t``: the window of the canvas
         around the brush and where the brush is (the stroke is measured from them, not read
         from the env)."""
-        tip = info.get("tip_xy")
-        if tip is not None:
-            if type(tip) is np.ndarray and tip.dtype is _F64 and tip.shape == (2,):
-                x, y = tip.tolist()  # Python floats already
-                tip = (x, y)
-            else:
-                if isinstance(tip, np.ndarray):
-                    tip = tip.tolist()
-                tip = (float(tip[0]), float(tip[1]))
+        tip = tip_of(info)
         # made without the frozen dataclass's one object.__setattr__ per field (once a step)
         seen = object.__new__(cls)
         seen.__dict__.update(
@@ -219,6 +211,20 @@ class Seen:
             window=info.get("view"),
         )
         return seen
+
+
+def tip_of(info: Mapping[str, Any]) -> tuple[float, float] | None:
+    """Where the brush is in the painting env's ``info`` (``tip_xy``), as two Python floats
+    (None where the info has no ``tip_xy``)."""
+    tip = info.get("tip_xy")
+    if tip is None:
+        return None
+    if type(tip) is np.ndarray and tip.dtype is _F64 and tip.shape == (2,):
+        x, y = tip.tolist()  # Python floats already
+        return x, y
+    if isinstance(tip, np.ndarray):
+        tip = tip.tolist()
+    return float(tip[0]), float(tip[1])
 
 
 def kept(seen: Seen) -> Seen:
@@ -271,6 +277,7 @@ __all__ = [
     "example_widths",
     "glance",
     "kept",
+    "tip_of",
     "measure_stroke",
     "sections_behind",
 ]

@@ -92,7 +92,9 @@ that pair them in :mod:`acord_bench.scenarios.users`.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -111,6 +113,7 @@ from acord_bench.scenarios.user_learning import (
     Pair,
     SliderDoubt,
     SlopeLearner,
+    corrupt,
 )
 from acord_bench.scenarios.user_state import StepState, compiled_step
 from acord_bench.scenarios.width_belief import example_widths
@@ -133,8 +136,12 @@ class SimulatedUser:
     """A persona pursuing an intent through the input a controller asks for.
 
     Call :meth:`reset` before each episode; then :meth:`choose` once for a ``MENU`` controller,
-    and :meth:`intended` and :meth:`act` every control step.
+    and :meth:`intended` and :meth:`act` every control step, or :attr:`see_and_act`.
     """
+
+    #: ``see_and_act(t, info)``: ``(intended(t, info["progress"]), act(Seen.from_info(t,
+    #: info)))`` in one call, the same bits (the painting env's ``info``; set at each reset).
+    see_and_act: Callable[[float, Mapping[str, Any]], tuple[np.ndarray, np.ndarray | None]]
 
     #: What the user assumes the brush takes to respond to their input, on top of their own
     #: delay (s): a guess a person makes, not the plant's true lag.
@@ -231,6 +238,9 @@ class SimulatedUser:
             self._state = StepState(self, horizon, start)
         # each step's draws, a block of steps ahead (the numbers of drawing them a step each)
         self._draws = StepDraws(self._rng) if self._state is None else self._state.draws
+        self.see_and_act = self._see_and_act  # in one call where the step is compiled
+        if self._state is not None and self._want is not None:
+            self.see_and_act = partial(self._state.see_and_act, self)
 
     # ---- what the user wants ----------------------------------------------------------------
 
@@ -242,6 +252,12 @@ class SimulatedUser:
         self._asked_t, self._asked_progress = t, progress
         self._asked = want = self._want(progress)  # act's, when it comes at t and progress
         return np.array(want if self._compensating is None else self._within(*want))
+
+    def _see_and_act(
+        self, t: float, info: Mapping[str, Any]
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """:attr:`see_and_act` step by step."""
+        return self.intended(t, float(info["progress"])), self.act(Seen.from_info(t, info))
 
     def intended_normalised(self, t: float, progress: float = 0.0) -> np.ndarray:
         return np.array(self._normalised(self._intended(t, progress)))
@@ -317,12 +333,12 @@ class SimulatedUser:
         ``None`` for ``NONE`` and ``MENU``; a joystick deflection in [-1, 1]^2 (axis 0: press
         in, axis 1: tilt more) for ``JOYSTICK``; slider positions in [0, 1]^2 for ``SLIDERS``.
         """
-        p, dt, t = self.persona, self.control_dt, float(seen.t)
         # the same draws every step, whatever they are used for, so sequences stay aligned
         # (the perception and motor noise, then the lapse, repeat and noise draws and the
         # random action: user_draws.StepDraws, a block of steps ahead)
         if self._state is not None:
-            return self._state.act(self, seen, t)
+            return self._state.act(self, seen, float(seen.t))
+        p, dt, t = self.persona, self.control_dt, float(seen.t)
         draws = self._draws.rows[self._draws.take()].tolist()
         see0, see1, size0, size1, u_lapse, u_repeat, u_noise, rand0, rand1 = draws
         view, request = self._look(seen, t)
@@ -393,8 +409,9 @@ class SimulatedUser:
             plan[i] = 0.0 if abs(left) < done_below or (joystick and f == 0.0) else left
 
         if joystick:
-            out = self._corrupt(
-                fresh, [2.0 * rand0 - 1.0, 2.0 * rand1 - 1.0], lapsed, u_repeat, u_noise
+            random_action = [2.0 * rand0 - 1.0, 2.0 * rand1 - 1.0]
+            out, self.last_corruption = corrupt(
+                p, self._last_action, fresh, random_action, lapsed, u_repeat, u_noise
             )
             self._last_action = (out[0], out[1])
             self._x = [x[0] + out[0] * dt, x[1] + out[1] * dt]
@@ -403,12 +420,9 @@ class SimulatedUser:
             self.last_effort = (abs(out[0]) + abs(out[1])) * dt
         else:
             max_step = p.slider_speed * dt
-            step = self._corrupt(
-                fresh,
-                [max_step * (2.0 * rand0 - 1.0), max_step * (2.0 * rand1 - 1.0)],
-                lapsed,
-                u_repeat,
-                u_noise,
+            random_action = [max_step * (2.0 * rand0 - 1.0), max_step * (2.0 * rand1 - 1.0)]
+            step, self.last_corruption = corrupt(
+                p, self._last_action, fresh, random_action, lapsed, u_repeat, u_noise
             )
             out = [min(max(x[0] + step[0], 0.0), 1.0), min(max(x[1] + step[1], 0.0), 1.0)]
             moved = (out[0] - x[0], out[1] - x[1])
@@ -434,27 +448,6 @@ class SimulatedUser:
         self._request = request = self._acted_request(t)
         self.last_correction = False
         return view, request
-
-    def _corrupt(
-        self,
-        fresh: Sequence[float],
-        random_action: Sequence[float],
-        lapsed: bool,
-        u_repeat: float,
-        u_noise: float,
-    ) -> Sequence[float]:
-        p = self.persona
-        if lapsed:
-            self.last_corruption = "lapse"
-            return (0.0, 0.0)
-        if self._last_action is not None and u_repeat < p.p_repeat:
-            self.last_corruption = "repeat"
-            return self._last_action
-        if u_noise < p.p_noise:
-            self.last_corruption = "noise"
-            return random_action
-        self.last_corruption = ""
-        return fresh
 
     # ---- introspection ----------------------------------------------------------------------
 

@@ -61,12 +61,12 @@ class Eye:
         self.last_measure: StrokeMeasure = NOTHING_SEEN
         self.extra = [0.0, 0.0]  # a compensating user's extra (press m, pitch rad)
         # where a glance is one compiled call: the width's JND and the press read in it too
-        # (:func:`.eye_kernels.glance_press`), with the belief's tables as arrays
+        # (:func:`.eye_kernels.glance_read`), with the belief's tables as arrays
         self._reading: tuple[np.ndarray, ...] | None = None
         if self.trail.fused and type(belief) is WidthBelief:
             kernels = load_kernels("acord_bench.scenarios.eye_kernels")
             if kernels is not None:
-                self._glance_press = kernels.glance_press
+                self._glance_read = kernels.glance_read
                 self._reading = tuple(
                     np.array(v, dtype=np.float64)
                     for v in (belief.presses, belief.pitches, belief.along, belief.across)
@@ -106,8 +106,8 @@ class Eye:
         window = seen.window
         reading = self._reading
         if window is not None and reading is not None:  # the reading in the compiled glance
-            read = self.trail.read_with(
-                self._glance_press,
+            read = self.trail.read_into(
+                self._glance_read,
                 window.paint,
                 window.template,
                 window.x_max,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
+from collections.abc import Sequence
 from typing import Generic, TypeVar
 
 from acord_bench.scenarios.personas import Persona
@@ -183,4 +184,34 @@ class SliderDoubt:
                 self.push_dir[i] = 0.0
 
 
-__all__ = ["SLIDER_START", "SLOPE_GUESS", "History", "Pair", "SliderDoubt", "SlopeLearner", "sign"]
+def corrupt(
+    persona: Persona,
+    last_action: Sequence[float] | None,
+    fresh: Sequence[float],
+    random_action: Sequence[float],
+    lapsed: bool,
+    u_repeat: float,
+    u_noise: float,
+) -> tuple[Sequence[float], str]:
+    """The step's action after the persona's corruption (``fresh``: the action meant), and
+    which corruption it was: ``"lapse"`` (no action), ``"repeat"`` (``last_action`` again),
+    ``"noise"`` (``random_action``) or ``""`` (none)."""
+    if lapsed:
+        return (0.0, 0.0), "lapse"
+    if last_action is not None and u_repeat < persona.p_repeat:
+        return last_action, "repeat"
+    if u_noise < persona.p_noise:
+        return random_action, "noise"
+    return fresh, ""
+
+
+__all__ = [
+    "SLIDER_START",
+    "SLOPE_GUESS",
+    "History",
+    "Pair",
+    "SliderDoubt",
+    "SlopeLearner",
+    "corrupt",
+    "sign",
+]

@@ -14,14 +14,14 @@ keeps the same numbers in :mod:`.user_learning`'s objects, and the two give the 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Protocol
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.inputs import InputKind
-from acord_bench.scenarios.perception import Seen, kept
+from acord_bench.scenarios.perception import Seen, kept, tip_of
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.user_draws import BLOCK, PER_STEP, StepDraws
 from acord_bench.scenarios.user_learning import History, Pair, SliderDoubt, SlopeLearner
@@ -87,6 +87,7 @@ class StepUser(ResetUser, Protocol):
     steps: int
 
     def _acted_physical(self, t: float) -> Pair: ...
+    def _within(self, w0: float, w1: float) -> Pair: ...
 
 
 class StepState:
@@ -183,27 +184,68 @@ class StepState:
         """:meth:`SimulatedUser.act` at ``t``: the step's draws (a row of this state's), the
         look, then the step compiled (:func:`.user_kernels.step`, the same bits), which keeps
         a path intent's wants. A hand-free user's step waits (:attr:`lazy`)."""
+        progress, asked = seen.progress, None  # the want intended() was just asked, if this step's
+        if t == user._asked_t and progress == user._asked_progress and user._want is not None:
+            asked = user._asked
+        if self.lazy:
+            self._wait(user, t, asked, seen.tip_xy, progress, seen, None)
+            return None
+        return self._step(user, t, self._row(), asked, seen.tip_xy, progress, seen)
+
+    def see_and_act(
+        self, user: StepUser, t: float, info: Mapping[str, Any]
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """``user.intended(t, progress)`` then ``user.act(Seen.from_info(t, info))`` for a
+        path intent's user, in one call and the same bits: the want asked once, and the view
+        made only where the eye glances (:meth:`SimulatedUser.see_and_act`)."""
+        t, progress = float(t), float(info["progress"])
+        want = user._want
+        assert want is not None  # SimulatedUser binds this for a path intent's user only
+        w0, w1 = asked = want(progress)
+        # a compensating user's with the extra, within the axes (SimulatedUser._within)
+        intended = np.array(asked if user._compensating is None else user._within(w0, w1))
+        tip = tip_of(info)  # as Seen.from_info takes it
+        if self.lazy:
+            self._wait(user, t, asked, tip, progress, None, info)
+            return intended, None
+        return intended, self._step(user, t, self._row(), asked, tip, progress, None, info)
+
+    def _row(self) -> int:
+        """The row of this step's draws (StepDraws.take, inline)."""
         draws = self.draws
-        row = draws.next  # StepDraws.take, inline
+        row = draws.next
         if row == BLOCK:
             draws.fill()
             row = 0
         draws.next = row + 1
-        if self.lazy:  # kept as it came, for when something reads what they perceived
-            user.last_effort, user._last_out, user.last_moving = 0.0, None, False
-            user.last_correction = False
-            asked = None  # the want intended() was just asked, if it is this step's
-            if t == user._asked_t and seen.progress == user._asked_progress:
-                asked = user._asked if user._want is not None else None
-            if not self.waiting:  # where the eye is (perceive() may have looked since)
-                self._next_glance = user._eye.next_glance
-            look = None
-            if t >= self._next_glance - 1e-9:  # this step's look glances: its view, kept
-                self._next_glance = t + user.persona.glance_interval
-                look = kept(seen)  # its view, with copies of the window's rasters
-            self.waiting.append((t, row, asked, seen.tip_xy, seen.progress, look))
-            return None
-        return self._step(user, t, row, None, seen.tip_xy, seen.progress, seen)
+        return row
+
+    def _wait(
+        self,
+        user: StepUser,
+        t: float,
+        asked: Pair | None,
+        tip: tuple[float, float] | None,
+        progress: float,
+        seen: Seen | None,
+        info: Mapping[str, Any] | None,
+    ) -> None:
+        """Keep a hand-free user's step as it came (:attr:`lazy`): its draws' row, the want,
+        where the brush is, the progress and, where its look glances, its view (``seen``, or
+        the view of ``info``) with copies of the window's rasters."""
+        row = self._row()
+        user.last_effort, user._last_out, user.last_moving = 0.0, None, False
+        user.last_correction = False
+        if not self.waiting:  # where the eye is (perceive() may have looked since)
+            self._next_glance = user._eye.next_glance
+        look = None
+        if t >= self._next_glance - 1e-9:  # this step's look glances: its view, kept
+            self._next_glance = t + user.persona.glance_interval
+            if seen is None:
+                assert info is not None  # see_and_act's step: its view made here, once
+                seen = Seen.from_info(t, info)
+            look = kept(seen)
+        self.waiting.append((t, row, asked, tip, progress, look))
 
     def catch_up(self, user: StepUser) -> None:
         """Run the steps a hand-free user has waiting, in order (before anything reads their
@@ -223,31 +265,32 @@ class StepState:
         tip: tuple[float, float] | None,
         progress: float,
         seen: Seen | None,
+        info: Mapping[str, Any] | None = None,
     ) -> np.ndarray | None:
-        """The step at ``t`` after its draws (row ``row``): the look (``tip``, and ``seen``
-        when a glance is due), the want (``asked``: the want intended() was asked for this
-        step, if known), the compiled step and the counts."""
+        """The step at ``t`` after its draws (row ``row``): the look (``tip``, and ``seen``,
+        or the view of ``info``, when a glance is due), the want (``asked``: a path intent's
+        want at ``progress``, if known), the compiled step and the counts."""
         eye = user._eye  # Eye.look, its glance when one is due
         if tip is not None:
             eye.trail.append(tip)
         if t < eye.next_glance - 1e-9:
-            style = eye.seen_style
+            s0, s1 = eye.seen_style
         else:
-            assert seen is not None  # a waiting step's look is kept where it glances
-            style = eye.glance(seen, t)
+            if seen is None:
+                assert info is not None  # a waiting step's look is kept where it glances
+                seen = Seen.from_info(t, info)
+            s0, s1 = eye.glance(seen, t)
             if user._compensating is not None:
-                self.set_extra(user._extra)  # this look's extra, for the request acted on
-        want = user._want
+                self._extra[:] = user._extra  # this look's extra, for the request acted on
         if asked is not None:
             w0, w1 = asked
-        elif want is None:  # the request itself, made here
+        elif user._want is not None:
+            w0, w1 = user._want(float(progress))
+        else:  # the request itself, made here
             user._progress.add(t, float(progress))
             w0, w1 = user._acted_physical(t)
-        elif t == user._asked_t and progress == user._asked_progress:
-            w0, w1 = user._asked
-        else:
-            w0, w1 = want(float(progress))
-        out0, out1, effort, flags = self.step(*self.args, row, t, style[0], style[1], w0, w1)
+        flat, hist, counts = self.args
+        out0, out1, effort, flags = self.step(flat, hist, counts, row, t, s0, s1, w0, w1)
         if flags & 8:  # user_kernels.F_FULL: a history has room for one sample only
             self.grow()
         if user._hands_free:
@@ -278,10 +321,6 @@ class StepState:
         """The perceived style (normalised), the learnt slopes and the request acted on
         (normalised) after the last step, six floats (``S_PERCEIVED`` to ``S_REQUEST``)."""
         return self._readout.tolist()
-
-    def set_extra(self, extra: list[float]) -> None:
-        """A compensating user's extra (press m, pitch rad), as their last look left it."""
-        self._extra[:] = extra
 
 
 __all__ = ["CORRUPTIONS", "START_CAPACITY", "ResetUser", "StepState", "StepUser", "compiled_step"]

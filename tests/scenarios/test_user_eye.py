@@ -1,5 +1,5 @@
 """A simulated user's eye: its compiled glance (the glance behind the brush, the width's JND
-and the press read through the width belief in one call, eye_kernels.glance_press) sees what
+and the press read through the width belief in one call, eye_kernels.glance_read) sees what
 the Python glance sees, to the bit, on random paths, canvases, tilts, lifts, JNDs and
 beliefs; and where it cannot (no numba, no hypot twin, another belief) the eye reads as
 before."""

@@ -1,0 +1,153 @@
+"""A simulated user's one-call step (``SimulatedUser.see_and_act``) against the step by step
+calls the rollout made before it (``intended``, ``Seen.from_info``, ``act``): the same
+requests, inputs, counts and diagnostics, to the bit, on the views of a real painting env,
+for every built-in user and every input kind, compiled or plain Python."""
+
+from __future__ import annotations
+
+import dataclasses
+import struct
+from typing import Any
+
+import numpy as np
+import pytest
+
+from acord_bench.scenarios import simulated_user
+from acord_bench.scenarios.intents import StepsIntent
+from acord_bench.scenarios.perception import Seen
+from acord_bench.scenarios.simulated_user import SimulatedUser
+from acord_bench.scenarios.styles import load_styles
+from acord_bench.scenarios.user_spec import UserSpec
+from acord_bench.scenarios.users import builtin_users, load_persona, load_user
+
+STYLES = load_styles()
+KINDS = ("joystick", "sliders", "none", "menu")
+
+
+def _spec(name: str) -> UserSpec:
+    spec = load_user(name)
+    assert isinstance(spec, UserSpec)
+    return spec
+
+
+def _bits(value: Any) -> Any:
+    """Every float of ``value`` by its bits, the rest as is."""
+    if isinstance(value, float):
+        return struct.pack("<d", value)
+    if isinstance(value, (list, tuple)):
+        return [_bits(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return (value.dtype.str, value.shape, value.tobytes())
+    if isinstance(value, dict):
+        return {k: _bits(v) for k, v in value.items()}
+    return value
+
+
+@pytest.fixture(scope="module")
+def views() -> list[tuple[float, dict[str, Any]]]:
+    """Each step's ``(t, info)`` of a real episode's first 90 steps: the tracer painting the
+    heart, with a few steps seen lifted."""
+    from acord_bench.controllers.base import TaskInfo
+    from acord_bench.controllers.tracer import TracerController
+    from acord_bench.scenarios.env import PaintingEnv
+
+    env = PaintingEnv("heart")
+    try:
+        obs, info = env.reset(seed=0)
+        controller = TracerController(press=0.006, pitch=0.0)
+        controller.reset(TaskInfo.from_env(env), 0, None)
+        dt, out = float(env.control_dt), []
+        for i in range(90):
+            # a few steps seen with the brush lifted 2 mm (what a lifted brush shows)
+            out.append((i * dt, {**info, "lift": 0.002} if 40 <= i < 46 else info))
+            obs, _, terminated, truncated, info = env.step(controller.act(obs, None))
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    assert all(info.get("view") is not None for _, info in out[1:])
+    return out
+
+
+def _step_by_step(user: SimulatedUser, t: float, info: dict[str, Any]) -> tuple[Any, Any]:
+    """The rollout's calls before ``see_and_act``."""
+    intended = user.intended(t, float(info["progress"]))
+    return intended, user.act(Seen.from_info(t, info))
+
+
+def _state(user: SimulatedUser) -> Any:
+    """What a caller can read of ``user`` after a step (its diagnostics last: they run a
+    hand-free user's waiting steps)."""
+    return _bits(
+        [
+            user.effort,
+            user.last_effort,
+            user.moving_steps,
+            user.corrections,
+            user.last_moving,
+            user.last_correction,
+            user.last_corruption,
+            user.last_input,
+            user.diagnostics(),
+            user.slopes(),
+            dataclasses.astuple(user.last_measure),
+        ]
+    )
+
+
+def _compare(
+    make: Any, kind: str, seed: int, views: list[tuple[float, dict[str, Any]]], read_every: int
+) -> None:
+    """Two users from ``make()`` driven through ``views``, one step by step and one in one
+    call a step: the same bits each step, and what they show every ``read_every`` steps."""
+    one, two = make(), make()
+    for u in (one, two):
+        u.reset(seed, kind, 0.05)
+    for i, (t, info) in enumerate(views):
+        want_a, out_a = _step_by_step(one, t, info)
+        want_b, out_b = two.see_and_act(t, info)
+        assert _bits((want_a, out_a)) == _bits((want_b, out_b)), f"step {i}"
+        assert type(want_b) is np.ndarray and want_b.shape == (2,)
+        if i % read_every == read_every - 1:
+            assert _state(one) == _state(two), f"step {i}"
+    assert _state(one) == _state(two)
+
+
+@pytest.mark.parametrize("name", sorted(builtin_users()))
+@pytest.mark.parametrize("kind", KINDS)
+def test_one_call_a_step_gives_the_step_by_step_bits(name: str, kind: str, views: Any) -> None:
+    spec = _spec(name)
+    _compare(lambda: SimulatedUser(spec.persona, spec.intent, STYLES), kind, 3, views, 7)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_time_based_intent_and_the_plain_python_step_give_the_same_bits(
+    kind: str, views: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A time-based intent (the request read at ``t``), and the plain-Python step (numba
+    hidden), take the step by step calls inside ``see_and_act``: the same bits."""
+    timed = StepsIntent(
+        "timed", "", basis="time", points=(0.0, 1.5), styles=((0.004, 0.0), (0.008, 0.3))
+    )
+    persona = load_persona("careful")
+    _compare(lambda: SimulatedUser(persona, timed, STYLES), kind, 5, views, 11)
+    monkeypatch.setattr(simulated_user, "compiled_step", lambda: None)
+    spec = _spec("compensating")
+    plain = SimulatedUser(spec.persona, spec.intent, STYLES)
+    plain.reset(1, kind, 0.05)
+    assert plain._state is None
+    _compare(lambda: SimulatedUser(spec.persona, spec.intent, STYLES), kind, 1, views, 5)
+
+
+def test_see_and_act_reads_only_the_info_a_person_sees(views: Any) -> None:
+    """The one-call step reads the info's progress, brush position, tilt, gap and window, as
+    ``Seen.from_info`` does: an info with only those gives the same bits."""
+    spec = _spec("compensating")
+    keep = ("progress", "tip_xy", "pitch", "lift", "view")
+    trimmed = [(t, {k: info[k] for k in keep if k in info}) for t, info in views]
+    a, b = (SimulatedUser(spec.persona, spec.intent, STYLES) for _ in range(2))
+    for u in (a, b):
+        u.reset(2, "sliders", 0.05)
+    for (t, info), (_, small) in zip(views, trimmed, strict=True):
+        assert _bits(a.see_and_act(t, info)) == _bits(b.see_and_act(t, small))
+    assert _state(a) == _state(b)
