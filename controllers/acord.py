@@ -33,6 +33,7 @@ from acord_bench.policies.serving import (
 
 if TYPE_CHECKING:
     from acord_bench.policies.actor_kernels import PlainStep
+    from acord_bench.policies.head_step_kernels import HeadStep
     from acord_bench.policies.serving import ActorRun, DeterministicActor
 
 __all__ = ["AcordController"]
@@ -76,6 +77,7 @@ class AcordController(Controller):
         # the served step's one compiled call (None: none), its raw observation's shape,
         # and whether act zeroes its x-y (a four-axis policy under the paper protocol)
         self._plain: PlainStep | None = None
+        self._ruled: HeadStep | None = None
         self._shape: tuple[int, ...] = (self._base_dim,)
         self._zero_xy = False
         # k, the slider positions: an array, or None where the served forward pass's input
@@ -116,7 +118,7 @@ class AcordController(Controller):
         if step is None:
             step = self._serving[controls_xy] = PolicyStep(head.start(), self.actor.run())
         self._head, self._run, self._step = step.head, step.run, step
-        self._plain, self._shape = step._plain, (self._base_dim,)
+        self._plain, self._ruled, self._shape = step._plain, step._ruled, (self._base_dim,)
         self._zero_xy = not controls_xy and step._plain is not None and len(step._plain.low) == 4
         return step
 
@@ -196,6 +198,44 @@ class AcordController(Controller):
                     assert head is not None  # set with self._plain
                     head.rules.touched = True
                 if self._zero_xy:
+                    command[0] = command[1] = 0.0  # the env's painting policy moves x-y here
+                return command
+        ruled = self._ruled
+        if (
+            ruled is not None
+            and type(obs) is np.ndarray
+            and obs.dtype is _F32
+            and obs.shape == self._shape
+            and type(user_input) is np.ndarray
+            and user_input.dtype is _F64
+            and user_input.shape == (2,)
+        ):
+            # A policy with tracing rules: the rules show the observation, then one compiled
+            # call (head_step_kernels.serve_head_sliders: k written, then PolicyStep's own
+            # step), for a reading in [0, 1] already (so in range as float32 too: the
+            # rounding keeps order, and 0 and 1 are float32 values).
+            u0, u1 = user_input.tolist()
+            if 0.0 <= u0 <= 1.0 and 0.0 <= u1 <= 1.0:
+                head = self._head
+                assert head is not None  # set with self._ruled
+                rules = head.rules
+                shown = rules.show(obs)  # obs itself where the rules change nothing
+                command = np.empty(4, np.float32)
+                ruled.sliders(
+                    ruled.plan,
+                    ruled.head,
+                    ruled.factors,
+                    ruled.low,
+                    ruled.span,
+                    ruled.floats,
+                    shown,
+                    command,
+                    rules.settle_first and not rules.touched,  # rules.holds_xy
+                    user_input,
+                    self._base_dim,
+                )
+                self._k = None  # k: what the input's slots hold now
+                if not self.controls_xy:
                     command[0] = command[1] = 0.0  # the env's painting policy moves x-y here
                 return command
         return self._act(obs, user_input)

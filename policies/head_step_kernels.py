@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from acord_bench.policies.actor import ActorRun
     from acord_bench.policies.head import HeadRun
 
-__all__ = ["HeadStep", "head_step", "serve_head"]
+__all__ = ["HeadStep", "head_step", "serve_head", "serve_head_sliders"]
 
 #: A head step's ``head`` plan (int64): the addresses of ``sgemm_`` and ``vtanh``, the
 #: command's flags, where the observation holds the first waypoint offset and the previous
@@ -126,6 +126,28 @@ def serve_head(
     command[0], command[1], command[2], command[3] = a0, a1, a2, a3
 
 
+@njit(cache=True, nogil=True)
+def serve_head_sliders(
+    plan: np.ndarray,
+    head: np.ndarray,
+    factors: np.ndarray,
+    low: np.ndarray,
+    span: np.ndarray,
+    floats: np.ndarray,
+    shown: np.ndarray,
+    command: np.ndarray,
+    hold_xy: bool,
+    sliders: np.ndarray,
+    at: int,
+) -> None:
+    """ACORD's step: the two float64 ``sliders`` rounded to float32 (as ``astype`` rounds)
+    written into the network input at ``at`` and ``at + 1``, then :func:`serve_head`."""
+    x = _floats_at(plan[0, 2])
+    x[at] = np.float32(sliders[0])
+    x[at + 1] = np.float32(sliders[1])
+    serve_head(plan, head, factors, low, span, floats, shown, command, hold_xy)
+
+
 @dataclass(frozen=True)
 class HeadStep:
     """What :func:`serve_head` takes for one running head and forward pass: the pass's plan
@@ -142,6 +164,7 @@ class HeadStep:
     low: np.ndarray = field(init=False, repr=False, compare=False)
     span: np.ndarray = field(init=False, repr=False, compare=False)
     serve: Callable[..., None] = field(init=False, repr=False, compare=False)
+    sliders: Callable[..., None] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         c = self.compiled
@@ -149,6 +172,7 @@ class HeadStep:
         object.__setattr__(self, "low", c.low)
         object.__setattr__(self, "span", c.span)
         object.__setattr__(self, "serve", serve_head)
+        object.__setattr__(self, "sliders", serve_head_sliders)
 
     def __call__(self, shown: np.ndarray, command: np.ndarray, hold_xy: bool) -> None:
         """:func:`serve_head` on ``shown`` (flat float32 of :attr:`shape`) into ``command``."""
