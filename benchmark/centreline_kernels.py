@@ -150,16 +150,19 @@ def centre_pixels(
                     if dr * dr + dc * dc <= reach * reach and 0 <= r < height and 0 <= c < width:
                         candidate[r, c] = True
     limit = radius + 1e-9
+    near = limit * (1 + 1e-9) + 1e-9  # a row this far off holds no pixel within the limit
     for q in range(k):
         cr, cc = centres[q, 0], centres[q, 1]
         r0 = math.floor(cr)
         c0 = math.floor(cc)
         asked = outside and not (0 <= r0 < height and 0 <= c0 < width)
         for r in range(max(r0 - reach, 0), min(r0 + reach + 1, height)):
+            dr = (r + 0.5) - cr
+            if abs(dr) > near:  # then sqrt(dr * dr + dc * dc) > limit for every dc
+                continue
             for c in range(max(c0 - reach, 0), min(c0 + reach + 1, width)):
                 if out[r, c] or (asked and not candidate[r, c]):
                     continue
-                dr = (r + 0.5) - cr
                 dc = (c + 0.5) - cc
                 if math.sqrt(dr * dr + dc * dc) <= limit:
                     out[r, c] = True
