@@ -32,9 +32,7 @@ from acord_bench.policies.serving import (
 )
 
 if TYPE_CHECKING:
-    from acord_bench.policies.actor_kernels import PlainStep
-    from acord_bench.policies.head_step_kernels import HeadStep
-    from acord_bench.policies.serving import ActorRun, DeterministicActor
+    from acord_bench.policies.serving import ActorRun, DeterministicActor, HeadStep, PlainStep
 
 __all__ = ["AcordController"]
 

@@ -32,8 +32,7 @@ from acord_bench.policies.serving import (
 )
 
 if TYPE_CHECKING:
-    from acord_bench.policies.actor_kernels import PlainStep
-    from acord_bench.policies.serving import ActorRun, DeterministicActor
+    from acord_bench.policies.serving import ActorRun, DeterministicActor, PlainStep
 from acord_bench.scenarios.styles import Style, load_styles
 
 __all__ = ["StyleLibraryController"]

@@ -83,10 +83,12 @@ __all__ = [
     "ActorRun",
     "DeterministicActor",
     "HeadRun",
+    "HeadStep",
     "HeldDecision",
     "NetworkRun",
     "PolicyCommand",
     "PolicyHead",
+    "PlainStep",
     "PolicyStep",
     "TracingRules",
     "acord_policy_name",
@@ -173,11 +175,20 @@ _TORCH_NAMES = ("ACTIVATIONS", "ActorRun", "DeterministicActor", "load_tensors",
 
 
 def __getattr__(name: str) -> Any:
-    # The actor's names, from the module that imports torch, only when asked for.
+    # The actor's names, from the module that imports torch, only when asked for; the
+    # compiled steps' types, from the modules that import numba, likewise.
     if name in _TORCH_NAMES:
         from acord_bench.policies import actor
 
         return getattr(actor, name)
+    if name == "PlainStep":
+        from acord_bench.policies.actor_kernels import PlainStep
+
+        return PlainStep
+    if name == "HeadStep":
+        from acord_bench.policies.head_step_kernels import HeadStep
+
+        return HeadStep
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
