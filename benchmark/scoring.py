@@ -202,22 +202,14 @@ def _tables(p: BoolRaster, pad: int, template: Template, kernels: ModuleType) ->
     right, so that every run counts in whole vectors) and the table's top left pixel."""
     r0, c0 = template.low[0] - pad, template.low[1] - pad
     r1, c1 = template.high[0] + pad, template.high[1] + pad
-    piece = np.zeros((r1 - r0 + 2, c1 - c0 + 2 + kernels.LANES), dtype=np.uint8)
-    h, w = p.shape
-    top, left, bottom, right = max(r0, 0), max(c0, 0), min(r1 + 2, h), min(c1 + 2, w)
-    if top < bottom and left < right:
-        piece[top - r0 : bottom - r0, left - c0 : right - c0] = p[top:bottom, left:right]
+    shape = (r1 - r0 + 2, c1 - c0 + 2 + kernels.LANES)
     # uint16 counts are exact below 2^16 template pixels (scoring_kernels.runs_best)
-    small = max(piece.shape) < 2**16 and len(template.points) < 2**16
+    small = max(shape) < 2**16 and len(template.points) < 2**16
     counts = np.uint16 if small else np.int32
-    rows = np.empty((piece.shape[0], piece.shape[1] + 1), counts)
-    cols = np.empty((piece.shape[0] + 1, piece.shape[1]), counts)
-    return (
-        kernels.row_prefix_into(piece, rows),
-        kernels.col_prefix_into(piece, cols),
-        int(r0),
-        int(c0),
-    )
+    rows = np.empty((shape[0], shape[1] + 1), counts)
+    cols = np.empty((shape[0] + 1, shape[1]), counts)
+    kernels.piece_prefixes(p.view(np.uint8), r0, c0, c1 - c0 + 2, rows, cols)
+    return rows, cols, int(r0), int(c0)
 
 
 #: ``search(angles, base, reach, best, settle)``: the best (count, angle, drow, dcol) of

@@ -63,6 +63,39 @@ def col_prefix_into(padded: np.ndarray, out: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
+def piece_prefixes(
+    paint: np.ndarray, top: int, left: int, wide: int, rows: np.ndarray, cols: np.ndarray
+) -> None:
+    """Fills ``rows`` and ``cols`` with :func:`row_prefix_into` and :func:`col_prefix_into` of
+    the piece of ``paint`` (0/1 bytes) whose pixel ``(0, 0)`` is the painting's ``(top,
+    left)`` (``rows.shape[0]`` by ``cols.shape[1]``; zero outside the painting and from column
+    ``wide`` on), in one pass and without the piece."""
+    h, w = paint.shape
+    height, width = cols.shape[0] - 1, cols.shape[1]
+    lo, hi = min(max(-left, 0), wide), min(max(w - left, 0), wide)  # the painting's columns
+    cols[0, :] = 0
+    for r in range(height):
+        acc = 0
+        rows[r, 0] = 0
+        if 0 <= top + r < h and lo < hi:
+            line = paint[top + r, left + lo : left + hi]
+            for c in range(lo):
+                rows[r, c + 1] = 0
+                cols[r + 1, c] = cols[r, c]
+            for c in range(lo, hi):
+                value = line[c - lo]
+                acc += value
+                rows[r, c + 1] = acc
+                cols[r + 1, c] = cols[r, c] + value
+            for c in range(hi, width):
+                rows[r, c + 1] = acc
+                cols[r + 1, c] = cols[r, c]
+        else:
+            rows[r, 1:] = 0
+            cols[r + 1, :] = cols[r, :]
+
+
+@njit(cache=True, nogil=True)
 def _sources(
     d_row: np.ndarray,
     d_col: np.ndarray,

@@ -462,3 +462,42 @@ def test_every_angle_in_one_call_is_each_angle_in_turn(
                 break
     want = scoring._best(candidates) if candidates else (-1, 0.0, 0, 0)
     assert tuple(got) == want
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    h=st.integers(1, 30),
+    w=st.integers(1, 30),
+    top=st.integers(-12, 35),
+    left=st.integers(-12, 35),
+    height=st.integers(1, 25),
+    wide=st.integers(0, 25),
+    extra=st.integers(0, 17),
+    seed=st.integers(0, 2**32 - 1),
+    dtype=st.sampled_from([np.uint16, np.int32]),
+)
+def test_the_piece_tables_in_one_pass_are_those_of_the_piece(
+    h: int, w: int, top: int, left: int, height: int, wide: int, extra: int, seed: int, dtype: type
+) -> None:
+    """``piece_prefixes`` (the search's prefix tables read from the painting itself) gives
+    ``row_prefix_into`` and ``col_prefix_into`` of the piece cut as before: the painting at
+    ``(top, left)`` on, zero outside it and in the ``extra`` columns past ``wide``."""
+    from acord_bench import scoring
+
+    kernels = scoring._kernels()
+    if kernels is None:
+        pytest.skip("numba is not installed: the compiled search is not used here")
+    paint = np.random.default_rng(seed).random((h, w)) < 0.5
+    width = wide + extra
+    piece = np.zeros((height, width), dtype=np.uint8)
+    for r in range(height):
+        for c in range(wide):
+            if 0 <= top + r < h and 0 <= left + c < w:
+                piece[r, c] = paint[top + r, left + c]
+    rows = np.full((height, width + 1), 7, dtype=dtype)
+    cols = np.full((height + 1, width), 7, dtype=dtype)
+    kernels.piece_prefixes(paint.view(np.uint8), top, left, wide, rows, cols)
+    want_rows = kernels.row_prefix_into(piece, np.empty((height, width + 1), dtype=dtype))
+    want_cols = kernels.col_prefix_into(piece, np.empty((height + 1, width), dtype=dtype))
+    assert np.array_equal(rows, want_rows)
+    assert np.array_equal(cols, want_cols)
