@@ -230,6 +230,8 @@ def rollout(
                 user_input = user.act(Seen.from_info(t, info))
             else:
                 user_input = user.act(Seen(t, 0.0, 0.0, 0.0, 0.0))
+        if painting and type(info) is dict:  # seen: no need to cut its view (env_view)
+            info.pop("view", None)
         if timed:
             now = perf()
             spent_user += now - clock

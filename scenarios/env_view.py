@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import sys
 from functools import cache
+from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from acord_bench.scenarios.perception import CanvasWindow, canvas_window
+from acord_bench.kernel_loader import load_kernels
+from acord_bench.scenarios.perception import WINDOW_RADIUS, CanvasWindow, canvas_window, window_of
 
 if TYPE_CHECKING:
     from acord_bench.scenarios.canvas import Canvas
@@ -49,8 +51,17 @@ class StepView(CanvasWindow):
         source = self.__dict__.pop("_source", None) if name in _FIELDS else None
         if source is None:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        canvas, template, tip = source
-        self.__dict__.update(canvas_window(canvas, template, tip).__dict__)
+        canvas, template, (tx, ty) = source
+        kernels = _kernels() if template is not None else None
+        if kernels is None:
+            window = canvas_window(canvas, template, (tx, ty))
+        else:  # the compiled cut, as the compiled brush step made it
+            res = canvas.resolution
+            both, r0, c0 = kernels.cut_around(
+                canvas.paint, template, canvas.x_max, canvas.y_max, res, tx, ty, WINDOW_RADIUS
+            )
+            window = window_of(canvas, both[0], both[1], r0, c0)
+        self.__dict__.update(window.__dict__)
         return self.__dict__[name]
 
     def __reduce__(self) -> tuple[Any, ...]:
@@ -60,6 +71,11 @@ class StepView(CanvasWindow):
     def cut(self) -> bool:
         """Whether the copies are made (read, or settled while held)."""
         return "_source" not in self.__dict__
+
+
+def _kernels() -> ModuleType | None:
+    """The compiled cut (:mod:`.window_kernels`), or None where the numpy one runs."""
+    return load_kernels("acord_bench.scenarios.window_kernels")
 
 
 def settle(view: StepView) -> None:

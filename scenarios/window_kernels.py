@@ -108,3 +108,21 @@ def cut_window(
         _copy_bytes(out, i * w, paint, start, w)
         _copy_bytes(out, (h + i) * w, template, start, w)
     return out
+
+
+@njit(cache=True, nogil=True)
+def cut_around(
+    paint: np.ndarray,
+    template: np.ndarray,
+    x_max: float,
+    y_max: float,
+    res: float,
+    x: float,
+    y: float,
+    radius: float,
+) -> tuple[np.ndarray, int, int]:
+    """:func:`window_box` and :func:`cut_window` in one call: the (2, rows, columns) copies
+    of ``paint`` and ``template`` within ``radius`` of (``x``, ``y``), and the first row and
+    column (:func:`.perception.window_of` makes the window of them)."""
+    r0, r1, c0, c1 = window_box(paint.shape, x_max, y_max, res, x, y, radius)
+    return cut_window(paint, template, r0, r1, c0, c1), r0, c0
