@@ -1,7 +1,7 @@
 """Record which kernels Python calls, with which argument types: the list
 :mod:`.warmup` compiles (:mod:`.kernel_signatures`, written by this module).
 
-``python -m acord_bench.sweep.warmup_record`` runs :data:`COVERING` (every built-in
+``python -m acord_bench.sweep.warmup_record`` runs :func:`covering` (every built-in
 controller on the four built-in protocols) in a child process whose numba cache is an empty
 folder of its own, so every kernel compiles there; each compile a Python call started (not
 a kernel's callee, which compiles with it) is one :class:`~.warmup.KernelCall`, with the CPU
@@ -22,22 +22,44 @@ from typing import Any
 
 from acord_bench.sweep.warmup import PACKAGE, KernelCall, numba_type
 
-#: The episodes whose kernel calls are recorded: (controller, scenario, user, protocol).
-COVERING: tuple[tuple[str, str, str, str], ...] = tuple(
-    (controller, "heart", user, protocol)
-    for protocol in ("paper", "paper-dynamic", "open", "open-dynamic")
-    for controller in ("tracer", "shared_autonomy", "acord", "library")
-    for user in ("steady", "steps")
-)
+#: One episode whose kernel calls are recorded: (controller, scenario, user, protocol, seed).
+Episode = tuple[str, str, str, str, int]
+
+#: The controllers and the protocols recorded: every built-in one.
+CONTROLLERS = ("tracer", "shared_autonomy", "acord", "library")
+PROTOCOLS = ("paper", "paper-dynamic", "open", "open-dynamic")
+
+
+def covering() -> list[Episode]:
+    """The episodes whose kernel calls are recorded: every built-in controller with every
+    built-in user on the paper protocol (heart), on the house too with one user, and with
+    two users and two seeds on each other protocol: a kernel's types can depend on the path
+    an episode takes (a stamp the brush step leaves to Python, say)."""
+    from acord_bench.scenarios.users import builtin_users
+
+    episodes: list[Episode] = [
+        (c, "heart", u, "paper", 0) for c in CONTROLLERS for u in builtin_users()
+    ]
+    episodes += [(c, "house", "steady", "paper", 0) for c in CONTROLLERS]
+    episodes += [
+        (c, "heart", u, p, seed)
+        for p in PROTOCOLS[1:]
+        for c in CONTROLLERS
+        for u in ("steady", "steps")
+        for seed in (0, 1)
+    ]
+    return episodes
+
 
 #: The module :func:`write` writes.
 TARGET = Path(os.path.realpath(__file__)).with_name("kernel_signatures.py")
 
 
-def record_here(episodes: tuple[tuple[str, str, str, str], ...] = COVERING) -> list[KernelCall]:
-    """Run ``episodes`` (seed 0) in this process and return each kernel compile a Python
-    call started, in the order they came, once per kernel and types. Only a cold cache
-    shows them all: :func:`record` runs this in a child with an empty one."""
+def record_here(episodes: list[Episode] | None = None) -> list[KernelCall]:
+    """Run ``episodes`` (by default :func:`covering`) in this process and return each
+    kernel compile a Python call started, in the order they came, once per kernel and
+    types. Only a cold cache shows them all: :func:`record` runs this in a child with an
+    empty one."""
     from numba.core import event
 
     from acord_bench.rollout import run_episode
@@ -65,8 +87,8 @@ def record_here(episodes: tuple[tuple[str, str, str, str], ...] = COVERING) -> l
     recorder = Recorder()
     event.register("numba:compile", recorder)
     try:
-        for controller, scenario, user, protocol in episodes:
-            run_episode(controller, scenario, user, 0, protocol=protocol, trace="scored")
+        for controller, scenario, user, protocol, seed in episodes or covering():
+            run_episode(controller, scenario, user, seed, protocol=protocol, trace="scored")
     finally:
         event.unregister("numba:compile", recorder)
     return [KernelCall(m, f, a, round(c, 2)) for (m, f, a), c in found.items()]

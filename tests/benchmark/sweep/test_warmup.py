@@ -21,8 +21,11 @@ needs_numba = pytest.mark.skipif(
     reason="numba missing or ACORD_BENCH_NUMPY_KERNELS set: nothing is compiled",
 )
 
-#: What a fresh process runs to see which kernels real episodes compile after a warm-up in
-#: the same process: every kernel dispatcher's overloads before and after the episodes.
+#: What a fresh process runs to see what real episodes do after a warm-up in the same
+#: process: the recorded kernels called with types not recorded (a caller's types changed),
+#: and any kernel compiled (neither warmed nor in numba's cache: a kernel Python now calls
+#: that is not recorded). A callee loaded from the cache on its own first Python call is
+#: neither (its caller's warm-up compiled it into the cache).
 AFTER_WARM_UP = """
 import json, sys
 from importlib import import_module
@@ -32,30 +35,38 @@ from acord_bench.sweep.warmup import recorded_calls, warm_group
 
 calls = recorded_calls()
 warm_group(calls)
+recorded = {(c.module, c.function) for c in calls}
 modules = sorted({c.module for c in calls})
 
-def overloads():
+def state():
     return {
-        f"{m}.{name}{sig}"
+        (m, name): (set(d.overloads), sum(d.stats.cache_misses.values()))
         for m in modules
         for name, d in vars(import_module(m)).items()
         if isinstance(d, CPUDispatcher)
-        for sig in d.overloads
     }
 
-before = overloads()
-for controller, scenario, user, protocol in json.loads(sys.argv[1]):
-    run_episode(controller, scenario, user, 3, protocol=protocol, trace="scored")
-print(json.dumps(sorted(overloads() - before)))
+before = state()
+for controller, scenario, user, protocol, seed in json.loads(sys.argv[1]):
+    run_episode(controller, scenario, user, seed, protocol=protocol, trace="scored")
+drift, compiled = [], []
+for key, (sigs, misses) in state().items():
+    old_sigs, old_misses = before.get(key, (set(), 0))
+    new = sorted(str(s) for s in sigs - old_sigs)
+    if key in recorded and new:
+        drift.append(f"{key[0]}.{key[1]} called with {new}")
+    if misses > old_misses:
+        compiled.append(f"{key[0]}.{key[1]} compiled for {new}")
+print(json.dumps([drift, compiled]))
 """
 
-#: A few episodes whose kernels cover every kind of call a sweep makes (each controller,
-#: the kinematic and the dynamic arm); the slow test runs the recorder's whole list.
+#: A few of the recorded episodes (each controller, the kinematic and the dynamic arm):
+#: their calls must be in the record as it is now; the slow test runs the whole list.
 FEW = [
-    ["tracer", "heart", "steady", "paper"],
-    ["shared_autonomy", "heart", "steps", "paper"],
-    ["acord", "heart", "steady", "paper"],
-    ["tracer", "heart", "steady", "paper-dynamic"],
+    ["tracer", "heart", "steady", "paper", 0],
+    ["shared_autonomy", "heart", "steps", "paper", 0],
+    ["acord", "heart", "steady", "paper", 0],
+    ["library", "heart", "steps", "paper-dynamic", 1],
 ]
 
 
@@ -135,10 +146,10 @@ def test_the_cache_folder_is_read_where_numba_writes(tmp_path: Path) -> None:
 
 @needs_numba
 def test_real_episodes_after_a_warm_up_compile_nothing_more() -> None:
-    new = json.loads(_run(AFTER_WARM_UP, json.dumps(FEW)))
-    assert new == [], (
-        "these kernel calls are not in acord_bench/sweep/kernel_signatures.py (a caller's "
-        "argument types changed?): run python -m acord_bench.sweep.warmup_record\n" + "\n".join(new)
+    drift, compiled = json.loads(_run(AFTER_WARM_UP, json.dumps(FEW)))
+    assert (drift, compiled) == ([], []), (
+        "kernel calls not in acord_bench/sweep/kernel_signatures.py (new types, new "
+        "kernels): run python -m acord_bench.sweep.warmup_record\n" + "\n".join(drift + compiled)
     )
 
 
@@ -147,14 +158,15 @@ def test_real_episodes_after_a_warm_up_compile_nothing_more() -> None:
 def test_warm_up_command_fills_an_empty_cache_that_every_recorded_episode_uses(
     tmp_path: Path,
 ) -> None:
-    from acord_bench.sweep.warmup_record import COVERING
+    from acord_bench.sweep.warmup_record import covering
 
     env = {"NUMBA_CACHE_DIR": str(tmp_path)}
     out = _run("from acord_bench.cli import main; main(['warm-up', '--workers', '2'])", env=env)
     calls = recorded_calls()
     assert f"{len(calls)} of {len(calls)} kernels compiled" in out
-    new = json.loads(_run(AFTER_WARM_UP, json.dumps(COVERING), env=env))
-    assert new == [], "\n".join(new)
+    # an empty cache warmed: every kernel any recorded episode runs is in it
+    drift, compiled = json.loads(_run(AFTER_WARM_UP, json.dumps(covering()), env=env))
+    assert (drift, compiled) == ([], []), "\n".join(drift + compiled)
     out = _run("from acord_bench.cli import main; main(['warm-up', '--workers', '1'])", env=env)
     assert f"0 of {len(calls)} kernels compiled, {len(calls)} already in the cache" in out
 
