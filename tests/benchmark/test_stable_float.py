@@ -64,7 +64,7 @@ def test_left_sum_is_3_11_sum_bit_for_bit(values: list[float]) -> None:
 
 @native
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(-1e30, 1e30, width=32), max_size=16))
+@given(st.lists(st.floats(-(2.0**100), 2.0**100, width=32), max_size=16))
 def test_left_sum_of_numpy_floats_is_3_11_sum(values: list[float]) -> None:
     """numpy scalars add through their own ``__add__`` in both (the type is kept too)."""
     items = list(np.asarray(values, dtype=np.float32)) + [np.float64(0.1)]
