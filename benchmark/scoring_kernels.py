@@ -11,7 +11,9 @@ house's walls). The runs depend on the template and the angle only, so
 :mod:`acord_bench.scoring_templates` keeps them for the next painting. Every template pixel
 is in exactly one run, so the count is the same integer for every shift as the numpy
 gather's sum (``tests/benchmark/test_consistency_equivalence.py`` holds the two searches
-equal on random and real paintings), at a few per cent of its work for a 1.5 mm line.
+equal on random and real paintings), at a few per cent of its work for a 1.5 mm line. A
+stage of the search, all its angles, is one call (:func:`grid_best`, the runs packed end to
+end); the prefix tables are read from the painting itself (:func:`piece_prefixes`).
 
 The rotation is computed as ``scoring._rotated_sources`` computes it (the same floating-point
 operations in the same order, ``np.rint``), so the sources are the same pixels.
