@@ -199,12 +199,14 @@ class RewardRelabeler:
     ) -> torch.Tensor:
         """:meth:`__call__` on a replay buffer's rows as numpy arrays (features and k (B, m)
         float32; failure (B,) bool; env reward, progress, penalty (B,) float32), the same
-        numbers to the bit, by a shorter way where the discriminators are on the CPU: the
-        masks and their shares are numpy's (a share of n flags is the float32 quotient of
-        two whole numbers, as torch's mean makes it), and a term that changes no row (no
-        failure in the batch, no step without progress, every penalty +0) is not applied, and
-        W is computed only for the rows whose reward uses it
-        (:meth:`~acord_bench.policies.discriminator.DiscriminatorSet.predict_rows`)."""
+        numbers to the bit, by a shorter way where the discriminators are on the CPU: W is
+        computed only for the rows whose reward uses it
+        (:meth:`~acord_bench.policies.discriminator.DiscriminatorSet.predict_rows`); Eq. 2's
+        arithmetic (differences, sums, products, choices, each one IEEE operation in numpy
+        as in torch) is numpy's but for the logarithm and the mean over features (torch's,
+        as in :meth:`AcordReward.compute`); the masks and their shares are numpy's (a share
+        of n flags is the float32 quotient of two whole numbers, as torch's mean makes it);
+        the batch's mean reward is torch's."""
         n = len(failure)
         if self.discriminators.device.type != "cpu" or n > _EXACT_COUNT:
             return self(
@@ -212,31 +214,30 @@ class RewardRelabeler:
                 penalty=torch.from_numpy(penalty),
             )
         no_progress = progress <= 0
-        with torch.inference_mode():
-            # A failure's reward is its env reward and a step without progress gets -c: W
-            # of those rows is never used.
-            prediction = self.discriminators.predict_rows(features, ~(no_progress | failure))
-            reward = self.reward._match(prediction, torch.from_numpy(k))
-            # x - (+0.0) is x for every x; -0.0 would turn a -0.0 into +0.0.
-            if penalty.any() or np.signbit(penalty).any():
-                reward = reward - torch.from_numpy(penalty).reshape(reward.shape)
-            if no_progress.any():
-                reward = reward.masked_fill(
-                    torch.from_numpy(no_progress), -self.reward.progress_penalty
-                )
-            if failure.any():
-                reward = torch.where(
-                    torch.from_numpy(failure),
-                    self.reward._on_failure(torch.from_numpy(env_reward)),
-                    reward,
-                )
-            mean = float(reward.mean())
+        # A failure's reward is its env reward and a step without progress gets -c: W of
+        # those rows is never used.
+        prediction = self.discriminators.predict_rows(features, ~(no_progress | failure))
+        error = np.abs(prediction - k)
+        error += self.reward.log_eps  # a Python float: float32 arithmetic, as torch's
+        with torch.inference_mode():  # the logarithm and the mean over features: torch's
+            log_mean = torch.log(torch.from_numpy(error)).mean(dim=-1).numpy()
+        match = -log_mean
+        if self.reward.discriminator_scale != 1.0:
+            match = self.reward.discriminator_scale * match
+        reward = match - penalty
+        reward[no_progress] = -self.reward.progress_penalty
+        if failure.any():
+            on_failure = env_reward
+            if self.reward.failure_scale != 1.0:
+                on_failure = self.reward.failure_scale * env_reward
+            reward = np.where(failure, on_failure, reward)
+        rewards = torch.from_numpy(reward)
         self._add_stats(
-            mean,
+            float(rewards.mean()),
             _share(int(np.count_nonzero(failure)), n),
             _share(int(np.count_nonzero(no_progress)), n),
         )
-        return reward.clone()
+        return rewards
 
     def _add_stats(self, reward_mean: float, failure_frac: float, no_progress_frac: float) -> None:
         sums = self._sums

@@ -173,15 +173,15 @@ class BehaviorParameterWrapper(gym.Wrapper):
         if self.is_failure is not None:
             failure = bool(self.is_failure(obs, float(reward), terminated, truncated, info))
         penalty = 0.0
-        act = np.asarray(action, dtype=float).reshape(-1)
         if self.smoothness > 0 and self.smooth_axes:
+            act = np.array(action, dtype=float).reshape(-1)  # a copy, kept for the next step
             previous = np.zeros_like(act) if self._last_action is None else self._last_action
             penalty = self.smoothness * float(
                 np.mean(np.abs(act[self.smooth_axes] - previous[self.smooth_axes]))
             )
+            self._last_action = act
         if self.shaping_penalty is not None:
             penalty += float(self.shaping_penalty(self.env))
-        self._last_action = act.copy()
         info[INFO_KEY] = {
             "k": self._k.copy(),
             "features": np.array([f.value(obs, info) for f in self.features], np.float32),

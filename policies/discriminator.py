@@ -33,11 +33,9 @@ __all__ = [
 ]
 
 
-#: Rows a discriminator batch is computed in multiples of by :meth:`DiscriminatorSet.
-#: predict_rows`: torch's elementwise loops take two SIMD vectors a step (16 float32 on
-#: AVX2, 32 on AVX-512) and the remainder one number at a time, by other code (the output's
-#: sigmoid, one number per row, could differ in its last bit), so a batch of whole blocks
-#: has no remainder.
+#: :meth:`DiscriminatorSet.predict_rows` computes batches of whole blocks of this many rows:
+#: torch's elementwise loops take two SIMD vectors a step (16 float32 on AVX2, 32 on
+#: AVX-512) and a remainder by scalar code, whose sigmoid could differ in its last bit.
 ROW_BLOCK = 32
 #: Equal intervals of a feature's declared range over which the ``min_slope`` floor holds.
 SLOPE_INTERVALS = 10
@@ -306,6 +304,10 @@ class DiscriminatorSet(nn.Module):
             ]
         else:
             inputs = normalised.unsqueeze(-1).unbind(0)
+        return self._forward_inputs(inputs)
+
+    def _forward_inputs(self, inputs: Sequence[torch.Tensor]) -> torch.Tensor:
+        """:meth:`_predict`'s layers on each feature's normalised column (B, 1)."""
         columns = []
         for x, layers in zip(inputs, self._layers(), strict=True):
             *hidden, (weight_t, bias) = layers
@@ -314,25 +316,33 @@ class DiscriminatorSet(nn.Module):
             columns.append(torch.addmm(bias, x, weight_t).sigmoid_())
         return torch.cat(columns, dim=-1)
 
-    def predict_rows(self, features: np.ndarray, needed: np.ndarray) -> torch.Tensor:
-        """:meth:`forward` without gradients for a batch (B, m) of which only the rows flagged
-        in ``needed`` (B,) are used: those rows come back with the bits the whole batch gives
-        them, the others as 0. Only the needed rows are computed, in a batch padded to whole
-        :data:`ROW_BLOCK` rows (for a batch of whole blocks), where that batch gives each row
-        what the whole batch does: every row's arithmetic is its own, but a matrix product's
-        kernel may depend on the row count, so each (batch, rows computed, threads, dtype) is
-        probed once per process against the whole batch, and where any bit differs the whole
-        batch is computed from then on."""
+    def predict_rows(self, features: np.ndarray, needed: np.ndarray) -> np.ndarray:
+        """:meth:`forward` without gradients of a batch (B, m) whose rows flagged in ``needed``
+        come back with the whole batch's bits, the others as 0. Only those rows are computed
+        (normalised by numpy: IEEE arithmetic, as torch's), padded to whole :data:`ROW_BLOCK`
+        rows: each row's arithmetic is its own, but a matrix product's kernel may depend on
+        the row count, so each (batch, rows, threads, dtype) is probed once per process
+        against :meth:`_predict` of the whole batch; where a bit differs, whole batches."""
+        with torch.inference_mode():
+            return self._predict_rows(features, needed)
+
+    def _predict_rows(self, features: np.ndarray, needed: np.ndarray) -> np.ndarray:
         rows = np.flatnonzero(needed)
         n, size = len(features), -(-len(rows) // ROW_BLOCK) * ROW_BLOCK
         if n % ROW_BLOCK or size >= n:
-            return self._predict(torch.from_numpy(features))
+            return self._predict(torch.from_numpy(features)).numpy()
         out = np.zeros(features.shape, features.dtype)
         if size == 0:
-            return torch.from_numpy(out)
+            return out
         padded = np.zeros(size, np.intp)  # padding: copies of row 0, computed and dropped
         padded[: len(rows)] = rows
-        part = self._predict(torch.from_numpy(features.take(padded, axis=0))).numpy()
+        part = features.take(padded, axis=0)
+        normalised = self._normalise_rows(part)
+        if normalised is None:
+            part = self._predict(torch.from_numpy(part)).numpy()
+        else:
+            inputs = torch.from_numpy(normalised).unsqueeze(-1).unbind(0)
+            part = self._forward_inputs(inputs).numpy()
         key = (n, size, torch.get_num_threads(), features.dtype)
         same = self._row_probes.get(key)
         if same is None:
@@ -341,11 +351,19 @@ class DiscriminatorSet(nn.Module):
             same = bool(np.array_equal(whole[rows].view(bits), part[: len(rows)].view(bits)))
             self._row_probes[key] = same
             if not same:
-                return torch.from_numpy(whole)
+                return whole
         if not same:
-            return self._predict(torch.from_numpy(features))
+            return self._predict(torch.from_numpy(features)).numpy()
         out[rows] = part[: len(rows)]
-        return torch.from_numpy(out)
+        return out
+
+    def _normalise_rows(self, features: np.ndarray) -> np.ndarray | None:
+        """:meth:`_normalise_all` by numpy, (B, m) -> (m, B) C-contiguous (or ``None``)."""
+        if features.dtype not in (np.float32, np.float64):
+            return None
+        low, span, direction = self._normaliser_constants(torch.from_numpy(features[:0]))
+        scaled = 2.0 * (features.T.copy() - low.numpy()) / span.numpy() - 1.0
+        return scaled if direction is None else scaled * direction.numpy()
 
     def _normalise_all(self, features: torch.Tensor) -> torch.Tensor | None:
         """Every feature's :meth:`FeatureDiscriminator.normalise` at once, (B, m) -> (m, B),
@@ -355,6 +373,15 @@ class DiscriminatorSet(nn.Module):
         tensor of the dtype)."""
         if features.dtype not in (torch.float32, torch.float64):
             return None
+        low, span, direction = self._normaliser_constants(features)
+        scaled = 2.0 * (features.t().contiguous() - low) / span - 1.0
+        return scaled if direction is None else scaled * direction
+
+    def _normaliser_constants(
+        self, features: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """Each feature's low, high - low and direction (``None`` where every direction is
+        +1) as a column of ``features``' dtype, made once per dtype."""
         constants = self._normalisers.get(features.dtype)
         if constants is None:
             discs = self._features()
@@ -369,16 +396,13 @@ class DiscriminatorSet(nn.Module):
                 None if all(d == 1.0 for d in directions) else column(directions),
             )
             self._normalisers[features.dtype] = constants
-        low, span, direction = constants
-        scaled = 2.0 * (features.t().contiguous() - low) / span - 1.0
-        return scaled if direction is None else scaled * direction
+        return constants
 
     def _layers(self) -> list[list[tuple[torch.Tensor, torch.Tensor]]]:
         """Every discriminator's :meth:`MonotoneMLP.layers`, each weight transposed (as
-        ``F.linear`` hands it to ``addmm``), made again when a parameter has
-        changed since: an optimiser step or any other in-place change bumps its version; a
-        loaded state (:func:`_forget_layers`) or a move to another device (:meth:`_apply`)
-        drops them."""
+        ``F.linear`` hands it to ``addmm``), made again when a parameter has changed (an
+        optimiser step or other in-place change bumps its version; a loaded state
+        (:func:`_forget_layers`) or a move or cast (:meth:`_apply`) drops them)."""
         cache = self._layers_cache
         if cache is not None:
             parameters, versions, layers = cache
@@ -414,12 +438,15 @@ class DiscriminatorSet(nn.Module):
         for _ in range(gradient_steps):
             prediction = self(features)
             total = prediction.new_zeros(())
+            terms: list[torch.Tensor] = []
             for j in range(m):
                 loss, mse, spread = acord_discriminator_loss(
                     prediction[:, j], k[:, j], self.range_eps
                 )
                 total = total + loss
-                sums[:, j] += torch.stack([loss.detach(), mse.detach(), spread.detach()]).cpu()
+                terms += (loss, mse, spread)
+            with torch.no_grad():  # (loss, mse, range) per feature, one copy a step
+                sums += torch.stack(terms).reshape(m, 3).t().cpu()
             if self.anchor_weight > 0:
                 at_ends = self(self._anchor_x.to(self.device))
                 total = (

@@ -118,6 +118,22 @@ def test_wrapper_appends_k_and_resamples_every_n_steps() -> None:
     assert all(((k >= 0.0) & (k <= 1.0)).all() for k in seen)
 
 
+def test_wrapper_records_the_action_rate_penalty_from_the_last_action_of_the_episode() -> None:
+    env = BehaviorParameterWrapper(LineEnv(horizon=1000), [X], smoothness=2.0, smooth_axes=[0])
+    env.reset(seed=0)
+    penalties = []
+    for a in (0.5, -0.25, -0.25, 1.0):
+        action = np.array([a], np.float32)
+        penalties.append(env.step(action)[4][INFO_KEY]["penalty"])
+        action[0] = 9.0  # the wrapper keeps its own copy of the action it saw
+    assert penalties == [2.0 * 0.5, 2.0 * 0.75, 0.0, 2.0 * 1.25]
+    env.reset(seed=1)  # a new episode starts from a resting action
+    assert env.step(np.array([-0.5], np.float32))[4][INFO_KEY]["penalty"] == 2.0 * 0.5
+    plain = BehaviorParameterWrapper(LineEnv(horizon=1000), [X])
+    plain.reset(seed=0)
+    assert plain.step(np.array([1.0], np.float32))[4][INFO_KEY]["penalty"] == 0.0
+
+
 def test_wrapper_k_stream_is_deterministic_per_seed() -> None:
     first, again, other = _k_sequence(3), _k_sequence(3), _k_sequence(4)
     np.testing.assert_array_equal(np.array(first), np.array(again))

@@ -4,6 +4,8 @@ bit, as the plain forward with gradients and numpy's indexing by two arrays."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pytest
 import torch
@@ -199,7 +201,7 @@ def test_predicting_some_rows_gives_them_the_whole_batchs_bits(
     needed = rng.uniform(size=batch) < share
     with torch.inference_mode():
         whole = discriminators(torch.from_numpy(features)).numpy()
-        some = discriminators.predict_rows(features, needed).numpy()
+        some = discriminators.predict_rows(features, needed)
     assert some.shape == whole.shape and some.dtype == whole.dtype
     np.testing.assert_array_equal(_bits(some[needed]), _bits(whole[needed]))
 
@@ -208,8 +210,8 @@ class _RowCountDependent(DiscriminatorSet):
     """A set whose batch arithmetic depends on the batch's size, as a matrix product's kernel
     may: the probe must see it and compute whole batches."""
 
-    def _predict(self, features: torch.Tensor) -> torch.Tensor:
-        return super()._predict(features) + 1e-3 * (len(features) != 256)
+    def _forward_inputs(self, inputs: Sequence[torch.Tensor]) -> torch.Tensor:
+        return super()._forward_inputs(inputs) + 1e-3 * (len(inputs[0]) != 256)
 
 
 def test_a_batch_that_would_change_bits_is_computed_whole() -> None:
@@ -220,7 +222,7 @@ def test_a_batch_that_would_change_bits_is_computed_whole() -> None:
         whole = discriminators(torch.from_numpy(features)).numpy()
         for _ in range(2):  # the probe's verdict, then the verdict remembered
             needed = rng.uniform(size=256) < 0.3
-            some = discriminators.predict_rows(features, needed).numpy()
+            some = discriminators.predict_rows(features, needed)
             np.testing.assert_array_equal(_bits(some), _bits(whole))
     assert set(discriminators._row_probes.values()) == {False}
 
