@@ -121,9 +121,13 @@ class StepsIntent(Intent):
     def value(self, x: float) -> np.ndarray:
         return np.array(self.pair(x))
 
+    @cached_property
+    def _pairs(self) -> tuple[Pair, ...]:
+        """Each style as two floats (made once: a simulated user asks twice a step)."""
+        return tuple((float(press), float(pitch)) for press, pitch in self.styles)
+
     def pair(self, x: float) -> Pair:
-        press, pitch = self.styles[max(0, bisect_right(self.points, x) - 1)]
-        return float(press), float(pitch)
+        return self._pairs[max(0, bisect_right(self.points, x) - 1)]
 
     def change_points(self) -> tuple[float, ...]:
         return self.points[1:]

@@ -230,9 +230,11 @@ def tip_of(info: Mapping[str, Any]) -> tuple[float, float] | None:
 def kept(seen: Seen) -> Seen:
     """``seen`` with copies of its window's rasters (to be read later as they are now),
     made as :meth:`Seen.from_info` makes a view (no dataclass machinery: a hand-free user
-    keeps one a glance)."""
+    keeps one a glance). A window not yet cut from the canvas
+    (:class:`~acord_bench.scenarios.env_view.StepView`, ``cut`` False) is kept as it is: the
+    env cuts one still held before it paints again, and its copies are its own step's."""
     window = seen.window
-    if window is None:
+    if window is None or getattr(window, "cut", True) is False:
         return seen
     template = window.template
     copies = _window(
