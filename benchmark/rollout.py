@@ -24,6 +24,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from acord_bench.controllers.base import Controller, TaskInfo, UserInput
+from acord_bench.rollout_definition import DEFINITIONS_KEPT as DEFINITIONS_KEPT
+from acord_bench.rollout_definition import definition as _definition
 from acord_bench.rollout_trace import FULL, PAINTING_FIELDS, SCORED, Trace, painting_fields
 from acord_bench.rollout_trace import painting_values as _painting_values
 from acord_bench.scenarios.inputs import InputKind
@@ -155,6 +157,14 @@ def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
     return arr, None
 
 
+def _given(user_input: Any) -> np.ndarray:
+    """The user's input as the trace keeps it: ``np.asarray(user_input, dtype=float)``
+    reshaped to (2,) (the input itself where it is that already)."""
+    if type(user_input) is np.ndarray and user_input.dtype is _F64 and user_input.shape == (2,):
+        return user_input
+    return np.asarray(user_input, dtype=float).reshape(2)
+
+
 def _is_painting(env: Any) -> bool:
     return hasattr(env.unwrapped, "waypoints") and hasattr(env.unwrapped, "canvas")
 
@@ -190,6 +200,9 @@ def rollout(
         fields = painting_fields
     steps = Trace(painting, trace)  # checks ``trace`` before anything runs
     scored = trace == SCORED
+    # a sweep's trace: the painting env's fields, one row a step in a layout made once
+    scored_painting = record and scored and painting and fields is painting_fields
+    scored_entries, add = (PAINTING_FIELDS,), steps.add
     started = time.perf_counter()
     obs, info = env.reset(seed=seeds.env, options=dict(reset_options) if reset_options else None)
     task = TaskInfo.from_env(env) if painting else None
@@ -259,22 +272,30 @@ def rollout(
         total_reward += float(reward)
         if user is not None:
             effort = float(user.effort)
-        if record:
+        if scored_painting:  # the branches below for it, in one row (the same values)
+            tip = info["tip_xy"]
+            x, y = tip.tolist() if type(tip) is np.ndarray and tip.dtype is _F64 else tip[:2]
+            add(
+                scored_entries,
+                [
+                    x,
+                    y,
+                    info["press"],
+                    info["pitch"],
+                    info["in_contact"],
+                    info["waypoint_index"],
+                    intended[0],
+                    intended[1],
+                    nan2 if user_input is None else _given(user_input),
+                ],
+            )
+        elif record:
             if fields is painting_fields:  # its values without its dict: the same entries
                 env_keys, env_values = PAINTING_FIELDS, _painting_values(info)
             else:
                 env_part = no_entries if fields is None else fields(info)
                 env_keys, env_values = tuple(env_part), env_part.values()
-            if user_input is None:
-                given = nan2
-            elif (
-                type(user_input) is np.ndarray
-                and user_input.dtype is _F64
-                and user_input.shape == (2,)
-            ):
-                given = user_input  # what np.asarray(..., dtype=float).reshape(2) views
-            else:
-                given = np.asarray(user_input, dtype=float).reshape(2)
+            given = nan2 if user_input is None else _given(user_input)
             wanted = (intended[0], intended[1]) if painting else ()
             if scored:
                 steps.add((env_keys,), [*env_values, *wanted, given])
@@ -349,43 +370,6 @@ def _lap(timings: dict[str, float], part: str, since: float) -> float:
     now = time.perf_counter()
     timings[part] = timings.get(part, 0.0) + (now - since)
     return now
-
-
-#: The JSON text of each plain scenario's definition this process made, by every field's
-#: value (:func:`_definition`); :data:`DEFINITIONS_KEPT` at most, the oldest going first.
-_DEFINITIONS: dict[tuple[Any, ...], str] = {}
-DEFINITIONS_KEPT = 32
-
-
-def _definition(scenario: Any) -> dict[str, Any]:
-    """``to_jsonable(asdict(scenario))``, a new dict each call. A plain
-    :class:`~acord_bench.scenarios.shapes.Scenario` (a worker's: the same few every episode)
-    comes from the JSON text of that dict, made once per distinct content (each field's type
-    and value: an array's bytes, any other value's repr, so 1 is not 1.0 nor -0.0 0.0); JSON
-    gives back every float to the bit."""
-    import json
-    from dataclasses import asdict, fields
-
-    from acord_bench.jsonable import to_jsonable
-    from acord_bench.scenarios.shapes import Scenario
-
-    if type(scenario) is not Scenario:
-        return to_jsonable(asdict(scenario))
-    key: list[tuple[Any, ...]] = []
-    for f in fields(scenario):
-        value = getattr(scenario, f.name)
-        if isinstance(value, np.ndarray):
-            key.append((f.name, "ndarray", value.dtype.str, value.shape, value.tobytes()))
-        else:
-            key.append((f.name, type(value).__name__, repr(value)))
-    made = tuple(key)
-    text = _DEFINITIONS.get(made)
-    if text is None:
-        text = json.dumps(to_jsonable(asdict(scenario)), allow_nan=False)
-        while len(_DEFINITIONS) >= DEFINITIONS_KEPT:
-            del _DEFINITIONS[next(iter(_DEFINITIONS))]
-        _DEFINITIONS[made] = text
-    return json.loads(text)
 
 
 def score(record: EpisodeRecord, env: Any, styles: Any = None) -> dict[str, Any]:
