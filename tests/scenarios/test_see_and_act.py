@@ -151,3 +151,45 @@ def test_see_and_act_reads_only_the_info_a_person_sees(views: Any) -> None:
     for (t, info), (_, small) in zip(views, trimmed, strict=True):
         assert _bits(a.see_and_act(t, info)) == _bits(b.see_and_act(t, small))
     assert _state(a) == _state(b)
+
+
+def test_a_hand_free_users_waiting_glances_on_uncut_step_views_read_their_own_steps() -> None:
+    """A hand-free user's waiting glance keeps the env's step view uncut (the env cuts it
+    before it paints again): read many steps later, what the user perceived is what a user
+    given each step's window cut at once perceived, to the bit."""
+    from acord_bench.controllers.base import TaskInfo
+    from acord_bench.controllers.tracer import TracerController
+    from acord_bench.scenarios.env import PaintingEnv
+    from acord_bench.scenarios.perception import canvas_window
+
+    spec = _spec("steps")
+    lazy, cut = (SimulatedUser(spec.persona, spec.intent, STYLES) for _ in range(2))
+    env = PaintingEnv("heart")
+    try:
+        obs, info = env.reset(seed=0)
+        controller = TracerController(press=0.006, pitch=0.0)
+        controller.reset(TaskInfo.from_env(env), 0, None)
+        for u in (lazy, cut):
+            u.reset(4, "none", float(env.control_dt))
+        uncut = 0
+        for i in range(80):
+            t = i * float(env.control_dt)
+            view = info.get("view")
+            if view is not None and getattr(view, "cut", True) is False:
+                uncut += 1
+                window = canvas_window(env.canvas, env.template, info["tip_xy"])
+                at_once = {**info, "view": window}
+            else:
+                at_once = info
+            assert _bits(lazy.see_and_act(t, info)) == _bits(cut.see_and_act(t, at_once))
+            del view, at_once
+            info.pop("view", None)  # as the rollout drops it: the user alone may hold it
+            obs, _, terminated, truncated, info = env.step(controller.act(obs, None))
+            if i % 30 == 29:
+                assert _state(lazy) == _state(cut), f"step {i}"
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    assert _state(lazy) == _state(cut)
+    assert uncut > 0  # the env's views were uncut where the user saw them
