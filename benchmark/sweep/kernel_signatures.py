@@ -26,7 +26,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        6.24,
+        6.99,
     ),
     (
         "acord_bench.scenarios.stroke_kernels",
@@ -44,7 +44,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "int64",
             "float64",
         ),
-        3.59,
+        3.61,
     ),
     (
         "acord_bench.scenarios.stroke_kernels",
@@ -53,13 +53,28 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "Array(float64, 1, 'C', False, aligned=True)",
         ),
-        0.59,
+        0.53,
     ),
     (
         "acord_bench.scenarios.user_kernels",
         "fill_draws",
         ("NumPyRandomGeneratorType", "Array(float64, 2, 'C', False, aligned=True)"),
-        0.64,
+        0.56,
+    ),
+    (
+        "acord_bench.scenarios.window_kernels",
+        "cut_around",
+        (
+            "Array(bool, 2, 'C', False, aligned=True)",
+            "Array(bool, 2, 'C', False, aligned=True)",
+            "float64",
+            "float64",
+            "float64",
+            "float64",
+            "float64",
+            "float64",
+        ),
+        0.65,
     ),
     (
         "acord_bench.scenarios.paint_kernels",
@@ -91,15 +106,16 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
     ),
     (
         "acord_bench.scoring_kernels",
-        "row_prefix_into",
-        ("Array(uint8, 2, 'C', False, aligned=True)", "Array(uint16, 2, 'C', False, aligned=True)"),
-        0.16,
-    ),
-    (
-        "acord_bench.scoring_kernels",
-        "col_prefix_into",
-        ("Array(uint8, 2, 'C', False, aligned=True)", "Array(uint16, 2, 'C', False, aligned=True)"),
-        0.17,
+        "piece_prefixes",
+        (
+            "Array(uint8, 2, 'C', False, aligned=True)",
+            "int64",
+            "int64",
+            "int64",
+            "Array(uint16, 2, 'C', False, aligned=True)",
+            "Array(uint16, 2, 'C', False, aligned=True)",
+        ),
+        2.7,
     ),
     (
         "acord_bench.scoring_kernels",
@@ -112,7 +128,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        4.3,
+        4.35,
     ),
     (
         "acord_bench.scoring_kernels",
@@ -133,7 +149,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Tuple((int64, float64, int64, int64))",
             "int64",
         ),
-        2.47,
+        2.7,
     ),
     (
         "acord_bench.centreline_kernels",
@@ -144,7 +160,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "Array(bool, 1, 'C', False, aligned=True)",
         ),
-        1.12,
+        1.19,
     ),
     (
         "acord_bench.centreline_kernels",
@@ -153,13 +169,13 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 2, 'C', False, aligned=True)",
             "Array(float64, 2, 'C', False, aligned=True)",
         ),
-        1.26,
+        1.2,
     ),
     (
         "acord_bench.centreline_kernels",
         "centre_pixels",
         ("Array(float64, 2, 'C', False, aligned=True)", "int64", "int64", "float64", "int64"),
-        0.69,
+        1.01,
     ),
     (
         "acord_bench.scenarios.user_kernels",
@@ -175,7 +191,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        7.01,
+        7.86,
     ),
     (
         "acord_bench.scenarios.eye_kernels",
@@ -212,7 +228,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(int64, 1, 'C', False, aligned=True)",
             "Array(float64, 2, 'C', False, aligned=True)",
         ),
-        9.7,
+        7.52,
     ),
     (
         "acord_bench.controllers.shared_autonomy_kernels",
@@ -225,7 +241,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        1.32,
+        1.42,
     ),
     (
         "acord_bench.controllers.shared_autonomy_kernels",
@@ -239,7 +255,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(int64, 1, 'C', False, aligned=True)",
             "Array(float32, 1, 'C', False, aligned=True)",
         ),
-        0.63,
+        0.54,
     ),
     (
         "acord_bench.policies.actor_kernels",
@@ -252,7 +268,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float32, 1, 'C', False, aligned=True)",
             "Array(float32, 1, 'C', False, aligned=True)",
         ),
-        0.42,
+        0.57,
     ),
     (
         "acord_bench.policies.actor_kernels",
@@ -266,7 +282,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float32, 1, 'C', False, aligned=True)",
             "Array(float32, 1, 'C', False, aligned=True)",
         ),
-        0.35,
+        0.34,
     ),
     (
         "acord_bench.policies.actor_kernels",
@@ -282,7 +298,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "int64",
         ),
-        0.31,
+        0.38,
     ),
     (
         "acord_bench.scenarios.arm_kernels",
@@ -295,7 +311,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        0.19,
+        0.23,
     ),
     (
         "acord_bench.scenarios.drive_kernels",
@@ -332,7 +348,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "int64",
         ),
-        0.54,
+        0.5,
     ),
     (
         "acord_bench.policies.head_kernels",
@@ -358,7 +374,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "int64",
             "float64",
         ),
-        0.4,
+        0.8,
     ),
     (
         "acord_bench.policies.head_step_kernels",
@@ -374,7 +390,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float32, 1, 'C', False, aligned=True)",
             "bool",
         ),
-        1.32,
+        0.82,
     ),
     (
         "acord_bench.policies.head_step_kernels",
@@ -392,6 +408,6 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "int64",
         ),
-        0.37,
+        0.25,
     ),
 )

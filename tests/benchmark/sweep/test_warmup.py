@@ -28,7 +28,6 @@ needs_numba = pytest.mark.skipif(
 #: neither (its caller's warm-up compiled it into the cache).
 AFTER_WARM_UP = """
 import json, sys
-from importlib import import_module
 from numba.core.registry import CPUDispatcher
 from acord_bench.rollout import run_episode
 from acord_bench.sweep.warmup import recorded_calls, warm_group
@@ -36,14 +35,20 @@ from acord_bench.sweep.warmup import recorded_calls, warm_group
 calls = recorded_calls()
 warm_group(calls)
 recorded = {(c.module, c.function) for c in calls}
-modules = sorted({c.module for c in calls})
 
 def state():
-    return {
-        (m, name): (set(d.overloads), sum(d.stats.cache_misses.values()))
-        for m in modules
-        for name, d in vars(import_module(m)).items()
+    # every kernel of every kernel module loaded (a module no recorded call names too),
+    # each under its own module's name
+    kernels = {
+        (d.py_func.__module__, d.py_func.__qualname__): d
+        for m in [m for m in sys.modules if m.startswith("acord_bench.")]
+        if m.endswith("_kernels")
+        for d in vars(sys.modules[m]).values()
         if isinstance(d, CPUDispatcher)
+    }
+    return {
+        key: (set(d.overloads), sum(d.stats.cache_misses.values()))
+        for key, d in kernels.items()
     }
 
 before = state()
