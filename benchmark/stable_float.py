@@ -12,8 +12,9 @@ Two of Python's own float functions changed their last bits after 3.11:
   every Python (they *are* ``math.hypot`` and ``math.dist`` on 3.10 and 3.11; elsewhere
   :func:`hypot_311`, 3.11's algorithm in plain Python, about 2 us a call).
 
-``math.fsum`` (correctly rounded), ``round``, ``float.__repr__`` and the ``math`` module's
-libm functions are the same on every version and need nothing here.
+(3.10's ``math.hypot`` sets the sign bit of a NaN it returns, 3.11's does not: nothing a
+result shows.) ``math.fsum`` (correctly rounded), ``round``, ``float.__repr__`` and the
+``math`` module's libm functions are the same on every version and need nothing here.
 ``tests/benchmark/test_stable_float.py`` holds :func:`left_sum` to 3.11's ``sum`` and
 :func:`hypot_311` to 3.11's ``math.hypot`` and ``math.dist``, bit for bit, on generated
 lists (signed zeros, infinities, NaNs, subnormals, huge and tiny values side by side).

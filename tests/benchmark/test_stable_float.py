@@ -49,9 +49,11 @@ numbers = st.one_of(floats, floats, floats, st.integers(-(2**70), 2**70), st.boo
 
 
 def bits(v: object) -> tuple[str, object]:
-    """A value's type and exact bits (NaN payloads and the sign of zero included)."""
+    """A value's type and exact bits (the sign of zero included); every NaN alike (3.10's
+    ``math.hypot`` gives a NaN with the sign bit set where 3.11's gives one without: no
+    result can tell them apart, ``repr``, comparisons and JSON alike)."""
     if isinstance(v, float):
-        return type(v).__name__, struct.pack("<d", v)
+        return type(v).__name__, "nan" if v != v else struct.pack("<d", v)
     return type(v).__name__, v
 
 
