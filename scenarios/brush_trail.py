@@ -171,27 +171,28 @@ class BrushTrail:
             self._offsets = np.zeros((NEAREST, 2 * self._half + 1))
         return self._half, self._margin
 
-    def read_with(
+    def _read(
         self,
         reader: Callable[..., tuple[Any, ...]],
         paint: np.ndarray,
         template: np.ndarray | None,
         x_max: float,
         y_max: float,
-        resolution: float,
-        *extra: Any,
-    ) -> tuple[StrokeMeasure, tuple[Any, ...]] | None:
-        """The glance in one compiled call, :func:`.stroke_kernels.glance_ring` or a reader
-        that runs it first and takes ``extra`` after its arguments: the measure and what
-        else ``reader`` returns; None off the one-call path (no compiled hypot twin, nothing
-        kept, rasters the compiled reader does not read, an empty window)."""
-        res = float(resolution)
+        res: float,
+        extra: tuple[Any, ...],
+        into: bool,
+    ) -> list[Any] | None:
+        """The one compiled call of :meth:`read_with` and :meth:`read_into` (``into``: the
+        trail's arrays after ``extra``): what ``reader`` returns after the ring's head and
+        count, which it takes; None off the one-call path."""
         if not self.fused or not len(self) or not self._compiles(paint, template, res):
             return None
         if paint.size == 0:
             return None
-        half, margin = self._spans(res)
-        head, self._count, normals, *read = reader(
+        half, margin = self._spans(res)  # (a new resolution: the offsets' rows made anew)
+        if into:
+            extra = (*extra, self._normals, self._rows, self._offsets)
+        head, self._count, *read = reader(
             self._ring_rows,
             self._head // 3,
             self._count,
@@ -215,7 +216,28 @@ class BrushTrail:
             *extra,
         )
         self._head, self._n_pending = 3 * head, 0
-        return _measured(normals, res, template is not None, *read[:7]), tuple(read[7:])
+        return read
+
+    def read_with(
+        self,
+        reader: Callable[..., tuple[Any, ...]],
+        paint: np.ndarray,
+        template: np.ndarray | None,
+        x_max: float,
+        y_max: float,
+        resolution: float,
+        *extra: Any,
+    ) -> tuple[StrokeMeasure, tuple[Any, ...]] | None:
+        """The glance in one compiled call, :func:`.stroke_kernels.glance_ring` or a reader
+        that runs it first and takes ``extra`` after its arguments: the measure and what
+        else ``reader`` returns; None off the one-call path (no compiled hypot twin, nothing
+        kept, rasters the compiled reader does not read, an empty window)."""
+        res = float(resolution)
+        read = self._read(reader, paint, template, x_max, y_max, res, extra, False)
+        if read is None:
+            return None
+        normals, *rest = read
+        return _measured(normals, res, template is not None, *rest[:7]), tuple(rest[7:])
 
     def read_into(
         self,
@@ -232,42 +254,12 @@ class BrushTrail:
         :func:`.stroke_kernels.glance_ring`'s arguments) and returns scalars only: the same
         measure, and what else ``reader`` returns; None off the one-call path."""
         res = float(resolution)
-        if not self.fused or not len(self) or not self._compiles(paint, template, res):
+        out = self._read(reader, paint, template, x_max, y_max, res, extra, True)
+        if out is None:
             return None
-        if paint.size == 0:
-            return None
-        half, margin = self._spans(res)
+        found, n_laid, laid_sum, total, n_bare, line_seen, h0, h1, *read = out
         normals, rows, offsets = self._normals, self._rows, self._offsets
         with_template = template is not None
-        head, self._count, found, n_laid, laid_sum, total, n_bare, line_seen, h0, h1, *read = (
-            reader(
-                self._ring_rows,
-                self._head // 3,
-                self._count,
-                self._pending_rows,
-                self._n_pending,
-                SECTIONS,
-                SECTION_SPACING,
-                SECTION_SKIP,
-                _REACH,
-                STILL_PATH,
-                _COS_TURN,
-                paint,
-                paint if template is None else template,
-                with_template,
-                float(x_max),
-                float(y_max),
-                res,
-                half,
-                NEAREST,
-                margin,
-                *extra,
-                normals,
-                rows,
-                offsets,
-            )
-        )
-        self._head, self._n_pending = 3 * head, 0
         if found == 0:
             return NOTHING_SEEN, tuple(read)
         # stroke_measure._measured, on what the reader wrote
