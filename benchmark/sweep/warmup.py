@@ -1,26 +1,34 @@
 """Compile the kernels once, split between processes, before a first run needs them.
 
 On a fresh install numba's on-disk cache is empty and every ``*_kernels`` function compiles
-on its first call: about 31 s of CPU for the paper protocol's episodes (measured: 132
-compiles, the user's step, the brush step, the scoring search and the stroke reader the
-largest). In a sweep each worker met them in its first episodes and compiled the same
-kernels at the same time as the others, for nothing: the second worker's copy is the
-first's. :func:`warm_up` compiles each kernel once, into the cache the workers read, with
-the kernels split into groups that share no kernel module (:func:`groups`: a kernel's
-callees are compiled with it, so two groups never compile the same callee) and the groups
-spread over processes, the largest first.
+on its first call: 34 s of CPU for one paper-protocol episode of each built-in controller
+against 3.2 s on a warm cache (measured: 132 compiles, 31 s of them inside numba; the
+recorded list below, 25 kernels Python calls, takes 45-48 s over the four protocols). In a
+sweep each worker met them in its first episodes and compiled the same kernels at the same
+time as the others, for nothing: the second worker's copy is the first's (a 16-episode
+``run`` with 2 workers on a cold cache: 83 s of user CPU, 51 s with this warm-up; the same
+rows). :func:`warm_up` compiles each kernel once, into the cache the workers read, with the
+kernels split into groups that share no kernel module (:func:`groups`: a kernel's callees
+are compiled with it, so two groups never compile the same callee) and the groups spread
+over processes, the largest first.
+
+Sharing one cache folder between processes is safe: numba writes each index and data file
+to a temporary file and renames it into place (``os.replace``), and a kernel compiled in
+one process is loaded by the next (``tests/benchmark/sweep/test_warmup.py``). What is not
+safe is two processes adding *different* signatures of one function at once (numba reads,
+extends and rewrites the function's index, so one entry can be lost, or both can pick the
+same data file name); the groups never compile one function in two processes.
 
 What to compile is :data:`~acord_bench.sweep.kernel_signatures.CALLS`: each kernel a
 Python caller calls, with the argument types of its calls, recorded from real episodes by
-``python -m acord_bench.sweep.warmup record`` (:func:`record`: on an empty cache, every
-compile a Python call started, in every built-in controller's episode on the paper and
-paper-dynamic arms). A kernel called with other types than recorded is compiled on its
-first call, as before; ``tests/sweep/test_warmup.py`` checks that real episodes after a
-warm-up compile nothing more.
+``python -m acord_bench.sweep.warmup_record`` (:mod:`.warmup_record`: on an empty cache,
+every compile a Python call started). A kernel called with other types than recorded is
+compiled on its first call, as before; the warm-up test fails, naming it, until the list is
+recorded again.
 
 Nothing runs where :func:`~acord_bench.kernel_loader.load_kernels` would give the numpy
 references (numba missing or ``ACORD_BENCH_NUMPY_KERNELS=1``). A warm cache is found from
-numba's index files alone (:func:`cold_calls`), without importing a kernel (or torch).
+numba's index files alone (:func:`cold_calls`), without importing numba, a kernel or torch.
 """
 
 from __future__ import annotations
