@@ -35,6 +35,8 @@ from acord_bench.seeding import Stream, stream_seed
 #: Prefix of the failure of an episode whose controller misbehaved.
 CONTROLLER_ERROR = "controller_error"
 _F64 = np.dtype(np.float64)
+_F32 = np.dtype(np.float32)
+_isfinite = math.isfinite
 
 
 class User(Protocol):
@@ -146,8 +148,16 @@ class ScriptedInput:
 
 
 def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
+    if type(action) is np.ndarray and action.dtype is _F32 and action.shape == (4,):
+        # a built-in controller's action: checked on its entries as floats, and its float64
+        # copy (each entry exact) what the env is given and the trace records
+        a, b, c, d = action.tolist()
+        if _isfinite(a) and _isfinite(b) and _isfinite(c) and _isfinite(d):
+            return action.astype(float), None
     try:
-        arr = np.asarray(action, dtype=float)
+        # a copy even of a float64 array: the trace keeps it, and a controller may write
+        # its next action into the array it returned
+        arr = np.array(action, dtype=float)
     except (TypeError, ValueError):
         return None, f"{CONTROLLER_ERROR}: action is not numeric ({type(action).__name__})"
     if arr.shape != (4,):
@@ -221,6 +231,9 @@ def rollout(
         failure = f"{CONTROLLER_ERROR}: reset raised {type(exc).__name__}: {exc}"
 
     no_entries: Mapping[str, Any] = {}
+    # a user who sees and acts in one call (SimulatedUser.see_and_act: the same bits as
+    # intended, Seen.from_info and act; the view made only where the user's eye glances)
+    see_and_act = getattr(user, "see_and_act", None) if painting else None
     nan2 = np.full(2, np.nan)
     terminated = truncated = success = False
     total_reward, effort, step = 0.0, 0.0, 0
@@ -238,7 +251,9 @@ def rollout(
         if timed:
             clock = perf()
         if user is not None:
-            if painting:
+            if see_and_act is not None:
+                intended, user_input = see_and_act(t, info)
+            elif painting:
                 intended = user.intended(t, float(info["progress"]))
                 user_input = user.act(Seen.from_info(t, info))
             else:

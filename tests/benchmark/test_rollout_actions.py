@@ -1,0 +1,66 @@
+"""What the rollout takes of a controller's action: a copy, checked, whatever array the
+controller hands back (``rollout._check_action``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from acord_bench.controllers.base import Controller, InputKind, UserInput
+from acord_bench.rollout import EpisodeSeeds, rollout, run_episode
+from acord_bench.scenarios.env import PaintingEnv
+
+
+class _OneBuffer(Controller):
+    """Writes each step's action into the one array it returned last time."""
+
+    name = "one-buffer"
+    input_kind = InputKind.NONE
+
+    def __init__(self, dtype: Any) -> None:
+        super().__init__()
+        self.buffer = np.zeros(4, dtype=dtype)
+        self.calls = 0
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        self.calls += 1
+        self.buffer[2] = -0.1 * self.calls
+        return self.buffer
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_a_controller_reusing_its_array_gets_each_step_recorded(dtype: Any) -> None:
+    env = PaintingEnv("heart", paint=False)
+    try:
+        record = rollout(env, _OneBuffer(dtype), seeds=EpisodeSeeds(env=0), max_steps=4)
+    finally:
+        env.close()
+    recorded = record.trace["action"][:, 2].tolist()
+    assert recorded == [float(dtype(-0.1 * i)) for i in range(1, 5)]
+
+
+class _Float32Then(Controller):
+    name = "float32-then"
+    input_kind = InputKind.NONE
+
+    def __init__(self, value: float) -> None:
+        super().__init__()
+        self.value, self.calls = value, 0
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        self.calls += 1
+        if self.calls < 5:
+            return np.array([0.5, 0.0, -0.5, 0.0], dtype=np.float32)
+        return np.array([0.0, self.value, 0.0, 0.0], dtype=np.float32)
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_a_float32_action_that_is_not_finite_ends_the_episode_as_the_controllers_failure(
+    value: float,
+) -> None:
+    result = run_episode(_Float32Then(value), "heart", "steady", 0, env_kwargs={"max_steps": 20})
+    assert result.scores["failure"].startswith("controller_error")
+    assert "not finite" in result.scores["failure"]
+    assert result.scores["steps"] == 4
