@@ -233,10 +233,16 @@ def test_a_batch_that_would_change_bits_is_computed_whole() -> None:
     failures=st.sampled_from([0.0, 0.1, 1.0]),
     stalls=st.sampled_from([0.0, 0.7, 1.0]),
     penalties=st.sampled_from(["zero", "negative zero", "some"]),
+    scales=st.sampled_from([(1.0, 1.0), (2.0, 0.7)]),
     seed=st.integers(0, 2**16),
 )
 def test_relabelling_rows_gives_the_plain_relabellings_bits_and_statistics(
-    batch: int, failures: float, stalls: float, penalties: str, seed: int
+    batch: int,
+    failures: float,
+    stalls: float,
+    penalties: str,
+    scales: tuple[float, float],
+    seed: int,
 ) -> None:
     rng = np.random.default_rng(seed)
     features = (rng.normal(size=(batch, 2)) * [0.01, 0.5]).astype(np.float32)
@@ -249,7 +255,9 @@ def test_relabelling_rows_gives_the_plain_relabellings_bits_and_statistics(
         "negative zero": np.full(batch, -0.0, np.float32),
         "some": (rng.uniform(size=batch) * (rng.uniform(size=batch) < 0.5)).astype(np.float32),
     }[penalties]
-    reward = AcordReward(failure_scale=2.0, progress_penalty=5.0, log_eps=0.05)
+    reward = AcordReward(
+        failure_scale=scales[0], discriminator_scale=scales[1], progress_penalty=5.0, log_eps=0.05
+    )
     fast = RewardRelabeler(_discriminators(seed), reward)
     plain = RewardRelabeler(fast.discriminators, reward)
     arrays = (features, k, failure, env_reward, progress)
