@@ -63,7 +63,7 @@ def episode_overhead(
         for controller in controllers:
             job = next(iter(plan([controller], [scenario], [user], [seed])))
             run_job(job, world)  # warm: imports, policy loading
-            times, parts = [], []
+            times, parts, timed = [], [], []
             for _ in range(repeats):
                 # The episode's time untimed (the clock reads of the parts' laps are not a
                 # sweep's cost); its parts from the same episode run again beside it.
@@ -71,7 +71,9 @@ def episode_overhead(
                 run_job(job, world)
                 times.append(time.perf_counter() - start)
                 timings: dict[str, float] = {}
+                start = time.perf_counter()
                 run_job(job, world, timings)
+                timed.append(time.perf_counter() - start)
                 parts.append(timings)
             record = run_episode(controller, scenario, user, seed, world=world)
             actions = np.asarray(record.trace["action"])
@@ -91,6 +93,8 @@ def episode_overhead(
                 "episode_ms": 1000 * episode,
                 "env_ms": 1000 * alone,
                 "ratio": episode / alone,
+                # the run whose parts were timed, whole (its parts are disjoint laps of it)
+                "timed_episode_ms": 1000 * float(np.median(timed)),
                 "parts_ms": {
                     k: 1000 * float(np.median([p.get(k, 0.0) for p in parts]))
                     for k in EPISODE_PARTS

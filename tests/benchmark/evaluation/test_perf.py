@@ -36,11 +36,13 @@ def test_the_env_reference_replays_a_painting_episode_exactly() -> None:
 
 def test_episode_parts_and_env_step_parts_add_up() -> None:
     # One repeat: the parts are disjoint laps of the one timed episode, so they add up to at
-    # most its time whatever the machine's load (no comparison of two separate timings).
+    # most that run's time whatever the machine's load (the untimed run beside it is
+    # another timing, and may be the shorter).
     out = perf.episode_overhead(["tracer"], repeats=1)["tracer"]
     assert set(out["parts_ms"]) == set(perf.EPISODE_PARTS)
     assert all(v >= 0.0 for v in out["parts_ms"].values())
-    assert sum(out["parts_ms"].values()) <= out["episode_ms"] + 1e-6
+    assert sum(out["parts_ms"].values()) <= out["timed_episode_ms"] + 1e-6
+    assert out["episode_ms"] > 0.0
     assert out["env_ms"] > 0.0 and out["steps"] > 100
     assert math.isclose(out["ratio"], out["episode_ms"] / out["env_ms"])
     parts = perf.env_step_parts(steps=300)
