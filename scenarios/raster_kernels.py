@@ -221,8 +221,8 @@ def hull(
     mid0, mid1 = -bb0 / cc0, -bb1 / cc1
     off_r, off_c = 0.5 - r0, 0.5 - c0
     inf = np.inf
-    jl = 0
-    jr = 0
+    jl = np.int64(0)
+    jr = np.int64(0)
     for i in range(i0, i1):
         x = i + off_r
         x1 = x - dr

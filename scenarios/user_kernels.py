@@ -188,12 +188,12 @@ def _step(
     low0, low1, span0, span1 = c[C_LOW], c[C_LOW + 1], c[C_SPAN], c[C_SPAN + 1]
     # the request acted on (SimulatedUser._acted_request), normalised
     if c[C_WANTS] != 0.0:  # a path intent's wants, one a step, as they were reaction_time ago
-        _add(ht, hv, hn, H_WANT, t, want0, want1, c[C_HORIZON + H_WANT])
+        _add(ht, hv, hn, np.int64(H_WANT), t, want0, want1, c[C_HORIZON + H_WANT])
         then = t - c[C_REACTION]
         if then < 0.0:
             a0, a1 = c[C_WANT_START], c[C_WANT_START + 1]
         else:
-            a0, a1 = _at(ht, hv, hn, H_WANT, then)
+            a0, a1 = _at(ht, hv, hn, np.int64(H_WANT), then)
         e0, e1 = s[S_EXTRA], s[S_EXTRA + 1]
         if e0 != 0.0 or e1 != 0.0:  # SimulatedUser._intended: within the axes
             a0 = _min(_max(a0 + e0, low0), c[C_HIGH])
@@ -205,14 +205,14 @@ def _step(
     # what the user sees, normalised (SimulatedUser._normalised)
     view0, view1 = (style0 - low0) / span0, (style1 - low1) / span1
     if math.isfinite(view0) and math.isfinite(view1):
-        _add(ht, hv, hn, H_VIEW, t, view0, view1, c[C_HORIZON + H_VIEW])
+        _add(ht, hv, hn, np.int64(H_VIEW), t, view0, view1, c[C_HORIZON + H_VIEW])
     elif hn[H_VIEW] == 0:
-        _add(ht, hv, hn, H_VIEW, t, req0, req1, c[C_HORIZON + H_VIEW])
-    shown0, shown1 = _at(ht, hv, hn, H_VIEW, t - c[C_PERCEPTION_DELAY])
+        _add(ht, hv, hn, np.int64(H_VIEW), t, req0, req1, c[C_HORIZON + H_VIEW])
+    shown0, shown1 = _at(ht, hv, hn, np.int64(H_VIEW), t - c[C_PERCEPTION_DELAY])
     noise = c[C_PERCEPTION_NOISE]
     p0, p1 = shown0 + noise * normal[0], shown1 + noise * normal[1]
     s[S_PERCEIVED], s[S_PERCEIVED + 1] = p0, p1
-    _add(ht, hv, hn, H_PERCEIVED, t, p0, p1, c[C_HORIZON + H_PERCEIVED])
+    _add(ht, hv, hn, np.int64(H_PERCEIVED), t, p0, p1, c[C_HORIZON + H_PERCEIVED])
     kind = c[C_KIND]
     if kind == K_NONE:  # hands free: what they perceive, nothing more
         return 0.0, 0.0, 0.0, _full(ht, hn)
@@ -222,13 +222,13 @@ def _step(
     lapsed = t < s[S_LAPSE_UNTIL]
     x0, x1 = s[S_X], s[S_X + 1]
     if hn[H_X] == 0:
-        _add(ht, hv, hn, H_X, t - dt, x0, x1, c[C_HORIZON + H_X])
+        _add(ht, hv, hn, np.int64(H_X), t - dt, x0, x1, c[C_HORIZON + H_X])
     if not lapsed:  # SlopeLearner.update
         lag, window, forget, floor = c[C_LAG], c[C_WINDOW], c[C_FORGET], c[C_FLOOR]
-        xn0, xn1 = _at(ht, hv, hn, H_X, t - lag)
-        xt0, xt1 = _at(ht, hv, hn, H_X, t - lag - window)
-        yn0, yn1 = _at(ht, hv, hn, H_PERCEIVED, t)
-        yt0, yt1 = _at(ht, hv, hn, H_PERCEIVED, t - window)
+        xn0, xn1 = _at(ht, hv, hn, np.int64(H_X), t - lag)
+        xt0, xt1 = _at(ht, hv, hn, np.int64(H_X), t - lag - window)
+        yn0, yn1 = _at(ht, hv, hn, np.int64(H_PERCEIVED), t)
+        yt0, yt1 = _at(ht, hv, hn, np.int64(H_PERCEIVED), t - window)
         for i in range(2):
             x = (xn0 - xt0) if i == 0 else (xn1 - xt1)
             y = (yn0 - yt0) if i == 0 else (yn1 - yt1)
@@ -238,17 +238,19 @@ def _step(
                 scale = floor / sxx
                 sxx, sxy = sxx * scale, sxy * scale
             s[S_SXX + i], s[S_SXY + i] = sxx, sxy
-    slope0, slope1 = _slope(c, s, 0), _slope(c, s, 1)
+    slope0, slope1 = _slope(c, s, np.int64(0)), _slope(c, s, np.int64(1))
 
     # what the user believes the style is now, and the error they would correct
-    seen0, seen1 = _at(ht, hv, hn, H_PERCEIVED, t - (c[C_EFFECTIVE_DELAY] - c[C_PERCEPTION_DELAY]))
-    xb0, xb1 = _at(ht, hv, hn, H_X, t - c[C_LOOKBACK])
+    seen0, seen1 = _at(
+        ht, hv, hn, np.int64(H_PERCEIVED), t - (c[C_EFFECTIVE_DELAY] - c[C_PERCEPTION_DELAY])
+    )
+    xb0, xb1 = _at(ht, hv, hn, np.int64(H_X), t - c[C_LOOKBACK])
     e0 = req0 - (seen0 + slope0 * (x0 - xb0))
     e1 = req1 - (seen1 + slope1 * (x1 - xb1))
     sliders = kind == K_SLIDERS
     if sliders and not lapsed:
         _judge(c, s, t, e0, e1, x0 + e0 / slope0, x1 + e1 / slope1)
-        slope0, slope1 = _slope(c, s, 0), _slope(c, s, 1)
+        slope0, slope1 = _slope(c, s, np.int64(0)), _slope(c, s, np.int64(1))
 
     started = False
     if lapsed:
@@ -311,7 +313,7 @@ def _step(
         s[S_X], s[S_X + 1] = o0, o1
         moving = abs(m0) > 1e-12 or abs(m1) > 1e-12
         effort = abs(m0) + abs(m1)
-    _add(ht, hv, hn, H_X, t, s[S_X], s[S_X + 1], c[C_HORIZON + H_X])
+    _add(ht, hv, hn, np.int64(H_X), t, s[S_X], s[S_X + 1], c[C_HORIZON + H_X])
 
     s[S_SLOPE], s[S_SLOPE + 1] = slope0, slope1  # SlopeLearner.slope() after the step
     correction = moving and (s[S_MOVING] == 0.0 or started)
