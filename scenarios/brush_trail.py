@@ -4,14 +4,14 @@
 :func:`.stroke_measure.sections_behind` reads them) and measures the stroke behind the brush
 on a window of the canvas (:meth:`BrushTrail.measure`): :func:`~.stroke_measure.sections_behind`
 then :func:`~.stroke_measure.measure_stroke`, to the bit. The positions are kept in a ring
-with each segment's length, taken with Python's ``math.hypot`` as each position comes (the
-lengths the walk would take; :attr:`BrushTrail.tips` reads the positions back), and where
-numba is a glance runs compiled
-(:func:`.stroke_kernels.trail_grid`; the headings' norms with Python's ``math.hypot``, as the
+with each segment's length, taken with CPython 3.11's ``math.hypot`` as each position comes
+(:func:`.stable_float.hypot`, on every Python: the lengths the walk would take;
+:attr:`BrushTrail.tips` reads the positions back), and where numba is a glance runs compiled
+(:func:`.stroke_kernels.trail_grid`; the headings' norms with that ``hypot``, as the
 walk takes them; :func:`.stroke_kernels.read_trail`): three calls where the Python walk made a
-few hundred operations. Where the compiled twin of Python's ``math.hypot``
-(:func:`.stroke_kernels.py_hypot`, CPython 3.10's and 3.11's algorithm) gives the running
-Python's bits (:func:`hypot_twin_holds`), the glance is one call
+few hundred operations. Where the compiled twin of that ``hypot``
+(:func:`.stroke_kernels.py_hypot`, CPython 3.10's and 3.11's algorithm) gives its bits
+(:func:`hypot_twin_holds`), the glance is one call
 (:func:`.stroke_kernels.glance_ring`): the positions put into the ring, their lengths and the
 headings' norms by the twin, the walk and the reading.
 """
@@ -43,6 +43,7 @@ from acord_bench.scenarios.stroke_measure import (
     measure_stroke,
     sections_behind,
 )
+from acord_bench.stable_float import hypot as stable_hypot
 
 #: How far back (m) the walk of :func:`sections_behind` reaches with the default sections.
 _REACH = max(SECTION_SKIP - SECTION_SPACING, SECTION_SKIP + SECTION_SPACING * SECTIONS, STILL_PATH)
@@ -54,7 +55,8 @@ _HYPOT_TELLS = ((-0.1284, -0.0535), (0.1284, 0.0535))
 
 @cache
 def hypot_twin_holds() -> bool:
-    """Whether :func:`.stroke_kernels.py_hypot` gives this Python's ``math.hypot`` bits, on
+    """Whether :func:`.stroke_kernels.py_hypot` gives :func:`.stable_float.hypot`'s bits
+    (CPython 3.11's ``math.hypot``, on every Python), on
     pairs where the known algorithms differ and 4,000 seeded pairs of every scale (checked
     once a process, on the first trail made where numba is)."""
     k = _kernels()
@@ -66,7 +68,7 @@ def hypot_twin_holds() -> bool:
     y[:1000] = x[:1000] * (1.0 + 1e-3 * rng.standard_normal(1000))  # near-equal legs
     tells = np.array(_HYPOT_TELLS)
     x, y = np.concatenate([tells[:, 0], x]), np.concatenate([tells[:, 1], y])
-    want = np.array(list(map(math.hypot, x.tolist(), y.tolist())))
+    want = np.array(list(map(stable_hypot, x.tolist(), y.tolist())))
     return bool(np.array_equal(k.py_hypots(x, y).view(np.uint64), want.view(np.uint64)))
 
 
@@ -124,12 +126,12 @@ class BrushTrail:
 
     def flush(self) -> None:
         """Put the pending positions into the ring, in order, each with the length of its
-        segment from the one before (Python's ``math.hypot``, as the walk measures it)."""
+        segment from the one before (3.11's ``math.hypot``, as the walk measures it)."""
         n = self._n_pending
         if not n:
             return
         ring, last, count, end = self._ring, self._head, self._count, 3 * self.memory
-        hypot, pending = math.hypot, self._pending
+        hypot, pending = stable_hypot, self._pending
         for i in range(0, 2 * n, 2):
             x, y = pending[i], pending[i + 1]
             h = last + 3
@@ -324,7 +326,7 @@ class BrushTrail:
                 ),
             )
         hx, hy = heads.T.tolist()
-        norms = np.array(list(map(math.hypot, hx, hy)))  # Python's hypot, as the walk's
+        norms = np.array(list(map(stable_hypot, hx, hy)))  # 3.11's hypot, as the walk's
         normals, *read = k.read_trail(
             grid,
             heads,

@@ -22,9 +22,8 @@ the previous step:
   spring-damper on the tuft tip, see :class:`BrushParams` for why it is anisotropic.
 
 Continuity: each step paints the region swept from the previous step's patch to this one,
-the exact swept ellipse when the footprint kept its shape and the convex hull of the two
-ellipses when it changed (:mod:`acord_bench.scenarios.raster`), so no speed leaves gaps.
-Everything is deterministic; nothing here touches PyBullet.
+the exact swept ellipse when the footprint kept its shape, else the convex hull of both
+ellipses (:mod:`acord_bench.scenarios.raster`): no speed leaves gaps. Deterministic; no PyBullet.
 """
 
 from __future__ import annotations
@@ -49,6 +48,7 @@ from acord_bench.scenarios.raster import (
     sweep_ellipse,
     sweep_hull,
 )
+from acord_bench.stable_float import hypot
 
 if TYPE_CHECKING:
     from acord_bench.scenarios.waypoints import WaypointTracker
@@ -91,7 +91,7 @@ class Brush:
     def __init__(self, params: BrushParams = _DEFAULT_PARAMS) -> None:
         self.params: BrushParams = params
         cx, cy = self.params.curl_xy
-        n = math.hypot(cx, cy)
+        n = hypot(cx, cy)
         self._curl = (cx / n, cy / n)
         # The drag's constants, made once (the same expressions the step used to evaluate).
         self._k_soft = params.omega**2
@@ -148,7 +148,7 @@ class Brush:
         if not prm.drag:
             return [0.0, 0.0, 0.0, 0.0]
         ux, uy = self._curl
-        speed = math.hypot(vx, vy)
+        speed = hypot(vx, vy)
         k_soft, k_stiff, limit = self._k_soft, self._k_stiff, self._limit
         # Friction as an acceleration, scaled so the easy-side equilibrium is drag_bend.
         fc = fp = 0.0
@@ -173,7 +173,7 @@ class Brush:
             wp = (wp + h * (fp - k_soft * dp)) / div_soft
             dc += h * wc
             dp += h * wp
-            mag = math.hypot(dc, dp)
+            mag = hypot(dc, dp)
             if mag > limit:  # the bristles cannot bend further than this
                 s = limit / mag
                 dc, dp, wc, wp = dc * s, dp * s, wc * s, wp * s
@@ -416,7 +416,7 @@ class Brush:
             return Contact(False, (tx + bx, ty + by), (0.0, 0.0), 0.0, (bx, by), 0.0)
 
         a, b, shift = self.params.footprint(press, pit)
-        lean = math.hypot(lx, ly)
+        lean = hypot(lx, ly)
         if lean > 1e-12 and a > b:
             ex, ey = lx / lean, ly / lean
         else:

@@ -19,6 +19,7 @@ from types import ModuleType
 import numpy as np
 
 from acord_bench.kernel_loader import load_kernels
+from acord_bench.stable_float import hypot
 
 # Outer normals of the polygon that stands in for the hull of two ellipses (see
 # stamp_swept_ellipses). A multiple of 4, so that the polygon has edges square to the axes.
@@ -43,7 +44,7 @@ def _check_mask(mask: np.ndarray) -> None:
 def _half_extents(a: float, b: float, angle: float) -> tuple[float, float]:
     """Half-size of the axis-aligned box around an ellipse centred at the origin."""
     ca, sa = math.cos(angle), math.sin(angle)
-    return math.hypot(a * ca, b * sa), math.hypot(a * sa, b * ca)
+    return hypot(a * ca, b * sa), hypot(a * sa, b * ca)
 
 
 def _index_range(lo: float, hi: float, size: int) -> tuple[int, int]:

@@ -20,6 +20,7 @@ import numpy as np
 
 # NUMPY_KERNELS_ENV: set to 1 to measure with the numpy code even where numba is installed.
 from acord_bench.kernel_loader import NUMPY_KERNELS_ENV, load_kernels
+from acord_bench.stable_float import hypot as stable_hypot
 
 #: Cross-sections a glance reads, how far apart along the path and how far behind the brush
 #: the nearest one lies (m), and how far to each side of the path each reaches (m).
@@ -89,7 +90,7 @@ def sections_behind(
     arc = [0.0]
     x0, y0 = here
     total = 0.0
-    hypot = math.hypot
+    hypot = stable_hypot  # 3.11's math.hypot on every Python
     for point in back:
         x1, y1 = point
         total = total + hypot(x1 - x0, y1 - y0)

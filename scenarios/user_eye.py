@@ -29,6 +29,7 @@ from acord_bench.scenarios.perception import NOTHING_SEEN, Seen, StrokeMeasure
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.user_learning import Pair
 from acord_bench.scenarios.width_belief import WidthBelief
+from acord_bench.stable_float import hypot
 
 #: Brush positions a user remembers (the path the glance reads the stroke along).
 TIP_MEMORY = 24
@@ -166,7 +167,7 @@ class Eye:
                 # clearly on the handle's side (-x), where less tilt brings the paint back
                 lo = max(-intent.extra_pitch, low[1] - base[1])
                 hi = min(intent.extra_pitch, high[1] - base[1])
-                toward_handle = gx < -self.TILT_SIDE * math.hypot(gx, gy)
+                toward_handle = gx < -self.TILT_SIDE * hypot(gx, gy)
                 step = -intent.tilt_rate * since if toward_handle else intent.tilt_rate * since
                 extra[1] = min(max(extra[1] + step, min(lo, 0.0)), max(hi, 0.0))
         else:

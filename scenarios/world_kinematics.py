@@ -24,6 +24,7 @@ from acord_bench.errors import AcordBenchError, SimulationError
 from acord_bench.scenarios.arm_dynamics import JointImpedanceDrive
 from acord_bench.scenarios.world_build import PAPER_TOP, ik_bounds
 from acord_bench.scenarios.world_pose import TipState, flange_z
+from acord_bench.stable_float import dist
 
 # The step's trigonometry, looked up once.
 _acos, _atan2, _cos, _sin = math.acos, math.atan2, math.cos, math.sin
@@ -182,13 +183,13 @@ class ArmKinematics:
         target = goal.tolist()
         for _ in range(50):
             x, y, z, _, axis_error = self._measure_tip()
-            err = math.dist((x, y, z), target[:3])
+            err = dist((x, y, z), target[:3])
             if err < _RESET_TOLERANCE and axis_error < _RESET_TOLERANCE:
                 break
             self._q = list(self._solve_ik())
             self._set_joints(self._q)
         x, y, z, _, axis_error = self._measure_tip()
-        err = math.dist((x, y, z), target[:3])
+        err = dist((x, y, z), target[:3])
         if err > 1e-4 or axis_error > 1e-3:
             raise SimulationError(
                 f"cannot put the brush tip at x={goal[0]:.3f}, y={goal[1]:.3f}, "
