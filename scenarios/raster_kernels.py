@@ -98,8 +98,13 @@ def _maximum(x: float, y: float) -> float:
 
 @njit(cache=True, nogil=True)
 def _interp(
-    x: float, xp: np.ndarray, fp: np.ndarray, order: np.ndarray, outside: float, start: int
-) -> tuple[float, int]:
+    x: float,
+    xp: np.ndarray,
+    fp: np.ndarray,
+    order: np.ndarray,
+    outside: float,
+    start: int | np.int64,
+) -> tuple[float, int | np.int64]:
     """np.interp(x, xp[order], fp[order], left=outside, right=outside) for a non-decreasing
     ``xp[order]``, searching from ``start``; returns the value and the index found."""
     n = len(order)

@@ -77,7 +77,7 @@ def _add(
     ht: np.ndarray,
     hv: np.ndarray,
     hn: np.ndarray,
-    k: int,
+    k: int | np.int64,
     t: float,
     v0: float,
     v1: float,
@@ -106,7 +106,9 @@ def _add(
 
 
 @njit(cache=True, nogil=True)
-def _at(ht: np.ndarray, hv: np.ndarray, hn: np.ndarray, k: int, t: float) -> tuple[float, float]:
+def _at(
+    ht: np.ndarray, hv: np.ndarray, hn: np.ndarray, k: int | np.int64, t: float
+) -> tuple[float, float]:
     """``History.at``: the latest sample at or before ``t`` (CPython's ``bisect_right``)."""
     x = t + 1e-9
     lo, hi = 0, hn[k]
@@ -121,7 +123,7 @@ def _at(ht: np.ndarray, hv: np.ndarray, hn: np.ndarray, k: int, t: float) -> tup
 
 
 @njit(cache=True, nogil=True)
-def _slope(c: np.ndarray, s: np.ndarray, i: int) -> float:
+def _slope(c: np.ndarray, s: np.ndarray, i: int | np.int64) -> float:
     """``SlopeLearner.slope()[i]``."""
     m = c[C_MIN_SLOPE]
     b = s[S_SXY + i] / s[S_SXX + i]

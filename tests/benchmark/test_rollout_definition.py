@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from acord_bench.jsonable import to_jsonable
-from acord_bench.rollout import DEFINITIONS_KEPT, _definition
+from acord_bench.rollout_definition import DEFINITIONS_KEPT, definition
 from acord_bench.scenarios.shapes import Scenario, load_scenario
 
 _CHANGES = st.fixed_dictionaries(
@@ -49,17 +49,17 @@ def test_the_definition_is_the_scenarios_fields_whatever_came_before(changes) ->
             change["points_mm"] = np.round(heart.points_mm).astype(int)
         scenario = dataclasses.replace(heart, **change)
         want = to_jsonable(dataclasses.asdict(scenario))
-        got = _definition(scenario)
+        got = definition(scenario)
         assert _exact(got) == _exact(want)
         got["name"] = "changed by its reader"  # each call's dict is its own
-        assert _exact(_definition(scenario)) == _exact(want)
+        assert _exact(definition(scenario)) == _exact(want)
 
 
 def test_a_scenario_whose_points_change_in_place_is_defined_anew() -> None:
     scenario = load_scenario("heart")
-    before = _definition(scenario)
+    before = definition(scenario)
     scenario.points_mm[0, 0] += 1.0  # the array is the scenario's own, and writable
-    after = _definition(scenario)
+    after = definition(scenario)
     assert after != before and after == to_jsonable(dataclasses.asdict(scenario))
 
 
@@ -69,8 +69,8 @@ def test_a_subclass_and_many_scenarios() -> None:
         tilt: float = 0.25
 
     tilted = Tilted(name="t", points_mm=np.zeros((2, 2)), closed=False)
-    assert _definition(tilted) == to_jsonable(dataclasses.asdict(tilted))
+    assert definition(tilted) == to_jsonable(dataclasses.asdict(tilted))
     heart = load_scenario("heart")
     for i in range(DEFINITIONS_KEPT + 5):  # more than the cache keeps: all still right
         scenario = dataclasses.replace(heart, max_steps=100 + i)
-        assert _definition(scenario)["max_steps"] == 100 + i
+        assert definition(scenario)["max_steps"] == 100 + i
