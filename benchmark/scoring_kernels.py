@@ -71,30 +71,34 @@ def piece_prefixes(
     """Fills ``rows`` and ``cols`` with :func:`row_prefix_into` and :func:`col_prefix_into` of
     the piece of ``paint`` (0/1 bytes) whose pixel ``(0, 0)`` is the painting's ``(top,
     left)`` (``rows.shape[0]`` by ``cols.shape[1]``; zero outside the painting and from column
-    ``wide`` on), in one pass and without the piece."""
+    ``wide`` on), in one pass and without the piece.
+
+    Each row's painted stretch is read through slices indexed from 0 (no negative index to
+    wrap, so the column sums run in whole vectors); the sums are the same integers."""
     h, w = paint.shape
-    height, width = cols.shape[0] - 1, cols.shape[1]
+    height = cols.shape[0] - 1
     lo, hi = min(max(-left, 0), wide), min(max(w - left, 0), wide)  # the painting's columns
+    n = hi - lo
     cols[0, :] = 0
     for r in range(height):
-        acc = 0
-        rows[r, 0] = 0
-        if 0 <= top + r < h and lo < hi:
+        row, above, here = rows[r], cols[r], cols[r + 1]
+        if 0 <= top + r < h and n > 0:
             line = paint[top + r, left + lo : left + hi]
-            for c in range(lo):
-                rows[r, c + 1] = 0
-                cols[r + 1, c] = cols[r, c]
-            for c in range(lo, hi):
-                value = line[c - lo]
-                acc += value
-                rows[r, c + 1] = acc
-                cols[r + 1, c] = cols[r, c] + value
-            for c in range(hi, width):
-                rows[r, c + 1] = acc
-                cols[r + 1, c] = cols[r, c]
+            row[: lo + 1] = 0
+            run = row[lo + 1 : hi + 1]
+            acc = 0
+            for j in range(n):
+                acc += line[j]
+                run[j] = acc
+            row[hi + 1 :] = acc
+            here[:lo] = above[:lo]
+            into, past = here[lo:hi], above[lo:hi]
+            for j in range(n):
+                into[j] = past[j] + line[j]
+            here[hi:] = above[hi:]
         else:
-            rows[r, 1:] = 0
-            cols[r + 1, :] = cols[r, :]
+            row[:] = 0
+            here[:] = above
 
 
 @njit(cache=True, nogil=True)
