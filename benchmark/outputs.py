@@ -119,7 +119,9 @@ def mark_folder(folder: Path, *, what: str = "--out") -> None:
     """Write acord-bench's marker (:data:`MARKER`) into ``folder``; a folder that cannot take
     it is a :class:`BadArgumentError` in one line."""
     try:
-        (Path(folder) / MARKER).write_text(json.dumps({"made_by": "acord-bench"}) + "\n")
+        (Path(folder) / MARKER).write_text(
+            json.dumps({"made_by": "acord-bench"}) + "\n", encoding="utf-8"
+        )
     except OSError as exc:
         raise BadArgumentError(
             f"{what} {folder} is not writable ({exc.strerror or exc}); "
@@ -139,7 +141,7 @@ def claim_report(path: Path, *, force: bool = False, folder: bool = False) -> Pa
         )
     if path.is_file() and not force:
         try:
-            head = path.read_text(errors="replace")[:4000]
+            head = path.read_text(errors="replace", encoding="utf-8")[:4000]
         except OSError as exc:
             raise BadArgumentError(
                 f"--out {path} cannot be read ({exc.strerror or exc}); choose another file"

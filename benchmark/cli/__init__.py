@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import codecs
+import io
 import os
 import sys
 import traceback
@@ -58,7 +60,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _console_never_fails() -> None:
+    """A console whose encoding cannot show a character (an ASCII or Latin-1 locale) shows
+    it as an escape rather than ending the command with a UnicodeEncodeError (tables print
+    "≥", "µs", "±"). Files are always written in UTF-8, whatever the locale."""
+    for stream in (sys.stdout, sys.stderr):
+        encoding = getattr(stream, "encoding", None) or "utf-8"
+        try:
+            utf8 = codecs.lookup(encoding).name == "utf-8"
+        except LookupError:
+            utf8 = False
+        if not utf8 and isinstance(stream, io.TextIOWrapper):
+            stream.reconfigure(errors="backslashreplace")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _console_never_fails()
     import_pybullet_quietly()  # before any subcommand's imports: no banner on the console
     parser = build_parser()
     words = list(sys.argv[1:] if argv is None else argv)

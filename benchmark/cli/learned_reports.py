@@ -186,5 +186,5 @@ def unseen_report(args: argparse.Namespace) -> int:
     provenance = capture_provenance()  # the code the comparisons run: the code of the start
     results = [compare(protocol, policy=args.policy) for protocol in protocols]
     path = write_report(results, args.out, command_line(), provenance=provenance)
-    print(path.read_text())
+    print(path.read_text(encoding="utf-8"))
     return 0

@@ -268,7 +268,10 @@ def speed(args: argparse.Namespace) -> int:
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         # "made_by" first: claim_report knows the file as this tool's when it is run again
-        args.out.write_text(json.dumps({"made_by": "acord-bench speed", **report}, indent=2) + "\n")
+        args.out.write_text(
+            json.dumps({"made_by": "acord-bench speed", **report}, indent=2) + "\n",
+            encoding="utf-8",
+        )
     return 0
 
 
@@ -419,7 +422,7 @@ def sweep_report(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.sweep_timing import measure_sweep
 
     path = measure_sweep(args.out, args.matrix)
-    print(path.read_text())
+    print(path.read_text(encoding="utf-8"))
     return 0
 
 

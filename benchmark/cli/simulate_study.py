@@ -125,6 +125,6 @@ def run(args: argparse.Namespace) -> int:
         command=command_line(args),
         force=args.force,
     )
-    print(path.read_text().split("\n\n| the paper's finding")[0].strip())
+    print(path.read_text(encoding="utf-8").split("\n\n| the paper's finding")[0].strip())
     print(f"\nwrote {path} (and findings.csv, studies.csv, verdicts.png beside it)")
     return 0

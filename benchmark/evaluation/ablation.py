@@ -222,7 +222,7 @@ def _measured_before(
     path = fig_dir / "figures.json"
     if not path.is_file():
         return {}
-    old = json.loads(path.read_text())
+    old = json.loads(path.read_text(encoding="utf-8"))
     if (
         old.get("episodes_per_shape"),
         old.get("levels"),
@@ -279,7 +279,7 @@ def write_ablation_report(
         if key in before.get("runs", {}):
             # The measurements are reused; what the manifest says of the training is read
             # again, so a switch this code has learned to name shows on the old rows too.
-            manifest = json.loads(policy_manifest(path).read_text())
+            manifest = json.loads(policy_manifest(path).read_text(encoding="utf-8"))
             run = {
                 **before["runs"][key],
                 "training": to_jsonable(_training(manifest)),
@@ -320,8 +320,8 @@ def write_ablation_report(
     figures["figures"] = [p.name for p in plot_maps(measured, fig_dir)]
     figures["eval_wall_time_s"] = time.perf_counter() - started
     figures["reused_runs"] = reused
-    (fig_dir / "figures.json").write_text(json.dumps(figures, indent=1) + "\n")
-    out.write_text(render_markdown(figures, fig_dir))
+    (fig_dir / "figures.json").write_text(json.dumps(figures, indent=1) + "\n", encoding="utf-8")
+    out.write_text(render_markdown(figures, fig_dir), encoding="utf-8")
     return out
 
 
@@ -332,6 +332,6 @@ def render_ablation_report(out: Path) -> Path:
 
     out = Path(out)
     fig_dir = out.with_suffix("")
-    figures = json.loads((fig_dir / "figures.json").read_text())
-    out.write_text(render_markdown(figures, fig_dir))
+    figures = json.loads((fig_dir / "figures.json").read_text(encoding="utf-8"))
+    out.write_text(render_markdown(figures, fig_dir), encoding="utf-8")
     return out

@@ -419,5 +419,5 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
     # The reading is a person's, kept apart from the measured tables so a re-run keeps it.
     notes = fig_dir / "notes.md"
     if notes.is_file():
-        lines += ["", notes.read_text().rstrip()]
+        lines += ["", notes.read_text(encoding="utf-8").rstrip()]
     return "\n".join(lines) + "\n"

@@ -178,5 +178,5 @@ def write_condition_report(
             "",
         ]
     out_md.parent.mkdir(parents=True, exist_ok=True)
-    out_md.write_text("\n".join(lines))
+    out_md.write_text("\n".join(lines), encoding="utf-8")
     return out_md

@@ -382,7 +382,9 @@ def write_dynamics(
         "seeds": list(seeds),
         "users": users,
     }
-    (folder / "figures.json").write_text(json.dumps(to_jsonable(figures), indent=1))
+    (folder / "figures.json").write_text(
+        json.dumps(to_jsonable(figures), indent=1), encoding="utf-8"
+    )
 
     dyn_rows = [r for r in tracer if r["protocol"] == dyn.DYNAMIC]
 
@@ -486,6 +488,6 @@ def write_dynamics(
         ]
     notes = folder / "notes.md"
     if notes.is_file():
-        lines += [notes.read_text().rstrip(), ""]
-    out_md.write_text("\n".join(lines))
+        lines += [notes.read_text(encoding="utf-8").rstrip(), ""]
+    out_md.write_text("\n".join(lines), encoding="utf-8")
     return out_md

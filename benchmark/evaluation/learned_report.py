@@ -135,7 +135,7 @@ def _related_lines(fig_dir: Path, shipped: str) -> list[str]:
     lines: list[str] = []
     ablation = root / "acord-ablation" / "figures.json"
     if ablation.is_file():
-        data = json.loads(ablation.read_text())
+        data = json.loads(ablation.read_text(encoding="utf-8"))
         rows = [r for r in data["rows"] if r["name"] != shipped]
         lines += [
             "",
@@ -405,7 +405,7 @@ def render_markdown(fig: dict[str, Any], fig_dir: Path) -> str:
     lines += _related_lines(fig_dir, shipped)
     notes = fig_dir / "notes.md"
     if notes.is_file():
-        lines += ["", notes.read_text().rstrip()]
+        lines += ["", notes.read_text(encoding="utf-8").rstrip()]
     return "\n".join(lines) + "\n"
 
 
@@ -439,7 +439,9 @@ def evaluate_all(
     if not throughput:
         wanted.discard("throughput")
     previous = fig_dir / "figures.json"
-    figures: dict[str, Any] = json.loads(previous.read_text()) if previous.is_file() else {}
+    figures: dict[str, Any] = (
+        json.loads(previous.read_text(encoding="utf-8")) if previous.is_file() else {}
+    )
     if figures.get("protocol", "open") != protocol:
         figures = {}  # never mix sections measured under two protocols
     figures["protocol"] = protocol
@@ -477,7 +479,9 @@ def evaluate_all(
     if "step_response" in wanted:
         plot_step(acord, fig_dir, protocol=protocol)
     figures["eval_wall_time_s"] = time.perf_counter() - started
-    (fig_dir / "figures.json").write_text(json.dumps(to_jsonable(figures), indent=1) + "\n")
+    (fig_dir / "figures.json").write_text(
+        json.dumps(to_jsonable(figures), indent=1) + "\n", encoding="utf-8"
+    )
     path = out / "acord.md"
-    path.write_text(render_markdown(figures, fig_dir))
+    path.write_text(render_markdown(figures, fig_dir), encoding="utf-8")
     return path

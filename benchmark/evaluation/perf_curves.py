@@ -257,7 +257,9 @@ def write_curves(curves: dict[str, Any], folder: Path) -> Path:
     from acord_bench.jsonable import to_jsonable
 
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "curves.json").write_text(json.dumps(to_jsonable(curves), indent=2) + "\n")
+    (folder / "curves.json").write_text(
+        json.dumps(to_jsonable(curves), indent=2) + "\n", encoding="utf-8"
+    )
     res, length, sweep = curves["resolution"], curves["length"], curves["sweep"]
     rx = [p["resolution_mm"] for p in res]
     _plot(
@@ -341,5 +343,5 @@ def write_curves(curves: dict[str, Any], folder: Path) -> Path:
 
     lines += write_study_curves(curves, folder)
     path = folder / "curves.md"
-    path.write_text("\n".join(lines))
+    path.write_text("\n".join(lines), encoding="utf-8")
     return path

@@ -147,5 +147,5 @@ def write_page(
         # hand and kept apart, so that re-making the page keeps them
         lines += ["", (curves_dir / "notes.md").read_text(encoding="utf-8").rstrip()]
     page.parent.mkdir(parents=True, exist_ok=True)
-    page.write_text("\n".join(lines).rstrip() + "\n")
+    page.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
     return page

@@ -89,7 +89,7 @@ def _side_by_side(jobs_file: Path, processes: int, log: Path) -> dict[str, Any]:
 
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     procs = []
-    with log.open("a") as err:
+    with log.open("a", encoding="utf-8") as err:
         try:
             for _ in range(processes):
                 procs.append(

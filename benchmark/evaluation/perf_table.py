@@ -235,7 +235,7 @@ def write_json(report: dict[str, Any], path: Path) -> None:
     from acord_bench.jsonable import to_jsonable
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_jsonable(report), indent=2) + "\n")
+    path.write_text(json.dumps(to_jsonable(report), indent=2) + "\n", encoding="utf-8")
 
 
 def read_json(path: Path) -> dict[str, Any]:
@@ -243,7 +243,7 @@ def read_json(path: Path) -> dict[str, Any]:
     from acord_bench.errors import BadArgumentError
 
     try:
-        report = json.loads(Path(path).read_text())
+        report = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise BadArgumentError(
             f"--from {path} cannot be read as JSON ({exc}); give the file "

@@ -212,7 +212,7 @@ class Sandbox:
         if isinstance(content, bytes):
             path.write_bytes(content)
         else:
-            path.write_text(content)
+            path.write_text(content, encoding="utf-8")
         return path
 
     def run(self, *args: str, ok: bool = True) -> subprocess.CompletedProcess[str]:

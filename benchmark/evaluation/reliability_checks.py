@@ -113,7 +113,7 @@ def unchanged(*rels: str) -> Check:
 
 def file_holds(rel: str, *present: str, absent: Iterable[str] = ()) -> Check:
     def check(done: Finished) -> tuple[bool, str]:
-        text = done.path(rel).read_text()
+        text = done.path(rel).read_text(encoding="utf-8")
         missing = [p for p in present if p not in text]
         there = [a for a in absent if a in text]
         if missing or there:
@@ -137,7 +137,7 @@ def leftover_processes(done: Finished, grace_s: float = 5.0) -> list[int]:
             with contextlib.suppress(OSError):
                 if (
                     mark in (entry / "environ").read_bytes().split(b"\0")
-                    and (entry / "stat").read_text().split()[2] != "Z"
+                    and (entry / "stat").read_text(encoding="utf-8").split()[2] != "Z"
                 ):
                     alive.append(int(entry.name))
         if not alive or time.monotonic() > deadline:
@@ -183,7 +183,7 @@ def process_alive(pid: int) -> bool:
     except ProcessLookupError:
         return False
     with contextlib.suppress(OSError):
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+        return Path(f"/proc/{pid}/stat").read_text(encoding="utf-8").split()[2] != "Z"
     return False
 
 

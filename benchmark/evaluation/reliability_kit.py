@@ -83,7 +83,11 @@ Q = argv(
 
 
 def _data(*parts: str) -> str:
-    return (resources.files("acord_bench.scenarios") / "data").joinpath(*parts).read_text()
+    return (
+        (resources.files("acord_bench.scenarios") / "data")
+        .joinpath(*parts)
+        .read_text(encoding="utf-8")
+    )
 
 
 def _house() -> str:
@@ -228,8 +232,8 @@ def symlink(rel: str, target: str) -> Setup:
 
 def _recording(folder: Path, env: dict[str, str]) -> Path:
     """A recording made by ``play`` (scripted, no GUI) on the line, acord's sliders."""
-    (folder / "line.toml").write_text(LINE)
-    (folder / "script.toml").write_text(SCRIPT)
+    (folder / "line.toml").write_text(LINE, encoding="utf-8")
+    (folder / "script.toml").write_text(SCRIPT, encoding="utf-8")
     subprocess.run(
         [
             *CLI,
@@ -249,8 +253,8 @@ def _recording(folder: Path, env: dict[str, str]) -> Path:
 
 def _study(folder: Path, env: dict[str, str]) -> Path:
     """A study of one participant (P1: a practice run and one trial, acord on the line)."""
-    (folder / "line.toml").write_text(LINE)
-    (folder / "script.toml").write_text(SCRIPT)
+    (folder / "line.toml").write_text(LINE, encoding="utf-8")
+    (folder / "script.toml").write_text(SCRIPT, encoding="utf-8")
     subprocess.run(
         [
             *CLI,
@@ -272,7 +276,7 @@ def recording(edit: Callable[[dict[str, Any]], Any] | None = None, rel: str = "r
     """The fixture recording (and the line it was made on) in the sandbox, ``edit``-ed."""
 
     def setup(sb: Sandbox) -> None:
-        data = json.loads(sb.fixtures.get("recording", _recording).read_text())
+        data = json.loads(sb.fixtures.get("recording", _recording).read_text(encoding="utf-8"))
         if edit is not None:
             edit(data)
         sb.write(rel, json.dumps(data, allow_nan=True))

@@ -261,7 +261,7 @@ def plugin_probes() -> list[Probe]:
 
 
 def _children_gone(done: Finished, rel: str) -> tuple[bool, str]:
-    pids = [int(x) for x in done.path(rel).read_text().split()]
+    pids = [int(x) for x in done.path(rel).read_text(encoding="utf-8").split()]
     time.sleep(0.5)
     alive = [p for p in pids if process_alive(p)]
     return bool(pids) and not alive, (

@@ -26,10 +26,15 @@ from acord_bench.evaluation.reliability_kit import (
 
 
 def _markup(done: Finished) -> tuple[bool, str]:
-    board = done.path("out/leaderboard.md").read_text()
+    board = done.path("out/leaderboard.md").read_text(encoding="utf-8")
     pages = list(done.path("out/report").rglob("index.html"))
     paints = list(done.path("out/report").rglob("paint_*.png"))
-    raw = [p for p in pages if "<script>alert" in p.read_text() or "<img src=x" in p.read_text()]
+    raw = [
+        p
+        for p in pages
+        if "<script>alert" in p.read_text(encoding="utf-8")
+        or "<img src=x" in p.read_text(encoding="utf-8")
+    ]
     right = "<script>" not in board and "<img" not in board and pages and not raw and bool(paints)
     return bool(right), (
         f"leaderboard.md inert ({'no' if '<script>' not in board else 'raw'} "
@@ -161,7 +166,7 @@ def _table_intact(done: Finished) -> tuple[bool, str]:
     has rows of its header's width, and the scenario's section, its heading the name with
     every ``|`` escaped (read back as the name once ``\\|`` is unescaped), holds a table with
     the tracer's row."""
-    board = done.path("out/leaderboard.md").read_text()
+    board = done.path("out/leaderboard.md").read_text(encoding="utf-8")
     tables, shown = _tables(board), _tables(done.stdout)
     broken = _broken(tables) + _broken(shown)
     lines = board.splitlines()

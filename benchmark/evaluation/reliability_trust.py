@@ -67,7 +67,8 @@ def _pickle_checkpoint(sb: Sandbox) -> None:
                 "wall_time_s": 1.0,
                 "sha256": digests,
             }
-        )
+        ),
+        encoding="utf-8",
     )
 
 
@@ -83,9 +84,9 @@ def _pickled_policy(sb: Sandbox) -> None:
     out.mkdir()
     weights = out / "acord-paper.pt"
     weights.write_bytes(pickle.dumps(_Marker(str(sb.s / "PWNED"))))
-    manifest = json.loads(src.with_suffix(".json").read_text())
+    manifest = json.loads(src.with_suffix(".json").read_text(encoding="utf-8"))
     manifest["weights"]["sha256"] = hashlib.sha256(weights.read_bytes()).hexdigest()
-    (out / "acord-paper.json").write_text(json.dumps(manifest))
+    (out / "acord-paper.json").write_text(json.dumps(manifest), encoding="utf-8")
 
 
 def _shipped_copy(edit: Callable[[Path, Path], None]) -> Setup:
@@ -109,7 +110,7 @@ def _flip_byte(manifest: Path, weights: Path) -> None:
 
 
 def _truncate_manifest(manifest: Path, weights: Path) -> None:
-    manifest.write_text(manifest.read_text()[:40])
+    manifest.write_text(manifest.read_text(encoding="utf-8")[:40], encoding="utf-8")
 
 
 def policy_probes() -> list[Probe]:

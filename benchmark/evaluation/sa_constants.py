@@ -66,7 +66,8 @@ def calibration_users(folder: Path) -> list[str]:
         path.write_text(
             f'[user]\nname = "calibration-{intent}"\n'
             f'description = "The calibration persona on the {intent} intent."\n'
-            f'persona = "{CALIBRATION_PERSONA}"\nintent = "{intent}"\n'
+            f'persona = "{CALIBRATION_PERSONA}"\nintent = "{intent}"\n',
+            encoding="utf-8",
         )
         paths.append(str(path))
     return paths
@@ -278,7 +279,7 @@ def write_sa_constants(
         "",
     ]
     out_md.parent.mkdir(parents=True, exist_ok=True)
-    out_md.write_text("\n".join(lines))
+    out_md.write_text("\n".join(lines), encoding="utf-8")
     return out_md
 
 

@@ -129,7 +129,7 @@ def write_report(
             f"{speed['ms_per_consistency']:.1f} ms |",
             "",
         ]
-    md_path.write_text("\n".join(lines))
+    md_path.write_text("\n".join(lines), encoding="utf-8")
 
 
 def _machine() -> str:

@@ -194,7 +194,7 @@ def write_study(
         f"participants of {pop.name!r} under {design.protocol!r}"
     )
     plot_verdicts(summaries, out / "verdicts.png", title)
-    with (out / "findings.csv").open("w", newline="") as fh:
+    with (out / "findings.csv").open("w", newline="", encoding="utf-8") as fh:
         rows = findings_rows(summaries)
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
@@ -235,13 +235,13 @@ def write_study(
                     st.verdict,
                 ]
             )
-    (out / "studies.csv").write_text(buf.getvalue())
+    (out / "studies.csv").write_text(buf.getvalue(), encoding="utf-8")
     buf = io.StringIO()
     w3 = csv.writer(buf)
     w3.writerow(["replication", "participant", "plan", "traits"])
     for r, i in sorted(table.values):
         w3.writerow([r, i, table.plans.get((r, i), ""), ";".join(table.traits.get((r, i), ()))])
-    (out / "participants.csv").write_text(buf.getvalue())
+    (out / "participants.csv").write_text(buf.getvalue(), encoding="utf-8")
     plans = Counter(table.plans.values())
     counts = verdict_counts(summaries)
     lines = [
@@ -276,7 +276,7 @@ def write_study(
         "",
     ]
     path = out / "study.md"
-    path.write_text("\n".join(lines))
+    path.write_text("\n".join(lines), encoding="utf-8")
     return path
 
 
@@ -352,7 +352,7 @@ def simulate_study(
         "versions": dict(provenance.versions),
         "machine": provenance.machine,
     }
-    (out / "config.json").write_text(json.dumps(to_jsonable(config), indent=2))
+    (out / "config.json").write_text(json.dumps(to_jsonable(config), indent=2), encoding="utf-8")
     path = write_study(out, design, summaries, table, command=command, provenance=provenance)
     laps.update(analysis_s=analysed - start, files_s=time.perf_counter() - analysed)
     return path

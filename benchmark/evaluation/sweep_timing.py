@@ -113,9 +113,9 @@ def measure_sweep(out: Path, matrix: list[str] | None = None) -> Path:
         t_resume = time.perf_counter() - t_resume
         keys = _keys(killed / "results.sqlite")
         same_killed = _scores(killed / "results.sqlite") == _scores(root / "wn" / "results.sqlite")
-        csv_equal = (killed / "results.csv").read_text() == (
+        csv_equal = (killed / "results.csv").read_text(encoding="utf-8") == (
             root / "wn" / "results.csv"
-        ).read_text()
+        ).read_text(encoding="utf-8")
 
         # the report on its own
         start = time.perf_counter()
@@ -150,5 +150,5 @@ def measure_sweep(out: Path, matrix: list[str] | None = None) -> Path:
         "",
     ]
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines))
+    out.write_text("\n".join(lines), encoding="utf-8")
     return out

@@ -67,7 +67,9 @@ def trace(
             out.mkdir(parents=True, exist_ok=True)
             assert record.paint is not None and record.template is not None
             save_png(painting_image(record.paint, record.template), out / "painting.png")
-            (out / "scores.json").write_text(json.dumps(to_jsonable(result), indent=2) + "\n")
+            (out / "scores.json").write_text(
+                json.dumps(to_jsonable(result), indent=2) + "\n", encoding="utf-8"
+            )
         return result
     finally:
         env.close()

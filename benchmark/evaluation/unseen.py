@@ -317,9 +317,11 @@ def write_report(
             png = folder / f"paintings_{result['protocol']}.png"
             _figure(result, png)
             lines += ["", f"![paintings]({folder.name}/{png.name})", ""]
-    out.write_text("\n".join(lines) + "\n")
+    out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     import json
 
     data = [{k: v for k, v in r.items() if k != "pictures"} for r in results]
-    (folder / "figures.json").write_text(json.dumps(to_jsonable(data), indent=2) + "\n")
+    (folder / "figures.json").write_text(
+        json.dumps(to_jsonable(data), indent=2) + "\n", encoding="utf-8"
+    )
     return out

@@ -143,7 +143,7 @@ def write_validity(
     ]
     notes = pictures / "notes.md"
     if notes.is_file():
-        out += [notes.read_text().rstrip(), ""]
+        out += [notes.read_text(encoding="utf-8").rstrip(), ""]
     out_md.parent.mkdir(parents=True, exist_ok=True)
-    out_md.write_text("\n".join(out))
+    out_md.write_text("\n".join(out), encoding="utf-8")
     return out_md

@@ -34,7 +34,9 @@ def write_episode(record: EpisodeRecord, out: str | Path) -> Path:
         **record.scores,
         "config": record.config,
     }
-    (out / "scores.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    (out / "scores.json").write_text(
+        json.dumps(to_jsonable(summary), indent=2) + "\n", encoding="utf-8"
+    )
     write_trace_csv(record.trace, out / "trace.csv")
     if len(record.trace.get("t", ())):
         plot_episode(record, out / "style.png")
@@ -49,7 +51,7 @@ def write_trace_csv(trace: dict[str, np.ndarray], path: Path) -> None:
             columns.append((name, values))
         else:
             columns.extend((f"{name}_{j}", values[:, j]) for j in range(values.shape[1]))
-    with path.open("w", newline="") as fh:
+    with path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow([c for c, _ in columns])
         for row in zip(*(v for _, v in columns)):

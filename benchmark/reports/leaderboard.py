@@ -402,8 +402,8 @@ def write_leaderboard(
                 ]
             )
     text = "\n".join(lines) + "\n"
-    (out_dir / "leaderboard.md").write_text(text)
-    with (out_dir / "results.csv").open("w", newline="") as fh:
+    (out_dir / "leaderboard.md").write_text(text, encoding="utf-8")
+    with (out_dir / "results.csv").open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(
             [
@@ -421,7 +421,7 @@ def write_leaderboard(
             ]
         )
         writer.writerows(csv_rows)
-    with (out_dir / "paired.csv").open("w", newline="") as fh:
+    with (out_dir / "paired.csv").open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(
             [

@@ -219,12 +219,12 @@ def _write_config(path: Path, config: dict[str, Any], *, ran: int) -> None:
     same matrix: a run that changed nothing leaves it as it was."""
     if ran == 0 and path.is_file():
         try:
-            old = json.loads(path.read_text())
+            old = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError):
             old = None
         if isinstance(old, dict) and all(old.get(k) == config[k] for k in _MATRIX):
             return
-    path.write_text(json.dumps(config, indent=2) + "\n")
+    path.write_text(json.dumps(config, indent=2) + "\n", encoding="utf-8")
 
 
 def _first_line(text: str | None) -> str:

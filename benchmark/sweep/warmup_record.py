@@ -140,7 +140,7 @@ def write(calls: list[KernelCall], path: Path = TARGET) -> None:
     installed, as CI asks)."""
     import shutil
 
-    path.write_text(module_text(calls))
+    path.write_text(module_text(calls), encoding="utf-8")
     ruff = shutil.which("ruff")
     if ruff is not None:
         subprocess.run([ruff, "format", "-q", str(path)], check=False)
