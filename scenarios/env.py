@@ -38,7 +38,6 @@ from acord_bench.scenarios.env_spaces import observation_layout as observation_l
 from acord_bench.scenarios.env_view import StepView
 from acord_bench.scenarios.env_view import settle as settle_view
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas, Contact
-from acord_bench.scenarios.perception import WINDOW_RADIUS
 from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario, random_scenario
 
 # The pass rules, still importable from here.
@@ -358,18 +357,8 @@ class PaintingEnv(gym.Env):
             # call, the tracker's update; the window a person sees is cut where it is read
             # (:mod:`.env_view`), the last step's first if anything holds it.
             self._settle_view()
-            self._touching, _ = self.brush.touch_and_look(
-                tx,
-                ty,
-                tz,
-                pitch,
-                -1.0 if pitch >= 0 else 1.0,
-                0.0,
-                dt,
-                self.canvas,
-                None,
-                WINDOW_RADIUS,
-                tracker,
+            self._touching = self.brush.touch_and_look(
+                tx, ty, tz, pitch, -1.0 if pitch >= 0 else 1.0, 0.0, dt, self.canvas, tracker
             )
         else:
             tracker.update(tx, ty)

@@ -84,8 +84,9 @@ class Brush:
     :meth:`reset` at the start of an episode.
 
     Where numba is (:func:`.raster._kernels`), a step is one compiled call
-    (:func:`.paint_kernels.brush_step`), the state in one array; else, and for what the
-    compiled step hands back, the Python step below. The two give the same bits.
+    (:func:`.paint_kernels.brush_step_track`, with the waypoint tracker's update where the
+    env hands it one), the state in one array; else, and for what the compiled step hands
+    back, the Python step below. The two give the same bits.
     """
 
     def __init__(self, params: BrushParams = _DEFAULT_PARAMS) -> None:
@@ -235,12 +236,35 @@ class Brush:
     ) -> bool:
         """:meth:`step_values`, returning only whether the brush touches the paper;
         :meth:`last_contact` makes the step's :class:`Contact` when asked."""
+        return self.touch_and_look(tx, ty, height, pitch, lx, ly, dt, canvas)
+
+    def touch_and_look(
+        self,
+        tx: float,
+        ty: float,
+        height: float,
+        pitch: float,
+        lx: float,
+        ly: float,
+        dt: float,
+        canvas: Canvas,
+        tracker: WaypointTracker | None = None,
+    ) -> bool:
+        """:meth:`touch_values`, and with ``tracker`` its
+        :meth:`~.waypoints.WaypointTracker.update` for the tip at (tx, ty) too, in the same
+        compiled call (:func:`.paint_kernels.brush_step_track`, the one compiled step; the
+        env's step: the window a person sees is cut where it is read,
+        :class:`.env_view.StepView`)."""
         kernels = _brush_kernels()
         if kernels is None:
             self._contact = self._step_python(tx, ty, height, pitch, lx, ly, dt, canvas)
+            if tracker is not None:
+                tracker.update(tx, ty)
             return self._contact.in_contact
+        track = None if tracker is None else tracker.compiled_args()
+        table, reached, at, tolerance, near, tolerance_sq = _NO_TRACKER if track is None else track
         directions, chains = _hull_arrays()
-        status = kernels.brush_step(
+        status, touching, index, count = kernels.brush_step_track(
             canvas.paint,
             self._buffer,
             _trig(),
@@ -256,90 +280,13 @@ class Brush:
             canvas.x_max,
             canvas.y_max,
             canvas.resolution,
+            table,
+            reached,
+            at,
+            tolerance,
+            near,
+            tolerance_sq,
         )
-        return self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas)
-
-    def touch_and_look(
-        self,
-        tx: float,
-        ty: float,
-        height: float,
-        pitch: float,
-        lx: float,
-        ly: float,
-        dt: float,
-        canvas: Canvas,
-        template: np.ndarray | None,
-        radius: float,
-        tracker: WaypointTracker | None = None,
-    ) -> tuple[bool, tuple[np.ndarray, np.ndarray, int, int] | None]:
-        """:meth:`touch_values`, and the window a person sees of ``canvas`` after it (its
-        paint and ``template``'s, copies, within ``radius`` of the tip, and its first row
-        and column, as :func:`.perception.canvas_window` takes them) where the compiled step
-        made it in the same call; None where the caller must make it (``template`` a
-        C-contiguous raster on the canvas's grid, ``radius`` finite), always with
-        ``template=None`` (the env's step: its window is cut where read). With ``tracker``,
-        its :meth:`~.waypoints.WaypointTracker.update` too, in the same compiled call."""
-        kernels = _brush_kernels()
-        if kernels is None:
-            touching = self.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas)
-            if tracker is not None:
-                tracker.update(tx, ty)
-            return touching, None
-        track = None if tracker is None else tracker.compiled_args()
-        table, reached, at, tolerance, near, tolerance_sq = _NO_TRACKER if track is None else track
-        directions, chains = _hull_arrays()
-        if template is None:
-            window, r0, c0 = None, 0, 0
-            status, touching, index, count = kernels.brush_step_track(
-                canvas.paint,
-                self._buffer,
-                _trig(),
-                directions,
-                chains,
-                tx,
-                ty,
-                height,
-                pitch,
-                lx,
-                ly,
-                dt,
-                canvas.x_max,
-                canvas.y_max,
-                canvas.resolution,
-                table,
-                reached,
-                at,
-                tolerance,
-                near,
-                tolerance_sq,
-            )
-        else:
-            status, touching, window, r0, c0, index, count = kernels.brush_step_window(
-                canvas.paint,
-                self._buffer,
-                _trig(),
-                directions,
-                chains,
-                template,
-                radius,
-                tx,
-                ty,
-                height,
-                pitch,
-                lx,
-                ly,
-                dt,
-                canvas.x_max,
-                canvas.y_max,
-                canvas.resolution,
-                table,
-                reached,
-                at,
-                tolerance,
-                near,
-                tolerance_sq,
-            )
         if tracker is not None:
             if track is not None:
                 tracker.updated(index, count)
@@ -347,8 +294,8 @@ class Brush:
                 tracker.update(tx, ty)
         if status == _FINISHED:  # the contact is in the output buffer
             self._contact = None
-            return touching, (None if window is None else (window[0], window[1], r0, c0))
-        return self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas), None
+            return touching
+        return self._finish(status, kernels, tx, ty, height, pitch, lx, ly, dt, canvas)
 
     def _finish(
         self,

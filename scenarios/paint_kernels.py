@@ -30,7 +30,6 @@ from numba import njit
 from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
 from acord_bench.scenarios.raster_kernels import DONE, OUTSIDE, capsule, hull
 from acord_bench.scenarios.waypoint_kernels import update
-from acord_bench.scenarios.window_kernels import cut_window, window_box
 
 #: What :func:`brush_step` returns: the step is done; the caller must stamp the hull from
 #: ``out`` (the state is the step's); the caller must run the Python step (nothing changed).
@@ -379,65 +378,6 @@ def brush_step(
 
 
 @njit(cache=True, nogil=True)
-def brush_step_window(
-    paint: np.ndarray,
-    buffer: np.ndarray,
-    trig: np.ndarray,
-    directions: np.ndarray,
-    chains: np.ndarray,
-    template: np.ndarray,
-    radius: float,
-    tx: float,
-    ty: float,
-    height: float,
-    pitch: float,
-    lx: float,
-    ly: float,
-    dt: float,
-    x_max: float,
-    y_max: float,
-    res: float,
-    table: np.ndarray,
-    reached: np.ndarray,
-    index: int,
-    tolerance: float,
-    near: float,
-    tolerance_sq: float,
-) -> tuple[int, bool, np.ndarray, int, int, int, int]:
-    """:func:`brush_step`, then, where it finished, whether the brush touches the paper,
-    :func:`.perception.canvas_window`'s copies of the painted raster and of ``template`` (on
-    its grid) within ``radius`` of the tip, in one (2, rows, columns) array
-    (:func:`.window_kernels.cut_window`), and the window's first row and column (False and
-    an empty array otherwise: the caller makes the window once its stamps are done);
-    then, either way, :func:`.waypoint_kernels.update` of the waypoint tracker (``table``
-    to ``tolerance_sq``; an empty table: none) for the tip at (tx, ty), its new index and
-    count last. ``radius`` finite."""
-    status = brush_step(
-        paint,
-        buffer,
-        trig,
-        directions,
-        chains,
-        tx,
-        ty,
-        height,
-        pitch,
-        lx,
-        ly,
-        dt,
-        x_max,
-        y_max,
-        res,
-    )
-    index, count = update(table, reached, index, tx, ty, tolerance, near, tolerance_sq)
-    if status != FINISHED:
-        return status, False, np.empty((2, 0, 0), dtype=np.bool_), 0, 0, index, count
-    r0, r1, c0, c1 = window_box(paint.shape, x_max, y_max, res, tx, ty, radius)
-    window = cut_window(paint, template, r0, r1, c0, c1)
-    return status, buffer[STATE_SIZE] != 0.0, window, r0, c0, index, count
-
-
-@njit(cache=True, nogil=True)
 def brush_step_track(
     paint: np.ndarray,
     buffer: np.ndarray,
@@ -461,9 +401,11 @@ def brush_step_track(
     near: float,
     tolerance_sq: float,
 ) -> tuple[int, bool, int, int]:
-    """:func:`brush_step_window` without the window (the env's step, whose window is cut
-    where someone reads it): the step's status, whether the brush touches the paper (False
-    where the step did not finish), and the tracker's new index and count."""
+    """:func:`brush_step`, then, either way, :func:`.waypoint_kernels.update` of the waypoint
+    tracker (``table`` to ``tolerance_sq``; an empty table: none) for the tip at (tx, ty):
+    the step's status, whether the brush touches the paper (False where the step did not
+    finish), and the tracker's new index and count. :meth:`.paint.Brush`'s one compiled call
+    (the window a person sees is cut where someone reads it: :class:`.env_view.StepView`)."""
     status = brush_step(
         paint,
         buffer,

@@ -1,12 +1,12 @@
-"""The window of the canvas a person sees, cut in the compiled brush step
-(:func:`.paint_kernels.brush_step_window`): the same rows and columns as
+"""The window of the canvas a person sees, cut where it is read
+(:class:`.env_view.StepView`, :func:`cut_around`): the same rows and columns as
 :func:`.perception.canvas_window` cuts, the painted raster's and the template's pixels in
 one new array, copied row by row with the C library's ``memcpy`` (numba's own copy of a 2-D
 slice goes pixel by pixel, at two thirds of the speed, and two arrays cost two allocations
 and two conversions back to Python where one array costs one).
 
-Importing this module imports numba; :mod:`.paint` does so only on the first brush step where
-:func:`.raster._kernels` gives the compiled stamps.
+Importing this module imports numba; :mod:`.env_view` does so only on the first view read
+(:func:`~acord_bench.kernel_loader.load_kernels`).
 """
 
 from __future__ import annotations

@@ -86,15 +86,15 @@ def test_a_cached_caller_runs_the_edited_callee(tmp_path: Path, where: str) -> N
     with the old one linked in. The same in each of numba's cache folders."""
     kernels = tmp_path / "kernels"
     kernels.mkdir()
-    (kernels / "kc_callee_kernels.py").write_text(CALLEE.format(value=1))
-    (kernels / "kc_caller_kernels.py").write_text(CALLER)
+    (kernels / "kc_callee_kernels.py").write_text(CALLEE.format(value=1), encoding="utf-8")
+    (kernels / "kc_caller_kernels.py").write_text(CALLER, encoding="utf-8")
     env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
     env["XDG_CACHE_HOME"] = str(tmp_path / "user-cache")
     expected_folder = kernels / "__pycache__"
     if where == "read-only tree":
         # numba cannot make __pycache__ here (a file stands in its way, as a read-only
         # folder would for a user without root): it falls back to the user-wide folder.
-        (kernels / "__pycache__").write_text("")
+        (kernels / "__pycache__").write_text("", encoding="utf-8")
         expected_folder = tmp_path / "user-cache" / "numba"
     elif where == "NUMBA_CACHE_DIR":
         env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")
@@ -107,7 +107,7 @@ def test_a_cached_caller_runs_the_edited_callee(tmp_path: Path, where: str) -> N
     again = _run(kernels, env)
     assert (again["value"], again["hits"]) == (4, 1), "the cache was not used at all"
 
-    (kernels / "kc_callee_kernels.py").write_text(CALLEE.format(value=10))
+    (kernels / "kc_callee_kernels.py").write_text(CALLEE.format(value=10), encoding="utf-8")
     edited = _run(kernels, env)
     assert edited["value"] == (1 + 10) * 2
     assert edited["hits"] == 0
@@ -139,7 +139,7 @@ def test_the_package_has_its_kernel_modules() -> None:
 def test_every_kernel_module_is_cached_under_the_covering_stamp(module: str) -> None:
     """Each kernel module imports :mod:`acord_bench.kernel_cache` before its first jitted
     function, and every cached function of it gets a covering locator."""
-    source = Path(_origin(module)).read_text()
+    source = Path(_origin(module)).read_text(encoding="utf-8")
     body = ast.parse(source).body
     first_def = next(i for i, node in enumerate(body) if isinstance(node, ast.FunctionDef))
     assert any(
@@ -177,7 +177,6 @@ def test_paint_kernels_stamp_covers_the_kernels_it_calls() -> None:
         paint,
         "acord_bench.scenarios.raster_kernels",
         "acord_bench.scenarios.waypoint_kernels",
-        "acord_bench.scenarios.window_kernels",
     }
     raster = "acord_bench.scenarios.raster_kernels"
     alone = kernel_cache.covered_sources(raster, _origin(raster))
@@ -232,7 +231,7 @@ def test_the_stamp_covers_what_the_module_imports_as_it_is_imported(tmp_path: Pa
     TYPE_CHECKING:`` block and a function's imports, which no jitted code can read, do not;
     an edit to the file changes its digest."""
     path = tmp_path / "probe_kernels.py"
-    path.write_text(IMPORTS)
+    path.write_text(IMPORTS, encoding="utf-8")
     name = "acord_bench.scenarios.probe_kernels"
     covered = kernel_cache.covered_sources(name, str(path))
     assert set(covered) == {
@@ -241,7 +240,7 @@ def test_the_stamp_covers_what_the_module_imports_as_it_is_imported(tmp_path: Pa
         "acord_bench.scenarios.window_kernels",
         "acord_bench.scenarios.waypoint_kernels",
     }
-    path.write_text(IMPORTS + "\nX = 1\n")
+    path.write_text(IMPORTS + "\nX = 1\n", encoding="utf-8")
     edited = kernel_cache.covered_sources(name, str(path))
     assert edited[name] != covered[name]
     assert {k: v for k, v in edited.items() if k != name} == {

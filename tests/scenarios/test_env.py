@@ -396,16 +396,15 @@ def test_the_tracker_update_in_the_brush_step_is_the_trackers_own(
     held.start()
     own.start()
     brushes, canvases = (Brush(), Brush()), (Canvas(), Canvas())
-    template = np.zeros(canvases[0].shape, dtype=bool)
     with pytest.MonkeyPatch.context() as mp:
         if python_tracker:
             mp.setattr(waypoints_module, "_kernels", lambda: None)
         for k, (x, y) in enumerate(tips):
             args = (x + 0.55, y, -0.003 * (k % 2), 0.1, -1.0, 0.0, 0.05)
-            with_tracker = brushes[0].touch_and_look(*args, canvases[0], template, 0.03, held)
-            alone = brushes[1].touch_and_look(*args, canvases[1], template, 0.03)
+            with_tracker = brushes[0].touch_and_look(*args, canvases[0], held)
+            alone = brushes[1].touch_and_look(*args, canvases[1])
             own.update(x + 0.55, y)
-            assert with_tracker[0] == alone[0]
+            assert with_tracker == alone
             assert np.array_equal(canvases[0].paint, canvases[1].paint)
             assert held.index == own.index
             assert np.array_equal(held.reached, own.reached)

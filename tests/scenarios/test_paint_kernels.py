@@ -177,79 +177,104 @@ def test_the_compiled_hypot_matches_on_any_finite_pair(x: float, y: float) -> No
     assert kernels.py_hypot(x, y) == math.hypot(x, y)
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    moves=st.lists(_step, min_size=1, max_size=25),
+    rule=st.sampled_from(["capped-bisector", "bisector"]),
+)
+def test_the_tracked_compiled_step_gives_the_python_steps_bits(
+    moves: list[tuple[Any, ...]], rule: str
+) -> None:
+    """The env's step, one compiled call (``brush_step_track``: the brush's step and the
+    waypoint tracker's update), gives the bits of the Python step and the Python tracker:
+    the same touch, contact, state, painting, next waypoint and waypoints reached, step by
+    step."""
+    from acord_bench.scenarios import waypoints as waypoints_module
+    from acord_bench.scenarios.waypoints import WaypointTracker
+
+    if paint._brush_kernels() is None or waypoints_module._kernels() is None:
+        pytest.skip("numba is not installed: only the Python step runs here")
+    steps = _strokes(moves)
+    waypoints = np.array([(0.55, 0.0), (0.552, 0.004), (0.556, 0.003), (0.551, -0.004)])
+    trackers = [WaypointTracker(waypoints, 0.003, rule) for _ in range(2)]
+    for tracker in trackers:
+        tracker.start()
+    brushes = (Brush(), Brush())
+    canvases = (Canvas((0.55, 0.0), (0.08, 0.08)), Canvas((0.55, 0.0), (0.08, 0.08)))
+    for tx, ty, height, pitch, lx, ly, dt in steps:
+        args = (tx, ty, height, pitch, lx, ly, dt)
+        compiled = brushes[0].touch_and_look(*args, canvases[0], trackers[0])
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(raster, "_kernels", lambda: None)
+            mp.setattr(waypoints_module, "_kernels", lambda: None)
+            python = brushes[1].touch_and_look(*args, canvases[1], trackers[1])
+        assert compiled == python
+        assert _fields(brushes[0].last_contact()) == _fields(brushes[1].last_contact())
+        assert brushes[0]._state.tobytes() == brushes[1]._state.tobytes()
+        assert np.array_equal(canvases[0].paint, canvases[1].paint)
+        assert trackers[0].index == trackers[1].index
+        assert np.array_equal(trackers[0].reached, trackers[1].reached)
+        assert trackers[0].n_reached == trackers[1].n_reached
+    assert canvases[0].paint.any() or not any(s[2] < 0 for s in steps)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     moves=st.lists(_step, min_size=1, max_size=25),
     offset=st.sampled_from([(0.0, 0.0), (0.035, 0.0), (0.0, -0.05), (0.2, 0.3)]),
     radius=st.sampled_from([0.03, 0.0004, 0.5]),
 )
-def test_the_window_the_compiled_step_makes_is_canvas_windows(
+def test_the_view_after_a_compiled_step_is_canvas_windows(
     moves: list[tuple[Any, ...]], offset: tuple[float, float], radius: float
 ) -> None:
-    """The env's step asks the brush for the person's window in the same compiled call: the
-    same pixels, corner and template as canvas_window cuts after the step, on the canvas and
-    off it (an empty window)."""
+    """The window a person sees after the env's compiled step, as the env's view cuts it
+    (:class:`.env_view.StepView`: the compiled ``cut_around``, at ``WINDOW_RADIUS``; the cut
+    itself at other radii too): the same pixels, corner and template as ``canvas_window``
+    cuts, on the canvas and off it (an empty window), in new arrays."""
+    from acord_bench.scenarios import window_kernels
+    from acord_bench.scenarios.env_view import StepView
     from acord_bench.scenarios.perception import canvas_window, window_of
 
     if paint._brush_kernels() is None:
         pytest.skip("numba is not installed")
     steps = [(x + offset[0], y + offset[1], *rest) for x, y, *rest in _strokes(moves)]
-    template = np.random.default_rng(len(steps)).random(Canvas((0.55, 0.0), (0.08, 0.08)).shape)
-    template = template < 0.2
-    looked, plain = Brush(), Brush()
-    canvas_a, canvas_b = Canvas((0.55, 0.0), (0.08, 0.08)), Canvas((0.55, 0.0), (0.08, 0.08))
-    made = 0
+    canvas, brush = Canvas((0.55, 0.0), (0.08, 0.08)), Brush()
+    template = np.random.default_rng(len(steps)).random(canvas.shape) < 0.2
     for tx, ty, height, pitch, lx, ly, dt in steps:
-        touch, cut = looked.touch_and_look(
-            tx, ty, height, pitch, lx, ly, dt, canvas_a, template, radius
-        )
-        assert touch == plain.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas_b)
-        assert np.array_equal(canvas_a.paint, canvas_b.paint)
-        if cut is not None:
-            made += 1
-            got = window_of(canvas_a, *cut)
-            want = canvas_window(canvas_b, template, (tx, ty), radius)
+        brush.touch_and_look(tx, ty, height, pitch, lx, ly, dt, canvas)
+        for got, want in (
+            (StepView(canvas, template, tx, ty), canvas_window(canvas, template, (tx, ty))),
+            (
+                window_of(
+                    canvas,
+                    *_split(
+                        window_kernels.cut_around(
+                            canvas.paint,
+                            template,
+                            canvas.x_max,
+                            canvas.y_max,
+                            canvas.resolution,
+                            tx,
+                            ty,
+                            radius,
+                        )
+                    ),
+                ),
+                canvas_window(canvas, template, (tx, ty), radius),
+            ),
+        ):
             assert got == want and (got.x_max, got.y_max) == (want.x_max, want.y_max)
+            assert got.paint.shape == want.paint.shape
+            assert got.template is not None and got.template.shape == want.paint.shape
             assert got.paint.flags.c_contiguous and got.paint.flags.writeable
-            assert not np.shares_memory(got.paint, canvas_a.paint)
-    assert made > 0
+            assert not np.shares_memory(got.paint, canvas.paint)
+            assert not np.shares_memory(got.template, template)
 
 
-@settings(max_examples=40, deadline=None)
-@given(moves=st.lists(_step, min_size=1, max_size=25), tracked=st.booleans())
-def test_the_step_without_a_window_is_the_step_with_one(
-    moves: list[tuple[Any, ...]], tracked: bool
-) -> None:
-    """The env's step asks for no window (``template=None``: the compiled
-    ``brush_step_track``): the same touch, contact, state, painting and tracker, step by
-    step, as the step that cuts the window, and no window."""
-    from acord_bench.scenarios.waypoints import WaypointTracker
-
-    if paint._brush_kernels() is None:
-        pytest.skip("numba is not installed")
-    steps = _strokes(moves)
-    waypoints = np.array([(0.55, 0.0), (0.552, 0.004), (0.556, 0.003), (0.551, -0.004)])
-    trackers = [WaypointTracker(waypoints, 0.003, "capped-bisector") for _ in range(2)]
-    for tracker in trackers:
-        tracker.start()
-    brushes = (Brush(), Brush())
-    canvases = (Canvas((0.55, 0.0), (0.08, 0.08)), Canvas((0.55, 0.0), (0.08, 0.08)))
-    template = np.zeros(canvases[0].shape, dtype=bool)
-    for tx, ty, height, pitch, lx, ly, dt in steps:
-        args = (tx, ty, height, pitch, lx, ly, dt)
-        bare = brushes[0].touch_and_look(
-            *args, canvases[0], None, 0.03, trackers[0] if tracked else None
-        )
-        looked = brushes[1].touch_and_look(
-            *args, canvases[1], template, 0.03, trackers[1] if tracked else None
-        )
-        assert bare[1] is None and bare[0] == looked[0]
-        assert _fields(brushes[0].last_contact()) == _fields(brushes[1].last_contact())
-        assert brushes[0]._state.tobytes() == brushes[1]._state.tobytes()
-        assert np.array_equal(canvases[0].paint, canvases[1].paint)
-        assert trackers[0].index == trackers[1].index
-        assert np.array_equal(trackers[0].reached, trackers[1].reached)
-    assert canvases[0].paint.any() or not any(s[2] < 0 for s in steps)
+def _split(cut: tuple[np.ndarray, int, int]) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """``cut_around``'s (2, rows, columns) copies and corner as ``window_of`` takes them."""
+    both, r0, c0 = cut
+    return both[0], both[1], r0, c0
 
 
 def test_the_python_step_knows_when_the_compiled_one_finished() -> None:
