@@ -76,7 +76,7 @@ def test_quiet_import_leaves_both_streams_working_and_errors_visible(tmp_path: P
     assert done.stdout == "before\nafter\n" and done.stderr == "to stderr\n"
     # An import that fails still says why, on standard error.
     broken = tmp_path / "pybullet.py"
-    broken.write_text("raise ImportError('this pybullet is broken')\n")
+    broken.write_text("raise ImportError('this pybullet is broken')\n", encoding="utf-8")
     done = subprocess.run(
         [sys.executable, "-c", script],
         capture_output=True,

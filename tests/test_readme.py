@@ -33,7 +33,7 @@ def _requirement_name(requirement: str) -> str:
 
 
 def test_every_declared_dependency_is_in_the_readme_list() -> None:
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
     requirements = list(project["dependencies"])
     for extra in project["optional-dependencies"].values():
         requirements += extra
@@ -72,6 +72,8 @@ def test_the_quick_start_test_command_is_what_ci_runs() -> None:
     commands = re.findall(r"^python3 -m venv .*$", block, flags=re.M)
     assert len(commands) == 2, "the quick start is two commands"
     test_command = commands[1].rsplit("&&", 1)[1].strip()
-    ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    ci_lines = [
+        line.strip() for line in (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    ]
     assert test_command in ci_lines, f"CI does not run the README's test command {test_command!r}"
     assert commands[0].rstrip().endswith("acord-bench run")

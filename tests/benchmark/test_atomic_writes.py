@@ -44,7 +44,7 @@ def test_a_text_lands_byte_for_byte_with_nothing_beside_it(tmp_path: Path, text:
 def test_a_missing_folder_is_made(tmp_path: Path) -> None:
     path = tmp_path / "a" / "b" / "baseline.json"
     write_text_atomic(path, "{}\n")
-    assert path.read_text() == "{}\n"
+    assert path.read_text(encoding="utf-8") == "{}\n"
 
 
 @pytest.mark.parametrize("error", [OSError("No space left on device"), KeyboardInterrupt()])
@@ -52,7 +52,7 @@ def test_a_write_that_fails_midway_leaves_the_old_file_and_no_temporary(
     tmp_path: Path, error: BaseException
 ) -> None:
     path = tmp_path / "registry.json"
-    path.write_text('{"participants": ["P1"]}\n')
+    path.write_text('{"participants": ["P1"]}\n', encoding="utf-8")
 
     def half(fh: BinaryIO) -> None:
         fh.write(b'{"partic')
@@ -60,7 +60,7 @@ def test_a_write_that_fails_midway_leaves_the_old_file_and_no_temporary(
 
     with pytest.raises(type(error)):
         write_atomic(path, half)
-    assert path.read_text() == '{"participants": ["P1"]}\n'
+    assert path.read_text(encoding="utf-8") == '{"participants": ["P1"]}\n'
     assert _names(tmp_path) == ["registry.json"]
 
 
@@ -68,7 +68,7 @@ def test_a_rename_that_fails_leaves_the_old_file_and_no_temporary(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     path = tmp_path / "index.html"
-    path.write_text("old page")
+    path.write_text("old page", encoding="utf-8")
 
     def broken(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
         raise PermissionError("read-only file system")
@@ -77,13 +77,13 @@ def test_a_rename_that_fails_leaves_the_old_file_and_no_temporary(
     with pytest.raises(PermissionError, match="read-only"):
         write_text_atomic(path, "new page")
     monkeypatch.undo()
-    assert path.read_text() == "old page" and _names(tmp_path) == ["index.html"]
+    assert path.read_text(encoding="utf-8") == "old page" and _names(tmp_path) == ["index.html"]
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL is POSIX")
 def test_a_process_killed_mid_write_leaves_the_old_file_whole(tmp_path: Path) -> None:
     path = tmp_path / "baseline.json"
-    path.write_text('{"old": true}\n')
+    path.write_text('{"old": true}\n', encoding="utf-8")
     code = (
         "import os, signal, sys\n"
         "from acord_bench.outputs import write_atomic\n"
@@ -95,19 +95,19 @@ def test_a_process_killed_mid_write_leaves_the_old_file_whole(tmp_path: Path) ->
     )
     proc = subprocess.run([sys.executable, "-c", code, str(path)], check=False, timeout=120)
     assert proc.returncode == -signal.SIGKILL
-    assert path.read_text() == '{"old": true}\n'
+    assert path.read_text(encoding="utf-8") == '{"old": true}\n'
     # What the killed write leaves is hidden, beside the file, and names it.
     left = [name for name in _names(tmp_path) if name != "baseline.json"]
     assert len(left) == 1 and left[0].startswith(".baseline.json.") and left[0].endswith(".tmp")
 
 
 def test_the_mode_is_an_ordinary_files_or_the_owners_only(tmp_path: Path) -> None:
-    (tmp_path / "plain").write_text("x")
+    (tmp_path / "plain").write_text("x", encoding="utf-8")
     ordinary = _mode(tmp_path / "plain")  # 0o666 less this process's umask
     write_text_atomic(tmp_path / "report.md", "x")
     assert _mode(tmp_path / "report.md") == ordinary
     shared = tmp_path / "participant.json"
-    shared.write_text("{}")
+    shared.write_text("{}", encoding="utf-8")
     shared.chmod(0o644)
     write_text_atomic(shared, "{}", private=True)  # a person's data: its owner's, rewritten too
     assert _mode(shared) == 0o600 & ordinary
@@ -133,7 +133,7 @@ def test_a_durable_write_reaches_the_disk_before_and_after_its_rename(
     write_text_atomic(tmp_path / "registry.json", "{}\n", durable=durable)
     expected = ["file", "rename", "folder"] if sys.platform != "win32" else ["file", "rename"]
     assert events == (expected if durable else ["rename"])
-    assert (tmp_path / "registry.json").read_text() == "{}\n"
+    assert (tmp_path / "registry.json").read_text(encoding="utf-8") == "{}\n"
 
 
 def test_two_writers_of_one_file_never_share_a_temporary(tmp_path: Path) -> None:
@@ -142,10 +142,12 @@ def test_two_writers_of_one_file_never_share_a_temporary(tmp_path: Path) -> None
     def outer(fh: BinaryIO) -> None:
         fh.write(b"out")
         write_text_atomic(path, "inner")  # a second writer while the first is mid-write
-        assert path.read_text() == "inner"  # whole, and the first's file is its own still
+        assert (
+            path.read_text(encoding="utf-8") == "inner"
+        )  # whole, and the first's file is its own still
         assert len(_names(tmp_path)) == 2
         fh.write(b"er")
 
     write_atomic(path, outer)
-    assert path.read_text() == "outer"  # the last rename wins, each file whole
+    assert path.read_text(encoding="utf-8") == "outer"  # the last rename wins, each file whole
     assert _names(tmp_path) == ["phases.json"]

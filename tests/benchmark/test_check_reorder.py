@@ -70,7 +70,7 @@ def test_check_fails_on_a_controller_0005_worse_in_consistency(
     make_baseline(
         out, controllers=["tracer"], scenarios=["heart"], users=["steps"], seeds=[0, 1], workers=1
     )
-    written = json.loads(out.read_text())
+    written = json.loads(out.read_text(encoding="utf-8"))
     cell = written["scores"]["tracer"]["heart"]
     # what the baseline records: per-seed means and the tolerance their spread gives
     assert len(cell["seed_means"]["consistency"]) == 2
@@ -96,14 +96,14 @@ def test_check_fails_on_a_controller_0005_worse_in_consistency(
 
     # The same baseline with the old fixed tolerances (no per-seed spread) lets it pass: the
     # regression was smaller than 0.01.
-    fixed = json.loads(out.read_text())
+    fixed = json.loads(out.read_text(encoding="utf-8"))
     fixed["tolerance"] = {"coverage": 0.02, "consistency": 0.01}
     del fixed["standard_errors"]
     for per in fixed["scores"].values():
         for c in per.values():
             del c["seed_means"], c["tolerance"]
     old = tmp_path / "fixed.json"
-    old.write_text(json.dumps(fixed))
+    old.write_text(json.dumps(fixed), encoding="utf-8")
     code = main(
         ["check", "--baseline", str(old), "--workers", "1", "--substitute", f"tracer={importable}"]
     )

@@ -38,25 +38,25 @@ def _errors(capsys) -> list[str]:  # noqa: ANN001
 
 def test_speed_never_replaces_a_file_it_did_not_write(tmp_path: Path, capsys) -> None:  # noqa: ANN001
     mine = tmp_path / "mine.json"
-    mine.write_text('{"mine": 1}\n')
+    mine.write_text('{"mine": 1}\n', encoding="utf-8")
     assert main(["speed", "--scenario", "house", "--steps", "5", "--out", str(mine)]) == 2
     (line,) = _errors(capsys)
     assert "was not written by acord-bench" in line and "--force" in line
-    assert mine.read_text() == '{"mine": 1}\n'
+    assert mine.read_text(encoding="utf-8") == '{"mine": 1}\n'
     ours = tmp_path / "speed.json"
     for _ in range(2):  # its own file is written again
         assert main(["speed", "--scenario", "house", "--steps", "5", "--out", str(ours)]) == 0
-    assert '"steps_per_s_painting"' in ours.read_text()
+    assert '"steps_per_s_painting"' in ours.read_text(encoding="utf-8")
     assert (
         main(["speed", "--scenario", "house", "--steps", "5", "--force", "--out", str(mine)]) == 0
     )
-    assert '"steps_per_s_painting"' in mine.read_text()
+    assert '"steps_per_s_painting"' in mine.read_text(encoding="utf-8")
 
 
 @pytest.fixture()
 def exits_plugin(tmp_path: Path, monkeypatch) -> str:  # noqa: ANN001
-    (tmp_path / "exits_plugin.py").write_text(EXITS)
-    (tmp_path / "exits_at_import.py").write_text("import sys\nsys.exit(3)\n")
+    (tmp_path / "exits_plugin.py").write_text(EXITS, encoding="utf-8")
+    (tmp_path / "exits_at_import.py").write_text("import sys\nsys.exit(3)\n", encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     return "exits_plugin:Exits"
@@ -94,10 +94,10 @@ def test_train_never_trains_into_a_folder_of_the_users_files(tmp_path, capsys) -
 
     out = tmp_path / "mine"
     out.mkdir()
-    (out / "policy.json").write_text("my own notes")
+    (out / "policy.json").write_text("my own notes", encoding="utf-8")
     code = main(["train", "acord", "--steps", "5", "--out", str(out)])
     assert code == 2 and "did not make" in capsys.readouterr().err
-    assert (out / "policy.json").read_text() == "my own notes"
+    assert (out / "policy.json").read_text(encoding="utf-8") == "my own notes"
     assert sorted(p.name for p in out.iterdir()) == ["policy.json"]
     code = main(["train", "acord", "--steps", "5", "--resume", "--out", str(tmp_path / "new")])
     assert code == 2 and "holds no training checkpoint" in capsys.readouterr().err

@@ -75,6 +75,6 @@ def test_a_digest_script_names_the_commit_of_its_start(
     finally:
         provenance.code_versions.cache_clear()
     assert provenance.read_versions()["git_commit"] == LATER  # git moved on as it ran
-    written = json.loads(out.read_text())
+    written = json.loads(out.read_text(encoding="utf-8"))
     assert written["made_by"] == f"tests/data/{script}.py at git {AT_START}"
     assert len(written["episodes"]) == 1

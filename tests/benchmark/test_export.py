@@ -48,9 +48,9 @@ def test_csv_has_one_row_per_episode_with_every_score_and_its_provenance(
     assert main(["export", str(store), "--format", "csv", "--out", str(out)]) == 0
     assert "wrote 4 episode(s)" in capsys.readouterr().out
     # a table for others' analysis: an ordinary file (0o666 less the umask), not 0o600
-    (tmp_path / "plain").write_text("x")
+    (tmp_path / "plain").write_text("x", encoding="utf-8")
     assert out.stat().st_mode & 0o777 == (tmp_path / "plain").stat().st_mode & 0o777
-    with out.open(newline="") as fh:
+    with out.open(newline="", encoding="utf-8") as fh:
         table = list(csv.DictReader(fh))
     stored = _stored(store)
     assert len(table) == len(stored) == 4
@@ -97,7 +97,7 @@ def test_parquet_holds_the_same_table_with_types(store: Path, tmp_path: Path):
     table = pq.read_table(tmp_path / "e.parquet")
     assert str(table.schema.field("seed").type) == "int64"
     assert str(table.schema.field("consistency").type) == "double"
-    with (tmp_path / "e.csv").open(newline="") as fh:
+    with (tmp_path / "e.csv").open(newline="", encoding="utf-8") as fh:
         lines = list(csv.DictReader(fh))
     records = table.to_pylist()
     assert [r["key"] for r in records] == [r["key"] for r in lines]
@@ -163,7 +163,7 @@ def test_an_episode_that_did_not_run_has_empty_scores_and_names_are_formula_safe
     assert versions == ["version_numpy"]
     out = tmp_path / "e.csv"
     assert write_episodes(rows, out) == 2
-    with out.open(newline="") as fh:
+    with out.open(newline="", encoding="utf-8") as fh:
         lines = {r["key"]: r for r in csv.DictReader(fh)}
     assert lines["k1"]["controller"] == "'=HYPERLINK(x)"
     assert lines["k1"]["coverage"] == "" and lines["k1"]["status"] == "error"
@@ -186,10 +186,10 @@ def test_an_episode_that_did_not_run_has_empty_scores_and_names_are_formula_safe
 def test_bad_arguments_are_one_line_exit_2_and_leave_files_alone(
     store: Path, tmp_path: Path, args: list[str], words: str, capsys
 ):
-    (tmp_path / "mine.csv").write_text("my data\n")
+    (tmp_path / "mine.csv").write_text("my data\n", encoding="utf-8")
     argv = [a.format(tmp=tmp_path, store=store) for a in args]
     code = main(["export", *argv])
     err = capsys.readouterr().err
     assert code == 2 and words in err and len(err.strip().splitlines()) == 1
-    assert (tmp_path / "mine.csv").read_text() == "my data\n"
+    assert (tmp_path / "mine.csv").read_text(encoding="utf-8") == "my data\n"
     assert not (tmp_path / "e.csv").exists()

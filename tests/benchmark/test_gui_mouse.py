@@ -177,7 +177,7 @@ def virtual_display() -> Iterator[str]:
 @contextlib.contextmanager
 def play_session(display: str, log: Path, *args: str) -> Iterator[subprocess.Popen[bytes]]:
     """``acord-bench play ARGS`` on ``display`` (killed if the test leaves it running)."""
-    with log.open("w") as out:
+    with log.open("w", encoding="utf-8") as out:
         play = subprocess.Popen(
             [sys.executable, "-m", "acord_bench.cli", "play", *args],
             stdout=out,
@@ -204,7 +204,7 @@ def wait_for_sliders(
         box = _window(display)
         if box is not None:
             sliders = find_sliders(_grab(display), box)
-    assert play.poll() is None, log.read_text()[-3000:]
+    assert play.poll() is None, log.read_text(encoding="utf-8")[-3000:]
     assert box is not None and len(sliders) >= n, "the sliders were never drawn"
     return box, sliders
 
@@ -267,8 +267,8 @@ def test_dragging_k1_with_the_mouse_is_recorded(tmp_path: Path) -> None:
         _keep(after, box, "ACORD_GUI_GRAB")
         moved = find_sliders(after, box)
         assert moved and moved[0][3] > hx + 0.5 * (target - hx), "the handle did not move"
-        assert play.wait(timeout=300) == 0, log.read_text()[-3000:]
-    rec = json.loads((out / "recording.json").read_text())
+        assert play.wait(timeout=300) == 0, log.read_text(encoding="utf-8")[-3000:]
+    rec = json.loads((out / "recording.json").read_text(encoding="utf-8"))
     assert rec["source"] == "gui-sliders"
     k1 = np.array([u[0] for u in rec["inputs"]])
     k2 = np.array([u[1] for u in rec["inputs"]])
@@ -308,8 +308,8 @@ def test_choosing_a_preset_with_the_slider_and_start_button(tmp_path: Path) -> N
         button = find_button(_grab(display), box, yc)
         assert button is not None, "no start button under the preset slider"
         _xdotool(display, "mousemove", str(button[0]), str(button[1]), "sleep", "0.2", "click", "1")
-        assert play.wait(timeout=300) == 0, log.read_text()[-3000:]
-    rec = json.loads((out / "recording.json").read_text())
+        assert play.wait(timeout=300) == 0, log.read_text(encoding="utf-8")[-3000:]
+    rec = json.loads((out / "recording.json").read_text(encoding="utf-8"))
     assert rec["source"] == "gui-menu" and rec["input_kind"] == "menu"
     assert rec["menu_choice"] == 2  # the third preset
     assert rec["menu_wall_t"] is not None and rec["menu_wall_t"] >= 0

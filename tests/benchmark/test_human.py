@@ -17,8 +17,8 @@ from acord_bench.errors import AcordBenchError
 
 # A 60 mm stroke and a scripted input for it, shared by the people-in-the-loop tests.
 _DATA = Path(__file__).parent / "data"
-LINE = (_DATA / "line.toml").read_text()
-SCRIPT = (_DATA / "line_script.toml").read_text()
+LINE = (_DATA / "line.toml").read_text(encoding="utf-8")
+SCRIPT = (_DATA / "line_script.toml").read_text(encoding="utf-8")
 
 
 def _cli(
@@ -39,8 +39,8 @@ def _comparable(scores: dict) -> dict:
 
 @pytest.fixture
 def files(tmp_path: Path) -> tuple[Path, Path]:
-    (tmp_path / "line.toml").write_text(LINE)
-    (tmp_path / "script.toml").write_text(SCRIPT)
+    (tmp_path / "line.toml").write_text(LINE, encoding="utf-8")
+    (tmp_path / "script.toml").write_text(SCRIPT, encoding="utf-8")
     return tmp_path / "line.toml", tmp_path / "script.toml"
 
 
@@ -55,7 +55,9 @@ def test_play_under_xvfb_paints_and_replays(tmp_path: Path, files: tuple[Path, P
     from acord_bench.scenarios.shapes import load_scenario  # noqa: F401 - the file exists
 
     text = Path(__file__).resolve().parents[2] / "scenarios/data/scenarios/heart.toml"
-    heart.write_text(text.read_text().replace("scale = 1.0", "scale = 0.55"))
+    heart.write_text(
+        text.read_text(encoding="utf-8").replace("scale = 1.0", "scale = 0.55"), encoding="utf-8"
+    )
     out = tmp_path / "play"
     done = _cli(
         "play",
@@ -93,7 +95,7 @@ def test_play_under_xvfb_paints_and_replays(tmp_path: Path, files: tuple[Path, P
     # The red line shows only where the paint left it: little, with a policy that covers well.
     assert red.sum() > 0, red.sum()
     assert grey.sum() > 5000, grey.sum()
-    rec = json.loads((out / "recording.json").read_text())
+    rec = json.loads((out / "recording.json").read_text(encoding="utf-8"))
     assert rec["input_kind"] == "sliders" and rec["controller"] == "acord"
     assert len(rec["inputs"]) == len(rec["t"]) == len(rec["progress"]) > 10
     assert rec["versions"]["acord-bench"]
@@ -111,8 +113,8 @@ def test_play_under_xvfb_paints_and_replays(tmp_path: Path, files: tuple[Path, P
         str(replay),
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    live = json.loads((out / "scores.json").read_text())
-    again = json.loads((replay / "scores.json").read_text())
+    live = json.loads((out / "scores.json").read_text(encoding="utf-8"))
+    again = json.loads((replay / "scores.json").read_text(encoding="utf-8"))
     assert _comparable(live) == _comparable(again)
 
 
@@ -275,9 +277,11 @@ def test_a_questionnaire_with_nothing_to_ask_after_a_session_is_refused_first(
     from acord_bench.human.sources import ScriptedSource
 
     line, script = files
-    text = (questionnaires_dir() / "paper.toml").read_text()
+    text = (questionnaires_dir() / "paper.toml").read_text(encoding="utf-8")
     only_final = tmp_path / "final_only.toml"  # every after-condition section made final
-    only_final.write_text(text.replace('when = "after_condition"', 'when = "final"'))
+    only_final.write_text(
+        text.replace('when = "after_condition"', 'when = "final"'), encoding="utf-8"
+    )
     with pytest.raises(AcordBenchError, match="no section with when = 'after_condition'"):
         play(
             "acord",
@@ -362,7 +366,8 @@ def test_study_and_its_report(tmp_path: Path, files) -> None:  # noqa: ANN001
     (line.parent / "dash.toml").write_text(  # the practice shape: the stroke upright
         LINE.replace('name = "line"', 'name = "dash"').replace(
             "[[-30, 0], [30, 0]]", "[[0, -30], [0, 30]]"
-        )
+        ),
+        encoding="utf-8",
     )
     for who in ("P1", "P2"):  # the questionnaire: tests/benchmark/test_study_data.py
         done = subprocess.run(
@@ -395,15 +400,15 @@ def test_study_and_its_report(tmp_path: Path, files) -> None:  # noqa: ANN001
             timeout=300,
         )
         assert done.returncode == 0, done.stderr[-3000:]
-    log1 = json.loads((out / "P1" / "participant.json").read_text())
-    log2 = json.loads((out / "P2" / "participant.json").read_text())
+    log1 = json.loads((out / "P1" / "participant.json").read_text(encoding="utf-8"))
+    log2 = json.loads((out / "P2" / "participant.json").read_text(encoding="utf-8"))
     assert log1["order"] == list(reversed(log2["order"]))
     assert (out / "P1" / "practice-acord" / "recording.json").is_file()
     assert all(t["recorded"] for t in log1["trials"]) and log1["finished"] is True
     report = tmp_path / "report.md"
     done = _cli("study-report", str(out), "--out", str(report), "--fit", "quick")
     assert done.returncode == 0, done.stderr[-3000:]
-    text = report.read_text()
+    text = report.read_text(encoding="utf-8")
     for part in (
         "## Consistency heatmaps",
         "## Coverage and consistency per condition",

@@ -72,12 +72,14 @@ def test_names_as_markdown_csv_and_labels_are_inert(name: str) -> None:
 def test_an_output_folder_of_someone_elses_files_is_refused_unless_forced(tmp_path: Path):
     mine = tmp_path / "mine"
     mine.mkdir()
-    (mine / "notes.txt").write_text("my thesis")
+    (mine / "notes.txt").write_text("my thesis", encoding="utf-8")
     with pytest.raises(BadArgumentError, match="did not make.*--force"):
         claim_folder(mine)
     assert not (mine / MARKER).exists()
     claim_folder(mine, force=True)
-    assert (mine / MARKER).is_file() and (mine / "notes.txt").read_text() == "my thesis"
+    assert (mine / MARKER).is_file() and (mine / "notes.txt").read_text(
+        encoding="utf-8"
+    ) == "my thesis"
     claim_folder(mine)  # marked now: ours
     new = claim_folder(tmp_path / "a" / "b")
     assert (new / MARKER).is_file()
@@ -85,7 +87,7 @@ def test_an_output_folder_of_someone_elses_files_is_refused_unless_forced(tmp_pa
     legacy.mkdir()
     (legacy / "results.sqlite").write_bytes(b"x")
     claim_folder(legacy, ours_if=("results.sqlite",))
-    (tmp_path / "file").write_text("x")
+    (tmp_path / "file").write_text("x", encoding="utf-8")
     with pytest.raises(BadArgumentError, match="existing file"):
         claim_folder(tmp_path / "file")
 
@@ -94,7 +96,7 @@ def test_run_refuses_a_folder_of_the_users_files_and_changes_none(tmp_path: Path
     out = tmp_path / "theirs"
     out.mkdir()
     for name, text in (("config.json", "{}"), ("results.csv", "mine"), ("leaderboard.md", "mine")):
-        (out / name).write_text(text)
+        (out / name).write_text(text, encoding="utf-8")
     (out / "report").mkdir()
     (out / "report" / "pic.png").write_bytes(b"png")
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
@@ -108,10 +110,10 @@ def test_a_run_that_changes_nothing_leaves_its_config_as_it_was(tmp_path: Path):
     out = tmp_path / "lb"
     assert main(["run", *Q, "--out", str(out)]) == 0
     config = out / "config.json"
-    first = config.read_text()
+    first = config.read_text(encoding="utf-8")
     stamp = config.stat().st_mtime_ns
     assert main(["run", *Q, "--workers", "2", "--out", str(out)]) == 0
-    assert config.read_text() == first and config.stat().st_mtime_ns == stamp
+    assert config.read_text(encoding="utf-8") == first and config.stat().st_mtime_ns == stamp
 
 
 @pytest.mark.parametrize(
@@ -121,7 +123,7 @@ def test_a_name_with_invisible_or_control_characters_is_refused(tmp_path: Path, 
     from acord_bench.protocol import load_protocol
 
     path = tmp_path / "p.toml"
-    path.write_text(f'[protocol]\nname = {json.dumps(bad)}\nxy = "reference"\n')
+    path.write_text(f'[protocol]\nname = {json.dumps(bad)}\nxy = "reference"\n', encoding="utf-8")
     with pytest.raises(ConfigFileError, match="protocol.name"):
         load_protocol(path)
 
@@ -144,17 +146,21 @@ def test_hostile_names_write_nothing_outside_out_and_land_as_text(tmp_path: Path
     (tmp_path / "victim").mkdir()
     (tmp_path / "victim" / "keep.png").write_bytes(b"keep")
     protocol = work / "p.toml"
-    protocol.write_text('[protocol]\nname = "../../../victim"\nxy = "reference"\n')
+    protocol.write_text(
+        '[protocol]\nname = "../../../victim"\nxy = "reference"\n', encoding="utf-8"
+    )
     heart = resources.files("acord_bench.scenarios") / "data" / "scenarios" / "heart.toml"
     scenario = work / "s.toml"
     scenario.write_text(
-        heart.read_text().replace(
+        heart.read_text(encoding="utf-8").replace(
             'name = "heart"', 'name = "=HYPERLINK(1) $\\\\frac$ <script>alert(1)</script>"'
-        )
+        ),
+        encoding="utf-8",
     )
     user = work / "u.toml"
     user.write_text(
-        '[user]\nname = "<script>alert(2)</script>"\npersona = "careful"\nintent = "steady"\n'
+        '[user]\nname = "<script>alert(2)</script>"\npersona = "careful"\nintent = "steady"\n',
+        encoding="utf-8",
     )
     before = _tree(tmp_path, out)
     code = main(
@@ -178,11 +184,13 @@ def test_hostile_names_write_nothing_outside_out_and_land_as_text(tmp_path: Path
     )
     assert code == 0, capsys.readouterr().err
     assert _tree(tmp_path, out) == before  # nothing outside --out changed or appeared
-    board = (out / "leaderboard.md").read_text()
+    board = (out / "leaderboard.md").read_text(encoding="utf-8")
     assert "<script>" not in board and "&lt;script&gt;" in board
-    cells = (out / "results.csv").read_text()
+    cells = (out / "results.csv").read_text(encoding="utf-8")
     assert ",=HYPERLINK" not in cells and "'=HYPERLINK" in cells
     pages = list((out / "report").rglob("index.html"))
-    assert len(pages) == 2 and all("<script>alert" not in p.read_text() for p in pages)
+    assert len(pages) == 2 and all(
+        "<script>alert" not in p.read_text(encoding="utf-8") for p in pages
+    )
     assert list((out / "report" / "img").glob("paint_*.png"))  # the figures were drawn
     assert os.path.commonpath([str(p) for p in pages] + [str(out)]) == str(out)

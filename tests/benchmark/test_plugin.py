@@ -66,7 +66,7 @@ def test_installed_plugin_is_listed_and_on_the_leaderboard(tmp_path: Path):
         text=True,
         check=True,
     )
-    board = (out / "leaderboard.md").read_text()
+    board = (out / "leaderboard.md").read_text(encoding="utf-8")
     assert "| direct_joystick |" in board and "| shared_autonomy |" in board
 
 

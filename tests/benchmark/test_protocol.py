@@ -68,10 +68,13 @@ def test_protocol_is_recorded_with_the_result() -> None:
 
 def test_protocol_files_are_validated(tmp_path: Path) -> None:
     good = tmp_path / "slow.toml"
-    good.write_text('[protocol]\nname = "slow"\nxy = "reference"\nreference_speed_mm_s = 20.0\n')
+    good.write_text(
+        '[protocol]\nname = "slow"\nxy = "reference"\nreference_speed_mm_s = 20.0\n',
+        encoding="utf-8",
+    )
     assert load_protocol(str(good)).env_kwargs()["reference_speed"] == pytest.approx(0.02)
     bad = tmp_path / "bad.toml"
-    bad.write_text('[protocol]\nname = "bad"\nxy = "sideways"\n')
+    bad.write_text('[protocol]\nname = "bad"\nxy = "sideways"\n', encoding="utf-8")
     with pytest.raises(ConfigFileError, match=r"bad.toml.*protocol.xy"):
         load_protocol(str(bad))
     with pytest.raises(UnknownNameError, match="paper"):
@@ -94,8 +97,8 @@ def test_open_and_paper_rows_get_their_own_sections(tmp_path: Path) -> None:
         progress=False,
         quiet=True,
     )
-    text = (out / "leaderboard.md").read_text()
+    text = (out / "leaderboard.md").read_text(encoding="utf-8")
     assert "## Protocol `paper`" in text and "## Protocol `open`" in text
-    lines = (out / "results.csv").read_text().splitlines()
+    lines = (out / "results.csv").read_text(encoding="utf-8").splitlines()
     assert lines[0].startswith("protocol,controller,scenario")
     assert {line.split(",")[0] for line in lines[1:]} == {"paper", "open"}

@@ -81,11 +81,11 @@ def test_simulate_study_writes_the_commit_of_its_start(
     )
     path = simulate_study(design, tmp_path / "s", workers=1, progress=False)
     assert provenance.read_versions()["git_commit"] == LATER  # git moved on after the start
-    assert f"git {AT_START}." in path.read_text()
-    config = json.loads((tmp_path / "s" / "config.json").read_text())
+    assert f"git {AT_START}." in path.read_text(encoding="utf-8")
+    config = json.loads((tmp_path / "s" / "config.json").read_text(encoding="utf-8"))
     assert config["versions"]["git_commit"] == AT_START
     assert config["machine"] == provenance.describe_machine()
-    assert LATER not in path.read_text() + json.dumps(config)
+    assert LATER not in path.read_text(encoding="utf-8") + json.dumps(config)
 
 
 def test_run_writes_the_commit_of_its_start(
@@ -101,7 +101,9 @@ def test_run_writes_the_commit_of_its_start(
     git_at(AT_START)
     _moving_on_sweep(monkeypatch, lambda: git_at(LATER), leaderboard_run)
 
-    (tmp_path / "line.toml").write_text((_DATA / "line.toml").read_text())
+    (tmp_path / "line.toml").write_text(
+        (_DATA / "line.toml").read_text(encoding="utf-8"), encoding="utf-8"
+    )
     out = tmp_path / "out"
     run_leaderboard(
         out=out,
@@ -115,10 +117,10 @@ def test_run_writes_the_commit_of_its_start(
         quiet=True,
     )
     assert provenance.read_versions()["git_commit"] == LATER
-    board = (out / "leaderboard.md").read_text()
+    board = (out / "leaderboard.md").read_text(encoding="utf-8")
     assert f"git_commit {AT_START}." in board
     assert LATER not in board and EARLIER not in board
-    config = json.loads((out / "config.json").read_text())
+    config = json.loads((out / "config.json").read_text(encoding="utf-8"))
     assert config["versions"]["git_commit"] == AT_START
 
 
@@ -128,9 +130,11 @@ def test_a_persons_study_names_the_commit_of_its_start_in_every_session(
     from acord_bench.human.study import run_study
     from acord_bench.scenarios.recorded_user import load_recording
 
-    (tmp_path / "line.toml").write_text((_DATA / "line.toml").read_text())
+    (tmp_path / "line.toml").write_text(
+        (_DATA / "line.toml").read_text(encoding="utf-8"), encoding="utf-8"
+    )
     script = tmp_path / "script.toml"
-    script.write_text((_DATA / "line_script.toml").read_text())
+    script.write_text((_DATA / "line_script.toml").read_text(encoding="utf-8"), encoding="utf-8")
 
     def source(_: str) -> ScriptedSource:  # each session's input: git moves as it begins
         git_at(LATER)
@@ -178,14 +182,16 @@ def _moving_on(
 def _texts(folder: Path) -> str:
     """Every text file a command wrote under ``folder``."""
     return "\n".join(
-        p.read_text()
+        p.read_text(encoding="utf-8")
         for p in sorted(folder.rglob("*"))
         if p.is_file() and p.suffix in (".md", ".json", ".csv")
     )
 
 
 def _line(tmp_path: Path) -> str:
-    (tmp_path / "line.toml").write_text((_DATA / "line.toml").read_text())
+    (tmp_path / "line.toml").write_text(
+        (_DATA / "line.toml").read_text(encoding="utf-8"), encoding="utf-8"
+    )
     return str(tmp_path / "line.toml")
 
 
@@ -409,7 +415,7 @@ def test_a_web_study_names_the_commit_of_its_start_in_every_session(
     from acord_bench.scenarios.recorded_user import load_recording
 
     script = tmp_path / "script.toml"
-    script.write_text((_DATA / "line_script.toml").read_text())
+    script.write_text((_DATA / "line_script.toml").read_text(encoding="utf-8"), encoding="utf-8")
 
     class Link:  # the page's input for one session: the script, no view
         def __init__(self, *_: Any, **__: Any) -> None:
@@ -421,7 +427,7 @@ def test_a_web_study_names_the_commit_of_its_start_in_every_session(
             return {"kind": "message", "title": state}
 
     monkeypatch.setattr(flow, "WebLink", Link)
-    (tmp_path / "note.toml").write_text(_ONE_NOTE)
+    (tmp_path / "note.toml").write_text(_ONE_NOTE, encoding="utf-8")
     design = study_design(["acord", "library"], [_line(tmp_path)], practice=False, intent="steady")
     folder = flow.web_study(
         "P1",

@@ -310,7 +310,7 @@ def test_a_bad_questionnaire_names_its_file_and_field(
     tmp_path: Path, change: tuple[str, str], field: str, words: str
 ) -> None:
     path = tmp_path / "mine.toml"
-    path.write_text(_BASE.replace(*change, 1))
+    path.write_text(_BASE.replace(*change, 1), encoding="utf-8")
     with pytest.raises(ConfigFileError, match=words) as info:
         load_questionnaire(path)
     assert info.value.path == str(path) and info.value.field == field, str(info.value)
@@ -394,7 +394,7 @@ def test_a_questionnaires_cross_checks_name_their_field(
     tmp_path: Path, extra: str, field: str, words: str
 ) -> None:
     path = tmp_path / "mine.toml"
-    path.write_text(_BASE + extra)
+    path.write_text(_BASE + extra, encoding="utf-8")
     with pytest.raises(ConfigFileError, match=words) as info:
         load_questionnaire(path)
     assert info.value.field == field, str(info.value)
@@ -405,6 +405,6 @@ def test_an_unknown_questionnaire_name_lists_the_shipped_ones(tmp_path: Path) ->
         load_questionnaire("papr")
     with pytest.raises(ConfigFileError, match="no such questionnaire file"):
         load_questionnaire(tmp_path / "absent.toml")
-    (tmp_path / "broken.toml").write_text("name = [")
+    (tmp_path / "broken.toml").write_text("name = [", encoding="utf-8")
     with pytest.raises(ConfigFileError, match="not valid TOML"):
         load_questionnaire(tmp_path / "broken.toml")

@@ -38,17 +38,19 @@ EARLY = {
 
 # A 60 mm stroke and a scripted input for it, shared by the people-in-the-loop tests.
 _DATA = Path(__file__).parent / "data"
-LINE = (_DATA / "line.toml").read_text()
-SCRIPT = (_DATA / "line_script.toml").read_text()
+LINE = (_DATA / "line.toml").read_text(encoding="utf-8")
+SCRIPT = (_DATA / "line_script.toml").read_text(encoding="utf-8")
 
 
 def _early(kind: str = "sliders") -> dict[str, Any]:
-    return json.loads(EARLY[kind].read_text())
+    return json.loads(EARLY[kind].read_text(encoding="utf-8"))
 
 
 def _write(tmp: Path, data: Any, name: str = "rec.json") -> Path:
     path = tmp / name
-    path.write_text(data if isinstance(data, str) else json.dumps(data, allow_nan=True))
+    path.write_text(
+        data if isinstance(data, str) else json.dumps(data, allow_nan=True), encoding="utf-8"
+    )
     return path
 
 
@@ -296,8 +298,8 @@ def test_any_mutation_is_read_whole_or_refused_naming_the_file(data: dict[str, A
 @pytest.fixture(scope="module")
 def line_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     tmp = tmp_path_factory.mktemp("line")
-    (tmp / "line.toml").write_text(LINE)
-    (tmp / "script.toml").write_text(SCRIPT)
+    (tmp / "line.toml").write_text(LINE, encoding="utf-8")
+    (tmp / "script.toml").write_text(SCRIPT, encoding="utf-8")
     return tmp / "line.toml", tmp / "script.toml"
 
 
@@ -327,7 +329,7 @@ def test_what_play_writes_reads_back_and_carries_where_it_was_made(recorded: Pat
     assert rec.scenario_digest is not None and len(rec.scenario_digest) == 64
     assert rec.protocol_definition is not None and rec.protocol_definition["name"] == "paper"
     assert rec == load_recording(rec.save(recorded.parent / "copy.json"))
-    assert json.loads(recorded.read_text())["format_version"] == 3
+    assert json.loads(recorded.read_text(encoding="utf-8"))["format_version"] == 3
 
 
 def test_a_recording_with_the_old_seven_point_answers_still_reads(tmp_path: Path) -> None:
@@ -341,7 +343,7 @@ def test_a_recording_with_the_old_seven_point_answers_still_reads(tmp_path: Path
     rec = load_recording(_write(tmp_path, old))
     assert rec.questionnaire == old["questionnaire"] and rec.survey is None
     again = rec.save(tmp_path / "again.json")
-    assert json.loads(again.read_text())["format_version"] == 3
+    assert json.loads(again.read_text(encoding="utf-8"))["format_version"] == 3
     assert load_recording(again) == rec
     new = load_recording(
         _write(tmp_path, {**_early(), "format_version": 3, "survey": _SURVEY}, "new.json")
@@ -365,7 +367,7 @@ def test_what_play_writes_carries_its_wall_clock(recorded: Path, tmp_path: Path)
     assert rec.realtime["factor"] == pytest.approx(again.factor, rel=1e-4)
     assert rec.realtime["late_steps"] == again.late_steps
     # a stamp that runs backwards is refused, naming it
-    data = json.loads(recorded.read_text())
+    data = json.loads(recorded.read_text(encoding="utf-8"))
     data["wall_t"][5] = data["wall_t"][4] - 0.01
     err = _refused(tmp_path, data)
     assert err.field == "wall_t[5]" and "backwards" in err.problem
@@ -398,11 +400,11 @@ def test_a_recording_replays_only_on_its_scenario_and_protocol(
     rec = load_recording(recorded)
     # the same shape under another file name and scenario name is the same scenario
     twin = tmp_path / "twin.toml"
-    twin.write_text(LINE.replace('name = "line"', 'name = "twin"'))
+    twin.write_text(LINE.replace('name = "line"', 'name = "twin"'), encoding="utf-8")
     assert replay_problem(rec, str(twin), load_protocol("paper"), load_protocol) == ""
     # a shape one millimetre longer is not, nor the built-in heart, nor another protocol
     longer = tmp_path / "line.toml"
-    longer.write_text(LINE.replace("[30, 0]", "[31, 0]"))
+    longer.write_text(LINE.replace("[30, 0]", "[31, 0]"), encoding="utf-8")
     for scenario, protocol, words in (
         (str(longer), "paper", "recorded on scenario"),
         ("heart", "paper", "recorded on scenario"),
@@ -416,7 +418,10 @@ def test_a_recording_replays_only_on_its_scenario_and_protocol(
     from acord_bench.protocol import _root
 
     copy_of_paper.write_text(
-        (_root() / "paper.toml").read_text().replace('name = "paper"', 'name = "mine"')
+        (_root() / "paper.toml")
+        .read_text(encoding="utf-8")
+        .replace('name = "paper"', 'name = "mine"'),
+        encoding="utf-8",
     )
     mine = load_protocol(str(copy_of_paper))
     assert replay_problem(rec, str(line), mine, load_protocol) == ""

@@ -35,10 +35,10 @@ def test_a_reused_id_is_refused_and_resume_is_explicit(tmp_path: Path) -> None:
     reg = Registry(tmp_path / "s", DESIGN)
     first = reg.register("P1")
     reg.record_consent("P1", CONSENT)
-    before = (first.folder / PARTICIPANT).read_text()
+    before = (first.folder / PARTICIPANT).read_text(encoding="utf-8")
     with pytest.raises(BadArgumentError, match="registered .* already.*never replaced.*--resume"):
         reg.register("P1")
-    assert (first.folder / PARTICIPANT).read_text() == before
+    assert (first.folder / PARTICIPANT).read_text(encoding="utf-8") == before
     again = reg.resume("P1")
     assert again.index == first.index and again.order == first.order
     assert again.consent is not None and again.consent["given"] is True
@@ -76,11 +76,11 @@ def test_resuming_a_finished_study_is_refused(tmp_path: Path) -> None:
     reg.record_consent("P1", CONSENT)
     for trial in person.trials[:-1]:  # every session but the last recorded
         (person.folder / trial.folder).mkdir()
-        (person.folder / trial.folder / "recording.json").write_text("{}")
+        (person.folder / trial.folder / "recording.json").write_text("{}", encoding="utf-8")
     assert len(reg.resume("P1").record["sessions"]) == 2  # one session left: resumed
     last = person.trials[-1]
     (person.folder / last.folder).mkdir()
-    (person.folder / last.folder / "recording.json").write_text("{}")
+    (person.folder / last.folder / "recording.json").write_text("{}", encoding="utf-8")
     with pytest.raises(BadArgumentError, match="finished.*nothing to resume"):
         reg.resume("P1")
     record = reg.participant("P1").record
@@ -161,7 +161,9 @@ def test_a_study_folder_keeps_one_design(tmp_path: Path) -> None:
             Registry(tmp_path / "s", StudyDesign(**fields))
     from acord_bench.human.questionnaire import questionnaire_from_text
 
-    stored = json.loads((tmp_path / "s" / REGISTRY).read_text())["questionnaire"]["text"]
+    stored = json.loads((tmp_path / "s" / REGISTRY).read_text(encoding="utf-8"))["questionnaire"][
+        "text"
+    ]
     other = questionnaire_from_text(stored + "\n# edited\n", "edited.toml")
     with pytest.raises(BadArgumentError, match="--questionnaire"):
         Registry(tmp_path / "s", DESIGN, other)
@@ -170,7 +172,7 @@ def test_a_study_folder_keeps_one_design(tmp_path: Path) -> None:
     # a folder of someone else's files is not made a study
     theirs = tmp_path / "theirs"
     theirs.mkdir()
-    (theirs / "notes.txt").write_text("mine")
+    (theirs / "notes.txt").write_text("mine", encoding="utf-8")
     with pytest.raises(BadArgumentError, match="holds files but no study"):
         Registry(theirs, DESIGN)
     assert sorted(p.name for p in theirs.iterdir()) == ["notes.txt"]
@@ -274,16 +276,16 @@ def test_concurrent_registrations_get_distinct_indexes(tmp_path: Path) -> None:
     for t in threads:
         t.join()
     assert errors == []
-    data = json.loads((tmp_path / "s" / REGISTRY).read_text())
+    data = json.loads((tmp_path / "s" / REGISTRY).read_text(encoding="utf-8"))
     assert sorted(p["index"] for p in data["participants"]) == list(range(8))
 
 
 def test_a_damaged_record_names_its_file(tmp_path: Path) -> None:
     reg = Registry(tmp_path / "s", DESIGN)
     person = reg.register("P1")
-    (person.folder / PARTICIPANT).write_text('{"format": "something else"}')
+    (person.folder / PARTICIPANT).write_text('{"format": "something else"}', encoding="utf-8")
     with pytest.raises(ConfigFileError, match=f"{PARTICIPANT}: field 'format'"):
         reg.participant("P1")
-    (person.folder / PARTICIPANT).write_text("{not json")
+    (person.folder / PARTICIPANT).write_text("{not json", encoding="utf-8")
     with pytest.raises(ConfigFileError, match="not valid JSON"):
         reg.participant("P1")

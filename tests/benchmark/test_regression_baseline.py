@@ -74,7 +74,7 @@ def spread_baseline() -> dict[str, Any]:
 
 def write(tmp_path: Path, data: Any, name: str = "b.json") -> Path:
     path = tmp_path / name
-    path.write_text(json.dumps(data, allow_nan=True))
+    path.write_text(json.dumps(data, allow_nan=True), encoding="utf-8")
     return path
 
 
@@ -274,7 +274,7 @@ def test_a_baseline_that_could_pass_without_checking_is_refused(
 )
 def test_json_python_would_take_but_a_baseline_must_not(tmp_path: Path, text: str, words: str):
     path = tmp_path / "b.json"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     with pytest.raises(ConfigFileError, match=words):
         load_baseline(path)
 
@@ -323,7 +323,7 @@ def marker_module(tmp_path: Path, monkeypatch) -> str:
     """A module on sys.path that leaves a marker file when it is imported."""
     folder = tmp_path / "mods"
     folder.mkdir()
-    (folder / "acord_marker_somemodule.py").write_text(MARKER_MODULE)
+    (folder / "acord_marker_somemodule.py").write_text(MARKER_MODULE, encoding="utf-8")
     monkeypatch.syspath_prepend(str(folder))
     monkeypatch.delitem(sys.modules, "acord_marker_somemodule", raising=False)
     return "acord_marker_somemodule"
@@ -478,9 +478,9 @@ def test_any_other_json_is_a_config_error(tmp_path_factory, data: Any):
 @given(text=st.text(max_size=60), cut=st.integers(min_value=0, max_value=2000))
 def test_any_text_or_a_cut_short_baseline_is_a_config_error(tmp_path_factory, text: str, cut: int):
     folder = tmp_path_factory.mktemp("b")
-    (folder / "t.json").write_text(text)
+    (folder / "t.json").write_text(text, encoding="utf-8")
     whole = json.dumps(valid_baseline())
-    (folder / "cut.json").write_text(whole[: min(cut, len(whole) - 1)])
+    (folder / "cut.json").write_text(whole[: min(cut, len(whole) - 1)], encoding="utf-8")
     for name in ("t.json", "cut.json"):
         with pytest.raises(ConfigFileError):
             load_baseline(folder / name)
@@ -565,7 +565,7 @@ def test_baseline_writes_what_check_reads_and_a_broken_substitute_fails(
 ):
     import os
 
-    (tmp_path / "regr_plugin.py").write_text(PLUGIN)
+    (tmp_path / "regr_plugin.py").write_text(PLUGIN, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))  # spawned workers import it too
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     out = tmp_path / "b.json"
@@ -574,7 +574,7 @@ def test_baseline_writes_what_check_reads_and_a_broken_substitute_fails(
     )
     baseline = load_baseline(out)  # what the command writes, the reader takes
     # a baseline is committed and read by CI: an ordinary file, not its owner's only
-    (tmp_path / "plain").write_text("x")
+    (tmp_path / "plain").write_text("x", encoding="utf-8")
     assert out.stat().st_mode & 0o777 == (tmp_path / "plain").stat().st_mode & 0o777
     assert baseline.matrix.protocol == "paper" and baseline.scores["tracer"]["heart"].episodes == 1
     cell = baseline.scores["tracer"]["heart"]
@@ -595,7 +595,7 @@ def test_baseline_writes_what_check_reads_and_a_broken_substitute_fails(
 
 def test_baseline_never_overwrites_what_is_not_a_baseline(tmp_path: Path):
     notes = tmp_path / "notes.md"
-    notes.write_text("my notes")
+    notes.write_text("my notes", encoding="utf-8")
     with pytest.raises(BadArgumentError, match="not a consistency baseline"):
         make_baseline(
             notes,
@@ -605,7 +605,7 @@ def test_baseline_never_overwrites_what_is_not_a_baseline(tmp_path: Path):
             seeds=[0],
             workers=1,
         )
-    assert notes.read_text() == "my notes"
+    assert notes.read_text(encoding="utf-8") == "my notes"
     with pytest.raises(BadArgumentError, match="not a folder"):
         make_baseline(notes / "b.json", controllers=["tracer"], workers=1)
     with pytest.raises(BadArgumentError, match="--controllers"):

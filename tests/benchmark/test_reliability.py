@@ -38,7 +38,7 @@ PLUGIN = textwrap.dedent("""
 
 @pytest.fixture()
 def plugin(tmp_path: Path, monkeypatch) -> str:
-    (tmp_path / "rel_plugin.py").write_text(PLUGIN)
+    (tmp_path / "rel_plugin.py").write_text(PLUGIN, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     return "rel_plugin"
@@ -49,7 +49,7 @@ def _heart_copy(tmp_path: Path) -> Path:
 
     src = resources.files("acord_bench.scenarios") / "data" / "scenarios" / "heart.toml"
     path = tmp_path / "my_heart.toml"
-    path.write_text(src.read_text())
+    path.write_text(src.read_text(encoding="utf-8"), encoding="utf-8")
     return path
 
 
@@ -60,9 +60,11 @@ def test_key_holds_scenario_content_and_a_same_named_custom_scenario_gets_its_ow
     same = _heart_copy(tmp_path)
     copy = plan(["tracer"], [str(same)], ["steady"], [0])[0]
     assert copy.scenario_digest == builtin.scenario_digest  # same content, other path
-    text = same.read_text().replace("points_mm = [", "points_mm = [[0.0, -60.0], ", 1)
+    text = same.read_text(encoding="utf-8").replace(
+        "points_mm = [", "points_mm = [[0.0, -60.0], ", 1
+    )
     other = tmp_path / "other_heart.toml"
-    other.write_text(text)
+    other.write_text(text, encoding="utf-8")
     changed = plan(["tracer"], [str(other)], ["steady"], [0])[0]
     assert changed.scenario_digest != builtin.scenario_digest
     assert changed.key != builtin.key
@@ -202,7 +204,7 @@ def test_plugin_errors_and_bad_out_are_one_line(tmp_path: Path, plugin: str, cap
     err = capsys.readouterr().err
     assert code == 2 and "constructor raised RuntimeError: no such device" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
-    (tmp_path / "afile").write_text("x")
+    (tmp_path / "afile").write_text("x", encoding="utf-8")
     code = main(
         [
             "run",
@@ -240,7 +242,7 @@ def _baseline(tmp_path: Path, **change) -> Path:
     }
     data.update(change)
     path = tmp_path / "b.json"
-    path.write_text(json.dumps(data))
+    path.write_text(json.dumps(data), encoding="utf-8")
     return path
 
 
@@ -283,7 +285,7 @@ def test_ship_refuses_a_worse_policy_unless_forced(tmp_path: Path):
             "weights": {"file": "policy.pt", "sha256": "x"},
             "evaluation": {"scores": {"completion": completion, "style_error": 0.05}},
         }
-        (folder / "policy.json").write_text(json.dumps(manifest))
+        (folder / "policy.json").write_text(json.dumps(manifest), encoding="utf-8")
         return folder / "policy.json"
 
     shipped = tmp_path / "trained"

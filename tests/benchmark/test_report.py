@@ -383,7 +383,8 @@ def test_report_of_a_scenario_file_draws_from_the_store_without_a_world(
     star = tmp_path / "mystar.toml"
     star.write_text(
         '[scenario]\nname = "mystar"\n\n[shape]\nclosed = true\npoints_mm = [[0, 30], [9, 10], '
-        "[29, 9], [12, -4], [17, -24], [0, -12], [-17, -24], [-12, -4], [-29, 9], [-9, 10]]\n"
+        "[29, 9], [12, -4], [17, -24], [0, -12], [-17, -24], [-12, -4], [-29, 9], [-9, 10]]\n",
+        encoding="utf-8",
     )
     out = tmp_path / "lb"
     run_leaderboard(
@@ -414,7 +415,7 @@ def test_report_of_a_scenario_file_draws_from_the_store_without_a_world(
         progress=False,
         quiet=True,
     )
-    text = (out / "report" / "index.html").read_text()
+    text = (out / "report" / "index.html").read_text(encoding="utf-8")
     assert "no template" not in text
     assert (out / "report" / "img" / "heat_tracer_mystar.png").is_file()
     assert list((out / "report" / "img").glob("paint_tracer_mystar_*.png"))
@@ -530,5 +531,5 @@ def test_run_prints_the_leaderboard_table_and_points_to_the_files(
     assert "Not shown, charted or ranked: success (1.000)" in printed
     assert str(out / "leaderboard.md") in printed and "acord-bench export" in printed
     assert (out / "pareto_paper.png").is_file() and (out / "report/img/pareto.png").is_file()
-    md = (out / "leaderboard.md").read_text()
+    md = (out / "leaderboard.md").read_text(encoding="utf-8")
     assert "![control against task reliability" in md and "Sorted by consistency" not in md

@@ -17,9 +17,9 @@ import pytest
 
 from acord_bench.rollout import run_episode
 
-REFERENCE = json.loads((Path(__file__).parents[1] / "data" / "reference_scores.json").read_text())[
-    "episodes"
-]
+REFERENCE = json.loads(
+    (Path(__file__).parents[1] / "data" / "reference_scores.json").read_text(encoding="utf-8")
+)["episodes"]
 
 
 @pytest.mark.parametrize(

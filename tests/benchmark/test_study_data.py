@@ -25,21 +25,22 @@ from acord_bench.human.study import run_study
 
 # A 60 mm stroke and a scripted input for it, shared by the people-in-the-loop tests.
 _DATA = Path(__file__).parent / "data"
-LINE = (_DATA / "line.toml").read_text()
-SCRIPT = (_DATA / "line_script.toml").read_text()
+LINE = (_DATA / "line.toml").read_text(encoding="utf-8")
+SCRIPT = (_DATA / "line_script.toml").read_text(encoding="utf-8")
 ID_CHARS = string.ascii_letters + string.digits + "._-"
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     tmp = tmp_path_factory.mktemp("inputs")
-    (tmp / "line.toml").write_text(LINE)
-    (tmp / "script.toml").write_text(SCRIPT)
+    (tmp / "line.toml").write_text(LINE, encoding="utf-8")
+    (tmp / "script.toml").write_text(SCRIPT, encoding="utf-8")
     # a practice shape of its own: the stroke turned upright
     (tmp / "dash.toml").write_text(
         LINE.replace('name = "line"', 'name = "dash"').replace(
             "[[-30, 0], [30, 0]]", "[[0, -30], [0, 30]]"
-        )
+        ),
+        encoding="utf-8",
     )
     return tmp / "line.toml", tmp / "script.toml"
 
@@ -223,7 +224,7 @@ def test_a_reused_id_is_refused_and_resume_runs_only_unfinished_trials(
     assert len([k for k in after if k.endswith("recording.json")]) == 2
     import json
 
-    log = json.loads((folder / "participant.json").read_text())
+    log = json.loads((folder / "participant.json").read_text(encoding="utf-8"))
     assert log["finished"] is True and len(log["trials"]) == 2
     assert all(t["recorded"] for t in log["trials"])
     assert [s["resumed"] for s in log["sessions"]] == [False, True]  # a date per session
@@ -294,7 +295,7 @@ def test_a_report_of_no_trials_is_an_error(tmp_path: Path, study: Path, capsys) 
     assert not (tmp_path / "report.md").exists()
     code, err = _report(study, tmp_path / "report.md", capsys)
     assert code == 0, err
-    assert (tmp_path / "report.md").read_text().startswith("# Study report")
+    assert (tmp_path / "report.md").read_text(encoding="utf-8").startswith("# Study report")
 
 
 def test_a_report_never_pools_unlike_trials_or_writes_over_a_file(
@@ -314,10 +315,10 @@ def test_a_report_never_pools_unlike_trials_or_writes_over_a_file(
     assert code == 2 and f"{trial / 'paint.npz'}: cannot be read" in err[-1], err
 
     mine = tmp_path / "notes.md"
-    mine.write_text("my own notes\n")
+    mine.write_text("my own notes\n", encoding="utf-8")
     code, err = _report(study, mine, capsys)
     assert code == 2 and "is not a study report" in err[-1]
-    assert mine.read_text() == "my own notes\n"
+    assert mine.read_text(encoding="utf-8") == "my own notes\n"
 
 
 # ---- play's numbers and folders ------------------------------------------------------------
@@ -389,7 +390,7 @@ def test_play_never_replaces_a_session_or_writes_into_a_foreign_folder(
     with pytest.raises(BadArgumentError, match="did not make"):
         session(theirs)
     assert (theirs / "painting.png").read_bytes() == b"a person's own picture"
-    (tmp_path / "a-file").write_text("x")
+    (tmp_path / "a-file").write_text("x", encoding="utf-8")
     with pytest.raises(BadArgumentError, match="existing file"):
         session(tmp_path / "a-file")
 
@@ -412,12 +413,12 @@ def test_play_never_replaces_a_session_or_writes_into_a_foreign_folder(
 )
 def test_a_bad_script_names_its_field(tmp_path: Path, text: str, field: str) -> None:
     path = tmp_path / "script.toml"
-    path.write_text(text + "\n")
+    path.write_text(text + "\n", encoding="utf-8")
     with pytest.raises(ConfigFileError) as info:
         ScriptedSource.from_file(path)
     assert info.value.path == str(path) and info.value.field == field, str(info.value)
     as_json = tmp_path / "script.json"
-    as_json.write_text('{"keyframes": [[0.0, NaN, 0.5]]}')
+    as_json.write_text('{"keyframes": [[0.0, NaN, 0.5]]}', encoding="utf-8")
     with pytest.raises(ConfigFileError, match="keyframes\\[0\\]\\[1\\].*finite"):
         ScriptedSource.from_file(as_json)
 
@@ -429,7 +430,7 @@ def test_a_session_that_could_not_be_recorded_is_refused_before_it_runs(
 
     line, script = files
     odd = tmp_path / "li\nne.toml"
-    odd.write_text(LINE)
+    odd.write_text(LINE, encoding="utf-8")
     with pytest.raises(BadArgumentError, match="--scenario .* cannot be recorded"):
         play(
             "acord",
@@ -454,11 +455,15 @@ def test_a_report_replaces_only_a_study_report_unless_forced(
     assert _report(study, report, capsys)[0] == 0
     assert _report(study, report, capsys)[0] == 0  # its own report: written again
     other = tmp_path / "leaderboard.md"
-    other.write_text("# Leaderboard\n\nMade by acord-bench run\n")
+    other.write_text("# Leaderboard\n\nMade by acord-bench run\n", encoding="utf-8")
     code, err = _report(study, other, capsys)
-    assert code == 2 and "--force" in err[-1] and other.read_text().startswith("# Leaderboard")
+    assert (
+        code == 2
+        and "--force" in err[-1]
+        and other.read_text(encoding="utf-8").startswith("# Leaderboard")
+    )
     code = main(["study-report", str(study), "--fit", "none", "--force", "--out", str(other)])
-    assert code == 0 and other.read_text().startswith("# Study report")
+    assert code == 0 and other.read_text(encoding="utf-8").startswith("# Study report")
 
 
 # ---- the questionnaire in a study: consent first, every answer kept as it is given ----------
@@ -511,7 +516,7 @@ def test_a_study_asks_the_questionnaire_and_keeps_every_answer_through_a_break(
             stdin=io.StringIO("\n".join(lines[:cut]) + "\n"),
             stdout=io.StringIO(),
         )
-    record = json.loads((out / "P1" / "participant.json").read_text())
+    record = json.loads((out / "P1" / "participant.json").read_text(encoding="utf-8"))
     assert record["consent"]["given"] is True
     assert record["sections"]["background"]["answers"]["programming"] == 4
     assert record["sections"]["background"]["at"]  # when it was answered
@@ -537,7 +542,7 @@ def test_a_study_asks_the_questionnaire_and_keeps_every_answer_through_a_break(
     )
     assert "Informed consent" not in asked.getvalue()
     assert "Mental demand" not in asked.getvalue().split("Workload")[1].split("Using")[0]
-    record = json.loads((out / "P1" / "participant.json").read_text())
+    record = json.loads((out / "P1" / "participant.json").read_text(encoding="utf-8"))
     assert record["finished"] is True and record["drafts"] == {}
     for condition in record["order"]:
         answers = record["conditions"][condition]
@@ -575,7 +580,7 @@ def test_no_consent_no_study(tmp_path: Path, files) -> None:  # noqa: ANN001
         stdout=io.StringIO(),
     )  # "I do not agree"
     assert calls == []  # no session ran
-    record = json.loads((out / "P2" / "participant.json").read_text())
+    record = json.loads((out / "P2" / "participant.json").read_text(encoding="utf-8"))
     assert record["withdrawn"] is True and record["consent"]["given"] is False
     assert sorted(p.name for p in (out / "P2").iterdir()) == ["participant.json"]
     with pytest.raises(BadArgumentError, match="withdrew"):
@@ -627,16 +632,16 @@ def test_a_killed_study_keeps_every_answer_it_was_given(tmp_path: Path, files) -
     deadline = time.monotonic() + 120  # a wait for the answers to arrive, not a timing check
     try:
         while time.monotonic() < deadline:
-            if record_path.is_file() and "background" in json.loads(record_path.read_text()).get(
-                "sections", {}
-            ):
+            if record_path.is_file() and "background" in json.loads(
+                record_path.read_text(encoding="utf-8")
+            ).get("sections", {}):
                 break
             time.sleep(0.2)
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.kill()
         proc.wait()
-    record = json.loads(record_path.read_text())  # whole: valid JSON
+    record = json.loads(record_path.read_text(encoding="utf-8"))  # whole: valid JSON
     assert record["consent"]["given"] is True
     assert record["sections"]["background"]["answers"]["gender"] == "Female"
     assert not list((out / "K1").glob(".*.tmp"))  # no half-written file left as the record
@@ -679,7 +684,7 @@ def test_study_report_exports_long_format_csvs_and_the_papers_tests(
     assert code == 0, capsys.readouterr().err
 
     def rows(name: str) -> list[dict[str, str]]:
-        with (export / name).open(newline="") as fh:
+        with (export / name).open(newline="", encoding="utf-8") as fh:
             return list(csv.DictReader(fh))
 
     people = rows("participants.csv")
@@ -727,6 +732,6 @@ def test_study_report_exports_long_format_csvs_and_the_papers_tests(
     assert len(ranks) == 2 * 4 * 2
     pairs = rows("ranking_pairs.csv")
     assert len(pairs) == 2 * 4 and {p["value"] for p in pairs} <= {"1", "-1", "0"}
-    report = (tmp_path / "r.md").read_text()
+    report = (tmp_path / "r.md").read_text(encoding="utf-8")
     assert "### After each condition" in report and "### Rankings" in report
     assert "| I had control over the robot's behavior. |" in report

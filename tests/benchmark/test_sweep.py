@@ -57,7 +57,7 @@ PLUGIN = textwrap.dedent("""
 
 @pytest.fixture()
 def plugin(tmp_path: Path, monkeypatch) -> str:
-    (tmp_path / "sweep_plugin.py").write_text(PLUGIN)
+    (tmp_path / "sweep_plugin.py").write_text(PLUGIN, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
     # spawned workers import the plug-in too
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
@@ -189,7 +189,9 @@ def test_sigkill_half_way_then_resume_equals_uninterrupted(tmp_path: Path):
     assert _count(killed / "results.sqlite") == 12
     with ResultsStore(killed / "results.sqlite") as a, ResultsStore(clean / "results.sqlite") as b:
         assert _table(list(a.rows())) == _table(list(b.rows()))
-    assert (killed / "results.csv").read_text() == (clean / "results.csv").read_text()
+    assert (killed / "results.csv").read_text(encoding="utf-8") == (
+        clean / "results.csv"
+    ).read_text(encoding="utf-8")
 
 
 def test_ray_and_local_backends_give_identical_scores(tmp_path: Path):
@@ -223,11 +225,11 @@ def test_check_cli_exit_codes_and_bad_baselines(tmp_path: Path):
     with pytest.raises(AcordBenchError, match="does not exist"):
         load_baseline(missing)
     corrupt = tmp_path / "corrupt.json"
-    corrupt.write_text("{not json")
+    corrupt.write_text("{not json", encoding="utf-8")
     with pytest.raises(AcordBenchError, match="not valid JSON"):
         load_baseline(corrupt)
     wrong = tmp_path / "wrong.json"
-    wrong.write_text(json.dumps({"kind": "something else"}))
+    wrong.write_text(json.dumps({"kind": "something else"}), encoding="utf-8")
     with pytest.raises(AcordBenchError, match="not an acord-bench consistency baseline"):
         load_baseline(wrong)
     out = subprocess.run(

@@ -39,7 +39,7 @@ PLUGIN = textwrap.dedent("""
 
 
 def test_a_plugins_atexit_handler_runs_when_its_worker_ends(tmp_path: Path, monkeypatch) -> None:
-    (tmp_path / "polite_plugin.py").write_text(PLUGIN)
+    (tmp_path / "polite_plugin.py").write_text(PLUGIN, encoding="utf-8")
     note = tmp_path / "goodbye.txt"
     monkeypatch.setenv("ATEXIT_NOTE", str(note))
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -49,7 +49,9 @@ def test_a_plugins_atexit_handler_runs_when_its_worker_ends(tmp_path: Path, monk
         counts = run_sweep(jobs, store, workers=1, progress=False)
         (row,) = select_rows(store, jobs)
     assert counts["ran"] == 1 and row.status == "ok", row.failure
-    (goodbye,) = note.read_text().splitlines()  # the worker's, once, after its episode
+    (goodbye,) = note.read_text(
+        encoding="utf-8"
+    ).splitlines()  # the worker's, once, after its episode
     pid, episodes = map(int, goodbye.split())
     assert pid != os.getpid() and episodes == 1
 

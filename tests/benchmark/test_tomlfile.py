@@ -40,7 +40,7 @@ def test_reads_text_and_files_with_defaults(tmp_path: Path):
     assert doc.flag is True and doc.top.rate == 0.5
     assert (doc.top.size, doc.count, doc.pair, doc.items) == (1.0, 3, [0.0, 0.0], [])
     f = tmp_path / "doc.toml"
-    f.write_text("[top]\nrate = 1\n")
+    f.write_text("[top]\nrate = 1\n", encoding="utf-8")
     doc = tomlfile.read_file(Doc, f)
     assert doc.top.rate == 1.0 and isinstance(doc.top.rate, float)  # an integer is a number
 
@@ -77,7 +77,7 @@ def test_every_kind_of_bad_file_names_file_and_field(
     tmp_path: Path, text: str, field: str | None, words: str
 ):
     f = tmp_path / "bad.toml"
-    f.write_text(text)
+    f.write_text(text, encoding="utf-8")
     with pytest.raises(ConfigFileError) as info:
         tomlfile.read_file(Doc, f)
     assert info.value.path == str(f) and info.value.field == field

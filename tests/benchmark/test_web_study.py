@@ -192,14 +192,19 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
 
     # short strokes (about 1.3 s each at the control rate): the line's half, and a practice
     # shape of its own, the same turned
-    short = (_DATA / "line.toml").read_text().replace("[[-30, 0], [30, 0]]", "[[-15, 0], [15, 0]]")
+    short = (
+        (_DATA / "line.toml")
+        .read_text(encoding="utf-8")
+        .replace("[[-30, 0], [30, 0]]", "[[-15, 0], [15, 0]]")
+    )
     line = tmp_path / "line.toml"
-    line.write_text(short)
+    line.write_text(short, encoding="utf-8")
     practice = tmp_path / "practice.toml"
     practice.write_text(
         short.replace('name = "line"', 'name = "practice"').replace(
             "rotation_deg = 0.0", "rotation_deg = 90.0"
-        )
+        ),
+        encoding="utf-8",
     )
     out = tmp_path / "study"
     # ACORD_WEB_SHOTS=DIR keeps a screenshot of every step there (to look at the pages)
@@ -329,7 +334,7 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
         cmd.stop()
 
     # the person's plan: a practice run and a trial per condition, in their order
-    person = json.loads((out / "P01" / "participant.json").read_text())
+    person = json.loads((out / "P01" / "participant.json").read_text(encoding="utf-8"))
     assert person["finished"] and not person["withdrawn"]
     assert person["consent"]["given"]
     assert len(sessions) == 6, sessions
@@ -355,7 +360,9 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
         assert person["conditions"][condition]["tlx"]["answers"] == answer
 
     recordings = {
-        t["folder"]: json.loads((out / "P01" / t["folder"] / "recording.json").read_text())
+        t["folder"]: json.loads(
+            (out / "P01" / t["folder"] / "recording.json").read_text(encoding="utf-8")
+        )
         for t in person["trials"]
     }
     # the sliders moved with the mouse: set before the start (k1 high, k2 low) from step 0
@@ -386,7 +393,7 @@ def test_web_study_from_consent_to_the_last_ranking_and_its_replays(tmp_path: Pa
             protocol=rec["protocol"],
         )
         assert _comparable(replay.scores) == _comparable(rec["scores"]), folder
-        reported = json.loads((where / "scores.json").read_text())
+        reported = json.loads((where / "scores.json").read_text(encoding="utf-8"))
         assert {k: replay.scores[k] for k in ("coverage", "consistency")} == {
             k: reported[k] for k in ("coverage", "consistency")
         }
@@ -401,7 +408,10 @@ def test_play_web_asks_the_questionnaire_in_the_page(tmp_path: Path) -> None:
 
     line = tmp_path / "line.toml"
     line.write_text(
-        (_DATA / "line.toml").read_text().replace("[[-30, 0], [30, 0]]", "[[-15, 0], [15, 0]]")
+        (_DATA / "line.toml")
+        .read_text(encoding="utf-8")
+        .replace("[[-30, 0], [30, 0]]", "[[-15, 0], [15, 0]]"),
+        encoding="utf-8",
     )
     out = tmp_path / "play"
     cmd = Command(
@@ -455,7 +465,7 @@ def test_play_web_asks_the_questionnaire_in_the_page(tmp_path: Path) -> None:
         cmd.stop()
     assert list(given) == ["tlx", "utaut", "paper_items"]
     assert all("sliders" in title for title in titles), titles
-    rec = json.loads((out / "recording.json").read_text())
+    rec = json.loads((out / "recording.json").read_text(encoding="utf-8"))
     assert rec["survey"]["complete"] is True and rec["survey"]["questionnaire"] == "paper"
     assert rec["survey"]["answers"] == given
     assert rec["inputs"][0][0] > 0.7  # k1, set with the mouse before the start

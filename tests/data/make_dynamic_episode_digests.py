@@ -61,7 +61,9 @@ def main(out: Path | None = None) -> None:
             print(controller, scenario, user, seed, protocol, got["steps"], got["failure"])
     out = Path(__file__).with_name("dynamic_episode_digests.json") if out is None else out
     made_by = f"tests/data/make_dynamic_episode_digests.py at git {provenance.git_commit}"
-    out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n")
+    out.write_text(
+        json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n", encoding="utf-8"
+    )
     print(f"wrote {out}")
 
 

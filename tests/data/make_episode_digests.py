@@ -145,7 +145,9 @@ def main(out: Path | None = None) -> None:
             )
     out = Path(__file__).with_name("episode_digests.json") if out is None else out
     made_by = f"tests/data/make_episode_digests.py at git {provenance.git_commit}"
-    out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n")
+    out.write_text(
+        json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n", encoding="utf-8"
+    )
     print(f"wrote {out}")
 
 

@@ -153,7 +153,7 @@ def main(out: Path | None = None) -> None:
         )
     out = Path(__file__).with_name("paint_digests.json") if out is None else out
     made_by = f"tests/data/make_paint_digests.py at git {provenance.git_commit}"
-    out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}) + "\n")
+    out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}) + "\n", encoding="utf-8")
     print(f"wrote {out}")
 
 

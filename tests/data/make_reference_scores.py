@@ -48,7 +48,9 @@ def main(out: Path | None = None) -> None:
         )
     out = Path(__file__).with_name("reference_scores.json") if out is None else out
     made_by = f"tests/data/make_reference_scores.py at git {provenance.git_commit}"
-    out.write_text(json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n")
+    out.write_text(
+        json.dumps({"made_by": made_by, "episodes": episodes}, indent=1) + "\n", encoding="utf-8"
+    )
     print(f"wrote {out}")
 
 

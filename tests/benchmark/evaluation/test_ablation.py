@@ -50,7 +50,9 @@ def test_ablation_report_has_one_row_per_run_with_numbers_in_range(
     ]
     out = tmp_path / "results" / "abl.md"
     write_ablation_report(runs, out, episodes=1, levels=2, others=(0.5, 1.0), command="cmd")
-    figures = json.loads((tmp_path / "results" / "abl" / "figures.json").read_text())
+    figures = json.loads(
+        (tmp_path / "results" / "abl" / "figures.json").read_text(encoding="utf-8")
+    )
     rows = figures["rows"]
     assert [r["name"] for r in rows] == ["plain", "both"]
     assert [(r["acord.anchor_weight"], r["acord.soft_clip"]) for r in rows] == [
@@ -70,7 +72,7 @@ def test_ablation_report_has_one_row_per_run_with_numbers_in_range(
             r["t90_worst_s"] is None or r["t90_worst_s"] >= r["t90_median_s"] > 0
         )
         assert r["style_action_rate"] is None or 0.0 <= r["style_action_rate"] <= 2.0
-    text = out.read_text()
+    text = out.read_text(encoding="utf-8")
     table = [line for line in text.splitlines() if line.startswith(("| plain ", "| both "))]
     assert len(table) == 2 + 2 * 2 * 2  # the main table, and per run x shape x feature
     assert "anchor, given soft clip" not in text and "`cmd`" in text
@@ -81,9 +83,11 @@ def test_ablation_report_has_one_row_per_run_with_numbers_in_range(
     # A written reading is added by re-rendering from figures.json, measuring nothing.
     from acord_bench.cli import main
 
-    (out.with_suffix("") / "notes.md").write_text("## Reading\n\nthe anchor helps\n")
+    (out.with_suffix("") / "notes.md").write_text(
+        "## Reading\n\nthe anchor helps\n", encoding="utf-8"
+    )
     assert main(["ablation-report", "--render-only", "--out", str(out)]) == 0
-    assert out.read_text() == text + "\n## Reading\n\nthe anchor helps\n"
+    assert out.read_text(encoding="utf-8") == text + "\n## Reading\n\nthe anchor helps\n"
     assert main(["ablation-report", "--out", str(out)]) == 2  # no runs, not render-only
 
 
@@ -109,18 +113,18 @@ def test_ablation_report_reuses_runs_measured_from_the_same_manifest(
     out = tmp_path / "abl.md"
     params = {"episodes": 1, "levels": 2, "others": (0.5, 1.0)}
     write_ablation_report([first], out, **params)
-    figures = json.loads((tmp_path / "abl" / "figures.json").read_text())
+    figures = json.loads((tmp_path / "abl" / "figures.json").read_text(encoding="utf-8"))
     rows, tracer = figures["rows"], figures["tracer_open"]
     assert tracer is not None
     # One run: its configuration diffed against the defaults of its protocol.
     assert (
         "head.action_frame=waypoint, reward.smoothness=0.3, shaping.lateral_penalty.weight=2"
-    ) in out.read_text()
+    ) in out.read_text(encoding="utf-8")
     # A page measured before this code named a setting: the reused run's configuration is
     # read from its manifest again, so the row names it.
     for run in figures["runs"]:
         del run["training"]["switches"]["head.action_frame"]
-    (tmp_path / "abl" / "figures.json").write_text(json.dumps(figures))
+    (tmp_path / "abl" / "figures.json").write_text(json.dumps(figures), encoding="utf-8")
 
     def measured_again(*args: object, **kwargs: object) -> None:
         raise AssertionError("re-measured a run figures.json already holds")
@@ -128,10 +132,10 @@ def test_ablation_report_reuses_runs_measured_from_the_same_manifest(
     monkeypatch.setattr(ablation, "evaluate_run", measured_again)
     monkeypatch.setattr(ablation, "tracer_reference", measured_again)
     write_ablation_report([first], out, **params)
-    again = json.loads((tmp_path / "abl" / "figures.json").read_text())
+    again = json.loads((tmp_path / "abl" / "figures.json").read_text(encoding="utf-8"))
     assert again["rows"] == rows and again["reused_runs"] == 1
     assert again["tracer_open"] == tracer
-    assert "1 of the 1 runs taken from an earlier measurement" in out.read_text()
+    assert "1 of the 1 runs taken from an earlier measurement" in out.read_text(encoding="utf-8")
     with pytest.raises(AssertionError, match="re-measured"):
         write_ablation_report([first], out, fresh=True, **params)
     with pytest.raises(AssertionError, match="re-measured"):  # other parameters: measured anew

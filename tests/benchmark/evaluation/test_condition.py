@@ -28,7 +28,10 @@ def test_scenarios_by_name_and_by_path_are_named_and_scored(
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     stroke = elsewhere / "stroke.toml"  # the line under another name, outside the repository
-    stroke.write_text((REPO / LINE).read_text().replace('name = "line"', 'name = "stroke"'))
+    stroke.write_text(
+        (REPO / LINE).read_text(encoding="utf-8").replace('name = "line"', 'name = "stroke"'),
+        encoding="utf-8",
+    )
     out = tmp_path / "report" / "tracer.md"
     write_condition_report(
         "tracer",
@@ -39,7 +42,7 @@ def test_scenarios_by_name_and_by_path_are_named_and_scored(
         showcase=[(str(stroke), "steady"), (str(LINE), "steady")],
         workers=1,
     )
-    text = out.read_text()
+    text = out.read_text(encoding="utf-8")
     sections = re.findall(r"^## (.+)$", text, re.MULTILINE)
     assert sections == ["triangle", "line", "stroke", "Showcase episodes (seed 0)"]
     assert f"From {LINE}." in text and f"From {stroke}." in text

@@ -66,7 +66,7 @@ def test_cost_curves_grow_with_resolution_and_length_and_are_drawn(tmp_path: Pat
         "sweep": [{"seeds": 1, "episodes": 16, "1 worker": 2.0, "2 workers": 3.5}],
     }
     md = perf_curves.write_curves(curves, tmp_path)
-    text = md.read_text()
+    text = md.read_text(encoding="utf-8")
     assert "| 1 | 16 | 2.0 | 3.5 |" in text
     for png in ("cost_vs_resolution.png", "cost_vs_length.png", "sweep_rate.png"):
         assert (tmp_path / png).stat().st_size > 1000

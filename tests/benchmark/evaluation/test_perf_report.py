@@ -185,7 +185,7 @@ def test_a_figure_not_measured_says_so() -> None:
 def test_the_page_holds_the_targets_the_study_cost_and_the_cluster_bound(tmp_path: Path) -> None:
     curves = tmp_path / "performance"
     curves.mkdir()
-    (curves / "curves.md").write_text("tables\n")
+    (curves / "curves.md").write_text("tables\n", encoding="utf-8")
     (curves / "study_scaling.png").write_bytes(b"png")
     page = perf_page.write_page(
         report(),
@@ -194,7 +194,7 @@ def test_the_page_holds_the_targets_the_study_cost_and_the_cluster_bound(tmp_pat
         json_path=tmp_path / "performance.json",
         curves_dir=curves,
     )
-    text = page.read_text()
+    text = page.read_text(encoding="utf-8")
     assert "`acord-bench perf --page performance.md`" in text and "a test machine" in text
     assert "\n".join(perf_table.table(report())) in text
     assert "**projection**" in text and "13,800" in text
@@ -208,13 +208,15 @@ def test_the_page_holds_the_targets_the_study_cost_and_the_cluster_bound(tmp_pat
 def test_the_pages_notes_are_kept_when_it_is_made_again(tmp_path: Path) -> None:
     curves = tmp_path / "performance"
     curves.mkdir()
-    (curves / "curves.md").write_text("tables\n")
-    (curves / "notes.md").write_text("## Measured at full size\n\nA 100-replication study.\n")
+    (curves / "curves.md").write_text("tables\n", encoding="utf-8")
+    (curves / "notes.md").write_text(
+        "## Measured at full size\n\nA 100-replication study.\n", encoding="utf-8"
+    )
     kwargs = {"command": "acord-bench perf", "curves_dir": curves}
     page = perf_page.write_page(report(), tmp_path / "performance.md", **kwargs)
-    first = page.read_text()
+    first = page.read_text(encoding="utf-8")
     assert first.rstrip().endswith("## Measured at full size\n\nA 100-replication study.")
-    assert perf_page.write_page(report(), page, **kwargs).read_text() == first
+    assert perf_page.write_page(report(), page, **kwargs).read_text(encoding="utf-8") == first
 
 
 def test_the_cluster_table_grows_linearly_until_the_parents_bound() -> None:
@@ -238,19 +240,19 @@ def test_perf_writes_the_page_from_a_json_report_without_measuring(tmp_path: Pat
     perf_table.write_json(report(), source)
     page = tmp_path / "out" / "performance.md"
     assert main(["perf", "--from", str(source), "--page", str(page)]) == 0
-    text = page.read_text()
+    text = page.read_text(encoding="utf-8")
     assert "acord-bench perf --json perf.json" in text  # the command that measured it
     assert "| worst sweep episode / env alone (same steps) | 1.35 | <= 1.3 | missed |" in text
     # written again from the same JSON: the same page
     assert main(["perf", "--from", str(source), "--page", str(page)]) == 0
-    assert page.read_text() == text
+    assert page.read_text(encoding="utf-8") == text
 
 
 def test_perf_refuses_a_page_source_that_is_not_a_report(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"not": "a report"}))
+    bad.write_text(json.dumps({"not": "a report"}), encoding="utf-8")
     page = tmp_path / "performance.md"
     assert main(["perf", "--from", str(bad), "--page", str(page)]) == 2
     assert "not a perf report" in capsys.readouterr().err
@@ -258,11 +260,11 @@ def test_perf_refuses_a_page_source_that_is_not_a_report(
     assert main(["perf", "--from", str(bad)]) == 2  # --from writes a page: --page is needed
     assert "--page" in capsys.readouterr().err
     other = tmp_path / "notes.md"
-    other.write_text("my own notes\n")
+    other.write_text("my own notes\n", encoding="utf-8")
     good = tmp_path / "perf.json"
     perf_table.write_json(report(), good)
     assert main(["perf", "--from", str(good), "--page", str(other)]) == 2  # not ours
-    assert other.read_text() == "my own notes\n"
+    assert other.read_text(encoding="utf-8") == "my own notes\n"
 
 
 def test_a_report_round_trips_through_json_with_nan_as_not_measured(tmp_path: Path) -> None:

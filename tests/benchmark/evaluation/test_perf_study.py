@@ -211,6 +211,6 @@ def test_a_ray_study_resumes_a_local_store_with_the_same_rows(tmp_path: Path) ->
     names = [m.name for m in METRICS if m.name != "wall_time_s"]
     assert participant_scores(ra, names).values == participant_scores(rb, names).values
     # the same page but its "Made by" line (each run names the git commit of its own start)
-    assert (mixed / "study.md").read_text().split("\n", 3)[3] == (
-        (local / "study.md").read_text().split("\n", 3)[3]
+    assert (mixed / "study.md").read_text(encoding="utf-8").split("\n", 3)[3] == (
+        (local / "study.md").read_text(encoding="utf-8").split("\n", 3)[3]
     )

@@ -162,7 +162,7 @@ def test_write_reliability_writes_a_page_it_may_write_again(tmp_path: Path) -> N
         args=("trace", "--press", "nan", "--out", "$S/out"),
     )
     (outcome,) = write_reliability(out, command="test", probes=[probe])
-    assert outcome.verdict == CLEAR and "| **clear error** |" in out.read_text()
+    assert outcome.verdict == CLEAR and "| **clear error** |" in out.read_text(encoding="utf-8")
     from acord_bench.outputs import claim_report
 
     claim_report(out)  # the page is acord-bench's: a later run may replace it
@@ -172,9 +172,9 @@ def test_the_command_refuses_an_unknown_class_and_a_foreign_file(tmp_path: Path,
     assert main(["reliability-report", "--only", "plug-in", "--out", str(tmp_path / "r.md")]) == 2
     assert "Did you mean 'plug-ins'" in capsys.readouterr().err
     mine = tmp_path / "mine.md"
-    mine.write_text("# my notes\n")
+    mine.write_text("# my notes\n", encoding="utf-8")
     assert main(["reliability-report", "--out", str(mine)]) == 2
-    assert mine.read_text() == "# my notes\n"
+    assert mine.read_text(encoding="utf-8") == "# my notes\n"
 
 
 def test_the_catalogue_covers_the_issue() -> None:
@@ -239,7 +239,7 @@ def test_the_markdown_probe_reads_the_written_leaderboard(
     (probe,) = [p for p in PROBES if p.name.startswith("scenario named with |")]
     assert isinstance(probe.expect, RightResult)
     (tmp_path / "out").mkdir()
-    (tmp_path / "out" / "leaderboard.md").write_text(board)
+    (tmp_path / "out" / "leaderboard.md").write_text(board, encoding="utf-8")
     console = f"headline\n\n{_HEAD}\n{_ROW}\n\nper scenario: out/leaderboard.md\n"
     done = Finished(tmp_path, 0, console, "", {}, {})
     assert probe.expect.check(done)[0] is right

@@ -49,7 +49,7 @@ def test_the_report_fits_ranks_and_shows_which_verdicts_move(
     out = sa.write_sa_constants(
         tmp_path / "sa.md", store=tmp_path / "store", replications=1, participants=3, progress=False
     )
-    text = out.read_text()
+    text = out.read_text(encoding="utf-8")
     assert "| 4 |" in text and "(defaults)" in text
     assert "assist_gain x0.5" in text and "assist_gain x2" in text
     assert "Coverage: SA above RL" in text and "Coverage: ACORD above RL" not in text

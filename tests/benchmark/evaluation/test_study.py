@@ -114,11 +114,11 @@ def test_simulate_study_writes_its_files_and_resumes(
         str(out),
     ]
     assert main(args) == 0
-    text = (out / "study.md").read_text()
+    text = (out / "study.md").read_text(encoding="utf-8")
     for f in FINDINGS:
         assert f.claim in text
     assert (out / "verdicts.png").stat().st_size > 10_000
-    studies = (out / "studies.csv").read_text().splitlines()
+    studies = (out / "studies.csv").read_text(encoding="utf-8").splitlines()
     assert len(studies) == 1 + len(FINDINGS)  # one study, every finding
     assert ",3," in studies[1]  # n = 3 participants
     from acord_bench.store import ResultsStore
@@ -128,20 +128,20 @@ def test_simulate_study_writes_its_files_and_resumes(
     assert before == 3 * 2 * 3
     assert main(args) == 0  # resumed: nothing new to run, the same table
     # the same page but its "Made by" line (each run names the git commit of its own start)
-    again = (out / "study.md").read_text()
+    again = (out / "study.md").read_text(encoding="utf-8")
     assert again.split("\n", 3)[3] == text.split("\n", 3)[3]
     assert again.split("\n")[2].startswith("Made by `acord-bench simulate-study")
 
 
 def test_simulate_study_refuses_a_folder_of_other_files(tmp_path: Path) -> None:
-    (tmp_path / "mine.txt").write_text("keep")
+    (tmp_path / "mine.txt").write_text("keep", encoding="utf-8")
     assert (
         main(
             ["simulate-study", "--participants", "3", "--replications", "1", "--out", str(tmp_path)]
         )
         == 2
     )
-    assert (tmp_path / "mine.txt").read_text() == "keep"
+    assert (tmp_path / "mine.txt").read_text(encoding="utf-8") == "keep"
 
 
 def test_simulate_study_refuses_an_address_without_ray_and_one_nothing_answers_on(

@@ -32,7 +32,7 @@ def test_the_tracer_is_compared_at_the_style_acord_held(tmp_path: Path) -> None:
         assert abs(row["tracer_pitch_deg"] - row["pitch_deg"]) < 2.0
         assert row["difference"] == row["acord_consistency"] - row["tracer_consistency"]
     out = write_report([result], tmp_path / "unseen.md", "acord-bench unseen-report")
-    text = out.read_text()
+    text = out.read_text(encoding="utf-8")
     assert f"| {shape.name} | 2 |" in text
     assert (tmp_path / "unseen" / "paintings_paper.png").stat().st_size > 0
 
@@ -46,7 +46,9 @@ def test_under_open_the_gap_is_split_into_path_and_style_wobble(tmp_path: Path) 
     assert row["path_part"] == row["replay_held_consistency"] - row["tracer_consistency"]
     assert row["wobble_part"] == row["replay_own_consistency"] - row["replay_held_consistency"]
     assert 0 < row["tracer_line_miss_mm"] < 5 and 0 < row["acord_line_miss_mm"] < 10
-    text = write_report([result], tmp_path / "unseen.md", "acord-bench unseen-report").read_text()
+    text = write_report([result], tmp_path / "unseen.md", "acord-bench unseen-report").read_text(
+        encoding="utf-8"
+    )
     assert (
         "Where the gap comes from" in text
         and f"| {shape.name} | {row['difference']:+.3f} |" in text
@@ -64,7 +66,9 @@ def test_another_policy_serves_when_given_and_must_fit_the_protocol(tmp_path: Pa
     result = compare("paper", k_levels=[(0.5, 0.5)], shapes=[shape], policy=paper)
     shipped = compare("paper", k_levels=[(0.5, 0.5)], shapes=[shape])
     assert result["rows"] == shipped["rows"]  # the shipped paper policy, named explicitly
-    text = write_report([result], tmp_path / "u.md", "acord-bench unseen-report").read_text()
+    text = write_report([result], tmp_path / "u.md", "acord-bench unseen-report").read_text(
+        encoding="utf-8"
+    )
     assert f"ACORD serves `{paper}`" in text
     with pytest.raises(BadArgumentError, match="--protocol open"):
         compare("paper", shapes=[shape], policy=shipped_policy_path("acord").with_suffix(".json"))

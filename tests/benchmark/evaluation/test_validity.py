@@ -91,7 +91,9 @@ def test_validity_report_command_passes_its_options_through(tmp_path, monkeypatc
 
     def fake(out_md, **kwargs):
         seen.update(kwargs)
-        out_md.write_text("# Validity\n\nMade by `acord-bench validity-report`.\n")
+        out_md.write_text(
+            "# Validity\n\nMade by `acord-bench validity-report`.\n", encoding="utf-8"
+        )
         return out_md
 
     monkeypatch.setattr(validity, "write_validity", fake)
@@ -136,7 +138,7 @@ def test_condition_report_command_reaches_its_writer(tmp_path, monkeypatch) -> N
     assert seen["controller"] == "tracer" and "condition-report" in seen["command"]
     assert seen["scenarios"] == ["heart", "house"] and seen["users"] is None  # the defaults
     line = tmp_path / "line.toml"
-    line.write_text("")  # a path is passed on as given; the writer reads it
+    line.write_text("", encoding="utf-8")  # a path is passed on as given; the writer reads it
     out = str(tmp_path / "d.md")
     argv = ["condition-report", "--controller", "tracer", "--out", out]
     assert main([*argv, "--scenarios", f"star,{line}", "--users", "dots,steady"]) == 0

@@ -71,7 +71,7 @@ def _moving_on(monkeypatch: pytest.MonkeyPatch, module: Any, move: Callable[[], 
 
 def _line(tmp_path: Path) -> str:
     path = tmp_path / "line.toml"
-    path.write_text((_DATA / "line.toml").read_text())
+    path.write_text((_DATA / "line.toml").read_text(encoding="utf-8"), encoding="utf-8")
     return str(path)
 
 
@@ -102,7 +102,7 @@ def test_every_row_of_a_run_records_the_commit_of_its_start(
         quiet=True,
     )
     assert provenance.read_versions()["git_commit"] == LATER  # git moved on as it ran
-    config = json.loads((out / "config.json").read_text())
+    config = json.loads((out / "config.json").read_text(encoding="utf-8"))
     with ResultsStore(out / "results.sqlite") as store:
         rows = list(store.rows())
     assert len(rows) == 3
@@ -126,7 +126,7 @@ def test_rows_of_episodes_that_failed_record_the_runs_provenance(
 ) -> None:
     # A row the worker makes (an episode, a plug-in's sys.exit) and one the parent makes (a
     # worker that died) alike.
-    (tmp_path / "prov_plugin.py").write_text(PLUGIN)
+    (tmp_path / "prov_plugin.py").write_text(PLUGIN, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     run = Provenance("the run's machine", {"python": "3.x", "git_commit": AT_START})
@@ -159,7 +159,7 @@ def test_a_baseline_records_the_code_of_its_start(
         path, controllers=["tracer"], scenarios=["house"], seeds=[0], workers=1
     )
     assert provenance.read_versions()["git_commit"] == LATER
-    recorded = json.loads(path.read_text())["provenance"]
+    recorded = json.loads(path.read_text(encoding="utf-8"))["provenance"]
     assert recorded["versions"]["git_commit"] == AT_START
     assert recorded["machine"] == provenance.describe_machine()
 
@@ -186,7 +186,7 @@ def test_every_row_of_a_simulated_study_records_the_commit_of_its_start(
         participants=2, replications=1, controllers=("shared_autonomy",), scenarios=("heart",)
     )
     simulate_study(design, tmp_path / "s", workers=1, progress=False)
-    config = json.loads((tmp_path / "s" / "config.json").read_text())
+    config = json.loads((tmp_path / "s" / "config.json").read_text(encoding="utf-8"))
     assert config["versions"]["git_commit"] == AT_START
     with ResultsStore(tmp_path / "s" / "results.sqlite") as store:
         versions = [row.versions for row in store.rows()]
