@@ -18,7 +18,7 @@ import numpy as np
 
 from acord_bench.provenance import code_versions
 from acord_bench.quiet import import_pybullet_quietly
-from acord_bench.store import EpisodeRow, StoredTemplate, pack_raster
+from acord_bench.store import EpisodeRow, StoredTemplate, pack_painting
 from acord_bench.sweep.job import Job
 
 
@@ -107,7 +107,7 @@ def run_job(
         config,
         _versions(versions),
         job.controller_version,
-        pack_raster(result.paint),
+        pack_painting(result.paint),
         template,
     )
     if timings is not None:
