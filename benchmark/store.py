@@ -136,7 +136,7 @@ def pack_painting(paint: np.ndarray) -> bytes:
     blob about a fifth larger (2.3 against 1.9 kB on a heart). Rows written at level 6
     before read as they always did."""
     deflate = zlib.compressobj(1, zlib.DEFLATED, zlib.MAX_WBITS, 8, zlib.Z_RLE)
-    bits = np.packbits(np.asarray(paint, dtype=bool).ravel())
+    bits = np.packbits(np.asarray(paint, dtype=bool).ravel()).tobytes()
     return deflate.compress(bits) + deflate.flush()
 
 

@@ -79,7 +79,8 @@ def test_a_painting_packed_now_reads_back_through_a_store(tmp_path: Path) -> Non
         store.add(_row(pack_painting(ring), (37, 53)))
     with ResultsStore(tmp_path / "results.sqlite") as store:
         (row,) = store.rows()
-    assert np.array_equal(row.paint(), ring)
+    painting = row.paint()
+    assert painting is not None and np.array_equal(painting, ring)
 
 
 @settings(max_examples=150, deadline=None)
