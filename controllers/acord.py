@@ -26,6 +26,7 @@ from acord_bench.policies.serving import (
     HeadRun,
     PolicyHead,
     PolicyStep,
+    lend_step,
     load_painting_policy,
     painting_head,
     policy_fingerprint,
@@ -114,7 +115,7 @@ class AcordController(Controller):
         self.actor, self._base_dim, head = self._actors[controls_xy]
         step = self._serving.get(controls_xy)
         if step is None:
-            step = self._serving[controls_xy] = PolicyStep(head.start(), self.actor.run())
+            step = self._serving[controls_xy] = lend_step(self, self.actor, head)
         self._head, self._run, self._step = step.head, step.run, step
         self._plain, self._ruled, self._shape = step._plain, step._ruled, (self._base_dim,)
         self._zero_xy = not controls_xy and step._plain is not None and len(step._plain.low) == 4

@@ -23,6 +23,7 @@ from acord_bench.policies.serving import (
     HeadRun,
     PolicyHead,
     PolicyStep,
+    lend_step,
     library_policy_name,
     load_painting_policy,
     painting_head,
@@ -128,7 +129,7 @@ class StyleLibraryController(Controller):
         step = self._serving.get(which)
         if step is None:
             actor = self.policies[self.choice]
-            step = self._serving[which] = PolicyStep(self.heads[self.choice].start(), actor.run())
+            step = self._serving[which] = lend_step(self, actor, self.heads[self.choice])
         self._head, self._run, self._step = step.head, step.run, step
         plain = self._plain = step._plain
         self._shape = (len(step.head.head.observation_scale),)

@@ -103,6 +103,11 @@ class ActorRun:
         #: The pass as one compiled call (:mod:`.actor_kernels`), where it gives torch's bits.
         self._compiled = _compiled_pass(self)
 
+    def restart(self) -> None:
+        """As made: the network input zeroed (the layers' buffers are written by every pass
+        before they are read)."""
+        self.x.fill(0.0)
+
     def __call__(self) -> np.ndarray:
         compiled = self._compiled
         return compiled() if compiled is not None else self._torch_pass()
@@ -226,6 +231,12 @@ class DeterministicActor(nn.Module):
         if plain is None or plain.source is not self._mu_weight():
             plain = self._plain = self._detached()
         return ActorRun(plain, self.obs_dim)
+
+    def serves(self, run: ActorRun) -> bool:
+        """Whether ``run`` (one of this actor's :meth:`run`) reads the weights :meth:`run`
+        would give a new run now (none made since, or after, a ``.to()``)."""
+        plain = self._plain
+        return plain is not None and run._plain is plain and plain.source is self._mu_weight()
 
     def _mu_weight(self) -> object:
         # self.mu.weight without two nn.Module.__getattr__ calls (a few us a step): whether

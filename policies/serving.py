@@ -24,6 +24,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import threading
+import weakref
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -93,6 +96,7 @@ __all__ = [
     "TracingRules",
     "acord_policy_name",
     "cap_speed",
+    "lend_step",
     "library_policy_name",
     "load_painting_policy",
     "load_policy",
@@ -282,6 +286,66 @@ class PolicyStep:
             )
             return command
         return np.array(self.head.serve(raw, self.run), dtype=np.float32)
+
+
+def lend_step(owner: object, actor: DeterministicActor, head: PolicyHead) -> PolicyStep:
+    """``PolicyStep(head.start(), actor.run())`` for ``owner`` (a controller) alone, in the
+    state it would be made in: where a step of this very actor and head was lent to an owner
+    that no longer exists (a sweep worker's controller of the episode before), that one, its
+    running head reset and its network input zeroed (:meth:`.actor.ActorRun.restart`); else
+    a new one. A worker builds its controllers afresh every episode, and making a run and
+    its compiled step cost a quarter of a millisecond or more each time. A step is never lent
+    to two living owners, nor once its actor has moved to new weights (a ``.to()``), nor
+    under another ``ACORD_BENCH_NUMPY_KERNELS`` than it was made under. At most
+    :data:`_LENT_PER_KEY` steps are kept per actor and head, for :data:`_LENT_KEYS` of them.
+    """
+    key = (id(actor), id(head), os.environ.get("ACORD_BENCH_NUMPY_KERNELS", ""))
+    step: PolicyStep | None = None
+    with _LENDING:
+        entries = _LENT.get(key)
+        if entries is None:
+            if len(_LENT) >= _LENT_KEYS:
+                _LENT.pop(next(iter(_LENT)))
+            entries = _LENT[key] = []
+        for entry in entries:
+            if entry.owner() is None:  # free
+                if actor.serves(entry.step.run):
+                    entry.owner = weakref.ref(owner)
+                    step = entry.step
+                    break
+                entries.remove(entry)  # its actor moved to new weights since: dropped
+                break
+    if step is not None:
+        step.head.reset()
+        step.run.restart()
+        return step
+    step = PolicyStep(head.start(), actor.run())
+    with _LENDING:
+        if len(entries) < _LENT_PER_KEY:
+            entries.append(_Lent(weakref.ref(owner), actor, head, step))
+    return step
+
+
+class _Lent:
+    """A step :func:`lend_step` keeps: its owner now (a weak reference), and the actor and
+    head it serves (held, so their ids are not reused while it is kept)."""
+
+    __slots__ = ("actor", "head", "owner", "step")
+
+    def __init__(
+        self,
+        owner: weakref.ref[object],
+        actor: DeterministicActor,
+        head: PolicyHead,
+        step: PolicyStep,
+    ) -> None:
+        self.owner, self.actor, self.head, self.step = owner, actor, head, step
+
+
+#: The steps :func:`lend_step` lends, by actor, head and ``ACORD_BENCH_NUMPY_KERNELS``.
+_LENT: dict[tuple[int, int, str], list[_Lent]] = {}
+_LENT_KEYS, _LENT_PER_KEY = 64, 4
+_LENDING = threading.Lock()
 
 
 def policy_fingerprint(path: str | Path | None, default_name: str) -> str:
