@@ -102,6 +102,17 @@ class BrushTrail:
         self._rows = np.zeros(NEAREST, dtype=np.int64)
         self._offsets = np.zeros((NEAREST, 3))
 
+    def clear(self) -> None:
+        """Forget every position, in place: the trail as :class:`BrushTrail` makes it (its
+        arrays zeroed, no glance's resolution kept), for a new episode."""
+        self._ring_rows.fill(0.0)
+        self._pending_rows.fill(0.0)
+        self._head, self._count, self._n_pending = -3, 0, 0
+        self._res, self._half, self._margin = math.nan, 1, 0.0
+        self._normals.fill(0.0)
+        self._rows.fill(0)
+        self._offsets.fill(0.0)
+
     def __len__(self) -> int:
         return min(self._count + self._n_pending, self.memory)
 

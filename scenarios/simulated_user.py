@@ -175,9 +175,9 @@ class SimulatedUser:
             raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt}")
         self.input_kind, self.control_dt, self.seed = kind, float(control_dt), int(seed)
         # separate streams: whether or not a menu was shown must not shift the step noise
-        menu_seq, act_seq = np.random.SeedSequence(self.seed).spawn(2)
-        self._menu_rng = np.random.default_rng(menu_seq)
-        self._rng = np.random.default_rng(act_seq)
+        # (SeedSequence(seed).spawn(2)'s children, the menu's made when a menu is shown)
+        self._menu_rng: np.random.Generator | None = None
+        self._rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1,)))
         p, dt = self.persona, self.control_dt
         styles = self.styles
         intent = self.intent
@@ -218,8 +218,14 @@ class SimulatedUser:
         self._moving = False
         # what the eye holds between glances (percepts move only by more than a JND), and a
         # compensating user's extra (press m, pitch rad)
-        self._eye = Eye(p, self.belief, self._compensating, self._low, self._high)
-        self._extra = self._eye.extra
+        eye = getattr(self, "_eye", None)  # the last episode's, made new in place
+        if eye is not None and eye.sees_as(
+            p, self.belief, self._compensating, self._low, self._high
+        ):
+            eye.restart()
+        else:
+            self._eye = eye = Eye(p, self.belief, self._compensating, self._low, self._high)
+        self._extra = eye.extra
         self.choice: int | None = None
         self.effort = 0.0
         self.last_effort = 0.0
@@ -235,7 +241,12 @@ class SimulatedUser:
         self._step = compiled_step()
         self._state: StepState | None = None
         if self._step is not None:  # the draws land in the compiled step's own array
-            self._state = StepState(self, horizon, start)
+            kept = getattr(self, "_kept_state", None)  # the arrays made once, refilled
+            if kept is None:
+                self._kept_state = kept = StepState(self, horizon, start)
+            else:
+                kept.restart(self, horizon, start)
+            self._state = kept
         # each step's draws, a block of steps ahead (the numbers of drawing them a step each)
         self._draws = StepDraws(self._rng) if self._state is None else self._state.draws
         self.see_and_act = self._see_and_act  # in one call where the step is compiled
@@ -298,6 +309,9 @@ class SimulatedUser:
             raise ValueError("choose() needs at least one option")
         want = self.intended_normalised(0.0, 0.0)
         seen = np.array([self.styles.normalise(s.as_array()) for s in options])
+        if self._menu_rng is None:  # the menu's stream (SeedSequence(seed).spawn(2)[0])
+            seq = np.random.SeedSequence(self.seed, spawn_key=(0,))
+            self._menu_rng = np.random.default_rng(seq)
         seen = seen + self.persona.perception_noise * self._menu_rng.standard_normal(seen.shape)
         self.choice = int(np.argmin(np.linalg.norm(seen - want, axis=1)))
         self.corrections += 1

@@ -48,6 +48,11 @@ class StepDraws:
         self.rng, self.rows, self._compiled = rng, rows, compiled
         self.next = BLOCK  # the row of the next step's draws (none drawn yet)
 
+    def restart(self, rng: np.random.Generator) -> None:
+        """Draw from ``rng`` from now on, none drawn yet (the rows kept: each is drawn before
+        it is read), for a new episode."""
+        self.rng, self.next = rng, BLOCK
+
     def take(self) -> int:
         """The row of this step's draws (the next :data:`BLOCK` steps' drawn first when the
         last block is used up)."""

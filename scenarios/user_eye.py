@@ -73,6 +73,36 @@ class Eye:
                     for v in (belief.presses, belief.pitches, belief.along, belief.across)
                 )
 
+    def sees_as(
+        self,
+        persona: Persona,
+        belief: WidthBelief,
+        compensating: CompensatingIntent | None,
+        low: Pair,
+        high: Pair,
+    ) -> bool:
+        """Whether this eye is the one :class:`Eye` makes of these (the same objects, the
+        same axes): then :meth:`restart` makes it new for an episode."""
+        return (
+            persona is self.persona
+            and belief is self.belief
+            and compensating is self.compensating
+            and low == self._low
+            and high == self._high
+        )
+
+    def restart(self) -> None:
+        """The eye as :class:`Eye` makes it, in place (its trail cleared), for a new
+        episode; a new :attr:`extra` list."""
+        self.trail.clear()
+        self.next_glance = -math.inf
+        self.last_glance = math.nan
+        self.held_width = math.nan
+        self.held_tilt = math.nan
+        self.seen_style = (math.nan, math.nan)
+        self.last_measure = NOTHING_SEEN
+        self.extra = [0.0, 0.0]
+
     def look(self, seen: Seen) -> Pair:
         """The (press, pitch) the user reads off the view (physical units; press nan while
         nothing is painted yet). Called once a step: a new look every ``glance_interval``

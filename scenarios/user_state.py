@@ -99,14 +99,41 @@ class StepState:
         history's horizon; ``start``: where the hand is)."""
         from acord_bench.scenarios import user_kernels as k
 
+        assert k.DRAW_SIZE == PER_STEP  # the rows StepDraws fills are the ones step reads
+        self.flat = np.zeros(k.D_DRAWS + BLOCK * PER_STEP)
+        # views: the constants, the state, and what readout reads
+        self.constants = self.flat[: k.N_CONSTANTS]
+        self.state = s = self.flat[k.N_CONSTANTS : k.D_DRAWS]
+        self._readout = s[k.S_PERCEIVED : k.S_REQUEST + 2]
+        self._extra = s[k.S_EXTRA : k.S_EXTRA + 2]
+        self.hist = np.zeros((k.N_HISTORIES, START_CAPACITY, 3))  # time, two values a sample
+        self.counts = np.zeros(k.N_HISTORIES, dtype=np.int64)
+        self.args: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.flat, self.hist, self.counts)
+        self.step = k.step
+        # the steps' draws, a block at a time, into the flat array's rows
+        self.draws = StepDraws(
+            user._rng, self.flat[k.D_DRAWS :].reshape(BLOCK, PER_STEP), k.fill_draws
+        )
+        self._set_up(user, x_horizon, start)
+
+    def restart(self, user: ResetUser, x_horizon: float, start: float) -> None:
+        """The state :class:`StepState` makes for ``user`` after its reset, in place (the
+        arrays refilled, none made): for the user's next episode."""
+        self.hist.fill(0.0)  # (a grown one kept: a history's room changes none of its values)
+        self.counts.fill(0)
+        self.draws.restart(user._rng)
+        self._set_up(user, x_horizon, start)
+
+    def _set_up(self, user: ResetUser, x_horizon: float, start: float) -> None:
+        """Fill the constants and the state for ``user`` (:meth:`__init__`'s arguments), each
+        slot written (the draws' rows are drawn before they are read)."""
+        from acord_bench.scenarios import user_kernels as k
+
         p, dt, learner, doubt = user.persona, user.control_dt, user._learner, user._doubt
         kind = {InputKind.JOYSTICK: k.K_JOYSTICK, InputKind.SLIDERS: k.K_SLIDERS}.get(
             user.input_kind, k.K_NONE
         )
-        assert k.DRAW_SIZE == PER_STEP  # the rows StepDraws fills are the ones step reads
-        self.flat = np.zeros(k.D_DRAWS + BLOCK * PER_STEP)
-        c = self.flat[: k.N_CONSTANTS]  # views: the constants, the state, the draws
-        s = self.flat[k.N_CONSTANTS : k.D_DRAWS]
+        c = [0.0] * k.N_CONSTANTS  # the slots as floats, then written in one go
         c[k.C_DT] = dt
         c[k.C_PERCEPTION_DELAY] = p.perception_delay
         c[k.C_PERCEPTION_NOISE] = p.perception_noise
@@ -151,25 +178,17 @@ class StepState:
         if want is not None:
             c[k.C_WANTS] = 1.0
             c[k.C_WANT_START : k.C_WANT_START + 2] = want(0.0)  # before reaction_time is up
-        s[k.S_X : k.S_X + 2] = start
+        s = [0.0] * k.N_STATE
+        s[k.S_X : k.S_X + 2] = start, start
         s[k.S_LAST_EVENT] = s[k.S_LAPSE_UNTIL] = -math.inf
         s[k.S_SXX : k.S_SXX + 2] = learner.sxx
         s[k.S_SXY : k.S_SXY + 2] = learner.sxy
-        s[k.S_PINNED : k.S_PINNED + 2] = math.nan
-        s[k.S_PERCEIVED : k.S_PERCEIVED + 2] = math.nan
+        s[k.S_PINNED : k.S_PINNED + 2] = math.nan, math.nan
+        s[k.S_PERCEIVED : k.S_PERCEIVED + 2] = math.nan, math.nan
         s[k.S_SLOPE : k.S_SLOPE + 2] = learner.slope()
-        s[k.S_REQUEST : k.S_REQUEST + 2] = math.nan
-        self.constants, self.state = c, s
-        self._readout = s[k.S_PERCEIVED : k.S_REQUEST + 2]  # views: what readout reads
-        self._extra = s[k.S_EXTRA : k.S_EXTRA + 2]
-        # the steps' draws, a block at a time, into the flat array's rows
-        self.draws = StepDraws(
-            user._rng, self.flat[k.D_DRAWS :].reshape(BLOCK, PER_STEP), k.fill_draws
-        )
-        self.hist = np.zeros((k.N_HISTORIES, START_CAPACITY, 3))  # time, two values a sample
-        self.counts = np.zeros(k.N_HISTORIES, dtype=np.int64)
-        self.args: tuple[np.ndarray, np.ndarray, np.ndarray] = (self.flat, self.hist, self.counts)
-        self.step = k.step
+        s[k.S_REQUEST : k.S_REQUEST + 2] = math.nan, math.nan
+        self.constants[:] = c
+        self.state[:] = s
         # A hand-free user who does not compensate: nothing of their step shows until their
         # percepts are read (the input is none, the request unchanged by what they see), so
         # the steps wait, kept as they came, and run in order when they are

@@ -19,6 +19,8 @@ an :class:`~acord_bench.errors.UnknownNameError`.
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from contextvars import ContextVar
 from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
@@ -47,6 +49,8 @@ if TYPE_CHECKING:
 
 _PACKAGE = "acord_bench.scenarios"
 _PERSONAS = "personas.toml"
+#: How many loaded users :func:`load_user` keeps (a sweep worker's few, each checked).
+SPEC_CACHE_SIZE = 32
 
 
 def make_user(
@@ -160,11 +164,46 @@ def _locate(
         path = Path(text)
         if base is not None and not path.is_absolute():
             path = base / path
-        return tomlfile.read_toml_text(path, what=kind), str(path), path.parent
+        return _read(path, None, kind), str(path), path.parent
     if text not in known:
         raise UnknownNameError(kind, text, known)
     source = f"data/{sub}/{text}.toml (built-in)"
-    return tomlfile.read_toml_text(_data(sub, f"{text}.toml"), source=source), source, None
+    return _read(_data(sub, f"{text}.toml"), source, ""), source, None
+
+
+#: The files the load under way has read, each with its text (:func:`load_user` keeps what
+#: it loaded with them; None: no load is keeping a list).
+_READS: ContextVar[list[tuple[Path | Traversable, str | None, str, str]] | None] = ContextVar(
+    "acord_bench_user_reads", default=None
+)
+#: What :func:`load_user` loaded, by what it was asked (the name or path, whether a path,
+#: the styles' id): the styles, the files read (each with its text) and the spec.
+_SPECS: OrderedDict[
+    tuple[str, bool, int],
+    tuple[StyleSpace, tuple[tuple[Path | Traversable, str | None, str, str], ...], UserSpec],
+] = OrderedDict()
+
+
+def _read(node: Path | Traversable, source: str | None, what: str) -> str:
+    """The text of a user or intent file (:func:`tomlfile.read_toml_text`), noted in the
+    list of the load under way."""
+    text = tomlfile.read_toml_text(node, source=source, what=what)
+    reads = _READS.get()
+    if reads is not None:
+        reads.append((node, source, what, text))
+    return text
+
+
+def _unchanged(reads: tuple[tuple[Path | Traversable, str | None, str, str], ...]) -> bool:
+    """Whether every file a kept load read still holds the text it read (one it cannot read
+    now is changed: the load runs again, and gives that file's error)."""
+    for node, source, what, text in reads:
+        try:
+            if tomlfile.read_toml_text(node, source=source, what=what) != text:
+                return False
+        except ConfigFileError:
+            return False
+    return True
 
 
 def _stem(source: str) -> str:
@@ -181,8 +220,29 @@ def load_user(
         return load_recording_user(name_or_path, styles)
     if is_participant_ref(name_or_path):  # a participant drawn from a population
         return load_participant(str(name_or_path), styles).spec
-    text, source, folder = _locate("user", name_or_path, "users", builtin_users())
-    return parse_user(text, source=source, styles=styles, folder=folder)
+    # A sweep worker loads its user for every episode, almost always the same few: a load
+    # is kept with the text of every file it read (the user file, a named or linked intent
+    # file), and given again while each file still holds that text (keyed on the content:
+    # an edited file is read again, whatever its time stamp says). The spec is frozen.
+    styles = styles or load_styles()
+    text = str(name_or_path)
+    key = (text, isinstance(name_or_path, Path) or _is_path(text), id(styles))
+    kept = _SPECS.get(key)
+    if kept is not None and kept[0] is styles and _unchanged(kept[1]):
+        _SPECS.move_to_end(key)
+        return kept[2]
+    reads: list[tuple[Path | Traversable, str | None, str, str]] = []
+    token = _READS.set(reads)
+    try:
+        text, source, folder = _locate("user", name_or_path, "users", builtin_users())
+        spec = parse_user(text, source=source, styles=styles, folder=folder)
+    finally:
+        _READS.reset(token)
+    _SPECS[key] = (styles, tuple(reads), spec)
+    _SPECS.move_to_end(key)
+    while len(_SPECS) > SPEC_CACHE_SIZE:
+        _SPECS.popitem(last=False)
+    return spec
 
 
 def load_recording_user(path: str | Path, styles: StyleSpace | None = None) -> RecordingSpec:

@@ -172,10 +172,30 @@ def _belief(
     return WidthBelief(presses, pitches, along, across)
 
 
+#: The belief of the default brush, by the id of the styles it was made for (each entry holds
+#: those styles, so their id is not reused while it is kept): a simulated user is made for
+#: every episode, with the same styles.
+_DEFAULT_BELIEFS: dict[int, tuple[StyleSpace, WidthBelief]] = {}
+
+
 def example_widths(styles: StyleSpace, brush: BrushParams | None = None) -> WidthBelief:
     """The belief a person forms from the example strokes of ``styles``' presets (their
     distinct presses and pitches, each pair painted once along x and once along y with the
     paint model and measured on the raster). Cached: the same styles give the same belief."""
+    if brush is None:
+        kept = _DEFAULT_BELIEFS.get(id(styles))
+        if kept is not None and kept[0] is styles:
+            return kept[1]
+        if len(_DEFAULT_BELIEFS) >= 8:
+            _DEFAULT_BELIEFS.clear()
+        belief = _example_widths_of(styles, None)
+        _DEFAULT_BELIEFS[id(styles)] = (styles, belief)
+        return belief
+    return _example_widths_of(styles, brush)
+
+
+def _example_widths_of(styles: StyleSpace, brush: BrushParams | None) -> WidthBelief:
+    """:func:`example_widths`, its belief looked up (or made) by value."""
     from acord_bench.scenarios.paint import BrushParams
 
     presets = styles.preset_array()

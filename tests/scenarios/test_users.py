@@ -219,12 +219,13 @@ def test_unknown_names_suggest_close_matches():
 
 
 def test_a_user_file_changed_between_loads_is_read_anew(tmp_path: Path):
-    # A worker parses a user's text once (issue 38); a file edited between two episodes'
-    # set-ups must still give its new persona and intent, and a file made invalid must fail.
+    # A worker loads a user once (issue 38): the spec is kept while its file holds the same
+    # text; a file edited between two episodes' set-ups (at once, whatever its time stamp
+    # says) must still give its new persona and intent, and a file made invalid must fail.
     f = tmp_path / "shaky.toml"
     f.write_text(INLINE)
     first = user_spec(f)
-    assert user_spec(f) is not first and user_spec(f) == first  # a new spec, equal
+    assert user_spec(f) is first  # kept: the file is unchanged
     f.write_text(INLINE.replace("motor_noise = 0.2", "motor_noise = 0.3"))
     assert user_spec(f).persona.motor_noise == 0.3
     f.write_text(INLINE.replace("motor_noise = 0.2", 'motor_noise = "loud"'))
@@ -244,3 +245,62 @@ def test_an_intent_file_changed_between_loads_is_read_anew(tmp_path: Path):
     swell.write_text(text.replace('wide = "heavy-tilted"', 'wide = "medium-tilted"'))
     changed = load_intent(swell)
     assert changed.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("medium-tilted").press)
+
+
+SWELL = (
+    '[intent]\nkind = "wide-narrow"\nnarrow = "light-tilted"\nwide = "heavy-tilted"\n'
+    'period = 0.5\nwaveform = "square"\n'
+)
+
+
+def test_a_kept_user_is_read_anew_when_the_intent_file_it_names_changes(tmp_path: Path):
+    # The user file stays as it is; the intent file beside it is edited (to a text of the same
+    # length, at once), then removed: the kept spec must follow both.
+    swell = tmp_path / "swell.toml"
+    swell.write_text(SWELL)
+    user = tmp_path / "u.toml"
+    user.write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n')
+    first = user_spec(user)
+    assert first.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("heavy-tilted").press)
+    assert user_spec(user) is first
+    swell.write_text(SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'))
+    changed = user_spec(user)
+    assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("light-tilted").press)
+    swell.unlink()
+    with pytest.raises(ConfigFileError, match="no such intent file") as info:
+        user_spec(user)
+    assert (info.value.path, info.value.field) == (str(user), "user.intent")
+
+
+def test_a_kept_user_is_the_one_of_its_styles_and_of_what_its_name_names(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    from dataclasses import replace
+
+    spec = user_spec("steps")
+    assert user_spec("steps") is spec
+    # other styles (an equal copy): a spec validated against them, equal
+    other = replace(STYLES, presets=tuple(STYLES.presets))
+    again = load_user("steps", other)
+    assert again is not spec and again == spec
+    # a file called "steps" where the user runs is read as a path, not the built-in name
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "steps").write_text('[user]\nname = "mine"\npersona = "careful"\nintent = "dots"\n')
+    mine = user_spec("steps")
+    assert mine.name == "mine" and mine.intent.name == "dots"
+    (tmp_path / "steps").unlink()
+    assert user_spec("steps") is spec  # the built-in again, still kept
+
+
+def test_the_kept_users_are_bounded(tmp_path: Path):
+    from acord_bench.scenarios import users
+
+    files = []
+    for i in range(users.SPEC_CACHE_SIZE + 5):
+        f = tmp_path / f"u{i}.toml"
+        f.write_text('[user]\npersona = "careful"\nintent = "steps"\n')
+        files.append(f)
+    specs = [user_spec(f) for f in files]
+    assert len(users._SPECS) <= users.SPEC_CACHE_SIZE
+    assert user_spec(files[-1]) is specs[-1]  # the latest kept
+    assert user_spec(files[0]) == specs[0]  # the first loaded again, equal
