@@ -203,10 +203,8 @@ class PaintingEnv(gym.Env):
         )
         self._set_scenario(self.scenario)
 
-        n_obs = self.layout["progress"].stop
-        # Every entry is physically bounded well inside +-10 (metres, m/s, rad, unit quaternion).
-        self.observation_space = spaces.Box(-10.0, 10.0, shape=(n_obs,), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        # The spaces are made when first read (a sweep's episode never reads them).
+        self._spaces: dict[str, spaces.Space[Any]] = {}
         self._scale = action_scale.as_array()
         self._scale_list: list[float] = self._scale.tolist()
         #: the last info's view, uncut (:mod:`.env_view`): settled before the canvas changes
@@ -250,6 +248,38 @@ class PaintingEnv(gym.Env):
         self._reference_list: list[list[float]] | None = None
         # The reference policy's action x and y at each step (the step's expressions, once).
         self._reference_rates: list[tuple[float, float]] = []
+
+    # gymnasium's Env declares its spaces as attributes; a read-write property is one to every
+    # reader and writer (gymnasium's own Wrapper makes them properties so), which pyright's
+    # override rule does not see.
+    @property
+    def observation_space(self) -> spaces.Space[Any]:
+        """The observation's Box: every entry is physically bounded well inside +-10 (metres,
+        m/s, rad, unit quaternion). Made when first read (this env's own, as gymnasium's
+        spaces are: each has its own random numbers for ``sample``); assignable."""
+        space = self._spaces.get("observation")
+        if space is None:
+            n_obs = self.layout["progress"].stop
+            space = spaces.Box(-10.0, 10.0, shape=(n_obs,), dtype=np.float32)
+            self._spaces["observation"] = space
+        return space
+
+    @observation_space.setter
+    def observation_space(self, space: spaces.Space[Any]) -> None:  # pyright: ignore[reportIncompatibleVariableOverride]
+        self._spaces["observation"] = space
+
+    @property
+    def action_space(self) -> spaces.Space[Any]:
+        """The action's Box, [-1, 1] on each of the four rates (:class:`ActionScale`); made
+        when first read, as :attr:`observation_space`."""
+        space = self._spaces.get("action")
+        if space is None:
+            space = self._spaces["action"] = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        return space
+
+    @action_space.setter
+    def action_space(self, space: spaces.Space[Any]) -> None:  # pyright: ignore[reportIncompatibleVariableOverride]
+        self._spaces["action"] = space
 
     @property
     def last_contact(self) -> Contact | None:

@@ -35,6 +35,40 @@ def test_check_env_passes():
         env.close()
 
 
+def test_each_env_has_its_own_spaces_and_they_can_be_replaced() -> None:
+    """The spaces are made when first read (a sweep never reads them), each env's own: one
+    env's action space seeded does not move another's samples; an assigned space stays."""
+    from gymnasium import spaces
+
+    from acord_bench.scenarios.world import PaintingWorld
+
+    with PaintingWorld() as world:
+        a, b = (PaintingEnv("heart", world=world, lookahead=n) for n in (2, 3))
+        try:
+            for env in (a, b):
+                obs, act = env.observation_space, env.action_space
+                assert isinstance(obs, spaces.Box) and isinstance(act, spaces.Box)
+                assert obs.shape == (env.layout["progress"].stop,) and obs.dtype == np.float32
+                assert np.all(obs.low == -10.0) and np.all(obs.high == 10.0)
+                assert act.shape == (4,) and act.dtype == np.float32
+                assert np.all(act.low == -1.0) and np.all(act.high == 1.0)
+                assert env.observation_space is obs and env.action_space is act
+            assert a.observation_space.shape != b.observation_space.shape
+            assert a.action_space is not b.action_space
+            a.action_space.seed(5)
+            first = a.action_space.sample()
+            a.action_space.seed(5)
+            b.action_space.seed(6)
+            b.action_space.sample()
+            assert np.array_equal(a.action_space.sample(), first)
+            wider = spaces.Box(-2.0, 2.0, shape=(4,), dtype=np.float32)
+            a.action_space = wider
+            assert a.action_space is wider and b.action_space is not wider
+        finally:
+            a.close()
+            b.close()
+
+
 def test_observation_layout_covers_observation():
     env = PaintingEnv("house")
     try:
