@@ -233,8 +233,11 @@ def episode_scores(
             chatter=math.nan,
         )
         return scores
-    achieved = styles.normalise(np.stack([trace["press"], trace["pitch"]], axis=1))
-    intended = styles.normalise(np.stack([trace["intended_press"], trace["intended_pitch"]], 1))
+    # The painted and the requested (press, pitch) of every step, normalised in one call.
+    both = np.empty((2, len(trace["press"]), 2))
+    both[0, :, 0], both[0, :, 1] = trace["press"], trace["pitch"]
+    both[1, :, 0], both[1, :, 1] = trace["intended_press"], trace["intended_pitch"]
+    achieved, intended = styles.normalise(both)
     # Error in normalised style units (each axis's range = 1), averaged over both axes.
     scores["intent_error"] = float(np.mean(np.abs(achieved - intended)))
     painting = trace["in_contact"].astype(bool)
@@ -258,30 +261,73 @@ def input_scores(inputs: np.ndarray | None, input_kind: str) -> dict[str, float]
     if inputs is None or len(inputs) == 0 or input_kind == "none":
         return {"input_activity": 0.0, "corrections": 0.0}
     u = np.asarray(inputs, dtype=float)
+    u = u.reshape(len(u), -1)
     if input_kind == "joystick":
-        moving = np.any(np.abs(u) > JOYSTICK_REST, axis=1)
-    else:  # sliders: the hand moves a slider when its position changes
-        step = np.abs(np.diff(u, axis=0, prepend=u[:1]))
-        moving = np.any(step > SLIDER_REST, axis=1)
+        moving = _any_columns(np.abs(u) > JOYSTICK_REST)
+    else:  # sliders: the hand moves a slider when its position changes (never at step 0)
+        moving = np.zeros(len(u), dtype=bool)
+        moving[1:] = _any_columns(np.abs(u[1:] - u[:-1]) > SLIDER_REST)
+    n_moving = int(np.count_nonzero(moving))
     starts = int(np.count_nonzero(moving[1:] & ~moving[:-1]) + (1 if moving[0] else 0))
-    return {"input_activity": float(moving.mean()), "corrections": float(starts)}
+    # the mean of 0/1 is their exact count over the steps, one division, as np.mean has it
+    return {"input_activity": n_moving / len(moving), "corrections": float(starts)}
+
+
+def _any_columns(flags: np.ndarray) -> np.ndarray:
+    """``np.any(flags, axis=1)`` of an (N, k) boolean array, a column at a time."""
+    out = flags[:, 0].copy() if flags.shape[1] else np.zeros(len(flags), dtype=bool)
+    for k in range(1, flags.shape[1]):
+        out |= flags[:, k]
+    return out
 
 
 def path_scores(
     trace: dict[str, np.ndarray], waypoints: np.ndarray, control_dt: float
 ) -> dict[str, float]:
     """The brush path's length over the shape's, and the across-path chatter."""
-    xy = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)
-    shape_length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
-    moves = np.diff(xy, axis=0)
+    tip_x, tip_y = np.asarray(trace["tip_x"]), np.asarray(trace["tip_y"])
+    kind = np.result_type(tip_x, tip_y)  # the type np.stack would give the tip's (x, y)
+    kind = kind if np.issubdtype(kind, np.inexact) else np.dtype(np.float64)
+    tip_x, tip_y = tip_x.astype(kind, copy=False), tip_y.astype(kind, copy=False)
+    shape_length, tangents = _waypoint_geometry(waypoints)
+    dx, dy = tip_x[1:] - tip_x[:-1], tip_y[1:] - tip_y[:-1]
+    # np.linalg.norm(moves, axis=1): the square root of dx * dx + dy * dy, to the bit
     path_ratio = (
-        float(np.linalg.norm(moves, axis=1).sum() / shape_length) if shape_length > 0 else math.nan
+        float(np.sqrt(dx * dx + dy * dy).sum() / shape_length) if shape_length > 0 else math.nan
     )
-    lateral = _across(moves, trace["waypoint_index"], waypoints, control_dt)
+    lateral = _lateral(dx, dy, trace["waypoint_index"], tangents, control_dt)
     signs = np.sign(lateral[np.abs(lateral) > CHATTER_DEADBAND])
     flips = int(np.count_nonzero(signs[1:] != signs[:-1]))
-    duration = len(xy) * control_dt
+    duration = len(tip_x) * control_dt
     return {"path_ratio": path_ratio, "chatter": flips / duration if duration > 0 else 0.0}
+
+
+#: A shape's length and its segments' unit tangents by its waypoints: a worker scores the
+#: same few shapes (:func:`_waypoint_geometry`).
+_GEOMETRY: dict[tuple[tuple[int, ...], str, bytes], tuple[float, np.ndarray]] = {}
+_GEOMETRY_KEPT = 16
+
+
+def _waypoint_geometry(waypoints: np.ndarray) -> tuple[float, np.ndarray]:
+    """The length of the polyline ``waypoints`` (the norms of its segments, summed) and
+    the unit tangent of the segment into each waypoint (row ``j``: from waypoint ``j - 1``
+    to ``j``; zero where the two coincide; row 0 unused), made once per shape (the last
+    :data:`_GEOMETRY_KEPT` are kept, keyed on the points' bytes; read-only)."""
+    w = np.ascontiguousarray(waypoints)
+    key = (w.shape, w.dtype.str, w.tobytes())
+    found = _GEOMETRY.get(key)
+    if found is None:
+        length = float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum())
+        tangents = np.zeros_like(w)
+        if len(w) > 1:
+            tangent = w[1:] - w[:-1]
+            norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+            np.divide(tangent, norm, out=tangents[1:], where=norm > 0)
+        tangents.flags.writeable = False
+        while len(_GEOMETRY) >= _GEOMETRY_KEPT:
+            del _GEOMETRY[next(iter(_GEOMETRY))]
+        found = _GEOMETRY[key] = (length, tangents)
+    return found
 
 
 def across_path_speed(
@@ -297,8 +343,19 @@ def _across(
     moves: np.ndarray, waypoint_index: np.ndarray, waypoints: np.ndarray, control_dt: float
 ) -> np.ndarray:
     """:func:`across_path_speed` of the tip's moves (the steps' differences)."""
-    idx = np.clip(waypoint_index[1:].astype(int), 1, len(waypoints) - 1)
-    tangent = waypoints[idx] - waypoints[idx - 1]
-    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
-    tangent = np.divide(tangent, norm, out=np.zeros_like(tangent), where=norm > 0)
-    return (moves[:, 0] * -tangent[:, 1] + moves[:, 1] * tangent[:, 0]) / control_dt
+    _, tangents = _waypoint_geometry(waypoints)
+    return _lateral(moves[:, 0], moves[:, 1], waypoint_index, tangents, control_dt)
+
+
+def _lateral(
+    dx: np.ndarray,
+    dy: np.ndarray,
+    waypoint_index: np.ndarray,
+    tangents: np.ndarray,
+    control_dt: float,
+) -> np.ndarray:
+    """The moves ``(dx, dy)`` across the segment into the waypoint each step after the
+    first traces (``tangents`` of :func:`_waypoint_geometry`), per second."""
+    idx = np.clip(np.asarray(waypoint_index)[1:].astype(int), 1, len(tangents) - 1)
+    tangent = tangents[idx]
+    return (dx * -tangent[:, 1] + dy * tangent[:, 0]) / control_dt

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from acord_bench.metrics import COMPARED, METRICS, SHOWN, input_scores, path_scores
@@ -105,3 +105,117 @@ def test_spearman_rho_reads_only_the_order(xs: list[int]) -> None:
     y = np.random.default_rng(len(xs)).permutation(x)
     assert spearman_rho(x, y) == pytest.approx(spearman_rho(y, x))
     assert spearman_rho(x, y) == pytest.approx(spearman_rho(np.arctan(x), 2 * y + 1))
+
+
+# ---- the effort and path scores, held to the code before issue 38's episode work ----------
+
+
+def _reference_input_scores(inputs: np.ndarray | None, input_kind: str) -> dict[str, float]:
+    """``metrics.input_scores`` as it was (numpy's any, diff and mean)."""
+    if input_kind == "menu":
+        return {"input_activity": 0.0, "corrections": 1.0}
+    if inputs is None or len(inputs) == 0 or input_kind == "none":
+        return {"input_activity": 0.0, "corrections": 0.0}
+    u = np.asarray(inputs, dtype=float)
+    if input_kind == "joystick":
+        moving = np.any(np.abs(u) > 0.05, axis=1)
+    else:
+        step = np.abs(np.diff(u, axis=0, prepend=u[:1]))
+        moving = np.any(step > 1e-4, axis=1)
+    starts = int(np.count_nonzero(moving[1:] & ~moving[:-1]) + (1 if moving[0] else 0))
+    return {"input_activity": float(moving.mean()), "corrections": float(starts)}
+
+
+def _reference_path_scores(
+    trace: dict[str, np.ndarray], waypoints: np.ndarray, control_dt: float
+) -> dict[str, float]:
+    """``metrics.path_scores`` as it was (the tangents made again for every step)."""
+    xy = np.stack([trace["tip_x"], trace["tip_y"]], axis=1)
+    shape_length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
+    moves = np.diff(xy, axis=0)
+    path_ratio = (
+        float(np.linalg.norm(moves, axis=1).sum() / shape_length) if shape_length > 0 else math.nan
+    )
+    idx = np.clip(trace["waypoint_index"][1:].astype(int), 1, len(waypoints) - 1)
+    tangent = waypoints[idx] - waypoints[idx - 1]
+    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = np.divide(tangent, norm, out=np.zeros_like(tangent), where=norm > 0)
+    lateral = (moves[:, 0] * -tangent[:, 1] + moves[:, 1] * tangent[:, 0]) / control_dt
+    signs = np.sign(lateral[np.abs(lateral) > 0.002])
+    flips = int(np.count_nonzero(signs[1:] != signs[:-1]))
+    duration = len(xy) * control_dt
+    return {"path_ratio": path_ratio, "chatter": flips / duration if duration > 0 else 0.0}
+
+
+def _bits(scores: dict[str, float]) -> dict[str, bytes]:
+    return {k: np.float64(v).tobytes() for k, v in scores.items()}
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    steps=st.integers(1, 40),
+    columns=st.integers(1, 3),
+    kind=st.sampled_from(["joystick", "sliders"]),
+    seed=st.integers(0, 2**32 - 1),
+    rest=st.floats(0.0, 1.0),
+)
+def test_input_scores_are_those_of_numpys_any_diff_and_mean(
+    steps: int, columns: int, kind: str, seed: int, rest: float
+) -> None:
+    """The share of moving steps and the movements counted a column at a time are numpy's
+    ``any``, ``diff`` and ``mean`` of them to the bit (held steps, tiny moves, NaN)."""
+    rng = np.random.default_rng(seed)
+    u = np.round(rng.normal(0.0, 0.1, (steps, columns)), 2)
+    u[rng.random((steps, columns)) < rest] = 0.5  # held still
+    if steps > 3:
+        u[rng.integers(steps), 0] = math.nan
+    assert _bits(input_scores(u, kind)) == _bits(_reference_input_scores(u, kind))
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    steps=st.integers(1, 40),
+    n_waypoints=st.integers(1, 9),
+    repeat=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+    dt=st.sampled_from([0.05, 0.02, 0.1]),
+    kind=st.sampled_from([np.float64, np.float32]),
+)
+def test_path_scores_are_those_of_the_tangents_made_every_step(
+    steps: int, n_waypoints: int, repeat: bool, seed: int, dt: float, kind: type
+) -> None:
+    """The path ratio and the chatter from a shape's tangents made once are those of the
+    tangents made again at every step, to the bit: repeated waypoints (a zero tangent),
+    indices past either end, one waypoint, float32 waypoints."""
+    rng = np.random.default_rng(seed)
+    waypoints = rng.normal(0.0, 0.05, (n_waypoints, 2)).astype(kind)
+    if repeat and n_waypoints > 1:
+        waypoints[1] = waypoints[0]
+    trace = {
+        "tip_x": np.cumsum(rng.normal(0.0, 0.003, steps)),
+        "tip_y": np.cumsum(rng.normal(0.0, 0.003, steps)),
+        "waypoint_index": rng.integers(-1, n_waypoints + 2, steps),
+    }
+    assert _bits(path_scores(trace, waypoints, dt)) == _bits(
+        _reference_path_scores(trace, waypoints, dt)
+    )
+
+
+def test_a_shapes_kept_geometry_follows_its_waypoints() -> None:
+    """The length and tangents kept per shape are keyed on the waypoints themselves: the
+    same array edited in place scores as its new points, and no more than the bound are
+    kept."""
+    from acord_bench import metrics
+
+    waypoints = np.array([[0.0, 0.0], [0.1, 0.0]])
+    x = np.linspace(0.0, 0.1, 11)
+    trace = {"tip_x": x, "tip_y": np.zeros_like(x), "waypoint_index": np.ones(11)}
+    assert path_scores(trace, waypoints, 0.05)["path_ratio"] == pytest.approx(1.0)
+    waypoints[1] = [0.2, 0.0]  # the same array, a shape twice as long
+    assert path_scores(trace, waypoints, 0.05)["path_ratio"] == pytest.approx(0.5)
+    for k in range(2 * metrics._GEOMETRY_KEPT):
+        path_scores(trace, np.array([[0.0, 0.0], [0.1 + k, 0.0]]), 0.05)
+    assert len(metrics._GEOMETRY) <= metrics._GEOMETRY_KEPT
+    length, tangents = metrics._waypoint_geometry(waypoints)
+    with pytest.raises(ValueError, match="read-only"):
+        tangents[1, 0] = 0.0
