@@ -30,6 +30,7 @@ from acord_bench.policies.serving import (
     policy_fingerprint,
     policy_manifest_path,
     shipped_policy_path,
+    verified_painting_policy,
 )
 
 if TYPE_CHECKING:
@@ -71,11 +72,15 @@ class StyleLibraryController(Controller):
             for style in self.styles:
                 name = library_policy_name(style.name, protocol)
                 stem = None if policy_dir is None else Path(policy_dir) / name
-                if protocol == "paper" and not _exists(stem, name):
+                # a policy verified before and unchanged is there (no third look at its
+                # manifest); else where no paper-protocol one is, the open one serves
+                actor = verified_painting_policy(stem, name)
+                if actor is None and protocol == "paper" and not _exists(stem, name):
                     name = library_policy_name(style.name, "open")
                     stem = None if policy_dir is None else Path(policy_dir) / name
                 served.append(protocol if name.startswith("library-paper-") else "open")
-                actor = load_painting_policy(stem, name)
+                if actor is None:
+                    actor = load_painting_policy(stem, name)
                 trained_for = actor.manifest.get("extra", {}).get("style")
                 if trained_for != style.name:
                     raise CheckpointError(

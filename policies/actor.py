@@ -12,7 +12,7 @@ import pickle
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -345,18 +345,10 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu") -> Determin
     :param path: ``name``, ``name.pt`` or ``name.json``.
     :raises CheckpointError: missing, truncated, corrupt, tampered or wrong-kind files.
     """
-    asked = (path, str(device))
-    where = _WHERE.get(asked)
-    if where is None:
-        manifest_path = policy_paths(path)[1]
-        where = (os.path.abspath(manifest_path), str(device))
-        if manifest_path.is_absolute():  # a relative one depends on the working directory
-            if len(_WHERE) >= 256:
-                _WHERE.clear()
-            _WHERE[asked] = where
+    where = _where(path, device)
     known = _VERIFIED.get(where)
     if known is not None:
-        if known.files == (_file_state(known.manifest_path), _file_state(known.weights_path)):
+        if known.files == (_file_state(known.manifest_file), _file_state(known.weights_file)):
             return known.actor
         del _VERIFIED[where]  # changed: verified again below, or refused
     started = _clock()
@@ -371,6 +363,37 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu") -> Determin
     if _settled(files, started):
         _remember(_VERIFIED, where, _Verified(files, manifest_path, weights_file, actor))
     return actor
+
+
+def verified_actor(
+    path: str | Path, device: str | torch.device = "cpu"
+) -> DeterministicActor | None:
+    """The actor :func:`load_actor` would serve from memory for ``path``: one this process
+    verified whose two files are as they were then; else None (nothing is read, nothing is
+    refused: :func:`load_actor` does that). Where a policy's manifest may be missing, it
+    answers in the two looks at its files :func:`load_actor` takes, no third."""
+    known = _VERIFIED.get(_where(path, device))
+    if known is not None and known.files == (
+        _file_state(known.manifest_file),
+        _file_state(known.weights_file),
+    ):
+        return known.actor
+    return None
+
+
+def _where(path: str | Path, device: str | torch.device) -> tuple[str, str]:
+    """The key of ``path``'s entry in :data:`_VERIFIED`: its manifest's absolute path and
+    the device (remembered per absolute path asked, in :data:`_WHERE`)."""
+    asked = (path, str(device))
+    where = _WHERE.get(asked)
+    if where is None:
+        manifest_path = policy_paths(path)[1]
+        where = (os.path.abspath(manifest_path), str(device))
+        if manifest_path.is_absolute():  # a relative one depends on the working directory
+            if len(_WHERE) >= 256:
+                _WHERE.clear()
+            _WHERE[asked] = where
+    return where
 
 
 #: Actors already loaded in this process, by weights file, verified sha256 and device: a
@@ -403,6 +426,13 @@ class _Verified:
     manifest_path: Path
     weights_path: Path
     actor: DeterministicActor
+    # the two paths as strings (what os.stat takes without a conversion)
+    manifest_file: str = field(init=False, repr=False, compare=False)
+    weights_file: str = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "manifest_file", str(self.manifest_path))
+        object.__setattr__(self, "weights_file", str(self.weights_path))
 
 
 #: Verified policies by manifest path and device: a sweep worker's every episode builds its
@@ -417,7 +447,7 @@ _VERIFIED: dict[tuple[str, str], _Verified] = {}
 _WHERE: dict[tuple[str | Path, str], tuple[str, str]] = {}
 
 
-def _file_state(path: Path) -> _FileState | None:
+def _file_state(path: str | Path) -> _FileState | None:
     try:
         st = os.stat(path)
     except OSError:

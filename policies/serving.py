@@ -27,6 +27,7 @@ import json
 import os
 import threading
 import weakref
+from collections.abc import Callable
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -113,6 +114,7 @@ __all__ = [
     "sha256_file",
     "shipped_policy_path",
     "tensor_section",
+    "verified_painting_policy",
     "waypoint_direction",
     "waypoint_frame_to_world",
 ]
@@ -170,9 +172,20 @@ def load_policy(path: str | Path, device: Any = "cpu") -> DeterministicActor:
     :param path: ``name``, ``name.pt`` or ``name.json``.
     :raises CheckpointError: missing, truncated, corrupt, tampered or wrong-kind files.
     """
-    from acord_bench.policies.actor import load_actor
+    return _actor_loaders()[0](path, device)
 
-    return load_actor(path, device)
+
+@cache
+def _actor_loaders() -> tuple[
+    Callable[[str | Path, Any], DeterministicActor],
+    Callable[[str | Path], DeterministicActor | None],
+]:
+    # The actor's loaders, imported (with torch) on the first load; an import statement in
+    # the loaders themselves cost more than their lookup, and a controller makes up to 12
+    # lookups an episode.
+    from acord_bench.policies.actor import load_actor, verified_actor
+
+    return load_actor, verified_actor
 
 
 _TORCH_NAMES = ("ACTIVATIONS", "ActorRun", "DeterministicActor", "load_tensors", "tensor_section")
@@ -364,3 +377,12 @@ def policy_fingerprint(path: str | Path | None, default_name: str) -> str:
 def load_painting_policy(path: str | Path | None, default_name: str) -> DeterministicActor:
     """Load (and sha256-check) a painting policy; ``None`` means the shipped one."""
     return load_policy(shipped_policy_path(default_name) if path is None else path)
+
+
+def verified_painting_policy(
+    path: str | Path | None, default_name: str
+) -> DeterministicActor | None:
+    """The painting policy :func:`load_painting_policy` would serve from memory now (this
+    process verified it and its files are as they were then), else None: nothing read,
+    nothing refused (see :func:`.actor.verified_actor`)."""
+    return _actor_loaders()[1](shipped_policy_path(default_name) if path is None else path)
