@@ -16,6 +16,9 @@ the line the painting is scored against is exactly the path the task asks for.
 from __future__ import annotations
 
 import math
+import os
+import stat
+import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -88,8 +91,9 @@ def builtin_scenarios() -> list[str]:
 @lru_cache(maxsize=1)
 def _shipped_names() -> tuple[str, ...]:
     # The package's own data files: fixed while it runs, and listed for every env a worker
-    # builds (a sweep names its scenario by name), so listed once. A file's text is still
-    # read at every load, so an edited built-in file is parsed again.
+    # builds (a sweep names its scenario by name), so listed once. A file's text is kept
+    # only while its stamp holds (:func:`_file_text`), so an edited built-in file is read and
+    # parsed again.
     return tuple(sorted(p.name[:-5] for p in _data().iterdir() if p.name.endswith(".toml")))
 
 
@@ -98,14 +102,58 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     text = str(name_or_path)
     path = Path(text)
     if text.endswith(".toml") or path.exists() or "/" in text:
-        text = tomlfile.read_toml_text(path, what="scenario")
+        text = _file_text(path, what="scenario")
         return parse_scenario(text, source=str(path))
     known = builtin_scenarios()
     if text not in known:
         raise UnknownNameError("scenario", text, known)
     source = f"data/scenarios/{text}.toml (built-in)"
-    data = tomlfile.read_toml_text(_data() / f"{text}.toml", source=source)
+    data = _file_text(_data() / f"{text}.toml", source=source)
     return parse_scenario(data, source=source)
+
+
+#: The text of each scenario file read lately, by the path it was read by, with the stamp of
+#: the file it was then (:func:`_stamp`); :data:`TEXTS_KEPT` at most, the oldest going first.
+_TEXTS: dict[str, tuple[tuple[int, ...], str]] = {}
+TEXTS_KEPT = 32
+#: A file written less than this long ago (ns) is read afresh every time, its text not kept:
+#: a file's times tick in steps of the kernel's clock (milliseconds), so a rewrite of the same
+#: size within one step would leave its stamp as it was ("racily clean", as git calls it).
+SETTLED_NS = 2_000_000_000
+
+
+def _file_text(node: Path | Traversable, *, source: str | None = None, what: str = "") -> str:
+    """``tomlfile.read_toml_text(node, source=source, what=what)``, kept across calls for a
+    file on disk while its stamp (device, inode, size, modification and change times, in
+    ns) stays the same: a worker builds an env for every episode, almost always from the
+    same one or two files. A file whose stamp changed is read again; one not there, or not a
+    regular file, raises as ``read_toml_text`` does."""
+    if not isinstance(node, Path):  # a resource inside an archive: read every time
+        return tomlfile.read_toml_text(node, source=source, what=what)
+    key = str(node)
+    stamp = _stamp(node)
+    kept = _TEXTS.get(key)
+    if stamp is not None and kept is not None and kept[0] == stamp:
+        return kept[1]
+    text = tomlfile.read_toml_text(node, source=source, what=what)
+    _TEXTS.pop(key, None)
+    if stamp is not None and time.time_ns() - max(stamp[3], stamp[4]) >= SETTLED_NS:
+        while len(_TEXTS) >= TEXTS_KEPT:
+            del _TEXTS[next(iter(_TEXTS))]
+        _TEXTS[key] = (stamp, text)  # the stamp taken before the read: a later write shows
+    return text
+
+
+def _stamp(path: Path) -> tuple[int, ...] | None:
+    """The regular file at ``path`` as :func:`_file_text` tells its versions apart: device,
+    inode, size, modification and change times (ns); None where there is none."""
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
