@@ -111,7 +111,10 @@ class BrushTrail:
         self._res, self._half, self._margin = math.nan, 1, 0.0
         self._normals.fill(0.0)
         self._rows.fill(0)
-        self._offsets.fill(0.0)
+        if self._offsets.shape == (NEAREST, 3):
+            self._offsets.fill(0.0)
+        else:  # (a glance's resolution made it anew: remade at the next one's)
+            self._offsets = np.zeros((NEAREST, 3))
 
     def __len__(self) -> int:
         return min(self._count + self._n_pending, self.memory)

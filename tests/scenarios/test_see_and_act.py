@@ -193,3 +193,51 @@ def test_a_hand_free_users_waiting_glances_on_uncut_step_views_read_their_own_st
         env.close()
     assert _state(lazy) == _state(cut)
     assert uncut > 0  # the env's views were uncut where the user saw them
+
+
+@pytest.mark.parametrize("name", ["compensating", "noisy-sweep", "laggy-return"])
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_user_reset_after_an_episode_gives_a_new_users_bits(
+    name: str, kind: str, views: Any
+) -> None:
+    """A reset refills the eye, its trail and the step's arrays in place (a grown history
+    kept): a user who ran an episode before, with another input kind and seed, then reset,
+    gives a new user's bits step by step, in what they show and in a menu's pick."""
+    from acord_bench.scenarios.styles import Style
+
+    spec = _spec(name)
+    used = SimulatedUser(spec.persona, spec.intent, STYLES)
+    used.reset(9, "sliders" if kind == "joystick" else "joystick", 0.05)
+    # long enough for the histories to grow; the views backwards and tilted further, so that
+    # what this episode left (the trail, the held width and tilt) differs from the next's
+    for i, (_, info) in enumerate(reversed(views)):
+        used.see_and_act(0.05 * i, {**info, "pitch": float(info["pitch"]) + 0.2})
+    fresh = SimulatedUser(spec.persona, spec.intent, STYLES)
+    for u in (fresh, used):
+        u.reset(3, kind, 0.05)
+    assert _inside(used) == _inside(fresh)  # what the reset left, as a new user's
+    if kind == "menu":
+        options = [Style("a", 0.004, 0.0), Style("b", 0.006, 0.2), Style("c", 0.008, 0.1)]
+        assert fresh.choose(options) == used.choose(options)
+    for i, (t, info) in enumerate(views):
+        assert _bits(fresh.see_and_act(t, info)) == _bits(used.see_and_act(t, info)), f"step {i}"
+        if i % 13 == 12:
+            assert _state(fresh) == _state(used), f"step {i}"
+    assert _state(fresh) == _state(used)
+
+
+def _inside(user: SimulatedUser) -> Any:
+    """What a reset leaves in ``user``'s eye, its trail and its compiled step's arrays (the
+    draws' rows aside: each is drawn before it is read), as bits."""
+    from acord_bench.scenarios import user_kernels
+
+    eye = user._eye
+    seen = {k: v for k, v in vars(eye).items() if k not in ("trail", "persona", "belief")}
+    trail = {k: v for k, v in vars(eye.trail).items() if k not in ("_kernels",)}
+    state = user._state
+    arrays = None
+    if state is not None:
+        used = [state.hist[k, : state.counts[k]] for k in range(len(state.counts))]
+        arrays = [state.flat[: user_kernels.D_DRAWS], state.counts, *used, state.draws.next]
+        arrays += [state.lazy, state.waiting, state._next_glance]
+    return _bits([seen, trail, arrays, user._extra])
