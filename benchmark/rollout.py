@@ -27,6 +27,7 @@ from acord_bench.controllers.base import Controller, TaskInfo, UserInput
 from acord_bench.rollout_definition import DEFINITIONS_KEPT as DEFINITIONS_KEPT
 from acord_bench.rollout_definition import definition as _definition
 from acord_bench.rollout_trace import FULL, PAINTING_FIELDS, SCORED, Trace, painting_fields
+from acord_bench.rollout_trace import given_input as _given
 from acord_bench.rollout_trace import painting_values as _painting_values
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.perception import Seen
@@ -167,14 +168,6 @@ def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
     return arr, None
 
 
-def _given(user_input: Any) -> np.ndarray:
-    """The user's input as the trace keeps it: ``np.asarray(user_input, dtype=float)``
-    reshaped to (2,) (the input itself where it is that already)."""
-    if type(user_input) is np.ndarray and user_input.dtype is _F64 and user_input.shape == (2,):
-        return user_input
-    return np.asarray(user_input, dtype=float).reshape(2)
-
-
 def _is_painting(env: Any) -> bool:
     return hasattr(env.unwrapped, "waypoints") and hasattr(env.unwrapped, "canvas")
 
@@ -192,6 +185,7 @@ def rollout(
     check_actions: bool = True,
     timings: dict[str, float] | None = None,
     trace: str = FULL,
+    copy_rasters: bool = True,
 ) -> EpisodeRecord:
     """Run one episode of ``env`` (reset here, not closed) and return its record.
 
@@ -203,7 +197,9 @@ def rollout(
     ``check_actions`` turns a bad action into a ``controller_error`` failure; without it
     the env itself raises. ``timings``, when given, gets the seconds spent in each part
     added to it (``user``, ``controller``, ``env``, ``record``: the trace, its arrays made at
-    the end included; see ``acord-bench perf``).
+    the end included; see ``acord-bench perf``). ``copy_rasters=False`` gives the record the
+    painting env's canvas raster and template themselves, not copies, for a caller that
+    drops the env after the episode (:func:`run_episode`): the next reset clears that canvas.
     """
     painting = _is_painting(env)
     if fields is None and painting:
@@ -352,8 +348,11 @@ def rollout(
             timings[part] = timings.get(part, 0.0) + spent
     base = env.unwrapped
     scenario = base.scenario.name if painting else str(getattr(base, "spec", None) or "")
-    paint = base.canvas.paint.copy() if painting and base.paint_enabled else None
-    template = base.template.copy() if painting else None
+    paint = template = None
+    if painting:
+        template = base.template.copy() if copy_rasters else base.template
+        if base.paint_enabled:
+            paint = base.canvas.paint.copy() if copy_rasters else base.canvas.paint
     return EpisodeRecord(
         controller=controller.name or type(controller).__name__,
         scenario=scenario,
@@ -475,6 +474,7 @@ def run_episode(
             timings=timings,
             fields=fields,
             trace=trace,
+            copy_rasters=False,  # the env is this call's own, closed below
         )
         record.controller, record.user, record.seed = controller_name, user_name, seed
         scoring = time.perf_counter()

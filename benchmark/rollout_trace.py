@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FULL", "PAINTING_FIELDS", "SCORED", "TRACES", "Trace", "painting_fields"]
+__all__ = ["FULL", "PAINTING_FIELDS", "SCORED", "TRACES", "Trace", "given_input", "painting_fields"]
 
 #: The trace of everything a step gives (the default).
 FULL = "full"
@@ -44,6 +44,14 @@ def painting_values(info: Mapping[str, Any]) -> tuple[Any, ...]:
     # call (a column of them is the same float64 array as one of numpy's scalars).
     x, y = tip.tolist() if type(tip) is np.ndarray and tip.dtype is _F64 else (tip[0], tip[1])
     return (x, y, info["press"], info["pitch"], info["in_contact"], info["waypoint_index"])
+
+
+def given_input(user_input: Any) -> np.ndarray:
+    """The user's input as a trace keeps it (its ``input``): ``np.asarray(user_input,
+    dtype=float)`` reshaped to (2,), the input itself where it is that already."""
+    if type(user_input) is np.ndarray and user_input.dtype is _F64 and user_input.shape == (2,):
+        return user_input
+    return np.asarray(user_input, dtype=float).reshape(2)
 
 
 class Trace:
