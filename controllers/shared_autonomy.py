@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from acord_bench.controllers.base import Controller, InputKind, TaskInfo, UserInput
+from acord_bench.controllers.shared_autonomy_task import task_constants, transition_matrix
 from acord_bench.controllers.tracer import ScriptedTracer
 from acord_bench.kernel_loader import load_kernels
 
@@ -159,51 +160,28 @@ class SharedAutonomyController(Controller):
 
     def reset(self, task: TaskInfo, seed: int, choice: int | None = None) -> None:
         super().reset(task, seed, choice)
-        styles = task.styles
         self._tracer = ScriptedTracer(
             speed=self.speed, action_scale=task.action_scale, lookahead=task.lookahead
         )
-        self._goals = styles.normalise(styles.preset_array())
-        self._goal_pairs = [(float(g[0]), float(g[1])) for g in self._goals]
-        self._low = (float(styles.press_range[0]), float(styles.pitch_range[0]))
-        self._span = (
-            float(styles.press_range[1]) - self._low[0],
-            float(styles.pitch_range[1]) - self._low[1],
+        # the task's constants, made once per task and switch rate (read-only arrays)
+        known = task_constants(
+            task.styles, task.action_scale, task.lookahead, float(task.control_dt), self.switch_rate
         )
-        scale = task.action_scale.as_array()
-        self._xy_scale = (float(scale[0]), float(scale[1]))
+        self._goals, self._goal_pairs = known.goals, list(known.goal_pairs)
+        self._low, self._span, self._xy_scale = known.low, known.span, known.xy_scale
+        self._dt, self._unit_rate, self._rate_pair = known.dt, known.unit_rate, known.rate_pair
+        self._transition, self._transition_t = known.transition, known.transition_t
+        self._z_at, self._pitch_at = known.z_at, known.pitch_at
         self._controls_xy = bool(task.controls_xy)
         n = len(self._goals)
         self._belief = np.full(n, 1.0 / n)
-        self._dt = float(task.control_dt)
-        spans = np.array(
-            [
-                styles.press_range[1] - styles.press_range[0],
-                styles.pitch_range[1] - styles.pitch_range[0],
-            ]
-        )
-        self._unit_rate = (
-            np.array([task.action_scale.height_rate, task.action_scale.pitch_rate]) / spans
-        )
-        self._rate_pair = (float(self._unit_rate[0]), float(self._unit_rate[1]))
-        self._transition = self.transition_matrix(n, self.switch_rate * self._dt)
-        self._transition_t = self._transition.T  # the same view as .T, made once
         self._assist = np.zeros(2)
         self._step, self._step_made = None, False
-        layout = task.layout
-        self._z_at = layout["tip_position"].start + 2
-        self._pitch_at = layout["pitch"].start
 
     @staticmethod
     def transition_matrix(n: int, leave: float) -> np.ndarray:
         """Row-stochastic goal transitions: stay with ``1 - leave``, spread the rest evenly."""
-        if n == 1:
-            return np.ones((1, 1))
-        # Beyond (n-1)/n leaving would make staying less likely than any single switch.
-        leave = min(max(leave, 0.0), (n - 1) / n)
-        t = np.full((n, n), leave / (n - 1))
-        np.fill_diagonal(t, 1.0 - leave)
-        return t
+        return transition_matrix(n, leave)
 
     # ------------------------------------------------------------------ the model
 

@@ -295,6 +295,27 @@ class CompiledStep:
         """:func:`update` at ``style`` under the clean ``joystick``."""
         return update(self.state, self.plan, style[0], style[1], joystick[0], joystick[1])
 
+    @classmethod
+    def on(cls, state: np.ndarray, plan: np.ndarray) -> CompiledStep:
+        """The step on ``state`` (laid out as :func:`compiled_step` lays it, for the goal
+        count ``plan[0]``) with the views of its parts."""
+        n = int(plan[0])
+        at = _P + 2 * n + n * n
+        return cls(
+            state,
+            plan,
+            state[at : at + n],
+            state[at + n : at + 2 * n],
+            state[at + 2 * n : at + 3 * n],
+            state[at + 4 * n : at + 6 * n].reshape(n, 2),
+            state[at + 6 * n : at + 6 * n + 2],
+        )
+
+    def copy(self) -> CompiledStep:
+        """A step of its own, as this one is now: its state copied (the plan, never
+        written, shared)."""
+        return CompiledStep.on(self.state.copy(), self.plan)
+
 
 #: Python's belief step: (belief before, style, joystick) to (belief, assistance) after.
 PythonUpdate = Callable[
@@ -326,6 +347,13 @@ def compiled_step(
     transition = np.ascontiguousarray(transition, dtype=np.float64)
     if goals.shape != (n, 2) or transition.shape != (n, n):
         return None
+    # a step made before of the same constants (their bits: -0.0 is not 0.0 here) and
+    # passed its probe: a copy of it as made
+    key = (np.array(params, np.float64).tobytes(), goals.tobytes(), transition.tobytes())
+    key += (z_at, pitch_at)
+    made = _MADE.get(key)
+    if made is not None and _PROBED.get(n):
+        return made.copy()
     state = np.zeros(_P + 8 * n + n * n + 2)
     state[:_P] = params
     state[_P : _P + 2 * n] = goals.reshape(-1)
@@ -333,18 +361,20 @@ def compiled_step(
     state[_P + 2 * n : at] = transition.reshape(-1)
     state[at : at + n] = 1.0 / n
     plan = np.array([n, z_at, pitch_at, function], np.int64)
-    compiled = CompiledStep(
-        state,
-        plan,
-        state[at : at + n],
-        state[at + n : at + 2 * n],
-        state[at + 2 * n : at + 3 * n],
-        state[at + 4 * n : at + 6 * n].reshape(n, 2),
-        state[at + 6 * n : at + 6 * n + 2],
-    )
+    compiled = CompiledStep.on(state, plan)
     if n not in _PROBED:
         _PROBED[n] = _agrees(compiled, python)
-    return compiled if _PROBED[n] else None
+    if not _PROBED[n]:
+        return None
+    if len(_MADE) >= 32:
+        _MADE.pop(next(iter(_MADE)))
+    _MADE[key] = compiled.copy()  # as made, never stepped
+    return compiled
+
+
+#: Steps :func:`compiled_step` made, as made, by their constants (a shared-autonomy
+#: controller is made afresh every episode of a sweep, with the same constants).
+_MADE: dict[tuple[bytes | int, ...], CompiledStep] = {}
 
 
 def _agrees(compiled: CompiledStep, python: PythonUpdate) -> bool:

@@ -7,6 +7,7 @@ perfect style-holding controller paints.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -39,7 +40,7 @@ class ScriptedTracer:
         self.press, self.pitch, self.speed = press, pitch, speed
         self.style_gain = style_gain
         self.scale = action_scale.as_array()
-        self.layout = observation_layout(lookahead)
+        self.layout = dict(_layout(lookahead))  # its own (the slices are immutable)
         self._tip = self.layout["tip_position"].start  # x, y, z of the tip
         self._pitch = self.layout["pitch"].start
         # the first and the last waypoint offsets' x entries
@@ -130,6 +131,13 @@ class ScriptedTracer:
             ],
             dtype=np.float32,
         )
+
+
+@lru_cache(maxsize=8)
+def _layout(lookahead: int) -> dict[str, slice]:
+    """:func:`observation_layout`, made once per lookahead (a controller of a sweep is made,
+    and makes its tracer, afresh every episode); never handed out, only copied."""
+    return observation_layout(lookahead)
 
 
 def _norm(x: float, y: float) -> float:
