@@ -55,5 +55,9 @@ def _copy(value: Any) -> Any:
     if type(value) is list:
         if all(type(v) is float for v in value):  # a point, a centre: one copy
             return value[:]
+        if all(type(v) is list for v in value) and all(
+            type(x) is float for v in value for x in v
+        ):  # the points: one copy each
+            return [v[:] for v in value]
         return [_copy(v) for v in value]
     return value

@@ -52,6 +52,8 @@ def test_the_definition_is_the_scenarios_fields_whatever_came_before(changes) ->
         got = definition(scenario)
         assert _exact(got) == _exact(want)
         got["name"] = "changed by its reader"  # each call's dict is its own
+        got["points_mm"][0][0] = 1e9  # and each of its points, and its centre
+        got["center_mm"][0] = 7.0
         assert _exact(definition(scenario)) == _exact(want)
 
 
