@@ -72,38 +72,45 @@ import numpy.typing as npt
 
 from acord_bench.kernel_loader import load_kernels
 from acord_bench.scoring import Alignment
+from acord_bench.scoring_templates import (
+    OWN_MM,
+    PROBE_STEP_PX,
+    REACH_MM,
+    SEARCH_MM,
+    ProbeLayout,
+    Template,
+    TemplateSamples,
+    probe_layout,
+    template_samples,
+)
 
+#: The template line's samples and probe layout are kept in
+#: :mod:`acord_bench.scoring_templates`; their names are this module's too.
 __all__ = [
     "CENTRE_WIDTH_MM",
     "OWN_MM",
+    "PROBE_STEP_PX",
     "REACH_MM",
     "SAMPLE_STEP_MM",
     "SEARCH_MM",
     "CrossSections",
+    "ProbeLayout",
+    "TemplateSamples",
     "centre_raster",
     "centreline_scores",
     "cross_sections",
     "line_distances",
     "linear_percentiles",
+    "moved_distances",
     "moved_points",
+    "probe_layout",
     "template_samples",
 ]
 
 #: Arc length between template samples (one pixel at the canvas's 0.5 mm).
 SAMPLE_STEP_MM = 0.5
-#: The nearest paint along a normal must be this close to the line for the sample to count as
-#: stroked: the consistency alignment's shift range (a stroke further off is not forgiven).
-SEARCH_MM = 6.0
-#: How far along a normal a cross-section may reach, either side: wider than any stroke the
-#: brush paints (its footprint at the heaviest press is about 10 mm across).
-REACH_MM = 12.0
-#: A probe belongs to a sample's cross-section if its nearest template sample is at most this
-#: far along the line (a few sample steps: the discretisation of a curved polyline).
-OWN_MM = 1.5
 #: The centre line is drawn this wide to be aligned onto the template (the paper's line).
 CENTRE_WIDTH_MM = 1.5
-#: Probes along a normal, in pixels.
-PROBE_STEP_PX = 0.5
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -114,66 +121,6 @@ def _kernels() -> ModuleType | None:
     :func:`~acord_bench.kernel_loader.load_kernels` runs numpy (numba missing, or
     ``ACORD_BENCH_NUMPY_KERNELS=1``). Both give the same bits."""
     return load_kernels("acord_bench.centreline_kernels")
-
-
-@dataclass(frozen=True)
-class TemplateSamples:
-    """Points along the template line with their unit normals and arc positions (pixels)."""
-
-    points: FloatArray  # (N, 2) continuous (row, col); pixel (i, j) has its centre at +0.5
-    normals: FloatArray  # (N, 2)
-    arc: FloatArray  # (N,)
-    length: float
-    closed: bool
-
-
-#: Template samples by their line and step: a worker scores the same few scenarios.
-_SAMPLES: dict[tuple[object, ...], TemplateSamples] = {}
-_SAMPLES_KEPT = 16
-
-
-def template_samples(line_px: npt.ArrayLike, step_px: float) -> TemplateSamples:
-    """Samples every ``step_px`` of arc length along the polyline ``line_px`` (continuous
-    (row, col)), each at the middle of its stretch, with the normal of its segment. A line
-    whose last point is its first is closed. The samples of a line are made once (the last
-    :data:`_SAMPLES_KEPT` lines' are kept; their arrays are read-only)."""
-    pts = np.asarray(line_px, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
-        raise ValueError(f"the template line must be (N >= 2, 2) points; got shape {pts.shape}")
-    if not np.isfinite(pts).all():
-        raise ValueError("the template line's points must be finite")
-    if step_px <= 0:
-        raise ValueError(f"step_px must be positive; got {step_px}")
-    key = (pts.shape, pts.tobytes(), float(step_px))
-    samples = _SAMPLES.get(key)
-    if samples is None:
-        samples = _template_samples(pts, float(step_px))
-        for array in (samples.points, samples.normals, samples.arc):
-            array.flags.writeable = False
-        while len(_SAMPLES) >= _SAMPLES_KEPT:
-            del _SAMPLES[next(iter(_SAMPLES))]
-        _SAMPLES[key] = samples
-    return samples
-
-
-def _template_samples(pts: FloatArray, step_px: float) -> TemplateSamples:
-    seg = np.diff(pts, axis=0)
-    seg_len = np.linalg.norm(seg, axis=1)
-    keep = seg_len > 1e-9  # a repeated point is no segment
-    starts, seg, seg_len = pts[:-1][keep], seg[keep], seg_len[keep]
-    if len(seg) == 0:
-        raise ValueError("the template line has no length (all its points coincide)")
-    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
-    length = float(cum[-1])
-    n = max(1, math.floor(length / step_px))
-    arc = ((np.arange(n) + 0.5) * (length / n)).astype(np.float64, copy=False)
-    which = np.clip(np.searchsorted(cum, arc, side="right") - 1, 0, len(seg) - 1)
-    t = (arc - cum[which]) / seg_len[which]
-    points = starts[which] + seg[which] * t[:, None]
-    tangent = seg[which] / seg_len[which][:, None]
-    normals = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
-    closed = bool(np.linalg.norm(pts[-1] - pts[0]) < 1e-6)
-    return TemplateSamples(points, normals, arc, length, closed)
 
 
 @dataclass(frozen=True)
@@ -190,109 +137,18 @@ class CrossSections:
 
     @property
     def gap(self) -> float:
-        """Share of the samples with no stroke nearby."""
-        return float(np.mean(~self.stroked)) if len(self.offsets_px) else 1.0
+        """Share of the samples with no stroke nearby (their count over the samples', the
+        mean of the unstroked flags to the bit)."""
+        n = len(self.offsets_px)
+        return int(np.count_nonzero(np.isnan(self.offsets_px))) / n if n else 1.0
 
     def centres(self, samples: TemplateSamples) -> FloatArray:
         """The stroke's centre (continuous (row, col)) at every stroked sample."""
+        kernels = _kernels()
+        if kernels is not None:
+            return kernels.stroke_centres(self.offsets_px, samples.points, samples.normals)
         ok = self.stroked
         return samples.points[ok] + self.offsets_px[ok, None] * samples.normals[ok]
-
-
-@dataclass(frozen=True)
-class ProbeLayout:
-    """Where each probe of each template sample reads the painting: everything about the
-    cross-sections that depends on the template line and the canvas alone, not on the paint,
-    so it is computed once per scenario and canvas (:func:`probe_layout`)."""
-
-    #: (N, M) flat index (``row * W + col``) of the pixel each probe reads; -1 where the
-    #: probe is outside the raster or its pixel belongs to another sample (never painted)
-    pixels: npt.NDArray[np.intp]
-    #: (M,) the probes' signed positions along the normal, pixels
-    s: FloatArray
-    #: (M,) the probes within the search distance of the line
-    near: npt.NDArray[np.bool_]
-    shape: tuple[int, int]
-
-
-#: Probe layouts by their inputs: a worker scores the same few scenarios on one canvas.
-_LAYOUTS: dict[tuple[object, ...], ProbeLayout] = {}
-_LAYOUTS_KEPT = 16
-
-
-def probe_layout(
-    samples: TemplateSamples,
-    shape: tuple[int, int],
-    resolution: float,
-    *,
-    search_mm: float = SEARCH_MM,
-    reach_mm: float = REACH_MM,
-    own_mm: float = OWN_MM,
-) -> ProbeLayout:
-    """The probes of :func:`cross_sections` on a raster of ``shape``, with their pixels'
-    ownership (module docstring), kept for the next painting of the same template (the
-    last :data:`_LAYOUTS_KEPT` layouts are kept)."""
-    if resolution <= 0:
-        raise ValueError(f"resolution must be positive (m per pixel); got {resolution}")
-    key = (
-        samples.points.tobytes(),
-        samples.normals.tobytes(),
-        samples.arc.tobytes(),
-        samples.length,
-        samples.closed,
-        tuple(shape),
-        resolution,
-        search_mm,
-        reach_mm,
-        own_mm,
-    )
-    layout = _LAYOUTS.get(key)
-    if layout is None:
-        layout = _probe_layout(
-            samples, (int(shape[0]), int(shape[1])), resolution, search_mm, reach_mm, own_mm
-        )
-        while len(_LAYOUTS) >= _LAYOUTS_KEPT:
-            del _LAYOUTS[next(iter(_LAYOUTS))]
-        _LAYOUTS[key] = layout
-    return layout
-
-
-def _probe_layout(
-    samples: TemplateSamples,
-    shape: tuple[int, int],
-    resolution: float,
-    search_mm: float,
-    reach_mm: float,
-    own_mm: float,
-) -> ProbeLayout:
-    from scipy.spatial import KDTree
-
-    px_per_mm = 1.0 / (resolution * 1000.0)
-    k = math.ceil(reach_mm * px_per_mm / PROBE_STEP_PX)
-    # (M,) probe positions along the normal, half a step off the line either side: a line on
-    # the pixel grid then has no probe on a pixel edge, which would bias its runs one way.
-    s = ((np.arange(-k, k) + 0.5) * PROBE_STEP_PX).astype(np.float64, copy=False)
-    probes = samples.points[:, None, :] + s[None, :, None] * samples.normals[:, None, :]
-    idx = np.floor(probes).astype(np.intp)
-    rows, cols = idx[..., 0], idx[..., 1]
-    inside = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
-    # Ownership: a probe counts for this sample only if the nearest template sample to its
-    # pixel's centre is this one, up to own_mm of arc (the sample's Voronoi cell, give or
-    # take the discretisation). Asked once per distinct pixel.
-    pixels = np.full(rows.shape, -1, dtype=np.intp)
-    where = np.argwhere(inside)
-    if len(where):
-        flat = rows[inside] * shape[1] + cols[inside]
-        distinct, back = np.unique(flat, return_inverse=True)
-        centres = np.stack([distinct // shape[1], distinct % shape[1]], axis=1) + 0.5
-        nearest = np.asarray(KDTree(samples.points).query(centres)[1], dtype=np.intp)
-        apart = np.abs(samples.arc[nearest[back]] - samples.arc[where[:, 0]])
-        if samples.closed:
-            apart = np.minimum(apart, samples.length - apart)
-        owned = apart <= own_mm * px_per_mm + 1e-9
-        pixels[where[owned, 0], where[owned, 1]] = flat[owned]
-    near = np.abs(s) <= search_mm * px_per_mm + 1e-9
-    return ProbeLayout(pixels, s, near, shape)
 
 
 def cross_sections(
@@ -414,6 +270,25 @@ def moved_points(points: FloatArray, alignment: Alignment) -> FloatArray:
     return np.stack([cos * d[:, 0] - sin * d[:, 1], sin * d[:, 0] + cos * d[:, 1]], axis=1) + c
 
 
+def moved_distances(points: FloatArray, alignment: Alignment, line_px: npt.ArrayLike) -> FloatArray:
+    """``line_distances(moved_points(points, alignment), line_px)``, in one compiled call
+    where numba is (the same floating-point operations, so the same bits)."""
+    kernels = _kernels()
+    if kernels is None:
+        return line_distances(moved_points(points, alignment), line_px)
+    a = math.radians(alignment.angle_deg)
+    return kernels.moved_line_distances(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(line_px, dtype=np.float64),
+        math.cos(a),
+        math.sin(a),
+        float(alignment.shift_px[0]),
+        float(alignment.shift_px[1]),
+        alignment.center_px[0] + 0.5,
+        alignment.center_px[1] + 0.5,
+    )
+
+
 def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
     """Each point's distance (pixels) to the nearest point of the polyline ``line_px``."""
     pts = np.asarray(line_px, dtype=np.float64)
@@ -461,13 +336,18 @@ def centreline_scores(
     template: npt.ArrayLike,
     template_line_px: npt.ArrayLike,
     resolution: float,
+    *,
+    kept: Template | None = None,
 ) -> dict[str, float]:
     """The centre-line measures of one painting against its template (module docstring).
 
     ``template`` is the template raster (the red line as scored), ``template_line_px`` the
-    polyline it was drawn along, in continuous (row, col) pixel coordinates.
+    polyline it was drawn along, in continuous (row, col) pixel coordinates. ``kept``:
+    :func:`~acord_bench.scoring_templates.template_of` of ``template``, where the caller has
+    it already (the template raster is then not read again).
     """
-    from acord_bench.scoring import best_alignment
+    from acord_bench.scoring import kept_alignment
+    from acord_bench.scoring_templates import template_of
 
     p = np.asarray(paint).astype(bool, copy=False)
     t = np.asarray(template).astype(bool, copy=False)
@@ -486,15 +366,27 @@ def centreline_scores(
             "centreline_error_p95_mm": math.nan,
             "centreline_gap": 1.0,
         }
+    if kept is None:
+        if not t.any():
+            raise ValueError(
+                "template has no pixels set, so there is no line to align onto; render the "
+                "shape's template line onto the raster before scoring"
+            )
+        kept = template_of(t)
     mm = resolution * 1000.0
     before = line_distances(centres, template_line_px) * mm
-    alignment = best_alignment(
-        centre_raster(centres, p.shape, resolution), t, resolution=resolution
-    )
-    after = line_distances(moved_points(centres, alignment), template_line_px) * mm
+    raster = centre_raster(centres, (p.shape[0], p.shape[1]), resolution)
+    alignment = kept_alignment(raster, kept, resolution=resolution)
+    after = moved_distances(centres, alignment, template_line_px) * mm
     return {
-        "centreline_offset_mm": float(before.mean()),
-        "centreline_error_mm": float(after.mean()),
+        "centreline_offset_mm": _mean(before),
+        "centreline_error_mm": _mean(after),
         "centreline_error_p95_mm": linear_percentiles(after, (95,))[0],
         "centreline_gap": sections.gap,
     }
+
+
+def _mean(values: FloatArray) -> float:
+    """``float(values.mean())`` of a 1-D float64 array: numpy's own sum (``np.add.reduce``,
+    its pairwise order) over the count, one division, as ``np.mean`` does it."""
+    return float(np.add.reduce(values)) / len(values)

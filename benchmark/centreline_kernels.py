@@ -7,7 +7,9 @@ floating-point operations in the same order, so both give the same bits
 * :func:`section_offsets`: along every sample's probes, the painted probe nearest the line
   within the search distance (ties: the lower index), the run of painted probes holding it,
   and that run's middle ``(s[lo] + s[hi]) / 2``;
-* :func:`line_distances`: each point's distance to the nearest point of a polyline;
+* :func:`stroke_centres`: the centre ``point + offset * normal`` of every stroked sample;
+* :func:`line_distances`: each point's distance to the nearest point of a polyline, and
+  :func:`moved_line_distances` that of points first moved by an alignment;
 * :func:`centre_pixels`: the pixels within ``radius`` of a centre point (the distance as
   ``sqrt(dr * dr + dc * dc)``, which is how ``scipy.spatial.cKDTree`` computes it), among
   the candidates the numpy code dilates from the centres' own pixels.
@@ -113,6 +115,26 @@ def section_offsets(
         while hi < m - 1 and painted[hi + 1]:
             hi += 1
         out[q] = (s[lo] + s[hi]) / 2
+    return out
+
+
+@njit(cache=True, nogil=True)
+def stroke_centres(offsets: np.ndarray, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """``points[ok] + offsets[ok, None] * normals[ok]``, ``ok`` the samples whose offset is
+    not NaN (``CrossSections.centres``): (K, 2), in the samples' order."""
+    n = len(offsets)
+    k = 0
+    for q in range(n):
+        if offsets[q] == offsets[q]:
+            k += 1
+    out = np.empty((k, 2))
+    j = 0
+    for q in range(n):
+        o = offsets[q]
+        if o == o:
+            out[j, 0] = points[q, 0] + o * normals[q, 0]
+            out[j, 1] = points[q, 1] + o * normals[q, 1]
+            j += 1
     return out
 
 
@@ -257,3 +279,28 @@ def line_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
                     break
         out[q] = math.sqrt(best)
     return out
+
+
+@njit(cache=True, nogil=True)
+def moved_line_distances(
+    points: np.ndarray,
+    line: np.ndarray,
+    cos: float,
+    sin: float,
+    shift_row: float,
+    shift_col: float,
+    center_row: float,
+    center_col: float,
+) -> np.ndarray:
+    """:func:`line_distances` of the points moved as ``centreline.moved_points`` moves them,
+    operation for operation: ``d = (point + shift) - center``, then ``(cos * d0 - sin * d1)
+    + center_row`` and ``(sin * d0 + cos * d1) + center_col`` (``center`` the template's
+    centroid + 0.5)."""
+    k = len(points)
+    moved = np.empty((k, 2))
+    for q in range(k):
+        d0 = (points[q, 0] + shift_row) - center_row
+        d1 = (points[q, 1] + shift_col) - center_col
+        moved[q, 0] = (cos * d0 - sin * d1) + center_row
+        moved[q, 1] = (sin * d0 + cos * d1) + center_col
+    return line_distances(moved, line)

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 
 from acord_bench.centreline import centreline_scores, linear_percentiles
-from acord_bench.scoring import best_alignment
+from acord_bench.scoring import as_rasters, kept_alignment
+from acord_bench.scoring_templates import template_of
 
 #: The version of the scoring (this module and :mod:`acord_bench.scoring`): part of every
 #: episode's key in the results store, so a change to how episodes are scored re-runs them.
@@ -208,11 +209,13 @@ def episode_scores(
 ) -> dict[str, Any]:
     """Every score of one painted episode. ``template_line_px`` is the polyline the template
     line was drawn along, in the canvas's continuous (row, col) pixel coordinates."""
-    alignment = best_alignment(paint, template, resolution=resolution)
+    p, t = as_rasters(paint, template)
+    kept = template_of(t)  # the template read once for both alignments
+    alignment = kept_alignment(p, kept, resolution=resolution)  # best_alignment(p, t)
     scores: dict[str, Any] = {
         "coverage": alignment.coverage,  # coverage(paint, template), counted once
         "consistency": alignment.consistency,
-        **centreline_scores(paint, template, template_line_px, resolution),
+        **centreline_scores(p, t, template_line_px, resolution, kept=kept),
         "success": success,
         "failure": failure,
         "steps": steps,

@@ -66,9 +66,11 @@ __all__ = [
     "DEFAULT_RESOLUTION",
     "Alignment",
     "align_painting",
+    "as_rasters",
     "best_alignment",
     "consistency",
     "coverage",
+    "kept_alignment",
 ]
 
 DEFAULT_RESOLUTION = 0.0005  # m per pixel, the canvas raster's default
@@ -116,8 +118,10 @@ class Alignment:
         return math.hypot(*self.shift_m)
 
 
-def _as_rasters(paint: npt.ArrayLike, template: npt.ArrayLike) -> tuple[BoolRaster, BoolRaster]:
-    # Nonzero counts as set, so 0/1 integer or float masks work too.
+def as_rasters(paint: npt.ArrayLike, template: npt.ArrayLike) -> tuple[BoolRaster, BoolRaster]:
+    """The painting and the template as boolean rasters of one shape (nonzero counts as set,
+    so 0/1 integer or float masks work too); a :class:`ValueError` says what is wrong with
+    them (not 2-D, shapes that differ, a template with no pixel set)."""
     p = np.asarray(paint).astype(bool, copy=False)
     t = np.asarray(template).astype(bool, copy=False)
     if t.ndim != 2:
@@ -142,7 +146,7 @@ def coverage(paint: npt.ArrayLike, template: npt.ArrayLike) -> float:
     set. An empty painting scores 0. An empty template has no line to cover and raises
     :class:`ValueError` rather than returning a made-up score.
     """
-    p, t = _as_rasters(paint, template)
+    p, t = as_rasters(paint, template)
     return float(np.count_nonzero(p & t)) / float(np.count_nonzero(t))
 
 
@@ -339,7 +343,35 @@ def best_alignment(
     Both scores are in the returned :class:`Alignment`; see the module docstring for the
     motion's definition, the default ranges and the tie rule.
     """
-    p, t = _as_rasters(paint, template)
+    p, t = as_rasters(paint, template)
+    return kept_alignment(
+        p,
+        template_of(t),
+        resolution=resolution,
+        max_shift_m=max_shift_m,
+        max_angle_deg=max_angle_deg,
+        angle_step_deg=angle_step_deg,
+        shift_step_px=shift_step_px,
+        refine_step_deg=refine_step_deg,
+    )
+
+
+def kept_alignment(
+    p: BoolRaster,
+    template_: Template,
+    *,
+    resolution: float = DEFAULT_RESOLUTION,
+    max_shift_m: float = DEFAULT_MAX_SHIFT_M,
+    max_angle_deg: float = DEFAULT_MAX_ANGLE_DEG,
+    angle_step_deg: float = 1.0,
+    shift_step_px: int = 1,
+    refine_step_deg: float | None = 0.1,
+) -> Alignment:
+    """:func:`best_alignment` of the boolean raster ``p`` onto a template kept by
+    :func:`~acord_bench.scoring_templates.template_of` (read once for several paintings)."""
+    if p.dtype != np.bool_ or p.shape != template_.shape:
+        want = f"a boolean raster of the template's shape {template_.shape}"
+        raise ValueError(f"paint must be {want}; got {p.dtype} {p.shape}")
     if resolution <= 0:
         raise ValueError(f"resolution must be positive (m per pixel); got {resolution}")
     if max_shift_m < 0 or max_angle_deg < 0:
@@ -354,8 +386,6 @@ def best_alignment(
         )
     if refine_step_deg is not None and refine_step_deg <= 0:
         raise ValueError(f"refine_step_deg must be positive or None; got {refine_step_deg}")
-
-    template_ = template_of(t)
     points, center, radius = template_.points, template_.center, template_.radius
     n_template = len(points)
     base_coverage = float(template_.painted(p)) / n_template

@@ -71,10 +71,8 @@ def piece_prefixes(
     """Fills ``rows`` and ``cols`` with :func:`row_prefix_into` and :func:`col_prefix_into` of
     the piece of ``paint`` (0/1 bytes) whose pixel ``(0, 0)`` is the painting's ``(top,
     left)`` (``rows.shape[0]`` by ``cols.shape[1]``; zero outside the painting and from column
-    ``wide`` on), in one pass and without the piece.
-
-    Each row's painted stretch is read through slices indexed from 0 (no negative index to
-    wrap, so the column sums run in whole vectors); the sums are the same integers."""
+    ``wide`` on), in one pass and without the piece. Slices indexed from 0 (no negative
+    index to wrap) let the column sums run in whole vectors."""
     h, w = paint.shape
     height = cols.shape[0] - 1
     lo, hi = min(max(-left, 0), wide), min(max(w - left, 0), wide)  # the painting's columns

@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from acord_bench import centreline, scoring
+from acord_bench import centreline, scoring, scoring_templates
 from acord_bench.centreline import (
     OWN_MM,
     PROBE_STEP_PX,
@@ -361,3 +361,127 @@ def test_the_outward_and_the_full_scan_of_the_probes_agree(case: tuple, seed: in
         want = centreline._section_offsets(flat, moved)
         got = centreline_kernels.section_offsets(flat, probes[2], probes[0], probes[1])
         assert got.tobytes() == want.tobytes()
+
+
+# -- the centres, the moved distances and the means, against the numpy code they replace -----
+
+
+def _numpy_centres(offsets: np.ndarray, samples: TemplateSamples) -> np.ndarray:
+    """``CrossSections.centres`` in numpy (the stroked samples' points moved along their
+    normals), as it was."""
+    ok = ~np.isnan(offsets)
+    return samples.points[ok] + offsets[ok, None] * samples.normals[ok]
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    n=st.integers(0, 60),
+    seed=st.integers(0, 2**32 - 1),
+    unstroked=st.floats(0.0, 1.0),
+    quarter=st.booleans(),
+)
+def test_the_compiled_centres_are_those_of_numpy(
+    n: int, seed: int, unstroked: float, quarter: bool
+) -> None:
+    """The stroke's centres compiled (``stroke_centres``) are numpy's to the bit, in the
+    samples' order, with the unstroked (NaN) samples left out; the gap is the mean of the
+    unstroked flags."""
+    if centreline._kernels() is None:
+        pytest.skip("numba is not installed: only the numpy code runs here")
+    from acord_bench import centreline_kernels
+
+    rng = np.random.default_rng(seed)
+    angle = rng.uniform(0.0, 2 * math.pi, n)
+    samples = TemplateSamples(
+        rng.uniform(-5.0, 300.0, (n, 2)),
+        np.stack([np.cos(angle), np.sin(angle)], axis=1),
+        np.arange(n, dtype=np.float64),
+        float(n),
+        False,
+    )
+    offsets = rng.uniform(-12.0, 12.0, n)
+    if quarter:
+        offsets = np.round(offsets * 4) / 4
+    offsets[rng.random(n) < unstroked] = np.nan
+    got = centreline_kernels.stroke_centres(offsets, samples.points, samples.normals)
+    assert got.shape == (int(np.count_nonzero(~np.isnan(offsets))), 2)
+    assert got.tobytes() == _numpy_centres(offsets, samples).tobytes()
+    sections = centreline.CrossSections(offsets, RES)
+    assert sections.centres(samples).tobytes() == got.tobytes()
+    want_gap = float(np.mean(np.isnan(offsets))) if n else 1.0
+    assert np.float64(sections.gap).tobytes() == np.float64(want_gap).tobytes()
+
+
+@settings(
+    max_examples=100,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(
+    k=st.integers(0, 40),
+    seed=st.integers(0, 2**32 - 1),
+    angle=st.sampled_from([0.0, 0.1, -0.3, 1.0, -2.7, 6.0, 5.9]),
+    shift=st.tuples(st.integers(-12, 12), st.integers(-12, 12)),
+)
+def test_moved_distances_are_those_of_the_moved_points(
+    path: str, k: int, seed: int, angle: float, shift: tuple[int, int]
+) -> None:
+    """Points moved by an alignment and measured against the line in one call are
+    ``line_distances(moved_points(...))`` to the bit, compiled and in numpy."""
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(-10.0, 250.0, (k, 2))
+    line = np.cumsum(rng.uniform(-30.0, 30.0, (6, 2)), axis=0) + 100.0
+    center = (float(rng.uniform(50.0, 150.0)), float(rng.uniform(50.0, 150.0)))
+    alignment = scoring.Alignment(shift, angle, 0.5, 0.5, center, RES)
+    want = line_distances(centreline.moved_points(points, alignment), line)
+    assert centreline.moved_distances(points, alignment, line).tobytes() == want.tobytes()
+
+
+@given(values=st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=1, max_size=200))
+def test_the_mean_is_numpys(values: list[float]) -> None:
+    """The distances' mean is ``np.mean``'s to the bit (its pairwise sum over the count)."""
+    x = np.asarray(values, dtype=np.float64)
+    assert np.float64(centreline._mean(x)).tobytes() == np.float64(x.mean()).tobytes()
+
+
+def test_a_kept_samples_key_is_its_content() -> None:
+    """A layout found through the key kept with a line's samples is the one its content
+    gives (samples made by hand with the same points find it too); the keys kept are no
+    more than the samples kept."""
+    line = np.array([[12.0, 10.0], [12.0, 50.0], [42.0, 50.0]])
+    samples = template_samples(line, 1.0)
+    first = probe_layout(samples, (60, 60), RES)
+    by_hand = TemplateSamples(
+        samples.points.copy(),
+        samples.normals.copy(),
+        samples.arc.copy(),
+        samples.length,
+        samples.closed,
+    )
+    assert probe_layout(by_hand, (60, 60), RES) is first
+    for k in range(2 * scoring_templates._SAMPLES_KEPT):
+        template_samples(line + k + 1.0, 1.0)
+    assert (
+        len(scoring_templates._SAMPLE_KEYS)
+        == len(scoring_templates._SAMPLES)
+        <= scoring_templates._SAMPLES_KEPT
+    )
+    assert all(
+        kept is scoring_templates._SAMPLE_KEYS[id(kept)][0]
+        for kept in scoring_templates._SAMPLES.values()
+    )
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=paintings())
+def test_the_scores_with_the_template_kept_are_those_without(case: tuple) -> None:
+    """Scoring with the caller's kept template (``kept=``) gives the scores of scoring the
+    raster alone."""
+    from acord_bench.scoring_templates import template_of
+
+    paint, template, line = case
+    alone = centreline_scores(paint, template, line, RES)
+    kept = centreline_scores(paint, template, line, RES, kept=template_of(template))
+    assert {k: np.float64(v).tobytes() for k, v in alone.items()} == {
+        k: np.float64(v).tobytes() for k, v in kept.items()
+    }

@@ -109,6 +109,28 @@ def test_bad_inputs_raise(house: Raster) -> None:
         best_alignment(house, house, angle_step_deg=0.0)
 
 
+def test_a_kept_template_aligns_as_its_raster(house: Raster) -> None:
+    """Aligning onto a template kept by the caller (one read of the raster for several
+    paintings) gives the alignment of the raster itself; a painting of another shape or
+    type is refused, naming what it is."""
+    from acord_bench.scoring import kept_alignment
+    from acord_bench.scoring_templates import template_of
+
+    kept = template_of(house)
+    assert kept.shape == SHAPE
+    for paint in (np.roll(house, (3, -2), axis=(0, 1)), np.zeros(SHAPE, dtype=bool), house):
+        assert kept_alignment(paint, kept, resolution=RES) == best_alignment(
+            paint, house, resolution=RES
+        )
+    with pytest.raises(ValueError, match=r"template's shape \(520, 520\); got bool \(10, 10\)"):
+        kept_alignment(np.zeros((10, 10), dtype=bool), kept)
+    wrong: np.ndarray = house.astype(np.uint8)
+    with pytest.raises(ValueError, match="boolean raster"):
+        kept_alignment(wrong, kept)
+    with pytest.raises(ValueError, match="resolution"):
+        kept_alignment(house, kept, resolution=0.0)
+
+
 def test_integer_masks_are_accepted(house: Raster) -> None:
     assert coverage(house.astype(np.uint8), house.astype(np.int64)) == 1.0
     assert consistency(house.astype(np.float32), house) == 1.0
