@@ -21,6 +21,7 @@ import numpy as np
 
 from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.inputs import InputKind
+from acord_bench.scenarios.intents import Intent, StepsIntent
 from acord_bench.scenarios.perception import Seen, kept, tip_of
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.user_draws import BLOCK, PER_STEP, StepDraws
@@ -34,6 +35,9 @@ if TYPE_CHECKING:
 CORRUPTIONS = ("", "lapse", "repeat", "noise")
 #: Samples each history holds at first (they grow when a step fills one).
 START_CAPACITY = 32
+#: What a step's kept request array is before a steps intent's first want.
+_NO_WANT = np.full(2, np.nan)
+_NO_WANT.flags.writeable = False
 
 
 def compiled_step() -> Callable[..., tuple[float, float, float, int]] | None:
@@ -48,6 +52,7 @@ class ResetUser(Protocol):
     """What :class:`StepState` reads of a simulated user its reset has just set up."""
 
     persona: Persona
+    intent: Intent
     control_dt: float
     input_kind: InputKind
     _learner: SlopeLearner
@@ -198,6 +203,11 @@ class StepState:
             tuple[float, int, Pair | None, tuple[float, float] | None, float, Seen | None]
         ] = []
         self._next_glance = -math.inf  # when a waiting step's look glances (Eye.next_glance)
+        # A steps intent's want is one of its pairs (the same tuple while it holds): the
+        # request's array is made once a pair (read-only: the steps that want it share it)
+        self._stable_wants = type(user.intent) is StepsIntent
+        self._wanted: Pair | None = None
+        self._wanted_array = _NO_WANT
 
     def act(self, user: StepUser, seen: Seen, t: float) -> np.ndarray | None:
         """:meth:`SimulatedUser.act` at ``t``: the step's draws (a row of this state's), the
@@ -216,18 +226,45 @@ class StepState:
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """``user.intended(t, progress)`` then ``user.act(Seen.from_info(t, info))`` for a
         path intent's user, in one call and the same bits: the want asked once, and the view
-        made only where the eye glances (:meth:`SimulatedUser.see_and_act`)."""
+        made only where the eye glances (:meth:`SimulatedUser.see_and_act`). The step is
+        :meth:`_step`'s, inline (its row of draws, the look, the compiled step)."""
         t, progress = float(t), float(info["progress"])
         want = user._want
         assert want is not None  # SimulatedUser binds this for a path intent's user only
         w0, w1 = asked = want(progress)
-        # a compensating user's with the extra, within the axes (SimulatedUser._within)
-        intended = np.array(asked if user._compensating is None else user._within(w0, w1))
+        if user._compensating is not None:  # with the extra, within the axes (_within)
+            intended = np.array(user._within(w0, w1))
+        elif asked is self._wanted:  # a steps intent's pair again: its array, read-only
+            intended = self._wanted_array
+        else:
+            intended = np.array(asked)
+            if self._stable_wants:
+                intended.flags.writeable = False
+                self._wanted, self._wanted_array = asked, intended
         tip = tip_of(info)  # as Seen.from_info takes it
         if self.lazy:
             self._wait(user, t, asked, tip, progress, None, info)
             return intended, None
-        return intended, self._step(user, t, self._row(), asked, tip, progress, None, info)
+        draws = self.draws  # the row of this step's draws (StepDraws.take)
+        row = draws.next
+        if row == BLOCK:
+            draws.fill()
+            row = 0
+        draws.next = row + 1
+        eye = user._eye  # Eye.look, its glance when one is due
+        if tip is not None:
+            eye.trail.append(tip)
+        if t < eye.next_glance - 1e-9:
+            s0, s1 = eye.seen_style
+        else:
+            s0, s1 = eye.glance(Seen.from_info(t, info), t)
+            if user._compensating is not None:
+                self._extra[:] = user._extra  # this look's extra, for the request acted on
+        flat, hist, counts = self.args
+        out0, out1, effort, flags = self.step(flat, hist, counts, row, t, s0, s1, w0, w1)
+        if flags & 8:  # user_kernels.F_FULL: a history has room for one sample only
+            self.grow()
+        return intended, self._counted(user, out0, out1, effort, flags)
 
     def _row(self) -> int:
         """The row of this step's draws (StepDraws.take, inline)."""
@@ -312,6 +349,14 @@ class StepState:
         out0, out1, effort, flags = self.step(flat, hist, counts, row, t, s0, s1, w0, w1)
         if flags & 8:  # user_kernels.F_FULL: a history has room for one sample only
             self.grow()
+        return self._counted(user, out0, out1, effort, flags)
+
+    @staticmethod
+    def _counted(
+        user: StepUser, out0: float, out1: float, effort: float, flags: int
+    ) -> np.ndarray | None:
+        """The user's counts after a compiled step (its input, effort and flags), and its
+        input (None for a hand-free user)."""
         if user._hands_free:
             user.last_effort, user._last_out, user.last_moving = 0.0, None, False
             user.last_correction = False
