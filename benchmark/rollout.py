@@ -148,13 +148,14 @@ class ScriptedInput:
         return {}
 
 
-def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
+def _check_action(action: Any, as_is: bool = False) -> tuple[np.ndarray | None, str | None]:
     if type(action) is np.ndarray and action.dtype is _F32 and action.shape == (4,):
         # a built-in controller's action: checked on its entries as floats, and its float64
-        # copy (each entry exact) what the env is given and the trace records
+        # copy (each entry exact) what the env is given and the trace records; or, ``as_is``
+        # (no trace of actions; a painting env, which takes the same floats of it at once), itself
         a, b, c, d = action.tolist()
         if _isfinite(a) and _isfinite(b) and _isfinite(c) and _isfinite(d):
-            return action.astype(float), None
+            return (action if as_is else action.astype(float)), None
     try:
         # a copy even of a float64 array: the trace keeps it, and a controller may write
         # its next action into the array it returned
@@ -168,8 +169,16 @@ def _check_action(action: Any) -> tuple[np.ndarray | None, str | None]:
     return arr, None
 
 
-def _is_painting(env: Any) -> bool:
-    return hasattr(env.unwrapped, "waypoints") and hasattr(env.unwrapped, "canvas")
+def _painting(env: Any) -> tuple[bool, bool]:
+    """Whether ``env`` is a painting env, and whether it is one unwrapped with
+    :class:`~acord_bench.scenarios.env.PaintingEnv`'s step (which takes a float32 action's
+    floats, as those of its float64 copy)."""
+    base = env.unwrapped
+    if not (hasattr(base, "waypoints") and hasattr(base, "canvas")):
+        return False, False
+    from acord_bench.scenarios.env import PaintingEnv
+
+    return True, env is base and type(env).step is PaintingEnv.step
 
 
 def rollout(
@@ -201,7 +210,7 @@ def rollout(
     painting env's canvas raster and template themselves, not copies, for a caller that
     drops the env after the episode (:func:`run_episode`): the next reset clears that canvas.
     """
-    painting = _is_painting(env)
+    painting, plain = _painting(env)
     if fields is None and painting:
         fields = painting_fields
     steps = Trace(painting, trace)  # checks ``trace`` before anything runs
@@ -209,6 +218,7 @@ def rollout(
     # a sweep's trace: the painting env's fields, one row a step in a layout made once
     scored_painting = record and scored and painting and fields is painting_fields
     scored_entries, add = (PAINTING_FIELDS,), steps.add
+    as_is = scored_painting and plain  # a float32 action given to the env as it is
     started = time.perf_counter()
     obs, info = env.reset(seed=seeds.env, options=dict(reset_options) if reset_options else None)
     task = TaskInfo.from_env(env) if painting else None
@@ -266,7 +276,7 @@ def rollout(
             failure = f"{CONTROLLER_ERROR}: act raised {type(exc).__name__}: {exc}"
             break
         if check_actions:
-            action, failure = _check_action(raw_action)
+            action, failure = _check_action(raw_action, as_is)
             if action is None:
                 break
         else:
@@ -313,19 +323,9 @@ def rollout(
             else:
                 mine = controller.diagnostics()
                 users = no_entries if user is None else user.diagnostics()
-                steps.add(
-                    (env_keys, tuple(mine), tuple(users)),
-                    [
-                        t,
-                        *env_values,
-                        *wanted,
-                        given,
-                        action,
-                        reward,
-                        *mine.values(),
-                        *users.values(),
-                    ],
-                )
+                row = [t, *env_values, *wanted, given, action, reward, *mine.values()]
+                row.extend(users.values())
+                steps.add((env_keys, tuple(mine), tuple(users)), row)
         success = bool(info.get("success", False))
         failure = info.get("failure")
         step += 1

@@ -64,3 +64,43 @@ def test_a_float32_action_that_is_not_finite_ends_the_episode_as_the_controllers
     assert result.scores["failure"].startswith("controller_error")
     assert "not finite" in result.scores["failure"]
     assert result.scores["steps"] == 4
+
+
+def test_a_float32_action_reaches_a_wrapper_as_its_float64_copy(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A scored trace keeps no action: the painting env itself takes a float32 action as it
+    is (it reads the same floats of it as of its float64 copy), a wrapper, which may compute
+    with the array, its float64 copy, as a full trace gives every env; the same episode."""
+    import gymnasium as gym
+
+    from acord_bench.rollout_trace import SCORED
+
+    env = PaintingEnv("heart", max_steps=30)
+    given: list[str] = []
+    step = env.step
+
+    def spied(action: np.ndarray) -> Any:
+        given.append(str(action.dtype))
+        return step(action)
+
+    monkeypatch.setattr(env, "step", spied)  # the instance's: type(env).step stays
+    wrapped = gym.Wrapper(env)
+    seeds = EpisodeSeeds(env=0)
+    try:
+        records = {}
+        for record, target in ((SCORED, env), ("full", env), (SCORED, wrapped)):
+            given.clear()
+            done = rollout(target, _Float32Then(0.0), seeds=seeds, trace=record)
+            records[record, target is env] = done
+            assert set(given) == (
+                {"float32"} if record == SCORED and target is env else {"float64"}
+            )
+    finally:
+        env.close()
+    plain, through = records[SCORED, True], records[SCORED, False]
+    for key, column in plain.trace.items():
+        assert column.tobytes() == through.trace[key].tobytes(), key
+        assert column.tobytes() == records["full", True].trace[key].tobytes(), key
+    assert plain.paint is not None and through.paint is not None
+    assert np.array_equal(plain.paint, through.paint)
