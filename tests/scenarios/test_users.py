@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -304,3 +305,37 @@ def test_the_kept_users_are_bounded(tmp_path: Path):
     assert len(users._SPECS) <= users.SPEC_CACHE_SIZE
     assert user_spec(files[-1]) is specs[-1]  # the latest kept
     assert user_spec(files[0]) == specs[0]  # the first loaded again, equal
+
+
+def test_a_kept_user_is_checked_by_stamp_when_its_files_were_left_alone(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    import os
+
+    from acord_bench import tomlfile
+
+    swell, user = tmp_path / "swell.toml", tmp_path / "u.toml"
+    swell.write_text(SWELL)
+    user.write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n')
+    an_hour_ago = os.stat(user).st_mtime - 3600
+    for f in (swell, user):
+        os.utime(f, (an_hour_ago, an_hour_ago))
+    read: list[str] = []
+    real = tomlfile.read_toml_text
+
+    def counted(path: Any, **kwargs: Any) -> str:
+        read.append(str(path))
+        return real(path, **kwargs)
+
+    monkeypatch.setattr(tomlfile, "read_toml_text", counted)
+    first = user_spec(user)
+    assert sorted(read) == sorted([str(user), str(swell)])
+    read.clear()
+    assert user_spec(user) is first and read == []  # both left alone: their stamps tell
+    # an edit (of the same length, so only the modification time tells) is seen at once
+    swell.write_text(SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'))
+    changed = user_spec(user)
+    assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("light-tilted").press)
+    read.clear()
+    user_spec(user)
+    assert read == [str(swell)]  # just written: compared by its text until it is reloaded
