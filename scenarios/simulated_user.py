@@ -104,7 +104,7 @@ from acord_bench.scenarios.intents import PATH, CompensatingIntent, Intent
 from acord_bench.scenarios.perception import Seen, StrokeMeasure
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.styles import Style, StyleSpace
-from acord_bench.scenarios.user_draws import StepDraws
+from acord_bench.scenarios.user_draws import StepDraws, act_generator
 from acord_bench.scenarios.user_eye import Eye
 from acord_bench.scenarios.user_learning import (
     SLIDER_START,
@@ -177,7 +177,7 @@ class SimulatedUser:
         # separate streams: whether or not a menu was shown must not shift the step noise
         # (SeedSequence(seed).spawn(2)'s children, the menu's made when a menu is shown)
         self._menu_rng: np.random.Generator | None = None
-        self._rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1,)))
+        self._rng = partial(act_generator, self.seed)  # made on the first step's draws
         p, dt = self.persona, self.control_dt
         styles = self.styles
         intent = self.intent

@@ -33,7 +33,7 @@ class StepDraws:
 
     def __init__(
         self,
-        rng: np.random.Generator,
+        rng: np.random.Generator | Callable[[], np.random.Generator],
         rows: np.ndarray | None = None,
         compiled: Callable[[np.random.Generator, np.ndarray], None] | None = None,
     ) -> None:
@@ -45,13 +45,22 @@ class StepDraws:
             )
         if not rows.flags.c_contiguous:
             raise ValueError("StepDraws needs C-contiguous rows (each step's draws in a row)")
-        self.rng, self.rows, self._compiled = rng, rows, compiled
+        self._rng, self.rows, self._compiled = rng, rows, compiled
         self.next = BLOCK  # the row of the next step's draws (none drawn yet)
 
-    def restart(self, rng: np.random.Generator) -> None:
-        """Draw from ``rng`` from now on, none drawn yet (the rows kept: each is drawn before
-        it is read), for a new episode."""
-        self.rng, self.next = rng, BLOCK
+    @property
+    def rng(self) -> np.random.Generator:
+        """The generator drawn from: the one given, or the one its maker (given instead)
+        makes on the first draw (an episode that draws nothing seeds none)."""
+        rng = self._rng
+        if not isinstance(rng, np.random.Generator):
+            rng = self._rng = rng()
+        return rng
+
+    def restart(self, rng: np.random.Generator | Callable[[], np.random.Generator]) -> None:
+        """Draw from ``rng`` (or its maker's) from now on, none drawn yet (the rows kept:
+        each is drawn before it is read), for a new episode."""
+        self._rng, self.next = rng, BLOCK
 
     def take(self) -> int:
         """The row of this step's draws (the next :data:`BLOCK` steps' drawn first when the
@@ -68,10 +77,17 @@ class StepDraws:
         if self._compiled is not None:
             self._compiled(self.rng, self.rows)
             return
-        normal, uniform = self.rng.standard_normal, self.rng.random
+        rng = self.rng
+        normal, uniform = rng.standard_normal, rng.random
         for row in self.rows:  # step by step: each step's normals, then its uniforms
             normal(out=row[:NORMALS])
             uniform(out=row[NORMALS:])
 
 
-__all__ = ["BLOCK", "NORMALS", "PER_STEP", "UNIFORMS", "StepDraws"]
+def act_generator(seed: int) -> np.random.Generator:
+    """A simulated user's step stream for ``seed``: the second child of
+    ``np.random.SeedSequence(seed).spawn(2)`` (the first is the menu's), made directly."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
+
+
+__all__ = ["BLOCK", "NORMALS", "PER_STEP", "UNIFORMS", "StepDraws", "act_generator"]

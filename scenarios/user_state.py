@@ -60,7 +60,7 @@ class ResetUser(Protocol):
     _view: History[Pair]
     _perceived_hist: History[Pair]
     _progress: History[float]
-    _rng: np.random.Generator
+    _rng: Callable[[], np.random.Generator]  # the step stream's maker (user_draws)
     _want: Callable[[float], Pair] | None
     _low: Pair
     _high: Pair

@@ -85,3 +85,19 @@ def test_rows_of_another_shape_or_layout_are_refused() -> None:
         StepDraws(rng, np.zeros((BLOCK, PER_STEP - 1)))
     with pytest.raises(ValueError, match="C-contiguous"):
         StepDraws(rng, np.zeros((PER_STEP, BLOCK)).T)
+
+
+def test_a_generators_maker_is_called_on_the_first_draw_only() -> None:
+    made: list[int] = []
+
+    def maker() -> np.random.Generator:
+        made.append(1)
+        return np.random.default_rng(7)
+
+    draws = StepDraws(maker)
+    assert made == []  # nothing drawn: no generator seeded
+    rows = [draws.rows[draws.take()].copy() for _ in range(BLOCK + 2)]
+    assert made == [1]
+    want = np.random.default_rng(7)
+    for row in rows:
+        assert row.tobytes() == np.concatenate([want.standard_normal(4), want.random(5)]).tobytes()
