@@ -132,9 +132,9 @@ def pack_painting(paint: np.ndarray) -> bytes:
     :func:`pack_raster` makes, read back by the same :func:`unpack_raster` (and any zlib),
     but deflated by run lengths (zlib's ``Z_RLE`` strategy), not level 6's string search.
     A painting is a few strokes on a blank sheet, whose bits are long runs of zero bytes:
-    about an eighth of the time (some 0.06 ms against 0.5 ms on a 520 x 520 canvas) for a
-    blob about a fifth larger (2.3 against 1.9 kB on a heart). Rows written at level 6
-    before read as they always did."""
+    about a ninth of the time (0.07 against 0.68 ms a painting over the default
+    leaderboard's 400, 520 x 520 pixels) for blobs about a third larger (1.9 against
+    1.4 kB). Rows written at level 6 before read as they always did."""
     deflate = zlib.compressobj(1, zlib.DEFLATED, zlib.MAX_WBITS, 8, zlib.Z_RLE)
     bits = np.packbits(np.asarray(paint, dtype=bool).ravel()).tobytes()
     return deflate.compress(bits) + deflate.flush()
