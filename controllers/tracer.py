@@ -76,9 +76,8 @@ class ScriptedTracer:
         tx, ty = float(item(t)), float(item(t + 1))
         r0, r1 = float(item(w)), float(item(w + 1))
         corners = self.corners
-        aim = corners.aim((tx, ty), (tx + r0, ty + r1))
-        if corners.holding:
-            ax, ay = aim.tolist()
+        if corners.steer(tx, ty, tx + r0, ty + r1):  # corners.aim's, without its array
+            ax, ay = corners.aimed()
             return self._toward(ax - tx, ay - ty, self.speed)
         # Slow down only when the next waypoint is the last one (identical lookahead points).
         last = self._last

@@ -92,13 +92,12 @@ class TracingRules:
         start, stop = self._waypoints
         tx, ty = obs.item(t), obs.item(t + 1)
         corners = self.corners
-        aim = corners.aim((tx, ty), (tx + obs.item(start), ty + obs.item(start + 1)))
-        if corners.holding:
+        if corners.steer(tx, ty, tx + obs.item(start), ty + obs.item(start + 1)):
             # The corner first, then the waypoints the env shows, the last one dropped.
             if copy:
                 obs = obs.copy()
             obs[start + 2 : stop] = obs[start : stop - 2].copy()
-            ax, ay = aim.tolist()
+            ax, ay = corners.aimed()
             obs[start] = ax - tx
             obs[start + 1] = ay - ty
         return obs

@@ -12,10 +12,13 @@ kept here so that both use the same one.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["CORNER_DEG", "CORNER_PRECISION", "CornerMemory", "allclose2"]
+from acord_bench.kernel_loader import load_kernels
+
+__all__ = ["CORNER_DEG", "CORNER_PRECISION", "STATE_SIZE", "CornerMemory", "aim_on", "allclose2"]
 
 #: A turn of the path by more than this many degrees is a sharp corner.
 CORNER_DEG = 25.0
@@ -54,6 +57,44 @@ def _cos(a0: float, a1: float, b0: float, b1: float) -> float:
 
 Point = tuple[float, float]
 
+# The corner rule's state, one float64 array (what :func:`aim_on` and its compiled twin
+# :func:`.corners_kernels.aim` step): the settings, then each remembered point as a flag
+# (1.0: held) and its x and y, then the point aimed at last.
+#: The turn's cosine, the precision (m), release on pass and path turns (1.0 / 0.0).
+COS_AT, PRECISION_AT, RELEASE_AT, PATH_AT = 0, 1, 2, 3
+#: The waypoint shown before the one headed for, the one headed for, the remembered corner
+#: and the way the tip came into it: flag, x, y each.
+PREVIOUS_AT, HEADING_AT, CORNER_AT, CAME_AT = 4, 7, 10, 13
+#: The point :func:`aim_on` aimed at (x, y).
+AIM_AT = 16
+STATE_SIZE = 18
+
+
+def aim_on(state: np.ndarray, tx: float, ty: float, gx: float, gy: float) -> bool:
+    """The corner rule's step (:meth:`CornerMemory.aim`) on its ``state`` (float64, laid out
+    as above): the point to head for from the tip (``tx``, ``ty``) toward the waypoint shown
+    (``gx``, ``gy``), written at :data:`AIM_AT`; whether it is a remembered corner. The
+    Python reference of :func:`.corners_kernels.aim`: the entries read as floats, every
+    norm, product and difference the numpy code's in its order."""
+    (cos, precision, release, path, has_previous, px, py, has_heading, hx, hy, has_corner,
+     cx, cy, has_came, k0, k1, _, _) = state.tolist()  # fmt: skip
+    if has_heading and not has_corner and not _close(gx, gy, hx, hy):
+        ox, oy = hx - tx, hy - ty  # the way the tip was heading
+        c0, c1 = (hx - px, hy - py) if path and has_previous else (ox, oy)
+        if _norm(ox, oy) > precision and _cos(c0, c1, gx - hx, gy - hy) < cos:
+            state[CORNER_AT : CORNER_AT + 6] = (1.0, hx, hy, 1.0, c0, c1)
+            has_corner, cx, cy, has_came, k0, k1 = 1.0, hx, hy, 1.0, c0, c1
+        state[PREVIOUS_AT : PREVIOUS_AT + 3] = (1.0, hx, hy)
+    if has_corner:
+        passed = release and has_came and (tx - cx) * k0 + (ty - cy) * k1 >= 0.0
+        if _norm(cx - tx, cy - ty) > precision and not passed:
+            state[AIM_AT : AIM_AT + 2] = (cx, cy)
+            return True
+        state[CORNER_AT] = state[CAME_AT] = 0.0
+    state[HEADING_AT : HEADING_AT + 3] = (1.0, gx, gy)
+    state[AIM_AT : AIM_AT + 2] = (gx, gy)
+    return False
+
 
 class CornerMemory:
     """Remembers a sharp corner the env moved past before the tip reached it.
@@ -73,6 +114,10 @@ class CornerMemory:
     gentle bend as a sharp turn when the env moves on close to the waypoint, and would be
     sent sideways to a point the path does not turn at. The tracer keeps the tip's heading
     (it runs on the line, and its figures stay as they were).
+
+    The state is one float64 array (:attr:`state`, laid out as :data:`STATE_SIZE` and the
+    names before it say), stepped by the compiled :func:`.corners_kernels.aim` where numba
+    is here and it gives :func:`aim_on`'s bits on seeded paths, else by :func:`aim_on`.
     """
 
     def __init__(
@@ -86,24 +131,38 @@ class CornerMemory:
             raise ValueError(f"corner_deg must be in (0, 180), got {corner_deg}")
         if not precision > 0.0:
             raise ValueError(f"precision must be > 0 m, got {precision}")
-        self.corner_cos = math.cos(math.radians(corner_deg))
-        self.precision = float(precision)
-        self.release_on_pass = bool(release_on_pass)
-        self.path_turns = bool(path_turns)
-        self.reset()
+        self.state = np.zeros(STATE_SIZE)
+        self.state[:4] = (
+            math.cos(math.radians(corner_deg)),
+            float(precision),
+            float(bool(release_on_pass)),
+            float(bool(path_turns)),
+        )
+        self._steer: Callable[[np.ndarray, float, float, float, float], bool] | None = None
+
+    @property
+    def corner_cos(self) -> float:
+        return self.state.item(COS_AT)
+
+    @property
+    def precision(self) -> float:
+        return self.state.item(PRECISION_AT)
+
+    @property
+    def release_on_pass(self) -> bool:
+        return self.state.item(RELEASE_AT) != 0.0
+
+    @property
+    def path_turns(self) -> bool:
+        return self.state.item(PATH_AT) != 0.0
 
     def reset(self) -> None:
-        # plain floats, a pair per point (numpy's per-call cost on 2-vectors would dominate);
-        # every norm, product and difference the numpy code's, in its order
-        self._previous: Point | None = None
-        self._heading: Point | None = None
-        self._corner: Point | None = None
-        self._came: Point | None = None
+        self.state[PREVIOUS_AT:] = 0.0  # no point remembered
 
     @property
     def holding(self) -> bool:
         """Whether a corner is remembered (:meth:`aim` returns it)."""
-        return self._corner is not None
+        return self.state.item(CORNER_AT) != 0.0
 
     def aim(self, tip: np.ndarray | Point, target: np.ndarray | Point) -> np.ndarray:
         """The point to head for, given the tip's x-y and the next waypoint shown."""
@@ -112,35 +171,57 @@ class CornerMemory:
                 f"CornerMemory.aim takes the tip's and the target's x-y, got {len(tip)} and "
                 f"{len(target)} numbers"
             )
-        tx, ty = float(tip[0]), float(tip[1])
-        gx, gy = float(target[0]), float(target[1])
-        heading = self._heading
-        if heading is not None and self._corner is None and not _close(gx, gy, *heading):
-            hx, hy = heading
-            ox, oy = hx - tx, hy - ty  # the way the tip was heading
-            previous = self._previous
-            came = (
-                (ox, oy)
-                if not self.path_turns or previous is None
-                else (hx - previous[0], hy - previous[1])
-            )
-            if (
-                _norm(ox, oy) > self.precision
-                and _cos(came[0], came[1], gx - hx, gy - hy) < self.corner_cos
-            ):
-                self._corner, self._came = heading, came
-            self._previous = heading
-        corner = self._corner
-        if corner is not None:
-            cx, cy = corner
-            came = self._came
-            passed = (
-                self.release_on_pass
-                and came is not None
-                and (tx - cx) * came[0] + (ty - cy) * came[1] >= 0.0
-            )
-            if _norm(cx - tx, cy - ty) > self.precision and not passed:
-                return np.array(corner)
-            self._corner = self._came = None
-        self._heading = (gx, gy)
-        return np.array((gx, gy))
+        self.steer(float(tip[0]), float(tip[1]), float(target[0]), float(target[1]))
+        return self.state[AIM_AT : AIM_AT + 2].copy()
+
+    def steer(self, tx: float, ty: float, gx: float, gy: float) -> bool:
+        """:meth:`aim` of a tip and a target given as floats, without the array: whether it
+        is a remembered corner (its point then :meth:`aimed`, else the target)."""
+        steer = self._steer
+        if steer is None:
+            steer = self._steer = _stepper()
+        return steer(self.state, tx, ty, gx, gy)
+
+    def aimed(self) -> Point:
+        """The point the last :meth:`aim` or :meth:`steer` headed for."""
+        return self.state.item(AIM_AT), self.state.item(AIM_AT + 1)
+
+
+def _stepper() -> Callable[[np.ndarray, float, float, float, float], bool]:
+    """The compiled step where it gives :func:`aim_on`'s bits on seeded paths (checked once
+    per process), else :func:`aim_on`."""
+    global _CHECKED
+    kernels = load_kernels("acord_bench.scenarios.corners_kernels")
+    if kernels is None:
+        return aim_on
+    if _CHECKED is None:
+        _CHECKED = _agrees(kernels.aim)
+    return kernels.aim if _CHECKED else aim_on
+
+
+_CHECKED: bool | None = None
+
+
+def _agrees(compiled: Callable[[np.ndarray, float, float, float, float], bool]) -> bool:
+    """Whether ``compiled`` gives :func:`aim_on`'s answers and states, bit for bit, on
+    seeded paths with sharp and gentle turns under each setting."""
+    rng = np.random.default_rng(20240614)
+    for release, path in ((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)):
+        mine, theirs = np.zeros(STATE_SIZE), np.zeros(STATE_SIZE)
+        mine[:4] = theirs[:4] = (
+            math.cos(math.radians(CORNER_DEG)),
+            CORNER_PRECISION,
+            release,
+            path,
+        )
+        tip = np.zeros(2)
+        for _ in range(200):
+            target = tip + rng.normal(0.0, 0.004, 2)
+            for _ in range(int(rng.integers(1, 4))):
+                tip = tip + rng.normal(0.0, 0.002, 2)
+                args = (float(tip[0]), float(tip[1]), float(target[0]), float(target[1]))
+                if aim_on(mine, *args) != compiled(theirs, *args):
+                    return False
+                if mine.tobytes() != theirs.tobytes():
+                    return False
+    return True

@@ -17,7 +17,7 @@ import torch
 
 from acord_bench.controllers.acord import AcordController
 from acord_bench.controllers.library import StyleLibraryController
-from acord_bench.kernel_loader import NUMPY_KERNELS_ENV
+from acord_bench.kernel_loader import NUMPY_KERNELS_ENV, numpy_kernels_asked
 from acord_bench.policies import serving
 from acord_bench.policies.serving import (
     ACORD_POLICY_NAME,
@@ -56,7 +56,7 @@ def test_a_gone_owner_s_step_is_lent_again_as_a_new_one() -> None:
     step = lend_step(owner, actor, head)
     # what an episode leaves in it: a touch, a held corner's memory, k in the input
     step.head.rules.touched = True
-    step.head.rules.corners._heading = (0.1, 0.2)
+    step.head.rules.corners.steer(0.0, 0.0, 0.1, 0.2)  # a waypoint headed for
     step.run.x[:] = 0.75
     del owner
     gc.collect()
@@ -65,7 +65,7 @@ def test_a_gone_owner_s_step_is_lent_again_as_a_new_one() -> None:
     new = PolicyStep(head.start(), actor.run())
     assert again.run.x.tobytes() == new.run.x.tobytes() == bytes(4 * len(new.run.x))
     assert again.head.rules.touched is new.head.rules.touched is False
-    assert again.head.rules.corners._heading is None
+    assert again.head.rules.corners.state.tobytes() == new.head.rules.corners.state.tobytes()
     assert (again._plain is None) == (new._plain is None)
     assert (again._ruled is None) == (new._ruled is None)
 
@@ -92,10 +92,14 @@ def test_a_step_made_under_the_other_kernels_switch_is_not_lent(
     step = lend_step(owner, actor, head)
     del owner
     gc.collect()
-    monkeypatch.setenv(NUMPY_KERNELS_ENV, "1")
-    torch_step = lend_step(_Owner(), actor, head)
-    assert torch_step is not step
-    assert torch_step.run._compiled is None and torch_step._plain is torch_step._ruled is None
+    if numpy_kernels_asked():  # the other switch: off, then on
+        monkeypatch.delenv(NUMPY_KERNELS_ENV)
+        assert lend_step(_Owner(), actor, head) is not step
+    else:
+        monkeypatch.setenv(NUMPY_KERNELS_ENV, "1")
+        torch_step = lend_step(_Owner(), actor, head)
+        assert torch_step is not step
+        assert torch_step.run._compiled is None and torch_step._plain is torch_step._ruled is None
 
 
 def _actions(controller: object, user: str, seed: int, protocol: str) -> bytes:
