@@ -25,7 +25,7 @@ import numpy as np
 from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.brush_trail import BrushTrail
 from acord_bench.scenarios.intents import CompensatingIntent
-from acord_bench.scenarios.perception import NOTHING_SEEN, Seen, StrokeMeasure
+from acord_bench.scenarios.perception import NOTHING_SEEN, CanvasWindow, Seen, StrokeMeasure
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.user_learning import Pair
 from acord_bench.scenarios.width_belief import WidthBelief
@@ -124,17 +124,23 @@ class Eye:
     def glance(self, seen: Seen, t: float) -> Pair:
         """:meth:`look` when a look is due at ``t`` (the brush's position already in the
         trail): the new percept."""
+        return self.glance_at(t, seen.pitch, seen.lift, seen.window, seen.stroke_width)
+
+    def glance_at(
+        self, t: float, pitch: float, lift: float, window: CanvasWindow | None, stroke_width: float
+    ) -> Pair:
+        """:meth:`glance` at a view's fields (a :class:`Seen`'s ``pitch``, ``lift``,
+        ``window`` and ``stroke_width``), none made."""
         p = self.persona
         since = t - self.last_glance if math.isfinite(self.last_glance) else 0.0
         self.next_glance, self.last_glance = t + p.glance_interval, t
-        if not (abs(seen.pitch - self.held_tilt) <= self._tilt_jnd):  # nan: the first look
-            self.held_tilt = float(seen.pitch)
-        if seen.lift > 0.0:
+        if not (abs(pitch - self.held_tilt) <= self._tilt_jnd):  # nan: the first look
+            self.held_tilt = float(pitch)
+        if lift > 0.0:
             self.held_width = math.nan
             self.last_measure = NOTHING_SEEN
-            self.seen_style = (-float(seen.lift), self.held_tilt)
+            self.seen_style = (-float(lift), self.held_tilt)
             return self.seen_style
-        window = seen.window
         reading = self._reading
         if window is not None and reading is not None:  # the reading in the compiled glance
             read = self.trail.read_into(
@@ -162,7 +168,7 @@ class Eye:
             width = self.last_measure.width
         else:
             self.last_measure = NOTHING_SEEN
-            width = seen.stroke_width if seen.stroke_width > 0.0 else math.nan
+            width = stroke_width if stroke_width > 0.0 else math.nan
         if math.isfinite(width) and not (
             abs(width - self.held_width) <= p.width_weber * self.held_width
         ):

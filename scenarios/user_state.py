@@ -37,7 +37,7 @@ CORRUPTIONS = ("", "lapse", "repeat", "noise")
 START_CAPACITY = 32
 #: What a step's kept request array is before a steps intent's first want.
 _NO_WANT = np.full(2, np.nan)
-_NO_WANT.flags.writeable = False
+_NO_WANT.setflags(write=False)
 
 
 def compiled_step() -> Callable[..., tuple[float, float, float, int]] | None:
@@ -239,7 +239,7 @@ class StepState:
         else:
             intended = np.array(asked)
             if self._stable_wants:
-                intended.flags.writeable = False
+                intended.setflags(write=False)
                 self._wanted, self._wanted_array = asked, intended
         tip = tip_of(info)  # as Seen.from_info takes it
         if self.lazy:
@@ -257,7 +257,9 @@ class StepState:
         if t < eye.next_glance - 1e-9:
             s0, s1 = eye.seen_style
         else:
-            s0, s1 = eye.glance(Seen.from_info(t, info), t)
+            # the glance at the view Seen.from_info(t, info) would make (none made)
+            pitch, lift = float(info["pitch"]), float(info["lift"])
+            s0, s1 = eye.glance_at(t, pitch, lift, info.get("view"), 0.0)
             if user._compensating is not None:
                 self._extra[:] = user._extra  # this look's extra, for the request acted on
         flat, hist, counts = self.args
