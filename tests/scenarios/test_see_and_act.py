@@ -241,3 +241,19 @@ def _inside(user: SimulatedUser) -> Any:
         arrays = [state.flat[: user_kernels.D_DRAWS], state.counts, *used, state.draws.next]
         arrays += [state.lazy, state.waiting, state._next_glance]
     return _bits([seen, trail, arrays, user._extra])
+
+
+def test_a_steps_intents_request_is_made_once_a_want_and_cannot_be_written(views: Any) -> None:
+    """The request array a steps intent's user returns while one want holds is one array,
+    read-only (the steps that want it share it): writing it raises, its values hold."""
+    spec = _spec("steps")
+    assert isinstance(spec.intent, StepsIntent)
+    user = SimulatedUser(spec.persona, spec.intent, STYLES)
+    user.reset(0, "sliders", 0.05)
+    (t0, i0), (t1, i1) = views[1], views[2]
+    first, _ = user.see_and_act(t0, i0)
+    again, _ = user.see_and_act(t1, i1)
+    assert again is first and not first.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        first[0] = 1.0
+    assert _bits(first) == _bits(user.intended(t1, float(i1["progress"])))
