@@ -277,16 +277,11 @@ def moved_distances(points: FloatArray, alignment: Alignment, line_px: npt.Array
     if kernels is None:
         return line_distances(moved_points(points, alignment), line_px)
     a = math.radians(alignment.angle_deg)
-    return kernels.moved_line_distances(
-        np.ascontiguousarray(points, dtype=np.float64),
-        np.ascontiguousarray(line_px, dtype=np.float64),
-        math.cos(a),
-        math.sin(a),
-        float(alignment.shift_px[0]),
-        float(alignment.shift_px[1]),
-        alignment.center_px[0] + 0.5,
-        alignment.center_px[1] + 0.5,
-    )
+    (row, col), (c_row, c_col) = alignment.shift_px, alignment.center_px
+    motion = (math.cos(a), math.sin(a), float(row), float(col), c_row + 0.5, c_col + 0.5)
+    line = np.ascontiguousarray(line_px, dtype=np.float64)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    return kernels.moved_line_distances(points, line, _line_index(kernels, line), motion)
 
 
 def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
@@ -294,9 +289,10 @@ def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
     pts = np.asarray(line_px, dtype=np.float64)
     kernels = _kernels()
     if kernels is not None:
-        return kernels.line_distances(
-            np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(pts)
-        )
+        line = np.ascontiguousarray(pts)
+        index = _line_index(kernels, line)
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        return kernels.indexed_line_distances(points, line, index)
     a, b = pts[:-1], pts[1:]
     ab = b - a
     length2 = np.einsum("ij,ij->i", ab, ab)
@@ -307,6 +303,28 @@ def line_distances(points: FloatArray, line_px: npt.ArrayLike) -> FloatArray:
         foot = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
         out[start : start + 1024] = np.sqrt(((q - foot) ** 2).sum(axis=2)).min(axis=1)
     return out
+
+
+#: Line indexes (:func:`acord_bench.centreline_kernels.line_index`) by the line's points: a
+#: worker measures against the same few template lines.
+_LINE_INDEXES: dict[tuple[tuple[int, ...], bytes], tuple[object, ...]] = {}
+_LINE_INDEXES_KEPT = 16
+
+
+def _line_index(kernels: ModuleType, line: FloatArray) -> tuple[object, ...]:
+    """The index of ``line`` (C-contiguous float64), made once per line (the last
+    :data:`_LINE_INDEXES_KEPT` are kept, keyed on its bytes; read-only)."""
+    key = (line.shape, line.tobytes())
+    found = _LINE_INDEXES.get(key)
+    if found is None:
+        found = tuple(kernels.line_index(line))
+        for part in found[:2]:
+            assert isinstance(part, np.ndarray)
+            part.flags.writeable = False
+        while len(_LINE_INDEXES) >= _LINE_INDEXES_KEPT:
+            del _LINE_INDEXES[next(iter(_LINE_INDEXES))]
+        _LINE_INDEXES[key] = found
+    return found
 
 
 def linear_percentiles(values: FloatArray, percents: tuple[float, ...]) -> list[float]:

@@ -485,3 +485,113 @@ def test_the_scores_with_the_template_kept_are_those_without(case: tuple) -> Non
     assert {k: np.float64(v).tobytes() for k, v in alone.items()} == {
         k: np.float64(v).tobytes() for k, v in kept.items()
     }
+
+
+# -- the line's index: the distances through it are those of every segment --------------------
+
+
+@st.composite
+def lines_and_points(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray]:
+    """A polyline of long and short segments (repeated points too) and points on it, near it,
+    far from it and off its grid; some on the half-pixel grid."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n_line = draw(st.integers(2, 60))
+    scale = draw(st.sampled_from([0.3, 3.0, 40.0, 400.0]))
+    line = np.cumsum(rng.normal(0.0, scale, (n_line, 2)), axis=0) + draw(
+        st.sampled_from([0.0, 150.0, -80.0, 9.99e5])
+    )
+    if n_line > 2 and draw(st.booleans()):
+        line[rng.integers(1, n_line)] = line[rng.integers(0, n_line)]
+    n_points = draw(st.integers(1, 400))
+    along = rng.uniform(0, n_line - 1, n_points)
+    if draw(st.booleans()):
+        along = np.sort(along)
+    i = np.minimum(along.astype(int), n_line - 2)
+    f = (along - i)[:, None]
+    spread = draw(st.sampled_from([0.0, 1.0, 6.0, 60.0, 3000.0]))
+    points = line[i] * (1 - f) + line[i + 1] * f + rng.normal(0.0, spread, (n_points, 2))
+    if draw(st.booleans()):
+        line, points = np.round(line * 2) / 2, np.round(points * 2) / 2
+    return line, points
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=lines_and_points())
+def test_distances_through_the_line_index_are_those_of_every_segment(case: tuple) -> None:
+    """Each point's distance read through the line's grid of segments is the numpy code's
+    (every segment of the line) and the plain compiled loop's, to the bit."""
+    if centreline._kernels() is None:
+        pytest.skip("numba is not installed: only the numpy code runs here")
+    from acord_bench import centreline_kernels
+
+    line, points = case
+    index = centreline_kernels.line_index(line)
+    got = centreline_kernels.indexed_line_distances(points, line, index)
+    assert got.tobytes() == reference_line_distances(points, line).tobytes()
+    assert got.tobytes() == centreline_kernels.line_distances(points, line).tobytes()
+
+
+@settings(max_examples=100, deadline=None)
+@given(case=lines_and_points())
+def test_a_line_index_lists_each_segment_round_all_its_points(case: tuple) -> None:
+    """A segment is listed in every cell within three quarters of a cell of any of its
+    points (what the distances read through the index rely on)."""
+    if centreline._kernels() is None:
+        pytest.skip("numba is not installed: only the numpy code runs here")
+    from acord_bench import centreline_kernels
+
+    line, _ = case
+    assume(np.abs(line).max() <= centreline_kernels.PRUNE_LIMIT)
+    starts, segments, top, left, cell, rows, cols = centreline_kernels.line_index(line)
+    assert rows > 0 and cols > 0 and cell >= centreline_kernels.INDEX_CELL_PX
+    listed = {
+        (r, c): set(segments[starts[r * cols + c] : starts[r * cols + c + 1]].tolist())
+        for r in range(rows)
+        for c in range(cols)
+    }
+    rng = np.random.default_rng(len(line))
+    for i in range(len(line) - 1):
+        for f in rng.uniform(0.0, 1.0, 5).tolist() + [0.0, 1.0]:
+            x = line[i] + f * (line[i + 1] - line[i])
+            for dr in (-0.749, 0.0, 0.749):
+                for dc in (-0.749, 0.0, 0.749):
+                    r = math.floor((x[0] + dr * cell - top) / cell)
+                    c = math.floor((x[1] + dc * cell - left) / cell)
+                    assert 0 <= r < rows and 0 <= c < cols
+                    assert i in listed[(r, c)]
+
+
+def test_a_line_beyond_the_skipping_limit_has_no_index_and_is_read_whole() -> None:
+    """A line with a coordinate past the limit (or NaN) gets no index; its distances are
+    every segment's, as the plain loop has them."""
+    pytest.importorskip("numba")
+    from acord_bench import centreline_kernels
+
+    points = np.array([[1.0, 2.0], [5.0, 5.0], [np.nan, 1.0]])
+    for line in (np.array([[0.0, 0.0], [3e6, 0.0]]), np.array([[0.0, 0.0], [np.nan, 1.0]])):
+        index = centreline_kernels.line_index(line)
+        assert index[5] == 0
+        got = centreline_kernels.indexed_line_distances(points, line, index)
+        want = centreline_kernels.line_distances(points, line)
+        assert np.array_equal(got, want, equal_nan=True)
+
+
+def test_a_lines_index_is_made_once_and_follows_its_points() -> None:
+    """The index kept per line is keyed on its points: the same line finds it, an edited
+    array gets its own, and no more than the bound are kept."""
+    kernels = centreline._kernels()
+    if kernels is None:
+        pytest.skip("numba is not installed: only the numpy code runs here")
+    line = np.array([[10.0, 10.0], [10.0, 90.0], [60.0, 90.0]])
+    first = centreline._line_index(kernels, line)
+    assert centreline._line_index(kernels, line.copy()) is first
+    line[1] = [50.0, 10.0]
+    assert centreline._line_index(kernels, line) is not first
+    points = np.array([[30.0, 12.0], [10.0, 50.0]])
+    assert (
+        line_distances(points, line).tobytes() == reference_line_distances(points, line).tobytes()
+    )
+    assert line_distances(points, line)[0] == pytest.approx(2.0)
+    for k in range(2 * centreline._LINE_INDEXES_KEPT):
+        centreline._line_index(kernels, line + k)
+    assert len(centreline._LINE_INDEXES) <= centreline._LINE_INDEXES_KEPT
