@@ -36,7 +36,8 @@ TIP_MEMORY = 24
 
 
 class Eye:
-    """What one simulated user sees in one episode (made afresh at each reset)."""
+    """What one simulated user sees in one episode (made at the first reset, made new in
+    place at each later one: :meth:`restart`)."""
 
     #: A compensating user tilts less (not more) when the bare red line lies at least this
     #: much (the cosine of its direction from the paint) towards the handle, -x.

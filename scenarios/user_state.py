@@ -6,9 +6,10 @@ look, the want, the counts). A hand-free user who does not compensate shows noth
 but what they perceive, so their steps wait, kept as they came, until something reads it
 (:meth:`StepState.catch_up`); a sweep's scored episode never does.
 
-:class:`~acord_bench.scenarios.simulated_user.SimulatedUser` makes one at each
-:meth:`~SimulatedUser.reset` where numba is (:func:`compiled_step`); the plain-Python path
-keeps the same numbers in :mod:`.user_learning`'s objects, and the two give the same bits.
+:class:`~acord_bench.scenarios.simulated_user.SimulatedUser` makes one at its first
+:meth:`~SimulatedUser.reset` where numba is (:func:`compiled_step`) and refills it in place
+at each later one (:meth:`StepState.restart`); the plain-Python path keeps the same numbers
+in :mod:`.user_learning`'s objects, and the two give the same bits.
 """
 
 from __future__ import annotations
