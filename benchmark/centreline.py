@@ -334,7 +334,7 @@ def linear_percentiles(values: FloatArray, percents: tuple[float, ...]) -> list[
     ``b - (b - a) * (1 - t)``). NaN, empty or other arrays are left to ``np.percentile``."""
     a = np.asarray(values)
     n = len(a) if a.ndim == 1 else 0
-    if n == 0 or a.dtype != np.float64 or np.isnan(a).any():
+    if n == 0 or a.dtype != np.float64:
         return [float(x) for x in np.percentile(a, percents)]
     picks = []
     for percent in percents:
@@ -342,6 +342,8 @@ def linear_percentiles(values: FloatArray, percents: tuple[float, ...]) -> list[
         lo = math.floor(virtual)  # at or past the last index, both neighbours are index -1
         picks.append((virtual - lo, lo, lo + 1) if virtual < n - 1 else (virtual + 1, -1, -1))
     ranked = np.partition(a, sorted({0, -1, *(i for _, lo, hi in picks for i in (lo, hi))}))
+    if ranked[-1] != ranked[-1]:  # NaN sorts last: the array holds one
+        return [float(x) for x in np.percentile(a, percents)]
     out = []
     for t, lo, hi in picks:
         below, above = float(ranked[lo]), float(ranked[hi])

@@ -290,7 +290,7 @@ def path_scores(
     """The brush path's length over the shape's, and the across-path chatter."""
     tip_x, tip_y = np.asarray(trace["tip_x"]), np.asarray(trace["tip_y"])
     kind = np.result_type(tip_x, tip_y)  # the type np.stack would give the tip's (x, y)
-    kind = kind if np.issubdtype(kind, np.inexact) else np.dtype(np.float64)
+    kind = kind if kind.kind in "fc" else np.dtype(np.float64)  # inexact, else float
     tip_x, tip_y = tip_x.astype(kind, copy=False), tip_y.astype(kind, copy=False)
     shape_length, tangents = _waypoint_geometry(waypoints)
     dx, dy = tip_x[1:] - tip_x[:-1], tip_y[1:] - tip_y[:-1]
@@ -359,6 +359,7 @@ def _lateral(
 ) -> np.ndarray:
     """The moves ``(dx, dy)`` across the segment into the waypoint each step after the
     first traces (``tangents`` of :func:`_waypoint_geometry`), per second."""
-    idx = np.clip(np.asarray(waypoint_index)[1:].astype(int), 1, len(tangents) - 1)
+    # np.clip(index, 1, n - 1), whose wrapper costs more than its two passes
+    idx = np.minimum(np.maximum(np.asarray(waypoint_index)[1:].astype(int), 1), len(tangents) - 1)
     tangent = tangents[idx]
     return (dx * -tangent[:, 1] + dy * tangent[:, 0]) / control_dt
