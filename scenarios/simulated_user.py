@@ -218,14 +218,9 @@ class SimulatedUser:
         self._moving = False
         # what the eye holds between glances (percepts move only by more than a JND), and a
         # compensating user's extra (press m, pitch rad)
-        eye = getattr(self, "_eye", None)  # the last episode's, made new in place
-        if eye is not None and eye.sees_as(
-            p, self.belief, self._compensating, self._low, self._high
-        ):
-            eye.restart()
-        else:
-            self._eye = eye = Eye(p, self.belief, self._compensating, self._low, self._high)
-        self._extra = eye.extra
+        last = getattr(self, "_eye", None)  # the last episode's, made new in place
+        self._eye = Eye.anew(last, p, self.belief, self._compensating, self._low, self._high)
+        self._extra = self._eye.extra
         self.choice: int | None = None
         self.effort = 0.0
         self.last_effort = 0.0
@@ -242,11 +237,7 @@ class SimulatedUser:
         self._state: StepState | None = None
         if self._step is not None:  # the draws land in the compiled step's own array
             kept = getattr(self, "_kept_state", None)  # the arrays made once, refilled
-            if kept is None:
-                self._kept_state = kept = StepState(self, horizon, start)
-            else:
-                kept.restart(self, horizon, start)
-            self._state = kept
+            self._state = self._kept_state = StepState.anew(kept, self, horizon, start)
         # each step's draws, a block of steps ahead (the numbers of drawing them a step each)
         self._draws = StepDraws(self._rng) if self._state is None else self._state.draws
         self.see_and_act = self._see_and_act  # in one call where the step is compiled

@@ -74,6 +74,23 @@ class Eye:
                     for v in (belief.presses, belief.pitches, belief.along, belief.across)
                 )
 
+    @classmethod
+    def anew(
+        cls,
+        eye: Eye | None,
+        persona: Persona,
+        belief: WidthBelief,
+        compensating: CompensatingIntent | None,
+        low: Pair,
+        high: Pair,
+    ) -> Eye:
+        """``eye`` made new in place (:meth:`restart`) where it is the eye these make
+        (:meth:`sees_as`), else a new eye of these."""
+        if eye is not None and eye.sees_as(persona, belief, compensating, low, high):
+            eye.restart()
+            return eye
+        return cls(persona, belief, compensating, low, high)
+
     def sees_as(
         self,
         persona: Persona,

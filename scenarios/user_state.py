@@ -122,6 +122,17 @@ class StepState:
         )
         self._set_up(user, x_horizon, start)
 
+    @classmethod
+    def anew(
+        cls, kept: StepState | None, user: ResetUser, x_horizon: float, start: float
+    ) -> StepState:
+        """``kept`` refilled for ``user`` (:meth:`restart`), or where there is none a new
+        state (the arguments as :meth:`__init__`'s)."""
+        if kept is None:
+            return cls(user, x_horizon, start)
+        kept.restart(user, x_horizon, start)
+        return kept
+
     def restart(self, user: ResetUser, x_horizon: float, start: float) -> None:
         """The state :class:`StepState` makes for ``user`` after its reset, in place (the
         arrays refilled, none made): for the user's next episode."""
