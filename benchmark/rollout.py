@@ -18,6 +18,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -67,12 +68,18 @@ class EpisodeSeeds:
 
     @classmethod
     def derive(cls, seed: int) -> EpisodeSeeds:
-        """The leaderboard's scheme: streams of the episode seed (see :mod:`seeding`)."""
-        return cls(
-            stream_seed(seed, Stream.ENV),
-            stream_seed(seed, Stream.USER),
-            stream_seed(seed, Stream.CONTROLLER),
-        )
+        """The leaderboard's scheme: streams of the episode seed (see :mod:`seeding`); an
+        int's made once in a process (a sweep's worker runs each seed in many jobs)."""
+        if type(seed) is int and cls is EpisodeSeeds:
+            return _derived(seed)
+        return cls(*(stream_seed(seed, s) for s in (Stream.ENV, Stream.USER, Stream.CONTROLLER)))
+
+
+@lru_cache(maxsize=4096)
+def _derived(seed: int) -> EpisodeSeeds:
+    return EpisodeSeeds(
+        *(stream_seed(seed, s) for s in (Stream.ENV, Stream.USER, Stream.CONTROLLER))
+    )
 
 
 @dataclass
@@ -364,7 +371,8 @@ def rollout(
         total_reward=total_reward,
         wall_time_s=wall,
         trace=columns,
-        final_info=_final_info(info),
+        # the last info less the canvas window (tens of kB; the painting is in the record)
+        final_info={k: v for k, v in info.items() if k != "view"},
         paint=paint,
         template=template,
         config={"input_kind": kind.value, "menu_choice": choice},
@@ -372,12 +380,6 @@ def rollout(
         scenario_definition=_definition(base.scenario) if painting else None,
         resolution=float(base.canvas.resolution) if painting else None,
     )
-
-
-def _final_info(info: Mapping[str, Any]) -> dict[str, Any]:
-    """The last step's info, less the canvas window around the brush (``view``: tens of kB
-    a record, for the simulated user's eyes; the painting is in the record)."""
-    return {k: v for k, v in info.items() if k != "view"}
 
 
 def _lap(timings: dict[str, float], part: str, since: float) -> float:

@@ -200,6 +200,10 @@ def check_on_paper(
     ``path``: ``scenario.path_xy(paper_center)`` where the caller has it already."""
     if path is None:
         path = scenario.path_xy(paper_center)
+    points = np.ascontiguousarray(path, dtype=float)
+    centre, size = tuple(map(float, paper_center)), tuple(map(float, paper_size))
+    if _fits(points.tobytes(), points.shape, centre, size, float(margin)):
+        return
     lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
     hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
     if (path < lo).any() or (path > hi).any():
@@ -211,6 +215,23 @@ def check_on_paper(
             f"fit on the {paper_size[1] * 1000:.0f} x {paper_size[0] * 1000:.0f} mm paper with "
             f"{margin * 1000:.0f} mm margins; reduce placement.scale or move placement.center_mm",
         )
+
+
+@lru_cache(maxsize=64)
+def _fits(
+    path: bytes,
+    shape: tuple[int, ...],
+    paper_center: tuple[float, ...],
+    paper_size: tuple[float, ...],
+    margin: float,
+) -> bool:
+    """Whether the path with these bytes lies within the paper with ``margin`` to spare (what
+    :func:`check_on_paper` checks, once per distinct path and paper in a process: an env
+    checks its shape at every episode of a worker)."""
+    points = np.frombuffer(path, dtype=float).reshape(shape)
+    lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
+    hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
+    return not ((points < lo).any() or (points > hi).any())
 
 
 # ---- the file's schema ------------------------------------------------------------------------

@@ -4,15 +4,19 @@ removal is seen at the next load, and a file written just now is read every time
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios import shapes
-from acord_bench.scenarios.shapes import load_scenario
+from acord_bench.scenarios.shapes import check_on_paper, load_scenario
 
 SQUARE = """[scenario]
 name = "square"
@@ -122,3 +126,30 @@ def test_a_built_in_scenario_is_kept_too(reads: list[str]) -> None:
     assert (heart.points_mm == again.points_mm).all()
     # kept where the package's files are files on disk (not inside an archive)
     assert len(reads) == (1 if isinstance(shapes._data(), Path) else 2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    scale=st.floats(0.2, 3.0),
+    center=st.tuples(st.floats(-120.0, 120.0), st.floats(-120.0, 120.0)),
+    margin=st.sampled_from([0.0, 0.02, 0.05]),
+)
+def test_the_paper_check_says_what_it_always_said_every_time(
+    scale: float, center: tuple[float, float], margin: float
+) -> None:
+    """Whether a placed shape fits on the paper, checked once per path and paper: the same
+    verdict as the sums themselves, and a shape that does not fit refused every time, naming
+    its file."""
+    heart = dataclasses.replace(load_scenario("heart"), scale=scale, center_mm=center)
+    paper_center, paper_size = (0.55, 0.0), (0.297, 0.21)
+    path = heart.path_xy(paper_center)
+    lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
+    hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
+    fits = not ((path < lo).any() or (path > hi).any())
+    for given_path in (None, path, path):
+        if fits:
+            check_on_paper(heart, paper_center, paper_size, margin, path=given_path)
+        else:
+            with pytest.raises(ConfigFileError, match="does not fit") as raised:
+                check_on_paper(heart, paper_center, paper_size, margin, path=given_path)
+            assert heart.source in str(raised.value)
