@@ -185,9 +185,9 @@ def centre_pixels(
             if abs(dr) > near:  # then sqrt(dr * dr + dc * dc) > limit for every dc
                 continue
             for c in range(max(c0 - reach, 0), min(c0 + reach + 1, width)):
-                if out[r, c] or (asked and not candidate[r, c]):
-                    continue
                 dc = (c + 0.5) - cc
+                if abs(dc) > near or out[r, c] or (asked and not candidate[r, c]):
+                    continue  # too far across (as a row too far off), or already asked
                 if math.sqrt(dr * dr + dc * dc) <= limit:
                     out[r, c] = True
     return out

@@ -390,7 +390,7 @@ def kept_alignment(
     n_template = len(points)
     base_coverage = float(template_.painted(p)) / n_template
     center_px = (float(center[0]), float(center[1]))
-    if not p.any():
+    if base_coverage == 0.0 and not p.any():  # paint on the template is paint
         return Alignment((0, 0), 0.0, 0.0, 0.0, center_px, resolution)
 
     max_shift_px = max_shift_m / resolution

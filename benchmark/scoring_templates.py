@@ -239,8 +239,9 @@ class ProbeLayout:
     so it is computed once per scenario and canvas (:func:`probe_layout`)."""
 
     #: (N, M) flat index (``row * W + col``) of the pixel each probe reads; -1 where the
-    #: probe is outside the raster or its pixel belongs to another sample (never painted)
-    pixels: npt.NDArray[np.intp]
+    #: probe is outside the raster or its pixel belongs to another sample (never painted);
+    #: int32 where the raster's indices fit (half the memory a painting's read walks)
+    pixels: npt.NDArray[np.int32] | npt.NDArray[np.intp]
     #: (M,) the probes' signed positions along the normal, pixels
     s: FloatArray
     #: (M,) the probes within the search distance of the line
@@ -317,4 +318,6 @@ def _probe_layout(
         owned = apart <= own_mm * px_per_mm + 1e-9
         pixels[where[owned, 0], where[owned, 1]] = flat[owned]
     near = np.abs(s) <= search_mm * px_per_mm + 1e-9
+    if shape[0] * shape[1] < 2**31:
+        return ProbeLayout(pixels.astype(np.int32), s, near, shape)
     return ProbeLayout(pixels, s, near, shape)
