@@ -41,8 +41,9 @@ scenario under every controller, as in the paper's within-subject design.
 from __future__ import annotations
 
 import hashlib
+import os
+from collections import OrderedDict
 from dataclasses import dataclass
-from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -51,6 +52,7 @@ import numpy as np
 
 from acord_bench import tomlfile
 from acord_bench.errors import BadArgumentError, ConfigFileError, UnknownNameError
+from acord_bench.scenarios.file_checks import FileRead, read_checked, unchanged
 from acord_bench.scenarios.intent_file import IntentTable, intent_from
 from acord_bench.scenarios.personas import PersonaTable, persona_from
 from acord_bench.scenarios.population_file import PLAN_FIELDS, PopulationFile
@@ -165,23 +167,61 @@ def builtin_populations() -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
-@lru_cache(maxsize=16)
+#: How many populations, and drawn participants, a process keeps (a study's worker runs a
+#: participant's episodes one after another: each is drawn once).
+POPULATION_CACHE_SIZE, PARTICIPANT_CACHE_SIZE = 16, 256
+#: Populations loaded, by name or path (and whether it is read as a path): the file read,
+#: kept while it holds the same text (:mod:`.file_checks`), and the population.
+_POPULATIONS: OrderedDict[tuple[str, bool], tuple[FileRead, Population]] = OrderedDict()
+#: Participants drawn, by reference and the styles' id: the population they were drawn from,
+#: the styles and the participant (kept while loading the population gives the same one).
+_PARTICIPANTS: OrderedDict[tuple[str, int], tuple[Population, StyleSpace, Participant]] = (
+    OrderedDict()
+)
+
+
 def _load(text: str) -> Population:
-    path = Path(text)
-    if text.endswith(".toml") or "/" in text or "\\" in text or path.is_file():
-        f = tomlfile.read_file(PopulationFile, path)
-        return Population(f.population.name, f.population.description, f, str(path), str(path))
+    as_path = text.endswith(".toml") or "/" in text or "\\" in text or os.path.isfile(text)
+    key = (text, as_path)
+    kept = _POPULATIONS.get(key)
+    if kept is not None and unchanged((kept[0],)):
+        _POPULATIONS.move_to_end(key)
+        return kept[1]
+    read, population = _read_population(text, as_path)
+    _keep(_POPULATIONS, key, (read, population), POPULATION_CACHE_SIZE)
+    return population
+
+
+def _read_population(text: str, as_path: bool) -> tuple[FileRead, Population]:
+    """The population file ``text`` names (a path, or a built-in name), read and validated."""
+    if as_path:
+        path = Path(text)
+        read = read_checked(path)
+        f = tomlfile.read_text(PopulationFile, read.text, str(path))
+        return read, Population(
+            f.population.name, f.population.description, f, str(path), str(path)
+        )
     known = builtin_populations()
     if text not in known:
         raise UnknownNameError("population", text, known)
     node = resources.files("acord_bench.scenarios") / "data" / "populations" / f"{text}.toml"
     source = f"data/populations/{text}.toml (built-in)"
-    f = tomlfile.read_file(PopulationFile, node, source=source)
-    return Population(f.population.name, f.population.description, f, source, text)
+    read = read_checked(node, source)
+    f = tomlfile.read_text(PopulationFile, read.text, source)
+    return read, Population(f.population.name, f.population.description, f, source, text)
+
+
+def _keep(cache: OrderedDict[Any, Any], key: Any, value: Any, size: int) -> None:
+    """``cache[key] = value``, the least recently used entries dropped past ``size``."""
+    cache[key] = value
+    cache.move_to_end(key)
+    while len(cache) > size:
+        cache.popitem(last=False)
 
 
 def load_population(name_or_path: str | Path) -> Population:
-    """A built-in population by name (``paper``) or a population file by path."""
+    """A built-in population by name (``paper``) or a population file by path (kept while
+    its file holds the same text)."""
     return _load(str(name_or_path))
 
 
@@ -215,8 +255,16 @@ def parse_participant_ref(ref: str) -> tuple[str, int, int]:
 
 def load_participant(ref: str, styles: StyleSpace | None = None) -> Participant:
     """The participant a ``population:...`` user name names."""
-    population, replication, index = parse_participant_ref(ref)
-    return load_population(population).participant(replication, index, styles)
+    name, replication, index = parse_participant_ref(ref)
+    population, styles = load_population(name), styles or load_styles()
+    key = (ref, id(styles))
+    kept = _PARTICIPANTS.get(key)
+    if kept is not None and kept[0] is population and kept[1] is styles:
+        _PARTICIPANTS.move_to_end(key)
+        return kept[2]  # the same draw, frozen
+    participant = population.participant(replication, index, styles)
+    _keep(_PARTICIPANTS, key, (population, styles, participant), PARTICIPANT_CACHE_SIZE)
+    return participant
 
 
 __all__ = [

@@ -20,18 +20,18 @@ an :class:`~acord_bench.errors.UnknownNameError`.
 from __future__ import annotations
 
 import os
-import time
 from collections import OrderedDict
 from contextvars import ContextVar
 from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 from pydantic import model_validator
 
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError, UnknownNameError
+from acord_bench.scenarios.file_checks import FileRead, read_checked, unchanged
 from acord_bench.scenarios.intent_file import IntentTable, intent_from
 from acord_bench.scenarios.intents import Intent
 from acord_bench.scenarios.personas import InlinePersonaTable, Persona, PersonasFile, persona_from
@@ -173,71 +173,25 @@ def _locate(
     return _read(_data(sub, f"{text}.toml"), source, ""), source, None
 
 
-class _Read(NamedTuple):
-    """A file a load read: where (and its labels, as :func:`tomlfile.read_toml_text` takes
-    them), its text, and its stamp (device, inode, size, modification time in ns) where the
-    file had not been modified for :data:`_SETTLED_NS` when it was read (else None)."""
-
-    node: Path | Traversable
-    source: str | None
-    what: str
-    text: str
-    stamp: tuple[int, int, int, int] | None
-
-
-#: How long (ns) before it is read a file must have been left alone for its stamp to be
-#: trusted: a later write gives it a later modification time, whatever the file system's
-#: clock granularity (a file written just before it was read is compared by its text).
-_SETTLED_NS = 2_000_000_000
-
 #: The files the load under way has read (:func:`load_user` keeps what it loaded with
 #: them; None: no load is keeping a list).
-_READS: ContextVar[list[_Read] | None] = ContextVar("acord_bench_user_reads", default=None)
+_READS: ContextVar[list[FileRead] | None] = ContextVar("acord_bench_user_reads", default=None)
 #: What :func:`load_user` loaded, by what it was asked (the name or path, whether a path,
 #: the styles' id): the styles, the files read and the spec.
-_SPECS: OrderedDict[tuple[str, bool, int], tuple[StyleSpace, tuple[_Read, ...], UserSpec]] = (
+_SPECS: OrderedDict[tuple[str, bool, int], tuple[StyleSpace, tuple[FileRead, ...], UserSpec]] = (
     OrderedDict()
 )
 
 
-def _stamp(node: Path | Traversable) -> tuple[int, int, int, int] | None:
-    """``node``'s device, inode, size and modification time (ns); None where it is no file
-    on disk (a package in a zip) or cannot be read."""
-    if not isinstance(node, os.PathLike):
-        return None
-    try:
-        st = os.stat(node)
-    except OSError:
-        return None
-    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
-
-
 def _read(node: Path | Traversable, source: str | None, what: str) -> str:
-    """The text of a user or intent file (:func:`tomlfile.read_toml_text`), noted in the
-    list of the load under way with its stamp (taken before the read)."""
+    """The text of a user or intent file (:func:`tomlfile.read_toml_text`), noted with its
+    stamp in the list of the load under way (:mod:`.file_checks`)."""
     reads = _READS.get()
-    stamp = None if reads is None else _stamp(node)
-    text = tomlfile.read_toml_text(node, source=source, what=what)
-    if reads is not None:
-        if stamp is not None and time.time_ns() - stamp[3] < _SETTLED_NS:
-            stamp = None  # modified just now: compared by its text
-        reads.append(_Read(node, source, what, text, stamp))
-    return text
-
-
-def _unchanged(reads: tuple[_Read, ...]) -> bool:
-    """Whether every file a kept load read still holds the text it read: the same stamp (a
-    file left alone before it was read), or else the same text (one it cannot read now is
-    changed: the load runs again, and gives that file's error)."""
-    for node, source, what, text, stamp in reads:
-        if stamp is not None and _stamp(node) == stamp:
-            continue
-        try:
-            if tomlfile.read_toml_text(node, source=source, what=what) != text:
-                return False
-        except ConfigFileError:
-            return False
-    return True
+    if reads is None:
+        return tomlfile.read_toml_text(node, source=source, what=what)
+    read = read_checked(node, source, what)
+    reads.append(read)
+    return read.text
 
 
 def _stem(source: str) -> str:
@@ -263,10 +217,10 @@ def load_user(
     text = str(name_or_path)
     key = (text, isinstance(name_or_path, Path) or _is_path(text), id(styles))
     kept = _SPECS.get(key)
-    if kept is not None and kept[0] is styles and _unchanged(kept[1]):
+    if kept is not None and kept[0] is styles and unchanged(kept[1]):
         _SPECS.move_to_end(key)
         return kept[2]
-    reads: list[_Read] = []
+    reads: list[FileRead] = []
     token = _READS.set(reads)
     try:
         text, source, folder = _locate("user", name_or_path, "users", builtin_users())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 from pathlib import Path
 
@@ -182,3 +183,34 @@ def test_a_compensating_plan_rule_names_only_the_kinds_fields(tmp_path: Path) ->
     intent = load_population(f).participant(0, 0).spec.intent
     assert intent.kind == "compensating"
     assert 10.0 <= np.degrees(intent.extra_pitch) <= 20.0
+
+
+def test_a_population_file_edited_between_loads_is_read_anew(tmp_path: Path) -> None:
+    # a worker keeps a population while its file holds the same text: an edit (of the same
+    # length, at once) gives the new population and its participants; a broken file fails
+    f = tmp_path / "tiny.toml"
+    f.write_text(MINIMAL)
+    ref = f"population:{f}:0:1"
+    first = user_spec(ref)
+    assert 0.2 <= first.persona.effective_delay <= 0.3
+    assert load_population(f) is load_population(str(f))
+    f.write_text(MINIMAL.replace("low = 0.2, high = 0.3", "low = 0.4, high = 0.5"))
+    changed = user_spec(ref)
+    assert 0.4 <= changed.persona.effective_delay <= 0.5
+    f.write_text(MINIMAL.replace("low = 0.2", "low = 0.9"))
+    with pytest.raises(ConfigFileError, match="above high"):
+        user_spec(ref)
+
+
+def test_a_drawn_participant_is_kept_and_is_the_draw_itself() -> None:
+    from acord_bench.scenarios import population
+
+    ref = participant_ref("paper", 2, 5)
+    kept = population.load_participant(ref)
+    assert population.load_participant(ref) is kept
+    assert kept == load_population("paper").participant(2, 5)  # the same draw, made anew
+    other = dataclasses.replace(load_styles())  # equal styles, another object
+    assert population.load_participant(ref, other) is not kept  # other styles: drawn for them
+    for i in range(population.PARTICIPANT_CACHE_SIZE + 3):
+        population.load_participant(participant_ref("paper", 0, i))
+    assert len(population._PARTICIPANTS) <= population.PARTICIPANT_CACHE_SIZE
