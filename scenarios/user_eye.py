@@ -55,13 +55,7 @@ class Eye:
         self._low, self._high = low, high  # the style axes (physical)
         self._tilt_jnd = math.radians(persona.tilt_jnd_deg)
         self.trail = BrushTrail(TIP_MEMORY)  # where the brush has been, and the glance
-        self.next_glance = -math.inf
-        self.last_glance = math.nan
-        self.held_width = math.nan
-        self.held_tilt = math.nan
-        self.seen_style: Pair = (math.nan, math.nan)
-        self.last_measure: StrokeMeasure = NOTHING_SEEN
-        self.extra = [0.0, 0.0]  # a compensating user's extra (press m, pitch rad)
+        self._start()
         # where a glance is one compiled call: the width's JND and the press read in it too
         # (:func:`.eye_kernels.glance_read`), with the belief's tables as arrays
         self._reading: tuple[np.ndarray, ...] | None = None
@@ -113,13 +107,17 @@ class Eye:
         """The eye as :class:`Eye` makes it, in place (its trail cleared), for a new
         episode; a new :attr:`extra` list."""
         self.trail.clear()
+        self._start()
+
+    def _start(self) -> None:
+        """What the eye holds before its first glance."""
         self.next_glance = -math.inf
         self.last_glance = math.nan
         self.held_width = math.nan
         self.held_tilt = math.nan
-        self.seen_style = (math.nan, math.nan)
-        self.last_measure = NOTHING_SEEN
-        self.extra = [0.0, 0.0]
+        self.seen_style: Pair = (math.nan, math.nan)
+        self.last_measure: StrokeMeasure = NOTHING_SEEN
+        self.extra = [0.0, 0.0]  # a compensating user's extra (press m, pitch rad)
 
     def look(self, seen: Seen) -> Pair:
         """The (press, pitch) the user reads off the view (physical units; press nan while
