@@ -139,6 +139,12 @@ def _drive_kernels() -> ModuleType | None:
 #: What ``p.getJointStates`` gives for the arm's joints: per joint (angle, rate, the reaction
 #: wrench, the applied torque).
 JointStates = tuple[tuple[float, float, tuple[float, ...], float], ...]
+#: A control step's plan (:meth:`JointImpedanceDrive._plan`): its physics steps, their
+#: length, the plan's fraction of the control step at each (as a column and flat).
+_Plan = tuple[int, float, np.ndarray, np.ndarray]
+#: The compiled torques' frame for a control step (:func:`.drive_kernels.servo_frame`), and
+#: its mass matrix and plan rows (views, written each control step).
+_Frame = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 class JointImpedanceDrive:
@@ -165,11 +171,14 @@ class JointImpedanceDrive:
         self._omega = 2.0 * math.pi * dynamics.joint_bandwidth_hz
         self._kp, self._kd = self._omega**2, 2.0 * dynamics.damping_ratio * self._omega
         self._zero = [0.0] * 7
-        # dt -> (physics steps, their length, the plan's fraction of the step at each, as a
-        # column and flat)
-        self._plans: dict[float, tuple[int, float, np.ndarray, np.ndarray]] = {}
+        self._plans: dict[float, _Plan] = {}  # by dt
+        self._frames: dict[float, _Frame] = {}  # by dt, for the compiled torques
         self._time_step = math.nan  # what the client's fixedTimeStep was last set to
-        self._frame: np.ndarray | None = None  # the compiled torques' constants, once made
+        # Chosen at the first control step after the drive is made or renewed: the compiled
+        # plan gains (or None: numpy's), and the compiled torques' call with numpy's dgemv
+        # (or None: Python's).
+        self._servo: tuple[Callable[..., Sequence[float]] | None, int] | None = None
+        self._gains: ModuleType | None = None
         # the joint states the last follow() ended at; None once place() moved the arm
         self._states: JointStates | None = None
         self.cid = p.connect(p.DIRECT)
@@ -214,8 +223,37 @@ class JointImpedanceDrive:
     def renew(self) -> None:
         """Start again as a new drive would, on this client: nothing of the episodes it ran
         is left (the arm is placed at rest by :meth:`place`, the time step stays the one it
-        set, the plans depend on ``dt`` alone)."""
+        set, the plans depend on ``dt`` alone; the kernels are chosen again)."""
         self._states = None
+        self._servo = None
+
+    def _choose_kernels(self) -> None:
+        """The compiled plan gains and torques where :func:`_kernels` and
+        :func:`_drive_kernels` give them (the torques only where numpy's dgemv is found),
+        each called straight (:func:`.drive_kernels.direct`)."""
+        self._gains = _kernels()
+        compiled = _drive_kernels()
+        dgemv = (compiled.numpy_dgemv() or 0) if compiled is not None else 0
+        if compiled is None or not dgemv:
+            self._servo = (None, 0)
+            return
+        frame = compiled.servo_frame(self._kp, self._kd, self._lows, self._highs, 1)
+        call = compiled.direct(compiled.servo_torques, *self._zero, *self._zero, frame, 0, dgemv)
+        self._servo = (call, dgemv)
+
+    def _plan(self, dt: float) -> _Plan:
+        """A control step of ``dt``: its physics steps, their length and the plan's fraction
+        of the step at each (as a column and flat)."""
+        n = self.dynamics.substeps(dt)
+        fractions = np.arange(1, n + 1, dtype=float) / n
+        return n, dt / n, fractions[:, None], fractions
+
+    def _frame(self, n: int) -> _Frame:
+        """The compiled torques' frame for ``n`` physics steps, its mass matrix and rows."""
+        compiled = _drive_kernels()
+        assert compiled is not None  # the compiled torques were chosen
+        frame = compiled.servo_frame(self._kp, self._kd, self._lows, self._highs, n)
+        return frame, compiled.mass_of(frame), compiled.planned_of(frame)
 
     def place(self, q: Sequence[float]) -> None:
         """Put the arm at joint angles ``q``, at rest."""
@@ -248,11 +286,12 @@ class JointImpedanceDrive:
         (:mod:`.drive_kernels`, calling numpy's own BLAS routine for the product, where it
         gives numpy's bits); the same bits."""
         cid, body, joints = self.cid, self.body, self._joints
+        if self._servo is None:
+            self._choose_kernels()
+        servo, dgemv = self._servo or (None, 0)
         plan = self._plans.get(dt)
         if plan is None:
-            n = self.dynamics.substeps(dt)
-            fractions = np.arange(1, n + 1, dtype=float) / n
-            plan = self._plans[dt] = (n, dt / n, fractions[:, None], fractions)
+            plan = self._plans[dt] = self._plan(dt)
         n, h, fractions, flat = plan
         if h != self._time_step:  # the drive's client is its own: set once, kept
             p.setPhysicsEngineParameter(fixedTimeStep=h, physicsClientId=cid)
@@ -264,21 +303,32 @@ class JointImpedanceDrive:
         q = [state[0] for state in states]
         # Gravity and the mass matrix once per control step: over 50 ms the arm moves a few
         # milliradians, and the servo's own feedback absorbs what that changes.
-        gravity = np.array(
-            p.calculateInverseDynamics(body, q, self._zero, self._zero, physicsClientId=cid)
-        )
-        mass = np.array(p.calculateMassMatrix(body, q, physicsClientId=cid))
+        gravity = p.calculateInverseDynamics(body, q, self._zero, self._zero, physicsClientId=cid)
+        matrix = p.calculateMassMatrix(body, q, physicsClientId=cid)
         kp, kd = self._kp, self._kd
         # tau_i = g + M (kp (q_plan_i - q) + kd (qd_plan - qd)): the plan's part of every
         # physics step at once, so each step only subtracts M (kp q + kd qd).
         start, end = np.array(q_from, dtype=float), np.array(q_to, dtype=float)
-        kernels = _kernels()
+        kernels = self._gains
         if kernels is not None:
             terms = kernels.plan_gains(start, end, flat, kp, kd, dt)
         else:
             step = end - start
             terms = kp * (start + fractions * step) + kd * (step / dt)
-        planned = terms @ mass.T + gravity
+        rows: list[list[float]] = []
+        frame = None
+        if servo is not None:
+            # Into the compiled call's frame: the numbers numpy's new arrays would hold.
+            made = self._frames.get(dt)
+            if made is None:
+                made = self._frames[dt] = self._frame(n)
+            frame, mass, planned = made
+            mass[:] = matrix
+            np.add(np.matmul(terms, mass.T, out=planned), gravity, out=planned)
+        else:
+            mass = np.array(matrix)
+            rows = (terms @ mass.T + np.array(gravity)).tolist()
+        dot = mass.dot
         tip, tuft, paper_top = self.tip_link, self.force_link, self.paper_top
         # brush_force's constants: the normal force's stiffness and the friction's gain.
         stiffness = self.dynamics.tuft_stiffness
@@ -288,17 +338,7 @@ class JointImpedanceDrive:
         set_torques, push = p.setJointMotorControlArray, p.applyExternalForce
         step_simulation = p.stepSimulation
         torque, world_frame = p.TORQUE_CONTROL, p.WORLD_FRAME
-        # The compiled torques where numba is and numpy's BLAS routine is found (0 else).
-        compiled = _drive_kernels()
-        dgemv = (compiled.numpy_dgemv() or 0) if compiled is not None else 0
-        servo_torques = frame = None
-        if compiled is not None and dgemv:
-            servo_torques = compiled.servo_torques
-            if self._frame is None:
-                self._frame = compiled.servo_frame(kp, kd, self._lows, self._highs)
-            frame = self._frame
-        rows = planned.tolist() if servo_torques is None else []
-        dot, unused = mass.dot, self._zero
+        unused = self._zero
         # The five PyBullet calls of a physics step take their arguments by position, the
         # client id last: keyword parsing cost 0.2-0.5 us a call (PyBullet's argument
         # lists: getJointStates(body, joints, client), setJointMotorControlArray(body,
@@ -307,9 +347,7 @@ class JointImpedanceDrive:
         # getLinkState(body, link, computeLinkVelocity, computeForwardKinematics, client);
         # applyExternalForce(body, link, force, position, flags, client); stepSimulation(client)).
         for i in range(n):
-            if servo_torques is None:
-                forces = self._torques_numpy(states, rows[i], dot)
-            else:
+            if servo is not None:
                 # The fourteen floats straight to one compiled call: the same bits as the
                 # Python arithmetic (:mod:`.drive_kernels`).
                 (
@@ -321,10 +359,11 @@ class JointImpedanceDrive:
                     (a5, b5, _, _),
                     (a6, b6, _, _),
                 ) = states
-                forces = servo_torques(
-                    a0, b0, a1, b1, a2, b2, a3, b3, a4, b4, a5, b5, a6, b6,
-                    mass, planned, i, frame, dgemv,
+                forces = servo(
+                    a0, b0, a1, b1, a2, b2, a3, b3, a4, b4, a5, b5, a6, b6, frame, i, dgemv
                 )  # fmt: skip
+            else:
+                forces = self._torques_numpy(states, rows[i], dot)
             set_torques(body, joints, torque, unused, unused, forces, unused, unused, cid)
             # The paper's force on the tip, for the next physics step (PyBullet clears
             # external forces after each): brush_force, written out.

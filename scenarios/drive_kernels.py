@@ -35,26 +35,30 @@ from typing import Any, cast
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import njit, typeof, types
 from numba.extending import intrinsic
 
 from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
 
 __all__ = [
-    "FRAME_SIZE",
     "JOINTS",
+    "direct",
+    "mass_of",
     "matvec",
     "numpy_dgemv",
     "openblas_dgemv",
+    "planned_of",
     "servo_frame",
     "servo_torques",
 ]
 
 #: The arm's joints: :func:`servo_torques` takes and gives seven.
 JOINTS = 7
-#: Where :func:`servo_torques`'s scratch starts in its frame, and the frame's size.
+#: Where :func:`servo_torques`'s scratch starts in its frame, then its mass matrix and its
+#: plan's rows (each at a multiple of eight floats, 64 bytes).
 _WORK = 2 + 2 * JOINTS
-FRAME_SIZE = _WORK + 2 * JOINTS
+_MASS = 32
+_PLANNED = 88
 #: The CBLAS enumerations numpy passes: row-major storage, no transpose.
 _ROW_MAJOR, _NO_TRANS = 101, 111
 #: The 64-bit-integer CBLAS ``dgemv`` of the OpenBLAS builds numpy's wheels bundle, by the
@@ -155,17 +159,15 @@ def servo_torques(
     v5: float,
     q6: float,
     v6: float,
-    mass: np.ndarray,
-    planned: np.ndarray,
-    i: int,
     frame: np.ndarray,
+    i: int,
     dgemv: int,
 ) -> tuple[float, float, float, float, float, float, float]:
     """Physics step ``i``'s joint torques from the joint angles ``q*`` and rates ``v*``:
     ``planned[i] - mass.dot(kp q + kd v)`` clipped to the efforts, each as the drive's
-    Python computes it. ``mass`` is the C-contiguous (7, 7) mass matrix, ``frame`` the
-    drive's :data:`FRAME_SIZE` floats (:func:`servo_frame`: the gains, the clip, then
-    scratch for the gains and their product), ``dgemv`` :func:`numpy_dgemv`'s address."""
+    Python computes it. ``frame`` is the drive's one array (:func:`servo_frame`: the gains,
+    the clip, scratch for the gains and their product, the (7, 7) mass matrix and the plan's
+    rows, :func:`mass_of` and :func:`planned_of`), ``dgemv`` :func:`numpy_dgemv`'s address."""
     kp, kd = frame[0], frame[1]
     work = frame[_WORK:]
     work[0] = kp * q0 + kd * v0
@@ -175,30 +177,59 @@ def servo_torques(
     work[4] = kp * q4 + kd * v4
     work[5] = kp * q5 + kd * v5
     work[6] = kp * q6 + kd * v6
-    _dgemv(dgemv, 7, mass.ctypes.data, work.ctypes.data, work[7:].ctypes.data)
+    _dgemv(dgemv, 7, frame[_MASS:].ctypes.data, work.ctypes.data, work[7:].ctypes.data)
+    row = frame[_PLANNED + JOINTS * i :]
     return (
-        _clip(planned[i, 0] - work[7], frame[2], frame[9]),
-        _clip(planned[i, 1] - work[8], frame[3], frame[10]),
-        _clip(planned[i, 2] - work[9], frame[4], frame[11]),
-        _clip(planned[i, 3] - work[10], frame[5], frame[12]),
-        _clip(planned[i, 4] - work[11], frame[6], frame[13]),
-        _clip(planned[i, 5] - work[12], frame[7], frame[14]),
-        _clip(planned[i, 6] - work[13], frame[8], frame[15]),
+        _clip(row[0] - work[7], frame[2], frame[9]),
+        _clip(row[1] - work[8], frame[3], frame[10]),
+        _clip(row[2] - work[9], frame[4], frame[11]),
+        _clip(row[3] - work[10], frame[5], frame[12]),
+        _clip(row[4] - work[11], frame[6], frame[13]),
+        _clip(row[5] - work[12], frame[7], frame[14]),
+        _clip(row[6] - work[13], frame[8], frame[15]),
     )
 
 
-def servo_frame(kp: float, kd: float, lows: Sequence[float], highs: Sequence[float]) -> np.ndarray:
-    """The constants :func:`servo_torques` reads, in one array (one argument of the call,
-    not four): ``kp``, ``kd``, the seven lows and the seven highs of the clip, then room
-    for the gains and their product."""
+def servo_frame(
+    kp: float, kd: float, lows: Sequence[float], highs: Sequence[float], steps: int
+) -> np.ndarray:
+    """The one array :func:`servo_torques` reads (one argument of the call, not five):
+    ``kp``, ``kd``, the seven lows and the seven highs of the clip, room for the gains and
+    their product, then for the mass matrix (:func:`mass_of`) and for ``steps`` rows of the
+    plan (:func:`planned_of`), each at a multiple of 64 bytes from the array's start."""
     if not len(lows) == len(highs) == JOINTS:
         raise ValueError(
             f"the clip needs {JOINTS} lows and highs, got {len(lows)} and {len(highs)}"
         )
-    frame = np.zeros(FRAME_SIZE)
+    if steps < 1:
+        raise ValueError(f"the plan needs at least one physics step, got {steps}")
+    frame = np.zeros(_PLANNED + JOINTS * steps)
     frame[0], frame[1] = kp, kd
     frame[2 : 2 + JOINTS], frame[2 + JOINTS : _WORK] = lows, highs
     return frame
+
+
+def mass_of(frame: np.ndarray) -> np.ndarray:
+    """The (7, 7) C-contiguous mass matrix in a :func:`servo_frame` (a view: write it)."""
+    return frame[_MASS : _MASS + JOINTS * JOINTS].reshape(JOINTS, JOINTS)
+
+
+def planned_of(frame: np.ndarray) -> np.ndarray:
+    """The plan's rows in a :func:`servo_frame`, one a physics step (a view: write it)."""
+    return frame[_PLANNED:].reshape(-1, JOINTS)
+
+
+def direct(dispatcher: Any, *args: Any) -> Callable[..., Any]:
+    """``dispatcher``'s compiled function for the types of ``args``, to be called without
+    the dispatcher's look at every argument's type: the entry point numba keeps for those
+    types once ``dispatcher(*args)`` compiled or loaded it. Only for calls whose arguments
+    always have those types (no check is made: an array of another dtype or layout would be
+    read wrongly). The dispatcher itself where numba keeps no such entry point."""
+    dispatcher(*args)
+    overloads = getattr(dispatcher, "overloads", {})
+    made = overloads.get(tuple(typeof(a) for a in args))
+    entry = getattr(made, "entry_point", None)
+    return entry if callable(entry) else dispatcher
 
 
 @cache

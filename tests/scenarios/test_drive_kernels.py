@@ -124,7 +124,70 @@ def test_the_compiled_torques_are_the_pythons(
     with np.errstate(over="ignore", invalid="ignore"):  # a wild joint may overflow
         want = drive._torques_numpy(states, plan.tolist()[row], m.dot)
     flat = [v for pair in zip(angles, rates) for v in pair]
-    frame = kernels.servo_frame(drive._kp, drive._kd, drive._lows, drive._highs)
-    got = kernels.servo_torques(*flat, m, plan, row, frame, dgemv)
+    frame = kernels.servo_frame(drive._kp, drive._kd, drive._lows, drive._highs, 2)
+    kernels.mass_of(frame)[:] = m
+    kernels.planned_of(frame)[:] = plan
+    got = kernels.servo_torques(*flat, frame, row, dgemv)
     assert len(got) == 7
     assert np.array(got).tobytes() == np.array(want).tobytes()
+    # and called straight, as the drive calls it
+    straight = kernels.direct(kernels.servo_torques, *flat, frame, row, dgemv)
+    assert straight is not kernels.servo_torques
+    assert np.array(straight(*flat, frame, row, dgemv)).tobytes() == np.array(want).tobytes()
+
+
+def test_the_frame_holds_the_mass_matrix_and_the_plan_where_the_torques_read_them(
+    kernels: ModuleType,
+) -> None:
+    frame = kernels.servo_frame(4.0, 2.0, [-1.0] * 7, [1.0] * 7, 3)
+    mass, planned = kernels.mass_of(frame), kernels.planned_of(frame)
+    assert mass.shape == (7, 7) and planned.shape == (3, 7)
+    assert mass.flags.c_contiguous and planned.flags.c_contiguous
+    assert np.shares_memory(mass, frame) and np.shares_memory(planned, frame)
+    assert not np.shares_memory(mass, planned)
+    # each at a multiple of 64 bytes from the frame's start, past the constants and scratch
+    for view in (mass, planned):
+        offset = view.__array_interface__["data"][0] - frame.__array_interface__["data"][0]
+        assert offset % 64 == 0 and offset >= 30 * 8
+    # a zero state: the torque is the plan's row, clipped at the efforts
+    mass[:] = np.eye(7)
+    planned[:] = [[0.5, -2.0, 0.0, 0.25, 3.0, -0.75, 1.0]] * 3
+    dgemv = kernels.numpy_dgemv()
+    if dgemv is None:
+        pytest.skip("numpy bundles no OpenBLAS here")
+    got = kernels.servo_torques(*[0.0] * 14, frame, 2, dgemv)
+    assert got == (0.5, -1.0, 0.0, 0.25, 1.0, -0.75, 1.0)
+
+
+def test_a_bad_frame_is_refused_by_what_is_wrong(kernels: ModuleType) -> None:
+    with pytest.raises(ValueError, match="7 lows and highs, got 6 and 7"):
+        kernels.servo_frame(1.0, 1.0, [-1.0] * 6, [1.0] * 7, 12)
+    with pytest.raises(ValueError, match="at least one physics step, got 0"):
+        kernels.servo_frame(1.0, 1.0, [-1.0] * 7, [1.0] * 7, 0)
+
+
+def test_a_direct_call_is_the_dispatchers_for_those_types_else_the_dispatcher(
+    kernels: ModuleType,
+) -> None:
+    """The straight call gives what the dispatcher gives; where numba keeps no entry
+    point (an object that only looks like a dispatcher), the dispatcher itself."""
+    frame = kernels.servo_frame(4.0, 2.0, [-9.0] * 7, [9.0] * 7, 1)
+    kernels.mass_of(frame)[:] = np.arange(49.0).reshape(7, 7) / 49.0
+    kernels.planned_of(frame)[:] = np.linspace(-1.0, 1.0, 7)
+    dgemv = kernels.numpy_dgemv() or 0
+    if not dgemv:
+        pytest.skip("numpy bundles no OpenBLAS here")
+    args = (*np.linspace(-0.5, 0.5, 14).tolist(), frame, 0, dgemv)
+    straight = kernels.direct(kernels.servo_torques, *args)
+    assert straight(*args) == kernels.servo_torques(*args)
+
+    calls: list[tuple[float, ...]] = []
+
+    class Plain:
+        def __call__(self, *given: float) -> float:
+            calls.append(given)
+            return sum(given)
+
+    plain = Plain()
+    assert kernels.direct(plain, 1.0, 2.0) is plain
+    assert calls == [(1.0, 2.0)]  # called once, as a dispatcher would compile on its call
