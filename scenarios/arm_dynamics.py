@@ -142,9 +142,10 @@ JointStates = tuple[tuple[float, float, tuple[float, ...], float], ...]
 #: A control step's plan (:meth:`JointImpedanceDrive._plan`): its physics steps, their
 #: length, the plan's fraction of the control step at each (as a column and flat).
 _Plan = tuple[int, float, np.ndarray, np.ndarray]
-#: The compiled torques' frame for a control step (:func:`.drive_kernels.servo_frame`), and
-#: its mass matrix and plan rows (views, written each control step).
-_Frame = tuple[np.ndarray, np.ndarray, np.ndarray]
+#: The compiled torques' frame for a control step (:func:`.drive_kernels.servo_frame`), its
+#: mass matrix and plan rows (views, written each control step), and the compiled plan
+#: rows' call with numpy's dgemm (None and 0 where it would not give numpy's bits).
+_Frame = tuple[np.ndarray, np.ndarray, np.ndarray, Callable[..., None] | None, int]
 
 
 class JointImpedanceDrive:
@@ -249,11 +250,35 @@ class JointImpedanceDrive:
         return n, dt / n, fractions[:, None], fractions
 
     def _frame(self, n: int) -> _Frame:
-        """The compiled torques' frame for ``n`` physics steps, its mass matrix and rows."""
+        """The compiled torques' frame for ``n`` physics steps, its mass matrix and rows,
+        and the compiled plan rows called straight with numpy's dgemm where it gives
+        numpy's bits for ``n`` (else None and 0)."""
         compiled = _drive_kernels()
         assert compiled is not None  # the compiled torques were chosen
         frame = compiled.servo_frame(self._kp, self._kd, self._lows, self._highs, n)
-        return frame, compiled.mass_of(frame), compiled.planned_of(frame)
+        dgemm = compiled.numpy_dgemm(n) or 0
+        plan_rows = None
+        if dgemm:
+            zeros = [0.0] * 21
+            plan_rows = compiled.direct(compiled.plan_rows, *zeros, 0.05, frame, n, dgemm)
+        return frame, compiled.mass_of(frame), compiled.planned_of(frame, n), plan_rows, dgemm
+
+    def _terms(
+        self,
+        q_from: Sequence[float],
+        q_to: Sequence[float],
+        fractions: np.ndarray,
+        flat: np.ndarray,
+        dt: float,
+    ) -> np.ndarray:
+        """The plan's gains at every physics step: compiled where :func:`_kernels` gives
+        them, else numpy's (the same bits)."""
+        kp, kd = self._kp, self._kd
+        start, end = np.array(q_from, dtype=float), np.array(q_to, dtype=float)
+        if self._gains is not None:
+            return self._gains.plan_gains(start, end, flat, kp, kd, dt)
+        step = end - start
+        return kp * (start + fractions * step) + kd * (step / dt)
 
     def place(self, q: Sequence[float]) -> None:
         """Put the arm at joint angles ``q``, at rest."""
@@ -305,16 +330,8 @@ class JointImpedanceDrive:
         # milliradians, and the servo's own feedback absorbs what that changes.
         gravity = p.calculateInverseDynamics(body, q, self._zero, self._zero, physicsClientId=cid)
         matrix = p.calculateMassMatrix(body, q, physicsClientId=cid)
-        kp, kd = self._kp, self._kd
         # tau_i = g + M (kp (q_plan_i - q) + kd (qd_plan - qd)): the plan's part of every
         # physics step at once, so each step only subtracts M (kp q + kd qd).
-        start, end = np.array(q_from, dtype=float), np.array(q_to, dtype=float)
-        kernels = self._gains
-        if kernels is not None:
-            terms = kernels.plan_gains(start, end, flat, kp, kd, dt)
-        else:
-            step = end - start
-            terms = kp * (start + fractions * step) + kd * (step / dt)
         rows: list[list[float]] = []
         frame = None
         if servo is not None:
@@ -322,11 +339,16 @@ class JointImpedanceDrive:
             made = self._frames.get(dt)
             if made is None:
                 made = self._frames[dt] = self._frame(n)
-            frame, mass, planned = made
+            frame, mass, planned, plan_rows, dgemm = made
             mass[:] = matrix
-            np.add(np.matmul(terms, mass.T, out=planned), gravity, out=planned)
+            if plan_rows is not None:  # the gains, numpy's product and the sum, compiled
+                plan_rows(*q_from, *q_to, *gravity, dt, frame, n, dgemm)
+            else:
+                terms = self._terms(q_from, q_to, fractions, flat, dt)
+                np.add(np.matmul(terms, mass.T, out=planned), gravity, out=planned)
         else:
             mass = np.array(matrix)
+            terms = self._terms(q_from, q_to, fractions, flat, dt)
             rows = (terms @ mass.T + np.array(gravity)).tolist()
         dot = mass.dot
         tip, tuft, paper_top = self.tip_link, self.force_link, self.paper_top

@@ -45,8 +45,12 @@ __all__ = [
     "direct",
     "mass_of",
     "matvec",
+    "numpy_dgemm",
     "numpy_dgemv",
+    "openblas_dgemm",
     "openblas_dgemv",
+    "plan_reference",
+    "plan_rows",
     "planned_of",
     "servo_frame",
     "servo_torques",
@@ -59,11 +63,13 @@ JOINTS = 7
 _WORK = 2 + 2 * JOINTS
 _MASS = 32
 _PLANNED = 88
-#: The CBLAS enumerations numpy passes: row-major storage, no transpose.
-_ROW_MAJOR, _NO_TRANS = 101, 111
-#: The 64-bit-integer CBLAS ``dgemv`` of the OpenBLAS builds numpy's wheels bundle, by the
-#: names those builds give it (numpy 2's ``scipy_openblas64_``, numpy 1's ``openblas64_``).
+#: The CBLAS enumerations numpy passes: row-major storage, no transpose, transpose.
+_ROW_MAJOR, _NO_TRANS, _TRANS = 101, 111, 112
+#: The 64-bit-integer CBLAS ``dgemv`` and ``dgemm`` of the OpenBLAS builds numpy's wheels
+#: bundle, by the names those builds give them (numpy 2's ``scipy_openblas64_``, numpy 1's
+#: ``openblas64_``).
 _DGEMV_NAMES = ("scipy_cblas_dgemv64_", "cblas_dgemv64_")
+_DGEMM_NAMES = ("scipy_cblas_dgemm64_", "cblas_dgemm64_")
 
 #: How numba's intrinsics emit their code: (target context, IR builder, signature, args).
 Codegen = Callable[[Any, ir.IRBuilder, object, Any], Any]
@@ -74,13 +80,23 @@ def openblas_dgemv() -> int | None:
     """The address of the 64-bit-integer ``cblas_dgemv`` in the OpenBLAS that numpy's wheel
     bundles (``numpy.libs`` beside the package), or None where there is none by those names
     (a numpy built against another BLAS)."""
+    return _openblas_function(_DGEMV_NAMES)
+
+
+@cache
+def openblas_dgemm() -> int | None:
+    """:func:`openblas_dgemv`'s for the 64-bit-integer ``cblas_dgemm``."""
+    return _openblas_function(_DGEMM_NAMES)
+
+
+def _openblas_function(names: tuple[str, ...]) -> int | None:
     folder = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
     for path in sorted(glob.glob(os.path.join(folder, "lib*openblas*.so*"))):
         try:
             library = ctypes.CDLL(path)  # loaded already by numpy: the same handle
         except OSError:
             continue
-        for name in _DGEMV_NAMES:
+        for name in names:
             function = getattr(library, name, None)
             if function is not None:
                 return int(ctypes.cast(function, ctypes.c_void_p).value or 0) or None
@@ -128,6 +144,50 @@ def _dgemv_typed(
 
 
 _dgemv = cast("Callable[[int, int, int, int, int], None]", intrinsic(_dgemv_typed))
+
+
+def _dgemm_typed(
+    typingctx: object, function: object, m: object, n: object, a: object, b: object, c: object
+) -> tuple[object, Codegen]:
+    """``c = a b^T`` for the C-contiguous float64 ``m`` x ``n`` ``a`` and ``n`` x ``n``
+    ``b`` at those addresses, by the CBLAS ``dgemm`` at ``function`` called as numpy's
+    ``matmul`` calls it for ``a @ b.T`` (row-major, ``a`` as it is, ``b`` transposed)."""
+    sig = types.void(types.int64, types.int64, types.int64, types.intp, types.intp, types.intp)
+
+    def codegen(context: Any, builder: ir.IRBuilder, signature: object, args: Any) -> Any:
+        fn_address, rows, size, pa, pb, pc = args
+        byte_ptr = ir.IntType(8).as_pointer()
+        i32, i64, f64 = ir.IntType(32), ir.IntType(64), ir.DoubleType()
+        fnty = ir.FunctionType(
+            ir.VoidType(),
+            [i32, i32, i32, i64, i64, i64, f64, byte_ptr, i64, byte_ptr, i64, f64, byte_ptr, i64],
+        )
+        fn = builder.inttoptr(fn_address, fnty.as_pointer())
+        builder.call(
+            fn,
+            [
+                ir.Constant(i32, _ROW_MAJOR),
+                ir.Constant(i32, _NO_TRANS),
+                ir.Constant(i32, _TRANS),
+                rows,
+                size,
+                size,
+                ir.Constant(f64, 1.0),
+                builder.inttoptr(pa, byte_ptr),
+                size,
+                builder.inttoptr(pb, byte_ptr),
+                size,
+                ir.Constant(f64, 0.0),
+                builder.inttoptr(pc, byte_ptr),
+                size,
+            ],
+        )
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+_dgemm = cast("Callable[[int, int, int, int, int, int], None]", intrinsic(_dgemm_typed))
 
 
 @njit(cache=True, nogil=True)
@@ -193,19 +253,23 @@ def servo_torques(
 def servo_frame(
     kp: float, kd: float, lows: Sequence[float], highs: Sequence[float], steps: int
 ) -> np.ndarray:
-    """The one array :func:`servo_torques` reads (one argument of the call, not five):
-    ``kp``, ``kd``, the seven lows and the seven highs of the clip, room for the gains and
-    their product, then for the mass matrix (:func:`mass_of`) and for ``steps`` rows of the
-    plan (:func:`planned_of`), each at a multiple of 64 bytes from the array's start."""
+    """The one array :func:`servo_torques` and :func:`plan_rows` read (one argument of the
+    call, not five): ``kp``, ``kd``, the seven lows and the seven highs of the clip, room
+    for the gains and their product, then for the mass matrix (:func:`mass_of`), for
+    ``steps`` rows of the plan (:func:`planned_of`), for their gains, and the plan's fraction
+    of the control step at each physics step (``np.arange(1, steps + 1) / steps``); each
+    part at a multiple of 64 bytes from the array's start."""
     if not len(lows) == len(highs) == JOINTS:
         raise ValueError(
             f"the clip needs {JOINTS} lows and highs, got {len(lows)} and {len(highs)}"
         )
     if steps < 1:
         raise ValueError(f"the plan needs at least one physics step, got {steps}")
-    frame = np.zeros(_PLANNED + JOINTS * steps)
+    span = _span(steps)
+    frame = np.zeros(_PLANNED + 2 * span + steps)
     frame[0], frame[1] = kp, kd
     frame[2 : 2 + JOINTS], frame[2 + JOINTS : _WORK] = lows, highs
+    frame[_PLANNED + 2 * span :] = np.arange(1, steps + 1, dtype=float) / steps
     return frame
 
 
@@ -214,9 +278,113 @@ def mass_of(frame: np.ndarray) -> np.ndarray:
     return frame[_MASS : _MASS + JOINTS * JOINTS].reshape(JOINTS, JOINTS)
 
 
-def planned_of(frame: np.ndarray) -> np.ndarray:
-    """The plan's rows in a :func:`servo_frame`, one a physics step (a view: write it)."""
-    return frame[_PLANNED:].reshape(-1, JOINTS)
+def planned_of(frame: np.ndarray, steps: int) -> np.ndarray:
+    """The plan's ``steps`` rows in a :func:`servo_frame` made for ``steps``, one a physics
+    step (a view: write it, or let :func:`plan_rows` write it)."""
+    return frame[_PLANNED : _PLANNED + JOINTS * steps].reshape(steps, JOINTS)
+
+
+@njit(cache=True, nogil=True)
+def _span(steps: int) -> int:
+    """The floats a frame keeps for ``steps`` rows of seven: a multiple of eight."""
+    return (JOINTS * steps + 7) // 8 * 8
+
+
+@njit(cache=True, nogil=True)
+def plan_rows(
+    s0: float,
+    s1: float,
+    s2: float,
+    s3: float,
+    s4: float,
+    s5: float,
+    s6: float,
+    e0: float,
+    e1: float,
+    e2: float,
+    e3: float,
+    e4: float,
+    e5: float,
+    e6: float,
+    g0: float,
+    g1: float,
+    g2: float,
+    g3: float,
+    g4: float,
+    g5: float,
+    g6: float,
+    dt: float,
+    frame: np.ndarray,
+    steps: int,
+    dgemm: int,
+) -> None:
+    """The plan's rows of a control step of ``dt`` from joint angles ``s*`` to ``e*`` under
+    gravity's torques ``g*``, into ``frame``'s (:func:`planned_of`; its mass matrix written
+    first): ``(kp * (start + fractions[:, None] * step) + kd * (step / dt)) @ mass.T +
+    gravity``, each operation numpy's (the gains as :func:`.arm_kernels.plan_gains` makes
+    them, the product by the ``dgemm`` at ``dgemm`` called as numpy's ``matmul`` calls it,
+    :func:`numpy_dgemm`'s address, then the sum)."""
+    kp, kd = frame[0], frame[1]
+    span = _span(steps)
+    planned = frame[_PLANNED:]
+    terms = frame[_PLANNED + span :]
+    fractions = frame[_PLANNED + 2 * span :]
+    start = (s0, s1, s2, s3, s4, s5, s6)
+    end = (e0, e1, e2, e3, e4, e5, e6)
+    gravity = (g0, g1, g2, g3, g4, g5, g6)
+    for j in range(JOINTS):
+        step = end[j] - start[j]
+        rate = kd * (step / dt)
+        for i in range(steps):
+            terms[JOINTS * i + j] = kp * (start[j] + fractions[i] * step) + rate
+    mass = frame[_MASS:]
+    _dgemm(dgemm, steps, JOINTS, terms.ctypes.data, mass.ctypes.data, planned.ctypes.data)
+    for i in range(steps):
+        for j in range(JOINTS):
+            planned[JOINTS * i + j] = planned[JOINTS * i + j] + gravity[j]
+
+
+def plan_reference(
+    start: np.ndarray,
+    end: np.ndarray,
+    gravity: np.ndarray,
+    mass: np.ndarray,
+    kp: float,
+    kd: float,
+    dt: float,
+    steps: int,
+) -> np.ndarray:
+    """numpy's plan rows, as the drive makes them without :func:`plan_rows`."""
+    fractions = (np.arange(1, steps + 1, dtype=float) / steps)[:, None]
+    step = end - start
+    return (kp * (start + fractions * step) + kd * (step / dt)) @ mass.T + gravity
+
+
+@cache
+def numpy_dgemm(steps: int) -> int | None:
+    """:func:`openblas_dgemm`'s address where :func:`plan_rows` gives
+    :func:`plan_reference`'s bits for ``steps`` physics steps a control step, on seeded
+    inputs at scales from 1e-3 to 1e3 (checked once per process and ``steps``); else None."""
+    function = openblas_dgemm()
+    if function is None or steps < 1:
+        return None
+    rows = cast("Callable[..., None]", plan_rows)  # its arguments spread from arrays below
+    rng = np.random.default_rng(20261225)
+    for scale in (1e-3, 1.0, 1e3):
+        for _ in range(8):
+            kp, kd = 10.0 ** rng.uniform(0.0, 4.0), 10.0 ** rng.uniform(0.0, 2.0)
+            frame = servo_frame(kp, kd, [-1.0] * JOINTS, [1.0] * JOINTS, steps)
+            mass = mass_of(frame)
+            mass[:] = rng.normal(0.0, scale, (JOINTS, JOINTS))
+            start, end = rng.normal(0.0, 1.0, (2, JOINTS))
+            gravity = rng.normal(0.0, scale, JOINTS)
+            dt = 10.0 ** rng.uniform(-3.0, -1.0)
+            args = (*start.tolist(), *end.tolist(), *gravity.tolist(), dt)
+            rows(*args, frame, steps, function)
+            want = plan_reference(start, end, gravity, mass, kp, kd, dt, steps)
+            if planned_of(frame, steps).tobytes() != want.tobytes():
+                return None
+    return function
 
 
 def direct(dispatcher: Any, *args: Any) -> Callable[..., Any]:

@@ -126,7 +126,7 @@ def test_the_compiled_torques_are_the_pythons(
     flat = [v for pair in zip(angles, rates) for v in pair]
     frame = kernels.servo_frame(drive._kp, drive._kd, drive._lows, drive._highs, 2)
     kernels.mass_of(frame)[:] = m
-    kernels.planned_of(frame)[:] = plan
+    kernels.planned_of(frame, 2)[:] = plan
     got = kernels.servo_torques(*flat, frame, row, dgemv)
     assert len(got) == 7
     assert np.array(got).tobytes() == np.array(want).tobytes()
@@ -140,7 +140,7 @@ def test_the_frame_holds_the_mass_matrix_and_the_plan_where_the_torques_read_the
     kernels: ModuleType,
 ) -> None:
     frame = kernels.servo_frame(4.0, 2.0, [-1.0] * 7, [1.0] * 7, 3)
-    mass, planned = kernels.mass_of(frame), kernels.planned_of(frame)
+    mass, planned = kernels.mass_of(frame), kernels.planned_of(frame, 3)
     assert mass.shape == (7, 7) and planned.shape == (3, 7)
     assert mass.flags.c_contiguous and planned.flags.c_contiguous
     assert np.shares_memory(mass, frame) and np.shares_memory(planned, frame)
@@ -173,7 +173,7 @@ def test_a_direct_call_is_the_dispatchers_for_those_types_else_the_dispatcher(
     point (an object that only looks like a dispatcher), the dispatcher itself."""
     frame = kernels.servo_frame(4.0, 2.0, [-9.0] * 7, [9.0] * 7, 1)
     kernels.mass_of(frame)[:] = np.arange(49.0).reshape(7, 7) / 49.0
-    kernels.planned_of(frame)[:] = np.linspace(-1.0, 1.0, 7)
+    kernels.planned_of(frame, 1)[:] = np.linspace(-1.0, 1.0, 7)
     dgemv = kernels.numpy_dgemv() or 0
     if not dgemv:
         pytest.skip("numpy bundles no OpenBLAS here")
@@ -191,3 +191,78 @@ def test_a_direct_call_is_the_dispatchers_for_those_types_else_the_dispatcher(
     plain = Plain()
     assert kernels.direct(plain, 1.0, 2.0) is plain
     assert calls == [(1.0, 2.0)]  # called once, as a dispatcher would compile on its call
+
+
+@pytest.fixture(scope="module")
+def dgemm(kernels: ModuleType) -> int:
+    function = kernels.numpy_dgemm(12)
+    if function is None:
+        pytest.skip("numpy bundles no OpenBLAS dgemm giving its matmul's bits here")
+    return function
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    start=st.lists(st.floats(-4.0, 4.0), min_size=7, max_size=7),
+    end=st.lists(st.floats(-4.0, 4.0), min_size=7, max_size=7),
+    gravity=st.lists(st.floats(-50.0, 50.0), min_size=7, max_size=7),
+    mass=st.lists(st.floats(-5.0, 5.0), min_size=49, max_size=49),
+    steps=st.integers(2, 40),
+    kp=st.floats(1.0, 1e5),
+    kd=st.floats(0.0, 1e3),
+    dt=st.floats(1e-3, 0.2),
+)
+def test_the_compiled_plan_rows_are_numpys(
+    kernels: ModuleType,
+    dgemm: int,
+    start: list[float],
+    end: list[float],
+    gravity: list[float],
+    mass: list[float],
+    steps: int,
+    kp: float,
+    kd: float,
+    dt: float,
+) -> None:
+    """Any plan, gravity and mass matrix, two to forty physics steps a control step: the
+    rows :func:`plan_rows` writes are numpy's, bit for bit, and nothing else in the frame
+    but its scratch changes."""
+    if kernels.numpy_dgemm(steps) != dgemm:
+        pytest.skip(f"numpy's matmul is not this dgemm for {steps} steps")
+    frame = kernels.servo_frame(kp, kd, [-1.0] * 7, [1.0] * 7, steps)
+    m = kernels.mass_of(frame)
+    m[:] = np.array(mass).reshape(7, 7)
+    before = frame.copy()
+    kernels.plan_rows(*start, *end, *gravity, dt, frame, steps, dgemm)
+    want = kernels.plan_reference(
+        np.array(start), np.array(end), np.array(gravity), m, kp, kd, dt, steps
+    )
+    assert kernels.planned_of(frame, steps).tobytes() == want.tobytes()
+    assert frame[:16].tobytes() == before[:16].tobytes()  # the gains and the clip
+    assert frame[32:81].tobytes() == before[32:81].tobytes()  # the mass matrix
+    assert frame[-steps:].tobytes() == before[-steps:].tobytes()  # the fractions
+    assert (frame[-steps:] == np.arange(1, steps + 1) / steps).all()
+
+
+def test_the_dgemm_probe_refuses_one_physics_step_and_a_product_off_numpys_bits(
+    kernels: ModuleType, dgemm: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """numpy's matmul takes another BLAS routine for a single row: the probe finds the
+    compiled rows differ there and gives None (the drive keeps numpy's product); and where
+    the rows would differ from numpy's (here: a mock that leaves them unwritten), None."""
+    assert kernels.numpy_dgemm(1) is None
+    assert kernels.numpy_dgemm(12) == dgemm
+
+    def off_by_an_ulp(*args: object) -> None:
+        frame, steps = args[22], args[23]
+        assert isinstance(frame, np.ndarray) and isinstance(steps, int)
+        assert not kernels.planned_of(frame, steps).any()  # a new frame, left as it is
+
+    monkeypatch.setattr(kernels, "plan_rows", off_by_an_ulp)
+    kernels.numpy_dgemm.cache_clear()
+    try:
+        assert kernels.numpy_dgemm(12) is None
+    finally:
+        monkeypatch.undo()
+        kernels.numpy_dgemm.cache_clear()
+    assert kernels.numpy_dgemm(12) == dgemm
