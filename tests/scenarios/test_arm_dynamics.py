@@ -296,3 +296,53 @@ def test_the_drive_moves_the_arm_to_the_same_bits_with_numpy_or_compiled(
     assert run() == compiled
     monkeypatch.setattr(arm_dynamics, "_kernels", lambda: None)
     assert run() == compiled
+
+
+@pytest.mark.parametrize("steps", [1, 2, 12])
+def test_a_pressed_drive_ends_at_the_same_bits_compiled_or_in_python(
+    steps: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The drive alone, its tip pressed 4 mm into the paper and driven along a plan, with
+    one, two or twelve physics steps a control step (one: numpy's product is kept for the
+    plan, as numpy's matmul takes another routine there): every joint angle the same with
+    the compiled arithmetic as with Python's and numpy's, and a renewed drive chooses its
+    arithmetic again."""
+    import pybullet as p
+
+    from acord_bench.scenarios import arm_dynamics
+    from acord_bench.scenarios.arm_dynamics import JointImpedanceDrive
+    from acord_bench.scenarios.world import PAPER_TOP
+
+    if arm_dynamics._drive_kernels() is None:
+        pytest.skip("numba is not installed")
+    with PaintingWorld() as world:
+        brush = world.brush
+    q0 = [0.0, 0.35, math.pi, -2.0, 0.0, 1.0, math.pi / 2]
+    dt = steps / 240.0
+
+    def run(drive: JointImpedanceDrive) -> list[float]:
+        drive.place(q0)
+        tip = p.getLinkState(drive.body, drive.tip_link, 0, 1, physicsClientId=drive.cid)
+        drive.paper_top = tip[4][2] + 0.004
+        angles: list[float] = []
+        q = list(q0)
+        for k in range(30):
+            target = [a + 0.002 * math.sin(k / 4 + j) for j, a in enumerate(q)]
+            angles += drive.follow(q, target, dt)
+            q = target
+        return angles
+
+    drive = JointImpedanceDrive(brush, PAPER_TOP, ArmDynamics())
+    try:
+        compiled = run(drive)
+        assert drive._servo is not None and drive._servo[0] is not None
+        # the compiled plan rows where numpy's matmul calls dgemm (two steps or more)
+        assert (drive._frames[dt][3] is None) == (steps == 1)
+        monkeypatch.setattr(arm_dynamics, "_drive_kernels", lambda: None)
+        monkeypatch.setattr(arm_dynamics, "_kernels", lambda: None)
+        drive.renew()
+        assert run(drive) == compiled
+        assert drive._servo == (None, 0)
+    finally:
+        drive.close()
+    assert len(compiled) == 30 * 7 and all(map(math.isfinite, compiled))
