@@ -307,9 +307,10 @@ class JointImpedanceDrive:
         The servo's arithmetic on the seven joints is Python floats (the same IEEE operations
         as numpy's on arrays of seven), but for the mass matrix's products, which stay
         numpy's (its matrix-vector product sums in its own order). Where numba is, the plan's
-        gains are compiled (:mod:`.arm_kernels`) and so is each physics step's torque
-        (:mod:`.drive_kernels`, calling numpy's own BLAS routine for the product, where it
-        gives numpy's bits); the same bits."""
+        rows are one compiled call a control step and each physics step's torques another
+        (:mod:`.drive_kernels`, calling numpy's own BLAS routines for the products, where
+        they give numpy's bits; else the plan's gains alone compiled, :mod:`.arm_kernels`);
+        the same bits."""
         cid, body, joints = self.cid, self.body, self._joints
         if self._servo is None:
             self._choose_kernels()

@@ -1,13 +1,16 @@
 """One compiled (numba) call for a physics step's joint torques on the dynamic arm
-(:meth:`.arm_dynamics.JointImpedanceDrive.follow`), through the very BLAS routine numpy
-calls, so the same bits.
+(:meth:`.arm_dynamics.JointImpedanceDrive.follow`), and one for a control step's plan rows,
+each through the very BLAS routine numpy calls, so the same bits.
 
 Every physics step the drive turns the seven measured joint states into torques: the gains
 ``kp q + kd qd``, their product with the mass matrix, the plan's part less that product,
 clipped at the efforts. In Python that is a list, a numpy array, numpy's dispatch of a 7x7
 product and two more lists, several times the arithmetic (5-7 us a physics step, against
 the step's 30 us of PyBullet calls). Here it is one call on the fourteen floats (about
-1.3 us, most of it numba's dispatch of the arguments). The gains and the clip are the same
+1.3 us, most of it numba's dispatch of the arguments; the drive calls the compiled
+function straight, :func:`direct`, past the dispatcher's look at each argument's type, and
+its mass matrix and plan rows lie in the one array, :func:`servo_frame`, so the call takes
+one array and two integers beside the floats). The gains and the clip are the same
 IEEE operations in the same order as the Python code's (numba's default ``fastmath=False``:
 no fused multiply-add). The product is numpy's own: ``mass.dot(gains)`` on a C-contiguous
 (7, 7) float64 matrix is ``cblas_dgemv(RowMajor, NoTrans, 7, 7, 1.0, mass, 7, gains, 1,
@@ -15,6 +18,14 @@ no fused multiply-add). The product is numpy's own: ``mass.dot(gains)`` on a C-c
 ``numpy.libs``, 64-bit integers), and this calls that function, found in the library numpy
 has loaded, with those arguments. The code holds no address (the function's comes in as an
 integer), so numba's cache keeps it across processes.
+
+Every control step the plan's rows, ``(kp (start + f_i step) + kd step / dt) M^T + g`` for
+each physics step i, were four numpy operations on new arrays; :func:`plan_rows` makes them
+in the frame in one call: the gains as :func:`.arm_kernels.plan_gains` makes them, the
+product by the ``cblas_dgemm`` numpy's ``matmul`` calls for ``terms @ mass.T`` (row-major,
+the second transposed), then gravity added. :func:`numpy_dgemm` checks it against numpy's
+expression once per process and physics-step count (for a single physics step numpy's
+``matmul`` takes ``dgemv`` instead: refused there, and the drive keeps numpy's product).
 
 :func:`numpy_dgemv` gives the function's address only where it finds that library and the
 call gives numpy's bits on probe inputs (once per process); elsewhere None, and the drive
