@@ -114,6 +114,32 @@ def _openblas_function(names: tuple[str, ...]) -> int | None:
     return None
 
 
+#: The LLVM types of a CBLAS call's arguments: its enumerations, integers, scalars, arrays.
+_I32, _I64, _F64 = ir.IntType(32), ir.IntType(64), ir.DoubleType()
+_BYTES = ir.IntType(8).as_pointer()
+
+
+def _enums(*values: int) -> list[ir.Constant]:
+    """CBLAS enumerations (C ints) as LLVM constants."""
+    return [ir.Constant(_I32, v) for v in values]
+
+
+def _product(builder: ir.IRBuilder, a: Any, b: Any, c: Any) -> list[Any]:
+    """A CBLAS product's trailing arguments for ``c = 1.0 a b + 0.0 c``: each of ``a``,
+    ``b`` and ``c`` an (address, leading dimension or increment) pair."""
+    (pa, lda), (pb, ldb), (pc, ldc) = a, b, c
+    one, zero = ir.Constant(_F64, 1.0), ir.Constant(_F64, 0.0)
+    a_at, b_at, c_at = (builder.inttoptr(x, _BYTES) for x in (pa, pb, pc))
+    return [one, a_at, lda, b_at, ldb, zero, c_at, ldc]
+
+
+def _cblas(builder: ir.IRBuilder, function: Any, values: list[Any]) -> None:
+    """Call the C function returning nothing at the address ``function`` holds on
+    ``values`` (its parameters typed as they are)."""
+    fnty = ir.FunctionType(ir.VoidType(), [v.type for v in values])
+    builder.call(builder.inttoptr(function, fnty.as_pointer()), values)
+
+
 def _dgemv_typed(
     typingctx: object, function: object, n: object, a: object, x: object, y: object
 ) -> tuple[object, Codegen]:
@@ -124,29 +150,15 @@ def _dgemv_typed(
 
     def codegen(context: Any, builder: ir.IRBuilder, signature: object, args: Any) -> Any:
         fn_address, size, pa, px, py = args
-        byte_ptr = ir.IntType(8).as_pointer()
-        i32, i64, f64 = ir.IntType(32), ir.IntType(64), ir.DoubleType()
-        fnty = ir.FunctionType(
-            ir.VoidType(),
-            [i32, i32, i64, i64, f64, byte_ptr, i64, byte_ptr, i64, f64, byte_ptr, i64],
-        )
-        fn = builder.inttoptr(fn_address, fnty.as_pointer())
-        one = ir.Constant(i64, 1)
-        builder.call(
-            fn,
+        one = ir.Constant(_I64, 1)
+        _cblas(
+            builder,
+            fn_address,
             [
-                ir.Constant(i32, _ROW_MAJOR),
-                ir.Constant(i32, _NO_TRANS),
+                *_enums(_ROW_MAJOR, _NO_TRANS),
                 size,
                 size,
-                ir.Constant(f64, 1.0),
-                builder.inttoptr(pa, byte_ptr),
-                size,
-                builder.inttoptr(px, byte_ptr),
-                one,
-                ir.Constant(f64, 0.0),
-                builder.inttoptr(py, byte_ptr),
-                one,
+                *_product(builder, (pa, size), (px, one), (py, one)),
             ],
         )
         return context.get_dummy_value()
@@ -167,30 +179,15 @@ def _dgemm_typed(
 
     def codegen(context: Any, builder: ir.IRBuilder, signature: object, args: Any) -> Any:
         fn_address, rows, size, pa, pb, pc = args
-        byte_ptr = ir.IntType(8).as_pointer()
-        i32, i64, f64 = ir.IntType(32), ir.IntType(64), ir.DoubleType()
-        fnty = ir.FunctionType(
-            ir.VoidType(),
-            [i32, i32, i32, i64, i64, i64, f64, byte_ptr, i64, byte_ptr, i64, f64, byte_ptr, i64],
-        )
-        fn = builder.inttoptr(fn_address, fnty.as_pointer())
-        builder.call(
-            fn,
+        _cblas(
+            builder,
+            fn_address,
             [
-                ir.Constant(i32, _ROW_MAJOR),
-                ir.Constant(i32, _NO_TRANS),
-                ir.Constant(i32, _TRANS),
+                *_enums(_ROW_MAJOR, _NO_TRANS, _TRANS),
                 rows,
                 size,
                 size,
-                ir.Constant(f64, 1.0),
-                builder.inttoptr(pa, byte_ptr),
-                size,
-                builder.inttoptr(pb, byte_ptr),
-                size,
-                ir.Constant(f64, 0.0),
-                builder.inttoptr(pc, byte_ptr),
-                size,
+                *_product(builder, (pa, size), (pb, size), (pc, size)),
             ],
         )
         return context.get_dummy_value()
