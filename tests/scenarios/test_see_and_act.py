@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from acord_bench.scenarios import simulated_user
+from acord_bench.scenarios import simulated_user, user_state
 from acord_bench.scenarios.intents import StepsIntent
 from acord_bench.scenarios.perception import Seen
 from acord_bench.scenarios.simulated_user import SimulatedUser
@@ -246,6 +246,8 @@ def _inside(user: SimulatedUser) -> Any:
 def test_a_steps_intents_request_is_made_once_a_want_and_cannot_be_written(views: Any) -> None:
     """The request array a steps intent's user returns while one want holds is one array,
     read-only (the steps that want it share it): writing it raises, its values hold."""
+    if user_state.compiled_step() is None:
+        pytest.skip("the one-call step is the compiled one's (numba); the plain one's is new")
     spec = _spec("steps")
     assert isinstance(spec.intent, StepsIntent)
     user = SimulatedUser(spec.persona, spec.intent, STYLES)
