@@ -16,9 +16,6 @@ the line the painting is scored against is exactly the path the task asks for.
 from __future__ import annotations
 
 import math
-import os
-import stat
-import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -30,6 +27,7 @@ from pydantic import AfterValidator
 
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError, UnknownNameError
+from acord_bench.scenarios.file_checks import FileRead, read_checked, stamp
 
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
@@ -112,48 +110,32 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return parse_scenario(data, source=source)
 
 
-#: The text of each scenario file read lately, by the path it was read by, with the stamp of
-#: the file it was then (:func:`_stamp`); :data:`TEXTS_KEPT` at most, the oldest going first.
-_TEXTS: dict[str, tuple[tuple[int, ...], str]] = {}
+#: Each scenario file read lately, by the path it was read by, with its stamp then
+#: (:mod:`.file_checks`); :data:`TEXTS_KEPT` at most, the oldest going first.
+_TEXTS: dict[str, FileRead] = {}
 TEXTS_KEPT = 32
-#: A file written less than this long ago (ns) is read afresh every time, its text not kept:
-#: a file's times tick in steps of the kernel's clock (milliseconds), so a rewrite of the same
-#: size within one step would leave its stamp as it was ("racily clean", as git calls it).
-SETTLED_NS = 2_000_000_000
 
 
 def _file_text(node: Path | Traversable, *, source: str | None = None, what: str = "") -> str:
     """``tomlfile.read_toml_text(node, source=source, what=what)``, kept across calls for a
-    file on disk while its stamp (device, inode, size, modification and change times, in
-    ns) stays the same: a worker builds an env for every episode, almost always from the
-    same one or two files. A file whose stamp changed is read again; one not there, or not a
-    regular file, raises as ``read_toml_text`` does."""
+    file on disk while its stamp (:func:`.file_checks.stamp`) stays the same: a worker
+    builds an env for every episode, almost always from the same one or two files. A file
+    whose stamp changed, or that was written less than :data:`.file_checks.SETTLED_NS` before
+    it was read, is read again; one not there, or not a regular file, raises as
+    ``read_toml_text`` does."""
     if not isinstance(node, Path):  # a resource inside an archive: read every time
         return tomlfile.read_toml_text(node, source=source, what=what)
     key = str(node)
-    stamp = _stamp(node)
     kept = _TEXTS.get(key)
-    if stamp is not None and kept is not None and kept[0] == stamp:
-        return kept[1]
-    text = tomlfile.read_toml_text(node, source=source, what=what)
+    if kept is not None and kept.stamp is not None and stamp(node) == kept.stamp:
+        return kept.text
+    read = read_checked(node, source=source, what=what)
     _TEXTS.pop(key, None)
-    if stamp is not None and time.time_ns() - max(stamp[3], stamp[4]) >= SETTLED_NS:
+    if read.stamp is not None:  # the stamp taken before the read: a later write shows
         while len(_TEXTS) >= TEXTS_KEPT:
             del _TEXTS[next(iter(_TEXTS))]
-        _TEXTS[key] = (stamp, text)  # the stamp taken before the read: a later write shows
-    return text
-
-
-def _stamp(path: Path) -> tuple[int, ...] | None:
-    """The regular file at ``path`` as :func:`_file_text` tells its versions apart: device,
-    inode, size, modification and change times (ns); None where there is none."""
-    try:
-        st = os.stat(path)
-    except (OSError, ValueError):
-        return None
-    if not stat.S_ISREG(st.st_mode):
-        return None
-    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+        _TEXTS[key] = read
+    return read.text
 
 
 def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError
-from acord_bench.scenarios import shapes
+from acord_bench.scenarios import file_checks, shapes
 from acord_bench.scenarios.shapes import check_on_paper, load_scenario
 
 SQUARE = """[scenario]
@@ -48,7 +48,7 @@ def reads(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 
     monkeypatch.setattr(tomlfile, "read_toml_text", counted)
     monkeypatch.setattr(shapes, "_TEXTS", {})
-    monkeypatch.setattr(shapes, "SETTLED_NS", 0)
+    monkeypatch.setattr(file_checks, "SETTLED_NS", 0)
     return read
 
 
@@ -100,7 +100,7 @@ def test_a_file_written_just_now_is_read_every_time(
     tmp_path: Path, reads: list[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # Within its times' clock step, a rewrite of the same size could keep its stamp.
-    monkeypatch.setattr(shapes, "SETTLED_NS", 3_600_000_000_000)  # an hour
+    monkeypatch.setattr(file_checks, "SETTLED_NS", 3_600_000_000_000)  # an hour
     path = tmp_path / "square.toml"
     _write(path, 800)
     load_scenario(path)

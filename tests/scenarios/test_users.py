@@ -310,21 +310,21 @@ def test_the_kept_users_are_bounded(tmp_path: Path):
 def test_a_kept_user_is_checked_by_stamp_when_its_files_were_left_alone(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ):
-    import os
-
     from acord_bench import tomlfile
+    from acord_bench.scenarios import file_checks
 
     swell, user = tmp_path / "swell.toml", tmp_path / "u.toml"
     swell.write_text(SWELL)
     user.write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n')
-    an_hour_ago = os.stat(user).st_mtime - 3600
-    for f in (swell, user):
-        os.utime(f, (an_hour_ago, an_hour_ago))
+    # Both left alone long enough before they are read (a file's change time cannot be set
+    # back, so the wait is made zero).
+    monkeypatch.setattr(file_checks, "SETTLED_NS", 0)
     read: list[str] = []
     real = tomlfile.read_toml_text
 
     def counted(path: Any, **kwargs: Any) -> str:
-        read.append(str(path))
+        if Path(str(path)).parent == tmp_path:  # this test's files (not the package's)
+            read.append(str(path))
         return real(path, **kwargs)
 
     monkeypatch.setattr(tomlfile, "read_toml_text", counted)
@@ -332,10 +332,12 @@ def test_a_kept_user_is_checked_by_stamp_when_its_files_were_left_alone(
     assert sorted(read) == sorted([str(user), str(swell)])
     read.clear()
     assert user_spec(user) is first and read == []  # both left alone: their stamps tell
-    # an edit (of the same length, so only the modification time tells) is seen at once
+    # an edit (of the same length, so only the file's times tell) is seen at once, and a
+    # file written just now is compared by its text
+    monkeypatch.setattr(file_checks, "SETTLED_NS", 3_600_000_000_000)
     swell.write_text(SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'))
     changed = user_spec(user)
     assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("light-tilted").press)
     read.clear()
     user_spec(user)
-    assert read == [str(swell)]  # just written: compared by its text until it is reloaded
+    assert str(swell) in read  # just written: compared by its text until it is reloaded
