@@ -246,7 +246,7 @@ def save_training_checkpoint(run: Run, run_dir: str | Path) -> Path:
         state["evaluations"] = list(run.evaluations)
     state["sha256"] = {name: sha256_file(incoming / name) for name in _files(run)}
     text = json.dumps(to_jsonable(state), indent=1, allow_nan=False)
-    (incoming / _STATE).write_text(text)
+    (incoming / _STATE).write_text(text, encoding="utf-8")
     shutil.rmtree(previous, ignore_errors=True)
     if current.exists():
         os.replace(current, previous)

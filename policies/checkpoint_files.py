@@ -123,7 +123,9 @@ def checkpoint_steps(run_dir: str | Path) -> int:
     checks it in full)."""
     for name in (_CHECKPOINT, _PREVIOUS):
         try:
-            steps = json.loads((Path(run_dir) / name / _STATE).read_text())["num_timesteps"]
+            steps = json.loads((Path(run_dir) / name / _STATE).read_text(encoding="utf-8"))[
+                "num_timesteps"
+            ]
         except (OSError, ValueError, KeyError, TypeError):
             continue
         if isinstance(steps, int) and not isinstance(steps, bool) and steps >= 0:

@@ -58,7 +58,7 @@ def read_manifest(path: str | Path, kind: str = POLICY_KIND) -> tuple[dict[str, 
             "manifest of the same name next to it)"
         )
     try:
-        manifest = json.loads(manifest_path.read_text())
+        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise CheckpointError(
             f"policy manifest {manifest_path} is unreadable (truncated or corrupt?): {error}"

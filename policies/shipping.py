@@ -59,13 +59,13 @@ def policy_extra(
 def copy_policy(manifest: Path, destination: Path) -> Path:
     """Copy a policy (weights + manifest) to ``destination`` (a stem); return the manifest."""
     destination.parent.mkdir(parents=True, exist_ok=True)
-    data = json.loads(manifest.read_text())
+    data = json.loads(manifest.read_text(encoding="utf-8"))
     weights = manifest.with_name(data["weights"]["file"])
     new_weights = destination.with_name(destination.name + ".pt")
     shutil.copyfile(weights, new_weights)
     data["weights"]["file"] = new_weights.name
     new_manifest = destination.with_name(destination.name + ".json")
-    new_manifest.write_text(json.dumps(data, indent=2) + "\n")
+    new_manifest.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     return new_manifest
 
 
@@ -196,7 +196,7 @@ def ship_policy(
     old_weights = destination.with_name(destination.name + ".pt")
     old_manifest = destination.with_name(destination.name + ".json")
     if old_weights.exists() or old_manifest.exists():
-        problems = gate(json.loads(manifest.read_text()))
+        problems = gate(json.loads(manifest.read_text(encoding="utf-8")))
         if problems and not force:
             raise ShipRefused(
                 f"not shipped: the new policy fails {destination.name}'s evaluation gate "

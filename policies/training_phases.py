@@ -45,7 +45,7 @@ def _legacy_phase(run_dir: Path, steps_done: int) -> dict[str, Any]:
         "training_options": None,
     }
     try:
-        manifest = json.loads((run_dir / "policy.json").read_text())
+        manifest = json.loads((run_dir / "policy.json").read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return unknown
     training = manifest.get("training") or {}
@@ -62,7 +62,7 @@ def _read(run_dir: Path, steps_done: int) -> list[dict[str, Any]]:
     if not path.is_file():
         return [_legacy_phase(run_dir, steps_done)]
     try:
-        phases = json.loads(path.read_text())
+        phases = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError) as error:
         raise CheckpointError(f"{path} is unreadable: {error}") from error
     if not isinstance(phases, list) or not all(isinstance(p, dict) for p in phases):

@@ -135,8 +135,8 @@ def window_of(
     canvas: Canvas, paint: np.ndarray, template: np.ndarray | None, r0: int, c0: int
 ) -> CanvasWindow:
     """The :class:`CanvasWindow` of copies ``paint`` and ``template`` of ``canvas``'s rasters
-    from row ``r0`` and column ``c0`` (as :func:`canvas_window` cuts them: the compiled brush
-    step hands the env its window so)."""
+    from row ``r0`` and column ``c0`` (as :func:`canvas_window` cuts them; the env's view,
+    :class:`.env_view.StepView`, makes its window so from the copies it cuts where read)."""
     res = canvas.resolution
     return _window(paint, template, canvas.x_max - r0 * res, canvas.y_max - c0 * res, res)
 

@@ -131,8 +131,8 @@ def episode_table(rows: Sequence[EpisodeRow]) -> tuple[list[str], list[str], lis
 
 def _pyarrow() -> Any:
     try:
-        import pyarrow  # noqa: F401
-        import pyarrow.parquet
+        import pyarrow
+        import pyarrow.parquet  # noqa: F401  (pyarrow.parquet, used below, is a submodule)
     except ImportError:
         raise BadArgumentError(
             "--format parquet needs pyarrow, which is not installed: "

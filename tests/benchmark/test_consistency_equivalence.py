@@ -223,7 +223,7 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def _paintings() -> list[dict[str, object]]:
-    return json.loads((DATA / "paint_digests.json").read_text())["episodes"]
+    return json.loads((DATA / "paint_digests.json").read_text(encoding="utf-8"))["episodes"]
 
 
 def _maker() -> ModuleType:

@@ -119,7 +119,8 @@ def test_registry_unknown_name_and_module_class(tmp_path: Path, monkeypatch):
                 return np.zeros(4)
         class NotAController:
             pass
-    """)
+    """),
+        encoding="utf-8",
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     assert controller_class("my_ctrl_mod:Still").name == "still"
@@ -132,7 +133,7 @@ def test_registry_unknown_name_and_module_class(tmp_path: Path, monkeypatch):
 
 
 def test_controller_guide_example_runs(monkeypatch):
-    guide = (Path(__file__).parents[2] / "docs" / "controllers.md").read_text()
+    guide = (Path(__file__).parents[2] / "docs" / "controllers.md").read_text(encoding="utf-8")
     blocks = re.findall(r"```python\n(.*?)```", guide, flags=re.S)
     assert len(blocks) >= 3
     namespace: dict = {}

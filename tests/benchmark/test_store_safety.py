@@ -53,7 +53,7 @@ HOSTILE = textwrap.dedent("""
 
 @pytest.fixture()
 def hostile(tmp_path: Path, monkeypatch) -> str:
-    (tmp_path / "hostile_plugin.py").write_text(HOSTILE)
+    (tmp_path / "hostile_plugin.py").write_text(HOSTILE, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     return "hostile_plugin"
@@ -68,7 +68,9 @@ def _alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    with open(f"/proc/{pid}/stat") as fh:  # a zombie waits only for its parent to reap it
+    with open(
+        f"/proc/{pid}/stat", encoding="utf-8"
+    ) as fh:  # a zombie waits only for its parent to reap it
         return fh.read().split()[2] != "Z"
 
 
@@ -96,7 +98,7 @@ def test_a_plugin_cannot_change_another_controllers_scores(
     vandal = [r for r in rows.values() if r.controller != "tracer"]
     assert len(vandal) == 2 and all(r.scores["consistency"] == 9.0 for r in vandal)
     time.sleep(0.5)
-    children = [int(x) for x in pids.read_text().split()]
+    children = [int(x) for x in pids.read_text(encoding="utf-8").split()]
     assert children and not any(_alive(pid) for pid in children)  # stopped with its worker
 
 
@@ -128,9 +130,9 @@ def test_an_edited_policy_setting_is_a_new_key(tmp_path: Path):
     copy = tmp_path / "acord-paper.json"
     same = AcordController.fingerprint(policy=copy)
     assert same == AcordController.fingerprint(policy=copy)
-    data = json.loads(copy.read_text())
+    data = json.loads(copy.read_text(encoding="utf-8"))
     data.setdefault("extra", {})["action_filter"] = 0.123
-    copy.write_text(json.dumps(data))
+    copy.write_text(json.dumps(data), encoding="utf-8")
     assert AcordController.fingerprint(policy=copy) != same
 
 

@@ -43,7 +43,7 @@ def _served_copy(
             return AcordController(policy=trained / "acord", paper_policy=trained / "acord")
         return StyleLibraryController(policy_dir=trained)
 
-    return path, json.loads(path.read_text()), build
+    return path, json.loads(path.read_text(encoding="utf-8")), build
 
 
 def test_registered_under_their_names() -> None:
@@ -179,7 +179,7 @@ def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names
         ship_to=trained,
         force=True,
     )
-    data = json.loads(manifest.read_text())
+    data = json.loads(manifest.read_text(encoding="utf-8"))
     assert data["extra"]["observation_entries"] == [2, 3]
     actor = load_policy(manifest)
     assert actor.obs_dim == 2
@@ -195,7 +195,7 @@ def test_library_feeds_a_style_observation_policy_the_entries_its_manifest_names
     finally:
         env.close()
     data["extra"]["observation_entries"] = [2, 99]
-    manifest.write_text(json.dumps(data))
+    manifest.write_text(json.dumps(data), encoding="utf-8")
     with pytest.raises(CheckpointError, match="observation_entries"):
         StyleLibraryController(policy_dir=trained)
     with pytest.raises(ConfigFileError, match="head.observation.*waypoints"):
@@ -223,10 +223,10 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
         "corner_turns",
     ):
         data["extra"].pop(key, None)
-    path.write_text(json.dumps(data))
+    path.write_text(json.dumps(data), encoding="utf-8")
     plain = make()
     data["extra"]["action_filter"] = 0.5
-    path.write_text(json.dumps(data))
+    path.write_text(json.dumps(data), encoding="utf-8")
     filtered = make()
     env = PaintingEnv("heart", paint=False)
     try:
@@ -243,7 +243,7 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
     # A speed cap (extra["speed_cap"]) comes first: the x-y command is scaled down to the
     # cap's length, then filtered; the style axes are untouched by the cap.
     data["extra"]["speed_cap"] = 0.1
-    path.write_text(json.dumps(data))
+    path.write_text(json.dumps(data), encoding="utf-8")
     capped = make()
     env = PaintingEnv("heart", paint=False)
     try:
@@ -264,7 +264,7 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
     # extra["action_filter_axes"] (--xy-only-smoothing): only those entries are filtered.
     data["extra"].pop("speed_cap")
     data["extra"]["action_filter_axes"] = [0, 1]
-    path.write_text(json.dumps(data))
+    path.write_text(json.dumps(data), encoding="utf-8")
     xy_filtered = make()
     env = PaintingEnv("heart", paint=False)
     try:
@@ -282,7 +282,7 @@ def test_controllers_apply_the_speed_cap_and_action_filter_a_manifest_records(
         data["extra"].update(
             {"action_filter": 0.5, "speed_cap": 0.1, "action_filter_axes": [0, 1], key: bad}
         )
-        path.write_text(json.dumps(data))
+        path.write_text(json.dumps(data), encoding="utf-8")
         with pytest.raises(CheckpointError, match=key):
             make()
 
@@ -309,7 +309,7 @@ def test_controllers_hold_each_decision_for_the_action_repeat_a_manifest_records
     def make(repeat: int | None) -> AcordController | StyleLibraryController:
         if repeat is not None:
             data["extra"]["action_repeat"] = repeat
-        path.write_text(json.dumps(data))
+        path.write_text(json.dumps(data), encoding="utf-8")
         return build()
 
     plain, held = make(None), make(3)
@@ -359,7 +359,7 @@ def test_controllers_turn_a_waypoint_frame_action_into_world_x_y(
     def make(frame: str | None) -> AcordController | StyleLibraryController:
         if frame is not None:
             data["extra"]["action_frame"] = frame
-        path.write_text(json.dumps(data))
+        path.write_text(json.dumps(data), encoding="utf-8")
         return build()
 
     world, framed = make(None), make("waypoint")

@@ -78,7 +78,7 @@ def test_the_switch_reaches_the_manifest_and_is_refused_where_it_means_nothing(
         eval_kwargs=tiny_eval,
         discriminator_kwargs={"hidden_sizes": (8, 8)},
     )
-    data = json.loads(manifest.read_text())
+    data = json.loads(manifest.read_text(encoding="utf-8"))
     assert data["extra"]["config"]["acord"]["temporal_smoothness"] == 2.0
     with pytest.raises(ConfigFileError, match="acord.temporal_smoothness.*0 or more"):
         _open(-1.0)

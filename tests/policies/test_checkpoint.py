@@ -76,7 +76,7 @@ def test_round_trip_gives_identical_actions(trained: Acord, saved: Path) -> None
 
 
 def test_manifest_records_what_rebuilding_and_trusting_need(trained: Acord, saved: Path) -> None:
-    manifest = json.loads(saved.read_text())
+    manifest = json.loads(saved.read_text(encoding="utf-8"))
     assert manifest["kind"] == POLICY_KIND
     assert manifest["weights"]["sha256"] == sha256_file(saved.with_suffix(".pt"))
     assert manifest["architecture"]["actor"]["hidden_sizes"] == [32, 16]
@@ -138,15 +138,15 @@ def test_truncated_weights_raise(saved: Path) -> None:
 
 
 def test_truncated_manifest_raises(saved: Path) -> None:
-    saved.write_text(saved.read_text()[:50])
+    saved.write_text(saved.read_text(encoding="utf-8")[:50], encoding="utf-8")
     with pytest.raises(CheckpointError, match="unreadable"):
         load_policy(saved)
 
 
 def test_wrong_kind_of_manifest_raises(saved: Path) -> None:
-    manifest = json.loads(saved.read_text())
+    manifest = json.loads(saved.read_text(encoding="utf-8"))
     manifest["kind"] = "acord-bench/leaderboard"
-    saved.write_text(json.dumps(manifest))
+    saved.write_text(json.dumps(manifest), encoding="utf-8")
     with pytest.raises(CheckpointError, match="kind 'acord-bench/leaderboard'"):
         load_policy(saved)
 
@@ -158,17 +158,17 @@ class _Payload:
 def test_pickled_code_is_refused_even_with_a_matching_sha(saved: Path) -> None:
     weights = saved.with_suffix(".pt")
     torch.save({"actor.mu.weight": _Payload()}, weights)
-    manifest = json.loads(saved.read_text())
+    manifest = json.loads(saved.read_text(encoding="utf-8"))
     manifest["weights"]["sha256"] = sha256_file(weights)  # the attacker updates the hash too
-    saved.write_text(json.dumps(manifest))
+    saved.write_text(json.dumps(manifest), encoding="utf-8")
     with pytest.raises(CheckpointError, match="cannot read weights file"):
         load_policy(saved)
 
 
 def test_weights_that_do_not_fit_the_architecture_raise(saved: Path) -> None:
-    manifest = json.loads(saved.read_text())
+    manifest = json.loads(saved.read_text(encoding="utf-8"))
     manifest["architecture"]["actor"]["hidden_sizes"] = [64, 64]
-    saved.write_text(json.dumps(manifest))
+    saved.write_text(json.dumps(manifest), encoding="utf-8")
     with pytest.raises(CheckpointError, match="does not fit"):
         load_policy(saved)
 

@@ -124,12 +124,12 @@ def _save_the_pickle_way(run: Any, directory: Path) -> None:
         state["fingerprint"] = run.fingerprint()
         state["evaluations"] = list(run.evaluations)
     state["sha256"] = {name: sha256_file(directory / name) for name in names}
-    (directory / "state.json").write_text(json.dumps(state))
+    (directory / "state.json").write_text(json.dumps(state), encoding="utf-8")
 
 
 def _resume_the_pickle_way(run: Any, directory: Path) -> None:
     """acord-bench 1's load_training_checkpoint (SAC.load and load_replay_buffer)."""
-    state = json.loads((directory / "state.json").read_text())
+    state = json.loads((directory / "state.json").read_text(encoding="utf-8"))
     model = SAC.load(directory / "model.zip", env=run.env, device="cpu", seed=None)
     model.load_replay_buffer(directory / "replay_buffer.pkl")
     model.seed = state["seed"]
@@ -277,7 +277,7 @@ def test_the_checkpoint_holds_only_tensors_arrays_and_json(tmp_path: Path) -> No
     assert arrays["observations"].shape == (60, 1, 4) and int(arrays["pos"]) == 60
     assert {"features", "k", "failures", "env_rewards", "progress", "penalties"} <= set(arrays)
     np.testing.assert_array_equal(arrays["k"], acord.replay_buffer.k[:60])
-    json.loads((directory / "state.json").read_text())
+    json.loads((directory / "state.json").read_text(encoding="utf-8"))
 
 
 # -- code in a checkpoint is never run ----------------------------------------------------------
@@ -295,9 +295,9 @@ class _WritesMarker:
 
 def _rehash(directory: Path) -> None:
     # The attacker rewrites the hashes too: they protect against accidents only.
-    state = json.loads((directory / "state.json").read_text())
+    state = json.loads((directory / "state.json").read_text(encoding="utf-8"))
     state["sha256"] = {name: sha256_file(directory / name) for name in state["sha256"]}
-    (directory / "state.json").write_text(json.dumps(state))
+    (directory / "state.json").write_text(json.dumps(state), encoding="utf-8")
 
 
 def _with_pickled_data(zip_path: Path, payload: bytes) -> None:
@@ -416,9 +416,9 @@ def _edit_state(change: Callable[[dict[str, Any]], Any], whole: bool = False) ->
 
     def edit(directory: Path) -> None:
         path = directory / "state.json"
-        state = json.loads(path.read_text())
+        state = json.loads(path.read_text(encoding="utf-8"))
         replaced = change(state)
-        path.write_text(json.dumps(replaced if whole else state))
+        path.write_text(json.dumps(replaced if whole else state), encoding="utf-8")
 
     return edit
 
@@ -586,7 +586,7 @@ def test_damaged_or_ill_shaped_files_are_a_checkpoint_error(
     edit, problem = DAMAGE[damage]
     directory = save_training_checkpoint(trained, tmp_path)
     edit(directory)
-    if (directory / "state.json").read_text().startswith("{"):
+    if (directory / "state.json").read_text(encoding="utf-8").startswith("{"):
         with contextlib.suppress(KeyError, TypeError, ValueError):
             _rehash(directory)  # unless the edit broke state.json on purpose
     fresh = _acord(seed=3)
@@ -674,11 +674,11 @@ def _replace_somewhere(tree: Any, data: st.DataObject, values: st.SearchStrategy
 def test_any_value_anywhere_in_state_json_loads_or_is_a_checkpoint_error(
     pristine: Path, data: st.DataObject
 ) -> None:
-    state = json.loads((pristine / "state.json").read_text())
+    state = json.loads((pristine / "state.json").read_text(encoding="utf-8"))
     _replace_somewhere(state, data, _JSON)
     with tempfile.TemporaryDirectory() as folder:
         shutil.copytree(pristine, Path(folder) / "checkpoint")
-        (Path(folder) / "checkpoint" / "state.json").write_text(json.dumps(state))
+        (Path(folder) / "checkpoint" / "state.json").write_text(json.dumps(state), encoding="utf-8")
         try:
             loaded = load_training_checkpoint(_acord(seed=3), Path(folder))
         except CheckpointError:

@@ -200,7 +200,7 @@ def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(
     config = build_config("acord", seed=1, steps=300)
     manifest = train_painting_acord(config, out, ship_to=tmp_path / "shipped" / "acord", **tiny)
     actor = load_policy(manifest)
-    data = json.loads(manifest.read_text())
+    data = json.loads(manifest.read_text(encoding="utf-8"))
     assert data["training"]["steps"] == 300 and data["training"]["seed"] == 1
     assert data["extra"]["observation_scale"] == pytest.approx(observation_scale().tolist())
     assert data["extra"]["config"] == config.resolved()
@@ -215,14 +215,14 @@ def test_acord_smoke_training_writes_a_loadable_policy_and_resumes(
     with pytest.raises(CheckpointError, match="resume"):
         train_painting_acord(config, out, steps=400, **tiny)
     resumed = train_painting_acord(config, out, steps=400, resume=True, **tiny)
-    training = json.loads(resumed.read_text())["training"]
+    training = json.loads(resumed.read_text(encoding="utf-8"))["training"]
     assert training["steps"] == 400 and len(training["phases"]) == 1
     # Another configuration on a resume: refused unless it is asked to fine-tune.
     other = build_config("acord", {"acord.anchor_weight": 0.0}, seed=1, steps=500)
     with pytest.raises(CheckpointError, match=r"acord.*--fine-tune"):
         train_painting_acord(other, out, resume=True, **tiny)
     tuned = train_painting_acord(other, out, resume=True, fine_tune=True, **tiny)
-    phases = json.loads(tuned.read_text())["training"]["phases"]
+    phases = json.loads(tuned.read_text(encoding="utf-8"))["training"]["phases"]
     assert [(p["from_step"], p["to_step"]) for p in phases] == [(0, 400), (400, 500)]
     assert [p["training_options"]["acord"]["anchor_weight"] for p in phases] == [1.0, 0.0]
 
@@ -251,7 +251,7 @@ def test_a_configurations_phases_train_in_one_run_each_recorded(
         eval_kwargs=tiny_eval,
         discriminator_kwargs={"hidden_sizes": (8, 8)},
     )
-    data = json.loads(manifest.read_text())
+    data = json.loads(manifest.read_text(encoding="utf-8"))
     phases = data["training"]["phases"]
     assert [(p["from_step"], p["to_step"]) for p in phases] == [(0, 200), (200, 300)]
     assert [p["training_options"]["head"]["corner_hold"] for p in phases] == [False, True]
@@ -267,7 +267,7 @@ def test_a_configurations_phases_train_in_one_run_each_recorded(
         eval_kwargs=tiny_eval,
         discriminator_kwargs={"hidden_sizes": (8, 8)},
     )
-    data = json.loads(short.read_text())
+    data = json.loads(short.read_text(encoding="utf-8"))
     assert len(data["training"]["phases"]) == 1 and "corner_hold" not in data["extra"]
     assert data["extra"]["config"]["steps"] == 150
 
@@ -308,13 +308,15 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(
     )
     out = tmp_path / "lib"
     train_library_policy("heavy-tilted", config, out, steps=300, checkpoint_every=150, **run)
-    state = json.loads((out / "heavy-tilted" / "checkpoint" / "state.json").read_text())
+    state = json.loads(
+        (out / "heavy-tilted" / "checkpoint" / "state.json").read_text(encoding="utf-8")
+    )
     assert state["kind"] == "acord-bench/training-checkpoint"
     assert state["fingerprint"]["style"] == "heavy-tilted" and state["num_timesteps"] == 300
     with pytest.raises(CheckpointError, match="resume"):
         train_library_policy("heavy-tilted", config, out, steps=400, **run)
     manifest = train_library_policy("heavy-tilted", config, out, steps=400, resume=True, **run)
-    data = json.loads(manifest.read_text())
+    data = json.loads(manifest.read_text(encoding="utf-8"))
     assert data["training"]["steps"] == 400
     assert [e["timesteps"] for e in data["evaluation"]["scores"]["history"]] == [300, 400]
     assert data["evaluation"]["scores"]["episodes"] == 1
@@ -322,7 +324,7 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(
     manifest = train_library_policy(
         "heavy-tilted", config, out, steps=400, resume=True, **{**run, "eval_episodes": 2}
     )
-    data = json.loads(manifest.read_text())
+    data = json.loads(manifest.read_text(encoding="utf-8"))
     assert data["training"]["steps"] == 400 and data["evaluation"]["scores"]["episodes"] == 2
     [phase] = data["training"]["phases"]  # resumes with the run's configuration: one phase
     assert (phase["from_step"], phase["to_step"]) == (0, 400)
@@ -340,7 +342,7 @@ def test_library_training_resumes_through_the_one_checkpoint_scheme(
         command="second",
         **run,
     )
-    first, second = json.loads(manifest.read_text())["training"]["phases"]
+    first, second = json.loads(manifest.read_text(encoding="utf-8"))["training"]["phases"]
     assert (first["to_step"], second["from_step"], second["to_step"]) == (400, 400, 500)
     assert second["training_options"]["reward"]["smoothness"] == 0.5
     assert second["command"] == "second"
@@ -792,7 +794,7 @@ def test_tracing_rules_are_part_of_the_policy_in_training_and_in_the_controllers
         eval_kwargs=tiny_eval,
         discriminator_kwargs={"hidden_sizes": (8, 8)},
     )
-    assert json.loads(manifest.read_text())["extra"]["corner_turns"] == "path"
+    assert json.loads(manifest.read_text(encoding="utf-8"))["extra"]["corner_turns"] == "path"
     controller = AcordController(policy=manifest)
     env = PaintingEnv("heart")
     try:
@@ -811,13 +813,13 @@ def test_library_from_run_takes_the_runs_styles_and_the_shipped_rest(tmp_path: P
     donor = shipped_policy_path(library_policy_name("heavy-tilted")).with_suffix(".json")
     run = tmp_path / "run"
     trained = copy_policy(donor, run / "heavy-tilted" / "policy")
-    manifest = json.loads(trained.read_text())
+    manifest = json.loads(trained.read_text(encoding="utf-8"))
     manifest["training"]["command"] = "acord-bench train library --style heavy-tilted"
-    trained.write_text(json.dumps(manifest))
+    trained.write_text(json.dumps(manifest), encoding="utf-8")
     shipped = library_from_run(run, tmp_path / "lib")
     styles = [s.name for s in load_styles().presets]
     assert sorted(shipped) == sorted(set(styles) - {"heavy-tilted"})
-    taken = json.loads((tmp_path / "lib" / "library-heavy-tilted.json").read_text())
+    taken = json.loads((tmp_path / "lib" / "library-heavy-tilted.json").read_text(encoding="utf-8"))
     assert taken["training"]["command"] == manifest["training"]["command"]
     assert [m.name for m in StyleLibraryController(tmp_path / "lib").menu()] == styles
     with pytest.raises(FileNotFoundError, match="train library"):
@@ -825,7 +827,9 @@ def test_library_from_run_takes_the_runs_styles_and_the_shipped_rest(tmp_path: P
 
 
 def test_the_acord_gate_refuses_a_policy_that_does_not_finish_whole_shapes() -> None:
-    shipped = json.loads(shipped_policy_path("acord").with_suffix(".json").read_text())
+    shipped = json.loads(
+        shipped_policy_path("acord").with_suffix(".json").read_text(encoding="utf-8")
+    )
     assert acord_gate(shipped) == []  # the shipped open ACORD finishes its shapes
     # A manifest written before completion was measured is not held to it.
     before = json.loads(json.dumps(shipped))

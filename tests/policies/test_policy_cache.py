@@ -108,9 +108,14 @@ def test_an_edited_manifest_is_read_again(tmp_path: Path, reads: list[Path], lat
     copy = _copy(tmp_path)
     assert "note" not in load_policy(copy).manifest["extra"]
     manifest = copy.with_name(copy.name + ".json")
-    manifest.write_text(manifest.read_text().replace('"extra": {', '"extra": {"note": "x", ', 1))
+    manifest.write_text(
+        manifest.read_text(encoding="utf-8").replace('"extra": {', '"extra": {"note": "x", ', 1),
+        encoding="utf-8",
+    )
     assert load_policy(copy).manifest["extra"]["note"] == "x"
-    manifest.write_text('{"kind": "acord-bench/policy", "format_version": 1')  # truncated
+    manifest.write_text(
+        '{"kind": "acord-bench/policy", "format_version": 1', encoding="utf-8"
+    )  # truncated
     with pytest.raises(CheckpointError, match="unreadable"):
         load_policy(copy)
     assert len(reads) == 3

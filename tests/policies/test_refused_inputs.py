@@ -39,10 +39,10 @@ def _policy_with_weights(folder: Path, weights: bytes) -> Path:
     source = Path(shipped_policy_path("acord-paper"))
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "acord-paper.pt").write_bytes(weights)
-    manifest = json.loads(source.with_suffix(".json").read_text())
+    manifest = json.loads(source.with_suffix(".json").read_text(encoding="utf-8"))
     manifest["weights"]["sha256"] = hashlib.sha256(weights).hexdigest()
     path = folder / "acord-paper.json"
-    path.write_text(json.dumps(manifest))
+    path.write_text(json.dumps(manifest), encoding="utf-8")
     return path
 
 

@@ -111,12 +111,12 @@ def test_a_tampered_manifest_kind_is_refused(tmp_path: Path) -> None:
     source = shipped_policy_path(ACORD_POLICY_NAME)
     for suffix in (".pt", ".json"):
         shutil.copyfile(source.with_name(source.name + suffix), tmp_path / f"p{suffix}")
-    data = json.loads((tmp_path / "p.json").read_text())
+    data = json.loads((tmp_path / "p.json").read_text(encoding="utf-8"))
     data["kind"] = "something-else"
-    (tmp_path / "p.json").write_text(json.dumps(data))
+    (tmp_path / "p.json").write_text(json.dumps(data), encoding="utf-8")
     with pytest.raises(CheckpointError, match="kind"):
         load_policy(tmp_path / "p")
-    (tmp_path / "p.json").write_text("{ truncated")
+    (tmp_path / "p.json").write_text("{ truncated", encoding="utf-8")
     with pytest.raises(CheckpointError, match="unreadable"):
         load_policy(tmp_path / "p")
 

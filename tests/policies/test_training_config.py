@@ -54,7 +54,7 @@ def test_each_shipped_policy_is_its_familys_configuration(manifest: Path) -> Non
     # What every shipped manifest records of its training (its switches, its phases and
     # their steps, its head) is what `train --config` of its family's file trains: re-training
     # a shipped policy is that command.
-    data = json.loads(manifest.read_text())
+    data = json.loads(manifest.read_text(encoding="utf-8"))
     family, style = _family(manifest.stem)
     config = shipped_config(family)
     plans = resolve_phases(config, style)
@@ -85,7 +85,9 @@ def test_each_shipped_policy_is_its_familys_configuration(manifest: Path) -> Non
 
 
 def test_an_older_manifests_switches_read_as_a_configuration_and_diff_as_dotted_keys() -> None:
-    shipped = json.loads(shipped_policy_path("acord").with_suffix(".json").read_text())
+    shipped = json.loads(
+        shipped_policy_path("acord").with_suffix(".json").read_text(encoding="utf-8")
+    )
     flat = flat_recipe(manifest_recipe(shipped) or {})
     assert flat["head.corner_hold"] is True and flat["head.corner_turns"] == "path"
     assert flat["shaping.miss_penalty.penalty"] == 50.0 and flat["shaping.workspace_guard.penalty"]
@@ -98,7 +100,7 @@ def test_an_older_manifests_switches_read_as_a_configuration_and_diff_as_dotted_
 
 def _write(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "run.toml"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     return path
 
 
@@ -319,7 +321,7 @@ def test_train_from_the_command_line_records_the_resolved_configuration(tmp_path
         )
         == 0
     )
-    data = json.loads((out / "policy.json").read_text())
+    data = json.loads((out / "policy.json").read_text(encoding="utf-8"))
     config = tomlfile.validate(TrainingConfig, data["extra"]["config"], "manifest")
     assert (config.steps, config.seed, config.sac.net_arch) == (120, 4, [8])
     assert config.acord_settings.min_slope == 0.8  # the file's own settings, kept

@@ -28,7 +28,7 @@ def test_other_switches_are_refused_without_fine_tune(tmp_path: Path) -> None:
         start_phase(tmp_path, 100, command="second", training_options=PENALISED)
     assert "--fine-tune" in str(error.value) and "first" in str(error.value)
     # Nothing was recorded by the refused command.
-    assert len(json.loads((tmp_path / PHASES_FILE).read_text())) == 1
+    assert len(json.loads((tmp_path / PHASES_FILE).read_text(encoding="utf-8"))) == 1
 
 
 def test_a_switch_added_after_a_run_resumes_at_its_default_only(tmp_path: Path) -> None:
@@ -81,7 +81,8 @@ def test_a_run_from_before_phases_takes_its_first_phase_from_its_manifest(tmp_pa
     (tmp_path / "policy.json").write_text(
         json.dumps(
             {"training": {"command": "old", "steps": 120}, "extra": {"training_options": PLAIN}}
-        )
+        ),
+        encoding="utf-8",
     )
     with pytest.raises(CheckpointError, match="--fine-tune"):
         start_phase(tmp_path, 120, command="new", training_options=PENALISED)
@@ -96,7 +97,8 @@ def test_a_run_with_an_unknown_history_records_it_as_unknown(tmp_path: Path) -> 
     (tmp_path / "policy.json").write_text(
         json.dumps(
             {"training": {"command": "old", "steps": 80}, "extra": {"training_options": PLAIN}}
-        )
+        ),
+        encoding="utf-8",
     )
     start_phase(tmp_path, 120, command="new", training_options=PENALISED)
     first, second = finish_phase(tmp_path, 150)
@@ -105,6 +107,6 @@ def test_a_run_with_an_unknown_history_records_it_as_unknown(tmp_path: Path) -> 
 
 
 def test_a_damaged_phases_file_is_named(tmp_path: Path) -> None:
-    (tmp_path / PHASES_FILE).write_text("{not json")
+    (tmp_path / PHASES_FILE).write_text("{not json", encoding="utf-8")
     with pytest.raises(CheckpointError, match=PHASES_FILE):
         start_phase(tmp_path, 10, command="x", training_options=PLAIN)

@@ -54,7 +54,7 @@ def git_at(monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[str], None]]:
 
 def _versions(manifest: Path) -> dict[str, str]:
     assert provenance.read_versions()["git_commit"] == LATER  # git moved on while it trained
-    versions = json.loads(manifest.read_text())["versions"]
+    versions = json.loads(manifest.read_text(encoding="utf-8"))["versions"]
     assert set(versions) == set(provenance.read_versions())  # the format the loader reads
     return versions
 

@@ -53,7 +53,7 @@ def test_walker_declarations_follow_the_paper() -> None:
 def test_walker_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None:
     manifest_path = train_walker(300, seed=0, out_dir=tmp_path, checkpoint_every=150, **TINY)
     assert manifest_path == tmp_path / "policy.json"
-    manifest = json.loads(manifest_path.read_text())
+    manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
     assert manifest["training"]["steps"] == 300
     assert "--steps 300" in manifest["training"]["command"]
     assert [f["name"] for f in manifest["behavior"]["features"]] == ["speed", "hull_angle"]
@@ -72,7 +72,7 @@ def test_walker_smoke_training_writes_a_loadable_policy(tmp_path: Path) -> None:
     with pytest.raises(CheckpointError, match="resume"):
         train_walker(400, seed=0, out_dir=tmp_path, **TINY)
     train_walker(400, seed=0, out_dir=tmp_path, resume=True, **TINY)
-    assert json.loads(manifest_path.read_text())["training"]["steps"] == 400
+    assert json.loads(manifest_path.read_text(encoding="utf-8"))["training"]["steps"] == 400
 
 
 def test_train_walker_command_parses_its_arguments(
@@ -89,7 +89,7 @@ def test_train_walker_command_parses_its_arguments(
     monkeypatch.setattr("sys.argv", ["acord-bench", *argv])
     assert cli_main(argv) == 2 and not seen  # --resume with nothing to resume: refused
     (tmp_path / "checkpoint").mkdir()
-    (tmp_path / "checkpoint" / "state.json").write_text("{}")
+    (tmp_path / "checkpoint" / "state.json").write_text("{}", encoding="utf-8")
     assert cli_main(argv) == 0
     assert seen["steps"] == 1234 and seen["seed"] == 5 and seen["resume"] is True
     assert seen["out_dir"] == tmp_path
@@ -130,6 +130,6 @@ def test_walker_longer_training_keeps_the_declared_signs(tmp_path: Path) -> None
         eval_kwargs={"eval_freq": 10_000},
         progress_bar=False,
     )
-    history = json.loads(manifest_path.read_text())["evaluation"]["history"]
+    history = json.loads(manifest_path.read_text(encoding="utf-8"))["evaluation"]["history"]
     assert [e["timesteps"] for e in history] == [10_000, 20_000, 30_000]
     assert all(len(e["rho"]) == 2 for e in history)

@@ -186,7 +186,7 @@ def test_bad_dynamics_in_a_protocol_file_name_the_file_and_field(tmp_path) -> No
     }
     for name, (text, expected) in cases.items():
         path = tmp_path / name
-        path.write_text(text)
+        path.write_text(text, encoding="utf-8")
         with pytest.raises(ConfigFileError, match=expected) as err:
             load_protocol(path)
         assert name in str(err.value)
@@ -224,7 +224,7 @@ def test_dynamic_episodes_run_to_the_bits_recorded_before_the_drive_was_made_che
     maker = _dynamic_maker()
     episode_maker = maker.episode_maker()
     data = Path(__file__).resolve().parents[1] / "data" / "dynamic_episode_digests.json"
-    recorded = json.loads(data.read_text())["episodes"]
+    recorded = json.loads(data.read_text(encoding="utf-8"))["episodes"]
     assert {e["protocol"] for e in recorded} == {"paper-dynamic", "open-dynamic"}
     assert [
         (e["controller"], e["scenario"], e["user"], e["seed"], e["protocol"]) for e in recorded

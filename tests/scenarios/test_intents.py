@@ -77,14 +77,17 @@ def test_time_based_intents_still_read_seconds(tmp_path: Path):
     f = tmp_path / "timed.toml"
     f.write_text(
         '[intent]\nkind = "steps"\nsteps = [\n{ at_s = 0, style = "light-upright" },'
-        " { at_s = 3, press_mm = 4.5, pitch_deg = 12 }]\n"
+        " { at_s = 3, press_mm = 4.5, pitch_deg = 12 }]\n",
+        encoding="utf-8",
     )
     timed = load_intent(f)
     assert isinstance(timed, StepsIntent) and timed.basis == TIME
     assert timed.points == (0.0, 3.0) and timed.presets == ("light-upright", None)
     np.testing.assert_allclose(timed.at(3.0, 0.0), [0.0045, math.radians(12.0)])
     np.testing.assert_allclose(timed.at(2.9, 0.99), STYLES.get("light-upright").as_array())
-    f.write_text('[intent]\nkind = "dots"\nstyle = "heavy-tilted"\nperiod_s = 2\n')
+    f.write_text(
+        '[intent]\nkind = "dots"\nstyle = "heavy-tilted"\nperiod_s = 2\n', encoding="utf-8"
+    )
     dots = load_intent(f)
     assert isinstance(dots, DotsIntent) and dots.basis == TIME and dots.period == 2.0
 
@@ -105,14 +108,17 @@ def test_defaults_mostly_want_styles_that_are_not_presets():
 
 def test_intent_files_read_every_kind_and_default(tmp_path: Path):
     f = tmp_path / "pulse.toml"
-    f.write_text('[intent]\nkind = "dots"\nstyle = "heavy-tilted"\nperiod = 0.25\n')
+    f.write_text(
+        '[intent]\nkind = "dots"\nstyle = "heavy-tilted"\nperiod = 0.25\n', encoding="utf-8"
+    )
     dots = load_intent(f)
     assert isinstance(dots, DotsIntent) and dots.name == "pulse" and dots.description == ""
     assert (dots.period, dots.lift_fraction, dots.lift, dots.basis) == (0.25, 0.5, 0.003, PATH)
     assert isinstance(dots.period, float)
     f.write_text(
         '[intent]\nkind = "steps"\nname = "two"\nsteps = [\n'
-        '{ at = 0, style = "light-upright" }, { at = 0.5, style = "heavy-upright" }]\n'
+        '{ at = 0, style = "light-upright" }, { at = 0.5, style = "heavy-upright" }]\n',
+        encoding="utf-8",
     )
     steps = load_intent(f)
     assert isinstance(steps, StepsIntent) and steps.name == "two"
@@ -128,7 +134,8 @@ def test_a_compensating_intent_wants_its_base_style_and_carries_its_rule(tmp_pat
     f.write_text(
         '[intent]\nkind = "compensating"\npress_mm = 3.5\npitch_deg = 10\n'
         "extra_press_mm = 2\nextra_pitch_deg = 5\nwiden_mm_per_s = 3\n"
-        "tilt_deg_per_s = 8\nreturn_s = 2\nuncovered_share = 0.4\n"
+        "tilt_deg_per_s = 8\nreturn_s = 2\nuncovered_share = 0.4\n",
+        encoding="utf-8",
     )
     c = load_intent(f)
     assert isinstance(c, CompensatingIntent) and c.preset is None and c.basis == PATH
@@ -137,7 +144,7 @@ def test_a_compensating_intent_wants_its_base_style_and_carries_its_rule(tmp_pat
         (0.002, 0.003, 2.0, 0.4)
     )
     assert (c.extra_pitch, c.tilt_rate) == pytest.approx((math.radians(5), math.radians(8)))
-    f.write_text('[intent]\nkind = "compensating"\nstyle = "light-tilted"\n')
+    f.write_text('[intent]\nkind = "compensating"\nstyle = "light-tilted"\n', encoding="utf-8")
     d = load_intent(f)  # every rule field has a default
     assert isinstance(d, CompensatingIntent)
     assert (d.extra_press, d.extra_pitch, d.return_s) == pytest.approx((0.003, 0.0, 1.5))
@@ -267,7 +274,7 @@ def test_malformed_intent_files_name_the_file_and_field(
     tmp_path: Path, body: str, field: str, words: str
 ):
     f = tmp_path / "bad.toml"
-    f.write_text("[intent]\n" + body)
+    f.write_text("[intent]\n" + body, encoding="utf-8")
     with pytest.raises(ConfigFileError) as info:
         load_intent(f)
     assert (info.value.path, info.value.field) == (str(f), field)
@@ -276,7 +283,7 @@ def test_malformed_intent_files_name_the_file_and_field(
 
 def test_an_intent_file_holds_only_the_intent_table(tmp_path: Path):
     f = tmp_path / "bad.toml"
-    f.write_text('[intent]\nkind = "steady"\nstyle = "light-upright"\n[user]\n')
+    f.write_text('[intent]\nkind = "steady"\nstyle = "light-upright"\n[user]\n', encoding="utf-8")
     with pytest.raises(ConfigFileError, match="unknown table") as info:
         load_intent(f)
     assert info.value.field == "user"

@@ -28,7 +28,9 @@ def _maker() -> ModuleType:
 
 
 MAKER = _maker()
-RECORDED: list[dict[str, Any]] = json.loads((DATA / "paint_digests.json").read_text())["episodes"]
+RECORDED: list[dict[str, Any]] = json.loads(
+    (DATA / "paint_digests.json").read_text(encoding="utf-8")
+)["episodes"]
 
 
 def _label(e: dict[str, Any]) -> str:

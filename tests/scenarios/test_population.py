@@ -102,7 +102,7 @@ def test_an_unknown_population_names_the_known_ones() -> None:
 
 def test_a_population_file_by_path(tmp_path: Path) -> None:
     f = tmp_path / "tiny.toml"
-    f.write_text(MINIMAL)
+    f.write_text(MINIMAL, encoding="utf-8")
     spec = user_spec(f"population:{f}:0:1")
     assert 0.2 <= spec.persona.effective_delay <= 0.3
     assert spec.intent.kind == "steady"
@@ -132,7 +132,7 @@ def test_a_bad_population_file_names_file_and_field(
     if field.endswith("_ss"):
         text = text.replace("effective_delay_s =", "effective_delay_ss =")
     f = tmp_path / "bad.toml"
-    f.write_text(text)
+    f.write_text(text, encoding="utf-8")
     with pytest.raises(ConfigFileError) as info:
         load_population(f)
     assert str(f) in str(info.value)
@@ -145,7 +145,8 @@ def test_delays_that_cannot_combine_are_refused_at_load(tmp_path: Path) -> None:
     f.write_text(
         MINIMAL.replace(
             "[persona]\n", "[persona]\nperception_delay_s = { low = 0.1, high = 0.25 }\n"
-        )
+        ),
+        encoding="utf-8",
     )
     with pytest.raises(ConfigFileError, match="effective_delay_s"):
         load_population(f)
@@ -153,7 +154,7 @@ def test_delays_that_cannot_combine_are_refused_at_load(tmp_path: Path) -> None:
 
 def test_an_unknown_plan_kind_lists_the_kinds(tmp_path: Path) -> None:
     f = tmp_path / "kind.toml"
-    f.write_text(MINIMAL.replace('kind = "preset"', 'kind = "zigzag"'))
+    f.write_text(MINIMAL.replace('kind = "preset"', 'kind = "zigzag"'), encoding="utf-8")
     with pytest.raises(ConfigFileError, match="unknown plan kind 'zigzag'.*preset"):
         load_population(f)
 
@@ -167,7 +168,8 @@ def test_a_compensating_plan_rule_names_only_the_kinds_fields(tmp_path: Path) ->
                 'kind = "compensating"\nweight = 1.0\n'
                 "rule = { extra_pitch_dg = { low = 10.0, high = 20.0 } }"
             ),
-        )
+        ),
+        encoding="utf-8",
     )
     with pytest.raises(ConfigFileError, match=r"plan\[0\]\.rule\.extra_pitch_dg.*extra_pitch_deg"):
         load_population(f)
@@ -178,7 +180,8 @@ def test_a_compensating_plan_rule_names_only_the_kinds_fields(tmp_path: Path) ->
                 'kind = "compensating"\nweight = 1.0\npreset_share = 1.0\n'
                 "rule = { extra_pitch_deg = { low = 10.0, high = 20.0 } }"
             ),
-        )
+        ),
+        encoding="utf-8",
     )
     intent = load_population(f).participant(0, 0).spec.intent
     assert intent.kind == "compensating"
@@ -189,15 +192,17 @@ def test_a_population_file_edited_between_loads_is_read_anew(tmp_path: Path) -> 
     # a worker keeps a population while its file holds the same text: an edit (of the same
     # length, at once) gives the new population and its participants; a broken file fails
     f = tmp_path / "tiny.toml"
-    f.write_text(MINIMAL)
+    f.write_text(MINIMAL, encoding="utf-8")
     ref = f"population:{f}:0:1"
     first = user_spec(ref)
     assert 0.2 <= first.persona.effective_delay <= 0.3
     assert load_population(f) is load_population(str(f))
-    f.write_text(MINIMAL.replace("low = 0.2, high = 0.3", "low = 0.4, high = 0.5"))
+    f.write_text(
+        MINIMAL.replace("low = 0.2, high = 0.3", "low = 0.4, high = 0.5"), encoding="utf-8"
+    )
     changed = user_spec(ref)
     assert 0.4 <= changed.persona.effective_delay <= 0.5
-    f.write_text(MINIMAL.replace("low = 0.2", "low = 0.9"))
+    f.write_text(MINIMAL.replace("low = 0.2", "low = 0.9"), encoding="utf-8")
     with pytest.raises(ConfigFileError, match="above high"):
         user_spec(ref)
 

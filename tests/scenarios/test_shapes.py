@@ -49,7 +49,7 @@ def test_closed_shape_returns_to_start():
 
 def test_user_file_with_placement(tmp_path: Path):
     f = tmp_path / "triangle.toml"
-    f.write_text(GOOD)
+    f.write_text(GOOD, encoding="utf-8")
     s = load_scenario(str(f))
     assert s.name == "triangle" and s.closed
     path = s.path_xy(PAPER[0])
@@ -78,7 +78,7 @@ def test_unknown_name_suggests_close_match():
 )
 def test_malformed_file_names_file_and_field(tmp_path: Path, text: str, field: str):
     f = tmp_path / "bad.toml"
-    f.write_text(text)
+    f.write_text(text, encoding="utf-8")
     with pytest.raises(ConfigFileError) as err:
         load_scenario(str(f))
     assert err.value.field == field
@@ -87,7 +87,7 @@ def test_malformed_file_names_file_and_field(tmp_path: Path, text: str, field: s
 
 def test_invalid_toml_and_missing_file(tmp_path: Path):
     f = tmp_path / "broken.toml"
-    f.write_text("[shape\n")
+    f.write_text("[shape\n", encoding="utf-8")
     with pytest.raises(ConfigFileError, match="not valid TOML"):
         load_scenario(str(f))
     with pytest.raises(ConfigFileError, match="no such scenario file"):
@@ -96,7 +96,7 @@ def test_invalid_toml_and_missing_file(tmp_path: Path):
 
 def test_shape_too_big_for_paper(tmp_path: Path):
     f = tmp_path / "big.toml"
-    f.write_text(GOOD.replace("scale = 1.5", "scale = 5"))
+    f.write_text(GOOD.replace("scale = 1.5", "scale = 5"), encoding="utf-8")
     with pytest.raises(ConfigFileError, match="does not fit"):
         check_on_paper(load_scenario(str(f)), *PAPER)
 

@@ -74,7 +74,7 @@ steps = [{ at_s = 0.0, style = "light-tilted" }, { at_s = 2.5, style = "heavy-up
 
 def test_user_file_with_inline_persona_and_intent(tmp_path: Path):
     f = tmp_path / "shaky.toml"
-    f.write_text(INLINE)
+    f.write_text(INLINE, encoding="utf-8")
     spec = user_spec(f)
     assert isinstance(spec, UserSpec) and spec.name == "shaky"
     assert spec.persona.motor_noise == 0.2
@@ -86,9 +86,12 @@ def test_user_file_with_inline_persona_and_intent(tmp_path: Path):
 def test_user_file_with_intent_file_beside_it(tmp_path: Path):
     (tmp_path / "swell.toml").write_text(
         '[intent]\nkind = "wide-narrow"\nnarrow = "light-tilted"\nwide = "heavy-tilted"\n'
-        'period = 0.5\nwaveform = "square"\n'
+        'period = 0.5\nwaveform = "square"\n',
+        encoding="utf-8",
     )
-    (tmp_path / "u.toml").write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n')
+    (tmp_path / "u.toml").write_text(
+        '[user]\npersona = "careful"\nintent = "swell.toml"\n', encoding="utf-8"
+    )
     spec = user_spec(str(tmp_path / "u.toml"))
     assert spec.name == "u" and spec.intent.name == "swell"
     assert spec.intent.at(0.0, 0.3)[0] == pytest.approx(0.008)
@@ -189,7 +192,7 @@ def test_malformed_user_files_name_the_file_and_field(
     tmp_path: Path, text: str, field: str, words: str
 ):
     f = tmp_path / "bad.toml"
-    f.write_text(text)
+    f.write_text(text, encoding="utf-8")
     with pytest.raises(ConfigFileError) as info:
         load_user(f)
     assert info.value.field == field
@@ -199,7 +202,7 @@ def test_malformed_user_files_name_the_file_and_field(
 
 def test_invalid_toml_and_missing_file(tmp_path: Path):
     f = tmp_path / "broken.toml"
-    f.write_text("[user\nname = ")
+    f.write_text("[user\nname = ", encoding="utf-8")
     with pytest.raises(ConfigFileError, match="not valid TOML"):
         load_user(f)
     with pytest.raises(ConfigFileError, match="no such user file"):
@@ -224,12 +227,12 @@ def test_a_user_file_changed_between_loads_is_read_anew(tmp_path: Path):
     # text; a file edited between two episodes' set-ups (at once, whatever its time stamp
     # says) must still give its new persona and intent, and a file made invalid must fail.
     f = tmp_path / "shaky.toml"
-    f.write_text(INLINE)
+    f.write_text(INLINE, encoding="utf-8")
     first = user_spec(f)
     assert user_spec(f) is first  # kept: the file is unchanged
-    f.write_text(INLINE.replace("motor_noise = 0.2", "motor_noise = 0.3"))
+    f.write_text(INLINE.replace("motor_noise = 0.2", "motor_noise = 0.3"), encoding="utf-8")
     assert user_spec(f).persona.motor_noise == 0.3
-    f.write_text(INLINE.replace("motor_noise = 0.2", 'motor_noise = "loud"'))
+    f.write_text(INLINE.replace("motor_noise = 0.2", 'motor_noise = "loud"'), encoding="utf-8")
     for _ in range(2):  # an invalid text raises every time it is read
         with pytest.raises(ConfigFileError, match="motor_noise"):
             user_spec(f)
@@ -241,9 +244,11 @@ def test_an_intent_file_changed_between_loads_is_read_anew(tmp_path: Path):
         '[intent]\nkind = "wide-narrow"\nnarrow = "light-tilted"\nwide = "heavy-tilted"\n'
         'period = 0.5\nwaveform = "square"\n'
     )
-    swell.write_text(text)
+    swell.write_text(text, encoding="utf-8")
     assert load_intent(swell).at(0.0, 0.3)[0] == pytest.approx(0.008)
-    swell.write_text(text.replace('wide = "heavy-tilted"', 'wide = "medium-tilted"'))
+    swell.write_text(
+        text.replace('wide = "heavy-tilted"', 'wide = "medium-tilted"'), encoding="utf-8"
+    )
     changed = load_intent(swell)
     assert changed.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("medium-tilted").press)
 
@@ -258,13 +263,15 @@ def test_a_kept_user_is_read_anew_when_the_intent_file_it_names_changes(tmp_path
     # The user file stays as it is; the intent file beside it is edited (to a text of the same
     # length, at once), then removed: the kept spec must follow both.
     swell = tmp_path / "swell.toml"
-    swell.write_text(SWELL)
+    swell.write_text(SWELL, encoding="utf-8")
     user = tmp_path / "u.toml"
-    user.write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n')
+    user.write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n', encoding="utf-8")
     first = user_spec(user)
     assert first.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("heavy-tilted").press)
     assert user_spec(user) is first
-    swell.write_text(SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'))
+    swell.write_text(
+        SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'), encoding="utf-8"
+    )
     changed = user_spec(user)
     assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("light-tilted").press)
     swell.unlink()
@@ -286,7 +293,9 @@ def test_a_kept_user_is_the_one_of_its_styles_and_of_what_its_name_names(
     assert again is not spec and again == spec
     # a file called "steps" where the user runs is read as a path, not the built-in name
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "steps").write_text('[user]\nname = "mine"\npersona = "careful"\nintent = "dots"\n')
+    (tmp_path / "steps").write_text(
+        '[user]\nname = "mine"\npersona = "careful"\nintent = "dots"\n', encoding="utf-8"
+    )
     mine = user_spec("steps")
     assert mine.name == "mine" and mine.intent.name == "dots"
     (tmp_path / "steps").unlink()
@@ -299,7 +308,7 @@ def test_the_kept_users_are_bounded(tmp_path: Path):
     files = []
     for i in range(users.SPEC_CACHE_SIZE + 5):
         f = tmp_path / f"u{i}.toml"
-        f.write_text('[user]\npersona = "careful"\nintent = "steps"\n')
+        f.write_text('[user]\npersona = "careful"\nintent = "steps"\n', encoding="utf-8")
         files.append(f)
     specs = [user_spec(f) for f in files]
     assert len(users._SPECS) <= users.SPEC_CACHE_SIZE
@@ -314,8 +323,8 @@ def test_a_kept_user_is_checked_by_stamp_when_its_files_were_left_alone(
     from acord_bench.scenarios import file_checks
 
     swell, user = tmp_path / "swell.toml", tmp_path / "u.toml"
-    swell.write_text(SWELL)
-    user.write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n')
+    swell.write_text(SWELL, encoding="utf-8")
+    user.write_text('[user]\npersona = "careful"\nintent = "swell.toml"\n', encoding="utf-8")
     # Both left alone long enough before they are read (a file's change time cannot be set
     # back, so the wait is made zero).
     monkeypatch.setattr(file_checks, "SETTLED_NS", 0)
@@ -335,7 +344,9 @@ def test_a_kept_user_is_checked_by_stamp_when_its_files_were_left_alone(
     # an edit (of the same length, so only the file's times tell) is seen at once, and a
     # file written just now is compared by its text
     monkeypatch.setattr(file_checks, "SETTLED_NS", 3_600_000_000_000)
-    swell.write_text(SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'))
+    swell.write_text(
+        SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'), encoding="utf-8"
+    )
     changed = user_spec(user)
     assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("light-tilted").press)
     read.clear()

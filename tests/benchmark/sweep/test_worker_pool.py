@@ -37,7 +37,7 @@ PLUGIN = textwrap.dedent("""
 
 def _line(tmp_path: Path) -> str:
     path = tmp_path / "line.toml"
-    path.write_text((_DATA / "line.toml").read_text())
+    path.write_text((_DATA / "line.toml").read_text(encoding="utf-8"), encoding="utf-8")
     return str(path)
 
 
@@ -65,7 +65,7 @@ class _SlowFirstWrite(ResultsStore):
 def test_workers_get_their_next_jobs_while_a_row_is_written(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    (tmp_path / "pool_plugin.py").write_text(PLUGIN)
+    (tmp_path / "pool_plugin.py").write_text(PLUGIN, encoding="utf-8")
     starts = tmp_path / "starts"
     starts.mkdir()
     monkeypatch.syspath_prepend(str(tmp_path))
