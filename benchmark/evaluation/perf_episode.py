@@ -50,8 +50,9 @@ def episode_overhead(
 ) -> dict[str, Any]:
     """Per controller: a sweep episode's wall time (``run_job`` as a worker runs it, with the
     worker's reused world, no part timed) over the env alone replaying that episode's actions
-    (the same steps, the same painting), and the time of each part of the episode (from a
-    run of the same episode with its parts timed, beside each timed one)."""
+    (the same steps, the same painting), the median of ``repeats`` rounds that each time
+    both, and the time of each part of the episode (from a run of the same episode with its
+    parts timed, beside each timed one)."""
     from acord_bench.protocol import load_protocol
     from acord_bench.rollout import EpisodeSeeds, rollout, run_episode
     from acord_bench.scenarios.env import PaintingEnv
@@ -59,14 +60,19 @@ def episode_overhead(
     from acord_bench.sweep.engine import plan, run_job
 
     out: dict[str, Any] = {}
+    env_kwargs = load_protocol("paper").env_kwargs()
     with PaintingWorld() as world:
         for controller in controllers:
             job = next(iter(plan([controller], [scenario], [user], [seed])))
             run_job(job, world)  # warm: imports, policy loading
-            times, parts, timed = [], [], []
+            record = run_episode(controller, scenario, user, seed, world=world)
+            replay = _replay(np.asarray(record.trace["action"]))
+            times, parts, timed, env_times = [], [], [], []
             for _ in range(repeats):
                 # The episode's time untimed (the clock reads of the parts' laps are not a
-                # sweep's cost); its parts from the same episode run again beside it.
+                # sweep's cost); its parts from the same episode run again beside it; and the
+                # env alone on its steps in the same round, so that the host's drifting speed
+                # falls on both sides of the ratio alike.
                 start = time.perf_counter()
                 run_job(job, world)
                 times.append(time.perf_counter() - start)
@@ -75,24 +81,20 @@ def episode_overhead(
                 run_job(job, world, timings)
                 timed.append(time.perf_counter() - start)
                 parts.append(timings)
-            record = run_episode(controller, scenario, user, seed, world=world)
-            actions = np.asarray(record.trace["action"])
-            env = PaintingEnv(scenario, world=world, **load_protocol("paper").env_kwargs())
-            replay = _replay(actions)
-            env_times = []
-            try:
-                for _ in range(repeats):
+                env = PaintingEnv(scenario, world=world, **env_kwargs)
+                try:
                     start = time.perf_counter()
                     rollout(env, replay, seeds=EpisodeSeeds.derive(seed), record=False)
                     env_times.append(time.perf_counter() - start)
-            finally:
-                env.close()
+                finally:
+                    env.close()
             episode, alone = float(np.median(times)), float(np.median(env_times))
             out[controller] = {
                 "steps": record.steps,
                 "episode_ms": 1000 * episode,
                 "env_ms": 1000 * alone,
-                "ratio": episode / alone,
+                # each round's episode over its env alone: the host's speed within a round
+                "ratio": float(np.median(np.divide(times, env_times))),
                 # the run whose parts were timed, whole (its parts are disjoint laps of it)
                 "timed_episode_ms": 1000 * float(np.median(timed)),
                 "parts_ms": {
@@ -119,22 +121,25 @@ def arm_cost(
     out: dict[str, Any] = {}
     with PaintingWorld() as world:
         for controller in controllers:
-            medians = {}
-            for protocol in ("paper", "paper-dynamic"):
-                job = next(
+            jobs = {
+                protocol: next(
                     iter(plan([controller], [scenario], [user], [seed], protocols=[protocol]))
                 )
+                for protocol in ("paper", "paper-dynamic")
+            }
+            times: dict[str, list[float]] = {protocol: [] for protocol in jobs}
+            for job in jobs.values():
                 run_job(job, world)  # warm
-                times = []
-                for _ in range(repeats):
+            for _ in range(repeats):  # both arms in each round: the host's speed drifts
+                for protocol, job in jobs.items():
                     start = time.perf_counter()
                     run_job(job, world)
-                    times.append(time.perf_counter() - start)
-                medians[protocol] = float(np.median(times))
+                    times[protocol].append(time.perf_counter() - start)
+            kinematic, dynamic = times["paper"], times["paper-dynamic"]
             out[controller] = {
-                "kinematic_ms": 1000 * medians["paper"],
-                "dynamic_ms": 1000 * medians["paper-dynamic"],
-                "ratio": medians["paper-dynamic"] / medians["paper"],
+                "kinematic_ms": 1000 * float(np.median(kinematic)),
+                "dynamic_ms": 1000 * float(np.median(dynamic)),
+                "ratio": float(np.median(np.divide(dynamic, kinematic))),
             }
     return out
 
