@@ -220,23 +220,8 @@ class Brush:
         canvas: Canvas,
     ) -> Contact:
         """:meth:`step` for a caller whose numbers are Python floats already."""
-        self.touch_values(tx, ty, height, pitch, lx, ly, dt, canvas)
+        self.touch_and_look(tx, ty, height, pitch, lx, ly, dt, canvas)
         return self.last_contact()
-
-    def touch_values(
-        self,
-        tx: float,
-        ty: float,
-        height: float,
-        pitch: float,
-        lx: float,
-        ly: float,
-        dt: float,
-        canvas: Canvas,
-    ) -> bool:
-        """:meth:`step_values`, returning only whether the brush touches the paper;
-        :meth:`last_contact` makes the step's :class:`Contact` when asked."""
-        return self.touch_and_look(tx, ty, height, pitch, lx, ly, dt, canvas)
 
     def touch_and_look(
         self,
@@ -250,7 +235,9 @@ class Brush:
         canvas: Canvas,
         tracker: WaypointTracker | None = None,
     ) -> bool:
-        """:meth:`touch_values`, and with ``tracker`` its
+        """:meth:`step_values`, returning only whether the brush touches the paper
+        (:meth:`last_contact` makes the step's :class:`Contact` when asked), and with
+        ``tracker`` its
         :meth:`~.waypoints.WaypointTracker.update` for the tip at (tx, ty) too, in the same
         compiled call (:func:`.paint_kernels.brush_step_track`, the one compiled step; the
         env's step: the window a person sees is cut where it is read,
