@@ -82,8 +82,12 @@ def test_workers_get_their_next_jobs_while_a_row_is_written(
     assert counts["ran"] == 6 and len(rows) == 6 and all(r.status == "ok" for r in rows)
 
 
+# A process started with SIGINT ignored keeps ignoring it (as Python does): a suite run in
+# the background of a script (`.ci/run &`, nohup) would hand that on to this child, and the
+# test would fail for a reason of its launcher's. So it takes Ctrl-C as a terminal gives it.
 _INTERRUPTED = textwrap.dedent("""
-    import multiprocessing, sys
+    import multiprocessing, signal, sys
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from pathlib import Path
     from acord_bench.errors import SweepInterrupted
     from acord_bench.store import ResultsStore
