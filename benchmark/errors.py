@@ -69,5 +69,10 @@ class SweepInterrupted(AcordBenchError):
     exit_code = 130
 
 
+class WorkerStartError(AcordBenchError):
+    """A sweep's worker process that ended before its loop began: no episode ran in it, so
+    it is the harness's failure, not the controller's (what finished is kept)."""
+
+
 class BadArgumentError(AcordBenchError):
     """A command-line value out of its range (checked before anything runs)."""

@@ -38,12 +38,14 @@ from acord_bench.sweep.job import Job, Pending, content_digest
 from acord_bench.sweep.plan import MAX_PLANNED, Plan, plan
 from acord_bench.sweep.plugins import PLUGIN_METADATA_TIMEOUT_S, _tenant, plugin_metadata
 from acord_bench.sweep.worker import (
+    READY,
     _exit_cause,
     _one_thread_per_worker,
     _timeout_why,
     _worker_main,
     failed_row,
     run_job,
+    start_failure,
 )
 
 if TYPE_CHECKING:
@@ -242,6 +244,26 @@ class _Worker:
         self.started = 0.0
         #: whose episodes this worker runs (:func:`_tenant`), fixed by its first job
         self.tenant: str | None = None
+        #: whether its loop began (it sent READY): one that ends before is not a result
+        self.ready = False
+
+    def take(self) -> EpisodeRow | None:
+        """The row it has sent, if one came (its READY read on the way); None if none yet.
+        Raises EOFError or OSError where its end of the pipe is closed."""
+        while self.conn.poll():
+            message: Any = self.conn.recv()  # READY, then rows (EpisodeRow)
+            if not isinstance(message, str):
+                return message
+            self.ready |= message == READY
+        return None
+
+    def start_failed(self) -> bool:
+        """Whether it ended before its loop began (its READY, if sent, read first)."""
+        with contextlib.suppress(EOFError, OSError):
+            while self.conn.poll():
+                message = self.conn.recv()
+                self.ready |= isinstance(message, str) and message == READY
+        return not self.ready
 
     def give(self, job: Job) -> bool:
         import time
@@ -379,8 +401,9 @@ def _tend(
                     if not w.give(job):  # it died idle: start another, give it there
                         w.stop(kill=True)
                         pool[i] = w = _Worker(context, versions)
-                        if not w.give(job):
-                            handover(failed_row(job, _exit_cause(w.proc.exitcode), versions), -1)
+                        if not w.give(job):  # a fresh worker that never read a job
+                            w.proc.join(1.0)
+                            raise start_failure(w.proc.exitcode)
 
         while (pending or any(w.job is not None for w in pool)) and not stopping.is_set():
             dispatch()
@@ -402,8 +425,7 @@ def _tend(
                 job = w.job
                 row, gone = None, False
                 try:
-                    if w.conn.poll():
-                        row = w.conn.recv()
+                    row = w.take()
                 except (EOFError, OSError):  # its end of the pipe closed: it is gone
                     gone = True
                 if row is not None:
@@ -411,6 +433,8 @@ def _tend(
                     done.append((row, i))
                 elif gone or not w.proc.is_alive():
                     w.proc.join(1.0)
+                    if w.start_failed():  # the harness's fault: no row, the sweep stops
+                        raise start_failure(w.proc.exitcode)
                     cause = _exit_cause(w.proc.exitcode)
                     w.stop(kill=True)
                     pool[i] = _Worker(context, versions) if pending else w

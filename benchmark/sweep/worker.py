@@ -16,6 +16,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from acord_bench.errors import WorkerStartError
 from acord_bench.provenance import code_versions
 from acord_bench.quiet import import_pybullet_quietly
 from acord_bench.store import EpisodeRow, StoredTemplate, pack_painting
@@ -243,6 +244,10 @@ def _worker_main(conn: Any, parent_pid: int, versions: Mapping[str, str] | None 
     import_pybullet_quietly()  # before the watcher thread starts: no banner per worker
     _die_with_parent(parent_pid)
     _one_thread_per_worker()
+    try:
+        conn.send(READY)  # its loop begins: from here on its end is the episodes'
+    except (EOFError, OSError):
+        _exit_now()
     while True:
         try:
             job = conn.recv()
@@ -296,6 +301,32 @@ def _exit_cause(exitcode: int | None) -> str:
     return (
         f"crashed: the worker process exited with status {exitcode} (os._exit or "
         "sys.exit in the controller?)"
+    )
+
+
+#: what a worker sends when its loop begins, before its first job (no plug-in code has run)
+READY = "acord-bench-worker-ready"
+
+
+def start_failure(exitcode: int | None) -> WorkerStartError:
+    """The error of a worker that ended (``exitcode``) before it sent :data:`READY`."""
+    import signal
+
+    if exitcode is None:
+        how = "it stopped"
+    elif exitcode < 0:
+        try:
+            how = f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            how = f"killed by signal {-exitcode}"
+    else:
+        how = f"exit status {exitcode}"
+    return WorkerStartError(
+        f"a sweep worker process could not start ({how}); no episode ran in it, and its "
+        "own error is printed above. Python starts each worker by importing the script "
+        "that started the sweep: put a script's sweep under "
+        '`if __name__ == "__main__":`, and run it from a file, not from standard input. '
+        "The episodes that finished are kept; run the same sweep again to resume"
     )
 
 

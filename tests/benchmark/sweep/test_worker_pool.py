@@ -149,3 +149,42 @@ def test_a_failing_write_stops_the_sweep_and_its_workers(tmp_path: Path) -> None
 
     assert multiprocessing.active_children() == []
     assert threading.active_count() == before  # the tending thread ended too
+
+
+#: A sweep from a script with no ``if __name__ == "__main__":``: each worker that Python
+#: starts imports the script again, whose sweep cannot start processes there.
+_UNGUARDED = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    from acord_bench.store import ResultsStore
+    from acord_bench.sweep.engine import plan, run_sweep
+
+    jobs = plan(["tracer"], ["LINE"], ["steady"], [0, 1, 2])
+    with ResultsStore(Path("DB")) as store:
+        run_sweep(jobs, store, workers=2, progress=False)
+""")
+
+
+@pytest.mark.parametrize("how", ["file", "stdin"])
+def test_workers_that_cannot_start_stop_the_sweep_and_no_episode_counts_as_failed(
+    tmp_path: Path, how: str
+) -> None:
+    # The workers end before their loop begins: that is the harness's fault, not the
+    # tracer's, so no row may say the tracer failed (a 'failed' row is a result, kept).
+    db = tmp_path / "r.sqlite"
+    script = _UNGUARDED.replace("LINE", _line(tmp_path)).replace("DB", str(db))
+    (tmp_path / "sweep.py").write_text(script, encoding="utf-8")
+    args = [sys.executable, str(tmp_path / "sweep.py")] if how == "file" else [sys.executable, "-"]
+    done = subprocess.run(
+        args,
+        input=None if how == "file" else script,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert done.returncode != 0
+    assert "WorkerStartError: a sweep worker process could not start" in done.stderr
+    assert 'if __name__ == "__main__":' in done.stderr
+    with ResultsStore(db) as store:
+        assert list(store.rows()) == []
