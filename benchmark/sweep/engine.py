@@ -250,11 +250,14 @@ class _Worker:
     def take(self) -> EpisodeRow | None:
         """The row it has sent, if one came (its READY read on the way); None if none yet.
         Raises EOFError or OSError where its end of the pipe is closed."""
+        import time
+
         while self.conn.poll():
             message: Any = self.conn.recv()  # READY, then rows (EpisodeRow)
             if not isinstance(message, str):
                 return message
-            self.ready |= message == READY
+            if message == READY and not self.ready:  # its episode's clock starts now
+                self.ready, self.started = True, time.monotonic()
         return None
 
     def start_failed(self) -> bool:
@@ -442,6 +445,8 @@ def _tend(
                         w.job = None
                     handover(failed_row(job, cause, versions), i)
                 elif timeout is not None and time.monotonic() - w.started > timeout:
+                    if w.start_failed():  # it never began: the harness's, not the episode's
+                        raise start_failure(None, waited_s=timeout)
                     w.stop(kill=True)
                     pool[i] = _Worker(context, versions) if pending else w
                     if pool[i] is w:

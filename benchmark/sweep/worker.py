@@ -308,11 +308,14 @@ def _exit_cause(exitcode: int | None) -> str:
 READY = "acord-bench-worker-ready"
 
 
-def start_failure(exitcode: int | None) -> WorkerStartError:
-    """The error of a worker that ended (``exitcode``) before it sent :data:`READY`."""
+def start_failure(exitcode: int | None, *, waited_s: float | None = None) -> WorkerStartError:
+    """The error of a worker that ended (``exitcode``) before it sent :data:`READY`, or
+    that had not sent it after ``waited_s`` (the episode timeout)."""
     import signal
 
-    if exitcode is None:
+    if waited_s is not None:
+        how = f"it had not begun after {waited_s:g} s"
+    elif exitcode is None:
         how = "it stopped"
     elif exitcode < 0:
         try:

@@ -153,14 +153,18 @@ def test_a_failing_write_stops_the_sweep_and_its_workers(tmp_path: Path) -> None
 
 #: A sweep from a script with no ``if __name__ == "__main__":``: each worker that Python
 #: starts imports the script again, whose sweep cannot start processes there.
+#: (Each run of it a store of its own, its path printed first: a worker's import of it does
+#: not wait on the store the sweep holds.)
 _UNGUARDED = textwrap.dedent("""
-    import sys
+    import tempfile
     from pathlib import Path
     from acord_bench.store import ResultsStore
     from acord_bench.sweep.engine import plan, run_sweep
 
     jobs = plan(["tracer"], ["LINE"], ["steady"], [0, 1, 2])
-    with ResultsStore(Path("DB")) as store:
+    db = Path(tempfile.mkdtemp(dir="TMP")) / "r.sqlite"
+    print(db, flush=True)
+    with ResultsStore(db) as store:
         run_sweep(jobs, store, workers=2, progress=False)
 """)
 
@@ -171,8 +175,7 @@ def test_workers_that_cannot_start_stop_the_sweep_and_no_episode_counts_as_faile
 ) -> None:
     # The workers end before their loop begins: that is the harness's fault, not the
     # tracer's, so no row may say the tracer failed (a 'failed' row is a result, kept).
-    db = tmp_path / "r.sqlite"
-    script = _UNGUARDED.replace("LINE", _line(tmp_path)).replace("DB", str(db))
+    script = _UNGUARDED.replace("LINE", _line(tmp_path)).replace("TMP", str(tmp_path))
     (tmp_path / "sweep.py").write_text(script, encoding="utf-8")
     args = [sys.executable, str(tmp_path / "sweep.py")] if how == "file" else [sys.executable, "-"]
     done = subprocess.run(
@@ -186,5 +189,32 @@ def test_workers_that_cannot_start_stop_the_sweep_and_no_episode_counts_as_faile
     assert done.returncode != 0
     assert "WorkerStartError: a sweep worker process could not start" in done.stderr
     assert 'if __name__ == "__main__":' in done.stderr
+    with ResultsStore(Path(done.stdout.splitlines()[0])) as store:  # the sweep's own
+        assert list(store.rows()) == []
+
+
+def test_a_worker_that_has_not_begun_by_the_episode_timeout_stops_the_sweep(tmp_path: Path) -> None:
+    # Each worker imports the script again (as __mp_main__), and here hangs there: no
+    # episode began, so no row may say the tracer timed out.
+    db = tmp_path / "r.sqlite"
+    script = textwrap.dedent(f"""
+        import time
+        from pathlib import Path
+        from acord_bench.store import ResultsStore
+        from acord_bench.sweep.engine import plan, run_sweep
+
+        if __name__ == "__mp_main__":
+            time.sleep(60)
+        if __name__ == "__main__":
+            jobs = plan(["tracer"], [{_line(tmp_path)!r}], ["steady"], [0, 1])
+            with ResultsStore(Path({str(db)!r})) as store:
+                run_sweep(jobs, store, workers=2, progress=False, episode_timeout=3.0)
+    """)
+    (tmp_path / "sweep.py").write_text(script, encoding="utf-8")
+    done = subprocess.run(
+        [sys.executable, str(tmp_path / "sweep.py")], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode != 0
+    assert "could not start (it had not begun after 3 s)" in done.stderr
     with ResultsStore(db) as store:
         assert list(store.rows()) == []
