@@ -190,6 +190,28 @@ def store_probes() -> list[Probe]:
         ),
         api_ok(
             s,
+            "sweep script without the __main__ guard",
+            "import json, sqlite3, subprocess, sys\n"
+            "done = subprocess.run([sys.executable, 'sweep.py'], capture_output=True, text=True)\n"
+            "rows = sqlite3.connect(done.stdout.split()[0]).execute("
+            "'SELECT COUNT(*) FROM episodes').fetchone()[0]\n"
+            "print(json.dumps({'rc': done.returncode, 'rows': rows, "
+            "'said': done.stderr.strip().splitlines()[-1]}))",
+            "it stops at once, says how to fix it; no episode stored as the controller's failure",
+            json_out(
+                lambda d: (
+                    d["rc"] != 0 and d["rows"] == 0 and '__name__ == "__main__"' in d["said"],
+                    f"exit {d['rc']}, {d['rows']} rows stored: {d['said'][:160]}...",
+                )
+            ),
+            setup=files(sweep_dot_py=_UNGUARDED),
+            writes=("out",),
+            timeout_s=120,
+            shown="python sweep.py: run_sweep (tracer, 3 episodes, 2 workers) at the top level "
+            'of a script, no `if __name__ == "__main__":`',
+        ),
+        api_ok(
+            s,
             "edited manifest setting is a new key",
             "import json, shutil\nfrom pathlib import Path\n"
             "from acord_bench.controllers.acord import AcordController\n"
@@ -217,6 +239,22 @@ def store_probes() -> list[Probe]:
             "= 0.123 in its manifest",
         ),
     ]
+
+
+#: A sweep at a script's top level: each worker Python starts imports it again (into a store
+#: of its own, so the import does not wait on the sweep's, held), whose sweep cannot start.
+_UNGUARDED = """\
+import tempfile
+from pathlib import Path
+from acord_bench.store import ResultsStore
+from acord_bench.sweep.engine import plan, run_sweep
+Path("out").mkdir(exist_ok=True)
+db = Path(tempfile.mkdtemp(dir="out")) / "results.sqlite"
+print(db, flush=True)
+with ResultsStore(db) as store:
+    run_sweep(plan(["tracer"], ["heart"], ["steady"], [0, 1, 2]), store, workers=2,
+              progress=False)
+"""
 
 
 _BIG = list(
