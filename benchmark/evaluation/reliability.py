@@ -455,11 +455,12 @@ def slug(section: str) -> str:
 
 
 def select(probes: Sequence[Probe], only: str | None) -> list[Probe]:
-    """``probes``, or those of the one section ``only`` names (its title or its slug)."""
+    """``probes``, or those of the one section ``only`` names (its title, in any case, or
+    its slug)."""
     if not only:
         return list(probes)
     sections = section_names(probes)
-    chosen = [s for s in sections if only in (s, slug(s))]
+    chosen = [s for s in sections if slug(only) == slug(s)]
     if not chosen:
         raise UnknownNameError("probe class", only, [slug(s) for s in sections])
     return [p for p in probes if p.section == chosen[0]]

@@ -24,6 +24,7 @@ from acord_bench.evaluation.reliability import (
     Probe,
     RightResult,
     run_probes,
+    select,
 )
 from acord_bench.evaluation.reliability_page import render_page, write_reliability
 from acord_bench.evaluation.reliability_probes import PROBES, files
@@ -175,6 +176,12 @@ def test_the_command_refuses_an_unknown_class_and_a_foreign_file(tmp_path: Path,
     mine.write_text("# my notes\n", encoding="utf-8")
     assert main(["reliability-report", "--out", str(mine)]) == 2
     assert mine.read_text(encoding="utf-8") == "# my notes\n"
+
+
+@pytest.mark.parametrize("named", ["The results store", "the results store", "the-results-store"])
+def test_a_class_is_named_by_its_title_in_any_case_or_its_slug(named: str) -> None:
+    chosen = select(PROBES, named)
+    assert chosen and {p.section for p in chosen} == {"The results store"}
 
 
 def test_the_catalogue_covers_the_issue() -> None:
