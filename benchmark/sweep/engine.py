@@ -261,11 +261,10 @@ class _Worker:
         return None
 
     def start_failed(self) -> bool:
-        """Whether it ended before its loop began (its READY, if sent, read first)."""
+        """Whether it ended before its loop began: no READY among what it sent (read now,
+        for a READY sent since the last :meth:`take`)."""
         with contextlib.suppress(EOFError, OSError):
-            while self.conn.poll():
-                message = self.conn.recv()
-                self.ready |= isinstance(message, str) and message == READY
+            self.take()
         return not self.ready
 
     def give(self, job: Job) -> bool:

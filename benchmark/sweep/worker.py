@@ -287,17 +287,21 @@ def _exit_now() -> NoReturn:
         os._exit(0)
 
 
-def _exit_cause(exitcode: int | None) -> str:
+def _killer(exitcode: int) -> str:
+    """The signal a process's negative ``exitcode`` names ("SIGKILL", or "signal 99")."""
     import signal
 
+    try:
+        return signal.Signals(-exitcode).name
+    except ValueError:
+        return f"signal {-exitcode}"
+
+
+def _exit_cause(exitcode: int | None) -> str:
     if exitcode is None:
         return "crashed: the worker process stopped"
     if exitcode < 0:
-        try:
-            name = signal.Signals(-exitcode).name
-        except ValueError:
-            name = f"signal {-exitcode}"
-        return f"crashed: the worker process was killed by {name}"
+        return f"crashed: the worker process was killed by {_killer(exitcode)}"
     return (
         f"crashed: the worker process exited with status {exitcode} (os._exit or "
         "sys.exit in the controller?)"
@@ -311,17 +315,12 @@ READY = "acord-bench-worker-ready"
 def start_failure(exitcode: int | None, *, waited_s: float | None = None) -> WorkerStartError:
     """The error of a worker that ended (``exitcode``) before it sent :data:`READY`, or
     that had not sent it after ``waited_s`` (the episode timeout)."""
-    import signal
-
     if waited_s is not None:
         how = f"it had not begun after {waited_s:g} s"
     elif exitcode is None:
         how = "it stopped"
     elif exitcode < 0:
-        try:
-            how = f"killed by {signal.Signals(-exitcode).name}"
-        except ValueError:
-            how = f"killed by signal {-exitcode}"
+        how = f"killed by {_killer(exitcode)}"
     else:
         how = f"exit status {exitcode}"
     return WorkerStartError(
