@@ -338,27 +338,57 @@ def _run_local(
     thread = threading.Thread(target=tend, name="acord-bench-workers", daemon=True)
     thread.start()
     finished = False
-    try:
-        while True:
-            item = came.get()
-            if item is None:
-                finished = True
-                return
-            if isinstance(item, BaseException):
-                finished = True  # the tending thread has stopped, and its workers
-                raise item
-            record(*item)
-    except KeyboardInterrupt:
-        _stop_tending(thread, stopping, woken)
-        # the episodes that finished before the interruption are results: kept
-        while not came.empty():
-            item = came.get()
-            if isinstance(item, tuple):
+    with _signals_queued(came):
+        try:
+            while True:
+                item = came.get()
+                if item is None:
+                    finished = True
+                    return
+                if isinstance(item, KeyboardInterrupt):  # a signal (_signals_queued)
+                    raise item
+                if isinstance(item, BaseException):
+                    finished = True  # the tending thread has stopped, and its workers
+                    raise item
                 record(*item)
-        raise
-    finally:
-        if not finished:
+        except KeyboardInterrupt:
             _stop_tending(thread, stopping, woken)
+            # the episodes that finished before the interruption are results: kept
+            while not came.empty():
+                item = came.get()
+                if isinstance(item, tuple):
+                    record(*item)
+            raise
+        finally:
+            if not finished:
+                _stop_tending(thread, stopping, woken)
+
+
+@contextlib.contextmanager
+def _signals_queued(came: Any) -> Iterator[None]:
+    """SIGTERM and Ctrl-C, while rows are written, as a KeyboardInterrupt put on ``came`` (read
+    between rows), not raised wherever this thread is (inside ``record``, a row could be stored
+    and neither counted nor reported). A Ctrl-C this process ignores or another handler takes
+    is left as it is."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signals are the main thread's
+        return
+
+    def queue_it(signum: int, frame: Any) -> None:
+        came.put(KeyboardInterrupt("SIGTERM" if signum == signal.SIGTERM else "Ctrl-C"))
+
+    taken = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        taken.append(signal.SIGINT)
+    previous = {s: signal.signal(s, queue_it) for s in taken}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _stop_tending(thread: Any, stopping: Any, woken: Any) -> None:

@@ -129,9 +129,9 @@ def test_an_interrupted_sweep_keeps_its_rows_and_stops_its_workers(
     written = rows + sum(line.startswith("row") for line in rest)
     with ResultsStore(db) as store:
         stored = len(list(store.rows()))
-        # every episode that was written is kept (one more where the signal fell between a
-        # row's write and its report), and the next run resumes from them
-        assert written <= stored <= written + 1 and stored < 40
+        # every episode that was written is kept, counted and reported (the signal is read
+        # between two rows, never inside one's write), and the next run resumes from them
+        assert stored == written < 40 and f" the {stored} episode(s) " in said
         again = plan(["tracer"], [_line(tmp_path)], ["steady"], list(range(40)))
         assert run_sweep(again, store, workers=2, progress=False)["ran"] == 40 - stored
 
