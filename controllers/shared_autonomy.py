@@ -280,9 +280,14 @@ class SharedAutonomyController(Controller):
     ) -> np.ndarray:
         prior = self._transition_t @ self._belief
         log_lik = self._log_likelihood(style, joystick)
-        # Likelihoods only matter up to a common factor; shifting avoids underflow.
+        # Likelihoods only matter up to a common factor; shifting avoids underflow. Each
+        # exponential is libm's (math.exp), not numpy's: numpy's float64 exp is its own SIMD
+        # code on a CPU with AVX2 or AVX-512 (its dispatch targets X86_V3/X86_V4) and differs
+        # from libm in the last bit for some inputs, so an episode's bits would depend on the
+        # CPU it ran on. libm's are the same on every x86-64 machine with this glibc, and the
+        # compiled step's (shared_autonomy_kernels.update) are libm's too.
         top = max(log_lik)
-        likelihood = np.exp(np.array([v - top for v in log_lik]))
+        likelihood = np.array([math.exp(v - top) for v in log_lik])
         return self._take_posterior(prior, likelihood)
 
     def _take_posterior(self, prior: np.ndarray, likelihood: np.ndarray) -> np.ndarray:

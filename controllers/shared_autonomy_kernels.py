@@ -8,11 +8,10 @@ is a whole belief step around it: the two matrix products are the very BLAS call
 makes for them (``cblas_dgemv`` of the OpenBLAS numpy has loaded, called at its address
 with numpy's arguments: ``matmul`` of a transposed (n, n) view times an (n,) vector and of
 an (n,) vector times a C-ordered (n, 2) matrix both end in ``cblas_dgemv(RowMajor, Trans,
-rows, columns, 1, a, lda, x, 1, 0, y, 1)``), the exponential is libm's ``exp`` (numpy's
-float64 ``exp``, ``DOUBLE_exp`` in its ``loops_exponent_log.dispatch.c.src``, is SVML's or
-AVX-512F code on a CPU that has them, else a loop over ``npy_exp``, libm's; on this one
-numba's ``math.exp`` gave numpy's bits on 24 million inputs over the whole range, under- and
-overflow, subnormals, NaN and infinities included), and the filter's sums and the
+rows, columns, 1, a, lda, x, 1, 0, y, 1)``), the exponential is libm's ``exp``, as the
+Python path's ``math.exp`` is (not numpy's float64 ``exp``: on a CPU with AVX-512 that is
+numpy's own SIMD code, which differs from libm's in the last bit for about 5 % of inputs,
+and an episode's bits would depend on the CPU), and the filter's sums and the
 cap are numpy's and the Python floats' operations in their order. :func:`step` adds the
 style read from the observation, the joystick's clean-up and the blended, clipped action.
 

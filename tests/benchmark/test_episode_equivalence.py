@@ -117,6 +117,58 @@ def test_a_fresh_world_runs_the_same_bits() -> None:
     assert _differences(episode["digest"], got) == [], REMAKE
 
 
+def _numpy_dispatch_off() -> str:
+    """numpy's CPU dispatch targets this CPU has (``X86_V3``, ``X86_V4``, ``AVX512_ICL``,
+    ...), as ``NPY_DISABLE_CPU_FEATURES`` names them; empty where none is present."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # numpy 1.x
+        from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    return " ".join(f for f in __cpu_dispatch__ if __cpu_features__.get(f))
+
+
+def test_an_episode_does_not_depend_on_numpys_simd_code() -> None:
+    # numpy picks its float64 exp, log, arctan2, tanh... by the CPU it finds (SIMD code for
+    # AVX2 or AVX-512, libm's loop else), and they differ in the last bit: an episode that
+    # called them would not run to the same bits on another machine (shared autonomy's
+    # belief did, on an AVX-512 CPU). With numpy's dispatch switched off (its baseline
+    # code only), one episode of each controller under both protocols must give the digests
+    # recorded, as it does with the dispatch on (above).
+    import os
+    import subprocess
+    import sys
+
+    picked = {}
+    for e in RECORDED:
+        picked.setdefault((e["controller"], e["protocol"]), e)
+    maker = str(DATA / "make_episode_digests.py")
+    script = (
+        "import json, sys, importlib.util\n"
+        f"spec = importlib.util.spec_from_file_location('m', {maker!r})\n"
+        "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m)\n"
+        "for c, s, u, seed, p in json.loads(sys.argv[1]):\n"
+        "    print(json.dumps(m.run(c, s, u, seed, p)))\n"
+    )
+    runs = [
+        [e["controller"], e["scenario"], e["user"], e["seed"], e["protocol"]]
+        for e in picked.values()
+    ]
+    env = {**os.environ, "NPY_DISABLE_CPU_FEATURES": _numpy_dispatch_off()}
+    done = subprocess.run(
+        [sys.executable, "-c", script, json.dumps(runs)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    got = [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
+    assert len(got) == len(picked) >= 8
+    for e, digest in zip(picked.values(), got, strict=True):
+        assert _differences(e["digest"], digest) == [], (_label(e), REMAKE)
+
+
 def test_a_changed_bit_is_found() -> None:
     # the comparison sees the last bit of one float of one trace entry
     from acord_bench.rollout import run_episode

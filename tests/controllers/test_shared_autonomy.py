@@ -6,6 +6,7 @@ and a tiny closed loop integrates the commanded style rates.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from types import ModuleType
 from typing import TYPE_CHECKING
@@ -401,7 +402,10 @@ def test_the_belief_update_is_filterpys_to_the_bit(
     controller._belief = start.copy()
     prior = controller._transition_t @ start
     log_lik = np.array(controller.log_likelihood(np.array(style), np.array(joystick)))
-    want = controller._cap(update(np.exp(log_lik - log_lik.max()), prior))
+    # libm's exponentials (math.exp), as the controller takes them: numpy's float64 exp is
+    # SIMD code on some CPUs (test_episode_equivalence's numpy dispatch test)
+    likelihood = np.array([math.exp(v) for v in (log_lik - log_lik.max()).tolist()])
+    want = controller._cap(update(likelihood, prior))
     got = controller.update_belief(np.array(style), np.array(joystick))
     assert got.tobytes() == want.tobytes()
 
@@ -417,7 +421,8 @@ def test_a_degenerate_step_is_filterpys_too() -> None:
     log_lik = np.array(controller.log_likelihood(here, push))
     controller._belief = np.zeros(6)
     with np.errstate(invalid="ignore"):
-        want = controller._cap(update(np.exp(log_lik - log_lik.max()), np.zeros(6)))
+        likelihood = np.array([math.exp(v) for v in (log_lik - log_lik.max()).tolist()])
+        want = controller._cap(update(likelihood, np.zeros(6)))
         got = controller.update_belief(here, push)
     assert np.all(np.isfinite(got))
     assert got.tobytes() == want.tobytes()
