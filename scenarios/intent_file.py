@@ -73,12 +73,23 @@ AtSeconds = tomlfile.between(0.0, 1e6)
 AtPath = tomlfile.between(0.0, 1.0)
 LiftFraction = tomlfile.between(0.01, 0.99)
 LiftMm = tomlfile.between(0.1, 100.0)
-ExtraPressMm = tomlfile.between(0.0, 10.0)
-ExtraPitchDeg = tomlfile.between(0.0, 40.0)
-RateMmPerS = tomlfile.between(0.01, 100.0)
-RateDegPerS = tomlfile.between(0.01, 1000.0)
-ReturnS = tomlfile.between(0.01, 600.0)
-Share = tomlfile.between(0.0, 0.99)
+#: The ranges of a compensating intent's rule (file key -> lowest, highest): one table for
+#: :class:`IntentTable` and for a population's ``rule`` draws, which are checked against it when
+#: the population file is read (not first when a participant happens to draw out of it).
+RULE_RANGES: dict[str, tuple[float, float]] = {
+    "extra_press_mm": (0.0, 10.0),
+    "extra_pitch_deg": (0.0, 40.0),
+    "widen_mm_per_s": (0.01, 100.0),
+    "tilt_deg_per_s": (0.01, 1000.0),
+    "return_s": (0.01, 600.0),
+    "uncovered_share": (0.0, 0.99),
+}
+ExtraPressMm = tomlfile.between(*RULE_RANGES["extra_press_mm"])
+ExtraPitchDeg = tomlfile.between(*RULE_RANGES["extra_pitch_deg"])
+RateMmPerS = tomlfile.between(*RULE_RANGES["widen_mm_per_s"])
+RateDegPerS = tomlfile.between(*RULE_RANGES["tilt_deg_per_s"])
+ReturnS = tomlfile.between(*RULE_RANGES["return_s"])
+Share = tomlfile.between(*RULE_RANGES["uncovered_share"])
 
 
 def _styles(info: ValidationInfo) -> StyleSpace:
@@ -340,4 +351,4 @@ def intent_from(table: IntentTable, styles: StyleSpace, name: str) -> Intent:
     )
 
 
-__all__ = ["INTENT_FIELDS", "IntentTable", "StepTable", "intent_from"]
+__all__ = ["INTENT_FIELDS", "RULE_RANGES", "IntentTable", "StepTable", "intent_from"]

@@ -119,11 +119,13 @@ class Population:
         table = tomlfile.validate(PersonaTable, values, self.source, at=("persona",))
         try:
             persona = persona_from(table, pid)
-        except ValueError as exc:  # fields that clash only in combination (the two delays)
+        except ValueError as exc:  # fields that clash only in combination (the two delays;
+            # PopulationFile refuses ranges that allow it, so this is a last guard)
             raise ConfigFileError(
                 self.source,
-                "trait",
-                f"a drawn participant is not a valid persona ({exc}); check the traits' ranges",
+                "persona",
+                f"a drawn participant is not a valid persona ({exc}); check the ranges of "
+                "[persona] and the [[trait]] tables",
             ) from None
         plan, intent_table = draw_plan(self.definition.plan, plan_rng, styles)
         intent_table = {"name": f"{pid}-{plan.kind}", **intent_table}

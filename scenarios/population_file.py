@@ -11,8 +11,8 @@ import numpy as np
 from pydantic import create_model, model_validator
 
 from acord_bench import tomlfile
-from acord_bench.scenarios.intent_file import INTENT_FIELDS
-from acord_bench.scenarios.personas import PERSONA_FIELDS
+from acord_bench.scenarios.intent_file import RULE_RANGES
+from acord_bench.scenarios.personas import PERSONA_FIELDS, Persona
 
 _PERSONA_KEYS = {key: (lo, hi) for key, _, lo, hi in PERSONA_FIELDS}
 
@@ -182,11 +182,23 @@ class PlanTable(tomlfile.FileModel):
                     raise tomlfile.fail(problem, key)
         if self.keys.low < 2:
             raise tomlfile.fail("a sweep needs at least 2 keys", "keys", "low")
-        rule_keys = sorted(INTENT_FIELDS["compensating"] - {"style", "press_mm", "pitch_deg"})
-        for key in self.rule:
-            if key not in rule_keys:
+        rule_keys = sorted(RULE_RANGES)
+        for key, d in self.rule.items():
+            if key not in RULE_RANGES:
                 raise tomlfile.fail(tomlfile.unknown_problem("field", key, rule_keys), "rule", key)
+            for bound in d.bounds:  # every draw must be a valid intent, not only most
+                problem = tomlfile.range_problem(bound, *RULE_RANGES[key])
+                if problem:
+                    raise tomlfile.fail(problem, "rule", key)
         return self
+
+
+_DEFAULT = "the persona default"
+
+
+def _rank(at: tuple[str | int, ...], source: str) -> int:
+    """How directly a file gives a field: 2 in a trait, 1 in ``[persona]``, 0 a default."""
+    return 2 if at[0] == "trait" else 0 if source == _DEFAULT else 1
 
 
 class PopulationFile(tomlfile.FileModel):
@@ -201,21 +213,57 @@ class PopulationFile(tomlfile.FileModel):
     def _consistent(self) -> PopulationFile:
         if not self.plan:
             raise tomlfile.fail("needs at least one [[plan]] entry", "plan")
-        perception = self.persona.draws.get("perception_delay_s")
-        effective = self.persona.draws.get("effective_delay_s")
-        if (
-            perception is not None
-            and effective is not None
-            and perception.bounds[1] > effective.bounds[0]
-        ):
+        clash = self._delay_clash()
+        if clash is not None:
+            (p_at, p_high, p_from), (e_at, e_low, e_from) = clash
+            # name a field the file gives (a trait's before the persona's before a default)
+            at = e_at if _rank(e_at, e_from) >= _rank(p_at, p_from) else p_at
             raise tomlfile.fail(
-                "the effective delay includes the perception delay, so effective_delay_s's "
-                f"low ({effective.bounds[0]}) must be at least perception_delay_s's high "
-                f"({perception.bounds[1]})",
-                "persona",
-                "effective_delay_s",
+                "the effective delay includes the perception delay, so effective_delay_s "
+                f"({e_from}: as low as {e_low:g}) must be at least perception_delay_s "
+                f"({p_from}: up to {p_high:g}) for every participant",
+                *at,
             )
         return self
+
+    def _delay_clash(self) -> tuple[tuple[tuple[str | int, ...], float, str], ...] | None:
+        """A combination of traits under which a participant could draw a perception delay
+        above their effective delay: ((where, perception's high, from what), (where,
+        effective's low, from what)); None where every participant is a valid persona.
+
+        A field comes from the last trait a participant has that gives it, else from
+        ``[persona]``, else the persona default; a trait of share 1 every participant has and
+        one of share 0 none. So for each pair of sources (one for each delay) it is enough
+        to try the participant with those two traits and the share-1 ones."""
+        defaults = Persona()
+        keys = ("perception_delay_s", "effective_delay_s")
+        base: dict[str, tuple[tuple[str | int, ...], float, float, str]] = {}
+        for key, attr in zip(keys, ("perception_delay", "effective_delay"), strict=True):
+            d = self.persona.draws.get(key)
+            if d is not None:
+                base[key] = (("persona", key), *d.bounds, "[persona]")
+            else:
+                value = float(getattr(defaults, attr))
+                base[key] = (("persona", key), value, value, _DEFAULT)
+        forced = {i for i, t in enumerate(self.trait) if t.share >= 1.0}
+        possible = [None, *(i for i, t in enumerate(self.trait) if t.share > 0.0)]
+
+        def source(key: str, traits: set[int]) -> tuple[tuple[str | int, ...], float, float, str]:
+            given = [i for i in sorted(traits) if key in self.trait[i].draws]
+            if not given:
+                return base[key]
+            i = given[-1]
+            lo, hi = self.trait[i].draws[key].bounds
+            return ("trait", i, key), lo, hi, f"trait {self.trait[i].name!r}"
+
+        for i in possible:
+            for j in possible:
+                traits = forced | {k for k in (i, j) if k is not None}
+                p_at, _, p_high, p_from = source(keys[0], traits)
+                e_at, e_low, _, e_from = source(keys[1], traits)
+                if p_high > e_low:
+                    return (p_at, p_high, p_from), (e_at, e_low, e_from)
+        return None
 
 
 __all__ = [

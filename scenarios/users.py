@@ -85,6 +85,22 @@ class UserFile(tomlfile.FileModel):
     persona: InlinePersonaTable | None = None  # type: ignore[valid-type]
     intent: IntentTable | None = None
 
+    #: Another kind of data file, by a table only it has (given where a user was asked for,
+    #: it is named with what to give instead, not only as an unknown table).
+    OTHER_FILES: ClassVar[dict[str, str]] = {
+        "population": "a population file, not a user file: give one of its participants "
+        "as the user, population:<this file>:<replication>:<index> (e.g. :0:0)",
+        "scenario": "a scenario file, not a user file: give it as the scenario",
+    }
+
+    @classmethod
+    def allowed_entries(cls, data: dict[str, Any]) -> list[str]:
+        if "user" not in data:
+            for table, what in cls.OTHER_FILES.items():
+                if table in data:
+                    raise tomlfile.fail(f"this is {what}", table)
+        return super().allowed_entries(data)
+
     @model_validator(mode="after")
     def _one_of_each(self) -> UserFile:
         for what in ("persona", "intent"):

@@ -152,6 +152,107 @@ def test_delays_that_cannot_combine_are_refused_at_load(tmp_path: Path) -> None:
         load_population(f)
 
 
+#: A population whose [persona] draws both delays apart (0.1-0.15 s seen, 0.2-0.3 s in all),
+#: with room for traits after it.
+DELAYS = """
+[population]
+name = "delays"
+[persona]
+perception_delay_s = { low = 0.1, high = 0.15 }
+effective_delay_s = { low = 0.2, high = 0.3 }
+"""
+PLAN = """
+[[plan]]
+kind = "preset"
+weight = 1.0
+"""
+SLOW_EYE = """
+[[trait]]
+name = "slow-eye"
+share = %s
+perception_delay_s = { low = 0.3, high = 0.4 }
+"""
+
+
+@pytest.mark.parametrize(
+    ("text", "field", "words"),
+    [
+        # the [persona] gives one delay, the other is the persona default (0.25 s)
+        (
+            "[population]\nname = 'd'\n[persona]\nperception_delay_s = { low = 0.2, high = 0.5 }",
+            "persona.perception_delay_s",
+            "the persona default: as low as 0.25",
+        ),
+        # a trait some participants have moves the perception delay past [persona]'s
+        (DELAYS + SLOW_EYE % "0.5", "trait[0].perception_delay_s", "trait 'slow-eye': up to 0.4"),
+        # a later trait lowers the effective delay of one who has the slow eye as well
+        (
+            DELAYS
+            + SLOW_EYE % "0.5"
+            + "effective_delay_s = { low = 0.5, high = 0.6 }\n"
+            + "[[trait]]\nname = 'quick-hand'\nshare = 0.5\n"
+            + "effective_delay_s = { low = 0.2, high = 0.25 }\n",
+            "trait[1].effective_delay_s",
+            "trait 'quick-hand': as low as 0.2",
+        ),
+    ],
+)
+def test_delays_that_a_participant_could_draw_crossed_are_refused_at_load(
+    tmp_path: Path, text: str, field: str, words: str
+) -> None:
+    # Each file used to load, and then some of its participants (or all) failed when drawn,
+    # blamed on a 'trait' field the file may not have: now the file itself is refused, at the
+    # field it gives, saying where each delay comes from.
+    f = tmp_path / "delays.toml"
+    f.write_text(text + PLAN, encoding="utf-8")
+    with pytest.raises(ConfigFileError) as info:
+        load_population(f)
+    message = str(info.value)
+    assert message.startswith(f"{f}: field '{field}': ") and "\n" not in message
+    assert words in message
+
+
+@pytest.mark.parametrize(
+    "traits",
+    [
+        # a trait that moves both delays keeps them apart
+        SLOW_EYE % "0.5" + "effective_delay_s = { low = 0.5, high = 0.6 }\n",
+        # one no participant has (share 0) changes nothing
+        SLOW_EYE % "0.0",
+        # one every participant has (share 1) and a later one that always follows it
+        SLOW_EYE % "0.5"
+        + "[[trait]]\nname = 'slow-hand'\nshare = 1.0\n"
+        + "effective_delay_s = { low = 0.5, high = 0.6 }\n",
+    ],
+)
+def test_traits_that_keep_the_delays_apart_load_and_every_draw_is_valid(
+    tmp_path: Path, traits: str
+) -> None:
+    f = tmp_path / "delays.toml"
+    f.write_text(DELAYS + traits + PLAN, encoding="utf-8")
+    pop = load_population(f)
+    for i in range(60):
+        persona = pop.participant(0, i).spec.persona
+        assert persona.perception_delay <= persona.effective_delay
+
+
+def test_a_compensating_rule_range_that_leaves_the_intents_is_refused_at_load(
+    tmp_path: Path,
+) -> None:
+    # return_s from 0: about one participant in a hundred drew an invalid intent, so the file
+    # loaded and a study failed part way; now the range itself is refused
+    f = tmp_path / "rule.toml"
+    f.write_text(
+        MINIMAL.replace(
+            'kind = "preset"\nweight = 1.0',
+            'kind = "compensating"\nweight = 1.0\nrule = { return_s = { low = 0.0, high = 1.0 } }',
+        ),
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigFileError, match=r"plan\[0\]\.rule\.return_s': must be between 0\.01"):
+        load_population(f)
+
+
 def test_an_unknown_plan_kind_lists_the_kinds(tmp_path: Path) -> None:
     f = tmp_path / "kind.toml"
     f.write_text(MINIMAL.replace('kind = "preset"', 'kind = "zigzag"'), encoding="utf-8")

@@ -352,3 +352,30 @@ def test_a_kept_user_is_checked_by_stamp_when_its_files_were_left_alone(
     read.clear()
     user_spec(user)
     assert str(swell) in read  # just written: compared by its text until it is reloaded
+
+
+@pytest.mark.parametrize(
+    ("text", "table", "words"),
+    [
+        (
+            '[population]\nname = "p"\n[[plan]]\nkind = "preset"\nweight = 1.0\n',
+            "population",
+            "population:<this file>:<replication>:<index>",
+        ),
+        (
+            '[scenario]\nname = "s"\n[shape]\npoints_mm = [[0, 0], [10, 0]]\n',
+            "scenario",
+            "give it as the scenario",
+        ),
+    ],
+)
+def test_another_kind_of_data_file_given_as_a_user_says_what_it_is(
+    tmp_path: Path, text: str, table: str, words: str
+):
+    # a population or scenario file passed for --user used to be "unknown table" only
+    f = tmp_path / "other.toml"
+    f.write_text(text, encoding="utf-8")
+    with pytest.raises(ConfigFileError) as info:
+        load_user(f)
+    assert str(info.value).startswith(f"{f}: field '{table}': this is a {table} file")
+    assert words in str(info.value)
