@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -118,6 +119,10 @@ Trait: type[_TraitBase] = create_model(  # type: ignore[call-overload]
 )
 
 
+#: The most changes of style (``changes``) or sweep keys (``keys``) a plan may draw: a shape is
+#: painted in a few hundred control steps, and the places are drawn to 1e-4 of the path.
+MAX_CHANGES = 1000
+
 #: Each plan kind's own fields (besides ``kind`` and ``weight``).
 PLAN_FIELDS: dict[str, tuple[str, ...]] = {
     "preset": (),
@@ -182,6 +187,14 @@ class PlanTable(tomlfile.FileModel):
                     raise tomlfile.fail(problem, key)
         if self.keys.low < 2:
             raise tomlfile.fail("a sweep needs at least 2 keys", "keys", "low")
+        for key in ("changes", "keys"):  # each is a list of that many entries per participant
+            if getattr(self, key).high > MAX_CHANGES:
+                raise tomlfile.fail(
+                    f"must be at most {MAX_CHANGES} (a shape is painted in a few hundred control "
+                    f"steps), got {getattr(self, key).high}",
+                    key,
+                    "high",
+                )
         rule_keys = sorted(RULE_RANGES)
         for key, d in self.rule.items():
             if key not in RULE_RANGES:
@@ -213,6 +226,14 @@ class PopulationFile(tomlfile.FileModel):
     def _consistent(self) -> PopulationFile:
         if not self.plan:
             raise tomlfile.fail("needs at least one [[plan]] entry", "plan")
+        if not math.isfinite(sum(p.weight for p in self.plan)):  # each is; the draw needs all
+            raise tomlfile.fail(
+                "the plans' weights must add up to a finite number (they are relative: "
+                "scale them down)",
+                "plan",
+                max(range(len(self.plan)), key=lambda i: self.plan[i].weight),
+                "weight",
+            )
         clash = self._delay_clash()
         if clash is not None:
             (p_at, p_high, p_from), (e_at, e_low, e_from) = clash
@@ -267,6 +288,7 @@ class PopulationFile(tomlfile.FileModel):
 
 
 __all__ = [
+    "MAX_CHANGES",
     "PLAN_FIELDS",
     "Draw",
     "IntDraw",

@@ -253,6 +253,52 @@ def test_a_compensating_rule_range_that_leaves_the_intents_is_refused_at_load(
         load_population(f)
 
 
+@pytest.mark.parametrize(
+    ("plans", "field", "words"),
+    [
+        # a sweep of 10^12 keys tried to allocate 5 TiB (a MemoryError traceback per draw)
+        (
+            'kind = "sweep"\nweight = 1.0\nkeys = { low = 2, high = 1000000000000 }',
+            "plan[0].keys.high",
+            "at most 1000",
+        ),
+        (
+            'kind = "steps"\nweight = 1.0\nchanges = { low = 1, high = 100000 }',
+            "plan[0].changes.high",
+            "at most 1000",
+        ),
+        # weights that each are finite but overflow together made every draw's choice NaN
+        (
+            'kind = "preset"\nweight = 1e308\n[[plan]]\nkind = "between"\nweight = 1e308',
+            "plan[0].weight",
+            "add up to a finite number",
+        ),
+    ],
+)
+def test_plan_sizes_and_weights_a_draw_cannot_use_are_refused_at_load(
+    tmp_path: Path, plans: str, field: str, words: str
+) -> None:
+    f = tmp_path / "plans.toml"
+    f.write_text(MINIMAL.replace('kind = "preset"\nweight = 1.0', plans), encoding="utf-8")
+    with pytest.raises(ConfigFileError) as info:
+        load_population(f)
+    assert str(info.value).startswith(f"{f}: field '{field}': ")
+    assert words in str(info.value)
+
+
+def test_the_most_changes_a_plan_may_draw_are_drawn(tmp_path: Path) -> None:
+    f = tmp_path / "plans.toml"
+    f.write_text(
+        MINIMAL.replace(
+            'kind = "preset"\nweight = 1.0',
+            'kind = "sweep"\nweight = 1.0\nkeys = { low = 1000, high = 1000 }',
+        ),
+        encoding="utf-8",
+    )
+    intent = load_population(f).participant(0, 0).spec.intent
+    assert len(intent.points) == 1000 and intent.points[-1] == 1.0
+
+
 def test_an_unknown_plan_kind_lists_the_kinds(tmp_path: Path) -> None:
     f = tmp_path / "kind.toml"
     f.write_text(MINIMAL.replace('kind = "preset"', 'kind = "zigzag"'), encoding="utf-8")
