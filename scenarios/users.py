@@ -284,8 +284,10 @@ def parse_user(
         )
         try:
             persona = persona_from(f.persona, name, base)
-        except ValueError as exc:
-            raise ConfigFileError(source, "persona.effective_delay_s", str(exc)) from None
+        except ValueError as exc:  # the two delays crossed: name the one this file gives
+            gives_effective = "effective_delay_s" in f.persona.model_fields_set
+            given = "effective" if gives_effective else "perception"
+            raise ConfigFileError(source, f"persona.{given}_delay_s", str(exc)) from None
     else:
         persona = _in_file(source, "user.persona", load_persona, f.user.persona)
 

@@ -119,6 +119,11 @@ def test_user_file_with_intent_file_beside_it(tmp_path: Path):
             "persona.effective_delay_s",
             "cannot be shorter",
         ),
+        (  # the file gives only the perception delay, past the default effective delay
+            '[user]\nintent = "steps"\n[persona]\nbase = "careful"\nperception_delay_s = 0.3\n',
+            "persona.perception_delay_s",
+            "cannot be shorter",
+        ),
         (
             '[user]\npersona = "careful"\n[intent]\nkind = "steady"\nstyle = "medium-uprigt"\n',
             "intent.style",
