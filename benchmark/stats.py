@@ -60,6 +60,12 @@ def evidence_label(bf10: float) -> str:
     return "anecdotal"
 
 
+def without_spread(d: np.ndarray) -> bool:
+    """Whether finite paired differences ``d`` (two or more) are one value: their sd is
+    rounding of their mean at most, so no t statistic (nor d_z) can be made of them."""
+    return float(d.std(ddof=1)) <= 1e-12 * max(1.0, abs(float(d.mean())))
+
+
 def paired_comparison(
     a: str, b: str, metric: str, diffs: Sequence[float], level: float = 0.95
 ) -> PairedComparison:
@@ -74,7 +80,7 @@ def paired_comparison(
         mean = float(d.mean()) if n else nan
         return PairedComparison(a, b, metric, n, mean, nan, nan, nan, nan)
     mean, sd = float(d.mean()), float(d.std(ddof=1))
-    if sd <= 1e-12 * max(1.0, abs(mean)):  # constant differences: no test to make
+    if without_spread(d):  # constant differences: no test to make
         return PairedComparison(a, b, metric, n, mean, mean, mean, nan, nan)
     se = sd / np.sqrt(n)
     half = float(sps.t.ppf(0.5 + level / 2, n - 1) * se)
@@ -163,9 +169,9 @@ def effect_size(diffs: Sequence[float] | np.ndarray, level: float = 0.95) -> Eff
     nan = float("nan")
     if n < 3:
         return EffectSize(nan, nan, nan, n)
-    sd = float(d.std(ddof=1))
-    if sd <= 1e-12 * max(1.0, abs(float(d.mean()))):
+    if without_spread(d):
         return EffectSize(nan, nan, nan, n)
+    sd = float(d.std(ddof=1))
     dz = float(d.mean()) / sd
     t, df, root = dz * math.sqrt(n), n - 1, math.sqrt(n)
     tail = (1.0 - level) / 2.0

@@ -40,6 +40,7 @@ from acord_bench.stats import (
     bf_threshold_t,
     effect_size,
     paired_comparison,
+    without_spread,
 )
 
 #: The paper's conditions, in its order.
@@ -253,6 +254,9 @@ class FindingSummary:
     pooled: EffectSize  #: d_z over every simulated participant
     needed: int | None  #: participants for 80 % of studies to reach BF10 > 3 (None: > max)
     needed_direction: int  #: the direction ``needed`` is for (+1: a above b, -1: below)
+    #: whether the participants' differences vary at all: where every participant has the
+    #: same difference no paired t-test can be made, at any n (``needed`` is then None too)
+    spread: bool = True
 
     def share(self, what: str) -> float:
         if not self.studies:
@@ -320,7 +324,9 @@ def summarise(
         if math.isfinite(pooled.dz) and f.direction and np.sign(pooled.dz) != f.direction:
             direction = -f.direction  # the simulation's own direction: when would it show?
         needed = participants_needed(np.asarray(pool), direction)
-        out.append(FindingSummary(f, tuple(studies), pooled, needed, direction))
+        finite = np.asarray([x for x in pool if math.isfinite(x)], dtype=float)
+        spread = len(finite) > 1 and not without_spread(finite)
+        out.append(FindingSummary(f, tuple(studies), pooled, needed, direction, spread))
     return out
 
 

@@ -33,6 +33,8 @@ def paper_effect(f: Finding) -> str:
 
 
 def _needed(s: FindingSummary) -> str:
+    if not s.spread:  # resampling cannot help: every study would have the same zero spread
+        return "n/a (every participant has the same difference)"
     if s.finding.direction == 0:
         word = "a difference"
     else:

@@ -69,6 +69,26 @@ def test_paired_comparison_matches_the_jzs_bayes_factor() -> None:
     assert math.isnan(paired_comparison("a", "b", "x", [0.1, 0.1, 0.1]).bf10)
 
 
+def test_differences_that_are_one_value_up_to_rounding_are_no_test_everywhere() -> None:
+    # 0.1 + 0.2 and 0.3 differ in the last bit: a study whose participants all differ by
+    # "the same" amount must be no test in the comparison, the effect size and a study's
+    # power search alike (one rule, stats.without_spread), never a t of 10^15
+    from acord_bench.stats import effect_size, without_spread
+
+    for diffs in ([0.3, 0.1 + 0.2, 0.3], [0.0, 0.0, 0.0], [-2.0, -2.0, -2.0, -2.0]):
+        assert without_spread(np.asarray(diffs))
+        c = paired_comparison("a", "b", "x", diffs)
+        assert math.isnan(c.t) and math.isnan(c.bf10) and math.isnan(c.dz)
+        assert c.ci_low == c.mean_difference == c.ci_high
+        assert math.isnan(effect_size(diffs).dz)
+    spread = [0.1, 0.2, 0.4]
+    assert not without_spread(np.asarray(spread))
+    c = paired_comparison("a", "b", "x", spread)
+    assert math.isfinite(c.t) and math.isfinite(c.bf10) and c.dz == effect_size(spread).dz
+    two = paired_comparison("a", "b", "x", [0.1, 0.3])  # n = 2: a test, no d_z interval
+    assert math.isfinite(two.bf10) and math.isnan(two.dz)
+
+
 # ---- Spearman's rho (scipy.stats.spearmanr behind acord_bench.stats.spearman_rho) ----------
 
 

@@ -11,11 +11,14 @@ import pytest
 from acord_bench.cli import main
 from acord_bench.evaluation.findings import FINDINGS, Finding
 from acord_bench.evaluation.study import (
+    ParticipantScores,
     StudyDesign,
     finding_differences,
     participants_needed,
     plan_study,
+    summarise,
 )
+from acord_bench.evaluation.study_report import findings_table
 from acord_bench.stats import bf_threshold_t, effect_size, implied_dz, paired_bf10
 
 
@@ -82,6 +85,37 @@ def test_a_finding_pairs_by_participant_and_sums_normalised_shapes() -> None:
     assert d[0] == pytest.approx(0.01 / heart + 0.10 / house)
     one = Finding("x", "", "acord", "library", "consistency", +1, ("heart",))
     assert finding_differences(one, participants) == pytest.approx([0.01, -0.01])
+
+
+def _study(difference: object) -> ParticipantScores:
+    """Two studies of three participants on the heart, ACORD's consistency the library's
+    plus ``difference(replication, index)``."""
+    table = ParticipantScores()
+    for r in range(2):
+        for i in range(3):
+            table.values[(r, i)] = _cells(
+                {
+                    ("library", "heart"): 0.9,
+                    ("acord", "heart"): 0.9 + difference(r, i),  # type: ignore[operator]
+                }
+            )
+    return table
+
+
+def test_a_finding_every_participant_shows_alike_is_no_test_and_needs_no_number() -> None:
+    # Three participants with the same whole-number difference (corrections, say) are a study
+    # a small population can give: no t-test can be made of them at any n, which the table
+    # said as "> 500 participants" (as for an effect too small to find); now it says n/a.
+    f = Finding("x", "", "acord", "library", "consistency", +1, ("heart",))
+    (same,) = summarise(_study(lambda r, i: -0.05), [f])
+    assert not same.spread and same.needed is None
+    assert all(s.verdict == "inconclusive" for s in same.studies)
+    assert findings_table([same])[-1].endswith(
+        "| n/a (every participant has the same difference) |"
+    )
+    (varied,) = summarise(_study(lambda r, i: 0.05 + 0.01 * i + 0.001 * r), [f])
+    assert varied.spread and varied.needed is not None
+    assert findings_table([varied])[-1].endswith(f"| {varied.needed} (the paper's direction) |")
 
 
 def test_a_study_plans_every_participant_on_every_shape_and_controller_with_own_seeds() -> None:
