@@ -41,9 +41,10 @@ JAVDANI_SLOPE, JAVDANI_SWITCH_M, JAVDANI_CONSTANT = 2.25, 0.07, 0.2
 # The per-goal costs run on plain Python floats (six goals: a call into numpy costs more than
 # the arithmetic), each line the IEEE operations of the numpy expressions before it, in their
 # order (tests/benchmark/test_episode_equivalence.py holds episodes to the bit); the matrix
-# products and the exponential stay numpy's (their summation order and exp are numpy's own).
-# With numba, a step is one compiled call (shared_autonomy_kernels.step) making the same
-# BLAS call and exp as numpy, checked against this path once per process.
+# products add left to right (_times) and the exponentials are libm's, so that no step's bits
+# depend on the CPU (numpy's @ and exp do). With numba, a step is one compiled call
+# (shared_autonomy_kernels.step) with the same operations, checked against this path once
+# per process.
 
 #: The joystick a step without user input reads.
 _STILL = np.zeros(2)
@@ -69,6 +70,23 @@ def huber_integral(d: np.ndarray, delta: float) -> np.ndarray:
     near = d**3 / (6.0 * delta)
     far = delta**2 / 6.0 + (d * d - delta**2) / 2.0 - delta * (d - delta) / 2.0
     return np.where(d <= delta, near, far)
+
+
+def _times(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """``matrix @ vector`` with each entry's products added left to right from 0.0, the order
+    :func:`.shared_autonomy_kernels.update` adds them in. Not numpy's ``@``: that is
+    OpenBLAS's ``dgemv``, whose kernel OpenBLAS picks by the CPU (Haswell's, SkylakeX's,
+    ...), and the kernels add in different orders (with or without fused multiply-adds), so
+    the belief's last bits would depend on the machine (``OPENBLAS_CORETYPE=SkylakeX``
+    changed every shared-autonomy episode's)."""
+    x = vector.tolist()
+    out = []
+    for row in matrix.tolist():
+        total = 0.0
+        for a, b in zip(row, x, strict=True):
+            total += a * b
+        out.append(total)
+    return np.array(out)
 
 
 class SharedAutonomyController(Controller):
@@ -278,7 +296,7 @@ class SharedAutonomyController(Controller):
     def _update_belief(
         self, style: tuple[float, float], joystick: tuple[float, float]
     ) -> np.ndarray:
-        prior = self._transition_t @ self._belief
+        prior = _times(self._transition_t, self._belief)
         log_lik = self._log_likelihood(style, joystick)
         # Likelihoods only matter up to a common factor; shifting avoids underflow. Each
         # exponential is libm's (math.exp), not numpy's: numpy's float64 exp is its own SIMD
@@ -315,13 +333,12 @@ class SharedAutonomyController(Controller):
         """Belief-weighted joystick command that drives the style toward each goal."""
         per_goal = self.assist_gain * (self._goals - style) / self._unit_rate
         # np.clip(per_goal, -1, 1), the same min(max(x, -1), 1), at half the cost
-        return self._belief @ np.minimum(np.maximum(per_goal, -1.0), 1.0)
+        return _times(np.minimum(np.maximum(per_goal, -1.0), 1.0).T, self._belief)
 
     def _assistance(self, style: tuple[float, float]) -> np.ndarray:
         # assistance() with its elementwise steps on floats, each the IEEE operation of the
         # numpy expression in its order (gain * (goal - style), then / rate; the clip as
-        # np.maximum then np.minimum decide it, NaN and -0.0 passed), the product numpy's own
-        # on the same (6, 2) array.
+        # np.maximum then np.minimum decide it, NaN and -0.0 passed), the product _times's.
         gain, (r0, r1), (s0, s1) = self.assist_gain, self._rate_pair, style
         rows = []
         for gx, gy in self._goal_pairs:
@@ -332,7 +349,7 @@ class SharedAutonomyController(Controller):
                     -1.0 if y < -1.0 else 1.0 if y > 1.0 else y,
                 )
             )
-        return self._belief @ np.array(rows)
+        return _times(np.array(rows).T, self._belief)
 
     def _make_step(self) -> None:
         """The compiled step (:func:`.shared_autonomy_kernels.compiled_step`), where numba is
@@ -405,7 +422,7 @@ class SharedAutonomyController(Controller):
             self._take_posterior(step.prior.copy(), step.likelihood.copy())
             step.belief[:] = self._belief
             self._belief = step.belief
-            step.assist[:] = self._belief @ step.rows
+            step.assist[:] = _times(step.rows.T, self._belief)
             return self._action(self._joystick(user_input), (x0, x1))
         joystick = self._joystick(user_input)
         style = self._style_of(obs)

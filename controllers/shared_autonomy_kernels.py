@@ -4,42 +4,34 @@ so the same bits.
 
 :func:`goal_terms` is the per-goal arithmetic: the joystick command's log-likelihood under
 each goal, shifted by its largest, and each goal's clipped assistance row. :func:`update`
-is a whole belief step around it: the two matrix products are the very BLAS call numpy
-makes for them (``cblas_dgemv`` of the OpenBLAS numpy has loaded, called at its address
-with numpy's arguments: ``matmul`` of a transposed (n, n) view times an (n,) vector and of
-an (n,) vector times a C-ordered (n, 2) matrix both end in ``cblas_dgemv(RowMajor, Trans,
-rows, columns, 1, a, lda, x, 1, 0, y, 1)``), the exponential is libm's ``exp``, as the
-Python path's ``math.exp`` is (not numpy's float64 ``exp``: on a CPU with AVX-512 that is
-numpy's own SIMD code, which differs from libm's in the last bit for about 5 % of inputs,
-and an episode's bits would depend on the CPU), and the filter's sums and the
-cap are numpy's and the Python floats' operations in their order. :func:`step` adds the
-style read from the observation, the joystick's clean-up and the blended, clipped action.
+is a whole belief step around it: the two matrix products add each entry's products left
+to right from 0.0, as the Python path's ``_times`` does (not numpy's ``@``, OpenBLAS's
+``dgemv``, whose kernel and so whose order of additions OpenBLAS picks by the CPU), the
+exponential is libm's ``exp``, as the Python path's ``math.exp`` is (not numpy's float64
+``exp``: on a CPU with AVX-512 that is numpy's own SIMD code, which differs from libm's in
+the last bit for about 5 % of inputs), and the filter's sums and the cap are numpy's and
+the Python floats' operations in their order: so an episode's bits do not depend on the
+machine. :func:`step` adds the style read from the observation, the joystick's clean-up and
+the blended, clipped action.
 
 :func:`compiled_step` checks :func:`update` against the Python path on seeded inputs once
-per goal count and process (another CPU, numpy build or BLAS may give other bits: then
-None, and the Python path runs), as :mod:`~acord_bench.policies.actor_kernels` does for
+per goal count and process (another CPU or numba build may give other bits: then None,
+and the Python path runs), as :mod:`~acord_bench.policies.actor_kernels` does for
 torch's. ``tests/controllers/test_shared_autonomy.py`` holds the two equal.
 
-The code holds no address (the function's comes in the ``int64`` plan), so numba's cache
-keeps it across processes. Importing this module imports numba; :mod:`.shared_autonomy`
+Importing this module imports numba; :mod:`.shared_autonomy`
 does so on the first step and keeps its Python path where numba is missing or
 ``ACORD_BENCH_NUMPY_KERNELS=1``.
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import cache
-from pathlib import Path
-from typing import Any, cast
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
+from numba import njit
 
 from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
 
@@ -61,74 +53,14 @@ PARAMS = (
     "alpha",
 )
 _P = len(PARAMS)
-#: The plan's entries: goal count, where obs holds the tip height and the pitch, the
-#: address of ``cblas_dgemv``.
-_N, _Z_AT, _PITCH_AT, _DGEMV = 0, 1, 2, 3
+#: The plan's entries: goal count, where obs holds the tip height and the pitch.
+_N, _Z_AT, _PITCH_AT = 0, 1, 2
 #: What :func:`update` and :func:`step` return.
 DONE, DEGENERATE = 0, 1
-#: CBLAS's enum values (``CblasRowMajor``, ``CblasTrans``).
-_ROW_MAJOR, _TRANS = 101, 112
 #: The goal counts :func:`update` serves: numpy sums fewer than 8 numbers left to right
-#: (its pairwise sum unrolls from 8 on); one goal is no matrix product for numpy.
+#: (its pairwise sum unrolls from 8 on; the cap's sum is numpy's); one goal leaves the cap
+#: no other goal to share the rest.
 MIN_GOALS, MAX_GOALS = 2, 7
-
-#: How numba's intrinsics emit their code: (target context, IR builder, signature, args).
-Codegen = Callable[[Any, ir.IRBuilder, object, Any], Any]
-
-
-@cache
-def numpy_dgemv() -> int | None:
-    """The address of ``cblas_dgemv`` in the OpenBLAS numpy's wheel ships and loads
-    (``numpy.libs/libscipy_openblas64_*.so``, ``scipy_cblas_dgemv64_``), or None where numpy
-    has another BLAS or the library is not found by that name."""
-    import numpy
-
-    folder = Path(numpy.__file__).resolve().parent.parent / "numpy.libs"
-    for path in sorted(folder.glob("libscipy_openblas64_*.so")):
-        try:
-            function = ctypes.CDLL(str(path)).scipy_cblas_dgemv64_  # loaded: the same handle
-        except (OSError, AttributeError):
-            continue
-        return int(ctypes.cast(function, ctypes.c_void_p).value or 0) or None
-    return None
-
-
-def _dgemv_typed(
-    typingctx: object,
-    function: object,
-    rows: object,
-    columns: object,
-    lda: object,
-    a: object,
-    x: object,
-    y: object,
-) -> tuple[object, Codegen]:
-    """Call ``cblas_dgemv(RowMajor, Trans, rows, columns, 1.0, a, lda, x, 1, 0.0, y, 1)``
-    (64-bit integers) at ``function``; ``a``, ``x``, ``y`` are addresses."""
-    sig = types.void(*([types.int64] * 7))
-
-    def codegen(context: Any, builder: ir.IRBuilder, signature: object, args: Any) -> Any:
-        fn_address, m, n, ld, pa, px, py = args
-        i32, i64, f64 = ir.IntType(32), ir.IntType(64), ir.DoubleType()
-        byte_ptr = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(
-            ir.VoidType(),
-            [i32, i32, i64, i64, f64, byte_ptr, i64, byte_ptr, i64, f64] + [byte_ptr, i64],
-        )
-        fn = builder.inttoptr(fn_address, fnty.as_pointer())
-        one = ir.Constant(i64, 1)
-        builder.call(
-            fn,
-            [ir.Constant(i32, _ROW_MAJOR), ir.Constant(i32, _TRANS), m, n, ir.Constant(f64, 1.0)]
-            + [builder.inttoptr(pa, byte_ptr), ld, builder.inttoptr(px, byte_ptr), one]
-            + [ir.Constant(f64, 0.0), builder.inttoptr(py, byte_ptr), one],
-        )
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
-_dgemv = cast("Callable[[int, int, int, int, int, int, int], None]", intrinsic(_dgemv_typed))
 
 
 @njit(cache=True, nogil=True)
@@ -183,7 +115,7 @@ def update(state: np.ndarray, plan: np.ndarray, s0: float, s1: float, j0: float,
     their exponentials, the new belief (capped) and the assistance. :data:`DEGENERATE`
     where the posterior's total is not positive and finite (the belief then left to the
     Python path, from the prior and the likelihoods here), else :data:`DONE`."""
-    n, dgemv = plan[_N], plan[_DGEMV]
+    n = plan[_N]
     dt, r0, r1, cap = state[8], state[10], state[11], state[12]
     goals_at = _P
     transition_at = goals_at + 2 * n
@@ -191,11 +123,14 @@ def update(state: np.ndarray, plan: np.ndarray, s0: float, s1: float, j0: float,
     prior_at, likelihood_at = belief_at + n, belief_at + 2 * n
     shifted_at, rows_at = belief_at + 3 * n, belief_at + 4 * n
     assist_at = rows_at + 2 * n
-    base = state.ctypes.data
+    transition = state[transition_at:belief_at].reshape((n, n))
+    belief = state[belief_at : belief_at + n]
     prior = state[prior_at : prior_at + n]
-    prior[:] = 0.0
-    # self._transition_t @ self._belief: numpy's gemv on the transposed view's memory
-    _dgemv(dgemv, n, n, n, base + 8 * transition_at, base + 8 * belief_at, base + 8 * prior_at)
+    for i in range(n):  # transition.T @ belief, each entry's products left to right from 0.0
+        total = 0.0
+        for j in range(n):
+            total += transition[j, i] * belief[j]
+        prior[i] = total
     u0 = s0 + j0 * r0 * dt
     u1 = s1 + j1 * r1 * dt
     shifted = state[shifted_at : shifted_at + n]
@@ -206,7 +141,6 @@ def update(state: np.ndarray, plan: np.ndarray, s0: float, s1: float, j0: float,
         goals, s0, s1, u0, u1, metres, constant, slope, delta, dt, gain, r0, r1, shifted, rows
     )
     likelihood = state[likelihood_at : likelihood_at + n]
-    belief = state[belief_at : belief_at + n]
     total = 0.0
     for i in range(n):
         likelihood[i] = math.exp(shifted[i])
@@ -232,9 +166,11 @@ def update(state: np.ndarray, plan: np.ndarray, s0: float, s1: float, j0: float,
             for i in range(n):
                 belief[i] = (1.0 - cap) / (n - 1)
         belief[top] = cap
-    state[assist_at] = state[assist_at + 1] = 0.0
-    # self._belief @ rows: numpy's gemv on the (n, 2) rows
-    _dgemv(dgemv, n, 2, 2, base + 8 * rows_at, base + 8 * belief_at, base + 8 * assist_at)
+    for k in range(2):  # belief @ rows, each entry's products left to right from 0.0
+        total = 0.0
+        for j in range(n):
+            total += rows[j, k] * belief[j]
+        state[assist_at + k] = total
     return DONE
 
 
@@ -336,11 +272,10 @@ def compiled_step(
 ) -> CompiledStep | None:
     """The compiled step of a controller with these :data:`PARAMS`, ``goals`` ((n, 2)),
     ``transition`` ((n, n), C order), reading obs at ``z_at`` and ``pitch_at``, where
-    numpy's OpenBLAS is found, ``MIN_GOALS <= n <= MAX_GOALS``, and :func:`update` gives
+    ``MIN_GOALS <= n <= MAX_GOALS`` and :func:`update` gives
     ``python``'s bits on probe inputs (once per goal count and process); else None."""
-    function = numpy_dgemv()
     n = len(goals)
-    if function is None or not MIN_GOALS <= n <= MAX_GOALS or len(params) != _P:
+    if not MIN_GOALS <= n <= MAX_GOALS or len(params) != _P:
         return None
     goals = np.ascontiguousarray(goals, dtype=np.float64)
     transition = np.ascontiguousarray(transition, dtype=np.float64)
@@ -359,7 +294,7 @@ def compiled_step(
     at = _P + 2 * n + n * n
     state[_P + 2 * n : at] = transition.reshape(-1)
     state[at : at + n] = 1.0 / n
-    plan = np.array([n, z_at, pitch_at, function], np.int64)
+    plan = np.array([n, z_at, pitch_at], np.int64)
     compiled = CompiledStep.on(state, plan)
     if n not in _PROBED:
         _PROBED[n] = _agrees(compiled, python)

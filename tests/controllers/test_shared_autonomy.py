@@ -400,7 +400,12 @@ def test_the_belief_update_is_filterpys_to_the_bit(
     controller.reset(make_task(), seed=0)
     start = np.array(belief) / sum(belief)
     controller._belief = start.copy()
-    prior = controller._transition_t @ start
+    # the prediction's products added left to right (not numpy's @: OpenBLAS adds in the
+    # order of the kernel it picks for the CPU)
+    t = controller._transition
+    prior = np.array(
+        [sum(t[j, i] * start[j] for j in range(len(start))) for i in range(len(start))]
+    )
     log_lik = np.array(controller.log_likelihood(np.array(style), np.array(joystick)))
     # libm's exponentials (math.exp), as the controller takes them: numpy's float64 exp is
     # SIMD code on some CPUs (test_episode_equivalence's numpy dispatch test)
@@ -468,12 +473,12 @@ def _finite(low: float, high: float) -> st.SearchStrategy[float]:
 
 
 def _compiled(controller: SharedAutonomyController) -> CompiledStep:
-    """``controller`` with its compiled step made (the test skipped where numpy's BLAS is not
-    found or the step does not give the Python path's bits here: then it is not used)."""
+    """``controller`` with its compiled step made (the test skipped where the step does not
+    give the Python path's bits here: then it is not used)."""
     _sa_kernels()
     controller._make_step()
     if controller._step is None:
-        pytest.skip("no compiled step here (numpy's OpenBLAS not found, or other bits)")
+        pytest.skip("no compiled step here (it gives other bits on this machine)")
     return controller._step
 
 
@@ -495,7 +500,8 @@ def test_a_compiled_step_is_the_python_path_to_the_bit(
     switch: float,
 ) -> None:
     # Any belief (near one goal too, where the cap acts), style and joystick: the compiled
-    # step's belief and assistance (numpy's BLAS call and libm's exp) are the Python path's.
+    # step's belief and assistance (products added left to right, libm's exp) are the Python
+    # path's.
     controller = SharedAutonomyController(alpha=alpha, belief_cap=cap, switch_rate=switch)
     controller.reset(make_task(), seed=0)
     step = _compiled(controller)
@@ -587,7 +593,7 @@ def test_a_compiled_degenerate_step_is_filterpys() -> None:
 
 
 def test_a_step_that_disagrees_with_numpy_is_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
-    # Where the probe finds other bits (another CPU or BLAS), the Python path runs.
+    # Where the probe finds other bits (another CPU or numba), the Python path runs.
     kernels = _sa_kernels()
     monkeypatch.setattr(kernels, "_PROBED", {})
     monkeypatch.setattr(kernels, "_agrees", lambda compiled, python: False)
