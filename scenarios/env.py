@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
 from acord_bench.scenarios.env_layout import put_away_template, scenario_layout, show_template
 from acord_bench.scenarios.env_output import observation, step_info
@@ -38,7 +39,12 @@ from acord_bench.scenarios.env_spaces import observation_layout as observation_l
 from acord_bench.scenarios.env_view import StepView
 from acord_bench.scenarios.env_view import settle as settle_view
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas, Contact
-from acord_bench.scenarios.shapes import Scenario, check_on_paper, load_scenario, random_scenario
+from acord_bench.scenarios.shapes import (
+    Scenario,
+    check_reach_per_step,
+    load_scenario,
+    random_scenario,
+)
 
 # The pass rules, still importable from here.
 from acord_bench.scenarios.waypoints import PASS_LINE_MIN_DEG as PASS_LINE_MIN_DEG
@@ -214,9 +220,11 @@ class PaintingEnv(gym.Env):
     def _set_scenario(self, scenario: Scenario) -> None:
         # The path, waypoints and template raster: the same few shapes every episode on a
         # worker, laid out once per process (copies here); the path is the one to check.
-        layout = scenario_layout(scenario, self.world.paper_center, self.canvas)
+        # The path is checked to fit on the paper before it is cut into waypoints.
         world = self.world
-        check_on_paper(scenario, world.paper_center, world.paper_size, path=layout.path)
+        layout = scenario_layout(
+            scenario, world.paper_center, self.canvas, paper_size=world.paper_size
+        )
         self.scenario = scenario
         self.max_steps = (
             self._max_steps_arg if self._max_steps_arg is not None else scenario.max_steps
@@ -230,6 +238,8 @@ class PaintingEnv(gym.Env):
                 f"({scenario.reach_tolerance_mm:g} mm)"
             )
         self._tolerance = (scenario.reach_tolerance_mm - self.reach_margin_mm) / 1000.0
+        if self.reference_speed is not None:
+            check_reach_per_step(scenario, self._tolerance, self.reference_speed * self.control_dt)
         #: the waypoints reached, the next one, the pass rule (:mod:`.waypoints`)
         self.tracker = WaypointTracker(
             self.waypoints, self._tolerance, self.pass_rule, self.pass_radius_factor
@@ -338,10 +348,14 @@ class PaintingEnv(gym.Env):
             # A scenario whose own step limit cannot hold the path is an error in the file;
             # an explicit max_steps shorter than the path just truncates (short tests).
             if self._max_steps_arg is None and len(self.reference) > self.max_steps:
-                raise ValueError(
-                    f"scenario {self.scenario.name!r}: the reference path takes "
-                    f"{len(self.reference)} steps at {self.reference_speed * 1000:g} mm/s, "
-                    f"more than its max_steps = {self.max_steps}; raise task.max_steps"
+                raise ConfigFileError(
+                    self.scenario.source,
+                    "task.max_steps",
+                    f"{self.max_steps} steps cannot hold scenario {self.scenario.name!r}: its "
+                    f"reference path takes {len(self.reference)} steps at "
+                    f"{self.reference_speed * 1000:g} mm/s from this seed's start; raise "
+                    f"task.max_steps to at least {len(self.reference)} (a few more covers every "
+                    "start)",
                 )
         return self._observation(), self._info()
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from acord_bench.scenarios.canvas import Canvas
 from acord_bench.scenarios.raster import stroke_polyline
-from acord_bench.scenarios.shapes import Scenario
+from acord_bench.scenarios.shapes import Scenario, check_on_paper, waypoints_along
 
 if TYPE_CHECKING:
     from acord_bench.scenarios.world import PaintingWorld
@@ -38,27 +38,40 @@ class ScenarioLayout:
 
 
 def scenario_layout(
-    scenario: Scenario, paper_center: tuple[float, float], canvas: Canvas
+    scenario: Scenario,
+    paper_center: tuple[float, float],
+    canvas: Canvas,
+    *,
+    paper_size: tuple[float, float] | None = None,
 ) -> ScenarioLayout:
     """``scenario``'s path and waypoints placed at ``paper_center`` and its template line
     rastered on ``canvas``'s grid (the line ``template_width_mm`` wide): new arrays, from the
-    process's cache where the same numbers were laid out before."""
+    process's cache where the same numbers were laid out before.
+
+    With ``paper_size``, the placed path is checked to fit on the paper
+    (:func:`~acord_bench.scenarios.shapes.check_on_paper`, the error naming the file) before
+    it is cut into waypoints: a shape placed kilometres wide (a point of 1e8 mm, a scale of
+    1e6) would otherwise be cut into a waypoint every few millimetres first, for minutes and
+    gigabytes, or overflow, before the check said it does not fit."""
     if type(scenario) is not Scenario:
         path = scenario.path_xy(paper_center)
+        if paper_size is not None:
+            check_on_paper(scenario, paper_center, paper_size, path=path)
         waypoints = scenario.waypoints_xy(paper_center)
         return ScenarioLayout(path, waypoints, _template(canvas, path, scenario.template_width_mm))
     points = np.asarray(scenario.points_mm, dtype=float)
-    placed = _placed(
+    path = _placed_path(
         points.tobytes(),
         points.shape,
         scenario.closed,
         (float(scenario.center_mm[0]), float(scenario.center_mm[1])),
         scenario.rotation_deg,
         scenario.scale,
-        scenario.waypoint_spacing_mm,
         (float(paper_center[0]), float(paper_center[1])),
     )
-    path, waypoints = placed
+    if paper_size is not None:
+        check_on_paper(scenario, paper_center, paper_size, path=path)
+    waypoints = _waypoints(path.tobytes(), path.shape, scenario.waypoint_spacing_mm)
     template = _cached_template(
         path.tobytes(),
         path.shape,
@@ -71,18 +84,17 @@ def scenario_layout(
 
 
 @lru_cache(maxsize=32)
-def _placed(
+def _placed_path(
     points: bytes,
     shape: tuple[int, ...],
     closed: bool,
     center_mm: tuple[float, float],
     rotation_deg: float,
     scale: float,
-    spacing_mm: float,
     paper_center: tuple[float, float],
-) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`Scenario.path_xy` and :meth:`Scenario.waypoints_xy` of a scenario with these
-    numbers (read-only: the callers copy them)."""
+) -> np.ndarray:
+    """:meth:`Scenario.path_xy` of a scenario with these numbers (read-only: the callers
+    copy it)."""
     scenario = Scenario(
         name="<layout>",
         points_mm=np.frombuffer(points, dtype=float).reshape(shape),
@@ -90,13 +102,19 @@ def _placed(
         center_mm=center_mm,
         rotation_deg=rotation_deg,
         scale=scale,
-        waypoint_spacing_mm=spacing_mm,
     )
     path = scenario.path_xy(paper_center)
-    waypoints = scenario.waypoints_xy(paper_center)
     path.flags.writeable = False
+    return path
+
+
+@lru_cache(maxsize=32)
+def _waypoints(path: bytes, shape: tuple[int, ...], spacing_mm: float) -> np.ndarray:
+    """:meth:`Scenario.waypoints_xy` of the path with these bytes (read-only: the callers
+    copy them)."""
+    waypoints = waypoints_along(np.frombuffer(path, dtype=float).reshape(shape), spacing_mm)
     waypoints.flags.writeable = False
-    return path, waypoints
+    return waypoints
 
 
 @lru_cache(maxsize=8)

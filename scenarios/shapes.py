@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar
 
 import numpy as np
-from pydantic import AfterValidator
+from pydantic import AfterValidator, model_validator
 
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError, UnknownNameError
@@ -53,8 +53,12 @@ class Scenario:
     source: str = "<memory>"
 
     def path_xy(self, paper_center: tuple[float, float]) -> np.ndarray:
-        """The shape's polyline in world metres (closed shapes repeat their first point)."""
-        pts = np.asarray(self.points_mm, dtype=float) * self.scale
+        """The shape's polyline in world metres (closed shapes repeat their first point).
+
+        A point equal to the one before it (and a closed shape's last point where it repeats
+        the first) is left out: it adds no geometry, and a zero-length segment would give the
+        waypoints a repeated point whose direction is undefined."""
+        pts = distinct_points(self.points_mm, closed=self.closed) * self.scale
         c, s = math.cos(math.radians(self.rotation_deg)), math.sin(math.radians(self.rotation_deg))
         pts = pts @ np.array([[c, s], [-s, c]]) + np.asarray(self.center_mm)
         if self.closed:
@@ -65,14 +69,33 @@ class Scenario:
 
     def waypoints_xy(self, paper_center: tuple[float, float]) -> np.ndarray:
         """Waypoints along the path, about ``waypoint_spacing_mm`` apart, keeping every corner."""
-        path = self.path_xy(paper_center)
-        spacing = self.waypoint_spacing_mm / 1000.0
-        out = [path[0]]
-        for a, b in zip(path[:-1], path[1:]):
-            n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
-            for i in range(1, n + 1):
-                out.append(a + (b - a) * (i / n))
-        return np.asarray(out)
+        return waypoints_along(self.path_xy(paper_center), self.waypoint_spacing_mm)
+
+
+def distinct_points(points_mm: Any, *, closed: bool) -> np.ndarray:
+    """``points_mm`` as an (N, 2) float array without a point equal to the one before it and,
+    for a ``closed`` shape, without a last point equal to the first (the stroke returns there
+    anyway). A new array; the points themselves where none repeats."""
+    pts = np.array(points_mm, dtype=float).reshape(-1, 2)
+    if len(pts) > 1:
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1:] = (pts[1:] != pts[:-1]).any(axis=1)
+        pts = pts[keep]
+        if closed and len(pts) > 2 and (pts[-1] == pts[0]).all():
+            pts = pts[:-1]
+    return pts
+
+
+def waypoints_along(path: np.ndarray, spacing_mm: float) -> np.ndarray:
+    """Waypoints along ``path`` ((N, 2) world m), about ``spacing_mm`` apart, keeping every
+    corner: each segment cut into the fewest equal steps no longer than the spacing."""
+    spacing = spacing_mm / 1000.0
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        for i in range(1, n + 1):
+            out.append(a + (b - a) * (i / n))
+    return np.asarray(out)
 
 
 @lru_cache(maxsize=1)
@@ -188,15 +211,40 @@ def check_on_paper(
         return
     lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
     hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
-    if (path < lo).any() or (path > hi).any():
-        extent = (path.max(0) - path.min(0)) * 1000
+    if not _within(path, lo, hi):
+        with np.errstate(invalid="ignore", over="ignore"):  # a path of infinities says inf
+            extent = (path.max(0) - path.min(0)) * 1000
         raise ConfigFileError(
             scenario.source,
             "placement",
-            f"the shape ({extent[1]:.0f} x {extent[0]:.0f} mm after scale and rotation) does not "
+            f"the shape ({_mm(extent[1])} x {_mm(extent[0])} mm after scale and rotation) does not "
             f"fit on the {paper_size[1] * 1000:.0f} x {paper_size[0] * 1000:.0f} mm paper with "
             f"{margin * 1000:.0f} mm margins; reduce placement.scale or move placement.center_mm",
         )
+
+
+def _mm(value: float) -> str:
+    """A size in whole millimetres, or in three figures where it is a million or more (a
+    shape placed a light-year wide, or a path that overflowed, reads as one short number)."""
+    return f"{value:.0f}" if abs(value) < 1e6 else f"{value:.3g}"
+
+
+def check_reach_per_step(scenario: Scenario, tolerance_m: float, step_m: float) -> None:
+    """Raise if a tip moved ``step_m`` metres a control step (a painting policy's fixed pace)
+    and checked once a step can miss a waypoint wherever it goes: a waypoint can lie half a
+    step from every point the tip is checked at, so the tolerance in use (``tolerance_m``)
+    must be more than that. The error names the scenario's file and its
+    ``task.reach_tolerance_mm``."""
+    if tolerance_m > step_m / 2:
+        return
+    raise ConfigFileError(
+        scenario.source,
+        "task.reach_tolerance_mm",
+        f"{tolerance_m * 1000:g} mm cannot be met: the painting policy moves the brush "
+        f"{step_m * 1000:g} mm a step, so a waypoint can lie {step_m * 500:g} mm from every "
+        f"point the tip is checked at; raise it above {step_m * 500:g} mm (or slow the "
+        "protocol's reference_speed_mm_s)",
+    )
 
 
 @lru_cache(maxsize=64)
@@ -213,7 +261,14 @@ def _fits(
     points = np.frombuffer(path, dtype=float).reshape(shape)
     lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
     hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
-    return not ((points < lo).any() or (points > hi).any())
+    return _within(points, lo, hi)
+
+
+def _within(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether every point lies in the box ``[lo, hi]``: asked as "inside", so that a NaN
+    (a placement that overflowed) is outside, where "outside" (``< lo`` or ``> hi``) is
+    false for it."""
+    return bool(((points >= lo) & (points <= hi)).all())
 
 
 # ---- the file's schema ------------------------------------------------------------------------
@@ -236,8 +291,24 @@ def _check_point(value: Any) -> list[float]:
 def _check_points(value: list[list[float]]) -> list[list[float]]:
     if len(value) < 2:
         raise tomlfile.fail("must be a list of at least two [u, v] pairs")
-    if any(a == b for a, b in zip(value[:-1], value[1:])):
-        raise tomlfile.fail("has two identical consecutive points")
+    # A point repeating the one before it is allowed (exported and digitised outlines have
+    # them) and left out of the path (:meth:`Scenario.path_xy`); a shape needs two others.
+    if len(distinct_points(value, closed=False)) < 2:
+        raise tomlfile.fail(
+            f"must hold at least two different [u, v] points; all {len(value)} are {value[0]}"
+        )
+    return value
+
+
+def _check_scenario_name(value: str) -> str:
+    # The name labels results (tables, the store's keys, the report's file names), where a
+    # path separator would read as a folder; the file's own path is what names the file.
+    bad = sorted({ch for ch in value if ch in "/\\"})
+    if bad:
+        raise tomlfile.fail(
+            f"must be a name, not a path: it holds {' and '.join(map(repr, bad))}, got "
+            f"{value!r}; name the shape (e.g. 'letter-s'), the command line takes its path"
+        )
     return value
 
 
@@ -245,7 +316,7 @@ Point = Annotated[Any, AfterValidator(_check_point)]
 
 
 class ScenarioTable(tomlfile.FileModel):
-    name: tomlfile.Name
+    name: Annotated[tomlfile.Name, AfterValidator(_check_scenario_name)]
     description: str = ""
 
 
@@ -266,11 +337,25 @@ class PlacementTable(tomlfile.FileModel):
 #: wider than the widest stroke the brush can paint.
 WAYPOINT_SPACING_MM = (1.0, 50.0)
 TEMPLATE_WIDTH_MM = (0.5, 20.0)
+#: The reach tolerance: a waypoint is reached when the tip comes this close. The paper
+#: protocol's painting policy moves the tip 2 mm a control step (40 mm/s x 0.05 s) and the
+#: tip is checked once a step, so a waypoint can lie 1 mm from every point the tip is checked
+#: at, and the dynamic arm strays from its plan a little more: under the paper protocols the
+#: tracer missed waypoints at 0.6 mm on both arms and at 1.0 mm on the dynamic one (three
+#: seeds each), and met 1.2 mm on both; 1.5 mm leaves a margin. Over 12 mm, the widest stroke
+#: the brush paints, the tip reaches waypoints its stroke never comes near (at 200 mm the open
+#: protocol's tracer "succeeded" in one step, painting nothing). A protocol of 60 mm/s or
+#: faster needs more than 1.5 mm; the env checks that on reset (:func:`check_reach_per_step`).
+REACH_TOLERANCE_MM = (1.5, 12.0)
+#: The smallest shape, across its widest side after ``placement.scale``: under 10 mm one dab of
+#: a stroke 1-12 mm wide covers it, whatever path the brush takes, so its coverage and
+#: consistency say nothing about the path.
+MIN_EXTENT_MM = 10.0
 
 
 class TaskTable(tomlfile.FileModel):
     waypoint_spacing_mm: tomlfile.between(*WAYPOINT_SPACING_MM) = 8.0  # type: ignore[valid-type]
-    reach_tolerance_mm: tomlfile.Positive = 4.0
+    reach_tolerance_mm: tomlfile.between(*REACH_TOLERANCE_MM) = 4.0  # type: ignore[valid-type]
     template_width_mm: tomlfile.between(*TEMPLATE_WIDTH_MM) = 1.5  # type: ignore[valid-type]
     max_steps: tomlfile.PositiveInt = 1500
 
@@ -284,6 +369,42 @@ class ScenarioFile(tomlfile.FileModel):
     shape: ShapeTable
     placement: PlacementTable = PlacementTable()
     task: TaskTable = TaskTable()
+
+    @model_validator(mode="after")
+    def _a_task_to_do(self) -> ScenarioFile:
+        """What the tables say together: the placed shape is finite, at least
+        :data:`MIN_EXTENT_MM` across, and not within the reach tolerance of its start (where
+        every waypoint is reached before the brush moves)."""
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
+            pts = distinct_points(self.shape.points_mm, closed=False) * self.placement.scale
+            placed = pts + np.asarray(self.placement.center_mm)
+            extent = float((pts.max(0) - pts.min(0)).max())
+            farthest = float(np.hypot(*(pts - pts[0]).T).max())
+        if not np.isfinite(placed).all():
+            raise tomlfile.fail(
+                f"the points times placement.scale = {self.placement.scale:g} are too large to "
+                "place (they overflow); give the points in mm and the scale near 1",
+                "shape",
+                "points_mm",
+            )
+        if extent < MIN_EXTENT_MM:
+            raise tomlfile.fail(
+                f"the shape is {extent:.3g} mm across after placement.scale = "
+                f"{self.placement.scale:g}, under the {MIN_EXTENT_MM:g} mm a shape needs (one "
+                "dab of the brush covers a smaller one); spread the points or raise the scale",
+                "shape",
+                "points_mm",
+            )
+        tolerance = self.task.reach_tolerance_mm
+        if farthest <= tolerance:
+            raise tomlfile.fail(
+                f"{tolerance:g} mm reaches every point of the shape from its start (the "
+                f"farthest is {farthest:.3g} mm away), so the task is done before the brush "
+                "moves; lower the tolerance or make the shape larger",
+                "task",
+                "reach_tolerance_mm",
+            )
+        return self
 
 
 def random_scenario(

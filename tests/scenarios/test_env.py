@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,6 +11,7 @@ from hypothesis import strategies as st
 
 import acord_bench.scenarios  # noqa: F401  (registers the env id)
 from acord_bench.controllers.tracer import ScriptedTracer
+from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios import ENV_ID
 from acord_bench.scenarios.env import FAILURE_REWARD, PaintingEnv, pass_normals
 from acord_bench.scenarios.shapes import load_scenario
@@ -448,3 +451,41 @@ def test_the_tracker_update_in_the_brush_step_is_the_trackers_own(
 def test_a_tracker_refuses_an_unknown_pass_rule() -> None:
     with pytest.raises(ValueError, match="pass_rule must be one of"):
         WaypointTracker(_corner(90.0), 0.004, "nearest")
+
+
+def test_a_step_limit_too_short_for_the_path_names_the_file_and_field(tmp_path) -> None:
+    """A scenario file whose task.max_steps cannot hold the painting policy's path is the
+    file's error, naming it and the field, not an unexpected ValueError."""
+    text = (
+        '[scenario]\nname = "long"\n[shape]\nclosed = true\n'
+        "points_mm = [[-60, -60], [60, -60], [60, 60], [-60, 60]]\n[task]\nmax_steps = 50\n"
+    )
+    f = tmp_path / "long.toml"
+    f.write_text(text, encoding="utf-8")
+    env = PaintingEnv(str(f), reference_speed=0.04)
+    try:
+        with pytest.raises(ConfigFileError) as err:
+            env.reset(seed=0)
+        assert err.value.field == "task.max_steps" and str(f) in str(err.value)
+        assert "raise task.max_steps to at least" in str(err.value)
+    finally:
+        env.close()
+
+
+def test_a_reach_tolerance_the_painting_policy_cannot_meet_is_refused() -> None:
+    """Under a painting policy moving the tip ``speed x dt`` a step, a waypoint can lie half
+    a step from every point the tip is checked at: a tolerance no larger than that fails
+    every controller whatever it does, so the env refuses it, naming the field; above it the
+    tracer reaches every waypoint."""
+    scenario = dataclasses.replace(
+        load_scenario("house"), reach_tolerance_mm=1.6, source="house.toml"
+    )
+    with pytest.raises(ConfigFileError, match="cannot be met") as err:
+        PaintingEnv(scenario, reference_speed=0.08, paint=False)  # 4 mm a step
+    assert err.value.field == "task.reach_tolerance_mm" and "house.toml" in str(err.value)
+    env = PaintingEnv(scenario, reference_speed=0.04, paint=False)  # 2 mm a step
+    try:
+        info, _ = _trace(env, seed=0)
+        assert info["success"]
+    finally:
+        env.close()

@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios.canvas import Canvas
 from acord_bench.scenarios.env_layout import scenario_layout
 from acord_bench.scenarios.raster import stroke_polyline
@@ -181,3 +182,29 @@ def test_a_tracker_started_again_is_a_new_tracker(seed: int, switch: int) -> Non
         assert reused.index == fresh.index and reused.n_reached == fresh.n_reached
         assert np.array_equal(reused.reached, fresh.reached)
         assert reused.n_reached == int(reused.reached.sum())
+
+
+@pytest.mark.parametrize("subclass", [False, True])
+def test_a_shape_off_the_paper_is_refused_before_it_is_cut_into_waypoints(
+    subclass: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A shape placed kilometres wide (a point of 1e9 mm) is told it does not fit on the
+    paper, naming its file, before the path is cut into a waypoint every few millimetres
+    (which took minutes and gigabytes of memory, or overflowed, before the check)."""
+
+    class Placed(Scenario):
+        pass
+
+    kind = Placed if subclass else Scenario
+    far = kind(name="far", points_mm=np.array([[0.0, 0.0], [1e9, 0.0]]), closed=False)
+    far = dataclasses.replace(far, source="far.toml")
+
+    def cut(*_: object) -> np.ndarray:
+        raise AssertionError("the path was cut into waypoints before the paper check")
+
+    monkeypatch.setattr("acord_bench.scenarios.env_layout.waypoints_along", cut)
+    monkeypatch.setattr(Scenario, "waypoints_xy", cut)
+    canvas = Canvas(center_xy=PAPER, size_m=(0.26, 0.26))
+    with pytest.raises(ConfigFileError, match="does not fit") as err:
+        scenario_layout(far, PAPER, canvas, paper_size=(0.26, 0.26))
+    assert "far.toml" in str(err.value) and err.value.field == "placement"

@@ -1,12 +1,18 @@
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from acord_bench.errors import ConfigFileError, UnknownNameError
-from acord_bench.scenarios.shapes import builtin_scenarios, check_on_paper, load_scenario
+from acord_bench.scenarios.shapes import (
+    builtin_scenarios,
+    check_on_paper,
+    load_scenario,
+    parse_scenario,
+)
 
 PAPER = ((0.55, 0.0), (0.26, 0.26))
 
@@ -74,6 +80,26 @@ def test_unknown_name_suggests_close_match():
         (GOOD.replace("scale = 1.5", "scale = -1"), "placement.scale"),
         (GOOD.replace("scale = 1.5", "scael = 1.5"), "placement.scael"),
         (GOOD + "\n[extra]\n", "extra"),
+        # a tolerance no painting policy can meet, and one that makes reaching meaningless
+        (GOOD + "[task]\nreach_tolerance_mm = 0.6\n", "task.reach_tolerance_mm"),
+        (GOOD + "[task]\nreach_tolerance_mm = 200.0\n", "task.reach_tolerance_mm"),
+        # every point within the tolerance of the start: done before the brush moves
+        (
+            GOOD.replace("[[0, 40], [35, -20], [-35, -20]]", "[[0, 0], [7, 0], [7, 3]]")
+            + "[task]\nreach_tolerance_mm = 12.0\n",
+            "task.reach_tolerance_mm",
+        ),
+        # no shape to paint: all points the same, a shape smaller than one dab of the brush
+        (GOOD.replace("[[0, 40], [35, -20], [-35, -20]]", "[[5, 5], [5, 5]]"), "shape.points_mm"),
+        (GOOD.replace("scale = 1.5", "scale = 0.05"), "shape.points_mm"),
+        # coordinates that overflow once scaled
+        (
+            GOOD.replace("[35, -20]", "[1e300, -20]").replace("scale = 1.5", "scale = 1e10"),
+            "shape.points_mm",
+        ),
+        # a path where a name goes
+        (GOOD.replace('name = "triangle"', 'name = "../../etc/passwd"'), "scenario.name"),
+        (GOOD.replace('name = "triangle"', "name = 'shapes\\\\star'"), "scenario.name"),
     ],
 )
 def test_malformed_file_names_file_and_field(tmp_path: Path, text: str, field: str):
@@ -83,6 +109,44 @@ def test_malformed_file_names_file_and_field(tmp_path: Path, text: str, field: s
         load_scenario(str(f))
     assert err.value.field == field
     assert str(f) in str(err.value) and field in str(err.value)
+
+
+def test_repeated_points_are_left_out_of_the_path(tmp_path: Path):
+    """Exported outlines repeat points (and a closed one its first point at the end): such a
+    file is taken, and lays out the path and waypoints of the file without the repeats; no
+    waypoint repeats, so no segment's direction is undefined."""
+    plain = load_scenario(_written(tmp_path / "plain.toml", GOOD))
+    repeats = GOOD.replace(
+        "[[0, 40], [35, -20], [-35, -20]]",
+        "[[0, 40], [0, 40], [35, -20], [35, -20], [35, -20], [-35, -20], [0, 40]]",
+    )
+    repeated = load_scenario(_written(tmp_path / "repeated.toml", repeats))
+    for closed in (True, False):
+        a, b = (dataclasses.replace(s, closed=closed) for s in (plain, repeated))
+        if not closed:  # open, the last point [0, 40] is a point of the path
+            want = np.vstack([plain.points_mm, plain.points_mm[:1]])
+            a = dataclasses.replace(plain, points_mm=want, closed=False)
+        assert np.array_equal(a.path_xy(PAPER[0]), b.path_xy(PAPER[0]))
+        waypoints = b.waypoints_xy(PAPER[0])
+        assert np.array_equal(a.waypoints_xy(PAPER[0]), waypoints)
+        assert (np.linalg.norm(np.diff(waypoints, axis=0), axis=1) > 0).all()
+
+
+def test_a_path_that_overflowed_does_not_fit_the_paper():
+    """A NaN is neither below nor above the paper's edges: the check asks whether each point
+    is inside, so a path of NaNs (an overflowed placement) is refused, not passed."""
+    triangle = parse_scenario(GOOD, source="t.toml")
+    for bad in (np.nan, np.inf):
+        path = triangle.path_xy(PAPER[0])
+        path[1, 0] = bad
+        with pytest.raises(ConfigFileError, match="does not fit") as err:
+            check_on_paper(triangle, *PAPER, path=path)
+        assert "t.toml" in str(err.value)
+
+
+def _written(path: Path, text: str) -> str:
+    path.write_text(text, encoding="utf-8")
+    return str(path)
 
 
 def test_invalid_toml_and_missing_file(tmp_path: Path):
