@@ -333,10 +333,13 @@ class PlacementTable(tomlfile.FileModel):
 
 #: Bounds derived from the brush (its tuft paints a stroke about 1-12 mm wide): waypoints closer
 #: than 1 mm are below the reach tolerance's resolution, further than 50 mm apart cut corners of
-#: any shape that fits the paper; a template line under 0.5 mm is one raster pixel, over 20 mm is
-#: wider than the widest stroke the brush can paint.
+#: any shape that fits the paper; a template line under 0.5 mm is one raster pixel, over 12 mm
+#: (``BrushParams.width_max``) is wider than the widest stroke the brush can paint: the tracer
+#: on a straight line at the deepest press (11.5 mm) covered 0.885 of a 12 mm line and 0.51
+#: of a 20 mm one (0.41 at its usual press), so above 12 mm coverage and consistency measure
+#: the line's width, not the painting.
 WAYPOINT_SPACING_MM = (1.0, 50.0)
-TEMPLATE_WIDTH_MM = (0.5, 20.0)
+TEMPLATE_WIDTH_MM = (0.5, 12.0)
 #: The reach tolerance: a waypoint is reached when the tip comes this close. The paper
 #: protocol's painting policy moves the tip 2 mm a control step (40 mm/s x 0.05 s) and the
 #: tip is checked once a step, so a waypoint can lie 1 mm from every point the tip is checked
