@@ -90,7 +90,15 @@ def _boxes(data: bytes, shape: tuple[int, ...], closed: bool, width: float) -> t
     if len(lengths) == 0:
         raise AcordBenchError("points_xy has no two distinct consecutive points")
     mids = 0.5 * (starts + ends)
-    yaws = np.arctan2(ends[:, 1] - starts[:, 1], ends[:, 0] - starts[:, 0])
+    # libm's atan2 (math), not numpy's arctan2: on an AVX-512 CPU that is numpy's own SIMD
+    # code, which differs in the last bit for some segments, and the scene would then differ
+    # from machine to machine
+    yaws = [
+        math.atan2(dy, dx)
+        for dx, dy in zip(
+            (ends[:, 0] - starts[:, 0]).tolist(), (ends[:, 1] - starts[:, 1]).tolist()
+        )
+    ]
     # Just above the paper so that the renderer does not mix the two surfaces.
     z = PAPER_TOP + 0.5 * _THICKNESS + 0.0001
     boxes = []

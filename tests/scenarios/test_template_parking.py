@@ -95,3 +95,22 @@ def test_a_different_width_is_a_different_line(world: PaintingWorld) -> None:
     show_template(world, path + 0.01, 0.003)  # other points: drawn anew (PyBullet may give
     assert _line(world) != wide  # the new body the parked one's id: the line is what counts)
     world.clear_template()
+
+
+def test_the_line_is_turned_by_libms_atan2_on_every_cpu() -> None:
+    # Each box is turned by math.atan2 of its segment (libm's), not numpy's arctan2, which is
+    # numpy's own SIMD code on an AVX-512 CPU and differs in the last bit there for some
+    # segments: the scene must be the same on every machine.
+    import math
+
+    from acord_bench.scenarios.template_line import _boxes
+
+    rng = np.random.default_rng(5)
+    points = np.cumsum(rng.normal(0.0, 0.01, (200, 2)), axis=0)
+    boxes = _boxes(points.tobytes(), points.shape, False, 0.0015)
+    turns = [q for _, _, orientations in boxes for q in orientations]
+    steps = np.diff(points, axis=0)
+    assert len(turns) == len(steps)
+    for (_, _, z, w), (dx, dy) in zip(turns, steps.tolist(), strict=True):
+        yaw = math.atan2(dy, dx)
+        assert (z, w) == (math.sin(0.5 * yaw), math.cos(0.5 * yaw))
