@@ -197,7 +197,7 @@ def numbers() -> list[Probe]:
             s,
             "huge template width",
             episode_of("$S/s.toml"),
-            "field 'task.template_width_mm': must be between 0.5 and 20",
+            "field 'task.template_width_mm': must be between 0.5 and 12",
             setup=scenario_file("template_width_mm = 1.5", "template_width_mm = 300.0"),
         ),
         err(
