@@ -119,13 +119,23 @@ def _shipped_names() -> tuple[str, ...]:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A built-in scenario by name (``heart``) or a scenario file by path."""
+    """A built-in scenario by name (``heart``) or a scenario file by path.
+
+    A built-in's name is the built-in even where the working folder holds a file or folder of
+    that name (an earlier ``--out heart`` made one): a name ending in ``.toml``, one with a
+    folder in it (``./heart``), or an existing file not named like a built-in is read as a
+    file."""
     text = str(name_or_path)
     path = Path(text)
-    if text.endswith(".toml") or path.exists() or "/" in text:
+    known = _shipped_names()
+    if (
+        text.endswith(".toml")
+        or "/" in text
+        or "\\" in text
+        or (text not in known and path.exists())
+    ):
         text = _file_text(path, what="scenario")
         return parse_scenario(text, source=str(path))
-    known = builtin_scenarios()
     if text not in known:
         raise UnknownNameError("scenario", text, known)
     source = f"data/scenarios/{text}.toml (built-in)"

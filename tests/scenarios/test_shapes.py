@@ -151,6 +151,24 @@ def _written(path: Path, text: str) -> str:
     return str(path)
 
 
+def test_a_built_in_name_is_the_built_in_whatever_the_working_folder_holds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    """``--out heart`` leaves a folder named heart: ``--scenario heart`` is still the
+    built-in (it was read as that folder: "no such scenario file"); a file of another name
+    without .toml is still read as a file, and ``./heart`` is the path."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "heart").mkdir()
+    (tmp_path / "house").write_text(GOOD, encoding="utf-8")
+    assert load_scenario("heart").source.endswith("(built-in)")
+    assert load_scenario("house").source.endswith("(built-in)")
+    (tmp_path / "mine").write_text(GOOD, encoding="utf-8")
+    assert load_scenario("mine").name == "triangle"
+    assert load_scenario("./house").name == "triangle"
+    with pytest.raises(ConfigFileError, match="no such scenario file"):
+        load_scenario("./heart")
+
+
 def test_invalid_toml_and_missing_file(tmp_path: Path):
     f = tmp_path / "broken.toml"
     f.write_text("[shape\n", encoding="utf-8")
