@@ -203,6 +203,12 @@ def _to_scenario(f: ScenarioFile, source: str) -> Scenario:
     )
 
 
+#: The paper the arm paints on, centre (x, y) and size (x, y) in metres in the robot's base
+#: frame (``PaintingWorld``'s defaults).
+DEFAULT_PAPER_CENTER: tuple[float, float] = (0.47, 0.0)
+DEFAULT_PAPER_SIZE: tuple[float, float] = (0.26, 0.26)
+
+
 def check_on_paper(
     scenario: Scenario,
     paper_center: tuple[float, float],

@@ -130,7 +130,13 @@ def plan(
     from acord_bench.controllers.registry import BUILTIN, controller_class, controller_identity
     from acord_bench.errors import CheckpointError
     from acord_bench.protocol import load_protocol
-    from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario
+    from acord_bench.scenarios.shapes import (
+        DEFAULT_PAPER_CENTER,
+        DEFAULT_PAPER_SIZE,
+        builtin_scenarios,
+        check_on_paper,
+        load_scenario,
+    )
     from acord_bench.scenarios.users import builtin_users, load_user
 
     seeds = _unique(int(s) for s in seeds)
@@ -205,6 +211,15 @@ def plan(
     for p in _unique(protocols):
         proto = load_protocol(p)
         resolved.append((p, proto.as_dict()))
+        # a shape that does not fit on this protocol's paper fails here, with its file and
+        # field, not as an error row for every episode of it
+        world = {**proto.env_kwargs(), **(env_kwargs or {})}.get("world_kwargs") or {}
+        for entry in scen_entries:
+            check_on_paper(
+                load_scenario(entry["spec"]),
+                world.get("paper_center", DEFAULT_PAPER_CENTER),
+                world.get("paper_size", DEFAULT_PAPER_SIZE),
+            )
     _check_recordings(users, scenarios, protocols)
     jobs = Plan(
         resolved,

@@ -86,6 +86,30 @@ def test_unknown_names_fail_before_running_with_close_matches():
         plan(["tracer"], ["heart"], ["stedy"], [0])
 
 
+def test_a_shape_off_the_paper_fails_the_plan_naming_its_file(tmp_path: Path):
+    # before any episode runs (each would only be an error row), with the file and field
+    from acord_bench.errors import ConfigFileError
+
+    shape = tmp_path / "too_big.toml"
+    shape.write_text(
+        textwrap.dedent("""
+            [scenario]
+            name = "too_big"
+            [shape]
+            closed = true
+            points_mm = [[-60.0, -60.0], [60.0, -60.0], [60.0, 60.0], [-60.0, 60.0]]
+            [placement]
+            scale = 3.0
+        """),
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigFileError, match="does not fit on the 260 x 260 mm paper") as err:
+        plan(["tracer"], ["heart", str(shape)], ["steady"], [0])
+    assert str(shape) in str(err.value) and "placement" in str(err.value)
+    shape.write_text(shape.read_text(encoding="utf-8").replace("3.0", "1.0"), encoding="utf-8")
+    assert len(plan(["tracer"], ["heart", str(shape)], ["steady"], [0])) == 2
+
+
 def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: str):
     controllers = ["tracer", f"{plugin}:Raises", f"{plugin}:Nan", f"{plugin}:Crashes"]
     jobs = plan(controllers, ["heart"], ["steady"], [0])
