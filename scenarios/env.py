@@ -39,12 +39,8 @@ from acord_bench.scenarios.env_spaces import observation_layout as observation_l
 from acord_bench.scenarios.env_view import StepView
 from acord_bench.scenarios.env_view import settle as settle_view
 from acord_bench.scenarios.paint import Brush, BrushParams, Canvas, Contact
-from acord_bench.scenarios.shapes import (
-    Scenario,
-    check_reach_per_step,
-    load_scenario,
-    random_scenario,
-)
+from acord_bench.scenarios.paper_checks import check_reach_per_step
+from acord_bench.scenarios.shapes import Scenario, load_scenario, random_scenario
 
 # The pass rules, still importable from here.
 from acord_bench.scenarios.waypoints import PASS_LINE_MIN_DEG as PASS_LINE_MIN_DEG

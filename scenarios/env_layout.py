@@ -20,8 +20,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from acord_bench.scenarios.canvas import Canvas
+from acord_bench.scenarios.paper_checks import check_on_paper
 from acord_bench.scenarios.raster import stroke_polyline
-from acord_bench.scenarios.shapes import Scenario, check_on_paper, waypoints_along
+from acord_bench.scenarios.shapes import Scenario, waypoints_along
 
 if TYPE_CHECKING:
     from acord_bench.scenarios.world import PaintingWorld
@@ -49,7 +50,7 @@ def scenario_layout(
     process's cache where the same numbers were laid out before.
 
     With ``paper_size``, the placed path is checked to fit on the paper
-    (:func:`~acord_bench.scenarios.shapes.check_on_paper`, the error naming the file) before
+    (:func:`~acord_bench.scenarios.paper_checks.check_on_paper`, the error naming the file) before
     it is cut into waypoints: a shape placed kilometres wide (a point of 1e8 mm, a scale of
     1e6) would otherwise be cut into a waypoint every few millimetres first, for minutes and
     gigabytes, or overflow, before the check said it does not fit."""

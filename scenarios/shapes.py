@@ -26,7 +26,7 @@ import numpy as np
 from pydantic import AfterValidator, model_validator
 
 from acord_bench import tomlfile
-from acord_bench.errors import ConfigFileError, UnknownNameError
+from acord_bench.errors import UnknownNameError
 from acord_bench.scenarios.file_checks import FileRead, read_checked, stamp
 
 if TYPE_CHECKING:
@@ -203,90 +203,6 @@ def _to_scenario(f: ScenarioFile, source: str) -> Scenario:
     )
 
 
-#: The paper the arm paints on, centre (x, y) and size (x, y) in metres in the robot's base
-#: frame (``PaintingWorld``'s defaults).
-DEFAULT_PAPER_CENTER: tuple[float, float] = (0.47, 0.0)
-DEFAULT_PAPER_SIZE: tuple[float, float] = (0.26, 0.26)
-
-
-def check_on_paper(
-    scenario: Scenario,
-    paper_center: tuple[float, float],
-    paper_size: tuple[float, float],
-    margin: float = 0.02,
-    *,
-    path: np.ndarray | None = None,
-) -> None:
-    """Raise if the shape does not fit on the paper with ``margin`` metres to spare.
-    ``path``: ``scenario.path_xy(paper_center)`` where the caller has it already."""
-    if path is None:
-        path = scenario.path_xy(paper_center)
-    points = np.ascontiguousarray(path, dtype=float)
-    centre, size = tuple(map(float, paper_center)), tuple(map(float, paper_size))
-    if _fits(points.tobytes(), points.shape, centre, size, float(margin)):
-        return
-    lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
-    hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
-    if not _within(path, lo, hi):
-        with np.errstate(invalid="ignore", over="ignore"):  # a path of infinities says inf
-            extent = (path.max(0) - path.min(0)) * 1000
-        raise ConfigFileError(
-            scenario.source,
-            "placement",
-            f"the shape ({_mm(extent[1])} x {_mm(extent[0])} mm after scale and rotation) does not "
-            f"fit on the {paper_size[1] * 1000:.0f} x {paper_size[0] * 1000:.0f} mm paper with "
-            f"{margin * 1000:.0f} mm margins; reduce placement.scale or move placement.center_mm",
-        )
-
-
-def _mm(value: float) -> str:
-    """A size in whole millimetres, or in three figures where it is a million or more (a
-    shape placed a light-year wide, or a path that overflowed, reads as one short number)."""
-    return f"{value:.0f}" if abs(value) < 1e6 else f"{value:.3g}"
-
-
-def check_reach_per_step(scenario: Scenario, tolerance_m: float, step_m: float) -> None:
-    """Raise if a tip moved ``step_m`` metres a control step (a painting policy's fixed pace)
-    and checked once a step can miss a waypoint wherever it goes: a waypoint can lie half a
-    step from every point the tip is checked at, so the tolerance in use (``tolerance_m``)
-    must be more than that. The error names the scenario's file and its
-    ``task.reach_tolerance_mm``."""
-    if tolerance_m > step_m / 2:
-        return
-    raise ConfigFileError(
-        scenario.source,
-        "task.reach_tolerance_mm",
-        f"{tolerance_m * 1000:g} mm cannot be met: the painting policy moves the brush "
-        f"{step_m * 1000:g} mm a step, so a waypoint can lie {step_m * 500:g} mm from every "
-        f"point the tip is checked at; raise it above {step_m * 500:g} mm (or slow the "
-        "protocol's reference_speed_mm_s)",
-    )
-
-
-@lru_cache(maxsize=64)
-def _fits(
-    path: bytes,
-    shape: tuple[int, ...],
-    paper_center: tuple[float, ...],
-    paper_size: tuple[float, ...],
-    margin: float,
-) -> bool:
-    """Whether the path with these bytes lies within the paper with ``margin`` to spare (what
-    :func:`check_on_paper` checks, once per distinct path and paper in a process: an env
-    checks its shape at every episode of a worker)."""
-    points = np.frombuffer(path, dtype=float).reshape(shape)
-    lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
-    hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
-    return _within(points, lo, hi)
-
-
-def _within(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
-    """Whether every point lies in the box ``[lo, hi]``: asked as "inside", so that a NaN
-    (a placement that overflowed) is outside, where "outside" (``< lo`` or ``> hi``) is
-    false for it."""
-    return bool(((points >= lo) & (points <= hi)).all())
-
-
 # ---- the file's schema ------------------------------------------------------------------------
 
 
@@ -364,7 +280,8 @@ TEMPLATE_WIDTH_MM = (0.5, 12.0)
 #: seeds each), and met 1.2 mm on both; 1.5 mm leaves a margin. Over 12 mm, the widest stroke
 #: the brush paints, the tip reaches waypoints its stroke never comes near (at 200 mm the open
 #: protocol's tracer "succeeded" in one step, painting nothing). A protocol of 60 mm/s or
-#: faster needs more than 1.5 mm; the env checks that on reset (:func:`check_reach_per_step`).
+#: faster needs more than 1.5 mm; the env checks that on reset
+#: (:func:`.paper_checks.check_reach_per_step`).
 REACH_TOLERANCE_MM = (1.5, 12.0)
 #: The smallest shape, across its widest side after ``placement.scale``: under 10 mm one dab of
 #: a stroke 1-12 mm wide covers it, whatever path the brush takes, so its coverage and

@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from acord_bench.scenarios.gen3 import BrushGeometry
-from acord_bench.scenarios.shapes import DEFAULT_PAPER_CENTER as _PAPER_CENTER
-from acord_bench.scenarios.shapes import DEFAULT_PAPER_SIZE as _PAPER_SIZE
+from acord_bench.scenarios.paper_checks import DEFAULT_PAPER_CENTER as _PAPER_CENTER
+from acord_bench.scenarios.paper_checks import DEFAULT_PAPER_SIZE as _PAPER_SIZE
 from acord_bench.scenarios.world_build import PAPER_TOP
 
 __all__ = [
@@ -60,8 +60,8 @@ __all__ = [
     "flange_z",
 ]
 
-# The paper's place and size live with the shapes (what fits on it is checked there, also by
-# a sweep's plan, which builds no world)
+# The paper's place and size live with what must fit on it (paper_checks, also asked by a
+# sweep's plan, which builds no world)
 DEFAULT_PAPER_CENTER: tuple[float, float] = _PAPER_CENTER
 DEFAULT_PAPER_SIZE: tuple[float, float] = _PAPER_SIZE
 # Handle 0.06 + ferrule 0.018 + tuft 0.022: 0.10 m from flange to tip (see the module notes).

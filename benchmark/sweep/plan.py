@@ -130,13 +130,12 @@ def plan(
     from acord_bench.controllers.registry import BUILTIN, controller_class, controller_identity
     from acord_bench.errors import CheckpointError
     from acord_bench.protocol import load_protocol
-    from acord_bench.scenarios.shapes import (
+    from acord_bench.scenarios.paper_checks import (
         DEFAULT_PAPER_CENTER,
         DEFAULT_PAPER_SIZE,
-        builtin_scenarios,
         check_on_paper,
-        load_scenario,
     )
+    from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario
     from acord_bench.scenarios.users import builtin_users, load_user
 
     seeds = _unique(int(s) for s in seeds)

@@ -7,12 +7,8 @@ import numpy as np
 import pytest
 
 from acord_bench.errors import ConfigFileError, UnknownNameError
-from acord_bench.scenarios.shapes import (
-    builtin_scenarios,
-    check_on_paper,
-    load_scenario,
-    parse_scenario,
-)
+from acord_bench.scenarios.paper_checks import check_on_paper
+from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario, parse_scenario
 
 PAPER = ((0.55, 0.0), (0.26, 0.26))
 

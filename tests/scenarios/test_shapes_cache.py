@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios import file_checks, shapes
-from acord_bench.scenarios.shapes import check_on_paper, load_scenario
+from acord_bench.scenarios.paper_checks import check_on_paper
+from acord_bench.scenarios.shapes import load_scenario
 
 SQUARE = """[scenario]
 name = "square"
