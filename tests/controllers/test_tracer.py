@@ -69,7 +69,7 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     pitch=st.sampled_from([0.0, 0.3]),
 )
 def test_the_tracer_on_floats_acts_as_the_array_tracer(
-    seed: int, move_xy: bool, press: float, pitch: float
+    seed: int, move_xy: bool, press: float, pitch: float, numpy_adds_a_dot_plainly: None
 ) -> None:
     rng = np.random.default_rng(seed)
     path = np.cumsum(rng.uniform(-0.01, 0.01, size=(30, 2)), axis=0)

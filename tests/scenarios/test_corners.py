@@ -157,8 +157,10 @@ def test_the_float_rule_aims_as_the_numpy_rule_did(
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(-1.0, 1.0).map(lambda v: v * 10.0**-3), min_size=4, max_size=4))
-def test_a_norm_and_a_dot_on_floats_are_numpys(v: list[float]) -> None:
+@given(v=st.lists(st.floats(-1.0, 1.0).map(lambda v: v * 10.0**-3), min_size=4, max_size=4))
+def test_a_norm_and_a_dot_on_floats_are_numpys(
+    v: list[float], numpy_adds_a_dot_plainly: None
+) -> None:
     # the float rule's norms and products are numpy's dot of two 2-vectors, to the bit
     from acord_bench.scenarios.corners import _cos, _norm
 

@@ -347,6 +347,7 @@ def test_the_advance_and_the_progress_are_the_numpy_codes(
     tol_mm: float,
     rule: str,
     start: int,
+    numpy_adds_a_dot_plainly: None,
 ) -> None:
     waypoints, tol = np.array(points), tol_mm / 1000.0
     tracker = WaypointTracker(waypoints, tol, rule)
