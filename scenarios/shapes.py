@@ -232,23 +232,11 @@ def _check_points(value: list[list[float]]) -> list[list[float]]:
     return value
 
 
-def _check_scenario_name(value: str) -> str:
-    # The name labels results (tables, the store's keys, the report's file names), where a
-    # path separator would read as a folder; the file's own path is what names the file.
-    bad = sorted({ch for ch in value if ch in "/\\"})
-    if bad:
-        raise tomlfile.fail(
-            f"must be a name, not a path: it holds {' and '.join(map(repr, bad))}, got "
-            f"{value!r}; name the shape (e.g. 'letter-s'), the command line takes its path"
-        )
-    return value
-
-
 Point = Annotated[Any, AfterValidator(_check_point)]
 
 
 class ScenarioTable(tomlfile.FileModel):
-    name: Annotated[tomlfile.Name, AfterValidator(_check_scenario_name)]
+    name: tomlfile.Name
     description: str = ""
 
 

@@ -153,9 +153,7 @@ def test_hostile_names_write_nothing_outside_out_and_land_as_text(tmp_path: Path
     scenario = work / "s.toml"
     scenario.write_text(
         heart.read_text(encoding="utf-8").replace(
-            # a scenario's name holds no '/' or '\\' (it is refused as a path): no closing tag
-            'name = "heart"',
-            'name = "=HYPERLINK(1) $x^{2}$ <script>alert(1)<script>"',
+            'name = "heart"', 'name = "=HYPERLINK(1) $\\\\frac$ <script>alert(1)</script>"'
         ),
         encoding="utf-8",
     )

@@ -95,9 +95,6 @@ def test_unknown_name_suggests_close_match():
             GOOD.replace("[35, -20]", "[1e300, -20]").replace("scale = 1.5", "scale = 1e10"),
             "shape.points_mm",
         ),
-        # a path where a name goes
-        (GOOD.replace('name = "triangle"', 'name = "../../etc/passwd"'), "scenario.name"),
-        (GOOD.replace('name = "triangle"', "name = 'shapes\\\\star'"), "scenario.name"),
     ],
 )
 def test_malformed_file_names_file_and_field(tmp_path: Path, text: str, field: str):
