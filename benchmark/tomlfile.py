@@ -244,13 +244,21 @@ def read_file(
 def read_toml_text(
     path: str | Path | Traversable, *, source: str | None = None, what: str = ""
 ) -> str:
-    """The text of a file, or a :class:`ConfigFileError` if there is none."""
+    """The text of a file, or a :class:`ConfigFileError` if there is none. A byte-order mark
+    that an editor put at the start (Windows Notepad saves "UTF-8" so) is not part of the
+    text: TOML would read it as a stray character on line 1."""
     node = Path(path) if isinstance(path, str) else path
     if not node.is_file():
         kind = f"{what} " if what else ""
+        if node.is_dir():
+            raise ConfigFileError(
+                source or str(path),
+                None,
+                f"is a folder, not a {kind}file: give a .toml file's path",
+            )
         raise ConfigFileError(source or str(path), None, f"no such {kind}file")
     try:
-        return node.read_text(encoding="utf-8")
+        return node.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigFileError(source or str(path), None, f"cannot be read ({exc})") from exc
 

@@ -148,3 +148,18 @@ def test_a_range_takes_exactly_the_finite_numbers_in_it(value: object) -> None:
         assert isinstance(outcome[1], float) and outcome[1] == value
     else:
         assert not number or tomlfile.range_problem(value, -2.5, 4.0) != ""
+
+
+def test_a_byte_order_mark_is_not_part_of_the_text(tmp_path: Path):
+    # an editor's BOM (Windows Notepad's "UTF-8") would be a stray character on line 1 for TOML
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + b'name = "x"\n')
+    assert tomlfile.read_toml_text(path) == 'name = "x"\n'
+    assert tomlfile.parse(tomlfile.read_toml_text(path), path) == {"name": "x"}
+
+
+def test_a_folder_given_for_a_file_is_named_a_folder(tmp_path: Path):
+    with pytest.raises(ConfigFileError, match="is a folder, not a scenario file"):
+        tomlfile.read_toml_text(tmp_path, what="scenario")
+    with pytest.raises(ConfigFileError, match="no such scenario file"):
+        tomlfile.read_toml_text(tmp_path / "nothing.toml", what="scenario")

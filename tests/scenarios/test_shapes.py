@@ -158,7 +158,7 @@ def test_a_built_in_name_is_the_built_in_whatever_the_working_folder_holds(
     (tmp_path / "mine").write_text(GOOD, encoding="utf-8")
     assert load_scenario("mine").name == "triangle"
     assert load_scenario("./house").name == "triangle"
-    with pytest.raises(ConfigFileError, match="no such scenario file"):
+    with pytest.raises(ConfigFileError, match="is a folder, not a scenario file"):
         load_scenario("./heart")
 
 
