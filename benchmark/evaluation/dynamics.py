@@ -52,12 +52,18 @@ def per_step(trace: Mapping[str, np.ndarray], dt: float) -> dict[str, np.ndarray
     vel = np.gradient(cmd, dt, axis=0) if len(cmd) > 1 else np.zeros_like(cmd)
     speed = np.linalg.norm(vel, axis=1)
     moving = speed > _MOVING
-    heading = np.arctan2(vel[:, 1], vel[:, 0])
-    unit = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    # libm's atan2, cos and sin (math), not numpy's: on a CPU with AVX2 or AVX-512 those are
+    # numpy's own SIMD code, and the page's figures would move in their last bits by machine
+    heading_list = [math.atan2(vy, vx) for vx, vy in vel.tolist()]
+    heading = np.array(heading_list)
+    unit = np.array([[math.cos(h), math.sin(h)] for h in heading_list]).reshape(-1, 2)
     n = len(cmd)
     lo = np.clip(np.arange(n) - _WINDOW, 0, n - 1)
     hi = np.clip(np.arange(n) + _WINDOW, 0, n - 1)
-    turn = np.angle(np.exp(1j * (heading[hi] - heading[lo])))  # wrapped to (-pi, pi]
+    # the change of heading wrapped to (-pi, pi], as the angle of exp(i d)
+    turn = np.array(
+        [math.atan2(math.sin(d), math.cos(d)) for d in (heading[hi] - heading[lo]).tolist()]
+    )
     arc = np.array([speed[a : b + 1].sum() * dt for a, b in zip(lo, hi, strict=True)])
     curvature = np.where(moving & (arc > 1e-6), np.abs(turn) / np.maximum(arc, 1e-6), 0.0)
     lateral = unit[:, 0] * err[:, 1] - unit[:, 1] * err[:, 0]  # + to the left of the motion
