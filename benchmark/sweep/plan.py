@@ -169,9 +169,10 @@ def plan(
                 "fingerprint": fingerprint,
             }
         )
-    scen_entries = []
+    scen_entries, loaded = [], []
     for s in _unique(scenarios):
         sc = load_scenario(s)  # validates names and files, with the file and field on error
+        loaded.append(sc)
         scen_entries.append(
             {
                 "spec": s,
@@ -213,9 +214,9 @@ def plan(
         # a shape that does not fit on this protocol's paper fails here, with its file and
         # field, not as an error row for every episode of it
         world = {**proto.env_kwargs(), **(env_kwargs or {})}.get("world_kwargs") or {}
-        for entry in scen_entries:
+        for sc in loaded:
             check_on_paper(
-                load_scenario(entry["spec"]),
+                sc,
                 world.get("paper_center", DEFAULT_PAPER_CENTER),
                 world.get("paper_size", DEFAULT_PAPER_SIZE),
             )
