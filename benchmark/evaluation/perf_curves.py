@@ -57,8 +57,10 @@ def _episode_cost(
     controller: str, scenario: Any, *, env_kwargs: dict[str, Any] | None, world: Any, repeats: int
 ) -> dict[str, Any]:
     from acord_bench.rollout import run_episode
+    from acord_bench.sweep.worker import freeze_what_is_loaded
 
     run_episode(controller, scenario, "steps", 0, env_kwargs=env_kwargs, world=world)  # warm
+    freeze_what_is_loaded()  # as a worker does after its episodes
     times, parts, peaks = [], [], []
     steps, pixels = 0, 0
     for _ in range(repeats):

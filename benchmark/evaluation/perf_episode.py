@@ -58,6 +58,7 @@ def episode_overhead(
     from acord_bench.scenarios.env import PaintingEnv
     from acord_bench.scenarios.world import PaintingWorld
     from acord_bench.sweep.engine import plan, run_job
+    from acord_bench.sweep.worker import freeze_what_is_loaded
 
     out: dict[str, Any] = {}
     env_kwargs = load_protocol("paper").env_kwargs()
@@ -66,6 +67,7 @@ def episode_overhead(
             job = next(iter(plan([controller], [scenario], [user], [seed])))
             run_job(job, world)  # warm: imports, policy loading
             record = run_episode(controller, scenario, user, seed, world=world)
+            freeze_what_is_loaded()  # as a worker does after its episodes
             replay = _replay(np.asarray(record.trace["action"]))
             times, parts, timed, env_times = [], [], [], []
             for _ in range(repeats):
@@ -117,6 +119,7 @@ def arm_cost(
     the same episode on the kinematic arm (``paper``), in the same worker world."""
     from acord_bench.scenarios.world import PaintingWorld
     from acord_bench.sweep.engine import plan, run_job
+    from acord_bench.sweep.worker import freeze_what_is_loaded
 
     out: dict[str, Any] = {}
     with PaintingWorld() as world:
@@ -130,6 +133,7 @@ def arm_cost(
             times: dict[str, list[float]] = {protocol: [] for protocol in jobs}
             for job in jobs.values():
                 run_job(job, world)  # warm
+            freeze_what_is_loaded()  # as a worker does after its episodes
             for _ in range(repeats):  # both arms in each round: the host's speed drifts
                 for protocol, job in jobs.items():
                     start = time.perf_counter()

@@ -48,7 +48,7 @@ _LOOP_SCRIPT = r"""
 import pickle, sys, time
 from acord_bench.quiet import import_pybullet_quietly
 import_pybullet_quietly()
-from acord_bench.sweep.worker import _one_thread_per_worker, run_job
+from acord_bench.sweep.worker import _one_thread_per_worker, freeze_what_is_loaded, run_job
 from acord_bench.scenarios.world import PaintingWorld
 _one_thread_per_worker()
 with open(sys.argv[1], "rb") as fh:
@@ -60,6 +60,7 @@ with PaintingWorld() as world:
         if kind not in warmed:
             warmed.add(kind)
             run_job(job, world)
+    freeze_what_is_loaded()  # as a worker does after its episodes
     print("ready", flush=True)
     if sys.stdin.readline().strip() != "go":
         sys.exit(3)

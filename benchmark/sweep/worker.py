@@ -186,7 +186,36 @@ def _run_in_worker(job: Job, versions: Mapping[str, str] | None = None) -> Episo
         world = _worker_world()
     except Exception:  # the episode builds its own and reports what went wrong
         world = None
-    return run_job(job, world, versions=versions)
+    try:
+        return run_job(job, world, versions=versions)
+    finally:
+        freeze_what_is_loaded()
+
+
+#: ``len(sys.modules)`` when :func:`freeze_what_is_loaded` last froze (0: never).
+_FROZEN_WITH: list[int] = [0]
+
+
+def freeze_what_is_loaded() -> None:
+    """After a worker's episode: when it imported something new (its first episode, a first
+    learned controller's torch and policies), collect, then freeze what is left out of
+    Python's cyclic garbage collector (``gc.freeze``): the modules, the world, the loaded
+    policies, the caches, none of them garbage.
+
+    Why: CPython's full collection walks every object it tracks, 140-280 thousand in a worker
+    with numba and torch loaded: about 80 ms every 20 or so episodes, 4 ms an episode, as
+    much as scoring (measured on the tracer's heart episodes). Frozen objects are not walked.
+    An episode's own cyclic garbage is younger than the freeze and still collected; the cost
+    is only that a frozen object which later becomes part of a garbage cycle stays in memory,
+    and what is frozen lives as long as the worker anyway. Results do not depend on it."""
+    import gc
+    import sys
+
+    loaded = len(sys.modules)
+    if loaded != _FROZEN_WITH[0]:
+        gc.collect()
+        gc.freeze()
+        _FROZEN_WITH[0] = loaded
 
 
 def _one_thread_per_worker() -> None:
