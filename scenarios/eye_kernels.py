@@ -25,6 +25,7 @@ from numba import njit
 
 from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
 from acord_bench.scenarios.stroke_kernels import glance_ring, py_hypot
+from acord_bench.scenarios.stroke_measure import MIN_READ_SECTIONS
 
 
 @njit(cache=True, nogil=True)
@@ -107,7 +108,8 @@ def glance_press(
 ) -> tuple[int, int, np.ndarray, int, np.ndarray, int, np.ndarray, int, int, int, float, float]:
     """:func:`.stroke_kernels.glance_ring` (the arguments up to ``margin``), then the eye's
     reading of it: the measured width (nan where no section found paint) moves the held
-    width (``held_width``) where it differs by more than ``weber`` of it, and the press is
+    width (``held_width``) where it differs by more than ``weber`` of it and the glance found
+    paint in at least :data:`.stroke_measure.MIN_READ_SECTIONS` sections, and the press is
     read off the held width at the held tilt and the heading of the section nearest the
     brush. Returns what :func:`.stroke_kernels.glance_ring` returns, then the held width and
     the press (nan while no width is held)."""
@@ -138,7 +140,11 @@ def glance_press(
     else:  # stroke_measure._measured's width and heading
         width = laid_sum / rows.shape[0] * res
         cx, cy = normals[0, 1], -normals[0, 0]
-    if math.isfinite(width) and not (abs(width - held_width) <= weber * held_width):
+    if (
+        found >= MIN_READ_SECTIONS
+        and math.isfinite(width)
+        and not (abs(width - held_width) <= weber * held_width)
+    ):
         held_width = width
     press = math.nan
     if math.isfinite(held_width):

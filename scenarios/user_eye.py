@@ -27,6 +27,7 @@ from acord_bench.scenarios.brush_trail import BrushTrail
 from acord_bench.scenarios.intents import CompensatingIntent
 from acord_bench.scenarios.perception import NOTHING_SEEN, CanvasWindow, Seen, StrokeMeasure
 from acord_bench.scenarios.personas import Persona
+from acord_bench.scenarios.stroke_measure import MIN_READ_SECTIONS
 from acord_bench.scenarios.user_learning import Pair
 from acord_bench.scenarios.width_belief import WidthBelief
 from acord_bench.stable_float import hypot
@@ -181,7 +182,9 @@ class Eye:
             self.last_measure = self.trail.measure(
                 window.paint, window.template, window.x_max, window.y_max, window.resolution
             )
-            width = self.last_measure.width
+            # too little stroke in view to judge its width by: the last percept stays
+            readable = self.last_measure.sections >= MIN_READ_SECTIONS
+            width = self.last_measure.width if readable else math.nan
         else:
             self.last_measure = NOTHING_SEEN
             width = stroke_width if stroke_width > 0.0 else math.nan

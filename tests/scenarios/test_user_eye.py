@@ -150,3 +150,34 @@ def test_another_belief_or_no_twin_keeps_the_python_glance(monkeypatch: pytest.M
     assert Eye(persona, doubting, None, LOW, HIGH)._reading is None
     monkeypatch.setattr(brush_trail, "hypot_twin_holds", lambda: False)
     assert Eye(persona, BELIEF, None, LOW, HIGH)._reading is None
+
+
+def test_a_glance_at_too_little_stroke_keeps_the_width_it_held() -> None:
+    """At a stroke's first millimetres and just past a corner (where the glance reads the
+    path back only to the turn) it finds paint in fewer than MIN_READ_SECTIONS sections and
+    reads no width: the width held stays, in both glances. With enough stroke in view the
+    width read is held (no JND here)."""
+    from acord_bench.scenarios.stroke_measure import MIN_READ_SECTIONS
+
+    cv = Canvas(center_xy=(0.0, 0.0), size_m=(0.1, 0.1))
+    persona = dataclasses.replace(load_persona("careful"), width_weber=0.0, glance_interval=0.0)
+    eyes = _eyes(persona, BELIEF)
+    path = [(-0.03 + 0.0005 * i, 0.0, 0.003) for i in range(61)]  # 6 mm wide along +x
+    path += [(0.0, 0.0005 * i, 0.001) for i in range(1, 41)]  # then 2 mm wide along +y
+    held, short = math.nan, {"start": 0, "corner": 0}
+    for i, (x, y, half_width) in enumerate(path):
+        disc = cv.world_to_pixel(np.array([[x, y], [x, y]]))
+        stroke_polyline(cv.paint, disc, half_width / cv.resolution)
+        seen = Seen(0.05 * i, 0.0, 0.0, 0.0, 0.0, (x, y), canvas_window(cv, None, (x, y)))
+        got = [eye.look(seen) for eye in eyes]
+        assert _bits(got[0]) == _bits(got[1]), i
+        assert _bits(eyes[0].held_width) == _bits(eyes[1].held_width), i
+        eye, part = eyes[0], "start" if y == 0.0 else "corner"
+        if eye.last_measure.sections < MIN_READ_SECTIONS:
+            short[part] += 1
+            assert _bits(eye.held_width) == _bits(held), i  # nan before the first reading
+        else:
+            assert eye.held_width == eye.last_measure.width, i
+        held = eye.held_width
+    assert short["start"] >= 3 and short["corner"] >= 3, short
+    assert math.isfinite(held)
