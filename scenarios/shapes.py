@@ -277,11 +277,27 @@ REACH_TOLERANCE_MM = (1.5, 12.0)
 MIN_EXTENT_MM = 10.0
 
 
+#: The most steps a scenario file may give an episode: 100,000 steps are 83 minutes of
+#: painting at the protocols' 20 Hz, over 60 times the paper shapes' 1500. More lets a
+#: controller that never finishes hold a sweep's worker for hours (a file's 10^9: weeks),
+#: its trace growing all the while.
+MAX_STEPS = 100_000
+
+
+def _check_max_steps(value: int) -> int:
+    if value > MAX_STEPS:
+        raise tomlfile.fail(
+            f"must be at most {MAX_STEPS:,} steps ({MAX_STEPS / 20 / 60:.0f} minutes at 20 Hz), "
+            f"got {value:,}; give the steps a long shape needs (the env says how many at least)"
+        )
+    return value
+
+
 class TaskTable(tomlfile.FileModel):
     waypoint_spacing_mm: tomlfile.between(*WAYPOINT_SPACING_MM) = 8.0  # type: ignore[valid-type]
     reach_tolerance_mm: tomlfile.between(*REACH_TOLERANCE_MM) = 4.0  # type: ignore[valid-type]
     template_width_mm: tomlfile.between(*TEMPLATE_WIDTH_MM) = 1.5  # type: ignore[valid-type]
-    max_steps: tomlfile.PositiveInt = 1500
+    max_steps: Annotated[tomlfile.PositiveInt, AfterValidator(_check_max_steps)] = 1500
 
 
 class ScenarioFile(tomlfile.FileModel):

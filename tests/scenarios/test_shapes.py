@@ -79,6 +79,8 @@ def test_unknown_name_suggests_close_match():
         # a tolerance no painting policy can meet, and one that makes reaching meaningless
         (GOOD + "[task]\nreach_tolerance_mm = 0.6\n", "task.reach_tolerance_mm"),
         (GOOD + "[task]\nreach_tolerance_mm = 200.0\n", "task.reach_tolerance_mm"),
+        # an episode that may run for weeks: a controller that never finishes holds a worker
+        (GOOD + "[task]\nmax_steps = 1000000000\n", "task.max_steps"),
         # a red line wider than any stroke the brush paints: no painting could cover it
         (GOOD + "[task]\ntemplate_width_mm = 16.0\n", "task.template_width_mm"),
         # every point within the tolerance of the start: done before the brush moves
