@@ -26,7 +26,12 @@ Where the line turns sharply, a normal on the inside of the turn runs into the p
 other branch. A probe belongs to the cross-section of a sample only if that sample is (within
 :data:`OWN_MM` of arc length) the template point nearest to it, the Voronoi cell of the
 sample; a run is cut where paint starts to lie nearer another part of the line, so the two
-branches of a corner are measured apart. Near a corner the cut puts a wide stroke's
+branches of a corner are measured apart. Where the line passes the same place again (a stem
+drawn down and back up, a T's bar begun at its middle, the heart's cusp where the two lobes
+run together), the passes' samples lie on one line and the nearest is a tie the pixel grid
+breaks all one way: there a probe also belongs to a sample whose nearest sample lies on its
+own line, running its way, within :data:`OWN_MM` (without that, one pass took every probe and
+the other read as unstroked: half an out-and-back line reported as a gap). Near a corner the cut puts a wide stroke's
 centre off the middle by up to half its width, more so when the stroke is offset (measured on
 a zigzag with two 87 degree turns: a 10 mm stroke on the line, 0.26 mm mean distance; 5.7
 mm off and aligned back, 0.6 mm); a thin stroke, or one within 4 mm of the line, is not

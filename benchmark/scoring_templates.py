@@ -154,6 +154,10 @@ REACH_MM = 12.0
 OWN_MM = 1.5
 #: Probes along a normal, in pixels.
 PROBE_STEP_PX = 0.5
+#: Two samples within OWN_MM of each other, each on the other's line, whose directions differ
+#: by at most this (either way along the line) lie on one place the line passes twice.
+RETRACE_DEG = 30.0
+_RETRACE_COS = math.cos(math.radians(RETRACE_DEG))
 
 
 @dataclass(frozen=True)
@@ -312,10 +316,29 @@ def _probe_layout(
         distinct, back = np.unique(flat, return_inverse=True)
         centres = np.stack([distinct // shape[1], distinct % shape[1]], axis=1) + 0.5
         nearest = np.asarray(KDTree(samples.points).query(centres)[1], dtype=np.intp)
-        apart = np.abs(samples.arc[nearest[back]] - samples.arc[where[:, 0]])
+        mine, theirs = where[:, 0], nearest[back]
+        apart = np.abs(samples.arc[theirs] - samples.arc[mine])
         if samples.closed:
             apart = np.minimum(apart, samples.length - apart)
-        owned = apart <= own_mm * px_per_mm + 1e-9
+        own = own_mm * px_per_mm + 1e-9
+        owned = apart <= own
+        # A line that passes the same place again (a stem drawn down and back up, a T's bar
+        # drawn from its middle): there the two passes' samples lie on one line, and which
+        # one is nearest to a probe is a tie the pixel grid breaks, all one way; the probe is
+        # this sample's too, or one pass would take every probe and the other read as
+        # unstroked. Each sample must lie on the other's line (within half a probe step) and
+        # the two run the same way: two stretches that only meet (a corner, a V down to
+        # RETRACE_DEG, the heart's 20 degree point) share no place beyond own_mm of arc.
+        other = ~owned
+        if other.any():
+            a, b = mine[other], theirs[other]
+            gap = samples.points[b] - samples.points[a]
+            na, nb = samples.normals[a], samples.normals[b]
+            on_a = np.abs((gap * na).sum(axis=1)) <= PROBE_STEP_PX
+            on_b = np.abs((gap * nb).sum(axis=1)) <= PROBE_STEP_PX
+            parallel = np.abs((na * nb).sum(axis=1)) >= _RETRACE_COS
+            near = np.hypot(gap[:, 0], gap[:, 1]) <= own
+            owned[np.flatnonzero(other)[on_a & on_b & parallel & near]] = True
         pixels[where[owned, 0], where[owned, 1]] = flat[owned]
     near = np.abs(s) <= search_mm * px_per_mm + 1e-9
     if shape[0] * shape[1] < 2**31:

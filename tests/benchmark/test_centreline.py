@@ -153,6 +153,35 @@ def test_the_inside_of_a_sharp_corner_is_not_measured_on_the_other_branch():
     assert got["centreline_error_p95_mm"] < 1.5
 
 
+#: Lines that go back over themselves: a stem drawn down and back up, a T whose bar starts at
+#: its middle, a comb (two teeth drawn out and back from a spine).
+OUT_AND_BACK = np.array([[40.0, 120.0], [200.0, 120.0], [40.0, 120.0]])
+T_SHAPE = np.array([[40.0, 60.0], [40.0, 180.0], [40.0, 120.0], [200.0, 120.0]])
+COMB = np.array(
+    [[40.0, 40.0], [40.0, 200.0], [40.0, 160.0], [160.0, 160.0], [40.0, 160.0], [40.0, 80.0]]
+    + [[160.0, 80.0]]
+)
+
+
+@pytest.mark.parametrize("line", [OUT_AND_BACK, T_SHAPE, COMB], ids=["out-and-back", "T", "comb"])
+def test_a_line_that_retraces_itself_is_measured_on_every_pass(line: np.ndarray) -> None:
+    """Where the line passes the same place twice, each pass's samples measure the stroke
+    there: a stroke on the line has no gap and its centre lies on the line (the ownership
+    rule once gave the probes to the other pass and reported half the line unstroked)."""
+    got = scores(line_raster(line, 4.0), line)
+    assert got["centreline_gap"] == 0.0
+    assert got["centreline_offset_mm"] < 0.2 and got["centreline_error_p95_mm"] < 0.5
+
+
+def test_the_two_arms_of_a_narrow_hairpin_are_still_measured_apart() -> None:
+    """Two passes 4 mm apart are two stretches of line, not one: paint on one arm only
+    leaves the other arm unstroked (its probes past the middle belong to the painted arm)."""
+    gap = 4.0 / (RES * 1000)
+    hairpin = np.array([[40.0, 120.0], [200.0, 120.0], [200.0, 120.0 + gap], [40.0, 120.0 + gap]])
+    got = scores(line_raster(hairpin[:2], 2.0), hairpin)
+    assert got["centreline_gap"] == pytest.approx(0.5, abs=0.05)
+
+
 @settings(max_examples=30, deadline=None)
 @given(
     row=st.floats(40, 200),
