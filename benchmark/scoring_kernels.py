@@ -13,7 +13,11 @@ is in exactly one run, so the count is the same integer for every shift as the n
 gather's sum (``tests/benchmark/test_consistency_equivalence.py`` holds the two searches
 equal on random and real paintings), at a few per cent of its work for a 1.5 mm line. A
 stage of the search, all its angles, is one call (:func:`grid_best`, the runs packed end to
-end); the prefix tables are read from the painting itself (:func:`piece_prefixes`).
+end); the prefix tables are read from the painting itself (:func:`piece_prefixes`). The
+grid's windows go by branch and bound (:func:`_bounded`): a bound on every block of five
+shift rows costs a fifth of their count (a column run reads the union of its shifted rows
+once), and only the blocks whose bound could beat the best so far are counted, largest
+bound first: the same alignment, ties included, in half the time on real paintings.
 
 The rotation is computed as ``scoring._rotated_sources`` computes it (the same floating-point
 operations in the same order, ``np.rint``), so the sources are the same pixels.
@@ -30,48 +34,15 @@ from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the 
 
 
 @njit(cache=True, nogil=True)
-def row_prefix_into(padded: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """Fills ``out`` (shape (H, W + 1), any integer type that holds W) with
-    ``P[r, c]`` = painted pixels of row ``r`` left of column ``c``, and returns it."""
-    h, w = padded.shape
-    for r in range(h):
-        acc = 0
-        out[r, 0] = 0
-        for c in range(w):
-            acc += padded[r, c]
-            out[r, c + 1] = acc
-    return out
-
-
-@njit(cache=True, nogil=True)
-def row_prefix(padded: np.ndarray) -> np.ndarray:
-    """``P[r, c]`` = painted pixels of row ``r`` left of column ``c`` (shape (H, W + 1)),
-    int32."""
-    h, w = padded.shape
-    return row_prefix_into(padded, np.empty((h, w + 1), dtype=np.int32))
-
-
-@njit(cache=True, nogil=True)
-def col_prefix_into(padded: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """Fills ``out`` (shape (H + 1, W), any integer type that holds H) with
-    ``Q[r, c]`` = painted pixels of column ``c`` above row ``r``, and returns it."""
-    h, w = padded.shape
-    for c in range(w):
-        out[0, c] = 0
-    for r in range(h):
-        for c in range(w):
-            out[r + 1, c] = out[r, c] + padded[r, c]
-    return out
-
-
-@njit(cache=True, nogil=True)
 def piece_prefixes(
     paint: np.ndarray, top: int, left: int, wide: int, rows: np.ndarray, cols: np.ndarray
 ) -> None:
-    """Fills ``rows`` and ``cols`` with :func:`row_prefix_into` and :func:`col_prefix_into` of
-    the piece of ``paint`` (0/1 bytes) whose pixel ``(0, 0)`` is the painting's ``(top,
-    left)`` (``rows.shape[0]`` by ``cols.shape[1]``; zero outside the painting and from column
-    ``wide`` on), in one pass and without the piece. Slices indexed from 0 (no negative
+    """Fills ``rows`` with the row-wise prefix sums ``P`` of the piece of ``paint`` (0/1
+    bytes) whose pixel ``(0, 0)`` is the painting's ``(top, left)`` (``rows.shape[0]`` by
+    ``cols.shape[1]``; zero outside the painting and from column ``wide`` on), ``P[r, c]``
+    = painted pixels of row ``r`` left of column ``c``, and ``cols`` with its column-wise
+    sums ``Q``, ``Q[r, c]`` = painted pixels of column ``c`` above row ``r`` (one more row
+    than the piece), in one pass and without the piece. Slices indexed from 0 (no negative
     index to wrap) let the column sums run in whole vectors."""
     h, w = paint.shape
     height = cols.shape[0] - 1
@@ -241,79 +212,73 @@ def mixed_runs(
 #: ``LANES`` columns wider than a window lets every run count in whole vectors.
 VECTOR_BYTES = 32
 LANES = VECTOR_BYTES // 2
+#: :func:`_bounded` bounds the counts of blocks of this many consecutive shift rows.
+BLOCK_ROWS = 5
+
+Runs = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+#: ``P``, ``Q`` (:func:`piece_prefixes`), the painting's ``-(origin_row, origin_col)`` at (0, 0)
+Tables = tuple[np.ndarray, np.ndarray, int, int]
+#: ``(base_row, base_col, reach, step, limit_sq)``: the shifts ``base + step * (i, j)``,
+#: ``|i|, |j| <= reach``, with ``drow^2 + dcol^2 <= limit_sq``
+Window = tuple[int, int, int, int, float]
+Candidate = tuple[int, float, int, int]
 
 
 @njit(cache=True, nogil=True)
-def runs_best(
-    prefix: np.ndarray,
-    col_prefix: np.ndarray,
-    origin_row: int,
-    origin_col: int,
-    run_row: np.ndarray,
-    run_lo: np.ndarray,
-    run_hi: np.ndarray,
-    col_run: np.ndarray,
-    col_lo: np.ndarray,
-    col_hi: np.ndarray,
-    base_row: int,
-    base_col: int,
-    reach: int,
-    step: int,
-    limit_sq: float,
-) -> tuple[int, int, int]:
-    """The best shift ``base + step * (i, j)``, ``|i|, |j| <= reach``, within the shift disc
-    (``drow^2 + dcol^2 <= limit_sq``) for the template pixels of the row and column runs
-    of :func:`mixed_runs`: ``(count, drow, dcol)``, ties to the shortest shift, then the
-    smallest ``drow``, then ``dcol`` (``_window_best``'s rule); count -1 when no shift of
-    the window is in the disc. ``prefix`` is :func:`row_prefix` of a zero-padded piece of
-    the painting whose pixel ``(0, 0)`` is the painting's ``(-origin_row, -origin_col)``;
-    it must hold every pixel a shifted source reads (and, to count in whole vectors,
-    :data:`LANES` columns more on the right); ``col_prefix`` is :func:`col_prefix_into` of
-    the same piece (a column run covers ``Q[end, col] - Q[start, col]`` painted pixels).
+def runs_best(tables: Tables, runs: Runs, window: Window) -> tuple[int, int, int]:
+    """The best shift of the window (:data:`Window`) for the template pixels of the row and
+    column runs of :func:`mixed_runs`: ``(count, drow, dcol)``, ties to the shortest shift,
+    then the smallest ``drow``, then ``dcol`` (``_window_best``'s rule); count -1 when no
+    shift of the window is in the disc. The tables (:data:`Tables`, of a zero-padded piece
+    of the painting) must hold every pixel a shifted source reads (and, to count in whole
+    vectors, :data:`LANES` columns more on the right). A row run covers ``P[row, end] -
+    P[row, start]`` painted pixels, a column run ``Q[end, col] - Q[start, col]``.
 
-    The counts are kept in the prefix's integer type: a uint16 prefix (half the memory and
-    twice the shifts a vector adds) is exact where the runs hold fewer than 65536 pixels, as
-    every count and every partial sum of one is then below 2^16 (the per-run differences
-    are taken modulo 2^16 and are never negative)."""
-    runs = (run_row, run_lo, run_hi, col_run, col_lo, col_hi)
-    acc = _counts(prefix, col_prefix, origin_row, origin_col, runs, base_row, base_col, reach, step)
-    return _pick(acc, base_row, base_col, reach, step, limit_sq)
+    The counts are kept in the tables' integer type: uint16 (half the memory and twice the
+    shifts a vector adds) is exact where the runs hold fewer than 65536 pixels, as every
+    count and every partial sum of one is then below 2^16 (the per-run differences are
+    taken modulo 2^16 and are never negative)."""
+    acc = _window(tables[0], 2 * window[2] + 1)
+    _counts(tables, runs, window, 0, len(acc), acc)
+    return _pick(acc, window, 0, len(acc))
+
+
+@njit(cache=True, nogil=True)
+def _window(prefix: np.ndarray, span: int) -> np.ndarray:
+    """Zero counts of ``span`` by ``span`` shifts in the prefix's type, each row of shifts
+    in whole vectors (:func:`_counts`' layout)."""
+    return np.zeros((span, _lanes(prefix, span)), dtype=prefix.dtype)
+
+
+@njit(cache=True, nogil=True)
+def _lanes(prefix: np.ndarray, span: int) -> int:
+    unit = VECTOR_BYTES // prefix.itemsize
+    return (span + unit - 1) // unit * unit
 
 
 @njit(cache=True, nogil=True)
 def _counts(
-    prefix: np.ndarray,
-    col_prefix: np.ndarray,
-    origin_row: int,
-    origin_col: int,
-    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    base_row: int,
-    base_col: int,
-    reach: int,
-    step: int,
-) -> np.ndarray:
-    """:func:`runs_best`'s counts, in the prefix's type: ``acc[i, k]`` covers shift row
-    ``base_row + step * (i - reach)``, column ``base_col + step * (reach - k)`` (k runs
-    against j, so the prefix is read forwards); lanes past ``2 * reach + 1`` are unread."""
+    tables: Tables, runs: Runs, window: Window, first: int, stop: int, acc: np.ndarray
+) -> None:
+    """Adds :func:`runs_best`'s counts of the shift rows ``first .. stop - 1`` into ``acc``
+    (:func:`_window`): ``acc[i, k]`` covers shift row ``base_row + step * (i - reach)``,
+    column ``base_col + step * (reach - k)`` (k runs against j, so the prefix is read
+    forwards); lanes past ``2 * reach + 1`` are unread."""
+    prefix, col_prefix, origin_row, origin_col = tables
+    base_row, base_col, reach, step, _ = window
     run_row, run_lo, run_hi, col_run, col_lo, col_hi = runs
-    span = 2 * reach + 1
-    unit = VECTOR_BYTES // prefix.itemsize
-    lanes = (span + unit - 1) // unit * unit
-    acc = np.zeros((span, lanes), dtype=prefix.dtype)
+    span, lanes = acc.shape
     height, width = prefix.shape
     for q in range(len(run_row)):
         row = run_row[q] + origin_row
         lo = run_lo[q] + origin_col - base_col - step * reach
         hi = run_hi[q] + origin_col - base_col - step * reach
-        if (
-            row - base_row - step * reach < 0
-            or row - base_row + step * reach >= height
-            or lo < 0
-            or hi + step * (span - 1) >= width
-        ):
+        if min(row - base_row - step * reach, lo) < 0 or row - base_row + step * reach >= height:
+            raise IndexError("window_best: a shifted source falls outside the prefix")
+        if hi + step * (span - 1) >= width:
             raise IndexError("window_best: a shifted source falls outside the prefix")
         if step == 1 and hi + lanes <= width:  # whole vectors; lanes past span are unread
-            for i in range(span):
+            for i in range(first, stop):
                 line = prefix[row - (base_row + i - reach)]
                 out = acc[i]
                 ends = line[hi : hi + lanes]
@@ -321,7 +286,7 @@ def _counts(
                 for k in range(lanes):
                     out[k] += ends[k] - starts[k]
         else:
-            for i in range(span):
+            for i in range(first, stop):
                 line = prefix[row - (base_row + step * (i - reach))]
                 out = acc[i]
                 for k in range(span):
@@ -331,15 +296,12 @@ def _counts(
         col = col_run[q] + origin_col - base_col - step * reach
         lo = col_lo[q] + origin_row
         hi = col_hi[q] + origin_row
-        if (
-            lo - base_row - step * reach < 0
-            or hi - base_row + step * reach >= height
-            or col < 0
-            or col + step * (span - 1) >= width
-        ):
+        if min(lo - base_row - step * reach, col) < 0 or hi - base_row + step * reach >= height:
+            raise IndexError("window_best: a shifted source falls outside the prefix")
+        if col + step * (span - 1) >= width:
             raise IndexError("window_best: a shifted source falls outside the prefix")
         if step == 1 and col + lanes <= width:  # whole vectors; lanes past span are unread
-            for i in range(span):
+            for i in range(first, stop):
                 shift = base_row + i - reach
                 out = acc[i]
                 ends = col_prefix[hi - shift, col : col + lanes]
@@ -347,81 +309,157 @@ def _counts(
                 for k in range(lanes):
                     out[k] += ends[k] - starts[k]
         else:
-            for i in range(span):
+            for i in range(first, stop):
                 shift = base_row + step * (i - reach)
                 ends = col_prefix[hi - shift]
                 starts = col_prefix[lo - shift]
                 out = acc[i]
                 for k in range(span):
                     out[k] += ends[col + step * k] - starts[col + step * k]
-    return acc
 
 
 @njit(cache=True, nogil=True)
-def _pick(
-    acc: np.ndarray, base_row: int, base_col: int, reach: int, step: int, limit_sq: float
-) -> tuple[int, int, int]:
-    """The best ``(count, drow, dcol)`` of :func:`_counts`' window within the disc
-    (:func:`runs_best`'s rule; count -1 where no shift is in it)."""
-    span = 2 * reach + 1
+def _pick(acc: np.ndarray, window: Window, first: int, stop: int) -> tuple[int, int, int]:
+    """The best ``(count, drow, dcol)`` of :func:`_counts`' shift rows ``first .. stop - 1``
+    within the disc (:func:`runs_best`'s rule; count -1 where no shift is in it)."""
+    base_row, base_col, reach, step, limit_sq = window
     best, best_d2, best_row, best_col = -1, 0, 0, 0
-    for i in range(span):
+    for i in range(first, stop):
         drow = base_row + step * (i - reach)
-        for j in range(span):
+        for j in range(2 * reach + 1):
             dcol = base_col + step * (j - reach)
             d2 = drow * drow + dcol * dcol
-            if not d2 <= limit_sq:
-                continue
-            count = int(acc[i, span - 1 - j])
-            if count > best or (
-                count == best
-                and (
-                    d2 < best_d2
-                    or (
-                        d2 == best_d2
-                        and (drow < best_row or (drow == best_row and dcol < best_col))
-                    )
-                )
+            count = int(np.int64(acc[i, 2 * reach - j]))  # signed: int() keeps uint16
+            if d2 <= limit_sq and (count, -d2, -drow, -dcol) > (
+                best,
+                -best_d2,
+                -best_row,
+                -best_col,
             ):
                 best, best_d2, best_row, best_col = count, d2, drow, dcol
     return best, best_row, best_col
 
 
 @njit(cache=True, nogil=True)
-def _before(
-    count: int, angle: float, d2: int, drow: int, dcol: int, other: tuple[int, float, int, int]
-) -> bool:
+def _before(count: int, angle: float, d2: int, drow: int, dcol: int, other: Candidate) -> bool:
     """Whether ``(count, angle, drow, dcol)`` comes before ``other`` by ``scoring._best``'s
     key: more pixels, then the smaller rotation, the shorter shift, the angle, drow, dcol."""
     o_count, o_angle, o_row, o_col = other
     if count != o_count:
         return count > o_count
-    if abs(angle) != abs(o_angle):
-        return abs(angle) < abs(o_angle)
     o_d2 = o_row * o_row + o_col * o_col
-    if d2 != o_d2:
-        return d2 < o_d2
-    if angle != o_angle:
-        return angle < o_angle
-    return drow < o_row or (drow == o_row and dcol < o_col)
+    return (abs(angle), d2, angle, drow, dcol) < (abs(o_angle), o_d2, o_angle, o_row, o_col)
 
 
 @njit(cache=True, nogil=True)
-def _angle_runs(
-    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    starts: tuple[np.ndarray, np.ndarray],
-    a: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    r0, r1 = starts[0][a], starts[0][a + 1]
-    c0, c1 = starts[1][a], starts[1][a + 1]
-    return (
-        runs[0][r0:r1],
-        runs[1][r0:r1],
-        runs[2][r0:r1],
-        runs[3][c0:c1],
-        runs[4][c0:c1],
-        runs[5][c0:c1],
-    )
+def _rows_best(
+    tables: Tables, runs: Runs, angle: float, window: Window, best: Candidate, rows: tuple[int, int]
+) -> Candidate:
+    """``best`` or the best shift of the shift rows ``rows[0] .. rows[1] - 1`` at ``angle``,
+    whichever comes first by ``scoring._best``'s key."""
+    acc = _window(tables[0], 2 * window[2] + 1)
+    _counts(tables, runs, window, rows[0], rows[1], acc)
+    count, drow, dcol = _pick(acc, window, rows[0], rows[1])
+    if count >= 0 and _before(count, angle, drow * drow + dcol * dcol, drow, dcol, best):
+        return (count, angle, drow, dcol)
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _bounds(tables: Tables, runs: Runs, window: Window, lanes: int) -> np.ndarray:
+    """``bound[b, k]``, at least the count of lane ``k`` (:func:`_counts`' layout) in each
+    shift row of block ``b`` (rows ``b * BLOCK_ROWS`` on; step 1): a row run adds its
+    largest count over the block's rows, a column run the painted pixels of the union of
+    the rows its shifts in the block read, at most its length (one read a block, not one a
+    row: a column run, most of the runs, costs a fifth of its count). No block (shape
+    ``(0, lanes)``) where a run would read past the tables or a whole vector."""
+    prefix, col_prefix, o_row, o_col = tables
+    run_row, run_lo, run_hi, col_run, col_lo, col_hi = runs
+    reach = window[2]
+    o_row, o_col = o_row - window[0] + reach, o_col - window[1] - reach  # shift (reach, -reach)
+    span = 2 * reach + 1
+    n_blocks = (span + BLOCK_ROWS - 1) // BLOCK_ROWS
+    bound = np.zeros((n_blocks, lanes), dtype=prefix.dtype)
+    top = np.empty(lanes, dtype=prefix.dtype)
+    kind = prefix.dtype.type  # differences and lengths in the prefix's type: vector min, max
+    for q in range(len(run_row)):
+        row, lo, hi = run_row[q] + o_row, run_lo[q] + o_col, run_hi[q] + o_col
+        if row < 2 * reach or row >= prefix.shape[0] or lo < 0 or hi + lanes > prefix.shape[1]:
+            return bound[:0]
+        for b in range(n_blocks):
+            top[:] = 0
+            for i in range(b * BLOCK_ROWS, min(b * BLOCK_ROWS + BLOCK_ROWS, span)):
+                ends, starts = prefix[row - i, hi : hi + lanes], prefix[row - i, lo : lo + lanes]
+                for k in range(lanes):
+                    top[k] = max(top[k], kind(ends[k] - starts[k]))
+            out = bound[b]
+            for k in range(lanes):
+                out[k] += top[k]
+    for q in range(len(col_run)):
+        col, cap = col_run[q] + o_col, kind(col_hi[q] - col_lo[q])
+        lo, hi = col_lo[q] + o_row, col_hi[q] + o_row
+        if col < 0 or col + lanes > col_prefix.shape[1] or lo < 2 * reach or hi >= len(col_prefix):
+            return bound[:0]
+        for b in range(n_blocks):
+            # the rows read at the block's first (smallest) and last shift
+            first, last = b * BLOCK_ROWS, min(b * BLOCK_ROWS + BLOCK_ROWS, span) - 1
+            ends = col_prefix[hi - first, col : col + lanes]
+            starts = col_prefix[lo - last, col : col + lanes]
+            out = bound[b]
+            for k in range(lanes):
+                out[k] += min(kind(ends[k] - starts[k]), cap)
+    return bound
+
+
+@njit(cache=True, nogil=True)
+def _bounded(
+    tables: Tables, runs: Runs, angle: float, window: Window, best: Candidate
+) -> Candidate:
+    """:func:`_rows_best` of the whole window by branch and bound (step 1): the blocks of
+    shift rows in the order of their largest bound in the disc (:func:`_bounds`), each
+    counted unless no shift of it, with its bound for a count, would come before the best
+    so far. A count is at most its bound, so no block left out holds a shift that would
+    have come first: the result is that of counting the whole window, ties included."""
+    base_row, base_col, reach, _, limit_sq = window
+    span = 2 * reach + 1
+    bound = _bounds(tables, runs, window, _lanes(tables[0], span))
+    if len(bound) == 0:  # a run reads outside: the whole count says where
+        return _rows_best(tables, runs, angle, window, best, (0, span))
+    top = np.full(len(bound), -1, dtype=np.int64)  # each block's largest bound in the disc
+    near = np.full(len(bound), 2**62, dtype=np.int64)  # and its shortest shift there
+    for i in range(span):
+        for j in range(span):
+            drow, dcol = base_row + i - reach, base_col + j - reach
+            if drow * drow + dcol * dcol <= limit_sq:
+                b = i // BLOCK_ROWS
+                top[b] = max(top[b], bound[b, span - 1 - j])
+                near[b] = min(near[b], drow * drow + dcol * dcol)
+    for _ in range(len(bound)):
+        b = 0  # the largest bound first; of equal ones the shortest shift (ties go to it)
+        for c in range(len(bound)):
+            b = c if (top[c], -near[c]) > (top[b], -near[b]) else b
+        if top[b] < 0 or top[b] < best[0]:
+            break  # the other blocks' bounds are no larger
+        first, stop = b * BLOCK_ROWS, min(b * BLOCK_ROWS + BLOCK_ROWS, span)
+        may = top[b] > best[0]
+        for i in range(first, stop):  # a bound equal to the best: may a shift win the tie?
+            for j in range(span):
+                drow, dcol = base_row + i - reach, base_col + j - reach
+                d2 = drow * drow + dcol * dcol
+                if not may and d2 <= limit_sq:
+                    top_count = int(np.int64(bound[b, span - 1 - j]))
+                    may = _before(top_count, angle, d2, drow, dcol, best)
+        top[b] = -1
+        if may:
+            best = _rows_best(tables, runs, angle, window, best, (first, stop))
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _angle_runs(runs: Runs, starts: tuple[np.ndarray, np.ndarray], a: int) -> Runs:
+    (r0, r1), (c0, c1) = (starts[0][a], starts[0][a + 1]), (starts[1][a], starts[1][a + 1])
+    rows, lo, hi, cols, col_lo, col_hi = runs
+    return rows[r0:r1], lo[r0:r1], hi[r0:r1], cols[c0:c1], col_lo[c0:c1], col_hi[c0:c1]
 
 
 @njit(cache=True, nogil=True)
@@ -430,7 +468,7 @@ def grid_best(
     col_prefix: np.ndarray,
     origin_row: int,
     origin_col: int,
-    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    runs: Runs,
     starts: tuple[np.ndarray, np.ndarray],
     angles: np.ndarray,
     base_row: int,
@@ -438,63 +476,25 @@ def grid_best(
     reach: int,
     step: int,
     limit_sq: float,
-    best: tuple[int, float, int, int],
+    best: Candidate,
     settle: int,
-) -> tuple[int, float, int, int]:
+) -> Candidate:
     """The best ``(count, angle, drow, dcol)`` by ``scoring._best``'s key of ``best`` and of
     :func:`runs_best` of every angle ``angles[a]`` in turn, its row runs
     ``runs[0:3][starts[0][a]:starts[0][a + 1]]``, its column runs ``runs[3:6]`` from
     ``starts[1]``: the search's angles in one call. The search stops after angle 0 where it
-    covers ``settle`` pixels (the whole template: nothing after it can win; -1: never)."""
+    covers ``settle`` pixels (the whole template: nothing after it can win; -1: never).
+    Windows of three blocks of shift rows or more go by branch and bound
+    (:func:`_bounded`), the same result for a fraction of the counting."""
+    tables = (prefix, col_prefix, origin_row, origin_col)
+    window = (base_row, base_col, reach, step, limit_sq)
+    span = 2 * reach + 1
     for a in range(len(angles)):
         these = _angle_runs(runs, starts, a)
-        acc = _counts(
-            prefix, col_prefix, origin_row, origin_col, these, base_row, base_col, reach, step
-        )
-        count, drow, dcol = _pick(acc, base_row, base_col, reach, step, limit_sq)
-        if count >= 0 and _before(count, angles[a], drow * drow + dcol * dcol, drow, dcol, best):
-            best = (count, angles[a], drow, dcol)
-        if angles[a] == 0.0 and count == settle and count >= 0:
-            break
+        if step == 1 and span >= 3 * BLOCK_ROWS:
+            best = _bounded(tables, these, angles[a], window, best)
+        else:
+            best = _rows_best(tables, these, angles[a], window, best, (0, span))
+        if angles[a] == 0.0 and best[0] == settle and best[1] == 0.0:
+            break  # angle 0 covers the whole template: nothing after it can win
     return best
-
-
-@njit(cache=True, nogil=True)
-def window_best(
-    prefix: np.ndarray,
-    origin_row: int,
-    origin_col: int,
-    d_row: np.ndarray,
-    d_col: np.ndarray,
-    center_row: float,
-    center_col: float,
-    cos: float,
-    sin: float,
-    base_row: int,
-    base_col: int,
-    reach: int,
-    step: int,
-    limit_sq: float,
-) -> tuple[int, int, int]:
-    """:func:`runs_best` of the template pixels ``center + d`` rotated by the angle of
-    ``cos``, ``sin`` (:func:`rotated_runs`, row runs only, then :func:`runs_best`, in one
-    call)."""
-    run_row, run_lo, run_hi = rotated_runs(d_row, d_col, center_row, center_col, cos, sin)
-    none = np.empty(0, dtype=np.int64)
-    return runs_best(
-        prefix,
-        prefix,
-        origin_row,
-        origin_col,
-        run_row,
-        run_lo,
-        run_hi,
-        none,
-        none,
-        none,
-        base_row,
-        base_col,
-        reach,
-        step,
-        limit_sq,
-    )

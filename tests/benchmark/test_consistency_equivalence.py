@@ -274,11 +274,71 @@ def test_real_paintings_align_as_before(search: str, episode: dict[str, object])
     )
 
 
-def test_a_broken_prefix_bound_is_an_error_not_a_wrong_count() -> None:
+@pytest.mark.parametrize("reach", [3, 7, 12])  # 7 and 12: counted by branch and bound
+@pytest.mark.parametrize("kind", ["row", "column"])
+def test_a_broken_prefix_bound_is_an_error_not_a_wrong_count(reach: int, kind: str) -> None:
+    # Tables too small for the window: the whole count says so, and the bounds (which read
+    # unchecked) never run on them.
     kernels = scoring._kernels()
     if kernels is None:
         pytest.skip("numba is not installed")
-    prefix = kernels.row_prefix(np.ones((8, 8), dtype=np.uint8))
-    d = np.zeros(1)
+    one, none = np.array([0]), np.empty(0, dtype=np.int64)
+    runs = (one, one * 0, one + 1, none, none, none)
+    if kind == "column":
+        runs = runs[3:] + runs[:3]
+    starts = (np.array([0, len(runs[0])]), np.array([0, len(runs[3])]))
+    prefix, cols = (np.ones(shape, dtype=np.int32) for shape in [(8, 9), (9, 8)])
     with pytest.raises(IndexError, match="outside the prefix"):
-        kernels.window_best(prefix, 0, 0, d, d, 0.0, 0.0, 1.0, 0.0, 0, 0, 3, 1, 9.0)
+        kernels.grid_best(
+            prefix, cols, 0, 0, runs, starts, np.zeros(1), 0, 0, reach, 1, 9.0, (-1, 0.0, 0, 0), -1
+        )
+
+
+@st.composite
+def aligned_cases(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray]:
+    """A template line and a painting for the default search (the shift window that branch
+    and bound prunes): the line itself or a moved, holed or widened copy (full or nearly
+    full coverage, and many motions that cover it all: ties), straight lines along an axis
+    (ties along them), paint only off the line or out of reach, or none at all."""
+    h, w = draw(st.integers(40, 90)), draw(st.integers(40, 90))
+    kind = draw(st.sampled_from(["copy", "moved", "holed", "broad", "axis", "off", "empty"]))
+    template = np.zeros((h, w), dtype=bool)
+    n = draw(st.integers(2, 5))
+    coords = st.tuples(st.floats(8.0, h - 8.0), st.floats(8.0, w - 8.0))
+    vertices = np.array(draw(st.lists(coords, min_size=n, max_size=n)))
+    if kind == "axis":  # a straight row or column of the raster
+        axis = draw(st.integers(0, 1))
+        vertices[:, axis] = vertices[0, axis]
+    stroke_polyline(template, vertices, draw(st.floats(0.6, 2.0)))
+    assume(template.any())
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    paint = np.zeros_like(template)
+    shift = rng.integers(-14, 15, size=2)
+    if kind in ("copy", "holed", "axis"):
+        paint = np.roll(template, shift if kind != "copy" else (0, 0), axis=(0, 1))
+        if kind == "holed":
+            paint &= rng.random(paint.shape) > draw(st.floats(0.0, 0.05))
+    elif kind in ("moved", "broad"):
+        moved = vertices + shift * (kind == "moved") + rng.normal(0.0, 0.4, vertices.shape)
+        stroke_polyline(paint, moved, draw(st.floats(1.5, 4.0)) * (1 + 2 * (kind == "broad")))
+    elif kind == "off":
+        near = np.zeros_like(template)
+        stroke_polyline(near, vertices, 8.0)
+        paint = (rng.random(paint.shape) < draw(st.floats(0.05, 0.5))) & ~near
+    return paint, template
+
+
+@settings(
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(case=aligned_cases())
+def test_the_pruned_search_finds_what_every_shift_finds(search: str, case: tuple) -> None:
+    """The default search (shifts of a 12-pixel disc, where whole blocks of shift rows are
+    left out when their bound cannot win) is the gather over every shift of every angle,
+    to the alignment and ties included."""
+    paint, template = case
+    assert _as_result(scoring.best_alignment(paint, template)) == reference_alignment(
+        paint, template
+    )

@@ -59,6 +59,16 @@ def centroid(mask: Raster) -> np.ndarray:
     return np.argwhere(mask).mean(axis=0)
 
 
+def prefixes(piece: np.ndarray, dtype: type) -> tuple[np.ndarray, np.ndarray]:
+    """The tables the compiled search reads of a 0/1 piece, in ``dtype``: row-wise sums
+    ``P[r, c]`` (painted pixels of row r left of column c) and column-wise ``Q[r, c]``
+    (painted pixels of column c above row r)."""
+    h, w = piece.shape
+    rows, cols = np.zeros((h, w + 1), dtype=dtype), np.zeros((h + 1, w), dtype=dtype)
+    rows[:, 1:], cols[1:] = np.cumsum(piece, axis=1), np.cumsum(piece, axis=0)
+    return rows, cols
+
+
 @pytest.fixture(scope="module")
 def house() -> Raster:
     return polyline(SHAPE, HOUSE, TEMPLATE_HALF_WIDTH)
@@ -381,11 +391,10 @@ def test_mixed_runs_hold_every_pixel_once_and_count_as_row_runs() -> None:
         step = int(rng.integers(1, 3))
         got = []
         for dtype in (np.uint16, np.int32):
-            prefix = kernels.row_prefix_into(piece, np.empty((90, 101), dtype=dtype))
-            cols = kernels.col_prefix_into(piece, np.empty((91, 100), dtype=dtype))
+            tables = (*prefixes(piece, dtype), 10, 10)
             window = (1, -1, 4 // step, step, 20.0)
-            got.append(kernels.runs_best(prefix, cols, 10, 10, *mixed, *window))
-            got.append(kernels.runs_best(prefix, cols, 10, 10, *rows, none, none, none, *window))
+            got.append(kernels.runs_best(tables, mixed, window))
+            got.append(kernels.runs_best(tables, (*rows, none, none, none), window))
         assert got[0][0] >= 0
         assert got == [got[0]] * 4
 
@@ -428,8 +437,9 @@ def test_what_a_template_keeps_is_what_its_raster_gives(
         st.sampled_from([0.0, -0.3, 0.5, 1.0, -1.0, 2.0, -4.5, 6.0]), min_size=1, max_size=6
     ),
     base=st.tuples(st.integers(-3, 3), st.integers(-3, 3)),
-    reach=st.integers(0, 4),
+    reach=st.integers(0, 9),
     step=st.integers(1, 2),
+    radius=st.sampled_from([0.0, 3.5, 7.0, 12.0]),
     prior=st.sampled_from([-1, 0, 150, 400]),
     settle=st.booleans(),
 )
@@ -440,18 +450,22 @@ def test_every_angle_in_one_call_is_each_angle_in_turn(
     base: tuple[int, int],
     reach: int,
     step: int,
+    radius: float,
     prior: int,
     settle: bool,
 ) -> None:
     """``grid_best`` (a stage's angles in one compiled call, the runs of every angle packed
-    end to end) finds what ``runs_best`` of each angle in turn finds, best by the search's
-    key, with the prior best among the candidates and the stop after a whole angle 0."""
+    end to end; windows of 15 shift rows and more by branch and bound) finds what
+    ``runs_best`` of each angle in turn finds (every shift counted), best by the search's
+    key, with the prior best among the candidates and the stop after a whole angle 0; a
+    painting over the whole line makes many shifts and angles tie."""
     from acord_bench import scoring
     from acord_bench.scoring_templates import Template
 
     kernels = scoring._kernels()
     if kernels is None:
         pytest.skip("numba is not installed: the compiled search is not used here")
+    assume(step == 1 or reach <= 4)  # the piece holds shifts up to 15 pixels
     rng = np.random.default_rng(seed)
     t = polyline((70, 80), rng.uniform(20, 60, size=(4, 2)), 1.5)
     template = Template(t)
@@ -461,9 +475,8 @@ def test_every_angle_in_one_call_is_each_angle_in_turn(
     piece = np.zeros((110, 120), dtype=np.uint8)
     piece[20:90, 20:100] = paint
     dtype = np.uint16 if seed % 2 else np.int32
-    prefix = kernels.row_prefix_into(piece, np.empty((110, 121), dtype=dtype))
-    cols = kernels.col_prefix_into(piece, np.empty((111, 120), dtype=dtype))
-    limit = (3.5 * step) ** 2 + 1e-9
+    prefix, cols = prefixes(piece, dtype)
+    limit = (radius * step) ** 2 + 1e-9
     best: tuple[int, float, int, int] = (
         (-1, 0.0, 0, 0) if prior < 0 else (min(prior, n), 1.0, 1, -1)
     )
@@ -475,9 +488,8 @@ def test_every_angle_in_one_call_is_each_angle_in_turn(
     candidates: list[tuple[int, float, int, int]] = [best] if best[0] >= 0 else []
     rotations = template.rotations(kernels)
     for angle in angles:
-        count, dr, dc = kernels.runs_best(
-            prefix, cols, 20, 20, *rotations(angle), *base, reach, step, limit
-        )
+        tables, window = (prefix, cols, 20, 20), (*base, reach, step, limit)
+        count, dr, dc = kernels.runs_best(tables, rotations(angle), window)
         if count >= 0:
             candidates.append((count, angle, dr, dc))
             if angle == 0.0 and count == stop:
@@ -519,7 +531,6 @@ def test_the_piece_tables_in_one_pass_are_those_of_the_piece(
     rows = np.full((height, width + 1), 7, dtype=dtype)
     cols = np.full((height + 1, width), 7, dtype=dtype)
     kernels.piece_prefixes(paint.view(np.uint8), top, left, wide, rows, cols)
-    want_rows = kernels.row_prefix_into(piece, np.empty((height, width + 1), dtype=dtype))
-    want_cols = kernels.col_prefix_into(piece, np.empty((height + 1, width), dtype=dtype))
+    want_rows, want_cols = prefixes(piece, dtype)
     assert np.array_equal(rows, want_rows)
     assert np.array_equal(cols, want_cols)
