@@ -5,7 +5,8 @@ pixel by pixel, compiled (numba) and in numpy, on drawn paintings.
 ``reference_cross_sections`` and ``reference_centre_raster`` below are the two functions as
 they were before that work (ownership asked of a k-d tree for the painted probes of each
 painting; the centre raster as a binary dilation and a k-d tree query), kept here, not in the
-package, as the references.
+package, as the references; the cross-sections' with the retrace rule that came after it
+(:mod:`acord_bench.centreline`'s docstring).
 """
 
 from __future__ import annotations
@@ -66,7 +67,19 @@ def reference_cross_sections(
         apart = np.abs(samples.arc[nearest[back]] - samples.arc[where[:, 0]])
         if samples.closed:
             apart = np.minimum(apart, samples.length - apart)
-        painted[where[:, 0], where[:, 1]] = apart <= OWN_MM * px_per_mm + 1e-9
+        own = OWN_MM * px_per_mm + 1e-9
+        # since: the retrace rule (a pass of the line over the same place: the nearest
+        # sample lies on this sample's line and this one on its, running the same way)
+        mine, theirs = samples.points[where[:, 0]], samples.points[nearest[back]]
+        n_mine, n_theirs = samples.normals[where[:, 0]], samples.normals[nearest[back]]
+        gap = theirs - mine
+        retraced = (
+            (np.linalg.norm(gap, axis=1) <= own)
+            & (np.abs(np.einsum("ij,ij->i", gap, n_mine)) <= PROBE_STEP_PX)
+            & (np.abs(np.einsum("ij,ij->i", gap, n_theirs)) <= PROBE_STEP_PX)
+            & (np.abs(np.einsum("ij,ij->i", n_mine, n_theirs)) >= math.cos(math.radians(30.0)))
+        )
+        painted[where[:, 0], where[:, 1]] = (apart <= own) | retraced
     n, m = len(samples.points), len(s)  # painted's shape
     near = painted & (np.abs(s)[None, :] <= SEARCH_MM * px_per_mm + 1e-9)
     offsets = np.full(n, np.nan)
@@ -133,14 +146,19 @@ def test_the_compiled_kernels_are_there_where_numba_is() -> None:
 
 @st.composite
 def paintings(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A template polyline (open or closed, through sharp turns), its raster, and a painting
+    """A template polyline (open, closed or going back over itself, through sharp turns), its
+    raster, and a painting
     near it: a moved, widened, holed copy of the line, noise, or next to nothing."""
     h, w = draw(st.integers(40, 110)), draw(st.integers(40, 110))
     n = draw(st.integers(2, 6))
     coords = st.tuples(st.floats(4.0, h - 4.0), st.floats(4.0, w - 4.0))
     vertices = np.array(draw(st.lists(coords, min_size=n, max_size=n)))
-    if draw(st.booleans()):
+    shape = draw(st.sampled_from(["open", "closed", "retraced"]))
+    if shape == "closed":
         vertices = np.vstack([vertices, vertices[:1]])
+    elif shape == "retraced":  # back over itself to a vertex on the way: a stem, a T
+        back = draw(st.integers(0, n - 2))
+        vertices = np.vstack([vertices, vertices[-2 : back - 1 if back else None : -1]])
     assume(np.linalg.norm(np.diff(vertices, axis=0), axis=1).sum() > 4.0)
     template = np.zeros((h, w), dtype=bool)
     stroke_polyline(template, vertices, 1.5)
