@@ -209,6 +209,13 @@ def numbers() -> list[Probe]:
         ),
         err(
             s,
+            "endless max_steps",
+            episode_of("$S/s.toml"),
+            "field 'task.max_steps': must be at most 100,000 steps",
+            setup=scenario_file("max_steps = 1800", "max_steps = 1000000000"),
+        ),
+        err(
+            s,
             "boolean max_steps",
             episode_of("$S/s.toml"),
             "field 'task.max_steps': must be a whole number",
