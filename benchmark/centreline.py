@@ -31,11 +31,12 @@ drawn down and back up, a T's bar begun at its middle, the heart's cusp where th
 run together), the passes' samples lie on one line and the nearest is a tie the pixel grid
 breaks all one way: there a probe also belongs to a sample whose nearest sample lies on its
 own line, running its way, within :data:`OWN_MM` (without that, one pass took every probe and
-the other read as unstroked: half an out-and-back line reported as a gap). Near a corner the cut puts a wide stroke's
-centre off the middle by up to half its width, more so when the stroke is offset (measured on
-a zigzag with two 87 degree turns: a 10 mm stroke on the line, 0.26 mm mean distance; 5.7
-mm off and aligned back, 0.6 mm); a thin stroke, or one within 4 mm of the line, is not
-affected beyond 0.2 mm.
+the other read as unstroked: half an out-and-back line reported as a gap).
+
+Near a corner the cut puts a wide stroke's centre off the middle by up to half its width,
+more so when the stroke is offset (measured on a zigzag with two 87 degree turns: a 10 mm
+stroke on the line, 0.26 mm mean distance; 5.7 mm off and aligned back, 0.6 mm); a thin
+stroke, or one within 4 mm of the line, is not affected beyond 0.2 mm.
 
 Unpainted stretches are not skipped silently: a sample with no paint within
 :data:`SEARCH_MM` along its normal (a brush lift, a stroke further off than the consistency
