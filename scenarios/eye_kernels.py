@@ -109,7 +109,8 @@ def glance_press(
     """:func:`.stroke_kernels.glance_ring` (the arguments up to ``margin``), then the eye's
     reading of it: the measured width (nan where no section found paint) moves the held
     width (``held_width``) where it differs by more than ``weber`` of it and the glance found
-    paint in at least :data:`.stroke_measure.MIN_READ_SECTIONS` sections, and the press is
+    paint in at least :data:`.stroke_measure.MIN_READ_SECTIONS` sections (or no width is
+    held yet), and the press is
     read off the held width at the held tilt and the heading of the section nearest the
     brush. Returns what :func:`.stroke_kernels.glance_ring` returns, then the held width and
     the press (nan while no width is held)."""
@@ -140,11 +141,8 @@ def glance_press(
     else:  # stroke_measure._measured's width and heading
         width = laid_sum / rows.shape[0] * res
         cx, cy = normals[0, 1], -normals[0, 0]
-    if (
-        found >= MIN_READ_SECTIONS
-        and math.isfinite(width)
-        and not (abs(width - held_width) <= weber * held_width)
-    ):
+    readable = found >= MIN_READ_SECTIONS or not math.isfinite(held_width)
+    if readable and math.isfinite(width) and not (abs(width - held_width) <= weber * held_width):
         held_width = width
     press = math.nan
     if math.isfinite(held_width):

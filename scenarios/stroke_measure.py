@@ -31,11 +31,12 @@ HALF_SPAN = 0.012
 #: How many of the painted sections nearest the brush a glance reads the stroke in (11 mm).
 NEAREST = 5
 #: A glance that finds the stroke in fewer sections than this (under 5 mm of it: just past a
-#: corner, where the path is read back only to the turn, or at a stroke's first millimetres)
-#: reads no width from it. Too little stroke to judge by: the width held from the last
-#: readable glance stays. Two sections across a corner's end read a 7.5 mm press as 0-2 mm,
-#: and a joystick user pushing against that misreading drove shared autonomy's brush past
-#: the workspace in 3.5-6.1 % of its paper episodes (results/validity.md).
+#: corner, where the path is read back only to the turn) reads no width from it while a width
+#: is held: too little stroke to judge by, the width held from the last readable glance stays.
+#: With none held yet (a stroke's first millimetres, a brush just down) what there is is read:
+#: a user who kept the lifted brush's percept would press on into the paper. Two sections
+#: across a corner's end read a 7.5 mm press as 0-2 mm, and a joystick user pushing against
+#: that misreading drove shared autonomy's brush past the workspace (results/validity.md).
 MIN_READ_SECTIONS = 3
 #: With the brush not moving (less than this much path behind it, m), the glance reads the
 #: blob under the brush across the y axis (as a stroke travelling along x would be read).

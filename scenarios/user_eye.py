@@ -182,8 +182,11 @@ class Eye:
             self.last_measure = self.trail.measure(
                 window.paint, window.template, window.x_max, window.y_max, window.resolution
             )
-            # too little stroke in view to judge its width by: the last percept stays
-            readable = self.last_measure.sections >= MIN_READ_SECTIONS
+            # too little stroke in view to judge its width by: the width held stays (with
+            # none held yet, the first millimetres of a stroke are all there is to go by)
+            readable = self.last_measure.sections >= MIN_READ_SECTIONS or not math.isfinite(
+                self.held_width
+            )
             width = self.last_measure.width if readable else math.nan
         else:
             self.last_measure = NOTHING_SEEN

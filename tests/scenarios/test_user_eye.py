@@ -181,3 +181,26 @@ def test_a_glance_at_too_little_stroke_keeps_the_width_it_held() -> None:
         held = eye.held_width
     assert short["start"] >= 3 and short["corner"] >= 3, short
     assert math.isfinite(held)
+
+
+def test_with_no_width_held_a_glance_reads_what_stroke_there_is() -> None:
+    """A brush just down and moving shows only its first millimetres: with no width held yet
+    the glance reads them (both glances alike); keeping the lifted brush's percept instead
+    would have the user press on into the paper."""
+    from acord_bench.scenarios.stroke_measure import MIN_READ_SECTIONS
+
+    cv = Canvas(center_xy=(0.0, 0.0), size_m=(0.1, 0.1))
+    persona = dataclasses.replace(load_persona("careful"), width_weber=0.0, glance_interval=0.0)
+    eyes = _eyes(persona, BELIEF)
+    for eye in eyes:  # where the brush came down, seen before this first look
+        eye.trail.append((-0.03, 0.0))
+    x = -0.0275  # 2.5 mm of stroke, the brush moving
+    stroke_polyline(cv.paint, cv.world_to_pixel(np.array([[-0.03, 0.0], [x, 0.0]])), 4.0)
+    seen = Seen(0.05, 0.0, 0.0, 0.0, 0.0, (x, 0.0), canvas_window(cv, None, (x, 0.0)))
+    assert all(math.isnan(eye.held_width) for eye in eyes)
+    got = [eye.look(seen) for eye in eyes]
+    assert _bits(got[0]) == _bits(got[1])
+    eye = eyes[0]
+    assert 0 < eye.last_measure.sections < MIN_READ_SECTIONS
+    assert math.isfinite(eye.held_width) and eye.held_width == eye.last_measure.width
+    assert _bits(eyes[1].held_width) == _bits(eye.held_width)
