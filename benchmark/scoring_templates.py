@@ -337,8 +337,8 @@ def _probe_layout(
             on_a = np.abs((gap * na).sum(axis=1)) <= PROBE_STEP_PX
             on_b = np.abs((gap * nb).sum(axis=1)) <= PROBE_STEP_PX
             parallel = np.abs((na * nb).sum(axis=1)) >= _RETRACE_COS
-            near = np.hypot(gap[:, 0], gap[:, 1]) <= own
-            owned[np.flatnonzero(other)[on_a & on_b & parallel & near]] = True
+            close = np.hypot(gap[:, 0], gap[:, 1]) <= own
+            owned[np.flatnonzero(other)[on_a & on_b & parallel & close]] = True
         pixels[where[owned, 0], where[owned, 1]] = flat[owned]
     near = np.abs(s) <= search_mm * px_per_mm + 1e-9
     if shape[0] * shape[1] < 2**31:

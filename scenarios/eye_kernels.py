@@ -110,10 +110,9 @@ def glance_press(
     reading of it: the measured width (nan where no section found paint) moves the held
     width (``held_width``) where it differs by more than ``weber`` of it and the glance found
     paint in at least :data:`.stroke_measure.MIN_READ_SECTIONS` sections (or no width is
-    held yet), and the press is
-    read off the held width at the held tilt and the heading of the section nearest the
-    brush. Returns what :func:`.stroke_kernels.glance_ring` returns, then the held width and
-    the press (nan while no width is held)."""
+    held yet), and the press is read off the held width at the held tilt and the heading of
+    the section nearest the brush. Returns what :func:`.stroke_kernels.glance_ring` returns,
+    then the held width and the press (nan while no width is held)."""
     head, count, normals, found, rows, laid_sum, offsets, total, n_bare, line_seen = glance_ring(
         ring,
         head,

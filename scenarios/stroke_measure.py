@@ -396,6 +396,7 @@ def _measure_numpy(
 __all__ = [
     "HALF_SPAN",
     "MAX_TURN_DEG",
+    "MIN_READ_SECTIONS",
     "NEAREST",
     "NOTHING_SEEN",
     "NUMPY_KERNELS_ENV",
@@ -405,6 +406,5 @@ __all__ = [
     "STILL_PATH",
     "StrokeMeasure",
     "measure_stroke",
-    "MIN_READ_SECTIONS",
     "sections_behind",
 ]
