@@ -106,6 +106,21 @@ def _entry_problem(
     return ""
 
 
+def _param_ids(groups: Any) -> list[list[int]] | None:
+    """The parameter ids of each of a saved optimiser's ``param_groups``, or None where they
+    are not lists of plain ints (a tensor there would be compared elementwise, and an empty one
+    cannot even say whether it equals)."""
+    if not isinstance(groups, list):
+        return None
+    out = []
+    for group in groups:
+        ids = group.get("params") if isinstance(group, dict) else None
+        if type(ids) is not list or any(type(i) is not int for i in ids):
+            return None
+        out.append(ids)
+    return out
+
+
 def _optimizer_state(optimizer: torch.optim.Optimizer, saved: Any, where: str) -> dict[str, Any]:
     """``saved`` checked against ``optimizer``: the same parameters, and per parameter the
     tensors its update reads, of the parameter's shape. The hyperparameters stay the run's."""
@@ -114,10 +129,7 @@ def _optimizer_state(optimizer: torch.optim.Optimizer, saved: Any, where: str) -
         raise CheckpointError(f"{where} is not an optimiser's state dict")
     groups, state = saved["param_groups"], saved["state"]
     wanted = [group["params"] for group in current["param_groups"]]
-    if (
-        not isinstance(groups, list)
-        or [group.get("params") if isinstance(group, dict) else None for group in groups] != wanted
-    ):
+    if _param_ids(groups) != wanted:
         raise CheckpointError(f"{where}: its parameter groups do not fit the run's optimiser")
     params: dict[int, tuple[torch.Tensor, dict[str, Any]]] = {}
     for ids, group in zip(wanted, optimizer.param_groups, strict=True):

@@ -728,3 +728,18 @@ def test_any_value_anywhere_in_a_tensor_or_array_file_loads_or_is_a_checkpoint_e
         except CheckpointError:
             return
         assert loaded
+
+
+@pytest.mark.parametrize(
+    "ids", [[torch.zeros(0)], torch.zeros(0), [torch.tensor([0, 1])], [0.0], "0", None]
+)
+def test_parameter_ids_that_are_not_plain_ints_are_a_checkpoint_error(ids: object) -> None:
+    """A tampered optimiser whose param_groups' params hold a tensor (an empty one could not
+    even be compared) or anything but a list of ints is refused, not a RuntimeError."""
+    from acord_bench.policies.checkpoint_checks import _optimizer_state
+
+    optimizer = torch.optim.Adam([torch.nn.Parameter(torch.zeros(2))])
+    saved = optimizer.state_dict()
+    saved["param_groups"][0]["params"] = ids
+    with pytest.raises(CheckpointError, match="parameter groups do not fit"):
+        _optimizer_state(optimizer, saved, "model.pt")
