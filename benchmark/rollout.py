@@ -167,13 +167,32 @@ def _check_action(action: Any, as_is: bool = False) -> tuple[np.ndarray | None, 
         # a copy even of a float64 array: the trace keeps it, and a controller may write
         # its next action into the array it returned
         arr = np.array(action, dtype=float)
-    except (TypeError, ValueError):
-        return None, f"{CONTROLLER_ERROR}: action is not numeric ({type(action).__name__})"
+    except Exception as exc:  # whatever the plug-in's object raises when read as numbers
+        return None, (
+            f"{CONTROLLER_ERROR}: action is not numeric ({type(action).__name__}: "
+            f"{type(exc).__name__}: {exc})"
+        )
     if arr.shape != (4,):
         return None, f"{CONTROLLER_ERROR}: action has shape {arr.shape}, expected (4,)"
     if not all(map(math.isfinite, arr.tolist())):
         return None, f"{CONTROLLER_ERROR}: action is not finite ({arr.tolist()})"
     return arr, None
+
+
+def _menu_choice(controller: Controller, user: User) -> tuple[int | None, str | None]:
+    """The user's pick from a menu controller's options, or why there is none: a plug-in's
+    ``menu()`` that raises, or offers what no one can choose from (no options, options that
+    are not styles), ends its episode as a ``controller_error``, not the sweep."""
+    try:
+        options = controller.menu()
+    except Exception as exc:
+        return None, f"{CONTROLLER_ERROR}: menu raised {type(exc).__name__}: {exc}"
+    try:
+        return user.choose(options), None
+    except Exception as exc:
+        return None, (
+            f"{CONTROLLER_ERROR}: its menu cannot be chosen from ({type(exc).__name__}: {exc})"
+        )
 
 
 def _painting(env: Any) -> tuple[bool, bool]:
@@ -229,19 +248,26 @@ def rollout(
     started = time.perf_counter()
     obs, info = env.reset(seed=seeds.env, options=dict(reset_options) if reset_options else None)
     task = TaskInfo.from_env(env) if painting else None
-    kind = InputKind(controller.input_kind)
+    failure: str | None = None
+    try:
+        kind = InputKind(controller.input_kind)
+    except (TypeError, ValueError):  # a plug-in's: its episode fails, not the sweep
+        kinds = ", ".join(repr(k.value) for k in InputKind)
+        failure = f"{CONTROLLER_ERROR}: input_kind {controller.input_kind!r} is not one of {kinds}"
+        kind = InputKind.NONE
     dt = float(getattr(env.unwrapped, "control_dt", 0.05))
     choice = None
     if user is not None:
         user.reset(seeds.user, kind, dt)
-        choice = user.choose(controller.menu()) if kind is InputKind.MENU else None
-    failure: str | None = None
-    try:
-        # A non-painting env (the walker's evaluation) has no TaskInfo: the agents run there
-        # never read it, and a painting controller always gets one.
-        controller.reset(task, seeds.controller, choice)  # pyright: ignore[reportArgumentType]
-    except Exception as exc:  # a plug-in's bug ends its episode, not the sweep
-        failure = f"{CONTROLLER_ERROR}: reset raised {type(exc).__name__}: {exc}"
+        if kind is InputKind.MENU:
+            choice, failure = _menu_choice(controller, user)
+    if failure is None:
+        try:
+            # A non-painting env (the walker's evaluation) has no TaskInfo: the agents run
+            # there never read it, and a painting controller always gets one.
+            controller.reset(task, seeds.controller, choice)  # pyright: ignore[reportArgumentType]
+        except Exception as exc:  # a plug-in's bug ends its episode, not the sweep
+            failure = f"{CONTROLLER_ERROR}: reset raised {type(exc).__name__}: {exc}"
 
     no_entries: Mapping[str, Any] = {}
     # a user who sees and acts in one call (SimulatedUser.see_and_act: the same bits as

@@ -59,7 +59,7 @@ def read_manifest(path: str | Path, kind: str = POLICY_KIND) -> tuple[dict[str, 
         )
     try:
         manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
         raise CheckpointError(
             f"policy manifest {manifest_path} is unreadable (truncated or corrupt?): {error}"
         ) from error
@@ -72,10 +72,17 @@ def read_manifest(path: str | Path, kind: str = POLICY_KIND) -> tuple[dict[str, 
             f"acord-bench reads version {FORMAT_VERSION}"
         )
     try:
-        weights_path = manifest_path.with_name(manifest["weights"]["file"])
+        name = manifest["weights"]["file"]
         expected = manifest["weights"]["sha256"]
     except (KeyError, TypeError) as error:
         raise CheckpointError(f"{manifest_path} lacks its weights entry: {error}") from error
+    # a file name next to the manifest, never a path: a data file does not point elsewhere
+    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name:
+        raise CheckpointError(
+            f"{manifest_path}: weights.file must be the name of a file next to the manifest "
+            f"(such as 'acord.pt'), got {name!r}"
+        )
+    weights_path = manifest_path.with_name(name)
     if not weights_path.is_file():
         raise CheckpointError(f"weights file {weights_path} (named in {manifest_path}) not found")
     actual = sha256_file(weights_path)

@@ -27,6 +27,7 @@ from acord_bench.reports.html_pictures import (
     HEAT_PX,
     THUMB_PX,
     BoolRaster,
+    PictureNames,
     _box,
     _fit,
     _heat_image,
@@ -35,7 +36,6 @@ from acord_bench.reports.html_pictures import (
     _recorded_alignment,
     _save,
     _scale_image,
-    _slug,
     _Template,
     _Templates,
     _union,
@@ -135,7 +135,8 @@ def write_report(
 
     # (2) heatmaps: every painting of a condition, or the first HEAT_MAX_PAINTINGS by seed
     heat: dict[tuple[str, str], tuple[str, tuple[int, int], int]] = {}
-    for (c, s), members in paints.items():
+    names = PictureNames()  # each picture its own file, whatever its names hold
+    for (c, s), members in sorted(paints.items()):
         tpl = tpl_of.get(s)
         if isinstance(tpl, str):
             continue
@@ -151,7 +152,7 @@ def write_report(
             window=tpl.box,
             recorded=[_recorded_alignment(r, tpl) for r, _ in sample],
         )
-        rel = f"img/heat_{_slug(c, s)}.png"
+        rel = names.path("heat", c, s)
         size = _save(
             _fit(_heat_image(density, tpl.raster, lut), tpl.box, HEAT_PX), report / rel, colors=128
         )
@@ -185,7 +186,7 @@ def write_report(
 
     # (4) gallery: the lowest seed of each controller x scenario x user
     gallery: dict[tuple[str, str, str], GalleryItem] = {}
-    for (c, s), members in paints.items():
+    for (c, s), members in sorted(paints.items()):
         tpl = tpl_of.get(s)
         if isinstance(tpl, str):
             continue
@@ -193,7 +194,7 @@ def write_report(
         for row in members:
             if row.user not in first or row.seed < first[row.user].seed:
                 first[row.user] = row
-        for u, row in first.items():
+        for u, row in sorted(first.items()):
             paint = decoded(row, tpl)
             if paint is None:
                 continue
@@ -203,7 +204,7 @@ def write_report(
                 wider = tuple(_union(box, _box(paint, 4)))
                 zoomed = wider != box
                 box = wider
-            rel = f"img/paint_{_slug(c, s, u)}.png"
+            rel = names.path("paint", c, s, u)
             size = _save(_fit(painting_image(paint, tpl.raster), box, THUMB_PX), report / rel)
             label = (
                 f"seed {row.seed} · coverage {_score(row, 'coverage')} · "

@@ -533,3 +533,28 @@ def test_run_prints_the_leaderboard_table_and_points_to_the_files(
     assert (out / "pareto_paper.png").is_file() and (out / "report/img/pareto.png").is_file()
     md = (out / "leaderboard.md").read_text(encoding="utf-8")
     assert "![control against task reliability" in md and "Sorted by consistency" not in md
+
+
+def test_every_painting_gets_its_own_picture_when_joined_names_coincide(tmp_path: Path) -> None:
+    """Names joined with '_' can spell the same file name (user ``a_b`` on scenario ``s``,
+    user ``b`` on scenario ``s_a``): each condition still shows its own painting."""
+    heart = np.asarray(binary_dilation(template("heart"), iterations=2), dtype=bool)
+    house = np.asarray(binary_dilation(template("house"), iterations=2), dtype=bool)
+    tied = [("heart", "x_a_b", heart), ("heart_x", "a_b", heart), ("house", "x", house)]
+    rows = []
+    for scenario, user, paint in tied:
+        row = _row("c", scenario[:5], user, 0, paint)
+        rows.append(replace(row, scenario=scenario, key=f"c|{scenario}|{user}|0|test"))
+    page = write_report(rows, tmp_path, title="t", provenance=[], templates=templates())
+    parsed = _Links()
+    parsed.feed(page.read_text(encoding="utf-8"))
+    paints = [src for src in parsed.srcs if "/paint_" in src]
+    assert len(paints) == len(set(paints)) == 3, paints
+    assert len(list((tmp_path / "report" / "img").glob("paint_*.png"))) == 3
+    # and the same names every time
+    again = write_report(
+        list(reversed(rows)), tmp_path, title="t", provenance=[], templates=templates()
+    )
+    parsed_again = _Links()
+    parsed_again.feed(again.read_text(encoding="utf-8"))
+    assert sorted(s for s in parsed_again.srcs if "/paint_" in s) == sorted(paints)

@@ -104,3 +104,55 @@ def test_a_float32_action_reaches_a_wrapper_as_its_float64_copy(
         assert column.tobytes() == records["full", True].trace[key].tobytes(), key
     assert plain.paint is not None and through.paint is not None
     assert np.array_equal(plain.paint, through.paint)
+
+
+class _Unreadable:
+    """An action whose conversion to numbers raises what numpy does not expect."""
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        raise RuntimeError("array conversion exploded")
+
+
+class _Misbehaving(Controller):
+    """A plug-in that gets one part of the controller API wrong (``fault``)."""
+
+    name = "misbehaving"
+    input_kind = InputKind.NONE
+
+    def __init__(self, fault: str) -> None:
+        super().__init__()
+        self.fault = fault
+        if fault == "kind":
+            self.input_kind = "telepathy"  # pyright: ignore[reportAttributeAccessIssue]
+        elif fault in ("menu raises", "empty menu", "menu of strings"):
+            self.input_kind = InputKind.MENU
+
+    def menu(self) -> list[Any]:
+        if self.fault == "menu raises":
+            raise RuntimeError("menu broke")
+        return [] if self.fault == "empty menu" else ["a", "b"]
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> Any:
+        return _Unreadable()
+
+
+@pytest.mark.parametrize(
+    ("fault", "says"),
+    [
+        ("action", "array conversion exploded"),
+        ("kind", "input_kind 'telepathy' is not one of"),
+        ("menu raises", "menu raised RuntimeError: menu broke"),
+        ("empty menu", "its menu cannot be chosen from"),
+        ("menu of strings", "its menu cannot be chosen from"),
+    ],
+)
+def test_a_plug_in_that_gets_the_api_wrong_fails_its_episode_not_the_sweep(
+    fault: str, says: str
+) -> None:
+    """Whatever a plug-in's action, input kind or menu raises, its episode ends as the
+    controller's failure with the reason (a sweep records it once), never as a harness error
+    that every later run tries again."""
+    result = run_episode(_Misbehaving(fault), "heart", "steady", 0, env_kwargs={"max_steps": 20})
+    failure = result.scores["failure"]
+    assert failure.startswith("controller_error") and says in failure, failure
+    assert result.scores["steps"] == 0

@@ -151,6 +151,21 @@ def test_wrong_kind_of_manifest_raises(saved: Path) -> None:
         load_policy(saved)
 
 
+def test_a_deeply_nested_manifest_is_unreadable_not_a_crash(saved: Path) -> None:
+    saved.write_text("[" * 100_000 + "]" * 100_000, encoding="utf-8")
+    with pytest.raises(CheckpointError, match="unreadable"):
+        load_policy(saved)
+
+
+@pytest.mark.parametrize("name", ["/etc/passwd", "../clean/acord.pt", "", ".", "..", 7])
+def test_a_weights_file_must_be_a_name_next_to_its_manifest(saved: Path, name: object) -> None:
+    manifest = json.loads(saved.read_text(encoding="utf-8"))
+    manifest["weights"]["file"] = name
+    saved.write_text(json.dumps(manifest), encoding="utf-8")
+    with pytest.raises(CheckpointError, match="weights.file must be the name of a file next"):
+        load_policy(saved)
+
+
 class _Payload:
     """Stands in for code an attacker might pickle into a weights file."""
 
