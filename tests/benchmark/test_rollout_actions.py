@@ -122,10 +122,6 @@ class _Misbehaving(Controller):
     def __init__(self, fault: str) -> None:
         super().__init__()
         self.fault = fault
-        if fault == "kind":
-            self.input_kind = "telepathy"  # pyright: ignore[reportAttributeAccessIssue]
-        elif fault in ("menu raises", "empty menu", "menu of strings"):
-            self.input_kind = InputKind.MENU
 
     def menu(self) -> list[Any]:
         if self.fault == "menu raises":
@@ -152,7 +148,9 @@ def test_a_plug_in_that_gets_the_api_wrong_fails_its_episode_not_the_sweep(
     """Whatever a plug-in's action, input kind or menu raises, its episode ends as the
     controller's failure with the reason (a sweep records it once), never as a harness error
     that every later run tries again."""
-    result = run_episode(_Misbehaving(fault), "heart", "steady", 0, env_kwargs={"max_steps": 20})
+    kind = "telepathy" if fault == "kind" else InputKind.MENU if "menu" in fault else "none"
+    plug_in = type("Misbehaving", (_Misbehaving,), {"input_kind": kind})(fault)
+    result = run_episode(plug_in, "heart", "steady", 0, env_kwargs={"max_steps": 20})
     failure = result.scores["failure"]
     assert failure.startswith("controller_error") and says in failure, failure
     assert result.scores["steps"] == 0
