@@ -121,7 +121,10 @@ from acord_bench.scenarios.width_belief import example_widths
 #: The version of the simulated user's behaviour: results stored under another were made by
 #: another model and are not reused (the sweep's user digest includes it). 2: the stroke is
 #: measured on the canvas and read through a learnt width belief, with JNDs; compensating.
-USER_MODEL_VERSION = "2"
+#: 3: a glance that finds the stroke in fewer than MIN_READ_SECTIONS sections reads no width
+#: while one is held (e6f8c8a, b7e7165 changed what users do without saying so here: a store
+#: of version 2's sweeps resumed after them mixed the two models).
+USER_MODEL_VERSION = "3"
 # The per-step work runs on plain Python floats, a pair per 2-vector (a call into numpy costs
 # more than the arithmetic on two numbers), and what follows the look compiled where numba is
 # (user_kernels, the same operations). Each line does the IEEE operations the numpy code

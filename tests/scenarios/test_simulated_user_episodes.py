@@ -45,9 +45,9 @@ def test_the_user_model_version_is_in_the_sweeps_user_digest(monkeypatch: pytest
     import acord_bench.scenarios.simulated_user as su
     from acord_bench.sweep import job
 
-    assert su.USER_MODEL_VERSION == "2"
+    assert su.USER_MODEL_VERSION == "3"
     spec = load_user("steady")
     now = job._user_digest(spec)
     assert now == job._user_digest(load_user("steady"))
-    monkeypatch.setattr(su, "USER_MODEL_VERSION", "1")
+    monkeypatch.setattr(su, "USER_MODEL_VERSION", "2")
     assert job._user_digest(spec) != now
