@@ -305,12 +305,14 @@ def load_tensors(
         with warnings.catch_warnings():  # torch warns of a pickle protocol it does not expect
             warnings.simplefilter("ignore", UserWarning)
             data = torch.load(path, map_location=device, weights_only=True)
-    except pickle.UnpicklingError as error:  # also weights_only refusing an object unbuilt
-        raise CheckpointError(
-            f"{opening}: it is damaged, or holds objects other than {holds} (code, perhaps), "
-            "which are never loaded" + (f"; {advice}" if advice else "")
-        ) from error
     except Exception as error:  # torch raises many types for a bad file
+        # weights_only refusing an object unbuilt, or a format it cannot read safely (an
+        # old tar file): torch's message would advise weights_only=False, which runs code
+        if isinstance(error, pickle.UnpicklingError) or "weights_only" in str(error):
+            raise CheckpointError(
+                f"{opening}: it is damaged, or holds objects other than {holds} (code, "
+                "perhaps), which are never loaded" + (f"; {advice}" if advice else "")
+            ) from error
         raise CheckpointError(f"{opening} ({type(error).__name__}: {first_line(error)})") from error
     if not isinstance(data, dict):
         raise CheckpointError(f"{path} holds {describe_value(data)}, not a dict of tensors")
@@ -468,6 +470,29 @@ def _remember(cache: dict[Any, Any], key: Any, value: Any) -> None:
     cache[key] = value
 
 
+#: The most parameters a manifest's actor may have (a shipped one has about 74,000): its
+#: numbers are read before its tensors, and a data file does not choose what is allocated.
+MAX_ACTOR_PARAMETERS = 10_000_000
+
+
+def _layer_sizes(path: str | Path, spec: dict[str, Any]) -> list[int]:
+    """The actor's layer widths (observation, hidden..., action) from its manifest entry:
+    whole numbers from 1, the network no larger than :data:`MAX_ACTOR_PARAMETERS`."""
+    sizes = [spec["obs_dim"], *spec["hidden_sizes"], spec["action_dim"]]
+    if not all(type(n) is int and n >= 1 for n in sizes):
+        raise CheckpointError(
+            f"{path}: manifest architecture's obs_dim, hidden_sizes and action_dim must be "
+            f"whole numbers from 1, got {sizes!r}"
+        )
+    count = sum((a + 1) * b for a, b in zip(sizes, sizes[1:], strict=False))
+    if count > MAX_ACTOR_PARAMETERS:
+        raise CheckpointError(
+            f"{path}: manifest architecture {sizes} has {count:,} parameters, more than the "
+            f"{MAX_ACTOR_PARAMETERS:,} a policy here may have; it is not a policy of this tool"
+        )
+    return sizes
+
+
 def _build_actor(
     path: str | Path, manifest: dict[str, Any], weights_path: Path
 ) -> DeterministicActor:
@@ -475,14 +500,9 @@ def _build_actor(
         spec = manifest["architecture"]["actor"]
         action_space = _box_from_json(manifest["action_space"])
         observation_space = _box_from_json(manifest["observation_space"])
-        actor = DeterministicActor(
-            int(spec["obs_dim"]),
-            int(spec["action_dim"]),
-            spec["hidden_sizes"],
-            spec["activation"],
-            action_space.low,
-            action_space.high,
-        )
+        sizes = _layer_sizes(path, spec)
+        low, high = action_space.low, action_space.high
+        actor = DeterministicActor(sizes[0], sizes[-1], sizes[1:-1], spec["activation"], low, high)
     except (KeyError, TypeError, ValueError) as error:
         raise CheckpointError(f"{path}: manifest architecture is incomplete: {error}") from error
     try:

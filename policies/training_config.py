@@ -38,7 +38,14 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.policies.head import LOOKAHEAD, MAX_ACTION_REPEAT, PolicyHead, observation_scale
 from acord_bench.tomlfile import Between, FileModel, Name, Positive, PositiveInt, fail
 
-__all__ = ["MIN_PROGRESS_SPEED", "PAPER_MIN_PRESS", "SHAPING_KINDS", "Phase", "TrainingConfig"]
+__all__ = [
+    "MAX_TRAINING_SEED",
+    "MIN_PROGRESS_SPEED",
+    "PAPER_MIN_PRESS",
+    "SHAPING_KINDS",
+    "Phase",
+    "TrainingConfig",
+]
 
 #: Under ``open``, h > 0 needs this share of full speed toward the next waypoint.
 MIN_PROGRESS_SPEED = 0.3
@@ -58,8 +65,19 @@ def _whole_non_negative(value: int) -> int:
     return value
 
 
+#: The largest training seed: numpy's and torch's generators take seeds below 2**32.
+MAX_TRAINING_SEED = 2**32 - 1
+
+
+def _training_seed(value: int) -> int:
+    if not 0 <= value <= MAX_TRAINING_SEED:
+        raise fail(f"must be a whole number from 0 to {MAX_TRAINING_SEED}, got {value!r}")
+    return value
+
+
 NonNegative = Annotated[float, Strict(), AfterValidator(_non_negative)]
 Whole = Annotated[int, Strict(), AfterValidator(_whole_non_negative)]
+TrainingSeed = Annotated[int, Strict(), AfterValidator(_training_seed)]
 
 
 class TaskSection(FileModel):
@@ -286,7 +304,7 @@ class TrainingConfig(FileModel):
     learner: Literal["acord", "library"]
     description: str = ""
     steps: PositiveInt
-    seed: Whole = 0
+    seed: TrainingSeed = 0
     task: TaskSection = TaskSection()
     reward: RewardSection = RewardSection()
     shaping: list[ShapingStep] = []

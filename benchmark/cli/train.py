@@ -15,7 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-from acord_bench.cli.common import add_out_option, command_line, int_at_least, seed
+from acord_bench.cli.common import add_out_option, command_line, int_at_least
 
 __all__ = ["add_parser"]
 
@@ -30,7 +30,8 @@ def _common(p: argparse.ArgumentParser, steps: int | None, out: str) -> None:
     )
     p.add_argument(
         "--seed",
-        type=seed,
+        # numpy's and torch's generators take seeds below 2**32 (MAX_TRAINING_SEED)
+        type=int_at_least(0, "--seed", 2**32 - 1),
         default=None if steps is None else 0,
         help="the seed (default " + ("the configuration's)" if steps is None else "0)"),
     )

@@ -101,3 +101,18 @@ def test_train_never_trains_into_a_folder_of_the_users_files(tmp_path, capsys) -
     assert sorted(p.name for p in out.iterdir()) == ["policy.json"]
     code = main(["train", "acord", "--steps", "5", "--resume", "--out", str(tmp_path / "new")])
     assert code == 2 and "holds no training checkpoint" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("learner", ["acord", "library"])
+def test_a_training_seed_past_what_the_generators_take_is_refused_by_name(
+    learner: str, tmp_path: Path, capsys
+) -> None:  # noqa: ANN001
+    """numpy's and torch's generators take seeds below 2**32: a larger one is refused as the
+    argument, before anything trains (it was a ValueError from torch mid-set-up)."""
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as exited:
+        main(["train", learner, "--steps", "5", "--seed", str(2**32), "--out", str(out)])
+    assert exited.value.code == 2
+    err = capsys.readouterr().err
+    assert "--seed" in err and "from 0 to 4294967295" in err, err
+    assert not out.exists()

@@ -166,6 +166,43 @@ def test_a_weights_file_must_be_a_name_next_to_its_manifest(saved: Path, name: o
         load_policy(saved)
 
 
+def test_a_weights_file_torch_reads_only_unsafely_is_refused_without_that_advice(
+    saved: Path,
+) -> None:
+    """A file torch cannot read with weights_only (1 KiB of zeros reads as its legacy tar
+    format): refused as damaged, never with torch's advice to load it unsafely."""
+    manifest = json.loads(saved.read_text(encoding="utf-8"))
+    weights = saved.with_name(manifest["weights"]["file"])
+    weights.write_bytes(bytes(1024))
+    manifest["weights"]["sha256"] = sha256_file(weights)
+    saved.write_text(json.dumps(manifest), encoding="utf-8")
+    with pytest.raises(CheckpointError, match="damaged, or holds objects") as caught:
+        load_policy(saved)
+    assert "weights_only" not in str(caught.value)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "says"),
+    [
+        ("hidden_sizes", [-1, 128], "whole numbers from 1"),
+        ("hidden_sizes", [128.5, 128], "whole numbers from 1"),
+        ("hidden_sizes", "256", "whole numbers from 1"),
+        ("obs_dim", -5, "whole numbers from 1"),
+        ("hidden_sizes", [10_000_000, 10_000_000], "parameters, more than"),
+    ],
+)
+def test_a_manifests_architecture_is_checked_before_anything_is_allocated(
+    saved: Path, field: str, value: object, says: str
+) -> None:
+    """The manifest's numbers are read before its tensors: a negative, fractional or huge
+    layer is refused, never built (10^14 parameters would be asked of the allocator)."""
+    manifest = json.loads(saved.read_text(encoding="utf-8"))
+    manifest["architecture"]["actor"][field] = value
+    saved.write_text(json.dumps(manifest), encoding="utf-8")
+    with pytest.raises(CheckpointError, match=says):
+        load_policy(saved)
+
+
 class _Payload:
     """Stands in for code an attacker might pickle into a weights file."""
 

@@ -125,6 +125,7 @@ def _write(tmp_path: Path, text: str) -> Path:
         ),
         ('learner = "acord"\nsteps = 10\n[task]\nprotocol = "opn"\n', "task.protocol", "'open'"),
         ('learner = "acord"\nsteps = 0\n', "steps", "positive"),
+        ('learner = "acord"\nsteps = 10\nseed = 4294967296\n', "seed", "from 0 to 4294967295"),
         (
             'learner = "acord"\nsteps = 10\n[sac]\nlearning_rate = "1e-4"\n',
             "sac.learning_rate",
