@@ -163,10 +163,20 @@ def _check_action(action: Any, as_is: bool = False) -> tuple[np.ndarray | None, 
         a, b, c, d = action.tolist()
         if _isfinite(a) and _isfinite(b) and _isfinite(c) and _isfinite(d):
             return (action if as_is else action.astype(float)), None
+    if isinstance(action, np.ma.MaskedArray) and np.ma.is_masked(action):
+        return None, f"{CONTROLLER_ERROR}: action has masked entries ({action.tolist()})"
     try:
+        given = np.asarray(action)
+        # numbers, as the plug-in gave them: not text read as numbers ("1"), truth values
+        # or complex numbers whose imaginary part would be dropped (objects: read below)
+        if given.dtype.kind not in "fiuO":
+            return (
+                None,
+                f"{CONTROLLER_ERROR}: action is not numeric (it holds {given.dtype} values)",
+            )
         # a copy even of a float64 array: the trace keeps it, and a controller may write
         # its next action into the array it returned
-        arr = np.array(action, dtype=float)
+        arr = np.array(given, dtype=float)
     except Exception as exc:  # whatever the plug-in's object raises when read as numbers
         return None, (
             f"{CONTROLLER_ERROR}: action is not numeric ({type(action).__name__}: "
@@ -193,6 +203,32 @@ def _menu_choice(controller: Controller, user: User) -> tuple[int | None, str | 
         return None, (
             f"{CONTROLLER_ERROR}: its menu cannot be chosen from ({type(exc).__name__}: {exc})"
         )
+
+
+def _diagnostics(controller: Controller) -> tuple[Mapping[str, Any], str | None]:
+    """The controller's diagnostics this step, or why its episode ends: a plug-in's
+    ``diagnostics()`` that raises or gives no mapping of names to values."""
+    try:
+        mine = controller.diagnostics()
+    except Exception as exc:
+        return {}, f"{CONTROLLER_ERROR}: diagnostics raised {type(exc).__name__}: {exc}"
+    if not isinstance(mine, Mapping):
+        return {}, (
+            f"{CONTROLLER_ERROR}: diagnostics returned {type(mine).__name__}, not a mapping "
+            "of names to values"
+        )
+    return mine, None
+
+
+def _column(values: list[Any]) -> np.ndarray:
+    """A trace column as an array: its values' own, or, where they do not make one (a
+    plug-in's diagnostic of a different length each step), an array of them as objects."""
+    try:
+        return np.asarray(values)
+    except ValueError:
+        column = np.empty(len(values), dtype=object)
+        column[:] = values
+        return column
 
 
 def _painting(env: Any) -> tuple[bool, bool]:
@@ -354,7 +390,9 @@ def rollout(
             if scored:
                 steps.add((env_keys,), [*env_values, *wanted, given])
             else:
-                mine = controller.diagnostics()
+                mine, failure = _diagnostics(controller)
+                if failure is not None:
+                    break
                 users = no_entries if user is None else user.diagnostics()
                 row = [t, *env_values, *wanted, given, action, reward, *mine.values()]
                 row.extend(users.values())
@@ -369,7 +407,7 @@ def rollout(
         failure = "missed_waypoints" if terminated and missed else "timeout"
     wall = time.perf_counter() - started
     assembling = time.perf_counter()
-    columns = {k: np.asarray(v) for k, v in steps.columns().items()}
+    columns = {k: _column(v) for k, v in steps.columns().items()}
     if timings is not None:  # the trace's columns made arrays: part of recording it
         spent_record += time.perf_counter() - assembling
         for part, spent in (

@@ -154,3 +154,90 @@ def test_a_plug_in_that_gets_the_api_wrong_fails_its_episode_not_the_sweep(
     failure = result.scores["failure"]
     assert failure.startswith("controller_error") and says in failure, failure
     assert result.scores["steps"] == 0
+
+
+class _Diagnosing(Controller):
+    """A plug-in whose diagnostics are one of a person's mistakes (``kind``)."""
+
+    name = "diagnosing"
+    input_kind = InputKind.NONE
+
+    def __init__(self, kind: str) -> None:
+        super().__init__()
+        self.kind, self.calls = kind, 0
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> np.ndarray:
+        return np.zeros(4)
+
+    def diagnostics(self) -> Any:
+        self.calls += 1
+        if self.kind == "raises":
+            raise RuntimeError("diag broke")
+        if self.kind == "a list":
+            return [1.0, 2.0]
+        return {"x": [0.0] * (self.calls % 3)}  # ragged: a different length each step
+
+
+@pytest.mark.parametrize(
+    ("kind", "says"),
+    [
+        ("raises", "diagnostics raised RuntimeError: diag broke"),
+        ("a list", "diagnostics returned list, not a mapping"),
+    ],
+)
+def test_a_plug_ins_broken_diagnostics_end_its_episode_with_the_reason(
+    kind: str, says: str
+) -> None:
+    record = run_episode(_Diagnosing(kind), "heart", "steady", 0, env_kwargs={"max_steps": 20})
+    assert record.failure is not None and says in record.failure, record.failure
+    assert record.scores["failure"] == record.failure
+
+
+def test_ragged_diagnostics_are_kept_as_they_came() -> None:
+    """A diagnostic of a different length each step is kept, one entry a step, not a crash
+    when the trace's columns are made."""
+    record = run_episode(_Diagnosing("ragged"), "heart", "steady", 0, env_kwargs={"max_steps": 6})
+    assert record.failure in (None, "timeout")
+    assert [len(x) for x in record.trace["x"]] == [1, 2, 0, 1, 2, 0]
+
+
+class _Gives(Controller):
+    name = "gives"
+    input_kind = InputKind.NONE
+
+    def __init__(self, action: Any) -> None:
+        super().__init__()
+        self.action = action
+
+    def act(self, obs: np.ndarray, user_input: UserInput) -> Any:
+        return self.action
+
+
+@pytest.mark.parametrize(
+    ("action", "says"),
+    [
+        (["1", "0", "0", "0"], "not numeric (it holds <U1 values)"),
+        (np.array([1j, 0, 0, 0]), "not numeric (it holds complex128 values)"),
+        (np.array([True, False, True, False]), "not numeric (it holds bool values)"),
+        (
+            np.ma.masked_array([0.0, 0.0, 0.0, 0.0], [True, False, False, False]),
+            "has masked entries",
+        ),
+    ],
+)
+def test_an_action_that_only_reads_as_numbers_is_the_controllers_failure(
+    action: Any, says: str
+) -> None:
+    """Text, truth values, complex numbers (their imaginary part dropped) and masked entries
+    are not an action: numpy would read them as floats without a word."""
+    record = run_episode(_Gives(action), "heart", "steady", 0, env_kwargs={"max_steps": 5})
+    assert record.failure is not None and says in record.failure, record.failure
+    assert record.steps == 0
+
+
+@pytest.mark.parametrize(
+    "action", [[0, 0, 0, 0], (0.1, 0.0, 0.0, 0.0), np.zeros(4, np.float16), np.zeros(4, int)]
+)
+def test_numbers_of_any_numeric_kind_are_an_action(action: Any) -> None:
+    record = run_episode(_Gives(action), "heart", "steady", 0, env_kwargs={"max_steps": 5})
+    assert record.failure == "timeout" and record.steps == 5
