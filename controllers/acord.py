@@ -104,10 +104,21 @@ class AcordController(Controller):
     @staticmethod
     def _load(path: str | Path | None, name: str) -> tuple[DeterministicActor, int, PolicyHead]:
         actor = load_painting_policy(path, name)
-        k_slice = actor.manifest.get("behavior", {}).get("k_slice")
-        if k_slice is None or k_slice[1] - k_slice[0] != 2:
-            raise CheckpointError("the ACORD controller needs a policy with two behaviour k's")
-        base_dim = int(k_slice[0])
+        behavior = actor.manifest.get("behavior")
+        k_slice = behavior.get("k_slice") if isinstance(behavior, dict) else None
+        if not (
+            isinstance(k_slice, list)
+            and len(k_slice) == 2
+            and all(type(i) is int for i in k_slice)
+            and k_slice[0] >= 0
+            and k_slice[1] - k_slice[0] == 2
+            and k_slice[1] == actor.obs_dim
+        ):
+            raise CheckpointError(
+                "the ACORD controller needs a policy with two behaviour k's (its manifest's "
+                f"behavior.k_slice [obs_dim - 2, obs_dim]); got {k_slice!r}"
+            )
+        base_dim = k_slice[0]
         return actor, base_dim, painting_head(actor, base_dim)
 
     def _serve(self, controls_xy: bool) -> PolicyStep:

@@ -333,6 +333,11 @@ def describe_value(value: object) -> str:
 
 
 def tensor_section(tensors: Mapping[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    """The tensors under ``prefix`` (their names without it); a name that is not text is a
+    :class:`CheckpointError` (a file written by hand, not by this tool)."""
+    odd = [key for key in tensors if not isinstance(key, str)]
+    if odd:
+        raise CheckpointError(f"a weights file's tensors are named by text, not by {odd[0]!r}")
     return {key[len(prefix) :]: value for key, value in tensors.items() if key.startswith(prefix)}
 
 

@@ -20,6 +20,7 @@ Its parts, one job each (their names are importable from here too): what the net
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -143,6 +144,13 @@ class PolicyHead:
                     f"policy manifest's observation_entries {entries!r} do "
                     f"not fit an observation of {len(scale)} entries"
                 )
+        if not all(
+            type(v) in (int, float) and math.isfinite(v) and v > 0.0 for v in scale
+        ):  # each a factor the network's input is multiplied by
+            raise CheckpointError(
+                f"policy manifest's observation_scale must be positive finite numbers, got "
+                f"{[v if type(v) in (int, float) else type(v).__name__ for v in scale][:8]}"
+            )
         fields = head_fields(extra, dim)
         return cls(
             observation_scale=tuple(float(s) for s in scale),

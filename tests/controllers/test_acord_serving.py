@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -123,3 +124,26 @@ def test_a_reading_is_rounded_clipped_or_refused_as_before(
     controller.k = np.array([0.25, 0.75], np.float32)
     held = controller.act(obs, None)
     assert controller.act(obs, np.array([0.25, 0.75])).tobytes() == held.tobytes()
+
+
+@pytest.mark.parametrize("k_slice", ["x", [0, 2], [24], None, [24.0, 26.0]])
+def test_acord_refuses_a_policy_whose_k_slice_is_not_its_last_two_inputs(
+    tmp_path: Path, k_slice: object
+) -> None:
+    """The manifest's behavior.k_slice says where the sliders enter the network: anything
+    but its last two inputs is refused by name (a string was an IndexError)."""
+    import json
+    import shutil
+
+    from acord_bench.controllers.acord import AcordController
+    from acord_bench.errors import CheckpointError
+    from acord_bench.policies.serving import shipped_policy_path
+
+    shipped = Path(shipped_policy_path("acord")).with_suffix(".json")
+    for suffix in (".json", ".pt"):
+        shutil.copy(shipped.with_suffix(suffix), tmp_path / f"acord{suffix}")
+    manifest = json.loads((tmp_path / "acord.json").read_text(encoding="utf-8"))
+    manifest["behavior"]["k_slice"] = k_slice
+    (tmp_path / "acord.json").write_text(json.dumps(manifest), encoding="utf-8")
+    with pytest.raises(CheckpointError, match="two behaviour k's"):
+        AcordController._load(tmp_path / "acord.json", "acord")

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -265,3 +266,11 @@ def test_damaged_or_foreign_training_checkpoints_raise(tmp_path: Path) -> None:
     model_zip.write_bytes(model_zip.read_bytes()[:-10])
     with pytest.raises(CheckpointError, match="damaged"):
         load_training_checkpoint(_acord(), tmp_path)
+
+
+def test_a_weights_files_tensors_are_named_by_text() -> None:
+    from acord_bench.policies.actor import tensor_section
+
+    with pytest.raises(CheckpointError, match="named by text, not by 5"):
+        hand_made: dict[Any, torch.Tensor] = {5: torch.zeros(1), "actor.mu.bias": torch.zeros(1)}
+        tensor_section(hand_made, "actor.")

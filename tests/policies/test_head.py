@@ -388,3 +388,22 @@ def test_the_compiled_command_is_the_python_path_s_on_many_steps(
     monkeypatch.setattr(head_command, "_kernels", lambda: None)
     python = [np.array(command.values(a, obs), np.float32).tobytes() for a, obs in cases]
     assert compiled == python
+
+
+@pytest.mark.parametrize(
+    "scale", [["x"] * 24, [None] * 24, [float("nan")] * 24, [1e300] * 23 + [-1.0], [True] * 24]
+)
+def test_a_manifests_observation_scale_must_be_positive_finite_numbers(scale: list) -> None:
+    """A scale of text or nothing was a raw ValueError or TypeError; NaN loaded and made every
+    action NaN (each episode then a controller_error); a negative factor turns a feature."""
+    from acord_bench.errors import CheckpointError
+
+    manifest = {"extra": {"observation_scale": scale}, "architecture": {"actor": {"action_dim": 4}}}
+    with pytest.raises(CheckpointError, match="observation_scale must be positive finite"):
+        PolicyHead.from_manifest(manifest)
+
+
+def test_the_shipped_scale_is_a_manifests_scale() -> None:
+    scale = observation_scale().tolist()
+    manifest = {"extra": {"observation_scale": scale}, "architecture": {"actor": {"action_dim": 4}}}
+    assert PolicyHead.from_manifest(manifest).observation_scale == tuple(scale)
