@@ -202,19 +202,21 @@ def equal_line(ranking_: Ranking) -> str:
 def _markdown_table(table: SummaryTable, scenario: str, rows: Sequence[EpisodeRow]) -> list[str]:
     order = ranking(table, rows, scenario)
     shown = order.metrics
-    header = "| controller | episodes | Pareto layer | " + " | ".join(m.title for m in shown) + " |"
-    lines = [header, "|---|---|---|" + "---|" * len(shown)]
+    # cells joined, so that a table with no metric to show (every one equal for all) is
+    # still as many cells a row as its header
+    header = ["controller", "episodes", "Pareto layer", *(m.title for m in shown)]
+    lines = [_row_text(header), "|" + "---|" * len(header)]
     for c in order.order:
         entry = table[(c, scenario)]
-        cells = [entry.cells[m.name].fmt() for m in shown]
         extra = f" ({entry.errors} errors)" if entry.errors else ""
         name = md_text(c) if c not in order.references else f"*{md_text(c)}*"
-        lines.append(
-            f"| {name} | {entry.episodes}{extra} | {order.layer_text(c)} | "
-            + " | ".join(cells)
-            + " |"
-        )
+        cells = [entry.cells[m.name].fmt() for m in shown]
+        lines.append(_row_text([name, f"{entry.episodes}{extra}", order.layer_text(c), *cells]))
     return lines
+
+
+def _row_text(cells: Sequence[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
 
 
 def _equal_length_line(rows: Sequence[EpisodeRow]) -> str:

@@ -558,3 +558,17 @@ def test_every_painting_gets_its_own_picture_when_joined_names_coincide(tmp_path
     parsed_again = _Links()
     parsed_again.feed(again.read_text(encoding="utf-8"))
     assert sorted(s for s in parsed_again.srcs if "/paint_" in s) == sorted(paints)
+
+
+def test_a_leaderboard_of_controllers_equal_on_every_metric_is_a_well_formed_table() -> None:
+    """Two controllers that paint alike tie on every metric, so no metric column is shown:
+    the header, its rule and each row still have the same cells (it had an empty header
+    cell over a rule of three)."""
+    from acord_bench.reports.leaderboard import _markdown_table, summarise
+
+    alike = [r for r in _rows() if r.controller == "autonomous"]
+    alike += [replace(r, controller="twin", key=r.key.replace("autonomous", "twin")) for r in alike]
+    lines = _markdown_table(summarise(alike), "all", alike)
+    counts = {line.count("|") for line in lines}
+    assert len(counts) == 1 and len(lines) == 4, lines
+    assert lines[1] == "|---|---|---|"
