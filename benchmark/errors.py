@@ -29,7 +29,10 @@ class UnknownNameError(AcordBenchError, KeyError):
 
     def __init__(self, kind: str, name: str, known: Iterable[str]) -> None:
         self.kind, self.name, self.known = kind, name, sorted(known)
-        close = difflib.get_close_matches(name, self.known, n=3, cutoff=0.5)
+        # matched without case too: "HEART" is close to "heart"
+        lowered = [k.lower() for k in self.known]
+        near = difflib.get_close_matches(str(name).lower(), lowered, n=3, cutoff=0.5)
+        close = [k for k in self.known if k.lower() in near][:3]
         hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
         listing = ", ".join(self.known) if self.known else "(none)"
         super().__init__(f"unknown {kind} {name!r}.{hint} Known {_plural(kind)}: {listing}.")

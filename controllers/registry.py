@@ -7,8 +7,10 @@ also be named directly as ``module:Class``.
 
 from __future__ import annotations
 
+import difflib
 import importlib
 from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Any
 
 from acord_bench.controllers.base import Controller
@@ -43,9 +45,15 @@ def _import_target(target: str, shown_as: str) -> type[Controller]:
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
+        file_like = module_name.endswith(".py") or "/" in module_name or "\\" in module_name
+        hint = (
+            " name the module as Python imports it, not its file (its folder on "
+            f"PYTHONPATH, then {Path(module_name).stem}:{attr})"
+            if file_like
+            else " is the package that provides it installed?"
+        )
         raise PluginError(
-            f"controller {shown_as!r}: cannot import module {module_name!r} ({exc}); "
-            "is the package that provides it installed?"
+            f"controller {shown_as!r}: cannot import module {module_name!r} ({exc});{hint}"
         ) from exc
     except SystemExit as exc:  # would end acord-bench with its status and without a word
         raise PluginError(
@@ -59,12 +67,25 @@ def _import_target(target: str, shown_as: str) -> type[Controller]:
             "traceback)"
         ) from exc
     obj: Any = module
+    where, walked = f"module {module_name!r}", []
     for part in attr.split("."):
-        if not hasattr(obj, part):
+        try:  # a module's own __getattr__ may raise anything
+            found = hasattr(obj, part)
+            value = getattr(obj, part) if found else None
+        except Exception as exc:
+            raise PluginError(
+                f"controller {shown_as!r}: looking up {part!r} in {where} raised "
+                f"{type(exc).__name__}: {exc} (a bug in the plug-in)"
+            ) from exc
+        if not found:
+            names = [n for n in dir(obj) if not n.startswith("_")]
+            close = difflib.get_close_matches(part, names, n=3, cutoff=0.6)
+            hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
             raise AcordBenchError(
-                f"controller {shown_as!r}: module {module_name!r} has no attribute {attr!r}"
+                f"controller {shown_as!r}: {where} has no attribute {part!r}.{hint}"
             )
-        obj = getattr(obj, part)
+        walked.append(part)
+        obj, where = value, repr(f"{module_name}:{'.'.join(walked)}")
     if not (isinstance(obj, type) and issubclass(obj, Controller)):
         raise AcordBenchError(
             f"controller {shown_as!r}: {target} is not a subclass of "

@@ -116,3 +116,27 @@ def test_a_training_seed_past_what_the_generators_take_is_refused_by_name(
     err = capsys.readouterr().err
     assert "--seed" in err and "from 0 to 4294967295" in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "spec, says",
+    [
+        (
+            "exits_plugin:Exit",
+            "module 'exits_plugin' has no attribute 'Exit'. Did you mean 'Exits'",
+        ),
+        ("exits_plugin:Exits.nope", "'exits_plugin:Exits' has no attribute 'nope'."),
+        ("exits_plugin.py:Exits", "name the module as Python imports it, not its file"),
+        ("raising_getattr:X", "looking up 'X' in module 'raising_getattr' raised RuntimeError"),
+    ],
+)
+def test_a_plugin_spec_that_names_nothing_says_what_to_write(
+    tmp_path: Path, exits_plugin: str, spec: str, says: str, capsys
+) -> None:  # noqa: ANN001
+    raising = "def __getattr__(name):\n    raise RuntimeError('module getattr exploded')\n"
+    (tmp_path / "raising_getattr.py").write_text(raising, encoding="utf-8")
+    code = main(
+        ["episode", "--controller", spec, "--scenario", "house", "--out", str(tmp_path / "out")]
+    )
+    (line,) = _errors(capsys)
+    assert code == 2 and says in line, line

@@ -29,3 +29,7 @@ def test_an_unknown_name_lists_the_known_ones_in_the_plural(kind: str, plural: s
 def test_a_name_far_from_any_gets_no_guess_and_an_empty_registry_says_none() -> None:
     assert "Did you mean" not in str(UnknownNameError("scenario", "zzzz", ["heart"]))
     assert str(UnknownNameError("style", "x", [])).endswith("Known styles: (none).")
+
+
+def test_a_name_in_another_case_gets_the_name_it_means() -> None:
+    assert "Did you mean 'heart'?" in str(UnknownNameError("scenario", "HEART", ["heart", "house"]))
