@@ -241,6 +241,11 @@ def read_file(
     )
 
 
+#: The largest TOML file read (bytes): scenario, user and configuration files are a few kB;
+#: a shape at the most points a file may list (:data:`.shapes.MAX_POINTS`) is about 3 MB.
+MAX_TOML_BYTES = 16 * 1024 * 1024
+
+
 def read_toml_text(
     path: str | Path | Traversable, *, source: str | None = None, what: str = ""
 ) -> str:
@@ -248,16 +253,30 @@ def read_toml_text(
     that an editor put at the start (Windows Notepad saves "UTF-8" so) is not part of the
     text: TOML would read it as a stray character on line 1."""
     node = Path(path) if isinstance(path, str) else path
+    kind = f"{what} " if what else ""
     if not node.is_file():
-        kind = f"{what} " if what else ""
         if node.is_dir():
             raise ConfigFileError(
                 source or str(path),
                 None,
                 f"is a folder, not a {kind}file: give a .toml file's path",
             )
+        if isinstance(node, Path) and node.exists():  # a device, a pipe, a socket
+            raise ConfigFileError(
+                source or str(path),
+                None,
+                f"is not a regular file (a device or a pipe?), not a {kind}file: give a .toml "
+                "file's path",
+            )
         raise ConfigFileError(source or str(path), None, f"no such {kind}file")
     try:
+        if isinstance(node, Path) and node.stat().st_size > MAX_TOML_BYTES:
+            raise ConfigFileError(
+                source or str(path),
+                None,
+                f"is {node.stat().st_size:,} bytes, more than the {MAX_TOML_BYTES:,} a "
+                f"{kind}file may be",
+            )
         return node.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigFileError(source or str(path), None, f"cannot be read ({exc})") from exc

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar
 
 import numpy as np
-from pydantic import AfterValidator, model_validator
+from pydantic import AfterValidator, BeforeValidator, model_validator
 
 from acord_bench import tomlfile
 from acord_bench.errors import UnknownNameError
@@ -220,6 +220,20 @@ def _check_point(value: Any) -> list[float]:
     return [float(c) for c in value]
 
 
+#: The most points a shape's file may list: a digitised outline has a few thousand, and each
+#: point is validated and cut into the path (a million took 33 s and 3 GB).
+MAX_POINTS = 100_000
+
+
+def _not_too_many(value: Any) -> Any:
+    if isinstance(value, list) and len(value) > MAX_POINTS:
+        raise tomlfile.fail(
+            f"holds {len(value):,} points, more than the {MAX_POINTS:,} a shape may have; "
+            "thin the outline (points a few millimetres apart trace it as well)"
+        )
+    return value
+
+
 def _check_points(value: list[list[float]]) -> list[list[float]]:
     if len(value) < 2:
         raise tomlfile.fail("must be a list of at least two [u, v] pairs")
@@ -241,7 +255,7 @@ class ScenarioTable(tomlfile.FileModel):
 
 
 class ShapeTable(tomlfile.FileModel):
-    points_mm: Annotated[list[Point], AfterValidator(_check_points)]
+    points_mm: Annotated[list[Point], BeforeValidator(_not_too_many), AfterValidator(_check_points)]
     closed: bool
 
 

@@ -173,6 +173,34 @@ def test_invalid_toml_and_missing_file(tmp_path: Path):
         load_scenario(str(tmp_path / "missing.toml"))
 
 
+def test_a_path_that_is_no_regular_file_is_named_as_such(tmp_path: Path):
+    """A device or a pipe is not a missing file: it is there and is not a file (read from,
+    a pipe would wait for a writer)."""
+    import os
+
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    for path in (str(fifo), "/dev/null"):
+        with pytest.raises(ConfigFileError, match="is not a regular file"):
+            load_scenario(path)
+
+
+def test_a_file_too_large_or_a_shape_of_too_many_points_is_refused(tmp_path: Path):
+    """Checked before the points are read one by one: a million took 33 s and 3 GB."""
+    from acord_bench.scenarios.shapes import MAX_POINTS
+    from acord_bench.tomlfile import MAX_TOML_BYTES
+
+    many = tmp_path / "many.toml"
+    points = ", ".join(f"[{i % 100}.0, {i // 100 % 100}.0]" for i in range(MAX_POINTS + 1))
+    many.write_text(f'[scenario]\nname = "many"\n[shape]\nclosed = false\npoints_mm = [{points}]\n')
+    with pytest.raises(ConfigFileError, match=r"'shape.points_mm'.*more than the 100,000"):
+        load_scenario(str(many))
+    big = tmp_path / "big.toml"
+    big.write_text(GOOD + "#" * MAX_TOML_BYTES, encoding="utf-8")
+    with pytest.raises(ConfigFileError, match="bytes, more than the"):
+        load_scenario(str(big))
+
+
 def test_shape_too_big_for_paper(tmp_path: Path):
     f = tmp_path / "big.toml"
     f.write_text(GOOD.replace("scale = 1.5", "scale = 5"), encoding="utf-8")
