@@ -5,8 +5,9 @@ Markdown, CSV and plots.
 - :func:`safe_stem`: any name (a scenario's, a user's, a protocol's, a controller's
   ``module:Class``) as a file-name component that cannot leave its folder: ASCII letters,
   digits, ``.``, ``_`` and ``-`` only, never ``.`` or ``..`` or hidden, at most 80
-  characters; a name that had to change gets a short hash of itself, so two names never
-  share a file.
+  characters; a name that had to change, has upper-case letters or is a Windows device
+  name gets a short hash of itself, so two names never share a file (on a file system
+  that ignores case too).
 - :func:`inside`: ``root / relative`` after checking that it stays under ``root``.
 - :func:`claim_folder`: an output folder this tool may write into: one it made (it holds the
   marker file :data:`MARKER`), an empty one, or a new one. A folder with someone else's
@@ -39,6 +40,11 @@ from acord_bench.errors import BadArgumentError
 MARKER = ".acord-bench"
 _STEM_MAX = 80
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.-]+")
+#: Windows' device names, which no file there may be called, with any extension.
+_RESERVED = frozenset(
+    ["CON", "PRN", "AUX", "NUL", *(f"COM{i}" for i in range(1, 10))]
+    + [f"LPT{i}" for i in range(1, 10)]
+)
 
 
 def safe_stem(name: str) -> str:
@@ -46,7 +52,11 @@ def safe_stem(name: str) -> str:
     the same stem, and two different names never do."""
     text = str(name)
     stem = _UNSAFE.sub("-", text).strip("-.")[:_STEM_MAX] or "x"
-    if stem != text:
+    if stem.split(".")[0].upper() in _RESERVED:  # "con", "NUL.csv": a device on Windows
+        stem = f"_{stem}"
+    # On a file system that ignores case (macOS's and Windows' by default) "X_Y" and "x_y"
+    # are one file: a name with upper-case letters gets the hash too.
+    if stem != text or stem != stem.lower():
         stem = f"{stem}-{hashlib.sha256(text.encode('utf-8', 'surrogatepass')).hexdigest()[:10]}"
     return stem
 

@@ -54,6 +54,19 @@ def test_two_names_never_share_a_file(a: str, b: str) -> None:
         assert safe_stem(a) != safe_stem(b)
 
 
+@given(st.text(max_size=40), st.text(max_size=40))
+def test_two_names_never_share_a_file_where_case_is_ignored(a: str, b: str) -> None:
+    """macOS's and Windows' file systems ignore case by default: "X_Y" and "x_y" must be two
+    files there too."""
+    if a != b:
+        assert safe_stem(a).lower() != safe_stem(b).lower()
+
+
+@pytest.mark.parametrize("name", ["con", "NUL", "aux.csv", "Com1", "lpt9.png"])
+def test_a_windows_device_name_is_not_a_file_name(name: str) -> None:
+    assert safe_stem(name).split(".")[0].upper() not in {"CON", "NUL", "AUX", "COM1", "LPT9"}
+
+
 @pytest.mark.parametrize("relative", ["../x", "/etc/passwd", "a/../../b"])
 def test_inside_refuses_a_way_out(tmp_path: Path, relative: str) -> None:
     with pytest.raises(BadArgumentError, match="outside"):
