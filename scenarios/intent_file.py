@@ -246,6 +246,12 @@ class IntentTable(_AxesMixin):
                     "differ in pitch (use a steps intent)",
                     "wide",
                 )
+            if not wide.press > narrow.press:  # swapped, or one style: no wide and narrow
+                raise tomlfile.fail(
+                    f"must press more than narrow ({narrow.name!r}, {1000 * narrow.press:g} mm): "
+                    f"{wide.name!r} presses {1000 * wide.press:g} mm",
+                    "wide",
+                )
         return self
 
     def _check_points(self, key: str) -> None:

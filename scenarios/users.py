@@ -110,7 +110,10 @@ class UserFile(tomlfile.FileModel):
                     f"give the {what} either as user.{what} or as a [{what}] table", what
                 )
             if inline is None and named is None:
-                raise tomlfile.fail(f"missing (a {what} name or a [{what}] table)", "user", what)
+                article = "an" if what[0] in "aeiou" else "a"
+                raise tomlfile.fail(
+                    f"missing ({article} {what} name or a [{what}] table)", "user", what
+                )
         return self
 
 

@@ -143,6 +143,19 @@ def test_user_file_with_intent_file_beside_it(tmp_path: Path):
             "pitch",
         ),
         (
+            '[user]\npersona = "careful"\n[intent]\nkind = "wide-narrow"\n'
+            'narrow = "heavy-upright"\nwide = "light-upright"\nperiod = 0.4\n',
+            "intent.wide",
+            "must press more than narrow",
+        ),
+        (
+            '[user]\npersona = "careful"\n[intent]\nkind = "wide-narrow"\n'
+            'narrow = "light-upright"\nwide = "light-upright"\nperiod = 0.4\n',
+            "intent.wide",
+            "must press more than narrow",
+        ),
+        ('[user]\npersona = "careful"\n', "user.intent", "missing (an intent name"),
+        (
             '[user]\npersona = "careful"\n[intent]\nkind = "between"\n'
             "press_mm = 30\npitch_deg = 5\n",
             "intent.press_mm",
@@ -275,10 +288,10 @@ def test_a_kept_user_is_read_anew_when_the_intent_file_it_names_changes(tmp_path
     assert first.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("heavy-tilted").press)
     assert user_spec(user) is first
     swell.write_text(
-        SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'), encoding="utf-8"
+        SWELL.replace('wide = "heavy-tilted"', 'wide = "medium-tilted"'), encoding="utf-8"
     )
     changed = user_spec(user)
-    assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("light-tilted").press)
+    assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("medium-tilted").press)
     swell.unlink()
     with pytest.raises(ConfigFileError, match="no such intent file") as info:
         user_spec(user)
@@ -350,10 +363,10 @@ def test_a_kept_user_is_checked_by_stamp_when_its_files_were_left_alone(
     # file written just now is compared by its text
     monkeypatch.setattr(file_checks, "SETTLED_NS", 3_600_000_000_000)
     swell.write_text(
-        SWELL.replace('wide = "heavy-tilted"', 'wide = "light-tilted"'), encoding="utf-8"
+        SWELL.replace('wide = "heavy-tilted"', 'wide = "medium-tilted"'), encoding="utf-8"
     )
     changed = user_spec(user)
-    assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("light-tilted").press)
+    assert changed.intent.at(0.0, 0.3)[0] == pytest.approx(STYLES.get("medium-tilted").press)
     read.clear()
     user_spec(user)
     assert str(swell) in read  # just written: compared by its text until it is reloaded
