@@ -67,9 +67,14 @@ class StoreError(AcordBenchError):
 
 
 class SweepInterrupted(AcordBenchError):
-    """Ctrl-C or SIGTERM during a sweep: what finished is kept; the next run resumes."""
+    """Ctrl-C or SIGTERM during a sweep: what finished is kept; the next run resumes. Its
+    exit status is the shell's for the signal: 130 for Ctrl-C (SIGINT), 143 for SIGTERM."""
 
     exit_code = 130
+
+    def __init__(self, message: str, *, signal_number: int = 2) -> None:
+        super().__init__(message)
+        self.exit_code = 128 + signal_number
 
 
 class WorkerStartError(AcordBenchError):

@@ -180,6 +180,12 @@ def run_phases(
     from acord_bench.policies.checkpoint_files import checkpoint_steps
 
     done = checkpoint_steps(run_dir) if resume else 0
+    if plans and done > plans[-1].to_step:  # the policy written would not be of these steps
+        raise CheckpointError(
+            f"--resume: the checkpoint in {run_dir} has trained {done:,} steps, more than the "
+            f"{plans[-1].to_step:,} asked for; ask for {done:,} or more (--steps), or train "
+            "a new run in another --out"
+        )
     todo = [plan for plan in plans if plan.to_step > done] or list(plans[-1:])
     if not todo:
         raise CheckpointError("the configuration has no phase to train (no steps)")

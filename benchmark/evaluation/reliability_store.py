@@ -167,9 +167,9 @@ def store_probes() -> list[Probe]:
             "SIGTERM during a sweep",
             s,
             RightResult(
-                "exit 130, one line: interrupted, what finished is kept; no process left",
+                "exit 143, one line: interrupted, what finished is kept; no process left",
                 all_of(one_line_error("interrupted (SIGTERM)", "kept in"), no_leftovers),
-                code=130,
+                code=143,
             ),
             code=_SIGNAL.format(signal="SIGTERM"),
             timeout_s=300,

@@ -210,10 +210,12 @@ def run_sweep(
         else:
             raise AcordBenchError(f"unknown backend {backend!r}; use 'local' or 'ray'")
     except KeyboardInterrupt as exc:
-        what = "SIGTERM" if str(exc) == "SIGTERM" else "Ctrl-C"
+        term = str(exc) == "SIGTERM"
+        what = "SIGTERM" if term else "Ctrl-C"
         raise SweepInterrupted(
             f"interrupted ({what}): the {counts['ran']} episode(s) finished in this run are "
-            f"kept in {store.path}; run the same command again to resume"
+            f"kept in {store.path}; run the same command again to resume",
+            signal_number=signal.SIGTERM if term else signal.SIGINT,
         ) from None
     finally:
         store.release()

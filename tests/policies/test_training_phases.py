@@ -110,3 +110,33 @@ def test_a_damaged_phases_file_is_named(tmp_path: Path) -> None:
     (tmp_path / PHASES_FILE).write_text("{not json", encoding="utf-8")
     with pytest.raises(CheckpointError, match=PHASES_FILE):
         start_phase(tmp_path, 10, command="x", training_options=PLAIN)
+
+
+def test_a_resume_asking_for_fewer_steps_than_were_trained_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A checkpoint of 3 steps resumed with --steps 2 wrote a policy whose manifest said 3
+    steps under a command that asked for 2; the same number again re-writes the policy."""
+    from types import SimpleNamespace
+
+    from acord_bench.policies import checkpoint_files
+    from acord_bench.policies.training_phases import run_phases
+
+    monkeypatch.setattr(checkpoint_files, "checkpoint_steps", lambda run_dir: 3)
+    trained: list[int] = []
+
+    def train(plan: SimpleNamespace, **_: object) -> int:
+        trained.append(plan.to_step)
+        return plan.to_step
+
+    with pytest.raises(CheckpointError, match=r"has trained 3 steps, more than the 2 asked"):
+        run_phases(
+            [SimpleNamespace(from_step=0, to_step=2)], train, tmp_path, resume=True, fine_tune=False
+        )
+    assert trained == []
+    assert (
+        run_phases(
+            [SimpleNamespace(from_step=0, to_step=3)], train, tmp_path, resume=True, fine_tune=False
+        )
+        == 3
+    )

@@ -99,7 +99,8 @@ _INTERRUPTED = textwrap.dedent("""
             run_sweep(jobs, store, workers=2, progress=False,
                       on_row=lambda row: print("row", flush=True))
         except SweepInterrupted as exc:
-            print("interrupted", len(multiprocessing.active_children()), exc, flush=True)
+            children = len(multiprocessing.active_children())
+            print("interrupted", children, exc.exit_code, exc, flush=True)
 """)
 
 
@@ -125,6 +126,7 @@ def test_an_interrupted_sweep_keeps_its_rows_and_stops_its_workers(
     (said,) = [line for line in rest if line.startswith("interrupted")]
     assert proc.returncode == 0
     assert said.startswith("interrupted 0 ")  # no worker left running
+    assert said.split()[2] == str(128 + how)  # the shell's status: 130 Ctrl-C, 143 SIGTERM
     assert "finished in this run are kept" in said
     written = rows + sum(line.startswith("row") for line in rest)
     with ResultsStore(db) as store:
