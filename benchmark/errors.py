@@ -76,6 +76,16 @@ class SweepInterrupted(AcordBenchError):
         super().__init__(message)
         self.exit_code = 128 + signal_number
 
+    @classmethod
+    def of(cls, term: bool, ran: int, store: str | Path) -> SweepInterrupted:
+        """A sweep stopped by SIGTERM (``term``) or Ctrl-C after ``ran`` episodes, kept in
+        ``store``."""
+        return cls(
+            f"interrupted ({'SIGTERM' if term else 'Ctrl-C'}): the {ran} episode(s) finished "
+            f"in this run are kept in {store}; run the same command again to resume",
+            signal_number=15 if term else 2,  # SIGTERM, SIGINT
+        )
+
 
 class WorkerStartError(AcordBenchError):
     """A sweep's worker process that ended before its loop began: no episode ran in it, so

@@ -23,7 +23,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from acord_bench.errors import CheckpointError
-from acord_bench.policies.manifest import _box_from_json, policy_paths, read_manifest
+from acord_bench.policies.manifest import _box_from_json, layer_sizes, policy_paths, read_manifest
 
 if TYPE_CHECKING:
     from acord_bench.policies.actor_kernels import CompiledPass
@@ -475,29 +475,6 @@ def _remember(cache: dict[Any, Any], key: Any, value: Any) -> None:
     cache[key] = value
 
 
-#: The most parameters a manifest's actor may have (a shipped one has about 74,000): its
-#: numbers are read before its tensors, and a data file does not choose what is allocated.
-MAX_ACTOR_PARAMETERS = 10_000_000
-
-
-def _layer_sizes(path: str | Path, spec: dict[str, Any]) -> list[int]:
-    """The actor's layer widths (observation, hidden..., action) from its manifest entry:
-    whole numbers from 1, the network no larger than :data:`MAX_ACTOR_PARAMETERS`."""
-    sizes = [spec["obs_dim"], *spec["hidden_sizes"], spec["action_dim"]]
-    if not all(type(n) is int and n >= 1 for n in sizes):
-        raise CheckpointError(
-            f"{path}: manifest architecture's obs_dim, hidden_sizes and action_dim must be "
-            f"whole numbers from 1, got {sizes!r}"
-        )
-    count = sum((a + 1) * b for a, b in zip(sizes, sizes[1:], strict=False))
-    if count > MAX_ACTOR_PARAMETERS:
-        raise CheckpointError(
-            f"{path}: manifest architecture {sizes} has {count:,} parameters, more than the "
-            f"{MAX_ACTOR_PARAMETERS:,} a policy here may have; it is not a policy of this tool"
-        )
-    return sizes
-
-
 def _build_actor(
     path: str | Path, manifest: dict[str, Any], weights_path: Path
 ) -> DeterministicActor:
@@ -505,7 +482,7 @@ def _build_actor(
         spec = manifest["architecture"]["actor"]
         action_space = _box_from_json(manifest["action_space"])
         observation_space = _box_from_json(manifest["observation_space"])
-        sizes = _layer_sizes(path, spec)
+        sizes = layer_sizes(path, spec)
         low, high = action_space.low, action_space.high
         actor = DeterministicActor(sizes[0], sizes[-1], sizes[1:-1], spec["activation"], low, high)
     except (KeyError, TypeError, ValueError) as error:

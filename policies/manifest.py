@@ -93,3 +93,26 @@ def read_manifest(path: str | Path, kind: str = POLICY_KIND) -> tuple[dict[str, 
             "refusing to load it"
         )
     return manifest, weights_path
+
+
+#: The most parameters a manifest's actor may have (a shipped one has about 74,000): its
+#: numbers are read before its tensors, and a data file does not choose what is allocated.
+MAX_ACTOR_PARAMETERS = 10_000_000
+
+
+def layer_sizes(path: str | Path, spec: dict[str, Any]) -> list[int]:
+    """The actor's layer widths (observation, hidden..., action) from its manifest entry:
+    whole numbers from 1, the network no larger than :data:`MAX_ACTOR_PARAMETERS`."""
+    sizes = [spec["obs_dim"], *spec["hidden_sizes"], spec["action_dim"]]
+    if not all(type(n) is int and n >= 1 for n in sizes):
+        raise CheckpointError(
+            f"{path}: manifest architecture's obs_dim, hidden_sizes and action_dim must be "
+            f"whole numbers from 1, got {sizes!r}"
+        )
+    count = sum((a + 1) * b for a, b in zip(sizes, sizes[1:], strict=False))
+    if count > MAX_ACTOR_PARAMETERS:
+        raise CheckpointError(
+            f"{path}: manifest architecture {sizes} has {count:,} parameters, more than the "
+            f"{MAX_ACTOR_PARAMETERS:,} a policy here may have; it is not a policy of this tool"
+        )
+    return sizes

@@ -76,6 +76,29 @@ def data_files() -> list[Probe]:
         ),
         err(
             s,
+            "scenario: 150,000 points",
+            sc,
+            "field 'shape.points_mm': holds 150,000 points, more than the 100,000",
+            setup=write(
+                {
+                    "s.toml": LINE.replace(
+                        "[[-30, 0], [30, 0]]",
+                        "["
+                        + ", ".join(f"[{i % 60 - 30}, {i // 60 % 60 - 30}]" for i in range(150_000))
+                        + "]",
+                    )
+                }
+            ),
+        ),
+        err(
+            s,
+            "scenario: a 20 MB file",
+            sc,
+            "bytes, more than the 16,777,216",
+            setup=write({"s.toml": LINE + "#" * 20_000_000 + "\n"}),
+        ),
+        err(
+            s,
             "scenario: negative scale",
             sc,
             "field 'placement.scale'",

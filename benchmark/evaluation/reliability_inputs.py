@@ -286,6 +286,32 @@ def names() -> list[Probe]:
         err(s, "user file missing", episode_of("house", "$S/nosuch.toml"), "nosuch.toml"),
         err(
             s,
+            "scenario that is a device (/dev/null)",
+            episode_of("/dev/null"),
+            "/dev/null: is not a regular file",
+        ),
+        err(
+            s,
+            "scenario name in capitals",
+            argv("trace --scenario HEART --out $S/out"),
+            "Did you mean 'heart'",
+        ),
+        err(
+            s,
+            "plug-in class misspelt",
+            argv("episode --controller relplug:Raise --out $S/out"),
+            "has no attribute 'Raise'. Did you mean 'Raises'",
+            setup=plugins,
+        ),
+        err(
+            s,
+            "plug-in given as a file path",
+            argv("episode --controller $S/plugins/relplug.py:Raises --out $S/out"),
+            "name the module as Python imports it, not its file",
+            setup=plugins,
+        ),
+        err(
+            s,
             "plug-in module not installed",
             argv("episode --controller nosuchmod:X --out $S/out"),
             "is the package that provides it installed",

@@ -212,6 +212,57 @@ def plugin_probes() -> list[Probe]:
         ),
         ok(
             s,
+            "returns text",
+            sweep("relplug:TextAct", "tracer"),
+            "exit 0; its row says the action is not numeric (text is not read as numbers)",
+            sweep_rows(
+                {"relplug:TextAct": ("ok", "not numeric (it holds <U1"), "tracer": ("ok", "")}
+            ),
+            setup=plugins,
+        ),
+        ok(
+            s,
+            "returns an object whose conversion raises",
+            sweep("relplug:UnreadableAct", "tracer"),
+            "exit 0; its row (a result, not a harness error) says why",
+            sweep_rows(
+                {"relplug:UnreadableAct": ("ok", "array conversion exploded"), "tracer": ("ok", "")}
+            ),
+            setup=plugins,
+        ),
+        ok(
+            s,
+            "input_kind is no input kind",
+            sweep("relplug:BadKind", "tracer"),
+            "exit 0; its row names the input kinds",
+            sweep_rows(
+                {
+                    "relplug:BadKind": ("ok", "input_kind 'telepathy' is not one of"),
+                    "tracer": ("ok", ""),
+                }
+            ),
+            setup=plugins,
+        ),
+        ok(
+            s,
+            "menu() raises",
+            sweep("relplug:MenuRaises", "tracer"),
+            "exit 0; its row says menu raised",
+            sweep_rows(
+                {"relplug:MenuRaises": ("ok", "menu raised RuntimeError"), "tracer": ("ok", "")}
+            ),
+            setup=plugins,
+        ),
+        ok(
+            s,
+            "diagnostics() raise (episode)",
+            argv("episode --controller relplug:DiagRaises --scenario house --out $S/out"),
+            "exit 0; the episode failed saying why",
+            stdout_says("diagnostics raised RuntimeError: diag broke"),
+            setup=plugins,
+        ),
+        ok(
+            s,
             "spawns a child process",
             sweep("relplug:Spawns", "tracer"),
             "exit 0; the child it left is gone with its worker",

@@ -148,6 +148,41 @@ class BadPrint(TracerController):
         raise RuntimeError("no weights here")
 
 
+class TextAct(TracerController):
+    name = "text_act"
+    def act(self, obs, user_input):
+        return ["1", "0", "0", "0"]
+
+
+class Unreadable:
+    def __array__(self, dtype=None, copy=None):
+        raise RuntimeError("array conversion exploded")
+
+
+class UnreadableAct(TracerController):
+    name = "unreadable_act"
+    def act(self, obs, user_input):
+        return Unreadable()
+
+
+class BadKind(TracerController):
+    name = "bad_kind"
+    input_kind = "telepathy"
+
+
+class MenuRaises(TracerController):
+    name = "menu_raises"
+    input_kind = "menu"
+    def menu(self):
+        raise RuntimeError("menu broke")
+
+
+class DiagRaises(TracerController):
+    name = "diag_raises"
+    def diagnostics(self):
+        raise RuntimeError("diag broke")
+
+
 class NotAController:
     pass
 '''

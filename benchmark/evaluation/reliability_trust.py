@@ -113,6 +113,32 @@ def _truncate_manifest(manifest: Path, weights: Path) -> None:
     manifest.write_text(manifest.read_text(encoding="utf-8")[:40], encoding="utf-8")
 
 
+def _manifest_edit(edit: Callable[[dict[str, Any]], None]) -> Callable[[Path, Path], None]:
+    """A manifest edit of a shipped copy (its weights untouched: their sha256 still holds)."""
+
+    def apply(manifest: Path, weights: Path) -> None:
+        data = json.loads(manifest.read_text(encoding="utf-8"))
+        edit(data)
+        manifest.write_text(json.dumps(data), encoding="utf-8")
+
+    return apply
+
+
+def _nested_manifest(manifest: Path, weights: Path) -> None:
+    manifest.write_text("[" * 100_000 + "]" * 100_000, encoding="utf-8")
+
+
+def _zeroed_weights(manifest: Path, weights: Path) -> None:
+    """1 KiB of zeros (torch reads it as its legacy tar format, only unsafely), the
+    manifest's sha256 made to match."""
+    import hashlib
+
+    weights.write_bytes(bytes(1024))
+    data = json.loads(manifest.read_text(encoding="utf-8"))
+    data["weights"]["sha256"] = hashlib.sha256(weights.read_bytes()).hexdigest()
+    manifest.write_text(json.dumps(data), encoding="utf-8")
+
+
 def policy_probes() -> list[Probe]:
     s = POLICIES
     load = (
@@ -193,6 +219,55 @@ def policy_probes() -> list[Probe]:
             writes=(),
         ),
         api_err(s, "policy manifest missing", load, "acord-paper.json", writes=()),
+        *(
+            api_err(s, name, load, says, setup=_shipped_copy(edit), writes=())
+            for name, edit, says in (
+                (
+                    "policy manifest whose weights.file is a path",
+                    _manifest_edit(_set("weights", "file", value="/etc/passwd")),
+                    "weights.file must be the name of a file next to the manifest",
+                ),
+                (
+                    "policy manifest nested past the recursion limit",
+                    _nested_manifest,
+                    "is unreadable",
+                ),
+                (
+                    "policy manifest with a layer of 10^7 units",
+                    _manifest_edit(
+                        _set("architecture", "actor", "hidden_sizes", value=[10**7, 10**7])
+                    ),
+                    "parameters, more than the",
+                ),
+                (
+                    "policy manifest with a negative layer",
+                    _manifest_edit(_set("architecture", "actor", "hidden_sizes", value=[-1, 256])),
+                    "whole numbers from 1",
+                ),
+                (
+                    "policy manifest whose observation_scale is NaN",
+                    _manifest_edit(_set("extra", "observation_scale", value=[float("nan")] * 24)),
+                    "observation_scale must be positive finite",
+                ),
+                (
+                    "policy manifest whose k_slice is text",
+                    _manifest_edit(_set("behavior", "k_slice", value="x")),
+                    "two behaviour k's",
+                ),
+                (
+                    "policy weights torch reads only unsafely",
+                    _zeroed_weights,
+                    "damaged, or holds objects",
+                ),
+            )
+        ),
+        err(
+            s,
+            "train --seed past what the generators take",
+            argv("train acord --steps 20 --seed 4294967296 --no-progress --out $S/out"),
+            "from 0 to 4294967295",
+            writes=(),
+        ),
     ]
 
 

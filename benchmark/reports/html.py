@@ -27,7 +27,6 @@ from acord_bench.reports.html_pictures import (
     HEAT_PX,
     THUMB_PX,
     BoolRaster,
-    PictureNames,
     _box,
     _fit,
     _heat_image,
@@ -36,6 +35,7 @@ from acord_bench.reports.html_pictures import (
     _recorded_alignment,
     _save,
     _scale_image,
+    _slug,
     _Template,
     _Templates,
     _union,
@@ -52,6 +52,23 @@ __all__ = ["aligned_density", "write_report"]
 #: A condition's heatmap layers at most this many paintings (the lowest seeds), so a report
 #: of a research-scale store stays quick; the page says when it sampled.
 HEAT_MAX_PAINTINGS = 200
+
+
+class PictureNames:
+    """One report's picture paths, each its own: ``img/<kind>_<slug>.png``, and where another
+    set of names took that path already (``_`` joins them, and names may hold ``_``: user
+    ``a_b`` on scenario ``s`` and user ``b`` on scenario ``s_a``), ``-2``, ``-3``, ... after it,
+    in the order the report asks (its rows' sorted order: the same names every time)."""
+
+    def __init__(self) -> None:
+        self._taken: dict[str, tuple[str, ...]] = {}
+
+    def path(self, kind: str, *parts: str) -> str:
+        base = f"img/{kind}_{_slug(*parts)}"
+        rel, n = f"{base}.png", 2
+        while self._taken.setdefault(rel, (kind, *parts)) != (kind, *parts):
+            rel, n = f"{base}-{n}.png", n + 1
+        return rel
 
 
 def write_report(

@@ -239,23 +239,6 @@ def _slug(*parts: str) -> str:
     return safe_stem("_".join(parts))
 
 
-class PictureNames:
-    """One report's picture paths, each its own: ``img/<kind>_<slug>.png``, and where another
-    set of names took that path already (``_`` joins them, and names may hold ``_``: user
-    ``a_b`` on scenario ``s`` and user ``b`` on scenario ``s_a``), ``-2``, ``-3``, ... after it,
-    in the order the report asks (its rows' sorted order: the same names every time)."""
-
-    def __init__(self) -> None:
-        self._taken: dict[str, tuple[str, ...]] = {}
-
-    def path(self, kind: str, *parts: str) -> str:
-        base = f"img/{kind}_{_slug(*parts)}"
-        rel, n = f"{base}.png", 2
-        while self._taken.setdefault(rel, (kind, *parts)) != (kind, *parts):
-            rel, n = f"{base}-{n}.png", n + 1
-        return rel
-
-
 def _figure(width: float, height: float, dpi: int = PLOT_DPI):  # noqa: ANN202 - matplotlib
     # Agg directly, not pyplot: no global backend or figure state.
     from matplotlib.backends.backend_agg import FigureCanvasAgg

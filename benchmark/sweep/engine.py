@@ -209,14 +209,8 @@ def run_sweep(
             _run_local(todo, record, pool_size, episode_timeout, versions)
         else:
             raise AcordBenchError(f"unknown backend {backend!r}; use 'local' or 'ray'")
-    except KeyboardInterrupt as exc:
-        term = str(exc) == "SIGTERM"
-        what = "SIGTERM" if term else "Ctrl-C"
-        raise SweepInterrupted(
-            f"interrupted ({what}): the {counts['ran']} episode(s) finished in this run are "
-            f"kept in {store.path}; run the same command again to resume",
-            signal_number=signal.SIGTERM if term else signal.SIGINT,
-        ) from None
+    except KeyboardInterrupt as exc:  # Ctrl-C, or on_term's SIGTERM
+        raise SweepInterrupted.of(str(exc) == "SIGTERM", counts["ran"], store.path) from None
     finally:
         store.release()
         if in_main:

@@ -1,0 +1,101 @@
+"""What a controller hands :func:`~acord_bench.rollout.rollout`, checked: its action, its
+menu's pick, its diagnostics, and a trace column of them. A plug-in that gets any of these
+wrong (an action of text or NaN, a menu that raises, diagnostics that are no mapping) ends
+its episode as a ``controller_error`` with the reason, never the sweep."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+import numpy as np
+
+from acord_bench.controllers.base import Controller
+
+#: Prefix of the failure of an episode whose controller misbehaved.
+CONTROLLER_ERROR = "controller_error"
+_F32 = np.dtype(np.float32)
+_isfinite = math.isfinite
+
+
+class Chooser(Protocol):
+    """What picks from a menu controller's options (the rollout's user)."""
+
+    def choose(self, options: list[Any]) -> int: ...
+
+
+def _check_action(action: Any, as_is: bool = False) -> tuple[np.ndarray | None, str | None]:
+    if type(action) is np.ndarray and action.dtype is _F32 and action.shape == (4,):
+        # a built-in controller's action: checked on its entries as floats, and its float64
+        # copy (each entry exact) what the env is given and the trace records; or, ``as_is``
+        # (no trace of actions; a painting env, which takes the same floats of it at once), itself
+        a, b, c, d = action.tolist()
+        if _isfinite(a) and _isfinite(b) and _isfinite(c) and _isfinite(d):
+            return (action if as_is else action.astype(float)), None
+    if isinstance(action, np.ma.MaskedArray) and np.ma.is_masked(action):
+        return None, f"{CONTROLLER_ERROR}: action has masked entries ({action.tolist()})"
+    try:
+        given = np.asarray(action)
+        # numbers, as the plug-in gave them: not text read as numbers ("1"), truth values
+        # or complex numbers whose imaginary part would be dropped (objects: read below)
+        if given.dtype.kind not in "fiuO":
+            return (
+                None,
+                f"{CONTROLLER_ERROR}: action is not numeric (it holds {given.dtype} values)",
+            )
+        # a copy even of a float64 array: the trace keeps it, and a controller may write
+        # its next action into the array it returned
+        arr = np.array(given, dtype=float)
+    except Exception as exc:  # whatever the plug-in's object raises when read as numbers
+        return None, (
+            f"{CONTROLLER_ERROR}: action is not numeric ({type(action).__name__}: "
+            f"{type(exc).__name__}: {exc})"
+        )
+    if arr.shape != (4,):
+        return None, f"{CONTROLLER_ERROR}: action has shape {arr.shape}, expected (4,)"
+    if not all(map(math.isfinite, arr.tolist())):
+        return None, f"{CONTROLLER_ERROR}: action is not finite ({arr.tolist()})"
+    return arr, None
+
+
+def _menu_choice(controller: Controller, user: Chooser) -> tuple[int | None, str | None]:
+    """The user's pick from a menu controller's options, or why there is none: a plug-in's
+    ``menu()`` that raises, or offers what no one can choose from (no options, options that
+    are not styles), ends its episode as a ``controller_error``, not the sweep."""
+    try:
+        options = controller.menu()
+    except Exception as exc:
+        return None, f"{CONTROLLER_ERROR}: menu raised {type(exc).__name__}: {exc}"
+    try:
+        return user.choose(options), None
+    except Exception as exc:
+        return None, (
+            f"{CONTROLLER_ERROR}: its menu cannot be chosen from ({type(exc).__name__}: {exc})"
+        )
+
+
+def _diagnostics(controller: Controller) -> tuple[Mapping[str, Any], str | None]:
+    """The controller's diagnostics this step, or why its episode ends: a plug-in's
+    ``diagnostics()`` that raises or gives no mapping of names to values."""
+    try:
+        mine = controller.diagnostics()
+    except Exception as exc:
+        return {}, f"{CONTROLLER_ERROR}: diagnostics raised {type(exc).__name__}: {exc}"
+    if not isinstance(mine, Mapping):
+        return {}, (
+            f"{CONTROLLER_ERROR}: diagnostics returned {type(mine).__name__}, not a mapping "
+            "of names to values"
+        )
+    return mine, None
+
+
+def _column(values: list[Any]) -> np.ndarray:
+    """A trace column as an array: its values' own, or, where they do not make one (a
+    plug-in's diagnostic of a different length each step), an array of them as objects."""
+    try:
+        return np.asarray(values)
+    except ValueError:
+        column = np.empty(len(values), dtype=object)
+        column[:] = values
+        return column
