@@ -46,7 +46,10 @@ class ProtocolTable(tomlfile.FileModel):
     name: tomlfile.Name
     description: str = ""
     xy: Literal["reference", "controller"]
-    reference_speed_mm_s: tomlfile.Positive = 40.0
+    # at most the action scale's speed (ActionScale.speed, 80 mm/s), which the reference
+    # path is driven with; at least 1 mm/s, where a shape takes minutes (at 1e-6 the path
+    # was 7.5 billion points before any check)
+    reference_speed_mm_s: Annotated[float, tomlfile.Between(1.0, 80.0)] = 40.0
     settle_s: Annotated[float, tomlfile.Between(0.0, 10.0)] = 1.0
     arm: Literal["kinematic", "dynamic"] = "kinematic"
     dynamics: DynamicsTable | None = None

@@ -91,6 +91,26 @@ def _recorded_protocol(rec: Recording, load_protocol: ProtocolLoader) -> dict[st
         return None
 
 
+def _differences(recorded: Mapping[str, Any], now: Mapping[str, Any], shown: int = 3) -> str:
+    """What differs between two protocol definitions, as ``key: recorded -> now`` (the first
+    ``shown``; nested tables by dotted key)."""
+
+    def flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            if isinstance(v, Mapping):
+                out.update(flat(v, f"{prefix}{k}."))
+            else:
+                out[f"{prefix}{k}"] = v
+        return out
+
+    a, b = flat(recorded), flat(now)
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    parts = [f"{k}: {a.get(k)!r} recorded, {b.get(k)!r} now" for k in keys[:shown]]
+    more = f", and {len(keys) - shown} more" if len(keys) > shown else ""
+    return "; ".join(parts) + more if parts else "the same fields, other values"
+
+
 def _names(text: str) -> set[str]:
     return {text, Path(text).stem}
 
@@ -114,6 +134,14 @@ def replay_problem(
         else bool(_names(rec.scenario) & {sc.name, Path(str(sc.source).split(" ")[0]).stem})
     )
     if not same_shape:
+        if _names(rec.scenario) & {sc.name, Path(str(sc.source).split(" ")[0]).stem}:
+            # the name the recording gives, but not the shape: the file was changed since
+            return (
+                f"was recorded on scenario {rec.scenario!r} as it was then; {sc.name!r} "
+                f"({sc.source}) is another shape now (its content differs from the recorded "
+                "one's digest): a person's inputs answer the shape they saw, so replay it on "
+                "the scenario file as it was recorded"
+            )
         return (
             f"was recorded on scenario {rec.scenario!r}, this episode is on {sc.name!r} "
             f"({sc.source}); a person's inputs answer the shape they saw, so a recording "
@@ -126,9 +154,14 @@ def replay_problem(
         else bool(_names(rec.protocol) & {protocol.name})
     )
     if not same_protocol:
+        differs = (
+            f" (here {_differences(recorded, _protocol_content(protocol.as_dict()))})"
+            if recorded is not None
+            else ""
+        )
         return (
             f"was recorded under protocol {rec.protocol!r}, this episode runs under "
-            f"{protocol.name!r}; a recording replays only under its own protocol: give "
-            f"--protocol {rec.protocol}"
+            f"{protocol.name!r}{differs}; a recording replays only under its own protocol, "
+            f"as it was recorded: give --protocol {rec.protocol} with the definition it had"
         )
     return ""

@@ -214,6 +214,20 @@ def _blank(value: Any) -> bool:
     return value is None or (isinstance(value, str) and not value.strip())
 
 
+def _finite(value: float) -> bool:
+    """Whether a number is finite as a float (an int past float's range is not: 10**400)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _shown(value: Any) -> str:
+    """An answer as an error quotes it: a 400-digit number by its first digits."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
+
+
 def _as_number(section: str, item: Item, value: Any, *, whole: bool) -> float:
     what = "a whole number" if whole else "a number"
     if isinstance(value, bool):
@@ -224,8 +238,8 @@ def _as_number(section: str, item: Item, value: Any, *, whole: bool) -> float:
             value = int(text) if whole else float(text)
         except ValueError:
             raise AnswerError(section, item.id, f"must be {what}, got {value!r}") from None
-    if not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise AnswerError(section, item.id, f"must be {what}, got {value!r}")
+    if not isinstance(value, (int, float)) or not _finite(value):
+        raise AnswerError(section, item.id, f"must be {what}, got {_shown(value)}")
     if whole and not float(value).is_integer():
         raise AnswerError(section, item.id, f"must be {what}, got {value!r}")
     return value

@@ -384,6 +384,11 @@ def play(
         if view is not None:
             view.close()
         env.close()
+    if not user.t:  # a menu that could not be chosen from, a controller that failed at once
+        raise AcordBenchError(
+            f"the session ended before its first step ({record.failure or 'no step taken'}); "
+            "nothing was recorded"
+        )
     announce(timing.line())
     write_episode(record, out)
     recording = Recording(

@@ -424,3 +424,22 @@ def test_study_and_its_report(tmp_path: Path, files) -> None:  # noqa: ANN001
     from acord_bench.cli.common import user_list
 
     assert len(user_list(str(out))) == 4
+
+
+def test_a_session_that_ends_before_its_first_step_says_why_and_records_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A script's menu choice the menu does not have ended the episode at once; the session
+    then failed at the recording ('a recording holds at least one step'), naming a file the
+    user never gave, with the painting written beside it."""
+    from acord_bench.cli import main
+
+    script = tmp_path / "menu9.toml"
+    script.write_text("choice = 9\n", encoding="utf-8")
+    out = tmp_path / "play"
+    argv = ["play", "--controller", "library", "--scenario", "triangle", "--script", str(script)]
+    argv += ["--direct", "--speed", "max", "--no-questions", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "ended before its first step" in err and "menu choice 9 is not one of 0..5" in err
+    assert not (out / "recording.json").exists() and not (out / "painting.png").exists()

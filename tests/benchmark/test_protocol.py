@@ -102,3 +102,18 @@ def test_open_and_paper_rows_get_their_own_sections(tmp_path: Path) -> None:
     lines = (out / "results.csv").read_text(encoding="utf-8").splitlines()
     assert lines[0].startswith("protocol,controller,scenario")
     assert {line.split(",")[0] for line in lines[1:]} == {"paper", "open"}
+
+
+@pytest.mark.parametrize("speed", [81.0, 1e9, 0.5, 1e-6])
+def test_a_reference_speed_outside_what_the_arm_is_driven_at_is_a_field_error(
+    tmp_path: Path, speed: float
+) -> None:
+    """Above the action scale's 80 mm/s it was a bare ValueError from the env; at 1e-6 mm/s the
+    reference path was 7.5 billion points (56 GiB) before any check."""
+    f = tmp_path / "p.toml"
+    f.write_text(
+        f'[protocol]\nname = "x"\nxy = "reference"\nreference_speed_mm_s = {speed!r}\n',
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigFileError, match=r"p.toml.*protocol.reference_speed_mm_s"):
+        load_protocol(str(f))

@@ -408,3 +408,12 @@ def test_an_unknown_questionnaire_name_lists_the_shipped_ones(tmp_path: Path) ->
     (tmp_path / "broken.toml").write_text("name = [", encoding="utf-8")
     with pytest.raises(ConfigFileError, match="not valid TOML"):
         load_questionnaire(tmp_path / "broken.toml")
+
+
+def test_a_number_past_floats_range_is_a_wrong_answer_not_a_crash(paper) -> None:  # noqa: ANN001
+    """10**400 typed as an answer overflowed in the finiteness check (OverflowError)."""
+    with pytest.raises(AnswerError, match="must be a whole number") as caught:
+        paper.check_answers(
+            "paper_items", {"in_control": 10**400, "express": 5, "depended_on_input": ""}
+        )
+    assert len(str(caught.value)) < 300  # the answer shown by its first digits

@@ -479,3 +479,17 @@ def test_recording_save_refuses_what_it_could_not_read(tmp_path: Path) -> None:
     with pytest.raises(ConfigFileError, match="field 't\\[0\\]'"):
         broken.save(tmp_path / "rec.json")
     assert not (tmp_path / "rec.json").exists()
+
+
+def test_a_protocol_changed_since_the_recording_names_what_changed() -> None:
+    """The same protocol name with another definition (its file edited since): the message
+    says which fields differ, not only the names (which were the same)."""
+    import dataclasses
+
+    from acord_bench.protocol import load_protocol
+    from acord_bench.scenarios.replay_check import _differences
+
+    paper = load_protocol("paper")
+    edited = dataclasses.replace(paper, settle_s=1.5)
+    text = _differences(paper.as_dict(), edited.as_dict())
+    assert text == "settle_s: 1.0 recorded, 1.5 now"

@@ -550,3 +550,27 @@ def test_what_a_page_sends_is_taken_only_when_well_formed(message: Any) -> None:
         assert list(got.values) == message["values"]
     if message == {"type": "input", "values": [0.25, 0.75], "device": "sliders"}:
         assert got is not None and got.device == "sliders"
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        '{"type": "reply", "screen": 1, "action": "submit", "data": {"tlx_mental": NaN}}',
+        '{"type": "reply", "screen": 1, "action": "choose", "data": Infinity}',
+        '{"type": "input", "values": [1' + "0" * 400 + ", 0.5]}",
+        '{"type": "reply", "screen": 1, "action": "x", "data": '
+        + "[" * 100_000
+        + "]" * 100_000
+        + "}",
+    ],
+)
+def test_a_page_message_a_browser_cannot_send_is_dropped(text: str) -> None:
+    """NaN and Infinity (which Python's JSON reads, and a reply echoes back to the page, whose
+    strict JSON then ended the session), a 400-digit number, JSON nested past the recursion
+    limit: each is dropped as junk is, and the server goes on."""
+    from acord_bench.human.web.server import WebServer
+
+    server = WebServer(port=0)
+    server._receive(text)
+    assert server.latest_input() is None
+    assert server._replies.empty()

@@ -361,9 +361,9 @@ class WebServer:
             outbox.put_nowait(text)
 
     def _receive(self, text: str) -> None:
-        try:
-            msg = json.loads(text)
-        except ValueError:
+        try:  # NaN and Infinity are no JSON a browser sends, and nothing may echo them back
+            msg = json.loads(text, parse_constant=_no_constant)
+        except (ValueError, RecursionError):
             return
         if not isinstance(msg, dict):
             return
@@ -372,10 +372,7 @@ class WebServer:
             if (
                 isinstance(values, list)
                 and len(values) == 2
-                and all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                    for v in values
-                )
+                and all(isinstance(v, (int, float)) and _finite(v) for v in values)
             ):
                 device = msg.get("device")
                 self._input = PageInput(
@@ -388,6 +385,20 @@ class WebServer:
             if isinstance(sid, int) and isinstance(action, str):
                 with contextlib.suppress(queue.Full):
                     self._replies.put_nowait(Reply(sid, action, msg.get("data")))
+
+
+def _no_constant(name: str) -> None:
+    raise ValueError(f"{name} is not JSON")
+
+
+def _finite(value: float) -> bool:
+    """A finite number, not a bool (an int past float's range is not finite: 10**400)."""
+    if isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def _html(text: str) -> str:
