@@ -307,6 +307,19 @@ def data_files() -> list[Probe]:
                 p_dot_toml='[protocol]\nname = "p"\nxy = "reference"\nreference_speed_mm_s = 0.0\n'
             ),
         ),
+        *(
+            err(
+                s,
+                f"protocol: reference speed {speed} mm/s",
+                proto,
+                "field 'protocol.reference_speed_mm_s'",
+                setup=files(
+                    p_dot_toml='[protocol]\nname = "p"\nxy = "reference"\n'
+                    f"reference_speed_mm_s = {speed}\n"
+                ),
+            )
+            for speed in ("1e-6", "81.0")
+        ),
         err(
             s,
             "protocol: dynamics on the kinematic arm",
