@@ -32,7 +32,7 @@ class UnknownNameError(AcordBenchError, KeyError):
         # matched without case too: "HEART" is close to "heart"
         lowered = [k.lower() for k in self.known]
         near = difflib.get_close_matches(str(name).lower(), lowered, n=3, cutoff=0.5)
-        close = [k for k in self.known if k.lower() in near][:3]
+        close = [k for n in near for k in self.known if k.lower() == n][:3]  # best first
         hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
         listing = ", ".join(self.known) if self.known else "(none)"
         super().__init__(f"unknown {kind} {name!r}.{hint} Known {_plural(kind)}: {listing}.")

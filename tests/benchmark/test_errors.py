@@ -33,3 +33,10 @@ def test_a_name_far_from_any_gets_no_guess_and_an_empty_registry_says_none() -> 
 
 def test_a_name_in_another_case_gets_the_name_it_means() -> None:
     assert "Did you mean 'heart'?" in str(UnknownNameError("scenario", "HEART", ["heart", "house"]))
+
+
+def test_the_closest_name_comes_first() -> None:
+    known = ["heavy-upright", "light-upright", "medium-tilted", "medium-upright"]
+    assert "Did you mean 'medium-upright'," in str(
+        UnknownNameError("style", "medium-uprigt", known)
+    )
