@@ -36,10 +36,12 @@ class DynamicsTable(tomlfile.FileModel):
 
     physics_hz: Annotated[float, tomlfile.Between(240.0, 10000.0)] = 240.0
     joint_bandwidth_hz: tomlfile.Positive = 8.0
-    damping_ratio: tomlfile.Positive = 1.0
+    # a joint's damping against its critical damping: 0.01 (ringing) to 100 (creeping)
+    damping_ratio: Annotated[float, tomlfile.Between(0.01, 100.0)] = 1.0
     tuft_stiffness: Annotated[float, tomlfile.Between(0.0, 1.0e5)] = 150.0
     friction_coefficient: Annotated[float, tomlfile.Between(0.0, 10.0)] = 0.6
-    friction_reference_speed: tomlfile.Positive = 0.04
+    # m/s: the speed the friction coefficient is quoted at (1e-300 made friction infinite)
+    friction_reference_speed: Annotated[float, tomlfile.Between(1.0e-4, 1.0)] = 0.04
 
 
 class ProtocolTable(tomlfile.FileModel):

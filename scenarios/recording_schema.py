@@ -211,7 +211,7 @@ class RealtimeTable(tomlfile.FileModel):
     :func:`acord_bench.human.session.real_time` and docs/human_in_the_loop.md)."""
 
     speed: tomlfile.Positive | None  #: the pace asked (1: real time); null: unpaced
-    factor: tomlfile.Number | None  #: control-rate s per wall-clock s; null: one step only
+    factor: tomlfile.Positive | None  #: control-rate s per wall-clock s; null: one step only
     worst_step_s: tomlfile.Number
     median_step_s: tomlfile.Number
     late_steps: Annotated[int, Strict()]
@@ -287,6 +287,15 @@ class RecordingFile(tomlfile.FileModel):
                 f"must be null: a {self.input_kind} recording has no menu pick, "
                 f"got {self.menu_choice}",
                 "menu_choice",
+            )
+        if self.menu_wall_t is not None and (self.input_kind != "menu" or self.menu_wall_t < 0):
+            why = (
+                f"a {self.input_kind} recording has no menu pick"
+                if self.input_kind != "menu"
+                else "the pick was made after the session started"
+            )
+            raise tomlfile.fail(
+                f"must be null or 0 or more: {why}, got {self.menu_wall_t}", "menu_wall_t"
             )
         return self
 

@@ -117,3 +117,21 @@ def test_a_reference_speed_outside_what_the_arm_is_driven_at_is_a_field_error(
     )
     with pytest.raises(ConfigFileError, match=r"p.toml.*protocol.reference_speed_mm_s"):
         load_protocol(str(f))
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("damping_ratio", 1e12), ("damping_ratio", 0.0), ("friction_reference_speed", 1e-300)],
+)
+def test_a_dynamic_arm_constant_far_outside_physics_is_a_field_error(
+    tmp_path: Path, key: str, value: float
+) -> None:
+    """Accepted before, and the episode failed with 'workspace' within six steps."""
+    f = tmp_path / "d.toml"
+    f.write_text(
+        '[protocol]\nname = "d"\nxy = "reference"\narm = "dynamic"\n'
+        f"[protocol.dynamics]\n{key} = {value!r}\n",
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigFileError, match=rf"d.toml.*protocol.dynamics.{key}"):
+        load_protocol(str(f))

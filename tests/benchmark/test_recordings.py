@@ -121,6 +121,22 @@ BAD: list[tuple[tuple[Any, ...], Any, str, str]] = [
     (("started_at",), "2026-01-31T14:05:00", "started_at", "time zone"),
     (("started_at",), "at noon", "started_at", "ISO 8601"),
     (("menu_wall_t",), math.nan, "menu_wall_t", "finite"),
+    (("menu_wall_t",), -3.0, "menu_wall_t", "has no menu pick"),  # on a sliders recording
+    (
+        ("realtime",),
+        {
+            "speed": 1.0,
+            "factor": -1.0,
+            "worst_step_s": 0.1,
+            "median_step_s": 0.05,
+            "late_steps": 0,
+            "behind": False,
+            "min_factor": 0.9,
+            "late_step": 2.0,
+        },
+        "realtime.factor",
+        "positive",
+    ),
     (("realtime",), {"speed": 1.0}, "realtime.factor", "missing"),
     (
         ("realtime",),
@@ -207,6 +223,7 @@ def test_a_menu_recording_needs_its_pick_and_no_inputs(tmp_path: Path) -> None:
     joystick = _early("joystick")
     assert _refused(tmp_path, _set(joystick, ("inputs", 3, 1), -1.5)).field == "inputs[3][1]"
     assert load_recording(_write(tmp_path, _set(joystick, ("inputs", 3), [-1.0, 1.0])))
+    assert _refused(tmp_path, _set(menu, ("menu_wall_t",), -0.5)).field == "menu_wall_t"
 
 
 @pytest.mark.parametrize(
