@@ -89,6 +89,25 @@ class Protocol:
     #: the dynamic arm's constants (all of them, resolved), empty for the kinematic arm
     dynamics: dict[str, float] = field(default_factory=dict, hash=False)
 
+    def __post_init__(self) -> None:
+        # a protocol made in code gets the checks a protocol file's fields get (a typo in xy
+        # ran the open protocol without a word; a speed of 1e-6 mm/s asked for 24 GiB)
+        problem = None
+        if self.xy not in ("reference", "controller"):
+            problem = f"xy must be 'reference' or 'controller', got {self.xy!r}"
+        elif self.arm not in ("kinematic", "dynamic"):
+            problem = f"arm must be 'kinematic' or 'dynamic', got {self.arm!r}"
+        elif self.dynamics and self.arm != "dynamic":
+            problem = "dynamics are for arm='dynamic' only"
+        else:
+            for key, lo, hi in (("reference_speed_mm_s", 1.0, 80.0), ("settle_s", 0.0, 10.0)):
+                value = getattr(self, key)
+                if not (isinstance(value, (int, float)) and lo <= value <= hi):
+                    problem = f"{key} must be from {lo:g} to {hi:g}, got {value!r}"
+                    break
+        if problem is not None:
+            raise ValueError(f"protocol {self.name!r}: {problem}")
+
     def env_kwargs(self) -> dict[str, Any]:
         """What the painting env needs to run under this protocol."""
         out: dict[str, Any] = {}

@@ -435,6 +435,8 @@ def run_episode(
     from acord_bench.scenarios.styles import load_styles
     from acord_bench.scenarios.users import load_user, make_user
 
+    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
+        raise ValueError(f"run_episode: seed must be a whole number, 0 or more, got {seed!r}")
     started = time.perf_counter()
     styles = load_styles()
     if isinstance(controller, Controller):

@@ -74,16 +74,22 @@ class ArmDynamics:
     friction_reference_speed: float = 0.04  # m/s
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.physics_hz) and self.physics_hz >= 240.0):
-            raise ValueError(f"ArmDynamics.physics_hz must be >= 240, got {self.physics_hz}")
-        for name in ("joint_bandwidth_hz", "damping_ratio", "friction_reference_speed"):
+        # the ranges a protocol file's [protocol.dynamics] allows (benchmark/protocol.py),
+        # for an arm made in code too: 10^9 physics steps a second asked for 5.6 GiB
+        for name, lo, hi in (
+            ("physics_hz", 240.0, 10_000.0),
+            ("damping_ratio", 0.01, 100.0),
+            ("friction_reference_speed", 1.0e-4, 1.0),
+            ("tuft_stiffness", 0.0, 1.0e5),
+            ("friction_coefficient", 0.0, 10.0),
+        ):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"ArmDynamics.{name} must be positive, got {value}")
-        for name in ("tuft_stiffness", "friction_coefficient"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"ArmDynamics.{name} must be >= 0, got {value}")
+            if not (math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"ArmDynamics.{name} must be from {lo:g} to {hi:g}, got {value}")
+        if not (math.isfinite(self.joint_bandwidth_hz) and self.joint_bandwidth_hz > 0.0):
+            raise ValueError(
+                f"ArmDynamics.joint_bandwidth_hz must be positive, got {self.joint_bandwidth_hz}"
+            )
         # An explicit step of the servo must stay well inside its stability limit.
         omega = 2.0 * math.pi * self.joint_bandwidth_hz
         if omega / self.physics_hz > 0.5:

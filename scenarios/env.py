@@ -25,7 +25,8 @@ import numpy as np
 from gymnasium import spaces
 
 from acord_bench.errors import ConfigFileError
-from acord_bench.scenarios.arm_dynamics import ARM_MODES, ArmDynamics
+from acord_bench.scenarios.arm_dynamics import ArmDynamics
+from acord_bench.scenarios.env_args import action_floats, check_env_args
 from acord_bench.scenarios.env_layout import put_away_template, scenario_layout, show_template
 from acord_bench.scenarios.env_output import observation, step_info
 from acord_bench.scenarios.env_reference import reference_path, reference_rates
@@ -124,38 +125,25 @@ class PaintingEnv(gym.Env):
         arm: str = "kinematic",
         arm_dynamics: dict[str, Any] | None = None,
     ) -> None:
-        if world is not None and (world_kwargs or render_mode == "human"):
-            raise ValueError(
-                "pass either world (an open PaintingWorld to borrow) or "
-                "world_kwargs / render_mode='human', not both"
-            )
-        if world is not None and world.closed:
-            raise ValueError("the PaintingWorld passed as world is closed")
-        if reference_speed is not None and not 0.0 < reference_speed <= action_scale.speed:
-            raise ValueError(
-                f"reference_speed must be in (0, {action_scale.speed}] m/s, got {reference_speed}"
-            )
-        if not pass_radius_factor >= 1.0:
-            raise ValueError(f"pass_radius_factor must be >= 1, got {pass_radius_factor}")
-        if not reach_margin_mm >= 0.0:  # below each shape's tolerance: checked on reset
-            raise ValueError(f"reach_margin_mm must be >= 0, got {reach_margin_mm}")
-        if arm not in ARM_MODES:
-            raise ValueError(f"arm must be one of {ARM_MODES}, got {arm!r}")
-        if arm_dynamics and arm != "dynamic":
-            raise ValueError("arm_dynamics is for arm='dynamic' only")
+        check_env_args(
+            world=world,
+            world_kwargs=world_kwargs,
+            render_mode=render_mode,
+            render_modes=self.metadata["render_modes"],
+            reference_speed=reference_speed,
+            pass_radius_factor=pass_radius_factor,
+            reach_margin_mm=reach_margin_mm,
+            arm=arm,
+            arm_dynamics=arm_dynamics,
+            pass_rule=pass_rule,
+            settle_s=settle_s,
+            control_dt=control_dt,
+            action_scale=action_scale,
+            lookahead=lookahead,
+            start_jitter=start_jitter,
+            max_steps=max_steps,
+        )
         dynamics = ArmDynamics.from_dict(arm_dynamics) if arm == "dynamic" else None
-        if pass_rule not in PASS_RULES:
-            raise ValueError(f"pass_rule must be one of {PASS_RULES}, got {pass_rule!r}")
-        if not settle_s >= 0.0:
-            raise ValueError(f"settle_s must be >= 0 s, got {settle_s}")
-        if not (math.isfinite(control_dt) and control_dt > 0.0):
-            raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt}")
-        if not all(map(math.isfinite, action_scale.as_array().tolist())):
-            raise ValueError(f"action_scale must be finite, got {action_scale}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}"
-            )
         # "random": a new generated shape at every reset (training never sees heart or house).
         self.randomise_shape = scenario == RANDOM_SCENARIO
         if self.randomise_shape:
@@ -195,15 +183,20 @@ class PaintingEnv(gym.Env):
         # episode carries over.
         self._owns_world = world is None
         self.world = world if world is not None else PaintingWorld(**world_kwargs)
-        self.arm = arm
-        self.world.set_arm(arm, dynamics)
-        self.brush = Brush(BrushParams(**(brush_kwargs or {})))
-        self.canvas = Canvas(
-            center_xy=self.world.paper_center,
-            size_m=self.world.paper_size,
-            resolution=canvas_resolution,
-        )
-        self._set_scenario(self.scenario)
+        try:  # a world of its own make is closed if the env cannot be made on it
+            self.arm = arm
+            self.world.set_arm(arm, dynamics)
+            self.brush = Brush(BrushParams(**(brush_kwargs or {})))
+            self.canvas = Canvas(
+                center_xy=self.world.paper_center,
+                size_m=self.world.paper_size,
+                resolution=canvas_resolution,
+            )
+            self._set_scenario(self.scenario)
+        except BaseException:
+            if self._owns_world:
+                self.world.close()
+            raise
 
         # The spaces are made when first read (a sweep's episode never reads them).
         self._spaces: dict[str, spaces.Space[Any]] = {}
@@ -217,25 +210,28 @@ class PaintingEnv(gym.Env):
         # The path, waypoints and template raster: the same few shapes every episode on a
         # worker, laid out once per process (copies here); the path is the one to check.
         # The path is checked to fit on the paper before it is cut into waypoints.
+        # Everything checked before anything is switched: a shape refused here leaves the env
+        # on the one it had (a refused reset(options={"scenario": ...}) used to leave it half
+        # switched, the new shape's waypoints against the old one's tracker).
         world = self.world
         layout = scenario_layout(
             scenario, world.paper_center, self.canvas, paper_size=world.paper_size
         )
-        self.scenario = scenario
-        self.max_steps = (
-            self._max_steps_arg if self._max_steps_arg is not None else scenario.max_steps
-        )
-        self.path, self.waypoints, self.template = layout.path, layout.waypoints, layout.template
-        show_template(self.world, self.path, scenario.template_width_mm / 1000.0)
         if not self.reach_margin_mm < scenario.reach_tolerance_mm:
             raise ValueError(
                 f"reach_margin_mm = {self.reach_margin_mm:g} leaves nothing of "
                 f"{scenario.name!r}'s reach tolerance "
                 f"({scenario.reach_tolerance_mm:g} mm)"
             )
-        self._tolerance = (scenario.reach_tolerance_mm - self.reach_margin_mm) / 1000.0
+        tolerance = (scenario.reach_tolerance_mm - self.reach_margin_mm) / 1000.0
         if self.reference_speed is not None:
-            check_reach_per_step(scenario, self._tolerance, self.reference_speed * self.control_dt)
+            check_reach_per_step(scenario, tolerance, self.reference_speed * self.control_dt)
+        self.scenario, self._tolerance = scenario, tolerance
+        self.max_steps = (
+            self._max_steps_arg if self._max_steps_arg is not None else scenario.max_steps
+        )
+        self.path, self.waypoints, self.template = layout.path, layout.waypoints, layout.template
+        show_template(self.world, self.path, scenario.template_width_mm / 1000.0)
         #: the waypoints reached, the next one, the pass rule (:mod:`.waypoints`)
         self.tracker = WaypointTracker(
             self.waypoints, self._tolerance, self.pass_rule, self.pass_radius_factor
@@ -315,6 +311,8 @@ class PaintingEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        if self._ended == "closed" or self.world.closed:
+            raise RuntimeError("reset() of a closed env: make a new one")
         super().reset(seed=seed)
         self._settle_view()  # the canvas is cleared below
         options = options or {}
@@ -357,6 +355,8 @@ class PaintingEnv(gym.Env):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._ended is not None:
+            if self._ended == "closed":
+                raise RuntimeError("step() on a closed env: make a new one")
             raise RuntimeError(
                 f"step() after the episode {self._ended}: call reset() to start a new one"
             )
@@ -365,7 +365,7 @@ class PaintingEnv(gym.Env):
         if type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd":
             ax, ay, az, ap = action.tolist()  # float32 or float64: as astype(float) makes them
         else:
-            ax, ay, az, ap = np.asarray(action, dtype=float).reshape(4).tolist()
+            ax, ay, az, ap = action_floats(action)
         # Finite: strictly between the infinities (false for a NaN).
         inf = math.inf
         if not (-inf < ax < inf and -inf < ay < inf and -inf < az < inf and -inf < ap < inf):
@@ -444,6 +444,7 @@ class PaintingEnv(gym.Env):
         return None
 
     def close(self) -> None:
+        self._ended = "closed"
         if self._owns_world:
             self.world.close()
         else:  # the borrowed world's line out of sight (parked for the next env on its shape)

@@ -330,30 +330,44 @@ def gen3_urdf(brush: BrushGeometry | None = None) -> str:
 
 
 _cache: dict[tuple[int, BrushGeometry], Path] = {}
-_cache_dir: dict[int, Path] = {}
 
 
-def _process_dir() -> Path:
-    pid = os.getpid()
-    if pid not in _cache_dir:
-        # Keyed by pid: a forked worker must not share (and later delete) its parent's folder.
-        folder = Path(tempfile.mkdtemp(prefix="acord_bench_gen3_"))
-        _cache_dir[pid] = folder
-        atexit.register(_remove_dir, folder, pid)
-    return _cache_dir[pid]
+def _shared_dir() -> Path | None:
+    """This user's folder of URDFs in the temporary folder, shared by all its processes (its
+    files are named by their content, so a process never needs to remove one: a folder a
+    process made for itself was left behind by every worker that ended with os._exit, as
+    multiprocessing's, gymnasium's and SB3's do). None where it is not this user's own
+    folder (another user's, a link): then a folder of the process's own."""
+    getuid = getattr(os, "getuid", None)
+    folder = Path(tempfile.gettempdir()) / f"acord_bench_gen3-{getuid() if getuid else 'user'}"
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+        st = folder.lstat()
+    except OSError:
+        return None
+    import stat
+
+    mine = getuid is None or st.st_uid == getuid()
+    return folder if stat.S_ISDIR(st.st_mode) and mine else None
 
 
-def _remove_dir(folder: Path, pid: int) -> None:
-    if os.getpid() == pid:
-        shutil.rmtree(folder, ignore_errors=True)
+def _own_dir() -> Path:
+    """A folder of this process's own, removed when it exits (where no shared one is)."""
+    folder = Path(tempfile.mkdtemp(prefix="acord_bench_gen3_"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
 
 
 def write_gen3_urdf(path: str | Path | None = None, brush: BrushGeometry | None = None) -> Path:
     """Write the URDF and return its path.
 
-    With ``path`` None the file goes to a temporary folder owned by this process and is
-    written once per brush geometry; later calls return the same file.
+    With ``path`` None the file goes to this user's shared temporary folder, named by its
+    content (``gen3_<sha256>.urdf``: written whole, then renamed into place, so that
+    processes writing it at once each leave the same file), once per brush geometry in a
+    process; later calls return the same file.
     """
+    import hashlib
+
     brush = brush if brush is not None else BrushGeometry()
     if path is not None:
         target = Path(path)
@@ -364,7 +378,12 @@ def write_gen3_urdf(path: str | Path | None = None, brush: BrushGeometry | None 
     cached = _cache.get(key)
     if cached is not None and cached.exists():
         return cached
-    target = _process_dir() / f"gen3_brush_{len(_cache)}.urdf"
-    target.write_text(gen3_urdf(brush), encoding="utf-8")
+    text = gen3_urdf(brush)
+    folder = _shared_dir() or _own_dir()
+    target = folder / f"gen3_{hashlib.sha256(text.encode()).hexdigest()[:16]}.urdf"
+    if not (target.is_file() and target.read_text(encoding="utf-8") == text):
+        partial = folder / f".{target.name}.{os.getpid()}.tmp"
+        partial.write_text(text, encoding="utf-8")
+        os.replace(partial, target)
     _cache[key] = target
     return target

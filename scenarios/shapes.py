@@ -52,6 +52,39 @@ class Scenario:
     max_steps: int = 1500
     source: str = "<memory>"
 
+    def __post_init__(self) -> None:
+        # A scenario made in code gets the ranges its file's [task] and [placement] get (a
+        # waypoint spacing of 1e-6 mm cut the path into millions of points; 0 divided by
+        # zero): the task's numbers here, the shape's own when it is laid out.
+        for key, (lo, hi) in (
+            ("waypoint_spacing_mm", WAYPOINT_SPACING_MM),
+            ("reach_tolerance_mm", REACH_TOLERANCE_MM),
+            ("template_width_mm", TEMPLATE_WIDTH_MM),
+        ):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and lo <= value <= hi):
+                raise ValueError(
+                    f"scenario {self.name!r}: {key} must be from {lo:g} to {hi:g}, got {value!r}"
+                )
+        steps, name = self.max_steps, self.name
+        if not (isinstance(steps, (int, np.integer)) and not isinstance(steps, bool)) or not (
+            1 <= steps <= MAX_STEPS
+        ):
+            raise ValueError(
+                f"scenario {name!r}: max_steps must be a whole number from 1 to {MAX_STEPS:,}, "
+                f"got {steps!r}"
+            )
+        if not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale)) or not (
+            self.scale > 0
+        ):
+            raise ValueError(
+                f"scenario {name!r}: scale must be a positive number, got {self.scale!r}"
+            )
+        if not (isinstance(self.rotation_deg, (int, float)) and math.isfinite(self.rotation_deg)):
+            raise ValueError(
+                f"scenario {name!r}: rotation_deg must be finite, got {self.rotation_deg!r}"
+            )
+
     def path_xy(self, paper_center: tuple[float, float]) -> np.ndarray:
         """The shape's polyline in world metres (closed shapes repeat their first point).
 

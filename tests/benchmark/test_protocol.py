@@ -135,3 +135,36 @@ def test_a_dynamic_arm_constant_far_outside_physics_is_a_field_error(
     )
     with pytest.raises(ConfigFileError, match=rf"d.toml.*protocol.dynamics.{key}"):
         load_protocol(str(f))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "says"),
+    [
+        ({"xy": "refrence"}, "xy must be 'reference' or 'controller'"),
+        ({"xy": "reference", "reference_speed_mm_s": 1e-6}, "reference_speed_mm_s must be"),
+        ({"xy": "reference", "settle_s": 1e7}, "settle_s must be"),
+        ({"xy": "reference", "arm": "wobbly"}, "arm must be"),
+    ],
+)
+def test_a_protocol_made_in_code_is_checked_as_its_file_would_be(kwargs: dict, says: str) -> None:
+    """A typo in xy ran the open protocol without a word; a speed of 1e-6 asked for 24 GiB."""
+    from acord_bench.protocol import Protocol
+
+    with pytest.raises(ValueError, match=says):
+        Protocol(name="mine", description="", **kwargs)
+
+
+def test_an_arm_made_in_code_keeps_to_the_files_ranges() -> None:
+    from acord_bench.scenarios.arm_dynamics import ArmDynamics
+
+    with pytest.raises(ValueError, match="physics_hz must be from 240 to 10000"):
+        ArmDynamics(physics_hz=1e9)
+
+
+@pytest.mark.parametrize("seed", [3.7, "3", -1, True])
+def test_run_episode_takes_a_whole_seed_only(seed: object) -> None:
+    """3.7 ran seed 3 and was recorded as 3.7; -1 was numpy's error."""
+    from acord_bench.rollout import run_episode
+
+    with pytest.raises(ValueError, match="seed must be a whole number"):
+        run_episode("tracer", "house", "steady", seed)  # pyright: ignore[reportArgumentType]

@@ -19,7 +19,7 @@ _CHANGES = st.fixed_dictionaries(
     optional={
         "name": st.sampled_from(["heart", "heart2", ""]),
         "closed": st.booleans(),
-        "scale": st.sampled_from([1, 1.0, 0.5, -0.0, 0.0]),  # 1 is not 1.0, -0.0 not 0.0
+        "scale": st.sampled_from([1, 1.0, 0.5, 2, 2.0]),  # 1 is not 1.0 (-0.0 in the centre)
         "center_mm": st.sampled_from([(0.0, 0.0), (-0.0, 0.0), (0, 0), (1.5, -2.0)]),
         "rotation_deg": st.floats(-180, 180),
         "max_steps": st.integers(1, 3000),

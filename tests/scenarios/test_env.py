@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -490,3 +491,98 @@ def test_a_reach_tolerance_the_painting_policy_cannot_meet_is_refused() -> None:
         assert info["success"]
     finally:
         env.close()
+
+
+def test_a_refused_scenario_switch_leaves_the_env_on_its_shape() -> None:
+    """reset(options={"scenario": ...}) with a shape the env cannot take (its reach tolerance
+    under the env's margin) raises, and the env stays on its shape: it used to keep the new
+    shape's waypoints against the old one's tracker."""
+    import dataclasses
+
+    from acord_bench.scenarios.env import PaintingEnv
+    from acord_bench.scenarios.shapes import load_scenario
+
+    env = PaintingEnv("house", reach_margin_mm=3.0)
+    try:
+        first, _ = env.reset(seed=0)
+        tight = dataclasses.replace(load_scenario("heart"), reach_tolerance_mm=2.0)
+        with pytest.raises(ValueError, match="leaves nothing of"):
+            env.reset(seed=0, options={"scenario": tight})
+        again, _ = env.reset(seed=0)
+        assert env.scenario.name == "house"
+        assert len(env.waypoints) == len(env.tracker.points)
+        np.testing.assert_array_equal(again, first)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"lookahead": -1},
+        {"lookahead": 2.5},
+        {"max_steps": 0},
+        {"max_steps": "10"},
+        {"start_jitter": -0.01},
+        {"start_jitter": float("nan")},
+        {"settle_s": float("inf")},
+    ],
+)
+def test_an_env_argument_out_of_its_range_is_named(kwargs: dict) -> None:
+    from acord_bench.scenarios.env import PaintingEnv
+
+    (key,) = kwargs
+    with pytest.raises(ValueError, match=key):
+        PaintingEnv("house", **kwargs)
+
+
+def test_an_env_that_cannot_be_made_leaves_no_pybullet_client() -> None:
+    import pybullet as p
+
+    from acord_bench.scenarios.env import PaintingEnv
+
+    def connected() -> set[int]:
+        return {i for i in range(256) if p.getConnectionInfo(i)["isConnected"]}
+
+    before, kept = connected(), []
+    bad: list[dict[str, Any]] = [{"canvas_resolution": -1}, {"brush_kwargs": {"foo": 1}}]
+    for kwargs in bad:
+        try:
+            PaintingEnv("house", **kwargs)
+        except (TypeError, ValueError) as exc:
+            kept.append(exc)  # the traceback holds the half-made env
+    assert len(kept) == 2
+    assert connected() <= before
+
+
+@pytest.mark.parametrize(
+    "action",
+    [
+        np.zeros((2, 2)),
+        np.zeros((1, 4)),
+        np.array([True, False, True, False]),
+        np.array([1j, 0, 0, 0]),
+    ],
+)
+def test_a_step_refuses_what_only_numpy_reads_as_an_action(action: np.ndarray) -> None:
+    from acord_bench.scenarios.env import PaintingEnv
+
+    env = PaintingEnv("house")
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match="action must"):
+            env.step(action)
+    finally:
+        env.close()
+
+
+def test_a_closed_env_says_so() -> None:
+    from acord_bench.scenarios.env import PaintingEnv
+
+    env = PaintingEnv("house")
+    env.reset(seed=0)
+    env.close()
+    with pytest.raises(RuntimeError, match="closed env"):
+        env.step(np.zeros(4))
+    with pytest.raises(RuntimeError, match="closed env"):
+        env.reset(seed=0)

@@ -225,3 +225,22 @@ def test_random_shapes_fit_the_paper_are_seeded_and_are_not_the_builtins():
     a = random_scenario(np.random.default_rng(5)).points_mm
     b = random_scenario(np.random.default_rng(5)).points_mm
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    ("change", "says"),
+    [
+        ({"waypoint_spacing_mm": 1e-6}, "waypoint_spacing_mm must be from 1 to 50"),
+        ({"waypoint_spacing_mm": 0}, "waypoint_spacing_mm"),
+        ({"reach_tolerance_mm": -1}, "reach_tolerance_mm"),
+        ({"template_width_mm": float("nan")}, "template_width_mm"),
+        ({"max_steps": 0}, "max_steps"),
+        ({"scale": 0.0}, "scale"),
+        ({"rotation_deg": float("inf")}, "rotation_deg"),
+    ],
+)
+def test_a_scenario_made_in_code_gets_its_files_ranges(change: dict, says: str):
+    """A spacing of 1e-6 mm cut the path into millions of waypoints (a MemoryError after 40 s);
+    0 divided by zero."""
+    with pytest.raises(ValueError, match=says):
+        dataclasses.replace(load_scenario("house"), **change)
