@@ -145,7 +145,7 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
     """A built-in protocol by name (``paper``, ``open``) or a protocol file by path."""
     text = str(name_or_path)
     if text.endswith(".toml") or "/" in text:
-        data = tomlfile.read_file(ProtocolFile, Path(text), what="no such protocol file")
+        data = tomlfile.read_file(ProtocolFile, Path(text), what="protocol")
     elif text in builtin_protocols():
         data = tomlfile.read_file(
             ProtocolFile, _root() / f"{text}.toml", source=f"data/protocols/{text}.toml (built-in)"

@@ -28,6 +28,11 @@ SCHEMA_VERSION = 2
 #: What a row's status may be (see the ``episodes`` table).
 STATUSES = ("ok", "failed", "error")
 
+#: The columns of an episodes table that make an SQLite file an acord-bench results store.
+_STORE_COLUMNS = frozenset(
+    ("key", "controller", "scenario", "user", "seed", "status", "scores", "config", "versions")
+)
+
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS episodes (
     key TEXT PRIMARY KEY,
@@ -148,7 +153,9 @@ def unpack_raster(blob: bytes, shape: tuple[int, ...]) -> np.ndarray:
 class ResultsStore:
     """An SQLite results store (the embedded default). Use as a context manager."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+        """Open the store at ``path``, made there if there is none (``create``; otherwise
+        a file without a store, an empty SQLite file included, is refused)."""
         self.path = Path(path)
         check_store_file(self.path)
         try:
@@ -164,11 +171,21 @@ class ResultsStore:
                 name
                 for (name,) in self.db.execute("SELECT name FROM sqlite_master WHERE type='table'")
             }
-            if tables and "episodes" not in tables:
+            columns = (
+                {row[1] for row in self.db.execute("PRAGMA table_info(episodes)")}
+                if "episodes" in tables
+                else set()
+            )
+            if tables and not columns >= _STORE_COLUMNS:  # checked before anything is written
                 raise StoreError(
                     f"{self.path} is an SQLite file but not an acord-bench "
                     f"results store (its tables: {', '.join(sorted(tables))}); "
                     "move it aside or choose another --out"
+                )
+            if not tables and not create:
+                raise StoreError(
+                    f"{self.path} holds no results store (an SQLite file without tables); "
+                    "give the results.sqlite a sweep wrote"
                 )
             if tables:
                 (verdict,) = self.db.execute("PRAGMA quick_check").fetchone()

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if out.resolve() == source.resolve():
         raise BadArgumentError(f"--out {out} is the results store itself; give another file")
-    with ResultsStore(source) as store:
+    with ResultsStore(source, create=False) as store:  # a store to read, never one to make
         rows = list(store.rows())
     n = write_episodes(rows, out, args.format)
     print(f"wrote {n} episode(s) of {source} to {out}")

@@ -8,6 +8,7 @@ import argparse
 from pathlib import Path
 
 from acord_bench.cli.common import (
+    add_force_option,
     add_out_option,
     command_line,
     csv_list,
@@ -83,6 +84,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         help=f"comma-separated subset of {','.join(SECTIONS)} to measure; the "
         "rest come from the earlier figures.json",
     )
+    add_force_option(p)
     p.set_defaults(func=learned_report)
 
     p = sub.add_parser(
@@ -132,8 +134,17 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def learned_report(args: argparse.Namespace) -> int:
-    from acord_bench.evaluation.learned_report import evaluate_all
+    from pathlib import Path
 
+    from acord_bench.errors import BadArgumentError
+    from acord_bench.evaluation.learned_report import SECTIONS, evaluate_all
+    from acord_bench.outputs import claim_report
+
+    unknown = sorted(set(args.sections or ()) - set(SECTIONS))
+    if unknown:  # before anything is made
+        raise BadArgumentError(f"--sections: unknown {unknown}; known: {', '.join(SECTIONS)}")
+    # DIR/acord.md and its figures' folder DIR/acord: replaced only if this tool wrote them
+    claim_report(Path(args.out) / "acord.md", force=args.force, folder=True)
     path = evaluate_all(
         args.out,
         args.episodes,

@@ -354,6 +354,22 @@ def dynamics_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _claim_perf_json(path: Path, *, force: bool) -> None:
+    """``--json FILE``: new, or a perf report (its own earlier one); else only with --force."""
+    from acord_bench.evaluation.perf_table import read_json
+
+    if path.is_dir():
+        raise AcordBenchError(f"--json {path} is a folder; give the report's file name")
+    if path.is_file() and not force:
+        try:
+            read_json(path)
+        except AcordBenchError:
+            raise AcordBenchError(
+                f"--json {path} exists and is not a perf report acord-bench wrote; choose "
+                "another file, or pass --force to replace it"
+            ) from None
+
+
 def perf(args: argparse.Namespace) -> int:
     import tempfile
 
@@ -368,15 +384,23 @@ def perf(args: argparse.Namespace) -> int:
         raise AcordBenchError("--from JSON writes the page: give --page FILE too")
     if args.page is not None:
         claim_report(args.page, force=args.force)
+    if args.json is not None and args.from_json is None:  # claimed before the measuring
+        _claim_perf_json(Path(args.json), force=args.force)
     if args.curves is not None and args.from_json is None:
         claim_folder(args.curves, force=args.force, what="--curves", ours_if=("curves.json",))
     if args.from_json is not None:
         assert args.page is not None  # refused above without it
         report = read_json(args.from_json)
         command = str(report.get("command") or "acord-bench perf")
-        write_page(
-            report, args.page, command=command, json_path=args.from_json, curves_dir=args.curves
-        )
+        try:
+            write_page(
+                report, args.page, command=command, json_path=args.from_json, curves_dir=args.curves
+            )
+        except (KeyError, TypeError, IndexError) as exc:  # a report of other fields
+            raise AcordBenchError(
+                f"--from {args.from_json} is not a complete perf report ({type(exc).__name__}: "
+                f"{exc}); give the file `acord-bench perf --json FILE` wrote"
+            ) from None
         print(f"wrote {args.page}")
         return 0
     from acord_bench.evaluation.perf import QUICK, Sizes, measure

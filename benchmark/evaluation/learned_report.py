@@ -427,15 +427,17 @@ def evaluate_all(
     """Measure ``sections`` (default: all) and write the report; sections not measured are
     taken from an earlier ``figures.json`` in ``out/acord``."""
     from acord_bench.controllers.acord import AcordController
+    from acord_bench.errors import BadArgumentError
 
     started = time.perf_counter()
     out = Path(out)
     fig_dir = out / "acord"
-    fig_dir.mkdir(parents=True, exist_ok=True)
     wanted = set(SECTIONS if sections is None else sections)
     unknown = wanted - set(SECTIONS)
-    if unknown:
-        raise ValueError(f"unknown sections {sorted(unknown)}; known: {list(SECTIONS)}")
+    if unknown:  # checked before anything is made
+        raise BadArgumentError(
+            f"--sections: unknown {sorted(unknown)}; known: {', '.join(SECTIONS)}"
+        )
     if not throughput:
         wanted.discard("throughput")
     previous = fig_dir / "figures.json"
@@ -447,7 +449,10 @@ def evaluate_all(
     figures["protocol"] = protocol
     missing = set(SECTIONS[:-1]) - wanted - set(figures)
     if missing:
-        raise ValueError(f"no earlier figures for {sorted(missing)}: measure them too")
+        raise BadArgumentError(
+            f"--sections: no earlier figures for {sorted(missing)} in {previous}: measure them too"
+        )
+    fig_dir.mkdir(parents=True, exist_ok=True)
     acord = AcordController()
     figures["machine"] = {
         "platform": platform.platform(),

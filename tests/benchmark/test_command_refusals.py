@@ -140,3 +140,32 @@ def test_a_plugin_spec_that_names_nothing_says_what_to_write(
     )
     (line,) = _errors(capsys)
     assert code == 2 and says in line, line
+
+
+def test_learned_report_never_replaces_a_report_of_the_users(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    """learned-report wrote DIR/acord.md over a file of the user's, with no --force."""
+    (tmp_path / "acord.md").write_text("# my notes\n", encoding="utf-8")
+    code = main(
+        ["learned-report", "--out", str(tmp_path), "--sections", "training", "--no-throughput"]
+    )
+    assert code == 2 and "was not written by acord-bench" in capsys.readouterr().err
+    assert (tmp_path / "acord.md").read_text(encoding="utf-8") == "# my notes\n"
+    code = main(["learned-report", "--out", str(tmp_path / "new"), "--sections", "nosuch"])
+    assert code == 2 and "--sections: unknown ['nosuch']" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+
+
+def test_perf_claims_its_json_before_measuring_and_reads_only_a_whole_report(
+    tmp_path: Path,
+    capsys,  # noqa: ANN001
+) -> None:
+    mine = tmp_path / "mine.json"
+    mine.write_text("my numbers\n", encoding="utf-8")
+    code = main(["perf", "--json", str(mine), "--quick", "--no-ray", "--no-training"])
+    assert code == 2 and "is not a perf report acord-bench wrote" in capsys.readouterr().err
+    assert mine.read_text(encoding="utf-8") == "my numbers\n"
+    partial = tmp_path / "partial.json"
+    partial.write_text('{"machine": "x"}', encoding="utf-8")
+    code = main(["perf", "--from", str(partial), "--page", str(tmp_path / "p.md")])
+    assert code == 2 and "is not a complete perf report" in capsys.readouterr().err
+    assert not (tmp_path / "p.md").exists()

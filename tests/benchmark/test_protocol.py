@@ -168,3 +168,10 @@ def test_run_episode_takes_a_whole_seed_only(seed: object) -> None:
 
     with pytest.raises(ValueError, match="seed must be a whole number"):
         run_episode("tracer", "house", "steady", seed)  # pyright: ignore[reportArgumentType]
+
+
+def test_a_missing_protocol_file_is_named_once() -> None:
+    with pytest.raises(ConfigFileError) as caught:
+        load_protocol("/nonexistent/p.toml")
+    assert "p.toml: no such protocol file" in str(caught.value)
+    assert "no such no such" not in str(caught.value)

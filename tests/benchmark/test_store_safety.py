@@ -198,3 +198,43 @@ def test_a_store_held_by_a_sweep_is_in_use_not_damaged(
         assert "damaged" not in str(info.value)
         held.release()
     assert path.is_file()
+
+
+def test_an_sqlite_file_of_another_tools_is_refused_before_anything_is_written(
+    tmp_path: Path,
+) -> None:
+    """Its own 'episodes' table (other columns) passed the name check, and the store's tables
+    were added to it before a query failed ('no such column: key')."""
+    import sqlite3
+
+    from acord_bench.errors import StoreError
+    from acord_bench.store import ResultsStore
+
+    path = tmp_path / "other.sqlite"
+    db = sqlite3.connect(path)
+    db.execute("CREATE TABLE episodes (id INTEGER PRIMARY KEY, reward REAL)")
+    db.commit()
+    db.close()
+    before = path.read_bytes()
+    with pytest.raises(StoreError, match="not an acord-bench results store"):
+        ResultsStore(path)
+    assert path.read_bytes() == before
+
+
+def test_export_reads_a_store_and_never_makes_one(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    """An empty SQLite file (no tables) was made a results store by export, which then wrote
+    0 episodes and exited 0."""
+    import sqlite3
+
+    from acord_bench.cli import main
+
+    path = tmp_path / "empty.sqlite"
+    db = sqlite3.connect(path)
+    db.execute("CREATE TABLE t (x)")
+    db.execute("DROP TABLE t")
+    db.commit()
+    db.close()
+    before = path.read_bytes()
+    assert main(["export", str(path), "--out", str(tmp_path / "e.csv")]) == 2
+    assert "holds no results store" in capsys.readouterr().err
+    assert path.read_bytes() == before
