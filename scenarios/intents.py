@@ -42,7 +42,7 @@ import math
 from abc import ABC, abstractmethod
 from bisect import bisect_right
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cached_property
 
 import numpy as np
@@ -70,6 +70,28 @@ class Intent(ABC):
 
     kind: str = ""
     basis: str = PATH  #: ``"path"`` (a function of progress) or ``"time"`` (of seconds)
+
+    def __post_init__(self) -> None:
+        # An intent made in code is checked as its file is (a NaN press ran with an intent
+        # error of NaN; a period of 0 divided by zero; styles without points an IndexError):
+        # its numbers finite, then its kind's own structure (:meth:`_problem`).
+        if self.basis not in (PATH, TIME):
+            raise ValueError(
+                f"intent {self.name!r}: basis must be 'path' or 'time', got {self.basis!r}"
+            )
+        for f in fields(self):
+            value = getattr(self, f.name)
+            numbers = value if isinstance(value, tuple) else (value,)
+            flat = [v for n in numbers for v in (n if isinstance(n, tuple) else (n,))]
+            if any(isinstance(v, float) and not math.isfinite(v) for v in flat):
+                raise ValueError(f"intent {self.name!r}: {f.name} must be finite, got {value!r}")
+        problem = self._problem()
+        if problem:
+            raise ValueError(f"intent {self.name!r}: {problem}")
+
+    def _problem(self) -> str:
+        """What is wrong with this kind's fields together ("" if nothing)."""
+        return ""
 
     def at(self, t: float, progress: float = 0.0) -> np.ndarray:
         """The wanted (press, pitch) at ``t`` seconds, where ``progress`` of the path is painted."""
@@ -109,6 +131,18 @@ class SteadyIntent(Intent):
         return float(self.press), float(self.pitch)
 
 
+def _keys_problem(points: tuple[float, ...], styles: tuple[tuple[float, float], ...]) -> str:
+    if not points or len(points) != len(styles):
+        return (
+            f"points and styles must be as many, and at least one ({len(points)} and {len(styles)})"
+        )
+    if any(b <= a for a, b in zip(points, points[1:], strict=False)):
+        return f"points must increase, got {points}"
+    if any(len(style) != 2 for style in styles):
+        return f"each style must be a (press, pitch) pair, got {styles}"
+    return ""
+
+
 @dataclass(frozen=True)
 class StepsIntent(Intent):
     """Jumps from style to style at given points (the first at 0), holding each until the next."""
@@ -125,6 +159,9 @@ class StepsIntent(Intent):
     def _pairs(self) -> tuple[Pair, ...]:
         """Each style as two floats (made once: a simulated user asks twice a step)."""
         return tuple((float(press), float(pitch)) for press, pitch in self.styles)
+
+    def _problem(self) -> str:
+        return _keys_problem(self.points, self.styles)
 
     def pair(self, x: float) -> Pair:
         return self._pairs[max(0, bisect_right(self.points, x) - 1)]
@@ -179,6 +216,9 @@ class SweepIntent(Intent):
     def value(self, x: float) -> np.ndarray:
         return np.array(self.pair(x))
 
+    def _problem(self) -> str:
+        return _keys_problem(self.points, self.styles)
+
     def pair(self, x: float) -> Pair:
         xp, press, pitch = self._keys
         x = float(x)
@@ -198,6 +238,13 @@ class WideNarrowIntent(Intent):
 
     def value(self, x: float) -> np.ndarray:
         return np.array(self.pair(x))
+
+    def _problem(self) -> str:
+        if not self.period > 0.0:
+            return f"period must be positive, got {self.period!r}"
+        if self.waveform not in ("sine", "square"):
+            return f"waveform must be 'sine' or 'square', got {self.waveform!r}"
+        return ""
 
     def pair(self, x: float) -> Pair:
         phase = (x / self.period) % 1.0
@@ -225,6 +272,13 @@ class DotsIntent(Intent):
 
     def value(self, x: float) -> np.ndarray:
         return np.array(self.pair(x))
+
+    def _problem(self) -> str:
+        if not self.period > 0.0:
+            return f"period must be positive, got {self.period!r}"
+        if not 0.0 <= self.lift_fraction < 1.0:
+            return f"lift_fraction must be from 0 to under 1, got {self.lift_fraction!r}"
+        return ""
 
     def pair(self, x: float) -> Pair:
         phase = (x / self.period) % 1.0

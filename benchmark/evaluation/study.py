@@ -76,6 +76,11 @@ SIZES = (
 POWER = 0.8
 
 
+#: The most participants a study design draws, over all its replications (the paper's 23 x
+#: 1,000 replications is 23,000; x 2 shapes x 3 controllers, 138,000 episodes).
+MAX_PEOPLE = 100_000
+
+
 @dataclass(frozen=True)
 class StudyDesign:
     """What to simulate: ``replications`` studies of ``participants`` people each."""
@@ -88,6 +93,20 @@ class StudyDesign:
     scenarios: tuple[str, ...] = STUDY_SCENARIOS
     #: extra controller keyword arguments (a sensitivity run of shared autonomy's constants)
     controller_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # every participant and job is planned up front: 10^10 replications grew past 2 GB
+        # before the first episode, and nothing was said
+        from acord_bench.errors import BadArgumentError
+
+        people = self.participants * self.replications
+        if not (self.participants >= 3 and self.replications >= 1 and people <= MAX_PEOPLE):
+            raise BadArgumentError(
+                f"a study design of {self.replications:,} replications of {self.participants:,} "
+                f"participants: at least 3 participants and 1 replication, at most "
+                f"{MAX_PEOPLE:,} participants in all ({MAX_PEOPLE:,} x the scenarios x the "
+                "controllers episodes)"
+            )
 
     def participant_refs(self) -> dict[str, int]:
         """Every participant's user name, with the episode seed of their own."""

@@ -18,6 +18,7 @@ from acord_bench.scenarios.intents import (
     CompensatingIntent,
     DotsIntent,
     Intent,
+    SteadyIntent,
     StepsIntent,
     SweepIntent,
     WideNarrowIntent,
@@ -335,3 +336,23 @@ def test_the_two_float_request_is_the_arrays_to_the_bit(t: float, progress: floa
         assert struct.pack("<2d", *got) == want.tobytes(), intent.name
         x = progress if intent.basis == PATH else t
         assert struct.pack("<2d", *intent.pair(x)) == intent.value(x).tobytes()
+
+
+@pytest.mark.parametrize(
+    ("make", "says"),
+    [
+        (lambda: SteadyIntent("x", "", press=float("nan")), "press must be finite"),
+        (lambda: StepsIntent("x", "", points=(0.0, 0.5, 0.9), styles=((0.0, 0.0),)), "as many"),
+        (lambda: StepsIntent("x", "", points=(), styles=()), "at least one"),
+        (lambda: StepsIntent("x", "", points=(0.5, 0.0), styles=((0.0, 0.0),) * 2), "increase"),
+        (lambda: SweepIntent("x", "", points=(0.0, 1.0), styles=((0.0, 0.0),)), "as many"),
+        (lambda: WideNarrowIntent("x", "", period=0.0), "period must be positive"),
+        (lambda: WideNarrowIntent("x", "", waveform="triangle"), "waveform"),
+        (lambda: SteadyIntent("x", "", basis="weird"), "basis"),
+    ],
+)
+def test_an_intent_made_in_code_is_checked_as_its_file_is(make, says: str) -> None:  # noqa: ANN001
+    """A NaN press ran with an intent error of NaN; a period of 0 divided by zero; styles
+    without their points were an IndexError mid-episode; an unknown waveform was a sine."""
+    with pytest.raises(ValueError, match=says):
+        make()

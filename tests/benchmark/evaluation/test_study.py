@@ -192,3 +192,18 @@ def test_simulate_study_refuses_an_address_without_ray_and_one_nothing_answers_o
     err = capsys.readouterr().err
     assert "nothing answers at the Ray address '127.0.0.1:1'" in err and "ray start" in err
     assert not (out / "study.md").exists()
+
+
+@pytest.mark.parametrize(
+    ("participants", "replications"), [(3, 10_000_000_000), (100_000_000, 1), (2, 5), (23, 0)]
+)
+def test_a_study_design_past_what_can_be_planned_is_refused_at_once(
+    participants: int, replications: int
+) -> None:
+    """Every participant and job is planned up front: 10^10 replications grew past 2 GB
+    before the first episode, and said nothing."""
+    from acord_bench.errors import BadArgumentError
+    from acord_bench.evaluation.study import StudyDesign
+
+    with pytest.raises(BadArgumentError, match="at most 100,000 participants in all"):
+        StudyDesign(participants=participants, replications=replications)
