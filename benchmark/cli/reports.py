@@ -341,7 +341,10 @@ def sa_constants_report(args: argparse.Namespace) -> int:
 
 def dynamics_report(args: argparse.Namespace) -> int:
     from acord_bench.evaluation.dynamics_report import write_dynamics
+    from acord_bench.scenarios.users import load_user
 
+    for user in args.users or ():  # every name known before the first episode runs
+        load_user(user)
     path = write_dynamics(
         args.out,
         seeds=args.seeds,

@@ -169,3 +169,20 @@ def test_perf_claims_its_json_before_measuring_and_reads_only_a_whole_report(
     code = main(["perf", "--from", str(partial), "--page", str(tmp_path / "p.md")])
     assert code == 2 and "is not a complete perf report" in capsys.readouterr().err
     assert not (tmp_path / "p.md").exists()
+
+
+def test_dynamics_report_names_an_unknown_user_before_any_episode(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    out = tmp_path / "d.md"
+    argv = [
+        "dynamics-report",
+        "--users",
+        "nosuch",
+        "--seeds",
+        "1",
+        "--no-transfer",
+        "--out",
+        str(out),
+    ]
+    assert main([*argv, "--no-progress"]) == 2
+    assert "unknown user 'nosuch'" in capsys.readouterr().err
+    assert not out.exists()
