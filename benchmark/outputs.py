@@ -79,7 +79,12 @@ def is_claimed(folder: Path) -> bool:
 
 
 def claim_folder(
-    folder: Path, *, force: bool = False, what: str = "--out", ours_if: tuple[str, ...] = ()
+    folder: Path,
+    *,
+    force: bool = False,
+    what: str = "--out",
+    ours_if: tuple[str, ...] = (),
+    kind: str | None = None,
 ) -> Path:
     """Make ``folder`` an output folder of this tool, or say in one line why it is not.
 
@@ -88,8 +93,20 @@ def claim_folder(
     folder that holds any of ``ours_if`` (files only this tool writes, such as a results
     store, from before the marker existed; glob patterns relative to the folder) counts as
     ours, and is left unmarked: nothing is written there before the command's own checks.
+    ``kind`` (a command's name: ``run``, ``simulate-study``) is kept in the marker, and a
+    folder another kind of command made is refused (without ``force``): a study written
+    into a leaderboard's folder replaced its config.json and mixed their rows.
     """
     folder = make_folder(folder, what=what)
+    if kind is not None and is_claimed(folder):
+        made = _marker_kind(folder)
+        if made is not None and made != kind and not force:
+            raise BadArgumentError(
+                f"{what} {folder} is the output folder of `acord-bench {made}`, not of "
+                f"{kind}; choose another folder, or pass --force to write there anyway"
+            )
+        if made != kind:
+            mark_folder(folder, what=what, kind=kind)
     if not is_claimed(folder):
         entries = [p.name for p in folder.iterdir()]
         legacy = any(p.is_file() for pattern in ours_if for p in folder.glob(pattern))
@@ -102,8 +119,17 @@ def claim_folder(
                 "choose an empty or new folder, or pass --force to write there anyway (files "
                 "of the same names are then replaced)"
             )
-        mark_folder(folder, what=what)
+        mark_folder(folder, what=what, kind=kind)
     return folder
+
+
+def _marker_kind(folder: Path) -> str | None:
+    """The command a folder's marker names (None: a marker from before markers named one)."""
+    try:
+        kind = json.loads((Path(folder) / MARKER).read_text(encoding="utf-8")).get("kind")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return kind if isinstance(kind, str) else None
 
 
 def make_folder(folder: Path, *, what: str = "--out") -> Path:
@@ -125,13 +151,14 @@ def make_folder(folder: Path, *, what: str = "--out") -> Path:
     return folder
 
 
-def mark_folder(folder: Path, *, what: str = "--out") -> None:
-    """Write acord-bench's marker (:data:`MARKER`) into ``folder``; a folder that cannot take
-    it is a :class:`BadArgumentError` in one line."""
+def mark_folder(folder: Path, *, what: str = "--out", kind: str | None = None) -> None:
+    """Write acord-bench's marker (:data:`MARKER`, naming the command ``kind`` where given)
+    into ``folder``; a folder that cannot take it is a :class:`BadArgumentError` in one line."""
+    marker: dict[str, str] = {"made_by": "acord-bench"}
+    if kind is not None:
+        marker["kind"] = kind
     try:
-        (Path(folder) / MARKER).write_text(
-            json.dumps({"made_by": "acord-bench"}) + "\n", encoding="utf-8"
-        )
+        (Path(folder) / MARKER).write_text(json.dumps(marker) + "\n", encoding="utf-8")
     except OSError as exc:
         raise BadArgumentError(
             f"{what} {folder} is not writable ({exc.strerror or exc}); "

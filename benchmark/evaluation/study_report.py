@@ -322,7 +322,7 @@ def simulate_study(
 
     pop = load_population(design.population)  # a bad name or file fails before anything
     proto = load_protocol(design.protocol)
-    claim_folder(out, force=force, ours_if=("results.sqlite",))
+    claim_folder(out, force=force, ours_if=("results.sqlite",), kind="simulate-study")
     provenance = capture_provenance()  # the code this study runs is the code of its start
     laps = {} if timings is None else timings
     table = run_study(

@@ -87,7 +87,7 @@ def prepare_out(out: Path, *, force: bool = False) -> None:
         raise StoreError(
             f"--out {out} is not writable; choose another folder or fix its permissions"
         )
-    claim_folder(out, force=force, ours_if=("results.sqlite", "results.sqlite.lock"))
+    claim_folder(out, force=force, ours_if=("results.sqlite", "results.sqlite.lock"), kind="run")
 
 
 def _run_locked(

@@ -207,3 +207,21 @@ def test_hostile_names_write_nothing_outside_out_and_land_as_text(tmp_path: Path
     )
     assert list((out / "report" / "img").glob("paint_*.png"))  # the figures were drawn
     assert os.path.commonpath([str(p) for p in pages] + [str(out)]) == str(out)
+
+
+def test_a_folder_made_by_one_command_is_refused_by_another(tmp_path: Path) -> None:
+    """A study written into a leaderboard's folder replaced its config.json and mixed their
+    rows in one store: a marked folder names the command that made it."""
+    from acord_bench.outputs import claim_folder
+
+    out = tmp_path / "lb"
+    claim_folder(out, kind="run")
+    (out / "results.csv").write_text("x\n", encoding="utf-8")
+    assert claim_folder(out, kind="run") == out  # its own command again
+    with pytest.raises(BadArgumentError, match="output folder of `acord-bench run`"):
+        claim_folder(out, kind="simulate-study")
+    assert claim_folder(out, kind="simulate-study", force=True) == out
+    old = tmp_path / "old"  # a marker from before markers named their command
+    old.mkdir()
+    (old / ".acord-bench").write_text('{"made_by": "acord-bench"}\n', encoding="utf-8")
+    assert claim_folder(old, kind="simulate-study") == old
