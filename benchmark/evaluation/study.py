@@ -100,10 +100,10 @@ class StudyDesign:
         from acord_bench.errors import BadArgumentError
 
         people = self.participants * self.replications
-        if not (self.participants >= 3 and self.replications >= 1 and people <= MAX_PEOPLE):
+        if not (self.participants >= 1 and self.replications >= 1 and people <= MAX_PEOPLE):
             raise BadArgumentError(
                 f"a study design of {self.replications:,} replications of {self.participants:,} "
-                f"participants: at least 3 participants and 1 replication, at most "
+                f"participants: at least 1 participant and 1 replication, at most "
                 f"{MAX_PEOPLE:,} participants in all ({MAX_PEOPLE:,} x the scenarios x the "
                 "controllers episodes)"
             )

@@ -195,7 +195,7 @@ def test_simulate_study_refuses_an_address_without_ray_and_one_nothing_answers_o
 
 
 @pytest.mark.parametrize(
-    ("participants", "replications"), [(3, 10_000_000_000), (100_000_000, 1), (2, 5), (23, 0)]
+    ("participants", "replications"), [(3, 10_000_000_000), (100_000_000, 1), (0, 5), (23, 0)]
 )
 def test_a_study_design_past_what_can_be_planned_is_refused_at_once(
     participants: int, replications: int
