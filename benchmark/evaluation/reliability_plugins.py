@@ -210,48 +210,41 @@ def plugin_probes() -> list[Probe]:
             sweep_rows({"relplug:WrongShape": ("ok", "shape (3,)"), "tracer": ("ok", "")}),
             setup=plugins,
         ),
-        ok(
-            s,
-            "returns text",
-            sweep("relplug:TextAct", "tracer"),
-            "exit 0; its row says the action is not numeric (text is not read as numbers)",
-            sweep_rows(
-                {"relplug:TextAct": ("ok", "not numeric (it holds <U1"), "tracer": ("ok", "")}
-            ),
-            setup=plugins,
-        ),
-        ok(
-            s,
-            "returns an object whose conversion raises",
-            sweep("relplug:UnreadableAct", "tracer"),
-            "exit 0; its row (a result, not a harness error) says why",
-            sweep_rows(
-                {"relplug:UnreadableAct": ("ok", "array conversion exploded"), "tracer": ("ok", "")}
-            ),
-            setup=plugins,
-        ),
-        ok(
-            s,
-            "input_kind is no input kind",
-            sweep("relplug:BadKind", "tracer"),
-            "exit 0; its row names the input kinds",
-            sweep_rows(
-                {
-                    "relplug:BadKind": ("ok", "input_kind 'telepathy' is not one of"),
-                    "tracer": ("ok", ""),
-                }
-            ),
-            setup=plugins,
-        ),
-        ok(
-            s,
-            "menu() raises",
-            sweep("relplug:MenuRaises", "tracer"),
-            "exit 0; its row says menu raised",
-            sweep_rows(
-                {"relplug:MenuRaises": ("ok", "menu raised RuntimeError"), "tracer": ("ok", "")}
-            ),
-            setup=plugins,
+        *(
+            ok(
+                s,
+                name,
+                sweep(f"relplug:{cls}", "tracer"),
+                what,
+                sweep_rows({f"relplug:{cls}": ("ok", words), "tracer": ("ok", "")}),
+                setup=plugins,
+            )
+            for name, cls, what, words in (
+                (
+                    "returns text",
+                    "TextAct",
+                    "exit 0; its row says the action is not numeric (text is not read as numbers)",
+                    "not numeric (it holds <U1",
+                ),
+                (
+                    "returns an object whose conversion raises",
+                    "UnreadableAct",
+                    "exit 0; its row (a result, not a harness error) says why",
+                    "array conversion exploded",
+                ),
+                (
+                    "input_kind is no input kind",
+                    "BadKind",
+                    "exit 0; its row names the input kinds",
+                    "input_kind 'telepathy' is not one of",
+                ),
+                (
+                    "menu() raises",
+                    "MenuRaises",
+                    "exit 0; its row says menu raised",
+                    "menu raised RuntimeError",
+                ),
+            )
         ),
         ok(
             s,
