@@ -142,13 +142,41 @@ def make_folder(folder: Path, *, what: str = "--out") -> Path:
             f"{what} {folder} is an existing file, not a folder; choose a "
             "folder (it is created if missing)"
         )
+    missing = [f for f in (folder, *folder.parents) if not f.exists()]
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadArgumentError(
             f"cannot create {what} {folder}: {exc.strerror or exc}; choose another folder"
         ) from None
+    _MADE.extend(missing)  # deepest first
     return folder
+
+
+#: The folders :func:`make_folder` created in this command, deepest first
+#: (:func:`drop_unused_folders`).
+_MADE: list[Path] = []
+
+
+def forget_made_folders() -> None:
+    """Start a command: no folder made yet (:func:`drop_unused_folders`)."""
+    _MADE.clear()
+
+
+def drop_unused_folders() -> None:
+    """A command that failed: each folder it created that holds nothing but this tool's
+    marker is removed again, so that a refused command leaves nothing behind. A folder with
+    anything else in it (a store's finished episodes) stays."""
+    for folder in _MADE:
+        try:
+            entries = [p.name for p in folder.iterdir()]
+            if set(entries) <= {MARKER}:
+                if entries:
+                    (folder / MARKER).unlink()
+                folder.rmdir()
+        except OSError:
+            continue
+    _MADE.clear()
 
 
 def mark_folder(folder: Path, *, what: str = "--out", kind: str | None = None) -> None:

@@ -177,10 +177,23 @@ def between(lo: float, hi: float) -> Any:
     return Annotated[float, Between(lo, hi)]
 
 
+def finite_number(value: Any) -> bool:
+    """Whether ``value`` is a finite int or float, not a bool (an int past float's range is
+    not: ``math.isfinite(10**400)`` raises)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def range_problem(value: Any, lo: float, hi: float) -> str:
     """What is wrong with ``value`` as a finite number in ``[lo, hi]`` ("" if nothing)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        return f"must be a finite number, got {value!r}"
+    if not finite_number(value):
+        text = repr(value)
+        shown = text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
+        return f"must be a finite number, got {shown}"
     if not lo <= value <= hi:
         return f"must be between {lo:g} and {hi:g}, got {value!r}"
     return ""
@@ -362,6 +375,7 @@ __all__ = [
     "between",
     "dotted",
     "fail",
+    "finite_number",
     "parse",
     "range_problem",
     "read_file",

@@ -182,6 +182,8 @@ class PaintingEnv(gym.Env):
         # every reset() puts the arm back from its home posture, so nothing of the last
         # episode carries over.
         self._owns_world = world is None
+        if world is not None:
+            world.lend(self)  # refused while another open env holds it
         self.world = world if world is not None else PaintingWorld(**world_kwargs)
         try:  # a world of its own make is closed if the env cannot be made on it
             self.arm = arm
@@ -196,6 +198,8 @@ class PaintingEnv(gym.Env):
         except BaseException:
             if self._owns_world:
                 self.world.close()
+            else:
+                self.world.release(self)
             raise
 
         # The spaces are made when first read (a sweep's episode never reads them).
@@ -447,8 +451,11 @@ class PaintingEnv(gym.Env):
         self._ended = "closed"
         if self._owns_world:
             self.world.close()
-        else:  # the borrowed world's line out of sight (parked for the next env on its shape)
-            put_away_template(self.world)
+        elif self.world.holder is self:  # not once the world is lent on (a second close)
+            # the borrowed world's line out of sight (parked for the next env on its shape)
+            if not self.world.closed:
+                put_away_template(self.world)
+            self.world.release(self)
 
     # -- internals -----------------------------------------------------------------------
     def _settle_view(self) -> None:

@@ -80,10 +80,9 @@ class Scenario:
             raise ValueError(
                 f"scenario {name!r}: scale must be a positive number, got {self.scale!r}"
             )
-        if not (isinstance(self.rotation_deg, (int, float)) and math.isfinite(self.rotation_deg)):
-            raise ValueError(
-                f"scenario {name!r}: rotation_deg must be finite, got {self.rotation_deg!r}"
-            )
+        problem = tomlfile.range_problem(self.rotation_deg, -360.0, 360.0)
+        if problem:
+            raise ValueError(f"scenario {name!r}: rotation_deg {problem} (degrees, one turn)")
 
     def path_xy(self, paper_center: tuple[float, float]) -> np.ndarray:
         """The shape's polyline in world metres (closed shapes repeat their first point).
@@ -294,7 +293,9 @@ class ShapeTable(tomlfile.FileModel):
 
 class PlacementTable(tomlfile.FileModel):
     center_mm: tomlfile.Pair = [0.0, 0.0]
-    rotation_deg: tomlfile.Number = 0.0
+    #: within one turn either way (a larger angle is the same placement, and past ~1e16
+    #: degrees float's spacing makes it any angle at all)
+    rotation_deg: Annotated[float, tomlfile.Between(-360.0, 360.0)] = 0.0
     scale: tomlfile.Positive = 1.0
 
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import weakref
 from collections.abc import Sequence
 from operator import add, sub, truediv
 from types import TracebackType
@@ -91,6 +92,8 @@ class PaintingWorld(ArmKinematics):
     ) -> None:
         self.client = -1
         self._closed = True
+        #: the open env this world is lent to (:meth:`lend`), weakly: a dropped env frees it
+        self._borrower: weakref.ref[object] | None = None
         self.brush: BrushGeometry = brush if brush is not None else DEFAULT_BRUSH
         self.paper_center = (float(paper_center[0]), float(paper_center[1]))
         self.paper_size = (float(paper_size[0]), float(paper_size[1]))
@@ -406,6 +409,29 @@ class PaintingWorld(ArmKinematics):
     @property
     def closed(self) -> bool:
         return self._closed
+
+    @property
+    def holder(self) -> object | None:
+        """The env this world is lent to now (:meth:`lend`), or None."""
+        return self._borrower() if self._borrower is not None else None
+
+    def lend(self, env: object) -> None:
+        """Lend this world to ``env`` until :meth:`release`: one open env at a time. Two
+        open envs on one world would move one arm between them (each step of the second
+        moving the first's brush), so a second is refused while the first is open."""
+        holder = self.holder
+        if holder is not None and holder is not env:
+            raise AcordBenchError(
+                "this PaintingWorld is lent to another env that is still open: close that "
+                "env first (env.close()), or give each env a world of its own (leave out "
+                "world=)"
+            )
+        self._borrower = weakref.ref(env)
+
+    def release(self, env: object) -> None:
+        """``env`` gives this world back (:meth:`lend`); nothing if it did not hold it."""
+        if self._borrower is not None and self._borrower() is env:
+            self._borrower = None
 
     def __enter__(self) -> PaintingWorld:
         return self

@@ -92,6 +92,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from acord_bench.outputs import drop_unused_folders, forget_made_folders
+
+    forget_made_folders()
+    code = _call(args, debug)
+    if code != 0:
+        drop_unused_folders()  # a failed command leaves no --out folder of only its marker
+    return code
+
+
+def _call(args: argparse.Namespace, debug: bool) -> int:
+    """The subcommand's exit code; an error in one line (``debug``: its traceback too)."""
     try:
         return int(args.func(args) or 0)
     except AcordBenchError as exc:

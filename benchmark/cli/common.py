@@ -15,12 +15,24 @@ from pathlib import Path
 from acord_bench.errors import BadArgumentError
 
 
-def csv_list(text: str) -> list[str]:
-    """Comma-separated names (at least one)."""
+def _items(text: str) -> list[str]:
+    """Comma-separated items, stripped (at least one)."""
     out = [t.strip() for t in text.split(",") if t.strip()]
     if not out:
         raise argparse.ArgumentTypeError(
             f"expected one or more comma-separated names, got {text!r}"
+        )
+    return out
+
+
+def csv_list(text: str) -> list[str]:
+    """Comma-separated names (at least one, each once: a name given twice would run its
+    episodes twice and count them twice)."""
+    out = _items(text)
+    twice = sorted({t for t in out if out.count(t) > 1})
+    if twice:
+        raise argparse.ArgumentTypeError(
+            f"{', '.join(repr(t) for t in twice)} given more than once in {text!r}: name each once"
         )
     return out
 
@@ -46,7 +58,7 @@ def seeds(text: str) -> list[int]:
     text = str(text).strip()
     try:
         if "," in text:
-            out = [int(t) for t in csv_list(text)]
+            out = [int(t) for t in _items(text)]
         elif "-" in text[1:]:
             lo, hi = (int(t) for t in text.split("-", 1))
             if hi < lo:

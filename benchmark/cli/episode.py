@@ -49,8 +49,9 @@ def run(args: argparse.Namespace) -> int:
     # Names and files first, then the folder, then the episode: a bad input leaves nothing.
     load_protocol(args.protocol)
     load_scenario(args.scenario)
-    load_user(args.user)
+    spec = load_user(args.user)
     claim_folder(args.out, force=args.force)
+    _note_replay(spec, args.controller, args.seed)
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
     try:
         record = run_episode(
@@ -72,3 +73,28 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(to_jsonable({k: record.scores[k] for k in shown}), indent=2))
     print(f"wrote {args.out}/painting.png, style.png, scores.json, trace.csv")
     return 0
+
+
+def _note_replay(spec: object, controller: str, seed: int) -> None:
+    """A recording replays open loop: under another controller or seed than its session's
+    (another start, another arm) it is the same inputs in another episode, not the session
+    again. Said on stderr, since it is a what-if a researcher may well want."""
+    import sys
+
+    recording = getattr(spec, "recording", None)
+    if recording is None:
+        return
+    changed = [
+        f"{what} {given!r} (the session's: {was!r})"
+        for what, given, was in (
+            ("controller", controller, recording.controller),
+            ("seed", seed, recording.seed),
+        )
+        if given != was
+    ]
+    if changed:
+        print(
+            f"note: replaying the recording under {' and '.join(changed)}: the same inputs in "
+            "another episode, so its scores are not the session's",
+            file=sys.stderr,
+        )

@@ -108,6 +108,18 @@ class StudyDesign:
                 "controllers episodes)"
             )
 
+    def tested_findings(
+        self, findings: Sequence[Finding] = FINDINGS
+    ) -> tuple[tuple[Finding, ...], tuple[Finding, ...]]:
+        """The findings this design tests (both their controllers and every shape of theirs
+        in it), and those it does not: a finding without its episodes is "not tested", never
+        "inconclusive"."""
+        controllers, scenarios = set(self.controllers), set(self.scenarios)
+        tested = tuple(
+            f for f in findings if {f.a, f.b} <= controllers and set(f.scenarios) <= scenarios
+        )
+        return tested, tuple(f for f in findings if f not in tested)
+
     def participant_refs(self) -> dict[str, int]:
         """Every participant's user name, with the episode seed of their own."""
         from acord_bench.scenarios.population import load_population, participant_ref

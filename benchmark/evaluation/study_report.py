@@ -12,7 +12,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from acord_bench.evaluation.findings import PAPER_N, Finding
-from acord_bench.evaluation.study import FindingSummary, ParticipantScores, StudyDesign
+from acord_bench.evaluation.study import (
+    STUDY_CONTROLLERS,
+    STUDY_SCENARIOS,
+    FindingSummary,
+    ParticipantScores,
+    StudyDesign,
+)
 from acord_bench.outputs import csv_text, md_text
 from acord_bench.provenance import Provenance
 from acord_bench.stats import implied_dz
@@ -185,9 +191,11 @@ def write_study(
     command: str,
     provenance: Provenance,
     title: str | None = None,
+    untested: Sequence[Finding] = (),
 ) -> Path:
     """Write the study's files into ``out`` (already claimed); returns ``study.md``.
-    ``provenance``: the study's, taken when it started."""
+    ``provenance``: the study's, taken when it started. ``untested``: the paper's findings
+    the design has not the controllers or shapes for (listed as not tested)."""
     from acord_bench.scenarios.population import load_population
 
     pop = load_population(design.population)
@@ -268,6 +276,19 @@ def write_study(
         "",
         *findings_table(summaries),
         "",
+        *(
+            [
+                "Not tested (the design lacks their controllers or shapes):",
+                "",
+                *(
+                    f"- {md_text(f.claim)} ({f.a} vs {f.b} on {', '.join(f.scenarios)})"
+                    for f in untested
+                ),
+                "",
+            ]
+            if untested
+            else []
+        ),
         "Most common verdict: " + ", ".join(f"{k} {counts[k]}" for k in VERDICTS) + ".",
         "",
         "![verdicts](verdicts.png)",
@@ -313,6 +334,7 @@ def simulate_study(
     import json
     import time
 
+    from acord_bench.errors import BadArgumentError
     from acord_bench.evaluation.study import run_study, summarise
     from acord_bench.jsonable import to_jsonable
     from acord_bench.outputs import claim_folder
@@ -322,6 +344,15 @@ def simulate_study(
 
     pop = load_population(design.population)  # a bad name or file fails before anything
     proto = load_protocol(design.protocol)
+    tested, untested = design.tested_findings()
+    if not tested:
+        raise BadArgumentError(
+            "this study tests none of the paper's findings: each compares two of "
+            f"{', '.join(STUDY_CONTROLLERS)} on {' and '.join(STUDY_SCENARIOS)} (or one of "
+            f"them), and the design has controllers {', '.join(design.controllers)} on "
+            f"{', '.join(design.scenarios)}; add the controllers and shapes a finding needs "
+            "(leave out --controllers and --scenarios for the paper's)"
+        )
     claim_folder(out, force=force, ours_if=("results.sqlite",), kind="simulate-study")
     provenance = capture_provenance()  # the code this study runs is the code of its start
     laps = {} if timings is None else timings
@@ -336,7 +367,7 @@ def simulate_study(
         provenance=provenance,
     )
     start = time.perf_counter()
-    summaries = summarise(table)
+    summaries = summarise(table, tested)
     analysed = time.perf_counter()
     config = {
         "command": command,
@@ -355,6 +386,8 @@ def simulate_study(
         "machine": provenance.machine,
     }
     (out / "config.json").write_text(json.dumps(to_jsonable(config), indent=2), encoding="utf-8")
-    path = write_study(out, design, summaries, table, command=command, provenance=provenance)
+    path = write_study(
+        out, design, summaries, table, command=command, provenance=provenance, untested=untested
+    )
     laps.update(analysis_s=analysed - start, files_s=time.perf_counter() - analysed)
     return path

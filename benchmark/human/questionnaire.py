@@ -37,7 +37,6 @@ The file's schema is :mod:`acord_bench.human.questionnaire_file`.
 from __future__ import annotations
 
 import hashlib
-import math
 import unicodedata
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -214,14 +213,6 @@ def _blank(value: Any) -> bool:
     return value is None or (isinstance(value, str) and not value.strip())
 
 
-def _finite(value: float) -> bool:
-    """Whether a number is finite as a float (an int past float's range is not: 10**400)."""
-    try:
-        return math.isfinite(value)
-    except OverflowError:
-        return False
-
-
 def _shown(value: Any) -> str:
     """An answer as an error quotes it: a 400-digit number by its first digits."""
     text = repr(value)
@@ -238,7 +229,7 @@ def _as_number(section: str, item: Item, value: Any, *, whole: bool) -> float:
             value = int(text) if whole else float(text)
         except ValueError:
             raise AnswerError(section, item.id, f"must be {what}, got {value!r}") from None
-    if not isinstance(value, (int, float)) or not _finite(value):
+    if not tomlfile.finite_number(value):
         raise AnswerError(section, item.id, f"must be {what}, got {_shown(value)}")
     if whole and not float(value).is_integer():
         raise AnswerError(section, item.id, f"must be {what}, got {value!r}")

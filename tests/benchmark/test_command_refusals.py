@@ -186,3 +186,23 @@ def test_dynamics_report_names_an_unknown_user_before_any_episode(tmp_path: Path
     assert main([*argv, "--no-progress"]) == 2
     assert "unknown user 'nosuch'" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_failed_command_leaves_no_folder_it_made_for_nothing(
+    tmp_path: Path, exits_plugin: str, capsys
+) -> None:  # noqa: ANN001
+    """The --out folders a refused command made (and their new parents) go again when they
+    hold nothing but the marker; a folder that was there before, or holds anything else,
+    stays."""
+    new = tmp_path / "new" / "deeper"
+    args = ["episode", "--controller", "exits_at_import:X", "--scenario", "house"]
+    assert main([*args, "--out", str(new)]) == 2
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    assert main([*args, "--out", str(kept)]) == 2
+    assert kept.is_dir()  # not made by the command: left (with its marker) as it was
+    (tmp_path / "mine").mkdir()
+    assert main([*args, "--out", str(tmp_path / "mine" / "run")]) == 2
+    assert (tmp_path / "mine").is_dir() and not (tmp_path / "mine" / "run").exists()
+    capsys.readouterr()

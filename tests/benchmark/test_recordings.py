@@ -510,3 +510,19 @@ def test_a_protocol_changed_since_the_recording_names_what_changed() -> None:
     edited = dataclasses.replace(paper, settle_s=1.5)
     text = _differences(paper.as_dict(), edited.as_dict())
     assert text == "settle_s: 1.0 recorded, 1.5 now"
+
+
+def test_an_episode_says_when_it_replays_a_recording_away_from_its_session(
+    recorded: Path, line_files: tuple[Path, Path], tmp_path: Path, capsys
+) -> None:  # noqa: ANN001
+    """Open loop, under another seed the same inputs are another episode: said, not
+    refused (a what-if is a fair question); under the session's own, nothing is said."""
+    from acord_bench.cli import main
+
+    line = str(line_files[0])
+    base = ["episode", "--controller", "acord", "--scenario", line, "--user", str(recorded)]
+    assert main([*base, "--seed", "3", "--out", str(tmp_path / "same")]) == 0
+    assert "note:" not in capsys.readouterr().err
+    assert main([*base, "--seed", "4", "--out", str(tmp_path / "other")]) == 0
+    err = capsys.readouterr().err
+    assert "under seed 4 (the session's: 3)" in err and "not the session's" in err

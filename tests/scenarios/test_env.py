@@ -39,6 +39,31 @@ def test_check_env_passes():
         env.close()
 
 
+def test_a_world_is_lent_to_one_open_env_at_a_time() -> None:
+    """Two open envs on one world would share one arm (each step of one moving the other's
+    brush): the second is refused while the first is open, taken once it is closed, and a
+    second close of the first leaves the new env's template line where it is."""
+    from acord_bench.errors import AcordBenchError
+    from acord_bench.scenarios.world import PaintingWorld
+
+    with PaintingWorld() as world:
+        first = PaintingEnv("heart", world=world)
+        with pytest.raises(AcordBenchError, match="lent to another env that is still open"):
+            PaintingEnv("house", world=world)
+        first.reset(seed=0)
+        first.step(np.zeros(4, dtype=np.float32))  # the refused env left it working
+        first.close()
+        second = PaintingEnv("house", world=world)
+        line = list(world.template_bodies)
+        first.close()  # again: no longer its world to tidy
+        assert world.template_bodies == line and world.holder is second
+        second.close()
+        assert world.holder is None
+        dropped = PaintingEnv("heart", world=world)
+        del dropped  # an env dropped without close() frees the world
+        PaintingEnv("heart", world=world).close()
+
+
 def test_each_env_has_its_own_spaces_and_they_can_be_replaced() -> None:
     """The spaces are made when first read (a sweep never reads them), each env's own: one
     env's action space seeded does not move another's samples; an assigned space stays."""
@@ -46,8 +71,8 @@ def test_each_env_has_its_own_spaces_and_they_can_be_replaced() -> None:
 
     from acord_bench.scenarios.world import PaintingWorld
 
-    with PaintingWorld() as world:
-        a, b = (PaintingEnv("heart", world=world, lookahead=n) for n in (2, 3))
+    with PaintingWorld() as world, PaintingWorld() as other:
+        a, b = (PaintingEnv("heart", world=w, lookahead=n) for w, n in ((world, 2), (other, 3)))
         try:
             for env in (a, b):
                 obs, act = env.observation_space, env.action_space

@@ -237,6 +237,8 @@ def test_random_shapes_fit_the_paper_are_seeded_and_are_not_the_builtins():
         ({"max_steps": 0}, "max_steps"),
         ({"scale": 0.0}, "scale"),
         ({"rotation_deg": float("inf")}, "rotation_deg"),
+        ({"rotation_deg": 1e300}, "rotation_deg must be between -360 and 360"),
+        ({"rotation_deg": 10**400}, r"rotation_deg must be a finite number, got 1000.*\(401 char"),
     ],
 )
 def test_a_scenario_made_in_code_gets_its_files_ranges(change: dict, says: str):
@@ -244,3 +246,15 @@ def test_a_scenario_made_in_code_gets_its_files_ranges(change: dict, says: str):
     0 divided by zero."""
     with pytest.raises(ValueError, match=says):
         dataclasses.replace(load_scenario("house"), **change)
+
+
+def test_a_scenario_files_rotation_is_within_one_turn(tmp_path: Path):
+    """Past one turn an angle says nothing new, and 1e300 degrees is any angle at all (the
+    spacing of floats there is far more than a turn)."""
+    text = GOOD.replace("rotation_deg = 90", "rotation_deg = 1e300")
+    path = tmp_path / "far.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ConfigFileError, match=r"placement\.rotation_deg.*between -360 and 360"):
+        load_scenario(str(path))
+    path.write_text(GOOD.replace("rotation_deg = 90", "rotation_deg = -360"), "utf-8")
+    assert load_scenario(str(path)).rotation_deg == -360

@@ -24,7 +24,6 @@ import asyncio
 import contextlib
 import hmac
 import json
-import math
 import queue
 import secrets
 import socket
@@ -36,6 +35,7 @@ from importlib import resources
 from typing import Any
 
 from acord_bench.errors import AcordBenchError, BadArgumentError
+from acord_bench.tomlfile import finite_number
 
 INSTALL_HINT = "pip install 'acord-bench[web]'"
 DEFAULT_HOST = "127.0.0.1"
@@ -372,7 +372,7 @@ class WebServer:
             if (
                 isinstance(values, list)
                 and len(values) == 2
-                and all(isinstance(v, (int, float)) and _finite(v) for v in values)
+                and all(finite_number(v) for v in values)
             ):
                 device = msg.get("device")
                 self._input = PageInput(
@@ -389,16 +389,6 @@ class WebServer:
 
 def _no_constant(name: str) -> None:
     raise ValueError(f"{name} is not JSON")
-
-
-def _finite(value: float) -> bool:
-    """A finite number, not a bool (an int past float's range is not finite: 10**400)."""
-    if isinstance(value, bool):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:
-        return False
 
 
 def _html(text: str) -> str:

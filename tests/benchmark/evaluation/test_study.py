@@ -207,3 +207,46 @@ def test_a_study_design_past_what_can_be_planned_is_refused_at_once(
 
     with pytest.raises(BadArgumentError, match="at most 100,000 participants in all"):
         StudyDesign(participants=participants, replications=replications)
+
+
+def test_a_study_reports_the_findings_it_cannot_test_as_not_tested(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A finding without its controllers' or shapes' episodes is not tested, never
+    "inconclusive" (which says the episodes were run and were not enough); a design that
+    tests none is refused before it runs anything."""
+    design = StudyDesign(controllers=("acord", "shared_autonomy"), scenarios=("house",))
+    tested, untested = design.tested_findings()
+    assert tested and untested and set(tested) | set(untested) == set(FINDINGS)
+    for f in tested:
+        assert {f.a, f.b} == {"acord", "shared_autonomy"} and f.scenarios == ("house",)
+    out = tmp_path / "study"
+    base = ["simulate-study", "--participants", "3", "--replications", "1", "--quiet"]
+    pair = ["--controllers", "acord,shared_autonomy", "--scenarios", "house"]
+    assert main([*base, *pair, "--workers", "1", "--out", str(out)]) == 0
+    text = (out / "study.md").read_text(encoding="utf-8")
+    table, rest = text.split("Not tested", 1)
+    for f in tested:
+        assert f.claim in table
+    for f in untested:
+        assert f.claim not in table and f.claim in rest
+    studies = (out / "studies.csv").read_text(encoding="utf-8").splitlines()
+    assert len(studies) == 1 + len(tested)
+    capsys.readouterr()
+    none = tmp_path / "none"
+    assert main([*base, "--controllers", "tracer,acord", "--out", str(none)]) == 2
+    assert "tests none of the paper's findings" in capsys.readouterr().err
+    assert not none.exists()  # refused before anything was made
+
+
+def test_a_name_given_twice_on_the_command_line_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--controllers acord,acord`` would run each of its episodes twice and count it
+    twice in every paired comparison."""
+    out = tmp_path / "study"
+    args = ["simulate-study", "--controllers", "acord, shared_autonomy,acord", "--out", str(out)]
+    with pytest.raises(SystemExit):
+        main(args)
+    assert "'acord' given more than once" in capsys.readouterr().err
+    assert not out.exists()
