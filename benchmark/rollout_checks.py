@@ -12,6 +12,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from acord_bench.controllers.base import Controller
+from acord_bench.scenarios.env_args import action_array
 
 #: Prefix of the failure of an episode whose controller misbehaved.
 CONTROLLER_ERROR = "controller_error"
@@ -33,27 +34,9 @@ def _check_action(action: Any, as_is: bool = False) -> tuple[np.ndarray | None, 
         a, b, c, d = action.tolist()
         if _isfinite(a) and _isfinite(b) and _isfinite(c) and _isfinite(d):
             return (action if as_is else action.astype(float)), None
-    if isinstance(action, np.ma.MaskedArray) and np.ma.is_masked(action):
-        return None, f"{CONTROLLER_ERROR}: action has masked entries ({action.tolist()})"
-    try:
-        given = np.asarray(action)
-        # numbers, as the plug-in gave them: not text read as numbers ("1"), truth values
-        # or complex numbers whose imaginary part would be dropped (objects: read below)
-        if given.dtype.kind not in "fiuO":
-            return (
-                None,
-                f"{CONTROLLER_ERROR}: action is not numeric (it holds {given.dtype} values)",
-            )
-        # a copy even of a float64 array: the trace keeps it, and a controller may write
-        # its next action into the array it returned
-        arr = np.array(given, dtype=float)
-    except Exception as exc:  # whatever the plug-in's object raises when read as numbers
-        return None, (
-            f"{CONTROLLER_ERROR}: action is not numeric ({type(action).__name__}: "
-            f"{type(exc).__name__}: {exc})"
-        )
-    if arr.shape != (4,):
-        return None, f"{CONTROLLER_ERROR}: action has shape {arr.shape}, expected (4,)"
+    arr, problem = action_array(action)  # the env's own rule of what an action is
+    if arr is None:
+        return None, f"{CONTROLLER_ERROR}: {problem}"
     if not all(map(math.isfinite, arr.tolist())):
         return None, f"{CONTROLLER_ERROR}: action is not finite ({arr.tolist()})"
     return arr, None

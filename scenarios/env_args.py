@@ -97,21 +97,40 @@ def check_env_args(
         )
 
 
-def action_floats(action: Any) -> list[float]:
-    """An action other than a (4,) float32 or float64 array (the env's fast path) as four
-    floats: numbers of shape (4,) as given (not reshaped: a (2, 2) or (1, 4) array is no
-    action), not text, truth values, complex numbers or masked entries (numpy would read
-    each as floats without a word). Finiteness is the step's own check."""
+def action_array(action: Any) -> tuple[Any, str]:
+    """``action`` as a new float64 array of shape (4,), or None and what is wrong with it
+    (one sentence from "action"): masked entries, anything but numbers (text, truth values
+    and complex numbers, which numpy would read as floats without a word), an object whose
+    reading as numbers raises, or another shape (a (2, 2) or (1, 4) array is no action, not
+    reshaped). Finiteness is the caller's own check. The one rule of what an action is, for
+    the env's step and the rollout's check of a plug-in's action alike."""
     import numpy as np
 
     if isinstance(action, np.ma.MaskedArray) and np.ma.is_masked(action):
-        raise ValueError(f"action has masked entries: {action}")
-    given = np.asarray(action)
-    if given.dtype.kind not in "fiuO":
-        raise ValueError(f"action must be numbers, got {given.dtype} values: {given}")
-    if given.shape != (4,):
-        raise ValueError(f"action must have shape (4,), got {given.shape}")
-    return np.asarray(given, dtype=float).tolist()
+        return None, f"action has masked entries ({action.tolist()})"
+    try:
+        given = np.asarray(action)
+        if given.dtype.kind not in "fiuO":
+            return None, f"action is not numeric (it holds {given.dtype} values)"
+        # a copy even of a float64 array: a caller may keep it, and a controller may write
+        # its next action into the array it returned
+        arr = np.array(given, dtype=float)
+    except Exception as exc:  # whatever an object raises when read as numbers
+        return None, (
+            f"action is not numeric ({type(action).__name__}: {type(exc).__name__}: {exc})"
+        )
+    if arr.shape != (4,):
+        return None, f"action has shape {arr.shape}, expected (4,)"
+    return arr, ""
 
 
-__all__ = ["MAX_LOOKAHEAD", "MAX_STEPS", "action_floats", "check_env_args"]
+def action_floats(action: Any) -> list[float]:
+    """An action other than a (4,) float32 or float64 array (the env's fast path) as four
+    floats, as :func:`action_array` reads it, or a ValueError saying why it is none."""
+    arr, problem = action_array(action)
+    if arr is None:
+        raise ValueError(f"{problem}: an action is four numbers, shape (4,)")
+    return arr.tolist()
+
+
+__all__ = ["MAX_LOOKAHEAD", "MAX_STEPS", "action_array", "action_floats", "check_env_args"]

@@ -595,7 +595,7 @@ def test_a_step_refuses_what_only_numpy_reads_as_an_action(action: np.ndarray) -
     env = PaintingEnv("house")
     try:
         env.reset(seed=0)
-        with pytest.raises(ValueError, match="action must"):
+        with pytest.raises(ValueError, match=r"an action is four numbers, shape \(4,\)"):
             env.step(action)
     finally:
         env.close()
