@@ -101,9 +101,9 @@ class Protocol:
             problem = "dynamics are for arm='dynamic' only"
         else:
             for key, lo, hi in (("reference_speed_mm_s", 1.0, 80.0), ("settle_s", 0.0, 10.0)):
-                value = getattr(self, key)
-                if not (isinstance(value, (int, float)) and lo <= value <= hi):
-                    problem = f"{key} must be from {lo:g} to {hi:g}, got {value!r}"
+                wrong = tomlfile.range_problem(getattr(self, key), lo, hi)
+                if wrong:
+                    problem = f"{key} {wrong}"
                     break
         if problem is not None:
             raise ValueError(f"protocol {self.name!r}: {problem}")

@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
+from acord_bench import tomlfile
 from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.gen3 import EFFORT_LIMITS, VELOCITY_LIMITS
 
@@ -83,10 +84,11 @@ class ArmDynamics:
             ("tuft_stiffness", 0.0, 1.0e5),
             ("friction_coefficient", 0.0, 10.0),
         ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and lo <= value <= hi):
-                raise ValueError(f"ArmDynamics.{name} must be from {lo:g} to {hi:g}, got {value}")
-        if not (math.isfinite(self.joint_bandwidth_hz) and self.joint_bandwidth_hz > 0.0):
+            problem = tomlfile.range_problem(getattr(self, name), lo, hi)
+            if problem:
+                raise ValueError(f"ArmDynamics.{name} {problem}")
+        bandwidth = self.joint_bandwidth_hz
+        if not (tomlfile.finite_number(bandwidth) and bandwidth > 0.0):
             raise ValueError(
                 f"ArmDynamics.joint_bandwidth_hz must be positive, got {self.joint_bandwidth_hz}"
             )

@@ -61,11 +61,9 @@ class Scenario:
             ("reach_tolerance_mm", REACH_TOLERANCE_MM),
             ("template_width_mm", TEMPLATE_WIDTH_MM),
         ):
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and lo <= value <= hi):
-                raise ValueError(
-                    f"scenario {self.name!r}: {key} must be from {lo:g} to {hi:g}, got {value!r}"
-                )
+            problem = tomlfile.range_problem(getattr(self, key), lo, hi)
+            if problem:
+                raise ValueError(f"scenario {self.name!r}: {key} {problem}")
         steps, name = self.max_steps, self.name
         if not (isinstance(steps, (int, np.integer)) and not isinstance(steps, bool)) or not (
             1 <= steps <= MAX_STEPS
@@ -74,9 +72,7 @@ class Scenario:
                 f"scenario {name!r}: max_steps must be a whole number from 1 to {MAX_STEPS:,}, "
                 f"got {steps!r}"
             )
-        if not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale)) or not (
-            self.scale > 0
-        ):
+        if not (tomlfile.finite_number(self.scale) and self.scale > 0):
             raise ValueError(
                 f"scenario {name!r}: scale must be a positive number, got {self.scale!r}"
             )

@@ -54,6 +54,27 @@ def _needed(s: FindingSummary) -> str:
     return f"{s.needed} ({word})"
 
 
+#: ``findings.csv``'s columns (:func:`findings_rows`' keys), the header of a study that
+#: tests no finding too.
+FINDINGS_COLUMNS = (
+    "finding",
+    "measured_as",
+    "paper",
+    "studies",
+    *VERDICTS,
+    "median_bf10",
+    "dz_median",
+    "dz_p2.5",
+    "dz_p97.5",
+    "pooled_dz",
+    "pooled_dz_low",
+    "pooled_dz_high",
+    "pooled_participants",
+    "participants_for_80pct_bf3",
+    "needed_direction",
+)
+
+
 def findings_rows(summaries: Sequence[FindingSummary]) -> list[dict[str, object]]:
     rows = []
     for s in summaries:
@@ -203,10 +224,11 @@ def write_study(
         f"Simulated study: {design.replications} x {design.participants} "
         f"participants of {pop.name!r} under {design.protocol!r}"
     )
-    plot_verdicts(summaries, out / "verdicts.png", title)
+    if summaries:
+        plot_verdicts(summaries, out / "verdicts.png", title)
     with (out / "findings.csv").open("w", newline="", encoding="utf-8") as fh:
         rows = findings_rows(summaries)
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w = csv.DictWriter(fh, fieldnames=FINDINGS_COLUMNS)
         w.writeheader()
         for r in rows:
             w.writerow({k: csv_text(v) if isinstance(v, str) else v for k, v in r.items()})
@@ -274,7 +296,15 @@ def write_study(
         "the mean paired difference over its standard deviation. The last column resamples "
         "studies of each size from every simulated participant.",
         "",
-        *findings_table(summaries),
+        *(
+            findings_table(summaries)
+            if summaries
+            else [
+                "**No finding of the paper's is tested here**: each compares two of "
+                f"{', '.join(STUDY_CONTROLLERS)} on {' and '.join(STUDY_SCENARIOS)} or one of "
+                "them. The episodes are in `results.sqlite` for an analysis of your own."
+            ]
+        ),
         "",
         *(
             [
@@ -291,8 +321,7 @@ def write_study(
         ),
         "Most common verdict: " + ", ".join(f"{k} {counts[k]}" for k in VERDICTS) + ".",
         "",
-        "![verdicts](verdicts.png)",
-        "",
+        *(["![verdicts](verdicts.png)", ""] if summaries else []),
         "Files: `findings.csv` (this table), `studies.csv` (every study's statistic), "
         "`participants.csv` (every participant's plan and traits), `results.sqlite` (every "
         "episode, resumable), `config.json`.",
@@ -334,7 +363,6 @@ def simulate_study(
     import json
     import time
 
-    from acord_bench.errors import BadArgumentError
     from acord_bench.evaluation.study import run_study, summarise
     from acord_bench.jsonable import to_jsonable
     from acord_bench.outputs import claim_folder
@@ -345,14 +373,6 @@ def simulate_study(
     pop = load_population(design.population)  # a bad name or file fails before anything
     proto = load_protocol(design.protocol)
     tested, untested = design.tested_findings()
-    if not tested:
-        raise BadArgumentError(
-            "this study tests none of the paper's findings: each compares two of "
-            f"{', '.join(STUDY_CONTROLLERS)} on {' and '.join(STUDY_SCENARIOS)} (or one of "
-            f"them), and the design has controllers {', '.join(design.controllers)} on "
-            f"{', '.join(design.scenarios)}; add the controllers and shapes a finding needs "
-            "(leave out --controllers and --scenarios for the paper's)"
-        )
     claim_folder(out, force=force, ours_if=("results.sqlite",), kind="simulate-study")
     provenance = capture_provenance()  # the code this study runs is the code of its start
     laps = {} if timings is None else timings

@@ -157,7 +157,7 @@ def test_a_protocol_made_in_code_is_checked_as_its_file_would_be(kwargs: dict, s
 def test_an_arm_made_in_code_keeps_to_the_files_ranges() -> None:
     from acord_bench.scenarios.arm_dynamics import ArmDynamics
 
-    with pytest.raises(ValueError, match="physics_hz must be from 240 to 10000"):
+    with pytest.raises(ValueError, match="physics_hz must be between 240 and 10000"):
         ArmDynamics(physics_hz=1e9)
 
 

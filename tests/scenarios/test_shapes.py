@@ -230,7 +230,7 @@ def test_random_shapes_fit_the_paper_are_seeded_and_are_not_the_builtins():
 @pytest.mark.parametrize(
     ("change", "says"),
     [
-        ({"waypoint_spacing_mm": 1e-6}, "waypoint_spacing_mm must be from 1 to 50"),
+        ({"waypoint_spacing_mm": 1e-6}, "waypoint_spacing_mm must be between 1 and 50"),
         ({"waypoint_spacing_mm": 0}, "waypoint_spacing_mm"),
         ({"reach_tolerance_mm": -1}, "reach_tolerance_mm"),
         ({"template_width_mm": float("nan")}, "template_width_mm"),

@@ -214,7 +214,7 @@ def test_a_study_reports_the_findings_it_cannot_test_as_not_tested(
 ) -> None:
     """A finding without its controllers' or shapes' episodes is not tested, never
     "inconclusive" (which says the episodes were run and were not enough); a design that
-    tests none is refused before it runs anything."""
+    tests none says so."""
     design = StudyDesign(controllers=("acord", "shared_autonomy"), scenarios=("house",))
     tested, untested = design.tested_findings()
     assert tested and untested and set(tested) | set(untested) == set(FINDINGS)
@@ -232,11 +232,13 @@ def test_a_study_reports_the_findings_it_cannot_test_as_not_tested(
         assert f.claim not in table and f.claim in rest
     studies = (out / "studies.csv").read_text(encoding="utf-8").splitlines()
     assert len(studies) == 1 + len(tested)
-    capsys.readouterr()
-    none = tmp_path / "none"
-    assert main([*base, "--controllers", "tracer,acord", "--out", str(none)]) == 2
-    assert "tests none of the paper's findings" in capsys.readouterr().err
-    assert not none.exists()  # refused before anything was made
+    none = tmp_path / "none"  # its episodes are there for an analysis of the user's own
+    only = ["--controllers", "tracer,acord", "--scenarios", "house", "--workers", "1"]
+    assert main([*base, *only, "--out", str(none)]) == 0
+    text = (none / "study.md").read_text(encoding="utf-8")
+    assert "No finding of the paper's is tested here" in text and "inconclusive 0" in text
+    assert not (none / "verdicts.png").exists()
+    assert (none / "findings.csv").read_text(encoding="utf-8").startswith("finding,measured_as")
 
 
 def test_a_name_given_twice_on_the_command_line_is_refused(
