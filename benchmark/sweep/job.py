@@ -144,3 +144,8 @@ class Pending:
         assert job is not None
         self._next = next(self._jobs, None)
         return job
+
+    def peek(self) -> Job:
+        """The job :meth:`popleft` gives next (there must be one)."""
+        assert self._next is not None
+        return self._next
