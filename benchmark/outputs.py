@@ -85,6 +85,7 @@ def claim_folder(
     what: str = "--out",
     ours_if: tuple[str, ...] = (),
     kind: str | None = None,
+    can_force: bool = True,
 ) -> Path:
     """Make ``folder`` an output folder of this tool, or say in one line why it is not.
 
@@ -96,6 +97,8 @@ def claim_folder(
     ``kind`` (a command's name: ``run``, ``simulate-study``) is kept in the marker, and a
     folder another kind of command made is refused (without ``force``): a study written
     into a leaderboard's folder replaced its config.json and mixed their rows.
+    ``can_force=False``: the command has no ``--force`` for its folder, and its refusals do
+    not offer one.
     """
     folder = make_folder(folder, what=what)
     if kind is not None and is_claimed(folder):
@@ -103,7 +106,8 @@ def claim_folder(
         if made is not None and made != kind and not force:
             raise BadArgumentError(
                 f"{what} {folder} is the output folder of `acord-bench {made}`, not of "
-                f"{kind}; choose another folder, or pass --force to write there anyway"
+                f"{kind}; choose another folder"
+                + (", or pass --force to write there anyway" if can_force else "")
             )
         if made != kind:
             mark_folder(folder, what=what, kind=kind)
@@ -116,11 +120,25 @@ def claim_folder(
             shown = ", ".join(sorted(entries)[:4]) + (", ..." if len(entries) > 4 else "")
             raise BadArgumentError(
                 f"{what} {folder} already holds files acord-bench did not make ({shown}); "
-                "choose an empty or new folder, or pass --force to write there anyway (files "
-                "of the same names are then replaced)"
+                "choose an empty or new folder"
+                + (
+                    ", or pass --force to write there anyway (files of the same names are "
+                    "then replaced)"
+                    if can_force
+                    else ""
+                )
             )
         mark_folder(folder, what=what, kind=kind)
     return folder
+
+
+def adopt_folder(folder: Path, kind: str) -> None:
+    """Mark a folder :func:`claim_folder` took as ours by its files alone (a store from
+    before markers), once the command's store has opened there: the folder is then
+    ``kind``'s, and a command of another kind refuses it (a study resumed into a
+    leaderboard's unmarked store mixed their rows). A marked folder is left as it is."""
+    if not is_claimed(folder):
+        mark_folder(folder, kind=kind)
 
 
 def _marker_kind(folder: Path) -> str | None:

@@ -64,7 +64,7 @@ from acord_bench.policies.acord_reward import (
 from acord_bench.policies.acord_wrapper import INFO_KEY, AcordReplayBuffer, BehaviorParameterWrapper
 from acord_bench.policies.action_smoothness import TemporalSmoothness
 from acord_bench.policies.discriminator import DiscriminatorSet, DiscriminatorStats
-from acord_bench.policies.training_tools import TqdmProgressBar
+from acord_bench.policies.training_tools import TqdmProgressBar, log_to_no_folder
 
 __all__ = ["DEFAULT_SAC_KWARGS", "Acord"]
 
@@ -293,6 +293,8 @@ class Acord:
             verbose=0,  # SB3's stdout tables would break the progress bar; TensorBoard kept
             **sac,
         )
+        if tensorboard_log is None:  # SB3 would make a folder of its own in /tmp
+            log_to_no_folder(self.model)
         self.replace_model(self.model)
         self.evaluations: list[BehaviorEvaluation] = []
         self._wall_time_done = 0.0

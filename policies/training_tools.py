@@ -60,6 +60,17 @@ class StepTimer(BaseCallback):
         return measured_steps / (self.ended_at - self.started_at)
 
 
+def log_to_no_folder(model: Any) -> Any:
+    """``model`` (an SB3 algorithm without a TensorBoard folder) with a logger that writes
+    nothing and makes no folder. SB3's own, made at each ``learn()``, is a new empty folder
+    in the temp directory (``SB3-<date and time>``) every time: hundreds of them after a day
+    of tests, outside any ``--out``. The training itself does not read its logger."""
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
 def learning_throughput(
     make_acord: Callable[[], Any],
     make_env: Callable[[], gym.Env],
@@ -86,7 +97,7 @@ def learning_throughput(
         acord.close()
         acord_rates.append(timer.steps_per_s(measured_steps))
         env = make_env()
-        model = SAC("MlpPolicy", env, seed=seed, device="cpu", **dict(sac_kwargs))
+        model = log_to_no_folder(SAC("MlpPolicy", env, seed=seed, device="cpu", **dict(sac_kwargs)))
         timer = StepTimer(learning_starts)
         model.learn(learning_starts + measured_steps, callback=timer)
         env.close()

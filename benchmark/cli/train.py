@@ -173,7 +173,7 @@ def _prepare_out(args: argparse.Namespace) -> None:
             f"--resume: {out} holds no training checkpoint to resume; run "
             "without --resume to start the run there, or check --out"
         )
-    claim_folder(out, ours_if=_RUN_FILES)
+    claim_folder(out, ours_if=_RUN_FILES, can_force=False)  # its --force ships
 
 
 def _config(args: argparse.Namespace, learner: str) -> object:

@@ -151,7 +151,7 @@ def write_sa_constants(
     from acord_bench.outputs import claim_folder, md_text
     from acord_bench.provenance import capture_provenance
 
-    claim_folder(store, what="--store", ours_if=("*.sqlite",))
+    claim_folder(store, what="--store", ours_if=("*.sqlite",), can_force=False)
     provenance = capture_provenance()  # the code this report runs is the code of its start
     users = calibration_users(store / "calibration-users")
     points = fit(

@@ -365,15 +365,19 @@ def simulate_study(
 
     from acord_bench.evaluation.study import run_study, summarise
     from acord_bench.jsonable import to_jsonable
-    from acord_bench.outputs import claim_folder
+    from acord_bench.outputs import adopt_folder, claim_folder
     from acord_bench.protocol import load_protocol
     from acord_bench.provenance import capture_provenance
     from acord_bench.scenarios.population import load_population
+    from acord_bench.store import ResultsStore
 
     pop = load_population(design.population)  # a bad name or file fails before anything
     proto = load_protocol(design.protocol)
     tested, untested = design.tested_findings()
     claim_folder(out, force=force, ours_if=("results.sqlite",), kind="simulate-study")
+    if (out / "results.sqlite").is_file():  # a store of its own, from before markers
+        with ResultsStore(out / "results.sqlite"):
+            adopt_folder(out, "simulate-study")  # a study's folder from now
     provenance = capture_provenance()  # the code this study runs is the code of its start
     laps = {} if timings is None else timings
     table = run_study(

@@ -8,6 +8,7 @@ into its own fresh directory; the tables of the runs are compared cell by cell.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -21,16 +22,25 @@ from pathlib import Path
 from acord_bench.provenance import describe_machine
 
 
+def _reader(db: Path, timeout: float = 5.0) -> contextlib.closing[sqlite3.Connection]:
+    """A read-only connection to a store a sweep is writing: it never makes the file (a
+    read-write connect made an empty one in the run's new folder before its store existed,
+    and the run then refused its store as damaged)."""
+    uri = f"{Path(db).resolve().as_uri()}?mode=ro"
+    return contextlib.closing(sqlite3.connect(uri, uri=True, timeout=timeout))
+
+
 def _count(db: Path) -> int:
+    """The episodes in the store so far (0 while it does not exist yet)."""
     try:
-        with sqlite3.connect(db, timeout=1) as con:
+        with _reader(db, timeout=1) as con:
             return int(con.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
     except sqlite3.OperationalError:
         return 0
 
 
 def _keys(db: Path) -> list[str]:
-    with sqlite3.connect(db) as con:
+    with _reader(db) as con:
         return [k for (k,) in con.execute("SELECT key FROM episodes")]
 
 
@@ -47,7 +57,7 @@ def _run(args: list[str], out: Path) -> float:
 
 def _scores(db: Path) -> dict[str, dict]:
     """Every episode's scores, without its wall time (the one thing that may differ)."""
-    with sqlite3.connect(db) as con:
+    with _reader(db) as con:
         rows = dict(con.execute("SELECT key, scores FROM episodes"))
     out = {}
     for key, text in rows.items():

@@ -96,7 +96,9 @@ def write_validity(
             f"--replications gives {len(counts)} counts for "
             f"{len(protocols)} protocols; give one, or one per protocol"
         )
-    claim_folder(store, what="--store", ours_if=("results.sqlite", "*/results.sqlite"))
+    claim_folder(
+        store, what="--store", ours_if=("results.sqlite", "*/results.sqlite"), can_force=False
+    )
     provenance = capture_provenance()  # the code this report runs is the code of its start
     pictures = out_md.parent / "validity"
     pictures.mkdir(parents=True, exist_ok=True)

@@ -463,7 +463,7 @@ def session_folder(out: str | Path) -> Path:
             f"{out} already holds a recorded session (recording.json); a "
             "person's session is never replaced: choose a new --out folder"
         )
-    return claim_folder(out, ours_if=SESSION_FILES)
+    return claim_folder(out, ours_if=SESSION_FILES, can_force=False)
 
 
 def _comparable(scores: Mapping[str, Any]) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import StoreError
-from acord_bench.outputs import claim_folder, safe_stem
+from acord_bench.outputs import adopt_folder, claim_folder, safe_stem
 from acord_bench.provenance import capture_provenance
 from acord_bench.reports.leaderboard import console_summary, protocol_tables, write_leaderboard
 from acord_bench.store import ResultsStore, lock_store
@@ -123,6 +123,7 @@ def _run_locked(
     }
     started = time.perf_counter()
     with ResultsStore(out / "results.sqlite") as store:
+        adopt_folder(out, "run")  # an unmarked store's folder is a leaderboard's from now
         counts = run_sweep(
             jobs,
             store,

@@ -96,7 +96,9 @@ def test_train_never_trains_into_a_folder_of_the_users_files(tmp_path, capsys) -
     out.mkdir()
     (out / "policy.json").write_text("my own notes", encoding="utf-8")
     code = main(["train", "acord", "--steps", "5", "--out", str(out)])
-    assert code == 2 and "did not make" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 2 and "did not make" in err
+    assert "--force" not in err  # train's --force ships a policy: no way into the folder
     assert (out / "policy.json").read_text(encoding="utf-8") == "my own notes"
     assert sorted(p.name for p in out.iterdir()) == ["policy.json"]
     code = main(["train", "acord", "--steps", "5", "--resume", "--out", str(tmp_path / "new")])
@@ -206,3 +208,25 @@ def test_a_failed_command_leaves_no_folder_it_made_for_nothing(
     assert main([*args, "--out", str(tmp_path / "mine" / "run")]) == 2
     assert (tmp_path / "mine").is_dir() and not (tmp_path / "mine" / "run").exists()
     capsys.readouterr()
+
+
+def test_a_store_without_a_marker_becomes_the_folder_of_the_first_command_that_opens_it(
+    tmp_path: Path, capsys
+) -> None:  # noqa: ANN001
+    """A store from before markers is taken as ours, and the first command that opens it
+    marks the folder as its kind's: a study resumed into a leaderboard's unmarked store used
+    to mix its rows into it."""
+    import shutil
+
+    made = tmp_path / "made"
+    run = ["run", "--controllers", "tracer", "--scenarios", "house", "--users", "steady"]
+    run += ["--seeds", "1", "--workers", "1", "--no-report"]
+    assert main([*run, "--out", str(made)]) == 0
+    old = tmp_path / "old"
+    old.mkdir()
+    shutil.copy(made / "results.sqlite", old / "results.sqlite")  # no marker
+    assert main([*run, "--out", str(old)]) == 0  # resumed, and now the folder is a run's
+    capsys.readouterr()
+    study = ["simulate-study", "--participants", "3", "--replications", "1", "--quiet"]
+    assert main([*study, "--out", str(old)]) == 2
+    assert "is the output folder of `acord-bench run`" in capsys.readouterr().err

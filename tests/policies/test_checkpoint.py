@@ -274,3 +274,16 @@ def test_a_weights_files_tensors_are_named_by_text() -> None:
     with pytest.raises(CheckpointError, match="named by text, not by 5"):
         hand_made: dict[Any, torch.Tensor] = {5: torch.zeros(1), "actor.mu.bias": torch.zeros(1)}
         tensor_section(hand_made, "actor.")
+
+
+def test_training_makes_no_folder_outside_its_own(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    """SB3 makes a new empty ``SB3-<date>`` folder in the temp directory at every learn()
+    of a model without a TensorBoard folder (hundreds after a day of tests): not here."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    acord = _acord()
+    acord.learn(60, progress_bar=False)
+    acord.learn(60, progress_bar=False, reset_num_timesteps=False)
+    assert not list(tmp_path.glob("SB3-*"))
