@@ -91,6 +91,39 @@ class Plan(Sequence[Job]):
         return self._job(*reversed(picks))
 
 
+class Plans(Sequence[Job]):
+    """Several plans as one sequence of jobs, in order (a sweep whose recordings replay only
+    where they were recorded: the simulated users' plan, then one plan a recording)."""
+
+    def __init__(self, parts: Sequence[Plan]) -> None:
+        self._parts = [part for part in parts if len(part)]
+
+    def __len__(self) -> int:
+        return sum(len(part) for part in self._parts)
+
+    def __iter__(self) -> Iterator[Job]:
+        for part in self._parts:
+            yield from part
+
+    @overload
+    def __getitem__(self, index: int) -> Job: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[Job]: ...
+    def __getitem__(self, index: int | slice) -> Job | list[Job]:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        n = len(self)
+        if index < 0:
+            index += n
+        if not 0 <= index < n:
+            raise IndexError(index)
+        for part in self._parts:
+            if index < len(part):
+                return part[index]
+            index -= len(part)
+        raise IndexError(index)
+
+
 def _unique(items: Iterable[Any]) -> list[Any]:
     return list(dict.fromkeys(items))
 
@@ -119,7 +152,7 @@ def plan(
     yes: bool = False,
     max_planned: int = MAX_PLANNED,
     user_seeds: Mapping[str, int] | None = None,
-) -> Plan:
+) -> Plan | Plans:
     """The jobs, after resolving every name (unknown names fail before anything runs).
 
     Each job's key holds the content of what decides its result (see :class:`Job`). The
@@ -220,15 +253,12 @@ def plan(
                 world.get("paper_center", DEFAULT_PAPER_CENTER),
                 world.get("paper_size", DEFAULT_PAPER_SIZE),
             )
-    _check_recordings(users, scenarios, protocols)
-    jobs = Plan(
-        resolved,
-        ctrl_entries,
-        scen_entries,
-        user_entries,
-        seeds if user_seeds is None else [None],
-        dict(env_kwargs or {}),
-    )
+    seed_axis = seeds if user_seeds is None else [None]
+    made = dict(env_kwargs or {})
+    simulated, replays = _recording_axes(user_entries, scen_entries, resolved, ctrl_entries)
+    parts = [Plan(resolved, ctrl_entries, scen_entries, simulated, seed_axis, made)]
+    parts += [Plan(p, c, s, [u], seed_axis, made) for u, (p, c, s) in replays]
+    jobs: Plan | Plans = parts[0] if len(parts) == 1 else Plans(parts)
     if len(jobs) > max_planned and not yes:
         raise AcordBenchError(
             f"this sweep plans {len(jobs):,} episodes, more than {max_planned:,}; check "
@@ -237,26 +267,64 @@ def plan(
     return jobs
 
 
-def _check_recordings(
-    users: Sequence[str], scenarios: Sequence[str], protocols: Sequence[str]
-) -> None:
-    """A recording replays only on the scenario and protocol it was recorded on: refuse a
-    plan that pairs one with another before anything runs (each episode would only be an
-    error row, retried at every sweep)."""
+def _recording_axes(
+    users: list[dict[str, Any]],
+    scenarios: list[dict[str, Any]],
+    protocols: list[tuple[str, dict[str, Any]]],
+    controllers: list[dict[str, Any]],
+) -> tuple[list[dict[str, Any]], list[tuple[dict[str, Any], tuple[list[Any], ...]]]]:
+    """The simulated users, and for each recording the protocols, controllers and scenarios
+    it replays under: only the scenario and protocol it was recorded on, and only controllers
+    that take its kind of input (a plug-in's kind is known only in its episode). A study's
+    folder holds recordings of both shapes and every input kind, so ``--users`` of a folder
+    plans each recording where it can replay. A recording that can replay nowhere in the plan
+    is refused before anything runs (each episode would only be an error row, retried at
+    every sweep)."""
+    from acord_bench.controllers.registry import BUILTIN, controller_class
     from acord_bench.protocol import load_protocol
     from acord_bench.scenarios.recorded_user import RecordingSpec, replay_problem
     from acord_bench.scenarios.users import load_user
 
-    for u in _unique(users):
-        spec = load_user(u)
+    simulated, replays = [], []
+    for u in users:
+        spec = load_user(u["spec"])
         if not isinstance(spec, RecordingSpec):
+            simulated.append(u)
             continue
-        for s in _unique(scenarios):
-            for p in _unique(protocols):
-                problem = replay_problem(spec.recording, s, load_protocol(p), load_protocol)
-                if problem:
-                    raise AcordBenchError(
-                        f"user {u!r}: the recording {problem} (and "
-                        "--protocol of the recording); a sweep over other "
-                        "scenarios takes a recording of each"
-                    )
+        rec, problem = spec.recording, ""
+        fitting = [(p, s) for p in protocols for s in scenarios]
+        kept = []
+        for (name, definition), s in fitting:
+            problem = replay_problem(rec, s["spec"], load_protocol(name), load_protocol) or ""
+            if not problem:
+                kept.append(((name, definition), s))
+        if not kept:
+            raise AcordBenchError(
+                f"user {u['spec']!r}: the recording {problem} (and --protocol of the "
+                "recording); a sweep over other scenarios takes a recording of each"
+            )
+        takes = [
+            c
+            for c in controllers
+            if c["spec"] not in BUILTIN or controller_class(c["spec"]).input_kind == rec.input_kind
+        ]
+        if not takes:
+            raise AcordBenchError(
+                f"user {u['spec']!r}: the recording holds {rec.input_kind} input, and none of "
+                f"the controllers ({', '.join(c['spec'] for c in controllers)}) takes it: add "
+                f"a controller that takes {rec.input_kind} input (the session's was "
+                f"{rec.controller!r})"
+            )
+        for axes in _by_protocol(kept):
+            replays.append((u, (axes[0], takes, axes[1])))
+    return simulated, replays
+
+
+def _by_protocol(
+    pairs: list[tuple[tuple[str, dict[str, Any]], dict[str, Any]]],
+) -> list[tuple[list[tuple[str, dict[str, Any]]], list[dict[str, Any]]]]:
+    """(protocol, scenario) pairs as product axes: one per protocol, with its scenarios."""
+    out: dict[str, tuple[list[tuple[str, dict[str, Any]]], list[dict[str, Any]]]] = {}
+    for protocol, scenario in pairs:
+        out.setdefault(protocol[0], ([protocol], []))[1].append(scenario)
+    return list(out.values())

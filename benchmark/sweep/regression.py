@@ -66,7 +66,7 @@ from acord_bench.sweep.baseline import (
 if TYPE_CHECKING:
     from acord_bench.store import EpisodeRow
     from acord_bench.sweep.job import Job
-    from acord_bench.sweep.plan import Plan
+    from acord_bench.sweep.plan import Plan, Plans
 
 #: What callers import from here: the check, and the baseline's model and reading.
 __all__ = [
@@ -132,7 +132,7 @@ class CellRun:
         return [math.fsum(self.by_seed[s][metric]) / len(self.by_seed[s][metric]) for s in seeds]
 
 
-def _plan(matrix: Matrix, actual: Mapping[str, str], source: str | Path) -> Plan:
+def _plan(matrix: Matrix, actual: Mapping[str, str], source: str | Path) -> Plan | Plans:
     """The matrix's jobs, every name resolved before anything runs (a scenario, user or
     protocol the matrix names that does not resolve is the baseline's field)."""
     from acord_bench.errors import UnknownNameError

@@ -526,3 +526,29 @@ def test_an_episode_says_when_it_replays_a_recording_away_from_its_session(
     assert main([*base, "--seed", "4", "--out", str(tmp_path / "other")]) == 0
     err = capsys.readouterr().err
     assert "under seed 4 (the session's: 3)" in err and "not the session's" in err
+
+
+def test_a_sweep_replays_each_recording_only_where_it_can(
+    recorded: Path, line_files: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """A study's folder holds recordings of both shapes and every input kind: ``--users``
+    of it plans each recording on its own scenario and protocol, under the controllers that
+    take its kind of input, and the simulated users on everything."""
+    from acord_bench.sweep.engine import plan
+
+    line = str(line_files[0])
+    jobs = plan(
+        ["acord", "library"],
+        [line, "house"],
+        [str(recorded), str(EARLY["menu"]), "steady"],
+        [3],
+    )
+    cells = {(j.controller, j.scenario, Path(j.user).name) for j in jobs}
+    assert cells == {
+        ("acord", line, "recording.json"),
+        ("library", line, "early-recording-library.json"),
+        *((c, s, "steady") for c in ("acord", "library") for s in (line, "house")),
+    }
+    assert len(jobs) == len(list(jobs)) == 6 and [j.key for j in jobs[:]] == [j.key for j in jobs]
+    with pytest.raises(AcordBenchError, match="holds menu input, and none of the controllers"):
+        plan(["acord"], [line], [str(EARLY["menu"])], [3])
