@@ -30,6 +30,7 @@ from acord_bench.jsonable import to_jsonable
 from acord_bench.stable_float import left_sum
 
 __all__ = [
+    "check_run",
     "evaluate_run",
     "open_gate",
     "policy_manifest",
@@ -53,6 +54,23 @@ def policy_manifest(path: str | Path) -> Path:
     """A run directory's ``policy.json``, or ``path`` itself when it is a manifest."""
     path = Path(path)
     return path / "policy.json" if path.is_dir() else path
+
+
+def check_run(path: str | Path) -> None:
+    """Refuse, in one line, a RUN that holds no readable ACORD policy: no such folder or
+    file, a folder without ``policy.json``, or a policy that does not load (checksums,
+    shapes, kind: :func:`acord_bench.policies.serving.load_policy`'s checks)."""
+    from acord_bench.errors import BadArgumentError
+    from acord_bench.policies.serving import load_policy
+
+    manifest = policy_manifest(path)
+    if not manifest.is_file():
+        where = f"{path} holds no policy.json" if Path(path).is_dir() else f"no such file {path}"
+        raise BadArgumentError(
+            f"RUN {path}: {where}; give a training run's folder (`acord-bench train "
+            "--out DIR`) or its policy.json"
+        )
+    load_policy(manifest)
 
 
 def _run_name(path: str | Path) -> str:
@@ -265,6 +283,8 @@ def write_ablation_report(
 
     if not runs:
         raise ValueError("give at least one run directory or policy manifest")
+    for path in runs:  # every run readable before the first is measured (minutes each)
+        check_run(path)
     provenance = capture_provenance()  # the code this report runs is the code of its start
     # One thread: the figures are then those of one core, as in results/acord.md.
     torch.set_num_threads(1)

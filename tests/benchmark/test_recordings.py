@@ -538,10 +538,7 @@ def test_a_sweep_replays_each_recording_only_where_it_can(
 
     line = str(line_files[0])
     jobs = plan(
-        ["acord", "library"],
-        [line, "house"],
-        [str(recorded), str(EARLY["menu"]), "steady"],
-        [3],
+        ["acord", "library"], [line, "house"], [str(recorded), str(EARLY["menu"]), "steady"], [3]
     )
     cells = {(j.controller, j.scenario, Path(j.user).name) for j in jobs}
     assert cells == {

@@ -278,3 +278,30 @@ def test_an_addition_trained_on_two_seeds_is_summarised_across_them() -> None:
         ("slope floor, alone", [0, 1])
     ]
     assert np.allclose(repeated[0][2]["press_on_axis"], [40.0, 20.0])
+
+
+def test_ablation_report_names_a_run_it_cannot_read_before_measuring_any(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A missing run, a folder without policy.json or a damaged policy used to be an
+    unexpected FileNotFoundError after the runs before it were measured (minutes each)."""
+    from acord_bench.cli import main
+
+    out = tmp_path / "abl" / "abl.md"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    (damaged / "policy.json").write_text("{not json", encoding="utf-8")
+    import acord_bench.policies
+
+    shipped = str(Path(acord_bench.policies.__file__).parent / "trained" / "acord-paper.json")
+    for bad, says in (
+        (tmp_path / "nonexistent", "no such file"),
+        (empty, "holds no policy.json"),
+        (damaged, "policy.json"),
+    ):
+        code = main(["ablation-report", shipped, str(bad), "--episodes", "1", "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 2 and says in err and "unexpected" not in err, err
+        assert not (tmp_path / "abl").exists()  # nothing made, nothing measured
