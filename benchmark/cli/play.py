@@ -134,13 +134,19 @@ def port_arg(text: str) -> int:
 
 
 def check_web_arguments(args: argparse.Namespace) -> None:
-    """--host and --port go with --web; --web takes the person's input from the page."""
+    """--host and --port go with --web; --web takes the person's input from the page;
+    --direct (no GUI) takes it from a --script. Checked before anything runs: a study used
+    to register its participant (and use up their row of the counterbalancing) first."""
     from acord_bench.errors import BadArgumentError
 
     if not args.web:
         given = [f"--{k}" for k in ("host", "port") if getattr(args, k) is not None]
         if given:
             raise BadArgumentError(f"{' and '.join(given)} serve the web page: add --web")
+        if args.direct and args.script is None:
+            raise BadArgumentError(
+                "--direct has no GUI to take a person's input: add --script FILE"
+            )
         return
     for switch, given in (
         ("--script", args.script is not None),
@@ -200,13 +206,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def make_source(args: argparse.Namespace, kind):  # noqa: ANN001, ANN201
-    from acord_bench.errors import AcordBenchError
     from acord_bench.human.sources import Gamepad, Keyboard, ScriptedSource, gui_source
 
     if args.script is not None:
         return ScriptedSource.from_file(args.script)
-    if args.direct:
-        raise AcordBenchError("--direct has no GUI to take a person's input: add --script FILE")
     if kind.value == "joystick" and args.input != "auto":
         return Gamepad() if args.input == "gamepad" else Keyboard()
     return gui_source(kind)

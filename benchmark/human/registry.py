@@ -194,13 +194,18 @@ class Registry:
                     f"participant {participant} withdrew (no consent, or "
                     "stopped); their session is not resumed"
                 )
-            if self.next_trial(participant) is None and not self.pending(participant):
+            # finished: marked so when its run ended (a study run without its questionnaire
+            # is finished with its trials, its sections never to be asked), or nothing left
+            done = record.get("finished") or (
+                self.next_trial(participant) is None and not self.pending(participant)
+            )
+            if done:
                 if not record.get("finished"):  # stopped after its last answer was written
                     record["finished"], record["finished_at"] = True, now()
                     write_json_durable(path, record)
                 raise BadArgumentError(
                     f"participant {participant}'s study is finished (every "
-                    "session recorded, every question answered): there "
+                    "session recorded, every question it asked answered): there "
                     "is nothing to resume"
                 )
             record["sessions"].append({"started": now(), "resumed": True})

@@ -230,3 +230,16 @@ def test_a_store_without_a_marker_becomes_the_folder_of_the_first_command_that_o
     study = ["simulate-study", "--participants", "3", "--replications", "1", "--quiet"]
     assert main([*study, "--out", str(old)]) == 2
     assert "is the output folder of `acord-bench run`" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["study", "play"])
+def test_direct_without_a_script_is_refused_before_anyone_is_registered(
+    tmp_path: Path, command: str, capsys
+) -> None:  # noqa: ANN001
+    """``study --direct`` used to run the practice, register the participant and use up
+    their row of the Latin square before it said --direct needs --script."""
+    out = tmp_path / "study"
+    who = ["--participant", "Q1"] if command == "study" else ["--controller", "acord"]
+    assert main([command, *who, "--direct", "--no-questions", "--out", str(out)]) == 2
+    assert "--direct has no GUI to take a person's input: add --script" in capsys.readouterr().err
+    assert not out.exists()

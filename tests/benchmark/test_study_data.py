@@ -229,13 +229,17 @@ def test_a_reused_id_is_refused_and_resume_runs_only_unfinished_trials(
     assert all(t["recorded"] for t in log["trials"])
     assert [s["resumed"] for s in log["sessions"]] == [False, True]  # a date per session
 
-    # a finished study resumed runs nothing; a foreign folder in it stops a resume
+    # a finished study resumed runs nothing and says so, its record as it was
     calls.clear()
-    _study("P3", out, script, line, resume=True, calls=calls)
+    with pytest.raises(BadArgumentError, match="is finished .* nothing to resume"):
+        _study("P3", out, script, line, resume=True, calls=calls)
     assert calls == [] and _digests(folder) == after
-    (folder / "99-other-heart").mkdir()
-    with pytest.raises(BadArgumentError, match="not a session of P3's plan"):
-        _study("P3", out, script, line, resume=True)
+    # a foreign folder in an unfinished one's stops a resume
+    with pytest.raises(KeyboardInterrupt):
+        _study("P5", out, script, line, fail_at=2)
+    (out / "P5" / "99-other-heart").mkdir()
+    with pytest.raises(BadArgumentError, match="not a session of P5's plan"):
+        _study("P5", out, script, line, resume=True)
     with pytest.raises(BadArgumentError, match="no study .* to resume"):
         _study("P4", out, script, line, resume=True)
     with pytest.raises(BadArgumentError, match="holds no study .* nobody to resume"):

@@ -574,3 +574,21 @@ def test_a_page_message_a_browser_cannot_send_is_dropped(text: str) -> None:
     server._receive(text)
     assert server.latest_input() is None
     assert server._replies.empty()
+
+
+def test_a_link_to_a_server_on_every_interface_names_the_machine(monkeypatch) -> None:  # noqa: ANN001
+    """Where the resolver gives "localhost" for the fully qualified name, the link names
+    the host name, which another machine on the network can reach."""
+    import socket
+
+    from acord_bench.human.web import server
+
+    monkeypatch.setattr(socket, "getfqdn", lambda *a: "localhost")
+    monkeypatch.setattr(socket, "gethostname", lambda: "vm")
+    assert server._link_host("0.0.0.0") == "vm"
+    monkeypatch.setattr(socket, "getfqdn", lambda *a: "lab-7.example.org")
+    assert server._link_host("::") == "lab-7.example.org"
+    monkeypatch.setattr(socket, "getfqdn", lambda *a: "localhost")
+    monkeypatch.setattr(socket, "gethostname", lambda: "localhost")
+    assert server._link_host("0.0.0.0") == "localhost"
+    assert server._link_host("127.0.0.1") == "127.0.0.1" and server._link_host("::1") == "[::1]"

@@ -86,8 +86,14 @@ def static_text(name: str) -> str:
 
 
 def _link_host(host: str) -> str:
+    """The host a printed link names: for a server on every interface, the machine's name
+    as other machines would reach it (its fully qualified name, else its host name, where
+    the resolver answers only "localhost" for the first)."""
     if host in ("0.0.0.0", "::", ""):
-        return socket.getfqdn() or "localhost"
+        for name in (socket.getfqdn(), socket.gethostname()):
+            if name and name != "localhost" and not name.startswith("localhost."):
+                return name
+        return "localhost"
     return f"[{host}]" if ":" in host else host
 
 
