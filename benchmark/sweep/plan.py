@@ -3,6 +3,7 @@ anything runs, as a lazy sequence of :class:`~acord_bench.sweep.job.Job` (:func:
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from typing import Any, overload
 
@@ -253,6 +254,9 @@ def plan(
                 world.get("paper_center", DEFAULT_PAPER_CENTER),
                 world.get("paper_size", DEFAULT_PAPER_SIZE),
             )
+    _refuse_twins("--protocol", [(p, json.dumps(d, sort_keys=True)) for p, d in resolved])
+    _refuse_twins("--scenarios", [(e["spec"], f"{e['name']}|{e['digest']}") for e in scen_entries])
+    _refuse_twins("--users", [(e["spec"], f"{e['name']}|{e['digest']}") for e in user_entries])
     seed_axis = seeds if user_seeds is None else [None]
     made = dict(env_kwargs or {})
     simulated, replays = _recording_axes(user_entries, scen_entries, resolved, ctrl_entries)
@@ -265,6 +269,21 @@ def plan(
             "--controllers, --scenarios, --users and --seeds, or pass --yes to run it anyway"
         )
     return jobs
+
+
+def _refuse_twins(option: str, entries: list[tuple[str, str]]) -> None:
+    """Two entries of one axis that are one thing (the same name and content under two
+    spellings: a protocol file copied from ``paper``, a scenario file of a built-in shape)
+    plan the same episodes twice: refused, naming both."""
+    seen: dict[str, str] = {}
+    for spec, identity in entries:
+        if identity in seen:
+            raise AcordBenchError(
+                f"{option}: {seen[identity]!r} and {spec!r} are the same (the same name and "
+                "content), so their episodes would be the same ones planned twice: give it "
+                "once, or give the copy a name of its own"
+            )
+        seen[identity] = spec
 
 
 def _recording_axes(

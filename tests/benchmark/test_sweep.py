@@ -315,3 +315,25 @@ def test_a_store_killed_during_a_commit_keeps_every_row_committed_before(tmp_pat
     assert _count(db) == 4
     with ResultsStore(db) as store:
         assert store.count() == 4 and store.keys() == {job.key for job in jobs}
+
+
+def test_a_plan_refuses_one_protocol_or_shape_given_twice_under_two_spellings(tmp_path: Path):
+    """A copy of ``paper`` under its own name (or of a built-in shape) made the same keys:
+    the sweep said 16 episodes ran and stored 12."""
+    from acord_bench.protocol import _root
+
+    copy = tmp_path / "copy.toml"
+    copy.write_text((_root() / "paper.toml").read_text(encoding="utf-8"), encoding="utf-8")
+    with pytest.raises(
+        AcordBenchError, match=r"--protocol: 'paper' and '.*copy.toml' are the same"
+    ):
+        plan(["tracer"], ["heart"], ["steady"], [0], protocols=["paper", str(copy)])
+    from acord_bench.scenarios.shapes import _data as shapes_root
+
+    twin = tmp_path / "house.toml"  # the built-in's file, copied
+    twin.write_text((shapes_root() / "house.toml").read_text(encoding="utf-8"), "utf-8")
+    with pytest.raises(AcordBenchError, match=r"--scenarios: 'house' and '.*house.toml' are"):
+        plan(["tracer"], ["house", str(twin)], ["steady"], [0])
+    renamed = tmp_path / "mine.toml"
+    renamed.write_text(twin.read_text(encoding="utf-8").replace('"house"', '"mine"'), "utf-8")
+    assert len(plan(["tracer"], ["house", str(renamed)], ["steady"], [0])) == 2  # its own name
