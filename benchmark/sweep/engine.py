@@ -39,10 +39,10 @@ from acord_bench.sweep.plan import MAX_PLANNED, Plan, plan
 from acord_bench.sweep.plugins import PLUGIN_METADATA_TIMEOUT_S, _tenant, plugin_metadata
 from acord_bench.sweep.worker import (
     READY,
-    _exit_cause,
     _one_thread_per_worker,
     _timeout_why,
     _worker_main,
+    death_row,
     failed_row,
     run_job,
     start_failure,
@@ -463,12 +463,12 @@ def _tend(
                     w.proc.join(1.0)
                     if w.start_failed():  # the harness's fault: no row, the sweep stops
                         raise start_failure(w.proc.exitcode)
-                    cause = _exit_cause(w.proc.exitcode)
+                    died = death_row(job, w.proc.exitcode, versions)
                     w.stop(kill=True)
                     pool[i] = _Worker(context, versions) if pending else w
                     if pool[i] is w:
                         w.job = None
-                    handover(failed_row(job, cause, versions), i)
+                    handover(died, i)
                 elif timeout is not None and time.monotonic() - w.started > timeout:
                     if w.start_failed():  # it never began: the harness's, not the episode's
                         raise start_failure(None, waited_s=timeout)

@@ -12,7 +12,7 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.store import EpisodeRow
 from acord_bench.sweep.job import Job, Pending
 from acord_bench.sweep.plugins import _tenant
-from acord_bench.sweep.worker import _run_in_worker, _timeout_why, failed_row
+from acord_bench.sweep.worker import _run_in_worker, _timeout_why, error_row, failed_row
 
 #: Built-in episodes one Ray task runs in a row. A task costs Ray a round trip (submission,
 #: scheduling, the rows sent back) on top of its episodes of tens of milliseconds, and the
@@ -95,7 +95,14 @@ def run_ray(
                     done.extend(ray.get(ref))
                 except Exception as exc:  # a lost worker: record it, keep the rest
                     why = f"crashed: ray task failed: {type(exc).__name__}: {exc}"
-                    done.extend(failed_row(job, why, versions) for job in jobs)
+                    # a built-in's lost worker is Ray's or the machine's, no result: an
+                    # error row, run again next time; a plug-in's is its own (see death_row)
+                    done.extend(
+                        error_row(job, f"{why}; the next run retries it", versions)
+                        if _tenant(job) == "built-in"
+                        else failed_row(job, why, versions)
+                        for job in jobs
+                    )
             try:  # the freed slots get their next tasks before the rows are written
                 submit()
             finally:

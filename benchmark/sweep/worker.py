@@ -70,20 +70,7 @@ def run_job(
         )
     except Exception as exc:  # the sweep goes on; the row says why this one did not run
         reason = f"{type(exc).__name__}: {exc}"
-        return EpisodeRow(
-            job.key,
-            job.controller,
-            job.scenario_label or job.scenario,
-            job.user_label or job.user,
-            job.seed,
-            "error",
-            reason,
-            {},
-            {**config, "traceback": traceback.format_exc()},
-            _versions(versions),
-            job.controller_version,
-            None,
-        )
+        return error_row(job, reason, versions, traceback=traceback.format_exc())
     assert result.paint is not None and result.template is not None
     packing = time.perf_counter()
     template = _stored_template(
@@ -114,6 +101,50 @@ def run_job(
     if timings is not None:
         timings["packing"] = timings.get("packing", 0.0) + time.perf_counter() - packing
     return row
+
+
+def error_row(
+    job: Job, why: str, versions: Mapping[str, str] | None = None, *, traceback: str = ""
+) -> EpisodeRow:
+    """A row for an episode the harness could not run: not a result (status 'error'; the
+    next run of the sweep runs it again). ``versions`` as for :func:`run_job`."""
+    config = _config(job)
+    if traceback:
+        config["traceback"] = traceback
+    return EpisodeRow(
+        job.key,
+        job.controller,
+        job.scenario_label or job.scenario,
+        job.user_label or job.user,
+        job.seed,
+        "error",
+        why,
+        {},
+        config,
+        _versions(versions),
+        job.controller_version,
+        None,
+    )
+
+
+def death_row(
+    job: Job, exitcode: int | None, versions: Mapping[str, str] | None = None
+) -> EpisodeRow:
+    """The row of an episode whose worker process died under it. A plug-in's own end (a
+    crash, ``os._exit``) is its result, kept (:func:`failed_row`). A death from outside
+    (SIGKILL: the OOM killer, someone's ``kill -9``), or a built-in controller's worker
+    dying at all, is no result of the controller's: an error row, run again by the next run
+    of the sweep (it used to be stored as the controller's failure, for good)."""
+    import signal
+
+    from acord_bench.sweep.plugins import _tenant
+
+    cause = _exit_cause(exitcode)
+    if exitcode == -signal.SIGKILL or _tenant(job) == "built-in":
+        return error_row(
+            job, f"{cause}; not the controller's doing: the next run retries it", versions
+        )
+    return failed_row(job, cause, versions)
 
 
 def failed_row(job: Job, why: str, versions: Mapping[str, str] | None = None) -> EpisodeRow:

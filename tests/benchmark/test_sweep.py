@@ -40,6 +40,13 @@ PLUGIN = textwrap.dedent("""
         def act(self, obs, user_input):
             os._exit(3)
 
+    class KilledFromOutside(Controller):
+        '''Its worker gets SIGKILL mid-episode, as from the OOM killer or a kill -9.'''
+        name = "killed"
+        def act(self, obs, user_input):
+            import signal
+            os.kill(os.getpid(), signal.SIGKILL)
+
     class Skippy(TracerController):
         '''The tracer, but it lifts the brush for 20 of every 40 steps: a worse controller.'''
         name = "skippy"
@@ -122,6 +129,21 @@ def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: 
     assert "not finite" in (rows[f"{plugin}:Nan"].failure or "")
     assert rows[f"{plugin}:Crashes"].status == "failed"  # its controller ended it: kept
     assert "crashed" in (rows[f"{plugin}:Crashes"].failure or "")
+
+
+def test_a_worker_killed_from_outside_is_no_result_and_runs_again(tmp_path: Path, plugin: str):
+    """SIGKILL (the OOM killer, an admin's kill -9) is not the controller's doing: its
+    episode is an error row, which the next run of the sweep runs again (it used to be
+    stored as the controller's failure, for good)."""
+    jobs = plan(["tracer", f"{plugin}:KilledFromOutside"], ["house"], ["steady"], [0])
+    with ResultsStore(tmp_path / "r.sqlite") as store:
+        first = run_sweep(jobs, store, workers=1, progress=False)
+        rows = {r.controller: r for r in select_rows(store, jobs)}
+        again = run_sweep(jobs, store, workers=1, progress=False)
+    killed = rows[f"{plugin}:KilledFromOutside"]
+    assert killed.status == "error" and "SIGKILL" in (killed.failure or "")
+    assert "the next run retries it" in (killed.failure or "")
+    assert first["errors"] == 1 and again["ran"] == 1 and rows["tracer"].status == "ok"
 
 
 def test_rerunning_a_finished_sweep_runs_nothing_and_records_nothing_twice(tmp_path: Path):
