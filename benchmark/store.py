@@ -235,10 +235,17 @@ class ResultsStore:
         exclusive locking mode, taken by a write now): a sweep holds it while its workers,
         which may run anyone's plug-in, are alive, so none of them can rewrite a row."""
         self.db.execute("PRAGMA locking_mode = EXCLUSIVE")
-        self.db.execute(
-            "INSERT OR REPLACE INTO meta VALUES ('held_by_pid', ?)", (str(os.getpid()),)
-        )
-        self.db.commit()
+        try:
+            self.db.execute(
+                "INSERT OR REPLACE INTO meta VALUES ('held_by_pid', ?)", (str(os.getpid()),)
+            )
+            self.db.commit()
+        except sqlite3.OperationalError as exc:  # another process holds it (30 s waited)
+            self.db.execute("PRAGMA locking_mode = NORMAL")
+            raise StoreError(
+                f"the results store {self.path} is in use by another acord-bench command "
+                f"({exc}); wait for it to finish or choose another --out"
+            ) from None
 
     def release(self) -> None:
         """Let other processes in again (see :meth:`hold`)."""

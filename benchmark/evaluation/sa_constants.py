@@ -86,7 +86,7 @@ def fit(
     record ``provenance``'s versions: the run's start, taken here without one)."""
     import dataclasses
 
-    from acord_bench.store import ResultsStore
+    from acord_bench.store import ResultsStore, lock_store
     from acord_bench.sweep.engine import plan, run_sweep
 
     base = list(
@@ -100,7 +100,7 @@ def fit(
     )
     points = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
     jobs = [(p, dataclasses.replace(j, controller_kwargs=dict(p))) for p in points for j in base]
-    with ResultsStore(store_path) as st:
+    with lock_store(Path(store_path)), ResultsStore(store_path) as st:
         run_sweep(
             [j for _, j in jobs], st, workers=workers, progress=progress, provenance=provenance
         )

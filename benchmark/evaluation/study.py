@@ -383,14 +383,16 @@ def run_study(
 
     from acord_bench.metrics import METRICS
     from acord_bench.scenarios.population import load_population
-    from acord_bench.store import ResultsStore
+    from acord_bench.store import ResultsStore, lock_store
     from acord_bench.sweep.engine import run_sweep
 
     laps = {} if timings is None else timings
     start = time.perf_counter()
     jobs = plan_study(design)
     planned = time.perf_counter()
-    with ResultsStore(store_path) as st:
+    # one study at a time on a store, refused at once as `run` refuses a second sweep (a
+    # second study used to wait on the first's writes, then run its episodes again)
+    with lock_store(Path(store_path)), ResultsStore(store_path) as st:
         counts = run_sweep(
             jobs,
             st,

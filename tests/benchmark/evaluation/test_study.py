@@ -252,3 +252,22 @@ def test_a_name_given_twice_on_the_command_line_is_refused(
         main(args)
     assert "'acord' given more than once" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_second_study_on_one_store_is_refused_at_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """As `run` refuses a second sweep on its store: a second study used to wait on the
+    first's writes, then run every episode again from a stale list of what was done."""
+    from acord_bench.store import lock_store
+
+    out = tmp_path / "study"
+    args = ["simulate-study", "--participants", "3", "--replications", "1", "--quiet"]
+    assert main([*args, "--workers", "1", "--scenarios", "house", "--out", str(out)]) == 0
+    capsys.readouterr()
+    held = lock_store(out / "results.sqlite")  # the first study, still running
+    try:
+        assert main([*args, "--workers", "1", "--scenarios", "house", "--out", str(out)]) == 2
+    finally:
+        held.release()
+    assert "is in use by another sweep" in capsys.readouterr().err
