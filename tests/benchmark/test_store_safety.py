@@ -238,3 +238,34 @@ def test_export_reads_a_store_and_never_makes_one(tmp_path: Path, capsys) -> Non
     assert main(["export", str(path), "--out", str(tmp_path / "e.csv")]) == 2
     assert "holds no results store" in capsys.readouterr().err
     assert path.read_bytes() == before
+
+
+def test_a_commit_broken_off_by_a_kill_is_rolled_back_not_called_damaged(tmp_path: Path):
+    """At commit SQLite writes page 1 (with the grown page count) before the pages that
+    grow the file: a sweep killed in between leaves a file shorter than its header says and
+    a hot journal. SQLite rolls that back at its first read; the store used to be refused as
+    "damaged", with advice to move it (and every result in it) aside."""
+    import shutil
+
+    made = tmp_path / "made.sqlite"
+    with ResultsStore(made) as store:
+        run_sweep(plan(["tracer"], ["house"], ["steady"], [0, 1]), store, workers=1, progress=False)
+    size = made.stat().st_size
+    writer = sqlite3.connect(made, isolation_level=None)
+    writer.execute("PRAGMA cache_size = 2")  # its pages spill into the file before commit
+    writer.execute("BEGIN")
+    for _ in range(100):
+        writer.execute("INSERT INTO meta VALUES (?, ?)", (os.urandom(8).hex(), "x" * 3000))
+    killed = tmp_path / "killed"
+    killed.mkdir()
+    shutil.copy(made, killed / "results.sqlite")
+    shutil.copy(f"{made}-journal", killed / "results.sqlite-journal")
+    writer.execute("ROLLBACK")
+    writer.close()
+    # as at the kill: page 1 names the grown file, which is not yet written
+    grown = bytearray((killed / "results.sqlite").read_bytes()[:size])
+    page = int.from_bytes(grown[16:18], "big")
+    grown[28:32] = (size // page + 50).to_bytes(4, "big")
+    (killed / "results.sqlite").write_bytes(bytes(grown))
+    with ResultsStore(killed / "results.sqlite") as store:
+        assert store.count() == 2  # the committed episodes, as they were
