@@ -411,10 +411,8 @@ def check_store_file(path: Path) -> None:
     if journal.is_file() and journal.stat().st_size > 0:
         # A commit broken off (a sweep killed mid-write) or under way in another process:
         # its header may already name pages not yet written. SQLite rolls a hot journal
-        # back (or waits for the writer) at its first read; the pages are then checked.
-        problem = _after_rollback(path)
-        if problem:
-            raise _damaged(path, problem)
+        # back (or waits for the writer) at its first read, and the store's open checks
+        # every page then (``PRAGMA quick_check``), so the header is not judged here.
         return
     if len(head) < 100 or size % 512:
         raise _damaged(path, f"truncated: {size} bytes")
@@ -423,19 +421,6 @@ def check_store_file(path: Path) -> None:
     pages = int.from_bytes(head[28:32], "big")
     if page_size and pages and size < page_size * pages:
         raise _damaged(path, f"truncated: {size} bytes of {page_size * pages}")
-
-
-def _after_rollback(path: Path) -> str:
-    """What is wrong with the store at ``path`` once SQLite has rolled back its journal
-    (``PRAGMA quick_check`` of every page; "" if nothing)."""
-    import contextlib
-
-    try:
-        with contextlib.closing(sqlite3.connect(path, timeout=30.0)) as db:
-            found = [row[0] for row in db.execute("PRAGMA quick_check")]
-    except sqlite3.DatabaseError as exc:
-        return f"its journal does not roll back ({exc})"
-    return "" if found == ["ok"] else f"after rolling back its journal: {'; '.join(found[:3])}"
 
 
 def lock_store(path: Path) -> Any:
