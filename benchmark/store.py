@@ -16,6 +16,7 @@ import sqlite3
 import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -86,7 +87,13 @@ class EpisodeRow:
     def paint(self) -> np.ndarray | None:
         if self.paint_blob is None:
             return None
-        return unpack_raster(self.paint_blob, tuple(self.config["paint_shape"]))
+        try:
+            return unpack_raster(self.paint_blob, tuple(self.config["paint_shape"]))
+        except (zlib.error, ValueError, KeyError, TypeError) as exc:
+            raise StoreError(
+                f"the stored painting of episode {self.key!r} is damaged ({exc}); "
+                f"{_drop_row_hint(self.key)}"
+            ) from None
 
     @property
     def protocol(self) -> str:
@@ -122,7 +129,13 @@ class StoredTemplate:
         return cls(digest, scenario, to_jsonable(definition), shape, float(resolution), blob)
 
     def raster(self) -> np.ndarray:
-        return unpack_raster(self.raster_blob, self.shape)
+        try:
+            return unpack_raster(self.raster_blob, self.shape)
+        except (zlib.error, ValueError) as exc:
+            raise StoreError(
+                f"the stored template {self.digest[:12]} of scenario {self.scenario!r} is "
+                f"damaged ({exc}); move the store aside and run again to start a new one"
+            ) from None
 
 
 def pack_raster(raster: np.ndarray) -> bytes:
@@ -337,9 +350,11 @@ class ResultsStore:
         ):
             if wanted is not None and rec[0] not in wanted:
                 continue
-            yield self._row(rec)
+            # rows asked for by key are this code's plan's (today's scoring: every metric);
+            # every row (export) may include rows scored before a metric existed
+            yield self._row(rec, complete=wanted is not None)
 
-    def _row(self, rec: tuple[Any, ...]) -> EpisodeRow:
+    def _row(self, rec: tuple[Any, ...], *, complete: bool = False) -> EpisodeRow:
         """A stored row, refused if it is not one this code wrote (an unknown status, JSON
         that does not parse, fields of the wrong type): never served as a result."""
         key = rec[0]
@@ -360,6 +375,21 @@ class ResultsStore:
             or isinstance(rec[4], bool)
         ):
             raise _damaged(self.path, f"the row {key!r} has fields of the wrong type")
+        if rec[5] == "ok":  # a result: every metric there, and a number (NaN: not defined)
+            missing = [m for m in _metric_names() if m not in scores] if complete else []
+            wrong = [
+                m
+                for m in _metric_names()
+                if m in scores and not isinstance(scores[m], (int, float))
+            ]
+            if missing or wrong:
+                what = (
+                    f"no {', '.join(missing)}" if missing else f"{wrong[0]} = {scores[wrong[0]]!r}"
+                )
+                raise StoreError(
+                    f"the results store {self.path} holds a damaged row: episode {key!r} "
+                    f"has {what} among its scores; {_drop_row_hint(key, self.path)}"
+                )
         return EpisodeRow(
             key,
             rec[1],
@@ -380,6 +410,24 @@ class ResultsStore:
 
 
 _SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+@lru_cache(maxsize=1)
+def _metric_names() -> tuple[str, ...]:
+    """The scores every result row holds (:data:`acord_bench.metrics.METRICS`)."""
+    from acord_bench.metrics import METRICS
+
+    return tuple(m.name for m in METRICS)
+
+
+def _drop_row_hint(key: str, path: Path | None = None) -> str:
+    """How to drop one damaged row and keep the rest: its episode runs again next time."""
+    store = str(path) if path is not None else "STORE"
+    quoted = key.replace("'", "''")
+    return (
+        f"delete that row (sqlite3 {store} \"DELETE FROM episodes WHERE key = '{quoted}'\") "
+        "and run the same command again to run that episode again; the other rows are kept"
+    )
 
 
 def _damaged(path: Path, why: str) -> StoreError:

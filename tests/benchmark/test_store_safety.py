@@ -269,3 +269,40 @@ def test_a_commit_broken_off_by_a_kill_is_rolled_back_not_called_damaged(tmp_pat
     (killed / "results.sqlite").write_bytes(bytes(grown))
     with ResultsStore(killed / "results.sqlite") as store:
         assert store.count() == 2  # the committed episodes, as they were
+
+
+def test_a_row_with_a_score_gone_or_its_painting_junk_is_named_and_can_be_dropped(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A result row without one of its scores was averaged without it (35 of 36 episodes
+    under an `episodes` column of 36), a score of text was an unexpected ValueError and a
+    painting of junk bytes an unexpected zlib error. Each is named, with how to drop that
+    one row (and run its episode again) without losing the others."""
+    from acord_bench.cli import main
+
+    out = tmp_path / "lb"
+    run = ["run", "--controllers", "tracer", "--scenarios", "house", "--users", "steady"]
+    run += ["--seeds", "2", "--workers", "1", "--out", str(out)]
+    assert main(run) == 0
+    db_path = out / "results.sqlite"
+    for edit, says in (
+        ("json_remove(scores, '$.coverage')", "has no coverage among its scores"),
+        ("json_set(scores, '$.coverage', 'high')", "has coverage = 'high' among its scores"),
+    ):
+        with sqlite3.connect(db_path) as db:
+            (key,) = db.execute("SELECT key FROM episodes LIMIT 1").fetchone()
+            db.execute(f"UPDATE episodes SET scores = {edit} WHERE key = ?", (key,))
+        capsys.readouterr()
+        assert main(run) == 2
+        err = capsys.readouterr().err
+        assert says in err and key in err and "DELETE FROM episodes WHERE key" in err, err
+        with sqlite3.connect(db_path) as db:  # the hint, followed: that row goes
+            db.execute("DELETE FROM episodes WHERE key = ?", (key,))
+        assert main(run) == 0  # its episode ran again; the other row was kept
+    with sqlite3.connect(db_path) as db:
+        (key,) = db.execute("SELECT key FROM episodes LIMIT 1").fetchone()
+        db.execute("UPDATE episodes SET paint = ? WHERE key = ?", (b"junk bytes", key))
+    capsys.readouterr()
+    assert main(run) == 2
+    err = capsys.readouterr().err
+    assert "stored painting of episode" in err and "damaged" in err and "unexpected" not in err
