@@ -316,7 +316,7 @@ def _restore_model(
     model.seed = state.seed
 
 
-def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
+def load_training_checkpoint(run: Run, run_dir: str | Path, *, same_seed: bool = False) -> bool:
     """Restore ``run`` from ``<run_dir>/checkpoint/``; False if there is none.
 
     ``run`` is built afresh by its trainer from the command's own settings; the checkpoint's
@@ -326,6 +326,8 @@ def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
     evaluation history and, for an :class:`Acord`, the discriminators and their optimiser
     and the k-wrapper's generator. The episode that was running when the checkpoint was
     written is not resumed: training restarts with a reset. No file is unpickled.
+    ``same_seed``: refuse a ``run`` built with another seed than the checkpoint's (a resume
+    goes on with the run's own; the command's would only be misrecorded).
 
     :raises CheckpointError: for a damaged checkpoint, one of a different set-up, or one in
         the pickle format of older acord-bench versions (refused unread).
@@ -342,6 +344,14 @@ def load_training_checkpoint(run: Run, run_dir: str | Path) -> bool:
         raise CheckpointError(
             f"{directory} was written by a run with a different set-up "
             f"({state.fingerprint} vs {fingerprint}); use a fresh run directory"
+        )
+    seeds = (state.seed, run.seed)
+    if same_seed and None not in seeds and int(state.seed or 0) != int(run.seed or 0):
+        # the resumed run would go on under its own seed while its manifest said this one
+        raise CheckpointError(
+            f"{directory} was trained with seed {state.seed}, and this command gives seed "
+            f"{run.seed}: a resume goes on with the run's own seed; repeat it (--seed "
+            f"{state.seed}) or train another seed in a fresh run directory"
         )
     for name in _files(run):
         file = directory / name
@@ -426,11 +436,20 @@ class TrainingCheckpointCallback(BaseCallback):
             raise ValueError(f"save_freq must be >= 1, got {save_freq}")
         self.acord, self.run_dir, self.save_freq = acord, Path(run_dir), int(save_freq)
         self.save_on_end = save_on_end
+        self._due = False
 
     def _on_step(self) -> bool:
+        # Due now, written when the next rollout starts: SB3 calls this after the env's step
+        # but before it stores that step's transition and trains on it. A checkpoint written
+        # here lost both (a resumed run was one transition and one update short, each time).
         if self.num_timesteps % self.save_freq == 0:
-            save_training_checkpoint(self.acord, self.run_dir)
+            self._due = True
         return True
+
+    def _on_rollout_start(self) -> None:
+        if self._due:  # the last step stored and trained on: the checkpoint holds them
+            self._due = False
+            save_training_checkpoint(self.acord, self.run_dir)
 
     def _on_training_end(self) -> None:
         if self.save_on_end:
@@ -443,8 +462,8 @@ def refuse_existing_checkpoint(out_dir: Path, resume: bool) -> None:
         if any(_is_pickle_format(d) for d in _checkpoint_directories(Path(out_dir))):
             raise _pickle_format_error(Path(out_dir))
         raise CheckpointError(
-            f"{out_dir} already holds a training checkpoint: pass --resume (resume=True) to "
-            "continue it, or choose another directory"
+            f"{out_dir} already holds a training checkpoint: pass --resume to continue it "
+            "(from Python: resume=True), or choose another directory"
         )
 
 
@@ -467,7 +486,7 @@ def train_resumably(
     evaluation. Return that evaluation (a ``BehaviorEvaluation``) and the run's phases
     (:mod:`~acord_bench.policies.training_phases`: which command trained which steps;
     ``fine_tune`` lets a resume change ``training_options``)."""
-    resumed = resume and load_training_checkpoint(acord, out_dir)
+    resumed = resume and load_training_checkpoint(acord, out_dir, same_seed=True)
     start_phase(
         out_dir,
         int(acord.num_timesteps),

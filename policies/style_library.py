@@ -313,7 +313,7 @@ def _train_phase(
         "Python API (train_library_policy; its configuration is extra.config)"
     )
     try:
-        resumed = resume and load_training_checkpoint(run, run_dir)
+        resumed = resume and load_training_checkpoint(run, run_dir, same_seed=True)
         start_phase(
             run_dir,
             int(run.model.num_timesteps),

@@ -19,7 +19,7 @@ from acord_bench.evaluation.study import (
     ParticipantScores,
     StudyDesign,
 )
-from acord_bench.outputs import csv_text, md_text
+from acord_bench.outputs import csv_text, md_text, write_text_atomic
 from acord_bench.provenance import Provenance
 from acord_bench.stats import implied_dz
 
@@ -226,12 +226,13 @@ def write_study(
     )
     if summaries:
         plot_verdicts(summaries, out / "verdicts.png", title)
-    with (out / "findings.csv").open("w", newline="", encoding="utf-8") as fh:
-        rows = findings_rows(summaries)
-        w = csv.DictWriter(fh, fieldnames=FINDINGS_COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: csv_text(v) if isinstance(v, str) else v for k, v in r.items()})
+    # each file whole or not at all: a study killed while writing them leaves the last ones
+    table = io.StringIO(newline="")
+    w = csv.DictWriter(table, fieldnames=FINDINGS_COLUMNS)
+    w.writeheader()
+    for r in findings_rows(summaries):
+        w.writerow({k: csv_text(v) if isinstance(v, str) else v for k, v in r.items()})
+    write_text_atomic(out / "findings.csv", table.getvalue())
     buf = io.StringIO()
     w2 = csv.writer(buf)
     w2.writerow(
@@ -267,13 +268,13 @@ def write_study(
                     st.verdict,
                 ]
             )
-    (out / "studies.csv").write_text(buf.getvalue(), encoding="utf-8")
+    write_text_atomic(out / "studies.csv", buf.getvalue())
     buf = io.StringIO()
     w3 = csv.writer(buf)
     w3.writerow(["replication", "participant", "plan", "traits"])
     for r, i in sorted(table.values):
         w3.writerow([r, i, table.plans.get((r, i), ""), ";".join(table.traits.get((r, i), ()))])
-    (out / "participants.csv").write_text(buf.getvalue(), encoding="utf-8")
+    write_text_atomic(out / "participants.csv", buf.getvalue())
     plans = Counter(table.plans.values())
     counts = verdict_counts(summaries)
     lines = [
@@ -328,7 +329,7 @@ def write_study(
         "",
     ]
     path = out / "study.md"
-    path.write_text("\n".join(lines), encoding="utf-8")
+    write_text_atomic(path, "\n".join(lines))
     return path
 
 
@@ -409,7 +410,7 @@ def simulate_study(
         "versions": dict(provenance.versions),
         "machine": provenance.machine,
     }
-    (out / "config.json").write_text(json.dumps(to_jsonable(config), indent=2), encoding="utf-8")
+    write_text_atomic(out / "config.json", json.dumps(to_jsonable(config), indent=2))
     path = write_study(
         out, design, summaries, table, command=command, provenance=provenance, untested=untested
     )

@@ -17,6 +17,7 @@ the page's text and numbers and renders it through the Jinja2 template
 from __future__ import annotations
 
 import math
+import re
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -102,8 +103,6 @@ def write_report(
     report = Path(out_dir) / folder
     img_dir = report / "img"
     img_dir.mkdir(parents=True, exist_ok=True)
-    for old in img_dir.glob("*.png"):  # pictures of conditions no longer in the rows
-        old.unlink()
 
     rows = list(rows)
     table = summarise(rows) if table is None else table
@@ -253,7 +252,14 @@ def write_report(
         links,
         pareto,
     )
-    return write_text_atomic(report / "index.html", page)
+    index = write_text_atomic(report / "index.html", page)
+    # Pictures of conditions no longer in the rows go only now, after the new page: a run
+    # killed while drawing leaves the last page with every picture it shows.
+    shown = set(re.findall(r"img/[^\"'<>]+?\.png", page))
+    for old in img_dir.glob("*.png"):
+        if f"img/{old.name}" not in shown:
+            old.unlink()
+    return index
 
 
 def _score(row: EpisodeRow, key: str) -> str:

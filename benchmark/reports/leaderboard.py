@@ -24,16 +24,19 @@ paired t-test (JZS, r = 1/sqrt(2)) and the effect size d_z.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import math
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from acord_bench.metrics import BY_NAME, COMPARED, METRICS, SHOWN, Metric
-from acord_bench.outputs import csv_text, md_text, safe_stem
+from acord_bench.outputs import csv_text, md_text, safe_stem, write_text_atomic
 from acord_bench.reports.ranking import (
     CONTROL,
     RELIABILITY,
@@ -404,9 +407,9 @@ def write_leaderboard(
                 ]
             )
     text = "\n".join(lines) + "\n"
-    (out_dir / "leaderboard.md").write_text(text, encoding="utf-8")
-    with (out_dir / "results.csv").open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh)
+    # each file whole or not at all: a run killed while writing them leaves the last ones
+    write_text_atomic(out_dir / "leaderboard.md", text)
+    with _atomic_csv(out_dir / "results.csv") as writer:
         writer.writerow(
             [
                 "protocol",
@@ -423,8 +426,7 @@ def write_leaderboard(
             ]
         )
         writer.writerows(csv_rows)
-    with (out_dir / "paired.csv").open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh)
+    with _atomic_csv(out_dir / "paired.csv") as writer:
         writer.writerow(
             [
                 "protocol",
@@ -444,6 +446,15 @@ def write_leaderboard(
         )
         writer.writerows(paired_rows)
     return text
+
+
+@contextlib.contextmanager
+def _atomic_csv(path: Path) -> Iterator[Any]:
+    """A csv writer whose rows become ``path`` at once when the block ends (the same bytes
+    as a csv writer on a file opened with ``newline=""``); nothing if the block raises."""
+    buf = io.StringIO(newline="")
+    yield csv.writer(buf)
+    write_text_atomic(path, buf.getvalue())
 
 
 def _num(x: float) -> str:

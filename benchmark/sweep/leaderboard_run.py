@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import StoreError
-from acord_bench.outputs import adopt_folder, claim_folder, safe_stem
+from acord_bench.outputs import adopt_folder, claim_folder, safe_stem, write_text_atomic
 from acord_bench.provenance import capture_provenance
 from acord_bench.reports.leaderboard import console_summary, protocol_tables, write_leaderboard
 from acord_bench.store import ResultsStore, lock_store
@@ -225,7 +225,7 @@ def _write_config(path: Path, config: dict[str, Any], *, ran: int) -> None:
             old = None
         if isinstance(old, dict) and all(old.get(k) == config[k] for k in _MATRIX):
             return
-    path.write_text(json.dumps(config, indent=2) + "\n", encoding="utf-8")
+    write_text_atomic(path, json.dumps(config, indent=2) + "\n")
 
 
 def _first_line(text: str | None) -> str:

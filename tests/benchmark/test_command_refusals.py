@@ -243,3 +243,16 @@ def test_direct_without_a_script_is_refused_before_anyone_is_registered(
     assert main([command, *who, "--direct", "--no-questions", "--out", str(out)]) == 2
     assert "--direct has no GUI to take a person's input: add --script" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_resume_under_another_seed_is_refused(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    """A resume goes on with its run's own seed: one asking for another was trained on the
+    run's and its manifest said the one asked for."""
+    out = tmp_path / "run"
+    base = ["train", "acord", "--set", "sac.learning_starts=50", "--no-progress", "--out", str(out)]
+    assert main([*base, "--steps", "100", "--checkpoint-every", "100"]) == 0
+    capsys.readouterr()
+    assert main([*base, "--steps", "150", "--resume", "--seed", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "trained with seed 0" in err and "seed 5" in err and "--seed 0" in err
+    assert main([*base, "--steps", "150", "--resume"]) == 0  # its own seed: resumed

@@ -256,6 +256,23 @@ def test_training_checkpoint_resumes_the_run(tmp_path: Path) -> None:
     assert resumed.evaluations[-1].timesteps == 300
 
 
+def test_a_periodic_checkpoint_holds_its_last_step_and_its_update(tmp_path: Path) -> None:
+    """SB3 calls a callback's step before it stores that step's transition and trains on
+    it: a checkpoint written there was one transition and one gradient update short, so
+    every resumed run lost both (1099 updates where the run that was never stopped did
+    1100)."""
+    acord = _acord()
+    callback = TrainingCheckpointCallback(acord, tmp_path, 100, save_on_end=False)
+    acord.learn(130, callback=callback, progress_bar=False)
+    resumed = _acord()
+    assert load_training_checkpoint(resumed, tmp_path, same_seed=True)
+    assert resumed.num_timesteps == 100
+    assert resumed.replay_buffer.size() == 100  # step 100's transition kept
+    assert resumed.model._n_updates == 100 - 50  # an update a step after learning_starts
+    with pytest.raises(CheckpointError, match="trained with seed 0, and this command gives"):
+        load_training_checkpoint(_acord(seed=7), tmp_path, same_seed=True)
+
+
 def test_damaged_or_foreign_training_checkpoints_raise(tmp_path: Path) -> None:
     acord = _acord()
     acord.learn(60, callback=TrainingCheckpointCallback(acord, tmp_path, 60), progress_bar=False)
