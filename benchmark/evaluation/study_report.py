@@ -56,7 +56,7 @@ def _needed(s: FindingSummary) -> str:
 
 #: ``findings.csv``'s columns (:func:`findings_rows`' keys), the header of a study that
 #: tests no finding too.
-FINDINGS_COLUMNS = (
+FINDINGS_COLUMNS: tuple[str, ...] = (
     "finding",
     "measured_as",
     "paper",
@@ -227,12 +227,12 @@ def write_study(
     if summaries:
         plot_verdicts(summaries, out / "verdicts.png", title)
     # each file whole or not at all: a study killed while writing them leaves the last ones
-    table = io.StringIO(newline="")
-    w = csv.DictWriter(table, fieldnames=FINDINGS_COLUMNS)
+    findings = io.StringIO(newline="")
+    w = csv.DictWriter(findings, fieldnames=list(FINDINGS_COLUMNS))
     w.writeheader()
     for r in findings_rows(summaries):
         w.writerow({k: csv_text(v) if isinstance(v, str) else v for k, v in r.items()})
-    write_text_atomic(out / "findings.csv", table.getvalue())
+    write_text_atomic(out / "findings.csv", findings.getvalue())
     buf = io.StringIO()
     w2 = csv.writer(buf)
     w2.writerow(
