@@ -375,12 +375,13 @@ class ResultsStore:
             or isinstance(rec[4], bool)
         ):
             raise _damaged(self.path, f"the row {key!r} has fields of the wrong type")
-        if rec[5] == "ok":  # a result: every metric there, and a number (NaN: not defined)
+        if rec[5] == "ok":  # a result: every metric there, a number or none (NaN, null)
             missing = [m for m in _metric_names() if m not in scores] if complete else []
             wrong = [
                 m
                 for m in _metric_names()
-                if m in scores and not isinstance(scores[m], (int, float))
+                # (None: a metric an episode that ended early cannot have)
+                if m in scores and scores[m] is not None and not isinstance(scores[m], (int, float))
             ]
             if missing or wrong:
                 what = (

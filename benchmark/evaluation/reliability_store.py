@@ -78,6 +78,24 @@ def store_probes() -> list[Probe]:
             chain(made, sql(store[0], "UPDATE episodes SET scores = '[1, 2]'")),
             "wrong type",
         ),
+        damaged(
+            "result row without one of its scores",
+            chain(
+                made,
+                sql(store[0], "UPDATE episodes SET scores = json_remove(scores, '$.coverage')"),
+            ),
+            "has no coverage among its scores",
+        ),
+        damaged(
+            "result row with a score of text",
+            chain(
+                made,
+                sql(
+                    store[0], "UPDATE episodes SET scores = json_set(scores, '$.coverage', 'high')"
+                ),
+            ),
+            "DELETE FROM episodes WHERE key",
+        ),
         damaged("empty store", files(out__results_dot_sqlite=b""), "move it aside"),
         damaged(
             "garbage store",

@@ -130,20 +130,18 @@ def error_row(
 def death_row(
     job: Job, exitcode: int | None, versions: Mapping[str, str] | None = None
 ) -> EpisodeRow:
-    """The row of an episode whose worker process died under it. A plug-in's own end (a
-    crash, ``os._exit``) is its result, kept (:func:`failed_row`). A death from outside
-    (SIGKILL: the OOM killer, someone's ``kill -9``), or a built-in controller's worker
-    dying at all, is no result of the controller's: an error row, run again by the next run
-    of the sweep (it used to be stored as the controller's failure, for good)."""
-    import signal
-
+    """The row of an episode whose worker process died under it. A plug-in's death (a
+    crash, ``os._exit``, a SIGKILL, its own or the OOM killer's for its memory) is its
+    result, kept (:func:`failed_row`), so that it is not retried at every run. A built-in
+    controller's worker does not end itself: its death came from outside (the OOM killer,
+    someone's ``kill -9``), no result of the controller's, so an error row, which the next
+    run of the sweep runs again (it used to be stored as the controller's failure, for
+    good)."""
     from acord_bench.sweep.plugins import _tenant
 
     cause = _exit_cause(exitcode)
-    if exitcode == -signal.SIGKILL or _tenant(job) == "built-in":
-        return error_row(
-            job, f"{cause}; not the controller's doing: the next run retries it", versions
-        )
+    if _tenant(job) == "built-in":
+        return error_row(job, f"{cause}, not by the controller: the next run retries it", versions)
     return failed_row(job, cause, versions)
 
 

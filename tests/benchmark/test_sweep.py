@@ -40,13 +40,6 @@ PLUGIN = textwrap.dedent("""
         def act(self, obs, user_input):
             os._exit(3)
 
-    class KilledFromOutside(Controller):
-        '''Its worker gets SIGKILL mid-episode, as from the OOM killer or a kill -9.'''
-        name = "killed"
-        def act(self, obs, user_input):
-            import signal
-            os.kill(os.getpid(), signal.SIGKILL)
-
     class Skippy(TracerController):
         '''The tracer, but it lifts the brush for 20 of every 40 steps: a worse controller.'''
         name = "skippy"
@@ -131,19 +124,31 @@ def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: 
     assert "crashed" in (rows[f"{plugin}:Crashes"].failure or "")
 
 
-def test_a_worker_killed_from_outside_is_no_result_and_runs_again(tmp_path: Path, plugin: str):
-    """SIGKILL (the OOM killer, an admin's kill -9) is not the controller's doing: its
-    episode is an error row, which the next run of the sweep runs again (it used to be
-    stored as the controller's failure, for good)."""
-    jobs = plan(["tracer", f"{plugin}:KilledFromOutside"], ["house"], ["steady"], [0])
+def test_a_built_in_worker_killed_from_outside_is_no_result_and_runs_again(tmp_path: Path):
+    """SIGKILL of a built-in controller's worker (the OOM killer, an admin's kill -9) is not
+    the controller's doing: its episode is an error row, which the next run of the sweep
+    runs again (it used to be stored as the controller's failure, for good). A plug-in's
+    death stays its own result (test_bad_plugins_are_recorded_and_good_results_kept)."""
+    import multiprocessing
+
+    jobs = plan(["tracer"], ["house"], ["steady"], [0, 1, 2, 3])
+    killed: list[int] = []
+
+    def kill_the_worker_once(row: EpisodeRow) -> None:
+        for child in multiprocessing.active_children():
+            if not killed and child.pid is not None:
+                killed.append(child.pid)
+                os.kill(child.pid, signal.SIGKILL)
+
     with ResultsStore(tmp_path / "r.sqlite") as store:
-        first = run_sweep(jobs, store, workers=1, progress=False)
-        rows = {r.controller: r for r in select_rows(store, jobs)}
+        first = run_sweep(jobs, store, workers=1, progress=False, on_row=kill_the_worker_once)
+        rows = select_rows(store, jobs)
         again = run_sweep(jobs, store, workers=1, progress=False)
-    killed = rows[f"{plugin}:KilledFromOutside"]
-    assert killed.status == "error" and "SIGKILL" in (killed.failure or "")
-    assert "the next run retries it" in (killed.failure or "")
-    assert first["errors"] == 1 and again["ran"] == 1 and rows["tracer"].status == "ok"
+        after = select_rows(store, jobs)
+    errors = [r for r in rows if r.status == "error"]
+    assert killed and first["errors"] == len(errors) >= 1, [(r.status, r.failure) for r in rows]
+    assert all("SIGKILL" in (r.failure or "") and "retries it" in (r.failure or "") for r in errors)
+    assert again["ran"] == len(errors) and all(r.status == "ok" for r in after)
 
 
 def test_rerunning_a_finished_sweep_runs_nothing_and_records_nothing_twice(tmp_path: Path):

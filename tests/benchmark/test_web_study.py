@@ -592,3 +592,40 @@ def test_a_link_to_a_server_on_every_interface_names_the_machine(monkeypatch) ->
     monkeypatch.setattr(socket, "gethostname", lambda: "localhost")
     assert server._link_host("0.0.0.0") == "localhost"
     assert server._link_host("127.0.0.1") == "127.0.0.1" and server._link_host("::1") == "[::1]"
+
+
+def test_a_second_page_on_the_link_never_drives_the_robot(tmp_path: Path) -> None:
+    """An experimenter watching the session on a second page used to send that page's idle
+    sliders every 50 ms, over the participant's: the recording flipped between the two. A
+    page sends its controls only once a person has used them."""
+    sync_api = _browser_or_skip()
+    line = tmp_path / "line.toml"
+    line.write_text((_DATA / "line.toml").read_text(encoding="utf-8"), encoding="utf-8")
+    out = tmp_path / "play"
+    cmd = Command(
+        "play", "--web", "--port", "0", "--controller", "acord", "--scenario", str(line),
+        "--no-questions", "--out", str(out),
+    )  # fmt: skip
+    try:
+        link = cmd.link()
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True)
+            page = browser.new_page(viewport={"width": 1200, "height": 860})
+            watcher = browser.new_page(viewport={"width": 1200, "height": 860})
+            page.goto(link)
+            watcher.goto(link)
+            _wait_screen(page, 0)
+            _wait_screen(watcher, 0)
+            _drag_range(page, "#k1", 0.9)
+            page.click("#start")
+            page.wait_for_function("document.body.dataset.state === 'finished'", timeout=120_000)
+            last = int(page.evaluate("document.body.dataset.screenId"))
+            page.click("#next-box button")
+            _wait_screen(page, last)
+            browser.close()
+        cmd.finish()
+    finally:
+        cmd.stop()
+    rec = json.loads((out / "recording.json").read_text(encoding="utf-8"))
+    k1 = [step[0] for step in rec["inputs"]]
+    assert min(k1) > 0.8, sorted(set(round(v, 2) for v in k1))  # the participant's, every step

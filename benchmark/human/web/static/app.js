@@ -346,6 +346,9 @@ function readStick() {
     const a = [-pad.axes[1], pad.axes[0]].map((v) => Math.max(-1, Math.min(1, Number(v) || 0)));
     if (Math.abs(a[0]) > JOYSTICK_REST || Math.abs(a[1]) > JOYSTICK_REST ||
         (keys[0] === 0 && keys[1] === 0)) {
+      if (Math.abs(a[0]) > JOYSTICK_REST || Math.abs(a[1]) > JOYSTICK_REST) {
+        controls.touched = true;
+      }
       return {values: a, device: `gamepad: ${pad.id}`};
     }
   }
@@ -376,7 +379,13 @@ function startPolling() {
       const device = document.getElementById("device");
       if (device && got.device !== "keys") device.textContent = `Using the ${got.device}.`;
     }
-    if (controls.kind === "joystick" || controls.kind === "sliders") sendInput();
+    // Only a page whose controls a person has used sends them: a second page open on the
+    // link (an experimenter watching) used to send its idle controls every 50 ms, over the
+    // participant's. A page reloaded mid-session sends nothing until it is used: the
+    // sliders stay where the session has them, a joystick falls back to rest.
+    if ((controls.kind === "joystick" || controls.kind === "sliders") && controls.touched) {
+      sendInput();
+    }
   }, 50);
 }
 
@@ -473,6 +482,7 @@ const ARROWS = new Set(["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight"]);
 window.addEventListener("keydown", (ev) => {
   if (!ARROWS.has(ev.key) || !controls || controls.kind !== "joystick") return;
   held.add(ev.key);
+  if (controls) controls.touched = true;
   ev.preventDefault();
 });
 window.addEventListener("keyup", (ev) => { if (ARROWS.has(ev.key)) held.delete(ev.key); });
