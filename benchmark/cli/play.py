@@ -9,6 +9,7 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from acord_bench.cli.common import add_out_option, seed
 
@@ -238,8 +239,6 @@ def run(args: argparse.Namespace) -> int:
         return 2
     from acord_bench.controllers.registry import make_controller
     from acord_bench.human.session import play
-    from acord_bench.jsonable import to_jsonable
-    from acord_bench.metrics import METRICS
     from acord_bench.scenarios.inputs import InputKind
 
     kind = InputKind(make_controller(args.controller).input_kind)
@@ -258,8 +257,7 @@ def run(args: argparse.Namespace) -> int:
         questionnaire=questionnaire or "paper",
         participant=args.participant,
     )
-    scores = session.record.scores
-    print(json.dumps(to_jsonable({m.name: scores[m.name] for m in METRICS}), indent=2))
+    _print_scores(session)
     print(
         f"wrote {args.out}/painting.png, style.png, scores.json, trace.csv, recording.json"
         + ("" if args.direct else ", screenshot.png")
@@ -274,8 +272,6 @@ def run(args: argparse.Namespace) -> int:
 
 def run_web(args: argparse.Namespace) -> int:
     from acord_bench.human.web.flow import play_session
-    from acord_bench.jsonable import to_jsonable
-    from acord_bench.metrics import METRICS
 
     server = web_server(args, "acord-bench play")
     try:
@@ -294,8 +290,7 @@ def run_web(args: argparse.Namespace) -> int:
         )
     finally:
         server.close()
-    scores = session.record.scores
-    print(json.dumps(to_jsonable({m.name: scores[m.name] for m in METRICS}), indent=2))
+    _print_scores(session)
     print(f"wrote {args.out}/painting.png, style.png, scores.json, trace.csv, recording.json")
     print(
         f"replay it: acord-bench episode --controller {args.controller} --scenario "
@@ -303,3 +298,17 @@ def run_web(args: argparse.Namespace) -> int:
         f"--user {args.out}/recording.json --out DIR"
     )
     return 0
+
+
+def _print_scores(session: Any) -> None:
+    """The session's scores; and, where it ended before the shape was painted, why."""
+
+    from acord_bench.human.session import ended_early
+    from acord_bench.jsonable import to_jsonable
+    from acord_bench.metrics import METRICS
+
+    scores = session.record.scores
+    print(json.dumps(to_jsonable({m.name: scores[m.name] for m in METRICS}), indent=2))
+    if not session.record.success:
+        failure = session.record.failure
+        print(f"the session ended early: {failure} ({ended_early(failure)})")

@@ -466,12 +466,33 @@ def session_folder(out: str | Path) -> Path:
     return claim_folder(out, ours_if=SESSION_FILES, can_force=False)
 
 
+#: Why a session ended before the shape was painted, in a participant's words.
+_ENDED = {
+    "workspace": "the brush went past where the arm can hold it: pressed or tilted too far",
+    "table_collision": "the arm touched the table",
+    "self_collision": "the arm touched itself",
+    "joint_limit": "an arm joint reached its limit",
+    "ik": "the arm could not reach the brush's pose",
+    "missed_waypoints": "the brush missed part of the shape",
+    "timeout": "the time for the shape ran out",
+}
+
+
+def ended_early(failure: str | None) -> str:
+    """A session's early end in plain words ("" when it painted the whole shape)."""
+    if not failure:
+        return ""
+    reason = failure.split(":", 1)[0]
+    return _ENDED.get(reason, f"it stopped ({failure})")
+
+
 def _comparable(scores: Mapping[str, Any]) -> dict[str, Any]:
     """The scores a replay must reproduce (everything but the wall time)."""
     return {k: v for k, v in scores.items() if k != "wall_time_s"}
 
 
 __all__ = [
+    "ended_early",
     "INSTRUCTIONS",
     "MENU_INSTRUCTIONS",
     "REAL_TIME",

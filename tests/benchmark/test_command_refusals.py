@@ -256,3 +256,18 @@ def test_a_resume_under_another_seed_is_refused(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert "trained with seed 0" in err and "seed 5" in err and "--seed 0" in err
     assert main([*base, "--steps", "150", "--resume"]) == 0  # its own seed: resumed
+
+
+def test_a_session_that_ends_early_says_why(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    """A trial that ended in the workspace limit used to read as a plain finish, on the
+    console and on the page; only scores.json held the reason."""
+    from acord_bench.human.session import ended_early
+
+    script = tmp_path / "hard.toml"
+    script.write_text("keyframes = [[0.0, 1.0, 1.0], [20.0, 1.0, 1.0]]\n", encoding="utf-8")
+    args = ["play", "--controller", "shared_autonomy", "--scenario", "house", "--direct"]
+    args += ["--script", str(script), "--no-questions", "--speed", "max"]
+    assert main([*args, "--out", str(tmp_path / "s")]) == 0
+    out = capsys.readouterr().out
+    assert "the session ended early: workspace (the brush went past where the arm" in out
+    assert ended_early(None) == "" and "it stopped (nope)" in ended_early("nope")

@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from acord_bench.human.session import Session, warm_up
+from acord_bench.human.session import Session, ended_early, warm_up
 from acord_bench.human.web.live import WebLink
 from acord_bench.human.web.server import Reply, WebServer
 from acord_bench.provenance import Provenance, capture_provenance
@@ -115,7 +115,10 @@ def play_web(
         provenance=provenance,
     )
     timing = dict(session.recording.realtime or {})
-    server.ask({**link.session_screen("finished"), "button": "Continue"}, {"continue"})
+    # a session that ended early says why, on the page as on the console
+    ended = ended_early(session.record.failure if not session.record.success else None)
+    finished = {**link.session_screen("finished"), "button": "Continue", "ended": ended}
+    server.ask(finished, {"continue"})
     return session, timing
 
 

@@ -287,7 +287,9 @@ function updateSession(s) {
   if (banner) {
     banner.textContent = ready ? "Set the controls as you like, then press Start."
       : s.state === "running" ? "Painting: the session runs now."
-      : finished ? "Finished: this painting is recorded." : "";
+      : finished ? (s.ended ? `The robot stopped before the end: ${s.ended}. ` +
+                                "This painting is recorded as it is."
+                              : "Finished: this painting is recorded.") : "";
   }
   for (const id of ["k1", "k2"]) {
     const range = document.getElementById(id);
