@@ -14,7 +14,7 @@ from typing import Any
 
 from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.acord_algorithm import Acord
-from acord_bench.policies.checkpoint import refuse_existing_checkpoint, save_policy, train_resumably
+from acord_bench.policies.checkpoint import refuse_existing_checkpoint, save_policy
 from acord_bench.policies.config_files import PhasePlan, resolve_phases
 from acord_bench.policies.painting_reward import (
     features_for,
@@ -24,6 +24,7 @@ from acord_bench.policies.painting_reward import (
 )
 from acord_bench.policies.painting_reward import reward_kwargs as eq2_constants
 from acord_bench.policies.painting_task import make_training_env
+from acord_bench.policies.resumable import train_resumably
 from acord_bench.policies.shipping import acord_gate, policy_extra, ship_policy
 from acord_bench.policies.training_config import TrainingConfig
 from acord_bench.policies.training_phases import run_phases

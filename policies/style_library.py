@@ -26,7 +26,6 @@ from acord_bench.errors import AcordBenchError, UnknownNameError
 from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.acord_algorithm import DEFAULT_SAC_KWARGS
 from acord_bench.policies.checkpoint import (
-    TrainingCheckpointCallback,
     load_training_checkpoint,
     refuse_existing_checkpoint,
     save_policy,
@@ -35,6 +34,7 @@ from acord_bench.policies.checkpoint import (
 from acord_bench.policies.config_files import PhasePlan, resolve_phases
 from acord_bench.policies.painting_reward import HOLD_TOLERANCE, StyleRewardWrapper
 from acord_bench.policies.painting_task import make_training_env, steps_to_reach
+from acord_bench.policies.resumable import TrainingCheckpointCallback
 from acord_bench.policies.serving import library_policy_name
 from acord_bench.policies.shipping import library_gate, policy_extra, ship_policy
 from acord_bench.policies.training_config import TrainingConfig

@@ -44,7 +44,8 @@ from acord_bench.errors import AcordBenchError
 from acord_bench.jsonable import to_jsonable
 from acord_bench.policies.acord_algorithm import DEFAULT_SAC_KWARGS, Acord
 from acord_bench.policies.acord_reward import BehaviorFeature
-from acord_bench.policies.checkpoint import refuse_existing_checkpoint, save_policy, train_resumably
+from acord_bench.policies.checkpoint import refuse_existing_checkpoint, save_policy
+from acord_bench.policies.resumable import train_resumably
 from acord_bench.policies.training_tools import learning_throughput
 from acord_bench.provenance import Provenance, capture_provenance
 

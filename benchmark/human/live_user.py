@@ -133,4 +133,31 @@ def _utc_now() -> str:
     return datetime.now(timezone.utc).replace(microsecond=0).isoformat()
 
 
-__all__ = ["INSTRUCTIONS", "MENU_INSTRUCTIONS", "LiveUser", "style_line", "style_lines"]
+#: Why a session ended before the shape was painted, in a participant's words.
+_ENDED = {
+    "workspace": "the brush went past where the arm can hold it: pressed or tilted too far",
+    "table_collision": "the arm touched the table",
+    "self_collision": "the arm touched itself",
+    "joint_limit": "an arm joint reached its limit",
+    "ik": "the arm could not reach the brush's pose",
+    "missed_waypoints": "the brush missed part of the shape",
+    "timeout": "the time for the shape ran out",
+}
+
+
+def ended_early(failure: str | None) -> str:
+    """A session's early end in plain words ("" when it painted the whole shape)."""
+    if not failure:
+        return ""
+    reason = failure.split(":", 1)[0]
+    return _ENDED.get(reason, f"it stopped ({failure})")
+
+
+__all__ = [
+    "ended_early",
+    "INSTRUCTIONS",
+    "MENU_INSTRUCTIONS",
+    "LiveUser",
+    "style_line",
+    "style_lines",
+]

@@ -31,6 +31,7 @@ from acord_bench.human.live_user import (
     INSTRUCTIONS,
     MENU_INSTRUCTIONS,
     LiveUser,
+    ended_early,
     style_line,
     style_lines,
 )
@@ -464,26 +465,6 @@ def session_folder(out: str | Path) -> Path:
             "person's session is never replaced: choose a new --out folder"
         )
     return claim_folder(out, ours_if=SESSION_FILES, can_force=False)
-
-
-#: Why a session ended before the shape was painted, in a participant's words.
-_ENDED = {
-    "workspace": "the brush went past where the arm can hold it: pressed or tilted too far",
-    "table_collision": "the arm touched the table",
-    "self_collision": "the arm touched itself",
-    "joint_limit": "an arm joint reached its limit",
-    "ik": "the arm could not reach the brush's pose",
-    "missed_waypoints": "the brush missed part of the shape",
-    "timeout": "the time for the shape ran out",
-}
-
-
-def ended_early(failure: str | None) -> str:
-    """A session's early end in plain words ("" when it painted the whole shape)."""
-    if not failure:
-        return ""
-    reason = failure.split(":", 1)[0]
-    return _ENDED.get(reason, f"it stopped ({failure})")
 
 
 def _comparable(scores: Mapping[str, Any]) -> dict[str, Any]:

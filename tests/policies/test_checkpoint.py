@@ -14,12 +14,12 @@ from acord_bench.errors import CheckpointError
 from acord_bench.policies.acord_algorithm import Acord
 from acord_bench.policies.acord_reward import BehaviorFeature
 from acord_bench.policies.checkpoint import (
-    TrainingCheckpointCallback,
     has_training_checkpoint,
     load_discriminators,
     load_training_checkpoint,
     save_policy,
 )
+from acord_bench.policies.resumable import TrainingCheckpointCallback
 from acord_bench.policies.serving import POLICY_KIND, load_policy, sha256_file
 
 # Pendulum-v1: obs = [cos, sin, angular velocity]; one k on the angular velocity.
