@@ -15,8 +15,8 @@ stable-baselines3; :func:`load_discriminators` here reads an ACORD policy's W_j 
 inspection.
 
 **Training checkpoints** (:func:`save_training_checkpoint`, :func:`load_training_checkpoint`,
-:class:`~acord_bench.policies.resumable.TrainingCheckpointCallback`) are the local files of one user's run, for resuming it,
-in ``<run_dir>/checkpoint/``. The same scheme serves ACORD
+:class:`~acord_bench.policies.resumable.TrainingCheckpointCallback`) are the local files
+of one user's run, for resuming it, in ``<run_dir>/checkpoint/``. The same scheme serves ACORD
 (:class:`~acord_bench.policies.acord_algorithm.Acord`) and plain SAC runs such as a style
 library policy (anything shaped like :class:`SacRun`). They are never shipped, and they hold
 data only, never code: a checkpoint folder is a file a user can be handed, and unpickling one
