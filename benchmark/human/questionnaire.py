@@ -307,23 +307,27 @@ def _check_ranking(
         raise AnswerError(
             section, item.id, f"must be a table of {_expected(item, conditions)}, got {value!r}"
         )
+    # The messages name no condition: a participant reads them, and a condition's name (the
+    # controller's) would tell them which one is the method under test.
     missing = [c for c in ranked if c not in value]
     extra = [str(k) for k in value if k not in ranked]
     if missing or extra:
         raise AnswerError(
             section,
             item.id,
-            (f"misses {missing}" if missing else f"ranks {extra}, which are not ranked here")
+            (
+                f"misses a rank for {len(missing)} of them"
+                if missing
+                else f"ranks {len(extra)} that are not ranked here"
+            )
             + f": {_expected(item, conditions)}",
         )
     n = len(ranked)
     ranks = {c: int(_as_number(section, item, value[c], whole=True)) for c in ranked}
-    for c, r in ranks.items():
+    for r in ranks.values():
         if not 1 <= r <= n:
             raise AnswerError(
-                section,
-                item.id,
-                f"rank {r} of {c!r} is out of range: {_expected(item, conditions)}",
+                section, item.id, f"rank {r} is out of range: {_expected(item, conditions)}"
             )
     if not item.ties and sorted(ranks.values()) != list(range(1, n + 1)):
         raise AnswerError(
@@ -350,7 +354,7 @@ def _expected(item: Item, conditions: Sequence[str] | None) -> str:
         return f"text of at most {item.max_length or TEXT_MAX} characters"
     ranked = _ranked(item, conditions)
     n = len(ranked) if ranked else "n"
-    return f"a rank from 1 (best) to {n} for each of {ranked or 'the conditions'}" + (
+    return f"a rank from 1 (best) to {n} for each of the {n} ways shown" + (
         " (two may share a rank)" if item.ties else " (each rank once)"
     )
 

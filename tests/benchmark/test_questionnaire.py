@@ -126,7 +126,7 @@ def test_consent_needs_the_agreeing_option(paper) -> None:  # noqa: ANN001
                 "rank_reliability": {},
                 "rank_mechanism": {},
             },
-            "misses \\['library'\\]",
+            "misses a rank for 1 of them: a rank from 1 \\(best\\) to 3 for each of the 3 ways",
         ),
         (
             "rankings",
@@ -136,7 +136,7 @@ def test_consent_needs_the_agreeing_option(paper) -> None:  # noqa: ANN001
                 "rank_reliability": {},
                 "rank_mechanism": {},
             },
-            "rank 4 of 'library' is out of range",
+            "rank 4 is out of range",
         ),
     ],
 )
@@ -417,3 +417,16 @@ def test_a_number_past_floats_range_is_a_wrong_answer_not_a_crash(paper) -> None
             "paper_items", {"in_control": 10**400, "express": 5, "depended_on_input": ""}
         )
     assert len(str(caught.value)) < 300  # the answer shown by its first digits
+
+
+def test_a_ranking_error_names_no_condition(paper) -> None:  # noqa: ANN001
+    """A participant reads the message: a controller's name in it (the condition keys) told
+    them which way of painting is the method under test."""
+    rest = {"rank_expression": {}, "rank_reliability": {}, "rank_mechanism": {}}
+    for ranks in (
+        {"acord": 1, "shared_autonomy": 2},
+        {"acord": 1, "shared_autonomy": 2, "library": 9},
+    ):
+        with pytest.raises(AnswerError) as err:
+            paper.check_answers("rankings", {"rank_preference": ranks, **rest}, CONDITIONS)
+        assert not any(c in str(err.value) for c in CONDITIONS), str(err.value)
