@@ -304,7 +304,9 @@ function sliders(s) {
   const specs = [["k1", "k1: press", "light", "heavy"], ["k2", "k2: pitch", "upright", "tilted"]];
   specs.forEach(([id, label, lo, hi], j) => {
     const readout = el("span", {id: `${id}-value`}, start.toFixed(2));
-    const range = el("input", {type: "range", id, min: 0, max: 1, step: 0.001,
+    // steps of 0.01: the arrow keys move a slider a visible amount (0.001 took 20 presses
+    // for 0.02); a drag with the mouse still sets any of 101 positions
+    const range = el("input", {type: "range", id, min: 0, max: 1, step: 0.01,
                                value: start, "aria-label": label});
     range.addEventListener("input", () => {
       controls.values[j] = Number(range.value);
