@@ -43,8 +43,8 @@ here too); the folder as a whole (made, checked, opened, locked) is
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from contextlib import AbstractContextManager
+from collections.abc import Iterator, Mapping
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +71,7 @@ from acord_bench.human.study_files import (
     PARTICIPANT_FORMAT,
     REGISTRY,
     REGISTRY_FORMAT,
+    SESSION_LOCK,
     Participant,
     _read_json,
     write_json_durable,
@@ -211,6 +212,41 @@ class Registry:
             record["sessions"].append({"started": now(), "resumed": True})
             write_json_durable(path, record)
         return self.participant(participant)
+
+    @contextmanager
+    def session(self, participant: str, *, resume: bool = False) -> Iterator[Participant]:
+        """:meth:`register` (or, with ``resume``, :meth:`resume`) ``participant`` and hold
+        their session's lock (:data:`SESSION_LOCK` in their folder) until the block ends: a
+        second session of the same person at once (a ``--resume`` in another terminal or
+        browser while the first runs) is refused before it records anything, for both would
+        paint and answer the same trials. The lock is the operating system's, so a session
+        killed mid-way leaves nothing held."""
+        folder = self.participant_folder(participant)
+        if resume and folder.is_dir():
+            with self._session_lock(participant):
+                yield self.resume(participant)
+            return
+        person = self.resume(participant) if resume else self.register(participant)
+        with self._session_lock(participant):
+            yield person
+
+    @contextmanager
+    def _session_lock(self, participant: str) -> Iterator[None]:
+        from filelock import FileLock, Timeout
+
+        path = self.participant_folder(participant) / SESSION_LOCK
+        lock = FileLock(str(path), timeout=0)
+        try:
+            lock.acquire()
+        except Timeout:
+            raise BadArgumentError(
+                f"participant {participant}'s session is running in another process ({path} "
+                "is held): let it finish, or stop it, then go on with --resume"
+            ) from None
+        try:
+            yield
+        finally:
+            lock.release()
 
     def participant(self, participant: str) -> Participant:
         """A registered participant's record, read now."""

@@ -192,66 +192,68 @@ def run_study(
     )
     registry = Registry(out, design, q, create=not resume)
     provenance = capture_provenance()  # the code every session of this run runs
-    person = registry.resume(participant) if resume else registry.register(participant)
-    _check_sessions(registry, participant)
-    labels = condition_labels(design.conditions)
-    conditions = list(design.conditions)
-    announce(
-        f"participant {participant} (number {person.index + 1} of this study): "
-        f"conditions {', '.join(person.order)}; scenarios {', '.join(design.scenarios)}"
-    )
-
-    def ask(section_id: str, condition: str | None) -> None:
-        section = q.section(section_id)
-        p = registry.participant(participant)
-
-        def save(one: dict[str, Any]) -> None:
-            registry.record_answers(participant, section_id, one, condition=condition, partial=True)
-
-        answers = ask_section(
-            section,
-            conditions,
-            labels,
-            given=p.draft(section_id, condition),
-            save=save,
-            stdin=stdin,
-            stdout=stdout,
-            about=labels[condition] if condition else "",
+    with registry.session(participant, resume=resume) as person:
+        _check_sessions(registry, participant)
+        labels = condition_labels(design.conditions)
+        conditions = list(design.conditions)
+        announce(
+            f"participant {participant} (number {person.index + 1} of this study): "
+            f"conditions {', '.join(person.order)}; scenarios {', '.join(design.scenarios)}"
         )
-        if section.when == "consent":
-            registry.record_consent(participant, answers)
-        elif section.when == "final":
-            registry.record_final(participant, section_id, answers)
-        else:
-            registry.record_answers(participant, section_id, answers, condition=condition)
 
-    while True:
-        if questions:
-            pending = registry.pending(participant)
-            if pending:
-                ask(*pending[0])
-                if registry.participant(participant).withdrawn:
-                    announce(
-                        f"participant {participant} did not consent: withdrawn, nothing "
-                        "more is run or recorded"
-                    )
-                    return person.folder
-                continue
-        trial = registry.next_trial(participant)
-        if trial is None:
-            break
-        _run_trial(
-            registry,
-            participant,
-            trial,
-            make_source,
-            gui=gui,
-            speed=speed,
-            announce=announce,
-            provenance=provenance,
-        )
-    registry.finish_if_done(participant, questions=questions)
-    return person.folder
+        def ask(section_id: str, condition: str | None) -> None:
+            section = q.section(section_id)
+            p = registry.participant(participant)
+
+            def save(one: dict[str, Any]) -> None:
+                registry.record_answers(
+                    participant, section_id, one, condition=condition, partial=True
+                )
+
+            answers = ask_section(
+                section,
+                conditions,
+                labels,
+                given=p.draft(section_id, condition),
+                save=save,
+                stdin=stdin,
+                stdout=stdout,
+                about=labels[condition] if condition else "",
+            )
+            if section.when == "consent":
+                registry.record_consent(participant, answers)
+            elif section.when == "final":
+                registry.record_final(participant, section_id, answers)
+            else:
+                registry.record_answers(participant, section_id, answers, condition=condition)
+
+        while True:
+            if questions:
+                pending = registry.pending(participant)
+                if pending:
+                    ask(*pending[0])
+                    if registry.participant(participant).withdrawn:
+                        announce(
+                            f"participant {participant} did not consent: withdrawn, nothing "
+                            "more is run or recorded"
+                        )
+                        return person.folder
+                    continue
+            trial = registry.next_trial(participant)
+            if trial is None:
+                break
+            _run_trial(
+                registry,
+                participant,
+                trial,
+                make_source,
+                gui=gui,
+                speed=speed,
+                announce=announce,
+                provenance=provenance,
+            )
+        registry.finish_if_done(participant, questions=questions)
+        return person.folder
 
 
 def _run_trial(

@@ -18,6 +18,8 @@ from acord_bench.outputs import write_text_atomic
 REGISTRY = "registry.json"
 PARTICIPANT = "participant.json"
 LOCK = ".registry.lock"
+#: In a participant's folder: held while one of their sessions runs (Registry.session).
+SESSION_LOCK = ".session.lock"
 REGISTRY_FORMAT = "acord-bench-study-registry"
 PARTICIPANT_FORMAT = "acord-bench-participant"
 FORMAT_VERSION = 1

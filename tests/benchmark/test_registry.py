@@ -289,3 +289,27 @@ def test_a_damaged_record_names_its_file(tmp_path: Path) -> None:
     (person.folder / PARTICIPANT).write_text("{not json", encoding="utf-8")
     with pytest.raises(ConfigFileError, match="not valid JSON"):
         reg.participant("P1")
+
+
+def test_a_second_session_of_one_person_at_once_is_refused(tmp_path: Path) -> None:
+    """Two sessions of one participant (a --resume in another terminal while the first runs)
+    would paint and answer the same trials: the second is refused before it records
+    anything, and the first's end frees the person for a resume."""
+    with Registry(tmp_path / "s", DESIGN).session("P1") as person:
+        before = (person.folder / PARTICIPANT).read_text(encoding="utf-8")
+        other = Registry(tmp_path / "s", DESIGN)
+        with (
+            pytest.raises(BadArgumentError, match="P1's session is running in another process"),
+            other.session("P1", resume=True),
+        ):
+            pass
+        assert (person.folder / PARTICIPANT).read_text(encoding="utf-8") == before
+        with Registry(tmp_path / "s", DESIGN).session("P2") as someone_else:  # not held
+            assert someone_else.index == 1
+    with Registry(tmp_path / "s", DESIGN).session("P1", resume=True) as again:
+        assert [s["resumed"] for s in again.record["sessions"]] == [False, True]
+    with (
+        pytest.raises(BadArgumentError, match="no study .* to resume"),
+        Registry(tmp_path / "s", DESIGN).session("P3", resume=True),
+    ):
+        pass

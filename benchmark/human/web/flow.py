@@ -268,112 +268,113 @@ def web_study(
 
     registry = Registry(out, design, questionnaire)
     provenance = capture_provenance()  # the code every session of this run runs
-    person = registry.resume(participant) if resume else registry.register(participant)
-    _check_sessions(registry, participant)
-    q = registry.questionnaire
-    order = list(person.order)
-    kinds = {c: _kind(c) for c in order}
-    labels = condition_labels(order)
-    conditions = list(design.conditions)
-    total = sum(1 for t in person.trials if not t.practice)
-    cache = Path(out) / PRESETS_CACHE
-    announce(
-        f"participant {participant} (number {person.index + 1} of this study): "
-        f"conditions {', '.join(order)}"
-    )
-    serve(server, ready)
-    last_condition: str | None = None
-    while True:
-        pending = registry.pending(participant)
-        if pending:
-            section_id, condition = pending[0]
-            section = q.section(section_id)
-            about = labels[condition] if condition is not None else ""
-            screen = form_screen(
-                section,
-                conditions=conditions,
-                labels=labels,
-                heading=f"Participant {participant}",
-                about=about,
-            )
-            draft = registry.participant(participant).draft(section_id, condition)
-            if draft:  # answers kept from a session that broke off
-                screen["data"] = draft
-
-            def check(reply: Reply, section_id: str = section_id) -> dict[str, str] | None:
-                return item_problems(q, section_id, reply.data, conditions) or None
-
-            reply = server.ask(screen, {"submit"}, check=check)
-            if section.when == "consent":
-                if not registry.record_consent(participant, reply.data):
-                    server.show(
-                        {
-                            "kind": "message",
-                            "title": "Thank you",
-                            "text": "You chose not to take part: nothing more is "
-                            "recorded. You may close this page.",
-                        }
-                    )
-                    announce(f"participant {participant} did not consent; withdrawn")
-                    return person.folder
-            elif section.when == "final":
-                registry.record_final(participant, section_id, reply.data)
-            elif condition is not None:
-                registry.record_condition(participant, condition, section_id, reply.data)
-            else:
-                registry.record_answers(participant, section_id, reply.data)
-            continue
-        trial = registry.next_trial(participant)
-        if trial is None:
-            break
-        kind = kinds[trial.condition]
-        if trial.condition != last_condition:
-            what = "a practice run, then the trials" if trial.practice else "the trials"
-            server.ask(
-                {
-                    "kind": "message",
-                    "heading": f"Participant {participant}",
-                    "title": f"Next: {MECHANISMS[kind.value]}",
-                    "text": f"{_instructions(kind)}\n\nYou will do {what} with it.",
-                    "button": "Continue",
-                },
-                {"continue"},
-            )
-            last_condition = trial.condition
-        what = "Practice" if trial.practice else f"Trial {trial.n} of {total}"
-        heading = f"Participant {participant} \u00b7 {what} \u00b7 {MECHANISMS[kind.value]}"
-        announce(f"{what.lower()}: {trial.condition} on {trial.scenario} (seed {trial.seed})")
-        where = person.folder / trial.folder
-        if (where / "recording.json").is_file():  # recorded, but not noted in the record
-            registry.record_trial(participant, trial)
-            continue
-        _, timing = play_web(
-            trial.condition,
-            trial.scenario,
-            out=where,
-            server=server,
-            protocol=design.protocol,
-            seed=trial.seed,
-            intent=design.intent,
-            speed=speed,
-            participant=participant,
-            heading=heading,
-            pictures=cache,
-            kind=kind,
-            announce=announce,
-            provenance=provenance,
+    with registry.session(participant, resume=resume) as person:
+        _check_sessions(registry, participant)
+        q = registry.questionnaire
+        order = list(person.order)
+        kinds = {c: _kind(c) for c in order}
+        labels = condition_labels(order)
+        conditions = list(design.conditions)
+        total = sum(1 for t in person.trials if not t.practice)
+        cache = Path(out) / PRESETS_CACHE
+        announce(
+            f"participant {participant} (number {person.index + 1} of this study): "
+            f"conditions {', '.join(order)}"
         )
-        registry.record_trial(participant, trial, realtime=timing)
-    registry.finish_if_done(participant)
-    server.show(
-        {
-            "kind": "message",
-            "heading": f"Participant {participant}",
-            "title": "Thank you!",
-            "text": "The study is finished and everything is recorded. You may close this page.",
-        }
-    )
-    return person.folder
+        serve(server, ready)
+        last_condition: str | None = None
+        while True:
+            pending = registry.pending(participant)
+            if pending:
+                section_id, condition = pending[0]
+                section = q.section(section_id)
+                about = labels[condition] if condition is not None else ""
+                screen = form_screen(
+                    section,
+                    conditions=conditions,
+                    labels=labels,
+                    heading=f"Participant {participant}",
+                    about=about,
+                )
+                draft = registry.participant(participant).draft(section_id, condition)
+                if draft:  # answers kept from a session that broke off
+                    screen["data"] = draft
+
+                def check(reply: Reply, section_id: str = section_id) -> dict[str, str] | None:
+                    return item_problems(q, section_id, reply.data, conditions) or None
+
+                reply = server.ask(screen, {"submit"}, check=check)
+                if section.when == "consent":
+                    if not registry.record_consent(participant, reply.data):
+                        server.show(
+                            {
+                                "kind": "message",
+                                "title": "Thank you",
+                                "text": "You chose not to take part: nothing more is "
+                                "recorded. You may close this page.",
+                            }
+                        )
+                        announce(f"participant {participant} did not consent; withdrawn")
+                        return person.folder
+                elif section.when == "final":
+                    registry.record_final(participant, section_id, reply.data)
+                elif condition is not None:
+                    registry.record_condition(participant, condition, section_id, reply.data)
+                else:
+                    registry.record_answers(participant, section_id, reply.data)
+                continue
+            trial = registry.next_trial(participant)
+            if trial is None:
+                break
+            kind = kinds[trial.condition]
+            if trial.condition != last_condition:
+                what = "a practice run, then the trials" if trial.practice else "the trials"
+                server.ask(
+                    {
+                        "kind": "message",
+                        "heading": f"Participant {participant}",
+                        "title": f"Next: {MECHANISMS[kind.value]}",
+                        "text": f"{_instructions(kind)}\n\nYou will do {what} with it.",
+                        "button": "Continue",
+                    },
+                    {"continue"},
+                )
+                last_condition = trial.condition
+            what = "Practice" if trial.practice else f"Trial {trial.n} of {total}"
+            heading = f"Participant {participant} \u00b7 {what} \u00b7 {MECHANISMS[kind.value]}"
+            announce(f"{what.lower()}: {trial.condition} on {trial.scenario} (seed {trial.seed})")
+            where = person.folder / trial.folder
+            if (where / "recording.json").is_file():  # recorded, but not noted in the record
+                registry.record_trial(participant, trial)
+                continue
+            _, timing = play_web(
+                trial.condition,
+                trial.scenario,
+                out=where,
+                server=server,
+                protocol=design.protocol,
+                seed=trial.seed,
+                intent=design.intent,
+                speed=speed,
+                participant=participant,
+                heading=heading,
+                pictures=cache,
+                kind=kind,
+                announce=announce,
+                provenance=provenance,
+            )
+            registry.record_trial(participant, trial, realtime=timing)
+        registry.finish_if_done(participant)
+        server.show(
+            {
+                "kind": "message",
+                "heading": f"Participant {participant}",
+                "title": "Thank you!",
+                "text": "The study is finished and everything is recorded. You may close this "
+                "page.",
+            }
+        )
+        return person.folder
 
 
 def _factor(timing: Mapping[str, Any]) -> str:
