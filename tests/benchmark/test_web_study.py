@@ -629,3 +629,61 @@ def test_a_second_page_on_the_link_never_drives_the_robot(tmp_path: Path) -> Non
     rec = json.loads((out / "recording.json").read_text(encoding="utf-8"))
     k1 = [step[0] for step in rec["inputs"]]
     assert min(k1) > 0.8, sorted(set(round(v, 2) for v in k1))  # the participant's, every step
+
+
+def test_a_page_left_open_through_a_stop_goes_on_after_resume(tmp_path: Path) -> None:
+    """The study's process stopped (a crash, Ctrl-C) while a person was typing into a form:
+    the page, left open, reconnects to ``--resume`` on the same port with what they typed
+    still there, and their reply is taken (the key kept in their folder). A page whose link
+    the server no longer knows (another participant's session now) says its link has ended
+    instead of reconnecting forever."""
+    sync_api = _browser_or_skip()
+    line = tmp_path / "line.toml"
+    line.write_text((_DATA / "line.toml").read_text(encoding="utf-8"), encoding="utf-8")
+    out = tmp_path / "study"
+
+    def study(participant: str, port: str, *extra: str) -> Command:
+        return Command(
+            "study", "--web", "--port", port, "--participant", participant, "--controllers",
+            "acord,shared_autonomy,library", "--scenarios", str(line), "--no-practice",
+            "--out", str(out), *extra,
+        )  # fmt: skip
+
+    first = study("P1", "0")
+    commands = [first]
+    try:
+        link = first.link()
+        port = link.split(":")[2].split("/")[0]
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True)
+            page = browser.new_page(viewport={"width": 1200, "height": 860})
+            page.goto(link)
+            page.wait_for_selector("form#form-consent")
+            agree = page.locator("form .choices label", has_text="I agree").locator("input")
+            agree.check()
+            first.stop()  # killed with the answer typed, not sent
+            page.wait_for_function("document.getElementById('link').classList.contains('down')")
+            again = study("P1", port, "--resume")
+            commands.append(again)
+            assert again.link() == link  # the same link: the page's own
+            page.wait_for_function("document.getElementById('link').textContent === 'connected'")
+            assert agree.is_checked()  # what the person gave is still on the page
+            before = int(page.evaluate("document.body.dataset.screenId"))
+            page.click("#submit")
+            _wait_screen(page, before)
+            assert page.locator("form#form-background").count() == 1
+            again.stop()
+            other = study("P2", port)
+            commands.append(other)
+            assert other.link() != link
+            page.wait_for_function(
+                "document.getElementById('link').textContent === 'this link has ended'",
+                timeout=60_000,
+            )
+            assert "ask the researcher for the new link" in page.inner_text("main")
+            browser.close()
+    finally:
+        for cmd in commands:
+            cmd.stop()
+    record = json.loads((out / "P1" / "participant.json").read_text(encoding="utf-8"))
+    assert record["consent"]["given"] is True

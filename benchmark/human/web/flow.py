@@ -12,6 +12,8 @@ through ``acord-bench episode --user``.
 
 from __future__ import annotations
 
+import os
+import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -40,6 +42,29 @@ def serve(server: WebServer, ready: Callable[[str], None] | None) -> None:
         url = server.start()
         if ready is not None:
             ready(url)
+
+
+#: In a participant's folder: their page's link key, so that a page left open through a
+#: stop and a ``--resume`` (on the same host and port) reconnects to the resumed session.
+KEY_FILE = ".web-key"
+_KEY_RULE = re.compile(r"[A-Za-z0-9_-]{16,64}")
+
+
+def keep_key(server: WebServer, folder: Path, resume: bool) -> None:
+    """Before ``server`` starts: on a resume, serve with the key the participant's earlier
+    session kept in ``folder`` (their page, still open, reconnects to this one); else keep
+    this server's key there (owner-only, as the printed link is the researcher's)."""
+    if server.started:
+        return
+    path = folder / KEY_FILE
+    if resume and path.is_file() and not path.is_symlink():
+        kept = path.read_text(encoding="ascii", errors="replace").strip()
+        if _KEY_RULE.fullmatch(kept):
+            server.key = kept
+            return
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o600)
+    with os.fdopen(fd, "w", encoding="ascii") as out:
+        out.write(server.key + "\n")
 
 
 def _ordinal(n: int) -> str:
@@ -281,6 +306,7 @@ def web_study(
             f"participant {participant} (number {person.index + 1} of this study): "
             f"conditions {', '.join(order)}"
         )
+        keep_key(server, person.folder, resume)
         serve(server, ready)
         last_condition: str | None = None
         while True:

@@ -47,7 +47,7 @@ function connect() {
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
   ws = new WebSocket(`${proto}//${location.host}/ws?key=${encodeURIComponent(KEY)}`);
   ws.onopen = () => setLink(true);
-  ws.onclose = () => { setLink(false); setTimeout(connect, 1000); };
+  ws.onclose = () => { setLink(false); setTimeout(recheck, 1000); };
   ws.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
     if (msg.type === "screen") render(msg.screen);
@@ -60,6 +60,23 @@ function connect() {
     else if (msg.type === "ended") setText("banner", "Finished: saving the painting...");
   };
 }
+// A lost connection: try again, unless the server answers but refuses this page's key (the
+// study was started again with a new link): then say so, rather than reconnecting forever.
+async function recheck() {
+  try {
+    const got = await fetch(`/?key=${encodeURIComponent(KEY)}`, {cache: "no-store"});
+    if (got.status === 403) { linkEnded(); return; }
+  } catch (err) { /* the server is not answering (yet): try again */ }
+  connect();
+}
+function linkEnded() {
+  const link = document.getElementById("link");
+  link.textContent = "this link has ended";
+  link.classList.add("down");
+  render({id: -1, kind: "message", title: "This link has ended",
+          text: "The study on this computer was started again with a new link. Please ask " +
+                "the researcher for the new link; nothing you gave so far is lost."});
+}
 function setLink(up) {
   const link = document.getElementById("link");
   link.textContent = up ? "connected" : "connection lost: reconnecting...";
@@ -70,7 +87,18 @@ function setLink(up) {
 function render(s) {
   const same = screen && paper && s.kind === "session" && screen.kind === "session" &&
     s.session === screen.session;
+  // The same form again, without new problems to mark (a reconnect, to this server or to a
+  // resumed study's on the same link): what the person has typed stays.
+  const sameForm = screen && s.kind === "form" && screen.kind === "form" &&
+    s.form.id === screen.form.id && s.form.about === screen.form.about &&
+    (s.id === screen.id || !Object.keys(s.errors || {}).length) &&
+    document.getElementById(`form-${s.form.id}`);
   screen = s;
+  if (sameForm) {
+    const submit = document.getElementById("submit");
+    if (submit) submit.disabled = false;  // a reply sent as the link broke may be lost
+    return;
+  }
   // what the page shows, for the experimenter's tools and the tests
   document.body.dataset.screenId = String(s.id);
   document.body.dataset.kind = s.kind;
