@@ -28,7 +28,13 @@ from acord_bench.human.registry import (
 CONDITIONS = ("acord", "shared_autonomy", "library")
 DESIGN = StudyDesign(CONDITIONS, ("house", "heart"), ("wave",), CONDITIONS, "paper", 0, "return")
 CONSENT = {"consent": "I agree to take part"}
-BACKGROUND = {"gender": "Male", "age_range": "18-24", "programming": 2, "robot_experience": "Some"}
+BACKGROUND = {
+    "gender": "Male",
+    "gender_described": None,  # optional, not given
+    "age_range": "18-24",
+    "programming": 2,
+    "robot_experience": "Some",
+}
 
 
 def test_a_reused_id_is_refused_and_resume_is_explicit(tmp_path: Path) -> None:

@@ -586,7 +586,8 @@ def test_no_consent_no_study(tmp_path: Path, files) -> None:  # noqa: ANN001
     assert calls == []  # no session ran
     record = json.loads((out / "P2" / "participant.json").read_text(encoding="utf-8"))
     assert record["withdrawn"] is True and record["consent"]["given"] is False
-    assert sorted(p.name for p in (out / "P2").iterdir()) == ["participant.json"]
+    kept = sorted(p.name for p in (out / "P2").iterdir() if not p.name.startswith("."))
+    assert kept == ["participant.json"]  # (and the session's lock file, .session.lock)
     with pytest.raises(BadArgumentError, match="withdrew"):
         _study("P2", out, script, line, questions=True, resume=True)
 
