@@ -687,3 +687,33 @@ def test_a_page_left_open_through_a_stop_goes_on_after_resume(tmp_path: Path) ->
             cmd.stop()
     record = json.loads((out / "P1" / "participant.json").read_text(encoding="utf-8"))
     assert record["consent"]["given"] is True
+
+
+def test_the_style_asked_for_is_shown_before_the_start(tmp_path: Path) -> None:
+    """'Set the controls as you like, then press Start': with an intent, the page says what
+    style is asked for at the start before the person starts (it showed only once running,
+    too late to set the sliders to it)."""
+    sync_api = _browser_or_skip()
+    from acord_bench.scenarios.styles import load_styles
+    from acord_bench.scenarios.users import load_intent
+
+    press, _ = load_intent("return", load_styles()).at(0.0, 0.0)
+    line = tmp_path / "line.toml"
+    line.write_text((_DATA / "line.toml").read_text(encoding="utf-8"), encoding="utf-8")
+    cmd = Command(
+        "play", "--web", "--port", "0", "--controller", "acord", "--scenario", str(line),
+        "--intent", "return", "--no-questions", "--out", str(tmp_path / "play"),
+    )  # fmt: skip
+    try:
+        link = cmd.link()
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True)
+            page = browser.new_page(viewport={"width": 1200, "height": 860})
+            page.goto(link)
+            page.wait_for_function("document.body.dataset.state === 'ready'", timeout=120_000)
+            page.wait_for_selector("#status .asked")
+            asked = " ".join(page.inner_text("#status .asked").split())
+            assert asked.startswith(f"asked: press {1000 * press:.1f} mm pitch "), asked
+            browser.close()
+    finally:
+        cmd.stop()

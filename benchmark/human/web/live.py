@@ -311,6 +311,7 @@ class WebView(gym.Wrapper):
         self.link, self.status = link, status
         self._shown: np.ndarray | None = None
         self._begun = False
+        self._info: Mapping[str, Any] | None = None  # the reset's (the style asked at 0)
         self._steps = 0
 
     # -- what the page draws ------------------------------------------------------------
@@ -381,7 +382,11 @@ class WebView(gym.Wrapper):
     # -- the session's start ------------------------------------------------------------
     def wait_for_start(self) -> None:
         """Show the paper and the controls, and wait for the person's "start"."""
-        self.link.server.ask(self.link.session_screen("ready"), {"start"})
+        screen = self.link.session_screen("ready")
+        if self.status is not None and self._info is not None:
+            # the style asked for at the start, before it: the controls can be set to it
+            screen["status"] = self.status(0.0, self._info)
+        self.link.server.ask(screen, {"start"})
         self.begin()
 
     def begin(self) -> None:
@@ -392,6 +397,7 @@ class WebView(gym.Wrapper):
     # -- the env ------------------------------------------------------------------------
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
+        self._info = info
         self._shown = None
         self._begun = False
         self._steps = 0

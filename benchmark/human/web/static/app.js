@@ -301,7 +301,19 @@ function sessionScreen(s) {
   const node = el("section", {class: "card session", "data-screen": "session"},
     el("div", {class: "paper"}, paint, over), side);
   startPolling();
+  if (s.status) queueMicrotask(() => showStatus(s.status));  // once the node is on the page
   return node;
+}
+
+// The status lines: the style asked for (where an intent asks one) and the style painted.
+function showStatus(text) {
+  const status = document.getElementById("status");
+  if (!status) return;
+  status.replaceChildren();
+  const parts = String(text || "").split("   |   ");
+  parts.forEach((part, i) => {
+    status.append(el("div", {class: parts.length > 1 && i === 0 ? "asked" : ""}, part));
+  });
 }
 
 function updateSession(s) {
@@ -496,14 +508,7 @@ function tick(msg) {
     });
   }
   paper.synced = true;
-  const status = document.getElementById("status");
-  if (status) {
-    status.replaceChildren();
-    const parts = String(msg.status || "").split("   |   ");
-    parts.forEach((part, i) => {
-      status.append(el("div", {class: parts.length > 1 && i === 0 ? "asked" : ""}, part));
-    });
-  }
+  showStatus(msg.status);
   const fill = document.getElementById("progress-fill");
   if (fill) fill.style.width = `${Math.round(100 * msg.progress)}%`;
   setText("clock", `${Math.round(100 * msg.progress)} % of the shape`);
