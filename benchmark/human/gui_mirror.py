@@ -27,6 +27,9 @@ from acord_bench.human.gui_capture import grab_window, render_camera
 from acord_bench.scenarios.render import save_png
 from acord_bench.scenarios.world_build import GUI_CAMERA, GUI_WINDOW, PAPER_TOP
 
+#: The keys that press the panel's "start painting" (Enter, the space bar).
+START_KEYS = frozenset((p.B3G_RETURN, ord(" ")))
+
 #: The inset's centre from the paper's, in world y (m): beside the paper, on the screen's
 #: left, where the arm never reaches over it.
 INSET_OFFSET = 0.305
@@ -286,6 +289,7 @@ def gui_process(inbox: Any, outbox: Any) -> None:
     sliders: list[int] = []
     last_values: list[float] | None = None
     menu: tuple[int, int, float, dict[int, int]] | None = None  # slider, button, presses, keys
+    starting: tuple[int, float] | None = None  # the start button, its presses when offered
     try:
         while True:
             got = False
@@ -319,6 +323,11 @@ def gui_process(inbox: Any, outbox: Any) -> None:
                     button = p.addUserDebugParameter(" start", 1, 0, 0, physicsClientId=cid)
                     presses = p.readUserDebugParameter(button, physicsClientId=cid)
                     menu = (slider, button, presses, {ord(str(k + 1)): k for k in range(min(n, 9))})
+                elif kind == "start":
+                    button = p.addUserDebugParameter(
+                        " start painting", 1, 0, 0, physicsClientId=cid
+                    )
+                    starting = (button, p.readUserDebugParameter(button, physicsClientId=cid))
                 elif kind == "menu_done":
                     if menu is not None:
                         p.removeAllUserParameters(physicsClientId=cid)
@@ -362,6 +371,13 @@ def gui_process(inbox: Any, outbox: Any) -> None:
                 if pick is not None:
                     outbox.send(("chosen", pick))
                     menu = (slider, button, math.inf, {})
+            if starting is not None:
+                button, presses = starting
+                if any(k in START_KEYS and v & p.KEY_WAS_TRIGGERED for k, v in events.items()) or (
+                    p.readUserDebugParameter(button, physicsClientId=cid) > presses
+                ):
+                    outbox.send(("started",))
+                    starting = None
             if not got:
                 time.sleep(0.01)
     except (EOFError, BrokenPipeError, OSError):

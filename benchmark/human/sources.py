@@ -164,6 +164,7 @@ class GuiSliders:
     def start(self, kind: InputKind, cid: Any) -> None:
         self.link = _link(cid, "the sliders")
         self.link.sliders(SLIDER_LABELS, 0.0, 1.0, SLIDER_START)
+        wait_for_start(self.link, "Set k1 and k2 on the right, then press Enter or " + START)
 
     def choose(self, options: Sequence[Any]) -> int:
         raise AcordBenchError("sliders give no menu choice")
@@ -182,6 +183,7 @@ class Keyboard:
     def start(self, kind: InputKind, cid: Any) -> None:
         self.link = _link(cid, "the arrow keys")
         self.held: set[int] = set()
+        wait_for_start(self.link, f"Press Enter or {START} to start, then steer with the arrows")
 
     def choose(self, options: Sequence[Any]) -> int:
         return gui_menu_choice(self.link, len(options))
@@ -234,6 +236,8 @@ class Gamepad:
         self.stick = pygame.joystick.Joystick(self.index)
         self.stick.init()
         self.link = cid
+        if cid is not None and hasattr(cid, "wait_start"):
+            wait_for_start(cid, f"Press Enter or {START} to start, then steer with the stick")
 
     def choose(self, options: Sequence[Any]) -> int:
         return gui_menu_choice(_link(self.link, "the menu"), len(options))
@@ -241,6 +245,17 @@ class Gamepad:
     def read(self, t: float) -> list[float]:
         self._pg.event.pump()
         return [-float(self.stick.get_axis(1)), float(self.stick.get_axis(0))]
+
+
+#: The GUI panel's button that starts a person's session (gui_mirror's).
+START = "'start painting'"
+
+
+def wait_for_start(link: Any, prompt: str) -> None:
+    """A person's GUI session starts when they press "start painting" or Enter (the
+    browser's has its *Start painting* too): the controls set first, never painting as the
+    window opens. ``prompt`` is on the heading line until then."""
+    link.wait_start(prompt, getattr(link, "heading", ""))
 
 
 def gui_menu_choice(link: Any, n: int, *, timeout_s: float = 600.0) -> int:
@@ -286,4 +301,5 @@ __all__ = [
     "ScriptedSource",
     "gui_menu_choice",
     "gui_source",
+    "wait_for_start",
 ]

@@ -107,8 +107,10 @@ class GuiLink:
         self.values_at = math.nan
         self._events: list[dict[int, int]] = []
         self._chosen: int | None = None
+        self._started = False
         self._shots: dict[str, bool] = {}
         self.closed = False
+        self.heading = ""  # the view's heading line (GuiView sets it)
         self._out.send((spec, str(folder)))
         if not self._in.poll(START_TIMEOUT_S):
             self.close()
@@ -152,6 +154,8 @@ class GuiLink:
                     self._events.append(msg[1])
                 elif kind == "chosen":
                     self._chosen = int(msg[1])
+                elif kind == "started":
+                    self._started = True
                 elif kind == "shot":
                     self._shots[msg[1]] = bool(msg[2])
                 elif kind == "closed":
@@ -186,6 +190,24 @@ class GuiLink:
                 return self._chosen
             time.sleep(0.02)
         raise AcordBenchError("no preset chosen in time")
+
+    def wait_start(self, prompt: str, then: str, timeout_s: float = 600.0) -> None:
+        """Offer the panel's "start painting" button (or Enter, or the space bar) with
+        ``prompt`` on the heading line, and wait for it: the person sets their controls
+        first, the clock runs from the press; then ``then`` on the heading line."""
+        self._started = False
+        self.send("start")
+        self.send("text", HEADING, prompt, tuple(INK_RGB))
+        until = time.monotonic() + timeout_s
+        while not self._started:
+            if time.monotonic() > until:
+                raise AcordBenchError(
+                    f"'start painting' was not pressed in {timeout_s:.0f} s: the session stops "
+                    "(nothing of it is recorded)"
+                )
+            time.sleep(0.02)
+            self.poll()
+        self.send("text", HEADING, then, tuple(INK_RGB))
 
     def screenshot(self, path: Path, timeout_s: float = 30.0) -> Path | None:
         """The window as the person sees it (see :meth:`GuiView.screenshot`)."""
@@ -248,6 +270,7 @@ class GuiView(gym.Wrapper):
             shutil.rmtree(self._dir, ignore_errors=True)
             raise
         self.cid = self.link
+        self.link.heading = heading  # the line a source's start prompt gives way to
         self._steps = 0
         self._frame = 0
         self._menu = False

@@ -260,6 +260,13 @@ def test_dragging_k1_with_the_mouse_is_recorded(tmp_path: Path) -> None:
         box, sliders = wait_for_sliders(display, play, log, 2)
         (xa, xb, yc, hx) = sliders[0]
         assert xa < hx < xb
+        # nothing paints until the person presses 'start painting' (under the sliders)
+        time.sleep(3.0)
+        assert play.poll() is None and not (out / "recording.json").exists()
+        button = find_button(_grab(display), box, sliders[1][2])
+        assert button is not None, "no 'start painting' button under the sliders"
+        _xdotool(display, "mousemove", str(button[0]), str(button[1]), "sleep", "0.2", "click", "1")
+        time.sleep(1.0)
         target = xa + int(0.9 * (xb - xa))
         _drag(display, hx, yc, target)
         time.sleep(4.0)  # some painting at the new press, for the grab
