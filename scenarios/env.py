@@ -26,7 +26,13 @@ from gymnasium import spaces
 
 from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios.arm_dynamics import ArmDynamics
-from acord_bench.scenarios.env_args import action_floats, check_env_args
+from acord_bench.scenarios.env_args import (
+    CONTROL_DT,
+    SETTLE_S,
+    START_JITTER,
+    action_floats,
+    check_env_args,
+)
 from acord_bench.scenarios.env_layout import put_away_template, scenario_layout, show_template
 from acord_bench.scenarios.env_output import observation, step_info
 from acord_bench.scenarios.env_reference import reference_path, reference_rates
@@ -107,14 +113,14 @@ class PaintingEnv(gym.Env):
         *,
         render_mode: str | None = None,
         paint: bool = True,
-        control_dt: float = 0.05,
+        control_dt: float = CONTROL_DT,
         action_scale: ActionScale = DEFAULT_ACTION_SCALE,
         lookahead: int = 2,
         start_height: float = 0.004,
-        start_jitter: float = 0.002,
+        start_jitter: float = START_JITTER,
         max_steps: int | None = None,
         reference_speed: float | None = None,
-        settle_s: float = 1.0,
+        settle_s: float = SETTLE_S,
         brush_kwargs: dict[str, Any] | None = None,
         world_kwargs: dict[str, Any] | None = None,
         world: PaintingWorld | None = None,

@@ -16,6 +16,12 @@ from acord_bench.scenarios.waypoints import PASS_RULES
 MAX_STEPS = 100_000
 #: The most waypoints the observation looks ahead.
 MAX_LOOKAHEAD = 20
+#: The env's defaults a sweep's plan checks a scenario against before any env is made: the
+#: control period (s), the brush's start offset (m, in x and y, drawn per seed) and how long
+#: the brush holds still before a protocol's painting policy moves it (s).
+CONTROL_DT = 0.05
+START_JITTER = 0.002
+SETTLE_S = 1.0
 
 
 def _whole(value: Any) -> bool:

@@ -42,3 +42,24 @@ def reference_rates(
     rx = moves[:, 0] / (dt * scale_x)
     ry = moves[:, 1] / (dt * scale_y)
     return list(zip(rx.tolist(), ry.tolist(), strict=True))
+
+
+def reference_steps_bounds(
+    waypoints: np.ndarray, speed: float, dt: float, settle_steps: int, start_jitter: float
+) -> tuple[int, int]:
+    """The fewest and the most steps ``len(reference_path(waypoints, start, speed, dt,
+    settle_steps))`` takes over every start within ``start_jitter`` (m, in x and in y) of
+    ``waypoints[0]``, as the env draws its starts (bounds: the first leg is the waypoints'
+    own, less or plus the start's farthest offset). A step limit under the first holds no
+    seed's path; one of the second holds every seed's."""
+    legs = np.linalg.norm(np.diff(np.asarray(waypoints, dtype=float), axis=0), axis=1)
+    if len(legs) == 0:
+        return settle_steps + 2, settle_steps + 2
+    rest, offset = float(legs[1:].sum()), math.sqrt(2.0) * start_jitter
+
+    def steps(arc: float, hair: float) -> int:
+        # a hair off the arc: rounding in the env's own sum never crosses a whole step
+        return settle_steps + max(1, int(math.ceil(arc * hair / (speed * dt)))) + 1
+
+    low = steps(max(0.0, float(legs[0]) - offset) + rest, 1 - 1e-9)
+    return low, steps(float(legs[0]) + offset + rest, 1 + 1e-9)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from typing import Any
 
 from acord_bench.cli.common import (
     FORCE_FOLDER,
@@ -99,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
             "--backend ray (the local backend has none)"
         )
 
-    run_leaderboard(
+    result = run_leaderboard(
         out=args.out,
         controllers=args.controllers,
         scenarios=args.scenarios,
@@ -115,4 +117,19 @@ def run(args: argparse.Namespace) -> int:
         episode_timeout=args.episode_timeout,
         force=args.force,
     )
-    return 0
+    return could_not_run(result["rows"])
+
+
+def could_not_run(rows: Any) -> int:
+    """The exit status of a sweep: 1 where episodes could not run (harness errors, not
+    results: left out of the tables, so a table with holes never passes as whole), else 0."""
+    errors = sum(r.status == "error" for r in rows)
+    if not errors:
+        return 0
+    print(
+        f"acord-bench: {errors} episode{'s' if errors > 1 else ''} could not run (harness "
+        "errors: not results, left out of every mean); fix what they say and run the same "
+        "command again, which runs only them",
+        file=sys.stderr,
+    )
+    return 1

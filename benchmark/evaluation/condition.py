@@ -7,6 +7,7 @@ of its style (and goal belief, where the controller has one) against the user's 
 
 from __future__ import annotations
 
+import math
 import tempfile
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
@@ -16,7 +17,7 @@ from typing import TYPE_CHECKING
 from acord_bench.metrics import METRICS
 from acord_bench.outputs import md_text, safe_stem
 from acord_bench.provenance import capture_provenance
-from acord_bench.reports.leaderboard import mean_ci
+from acord_bench.reports.leaderboard import mean_ci, metric_value
 
 if TYPE_CHECKING:
     from acord_bench.sweep.job import Job
@@ -117,9 +118,9 @@ def write_condition_report(
     failures: dict[tuple[str, str], list[str]] = defaultdict(list)
     for r in rows:
         for key in (m.name for m in METRICS):
-            value = r.scores.get(key) if r.status == "ok" else (0.0 if key == "success" else None)
-            if value is not None:
-                per_cell[(r.scenario, r.user)][key][r.seed] = float(value)
+            value = metric_value(r, key)  # a harness error is no result: left out
+            if not math.isnan(value):
+                per_cell[(r.scenario, r.user)][key][r.seed] = value
         if r.status != "ok" or not r.scores.get("success"):
             failures[(r.scenario, r.user)].append(f"seed {r.seed}: {r.failure}")
 

@@ -52,6 +52,11 @@ from acord_bench.store import EpisodeRow
 
 
 def metric_value(row: EpisodeRow, key: str) -> float:
+    """``row``'s ``key`` score for the tables: NaN (left out of every mean) for a harness
+    error, which is not a result (the next run runs it again); a success of 0 for an episode
+    its controller ended ('failed': a crash, a timeout), which is."""
+    if row.status == "error":
+        return math.nan
     if row.status != "ok":
         return 0.0 if key == "success" else math.nan
     value = row.scores.get(key)

@@ -248,12 +248,16 @@ def plan(
         # a shape that does not fit on this protocol's paper fails here, with its file and
         # field, not as an error row for every episode of it
         world = {**proto.env_kwargs(), **(env_kwargs or {})}.get("world_kwargs") or {}
+        made_env = {**proto.env_kwargs(), **(env_kwargs or {})}
         for sc in loaded:
             check_on_paper(
                 sc,
                 world.get("paper_center", DEFAULT_PAPER_CENTER),
                 world.get("paper_size", DEFAULT_PAPER_SIZE),
             )
+            # nor does a step limit that no seed's path fits in (a few steps short: the
+            # episodes say so, each from its own start)
+            check_step_limit(sc, p, made_env, world.get("paper_center", DEFAULT_PAPER_CENTER))
     _refuse_twins("--protocol", [(p, json.dumps(d, sort_keys=True)) for p, d in resolved])
     _refuse_twins("--scenarios", [(e["spec"], f"{e['name']}|{e['digest']}") for e in scen_entries])
     _refuse_twins("--users", [(e["spec"], f"{e['name']}|{e['digest']}") for e in user_entries])
@@ -269,6 +273,35 @@ def plan(
             "--controllers, --scenarios, --users and --seeds, or pass --yes to run it anyway"
         )
     return jobs
+
+
+def check_step_limit(
+    scenario: Any, protocol: str, env_kwargs: Mapping[str, Any], paper_center: Any
+) -> None:
+    """Refuse ``scenario`` where its file's ``task.max_steps`` cannot hold the path that
+    ``protocol``'s painting policy takes from any start (the error names the file and the
+    field), before the sweep runs: each of its episodes would be an error row."""
+    from acord_bench.errors import ConfigFileError
+    from acord_bench.scenarios import env_args
+    from acord_bench.scenarios.env_reference import reference_steps_bounds
+
+    speed = env_kwargs.get("reference_speed")
+    if speed is None or env_kwargs.get("max_steps") is not None:
+        return  # no policy's path (the open protocol), or a step limit of the sweep's own
+    dt = float(env_kwargs.get("control_dt", env_args.CONTROL_DT))
+    settle = int(round(float(env_kwargs.get("settle_s", env_args.SETTLE_S)) / dt))
+    jitter = float(env_kwargs.get("start_jitter", env_args.START_JITTER))
+    waypoints = scenario.waypoints_xy(tuple(paper_center))
+    needed, enough = reference_steps_bounds(waypoints, float(speed), dt, settle, jitter)
+    if needed > scenario.max_steps:
+        raise ConfigFileError(
+            scenario.source,
+            "task.max_steps",
+            f"{scenario.max_steps} steps cannot hold scenario {scenario.name!r} under protocol "
+            f"{protocol!r}: its reference path takes at least {needed} steps at "
+            f"{float(speed) * 1000:g} mm/s from any start; raise task.max_steps to at least "
+            f"{enough} (that holds it from every start)",
+        )
 
 
 def _refuse_twins(option: str, entries: list[tuple[str, str]]) -> None:

@@ -110,6 +110,61 @@ def test_a_shape_off_the_paper_fails_the_plan_naming_its_file(tmp_path: Path):
     assert len(plan(["tracer"], ["heart", str(shape)], ["steady"], [0])) == 2
 
 
+def test_a_step_limit_that_holds_no_path_fails_the_plan_naming_its_file(tmp_path: Path):
+    # the paper protocol's painting policy needs its path's steps: a file's task.max_steps
+    # under them fails the plan (each episode would be an error row), and the fix it names
+    # (the limit that holds every start) plans
+    import re
+
+    from acord_bench.errors import ConfigFileError
+
+    shape = tmp_path / "few_steps.toml"
+    shape.write_text(
+        textwrap.dedent("""
+            [scenario]
+            name = "few_steps"
+            [shape]
+            closed = true
+            points_mm = [[-40.0, -40.0], [40.0, -40.0], [40.0, 40.0], [-40.0, 40.0]]
+            [task]
+            max_steps = 60
+        """),
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigFileError, match="task.max_steps") as err:
+        plan(["tracer"], [str(shape)], ["steady"], [0])
+    message = str(err.value)
+    assert str(shape) in message and "few_steps" in message and "'paper'" in message
+    enough = int(re.search(r"raise task.max_steps to at least (\d+)", message).group(1))
+    assert enough > 60
+    shape.write_text(
+        shape.read_text(encoding="utf-8").replace("= 60", f"= {enough}"), encoding="utf-8"
+    )
+    assert len(plan(["tracer"], [str(shape)], ["steady"], [0, 1, 2])) == 3
+
+
+def _row(seed: int, status: str, success: float | None) -> EpisodeRow:
+    scores = {} if success is None else {"success": success}
+    return EpisodeRow(
+        f"k{seed}", "tracer", "heart", "steady", seed, status, None, scores, {}, {}, None, None
+    )
+
+
+def test_a_harness_error_is_no_result_but_a_controllers_failure_is(capsys):
+    """An error row (the harness could not run the episode: a killed worker, a bad file) is
+    left out of the means, and ``run`` exits 1 saying so, since its tables have holes; a
+    'failed' row (the controller ended its episode) counts as a success of 0."""
+    from acord_bench.cli.run import could_not_run
+
+    ok = _row(0, "ok", 1.0)
+    errored = _table([ok, _row(1, "error", None)])[("tracer", "all")]
+    assert errored["success"] == 1.0 and errored["errors"] == 1
+    assert _table([ok, _row(1, "failed", None)])[("tracer", "all")]["success"] == 0.5
+    assert could_not_run([ok, _row(1, "failed", None)]) == 0
+    assert could_not_run([ok, _row(1, "error", None), _row(2, "error", None)]) == 1
+    assert "2 episodes could not run" in capsys.readouterr().err
+
+
 def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: str):
     controllers = ["tracer", f"{plugin}:Raises", f"{plugin}:Nan", f"{plugin}:Crashes"]
     jobs = plan(controllers, ["heart"], ["steady"], [0])

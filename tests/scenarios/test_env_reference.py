@@ -7,7 +7,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from acord_bench.scenarios.env_reference import reference_path, reference_rates
+from acord_bench.scenarios.env_reference import (
+    reference_path,
+    reference_rates,
+    reference_steps_bounds,
+)
 
 _COORD = st.floats(-1.0, 1.0, allow_nan=False, allow_subnormal=True)
 
@@ -45,3 +49,32 @@ def test_rates_along_a_reference_path(seed: int, settle: int) -> None:
     got = reference_rates(path, 0.05, 0.05, 0.05)
     assert got == _scalar_rates(path.tolist(), 0.05, 0.05, 0.05)
     assert got[:settle] == [(0.0, 0.0)] * settle  # the brush holds still, then moves
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 30),
+    settle=st.integers(0, 40),
+    speed=st.floats(0.005, 0.2),
+    jitter=st.floats(0.0, 0.01),
+    where=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)),
+)
+def test_step_bounds_hold_every_start_within_the_jitter(
+    seed: int, n: int, settle: int, speed: float, jitter: float, where: tuple[float, float]
+) -> None:
+    """A sweep's plan refuses a scenario whose step limit is under the fewest steps any start
+    takes, and tells the user a limit that holds every start: both must hold for the starts
+    the env draws (uniform in x and y within the jitter), corners of that square included."""
+    rng = np.random.default_rng(seed)
+    waypoints = 0.5 + 0.08 * rng.standard_normal((n, 2))
+    low, high = reference_steps_bounds(waypoints, speed, 0.05, settle, jitter)
+    assert low <= high
+    offsets = [rng.uniform(-jitter, jitter, size=2) for _ in range(8)]
+    offsets += [
+        np.array([sx * where[0], sy * where[1]]) * jitter for sx in (-1, 1) for sy in (-1, 1)
+    ]
+    offsets += [np.array([sx, sy]) * jitter for sx in (-1, 1) for sy in (-1, 1)]
+    for offset in offsets:
+        steps = len(reference_path(waypoints, waypoints[0] + offset, speed, 0.05, settle))
+        assert low <= steps <= high, (offset, steps, low, high)
