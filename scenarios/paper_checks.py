@@ -40,15 +40,61 @@ def check_on_paper(
     lo = np.asarray(paper_center) - np.asarray(paper_size) / 2 + margin
     hi = np.asarray(paper_center) + np.asarray(paper_size) / 2 - margin
     if not _within(path, lo, hi):
-        with np.errstate(invalid="ignore", over="ignore"):  # a path of infinities says inf
-            extent = (path.max(0) - path.min(0)) * 1000
         raise ConfigFileError(
             scenario.source,
             "placement",
-            f"the shape ({_mm(extent[1])} x {_mm(extent[0])} mm after scale and rotation) does not "
-            f"fit on the {paper_size[1] * 1000:.0f} x {paper_size[0] * 1000:.0f} mm paper with "
-            f"{margin * 1000:.0f} mm margins; reduce placement.scale or move placement.center_mm",
+            _off_paper(scenario, path, paper_center, paper_size, margin),
         )
+
+
+def _off_paper(
+    scenario: Scenario,
+    path: np.ndarray,
+    paper_center: tuple[float, float],
+    paper_size: tuple[float, float],
+    margin: float,
+) -> str:
+    """Why the placed ``path`` is off the paper and what placement would put it on: where it
+    lies (paper mm, u to the right and v away from the robot, about the paper's centre) and
+    either the ``center_mm`` that centres it, where only its position is wrong, or the
+    largest ``scale`` that fits, where it is too big. ``center_mm`` is where the points'
+    origin goes, not their middle: points given about some other origin land off-centre."""
+    with np.errstate(invalid="ignore", over="ignore"):  # a path of infinities says inf
+        u = (paper_center[1] - path[:, 1]) * 1000
+        v = (path[:, 0] - paper_center[0]) * 1000
+        box = np.array([[u.min(), v.min()], [u.max(), v.max()]])
+        extent = box[1] - box[0]
+    room = (np.array([paper_size[1], paper_size[0]]) - 2 * margin) * 1000
+    sheet = f"the {paper_size[1] * 1000:.0f} x {paper_size[0] * 1000:.0f} mm paper"
+    what = (
+        f"the shape ({_mm(extent[0])} x {_mm(extent[1])} mm after scale and rotation, from "
+        f"u {_mm(box[0, 0])} to {_mm(box[1, 0])} mm and v {_mm(box[0, 1])} to {_mm(box[1, 1])} "
+        f"mm of the paper's centre) does not fit on {sheet} with {margin * 1000:.0f} mm margins"
+    )
+    if not np.isfinite(box).all():
+        return f"{what}; give the points in mm and placement.scale near 1"
+    middle = box.mean(axis=0)
+    centred = np.asarray(scenario.center_mm, dtype=float) - middle
+    at = f"[{centred[0]:.1f}, {centred[1]:.1f}]"
+    if (extent <= room).all():
+        return (
+            f"{what}; it is off-centre: placement.center_mm = {at} centres it "
+            "(center_mm is where the points' [0, 0] goes, not the shape's middle)"
+        )
+    fit = float(np.min(room / np.maximum(extent, 1e-12))) * scenario.scale
+    return (
+        f"{what}; reduce placement.scale to at most {_figures(fit)} "
+        f"(with placement.center_mm = {at} centring it)"
+    )
+
+
+def _figures(value: float) -> str:
+    """A largest scale, rounded down to three figures (rounding up could not fit)."""
+    if value <= 0:
+        return f"{value:.3g}"
+    digits = 2 - int(np.floor(np.log10(value)))
+    step = 10.0**-digits
+    return f"{np.floor(value / step) * step:.{max(digits, 0)}f}"
 
 
 def _mm(value: float) -> str:

@@ -5,8 +5,10 @@ A scenario file has four tables (see ``data/scenarios/heart.toml``):
 - ``[scenario]``: ``name``, ``description``
 - ``[shape]``: ``points_mm`` (ordered ``[u, v]`` pairs in millimetres, u to the robot's right,
   v away from the robot) and ``closed`` (whether the stroke returns to its start)
-- ``[placement]``: ``center_mm`` (shape centre relative to the paper centre), ``rotation_deg``
-  (counter-clockwise as seen from above), ``scale``
+- ``[placement]``: ``scale``, ``rotation_deg`` (counter-clockwise as seen from above) and
+  ``center_mm``, applied in that order: the points are scaled and rotated about their own
+  origin ``[0, 0]``, then that origin is put at ``center_mm`` from the paper centre (give the
+  points about ``[0, 0]`` for ``center_mm`` to place the shape's middle)
 - ``[task]``: ``waypoint_spacing_mm``, ``reach_tolerance_mm``, ``template_width_mm``, ``max_steps``
 
 The waypoints the robot traces and the red template line are made from the same polyline, so

@@ -106,8 +106,42 @@ def test_a_shape_off_the_paper_fails_the_plan_naming_its_file(tmp_path: Path):
     with pytest.raises(ConfigFileError, match="does not fit on the 260 x 260 mm paper") as err:
         plan(["tracer"], ["heart", str(shape)], ["steady"], [0])
     assert str(shape) in str(err.value) and "placement" in str(err.value)
-    shape.write_text(shape.read_text(encoding="utf-8").replace("3.0", "1.0"), encoding="utf-8")
+    assert "reduce placement.scale to at most 1.83" in str(err.value)  # 220 mm of room / 360
+    shape.write_text(shape.read_text(encoding="utf-8").replace("3.0", "1.83"), encoding="utf-8")
     assert len(plan(["tracer"], ["heart", str(shape)], ["steady"], [0])) == 2
+
+
+def test_a_shape_off_centre_is_told_the_center_mm_that_centres_it(tmp_path: Path):
+    # center_mm is where the points' [0, 0] goes: points drawn about another origin land off
+    # the paper, and the error says where they lie and the center_mm that puts them on it
+    import re
+
+    from acord_bench.errors import ConfigFileError
+
+    shape = tmp_path / "off.toml"
+    shape.write_text(
+        textwrap.dedent("""
+            [scenario]
+            name = "off"
+            [shape]
+            closed = true
+            points_mm = [[100.0, 100.0], [200.0, 100.0], [200.0, 180.0], [100.0, 180.0]]
+            [placement]
+            center_mm = [0.0, 10.0]
+            rotation_deg = 90.0
+        """),
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigFileError, match="off-centre") as err:
+        plan(["tracer"], [str(shape)], ["steady"], [0])
+    message = str(err.value)
+    assert "u -180 to -100 mm and v 110 to 210 mm" in message  # rotated, then moved
+    centred = re.search(r"center_mm = (\[[^]]*\]) centres it", message).group(1)
+    assert centred == "[140.0, -150.0]"
+    shape.write_text(
+        shape.read_text(encoding="utf-8").replace("[0.0, 10.0]", centred), encoding="utf-8"
+    )
+    assert len(plan(["tracer"], [str(shape)], ["steady"], [0])) == 1
 
 
 def test_a_step_limit_that_holds_no_path_fails_the_plan_naming_its_file(tmp_path: Path):
