@@ -151,6 +151,17 @@ def _run_locked(
         "",
         f"Versions: {prov.versions_line()}.",
     ]
+    hashed = getattr(jobs, "hashed_labels", list)()
+    if hashed:
+        # two files of one name: the tables tell them apart by a content hash, said here
+        provenance += [
+            "",
+            "Named by their content (one name, different files): "
+            + "; ".join(
+                f"{axis} `{_span(label)}` is `{_span(spec)}`" for axis, label, spec in hashed
+            )
+            + ".",
+        ]
     tables = protocol_tables(rows)
     write_leaderboard(
         rows, out, title="acord-bench leaderboard", provenance=provenance, tables=tables
@@ -226,6 +237,11 @@ def _write_config(path: Path, config: dict[str, Any], *, ran: int) -> None:
         if isinstance(old, dict) and all(old.get(k) == config[k] for k in _MATRIX):
             return
     write_text_atomic(path, json.dumps(config, indent=2) + "\n")
+
+
+def _span(text: str) -> str:
+    """Text for a Markdown code span (its own backticks would end it)."""
+    return text.replace("`", "'")
 
 
 def _first_line(text: str | None) -> str:

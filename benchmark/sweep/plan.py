@@ -67,6 +67,16 @@ class Plan(Sequence[Job]):
             user_label=u["label"],
         )
 
+    def hashed_labels(self) -> list[tuple[str, str, str]]:
+        """(axis, label, spec) of each scenario and user whose label carries a content hash
+        (two contents of one name): what a results page says each such label is."""
+        return [
+            (axis, e["label"], e["spec"])
+            for axis, entries in (("scenario", self._axes[2]), ("user", self._axes[3]))
+            for e in entries
+            if "#" in e["label"]  # a user without one shows as typed (label "")
+        ]
+
     def __iter__(self) -> Iterator[Job]:
         import itertools
 
@@ -101,6 +111,9 @@ class Plans(Sequence[Job]):
 
     def __len__(self) -> int:
         return sum(len(part) for part in self._parts)
+
+    def hashed_labels(self) -> list[tuple[str, str, str]]:
+        return _unique(row for part in self._parts for row in part.hashed_labels())
 
     def __iter__(self) -> Iterator[Job]:
         for part in self._parts:

@@ -421,6 +421,45 @@ def test_report_of_a_scenario_file_draws_from_the_store_without_a_world(
     assert list((out / "report" / "img").glob("paint_tracer_mystar_*.png"))
 
 
+def test_two_files_of_one_name_are_told_apart_and_the_page_says_which_is_which(tmp_path):
+    """Two scenario files that share a name get labels with a content hash in every table;
+    the leaderboard page says which file each label is (it gave hashes no reader could map)."""
+    from acord_bench.sweep.leaderboard_run import run_leaderboard
+
+    files = []
+    for folder, size in (("a", 30), ("b", 40)):
+        (tmp_path / folder).mkdir()
+        path = tmp_path / folder / "twin.toml"
+        path.write_text(
+            f'[scenario]\nname = "twin"\n[shape]\nclosed = true\npoints_mm = [[0, 0], '
+            f"[{size}, 0], [{size}, {size}], [0, {size}]]\n",
+            encoding="utf-8",
+        )
+        files.append(str(path))
+    out = tmp_path / "lb"
+    result = run_leaderboard(
+        out=out,
+        controllers=["tracer"],
+        scenarios=files,
+        users=["steady"],
+        seeds=[0],
+        workers=1,
+        report=False,
+        progress=False,
+        quiet=True,
+    )
+    labels = sorted({r.scenario for r in result["rows"]})
+    assert len(labels) == 2 and all(label.startswith("twin#") for label in labels)
+    page = (out / "leaderboard.md").read_text(encoding="utf-8")
+    said = {label: spec for spec in files for label in labels if f"`{label}` is `{spec}`" in page}
+    assert sorted(said) == labels and sorted(said.values()) == sorted(files)
+    # the right way round: each label is said of the file its jobs ran
+    from acord_bench.sweep.engine import plan
+
+    assert said == {j.scenario_label: j.scenario for j in plan(["tracer"], files, ["steady"], [0])}
+    assert "user `" not in page  # a user with no twin shows as typed, with nothing to say
+
+
 # ---- what the leaderboard ranks -------------------------------------------------------------
 
 
