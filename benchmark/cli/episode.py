@@ -13,7 +13,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "episode",
         help="run one controller with one simulated user on a shape",
         description="Run one episode and write DIR/painting.png, "
-        "DIR/style.png, DIR/scores.json and DIR/trace.csv.",
+        "DIR/style.png, DIR/scores.json, DIR/trace.csv and DIR/paint.npz (the painting "
+        "and its template as arrays).",
     )
     p.add_argument(
         "--controller",

@@ -26,7 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--scenario",
         default="heart",
-        help="built-in scenario name (heart, house) or path to a scenario .toml",
+        help="built-in scenario name (see `acord-bench list`) or path to a scenario .toml",
     )
     p.add_argument(
         "--press",
