@@ -46,6 +46,31 @@ class Metric:
     #: in the paired comparisons (not for pass/fail counts, what a protocol fixes, nor the
     #: tail and gap shares that qualify another metric)
     compared: bool = True
+    #: the value that is best, for a score neither higher nor lower is better for (a path
+    #: ratio of 1 traces the shape once: under 1 skipped part of it, over 1 wandered);
+    #: ``higher_is_better`` is then ignored
+    best_at: float | None = None
+
+    @property
+    def better(self) -> str:
+        """Which way is better, in words for a table's glossary and a plot's title."""
+        if self.best_at is not None:
+            return f"closest to {self.best_at:g} is best"
+        return "higher is better" if self.higher_is_better else "lower is better"
+
+    @property
+    def arrow(self) -> str:
+        """Which way is better, as a column heading's mark."""
+        if self.best_at is not None:
+            return f"→{self.best_at:g}"
+        return "↑" if self.higher_is_better else "↓"
+
+    def shortfall(self, value: float) -> float:
+        """How far ``value`` is from the best, in the metric's own direction (smaller is
+        better): what the best of a table's column is picked by."""
+        if self.best_at is not None:
+            return abs(value - self.best_at)
+        return -value if self.higher_is_better else value
 
 
 METRICS: tuple[Metric, ...] = (
@@ -157,8 +182,10 @@ METRICS: tuple[Metric, ...] = (
         "path ratio",
         False,
         "ratio",
-        "length of the brush's x-y path over the shape's length",
+        "length of the brush's x-y path over the shape's length (1 traces it once; under 1 "
+        "skipped part of it, over 1 wandered or went back)",
         compared=False,
+        best_at=1.0,
     ),
     Metric(
         "chatter",

@@ -191,7 +191,7 @@ def write_report(
         size = _metric_plot(
             m.name,
             m.title,
-            m.higher_is_better,
+            m.better,
             table,
             controllers,
             scenarios,

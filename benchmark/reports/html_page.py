@@ -82,12 +82,12 @@ def _board(table: SummaryTable, scenario: str, rows: Sequence[EpisodeRow]) -> _B
     order = ranking(table, rows, scenario)
     metrics = order.metrics
     best: dict[str, float] = {}
-    for key, higher in ((m.name, m.higher_is_better) for m in metrics):
+    for metric in metrics:
         # the best of the ranked controllers (a reference is not in the running)
-        means = [table[(c, scenario)].cells[key].mean for c in order.ranked]
+        means = [table[(c, scenario)].cells[metric.name].mean for c in order.ranked]
         means = [m for m in means if not math.isnan(m)]
         if means:
-            best[key] = max(means) if higher else min(means)
+            best[metric.name] = min(means, key=metric.shortfall)
     out = []
     for c in order.order:
         entry = table[(c, scenario)]

@@ -296,7 +296,7 @@ def _ci(cell: Cell | None) -> tuple[float, float, float]:
 def _metric_plot(
     key: str,
     title: str,
-    higher: bool,
+    better: str,
     table: SummaryTable,
     controllers: list[str],
     scenarios: list[str],
@@ -361,7 +361,7 @@ def _metric_plot(
     ax.set_xlim(-0.5, len(controllers) - 0.5)
     ax.set_ylim(*zoomed_limits(lows, highs, means, share=share))
     ax.tick_params(axis="y", labelsize=8)
-    ax.set_title(f"{title} ({'higher' if higher else 'lower'} is better)", fontsize=9)
+    ax.set_title(f"{title} ({better})", fontsize=9)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(
             fontsize=7,

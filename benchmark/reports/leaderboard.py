@@ -323,7 +323,7 @@ def write_leaderboard(
     """Write ``leaderboard.md``, ``results.csv`` and ``paired.csv``; return the markdown.
     ``tables``: :func:`protocol_tables` of ``rows``, when already made."""
     glossary = " ".join(
-        f"*{m.title}*: {m.description} ({'higher' if m.higher_is_better else 'lower'} is better)."
+        f"*{m.title}*: {m.description} ({m.better})."
         for m in SHOWN
     )
     lines = (

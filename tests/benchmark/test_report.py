@@ -526,6 +526,34 @@ def test_references_and_metrics_equal_for_all_come_from_the_rows() -> None:
     assert "success" not in {m.name for m in order.metrics}
 
 
+def test_a_path_ratio_is_best_at_one_not_at_its_lowest() -> None:
+    """A path shorter than the shape skipped part of it: the board's best path ratio is the
+    one closest to 1 (the lowest, a controller that skipped a third, used to be bold), and
+    the glossary says so."""
+    from acord_bench.metrics import BY_NAME
+    from acord_bench.reports.html_page import _board
+    from acord_bench.reports.leaderboard import summarise
+
+    def row(c: str, seed: int, ratio: float, intent: float) -> EpisodeRow:
+        scores = {"success": True, "consistency": 0.9, "intent_error": intent}
+        scores |= {"centreline_error_mm": 1.0, "path_ratio": ratio}
+        return EpisodeRow(
+            f"{c}{seed}", c, "heart", "u", seed, "ok", None, scores,
+            {"input_kind": "sliders"}, {}, "1", None,
+        )  # fmt: skip
+
+    rows = [row("skips", s, 0.66, 0.1) for s in (0, 1)]
+    rows += [row("wanders", s, 1.4, 0.3) for s in (0, 1)]
+    rows += [row("traces", s, 1.02, 0.2) for s in (0, 1)]
+    board = _board(summarise(rows), "all", rows)
+    column = [m.name for m in board.metrics].index("path_ratio")
+    bold = [r.controller for r in board.rows if r.cells[column].best]
+    assert bold == ["traces"]
+    ratio = BY_NAME["path_ratio"]
+    assert (ratio.better, ratio.arrow) == ("closest to 1 is best", "→1")
+    assert BY_NAME["consistency"].better == "higher is better"
+
+
 @pytest.mark.parametrize(
     "means, share, inside",
     [
