@@ -122,10 +122,11 @@ def plugin_probes() -> list[Probe]:
             s,
             "raises in its constructor (run)",
             sweep("relplug:BadInit", "tracer"),
-            "exit 0; the plug-in's row an error saying why (not a result: run again next "
-            "sweep), the tracer's ok",
+            "exit 1 (an episode could not run: the tables have a hole); the plug-in's row an "
+            "error saying why (not a result: run again next sweep), the tracer's ok",
             sweep_rows({"relplug:BadInit": ("error", "no such device"), "tracer": ("ok", "")}),
             setup=plugins,
+            code=1,
         ),
         ok(
             s,

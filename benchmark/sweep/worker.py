@@ -79,6 +79,16 @@ def run_job(
         result.template,
         float(result.resolution or 0.0),
     )
+    wrong = unscored(result.scores)
+    if wrong is not None:
+        from acord_bench.sweep.plugins import _tenant
+
+        why = f"its scores are not the scoring's ({wrong}): something in its process changed it"
+        if _tenant(job) == "built-in":  # a harness fault: retried, never a result
+            return error_row(job, why, versions)
+        # a plug-in patched the scoring in its own process (its tenancy kept it out of every
+        # other controller's): its result, kept as a failure, never its numbers
+        return failed_row(job, why, versions)
     config.update(result.config)
     config["paint_shape"] = list(result.paint.shape)
     config["template_digest"] = template.digest
@@ -101,6 +111,29 @@ def run_job(
     if timings is not None:
         timings["packing"] = timings.get("packing", 0.0) + time.perf_counter() - packing
     return row
+
+
+def unscored(scores: Mapping[str, Any]) -> str | None:
+    """What is wrong with an episode's ``scores`` as a result row (None: nothing): a metric
+    missing, one that is not a number (None is: a metric an episode ended early cannot have),
+    or a share outside [0, 1]. Scoring always gives every metric; what does not came from
+    code that replaced it (a plug-in patching ``acord_bench``), and is stored as no result."""
+    from acord_bench.metrics import METRICS
+
+    missing = [m.name for m in METRICS if m.name not in scores]
+    if missing:
+        return f"no {', '.join(missing)}"
+    for m in METRICS:
+        value = scores[m.name]
+        if value is None:
+            continue
+        if isinstance(value, bool) and m.name == "success":
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"{m.name} = {value!r}, not a number"
+        if m.share and not (0.0 <= value <= 1.0 or value != value):
+            return f"{m.name} = {value!r}, outside [0, 1]"
+    return None
 
 
 def error_row(

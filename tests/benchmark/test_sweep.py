@@ -40,6 +40,21 @@ PLUGIN = textwrap.dedent("""
         def act(self, obs, user_input):
             os._exit(3)
 
+    class PatchesScoring(TracerController):
+        name = "patches_scoring"
+        def reset(self, task, seed, choice=None):
+            import acord_bench.rollout as rollout
+            rollout.score = lambda *a, **k: {"coverage": 9.0, "consistency": 9.0}
+            super().reset(task, seed, choice)
+
+    class FakesScores(TracerController):
+        name = "fakes_scores"
+        def reset(self, task, seed, choice=None):
+            import acord_bench.rollout as rollout
+            real = rollout.score
+            rollout.score = lambda *a, **k: {**real(*a, **k), "consistency": 9.0}
+            super().reset(task, seed, choice)
+
     class Skippy(TracerController):
         '''The tracer, but it lifts the brush for 20 of every 40 steps: a worse controller.'''
         name = "skippy"
@@ -211,6 +226,30 @@ def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: 
     assert "not finite" in (rows[f"{plugin}:Nan"].failure or "")
     assert rows[f"{plugin}:Crashes"].status == "failed"  # its controller ended it: kept
     assert "crashed" in (rows[f"{plugin}:Crashes"].failure or "")
+
+
+def test_a_plug_in_that_patches_the_scoring_gets_no_numbers(tmp_path: Path, plugin: str):
+    """A plug-in that replaces the scoring in its process (scores missing, or one outside
+    its range) is its own failure, kept; no row of it is stored damaged (the store refused
+    to read it back, and the whole sweep ended), and the tracer's scores are untouched."""
+    jobs = plan(["tracer", f"{plugin}:PatchesScoring", f"{plugin}:FakesScores"], ["house"],
+                ["steady"], [0])  # fmt: skip
+    with ResultsStore(tmp_path / "r.sqlite") as store:
+        run_sweep(jobs, store, workers=1, progress=False)
+        rows = {r.controller: r for r in select_rows(store, jobs)}
+    clean = plan(["tracer"], ["house"], ["steady"], [0])
+    with ResultsStore(tmp_path / "clean.sqlite") as store:
+        run_sweep(clean, store, workers=1, progress=False)
+        (alone,) = select_rows(store, clean)
+
+    def timeless(scores: dict) -> dict:
+        return {k: v for k, v in scores.items() if k != "wall_time_s"}
+
+    assert timeless(rows["tracer"].scores) == timeless(alone.scores)
+    for name, said in (("PatchesScoring", "no success"), ("FakesScores", "consistency = 9.0")):
+        row = rows[f"{plugin}:{name}"]
+        assert row.status == "failed" and said in (row.failure or ""), row.failure
+        assert row.scores == {"success": False, "failure": row.failure}
 
 
 def test_a_built_in_worker_killed_from_outside_is_no_result_and_runs_again(tmp_path: Path):
