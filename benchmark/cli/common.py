@@ -180,7 +180,20 @@ def user_list(text: str) -> list[str]:
         path = Path(item)
         if path.is_dir():
             found = sorted({*path.rglob("recording.json"), *path.glob("*.toml")})
-            out.extend(str(f) for f in found if "practice-" not in f.parent.name)
+            found = [f for f in found if "practice-" not in f.parent.name]
+            if not found:  # else an empty list, which stood for the built-in users
+                deeper = next(path.glob("*/**/*.toml"), None)
+                raise argparse.ArgumentTypeError(
+                    f"folder {item!r} holds no user files (*.toml in the folder itself) and no "
+                    "recordings (recording.json anywhere under it)"
+                    + (
+                        f"; user files in its subfolders are not read (one is {deeper}): "
+                        "give that subfolder or the files"
+                        if deeper is not None
+                        else ""
+                    )
+                )
+            out.extend(str(f) for f in found)
         else:
             out.append(item)
     return out

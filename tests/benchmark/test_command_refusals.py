@@ -271,3 +271,25 @@ def test_a_session_that_ends_early_says_why(tmp_path: Path, capsys) -> None:  # 
     out = capsys.readouterr().out
     assert "the session ended early: workspace (the brush went past where the arm" in out
     assert ended_early(None) == "" and "it stopped (nope)" in ended_early("nope")
+
+
+def test_a_users_folder_with_no_user_files_is_refused_not_read_as_the_built_ins(
+    tmp_path: Path,
+    capsys,  # noqa: ANN001
+) -> None:
+    """``--users FOLDER`` of no user files stood for an empty list, which ran the 10 built-in
+    users as though none had been given; a folder whose files are one level down says so."""
+    (tmp_path / "empty").mkdir()
+    nested = tmp_path / "nested" / "sub"
+    nested.mkdir(parents=True)
+    (nested / "mine.toml").write_text(
+        (Path(__file__).parents[2] / "scenarios/data/users/steady.toml").read_text("utf-8"),
+        encoding="utf-8",
+    )
+    for folder, says in (("empty", "holds no user files"), ("nested", "give that subfolder")):
+        out = tmp_path / f"out_{folder}"
+        args = ["run", "--users", str(tmp_path / folder), "--scenarios", "heart"]
+        with pytest.raises(SystemExit) as code:
+            main([*args, "--controllers", "tracer", "--seeds", "1", "--out", str(out)])
+        assert code.value.code == 2 and says in _errors(capsys)[-1]
+        assert not out.exists()
