@@ -104,6 +104,10 @@ class Job:
     #: where two different contents share that name
     scenario_label: str = ""
     user_label: str = ""
+    #: the user as the key names it, however its file was spelled (``./u.toml``, an absolute
+    #: path): its resolved name (a participant's: its population's resolved name), so that
+    #: one user's episodes are found again under another spelling of its path
+    user_identity: str = ""
 
     @cached_property  # a sweep reads it to count, to skip, to run and to store
     def key(self) -> str:
@@ -125,7 +129,7 @@ class Job:
         name = self.protocol_definition.get("name", self.protocol)
         return (
             f"{name}|{self.controller}|{self.scenario_label or self.scenario}|"
-            f"{self.user_label or self.user}|{self.seed}|{digest}"
+            f"{self.user_label or self.user_identity or self.user}|{self.seed}|{digest}"
         )
 
 

@@ -65,6 +65,7 @@ class Plan(Sequence[Job]):
             scoring_version=SCORING_VERSION,
             scenario_label=s["label"],
             user_label=u["label"],
+            user_identity=u["identity"],
         )
 
     def hashed_labels(self) -> list[tuple[str, str, str]]:
@@ -238,8 +239,14 @@ def plan(
     user_entries = []
     for u in _unique(users):
         spec = load_user(u)
+        identity = _user_identity(u, spec)
         user_entries.append(
-            {"spec": u, "name": getattr(spec, "name", u), "digest": _user_digest(spec)}
+            {
+                "spec": u,
+                "name": getattr(spec, "name", u),
+                "digest": _user_digest(_named(spec, identity)),
+                "identity": identity,
+            }
         )
     known_users = set(builtin_users())
 
@@ -273,7 +280,7 @@ def plan(
             check_step_limit(sc, p, made_env, world.get("paper_center", DEFAULT_PAPER_CENTER))
     _refuse_twins("--protocol", [(p, json.dumps(d, sort_keys=True)) for p, d in resolved])
     _refuse_twins("--scenarios", [(e["spec"], f"{e['name']}|{e['digest']}") for e in scen_entries])
-    _refuse_twins("--users", [(e["spec"], f"{e['name']}|{e['digest']}") for e in user_entries])
+    _refuse_twins("--users", [(e["spec"], f"{e['identity']}|{e['digest']}") for e in user_entries])
     seed_axis = seeds if user_seeds is None else [None]
     made = dict(env_kwargs or {})
     simulated, replays = _recording_axes(user_entries, scen_entries, resolved, ctrl_entries)
@@ -315,6 +322,33 @@ def check_step_limit(
             f"{float(speed) * 1000:g} mm/s from any start; raise task.max_steps to at least "
             f"{enough} (that holds it from every start)",
         )
+
+
+def _user_identity(spec_text: str, spec: Any) -> str:
+    """How a job's key names the user ``spec_text`` (:attr:`Job.user_identity`): not the path
+    as typed, which another spelling of changes, but the resolved name; a participant's, with
+    its population's resolved name (its content is in the key's digest either way)."""
+    from acord_bench.scenarios.population import (
+        is_participant_ref,
+        load_population,
+        parse_participant_ref,
+        participant_ref,
+    )
+
+    if is_participant_ref(spec_text):
+        population, replication, index = parse_participant_ref(spec_text)
+        return participant_ref(load_population(population).name, replication, index)
+    return str(getattr(spec, "name", spec_text))
+
+
+def _named(spec: Any, identity: str) -> Any:
+    """``spec`` under the name ``identity`` where they differ (a participant, whose name is its
+    reference, path as typed and all), so that its digest holds its content, not a spelling."""
+    import dataclasses
+
+    if getattr(spec, "name", identity) == identity or not dataclasses.is_dataclass(spec):
+        return spec
+    return dataclasses.replace(spec, name=identity)  # pyright: ignore[reportArgumentType]
 
 
 def _refuse_twins(option: str, entries: list[tuple[str, str]]) -> None:

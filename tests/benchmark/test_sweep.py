@@ -214,6 +214,40 @@ def test_a_harness_error_is_no_result_but_a_controllers_failure_is(capsys):
     assert "2 episodes could not run" in capsys.readouterr().err
 
 
+def test_a_users_episodes_are_found_again_under_another_spelling_of_its_path(
+    tmp_path: Path, monkeypatch
+):
+    """A job's key named a user file (and a participant's population file) by its path as
+    typed: ``u.toml``, ``./u.toml`` and its absolute path ran the same episodes three times.
+    The key holds the user's resolved name and content; a copy of a built-in population is
+    the built-in's participants; two spellings in one plan are refused as twins."""
+    import shutil
+
+    monkeypatch.chdir(tmp_path)
+    data = Path(__file__).parents[2] / "scenarios" / "data"
+    shutil.copy(data / "users" / "laggy-return.toml", tmp_path / "u.toml")
+    shutil.copy(data / "populations" / "paper.toml", tmp_path / "pop.toml")
+    spellings = ["u.toml", "./u.toml", str(tmp_path / "u.toml")]
+    keys = {next(iter(plan(["tracer"], ["heart"], [u], [0]))).key for u in spellings}
+    assert len(keys) == 1
+    refs = [
+        "population:paper:0:3",
+        "population:pop.toml:0:3",
+        f"population:{tmp_path}/pop.toml:0:3",
+    ]
+    keys = {next(iter(plan(["tracer"], ["heart"], [r], [], user_seeds={r: 7}))).key for r in refs}
+    assert len(keys) == 1
+    with pytest.raises(AcordBenchError, match="are the same"):
+        plan(["tracer"], ["heart"], spellings[:2], [0])
+    # an edited copy is another population: its participants' episodes are their own
+    text = (tmp_path / "pop.toml").read_text(encoding="utf-8")
+    edited = text.replace("high = 0.03, source", "high = 0.04, source", 1)
+    assert edited != text
+    (tmp_path / "pop.toml").write_text(edited, encoding="utf-8")
+    ref = refs[1]
+    assert next(iter(plan(["tracer"], ["heart"], [ref], [], user_seeds={ref: 7}))).key not in keys
+
+
 def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: str):
     controllers = ["tracer", f"{plugin}:Raises", f"{plugin}:Nan", f"{plugin}:Crashes"]
     jobs = plan(controllers, ["heart"], ["steady"], [0])
