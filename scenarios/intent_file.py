@@ -72,7 +72,11 @@ PathPeriod = tomlfile.between(0.01, 1.0)
 AtSeconds = tomlfile.between(0.0, 1e6)
 AtPath = tomlfile.between(0.0, 1.0)
 LiftFraction = tomlfile.between(0.01, 0.99)
-LiftMm = tomlfile.between(0.1, 100.0)
+#: A dots intent's lift: its intent error compares the lift asked with the lift made on the
+#: press axis (its 0-10 mm span weighs 1), so a lift of more than that span weighed more than
+#: the whole axis, a request no controller meets (a brush 3 mm or 50 mm up paints the same).
+MAX_LIFT_MM = 10.0
+LiftMm = tomlfile.between(0.1, MAX_LIFT_MM)
 #: The ranges of a compensating intent's rule (file key -> lowest, highest): one table for
 #: :class:`IntentTable` and for a population's ``rule`` draws, which are checked against it when
 #: the population file is read (not first when a participant happens to draw out of it).

@@ -22,8 +22,8 @@ The kinds, and what each wants (their file fields, lengths in mm and angles in d
   of the path) or ``period_s``, ``waveform`` (``"sine"``, the default, or ``"square"``); starts
   narrow.
 - ``dots``: ``style``, ``period`` or ``period_s``, ``lift_fraction`` (share of each period
-  lifted, default 0.5), ``lift_mm`` (how far above the paper, default 3); each period starts
-  pressed.
+  lifted, default 0.5), ``lift_mm`` (how far above the paper, default 3, at most 10: the
+  press axis's span, which its intent error weighs as 1); each period starts pressed.
 - ``compensating``: a base style (``style``, or ``press_mm`` with ``pitch_deg``) that the user
   leaves to keep the red line covered: where they see the red line just behind the brush
   left uncovered (more than ``uncovered_share`` of it, default 0.25) they press harder, at

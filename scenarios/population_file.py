@@ -12,7 +12,7 @@ import numpy as np
 from pydantic import create_model, model_validator
 
 from acord_bench import tomlfile
-from acord_bench.scenarios.intent_file import RULE_RANGES
+from acord_bench.scenarios.intent_file import MAX_LIFT_MM, RULE_RANGES
 from acord_bench.scenarios.personas import PERSONA_FIELDS, Persona
 
 _PERSONA_KEYS = {key: (lo, hi) for key, _, lo, hi in PERSONA_FIELDS}
@@ -179,7 +179,7 @@ class PlanTable(tomlfile.FileModel):
             ("away", (0.01, 0.9)),
             ("period", (0.02, 1.0)),
             ("lift_fraction", (0.05, 0.95)),
-            ("lift_mm", (0.5, 20.0)),
+            ("lift_mm", (0.5, MAX_LIFT_MM)),  # the intent file's bound
         ):
             for bound in getattr(self, key).bounds:
                 problem = tomlfile.range_problem(bound, lo, hi)

@@ -173,6 +173,12 @@ def test_a_compensating_intent_wants_its_base_style_and_carries_its_rule(tmp_pat
             "intent.lift_fraction",
             "between",
         ),
+        # a lift past the press axis's span weighed more than the axis (intent error 2.4)
+        (
+            'kind = "dots"\nstyle = "light-upright"\nperiod = 0.2\nlift_mm = 20\n',
+            "intent.lift_mm",
+            "between 0.1 and 10",
+        ),
         (
             'kind = "wide-narrow"\nnarrow = "light-upright"\nwide = "heavy-upright"\n'
             'period_s = 2\nwaveform = "saw"\n',

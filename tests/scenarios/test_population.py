@@ -267,6 +267,11 @@ def test_a_compensating_rule_range_that_leaves_the_intents_is_refused_at_load(
             "plan[0].changes.high",
             "at most 1000",
         ),
+        (
+            'kind = "dots"\nweight = 1.0\nlift_mm = { low = 2.0, high = 20.0 }',
+            "plan[0].lift_mm",
+            "between 0.5 and 10",
+        ),
         # weights that each are finite but overflow together made every draw's choice NaN
         (
             'kind = "preset"\nweight = 1e308\n[[plan]]\nkind = "between"\nweight = 1e308',
