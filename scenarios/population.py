@@ -16,7 +16,8 @@ participant, never lists them:
 
   - ``preset``: one of the six presets the whole way (each equally likely);
   - ``between``: one style that is no preset, ``press_mm`` and ``pitch_deg`` ranges (a draw
-    that lands nearer a preset than ``min_preset_distance`` normalised units is redrawn);
+    that lands nearer a preset than ``min_preset_distance`` normalised units is redrawn; a
+    distance no style of the ranges reaches is refused when the file is read);
   - ``steps``: ``changes`` (an integer range) changes of style along the path at random
     places, each style a preset with probability ``preset_share`` or else a free style;
   - ``return``: a style, another from ``at`` (a range, fraction of the path), and back to the

@@ -136,6 +136,38 @@ PLAN_FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: How finely :func:`free_style_grid` covers a plan's press and pitch ranges, per axis.
+STYLE_GRID = 201
+
+
+def free_style_grid(plan: PlanTable) -> tuple[np.ndarray, np.ndarray]:
+    """Every style of ``plan``'s press_mm and pitch_deg ranges on a grid, as (press_mm,
+    pitch_deg) and as (press m, pitch rad): the styles a free draw can land near."""
+    press = np.linspace(*plan.press_mm.bounds, STYLE_GRID)
+    pitch = np.linspace(*plan.pitch_deg.bounds, STYLE_GRID)
+    mm_deg = np.stack(np.meshgrid(press, pitch, indexing="ij"), axis=-1).reshape(-1, 2)
+    physical = np.stack([mm_deg[:, 0] / 1000.0, np.radians(mm_deg[:, 1])], axis=1)
+    return mm_deg, physical
+
+
+def preset_distances(physical: np.ndarray, styles: Any) -> np.ndarray:
+    """Each (press m, pitch rad) style's distance to its nearest preset, normalised units."""
+    presets = styles.normalise(styles.preset_array())
+    points = styles.normalise(np.asarray(physical, dtype=float).reshape(-1, 2))
+    return np.linalg.norm(points[:, None, :] - presets[None, :, :], axis=2).min(axis=1)
+
+
+def farthest_from_presets(plan: PlanTable, styles: Any) -> float:
+    """The largest distance from every preset that a style of ``plan``'s ranges reaches
+    (what its ``min_preset_distance`` can be at most)."""
+    return float(preset_distances(free_style_grid(plan)[1], styles).max())
+
+
+def _span(bounds: tuple[float, float]) -> str:
+    lo, hi = bounds
+    return f"{lo:g}" if lo == hi else f"{lo:g}-{hi:g}"
+
+
 class PlanTable(tomlfile.FileModel):
     """One ``[[plan]]`` entry: a kind of painting plan, its weight and its ranges."""
 
@@ -185,6 +217,18 @@ class PlanTable(tomlfile.FileModel):
                 problem = tomlfile.range_problem(bound, lo, hi)
                 if problem:
                     raise tomlfile.fail(problem, key)
+        if self.kind == "between":
+            from acord_bench.scenarios.styles import load_styles
+
+            farthest = farthest_from_presets(self, load_styles())
+            if farthest < self.min_preset_distance:
+                raise tomlfile.fail(
+                    f"{self.min_preset_distance:g} cannot be met: no style of press_mm "
+                    f"{_span(self.press_mm.bounds)} and pitch_deg {_span(self.pitch_deg.bounds)} "
+                    f"is that far from every preset (the farthest is {farthest:.3f}, in "
+                    "normalised units); lower it to at most that, or widen the ranges",
+                    "min_preset_distance",
+                )
         if self.keys.low < 2:
             raise tomlfile.fail("a sweep needs at least 2 keys", "keys", "low")
         for key in ("changes", "keys"):  # each is a list of that many entries per participant

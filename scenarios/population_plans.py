@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from acord_bench.scenarios.population_file import PlanTable
+from acord_bench.errors import BadArgumentError
+from acord_bench.scenarios.population_file import PlanTable, free_style_grid, preset_distances
 from acord_bench.scenarios.styles import StyleSpace
 
 
@@ -20,6 +21,24 @@ def _free_style(plan: PlanTable, rng: np.random.Generator) -> dict[str, float]:
         "press_mm": round(plan.press_mm.draw(rng), 3),
         "pitch_deg": round(plan.pitch_deg.draw(rng), 3),
     }
+
+
+def _far_enough(plan: PlanTable, styles: StyleSpace, last: dict[str, float]) -> dict[str, float]:
+    """Where 100 draws all landed nearer a preset than ``min_preset_distance`` (a far region
+    that small): the style of the ranges nearest the last draw that is far enough, so that a
+    'between' participant never paints a preset (the last draw was kept whatever it was)."""
+    mm_deg, physical = free_style_grid(plan)
+    far = preset_distances(physical, styles) >= plan.min_preset_distance
+    if not far.any():  # the file's check passed for the built-in styles, not these
+        raise BadArgumentError(
+            f"a 'between' plan's min_preset_distance {plan.min_preset_distance:g} cannot be met "
+            "with these styles: no style of its press_mm and pitch_deg ranges is that far from "
+            "every preset; lower it or widen the ranges"
+        )
+    scale = np.array([np.ptp(plan.press_mm.bounds) or 1.0, np.ptp(plan.pitch_deg.bounds) or 1.0])
+    wanted = np.array([last["press_mm"], last["pitch_deg"]])
+    pick = mm_deg[far][int(np.argmin(np.linalg.norm((mm_deg[far] - wanted) / scale, axis=1)))]
+    return {"press_mm": round(float(pick[0]), 3), "pitch_deg": round(float(pick[1]), 3)}
 
 
 def _style(plan: PlanTable, rng: np.random.Generator, styles: StyleSpace) -> dict[str, Any]:
@@ -64,7 +83,7 @@ def draw_plan(
         }
     if kind == "between":
         presets = np.array([styles.normalise(styles.get(n).as_array()) for n in names])
-        free = _free_style(plan, rng)  # up to 100 draws, the last one kept whatever it is
+        free = _free_style(plan, rng)  # up to 100 draws
         for _ in range(99):
             if (
                 np.linalg.norm(presets - _physical(free, styles), axis=1).min()
@@ -72,6 +91,8 @@ def draw_plan(
             ):
                 break
             free = _free_style(plan, rng)
+        else:
+            free = _far_enough(plan, styles, free)
         return plan, {"kind": "between", **free, "description": "a style none of the presets has"}
     if kind in ("steps", "sweep"):
         n = (plan.changes.draw(rng) + 1) if kind == "steps" else plan.keys.draw(rng)

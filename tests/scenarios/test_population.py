@@ -371,3 +371,41 @@ def test_a_drawn_participant_is_kept_and_is_the_draw_itself() -> None:
     for i in range(population.PARTICIPANT_CACHE_SIZE + 3):
         population.load_participant(participant_ref("paper", 0, i))
     assert len(population._PARTICIPANTS) <= population.PARTICIPANT_CACHE_SIZE
+
+
+def _between(tmp_path: Path, distance: float, ranges: str = "") -> Path:
+    f = tmp_path / "between.toml"
+    f.write_text(
+        MINIMAL.replace(
+            'kind = "preset"\nweight = 1.0',
+            f'kind = "between"\nweight = 1.0\nmin_preset_distance = {distance!r}\n{ranges}',
+        ),
+        encoding="utf-8",
+    )
+    return f
+
+
+def test_a_between_plan_no_style_of_its_ranges_can_meet_is_refused_at_load(tmp_path: Path):
+    # it was accepted, and its participants painted whatever the 100th draw was: a preset,
+    # for ranges that hold one style, a preset's own
+    with pytest.raises(ConfigFileError, match=r"min_preset_distance': 1 cannot be met.*0\.40"):
+        load_population(_between(tmp_path, 1.0))
+    one = "press_mm = { value = 5.0 }\npitch_deg = { value = 0.0 }\n"  # medium-upright
+    with pytest.raises(ConfigFileError, match="the farthest is 0.000"):
+        load_population(_between(tmp_path, 0.1, one))
+
+
+def test_a_between_participant_is_never_a_preset_even_where_far_styles_are_rare(tmp_path):
+    """Where hardly any style of the ranges is far enough (100 draws all land too near), the
+    participant gets the far-enough style nearest its last draw, not that draw."""
+    from acord_bench.scenarios.population_file import farthest_from_presets
+
+    styles = load_styles()
+    plan = load_population(_between(tmp_path, 0.1)).definition.plan[0]
+    hardest = farthest_from_presets(plan, styles) - 1e-3
+    pop = load_population(_between(tmp_path, hardest))
+    presets = styles.normalise(styles.preset_array())
+    for index in range(6):
+        intent = pop.participant(0, index).spec.intent
+        style = styles.normalise(np.array(intent.pair(0.0)))
+        assert np.linalg.norm(presets - style, axis=1).min() >= hardest - 1e-3
