@@ -21,7 +21,7 @@ from acord_bench.evaluation.study import (
 )
 from acord_bench.outputs import csv_text, md_text, write_text_atomic
 from acord_bench.provenance import Provenance
-from acord_bench.stats import implied_dz
+from acord_bench.stats import PairedComparison, implied_dz
 
 VERDICTS = ("reproduced", "reversed", "inconclusive")
 
@@ -40,7 +40,7 @@ def paper_effect(f: Finding) -> str:
 
 def _needed(s: FindingSummary) -> str:
     if not s.spread:  # resampling cannot help: every study would have the same zero spread
-        return "n/a (every participant has the same difference)"
+        return f"n/a ({NO_SPREAD})"
     if s.finding.direction == 0:
         word = "a difference"
     else:
@@ -72,6 +72,7 @@ FINDINGS_COLUMNS: tuple[str, ...] = (
     "pooled_participants",
     "participants_for_80pct_bf3",
     "needed_direction",
+    "no_statistic",
 )
 
 
@@ -96,9 +97,24 @@ def findings_rows(summaries: Sequence[FindingSummary]) -> list[dict[str, object]
                 "pooled_participants": s.pooled.n,
                 "participants_for_80pct_bf3": s.needed if s.needed is not None else "",
                 "needed_direction": s.needed_direction,
+                # why the numbers above are NaN where they are (empty: they are not)
+                "no_statistic": "" if s.spread else NO_SPREAD,
             }
         )
     return rows
+
+
+#: Why a study or a finding has no Bayes factor or d_z: nothing varies to test.
+NO_SPREAD = "every participant has the same difference"
+
+
+def no_statistic(c: PairedComparison) -> str:
+    """Why the paired comparison ``c`` has no Bayes factor (empty: it has one)."""
+    if math.isfinite(c.bf10):
+        return ""
+    if c.n < 2:
+        return f"{c.n} participant{'s' if c.n != 1 else ''} with a score (a test needs 2)"
+    return NO_SPREAD
 
 
 def findings_table(summaries: Sequence[FindingSummary]) -> list[str]:
@@ -248,6 +264,7 @@ def write_study(
             "dz_low",
             "dz_high",
             "verdict",
+            "no_statistic",
         ]
     )
     for s in summaries:
@@ -266,6 +283,7 @@ def write_study(
                     e.low,
                     e.high,
                     st.verdict,
+                    no_statistic(c),
                 ]
             )
     write_text_atomic(out / "studies.csv", buf.getvalue())

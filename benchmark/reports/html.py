@@ -189,14 +189,7 @@ def write_report(
     for m in order.metrics:
         rel = f"img/bars_{m.name}.png"
         size = _metric_plot(
-            m.name,
-            m.title,
-            m.better,
-            table,
-            controllers,
-            scenarios,
-            report / rel,
-            order.references,
+            m.name, m.title, m.better, table, controllers, scenarios, report / rel, order.references
         )
         plots.append((rel, size, m.title))
 

@@ -322,10 +322,7 @@ def write_leaderboard(
 ) -> str:
     """Write ``leaderboard.md``, ``results.csv`` and ``paired.csv``; return the markdown.
     ``tables``: :func:`protocol_tables` of ``rows``, when already made."""
-    glossary = " ".join(
-        f"*{m.title}*: {m.description} ({m.better})."
-        for m in SHOWN
-    )
+    glossary = " ".join(f"*{m.title}*: {m.description} ({m.better})." for m in SHOWN)
     lines = (
         [f"# {title}", ""]
         + provenance

@@ -116,6 +116,14 @@ def test_a_finding_every_participant_shows_alike_is_no_test_and_needs_no_number(
     (varied,) = summarise(_study(lambda r, i: 0.05 + 0.01 * i + 0.001 * r), [f])
     assert varied.spread and varied.needed is not None
     assert findings_table([varied])[-1].endswith(f"| {varied.needed} (the paper's direction) |")
+    # the CSVs' NaNs say why (they were bare nan)
+    from acord_bench.evaluation.study_report import findings_rows, no_statistic
+
+    (row,) = findings_rows([same])
+    assert math.isnan(row["median_bf10"]) and "the same difference" in str(row["no_statistic"])
+    assert findings_rows([varied])[0]["no_statistic"] == ""
+    assert all("the same difference" in no_statistic(st.comparison) for st in same.studies)
+    assert all(no_statistic(st.comparison) == "" for st in varied.studies)
 
 
 def test_a_study_plans_every_participant_on_every_shape_and_controller_with_own_seeds() -> None:
