@@ -73,7 +73,10 @@ def seeds(text: str) -> list[int]:
         else:
             n = int(text)
             if n < 1:
-                raise argparse.ArgumentTypeError(f"--seeds count must be 1 or more, got {n}")
+                raise argparse.ArgumentTypeError(
+                    f"--seeds count must be 1 or more, got {n} (a count N runs seeds 0 to N-1; "
+                    "seed 0 alone is --seeds 1, or a list or range: --seeds 0-0, --seeds 3,5)"
+                )
             if n > MAX_SEEDS:
                 raise argparse.ArgumentTypeError(f"--seeds {n} is more than {MAX_SEEDS:,} seeds")
             out = list(range(n))

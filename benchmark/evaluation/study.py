@@ -100,12 +100,17 @@ class StudyDesign:
         from acord_bench.errors import BadArgumentError
 
         people = self.participants * self.replications
-        if not (self.participants >= 1 and self.replications >= 1 and people <= MAX_PEOPLE):
+        design = (
+            f"a study design of {self.replications:,} replications of {self.participants:,} "
+            "participants"
+        )
+        if not (self.participants >= 1 and self.replications >= 1):
+            raise BadArgumentError(f"{design}: it needs at least 1 participant and 1 replication")
+        if people > MAX_PEOPLE:
             raise BadArgumentError(
-                f"a study design of {self.replications:,} replications of {self.participants:,} "
-                f"participants: at least 1 participant and 1 replication, at most "
-                f"{MAX_PEOPLE:,} participants in all ({MAX_PEOPLE:,} x the scenarios x the "
-                "controllers episodes)"
+                f"{design} is {people:,} participants in all, past the {MAX_PEOPLE:,} that can "
+                f"be planned ({MAX_PEOPLE:,} x the scenarios x the controllers episodes): give "
+                "fewer replications or participants"
             )
 
     def tested_findings(

@@ -213,7 +213,9 @@ def test_a_study_design_past_what_can_be_planned_is_refused_at_once(
     from acord_bench.errors import BadArgumentError
     from acord_bench.evaluation.study import StudyDesign
 
-    with pytest.raises(BadArgumentError, match="at most 100,000 participants in all"):
+    # each says what is wrong with it: too few, or too many (which said "at least 1" too)
+    says = "past the 100,000 that can" if participants and replications else "at least 1"
+    with pytest.raises(BadArgumentError, match=says):
         StudyDesign(participants=participants, replications=replications)
 
 
