@@ -273,9 +273,72 @@ class BrushTrail:
         out = self._read(reader, paint, template, x_max, y_max, res, extra, True)
         if out is None:
             return None
+        return self._read_out(out, res, template is not None)
+
+    def read_around(
+        self,
+        reader: Callable[..., tuple[Any, ...]],
+        paint: np.ndarray,
+        template: np.ndarray,
+        x_max: float,
+        y_max: float,
+        resolution: float,
+        tip: tuple[float, float],
+        radius: float,
+        *extra: Any,
+    ) -> tuple[StrokeMeasure, tuple[Any, ...]] | None:
+        """:meth:`read_into` of the window of radius ``radius`` round ``tip`` that
+        :class:`.env_view.StepView` cuts of the canvas's rasters ``paint`` and ``template``
+        (its far-left corner at (``x_max``, ``y_max``)), read in place by a reader that cuts
+        no copies (:func:`.eye_kernels.glance_read_around`): the same measure, and what else
+        ``reader`` returns; None off the one-call path or where the window is empty (the
+        trail then as it was)."""
+        res = float(resolution)
+        if not self.fused or not len(self) or not self._compiles(paint, template, res):
+            return None
+        if paint.size == 0:
+            return None
+        half, margin = self._spans(res)  # (a new resolution: the offsets' rows made anew)
+        head, count, *out = reader(
+            self._ring_rows,
+            self._head // 3,
+            self._count,
+            self._pending_rows,
+            self._n_pending,
+            SECTIONS,
+            SECTION_SPACING,
+            SECTION_SKIP,
+            _REACH,
+            STILL_PATH,
+            _COS_TURN,
+            paint,
+            template,
+            float(x_max),
+            float(y_max),
+            res,
+            float(tip[0]),
+            float(tip[1]),
+            radius,
+            half,
+            NEAREST,
+            margin,
+            *extra,
+            self._normals,
+            self._rows,
+            self._offsets,
+        )
+        if out[0] < 0:  # an empty window: nothing read, nothing changed
+            return None
+        self._head, self._count, self._n_pending = 3 * head, count, 0
+        return self._read_out(out, res, True)
+
+    def _read_out(
+        self, out: list[Any], res: float, with_template: bool
+    ) -> tuple[StrokeMeasure, tuple[Any, ...]]:
+        """The measure of what a reader into the trail's arrays returned after the ring's
+        head and count (:meth:`read_into`), and the rest it returned."""
         found, n_laid, laid_sum, total, n_bare, line_seen, h0, h1, *read = out
         normals, rows, offsets = self._normals, self._rows, self._offsets
-        with_template = template is not None
         if found == 0:
             return NOTHING_SEEN, tuple(read)
         # stroke_measure._measured, on what the reader wrote

@@ -67,6 +67,13 @@ class StepView(CanvasWindow):
     def __reduce__(self) -> tuple[Any, ...]:
         return (CanvasWindow, (self.paint, self.template, self.x_max, self.y_max, self.resolution))
 
+    def uncut(self) -> tuple[Canvas, np.ndarray | None, tuple[float, float]] | None:
+        """What the copies are to be cut of (the canvas, the template and the tip) while
+        they are not, else None: a reader that reads the window in place (the simulated
+        user's glance, :meth:`.user_eye.Eye.glance_at`) cuts none. The canvas is as the
+        view's step left it until the env's next step or reset (module doc)."""
+        return self.__dict__.get("_source")
+
     @property
     def cut(self) -> bool:
         """Whether the copies are made (read, or settled while held)."""

@@ -26,6 +26,7 @@ from numba import njit
 from acord_bench import kernel_cache  # noqa: F401  (its cache stamp covers the kernels called)
 from acord_bench.scenarios.stroke_kernels import glance_ring, py_hypot
 from acord_bench.scenarios.stroke_measure import MIN_READ_SECTIONS
+from acord_bench.scenarios.window_kernels import window_box
 
 
 @njit(cache=True, nogil=True)
@@ -244,4 +245,87 @@ def glance_read(
     return head, count, found, n_laid, laid_sum, total, n_bare, line_seen, h0, h1, held, press
 
 
-__all__ = ["belief_press", "glance_press", "glance_read"]
+@njit(cache=True, nogil=True)
+def glance_read_around(
+    ring: np.ndarray,
+    head: int,
+    count: int,
+    pending: np.ndarray,
+    n_pending: int,
+    sections: int,
+    spacing: float,
+    skip: float,
+    reach: float,
+    still_path: float,
+    cos_turn: float,
+    canvas_paint: np.ndarray,
+    canvas_template: np.ndarray,
+    canvas_x_max: float,
+    canvas_y_max: float,
+    res: float,
+    tip_x: float,
+    tip_y: float,
+    radius: float,
+    half: int,
+    limit: int,
+    margin: float,
+    held_width: float,
+    weber: float,
+    held_tilt: float,
+    presses: np.ndarray,
+    pitches: np.ndarray,
+    along: np.ndarray,
+    across: np.ndarray,
+    out_normals: np.ndarray,
+    out_rows: np.ndarray,
+    out_offsets: np.ndarray,
+) -> tuple[int, int, int, int, int, int, int, int, float, float, float, float]:
+    """:func:`glance_read` on the window of the canvas that the env's view
+    (:class:`.env_view.StepView`) cuts round the brush at (``tip_x``, ``tip_y``)
+    (:func:`.window_kernels.cut_around`'s rows and columns within ``radius``, its corner
+    as :func:`.perception.window_of` makes it), read in place in ``canvas_paint`` and
+    ``canvas_template`` (two boolean rasters of one shape) instead of from copies: the same
+    pixels, so the same glance. An empty window reads nothing: ``found`` is -1 and nothing
+    is changed (the caller glances as before, at the cut window)."""
+    if canvas_template.shape != canvas_paint.shape:
+        raise ValueError("the template must be a raster on the canvas's grid")
+    r0, r1, c0, c1 = window_box(
+        canvas_paint.shape, canvas_x_max, canvas_y_max, res, tip_x, tip_y, radius
+    )
+    if r1 <= r0 or c1 <= c0:
+        return head, count, -1, 0, 0, 0, 0, 0, 1.0, 0.0, held_width, math.nan
+    return glance_read(
+        ring,
+        head,
+        count,
+        pending,
+        n_pending,
+        sections,
+        spacing,
+        skip,
+        reach,
+        still_path,
+        cos_turn,
+        canvas_paint[r0:r1, c0:c1],
+        canvas_template[r0:r1, c0:c1],
+        True,
+        canvas_x_max - r0 * res,
+        canvas_y_max - c0 * res,
+        res,
+        half,
+        limit,
+        margin,
+        held_width,
+        weber,
+        held_tilt,
+        presses,
+        pitches,
+        along,
+        across,
+        out_normals,
+        out_rows,
+        out_offsets,
+    )
+
+
+__all__ = ["belief_press", "glance_press", "glance_read", "glance_read_around"]

@@ -54,12 +54,14 @@ def read_sections(
     ``with_template`` (``template`` on ``paint``'s grid), of the red samples within
     ``margin`` pixels of each laid run, each bare one's offset from the run's middle
     (``(laid, samples)``, 0 where none), and the red, bare and red-seeing section counts.
+    The rasters are read by row and column: a window that is a view into a larger raster
+    (:func:`.eye_kernels.glance_read_around`) reads as a copy of it would.
     """
     k = centres.shape[0]
     n = 2 * half + 1
     h, w = paint.shape
-    flat_paint = paint.ravel()
-    flat = np.zeros((k, n), np.intp)
+    at_row = np.zeros((k, n), np.intp)
+    at_col = np.zeros((k, n), np.intp)
     inside = np.zeros((k, n), np.bool_)
     painted = np.zeros((k, n), np.bool_)
     runs = np.zeros((limit, 3), np.int64)
@@ -77,10 +79,10 @@ def read_sections(
             r = r0 - step * nr
             c = c0 - step * nc
             if r >= 0.0 and r < h and c >= 0.0 and c < w:
-                f = int(r) * w + int(c)  # truncation is floor inside
-                flat[s, j] = f
+                ri, ci = int(r), int(c)  # truncation is floor inside
+                at_row[s, j], at_col[s, j] = ri, ci
                 inside[s, j] = True
-                painted[s, j] = flat_paint[f]
+                painted[s, j] = paint[ri, ci]
         before = -1  # the nearest painted sample at or before the middle
         for j in range(mid, -1, -1):
             if painted[s, j]:
@@ -128,7 +130,6 @@ def read_sections(
             k += 1
     if not with_template:
         return found, rows, laid_sum, offsets, 0, 0, 0
-    flat_template = template.ravel()
     offsets = np.empty((n_laid, n), np.float64)
     total = n_bare = line_seen = 0
     row = 0
@@ -142,7 +143,7 @@ def read_sections(
         seen_here = False
         for j in range(n):
             bare = 0.0
-            if inside[s, j] and flat_template[flat[s, j]] and j >= lo and j < hi:
+            if inside[s, j] and template[at_row[s, j], at_col[s, j]] and j >= lo and j < hi:
                 total += 1
                 seen_here = True
                 if not painted[s, j]:

@@ -24,8 +24,15 @@ import numpy as np
 
 from acord_bench.kernel_loader import load_kernels
 from acord_bench.scenarios.brush_trail import BrushTrail
+from acord_bench.scenarios.env_view import StepView
 from acord_bench.scenarios.intents import CompensatingIntent
-from acord_bench.scenarios.perception import NOTHING_SEEN, CanvasWindow, Seen, StrokeMeasure
+from acord_bench.scenarios.perception import (
+    NOTHING_SEEN,
+    WINDOW_RADIUS,
+    CanvasWindow,
+    Seen,
+    StrokeMeasure,
+)
 from acord_bench.scenarios.personas import Persona
 from acord_bench.scenarios.stroke_measure import MIN_READ_SECTIONS
 from acord_bench.scenarios.user_learning import Pair
@@ -64,6 +71,7 @@ class Eye:
             kernels = load_kernels("acord_bench.scenarios.eye_kernels")
             if kernels is not None:
                 self._glance_read = kernels.glance_read
+                self._glance_read_around = kernels.glance_read_around
                 self._reading = tuple(
                     np.array(v, dtype=np.float64)
                     for v in (belief.presses, belief.pitches, belief.along, belief.across)
@@ -160,18 +168,39 @@ class Eye:
             return self.seen_style
         reading = self._reading
         if window is not None and reading is not None:  # the reading in the compiled glance
-            read = self.trail.read_into(
-                self._glance_read,
-                window.paint,
-                window.template,
-                window.x_max,
-                window.y_max,
-                window.resolution,
-                self.held_width,
-                p.width_weber,
-                self.held_tilt,
-                *reading,
-            )
+            read = None
+            # the env's view not cut yet: its window read in place on the canvas, no copies
+            source = window.uncut() if type(window) is StepView else None
+            template = None if source is None else source[1]
+            if source is not None and template is not None:
+                canvas, _, tip = source
+                read = self.trail.read_around(
+                    self._glance_read_around,
+                    canvas.paint,
+                    template,
+                    canvas.x_max,
+                    canvas.y_max,
+                    canvas.resolution,
+                    tip,
+                    WINDOW_RADIUS,
+                    self.held_width,
+                    p.width_weber,
+                    self.held_tilt,
+                    *reading,
+                )
+            if read is None:
+                read = self.trail.read_into(
+                    self._glance_read,
+                    window.paint,
+                    window.template,
+                    window.x_max,
+                    window.y_max,
+                    window.resolution,
+                    self.held_width,
+                    p.width_weber,
+                    self.held_tilt,
+                    *reading,
+                )
             if read is not None:
                 self.last_measure, (self.held_width, press) = read
                 if self.compensating is not None:

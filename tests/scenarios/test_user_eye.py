@@ -123,6 +123,54 @@ def test_the_compiled_glance_sees_what_the_python_glance_sees(
         )
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    steps=st.lists(
+        st.tuples(
+            st.sampled_from([0.0, 0.0015, 0.003, 0.01]),  # how far the brush moves
+            st.floats(-math.pi, math.pi),  # which way
+            st.floats(-0.3, 0.9),  # its tilt
+        ),
+        min_size=1,
+        max_size=40,
+    ),
+)
+def test_an_eye_at_the_envs_uncut_views_sees_what_it_sees_at_their_copies(
+    seed: int, steps: list[tuple[float, float, float]]
+) -> None:
+    """The env's view (env_view.StepView) not yet cut: the eye reads its window in place on
+    the canvas (Eye.glance_at, eye_kernels.glance_read_around) and leaves it uncut; the same
+    look as at the window's copies, to the bit, the brush on the canvas, over its edge and
+    off it."""
+    from acord_bench.scenarios.env_view import StepView
+
+    rng = np.random.default_rng(seed)
+    cv = Canvas(center_xy=(0.0, 0.0), size_m=(0.06, 0.06))
+    template = np.zeros(cv.shape, dtype=bool)
+    stroke_polyline(template, cv.world_to_pixel(rng.uniform(-0.04, 0.04, (3, 2))), 1.5)
+    persona = dataclasses.replace(load_persona("careful"), glance_interval=0.0)
+    in_place, copies = Eye(persona, BELIEF, None, LOW, HIGH), Eye(persona, BELIEF, None, LOW, HIGH)
+    x, y = float(rng.uniform(-0.035, 0.035)), float(rng.uniform(-0.035, 0.035))
+    for i, (length, angle, pitch) in enumerate(steps):
+        x, y = x + length * math.cos(angle), y + length * math.sin(angle)
+        width = float(rng.uniform(0.001, 0.006))
+        stroke_polyline(
+            cv.paint, cv.world_to_pixel(np.array([[x, y], [x, y]])), width / cv.resolution
+        )
+        view = StepView(cv, template, x, y)
+        got = in_place.look(Seen(0.05 * i, 0.0, 0.0, 0.0, pitch, (x, y), view))
+        want = copies.look(
+            Seen(0.05 * i, 0.0, 0.0, 0.0, pitch, (x, y), canvas_window(cv, template, (x, y)))
+        )
+        assert _bits(got) == _bits(want), i
+        assert _bits(in_place.last_measure) == _bits(copies.last_measure), i
+        assert _bits(in_place.held_width) == _bits(copies.held_width), i
+        assert in_place.trail.tips == copies.trail.tips
+        # read in place (no copies cut) wherever the window holds any pixel
+        assert view.cut == (view.paint.size == 0) or not in_place.trail.fused
+
+
 def test_the_compiled_reading_is_the_beliefs_press_at_every_tilt_and_heading() -> None:
     from acord_bench.scenarios.eye_kernels import belief_press
 
