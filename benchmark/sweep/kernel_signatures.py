@@ -32,7 +32,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        7.73,
+        11.81,
     ),
     (
         "acord_bench.scenarios.stroke_kernels",
@@ -50,7 +50,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "int64",
             "float64",
         ),
-        3.71,
+        5.65,
     ),
     (
         "acord_bench.scenarios.stroke_kernels",
@@ -59,13 +59,13 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "Array(float64, 1, 'C', False, aligned=True)",
         ),
-        0.4,
+        0.94,
     ),
     (
         "acord_bench.scenarios.user_kernels",
         "fill_draws",
         ("NumPyRandomGeneratorType", "Array(float64, 2, 'C', False, aligned=True)"),
-        0.59,
+        1.09,
     ),
     (
         "acord_bench.scenarios.window_kernels",
@@ -80,7 +80,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        0.62,
+        1.15,
     ),
     (
         "acord_bench.scoring_kernels",
@@ -93,7 +93,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(uint16, 2, 'C', False, aligned=True)",
             "Array(uint16, 2, 'C', False, aligned=True)",
         ),
-        3.28,
+        5.48,
     ),
     (
         "acord_bench.scoring_kernels",
@@ -106,7 +106,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        4.4,
+        6.12,
     ),
     (
         "acord_bench.scoring_kernels",
@@ -127,7 +127,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Tuple((int64, float64, int64, int64))",
             "int64",
         ),
-        2.77,
+        11.79,
     ),
     (
         "acord_bench.centreline_kernels",
@@ -138,7 +138,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "Array(bool, 1, 'C', False, aligned=True)",
         ),
-        1.3,
+        1.25,
     ),
     (
         "acord_bench.centreline_kernels",
@@ -148,13 +148,13 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 2, 'C', True, aligned=True)",
             "Array(float64, 2, 'C', True, aligned=True)",
         ),
-        0.26,
+        0.24,
     ),
     (
         "acord_bench.centreline_kernels",
         "line_index",
         ("Array(float64, 2, 'C', False, aligned=True)",),
-        1.81,
+        1.41,
     ),
     (
         "acord_bench.centreline_kernels",
@@ -164,13 +164,13 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 2, 'C', False, aligned=True)",
             "Tuple((Array(int64, 1, 'C', True, aligned=True), Array(int64, 1, 'C', True, aligned=True), float64, float64, float64, int64, int64))",
         ),
-        2.7,
+        2.4,
     ),
     (
         "acord_bench.centreline_kernels",
         "centre_pixels",
         ("Array(float64, 2, 'C', False, aligned=True)", "int64", "int64", "float64", "int64"),
-        0.69,
+        0.67,
     ),
     (
         "acord_bench.centreline_kernels",
@@ -181,7 +181,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Tuple((Array(int64, 1, 'C', True, aligned=True), Array(int64, 1, 'C', True, aligned=True), float64, float64, float64, int64, int64))",
             "UniTuple(float64, 6)",
         ),
-        0.45,
+        0.67,
     ),
     (
         "acord_bench.scenarios.user_kernels",
@@ -197,11 +197,11 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        4.26,
+        4.07,
     ),
     (
         "acord_bench.scenarios.eye_kernels",
-        "glance_read",
+        "glance_read_around",
         (
             "Array(float64, 2, 'C', False, aligned=True)",
             "int64",
@@ -216,7 +216,9 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "Array(bool, 2, 'C', False, aligned=True)",
             "Array(bool, 2, 'C', False, aligned=True)",
-            "bool",
+            "float64",
+            "float64",
+            "float64",
             "float64",
             "float64",
             "float64",
@@ -234,7 +236,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(int64, 1, 'C', False, aligned=True)",
             "Array(float64, 2, 'C', False, aligned=True)",
         ),
-        7.5,
+        11.28,
     ),
     (
         "acord_bench.controllers.shared_autonomy_kernels",
@@ -247,7 +249,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "float64",
             "float64",
         ),
-        1.35,
+        1.56,
     ),
     (
         "acord_bench.controllers.shared_autonomy_kernels",
@@ -261,7 +263,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(int64, 1, 'C', False, aligned=True)",
             "Array(float32, 1, 'C', False, aligned=True)",
         ),
-        0.5,
+        0.55,
     ),
     (
         "acord_bench.policies.actor_kernels",
@@ -274,7 +276,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float32, 1, 'C', False, aligned=True)",
             "Array(float32, 1, 'C', False, aligned=True)",
         ),
-        0.41,
+        0.39,
     ),
     (
         "acord_bench.policies.actor_kernels",
@@ -288,7 +290,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float32, 1, 'C', False, aligned=True)",
             "Array(float32, 1, 'C', False, aligned=True)",
         ),
-        0.6,
+        0.31,
     ),
     (
         "acord_bench.policies.actor_kernels",
@@ -304,7 +306,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "int64",
         ),
-        0.3,
+        0.27,
     ),
     (
         "acord_bench.scenarios.drive_kernels",
@@ -315,7 +317,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "Array(float64, 1, 'C', False, aligned=True)",
         ),
-        0.08,
+        0.07,
     ),
     ("acord_bench.scenarios.drive_kernels", "_span", ("int64",), 0.05),
     (
@@ -340,7 +342,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "int64",
             "int64",
         ),
-        0.47,
+        0.44,
     ),
     (
         "acord_bench.scenarios.drive_kernels",
@@ -372,13 +374,13 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "int64",
             "int64",
         ),
-        0.36,
+        0.34,
     ),
     (
         "acord_bench.scenarios.corners_kernels",
         "aim",
         ("Array(float64, 1, 'C', False, aligned=True)", "float64", "float64", "float64", "float64"),
-        0.56,
+        0.93,
     ),
     (
         "acord_bench.policies.head_kernels",
@@ -404,7 +406,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "int64",
             "float64",
         ),
-        0.31,
+        0.37,
     ),
     (
         "acord_bench.policies.head_step_kernels",
@@ -420,7 +422,7 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float32, 1, 'C', False, aligned=True)",
             "bool",
         ),
-        1.13,
+        1.64,
     ),
     (
         "acord_bench.policies.head_step_kernels",
@@ -438,6 +440,6 @@ CALLS: tuple[tuple[str, str, tuple[str, ...], float], ...] = (
             "Array(float64, 1, 'C', False, aligned=True)",
             "int64",
         ),
-        0.23,
+        0.36,
     ),
 )
