@@ -151,7 +151,9 @@ def test_a_shape_off_centre_is_told_the_center_mm_that_centres_it(tmp_path: Path
         plan(["tracer"], [str(shape)], ["steady"], [0])
     message = str(err.value)
     assert "u -180 to -100 mm and v 110 to 210 mm" in message  # rotated, then moved
-    centred = re.search(r"center_mm = (\[[^]]*\]) centres it", message).group(1)
+    said = re.search(r"center_mm = (\[[^]]*\]) centres it", message)
+    assert said is not None, message
+    centred = said.group(1)
     assert centred == "[140.0, -150.0]"
     shape.write_text(
         shape.read_text(encoding="utf-8").replace("[0.0, 10.0]", centred), encoding="utf-8"
@@ -184,7 +186,9 @@ def test_a_step_limit_that_holds_no_path_fails_the_plan_naming_its_file(tmp_path
         plan(["tracer"], [str(shape)], ["steady"], [0])
     message = str(err.value)
     assert str(shape) in message and "few_steps" in message and "'paper'" in message
-    enough = int(re.search(r"raise task.max_steps to at least (\d+)", message).group(1))
+    said = re.search(r"raise task.max_steps to at least (\d+)", message)
+    assert said is not None, message
+    enough = int(said.group(1))
     assert enough > 60
     shape.write_text(
         shape.read_text(encoding="utf-8").replace("= 60", f"= {enough}"), encoding="utf-8"

@@ -120,7 +120,9 @@ def test_a_finding_every_participant_shows_alike_is_no_test_and_needs_no_number(
     from acord_bench.evaluation.study_report import findings_rows, no_statistic
 
     (row,) = findings_rows([same])
-    assert math.isnan(row["median_bf10"]) and "the same difference" in str(row["no_statistic"])
+    assert math.isnan(float(str(row["median_bf10"]))) and "the same difference" in str(
+        row["no_statistic"]
+    )
     assert findings_rows([varied])[0]["no_statistic"] == ""
     assert all("the same difference" in no_statistic(st.comparison) for st in same.studies)
     assert all(no_statistic(st.comparison) == "" for st in varied.studies)
