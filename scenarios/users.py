@@ -187,6 +187,8 @@ def _locate(
             path = base / path
         return _read(path, None, kind), str(path), path.parent
     if text not in known:
+        if os.path.isdir(text):  # a folder named like a name: said to be one, not unknown
+            return _read(Path(text), None, kind), text, None
         raise UnknownNameError(kind, text, known)
     source = f"data/{sub}/{text}.toml (built-in)"
     return _read(_data(sub, f"{text}.toml"), source, ""), source, None

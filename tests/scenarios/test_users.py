@@ -227,13 +227,22 @@ def test_invalid_toml_and_missing_file(tmp_path: Path):
         load_user(str(tmp_path / "absent.toml"))
 
 
-def test_unknown_names_suggest_close_matches():
+def test_unknown_names_suggest_close_matches(tmp_path, monkeypatch):
     with pytest.raises(UnknownNameError, match="steps"):
         load_user("stepz")
     with pytest.raises(UnknownNameError, match="careful"):
         load_persona("carefull")
     with pytest.raises(UnknownNameError, match="wide-narrow"):
         load_intent("wide-narow")
+    # a folder given bare (no slash, no .toml) is said to be a folder, not an unknown name;
+    # a built-in's name stays the built-in where a folder of that name is at hand
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (tmp_path / "steady").mkdir()
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigFileError, match="is a folder, not a user file"):
+        load_user("mine")
+    assert load_user("steady").name == "steady"
     # a name inside a file is that file's error, at that field, with the same suggestion
     with pytest.raises(ConfigFileError, match="noisy-pilot") as info:
         parse_user('[user]\npersona = "noisy-pilt"\nintent = "steps"\n', source="u.toml")
