@@ -236,9 +236,10 @@ def plan(
         return content_digest(load_scenario(name), skip=("source", "name", "description"))
 
     _labels(scen_entries, builtin_scenario)
-    user_entries = []
+    user_entries, user_specs = [], []
     for u in _unique(users):
         spec = load_user(u)
+        user_specs.append(spec)
         identity = _user_identity(u, spec)
         user_entries.append(
             {
@@ -262,6 +263,7 @@ def plan(
         if user_seeds is not None:
             e["seed"] = int(user_seeds[e["spec"]])
     resolved = []
+    longest: tuple[float, str, str] = (0.0, "", "")  # the longest episode (s), its shape, protocol
     for p in _unique(protocols):
         proto = load_protocol(p)
         resolved.append((p, proto.as_dict()))
@@ -278,6 +280,11 @@ def plan(
             # nor does a step limit that no seed's path fits in (a few steps short: the
             # episodes say so, each from its own start)
             check_step_limit(sc, p, made_env, world.get("paper_center", DEFAULT_PAPER_CENTER))
+            lasts = longest_episode_s(sc, made_env, world.get("paper_center", DEFAULT_PAPER_CENTER))
+            longest = max(longest, (lasts, sc.name, p))
+    # nor does a user whose every change of style comes after every episode has ended
+    for spec in user_specs:
+        check_change_times(spec, *longest)
     _refuse_twins("--protocol", [(p, json.dumps(d, sort_keys=True)) for p, d in resolved])
     _refuse_twins("--scenarios", [(e["spec"], f"{e['name']}|{e['digest']}") for e in scen_entries])
     _refuse_twins("--users", [(e["spec"], f"{e['identity']}|{e['digest']}") for e in user_entries])
@@ -293,6 +300,49 @@ def plan(
             "--controllers, --scenarios, --users and --seeds, or pass --yes to run it anyway"
         )
     return jobs
+
+
+def longest_episode_s(scenario: Any, env_kwargs: Mapping[str, Any], paper_center: Any) -> float:
+    """The most seconds an episode of ``scenario`` can last in an env of ``env_kwargs``: its
+    step limit, or, under a painting policy, the path's steps from its farthest start."""
+    from acord_bench.scenarios import env_args
+    from acord_bench.scenarios.env_reference import reference_steps_bounds
+
+    dt = float(env_kwargs.get("control_dt", env_args.CONTROL_DT))
+    limit = env_kwargs.get("max_steps") or scenario.max_steps
+    speed = env_kwargs.get("reference_speed")
+    if speed is None:
+        return int(limit) * dt
+    settle = int(round(float(env_kwargs.get("settle_s", env_args.SETTLE_S)) / dt))
+    jitter = float(env_kwargs.get("start_jitter", env_args.START_JITTER))
+    waypoints = scenario.waypoints_xy(tuple(paper_center))
+    _, most = reference_steps_bounds(waypoints, float(speed), dt, settle, jitter)
+    return min(int(limit), most) * dt
+
+
+def check_change_times(spec: Any, longest_s: float, scenario: str, protocol: str) -> None:
+    """Refuse a user whose intent changes style in seconds (``at_s``) only after the longest
+    episode of the sweep (``longest_s``, of ``scenario`` under ``protocol``) has ended: in
+    none of its episodes would it change at all (one that changes within some is its own
+    choice). The error names the user's file."""
+    from acord_bench.errors import ConfigFileError
+    from acord_bench.scenarios.intents import TIME
+    from acord_bench.scenarios.user_spec import UserSpec
+
+    # a simulated user's (a recording replays what its person did, whatever they were asked)
+    intent = spec.intent if isinstance(spec, UserSpec) else None
+    if intent is None or intent.basis != TIME or not scenario:
+        return
+    changes = intent.change_points() or tuple(getattr(intent, "points", ())[1:])
+    if changes and min(changes) > longest_s:
+        raise ConfigFileError(
+            spec.source,
+            "intent",
+            f"its first change of style is at {min(changes):g} s, after every episode of this "
+            f"sweep has ended (the longest, {scenario} under {protocol!r}, lasts at most "
+            f"{longest_s:.1f} s), so it never changes: give the change a time within the "
+            "episode, or a place on the path (at = 0 to 1), which every shape reaches",
+        )
 
 
 def check_step_limit(

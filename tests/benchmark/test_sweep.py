@@ -252,6 +252,31 @@ def test_a_users_episodes_are_found_again_under_another_spelling_of_its_path(
     assert next(iter(plan(["tracer"], ["heart"], [ref], [], user_seeds={ref: 7}))).key not in keys
 
 
+def test_a_user_whose_every_change_comes_after_every_episode_is_refused(tmp_path: Path):
+    # a change at 9000 s ran with exit 0 and never happened in a 12.6 s episode; one within
+    # the episode, or within the longest shape's, is planned
+    user = tmp_path / "late.toml"
+
+    def at(seconds: float) -> None:
+        user.write_text(
+            '[user]\nname = "late"\npersona = "careful"\n[intent]\nkind = "steps"\nsteps = '
+            f'[{{ at_s = 0.0, style = "medium-upright" }}, {{ at_s = {seconds}, style = '
+            '"heavy-upright" }]\n',
+            encoding="utf-8",
+        )
+
+    at(9000.0)
+    with pytest.raises(AcordBenchError, match="first change of style is at 9000 s") as err:
+        plan(["tracer"], ["heart"], [str(user)], [0])
+    assert str(user) in str(err.value) and "heart under 'paper'" in str(err.value)
+    at(5.0)
+    assert len(plan(["tracer"], ["heart", "house"], [str(user)], [0])) == 2
+    at(14.0)  # after heart's 12.6 s, within the house's 15.5
+    with pytest.raises(AcordBenchError, match="first change"):
+        plan(["tracer"], ["heart"], [str(user)], [0])
+    assert len(plan(["tracer"], ["heart", "house"], [str(user)], [0])) == 2
+
+
 def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: str):
     controllers = ["tracer", f"{plugin}:Raises", f"{plugin}:Nan", f"{plugin}:Crashes"]
     jobs = plan(controllers, ["heart"], ["steady"], [0])
