@@ -90,8 +90,14 @@ def unknown_problem(
     if new is not None and new in allowed:
         hint, why = f"; did you mean {new!r}?", "renamed; "
     else:
-        close = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.6)
-        hint, why = (f"; did you mean {close[0]!r}?" if close else ""), ""
+        # compared in lower case: TOML keys are case-sensitive, so [USER] is another table
+        lowered = {str(a).lower(): a for a in allowed}
+        close = difflib.get_close_matches(str(key).lower(), list(lowered), n=1, cutoff=0.6)
+        hint, why = "", ""
+        if close:
+            match = lowered[close[0]]
+            case = " (keys are case-sensitive)" if close[0] == str(key).lower() else ""
+            hint = f"; did you mean {match!r}?{case}"
     return f"unknown {entry} {key!r}{hint} ({why}expected one of: {', '.join(sorted(allowed))})"
 
 

@@ -66,6 +66,8 @@ def test_reads_text_and_files_with_defaults(tmp_path: Path):
         ("[top]\nrate = 0.5\nrat = 1\n", "top.rat", "unknown field 'rat'"),
         ("[top]\nold_rate = 0.5\n", "top.old_rate", "did you mean 'rate'? (renamed"),
         ("[top]\nrate = 0.5\n[topp]\n", "topp", "unknown table 'topp'; did you mean 'top'?"),
+        # TOML keys are case-sensitive: a table in capitals is told so, with its name
+        ("[top]\nrate = 0.5\n[TOP]\n", "TOP", "did you mean 'top'? (keys are case-sensitive)"),
         (
             "[top]\nrate = 0.5\n[[items]]\nrate = 0.1\n[[items]]\nrate = 9\n",
             "items[1].rate",
