@@ -258,3 +258,19 @@ def test_a_scenario_files_rotation_is_within_one_turn(tmp_path: Path):
         load_scenario(str(path))
     path.write_text(GOOD.replace("rotation_deg = 90", "rotation_deg = -360"), "utf-8")
     assert load_scenario(str(path)).rotation_deg == -360
+
+
+@pytest.mark.parametrize(
+    ("kind", "says"),
+    [
+        ("users/steady.toml", "this is a user file, not a scenario file"),
+        ("intents/steps.toml", "this is an intent file, not a scenario file"),
+        ("populations/paper.toml", "this is a population file, not a scenario file"),
+    ],
+)
+def test_another_kind_of_file_given_as_a_scenario_is_named_as_that_kind(kind: str, says: str):
+    # a user file given as --scenario said only "unknown table 'user'"
+    path = Path(__file__).parents[2] / "scenarios" / "data" / kind
+    with pytest.raises(ConfigFileError, match=says) as err:
+        load_scenario(path)
+    assert err.value.path == str(path)
