@@ -278,6 +278,18 @@ class PopulationFile(tomlfile.FileModel):
                 max(range(len(self.plan)), key=lambda i: self.plan[i].weight),
                 "weight",
             )
+        seen: dict[str, int] = {}
+        for i, t in enumerate(self.trait):
+            if t.name in seen:  # both were drawn and reported under one name
+                raise tomlfile.fail(
+                    f"{t.name!r} is the name of trait[{seen[t.name]}] too: give each trait a "
+                    "name of its own (the study's participant table and plots tell them apart "
+                    "by it)",
+                    "trait",
+                    i,
+                    "name",
+                )
+            seen[t.name] = i
         clash = self._delay_clash()
         if clash is not None:
             (p_at, p_high, p_from), (e_at, e_low, e_from) = clash

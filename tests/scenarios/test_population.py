@@ -409,3 +409,12 @@ def test_a_between_participant_is_never_a_preset_even_where_far_styles_are_rare(
         intent = pop.participant(0, index).spec.intent
         style = styles.normalise(np.array(intent.pair(0.0)))
         assert np.linalg.norm(presets - style, axis=1).min() >= hardest - 1e-3
+
+
+def test_two_traits_of_one_name_are_refused(tmp_path: Path) -> None:
+    # both were drawn and listed under one name in the participants' table
+    trait = '[[trait]]\nname = "x"\nshare = 0.5\np_noise = {{ value = {} }}\n'
+    f = tmp_path / "twins.toml"
+    f.write_text(MINIMAL + trait.format(0.1) + trait.format(0.9), encoding="utf-8")
+    with pytest.raises(ConfigFileError, match=r"trait\[1\]\.name': 'x' is the name of trait\[0\]"):
+        load_population(f)
