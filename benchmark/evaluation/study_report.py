@@ -300,7 +300,12 @@ def write_study(
         "",
         f"Made by `{command}` on {provenance.machine}; git {provenance.git_commit}.",
         "",
-        f"{design.replications} independent studies, each of {design.participants} "
+        (
+            f"{design.replications} independent studies, each"
+            if design.replications != 1
+            else "One study"
+        )
+        + f" of {design.participants} "
         f"participants drawn from the population `{md_text(pop.name)}` "
         f"({md_text(pop.source)}); every participant painted "
         f"{', '.join(design.scenarios)} under {', '.join(design.controllers)} (within "
