@@ -27,6 +27,8 @@ class Stream(IntEnum):
     ENV = 0
     USER = 1
     CONTROLLER = 2
+    #: The process's global generators, seeded at each episode's start (:func:`seed_globals`).
+    GLOBALS = 3
     #: ACORD's k resampling during training (of the training seed).
     BEHAVIOR_PARAMETERS = 0x4B
 
@@ -48,3 +50,20 @@ def generator(seed: int, stream: int) -> np.random.Generator:
 def substreams(seed: int, n: int) -> list[np.random.SeedSequence]:
     """``n`` independent child sequences of one part's own seed."""
     return np.random.SeedSequence(int(seed)).spawn(n)
+
+
+def seed_globals(seed: int) -> None:
+    """Seed the process's global generators from stream :attr:`Stream.GLOBALS` of the episode
+    seed ``seed``: Python's ``random``, numpy's legacy ``np.random`` and, where it is loaded,
+    torch's. A plug-in controller that draws from them (rather than from the generator its
+    ``reset`` seed makes) paints the same every time; the built-in parts draw from their own
+    streams only, so their results do not move."""
+    import random
+    import sys
+
+    value = stream_seed(seed, Stream.GLOBALS)
+    random.seed(value)
+    np.random.seed(value % 2**32)
+    torch = sys.modules.get("torch")  # never imported for this: a plug-in that uses it has
+    if torch is not None:
+        torch.manual_seed(value)

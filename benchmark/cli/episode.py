@@ -52,7 +52,6 @@ def run(args: argparse.Namespace) -> int:
     load_scenario(args.scenario)
     spec = load_user(args.user)
     claim_folder(args.out, force=args.force)
-    _note_replay(spec, args.controller, args.seed)
     env_kwargs = {"brush_kwargs": {"drag": False}} if args.no_drag else None
     try:
         record = run_episode(
@@ -69,10 +68,12 @@ def run(args: argparse.Namespace) -> int:
             "during the episode, so nothing was written (a bug in the plug-in; "
             "a sweep records it as a failed episode)"
         ) from None
+    # said once it ran: a recording its controller cannot replay is an error, and only that
+    _note_replay(spec, args.controller, args.seed)
     write_episode(record, args.out)
     shown = [m.name for m in METRICS] + list(EPISODE_EXTRAS)
     print(json.dumps(to_jsonable({k: record.scores[k] for k in shown}), indent=2))
-    print(f"wrote {args.out}/painting.png, style.png, scores.json, trace.csv")
+    print(f"wrote {args.out}/painting.png, style.png, scores.json, trace.csv, paint.npz")
     return 0
 
 

@@ -81,24 +81,6 @@ def exists(*rels: str) -> Check:
     return check
 
 
-def sessions_unchanged(rel: str, log: str) -> Check:
-    """Every file under ``rel`` but ``log`` has its bytes and mtime of before, none new."""
-
-    def check(done: Finished) -> tuple[bool, str]:
-        prefix = f"S/{rel}/"
-        keys = {
-            k
-            for k in done.before.keys() | done.after.keys()
-            if k.startswith(prefix) and not k.endswith("/" + log)
-        }
-        moved = sorted(k for k in keys if done.before.get(k) != done.after.get(k))
-        return not moved, (
-            f"changed or new: {moved[0][2:]}" if moved else f"{len(keys)} session entries untouched"
-        )
-
-    return check
-
-
 def unchanged(*rels: str) -> Check:
     def check(done: Finished) -> tuple[bool, str]:
         moved = [r for r in rels if not done.unchanged(r)]

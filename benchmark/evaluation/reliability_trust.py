@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.evaluation.reliability import Probe, Sandbox
-from acord_bench.evaluation.reliability_checks import exists, file_holds, sessions_unchanged
+from acord_bench.evaluation.reliability_checks import exists, file_holds
 from acord_bench.evaluation.reliability_kit import (
     HUMAN,
     POLICIES,
@@ -445,15 +445,14 @@ def human_probes() -> list[Probe]:
             mine=p1,
             writes=(),
         ),
-        ok(
+        err(
             s,
             "a finished study resumed",
             (*study_cmd, "--resume"),
-            "exit 0; nothing run again: every session file as it was (the participant's "
-            "record notes the resume)",
-            sessions_unchanged("study/P1", log="participant.json"),
+            "is finished",  # nothing run again, nothing written: said, not a silent exit 0
             setup=study(),
-            writes=("study/P1/participant.json",),
+            mine=p1,
+            writes=(),
         ),
         err(
             s,

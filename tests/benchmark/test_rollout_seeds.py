@@ -46,3 +46,46 @@ def test_a_subclass_derives_its_own_kind() -> None:
 
     made = Mine.derive(4)
     assert type(made) is Mine and (made.env, made.user, made.controller) == _fresh(4)
+
+
+def test_a_plug_in_drawing_from_the_global_generators_paints_the_same_every_time(
+    tmp_path, monkeypatch
+) -> None:
+    """A controller that draws from ``np.random`` / ``random`` (not its seeded generator)
+    gave other scores at every run: run_episode seeds the globals from the episode's seed. A
+    controller that changes the working folder has it changed back when its episode ends
+    (the command then wrote its --out under the folder the plug-in chose)."""
+    import os
+    import random
+
+    from acord_bench.controllers.tracer import TracerController
+    from acord_bench.rollout import run_episode
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(tmp_path)
+
+    class Jittery(TracerController):
+        name = "jittery"
+
+        def reset(self, task: Any, seed: int, choice: int | None = None) -> None:
+            super().reset(task, seed, choice)
+            os.chdir(elsewhere)
+
+        def act(self, obs: np.ndarray, user_input: Any) -> np.ndarray:
+            action = super().act(obs, user_input)
+            action[2] += 0.5 * np.random.uniform(-1, 1) + 0.1 * random.uniform(-1, 1)
+            return action
+
+    calls = iter(range(100))
+
+    def scores(seed: int) -> dict[str, Any]:
+        before = next(calls)  # whatever the globals held before, other at every call
+        np.random.seed(before)
+        random.seed(before)
+        got = run_episode(Jittery(), "house", "steady", seed).scores
+        assert os.getcwd() == str(tmp_path)
+        return {k: v for k, v in got.items() if k != "wall_time_s"}
+
+    assert scores(0) == scores(0)
+    assert scores(1) != scores(0)
