@@ -19,6 +19,7 @@ _METADATA_SCRIPT = """
 import json, sys
 from acord_bench.controllers.registry import controller_class
 from acord_bench.errors import AcordBenchError, CheckpointError
+from acord_bench.sweep.plugins import source_digest
 spec = sys.argv[1]
 try:
     cls = controller_class(spec)
@@ -26,14 +27,62 @@ try:
         fingerprint = str(cls.fingerprint())
     except CheckpointError as exc:
         fingerprint = f"unreadable: {exc}"
+    code = source_digest(cls)
     out = {"version": str(getattr(cls, "version", "1")),
-           "identity": f"{cls.__module__}:{cls.__qualname__}", "fingerprint": fingerprint}
+           "identity": f"{cls.__module__}:{cls.__qualname__}",
+           "fingerprint": f"{fingerprint}|code:{code}" if code else fingerprint}
 except AcordBenchError as exc:
     out = {"error": " ".join(str(exc).split()), "kind": type(exc).__name__}
 except BaseException as exc:
     out = {"error": f"controller {spec!r}: {type(exc).__name__}: {exc}", "kind": "PluginError"}
 sys.stdout.write("\\n@@acord-bench@@" + json.dumps(out) + "\\n")
 """
+
+
+#: The most source files, and bytes, :func:`source_digest` reads of one plug-in's package.
+SOURCE_FILES_READ, SOURCE_BYTES_READ = 2000, 50_000_000
+
+
+def source_digest(cls: type) -> str:
+    """sha256 (16 hex) of a plug-in class's source: every ``.py`` file of its top-level
+    package (a module of its own: that file), so that an edited plug-in's episodes run again
+    (its key held only its version and fingerprint, and old results came back for new code).
+    Empty where the source cannot be read (a compiled or built-in module) or is past
+    :data:`SOURCE_FILES_READ` files or :data:`SOURCE_BYTES_READ` bytes."""
+    import hashlib
+    import inspect
+    import sys
+    from pathlib import Path
+
+    try:
+        where = inspect.getsourcefile(cls)
+    except TypeError:
+        return ""
+    if where is None:
+        return ""
+    path = Path(where).resolve()
+    top = sys.modules.get(cls.__module__.split(".")[0])
+    root = getattr(top, "__path__", None)  # a package: all of it, its helpers included
+    files = [path]
+    if root and cls.__module__.count("."):
+        base = Path(next(iter(root))).resolve()
+        files = sorted(base.rglob("*.py"))[: SOURCE_FILES_READ + 1]
+        if len(files) > SOURCE_FILES_READ:
+            return ""
+        base_name = base
+    else:
+        base_name = path.parent
+    digest, total = hashlib.sha256(), 0
+    for f in files:
+        try:
+            data = f.read_bytes()
+        except OSError:
+            return ""
+        total += len(data)
+        if total > SOURCE_BYTES_READ:
+            return ""
+        digest.update(str(f.relative_to(base_name)).encode() + b"\0" + data + b"\0")
+    return digest.hexdigest()[:16]
 
 
 def plugin_metadata(spec: str, timeout: float | None = None) -> dict[str, str]:

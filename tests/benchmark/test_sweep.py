@@ -277,6 +277,33 @@ def test_a_user_whose_every_change_comes_after_every_episode_is_refused(tmp_path
     assert len(plan(["tracer"], ["heart", "house"], [str(user)], [0])) == 2
 
 
+def test_an_edited_plug_in_runs_its_episodes_again(tmp_path: Path, plugin: str):
+    """A plug-in's key held its version and fingerprint, not its code: an edited act() got
+    its old scores back from the store. Its source is in the key now (its package's files:
+    a helper module it imports too); the built-ins' keys hold no source."""
+    helper = tmp_path / "sweep_helpers"
+    helper.mkdir()
+    (helper / "__init__.py").write_text("", encoding="utf-8")
+    (helper / "gain.py").write_text("GAIN = 1.0\n", encoding="utf-8")
+    (helper / "ctrl.py").write_text(
+        "from acord_bench.controllers.tracer import TracerController\n"
+        "class Mine(TracerController):\n    name = 'mine'\n",
+        encoding="utf-8",
+    )
+
+    def key(spec: str) -> str:
+        return next(iter(plan([spec], ["house"], ["steady"], [0]))).key
+
+    first = {s: key(s) for s in (f"{plugin}:Skippy", "sweep_helpers.ctrl:Mine", "tracer")}
+    assert key(f"{plugin}:Skippy") == first[f"{plugin}:Skippy"]  # the same code, the same key
+    module = tmp_path / f"{plugin}.py"
+    module.write_text(module.read_text(encoding="utf-8") + "\n# edited\n", encoding="utf-8")
+    (helper / "gain.py").write_text("GAIN = 2.0\n", encoding="utf-8")
+    assert key(f"{plugin}:Skippy") != first[f"{plugin}:Skippy"]
+    assert key("sweep_helpers.ctrl:Mine") != first["sweep_helpers.ctrl:Mine"]
+    assert key("tracer") == first["tracer"]
+
+
 def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: str):
     controllers = ["tracer", f"{plugin}:Raises", f"{plugin}:Nan", f"{plugin}:Crashes"]
     jobs = plan(controllers, ["heart"], ["steady"], [0])
