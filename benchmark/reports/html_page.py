@@ -94,7 +94,7 @@ def _board(table: SummaryTable, scenario: str, rows: Sequence[EpisodeRow]) -> _B
         ref = c in order.references
         notes = []
         if entry.errors:
-            notes.append(f"{entry.errors} errors")
+            notes.append(f"{entry.errors} could not run")
         if entry.task_failures:
             notes.append(f"{entry.task_failures} failed")
         episodes = f"{entry.episodes}" + (f" ({', '.join(notes)})" if notes else "")

@@ -100,8 +100,13 @@ def summarise(rows: Sequence[EpisodeRow]) -> SummaryTable:
             )
         table[group] = GroupSummary(
             episodes=len(members),
-            errors=sum(r.status != "ok" for r in members),
-            task_failures=sum(r.status == "ok" and not r.scores.get("success") for r in members),
+            # could not run (the harness's: no result); failed the task, the controller's
+            # own end of its episode ('failed': a crash, a timeout) among them
+            errors=sum(r.status == "error" for r in members),
+            task_failures=sum(
+                r.status == "failed" or (r.status == "ok" and not r.scores.get("success"))
+                for r in members
+            ),
             cells=cells,
         )
     return table
@@ -216,7 +221,7 @@ def _markdown_table(table: SummaryTable, scenario: str, rows: Sequence[EpisodeRo
     lines = [_row_text(header), "|" + "---|" * len(header)]
     for c in order.order:
         entry = table[(c, scenario)]
-        extra = f" ({entry.errors} errors)" if entry.errors else ""
+        extra = f" ({entry.errors} could not run)" if entry.errors else ""
         name = md_text(c) if c not in order.references else f"*{md_text(c)}*"
         cells = [entry.cells[m.name].fmt() for m in shown]
         lines.append(_row_text([name, f"{entry.episodes}{extra}", order.layer_text(c), *cells]))

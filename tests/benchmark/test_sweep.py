@@ -212,7 +212,9 @@ def test_a_harness_error_is_no_result_but_a_controllers_failure_is(capsys):
     ok = _row(0, "ok", 1.0)
     errored = _table([ok, _row(1, "error", None)])[("tracer", "all")]
     assert errored["success"] == 1.0 and errored["errors"] == 1
-    assert _table([ok, _row(1, "failed", None)])[("tracer", "all")]["success"] == 0.5
+    failed = _table([ok, _row(1, "failed", None)])[("tracer", "all")]
+    assert failed["success"] == 0.5  # a result: counted as a task failure, not an error
+    assert (failed["errors"], failed["task_failures"]) == (0, 1)
     assert could_not_run([ok, _row(1, "failed", None)]) == 0
     assert could_not_run([ok, _row(1, "error", None), _row(2, "error", None)]) == 1
     assert "2 episodes could not run" in capsys.readouterr().err
