@@ -17,9 +17,31 @@ from acord_bench.sweep.engine import DEFAULT_EPISODE_TIMEOUT_S, Job, plan, run_s
 
 
 def default_controllers() -> list[str]:
-    from acord_bench.controllers.registry import available
+    """Every registered controller that can be used: an installed plug-in's entry point that
+    cannot (its module does not import, its class fails to load) is left out, said on
+    stderr, rather than stopping the default leaderboard of every other controller (named
+    with --controllers, it is an error)."""
+    import sys
 
-    return list(available())
+    from acord_bench.controllers.registry import BUILTIN, available
+    from acord_bench.errors import AcordBenchError
+    from acord_bench.sweep.plugins import plugin_metadata
+
+    usable = []
+    for name in available():
+        if name not in BUILTIN:
+            try:
+                plugin_metadata(name)
+            except AcordBenchError as exc:
+                print(
+                    f"acord-bench: note: controller {name!r} (an installed entry point) is "
+                    f"left out of the default controllers: {exc}; fix or uninstall its "
+                    "package, or name the controllers with --controllers",
+                    file=sys.stderr,
+                )
+                continue
+        usable.append(name)
+    return usable
 
 
 def default_users() -> list[str]:

@@ -306,6 +306,24 @@ def test_an_edited_plug_in_runs_its_episodes_again(tmp_path: Path, plugin: str):
     assert key("tracer") == first["tracer"]
 
 
+def test_a_broken_installed_plug_in_is_left_out_of_the_default_controllers(
+    monkeypatch, capsys, plugin: str
+):
+    # one package's broken entry point stopped the default leaderboard of every controller
+    import acord_bench.controllers.registry as registry
+    from acord_bench.sweep.leaderboard_run import default_controllers
+
+    monkeypatch.setattr(
+        registry,
+        "_entry_points",
+        lambda: {"broken": "no_such_module:Thing", "skippy": f"{plugin}:Skippy"},
+    )
+    got = default_controllers()
+    assert "broken" not in got and set(registry.BUILTIN) <= set(got)
+    note = capsys.readouterr().err
+    assert "controller 'broken'" in note and "left out of the default controllers" in note
+
+
 def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: str):
     controllers = ["tracer", f"{plugin}:Raises", f"{plugin}:Nan", f"{plugin}:Crashes"]
     jobs = plan(controllers, ["heart"], ["steady"], [0])
