@@ -14,7 +14,6 @@ the reason (``controller_error: ...``); the painting so far is still scored.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -34,7 +33,7 @@ from acord_bench.rollout_trace import given_input as _given
 from acord_bench.rollout_trace import painting_values as _painting_values
 from acord_bench.scenarios.inputs import InputKind
 from acord_bench.scenarios.perception import Seen
-from acord_bench.seeding import Stream, seed_globals, stream_seed
+from acord_bench.seeding import Stream, episode_process, stream_seed
 
 #: Prefix of the failure of an episode whose controller misbehaved.
 _F64 = np.dtype(np.float64)
@@ -430,96 +429,63 @@ def run_episode(
     :func:`painting_fields`' entries, which scoring reads). ``trace``: ``full`` or
     ``scored``, as for :func:`rollout` (the same scores either way).
 
-    The process's global generators are seeded from ``seed`` first
-    (:func:`~acord_bench.seeding.seed_globals`), and a working folder the controller changed
-    is changed back when the episode ends.
+    The process's global generators are seeded from ``seed`` first, and a working folder
+    the controller changed is changed back when the episode ends
+    (:func:`~acord_bench.seeding.episode_process`).
     """
     if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
         raise ValueError(f"run_episode: seed must be a whole number, 0 or more, got {seed!r}")
-    started = time.perf_counter()
-    seed_globals(seed)  # before the controller is made: its constructor may draw
-    folder = _working_folder()
-    try:
-        return _run_episode(
-            controller, scenario, user, seed, protocol, env_kwargs, controller_kwargs,
-            world, timings, fields, trace, started,
-        )  # fmt: skip
-    finally:
-        # a plug-in that changed the working folder (os.chdir in its reset) must not move
-        # where the command then writes its --out, nor the next episode's relative paths
-        if folder is not None and _working_folder() != folder:
-            os.chdir(folder)
-
-
-def _working_folder() -> str | None:
-    try:
-        return os.getcwd()
-    except OSError:  # a folder removed under the process: nothing to go back to
-        return None
-
-
-def _run_episode(
-    controller: Any,
-    scenario: Any,
-    user: Any,
-    seed: int,
-    protocol: Any,
-    env_kwargs: dict[str, Any] | None,
-    controller_kwargs: dict[str, Any] | None,
-    world: Any,
-    timings: dict[str, float] | None,
-    fields: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None,
-    trace: str,
-    started: float,
-) -> EpisodeRecord:
     from acord_bench.controllers.registry import make_controller
     from acord_bench.protocol import Protocol, load_protocol
     from acord_bench.scenarios.env import PaintingEnv
     from acord_bench.scenarios.styles import load_styles
     from acord_bench.scenarios.users import load_user, make_user
 
-    styles = load_styles()
-    if isinstance(controller, Controller):
-        ctrl = controller
-        controller_name = ctrl.name or type(controller).__name__
-    else:
-        ctrl = make_controller(str(controller), **(controller_kwargs or {}))
-        controller_name = str(controller)
-    user_spec = user if not isinstance(user, (str, Path)) else load_user(str(user))
-    user_name = getattr(user_spec, "name", str(user))
-    sim_user = make_user(user_spec, styles)
-    proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
-    check = getattr(sim_user, "check_episode", None)
-    if check is not None:  # a recording replays only on its own scenario and protocol
-        check(scenario, proto, load_protocol)
-    env = PaintingEnv(scenario, world=world, **{**proto.env_kwargs(), **(env_kwargs or {})})
-    if timings is not None:
-        _lap(timings, "setup", started)
-    try:
-        record = rollout(
-            env,
-            ctrl,
-            sim_user,
-            seeds=EpisodeSeeds.derive(seed),
-            timings=timings,
-            fields=fields,
-            trace=trace,
-            copy_rasters=False,  # the env is this call's own, closed below
-        )
-        record.controller, record.user, record.seed = controller_name, user_name, seed
-        scoring = time.perf_counter()
-        record.scores = score(record, env, styles)
+    started = time.perf_counter()
+    # the global generators seeded, a working folder the controller changed changed back
+    with episode_process(seed):
+        styles = load_styles()
+        if isinstance(controller, Controller):
+            ctrl = controller
+            controller_name = ctrl.name or type(controller).__name__
+        else:
+            ctrl = make_controller(str(controller), **(controller_kwargs or {}))
+            controller_name = str(controller)
+        user_spec = user if not isinstance(user, (str, Path)) else load_user(str(user))
+        user_name = getattr(user_spec, "name", str(user))
+        sim_user = make_user(user_spec, styles)
+        proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
+        check = getattr(sim_user, "check_episode", None)
+        if check is not None:  # a recording replays only on its own scenario and protocol
+            check(scenario, proto, load_protocol)
+        env = PaintingEnv(scenario, world=world, **{**proto.env_kwargs(), **(env_kwargs or {})})
         if timings is not None:
-            _lap(timings, "scoring", scoring)
-        record.config = {
-            "controller_version": getattr(ctrl, "version", "1"),
-            "controller_kwargs": controller_kwargs or {},
-            "env_kwargs": env_kwargs or {},
-            "protocol": proto.name,
-            "protocol_definition": proto.as_dict(),
-            **record.config,
-            "user_spec": user_name,
-        }
-        return record
-    finally:
-        env.close()
+            _lap(timings, "setup", started)
+        try:
+            record = rollout(
+                env,
+                ctrl,
+                sim_user,
+                seeds=EpisodeSeeds.derive(seed),
+                timings=timings,
+                fields=fields,
+                trace=trace,
+                copy_rasters=False,  # the env is this call's own, closed below
+            )
+            record.controller, record.user, record.seed = controller_name, user_name, seed
+            scoring = time.perf_counter()
+            record.scores = score(record, env, styles)
+            if timings is not None:
+                _lap(timings, "scoring", scoring)
+            record.config = {
+                "controller_version": getattr(ctrl, "version", "1"),
+                "controller_kwargs": controller_kwargs or {},
+                "env_kwargs": env_kwargs or {},
+                "protocol": proto.name,
+                "protocol_definition": proto.as_dict(),
+                **record.config,
+                "user_spec": user_name,
+            }
+            return record
+        finally:
+            env.close()

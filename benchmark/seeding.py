@@ -16,6 +16,8 @@ numbers never shifts another's:
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from enum import IntEnum
 
 import numpy as np
@@ -67,3 +69,24 @@ def seed_globals(seed: int) -> None:
     torch = sys.modules.get("torch")  # never imported for this: a plug-in that uses it has
     if torch is not None:
         torch.manual_seed(value)
+
+
+@contextlib.contextmanager
+def episode_process(seed: int) -> Iterator[None]:
+    """What an episode's process is put in for it: its global generators seeded
+    (:func:`seed_globals`, before the controller is made: its constructor may draw), and a
+    working folder the controller changed (``os.chdir`` in a plug-in's reset) changed back
+    when the episode ends, so that it never moves where the command then writes its
+    ``--out``, nor the next episode's relative paths."""
+    import os
+
+    seed_globals(seed)
+    try:
+        folder: str | None = os.getcwd()
+    except OSError:  # a folder removed under the process: nothing to go back to
+        folder = None
+    try:
+        yield
+    finally:
+        if folder is not None and os.path.isdir(folder):
+            os.chdir(folder)

@@ -25,14 +25,9 @@ import numpy as np
 from gymnasium import spaces
 
 from acord_bench.errors import ConfigFileError
+from acord_bench.scenarios import env_args as defaults
 from acord_bench.scenarios.arm_dynamics import ArmDynamics
-from acord_bench.scenarios.env_args import (
-    CONTROL_DT,
-    SETTLE_S,
-    START_JITTER,
-    action_floats,
-    check_env_args,
-)
+from acord_bench.scenarios.env_args import action_floats, check_env_args
 from acord_bench.scenarios.env_layout import put_away_template, scenario_layout, show_template
 from acord_bench.scenarios.env_output import observation, step_info
 from acord_bench.scenarios.env_reference import reference_path, reference_rates
@@ -113,14 +108,14 @@ class PaintingEnv(gym.Env):
         *,
         render_mode: str | None = None,
         paint: bool = True,
-        control_dt: float = CONTROL_DT,
+        control_dt: float = defaults.CONTROL_DT,
         action_scale: ActionScale = DEFAULT_ACTION_SCALE,
         lookahead: int = 2,
         start_height: float = 0.004,
-        start_jitter: float = START_JITTER,
+        start_jitter: float = defaults.START_JITTER,
         max_steps: int | None = None,
         reference_speed: float | None = None,
-        settle_s: float = SETTLE_S,
+        settle_s: float = defaults.SETTLE_S,
         brush_kwargs: dict[str, Any] | None = None,
         world_kwargs: dict[str, Any] | None = None,
         world: PaintingWorld | None = None,
@@ -349,8 +344,7 @@ class PaintingEnv(gym.Env):
             self._reference_rates = reference_rates(
                 self.reference, self.control_dt, self._scale_list[0], self._scale_list[1]
             )
-            # A scenario whose own step limit cannot hold the path is an error in the file;
-            # an explicit max_steps shorter than the path just truncates (short tests).
+            # The file's own step limit must hold the path; an explicit one truncates it.
             if self._max_steps_arg is None and len(self.reference) > self.max_steps:
                 raise ConfigFileError(
                     self.scenario.source,

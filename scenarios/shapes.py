@@ -360,8 +360,7 @@ class ScenarioFile(tomlfile.FileModel):
     #: for, it is named with what to give instead, not only as an unknown table).
     OTHER_FILES: ClassVar[dict[str, str]] = {
         "user": "a user file, not a scenario file: give it as the user (--users, --user)",
-        "population": "a population file, not a scenario file: give it to simulate-study "
-        "--population",
+        "population": "a population file, not a scenario file: give it as --population",
         "intent": "an intent file, not a scenario file: name it in a user file's intent",
         "protocol": "a protocol file, not a scenario file: give it as the protocol (--protocol)",
     }

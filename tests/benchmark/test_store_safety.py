@@ -96,7 +96,9 @@ def test_a_plugin_cannot_change_another_controllers_scores(
     tracer = {k: _results(r.scores) for k, r in rows.items() if r.controller == "tracer"}
     assert tracer == expected  # neither patched in a shared worker nor rewritten in the store
     vandal = [r for r in rows.values() if r.controller != "tracer"]
-    assert len(vandal) == 2 and all(r.scores["consistency"] == 9.0 for r in vandal)
+    # its own patched numbers (a consistency of 9) are no result: its failure, kept
+    assert len(vandal) == 2 and all(r.status == "failed" for r in vandal)
+    assert all("its scores are not the scoring's" in (r.failure or "") for r in vandal)
     time.sleep(0.5)
     children = [int(x) for x in pids.read_text(encoding="utf-8").split()]
     assert children and not any(_alive(pid) for pid in children)  # stopped with its worker
