@@ -269,19 +269,16 @@ def plan(
         resolved.append((p, proto.as_dict()))
         # a shape that does not fit on this protocol's paper fails here, with its file and
         # field, not as an error row for every episode of it
-        world = {**proto.env_kwargs(), **(env_kwargs or {})}.get("world_kwargs") or {}
         made_env = {**proto.env_kwargs(), **(env_kwargs or {})}
+        world = made_env.get("world_kwargs") or {}
+        centre = world.get("paper_center", DEFAULT_PAPER_CENTER)
         for sc in loaded:
-            check_on_paper(
-                sc,
-                world.get("paper_center", DEFAULT_PAPER_CENTER),
-                world.get("paper_size", DEFAULT_PAPER_SIZE),
-            )
+            check_on_paper(sc, centre, world.get("paper_size", DEFAULT_PAPER_SIZE))
             # nor does a step limit that no seed's path fits in (a few steps short: the
             # episodes say so, each from its own start)
-            check_step_limit(sc, p, made_env, world.get("paper_center", DEFAULT_PAPER_CENTER))
-            lasts = longest_episode_s(sc, made_env, world.get("paper_center", DEFAULT_PAPER_CENTER))
-            longest = max(longest, (lasts, sc.name, p))
+            steps = path_steps(sc, made_env, centre)
+            check_step_limit(sc, p, made_env, steps)
+            longest = max(longest, (longest_episode_s(sc, made_env, steps), sc.name, p))
     # nor does a user whose every change of style comes after every episode has ended
     for spec in user_specs:
         check_change_times(spec, *longest)
@@ -302,22 +299,37 @@ def plan(
     return jobs
 
 
-def longest_episode_s(scenario: Any, env_kwargs: Mapping[str, Any], paper_center: Any) -> float:
-    """The most seconds an episode of ``scenario`` can last in an env of ``env_kwargs``: its
-    step limit, or, under a painting policy, the path's steps from its farthest start."""
+def path_steps(
+    scenario: Any, env_kwargs: Mapping[str, Any], paper_center: Any
+) -> tuple[int, int] | None:
+    """The fewest and the most steps the painting policy's path of ``scenario`` takes in an
+    env of ``env_kwargs`` over every start it draws
+    (:func:`~acord_bench.scenarios.env_reference.reference_steps_bounds`); None where no
+    policy moves the brush (the open protocols)."""
     from acord_bench.scenarios import env_args
     from acord_bench.scenarios.env_reference import reference_steps_bounds
 
-    dt = float(env_kwargs.get("control_dt", env_args.CONTROL_DT))
-    limit = env_kwargs.get("max_steps") or scenario.max_steps
     speed = env_kwargs.get("reference_speed")
     if speed is None:
-        return int(limit) * dt
+        return None
+    dt = float(env_kwargs.get("control_dt", env_args.CONTROL_DT))
     settle = int(round(float(env_kwargs.get("settle_s", env_args.SETTLE_S)) / dt))
     jitter = float(env_kwargs.get("start_jitter", env_args.START_JITTER))
     waypoints = scenario.waypoints_xy(tuple(paper_center))
-    _, most = reference_steps_bounds(waypoints, float(speed), dt, settle, jitter)
-    return min(int(limit), most) * dt
+    return reference_steps_bounds(waypoints, float(speed), dt, settle, jitter)
+
+
+def longest_episode_s(
+    scenario: Any, env_kwargs: Mapping[str, Any], steps: tuple[int, int] | None
+) -> float:
+    """The most seconds an episode of ``scenario`` can last in an env of ``env_kwargs``: its
+    step limit, or, under a painting policy, the path's ``steps`` (:func:`path_steps`) from
+    its farthest start."""
+    from acord_bench.scenarios import env_args
+
+    dt = float(env_kwargs.get("control_dt", env_args.CONTROL_DT))
+    limit = int(env_kwargs.get("max_steps") or scenario.max_steps)
+    return (limit if steps is None else min(limit, steps[1])) * dt
 
 
 def check_change_times(spec: Any, longest_s: float, scenario: str, protocol: str) -> None:
@@ -346,31 +358,25 @@ def check_change_times(spec: Any, longest_s: float, scenario: str, protocol: str
 
 
 def check_step_limit(
-    scenario: Any, protocol: str, env_kwargs: Mapping[str, Any], paper_center: Any
+    scenario: Any, protocol: str, env_kwargs: Mapping[str, Any], steps: tuple[int, int] | None
 ) -> None:
     """Refuse ``scenario`` where its file's ``task.max_steps`` cannot hold the path that
-    ``protocol``'s painting policy takes from any start (the error names the file and the
-    field), before the sweep runs: each of its episodes would be an error row."""
+    ``protocol``'s painting policy takes from any start (``steps``: :func:`path_steps`; the
+    error names the file and the field), before the sweep runs: each of its episodes would
+    be an error row."""
     from acord_bench.errors import ConfigFileError
-    from acord_bench.scenarios import env_args
-    from acord_bench.scenarios.env_reference import reference_steps_bounds
 
-    speed = env_kwargs.get("reference_speed")
-    if speed is None or env_kwargs.get("max_steps") is not None:
+    if steps is None or env_kwargs.get("max_steps") is not None:
         return  # no policy's path (the open protocol), or a step limit of the sweep's own
-    dt = float(env_kwargs.get("control_dt", env_args.CONTROL_DT))
-    settle = int(round(float(env_kwargs.get("settle_s", env_args.SETTLE_S)) / dt))
-    jitter = float(env_kwargs.get("start_jitter", env_args.START_JITTER))
-    waypoints = scenario.waypoints_xy(tuple(paper_center))
-    needed, enough = reference_steps_bounds(waypoints, float(speed), dt, settle, jitter)
+    needed, enough = steps
     if needed > scenario.max_steps:
         raise ConfigFileError(
             scenario.source,
             "task.max_steps",
             f"{scenario.max_steps} steps cannot hold scenario {scenario.name!r} under protocol "
             f"{protocol!r}: its reference path takes at least {needed} steps at "
-            f"{float(speed) * 1000:g} mm/s from any start; raise task.max_steps to at least "
-            f"{enough} (that holds it from every start)",
+            f"{float(env_kwargs['reference_speed']) * 1000:g} mm/s from any start; raise "
+            f"task.max_steps to at least {enough} (that holds it from every start)",
         )
 
 
