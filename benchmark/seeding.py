@@ -68,7 +68,19 @@ def seed_globals(seed: int) -> None:
     np.random.seed(value % 2**32)
     torch = sys.modules.get("torch")  # never imported for this: a plug-in that uses it has
     if torch is not None:
-        torch.manual_seed(value)
+        _seed_torch(torch, value)
+
+
+def _seed_torch(torch: object, value: int) -> None:
+    """``torch.manual_seed(value)``, without its cost where no accelerator is there: with
+    none, it seeds the CPU generator and queues each device's seeding with a captured stack
+    (about 0.2 ms, each episode); the CPU generator seeded alone draws the same numbers."""
+    accelerator = getattr(torch, "accelerator", None)  # torch >= 2.6
+    is_available = getattr(accelerator, "is_available", None)
+    if is_available is None or is_available():
+        torch.manual_seed(value)  # pyright: ignore[reportAttributeAccessIssue]
+    else:
+        torch.default_generator.manual_seed(value)  # pyright: ignore[reportAttributeAccessIssue]
 
 
 @contextlib.contextmanager

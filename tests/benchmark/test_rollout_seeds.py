@@ -89,3 +89,21 @@ def test_a_plug_in_drawing_from_the_global_generators_paints_the_same_every_time
 
     assert scores(0) == scores(0)
     assert scores(1) != scores(0)
+
+
+def test_torch_is_seeded_as_torch_manual_seed_seeds_it() -> None:
+    """An episode seeds a loaded torch's generator (without torch.manual_seed's queued
+    device seeding where there is no accelerator): a plug-in drawing from it draws what it
+    would after ``torch.manual_seed`` of the same value, at every episode of that seed."""
+    import torch
+
+    from acord_bench.seeding import seed_globals
+
+    value = stream_seed(7, Stream.GLOBALS)
+    torch.manual_seed(value)
+    expected = torch.rand(5)
+    torch.manual_seed(123)
+    seed_globals(7)
+    assert torch.equal(torch.rand(5), expected)
+    seed_globals(8)
+    assert not torch.equal(torch.rand(5), expected)
