@@ -30,6 +30,26 @@ def _entry_points() -> dict[str, str]:
     return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
+def shadowed() -> dict[str, str]:
+    """Installed entry points named as a built-in controller, name -> their ``module:Class``:
+    the built-in wins (a sweep's name means one thing everywhere), so each runs only by its
+    ``module:Class``. An entry point to the built-in's own class shadows nothing."""
+    return {
+        name: target
+        for name, target in _entry_points().items()
+        if name in BUILTIN and target != BUILTIN[name]
+    }
+
+
+def shadowed_note(name: str, target: str) -> str:
+    """What to tell a user whose plug-in's entry point ``name`` a built-in shadows."""
+    return (
+        f"the installed entry point {name!r} ({target}) is not the built-in {name!r} "
+        f"({BUILTIN[name]}), which the name runs; run the plug-in as {target!r}, or rename "
+        "its entry point"
+    )
+
+
 def available() -> dict[str, str]:
     """Controller name -> ``module:Class`` for every built-in and installed plug-in."""
     found = dict(BUILTIN)

@@ -13,7 +13,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from acord_bench.controllers.registry import available
+    from acord_bench.controllers.registry import available, shadowed
     from acord_bench.protocol import builtin_protocols, load_protocol
     from acord_bench.scenarios.shapes import builtin_scenarios, load_scenario
     from acord_bench.scenarios.styles import load_styles
@@ -22,6 +22,8 @@ def run(args: argparse.Namespace) -> int:
     print("controllers:")
     for name, target in available().items():
         print(f"  {name:18s} {target}")
+    for name, target in shadowed().items():  # a plug-in's name that a built-in's runs
+        print(f"  {'':18s} (entry point {name!r}: {target}, shadowed; run it as {target!r})")
     print("protocols:")
     for name in builtin_protocols():
         proto = load_protocol(name)

@@ -23,10 +23,12 @@ def default_controllers() -> list[str]:
     with --controllers, it is an error)."""
     import sys
 
-    from acord_bench.controllers.registry import BUILTIN, available
+    from acord_bench.controllers.registry import BUILTIN, available, shadowed, shadowed_note
     from acord_bench.errors import AcordBenchError
     from acord_bench.sweep.plugins import plugin_metadata
 
+    for name, target in shadowed().items():
+        print(f"acord-bench: note: {shadowed_note(name, target)}", file=sys.stderr)
     usable = []
     for name in available():
         if name not in BUILTIN:

@@ -324,6 +324,27 @@ def test_a_broken_installed_plug_in_is_left_out_of_the_default_controllers(
     assert "controller 'broken'" in note and "left out of the default controllers" in note
 
 
+def test_a_plug_in_named_as_a_built_in_is_said_to_be_shadowed(monkeypatch, capsys, plugin: str):
+    # an entry point named 'acord' ran the built-in ACORD without a word: the plug-in's
+    # author read the built-in's scores as their own
+    import acord_bench.controllers.registry as registry
+    from acord_bench.cli import main
+    from acord_bench.sweep.leaderboard_run import default_controllers
+
+    monkeypatch.setattr(
+        registry,
+        "_entry_points",
+        lambda: {"acord": f"{plugin}:Skippy", "tracer": registry.BUILTIN["tracer"]},
+    )
+    assert registry.shadowed() == {"acord": f"{plugin}:Skippy"}  # its own class: no shadow
+    assert registry.controller_class("acord").__name__ == "AcordController"
+    assert default_controllers().count("acord") == 1
+    note = capsys.readouterr().err
+    assert f"run the plug-in as '{plugin}:Skippy'" in note and "'acord'" in note
+    assert main(["list"]) == 0
+    assert f"run it as '{plugin}:Skippy'" in capsys.readouterr().out
+
+
 def test_bad_plugins_are_recorded_and_good_results_kept(tmp_path: Path, plugin: str):
     controllers = ["tracer", f"{plugin}:Raises", f"{plugin}:Nan", f"{plugin}:Crashes"]
     jobs = plan(controllers, ["heart"], ["steady"], [0])
