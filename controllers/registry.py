@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+from collections.abc import Iterable
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,17 @@ def shadowed_note(name: str, target: str) -> str:
         f"({BUILTIN[name]}), which the name runs; run the plug-in as {target!r}, or rename "
         "its entry point"
     )
+
+
+def note_shadowed(names: Iterable[str]) -> None:
+    """Say on stderr which of ``names`` an installed plug-in's entry point of the same name
+    does not run (the built-in does: :func:`shadowed`)."""
+    import sys
+
+    wanted = set(names)
+    for name, target in shadowed().items():
+        if name in wanted:
+            print(f"acord-bench: note: {shadowed_note(name, target)}", file=sys.stderr)
 
 
 def available() -> dict[str, str]:

@@ -37,6 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from acord_bench.controllers.registry import note_shadowed
     from acord_bench.errors import PluginError
     from acord_bench.jsonable import to_jsonable
     from acord_bench.metrics import EPISODE_EXTRAS, METRICS
@@ -47,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from acord_bench.scenarios.shapes import load_scenario
     from acord_bench.scenarios.users import load_user
 
+    note_shadowed([args.controller])
     # Names and files first, then the folder, then the episode: a bad input leaves nothing.
     load_protocol(args.protocol)
     load_scenario(args.scenario)

@@ -23,12 +23,11 @@ def default_controllers() -> list[str]:
     with --controllers, it is an error)."""
     import sys
 
-    from acord_bench.controllers.registry import BUILTIN, available, shadowed, shadowed_note
+    from acord_bench.controllers.registry import BUILTIN, available, note_shadowed
     from acord_bench.errors import AcordBenchError
     from acord_bench.sweep.plugins import plugin_metadata
 
-    for name, target in shadowed().items():
-        print(f"acord-bench: note: {shadowed_note(name, target)}", file=sys.stderr)
+    note_shadowed(BUILTIN)
     usable = []
     for name in available():
         if name not in BUILTIN:
@@ -71,6 +70,10 @@ def run_leaderboard(
     episode_timeout: float | None = DEFAULT_EPISODE_TIMEOUT_S,
     force: bool = False,
 ) -> dict[str, Any]:
+    if controllers:
+        from acord_bench.controllers.registry import note_shadowed
+
+        note_shadowed(controllers)
     controllers = list(controllers or default_controllers())
     users = list(users or default_users())
     jobs = plan(

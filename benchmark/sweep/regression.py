@@ -350,8 +350,14 @@ def _judge(
     return f"{now:.4f}", f"{delta:+.4f}", status
 
 
-def compare(baseline: Baseline, fresh: Mapping[tuple[str, str], CellRun]) -> tuple[bool, str]:
-    """(passed, readable table) of a fresh run against its baseline."""
+def compare(
+    baseline: Baseline,
+    fresh: Mapping[tuple[str, str], CellRun],
+    substitute: Mapping[str, str] | None = None,
+) -> tuple[bool, str]:
+    """(passed, readable table) of a fresh run against its baseline; under the table, what
+    ran in place of each controller its ``substitute`` replaced (the table's rows keep the
+    baseline's names)."""
     m = baseline.matrix
     lines = [
         "| controller | scenario | metric | baseline | now | change | tolerance | status |",
@@ -377,7 +383,12 @@ def compare(baseline: Baseline, fresh: Mapping[tuple[str, str], CellRun]) -> tup
                 lines.append(
                     f"|  | {scenario} | failed episodes | | {'; '.join(run.failures[:4])} | | | |"
                 )
-    return passed, "\n".join([*lines, "", _verdict(passed, fresh)])
+    ran_as = [
+        f"{name}: ran {spec}, held to {name}'s baseline"
+        for name, spec in (substitute or {}).items()
+        if name in m.controllers
+    ]
+    return passed, "\n".join([*lines, "", *ran_as, _verdict(passed, fresh)])
 
 
 def _tolerance_source(baseline: Baseline, cell: Any, metric: str) -> str:
@@ -412,4 +423,4 @@ def check(
     baseline = load_baseline(path)
     _check_substitutes(baseline, path, dict(substitute or {}))
     fresh = _run_matrix(baseline.matrix, workers, substitute, source=path)
-    return compare(baseline, fresh)
+    return compare(baseline, fresh, substitute)

@@ -528,6 +528,8 @@ def test_check_passes_on_the_same_controller_and_fails_on_a_worse_one(tmp_path: 
     passed, table = check(path, workers=1, substitute={"tracer": f"{plugin}:Skippy"})
     assert not passed
     assert "WORSE" in table and "consistency" in table
+    # the table names what ran against whose baseline, not the baseline's name alone
+    assert f"tracer: ran {plugin}:Skippy, held to tracer's baseline" in table
 
 
 def test_check_cli_exit_codes_and_bad_baselines(tmp_path: Path):
