@@ -454,6 +454,9 @@ def run_episode(
         user_spec = user if not isinstance(user, (str, Path)) else load_user(str(user))
         user_name = getattr(user_spec, "name", str(user))
         sim_user = make_user(user_spec, styles)
+        forgo = getattr(sim_user, "forgo_percepts", None)
+        if trace == SCORED and forgo is not None:  # this call's own user: nothing reads them
+            forgo()
         proto = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
         check = getattr(sim_user, "check_episode", None)
         if check is not None:  # a recording replays only on its own scenario and protocol

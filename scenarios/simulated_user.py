@@ -163,9 +163,18 @@ class SimulatedUser:
         self.persona, self.intent, self.styles = persona, intent, styles
         self.name = name or f"{persona.name}/{intent.name}"
         self.belief = example_widths(styles)  # what the presets' example strokes taught
+        self._percepts_forgone = False
         self.reset(0, InputKind.NONE, 0.05)
 
     # ---- episode life cycle -----------------------------------------------------------------
+
+    def forgo_percepts(self) -> None:
+        """Nothing will read this user's percepts in its episodes (``diagnostics``,
+        ``slopes``, ``last_measure``, ``perceive``: a sweep's scored trace never does), so a
+        hand-free user keeps no step to catch up on and no view for it (the same input, the
+        same draws: the same episode); a read after all is an error. Said before
+        :meth:`reset`, for every episode after it."""
+        self._percepts_forgone = True
 
     def reset(self, seed: int, input_kind: InputKind | str, control_dt: float) -> None:
         """Start an episode: seed the randomness, set the input kind and the control period."""

@@ -4,7 +4,8 @@ and the timed histories (what the user saw, what they perceived, where their han
 they wanted), and the step itself around the compiled call (:meth:`StepState.act`: the eye's
 look, the want, the counts). A hand-free user who does not compensate shows nothing of a step
 but what they perceive, so their steps wait, kept as they came, until something reads it
-(:meth:`StepState.catch_up`); a sweep's scored episode never does.
+(:meth:`StepState.catch_up`); a sweep's scored episode never does, and says so
+(:meth:`~SimulatedUser.forgo_percepts`): its steps are then not kept at all.
 
 :class:`~acord_bench.scenarios.simulated_user.SimulatedUser` makes one at its first
 :meth:`~SimulatedUser.reset` where numba is (:func:`compiled_step`) and refills it in place
@@ -67,6 +68,7 @@ class ResetUser(Protocol):
     _high: Pair
     _span: Pair
     _hands_free: bool
+    _percepts_forgone: bool
     _compensating: CompensatingIntent | None
     _lapse_chance: float
     _lookback: float
@@ -214,6 +216,10 @@ class StepState:
         self.waiting: list[
             tuple[float, int, Pair | None, tuple[float, float] | None, float, Seen | None]
         ] = []
+        # nothing will read the percepts (SimulatedUser.forgo_percepts): no step is kept, nor
+        # a look's view (the env would cut its window, about 20 us a glance, for no reader)
+        self.forgone = self.lazy and user._percepts_forgone
+        self.dropped = 0  # the steps not kept
         self._next_glance = -math.inf  # when a waiting step's look glances (Eye.next_glance)
         # A steps intent's want is one of its pairs (the same tuple while it holds): the
         # request's array is made once a pair (read-only: the steps that want it share it)
@@ -306,6 +312,9 @@ class StepState:
         row = self._row()
         user.last_effort, user._last_out, user.last_moving = 0.0, None, False
         user.last_correction = False
+        if self.forgone:  # its draws taken all the same: the stream as a kept step's
+            self.dropped += 1
+            return
         if not self.waiting:  # where the eye is (perceive() may have looked since)
             self._next_glance = user._eye.next_glance
         look = None
@@ -320,6 +329,14 @@ class StepState:
     def catch_up(self, user: StepUser) -> None:
         """Run the steps a hand-free user has waiting, in order (before anything reads their
         percepts: :meth:`SimulatedUser.diagnostics`, ``slopes``, ``last_measure``)."""
+        if self.dropped:
+            from acord_bench.errors import AcordBenchError
+
+            raise AcordBenchError(
+                f"this simulated user's percepts were forgone for the episode "
+                f"(forgo_percepts(): {self.dropped} steps not kept), so none can be read; "
+                "call it only where nothing reads them (a scored trace's episode)"
+            )
         waiting = self.waiting
         if waiting:
             for t, row, asked, tip, progress, look in waiting:

@@ -125,7 +125,13 @@ def test_steps_that_give_too_few_values_are_refused() -> None:
 
 @pytest.mark.parametrize(
     ("controller", "scenario", "user"),
-    [("acord", "heart", "steps"), ("shared_autonomy", "house", "noisy-sweep")],
+    [
+        ("acord", "heart", "steps"),
+        ("shared_autonomy", "house", "noisy-sweep"),
+        # hand-free users: a scored episode forgoes their percepts, a full one reads them
+        ("tracer", "heart", "steps"),
+        ("library", "house", "noisy-sweep"),
+    ],
 )
 def test_the_scored_trace_is_the_full_traces_scored_columns(
     controller: str, scenario: str, user: str

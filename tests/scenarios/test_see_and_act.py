@@ -195,6 +195,34 @@ def test_a_hand_free_users_waiting_glances_on_uncut_step_views_read_their_own_st
     assert uncut > 0  # the env's views were uncut where the user saw them
 
 
+@pytest.mark.parametrize("kind", ["none", "menu"])
+def test_a_hand_free_user_whose_percepts_are_forgone_keeps_no_step_and_no_view(
+    kind: str, views: Any
+) -> None:
+    """``forgo_percepts`` (a sweep's scored episode): a hand-free user shows what a user who
+    keeps their steps shows, holds none of the env's step views (the env cut one a glance
+    for no reader), and reading their percepts after all is an error, not a guess."""
+    from acord_bench.errors import AcordBenchError
+
+    spec = _spec("steps")
+    kept_user, forgone = (SimulatedUser(spec.persona, spec.intent, STYLES) for _ in range(2))
+    forgone.forgo_percepts()
+    for u in (kept_user, forgone):
+        u.reset(5, kind, 0.05)
+    for t, info in views:
+        assert _bits(forgone.see_and_act(t, info)) == _bits(kept_user.see_and_act(t, info))
+        assert (forgone.effort, forgone.last_input) == (kept_user.effort, kept_user.last_input)
+    assert forgone._state is not None and not forgone._state.waiting
+    assert kept_user._state is not None and kept_user._state.waiting  # kept, with views
+    assert any(
+        look is not None and look.window is not None for *_, look in kept_user._state.waiting
+    )
+    for read in (forgone.diagnostics, forgone.slopes, lambda: forgone.last_measure):
+        with pytest.raises(AcordBenchError, match="percepts were forgone"):
+            read()
+    kept_user.diagnostics()  # the kept steps run when read
+
+
 @pytest.mark.parametrize("name", ["compensating", "noisy-sweep", "laggy-return"])
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_user_reset_after_an_episode_gives_a_new_users_bits(
