@@ -81,8 +81,7 @@ begun while moving; a menu pick counts as one). :meth:`SimulatedUser.diagnostics
 per step (``user_moving``, ``user_correction``).
 
 All randomness comes from generators seeded in :meth:`SimulatedUser.reset`, and every step
-draws the same numbers whatever happens, so the same seed gives the same input sequence. (A
-hand-free user's steps run when their percepts are read: :class:`.user_state.StepState`.)
+draws the same numbers whatever happens, so the same seed gives the same input sequence.
 
 Personas are in :mod:`acord_bench.scenarios.personas` (values and sources in
 ``data/personas.toml``), intents in :mod:`acord_bench.scenarios.intents`, and the user files
@@ -131,9 +130,6 @@ USER_MODEL_VERSION = "3"
 # before it did, in its order, so an episode's every number is the same to the bit
 # (tests/benchmark/test_episode_equivalence.py). Python's min(max(x, lo), hi) is np.clip.
 
-#: The timed history, by the name it had here (tests/benchmark/test_episode_equivalence.py).
-_History = History
-
 
 class SimulatedUser:
     """A persona pursuing an intent through the input a controller asks for.
@@ -163,17 +159,13 @@ class SimulatedUser:
         self.persona, self.intent, self.styles = persona, intent, styles
         self.name = name or f"{persona.name}/{intent.name}"
         self.belief = example_widths(styles)  # what the presets' example strokes taught
-        self._percepts_forgone = False
         self.reset(0, InputKind.NONE, 0.05)
 
     # ---- episode life cycle -----------------------------------------------------------------
 
     def forgo_percepts(self) -> None:
-        """Nothing will read this user's percepts in its episodes (``diagnostics``,
-        ``slopes``, ``last_measure``, ``perceive``: a sweep's scored trace never does), so a
-        hand-free user keeps no step to catch up on and no view for it (the same input, the
-        same draws: the same episode); a read after all is an error. Said before
-        :meth:`reset`, for every episode after it."""
+        """Nothing reads this user's percepts from now on (a sweep's scored episodes): a
+        hand-free user keeps no step to catch up on (the same episode); a read is an error."""
         self._percepts_forgone = True
 
     def reset(self, seed: int, input_kind: InputKind | str, control_dt: float) -> None:

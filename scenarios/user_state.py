@@ -68,7 +68,6 @@ class ResetUser(Protocol):
     _high: Pair
     _span: Pair
     _hands_free: bool
-    _percepts_forgone: bool
     _compensating: CompensatingIntent | None
     _lapse_chance: float
     _lookback: float
@@ -218,7 +217,7 @@ class StepState:
         ] = []
         # nothing will read the percepts (SimulatedUser.forgo_percepts): no step is kept, nor
         # a look's view (the env would cut its window, about 20 us a glance, for no reader)
-        self.forgone = self.lazy and user._percepts_forgone
+        self.forgone = self.lazy and getattr(user, "_percepts_forgone", False)
         self.dropped = 0  # the steps not kept
         self._next_glance = -math.inf  # when a waiting step's look glances (Eye.next_glance)
         # A steps intent's want is one of its pairs (the same tuple while it holds): the

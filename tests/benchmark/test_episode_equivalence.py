@@ -289,7 +289,7 @@ def test_the_goal_distances_are_numpys_to_the_bit(
 def test_the_history_looks_up_as_the_scan_did(
     gaps: list[float], horizon: float, queries: list[float]
 ) -> None:
-    from acord_bench.scenarios.simulated_user import _History
+    from acord_bench.scenarios.user_learning import History as _History
 
     times = np.cumsum(gaps).tolist()
     history: _History[float] = _History(horizon)
