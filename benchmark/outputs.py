@@ -321,14 +321,43 @@ def _sync_folder(folder: Path) -> None:
 
 
 _MD = str.maketrans(
-    {"&": "&amp;", "<": "&lt;", ">": "&gt;", "|": "\\|", "\n": " ", "\r": " ", "`": "'"}
+    {
+        "&": "&amp;",
+        "<": "&lt;",
+        ">": "&gt;",
+        "|": "\\|",
+        "\n": " ",
+        "\r": " ",
+        "`": "'",
+        # what would make emphasis, a link, an image or struck text of a name
+        "\\": "\\\\",
+        "*": "\\*",
+        "[": "\\[",
+        "]": "\\]",
+        "~": "\\~",
+        "#": "\\#",  # a heading's closing run ("### a #" is the heading "a")
+    }
 )
+#: An underscore that could open or close emphasis: not between two letters or digits
+#: (``shared_autonomy`` stays as it is).
+_EMPHASIS_UNDERSCORE = re.compile(r"(?<![^\W_])_|_(?![^\W_])")
 
 
 def md_text(name: object) -> str:
-    """A name as Markdown text: no raw HTML (``<``, ``>``, ``&`` as entities), no broken table
-    cell (``|`` escaped), no broken code span, one line."""
-    return str(name).translate(_MD)
+    """A name as Markdown text, inert: no raw HTML (``<``, ``>``, ``&`` as entities), no
+    emphasis, link, image, strike-through or heading mark (``*``, ``[``, ``]``, ``~``, ``#``,
+    ``\\`` and an underscore at a word's edge escaped), no broken table cell (``|``
+    escaped), no broken code span, one line. Not for inside a code span (:func:`md_code`)."""
+    return _EMPHASIS_UNDERSCORE.sub(r"\\_", str(name).translate(_MD))
+
+
+def md_code(name: object) -> str:
+    """A name for inside a Markdown code span (shown as typed there: no entity or escape is
+    read in one), on one line and without the backtick that would end it."""
+    return str(name).translate(_MD_CODE)
+
+
+_MD_CODE = str.maketrans({"\n": " ", "\r": " ", "`": "'"})
 
 
 def csv_text(name: object) -> str:

@@ -12,6 +12,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from acord_bench.controllers.base import Controller
+from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios.env_args import action_array
 
 #: Prefix of the failure of an episode whose controller misbehaved.
@@ -52,6 +53,8 @@ def _menu_choice(controller: Controller, user: Chooser) -> tuple[int | None, str
         return None, f"{CONTROLLER_ERROR}: menu raised {type(exc).__name__}: {exc}"
     try:
         return user.choose(options), None
+    except ConfigFileError:  # the user's own file (a script's choice): its error, not the menu's
+        raise
     except Exception as exc:
         return None, (
             f"{CONTROLLER_ERROR}: its menu cannot be chosen from ({type(exc).__name__}: {exc})"

@@ -115,7 +115,8 @@ def _check_name(value: str) -> str:
     import unicodedata
 
     if not value.strip():
-        raise fail(f"must be a non-empty name, got {value!r}")
+        got = "an empty string" if not value else f"only blanks ({len(value)} of them)"
+        raise fail(f"must be a non-empty name, got {got}")
     if len(value) > NAME_MAX:
         raise fail(f"must be at most {NAME_MAX} characters, got {len(value)}")
     for ch in value:
@@ -273,18 +274,19 @@ def read_toml_text(
     text: TOML would read it as a stray character on line 1."""
     node = Path(path) if isinstance(path, str) else path
     kind = f"{what} " if what else ""
+    a = "an" if kind[:1] in tuple("aeio") else "a"  # "an intent file", "a user file"
     if not node.is_file():
         if node.is_dir():
             raise ConfigFileError(
                 source or str(path),
                 None,
-                f"is a folder, not a {kind}file: give a .toml file's path",
+                f"is a folder, not {a} {kind}file: give a .toml file's path",
             )
         if isinstance(node, Path) and node.exists():  # a device, a pipe, a socket
             raise ConfigFileError(
                 source or str(path),
                 None,
-                f"is not a regular file (a device or a pipe?), not a {kind}file: give a .toml "
+                f"is not a regular file (a device or a pipe?), not {a} {kind}file: give a .toml "
                 "file's path",
             )
         raise ConfigFileError(source or str(path), None, f"no such {kind}file")
@@ -293,7 +295,7 @@ def read_toml_text(
             raise ConfigFileError(
                 source or str(path),
                 None,
-                f"is {node.stat().st_size:,} bytes, more than the {MAX_TOML_BYTES:,} a "
+                f"is {node.stat().st_size:,} bytes, more than the {MAX_TOML_BYTES:,} {a} "
                 f"{kind}file may be",
             )
         return node.read_text(encoding="utf-8-sig")

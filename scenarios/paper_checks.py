@@ -75,7 +75,7 @@ def _off_paper(
         return f"{what}; give the points in mm and placement.scale near 1"
     middle = box.mean(axis=0)
     centred = np.asarray(scenario.center_mm, dtype=float) - middle
-    at = f"[{centred[0]:.1f}, {centred[1]:.1f}]"
+    at = f"[{_place(centred[0])}, {_place(centred[1])}]"
     if (extent <= room).all():
         return (
             f"{what}; it is off-centre: placement.center_mm = {at} centres it "
@@ -94,7 +94,16 @@ def _figures(value: float) -> str:
         return f"{value:.3g}"
     digits = 2 - int(np.floor(np.log10(value)))
     step = 10.0**-digits
-    return f"{np.floor(value / step) * step:.{max(digits, 0)}f}"
+    floored = np.floor(value / step) * step
+    if not 1e-3 <= value < 1e6:  # 2.2e-18, not eighteen zeros
+        return f"{floored:.3g}"
+    return f"{floored:.{max(digits, 0)}f}"
+
+
+def _place(value: float) -> str:
+    """A ``center_mm`` coordinate to a tenth of a millimetre, or in three figures where it is
+    a million or more (a shape placed absurdly far reads as one short number)."""
+    return f"{value:.1f}" if abs(value) < 1e6 else f"{value:.3g}"
 
 
 def _mm(value: float) -> str:

@@ -91,6 +91,7 @@ class UserFile(tomlfile.FileModel):
         "population": "a population file, not a user file: give one of its participants "
         "as the user, population:<this file>:<replication>:<index> (e.g. :0:0)",
         "scenario": "a scenario file, not a user file: give it as the scenario",
+        "protocol": "a protocol file, not a user file: give it as the protocol (--protocol)",
     }
 
     @classmethod
@@ -99,6 +100,12 @@ class UserFile(tomlfile.FileModel):
             for table, what in cls.OTHER_FILES.items():
                 if table in data:
                     raise tomlfile.fail(f"this is {what}", table)
+            if set(data) == {"intent"}:  # an intent file's one table, where a user's is due
+                raise tomlfile.fail(
+                    "this is an intent file, not a user file: name it in a user file "
+                    '([user] intent = "PATH"), or give a built-in user',
+                    "intent",
+                )
         return super().allowed_entries(data)
 
     @model_validator(mode="after")
@@ -123,6 +130,23 @@ class IntentFile(tomlfile.FileModel):
     entry: ClassVar[str] = "table"
 
     intent: IntentTable
+
+    #: Another kind of data file, by a table only it has (named where an intent was asked for)
+    OTHER_FILES: ClassVar[dict[str, str]] = {
+        "user": "a user file, not an intent file: give it as the user (--users, --user); "
+        "an intent file has one [intent] table",
+        "scenario": "a scenario file, not an intent file: give it as the scenario",
+        "population": "a population file, not an intent file: give it as --population",
+        "protocol": "a protocol file, not an intent file: give it as the protocol (--protocol)",
+    }
+
+    @classmethod
+    def allowed_entries(cls, data: dict[str, Any]) -> list[str]:
+        if "intent" not in data:
+            for table, what in cls.OTHER_FILES.items():
+                if table in data:
+                    raise tomlfile.fail(f"this is {what}", table)
+        return super().allowed_entries(data)
 
 
 # ---- built-in names ---------------------------------------------------------------------------
@@ -311,9 +335,24 @@ def _in_file(source: str, field: str, load: Any, *args: Any) -> Any:
     except UnknownNameError as exc:
         raise ConfigFileError(source, field, str(exc)) from None
     except ConfigFileError as exc:
-        if exc.field is None and exc.problem.startswith("no such"):
-            raise ConfigFileError(source, field, f"{exc.problem}: {exc.path}") from None
+        if exc.field is None:  # the named file is not there or not a file one can read
+            if exc.problem.startswith("no such"):
+                raise ConfigFileError(source, field, f"{exc.problem}: {exc.path}") from None
+            raise ConfigFileError(source, field, f"{exc.path} {exc.problem}") from None
+        if exc.path == source:  # the file names itself (its own path as its intent)
+            raise ConfigFileError(
+                source, field, f"names this file itself, which is not {_KIND_OF.get(field, field)}"
+            ) from None
         raise
+
+
+#: What a file names in each field :func:`_in_file` loads it for (said where it names itself).
+_KIND_OF = {
+    "user.intent": "an intent file (one [intent] table)",
+    "intent": "an intent file (one [intent] table)",
+    "persona.base": "a persona",
+    "user.persona": "a persona",
+}
 
 
 @lru_cache(maxsize=1)

@@ -8,6 +8,7 @@ import io
 import os
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
 
 from acord_bench.errors import AcordBenchError
@@ -88,6 +89,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     # (measured: 0.03 ms against 5 ms). Set before torch is first imported; an explicit
     # OMP_NUM_THREADS wins.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    # A name in a script no installed font has (CJK, emoji) draws as boxes in the plots;
+    # matplotlib's warning for each glyph, with its own paths, says nothing the plot does not.
+    warnings.filterwarnings("ignore", message=r"Glyph .* missing from font", category=UserWarning)
     args.argv = words  # what the manifests and reports record as the command
     if not getattr(args, "func", None):
         parser.print_help()

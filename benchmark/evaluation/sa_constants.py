@@ -148,7 +148,7 @@ def write_sa_constants(
     from acord_bench.evaluation.findings import FINDINGS
     from acord_bench.evaluation.study import StudyDesign, run_study, summarise
     from acord_bench.evaluation.study_report import VERDICTS
-    from acord_bench.outputs import claim_folder, md_text
+    from acord_bench.outputs import claim_folder, md_code, md_text
     from acord_bench.provenance import capture_provenance
 
     claim_folder(store, what="--store", ours_if=("*.sqlite",), can_force=False)
@@ -270,7 +270,7 @@ def write_sa_constants(
         "## The sensitivity",
         "",
         f"{replications} simulated studies of {participants} participants of "
-        f"`{md_text(population)}` under `paper`, each constant halved and doubled with the "
+        f"`{md_code(population)}` under `paper`, each constant halved and doubled with the "
         "others at their defaults. Each cell: the most common verdict over the studies and "
         "its share; **bold** where it differs from the defaults' column "
         f"({moved} cells).",

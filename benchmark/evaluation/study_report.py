@@ -19,7 +19,7 @@ from acord_bench.evaluation.study import (
     ParticipantScores,
     StudyDesign,
 )
-from acord_bench.outputs import csv_text, md_text, write_text_atomic
+from acord_bench.outputs import csv_text, md_code, md_text, write_text_atomic
 from acord_bench.provenance import Provenance
 from acord_bench.stats import PairedComparison, implied_dz
 
@@ -306,7 +306,7 @@ def write_study(
             else "One study"
         )
         + f" of {design.participants} "
-        f"participants drawn from the population `{md_text(pop.name)}` "
+        f"participants drawn from the population `{md_code(pop.name)}` "
         f"({md_text(pop.source)}); every participant painted "
         f"{', '.join(design.scenarios)} under {', '.join(design.controllers)} (within "
         f"subject). {table.failed} episodes did not run. Plans drawn: "

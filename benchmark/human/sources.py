@@ -101,22 +101,32 @@ class ScriptedSource:
         inputs: Callable[[float], Sequence[float] | None],
         choice: int | None = None,
         name: str = "script",
+        *,
+        source: str | None = None,
+        keyframes: np.ndarray | None = None,
     ) -> None:
         self.inputs, self.choice, self.name = inputs, choice, name
+        #: the script file and its rows (from_file): what the controller's input kind and
+        #: menu are checked against when the session starts, with the file and field
+        self.source, self.keyframes = source, keyframes
 
     @classmethod
     def from_keyframes(
-        cls, keyframes: Sequence[Sequence[float]], choice: int | None = None, name: str = "script"
+        cls,
+        keyframes: Sequence[Sequence[float]],
+        choice: int | None = None,
+        name: str = "script",
+        source: str | None = None,
     ) -> ScriptedSource:
         rows = np.asarray(keyframes, dtype=float).reshape(-1, 3)
         if len(rows) == 0:
-            return cls(lambda t: None, choice, name)
+            return cls(lambda t: None, choice, name, source=source, keyframes=rows)
         ts = rows[:, 0]
 
         def at(t: float) -> list[float]:
             return [float(np.interp(t, ts, rows[:, 1])), float(np.interp(t, ts, rows[:, 2]))]
 
-        return cls(at, choice, name)
+        return cls(at, choice, name, source=source, keyframes=rows)
 
     @classmethod
     def from_file(cls, path: str | Path) -> ScriptedSource:
@@ -133,14 +143,37 @@ class ScriptedSource:
         if not isinstance(raw, dict):
             raise ConfigFileError(source, None, "must be a table with `choice` and `keyframes`")
         script = tomlfile.validate(ScriptFile, raw, source)
-        return cls.from_keyframes(script.keyframes, script.choice, name=f"script:{path.name}")
+        return cls.from_keyframes(
+            script.keyframes, script.choice, name=f"script:{path.name}", source=source
+        )
 
     def start(self, kind: InputKind, cid: Any) -> None:
-        pass
+        """A script file's inputs against the controller's kind: sliders take 0 to 1 (the
+        file's -1..1 is a joystick's), said with the file and the keyframe."""
+        rows = self.keyframes
+        if self.source is None or rows is None or kind is not InputKind.SLIDERS:
+            return
+        for i, j in zip(*np.nonzero((rows[:, 1:] < 0.0) | (rows[:, 1:] > 1.0)), strict=True):
+            raise ConfigFileError(
+                self.source,
+                f"keyframes[{i}][{j + 1}]",
+                f"this controller takes sliders, 0 to 1, got {float(rows[i, j + 1])!r} (-1 to 1 is "
+                "a joystick's)",
+            )
 
     def choose(self, options: Sequence[Any]) -> int:
+        where = self.source or self.name
         if self.choice is None:
+            if self.source is not None:
+                raise ConfigFileError(where, "choice", "missing: this controller offers a menu")
             raise AcordBenchError("the script gives no menu choice (add `choice = N`)")
+        if self.source is not None and not 0 <= self.choice < len(options):
+            raise ConfigFileError(
+                where,
+                "choice",
+                f"{self.choice} is not one of this menu's {len(options)} presets "
+                f"(0 to {len(options) - 1})",
+            )
         return int(self.choice)
 
     def read(self, t: float) -> Sequence[float] | None:

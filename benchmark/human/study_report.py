@@ -32,7 +32,14 @@ from acord_bench.errors import AcordBenchError, BadArgumentError
 from acord_bench.human.study_answers import StudyAnswers, load_answers, questionnaire
 from acord_bench.human.study_exports import EXPORTS, export_study
 from acord_bench.human.study_trials import Trial, _fmt, check_study, load_trials
-from acord_bench.outputs import claim_folder, is_claimed, md_text, safe_stem, write_text_atomic
+from acord_bench.outputs import (
+    claim_folder,
+    is_claimed,
+    md_code,
+    md_text,
+    safe_stem,
+    write_text_atomic,
+)
 
 #: The persona fields fitted, with the grid each takes ("quick" and "full").
 FIT_GRIDS: dict[str, dict[str, Sequence[float]]] = {
@@ -286,7 +293,7 @@ def study_report(
     lines = [
         REPORT_HEAD,
         "",
-        f"Made by `acord-bench study-report {md_text(study_dir)} --out {md_text(out)}` "
+        f"Made by `acord-bench study-report {md_code(study_dir)} --out {md_code(out)}` "
         f"from {len(trials)} trials of {len(participants)} participants "
         f"({', '.join(md_text(p) for p in participants)}); practice runs left out.",
         "",

@@ -44,7 +44,7 @@ from acord_bench.reports.html_pictures import (
     pareto_plot,
 )
 from acord_bench.reports.leaderboard import ranking, summarise
-from acord_bench.reports.ranking import SummaryTable
+from acord_bench.reports.ranking import OVERALL, SummaryTable
 from acord_bench.stats import PairedComparison
 from acord_bench.store import EpisodeRow, StoredTemplate
 
@@ -106,7 +106,7 @@ def write_report(
 
     rows = list(rows)
     table = summarise(rows) if table is None else table
-    scenarios = sorted({s for (_, s) in table if s != "all"})
+    scenarios = sorted({s for (_, s) in table if s != OVERALL})
     order = ranking(table, rows)
     controllers = order.order
     users = sorted({r.user for r in rows})

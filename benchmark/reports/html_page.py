@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from acord_bench.metrics import BY_NAME, Metric
 from acord_bench.reports.leaderboard import ORDER_TEXT, equal_line, ranking
-from acord_bench.reports.ranking import Cell, Ranking, SummaryTable
+from acord_bench.reports.ranking import OVERALL, Cell, Ranking, SummaryTable
 from acord_bench.stats import PairedComparison
 from acord_bench.store import EpisodeRow
 
@@ -201,7 +201,7 @@ def render_page(
                     "consistency": cons.fmt() if cons is not None else None,
                 }
             )
-        overall = table[(c, "all")].cells["consistency"]
+        overall = table[(c, OVERALL)].cells["consistency"]
         tag = "reference" if c in order.references else f"layer {order.layer_text(c)}"
         heat_rows.append(
             {"controller": c, "tag": tag, "consistency": overall.fmt(), "cells": cells}
@@ -245,7 +245,7 @@ def render_page(
             pareto=pareto,
             order_text=ORDER_TEXT,
             boards=[
-                ("Overall", _board(table, "all", rows)),
+                ("Overall", _board(table, OVERALL, rows)),
                 *((s, _board(table, s, rows)) for s in scenarios),
             ],
             equal=equal_line(order),

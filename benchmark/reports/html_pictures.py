@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 from acord_bench.metrics import METRICS
 from acord_bench.outputs import plot_text
-from acord_bench.reports.ranking import Cell, Ranking, SummaryTable
+from acord_bench.reports.ranking import OVERALL, Cell, Ranking, SummaryTable
 from acord_bench.store import EpisodeRow, StoredTemplate
 
 if TYPE_CHECKING:
@@ -308,7 +308,7 @@ def _metric_plot(
     References (controllers that take no input) are drawn hollow and named so."""
     fig, canvas = _figure(4.4, 3.0)
     ax = fig.subplots()
-    groups = ["all", *scenarios]
+    groups = [OVERALL, *scenarios]
     width = 0.7 / len(groups)
     colors = [
         "0.25",
@@ -350,7 +350,7 @@ def _metric_plot(
                 lw=0.9,
                 color=color,
                 mfc="white" if hollow else color,
-                label=("overall" if group == "all" else plot_text(group)) if i == 0 else None,
+                label=("overall" if group == OVERALL else plot_text(group)) if i == 0 else None,
             )
     ax.set_xticks(
         x,
@@ -408,7 +408,7 @@ def pareto_plot(
     for ax, key in zip(axes, RELIABILITY):
         metric = BY_NAME[key]
         pts = {
-            c: (_ci(_cell(table, (c, "all"), CONTROL)), _ci(_cell(table, (c, "all"), key)))
+            c: (_ci(_cell(table, (c, OVERALL), CONTROL)), _ci(_cell(table, (c, OVERALL), key)))
             for c in order.order
         }
         front = {

@@ -36,9 +36,10 @@ from typing import Any
 import numpy as np
 
 from acord_bench.metrics import BY_NAME, COMPARED, METRICS, SHOWN, Metric
-from acord_bench.outputs import csv_text, md_text, safe_stem, write_text_atomic
+from acord_bench.outputs import csv_text, md_code, md_text, safe_stem, write_text_atomic
 from acord_bench.reports.ranking import (
     CONTROL,
+    OVERALL,
     RELIABILITY,
     Cell,
     GroupSummary,
@@ -83,7 +84,7 @@ def summarise(rows: Sequence[EpisodeRow]) -> SummaryTable:
     """{(controller, scenario or 'all'): its :class:`GroupSummary`}, in sorted order."""
     groups: dict[tuple[str, str], list[EpisodeRow]] = defaultdict(list)
     for row in rows:
-        groups[(row.controller, "all")].append(row)
+        groups[(row.controller, OVERALL)].append(row)
         groups[(row.controller, row.scenario)].append(row)
     table: SummaryTable = {}
     for group, members in sorted(groups.items()):
@@ -174,7 +175,7 @@ def equal_for_all(table: SummaryTable, metrics: Sequence[Metric] = SHOWN) -> dic
             g: {_value_text(table[k].cells[m.name]) for k in keys} for g, keys in groups.items()
         }
         if all(len(v) == 1 for v in shown.values()):
-            out[m.name] = next(iter(shown["all"])) if "all" in shown else ""
+            out[m.name] = next(iter(shown[OVERALL])) if OVERALL in shown else ""
     return out
 
 
@@ -182,8 +183,9 @@ def _value_text(cell: Cell) -> str:
     return "n/a" if math.isnan(cell.mean) else f"{cell.mean:.3f}"
 
 
-def ranking(table: SummaryTable, rows: Sequence[EpisodeRow], scenario: str = "all") -> Ranking:
-    """The order of ``scenario``'s table (``all``: overall); see the module docstring."""
+def ranking(table: SummaryTable, rows: Sequence[EpisodeRow], scenario: str = OVERALL) -> Ranking:
+    """The order of ``scenario``'s table (:data:`OVERALL`: overall); see the module
+    docstring."""
     references = reference_controllers(rows)
     controllers = sorted({c for (c, s) in table if s == scenario})
     objectives = (CONTROL, *RELIABILITY)
@@ -300,7 +302,7 @@ def console_summary(rows: Sequence[EpisodeRow], tables: ProtocolTables) -> str:
             "error) against task reliability (consistency, centre-line error), layer 1 "
             "the front; references (no input) in italics, not ranked.",
             "",
-            *_markdown_table(table, "all", members),
+            *_markdown_table(table, OVERALL, members),
         ]
         if equal_line(order):
             out += ["", equal_line(order)]
@@ -342,13 +344,13 @@ def write_leaderboard(
     out_dir.mkdir(parents=True, exist_ok=True)
     for protocol, members in by_protocol(rows).items():
         table, comparisons = tables[protocol]
-        scenarios = sorted({s for (_, s) in table if s != "all"})
+        scenarios = sorted({s for (_, s) in table if s != OVERALL})
         order = ranking(table, members)
         figure = f"pareto_{safe_stem(protocol)}.png"
         pareto_figure(table, order, out_dir / figure, title=f"protocol {protocol}")
         lines += [
             "",
-            f"## Protocol `{md_text(protocol)}`",
+            f"## Protocol `{md_code(protocol)}`",
             "",
             _equal_length_line(members),
             "",
@@ -356,7 +358,7 @@ def write_leaderboard(
             "",
             "### Overall",
             "",
-            *_markdown_table(table, "all", members),
+            *_markdown_table(table, OVERALL, members),
         ]
         for s in scenarios:
             lines += ["", f"### {md_text(s)}", "", *_markdown_table(table, s, members)]
@@ -365,7 +367,7 @@ def write_leaderboard(
         if comparisons:
             lines += [
                 "",
-                f"### Paired comparisons (`{md_text(protocol)}`)",
+                f"### Paired comparisons (`{md_code(protocol)}`)",
                 "",
                 "Each pair of controllers paired by user (each user's mean over the "
                 "seeds and scenarios both ran: n is the number of users, never seeds x "

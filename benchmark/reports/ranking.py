@@ -41,7 +41,12 @@ class GroupSummary:
     cells: dict[str, Cell]
 
 
-#: A summary table: {(controller, scenario or ``"all"``): its :class:`GroupSummary`}.
+#: The group of a controller's every episode (its overall row) in a :data:`SummaryTable`,
+#: beside its scenarios' names; a sweep labels a scenario of this name with its content hash
+#: (:func:`acord_bench.sweep.plan.plan`), so no scenario's rows are read as the overall ones.
+OVERALL = "all"
+
+#: A summary table: {(controller, scenario or :data:`OVERALL`): its :class:`GroupSummary`}.
 SummaryTable = dict[tuple[str, str], GroupSummary]
 
 

@@ -108,6 +108,16 @@ class Job:
     #: path): its resolved name (a participant's: its population's resolved name), so that
     #: one user's episodes are found again under another spelling of its path
     user_identity: str = ""
+    #: the protocol as rows show it: its name, plus a short content hash where a built-in or
+    #: another protocol of the plan has that name and other content ("" before labels: the
+    #: name)
+    protocol_label: str = ""
+
+    @property
+    def protocol_name(self) -> str:
+        """The protocol as the key and the rows name it (:attr:`protocol_label`, else the
+        resolved protocol's name)."""
+        return self.protocol_label or self.protocol_definition.get("name", self.protocol)
 
     @cached_property  # a sweep reads it to count, to skip, to run and to store
     def key(self) -> str:
@@ -126,9 +136,8 @@ class Job:
             sort_keys=True,
         )
         digest = hashlib.sha256(settings.encode()).hexdigest()[:12]
-        name = self.protocol_definition.get("name", self.protocol)
         return (
-            f"{name}|{self.controller}|{self.scenario_label or self.scenario}|"
+            f"{self.protocol_name}|{self.controller}|{self.scenario_label or self.scenario}|"
             f"{self.user_label or self.user_identity or self.user}|{self.seed}|{digest}"
         )
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from acord_bench.errors import StoreError
-from acord_bench.outputs import adopt_folder, claim_folder, safe_stem, write_text_atomic
+from acord_bench.outputs import adopt_folder, claim_folder, md_code, safe_stem, write_text_atomic
 from acord_bench.provenance import capture_provenance
 from acord_bench.reports.leaderboard import console_summary, protocol_tables, write_leaderboard
 from acord_bench.store import ResultsStore, lock_store
@@ -180,12 +180,14 @@ def _run_locked(
     ]
     hashed = getattr(jobs, "hashed_labels", list)()
     if hashed:
-        # two files of one name: the tables tell them apart by a content hash, said here
+        # two files of one name (or a name the tables keep, `all`): told apart by a content
+        # hash, said here
         provenance += [
             "",
-            "Named by their content (one name, different files): "
+            "Named by their content (a name another file, a built-in or the tables' overall "
+            "row `all` has): "
             + "; ".join(
-                f"{axis} `{_span(label)}` is `{_span(spec)}`" for axis, label, spec in hashed
+                f"{axis} `{md_code(label)}` is `{md_code(spec)}`" for axis, label, spec in hashed
             )
             + ".",
         ]
@@ -264,11 +266,6 @@ def _write_config(path: Path, config: dict[str, Any], *, ran: int) -> None:
         if isinstance(old, dict) and all(old.get(k) == config[k] for k in _MATRIX):
             return
     write_text_atomic(path, json.dumps(config, indent=2) + "\n")
-
-
-def _span(text: str) -> str:
-    """Text for a Markdown code span (its own backticks would end it)."""
-    return text.replace("`", "'")
 
 
 def _first_line(text: str | None) -> str:

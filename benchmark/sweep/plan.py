@@ -20,7 +20,7 @@ class Plan(Sequence[Job]):
 
     def __init__(
         self,
-        protocols: Sequence[tuple[str, dict[str, Any]]],
+        protocols: Sequence[tuple[str, dict[str, Any], str]],
         controllers: Sequence[dict[str, Any]],
         scenarios: Sequence[dict[str, Any]],
         users: Sequence[dict[str, Any]],
@@ -38,7 +38,7 @@ class Plan(Sequence[Job]):
 
     def _job(
         self,
-        p: tuple[str, dict[str, Any]],
+        p: tuple[str, dict[str, Any], str],
         c: dict[str, Any],
         s: dict[str, Any],
         u: dict[str, Any],
@@ -66,12 +66,15 @@ class Plan(Sequence[Job]):
             scenario_label=s["label"],
             user_label=u["label"],
             user_identity=u["identity"],
+            protocol_label=p[2],
         )
 
     def hashed_labels(self) -> list[tuple[str, str, str]]:
-        """(axis, label, spec) of each scenario and user whose label carries a content hash
-        (two contents of one name): what a results page says each such label is."""
-        return [
+        """(axis, label, spec) of each protocol, scenario and user whose label carries a
+        content hash (two contents of one name, or a name the tables keep for themselves):
+        what a results page says each such label is."""
+        protocols = [("protocol", p[2], p[0]) for p in self._axes[0] if "#" in p[2]]
+        return protocols + [
             (axis, e["label"], e["spec"])
             for axis, entries in (("scenario", self._axes[2]), ("user", self._axes[3]))
             for e in entries
@@ -143,9 +146,15 @@ def _unique(items: Iterable[Any]) -> list[Any]:
     return list(dict.fromkeys(items))
 
 
-def _labels(entries: list[dict[str, Any]], builtin_digest: Callable[[str], str | None]) -> None:
+def _labels(
+    entries: list[dict[str, Any]],
+    builtin_digest: Callable[[str], str | None],
+    reserved: frozenset[str] = frozenset(),
+) -> None:
     """Give each entry its label: the resolved name, plus ``#<8 hex>`` of its content where
-    another entry of the plan, or the built-in of that name, has different content."""
+    another entry of the plan, or the built-in of that name, has different content, or where
+    the name is one the tables keep for themselves (``reserved``: a scenario named ``all``
+    would be read as the overall row)."""
     by_name: dict[str, set[str]] = {}
     for e in entries:
         by_name.setdefault(e["name"], set()).add(e["digest"])
@@ -153,6 +162,7 @@ def _labels(entries: list[dict[str, Any]], builtin_digest: Callable[[str], str |
         builtin = builtin_digest(e["name"])
         # the built-in keeps its name; other contents of that name get a hash
         clash = builtin != e["digest"] if builtin is not None else len(by_name[e["name"]]) > 1
+        clash = clash or e["name"] in reserved
         e["label"] = f"{e['name']}#{e['digest'][:8]}" if clash else e["name"]
 
 
@@ -177,7 +187,8 @@ def plan(
     """
     from acord_bench.controllers.registry import BUILTIN, controller_class, controller_identity
     from acord_bench.errors import CheckpointError
-    from acord_bench.protocol import load_protocol
+    from acord_bench.protocol import builtin_protocols, load_protocol
+    from acord_bench.reports.ranking import OVERALL
     from acord_bench.scenarios.paper_checks import (
         DEFAULT_PAPER_CENTER,
         DEFAULT_PAPER_SIZE,
@@ -235,7 +246,7 @@ def plan(
             return None
         return content_digest(load_scenario(name), skip=("source", "name", "description"))
 
-    _labels(scen_entries, builtin_scenario)
+    _labels(scen_entries, builtin_scenario, frozenset({OVERALL}))
     user_entries, user_specs = [], []
     for u in _unique(users):
         spec = load_user(u)
@@ -283,6 +294,7 @@ def plan(
     for spec in user_specs:
         check_change_times(spec, *longest)
     _refuse_twins("--protocol", [(p, json.dumps(d, sort_keys=True)) for p, d in resolved])
+    resolved = _protocol_labels(resolved, builtin_protocols(), load_protocol)
     _refuse_twins("--scenarios", [(e["spec"], f"{e['name']}|{e['digest']}") for e in scen_entries])
     _refuse_twins("--users", [(e["spec"], f"{e['identity']}|{e['digest']}") for e in user_entries])
     seed_axis = seeds if user_seeds is None else [None]
@@ -407,6 +419,26 @@ def _named(spec: Any, identity: str) -> Any:
     return dataclasses.replace(spec, name=identity)  # pyright: ignore[reportArgumentType]
 
 
+def _protocol_labels(
+    resolved: list[tuple[str, dict[str, Any]]], builtins: Sequence[str], load: Callable[[str], Any]
+) -> list[tuple[str, dict[str, Any], str]]:
+    """``(spec, definition, label)`` of each protocol: its name, with ``#<8 hex>`` of its
+    content where a built-in or another protocol of the plan has that name and other content
+    (a file named ``paper`` that paints faster), as scenarios and users are labelled, so
+    that its rows are never averaged with the built-in's."""
+    skip = ("source", "name", "description")
+    entries = [
+        {"spec": p, "name": str(d.get("name", p)), "digest": content_digest(d, skip=skip)}
+        for p, d in resolved
+    ]
+
+    def builtin(name: str) -> str | None:
+        return content_digest(load(name).as_dict(), skip=skip) if name in builtins else None
+
+    _labels(entries, builtin)
+    return [(p, d, e["label"]) for (p, d), e in zip(resolved, entries, strict=True)]
+
+
 def _refuse_twins(option: str, entries: list[tuple[str, str]]) -> None:
     """Two entries of one axis that are one thing (the same name and content under two
     spellings: a protocol file copied from ``paper``, a scenario file of a built-in shape)
@@ -425,7 +457,7 @@ def _refuse_twins(option: str, entries: list[tuple[str, str]]) -> None:
 def _recording_axes(
     users: list[dict[str, Any]],
     scenarios: list[dict[str, Any]],
-    protocols: list[tuple[str, dict[str, Any]]],
+    protocols: list[tuple[str, dict[str, Any], str]],
     controllers: list[dict[str, Any]],
 ) -> tuple[list[dict[str, Any]], list[tuple[dict[str, Any], tuple[list[Any], ...]]]]:
     """The simulated users, and for each recording the protocols, controllers and scenarios
@@ -449,10 +481,11 @@ def _recording_axes(
         rec, problem = spec.recording, ""
         fitting = [(p, s) for p in protocols for s in scenarios]
         kept = []
-        for (name, definition), s in fitting:
-            problem = replay_problem(rec, s["spec"], load_protocol(name), load_protocol) or ""
+        for protocol, s in fitting:
+            spec_text, proto = s["spec"], load_protocol(protocol[0])
+            problem = replay_problem(rec, spec_text, proto, load_protocol) or ""
             if not problem:
-                kept.append(((name, definition), s))
+                kept.append((protocol, s))
         if not kept:
             raise AcordBenchError(
                 f"user {u['spec']!r}: the recording {problem} (and --protocol of the "
@@ -476,10 +509,10 @@ def _recording_axes(
 
 
 def _by_protocol(
-    pairs: list[tuple[tuple[str, dict[str, Any]], dict[str, Any]]],
-) -> list[tuple[list[tuple[str, dict[str, Any]]], list[dict[str, Any]]]]:
+    pairs: list[tuple[tuple[str, dict[str, Any], str], dict[str, Any]]],
+) -> list[tuple[list[tuple[str, dict[str, Any], str]], list[dict[str, Any]]]]:
     """(protocol, scenario) pairs as product axes: one per protocol, with its scenarios."""
-    out: dict[str, tuple[list[tuple[str, dict[str, Any]]], list[dict[str, Any]]]] = {}
+    out: dict[str, tuple[list[tuple[str, dict[str, Any], str]], list[dict[str, Any]]]] = {}
     for protocol, scenario in pairs:
         out.setdefault(protocol[0], ([protocol], []))[1].append(scenario)
     return list(out.values())

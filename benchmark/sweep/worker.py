@@ -27,7 +27,7 @@ def _config(job: Job) -> dict[str, Any]:
     return {
         "env_kwargs": job.env_kwargs,
         "controller_kwargs": job.controller_kwargs,
-        "protocol": job.protocol_definition.get("name", job.protocol),
+        "protocol": job.protocol_name,
     }
 
 
@@ -90,6 +90,7 @@ def run_job(
         # other controller's): its result, kept as a failure, never its numbers
         return failed_row(job, why, versions)
     config.update(result.config)
+    config["protocol"] = job.protocol_name  # as the key names it (a clashing file's label)
     config["paint_shape"] = list(result.paint.shape)
     config["template_digest"] = template.digest
     scores = dict(result.scores)

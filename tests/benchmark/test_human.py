@@ -161,6 +161,37 @@ def test_a_recording_is_refused_by_a_controller_of_another_kind(tmp_path: Path, 
         run_episode("shared_autonomy", str(line), tmp_path / "play" / "recording.json")
 
 
+def test_a_script_that_does_not_fit_the_controller_says_its_file_and_field(
+    tmp_path: Path,
+    files,  # noqa: ANN001
+) -> None:
+    """A script's -1..1 rows are a joystick's: sliders take 0 to 1, and a menu's choice is
+    one of its presets. Both were found only in the episode (a -1 slider taken as it is, a
+    choice of 99 a controller error): now the file and the field, before anything runs."""
+    from acord_bench.errors import ConfigFileError
+    from acord_bench.human.session import play
+    from acord_bench.human.sources import ScriptedSource
+
+    line, _ = files
+    cases = {
+        "acord": ("keyframes = [[0.0, 0.5, 0.5], [1.0, -0.5, 0.5]]\n", "keyframes[1][1]"),
+        "library": ("choice = 99\n", "choice"),
+    }
+    for controller, (text, field) in cases.items():
+        script = tmp_path / f"{controller}.toml"
+        script.write_text(text, encoding="utf-8")
+        with pytest.raises(ConfigFileError) as info:
+            play(
+                controller,
+                str(line),
+                out=tmp_path / f"out-{controller}",
+                source=ScriptedSource.from_file(script),
+                gui=False,
+                questions=False,
+            )
+        assert (info.value.path, info.value.field) == (str(script), field)
+
+
 def test_without_a_display_play_and_study_say_so(files) -> None:  # noqa: ANN001
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
     for args in (["play", "--controller", "acord"], ["study", "--participant", "P1"]):
@@ -440,6 +471,21 @@ def test_a_session_that_ends_before_its_first_step_says_why_and_records_nothing(
     argv = ["play", "--controller", "library", "--scenario", "triangle", "--script", str(script)]
     argv += ["--direct", "--speed", "max", "--no-questions", "--out", str(out)]
     assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert "ended before its first step" in err and "menu choice 9 is not one of 0..5" in err
+    err = capsys.readouterr().err  # a script file's choice: its file and field
+    assert f"{script}: field 'choice': 9 is not one of this menu's 6 presets" in err
     assert not (out / "recording.json").exists() and not (out / "painting.png").exists()
+    # a source of no file (a plug-in's device): the session says why it ended
+    from acord_bench.errors import AcordBenchError
+    from acord_bench.human.session import play
+    from acord_bench.human.sources import ScriptedSource
+
+    with pytest.raises(AcordBenchError, match="ended before its first step.*not one of 0..5"):
+        play(
+            "library",
+            "triangle",
+            out=tmp_path / "api",
+            source=ScriptedSource(lambda t: None, choice=9),
+            gui=False,
+            questions=False,
+        )
+    assert not (tmp_path / "api" / "recording.json").exists()

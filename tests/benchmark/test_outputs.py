@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -17,6 +18,7 @@ from acord_bench.outputs import (
     claim_folder,
     csv_text,
     inside,
+    md_code,
     md_text,
     plot_text,
     safe_stem,
@@ -78,8 +80,35 @@ def test_names_as_markdown_csv_and_labels_are_inert(name: str) -> None:
     text = md_text(name)
     assert "<" not in text and ">" not in text and "\n" not in text
     assert "|" not in text.replace("\\|", "")
+    assert "`" not in md_code(name) and "\n" not in md_code(name)
     assert csv_text(name)[:1] not in ("=", "+", "-", "@", "\t", "\r")
     assert "$" not in plot_text(name).replace(r"\$", "")
+
+
+_NAME_CHARS = st.sampled_from(list("ab _*[]()!~`<>&|\\#:/.-=+") + ["http://e.com", "**", "__"])
+
+
+@given(st.lists(_NAME_CHARS, min_size=1, max_size=24).map("".join).filter(str.strip))
+def test_a_name_on_a_markdown_page_renders_as_its_own_text(name: str) -> None:
+    """A scenario named ``*y* [l](http://e.com)`` made italics and a live link of its
+    heading in leaderboard.md: rendered (CommonMark with tables and strike-through, as GitHub
+    reads a page), a name makes no element, in a heading, a table cell or a code span, and
+    a heading reads as the name."""
+    import html
+
+    from markdown_it import MarkdownIt
+
+    md = MarkdownIt("commonmark").enable(["table", "strikethrough"])
+    heading = md.render(f"### {md_text(name)}")
+    inner = re.fullmatch(r"<h3>([^<]*)</h3>\n", heading)
+    assert inner is not None, heading
+    shown = html.unescape(inner.group(1)).split()
+    assert shown == name.replace("`", "'").split(), heading
+    cell = md.render(f"| a | b |\n|---|---|\n| {md_text(name)} | x |\n")
+    assert "<a" not in cell and "<em" not in cell and "<strong" not in cell, cell
+    assert "<s>" not in cell and "<img" not in cell and cell.count("<td>") == 2, cell
+    span = md.render(f"protocol `{md_code(name)}`")
+    assert re.fullmatch(r"<p>protocol <code>[^<]*</code></p>\n", span), span
 
 
 def test_an_output_folder_of_someone_elses_files_is_refused_unless_forced(tmp_path: Path):

@@ -460,6 +460,75 @@ def test_two_files_of_one_name_are_told_apart_and_the_page_says_which_is_which(t
     assert "user `" not in page  # a user with no twin shows as typed, with nothing to say
 
 
+def test_a_scenario_named_all_is_not_read_as_the_overall_row(tmp_path):
+    """The tables key a controller's overall row ``all`` beside its scenarios' names: a
+    scenario file named ``all`` was merged into it (its episodes counted twice overall, its
+    own section gone). It is labelled by its content, as a name clash is."""
+    from acord_bench.reports.leaderboard import summarise
+    from acord_bench.sweep.leaderboard_run import run_leaderboard
+
+    path = tmp_path / "all.toml"
+    path.write_text(
+        '[scenario]\nname = "all"\n[shape]\nclosed = true\n'
+        "points_mm = [[0, 40], [35, -20], [-35, -20]]\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "lb"
+    result = run_leaderboard(
+        out=out,
+        controllers=["tracer"],
+        scenarios=[str(path), "heart"],
+        users=["steady"],
+        seeds=[0],
+        workers=1,
+        report=False,
+        progress=False,
+        quiet=True,
+    )
+    rows = result["rows"]
+    label = next(r.scenario for r in rows if r.scenario != "heart")
+    assert label.startswith("all#")
+    table = summarise(rows)
+    assert table[("tracer", "all")].episodes == 2  # each episode once
+    assert table[("tracer", label)].episodes == 1
+    page = (out / "leaderboard.md").read_text(encoding="utf-8")
+    assert f"### {label}" in page and f"`{label}` is `{path}`" in page
+
+
+def test_a_protocol_file_named_like_a_built_in_is_never_averaged_with_it(tmp_path):
+    """A protocol file named ``paper`` that paints at another speed ran as ``paper`` too, its
+    episodes averaged with the built-in's in one section. It is labelled by its content, as
+    scenarios and users are; a copy of the built-in is refused as the same protocol twice."""
+    from acord_bench.sweep.engine import plan
+    from acord_bench.sweep.leaderboard_run import run_leaderboard
+
+    faster = tmp_path / "paper.toml"
+    faster.write_text(
+        '[protocol]\nname = "paper"\ndescription = "faster"\nxy = "reference"\n'
+        "reference_speed_mm_s = 80.0\nsettle_s = 1.0\n",
+        encoding="utf-8",
+    )
+    builtin, other = plan(["tracer"], ["heart"], ["steady"], [0], protocols=["paper", faster])
+    assert builtin.protocol_name == "paper" and builtin.key.startswith("paper|")
+    assert other.protocol_name.startswith("paper#") and other.key.startswith(other.protocol_name)
+    result = run_leaderboard(
+        out=tmp_path / "lb",
+        controllers=["tracer"],
+        scenarios=["heart"],
+        users=["steady"],
+        seeds=[0],
+        protocols=["paper", str(faster)],
+        workers=1,
+        report=False,
+        progress=False,
+        quiet=True,
+    )
+    assert sorted(r.protocol for r in result["rows"]) == ["paper", other.protocol_name]
+    page = (tmp_path / "lb" / "leaderboard.md").read_text(encoding="utf-8")
+    assert f"## Protocol `{other.protocol_name}`" in page
+    assert f"protocol `{other.protocol_name}` is `{faster}`" in page
+
+
 # ---- what the leaderboard ranks -------------------------------------------------------------
 
 

@@ -126,6 +126,23 @@ def test_a_shape_off_the_paper_fails_the_plan_naming_its_file(tmp_path: Path):
     assert len(plan(["tracer"], ["heart", str(shape)], ["steady"], [0])) == 2
 
 
+def test_an_absurd_placement_is_told_in_short_numbers(tmp_path: Path):
+    """A point 1e20 mm out: the scale that fits and the centre said in three figures, not as
+    a number of twenty digits or a scale of eighteen zeros."""
+    shape = tmp_path / "far.toml"
+    shape.write_text(
+        '[scenario]\nname = "far"\n[shape]\nclosed = true\n'
+        "points_mm = [[0, 0], [99999999999999999999, 0], [0, 40]]\n",
+        encoding="utf-8",
+    )
+    from acord_bench.errors import ConfigFileError
+
+    with pytest.raises(ConfigFileError, match="does not fit") as err:
+        plan(["tracer"], [str(shape)], ["steady"], [0])
+    assert "reduce placement.scale to at most 2.2e-18" in str(err.value)
+    assert "center_mm = [-5e+19, -20.0]" in str(err.value)
+
+
 def test_a_shape_off_centre_is_told_the_center_mm_that_centres_it(tmp_path: Path):
     # center_mm is where the points' [0, 0] goes: points drawn about another origin land off
     # the paper, and the error says where they lie and the center_mm that puts them on it

@@ -307,6 +307,29 @@ def test_a_kept_user_is_read_anew_when_the_intent_file_it_names_changes(tmp_path
     assert (info.value.path, info.value.field) == (str(user), "user.intent")
 
 
+def test_a_user_file_naming_what_is_no_intent_file_says_so_at_its_field(tmp_path: Path):
+    """A user's ``intent`` that names a folder, a device, the user file itself or another
+    user file; and an intent file given as the user: each error names the file and the field
+    (the folder's named neither the user file nor its field, and read "a intent file")."""
+    other = tmp_path / "other.toml"
+    other.write_text('[user]\npersona = "careful"\nintent = "steps"\n', encoding="utf-8")
+    (tmp_path / "swell.toml").write_text(SWELL, encoding="utf-8")
+    user = tmp_path / "u.toml"
+    cases = {
+        str(tmp_path): (str(user), "user.intent", "is a folder, not an intent file"),
+        "/dev/null": (str(user), "user.intent", "not an intent file"),
+        "u.toml": (str(user), "user.intent", "names this file itself"),
+        "other.toml": (str(other), "user", "this is a user file, not an intent file"),
+    }
+    for intent, (path, field, words) in cases.items():
+        user.write_text(f'[user]\npersona = "careful"\nintent = "{intent}"\n', encoding="utf-8")
+        with pytest.raises(ConfigFileError, match=words) as info:
+            load_user(user)
+        assert (info.value.path, info.value.field) == (path, field)
+    with pytest.raises(ConfigFileError, match="this is an intent file, not a user file"):
+        load_user(tmp_path / "swell.toml")
+
+
 def test_a_kept_user_is_the_one_of_its_styles_and_of_what_its_name_names(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ):
