@@ -4,11 +4,12 @@ anything runs, as a lazy sequence of :class:`~acord_bench.sweep.job.Job` (:func:
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any, overload
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.sweep.job import Job, _user_digest, content_digest
+from acord_bench.sweep.labels import label_protocols, labels
 from acord_bench.sweep.plugins import plugin_metadata
 
 #: A plan with more episodes than this asks for ``--yes`` (``plan(..., yes=True)``).
@@ -146,26 +147,6 @@ def _unique(items: Iterable[Any]) -> list[Any]:
     return list(dict.fromkeys(items))
 
 
-def _labels(
-    entries: list[dict[str, Any]],
-    builtin_digest: Callable[[str], str | None],
-    reserved: frozenset[str] = frozenset(),
-) -> None:
-    """Give each entry its label: the resolved name, plus ``#<8 hex>`` of its content where
-    another entry of the plan, or the built-in of that name, has different content, or where
-    the name is one the tables keep for themselves (``reserved``: a scenario named ``all``
-    would be read as the overall row)."""
-    by_name: dict[str, set[str]] = {}
-    for e in entries:
-        by_name.setdefault(e["name"], set()).add(e["digest"])
-    for e in entries:
-        builtin = builtin_digest(e["name"])
-        # the built-in keeps its name; other contents of that name get a hash
-        clash = builtin != e["digest"] if builtin is not None else len(by_name[e["name"]]) > 1
-        clash = clash or e["name"] in reserved
-        e["label"] = f"{e['name']}#{e['digest'][:8]}" if clash else e["name"]
-
-
 def plan(
     controllers: Sequence[str],
     scenarios: Sequence[str],
@@ -246,7 +227,7 @@ def plan(
             return None
         return content_digest(load_scenario(name), skip=("source", "name", "description"))
 
-    _labels(scen_entries, builtin_scenario, frozenset({OVERALL}))
+    labels(scen_entries, builtin_scenario, frozenset({OVERALL}))
     user_entries, user_specs = [], []
     for u in _unique(users):
         spec = load_user(u)
@@ -267,7 +248,7 @@ def plan(
             return None
         return _user_digest(load_user(name))
 
-    _labels(user_entries, builtin_user)
+    labels(user_entries, builtin_user)
     for e in user_entries:  # rows show the user as typed, unless its name is ambiguous
         if "#" not in e["label"]:
             e["label"] = ""
@@ -294,7 +275,7 @@ def plan(
     for spec in user_specs:
         check_change_times(spec, *longest)
     _refuse_twins("--protocol", [(p, json.dumps(d, sort_keys=True)) for p, d in resolved])
-    resolved = _protocol_labels(resolved, builtin_protocols(), load_protocol)
+    resolved = label_protocols(resolved, builtin_protocols(), load_protocol)
     _refuse_twins("--scenarios", [(e["spec"], f"{e['name']}|{e['digest']}") for e in scen_entries])
     _refuse_twins("--users", [(e["spec"], f"{e['identity']}|{e['digest']}") for e in user_entries])
     seed_axis = seeds if user_seeds is None else [None]
@@ -417,26 +398,6 @@ def _named(spec: Any, identity: str) -> Any:
     if getattr(spec, "name", identity) == identity or not dataclasses.is_dataclass(spec):
         return spec
     return dataclasses.replace(spec, name=identity)  # pyright: ignore[reportArgumentType]
-
-
-def _protocol_labels(
-    resolved: list[tuple[str, dict[str, Any]]], builtins: Sequence[str], load: Callable[[str], Any]
-) -> list[tuple[str, dict[str, Any], str]]:
-    """``(spec, definition, label)`` of each protocol: its name, with ``#<8 hex>`` of its
-    content where a built-in or another protocol of the plan has that name and other content
-    (a file named ``paper`` that paints faster), as scenarios and users are labelled, so
-    that its rows are never averaged with the built-in's."""
-    skip = ("source", "name", "description")
-    entries = [
-        {"spec": p, "name": str(d.get("name", p)), "digest": content_digest(d, skip=skip)}
-        for p, d in resolved
-    ]
-
-    def builtin(name: str) -> str | None:
-        return content_digest(load(name).as_dict(), skip=skip) if name in builtins else None
-
-    _labels(entries, builtin)
-    return [(p, d, e["label"]) for (p, d), e in zip(resolved, entries, strict=True)]
 
 
 def _refuse_twins(option: str, entries: list[tuple[str, str]]) -> None:
