@@ -41,6 +41,11 @@ class UnknownNameError(AcordBenchError, KeyError):
         return str(self.args[0])
 
 
+#: Prefix of the failure of an episode whose controller misbehaved (an exception, a bad
+#: action or input kind): the episode's result, the controller's fault.
+CONTROLLER_ERROR = "controller_error"
+
+
 class ConfigFileError(AcordBenchError, ValueError):
     """A scenario, user or intent file that cannot be used; names the file and the field."""
 

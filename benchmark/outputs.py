@@ -335,20 +335,24 @@ _MD = str.maketrans(
         "[": "\\[",
         "]": "\\]",
         "~": "\\~",
-        "#": "\\#",  # a heading's closing run ("### a #" is the heading "a")
     }
 )
 #: An underscore that could open or close emphasis: not between two letters or digits
 #: (``shared_autonomy`` stays as it is).
 _EMPHASIS_UNDERSCORE = re.compile(r"(?<![^\W_])_|_(?![^\W_])")
+#: A ``#`` that could close a heading ("### a #" is the heading "a"): one after a blank or at
+#: the start (``heart#9de4e651`` stays as it is).
+_HEADING_MARK = re.compile(r"(?<!\S)#")
 
 
 def md_text(name: object) -> str:
     """A name as Markdown text, inert: no raw HTML (``<``, ``>``, ``&`` as entities), no
-    emphasis, link, image, strike-through or heading mark (``*``, ``[``, ``]``, ``~``, ``#``,
-    ``\\`` and an underscore at a word's edge escaped), no broken table cell (``|``
-    escaped), no broken code span, one line. Not for inside a code span (:func:`md_code`)."""
-    return _EMPHASIS_UNDERSCORE.sub(r"\\_", str(name).translate(_MD))
+    emphasis, link, image, strike-through or heading mark (``*``, ``[``, ``]``, ``~``,
+    ``\\``, an underscore at a word's edge and a ``#`` after a blank escaped), no broken
+    table cell (``|`` escaped), no broken code span, one line. Not for inside a code span
+    (:func:`md_code`)."""
+    text = _EMPHASIS_UNDERSCORE.sub(r"\\_", str(name).translate(_MD))
+    return _HEADING_MARK.sub(r"\\#", text)
 
 
 def md_code(name: object) -> str:

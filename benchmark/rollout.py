@@ -224,7 +224,9 @@ def rollout(
             # A non-painting env (the walker's evaluation) has no TaskInfo: the agents run
             # there never read it, and a painting controller always gets one.
             controller.reset(task, seeds.controller, choice)  # pyright: ignore[reportArgumentType]
-        except Exception as exc:  # a plug-in's bug ends its episode, not the sweep
+        except (KeyboardInterrupt, SystemExit):  # Ctrl-C, an exit: not the plug-in's result
+            raise
+        except BaseException as exc:  # a plug-in's bug ends its episode, not the sweep
             failure = f"{CONTROLLER_ERROR}: reset raised {type(exc).__name__}: {exc}"
 
     no_entries: Mapping[str, Any] = {}
@@ -263,7 +265,9 @@ def rollout(
             clock = now
         try:
             raw_action = controller.act(obs, user_input)
-        except Exception as exc:
+        except (KeyboardInterrupt, SystemExit):  # Ctrl-C, an exit: not the plug-in's result
+            raise
+        except BaseException as exc:  # a plug-in raising GeneratorExit or its own BaseException too
             failure = f"{CONTROLLER_ERROR}: act raised {type(exc).__name__}: {exc}"
             break
         if check_actions:

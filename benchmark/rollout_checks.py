@@ -12,11 +12,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from acord_bench.controllers.base import Controller
+from acord_bench.errors import CONTROLLER_ERROR as CONTROLLER_ERROR
 from acord_bench.errors import ConfigFileError
 from acord_bench.scenarios.env_args import action_array
 
-#: Prefix of the failure of an episode whose controller misbehaved.
-CONTROLLER_ERROR = "controller_error"
 _F32 = np.dtype(np.float32)
 _isfinite = math.isfinite
 
@@ -49,13 +48,17 @@ def _menu_choice(controller: Controller, user: Chooser) -> tuple[int | None, str
     are not styles), ends its episode as a ``controller_error``, not the sweep."""
     try:
         options = controller.menu()
-    except Exception as exc:
+    except (KeyboardInterrupt, SystemExit):  # Ctrl-C, an exit: not the plug-in's result
+        raise
+    except BaseException as exc:  # a plug-in raising GeneratorExit or its own BaseException too
         return None, f"{CONTROLLER_ERROR}: menu raised {type(exc).__name__}: {exc}"
     try:
         return user.choose(options), None
     except ConfigFileError:  # the user's own file (a script's choice): its error, not the menu's
         raise
-    except Exception as exc:
+    except (KeyboardInterrupt, SystemExit):  # Ctrl-C, an exit: not the plug-in's result
+        raise
+    except BaseException as exc:  # a plug-in raising GeneratorExit or its own BaseException too
         return None, (
             f"{CONTROLLER_ERROR}: its menu cannot be chosen from ({type(exc).__name__}: {exc})"
         )
@@ -66,7 +69,9 @@ def _diagnostics(controller: Controller) -> tuple[Mapping[str, Any], str | None]
     ``diagnostics()`` that raises or gives no mapping of names to values."""
     try:
         mine = controller.diagnostics()
-    except Exception as exc:
+    except (KeyboardInterrupt, SystemExit):  # Ctrl-C, an exit: not the plug-in's result
+        raise
+    except BaseException as exc:  # a plug-in raising GeneratorExit or its own BaseException too
         return {}, f"{CONTROLLER_ERROR}: diagnostics raised {type(exc).__name__}: {exc}"
     if not isinstance(mine, Mapping):
         return {}, (

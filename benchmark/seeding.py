@@ -22,6 +22,10 @@ from enum import IntEnum
 
 import numpy as np
 
+#: The largest episode seed: what the results store keeps a seed as (an SQLite INTEGER). A
+#: sweep refuses a larger one before anything runs (its row could not be written).
+MAX_SEED = 2**63 - 1
+
 
 class Stream(IntEnum):
     """The streams of an episode seed."""

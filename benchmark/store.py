@@ -24,15 +24,12 @@ import numpy as np
 
 from acord_bench.errors import StoreError
 from acord_bench.jsonable import to_jsonable
+from acord_bench.store_files import _damaged, _refuse_foreign, check_store_file
+from acord_bench.store_files import lock_store as lock_store  # importable from here
 
 SCHEMA_VERSION = 2
 #: What a row's status may be (see the ``episodes`` table).
 STATUSES = ("ok", "failed", "error")
-
-#: The columns of an episodes table that make an SQLite file an acord-bench results store.
-_STORE_COLUMNS = frozenset(
-    ("key", "controller", "scenario", "user", "seed", "status", "scores", "config", "versions")
-)
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS episodes (
@@ -184,17 +181,7 @@ class ResultsStore:
                 name
                 for (name,) in self.db.execute("SELECT name FROM sqlite_master WHERE type='table'")
             }
-            columns = (
-                {row[1] for row in self.db.execute("PRAGMA table_info(episodes)")}
-                if "episodes" in tables
-                else set()
-            )
-            if tables and not columns >= _STORE_COLUMNS:  # checked before anything is written
-                raise StoreError(
-                    f"{self.path} is an SQLite file but not an acord-bench "
-                    f"results store (its tables: {', '.join(sorted(tables))}); "
-                    "move it aside or choose another --out"
-                )
+            _refuse_foreign(self.db, self.path, tables)  # before anything is written
             if not tables and not create:
                 raise StoreError(
                     f"{self.path} holds no results store (an SQLite file without tables); "
@@ -410,9 +397,6 @@ class ResultsStore:
         return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
 
 
-_SQLITE_MAGIC = b"SQLite format 3\x00"
-
-
 @lru_cache(maxsize=1)
 def _metric_names() -> tuple[str, ...]:
     """The scores every result row holds (:data:`acord_bench.metrics.METRICS`)."""
@@ -429,67 +413,3 @@ def _drop_row_hint(key: str, path: Path | None = None) -> str:
         f"delete that row (sqlite3 {store} \"DELETE FROM episodes WHERE key = '{quoted}'\") "
         "and run the same command again to run that episode again; the other rows are kept"
     )
-
-
-def _damaged(path: Path, why: str) -> StoreError:
-    return StoreError(
-        f"the results store {path} is damaged ({why}); nothing was changed: "
-        f"move it aside (mv {path} {path}.damaged) and run again to start a "
-        "new store"
-    )
-
-
-def check_store_file(path: Path) -> None:
-    """Refuse a store file that is empty, not SQLite, or a folder, before SQLite touches it
-    (SQLite would silently turn an empty file into a new store)."""
-    if not path.exists():
-        return
-    if path.is_dir():
-        raise StoreError(f"the results store {path} is a folder; choose another --out")
-    size = path.stat().st_size
-    if size == 0:
-        raise _damaged(path, "the file is empty, zero bytes")
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(100)
-    except OSError as exc:
-        raise StoreError(f"cannot read the results store {path}: {exc.strerror or exc}") from exc
-    if not head.startswith(_SQLITE_MAGIC):
-        raise _damaged(path, "not an SQLite database")
-    journal = Path(f"{path}-journal")
-    if journal.is_file() and journal.stat().st_size > 0:
-        # A commit broken off (a sweep killed mid-write) or under way in another process:
-        # its header may already name pages not yet written. SQLite rolls a hot journal
-        # back (or waits for the writer) at its first read, and the store's open checks
-        # every page then (``PRAGMA quick_check``), so the header is not judged here.
-        return
-    if len(head) < 100 or size % 512:
-        raise _damaged(path, f"truncated: {size} bytes")
-    page_size = int.from_bytes(head[16:18], "big")
-    page_size = 65536 if page_size == 1 else page_size
-    pages = int.from_bytes(head[28:32], "big")
-    if page_size and pages and size < page_size * pages:
-        raise _damaged(path, f"truncated: {size} bytes of {page_size * pages}")
-
-
-def lock_store(path: Path) -> Any:
-    """An exclusive lock on the store at ``path`` for one sweep (a ``filelock`` lock beside it:
-    ``results.sqlite.lock``). Raises :class:`StoreError` if another sweep holds it."""
-    from filelock import FileLock, Timeout
-
-    # The real path: two --out names for one folder (a symlink) must meet at one lock.
-    lock = FileLock(os.path.realpath(path) + ".lock", timeout=0)
-    try:
-        lock.acquire()
-    except Timeout:
-        raise StoreError(
-            f"the results store {path} is in use by another sweep (lock "
-            f"{path}.lock held); wait for it to finish or choose another "
-            "--out"
-        ) from None
-    except OSError as exc:
-        raise StoreError(
-            f"cannot lock the results store {path}: {exc.strerror or exc}; "
-            "check the folder's permissions or choose another --out"
-        ) from None
-    return lock

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from acord_bench.errors import BadArgumentError
+from acord_bench.seeding import MAX_SEED
 
 
 def _items(text: str) -> list[str]:
@@ -87,6 +88,12 @@ def seeds(text: str) -> list[int]:
     negative = [s for s in out if s < 0]
     if negative:
         raise argparse.ArgumentTypeError(f"seeds must be 0 or more, got {negative[0]} in {text!r}")
+    huge = [s for s in out if s > MAX_SEED]
+    if huge:
+        raise argparse.ArgumentTypeError(
+            f"seeds must be at most {MAX_SEED} (what the results store keeps), got {huge[0]} "
+            f"in {text!r}"
+        )
     seen: set[int] = set()
     for s in out:
         if s in seen:
@@ -98,10 +105,10 @@ def seeds(text: str) -> list[int]:
 
 
 def seed(text: str) -> int:
-    """One seed: a whole number, 0 or more."""
+    """One seed: a whole number from 0 to :data:`~acord_bench.seeding.MAX_SEED`."""
     value = _whole(text, "--seed")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"--seed must be 0 or more, got {value}")
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"--seed must be from 0 to {MAX_SEED}, got {value}")
     return value
 
 

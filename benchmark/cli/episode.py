@@ -72,10 +72,10 @@ def run(args: argparse.Namespace) -> int:
         ) from None
     # said once it ran: a recording its controller cannot replay is an error, and only that
     _note_replay(spec, args.controller, args.seed)
-    write_episode(record, args.out)
+    written = write_episode(record, args.out)
     shown = [m.name for m in METRICS] + list(EPISODE_EXTRAS)
     print(json.dumps(to_jsonable({k: record.scores[k] for k in shown}), indent=2))
-    print(f"wrote {args.out}/painting.png, style.png, scores.json, trace.csv, paint.npz")
+    print(f"wrote {args.out}/{written[0]}, {', '.join(written[1:])}")
     return 0
 
 

@@ -16,16 +16,24 @@ if TYPE_CHECKING:  # the record's type only: writing its files runs no episode
     from acord_bench.rollout import EpisodeRecord
 
 
-def write_episode(record: EpisodeRecord, out: str | Path) -> Path:
-    """Write the episode's files to ``out``."""
+#: The files :func:`write_episode` may write, in the order ``acord-bench episode`` lists them.
+EPISODE_FILES = ("painting.png", "style.png", "scores.json", "trace.csv", "paint.npz")
+
+
+def write_episode(record: EpisodeRecord, out: str | Path) -> list[str]:
+    """Write the episode's files to ``out`` and return their names. One this episode has no
+    content for (no painting without paint, no style plot of an episode that took no step)
+    is removed where an earlier episode left it, so the folder holds this episode alone."""
     from acord_bench.reports.plots import plot_episode
     from acord_bench.scenarios.render import painting_image, save_png
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    written = ["scores.json", "trace.csv"]
     if record.paint is not None and record.template is not None:
         save_png(painting_image(record.paint, record.template), out / "painting.png")
         np.savez_compressed(out / "paint.npz", paint=record.paint, template=record.template)
+        written += ["painting.png", "paint.npz"]
     summary = {
         "controller": record.controller,
         "scenario": record.scenario,
@@ -40,7 +48,11 @@ def write_episode(record: EpisodeRecord, out: str | Path) -> Path:
     write_trace_csv(record.trace, out / "trace.csv")
     if len(record.trace.get("t", ())):
         plot_episode(record, out / "style.png")
-    return out
+        written.append("style.png")
+    for name in EPISODE_FILES:
+        if name not in written:
+            (out / name).unlink(missing_ok=True)  # an earlier episode's, not this one's
+    return [name for name in EPISODE_FILES if name in written]
 
 
 def write_trace_csv(trace: dict[str, np.ndarray], path: Path) -> None:

@@ -152,9 +152,13 @@ def paired(
 def reference_controllers(rows: Sequence[EpisodeRow]) -> set[str]:
     """Controllers that take no input: every episode that ran has input kind ``none``
     (the tracer). They are shown as references and never ranked."""
+    from acord_bench.errors import CONTROLLER_ERROR
+
     kinds: dict[str, set[str]] = defaultdict(set)
     for row in rows:
-        if row.status == "ok":
+        # an episode its controller ended at once (an input kind that is none of the kinds)
+        # says nothing of the input it takes
+        if row.status == "ok" and not str(row.failure or "").startswith(CONTROLLER_ERROR):
             kinds[row.controller].add(str(row.config.get("input_kind", "")))
     return {c for c, k in kinds.items() if k == {"none"}}
 

@@ -19,6 +19,7 @@ from pydantic import AfterValidator, Strict, create_model, model_validator
 from acord_bench import tomlfile
 from acord_bench.errors import ConfigFileError
 from acord_bench.metrics import BY_NAME, REGRESSION_TOLERANCE, Metric
+from acord_bench.seeding import MAX_SEED
 
 BASELINE_KIND = "acord-bench/consistency-baseline"
 DEFAULT_USERS = ("steps", "noisy-sweep")
@@ -34,8 +35,6 @@ STANDARD_ERRORS = 3.0
 _SAME = 1e-9
 #: The metrics a baseline records and ``check`` compares (those with a regression tolerance).
 CHECKED = tuple(REGRESSION_TOLERANCE)
-#: The largest seed the results store can hold (an SQLite INTEGER).
-MAX_SEED = 2**63 - 1
 
 
 def metric_bounds(metric: Metric) -> tuple[float, float]:

@@ -8,6 +8,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any, overload
 
 from acord_bench.errors import AcordBenchError
+from acord_bench.seeding import MAX_SEED
 from acord_bench.sweep.job import Job, _user_digest, content_digest
 from acord_bench.sweep.labels import label_protocols, labels
 from acord_bench.sweep.plugins import plugin_metadata
@@ -186,9 +187,9 @@ def plan(
         if missing:
             raise AcordBenchError(f"user {missing[0]!r} has no seed of its own")
         seeds = [int(v) for v in user_seeds.values()]
-    bad = [s for s in seeds if s < 0]
+    bad = [s for s in seeds if not 0 <= s <= MAX_SEED]
     if bad:
-        raise AcordBenchError(f"seeds must be 0 or more, got {bad[0]}")
+        raise AcordBenchError(f"seeds must be whole numbers from 0 to {MAX_SEED}, got {bad[0]}")
     ctrl_entries = []
     for c in _unique(controllers):
         if c not in BUILTIN:

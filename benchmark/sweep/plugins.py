@@ -16,13 +16,16 @@ if TYPE_CHECKING:
 #: How long a plug-in's import and ``fingerprint()`` may take when a sweep is planned (s).
 PLUGIN_METADATA_TIMEOUT_S = 60.0
 _METADATA_SCRIPT = """
-import json, sys
-from acord_bench.controllers.registry import controller_class
+import sys
+sys.path[:] = sys.argv[2:]  # the sweep's own path, as its workers get it (not -c's folder)
+import json
+from acord_bench.controllers.registry import controller_class, make_controller
 from acord_bench.errors import AcordBenchError, CheckpointError
 from acord_bench.sweep.plugins import source_digest
 spec = sys.argv[1]
 try:
     cls = controller_class(spec)
+    make_controller(spec)  # a constructor that fails is the plug-in's, said before any episode
     try:
         fingerprint = str(cls.fingerprint())
     except CheckpointError as exc:
@@ -87,9 +90,12 @@ def source_digest(cls: type) -> str:
 
 def plugin_metadata(spec: str, timeout: float | None = None) -> dict[str, str]:
     """A plug-in controller's version, identity and fingerprint, found in a child process of
-    its own (with a wall-clock limit, and killed with anything it started), so that no
-    plug-in code runs in the sweep's process. Raises the plug-in's error as the parent would
-    (an unknown name, an import that fails), or :class:`PluginError` on a hang."""
+    its own (with a wall-clock limit, and killed with anything it started, on the sweep's own
+    ``sys.path`` as its workers get it), so that no plug-in code runs in the sweep's process;
+    the plug-in is constructed there once too, so a constructor that fails is refused before
+    any episode (not an error row of every one, run again at every sweep). Raises the
+    plug-in's error as the parent would (an unknown name, an import that fails), or
+    :class:`PluginError` on a hang."""
     import os
     import signal
     import subprocess
@@ -99,7 +105,7 @@ def plugin_metadata(spec: str, timeout: float | None = None) -> dict[str, str]:
 
     timeout = PLUGIN_METADATA_TIMEOUT_S if timeout is None else timeout
     proc = subprocess.Popen(
-        [sys.executable, "-c", _METADATA_SCRIPT, spec],
+        [sys.executable, "-c", _METADATA_SCRIPT, spec, *sys.path],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
@@ -115,8 +121,8 @@ def plugin_metadata(spec: str, timeout: float | None = None) -> dict[str, str]:
         proc.wait()
     if stdout is None:
         raise PluginError(
-            f"controller {spec!r}: importing it and asking its fingerprint() "
-            f"took longer than {timeout:g} s; fix the plug-in (it should "
+            f"controller {spec!r}: importing it, constructing it and asking its "
+            f"fingerprint() took longer than {timeout:g} s; fix the plug-in (it should "
             "return at once)"
         )
     marker = "@@acord-bench@@"

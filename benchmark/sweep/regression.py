@@ -41,7 +41,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from acord_bench import tomlfile
-from acord_bench.errors import AcordBenchError, BadArgumentError, ConfigFileError, StoreError
+from acord_bench.errors import (
+    AcordBenchError,
+    BadArgumentError,
+    ConfigFileError,
+    StoreError,
+    SweepInterrupted,
+)
 from acord_bench.metrics import BY_NAME, Metric
 from acord_bench.outputs import write_text_atomic
 from acord_bench.provenance import Provenance, capture_provenance
@@ -180,7 +186,14 @@ def _run_matrix(
     actual = {c: dict(substitute or {}).get(c, c) for c in matrix.controllers}
     jobs = _plan(matrix, actual, source)
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(Path(tmp) / "check.sqlite") as st:
-        run_sweep(jobs, st, workers=workers, progress=False, provenance=provenance)
+        try:
+            run_sweep(jobs, st, workers=workers, progress=False, provenance=provenance)
+        except SweepInterrupted as stop:  # its store is a temporary one, gone with it
+            raise SweepInterrupted(
+                f"{str(stop).split(':')[0]}: check keeps no episodes (it runs them in a "
+                "temporary store, removed now); run it again to check from the start",
+                signal_number=stop.exit_code - 128,
+            ) from None
         rows = {r.key: r for r in select_rows(st, jobs)}
     cells = {(c, s): CellRun() for c in matrix.controllers for s in matrix.scenarios}
     for job, row in _jobs_with_rows(jobs, rows):

@@ -587,10 +587,12 @@ def test_baseline_writes_what_check_reads_and_a_broken_substitute_fails(
     printed = capsys.readouterr().out
     assert "| tracer | heart | consistency |" in printed and "plug-in bug" in printed
     assert "rows marked WORSE" in printed and "check passed" not in printed
-    assert main([*check, "tracer=regr_plugin:BadInit"]) == 1
-    printed = capsys.readouterr().out
-    assert "produced no comparable rows" in printed and "no such device" in printed
-    assert "check passed" not in printed
+    # a substitute that cannot be constructed is refused before any episode (it was an
+    # error row of every episode, run again at every check)
+    assert main([*check, "tracer=regr_plugin:BadInit"]) == 2
+    captured = capsys.readouterr()
+    assert "constructor raised RuntimeError: no such device" in captured.err
+    assert "check passed" not in captured.out
 
 
 def test_baseline_never_overwrites_what_is_not_a_baseline(tmp_path: Path):

@@ -87,8 +87,12 @@ def test_plan_is_lazy_and_a_huge_one_asks_for_yes():
         plan(["tracer"], ["heart"], ["steady"], range(100_001))
     jobs = plan(["tracer"], ["heart"], ["steady"], range(100_001), yes=True)
     assert len(jobs) == 100_001 and jobs[-1].seed == 100_000
-    with pytest.raises(AcordBenchError, match="0 or more"):
+    with pytest.raises(AcordBenchError, match="from 0 to"):
         plan(["tracer"], ["heart"], ["steady"], [-1])
+    # past what the store keeps a seed as (an SQLite INTEGER): refused before any episode
+    # (its row could not be written, and the sweep lost the rows of the others with it)
+    with pytest.raises(AcordBenchError, match="from 0 to 9223372036854775807"):
+        plan(["tracer"], ["heart"], ["steady"], [0, 2**63])
 
 
 def test_error_rows_are_retried_and_replaced(tmp_path: Path):
@@ -185,7 +189,7 @@ def test_one_sweep_per_store(tmp_path: Path, capsys):
         (["trace", "--press", "nan"], "--press must be a finite number"),
         (["trace", "--pitch", "80"], "--pitch must be in [-45, 45]"),
         (["trace", "--speed", "0"], "--speed must be in (0, 500]"),
-        (["episode", "--controller", "tracer", "--seed", "-1"], "--seed must be 0 or more"),
+        (["episode", "--controller", "tracer", "--seed", "-1"], "--seed must be from 0 to"),
         (["run", "--seeds", "0,1,1"], "seed 1 is given twice"),
         (["run", "--seeds", "-3"], "count must be 1 or more"),
         (["run", "--workers", "0"], "--workers must be from 1"),
