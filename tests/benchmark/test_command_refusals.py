@@ -4,6 +4,7 @@ command with the plug-in's exit status and no word."""
 
 from __future__ import annotations
 
+import json
 import os
 import textwrap
 from pathlib import Path
@@ -25,6 +26,16 @@ EXITS = textwrap.dedent("""
         name = "exits_in_init"
         def __init__(self, **kwargs):
             sys.exit(5)
+
+    class Base(TracerController):
+        name = "base"
+        def act(self, obs, user_input):
+            raise BaseException("not an Exception")
+
+    class Lists(TracerController):
+        name = "lists"
+        def act(self, obs, user_input):
+            return [0.0, 0.0, 0.005, 0.0]
 """)
 
 
@@ -293,3 +304,22 @@ def test_a_users_folder_with_no_user_files_is_refused_not_read_as_the_built_ins(
             main([*args, "--controllers", "tracer", "--seeds", "1", "--out", str(out)])
         assert code.value.code == 2 and says in _errors(capsys)[-1]
         assert not out.exists()
+
+
+def test_a_plugins_base_exception_ends_its_episode_and_the_files_are_this_episodes(
+    tmp_path: Path, exits_plugin: str, capsys
+) -> None:  # noqa: ANN001
+    """A plug-in raising a BaseException that is no Exception printed a raw traceback; an
+    episode that failed at step 0 listed a style.png it did not write, and left the one an
+    earlier episode wrote into the same --out beside its own scores."""
+    out = tmp_path / "out"
+    argv = ["episode", "--scenario", "house", "--out", str(out), "--controller"]
+    assert main([*argv, "exits_plugin:Lists"]) == 0
+    assert (out / "style.png").is_file()
+    capsys.readouterr()
+    assert main([*argv, "exits_plugin:Base"]) == 0
+    printed = capsys.readouterr().out
+    scores = json.loads((out / "scores.json").read_text(encoding="utf-8"))
+    assert scores["failure"].startswith("controller_error: act raised BaseException")
+    assert not (out / "style.png").exists() and "style.png" not in printed
+    assert f"wrote {out}/painting.png, scores.json, trace.csv, paint.npz" in printed

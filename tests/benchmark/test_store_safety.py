@@ -223,6 +223,43 @@ def test_an_sqlite_file_of_another_tools_is_refused_before_anything_is_written(
     assert path.read_bytes() == before
 
 
+def test_a_refused_store_is_left_as_it_was_with_no_lock_beside_it(tmp_path: Path) -> None:
+    """A folder holding another tool's results.sqlite (or a text file of that name) was
+    refused, but given a results.sqlite.lock first."""
+    for i, content in enumerate(("sqlite", "text")):
+        folder = tmp_path / f"v{i}"
+        folder.mkdir()
+        path = folder / "results.sqlite"
+        if content == "sqlite":
+            db = sqlite3.connect(path)
+            db.execute("CREATE TABLE mine (a)")
+            db.commit()
+            db.close()
+        else:
+            path.write_text("my notes", encoding="utf-8")
+        with pytest.raises(StoreError, match="not an acord-bench results store|damaged"):
+            lock_store(path)
+        assert sorted(p.name for p in folder.iterdir()) == ["results.sqlite"]
+
+
+def test_a_plugin_is_checked_on_the_sweeps_own_path(
+    tmp_path: Path, hostile: str, monkeypatch
+) -> None:
+    """The check ran ``python -c``, whose path starts with the folder it is run from: a
+    ``json.py`` there (nothing of the plug-in's) failed a good plug-in, and a plug-in found
+    only there passed, to fail in every worker."""
+    here = tmp_path / "here"
+    here.mkdir()
+    (here / "json.py").write_text('raise SystemExit("not the json module")\n', encoding="utf-8")
+    (here / "only_here.py").write_text(
+        "from acord_bench.controllers.tracer import TracerController as Here\n", encoding="utf-8"
+    )
+    monkeypatch.chdir(here)
+    assert plugins.plugin_metadata(f"{hostile}:Vandal")
+    with pytest.raises(PluginError, match="only_here"):
+        plugins.plugin_metadata("only_here:Here")
+
+
 def test_export_reads_a_store_and_never_makes_one(tmp_path: Path, capsys) -> None:  # noqa: ANN001
     """An empty SQLite file (no tables) was made a results store by export, which then wrote
     0 episodes and exited 0."""
