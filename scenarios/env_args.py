@@ -112,12 +112,16 @@ def action_array(action: Any) -> tuple[Any, str]:
     the env's step and the rollout's check of a plug-in's action alike."""
     import numpy as np
 
+    if action is None:  # np.asarray(None) is a 0-d array of an object: say what it was
+        return None, "action is None (act must return four numbers)"
     if isinstance(action, np.ma.MaskedArray) and np.ma.is_masked(action):
         return None, f"action has masked entries ({action.tolist()})"
     try:
         given = np.asarray(action)
         if given.dtype.kind not in "fiuO":
             return None, f"action is not numeric (it holds {given.dtype} values)"
+        if given.dtype.kind == "O" and any(x is None for x in given.ravel().tolist()):
+            return None, f"action holds None ({given.tolist()}), not four numbers"
         # a copy even of a float64 array: a caller may keep it, and a controller may write
         # its next action into the array it returned
         arr = np.array(given, dtype=float)

@@ -223,6 +223,9 @@ class _Gives(Controller):
             np.ma.masked_array([0.0, 0.0, 0.0, 0.0], [True, False, False, False]),
             "has masked entries",
         ),
+        # not "shape ()" nor "not finite (nan)": what act returned
+        (None, "action is None"),
+        ([0.0, 0.0, None, 0.0], "action holds None"),
     ],
 )
 def test_an_action_that_only_reads_as_numbers_is_the_controllers_failure(
