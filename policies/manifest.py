@@ -86,7 +86,8 @@ def read_manifest(path: str | Path, kind: str = POLICY_KIND) -> tuple[dict[str, 
     if not weights_path.is_file():
         raise CheckpointError(f"weights file {weights_path} (named in {manifest_path}) not found")
     actual = sha256_file(weights_path)
-    if actual != expected:
+    # hex digits in either case are one digest (an editor or a tool may write them upper)
+    if actual != (expected.lower() if isinstance(expected, str) else expected):
         raise CheckpointError(
             f"weights file {weights_path} does not match its manifest (sha256 {actual[:12]}..., "
             f"expected {str(expected)[:12]}...): it was modified, truncated or replaced; "

@@ -72,11 +72,25 @@ def run(args: argparse.Namespace) -> int:
         ) from None
     # said once it ran: a recording its controller cannot replay is an error, and only that
     _note_replay(spec, args.controller, args.seed)
+    record.config["protocol"] = _protocol_label(args.protocol, record.config)
     written = write_episode(record, args.out)
     shown = [m.name for m in METRICS] + list(EPISODE_EXTRAS)
     print(json.dumps(to_jsonable({k: record.scores[k] for k in shown}), indent=2))
     print(f"wrote {args.out}/{written[0]}, {', '.join(written[1:])}")
     return 0
+
+
+def _protocol_label(spec: str, config: dict[str, object]) -> str:
+    """The protocol as a sweep's rows name it: ``paper#<hash>`` for a file named like a
+    built-in with other content (:func:`acord_bench.sweep.labels.label_protocols`)."""
+    from acord_bench.protocol import builtin_protocols, load_protocol
+    from acord_bench.sweep.labels import label_protocols
+
+    definition = config.get("protocol_definition")
+    if not isinstance(definition, dict):
+        return str(config.get("protocol", spec))
+    ((_, _, label),) = label_protocols([(spec, definition)], builtin_protocols(), load_protocol)
+    return label
 
 
 def _note_replay(spec: object, controller: str, seed: int) -> None:

@@ -175,3 +175,26 @@ def test_a_missing_protocol_file_is_named_once() -> None:
         load_protocol("/nonexistent/p.toml")
     assert "p.toml: no such protocol file" in str(caught.value)
     assert "no such no such" not in str(caught.value)
+
+
+def test_episode_names_a_protocol_file_named_like_a_built_in_by_its_content(tmp_path: Path) -> None:
+    """``episode --protocol my/paper.toml`` (other speed) wrote ``"protocol": "paper"`` to
+    scores.json: the label a sweep's rows give it, ``paper#<hash>``, tells the two apart."""
+    import json
+
+    from acord_bench.cli import main
+
+    faster = tmp_path / "paper.toml"
+    faster.write_text(
+        '[protocol]\nname = "paper"\nxy = "reference"\nreference_speed_mm_s = 80.0\n'
+        "settle_s = 1.0\n",
+        encoding="utf-8",
+    )
+    argv = ["episode", "--controller", "tracer", "--scenario", "triangle", "--out"]
+    labels = []
+    for protocol in ("paper", str(faster)):
+        out = tmp_path / f"out{len(labels)}"
+        assert main([*argv, str(out), "--protocol", protocol]) == 0
+        scores = json.loads((out / "scores.json").read_text(encoding="utf-8"))
+        labels.append(scores["config"]["protocol"])
+    assert labels[0] == "paper" and labels[1].startswith("paper#")

@@ -131,6 +131,19 @@ def test_tampered_weights_raise(saved: Path) -> None:
         load_policy(saved)
 
 
+def test_a_digest_in_upper_case_hex_is_the_same_digest(saved: Path) -> None:
+    """Upper-case hex (as some tools write it) was refused as a mismatch that showed the same
+    digest twice; a digest of other weights is still refused."""
+    manifest = json.loads(saved.read_text(encoding="utf-8"))
+    manifest["weights"]["sha256"] = manifest["weights"]["sha256"].upper()
+    saved.write_text(json.dumps(manifest), encoding="utf-8")
+    assert load_policy(saved) is not None
+    manifest["weights"]["sha256"] = "A" * 64
+    saved.write_text(json.dumps(manifest), encoding="utf-8")
+    with pytest.raises(CheckpointError, match="does not match its manifest"):
+        load_policy(saved)
+
+
 def test_truncated_weights_raise(saved: Path) -> None:
     weights = saved.with_suffix(".pt")
     weights.write_bytes(weights.read_bytes()[:100])
