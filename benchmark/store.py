@@ -24,7 +24,8 @@ import numpy as np
 
 from acord_bench.errors import StoreError
 from acord_bench.jsonable import to_jsonable
-from acord_bench.store_files import _damaged, _refuse_foreign, check_store_file
+from acord_bench.store_files import _damaged, _refuse_foreign
+from acord_bench.store_files import check_store_file as check_store_file  # importable from here
 from acord_bench.store_files import lock_store as lock_store  # importable from here
 
 SCHEMA_VERSION = 2
