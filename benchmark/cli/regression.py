@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from acord_bench.cli.common import add_out_option, csv_list, seeds, workers, workers_arg
+from acord_bench.cli.common import add_out_option, csv_list, number_in, seeds, workers, workers_arg
 from acord_bench.errors import BadArgumentError
 
 
@@ -52,6 +52,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "(e.g. acord=my_pkg:MyAcord); repeatable",
     )
     p.add_argument("--workers", type=workers_arg, default=None)
+    p.add_argument(
+        "--episode-timeout",
+        type=number_in(0, None, "--episode-timeout", above=True),
+        default=None,
+        metavar="SECONDS",
+        help="wall-clock limit of one episode (default 600, as run's); a substitute over it "
+        "fails that episode",
+    )
     p.set_defaults(func=check)
 
 
@@ -74,7 +82,10 @@ def check(args: argparse.Namespace) -> int:
     from acord_bench.sweep.regression import check as check_baseline
 
     passed, table = check_baseline(
-        args.baseline, workers=workers(args.workers), substitute=substitutes(args.substitute)
+        args.baseline,
+        workers=workers(args.workers),
+        substitute=substitutes(args.substitute),
+        episode_timeout=args.episode_timeout,
     )
     print(table)
     return 0 if passed else 1

@@ -176,6 +176,7 @@ def _run_matrix(
     substitute: Mapping[str, str] | None = None,
     source: str | Path = "the baseline",
     provenance: Provenance | None = None,
+    episode_timeout: float | None = None,
 ) -> dict[tuple[str, str], CellRun]:
     """Every (controller, scenario) of the matrix -> its fresh run. A controller the
     substitutes replace is run as its substitute and reported under its own name. The rows
@@ -187,7 +188,8 @@ def _run_matrix(
     jobs = _plan(matrix, actual, source)
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(Path(tmp) / "check.sqlite") as st:
         try:
-            run_sweep(jobs, st, workers=workers, progress=False, provenance=provenance)
+            limit = {} if episode_timeout is None else {"episode_timeout": episode_timeout}
+            run_sweep(jobs, st, workers=workers, progress=False, provenance=provenance, **limit)
         except SweepInterrupted as stop:  # its store is a temporary one, gone with it
             raise SweepInterrupted(
                 f"{str(stop).split(':')[0]}: check keeps no episodes (it runs them in a "
@@ -429,11 +431,19 @@ def _verdict(passed: bool, fresh: Mapping[tuple[str, str], CellRun]) -> str:
 
 
 def check(
-    path: Path, *, workers: int = 2, substitute: Mapping[str, str] | None = None
+    path: Path,
+    *,
+    workers: int = 2,
+    substitute: Mapping[str, str] | None = None,
+    episode_timeout: float | None = None,
 ) -> tuple[bool, str]:
-    """Re-run the baseline's matrix; (passed, readable table)."""
+    """Re-run the baseline's matrix; (passed, readable table). ``episode_timeout``: the
+    wall-clock limit of one episode (the sweep's default where None): a substitute over it
+    fails that episode."""
     path = Path(path)
     baseline = load_baseline(path)
     _check_substitutes(baseline, path, dict(substitute or {}))
-    fresh = _run_matrix(baseline.matrix, workers, substitute, source=path)
+    fresh = _run_matrix(
+        baseline.matrix, workers, substitute, source=path, episode_timeout=episode_timeout
+    )
     return compare(baseline, fresh, substitute)

@@ -551,6 +551,12 @@ PLUGIN = textwrap.dedent("""
         def act(self, obs, user_input):
             raise RuntimeError("plug-in bug")
 
+    class Hangs(Controller):  # each episode stopped at --episode-timeout
+        name = "hangs"
+        def act(self, obs, user_input):
+            import time
+            time.sleep(3600)
+
     class BadInit(Controller):  # no episode runs at all: nothing to compare
         name = "bad_init"
         def __init__(self, **kwargs):
@@ -593,6 +599,25 @@ def test_baseline_writes_what_check_reads_and_a_broken_substitute_fails(
     captured = capsys.readouterr()
     assert "constructor raised RuntimeError: no such device" in captured.err
     assert "check passed" not in captured.out
+
+
+def test_check_stops_a_hanging_substitute_at_its_episode_timeout(
+    tmp_path: Path, monkeypatch, capsys
+):
+    """check had no --episode-timeout: a substitute that hangs held it 600 s an episode."""
+    import os
+
+    (tmp_path / "regr_plugin.py").write_text(PLUGIN, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    out = tmp_path / "b.json"
+    make_baseline(
+        out, controllers=["tracer"], scenarios=["heart"], users=["steady"], seeds=[0], workers=1
+    )
+    capsys.readouterr()
+    argv = ["check", "--baseline", str(out), "--workers", "1", "--episode-timeout", "3"]
+    assert main([*argv, "--substitute", "tracer=regr_plugin:Hangs"]) == 1
+    assert "timeout" in capsys.readouterr().out  # the episode stopped at the limit given
 
 
 def test_baseline_never_overwrites_what_is_not_a_baseline(tmp_path: Path):
