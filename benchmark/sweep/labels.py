@@ -38,14 +38,21 @@ def label_protocols(
     content where a built-in or another protocol of the plan has that name and other content
     (a file named ``paper`` that paints faster), as scenarios and users are labelled, so
     that its rows are never averaged with the built-in's."""
-    skip = ("source", "name", "description")
     entries = [
-        {"spec": p, "name": str(d.get("name", p)), "digest": content_digest(d, skip=skip)}
+        {"spec": p, "name": str(d.get("name", p)), "digest": protocol_digest(d)}
         for p, d in resolved
     ]
 
     def builtin(name: str) -> str | None:
-        return content_digest(load(name).as_dict(), skip=skip) if name in builtins else None
+        return protocol_digest(load(name).as_dict()) if name in builtins else None
 
     labels(entries, builtin)
     return [(p, d, e["label"]) for (p, d), e in zip(resolved, entries, strict=True)]
+
+
+def protocol_digest(definition: dict[str, Any]) -> str:
+    """sha256 of what a protocol does: its definition less its name and description (as a
+    scenario's digest leaves them out)."""
+    return content_digest(
+        {k: v for k, v in definition.items() if k not in ("name", "description", "source")}
+    )

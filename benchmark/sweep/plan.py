@@ -3,14 +3,13 @@ anything runs, as a lazy sequence of :class:`~acord_bench.sweep.job.Job` (:func:
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any, overload
 
 from acord_bench.errors import AcordBenchError
 from acord_bench.seeding import MAX_SEED
 from acord_bench.sweep.job import Job, _user_digest, content_digest
-from acord_bench.sweep.labels import label_protocols, labels
+from acord_bench.sweep.labels import label_protocols, labels, protocol_digest
 from acord_bench.sweep.plugins import plugin_metadata
 
 #: A plan with more episodes than this asks for ``--yes`` (``plan(..., yes=True)``).
@@ -275,7 +274,10 @@ def plan(
     # nor does a user whose every change of style comes after every episode has ended
     for spec in user_specs:
         check_change_times(spec, *longest)
-    _refuse_twins("--protocol", [(p, json.dumps(d, sort_keys=True)) for p, d in resolved])
+    # one name and content (its description aside, as for scenarios) is one protocol twice
+    _refuse_twins(
+        "--protocol", [(p, f"{d.get('name', p)}|{protocol_digest(d)}") for p, d in resolved]
+    )
     resolved = label_protocols(resolved, builtin_protocols(), load_protocol)
     _refuse_twins("--scenarios", [(e["spec"], f"{e['name']}|{e['digest']}") for e in scen_entries])
     _refuse_twins("--users", [(e["spec"], f"{e['identity']}|{e['digest']}") for e in user_entries])

@@ -198,3 +198,22 @@ def test_episode_names_a_protocol_file_named_like_a_built_in_by_its_content(tmp_
         scores = json.loads((out / "scores.json").read_text(encoding="utf-8"))
         labels.append(scores["config"]["protocol"])
     assert labels[0] == "paper" and labels[1].startswith("paper#")
+
+
+def test_a_copy_of_a_protocol_with_another_description_is_the_same_protocol(tmp_path: Path) -> None:
+    """Its description made it a protocol of its own: both ran as ``paper``, every episode
+    twice in one section. Its name and what it does are one protocol: refused, naming both."""
+    from acord_bench.errors import AcordBenchError
+    from acord_bench.sweep.engine import plan
+
+    copy = tmp_path / "mine.toml"
+    copy.write_text(
+        '[protocol]\nname = "paper"\ndescription = "mine"\nxy = "reference"\n'
+        "reference_speed_mm_s = 40.0\nsettle_s = 1.0\n",
+        encoding="utf-8",
+    )
+    assert load_protocol(str(copy)).as_dict() | {"description": ""} == (
+        load_protocol("paper").as_dict() | {"description": ""}
+    )
+    with pytest.raises(AcordBenchError, match="are the same"):
+        plan(["tracer"], ["heart"], ["steady"], [0], protocols=["paper", str(copy)])
