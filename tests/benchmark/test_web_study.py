@@ -576,6 +576,35 @@ def test_a_page_message_a_browser_cannot_send_is_dropped(text: str) -> None:
     assert server._replies.empty()
 
 
+def test_a_bad_key_or_a_malformed_request_is_refused_in_one_line(caplog) -> None:  # noqa: ANN001
+    """A key with a non-ASCII character was a 500 and a traceback (compare_digest takes no
+    such str); a request no browser sends (a URL past aiohttp's limit) was a 400 logged with
+    its traceback, which a scanner of a served port fills the console with."""
+    import logging
+    import socket
+    import urllib.error
+    import urllib.request
+
+    from acord_bench.human.web.server import WebServer
+
+    with WebServer(port=0) as server:
+        server.start()
+        base = f"http://127.0.0.1:{server.port}"
+        for path in ("/?key=%C3%A9", "/ws?key=%ff", "/?key=%E2%82%AC"):
+            with pytest.raises(urllib.error.HTTPError) as refused:
+                urllib.request.urlopen(base + path, timeout=30)
+            assert refused.value.code == 403, path
+        caplog.set_level(logging.INFO, logger="aiohttp.server")
+        with socket.create_connection(("127.0.0.1", server.port), timeout=30) as conn:
+            conn.sendall(b"GET /" + b"a" * 9000 + b" HTTP/1.1\r\nHost: x\r\n\r\n")
+            assert conn.recv(64).split(b" ")[1] == b"400"
+        said = [r for r in caplog.records if r.name == "aiohttp.server"]
+        assert said and all(r.exc_info is None and "\n" not in r.getMessage() for r in said)
+        assert "refused a malformed request" in said[0].getMessage()
+        server._receive('{"type": "reply", "screen": true, "action": "start"}')
+        assert server._replies.empty()  # true is no screen's id
+
+
 def test_a_link_to_a_server_on_every_interface_names_the_machine(monkeypatch) -> None:  # noqa: ANN001
     """Where the resolver gives "localhost" for the fully qualified name, the link names
     the host name, which another machine on the network can reach."""

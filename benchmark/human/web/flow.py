@@ -12,6 +12,7 @@ through ``acord-bench episode --user``.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from collections.abc import Callable, Mapping, Sequence
@@ -173,7 +174,8 @@ def play_session(
     lines = [
         f"{m.name}: {scores[m.name]:.3f}"
         for m in METRICS
-        if isinstance(scores.get(m.name), (int, float))
+        # a score the episode has none of (NaN: no intent was given) is left out, not "nan"
+        if isinstance(scores.get(m.name), (int, float)) and math.isfinite(scores[m.name])
     ]
     server.show(
         {

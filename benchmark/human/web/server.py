@@ -267,6 +267,7 @@ class WebServer:
         loop = asyncio.new_event_loop()
         asyncio.set_event_loop(loop)
         self._loop = loop
+        _quiet_bad_requests()
         runner = web.AppRunner(self._app(web), handle_signals=False, access_log=None)
         try:
             loop.run_until_complete(runner.setup())
@@ -291,7 +292,10 @@ class WebServer:
         return app
 
     def _authorized(self, request: Any) -> bool:
-        return hmac.compare_digest(str(request.query.get("key", "")), self.key)
+        # as bytes: compare_digest refuses str with non-ASCII characters (a 500 and a
+        # traceback for a link like ?key=%C3%A9)
+        given = str(request.query.get("key", "")).encode("utf-8", "replace")
+        return hmac.compare_digest(given, self.key.encode("ascii"))
 
     async def _index(self, request: Any) -> Any:
         from aiohttp import web
@@ -388,9 +392,33 @@ class WebServer:
                 )
         elif msg.get("type") == "reply":
             sid, action = msg.get("screen"), msg.get("action")
-            if isinstance(sid, int) and isinstance(action, str):
+            if type(sid) is int and isinstance(action, str):  # true is no screen id
                 with contextlib.suppress(queue.Full):
                     self._replies.put_nowait(Reply(sid, action, msg.get("data")))
+
+
+def _quiet_bad_requests() -> None:
+    """One line, not a traceback, for a request that is no HTTP a browser sends (a URL or a
+    header over aiohttp's limits, a TLS hello, junk bytes): aiohttp answers it 400 and logs
+    it with its traceback, which any scanner of a served port would fill the console with.
+    Errors of the page's own handlers keep theirs."""
+    import logging
+
+    from aiohttp import http_exceptions
+
+    class OneLine(logging.Filter):
+        def filter(self, record: logging.LogRecord) -> bool:
+            exc = record.exc_info[1] if record.exc_info else None
+            if isinstance(exc, http_exceptions.HttpProcessingError):
+                said = " ".join(str(exc.message).split())  # aiohttp's has a caret diagram
+                said = said if len(said) <= 120 else said[:117] + "..."
+                record.msg, record.args = "refused a malformed request: %s", (said,)
+                record.exc_info = record.exc_text = None
+            return True
+
+    server_log = logging.getLogger("aiohttp.server")
+    if not any(type(f).__name__ == "OneLine" for f in server_log.filters):
+        server_log.addFilter(OneLine())
 
 
 def _no_constant(name: str) -> None:
