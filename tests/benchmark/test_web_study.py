@@ -605,6 +605,29 @@ def test_a_bad_key_or_a_malformed_request_is_refused_in_one_line(caplog) -> None
         assert server._replies.empty()  # true is no screen's id
 
 
+def test_two_pages_in_use_never_alternate_the_input() -> None:
+    """Two pages a person had both used each sent their controls 20 times a second, and the
+    recording flipped between them every 50 ms. The page moved last holds the controls: the
+    other's state is not taken until its own are moved; ticks say who holds them."""
+    from acord_bench.human.web.server import WebServer
+
+    server = WebServer(port=0)
+
+    def sent(page: int, values: list[float], moved: bool) -> None:
+        text = json.dumps({"type": "input", "values": values, "moved": moved})
+        server._receive(text, page)
+
+    sent(1, [0.9, 0.5], True)
+    sent(2, [0.5, 0.2], False)  # page 2's periodic state: page 1 holds the controls
+    assert server.latest_input().values == (0.9, 0.5)
+    sent(2, [0.5, 0.2], True)  # moved on page 2: it takes them over
+    sent(1, [0.9, 0.5], False)
+    assert server.latest_input().values == (0.5, 0.2)
+    server.clear_input()  # a new session: whichever page moves first
+    sent(1, [0.3, 0.3], False)
+    assert server.latest_input().values == (0.3, 0.3)
+
+
 def test_a_link_to_a_server_on_every_interface_names_the_machine(monkeypatch) -> None:  # noqa: ANN001
     """Where the resolver gives "localhost" for the fully qualified name, the link names
     the host name, which another machine on the network can reach."""

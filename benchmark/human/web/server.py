@@ -6,12 +6,16 @@ the physics never waits on the network, and the network never waits on the physi
 
 The page and the session speak JSON over the WebSocket ``/ws``:
 
+* server to page on connecting: ``{"type": "hello", "client": N, "input": [a, b] | null}``
+  (the page's number, and the controls' state the session holds);
 * server to page: ``{"type": "screen", "screen": {...}}`` (what the page shows now: a
   message, a form, the preset menu, the live session; sent again to a page that connects
   later), ``{"type": "frame", ...}`` (the whole painting) and ``{"type": "tick", ...}`` (one
   control step: the brush, the style, the paint laid since the last tick);
-* page to server: ``{"type": "input", "values": [a, b], "device": "..."}`` (the controls'
-  state, sent on every change and 20 times a second) and ``{"type": "reply", "screen": N,
+* page to server: ``{"type": "input", "values": [a, b], "device": "...", "moved": ...}``
+  (the controls' state, sent on every change and 20 times a second; ``moved``: the person
+  moved them: that page holds the controls, and another page's state is not taken until
+  its own are moved, so two pages in use never alternate) and ``{"type": "reply", "screen": N,
   "action": "...", "data": ...}`` (a form sent, a preset chosen, "start", "continue").
 
 Every link carries a random key (``/?key=...``): the page and the WebSocket refuse a request
@@ -127,6 +131,9 @@ class WebServer:
         )
         self._replies: queue.Queue[Reply] = queue.Queue(maxsize=MAX_REPLIES)
         self._input: PageInput | None = None
+        #: the page whose controls were moved last (its number): only its state is taken
+        self._holder: int | None = None
+        self._pages = 0
         self._frame_wanted = threading.Event()
         self._closed = threading.Event()
         self.connections = 0
@@ -208,7 +215,10 @@ class WebServer:
             sid = self.show(current)
 
     def send(self, message: Mapping[str, Any]) -> None:
-        """Send ``message`` (a tick, a frame) to every page."""
+        """Send ``message`` (a tick, a frame) to every page; a tick says which page holds
+        the controls (the others show their state and send none)."""
+        if message.get("type") == "tick":
+            message = {**message, "holder": self._holder}
         self._post(json.dumps(message, allow_nan=False))
 
     def latest_input(self) -> PageInput | None:
@@ -216,7 +226,7 @@ class WebServer:
         return self._input
 
     def clear_input(self) -> None:
-        self._input = None
+        self._input, self._holder = None, None
 
     def take_frame_request(self) -> bool:
         """Whether a page connected since the last call (and so needs the whole painting)."""
@@ -330,8 +340,15 @@ class WebServer:
         ws = web.WebSocketResponse(heartbeat=15.0, max_msg_size=MAX_MESSAGE_BYTES)
         await ws.prepare(request)
         outbox: asyncio.Queue[str] = asyncio.Queue()
+        self._pages += 1
+        page = self._pages
+        held = self._input
         with self._lock:
             outbox.put_nowait(self._screen_text)
+        # its number, and the controls' state the session holds (a page reloaded before the
+        # start shows the sliders where they were set)
+        hello = {"type": "hello", "client": page, "input": None if held is None else held.values}
+        outbox.put_nowait(json.dumps(hello, allow_nan=False))
         self._clients[ws] = outbox
         self.connections += 1
         self._frame_wanted.set()
@@ -339,9 +356,11 @@ class WebServer:
         try:
             async for msg in ws:
                 if msg.type == WSMsgType.TEXT:
-                    self._receive(msg.data)
+                    self._receive(msg.data, page)
         finally:
             self._clients.pop(ws, None)
+            if self._holder == page:  # gone: the next page moved holds the controls
+                self._holder = None
             sender.cancel()
         return ws
 
@@ -370,7 +389,8 @@ class WebServer:
                 continue
             outbox.put_nowait(text)
 
-    def _receive(self, text: str) -> None:
+    def _receive(self, text: str, page: int | None = None) -> None:
+        """A page's message (``page``: its number; None: a caller without a socket)."""
         try:  # NaN and Infinity are no JSON a browser sends, and nothing may echo them back
             msg = json.loads(text, parse_constant=_no_constant)
         except (ValueError, RecursionError):
@@ -384,6 +404,10 @@ class WebServer:
                 and len(values) == 2
                 and all(finite_number(v) for v in values)
             ):
+                if msg.get("moved") is True and page is not None:
+                    self._holder = page  # moved last: this page's controls are taken
+                elif page is not None and self._holder not in (None, page):
+                    return  # another page holds the controls: two pages never alternate
                 device = msg.get("device")
                 self._input = PageInput(
                     (float(values[0]), float(values[1])),

@@ -12,6 +12,7 @@ let paper = null;         // the live session's paper: canvases, image data, pen
 let controls = null;      // the live session's controls and their state
 const held = new Set();   // arrow keys held down
 let pollTimer = null;
+let myClient = null;      // this page's number on the server (its "hello")
 
 // ---- small helpers ---------------------------------------------------------------------
 function el(tag, attrs, ...children) {
@@ -53,6 +54,7 @@ function connect() {
     if (msg.type === "screen") render(msg.screen);
     else if (msg.type === "frame") { if (paper) loadPaper(msg.png); }
     else if (msg.type === "tick") tick(msg);
+    else if (msg.type === "hello") hello(msg);
     else if (msg.type === "clock") {
       setText("rate", "\u00b7 " + msg.text.trim().replace(/\s{3,}/g, " \u00b7 ").replace(/\s+/g, " "));
     }
@@ -288,6 +290,7 @@ function sessionScreen(s) {
   const clock = el("div", {class: "clock"}, el("span", {id: "clock"}, ""), " ",
                    el("span", {id: "rate"}, ""));
   const warn = el("div", {class: "warn", id: "warn", role: "status"}, "");
+  const elsewhere = el("div", {class: "warn", id: "elsewhere", role: "status"}, "");
   const banner = el("div", {class: "banner", id: "banner"}, "");
   const start = el("button", {class: "primary", id: "start",
                               onclick: (ev) => { ev.target.disabled = true; reply("start", null); }},
@@ -297,7 +300,7 @@ function sessionScreen(s) {
                   "Continue");
   side.append(banner, el("div", {class: "actions", id: "start-box"}, start),
               el("div", {class: "actions", id: "next-box"}, next), status, bar, clock,
-              warn);
+              warn, elsewhere);
   const node = el("section", {class: "card session", "data-screen": "session"},
     el("div", {class: "paper"}, paint, over), side);
   startPolling();
@@ -352,7 +355,7 @@ function sliders(s) {
       controls.values[j] = Number(range.value);
       controls.touched = true;
       readout.textContent = Number(range.value).toFixed(2);
-      sendInput();
+      sendInput(true);
     });
     box.append(el("div", {class: "slider"}, el("label", {for: id}, label, readout), range,
                   el("div", {class: "ends"}, el("span", {}, lo), el("span", {}, hi))));
@@ -399,10 +402,30 @@ function readStick() {
   return {values: keys, device: "keys"};
 }
 
-function sendInput() {
+// ``moved``: the person moved this page's controls (a slider dragged, a stick or key off
+// rest): the page that moved them last holds the controls; the others' state is not taken.
+function sendInput(moved) {
   if (!controls || !screen || screen.kind !== "session") return;
-  send({type: "input", values: controls.values, device: controls.device});
+  send({type: "input", values: controls.values, device: controls.device, moved: !!moved});
   document.body.dataset.input = JSON.stringify(controls.values);
+}
+
+// the sliders where the session has them (a page opened or reloaded, or another page's)
+function syncSliders(values) {
+  if (!controls || controls.kind !== "sliders" || !Array.isArray(values)) return;
+  ["k1", "k2"].forEach((id, j) => {
+    const range = document.getElementById(id);
+    if (range) { range.value = values[j]; controls.values[j] = Number(values[j]); }
+    const out = document.getElementById(`${id}-value`);
+    if (out) out.textContent = Number(values[j]).toFixed(2);
+  });
+}
+
+// the server's word on connecting: this page's number, and the controls' state it holds
+// (a page reloaded before the start shows the sliders where they were set, not at 0.50)
+function hello(msg) {
+  myClient = msg.client;
+  if (msg.input && controls && !controls.touched) syncSliders(msg.input);
 }
 
 function startPolling() {
@@ -428,7 +451,9 @@ function startPolling() {
     // participant's. A page reloaded mid-session sends nothing until it is used: the
     // sliders stay where the session has them, a joystick falls back to rest.
     if ((controls.kind === "joystick" || controls.kind === "sliders") && controls.touched) {
-      sendInput();
+      const off = controls.kind === "joystick" &&
+        controls.values.some((v) => Math.abs(v) > JOYSTICK_REST);
+      sendInput(off);
     }
   }, 50);
 }
@@ -497,15 +522,16 @@ function tick(msg) {
   if (!paper) return;
   if (msg.paint) applyPaint(msg.paint);
   drawBrush(msg);
-  if (!paper.synced && msg.input && controls && controls.kind === "sliders" &&
-      !controls.touched) {
+  // another page holds the controls (the last one moved): this one shows their state and
+  // sends nothing until the person here moves them
+  const other = msg.holder !== undefined && msg.holder !== null && myClient !== null &&
+    msg.holder !== myClient;
+  if (other && controls) controls.touched = false;
+  setText("elsewhere", other ? "The controls are in use in another window: move them " +
+          "here to take them over." : "");
+  if ((other || !paper.synced) && msg.input && controls && !controls.touched) {
     // a page opened mid-session takes the sliders where the session has them
-    ["k1", "k2"].forEach((id, j) => {
-      const range = document.getElementById(id);
-      if (range) { range.value = msg.input[j]; controls.values[j] = msg.input[j]; }
-      const out = document.getElementById(`${id}-value`);
-      if (out) out.textContent = Number(msg.input[j]).toFixed(2);
-    });
+    syncSliders(msg.input);
   }
   paper.synced = true;
   showStatus(msg.status);
