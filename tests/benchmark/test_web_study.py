@@ -587,6 +587,9 @@ def test_a_bad_key_or_a_malformed_request_is_refused_in_one_line(caplog) -> None
 
     from acord_bench.human.web.server import WebServer
 
+    pytest.importorskip(
+        "aiohttp", reason="the web study needs aiohttp: pip install 'acord-bench[web]'"
+    )
     with WebServer(port=0) as server:
         server.start()
         base = f"http://127.0.0.1:{server.port}"
