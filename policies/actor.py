@@ -193,6 +193,8 @@ class DeterministicActor(nn.Module):
         self.obs_dim, self.action_dim = int(obs_dim), int(action_dim)
         self.hidden_sizes, self.activation = tuple(int(h) for h in hidden_sizes), activation
         self.manifest: dict[str, Any] = {}
+        #: the manifest file it was loaded from ("" for an actor made in code)
+        self.manifest_file = ""
         self.observation_space: spaces.Box | None = None
         self.action_space: spaces.Box | None = None
         self._plain: _PlainActor | None = None
@@ -367,6 +369,7 @@ def load_actor(path: str | Path, device: str | torch.device = "cpu") -> Determin
     if actor is None or actor.manifest != manifest:
         actor = _build_actor(path, manifest, weights_path).to(device).eval()
         _remember(_LOADED, key, actor)
+    actor.manifest_file = str(manifest_path)  # what errors about its manifest name
     if _settled(files, started):
         _remember(_VERIFIED, where, _Verified(files, manifest_path, weights_file, actor))
     return actor

@@ -220,7 +220,11 @@ def painting_head(actor: DeterministicActor, base_dim: int | None = None) -> Pol
     known = _HEADS.get((id(actor), base_dim))
     if known is not None and known[0] is actor and known[1] is manifest:
         return known[2]
-    head = PolicyHead.from_manifest(manifest, base_dim)
+    try:
+        head = PolicyHead.from_manifest(manifest, base_dim)
+    except CheckpointError as exc:  # which file: the controller may load several
+        source = getattr(actor, "manifest_file", "") or manifest.get("weights", {}).get("file")
+        raise CheckpointError(f"{source}: {exc}") from None
     if base_dim is None and head.input_size != actor.obs_dim:
         raise CheckpointError(
             f"policy {manifest.get('weights', {}).get('file')!r} takes "

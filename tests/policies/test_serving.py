@@ -121,6 +121,26 @@ def test_a_tampered_manifest_kind_is_refused(tmp_path: Path) -> None:
         load_policy(tmp_path / "p")
 
 
+def test_a_manifest_whose_head_is_malformed_names_its_file(tmp_path: Path) -> None:
+    """The head's errors (observation_scale, observation_entries) named no file, and a
+    controller loads several policies."""
+    import json
+    import shutil
+
+    from acord_bench.policies.serving import painting_head
+
+    source = shipped_policy_path(ACORD_POLICY_NAME)
+    for suffix in (".pt", ".json"):  # the manifest names its weights by their file name
+        shutil.copyfile(source.with_name(source.name + suffix), tmp_path / (source.name + suffix))
+    manifest = tmp_path / (source.name + ".json")
+    data = json.loads(manifest.read_text(encoding="utf-8"))
+    data["extra"]["observation_scale"] = [-1.0] * len(data["extra"]["observation_scale"])
+    manifest.write_text(json.dumps(data), encoding="utf-8")
+    with pytest.raises(CheckpointError, match="observation_scale must be positive") as info:
+        painting_head(load_policy(tmp_path / source.name))
+    assert str(manifest) in str(info.value)
+
+
 def test_walker_without_box2d_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
     from acord_bench.policies.walker import make_walker_env
 
