@@ -182,14 +182,22 @@ def _run_matrix(
     substitutes replace is run as its substitute and reported under its own name. The rows
     record ``provenance``'s versions (the run's start; by default the sweep's own)."""
     from acord_bench.store import ResultsStore
-    from acord_bench.sweep.engine import run_sweep, select_rows
+    from acord_bench.sweep.engine import DEFAULT_EPISODE_TIMEOUT_S, run_sweep, select_rows
 
     actual = {c: dict(substitute or {}).get(c, c) for c in matrix.controllers}
     jobs = _plan(matrix, actual, source)
     with tempfile.TemporaryDirectory() as tmp, ResultsStore(Path(tmp) / "check.sqlite") as st:
         try:
-            limit = {} if episode_timeout is None else {"episode_timeout": episode_timeout}
-            run_sweep(jobs, st, workers=workers, progress=False, provenance=provenance, **limit)
+            run_sweep(
+                jobs,
+                st,
+                workers=workers,
+                progress=False,
+                provenance=provenance,
+                episode_timeout=DEFAULT_EPISODE_TIMEOUT_S
+                if episode_timeout is None
+                else episode_timeout,
+            )
         except SweepInterrupted as stop:  # its store is a temporary one, gone with it
             raise SweepInterrupted(
                 f"{str(stop).split(':')[0]}: check keeps no episodes (it runs them in a "

@@ -620,15 +620,20 @@ def test_two_pages_in_use_never_alternate_the_input() -> None:
         text = json.dumps({"type": "input", "values": values, "moved": moved})
         server._receive(text, page)
 
+    def taken() -> tuple[float, float]:
+        got = server.latest_input()
+        assert got is not None
+        return got.values
+
     sent(1, [0.9, 0.5], True)
     sent(2, [0.5, 0.2], False)  # page 2's periodic state: page 1 holds the controls
-    assert server.latest_input().values == (0.9, 0.5)
+    assert taken() == (0.9, 0.5)
     sent(2, [0.5, 0.2], True)  # moved on page 2: it takes them over
     sent(1, [0.9, 0.5], False)
-    assert server.latest_input().values == (0.5, 0.2)
+    assert taken() == (0.5, 0.2)
     server.clear_input()  # a new session: whichever page moves first
     sent(1, [0.3, 0.3], False)
-    assert server.latest_input().values == (0.3, 0.3)
+    assert taken() == (0.3, 0.3)
 
 
 def test_a_link_to_a_server_on_every_interface_names_the_machine(monkeypatch) -> None:  # noqa: ANN001
