@@ -52,6 +52,13 @@ def read_manifest(path: str | Path, kind: str = POLICY_KIND) -> tuple[dict[str, 
     format version, and a weights file that is missing or whose sha256 does not match.
     """
     _, manifest_path = policy_paths(path)
+    if not manifest_path.is_file() and Path(path).is_dir():  # a training's --out, say
+        found = sorted(p.name for p in Path(path).glob("*.json"))[:5]
+        within = f" (it holds {', '.join(found)})" if found else ""
+        raise CheckpointError(
+            f"{path} is a folder, not a policy: give the policy's .pt or .json file, or its "
+            f"path without the suffix{within}"
+        )
     if not manifest_path.is_file():
         raise CheckpointError(
             f"policy manifest {manifest_path} not found (a policy is a .pt file with a .json "

@@ -131,6 +131,12 @@ def test_tampered_weights_raise(saved: Path) -> None:
         load_policy(saved)
 
 
+def test_a_folder_given_as_a_policy_is_said_to_be_one(saved: Path) -> None:
+    """A training's --out folder given as the policy said "DIR.json not found"."""
+    with pytest.raises(CheckpointError, match="is a folder, not a policy.*policy.json"):
+        load_policy(saved.parent)
+
+
 def test_a_digest_in_upper_case_hex_is_the_same_digest(saved: Path) -> None:
     """Upper-case hex (as some tools write it) was refused as a mismatch that showed the same
     digest twice; a digest of other weights is still refused."""
