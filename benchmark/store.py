@@ -24,7 +24,7 @@ import numpy as np
 
 from acord_bench.errors import StoreError
 from acord_bench.jsonable import to_jsonable
-from acord_bench.store_files import _damaged, _refuse_foreign
+from acord_bench.store_files import _damaged, _refuse_foreign, table_names
 from acord_bench.store_files import check_store_file as check_store_file  # importable from here
 from acord_bench.store_files import lock_store as lock_store  # importable from here
 
@@ -178,10 +178,7 @@ class ResultsStore:
             ) from exc
         try:
             self.db = sqlite3.connect(self.path, timeout=30.0)
-            tables = {
-                name
-                for (name,) in self.db.execute("SELECT name FROM sqlite_master WHERE type='table'")
-            }
+            tables = table_names(self.db)
             _refuse_foreign(self.db, self.path, tables)  # before anything is written
             if not tables and not create:
                 raise StoreError(

@@ -32,6 +32,11 @@ def _refuse_foreign(db: sqlite3.Connection, path: Path, tables: set[str]) -> Non
         )
 
 
+def table_names(db: sqlite3.Connection) -> set[str]:
+    """The names of the tables of an open SQLite file."""
+    return {name for (name,) in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+
+
 def _refuse_before_locking(path: Path) -> None:
     """The refusals of opening the store at ``path`` that need no write (a folder, an empty
     or non-SQLite file, another program's SQLite file), made before its lock file is: a
@@ -44,8 +49,7 @@ def _refuse_before_locking(path: Path) -> None:
     except sqlite3.Error:
         return  # the store's own open says what is wrong
     try:
-        query = "SELECT name FROM sqlite_master WHERE type='table'"
-        _refuse_foreign(db, path, {name for (name,) in db.execute(query)})
+        _refuse_foreign(db, path, table_names(db))
     except sqlite3.Error:
         return
     finally:

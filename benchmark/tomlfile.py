@@ -65,6 +65,11 @@ class FileModel(BaseModel):
     renamed: ClassVar[dict[str, str]] = {}
     #: What one entry of this table is called in messages ("field", or "table" at top level).
     entry: ClassVar[str] = "field"
+    #: A file's tables that make it this kind of file, and another kind's, by a table only
+    #: it has -> what it is and what to give instead: a file of another kind given here
+    #: (none of this kind's tables in it) is named so, not only as an unknown table.
+    OWN_TABLES: ClassVar[tuple[str, ...]] = ()
+    OTHER_FILES: ClassVar[dict[str, str]] = {}
 
     @model_validator(mode="before")
     @classmethod
@@ -78,7 +83,12 @@ class FileModel(BaseModel):
 
     @classmethod
     def allowed_entries(cls, data: dict[str, Any]) -> list[str]:
-        """The entries this table may hold (a subclass may narrow them by the data's kind)."""
+        """The entries this table may hold (a subclass may narrow them by the data's kind);
+        a file of another kind (:attr:`OTHER_FILES`) is refused as that kind."""
+        if not any(table in data for table in cls.OWN_TABLES):
+            for table, what in cls.OTHER_FILES.items():
+                if table in data:
+                    raise fail(f"this is {what}", table)
         return list(cls.model_fields)
 
 

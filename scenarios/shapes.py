@@ -356,22 +356,13 @@ class ScenarioFile(tomlfile.FileModel):
     placement: PlacementTable = PlacementTable()
     task: TaskTable = TaskTable()
 
-    #: Another kind of data file, by a table only it has (given where a scenario was asked
-    #: for, it is named with what to give instead, not only as an unknown table).
+    OWN_TABLES: ClassVar[tuple[str, ...]] = ("scenario", "shape")
     OTHER_FILES: ClassVar[dict[str, str]] = {
         "user": "a user file, not a scenario file: give it as the user (--users, --user)",
         "population": "a population file, not a scenario file: give it as --population",
         "intent": "an intent file, not a scenario file: name it in a user file's intent",
         "protocol": "a protocol file, not a scenario file: give it as the protocol (--protocol)",
     }
-
-    @classmethod
-    def allowed_entries(cls, data: dict[str, Any]) -> list[str]:
-        if "scenario" not in data and "shape" not in data:
-            for table, what in cls.OTHER_FILES.items():
-                if table in data:
-                    raise tomlfile.fail(f"this is {what}", table)
-        return super().allowed_entries(data)
 
     @model_validator(mode="after")
     def _a_task_to_do(self) -> ScenarioFile:

@@ -85,8 +85,7 @@ class UserFile(tomlfile.FileModel):
     persona: InlinePersonaTable | None = None  # type: ignore[valid-type]
     intent: IntentTable | None = None
 
-    #: Another kind of data file, by a table only it has (given where a user was asked for,
-    #: it is named with what to give instead, not only as an unknown table).
+    OWN_TABLES: ClassVar[tuple[str, ...]] = ("user",)
     OTHER_FILES: ClassVar[dict[str, str]] = {
         "population": "a population file, not a user file: give one of its participants "
         "as the user, population:<this file>:<replication>:<index> (e.g. :0:0)",
@@ -96,16 +95,12 @@ class UserFile(tomlfile.FileModel):
 
     @classmethod
     def allowed_entries(cls, data: dict[str, Any]) -> list[str]:
-        if "user" not in data:
-            for table, what in cls.OTHER_FILES.items():
-                if table in data:
-                    raise tomlfile.fail(f"this is {what}", table)
-            if set(data) == {"intent"}:  # an intent file's one table, where a user's is due
-                raise tomlfile.fail(
-                    "this is an intent file, not a user file: name it in a user file "
-                    '([user] intent = "PATH"), or give a built-in user',
-                    "intent",
-                )
+        if set(data) == {"intent"}:  # an intent file's one table, where a user's is due
+            raise tomlfile.fail(
+                "this is an intent file, not a user file: name it in a user file "
+                '([user] intent = "PATH"), or give a built-in user',
+                "intent",
+            )
         return super().allowed_entries(data)
 
     @model_validator(mode="after")
@@ -131,7 +126,7 @@ class IntentFile(tomlfile.FileModel):
 
     intent: IntentTable
 
-    #: Another kind of data file, by a table only it has (named where an intent was asked for)
+    OWN_TABLES: ClassVar[tuple[str, ...]] = ("intent",)
     OTHER_FILES: ClassVar[dict[str, str]] = {
         "user": "a user file, not an intent file: give it as the user (--users, --user); "
         "an intent file has one [intent] table",
@@ -139,14 +134,6 @@ class IntentFile(tomlfile.FileModel):
         "population": "a population file, not an intent file: give it as --population",
         "protocol": "a protocol file, not an intent file: give it as the protocol (--protocol)",
     }
-
-    @classmethod
-    def allowed_entries(cls, data: dict[str, Any]) -> list[str]:
-        if "intent" not in data:
-            for table, what in cls.OTHER_FILES.items():
-                if table in data:
-                    raise tomlfile.fail(f"this is {what}", table)
-        return super().allowed_entries(data)
 
 
 # ---- built-in names ---------------------------------------------------------------------------

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from acord_bench.errors import CONTROLLER_ERROR
 from acord_bench.metrics import BY_NAME, COMPARED, METRICS, SHOWN, Metric
 from acord_bench.outputs import csv_text, md_code, md_text, safe_stem, write_text_atomic
 from acord_bench.reports.ranking import (
@@ -152,8 +153,6 @@ def paired(
 def reference_controllers(rows: Sequence[EpisodeRow]) -> set[str]:
     """Controllers that take no input: every episode that ran has input kind ``none``
     (the tracer). They are shown as references and never ranked."""
-    from acord_bench.errors import CONTROLLER_ERROR
-
     kinds: dict[str, set[str]] = defaultdict(set)
     for row in rows:
         # an episode its controller ended at once (an input kind that is none of the kinds)
